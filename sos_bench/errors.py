@@ -1,0 +1,44 @@
+"""One exception class per failure a user can cause.
+
+The CLI prints ``str(error)`` (no traceback) and exits with status 2 for any ``SosBenchError``.
+Messages say what was wrong, where (file, episode, field) and what to do.
+"""
+
+from __future__ import annotations
+
+import difflib
+
+
+class SosBenchError(Exception):
+    """Base class of every error caused by user input."""
+
+
+class SceneError(SosBenchError):
+    """A scene argument or scene file cannot be used (missing, corrupt, wrong units, no floor)."""
+
+    def __init__(self, source: str, problem: str):
+        self.source = str(source)
+        self.problem = problem
+        super().__init__(f"{self.source}: {problem}")
+
+
+class NoFreeSpaceError(SceneError):
+    """A scene has no navigable cell after erosion."""
+
+
+class SchemaError(SosBenchError):
+    """An episode or results file does not match the schema (names the file and field)."""
+
+
+class PolicyError(SosBenchError):
+    """A policy plugin cannot be loaded or misbehaves (names the policy, episode and step)."""
+
+
+class DatasetError(SosBenchError):
+    """An unknown dataset or split name, or a recipe that cannot be built."""
+
+
+def did_you_mean(name: str, choices) -> str:
+    """A ' Did you mean X?' suffix for an unknown name, or '' when nothing is close."""
+    close = difflib.get_close_matches(str(name), [str(c) for c in choices], n=1)
+    return f" Did you mean {close[0]!r}?" if close else ""
