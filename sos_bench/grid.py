@@ -85,3 +85,209 @@ class Grid:
                             resolution=np.float64(self.resolution),
                             origin=np.asarray(self.origin, dtype=np.float64))
         atomic_write_bytes(path, buf.getvalue())
+
+
+# --------------------------------------------------------------------------------------------
+# Computing the grid of a scene
+# --------------------------------------------------------------------------------------------
+
+_MARGIN_CELLS = 2
+_NORMAL_OFFSET = 1e-5  # m: vertical faces are rasterised this far inside their solid
+_BISECT_EDGE = 0.25    # m: projected triangles are split until no edge is longer
+_SAT_EPS = 1e-9        # m: strict overlap (touching a cell's border is not overlapping it)
+
+
+def compute_grid(scene, spec=None) -> Grid:
+    """The occupancy grid and navigable free space of ``scene`` under ``spec`` (docs/spec.md).
+
+    occupied: some part of a triangle between floor + max_climb and floor + agent_height
+        overlaps the cell (positive area; for vertical faces, just inside their solid), or the
+        cell centre at floor + max_climb lies inside a closed solid (an upward ray from there
+        first meets a back face).
+    floor: a downward ray from the cell centre at floor + max_climb first meets, within
+        2 * max_climb, a front face whose normal is within max_slope_deg of up.
+    free: floor and not occupied, and the distance from the cell centre to the centre of every
+        blocked cell (occupied or without floor) is > agent_radius (Euclidean distance transform).
+    """
+    from scipy import ndimage
+
+    from .raycast import RayCaster
+    from .spec import DEFAULT_SPEC
+
+    spec = spec or DEFAULT_SPEC
+    res = float(spec.grid_resolution)
+    floor_z = float(scene.floor_height)
+    lo, hi = scene.bounds[0, :2], scene.bounds[1, :2]
+    origin = np.floor(lo / res) * res - _MARGIN_CELLS * res
+    shape_wh = np.ceil((hi - origin) / res).astype(int) + _MARGIN_CELLS
+    width, height = int(shape_wh[0]), int(shape_wh[1])
+
+    occupied = _rasterise_slab(scene.triangles, floor_z + spec.max_climb,
+                               floor_z + spec.agent_height, origin, res, (height, width))
+
+    caster = RayCaster.from_scene(scene)
+    rows, cols = np.mgrid[0:height, 0:width]
+    xy = np.stack([origin[0] + (cols.ravel() + 0.5) * res,
+                   origin[1] + (rows.ravel() + 0.5) * res], axis=1)
+    start = np.column_stack([xy, np.full(len(xy), floor_z + spec.max_climb)])
+
+    t_up, n_up = caster.first_hit(start, np.tile([0.0, 0.0, 1.0], (len(xy), 1)))
+    inside = np.isfinite(t_up) & (n_up[:, 2] > 0)
+    occupied |= inside.reshape(height, width)
+
+    t_dn, n_dn = caster.first_hit(start, np.tile([0.0, 0.0, -1.0], (len(xy), 1)),
+                                  tfar=2.0 * spec.max_climb)
+    cos_slope = np.cos(np.radians(spec.max_slope_deg))
+    n_len = np.linalg.norm(n_dn, axis=1)
+    up_facing = n_dn[:, 2] >= cos_slope * np.maximum(n_len, 1e-30)
+    floor = (np.isfinite(t_dn) & up_facing).reshape(height, width)
+
+    blocked = occupied | ~floor
+    clearance = ndimage.distance_transform_edt(~blocked) * res
+    free = ~blocked & (clearance > spec.agent_radius + 1e-9)
+    islands = label_islands(free)
+    return Grid(free=free, occupied=occupied, floor=floor, islands=islands, resolution=res,
+                origin=origin.astype(np.float64), floor_height=floor_z)
+
+
+def label_islands(free: np.ndarray) -> np.ndarray:
+    """4-connected components of ``free``, labelled 1..K by decreasing area (ties: first cell)."""
+    from scipy import ndimage
+
+    labels, count = ndimage.label(free)
+    if count == 0:
+        return labels.astype(np.int32)
+    sizes = np.bincount(labels.ravel(), minlength=count + 1)[1:]
+    first = ndimage.minimum(np.arange(labels.size).reshape(labels.shape), labels,
+                            index=np.arange(1, count + 1))
+    order = np.lexsort((np.asarray(first), -sizes))  # by size desc, then first cell
+    remap = np.zeros(count + 1, dtype=np.int32)
+    remap[order + 1] = np.arange(1, count + 1, dtype=np.int32)
+    return remap[labels]
+
+
+def _clip_below(tris: np.ndarray, keep: np.ndarray, z: float, keep_above: bool):
+    """Clip triangles [M, 3, 3] to the half-space z >= z (keep_above) or z <= z.
+
+    Returns (triangles [K, 3, 3], parent index [K]); quads are split into two triangles.
+    """
+    sign = 1.0 if keep_above else -1.0
+    d = sign * (tris[:, :, 2] - z)  # >= 0 is kept
+    inside = d >= 0
+    n_in = inside.sum(axis=1)
+    out_tris = [tris[n_in == 3]]
+    out_parent = [keep[n_in == 3]]
+
+    def cut(a, b, da, db):
+        t = (da / (da - db))[:, None]
+        return a + (b - a) * t
+
+    for n_keep in (1, 2):
+        sel = np.flatnonzero(n_in == n_keep)
+        if len(sel) == 0:
+            continue
+        tri, dd, ins = tris[sel], d[sel], inside[sel]
+        # rotate so that the odd vertex (the single kept or the single dropped one) is first
+        odd = ins if n_keep == 1 else ~ins
+        k = np.argmax(odd, axis=1)
+        idx = (k[:, None] + np.arange(3)[None, :]) % 3
+        tri = np.take_along_axis(tri, idx[:, :, None], axis=1)
+        dd = np.take_along_axis(dd, idx, axis=1)
+        a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]
+        ab = cut(a, b, dd[:, 0], dd[:, 1])
+        ac = cut(a, c, dd[:, 0], dd[:, 2])
+        if n_keep == 1:
+            out_tris.append(np.stack([a, ab, ac], axis=1))
+            out_parent.append(keep[sel])
+        else:
+            out_tris.append(np.stack([ab, b, c], axis=1))
+            out_tris.append(np.stack([ab, c, ac], axis=1))
+            out_parent.extend([keep[sel], keep[sel]])
+    return np.concatenate(out_tris), np.concatenate(out_parent)
+
+
+def _rasterise_slab(tris3: np.ndarray, z_lo: float, z_hi: float, origin: np.ndarray,
+                    res: float, shape: tuple[int, int]) -> np.ndarray:
+    """bool [H, W]: cells overlapped (positive area) by the parts of triangles in [z_lo, z_hi]."""
+    height, width = shape
+    grid = np.zeros(shape, dtype=bool)
+    tris3 = np.asarray(tris3, dtype=np.float64)
+    zmin, zmax = tris3[:, :, 2].min(axis=1), tris3[:, :, 2].max(axis=1)
+    cand = np.flatnonzero((zmax >= z_lo) & (zmin <= z_hi))
+    if len(cand) == 0:
+        return grid
+    normals = np.cross(tris3[:, 1] - tris3[:, 0], tris3[:, 2] - tris3[:, 0])
+    tris, parent = _clip_below(tris3[cand], cand, z_lo, keep_above=True)
+    tris, parent = _clip_below(tris, parent, z_hi, keep_above=False)
+    n = normals[parent]
+    n_len = np.linalg.norm(n, axis=1)
+    valid = n_len > 0
+    tris, n, n_len = tris[valid], n[valid], n_len[valid]
+    # a vertical face has a zero-area shadow; push it just inside its solid (against the normal)
+    offset = -_NORMAL_OFFSET * n[:, :2] / n_len[:, None]
+    tri2 = tris[:, :, :2] + offset[:, None, :]
+    tri2 = _bisect_until(tri2, _BISECT_EDGE)
+    rel = (tri2 - origin[None, None, :]) / res  # in cell units
+    span = int(np.ceil(_BISECT_EDGE / res)) + 2
+    offs_r, offs_c = np.mgrid[0:span, 0:span]
+    offs_r, offs_c = offs_r.ravel(), offs_c.ravel()
+    eps = _SAT_EPS / res
+    for start in range(0, len(rel), 20000):
+        t = rel[start:start + 20000]
+        r0 = np.floor(t[:, :, 1].min(axis=1)).astype(np.int64)
+        c0 = np.floor(t[:, :, 0].min(axis=1)).astype(np.int64)
+        rows = r0[:, None] + offs_r[None, :]
+        cols = c0[:, None] + offs_c[None, :]
+        hit = _triangles_overlap_cells(t, rows, cols, eps)
+        ok = hit & (rows >= 0) & (rows < height) & (cols >= 0) & (cols < width)
+        grid[rows[ok], cols[ok]] = True
+    return grid
+
+
+def _bisect_until(tri2: np.ndarray, max_edge: float) -> np.ndarray:
+    """Split 2D triangles [M, 3, 2] at the midpoint of their longest edge until all edges <= max_edge."""
+    done = []
+    while len(tri2):
+        e = np.stack([np.linalg.norm(tri2[:, 1] - tri2[:, 0], axis=1),
+                      np.linalg.norm(tri2[:, 2] - tri2[:, 1], axis=1),
+                      np.linalg.norm(tri2[:, 0] - tri2[:, 2], axis=1)], axis=1)
+        longest = e.max(axis=1)
+        small = longest <= max_edge
+        done.append(tri2[small])
+        big = tri2[~small]
+        if len(big) == 0:
+            break
+        k = np.argmax(e[~small], axis=1)  # edge k runs from vertex k to vertex k+1
+        idx = (k[:, None] + np.arange(3)[None, :]) % 3
+        big = np.take_along_axis(big, idx[:, :, None], axis=1)
+        a, b, c = big[:, 0], big[:, 1], big[:, 2]
+        m = 0.5 * (a + b)
+        tri2 = np.concatenate([np.stack([a, m, c], axis=1), np.stack([m, b, c], axis=1)])
+    return np.concatenate(done) if done else tri2
+
+
+def _triangles_overlap_cells(t: np.ndarray, rows: np.ndarray, cols: np.ndarray,
+                             eps: float) -> np.ndarray:
+    """Separating-axis test of triangles t [M, 3, 2] (cell units) against unit cells [M, K].
+
+    True where the overlap is strictly positive (more than eps in every axis).
+    """
+    x0, y0 = cols.astype(np.float64), rows.astype(np.float64)
+    txmin, txmax = t[:, :, 0].min(axis=1)[:, None], t[:, :, 0].max(axis=1)[:, None]
+    tymin, tymax = t[:, :, 1].min(axis=1)[:, None], t[:, :, 1].max(axis=1)[:, None]
+    hit = (txmin < x0 + 1 - eps) & (txmax > x0 + eps) & (tymin < y0 + 1 - eps) & (tymax > y0 + eps)
+    cx, cy = x0 + 0.5, y0 + 0.5
+    for k in range(3):
+        p, q = t[:, k], t[:, (k + 1) % 3]
+        mx, my = -(q[:, 1] - p[:, 1]), q[:, 0] - p[:, 0]
+        m_len = np.hypot(mx, my)
+        degenerate = m_len < 1e-12
+        mx = np.where(degenerate, 0.0, mx / np.where(degenerate, 1.0, m_len))
+        my = np.where(degenerate, 0.0, my / np.where(degenerate, 1.0, m_len))
+        proj = t[:, :, 0] * mx[:, None] + t[:, :, 1] * my[:, None]
+        pmin, pmax = proj.min(axis=1)[:, None], proj.max(axis=1)[:, None]
+        centre = cx * mx[:, None] + cy * my[:, None]
+        radius = 0.5 * (np.abs(mx) + np.abs(my))[:, None]
+        sep = (pmin >= centre + radius - eps) | (pmax <= centre - radius + eps)
+        hit &= ~(sep & ~degenerate[:, None])
+    return hit

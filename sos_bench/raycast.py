@@ -1,0 +1,84 @@
+"""Embree ray casting over a scene mesh (embreex called directly: trimesh's wrappers are 2.5-3x slower).
+
+All queries are batched: origins and directions are float [N, 3]. Directions need not be unit
+length; distances are then in units of the direction's length (Embree's ray parameter t).
+embreex holds the GIL, so scale across processes, not threads.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+MISS = np.inf
+
+
+class RayCaster:
+    """One Embree scene built from a triangle mesh (vertices [N, 3], faces [M, 3])."""
+
+    def __init__(self, vertices: np.ndarray, faces: np.ndarray):
+        from embreex import rtcore_scene
+        from embreex.mesh_construction import TriangleMesh
+
+        vertices = np.asarray(vertices, dtype=np.float64)
+        faces = np.asarray(faces, dtype=np.int64)
+        self._scene = rtcore_scene.EmbreeScene()
+        triangles = np.ascontiguousarray(vertices[faces], dtype=np.float32)
+        if len(triangles) == 0:
+            raise ValueError("cannot cast rays against an empty mesh")
+        self._mesh = TriangleMesh(self._scene, triangles)
+        self.triangle_count = len(triangles)
+
+    @classmethod
+    def from_scene(cls, scene) -> "RayCaster":
+        return cls(scene.vertices, scene.faces)
+
+    @staticmethod
+    def _prepare(origins, directions, tfar):
+        o = np.ascontiguousarray(np.asarray(origins, dtype=np.float32).reshape(-1, 3))
+        d = np.ascontiguousarray(np.asarray(directions, dtype=np.float32).reshape(-1, 3))
+        if o.shape != d.shape:
+            raise ValueError(f"origins {o.shape} and directions {d.shape} differ")
+        if tfar is not None:
+            tfar = np.ascontiguousarray(np.broadcast_to(np.asarray(tfar, dtype=np.float32),
+                                                        (len(o),)))
+        return o, d, tfar
+
+    def distance(self, origins, directions, tfar=None) -> np.ndarray:
+        """float64 [N]: ray parameter t of the first hit, ``inf`` for a miss (or beyond tfar)."""
+        o, d, tfar = self._prepare(origins, directions, tfar)
+        if len(o) == 0:
+            return np.zeros(0)
+        if tfar is None:
+            t = self._scene.run(o, d, query="DISTANCE")
+        else:
+            t = self._scene.run(o, d, query="DISTANCE", dists=tfar.copy())
+        t = t.astype(np.float64)
+        t[t >= 1e36] = MISS
+        if tfar is not None:
+            t[t >= tfar] = MISS
+        return t
+
+    def occluded(self, origins, directions, tfar) -> np.ndarray:
+        """bool [N]: some geometry lies on the ray at parameter t in (0, tfar)."""
+        o, d, tfar = self._prepare(origins, directions, tfar)
+        if len(o) == 0:
+            return np.zeros(0, dtype=bool)
+        hit = self._scene.run(o, d, query="OCCLUDED", dists=tfar.copy())
+        return np.asarray(hit) != -1
+
+    def first_hit(self, origins, directions, tfar=None) -> tuple[np.ndarray, np.ndarray]:
+        """(t [N] float64 with inf for a miss, geometric normal Ng [N, 3] float64 of the hit face).
+
+        Ng follows the face winding: for counter-clockwise faces it points outward.
+        """
+        o, d, tfar = self._prepare(origins, directions, tfar)
+        if len(o) == 0:
+            return np.zeros(0), np.zeros((0, 3))
+        if tfar is None:
+            out = self._scene.run(o, d, output=1)
+        else:
+            out = self._scene.run(o, d, output=1, dists=tfar.copy())
+        t = out["tfar"].astype(np.float64)
+        miss = out["geomID"] == -1
+        t[miss] = MISS
+        return t, out["Ng"].astype(np.float64)
