@@ -1,0 +1,24 @@
+"""`make bench`: every benchmark in turn; markdown tables on stdout (paste into docs/performance.md)."""
+
+from __future__ import annotations
+
+import importlib
+import platform
+import sys
+import time
+
+BENCHMARKS = ["benchmarks.bench_render"]
+
+
+def main() -> None:
+    print(f"# sos-bench benchmarks ({time.strftime('%Y-%m-%d')}, Python {platform.python_version()}, "
+          f"{platform.machine()})")
+    only = sys.argv[1:]
+    for name in BENCHMARKS:
+        if only and not any(o in name for o in only):
+            continue
+        importlib.import_module(name).main()
+
+
+if __name__ == "__main__":
+    main()
