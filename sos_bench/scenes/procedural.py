@@ -478,12 +478,12 @@ def layout_mesh(layout: Layout) -> tuple[np.ndarray, np.ndarray]:
 
     Order: floor quad, ceiling quad, wall boxes, furniture boxes (12 faces per box).
     """
-    footprint = rects_to_array([w for w in layout.walls] + [f.footprint for f in layout.furniture])
+    footprints = rects_to_array(list(layout.walls) + [f.footprint for f in layout.furniture])
     heights = np.array([layout.wall_height] * len(layout.walls)
                        + [f.height for f in layout.furniture])
     zeros = np.zeros(len(heights))
-    boxes_v, boxes_f = box_mesh(np.column_stack([footprint[:, 0], footprint[:, 1], zeros]),
-                                np.column_stack([footprint[:, 2], footprint[:, 3], heights]))
+    boxes_v, boxes_f = box_mesh(np.column_stack([footprints[:, 0], footprints[:, 1], zeros]),
+                                np.column_stack([footprints[:, 2], footprints[:, 3], heights]))
     parts = [_quad(layout.footprint, 0.0, facing_up=True),
              _quad(layout.footprint, CEILING_HEIGHT, facing_up=False),
              (boxes_v, boxes_f)]
