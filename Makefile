@@ -17,6 +17,8 @@ $(STAMP_RUN): pyproject.toml | $(BIN)/python
 
 $(STAMP_TEST): pyproject.toml | $(BIN)/python
 	$(BIN)/pip install -q -e ".[test]"
+	# test-only exact solver; its numpy<2 pin is stale (it runs with numpy 2, which pyarrow needs)
+	$(BIN)/pip install -q --no-deps "extremitypathfinder==2.7.2"
 	touch $@ $(STAMP_RUN)
 
 demo: $(STAMP_RUN)

@@ -291,3 +291,24 @@ def _triangles_overlap_cells(t: np.ndarray, rows: np.ndarray, cols: np.ndarray,
         sep = (pmin >= centre + radius - eps) | (pmax <= centre - radius + eps)
         hit &= ~(sep & ~degenerate[:, None])
     return hit
+
+
+def crop_grid(grid: Grid, rows: slice, cols: slice) -> tuple[Grid, tuple[int, int]]:
+    """The sub-grid grid[rows, cols] (islands relabelled within it) and its (row, col) offset."""
+    r0, _, _ = rows.indices(grid.shape[0])
+    c0, _, _ = cols.indices(grid.shape[1])
+    free = grid.free[rows, cols]
+    origin = grid.origin + np.array([c0, r0]) * grid.resolution
+    sub = Grid(free=free, occupied=grid.occupied[rows, cols], floor=grid.floor[rows, cols],
+               islands=label_islands(free), resolution=grid.resolution, origin=origin,
+               floor_height=grid.floor_height)
+    return sub, (r0, c0)
+
+
+def window_around(grid: Grid, xy, half_size: float) -> tuple[Grid, tuple[int, int]]:
+    """The sub-grid of cells within half_size metres (Chebyshev) of the point xy."""
+    (r,), (c,) = grid.world_to_cell(np.asarray(xy, dtype=np.float64).reshape(1, 2))
+    k = int(np.ceil(half_size / grid.resolution)) + 1
+    h, w = grid.shape
+    return crop_grid(grid, slice(max(0, r - k), min(h, r + k + 1)),
+                     slice(max(0, c - k), min(w, c + k + 1)))

@@ -71,7 +71,7 @@ def write_map(folder: Path, pixels, *, name="m", ext="pgm", yaml_extra="", resol
 
 
 def ray_hits(vertices, faces, origins, directions):
-    """All ray/triangle hits (Moller-Trumbore, both sides): t [R, M] (inf: no hit), normals [M, 3]."""
+    """Ray/triangle hits (Moller-Trumbore, both sides): t [R, M] (inf: none), normals [M, 3]."""
     tri = np.asarray(vertices, dtype=np.float64)[np.asarray(faces)]
     o = np.atleast_2d(np.asarray(origins, dtype=np.float64))[:, None, :]
     d = np.atleast_2d(np.asarray(directions, dtype=np.float64))[:, None, :]
@@ -126,6 +126,10 @@ def test_thresholds_from_yaml(tmp_path):
     m = read_ros_map(write_map(tmp_path, [[20, 40, 150, 120]], occ=0.9, free=0.5))
     assert m.state.tolist() == [[O, U, F, U]]
     assert m.occupied_thresh == 0.9 and m.free_thresh == 0.5
+    # strict inequalities: p == free_thresh is not free, p == occupied_thresh is not occupied
+    # (204 -> p = 51/255 = 0.2 exactly, 51 -> p = 0.8 exactly)
+    e = read_ros_map(write_map(tmp_path, [[204, 205, 51, 50]], name="e", occ=0.8, free=0.2))
+    assert e.state.tolist() == [[U, F, U, O]]
 
 
 def test_defaults_when_keys_are_missing(tmp_path):

@@ -321,7 +321,7 @@ def _vertical_quads(a_xy: np.ndarray, b_xy: np.ndarray, height: float):
 
 
 def map_mesh(rosmap: RosMap, wall_height: float = DEFAULT_SPEC.map_wall_height):
-    """(vertices float64 [N, 3], faces int32 [M, 3]) of the floor and walls of a map, world frame."""
+    """(vertices float64 [N, 3], faces int32 [M, 3]): floor and walls of a map, world frame."""
     state = rosmap.state
     h, w = state.shape
     res = rosmap.resolution

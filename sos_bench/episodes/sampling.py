@@ -1,0 +1,165 @@
+"""Sampling start/target pairs with ground truth (paper Sec. IV-A), one scene at a time.
+
+An episode is drawn by rejection from uniform pairs, with hard bounds, as in the paper:
+S uniform over the navigable cells of the islands of at least ``min_island_area``, T uniform
+over the navigable cells of S's island (both at cell centres); T's height uniform in
+[target_height_min, target_height_max] above the floor; then the rules, cheapest first:
+
+  distance        min_distance <= ||S - T|| (floor plane) <= max_distance
+  ratio           min_ratio <= geodesic(S, T) / ||S - T|| <= max_ratio
+  visible_at_start  T is observable from S with some yaw (the episode would be solved at step 0)
+  no_goal         G is empty or not reachable from S
+  never_visible   no point of the navigation path sees T (keeps every column finite)
+
+The ratio is first checked on the fast-marching field from S and finally on the navigation
+polyline's length (the stored geodesic_distance), so every stored row obeys the bounds.
+Start yaw is uniform in [0, 2 pi). Each episode k of a scene draws from its own
+``numpy.random.default_rng(seed_k)``, seed_k from ``SeedSequence.spawn`` of the scene's sequence,
+so one episode can be regenerated from its ``seed`` column alone.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from ..errors import SosBenchError
+from ..geodesics import distance_field
+from ..grid import Grid, window_around
+from ..groundtruth import ground_truth
+from ..raycast import RayCaster
+from ..spec import DEFAULT_SPEC, Spec
+from .schema import Episode
+
+REJECTION_RULES = ("distance", "ratio", "visible_at_start", "no_goal", "never_visible")
+
+
+@dataclass(frozen=True)
+class SamplingParameters:
+    min_distance: float = 3.5
+    max_distance: float = 4.5
+    min_ratio: float = 1.1
+    max_ratio: float = 1.5
+    min_island_area: float = 1.0
+    """m^2: islands smaller than this are never sampled."""
+    max_attempts: int = 20000
+    """Attempts per episode before the scene is declared unable to give one."""
+
+    def __post_init__(self) -> None:
+        if not 0 < self.min_distance <= self.max_distance:
+            raise ValueError("need 0 < min_distance <= max_distance")
+        if not 1.0 <= self.min_ratio <= self.max_ratio:
+            raise ValueError("need 1 <= min_ratio <= max_ratio")
+        if self.max_attempts < 1:
+            raise ValueError("max_attempts must be >= 1")
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+class NoEpisodeError(SosBenchError):
+    """A scene where no episode satisfying the rules could be found."""
+
+
+def episode_seeds(scene_sequence: np.random.SeedSequence, count: int) -> list[int]:
+    """The int64 seeds of a scene's episodes, one per child of ``scene_sequence.spawn(count)``."""
+    return [int(child.generate_state(1, np.uint64)[0] >> np.uint64(1))
+            for child in scene_sequence.spawn(count)]
+
+
+class EpisodeSampler:
+    """Draws episodes in one scene; holds the grid and the ray caster."""
+
+    def __init__(self, scene, grid: Grid, params: SamplingParameters = SamplingParameters(),
+                 spec: Spec = DEFAULT_SPEC, caster: RayCaster | None = None):
+        self.scene, self.grid, self.params, self.spec = scene, grid, params, spec
+        self.caster = caster if caster is not None else RayCaster.from_scene(scene)
+        areas = grid.island_areas()
+        big = np.flatnonzero(areas >= params.min_island_area) + 1
+        cells = np.isin(grid.islands, big) if len(big) else np.zeros(grid.shape, bool)
+        self._rows, self._cols = np.nonzero(cells)
+        self._island_cells = {int(k): np.flatnonzero(grid.islands[self._rows, self._cols] == k)
+                              for k in big}
+        self.rejections: Counter = Counter({rule: 0 for rule in REJECTION_RULES})
+
+    def sample(self, episode_id: str, split: str, seed: int) -> Episode:
+        """One episode drawn from default_rng(seed); raises NoEpisodeError after max_attempts."""
+        if len(self._rows) == 0:
+            raise NoEpisodeError(f"{self.scene.source}: no island of at least "
+                                 f"{self.params.min_island_area} m^2 of navigable space")
+        rng = np.random.default_rng(seed)
+        for _ in range(self.params.max_attempts):
+            episode = self._attempt(rng, episode_id, split, seed)
+            if episode is not None:
+                return episode
+        counts = ", ".join(f"{k}: {v}" for k, v in self.rejections.items())
+        raise NoEpisodeError(
+            f"{self.scene.source}: no episode found in {self.params.max_attempts} attempts "
+            f"(rejections so far: {counts}); the scene may be too small for start/target "
+            f"distances of {self.params.min_distance}-{self.params.max_distance} m, or too open "
+            f"for geodesic/Euclidean ratios of {self.params.min_ratio}-{self.params.max_ratio}")
+
+    def _attempt(self, rng, episode_id, split, seed) -> Episode | None:
+        p, grid, spec = self.params, self.grid, self.spec
+        k = int(rng.integers(len(self._rows)))
+        s_cell = (self._rows[k], self._cols[k])
+        same = self._island_cells[int(grid.islands[s_cell])]
+        m = same[int(rng.integers(len(same)))]
+        t_cell = (self._rows[m], self._cols[m])
+        height = float(rng.uniform(spec.target_height_min, spec.target_height_max))
+        yaw = float(rng.uniform(0.0, 2.0 * np.pi))
+        s_xy = grid.cell_centers(*s_cell)
+        t_xy = grid.cell_centers(*t_cell)
+        euclid = float(np.hypot(*(t_xy - s_xy)))
+        if not p.min_distance <= euclid <= p.max_distance:
+            return self._reject("distance")
+        # geodesics with ratio <= max_ratio stay within euclid * max_ratio of S: a window suffices
+        window, (r0, c0) = window_around(grid, s_xy, p.max_distance * p.max_ratio + 0.5)
+        field = distance_field(window, s_xy)
+        approx = field[t_cell[0] - r0, t_cell[1] - c0]
+        # the FMM field is within ~0.5 % of the path length: a margin keeps borderline pairs
+        if not p.min_ratio * 0.99 <= approx / euclid <= p.max_ratio * 1.01:
+            return self._reject("ratio")
+        target = np.array([t_xy[0], t_xy[1], grid.floor_height + height])
+        gt = ground_truth(grid, self.caster, s_xy, target, spec)
+        if gt.goal_set[s_cell]:
+            return self._reject("visible_at_start")
+        if gt.navigation is None:
+            return self._reject("ratio")
+        ratio = gt.navigation.length / euclid
+        if not p.min_ratio <= ratio <= p.max_ratio:
+            return self._reject("ratio")
+        if gt.inspection is None:
+            return self._reject("no_goal")
+        if not np.isfinite(gt.navigation_visible_length):
+            return self._reject("never_visible")
+        z = grid.floor_height
+        return Episode(
+            episode_id=episode_id, scene_id=self.scene.scene_id, split=split,
+            start_position=[s_xy[0], s_xy[1], z], start_yaw=yaw,
+            target_position=target, euclidean_distance=euclid,
+            geodesic_distance=gt.navigation.length, geodesic_ratio=ratio,
+            inspection_goal=[gt.inspection.goal_xy[0], gt.inspection.goal_xy[1], z],
+            inspection_path=gt.inspection.points,
+            inspection_path_length=gt.inspection.length,
+            navigation_path=gt.navigation.points,
+            navigation_path_length=gt.navigation.length,
+            navigation_visible_length=gt.navigation_visible_length,
+            visible_cell_count=int(gt.goal_set.sum()), seed=seed)
+
+    def _reject(self, rule: str) -> None:
+        self.rejections[rule] += 1
+        return None
+
+
+def sample_scene_episodes(scene, grid: Grid, count: int, scene_sequence: np.random.SeedSequence,
+                          split: str, params: SamplingParameters = SamplingParameters(),
+                          spec: Spec = DEFAULT_SPEC) -> tuple[list[Episode], dict]:
+    """``count`` episodes of one scene and the rejection counts per rule."""
+    sampler = EpisodeSampler(scene, grid, params, spec)
+    seeds = episode_seeds(scene_sequence, count)
+    episodes = [sampler.sample(f"{scene.scene_id}:{k:04d}", split, seed)
+                for k, seed in enumerate(seeds)]
+    return episodes, dict(sampler.rejections)

@@ -1,0 +1,288 @@
+"""Episode record and episode-file schema v1 (docs/spec.md quotes ``SCHEMA_DOC``).
+
+An episode file is one Parquet file: one row per episode with the columns of ``EPISODE_SCHEMA``,
+and the key-value metadata key ``sos_bench`` holding ``EpisodeSetMetadata`` as JSON.
+
+Decisions of schema v1:
+- 3-vectors are fixed-size lists (``fixed_size_list<double>[3]``) and polylines are lists of
+  fixed-size pairs (``list<fixed_size_list<double>[2]>``): the Parquet file keeps the Arrow schema,
+  so pyarrow reads the fixed sizes back, and pandas reads them as numpy arrays.
+- Every column is required (non-nullable); a null anywhere, also inside a list, is refused.
+- Extra columns are allowed and ignored by the readers (forward compatibility); missing or
+  mistyped columns are refused. Unknown keys in the metadata JSON are ignored likewise.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import operator
+from dataclasses import dataclass, field, fields
+from typing import Any, Mapping
+
+import numpy as np
+import pyarrow as pa
+
+from sos_bench import __version__
+from sos_bench.spec import Spec
+
+SCHEMA_VERSION = "1"
+METADATA_KEY = "sos_bench"
+"""Parquet key-value metadata key holding ``EpisodeSetMetadata.to_json()``."""
+
+VEC3 = pa.list_(pa.float64(), 3)
+POLYLINE = pa.list_(pa.list_(pa.float64(), 2))
+
+EPISODE_SCHEMA = pa.schema([
+    pa.field("episode_id", pa.string(), nullable=False),
+    pa.field("scene_id", pa.string(), nullable=False),
+    pa.field("split", pa.string(), nullable=False),
+    pa.field("start_position", VEC3, nullable=False),
+    pa.field("start_yaw", pa.float64(), nullable=False),
+    pa.field("target_position", VEC3, nullable=False),
+    pa.field("euclidean_distance", pa.float64(), nullable=False),
+    pa.field("geodesic_distance", pa.float64(), nullable=False),
+    pa.field("geodesic_ratio", pa.float64(), nullable=False),
+    pa.field("inspection_goal", VEC3, nullable=False),
+    pa.field("inspection_path", POLYLINE, nullable=False),
+    pa.field("inspection_path_length", pa.float64(), nullable=False),
+    pa.field("navigation_path", POLYLINE, nullable=False),
+    pa.field("navigation_path_length", pa.float64(), nullable=False),
+    pa.field("navigation_visible_length", pa.float64(), nullable=False),
+    pa.field("visible_cell_count", pa.int64(), nullable=False),
+    pa.field("seed", pa.int64(), nullable=False),
+])
+
+SCHEMA_DOC = {
+    "episode_id": "unique id of the episode within the file (string)",
+    "scene_id": "id of the scene the episode is in; a key of the metadata's `scenes` (string)",
+    "split": "dataset split the episode belongs to, e.g. `val` (string)",
+    "start_position": "world x, y, z of the robot's start; z is the floor height (m, [3])",
+    "start_yaw": "start heading, counter-clockwise from +x (rad)",
+    "target_position": "world x, y, z of the 3D target T (m, [3])",
+    "euclidean_distance": "straight-line distance from S to T on the floor plane (m)",
+    "geodesic_distance": "shortest-path length from S to any viewpoint that sees T (m)",
+    "geodesic_ratio": "geodesic_distance / euclidean_distance (1)",
+    "inspection_goal": "world x, y, z of G_opt, the closest viewpoint that sees T, on the floor "
+                       "(m, [3])",
+    "inspection_path": "x, y polyline of the shortest path from S to G_opt (m, [K, 2], K >= 1)",
+    "inspection_path_length": "length of inspection_path (m)",
+    "navigation_path": "x, y polyline of the shortest path from S to the position of T (m, [K, 2], "
+                       "K >= 1)",
+    "navigation_path_length": "length of navigation_path (m)",
+    "navigation_visible_length": "length along navigation_path before its first viewpoint that "
+                                 "sees T (m)",
+    "visible_cell_count": "number of free grid cells from which T is visible (count)",
+    "seed": "random seed the episode was drawn with (int64)",
+}
+
+VECTOR_COLUMNS = ("start_position", "target_position", "inspection_goal")
+POLYLINE_COLUMNS = ("inspection_path", "navigation_path")
+STRING_COLUMNS = ("episode_id", "scene_id", "split")
+INT_COLUMNS = ("visible_cell_count", "seed")
+_INT64 = np.iinfo(np.int64)
+
+
+def _readonly(array: np.ndarray) -> np.ndarray:
+    array = np.array(array, dtype=np.float64)  # always a private copy
+    array.setflags(write=False)
+    return array
+
+
+@dataclass(frozen=True, eq=False)
+class Episode:
+    """One episode; vectors are read-only float64 arrays, [3] or polylines [K, 2] (K >= 1)."""
+
+    episode_id: str
+    scene_id: str
+    split: str
+    start_position: np.ndarray
+    start_yaw: float
+    target_position: np.ndarray
+    euclidean_distance: float
+    geodesic_distance: float
+    geodesic_ratio: float
+    inspection_goal: np.ndarray
+    inspection_path: np.ndarray
+    inspection_path_length: float
+    navigation_path: np.ndarray
+    navigation_path_length: float
+    navigation_visible_length: float
+    visible_cell_count: int
+    seed: int
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            object.__setattr__(self, f.name, _coerce(f.name, value))
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, Episode):
+            return NotImplemented
+        return all(_same(getattr(self, f.name), getattr(other, f.name)) for f in fields(self))
+
+    __hash__ = None  # arrays are compared by value; an Episode is not a dict key
+
+    def to_row(self) -> dict[str, Any]:
+        """Column name -> plain Python value (str, float, int, nested lists of float)."""
+        return {f.name: _to_python(getattr(self, f.name)) for f in fields(self)}
+
+    @classmethod
+    def from_row(cls, row: Mapping[str, Any]) -> "Episode":
+        """Build from a mapping with (at least) every column; extra keys are ignored."""
+        missing = [f.name for f in fields(cls) if f.name not in row]
+        if missing:
+            raise ValueError(f"episode row lacks field(s): {', '.join(missing)}")
+        return cls(**{f.name: row[f.name] for f in fields(cls)})
+
+
+def _coerce(name: str, value: Any) -> Any:
+    if name in STRING_COLUMNS:
+        if not isinstance(value, str) or not value:
+            raise ValueError(f"Episode.{name} must be a non-empty string, got {value!r}")
+        return value
+    if name in INT_COLUMNS:
+        try:
+            number = operator.index(value)
+        except TypeError:
+            raise ValueError(f"Episode.{name} must be an integer, got {value!r}") from None
+        if isinstance(value, (bool, np.bool_)) or not _INT64.min <= number <= _INT64.max:
+            raise ValueError(f"Episode.{name} must be an int64, got {value!r}")
+        return int(number)
+    if name in VECTOR_COLUMNS:
+        array = _as_float_array(name, value)
+        if array.shape != (3,):
+            raise ValueError(f"Episode.{name} must have shape (3,), got {array.shape}")
+        return _readonly(array)
+    if name in POLYLINE_COLUMNS:
+        array = _as_float_array(name, value)
+        if array.ndim != 2 or array.shape[1] != 2 or array.shape[0] < 1:
+            raise ValueError(f"Episode.{name} must have shape (K, 2) with K >= 1, "
+                             f"got {array.shape}")
+        return _readonly(array)
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"Episode.{name} must be a number, got {value!r}") from None
+
+
+def _as_float_array(name: str, value: Any) -> np.ndarray:
+    if value is None:
+        raise ValueError(f"Episode.{name} must be an array, got None")
+    if isinstance(value, np.ndarray) and value.dtype == object:
+        value = list(value)  # pandas reads a polyline as an object array of [2] arrays
+    try:
+        return np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as error:
+        raise ValueError(f"Episode.{name} must be an array of numbers: {error}") from None
+
+
+def _same(a: Any, b: Any) -> bool:
+    if isinstance(a, np.ndarray):
+        return isinstance(b, np.ndarray) and np.array_equal(a, b, equal_nan=True)
+    if isinstance(a, float) and isinstance(b, float) and math.isnan(a) and math.isnan(b):
+        return True
+    return a == b
+
+
+def _to_python(value: Any) -> Any:
+    return value.tolist() if isinstance(value, np.ndarray) else value
+
+
+@dataclass(frozen=True)
+class EpisodeSetMetadata:
+    """What an episode file records about how it was made.
+
+    spec: the Spec the ground truth was computed with (it holds the target height rule as
+    target_height_min/max). generator: the generator's parameters, any JSON-able dict.
+    scenes: {scene_id: {"source": str, "sha256": str}} for every scene an episode uses.
+    ``generator`` and ``scenes`` are stored in their JSON form (tuples become lists, numpy
+    scalars plain numbers), so a metadata read back from a file equals the one written.
+    """
+
+    spec: Spec
+    generator: dict = field(default_factory=dict)
+    scenes: dict = field(default_factory=dict)
+    schema_version: str = SCHEMA_VERSION
+    sos_bench_version: str = __version__
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.spec, Spec):
+            raise ValueError(f"EpisodeSetMetadata.spec must be a Spec, got {type(self.spec)}")
+        if not isinstance(self.generator, Mapping):
+            raise ValueError("EpisodeSetMetadata.generator must be a dict")
+        if not isinstance(self.scenes, Mapping):
+            raise ValueError("EpisodeSetMetadata.scenes must be a dict")
+        for scene_id, entry in self.scenes.items():
+            if not isinstance(entry, Mapping) or not all(
+                    isinstance(entry.get(key), str) for key in ("source", "sha256")):
+                raise ValueError(f"EpisodeSetMetadata.scenes[{scene_id!r}] must be a dict with "
+                                 f"string 'source' and 'sha256', got {entry!r}")
+        object.__setattr__(self, "generator", _canonical(self.generator))
+        object.__setattr__(self, "scenes", _canonical(self.scenes))
+
+    def to_dict(self) -> dict:
+        return {
+            "schema_version": self.schema_version,
+            "sos_bench_version": self.sos_bench_version,
+            "spec": self.spec.to_dict(),
+            "generator": self.generator,
+            "scenes": self.scenes,
+        }
+
+    def to_json(self) -> str:
+        """Deterministic JSON: sorted keys, compact separators, no NaN or infinity."""
+        return _dumps(self.to_dict())
+
+    @classmethod
+    def from_dict(cls, data: Mapping) -> "EpisodeSetMetadata":
+        if not isinstance(data, Mapping):
+            raise ValueError("episode-set metadata must be a JSON object")
+        missing = [k for k in ("schema_version", "sos_bench_version", "spec", "generator",
+                               "scenes") if k not in data]
+        if missing:
+            raise ValueError(f"episode-set metadata lacks key(s): {', '.join(missing)}")
+        if not isinstance(data["spec"], Mapping):
+            raise ValueError("episode-set metadata 'spec' must be a JSON object")
+        return cls(spec=Spec.from_dict(dict(data["spec"])), generator=data["generator"],
+                   scenes=data["scenes"], schema_version=str(data["schema_version"]),
+                   sos_bench_version=str(data["sos_bench_version"]))
+
+    @classmethod
+    def from_json(cls, text: str | bytes) -> "EpisodeSetMetadata":
+        return cls.from_dict(_loads(text))
+
+    @staticmethod
+    def version_of(text: str | bytes) -> str:
+        """The schema_version of a metadata JSON, read alone: other versions may differ in the rest."""
+        data = _loads(text)
+        if not isinstance(data, Mapping) or "schema_version" not in data:
+            raise ValueError("episode-set metadata lacks key 'schema_version'")
+        return str(data["schema_version"])
+
+
+def _loads(text: str | bytes) -> Any:
+    try:
+        return json.loads(text)
+    except (json.JSONDecodeError, UnicodeDecodeError) as error:
+        raise ValueError(f"episode-set metadata is not valid JSON: {error}") from None
+
+
+def _json_default(value: Any) -> Any:
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    raise TypeError(f"{type(value).__name__} is not JSON-serialisable")
+
+
+def _dumps(data: Any) -> str:
+    try:
+        return json.dumps(data, sort_keys=True, separators=(",", ":"), allow_nan=False,
+                          default=_json_default)
+    except (TypeError, ValueError) as error:
+        raise ValueError(f"episode-set metadata cannot be stored as JSON: {error}") from None
+
+
+def _canonical(data: Mapping) -> dict:
+    return json.loads(_dumps(dict(data)))

@@ -1,0 +1,609 @@
+"""Geodesic distances and any-angle shortest paths on the navigable grid (docs/spec.md "Paths").
+
+Navigable region
+    Cell [i, j] is the closed square [origin + j*res, origin + (j+1)*res] x [... i ...]. A point
+    or a straight segment is *inside the navigable grid* iff every cell whose closed square it
+    touches is free: a segment through a cell corner touches all four cells meeting there, a
+    segment along a cell edge touches the cells on both sides, and a point on the border of a
+    blocked cell is not inside. Cells outside the grid count as blocked. ``segment_is_free``
+    decides this exactly (a grid traversal in cell units, with a touch tolerance of 1e-9 cell
+    that errs on the side of "not free"). Two free cells that meet only at a corner are not
+    connected; connected regions are the 4-connected components of ``grid.free``.
+
+Paths (``PathResult``)
+    A path is a polyline from the start point to the goal point whose every segment is inside
+    the navigable grid; its length is the sum of its segment lengths (m), computed from the
+    returned ``points``. The returned path is the shortest such polyline up to the accuracy of
+    the search below; it can only be longer than the exact Euclidean shortest path in the
+    polygon of free cells (the union of free cell squares), never shorter. Its vertices are the
+    start, points 1e-3 cell inside the free cell diagonal to a reflex corner of the free region
+    (where the exact path would touch the corner) and the goal.
+
+    * ``shortest_path(grid, S, G)``: the goal is the point G itself (anywhere inside a free cell).
+    * ``shortest_path_to_set(grid, S, mask)`` (Alg. 1 of the paper): the goal is the nearest
+      centre, by path length, of a cell of ``mask & grid.free``; the path ends at that centre
+      (``goal_xy``, ``goal_cell``). Among goal cells whose lengths tie exactly, the search keeps
+      the first in row-major order (smallest row, then column).
+    * Unreachable goals (no goal cell, or the goal in another connected region) give ``None``.
+      A start or goal point that is not inside the navigable grid raises ``PointNotFreeError``.
+    * ``geodesic_distance(grid, a, b)`` is ``shortest_path(grid, a, b).length`` (inf if
+      unreachable).
+
+Search (replaces the A* of Alg. 1 with a search that is exact up to the field's accuracy)
+    1. A fast-marching field D (scikit-fmm, second order, cell centres, 4-neighbour stencil,
+       limited to the start's connected region) of the geodesic distance to the goal: for a goal
+       set the initial field is (Euclidean distance to the nearest goal centre - 0.5 cell), for a
+       goal point (distance to the point - 1 cell) on the cells that see it, and the radius is
+       added back. This field is the exact heuristic of A*.
+    2. From the current point p (first the start), the next vertex is the candidate c (reflex-
+       corner vertices and goal points) that minimises |p - c| + D(c) among those whose segment
+       from p is free and with D(c) < D(p); D at a corner vertex is the minimum of |q - x| + D(x)
+       over the centres x of a 7 x 7 cell window around it that the vertex sees. The search stops
+       at the first goal chosen. With an exact D this is the exact shortest path (its vertices are
+       reflex corners), with the FMM field it is within the field's error (measured on real maps:
+       median 0.00 %, mean 0.01 %, worst 0.3 % longer than exact).
+    3. String pulling: each vertex is joined to the farthest later vertex it sees.
+
+Distance fields
+    ``distance_field(grid, sources)`` is the FMM field of step 1 in metres from a source set (bool
+    mask, non-free cells ignored) or a point: float64 [H, W], 0 at source cells, inf on cells that
+    are not free or not connected to a source. Its values are the FMM approximation (about 0.05 %
+    long on average); path lengths are always polyline lengths.
+"""
+
+from __future__ import annotations
+
+import weakref
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import SosBenchError
+from .grid import Grid
+
+__all__ = [
+    "GeodesicError", "PointNotFreeError", "PathResult", "segment_is_free", "segments_are_free",
+    "polyline_is_free", "polyline_length", "distance_field", "shortest_path",
+    "shortest_path_to_set", "geodesic_distance",
+]
+
+TOUCH_EPS = 1e-9
+"""Cells: a segment that comes within this distance of a blocked cell's square touches it."""
+VERTEX_OFFSET = 1e-3
+"""Cells: a corner vertex sits this far along x and along y inside the free diagonal cell."""
+SET_SOURCE_RADIUS = 0.5
+"""Cells: FMM initial field radius around goal-set cell centres (must stay below one cell)."""
+POINT_SOURCE_RADIUS = 2.0
+"""Cells: FMM initial field radius around a point source (at least sqrt(2)/2 cell)."""
+WINDOW = 3
+"""Half-width (cells) of the window over which D is evaluated at a corner vertex or a point."""
+
+_CHUNK = 1 << 20  # column entries per vectorised block of the segment test
+
+
+class GeodesicError(SosBenchError):
+    """A geodesic query cannot be answered as asked."""
+
+
+class PointNotFreeError(GeodesicError):
+    """A start or goal point is not inside the navigable grid."""
+
+    def __init__(self, what: str, xy):
+        self.what = what
+        self.xy = np.asarray(xy, dtype=np.float64).reshape(-1)
+        super().__init__(
+            f"the {what} point ({self.xy[0]:.4f}, {self.xy[1]:.4f}) is not inside the navigable "
+            "grid (it is outside the grid, in a blocked cell, or on the border of a blocked "
+            "cell); choose a point strictly inside a free cell")
+
+
+@dataclass(frozen=True, eq=False)
+class PathResult:
+    """A shortest path. points: float64 [K, 2] world xy, K >= 2, from the start (points[0], the
+    start exactly) to the goal (points[-1] == goal_xy). length: the polyline length (m).
+    goal_xy: float64 [2], the goal reached (G_opt: a goal cell centre for a goal set, the goal
+    point itself for a single goal). goal_cell: (row, col) of the cell containing goal_xy."""
+
+    points: np.ndarray
+    length: float
+    goal_xy: np.ndarray
+    goal_cell: tuple[int, int]
+
+
+# --------------------------------------------------------------------------------------------
+# per-grid data (cached on the grid object; grids are frozen records)
+
+class _GridData:
+    def __init__(self, grid: Grid):
+        self.free = np.asarray(grid.free, dtype=bool)
+        if self.free.ndim != 2:
+            raise ValueError("grid.free must be a 2D boolean array")
+        self.h, self.w = self.free.shape
+        self.res = float(grid.resolution)
+        self.origin = np.asarray(grid.origin, dtype=np.float64).reshape(2)
+        self.blocked_flat = np.pad(~self.free, 1, constant_values=True).ravel()
+        self._labels = None
+        self._corners = None
+
+    @property
+    def labels(self) -> np.ndarray:
+        if self._labels is None:
+            from scipy import ndimage
+
+            self._labels = ndimage.label(self.free)[0]
+        return self._labels
+
+    @property
+    def corners(self):
+        """Reflex corners of the free region: (vertex points [N, 2] in cell units, flat index of
+        the cell holding each vertex [N], the three free cells around each corner [N, 3])."""
+        if self._corners is None:
+            self._corners = _reflex_corners(self)
+        return self._corners
+
+    def to_cells(self, xy) -> np.ndarray:
+        return (np.asarray(xy, dtype=np.float64) - self.origin) / self.res
+
+    def to_world(self, u) -> np.ndarray:
+        return self.origin + np.asarray(u, dtype=np.float64) * self.res
+
+
+_CACHE: "weakref.WeakKeyDictionary[Grid, _GridData]" = weakref.WeakKeyDictionary()
+
+
+def _data(grid: Grid) -> _GridData:
+    try:
+        gd = _CACHE.get(grid)
+    except TypeError:  # not weak-referenceable
+        return _GridData(grid)
+    if gd is None or gd.free.shape != np.shape(grid.free):
+        gd = _GridData(grid)
+        _CACHE[grid] = gd
+    return gd
+
+
+def _reflex_corners(gd: _GridData):
+    b = gd.blocked_flat.reshape(gd.h + 2, gd.w + 2)
+    # lattice point (r, c), r in 0..H, c in 0..W, sits at cell units (x=c, y=r); around it the
+    # cells (r-1, c-1) LL, (r-1, c) LR, (r, c-1) UL, (r, c) UR, i.e. b[r, c], b[r, c+1], ...
+    ll, lr, ul, ur = b[:-1, :-1], b[:-1, 1:], b[1:, :-1], b[1:, 1:]
+    count = ll.astype(np.int8) + lr + ul + ur
+    reflex = count == 1
+    rr, cc = np.nonzero(reflex)
+    e = VERTEX_OFFSET
+    # the blocked cell and the direction to the diagonal (free) cell holding the vertex
+    sx = np.where(ll[rr, cc] | ul[rr, cc], 1.0, -1.0)   # blocked on the left -> go right
+    sy = np.where(ll[rr, cc] | lr[rr, cc], 1.0, -1.0)   # blocked below -> go up
+    pts = np.column_stack([cc + sx * e, rr + sy * e])
+    # free cells around the corner: the diagonal one and the two edge neighbours
+    ci = rr + np.where(sy > 0, 0, -1)   # row of the diagonal cell
+    cj = cc + np.where(sx > 0, 0, -1)
+    oi = rr + np.where(sy > 0, -1, 0)   # the other row / column around the corner
+    oj = cc + np.where(sx > 0, -1, 0)
+    w = gd.w
+    cells = np.column_stack([ci * w + cj, ci * w + oj, oi * w + cj]).astype(np.int64)
+    return pts, (ci * w + cj).astype(np.int64), cells
+
+
+# --------------------------------------------------------------------------------------------
+# the segment test
+
+def _segments_free_cells(gd: _GridData, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """bool [N]: segments a[k] -> b[k] (cell units, float64 [N, 2]) touch only free cells."""
+    a = np.asarray(a, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64)
+    a, b = np.broadcast_arrays(a.reshape(-1, 2) if a.ndim == 1 else a,
+                               b.reshape(-1, 2) if b.ndim == 1 else b)
+    n = len(a)
+    out = np.zeros(n, dtype=bool)
+    if n == 0:
+        return out
+    eps = TOUCH_EPS
+    lo = np.minimum(a, b)
+    hi = np.maximum(a, b)
+    inside = ((lo[:, 0] > eps) & (lo[:, 1] > eps) & (hi[:, 0] < gd.w - eps)
+              & (hi[:, 1] < gd.h - eps))
+    idx = np.flatnonzero(inside)
+    if len(idx) == 0:
+        return out
+    a = a[idx]
+    b = b[idx]
+    d = b - a
+    steep = np.abs(d[:, 1]) > np.abs(d[:, 0])
+    # major axis m (|dm| >= |dn|), minor axis n
+    m0 = np.where(steep, a[:, 1], a[:, 0])
+    n0 = np.where(steep, a[:, 0], a[:, 1])
+    m1 = np.where(steep, b[:, 1], b[:, 0])
+    n1 = np.where(steep, b[:, 0], b[:, 1])
+    swap = m1 < m0
+    m0, m1 = np.where(swap, m1, m0), np.where(swap, m0, m1)
+    n0, n1 = np.where(swap, n1, n0), np.where(swap, n0, n1)
+    dm = m1 - m0
+    slope = np.divide(n1 - n0, dm, out=np.zeros_like(dm), where=dm > 0)
+    c_lo = np.ceil(m0 - eps).astype(np.int64) - 1
+    c_hi = np.floor(m1 + eps).astype(np.int64)
+    ncol = c_hi - c_lo + 1
+    stride = gd.w + 2
+    bf = gd.blocked_flat
+    # row/col strides of the padded grid in (major, minor) order per segment
+    s_major = np.where(steep, stride, 1)
+    s_minor = np.where(steep, 1, stride)
+    free_out = np.empty(len(idx), dtype=bool)
+    ends = np.cumsum(ncol)
+    s = 0
+    while s < len(idx):
+        e = int(np.searchsorted(ends, (ends[s - 1] if s else 0) + _CHUNK, side="right"))
+        e = max(e, s + 1)
+        counts = ncol[s:e]
+        tot = int(counts.sum())
+        seg = np.repeat(np.arange(s, e), counts)
+        starts = np.cumsum(counts) - counts
+        col = c_lo[seg] + (np.arange(tot) - np.repeat(starts, counts))
+        mm0, mm1, sl, nn0 = m0[seg], m1[seg], slope[seg], n0[seg]
+        xl = np.clip(col, mm0, mm1)
+        xr = np.clip(col + 1, mm0, mm1)
+        yl = nn0 + (xl - mm0) * sl
+        yr = nn0 + (xr - mm0) * sl
+        r_lo = np.ceil(np.minimum(yl, yr) - eps).astype(np.int64) - 1
+        r_hi = np.floor(np.maximum(yl, yr) + eps).astype(np.int64)
+        smj, smn = s_major[seg], s_minor[seg]
+        base = (col + 1) * smj + (r_lo + 1) * smn
+        hit = bf[base]
+        for k in (1, 2):
+            valid = r_lo + k <= r_hi
+            hit |= valid & bf[np.where(valid, base + k * smn, 0)]
+        free_out[s:e] = ~np.logical_or.reduceat(hit, starts)
+        s = e
+    out[idx] = free_out
+    return out
+
+
+def segments_are_free(grid: Grid, a, b) -> np.ndarray:
+    """bool [N]: each straight segment a[k] -> b[k] (world xy; a or b may be a single [2] point)
+    touches only free cells (the definition in the module docstring)."""
+    gd = _data(grid)
+    return _segments_free_cells(gd, gd.to_cells(a), gd.to_cells(b))
+
+
+def segment_is_free(grid: Grid, a, b) -> bool:
+    """The straight segment a -> b (world xy) touches only free cells (module docstring)."""
+    return bool(segments_are_free(grid, np.reshape(a, (1, 2)), np.reshape(b, (1, 2)))[0])
+
+
+def polyline_is_free(grid: Grid, points) -> bool:
+    """Every segment of the polyline points [K, 2] (world xy) is free; a single point must be."""
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    if len(pts) == 1:
+        return segment_is_free(grid, pts[0], pts[0])
+    return bool(segments_are_free(grid, pts[:-1], pts[1:]).all())
+
+
+def polyline_length(points) -> float:
+    """Sum of the segment lengths of points [K, 2]."""
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    return float(np.hypot(*np.diff(pts, axis=0).T).sum()) if len(pts) > 1 else 0.0
+
+
+# --------------------------------------------------------------------------------------------
+# fast marching
+
+def _fmm(phi: np.ndarray, region: np.ndarray) -> np.ndarray:
+    """Second-order FMM distance (cell units) from the zero contour of phi within ``region``
+    (bool [H, W]), cropped to the region's bounding box; inf outside the region."""
+    import skfmm
+
+    out = np.full(phi.shape, np.inf)
+    rows = np.flatnonzero(region.any(axis=1))
+    cols = np.flatnonzero(region.any(axis=0))
+    if len(rows) == 0:
+        return out
+    r0, r1, c0, c1 = rows[0], rows[-1] + 1, cols[0], cols[-1] + 1
+    sub = region[r0:r1, c0:c1]
+    # scikit-fmm reads the buffer as C-contiguous: a strided view gives wrong distances
+    d = skfmm.distance(np.ma.MaskedArray(np.ascontiguousarray(phi[r0:r1, c0:c1]),
+                                         mask=np.ascontiguousarray(~sub)), dx=1.0, order=2)
+    vals = np.ma.filled(d, np.inf).astype(np.float64)
+    vals[~sub] = np.inf
+    out[r0:r1, c0:c1] = vals
+    return out
+
+
+def _region_of(gd: _GridData, cells_mask: np.ndarray) -> np.ndarray:
+    lab = gd.labels
+    ids = np.unique(lab[cells_mask])
+    ids = ids[ids > 0]
+    return np.isin(lab, ids) if len(ids) else np.zeros_like(gd.free)
+
+
+def _set_field_cells(gd: _GridData, sources: np.ndarray, region: np.ndarray | None = None):
+    """FMM field (cell units) to the centres of the source cells (bool [H, W], free)."""
+    from scipy import ndimage
+
+    if region is None:
+        region = _region_of(gd, sources)
+    sources = sources & region
+    if not sources.any():
+        return np.full(sources.shape, np.inf)
+    rows = np.flatnonzero(region.any(axis=1))
+    cols = np.flatnonzero(region.any(axis=0))
+    r0, r1, c0, c1 = rows[0], rows[-1] + 1, cols[0], cols[-1] + 1
+    phi = np.ones(sources.shape)
+    phi[r0:r1, c0:c1] = ndimage.distance_transform_edt(~sources[r0:r1, c0:c1])
+    phi -= SET_SOURCE_RADIUS
+    d = _fmm(phi, region) + SET_SOURCE_RADIUS
+    d[sources] = 0.0
+    return d
+
+
+def _point_field_cells(gd: _GridData, p: np.ndarray, region: np.ndarray | None = None):
+    """FMM field (cell units) to the point p (cell units, inside the navigable grid)."""
+    i, j = int(np.floor(p[1])), int(np.floor(p[0]))
+    if region is None:
+        region = gd.labels == gd.labels[i, j]
+    h, w = gd.h, gd.w
+    k = int(np.ceil(POINT_SOURCE_RADIUS)) + 1
+    ii, jj = np.mgrid[max(0, i - k):min(h, i + k + 1), max(0, j - k):min(w, j + k + 1)]
+    ii, jj = ii.ravel(), jj.ravel()
+    centres = np.column_stack([jj + 0.5, ii + 0.5])
+    dist = np.hypot(*(centres - p).T)
+    near = region[ii, jj] & (dist < POINT_SOURCE_RADIUS)
+    seen = np.zeros(len(ii), dtype=bool)
+    seen[near] = _segments_free_cells(gd, np.broadcast_to(p, (int(near.sum()), 2)), centres[near])
+    rr, cc = np.mgrid[0:h, 0:w]
+    phi = np.hypot(cc + 0.5 - p[0], rr + 0.5 - p[1]) - POINT_SOURCE_RADIUS
+    blind = near & ~seen
+    phi[ii[blind], jj[blind]] = 0.5  # near the point but behind a corner: outside the disc
+    d = _fmm(phi, region) + POINT_SOURCE_RADIUS
+    d[ii[seen], jj[seen]] = dist[seen]
+    return d
+
+
+def _check_point(gd: _GridData, xy, what: str) -> np.ndarray:
+    xy = np.asarray(xy, dtype=np.float64).reshape(-1)
+    if xy.shape != (2,) or not np.all(np.isfinite(xy)):
+        raise ValueError(f"the {what} point must be a finite (x, y) pair, got {xy!r}")
+    u = gd.to_cells(xy)
+    if not _segments_free_cells(gd, u[None], u[None])[0]:
+        raise PointNotFreeError(what, xy)
+    return u
+
+
+def distance_field(grid: Grid, sources) -> np.ndarray:
+    """float64 [H, W]: geodesic distance (m, FMM) from ``sources`` to every cell centre; 0 at
+    source cells, inf where not free or not connected to a source.
+
+    sources: bool [H, W] mask of source cells (cells that are not free are ignored), or a world
+    point (x, y) inside the navigable grid (distance to that point).
+    """
+    gd = _data(grid)
+    src = np.asarray(sources)
+    if src.shape == gd.free.shape and src.dtype == bool:
+        return _set_field_cells(gd, src & gd.free) * gd.res
+    if src.size == 2:
+        u = _check_point(gd, src, "source")
+        return _point_field_cells(gd, u) * gd.res
+    raise ValueError(f"sources must be a bool mask of shape {gd.free.shape} or an (x, y) point, "
+                     f"got an array of shape {src.shape} and dtype {src.dtype}")
+
+
+# --------------------------------------------------------------------------------------------
+# path search
+
+_OFFS = np.stack(np.mgrid[-WINDOW:WINDOW + 1, -WINDOW:WINDOW + 1], axis=-1).reshape(-1, 2)
+
+
+def _local_values(gd: _GridData, dflat: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    """D at points pts [N, 2] (cell units): min over the centres x of the window cells that the
+    point sees of |p - x| + D(x)."""
+    n = len(pts)
+    if n == 0:
+        return np.zeros(0)
+    i = np.floor(pts[:, 1]).astype(np.int64)
+    j = np.floor(pts[:, 0]).astype(np.int64)
+    ii = i[:, None] + _OFFS[None, :, 0]
+    jj = j[:, None] + _OFFS[None, :, 1]
+    ok = (ii >= 0) & (ii < gd.h) & (jj >= 0) & (jj < gd.w)
+    flat = np.where(ok, ii * gd.w + jj, 0)
+    dv = np.where(ok, dflat[flat], np.inf)
+    ok &= np.isfinite(dv)
+    centres = np.stack([jj + 0.5, ii + 0.5], axis=-1)
+    dist = np.hypot(centres[..., 0] - pts[:, None, 0], centres[..., 1] - pts[:, None, 1])
+    cand = dist + dv
+    ok &= cand < np.inf
+    # the best few candidates per point are tested first; most points see their best one
+    sel = np.flatnonzero(ok.ravel())
+    seen = np.zeros(ok.size, dtype=bool)
+    p_rep = np.repeat(pts, ok.shape[1], axis=0)
+    seen[sel] = _segments_free_cells(gd, p_rep[sel], centres.reshape(-1, 2)[sel])
+    val = np.where(seen.reshape(ok.shape), cand, np.inf)
+    return val.min(axis=1)
+
+
+def _first_free(gd: _GridData, p: np.ndarray, targets: np.ndarray) -> int:
+    """Index of the first target (in order) that p sees, or -1."""
+    n = len(targets)
+    s, size = 0, 32
+    while s < n:
+        e = min(n, s + size)
+        ok = _segments_free_cells(gd, np.broadcast_to(p, (e - s, 2)), targets[s:e])
+        if ok.any():
+            return s + int(np.argmax(ok))
+        s, size = e, size * 4
+    return -1
+
+
+def _slack(v: float) -> float:
+    return 0.02 * v + 3.0
+
+
+def _descend(gd: _GridData, dflat: np.ndarray, start: np.ndarray, goals: np.ndarray,
+             island: int):
+    """Greedy exact-heuristic descent (module docstring, step 2). Returns (vertices in cell
+    units, index of the goal reached)."""
+    pts_all, vcell, _ = gd.corners
+    keep = gd.labels.ravel()[vcell] == island
+    vpts = pts_all[keep]
+    vval_cheap = _cheap_values(gd, dflat, keep)
+    vval = np.full(len(vpts), np.nan)
+    cur = start
+    cur_val = float(_local_values(gd, dflat, start[None])[0])
+    path = [start]
+    for _ in range(len(vpts) + 2):
+        dv = np.hypot(vpts[:, 0] - cur[0], vpts[:, 1] - cur[1])
+        best_v = np.where(np.isnan(vval), vval_cheap, vval)
+        lo, hi = cur_val - _slack(cur_val), cur_val + _slack(cur_val)
+        dg = np.hypot(goals[:, 0] - cur[0], goals[:, 1] - cur[1])
+        for wide in (False, True):
+            prog = (best_v < cur_val - 1e-9) & (dv > 1e-9)
+            if not wide:
+                vv = dv + best_v
+                prog &= (vv >= lo) & (vv <= hi)
+            cv = np.flatnonzero(prog)
+            todo = cv[np.isnan(vval[cv])]
+            if len(todo):
+                vval[todo] = _local_values(gd, dflat, vpts[todo])
+                best_v[todo] = vval[todo]
+            vv = dv[cv] + best_v[cv]
+            okv = best_v[cv] < cur_val - 1e-9
+            if not wide:
+                okv &= (vv >= lo) & (vv <= hi)
+            cv, vv = cv[okv], vv[okv]
+            cg = np.flatnonzero((dg >= lo) & (dg <= hi)) if not wide else np.arange(len(goals))
+            keys = np.concatenate([dg[cg], vv])
+            kind = np.concatenate([np.zeros(len(cg), np.int8), np.ones(len(cv), np.int8)])
+            ids = np.concatenate([cg, cv])
+            order = np.lexsort((ids, kind, keys))
+            targets = np.concatenate([goals[cg], vpts[cv]])[order]
+            k = _first_free(gd, cur, targets)
+            if k >= 0:
+                break
+        else:
+            return _cell_descent(gd, dflat, cur, goals, path)
+        o = order[k]
+        if kind[o] == 0:
+            path.append(goals[ids[o]])
+            return path, int(ids[o])
+        cur = vpts[ids[o]]
+        cur_val = float(best_v[ids[o]])
+        path.append(cur)
+    return _cell_descent(gd, dflat, cur, goals, path)
+
+
+def _cheap_values(gd: _GridData, dflat: np.ndarray, keep: np.ndarray) -> np.ndarray:
+    """Upper bounds of D at corner vertices from the three free cells around each corner."""
+    pts, _, cells = gd.corners
+    pts, cells = pts[keep], cells[keep]
+    ci, cj = np.divmod(cells, gd.w)
+    dist = np.hypot(cj + 0.5 - pts[:, None, 0], ci + 0.5 - pts[:, None, 1])
+    return (dflat[cells] + dist).min(axis=1)
+
+
+def _cell_descent(gd: _GridData, dflat: np.ndarray, cur: np.ndarray, goals: np.ndarray, path):
+    """Fallback: through the current cell's centre, then to the 4-neighbour of least D until a
+    goal is seen. Always succeeds inside a connected region; not used in practice."""
+    path = list(path)
+    i, j = int(np.floor(cur[1])), int(np.floor(cur[0]))
+    for _ in range(gd.h * gd.w + 1):
+        here = np.array([j + 0.5, i + 0.5])
+        dg = np.hypot(goals[:, 0] - here[0], goals[:, 1] - here[1])
+        order = np.lexsort((np.arange(len(goals)), dg))
+        if not np.allclose(path[-1], here):
+            path.append(here)
+        k = _first_free(gd, here, goals[order[:64]])
+        if k >= 0:
+            path.append(goals[order[k]])
+            return path, int(order[k])
+        best, bi, bj = dflat[i * gd.w + j], i, j
+        for di, dj in ((-1, 0), (1, 0), (0, -1), (0, 1)):
+            ni, nj = i + di, j + dj
+            if 0 <= ni < gd.h and 0 <= nj < gd.w and dflat[ni * gd.w + nj] < best:
+                best, bi, bj = dflat[ni * gd.w + nj], ni, nj
+        if (bi, bj) == (i, j):
+            break
+        i, j = bi, bj
+    raise GeodesicError("internal error: the path search did not reach the goal")
+
+
+def _pull(gd: _GridData, pts: list) -> np.ndarray:
+    """String pulling: from each kept vertex jump to the farthest later vertex it sees."""
+    pts = np.asarray(pts, dtype=np.float64)
+    out = [pts[0]]
+    i = 0
+    while i < len(pts) - 1:
+        later = pts[i + 1:]
+        ok = _segments_free_cells(gd, np.broadcast_to(pts[i], later.shape), later)
+        j = i + 1 + int(np.flatnonzero(ok)[-1]) if ok.any() else i + 1
+        out.append(pts[j])
+        i = j
+    return np.asarray(out)
+
+
+def _result(gd: _GridData, path_cells: np.ndarray, start_xy: np.ndarray, goal_xy: np.ndarray,
+            goal_cell) -> PathResult:
+    pts = gd.to_world(path_cells)
+    pts[0] = start_xy
+    pts[-1] = goal_xy
+    if len(pts) == 1:
+        pts = np.vstack([pts, pts])
+    pts.setflags(write=False)
+    goal_xy = goal_xy.copy()
+    goal_xy.setflags(write=False)
+    return PathResult(points=pts, length=polyline_length(pts), goal_xy=goal_xy,
+                      goal_cell=(int(goal_cell[0]), int(goal_cell[1])))
+
+
+def shortest_path_to_set(grid: Grid, start_xy, goal_mask, *, field=None) -> PathResult | None:
+    """Alg. 1: the shortest path from start_xy to the nearest centre of a cell of ``goal_mask``
+    (bool [H, W]; cells that are not free are ignored). None when no goal cell is reachable.
+
+    field: optionally ``distance_field(grid, goal_mask)`` computed once for several starts.
+    Raises PointNotFreeError when the start is not inside the navigable grid.
+    """
+    gd = _data(grid)
+    s = _check_point(gd, start_xy, "start")
+    mask = np.asarray(goal_mask, dtype=bool)
+    if mask.shape != gd.free.shape:
+        raise ValueError(f"goal_mask has shape {mask.shape}, the grid {gd.free.shape}")
+    island = int(gd.labels[int(np.floor(s[1])), int(np.floor(s[0]))])
+    region = gd.labels == island
+    goals_m = mask & region
+    if not goals_m.any():
+        return None
+    if field is None:
+        d = _set_field_cells(gd, goals_m, region)
+    else:
+        d = np.where(region, np.asarray(field, dtype=np.float64) / gd.res, np.inf)
+    gi, gj = np.nonzero(goals_m)  # row-major order: the tie rule
+    goals = np.column_stack([gj + 0.5, gi + 0.5])
+    path, k = _descend(gd, d.ravel(), s, goals, island)
+    path = _pull(gd, path)
+    goal_xy = grid.cell_centers(gi[k], gj[k]).astype(np.float64)
+    return _result(gd, path, np.asarray(start_xy, dtype=np.float64).reshape(2), goal_xy,
+                   (gi[k], gj[k]))
+
+
+def shortest_path(grid: Grid, start_xy, goal_xy) -> PathResult | None:
+    """The shortest path from start_xy to the point goal_xy (both world xy strictly inside free
+    cells). None when the goal is in another connected region. Raises PointNotFreeError."""
+    gd = _data(grid)
+    s = _check_point(gd, start_xy, "start")
+    g = _check_point(gd, goal_xy, "goal")
+    lab = gd.labels
+    island = int(lab[int(np.floor(s[1])), int(np.floor(s[0]))])
+    gcell = (int(np.floor(g[1])), int(np.floor(g[0])))
+    if lab[gcell] != island:
+        return None
+    start_xy = np.asarray(start_xy, dtype=np.float64).reshape(2)
+    goal_xy = np.asarray(goal_xy, dtype=np.float64).reshape(2)
+    if _segments_free_cells(gd, s[None], g[None])[0]:
+        return _result(gd, np.array([s, g]), start_xy, goal_xy, gcell)
+    d = _point_field_cells(gd, g, lab == island)
+    path, _ = _descend(gd, d.ravel(), s, g[None], island)
+    path = _pull(gd, path)
+    return _result(gd, path, start_xy, goal_xy, gcell)
+
+
+def geodesic_distance(grid: Grid, a_xy, b_xy) -> float:
+    """Length (m) of ``shortest_path(grid, a_xy, b_xy)``; inf when unreachable."""
+    res = shortest_path(grid, a_xy, b_xy)
+    return float("inf") if res is None else res.length

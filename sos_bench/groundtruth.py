@@ -1,0 +1,101 @@
+"""Ground truth of an episode (paper Sec. III-B, Alg. 1 and Sec. IV-A).
+
+For a start S (world xy) and a target T (world xyz):
+- the candidate set G (visibility.candidate_set) and the shortest inspection path from S to G
+  (geodesics.shortest_path_to_set): its polyline, length l and goal G_opt;
+- the shortest navigation path from S to T, or to the navigable cell centre nearest T when T's
+  own cell is not navigable;
+- the navigation path's length until the first point from which T is observable with some yaw
+  (the rule of candidate_set, evaluated at points every NAVIGATION_SAMPLE_STEP along the path).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .geodesics import PathResult, shortest_path, shortest_path_to_set
+from .grid import Grid
+from .raycast import RayCaster
+from .spec import DEFAULT_SPEC, Spec
+from .visibility import candidate_set, line_of_sight_clear
+
+NAVIGATION_SAMPLE_STEP = 0.01
+"""m: spacing of the points tested for visibility along the navigation path."""
+
+
+@dataclass(frozen=True, eq=False)
+class GroundTruth:
+    """goal_set: bool [H, W] (G). inspection: the shortest path S -> G (None when G is empty or
+    unreachable). navigation: the shortest path S -> T (None when unreachable).
+    navigation_visible_length: metres along ``navigation`` until T is first observable
+    (inf when it never is)."""
+
+    goal_set: np.ndarray
+    inspection: PathResult | None
+    navigation: PathResult | None
+    navigation_visible_length: float
+
+
+def navigation_goal(grid: Grid, target_xy) -> np.ndarray:
+    """T's own position when its cell is navigable, else the nearest navigable cell centre."""
+    target_xy = np.asarray(target_xy, dtype=np.float64).reshape(2)
+    if grid.is_free(target_xy[None])[0]:
+        return target_xy
+    rows, cols = np.nonzero(grid.free)
+    if len(rows) == 0:
+        raise ValueError("the grid has no navigable cell")
+    centres = grid.cell_centers(rows, cols)
+    k = int(np.argmin(np.hypot(*(centres - target_xy).T)))
+    return centres[k]
+
+
+def observable_some_yaw(caster: RayCaster, points_xy: np.ndarray, target, floor_height: float,
+                        spec: Spec = DEFAULT_SPEC) -> np.ndarray:
+    """bool [N]: T is observable from each point [N, 2] with the yaw that faces it."""
+    target = np.asarray(target, dtype=np.float64).reshape(3)
+    pts = np.asarray(points_xy, dtype=np.float64).reshape(-1, 2)
+    d = np.hypot(target[0] - pts[:, 0], target[1] - pts[:, 1])
+    eye_z = floor_height + spec.camera_height
+    ok = (d > 0) & (d <= spec.sensor_range) & (np.abs(target[2] - eye_z) <= spec.tan_half_vfov * d)
+    if ok.any():
+        eyes = np.column_stack([pts[ok], np.full(ok.sum(), eye_z)])
+        ok[ok] = line_of_sight_clear(caster, eyes, target, spec)
+    return ok
+
+
+def resample_polyline(points: np.ndarray, step: float) -> tuple[np.ndarray, np.ndarray]:
+    """(points [M, 2], arc length [M]) every `step` metres along the polyline, ends included."""
+    points = np.asarray(points, dtype=np.float64)
+    seg = np.diff(points, axis=0)
+    seg_len = np.hypot(seg[:, 0], seg[:, 1])
+    cum = np.concatenate([[0.0], np.cumsum(seg_len)])
+    total = cum[-1]
+    s = np.append(np.arange(0.0, total, step), total)
+    k = np.clip(np.searchsorted(cum, s, side="right") - 1, 0, len(seg) - 1)
+    frac = np.where(seg_len[k] > 0, (s - cum[k]) / np.where(seg_len[k] > 0, seg_len[k], 1.0), 0.0)
+    return points[k] + seg[k] * frac[:, None], s
+
+
+def visible_length_along(caster: RayCaster, path: PathResult, target, floor_height: float,
+                         spec: Spec = DEFAULT_SPEC) -> float:
+    """Arc length along ``path`` of the first sample point from which T is observable (inf if none)."""
+    pts, s = resample_polyline(path.points, NAVIGATION_SAMPLE_STEP)
+    seen = observable_some_yaw(caster, pts, target, floor_height, spec)
+    hits = np.flatnonzero(seen)
+    return float(s[hits[0]]) if len(hits) else float("inf")
+
+
+def ground_truth(grid: Grid, caster: RayCaster, start_xy, target,
+                 spec: Spec = DEFAULT_SPEC, *, goal_set: np.ndarray | None = None) -> GroundTruth:
+    """The inspection and navigation ground truth of one start/target pair."""
+    target = np.asarray(target, dtype=np.float64).reshape(3)
+    start_xy = np.asarray(start_xy, dtype=np.float64).reshape(2)
+    G = candidate_set(grid, caster, target, spec) if goal_set is None else goal_set
+    inspection = shortest_path_to_set(grid, start_xy, G) if G.any() else None
+    navigation = shortest_path(grid, start_xy, navigation_goal(grid, target[:2]))
+    visible = (visible_length_along(caster, navigation, target, grid.floor_height, spec)
+               if navigation is not None else float("inf"))
+    return GroundTruth(goal_set=G, inspection=inspection, navigation=navigation,
+                       navigation_visible_length=visible)
