@@ -156,6 +156,135 @@ def scenes_render(scene, up, floor_height, pose, width, height, out, png):
 
 
 @main.command()
+@click.option("--scene", "scene_args", multiple=True, metavar="SCENE",
+              help="A scene to sample in (repeatable). Either --scene or --dataset.")
+@click.option("--dataset", default=None, help="A dataset recipe name, e.g. sos-procedural-v1.")
+@click.option("--split", default=None, help="With --dataset: the split (train, val, test). "
+              "With --scene: the split name to record (default: custom).")
+@click.option("--episodes-per-scene", type=click.IntRange(1), default=None,
+              help="Episodes per scene (default: the recipe's, or 10).")
+@click.option("--seed", type=int, default=None, help="Root seed (default: the recipe's, or 0).")
+@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True,
+              help="Output Parquet file (written atomically).")
+@click.option("--workers", type=click.IntRange(1), default=None,
+              help="Processes across scenes (default: all cores). Does not change the output.")
+@click.option("--scenes-dir", type=click.Path(file_okay=False), default=None,
+              help="With --dataset: the folder holding the recipe's file scenes.")
+@click.option("--min-distance", type=float, default=3.5, show_default=True,
+              help="Smallest floor-plane distance S-T (m).")
+@click.option("--max-distance", type=float, default=4.5, show_default=True,
+              help="Largest floor-plane distance S-T (m).")
+@click.option("--min-ratio", type=float, default=1.1, show_default=True,
+              help="Smallest geodesic / Euclidean ratio.")
+@click.option("--max-ratio", type=float, default=1.5, show_default=True,
+              help="Largest geodesic / Euclidean ratio.")
+@click.option("--min-island-area", type=float, default=1.0, show_default=True,
+              help="Islands of navigable space smaller than this (m^2) are not sampled.")
+@click.option("--max-attempts", type=click.IntRange(1), default=20000, show_default=True,
+              help="Attempts per episode before a scene is declared unable to give one.")
+@click.option("--up", type=click.Choice(["y", "z"]), default=None,
+              help="Mesh scenes: the up axis (default: detected).")
+@click.option("--quiet", is_flag=True, help="No progress bar.")
+@_friendly_errors
+def generate(scene_args, dataset, split, episodes_per_scene, seed, out, workers, scenes_dir,
+             min_distance, max_distance, min_ratio, max_ratio, min_island_area, max_attempts,
+             up, quiet):
+    """Sample start/target episodes with ground truth and write them as Parquet (schema v1).
+
+    Rerunning the same command after an interruption reuses the finished scenes; the same
+    arguments give the same bytes whatever the number of workers.
+    """
+    from .datasets import load_recipe
+    from .episodes.generate import generate_episode_set, scene_jobs
+    from .episodes.sampling import SamplingParameters
+
+    if bool(scene_args) == bool(dataset):
+        raise click.UsageError("give either --scene SCENE (repeatable) or --dataset NAME")
+    info = {}
+    if dataset:
+        if not split:
+            raise click.UsageError("--dataset needs --split (e.g. --split test)")
+        recipe_split = load_recipe(dataset).split(split, scenes_dir)
+        scene_list = list(recipe_split.scenes)
+        episodes_per_scene = episodes_per_scene or recipe_split.episodes_per_scene
+        seed = recipe_split.seed if seed is None else seed
+        info = {"dataset": dataset}
+    else:
+        scene_list = list(scene_args)
+        split = split or "custom"
+        episodes_per_scene = episodes_per_scene or 10
+        seed = 0 if seed is None else seed
+    try:
+        params = SamplingParameters(min_distance=min_distance, max_distance=max_distance,
+                                    min_ratio=min_ratio, max_ratio=max_ratio,
+                                    min_island_area=min_island_area, max_attempts=max_attempts)
+    except ValueError as err:
+        raise click.UsageError(str(err)) from None
+    info.update({"split": split, "seed": seed})
+    jobs = scene_jobs(scene_list, episodes_per_scene, seed, split, params, up=up)
+    report = generate_episode_set(jobs, out, workers=workers, generator_info=info,
+                                  progress=not quiet)
+    click.echo(f"wrote {out}: {report.episodes} episodes from {report.scenes} scene(s)"
+               + (f" ({report.reused_scenes} reused from an earlier run)"
+                  if report.reused_scenes else ""))
+    click.echo("rejections: " + ", ".join(f"{k} {v}" for k, v in report.rejections.items()))
+
+
+@main.command()
+@click.argument("episodes_file", metavar="EPISODES.parquet",
+                type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--plot", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Also write the histograms as a PNG.")
+@click.option("--json", "as_json", is_flag=True, help="Print the statistics as JSON.")
+@_friendly_errors
+def stats(episodes_file, plot, as_json):
+    """Counts, mean inspection vs navigation-until-visible lengths, histograms of an episode set."""
+    from .episodes import read_episodes
+    from .episodes.stats import episode_statistics, format_statistics, save_statistics_plot
+
+    episodes, _ = read_episodes(episodes_file)
+    summary = episode_statistics(episodes)
+    click.echo(json.dumps(summary, indent=2) if as_json else format_statistics(summary, episodes))
+    if plot:
+        save_statistics_plot(episodes, plot)
+        click.echo(f"wrote {plot}")
+
+
+@main.command()
+@click.argument("episodes_file", metavar="EPISODES.parquet",
+                type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--episode", "episode_id", required=True, help="The episode_id to draw.")
+@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True,
+              help="Output picture (.png).")
+@click.option("--scenes-dir", type=click.Path(file_okay=False), default=None,
+              help="Where to find file scenes that moved since generation.")
+@_friendly_errors
+def show(episodes_file, episode_id, out, scenes_dir):
+    """Draw one episode as the paper's Fig. 3: visible cells, inspection and navigation paths."""
+    from .episodes import read_episodes
+    from .episodes.resolve import load_episode_scene
+    from .errors import SosBenchError, did_you_mean
+    from .grid import compute_grid
+    from .plots import save_episode_picture
+    from .raycast import RayCaster
+    from .visibility import candidate_set
+
+    episodes, meta = read_episodes(episodes_file)
+    by_id = {e.episode_id: e for e in episodes}
+    if episode_id not in by_id:
+        raise SosBenchError(f"{episodes_file}: no episode {episode_id!r}."
+                            + did_you_mean(episode_id, by_id))
+    ep = by_id[episode_id]
+    scene = load_episode_scene(meta, ep.scene_id, scenes_dir=scenes_dir)
+    grid = compute_grid(scene, meta.spec)
+    goal_set = candidate_set(grid, RayCaster.from_scene(scene), ep.target_position, meta.spec)
+    save_episode_picture(grid, ep, goal_set, out, title=(
+        f"{ep.episode_id}: inspection {ep.inspection_path_length:.2f} m, navigation until "
+        f"visible {ep.navigation_visible_length:.2f} m"))
+    click.echo(f"wrote {out}")
+
+
+@main.command()
 @click.option("--seed", type=int, default=0, show_default=True, help="Procedural scene seed.")
 @click.option("--out-dir", type=click.Path(file_okay=False, path_type=Path),
               default=Path("out/demo"), show_default=True)

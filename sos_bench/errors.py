@@ -19,7 +19,10 @@ class SceneError(SosBenchError):
     def __init__(self, source: str, problem: str):
         self.source = str(source)
         self.problem = problem
-        super().__init__(f"{self.source}: {problem}")
+        super().__init__(self.source, problem)  # both args: picklable across processes
+
+    def __str__(self) -> str:
+        return f"{self.source}: {self.problem}"
 
 
 class NoFreeSpaceError(SceneError):

@@ -419,21 +419,41 @@ def _local_values(gd: _GridData, dflat: np.ndarray, pts: np.ndarray) -> np.ndarr
     return val.min(axis=1)
 
 
+def _segments_free_staged(gd: _GridData, p: np.ndarray, targets: np.ndarray) -> np.ndarray:
+    """bool [N]: p sees targets[k]; tests the part near p first (most blocked segments from a
+    corner vertex are blocked there), then the rest of the surviving segments."""
+    d = targets - p
+    length = np.maximum(np.abs(d[:, 0]), np.abs(d[:, 1]))
+    ok = np.ones(len(targets), dtype=bool)
+    done = 0.0
+    for reach in (8.0, 64.0, np.inf):
+        sel = np.flatnonzero(ok & (length > done))
+        if len(sel) == 0:
+            break
+        t0 = np.minimum(1.0, done / np.maximum(length[sel], 1e-300))[:, None]
+        t1 = np.minimum(1.0, reach / np.maximum(length[sel], 1e-300))[:, None]
+        ok[sel] = _segments_free_cells(gd, p + d[sel] * t0, p + d[sel] * t1)
+        done = reach
+    return ok
+
+
 def _first_free(gd: _GridData, p: np.ndarray, targets: np.ndarray) -> int:
     """Index of the first target (in order) that p sees, or -1."""
     n = len(targets)
     s, size = 0, 32
     while s < n:
         e = min(n, s + size)
-        ok = _segments_free_cells(gd, np.broadcast_to(p, (e - s, 2)), targets[s:e])
+        ok = _segments_free_staged(gd, p, targets[s:e])
         if ok.any():
             return s + int(np.argmax(ok))
         s, size = e, size * 4
     return -1
 
 
-def _slack(v: float) -> float:
-    return 0.02 * v + 3.0
+def _slack(v: float) -> tuple[float, float]:
+    """Band (below, above D(p)) in which the next vertex's |p - c| + D(c) is searched; the FMM
+    field's violations of the triangle inequality measured on real maps stay within 1.7 cells."""
+    return 0.005 * v + 3.0, 0.02 * v + 3.0
 
 
 def _descend(gd: _GridData, dflat: np.ndarray, start: np.ndarray, goals: np.ndarray,
@@ -451,7 +471,8 @@ def _descend(gd: _GridData, dflat: np.ndarray, start: np.ndarray, goals: np.ndar
     for _ in range(len(vpts) + 2):
         dv = np.hypot(vpts[:, 0] - cur[0], vpts[:, 1] - cur[1])
         best_v = np.where(np.isnan(vval), vval_cheap, vval)
-        lo, hi = cur_val - _slack(cur_val), cur_val + _slack(cur_val)
+        below, above = _slack(cur_val)
+        lo, hi = cur_val - below, cur_val + above
         dg = np.hypot(goals[:, 0] - cur[0], goals[:, 1] - cur[1])
         for wide in (False, True):
             prog = (best_v < cur_val - 1e-9) & (dv > 1e-9)

@@ -94,3 +94,64 @@ def save_depth_png(depth: np.ndarray, max_depth: float, path) -> None:
     img = np.clip(np.asarray(depth, dtype=np.float64) / max_depth, 0.0, 1.0)
     with atomic_path(path) as tmp:
         Image.fromarray((img * 255).round().astype(np.uint8), mode="L").save(tmp, format="PNG")
+
+
+INSPECTION_PURPLE = "#7b2cbf"
+NAVIGATION_ORANGE = "#f08c00"
+NAVIGATION_PINK = "#ff5fa2"
+VISIBLE_BLUE = (0.68, 0.85, 1.0)
+TRAJECTORY_COLOURS = ["#1b9e77", "#d95f02", "#1f78b4", "#e7298a", "#66a61e", "#a6761d"]
+
+
+def split_polyline(points: np.ndarray, at: float) -> tuple[np.ndarray, np.ndarray]:
+    """The polyline cut at arc length `at`: (before [.., 2], after [.., 2]); the cut point is in both."""
+    points = np.asarray(points, dtype=np.float64)
+    seg = np.diff(points, axis=0)
+    lengths = np.hypot(seg[:, 0], seg[:, 1])
+    cum = np.concatenate([[0.0], np.cumsum(lengths)])
+    if not np.isfinite(at) or at >= cum[-1]:
+        return points, points[-1:]
+    k = int(np.clip(np.searchsorted(cum, at, side="right") - 1, 0, len(seg) - 1))
+    frac = (at - cum[k]) / lengths[k] if lengths[k] > 0 else 0.0
+    cut = points[k] + seg[k] * frac
+    return np.vstack([points[:k + 1], cut]), np.vstack([cut, points[k + 1:]])
+
+
+def save_episode_picture(grid, episode, goal_set, path, *, trajectories=None,
+                         title: str | None = None, margin: float = 1.5) -> None:
+    """The paper's Fig. 3 (and, with trajectories, Fig. 4): free grey, obstacles white, cells
+    that see the target light blue, shortest inspection path purple, navigation path orange
+    until the target is visible and pink after, start (with heading) and target, a scale bar.
+
+    trajectories: optional {label: float [K, 2] world xy} drawn on top (evaluated methods).
+    """
+    img = grid_rgb(grid)
+    img[goal_set & grid.free] = VISIBLE_BLUE
+    fig, ax = new_top_down_axes(grid, title or f"episode {episode.episode_id}")
+    ax.images[0].set_data(img)
+    s, t = episode.start_position, episode.target_position
+    before, after = split_polyline(episode.navigation_path, episode.navigation_visible_length)
+    ax.plot(*before.T, color=NAVIGATION_ORANGE, lw=2.2, label="navigation path (target hidden)")
+    ax.plot(*after.T, color=NAVIGATION_PINK, lw=2.2, label="navigation path (target visible)")
+    ax.plot(*episode.inspection_path.T, color=INSPECTION_PURPLE, lw=2.6,
+            label=f"shortest inspection path ({episode.inspection_path_length:.2f} m)")
+    for k, (label, xy) in enumerate((trajectories or {}).items()):
+        xy = np.asarray(xy, dtype=np.float64)
+        ax.plot(*xy.T, color=TRAJECTORY_COLOURS[k % len(TRAJECTORY_COLOURS)], lw=1.6, ls="--",
+                marker=".", ms=3, label=label)
+    ax.plot(s[0], s[1], "o", color="#2b8a3e", ms=9, label="start")
+    ax.annotate("", xy=(s[0] + 0.6 * np.cos(episode.start_yaw), s[1] + 0.6 * np.sin(episode.start_yaw)),
+                xytext=(s[0], s[1]), arrowprops=dict(arrowstyle="->", color="#2b8a3e", lw=2))
+    ax.plot(t[0], t[1], "*", color="#c92a2a", ms=16, label=f"target (h = {t[2] - grid.floor_height:.2f} m)")
+    g = episode.inspection_goal
+    ax.plot(g[0], g[1], "D", color=INSPECTION_PURPLE, ms=6)
+    pts = np.vstack([episode.navigation_path, episode.inspection_path, [s[:2]], [t[:2]]]
+                    + [np.asarray(v, float).reshape(-1, 2) for v in (trajectories or {}).values()])
+    lo, hi = pts.min(axis=0) - margin, pts.max(axis=0) + margin
+    ax.set_xlim(lo[0], hi[0])
+    ax.set_ylim(lo[1], hi[1])
+    for artist in list(ax.artists):
+        artist.remove()
+    add_scale_bar(ax, hi[0] - lo[0])
+    ax.legend(loc="upper left", fontsize=7, framealpha=0.9)
+    save_figure(fig, path)

@@ -171,7 +171,8 @@ def test_empty_episode_set_round_trips(tmp_path):
 
 def test_file_arrow_schema_and_physical_columns_match_episode_schema(written):
     assert pq.read_schema(written).remove_metadata() == EPISODE_SCHEMA
-    assert pq.read_schema(written).metadata[METADATA_KEY.encode()] == make_metadata().to_json().encode()
+    stored = pq.read_schema(written).metadata[METADATA_KEY.encode()]
+    assert stored == make_metadata().to_json().encode()
     physical = pq.ParquetFile(written).schema
     by_path = {physical.column(i).path: physical.column(i) for i in range(len(physical))}
     assert by_path["episode_id"].physical_type == "BYTE_ARRAY"

@@ -254,7 +254,7 @@ class EpisodeSetMetadata:
 
     @staticmethod
     def version_of(text: str | bytes) -> str:
-        """The schema_version of a metadata JSON, read alone: other versions may differ in the rest."""
+        """The schema_version of a metadata JSON, read alone (the rest may differ by version)."""
         data = _loads(text)
         if not isinstance(data, Mapping) or "schema_version" not in data:
             raise ValueError("episode-set metadata lacks key 'schema_version'")

@@ -1,0 +1,73 @@
+"""Dataset recipes: named scene lists per split with episode counts and seeds (datasets/*.json).
+
+A recipe is a JSON file ``datasets/NAME.json``:
+``{"name", "description", "scenes_root", "splits": {SPLIT: {"scenes", "episodes_per_scene", "seed"}}}``.
+Scene entries are SCENE arguments; when ``scenes_root`` is set (a folder, relative to the
+repository root), file scenes are relative to it. A committed episode set of a split lies at
+``datasets/NAME/SPLIT.parquet``. ``SOS_BENCH_DATASETS`` overrides the recipes folder.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+from .errors import DatasetError, did_you_mean
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+
+
+def datasets_dir() -> Path:
+    return Path(os.environ.get("SOS_BENCH_DATASETS", REPO_ROOT / "datasets"))
+
+
+@dataclass(frozen=True)
+class Split:
+    dataset: str
+    name: str
+    scenes: tuple[str, ...]
+    episodes_per_scene: int
+    seed: int
+
+    @property
+    def committed_path(self) -> Path:
+        return datasets_dir() / self.dataset / f"{self.name}.parquet"
+
+
+@dataclass(frozen=True)
+class Recipe:
+    name: str
+    description: str
+    scenes_root: str | None
+    splits: dict
+
+    def split(self, name: str, scenes_dir: str | None = None) -> Split:
+        if name not in self.splits:
+            raise DatasetError(f"dataset {self.name!r} has no split {name!r}; its splits are "
+                               f"{', '.join(self.splits)}." + did_you_mean(name, self.splits))
+        entry = self.splits[name]
+        root = Path(scenes_dir) if scenes_dir else (
+            (REPO_ROOT / self.scenes_root) if self.scenes_root else None)
+        scenes = tuple(s if s.startswith("procedural:") or root is None else str(root / s)
+                       for s in entry["scenes"])
+        return Split(self.name, name, scenes, int(entry["episodes_per_scene"]), int(entry["seed"]))
+
+
+def dataset_names() -> list[str]:
+    return sorted(p.stem for p in datasets_dir().glob("*.json"))
+
+
+def load_recipe(name: str) -> Recipe:
+    path = datasets_dir() / f"{name}.json"
+    if not path.exists():
+        names = dataset_names()
+        raise DatasetError(f"unknown dataset {name!r}; known: {', '.join(names) or '(none)'}."
+                           + did_you_mean(name, names))
+    try:
+        data = json.loads(path.read_text())
+        return Recipe(name=data["name"], description=data.get("description", ""),
+                      scenes_root=data.get("scenes_root"), splits=dict(data["splits"]))
+    except (ValueError, KeyError, TypeError) as err:
+        raise DatasetError(f"{path}: not a valid dataset recipe ({err})") from None

@@ -1,0 +1,79 @@
+"""Statistics of an episode set (what `sos-bench stats` prints): plain functions over episodes."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def episode_statistics(episodes) -> dict:
+    """Counts, means and the paper's comparison: the mean shortest inspection path length vs the
+    mean length along the shortest navigation path until the target is visible
+    (paper, Gibson: 2.1 m vs 2.45 m, ratio 0.857)."""
+    if not episodes:
+        return {"episodes": 0, "scenes": 0}
+    col = lambda name: np.array([getattr(e, name) for e in episodes], dtype=np.float64)  # noqa: E731
+    insp, vis = col("inspection_path_length"), col("navigation_visible_length")
+    return {
+        "episodes": len(episodes),
+        "scenes": len({e.scene_id for e in episodes}),
+        "mean_euclidean_distance": float(col("euclidean_distance").mean()),
+        "mean_geodesic_distance": float(col("geodesic_distance").mean()),
+        "mean_geodesic_ratio": float(col("geodesic_ratio").mean()),
+        "mean_inspection_path_length": float(insp.mean()),
+        "mean_navigation_visible_length": float(vis.mean()),
+        "inspection_to_navigation_visible_ratio": float(insp.mean() / vis.mean()) if vis.mean() > 0 else float("nan"),
+        "share_inspection_shorter": float((insp < vis - 1e-9).mean()),
+        "mean_visible_cell_count": float(col("visible_cell_count").mean()),
+    }
+
+
+HISTOGRAM_COLUMNS = {
+    "euclidean_distance": "Euclidean distance S-T (m)",
+    "geodesic_ratio": "geodesic / Euclidean",
+    "inspection_path_length": "shortest inspection path (m)",
+    "navigation_visible_length": "navigation path until visible (m)",
+}
+
+
+def text_histogram(values, bins: int = 10, width: int = 40) -> list[str]:
+    values = np.asarray(values, dtype=np.float64)
+    counts, edges = np.histogram(values, bins=bins)
+    top = max(int(counts.max()), 1)
+    return [f"  {lo:7.3f} - {hi:7.3f} | {'#' * int(round(width * c / top)):<{width}} {c}"
+            for lo, hi, c in zip(edges[:-1], edges[1:], counts)]
+
+
+def format_statistics(stats: dict, episodes) -> str:
+    if not stats["episodes"]:
+        return "no episodes"
+    lines = [
+        f"episodes                      {stats['episodes']} in {stats['scenes']} scene(s)",
+        f"mean Euclidean distance       {stats['mean_euclidean_distance']:.3f} m",
+        f"mean geodesic distance        {stats['mean_geodesic_distance']:.3f} m "
+        f"(ratio {stats['mean_geodesic_ratio']:.3f})",
+        f"mean shortest inspection path {stats['mean_inspection_path_length']:.3f} m",
+        f"mean navigation until visible {stats['mean_navigation_visible_length']:.3f} m",
+        f"inspection / navigation       {stats['inspection_to_navigation_visible_ratio']:.3f} "
+        f"(paper, Gibson: 2.10 / 2.45 = 0.857)",
+        f"inspection strictly shorter   {100 * stats['share_inspection_shorter']:.1f} % of episodes",
+    ]
+    for name, label in HISTOGRAM_COLUMNS.items():
+        lines.append(f"\n{label}")
+        lines.extend(text_histogram([getattr(e, name) for e in episodes]))
+    return "\n".join(lines)
+
+
+def save_statistics_plot(episodes, path) -> None:
+    from ..plots import save_figure
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, 2, figsize=(9, 6.5))
+    for ax, (name, label) in zip(axes.ravel(), HISTOGRAM_COLUMNS.items()):
+        ax.hist([getattr(e, name) for e in episodes], bins=20, color="#6a5acd", alpha=0.85)
+        ax.set_xlabel(label)
+        ax.set_ylabel("episodes")
+    fig.tight_layout()
+    save_figure(fig, path)
