@@ -286,13 +286,22 @@ def show(episodes_file, episode_id, out, scenes_dir):
 
 @main.command()
 @click.option("--seed", type=int, default=0, show_default=True, help="Procedural scene seed.")
+@click.option("--episodes", type=click.IntRange(1), default=5, show_default=True,
+              help="Episodes to sample in the demo scene.")
 @click.option("--out-dir", type=click.Path(file_okay=False, path_type=Path),
               default=Path("out/demo"), show_default=True)
 @_friendly_errors
-def demo(seed, out_dir):
-    """The main job on the embedded default: a procedural apartment, its summary and picture."""
-    from .plots import save_grid_picture
+def demo(seed, episodes, out_dir):
+    """The main job on the embedded default: a procedural apartment, its summary and picture,
+    a few episodes with ground truth, their statistics and a picture of one."""
+    from .episodes import read_episodes
+    from .episodes.generate import generate_episode_set, scene_jobs
+    from .episodes.sampling import SamplingParameters
+    from .episodes.stats import episode_statistics, format_statistics
+    from .plots import save_episode_picture, save_grid_picture
+    from .raycast import RayCaster
     from .summary import format_summary, scene_summary
+    from .visibility import candidate_set
 
     s = _load(f"procedural:{seed}", None, None)
     grid = _grid(s)
@@ -300,7 +309,19 @@ def demo(seed, out_dir):
     out_dir.mkdir(parents=True, exist_ok=True)
     picture = out_dir / f"{s.scene_id}.png"
     save_grid_picture(grid, picture, title=f"{s.scene_id} (top-down)")
-    click.echo(f"wrote {picture}")
+    click.echo(f"wrote {picture}\n")
+    episodes_file = out_dir / f"{s.scene_id}-episodes.parquet"
+    jobs = scene_jobs([s.source], episodes, seed, "demo", SamplingParameters())
+    generate_episode_set(jobs, episodes_file, workers=1, progress=False)
+    eps, _ = read_episodes(episodes_file)
+    click.echo(f"wrote {episodes_file}: {len(eps)} episodes")
+    stats_text = format_statistics(episode_statistics(eps), eps).split("\n\n")[0]
+    click.echo(stats_text)
+    ep = eps[0]
+    goal_set = candidate_set(grid, RayCaster.from_scene(s), ep.target_position)
+    ep_picture = out_dir / f"{s.scene_id}-episode.png"
+    save_episode_picture(grid, ep, goal_set, ep_picture)
+    click.echo(f"wrote {ep_picture}")
 
 
 if __name__ == "__main__":
