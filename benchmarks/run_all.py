@@ -7,7 +7,7 @@ import platform
 import sys
 import time
 
-BENCHMARKS = ["benchmarks.bench_render"]
+BENCHMARKS = ["benchmarks.bench_render", "benchmarks.bench_generate"]
 
 
 def main() -> None:

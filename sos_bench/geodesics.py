@@ -346,13 +346,15 @@ def _point_field_cells(gd: _GridData, p: np.ndarray, region: np.ndarray | None =
     ii, jj = ii.ravel(), jj.ravel()
     centres = np.column_stack([jj + 0.5, ii + 0.5])
     dist = np.hypot(*(centres - p).T)
-    near = region[ii, jj] & (dist < POINT_SOURCE_RADIUS)
+    near = region[ii, jj] & (dist <= POINT_SOURCE_RADIUS)
     seen = np.zeros(len(ii), dtype=bool)
     seen[near] = _segments_free_cells(gd, np.broadcast_to(p, (int(near.sum()), 2)), centres[near])
     rr, cc = np.mgrid[0:h, 0:w]
     phi = np.hypot(cc + 0.5 - p[0], rr + 0.5 - p[1]) - POINT_SOURCE_RADIUS
     blind = near & ~seen
-    phi[ii[blind], jj[blind]] = 0.5  # near the point but behind a corner: outside the disc
+    # near the point but not seen from it (behind a corner or across a wall): outside the disc,
+    # never on its border (a zero of phi would be a source)
+    phi[ii[blind], jj[blind]] = 0.5
     d = _fmm(phi, region) + POINT_SOURCE_RADIUS
     d[ii[seen], jj[seen]] = dist[seen]
     return d

@@ -149,3 +149,13 @@ def test_recipe_splits_are_scene_disjoint():
     assert len(sets["train"]) == 72 and len(sets["val"]) == 14 and len(sets["test"]) == 14
     assert not (sets["train"] & sets["val"]) and not (sets["train"] & sets["test"])
     assert not (sets["val"] & sets["test"])
+
+
+def test_real_recipe_lists_existing_scenes_and_generates_on_one(tmp_path):
+    split = load_recipe("sos-real-v1").split("test")
+    missing = [s for s in split.scenes if not __import__("pathlib").Path(s).exists()]
+    assert not missing, f"scenes of sos-real-v1 missing (is ../shared/scenes there?): {missing}"
+    jobs = scene_jobs([split.scenes[0]], 2, seed=0, split="test", params=SamplingParameters())
+    report = generate_episode_set(jobs, tmp_path / "real.parquet", workers=1, progress=False)
+    episodes, meta = read_episodes(tmp_path / "real.parquet")
+    assert report.episodes == 2 and list(meta.scenes) == ["small_house_collision"]

@@ -61,7 +61,8 @@ SCHEMA_DOC = {
     "start_yaw": "start heading, counter-clockwise from +x (rad)",
     "target_position": "world x, y, z of the 3D target T (m, [3])",
     "euclidean_distance": "straight-line distance from S to T on the floor plane (m)",
-    "geodesic_distance": "shortest-path length from S to any viewpoint that sees T (m)",
+    "geodesic_distance": "shortest-path length from S to T on the navigable grid; equals "
+                         "navigation_path_length (m)",
     "geodesic_ratio": "geodesic_distance / euclidean_distance (1)",
     "inspection_goal": "world x, y, z of G_opt, the closest viewpoint that sees T, on the floor "
                        "(m, [3])",
