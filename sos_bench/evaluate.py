@@ -1,0 +1,301 @@
+"""The evaluation runner: a policy over an episode set in one or more collision modes.
+
+Episodes are sharded by scene across processes. Episode i of the file (in file order) gets the
+policy seed ``SeedSequence(seed).spawn(n_episodes)[i]`` (first 64-bit word >> 1), the same in
+every mode, so results do not depend on the number of workers. Each finished (mode, episode) row
+is written at once, atomically, under ``<out>.parts/``; a rerun with the same arguments skips
+them. The results file (schema in docs/spec.md) is written last, atomically.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import signal
+import subprocess
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__
+from .errors import PolicyError, SosBenchError
+from .io_utils import atomic_write_text
+
+MODES = ("cs", "cns", "ncns")
+RESULTS_SCHEMA_VERSION = "1"
+ROW_KEYS = ("episode_id", "scene_id", "mode", "success", "spl", "soft_spl", "path_length",
+            "steps", "collisions", "outcome")
+
+
+@dataclass(frozen=True)
+class EvaluationRequest:
+    policy: str
+    policy_args: dict
+    episodes: Path
+    modes: tuple
+    seed: int = 0
+    trajectories: bool = False
+    step_timeout: float | None = None
+    max_steps: int = 100
+    scenes_dir: str | None = None
+
+    def key(self, episodes_sha256: str) -> str:
+        data = {"policy": self.policy, "args": self.policy_args, "episodes": episodes_sha256,
+                "seed": self.seed, "max_steps": self.max_steps, "version": __version__}
+        return hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode()).hexdigest()
+
+
+def policy_seeds(seed: int, count: int) -> list[int]:
+    return [int(c.generate_state(1, np.uint64)[0] >> np.uint64(1))
+            for c in np.random.SeedSequence(seed).spawn(count)]
+
+
+def git_hash() -> str | None:
+    root = Path(__file__).resolve().parents[1]
+    try:
+        out = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True,
+                             text=True, timeout=5)
+        return out.stdout.strip() or None if out.returncode == 0 else None
+    except (OSError, subprocess.SubprocessError):
+        return None
+
+
+class _StepTimeout(Exception):
+    pass
+
+
+def _call_with_timeout(fn, arg, timeout: float | None):
+    if not timeout:
+        return fn(arg)
+
+    def on_alarm(signum, frame):
+        raise _StepTimeout
+
+    previous = signal.signal(signal.SIGALRM, on_alarm)
+    signal.setitimer(signal.ITIMER_REAL, timeout)
+    try:
+        return fn(arg)
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
+
+
+def run_episode(context, loaded, episode, mode: str, seed: int, *, goal_field=None,
+                step_timeout=None, max_steps: int = 100, keep_trajectory: bool = False) -> dict:
+    """One episode of one policy in one mode; returns its results row (and trajectory)."""
+    from .metrics import soft_spl, spl
+    from .policies import PrivilegedInfo
+    from .sim import EpisodeSim
+
+    sim = EpisodeSim(context, episode, mode, depth_resolution=loaded.depth_resolution,
+                     max_steps=max_steps, policy_name=loaded.id)
+    policy = loaded.policy
+    where = f"policy {loaded.id!r}, episode {episode.episode_id!r}"
+    try:
+        policy.reset(seed=seed)
+    except Exception as err:
+        raise PolicyError(f"{where}: reset() raised {type(err).__name__}: {err}") from None
+    obs = sim.reset()
+    done = sim.outcome is not None
+    while not done:
+        if loaded.privileged:
+            obs["privileged"] = PrivilegedInfo(pose=sim.pose.copy(), episode=episode,
+                                               grid=context.grid)
+        try:
+            action = _call_with_timeout(policy.act, obs, step_timeout)
+        except _StepTimeout:
+            raise PolicyError(f"{where}, step {sim.steps}: act() did not return within "
+                              f"{step_timeout} s (--step-timeout)") from None
+        except Exception as err:
+            raise PolicyError(f"{where}, step {sim.steps}: act() raised "
+                              f"{type(err).__name__}: {err}") from None
+        obs, done, _ = sim.step(action)
+    l = float(episode.inspection_path_length)
+    p = float(sim.path_length)
+    row = {"episode_id": episode.episode_id, "scene_id": episode.scene_id, "mode": mode,
+           "success": bool(sim.success),
+           "spl": float(spl(np.array([sim.success]), np.array([l]), np.array([p]))[0]),
+           "soft_spl": None, "path_length": p, "steps": int(sim.steps),
+           "collisions": int(sim.collisions), "outcome": sim.outcome}
+    if goal_field is not None:
+        d0 = _field_at(context.grid, goal_field, episode.start_position[:2])
+        d1 = 0.0 if sim.success else _field_at(context.grid, goal_field, sim.pose[:2])
+        row["soft_spl"] = float(soft_spl(np.array([d1]), np.array([d0]), np.array([p]))[0])
+    if keep_trajectory:
+        row["trajectory"] = np.asarray(sim.trajectory, dtype=float).tolist()
+    return row
+
+
+def _field_at(grid, field, xy) -> float:
+    (r,), (c,) = grid.world_to_cell(np.asarray(xy, float).reshape(1, 2))
+    value = float(field[r, c])
+    if np.isfinite(value):
+        return value
+    finite = np.isfinite(field)
+    rows, cols = np.nonzero(finite)
+    centres = grid.cell_centers(rows, cols)
+    k = int(np.argmin(np.hypot(*(centres - np.asarray(xy, float)).T)))
+    return float(field[rows[k], cols[k]] + np.hypot(*(centres[k] - np.asarray(xy, float))))
+
+
+def _part_path(parts_dir: Path, mode: str, index: int) -> Path:
+    return parts_dir / f"{mode}-{index:06d}.json"
+
+
+def evaluate_scene(request: EvaluationRequest, scene_id: str, indices: list[int],
+                   seeds: list[int], parts_dir: Path) -> int:
+    """Evaluate one scene's episodes (file indices) in every requested mode; returns rows written."""
+    from .episodes import read_episodes
+    from .episodes.resolve import load_episode_scene
+    from .geodesics import distance_field
+    from .policies import load_policy
+    from .sim import SceneContext
+    from .visibility import candidate_set
+
+    episodes, meta = read_episodes(request.episodes)
+    todo = [(i, m) for i in indices for m in request.modes
+            if not _part_path(parts_dir, m, i).exists()]
+    if not todo:
+        return 0
+    scene = load_episode_scene(meta, scene_id, scenes_dir=request.scenes_dir)
+    context = SceneContext.build(scene, meta.spec)
+    loaded = load_policy(request.policy, request.policy_args)
+    written = 0
+    for i in sorted({i for i, _ in todo}):
+        ep = episodes[i]
+        G = candidate_set(context.grid, context.caster, ep.target_position, meta.spec)
+        field = distance_field(context.grid, G)
+        for mode in request.modes:
+            part = _part_path(parts_dir, mode, i)
+            if part.exists():
+                continue
+            row = run_episode(context, loaded, ep, mode, seeds[i], goal_field=field,
+                              step_timeout=request.step_timeout, max_steps=request.max_steps,
+                              keep_trajectory=request.trajectories)
+            atomic_write_text(part, json.dumps(row))
+            written += 1
+    return written
+
+
+def evaluate(request: EvaluationRequest, out: Path, *, workers: int | None = None,
+             progress: bool = True) -> dict:
+    """Run the request and write the results JSON to ``out``; returns the results dict."""
+    from tqdm import tqdm
+
+    from .episodes import file_sha256, read_episodes
+    from .metrics import aggregate, per_scene
+    from .policies import load_policy
+
+    out = Path(out)
+    episodes, meta = read_episodes(request.episodes)
+    sha = file_sha256(request.episodes)
+    loaded = load_policy(request.policy, request.policy_args)  # fail early, in this process
+    seeds = policy_seeds(request.seed, len(episodes))
+    parts_dir = out.with_name(out.name + ".parts")
+    parts_dir.mkdir(parents=True, exist_ok=True)
+    key_file = parts_dir / "run.json"
+    key = request.key(sha)
+    if key_file.exists() and json.loads(key_file.read_text()).get("key") != key:
+        raise SosBenchError(f"{parts_dir} holds the unfinished rows of a different run (other "
+                            "policy, arguments, episodes or seed); delete it or choose another "
+                            "--out")
+    atomic_write_text(key_file, json.dumps({"key": key}))
+
+    by_scene: dict[str, list[int]] = {}
+    for i, ep in enumerate(episodes):
+        by_scene.setdefault(ep.scene_id, []).append(i)
+    total = len(episodes) * len(request.modes)
+    done = sum(_part_path(parts_dir, m, i).exists() for i in range(len(episodes))
+               for m in request.modes)
+    bar = tqdm(total=total, initial=done, unit="episode", desc=f"evaluating {request.policy}",
+               disable=not progress)
+    jobs = [(scene_id, idx) for scene_id, idx in by_scene.items()]
+    workers = max(1, min(workers or os.cpu_count() or 1, len(jobs)))
+    try:
+        if workers == 1:
+            for scene_id, idx in jobs:
+                bar.update(evaluate_scene(request, scene_id, idx, seeds, parts_dir))
+        else:
+            import multiprocessing
+
+            ctx = multiprocessing.get_context("spawn")
+            with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+                futures = [pool.submit(evaluate_scene, request, s, idx, seeds, parts_dir)
+                           for s, idx in jobs]
+                try:
+                    for fut in futures:
+                        bar.update(fut.result())
+                except BaseException:
+                    for f in futures:
+                        f.cancel()
+                    raise
+    finally:
+        bar.close()
+
+    rows, trajectories = [], []
+    for mode in request.modes:
+        for i in range(len(episodes)):
+            row = json.loads(_part_path(parts_dir, mode, i).read_text())
+            traj = row.pop("trajectory", None)
+            if traj is not None:
+                trajectories.append((row["episode_id"], mode, traj))
+            rows.append(row)
+    results = {
+        "results_schema_version": RESULTS_SCHEMA_VERSION,
+        "sos_bench_version": __version__,
+        "git_hash": git_hash(),
+        "episodes_file": str(request.episodes),
+        "episodes_sha256": sha,
+        "episodes_requested": len(episodes),
+        "episodes_evaluated": len({r["episode_id"] for r in rows}),
+        "dataset": ({"name": meta.generator.get("dataset"), "split": meta.generator.get("split"),
+                     "schema_version": meta.schema_version}
+                    if meta.generator.get("dataset") else None),
+        "spec": meta.spec.to_dict(),
+        "policy": loaded.describe(),
+        "privileged": loaded.privileged,
+        "seed": request.seed,
+        "max_steps": request.max_steps,
+        "modes": {},
+        "per_scene": {},
+        "episodes": rows,
+    }
+    for mode in request.modes:
+        mode_rows = [r for r in rows if r["mode"] == mode]
+        results["modes"][mode] = aggregate(mode_rows, seed=request.seed)
+        results["per_scene"][mode] = per_scene(mode_rows, seed=request.seed)
+    if trajectories:
+        results["trajectories_file"] = str(write_trajectories(out, trajectories).name)
+    atomic_write_text(out, json.dumps(results, indent=1, sort_keys=False) + "\n")
+    shutil.rmtree(parts_dir, ignore_errors=True)
+    return results
+
+
+def write_trajectories(out: Path, trajectories) -> Path:
+    """The sibling Parquet `<out stem>.trajectories.parquet`: episode_id, mode, poses [K, 3]."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from .io_utils import atomic_path
+
+    path = out.with_name(out.stem + ".trajectories.parquet")
+    table = pa.table({
+        "episode_id": pa.array([t[0] for t in trajectories], pa.string()),
+        "mode": pa.array([t[1] for t in trajectories], pa.string()),
+        "poses": pa.array([t[2] for t in trajectories], pa.list_(pa.list_(pa.float64(), 3))),
+    })
+    with atomic_path(path) as tmp:
+        pq.write_table(table, tmp, compression="zstd")
+    return path
+
+
+def read_trajectories(path) -> dict:
+    """{(episode_id, mode): float64 [K, 3] poses} from a trajectories Parquet file."""
+    import pyarrow.parquet as pq
+
+    table = pq.read_table(path).to_pylist()
+    return {(r["episode_id"], r["mode"]): np.asarray(r["poses"], dtype=float) for r in table}

@@ -1,0 +1,162 @@
+"""The policy plugin API: what a policy must do, and how `--policy` names are loaded.
+
+A policy is any class with
+
+    reset(self, *, seed: int) -> None      # called before every episode
+    act(self, obs: dict) -> array of 3      # called every step; see sos_bench.sim for `obs`
+
+and, optionally,
+
+    depth_resolution = (H, W)              # class attribute: the depth image it wants (128 x 128)
+    privileged = True                      # class attribute: it needs the map and ground truth;
+                                           # then obs["privileged"] is a PrivilegedInfo and its
+                                           # results are marked privileged and listed apart
+    name = "My method"                     # class attribute: the name shown in leaderboards
+    act_batch(self, obs_list) -> array [N, 3]   # several observations at once (optional)
+
+`--policy` takes `module.path:ClassName`, `path/to/file.py:ClassName`, or a built-in alias
+(`random`, `obstacle-avoider`, `oracle-inspection`, `oracle-navigation`). `--policy-arg key=value`
+(repeatable) is passed to the constructor; values are parsed as JSON when they parse
+(`n=3`, `gain=0.5`, `flag=true`), otherwise kept as strings.
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.util
+import inspect
+import json
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+from .errors import PolicyError, did_you_mean
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+BASELINES_DIR = REPO_ROOT / "baselines"
+
+ALIASES = {
+    "random": "baselines/random_policy.py:RandomPolicy",
+    "obstacle-avoider": "baselines/obstacle_avoider.py:ObstacleAvoider",
+    "oracle-navigation": "baselines/oracles.py:NavigationOracle",
+    "oracle-inspection": "baselines/oracles.py:InspectionOracle",
+}
+"""Built-in policies, written against this public API only (baselines/)."""
+
+DEFAULT_DEPTH_RESOLUTION = (128, 128)
+
+
+@runtime_checkable
+class Policy(Protocol):
+    def reset(self, *, seed: int) -> None: ...
+
+    def act(self, obs: dict) -> Any: ...
+
+
+@dataclass(frozen=True)
+class PrivilegedInfo:
+    """What a privileged policy gets in obs["privileged"] each step: the current pose
+    (float64 [3]: x, y, yaw), the Episode record (ground truth included) and the Grid."""
+
+    pose: np.ndarray
+    episode: Any
+    grid: Any
+
+
+@dataclass(frozen=True)
+class LoadedPolicy:
+    policy: Any
+    id: str
+    """The --policy string as given."""
+    args: dict
+    name: str
+    privileged: bool
+    depth_resolution: tuple[int, int]
+
+    def describe(self) -> dict:
+        return {"id": self.id, "args": self.args, "name": self.name}
+
+
+def parse_policy_args(pairs) -> dict:
+    """['k=v', ...] -> {k: json-or-str}; raises PolicyError on an item without '='."""
+    out = {}
+    for item in pairs or ():
+        if "=" not in item:
+            raise PolicyError(f"--policy-arg {item!r} is not key=value")
+        key, value = item.split("=", 1)
+        try:
+            out[key.strip()] = json.loads(value)
+        except ValueError:
+            out[key.strip()] = value
+    return out
+
+
+def resolve_class(spec: str):
+    """The class named by `module:Class`, `file.py:Class` or an alias."""
+    target = ALIASES.get(spec, spec)
+    if ":" not in target:
+        raise PolicyError(f"--policy {spec!r}: expected module.path:ClassName, "
+                          f"path/to/file.py:ClassName or one of {', '.join(ALIASES)}."
+                          + did_you_mean(spec, ALIASES))
+    where, cls_name = target.rsplit(":", 1)
+    if where.endswith(".py"):
+        path = Path(where)
+        if not path.is_absolute():
+            path = (REPO_ROOT / path) if spec in ALIASES else path.resolve()
+        if not path.exists():
+            raise PolicyError(f"--policy {spec!r}: file {path} not found")
+        mod_name = f"sos_bench_plugin_{abs(hash(str(path)))}"
+        try:
+            module_spec = importlib.util.spec_from_file_location(mod_name, path)
+            module = importlib.util.module_from_spec(module_spec)
+            sys.modules[mod_name] = module
+            module_spec.loader.exec_module(module)
+        except Exception as err:
+            sys.modules.pop(mod_name, None)
+            raise PolicyError(f"--policy {spec!r}: importing {path} failed: "
+                              f"{type(err).__name__}: {err}") from None
+    else:
+        try:
+            module = importlib.import_module(where)
+        except Exception as err:
+            raise PolicyError(f"--policy {spec!r}: cannot import module {where!r}: "
+                              f"{type(err).__name__}: {err}") from None
+    cls = getattr(module, cls_name, None)
+    if cls is None:
+        names = [n for n, v in vars(module).items() if inspect.isclass(v)]
+        raise PolicyError(f"--policy {spec!r}: {where} has no class {cls_name!r}."
+                          + did_you_mean(cls_name, names))
+    return cls
+
+
+def load_policy(spec: str, args: dict | None = None) -> LoadedPolicy:
+    """Instantiate the policy named by `spec` with keyword `args`, checking the protocol."""
+    args = dict(args or {})
+    cls = resolve_class(spec)
+    for method in ("reset", "act"):
+        if not callable(getattr(cls, method, None)):
+            raise PolicyError(f"--policy {spec!r}: {cls.__name__} has no {method}() method; a "
+                              "policy needs reset(self, *, seed) and act(self, obs)")
+    try:
+        policy = cls(**args)
+    except TypeError as err:
+        raise PolicyError(f"--policy {spec!r}: {cls.__name__}({', '.join(args)}) failed: {err}"
+                          ) from None
+    except Exception as err:
+        raise PolicyError(f"--policy {spec!r}: constructing {cls.__name__} failed: "
+                          f"{type(err).__name__}: {err}") from None
+    res = getattr(policy, "depth_resolution", DEFAULT_DEPTH_RESOLUTION)
+    try:
+        h, w = (int(v) for v in res)
+        if h < 1 or w < 1:
+            raise ValueError
+    except (TypeError, ValueError):
+        raise PolicyError(f"--policy {spec!r}: depth_resolution must be (H, W) with positive "
+                          f"integers, got {res!r}") from None
+    return LoadedPolicy(policy=policy, id=spec, args=args,
+                        name=str(getattr(policy, "name", cls.__name__)),
+                        privileged=bool(getattr(policy, "privileged", False)),
+                        depth_resolution=(h, w))
