@@ -284,6 +284,107 @@ def show(episodes_file, episode_id, out, scenes_dir):
     click.echo(f"wrote {out}")
 
 
+def _episodes_path(episodes, dataset, split) -> Path:
+    from .datasets import load_recipe
+    from .errors import DatasetError
+
+    if bool(episodes) == bool(dataset):
+        raise click.UsageError("give either --episodes FILE.parquet or --dataset NAME --split SPLIT")
+    if episodes:
+        return Path(episodes)
+    if not split:
+        raise click.UsageError("--dataset needs --split (e.g. --split test)")
+    path = load_recipe(dataset).split(split).committed_path
+    if not path.exists():
+        raise DatasetError(f"dataset {dataset!r} split {split!r} has no committed episode file "
+                           f"({path}); generate it with: sos-bench generate --dataset {dataset} "
+                           f"--split {split} --out FILE.parquet, then pass --episodes FILE.parquet")
+    return path
+
+
+@main.command()
+@click.option("--policy", required=True, metavar="P",
+              help="module.path:ClassName, path/to/file.py:ClassName, or an alias: random, "
+                   "obstacle-avoider, oracle-inspection, oracle-navigation.")
+@click.option("--policy-arg", "policy_args", multiple=True, metavar="KEY=VALUE",
+              help="Constructor argument (repeatable); VALUE is parsed as JSON when it can be.")
+@click.option("--episodes", type=click.Path(dir_okay=False), default=None,
+              help="An episode file (Parquet, schema v1).")
+@click.option("--dataset", default=None, help="A dataset name (its committed split is used).")
+@click.option("--split", default=None, help="With --dataset: the split.")
+@click.option("--mode", "mode", type=click.Choice(["cs", "cns", "ncns", "all"]), default="all",
+              show_default=True, help="Collision mode: cs (collisions, sliding), cns (collisions, "
+                                      "no sliding), ncns (a collision ends the episode), or all.")
+@click.option("--seed", type=int, default=0, show_default=True,
+              help="Seeds the policy (per episode) and the bootstrap CIs.")
+@click.option("--workers", type=click.IntRange(1), default=None,
+              help="Processes across scenes (default: all cores). Does not change the results.")
+@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True,
+              help="Results JSON (e.g. results/NAME.json).")
+@click.option("--trajectories", is_flag=True,
+              help="Also write every trajectory to <out stem>.trajectories.parquet.")
+@click.option("--step-timeout", type=float, default=None,
+              help="Seconds a policy may take for one act() before the run stops.")
+@click.option("--max-steps", type=click.IntRange(1), default=100, show_default=True)
+@click.option("--scenes-dir", type=click.Path(file_okay=False), default=None,
+              help="Where to find file scenes that moved since generation.")
+@click.option("--quiet", is_flag=True, help="No progress bar.")
+@_friendly_errors
+def evaluate(policy, policy_args, episodes, dataset, split, mode, seed, workers, out,
+             trajectories, step_timeout, max_steps, scenes_dir, quiet):
+    """Score a policy on an episode set: SR, SPL, SoftSPL and collisions with 95 % CIs.
+
+    Rerunning the same command after an interruption skips the finished episodes; the same
+    seed gives the same results whatever the number of workers.
+    """
+    from .evaluate import MODES, EvaluationRequest, evaluate as run_evaluation
+    from .policies import parse_policy_args
+
+    request = EvaluationRequest(policy=policy, policy_args=parse_policy_args(policy_args),
+                                episodes=_episodes_path(episodes, dataset, split),
+                                modes=MODES if mode == "all" else (mode,), seed=seed,
+                                trajectories=trajectories, step_timeout=step_timeout,
+                                max_steps=max_steps, scenes_dir=scenes_dir)
+    results = run_evaluation(request, out, workers=workers, progress=not quiet)
+    click.echo(f"wrote {out}: {results['episodes_evaluated']} episodes, policy "
+               f"{results['policy']['name']}" + (" (privileged)" if results["privileged"] else ""))
+    for m, agg in results["modes"].items():
+        click.echo(f"  {m:5s} SR {100 * agg['sr']['mean']:5.1f} % [{100 * agg['sr']['ci_low']:.1f}, "
+                   f"{100 * agg['sr']['ci_high']:.1f}]  SPL {agg['spl']['mean']:.3f} "
+                   f"[{agg['spl']['ci_low']:.3f}, {agg['spl']['ci_high']:.3f}]  "
+                   f"collisions {agg['collisions']['mean']:.2f}")
+
+
+@main.command()
+@click.argument("results_files", nargs=-1, required=True, metavar="RESULTS.json...",
+                type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Write the markdown table here (default: print it).")
+@click.option("--check", is_flag=True,
+              help="Fail (exit 1) when --out does not match the table built from the results.")
+@_friendly_errors
+def leaderboard(results_files, out, check):
+    """Build the leaderboard table (the paper's Table I layout, with CIs) from results files."""
+    from .io_utils import atomic_write_text
+    from .leaderboard import leaderboard_markdown, load_results
+
+    markdown = leaderboard_markdown(load_results(results_files))
+    if check:
+        if out is None:
+            raise click.UsageError("--check needs --out (the committed table)")
+        if not out.exists() or out.read_text() != markdown:
+            click.echo(f"{out} does not match its results; rebuild it with: sos-bench "
+                       f"leaderboard {' '.join(map(str, results_files))} --out {out}", err=True)
+            sys.exit(1)
+        click.echo(f"{out} matches its {len(results_files)} results file(s)")
+        return
+    if out:
+        atomic_write_text(out, markdown)
+        click.echo(f"wrote {out}")
+    else:
+        click.echo(markdown)
+
+
 @main.command()
 @click.option("--seed", type=int, default=0, show_default=True, help="Procedural scene seed.")
 @click.option("--episodes", type=click.IntRange(1), default=5, show_default=True,

@@ -1,0 +1,539 @@
+"""The episode simulator: action space, dynamics, collisions, success and the observation.
+
+Frames (docs/spec.md section 1)
+    A pose is (x, y, yaw): world floor-plane position (m) and heading, counter-clockwise from +x
+    (rad), kept wrapped to [-pi, pi). The body frame is x forward (along yaw), y left.
+
+Actions (paper Sec. III-D)
+    An action is u = (u1, u2, u3): any array-like holding exactly three finite numbers (shape
+    (3,), (1, 3) or (3, 1) alike: it is read as ``np.asarray(u, float64).reshape(-1)``). Other
+    sizes, non-numbers, NaN and +-inf are refused with ``PolicyError`` naming the policy, the
+    episode id and the step (the ``step`` of the observation the action answers, 0-based).
+    Values are then clipped to u1, u2 in [0, 1] and u3 in [-1, 1]. If u1 <= 0.5 the robot moves
+    forward along its yaw by s = u2 * S_MAX (S_MAX = 0.35 m); if u1 > 0.5 it rotates in place by
+    phi = u3 * PHI_MAX (PHI_MAX = pi / 4), the position unchanged. So u1 < 0 is a move, u2 = 2
+    moves 0.35 m, u3 = -3 rotates by -pi / 4.
+
+Collisions (paper Sec. IV, Table I)
+    The robot is a point that must stay *inside the navigable grid* (docs/spec.md section 7:
+    every cell whose closed square the point or segment touches is free; ``grid.free`` is the
+    free space already eroded by the agent radius). A forward move is the segment from the
+    position a to b = a + s (cos yaw, sin yaw); its *contact point* is its first point that
+    touches a blocked cell (``first_contact``, exact grid traversal), backed off along the
+    segment by CONTACT_BACKOFF = 1e-6 m so that the robot stays strictly inside. Three modes
+    (``CollisionMode``):
+
+    * ``cs`` (collisions with sliding, as habitat-sim's try_step): the robot moves to the
+      contact point, then the rest of the step (b minus the contact point) is projected on the
+      tangent of the blocked cell face it hit -- a face of constant x (``face_axis`` 0) keeps
+      the y component, a face of constant y (``face_axis`` 1) the x component -- and that slide
+      is collision-tested the same way (to its own contact point, no second slide). Hitting a
+      concave corner (a face of each kind at once) stops the robot; hitting the convex corner of
+      a blocked cell exactly (both cells beside the corner free) slides along the axis of the
+      larger remaining component (equal components: stop).
+    * ``cns`` (collisions, no sliding): the robot stops at the contact point.
+    * ``ncns`` (no collisions allowed): as ``cns``, and the collision ends the episode as a
+      failure (outcome ``"collision"``).
+
+    A step whose motion was cut short (the contact point is reached before b) counts one
+    collision, whatever the slide then does. Rotations never collide.
+
+Success, timeout, path length
+    After ``reset`` and after each step the target T is tested with exactly the ground truth's
+    rule, ``sos_bench.visibility.observable`` (docs/spec.md section 6), from the current pose
+    with its current yaw. If T is observable the episode ends with outcome ``"success"``
+    (possibly at step 0). An ``ncns`` collision ends it first with ``"collision"`` (the pose
+    stays at the contact point). Otherwise after MAX_STEPS = 100 steps (``max_steps``) it ends
+    with ``"timeout"``. The path length p is the sum of the translations actually performed
+    (after collision handling, slides included); rotations add nothing.
+
+Observation (``make_observation``, the same dict for the harness and the Gymnasium env)
+    ``depth``         float32 [H, W]: z-depth image (m, clipped to [0, max_depth]) rendered by
+                      ``DepthCamera.render`` from the pose, at the resolution asked for
+                      (default 128 x 128);
+    ``target_vector`` float64 [2]: T's floor-plane position in the body frame (x forward, y left);
+    ``target_angle``  float: atan2(target_vector[1], target_vector[0]) in [-pi, pi) (the
+                      paper's Delta theta: positive when T is to the left);
+    ``prev_actions``  float64 [3, 3]: the last three *clipped* actions, newest first (row 0 is
+                      the action of the previous step), zero rows before the first steps;
+    ``step``          int: the number of steps taken so far.
+"""
+
+from __future__ import annotations
+
+import math
+import weakref
+from dataclasses import dataclass, field
+from enum import Enum
+from typing import Any
+
+import numpy as np
+
+from .camera import DepthCamera
+from .errors import PolicyError
+from .geodesics import TOUCH_EPS, segments_are_free
+from .grid import Grid
+from .raycast import RayCaster
+from .spec import DEFAULT_SPEC, Spec
+from .visibility import observable
+
+__all__ = [
+    "S_MAX", "PHI_MAX", "MAX_STEPS", "CONTACT_BACKOFF", "CollisionMode", "MotionResult",
+    "SceneContext", "EpisodeSim", "apply_motion", "clip_action", "first_contact",
+    "make_observation", "wrap_angle",
+]
+
+S_MAX = 0.35
+"""m: the largest forward translation of one step (paper: s_max)."""
+PHI_MAX = math.pi / 4.0
+"""rad: the largest rotation of one step (paper: phi_max)."""
+MAX_STEPS = 100
+"""Steps per episode before a timeout (paper: 100)."""
+CONTACT_BACKOFF = 1e-6
+"""m: the contact point is backed off this far along the segment from the first touch."""
+
+_TWO_PI = 2.0 * math.pi
+
+
+class CollisionMode(str, Enum):
+    """How a forward move that meets a blocked cell is handled (module docstring)."""
+
+    CS = "cs"
+    """Collisions with sliding along the wall (habitat-sim try_step)."""
+    CNS = "cns"
+    """Collisions without sliding: stop at the contact point."""
+    NCNS = "ncns"
+    """No collisions: a collision ends the episode as a failure."""
+
+    @classmethod
+    def parse(cls, value) -> "CollisionMode":
+        if isinstance(value, cls):
+            return value
+        try:
+            return cls(str(value).lower())
+        except ValueError:
+            raise ValueError(f"unknown collision mode {value!r}; use one of "
+                             f"{', '.join(m.value for m in cls)}") from None
+
+
+def wrap_angle(angle: float) -> float:
+    """angle wrapped to [-pi, pi)."""
+    a = math.fmod(float(angle) + math.pi, _TWO_PI)
+    if a < 0.0:
+        a += _TWO_PI
+    a -= math.pi
+    if a >= math.pi:  # rounding of a tiny negative + 2 pi
+        a -= _TWO_PI
+    return a
+
+
+def _as_action(action) -> np.ndarray | str:
+    """float64 [3] or the reason the action is refused."""
+    try:
+        u = np.asarray(action, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError) as error:
+        return f"it is not an array of numbers ({error})"
+    if u.size != 3:
+        return (f"it must hold exactly 3 numbers (u1, u2, u3), got shape "
+                f"{np.shape(action)} ({u.size} values)")
+    if not np.all(np.isfinite(u)):
+        return f"it holds a non-finite value: {u.tolist()}"
+    return u
+
+
+def clip_action(action) -> np.ndarray:
+    """float64 [3]: the action clipped to [0, 1] x [0, 1] x [-1, 1]. Raises ValueError for an
+    action that is not exactly three finite numbers."""
+    u = _as_action(action)
+    if isinstance(u, str):
+        raise ValueError(f"invalid action {action!r}: {u}")
+    return np.array([min(max(u[0], 0.0), 1.0), min(max(u[1], 0.0), 1.0),
+                     min(max(u[2], -1.0), 1.0)])
+
+
+# --------------------------------------------------------------------------------------------
+# collision geometry
+
+class _Blocked:
+    """Per-grid data: the blocked mask padded by one ring of blocked cells (outside the grid)."""
+
+    def __init__(self, grid: Grid):
+        free = np.asarray(grid.free, dtype=bool)
+        self.shape = free.shape
+        self.h, self.w = free.shape
+        self.padded = np.pad(~free, 1, constant_values=True)
+        self.res = float(grid.resolution)
+        self.origin = np.asarray(grid.origin, dtype=np.float64).reshape(2)
+
+
+_CACHE: "weakref.WeakKeyDictionary[Grid, _Blocked]" = weakref.WeakKeyDictionary()
+
+
+def _blocked(grid: Grid) -> _Blocked:
+    try:
+        data = _CACHE.get(grid)
+    except TypeError:  # not weak-referenceable
+        return _Blocked(grid)
+    if data is None or data.shape != np.shape(grid.free):
+        data = _Blocked(grid)
+        _CACHE[grid] = data
+    return data
+
+
+def _raw_contact(bl: _Blocked, ax: float, ay: float, dx: float, dy: float):
+    """The first touch of the segment (ax, ay) + t (dx, dy), t in [0, 1] (cell units), with
+    the closed squares of blocked cells grown by TOUCH_EPS (the segment test's tolerance).
+
+    Returns (t_touch, face, near): t_touch the smallest t at which the line touches a blocked
+    square (inf if none in reach; <= 0 if the start touches one), face 0 (a face of constant x),
+    1 (constant y), "concave" or "corner" for the cells first touched, and near = True when some
+    blocked square is touched just beyond t = 1 or missed by a hair (the caller then confirms
+    with segments_are_free).
+    """
+    eps = TOUCH_EPS
+    bx, by = ax + dx, ay + dy
+    c_lo = max(math.floor(min(ax, bx) - 1.0 - eps), -1)
+    c_hi = min(math.floor(max(ax, bx) + eps), bl.w)
+    r_lo = max(math.floor(min(ay, by) - 1.0 - eps), -1)
+    r_hi = min(math.floor(max(ay, by) + eps), bl.h)
+    if c_lo > c_hi or r_lo > r_hi:  # entirely outside the padded grid: touches the ring
+        return 0.0, None, False
+    sub = bl.padded[r_lo + 1:r_hi + 2, c_lo + 1:c_hi + 2]
+    rr, cc = np.nonzero(sub)
+    if len(rr) == 0:
+        return math.inf, None, False
+    x0 = (cc + c_lo) - eps
+    y0 = (rr + r_lo) - eps
+    size = 1.0 + 2.0 * eps
+    txe, txx = _slab(ax, dx, x0, size)
+    tye, tyx = _slab(ay, dy, y0, size)
+    te = np.maximum(txe, tye)
+    tx = np.minimum(txx, tyx)
+    hit = (te <= tx) & (tx >= 0.0)
+    length = math.hypot(dx, dy)
+    tol = eps / length if length > 0 else 0.0
+    # a square missed by less than ~1e-6 of the step, or touched just beyond its end
+    near = bool(np.any(~hit & (te - tx < 1e-6) & (tx >= -1e-6) & (te <= 1.0 + 1e-6)))
+    if not hit.any():
+        return math.inf, None, near
+    te_hit = te[hit]
+    t_touch = float(te_hit.min())
+    if t_touch > 1.0:
+        return t_touch, None, near or t_touch <= 1.0 + 1e-6
+    first = te_hit <= t_touch + tol
+    ex, ey = txe[hit][first], tye[hit][first]
+    pure_x = bool(np.any(ex > ey + tol))
+    pure_y = bool(np.any(ey > ex + tol))
+    if pure_x and pure_y:
+        face = "concave"
+    elif pure_x:
+        face = 0
+    elif pure_y:
+        face = 1
+    else:
+        face = "corner"
+    return t_touch, face, True
+
+
+def _slab(a: float, d: float, lo: np.ndarray, size: float):
+    """Entry and exit t of a + t d through the slabs [lo, lo + size]."""
+    if d != 0.0:
+        t1 = (lo - a) / d
+        t2 = (lo + size - a) / d
+        return np.minimum(t1, t2), np.maximum(t1, t2)
+    inside = (a >= lo) & (a <= lo + size)
+    return (np.where(inside, -np.inf, np.inf), np.where(inside, np.inf, -np.inf))
+
+
+def _contact(grid: Grid, a: np.ndarray, b: np.ndarray):
+    """(t in [0, 1], face: 0 | 1 | "concave" | "corner" | None). t = 1 and face None when the
+    whole segment is inside the navigable grid; t = 0 and face None when a itself is not."""
+    bl = _blocked(grid)
+    ua = (a - bl.origin) / bl.res
+    ub = (b - bl.origin) / bl.res
+    d = ub - ua
+    if d[0] == 0.0 and d[1] == 0.0:
+        return (1.0, None) if _free(grid, a, a) else (0.0, None)
+    t_touch, face, near = _raw_contact(bl, float(ua[0]), float(ua[1]), float(d[0]), float(d[1]))
+    if t_touch <= 0.0:
+        return 0.0, None
+    if t_touch > 1.0:
+        if not near or _free(grid, a, b):
+            return 1.0, None
+        t_touch, face = 1.0, None  # touches at its very end (rounding): treat as a contact
+    length_m = float(np.hypot(*(b - a)))
+    backoff = CONTACT_BACKOFF / length_m
+    t = max(0.0, t_touch - backoff)
+    while t > 0.0 and not _free(grid, a, a + t * (b - a)):
+        backoff *= 4.0  # a grazing approach: the back-off along the segment is not enough
+        t = max(0.0, t_touch - backoff)
+    return t, face
+
+
+def _free(grid: Grid, a: np.ndarray, b: np.ndarray) -> bool:
+    return bool(segments_are_free(grid, a.reshape(1, 2), b.reshape(1, 2))[0])
+
+
+def first_contact(grid: Grid, a, b) -> tuple[float, int | None]:
+    """How far the point can move along the segment a -> b (world xy) inside the navigable grid.
+
+    Returns (t, face_axis): the segment a -> a + t (b - a) passes ``segment_is_free`` and, when
+    t < 1, any segment longer by more than CONTACT_BACKOFF (1e-6 m) does not: a + t (b - a) is
+    the contact point, the first point that touches a blocked cell backed off by 1e-6 m along
+    the segment. face_axis: 0 when the blocked face first touched is a face of constant x (the
+    wall's tangent is along y), 1 for a face of constant y (tangent along x); None when nothing
+    is touched (t = 1), when a itself is not inside the navigable grid (t = 0), when a concave
+    corner is hit (faces of both kinds at once), or when a convex cell corner is hit exactly
+    (both cells beside the corner are free: either tangent would do).
+    """
+    a = np.asarray(a, dtype=np.float64).reshape(2)
+    b = np.asarray(b, dtype=np.float64).reshape(2)
+    t, face = _contact(grid, a, b)
+    return t, (face if face in (0, 1) else None)
+
+
+# --------------------------------------------------------------------------------------------
+# motion
+
+@dataclass(frozen=True, eq=False)
+class MotionResult:
+    """pose: float64 [3] after the step; translation: metres actually travelled (slide
+    included); collided: the motion was cut short; points: float64 [K, 2] the polyline
+    travelled (start, contact point, end of the slide; K >= 1), each segment inside the
+    navigable grid."""
+
+    pose: np.ndarray
+    translation: float
+    collided: bool
+    points: np.ndarray
+
+
+def apply_motion(grid: Grid, pose, action, mode) -> MotionResult:
+    """One step of the dynamics (module docstring) from ``pose`` (x, y, yaw) under ``action``
+    (clipped here; ValueError if not three finite numbers) in collision ``mode``. Pure: the
+    inputs are not modified. In ``ncns`` the returned pose is the contact point; ending the
+    episode is the caller's business (``collided``)."""
+    mode = CollisionMode.parse(mode)
+    u = clip_action(action)
+    pose = np.asarray(pose, dtype=np.float64).reshape(3)
+    x, y, yaw = float(pose[0]), float(pose[1]), float(pose[2])
+    a = np.array([x, y])
+    if u[0] > 0.5:
+        return MotionResult(np.array([x, y, wrap_angle(yaw + u[2] * PHI_MAX)]), 0.0, False,
+                            a[None].copy())
+    yaw = wrap_angle(yaw)
+    s = float(u[1]) * S_MAX
+    if s == 0.0:
+        return MotionResult(np.array([x, y, yaw]), 0.0, False, a[None].copy())
+    b = a + s * np.array([math.cos(yaw), math.sin(yaw)])
+    t, face = _contact(grid, a, b)
+    if t >= 1.0:
+        return MotionResult(np.array([b[0], b[1], yaw]), s, False, np.stack([a, b]))
+    p1 = a + t * (b - a)
+    travelled = t * s
+    points = [a, p1]
+    if mode is CollisionMode.CS:
+        rest = b - p1
+        if face == "corner":
+            ax_, ay_ = abs(rest[0]), abs(rest[1])
+            face = 0 if ay_ > ax_ else 1 if ax_ > ay_ else None
+        slide = None
+        if face == 0:
+            slide = np.array([0.0, rest[1]])
+        elif face == 1:
+            slide = np.array([rest[0], 0.0])
+        if slide is not None and (slide[0] != 0.0 or slide[1] != 0.0):
+            t2, _ = _contact(grid, p1, p1 + slide)
+            if t2 > 0.0:
+                p2 = p1 + t2 * slide
+                travelled += t2 * float(np.hypot(*slide))
+                points.append(p2)
+                p1 = p2
+    return MotionResult(np.array([p1[0], p1[1], yaw]), travelled, True, np.stack(points))
+
+
+# --------------------------------------------------------------------------------------------
+# observation
+
+def make_observation(camera: DepthCamera, pose, target_xy, prev_actions, step: int) -> dict:
+    """The observation dict of the module docstring, for the robot at ``pose`` (x, y, yaw).
+
+    target_xy: the target's world position (only x, y are read: [2] or [3]); prev_actions:
+    float [3, 3], the last three clipped actions, newest first (copied); step: steps taken.
+    """
+    pose = np.asarray(pose, dtype=np.float64).reshape(3)
+    target = np.asarray(target_xy, dtype=np.float64).reshape(-1)
+    depth = camera.render(pose[None])[0]
+    dx, dy = float(target[0] - pose[0]), float(target[1] - pose[1])
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    vec = np.array([c * dx + s * dy, -s * dx + c * dy])
+    angle = math.atan2(vec[1], vec[0])
+    if angle >= math.pi:
+        angle = -math.pi
+    prev = np.array(prev_actions, dtype=np.float64).reshape(3, 3)
+    return {"depth": depth, "target_vector": vec, "target_angle": float(angle),
+            "prev_actions": prev, "step": int(step)}
+
+
+# --------------------------------------------------------------------------------------------
+# scene context and episode simulator
+
+@dataclass(frozen=True, eq=False)
+class SceneContext:
+    """What every episode of one scene shares: the scene, its grid, one Embree ray caster, the
+    spec; and one DepthCamera per resolution (``camera``), all sharing the caster."""
+
+    scene: Any
+    grid: Grid
+    caster: RayCaster
+    spec: Spec = DEFAULT_SPEC
+    _cameras: dict = field(default_factory=dict, init=False, repr=False, compare=False)
+
+    @classmethod
+    def build(cls, scene, spec: Spec = DEFAULT_SPEC, *, grid: Grid | None = None
+              ) -> "SceneContext":
+        """The context of ``scene``: grid = compute_grid(scene, spec) unless given."""
+        if grid is None:
+            from .grid import compute_grid
+
+            grid = compute_grid(scene, spec)
+        return cls(scene=scene, grid=grid, caster=RayCaster.from_scene(scene), spec=spec)
+
+    def camera(self, height: int = 128, width: int = 128) -> DepthCamera:
+        """The cached DepthCamera rendering height x width images."""
+        key = (int(height), int(width))
+        cam = self._cameras.get(key)
+        if cam is None:
+            cam = DepthCamera(self.scene, self.spec, width=key[1], height=key[0],
+                              caster=self.caster)
+            self._cameras[key] = cam
+        return cam
+
+
+class EpisodeSim:
+    """One episode of the benchmark in a scene (module docstring for the rules).
+
+    ``reset()`` returns the first observation; ``step(action)`` returns (observation, done,
+    info). info: ``collided`` (this step was cut short), ``translation`` (m, this step),
+    ``outcome``, ``steps``, ``path_length``, ``collisions``. Calling ``step`` once the episode
+    is over raises RuntimeError; ``reset`` starts it again.
+    """
+
+    def __init__(self, context: SceneContext, episode, mode, *,
+                 depth_resolution: tuple[int, int] = (128, 128), max_steps: int = MAX_STEPS,
+                 policy_name: str = "policy"):
+        self.context = context
+        self.episode = episode
+        self.mode = CollisionMode.parse(mode)
+        height, width = (int(v) for v in depth_resolution)
+        self.camera = context.camera(height, width)
+        if int(max_steps) < 1:
+            raise ValueError(f"max_steps must be >= 1, got {max_steps!r}")
+        self.max_steps = int(max_steps)
+        self.policy_name = str(policy_name)
+        scene_id = getattr(context.scene, "scene_id", None)
+        if scene_id is not None and episode.scene_id != scene_id:
+            raise ValueError(f"episode {episode.episode_id!r} is in scene {episode.scene_id!r}, "
+                             f"the context holds scene {scene_id!r}")
+        self._target = np.asarray(episode.target_position, dtype=np.float64).reshape(3).copy()
+        self._floor = float(context.grid.floor_height)
+        start = np.asarray(episode.start_position, dtype=np.float64).reshape(-1)[:2]
+        if not _free(context.grid, start, start):
+            raise ValueError(f"episode {episode.episode_id!r}: the start ({start[0]:.4f}, "
+                             f"{start[1]:.4f}) is not inside the navigable grid of this scene "
+                             "and spec")
+        self._start = np.array([start[0], start[1], wrap_angle(episode.start_yaw)])
+        self._started = False
+        self._clear()
+
+    # -- state ------------------------------------------------------------------------------
+    @property
+    def pose(self) -> np.ndarray:
+        return self._pose.copy()
+
+    @property
+    def steps(self) -> int:
+        return self._steps
+
+    @property
+    def path_length(self) -> float:
+        return self._path_length
+
+    @property
+    def collisions(self) -> int:
+        return self._collisions
+
+    @property
+    def outcome(self) -> str | None:
+        return self._outcome
+
+    @property
+    def success(self) -> bool:
+        return self._outcome == "success"
+
+    @property
+    def done(self) -> bool:
+        return self._outcome is not None
+
+    @property
+    def trajectory(self) -> np.ndarray:
+        """float64 [steps + 1, 3]: the poses from the start on."""
+        return np.array(self._poses, dtype=np.float64)
+
+    # -- dynamics ---------------------------------------------------------------------------
+    def _observable(self) -> bool:
+        ctx = self.context
+        return bool(observable(ctx.caster, self._pose[None], self._target, self._floor,
+                               ctx.spec)[0])
+
+    def _observation(self) -> dict:
+        return make_observation(self.camera, self._pose, self._target, self._prev, self._steps)
+
+    def _clear(self) -> None:
+        self._pose = self._start.copy()
+        self._steps = 0
+        self._path_length = 0.0
+        self._collisions = 0
+        self._prev = np.zeros((3, 3))
+        self._poses = [self._pose.copy()]
+        self._outcome = None
+
+    def reset(self) -> dict:
+        """Start (or restart) the episode at its start pose; the first observation. The episode
+        may be over at once (outcome "success" at step 0) if the target is seen from the start."""
+        self._clear()
+        self._outcome = "success" if self._observable() else None
+        self._started = True
+        return self._observation()
+
+    def _refuse(self, reason: str) -> PolicyError:
+        return PolicyError(f"policy {self.policy_name!r} returned an invalid action at step "
+                           f"{self._steps} of episode {self.episode.episode_id!r}: {reason}")
+
+    def step(self, action):
+        if not self._started:
+            raise RuntimeError("call reset() before step()")
+        if self._outcome is not None:
+            raise RuntimeError(f"episode {self.episode.episode_id!r} is over "
+                               f"({self._outcome}); call reset() to start it again")
+        u = _as_action(action)
+        if isinstance(u, str):
+            raise self._refuse(u)
+        res = apply_motion(self.context.grid, self._pose, u, self.mode)
+        self._pose = res.pose
+        self._steps += 1
+        self._path_length += res.translation
+        self._collisions += int(res.collided)
+        self._prev = np.roll(self._prev, 1, axis=0)
+        self._prev[0] = clip_action(u)
+        self._poses.append(res.pose.copy())
+        if res.collided and self.mode is CollisionMode.NCNS:
+            self._outcome = "collision"
+        elif self._observable():
+            self._outcome = "success"
+        elif self._steps >= self.max_steps:
+            self._outcome = "timeout"
+        info = {"collided": res.collided, "translation": res.translation,
+                "outcome": self._outcome, "steps": self._steps,
+                "path_length": self._path_length, "collisions": self._collisions}
+        return self._observation(), self._outcome is not None, info
