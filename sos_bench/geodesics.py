@@ -75,6 +75,8 @@ SET_SOURCE_RADIUS = 0.5
 """Cells: FMM initial field radius around goal-set cell centres (must stay below one cell)."""
 POINT_SOURCE_RADIUS = 2.0
 """Cells: FMM initial field radius around a point source (at least sqrt(2)/2 cell)."""
+REFINE_BUDGET = 200
+"""Corner vertices: the exact search runs when at most this many can lie on a shorter path."""
 WINDOW = 3
 """Half-width (cells) of the window over which D is evaluated at a corner vertex or a point."""
 
@@ -547,6 +549,88 @@ def _cell_descent(gd: _GridData, dflat: np.ndarray, cur: np.ndarray, goals: np.n
     raise GeodesicError("internal error: the path search did not reach the goal")
 
 
+def _refine(gd: _GridData, start: np.ndarray, goals: np.ndarray, island: int, upper: float,
+            goal_mask: np.ndarray | None = None):
+    """Exact A* on the visibility graph of start, corner vertices and goals, with the admissible
+    Euclidean heuristic of Alg. 1 (distance to the nearest goal), pruned by the length ``upper``
+    of the path found by the descent. Only run when the pruned graph is small (at most
+    REFINE_BUDGET corner vertices can lie on a shorter path): short paths, where the field's
+    sub-cell errors would be a visible share of the length. Returns (vertices, goal index) of a
+    path shorter than ``upper`` or None."""
+    import heapq
+
+    pts_all, vcell, _ = gd.corners
+    vpts = pts_all[gd.labels.ravel()[vcell] == island]
+    ds = np.hypot(vpts[:, 0] - start[0], vpts[:, 1] - start[1])
+    vpts, ds = vpts[ds < upper], ds[ds < upper]
+    dgs = np.hypot(goals[:, 0] - start[0], goals[:, 1] - start[1])
+    gidx = np.flatnonzero(dgs < upper)
+    if len(gidx) == 0 or len(vpts) > 8 * REFINE_BUDGET:
+        return None
+    gpts = goals[gidx]
+    if goal_mask is None or len(gidx) <= 64:
+        h = np.full(len(vpts), np.inf)
+        for s in range(0, len(gpts), 256):
+            g = gpts[s:s + 256]
+            h = np.minimum(h, np.hypot(vpts[:, None, 0] - g[None, :, 0],
+                                       vpts[:, None, 1] - g[None, :, 1]).min(axis=1))
+    else:
+        from scipy import ndimage
+
+        # Euclidean distance from the vertex's cell centre to the nearest goal centre, less the
+        # vertex's distance to that centre: a lower bound (admissible, maybe not consistent)
+        ci = np.floor(vpts[:, 1]).astype(np.int64)
+        cj = np.floor(vpts[:, 0]).astype(np.int64)
+        r0, c0 = max(0, int(start[1] - upper) - 1), max(0, int(start[0] - upper) - 1)
+        r1, c1 = int(start[1] + upper) + 2, int(start[0] + upper) + 2
+        edt = ndimage.distance_transform_edt(~goal_mask[r0:r1, c0:c1])
+        off = np.hypot(vpts[:, 0] - (cj + 0.5), vpts[:, 1] - (ci + 0.5))
+        h = np.maximum(edt[ci - r0, cj - c0] - off, 0.0)
+    keep = ds + h < upper - 1e-9
+    vpts, h = vpts[keep], h[keep]
+    if len(vpts) > REFINE_BUDGET:
+        return None
+    n = len(vpts)
+    pos = np.vstack([start[None], vpts])
+    hh = np.concatenate([[0.0], h])
+    g_cost = np.full(n + 1, np.inf)
+    g_cost[0] = 0.0
+    parent = np.full(n + 1, -1)
+    heap = [(0.0, 0)]
+    best, best_goal, best_parent = upper - 1e-9, -1, -1
+    goal_order = np.arange(len(gpts))
+    while heap:
+        f, u = heapq.heappop(heap)
+        if f > g_cost[u] + hh[u] + 1e-12:
+            continue  # stale entry
+        if f >= best:
+            break
+        p, gu = pos[u], g_cost[u]
+        dg = np.hypot(gpts[:, 0] - p[0], gpts[:, 1] - p[1])
+        cand = np.flatnonzero(gu + dg < best)
+        if len(cand):
+            cand = cand[np.lexsort((goal_order[cand], dg[cand]))]
+            k = _first_free(gd, p, gpts[cand])
+            if k >= 0:
+                best, best_goal, best_parent = gu + dg[cand[k]], int(cand[k]), u
+        dv = np.hypot(vpts[:, 0] - p[0], vpts[:, 1] - p[1])
+        new = gu + dv
+        cand = np.flatnonzero((new + h < best) & (new < g_cost[1:] - 1e-12))
+        if len(cand):
+            ok = _segments_free_staged(gd, p, vpts[cand])
+            for c in cand[ok]:
+                g_cost[c + 1] = new[c]
+                parent[c + 1] = u
+                heapq.heappush(heap, (new[c] + h[c], c + 1))
+    if best_goal < 0:
+        return None
+    chain = [best_parent]
+    while chain[-1] > 0:
+        chain.append(int(parent[chain[-1]]))
+    path = [pos[i] for i in reversed(chain)] + [gpts[best_goal]]
+    return path, int(gidx[best_goal])
+
+
 def _pull(gd: _GridData, pts: list) -> np.ndarray:
     """String pulling: from each kept vertex jump to the farthest later vertex it sees."""
     pts = np.asarray(pts, dtype=np.float64)
@@ -600,6 +684,10 @@ def shortest_path_to_set(grid: Grid, start_xy, goal_mask, *, field=None) -> Path
     goals = np.column_stack([gj + 0.5, gi + 0.5])
     path, k = _descend(gd, d.ravel(), s, goals, island)
     path = _pull(gd, path)
+    better = _refine(gd, s, goals, island, polyline_length(path), goals_m)
+    if better is not None:
+        path, k = better
+        path = _pull(gd, path)
     goal_xy = grid.cell_centers(gi[k], gj[k]).astype(np.float64)
     return _result(gd, path, np.asarray(start_xy, dtype=np.float64).reshape(2), goal_xy,
                    (gi[k], gj[k]))
@@ -623,6 +711,9 @@ def shortest_path(grid: Grid, start_xy, goal_xy) -> PathResult | None:
     d = _point_field_cells(gd, g, lab == island)
     path, _ = _descend(gd, d.ravel(), s, g[None], island)
     path = _pull(gd, path)
+    better = _refine(gd, s, g[None], island, polyline_length(path))
+    if better is not None:
+        path = _pull(gd, better[0])
     return _result(gd, path, start_xy, goal_xy, gcell)
 
 

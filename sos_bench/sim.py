@@ -19,8 +19,11 @@ Collisions (paper Sec. IV, Table I)
     every cell whose closed square the point or segment touches is free; ``grid.free`` is the
     free space already eroded by the agent radius). A forward move is the segment from the
     position a to b = a + s (cos yaw, sin yaw); its *contact point* is its first point that
-    touches a blocked cell (``first_contact``, exact grid traversal), backed off along the
-    segment by CONTACT_BACKOFF = 1e-6 m so that the robot stays strictly inside. Three modes
+    touches a blocked cell (``first_contact``: an exact slab test of the segment against the
+    closed squares of the blocked cells around it, grown by the segment test's 1e-9 cell
+    tolerance, so consistent with ``segment_is_free``), backed off along the segment by
+    CONTACT_BACKOFF = 1e-6 m so that the robot stays strictly inside (at a grazing angle the
+    back-off grows, x4 at a time, until the segment passes ``segment_is_free``). Three modes
     (``CollisionMode``):
 
     * ``cs`` (collisions with sliding, as habitat-sim's try_step): the robot moves to the
@@ -30,7 +33,7 @@ Collisions (paper Sec. IV, Table I)
       is collision-tested the same way (to its own contact point, no second slide). Hitting a
       concave corner (a face of each kind at once) stops the robot; hitting the convex corner of
       a blocked cell exactly (both cells beside the corner free) slides along the axis of the
-      larger remaining component (equal components: stop).
+      larger remaining component (equal within 1e-9 relative, e.g. a 45 degree hit: stop).
     * ``cns`` (collisions, no sliding): the robot stops at the contact point.
     * ``ncns`` (no collisions allowed): as ``cns``, and the collision ends the episode as a
       failure (outcome ``"collision"``).
@@ -93,6 +96,8 @@ CONTACT_BACKOFF = 1e-6
 """m: the contact point is backed off this far along the segment from the first touch."""
 
 _TWO_PI = 2.0 * math.pi
+_CORNER_TOL = 1e-7  # cells: a touch this close to a blocked cell's corner is a corner hit
+_CORNER_TIE = 1e-9  # relative: remaining components this close count as equal at a corner
 
 
 class CollisionMode(str, Enum):
@@ -211,7 +216,6 @@ def _raw_contact(bl: _Blocked, ax: float, ay: float, dx: float, dy: float):
     tx = np.minimum(txx, tyx)
     hit = (te <= tx) & (tx >= 0.0)
     length = math.hypot(dx, dy)
-    tol = eps / length if length > 0 else 0.0
     # a square missed by less than ~1e-6 of the step, or touched just beyond its end
     near = bool(np.any(~hit & (te - tx < 1e-6) & (tx >= -1e-6) & (te <= 1.0 + 1e-6)))
     if not hit.any():
@@ -220,10 +224,15 @@ def _raw_contact(bl: _Blocked, ax: float, ay: float, dx: float, dy: float):
     t_touch = float(te_hit.min())
     if t_touch > 1.0:
         return t_touch, None, near or t_touch <= 1.0 + 1e-6
-    first = te_hit <= t_touch + tol
+    if dx == 0.0 or dy == 0.0:  # axis-aligned: the face across the motion
+        return t_touch, (1 if dx == 0.0 else 0), True
+    # the cells touched first (within _CORNER_TOL cells along the path); a cell is touched on a
+    # face of constant x when, at the touch, the point has been inside its y-slab for more than
+    # _CORNER_TOL cells of travel along y (and vice versa); otherwise at its corner
+    first = te_hit <= t_touch + _CORNER_TOL / length
     ex, ey = txe[hit][first], tye[hit][first]
-    pure_x = bool(np.any(ex > ey + tol))
-    pure_y = bool(np.any(ey > ex + tol))
+    pure_x = bool(np.any((ex - ey) * abs(dy) > _CORNER_TOL))
+    pure_y = bool(np.any((ey - ex) * abs(dx) > _CORNER_TOL))
     if pure_x and pure_y:
         face = "concave"
     elif pure_x:
@@ -313,9 +322,12 @@ def apply_motion(grid: Grid, pose, action, mode) -> MotionResult:
     (clipped here; ValueError if not three finite numbers) in collision ``mode``. Pure: the
     inputs are not modified. In ``ncns`` the returned pose is the contact point; ending the
     episode is the caller's business (``collided``)."""
-    mode = CollisionMode.parse(mode)
-    u = clip_action(action)
-    pose = np.asarray(pose, dtype=np.float64).reshape(3)
+    return _motion(grid, np.asarray(pose, dtype=np.float64).reshape(3), clip_action(action),
+                   CollisionMode.parse(mode))
+
+
+def _motion(grid: Grid, pose: np.ndarray, u: np.ndarray, mode: CollisionMode) -> MotionResult:
+    """apply_motion on a pose [3] and an action already clipped."""
     x, y, yaw = float(pose[0]), float(pose[1]), float(pose[2])
     a = np.array([x, y])
     if u[0] > 0.5:
@@ -336,7 +348,8 @@ def apply_motion(grid: Grid, pose, action, mode) -> MotionResult:
         rest = b - p1
         if face == "corner":
             ax_, ay_ = abs(rest[0]), abs(rest[1])
-            face = 0 if ay_ > ax_ else 1 if ax_ > ay_ else None
+            tie = abs(ax_ - ay_) <= _CORNER_TIE * max(ax_, ay_)
+            face = None if tie else 0 if ay_ > ax_ else 1
         slide = None
         if face == 0:
             slide = np.array([0.0, rest[1]])
@@ -415,8 +428,11 @@ class EpisodeSim:
 
     ``reset()`` returns the first observation; ``step(action)`` returns (observation, done,
     info). info: ``collided`` (this step was cut short), ``translation`` (m, this step),
-    ``outcome``, ``steps``, ``path_length``, ``collisions``. Calling ``step`` once the episode
-    is over raises RuntimeError; ``reset`` starts it again.
+    ``outcome``, ``steps``, ``path_length``, ``collisions``. Constructing renders nothing; call
+    ``reset`` first. Calling ``step`` once the episode is over raises RuntimeError; ``reset``
+    starts it again. ``depth_resolution`` is (height, width). The start pose is
+    (start_position x, y, start_yaw wrapped to [-pi, pi)); a start that is not inside the
+    navigable grid, or an episode of another scene, is refused with ValueError.
     """
 
     def __init__(self, context: SceneContext, episode, mode, *,
@@ -519,13 +535,14 @@ class EpisodeSim:
         u = _as_action(action)
         if isinstance(u, str):
             raise self._refuse(u)
-        res = apply_motion(self.context.grid, self._pose, u, self.mode)
+        u = clip_action(u)
+        res = _motion(self.context.grid, self._pose, u, self.mode)
         self._pose = res.pose
         self._steps += 1
         self._path_length += res.translation
         self._collisions += int(res.collided)
-        self._prev = np.roll(self._prev, 1, axis=0)
-        self._prev[0] = clip_action(u)
+        self._prev[1:] = self._prev[:-1].copy()
+        self._prev[0] = u
         self._poses.append(res.pose.copy())
         if res.collided and self.mode is CollisionMode.NCNS:
             self._outcome = "collision"
