@@ -7,7 +7,7 @@ import platform
 import sys
 import time
 
-BENCHMARKS = ["benchmarks.bench_render", "benchmarks.bench_generate"]
+BENCHMARKS = ["benchmarks.bench_render", "benchmarks.bench_generate", "benchmarks.bench_harness"]
 
 
 def main() -> None:

@@ -250,6 +250,28 @@ def stats(episodes_file, plot, as_json):
         click.echo(f"wrote {plot}")
 
 
+def _trajectory_overlays(results_files, episode_id, mode) -> dict:
+    """{label: xy [K, 2]} of the given results files' trajectories of one episode and mode."""
+    from .errors import SosBenchError
+    from .evaluate import read_trajectories
+
+    overlays = {}
+    for path in results_files:
+        try:
+            res = json.loads(Path(path).read_text())
+        except (OSError, ValueError) as err:
+            raise SosBenchError(f"{path}: cannot read results ({err})") from None
+        if not res.get("trajectories_file"):
+            raise SosBenchError(f"{path}: has no trajectories; evaluate with --trajectories")
+        trajs = read_trajectories(Path(path).parent / res["trajectories_file"])
+        if (episode_id, mode) not in trajs:
+            raise SosBenchError(f"{path}: no trajectory for episode {episode_id!r} in mode {mode}")
+        row = next(r for r in res["episodes"] if r["episode_id"] == episode_id and r["mode"] == mode)
+        label = f"{res['policy']['name']} ({row['outcome']}, {row['path_length']:.2f} m)"
+        overlays[label] = trajs[(episode_id, mode)][:, :2]
+    return overlays
+
+
 @main.command()
 @click.argument("episodes_file", metavar="EPISODES.parquet",
                 type=click.Path(dir_okay=False, path_type=Path))
@@ -258,9 +280,16 @@ def stats(episodes_file, plot, as_json):
               help="Output picture (.png).")
 @click.option("--scenes-dir", type=click.Path(file_okay=False), default=None,
               help="Where to find file scenes that moved since generation.")
+@click.option("--results", "results_files", multiple=True,
+              type=click.Path(dir_okay=False, path_type=Path),
+              help="Overlay this method's trajectory (a results JSON evaluated with "
+                   "--trajectories; repeatable), as the paper's Fig. 4.")
+@click.option("--mode", type=click.Choice(["cs", "cns", "ncns"]), default="ncns",
+              show_default=True, help="With --results: the mode whose trajectory to draw.")
 @_friendly_errors
-def show(episodes_file, episode_id, out, scenes_dir):
-    """Draw one episode as the paper's Fig. 3: visible cells, inspection and navigation paths."""
+def show(episodes_file, episode_id, out, scenes_dir, results_files, mode):
+    """Draw one episode as the paper's Fig. 3: visible cells, inspection and navigation paths;
+    with --results, the trajectories of evaluated methods on top (Fig. 4)."""
     from .episodes import read_episodes
     from .episodes.resolve import load_episode_scene
     from .errors import SosBenchError, did_you_mean
@@ -278,7 +307,8 @@ def show(episodes_file, episode_id, out, scenes_dir):
     scene = load_episode_scene(meta, ep.scene_id, scenes_dir=scenes_dir)
     grid = compute_grid(scene, meta.spec)
     goal_set = candidate_set(grid, RayCaster.from_scene(scene), ep.target_position, meta.spec)
-    save_episode_picture(grid, ep, goal_set, out, title=(
+    overlays = _trajectory_overlays(results_files, episode_id, mode)
+    save_episode_picture(grid, ep, goal_set, out, trajectories=overlays, title=(
         f"{ep.episode_id}: inspection {ep.inspection_path_length:.2f} m, navigation until "
         f"visible {ep.navigation_visible_length:.2f} m"))
     click.echo(f"wrote {out}")
@@ -326,12 +356,15 @@ def _episodes_path(episodes, dataset, split) -> Path:
 @click.option("--step-timeout", type=float, default=None,
               help="Seconds a policy may take for one act() before the run stops.")
 @click.option("--max-steps", type=click.IntRange(1), default=100, show_default=True)
+@click.option("--max-episodes-per-scene", type=click.IntRange(1), default=None,
+              help="Only the first N episodes of each scene (a quick look; such results do not "
+                   "share a leaderboard with full runs).")
 @click.option("--scenes-dir", type=click.Path(file_okay=False), default=None,
               help="Where to find file scenes that moved since generation.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 @_friendly_errors
 def evaluate(policy, policy_args, episodes, dataset, split, mode, seed, workers, out,
-             trajectories, step_timeout, max_steps, scenes_dir, quiet):
+             trajectories, step_timeout, max_steps, max_episodes_per_scene, scenes_dir, quiet):
     """Score a policy on an episode set: SR, SPL, SoftSPL and collisions with 95 % CIs.
 
     Rerunning the same command after an interruption skips the finished episodes; the same
@@ -344,7 +377,8 @@ def evaluate(policy, policy_args, episodes, dataset, split, mode, seed, workers,
                                 episodes=_episodes_path(episodes, dataset, split),
                                 modes=MODES if mode == "all" else (mode,), seed=seed,
                                 trajectories=trajectories, step_timeout=step_timeout,
-                                max_steps=max_steps, scenes_dir=scenes_dir)
+                                max_steps=max_steps, scenes_dir=scenes_dir,
+                                max_episodes_per_scene=max_episodes_per_scene)
     results = run_evaluation(request, out, workers=workers, progress=not quiet)
     click.echo(f"wrote {out}: {results['episodes_evaluated']} episodes, policy "
                f"{results['policy']['name']}" + (" (privileged)" if results["privileged"] else ""))
@@ -385,43 +419,79 @@ def leaderboard(results_files, out, check):
         click.echo(markdown)
 
 
+DEMO_POLICIES = ("random", "obstacle-avoider", "oracle-navigation", "oracle-inspection")
+
+
 @main.command()
 @click.option("--seed", type=int, default=0, show_default=True, help="Procedural scene seed.")
-@click.option("--episodes", type=click.IntRange(1), default=5, show_default=True,
-              help="Episodes to sample in the demo scene.")
+@click.option("--episodes-per-scene", type=click.IntRange(1), default=3, show_default=True,
+              help="Episodes of each test scene to evaluate the baselines on.")
+@click.option("--workers", type=click.IntRange(1), default=None,
+              help="Processes (default: all cores).")
 @click.option("--out-dir", type=click.Path(file_okay=False, path_type=Path),
               default=Path("out/demo"), show_default=True)
 @_friendly_errors
-def demo(seed, episodes, out_dir):
-    """The main job on the embedded default: a procedural apartment, its summary and picture,
-    a few episodes with ground truth, their statistics and a picture of one."""
+def demo(seed, episodes_per_scene, workers, out_dir):
+    """The main job on the embedded default, end to end: a procedural apartment (summary and
+    picture), the sos-procedural-v1 test split (reused, or generated when missing), the
+    baselines evaluated in all modes, the leaderboard, and a picture of one episode."""
+    from .datasets import load_recipe
     from .episodes import read_episodes
     from .episodes.generate import generate_episode_set, scene_jobs
+    from .episodes.resolve import load_episode_scene
     from .episodes.sampling import SamplingParameters
-    from .episodes.stats import episode_statistics, format_statistics
+    from .evaluate import MODES, EvaluationRequest, evaluate as run_evaluation
+    from .grid import compute_grid
+    from .leaderboard import leaderboard_markdown
     from .plots import save_episode_picture, save_grid_picture
     from .raycast import RayCaster
     from .summary import format_summary, scene_summary
     from .visibility import candidate_set
 
+    out_dir.mkdir(parents=True, exist_ok=True)
     s = _load(f"procedural:{seed}", None, None)
     grid = _grid(s)
     click.echo(format_summary(scene_summary(s, grid)))
-    out_dir.mkdir(parents=True, exist_ok=True)
     picture = out_dir / f"{s.scene_id}.png"
     save_grid_picture(grid, picture, title=f"{s.scene_id} (top-down)")
     click.echo(f"wrote {picture}\n")
-    episodes_file = out_dir / f"{s.scene_id}-episodes.parquet"
-    jobs = scene_jobs([s.source], episodes, seed, "demo", SamplingParameters())
-    generate_episode_set(jobs, episodes_file, workers=1, progress=False)
-    eps, _ = read_episodes(episodes_file)
-    click.echo(f"wrote {episodes_file}: {len(eps)} episodes")
-    stats_text = format_statistics(episode_statistics(eps), eps).split("\n\n")[0]
-    click.echo(stats_text)
-    ep = eps[0]
-    goal_set = candidate_set(grid, RayCaster.from_scene(s), ep.target_position)
-    ep_picture = out_dir / f"{s.scene_id}-episode.png"
-    save_episode_picture(grid, ep, goal_set, ep_picture)
+
+    split = load_recipe("sos-procedural-v1").split("test")
+    episodes_file = split.committed_path
+    if episodes_file.exists():
+        click.echo(f"reusing the committed test split {episodes_file}")
+    else:
+        episodes_file = out_dir / "sos-procedural-v1-test.parquet"
+        click.echo(f"generating the test split into {episodes_file}")
+        jobs = scene_jobs(list(split.scenes), split.episodes_per_scene, split.seed, "test",
+                          SamplingParameters())
+        generate_episode_set(jobs, episodes_file, workers=workers,
+                             generator_info={"dataset": "sos-procedural-v1", "split": "test",
+                                             "seed": split.seed})
+    results = []
+    for policy in DEMO_POLICIES:
+        click.echo(f"evaluating {policy} on {episodes_per_scene} episode(s) per scene, all modes")
+        request = EvaluationRequest(policy=policy, policy_args={}, episodes=episodes_file,
+                                    modes=MODES, seed=0, trajectories=True,
+                                    max_episodes_per_scene=episodes_per_scene)
+        results.append(run_evaluation(request, out_dir / "results" / f"{policy}.json",
+                                      workers=workers, progress=False))
+    markdown = leaderboard_markdown(results)
+    (out_dir / "leaderboard.md").write_text(markdown)
+    click.echo("\n" + markdown)
+    click.echo(f"wrote {out_dir / 'leaderboard.md'} (the full-split table is "
+               "leaderboards/sos-procedural-v1-test.md)")
+
+    episodes, meta = read_episodes(episodes_file)
+    ep = episodes[0]
+    scene = load_episode_scene(meta, ep.scene_id)
+    ep_grid = compute_grid(scene, meta.spec)
+    goal_set = candidate_set(ep_grid, RayCaster.from_scene(scene), ep.target_position, meta.spec)
+    overlays = _trajectory_overlays([out_dir / "results" / f"{p}.json" for p in
+                                     ("obstacle-avoider", "oracle-navigation")],
+                                    ep.episode_id, "ncns")
+    ep_picture = out_dir / "episode.png"
+    save_episode_picture(ep_grid, ep, goal_set, ep_picture, trajectories=overlays)
     click.echo(f"wrote {ep_picture}")
 
 

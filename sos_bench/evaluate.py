@@ -42,10 +42,13 @@ class EvaluationRequest:
     step_timeout: float | None = None
     max_steps: int = 100
     scenes_dir: str | None = None
+    max_episodes_per_scene: int | None = None
+    """Evaluate only the first N episodes (file order) of each scene (quick runs, the demo)."""
 
     def key(self, episodes_sha256: str) -> str:
         data = {"policy": self.policy, "args": self.policy_args, "episodes": episodes_sha256,
-                "seed": self.seed, "max_steps": self.max_steps, "version": __version__}
+                "seed": self.seed, "max_steps": self.max_steps, "version": __version__,
+                "limit": self.max_episodes_per_scene}
         return hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode()).hexdigest()
 
 
@@ -208,9 +211,11 @@ def evaluate(request: EvaluationRequest, out: Path, *, workers: int | None = Non
     by_scene: dict[str, list[int]] = {}
     for i, ep in enumerate(episodes):
         by_scene.setdefault(ep.scene_id, []).append(i)
-    total = len(episodes) * len(request.modes)
-    done = sum(_part_path(parts_dir, m, i).exists() for i in range(len(episodes))
-               for m in request.modes)
+    if request.max_episodes_per_scene:
+        by_scene = {s: idx[:request.max_episodes_per_scene] for s, idx in by_scene.items()}
+    selected = sorted(i for idx in by_scene.values() for i in idx)
+    total = len(selected) * len(request.modes)
+    done = sum(_part_path(parts_dir, m, i).exists() for i in selected for m in request.modes)
     bar = tqdm(total=total, initial=done, unit="episode", desc=f"evaluating {request.policy}",
                disable=not progress)
     jobs = [(scene_id, idx) for scene_id, idx in by_scene.items()]
@@ -238,7 +243,7 @@ def evaluate(request: EvaluationRequest, out: Path, *, workers: int | None = Non
 
     rows, trajectories = [], []
     for mode in request.modes:
-        for i in range(len(episodes)):
+        for i in selected:
             row = json.loads(_part_path(parts_dir, mode, i).read_text())
             traj = row.pop("trajectory", None)
             if traj is not None:
@@ -260,6 +265,7 @@ def evaluate(request: EvaluationRequest, out: Path, *, workers: int | None = Non
         "privileged": loaded.privileged,
         "seed": request.seed,
         "max_steps": request.max_steps,
+        "max_episodes_per_scene": request.max_episodes_per_scene,
         "modes": {},
         "per_scene": {},
         "episodes": rows,

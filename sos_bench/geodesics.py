@@ -76,7 +76,12 @@ SET_SOURCE_RADIUS = 0.5
 POINT_SOURCE_RADIUS = 2.0
 """Cells: FMM initial field radius around a point source (at least sqrt(2)/2 cell)."""
 REFINE_BUDGET = 200
-"""Corner vertices: the exact search runs when at most this many can lie on a shorter path."""
+"""Corner vertices: the exact search runs when at most this many can lie on a shorter path..."""
+REFINE_MAX_LENGTH = 120.0
+"""... and the path found by the descent is at most this long (cells; the field's errors, about
+half a cell, are then at most 0.4 % of the length)."""
+REFINE_MAX_GOALS = 4000
+"""... and at most this many goal centres are nearer to the start than that path's length."""
 WINDOW = 3
 """Half-width (cells) of the window over which D is evaluated at a corner vertex or a point."""
 
@@ -559,13 +564,15 @@ def _refine(gd: _GridData, start: np.ndarray, goals: np.ndarray, island: int, up
     path shorter than ``upper`` or None."""
     import heapq
 
+    if upper > REFINE_MAX_LENGTH:
+        return None
     pts_all, vcell, _ = gd.corners
     vpts = pts_all[gd.labels.ravel()[vcell] == island]
     ds = np.hypot(vpts[:, 0] - start[0], vpts[:, 1] - start[1])
     vpts, ds = vpts[ds < upper], ds[ds < upper]
     dgs = np.hypot(goals[:, 0] - start[0], goals[:, 1] - start[1])
     gidx = np.flatnonzero(dgs < upper)
-    if len(gidx) == 0 or len(vpts) > 8 * REFINE_BUDGET:
+    if len(gidx) == 0 or len(gidx) > REFINE_MAX_GOALS or len(vpts) > 8 * REFINE_BUDGET:
         return None
     gpts = goals[gidx]
     if goal_mask is None or len(gidx) <= 64:

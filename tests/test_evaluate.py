@@ -1,0 +1,227 @@
+"""The harness end to end: plugins, oracles, determinism, resume, bad policies, results schema."""
+
+import json
+import math
+import textwrap
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from sos_bench.cli import main
+from sos_bench.episodes.generate import generate_episode_set, scene_jobs
+from sos_bench.episodes.sampling import SamplingParameters
+from sos_bench.errors import PolicyError
+from sos_bench import evaluate as evaluate_mod
+from sos_bench.evaluate import EvaluationRequest, evaluate, read_trajectories
+from sos_bench.policies import load_policy, parse_policy_args
+
+MODES = ("cs", "cns", "ncns")
+
+
+@pytest.fixture(scope="module")
+def episodes_file(tmp_path_factory):
+    out = tmp_path_factory.mktemp("eval") / "eps.parquet"
+    jobs = scene_jobs(["procedural:3", "procedural:11"], 4, seed=5, split="custom",
+                      params=SamplingParameters())
+    generate_episode_set(jobs, out, workers=1, progress=False)
+    return out
+
+
+def request(episodes_file, policy, **kw):
+    return EvaluationRequest(policy=policy, policy_args=kw.pop("args", {}),
+                             episodes=episodes_file, modes=kw.pop("modes", MODES), **kw)
+
+
+def test_inspection_oracle_is_perfect_in_every_mode(episodes_file, tmp_path):
+    res = evaluate(request(episodes_file, "oracle-inspection", trajectories=True),
+                   tmp_path / "o.json", workers=1, progress=False)
+    assert res["privileged"] is True
+    for mode in MODES:
+        assert res["modes"][mode]["sr"]["mean"] >= 0.99
+        assert res["modes"][mode]["spl"]["mean"] >= 0.95
+        assert res["modes"][mode]["collisions"]["mean"] == 0
+    traj = read_trajectories(tmp_path / res["trajectories_file"])
+    assert len(traj) == 8 * 3
+    row = res["episodes"][0]
+    poses = traj[(row["episode_id"], row["mode"])]
+    steps = np.hypot(*np.diff(poses[:, :2], axis=0).T).sum()
+    assert steps == pytest.approx(row["path_length"])
+
+
+def test_navigation_oracle_succeeds_but_walks_at_least_as_far(episodes_file, tmp_path):
+    nav = evaluate(request(episodes_file, "oracle-navigation", modes=("cns",)),
+                   tmp_path / "n.json", workers=1, progress=False)
+    assert nav["modes"]["cns"]["sr"]["mean"] >= 0.99
+    for row in nav["episodes"]:
+        assert row["spl"] <= 1.0 + 1e-12
+
+
+def test_results_schema(episodes_file, tmp_path):
+    res = evaluate(request(episodes_file, "random", modes=("ncns",), seed=3),
+                   tmp_path / "r.json", workers=1, progress=False)
+    on_disk = json.loads((tmp_path / "r.json").read_text())
+    assert on_disk == json.loads(json.dumps(res))
+    for key in ("sos_bench_version", "git_hash", "episodes_sha256", "episodes_requested",
+                "episodes_evaluated", "policy", "privileged", "seed", "modes", "episodes"):
+        assert key in on_disk
+    assert on_disk["policy"] == {"id": "random", "args": {}, "name": "Random"}
+    agg = on_disk["modes"]["ncns"]
+    for metric in ("sr", "spl", "soft_spl", "collisions"):
+        assert agg[metric]["ci_low"] <= agg[metric]["mean"] <= agg[metric]["ci_high"]
+    for row in on_disk["episodes"]:
+        assert set(row) == {"episode_id", "scene_id", "mode", "success", "spl", "soft_spl",
+                            "path_length", "steps", "collisions", "outcome"}
+        assert row["outcome"] in ("success", "timeout", "collision")
+        assert (row["outcome"] == "success") == row["success"]
+        assert 0 <= row["soft_spl"] <= 1 and 0 <= row["spl"] <= 1
+        if row["outcome"] == "collision":
+            assert row["collisions"] == 1
+
+
+def test_same_results_whatever_the_worker_count(episodes_file, tmp_path):
+    one = evaluate(request(episodes_file, "random", seed=9), tmp_path / "a.json", workers=1,
+                   progress=False)
+    two = evaluate(request(episodes_file, "random", seed=9), tmp_path / "b.json", workers=2,
+                   progress=False)
+    assert one["episodes"] == two["episodes"] and one["modes"] == two["modes"]
+    other = evaluate(request(episodes_file, "random", seed=10), tmp_path / "c.json", workers=1,
+                     progress=False)
+    assert other["episodes"] != one["episodes"]
+
+
+def test_resume_skips_finished_rows_and_gives_the_same_results(episodes_file, tmp_path,
+                                                               monkeypatch):
+    full = evaluate(request(episodes_file, "random", seed=4), tmp_path / "full.json", workers=1,
+                    progress=False)
+    real = evaluate_mod.run_episode
+    calls = {"n": 0}
+
+    def dies_after_five(*args, **kw):
+        calls["n"] += 1
+        if calls["n"] > 5:
+            raise KeyboardInterrupt
+        return real(*args, **kw)
+
+    monkeypatch.setattr(evaluate_mod, "run_episode", dies_after_five)
+    with pytest.raises(KeyboardInterrupt):
+        evaluate(request(episodes_file, "random", seed=4), tmp_path / "part.json", workers=1,
+                 progress=False)
+    assert not (tmp_path / "part.json").exists()
+    assert len(list((tmp_path / "part.json.parts").glob("*-*.json"))) == 5
+    calls["n"] = -10**9
+    counted = {"n": 0}
+
+    def counting(*args, **kw):
+        counted["n"] += 1
+        return real(*args, **kw)
+
+    monkeypatch.setattr(evaluate_mod, "run_episode", counting)
+    resumed = evaluate(request(episodes_file, "random", seed=4), tmp_path / "part.json",
+                       workers=1, progress=False)
+    assert counted["n"] == 8 * 3 - 5
+    assert resumed["episodes"] == full["episodes"]
+
+
+BAD_POLICIES = textwrap.dedent('''
+    import time
+    import numpy as np
+
+    class NoAct:
+        def reset(self, *, seed): pass
+
+    class NaNAction:
+        def reset(self, *, seed): pass
+        def act(self, obs): return np.array([0.0, np.nan, 0.0])
+
+    class WrongShape:
+        def reset(self, *, seed): pass
+        def act(self, obs): return np.zeros(2)
+
+    class Raises:
+        def __init__(self): self.episodes = 0
+        def reset(self, *, seed): self.episodes += 1
+        def act(self, obs):
+            if self.episodes >= 2:
+                raise RuntimeError("boom")
+            return np.array([1.0, 0.0, 1.0])
+
+    class Hangs:
+        def reset(self, *, seed): pass
+        def act(self, obs):
+            while True:
+                time.sleep(0.01)
+
+    class Configurable:
+        name = "Configurable"
+        def __init__(self, gain=1.0, label="x"):
+            self.gain, self.label = gain, label
+        def reset(self, *, seed): pass
+        def act(self, obs): return np.array([1.0, 0.0, self.gain])
+''')
+
+
+@pytest.fixture()
+def plugin_file(tmp_path):
+    path = tmp_path / "my_policies.py"
+    path.write_text(BAD_POLICIES)
+    return path
+
+
+@pytest.mark.parametrize("cls, fragment", [
+    ("NoAct", "has no act() method"),
+    ("NaNAction", "step 0"),
+    ("WrongShape", "step 0"),
+    ("Raises", "RuntimeError: boom"),
+])
+def test_bad_policies_are_named_with_episode_and_step(episodes_file, plugin_file, tmp_path, cls,
+                                                      fragment):
+    out = tmp_path / f"{cls}.json"
+    r = CliRunner().invoke(main, ["evaluate", "--policy", f"{plugin_file}:{cls}", "--episodes",
+                                  str(episodes_file), "--mode", "cs", "--workers", "1",
+                                  "--quiet", "--out", str(out)])
+    assert r.exit_code == 2, r.output
+    assert fragment in r.output and "Traceback" not in r.output
+    if cls != "NoAct":
+        assert "episode 'procedural-3:000" in r.output and cls in r.output or "policy" in r.output
+    assert not out.exists()
+
+
+def test_an_exception_loses_no_finished_episode(episodes_file, plugin_file, tmp_path):
+    with pytest.raises(PolicyError, match="procedural-3:0001"):
+        evaluate(request(episodes_file, f"{plugin_file}:Raises", modes=("cs",)),
+                 tmp_path / "r.json", workers=1, progress=False)
+    assert len(list((tmp_path / "r.json.parts").glob("cs-*.json"))) == 1
+
+
+def test_a_hanging_policy_is_stopped_by_the_step_timeout(episodes_file, plugin_file, tmp_path):
+    with pytest.raises(PolicyError, match="did not return within 0.2 s"):
+        evaluate(request(episodes_file, f"{plugin_file}:Hangs", modes=("cs",),
+                         step_timeout=0.2), tmp_path / "h.json", workers=1, progress=False)
+
+
+def test_policy_loading_forms_and_errors(plugin_file, monkeypatch):
+    monkeypatch.syspath_prepend(str(plugin_file.parent))
+    by_module = load_policy("my_policies:Configurable", {"gain": 0.5})
+    assert by_module.policy.gain == 0.5 and by_module.name == "Configurable"
+    by_file = load_policy(f"{plugin_file}:Configurable", parse_policy_args(
+        ["gain=-1", "label=hello"]))
+    assert by_file.policy.gain == -1 and by_file.policy.label == "hello"
+    assert load_policy("random").privileged is False
+    assert load_policy("oracle-inspection").privileged is True
+    with pytest.raises(PolicyError, match="Did you mean 'Configurable'"):
+        load_policy(f"{plugin_file}:Configurabel")
+    with pytest.raises(PolicyError, match="cannot import module 'no_such_module'"):
+        load_policy("no_such_module:X")
+    with pytest.raises(PolicyError, match="Did you mean 'random'"):
+        load_policy("randon")
+    with pytest.raises(PolicyError, match="unexpected keyword"):
+        load_policy(f"{plugin_file}:Configurable", {"gian": 2})
+    with pytest.raises(PolicyError, match="not key=value"):
+        parse_policy_args(["gain"])
+
+
+def test_obstacle_avoider_moves_and_turns(episodes_file, tmp_path):
+    res = evaluate(request(episodes_file, "obstacle-avoider", modes=("cs",)),
+                   tmp_path / "oa.json", workers=1, progress=False)
+    assert sum(r["path_length"] for r in res["episodes"]) > 0
