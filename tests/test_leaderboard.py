@@ -263,3 +263,25 @@ def test_check_leaderboard(tmp_path):
     assert check_leaderboard(md, paths[:0] + paths) is False
     write_leaderboard(md, paths[:2])
     assert check_leaderboard(md, paths[:2]) and not check_leaderboard(md, paths)
+
+
+def test_committed_leaderboard_matches_its_results_and_the_committed_split():
+    import json
+    from pathlib import Path
+
+    from sos_bench.datasets import load_recipe
+    from sos_bench.episodes import file_sha256
+
+    root = Path(__file__).resolve().parents[1] / "leaderboards"
+    results = sorted((root / "sos-procedural-v1-test").glob("*.json"))
+    assert {p.stem for p in results} >= {"random", "obstacle-avoider", "oracle-navigation",
+                                         "oracle-inspection"}
+    assert check_leaderboard(root / "sos-procedural-v1-test.md", results)
+    sha = file_sha256(load_recipe("sos-procedural-v1").split("test").committed_path)
+    for path in results:
+        data = json.loads(path.read_text())
+        assert data["episodes_sha256"] == sha and data["episodes_evaluated"] == 420
+    oracle = json.loads((root / "sos-procedural-v1-test" / "oracle-inspection.json").read_text())
+    for mode in ("cs", "cns", "ncns"):
+        assert oracle["modes"][mode]["sr"]["mean"] >= 0.99
+        assert oracle["modes"][mode]["spl"]["mean"] >= 0.95
