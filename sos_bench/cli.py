@@ -10,21 +10,8 @@ from pathlib import Path
 import click
 
 from . import __version__
-from .errors import SosBenchError
-
-
-def _friendly_errors(fn):
-    """Print a SosBenchError as one line on stderr and exit 2, without a traceback."""
-
-    @functools.wraps(fn)
-    def wrapper(*args, **kwargs):
-        try:
-            return fn(*args, **kwargs)
-        except SosBenchError as err:
-            click.echo(f"error: {err}", err=True)
-            sys.exit(2)
-
-    return wrapper
+from .cli_common import _friendly_errors
+from .errors import SosBenchError  # noqa: F401
 
 
 def scene_options(fn):
@@ -155,6 +142,23 @@ def scenes_render(scene, up, floor_height, pose, width, height, out, png):
         click.echo(f"wrote {png_path}")
 
 
+def executor_options(fn):
+    """--executor, --ray-address and --no-cache (generate and evaluate)."""
+    fn = click.option("--no-cache", is_flag=True,
+                      help="Do not use the derived-data cache (grids; $SOS_BENCH_CACHE or "
+                           "~/.cache/sos-bench); SOS_BENCH_NO_CACHE=1 does the same. The cache "
+                           "never changes the output.")(fn)
+    fn = click.option("--ray-address", default=None, metavar="ADDRESS",
+                      help="With --executor ray: the cluster to use (auto, HOST:PORT or "
+                           "ray://HOST:10001); default: a local Ray runtime with --workers "
+                           "CPUs. See docs/cluster.md.")(fn)
+    fn = click.option("--executor", type=click.Choice(["local", "ray"]), default="local",
+                      show_default=True,
+                      help="Where the per-scene work runs: local processes, or Ray tasks "
+                           '(pip install "sos-bench[ray]"). Does not change the output.')(fn)
+    return fn
+
+
 @main.command()
 @click.option("--scene", "scene_args", multiple=True, metavar="SCENE",
               help="A scene to sample in (repeatable). Either --scene or --dataset.")
@@ -164,10 +168,13 @@ def scenes_render(scene, up, floor_height, pose, width, height, out, png):
 @click.option("--episodes-per-scene", type=click.IntRange(1), default=None,
               help="Episodes per scene (default: the recipe's, or 10).")
 @click.option("--seed", type=int, default=None, help="Root seed (default: the recipe's, or 0).")
-@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True,
-              help="Output Parquet file (written atomically).")
+@click.option("--out", type=click.Path(path_type=Path), required=True,
+              help="Output: FILE.parquet for one Parquet file, any other name for a folder of "
+                   "one Parquet file per scene (a dataset for pyarrow, pandas, polars, duckdb); "
+                   "written atomically.")
 @click.option("--workers", type=click.IntRange(1), default=None,
-              help="Processes across scenes (default: all cores). Does not change the output.")
+              help="Processes across scenes (default: all cores; with --executor ray, the "
+                   "local Ray runtime's CPUs). Does not change the output.")
 @click.option("--scenes-dir", type=click.Path(file_okay=False), default=None,
               help="With --dataset: the folder holding the recipe's file scenes.")
 @click.option("--min-distance", type=float, default=3.5, show_default=True,
@@ -185,18 +192,21 @@ def scenes_render(scene, up, floor_height, pose, width, height, out, png):
 @click.option("--up", type=click.Choice(["y", "z"]), default=None,
               help="Mesh scenes: the up axis (default: detected).")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
+@executor_options
 @_friendly_errors
 def generate(scene_args, dataset, split, episodes_per_scene, seed, out, workers, scenes_dir,
              min_distance, max_distance, min_ratio, max_ratio, min_island_area, max_attempts,
-             up, quiet):
+             up, quiet, executor, ray_address, no_cache):
     """Sample start/target episodes with ground truth and write them as Parquet (schema v1).
 
     Rerunning the same command after an interruption reuses the finished scenes; the same
-    arguments give the same bytes whatever the number of workers.
+    arguments give the same bytes whatever the number of workers or the executor.
     """
+    from .cache import CacheSettings
     from .datasets import load_recipe
     from .episodes.generate import generate_episode_set, scene_jobs
     from .episodes.sampling import SamplingParameters
+    from .executors import make_executor
 
     if bool(scene_args) == bool(dataset):
         raise click.UsageError("give either --scene SCENE (repeatable) or --dataset NAME")
@@ -222,8 +232,10 @@ def generate(scene_args, dataset, split, episodes_per_scene, seed, out, workers,
         raise click.UsageError(str(err)) from None
     info.update({"split": split, "seed": seed})
     jobs = scene_jobs(scene_list, episodes_per_scene, seed, split, params, up=up)
-    report = generate_episode_set(jobs, out, workers=workers, generator_info=info,
-                                  progress=not quiet)
+    with make_executor(executor, workers=workers, ray_address=ray_address) as runner:
+        report = generate_episode_set(jobs, out, executor=runner, generator_info=info,
+                                      cache=CacheSettings.from_env(disable=no_cache),
+                                      progress=not quiet)
     click.echo(f"wrote {out}: {report.episodes} episodes from {report.scenes} scene(s)"
                + (f" ({report.reused_scenes} reused from an earlier run)"
                   if report.reused_scenes else ""))
@@ -288,7 +300,7 @@ def _trajectory_overlays(results_files, episode_id, mode) -> dict:
               show_default=True, help="With --results: the mode whose trajectory to draw.")
 @_friendly_errors
 def show(episodes_file, episode_id, out, scenes_dir, results_files, mode):
-    """Draw one episode as the paper's Fig. 3: visible cells, inspection and navigation paths;
+    """Draw one episode in the layout of the paper's Figure 3: visible cells, inspection and navigation paths;
     with --results, the trajectories of evaluated methods on top (Fig. 4)."""
     from .episodes import read_episodes
     from .episodes.resolve import load_episode_scene
@@ -338,8 +350,9 @@ def _episodes_path(episodes, dataset, split) -> Path:
                    "obstacle-avoider, oracle-inspection, oracle-navigation.")
 @click.option("--policy-arg", "policy_args", multiple=True, metavar="KEY=VALUE",
               help="Constructor argument (repeatable); VALUE is parsed as JSON when it can be.")
-@click.option("--episodes", type=click.Path(dir_okay=False), default=None,
-              help="An episode file (Parquet, schema v1).")
+@click.option("--episodes", type=click.Path(), default=None,
+              help="An episode file (Parquet, schema v1) or an episode folder (one file per "
+                   "scene, as generate writes for an --out without .parquet).")
 @click.option("--dataset", default=None, help="A dataset name (its committed split is used).")
 @click.option("--split", default=None, help="With --dataset: the split.")
 @click.option("--mode", "mode", type=click.Choice(["cs", "cns", "ncns", "all"]), default="all",
@@ -348,7 +361,8 @@ def _episodes_path(episodes, dataset, split) -> Path:
 @click.option("--seed", type=int, default=0, show_default=True,
               help="Seeds the policy (per episode) and the bootstrap CIs.")
 @click.option("--workers", type=click.IntRange(1), default=None,
-              help="Processes across scenes (default: all cores). Does not change the results.")
+              help="Processes across scenes (default: all cores; with --executor ray, the "
+                   "local Ray runtime's CPUs). Does not change the results.")
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True,
               help="Results JSON (e.g. results/NAME.json).")
 @click.option("--trajectories", is_flag=True,
@@ -362,15 +376,19 @@ def _episodes_path(episodes, dataset, split) -> Path:
 @click.option("--scenes-dir", type=click.Path(file_okay=False), default=None,
               help="Where to find file scenes that moved since generation.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
+@executor_options
 @_friendly_errors
 def evaluate(policy, policy_args, episodes, dataset, split, mode, seed, workers, out,
-             trajectories, step_timeout, max_steps, max_episodes_per_scene, scenes_dir, quiet):
+             trajectories, step_timeout, max_steps, max_episodes_per_scene, scenes_dir, quiet,
+             executor, ray_address, no_cache):
     """Score a policy on an episode set: SR, SPL, SoftSPL and collisions with 95 % CIs.
 
     Rerunning the same command after an interruption skips the finished episodes; the same
-    seed gives the same results whatever the number of workers.
+    seed gives the same results whatever the number of workers or the executor.
     """
+    from .cache import CacheSettings
     from .evaluate import MODES, EvaluationRequest, evaluate as run_evaluation
+    from .executors import make_executor
     from .policies import parse_policy_args
 
     request = EvaluationRequest(policy=policy, policy_args=parse_policy_args(policy_args),
@@ -378,8 +396,10 @@ def evaluate(policy, policy_args, episodes, dataset, split, mode, seed, workers,
                                 modes=MODES if mode == "all" else (mode,), seed=seed,
                                 trajectories=trajectories, step_timeout=step_timeout,
                                 max_steps=max_steps, scenes_dir=scenes_dir,
-                                max_episodes_per_scene=max_episodes_per_scene)
-    results = run_evaluation(request, out, workers=workers, progress=not quiet)
+                                max_episodes_per_scene=max_episodes_per_scene,
+                                cache=CacheSettings.from_env(disable=no_cache))
+    with make_executor(executor, workers=workers, ray_address=ray_address) as runner:
+        results = run_evaluation(request, out, executor=runner, progress=not quiet)
     click.echo(f"wrote {out}: {results['episodes_evaluated']} episodes, policy "
                f"{results['policy']['name']}" + (" (privileged)" if results["privileged"] else ""))
     for m, agg in results["modes"].items():
@@ -417,6 +437,38 @@ def leaderboard(results_files, out, check):
         click.echo(f"wrote {out}")
     else:
         click.echo(markdown)
+
+
+@main.group()
+def cache():
+    """The derived-data cache (occupancy grids): $SOS_BENCH_CACHE, else ~/.cache/sos-bench."""
+
+
+@cache.command("info")
+@click.option("--json", "as_json", is_flag=True, help="Print path, entries and bytes as JSON.")
+@_friendly_errors
+def cache_info(as_json):
+    """Print the cache folder, its number of entries and their size."""
+    from .cache import cache_info as info
+
+    summary = info()
+    if as_json:
+        click.echo(json.dumps(summary, indent=2))
+        return
+    click.echo(f"path: {summary['path']}\nentries: {summary['entries']}\n"
+               f"size: {summary['bytes'] / 1e6:.1f} MB"
+               + ("" if summary["enabled"] else "\n(disabled by SOS_BENCH_NO_CACHE)"))
+
+
+@cache.command("clear")
+@_friendly_errors
+def cache_clear():
+    """Delete every cache entry (results never depend on the cache)."""
+    from .cache import clear_cache
+
+    removed = clear_cache()
+    click.echo(f"removed {removed['entries']} entries ({removed['bytes'] / 1e6:.1f} MB) from "
+               f"{removed['path']}")
 
 
 DEMO_POLICIES = ("random", "obstacle-avoider", "oracle-navigation", "oracle-inspection")
@@ -494,6 +546,16 @@ def demo(seed, episodes_per_scene, workers, out_dir):
     save_episode_picture(ep_grid, ep, goal_set, ep_picture, trajectories=overlays)
     click.echo(f"wrote {ep_picture}")
 
+
+def _register_extra_commands() -> None:
+    from .cli_interop import export_command, import_command
+    from .cli_learn import train_command
+
+    for command in (train_command, export_command, import_command):
+        main.add_command(command)
+
+
+_register_extra_commands()
 
 if __name__ == "__main__":
     main()

@@ -1,10 +1,13 @@
 """The evaluation runner: a policy over an episode set in one or more collision modes.
 
-Episodes are sharded by scene across processes. Episode i of the file (in file order) gets the
-policy seed ``SeedSequence(seed).spawn(n_episodes)[i]`` (first 64-bit word >> 1), the same in
-every mode, so results do not depend on the number of workers. Each finished (mode, episode) row
-is written at once, atomically, under ``<out>.parts/``; a rerun with the same arguments skips
-them. The results file (schema in docs/spec.md) is written last, atomically.
+Episodes are sharded by scene across an executor (local processes or Ray,
+``sos_bench.executors``). Episode i of the file (in file order) gets the policy seed
+``SeedSequence(seed).spawn(n_episodes)[i]`` (first 64-bit word >> 1), the same in every mode, so
+results depend on neither the number of workers nor the executor. The driver reads the episode
+set (a file or a folder) and hands every shard its scene's episodes. Each finished (mode, episode)
+row is written, atomically, under ``<out>.parts/``: at once by a local worker, by the driver when
+a Ray task returns its scene's rows. A rerun with the same arguments skips them. The results file
+(schema in docs/spec.md) is written last, atomically.
 """
 
 from __future__ import annotations
@@ -15,13 +18,13 @@ import os
 import shutil
 import signal
 import subprocess
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from . import __version__
+from .cache import CacheSettings
 from .errors import PolicyError, SosBenchError
 from .io_utils import atomic_write_text
 
@@ -44,6 +47,8 @@ class EvaluationRequest:
     scenes_dir: str | None = None
     max_episodes_per_scene: int | None = None
     """Evaluate only the first N episodes (file order) of each scene (quick runs, the demo)."""
+    cache: CacheSettings | None = None
+    """The grid cache; not part of the key (it never changes a result). None: from_env()."""
 
     def key(self, episodes_sha256: str) -> str:
         data = {"policy": self.policy, "args": self.policy_args, "episodes": episodes_sha256,
@@ -149,53 +154,80 @@ def _part_path(parts_dir: Path, mode: str, index: int) -> Path:
     return parts_dir / f"{mode}-{index:06d}.json"
 
 
-def evaluate_scene(request: EvaluationRequest, scene_id: str, indices: list[int],
-                   seeds: list[int], parts_dir: Path) -> int:
-    """Evaluate one scene's episodes (file indices) in every requested mode; returns rows written."""
-    from .episodes import read_episodes
+def evaluate_scene(request: EvaluationRequest, meta, scene_id: str, items, on_row=None
+                   ) -> list[tuple[int, str, dict]]:
+    """Evaluate one scene's episodes. items: ``(file index, episode row, policy seed, modes)``
+    for every episode with rows to compute (episode rows as ``Episode.to_row`` / the table give
+    them). Returns ``(index, mode, results row)`` for each; ``on_row`` gets each as it is done."""
+    from .cache import cached_grid
+    from .episodes import Episode
     from .episodes.resolve import load_episode_scene
     from .geodesics import distance_field
     from .policies import load_policy
     from .sim import SceneContext
     from .visibility import candidate_set
 
-    episodes, meta = read_episodes(request.episodes)
-    todo = [(i, m) for i in indices for m in request.modes
-            if not _part_path(parts_dir, m, i).exists()]
-    if not todo:
-        return 0
+    if not items:
+        return []
     scene = load_episode_scene(meta, scene_id, scenes_dir=request.scenes_dir)
-    context = SceneContext.build(scene, meta.spec)
+    context = SceneContext.build(scene, meta.spec,
+                                 grid=cached_grid(scene, meta.spec, settings=request.cache))
     loaded = load_policy(request.policy, request.policy_args)
-    written = 0
-    for i in sorted({i for i, _ in todo}):
-        ep = episodes[i]
+    done = []
+    for i, row, seed, modes in items:
+        ep = Episode.from_row(row)
         G = candidate_set(context.grid, context.caster, ep.target_position, meta.spec)
         field = distance_field(context.grid, G)
-        for mode in request.modes:
-            part = _part_path(parts_dir, mode, i)
-            if part.exists():
-                continue
-            row = run_episode(context, loaded, ep, mode, seeds[i], goal_field=field,
-                              step_timeout=request.step_timeout, max_steps=request.max_steps,
-                              keep_trajectory=request.trajectories)
-            atomic_write_text(part, json.dumps(row))
-            written += 1
-    return written
+        for mode in modes:
+            result = run_episode(context, loaded, ep, mode, seed, goal_field=field,
+                                 step_timeout=request.step_timeout, max_steps=request.max_steps,
+                                 keep_trajectory=request.trajectories)
+            if on_row is not None:
+                on_row(i, mode, result)
+            done.append((i, mode, result))
+    return done
+
+
+def _scene_to_parts(request, meta, scene_id, items, parts_dir: Path) -> int:
+    """A worker that sees the driver's files: write each row's part as soon as it is done."""
+    def write(i, mode, row):
+        atomic_write_text(_part_path(parts_dir, mode, i), json.dumps(row))
+
+    return len(evaluate_scene(request, meta, scene_id, items, on_row=write))
+
+
+def _scene_rows(request, meta, scene_id, items) -> list:
+    """A worker that may not see the driver's files (Ray): the rows, by value."""
+    return evaluate_scene(request, meta, scene_id, items)
 
 
 def evaluate(request: EvaluationRequest, out: Path, *, workers: int | None = None,
-             progress: bool = True) -> dict:
-    """Run the request and write the results JSON to ``out``; returns the results dict."""
+             executor=None, progress: bool = True) -> dict:
+    """Run the request and write the results JSON to ``out``; returns the results dict.
+
+    executor: a ``sos_bench.executors`` executor (default: ``LocalExecutor(workers)``).
+    """
+    import dataclasses
+
     from tqdm import tqdm
 
-    from .episodes import file_sha256, read_episodes
+    from .episodes import read_episodes_table
+    from .episodes.io import episodes_from_rows, episodes_sha256
+    from .executors import LocalExecutor
     from .metrics import aggregate, per_scene
     from .policies import load_policy
 
     out = Path(out)
-    episodes, meta = read_episodes(request.episodes)
-    sha = file_sha256(request.episodes)
+    if executor is None:
+        executor = LocalExecutor(workers)
+    elif workers is not None:
+        raise ValueError("give workers or executor, not both")
+    if request.cache is None:  # resolved here, in the driver, for every worker
+        request = dataclasses.replace(request, cache=CacheSettings.from_env())
+    table, meta = read_episodes_table(request.episodes)
+    table_rows = table.to_pylist()
+    episodes = episodes_from_rows(table_rows, request.episodes)
+    sha = episodes_sha256(request.episodes)
     loaded = load_policy(request.policy, request.policy_args)  # fail early, in this process
     seeds = policy_seeds(request.seed, len(episodes))
     parts_dir = out.with_name(out.name + ".parts")
@@ -215,29 +247,29 @@ def evaluate(request: EvaluationRequest, out: Path, *, workers: int | None = Non
         by_scene = {s: idx[:request.max_episodes_per_scene] for s, idx in by_scene.items()}
     selected = sorted(i for idx in by_scene.values() for i in idx)
     total = len(selected) * len(request.modes)
-    done = sum(_part_path(parts_dir, m, i).exists() for i in selected for m in request.modes)
+    shards = []
+    for scene_id, idx in by_scene.items():
+        items = []
+        for i in idx:
+            modes = tuple(m for m in request.modes if not _part_path(parts_dir, m, i).exists())
+            if modes:
+                items.append((i, table_rows[i], seeds[i], modes))
+        if items:
+            shards.append((scene_id, items))
+    done = total - sum(len(modes) for _, items in shards for *_, modes in items)
     bar = tqdm(total=total, initial=done, unit="episode", desc=f"evaluating {request.policy}",
                disable=not progress)
-    jobs = [(scene_id, idx) for scene_id, idx in by_scene.items()]
-    workers = max(1, min(workers or os.cpu_count() or 1, len(jobs)))
     try:
-        if workers == 1:
-            for scene_id, idx in jobs:
-                bar.update(evaluate_scene(request, scene_id, idx, seeds, parts_dir))
+        if executor.shares_filesystem:
+            for _, count in executor.map_unordered(
+                    _scene_to_parts, [(request, meta, s, items, parts_dir) for s, items in shards]):
+                bar.update(count)
         else:
-            import multiprocessing
-
-            ctx = multiprocessing.get_context("spawn")
-            with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-                futures = [pool.submit(evaluate_scene, request, s, idx, seeds, parts_dir)
-                           for s, idx in jobs]
-                try:
-                    for fut in futures:
-                        bar.update(fut.result())
-                except BaseException:
-                    for f in futures:
-                        f.cancel()
-                    raise
+            for _, rows in executor.map_unordered(
+                    _scene_rows, [(request, meta, s, items) for s, items in shards]):
+                for i, mode, row in rows:
+                    atomic_write_text(_part_path(parts_dir, mode, i), json.dumps(row))
+                bar.update(len(rows))
     finally:
         bar.close()
 

@@ -77,11 +77,14 @@ POINT_SOURCE_RADIUS = 2.0
 """Cells: FMM initial field radius around a point source (at least sqrt(2)/2 cell)."""
 REFINE_BUDGET = 200
 """Corner vertices: the exact search runs when at most this many can lie on a shorter path..."""
-REFINE_MAX_LENGTH = 120.0
+REFINE_MAX_LENGTH = 250.0
 """... and the path found by the descent is at most this long (cells; the field's errors, about
 half a cell, are then at most 0.4 % of the length)."""
 REFINE_MAX_GOALS = 4000
 """... and at most this many goal centres are nearer to the start than that path's length."""
+REFINE_MAX_WORK = 500_000
+"""Cells traversed by the exact search's segment tests before it stops with the best path found
+so far (a deterministic bound of its cost, about 30 ms)."""
 WINDOW = 3
 """Half-width (cells) of the window over which D is evaluated at a corner vertex or a point."""
 
@@ -433,6 +436,8 @@ def _segments_free_staged(gd: _GridData, p: np.ndarray, targets: np.ndarray) -> 
     corner vertex are blocked there), then the rest of the surviving segments."""
     d = targets - p
     length = np.maximum(np.abs(d[:, 0]), np.abs(d[:, 1]))
+    if length.sum() <= 4096:
+        return _segments_free_cells(gd, p, targets)
     ok = np.ones(len(targets), dtype=bool)
     done = 0.0
     for reach in (8.0, 64.0, np.inf):
@@ -606,7 +611,8 @@ def _refine(gd: _GridData, start: np.ndarray, goals: np.ndarray, island: int, up
     heap = [(0.0, 0)]
     best, best_goal, best_parent = upper - 1e-9, -1, -1
     goal_order = np.arange(len(gpts))
-    while heap:
+    work = 0.0
+    while heap and work < REFINE_MAX_WORK:
         f, u = heapq.heappop(heap)
         if f > g_cost[u] + hh[u] + 1e-12:
             continue  # stale entry
@@ -614,17 +620,21 @@ def _refine(gd: _GridData, start: np.ndarray, goals: np.ndarray, island: int, up
             break
         p, gu = pos[u], g_cost[u]
         dg = np.hypot(gpts[:, 0] - p[0], gpts[:, 1] - p[1])
-        cand = np.flatnonzero(gu + dg < best)
-        if len(cand):
-            cand = cand[np.lexsort((goal_order[cand], dg[cand]))]
-            k = _first_free(gd, p, gpts[cand])
-            if k >= 0:
-                best, best_goal, best_parent = gu + dg[cand[k]], int(cand[k]), u
+        cg = np.flatnonzero(gu + dg < best)
         dv = np.hypot(vpts[:, 0] - p[0], vpts[:, 1] - p[1])
         new = gu + dv
         cand = np.flatnonzero((new + h < best) & (new < g_cost[1:] - 1e-12))
+        if len(cg) + len(cand) == 0:
+            continue
+        work += dg[cg].sum() + dv[cand].sum()
+        ok = _segments_free_staged(gd, p, np.concatenate([gpts[cg], vpts[cand]]))
+        seen_g = cg[ok[:len(cg)]]
+        if len(seen_g):
+            k = seen_g[np.lexsort((goal_order[seen_g], dg[seen_g]))[0]]
+            if gu + dg[k] < best:
+                best, best_goal, best_parent = gu + dg[k], int(k), u
+        ok = ok[len(cg):]
         if len(cand):
-            ok = _segments_free_staged(gd, p, vpts[cand])
             for c in cand[ok]:
                 g_cost[c + 1] = new[c]
                 parent[c + 1] = u

@@ -437,8 +437,12 @@ class EpisodeSim:
 
     def __init__(self, context: SceneContext, episode, mode, *,
                  depth_resolution: tuple[int, int] = (128, 128), max_steps: int = MAX_STEPS,
-                 policy_name: str = "policy"):
+                 policy_name: str = "policy", success_test=None):
+        """success_test: an optional callable pose [3] -> bool replacing the visibility rule
+        (training a point-goal navigation policy ends episodes near T instead); the benchmark
+        itself never sets it."""
         self.context = context
+        self._success_test = success_test
         self.episode = episode
         self.mode = CollisionMode.parse(mode)
         height, width = (int(v) for v in depth_resolution)
@@ -498,6 +502,8 @@ class EpisodeSim:
 
     # -- dynamics ---------------------------------------------------------------------------
     def _observable(self) -> bool:
+        if self._success_test is not None:
+            return bool(self._success_test(self._pose))
         ctx = self.context
         return bool(observable(ctx.caster, self._pose[None], self._target, self._floor,
                                ctx.spec)[0])

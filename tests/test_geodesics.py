@@ -371,7 +371,9 @@ def test_path_to_a_set_is_the_nearest_single_goal(seed):
 def exact_environment(island: np.ndarray):
     """extremitypathfinder environment on the polygon of free cells (cell units): the union of
     the free cell squares on the integer lattice, shrunk by 1e-4 cell so that cells touching at a
-    corner do not connect (the grid's rule) and the solver's matrices stay regular."""
+    corner do not connect (the grid's rule) and the solver's matrices stay regular. The vertices
+    are then jittered by up to 2e-5 cell: on the exact lattice a segment can run along edges
+    through two obstacles' touching corners, which the solver takes for visible."""
     epf = pytest.importorskip("extremitypathfinder")
     shapely = pytest.importorskip("shapely")
     from shapely.geometry import box
@@ -386,9 +388,13 @@ def exact_environment(island: np.ndarray):
     if poly.geom_type != "Polygon":
         poly = max(poly.geoms, key=lambda p: p.area)
     poly = orient(poly, 1.0)  # boundary counter-clockwise, holes clockwise
+    rng = np.random.default_rng(0)
+    jitter = lambda ring: (np.asarray(ring.coords[:-1])  # noqa: E731
+                           + rng.uniform(-2e-5, 2e-5, (len(ring.coords) - 1, 2)))
+    outer, holes = jitter(poly.exterior), [jitter(h) for h in poly.interiors]
+    assert shapely.Polygon(outer, holes).is_valid
     env = epf.PolygonEnvironment()
-    env.store(np.asarray(poly.exterior.coords[:-1]),
-              [np.asarray(h.coords[:-1]) for h in poly.interiors])
+    env.store(outer, holes)
     return env
 
 

@@ -1,28 +1,32 @@
-"""Generating an episode set: scenes sharded across processes, resumable, atomic, deterministic.
+"""Generating an episode set: scenes sharded across an executor, resumable, atomic, deterministic.
 
 Scene i of the list samples its episodes from ``SeedSequence(seed).spawn(n_scenes)[i]``, so the
-output depends on the seed and the scene list only, never on the number of workers. Each
-finished scene is written at once to ``<out>.parts/<i>.parquet`` (atomically, with a key of
-everything that decides its contents); a rerun with the same arguments reuses those parts.
-The episode file is written last, atomically, and the parts folder is removed.
+output depends on the seed and the scene list only, never on the number of workers or the
+executor (local processes or Ray, ``sos_bench.executors``). Each finished scene is written at
+once to ``<out>.parts/<i>.parquet`` (atomically, with a key of everything that decides its
+contents): by the worker itself with local processes, by the driver from the bytes a Ray task
+returns. A rerun with the same arguments reuses those parts. The output is written last, in
+scene order, atomically, and the parts folder is removed: one Parquet file when ``out`` ends in
+``.parquet``, else a folder of one file per scene (``episodes/io.py``).
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
-import os
+import dataclasses
 import shutil
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from .. import __version__
+from ..cache import CacheSettings
 from ..errors import SosBenchError
+from ..io_utils import atomic_write_bytes
 from ..spec import DEFAULT_SPEC, Spec
-from .io import read_episodes, write_episodes
+from .io import episodes_to_bytes, read_episodes, write_episode_folder, write_episodes
 from .sampling import REJECTION_RULES, SamplingParameters, sample_scene_episodes
 from .schema import EpisodeSetMetadata
 
@@ -39,6 +43,9 @@ class SceneJob:
     spec: Spec
     up: str | None = None
     floor_height: float | None = None
+    cache: CacheSettings | None = None
+    """How to get the scene's grid (the derived-data cache); not part of the key: it never
+    changes the output. None: ``CacheSettings.from_env()`` where the job runs."""
 
     def key(self) -> str:
         data = {"scene": self.scene, "episodes": self.episodes, "split": self.split,
@@ -65,20 +72,25 @@ def scene_jobs(scenes: list[str], episodes_per_scene: int, seed: int, split: str
             for i, (s, seq) in enumerate(zip(scenes, sequences))]
 
 
-def run_scene_job(job: SceneJob, part_path: Path) -> None:
-    """Sample one scene's episodes and write them to part_path (atomically)."""
-    from ..grid import compute_grid
+def scene_part_bytes(job: SceneJob) -> bytes:
+    """Sample one scene's episodes; the Parquet bytes of its part file."""
+    from ..cache import cached_grid
     from ..scenes import load_scene
 
     scene = load_scene(job.scene, up=job.up, floor_height=job.floor_height, spec=job.spec)
-    grid = compute_grid(scene, job.spec)
+    grid = cached_grid(scene, job.spec, settings=job.cache)
     episodes, rejections = sample_scene_episodes(scene, grid, job.episodes, job.sequence,
                                                  job.split, job.params, job.spec)
     meta = EpisodeSetMetadata(spec=job.spec, generator={"job_key": job.key(),
                                                         "rejections": rejections},
                               scenes={scene.scene_id: {"source": job.scene,
                                                        "sha256": scene.sha256}})
-    write_episodes(part_path, episodes, meta)
+    return episodes_to_bytes(episodes, meta)
+
+
+def run_scene_job(job: SceneJob, part_path: Path) -> None:
+    """Sample one scene's episodes and write them to part_path (atomically)."""
+    atomic_write_bytes(part_path, scene_part_bytes(job))
 
 
 def _part_done(job: SceneJob, part: Path) -> bool:
@@ -92,43 +104,50 @@ def _part_done(job: SceneJob, part: Path) -> bool:
 
 
 def generate_episode_set(jobs: list[SceneJob], out: Path, *, workers: int | None = None,
-                         generator_info: dict | None = None, progress: bool = True
-                         ) -> GenerationReport:
-    """Run the jobs and write the episode set to ``out``; returns counts and rejections."""
+                         executor=None, cache: CacheSettings | None = None,
+                         generator_info: dict | None = None, progress: bool = True,
+                         partitioned: bool | None = None) -> GenerationReport:
+    """Run the jobs and write the episode set to ``out``; returns counts and rejections.
+
+    executor: a ``sos_bench.executors`` executor (default: ``LocalExecutor(workers)``).
+    cache: the grid cache settings for jobs that carry none (default: ``from_env()`` here, in
+    the driver, so a SOS_BENCH_CACHE set here is used by every worker).
+    partitioned: write a folder of one file per scene; default: unless ``out`` ends in
+    ``.parquet``. The files hold exactly the episodes of the single file, in the same order.
+    """
     from tqdm import tqdm
 
+    from ..executors import LocalExecutor
+
     out = Path(out)
+    if partitioned is None:
+        partitioned = out.suffix.lower() != ".parquet"
+    if executor is None:
+        executor = LocalExecutor(workers)
+    elif workers is not None:
+        raise ValueError("give workers or executor, not both")
+    cache = cache if cache is not None else CacheSettings.from_env()
+    jobs = [job if job.cache is not None else dataclasses.replace(job, cache=cache)
+            for job in jobs]
     parts_dir = out.with_name(out.name + ".parts")
     parts_dir.mkdir(parents=True, exist_ok=True)
     parts = [parts_dir / f"{job.index:05d}.parquet" for job in jobs]
     todo = [(job, part) for job, part in zip(jobs, parts) if not _part_done(job, part)]
     reused = len(jobs) - len(todo)
-    workers = max(1, min(workers or os.cpu_count() or 1, len(todo) or 1))
     bar = tqdm(total=len(jobs), initial=reused, unit="scene", desc="generating",
                disable=not progress)
     try:
-        if workers == 1:
-            for job, part in todo:
-                _run_reporting(job, part)
+        if executor.shares_filesystem:  # the worker writes its part: nothing finished is lost
+            for _ in executor.map_unordered(_write_part, todo):
                 bar.update(1)
-        else:
-            import multiprocessing
-
-            ctx = multiprocessing.get_context("spawn")
-            with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-                futures = [pool.submit(_run_reporting, job, part) for job, part in todo]
-                try:
-                    for fut in futures:
-                        fut.result()
-                        bar.update(1)
-                except BaseException:
-                    for f in futures:
-                        f.cancel()
-                    raise
+        else:  # the part comes back by value; the driver writes it
+            for k, data in executor.map_unordered(_part_bytes, [(job,) for job, _ in todo]):
+                atomic_write_bytes(todo[k][1], data)
+                bar.update(1)
     finally:
         bar.close()
 
-    episodes, scenes, totals, per_scene = [], {}, {r: 0 for r in REJECTION_RULES}, {}
+    per_scene_episodes, scenes, totals, per_scene = [], {}, {r: 0 for r in REJECTION_RULES}, {}
     for job, part in zip(jobs, parts):
         eps, meta = read_episodes(part)
         (scene_id, entry), = meta.scenes.items()
@@ -137,7 +156,7 @@ def generate_episode_set(jobs: list[SceneJob], out: Path, *, workers: int | None
                                 f"({scenes[scene_id]['source']} and {entry['source']}); "
                                 "scene ids must be unique within an episode set")
         scenes[scene_id] = entry
-        episodes.extend(eps)
+        per_scene_episodes.append((scene_id, eps))
         per_scene[scene_id] = meta.generator["rejections"]
         for rule, n in meta.generator["rejections"].items():
             totals[rule] = totals.get(rule, 0) + n
@@ -149,17 +168,35 @@ def generate_episode_set(jobs: list[SceneJob], out: Path, *, workers: int | None
         "rejections": per_scene,
     })
     spec = first.spec if first else DEFAULT_SPEC
-    write_episodes(out, episodes, EpisodeSetMetadata(spec=spec, generator=generator,
-                                                     scenes=scenes))
+    if partitioned:
+        write_episode_folder(out, [
+            (eps, EpisodeSetMetadata(spec=spec, generator={**generator,
+                                                           "rejections": {sid: per_scene[sid]}},
+                                     scenes={sid: scenes[sid]}))
+            for sid, eps in per_scene_episodes])
+    else:
+        episodes = [e for _, eps in per_scene_episodes for e in eps]
+        write_episodes(out, episodes, EpisodeSetMetadata(spec=spec, generator=generator,
+                                                         scenes=scenes))
     shutil.rmtree(parts_dir, ignore_errors=True)
-    return GenerationReport(episodes=len(episodes), scenes=len(jobs), reused_scenes=reused,
-                            rejections=totals)
+    return GenerationReport(episodes=sum(len(eps) for _, eps in per_scene_episodes),
+                            scenes=len(jobs), reused_scenes=reused, rejections=totals)
 
 
-def _run_reporting(job: SceneJob, part: Path) -> None:
+def _reporting(fn, job: SceneJob, *args):
     try:
-        run_scene_job(job, part)
+        return fn(job, *args)
     except SosBenchError:
         raise
     except Exception as err:  # keep the scene in the message; the traceback is not for users
         raise SosBenchError(f"{job.scene}: generation failed: {type(err).__name__}: {err}") from err
+
+
+def _write_part(job: SceneJob, part: Path) -> None:
+    """A worker that sees the driver's files: sample the scene and write its part."""
+    _reporting(run_scene_job, job, part)
+
+
+def _part_bytes(job: SceneJob) -> bytes:
+    """A worker that may not see the driver's files (Ray): the part's bytes, by value."""
+    return _reporting(scene_part_bytes, job)

@@ -1,14 +1,32 @@
-"""Write and read episode files: one Parquet file per episode set (schema in schema.py).
+"""Write and read episode sets: one Parquet file, or a folder of one Parquet file per scene.
 
 Writes are atomic (a temporary file beside the target, then os.replace) and deterministic: the
 same episodes and metadata give byte-identical files with the same pyarrow version (the file
 records pyarrow's version in its `created_by` field). Readers refuse, with ``SchemaError``
 naming the file, anything that is not a valid schema-v1 episode file.
+
+A partitioned episode set is a folder of ``NNNNN-<scene_id>.parquet`` files, one per scene in
+scene order (NNNNN the scene's index, so the file names sort in scene order), nothing else.
+Every file is a complete schema-v1 episode file on its own: its metadata's ``scenes`` and
+``generator.rejections`` list its own scene only, and ``generator.partition`` is
+``{"index": i, "count": n}``; everything else is the metadata the single file would carry.
+pyarrow.dataset, pandas, polars and duckdb read the folder as one table (no hive-style
+``key=value`` folders, whose column would clash with the ``scene_id`` column). Every reader here
+(``read_episodes``, ``read_episodes_table``) accepts the file or the folder; a folder reads as
+the concatenation of its files in partition order with the merged metadata (equal to that of the
+single file: ``partition`` dropped, ``scenes`` and ``rejections`` united), after checking that
+all n parts are there and agree. The folder is written into a hidden temporary folder beside it
+and renamed into place at the end: never half a dataset. Its ``episodes_sha256`` is the sha256
+of the concatenated hex sha256 digests of its files, in partition order.
 """
 
 from __future__ import annotations
 
 import hashlib
+import os
+import re
+import shutil
+import tempfile
 from pathlib import Path
 from typing import Sequence
 
@@ -19,8 +37,11 @@ import pyarrow.parquet as pq
 
 from sos_bench.episodes.schema import (EPISODE_SCHEMA, METADATA_KEY, POLYLINE_COLUMNS,
                                        SCHEMA_VERSION, Episode, EpisodeSetMetadata)
-from sos_bench.errors import SchemaError
+from sos_bench.errors import SchemaError, SosBenchError
 from sos_bench.io_utils import atomic_path
+
+PARTITION_KEY = "partition"
+"""``generator`` key of a partition file's metadata: ``{"index": i, "count": n}``."""
 
 ROW_GROUP_SIZE = 1024
 """Rows per Parquet row group; fixed so that the bytes do not depend on pyarrow's default."""
@@ -43,21 +64,112 @@ def write_episodes(path, episodes: Sequence[Episode], metadata: EpisodeSetMetada
     Raises ValueError on a duplicate episode_id, a scene_id missing from ``metadata.scenes``
     or a metadata schema_version other than this writer's; then nothing is written.
     """
+    table = _checked_table(episodes, metadata)
+    with atomic_path(path) as tmp:
+        pq.write_table(table, tmp, **_WRITE_OPTIONS)
+
+
+def episodes_to_bytes(episodes: Sequence[Episode], metadata: EpisodeSetMetadata) -> bytes:
+    """The bytes ``write_episodes`` would write (for shipping a part between processes)."""
+    table = _checked_table(episodes, metadata)
+    sink = pa.BufferOutputStream()
+    pq.write_table(table, sink, **_WRITE_OPTIONS)
+    return sink.getvalue().to_pybytes()
+
+
+def _checked_table(episodes, metadata) -> pa.Table:
     if not isinstance(metadata, EpisodeSetMetadata):
         raise TypeError(f"metadata must be an EpisodeSetMetadata, got {type(metadata).__name__}")
     if metadata.schema_version != SCHEMA_VERSION:
         raise ValueError(f"cannot write schema_version {metadata.schema_version!r}; this writer "
                          f"writes schema_version {SCHEMA_VERSION!r}")
-    table = _episodes_to_table(list(episodes), metadata)
-    with atomic_path(path) as tmp:
-        pq.write_table(table, tmp, **_WRITE_OPTIONS)
+    return _episodes_to_table(list(episodes), metadata)
+
+
+def partition_file_name(index: int, count: int, scene_id: str) -> str:
+    """``NNNNN-<scene_id>.parquet``: the index zero-padded (>= 5 digits) so that names sort in
+    scene order; characters other than letters, digits, ``.``, ``_`` and ``-`` become ``_``."""
+    width = max(5, len(str(max(count - 1, 0))))
+    safe = re.sub(r"[^A-Za-z0-9._-]", "_", scene_id)
+    return f"{index:0{width}d}-{safe}.parquet"
+
+
+def write_episode_folder(path, parts: Sequence[tuple[Sequence[Episode], EpisodeSetMetadata]]
+                         ) -> list[Path]:
+    """Write a partitioned episode set: part k (its episodes and its metadata, which must list
+    exactly one scene) to ``path/partition_file_name(k, n, scene_id)``, atomically as a whole.
+
+    ``generator.partition`` is set to ``{"index": k, "count": n}`` in each part's metadata.
+    An existing ``path`` is replaced only when it holds nothing but ``.parquet`` files (an
+    earlier episode folder); anything else is refused, and nothing is written.
+    """
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise SosBenchError(f"{path}: exists and is a file; an episode folder cannot replace it "
+                            "(name the output FILE.parquet for one file)")
+    if path.is_dir():
+        others = [p.name for p in path.iterdir() if p.suffix != ".parquet"]
+        if others:
+            raise SosBenchError(f"{path}: exists and holds other things than episode files "
+                                f"({', '.join(sorted(others)[:3])}); choose another --out")
+    count = len(parts)
+    tables = []
+    for index, (episodes, metadata) in enumerate(parts):
+        if len(metadata.scenes) != 1:
+            raise ValueError(f"part {index}: a partition file lists exactly one scene, got "
+                             f"{len(metadata.scenes)}")
+        generator = dict(metadata.generator)
+        generator[PARTITION_KEY] = {"index": index, "count": count}
+        metadata = EpisodeSetMetadata(spec=metadata.spec, generator=generator,
+                                      scenes=metadata.scenes,
+                                      schema_version=metadata.schema_version,
+                                      sos_bench_version=metadata.sos_bench_version)
+        (scene_id,) = metadata.scenes
+        tables.append((partition_file_name(index, count, scene_id),
+                       _checked_table(episodes, metadata)))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
+    old = None
+    try:
+        os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp makes it 0700; a dataset is for sharing
+        for name, table in tables:
+            pq.write_table(table, tmp / name, **_WRITE_OPTIONS)
+        if path.exists():
+            old = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".old", dir=path.parent))
+            os.rmdir(old)
+            os.rename(path, old)
+        os.rename(tmp, path)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        if old is not None and old.exists() and not path.exists():
+            os.rename(old, path)
+        raise
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
+    return [path / name for name, _ in tables]
+
+
+def _umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def episode_folder_files(path) -> list[Path]:
+    """The Parquet files of an episode folder, by name (names starting with . or _ skipped,
+    as pyarrow.dataset does)."""
+    return sorted(p for p in Path(path).iterdir()
+                  if p.suffix == ".parquet" and p.is_file() and not p.name.startswith((".", "_")))
 
 
 def read_episodes_table(path) -> tuple[pa.Table, EpisodeSetMetadata]:
-    """The episode columns (exactly ``EPISODE_SCHEMA``, extra columns dropped) and metadata."""
+    """The episode columns (exactly ``EPISODE_SCHEMA``, extra columns dropped) and metadata, of
+    an episode file or an episode folder (module docstring)."""
     path = Path(path)
     if not path.exists():
         raise SchemaError(f"{path}: episode file not found")
+    if path.is_dir():
+        return _read_folder_table(path)
     if not path.is_file():
         raise SchemaError(f"{path}: not a file")
     try:
@@ -73,16 +185,102 @@ def read_episodes_table(path) -> tuple[pa.Table, EpisodeSetMetadata]:
     return table.cast(EPISODE_SCHEMA), metadata
 
 
+def _read_folder_table(path: Path) -> tuple[pa.Table, EpisodeSetMetadata]:
+    files = _ordered_folder_files(path)
+    tables, metas = [], []
+    for file in files:
+        table, meta = read_episodes_table(file)
+        tables.append(table)
+        metas.append(meta)
+    metadata = _merge_metadata(path, files, metas)
+    table = pa.concat_tables(tables) if len(tables) > 1 else tables[0]
+    _check_values(path, table, metadata)  # episode ids unique across the files
+    return table, metadata
+
+
+def _ordered_folder_files(path: Path) -> list[Path]:
+    """The folder's episode files in partition order, after checking that all parts are there."""
+    files = episode_folder_files(path)
+    if not files:
+        raise SchemaError(f"{path}: a folder with no episode files (*.parquet)")
+    parts = []
+    for file in files:
+        try:
+            with pq.ParquetFile(file) as parquet:
+                meta = _read_metadata(file, parquet.schema_arrow)
+        except (pa.ArrowException, OSError) as error:
+            raise SchemaError(f"{file}: not a readable Parquet file ({error})") from None
+        parts.append(meta.generator.get(PARTITION_KEY))
+    if all(p is None for p in parts):
+        return files  # a folder of plain episode files: read in name order
+    if any(not isinstance(p, dict) for p in parts):
+        odd = files[next(k for k, p in enumerate(parts) if not isinstance(p, dict))]
+        raise SchemaError(f"{path}: {odd.name} is not a part of the same partitioned episode set")
+    counts = {p.get("count") for p in parts}
+    indices = sorted(p.get("index") for p in parts)
+    if len(counts) != 1 or indices != list(range(len(files))) or counts != {len(files)}:
+        expected = max(c for c in counts if isinstance(c, int)) if any(
+            isinstance(c, int) for c in counts) else len(files)
+        missing = sorted(set(range(expected)) - set(indices))
+        raise SchemaError(f"{path}: an incomplete or mixed partitioned episode set: "
+                          f"{len(files)} file(s) for {expected} part(s)"
+                          + (f", part(s) {missing[:5]} missing" if missing else "")
+                          + "; regenerate it")
+    return [f for _, f in sorted(zip((p["index"] for p in parts), files))]
+
+
+def _merge_metadata(path: Path, files: list[Path], metas: list[EpisodeSetMetadata]
+                    ) -> EpisodeSetMetadata:
+    def common(meta: EpisodeSetMetadata) -> dict:
+        data = meta.to_dict()
+        generator = dict(data["generator"])
+        generator.pop(PARTITION_KEY, None)
+        generator.pop("rejections", None)
+        data["generator"] = generator
+        data.pop("scenes")
+        return data
+
+    first = common(metas[0])
+    scenes, rejections = {}, {}
+    for file, meta in zip(files, metas):
+        if common(meta) != first:
+            raise SchemaError(f"{path}: {file.name} and {files[0].name} come from different "
+                              "generation runs (their spec, generator or versions differ)")
+        for scene_id, entry in meta.scenes.items():
+            if scene_id in scenes:
+                raise SchemaError(f"{path}: scene {scene_id!r} appears in two files "
+                                  f"(the second is {file.name})")
+            scenes[scene_id] = entry
+        rejections.update(meta.generator.get("rejections") or {})
+    generator = dict(metas[0].generator)
+    generator.pop(PARTITION_KEY, None)
+    if any("rejections" in m.generator for m in metas):
+        generator["rejections"] = rejections
+    return EpisodeSetMetadata(spec=metas[0].spec, generator=generator, scenes=scenes,
+                              schema_version=metas[0].schema_version,
+                              sos_bench_version=metas[0].sos_bench_version)
+
+
 def read_episodes(path) -> tuple[list[Episode], EpisodeSetMetadata]:
-    """The episodes of the file, in file order, and its metadata."""
+    """The episodes of the file (or folder), in file order, and its metadata."""
     table, metadata = read_episodes_table(path)
+    return episodes_from_table(table, path), metadata
+
+
+def episodes_from_table(table: pa.Table, path="episodes") -> list[Episode]:
+    """Episode records of the rows of a table as ``read_episodes_table`` returns it."""
+    return episodes_from_rows(table.to_pylist(), path)
+
+
+def episodes_from_rows(rows, path="episodes") -> list[Episode]:
+    """Episode records of rows (dicts, as ``pa.Table.to_pylist`` gives them)."""
     episodes = []
-    for row in table.to_pylist():
+    for row in rows:
         try:
             episodes.append(Episode.from_row(row))
         except ValueError as error:
             raise SchemaError(f"{path}: episode_id {row['episode_id']!r}: {error}") from None
-    return episodes, metadata
+    return episodes
 
 
 def file_sha256(path) -> str:
@@ -91,6 +289,19 @@ def file_sha256(path) -> str:
     with open(path, "rb") as stream:
         for block in iter(lambda: stream.read(1 << 20), b""):
             digest.update(block)
+    return digest.hexdigest()
+
+
+def episodes_sha256(path) -> str:
+    """The ``episodes_sha256`` of an episode set: ``file_sha256`` of a file; of a folder, the
+    sha256 of its files' hex digests (64 lowercase ASCII characters each) concatenated in
+    partition order (the order their rows are read in)."""
+    path = Path(path)
+    if not path.is_dir():
+        return file_sha256(path)
+    digest = hashlib.sha256()
+    for file in _ordered_folder_files(path):
+        digest.update(file_sha256(file).encode("ascii"))
     return digest.hexdigest()
 
 

@@ -1,0 +1,68 @@
+"""A policy trained with `sos-bench train`, loaded with torch alone (no stable-baselines3).
+
+    sos-bench evaluate --policy baselines/learned.py:LearnedPolicy --policy-arg weights=RUN/policy.pt ...
+
+The file holds the deterministic part of the PPO policy (features, policy MLP, action head) as
+exported by sos_bench.train.export_policy; the action is the Gaussian's mean, clipped.
+"""
+
+from pathlib import Path
+
+import numpy as np
+
+
+class LearnedPolicy:
+    name = "Learned (PPO)"
+
+    def __init__(self, weights: str, name: str | None = None):
+        import torch
+        from torch import nn
+
+        from sos_bench.train import NETWORK, _torch_modules
+
+        path = Path(weights)
+        if not path.exists():
+            raise FileNotFoundError(f"weights file {path} not found; train one with "
+                                    "`sos-bench train ... --out RUN` (it writes RUN/policy.pt)")
+        payload = torch.load(path, map_location="cpu", weights_only=False)
+        _, _, Features = _torch_modules()
+        h, w = payload["depth_resolution"]
+        self.depth_resolution = (h, w)
+        self.features = Features((h, w), payload["max_depth"])
+        layers, size = [], self.features.out_dim
+        for width in payload["network"]["net_arch"]:
+            layers += [nn.Linear(size, width), nn.Tanh()]
+            size = width
+        self.policy_net = nn.Sequential(*layers)
+        self.action_net = nn.Linear(size, 3)
+        state = payload["state_dict"]
+        self.features.load_state_dict({k[len("features_extractor.features."):]: v
+                                       for k, v in state.items()
+                                       if k.startswith("features_extractor.features.")})
+        self.policy_net.load_state_dict({k[len("mlp_extractor.policy_net."):]: v
+                                         for k, v in state.items()
+                                         if k.startswith("mlp_extractor.policy_net.")})
+        self.action_net.load_state_dict({k[len("action_net."):]: v for k, v in state.items()
+                                         if k.startswith("action_net.")})
+        for module in (self.features, self.policy_net, self.action_net):
+            module.eval()
+        self._torch = torch
+        if name:
+            self.name = name
+        self.num_timesteps = int(payload.get("num_timesteps", 0))
+
+    def reset(self, *, seed: int) -> None:
+        pass
+
+    def act_batch(self, obs_list) -> np.ndarray:
+        t = self._torch
+        with t.no_grad():
+            depth = t.as_tensor(np.stack([o["depth"] for o in obs_list]))
+            vec = t.as_tensor(np.stack([o["target_vector"] for o in obs_list]))
+            ang = t.as_tensor(np.array([[float(np.ravel(o["target_angle"])[0])] for o in obs_list]))
+            prev = t.as_tensor(np.stack([o["prev_actions"] for o in obs_list]))
+            mean = self.action_net(self.policy_net(self.features(depth, vec, ang, prev)))
+        return np.clip(mean.numpy(), [0.0, 0.0, -1.0], [1.0, 1.0, 1.0])
+
+    def act(self, obs) -> np.ndarray:
+        return self.act_batch([obs])[0]

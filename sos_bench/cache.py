@@ -1,0 +1,224 @@
+"""A cache of derived data (occupancy grids) that is expensive to recompute and never changes.
+
+``cached_grid(scene, spec)`` returns exactly what ``grid.compute_grid(scene, spec)`` returns, read
+from ``<cache>/grids/v<CACHE_FORMAT_VERSION>/<key>.npz`` when that file holds it, else computed
+and stored there. The key is the sha256 of everything the grid depends on:
+
+- the scene: the sha256 of its source file(s), the sha256 of the mesh as loaded (so the up axis
+  chosen for a mesh file counts) and the floor height (``--floor-height``);
+- the Spec (``Spec.to_dict()``, version included);
+- the cache format version, the source code of the modules that compute a grid (``grid.py``,
+  ``raycast.py``) and the versions of numpy, scipy and embreex.
+
+So the cache cannot change a result: a stale entry is simply never looked up again.
+A file that cannot be read, or whose arrays do not match the key, scene and spec, is ignored and
+rewritten. Writes go to a temporary file beside the target and are renamed into place
+(``os.replace``), so concurrent writers (workers, Ray tasks, several runs) are safe: a reader
+sees a whole file or none. A cache folder that cannot be written is not an error (the grid is
+computed every time; one warning).
+
+Location: ``$SOS_BENCH_CACHE``, else ``~/.cache/sos-bench``. Disable it with ``--no-cache`` or
+``SOS_BENCH_NO_CACHE=1``. ``sos-bench cache info`` and ``sos-bench cache clear`` inspect and
+empty it. Visibility fields are not cached: one candidate set G costs about 5 ms.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import io
+import json
+import os
+import shutil
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+CACHE_FORMAT_VERSION = "1"
+ENV_DIR = "SOS_BENCH_CACHE"
+ENV_DISABLE = "SOS_BENCH_NO_CACHE"
+_GRID_ARRAYS = {"free": np.bool_, "occupied": np.bool_, "floor": np.bool_, "islands": np.int32}
+
+
+def default_cache_dir() -> Path:
+    """``$SOS_BENCH_CACHE`` if set, else ``~/.cache/sos-bench``."""
+    root = os.environ.get(ENV_DIR)
+    return Path(root).expanduser() if root else Path.home() / ".cache" / "sos-bench"
+
+
+def _env_disabled() -> bool:
+    return os.environ.get(ENV_DISABLE, "").strip().lower() not in ("", "0", "false", "no")
+
+
+@dataclass(frozen=True)
+class CacheSettings:
+    """Whether to use the cache and where. root None: ``default_cache_dir()`` of the process
+    that does the work (on a Ray cluster, each node's own cache unless SOS_BENCH_CACHE is set
+    where the command runs: then that path is used everywhere, e.g. on a shared filesystem)."""
+
+    enabled: bool = True
+    root: str | None = None
+
+    @classmethod
+    def from_env(cls, *, disable: bool = False) -> "CacheSettings":
+        """The settings of this process: ``disable`` (``--no-cache``), SOS_BENCH_NO_CACHE and
+        SOS_BENCH_CACHE."""
+        return cls(enabled=not disable and not _env_disabled(),
+                   root=os.environ.get(ENV_DIR) or None)
+
+    @property
+    def directory(self) -> Path:
+        return Path(self.root).expanduser() if self.root else default_cache_dir()
+
+
+DISABLED = CacheSettings(enabled=False)
+
+
+# --------------------------------------------------------------------------------------------
+# Keys
+# --------------------------------------------------------------------------------------------
+
+def spec_digest(spec) -> str:
+    return hashlib.sha256(json.dumps(spec.to_dict(), sort_keys=True).encode()).hexdigest()
+
+
+@functools.lru_cache(maxsize=1)
+def _code_and_libraries() -> dict:
+    from importlib import metadata
+
+    from . import __version__, grid, raycast
+
+    code = hashlib.sha256()
+    for module in (grid, raycast):
+        try:
+            code.update(Path(module.__file__).read_bytes())
+        except (OSError, TypeError):
+            code.update(f"{module.__name__}@{__version__}".encode())
+    libraries = {}
+    for name in ("numpy", "scipy", "embreex"):
+        try:
+            libraries[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            libraries[name] = "unknown"
+    return {"code": code.hexdigest(), "libraries": libraries}
+
+
+def grid_key(scene, spec=None) -> str:
+    """The cache key of ``compute_grid(scene, spec)`` (hex sha256; see the module docstring)."""
+    from .spec import DEFAULT_SPEC
+
+    data = {"kind": "grid", "format": CACHE_FORMAT_VERSION, "scene_sha256": scene.sha256,
+            "mesh_sha256": scene.mesh_sha256(), "floor_height": float(scene.floor_height).hex(),
+            "spec": spec_digest(spec or DEFAULT_SPEC), **_code_and_libraries()}
+    return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()
+
+
+def grid_path(settings: CacheSettings, key: str) -> Path:
+    return settings.directory / "grids" / f"v{CACHE_FORMAT_VERSION}" / f"{key}.npz"
+
+
+# --------------------------------------------------------------------------------------------
+# Grids
+# --------------------------------------------------------------------------------------------
+
+def cached_grid(scene, spec=None, *, settings: CacheSettings | None = None):
+    """``compute_grid(scene, spec)``, through the cache (settings default: ``from_env()``)."""
+    from .grid import compute_grid
+    from .spec import DEFAULT_SPEC
+
+    spec = spec or DEFAULT_SPEC
+    settings = settings if settings is not None else CacheSettings.from_env()
+    if not settings.enabled:
+        return compute_grid(scene, spec)
+    key = grid_key(scene, spec)
+    path = grid_path(settings, key)
+    grid = _load_grid(path, key, scene, spec)
+    if grid is None:
+        grid = compute_grid(scene, spec)
+        _store_grid(path, key, grid)
+    return grid
+
+
+def _load_grid(path: Path, key: str, scene, spec):
+    """The grid stored at path, or None when it is missing, unreadable or not this grid's."""
+    from .grid import Grid
+
+    if not path.is_file():
+        return None
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            if str(data["key"][()]) != key:
+                return None
+            arrays = {name: data[name] for name in _GRID_ARRAYS}
+            resolution = float(data["resolution"][()])
+            origin = np.asarray(data["origin"])
+            floor_height = float(data["floor_height"][()])
+    except Exception:  # corrupt, truncated, not a zip, missing arrays: recompute and rewrite
+        return None
+    shape = arrays["free"].shape
+    if (len(shape) != 2 or any(a.shape != shape or a.dtype != dtype
+                               for (name, dtype), a in zip(_GRID_ARRAYS.items(), arrays.values()))
+            or origin.shape != (2,) or origin.dtype != np.float64
+            or resolution != float(spec.grid_resolution)
+            or floor_height != float(scene.floor_height)):
+        return None
+    return Grid(free=arrays["free"], occupied=arrays["occupied"], floor=arrays["floor"],
+                islands=arrays["islands"], resolution=resolution, origin=origin,
+                floor_height=floor_height)
+
+
+_warned_unwritable = False
+
+
+def _store_grid(path: Path, key: str, grid) -> None:
+    global _warned_unwritable
+    from .io_utils import atomic_write_bytes
+
+    buf = io.BytesIO()
+    np.savez_compressed(buf, key=np.str_(key), free=grid.free, occupied=grid.occupied,
+                        floor=grid.floor, islands=grid.islands,
+                        resolution=np.float64(grid.resolution),
+                        origin=np.asarray(grid.origin, dtype=np.float64),
+                        floor_height=np.float64(grid.floor_height))
+    try:
+        atomic_write_bytes(path, buf.getvalue())
+    except OSError as err:
+        if not _warned_unwritable:
+            warnings.warn(f"sos-bench cache {path.parent} is not writable ({err}); grids are "
+                          f"recomputed every time (set {ENV_DIR} or use --no-cache)",
+                          RuntimeWarning, stacklevel=3)
+            _warned_unwritable = True
+
+
+# --------------------------------------------------------------------------------------------
+# `sos-bench cache info | clear`
+# --------------------------------------------------------------------------------------------
+
+def _entries(directory: Path) -> list[Path]:
+    grids = directory / "grids"
+    if not grids.is_dir():
+        return []
+    return sorted(p for p in grids.rglob("*") if p.is_file())
+
+
+def cache_info(directory=None) -> dict:
+    """{path, entries, bytes, enabled} of the cache folder (default: ``default_cache_dir()``)."""
+    directory = Path(directory) if directory else default_cache_dir()
+    files = [p for p in _entries(directory) if p.suffix == ".npz" and not p.name.startswith(".")]
+    return {"path": str(directory), "entries": len(files),
+            "bytes": sum(p.stat().st_size for p in _entries(directory)),
+            "enabled": not _env_disabled()}
+
+
+def clear_cache(directory=None) -> dict:
+    """Delete every cache entry (the ``grids`` folder, nothing else); returns what was there."""
+    directory = Path(directory) if directory else default_cache_dir()
+    info = cache_info(directory)
+    shutil.rmtree(directory / "grids", ignore_errors=True)
+    try:
+        directory.rmdir()  # only when now empty
+    except OSError:
+        pass
+    return info

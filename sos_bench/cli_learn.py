@@ -1,0 +1,48 @@
+"""`sos-bench train`: PPO training from the command line (needs the `learn` extra)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from .cli_common import _friendly_errors
+
+
+@click.command("train")
+@click.option("--task", type=click.Choice(["inspection", "pointnav"]), required=True,
+              help="inspection: the paper's reward (sos); pointnav: DD-PPO-style point-goal.")
+@click.option("--steps", type=click.IntRange(1), required=True, help="Total environment steps.")
+@click.option("--envs", type=click.IntRange(1), default=8, show_default=True,
+              help="Parallel environments.")
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True,
+              help="Run folder: checkpoints/, logs/ (TensorBoard, CSV), learning_curve.csv, "
+                   "policy.pt (torch-only export).")
+@click.option("--episodes", type=click.Path(dir_okay=False), required=True,
+              help="Training episodes (e.g. the train split: sos-bench generate --dataset "
+                   "sos-procedural-v1 --split train --out train.parquet).")
+@click.option("--mode", type=click.Choice(["cs", "cns", "ncns"]), default="ncns",
+              show_default=True, help="Collision mode while training (ncns: a collision ends "
+                                      "the episode with -10, as in the paper).")
+@click.option("--depth-size", type=click.IntRange(36, 512), default=64, show_default=True,
+              help="Square depth image side (px).")
+@click.option("--resume", is_flag=True, help="Continue from the newest checkpoint in --out.")
+@click.option("--checkpoint-every", type=click.IntRange(1), default=50_000, show_default=True)
+@click.option("--subprocess", is_flag=True, help="Environments in subprocesses (SubprocVecEnv).")
+@click.option("--torch-threads", type=click.IntRange(1), default=1, show_default=True)
+@_friendly_errors
+def train_command(task, steps, envs, seed, out, episodes, mode, depth_size, resume,
+                  checkpoint_every, subprocess, torch_threads):
+    """Train a policy with PPO (stable-baselines3) on CPU and export it for torch-only use."""
+    try:
+        from .train import train
+    except ImportError as err:  # pragma: no cover - depends on the install
+        raise click.ClickException(f"training needs the learn extra ({err}); install with: "
+                                   "pip install 'sos-bench[learn]'") from None
+    policy = train(task, steps, envs, seed, out, episodes=episodes,
+                   depth_resolution=(depth_size, depth_size), mode=mode, resume=resume,
+                   checkpoint_every=checkpoint_every, subprocess=subprocess,
+                   torch_threads=torch_threads)
+    click.echo(f"wrote {policy}; evaluate it with: sos-bench evaluate --policy "
+               f"baselines/learned.py:LearnedPolicy --policy-arg weights={policy} ...")

@@ -1,0 +1,175 @@
+"""Gymnasium environments over sos-bench episodes, reusing the harness simulator (sos_bench.sim).
+
+    import gymnasium as gym
+    import sos_bench.envs  # registers the ids
+    env = gym.make("sos/Inspection-v1", episodes="datasets/sos-procedural-v1/test.parquet")
+    # in subprocesses (SubprocVecEnv), name the module so that gym.make imports it:
+    env = gym.make("sos_bench.envs:sos/Inspection-v1", episodes=...)
+
+Ids: ``sos/Inspection-v1`` (the paper's reward, sos_bench.rewards; episodes end when the target
+becomes visible, on a collision, or after max_steps) and ``sos/PointNav-v1`` (habitat-style
+point-goal reward; episodes end within 0.2 m of the target, on a collision or after max_steps).
+Collisions end an episode with -10, as in the paper's training (mode ``ncns``); pass
+``mode="cs"`` or ``"cns"`` to train with collisions allowed.
+
+The observation is a Dict with exactly what the harness gives a plugin, produced by the same
+``sim.make_observation``: ``depth`` float32 [H, W], ``target_vector`` [2], ``target_angle`` [1],
+``prev_actions`` [3, 3], ``step`` [1] (scalars as 1-element arrays). The action is a Box of 3
+with the simulator's semantics (u1 <= 0.5 forward by u2 * 0.35 m, else turn by u3 * pi/4).
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from . import rewards
+from .sim import EpisodeSim, SceneContext
+
+TASKS = ("inspection", "pointnav")
+_FIELD_CACHE = 256
+
+
+def observation_space(depth_resolution, max_depth: float, max_steps: int) -> spaces.Dict:
+    h, w = depth_resolution
+    return spaces.Dict({
+        "depth": spaces.Box(0.0, max_depth, (h, w), np.float32),
+        "target_vector": spaces.Box(-np.inf, np.inf, (2,), np.float64),
+        "target_angle": spaces.Box(-np.pi, np.pi, (1,), np.float64),
+        "prev_actions": spaces.Box(np.tile([0.0, 0.0, -1.0], (3, 1)), np.ones((3, 3)), (3, 3),
+                                   np.float64),
+        "step": spaces.Box(0, max_steps, (1,), np.int64),
+    })
+
+
+def to_env_observation(obs: dict) -> dict:
+    """The harness observation with its scalars as 1-element arrays (the Dict space's form)."""
+    return {"depth": obs["depth"], "target_vector": obs["target_vector"],
+            "target_angle": np.array([obs["target_angle"]], dtype=np.float64),
+            "prev_actions": obs["prev_actions"],
+            "step": np.array([obs["step"]], dtype=np.int64)}
+
+
+class SosEnv(gym.Env):
+    metadata = {"render_modes": []}
+
+    def __init__(self, episodes=None, *, task: str = "inspection", mode: str = "ncns",
+                 depth_resolution=(64, 64), max_steps: int = 100, scenes_dir=None):
+        from .datasets import load_recipe
+        from .episodes import read_episodes
+
+        if task not in TASKS:
+            raise ValueError(f"task must be one of {TASKS}, got {task!r}")
+        if episodes is None:
+            episodes = load_recipe("sos-procedural-v1").split("test").committed_path
+        if isinstance(episodes, (str, Path)):
+            self._episodes, self._meta = read_episodes(episodes)
+        else:
+            self._episodes, self._meta = list(episodes[0]), episodes[1]
+        if not self._episodes:
+            raise ValueError("no episodes")
+        self.task, self.mode, self.max_steps = task, mode, int(max_steps)
+        self.depth_resolution = tuple(int(v) for v in depth_resolution)
+        self.scenes_dir = scenes_dir
+        spec = self._meta.spec
+        self.observation_space = observation_space(self.depth_resolution, spec.max_depth,
+                                                   self.max_steps)
+        self.action_space = spaces.Box(np.array([0.0, 0.0, -1.0], np.float32),
+                                       np.ones(3, np.float32), (3,), np.float32)
+        self._contexts: dict = {}
+        self._fields: OrderedDict = OrderedDict()
+        self.sim: EpisodeSim | None = None
+        self.episode = None
+
+    # -- scenes and episodes --------------------------------------------------------------------
+    def _context(self, scene_id: str) -> SceneContext:
+        if scene_id not in self._contexts:
+            from .episodes.resolve import load_episode_scene
+
+            scene = load_episode_scene(self._meta, scene_id, scenes_dir=self.scenes_dir)
+            self._contexts[scene_id] = SceneContext.build(scene, self._meta.spec)
+        return self._contexts[scene_id]
+
+    def _distance_to_target(self, context, episode) -> np.ndarray:
+        key = episode.episode_id
+        if key not in self._fields:
+            from .geodesics import distance_field
+            from .groundtruth import navigation_goal
+
+            goal = navigation_goal(context.grid, episode.target_position[:2])
+            self._fields[key] = distance_field(context.grid, goal).astype(np.float32)
+            if len(self._fields) > _FIELD_CACHE:
+                self._fields.popitem(last=False)
+        return self._fields[key]
+
+    def _geodesic(self, xy) -> float:
+        (r,), (c,) = self.sim.context.grid.world_to_cell(np.asarray(xy, float).reshape(1, 2))
+        value = float(self._field[r, c])
+        return value if np.isfinite(value) else float(np.hypot(*(self._target_xy - xy))) + 10.0
+
+    # -- gymnasium API ----------------------------------------------------------------------
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        options = options or {}
+        if "episode_id" in options:
+            matches = [e for e in self._episodes if e.episode_id == options["episode_id"]]
+            if not matches:
+                raise ValueError(f"no episode {options['episode_id']!r}")
+            self.episode = matches[0]
+        elif "episode_index" in options:
+            self.episode = self._episodes[int(options["episode_index"])]
+        else:
+            self.episode = self._episodes[int(self.np_random.integers(len(self._episodes)))]
+        context = self._context(self.episode.scene_id)
+        self._target_xy = np.asarray(self.episode.target_position[:2], float)
+        success_test = None
+        if self.task == "pointnav":
+            self._field = self._distance_to_target(context, self.episode)
+            radius = rewards.POINTNAV_SUCCESS_RADIUS
+            success_test = lambda pose: float(np.hypot(*(pose[:2] - self._target_xy))) <= radius  # noqa: E731
+        self.sim = EpisodeSim(context, self.episode, self.mode,
+                              depth_resolution=self.depth_resolution, max_steps=self.max_steps,
+                              policy_name="agent", success_test=success_test)
+        obs = self.sim.reset()
+        start = self.sim.pose[:2]
+        self._history = [start.copy(), start.copy(), start.copy()]  # 1, 2, 3 steps ago
+        if self.task == "pointnav":
+            self._last_geodesic = self._geodesic(start)
+        return to_env_observation(obs), {"episode_id": self.episode.episode_id}
+
+    def step(self, action):
+        if self.sim is None:
+            raise RuntimeError("call reset() before step()")
+        prev_xy = self.sim.pose[:2]
+        obs, done, info = self.sim.step(action)
+        pose = self.sim.pose
+        if done and self.sim.outcome is not None:
+            reward = rewards.terminal_reward(self.sim.outcome)
+            info["reward_terms"] = {"terminal": reward}
+        elif self.task == "inspection":
+            terms = rewards.inspection_reward_terms(prev_xy, pose[:2], pose[2],
+                                                    np.array(self._history), self._target_xy,
+                                                    self.episode.inspection_goal[:2])
+            reward = float(sum(terms.values()))
+            info["reward_terms"] = terms
+        else:
+            d = self._geodesic(pose[:2])
+            reward = rewards.pointnav_step_reward(self._last_geodesic, d)
+            self._last_geodesic = d
+            info["reward_terms"] = {"progress_and_slack": reward}
+        self._history = [pose[:2].copy()] + self._history[:2]
+        info["episode_id"] = self.episode.episode_id
+        return to_env_observation(obs), float(reward), bool(done), False, info
+
+
+def _register() -> None:
+    for env_id, task in (("sos/Inspection-v1", "inspection"), ("sos/PointNav-v1", "pointnav")):
+        if env_id not in gym.registry:
+            gym.register(env_id, entry_point="sos_bench.envs:SosEnv", kwargs={"task": task})
+
+
+_register()

@@ -1,0 +1,206 @@
+"""Where the per-scene work of `generate` and `evaluate` runs: local processes or a Ray cluster.
+
+Both commands shard their work by scene and give every shard exactly the same inputs whatever
+runs it; the driver merges the shards' outputs in scene order. So the executor, like the number
+of workers, never changes an output byte.
+
+An executor has one operation, ``map_unordered(fn, args_list)``: call ``fn(*args)`` for every
+tuple of ``args_list`` and yield ``(index, result)`` pairs as the calls finish (any order).
+``fn`` must be a module-level function (it is pickled by reference) and its arguments and result
+picklable. On an error (or KeyboardInterrupt) in a call, the calls not yet started are cancelled
+and the error is raised in the driver, unwrapped (a SosBenchError keeps its one-line message).
+
+``shares_filesystem`` says whether the calls see the driver's files: True for local processes,
+so a shard may write its finished part itself (resume keeps every finished row); False for Ray,
+where results always come back to the driver by value and the driver writes them (a cluster
+needs a shared filesystem for the scene files only, never for outputs).
+
+Ray is an optional dependency (``pip install "sos-bench[ray]"``): this module imports it only
+when a RayExecutor is made.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Any, Callable, Iterator, Sequence
+
+from .errors import SosBenchError
+
+EXECUTORS = ("local", "ray")
+
+RAY_INSTALL_HINT = ('pip install "sos-bench[ray]" (or pip install "ray[default]") in the '
+                    'environment that runs sos-bench')
+
+
+class Executor:
+    """Base class: ``map_unordered``, ``run`` (results in input order) and a context manager."""
+
+    name = "executor"
+    shares_filesystem = True
+
+    def map_unordered(self, fn: Callable, args_list: Sequence[tuple]) -> Iterator[tuple[int, Any]]:
+        raise NotImplementedError
+
+    def run(self, fn: Callable, args_list: Sequence[tuple]) -> list:
+        """``[fn(*args) for args in args_list]``, computed by this executor."""
+        args_list = list(args_list)
+        results: list = [None] * len(args_list)
+        for index, result in self.map_unordered(fn, args_list):
+            results[index] = result
+        return results
+
+    def close(self) -> None:
+        """Release what the executor started (a no-op for local processes)."""
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def describe(self) -> str:
+        return self.name
+
+
+class LocalExecutor(Executor):
+    """Processes on this machine (``spawn`` start method: no state inherited from the driver).
+
+    workers: the most processes at once (default: all cores); never more than there are calls.
+    With one process (or one call) the calls run in the driver's own process, one after another.
+    """
+
+    name = "local"
+    shares_filesystem = True
+
+    def __init__(self, workers: int | None = None):
+        if workers is not None and int(workers) < 1:
+            raise ValueError(f"workers must be >= 1, got {workers!r}")
+        self.workers = None if workers is None else int(workers)
+
+    def pool_size(self, calls: int) -> int:
+        return max(1, min(self.workers or os.cpu_count() or 1, calls or 1))
+
+    def map_unordered(self, fn, args_list):
+        args_list = list(args_list)
+        if self.pool_size(len(args_list)) == 1:
+            for index, args in enumerate(args_list):
+                yield index, fn(*args)
+            return
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+
+        ctx = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=self.pool_size(len(args_list)),
+                                 mp_context=ctx) as pool:
+            futures = {pool.submit(fn, *args): index for index, args in enumerate(args_list)}
+            try:
+                for future in as_completed(futures):
+                    yield futures[future], future.result()
+            except BaseException:  # an error, Ctrl-C or the consumer stopping: start no more
+                for future in futures:
+                    future.cancel()
+                raise
+
+    def describe(self) -> str:
+        return f"local ({self.workers or os.cpu_count() or 1} worker(s))"
+
+
+def import_ray():
+    """The ``ray`` module, or a SosBenchError saying how to install it."""
+    try:
+        import ray
+    except ImportError as err:
+        raise SosBenchError(f"--executor ray needs Ray, which is not installed ({err}); install "
+                            f"it with: {RAY_INSTALL_HINT}") from None
+    return ray
+
+
+class RayExecutor(Executor):
+    """Ray tasks (one CPU each): a local Ray runtime, or a running cluster.
+
+    address: None starts a local runtime on this machine (unless one is already running in this
+    process, or RAY_ADDRESS names a cluster); "auto" or "HOST:PORT" (or "ray://HOST:10001")
+    connects to a cluster started with `ray start --head`. num_cpus: the CPUs of a local runtime
+    (default: all cores); not allowed with an address (the cluster decides).
+    The runtime is started on the first ``map_unordered`` and shut down by ``close`` only when
+    this executor started it.
+    """
+
+    name = "ray"
+    shares_filesystem = False
+
+    def __init__(self, address: str | None = None, num_cpus: int | None = None, *,
+                 log_to_driver: bool = True):
+        self._ray = import_ray()
+        if address and num_cpus is not None:
+            raise SosBenchError("--workers (Ray's num_cpus) applies to a local Ray runtime only; "
+                                "a cluster (--ray-address) runs as many tasks as it has CPUs")
+        self.address = address or None
+        self.num_cpus = None if num_cpus is None else int(num_cpus)
+        self.log_to_driver = log_to_driver
+        self._started = False
+
+    def _ensure_runtime(self):
+        ray = self._ray
+        if not ray.is_initialized():
+            kwargs: dict = {"include_dashboard": False, "log_to_driver": self.log_to_driver}
+            if self.address:
+                kwargs["address"] = self.address
+            elif self.num_cpus is not None:
+                kwargs["num_cpus"] = self.num_cpus
+            try:
+                ray.init(**kwargs)
+            except (ConnectionError, ValueError, RuntimeError) as err:
+                where = self.address or "a local Ray runtime"
+                raise SosBenchError(f"cannot start or connect to {where}: {err}") from None
+            self._started = True
+        return ray
+
+    def map_unordered(self, fn, args_list):
+        args_list = list(args_list)
+        if not args_list:
+            return
+        ray = self._ensure_runtime()
+        remote = ray.remote(num_cpus=1)(fn)
+        index_of = {remote.remote(*args): index for index, args in enumerate(args_list)}
+        pending = list(index_of)
+        try:
+            while pending:
+                ready, pending = ray.wait(pending, num_returns=1)
+                for ref in ready:
+                    try:
+                        result = ray.get(ref)
+                    except ray.exceptions.RayTaskError as err:
+                        cause = getattr(err, "cause", None)
+                        if isinstance(cause, BaseException):
+                            raise cause from None
+                        raise
+                    yield index_of[ref], result
+        except BaseException:
+            for ref in pending:
+                try:
+                    ray.cancel(ref)
+                except Exception:  # already finished or gone: nothing to cancel
+                    pass
+            raise
+
+    def close(self) -> None:
+        if self._started:
+            self._ray.shutdown()
+            self._started = False
+
+    def describe(self) -> str:
+        return f"ray ({self.address or 'local runtime'})"
+
+
+def make_executor(kind: str = "local", *, workers: int | None = None,
+                  ray_address: str | None = None) -> Executor:
+    """The executor the command-line options name (``--executor``, ``--workers``,
+    ``--ray-address``). With Ray, ``workers`` is the local runtime's CPU count."""
+    if kind not in EXECUTORS:
+        raise SosBenchError(f"unknown executor {kind!r}; choose one of {', '.join(EXECUTORS)}")
+    if kind == "local":
+        if ray_address:
+            raise SosBenchError("--ray-address needs --executor ray")
+        return LocalExecutor(workers)
+    return RayExecutor(address=ray_address, num_cpus=workers)

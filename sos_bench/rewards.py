@@ -1,0 +1,67 @@
+"""Training rewards as plain functions (paper Table II; habitat's PointNav reward).
+
+Inspection (the paper's method), at step k with positions p (world xy):
+  terminal:  r_T = +10 on success, -10 on collision or timeout (both end the episode);
+  otherwise  r_orient + r_nav + r_move + r_exp, with
+    r_orient = 0.2 (d~ . n) if d~ . n > 0 else (d~ . n), d~ the unit vector from p_k to T,
+               n the heading (cos yaw, sin yaw);
+    r_nav    = 2.5 (||p_{k-1} - G_opt|| - ||p_k - G_opt||);
+    r_move   = -0.5 if max_{j=1,2,3} ||p_k - p_{k-j}|| < s_max / 4 else 0 (positions before
+               the start count as the start);
+    r_exp    = -0.05.
+PointNav (the DD-PPO-style baseline): terminal +10 on reaching within 0.2 m of T, -10 on collision
+or timeout; otherwise the geodesic progress (d_{k-1} - d_k) to T minus a slack of 0.01.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+S_MAX = 0.35
+SUCCESS_REWARD = 10.0
+FAILURE_REWARD = -10.0
+ORIENT_POSITIVE_SCALE = 0.2
+NAV_SCALE = 2.5
+MOVE_PENALTY = -0.5
+STEP_PENALTY = -0.05
+POINTNAV_SLACK = -0.01
+POINTNAV_SUCCESS_RADIUS = 0.2
+
+
+def terminal_reward(outcome: str) -> float:
+    return SUCCESS_REWARD if outcome == "success" else FAILURE_REWARD
+
+
+def orientation_reward(xy, yaw: float, target_xy) -> float:
+    d = np.asarray(target_xy, float) - np.asarray(xy, float)
+    norm = float(np.hypot(*d))
+    if norm == 0.0:
+        return 0.0
+    dot = float((d[0] * math.cos(yaw) + d[1] * math.sin(yaw)) / norm)
+    return ORIENT_POSITIVE_SCALE * dot if dot > 0 else dot
+
+
+def navigation_reward(prev_xy, xy, goal_xy) -> float:
+    g = np.asarray(goal_xy, float)
+    return NAV_SCALE * (float(np.hypot(*(np.asarray(prev_xy, float) - g)))
+                        - float(np.hypot(*(np.asarray(xy, float) - g))))
+
+
+def movement_penalty(xy, previous_xy) -> float:
+    """previous_xy: [3, 2], the positions 1, 2 and 3 steps ago."""
+    disp = np.hypot(*(np.asarray(previous_xy, float) - np.asarray(xy, float)).T)
+    return MOVE_PENALTY if float(disp.max()) < S_MAX / 4 else 0.0
+
+
+def inspection_reward_terms(prev_xy, xy, yaw, previous_xy, target_xy, goal_xy) -> dict:
+    """The dense terms of a non-terminal step (their sum is the reward)."""
+    return {"orient": orientation_reward(xy, yaw, target_xy),
+            "nav": navigation_reward(prev_xy, xy, goal_xy),
+            "move": movement_penalty(xy, previous_xy),
+            "exp": STEP_PENALTY}
+
+
+def pointnav_step_reward(prev_distance: float, distance: float) -> float:
+    return float(prev_distance - distance) + POINTNAV_SLACK

@@ -1,0 +1,245 @@
+"""PPO training (stable-baselines3) of the paper's policy and of a DD-PPO-style point-goal baseline.
+
+Network (paper Fig. 5): a three-layer CNN on the depth image (normalised by max_depth), single
+linear layers on the target vector, the target angle and the past three actions, concatenated,
+then MLP heads for the policy and the value (64, 64). Checkpoints are SB3 zip files; the policy
+part is also exported as a plain torch state dict that `baselines/learned.py` loads with torch
+alone (no stable-baselines3 at evaluation time).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import time
+from collections import deque
+from pathlib import Path
+
+import numpy as np
+
+# "module:id" makes gym.make import the module (and so register the ids) in subprocesses too
+TASK_ENV = {"inspection": "sos_bench.envs:sos/Inspection-v1",
+            "pointnav": "sos_bench.envs:sos/PointNav-v1"}
+NETWORK = {"cnn_out": 128, "vector_out": 32, "angle_out": 16, "actions_out": 32,
+           "net_arch": [64, 64]}
+
+
+def _torch_modules():
+    import torch
+    from torch import nn
+
+    class Features(nn.Module):
+        """depth [B, H, W] (m), target_vector [B, 2], target_angle [B, 1], prev_actions [B, 3, 3]."""
+
+        def __init__(self, depth_shape, max_depth: float):
+            super().__init__()
+            h, w = depth_shape
+            self.max_depth = float(max_depth)
+            self.cnn = nn.Sequential(
+                nn.Conv2d(1, 32, 8, stride=4), nn.ReLU(),
+                nn.Conv2d(32, 64, 4, stride=2), nn.ReLU(),
+                nn.Conv2d(64, 64, 3, stride=1), nn.ReLU(), nn.Flatten())
+            with torch.no_grad():
+                n = self.cnn(torch.zeros(1, 1, h, w)).shape[1]
+            self.cnn_head = nn.Sequential(nn.Linear(n, NETWORK["cnn_out"]), nn.ReLU())
+            self.vector = nn.Sequential(nn.Linear(2, NETWORK["vector_out"]), nn.ReLU())
+            self.angle = nn.Sequential(nn.Linear(1, NETWORK["angle_out"]), nn.ReLU())
+            self.actions = nn.Sequential(nn.Linear(9, NETWORK["actions_out"]), nn.ReLU())
+            self.out_dim = sum(NETWORK[k] for k in ("cnn_out", "vector_out", "angle_out",
+                                                     "actions_out"))
+
+        def forward(self, depth, target_vector, target_angle, prev_actions):
+            d = (depth.float() / self.max_depth).unsqueeze(1)
+            return torch.cat([self.cnn_head(self.cnn(d)),
+                              self.vector(target_vector.float() / 5.0),
+                              self.angle(target_angle.float() / np.pi),
+                              self.actions(prev_actions.float().reshape(len(depth), 9))], dim=1)
+
+    return torch, nn, Features
+
+
+def make_extractor_class():
+    """The SB3 features extractor wrapping Features (defined lazily: SB3 is optional)."""
+    from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
+
+    torch, nn, Features = _torch_modules()
+
+    class PaperFeatures(BaseFeaturesExtractor):
+        def __init__(self, observation_space, max_depth: float = 10.0):
+            depth_shape = observation_space["depth"].shape
+            features = Features(depth_shape, max_depth)
+            super().__init__(observation_space, features_dim=features.out_dim)
+            self.features = features
+
+        def forward(self, obs):
+            return self.features(obs["depth"], obs["target_vector"], obs["target_angle"],
+                                 obs["prev_actions"])
+
+    return PaperFeatures
+
+
+class _Curve:
+    """Episode statistics from the vector env's infos -> a CSV learning curve and progress bar."""
+
+    def __init__(self, path: Path, total: int, start: int):
+        from tqdm import tqdm
+
+        self.path = path
+        self.new = not path.exists()
+        self.file = open(path, "a", newline="")
+        self.writer = csv.writer(self.file)
+        if self.new:
+            self.writer.writerow(["timesteps", "episodes", "episode_reward_mean", "success_rate",
+                                  "collision_rate", "episode_length_mean", "steps_per_s",
+                                  "elapsed_s"])
+        self.rewards, self.success, self.collision, self.lengths = (deque(maxlen=200) for _ in
+                                                                    range(4))
+        self.episodes = 0
+        self.t0 = time.time()
+        self.bar = tqdm(total=total, initial=start, unit="step", desc="training", smoothing=0.05)
+
+    def close(self):
+        self.bar.close()
+        self.file.close()
+
+
+def make_callback(curve: _Curve, out: Path, every: int, envs: int):
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class Callback(BaseCallback):
+        def __init__(self):
+            super().__init__()
+            self.last_row = 0
+            self.last_ckpt = 0
+            self.ep_reward = np.zeros(envs)
+            self.ep_len = np.zeros(envs, dtype=int)
+            self.t_last, self.n_last = time.time(), 0
+
+        def _on_step(self) -> bool:
+            rewards = self.locals["rewards"]
+            dones = self.locals["dones"]
+            infos = self.locals["infos"]
+            self.ep_reward += rewards
+            self.ep_len += 1
+            for i in np.flatnonzero(dones):
+                outcome = infos[i].get("outcome")
+                curve.rewards.append(self.ep_reward[i])
+                curve.success.append(outcome == "success")
+                curve.collision.append(outcome == "collision")
+                curve.lengths.append(self.ep_len[i])
+                curve.episodes += 1
+                self.ep_reward[i], self.ep_len[i] = 0.0, 0
+            curve.bar.update(envs)
+            n = self.num_timesteps
+            if n - self.last_row >= 2048 and curve.rewards:
+                now = time.time()
+                rate = (n - self.n_last) / max(now - self.t_last, 1e-9)
+                self.t_last, self.n_last = now, n
+                curve.writer.writerow([n, curve.episodes, f"{np.mean(curve.rewards):.4f}",
+                                       f"{np.mean(curve.success):.4f}",
+                                       f"{np.mean(curve.collision):.4f}",
+                                       f"{np.mean(curve.lengths):.2f}", f"{rate:.1f}",
+                                       f"{now - curve.t0:.1f}"])
+                curve.file.flush()
+                curve.bar.set_postfix(sr=f"{np.mean(curve.success):.2f}",
+                                      rew=f"{np.mean(curve.rewards):.1f}")
+                self.last_row = n
+            if n - self.last_ckpt >= every:
+                save_checkpoint(self.model, out)
+                self.last_ckpt = n
+            return True
+
+    return Callback()
+
+
+def save_checkpoint(model, out: Path) -> Path:
+    """Write out/checkpoints/step_N.zip (SB3, resumable) and out/policy.pt (torch-only export)."""
+    ckpt_dir = out / "checkpoints"
+    ckpt_dir.mkdir(parents=True, exist_ok=True)
+    path = ckpt_dir / f"step_{model.num_timesteps:09d}.zip"
+    tmp = path.with_suffix(".tmp.zip")
+    model.save(tmp)
+    tmp.replace(path)
+    export_policy(model, out / "policy.pt")
+    return path
+
+
+def export_policy(model, path: Path) -> None:
+    """The deterministic policy (features, policy MLP, action head) as a torch-only file."""
+    import torch
+
+    state = {k: v.detach().cpu() for k, v in model.policy.state_dict().items()
+             if k.startswith(("features_extractor.", "mlp_extractor.policy_net.", "action_net."))}
+    obs_space = model.observation_space
+    payload = {"state_dict": state, "network": NETWORK,
+               "depth_resolution": list(obs_space["depth"].shape),
+               "max_depth": float(obs_space["depth"].high.max()),
+               "num_timesteps": int(model.num_timesteps)}
+    tmp = Path(str(path) + ".tmp")
+    torch.save(payload, tmp)
+    tmp.replace(path)
+
+
+def latest_checkpoint(out: Path) -> Path | None:
+    ckpts = sorted((out / "checkpoints").glob("step_*.zip"))
+    return ckpts[-1] if ckpts else None
+
+
+def train(task: str, steps: int, envs: int, seed: int, out: Path, *, episodes,
+          depth_resolution=(64, 64), mode: str = "ncns", resume: bool = False,
+          checkpoint_every: int = 50_000, n_steps: int = 256, batch_size: int = 256,
+          n_epochs: int = 4, learning_rate: float = 3e-4, torch_threads: int = 1,
+          subprocess: bool = False) -> Path:
+    """Train PPO; returns the path of the exported torch-only policy (out/policy.pt)."""
+    import gymnasium as gym
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.logger import configure
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+
+    import sos_bench.envs  # noqa: F401  (registers the ids)
+
+    if task not in TASK_ENV:
+        raise ValueError(f"task must be one of {', '.join(TASK_ENV)}")
+    torch.set_num_threads(int(torch_threads))
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    config = {"task": task, "steps": steps, "envs": envs, "seed": seed,
+              "episodes": str(episodes), "depth_resolution": list(depth_resolution),
+              "mode": mode, "n_steps": n_steps, "batch_size": batch_size, "n_epochs": n_epochs,
+              "learning_rate": learning_rate}
+    (out / "config.json").write_text(json.dumps(config, indent=2) + "\n")
+
+    def make(i):
+        def thunk():
+            env = gym.make(TASK_ENV[task], episodes=str(episodes), mode=mode,
+                           depth_resolution=tuple(depth_resolution))
+            env.reset(seed=seed + i)
+            return env
+        return thunk
+
+    vec_cls = SubprocVecEnv if subprocess and envs > 1 else DummyVecEnv
+    venv = vec_cls([make(i) for i in range(envs)])
+    venv.seed(seed)
+    ckpt = latest_checkpoint(out) if resume else None
+    if ckpt is not None:
+        model = PPO.load(ckpt, env=venv, device="cpu")
+    else:
+        model = PPO("MultiInputPolicy", venv, n_steps=n_steps, batch_size=batch_size,
+                    n_epochs=n_epochs, learning_rate=learning_rate, gamma=0.99,
+                    gae_lambda=0.95, clip_range=0.2, ent_coef=0.0, seed=seed, device="cpu",
+                    policy_kwargs={"features_extractor_class": make_extractor_class(),
+                                   "net_arch": {"pi": NETWORK["net_arch"],
+                                                "vf": NETWORK["net_arch"]}})
+    model.set_logger(configure(str(out / "logs"), ["csv", "tensorboard"]))
+    start = int(model.num_timesteps)
+    remaining = max(0, steps - start)
+    curve = _Curve(out / "learning_curve.csv", steps, start)
+    try:
+        model.learn(total_timesteps=remaining, reset_num_timesteps=ckpt is None,
+                    callback=make_callback(curve, out, checkpoint_every, envs))
+    finally:
+        curve.close()
+        save_checkpoint(model, out)
+        venv.close()
+    return out / "policy.pt"

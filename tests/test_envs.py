@@ -1,0 +1,180 @@
+"""Gymnasium environments: API conformance, the paper's reward terms, same observations as the
+harness, vectorisation, and a tiny PPO run whose export loads with torch alone."""
+
+import math
+import sys
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import sos_bench.envs  # noqa: F401
+from sos_bench import rewards
+from sos_bench.datasets import load_recipe
+from sos_bench.episodes import read_episodes
+from sos_bench.episodes.resolve import load_episode_scene
+from sos_bench.sim import EpisodeSim, SceneContext
+
+REPO = Path(__file__).resolve().parents[1]
+TEST_SPLIT = load_recipe("sos-procedural-v1").split("test").committed_path
+
+
+@pytest.mark.parametrize("env_id", ["sos/Inspection-v1", "sos/PointNav-v1"])
+def test_check_env(env_id):
+    env = gym.make(env_id, episodes=str(TEST_SPLIT), depth_resolution=(32, 32))
+    check_env(env.unwrapped, skip_render_check=True)
+
+
+def test_reward_terms_by_hand():
+    # facing the target: +0.2; facing away: -1; perpendicular: 0
+    assert rewards.orientation_reward([0, 0], 0.0, [2, 0]) == pytest.approx(0.2)
+    assert rewards.orientation_reward([0, 0], math.pi, [2, 0]) == pytest.approx(-1.0)
+    assert rewards.orientation_reward([0, 0], math.pi / 2, [2, 0]) == pytest.approx(0.0, abs=1e-12)
+    assert rewards.orientation_reward([0, 0], math.pi / 3, [2, 0]) == pytest.approx(0.2 * 0.5)
+    # 0.35 m straight toward G_opt: 2.5 * 0.35; away: the negative
+    assert rewards.navigation_reward([0, 0], [0.35, 0], [3, 0]) == pytest.approx(0.875)
+    assert rewards.navigation_reward([0.35, 0], [0, 0], [3, 0]) == pytest.approx(-0.875)
+    # staying within s_max / 4 = 0.0875 m of the last three positions: -0.5
+    assert rewards.movement_penalty([0, 0], [[0, 0], [0.05, 0], [0, 0.08]]) == -0.5
+    assert rewards.movement_penalty([0, 0], [[0, 0], [0.05, 0], [0, 0.09]]) == 0.0
+    assert rewards.STEP_PENALTY == -0.05
+    assert rewards.terminal_reward("success") == 10 and rewards.terminal_reward("timeout") == -10
+    assert rewards.terminal_reward("collision") == -10
+    assert rewards.pointnav_step_reward(3.0, 2.75) == pytest.approx(0.24)
+
+
+def _first_episode():
+    episodes, meta = read_episodes(TEST_SPLIT)
+    return episodes[0], meta
+
+
+def test_env_rewards_match_the_terms_along_a_trajectory():
+    env = gym.make("sos/Inspection-v1", episodes=str(TEST_SPLIT), depth_resolution=(16, 16),
+                   max_steps=6).unwrapped
+    ep, _ = _first_episode()
+    env.reset(seed=0, options={"episode_id": ep.episode_id})
+    positions = [env.sim.pose[:2].copy()] * 3
+    actions = [[1, 0, 0.5], [0, 0.5, 0], [0, 0.2, 0], [1, 0, -1], [0, 1, 0], [0, 0.1, 0]]
+    for k, a in enumerate(actions):
+        prev = env.sim.pose[:2].copy()
+        _, reward, terminated, truncated, info = env.step(np.array(a, np.float32))
+        pose = env.sim.pose
+        if terminated:
+            assert reward == rewards.terminal_reward(env.sim.outcome)
+            assert env.sim.outcome == "timeout" or k < len(actions) - 1
+            break
+        expected = (rewards.orientation_reward(pose[:2], pose[2], ep.target_position[:2])
+                    + rewards.navigation_reward(prev, pose[:2], ep.inspection_goal[:2])
+                    + rewards.movement_penalty(pose[:2], np.array(positions[:3]))
+                    + rewards.STEP_PENALTY)
+        assert reward == pytest.approx(expected)
+        positions = [pose[:2].copy()] + positions[:2]
+    else:
+        pytest.fail("the 6-step episode did not end")
+
+
+def test_collision_ends_the_episode_with_minus_ten():
+    env = gym.make("sos/Inspection-v1", episodes=str(TEST_SPLIT),
+                   depth_resolution=(16, 16)).unwrapped
+    env.reset(seed=3)
+    for _ in range(200):
+        _, reward, terminated, _, info = env.step(np.array([0, 1, 0], np.float32))
+        if terminated:
+            break
+    assert env.sim.outcome in ("collision", "success")
+    assert reward == (10 if env.sim.outcome == "success" else -10)
+
+
+def test_observations_equal_the_harness_for_the_same_episode_and_actions():
+    ep, meta = _first_episode()
+    env = gym.make("sos/Inspection-v1", episodes=str(TEST_SPLIT), depth_resolution=(24, 32),
+                   mode="cs").unwrapped
+    obs_env, _ = env.reset(seed=0, options={"episode_id": ep.episode_id})
+    ctx = SceneContext.build(load_episode_scene(meta, ep.scene_id), meta.spec)
+    sim = EpisodeSim(ctx, ep, "cs", depth_resolution=(24, 32))
+    obs_h = sim.reset()
+    rng = np.random.default_rng(0)
+    for _ in range(8):
+        for key in ("depth", "target_vector", "prev_actions"):
+            np.testing.assert_array_equal(obs_env[key], obs_h[key])
+        assert obs_env["target_angle"][0] == obs_h["target_angle"]
+        assert obs_env["step"][0] == obs_h["step"]
+        a = np.array([rng.uniform(), rng.uniform(), rng.uniform(-1, 1)], np.float32)
+        obs_env, _, term, _, _ = env.step(a)
+        obs_h, done, _ = sim.step(a)
+        assert term == done
+        if done:
+            break
+
+
+def test_pointnav_ends_near_the_target():
+    ep, _ = _first_episode()
+    env = gym.make("sos/PointNav-v1", episodes=str(TEST_SPLIT), depth_resolution=(16, 16),
+                   mode="cns").unwrapped
+    env.reset(seed=0, options={"episode_id": ep.episode_id})
+    path = np.asarray(ep.navigation_path)
+    k, reward, terminated = 1, 0.0, False
+    for _ in range(100):
+        x, y, yaw = env.sim.pose
+        while k < len(path) - 1 and math.hypot(*(path[k] - (x, y))) < 1e-6:
+            k += 1
+        err = (math.atan2(path[k][1] - y, path[k][0] - x) - yaw + math.pi) % (2 * math.pi) - math.pi
+        if abs(err) > 1e-9:
+            a = [1, 0, float(np.clip(err / (math.pi / 4), -1, 1))]
+        else:
+            a = [0, min(math.hypot(*(path[k] - (x, y))), 0.35) / 0.35, 0]
+        _, reward, terminated, _, _ = env.step(np.array(a, np.float64))
+        if terminated:
+            break
+    assert terminated and env.sim.outcome == "success" and reward == 10
+    assert math.hypot(*(env.sim.pose[:2] - ep.target_position[:2])) <= 0.2 + 1e-9
+
+
+def test_vectorised_gymnasium_and_sb3_subprocess():
+    from stable_baselines3.common.vec_env import SubprocVecEnv
+
+    make = lambda: gym.make("sos_bench.envs:sos/Inspection-v1",  # noqa: E731
+                            episodes=str(TEST_SPLIT),
+                            depth_resolution=(16, 16))
+    venv = gym.vector.SyncVectorEnv([make, make])
+    obs, _ = venv.reset(seed=0)
+    assert obs["depth"].shape == (2, 16, 16)
+    obs, r, term, trunc, _ = venv.step(venv.action_space.sample())
+    assert r.shape == (2,)
+    venv.close()
+    sub = SubprocVecEnv([make, make])
+    obs = sub.reset()
+    obs, r, done, infos = sub.step(np.array([[1, 0, 1], [0, 0.5, 0]], np.float32))
+    assert obs["depth"].shape == (2, 16, 16) and r.shape == (2,)
+    sub.close()
+
+
+def test_tiny_training_run_writes_a_checkpoint_that_loads_with_torch_alone(tmp_path):
+    from stable_baselines3 import PPO
+
+    from sos_bench.train import latest_checkpoint, train
+
+    out = tmp_path / "run"
+    policy_path = train("inspection", 512, 2, 0, out, episodes=str(TEST_SPLIT),
+                        depth_resolution=(48, 48), n_steps=128, batch_size=64, n_epochs=1,
+                        checkpoint_every=256)
+    assert policy_path.exists() and (out / "learning_curve.csv").exists()
+    assert any((out / "logs").glob("events.out.tfevents*"))
+    ckpt = latest_checkpoint(out)
+    assert ckpt is not None and ckpt.name == "step_000000512.zip"
+    sys.path.insert(0, str(REPO))
+    from baselines.learned import LearnedPolicy
+
+    policy = LearnedPolicy(str(policy_path))
+    env = gym.make("sos/Inspection-v1", episodes=str(TEST_SPLIT),
+                   depth_resolution=(48, 48)).unwrapped
+    obs, _ = env.reset(seed=5)
+    model = PPO.load(ckpt, device="cpu")
+    expected, _ = model.predict(obs, deterministic=True)
+    np.testing.assert_allclose(policy.act(obs), expected, atol=1e-5)
+    # --resume continues from the checkpoint
+    train("inspection", 768, 2, 0, out, episodes=str(TEST_SPLIT), depth_resolution=(48, 48),
+          n_steps=128, batch_size=64, n_epochs=1, checkpoint_every=10**9, resume=True)
+    assert latest_checkpoint(out).name == "step_000000768.zip"
