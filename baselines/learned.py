@@ -66,3 +66,27 @@ class LearnedPolicy:
 
     def act(self, obs) -> np.ndarray:
         return self.act_batch([obs])[0]
+
+
+WEIGHTS_DIR = Path(__file__).resolve().parent / "weights"
+
+
+class SosPolicy(LearnedPolicy):
+    """The paper's method: PPO with the inspection reward (`sos-bench train --task inspection`);
+    the shipped weights and how they were trained: docs/training.md."""
+
+    name = "SOS (PPO, inspection reward)"
+
+    def __init__(self, weights: str | None = None):
+        super().__init__(weights or str(WEIGHTS_DIR / "sos.pt"))
+
+
+class DDPPOPolicy(LearnedPolicy):
+    """DD-PPO-style point-goal navigation: PPO with habitat's PointNav reward
+    (`sos-bench train --task pointnav`), scored like any policy (its episodes end when the target
+    is visible)."""
+
+    name = "DD-PPO-style point-goal (PPO)"
+
+    def __init__(self, weights: str | None = None):
+        super().__init__(weights or str(WEIGHTS_DIR / "ddppo.pt"))

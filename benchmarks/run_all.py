@@ -7,7 +7,8 @@ import platform
 import sys
 import time
 
-BENCHMARKS = ["benchmarks.bench_render", "benchmarks.bench_generate", "benchmarks.bench_harness"]
+BENCHMARKS = ["benchmarks.bench_render", "benchmarks.bench_generate", "benchmarks.bench_harness",
+              "benchmarks.bench_train"]
 
 
 def main() -> None:

@@ -32,6 +32,9 @@ from .sim import EpisodeSim, SceneContext
 
 TASKS = ("inspection", "pointnav")
 _FIELD_CACHE = 256
+_CONTEXTS: dict = {}
+"""Scene contexts shared by every env of a process (a DummyVecEnv holds many envs): (scene
+sha256, spec) -> SceneContext, so that each scene's grid and Embree scene are built once."""
 
 
 def observation_space(depth_resolution, max_depth: float, max_steps: int) -> spaces.Dict:
@@ -90,8 +93,11 @@ class SosEnv(gym.Env):
         if scene_id not in self._contexts:
             from .episodes.resolve import load_episode_scene
 
-            scene = load_episode_scene(self._meta, scene_id, scenes_dir=self.scenes_dir)
-            self._contexts[scene_id] = SceneContext.build(scene, self._meta.spec)
+            key = (self._meta.scenes[scene_id]["sha256"], self._meta.spec)
+            if key not in _CONTEXTS:
+                scene = load_episode_scene(self._meta, scene_id, scenes_dir=self.scenes_dir)
+                _CONTEXTS[key] = SceneContext.build(scene, self._meta.spec)
+            self._contexts[scene_id] = _CONTEXTS[key]
         return self._contexts[scene_id]
 
     def _distance_to_target(self, context, episode) -> np.ndarray:

@@ -22,33 +22,47 @@ Paths (``PathResult``)
     * ``shortest_path(grid, S, G)``: the goal is the point G itself (anywhere inside a free cell).
     * ``shortest_path_to_set(grid, S, mask)`` (Alg. 1 of the paper): the goal is the nearest
       centre, by path length, of a cell of ``mask & grid.free``; the path ends at that centre
-      (``goal_xy``, ``goal_cell``). Among goal cells whose lengths tie exactly, the search keeps
-      the first in row-major order (smallest row, then column).
+      (``goal_xy``, ``goal_cell``). Ties are broken deterministically (the same inputs give the
+      same path); from the last vertex, among equally near goal centres, the first in row-major
+      order (smallest row, then column) is taken.
     * Unreachable goals (no goal cell, or the goal in another connected region) give ``None``.
-      A start or goal point that is not inside the navigable grid raises ``PointNotFreeError``.
+      A start or goal point that is not inside the navigable grid raises ``PointNotFreeError``
+      (a ``SosBenchError``).
     * ``geodesic_distance(grid, a, b)`` is ``shortest_path(grid, a, b).length`` (inf if
       unreachable).
 
-Search (replaces the A* of Alg. 1 with a search that is exact up to the field's accuracy)
-    1. A fast-marching field D (scikit-fmm, second order, cell centres, 4-neighbour stencil,
-       limited to the start's connected region) of the geodesic distance to the goal: for a goal
+Search (in place of the grid A* of Alg. 1; the result is the any-angle shortest path)
+    1. A fast-marching field D (scikit-fmm, second order, on cell centres, 4-neighbour stencil,
+       cropped to the start's connected region) of the geodesic distance to the goal: for a goal
        set the initial field is (Euclidean distance to the nearest goal centre - 0.5 cell), for a
-       goal point (distance to the point - 1 cell) on the cells that see it, and the radius is
-       added back. This field is the exact heuristic of A*.
-    2. From the current point p (first the start), the next vertex is the candidate c (reflex-
-       corner vertices and goal points) that minimises |p - c| + D(c) among those whose segment
-       from p is free and with D(c) < D(p); D at a corner vertex is the minimum of |q - x| + D(x)
-       over the centres x of a 7 x 7 cell window around it that the vertex sees. The search stops
-       at the first goal chosen. With an exact D this is the exact shortest path (its vertices are
-       reflex corners), with the FMM field it is within the field's error (measured on real maps:
-       median 0.00 %, mean 0.01 %, worst 0.3 % longer than exact).
-    3. String pulling: each vertex is joined to the farthest later vertex it sees.
+       goal point (distance to the point - 2 cells) on the cells that see it; the radius is then
+       added back. D serves as a near-exact A* heuristic.
+    2. Descent: from the current point p (first the start) the next vertex is the candidate c
+       (reflex-corner vertices and goal points) minimising |p - c| + D(c) among those that p sees
+       (free segment) with D(c) < D(p); D at a corner vertex is the minimum of |q - x| + D(x)
+       over the centres x of the 7 x 7 cells around it that it sees. It stops at the first goal
+       chosen. With an exact D this is the exact shortest path (whose vertices are reflex corners).
+    3. Exact check: an A* on the visibility graph of start, corner vertices and goals with the
+       Euclidean heuristic of Alg. 1 (distance to the nearest goal, admissible), pruned by the
+       descent's length, replaces the path when it finds a shorter one. It runs when the descent
+       path is at most 250 cells long, at most 200 corner vertices can lie on a shorter path and
+       at most 4000 goal centres are that near, and stops after its segment tests have traversed
+       5e5 cells (keeping the best path found). It catches the descent's rare wrong choices
+       where the FMM is misled (passages one or two cells wide and diagonal to the grid).
+    4. String pulling: each vertex is joined to the farthest later vertex it sees.
+    Measured against extremitypathfinder (exact, on the polygon of free cells): crops of four
+    real buildings, 200 point queries and 24 goal-set queries: median 0.000 %, mean 0.001 %,
+    worst 0.005 % longer than exact; random-block and salt-and-pepper grids: worst 0.02 %.
 
 Distance fields
     ``distance_field(grid, sources)`` is the FMM field of step 1 in metres from a source set (bool
-    mask, non-free cells ignored) or a point: float64 [H, W], 0 at source cells, inf on cells that
-    are not free or not connected to a source. Its values are the FMM approximation (about 0.05 %
-    long on average); path lengths are always polyline lengths.
+    mask, cells that are not free are ignored) or a point: float64 [H, W], 0 at source cells,
+    inf on cells that are not free or not connected to a source. Its values are the FMM
+    approximation: measured against exact on real buildings, median error +0.03 to +0.5 %,
+    about -1 % (a few mm) at worst short, and up to 15 % long in passages one or two cells wide
+    and diagonal to the grid (where the 4-neighbour stencil measures nearly Manhattan lengths);
+    wrapping 180 degrees around a wall end adds about 1.3 cells. Path lengths (and
+    ``geodesic_distance``) are always polyline lengths and are not affected.
 """
 
 from __future__ import annotations
@@ -125,7 +139,7 @@ class PathResult:
 
 class _GridData:
     def __init__(self, grid: Grid):
-        self.free = np.asarray(grid.free, dtype=bool)
+        self.free = np.array(grid.free, dtype=bool)  # a copy: the cache checks it is current
         if self.free.ndim != 2:
             raise ValueError("grid.free must be a 2D boolean array")
         self.h, self.w = self.free.shape
@@ -166,7 +180,9 @@ def _data(grid: Grid) -> _GridData:
         gd = _CACHE.get(grid)
     except TypeError:  # not weak-referenceable
         return _GridData(grid)
-    if gd is None or gd.free.shape != np.shape(grid.free):
+    if (gd is None or gd.free.shape != np.shape(grid.free) or not np.array_equal(gd.free, grid.free)
+            or gd.res != float(grid.resolution)
+            or not np.array_equal(gd.origin, np.asarray(grid.origin, dtype=np.float64).reshape(2))):
         gd = _GridData(grid)
         _CACHE[grid] = gd
     return gd
@@ -422,7 +438,6 @@ def _local_values(gd: _GridData, dflat: np.ndarray, pts: np.ndarray) -> np.ndarr
     dist = np.hypot(centres[..., 0] - pts[:, None, 0], centres[..., 1] - pts[:, None, 1])
     cand = dist + dv
     ok &= cand < np.inf
-    # the best few candidates per point are tested first; most points see their best one
     sel = np.flatnonzero(ok.ravel())
     seen = np.zeros(ok.size, dtype=bool)
     p_rep = np.repeat(pts, ok.shape[1], axis=0)
@@ -446,7 +461,9 @@ def _segments_free_staged(gd: _GridData, p: np.ndarray, targets: np.ndarray) -> 
             break
         t0 = np.minimum(1.0, done / np.maximum(length[sel], 1e-300))[:, None]
         t1 = np.minimum(1.0, reach / np.maximum(length[sel], 1e-300))[:, None]
-        ok[sel] = _segments_free_cells(gd, p + d[sel] * t0, p + d[sel] * t1)
+        a = np.where(t0 > 0, p + d[sel] * t0, p)
+        b = np.where(t1 < 1, p + d[sel] * t1, targets[sel])
+        ok[sel] = _segments_free_cells(gd, a, b)
         done = reach
     return ok
 

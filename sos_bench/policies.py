@@ -15,7 +15,8 @@ and, optionally,
     act_batch(self, obs_list) -> array [N, 3]   # several observations at once (optional)
 
 `--policy` takes `module.path:ClassName`, `path/to/file.py:ClassName`, or a built-in alias
-(`random`, `obstacle-avoider`, `oracle-inspection`, `oracle-navigation`). `--policy-arg key=value`
+(`random`, `obstacle-avoider`, `oracle-inspection`, `oracle-navigation`, and the
+trained `sos` and `ddppo`, which need the `learn` extra). `--policy-arg key=value`
 (repeatable) is passed to the constructor; values are parsed as JSON when they parse
 (`n=3`, `gain=0.5`, `flag=true`), otherwise kept as strings.
 """
@@ -43,6 +44,8 @@ ALIASES = {
     "obstacle-avoider": "baselines/obstacle_avoider.py:ObstacleAvoider",
     "oracle-navigation": "baselines/oracles.py:NavigationOracle",
     "oracle-inspection": "baselines/oracles.py:InspectionOracle",
+    "sos": "baselines/learned.py:SosPolicy",
+    "ddppo": "baselines/learned.py:DDPPOPolicy",
 }
 """Built-in policies, written against this public API only (baselines/)."""
 
