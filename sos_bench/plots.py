@@ -155,3 +155,34 @@ def save_episode_picture(grid, episode, goal_set, path, *, trajectories=None,
     add_scale_bar(ax, hi[0] - lo[0])
     ax.legend(loc="upper left", fontsize=7, framealpha=0.9)
     save_figure(fig, path)
+
+
+def save_learning_curves(runs: dict, path) -> None:
+    """Learning curves from `sos-bench train` CSV files: {label: csv path} -> success rate and
+    mean episode reward against environment steps."""
+    import csv
+
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    fig, (ax_sr, ax_rew) = plt.subplots(1, 2, figsize=(10, 3.8))
+    for k, (label, csv_path) in enumerate(runs.items()):
+        with open(csv_path, newline="") as fh:
+            rows = list(csv.DictReader(fh))
+        steps = [int(r["timesteps"]) for r in rows]
+        colour = TRAJECTORY_COLOURS[k % len(TRAJECTORY_COLOURS)]
+        ax_sr.plot(steps, [100 * float(r["success_rate"]) for r in rows], color=colour,
+                   label=label)
+        ax_rew.plot(steps, [float(r["episode_reward_mean"]) for r in rows], color=colour,
+                    label=label)
+    ax_sr.set_xlabel("environment steps")
+    ax_sr.set_ylabel("training success rate (%, last 200 episodes)")
+    ax_rew.set_xlabel("environment steps")
+    ax_rew.set_ylabel("mean episode reward (last 200)")
+    for ax in (ax_sr, ax_rew):
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    save_figure(fig, path)
