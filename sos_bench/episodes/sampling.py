@@ -63,6 +63,26 @@ class NoEpisodeError(SosBenchError):
     """A scene where no episode satisfying the rules could be found."""
 
 
+def episode_from_ground_truth(gt, *, episode_id: str, scene_id: str, split: str, start_xy,
+                              start_yaw: float, target, floor_height: float, seed: int) -> Episode:
+    """The Episode record of a start, a target and their ground truth (``groundtruth.GroundTruth``
+    with an inspection and a navigation path)."""
+    s = np.asarray(start_xy, dtype=np.float64)
+    t = np.asarray(target, dtype=np.float64)
+    euclid = float(np.hypot(*(t[:2] - s)))
+    return Episode(
+        episode_id=episode_id, scene_id=scene_id, split=split,
+        start_position=[s[0], s[1], floor_height], start_yaw=start_yaw,
+        target_position=t, euclidean_distance=euclid,
+        geodesic_distance=gt.navigation.length,
+        geodesic_ratio=gt.navigation.length / euclid if euclid > 0 else float("inf"),
+        inspection_goal=[gt.inspection.goal_xy[0], gt.inspection.goal_xy[1], floor_height],
+        inspection_path=gt.inspection.points, inspection_path_length=gt.inspection.length,
+        navigation_path=gt.navigation.points, navigation_path_length=gt.navigation.length,
+        navigation_visible_length=gt.navigation_visible_length,
+        visible_cell_count=int(gt.goal_set.sum()), seed=seed)
+
+
 def episode_seeds(scene_sequence: np.random.SeedSequence, count: int) -> list[int]:
     """The int64 seeds of a scene's episodes, one per child of ``scene_sequence.spawn(count)``."""
     return [int(child.generate_state(1, np.uint64)[0] >> np.uint64(1))
@@ -135,19 +155,10 @@ class EpisodeSampler:
             return self._reject("no_goal")
         if not np.isfinite(gt.navigation_visible_length):
             return self._reject("never_visible")
-        z = grid.floor_height
-        return Episode(
-            episode_id=episode_id, scene_id=self.scene.scene_id, split=split,
-            start_position=[s_xy[0], s_xy[1], z], start_yaw=yaw,
-            target_position=target, euclidean_distance=euclid,
-            geodesic_distance=gt.navigation.length, geodesic_ratio=ratio,
-            inspection_goal=[gt.inspection.goal_xy[0], gt.inspection.goal_xy[1], z],
-            inspection_path=gt.inspection.points,
-            inspection_path_length=gt.inspection.length,
-            navigation_path=gt.navigation.points,
-            navigation_path_length=gt.navigation.length,
-            navigation_visible_length=gt.navigation_visible_length,
-            visible_cell_count=int(gt.goal_set.sum()), seed=seed)
+        return episode_from_ground_truth(gt, episode_id=episode_id, scene_id=self.scene.scene_id,
+                                         split=split, start_xy=s_xy, start_yaw=yaw,
+                                         target=target, floor_height=grid.floor_height,
+                                         seed=seed)
 
     def _reject(self, rule: str) -> None:
         self.rejections[rule] += 1

@@ -522,8 +522,8 @@ def import_habitat(dataset_path, scenes_dir, out_path, *, seed: int = 0,
     Rows breaking a rule of DROP_RULES are dropped, those breaking FLAG_RULES kept; both are
     listed in the report. Raises SosBenchError when no row is left.
     """
-    from ..episodes import Episode, EpisodeSetMetadata, write_episodes
-    from ..episodes.sampling import SamplingParameters
+    from ..episodes import EpisodeSetMetadata, write_episodes
+    from ..episodes.sampling import SamplingParameters, episode_from_ground_truth
     from ..geodesics import PointNotFreeError
     from ..groundtruth import ground_truth
 
@@ -646,18 +646,10 @@ def import_habitat(dataset_path, scenes_dir, out_path, *, seed: int = 0,
             flagged["visible_at_start"].append(episode_id)
         row_split = str(info["split"]) if ours and info.get("split") and split is None \
             else default_split
-        rows.append(Episode(
-            episode_id=episode_id, scene_id=data.scene.scene_id, split=row_split,
-            start_position=[start_xy[0], start_xy[1], floor], start_yaw=yaw,
-            target_position=target, euclidean_distance=euclid,
-            geodesic_distance=gt.navigation.length, geodesic_ratio=ratio,
-            inspection_goal=[gt.inspection.goal_xy[0], gt.inspection.goal_xy[1], floor],
-            inspection_path=gt.inspection.points,
-            inspection_path_length=gt.inspection.length,
-            navigation_path=gt.navigation.points,
-            navigation_path_length=gt.navigation.length,
-            navigation_visible_length=gt.navigation_visible_length,
-            visible_cell_count=int(gt.goal_set.sum()), seed=episode_seed))
+        rows.append(episode_from_ground_truth(
+            gt, episode_id=episode_id, scene_id=data.scene.scene_id, split=row_split,
+            start_xy=start_xy, start_yaw=yaw, target=target, floor_height=floor,
+            seed=episode_seed))
 
     if not rows:
         counts = ", ".join(f"{rule} {len(ids)}" for rule, ids in dropped.items() if ids)
