@@ -8,7 +8,7 @@ import sys
 import time
 
 BENCHMARKS = ["benchmarks.bench_render", "benchmarks.bench_generate", "benchmarks.bench_harness",
-              "benchmarks.bench_train"]
+              "benchmarks.bench_train", "benchmarks.bench_scale"]
 
 
 def main() -> None:

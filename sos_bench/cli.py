@@ -243,8 +243,7 @@ def generate(scene_args, dataset, split, episodes_per_scene, seed, out, workers,
 
 
 @main.command()
-@click.argument("episodes_file", metavar="EPISODES.parquet",
-                type=click.Path(dir_okay=False, path_type=Path))
+@click.argument("episodes_file", metavar="EPISODES", type=click.Path(path_type=Path))
 @click.option("--plot", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Also write the histograms as a PNG.")
 @click.option("--json", "as_json", is_flag=True, help="Print the statistics as JSON.")
@@ -285,8 +284,7 @@ def _trajectory_overlays(results_files, episode_id, mode) -> dict:
 
 
 @main.command()
-@click.argument("episodes_file", metavar="EPISODES.parquet",
-                type=click.Path(dir_okay=False, path_type=Path))
+@click.argument("episodes_file", metavar="EPISODES", type=click.Path(path_type=Path))
 @click.option("--episode", "episode_id", required=True, help="The episode_id to draw.")
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True,
               help="Output picture (.png).")

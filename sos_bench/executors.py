@@ -122,8 +122,9 @@ class RayExecutor(Executor):
     process, or RAY_ADDRESS names a cluster); "auto" or "HOST:PORT" (or "ray://HOST:10001")
     connects to a cluster started with `ray start --head`. num_cpus: the CPUs of a local runtime
     (default: all cores); not allowed with an address (the cluster decides).
-    The runtime is started on the first ``map_unordered`` and shut down by ``close`` only when
-    this executor started it.
+    The runtime is started on ``__enter__`` or the first ``map_unordered``, and shut down by
+    ``close`` only when this executor started it. Tasks whose worker process dies are retried
+    by Ray (3 times by default); an exception raised by ``fn`` is not retried.
     """
 
     name = "ray"
@@ -145,6 +146,7 @@ class RayExecutor(Executor):
         if not ray.is_initialized():
             kwargs: dict = {"include_dashboard": False, "log_to_driver": self.log_to_driver}
             if self.address:
+                _check_reachable(self.address)
                 kwargs["address"] = self.address
             elif self.num_cpus is not None:
                 kwargs["num_cpus"] = self.num_cpus
@@ -161,8 +163,8 @@ class RayExecutor(Executor):
         if not args_list:
             return
         ray = self._ensure_runtime()
-        remote = ray.remote(num_cpus=1)(fn)
-        index_of = {remote.remote(*args): index for index, args in enumerate(args_list)}
+        remote = ray.remote(num_cpus=1)(_call)
+        index_of = {remote.remote(fn, *args): index for index, args in enumerate(args_list)}
         pending = list(index_of)
         try:
             while pending:
@@ -184,6 +186,10 @@ class RayExecutor(Executor):
                     pass
             raise
 
+    def __enter__(self):
+        self._ensure_runtime()  # connection errors before any work or progress bar
+        return self
+
     def close(self) -> None:
         if self._started:
             self._ray.shutdown()
@@ -191,6 +197,28 @@ class RayExecutor(Executor):
 
     def describe(self) -> str:
         return f"ray ({self.address or 'local runtime'})"
+
+
+def _call(fn, *args):
+    """The one Ray remote function: any picklable callable (builtins included) with its args."""
+    return fn(*args)
+
+
+def _check_reachable(address: str, timeout: float = 5.0) -> None:
+    """Fail fast on a HOST:PORT (or ray://HOST:PORT) nobody answers on: Ray itself retries for
+    minutes. "auto" and other forms are left to Ray."""
+    import re
+    import socket
+
+    match = re.fullmatch(r"(?:ray://)?\[?([^\]/]+?)\]?:(\d+)", address.strip())
+    if not match:
+        return
+    host, port = match.group(1), int(match.group(2))
+    try:
+        socket.create_connection((host, port), timeout=timeout).close()
+    except OSError as err:
+        raise SosBenchError(f"cannot reach the Ray cluster at {address} ({err}); is `ray start "
+                            "--head` running there and its port open? (docs/cluster.md)") from None
 
 
 def make_executor(kind: str = "local", *, workers: int | None = None,

@@ -12,9 +12,9 @@ scene order, atomically, and the parts folder is removed: one Parquet file when 
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
-import dataclasses
 import shutil
 from dataclasses import dataclass
 from pathlib import Path
@@ -26,7 +26,8 @@ from ..cache import CacheSettings
 from ..errors import SosBenchError
 from ..io_utils import atomic_write_bytes
 from ..spec import DEFAULT_SPEC, Spec
-from .io import episodes_to_bytes, read_episodes, write_episode_folder, write_episodes
+from .io import (episodes_to_bytes, read_episodes, read_episodes_metadata, write_episode_folder,
+                 write_episodes)
 from .sampling import REJECTION_RULES, SamplingParameters, sample_scene_episodes
 from .schema import EpisodeSetMetadata
 
@@ -147,16 +148,17 @@ def generate_episode_set(jobs: list[SceneJob], out: Path, *, workers: int | None
     finally:
         bar.close()
 
-    per_scene_episodes, scenes, totals, per_scene = [], {}, {r: 0 for r in REJECTION_RULES}, {}
-    for job, part in zip(jobs, parts):
-        eps, meta = read_episodes(part)
+    scenes, totals, per_scene = {}, {r: 0 for r in REJECTION_RULES}, {}
+    scene_ids = []
+    for job, part in zip(jobs, parts):  # metadata only: one scene's episodes in memory at a time
+        meta = read_episodes_metadata(part)
         (scene_id, entry), = meta.scenes.items()
         if scene_id in scenes:
             raise SosBenchError(f"scene id {scene_id!r} comes from two scenes "
                                 f"({scenes[scene_id]['source']} and {entry['source']}); "
                                 "scene ids must be unique within an episode set")
         scenes[scene_id] = entry
-        per_scene_episodes.append((scene_id, eps))
+        scene_ids.append(scene_id)
         per_scene[scene_id] = meta.generator["rejections"]
         for rule, n in meta.generator["rejections"].items():
             totals[rule] = totals.get(rule, 0) + n
@@ -168,19 +170,25 @@ def generate_episode_set(jobs: list[SceneJob], out: Path, *, workers: int | None
         "rejections": per_scene,
     })
     spec = first.spec if first else DEFAULT_SPEC
-    if partitioned:
-        write_episode_folder(out, [
-            (eps, EpisodeSetMetadata(spec=spec, generator={**generator,
-                                                           "rejections": {sid: per_scene[sid]}},
-                                     scenes={sid: scenes[sid]}))
-            for sid, eps in per_scene_episodes])
+    written = [0]
+
+    def scene_parts():
+        for scene_id, part in zip(scene_ids, parts):
+            eps, _ = read_episodes(part)
+            written[0] += len(eps)
+            yield eps, EpisodeSetMetadata(spec=spec, scenes={scene_id: scenes[scene_id]},
+                                          generator={**generator,
+                                                     "rejections": {scene_id: per_scene[scene_id]}})
+
+    if partitioned:  # streamed: a folder of any size needs memory for one scene only
+        write_episode_folder(out, scene_parts(), count=len(jobs))
     else:
-        episodes = [e for _, eps in per_scene_episodes for e in eps]
+        episodes = [e for eps, _ in scene_parts() for e in eps]
         write_episodes(out, episodes, EpisodeSetMetadata(spec=spec, generator=generator,
                                                          scenes=scenes))
     shutil.rmtree(parts_dir, ignore_errors=True)
-    return GenerationReport(episodes=sum(len(eps) for _, eps in per_scene_episodes),
-                            scenes=len(jobs), reused_scenes=reused, rejections=totals)
+    return GenerationReport(episodes=written[0], scenes=len(jobs), reused_scenes=reused,
+                            rejections=totals)
 
 
 def _reporting(fn, job: SceneJob, *args):

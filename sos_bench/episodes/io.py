@@ -28,7 +28,7 @@ import re
 import shutil
 import tempfile
 from pathlib import Path
-from typing import Sequence
+from typing import Iterable, Sequence
 
 import numpy as np
 import pyarrow as pa
@@ -94,16 +94,20 @@ def partition_file_name(index: int, count: int, scene_id: str) -> str:
     return f"{index:0{width}d}-{safe}.parquet"
 
 
-def write_episode_folder(path, parts: Sequence[tuple[Sequence[Episode], EpisodeSetMetadata]]
-                         ) -> list[Path]:
+def write_episode_folder(path, parts: Iterable[tuple[Sequence[Episode], EpisodeSetMetadata]],
+                         count: int | None = None) -> list[Path]:
     """Write a partitioned episode set: part k (its episodes and its metadata, which must list
     exactly one scene) to ``path/partition_file_name(k, n, scene_id)``, atomically as a whole.
 
+    parts may be a generator (one scene in memory at a time); then ``count`` (n) is required.
     ``generator.partition`` is set to ``{"index": k, "count": n}`` in each part's metadata.
     An existing ``path`` is replaced only when it holds nothing but ``.parquet`` files (an
-    earlier episode folder); anything else is refused, and nothing is written.
+    earlier episode folder); anything else is refused. On any error nothing changes at ``path``.
     """
     path = Path(path)
+    if count is None:
+        parts = list(parts)
+        count = len(parts)
     if path.exists() and not path.is_dir():
         raise SosBenchError(f"{path}: exists and is a file; an episode folder cannot replace it "
                             "(name the output FILE.parquet for one file)")
@@ -112,28 +116,27 @@ def write_episode_folder(path, parts: Sequence[tuple[Sequence[Episode], EpisodeS
         if others:
             raise SosBenchError(f"{path}: exists and holds other things than episode files "
                                 f"({', '.join(sorted(others)[:3])}); choose another --out")
-    count = len(parts)
-    tables = []
-    for index, (episodes, metadata) in enumerate(parts):
-        if len(metadata.scenes) != 1:
-            raise ValueError(f"part {index}: a partition file lists exactly one scene, got "
-                             f"{len(metadata.scenes)}")
-        generator = dict(metadata.generator)
-        generator[PARTITION_KEY] = {"index": index, "count": count}
-        metadata = EpisodeSetMetadata(spec=metadata.spec, generator=generator,
-                                      scenes=metadata.scenes,
-                                      schema_version=metadata.schema_version,
-                                      sos_bench_version=metadata.sos_bench_version)
-        (scene_id,) = metadata.scenes
-        tables.append((partition_file_name(index, count, scene_id),
-                       _checked_table(episodes, metadata)))
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
     old = None
+    names = []
     try:
         os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp makes it 0700; a dataset is for sharing
-        for name, table in tables:
-            pq.write_table(table, tmp / name, **_WRITE_OPTIONS)
+        for index, (episodes, metadata) in enumerate(parts):
+            if len(metadata.scenes) != 1:
+                raise ValueError(f"part {index}: a partition file lists exactly one scene, got "
+                                 f"{len(metadata.scenes)}")
+            generator = dict(metadata.generator)
+            generator[PARTITION_KEY] = {"index": index, "count": count}
+            metadata = EpisodeSetMetadata(spec=metadata.spec, generator=generator,
+                                          scenes=metadata.scenes,
+                                          schema_version=metadata.schema_version,
+                                          sos_bench_version=metadata.sos_bench_version)
+            (scene_id,) = metadata.scenes
+            names.append(partition_file_name(index, count, scene_id))
+            pq.write_table(_checked_table(episodes, metadata), tmp / names[-1], **_WRITE_OPTIONS)
+        if len(names) != count:
+            raise ValueError(f"{len(names)} part(s) given for count={count}")
         if path.exists():
             old = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".old", dir=path.parent))
             os.rmdir(old)
@@ -146,7 +149,17 @@ def write_episode_folder(path, parts: Sequence[tuple[Sequence[Episode], EpisodeS
         raise
     if old is not None:
         shutil.rmtree(old, ignore_errors=True)
-    return [path / name for name, _ in tables]
+    return [path / name for name in names]
+
+
+def read_episodes_metadata(path) -> EpisodeSetMetadata:
+    """Only the metadata of an episode file (its footer; no rows are read)."""
+    path = Path(path)
+    try:
+        with pq.ParquetFile(path) as parquet:
+            return _read_metadata(path, parquet.schema_arrow)
+    except (pa.ArrowException, OSError) as error:
+        raise SchemaError(f"{path}: not a readable Parquet file ({error})") from None
 
 
 def _umask() -> int:
@@ -205,19 +218,14 @@ def _ordered_folder_files(path: Path) -> list[Path]:
         raise SchemaError(f"{path}: a folder with no episode files (*.parquet)")
     parts = []
     for file in files:
-        try:
-            with pq.ParquetFile(file) as parquet:
-                meta = _read_metadata(file, parquet.schema_arrow)
-        except (pa.ArrowException, OSError) as error:
-            raise SchemaError(f"{file}: not a readable Parquet file ({error})") from None
-        parts.append(meta.generator.get(PARTITION_KEY))
+        parts.append(read_episodes_metadata(file).generator.get(PARTITION_KEY))
     if all(p is None for p in parts):
         return files  # a folder of plain episode files: read in name order
     if any(not isinstance(p, dict) for p in parts):
         odd = files[next(k for k, p in enumerate(parts) if not isinstance(p, dict))]
         raise SchemaError(f"{path}: {odd.name} is not a part of the same partitioned episode set")
     counts = {p.get("count") for p in parts}
-    indices = sorted(p.get("index") for p in parts)
+    indices = sorted(p["index"] for p in parts if isinstance(p.get("index"), int))
     if len(counts) != 1 or indices != list(range(len(files))) or counts != {len(files)}:
         expected = max(c for c in counts if isinstance(c, int)) if any(
             isinstance(c, int) for c in counts) else len(files)
@@ -247,10 +255,9 @@ def _merge_metadata(path: Path, files: list[Path], metas: list[EpisodeSetMetadat
             raise SchemaError(f"{path}: {file.name} and {files[0].name} come from different "
                               "generation runs (their spec, generator or versions differ)")
         for scene_id, entry in meta.scenes.items():
-            if scene_id in scenes:
-                raise SchemaError(f"{path}: scene {scene_id!r} appears in two files "
-                                  f"(the second is {file.name})")
-            scenes[scene_id] = entry
+            if scenes.setdefault(scene_id, entry) != entry:
+                raise SchemaError(f"{path}: {file.name} records scene {scene_id!r} with another "
+                                  "source or sha256 than an earlier file")
         rejections.update(meta.generator.get("rejections") or {})
     generator = dict(metas[0].generator)
     generator.pop(PARTITION_KEY, None)
