@@ -14,9 +14,12 @@ import numpy as np
 class LearnedPolicy:
     name = "Learned (PPO)"
 
-    def __init__(self, weights: str, name: str | None = None):
+    def __init__(self, weights: str, name: str | None = None, threads: int = 1):
         import torch
         from torch import nn
+
+        # one thread: evaluation runs one process per core, and batch-1 inference gains nothing
+        torch.set_num_threads(int(threads))
 
         from sos_bench.train import NETWORK, _torch_modules
 
