@@ -178,3 +178,18 @@ def test_tiny_training_run_writes_a_checkpoint_that_loads_with_torch_alone(tmp_p
     train("inspection", 768, 2, 0, out, episodes=str(TEST_SPLIT), depth_resolution=(48, 48),
           n_steps=128, batch_size=64, n_epochs=1, checkpoint_every=10**9, resume=True)
     assert latest_checkpoint(out).name == "step_000000768.zip"
+
+
+@pytest.mark.parametrize("alias", ["sos", "ddppo"])
+def test_the_shipped_policies_load_and_act(alias):
+    from sos_bench.policies import load_policy
+
+    loaded = load_policy(alias)
+    assert loaded.depth_resolution == (64, 64) and not loaded.privileged
+    assert loaded.policy.num_timesteps >= 100_000
+    env = gym.make("sos/Inspection-v1", episodes=str(TEST_SPLIT),
+                   depth_resolution=(64, 64)).unwrapped
+    obs, _ = env.reset(seed=0)
+    action = loaded.policy.act(obs)
+    assert action.shape == (3,) and np.all(np.isfinite(action))
+    assert 0 <= action[0] <= 1 and 0 <= action[1] <= 1 and -1 <= action[2] <= 1
