@@ -1,6 +1,6 @@
-"""Training throughput: environment steps/s of PPO on these cores, and where the time goes
-(rendering, the rest of the env step: motion, visibility, reward; the network during
-collection; the PPO update).
+"""Training throughput: environment steps/s of PPO on these cores, where the time goes
+(rendering, the reward, the rest of the env step, the network during collection, the PPO update),
+and how the settings that use the second core change it.
 
 Run: `make bench` or `.venv/bin/python -m benchmarks.bench_train`.
 """
@@ -15,49 +15,86 @@ from .common import print_table
 
 STEPS = 8192
 ENVS = 8
+N_STEPS = 256
+CONFIGS = [  # (vector env, torch threads, PPO epochs); the first is the shipped runs' setting
+    ("DummyVecEnv", 1, 4),
+    ("DummyVecEnv", 2, 4),
+    ("SubprocVecEnv", 2, 4),
+    ("SubprocVecEnv", 2, 2),
+]
 
 
-def main() -> None:
+def _episodes() -> str:
+    from sos_bench.datasets import load_recipe
+
+    return str(load_recipe("sos-procedural-v1").split("test").committed_path)
+
+
+def _make_env():
     import gymnasium as gym
-    import torch
-    from stable_baselines3 import PPO
-    from stable_baselines3.common.callbacks import BaseCallback
-    from stable_baselines3.common.vec_env import DummyVecEnv
 
     import sos_bench.envs  # noqa: F401
-    from sos_bench.datasets import load_recipe
-    from sos_bench.train import NETWORK, make_extractor_class
 
-    torch.set_num_threads(1)
-    episodes = str(load_recipe("sos-procedural-v1").split("test").committed_path)
-    make = lambda: gym.make("sos/Inspection-v1", episodes=episodes,  # noqa: E731
-                            depth_resolution=(64, 64))
-    # env alone, random actions, scenes warmed up
-    env = make().unwrapped
+    return gym.make("sos_bench.envs:sos/Inspection-v1", episodes=_episodes(),
+                    depth_resolution=(64, 64))
+
+
+def env_breakdown() -> dict:
+    """Seconds per env step (random actions, scenes warmed up): total, rendering, reward."""
+    from sos_bench import envs as envs_module
+    from sos_bench import rewards
+
+    env = _make_env().unwrapped
     env.reset(seed=0)
     for scene_id in {e.scene_id for e in env._episodes}:
         env._context(scene_id)
-    render_s, n, t0 = 0.0, 0, time.perf_counter()
-    cam_render = env.sim.camera.render
-    while n < 2000:
-        a = env.action_space.sample()
-        _, _, term, _, _ = env.step(a)
-        n += 1
-        if term:
-            env.reset()
-    env_s = time.perf_counter() - t0
+    spent = {"reward": 0.0}
+    original = rewards.inspection_reward_terms
+
+    def timed_reward(*args):
+        t = time.perf_counter()
+        out = original(*args)
+        spent["reward"] += time.perf_counter() - t
+        return out
+
+    envs_module.rewards.inspection_reward_terms = timed_reward
+    try:
+        n, t0 = 0, time.perf_counter()
+        while n < 2000:
+            _, _, term, _, _ = env.step(env.action_space.sample())
+            n += 1
+            if term:
+                env.reset()
+        total = time.perf_counter() - t0
+    finally:
+        envs_module.rewards.inspection_reward_terms = original
     poses = np.array([[e.start_position[0], e.start_position[1], e.start_yaw]
                       for e in env._episodes if e.scene_id == env.episode.scene_id][:1] * 500)
+    render = env.sim.camera.render
     t0 = time.perf_counter()
     for p in poses:
-        cam_render(p[None])
-    render_per_frame = (time.perf_counter() - t0) / len(poses)
+        render(p[None])
+    render_s = (time.perf_counter() - t0) / len(poses)
+    return {"step": total / n, "render": render_s, "reward": spent["reward"] / n}
 
-    venv = DummyVecEnv([make for _ in range(ENVS)])
-    model = PPO("MultiInputPolicy", venv, n_steps=256, batch_size=256, n_epochs=4, seed=0,
-                device="cpu", policy_kwargs={"features_extractor_class": make_extractor_class(),
-                                             "net_arch": {"pi": NETWORK["net_arch"],
-                                                          "vf": NETWORK["net_arch"]}})
+
+def ppo_rate(vec_env: str, threads: int, epochs: int) -> dict:
+    """PPO env steps/s (collection + updates) and the collection share, after a warm-up."""
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+
+    from sos_bench.train import NETWORK, make_extractor_class
+
+    torch.set_num_threads(threads)
+    cls = {"DummyVecEnv": DummyVecEnv, "SubprocVecEnv": SubprocVecEnv}[vec_env]
+    venv = cls([_make_env for _ in range(ENVS)])
+    model = PPO("MultiInputPolicy", venv, n_steps=N_STEPS, batch_size=256, n_epochs=epochs,
+                seed=0, device="cpu",
+                policy_kwargs={"features_extractor_class": make_extractor_class(),
+                               "net_arch": {"pi": NETWORK["net_arch"],
+                                            "vf": NETWORK["net_arch"]}})
     times = {"collect": 0.0}
 
     class Timer(BaseCallback):
@@ -70,26 +107,42 @@ def main() -> None:
         def _on_step(self):
             return True
 
-    model.learn(ENVS * 256, callback=Timer())  # warm-up: scene contexts, first update
-    times["collect"] = 0.0
-    t0 = time.perf_counter()
-    model.learn(STEPS, callback=Timer(), reset_num_timesteps=False)
-    total = time.perf_counter() - t0
-    collect = times["collect"]
-    update = total - collect
-    per_step_env = env_s / n
-    render_share = render_per_frame / per_step_env
-    rows = [["PPO env steps/s (collection + updates)", f"{STEPS / total:,.0f}"],
-            ["env steps/s alone (random actions)", f"{n / env_s:,.0f}"],
-            ["share of wall time: collection", f"{100 * collect / total:.0f} %"],
-            ["  of which rendering (64x64)", f"{100 * render_share * STEPS * per_step_env / total:.0f} %"],
-            ["  of which the rest of the env step (motion, visibility, reward)",
-             f"{100 * (1 - render_share) * STEPS * per_step_env / total:.0f} %"],
+    try:
+        model.learn(ENVS * N_STEPS, callback=Timer())  # warm-up: scene contexts, first update
+        times["collect"] = 0.0
+        t0 = time.perf_counter()
+        model.learn(STEPS, callback=Timer(), reset_num_timesteps=False)
+        total = time.perf_counter() - t0
+    finally:
+        venv.close()
+    return {"rate": STEPS / total, "total": total, "collect": times["collect"]}
+
+
+def main() -> None:
+    env = env_breakdown()
+    runs = [(cfg, ppo_rate(*cfg)) for cfg in CONFIGS]
+    base = runs[0][1]
+    env_total = STEPS * env["step"]
+    share = lambda s: f"{100 * s / base['total']:.0f} %"  # noqa: E731
+    rows = [["PPO env steps/s (collection + updates)", f"{base['rate']:,.0f}"],
+            ["env steps/s alone (random actions)", f"{1 / env['step']:,.0f}"],
+            ["share of wall time: collection", share(base["collect"])],
+            ["  of which rendering (64x64)", share(STEPS * env["render"])],
+            ["  of which the reward", share(STEPS * env["reward"])],
+            ["  of which the rest of the env step (motion, collision, visibility)",
+             share(env_total - STEPS * (env["render"] + env["reward"]))],
             ["  of which the network forward pass and buffers",
-             f"{100 * max(0.0, collect - STEPS * per_step_env) / total:.0f} %"],
-            ["share of wall time: PPO update (4 epochs, batch 256)", f"{100 * update / total:.0f} %"]]
-    print_table(f"PPO training throughput ({ENVS} envs, DummyVecEnv, 1 torch thread, 64x64 depth, "
-                f"{STEPS} steps)", ["quantity", "value"], rows)
+             share(max(0.0, base["collect"] - env_total))],
+            ["share of wall time: PPO update (4 epochs, batch 256)",
+             share(base["total"] - base["collect"])]]
+    print_table(f"PPO training throughput, where the time goes ({ENVS} envs, DummyVecEnv, "
+                f"1 torch thread, 64x64 depth, {STEPS} steps)", ["quantity", "value"], rows)
+    rows = [[vec, threads, epochs, f"{r['rate']:,.0f}", f"{r['rate'] / base['rate']:.2f}",
+             f"{100 * r['collect'] / r['total']:.0f} %"]
+            for (vec, threads, epochs), r in runs]
+    print_table(f"PPO env steps/s by setting (same run, {ENVS} envs, 64x64, {STEPS} steps each)",
+                ["vector env", "torch threads", "epochs", "steps/s", "vs first row",
+                 "collection share"], rows)
 
 
 if __name__ == "__main__":

@@ -387,3 +387,52 @@ def test_centimetres(tmp_path):
 def test_non_numeric_floor_height(tmp_path):
     v, f = room()
     check_error(write_mesh(tmp_path / "room.glb", v, f), "not a number", floor_height="low")
+
+
+def _write_basis_glb(path: Path, vertices_zup: np.ndarray, faces: np.ndarray) -> None:
+    """A y-up .glb like HM3D's *.basis.glb: geometry plus a KHR_texture_basisu (KTX2) texture
+    that nothing here can decode, the extension marked as required."""
+    import json
+    import struct
+
+    v = np.asarray(vertices_zup, np.float32)
+    v_yup = np.stack([v[:, 0], v[:, 2], -v[:, 1]], axis=1).astype(np.float32)
+    uv = np.zeros((len(v), 2), np.float32)
+    idx = np.asarray(faces, np.uint32).ravel()
+    ktx2 = b"\xabKTX 20\xbb\r\n\x1a\n" + b"\x00" * 64  # a KTX2 header and no image data
+    views, binary = [], b""
+    for blob in (v_yup.tobytes(), uv.tobytes(), idx.tobytes(), ktx2):
+        views.append({"buffer": 0, "byteOffset": len(binary), "byteLength": len(blob)})
+        binary += blob + b"\x00" * ((-len(blob)) % 4)
+    doc = {
+        "asset": {"version": "2.0"},
+        "extensionsUsed": ["KHR_texture_basisu"], "extensionsRequired": ["KHR_texture_basisu"],
+        "scene": 0, "scenes": [{"nodes": [0]}], "nodes": [{"mesh": 0}],
+        "meshes": [{"primitives": [{"attributes": {"POSITION": 0, "TEXCOORD_0": 1},
+                                    "indices": 2, "material": 0}]}],
+        "materials": [{"pbrMetallicRoughness": {"baseColorTexture": {"index": 0}}}],
+        "textures": [{"extensions": {"KHR_texture_basisu": {"source": 0}}}],
+        "images": [{"bufferView": 3, "mimeType": "image/ktx2"}],
+        "accessors": [
+            {"bufferView": 0, "componentType": 5126, "count": len(v), "type": "VEC3",
+             "min": v_yup.min(0).tolist(), "max": v_yup.max(0).tolist()},
+            {"bufferView": 1, "componentType": 5126, "count": len(v), "type": "VEC2"},
+            {"bufferView": 2, "componentType": 5125, "count": len(idx), "type": "SCALAR"}],
+        "bufferViews": views, "buffers": [{"byteLength": len(binary)}]}
+    js = json.dumps(doc).encode()
+    js += b" " * ((-len(js)) % 4)
+    path.write_bytes(struct.pack("<III", 0x46546C67, 2, 28 + len(js) + len(binary))
+                     + struct.pack("<II", len(js), 0x4E4F534A) + js
+                     + struct.pack("<II", len(binary), 0x004E4942) + binary)
+
+
+def test_hm3d_style_basis_textured_glb_loads_its_geometry(tmp_path):
+    from sos_bench.scenes.analytic import table_and_shelf_room
+
+    room = table_and_shelf_room()
+    path = tmp_path / "00800-TEEsavR23oF.basis.glb"
+    _write_basis_glb(path, room.vertices, room.faces)
+    scene = load_scene(str(path))  # up axis detected (y-up file)
+    np.testing.assert_allclose(scene.vertices, room.vertices.astype(np.float32), atol=1e-6)
+    np.testing.assert_array_equal(scene.faces, room.faces)
+    assert scene.floor_height == pytest.approx(0.0, abs=1e-6)
