@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import click
@@ -36,13 +37,18 @@ def train_command(task, steps, envs, seed, out, episodes, mode, depth_size, resu
                   checkpoint_every, subprocess, torch_threads):
     """Train a policy with PPO (stable-baselines3) on CPU and export it for torch-only use."""
     try:
-        from .train import train
+        from .train import TrainingStopped, train
     except ImportError as err:  # pragma: no cover - depends on the install
         raise click.ClickException(f"training needs the learn extra ({err}); install with: "
                                    "pip install 'sos-bench[learn]'") from None
-    policy = train(task, steps, envs, seed, out, episodes=episodes,
-                   depth_resolution=(depth_size, depth_size), mode=mode, resume=resume,
-                   checkpoint_every=checkpoint_every, subprocess=subprocess,
-                   torch_threads=torch_threads)
+    try:
+        policy = train(task, steps, envs, seed, out, episodes=episodes,
+                       depth_resolution=(depth_size, depth_size), mode=mode, resume=resume,
+                       checkpoint_every=checkpoint_every, subprocess=subprocess,
+                       torch_threads=torch_threads)
+    except TrainingStopped as stop:
+        click.echo(f"\nstopped; saved {stop.path} and {Path(out) / 'policy.pt'}. Continue with "
+                   "the same command and --resume.", err=True)
+        sys.exit(130)
     click.echo(f"wrote {policy}; evaluate it with: sos-bench evaluate --policy "
                f"baselines/learned.py:LearnedPolicy --policy-arg weights={policy} ...")

@@ -11,7 +11,10 @@ from __future__ import annotations
 
 import csv
 import json
+import signal
+import threading
 import time
+from contextlib import contextmanager
 from collections import deque
 from pathlib import Path
 
@@ -180,6 +183,32 @@ def export_policy(model, path: Path) -> None:
     tmp.replace(path)
 
 
+class TrainingStopped(KeyboardInterrupt):
+    """Training was stopped by SIGTERM or Ctrl-C; the checkpoint at ``path`` holds its state."""
+
+    def __init__(self, path: Path | None = None):
+        super().__init__(str(path))
+        self.path = path
+
+
+@contextmanager
+def _sigterm_stops_training():
+    """SIGTERM (a cluster's pre-emption, `kill`) stops training like Ctrl-C does, so that the
+    `finally` below still writes a checkpoint."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum, frame):
+        raise TrainingStopped()
+
+    previous = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def latest_checkpoint(out: Path) -> Path | None:
     ckpts = sorted((out / "checkpoints").glob("step_*.zip"))
     return ckpts[-1] if ckpts else None
@@ -236,10 +265,14 @@ def train(task: str, steps: int, envs: int, seed: int, out: Path, *, episodes,
     remaining = max(0, steps - start)
     curve = _Curve(out / "learning_curve.csv", steps, start)
     try:
-        model.learn(total_timesteps=remaining, reset_num_timesteps=ckpt is None,
-                    callback=make_callback(curve, out, checkpoint_every, envs))
+        with _sigterm_stops_training():
+            model.learn(total_timesteps=remaining, reset_num_timesteps=ckpt is None,
+                        callback=make_callback(curve, out, checkpoint_every, envs))
+    except KeyboardInterrupt:
+        raise TrainingStopped(save_checkpoint(model, out)) from None
+    else:
+        save_checkpoint(model, out)
     finally:
         curve.close()
-        save_checkpoint(model, out)
         venv.close()
     return out / "policy.pt"

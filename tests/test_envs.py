@@ -193,3 +193,34 @@ def test_the_shipped_policies_load_and_act(alias):
     action = loaded.policy.act(obs)
     assert action.shape == (3,) and np.all(np.isfinite(action))
     assert 0 <= action[0] <= 1 and 0 <= action[1] <= 1 and -1 <= action[2] <= 1
+
+
+def test_sigterm_stops_training_with_a_checkpoint_to_resume_from(tmp_path):
+    import signal
+    import subprocess
+    import time
+
+    out = tmp_path / "run"
+    cmd = [sys.executable, "-m", "sos_bench.cli", "train", "--task", "inspection",
+           "--steps", "1000000", "--envs", "2", "--depth-size", "48", "--out", str(out),
+           "--episodes", str(TEST_SPLIT), "--checkpoint-every", "1000000"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.time() + 300
+        curve = out / "learning_curve.csv"
+        while time.time() < deadline and proc.poll() is None:
+            if curve.exists() and len(curve.read_text().splitlines()) >= 2:
+                break
+            time.sleep(0.5)
+        assert proc.poll() is None, proc.communicate()[1][-2000:]
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=120)
+    finally:
+        proc.kill()
+    assert proc.returncode == 130, err[-2000:]
+    assert "--resume" in err
+    from sos_bench.train import latest_checkpoint
+
+    ckpt = latest_checkpoint(out)
+    assert ckpt is not None and int(ckpt.stem.split("_")[1]) >= 2048
+    assert (out / "policy.pt").exists()
