@@ -9,8 +9,11 @@ Inspection (the paper's method), at step k with positions p (world xy):
     r_move   = -0.5 if max_{j=1,2,3} ||p_k - p_{k-j}|| < s_max / 4 else 0 (positions before
                the start count as the start);
     r_exp    = -0.05.
-PointNav (the DD-PPO-style baseline): terminal +10 on reaching within 0.2 m of T, -10 on collision
-or timeout; otherwise the geodesic progress (d_{k-1} - d_k) to T minus a slack of 0.01.
+PointNav (the DD-PPO-style baseline): habitat's PointNav reward (progress 1 per metre, slack
+-0.01, success 2.5) scaled by 4, so that its success bonus is the +10 of Table II: terminal +10
+on reaching within 0.2 m of T, -10 on collision or timeout; otherwise 4 (d_{k-1} - d_k) - 0.04,
+d the geodesic distance to T. (Unscaled, the progress term was too weak against the -10 of the
+timeout: a run with it made no progress in 140k steps.)
 """
 
 from __future__ import annotations
@@ -26,7 +29,8 @@ ORIENT_POSITIVE_SCALE = 0.2
 NAV_SCALE = 2.5
 MOVE_PENALTY = -0.5
 STEP_PENALTY = -0.05
-POINTNAV_SLACK = -0.01
+POINTNAV_SCALE = 4.0  # habitat's success bonus 2.5 -> our 10
+POINTNAV_SLACK = -0.01 * POINTNAV_SCALE
 POINTNAV_SUCCESS_RADIUS = 0.2
 
 
@@ -64,4 +68,4 @@ def inspection_reward_terms(prev_xy, xy, yaw, previous_xy, target_xy, goal_xy) -
 
 
 def pointnav_step_reward(prev_distance: float, distance: float) -> float:
-    return float(prev_distance - distance) + POINTNAV_SLACK
+    return POINTNAV_SCALE * float(prev_distance - distance) + POINTNAV_SLACK

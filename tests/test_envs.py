@@ -42,7 +42,7 @@ def test_reward_terms_by_hand():
     assert rewards.STEP_PENALTY == -0.05
     assert rewards.terminal_reward("success") == 10 and rewards.terminal_reward("timeout") == -10
     assert rewards.terminal_reward("collision") == -10
-    assert rewards.pointnav_step_reward(3.0, 2.75) == pytest.approx(0.24)
+    assert rewards.pointnav_step_reward(3.0, 2.75) == pytest.approx(4 * 0.25 - 0.04)
 
 
 def _first_episode():
