@@ -24,6 +24,7 @@ class LearnedPolicy:
         from sos_bench.train import NETWORK, _torch_modules
 
         path = Path(weights)
+        self.weights_path = path
         if not path.exists():
             raise FileNotFoundError(f"weights file {path} not found; train one with "
                                     "`sos-bench train ... --out RUN` (it writes RUN/policy.pt)")
@@ -85,9 +86,9 @@ class SosPolicy(LearnedPolicy):
 
 
 class DDPPOPolicy(LearnedPolicy):
-    """DD-PPO-style point-goal navigation: PPO with habitat's PointNav reward
-    (`sos-bench train --task pointnav`), scored like any policy (its episodes end when the target
-    is visible)."""
+    """DD-PPO-style point-goal navigation: PPO with habitat's PointNav reward, trained like
+    habitat's DD-PPO with sliding along walls (`sos-bench train --task pointnav --mode cs`),
+    scored like any policy (its episodes end when the target is visible)."""
 
     name = "DD-PPO-style point-goal (PPO)"
 

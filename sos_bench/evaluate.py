@@ -50,8 +50,9 @@ class EvaluationRequest:
     cache: CacheSettings | None = None
     """The grid cache; not part of the key (it never changes a result). None: from_env()."""
 
-    def key(self, episodes_sha256: str) -> str:
+    def key(self, episodes_sha256: str, policy_sha256: str | None = None) -> str:
         data = {"policy": self.policy, "args": self.policy_args, "episodes": episodes_sha256,
+                "policy_sha256": policy_sha256,
                 "seed": self.seed, "max_steps": self.max_steps, "version": __version__,
                 "limit": self.max_episodes_per_scene}
         return hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode()).hexdigest()
@@ -233,10 +234,10 @@ def evaluate(request: EvaluationRequest, out: Path, *, workers: int | None = Non
     parts_dir = out.with_name(out.name + ".parts")
     parts_dir.mkdir(parents=True, exist_ok=True)
     key_file = parts_dir / "run.json"
-    key = request.key(sha)
+    key = request.key(sha, loaded.sha256)
     if key_file.exists() and json.loads(key_file.read_text()).get("key") != key:
         raise SosBenchError(f"{parts_dir} holds the unfinished rows of a different run (other "
-                            "policy, arguments, episodes or seed); delete it or choose another "
+                            "policy, policy code or weights, arguments, episodes or seed); delete it or choose another "
                             "--out")
     atomic_write_text(key_file, json.dumps({"key": key}))
 

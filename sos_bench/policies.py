@@ -78,9 +78,33 @@ class LoadedPolicy:
     name: str
     privileged: bool
     depth_resolution: tuple[int, int]
+    sha256: str | None = None
+    """Digest of the policy's source file and, where it has one (``weights_path``), of its
+    weights file: results of other code or weights never mix (resume key, results file)."""
 
     def describe(self) -> dict:
-        return {"id": self.id, "args": self.args, "name": self.name}
+        return {"id": self.id, "args": self.args, "name": self.name, "sha256": self.sha256}
+
+
+def policy_digest(policy) -> str | None:
+    """sha256 over the source file of the policy's class and its ``weights_path`` file, if any."""
+    import hashlib
+
+    digest = hashlib.sha256()
+    files = []
+    try:
+        files.append(inspect.getsourcefile(type(policy)))
+    except TypeError:  # a built-in class has no source file
+        pass
+    weights = getattr(policy, "weights_path", None)
+    if weights is not None:
+        files.append(str(weights))
+    files = [f for f in files if f and Path(f).is_file()]
+    if not files:
+        return None
+    for f in files:
+        digest.update(Path(f).read_bytes())
+    return digest.hexdigest()
 
 
 def parse_policy_args(pairs) -> dict:
@@ -162,4 +186,4 @@ def load_policy(spec: str, args: dict | None = None) -> LoadedPolicy:
     return LoadedPolicy(policy=policy, id=spec, args=args,
                         name=str(getattr(policy, "name", cls.__name__)),
                         privileged=bool(getattr(policy, "privileged", False)),
-                        depth_resolution=(h, w))
+                        depth_resolution=(h, w), sha256=policy_digest(policy))

@@ -3,6 +3,7 @@
 import json
 import math
 import textwrap
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -65,7 +66,11 @@ def test_results_schema(episodes_file, tmp_path):
     for key in ("sos_bench_version", "git_hash", "episodes_sha256", "episodes_requested",
                 "episodes_evaluated", "policy", "privileged", "seed", "modes", "episodes"):
         assert key in on_disk
-    assert on_disk["policy"] == {"id": "random", "args": {}, "name": "Random"}
+    import hashlib
+
+    source = Path(__file__).resolve().parents[1] / "baselines" / "random_policy.py"
+    assert on_disk["policy"] == {"id": "random", "args": {}, "name": "Random",
+                                 "sha256": hashlib.sha256(source.read_bytes()).hexdigest()}
     agg = on_disk["modes"]["ncns"]
     for metric in ("sr", "spl", "soft_spl", "collisions"):
         assert agg[metric]["ci_low"] <= agg[metric]["mean"] <= agg[metric]["ci_high"]
@@ -122,6 +127,46 @@ def test_resume_skips_finished_rows_and_gives_the_same_results(episodes_file, tm
     assert counted["n"] == 8 * 3 - 5
     assert resumed["episodes"] == full["episodes"]
 
+
+
+def test_resume_refuses_rows_of_other_policy_code_or_weights(episodes_file, tmp_path,
+                                                             monkeypatch):
+    plugin = tmp_path / "fixed.py"
+    weights = tmp_path / "w.txt"
+    plugin.write_text(textwrap.dedent(f"""
+        import numpy as np
+        class Forward:
+            def __init__(self):
+                self.weights_path = {str(weights)!r}
+            def reset(self, *, seed):
+                pass
+            def act(self, obs):
+                return np.array([0.0, 1.0, 0.0])
+    """))
+    weights.write_text("one")
+    loaded = load_policy(f"{plugin}:Forward")
+    assert loaded.sha256 is not None and loaded.describe()["sha256"] == loaded.sha256
+    real = evaluate_mod.run_episode
+    calls = {"n": 0}
+
+    def dies_after_two(*args, **kw):
+        calls["n"] += 1
+        if calls["n"] > 2:
+            raise KeyboardInterrupt
+        return real(*args, **kw)
+
+    monkeypatch.setattr(evaluate_mod, "run_episode", dies_after_two)
+    req = request(episodes_file, f"{plugin}:Forward", modes=("cs",))
+    with pytest.raises(KeyboardInterrupt):
+        evaluate(req, tmp_path / "r.json", workers=1, progress=False)
+    monkeypatch.setattr(evaluate_mod, "run_episode", real)
+    weights.write_text("two")  # retrained weights, same --policy string
+    assert load_policy(f"{plugin}:Forward").sha256 != loaded.sha256
+    with pytest.raises(evaluate_mod.SosBenchError, match="weights"):
+        evaluate(req, tmp_path / "r.json", workers=1, progress=False)
+    weights.write_text("one")
+    res = evaluate(req, tmp_path / "r.json", workers=1, progress=False)
+    assert res["policy"]["sha256"] == loaded.sha256 and len(res["episodes"]) == 8
 
 BAD_POLICIES = textwrap.dedent('''
     import time
