@@ -20,9 +20,13 @@ from .cli_common import _friendly_errors
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True,
               help="Run folder: checkpoints/, logs/ (TensorBoard, CSV), learning_curve.csv, "
                    "policy.pt (torch-only export).")
-@click.option("--episodes", type=click.Path(dir_okay=False), required=True,
+@click.option("--episodes", type=click.Path(dir_okay=False), default=None,
               help="Training episodes (e.g. the train split: sos-bench generate --dataset "
                    "sos-procedural-v1 --split train --out train.parquet).")
+@click.option("--dataset", default=None,
+              help="Instead of --episodes: draw episodes on the fly from this dataset's "
+                   "--split (e.g. sos-procedural-v1; about 0.2 s of ground truth per episode).")
+@click.option("--split", default="train", show_default=True, help="Split of --dataset.")
 @click.option("--mode", type=click.Choice(["cs", "cns", "ncns"]), default="ncns",
               show_default=True, help="Collision mode while training (ncns: a collision ends "
                                       "the episode with -10, as in the paper).")
@@ -33,17 +37,24 @@ from .cli_common import _friendly_errors
 @click.option("--subprocess", is_flag=True, help="Environments in subprocesses (SubprocVecEnv).")
 @click.option("--torch-threads", type=click.IntRange(1), default=1, show_default=True)
 @_friendly_errors
-def train_command(task, steps, envs, seed, out, episodes, mode, depth_size, resume,
-                  checkpoint_every, subprocess, torch_threads):
+def train_command(task, steps, envs, seed, out, episodes, dataset, split, mode, depth_size,
+                  resume, checkpoint_every, subprocess, torch_threads):
     """Train a policy with PPO (stable-baselines3) on CPU and export it for torch-only use."""
+    if (episodes is None) == (dataset is None):
+        raise click.UsageError("give --episodes FILE (pre-generated episodes) or --dataset NAME "
+                               "(episodes drawn on the fly from its --split)")
+    if dataset is not None:
+        from .datasets import load_recipe
+
+        load_recipe(dataset).split(split)  # an unknown name fails here, with "did you mean"
     try:
         from .train import TrainingStopped, train
     except ImportError as err:  # pragma: no cover - depends on the install
         raise click.ClickException(f"training needs the learn extra ({err}); install with: "
                                    "pip install 'sos-bench[learn]'") from None
     try:
-        policy = train(task, steps, envs, seed, out, episodes=episodes,
-                       depth_resolution=(depth_size, depth_size), mode=mode, resume=resume,
+        policy = train(task, steps, envs, seed, out, episodes=episodes, dataset=dataset,
+                       split=split, depth_resolution=(depth_size, depth_size), mode=mode, resume=resume,
                        checkpoint_every=checkpoint_every, subprocess=subprocess,
                        torch_threads=torch_threads)
     except TrainingStopped as stop:

@@ -6,6 +6,12 @@
     # in subprocesses (SubprocVecEnv), name the module so that gym.make imports it:
     env = gym.make("sos_bench.envs:sos/Inspection-v1", episodes=...)
 
+Episodes come from an episode file (``episodes=``, the fast way: ground truth precomputed by
+``sos-bench generate``) or are drawn on the fly from a dataset split's scenes
+(``dataset="sos-procedural-v1", split="train"``): each reset samples a new episode with the
+generator's rules (sos_bench.episodes.sampling), seeded from the env's ``np_random``, which costs
+the ground truth of one episode (about 0.2 s) per reset.
+
 Ids: ``sos/Inspection-v1`` (the paper's reward, sos_bench.rewards; episodes end when the target
 becomes visible, on a collision, or after max_steps) and ``sos/PointNav-v1`` (habitat-style
 point-goal reward; episodes end within 0.2 m of the target, on a collision or after max_steps).
@@ -37,6 +43,42 @@ _CONTEXTS: dict = {}
 sha256, spec) -> SceneContext, so that each scene's grid and Embree scene are built once."""
 
 
+class LiveEpisodes:
+    """Episodes drawn on reset from the scenes of a dataset split (EpisodeSampler, ground truth
+    included). Scenes are loaded on first use and shared by every env of the process."""
+
+    def __init__(self, dataset: str, split: str = "train", *, scenes_dir=None, params=None):
+        from .datasets import load_recipe
+        from .episodes.sampling import SamplingParameters
+        from .spec import DEFAULT_SPEC
+
+        self.split = load_recipe(dataset).split(split, scenes_dir=scenes_dir)
+        self.spec = DEFAULT_SPEC
+        self.params = params if params is not None else SamplingParameters()
+
+    def _sampler(self, scene_arg: str):
+        from .cache import cached_grid
+        from .episodes.sampling import EpisodeSampler
+        from .scenes import load_scene
+
+        key = ("live", scene_arg, self.spec, self.params)
+        if key not in _CONTEXTS:
+            scene = load_scene(scene_arg, spec=self.spec)
+            context = SceneContext.build(scene, self.spec, grid=cached_grid(scene, self.spec))
+            _CONTEXTS[key] = (EpisodeSampler(scene, context.grid, self.params, self.spec,
+                                             caster=context.caster), context)
+        return _CONTEXTS[key]
+
+    def draw(self, rng: np.random.Generator):
+        """(Episode, SceneContext): a scene of the split, then an episode in it, both from rng."""
+        scene_arg = self.split.scenes[int(rng.integers(len(self.split.scenes)))]
+        sampler, context = self._sampler(scene_arg)
+        seed = int(rng.integers(2**63))
+        episode = sampler.sample(f"{sampler.scene.scene_id}:live-{seed:016x}", self.split.name,
+                                 seed)
+        return episode, context
+
+
 def observation_space(depth_resolution, max_depth: float, max_steps: int) -> spaces.Dict:
     h, w = depth_resolution
     return spaces.Dict({
@@ -60,25 +102,35 @@ def to_env_observation(obs: dict) -> dict:
 class SosEnv(gym.Env):
     metadata = {"render_modes": []}
 
-    def __init__(self, episodes=None, *, task: str = "inspection", mode: str = "ncns",
-                 depth_resolution=(64, 64), max_steps: int = 100, scenes_dir=None):
+    def __init__(self, episodes=None, *, dataset: str | None = None, split: str = "train",
+                 task: str = "inspection", mode: str = "ncns", depth_resolution=(64, 64),
+                 max_steps: int = 100, scenes_dir=None):
         from .datasets import load_recipe
         from .episodes import read_episodes
 
         if task not in TASKS:
             raise ValueError(f"task must be one of {TASKS}, got {task!r}")
-        if episodes is None:
-            episodes = load_recipe("sos-procedural-v1").split("test").committed_path
-        if isinstance(episodes, (str, Path)):
-            self._episodes, self._meta = read_episodes(episodes)
+        self._live = None
+        if dataset is not None:
+            if episodes is not None:
+                raise ValueError("give episodes (a file) or dataset (on-the-fly sampling), "
+                                 "not both")
+            self._live = LiveEpisodes(dataset, split, scenes_dir=scenes_dir)
+            self._episodes, self._meta = [], None
+            spec = self._live.spec
         else:
-            self._episodes, self._meta = list(episodes[0]), episodes[1]
-        if not self._episodes:
-            raise ValueError("no episodes")
+            if episodes is None:
+                episodes = load_recipe("sos-procedural-v1").split("test").committed_path
+            if isinstance(episodes, (str, Path)):
+                self._episodes, self._meta = read_episodes(episodes)
+            else:
+                self._episodes, self._meta = list(episodes[0]), episodes[1]
+            if not self._episodes:
+                raise ValueError("no episodes")
+            spec = self._meta.spec
         self.task, self.mode, self.max_steps = task, mode, int(max_steps)
         self.depth_resolution = tuple(int(v) for v in depth_resolution)
         self.scenes_dir = scenes_dir
-        spec = self._meta.spec
         self.observation_space = observation_space(self.depth_resolution, spec.max_depth,
                                                    self.max_steps)
         self.action_space = spaces.Box(np.array([0.0, 0.0, -1.0], np.float32),
@@ -121,7 +173,12 @@ class SosEnv(gym.Env):
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
         options = options or {}
-        if "episode_id" in options:
+        if self._live is not None:
+            if "episode_id" in options or "episode_index" in options:
+                raise ValueError("episode_id / episode_index need an episode file (episodes=); "
+                                 "this env draws its episodes on the fly")
+            self.episode, context = self._live.draw(self.np_random)
+        elif "episode_id" in options:
             matches = [e for e in self._episodes if e.episode_id == options["episode_id"]]
             if not matches:
                 raise ValueError(f"no episode {options['episode_id']!r}")
@@ -130,7 +187,8 @@ class SosEnv(gym.Env):
             self.episode = self._episodes[int(options["episode_index"])]
         else:
             self.episode = self._episodes[int(self.np_random.integers(len(self._episodes)))]
-        context = self._context(self.episode.scene_id)
+        if self._live is None:
+            context = self._context(self.episode.scene_id)
         self._target_xy = np.asarray(self.episode.target_position[:2], float)
         success_test = None
         if self.task == "pointnav":

@@ -214,12 +214,15 @@ def latest_checkpoint(out: Path) -> Path | None:
     return ckpts[-1] if ckpts else None
 
 
-def train(task: str, steps: int, envs: int, seed: int, out: Path, *, episodes,
-          depth_resolution=(64, 64), mode: str = "ncns", resume: bool = False,
+def train(task: str, steps: int, envs: int, seed: int, out: Path, *, episodes=None,
+          dataset: str | None = None, split: str = "train", depth_resolution=(64, 64), mode: str = "ncns", resume: bool = False,
           checkpoint_every: int = 50_000, n_steps: int = 256, batch_size: int = 256,
           n_epochs: int = 4, learning_rate: float = 3e-4, torch_threads: int = 1,
           subprocess: bool = False) -> Path:
-    """Train PPO; returns the path of the exported torch-only policy (out/policy.pt)."""
+    """Train PPO; returns the path of the exported torch-only policy (out/policy.pt).
+
+    Episodes: an episode file (``episodes``) or on-the-fly sampling from a dataset split
+    (``dataset``, ``split``; about 0.2 s of ground truth per episode)."""
     import gymnasium as gym
     import torch
     from stable_baselines3 import PPO
@@ -233,15 +236,19 @@ def train(task: str, steps: int, envs: int, seed: int, out: Path, *, episodes,
     torch.set_num_threads(int(torch_threads))
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    if (episodes is None) == (dataset is None):
+        raise ValueError("give episodes (an episode file) or dataset (on-the-fly sampling)")
+    source = ({"episodes": str(episodes)} if dataset is None
+              else {"dataset": dataset, "split": split})
     config = {"task": task, "steps": steps, "envs": envs, "seed": seed,
-              "episodes": str(episodes), "depth_resolution": list(depth_resolution),
+              **source, "depth_resolution": list(depth_resolution),
               "mode": mode, "n_steps": n_steps, "batch_size": batch_size, "n_epochs": n_epochs,
               "learning_rate": learning_rate}
     (out / "config.json").write_text(json.dumps(config, indent=2) + "\n")
 
     def make(i):
         def thunk():
-            env = gym.make(TASK_ENV[task], episodes=str(episodes), mode=mode,
+            env = gym.make(TASK_ENV[task], **source, mode=mode,
                            depth_resolution=tuple(depth_resolution))
             env.reset(seed=seed + i)
             return env

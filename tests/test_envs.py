@@ -224,3 +224,56 @@ def test_sigterm_stops_training_with_a_checkpoint_to_resume_from(tmp_path):
     ckpt = latest_checkpoint(out)
     assert ckpt is not None and int(ckpt.stem.split("_")[1]) >= 2048
     assert (out / "policy.pt").exists()
+
+
+def test_on_the_fly_episodes_from_a_split():
+    split = load_recipe("sos-procedural-v1").split("val")
+    make = lambda: gym.make("sos/Inspection-v1", dataset="sos-procedural-v1",  # noqa: E731
+                            split="val", depth_resolution=(16, 16)).unwrapped
+    a, b = make(), make()
+    check_env(a, skip_render_check=True)
+    a.reset(seed=11)
+    b.reset(seed=11)
+    seen = set()
+    for k in range(4):
+        ea, eb = a.episode, b.episode
+        assert ea == eb  # same seed, same episodes, ground truth included
+        assert ea.split == "val" and ea.scene_id.replace("procedural-", "procedural:") in split.scenes
+        assert 3.5 <= ea.euclidean_distance <= 4.5 and 1.1 <= ea.geodesic_ratio <= 1.5
+        assert ea.inspection_path_length <= ea.navigation_path_length + 1e-9
+        seen.add(ea.episode_id)
+        for _ in range(3):
+            act = np.array([0.0, 1.0, 0.0], np.float32)
+            oa, ra, ta, _, _ = a.step(act)
+            ob, rb, tb, _, _ = b.step(act)
+            np.testing.assert_array_equal(oa["depth"], ob["depth"])
+            assert ra == rb and ta == tb
+            if ta:
+                break
+        a.reset()
+        b.reset()
+    assert len(seen) == 4
+    with pytest.raises(ValueError, match="episode file"):
+        a.reset(options={"episode_id": next(iter(seen))})
+    with pytest.raises(ValueError, match="not both"):
+        gym.make("sos/Inspection-v1", episodes=str(TEST_SPLIT), dataset="sos-procedural-v1")
+
+
+def test_train_command_draws_episodes_on_the_fly(tmp_path):
+    import json
+
+    from click.testing import CliRunner
+
+    from sos_bench.cli import main
+
+    out = tmp_path / "live"
+    result = CliRunner().invoke(main, ["train", "--task", "inspection", "--steps", "256",
+                                       "--envs", "1", "--depth-size", "48", "--out", str(out),
+                                       "--dataset", "sos-procedural-v1", "--split", "val"])
+    assert result.exit_code == 0, result.output
+    assert json.loads((out / "config.json").read_text())["dataset"] == "sos-procedural-v1"
+    assert (out / "policy.pt").exists()
+    both = CliRunner().invoke(main, ["train", "--task", "inspection", "--steps", "256",
+                                     "--out", str(out), "--dataset", "sos-procedural-v1",
+                                     "--episodes", str(TEST_SPLIT)])
+    assert both.exit_code == 2 and "--episodes FILE" in both.output
