@@ -95,20 +95,28 @@ def test_same_results_whatever_the_worker_count(episodes_file, tmp_path):
     assert other["episodes"] != one["episodes"]
 
 
+def _interrupt_after(monkeypatch, n: int) -> dict:
+    """run_episode raises KeyboardInterrupt after n calls (an interrupted evaluation); returns
+    the call counter, so that a test can lift the limit (set "n" very negative)."""
+    real = evaluate_mod.run_episode
+    calls = {"n": 0}
+
+    def dies(*args, **kw):
+        calls["n"] += 1
+        if calls["n"] > n:
+            raise KeyboardInterrupt
+        return real(*args, **kw)
+
+    monkeypatch.setattr(evaluate_mod, "run_episode", dies)
+    return calls
+
+
 def test_resume_skips_finished_rows_and_gives_the_same_results(episodes_file, tmp_path,
                                                                monkeypatch):
     full = evaluate(request(episodes_file, "random", seed=4), tmp_path / "full.json", workers=1,
                     progress=False)
     real = evaluate_mod.run_episode
-    calls = {"n": 0}
-
-    def dies_after_five(*args, **kw):
-        calls["n"] += 1
-        if calls["n"] > 5:
-            raise KeyboardInterrupt
-        return real(*args, **kw)
-
-    monkeypatch.setattr(evaluate_mod, "run_episode", dies_after_five)
+    calls = _interrupt_after(monkeypatch, 5)
     with pytest.raises(KeyboardInterrupt):
         evaluate(request(episodes_file, "random", seed=4), tmp_path / "part.json", workers=1,
                  progress=False)
@@ -147,15 +155,7 @@ def test_resume_refuses_rows_of_other_policy_code_or_weights(episodes_file, tmp_
     loaded = load_policy(f"{plugin}:Forward")
     assert loaded.sha256 is not None and loaded.describe()["sha256"] == loaded.sha256
     real = evaluate_mod.run_episode
-    calls = {"n": 0}
-
-    def dies_after_two(*args, **kw):
-        calls["n"] += 1
-        if calls["n"] > 2:
-            raise KeyboardInterrupt
-        return real(*args, **kw)
-
-    monkeypatch.setattr(evaluate_mod, "run_episode", dies_after_two)
+    _interrupt_after(monkeypatch, 2)
     req = request(episodes_file, f"{plugin}:Forward", modes=("cs",))
     with pytest.raises(KeyboardInterrupt):
         evaluate(req, tmp_path / "r.json", workers=1, progress=False)
