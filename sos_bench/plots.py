@@ -157,9 +157,10 @@ def save_episode_picture(grid, episode, goal_set, path, *, trajectories=None,
     save_figure(fig, path)
 
 
-def save_learning_curves(runs: dict, path) -> None:
+def save_learning_curves(runs: dict, path, validation: dict | None = None) -> None:
     """Learning curves from `sos-bench train` CSV files: {label: csv path} -> success rate and
-    mean episode reward against environment steps."""
+    mean episode reward against environment steps. validation: {label: [(steps, SR, SPL)]}
+    (fractions) of checkpoints evaluated with `sos-bench evaluate`, drawn in a third panel."""
     import csv
 
     import matplotlib
@@ -167,7 +168,9 @@ def save_learning_curves(runs: dict, path) -> None:
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
 
-    fig, (ax_sr, ax_rew) = plt.subplots(1, 2, figsize=(10, 3.8))
+    panels = 3 if validation else 2
+    fig, axes = plt.subplots(1, panels, figsize=(5 * panels, 3.8))
+    ax_sr, ax_rew = axes[0], axes[1]
     for k, (label, csv_path) in enumerate(runs.items()):
         with open(csv_path, newline="") as fh:
             rows = list(csv.DictReader(fh))
@@ -177,11 +180,21 @@ def save_learning_curves(runs: dict, path) -> None:
                    label=label)
         ax_rew.plot(steps, [float(r["episode_reward_mean"]) for r in rows], color=colour,
                     label=label)
+        if validation and label in validation:
+            points = sorted(validation[label])
+            axes[2].plot([p[0] for p in points], [p[2] for p in points], "o-", color=colour,
+                         label=f"{label} SPL")
+            axes[2].plot([p[0] for p in points], [p[1] for p in points], "s--", color=colour,
+                         alpha=0.6, label=f"{label} SR")
     ax_sr.set_xlabel("environment steps")
     ax_sr.set_ylabel("training success rate (%, last 200 episodes)")
     ax_rew.set_xlabel("environment steps")
     ax_rew.set_ylabel("mean episode reward (last 200)")
-    for ax in (ax_sr, ax_rew):
+    if validation:
+        axes[2].set_xlabel("environment steps (checkpoint)")
+        axes[2].set_ylabel("validation SR and SPL (NC&NS)")
+        axes[2].set_ylim(0, 1)
+    for ax in axes:
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
     fig.tight_layout()

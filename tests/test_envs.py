@@ -277,3 +277,20 @@ def test_train_command_draws_episodes_on_the_fly(tmp_path):
                                      "--out", str(out), "--dataset", "sos-procedural-v1",
                                      "--episodes", str(TEST_SPLIT)])
     assert both.exit_code == 2 and "--episodes FILE" in both.output
+
+
+def test_learning_curve_picture_with_validation_points(tmp_path):
+    from PIL import Image
+
+    from sos_bench.plots import save_learning_curves
+
+    curves = {"sos": REPO / "baselines/weights/sos-learning_curve.csv",
+              "ddppo": REPO / "baselines/weights/ddppo-learning_curve.csv"}
+    save_learning_curves(curves, tmp_path / "two.png")
+    save_learning_curves(curves, tmp_path / "three.png",
+                         validation={"sos": [(10**6, 0.9, 0.6), (5 * 10**5, 0.8, 0.5)]})
+    two, three = (np.asarray(Image.open(tmp_path / f).convert("RGB")) for f in
+                  ("two.png", "three.png"))
+    assert two.shape[0] == three.shape[0]
+    assert three.shape[1] / two.shape[1] == pytest.approx(1.5, rel=0.02)
+    assert three.std() > 10  # not a blank image
