@@ -2,8 +2,12 @@
 
     sos-bench evaluate --policy baselines/learned.py:LearnedPolicy --policy-arg weights=RUN/policy.pt ...
 
-The file holds the deterministic part of the PPO policy (features, policy MLP, action head) as
-exported by sos_bench.train.export_policy; the action is the Gaussian's mean, clipped.
+The file holds the policy part of the PPO network (features, policy MLP, action head and the
+Gaussian's log standard deviations) as exported by sos_bench.train.export_policy. The action is
+the Gaussian's mean, clipped to the action box (``deterministic=True``, the default), or, with
+``--policy-arg deterministic=false``, a sample from the Gaussian drawn from the episode's seed,
+clipped the same way (as stable-baselines3 does while training, and as habitat-lab evaluates
+DD-PPO).
 """
 
 from pathlib import Path
@@ -14,7 +18,10 @@ import numpy as np
 class LearnedPolicy:
     name = "Learned (PPO)"
 
-    def __init__(self, weights: str, name: str | None = None, threads: int = 1):
+    deterministic = True
+
+    def __init__(self, weights: str, name: str | None = None, threads: int = 1,
+                 deterministic: bool | None = None):
         import torch
         from torch import nn
 
@@ -53,10 +60,19 @@ class LearnedPolicy:
         self._torch = torch
         if name:
             self.name = name
+        if deterministic is not None:
+            if not isinstance(deterministic, bool):
+                raise ValueError(f"deterministic must be true or false, got {deterministic!r}")
+            self.deterministic = deterministic
+        self.log_std = state.get("log_std")
+        if not self.deterministic and self.log_std is None:
+            raise ValueError(f"{path} has no log_std (exported by an older sos-bench); it can "
+                             "only act deterministically (deterministic=true)")
+        self._rng = np.random.default_rng(0)
         self.num_timesteps = int(payload.get("num_timesteps", 0))
 
     def reset(self, *, seed: int) -> None:
-        pass
+        self._rng = np.random.default_rng(seed)
 
     def act_batch(self, obs_list) -> np.ndarray:
         t = self._torch
@@ -66,7 +82,11 @@ class LearnedPolicy:
             ang = t.as_tensor(np.array([[float(np.ravel(o["target_angle"])[0])] for o in obs_list]))
             prev = t.as_tensor(np.stack([o["prev_actions"] for o in obs_list]))
             mean = self.action_net(self.policy_net(self.features(depth, vec, ang, prev)))
-        return np.clip(mean.numpy(), [0.0, 0.0, -1.0], [1.0, 1.0, 1.0])
+        action = mean.numpy().astype(np.float64)
+        if not self.deterministic:
+            std = np.exp(self.log_std.numpy().astype(np.float64))
+            action = action + std * self._rng.standard_normal(action.shape)
+        return np.clip(action, [0.0, 0.0, -1.0], [1.0, 1.0, 1.0])
 
     def act(self, obs) -> np.ndarray:
         return self.act_batch([obs])[0]
@@ -81,8 +101,8 @@ class SosPolicy(LearnedPolicy):
 
     name = "SOS (PPO, inspection reward)"
 
-    def __init__(self, weights: str | None = None):
-        super().__init__(weights or str(WEIGHTS_DIR / "sos.pt"))
+    def __init__(self, weights: str | None = None, deterministic: bool | None = None):
+        super().__init__(weights or str(WEIGHTS_DIR / "sos.pt"), deterministic=deterministic)
 
 
 class DDPPOPolicy(LearnedPolicy):
@@ -91,6 +111,7 @@ class DDPPOPolicy(LearnedPolicy):
     scored like any policy (its episodes end when the target is visible)."""
 
     name = "DD-PPO-style point-goal (PPO)"
+    deterministic = False  # sampled actions, as habitat-lab evaluates DD-PPO (and better on val)
 
-    def __init__(self, weights: str | None = None):
-        super().__init__(weights or str(WEIGHTS_DIR / "ddppo.pt"))
+    def __init__(self, weights: str | None = None, deterministic: bool | None = None):
+        super().__init__(weights or str(WEIGHTS_DIR / "ddppo.pt"), deterministic=deterministic)

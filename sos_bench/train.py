@@ -168,11 +168,12 @@ def save_checkpoint(model, out: Path) -> Path:
 
 
 def export_policy(model, path: Path) -> None:
-    """The deterministic policy (features, policy MLP, action head) as a torch-only file."""
+    """The policy (features, policy MLP, action head, log_std) as a torch-only file."""
     import torch
 
     state = {k: v.detach().cpu() for k, v in model.policy.state_dict().items()
-             if k.startswith(("features_extractor.", "mlp_extractor.policy_net.", "action_net."))}
+             if k.startswith(("features_extractor.", "mlp_extractor.policy_net.", "action_net."))
+             or k == "log_std"}
     obs_space = model.observation_space
     payload = {"state_dict": state, "network": NETWORK,
                "depth_resolution": list(obs_space["depth"].shape),

@@ -152,6 +152,7 @@ def test_vectorised_gymnasium_and_sb3_subprocess():
 
 
 def test_tiny_training_run_writes_a_checkpoint_that_loads_with_torch_alone(tmp_path):
+    import torch
     from stable_baselines3 import PPO
 
     from sos_bench.train import latest_checkpoint, train
@@ -174,6 +175,27 @@ def test_tiny_training_run_writes_a_checkpoint_that_loads_with_torch_alone(tmp_p
     model = PPO.load(ckpt, device="cpu")
     expected, _ = model.predict(obs, deterministic=True)
     np.testing.assert_allclose(policy.act(obs), expected, atol=1e-5)
+    # sampled actions: the Gaussian of SB3's policy, reproducible from the episode seed
+    sampled = LearnedPolicy(str(policy_path), deterministic=False)
+    draws = []
+    for seed in (3, 3, 4):
+        sampled.reset(seed=seed)
+        draws.append(np.stack([sampled.act(obs) for _ in range(200)]))
+    np.testing.assert_array_equal(draws[0], draws[1])
+    assert not np.array_equal(draws[0], draws[2])
+    # same distribution as SB3's own sampled (and clipped) actions
+    ours = draws[0]
+    theirs = np.stack([model.predict(obs, deterministic=False)[0] for _ in range(200)])
+    for q in (ours, theirs):
+        assert q.min(axis=0).tolist() >= [0, 0, -1] and q.max() <= 1
+    std = np.exp(model.policy.log_std.detach().numpy())
+    tolerance = 5 * std * np.sqrt(2 / 200)
+    assert np.all(np.abs(ours.mean(axis=0) - theirs.mean(axis=0)) < tolerance)
+    payload = torch.load(policy_path, weights_only=False)
+    del payload["state_dict"]["log_std"]
+    torch.save(payload, tmp_path / "old.pt")
+    with pytest.raises(ValueError, match="log_std"):
+        LearnedPolicy(str(tmp_path / "old.pt"), deterministic=False)
     # --resume continues from the checkpoint
     train("inspection", 768, 2, 0, out, episodes=str(TEST_SPLIT), depth_resolution=(48, 48),
           n_steps=128, batch_size=64, n_epochs=1, checkpoint_every=10**9, resume=True)
