@@ -46,8 +46,7 @@ def env_breakdown() -> dict:
 
     env = _make_env().unwrapped
     env.reset(seed=0)
-    for scene_id in {e.scene_id for e in env._episodes}:
-        env._context(scene_id)
+    env.preload_scenes()
     spent = {"reward": 0.0}
     original = rewards.inspection_reward_terms
 
@@ -108,7 +107,8 @@ def ppo_rate(vec_env: str, threads: int, epochs: int) -> dict:
             return True
 
     try:
-        model.learn(ENVS * N_STEPS, callback=Timer())  # warm-up: scene contexts, first update
+        venv.env_method("preload_scenes")  # every scene built in every env's process
+        model.learn(ENVS * N_STEPS, callback=Timer())  # warm-up: the first update
         times["collect"] = 0.0
         t0 = time.perf_counter()
         model.learn(STEPS, callback=Timer(), reset_num_timesteps=False)

@@ -152,6 +152,13 @@ class SosEnv(gym.Env):
             self._contexts[scene_id] = _CONTEXTS[key]
         return self._contexts[scene_id]
 
+    def preload_scenes(self) -> int:
+        """Build every scene of the episode file now (grid, Embree scene) rather than at its
+        first episode; returns how many. (Vector envs: ``venv.env_method("preload_scenes")``.)"""
+        for scene_id in sorted({e.scene_id for e in self._episodes}):
+            self._context(scene_id)
+        return len(self._contexts)
+
     def _distance_to_target(self, context, episode) -> np.ndarray:
         key = episode.episode_id
         if key not in self._fields:
