@@ -11,14 +11,12 @@ import time
 import numpy as np
 
 from sos_bench.datasets import load_recipe
-from sos_bench.episodes.sampling import SamplingParameters, sample_scene_episodes
 from sos_bench.geodesics import distance_field
-from sos_bench.grid import compute_grid
 from sos_bench.groundtruth import ground_truth
 from sos_bench.raycast import RayCaster
 from sos_bench.scenes import load_scene
 
-from .common import median_seconds, print_table
+from .common import grid_and_episodes, median_seconds, print_table
 
 SCENES = 4
 EPISODES = 15
@@ -29,13 +27,7 @@ def main() -> None:
     rows, total_eps, total_s = [], 0, 0.0
     for scene_arg in split.scenes[:SCENES]:
         scene = load_scene(scene_arg)
-        t0 = time.perf_counter()
-        grid = compute_grid(scene)
-        t_grid = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        episodes, _ = sample_scene_episodes(scene, grid, EPISODES, np.random.SeedSequence(0),
-                                            "bench", SamplingParameters())
-        t_sample = time.perf_counter() - t0
+        grid, episodes, t_grid, t_sample = grid_and_episodes(scene, EPISODES)
         total_eps += len(episodes)
         total_s += t_grid + t_sample
         caster = RayCaster.from_scene(scene)

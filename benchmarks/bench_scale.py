@@ -23,12 +23,11 @@ from sos_bench.cache import CacheSettings, cached_grid
 from sos_bench.datasets import load_recipe
 from sos_bench.episodes import file_sha256
 from sos_bench.episodes.generate import generate_episode_set, scene_jobs
-from sos_bench.episodes.sampling import SamplingParameters, sample_scene_episodes
+from sos_bench.episodes.sampling import SamplingParameters
 from sos_bench.executors import LocalExecutor
-from sos_bench.grid import compute_grid
 from sos_bench.scenes import load_scene
 
-from .common import median_seconds, print_table
+from .common import grid_and_episodes, median_seconds, print_table
 
 SCENES = 4
 EPISODES = 15
@@ -122,13 +121,8 @@ def main() -> None:
             real_rows.append([rel, "-", "-", "-", "scene file missing"])
             continue
         scene = load_scene(str(path))
-        t0 = time.perf_counter()
-        grid = compute_grid(scene)
-        t_grid = time.perf_counter() - t0
-        t0 = time.process_time()
-        episodes, _ = sample_scene_episodes(scene, grid, REAL_EPISODES, np.random.SeedSequence(0),
-                                            "bench", SamplingParameters())
-        t_sample = time.process_time() - t0
+        grid, episodes, t_grid, t_sample = grid_and_episodes(scene, REAL_EPISODES,
+                                                             clock=time.process_time)
         rate = len(episodes) / t_sample
         rates[scene.scene_id] = rate
         with tempfile.TemporaryDirectory(prefix="sos-bench-cache-") as cache_root:

@@ -36,3 +36,20 @@ def print_table(title: str, header: list[str], rows: list[list]) -> None:
     print("|" + "|".join("---" for _ in header) + "|")
     for row in rows:
         print("| " + " | ".join(str(c) for c in row) + " |")
+
+
+def grid_and_episodes(scene, episodes: int, clock=time.perf_counter):
+    """(grid, episodes, grid seconds (wall), sampling seconds (by clock)) for one scene: the
+    grid, then `episodes` sampled from SeedSequence(0) with the default parameters."""
+    import numpy as np
+
+    from sos_bench.episodes.sampling import SamplingParameters, sample_scene_episodes
+    from sos_bench.grid import compute_grid
+
+    t0 = time.perf_counter()
+    grid = compute_grid(scene)
+    t_grid = time.perf_counter() - t0
+    t0 = clock()
+    drawn, _ = sample_scene_episodes(scene, grid, episodes, np.random.SeedSequence(0), "bench",
+                                     SamplingParameters())
+    return grid, drawn, t_grid, clock() - t0

@@ -23,6 +23,7 @@ trained `sos` and `ddppo`, which need the `learn` extra). `--policy-arg key=valu
 
 from __future__ import annotations
 
+import functools
 import importlib
 import importlib.util
 import inspect
@@ -78,9 +79,13 @@ class LoadedPolicy:
     name: str
     privileged: bool
     depth_resolution: tuple[int, int]
-    sha256: str | None = None
-    """Digest of the policy's source file and, where it has one (``weights_path``), of its
-    weights file: results of other code or weights never mix (resume key, results file)."""
+
+    @functools.cached_property
+    def sha256(self) -> str | None:
+        """Digest of the policy's source file and, where it has one (``weights_path``), of its
+        weights file: results of other code or weights never mix (resume key, results file).
+        Computed when first asked (the driver), not in every worker that loads the policy."""
+        return policy_digest(self.policy)
 
     def describe(self) -> dict:
         return {"id": self.id, "args": self.args, "name": self.name, "sha256": self.sha256}
@@ -186,4 +191,4 @@ def load_policy(spec: str, args: dict | None = None) -> LoadedPolicy:
     return LoadedPolicy(policy=policy, id=spec, args=args,
                         name=str(getattr(policy, "name", cls.__name__)),
                         privileged=bool(getattr(policy, "privileged", False)),
-                        depth_resolution=(h, w), sha256=policy_digest(policy))
+                        depth_resolution=(h, w))
