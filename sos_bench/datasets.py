@@ -19,6 +19,13 @@ from .errors import DatasetError, did_you_mean
 REPO_ROOT = Path(__file__).resolve().parents[1]
 
 
+def shared_scenes_dir(scenes_root: str = "../shared/scenes") -> Path:
+    """Where a recipe's real scenes are: $SOS_BENCH_SCENES_DIR when set (a clone that does not
+    sit next to the scenes folder), else ``scenes_root`` relative to the repository."""
+    env = os.environ.get("SOS_BENCH_SCENES_DIR")
+    return Path(env) if env else REPO_ROOT / scenes_root
+
+
 def datasets_dir() -> Path:
     return Path(os.environ.get("SOS_BENCH_DATASETS", REPO_ROOT / "datasets"))
 
@@ -49,7 +56,7 @@ class Recipe:
                                f"{', '.join(self.splits)}." + did_you_mean(name, self.splits))
         entry = self.splits[name]
         root = Path(scenes_dir) if scenes_dir else (
-            (REPO_ROOT / self.scenes_root) if self.scenes_root else None)
+            shared_scenes_dir(self.scenes_root) if self.scenes_root else None)
         scenes = tuple(s if s.startswith("procedural:") or root is None else str(root / s)
                        for s in entry["scenes"])
         return Split(self.name, name, scenes, int(entry["episodes_per_scene"]), int(entry["seed"]))

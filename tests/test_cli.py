@@ -12,7 +12,7 @@ from click.testing import CliRunner
 from sos_bench import __version__
 from sos_bench.cli import main
 
-SHARED = Path(__file__).resolve().parents[2] / "shared" / "scenes"
+from shared_scenes import SCENES as SHARED
 
 
 def run(*args):

@@ -159,3 +159,13 @@ def test_real_recipe_lists_existing_scenes_and_generates_on_one(tmp_path):
     report = generate_episode_set(jobs, tmp_path / "real.parquet", workers=1, progress=False)
     episodes, meta = read_episodes(tmp_path / "real.parquet")
     assert report.episodes == 2 and list(meta.scenes) == ["small_house_collision"]
+
+
+def test_scenes_dir_environment_variable_moves_a_recipes_real_scenes(monkeypatch, tmp_path):
+    from sos_bench.datasets import load_recipe
+
+    monkeypatch.setenv("SOS_BENCH_SCENES_DIR", str(tmp_path))
+    split = load_recipe("sos-real-v1").split("test")
+    assert split.scenes and all(s.startswith(str(tmp_path) + "/") for s in split.scenes)
+    assert load_recipe("sos-real-v1").split("test", scenes_dir="/x").scenes[0].startswith("/x/")
+    assert load_recipe("sos-procedural-v1").split("test").scenes[0].startswith("procedural:")

@@ -20,7 +20,7 @@ from sos_bench.geodesics import (PathResult, PointNotFreeError, distance_field, 
 from sos_bench.grid import Grid
 
 RES = 0.05
-SCENES = Path(__file__).resolve().parents[2] / "shared" / "scenes"
+from shared_scenes import SCENES
 
 
 def make_grid(free, resolution=RES, origin=(0.0, 0.0)) -> Grid:
@@ -429,8 +429,8 @@ BUILDINGS = ["aws_small_house/map.yaml", "aws_bookstore/map.yaml", "intel_resear
 @pytest.mark.parametrize("scene", BUILDINGS)
 def test_against_exact_shortest_paths_on_real_buildings(scene):
     path = SCENES / scene
-    if not path.exists():
-        pytest.skip(f"{path} not available")
+    assert path.exists(), (f"{path} is missing: these tests need the real scenes in "
+                           "../shared/scenes beside the repository, or $SOS_BENCH_SCENES_DIR")
     from sos_bench.grid import compute_grid
     from sos_bench.scenes import load_scene
 

@@ -19,7 +19,7 @@ from sos_bench.scenes.meshes import (
 )
 from sos_bench.scenes.scene import files_digest
 
-SCENES = Path(__file__).resolve().parents[2] / "shared" / "scenes"
+from shared_scenes import SCENES
 
 # file -> (floor height, tolerance, approximate x/y extent in metres)
 SHARED_MESHES = {
@@ -37,7 +37,8 @@ PLY = "habitat_simple_room/receptacle_mesh_simple_room_table.ply"
 def scenes_dir() -> Path:
     if not SCENES.is_dir():
         pytest.fail(f"the shared scenes folder {SCENES} is missing; these tests need the "
-                    "real scenes in ../shared/scenes next to the repository")
+                    "real scenes in ../shared/scenes next to the repository, or set "
+                    "SOS_BENCH_SCENES_DIR")
     return SCENES
 
 

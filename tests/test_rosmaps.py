@@ -24,7 +24,7 @@ from sos_bench.scenes.rosmaps import (
 from sos_bench.scenes.scene import files_digest
 from sos_bench.spec import Spec
 
-SCENES = Path(__file__).resolve().parents[2] / "shared" / "scenes"
+from shared_scenes import SCENES
 
 SHARED_MAPS = [
     "aces_ut_austin/aces.yaml",
@@ -49,7 +49,8 @@ H = 2.5  # default map wall height
 def scenes_dir() -> Path:
     if not SCENES.is_dir():
         pytest.fail(f"the shared scenes folder {SCENES} is missing; these tests need the "
-                    "real maps in ../shared/scenes next to the repository")
+                    "real maps in ../shared/scenes next to the repository, or set "
+                    "SOS_BENCH_SCENES_DIR")
     return SCENES
 
 
