@@ -264,21 +264,16 @@ def stats(episodes_file, plot, as_json):
 def _trajectory_overlays(results_files, episode_id, mode) -> dict:
     """{label: xy [K, 2]} of the given results files' trajectories of one episode and mode."""
     from .errors import SosBenchError
-    from .evaluate import read_trajectories
+    from .results import Results
 
     overlays = {}
     for path in results_files:
-        try:
-            res = json.loads(Path(path).read_text())
-        except (OSError, ValueError) as err:
-            raise SosBenchError(f"{path}: cannot read results ({err})") from None
-        if not res.get("trajectories_file"):
-            raise SosBenchError(f"{path}: has no trajectories; evaluate with --trajectories")
-        trajs = read_trajectories(Path(path).parent / res["trajectories_file"])
-        if (episode_id, mode) not in trajs:
+        res = Results.load(path)
+        trajs = res.trajectories()
+        row = res.row(episode_id, mode)
+        if (episode_id, mode) not in trajs or row is None:
             raise SosBenchError(f"{path}: no trajectory for episode {episode_id!r} in mode {mode}")
-        row = next(r for r in res["episodes"] if r["episode_id"] == episode_id and r["mode"] == mode)
-        label = f"{res['policy']['name']} ({row['outcome']}, {row['path_length']:.2f} m)"
+        label = f"{res.method_name} ({row['outcome']}, {row['path_length']:.2f} m)"
         overlays[label] = trajs[(episode_id, mode)][:, :2]
     return overlays
 
@@ -417,24 +412,23 @@ def evaluate(policy, policy_args, episodes, dataset, split, mode, seed, workers,
 @_friendly_errors
 def leaderboard(results_files, out, check):
     """Build the leaderboard table (the paper's Table I layout, with CIs) from results files."""
-    from .io_utils import atomic_write_text
-    from .leaderboard import leaderboard_markdown, load_results
+    from .leaderboard import check_leaderboard, leaderboard_markdown, write_leaderboard
+    from .results import load_results
 
-    markdown = leaderboard_markdown(load_results(results_files))
     if check:
         if out is None:
             raise click.UsageError("--check needs --out (the committed table)")
-        if not out.exists() or out.read_text() != markdown:
+        if not check_leaderboard(out, results_files):
             click.echo(f"{out} does not match its results; rebuild it with: sos-bench "
                        f"leaderboard {' '.join(map(str, results_files))} --out {out}", err=True)
             sys.exit(1)
         click.echo(f"{out} matches its {len(results_files)} results file(s)")
         return
     if out:
-        atomic_write_text(out, markdown)
+        write_leaderboard(out, results_files)
         click.echo(f"wrote {out}")
     else:
-        click.echo(markdown)
+        click.echo(leaderboard_markdown(load_results(results_files)))
 
 
 @main.group()

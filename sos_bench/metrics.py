@@ -27,14 +27,51 @@ strict JSON.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Callable, Hashable, Iterable, Sequence
 
 import numpy as np
 
-__all__ = ["spl", "soft_spl", "bootstrap_ci", "aggregate", "per_scene", "METRIC_KEYS"]
+__all__ = ["spl", "soft_spl", "bootstrap_ci", "aggregate", "per_scene", "Metric", "METRICS",
+           "LEADERBOARD_METRICS", "METRIC_KEYS"]
 
-#: The statistics ``aggregate`` reports, in order, and the row field each comes from.
-METRIC_KEYS = {"sr": "success", "spl": "spl", "soft_spl": "soft_spl", "collisions": "collisions"}
+
+@dataclass(frozen=True)
+class Metric:
+    """One statistic of a results file's mode blocks, and how a table prints it."""
+
+    key: str
+    """Its key in a mode block (``aggregate``'s output)."""
+    row_field: str
+    """The per-episode row field it is the mean of."""
+    label: str
+    """Column label, e.g. ``SR``."""
+    decimals: int
+    """Decimals printed."""
+    percent: bool = False
+    """Printed as a percentage (the value is a fraction in [0, 1])."""
+    higher_is_better: bool = True
+    leaderboard: bool = False
+    """A column of the leaderboard (in each mode, in the order of METRICS)."""
+    description: str = ""
+    """The leaderboard footnote's definition (after ``label: ``)."""
+
+
+#: The statistics ``aggregate`` reports, in order; adding a metric is one line here.
+METRICS = (
+    Metric("sr", "success", "SR", 1, percent=True, leaderboard=True,
+           description="success rate, the percentage of episodes in which the target became "
+                       "visible."),
+    Metric("spl", "spl", "SPL", 3, leaderboard=True,
+           description="success weighted by path length, the mean of `s * l / max(p, l)`, l "
+                       "the shortest inspection path."),
+    Metric("soft_spl", "soft_spl", "SoftSPL", 3),
+    Metric("collisions", "collisions", "Collisions", 2, higher_is_better=False),
+)
+LEADERBOARD_METRICS = tuple(m for m in METRICS if m.leaderboard)
+METRIC_BY_KEY = {m.key: m for m in METRICS}
+#: metric key -> the row field it comes from.
+METRIC_KEYS = {m.key: m.row_field for m in METRICS}
 
 # Resamples are drawn in chunks of at most this many indices (memory bound for large N).
 _MAX_CHUNK_ELEMENTS = 4_000_000
@@ -242,7 +279,7 @@ def bootstrap_ci(values, strata=None, *, seed: int, n_resamples: int = 2000,
 # --------------------------------------------------------------------------------------------
 # aggregates of per-episode rows
 
-_ROW_KEYS = ("success", "spl", "soft_spl", "collisions", "scene_id")
+_ROW_KEYS = (*dict.fromkeys(METRIC_KEYS.values()), "scene_id")
 
 
 def _row_name(row, i: int) -> str:
@@ -266,7 +303,9 @@ def _columns(rows: Sequence[dict]) -> dict:
     except (TypeError, ValueError) as e:
         raise ValueError(f"rows: field success: {e}") from None
     out = {"success": success.astype(np.float64)}
-    for k in ("spl", "soft_spl", "collisions"):
+    for k in _ROW_KEYS:
+        if k in ("success", "scene_id"):
+            continue
         try:
             out[k] = _float_array(np.asarray(cols[k], dtype=object).astype(float)
                                   if cols[k] else np.zeros(0), k, nonnegative=True)

@@ -1,0 +1,294 @@
+"""The results file: its schema, how it is built, validated and loaded, and its trajectories.
+
+A results file (docs/spec.md) is one JSON object written by ``evaluate``::
+
+    {"results_schema_version": "1", "sos_bench_version", "git_hash", "episodes_file",
+     "episodes_sha256", "episodes_requested", "episodes_evaluated", "dataset" | null, "spec",
+     "policy": {"id", "args", "name", ...}, "privileged", "seed", "max_steps",
+     "max_episodes_per_scene", "modes": {mode: block}, "per_scene": {mode: {scene: block}},
+     "episodes": [row, ...], "trajectories_file"?}
+
+a ``block`` as ``metrics.aggregate`` makes it and a row with exactly the keys ``ROW_KEYS``. With
+``--trajectories`` the poses live beside it in ``<out stem>.trajectories.parquet``.
+``build_results`` makes the dict (its key order is the file's), ``validate_results`` checks what a
+reader needs (the leaderboard, ``show --results``) and ``Results.load`` reads a file.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Iterable, Mapping, Sequence
+
+import numpy as np
+
+from . import __version__
+from .errors import SchemaError
+from .io_utils import atomic_path
+from .metrics import METRICS, aggregate, per_scene
+
+__all__ = ["RESULTS_SCHEMA_VERSION", "ROW_KEYS", "REQUIRED_KEYS", "ResultsError", "Results",
+           "build_results", "validate_results", "load_results", "method_name",
+           "trajectories_path", "write_trajectories", "read_trajectories", "git_hash"]
+
+RESULTS_SCHEMA_VERSION = "1"
+
+#: The keys of one per-episode row, in the order they are written.
+ROW_KEYS = ("episode_id", "scene_id", "mode", "success", "spl", "soft_spl", "path_length",
+            "steps", "collisions", "outcome")
+
+#: The keys a results file needs to be read (the leaderboard's table and header).
+REQUIRED_KEYS = ("sos_bench_version", "episodes_sha256", "episodes_evaluated", "policy",
+                 "privileged", "modes")
+
+#: The fields of one statistic of a mode block.
+STAT_FIELDS = ("mean", "ci_low", "ci_high")
+
+
+class ResultsError(SchemaError, ValueError):
+    """Results that cannot be read or cannot share one table (names the file or method)."""
+
+
+def git_hash() -> str | None:
+    """The commit of the sos-bench checkout that runs, or None outside a git checkout."""
+    root = Path(__file__).resolve().parents[1]
+    try:
+        out = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True,
+                             text=True, timeout=5)
+        return out.stdout.strip() or None if out.returncode == 0 else None
+    except (OSError, subprocess.SubprocessError):
+        return None
+
+
+# --------------------------------------------------------------------------------------------
+# building
+
+
+def results_row(row: Mapping[str, Any]) -> dict:
+    """The row with exactly ``ROW_KEYS``, in schema order (ValueError when one is missing)."""
+    missing = [k for k in ROW_KEYS if k not in row]
+    if missing:
+        raise ValueError(f"results row {row.get('episode_id')!r}: missing {', '.join(missing)}")
+    return {k: row[k] for k in ROW_KEYS}
+
+
+def build_results(*, episodes_file, episodes_sha256: str, episodes_requested: int, meta,
+                  policy: dict, privileged: bool, seed: int, max_steps: int,
+                  max_episodes_per_scene: int | None, modes: Sequence[str],
+                  rows: Iterable[Mapping[str, Any]],
+                  trajectories_file: str | None = None) -> dict:
+    """The results dict of one evaluation (``json.dumps(..., indent=1)`` of it is the file).
+
+    meta: the episode set's ``EpisodeSetMetadata``; policy: ``LoadedPolicy.describe()``; rows:
+    the per-episode rows, mode by mode in file order (``ROW_KEYS``); the aggregates and their
+    bootstrap CIs are computed here, seeded by ``seed``.
+    """
+    rows = [results_row(r) for r in rows]
+    results = {
+        "results_schema_version": RESULTS_SCHEMA_VERSION,
+        "sos_bench_version": __version__,
+        "git_hash": git_hash(),
+        "episodes_file": str(episodes_file),
+        "episodes_sha256": episodes_sha256,
+        "episodes_requested": episodes_requested,
+        "episodes_evaluated": len({r["episode_id"] for r in rows}),
+        "dataset": ({"name": meta.generator.get("dataset"), "split": meta.generator.get("split"),
+                     "schema_version": meta.schema_version}
+                    if meta.generator.get("dataset") else None),
+        "spec": meta.spec.to_dict(),
+        "policy": policy,
+        "privileged": privileged,
+        "seed": seed,
+        "max_steps": max_steps,
+        "max_episodes_per_scene": max_episodes_per_scene,
+        "modes": {},
+        "per_scene": {},
+        "episodes": rows,
+    }
+    for mode in modes:
+        mode_rows = [r for r in rows if r["mode"] == mode]
+        results["modes"][mode] = aggregate(mode_rows, seed=seed)
+        results["per_scene"][mode] = per_scene(mode_rows, seed=seed)
+    if trajectories_file is not None:
+        results["trajectories_file"] = trajectories_file
+    return results
+
+
+def results_json(results: Mapping[str, Any]) -> str:
+    """The text of a results file."""
+    return json.dumps(results, indent=1, sort_keys=False) + "\n"
+
+
+# --------------------------------------------------------------------------------------------
+# validation
+
+
+def method_name(result: Mapping[str, Any]) -> str:
+    """The policy's name (else its id) in a results dict; "?" when it has neither."""
+    pol = result.get("policy") if isinstance(result, Mapping) else None
+    if isinstance(pol, Mapping):
+        name = pol.get("name") or pol.get("id")
+        if name:
+            return str(name)
+    return "?"
+
+
+def validate_results(result: Any, where: str) -> None:
+    """Raise ResultsError (prefixed by ``where``) when ``result`` lacks what a reader needs."""
+    if not isinstance(result, dict):
+        raise ResultsError(f"{where}: expected a JSON object, got {type(result).__name__}")
+    missing = [k for k in REQUIRED_KEYS if k not in result]
+    if missing:
+        raise ResultsError(f"{where}: missing key(s) {', '.join(missing)}")
+    pol = result["policy"]
+    if not isinstance(pol, dict) or not (pol.get("name") or pol.get("id")):
+        raise ResultsError(f"{where}: policy must be an object with a name or an id")
+    if not isinstance(result["episodes_sha256"], str) or not result["episodes_sha256"]:
+        raise ResultsError(f"{where}: episodes_sha256 must be a non-empty string")
+    if not isinstance(result["privileged"], bool):
+        raise ResultsError(f"{where}: privileged must be true or false")
+    ds = result.get("dataset")
+    if ds is not None and not isinstance(ds, dict):
+        raise ResultsError(f"{where}: dataset must be an object or null")
+    modes = result["modes"]
+    if not isinstance(modes, dict):
+        raise ResultsError(f"{where}: modes must be an object")
+    for key, block in modes.items():
+        if block is None:
+            continue
+        if not isinstance(block, dict):
+            raise ResultsError(f"{where}: modes.{key} must be an object")
+        for metric in METRICS:
+            stat = block.get(metric.key)
+            if stat is None:
+                continue
+            if not isinstance(stat, dict):
+                raise ResultsError(f"{where}: modes.{key}.{metric.key} must be an object")
+            for field in STAT_FIELDS:
+                x = stat.get(field)
+                if x is None:
+                    continue
+                if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
+                    raise ResultsError(f"{where}: modes.{key}.{metric.key}.{field} must be a "
+                                       f"finite number or null, got {x!r}")
+    rows = result.get("episodes")
+    if rows is None:
+        return
+    if not isinstance(rows, list):
+        raise ResultsError(f"{where}: episodes must be a list of rows")
+    for i, row in enumerate(rows):
+        if not isinstance(row, dict):
+            raise ResultsError(f"{where}: episodes[{i}] must be an object")
+        missing = [k for k in ROW_KEYS if k not in row]
+        if missing:
+            raise ResultsError(f"{where}: episodes[{i}] (episode {row.get('episode_id')!r}) "
+                               f"lacks {', '.join(missing)}")
+
+
+# --------------------------------------------------------------------------------------------
+# loading
+
+
+@dataclass(frozen=True)
+class Results:
+    """One results file as read: ``data`` is the parsed JSON, unchanged (validated)."""
+
+    path: Path
+    data: Mapping[str, Any]
+
+    @classmethod
+    def load(cls, path) -> "Results":
+        """Read and validate a results file.
+
+        Raises:
+            ResultsError: the file is missing, unreadable, not JSON, or lacks a key a reader
+                needs (the message names the file).
+        """
+        path = Path(path)
+        try:
+            text = path.read_text(encoding="utf-8")
+        except FileNotFoundError:
+            raise ResultsError(f"{path}: results file not found") from None
+        except (OSError, UnicodeDecodeError) as e:
+            raise ResultsError(f"{path}: cannot read results file ({e})") from None
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as e:
+            raise ResultsError(f"{path}: not valid JSON (line {e.lineno}, column {e.colno}: "
+                               f"{e.msg})") from None
+        validate_results(data, str(path))
+        return cls(path, data)
+
+    @property
+    def method_name(self) -> str:
+        return method_name(self.data)
+
+    @property
+    def rows(self) -> list:
+        return list(self.data.get("episodes") or [])
+
+    def row(self, episode_id: str, mode: str) -> dict | None:
+        """The row of one episode in one mode, or None when the file has none."""
+        return next((r for r in self.rows if r["episode_id"] == episode_id and r["mode"] == mode),
+                    None)
+
+    @property
+    def trajectories_path(self) -> Path | None:
+        """The trajectories Parquet beside the file, or None when it was evaluated without."""
+        name = self.data.get("trajectories_file")
+        return self.path.parent / name if name else None
+
+    def trajectories(self) -> dict:
+        """``read_trajectories`` of its trajectories file (ResultsError when it has none)."""
+        if self.trajectories_path is None:
+            raise ResultsError(f"{self.path}: has no trajectories; evaluate with --trajectories")
+        return read_trajectories(self.trajectories_path)
+
+
+def load_results(paths) -> list[dict]:
+    """Parse and validate results files (one path or several), in the order given.
+
+    Raises:
+        ResultsError: see ``Results.load``.
+    """
+    if isinstance(paths, (str, Path)):
+        paths = [paths]
+    return [dict(Results.load(path).data) for path in paths]
+
+
+# --------------------------------------------------------------------------------------------
+# trajectories
+
+
+def trajectories_path(out: Path) -> Path:
+    """Where the trajectories of the results file ``out`` go: ``<out stem>.trajectories.parquet``."""
+    out = Path(out)
+    return out.with_name(out.stem + ".trajectories.parquet")
+
+
+def write_trajectories(out: Path, trajectories) -> Path:
+    """Write ``(episode_id, mode, poses [K, 3])`` triples beside the results file ``out``
+    (episode_id, mode, poses columns; atomically); returns the path."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    path = trajectories_path(out)
+    table = pa.table({
+        "episode_id": pa.array([t[0] for t in trajectories], pa.string()),
+        "mode": pa.array([t[1] for t in trajectories], pa.string()),
+        "poses": pa.array([t[2] for t in trajectories], pa.list_(pa.list_(pa.float64(), 3))),
+    })
+    with atomic_path(path) as tmp:
+        pq.write_table(table, tmp, compression="zstd")
+    return path
+
+
+def read_trajectories(path) -> dict:
+    """{(episode_id, mode): float64 [K, 3] poses} from a trajectories Parquet file."""
+    import pyarrow.parquet as pq
+
+    table = pq.read_table(path).to_pylist()
+    return {(r["episode_id"], r["mode"]): np.asarray(r["poses"], dtype=float) for r in table}
