@@ -4,34 +4,32 @@ Episodes are sharded by scene across an executor (local processes or Ray,
 ``sos_bench.executors``). Episode i of the file (in file order) gets the policy seed
 ``SeedSequence(seed).spawn(n_episodes)[i]`` (first 64-bit word >> 1), the same in every mode, so
 results depend on neither the number of workers nor the executor. The driver reads the episode
-set (a file or a folder) and hands every shard its scene's episodes. Each finished (mode, episode)
-row is written, atomically, under ``<out>.parts/``: at once by a local worker, by the driver when
-a Ray task returns its scene's rows. A rerun with the same arguments skips them. The results file
-(schema in docs/spec.md) is written last, atomically.
+set (a file or a folder) and hands every shard its scene's episodes. The run is resumable
+(``executors.run_resumable``): each finished (mode, episode) row is a part under ``<out>.parts/``
+recording the run's key, and a rerun with the same arguments skips them. The results file
+(``sos_bench.results``; schema in docs/spec.md) is written last, atomically.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
-import os
-import shutil
 import signal
-import subprocess
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
 from . import __version__
 from .cache import CacheSettings
-from .errors import PolicyError, SosBenchError
+from .errors import PolicyError
+from .executors import Executor, PartsFolder, Shard, resolve_cache, run_resumable
 from .io_utils import atomic_write_text
+from .results import build_results, results_json, write_trajectories
 
 MODES = ("cs", "cns", "ncns")
-RESULTS_SCHEMA_VERSION = "1"
-ROW_KEYS = ("episode_id", "scene_id", "mode", "success", "spl", "soft_spl", "path_length",
-            "steps", "collisions", "outcome")
 
 
 @dataclass(frozen=True)
@@ -61,16 +59,6 @@ class EvaluationRequest:
 def policy_seeds(seed: int, count: int) -> list[int]:
     return [int(c.generate_state(1, np.uint64)[0] >> np.uint64(1))
             for c in np.random.SeedSequence(seed).spawn(count)]
-
-
-def git_hash() -> str | None:
-    root = Path(__file__).resolve().parents[1]
-    try:
-        out = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True,
-                             text=True, timeout=5)
-        return out.stdout.strip() or None if out.returncode == 0 else None
-    except (OSError, subprocess.SubprocessError):
-        return None
 
 
 class _StepTimeout(Exception):
@@ -151,8 +139,8 @@ def _field_at(grid, field, xy) -> float:
     return float(field[rows[k], cols[k]] + np.hypot(*(centres[k] - np.asarray(xy, float))))
 
 
-def _part_path(parts_dir: Path, mode: str, index: int) -> Path:
-    return parts_dir / f"{mode}-{index:06d}.json"
+def _part_name(mode: str, index: int) -> str:
+    return f"{mode}-{index:06d}.json"
 
 
 def evaluate_scene(request: EvaluationRequest, meta, scene_id: str, items, on_row=None
@@ -189,57 +177,35 @@ def evaluate_scene(request: EvaluationRequest, meta, scene_id: str, items, on_ro
     return done
 
 
-def _scene_to_parts(request, meta, scene_id, items, parts_dir: Path) -> int:
-    """A worker that sees the driver's files: write each row's part as soon as it is done."""
-    def write(i, mode, row):
-        atomic_write_text(_part_path(parts_dir, mode, i), json.dumps(row))
+def _scene_parts(request: EvaluationRequest, meta, scene_id: str, items, run_key: str,
+                 emit: Callable[[str, bytes], None]) -> None:
+    """One shard of a run: a scene's items; each (mode, episode) row is a part that records the
+    run's key."""
+    def on_row(i, mode, row):
+        emit(_part_name(mode, i), json.dumps({"run_key": run_key, "row": row}).encode("utf-8"))
 
-    return len(evaluate_scene(request, meta, scene_id, items, on_row=write))
-
-
-def _scene_rows(request, meta, scene_id, items) -> list:
-    """A worker that may not see the driver's files (Ray): the rows, by value."""
-    return evaluate_scene(request, meta, scene_id, items)
+    evaluate_scene(request, meta, scene_id, items, on_row=on_row)
 
 
 def evaluate(request: EvaluationRequest, out: Path, *, workers: int | None = None,
-             executor=None, progress: bool = True) -> dict:
+             executor: Executor | None = None, progress: bool = True) -> dict:
     """Run the request and write the results JSON to ``out``; returns the results dict.
 
     executor: a ``sos_bench.executors`` executor (default: ``LocalExecutor(workers)``).
     """
-    import dataclasses
-
-    from tqdm import tqdm
-
     from .episodes import read_episodes_table
     from .episodes.io import episodes_from_rows, episodes_sha256
-    from .executors import LocalExecutor
-    from .metrics import aggregate, per_scene
     from .policies import load_policy
 
     out = Path(out)
-    if executor is None:
-        executor = LocalExecutor(workers)
-    elif workers is not None:
-        raise ValueError("give workers or executor, not both")
-    if request.cache is None:  # resolved here, in the driver, for every worker
-        request = dataclasses.replace(request, cache=CacheSettings.from_env())
+    request = dataclasses.replace(request, cache=resolve_cache(request.cache))
     table, meta = read_episodes_table(request.episodes)
     table_rows = table.to_pylist()
     episodes = episodes_from_rows(table_rows, request.episodes)
     sha = episodes_sha256(request.episodes)
     loaded = load_policy(request.policy, request.policy_args)  # fail early, in this process
     seeds = policy_seeds(request.seed, len(episodes))
-    parts_dir = out.with_name(out.name + ".parts")
-    parts_dir.mkdir(parents=True, exist_ok=True)
-    key_file = parts_dir / "run.json"
     key = request.key(sha, loaded.sha256)
-    if key_file.exists() and json.loads(key_file.read_text()).get("key") != key:
-        raise SosBenchError(f"{parts_dir} holds the unfinished rows of a different run (other "
-                            "policy, policy code or weights, arguments, episodes or seed); delete it or choose another "
-                            "--out")
-    atomic_write_text(key_file, json.dumps({"key": key}))
 
     by_scene: dict[str, list[int]] = {}
     for i, ep in enumerate(episodes):
@@ -247,94 +213,45 @@ def evaluate(request: EvaluationRequest, out: Path, *, workers: int | None = Non
     if request.max_episodes_per_scene:
         by_scene = {s: idx[:request.max_episodes_per_scene] for s, idx in by_scene.items()}
     selected = sorted(i for idx in by_scene.values() for i in idx)
-    total = len(selected) * len(request.modes)
-    shards = []
-    for scene_id, idx in by_scene.items():
-        items = []
-        for i in idx:
-            modes = tuple(m for m in request.modes if not _part_path(parts_dir, m, i).exists())
-            if modes:
-                items.append((i, table_rows[i], seeds[i], modes))
-        if items:
-            shards.append((scene_id, items))
-    done = total - sum(len(modes) for _, items in shards for *_, modes in items)
-    bar = tqdm(total=total, initial=done, unit="episode", desc=f"evaluating {request.policy}",
-               disable=not progress)
-    try:
-        if executor.shares_filesystem:
-            for _, count in executor.map_unordered(
-                    _scene_to_parts, [(request, meta, s, items, parts_dir) for s, items in shards]):
-                bar.update(count)
-        else:
-            for _, rows in executor.map_unordered(
-                    _scene_rows, [(request, meta, s, items) for s, items in shards]):
-                for i, mode, row in rows:
-                    atomic_write_text(_part_path(parts_dir, mode, i), json.dumps(row))
-                bar.update(len(rows))
-    finally:
-        bar.close()
 
-    rows, trajectories = [], []
-    for mode in request.modes:
-        for i in selected:
-            row = json.loads(_part_path(parts_dir, mode, i).read_text())
-            traj = row.pop("trajectory", None)
-            if traj is not None:
-                trajectories.append((row["episode_id"], mode, traj))
-            rows.append(row)
-    results = {
-        "results_schema_version": RESULTS_SCHEMA_VERSION,
-        "sos_bench_version": __version__,
-        "git_hash": git_hash(),
-        "episodes_file": str(request.episodes),
-        "episodes_sha256": sha,
-        "episodes_requested": len(episodes),
-        "episodes_evaluated": len({r["episode_id"] for r in rows}),
-        "dataset": ({"name": meta.generator.get("dataset"), "split": meta.generator.get("split"),
-                     "schema_version": meta.schema_version}
-                    if meta.generator.get("dataset") else None),
-        "spec": meta.spec.to_dict(),
-        "policy": loaded.describe(),
-        "privileged": loaded.privileged,
-        "seed": request.seed,
-        "max_steps": request.max_steps,
-        "max_episodes_per_scene": request.max_episodes_per_scene,
-        "modes": {},
-        "per_scene": {},
-        "episodes": rows,
-    }
-    for mode in request.modes:
-        mode_rows = [r for r in rows if r["mode"] == mode]
-        results["modes"][mode] = aggregate(mode_rows, seed=request.seed)
-        results["per_scene"][mode] = per_scene(mode_rows, seed=request.seed)
-    if trajectories:
-        results["trajectories_file"] = str(write_trajectories(out, trajectories).name)
-    atomic_write_text(out, json.dumps(results, indent=1, sort_keys=False) + "\n")
-    shutil.rmtree(parts_dir, ignore_errors=True)
-    return results
+    def plan(folder: PartsFolder) -> list[Shard]:
+        shards = []
+        for scene_id, idx in by_scene.items():
+            items = []
+            for i in idx:
+                modes = tuple(m for m in request.modes
+                              if not folder.part(_part_name(m, i)).exists())
+                if modes:
+                    items.append((i, table_rows[i], seeds[i], modes))
+            if items:
+                shards.append(Shard((request, meta, scene_id, items, key),
+                                    parts=sum(len(modes) for *_, modes in items)))
+        return shards
 
+    def merge(folder: PartsFolder) -> dict:
+        rows, trajectories = [], []
+        for mode in request.modes:
+            for i in selected:
+                name = _part_name(mode, i)
+                part = json.loads(folder.part(name).read_text(encoding="utf-8"))
+                if part.get("run_key") != key:
+                    raise folder.foreign_part(name)
+                row = part["row"]
+                traj = row.pop("trajectory", None)
+                if traj is not None:
+                    trajectories.append((row["episode_id"], mode, traj))
+                rows.append(row)
+        trajectories_file = (write_trajectories(out, trajectories).name if trajectories
+                             else None)
+        results = build_results(
+            episodes_file=request.episodes, episodes_sha256=sha, episodes_requested=len(episodes),
+            meta=meta, policy=loaded.describe(), privileged=loaded.privileged, seed=request.seed,
+            max_steps=request.max_steps, max_episodes_per_scene=request.max_episodes_per_scene,
+            modes=request.modes, rows=rows, trajectories_file=trajectories_file)
+        atomic_write_text(out, results_json(results))
+        return results
 
-def write_trajectories(out: Path, trajectories) -> Path:
-    """The sibling Parquet `<out stem>.trajectories.parquet`: episode_id, mode, poses [K, 3]."""
-    import pyarrow as pa
-    import pyarrow.parquet as pq
-
-    from .io_utils import atomic_path
-
-    path = out.with_name(out.stem + ".trajectories.parquet")
-    table = pa.table({
-        "episode_id": pa.array([t[0] for t in trajectories], pa.string()),
-        "mode": pa.array([t[1] for t in trajectories], pa.string()),
-        "poses": pa.array([t[2] for t in trajectories], pa.list_(pa.list_(pa.float64(), 3))),
-    })
-    with atomic_path(path) as tmp:
-        pq.write_table(table, tmp, compression="zstd")
-    return path
-
-
-def read_trajectories(path) -> dict:
-    """{(episode_id, mode): float64 [K, 3] poses} from a trajectories Parquet file."""
-    import pyarrow.parquet as pq
-
-    table = pq.read_table(path).to_pylist()
-    return {(r["episode_id"], r["mode"]): np.asarray(r["poses"], dtype=float) for r in table}
+    return run_resumable(out, key, plan, _scene_parts, merge,
+                         total=len(selected) * len(request.modes), executor=executor,
+                         workers=workers, progress=progress,
+                         description=f"evaluating {request.policy}", unit="episode")

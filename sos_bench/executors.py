@@ -15,16 +15,29 @@ so a shard may write its finished part itself (resume keeps every finished row);
 where results always come back to the driver by value and the driver writes them (a cluster
 needs a shared filesystem for the scene files only, never for outputs).
 
+``run_resumable`` is the runner both commands use on top of an executor: the shards' finished
+parts under ``<out>.parts/`` (keyed by the run, so a rerun resumes and another run is refused),
+a lock on the output (``<out>.lock``), the progress bar, the merge into the output, cleanup.
+
 Ray is an optional dependency (``pip install "sos-bench[ray]"``): this module imports it only
 when a RayExecutor is made.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import json
 import os
-from typing import Any, Callable, Iterator, Sequence
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Iterator, Sequence, TypeVar
 
+from .cache import CacheSettings
 from .errors import SosBenchError
+from .io_utils import atomic_write_bytes, atomic_write_text
+
+T = TypeVar("T")
 
 EXECUTORS = ("local", "ray")
 
@@ -232,3 +245,232 @@ def make_executor(kind: str = "local", *, workers: int | None = None,
             raise SosBenchError("--ray-address needs --executor ray")
         return LocalExecutor(workers)
     return RayExecutor(address=ray_address, num_cpus=workers)
+
+
+# --------------------------------------------------------------------------------------------
+# The resumable, sharded runner of `generate` and `evaluate`
+
+RUN_KEY_FILE = "run.json"
+
+
+def resolve_executor(executor: Executor | None, workers: int | None) -> Executor:
+    """``executor``, or ``LocalExecutor(workers)`` when none is given (not both)."""
+    if executor is None:
+        return LocalExecutor(workers)
+    if workers is not None:
+        raise ValueError("give workers or executor, not both")
+    return executor
+
+
+def resolve_cache(cache: CacheSettings | None) -> CacheSettings:
+    """``cache``, or ``CacheSettings.from_env()`` of this process (the driver) when None: so
+    every worker, local or on a cluster, uses the cache settings of the command's environment."""
+    return cache if cache is not None else CacheSettings.from_env()
+
+
+@dataclass(frozen=True)
+class PartsFolder:
+    """``<out>.parts/``: the finished parts of one run, named by the caller, and ``run.json``
+    holding the key of that run. Picklable: local workers get it and write their parts."""
+
+    path: Path
+    run_key: str
+
+    @classmethod
+    def for_output(cls, out: Path, run_key: str) -> "PartsFolder":
+        out = Path(out)
+        return cls(out.with_name(out.name + ".parts"), run_key)
+
+    def part(self, name: str) -> Path:
+        return self.path / name
+
+    def open(self) -> None:
+        """Create the folder for this run; refuse one that holds another run's parts."""
+        self.path.mkdir(parents=True, exist_ok=True)
+        key_file = self.path / RUN_KEY_FILE
+        if key_file.exists():
+            try:
+                key = json.loads(key_file.read_text()).get("key")
+            except (OSError, ValueError, AttributeError):
+                key = None
+            if key != self.run_key:
+                raise SosBenchError(
+                    f"{self.path} holds the unfinished parts of a different run (other "
+                    "arguments, episodes, seed, policy, its code or weights); delete it or "
+                    "choose another --out")
+        atomic_write_text(key_file, json.dumps({"key": self.run_key}))
+
+    def write(self, name: str, data: bytes) -> None:
+        atomic_write_bytes(self.part(name), data)
+
+    def foreign_part(self, name: str) -> SosBenchError:
+        """The error for a part written by another run (its key is not this run's)."""
+        return SosBenchError(f"{self.part(name)} was written by a different run (its key is "
+                             "not this run's); another run used the same --out? Delete "
+                             f"{self.path} and run again")
+
+    def remove(self) -> None:
+        shutil.rmtree(self.path, ignore_errors=True)
+
+
+@dataclass(frozen=True)
+class Shard:
+    """One call of a resumable run: ``compute(*args, emit)``, which calls ``emit(name, data)``
+    once for each finished part (``parts`` of them: the progress bar's units)."""
+
+    args: tuple
+    parts: int = 1
+
+
+def _shard_to_parts(compute: Callable, args: tuple, folder: PartsFolder) -> int:
+    """A worker that sees the driver's files: each part is written as soon as it is done."""
+    written = [0]
+
+    def emit(name: str, data: bytes) -> None:
+        folder.write(name, data)
+        written[0] += 1
+
+    compute(*args, emit)
+    return written[0]
+
+
+def _shard_by_value(compute: Callable, args: tuple) -> list[tuple[str, bytes]]:
+    """A worker that may not see the driver's files (Ray): the parts, by value."""
+    parts: list[tuple[str, bytes]] = []
+    compute(*args, lambda name, data: parts.append((name, data)))
+    return parts
+
+
+def run_resumable(out: Path, run_key: str, plan: Callable[[PartsFolder], Sequence[Shard]],
+                  compute: Callable, merge: Callable[[PartsFolder], T], *,
+                  total: int, executor: Executor | None = None, workers: int | None = None,
+                  progress: bool = True, description: str = "", unit: str = "part") -> T:
+    """Run sharded work into ``out``, resumably; returns what ``merge`` returns.
+
+    The run holds ``<out>.lock`` (``RunLock``) throughout, and keeps its finished parts in
+    ``<out>.parts/`` (``PartsFolder``; a folder of another run is refused). ``plan(folder)``
+    gives the shards with work left (the caller skips the parts it finds done);
+    ``compute(*shard.args, emit)``, a module-level function, computes one shard. With an
+    executor that shares the driver's filesystem each worker writes its parts itself; otherwise
+    they come back by value and the driver writes them. ``merge(folder)`` then writes the
+    output (atomically) from the parts and the folder is removed. ``total``: the parts of the
+    whole run (the progress bar's length).
+    """
+    from tqdm import tqdm
+
+    executor = resolve_executor(executor, workers)
+    out = Path(out)
+    folder = PartsFolder.for_output(out, run_key)
+    with RunLock(out):
+        folder.open()
+        shards = list(plan(folder))
+        bar = tqdm(total=total, initial=total - sum(s.parts for s in shards), unit=unit,
+                   desc=description, disable=not progress)
+        try:
+            if executor.shares_filesystem:
+                for _, count in executor.map_unordered(
+                        _shard_to_parts, [(compute, s.args, folder) for s in shards]):
+                    bar.update(count)
+            else:
+                for _, parts in executor.map_unordered(
+                        _shard_by_value, [(compute, s.args) for s in shards]):
+                    for name, data in parts:
+                        folder.write(name, data)
+                    bar.update(len(parts))
+        finally:
+            bar.close()
+        result = merge(folder)
+        folder.remove()
+    return result
+
+
+# --------------------------------------------------------------------------------------------
+# The run lock
+
+
+class RunLockedError(SosBenchError):
+    """Another live run writes the same output."""
+
+
+@dataclass(frozen=True)
+class LockHolder:
+    pid: int
+    host: str
+    started: str
+    """UTC, ISO 8601."""
+
+    def describe(self) -> str:
+        return f"pid {self.pid} on {self.host}, started {self.started}"
+
+
+class RunLock:
+    """``<out>.lock``: one run at a time on an output.
+
+    The lock is an ``flock`` on the file, which holds the holder's pid, host and start time
+    (JSON, for the message). The kernel drops the flock when its process dies, so a lock left by
+    a dead process (``kill -9``) is taken over by the next run; a live holder makes the second
+    run fail at once with a RunLockedError naming it. Released (and the file removed) on exit.
+    """
+
+    def __init__(self, out: Path):
+        self.out = Path(out)
+        self.path = self.out.with_name(self.out.name + ".lock")
+        self._fd: int | None = None
+
+    def acquire(self) -> None:
+        import fcntl
+        import socket
+        from datetime import datetime, timezone
+
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        while True:
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o666)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                holder = self._read_holder(fd)
+                os.close(fd)
+                who = holder.describe() if holder else "another process"
+                raise RunLockedError(f"{self.out} is being written by another "
+                                     f"run ({who}); wait for it, or stop it, or choose another "
+                                     f"output (lock: {self.path})") from None
+            except OSError:
+                os.close(fd)
+                raise
+            try:
+                same = os.stat(self.path).st_ino == os.fstat(fd).st_ino
+            except FileNotFoundError:
+                same = False
+            if same:  # else the holder removed the file between our open and flock: retry
+                break
+            os.close(fd)
+        holder = LockHolder(os.getpid(), socket.gethostname(),
+                            datetime.now(timezone.utc).isoformat(timespec="seconds"))
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, json.dumps(dataclasses.asdict(holder)).encode(), 0)
+        self._fd = fd
+
+    @staticmethod
+    def _read_holder(fd: int) -> LockHolder | None:
+        try:
+            data = json.loads(os.pread(fd, 4096, 0).decode())
+            return LockHolder(int(data["pid"]), str(data["host"]), str(data["started"]))
+        except (OSError, ValueError, KeyError, TypeError, UnicodeDecodeError):
+            return None
+
+    def release(self) -> None:
+        if self._fd is None:
+            return
+        try:
+            os.unlink(self.path)  # while still locked: a waiting run then sees a new file
+        except FileNotFoundError:
+            pass
+        os.close(self._fd)
+        self._fd = None
+
+    def __enter__(self) -> "RunLock":
+        self.acquire()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.release()

@@ -12,9 +12,10 @@ from click.testing import CliRunner
 from sos_bench.cli import main
 from sos_bench.episodes.generate import generate_episode_set, scene_jobs
 from sos_bench.episodes.sampling import SamplingParameters
-from sos_bench.errors import PolicyError
+from sos_bench.errors import PolicyError, SosBenchError
 from sos_bench import evaluate as evaluate_mod
-from sos_bench.evaluate import EvaluationRequest, evaluate, read_trajectories
+from sos_bench.evaluate import EvaluationRequest, evaluate
+from sos_bench.results import read_trajectories
 from sos_bench.policies import load_policy, parse_policy_args
 
 MODES = ("cs", "cns", "ncns")
@@ -162,7 +163,7 @@ def test_resume_refuses_rows_of_other_policy_code_or_weights(episodes_file, tmp_
     monkeypatch.setattr(evaluate_mod, "run_episode", real)
     weights.write_text("two")  # retrained weights, same --policy string
     assert load_policy(f"{plugin}:Forward").sha256 != loaded.sha256
-    with pytest.raises(evaluate_mod.SosBenchError, match="weights"):
+    with pytest.raises(SosBenchError, match="weights"):
         evaluate(req, tmp_path / "r.json", workers=1, progress=False)
     weights.write_text("one")
     res = evaluate(req, tmp_path / "r.json", workers=1, progress=False)

@@ -88,21 +88,21 @@ def test_resume_after_an_interrupted_run_gives_the_same_bytes(small_set, tmp_pat
     out, _ = small_set
     target = tmp_path / "resumed.parquet"
     jobs = scene_jobs(SCENES, 6, seed=7, split="custom", params=SamplingParameters())
-    real = generate_mod.run_scene_job
+    real = generate_mod.scene_part_bytes
     calls = []
 
-    def killed_on_second(job, part):
+    def killed_on_second(job):
         calls.append(job.index)
         if job.index == 1:
             raise KeyboardInterrupt
-        real(job, part)
+        return real(job)
 
-    monkeypatch.setattr(generate_mod, "run_scene_job", killed_on_second)
+    monkeypatch.setattr(generate_mod, "scene_part_bytes", killed_on_second)
     with pytest.raises(KeyboardInterrupt):
         generate_episode_set(jobs, target, workers=1, progress=False)
     assert not target.exists()  # never half a file
     assert (tmp_path / "resumed.parquet.parts" / "00000.parquet").exists()
-    monkeypatch.setattr(generate_mod, "run_scene_job", real)
+    monkeypatch.setattr(generate_mod, "scene_part_bytes", real)
     report = generate_episode_set(jobs, target, workers=1, progress=False)
     assert report.reused_scenes == 1
     assert file_sha256(target) == file_sha256(out)

@@ -2,11 +2,11 @@
 
 Scene i of the list samples its episodes from ``SeedSequence(seed).spawn(n_scenes)[i]``, so the
 output depends on the seed and the scene list only, never on the number of workers or the
-executor (local processes or Ray, ``sos_bench.executors``). Each finished scene is written at
-once to ``<out>.parts/<i>.parquet`` (atomically, with a key of everything that decides its
-contents): by the worker itself with local processes, by the driver from the bytes a Ray task
-returns. A rerun with the same arguments reuses those parts. The output is written last, in
-scene order, atomically, and the parts folder is removed: one Parquet file when ``out`` ends in
+executor (local processes or Ray, ``sos_bench.executors``). The run is resumable
+(``executors.run_resumable``): each finished scene is a part ``<out>.parts/<i>.parquet`` that
+records the key of everything that decides its contents, and a rerun with the same arguments
+reuses those parts. The output is written last, in scene order, atomically, and the parts
+folder is removed: one Parquet file when ``out`` ends in
 ``.parquet``, else a folder of one file per scene (``episodes/io.py``).
 """
 
@@ -15,7 +15,6 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
-import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -24,7 +23,7 @@ import numpy as np
 from .. import __version__
 from ..cache import CacheSettings
 from ..errors import SosBenchError
-from ..io_utils import atomic_write_bytes
+from ..executors import Executor, PartsFolder, Shard, resolve_cache, run_resumable
 from ..spec import DEFAULT_SPEC, Spec
 from .io import (episodes_to_bytes, read_episodes, read_episodes_metadata, write_episode_folder,
                  write_episodes)
@@ -89,23 +88,27 @@ def scene_part_bytes(job: SceneJob) -> bytes:
     return episodes_to_bytes(episodes, meta)
 
 
-def run_scene_job(job: SceneJob, part_path: Path) -> None:
-    """Sample one scene's episodes and write them to part_path (atomically)."""
-    atomic_write_bytes(part_path, scene_part_bytes(job))
+def _part_name(job: SceneJob) -> str:
+    return f"{job.index:05d}.parquet"
 
 
-def _part_done(job: SceneJob, part: Path) -> bool:
+def _part_key(part: Path) -> str | None:
+    """The job key a part records, or None when it is not a readable part."""
     if not part.exists():
-        return False
+        return None
     try:
-        _, meta = read_episodes(part)
+        return read_episodes_metadata(part).generator.get("job_key")
     except SosBenchError:
-        return False
-    return meta.generator.get("job_key") == job.key()
+        return None
+
+
+def run_key(jobs: list[SceneJob]) -> str:
+    """The key of a whole run: its jobs' keys, in order (what decides every part)."""
+    return hashlib.sha256(json.dumps([job.key() for job in jobs]).encode()).hexdigest()
 
 
 def generate_episode_set(jobs: list[SceneJob], out: Path, *, workers: int | None = None,
-                         executor=None, cache: CacheSettings | None = None,
+                         executor: Executor | None = None, cache: CacheSettings | None = None,
                          generator_info: dict | None = None, progress: bool = True,
                          partitioned: bool | None = None) -> GenerationReport:
     """Run the jobs and write the episode set to ``out``; returns counts and rejections.
@@ -116,42 +119,38 @@ def generate_episode_set(jobs: list[SceneJob], out: Path, *, workers: int | None
     partitioned: write a folder of one file per scene; default: unless ``out`` ends in
     ``.parquet``. The files hold exactly the episodes of the single file, in the same order.
     """
-    from tqdm import tqdm
-
-    from ..executors import LocalExecutor
-
     out = Path(out)
     if partitioned is None:
         partitioned = out.suffix.lower() != ".parquet"
-    if executor is None:
-        executor = LocalExecutor(workers)
-    elif workers is not None:
-        raise ValueError("give workers or executor, not both")
-    cache = cache if cache is not None else CacheSettings.from_env()
+    cache = resolve_cache(cache)
     jobs = [job if job.cache is not None else dataclasses.replace(job, cache=cache)
             for job in jobs]
-    parts_dir = out.with_name(out.name + ".parts")
-    parts_dir.mkdir(parents=True, exist_ok=True)
-    parts = [parts_dir / f"{job.index:05d}.parquet" for job in jobs]
-    todo = [(job, part) for job, part in zip(jobs, parts) if not _part_done(job, part)]
-    reused = len(jobs) - len(todo)
-    bar = tqdm(total=len(jobs), initial=reused, unit="scene", desc="generating",
-               disable=not progress)
-    try:
-        if executor.shares_filesystem:  # the worker writes its part: nothing finished is lost
-            for _ in executor.map_unordered(_write_part, todo):
-                bar.update(1)
-        else:  # the part comes back by value; the driver writes it
-            for k, data in executor.map_unordered(_part_bytes, [(job,) for job, _ in todo]):
-                atomic_write_bytes(todo[k][1], data)
-                bar.update(1)
-    finally:
-        bar.close()
+    reused = [0]
 
+    def plan(folder: PartsFolder) -> list[Shard]:
+        todo = [Shard((job,)) for job in jobs
+                if _part_key(folder.part(_part_name(job))) != job.key()]
+        reused[0] = len(jobs) - len(todo)
+        return todo
+
+    def merge(folder: PartsFolder) -> GenerationReport:
+        return _merge_parts(jobs, folder, out, partitioned, generator_info, reused[0])
+
+    return run_resumable(out, run_key(jobs), plan, _scene_shard, merge, total=len(jobs),
+                         executor=executor, workers=workers, progress=progress,
+                         description="generating", unit="scene")
+
+
+def _merge_parts(jobs: list[SceneJob], folder: PartsFolder, out: Path, partitioned: bool,
+                 generator_info: dict | None, reused: int) -> GenerationReport:
+    """Write the episode set from the parts, in scene order; refuse a part of another job."""
+    parts = [folder.part(_part_name(job)) for job in jobs]
     scenes, totals, per_scene = {}, {r: 0 for r in REJECTION_RULES}, {}
     scene_ids = []
     for job, part in zip(jobs, parts):  # metadata only: one scene's episodes in memory at a time
         meta = read_episodes_metadata(part)
+        if meta.generator.get("job_key") != job.key():
+            raise folder.foreign_part(part.name)
         (scene_id, entry), = meta.scenes.items()
         if scene_id in scenes:
             raise SosBenchError(f"scene id {scene_id!r} comes from two scenes "
@@ -186,7 +185,6 @@ def generate_episode_set(jobs: list[SceneJob], out: Path, *, workers: int | None
         episodes = [e for eps, _ in scene_parts() for e in eps]
         write_episodes(out, episodes, EpisodeSetMetadata(spec=spec, generator=generator,
                                                          scenes=scenes))
-    shutil.rmtree(parts_dir, ignore_errors=True)
     return GenerationReport(episodes=written[0], scenes=len(jobs), reused_scenes=reused,
                             rejections=totals)
 
@@ -200,11 +198,6 @@ def _reporting(fn, job: SceneJob, *args):
         raise SosBenchError(f"{job.scene}: generation failed: {type(err).__name__}: {err}") from err
 
 
-def _write_part(job: SceneJob, part: Path) -> None:
-    """A worker that sees the driver's files: sample the scene and write its part."""
-    _reporting(run_scene_job, job, part)
-
-
-def _part_bytes(job: SceneJob) -> bytes:
-    """A worker that may not see the driver's files (Ray): the part's bytes, by value."""
-    return _reporting(scene_part_bytes, job)
+def _scene_shard(job: SceneJob, emit) -> None:
+    """One shard of a run: sample one scene; its part records the job's key."""
+    emit(_part_name(job), _reporting(scene_part_bytes, job))
