@@ -52,7 +52,7 @@ class EvaluationRequest:
         data = {"policy": self.policy, "args": self.policy_args, "episodes": episodes_sha256,
                 "policy_sha256": policy_sha256,
                 "seed": self.seed, "max_steps": self.max_steps, "version": __version__,
-                "limit": self.max_episodes_per_scene}
+                "limit": self.max_episodes_per_scene, "trajectories": self.trajectories}
         return hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode()).hexdigest()
 
 

@@ -33,7 +33,7 @@ from typing import Callable, Hashable, Iterable, Sequence
 import numpy as np
 
 __all__ = ["spl", "soft_spl", "bootstrap_ci", "aggregate", "per_scene", "Metric", "METRICS",
-           "LEADERBOARD_METRICS", "METRIC_KEYS"]
+           "LEADERBOARD_METRICS", "METRIC_BY_KEY", "METRIC_KEYS"]
 
 
 @dataclass(frozen=True)

@@ -267,3 +267,22 @@ def test_cli_leaderboard_check_uses_the_library(tmp_path):
     r = CliRunner().invoke(main, ["leaderboard", *results, "--out", str(tmp_path / "new.md")])
     assert r.exit_code == 0 and (tmp_path / "new.md").read_bytes() == committed.read_bytes()
     assert file_sha256(tmp_path / "new.md") == file_sha256(committed)
+
+
+def test_adding_trajectories_is_another_run(episodes_file, tmp_path, monkeypatch):
+    from sos_bench import evaluate as evaluate_mod
+
+    def interrupted(*args, **kw):
+        raise KeyboardInterrupt
+
+    request = EvaluationRequest(policy="random", policy_args={}, episodes=episodes_file,
+                                modes=("cs",), seed=1)
+    monkeypatch.setattr(evaluate_mod, "run_episode", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        evaluate(request, tmp_path / "r.json", workers=1, progress=False)
+    monkeypatch.undo()
+    with_trajectories = EvaluationRequest(policy="random", policy_args={},
+                                          episodes=episodes_file, modes=("cs",), seed=1,
+                                          trajectories=True)
+    with pytest.raises(SosBenchError, match="different run"):
+        evaluate(with_trajectories, tmp_path / "r.json", workers=1, progress=False)
