@@ -29,7 +29,9 @@ import dataclasses
 import json
 import os
 import shutil
+import socket
 from dataclasses import dataclass
+from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any, Callable, Iterator, Sequence, TypeVar
 
@@ -418,9 +420,8 @@ class RunLock:
         self._fd: int | None = None
 
     def acquire(self) -> None:
-        import fcntl
-        import socket
-        from datetime import datetime, timezone
+        """Take the lock, or raise RunLockedError at once when a live run holds it."""
+        import fcntl  # POSIX only, like the rest of the runner's file handling
 
         self.path.parent.mkdir(parents=True, exist_ok=True)
         while True:
