@@ -83,7 +83,7 @@ from .visibility import observable
 __all__ = [
     "S_MAX", "PHI_MAX", "MAX_STEPS", "CONTACT_BACKOFF", "CollisionMode", "MotionResult",
     "SceneContext", "EpisodeSim", "apply_motion", "clip_action", "first_contact",
-    "make_observation", "wrap_angle",
+    "make_observation", "observation_from_depth", "wrap_angle",
 ]
 
 S_MAX = 0.35
@@ -375,8 +375,15 @@ def make_observation(camera: DepthCamera, pose, target_xy, prev_actions, step: i
     float [3, 3], the last three clipped actions, newest first (copied); step: steps taken.
     """
     pose = np.asarray(pose, dtype=np.float64).reshape(3)
+    return observation_from_depth(camera.render(pose[None])[0], pose, target_xy, prev_actions,
+                                  step)
+
+
+def observation_from_depth(depth: np.ndarray, pose, target_xy, prev_actions, step: int) -> dict:
+    """``make_observation`` with the depth image [H, W] already rendered from ``pose`` (batched
+    stepping renders many poses in one call)."""
+    pose = np.asarray(pose, dtype=np.float64).reshape(3)
     target = np.asarray(target_xy, dtype=np.float64).reshape(-1)
-    depth = camera.render(pose[None])[0]
     dx, dy = float(target[0] - pose[0]), float(target[1] - pose[1])
     c, s = math.cos(pose[2]), math.sin(pose[2])
     vec = np.array([c * dx + s * dy, -s * dx + c * dy])
@@ -500,16 +507,41 @@ class EpisodeSim:
         """float64 [steps + 1, 3]: the poses from the start on."""
         return np.array(self._poses, dtype=np.float64)
 
+    @property
+    def target_position(self) -> np.ndarray:
+        """float64 [3]: the target T (world)."""
+        return self._target.copy()
+
     # -- dynamics ---------------------------------------------------------------------------
-    def _observable(self) -> bool:
+    # reset() and step() are each two halves, public so that sos_bench.batchsim can run the
+    # visibility test and the rendering of many episodes in one call between them: start() or
+    # move(action), then settle(target_observable), then observation(depth).
+
+    @property
+    def awaits_visibility(self) -> bool:
+        """After start() or move(): settle() needs the visibility rule's verdict from the
+        current pose (False once the outcome cannot depend on it: an ncns collision)."""
+        return self._pending and not (self._last_collided and self.mode is CollisionMode.NCNS)
+
+    @property
+    def uses_visibility_rule(self) -> bool:
+        """False when a success_test replaces the visibility rule (point-goal training)."""
+        return self._success_test is None
+
+    def target_observable(self) -> bool:
+        """The success test from the current pose: the visibility rule (or the success_test)."""
         if self._success_test is not None:
             return bool(self._success_test(self._pose))
         ctx = self.context
         return bool(observable(ctx.caster, self._pose[None], self._target, self._floor,
                                ctx.spec)[0])
 
-    def _observation(self) -> dict:
-        return make_observation(self.camera, self._pose, self._target, self._prev, self._steps)
+    def observation(self, depth: np.ndarray | None = None) -> dict:
+        """The observation at the current pose; ``depth`` [H, W] if already rendered."""
+        if depth is None:
+            return make_observation(self.camera, self._pose, self._target, self._prev,
+                                    self._steps)
+        return observation_from_depth(depth, self._pose, self._target, self._prev, self._steps)
 
     def _clear(self) -> None:
         self._pose = self._start.copy()
@@ -519,25 +551,41 @@ class EpisodeSim:
         self._prev = np.zeros((3, 3))
         self._poses = [self._pose.copy()]
         self._outcome = None
+        self._pending = False
+        self._last_collided = False
+        self._last_translation = 0.0
 
     def reset(self) -> dict:
         """Start (or restart) the episode at its start pose; the first observation. The episode
         may be over at once (outcome "success" at step 0) if the target is seen from the start."""
+        self.start()
+        self.settle(self.target_observable())
+        return self.observation()
+
+    def step(self, action):
+        self.move(action)
+        info = self.settle(self.target_observable() if self.awaits_visibility else False)
+        return self.observation(), self._outcome is not None, info
+
+    def start(self) -> None:
+        """The first half of reset(): the robot at its start pose, the outcome undecided."""
         self._clear()
-        self._outcome = "success" if self._observable() else None
         self._started = True
-        return self._observation()
+        self._pending = True
 
     def _refuse(self, reason: str) -> PolicyError:
         return PolicyError(f"policy {self.policy_name!r} returned an invalid action at step "
                            f"{self._steps} of episode {self.episode.episode_id!r}: {reason}")
 
-    def step(self, action):
+    def move(self, action) -> MotionResult:
+        """The first half of step(action): the motion, the outcome undecided until settle()."""
         if not self._started:
             raise RuntimeError("call reset() before step()")
         if self._outcome is not None:
             raise RuntimeError(f"episode {self.episode.episode_id!r} is over "
                                f"({self._outcome}); call reset() to start it again")
+        if self._pending:
+            raise RuntimeError("settle() the previous start() or move() first")
         u = _as_action(action)
         if isinstance(u, str):
             raise self._refuse(u)
@@ -550,13 +598,26 @@ class EpisodeSim:
         self._prev[1:] = self._prev[:-1].copy()
         self._prev[0] = u
         self._poses.append(res.pose.copy())
-        if res.collided and self.mode is CollisionMode.NCNS:
+        self._pending = True
+        self._last_collided = res.collided
+        self._last_translation = res.translation
+        return res
+
+    def settle(self, target_observable: bool) -> dict:
+        """The second half of reset() or step(): decide the outcome, given whether the target
+        is observable from the current pose (read only when ``awaits_visibility``). Returns
+        step()'s info dict."""
+        if not self._pending:
+            raise RuntimeError("settle() follows start() or move()")
+        self._pending = False
+        if self._steps == 0:
+            self._outcome = "success" if target_observable else None
+        elif self._last_collided and self.mode is CollisionMode.NCNS:
             self._outcome = "collision"
-        elif self._observable():
+        elif target_observable:
             self._outcome = "success"
         elif self._steps >= self.max_steps:
             self._outcome = "timeout"
-        info = {"collided": res.collided, "translation": res.translation,
+        return {"collided": self._last_collided, "translation": self._last_translation,
                 "outcome": self._outcome, "steps": self._steps,
                 "path_length": self._path_length, "collisions": self._collisions}
-        return self._observation(), self._outcome is not None, info

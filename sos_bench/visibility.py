@@ -40,20 +40,22 @@ def line_of_sight_clear(caster: RayCaster, eyes: np.ndarray, target: np.ndarray,
 
 def observable(caster: RayCaster, poses, target, floor_height: float,
                spec: Spec = DEFAULT_SPEC) -> np.ndarray:
-    """bool [N]: the target [3] is observable from each pose [N, 3] (the rule above)."""
+    """bool [N]: the target [3] (or one target per pose, [N, 3]) is observable from each pose
+    [N, 3] (the rule above). Each pose's verdict is computed alone: the same bits whatever else
+    is in the batch."""
     poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
-    target = np.asarray(target, dtype=np.float64).reshape(3)
+    targets = np.broadcast_to(np.asarray(target, dtype=np.float64).reshape(-1, 3),
+                              (len(poses), 3))
     eye_z = floor_height + spec.camera_height
-    targets = np.broadcast_to(target, (len(poses), 3))
     fwd, right, up = camera_coordinates(poses, targets, eye_z)
-    d_floor = np.hypot(target[0] - poses[:, 0], target[1] - poses[:, 1])
+    d_floor = np.hypot(targets[:, 0] - poses[:, 0], targets[:, 1] - poses[:, 1])
     with np.errstate(divide="ignore", invalid="ignore"):
         in_view = (fwd > 0) & (np.abs(right) <= spec.tan_half_hfov * fwd) \
             & (np.abs(up) <= spec.tan_half_vfov * fwd)
     ok = in_view & (d_floor > 0) & (d_floor <= spec.sensor_range)
     if ok.any():
         eyes = np.column_stack([poses[ok, :2], np.full(ok.sum(), eye_z)])
-        ok[ok] = line_of_sight_clear(caster, eyes, target, spec)
+        ok[ok] = line_of_sight_clear(caster, eyes, targets[ok], spec)
     return ok
 
 

@@ -1,0 +1,80 @@
+"""Batched stepping: many episodes advanced together, by the rules of ``sos_bench.sim``.
+
+``reset_many(sims)`` and ``step_many(sims, actions)`` do for a list of ``EpisodeSim`` what
+``sim.reset()`` and ``sim.step(action)`` do for one, with the same numbers bit for bit: the
+motion and collisions of each episode are computed alone (cheap, exact scalar geometry), and
+the two costly parts are batched: the visibility test of every episode of a scene is one Embree
+occlusion query, and the depth images of every episode of a scene at one resolution are one
+Embree call. The episodes may mix scenes, collision modes and resolutions. Each episode's
+numbers do not depend on what else is in the batch (``tests/test_batchsim.py`` checks every
+mode, collisions and slides included).
+
+Finished episodes are the caller's business: leave them out of the next call (evaluation) or
+replace them by new ones and reset those (training).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from .sim import EpisodeSim
+from .visibility import observable
+
+__all__ = ["reset_many", "step_many"]
+
+
+def reset_many(sims: Sequence[EpisodeSim]) -> list[dict]:
+    """``[sim.reset() for sim in sims]``, batched: the first observation of each episode."""
+    for sim in sims:
+        sim.start()
+    _settle(sims)
+    return _observe(sims)
+
+
+def step_many(sims: Sequence[EpisodeSim], actions) -> list[tuple[dict, bool, dict]]:
+    """``[sim.step(a) for sim, a in zip(sims, actions)]``, batched: (observation, done, info)
+    of each episode. ``actions``: one action per episode (e.g. float [N, 3]). None of the
+    episodes may be over."""
+    if len(actions) != len(sims):
+        raise ValueError(f"{len(sims)} episodes but {len(actions)} actions")
+    for sim, action in zip(sims, actions):
+        sim.move(action)
+    infos = _settle(sims)
+    observations = _observe(sims)
+    return [(obs, sim.done, info) for obs, sim, info in zip(observations, sims, infos)]
+
+
+def _settle(sims: Sequence[EpisodeSim]) -> list[dict]:
+    """settle() every episode, with one visibility query per scene for those that need it."""
+    verdicts = [False] * len(sims)
+    by_context: dict[int, list[int]] = {}
+    for k, sim in enumerate(sims):
+        if not sim.awaits_visibility:
+            continue
+        if sim.uses_visibility_rule:
+            by_context.setdefault(id(sim.context), []).append(k)
+        else:
+            verdicts[k] = sim.target_observable()
+    for members in by_context.values():
+        context = sims[members[0]].context
+        seen = observable(context.caster, np.stack([sims[k].pose for k in members]),
+                          np.stack([sims[k].target_position for k in members]),
+                          float(context.grid.floor_height), context.spec)
+        for k, verdict in zip(members, seen):
+            verdicts[k] = bool(verdict)
+    return [sim.settle(verdict) for sim, verdict in zip(sims, verdicts)]
+
+
+def _observe(sims: Sequence[EpisodeSim]) -> list[dict]:
+    """The observation of every episode, with one render call per camera (scene, resolution)."""
+    depths: list = [None] * len(sims)
+    by_camera: dict[int, list[int]] = {}
+    for k, sim in enumerate(sims):
+        by_camera.setdefault(id(sim.camera), []).append(k)
+    for members in by_camera.values():
+        images = sims[members[0]].camera.render(np.stack([sims[k].pose for k in members]))
+        for k, image in zip(members, images):
+            depths[k] = image
+    return [sim.observation(depth) for sim, depth in zip(sims, depths)]

@@ -1,0 +1,122 @@
+"""Batched stepping gives the single-episode simulator's numbers bit for bit, in every mode."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sos_bench.batchsim import reset_many, step_many
+from sos_bench.datasets import load_recipe
+from sos_bench.episodes import read_episodes
+from sos_bench.episodes.resolve import load_episode_scene
+from sos_bench.sim import EpisodeSim, SceneContext
+
+MODES = ("cs", "cns", "ncns")
+
+
+@pytest.fixture(scope="module")
+def episodes_and_contexts():
+    episodes, meta = read_episodes(load_recipe("sos-procedural-v1").split("test").committed_path)
+    scene_ids = sorted({e.scene_id for e in episodes})[:3]
+    chosen = [e for s in scene_ids for e in [x for x in episodes if x.scene_id == s][:4]]
+    contexts = {s: SceneContext.build(load_episode_scene(meta, s), meta.spec) for s in scene_ids}
+    return chosen, contexts
+
+
+def _actions(seed: int, n: int = 100) -> np.ndarray:
+    """Mostly forward moves (collisions, slides), some turns, some out-of-range values."""
+    rng = np.random.default_rng(seed)
+    u = rng.uniform([-0.2, 0.2, -1.5], [1.0, 1.5, 1.5], size=(n, 3))
+    u[rng.random(n) < 0.6, 0] = 0.0
+    return u
+
+
+def _sims(episodes, contexts):
+    sims, plans = [], []
+    for k, ep in enumerate(episodes):
+        for m, mode in enumerate(MODES):
+            resolution = (64, 64) if (k + m) % 2 else (32, 48)
+            success_test = None
+            if k % 5 == 4:  # a point-goal success test replaces the visibility rule
+                target = np.asarray(ep.target_position[:2], float)
+                success_test = lambda pose, t=target: float(np.hypot(*(pose[:2] - t))) <= 1.0  # noqa: E731
+            sims.append(EpisodeSim(contexts[ep.scene_id], ep, mode, depth_resolution=resolution,
+                                   max_steps=60, success_test=success_test))
+            plans.append(_actions(100 * k + m) if k % 3 else ep)
+    return sims, plans
+
+
+def _action(sim: EpisodeSim, plan) -> np.ndarray:
+    """The plan's action for the next step; a plan that is an episode: follow its shortest
+    inspection path (a function of the pose, so the same in both runs), to reach successes."""
+    if isinstance(plan, np.ndarray):
+        return plan[sim.steps]
+    pose = sim.pose
+    path = np.asarray(plan.inspection_path, float)
+    reached = np.nonzero(np.hypot(*(path - pose[:2]).T) <= 0.05)[0]
+    goal = path[min(len(path) - 1, reached.max() + 1 if len(reached) else 1)]
+    bearing = np.arctan2(goal[1] - pose[1], goal[0] - pose[0]) - pose[2]
+    bearing = (bearing + np.pi) % (2 * np.pi) - np.pi
+    if abs(bearing) > 0.05:
+        return np.array([1.0, 0.0, np.clip(bearing / (np.pi / 4), -1, 1)])
+    return np.array([0.0, min(1.0, float(np.hypot(*(goal - pose[:2]))) / 0.35), 0.0])
+
+
+def _same_observation(a: dict, b: dict) -> None:
+    assert a.keys() == b.keys()
+    assert a["depth"].dtype == b["depth"].dtype and a["depth"].tobytes() == b["depth"].tobytes()
+    for key in ("target_vector", "prev_actions"):
+        assert a[key].tobytes() == b[key].tobytes()
+    assert a["target_angle"] == b["target_angle"] and a["step"] == b["step"]
+
+
+def test_batched_stepping_is_bit_identical_to_single_episodes(episodes_and_contexts):
+    episodes, contexts = episodes_and_contexts
+    single, plans = _sims(episodes, contexts)
+    expected = []
+    for sim, plan in zip(single, plans):
+        record = [sim.reset()]
+        while not sim.done:
+            record.append(sim.step(_action(sim, plan)))
+        expected.append((record, sim.trajectory, sim.outcome))
+
+    batch, _ = _sims(episodes, contexts)
+    got = [[obs] for obs in reset_many(batch)]
+    running = [k for k, sim in enumerate(batch) if not sim.done]
+    while running:
+        results = step_many([batch[k] for k in running],
+                            np.stack([_action(batch[k], plans[k]) for k in running]))
+        for k, result in zip(running, results):
+            got[k].append(result)
+        running = [k for k in running if not batch[k].done]
+
+    for k, sim in enumerate(batch):
+        record, trajectory, outcome = expected[k]
+        assert sim.outcome == outcome
+        assert sim.trajectory.tobytes() == trajectory.tobytes()
+        assert len(got[k]) == len(record)
+        _same_observation(got[k][0], record[0])
+        for (obs, done, info), (obs1, done1, info1) in zip(got[k][1:], record[1:]):
+            _same_observation(obs, obs1)
+            assert done == done1 and info == info1
+
+    # the comparison covered what it is for: collisions, slides, every outcome
+    outcomes = {sim.outcome for sim in batch}
+    assert {"success", "collision", "timeout"} <= outcomes
+    assert sum(sim.collisions for sim in batch if sim.mode.value == "cs") > 0
+    slid = any(info["collided"] and info["translation"] > 0
+               for k, sim in enumerate(batch) if sim.mode.value == "cs"
+               for _, _, info in got[k][1:])
+    assert slid
+
+
+def test_step_many_refuses_a_finished_episode_and_a_wrong_count(episodes_and_contexts):
+    episodes, contexts = episodes_and_contexts
+    sims = [EpisodeSim(contexts[episodes[0].scene_id], episodes[0], "ncns", max_steps=1)]
+    reset_many(sims)
+    with pytest.raises(ValueError, match="1 episodes but 2 actions"):
+        step_many(sims, np.zeros((2, 3)))
+    if not sims[0].done:
+        step_many(sims, np.array([[1.0, 0.0, 1.0]]))
+    with pytest.raises(RuntimeError, match="is over"):
+        step_many(sims, np.array([[1.0, 0.0, 1.0]]))
