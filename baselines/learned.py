@@ -20,8 +20,10 @@ class LearnedPolicy:
 
     deterministic = True
 
+    batch_size = 32
+
     def __init__(self, weights: str, name: str | None = None, threads: int = 1,
-                 deterministic: bool | None = None):
+                 deterministic: bool | None = None, batch_size: int | None = None):
         import torch
         from torch import nn
 
@@ -68,28 +70,56 @@ class LearnedPolicy:
         if not self.deterministic and self.log_std is None:
             raise ValueError(f"{path} has no log_std (exported by an older sos-bench); it can "
                              "only act deterministically (deterministic=true)")
-        self._rng = np.random.default_rng(0)
+        self._rngs: dict[int, np.random.Generator] = {}
+        if batch_size is not None:
+            self.batch_size = batch_size  # 1: evaluate calls it per episode (same results)
         self.num_timesteps = int(payload.get("num_timesteps", 0))
 
-    def reset(self, *, seed: int) -> None:
-        self._rng = np.random.default_rng(seed)
+    def reset(self, *, seed: int, slot: int = 0) -> None:
+        self._rngs[slot] = np.random.default_rng(seed)
 
-    def act_batch(self, obs_list) -> np.ndarray:
+    def _mean_actions(self, depth, vec, ang, prev):
+        """The Gaussian's means [N, 3], each row the same bits as a batch of one: the first two
+        convolutions run batched (their kernels round a row alike whatever the batch); the
+        third and the linear layers round by batch size, so they run one row at a time."""
+        t, f = self._torch, self.features
+        linear, relu, conv = t.nn.functional.linear, t.relu, t.nn.functional.conv2d
+        x = f.cnn[:4]((depth.float() / f.max_depth).unsqueeze(1))
+        c3, head = f.cnn[4], f.cnn_head[0]
+        lv, la, lp = f.vector[0], f.angle[0], f.actions[0]
+        mlp = [m for m in self.policy_net if isinstance(m, t.nn.Linear)]
+        vec, ang = vec.float() / 5.0, ang.float() / np.pi
+        prev = prev.float().reshape(len(depth), 9)
+        rows = []
+        for i in range(len(x)):
+            image = relu(conv(x[i:i + 1], c3.weight, c3.bias, c3.stride)).flatten(1)
+            h = t.cat([relu(linear(image, head.weight, head.bias)),
+                       relu(linear(vec[i:i + 1], lv.weight, lv.bias)),
+                       relu(linear(ang[i:i + 1], la.weight, la.bias)),
+                       relu(linear(prev[i:i + 1], lp.weight, lp.bias))], dim=1)
+            for layer in mlp:
+                h = t.tanh(linear(h, layer.weight, layer.bias))
+            rows.append(linear(h, self.action_net.weight, self.action_net.bias))
+        return t.cat(rows)
+
+    def act_batch(self, obs_list, slots) -> np.ndarray:
         t = self._torch
         with t.no_grad():
             depth = t.as_tensor(np.stack([o["depth"] for o in obs_list]))
             vec = t.as_tensor(np.stack([o["target_vector"] for o in obs_list]))
             ang = t.as_tensor(np.array([[float(np.ravel(o["target_angle"])[0])] for o in obs_list]))
             prev = t.as_tensor(np.stack([o["prev_actions"] for o in obs_list]))
-            mean = self.action_net(self.policy_net(self.features(depth, vec, ang, prev)))
+            mean = self._mean_actions(depth, vec, ang, prev)
         action = mean.numpy().astype(np.float64)
         if not self.deterministic:
             std = np.exp(self.log_std.numpy().astype(np.float64))
-            action = action + std * self._rng.standard_normal(action.shape)
+            for row, slot in zip(action, slots):
+                rng = self._rngs.setdefault(slot, np.random.default_rng(0))
+                row += std * rng.standard_normal(3)
         return np.clip(action, [0.0, 0.0, -1.0], [1.0, 1.0, 1.0])
 
     def act(self, obs) -> np.ndarray:
-        return self.act_batch([obs])[0]
+        return self.act_batch([obs], [0])[0]
 
 
 WEIGHTS_DIR = Path(__file__).resolve().parent / "weights"
@@ -101,8 +131,10 @@ class SosPolicy(LearnedPolicy):
 
     name = "SOS (PPO, inspection reward)"
 
-    def __init__(self, weights: str | None = None, deterministic: bool | None = None):
-        super().__init__(weights or str(WEIGHTS_DIR / "sos.pt"), deterministic=deterministic)
+    def __init__(self, weights: str | None = None, deterministic: bool | None = None,
+                 batch_size: int | None = None):
+        super().__init__(weights or str(WEIGHTS_DIR / "sos.pt"), deterministic=deterministic,
+                         batch_size=batch_size)
 
 
 class DDPPOPolicy(LearnedPolicy):
@@ -113,5 +145,7 @@ class DDPPOPolicy(LearnedPolicy):
     name = "DD-PPO-style point-goal (PPO)"
     deterministic = False  # sampled actions, as habitat-lab evaluates DD-PPO (and better on val)
 
-    def __init__(self, weights: str | None = None, deterministic: bool | None = None):
-        super().__init__(weights or str(WEIGHTS_DIR / "ddppo.pt"), deterministic=deterministic)
+    def __init__(self, weights: str | None = None, deterministic: bool | None = None,
+                 batch_size: int | None = None):
+        super().__init__(weights or str(WEIGHTS_DIR / "ddppo.pt"), deterministic=deterministic,
+                         batch_size=batch_size)

@@ -7,7 +7,7 @@ import platform
 import sys
 import time
 
-BENCHMARKS = ["benchmarks.bench_render", "benchmarks.bench_generate", "benchmarks.bench_harness",
+BENCHMARKS = ["benchmarks.bench_render", "benchmarks.bench_generate", "benchmarks.bench_harness", "benchmarks.bench_batch",
               "benchmarks.bench_train", "benchmarks.bench_scale"]
 
 

@@ -96,7 +96,6 @@ def _call_with_timeout(fn, arg, timeout: float | None):
 def run_episode(context, loaded, episode, mode: str, seed: int, *, goal_field=None,
                 step_timeout=None, max_steps: int = 100, keep_trajectory: bool = False) -> dict:
     """One episode of one policy in one mode; returns its results row (and trajectory)."""
-    from .metrics import soft_spl, spl
     from .policies import PrivilegedInfo
     from .sim import EpisodeSim
 
@@ -123,10 +122,140 @@ def run_episode(context, loaded, episode, mode: str, seed: int, *, goal_field=No
             raise PolicyError(f"{where}, step {sim.steps}: act() raised "
                               f"{type(err).__name__}: {err}") from None
         obs, done, _ = sim.step(action)
+    return episode_row(context, sim, goal_field, keep_trajectory)
+
+
+@dataclass(frozen=True)
+class EpisodeJob:
+    """One (episode, mode) of a scene shard: its file index in the episode set and policy seed."""
+
+    index: int
+    episode: object
+    mode: str
+    seed: int
+
+
+class GoalFields:
+    """The SoftSPL distance field of each episode (to its candidate set G), computed when its
+    first job asks and dropped after its last job: a scene's fields never all sit in memory."""
+
+    def __init__(self, context, jobs):
+        self.context = context
+        self._left: dict[int, int] = {}
+        for job in jobs:
+            self._left[job.index] = self._left.get(job.index, 0) + 1
+        self._fields: dict[int, np.ndarray] = {}
+
+    def take(self, job: EpisodeJob) -> np.ndarray:
+        """The job's field; each job takes it once."""
+        from .geodesics import distance_field
+        from .visibility import candidate_set
+
+        field = self._fields.get(job.index)
+        if field is None:
+            ctx = self.context
+            G = candidate_set(ctx.grid, ctx.caster, job.episode.target_position, ctx.spec)
+            field = distance_field(ctx.grid, G)
+        self._left[job.index] -= 1
+        if self._left[job.index]:
+            self._fields[job.index] = field
+        else:
+            self._fields.pop(job.index, None)
+        return field
+
+
+def run_episodes_batched(context, loaded, jobs, fields: GoalFields, *, step_timeout=None,
+                         max_steps: int = 100, keep_trajectory: bool = False,
+                         on_row=None) -> list:
+    """The jobs of one scene run in lockstep for a policy with ``act_batch``: at most
+    ``loaded.batch_size`` episodes at once, one ``act_batch`` call per step for all of them
+    (sos_bench.batchsim renders and tests visibility in one call each). Episode k starts in a
+    free slot s with ``reset(seed=..., slot=s)``; a finished episode frees its slot for the
+    next job (job order). Each row is what ``run_episode`` gives when the policy's actions
+    for an episode do not depend on the other episodes of the batch. Returns ``(index, mode,
+    row)`` per job; ``on_row`` gets each as it is done."""
+    from collections import deque
+
+    from .batchsim import reset_many, step_many
+    from .policies import PrivilegedInfo
+    from .sim import EpisodeSim
+
+    policy = loaded.policy
+    queue = deque(jobs)
+    free_slots = list(range(loaded.batch_size))[::-1]
+    running: list = []  # [slot, job, sim, obs]
+    done: list = []
+
+    def finish(slot, job, sim):
+        row = episode_row(context, sim, fields.take(job), keep_trajectory)
+        if on_row is not None:
+            on_row(job.index, job.mode, row)
+        done.append((job.index, job.mode, row))
+        free_slots.append(slot)
+
+    while queue or running:
+        starting = []
+        while queue and free_slots:
+            job, slot = queue.popleft(), free_slots.pop()
+            sim = EpisodeSim(context, job.episode, job.mode,
+                             depth_resolution=loaded.depth_resolution, max_steps=max_steps,
+                             policy_name=loaded.id)
+            try:
+                policy.reset(seed=job.seed, slot=slot)
+            except Exception as err:
+                raise PolicyError(f"policy {loaded.id!r}, episode {job.episode.episode_id!r}: "
+                                  f"reset() raised {type(err).__name__}: {err}") from None
+            starting.append((slot, job, sim))
+        for (slot, job, sim), obs in zip(starting, reset_many([s for _, _, s in starting])):
+            if sim.done:
+                finish(slot, job, sim)
+            else:
+                running.append([slot, job, sim, obs])
+        if not running:
+            continue
+        observations = []
+        for slot, job, sim, obs in running:
+            if loaded.privileged:
+                obs["privileged"] = PrivilegedInfo(pose=sim.pose.copy(), episode=job.episode,
+                                                   grid=context.grid)
+            observations.append(obs)
+        slots = [entry[0] for entry in running]
+        where = (f"policy {loaded.id!r}, episodes "
+                 f"{', '.join(repr(e[1].episode.episode_id) for e in running[:3])}"
+                 f"{' ...' if len(running) > 3 else ''}")
+        try:
+            actions = _call_with_timeout(lambda obs: policy.act_batch(obs, slots), observations,
+                                         step_timeout)
+        except _StepTimeout:
+            raise PolicyError(f"{where}: act_batch() did not return within {step_timeout} s "
+                              "(--step-timeout)") from None
+        except Exception as err:
+            raise PolicyError(f"{where}: act_batch() raised {type(err).__name__}: {err}"
+                              ) from None
+        if len(actions) != len(running):
+            raise PolicyError(f"{where}: act_batch() returned {len(actions)} actions for "
+                              f"{len(running)} observations")
+        results = step_many([entry[2] for entry in running], actions)
+        still = []
+        for entry, (obs, finished, _) in zip(running, results):
+            if finished:
+                finish(entry[0], entry[1], entry[2])
+            else:
+                entry[3] = obs
+                still.append(entry)
+        running = still
+    return done
+
+
+def episode_row(context, sim, goal_field, keep_trajectory: bool) -> dict:
+    """The results row of a finished episode (its trajectory too, if asked)."""
+    from .metrics import soft_spl, spl
+
+    episode = sim.episode
     l = float(episode.inspection_path_length)
     p = float(sim.path_length)
-    row = {"episode_id": episode.episode_id, "scene_id": episode.scene_id, "mode": mode,
-           "success": bool(sim.success),
+    row = {"episode_id": episode.episode_id, "scene_id": episode.scene_id,
+           "mode": sim.mode.value, "success": bool(sim.success),
            "spl": float(spl(np.array([sim.success]), np.array([l]), np.array([p]))[0]),
            "soft_spl": None, "path_length": p, "steps": int(sim.steps),
            "collisions": int(sim.collisions), "outcome": sim.outcome}
@@ -163,10 +292,8 @@ def evaluate_scene(request: EvaluationRequest, meta, scene_id: str, items, on_ro
     from .cache import cached_grid
     from .episodes import Episode
     from .episodes.resolve import load_episode_scene
-    from .geodesics import distance_field
     from .policies import load_policy
     from .sim import SceneContext
-    from .visibility import candidate_set
 
     if not items:
         return []
@@ -174,18 +301,20 @@ def evaluate_scene(request: EvaluationRequest, meta, scene_id: str, items, on_ro
     context = SceneContext.build(scene, meta.spec,
                                  grid=cached_grid(scene, meta.spec, settings=request.cache))
     loaded = load_policy(request.policy, request.policy_args)
+    options = {"step_timeout": request.step_timeout, "max_steps": request.max_steps,
+               "keep_trajectory": request.trajectories}
+    jobs = [EpisodeJob(i, Episode.from_row(row), mode, seed)
+            for i, row, seed, modes in items for mode in modes]
+    fields = GoalFields(context, jobs)
+    if loaded.batch_size > 1:
+        return run_episodes_batched(context, loaded, jobs, fields, on_row=on_row, **options)
     done = []
-    for i, row, seed, modes in items:
-        ep = Episode.from_row(row)
-        G = candidate_set(context.grid, context.caster, ep.target_position, meta.spec)
-        field = distance_field(context.grid, G)
-        for mode in modes:
-            result = run_episode(context, loaded, ep, mode, seed, goal_field=field,
-                                 step_timeout=request.step_timeout, max_steps=request.max_steps,
-                                 keep_trajectory=request.trajectories)
-            if on_row is not None:
-                on_row(i, mode, result)
-            done.append((i, mode, result))
+    for job in jobs:
+        result = run_episode(context, loaded, job.episode, job.mode, job.seed,
+                             goal_field=fields.take(job), **options)
+        if on_row is not None:
+            on_row(job.index, job.mode, result)
+        done.append((job.index, job.mode, result))
     return done
 
 

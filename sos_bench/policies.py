@@ -12,7 +12,19 @@ and, optionally,
                                            # then obs["privileged"] is a PrivilegedInfo and its
                                            # results are marked privileged and listed apart
     name = "My method"                     # class attribute: the name shown in leaderboards
-    act_batch(self, obs_list) -> array [N, 3]   # several observations at once (optional)
+    batch_size = 32                        # with act_batch: the most episodes per call
+
+and, for a policy that acts for many episodes in one call (a network: one forward pass),
+
+    reset(self, *, seed: int, slot: int = 0) -> None
+    act_batch(self, obs_list, slots) -> array [N, 3]
+
+`evaluate` then runs up to ``batch_size`` episodes of a scene in lockstep and calls
+``act_batch`` once per step for all of them: ``obs_list[i]`` belongs to the episode in slot
+``slots[i]`` (an int in [0, batch_size)), started by ``reset(seed=..., slot=slots[i])``; a
+slot is reused once its episode is over. Keep per-episode state (memory, random streams) per
+slot, and make each row's action independent of the other rows (so results do not depend on
+what else is in the batch).
 
 `--policy` takes `module.path:ClassName`, `path/to/file.py:ClassName`, or a built-in alias
 (`random`, `obstacle-avoider`, `oracle-inspection`, `oracle-navigation`, and the
@@ -79,6 +91,8 @@ class LoadedPolicy:
     name: str
     privileged: bool
     depth_resolution: tuple[int, int]
+    batch_size: int = 1
+    """Episodes per ``act_batch`` call; 1 for a policy without act_batch (act per episode)."""
 
     @functools.cached_property
     def sha256(self) -> str | None:
@@ -191,4 +205,26 @@ def load_policy(spec: str, args: dict | None = None) -> LoadedPolicy:
     return LoadedPolicy(policy=policy, id=spec, args=args,
                         name=str(getattr(policy, "name", cls.__name__)),
                         privileged=bool(getattr(policy, "privileged", False)),
-                        depth_resolution=(h, w))
+                        depth_resolution=(h, w), batch_size=_batch_size(spec, policy))
+
+
+DEFAULT_BATCH_SIZE = 32
+
+
+def _batch_size(spec: str, policy) -> int:
+    """1 for a policy without act_batch; else its batch_size, after checking the protocol."""
+    if not callable(getattr(policy, "act_batch", None)):
+        return 1
+    try:
+        takes_slot = "slot" in inspect.signature(policy.reset).parameters
+    except (TypeError, ValueError):
+        takes_slot = False
+    if not takes_slot:
+        raise PolicyError(f"--policy {spec!r}: {type(policy).__name__} has act_batch() but its "
+                          "reset() takes no slot; a batched policy needs reset(self, *, seed, "
+                          "slot=0) and act_batch(self, obs_list, slots)")
+    size = getattr(policy, "batch_size", DEFAULT_BATCH_SIZE)
+    if isinstance(size, bool) or not isinstance(size, int) or size < 1:
+        raise PolicyError(f"--policy {spec!r}: batch_size must be a positive integer, got "
+                          f"{size!r}")
+    return size
