@@ -14,7 +14,9 @@ from sos_bench.datasets import load_recipe
 from sos_bench.episodes import read_episodes
 from sos_bench.episodes.resolve import load_episode_scene
 from sos_bench.policies import load_policy
-from sos_bench.sim import EpisodeSim, SceneContext
+from sos_bench.context import SceneContext
+from sos_bench.modes import Mode
+from sos_bench.sim import EpisodeSim
 
 from .common import print_table
 
@@ -26,10 +28,10 @@ def main() -> None:
     episodes, meta = read_episodes(split.committed_path)
     scene_id = episodes[0].scene_id
     eps = [e for e in episodes if e.scene_id == scene_id][:EPISODES]
-    context = SceneContext.build(load_episode_scene(meta, scene_id), meta.spec)
+    context = SceneContext.from_scene(load_episode_scene(meta, scene_id), meta.spec)
     loaded = load_policy("random")
     rows = []
-    for mode in ("cs", "cns", "ncns"):
+    for mode in Mode.values():
         poses, steps, t_harness = [], 0, 0.0
         for k, ep in enumerate(eps):
             sim = EpisodeSim(context, ep, mode)

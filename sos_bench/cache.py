@@ -36,10 +36,10 @@ from pathlib import Path
 
 import numpy as np
 
-CACHE_FORMAT_VERSION = "1"
+CACHE_FORMAT_VERSION = "2"  # 2: islands are derived from free, not stored
 ENV_DIR = "SOS_BENCH_CACHE"
 ENV_DISABLE = "SOS_BENCH_NO_CACHE"
-_GRID_ARRAYS = {"free": np.bool_, "occupied": np.bool_, "floor": np.bool_, "islands": np.int32}
+_GRID_ARRAYS = {"free": np.bool_, "occupied": np.bool_, "floor": np.bool_}
 
 
 def default_cache_dir() -> Path:
@@ -165,8 +165,7 @@ def _load_grid(path: Path, key: str, scene, spec):
             or floor_height != float(scene.floor_height)):
         return None
     return Grid(free=arrays["free"], occupied=arrays["occupied"], floor=arrays["floor"],
-                islands=arrays["islands"], resolution=resolution, origin=origin,
-                floor_height=floor_height)
+                resolution=resolution, origin=origin, floor_height=floor_height)
 
 
 _warned_unwritable = False
@@ -178,7 +177,7 @@ def _store_grid(path: Path, key: str, grid) -> None:
 
     buf = io.BytesIO()
     np.savez_compressed(buf, key=np.str_(key), free=grid.free, occupied=grid.occupied,
-                        floor=grid.floor, islands=grid.islands,
+                        floor=grid.floor,
                         resolution=np.float64(grid.resolution),
                         origin=np.asarray(grid.origin, dtype=np.float64),
                         floor_height=np.float64(grid.floor_height))

@@ -11,6 +11,7 @@ import click
 
 from . import __version__
 from .cli_common import _friendly_errors
+from .modes import Mode
 from .errors import SosBenchError  # noqa: F401
 
 
@@ -29,18 +30,6 @@ def _load(scene_arg, up, floor_height):
     from .scenes import load_scene
 
     return load_scene(scene_arg, up=up, floor_height=floor_height)
-
-
-def _grid(scene):
-    from .errors import NoFreeSpaceError
-    from .grid import compute_grid
-
-    grid = compute_grid(scene)
-    if not grid.free.any():
-        raise NoFreeSpaceError(scene.source, "no navigable cell after eroding free space by the "
-                               "agent radius; check the floor height (--floor-height) and the "
-                               "up axis (--up)")
-    return grid
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -65,10 +54,11 @@ def scenes():
 @_friendly_errors
 def scenes_info(scene, up, floor_height, as_json):
     """Print extent, triangle count, free area and islands of SCENE."""
+    from .context import scene_grid
     from .summary import format_summary, scene_summary
 
     s = _load(scene, up, floor_height)
-    summary = scene_summary(s, _grid(s))
+    summary = scene_summary(s, scene_grid(s))
     click.echo(json.dumps(summary, indent=2) if as_json else format_summary(summary))
 
 
@@ -79,7 +69,9 @@ def scenes_info(scene, up, floor_height, as_json):
 @_friendly_errors
 def scenes_grid(scene, up, floor_height, out):
     """Write the occupancy grid of SCENE as .npz (free, occupied, resolution, origin)."""
-    grid = _grid(_load(scene, up, floor_height))
+    from .context import scene_grid
+
+    grid = scene_grid(_load(scene, up, floor_height))
     grid.save_npz(out)
     click.echo(f"wrote {out} ({grid.shape[0]} x {grid.shape[1]} cells, "
                f"{grid.free.sum()} navigable)")
@@ -92,10 +84,11 @@ def scenes_grid(scene, up, floor_height, out):
 @_friendly_errors
 def scenes_show(scene, up, floor_height, out):
     """Draw a top-down picture of SCENE: free grey, obstacles white, islands tinted, scale bar."""
+    from .context import scene_grid
     from .plots import save_grid_picture
 
     s = _load(scene, up, floor_height)
-    grid = _grid(s)
+    grid = scene_grid(s)
     save_grid_picture(grid, out, title=f"{s.scene_id}: {grid.free.sum() * grid.resolution**2:.1f}"
                                        f" m^2 navigable, {grid.island_count} island(s)")
     click.echo(f"wrote {out}")
@@ -294,18 +287,17 @@ def _trajectory_overlays(results_files, episode_id, mode) -> dict:
               type=click.Path(dir_okay=False, path_type=Path),
               help="Overlay this method's trajectory (a results JSON evaluated with "
                    "--trajectories; repeatable), as the paper's Fig. 4.")
-@click.option("--mode", type=click.Choice(["cs", "cns", "ncns"]), default="ncns",
+@click.option("--mode", type=click.Choice(Mode.values()), default=Mode.NCNS.value,
               show_default=True, help="With --results: the mode whose trajectory to draw.")
 @_friendly_errors
 def show(episodes_file, episode_id, out, scenes_dir, results_files, mode):
     """Draw one episode in the layout of the paper's Figure 3: visible cells, inspection and navigation paths;
     with --results, the trajectories of evaluated methods on top (Fig. 4)."""
+    from .context import SceneContext
     from .episodes import read_episodes
     from .episodes.resolve import load_episode_scene
     from .errors import SosBenchError, did_you_mean
-    from .grid import compute_grid
     from .plots import save_episode_picture
-    from .raycast import RayCaster
     from .visibility import candidate_set
 
     episodes, meta = read_episodes(episodes_file)
@@ -315,10 +307,10 @@ def show(episodes_file, episode_id, out, scenes_dir, results_files, mode):
                             + did_you_mean(episode_id, by_id))
     ep = by_id[episode_id]
     scene = load_episode_scene(meta, ep.scene_id, scenes_dir=scenes_dir)
-    grid = compute_grid(scene, meta.spec)
-    goal_set = candidate_set(grid, RayCaster.from_scene(scene), ep.target_position, meta.spec)
+    context = SceneContext.from_scene(scene, meta.spec)
+    goal_set = candidate_set(context.grid, context.caster, ep.target_position, meta.spec)
     overlays = _trajectory_overlays(results_files, episode_id, mode)
-    save_episode_picture(grid, ep, goal_set, out, trajectories=overlays, title=(
+    save_episode_picture(context.grid, ep, goal_set, out, trajectories=overlays, title=(
         f"{ep.episode_id}: inspection {ep.inspection_path_length:.2f} m, navigation until "
         f"visible {ep.navigation_visible_length:.2f} m"))
     click.echo(f"wrote {out}")
@@ -353,7 +345,7 @@ def _episodes_path(episodes, dataset, split) -> Path:
                    "scene, as generate writes for an --out without .parquet).")
 @click.option("--dataset", default=None, help="A dataset name (its committed split is used).")
 @click.option("--split", default=None, help="With --dataset: the split.")
-@click.option("--mode", "mode", type=click.Choice(["cs", "cns", "ncns", "all"]), default="all",
+@click.option("--mode", "mode", type=click.Choice([*Mode.values(), "all"]), default="all",
               show_default=True, help="Collision mode: cs (collisions, sliding), cns (collisions, "
                                       "no sliding), ncns (a collision ends the episode), or all.")
 @click.option("--seed", type=int, default=0, show_default=True,
@@ -485,22 +477,21 @@ def demo(seed, episodes_per_scene, workers, out_dir):
     """The main job on the embedded default, end to end: a procedural apartment (summary and
     picture), the sos-procedural-v1 test split (reused, or generated when missing), the
     baselines evaluated in all modes, the leaderboard, and a picture of one episode."""
+    from .context import SceneContext, scene_grid
     from .datasets import load_recipe
     from .episodes import read_episodes
     from .episodes.generate import generate_episode_set, scene_jobs
     from .episodes.resolve import load_episode_scene
     from .episodes.sampling import SamplingParameters
     from .evaluate import MODES, EvaluationRequest, evaluate as run_evaluation
-    from .grid import compute_grid
     from .leaderboard import leaderboard_markdown
     from .plots import save_episode_picture, save_grid_picture
-    from .raycast import RayCaster
     from .summary import format_summary, scene_summary
     from .visibility import candidate_set
 
     out_dir.mkdir(parents=True, exist_ok=True)
     s = _load(f"procedural:{seed}", None, None)
-    grid = _grid(s)
+    grid = scene_grid(s)
     click.echo(format_summary(scene_summary(s, grid)))
     picture = out_dir / f"{s.scene_id}.png"
     save_grid_picture(grid, picture, title=f"{s.scene_id} (top-down)")
@@ -535,13 +526,13 @@ def demo(seed, episodes_per_scene, workers, out_dir):
     episodes, meta = read_episodes(episodes_file)
     ep = episodes[0]
     scene = load_episode_scene(meta, ep.scene_id)
-    ep_grid = compute_grid(scene, meta.spec)
-    goal_set = candidate_set(ep_grid, RayCaster.from_scene(scene), ep.target_position, meta.spec)
+    context = SceneContext.from_scene(scene, meta.spec)
+    goal_set = candidate_set(context.grid, context.caster, ep.target_position, meta.spec)
     overlays = _trajectory_overlays([out_dir / "results" / f"{p}.json" for p in
                                      ("obstacle-avoider", "oracle-navigation")],
-                                    ep.episode_id, "ncns")
+                                    ep.episode_id, Mode.NCNS.value)
     ep_picture = out_dir / "episode.png"
-    save_episode_picture(ep_grid, ep, goal_set, ep_picture, trajectories=overlays)
+    save_episode_picture(context.grid, ep, goal_set, ep_picture, trajectories=overlays)
     click.echo(f"wrote {ep_picture}")
 
 

@@ -8,6 +8,7 @@ from pathlib import Path
 import click
 
 from .cli_common import _friendly_errors
+from .modes import Mode
 
 
 @click.command("train")
@@ -27,7 +28,7 @@ from .cli_common import _friendly_errors
               help="Instead of --episodes: draw episodes on the fly from this dataset's "
                    "--split (e.g. sos-procedural-v1; about 0.2 s of ground truth per episode).")
 @click.option("--split", default="train", show_default=True, help="Split of --dataset.")
-@click.option("--mode", type=click.Choice(["cs", "cns", "ncns"]), default="ncns",
+@click.option("--mode", type=click.Choice(Mode.values()), default=Mode.NCNS.value,
               show_default=True, help="Collision mode while training (ncns: a collision ends "
                                       "the episode with -10, as in the paper).")
 @click.option("--depth-size", type=click.IntRange(36, 512), default=64, show_default=True,

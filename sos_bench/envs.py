@@ -34,7 +34,9 @@ import numpy as np
 from gymnasium import spaces
 
 from . import rewards
-from .sim import EpisodeSim, SceneContext
+from .cache import CacheSettings
+from .context import SceneContext
+from .sim import EpisodeSim
 
 TASKS = ("inspection", "pointnav")
 _FIELD_CACHE = 256
@@ -57,15 +59,12 @@ class LiveEpisodes:
         self.params = params if params is not None else SamplingParameters()
 
     def _sampler(self, scene_arg: str):
-        from .cache import cached_grid
         from .episodes.sampling import EpisodeSampler
-        from .scenes import load_scene
 
         key = ("live", scene_arg, self.spec, self.params)
         if key not in _CONTEXTS:
-            scene = load_scene(scene_arg, spec=self.spec)
-            context = SceneContext.build(scene, self.spec, grid=cached_grid(scene, self.spec))
-            _CONTEXTS[key] = (EpisodeSampler(scene, context.grid, self.params, self.spec,
+            context = SceneContext.load(scene_arg, self.spec, cache=CacheSettings.from_env())
+            _CONTEXTS[key] = (EpisodeSampler(context.scene, context.grid, self.params, self.spec,
                                              caster=context.caster), context)
         return _CONTEXTS[key]
 
@@ -148,7 +147,8 @@ class SosEnv(gym.Env):
             key = (self._meta.scenes[scene_id]["sha256"], self._meta.spec)
             if key not in _CONTEXTS:
                 scene = load_episode_scene(self._meta, scene_id, scenes_dir=self.scenes_dir)
-                _CONTEXTS[key] = SceneContext.build(scene, self._meta.spec)
+                _CONTEXTS[key] = SceneContext.from_scene(scene, self._meta.spec,
+                                                         cache=CacheSettings.from_env())
             self._contexts[scene_id] = _CONTEXTS[key]
         return self._contexts[scene_id]
 

@@ -27,8 +27,10 @@ from . import __version__
 from .cache import CacheSettings
 from .errors import PolicyError, SosBenchError
 from .io_utils import atomic_write_text
+from .modes import Mode
+from .seeds import spawn_seeds
 
-MODES = ("cs", "cns", "ncns")
+MODES = Mode.values()
 RESULTS_SCHEMA_VERSION = "1"
 ROW_KEYS = ("episode_id", "scene_id", "mode", "success", "spl", "soft_spl", "path_length",
             "steps", "collisions", "outcome")
@@ -56,11 +58,6 @@ class EvaluationRequest:
                 "seed": self.seed, "max_steps": self.max_steps, "version": __version__,
                 "limit": self.max_episodes_per_scene}
         return hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode()).hexdigest()
-
-
-def policy_seeds(seed: int, count: int) -> list[int]:
-    return [int(c.generate_state(1, np.uint64)[0] >> np.uint64(1))
-            for c in np.random.SeedSequence(seed).spawn(count)]
 
 
 def git_hash() -> str | None:
@@ -129,7 +126,7 @@ def run_episode(context, loaded, episode, mode: str, seed: int, *, goal_field=No
            "success": bool(sim.success),
            "spl": float(spl(np.array([sim.success]), np.array([l]), np.array([p]))[0]),
            "soft_spl": None, "path_length": p, "steps": int(sim.steps),
-           "collisions": int(sim.collisions), "outcome": sim.outcome}
+           "collisions": int(sim.collisions), "outcome": sim.outcome.value}
     if goal_field is not None:
         d0 = _field_at(context.grid, goal_field, episode.start_position[:2])
         d1 = 0.0 if sim.success else _field_at(context.grid, goal_field, sim.pose[:2])
@@ -160,19 +157,18 @@ def evaluate_scene(request: EvaluationRequest, meta, scene_id: str, items, on_ro
     """Evaluate one scene's episodes. items: ``(file index, episode row, policy seed, modes)``
     for every episode with rows to compute (episode rows as ``Episode.to_row`` / the table give
     them). Returns ``(index, mode, results row)`` for each; ``on_row`` gets each as it is done."""
-    from .cache import cached_grid
+    from .context import SceneContext
     from .episodes import Episode
     from .episodes.resolve import load_episode_scene
     from .geodesics import distance_field
     from .policies import load_policy
-    from .sim import SceneContext
     from .visibility import candidate_set
 
     if not items:
         return []
     scene = load_episode_scene(meta, scene_id, scenes_dir=request.scenes_dir)
-    context = SceneContext.build(scene, meta.spec,
-                                 grid=cached_grid(scene, meta.spec, settings=request.cache))
+    cache = request.cache if request.cache is not None else CacheSettings.from_env()
+    context = SceneContext.from_scene(scene, meta.spec, cache=cache)
     loaded = load_policy(request.policy, request.policy_args)
     done = []
     for i, row, seed, modes in items:
@@ -230,7 +226,7 @@ def evaluate(request: EvaluationRequest, out: Path, *, workers: int | None = Non
     episodes = episodes_from_rows(table_rows, request.episodes)
     sha = episodes_sha256(request.episodes)
     loaded = load_policy(request.policy, request.policy_args)  # fail early, in this process
-    seeds = policy_seeds(request.seed, len(episodes))
+    seeds = spawn_seeds(request.seed, len(episodes))
     parts_dir = out.with_name(out.name + ".parts")
     parts_dir.mkdir(parents=True, exist_ok=True)
     key_file = parts_dir / "run.json"

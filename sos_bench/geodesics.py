@@ -1,14 +1,9 @@
 """Geodesic distances and any-angle shortest paths on the navigable grid (docs/spec.md "Paths").
 
 Navigable region
-    Cell [i, j] is the closed square [origin + j*res, origin + (j+1)*res] x [... i ...]. A point
-    or a straight segment is *inside the navigable grid* iff every cell whose closed square it
-    touches is free: a segment through a cell corner touches all four cells meeting there, a
-    segment along a cell edge touches the cells on both sides, and a point on the border of a
-    blocked cell is not inside. Cells outside the grid count as blocked. ``segment_is_free``
-    decides this exactly (a grid traversal in cell units, with a touch tolerance of 1e-9 cell
-    that errs on the side of "not free"). Two free cells that meet only at a corner are not
-    connected; connected regions are the 4-connected components of ``grid.free``.
+    The definition of ``sos_bench.freespace``: a point or a segment is inside the navigable grid
+    iff every cell whose closed square it touches is free (``freespace.segment_is_free``).
+    Connected regions are the 4-connected components of ``grid.free`` (``grid.islands``).
 
 Paths (``PathResult``)
     A path is a polyline from the start point to the goal point whose every segment is inside
@@ -67,22 +62,19 @@ Distance fields
 
 from __future__ import annotations
 
-import weakref
 from dataclasses import dataclass
 
 import numpy as np
 
 from .errors import SosBenchError
+from .freespace import segments_are_free_cells
 from .grid import Grid
 
 __all__ = [
-    "GeodesicError", "PointNotFreeError", "PathResult", "segment_is_free", "segments_are_free",
-    "polyline_is_free", "polyline_length", "distance_field", "shortest_path",
-    "shortest_path_to_set", "geodesic_distance",
+    "GeodesicError", "PointNotFreeError", "PathResult", "polyline_length", "distance_field",
+    "shortest_path", "shortest_path_to_set", "geodesic_distance",
 ]
 
-TOUCH_EPS = 1e-9
-"""Cells: a segment that comes within this distance of a blocked cell's square touches it."""
 VERTEX_OFFSET = 1e-3
 """Cells: a corner vertex sits this far along x and along y inside the free diagonal cell."""
 SET_SOURCE_RADIUS = 0.5
@@ -101,8 +93,6 @@ REFINE_MAX_WORK = 500_000
 so far (a deterministic bound of its cost, about 30 ms)."""
 WINDOW = 3
 """Half-width (cells) of the window over which D is evaluated at a corner vertex or a point."""
-
-_CHUNK = 1 << 20  # column entries per vectorised block of the segment test
 
 
 class GeodesicError(SosBenchError):
@@ -135,27 +125,20 @@ class PathResult:
 
 
 # --------------------------------------------------------------------------------------------
-# per-grid data (cached on the grid object; grids are frozen records)
+# the grid in cell units (its derived arrays are cached properties of the grid itself)
 
 class _GridData:
+    """A grid seen in cell units for one query: references to the grid's cached arrays, plus
+    the corner vertices of the search (computed on first use)."""
+
     def __init__(self, grid: Grid):
-        self.free = np.array(grid.free, dtype=bool)  # a copy: the cache checks it is current
-        if self.free.ndim != 2:
-            raise ValueError("grid.free must be a 2D boolean array")
-        self.h, self.w = self.free.shape
-        self.res = float(grid.resolution)
-        self.origin = np.asarray(grid.origin, dtype=np.float64).reshape(2)
-        self.blocked_flat = np.pad(~self.free, 1, constant_values=True).ravel()
-        self._labels = None
+        self.grid = grid
+        self.free = grid.free
+        self.h, self.w = grid.shape
+        self.res = grid.resolution
+        self.origin = grid.origin
+        self.labels = grid.islands
         self._corners = None
-
-    @property
-    def labels(self) -> np.ndarray:
-        if self._labels is None:
-            from scipy import ndimage
-
-            self._labels = ndimage.label(self.free)[0]
-        return self._labels
 
     @property
     def corners(self):
@@ -172,34 +155,9 @@ class _GridData:
         return self.origin + np.asarray(u, dtype=np.float64) * self.res
 
 
-_CACHE: "weakref.WeakKeyDictionary[Grid, _GridData]" = weakref.WeakKeyDictionary()
-
-
-def _data(grid: Grid) -> _GridData:
-    try:
-        gd = _CACHE.get(grid)
-    except TypeError:  # not weak-referenceable
-        return _GridData(grid)
-    if (gd is None or gd.free.shape != np.shape(grid.free) or not np.array_equal(gd.free, grid.free)
-            or gd.res != float(grid.resolution)
-            or not np.array_equal(gd.origin, np.asarray(grid.origin, dtype=np.float64).reshape(2))):
-        gd = _GridData(grid)
-        _CACHE[grid] = gd
-    return gd
-
-
 def _reflex_corners(gd: _GridData):
-    b = gd.blocked_flat.reshape(gd.h + 2, gd.w + 2)
-    # lattice point (r, c), r in 0..H, c in 0..W, sits at cell units (x=c, y=r); around it the
-    # cells (r-1, c-1) LL, (r-1, c) LR, (r, c-1) UL, (r, c) UR, i.e. b[r, c], b[r, c+1], ...
-    ll, lr, ul, ur = b[:-1, :-1], b[:-1, 1:], b[1:, :-1], b[1:, 1:]
-    count = ll.astype(np.int8) + lr + ul + ur
-    reflex = count == 1
-    rr, cc = np.nonzero(reflex)
+    rr, cc, sx, sy = gd.grid.reflex_corners
     e = VERTEX_OFFSET
-    # the blocked cell and the direction to the diagonal (free) cell holding the vertex
-    sx = np.where(ll[rr, cc] | ul[rr, cc], 1.0, -1.0)   # blocked on the left -> go right
-    sy = np.where(ll[rr, cc] | lr[rr, cc], 1.0, -1.0)   # blocked below -> go up
     pts = np.column_stack([cc + sx * e, rr + sy * e])
     # free cells around the corner: the diagonal one and the two edge neighbours
     ci = rr + np.where(sy > 0, 0, -1)   # row of the diagonal cell
@@ -209,99 +167,6 @@ def _reflex_corners(gd: _GridData):
     w = gd.w
     cells = np.column_stack([ci * w + cj, ci * w + oj, oi * w + cj]).astype(np.int64)
     return pts, (ci * w + cj).astype(np.int64), cells
-
-
-# --------------------------------------------------------------------------------------------
-# the segment test
-
-def _segments_free_cells(gd: _GridData, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """bool [N]: segments a[k] -> b[k] (cell units, float64 [N, 2]) touch only free cells."""
-    a = np.asarray(a, dtype=np.float64)
-    b = np.asarray(b, dtype=np.float64)
-    a, b = np.broadcast_arrays(a.reshape(-1, 2) if a.ndim == 1 else a,
-                               b.reshape(-1, 2) if b.ndim == 1 else b)
-    n = len(a)
-    out = np.zeros(n, dtype=bool)
-    if n == 0:
-        return out
-    eps = TOUCH_EPS
-    lo = np.minimum(a, b)
-    hi = np.maximum(a, b)
-    inside = ((lo[:, 0] > eps) & (lo[:, 1] > eps) & (hi[:, 0] < gd.w - eps)
-              & (hi[:, 1] < gd.h - eps))
-    idx = np.flatnonzero(inside)
-    if len(idx) == 0:
-        return out
-    a = a[idx]
-    b = b[idx]
-    d = b - a
-    steep = np.abs(d[:, 1]) > np.abs(d[:, 0])
-    # major axis m (|dm| >= |dn|), minor axis n
-    m0 = np.where(steep, a[:, 1], a[:, 0])
-    n0 = np.where(steep, a[:, 0], a[:, 1])
-    m1 = np.where(steep, b[:, 1], b[:, 0])
-    n1 = np.where(steep, b[:, 0], b[:, 1])
-    swap = m1 < m0
-    m0, m1 = np.where(swap, m1, m0), np.where(swap, m0, m1)
-    n0, n1 = np.where(swap, n1, n0), np.where(swap, n0, n1)
-    dm = m1 - m0
-    slope = np.divide(n1 - n0, dm, out=np.zeros_like(dm), where=dm > 0)
-    c_lo = np.ceil(m0 - eps).astype(np.int64) - 1
-    c_hi = np.floor(m1 + eps).astype(np.int64)
-    ncol = c_hi - c_lo + 1
-    stride = gd.w + 2
-    bf = gd.blocked_flat
-    # row/col strides of the padded grid in (major, minor) order per segment
-    s_major = np.where(steep, stride, 1)
-    s_minor = np.where(steep, 1, stride)
-    free_out = np.empty(len(idx), dtype=bool)
-    ends = np.cumsum(ncol)
-    s = 0
-    while s < len(idx):
-        e = int(np.searchsorted(ends, (ends[s - 1] if s else 0) + _CHUNK, side="right"))
-        e = max(e, s + 1)
-        counts = ncol[s:e]
-        tot = int(counts.sum())
-        seg = np.repeat(np.arange(s, e), counts)
-        starts = np.cumsum(counts) - counts
-        col = c_lo[seg] + (np.arange(tot) - np.repeat(starts, counts))
-        mm0, mm1, sl, nn0 = m0[seg], m1[seg], slope[seg], n0[seg]
-        xl = np.clip(col, mm0, mm1)
-        xr = np.clip(col + 1, mm0, mm1)
-        yl = nn0 + (xl - mm0) * sl
-        yr = nn0 + (xr - mm0) * sl
-        r_lo = np.ceil(np.minimum(yl, yr) - eps).astype(np.int64) - 1
-        r_hi = np.floor(np.maximum(yl, yr) + eps).astype(np.int64)
-        smj, smn = s_major[seg], s_minor[seg]
-        base = (col + 1) * smj + (r_lo + 1) * smn
-        hit = bf[base]
-        for k in (1, 2):
-            valid = r_lo + k <= r_hi
-            hit |= valid & bf[np.where(valid, base + k * smn, 0)]
-        free_out[s:e] = ~np.logical_or.reduceat(hit, starts)
-        s = e
-    out[idx] = free_out
-    return out
-
-
-def segments_are_free(grid: Grid, a, b) -> np.ndarray:
-    """bool [N]: each straight segment a[k] -> b[k] (world xy; a or b may be a single [2] point)
-    touches only free cells (the definition in the module docstring)."""
-    gd = _data(grid)
-    return _segments_free_cells(gd, gd.to_cells(a), gd.to_cells(b))
-
-
-def segment_is_free(grid: Grid, a, b) -> bool:
-    """The straight segment a -> b (world xy) touches only free cells (module docstring)."""
-    return bool(segments_are_free(grid, np.reshape(a, (1, 2)), np.reshape(b, (1, 2)))[0])
-
-
-def polyline_is_free(grid: Grid, points) -> bool:
-    """Every segment of the polyline points [K, 2] (world xy) is free; a single point must be."""
-    pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
-    if len(pts) == 1:
-        return segment_is_free(grid, pts[0], pts[0])
-    return bool(segments_are_free(grid, pts[:-1], pts[1:]).all())
 
 
 def polyline_length(points) -> float:
@@ -374,7 +239,7 @@ def _point_field_cells(gd: _GridData, p: np.ndarray, region: np.ndarray | None =
     dist = np.hypot(*(centres - p).T)
     near = region[ii, jj] & (dist <= POINT_SOURCE_RADIUS)
     seen = np.zeros(len(ii), dtype=bool)
-    seen[near] = _segments_free_cells(gd, np.broadcast_to(p, (int(near.sum()), 2)), centres[near])
+    seen[near] = segments_are_free_cells(gd.grid, np.broadcast_to(p, (int(near.sum()), 2)), centres[near])
     rr, cc = np.mgrid[0:h, 0:w]
     phi = np.hypot(cc + 0.5 - p[0], rr + 0.5 - p[1]) - POINT_SOURCE_RADIUS
     blind = near & ~seen
@@ -391,7 +256,7 @@ def _check_point(gd: _GridData, xy, what: str) -> np.ndarray:
     if xy.shape != (2,) or not np.all(np.isfinite(xy)):
         raise ValueError(f"the {what} point must be a finite (x, y) pair, got {xy!r}")
     u = gd.to_cells(xy)
-    if not _segments_free_cells(gd, u[None], u[None])[0]:
+    if not segments_are_free_cells(gd.grid, u[None], u[None])[0]:
         raise PointNotFreeError(what, xy)
     return u
 
@@ -403,7 +268,7 @@ def distance_field(grid: Grid, sources) -> np.ndarray:
     sources: bool [H, W] mask of source cells (cells that are not free are ignored), or a world
     point (x, y) inside the navigable grid (distance to that point).
     """
-    gd = _data(grid)
+    gd = _GridData(grid)
     src = np.asarray(sources)
     if src.shape == gd.free.shape and src.dtype == bool:
         return _set_field_cells(gd, src & gd.free) * gd.res
@@ -441,7 +306,7 @@ def _local_values(gd: _GridData, dflat: np.ndarray, pts: np.ndarray) -> np.ndarr
     sel = np.flatnonzero(ok.ravel())
     seen = np.zeros(ok.size, dtype=bool)
     p_rep = np.repeat(pts, ok.shape[1], axis=0)
-    seen[sel] = _segments_free_cells(gd, p_rep[sel], centres.reshape(-1, 2)[sel])
+    seen[sel] = segments_are_free_cells(gd.grid, p_rep[sel], centres.reshape(-1, 2)[sel])
     val = np.where(seen.reshape(ok.shape), cand, np.inf)
     return val.min(axis=1)
 
@@ -452,7 +317,7 @@ def _segments_free_staged(gd: _GridData, p: np.ndarray, targets: np.ndarray) -> 
     d = targets - p
     length = np.maximum(np.abs(d[:, 0]), np.abs(d[:, 1]))
     if length.sum() <= 4096:
-        return _segments_free_cells(gd, p, targets)
+        return segments_are_free_cells(gd.grid, p, targets)
     ok = np.ones(len(targets), dtype=bool)
     done = 0.0
     for reach in (8.0, 64.0, np.inf):
@@ -463,7 +328,7 @@ def _segments_free_staged(gd: _GridData, p: np.ndarray, targets: np.ndarray) -> 
         t1 = np.minimum(1.0, reach / np.maximum(length[sel], 1e-300))[:, None]
         a = np.where(t0 > 0, p + d[sel] * t0, p)
         b = np.where(t1 < 1, p + d[sel] * t1, targets[sel])
-        ok[sel] = _segments_free_cells(gd, a, b)
+        ok[sel] = segments_are_free_cells(gd.grid, a, b)
         done = reach
     return ok
 
@@ -672,7 +537,7 @@ def _pull(gd: _GridData, pts: list) -> np.ndarray:
     i = 0
     while i < len(pts) - 1:
         later = pts[i + 1:]
-        ok = _segments_free_cells(gd, np.broadcast_to(pts[i], later.shape), later)
+        ok = segments_are_free_cells(gd.grid, np.broadcast_to(pts[i], later.shape), later)
         j = i + 1 + int(np.flatnonzero(ok)[-1]) if ok.any() else i + 1
         out.append(pts[j])
         i = j
@@ -700,7 +565,7 @@ def shortest_path_to_set(grid: Grid, start_xy, goal_mask, *, field=None) -> Path
     field: optionally ``distance_field(grid, goal_mask)`` computed once for several starts.
     Raises PointNotFreeError when the start is not inside the navigable grid.
     """
-    gd = _data(grid)
+    gd = _GridData(grid)
     s = _check_point(gd, start_xy, "start")
     mask = np.asarray(goal_mask, dtype=bool)
     if mask.shape != gd.free.shape:
@@ -730,7 +595,7 @@ def shortest_path_to_set(grid: Grid, start_xy, goal_mask, *, field=None) -> Path
 def shortest_path(grid: Grid, start_xy, goal_xy) -> PathResult | None:
     """The shortest path from start_xy to the point goal_xy (both world xy strictly inside free
     cells). None when the goal is in another connected region. Raises PointNotFreeError."""
-    gd = _data(grid)
+    gd = _GridData(grid)
     s = _check_point(gd, start_xy, "start")
     g = _check_point(gd, goal_xy, "goal")
     lab = gd.labels
@@ -740,7 +605,7 @@ def shortest_path(grid: Grid, start_xy, goal_xy) -> PathResult | None:
         return None
     start_xy = np.asarray(start_xy, dtype=np.float64).reshape(2)
     goal_xy = np.asarray(goal_xy, dtype=np.float64).reshape(2)
-    if _segments_free_cells(gd, s[None], g[None])[0]:
+    if segments_are_free_cells(gd.grid, s[None], g[None])[0]:
         return _result(gd, np.array([s, g]), start_xy, goal_xy, gcell)
     d = _point_field_cells(gd, g, lab == island)
     path, _ = _descend(gd, d.ravel(), s, g[None], island)

@@ -7,6 +7,7 @@ y in [origin[1] + i*res, origin[1] + (i+1)*res); its centre is
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -17,19 +18,72 @@ class Grid:
     """free: bool [H, W], navigable after erosion by the agent radius.
     occupied: bool [H, W], obstacle cells (geometry in the body slab) before erosion.
     floor: bool [H, W], a floor surface lies beneath the cell.
-    islands: int32 [H, W], connected components of ``free`` (4-connected), labelled 1..K by
-        decreasing area (ties by first cell in row-major order); 0 where not free.
     resolution: cell side (m). origin: float64 [2], world x, y of the outer corner of cell [0, 0].
     floor_height: z of the floor the grid was cut at (m).
+
+    The arrays are stored as read-only copies, so the arrays derived from them (``islands``,
+    ``blocked_padded``, ``reflex_corners``: cached properties, computed on first use) never go
+    stale: a grid is the one per-grid cache of the free-space test, the simulator and the path
+    search.
     """
 
     free: np.ndarray
     occupied: np.ndarray
     floor: np.ndarray
-    islands: np.ndarray
     resolution: float
     origin: np.ndarray
     floor_height: float
+
+    def __post_init__(self) -> None:
+        for name in ("free", "occupied", "floor"):
+            array = np.array(getattr(self, name), dtype=bool)
+            if array.ndim != 2:
+                raise ValueError(f"grid.{name} must be a 2D boolean array, got shape "
+                                 f"{array.shape}")
+            array.setflags(write=False)
+            object.__setattr__(self, name, array)
+        if self.occupied.shape != self.free.shape or self.floor.shape != self.free.shape:
+            raise ValueError(f"grid arrays differ in shape: free {self.free.shape}, occupied "
+                             f"{self.occupied.shape}, floor {self.floor.shape}")
+        origin = np.array(self.origin, dtype=np.float64).reshape(2)
+        origin.setflags(write=False)
+        object.__setattr__(self, "origin", origin)
+        object.__setattr__(self, "resolution", float(self.resolution))
+        object.__setattr__(self, "floor_height", float(self.floor_height))
+
+    @functools.cached_property
+    def islands(self) -> np.ndarray:
+        """int32 [H, W]: connected components of ``free`` (4-connected), labelled 1..K by
+        decreasing area (ties by first cell in row-major order); 0 where not free."""
+        labels = label_islands(self.free)
+        labels.setflags(write=False)
+        return labels
+
+    @functools.cached_property
+    def blocked_padded(self) -> np.ndarray:
+        """bool [H + 2, W + 2]: not free, padded by one ring of blocked cells (the outside of
+        the grid counts as blocked); cell [i, j] is at [i + 1, j + 1]."""
+        padded = np.pad(~self.free, 1, constant_values=True)
+        padded.setflags(write=False)
+        return padded
+
+    @functools.cached_property
+    def reflex_corners(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The reflex corners of the free region: lattice points where exactly one of the four
+        cells around is blocked. (rows, cols, sx, sy): int64 [N] lattice coordinates (the point
+        (x = col, y = row) in cell units, in row-major order) and float64 [N] signs (+1 / -1)
+        of the direction from the corner into the free cell diagonal to the blocked one."""
+        b = self.blocked_padded
+        # lattice point (r, c), r in 0..H, c in 0..W, sits at cell units (x=c, y=r); around it
+        # the cells (r-1, c-1) LL, (r-1, c) LR, (r, c-1) UL, (r, c) UR, i.e. b[r, c], b[r, c+1]..
+        ll, lr, ul, ur = b[:-1, :-1], b[:-1, 1:], b[1:, :-1], b[1:, 1:]
+        count = ll.astype(np.int8) + lr + ul + ur
+        rr, cc = np.nonzero(count == 1)
+        sx = np.where(ll[rr, cc] | ul[rr, cc], 1.0, -1.0)   # blocked on the left -> go right
+        sy = np.where(ll[rr, cc] | lr[rr, cc], 1.0, -1.0)   # blocked below -> go up
+        for array in (rr, cc, sx, sy):
+            array.setflags(write=False)
+        return rr, cc, sx, sy
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -145,8 +199,7 @@ def compute_grid(scene, spec=None) -> Grid:
     blocked = occupied | ~floor
     clearance = ndimage.distance_transform_edt(~blocked) * res
     free = ~blocked & (clearance > spec.agent_radius + 1e-9)
-    islands = label_islands(free)
-    return Grid(free=free, occupied=occupied, floor=floor, islands=islands, resolution=res,
+    return Grid(free=free, occupied=occupied, floor=floor, resolution=res,
                 origin=origin.astype(np.float64), floor_height=floor_z)
 
 
@@ -300,8 +353,7 @@ def crop_grid(grid: Grid, rows: slice, cols: slice) -> tuple[Grid, tuple[int, in
     free = grid.free[rows, cols]
     origin = grid.origin + np.array([c0, r0]) * grid.resolution
     sub = Grid(free=free, occupied=grid.occupied[rows, cols], floor=grid.floor[rows, cols],
-               islands=label_islands(free), resolution=grid.resolution, origin=origin,
-               floor_height=grid.floor_height)
+               resolution=grid.resolution, origin=origin, floor_height=grid.floor_height)
     return sub, (r0, c0)
 
 

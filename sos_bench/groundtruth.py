@@ -19,7 +19,7 @@ from .geodesics import PathResult, shortest_path, shortest_path_to_set
 from .grid import Grid
 from .raycast import RayCaster
 from .spec import DEFAULT_SPEC, Spec
-from .visibility import candidate_set, line_of_sight_clear
+from .visibility import candidate_set, observable_some_yaw
 
 NAVIGATION_SAMPLE_STEP = 0.01
 """m: spacing of the points tested for visibility along the navigation path."""
@@ -49,20 +49,6 @@ def navigation_goal(grid: Grid, target_xy) -> np.ndarray:
     centres = grid.cell_centers(rows, cols)
     k = int(np.argmin(np.hypot(*(centres - target_xy).T)))
     return centres[k]
-
-
-def observable_some_yaw(caster: RayCaster, points_xy: np.ndarray, target, floor_height: float,
-                        spec: Spec = DEFAULT_SPEC) -> np.ndarray:
-    """bool [N]: T is observable from each point [N, 2] with the yaw that faces it."""
-    target = np.asarray(target, dtype=np.float64).reshape(3)
-    pts = np.asarray(points_xy, dtype=np.float64).reshape(-1, 2)
-    d = np.hypot(target[0] - pts[:, 0], target[1] - pts[:, 1])
-    eye_z = floor_height + spec.camera_height
-    ok = (d > 0) & (d <= spec.sensor_range) & (np.abs(target[2] - eye_z) <= spec.tan_half_vfov * d)
-    if ok.any():
-        eyes = np.column_stack([pts[ok], np.full(ok.sum(), eye_z)])
-        ok[ok] = line_of_sight_clear(caster, eyes, target, spec)
-    return ok
 
 
 def resample_polyline(points: np.ndarray, step: float) -> tuple[np.ndarray, np.ndarray]:

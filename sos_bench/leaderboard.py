@@ -27,12 +27,13 @@ from pathlib import Path
 
 from .errors import SchemaError
 from .io_utils import atomic_write_text
+from .modes import Mode
 
 __all__ = ["MODES", "ResultsError", "leaderboard_markdown", "load_results",
            "check_leaderboard", "write_leaderboard"]
 
 #: (results key, column label) of the three evaluation modes, in table order.
-MODES = (("cs", "C&S"), ("cns", "C&NS"), ("ncns", "NC&NS"))
+MODES = tuple((mode.value, mode.label) for mode in Mode)
 
 DASH = "\u2013"  # en dash: a mode the result lacks
 SHA_PREFIX = 12

@@ -22,7 +22,9 @@ import math
 
 import numpy as np
 
-S_MAX = 0.35
+from .modes import Outcome
+from .sim import S_MAX
+
 SUCCESS_REWARD = 10.0
 FAILURE_REWARD = -10.0
 ORIENT_POSITIVE_SCALE = 0.2
@@ -34,8 +36,8 @@ POINTNAV_SLACK = -0.01 * POINTNAV_SCALE
 POINTNAV_SUCCESS_RADIUS = 0.2
 
 
-def terminal_reward(outcome: str) -> float:
-    return SUCCESS_REWARD if outcome == "success" else FAILURE_REWARD
+def terminal_reward(outcome: Outcome) -> float:
+    return SUCCESS_REWARD if outcome == Outcome.SUCCESS else FAILURE_REWARD
 
 
 def orientation_reward(xy, yaw: float, target_xy) -> float:

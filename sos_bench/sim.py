@@ -19,12 +19,8 @@ Collisions (paper Sec. IV, Table I)
     every cell whose closed square the point or segment touches is free; ``grid.free`` is the
     free space already eroded by the agent radius). A forward move is the segment from the
     position a to b = a + s (cos yaw, sin yaw); its *contact point* is its first point that
-    touches a blocked cell (``first_contact``: an exact slab test of the segment against the
-    closed squares of the blocked cells around it, grown by the segment test's 1e-9 cell
-    tolerance, so consistent with ``segment_is_free``), backed off along the segment by
-    CONTACT_BACKOFF = 1e-6 m so that the robot stays strictly inside (at a grazing angle the
-    back-off grows, x4 at a time, until the segment passes ``segment_is_free``). Three modes
-    (``CollisionMode``):
+    touches a blocked cell, backed off along the segment by 1e-6 m so that the robot stays
+    strictly inside (``sos_bench.freespace.first_contact``). Three modes (``Mode``):
 
     * ``cs`` (collisions with sliding, as habitat-sim's try_step): the robot moves to the
       contact point, then the rest of the step (b minus the contact point) is projected on the
@@ -36,7 +32,7 @@ Collisions (paper Sec. IV, Table I)
       larger remaining component (equal within 1e-9 relative, e.g. a 45 degree hit: stop).
     * ``cns`` (collisions, no sliding): the robot stops at the contact point.
     * ``ncns`` (no collisions allowed): as ``cns``, and the collision ends the episode as a
-      failure (outcome ``"collision"``).
+      failure (outcome ``Outcome.COLLISION``, ``"collision"``).
 
     A step whose motion was cut short (the contact point is reached before b) counts one
     collision, whatever the slide then does. Rotations never collide.
@@ -65,25 +61,22 @@ Observation (``make_observation``, the same dict for the harness and the Gymnasi
 from __future__ import annotations
 
 import math
-import weakref
-from dataclasses import dataclass, field
-from enum import Enum
-from typing import Any
+from dataclasses import dataclass
 
 import numpy as np
 
 from .camera import DepthCamera
+from .context import SceneContext
 from .errors import PolicyError
-from .geodesics import TOUCH_EPS, segments_are_free
+from .freespace import contact, segment_is_free
 from .grid import Grid
-from .raycast import RayCaster
-from .spec import DEFAULT_SPEC, Spec
+from .modes import Mode, Outcome
 from .visibility import observable
 
 __all__ = [
-    "S_MAX", "PHI_MAX", "MAX_STEPS", "CONTACT_BACKOFF", "CollisionMode", "MotionResult",
-    "SceneContext", "EpisodeSim", "apply_motion", "clip_action", "first_contact",
-    "make_observation", "wrap_angle",
+    "S_MAX", "PHI_MAX", "MAX_STEPS", "Mode", "CollisionMode", "Outcome", "MotionResult",
+    "SceneContext", "EpisodeSim", "apply_motion", "clip_action", "make_observation",
+    "wrap_angle",
 ]
 
 S_MAX = 0.35
@@ -92,33 +85,13 @@ PHI_MAX = math.pi / 4.0
 """rad: the largest rotation of one step (paper: phi_max)."""
 MAX_STEPS = 100
 """Steps per episode before a timeout (paper: 100)."""
-CONTACT_BACKOFF = 1e-6
-"""m: the contact point is backed off this far along the segment from the first touch."""
 
 _TWO_PI = 2.0 * math.pi
-_CORNER_TOL = 1e-7  # cells: a touch this close to a blocked cell's corner is a corner hit
 _CORNER_TIE = 1e-9  # relative: remaining components this close count as equal at a corner
 
 
-class CollisionMode(str, Enum):
-    """How a forward move that meets a blocked cell is handled (module docstring)."""
-
-    CS = "cs"
-    """Collisions with sliding along the wall (habitat-sim try_step)."""
-    CNS = "cns"
-    """Collisions without sliding: stop at the contact point."""
-    NCNS = "ncns"
-    """No collisions: a collision ends the episode as a failure."""
-
-    @classmethod
-    def parse(cls, value) -> "CollisionMode":
-        if isinstance(value, cls):
-            return value
-        try:
-            return cls(str(value).lower())
-        except ValueError:
-            raise ValueError(f"unknown collision mode {value!r}; use one of "
-                             f"{', '.join(m.value for m in cls)}") from None
+CollisionMode = Mode
+"""The former name of ``Mode``."""
 
 
 def wrap_angle(angle: float) -> float:
@@ -157,151 +130,6 @@ def clip_action(action) -> np.ndarray:
 
 
 # --------------------------------------------------------------------------------------------
-# collision geometry
-
-class _Blocked:
-    """Per-grid data: the blocked mask padded by one ring of blocked cells (outside the grid)."""
-
-    def __init__(self, grid: Grid):
-        free = np.asarray(grid.free, dtype=bool)
-        self.shape = free.shape
-        self.h, self.w = free.shape
-        self.padded = np.pad(~free, 1, constant_values=True)
-        self.res = float(grid.resolution)
-        self.origin = np.asarray(grid.origin, dtype=np.float64).reshape(2)
-
-
-_CACHE: "weakref.WeakKeyDictionary[Grid, _Blocked]" = weakref.WeakKeyDictionary()
-
-
-def _blocked(grid: Grid) -> _Blocked:
-    try:
-        data = _CACHE.get(grid)
-    except TypeError:  # not weak-referenceable
-        return _Blocked(grid)
-    if data is None or data.shape != np.shape(grid.free):
-        data = _Blocked(grid)
-        _CACHE[grid] = data
-    return data
-
-
-def _raw_contact(bl: _Blocked, ax: float, ay: float, dx: float, dy: float):
-    """The first touch of the segment (ax, ay) + t (dx, dy), t in [0, 1] (cell units), with
-    the closed squares of blocked cells grown by TOUCH_EPS (the segment test's tolerance).
-
-    Returns (t_touch, face, near): t_touch the smallest t at which the line touches a blocked
-    square (inf if none in reach; <= 0 if the start touches one), face 0 (a face of constant x),
-    1 (constant y), "concave" or "corner" for the cells first touched, and near = True when some
-    blocked square is touched just beyond t = 1 or missed by a hair (the caller then confirms
-    with segments_are_free).
-    """
-    eps = TOUCH_EPS
-    bx, by = ax + dx, ay + dy
-    c_lo = max(math.floor(min(ax, bx) - 1.0 - eps), -1)
-    c_hi = min(math.floor(max(ax, bx) + eps), bl.w)
-    r_lo = max(math.floor(min(ay, by) - 1.0 - eps), -1)
-    r_hi = min(math.floor(max(ay, by) + eps), bl.h)
-    if c_lo > c_hi or r_lo > r_hi:  # entirely outside the padded grid: touches the ring
-        return 0.0, None, False
-    sub = bl.padded[r_lo + 1:r_hi + 2, c_lo + 1:c_hi + 2]
-    rr, cc = np.nonzero(sub)
-    if len(rr) == 0:
-        return math.inf, None, False
-    x0 = (cc + c_lo) - eps
-    y0 = (rr + r_lo) - eps
-    size = 1.0 + 2.0 * eps
-    txe, txx = _slab(ax, dx, x0, size)
-    tye, tyx = _slab(ay, dy, y0, size)
-    te = np.maximum(txe, tye)
-    tx = np.minimum(txx, tyx)
-    hit = (te <= tx) & (tx >= 0.0)
-    length = math.hypot(dx, dy)
-    # a square missed by less than ~1e-6 of the step, or touched just beyond its end
-    near = bool(np.any(~hit & (te - tx < 1e-6) & (tx >= -1e-6) & (te <= 1.0 + 1e-6)))
-    if not hit.any():
-        return math.inf, None, near
-    te_hit = te[hit]
-    t_touch = float(te_hit.min())
-    if t_touch > 1.0:
-        return t_touch, None, near or t_touch <= 1.0 + 1e-6
-    if dx == 0.0 or dy == 0.0:  # axis-aligned: the face across the motion
-        return t_touch, (1 if dx == 0.0 else 0), True
-    # the cells touched first (within _CORNER_TOL cells along the path); a cell is touched on a
-    # face of constant x when, at the touch, the point has been inside its y-slab for more than
-    # _CORNER_TOL cells of travel along y (and vice versa); otherwise at its corner
-    first = te_hit <= t_touch + _CORNER_TOL / length
-    ex, ey = txe[hit][first], tye[hit][first]
-    pure_x = bool(np.any((ex - ey) * abs(dy) > _CORNER_TOL))
-    pure_y = bool(np.any((ey - ex) * abs(dx) > _CORNER_TOL))
-    if pure_x and pure_y:
-        face = "concave"
-    elif pure_x:
-        face = 0
-    elif pure_y:
-        face = 1
-    else:
-        face = "corner"
-    return t_touch, face, True
-
-
-def _slab(a: float, d: float, lo: np.ndarray, size: float):
-    """Entry and exit t of a + t d through the slabs [lo, lo + size]."""
-    if d != 0.0:
-        t1 = (lo - a) / d
-        t2 = (lo + size - a) / d
-        return np.minimum(t1, t2), np.maximum(t1, t2)
-    inside = (a >= lo) & (a <= lo + size)
-    return (np.where(inside, -np.inf, np.inf), np.where(inside, np.inf, -np.inf))
-
-
-def _contact(grid: Grid, a: np.ndarray, b: np.ndarray):
-    """(t in [0, 1], face: 0 | 1 | "concave" | "corner" | None). t = 1 and face None when the
-    whole segment is inside the navigable grid; t = 0 and face None when a itself is not."""
-    bl = _blocked(grid)
-    ua = (a - bl.origin) / bl.res
-    ub = (b - bl.origin) / bl.res
-    d = ub - ua
-    if d[0] == 0.0 and d[1] == 0.0:
-        return (1.0, None) if _free(grid, a, a) else (0.0, None)
-    t_touch, face, near = _raw_contact(bl, float(ua[0]), float(ua[1]), float(d[0]), float(d[1]))
-    if t_touch <= 0.0:
-        return 0.0, None
-    if t_touch > 1.0:
-        if not near or _free(grid, a, b):
-            return 1.0, None
-        t_touch, face = 1.0, None  # touches at its very end (rounding): treat as a contact
-    length_m = float(np.hypot(*(b - a)))
-    backoff = CONTACT_BACKOFF / length_m
-    t = max(0.0, t_touch - backoff)
-    while t > 0.0 and not _free(grid, a, a + t * (b - a)):
-        backoff *= 4.0  # a grazing approach: the back-off along the segment is not enough
-        t = max(0.0, t_touch - backoff)
-    return t, face
-
-
-def _free(grid: Grid, a: np.ndarray, b: np.ndarray) -> bool:
-    return bool(segments_are_free(grid, a.reshape(1, 2), b.reshape(1, 2))[0])
-
-
-def first_contact(grid: Grid, a, b) -> tuple[float, int | None]:
-    """How far the point can move along the segment a -> b (world xy) inside the navigable grid.
-
-    Returns (t, face_axis): the segment a -> a + t (b - a) passes ``segment_is_free`` and, when
-    t < 1, any segment longer by more than CONTACT_BACKOFF (1e-6 m) does not: a + t (b - a) is
-    the contact point, the first point that touches a blocked cell backed off by 1e-6 m along
-    the segment. face_axis: 0 when the blocked face first touched is a face of constant x (the
-    wall's tangent is along y), 1 for a face of constant y (tangent along x); None when nothing
-    is touched (t = 1), when a itself is not inside the navigable grid (t = 0), when a concave
-    corner is hit (faces of both kinds at once), or when a convex cell corner is hit exactly
-    (both cells beside the corner are free: either tangent would do).
-    """
-    a = np.asarray(a, dtype=np.float64).reshape(2)
-    b = np.asarray(b, dtype=np.float64).reshape(2)
-    t, face = _contact(grid, a, b)
-    return t, (face if face in (0, 1) else None)
-
-
-# --------------------------------------------------------------------------------------------
 # motion
 
 @dataclass(frozen=True, eq=False)
@@ -323,10 +151,10 @@ def apply_motion(grid: Grid, pose, action, mode) -> MotionResult:
     inputs are not modified. In ``ncns`` the returned pose is the contact point; ending the
     episode is the caller's business (``collided``)."""
     return _motion(grid, np.asarray(pose, dtype=np.float64).reshape(3), clip_action(action),
-                   CollisionMode.parse(mode))
+                   Mode.parse(mode))
 
 
-def _motion(grid: Grid, pose: np.ndarray, u: np.ndarray, mode: CollisionMode) -> MotionResult:
+def _motion(grid: Grid, pose: np.ndarray, u: np.ndarray, mode: Mode) -> MotionResult:
     """apply_motion on a pose [3] and an action already clipped."""
     x, y, yaw = float(pose[0]), float(pose[1]), float(pose[2])
     a = np.array([x, y])
@@ -338,13 +166,13 @@ def _motion(grid: Grid, pose: np.ndarray, u: np.ndarray, mode: CollisionMode) ->
     if s == 0.0:
         return MotionResult(np.array([x, y, yaw]), 0.0, False, a[None].copy())
     b = a + s * np.array([math.cos(yaw), math.sin(yaw)])
-    t, face = _contact(grid, a, b)
+    t, face = contact(grid, a, b)
     if t >= 1.0:
         return MotionResult(np.array([b[0], b[1], yaw]), s, False, np.stack([a, b]))
     p1 = a + t * (b - a)
     travelled = t * s
     points = [a, p1]
-    if mode is CollisionMode.CS:
+    if mode is Mode.CS:
         rest = b - p1
         if face == "corner":
             ax_, ay_ = abs(rest[0]), abs(rest[1])
@@ -356,7 +184,7 @@ def _motion(grid: Grid, pose: np.ndarray, u: np.ndarray, mode: CollisionMode) ->
         elif face == 1:
             slide = np.array([rest[0], 0.0])
         if slide is not None and (slide[0] != 0.0 or slide[1] != 0.0):
-            t2, _ = _contact(grid, p1, p1 + slide)
+            t2, _ = contact(grid, p1, p1 + slide)
             if t2 > 0.0:
                 p2 = p1 + t2 * slide
                 travelled += t2 * float(np.hypot(*slide))
@@ -389,39 +217,7 @@ def make_observation(camera: DepthCamera, pose, target_xy, prev_actions, step: i
 
 
 # --------------------------------------------------------------------------------------------
-# scene context and episode simulator
-
-@dataclass(frozen=True, eq=False)
-class SceneContext:
-    """What every episode of one scene shares: the scene, its grid, one Embree ray caster, the
-    spec; and one DepthCamera per resolution (``camera``), all sharing the caster."""
-
-    scene: Any
-    grid: Grid
-    caster: RayCaster
-    spec: Spec = DEFAULT_SPEC
-    _cameras: dict = field(default_factory=dict, init=False, repr=False, compare=False)
-
-    @classmethod
-    def build(cls, scene, spec: Spec = DEFAULT_SPEC, *, grid: Grid | None = None
-              ) -> "SceneContext":
-        """The context of ``scene``: grid = compute_grid(scene, spec) unless given."""
-        if grid is None:
-            from .grid import compute_grid
-
-            grid = compute_grid(scene, spec)
-        return cls(scene=scene, grid=grid, caster=RayCaster.from_scene(scene), spec=spec)
-
-    def camera(self, height: int = 128, width: int = 128) -> DepthCamera:
-        """The cached DepthCamera rendering height x width images."""
-        key = (int(height), int(width))
-        cam = self._cameras.get(key)
-        if cam is None:
-            cam = DepthCamera(self.scene, self.spec, width=key[1], height=key[0],
-                              caster=self.caster)
-            self._cameras[key] = cam
-        return cam
-
+# episode simulator
 
 class EpisodeSim:
     """One episode of the benchmark in a scene (module docstring for the rules).
@@ -444,7 +240,7 @@ class EpisodeSim:
         self.context = context
         self._success_test = success_test
         self.episode = episode
-        self.mode = CollisionMode.parse(mode)
+        self.mode = Mode.parse(mode)
         height, width = (int(v) for v in depth_resolution)
         self.camera = context.camera(height, width)
         if int(max_steps) < 1:
@@ -458,7 +254,7 @@ class EpisodeSim:
         self._target = np.asarray(episode.target_position, dtype=np.float64).reshape(3).copy()
         self._floor = float(context.grid.floor_height)
         start = np.asarray(episode.start_position, dtype=np.float64).reshape(-1)[:2]
-        if not _free(context.grid, start, start):
+        if not segment_is_free(context.grid, start, start):
             raise ValueError(f"episode {episode.episode_id!r}: the start ({start[0]:.4f}, "
                              f"{start[1]:.4f}) is not inside the navigable grid of this scene "
                              "and spec")
@@ -484,12 +280,12 @@ class EpisodeSim:
         return self._collisions
 
     @property
-    def outcome(self) -> str | None:
+    def outcome(self) -> Outcome | None:
         return self._outcome
 
     @property
     def success(self) -> bool:
-        return self._outcome == "success"
+        return self._outcome is Outcome.SUCCESS
 
     @property
     def done(self) -> bool:
@@ -524,7 +320,7 @@ class EpisodeSim:
         """Start (or restart) the episode at its start pose; the first observation. The episode
         may be over at once (outcome "success" at step 0) if the target is seen from the start."""
         self._clear()
-        self._outcome = "success" if self._observable() else None
+        self._outcome = Outcome.SUCCESS if self._observable() else None
         self._started = True
         return self._observation()
 
@@ -550,12 +346,12 @@ class EpisodeSim:
         self._prev[1:] = self._prev[:-1].copy()
         self._prev[0] = u
         self._poses.append(res.pose.copy())
-        if res.collided and self.mode is CollisionMode.NCNS:
-            self._outcome = "collision"
+        if res.collided and self.mode is Mode.NCNS:
+            self._outcome = Outcome.COLLISION
         elif self._observable():
-            self._outcome = "success"
+            self._outcome = Outcome.SUCCESS
         elif self._steps >= self.max_steps:
-            self._outcome = "timeout"
+            self._outcome = Outcome.TIMEOUT
         info = {"collided": res.collided, "translation": res.translation,
                 "outcome": self._outcome, "steps": self._steps,
                 "path_length": self._path_length, "collisions": self._collisions}

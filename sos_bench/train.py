@@ -20,6 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .modes import Outcome
+
 # "module:id" makes gym.make import the module (and so register the ids) in subprocesses too
 TASK_ENV = {"inspection": "sos_bench.envs:sos/Inspection-v1",
             "pointnav": "sos_bench.envs:sos/PointNav-v1"}
@@ -127,8 +129,8 @@ def make_callback(curve: _Curve, out: Path, every: int, envs: int):
             for i in np.flatnonzero(dones):
                 outcome = infos[i].get("outcome")
                 curve.rewards.append(self.ep_reward[i])
-                curve.success.append(outcome == "success")
-                curve.collision.append(outcome == "collision")
+                curve.success.append(outcome == Outcome.SUCCESS)
+                curve.collision.append(outcome == Outcome.COLLISION)
                 curve.lengths.append(self.ep_len[i])
                 curve.episodes += 1
                 self.ep_reward[i], self.ep_len[i] = 0.0, 0

@@ -57,6 +57,21 @@ def observable(caster: RayCaster, poses, target, floor_height: float,
     return ok
 
 
+def observable_some_yaw(caster: RayCaster, points_xy: np.ndarray, target, floor_height: float,
+                        spec: Spec = DEFAULT_SPEC) -> np.ndarray:
+    """bool [N]: T [3] is observable from each floor point [N, 2] with the yaw that faces it
+    (rotation in place is free): the rule above without its horizontal part; the rule of G."""
+    target = np.asarray(target, dtype=np.float64).reshape(3)
+    pts = np.asarray(points_xy, dtype=np.float64).reshape(-1, 2)
+    d = np.hypot(target[0] - pts[:, 0], target[1] - pts[:, 1])
+    eye_z = floor_height + spec.camera_height
+    ok = (d > 0) & (d <= spec.sensor_range) & (np.abs(target[2] - eye_z) <= spec.tan_half_vfov * d)
+    if ok.any():
+        eyes = np.column_stack([pts[ok], np.full(ok.sum(), eye_z)])
+        ok[ok] = line_of_sight_clear(caster, eyes, target, spec)
+    return ok
+
+
 def candidate_set(grid: Grid, caster: RayCaster, target, spec: Spec = DEFAULT_SPEC) -> np.ndarray:
     """bool [H, W]: the navigable cells from which the target is observable with some yaw (G)."""
     target = np.asarray(target, dtype=np.float64).reshape(3)
@@ -71,15 +86,9 @@ def candidate_set(grid: Grid, caster: RayCaster, target, spec: Spec = DEFAULT_SP
         return mask
     rows, cols = np.nonzero(grid.free[r0:r1, c0:c1])
     rows, cols = rows + r0, cols + c0
-    centres = grid.cell_centers(rows, cols)
-    d_floor = np.hypot(target[0] - centres[:, 0], target[1] - centres[:, 1])
-    eye_z = grid.floor_height + spec.camera_height
-    dz = np.abs(target[2] - eye_z)
-    keep = (d_floor > 0) & (d_floor <= spec.sensor_range) & (dz <= spec.tan_half_vfov * d_floor)
-    rows, cols, centres = rows[keep], cols[keep], centres[keep]
-    eyes = np.column_stack([centres, np.full(len(centres), eye_z)])
-    clear = line_of_sight_clear(caster, eyes, target, spec)
-    mask[rows[clear], cols[clear]] = True
+    seen = observable_some_yaw(caster, grid.cell_centers(rows, cols), target,
+                               grid.floor_height, spec)
+    mask[rows[seen], cols[seen]] = True
     return mask
 
 

@@ -15,7 +15,8 @@ from sos_bench import rewards
 from sos_bench.datasets import load_recipe
 from sos_bench.episodes import read_episodes
 from sos_bench.episodes.resolve import load_episode_scene
-from sos_bench.sim import EpisodeSim, SceneContext
+from sos_bench.context import SceneContext
+from sos_bench.sim import EpisodeSim
 
 REPO = Path(__file__).resolve().parents[1]
 TEST_SPLIT = load_recipe("sos-procedural-v1").split("test").committed_path
@@ -92,7 +93,7 @@ def test_observations_equal_the_harness_for_the_same_episode_and_actions():
     env = gym.make("sos/Inspection-v1", episodes=str(TEST_SPLIT), depth_resolution=(24, 32),
                    mode="cs").unwrapped
     obs_env, _ = env.reset(seed=0, options={"episode_id": ep.episode_id})
-    ctx = SceneContext.build(load_episode_scene(meta, ep.scene_id), meta.spec)
+    ctx = SceneContext.from_scene(load_episode_scene(meta, ep.scene_id), meta.spec)
     sim = EpisodeSim(ctx, ep, "cs", depth_resolution=(24, 32))
     obs_h = sim.reset()
     rng = np.random.default_rng(0)

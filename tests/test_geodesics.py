@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
+from sos_bench.freespace import polyline_is_free, segment_is_free, segments_are_free
 from sos_bench.geodesics import (PathResult, PointNotFreeError, distance_field, geodesic_distance,
-                                 polyline_is_free, polyline_length, segment_is_free,
-                                 segments_are_free, shortest_path, shortest_path_to_set)
+                                 polyline_length, shortest_path, shortest_path_to_set)
 from sos_bench.grid import Grid
 
 RES = 0.05
@@ -25,8 +25,7 @@ from shared_scenes import SCENES
 
 def make_grid(free, resolution=RES, origin=(0.0, 0.0)) -> Grid:
     free = np.asarray(free, dtype=bool)
-    return Grid(free=free, occupied=~free, floor=np.ones_like(free),
-                islands=ndimage.label(free)[0].astype(np.int32), resolution=float(resolution),
+    return Grid(free=free, occupied=~free, floor=np.ones_like(free), resolution=float(resolution),
                 origin=np.asarray(origin, dtype=np.float64), floor_height=0.0)
 
 

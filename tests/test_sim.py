@@ -11,20 +11,19 @@ import math
 
 import numpy as np
 import pytest
-from scipy import ndimage
 
 from sos_bench.episodes.generate import generate_episode_set, scene_jobs
 from sos_bench.episodes.io import read_episodes
 from sos_bench.episodes.sampling import SamplingParameters
 from sos_bench.episodes.schema import Episode
 from sos_bench.errors import PolicyError
-from sos_bench.geodesics import segment_is_free
+from sos_bench.context import SceneContext
+from sos_bench.freespace import CONTACT_BACKOFF, first_contact, segment_is_free
 from sos_bench.grid import Grid
 from sos_bench.scenes import load_scene
 from sos_bench.scenes.analytic import empty_room
-from sos_bench.sim import (CONTACT_BACKOFF, MAX_STEPS, PHI_MAX, S_MAX, CollisionMode,
-                           EpisodeSim, SceneContext, apply_motion, clip_action, first_contact,
-                           make_observation, wrap_angle)
+from sos_bench.sim import (MAX_STEPS, PHI_MAX, S_MAX, CollisionMode, EpisodeSim, apply_motion,
+                           clip_action, make_observation, wrap_angle)
 from sos_bench.visibility import observable
 
 C45 = math.cos(math.pi / 4)
@@ -33,18 +32,17 @@ TOL = 1e-5  # m: the contact back-off is 1e-6 m
 
 @pytest.fixture(scope="module")
 def room():
-    return SceneContext.build(empty_room())
+    return SceneContext.from_scene(empty_room())
 
 
 @pytest.fixture(scope="module")
 def apartment():
-    return SceneContext.build(load_scene("procedural:3"))
+    return SceneContext.load("procedural:3")
 
 
 def make_grid(free, resolution=0.05, origin=(0.0, 0.0)) -> Grid:
     free = np.asarray(free, dtype=bool)
-    return Grid(free=free, occupied=~free, floor=np.ones_like(free),
-                islands=ndimage.label(free)[0].astype(np.int32), resolution=float(resolution),
+    return Grid(free=free, occupied=~free, floor=np.ones_like(free), resolution=float(resolution),
                 origin=np.asarray(origin, dtype=np.float64), floor_height=0.0)
 
 

@@ -30,6 +30,7 @@ from ..geodesics import distance_field
 from ..grid import Grid, window_around
 from ..groundtruth import ground_truth
 from ..raycast import RayCaster
+from ..seeds import spawn_seeds
 from ..spec import DEFAULT_SPEC, Spec
 from .schema import Episode
 
@@ -81,12 +82,6 @@ def episode_from_ground_truth(gt, *, episode_id: str, scene_id: str, split: str,
         navigation_path=gt.navigation.points, navigation_path_length=gt.navigation.length,
         navigation_visible_length=gt.navigation_visible_length,
         visible_cell_count=int(gt.goal_set.sum()), seed=seed)
-
-
-def episode_seeds(scene_sequence: np.random.SeedSequence, count: int) -> list[int]:
-    """The int64 seeds of a scene's episodes, one per child of ``scene_sequence.spawn(count)``."""
-    return [int(child.generate_state(1, np.uint64)[0] >> np.uint64(1))
-            for child in scene_sequence.spawn(count)]
 
 
 class EpisodeSampler:
@@ -170,7 +165,7 @@ def sample_scene_episodes(scene, grid: Grid, count: int, scene_sequence: np.rand
                           spec: Spec = DEFAULT_SPEC) -> tuple[list[Episode], dict]:
     """``count`` episodes of one scene and the rejection counts per rule."""
     sampler = EpisodeSampler(scene, grid, params, spec)
-    seeds = episode_seeds(scene_sequence, count)
+    seeds = spawn_seeds(scene_sequence, count)
     episodes = [sampler.sample(f"{scene.scene_id}:{k:04d}", split, seed)
                 for k, seed in enumerate(seeds)]
     return episodes, dict(sampler.rejections)

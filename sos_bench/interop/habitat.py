@@ -47,6 +47,7 @@ import numpy as np
 from .. import __version__
 from ..errors import SceneError, SchemaError, SosBenchError
 from ..io_utils import atomic_write_bytes
+from ..seeds import spawn_seeds
 from ..spec import DEFAULT_SPEC, Spec
 
 FORMAT = "habitat-pointnav-v1"
@@ -469,17 +470,10 @@ class ImportReport:
 
 class _SceneData:
     def __init__(self, path: Path, spec: Spec):
-        from ..errors import NoFreeSpaceError
-        from ..grid import compute_grid
-        from ..raycast import RayCaster
-        from ..scenes import load_scene
+        from ..context import SceneContext
 
-        self.scene = load_scene(str(path), spec=spec)
-        self.grid = compute_grid(self.scene, spec)
-        if not self.grid.free.any():
-            raise NoFreeSpaceError(str(path), "no navigable cell after eroding free space by "
-                                   "the agent radius")
-        self.caster = RayCaster.from_scene(self.scene)
+        context = SceneContext.load(str(path), spec)
+        self.scene, self.grid, self.caster = context.scene, context.grid, context.caster
         rows, cols = np.nonzero(self.grid.free)
         self.free_centres = self.grid.cell_centers(rows, cols)
 
@@ -487,7 +481,7 @@ class _SceneData:
 def _snap_start(data: _SceneData, xy: np.ndarray, snap: float) -> tuple[np.ndarray | None, bool]:
     """(start, snapped): xy itself when inside the navigable grid, else the nearest free cell
     centre within ``snap`` m, else (None, False)."""
-    from ..geodesics import segment_is_free
+    from ..freespace import segment_is_free
 
     if segment_is_free(data.grid, xy, xy):
         return xy, False
@@ -496,10 +490,6 @@ def _snap_start(data: _SceneData, xy: np.ndarray, snap: float) -> tuple[np.ndarr
     if d[k] <= snap + 1e-9:
         return data.free_centres[k].copy(), True
     return None, False
-
-
-def _seed_word(sequence: np.random.SeedSequence) -> int:
-    return int(sequence.generate_state(1, np.uint64)[0] >> np.uint64(1))
 
 
 def import_habitat(dataset_path, scenes_dir, out_path, *, seed: int = 0,
@@ -542,7 +532,7 @@ def import_habitat(dataset_path, scenes_dir, out_path, *, seed: int = 0,
         raise SosBenchError(f"target height must be a positive number of metres, got "
                             f"{target_height!r}")
     default_split = split or _split_name(dataset_path)
-    seeds = [_seed_word(s) for s in np.random.SeedSequence(seed).spawn(len(raw_episodes))]
+    seeds = spawn_seeds(seed, len(raw_episodes))
 
     scenes: dict[str, _SceneData] = {}      # resolved path -> data
     scene_ids: dict[str, str] = {}          # our scene_id -> resolved path
