@@ -36,7 +36,7 @@ from gymnasium import spaces
 from . import rewards
 from .cache import CacheSettings
 from .context import SceneContext
-from .sim import EpisodeSim
+from .sim import MAX_STEPS, EpisodeSim
 
 TASKS = ("inspection", "pointnav")
 _FIELD_CACHE = 256
@@ -103,7 +103,7 @@ class SosEnv(gym.Env):
 
     def __init__(self, episodes=None, *, dataset: str | None = None, split: str = "train",
                  task: str = "inspection", mode: str = "ncns", depth_resolution=(64, 64),
-                 max_steps: int = 100, scenes_dir=None):
+                 max_steps: int = MAX_STEPS, scenes_dir=None):
         from .datasets import load_recipe
         from .episodes import read_episodes
 

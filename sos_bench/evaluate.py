@@ -29,6 +29,7 @@ from .errors import PolicyError, SosBenchError
 from .io_utils import atomic_write_text
 from .modes import Mode
 from .seeds import spawn_seeds
+from .sim import MAX_STEPS, EpisodeSim
 
 MODES = Mode.values()
 RESULTS_SCHEMA_VERSION = "1"
@@ -45,7 +46,7 @@ class EvaluationRequest:
     seed: int = 0
     trajectories: bool = False
     step_timeout: float | None = None
-    max_steps: int = 100
+    max_steps: int = MAX_STEPS
     scenes_dir: str | None = None
     max_episodes_per_scene: int | None = None
     """Evaluate only the first N episodes (file order) of each scene (quick runs, the demo)."""
@@ -91,11 +92,10 @@ def _call_with_timeout(fn, arg, timeout: float | None):
 
 
 def run_episode(context, loaded, episode, mode: str, seed: int, *, goal_field=None,
-                step_timeout=None, max_steps: int = 100, keep_trajectory: bool = False) -> dict:
+                step_timeout=None, max_steps: int = MAX_STEPS, keep_trajectory: bool = False) -> dict:
     """One episode of one policy in one mode; returns its results row (and trajectory)."""
     from .metrics import soft_spl, spl
     from .policies import PrivilegedInfo
-    from .sim import EpisodeSim
 
     sim = EpisodeSim(context, episode, mode, depth_resolution=loaded.depth_resolution,
                      max_steps=max_steps, policy_name=loaded.id)
