@@ -33,8 +33,8 @@ def scene_grid(scene: Scene, spec: Spec = DEFAULT_SPEC, *,
                                                                        settings=cache)
     if not grid.free.any():
         raise NoFreeSpaceError(scene.source, "no navigable cell after eroding free space by the "
-                               "agent radius; check the floor height (--floor-height) and the "
-                               "up axis (--up)")
+                               "agent radius; check the floor height and the up axis (sos-bench "
+                               "scenes info SCENE --floor-height Z --up y|z)")
     return grid
 
 

@@ -92,7 +92,8 @@ def _call_with_timeout(fn, arg, timeout: float | None):
 
 
 def run_episode(context, loaded, episode, mode: str, seed: int, *, goal_field=None,
-                step_timeout=None, max_steps: int = MAX_STEPS, keep_trajectory: bool = False) -> dict:
+                step_timeout=None, max_steps: int = MAX_STEPS,
+                keep_trajectory: bool = False) -> dict:
     """One episode of one policy in one mode; returns its results row (and trajectory)."""
     from .metrics import soft_spl, spl
     from .policies import PrivilegedInfo

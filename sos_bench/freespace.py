@@ -33,7 +33,7 @@ from .grid import Grid
 
 __all__ = [
     "TOUCH_EPS", "CONTACT_BACKOFF", "segments_are_free", "segments_are_free_cells",
-    "segment_is_free", "polyline_is_free", "first_contact", "contact", "to_cells",
+    "segment_is_free", "polyline_is_free", "first_contact", "first_contact_face", "to_cells",
 ]
 
 TOUCH_EPS = 1e-9
@@ -217,7 +217,8 @@ def _slab(a: float, d: float, lo: np.ndarray, size: float):
     return (np.where(inside, -np.inf, np.inf), np.where(inside, np.inf, -np.inf))
 
 
-def contact(grid: Grid, a: np.ndarray, b: np.ndarray) -> tuple[float, int | str | None]:
+def first_contact_face(grid: Grid, a: np.ndarray, b: np.ndarray
+                       ) -> tuple[float, int | str | None]:
     """``first_contact`` of the segment a -> b (world xy, float64 [2]) with the kind of contact:
     (t in [0, 1], face: 0 | 1 | "concave" | "corner" | None). t = 1 and face None when the
     whole segment is inside the navigable grid; t = 0 and face None when a itself is not."""
@@ -256,5 +257,5 @@ def first_contact(grid: Grid, a, b) -> tuple[float, int | None]:
     """
     a = np.asarray(a, dtype=np.float64).reshape(2)
     b = np.asarray(b, dtype=np.float64).reshape(2)
-    t, face = contact(grid, a, b)
+    t, face = first_contact_face(grid, a, b)
     return t, (face if face in (0, 1) else None)

@@ -67,7 +67,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import SosBenchError
-from .freespace import segments_are_free_cells
+from .freespace import segments_are_free_cells, to_cells
 from .grid import Grid
 
 __all__ = [
@@ -149,7 +149,7 @@ class _GridData:
         return self._corners
 
     def to_cells(self, xy) -> np.ndarray:
-        return (np.asarray(xy, dtype=np.float64) - self.origin) / self.res
+        return to_cells(self.grid, xy)
 
     def to_world(self, u) -> np.ndarray:
         return self.origin + np.asarray(u, dtype=np.float64) * self.res
@@ -239,7 +239,8 @@ def _point_field_cells(gd: _GridData, p: np.ndarray, region: np.ndarray | None =
     dist = np.hypot(*(centres - p).T)
     near = region[ii, jj] & (dist <= POINT_SOURCE_RADIUS)
     seen = np.zeros(len(ii), dtype=bool)
-    seen[near] = segments_are_free_cells(gd.grid, np.broadcast_to(p, (int(near.sum()), 2)), centres[near])
+    seen[near] = segments_are_free_cells(gd.grid, np.broadcast_to(p, (int(near.sum()), 2)),
+                                         centres[near])
     rr, cc = np.mgrid[0:h, 0:w]
     phi = np.hypot(cc + 0.5 - p[0], rr + 0.5 - p[1]) - POINT_SOURCE_RADIUS
     blind = near & ~seen

@@ -51,6 +51,11 @@ class Grid:
         object.__setattr__(self, "resolution", float(self.resolution))
         object.__setattr__(self, "floor_height", float(self.floor_height))
 
+    def __reduce__(self):
+        # rebuilt through __init__ (read-only copies; derived arrays recomputed when asked)
+        return (Grid, (self.free, self.occupied, self.floor, self.resolution, self.origin,
+                       self.floor_height))
+
     @functools.cached_property
     def islands(self) -> np.ndarray:
         """int32 [H, W]: connected components of ``free`` (4-connected), labelled 1..K by

@@ -68,7 +68,7 @@ import numpy as np
 from .camera import DepthCamera
 from .context import SceneContext
 from .errors import PolicyError
-from .freespace import contact, segment_is_free
+from .freespace import first_contact_face, segment_is_free
 from .grid import Grid
 from .modes import Mode, Outcome
 from .visibility import observable
@@ -166,7 +166,7 @@ def _motion(grid: Grid, pose: np.ndarray, u: np.ndarray, mode: Mode) -> MotionRe
     if s == 0.0:
         return MotionResult(np.array([x, y, yaw]), 0.0, False, a[None].copy())
     b = a + s * np.array([math.cos(yaw), math.sin(yaw)])
-    t, face = contact(grid, a, b)
+    t, face = first_contact_face(grid, a, b)
     if t >= 1.0:
         return MotionResult(np.array([b[0], b[1], yaw]), s, False, np.stack([a, b]))
     p1 = a + t * (b - a)
@@ -184,7 +184,7 @@ def _motion(grid: Grid, pose: np.ndarray, u: np.ndarray, mode: Mode) -> MotionRe
         elif face == 1:
             slide = np.array([rest[0], 0.0])
         if slide is not None and (slide[0] != 0.0 or slide[1] != 0.0):
-            t2, _ = contact(grid, p1, p1 + slide)
+            t2, _ = first_contact_face(grid, p1, p1 + slide)
             if t2 > 0.0:
                 p2 = p1 + t2 * slide
                 travelled += t2 * float(np.hypot(*slide))

@@ -1,5 +1,7 @@
 """SceneContext: the one chain scene -> grid (cached or not) -> ray caster -> cameras."""
 
+import pickle
+
 import numpy as np
 import pytest
 
@@ -73,3 +75,6 @@ def test_grid_is_frozen_and_its_derived_arrays_are_current():
     assert np.array_equal(grid.islands, label_islands(grid.free))
     assert np.array_equal(grid.blocked_padded[1:-1, 1:-1], ~grid.free)
     assert grid.blocked_padded[0].all() and grid.blocked_padded[:, -1].all()
+    copy = pickle.loads(pickle.dumps(grid))
+    assert_same_grid(copy, grid)
+    assert not copy.free.flags.writeable

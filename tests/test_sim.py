@@ -20,7 +20,6 @@ from sos_bench.errors import PolicyError
 from sos_bench.context import SceneContext
 from sos_bench.freespace import CONTACT_BACKOFF, first_contact, segment_is_free
 from sos_bench.grid import Grid
-from sos_bench.scenes import load_scene
 from sos_bench.scenes.analytic import empty_room
 from sos_bench.sim import (MAX_STEPS, PHI_MAX, S_MAX, CollisionMode, EpisodeSim, apply_motion,
                            clip_action, make_observation, wrap_angle)
