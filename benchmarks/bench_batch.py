@@ -76,7 +76,7 @@ def main() -> None:
     episodes, meta = read_episodes(split.committed_path)
     scene_id = episodes[0].scene_id
     eps = [e for e in episodes if e.scene_id == scene_id]
-    context = SceneContext.build(load_episode_scene(meta, scene_id), meta.spec)
+    context = SceneContext.from_scene(load_episode_scene(meta, scene_id), meta.spec)
     rows = []
     for n in (8, 32):
         single, batched = _env_rates(context, eps, n)

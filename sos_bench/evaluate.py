@@ -27,9 +27,12 @@ from .cache import CacheSettings
 from .errors import PolicyError
 from .executors import Executor, PartsFolder, Shard, resolve_cache, run_resumable
 from .io_utils import atomic_write_text
+from .modes import Mode
 from .results import build_results, results_json, write_trajectories
+from .seeds import spawn_seeds
+from .sim import MAX_STEPS, EpisodeSim
 
-MODES = ("cs", "cns", "ncns")
+MODES = Mode.values()
 
 
 @dataclass(frozen=True)
@@ -41,7 +44,7 @@ class EvaluationRequest:
     seed: int = 0
     trajectories: bool = False
     step_timeout: float | None = None
-    max_steps: int = 100
+    max_steps: int = MAX_STEPS
     scenes_dir: str | None = None
     max_episodes_per_scene: int | None = None
     """Evaluate only the first N episodes (file order) of each scene (quick runs, the demo)."""
@@ -56,9 +59,6 @@ class EvaluationRequest:
         return hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode()).hexdigest()
 
 
-def policy_seeds(seed: int, count: int) -> list[int]:
-    return [int(c.generate_state(1, np.uint64)[0] >> np.uint64(1))
-            for c in np.random.SeedSequence(seed).spawn(count)]
 
 
 class _StepTimeout(Exception):
@@ -82,10 +82,10 @@ def _call_with_timeout(fn, arg, timeout: float | None):
 
 
 def run_episode(context, loaded, episode, mode: str, seed: int, *, goal_field=None,
-                step_timeout=None, max_steps: int = 100, keep_trajectory: bool = False) -> dict:
+                step_timeout=None, max_steps: int = MAX_STEPS,
+                keep_trajectory: bool = False) -> dict:
     """One episode of one policy in one mode; returns its results row (and trajectory)."""
     from .policies import PrivilegedInfo
-    from .sim import EpisodeSim
 
     sim = EpisodeSim(context, episode, mode, depth_resolution=loaded.depth_resolution,
                      max_steps=max_steps, policy_name=loaded.id)
@@ -153,7 +153,7 @@ class GoalFields:
 
 
 def run_episodes_batched(context, loaded, jobs, fields: GoalFields, *, step_timeout=None,
-                         max_steps: int = 100, keep_trajectory: bool = False,
+                         max_steps: int = MAX_STEPS, keep_trajectory: bool = False,
                          on_row=None) -> list:
     """The jobs of one scene run in lockstep for a policy with ``act_batch``: at most
     ``loaded.batch_size`` episodes at once, one ``act_batch`` call per step for all of them
@@ -166,7 +166,6 @@ def run_episodes_batched(context, loaded, jobs, fields: GoalFields, *, step_time
 
     from .batchsim import reset_many, step_many
     from .policies import PrivilegedInfo
-    from .sim import EpisodeSim
 
     policy = loaded.policy
     queue = deque(jobs)
@@ -246,7 +245,7 @@ def episode_row(context, sim, goal_field, keep_trajectory: bool) -> dict:
            "mode": sim.mode.value, "success": bool(sim.success),
            "spl": float(spl(np.array([sim.success]), np.array([l]), np.array([p]))[0]),
            "soft_spl": None, "path_length": p, "steps": int(sim.steps),
-           "collisions": int(sim.collisions), "outcome": sim.outcome}
+           "collisions": int(sim.collisions), "outcome": sim.outcome.value}
     if goal_field is not None:
         d0 = _field_at(context.grid, goal_field, episode.start_position[:2])
         d1 = 0.0 if sim.success else _field_at(context.grid, goal_field, sim.pose[:2])
@@ -277,17 +276,16 @@ def evaluate_scene(request: EvaluationRequest, meta, scene_id: str, items, on_ro
     """Evaluate one scene's episodes. items: ``(file index, episode row, policy seed, modes)``
     for every episode with rows to compute (episode rows as ``Episode.to_row`` / the table give
     them). Returns ``(index, mode, results row)`` for each; ``on_row`` gets each as it is done."""
-    from .cache import cached_grid
+    from .context import SceneContext
     from .episodes import Episode
     from .episodes.resolve import load_episode_scene
     from .policies import load_policy
-    from .sim import SceneContext
 
     if not items:
         return []
     scene = load_episode_scene(meta, scene_id, scenes_dir=request.scenes_dir)
-    context = SceneContext.build(scene, meta.spec,
-                                 grid=cached_grid(scene, meta.spec, settings=request.cache))
+    cache = request.cache if request.cache is not None else CacheSettings.from_env()
+    context = SceneContext.from_scene(scene, meta.spec, cache=cache)
     loaded = load_policy(request.policy, request.policy_args)
     options = {"step_timeout": request.step_timeout, "max_steps": request.max_steps,
                "keep_trajectory": request.trajectories}
@@ -333,7 +331,7 @@ def evaluate(request: EvaluationRequest, out: Path, *, workers: int | None = Non
     episodes = episodes_from_rows(table_rows, request.episodes)
     sha = episodes_sha256(request.episodes)
     loaded = load_policy(request.policy, request.policy_args)  # fail early, in this process
-    seeds = policy_seeds(request.seed, len(episodes))
+    seeds = spawn_seeds(request.seed, len(episodes))
     key = request.key(sha, loaded.sha256)
 
     by_scene: dict[str, list[int]] = {}

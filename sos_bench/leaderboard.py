@@ -25,12 +25,13 @@ from pathlib import Path
 from .io_utils import atomic_write_text
 from .metrics import LEADERBOARD_METRICS, METRIC_BY_KEY, Metric
 from .results import ResultsError, load_results, method_name, validate_results
+from .modes import Mode
 
 __all__ = ["MODES", "ResultsError", "leaderboard_markdown", "load_results",
            "check_leaderboard", "write_leaderboard"]
 
 #: (results key, column label) of the three evaluation modes, in table order.
-MODES = (("cs", "C&S"), ("cns", "C&NS"), ("ncns", "NC&NS"))
+MODES = tuple((mode.value, mode.label) for mode in Mode)
 
 #: Rows are sorted by this (mode, metric key), best first.
 SORT_BY = ("ncns", "spl")

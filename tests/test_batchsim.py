@@ -19,7 +19,7 @@ def episodes_and_contexts():
     episodes, meta = read_episodes(load_recipe("sos-procedural-v1").split("test").committed_path)
     scene_ids = sorted({e.scene_id for e in episodes})[:3]
     chosen = [e for s in scene_ids for e in [x for x in episodes if x.scene_id == s][:4]]
-    contexts = {s: SceneContext.build(load_episode_scene(meta, s), meta.spec) for s in scene_ids}
+    contexts = {s: SceneContext.from_scene(load_episode_scene(meta, s), meta.spec) for s in scene_ids}
     return chosen, contexts
 
 
