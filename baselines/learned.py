@@ -2,8 +2,8 @@
 
     sos-bench evaluate --policy baselines/learned.py:LearnedPolicy --policy-arg weights=RUN/policy.pt ...
 
-The file holds the policy part of the PPO network (features, policy MLP, action head and the
-Gaussian's log standard deviations) as exported by sos_bench.train.export_policy. The action is
+The file is a network file of sos_bench.learn.network (PolicyNetwork.save: the policy part of the
+PPO network, with its constructor arguments), as `sos-bench train` exports it. The action is
 the Gaussian's mean, clipped to the action box (``deterministic=True``, the default), or, with
 ``--policy-arg deterministic=false``, a sample from the Gaussian drawn from the episode's seed,
 clipped the same way (as stable-baselines3 does while training, and as habitat-lab evaluates
@@ -14,6 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
+from sos_bench.learn import require_learn_extra
+
 
 class LearnedPolicy:
     name = "Learned (PPO)"
@@ -22,41 +24,16 @@ class LearnedPolicy:
 
     def __init__(self, weights: str, name: str | None = None, threads: int = 1,
                  deterministic: bool | None = None):
+        require_learn_extra("a learned policy", modules=("torch",))
         import torch
-        from torch import nn
+
+        from sos_bench.learn.network import PolicyNetwork
 
         # one thread: evaluation runs one process per core, and batch-1 inference gains nothing
         torch.set_num_threads(int(threads))
-
-        from sos_bench.train import NETWORK, _torch_modules
-
-        path = Path(weights)
-        self.weights_path = path
-        if not path.exists():
-            raise FileNotFoundError(f"weights file {path} not found; train one with "
-                                    "`sos-bench train ... --out RUN` (it writes RUN/policy.pt)")
-        payload = torch.load(path, map_location="cpu", weights_only=False)
-        _, _, Features = _torch_modules()
-        h, w = payload["depth_resolution"]
-        self.depth_resolution = (h, w)
-        self.features = Features((h, w), payload["max_depth"])
-        layers, size = [], self.features.out_dim
-        for width in payload["network"]["net_arch"]:
-            layers += [nn.Linear(size, width), nn.Tanh()]
-            size = width
-        self.policy_net = nn.Sequential(*layers)
-        self.action_net = nn.Linear(size, 3)
-        state = payload["state_dict"]
-        self.features.load_state_dict({k[len("features_extractor.features."):]: v
-                                       for k, v in state.items()
-                                       if k.startswith("features_extractor.features.")})
-        self.policy_net.load_state_dict({k[len("mlp_extractor.policy_net."):]: v
-                                         for k, v in state.items()
-                                         if k.startswith("mlp_extractor.policy_net.")})
-        self.action_net.load_state_dict({k[len("action_net."):]: v for k, v in state.items()
-                                         if k.startswith("action_net.")})
-        for module in (self.features, self.policy_net, self.action_net):
-            module.eval()
+        self.weights_path = Path(weights)
+        self.network = PolicyNetwork.load(self.weights_path)
+        self.depth_resolution = self.network.depth_resolution
         self._torch = torch
         if name:
             self.name = name
@@ -64,12 +41,9 @@ class LearnedPolicy:
             if not isinstance(deterministic, bool):
                 raise ValueError(f"deterministic must be true or false, got {deterministic!r}")
             self.deterministic = deterministic
-        self.log_std = state.get("log_std")
-        if not self.deterministic and self.log_std is None:
-            raise ValueError(f"{path} has no log_std (exported by an older sos-bench); it can "
-                             "only act deterministically (deterministic=true)")
+        self.log_std = self.network.log_std.detach()
         self._rng = np.random.default_rng(0)
-        self.num_timesteps = int(payload.get("num_timesteps", 0))
+        self.num_timesteps = self.network.num_timesteps
 
     def reset(self, *, seed: int) -> None:
         self._rng = np.random.default_rng(seed)
@@ -81,7 +55,7 @@ class LearnedPolicy:
             vec = t.as_tensor(np.stack([o["target_vector"] for o in obs_list]))
             ang = t.as_tensor(np.array([[float(np.ravel(o["target_angle"])[0])] for o in obs_list]))
             prev = t.as_tensor(np.stack([o["prev_actions"] for o in obs_list]))
-            mean = self.action_net(self.policy_net(self.features(depth, vec, ang, prev)))
+            mean = self.network(depth, vec, ang, prev)
         action = mean.numpy().astype(np.float64)
         if not self.deterministic:
             std = np.exp(self.log_std.numpy().astype(np.float64))

@@ -33,16 +33,16 @@ def _episodes() -> str:
 def _make_env():
     import gymnasium as gym
 
-    import sos_bench.envs  # noqa: F401
+    import sos_bench.learn.envs  # noqa: F401
 
-    return gym.make("sos_bench.envs:sos/Inspection-v1", episodes=_episodes(),
+    return gym.make("sos_bench.learn.envs:sos/Inspection-v1", episodes=_episodes(),
                     depth_resolution=(64, 64))
 
 
 def env_breakdown() -> dict:
     """Seconds per env step (random actions, scenes warmed up): total, rendering, reward."""
-    from sos_bench import envs as envs_module
-    from sos_bench import rewards
+    from sos_bench.learn import envs as envs_module
+    from sos_bench.learn import rewards
 
     env = _make_env().unwrapped
     env.reset(seed=0)
@@ -84,16 +84,13 @@ def ppo_rate(vec_env: str, threads: int, epochs: int) -> dict:
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
-    from sos_bench.train import NETWORK, make_extractor_class
+    from sos_bench.learn.train import ppo_policy_kwargs
 
     torch.set_num_threads(threads)
     cls = {"DummyVecEnv": DummyVecEnv, "SubprocVecEnv": SubprocVecEnv}[vec_env]
     venv = cls([_make_env for _ in range(ENVS)])
     model = PPO("MultiInputPolicy", venv, n_steps=N_STEPS, batch_size=256, n_epochs=epochs,
-                seed=0, device="cpu",
-                policy_kwargs={"features_extractor_class": make_extractor_class(),
-                               "net_arch": {"pi": NETWORK["net_arch"],
-                                            "vf": NETWORK["net_arch"]}})
+                seed=0, device="cpu", policy_kwargs=ppo_policy_kwargs())
     times = {"collect": 0.0}
 
     class Timer(BaseCallback):

@@ -8,6 +8,7 @@ from pathlib import Path
 import click
 
 from .cli_common import _friendly_errors
+from .learn import require_learn_extra
 
 
 @click.command("train")
@@ -47,11 +48,9 @@ def train_command(task, steps, envs, seed, out, episodes, dataset, split, mode, 
         from .datasets import load_recipe
 
         load_recipe(dataset).split(split)  # an unknown name fails here, with "did you mean"
-    try:
-        from .train import TrainingStopped, train
-    except ImportError as err:  # pragma: no cover - depends on the install
-        raise click.ClickException(f"training needs the learn extra ({err}); install with: "
-                                   "pip install 'sos-bench[learn]'") from None
+    require_learn_extra("sos-bench train")
+    from .learn.train import TrainingStopped, train
+
     try:
         policy = train(task, steps, envs, seed, out, episodes=episodes, dataset=dataset,
                        split=split, depth_resolution=(depth_size, depth_size), mode=mode, resume=resume,

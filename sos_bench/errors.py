@@ -37,6 +37,10 @@ class PolicyError(SosBenchError):
     """A policy plugin cannot be loaded or misbehaves (names the policy, episode and step)."""
 
 
+class WeightsFileError(PolicyError):
+    """A policy network file is missing, not a network file, or of another format version."""
+
+
 class DatasetError(SosBenchError):
     """An unknown dataset or split name, or a recipe that cannot be built."""
 

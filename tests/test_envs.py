@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-import sos_bench.envs  # noqa: F401
-from sos_bench import rewards
+import sos_bench.learn.envs  # noqa: F401
+from sos_bench.learn import rewards
 from sos_bench.datasets import load_recipe
 from sos_bench.episodes import read_episodes
 from sos_bench.episodes.resolve import load_episode_scene
@@ -135,7 +135,7 @@ def test_pointnav_ends_near_the_target():
 def test_vectorised_gymnasium_and_sb3_subprocess():
     from stable_baselines3.common.vec_env import SubprocVecEnv
 
-    make = lambda: gym.make("sos_bench.envs:sos/Inspection-v1",  # noqa: E731
+    make = lambda: gym.make("sos_bench.learn.envs:sos/Inspection-v1",  # noqa: E731
                             episodes=str(TEST_SPLIT),
                             depth_resolution=(16, 16))
     venv = gym.vector.SyncVectorEnv([make, make])
@@ -155,7 +155,7 @@ def test_tiny_training_run_writes_a_checkpoint_that_loads_with_torch_alone(tmp_p
     import torch
     from stable_baselines3 import PPO
 
-    from sos_bench.train import latest_checkpoint, train
+    from sos_bench.learn.train import latest_checkpoint, train
 
     out = tmp_path / "run"
     policy_path = train("inspection", 512, 2, 0, out, episodes=str(TEST_SPLIT),
@@ -191,11 +191,12 @@ def test_tiny_training_run_writes_a_checkpoint_that_loads_with_torch_alone(tmp_p
     std = np.exp(model.policy.log_std.detach().numpy())
     tolerance = 5 * std * np.sqrt(2 / 200)
     assert np.all(np.abs(ours.mean(axis=0) - theirs.mean(axis=0)) < tolerance)
-    payload = torch.load(policy_path, weights_only=False)
-    del payload["state_dict"]["log_std"]
-    torch.save(payload, tmp_path / "old.pt")
-    with pytest.raises(ValueError, match="log_std"):
-        LearnedPolicy(str(tmp_path / "old.pt"), deterministic=False)
+    # the export is a network file: its own names, arguments and versions, no SB3 names
+    payload = torch.load(policy_path, weights_only=True)
+    assert payload["format_version"] == 1 and payload["num_timesteps"] == 512
+    assert payload["arguments"]["depth_resolution"] == [48, 48]
+    assert not any(k.startswith(("features_extractor", "mlp_extractor", "action_net"))
+                   for k in payload["state_dict"])
     # --resume continues from the checkpoint
     train("inspection", 768, 2, 0, out, episodes=str(TEST_SPLIT), depth_resolution=(48, 48),
           n_steps=128, batch_size=64, n_epochs=1, checkpoint_every=10**9, resume=True)
@@ -241,7 +242,7 @@ def test_sigterm_stops_training_with_a_checkpoint_to_resume_from(tmp_path):
         proc.kill()
     assert proc.returncode == 130, err[-2000:]
     assert "--resume" in err
-    from sos_bench.train import latest_checkpoint
+    from sos_bench.learn.train import latest_checkpoint
 
     ckpt = latest_checkpoint(out)
     assert ckpt is not None and int(ckpt.stem.split("_")[1]) >= 2048

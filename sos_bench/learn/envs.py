@@ -1,10 +1,10 @@
 """Gymnasium environments over sos-bench episodes, reusing the harness simulator (sos_bench.sim).
 
     import gymnasium as gym
-    import sos_bench.envs  # registers the ids
+    import sos_bench.learn.envs  # registers the ids
     env = gym.make("sos/Inspection-v1", episodes="datasets/sos-procedural-v1/test.parquet")
     # in subprocesses (SubprocVecEnv), name the module so that gym.make imports it:
-    env = gym.make("sos_bench.envs:sos/Inspection-v1", episodes=...)
+    env = gym.make("sos_bench.learn.envs:sos/Inspection-v1", episodes=...)
 
 Episodes come from an episode file (``episodes=``, the fast way: ground truth precomputed by
 ``sos-bench generate``) or are drawn on the fly from a dataset split's scenes
@@ -34,7 +34,7 @@ import numpy as np
 from gymnasium import spaces
 
 from . import rewards
-from .sim import EpisodeSim, SceneContext
+from ..sim import EpisodeSim, SceneContext
 
 TASKS = ("inspection", "pointnav")
 _FIELD_CACHE = 256
@@ -48,18 +48,18 @@ class LiveEpisodes:
     included). Scenes are loaded on first use and shared by every env of the process."""
 
     def __init__(self, dataset: str, split: str = "train", *, scenes_dir=None, params=None):
-        from .datasets import load_recipe
-        from .episodes.sampling import SamplingParameters
-        from .spec import DEFAULT_SPEC
+        from ..datasets import load_recipe
+        from ..episodes.sampling import SamplingParameters
+        from ..spec import DEFAULT_SPEC
 
         self.split = load_recipe(dataset).split(split, scenes_dir=scenes_dir)
         self.spec = DEFAULT_SPEC
         self.params = params if params is not None else SamplingParameters()
 
     def _sampler(self, scene_arg: str):
-        from .cache import cached_grid
-        from .episodes.sampling import EpisodeSampler
-        from .scenes import load_scene
+        from ..cache import cached_grid
+        from ..episodes.sampling import EpisodeSampler
+        from ..scenes import load_scene
 
         key = ("live", scene_arg, self.spec, self.params)
         if key not in _CONTEXTS:
@@ -105,8 +105,8 @@ class SosEnv(gym.Env):
     def __init__(self, episodes=None, *, dataset: str | None = None, split: str = "train",
                  task: str = "inspection", mode: str = "ncns", depth_resolution=(64, 64),
                  max_steps: int = 100, scenes_dir=None):
-        from .datasets import load_recipe
-        from .episodes import read_episodes
+        from ..datasets import load_recipe
+        from ..episodes import read_episodes
 
         if task not in TASKS:
             raise ValueError(f"task must be one of {TASKS}, got {task!r}")
@@ -143,7 +143,7 @@ class SosEnv(gym.Env):
     # -- scenes and episodes --------------------------------------------------------------------
     def _context(self, scene_id: str) -> SceneContext:
         if scene_id not in self._contexts:
-            from .episodes.resolve import load_episode_scene
+            from ..episodes.resolve import load_episode_scene
 
             key = (self._meta.scenes[scene_id]["sha256"], self._meta.spec)
             if key not in _CONTEXTS:
@@ -162,8 +162,8 @@ class SosEnv(gym.Env):
     def _distance_to_target(self, context, episode) -> np.ndarray:
         key = episode.episode_id
         if key not in self._fields:
-            from .geodesics import distance_field
-            from .groundtruth import navigation_goal
+            from ..geodesics import distance_field
+            from ..groundtruth import navigation_goal
 
             goal = navigation_goal(context.grid, episode.target_position[:2])
             self._fields[key] = distance_field(context.grid, goal).astype(np.float32)
@@ -240,7 +240,7 @@ class SosEnv(gym.Env):
 def _register() -> None:
     for env_id, task in (("sos/Inspection-v1", "inspection"), ("sos/PointNav-v1", "pointnav")):
         if env_id not in gym.registry:
-            gym.register(env_id, entry_point="sos_bench.envs:SosEnv", kwargs={"task": task})
+            gym.register(env_id, entry_point="sos_bench.learn.envs:SosEnv", kwargs={"task": task})
 
 
 _register()

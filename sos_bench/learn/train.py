@@ -1,10 +1,9 @@
 """PPO training (stable-baselines3) of the paper's policy and of a DD-PPO-style point-goal baseline.
 
-Network (paper Fig. 5): a three-layer CNN on the depth image (normalised by max_depth), single
-linear layers on the target vector, the target angle and the past three actions, concatenated,
-then MLP heads for the policy and the value (64, 64). Checkpoints are SB3 zip files; the policy
-part is also exported as a plain torch state dict that `baselines/learned.py` loads with torch
-alone (no stable-baselines3 at evaluation time).
+Network (paper Fig. 5, sos_bench.learn.network): SB3's MultiInputPolicy with the
+ObservationEncoder as features extractor and MLP heads for the policy and the value (64, 64).
+Checkpoints are SB3 zip files; the policy part is also exported as a PolicyNetwork file that
+`baselines/learned.py` loads with torch alone (no stable-baselines3 at evaluation time).
 """
 
 from __future__ import annotations
@@ -17,60 +16,29 @@ import time
 from contextlib import contextmanager
 from collections import deque
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
+from .network import NET_ARCH, ObservationEncoder, PolicyNetwork, build_without_rng
+
+if TYPE_CHECKING:
+    from stable_baselines3 import PPO
+
 # "module:id" makes gym.make import the module (and so register the ids) in subprocesses too
-TASK_ENV = {"inspection": "sos_bench.envs:sos/Inspection-v1",
-            "pointnav": "sos_bench.envs:sos/PointNav-v1"}
-NETWORK = {"cnn_out": 128, "vector_out": 32, "angle_out": 16, "actions_out": 32,
-           "net_arch": [64, 64]}
-
-
-def _torch_modules():
-    import torch
-    from torch import nn
-
-    class Features(nn.Module):
-        """depth [B, H, W] (m), target_vector [B, 2], target_angle [B, 1], prev_actions [B, 3, 3]."""
-
-        def __init__(self, depth_shape, max_depth: float):
-            super().__init__()
-            h, w = depth_shape
-            self.max_depth = float(max_depth)
-            self.cnn = nn.Sequential(
-                nn.Conv2d(1, 32, 8, stride=4), nn.ReLU(),
-                nn.Conv2d(32, 64, 4, stride=2), nn.ReLU(),
-                nn.Conv2d(64, 64, 3, stride=1), nn.ReLU(), nn.Flatten())
-            with torch.no_grad():
-                n = self.cnn(torch.zeros(1, 1, h, w)).shape[1]
-            self.cnn_head = nn.Sequential(nn.Linear(n, NETWORK["cnn_out"]), nn.ReLU())
-            self.vector = nn.Sequential(nn.Linear(2, NETWORK["vector_out"]), nn.ReLU())
-            self.angle = nn.Sequential(nn.Linear(1, NETWORK["angle_out"]), nn.ReLU())
-            self.actions = nn.Sequential(nn.Linear(9, NETWORK["actions_out"]), nn.ReLU())
-            self.out_dim = sum(NETWORK[k] for k in ("cnn_out", "vector_out", "angle_out",
-                                                     "actions_out"))
-
-        def forward(self, depth, target_vector, target_angle, prev_actions):
-            d = (depth.float() / self.max_depth).unsqueeze(1)
-            return torch.cat([self.cnn_head(self.cnn(d)),
-                              self.vector(target_vector.float() / 5.0),
-                              self.angle(target_angle.float() / np.pi),
-                              self.actions(prev_actions.float().reshape(len(depth), 9))], dim=1)
-
-    return torch, nn, Features
+TASK_ENV = {"inspection": "sos_bench.learn.envs:sos/Inspection-v1",
+            "pointnav": "sos_bench.learn.envs:sos/PointNav-v1"}
 
 
 def make_extractor_class():
-    """The SB3 features extractor wrapping Features (defined lazily: SB3 is optional)."""
+    """The SB3 features extractor wrapping ObservationEncoder (defined lazily: SB3 is imported
+    only when training)."""
     from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
-
-    torch, nn, Features = _torch_modules()
 
     class PaperFeatures(BaseFeaturesExtractor):
         def __init__(self, observation_space, max_depth: float = 10.0):
             depth_shape = observation_space["depth"].shape
-            features = Features(depth_shape, max_depth)
+            features = ObservationEncoder(depth_shape, max_depth)
             super().__init__(observation_space, features_dim=features.out_dim)
             self.features = features
 
@@ -79,6 +47,12 @@ def make_extractor_class():
                                  obs["prev_actions"])
 
     return PaperFeatures
+
+
+def ppo_policy_kwargs() -> dict:
+    """policy_kwargs of SB3's MultiInputPolicy for the paper's network."""
+    return {"features_extractor_class": make_extractor_class(),
+            "net_arch": {"pi": list(NET_ARCH), "vf": list(NET_ARCH)}}
 
 
 class _Curve:
@@ -167,21 +141,29 @@ def save_checkpoint(model, out: Path) -> Path:
     return path
 
 
-def export_policy(model, path: Path) -> None:
-    """The policy (features, policy MLP, action head, log_std) as a torch-only file."""
+def policy_network(model: PPO) -> PolicyNetwork:
+    """The policy part of a PPO model (features, policy MLP, action head, log_std) as a
+    PolicyNetwork, which acts with torch alone."""
     import torch
 
-    state = {k: v.detach().cpu() for k, v in model.policy.state_dict().items()
-             if k.startswith(("features_extractor.", "mlp_extractor.policy_net.", "action_net."))
-             or k == "log_std"}
     obs_space = model.observation_space
-    payload = {"state_dict": state, "network": NETWORK,
-               "depth_resolution": list(obs_space["depth"].shape),
-               "max_depth": float(obs_space["depth"].high.max()),
-               "num_timesteps": int(model.num_timesteps)}
-    tmp = Path(str(path) + ".tmp")
-    torch.save(payload, tmp)
-    tmp.replace(path)
+    policy = model.policy
+    network = build_without_rng(PolicyNetwork, {
+        "depth_resolution": list(obs_space["depth"].shape),
+        "max_depth": float(obs_space["depth"].high.max()),
+        "net_arch": list(NET_ARCH)})
+    network.encoder.load_state_dict(policy.features_extractor.features.state_dict())
+    network.policy_mlp.load_state_dict(policy.mlp_extractor.policy_net.state_dict())
+    network.action_mean.load_state_dict(policy.action_net.state_dict())
+    with torch.no_grad():
+        network.log_std.copy_(policy.log_std)
+    network.num_timesteps = int(model.num_timesteps)
+    return network
+
+
+def export_policy(model: PPO, path: Path) -> None:
+    """Save the policy part of a PPO model as a network file (sos_bench.learn.network)."""
+    policy_network(model).save(path)
 
 
 class TrainingStopped(KeyboardInterrupt):
@@ -230,7 +212,7 @@ def train(task: str, steps: int, envs: int, seed: int, out: Path, *, episodes=No
     from stable_baselines3.common.logger import configure
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
-    import sos_bench.envs  # noqa: F401  (registers the ids)
+    import sos_bench.learn.envs  # noqa: F401  (registers the ids)
 
     if task not in TASK_ENV:
         raise ValueError(f"task must be one of {', '.join(TASK_ENV)}")
@@ -265,9 +247,7 @@ def train(task: str, steps: int, envs: int, seed: int, out: Path, *, episodes=No
         model = PPO("MultiInputPolicy", venv, n_steps=n_steps, batch_size=batch_size,
                     n_epochs=n_epochs, learning_rate=learning_rate, gamma=0.99,
                     gae_lambda=0.95, clip_range=0.2, ent_coef=0.0, seed=seed, device="cpu",
-                    policy_kwargs={"features_extractor_class": make_extractor_class(),
-                                   "net_arch": {"pi": NETWORK["net_arch"],
-                                                "vf": NETWORK["net_arch"]}})
+                    policy_kwargs=ppo_policy_kwargs())
     model.set_logger(configure(str(out / "logs"), ["csv", "tensorboard"]))
     start = int(model.num_timesteps)
     remaining = max(0, steps - start)

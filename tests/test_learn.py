@@ -1,0 +1,169 @@
+"""The learn extra: the policy network file (save, load, refusals, legacy exports) and that
+nothing outside sos_bench.learn needs torch, gymnasium or stable-baselines3."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+from click.testing import CliRunner
+
+from sos_bench.cli import main
+from sos_bench.datasets import load_recipe
+from sos_bench.errors import WeightsFileError
+from sos_bench.learn.network import (FORMAT_VERSION, LEGACY_PREFIXES, PolicyNetwork,
+                                     convert_legacy_export)
+
+REPO = Path(__file__).resolve().parents[1]
+TEST_SPLIT = load_recipe("sos-procedural-v1").split("test").committed_path
+ARGUMENTS = {"depth_resolution": [40, 48], "max_depth": 7.5, "cnn_out": 64, "vector_out": 8,
+             "angle_out": 4, "actions_out": 16, "net_arch": [32, 16, 8]}
+
+
+def _network() -> PolicyNetwork:
+    torch.manual_seed(3)
+    network = PolicyNetwork(**ARGUMENTS)
+    with torch.no_grad():
+        network.log_std.copy_(torch.tensor([-0.5, 0.1, 0.3]))
+    network.num_timesteps = 4096
+    return network
+
+
+def _inputs(batch: int = 5):
+    g = torch.Generator().manual_seed(7)
+    h, w = ARGUMENTS["depth_resolution"]
+    return (torch.rand(batch, h, w, generator=g) * 7.5,
+            torch.randn(batch, 2, generator=g, dtype=torch.float64),
+            torch.rand(batch, 1, generator=g, dtype=torch.float64),
+            torch.rand(batch, 3, 3, generator=g, dtype=torch.float64))
+
+
+def test_save_and_load_round_trip(tmp_path):
+    network = _network().eval()
+    network.save(tmp_path / "net.pt")
+    loaded = PolicyNetwork.load(tmp_path / "net.pt")
+    assert loaded.arguments == ARGUMENTS
+    assert loaded.depth_resolution == (40, 48) and loaded.num_timesteps == 4096
+    assert not loaded.training
+    assert [len(m.weight) for m in loaded.policy_mlp if isinstance(m, torch.nn.Linear)] == [32, 16, 8]
+    with torch.no_grad():
+        assert torch.equal(loaded(*_inputs()), network(*_inputs()))
+    assert torch.equal(loaded.log_std, network.log_std)
+    payload = torch.load(tmp_path / "net.pt", weights_only=True)
+    assert payload["format_version"] == FORMAT_VERSION
+    assert set(payload["versions"]) == {"sos_bench", "torch"}
+    # the same network saves to the same bytes (reproducible shipped files)
+    for folder, net in (("a", network), ("b", loaded)):
+        (tmp_path / folder).mkdir()
+        net.save(tmp_path / folder / "net.pt")
+    assert (tmp_path / "a/net.pt").read_bytes() == (tmp_path / "b/net.pt").read_bytes()
+
+
+def test_loading_leaves_torchs_random_stream_alone(tmp_path):
+    _network().save(tmp_path / "net.pt")
+    torch.manual_seed(11)
+    expected = torch.rand(4)
+    torch.manual_seed(11)
+    PolicyNetwork.load(tmp_path / "net.pt")
+    assert torch.equal(torch.rand(4), expected)
+
+
+def test_another_format_version_is_refused(tmp_path):
+    _network().save(tmp_path / "net.pt")
+    payload = torch.load(tmp_path / "net.pt", weights_only=True)
+    payload["format_version"] = FORMAT_VERSION + 1
+    payload["versions"]["sos_bench"] = "9.0.0"
+    torch.save(payload, tmp_path / "future.pt")
+    with pytest.raises(WeightsFileError, match=r"future.pt: network file format version 2 "
+                                               r"\(written by sos-bench 9.0.0\); this sos-bench "
+                                               r"\(.*\) reads version 1"):
+        PolicyNetwork.load(tmp_path / "future.pt")
+
+
+def test_files_that_are_not_network_files_are_refused(tmp_path):
+    with pytest.raises(WeightsFileError, match="not found"):
+        PolicyNetwork.load(tmp_path / "missing.pt")
+    (tmp_path / "text.pt").write_text("not torch")
+    with pytest.raises(WeightsFileError, match="not a torch weights file"):
+        PolicyNetwork.load(tmp_path / "text.pt")
+    torch.save({"a": torch.zeros(2)}, tmp_path / "other.pt")
+    with pytest.raises(WeightsFileError, match="not a sos-bench policy network file"):
+        PolicyNetwork.load(tmp_path / "other.pt")
+    _network().save(tmp_path / "net.pt")
+    payload = torch.load(tmp_path / "net.pt", weights_only=True)
+    payload["arguments"]["net_arc"] = payload["arguments"].pop("net_arch")
+    torch.save(payload, tmp_path / "typo.pt")
+    with pytest.raises(WeightsFileError, match="arguments must be exactly"):
+        PolicyNetwork.load(tmp_path / "typo.pt")
+    payload["arguments"]["net_arch"] = [32, 16]
+    del payload["arguments"]["net_arc"]
+    torch.save(payload, tmp_path / "mismatch.pt")
+    with pytest.raises(WeightsFileError, match="do not fit"):
+        PolicyNetwork.load(tmp_path / "mismatch.pt")
+
+
+def _legacy_export(network: PolicyNetwork, path: Path, *, log_std: bool = True) -> None:
+    """A policy.pt as sos-bench wrote it before the network file format (SB3's names)."""
+    state = {}
+    for own, theirs in LEGACY_PREFIXES.items():
+        state.update({theirs + k[len(own):]: v for k, v in network.state_dict().items()
+                      if k.startswith(own)})
+    if log_std:
+        state["log_std"] = network.log_std.detach().clone()
+    widths = {k: ARGUMENTS[k] for k in ("cnn_out", "vector_out", "angle_out", "actions_out",
+                                        "net_arch")}
+    torch.save({"state_dict": state, "network": widths,
+                "depth_resolution": ARGUMENTS["depth_resolution"],
+                "max_depth": ARGUMENTS["max_depth"], "num_timesteps": 4096}, path)
+
+
+def test_legacy_exports_are_refused_and_convert(tmp_path):
+    network = _network().eval()
+    _legacy_export(network, tmp_path / "old.pt")
+    with pytest.raises(WeightsFileError, match="convert_legacy_export"):
+        PolicyNetwork.load(tmp_path / "old.pt")
+    convert_legacy_export(tmp_path / "old.pt", tmp_path / "new.pt")
+    loaded = PolicyNetwork.load(tmp_path / "new.pt")
+    assert loaded.arguments == ARGUMENTS and loaded.num_timesteps == 4096
+    with torch.no_grad():
+        assert torch.equal(loaded(*_inputs()), network(*_inputs()))
+    with pytest.raises(WeightsFileError, match="already a network file"):
+        convert_legacy_export(tmp_path / "new.pt", tmp_path / "newer.pt")
+    _legacy_export(network, tmp_path / "older.pt", log_std=False)
+    with pytest.raises(WeightsFileError, match="no log_std"):
+        convert_legacy_export(tmp_path / "older.pt", tmp_path / "x.pt")
+
+
+@pytest.mark.parametrize("name", ["sos", "ddppo"])
+def test_the_shipped_weights_are_network_files(name):
+    network = PolicyNetwork.load(REPO / "baselines" / "weights" / f"{name}.pt")
+    assert network.depth_resolution == (64, 64) and network.arguments["net_arch"] == [64, 64]
+    assert network.num_timesteps >= 1_000_000
+
+
+def test_importing_sos_bench_does_not_import_the_learn_extra():
+    code = ("import sys, sos_bench, sos_bench.cli, sos_bench.cli_learn, sos_bench.learn, "
+            "sos_bench.evaluate, sos_bench.policies; "
+            "sos_bench.policies.resolve_class('sos'); "
+            "print(sorted(m for m in ('torch', 'gymnasium', 'stable_baselines3') "
+            "if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, cwd=REPO)
+    assert out.stdout.strip() == "[]"
+
+
+def test_a_missing_learn_extra_is_a_one_line_error(monkeypatch, tmp_path):
+    monkeypatch.setitem(sys.modules, "torch", None)  # `import torch` now raises ImportError
+    hint = 'install it with: pip install "sos-bench[learn]"'
+    r = CliRunner().invoke(main, ["train", "--task", "inspection", "--steps", "10",
+                                  "--out", str(tmp_path / "run"), "--episodes", str(TEST_SPLIT)])
+    assert r.exit_code == 2, r.output
+    assert "sos-bench train needs the learn extra" in r.output and hint in r.output
+    assert "Traceback" not in r.output and not (tmp_path / "run").exists()
+    r = CliRunner().invoke(main, ["evaluate", "--policy", "sos", "--episodes", str(TEST_SPLIT),
+                                  "--mode", "ncns", "--max-episodes-per-scene", "1", "--quiet",
+                                  "--workers", "1", "--out", str(tmp_path / "r.json")])
+    assert r.exit_code == 2, r.output
+    assert "a learned policy needs the learn extra" in r.output and hint in r.output
+    assert "Traceback" not in r.output and len(r.output.strip().splitlines()) == 1
