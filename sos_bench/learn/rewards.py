@@ -22,8 +22,8 @@ import math
 
 import numpy as np
 
-from .modes import Outcome
-from .sim import S_MAX
+from ..modes import Outcome
+from ..sim import S_MAX
 
 SUCCESS_REWARD = 10.0
 FAILURE_REWARD = -10.0
