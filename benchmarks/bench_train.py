@@ -18,7 +18,9 @@ ENVS = 8
 N_STEPS = 256
 CONFIGS = [  # (vector env, torch threads, PPO epochs); the first is the shipped runs' setting
     ("DummyVecEnv", 1, 4),
+    ("SosVecEnv", 1, 4),
     ("DummyVecEnv", 2, 4),
+    ("SosVecEnv", 2, 4),
     ("SubprocVecEnv", 2, 4),
     ("SubprocVecEnv", 2, 2),
 ]
@@ -87,8 +89,11 @@ def ppo_rate(vec_env: str, threads: int, epochs: int) -> dict:
     from sos_bench.learn.train import ppo_policy_kwargs
 
     torch.set_num_threads(threads)
-    cls = {"DummyVecEnv": DummyVecEnv, "SubprocVecEnv": SubprocVecEnv}[vec_env]
-    venv = cls([_make_env for _ in range(ENVS)])
+    from sos_bench.learn.vecenv import SosVecEnv
+
+    cls = {"DummyVecEnv": DummyVecEnv, "SubprocVecEnv": SubprocVecEnv, "SosVecEnv": SosVecEnv}
+    make = (lambda: _make_env().unwrapped) if vec_env == "SosVecEnv" else _make_env
+    venv = cls[vec_env]([make for _ in range(ENVS)])
     model = PPO("MultiInputPolicy", venv, n_steps=N_STEPS, batch_size=256, n_epochs=epochs,
                 seed=0, device="cpu", policy_kwargs=ppo_policy_kwargs())
     times = {"collect": 0.0}

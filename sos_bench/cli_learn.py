@@ -36,11 +36,15 @@ from .modes import Mode
               help="Square depth image side (px).")
 @click.option("--resume", is_flag=True, help="Continue from the newest checkpoint in --out.")
 @click.option("--checkpoint-every", type=click.IntRange(1), default=50_000, show_default=True)
-@click.option("--subprocess", is_flag=True, help="Environments in subprocesses (SubprocVecEnv).")
+@click.option("--vec-env", type=click.Choice(["batched", "dummy", "subprocess"]),
+              default="batched", show_default=True,
+              help="batched: every env stepped in one batched simulator call (one render per "
+                   "scene); dummy: one env after another; subprocess: SubprocVecEnv.")
+@click.option("--subprocess", is_flag=True, help="Same as --vec-env subprocess.")
 @click.option("--torch-threads", type=click.IntRange(1), default=1, show_default=True)
 @_friendly_errors
 def train_command(task, steps, envs, seed, out, episodes, dataset, split, mode, depth_size,
-                  resume, checkpoint_every, subprocess, torch_threads):
+                  resume, checkpoint_every, vec_env, subprocess, torch_threads):
     """Train a policy with PPO (stable-baselines3) on CPU and export it for torch-only use."""
     if (episodes is None) == (dataset is None):
         raise click.UsageError("give --episodes FILE (pre-generated episodes) or --dataset NAME "
@@ -55,7 +59,8 @@ def train_command(task, steps, envs, seed, out, episodes, dataset, split, mode, 
     try:
         policy = train(task, steps, envs, seed, out, episodes=episodes, dataset=dataset,
                        split=split, depth_resolution=(depth_size, depth_size), mode=mode, resume=resume,
-                       checkpoint_every=checkpoint_every, subprocess=subprocess,
+                       checkpoint_every=checkpoint_every,
+                       vec_env="subprocess" if subprocess else vec_env,
                        torch_threads=torch_threads)
     except TrainingStopped as stop:
         click.echo(f"\nstopped; saved {stop.path} and {Path(out) / 'policy.pt'}. Continue with "

@@ -177,7 +177,20 @@ class SosEnv(gym.Env):
         return value if np.isfinite(value) else float(np.hypot(*(self._target_xy - xy))) + 10.0
 
     # -- gymnasium API ----------------------------------------------------------------------
+    # reset() and step() are each two halves around the simulator, public so that
+    # sos_bench.learn.vecenv can step many envs with one batched simulator call between them.
+
     def reset(self, *, seed=None, options=None):
+        self.prepare_reset(seed=seed, options=options)
+        return self.finish_reset(self.sim.reset())
+
+    def step(self, action):
+        self.prepare_step()
+        return self.finish_step(*self.sim.step(action))
+
+    def prepare_reset(self, *, seed=None, options=None) -> None:
+        """The first half of reset(): the next episode chosen and its simulator (``self.sim``)
+        made; the simulator's reset is the caller's."""
         super().reset(seed=seed)
         options = options or {}
         if self._live is not None:
@@ -205,24 +218,29 @@ class SosEnv(gym.Env):
         self.sim = EpisodeSim(context, self.episode, self.mode,
                               depth_resolution=self.depth_resolution, max_steps=self.max_steps,
                               policy_name="agent", success_test=success_test)
-        obs = self.sim.reset()
+
+    def finish_reset(self, obs: dict) -> tuple[dict, dict]:
+        """The second half of reset(), given the simulator's first observation."""
         start = self.sim.pose[:2]
         self._history = [start.copy(), start.copy(), start.copy()]  # 1, 2, 3 steps ago
         if self.task == "pointnav":
             self._last_geodesic = self._geodesic(start)
         return to_env_observation(obs), {"episode_id": self.episode.episode_id}
 
-    def step(self, action):
+    def prepare_step(self) -> None:
+        """The first half of step(action); the simulator's step is the caller's."""
         if self.sim is None:
             raise RuntimeError("call reset() before step()")
-        prev_xy = self.sim.pose[:2]
-        obs, done, info = self.sim.step(action)
+        self._prev_xy = self.sim.pose[:2]
+
+    def finish_step(self, obs: dict, done: bool, info: dict):
+        """The second half of step(): the reward of the simulator's step (obs, done, info)."""
         pose = self.sim.pose
         if done and self.sim.outcome is not None:
             reward = rewards.terminal_reward(self.sim.outcome)
             info["reward_terms"] = {"terminal": reward}
         elif self.task == "inspection":
-            terms = rewards.inspection_reward_terms(prev_xy, pose[:2], pose[2],
+            terms = rewards.inspection_reward_terms(self._prev_xy, pose[:2], pose[2],
                                                     np.array(self._history), self._target_xy,
                                                     self.episode.inspection_goal[:2])
             reward = float(sum(terms.values()))

@@ -27,6 +27,7 @@ if TYPE_CHECKING:
     from stable_baselines3 import PPO
 
 # "module:id" makes gym.make import the module (and so register the ids) in subprocesses too
+VEC_ENVS = ("batched", "dummy", "subprocess")
 TASK_ENV = {"inspection": "sos_bench.learn.envs:sos/Inspection-v1",
             "pointnav": "sos_bench.learn.envs:sos/PointNav-v1"}
 
@@ -202,21 +203,26 @@ def train(task: str, steps: int, envs: int, seed: int, out: Path, *, episodes=No
           dataset: str | None = None, split: str = "train", depth_resolution=(64, 64), mode: str = "ncns", resume: bool = False,
           checkpoint_every: int = 50_000, n_steps: int = 256, batch_size: int = 256,
           n_epochs: int = 4, learning_rate: float = 3e-4, torch_threads: int = 1,
-          subprocess: bool = False) -> Path:
+          vec_env: str = "batched") -> Path:
     """Train PPO; returns the path of the exported torch-only policy (out/policy.pt).
 
     Episodes: an episode file (``episodes``) or on-the-fly sampling from a dataset split
-    (``dataset``, ``split``; about 0.2 s of ground truth per episode)."""
+    (``dataset``, ``split``; about 0.2 s of ground truth per episode). ``vec_env``: one of
+    VEC_ENVS: ``batched`` (SosVecEnv: all envs stepped in one batched simulator call, the
+    default), ``dummy`` (DummyVecEnv: one env after another), ``subprocess`` (SubprocVecEnv)."""
     import gymnasium as gym
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.logger import configure
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
-    import sos_bench.learn.envs  # noqa: F401  (registers the ids)
+    from .envs import SosEnv  # (registers the ids)
+    from .vecenv import SosVecEnv
 
     if task not in TASK_ENV:
         raise ValueError(f"task must be one of {', '.join(TASK_ENV)}")
+    if vec_env not in VEC_ENVS:
+        raise ValueError(f"vec_env must be one of {', '.join(VEC_ENVS)}, got {vec_env!r}")
     torch.set_num_threads(int(torch_threads))
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -232,13 +238,18 @@ def train(task: str, steps: int, envs: int, seed: int, out: Path, *, episodes=No
 
     def make(i):
         def thunk():
-            env = gym.make(TASK_ENV[task], **source, mode=mode,
-                           depth_resolution=tuple(depth_resolution))
+            if vec_env == "batched":
+                env = SosEnv(**source, task=task, mode=mode,
+                             depth_resolution=tuple(depth_resolution))
+            else:
+                env = gym.make(TASK_ENV[task], **source, mode=mode,
+                               depth_resolution=tuple(depth_resolution))
             env.reset(seed=seed + i)
             return env
         return thunk
 
-    vec_cls = SubprocVecEnv if subprocess and envs > 1 else DummyVecEnv
+    vec_cls = {"batched": SosVecEnv, "dummy": DummyVecEnv,
+               "subprocess": SubprocVecEnv if envs > 1 else DummyVecEnv}[vec_env]
     venv = vec_cls([make(i) for i in range(envs)])
     venv.seed(seed)
     ckpt = latest_checkpoint(out) if resume else None
