@@ -36,6 +36,7 @@ from gymnasium import spaces
 from . import rewards
 from ..cache import CacheSettings
 from ..context import SceneContext
+from ..observation import FIELDS, array_form
 from ..sim import MAX_STEPS, EpisodeSim
 
 TASKS = ("inspection", "pointnav")
@@ -79,23 +80,17 @@ class LiveEpisodes:
 
 
 def observation_space(depth_resolution, max_depth: float, max_steps: int) -> spaces.Dict:
-    h, w = depth_resolution
-    return spaces.Dict({
-        "depth": spaces.Box(0.0, max_depth, (h, w), np.float32),
-        "target_vector": spaces.Box(-np.inf, np.inf, (2,), np.float64),
-        "target_angle": spaces.Box(-np.pi, np.pi, (1,), np.float64),
-        "prev_actions": spaces.Box(np.tile([0.0, 0.0, -1.0], (3, 1)), np.ones((3, 3)), (3, 3),
-                                   np.float64),
-        "step": spaces.Box(0, max_steps, (1,), np.int64),
-    })
+    """The Dict space of the observation contract (sos_bench.observation), scalars as (1,)."""
+    boxes = {}
+    for field in FIELDS:
+        low, high = field.bounds(depth_resolution, max_depth, max_steps)
+        boxes[field.key] = spaces.Box(low, high, low.shape, np.dtype(field.dtype))
+    return spaces.Dict(boxes)
 
 
 def to_env_observation(obs: dict) -> dict:
     """The harness observation with its scalars as 1-element arrays (the Dict space's form)."""
-    return {"depth": obs["depth"], "target_vector": obs["target_vector"],
-            "target_angle": np.array([obs["target_angle"]], dtype=np.float64),
-            "prev_actions": obs["prev_actions"],
-            "step": np.array([obs["step"]], dtype=np.int64)}
+    return array_form(obs)
 
 
 class SosEnv(gym.Env):

@@ -1,0 +1,86 @@
+"""The observation contract: what a policy gets each step (docs/spec.md section 11), declared once.
+
+The simulator builds its observation dict from ``FIELDS`` (sos_bench.sim), the Gymnasium
+environments build their observation space and their array form from it
+(sos_bench.learn.envs), and tests/test_observation.py checks that the table of docs/spec.md
+section 11 is ``spec_table()``.
+
+The harness gives scalars (``target_angle``, ``step``) as Python numbers; the Gymnasium form
+gives every value as an array, scalars as 1-element arrays (``array_form``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["FIELDS", "KEYS", "ObservationField", "array_form", "spec_table"]
+
+
+@dataclass(frozen=True)
+class ObservationField:
+    """One entry of the observation dict. ``shape``: () for a scalar, "H" and "W" stand for
+    the depth resolution; ``low`` / ``high``: the bounds of the value (a number, a row that
+    repeats over the shape, or "max_depth" / "max_steps", resolved per environment)."""
+
+    key: str
+    dtype: str
+    shape: tuple[int | str, ...]
+    low: float | str | tuple[float, ...]
+    high: float | str | tuple[float, ...]
+    meaning: str
+
+    @property
+    def scalar(self) -> bool:
+        return self.shape == ()
+
+    def doc_type(self) -> str:
+        """The type as docs/spec.md writes it: "float32 [H, W]", "float", "int"."""
+        if self.scalar:
+            return "int" if self.dtype.startswith("int") else "float"
+        return f"{self.dtype} [{', '.join(str(n) for n in self.shape)}]"
+
+    def array_shape(self, depth_resolution: tuple[int, int]) -> tuple[int, ...]:
+        """The shape of the value in the array form (a scalar as (1,))."""
+        sizes = {"H": int(depth_resolution[0]), "W": int(depth_resolution[1])}
+        return tuple(sizes.get(n, n) for n in self.shape) if self.shape else (1,)  # type: ignore[misc]
+
+    def bounds(self, depth_resolution: tuple[int, int], max_depth: float,
+               max_steps: int) -> tuple[np.ndarray, np.ndarray]:
+        """(low, high) arrays of the array form's shape."""
+        named = {"max_depth": float(max_depth), "max_steps": int(max_steps)}
+        shape = self.array_shape(depth_resolution)
+        low = named.get(self.low, self.low) if isinstance(self.low, str) else self.low
+        high = named.get(self.high, self.high) if isinstance(self.high, str) else self.high
+        return (np.broadcast_to(np.asarray(low, dtype=self.dtype), shape).copy(),
+                np.broadcast_to(np.asarray(high, dtype=self.dtype), shape).copy())
+
+
+FIELDS = (
+    ObservationField("depth", "float32", ("H", "W"), 0.0, "max_depth",
+                     "z-depth image (section 5) at the policy's `depth_resolution` (default "
+                     "128 x 128), metres"),
+    ObservationField("target_vector", "float64", (2,), -math.inf, math.inf,
+                     "T's floor position in the body frame (x forward, y left), metres"),
+    ObservationField("target_angle", "float64", (), -math.pi, math.pi,
+                     "atan2 of `target_vector`, in [-pi, pi)"),
+    ObservationField("prev_actions", "float64", (3, 3), (0.0, 0.0, -1.0), 1.0,
+                     "the last three clipped actions, newest first, zeros at the start"),
+    ObservationField("step", "int64", (), 0, "max_steps", "steps taken so far in the episode"),
+)
+KEYS = tuple(field.key for field in FIELDS)
+
+
+def array_form(obs: dict) -> dict:
+    """The observation with its scalars as 1-element arrays (the Gymnasium space's form)."""
+    return {f.key: np.array([obs[f.key]], dtype=f.dtype) if f.scalar else obs[f.key]
+            for f in FIELDS}
+
+
+def spec_table() -> str:
+    """The markdown table of docs/spec.md section 11."""
+    rows = ["| key | type | meaning |", "|---|---|---|"]
+    rows += [f"| `{f.key}` | {f.doc_type()} | {f.meaning} |" for f in FIELDS]
+    return "\n".join(rows) + "\n"
