@@ -60,15 +60,18 @@ def _env_rates(context, episodes, n: int) -> tuple[float, float]:
     return steps / t_single, steps / t_batch
 
 
-def _eval_rate(batch_size: int, out: Path) -> tuple[float, list]:
+def _eval_rate(batch_size: int, out: Path) -> tuple[float, float, list]:
+    """(episodes per wall second, episodes per CPU second of this process, the rows); CPU
+    time because the machine may be shared (--workers 1 runs everything in this process)."""
     request = EvaluationRequest(policy="sos", policy_args={"batch_size": batch_size},
                                 episodes=load_recipe("sos-procedural-v1").split("test")
                                 .committed_path, modes=("cs", "cns", "ncns"),
                                 max_episodes_per_scene=EVAL_EPISODES_PER_SCENE)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     results = evaluate(request, out, workers=1, progress=False)
-    elapsed = time.perf_counter() - t0
-    return len(results["episodes"]) / elapsed, results["episodes"]
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    n = len(results["episodes"])
+    return n / wall, n / cpu, results["episodes"]
 
 
 def main() -> None:
@@ -87,14 +90,16 @@ def main() -> None:
 
     with tempfile.TemporaryDirectory() as tmp:
         _eval_rate(1, Path(tmp) / "warm.json")  # grids into the cache, torch imported
-        single, rows_single = _eval_rate(1, Path(tmp) / "single.json")
-        batched, rows_batched = _eval_rate(32, Path(tmp) / "batched.json")
+        single, single_cpu, rows_single = _eval_rate(1, Path(tmp) / "single.json")
+        batched, batched_cpu, rows_batched = _eval_rate(32, Path(tmp) / "batched.json")
     same = "yes" if rows_single == rows_batched else "NO"
     print_table(f"evaluate --policy sos, {EVAL_EPISODES_PER_SCENE} test episodes per scene x 3 "
                 "modes, --workers 1 (grids cached)",
-                ["per episode (batch_size=1) episodes/s", "act_batch (32) episodes/s", "ratio",
-                 "same rows"],
-                [[f"{single:.2f}", f"{batched:.2f}", f"{batched / single:.2f}", same]])
+                ["", "per episode (batch_size=1)", "act_batch (32)", "ratio", "same rows"],
+                [["episodes / wall s", f"{single:.2f}", f"{batched:.2f}",
+                  f"{batched / single:.2f}", same],
+                 ["episodes / CPU s", f"{single_cpu:.2f}", f"{batched_cpu:.2f}",
+                  f"{batched_cpu / single_cpu:.2f}", same]])
 
 
 if __name__ == "__main__":
