@@ -126,10 +126,14 @@ def test_shared_mesh_loads(rel):
     assert scene.source == str(path)
     assert scene.source_files == (str(path),)
     assert scene.sha256 == files_digest([path]) == source_sha256(path.parent, path.name)
-    # the load_scene dispatch gives the same scene
-    again = load_scene(str(path))
+    # the load_scene dispatch gives the same scene with ceiling="none" (load_mesh's, as the
+    # file is); its default (auto) only appends a ceiling quad, tests/test_ceilings.py
+    again = load_scene(str(path), ceiling="none")
     np.testing.assert_array_equal(again.vertices, scene.vertices)
-    assert again.floor_height == scene.floor_height
+    assert again.floor_height == scene.floor_height and again.sha256 == scene.sha256
+    default = load_scene(str(path))
+    np.testing.assert_array_equal(default.vertices[:len(scene.vertices)], scene.vertices)
+    assert default.source_sha256 == scene.sha256
 
 
 def test_hospital_walls_below_floor_are_not_floors():
@@ -433,7 +437,7 @@ def test_hm3d_style_basis_textured_glb_loads_its_geometry(tmp_path):
     room = table_and_shelf_room()
     path = tmp_path / "00800-TEEsavR23oF.basis.glb"
     _write_basis_glb(path, room.vertices, room.faces)
-    scene = load_scene(str(path))  # up axis detected (y-up file)
+    scene = load_scene(str(path), ceiling="none")  # up axis detected (y-up file)
     np.testing.assert_allclose(scene.vertices, room.vertices.astype(np.float32), atol=1e-6)
     np.testing.assert_array_equal(scene.faces, room.faces)
     assert scene.floor_height == pytest.approx(0.0, abs=1e-6)

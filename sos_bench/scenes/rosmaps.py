@@ -39,7 +39,7 @@ from ..errors import SceneError, did_you_mean
 from ..spec import DEFAULT_SPEC
 from .scene import Scene, files_digest
 
-__all__ = ["RosMap", "read_ros_map", "map_mesh", "load_ros_map", "FREE", "OCCUPIED", "UNKNOWN",
+__all__ = ["RosMap", "read_ros_map", "map_mesh", "occupancy_mesh", "load_ros_map", "FREE", "OCCUPIED", "UNKNOWN",
            "MODES"]
 
 FREE = 0
@@ -322,9 +322,13 @@ def _vertical_quads(a_xy: np.ndarray, b_xy: np.ndarray, height: float):
 
 def map_mesh(rosmap: RosMap, wall_height: float = DEFAULT_SPEC.map_wall_height):
     """(vertices float64 [N, 3], faces int32 [M, 3]): floor and walls of a map, world frame."""
-    state = rosmap.state
+    return occupancy_mesh(rosmap.state, rosmap.resolution, rosmap.map_to_world, wall_height)
+
+
+def occupancy_mesh(state: np.ndarray, res: float, map_to_world, wall_height: float):
+    """Floor and walls (``map_mesh``'s rules) of an int8 state image [H, W] (row 0 at the top)
+    of ``res`` m cells; ``map_to_world`` maps map-frame x, y [K, 2] to world x, y."""
     h, w = state.shape
-    res = rosmap.resolution
     solid = state != FREE
     quads = []
 
@@ -374,7 +378,7 @@ def map_mesh(rosmap: RosMap, wall_height: float = DEFAULT_SPEC.map_wall_height):
 
     q = np.concatenate(quads)                   # [K, 4, 3], map frame
     verts = q.reshape(-1, 3)
-    xy = rosmap.map_to_world(verts[:, :2])
+    xy = map_to_world(verts[:, :2])
     verts = np.column_stack([xy, verts[:, 2]])
     base = np.arange(len(q), dtype=np.int64)[:, None] * 4
     faces = np.concatenate([base + [0, 1, 2], base + [0, 2, 3]], axis=1).reshape(-1, 3)
@@ -383,7 +387,8 @@ def map_mesh(rosmap: RosMap, wall_height: float = DEFAULT_SPEC.map_wall_height):
 
 def load_ros_map(path, *, spec=DEFAULT_SPEC) -> Scene:
     """Load a ROS map YAML as a ``Scene`` (kind 'rosmap'): floor at z = 0 and walls
-    ``spec.map_wall_height`` high over occupied and unknown cells."""
+    ``spec.map_wall_height`` high over occupied and unknown cells, as the map gives it: the
+    ceiling that ``load_scene`` adds by default comes from ``ceilings.apply_ceiling``."""
     spec = spec or DEFAULT_SPEC
     path = Path(path)
     rosmap = read_ros_map(path)

@@ -18,9 +18,13 @@ class Scene:
     floor_height: z of the walkable floor that the benchmark uses (m).
     scene_id: short stable name (file stem, or ``procedural-SEED``).
     source: the SCENE argument it was loaded from (a path or ``procedural:SEED``).
-    sha256: hex digest of the source file(s); for procedural scenes, of the generated mesh bytes.
+    sha256: hex digest of the source file(s); for procedural scenes, of the generated mesh bytes;
+        when the loader added a ceiling, ``ceilings.ceiling_digest`` of that and the height.
     kind: ``procedural`` | ``mesh`` | ``rosmap``.
     source_files: the files read, in order (empty for procedural scenes).
+    ceiling: height above the floor (m) of the ceiling the loader added (sos_bench.scenes.ceilings),
+        None when it added none (the scene may still have its own, as procedural scenes do).
+    source_sha256: ``sha256`` before any ceiling was added (the same when none was).
     """
 
     vertices: np.ndarray
@@ -31,6 +35,8 @@ class Scene:
     sha256: str
     kind: str
     source_files: tuple[str, ...] = field(default=())
+    ceiling: float | None = None
+    source_sha256: str = ""
 
     def __post_init__(self) -> None:
         v = np.ascontiguousarray(self.vertices, dtype=np.float64)
@@ -44,6 +50,8 @@ class Scene:
         object.__setattr__(self, "vertices", v)
         object.__setattr__(self, "faces", f)
         object.__setattr__(self, "floor_height", float(self.floor_height))
+        if not self.source_sha256:
+            object.__setattr__(self, "source_sha256", self.sha256)
 
     @property
     def triangle_count(self) -> int:
