@@ -1,0 +1,145 @@
+"""Procedural buildings v2 (procedural-v2:SEED): determinism, navigability, traits."""
+
+import math
+
+import numpy as np
+import pytest
+
+from sos_bench.errors import SceneError
+from sos_bench.grid import compute_grid
+from sos_bench.scenes import load_scene
+from sos_bench.scenes.ceilings import ceiling_cover
+from sos_bench.scenes.procedural_v2 import (
+    FAMILIES,
+    TRAITS,
+    plan_mesh,
+    procedural_v2_plan,
+    procedural_v2_scene,
+)
+from sos_bench.scenes.scene import mesh_digest
+from sos_bench.spec import DEFAULT_SPEC
+
+# two seeds of each family (see test_families_of_the_seeds_below)
+SEEDS = {"slam": (0, 2), "hall": (1, 12), "office": (3, 5), "apartment": (9, 18)}
+ALL_SEEDS = sorted(s for pair in SEEDS.values() for s in pair)
+
+
+@pytest.fixture(scope="module")
+def built():
+    """seed -> (plan, scene, grid)."""
+    out = {}
+    for seed in ALL_SEEDS:
+        scene = procedural_v2_scene(seed)
+        out[seed] = (procedural_v2_plan(seed), scene, compute_grid(scene))
+    return out
+
+
+def test_families_of_the_seeds_below():
+    for family, seeds in SEEDS.items():
+        for seed in seeds:
+            assert procedural_v2_plan(seed).family == family
+
+
+def test_same_seed_same_bytes_and_no_global_rng():
+    state = np.random.get_state()[1].copy()
+    a = plan_mesh(procedural_v2_plan(7))
+    b = plan_mesh(procedural_v2_plan(7))
+    assert (np.random.get_state()[1] == state).all()
+    assert mesh_digest(*a) == mesh_digest(*b)
+    digests = {mesh_digest(*plan_mesh(procedural_v2_plan(s))) for s in range(6)}
+    assert len(digests) == 6
+    scene = load_scene("procedural-v2:7")
+    assert scene.sha256 == mesh_digest(*a) == scene.mesh_sha256()
+    assert scene.scene_id == "procedural-v2-7" and scene.source == "procedural-v2:7"
+    assert scene.kind == "procedural" and scene.ceiling is None
+    # v1 is another family: the same seed is another scene
+    assert load_scene("procedural:7").sha256 != scene.sha256
+
+
+@pytest.mark.parametrize("arg, message", [("procedural-v2:x", "not an integer"),
+                                          ("procedural-v2:-3", ">= 0"),
+                                          ("procedural-v3:1", "procedural-v2:")])
+def test_bad_arguments(arg, message):
+    with pytest.raises(SceneError, match=message):
+        load_scene(arg)
+
+
+def test_v2_has_its_own_ceiling_and_auto_leaves_it(built):
+    for seed, (plan, scene, _) in built.items():
+        tri = scene.triangles
+        normal_z = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])[:, 2]
+        top = np.isclose(tri[..., 2], plan.ceiling_height).all(axis=1) & (normal_z < 0)
+        assert 0.5 * np.abs(normal_z[top]).sum() >= 0.99 * plan.size[0] * plan.size[1], seed
+        assert ceiling_cover(scene, DEFAULT_SPEC)[0] == 1.0
+        assert scene.vertices[:, 2].max() == pytest.approx(plan.ceiling_height)
+
+
+def _plan_xy(plan, world_xy):
+    c, s = math.cos(plan.turn), math.sin(plan.turn)
+    return np.asarray(world_xy) @ np.array([[c, -s], [s, c]])
+
+
+def test_navigable_one_main_island(built):
+    for seed, (plan, _, grid) in built.items():
+        free = grid.free.sum() * grid.resolution ** 2
+        assert free > 40.0, seed
+        areas = np.bincount(grid.islands[grid.islands > 0])
+        # islands: 1 holds the building; the rest are pockets between pieces, under 1 m^2 each
+        assert areas[1] >= 0.98 * grid.free.sum(), seed
+        assert (areas[2:] * grid.resolution ** 2 < 1.0).all(), seed
+
+
+def test_doors_are_passable(built):
+    assert sum(len(plan.openings) for plan, _, _ in built.values()) > 2 * len(built)
+    for seed, (plan, _, grid) in built.items():
+        for o in plan.openings:
+            assert o.width >= 0.8
+            x, y = plan.to_world(np.array(o.center))
+            j = int(np.floor((x - grid.origin[0]) / grid.resolution))
+            i = int(np.floor((y - grid.origin[1]) / grid.resolution))
+            assert (grid.islands[i - 1:i + 2, j - 1:j + 2] == 1).any(), (seed, o)
+
+
+def test_furniture_never_seals_a_room(built):
+    for seed, (plan, _, grid) in built.items():
+        rows, cols = np.nonzero(grid.free)
+        centres = grid.origin + (np.column_stack([cols, rows]) + 0.5) * grid.resolution
+        local = _plan_xy(plan, centres)
+        island = grid.islands[rows, cols]
+        for kind, room in plan.spaces:
+            inside = ((local[:, 0] > room.x0) & (local[:, 0] < room.x1)
+                      & (local[:, 1] > room.y0) & (local[:, 1] < room.y1))
+            assert inside.sum() * grid.resolution ** 2 > 1.0, (seed, kind, room)
+            assert (island[inside] == 1).mean() >= 0.95, (seed, kind, room)
+
+
+def test_traits_present_across_seeds():
+    plans = [procedural_v2_plan(s) for s in range(40)]
+    assert {p.family for p in plans} == set(FAMILIES)
+    seen = {t for p in plans for t in p.traits}
+    assert seen == set(TRAITS)
+    # the geometry shows what the traits say
+    for p in plans:
+        pieces = [s for s in p.solids if s.kind != "wall"]
+        polygons = [np.array(s.polygon) for s in pieces]
+        if "round" in p.traits:
+            assert any(len(q) >= 10 for q in polygons)
+        if "legs" in p.traits:
+            legs = [s for s in pieces if s.kind.endswith("-leg") and s.z1 > 0.6]
+            tops = [s for s in pieces if s.kind in ("table", "desk", "round-table") and s.z0 > 0.6]
+            assert legs and tops
+        if "rotated" in p.traits:
+            edges = [np.diff(q, axis=0) for q in polygons if len(q) == 4]
+            angles = np.concatenate([np.arctan2(e[:, 1], e[:, 0]) for e in edges])
+            assert (np.abs(np.sin(2 * angles)) > 0.05).any()
+        if "slanted-walls" in p.traits:
+            assert any(s.kind == "wall" and len(s.polygon) == 3 for s in p.solids)
+        if "pillars" in p.traits:
+            assert any(s.kind == "pillar" and s.z1 == pytest.approx(p.wall_height) for s in pieces)
+        if "slam" in p.traits:
+            assert p.state is not None and not p.solids
+            assert {-1, 0, 1} <= set(np.unique(p.state).tolist())
+        else:
+            assert p.state is None
+        if "hall" in p.traits:
+            assert p.wall_height > 2.6
