@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .errors import DatasetError, did_you_mean
+from .scenes import is_procedural_source
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 
@@ -57,7 +58,7 @@ class Recipe:
         entry = self.splits[name]
         root = Path(scenes_dir) if scenes_dir else (
             shared_scenes_dir(self.scenes_root) if self.scenes_root else None)
-        scenes = tuple(s if s.startswith("procedural:") or root is None else str(root / s)
+        scenes = tuple(s if is_procedural_source(s) or root is None else str(root / s)
                        for s in entry["scenes"])
         return Split(self.name, name, scenes, int(entry["episodes_per_scene"]), int(entry["seed"]))
 

@@ -143,3 +143,23 @@ def test_traits_present_across_seeds():
             assert p.state is None
         if "hall" in p.traits:
             assert p.wall_height > 2.6
+
+
+def test_recipe_is_scene_disjoint_with_every_family_in_each_split():
+    from sos_bench.datasets import load_recipe
+
+    recipe = load_recipe("sos-procedural-v2")
+    v1 = load_recipe("sos-procedural-v1")
+    splits = {name: recipe.split(name) for name in ("train", "val", "test")}
+    scenes = {name: set(split.scenes) for name, split in splits.items()}
+    assert not (scenes["train"] & scenes["val"] or scenes["train"] & scenes["test"]
+                or scenes["val"] & scenes["test"])
+    for name, split in splits.items():
+        assert len(split.scenes) == len(v1.split(name).scenes)
+        assert split.episodes_per_scene == v1.split(name).episodes_per_scene
+        assert all(s.startswith("procedural-v2:") for s in split.scenes)
+    for name in ("val", "test"):
+        seeds = [int(s.split(":")[1]) for s in splits[name].scenes]
+        assert {procedural_v2_plan(s).family for s in seeds} == set(FAMILIES)
+    # a scenes folder only moves file scenes
+    assert recipe.split("test", scenes_dir="/elsewhere").scenes == splits["test"].scenes

@@ -11,7 +11,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..errors import SceneError, did_you_mean
-from .ceilings import CEILING_MODES, DEFAULT_CEILING, apply_ceiling, parse_ceiling
+from .ceilings import CEILING_MODES, DEFAULT_CEILING, CeilingOption, apply_ceiling, parse_ceiling
 from .scene import Scene
 
 MESH_SUFFIXES = (".glb", ".gltf", ".obj", ".ply")
@@ -22,7 +22,7 @@ PROCEDURAL_PREFIXES = (PROCEDURAL_PREFIX, PROCEDURAL_V2_PREFIX)
 
 __all__ = ["Scene", "load_scene", "MESH_SUFFIXES", "MAP_SUFFIXES", "PROCEDURAL_PREFIX",
            "PROCEDURAL_V2_PREFIX", "PROCEDURAL_PREFIXES", "is_procedural_source",
-           "CEILING_MODES", "DEFAULT_CEILING", "parse_ceiling"]
+           "CEILING_MODES", "DEFAULT_CEILING", "CeilingOption", "parse_ceiling"]
 
 
 def is_procedural_source(source: str) -> bool:
@@ -43,7 +43,7 @@ def _procedural_seed(arg: str, prefix: str) -> int:
 
 
 def load_scene(arg: str, *, up: str | None = None, floor_height: float | None = None,
-               spec=None, ceiling=DEFAULT_CEILING) -> Scene:
+               spec=None, ceiling: str | float | CeilingOption = DEFAULT_CEILING) -> Scene:
     """Load a SCENE argument. ``up`` ('y'|'z') and ``floor_height`` apply to mesh files only;
     ``ceiling`` ('auto' | 'none' | a height in m above the floor) to every form."""
     from ..spec import DEFAULT_SPEC

@@ -14,7 +14,7 @@ A seed first picks a **family**:
   offices or an open-plan area of cubicles (desks on legs behind 1.1-1.6 m partitions).
 * ``hall``: a lobby (walls 2.7-3.5 m high) with pillars, cafe tables, sofa groups, a reception
   counter and plants, sometimes side rooms; L-shaped when a solid core fills one corner.
-* ``slam``: an apartment or office plan drawn as a SLAM occupancy map (0.05 m cells): ragged
+* ``slam``: an apartment, office or hall plan drawn as a SLAM occupancy map (0.05 m cells): ragged
   walls, gaps in walls, windows with laser streaks into an unknown outside, thin occupied
   streaks and leg dots where furniture stands, unknown blobs; extruded as ROS maps are
   (``rosmaps.occupancy_mesh``, walls 2.5 m high over occupied and unknown cells).
@@ -73,6 +73,11 @@ DOOR_WIDTH = (0.85, 1.1)
 DOOR_MARGIN = 0.15
 SLAM_MARGIN = 1.0             # m of unknown outside a SLAM plan's outer walls
 RAGGED_MIN_PART = 1.0         # m^2: ragged walls may cut off nothing larger than this
+SLAM_AREA_PER_TRACE = 4.0     # m^2 of room per furniture trace (beyond 1-3 per room)
+SLAM_SPECKS = 0.01            # share of cells within 0.5 m of a wall that are specks of noise
+SLAM_GAP_PROBABILITY = 0.5    # per wall piece
+SLAM_BASES = ("apartment", "office", "hall")
+SLAM_BASE_WEIGHTS = (0.35, 0.4, 0.25)
 CIRCLE_SIDES = 16
 TURN_PROBABILITY = 0.5
 PLACEMENT_ATTEMPTS = 8
@@ -825,20 +830,31 @@ def _slam_state(rng, draft: _Draft) -> tuple[np.ndarray, set]:
         _keepout(raster, o)
     traits = {"slam"}
     drawn_unknown = np.zeros(raster.shape, dtype=bool)
+    walls = raster.blocked.copy()
 
-    # furniture as a laser sees it: leg dots, front edges with unknown behind, thin streaks
-    for kind, room in draft.spaces:
-        for _ in range(int(rng.integers(1, 4))):
+    # furniture as a laser sees it: leg dots, clutter specks, thin streaks, unknown blobs
+    for _, room in draft.spaces:
+        area = room.x_size * room.y_size
+        for _ in range(int(rng.integers(1, 4)) + int(area / SLAM_AREA_PER_TRACE)):
             what = rng.random()
             cx, cy = rng.uniform(room.x0 + 0.4, room.x1 - 0.4), rng.uniform(room.y0 + 0.4, room.y1 - 0.4)
             yaw = rng.uniform(0, math.pi)
-            if what < 0.35:      # a table: four leg dots
+            if what < 0.3:       # a table and its chairs: leg dots
                 w, d = rng.uniform(0.8, 1.8), rng.uniform(0.6, 1.0)
-                polys = [_rect_polygon(*(np.array([cx, cy]) + _rot(yaw) @ [sx * w / 2, sy * d / 2]),
-                                       0.06, 0.06, yaw) for sx in (-1, 1) for sy in (-1, 1)]
+                legs = [[sx * w / 2, sy * d / 2] for sx in (-1, 1) for sy in (-1, 1)]
+                for k in range(int(rng.integers(0, 5))):
+                    side = 1 if k % 2 else -1
+                    x = rng.uniform(-w / 2, w / 2)
+                    legs += [[x + lx, side * (d / 2 + 0.25) + ly]
+                             for lx in (-0.2, 0.2) for ly in (-0.2, 0.2)]
+                polys = [_rect_polygon(*(np.array([cx, cy]) + _rot(yaw) @ leg), 0.06, 0.06, yaw)
+                         for leg in legs]
                 if raster.try_place(polys, gap=0.0, respect_keepout=True):
                     traits.add("streaks")
-            elif what < 0.7:     # a thin occupied streak
+            elif what < 0.45:    # a speck of clutter
+                if raster.try_place([_circle_polygon(cx, cy, rng.uniform(0.05, 0.2), 8)], gap=0.0):
+                    traits.add("streaks")
+            elif what < 0.75:    # a thin occupied streak
                 length = rng.uniform(0.5, 2.5)
                 if raster.try_place([_rect_polygon(cx, cy, length, 0.05, yaw)], gap=0.0):
                     traits.add("streaks")
@@ -856,25 +872,31 @@ def _slam_state(rng, draft: _Draft) -> tuple[np.ndarray, set]:
     state[raster.blocked] = OCCUPIED
     state[drawn_unknown] = UNKNOWN
 
-    # ragged walls: smooth noise grows walls up to 2 cells into free space, away from doorways
+    # ragged walls: smooth noise grows walls up to 3 cells into free space, away from doorways,
+    # and specks of noise lie near the walls
     field = ndimage.gaussian_filter(rng.standard_normal(raster.shape), 2.0)
-    near_wall = ndimage.binary_dilation(state != FREE, iterations=2) & (state == FREE)
+    specks = rng.random(raster.shape)
     door_zones = np.zeros(raster.shape, dtype=bool)
     for o in draft.openings:
         zone = _opening_zone(o, DOOR_CLEARANCE + 0.2)
         m_ = raster.mask(zone)
         if m_ is not None:
             door_zones[m_[0], m_[1]] |= m_[2]
-    grow = near_wall & (field > 0.15 * field.std() + field.mean()) & ~door_zones
-    trial = state.copy()
-    trial[grow] = OCCUPIED
-    if _large_parts(raster, trial != FREE) <= _large_parts(raster, state != FREE):
-        state = trial
-        traits.add("ragged")
+    parts_before = _large_parts(raster, state != FREE)
+    for depth, speck_share in ((3, SLAM_SPECKS), (1, 0.0)):  # milder when the first cuts off
+        near_wall = ndimage.binary_dilation(walls, iterations=depth) & (state == FREE)
+        band = ndimage.binary_dilation(walls, iterations=10) & (state == FREE)
+        grow = ((near_wall & (field > field.mean())) | (band & (specks < speck_share))) & ~door_zones
+        trial = state.copy()
+        trial[grow] = OCCUPIED
+        if _large_parts(raster, trial != FREE) <= parts_before:
+            state = trial
+            traits.add("ragged")
+            break
 
     # gaps through inner walls, windows through outer walls with laser streaks outside
     for wall in draft.walls:
-        if rng.random() > 0.3 or max(wall.x_size, wall.y_size) < 1.0:
+        if rng.random() > SLAM_GAP_PROBABILITY or max(wall.x_size, wall.y_size) < 1.0:
             continue
         along_x = wall.x_size >= wall.y_size
         lo, hi = (wall.x0, wall.x1) if along_x else (wall.y0, wall.y1)
@@ -940,7 +962,7 @@ def procedural_v2_plan(seed: int) -> PlanV2:
     family = FAMILIES[int(pick.choice(len(FAMILIES), p=FAMILY_WEIGHTS))]
     base = family
     if family == "slam":
-        base = "apartment" if pick.random() < 0.5 else "office"
+        base = SLAM_BASES[int(pick.choice(len(SLAM_BASES), p=SLAM_BASE_WEIGHTS))]
     draft = {"apartment": _apartment_draft, "office": _office_draft, "hall": _hall_draft}[base](pick)
     height = _mm(pick.uniform(*HALL_WALL_HEIGHT)) if base == "hall" else WALL_HEIGHT
     turn_rng = np.random.default_rng(turn_ss)
