@@ -163,3 +163,33 @@ def test_recipe_is_scene_disjoint_with_every_family_in_each_split():
         assert {procedural_v2_plan(s).family for s in seeds} == set(FAMILIES)
     # a scenes folder only moves file scenes
     assert recipe.split("test", scenes_dir="/elsewhere").scenes == splits["test"].scenes
+
+
+def test_the_committed_v2_test_split_matches_the_generator():
+    """Fast guard: every scene of the committed split is the mesh the generator makes now."""
+    from sos_bench.datasets import load_recipe
+    from sos_bench.episodes import read_episodes
+
+    split = load_recipe("sos-procedural-v2").split("test")
+    assert split.committed_path.exists(), "the committed v2 test split is missing"
+    episodes, meta = read_episodes(split.committed_path)
+    assert len(episodes) == 420 and meta.generator["dataset"] == "sos-procedural-v2"
+    assert sorted(e["source"] for e in meta.scenes.values()) == sorted(split.scenes)
+    for entry in meta.scenes.values():
+        assert load_scene(entry["source"]).sha256 == entry["sha256"], entry["source"]
+
+
+def test_the_committed_v2_test_split_is_reproduced_byte_for_byte(tmp_path):
+    from sos_bench.datasets import load_recipe
+    from sos_bench.episodes import file_sha256
+    from sos_bench.episodes.generate import generate_episode_set, scene_jobs
+    from sos_bench.episodes.sampling import SamplingParameters
+
+    split = load_recipe("sos-procedural-v2").split("test")
+    jobs = scene_jobs(list(split.scenes), split.episodes_per_scene, split.seed, "test",
+                      SamplingParameters())
+    out = tmp_path / "test.parquet"
+    generate_episode_set(jobs, out, workers=2, progress=False,
+                         generator_info={"dataset": "sos-procedural-v2", "split": "test",
+                                         "seed": split.seed})
+    assert file_sha256(out) == file_sha256(split.committed_path)

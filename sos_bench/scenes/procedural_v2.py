@@ -84,8 +84,6 @@ PLACEMENT_ATTEMPTS = 8
 
 FREE, OCCUPIED, UNKNOWN = 0, 1, -1
 
-_EPS = 1e-9
-
 
 # ---------------------------------------------------------------------------------------------
 # Records
@@ -298,7 +296,8 @@ def _clutter(rng):
                               rng.uniform(0.1, 0.6), rng.uniform(0, math.pi)))
         else:
             parts.append(_disc("clutter", x, y, rng.uniform(0.1, 0.22), 0.0, rng.uniform(0.3, 0.9), 12))
-    return parts, ("clutter", "round") if any(len(p.polygon) > 4 for p in parts) else ("clutter",)
+    round_ = any(len(p.polygon) > 4 for p in parts)
+    return parts, ("clutter", "round") if round_ else ("clutter",)
 
 
 def _pillar_parts(rng, height):
@@ -343,7 +342,7 @@ def _cubicle_pod(rng, desks_across: int, w: float, d: float, panel: float):
 
 
 FREE_STANDING = {"dining-set": _dining_set, "round-table": _round_table, "sofa-group": _sofa_group,
-                 "island": _island, "counter": _counter, "plant": _plant, "clutter": _clutter}
+                 "island": _island, "counter": _counter, "plant": _plant}
 AGAINST_WALL = {"shelf": _against_wall_piece("shelf"), "wardrobe": _against_wall_piece("wardrobe"),
                 "cabinet": _against_wall_piece("cabinet"),
                 "kitchen-counter": _against_wall_piece("kitchen-counter"), "desk": _desk,
