@@ -8,7 +8,8 @@ normal -z) over the scene's x-y bounding box, appended after the scene's own fac
 Options (``parse_ceiling``):
 
 * ``none``: add nothing; the scene is exactly what the source gives (its sha256 is unchanged).
-* ``HEIGHT`` (a number, metres above the floor, > ``spec.agent_height``): add a ceiling there.
+* ``HEIGHT`` (a number, metres above the floor, > ``spec.agent_height``): add a ceiling there,
+  whatever the scene already has.
 * ``auto`` (the default), by scene kind:
 
   - ROS maps (2D extrusions): always, at ``map_ceiling_height(spec)`` = ``spec.map_wall_height``
@@ -18,6 +19,7 @@ Options (``parse_ceiling``):
   - mesh files: when the upward rays of ``ceiling_cover`` find geometry over less than
     ``AUTO_MIN_COVER`` (half) of the scene's open floor; the ceiling is then ``CEILING_GAP``
     above the top of the mesh (its highest vertex), so it never cuts through a wall.
+  - other kinds (the analytic test scenes): never.
 
 A ceiling above ``agent_height`` changes neither the occupancy grid nor the visibility ground
 truth (line-of-sight segments run between the camera and targets, all below agent_height), only
