@@ -1,6 +1,7 @@
 """Results files -> the leaderboard table (the paper's Table I layout), as markdown.
 
-``leaderboard_markdown`` is a pure function: the same results give the same bytes (no
+``leaderboard_table`` builds the table as cells (the HTML report prints the same cells) and
+``leaderboard_markdown`` renders it; both are pure functions: the same results give the same bytes (no
 timestamps, no dependence on the order of the inputs), so a committed table can be checked
 against its results files (``check_leaderboard``).
 
@@ -20,14 +21,18 @@ name.
 from __future__ import annotations
 
 import json
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Mapping
 
 from .io_utils import atomic_write_text
 from .metrics import LEADERBOARD_METRICS, METRIC_BY_KEY, Metric
 from .results import ResultsError, load_results, method_name, validate_results
 
-__all__ = ["MODES", "ResultsError", "leaderboard_markdown", "load_results",
-           "check_leaderboard", "write_leaderboard"]
+__all__ = ["MODES", "ResultsError", "Column", "Cell", "TableRow", "LeaderboardTable",
+           "leaderboard_table", "leaderboard_markdown", "display_names", "format_value",
+           "load_results", "check_leaderboard", "write_leaderboard", "FOOTNOTE",
+           "PRIVILEGED_TITLE"]
 
 #: (results key, column label) of the three evaluation modes, in table order.
 MODES = (("cs", "C&S"), ("cns", "C&NS"), ("ncns", "NC&NS"))
@@ -63,23 +68,80 @@ def _fmt(metric: Metric, x: float) -> str:
     return f"{value:.{metric.decimals}f}"
 
 
-def _cell(stat, metric: Metric, bold: bool) -> str:
+def format_value(metric: Metric, x: float) -> str:
+    """A statistic as every table prints it: a percentage or a fraction, at the metric's
+    decimals, never "-0.0" (no unit)."""
+    return _fmt(metric, x)
+
+
+@dataclass(frozen=True)
+class Column:
+    """One column of the table: a metric in a mode."""
+
+    mode: str
+    mode_label: str
+    metric: Metric
+
+    @property
+    def label(self) -> str:
+        return f"{self.metric.label} ({self.mode_label})"
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One cell as printed: ``value`` (e.g. ``93.1 %``) and ``ci`` (e.g. ``[90.7, 95.2]``),
+    None when the result lacks the statistic (printed as a dash); ``bold``: the best value of
+    its column at the printed precision."""
+
+    mean: float | None
+    ci_low: float | None
+    ci_high: float | None
+    value: str | None
+    ci: str | None
+    bold: bool
+
+    @property
+    def markdown(self) -> str:
+        if self.value is None:
+            return DASH
+        text = f"**{self.value}**" if self.bold else self.value
+        return text + (f" {self.ci}" if self.ci else "")
+
+
+@dataclass(frozen=True)
+class TableRow:
+    name: str
+    """The display name (``display_names``)."""
+    result: Mapping
+    cells: tuple
+
+
+@dataclass(frozen=True)
+class LeaderboardTable:
+    """The leaderboard of one episode set: ``header`` (the line naming the set), the columns,
+    the comparable rows and the privileged ones, each sorted (module docstring)."""
+
+    header: str
+    columns: tuple
+    plain: tuple
+    privileged: tuple
+
+
+def _make_cell(stat, metric: Metric, bold: bool) -> Cell:
     if stat is None:
-        return DASH
+        return Cell(None, None, None, None, None, False)
     mean, low, high = stat
     value = _fmt(metric, mean) + (" %" if metric.percent else "")
-    if bold:
-        value = f"**{value}**"
-    if low is not None and high is not None:
-        value += f" [{_fmt(metric, low)}, {_fmt(metric, high)}]"
-    return value
+    ci = (f"[{_fmt(metric, low)}, {_fmt(metric, high)}]"
+          if low is not None and high is not None else None)
+    return Cell(mean, low, high, value, ci, bold)
 
 
 def _escape(text: str) -> str:
     return text.replace("\\", "\\\\").replace("|", "\\|").replace("\n", " ")
 
 
-def _display_names(results: list[dict]) -> list[str]:
+def display_names(results: list[dict]) -> list[str]:
     """Method names; results sharing a name get whichever of policy id, args and seed differ
     among them appended, e.g. ``Random (seed 1)``."""
     def parts(r):
@@ -103,30 +165,37 @@ def _display_names(results: list[dict]) -> list[str]:
     return names
 
 
-def _columns() -> list[tuple[str, str, Metric]]:
-    return [(mode, label, metric) for mode, label in MODES for metric in LEADERBOARD_METRICS]
+def _columns(modes, metrics) -> tuple:
+    return tuple(Column(mode, label, metric) for mode, label in modes for metric in metrics)
 
 
-def _table(rows: list[tuple[str, dict]], *, bold_best: bool) -> list[str]:
-    cols = _columns()
-    header = "| Method | " + " | ".join(f"{m.label} ({label})" for _mode, label, m in cols) + " |"
-    rule = "|:---|" + "---:|" * len(cols)
+def _rows(named: list[tuple[str, dict]], columns: tuple, *, bold_best: bool) -> tuple:
     best = {}
     if bold_best:
-        for mode, _label, metric in cols:
-            vals = [_rounded(metric, s[0]) for _n, r in rows
-                    if (s := _stat(r, mode, metric)) is not None]
-            best_of = max if metric.higher_is_better else min
-            best[(mode, metric.key)] = best_of(vals) if vals else None
-    lines = [header, rule]
-    for name, r in rows:
+        for col in columns:
+            vals = [_rounded(col.metric, s[0]) for _n, r in named
+                    if (s := _stat(r, col.mode, col.metric)) is not None]
+            best_of = max if col.metric.higher_is_better else min
+            best[col] = best_of(vals) if vals else None
+    rows = []
+    for name, r in named:
         cells = []
-        for mode, _label, metric in cols:
-            s = _stat(r, mode, metric)
-            b = (s is not None and best.get((mode, metric.key)) is not None
-                 and _rounded(metric, s[0]) == best[(mode, metric.key)])
-            cells.append(_cell(s, metric, b))
-        lines.append(f"| {_escape(name)} | " + " | ".join(cells) + " |")
+        for col in columns:
+            s = _stat(r, col.mode, col.metric)
+            b = (s is not None and best.get(col) is not None
+                 and _rounded(col.metric, s[0]) == best[col])
+            cells.append(_make_cell(s, col.metric, b))
+        rows.append(TableRow(name, r, tuple(cells)))
+    return tuple(rows)
+
+
+def _table(rows: tuple, columns: tuple) -> list[str]:
+    header = "| Method | " + " | ".join(col.label for col in columns) + " |"
+    rule = "|:---|" + "---:|" * len(columns)
+    lines = [header, rule]
+    for row in rows:
+        lines.append(f"| {_escape(row.name)} | " + " | ".join(c.markdown for c in row.cells)
+                     + " |")
     return lines
 
 
@@ -186,8 +255,10 @@ def _footnote() -> str:
 FOOTNOTE = _footnote()
 
 
-def leaderboard_markdown(results: list[dict]) -> str:
-    """The leaderboard for ``results`` (parsed results files) as markdown, ending in a newline.
+def leaderboard_table(results: list[dict], *, modes=MODES,
+                      metrics=LEADERBOARD_METRICS) -> LeaderboardTable:
+    """The leaderboard of ``results`` (parsed results files) as cells, with the columns of
+    ``metrics`` in each of ``modes`` ((key, label) pairs); the markdown table is its default.
 
     Raises:
         ResultsError (a ValueError): no results, a result lacking a needed key, or results that
@@ -208,15 +279,27 @@ def leaderboard_markdown(results: list[dict]) -> str:
                            + "; ".join(f"{sha[:SHA_PREFIX]}: {', '.join(names)}"
                                        for sha, names in sorted(shas.items())))
     header = _header(results)
-    named = sorted(zip(_display_names(results), results), key=_sort_key)
-    plain = [(n, r) for n, r in named if not r["privileged"]]
-    privileged = [(n, r) for n, r in named if r["privileged"]]
+    named = sorted(zip(display_names(results), results), key=_sort_key)
+    columns = _columns(modes, metrics)
+    return LeaderboardTable(
+        header=header, columns=columns,
+        plain=_rows([(n, r) for n, r in named if not r["privileged"]], columns, bold_best=True),
+        privileged=_rows([(n, r) for n, r in named if r["privileged"]], columns,
+                         bold_best=False))
 
-    lines = ["# sos-bench leaderboard", "", header, ""]
-    if plain:
-        lines += _table(plain, bold_best=True) + [""]
-    if privileged:
-        lines += [f"### {PRIVILEGED_TITLE}", ""] + _table(privileged, bold_best=False) + [""]
+
+def leaderboard_markdown(results: list[dict]) -> str:
+    """The leaderboard for ``results`` (parsed results files) as markdown, ending in a newline.
+
+    Raises:
+        ResultsError: see ``leaderboard_table``.
+    """
+    table = leaderboard_table(results)
+    lines = ["# sos-bench leaderboard", "", table.header, ""]
+    if table.plain:
+        lines += _table(table.plain, table.columns) + [""]
+    if table.privileged:
+        lines += [f"### {PRIVILEGED_TITLE}", ""] + _table(table.privileged, table.columns) + [""]
     lines.append(FOOTNOTE)
     return "\n".join(lines) + "\n"
 
