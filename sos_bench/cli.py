@@ -261,28 +261,14 @@ def stats(episodes_file, plot, as_json):
         click.echo(f"wrote {plot}")
 
 
-def _trajectory_overlays(results_files, episode_id, mode) -> dict:
-    """{label: xy [K, 2]} of the given results files' trajectories of one episode and mode."""
-    from .errors import SosBenchError
-    from .results import Results
-
-    overlays = {}
-    for path in results_files:
-        res = Results.load(path)
-        trajs = res.trajectories()
-        row = res.row(episode_id, mode)
-        if (episode_id, mode) not in trajs or row is None:
-            raise SosBenchError(f"{path}: no trajectory for episode {episode_id!r} in mode {mode}")
-        label = f"{res.method_name} ({row['outcome']}, {row['path_length']:.2f} m)"
-        overlays[label] = trajs[(episode_id, mode)][:, :2]
-    return overlays
-
-
 @main.command()
 @click.argument("episodes_file", metavar="EPISODES", type=click.Path(path_type=Path))
 @click.option("--episode", "episode_id", required=True, help="The episode_id to draw.")
-@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True,
+@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Output picture (.png).")
+@click.option("--video", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Also (or instead) write the episode as a video (.gif, or .mp4 with "
+                   "ffmpeg): the first --results file's run, top-down and depth side by side.")
 @click.option("--scenes-dir", type=click.Path(file_okay=False), default=None,
               help="Where to find file scenes that moved since generation.")
 @click.option("--results", "results_files", multiple=True,
@@ -292,31 +278,23 @@ def _trajectory_overlays(results_files, episode_id, mode) -> dict:
 @click.option("--mode", type=click.Choice(["cs", "cns", "ncns"]), default="ncns",
               show_default=True, help="With --results: the mode whose trajectory to draw.")
 @_friendly_errors
-def show(episodes_file, episode_id, out, scenes_dir, results_files, mode):
+def show(episodes_file, episode_id, out, video, scenes_dir, results_files, mode):
     """Draw one episode in the layout of the paper's Figure 3: visible cells, inspection and navigation paths;
-    with --results, the trajectories of evaluated methods on top (Fig. 4)."""
-    from .episodes import read_episodes
-    from .episodes.resolve import load_episode_scene
-    from .errors import SosBenchError, did_you_mean
-    from .grid import compute_grid
-    from .plots import save_episode_picture
-    from .raycast import RayCaster
-    from .visibility import candidate_set
+    with --results, the trajectories of evaluated methods on top (Fig. 4); with --video, a video."""
+    from .report.episode_view import load_episode_view, save_view_picture, trajectory_overlays
+    from .report.video import write_episode_video
 
-    episodes, meta = read_episodes(episodes_file)
-    by_id = {e.episode_id: e for e in episodes}
-    if episode_id not in by_id:
-        raise SosBenchError(f"{episodes_file}: no episode {episode_id!r}."
-                            + did_you_mean(episode_id, by_id))
-    ep = by_id[episode_id]
-    scene = load_episode_scene(meta, ep.scene_id, scenes_dir=scenes_dir)
-    grid = compute_grid(scene, meta.spec)
-    goal_set = candidate_set(grid, RayCaster.from_scene(scene), ep.target_position, meta.spec)
-    overlays = _trajectory_overlays(results_files, episode_id, mode)
-    save_episode_picture(grid, ep, goal_set, out, trajectories=overlays, title=(
-        f"{ep.episode_id}: inspection {ep.inspection_path_length:.2f} m, navigation until "
-        f"visible {ep.navigation_visible_length:.2f} m"))
-    click.echo(f"wrote {out}")
+    if out is None and video is None:
+        raise click.UsageError("give --out PICTURE.png, --video VIDEO.gif|.mp4, or both")
+    if video is not None and not results_files:
+        raise click.UsageError("--video needs --results RESULTS.json (the run to play)")
+    view = load_episode_view(episodes_file, episode_id, scenes_dir=scenes_dir)
+    overlays = trajectory_overlays(results_files, episode_id, mode)
+    if out:
+        save_view_picture(view, out, overlays=overlays, title=view.title)
+        click.echo(f"wrote {out}")
+    if video:
+        click.echo(f"wrote {write_episode_video(view, overlays, video)}")
 
 
 def _episodes_path(episodes, dataset, split) -> Path:
@@ -431,6 +409,32 @@ def leaderboard(results_files, out, check):
         click.echo(leaderboard_markdown(load_results(results_files)))
 
 
+@main.command()
+@click.argument("results_files", nargs=-1, required=True, metavar="RESULTS.json...",
+                type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True,
+              help="The site's folder (open its index.html; nothing is fetched).")
+@click.option("--episodes", "episodes_files", multiple=True, type=click.Path(path_type=Path),
+              help="Episode file(s) of the results, when not at their recorded path nor a "
+                   "committed dataset split (repeatable; matched by sha256).")
+@click.option("--worst", type=click.IntRange(0), default=3, show_default=True,
+              help="Episode pages for each policy's N worst episodes in each mode.")
+@click.option("--episode", "episode_ids", multiple=True, metavar="ID",
+              help="Also give this episode a page (repeatable).")
+@click.option("--scenes-dir", type=click.Path(file_okay=False), default=None,
+              help="Where to find file scenes that moved since generation.")
+@_friendly_errors
+def report(results_files, out, episodes_files, worst, episode_ids, scenes_dir):
+    """Build a static HTML report: leaderboards (sortable, per-mode tabs), a page per policy,
+    episode pages with trajectories and a depth-frame player (see docs/report.md)."""
+    from .report import build_report
+
+    site = build_report(results_files, out, episodes_files=episodes_files, worst=worst,
+                        episode_ids=episode_ids, scenes_dir=scenes_dir, log=click.echo)
+    click.echo(f"wrote {site.index} ({len(site.sets)} episode set(s), "
+               f"{site.episode_pages} episode page(s))")
+
+
 @main.group()
 def cache():
     """The derived-data cache (occupancy grids): $SOS_BENCH_CACHE, else ~/.cache/sos-bench."""
@@ -482,15 +486,14 @@ def demo(seed, episodes_per_scene, workers, out_dir):
     from .datasets import load_recipe
     from .episodes import read_episodes
     from .episodes.generate import generate_episode_set, scene_jobs
-    from .episodes.resolve import load_episode_scene
     from .episodes.sampling import SamplingParameters
     from .evaluate import MODES, EvaluationRequest, evaluate as run_evaluation
-    from .grid import compute_grid
     from .leaderboard import leaderboard_markdown
-    from .plots import save_episode_picture, save_grid_picture
-    from .raycast import RayCaster
+    from .plots import save_grid_picture
+    from .report import build_report
+    from .report.episode_view import (episode_view, load_scene_context, save_view_picture,
+                                      trajectory_overlays)
     from .summary import format_summary, scene_summary
-    from .visibility import candidate_set
 
     out_dir.mkdir(parents=True, exist_ok=True)
     s = _load(f"procedural:{seed}", None, None)
@@ -527,16 +530,15 @@ def demo(seed, episodes_per_scene, workers, out_dir):
                "leaderboards/sos-procedural-v1-test.md)")
 
     episodes, meta = read_episodes(episodes_file)
-    ep = episodes[0]
-    scene = load_episode_scene(meta, ep.scene_id)
-    ep_grid = compute_grid(scene, meta.spec)
-    goal_set = candidate_set(ep_grid, RayCaster.from_scene(scene), ep.target_position, meta.spec)
-    overlays = _trajectory_overlays([out_dir / "results" / f"{p}.json" for p in
-                                     ("obstacle-avoider", "oracle-navigation")],
-                                    ep.episode_id, "ncns")
+    view = episode_view(episodes[0], meta, load_scene_context(meta, episodes[0].scene_id))
+    overlays = trajectory_overlays([out_dir / "results" / f"{p}.json" for p in
+                                    ("obstacle-avoider", "oracle-navigation")],
+                                   view.episode.episode_id, "ncns")
     ep_picture = out_dir / "episode.png"
-    save_episode_picture(ep_grid, ep, goal_set, ep_picture, trajectories=overlays)
+    save_view_picture(view, ep_picture, overlays=overlays)
     click.echo(f"wrote {ep_picture}")
+    site = build_report(sorted((out_dir / "results").glob("*.json")), out_dir / "report")
+    click.echo(f"wrote the report: {site.index}")
 
 
 def _register_extra_commands() -> None:

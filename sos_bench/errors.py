@@ -45,3 +45,7 @@ def did_you_mean(name: str, choices) -> str:
     """A ' Did you mean X?' suffix for an unknown name, or '' when nothing is close."""
     close = difflib.get_close_matches(str(name), [str(c) for c in choices], n=1)
     return f" Did you mean {close[0]!r}?" if close else ""
+
+
+class OutputError(SosBenchError):
+    """An output cannot be written as asked (e.g. a video format whose encoder is missing)."""

@@ -30,7 +30,7 @@ from .metrics import LEADERBOARD_METRICS, METRIC_BY_KEY, Metric
 from .results import ResultsError, load_results, method_name, validate_results
 
 __all__ = ["MODES", "ResultsError", "Column", "Cell", "TableRow", "LeaderboardTable",
-           "leaderboard_table", "leaderboard_markdown", "display_names", "format_value",
+           "leaderboard_table", "leaderboard_markdown", "block_cell", "display_names", "format_value",
            "load_results", "check_leaderboard", "write_leaderboard", "FOOTNOTE",
            "PRIVILEGED_TITLE"]
 
@@ -51,10 +51,14 @@ PRIVILEGED_TITLE = "Privileged (use the map; not comparable)"
 
 def _stat(result: dict, mode: str, metric: Metric):
     """(mean, low, high) of one cell, or None when the result lacks it."""
-    block = (result["modes"].get(mode) or {}).get(metric.key)
-    if not isinstance(block, dict) or block.get("mean") is None:
+    return _block_stat(result["modes"].get(mode), metric)
+
+
+def _block_stat(block, metric: Metric):
+    stat = (block or {}).get(metric.key)
+    if not isinstance(stat, dict) or stat.get("mean") is None:
         return None
-    return block["mean"], block.get("ci_low"), block.get("ci_high")
+    return stat["mean"], stat.get("ci_low"), stat.get("ci_high")
 
 
 def _rounded(metric: Metric, x: float) -> float:
@@ -125,6 +129,12 @@ class LeaderboardTable:
     columns: tuple
     plain: tuple
     privileged: tuple
+
+
+def block_cell(block, metric: Metric) -> Cell:
+    """The cell (not bold) of ``metric`` in an aggregate block (a mode's or a scene's, as
+    ``metrics.aggregate`` makes it), printed as in the table."""
+    return _make_cell(_block_stat(block, metric), metric, False)
 
 
 def _make_cell(stat, metric: Metric, bold: bool) -> Cell:

@@ -1,4 +1,4 @@
-"""Top-down pictures of grids (and, later, episodes and trajectories), written with matplotlib."""
+"""Top-down pictures of grids, episodes and trajectories, written with matplotlib."""
 
 from __future__ import annotations
 
@@ -25,7 +25,9 @@ def grid_rgb(grid) -> np.ndarray:
     return img
 
 
-def new_top_down_axes(grid, title: str | None = None):
+def new_top_down_axes(grid, title: str | None = None, *, ax=None):
+    """(figure, axes) showing the grid top-down; on ``ax`` when given (e.g. one panel of a
+    video), else on a new figure sized to the grid."""
     import matplotlib
 
     matplotlib.use("Agg", force=False)
@@ -34,7 +36,10 @@ def new_top_down_axes(grid, title: str | None = None):
     (x0, y0), (x1, y1) = grid.extent
     aspect = (y1 - y0) / max(x1 - x0, 1e-9)
     width = 8.0
-    fig, ax = plt.subplots(figsize=(width, max(3.0, min(14.0, width * aspect)) + 0.6))
+    if ax is None:
+        fig, ax = plt.subplots(figsize=(width, max(3.0, min(14.0, width * aspect)) + 0.6))
+    else:
+        fig = ax.figure
     ax.imshow(grid_rgb(grid), origin="lower", extent=(x0, x1, y0, y1), interpolation="nearest")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
@@ -117,17 +122,15 @@ def split_polyline(points: np.ndarray, at: float) -> tuple[np.ndarray, np.ndarra
     return np.vstack([points[:k + 1], cut]), np.vstack([cut, points[k + 1:]])
 
 
-def save_episode_picture(grid, episode, goal_set, path, *, trajectories=None,
-                         title: str | None = None, margin: float = 1.5) -> None:
-    """The paper's Fig. 3 (and, with trajectories, Fig. 4): free grey, obstacles white, cells
-    that see the target light blue, shortest inspection path purple, navigation path orange
-    until the target is visible and pink after, start (with heading) and target, a scale bar.
-
-    trajectories: optional {label: float [K, 2] world xy} drawn on top (evaluated methods).
-    """
+def draw_episode(ax, grid, episode, goal_set, *, trajectories=None, fit=(),
+                 margin: float = 1.5) -> None:
+    """Draw the paper's Fig. 3 on top-down axes (``new_top_down_axes``): cells that see the
+    target light blue, shortest inspection path purple, navigation path orange until the
+    target is visible and pink after, start (with heading) and target, a scale bar; with
+    trajectories ({label: float [K, 2] world xy}), those too (Fig. 4). The view is the
+    episode's paths, the trajectories and the points of ``fit`` (arrays [.., 2]) plus margin."""
     img = grid_rgb(grid)
     img[goal_set & grid.free] = VISIBLE_BLUE
-    fig, ax = new_top_down_axes(grid, title or f"episode {episode.episode_id}")
     ax.images[0].set_data(img)
     s, t = episode.start_position, episode.target_position
     before, after = split_polyline(episode.navigation_path, episode.navigation_visible_length)
@@ -146,7 +149,8 @@ def save_episode_picture(grid, episode, goal_set, path, *, trajectories=None,
     g = episode.inspection_goal
     ax.plot(g[0], g[1], "D", color=INSPECTION_PURPLE, ms=6)
     pts = np.vstack([episode.navigation_path, episode.inspection_path, [s[:2]], [t[:2]]]
-                    + [np.asarray(v, float).reshape(-1, 2) for v in (trajectories or {}).values()])
+                    + [np.asarray(v, float).reshape(-1, 2) for v in (trajectories or {}).values()]
+                    + [np.asarray(v, float).reshape(-1, 2) for v in fit])
     lo, hi = pts.min(axis=0) - margin, pts.max(axis=0) + margin
     ax.set_xlim(lo[0], hi[0])
     ax.set_ylim(lo[1], hi[1])
@@ -154,6 +158,16 @@ def save_episode_picture(grid, episode, goal_set, path, *, trajectories=None,
         artist.remove()
     add_scale_bar(ax, hi[0] - lo[0])
     ax.legend(loc="upper left", fontsize=7, framealpha=0.9)
+
+
+def save_episode_picture(grid, episode, goal_set, path, *, trajectories=None,
+                         title: str | None = None, margin: float = 1.5) -> None:
+    """``draw_episode`` on new axes, written to ``path``.
+
+    trajectories: optional {label: float [K, 2] world xy} drawn on top (evaluated methods).
+    """
+    fig, ax = new_top_down_axes(grid, title or f"episode {episode.episode_id}")
+    draw_episode(ax, grid, episode, goal_set, trajectories=trajectories, margin=margin)
     save_figure(fig, path)
 
 

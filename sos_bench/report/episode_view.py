@@ -1,0 +1,117 @@
+"""One episode ready to draw: its scene context (grid, ray caster, cameras) and its goal set G.
+
+The one home of the pipeline behind ``sos-bench show``, the demo's episode picture, the report's
+episode pages and the videos: episode file -> episode and metadata -> the scene it was
+generated on -> grid and caster -> the cells that see the target.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from ..episodes.schema import Episode, EpisodeSetMetadata
+from ..errors import SosBenchError, did_you_mean
+from ..sim import SceneContext
+
+__all__ = ["EpisodeView", "load_scene_context", "episode_view", "load_episode_view",
+           "trajectory_overlays", "save_view_picture"]
+
+
+@dataclass(frozen=True)
+class EpisodeView:
+    """An episode, the metadata of its set, its scene's context and G (bool [H, W])."""
+
+    episode: Episode
+    metadata: EpisodeSetMetadata
+    context: SceneContext
+    goal_set: np.ndarray
+
+    @property
+    def title(self) -> str:
+        ep = self.episode
+        return (f"{ep.episode_id}: inspection {ep.inspection_path_length:.2f} m, navigation "
+                f"until visible {ep.navigation_visible_length:.2f} m")
+
+
+def load_scene_context(metadata: EpisodeSetMetadata, scene_id: str, *,
+                       scenes_dir=None) -> SceneContext:
+    """The SceneContext of one scene of an episode set (the scene checked by its sha256)."""
+    from ..episodes.resolve import load_episode_scene
+
+    scene = load_episode_scene(metadata, scene_id, scenes_dir=scenes_dir)
+    return SceneContext.build(scene, metadata.spec)
+
+
+def episode_view(episode: Episode, metadata: EpisodeSetMetadata,
+                 context: SceneContext) -> EpisodeView:
+    """The view of an episode in the context of its scene (computes G)."""
+    from ..visibility import candidate_set
+
+    goal_set = candidate_set(context.grid, context.caster, episode.target_position,
+                             metadata.spec)
+    return EpisodeView(episode, metadata, context, goal_set)
+
+
+def load_episode_view(episodes_file, episode_id: str, *, scenes_dir=None) -> EpisodeView:
+    """Read the episode ``episode_id`` of an episode file and build its view.
+
+    Raises:
+        SosBenchError: no such episode (with the closest id), or the scene cannot be loaded.
+    """
+    from ..episodes import read_episodes
+
+    episodes, metadata = read_episodes(episodes_file)
+    by_id = {e.episode_id: e for e in episodes}
+    if episode_id not in by_id:
+        raise SosBenchError(f"{episodes_file}: no episode {episode_id!r}."
+                            + did_you_mean(episode_id, by_id))
+    episode = by_id[episode_id]
+    context = load_scene_context(metadata, episode.scene_id, scenes_dir=scenes_dir)
+    return episode_view(episode, metadata, context)
+
+
+@dataclass(frozen=True)
+class TrajectoryOverlay:
+    """One evaluated method's trajectory of an episode in a mode, labelled for a legend."""
+
+    label: str
+    method: str
+    row: Any
+    poses: np.ndarray
+    """float64 [K, 3]: x, y, yaw from the start on."""
+
+
+def trajectory_overlays(results_files: Sequence, episode_id: str, mode: str
+                        ) -> list[TrajectoryOverlay]:
+    """The given results files' trajectories of one episode and mode, in order.
+
+    Raises:
+        SosBenchError: a file has no trajectory (or row) for the episode in that mode.
+    """
+    from ..results import Results
+
+    overlays = []
+    for path in results_files:
+        res = Results.load(path)
+        trajs = res.trajectories()
+        row = res.row(episode_id, mode)
+        if (episode_id, mode) not in trajs or row is None:
+            raise SosBenchError(f"{path}: no trajectory for episode {episode_id!r} in mode {mode}")
+        label = f"{res.method_name} ({row['outcome']}, {row['path_length']:.2f} m)"
+        overlays.append(TrajectoryOverlay(label, res.method_name, row,
+                                          trajs[(episode_id, mode)]))
+    return overlays
+
+
+def save_view_picture(view: EpisodeView, path: Path, *, overlays: Sequence = (),
+                      title: str | None = None) -> None:
+    """The episode picture (the paper's Fig. 3; Fig. 4 with overlays) written to ``path``."""
+    from ..plots import save_episode_picture
+
+    save_episode_picture(view.context.grid, view.episode, view.goal_set, path,
+                         trajectories={o.label: o.poses[:, :2] for o in overlays},
+                         title=title)

@@ -1,0 +1,81 @@
+"""Depth frames along a trajectory, re-rendered with the scene's DepthCamera, and the moment the
+target became visible (the simulator's own rule, ``visibility.observable``)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..sim import SceneContext
+
+__all__ = ["TrajectoryFrames", "render_frames", "display_depth", "sprite_image", "save_sprite",
+           "SPRITE_COLUMNS"]
+
+#: Frames per row of a sprite sheet (keeps sheets well under browsers' image size limits).
+SPRITE_COLUMNS = 20
+
+
+@dataclass(frozen=True)
+class TrajectoryFrames:
+    """``depth`` float32 [K, H, W] seen from each pose; ``visible`` bool [K]: the target is
+    observable from the pose; ``target_pixel`` float [K, 2] (row, col) where the target
+    projects into the image, NaN where it does not (behind or outside the view)."""
+
+    depth: np.ndarray
+    visible: np.ndarray
+    target_pixel: np.ndarray
+    max_depth: float
+
+    @property
+    def first_visible(self) -> int | None:
+        """The index of the first pose that sees the target (the success moment), or None."""
+        hits = np.flatnonzero(self.visible)
+        return int(hits[0]) if hits.size else None
+
+
+def render_frames(context: SceneContext, poses, target, *, height: int = 64,
+                  width: int = 64) -> TrajectoryFrames:
+    """Render the depth image of every pose [K, 3] of a trajectory in the scene of ``context``."""
+    from ..visibility import observable
+
+    poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
+    target = np.asarray(target, dtype=np.float64).reshape(3)
+    camera = context.camera(height, width)
+    depth = camera.render(poses)
+    visible = observable(context.caster, poses, target, context.scene.floor_height,
+                         context.spec)
+    row, col, fwd = camera.project(poses, np.broadcast_to(target, poses.shape))
+    inside = (fwd > 0) & (row >= 0) & (row < height) & (col >= 0) & (col < width)
+    pixel = np.where(inside[:, None], np.column_stack([row, col]), np.nan)
+    return TrajectoryFrames(depth, visible, pixel, float(context.spec.max_depth))
+
+
+def display_depth(depth: np.ndarray, max_depth: float) -> np.ndarray:
+    """Brightness in [0, 1] of depth images as the player and the videos show them:
+    sqrt(depth / max_depth), so rooms a few metres deep are not all dark; max_depth white."""
+    return np.sqrt(np.clip(np.asarray(depth, dtype=np.float64) / max_depth, 0.0, 1.0))
+
+
+def sprite_image(frames: TrajectoryFrames) -> np.ndarray:
+    """uint8 [rows * H, columns * W]: the frames (``display_depth``) as a sheet, left to right
+    then top to bottom; unused tiles are black."""
+    k, h, w = frames.depth.shape
+    cols = min(k, SPRITE_COLUMNS)
+    rows = math.ceil(k / cols)
+    tiles = np.zeros((rows * cols, h, w), dtype=np.uint8)
+    scaled = display_depth(frames.depth, frames.max_depth)
+    tiles[:k] = (scaled * 255).round().astype(np.uint8)
+    return tiles.reshape(rows, cols, h, w).transpose(0, 2, 1, 3).reshape(rows * h, cols * w)
+
+
+def save_sprite(frames: TrajectoryFrames, path: Path) -> None:
+    """Write the sheet of ``sprite_image`` as a greyscale PNG (atomically)."""
+    from PIL import Image
+
+    from ..io_utils import atomic_path
+
+    with atomic_path(path) as tmp:
+        Image.fromarray(sprite_image(frames), mode="L").save(tmp, format="PNG", optimize=True)
