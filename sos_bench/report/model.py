@@ -89,7 +89,7 @@ def _set_title(results: Sequence[Results]) -> tuple[str, str]:
         name = f"{ds['name']}" + (f"-{ds['split']}" if ds.get("split") else "")
     else:
         name = "episodes"
-    return f"{name}-{sha}", name
+    return f"{name}-{sha}", (name if ds and ds.get("name") else f"episode set {sha}")
 
 
 def group_results(paths: Sequence) -> list[EpisodeSetEntry]:

@@ -167,7 +167,7 @@ def policy_page(entry: EpisodeSetEntry, policy: PolicyEntry, pages: Mapping[str,
                            f'<th data-higher="{int(m.higher_is_better)}">{esc(m.label)}</th>'
                            for m in METRICS) + f"</tr></thead><tbody>{scene_rows}</tbody></table>")
         panels.append((mode, MODE_LABELS[mode],
-                       f"{metrics}<h3>Outcomes</h3>{outcomes}<h3>Worst {worst} episodes</h3>"
+                       f"{metrics}<h3>Outcomes</h3>{outcomes}<h3>Worst episodes ({worst})</h3>"
                        f"{_rows_table(worst_rows(rows, worst), pages)}"
                        f"<h3>Per scene</h3>{scene_table}"))
     body = (f"<h1>{esc(policy.name)}</h1><p class=\"meta\">{esc(entry.title)}</p>"
