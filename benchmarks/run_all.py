@@ -8,7 +8,7 @@ import sys
 import time
 
 BENCHMARKS = ["benchmarks.bench_render", "benchmarks.bench_generate", "benchmarks.bench_harness", "benchmarks.bench_batch",
-              "benchmarks.bench_train", "benchmarks.bench_scale"]
+              "benchmarks.bench_train", "benchmarks.bench_scale", "benchmarks.bench_report"]
 
 
 def main() -> None:

@@ -189,9 +189,9 @@ def episodes_page(entry: EpisodeSetEntry, pages: Mapping[str, str]) -> str:
         lines = []
         for eid in ids:
             first = next(rows[eid] for rows in by_policy if eid in rows)
+            # compact cells (2,000 episodes x 6 policies x 3 modes): the outcome is the colour
             cells = "".join(
-                (f'<td class="o-{esc(str(rows[eid]["outcome"]))}" data-value="{rows[eid]["spl"]!r}"'
-                 f' title="{esc(str(rows[eid]["outcome"]))}">{rows[eid]["spl"]:.3f}</td>')
+                f'<td class="o-{esc(str(rows[eid]["outcome"]))}">{rows[eid]["spl"]:.3f}</td>'
                 if eid in rows else '<td class="missing">\u2013</td>' for rows in by_policy)
             lines.append(f"<tr><td>{_episode_link(eid, pages)}</td>"
                          f"<td>{esc(str(first['scene_id']))}</td>{cells}</tr>")
