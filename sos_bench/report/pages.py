@@ -78,8 +78,9 @@ def _tables(table: LeaderboardTable, entry: EpisodeSetEntry, tab: str, link_pref
     return "\n".join(out)
 
 
-def _tabs(panels: Sequence[tuple[str, str, str]], box_id: str = "") -> str:
-    """A tab box: panels are (key, label, html); the first is selected."""
+def _tabs(panels: Sequence[tuple[str, str, str]], box_id: str = "", between: str = "") -> str:
+    """A tab box: panels are (key, label, html); the first is selected; ``between`` goes
+    between the tab buttons and the panels (content that follows the tab, not in it)."""
     ident = f' id="{box_id}"' if box_id else ""
     buttons = "".join(f'<button type="button" role="tab" data-tab="{k}" aria-selected="'
                       f'{"true" if i == 0 else "false"}">{esc(label)}</button>'
@@ -87,7 +88,7 @@ def _tabs(panels: Sequence[tuple[str, str, str]], box_id: str = "") -> str:
     body = "".join(f'<div class="tabpanel" data-panel="{k}"{" hidden" if i else ""}>{h}</div>'
                    for i, (k, _label, h) in enumerate(panels))
     return f'<div class="tabs" data-tabs{ident}><div class="tablist" role="tablist">' \
-           f'{buttons}</div>{body}</div>'
+           f'{buttons}</div>{between}{body}</div>'
 
 
 def leaderboard_section(entry: EpisodeSetEntry) -> str:
@@ -263,19 +264,19 @@ def episode_page(entry: EpisodeSetEntry, episode, *, picture: str, picture_size:
         f"{ep.inspection_path_length:.2f} m; navigation path {ep.navigation_path_length:.2f} m "
         f"(target visible after {ep.navigation_visible_length:.2f} m); straight line "
         f"{ep.euclidean_distance:.2f} m; {ep.visible_cell_count} cells see the target.</p>"
-        + _tabs(row_panels, "episode-modes")
-        + '<div class="episode-layout"><div><div class="topdown">'
-        f'<img src="{esc(picture)}" width="{width}" height="{height}" alt="top-down view">{svg}'
-        f'</div></div><div><div class="legend"><h3>Trajectories</h3>{legend}</div>{no_runs}'
-        '<h3>Depth frames</h3><div class="player" data-loaded="0" data-frame="0">'
-        '<label>Policy <select id="player-policy"></select></label>'
-        '<div id="depth-frame" class="depth"><div class="target"></div></div>'
-        '<div class="timeline"><div class="visible-mark" style="display:none"></div>'
-        '<input type="range" id="frame-slider" min="0" max="0" value="0"></div>'
-        '<div class="controls"><button type="button" id="play">Play</button>'
-        '<span id="frame-label"></span></div><div id="player-status" class="status"></div>'
-        "</div></div></div>"
-        f'<script type="application/json" id="episode-data">{payload}</script>')
+        + _tabs(row_panels, "episode-modes", between=(
+            '<div class="episode-layout"><div><div class="topdown">'
+            f'<img src="{esc(picture)}" width="{width}" height="{height}" alt="top-down view">'
+            f'{svg}</div></div><div><div class="legend"><h3>Trajectories</h3>{legend}</div>'
+            f'{no_runs}<h3>Depth frames</h3><div class="player" data-loaded="0" data-frame="0">'
+            '<label>Policy <select id="player-policy"></select></label>'
+            '<div id="depth-frame" class="depth"><div class="target"></div></div>'
+            '<div class="timeline"><div class="visible-mark" style="display:none"></div>'
+            '<input type="range" id="frame-slider" min="0" max="0" value="0"></div>'
+            '<div class="controls"><button type="button" id="play">Play</button>'
+            '<span id="frame-label"></span></div><div id="player-status" class="status">'
+            "</div></div></div></div>"))
+        + f'<script type="application/json" id="episode-data">{payload}</script>')
     return page(f"Episode {ep.episode_id}: {entry.title}", body, root="../",
                 nav=[("Leaderboard", f"../index.html#set-{entry.key}"),
                      ("Episodes", "episodes.html")])
