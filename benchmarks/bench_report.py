@@ -22,8 +22,7 @@ from pathlib import Path
 from sos_bench.datasets import load_recipe
 from sos_bench.evaluate import MODES, EvaluationRequest, evaluate
 from sos_bench.metrics import aggregate, per_scene
-from sos_bench.report import build_report
-from sos_bench.report.site import DEFAULT_WORST
+from sos_bench.report import DEFAULT_WORST, build_report
 
 from .common import print_table
 

@@ -12,6 +12,7 @@ import click
 from . import __version__
 from .cli_common import _friendly_errors
 from .errors import SosBenchError  # noqa: F401
+from .report import DEFAULT_WORST
 
 
 def scene_options(fn):
@@ -282,12 +283,14 @@ def show(episodes_file, episode_id, out, video, scenes_dir, results_files, mode)
     """Draw one episode in the layout of the paper's Figure 3: visible cells, inspection and navigation paths;
     with --results, the trajectories of evaluated methods on top (Fig. 4); with --video, a video."""
     from .report.episode_view import load_episode_view, save_view_picture, trajectory_overlays
-    from .report.video import write_episode_video
+    from .report.video import check_video_path, write_episode_video
 
     if out is None and video is None:
         raise click.UsageError("give --out PICTURE.png, --video VIDEO.gif|.mp4, or both")
-    if video is not None and not results_files:
-        raise click.UsageError("--video needs --results RESULTS.json (the run to play)")
+    if video is not None:
+        if not results_files:
+            raise click.UsageError("--video needs --results RESULTS.json (the run to play)")
+        check_video_path(video)
     view = load_episode_view(episodes_file, episode_id, scenes_dir=scenes_dir)
     overlays = trajectory_overlays(results_files, episode_id, mode)
     if out:
@@ -417,7 +420,7 @@ def leaderboard(results_files, out, check):
 @click.option("--episodes", "episodes_files", multiple=True, type=click.Path(path_type=Path),
               help="Episode file(s) of the results, when not at their recorded path nor a "
                    "committed dataset split (repeatable; matched by sha256).")
-@click.option("--worst", type=click.IntRange(0), default=3, show_default=True,
+@click.option("--worst", type=click.IntRange(0), default=DEFAULT_WORST, show_default=True,
               help="Episode pages for each policy's N worst episodes in each mode.")
 @click.option("--episode", "episode_ids", multiple=True, metavar="ID",
               help="Also give this episode a page (repeatable).")

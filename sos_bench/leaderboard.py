@@ -1,9 +1,9 @@
 """Results files -> the leaderboard table (the paper's Table I layout), as markdown.
 
 ``leaderboard_table`` builds the table as cells (the HTML report prints the same cells) and
-``leaderboard_markdown`` renders it; both are pure functions: the same results give the same bytes (no
-timestamps, no dependence on the order of the inputs), so a committed table can be checked
-against its results files (``check_leaderboard``).
+``leaderboard_markdown`` renders it; both are pure functions: the same results give the same
+bytes (no timestamps, no dependence on the order of the inputs), so a committed table can be
+checked against its results files (``check_leaderboard``).
 
 Results are read and validated by ``sos_bench.results``; the table uses their
 ``sos_bench_version``, ``episodes_sha256``, ``episodes_evaluated``, ``dataset``, ``policy``,
@@ -30,8 +30,8 @@ from .metrics import LEADERBOARD_METRICS, METRIC_BY_KEY, Metric
 from .results import ResultsError, load_results, method_name, validate_results
 
 __all__ = ["MODES", "ResultsError", "Column", "Cell", "TableRow", "LeaderboardTable",
-           "leaderboard_table", "leaderboard_markdown", "block_cell", "display_names", "format_value",
-           "load_results", "check_leaderboard", "write_leaderboard", "FOOTNOTE",
+           "leaderboard_table", "leaderboard_markdown", "block_cell", "display_names",
+           "format_value", "load_results", "check_leaderboard", "write_leaderboard", "FOOTNOTE",
            "PRIVILEGED_TITLE"]
 
 #: (results key, column label) of the three evaluation modes, in table order.

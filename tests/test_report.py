@@ -55,7 +55,7 @@ def evaluated(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def site(evaluated, tmp_path_factory):
-    episodes, paths = evaluated
+    _episodes, paths = evaluated
     return build_report(paths, tmp_path_factory.mktemp("site") / "site", worst=1)
 
 
@@ -145,7 +145,7 @@ def _markdown_rows(markdown: str) -> dict:
 
 
 def test_site_layout_and_episode_rule(site, evaluated):
-    _episodes, paths = evaluated
+    _episodes, _paths = evaluated
     assert site.index.name == "index.html" and site.index.exists()
     assert (site.out / "assets" / "report.js").exists()
     (entry,) = site.sets
@@ -204,7 +204,7 @@ def test_set_without_its_episode_file_gets_no_episode_pages(evaluated, tmp_path)
 
 
 def test_cli_report_prints_the_index(evaluated, tmp_path):
-    episodes, paths = evaluated
+    _episodes, paths = evaluated
     r = CliRunner().invoke(main, ["report", *map(str, paths), "--out", str(tmp_path / "s"),
                                   "--worst", "0", "--episode", "procedural-3:0000"])
     assert r.exit_code == 0, r.output
@@ -282,7 +282,7 @@ def test_sorting_and_mode_tabs(browser, site, evaluated, tmp_path):
 def test_episode_page_shows_its_picture_and_plays_its_frames(browser, site, tmp_path):
     (entry,) = site.sets
     folder = site.out / entry.key
-    page = sorted(folder.glob("episode-*.html"))[0]
+    page = min(folder.glob("episode-*.html"))
     _open(browser, page)
     img = browser.find_element("css selector", ".topdown img")
     _wait(lambda: browser.execute_script("return arguments[0].complete && "
@@ -290,7 +290,8 @@ def test_episode_page_shows_its_picture_and_plays_its_frames(browser, site, tmp_
     selected = browser.find_element("id", "episode-modes").get_attribute("data-selected")
     shown = browser.execute_script(
         "return Array.from(document.querySelectorAll('.topdown polyline'))"
-        ".filter(l => l.style.display !== 'none').map(l => l.dataset.mode + ':' + l.dataset.policy)")
+        ".filter(l => l.style.display !== 'none')"
+        ".map(l => l.dataset.mode + ':' + l.dataset.policy)")
     assert sorted(shown) == sorted(f"{selected}:{p.slug}" for p in entry.policies)
     # toggling a policy hides its line
     first = entry.policies[0].slug

@@ -7,9 +7,10 @@ generated on -> grid and caster -> the cells that see the target.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -17,8 +18,14 @@ from ..episodes.schema import Episode, EpisodeSetMetadata
 from ..errors import SosBenchError, did_you_mean
 from ..sim import SceneContext
 
-__all__ = ["EpisodeView", "load_scene_context", "episode_view", "load_episode_view",
-           "trajectory_overlays", "save_view_picture"]
+__all__ = [
+    "EpisodeView",
+    "episode_view",
+    "load_episode_view",
+    "load_scene_context",
+    "save_view_picture",
+    "trajectory_overlays",
+]
 
 
 @dataclass(frozen=True)

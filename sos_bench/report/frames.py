@@ -11,8 +11,14 @@ import numpy as np
 
 from ..sim import SceneContext
 
-__all__ = ["TrajectoryFrames", "render_frames", "display_depth", "sprite_image", "save_sprite",
-           "SPRITE_COLUMNS"]
+__all__ = [
+    "SPRITE_COLUMNS",
+    "TrajectoryFrames",
+    "display_depth",
+    "render_frames",
+    "save_sprite",
+    "sprite_image",
+]
 
 #: Frames per row of a sprite sheet (keeps sheets well under browsers' image size limits).
 SPRITE_COLUMNS = 20

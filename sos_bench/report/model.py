@@ -14,15 +14,24 @@ from __future__ import annotations
 
 import re
 from collections import Counter
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Mapping, Sequence
 
-from ..leaderboard import MODES, LeaderboardTable, SHA_PREFIX, leaderboard_table
+from ..leaderboard import MODES, SHA_PREFIX, LeaderboardTable, leaderboard_table
 from ..metrics import METRICS
 from ..results import Results, ResultsError
 
-__all__ = ["PolicyEntry", "EpisodeSetEntry", "group_results", "worst_rows", "outcome_counts",
-           "select_episodes", "slug", "MODE_LABELS", "OUTCOME_ORDER"]
+__all__ = [
+    "MODE_LABELS",
+    "OUTCOME_ORDER",
+    "EpisodeSetEntry",
+    "PolicyEntry",
+    "group_results",
+    "outcome_counts",
+    "select_episodes",
+    "slug",
+    "worst_rows",
+]
 
 MODE_LABELS = dict(MODES)
 #: Outcomes in the order tables list them (any other outcome follows, sorted).

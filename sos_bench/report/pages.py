@@ -7,15 +7,21 @@ from __future__ import annotations
 import html
 import json
 import re
-from typing import Mapping, Sequence
+from collections.abc import Mapping, Sequence
 
 from .. import __version__
 from ..leaderboard import FOOTNOTE, PRIVILEGED_TITLE, Cell, LeaderboardTable, block_cell
 from ..metrics import METRICS
 from .model import MODE_LABELS, EpisodeSetEntry, PolicyEntry, outcome_counts, worst_rows
 
-__all__ = ["page", "index_page", "policy_page", "episodes_page", "episode_page",
-           "markdown_inline"]
+__all__ = [
+    "episode_page",
+    "episodes_page",
+    "index_page",
+    "markdown_inline",
+    "page",
+    "policy_page",
+]
 
 esc = html.escape
 
@@ -152,7 +158,8 @@ def policy_page(entry: EpisodeSetEntry, policy: PolicyEntry, pages: Mapping[str,
             metrics = ('<table class="metrics"><thead><tr>' + "".join(
                 f"<th>{esc(c.metric.label)}</th>" for c in table.columns) + "</tr></thead><tbody>"
                 "<tr>" + "".join(_cell_html(cell, f"{c.mode}:{c.metric.key}")
-                                 for cell, c in zip(row.cells, table.columns)) + "</tr></tbody></table>")
+                                 for cell, c in zip(row.cells, table.columns))
+                + "</tr></tbody></table>")
         rows = policy.rows(mode)
         counts = outcome_counts(rows)
         outcomes = ("<table class=\"outcomes\"><thead><tr>" + "".join(
@@ -168,9 +175,9 @@ def policy_page(entry: EpisodeSetEntry, policy: PolicyEntry, pages: Mapping[str,
                            f'<th data-higher="{int(m.higher_is_better)}">{esc(m.label)}</th>'
                            for m in METRICS) + f"</tr></thead><tbody>{scene_rows}</tbody></table>")
         panels.append((mode, MODE_LABELS[mode],
-                       f"{metrics}<h3>Outcomes</h3>{outcomes}<h3>Worst episodes ({worst})</h3>"
+                       (f"{metrics}<h3>Outcomes</h3>{outcomes}<h3>Worst episodes ({worst})</h3>"
                        f"{_rows_table(worst_rows(rows, worst), pages)}"
-                       f"<h3>Per scene</h3>{scene_table}"))
+                       f"<h3>Per scene</h3>{scene_table}")))
     body = (f"<h1>{esc(policy.name)}</h1><p class=\"meta\">{esc(entry.title)}</p>"
             "<table class=\"facts\"><tbody>" + "".join(
                 f"<tr><th scope=\"row\">{esc(k)}</th><td>{esc(str(v))}</td></tr>"
@@ -197,9 +204,9 @@ def episodes_page(entry: EpisodeSetEntry, pages: Mapping[str, str]) -> str:
             lines.append(f"<tr><td>{_episode_link(eid, pages)}</td>"
                          f"<td>{esc(str(first['scene_id']))}</td>{cells}</tr>")
         panels.append((mode, MODE_LABELS[mode],
-                       '<table class="sortable all-episodes"><thead><tr><th data-sort-type="text">'
+                       ('<table class="sortable all-episodes"><thead><tr><th data-sort-type="text">'
                        f'Episode</th><th data-sort-type="text">Scene</th>{head}</tr></thead>'
-                       f"<tbody>{''.join(lines)}</tbody></table>"))
+                       f"<tbody>{''.join(lines)}</tbody></table>")))
     body = (f"<h1>Episodes: {esc(entry.title)}</h1><p class=\"meta\">SPL of each policy; the "
             "colour is the outcome (<span class=\"o-success\">success</span>, <span class="
             "\"o-timeout\">timeout</span>, <span class=\"o-collision\">collision</span>). Linked "
@@ -222,7 +229,8 @@ def episode_page(entry: EpisodeSetEntry, episode, *, picture: str, picture_size:
     lines = []
     for mode, by_policy in runs.items():
         for s, run in by_policy.items():
-            pts = " ".join(f"{t[0] * x + t[1]:.1f},{t[2] * y + t[3]:.1f}" for x, y, _yaw in run["poses"])
+            pts = " ".join(f"{t[0] * x + t[1]:.1f},{t[2] * y + t[3]:.1f}"
+                           for x, y, _yaw in run["poses"])
             lines.append(f'<polyline data-policy="{s}" data-mode="{mode}" stroke="{colours[s]}" '
                          f'points="{pts}"/>')
     svg = (f'<svg viewBox="0 0 {width} {height}" preserveAspectRatio="none">{"".join(lines)}'
@@ -245,11 +253,11 @@ def episode_page(entry: EpisodeSetEntry, episode, *, picture: str, picture_size:
                f"<td>{r['collisions']}</td>" if r else '<td colspan="6" class="missing">not '
                "evaluated</td>") + "</tr>" for p, r in rows)
         row_panels.append((mode, MODE_LABELS[mode],
-                           '<table class="sortable episode-rows"><thead><tr><th data-sort-type='
+                           ('<table class="sortable episode-rows"><thead><tr><th data-sort-type='
                            '"text">Method</th><th data-sort-type="text">Outcome</th><th data-'
                            'higher="0">Steps</th><th data-higher="0">Path (m)</th><th>SPL</th>'
                            '<th>SoftSPL</th><th data-higher="0">Collisions</th></tr></thead>'
-                           f"<tbody>{body}</tbody></table>"))
+                           f"<tbody>{body}</tbody></table>")))
     data = {"fps": fps, "frame": {"height": frame_size[0], "width": frame_size[1]},
             "world_to_pixel": list(world_to_pixel),
             "policies": [{"slug": p.slug, "name": p.name} for p in entry.policies],

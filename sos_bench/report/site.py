@@ -16,23 +16,21 @@ Episode pages need the episode file: the first of ``episodes_files``, the result
 from __future__ import annotations
 
 import hashlib
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
-from typing import Callable, Sequence
 
 import numpy as np
 
 from ..errors import SosBenchError, did_you_mean
 from ..io_utils import atomic_write_text
+from . import DEFAULT_FRAME_SIZE, DEFAULT_WORST
 from .model import EpisodeSetEntry, group_results, select_episodes, slug
 from .pages import episode_page, episodes_page, index_page, policy_page
 
-__all__ = ["ReportSite", "build_report", "find_episodes_file", "DEFAULT_WORST",
-           "DEFAULT_FRAME_SIZE", "PLAYER_FPS"]
+__all__ = ["PLAYER_FPS", "ReportSite", "build_report", "find_episodes_file"]
 
-DEFAULT_WORST = 3
-DEFAULT_FRAME_SIZE = 64
 PLAYER_FPS = 6.0
 ASSETS = ("report.css", "report.js")
 
@@ -134,7 +132,7 @@ def _episode_page(entry, view, trajectories, folder: Path, frame_size: int) -> s
             frames = sprites[key]
             runs.setdefault(mode, {})[policy.slug] = {
                 "poses": np.round(poses, 3).tolist(), "outcome": row["outcome"],
-                "sprite": f"episode-{name}/depth-{key}.png", "frames": int(len(poses)),
+                "sprite": f"episode-{name}/depth-{key}.png", "frames": len(poses),
                 "columns": min(len(poses), SPRITE_COLUMNS), "visible": frames.first_visible,
                 "target_pixel": [None if np.isnan(p).any() else np.round(p, 1).tolist()
                                  for p in frames.target_pixel]}

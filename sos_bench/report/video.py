@@ -3,14 +3,14 @@ side, the moment the target became visible marked (GIF via Pillow; MP4 via ffmpe
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 
 from ..errors import OutputError
 
-__all__ = ["write_episode_video", "VIDEO_SUFFIXES", "VIDEO_FPS"]
+__all__ = ["VIDEO_FPS", "VIDEO_SUFFIXES", "check_video_path", "write_episode_video"]
 
 VIDEO_SUFFIXES = (".gif", ".mp4")
 VIDEO_FPS = 5
@@ -18,6 +18,11 @@ VIDEO_FPS = 5
 HOLD_FRAMES = 5
 FFMPEG_HINT = ("writing .mp4 needs ffmpeg, which is not installed (Debian/Ubuntu: apt-get "
                "install ffmpeg); or write a .gif")
+
+
+def check_video_path(path) -> None:
+    """Raise OutputError unless ``path`` is a video this machine can write (suffix, ffmpeg)."""
+    _writer(Path(path), VIDEO_FPS)
 
 
 def _writer(path: Path, fps: int):
