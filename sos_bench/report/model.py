@@ -63,7 +63,9 @@ class PolicyEntry:
 
     @property
     def has_trajectories(self) -> bool:
-        return self.results.trajectories_path is not None
+        """Evaluated with --trajectories, and the trajectories file is beside the results."""
+        path = self.results.trajectories_path
+        return path is not None and path.exists()
 
     def rows(self, mode: str) -> list:
         return [r for r in self.results.rows if r["mode"] == mode]

@@ -72,8 +72,8 @@ def write_episode_video(view, overlays: Sequence, path, *, fps: int = VIDEO_FPS,
     poses = run.poses
 
     fig = plt.figure(figsize=(11.0, 5.0), dpi=80)
-    ax_top = fig.add_axes([0.04, 0.08, 0.52, 0.82])
-    ax_depth = fig.add_axes([0.62, 0.14, 0.34, 0.70])
+    ax_top = fig.add_axes((0.04, 0.08, 0.52, 0.82))
+    ax_depth = fig.add_axes((0.62, 0.14, 0.34, 0.70))
     new_top_down_axes(view.context.grid, ax=ax_top)
     draw_episode(ax_top, view.context.grid, view.episode, view.goal_set,
                  trajectories={o.label: o.poses[:, :2] for o in overlays})
