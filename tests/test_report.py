@@ -131,6 +131,35 @@ def _expected_cell(block, metric_key: str) -> str:
     return f"{stat['mean']:.{digits}f} [{stat['ci_low']:.{digits}f}, {stat['ci_high']:.{digits}f}]"
 
 
+VOID = {"img", "input", "meta", "link", "br", "polyline", "line", "circle"}
+
+
+def _unbalanced_tags(text: str) -> list:
+    """Tags closed out of order or never closed (the pages are written by hand)."""
+    from html.parser import HTMLParser
+
+    class Check(HTMLParser):
+        def __init__(self):
+            super().__init__()
+            self.stack, self.bad = [], []
+
+        def handle_starttag(self, tag, attrs):
+            if tag not in VOID:
+                self.stack.append(tag)
+
+        def handle_endtag(self, tag):
+            if tag in VOID:
+                return
+            if self.stack and self.stack[-1] == tag:
+                self.stack.pop()
+            else:
+                self.bad.append((tag, self.stack[-3:]))
+
+    check = Check()
+    check.feed(text)
+    return check.bad + check.stack
+
+
 def _markdown_rows(markdown: str) -> dict:
     rows = {}
     for line in markdown.splitlines():
@@ -165,6 +194,8 @@ def test_site_layout_and_episode_rule(site, evaluated):
     assert html.count("<tr>") >= 4 * len(MODES)
     text = site.index.read_text()
     assert "http://" not in text and "https://" not in text
+    for page in site.out.rglob("*.html"):
+        assert _unbalanced_tags(page.read_text()) == [], page
 
 
 def test_same_results_build_the_same_bytes(evaluated, site, tmp_path):
@@ -186,7 +217,7 @@ def test_refusals(evaluated, tmp_path):
     assert r.exit_code == 2 and "results file not found" in r.output
 
 
-def test_set_without_its_episode_file_gets_no_episode_pages(evaluated, tmp_path):
+def test_set_without_its_episode_file_gets_no_episode_pages(evaluated, tmp_path, browser):
     _episodes, paths = evaluated
     moved = []
     for p in paths:
@@ -201,6 +232,14 @@ def test_set_without_its_episode_file_gets_no_episode_pages(evaluated, tmp_path)
     assert any("--episodes FILE" in line for line in lines)
     again = build_report(moved, tmp_path / "site2", episodes_files=[_episodes])
     assert again.episode_pages > 0 and not again.skipped_sets
+    path = next((again.out / again.sets[0].key).glob("episode-*.html"))
+    page = path.read_text()
+    assert "No trajectories: evaluate with --trajectories" in page and "depth-frame" not in page
+    assert _unbalanced_tags(page) == []
+    _open(browser, path)  # a page without players still runs its tabs, without errors
+    browser.find_element("css selector", "#episode-modes button[data-tab=ncns]").click()
+    assert _visible_panel(browser, "#episode-modes") == ["ncns"]
+    assert _console_errors(browser) == []
 
 
 def test_cli_report_prints_the_index(evaluated, tmp_path):

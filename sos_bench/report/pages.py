@@ -240,7 +240,7 @@ def episode_page(entry: EpisodeSetEntry, episode, *, picture: str, picture_size:
     legend = "".join(
         f'<label><input type="checkbox" checked data-toggle-policy="{p.slug}">'
         f'<span class="swatch" style="background:{colours[p.slug]}"></span>{esc(p.name)}</label>'
-        for p in entry.policies if p.slug in colours)
+        for p in entry.policies if any(p.slug in by for by in runs.values()))
     ep = episode
     row_panels = []
     for mode in entry.modes:
@@ -263,7 +263,15 @@ def episode_page(entry: EpisodeSetEntry, episode, *, picture: str, picture_size:
             "policies": [{"slug": p.slug, "name": p.name} for p in entry.policies],
             "modes": runs}
     payload = json.dumps(data, separators=(",", ":")).replace("</", "<\\/")
-    no_runs = "" if any(runs.values()) else (
+    player = (
+        '<h3>Depth frames</h3><div class="player" data-loaded="0" data-frame="0">'
+        '<label>Policy <select id="player-policy"></select></label>'
+        '<div id="depth-frame" class="depth"><div class="target"></div></div>'
+        '<div class="timeline"><div class="visible-mark" style="display:none"></div>'
+        '<input type="range" id="frame-slider" min="0" max="0" value="0"></div>'
+        '<div class="controls"><button type="button" id="play">Play</button>'
+        '<span id="frame-label"></span></div><div id="player-status" class="status"></div>'
+        "</div>" if any(runs.values()) else
         '<p class="muted">No trajectories: evaluate with --trajectories to draw them and play '
         "their depth frames.</p>")
     body = (
@@ -275,15 +283,9 @@ def episode_page(entry: EpisodeSetEntry, episode, *, picture: str, picture_size:
         + _tabs(row_panels, "episode-modes", between=(
             '<div class="episode-layout"><div><div class="topdown">'
             f'<img src="{esc(picture)}" width="{width}" height="{height}" alt="top-down view">'
-            f'{svg}</div></div><div><div class="legend"><h3>Trajectories</h3>{legend}</div>'
-            f'{no_runs}<h3>Depth frames</h3><div class="player" data-loaded="0" data-frame="0">'
-            '<label>Policy <select id="player-policy"></select></label>'
-            '<div id="depth-frame" class="depth"><div class="target"></div></div>'
-            '<div class="timeline"><div class="visible-mark" style="display:none"></div>'
-            '<input type="range" id="frame-slider" min="0" max="0" value="0"></div>'
-            '<div class="controls"><button type="button" id="play">Play</button>'
-            '<span id="frame-label"></span></div><div id="player-status" class="status">'
-            "</div></div></div></div>"))
+            f'{svg}</div></div><div>'
+            + (f'<div class="legend"><h3>Trajectories</h3>{legend}</div>' if legend else "")
+            + f"{player}</div></div>"))
         + f'<script type="application/json" id="episode-data">{payload}</script>')
     return page(f"Episode {ep.episode_id}: {entry.title}", body, root="../",
                 nav=[("Leaderboard", f"../index.html#set-{entry.key}"),

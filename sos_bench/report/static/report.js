@@ -53,7 +53,7 @@ function setupSorting(root) {
 
 function setupEpisode() {
   var dataNode = document.getElementById("episode-data");
-  if (!dataNode) return;
+  if (!dataNode || !document.getElementById("depth-frame")) return;
   var data = JSON.parse(dataNode.textContent);
   var box = document.getElementById("episode-modes");
   var svg = document.querySelector(".topdown svg");
