@@ -266,9 +266,10 @@ FOOTNOTE = _footnote()
 
 
 def leaderboard_table(results: list[dict], *, modes=MODES,
-                      metrics=LEADERBOARD_METRICS) -> LeaderboardTable:
+                      metrics=None) -> LeaderboardTable:
     """The leaderboard of ``results`` (parsed results files) as cells, with the columns of
-    ``metrics`` in each of ``modes`` ((key, label) pairs); the markdown table is its default.
+    ``metrics`` (default: ``LEADERBOARD_METRICS``, read at call time) in each of ``modes``
+    ((key, label) pairs); the markdown table is the default.
 
     Raises:
         ResultsError (a ValueError): no results, a result lacking a needed key, or results that
@@ -290,7 +291,7 @@ def leaderboard_table(results: list[dict], *, modes=MODES,
                                        for sha, names in sorted(shas.items())))
     header = _header(results)
     named = sorted(zip(display_names(results), results), key=_sort_key)
-    columns = _columns(modes, metrics)
+    columns = _columns(modes, LEADERBOARD_METRICS if metrics is None else metrics)
     return LeaderboardTable(
         header=header, columns=columns,
         plain=_rows([(n, r) for n, r in named if not r["privileged"]], columns, bold_best=True),
