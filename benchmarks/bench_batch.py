@@ -37,8 +37,9 @@ def _env_rates(context, episodes, n: int) -> tuple[float, float]:
     actions = _random_actions(n, n)
 
     def sims():
-        return [EpisodeSim(context, ep, "cs", depth_resolution=(64, 64), max_steps=10**6)
-                for ep in eps]
+        return [
+            EpisodeSim(context, ep, "cs", depth_resolution=(64, 64), max_steps=10**6) for ep in eps
+        ]
 
     single = sims()
     t0 = time.perf_counter()
@@ -61,10 +62,13 @@ def _env_rates(context, episodes, n: int) -> tuple[float, float]:
 
 
 def _eval_rate(batch_size: int, out: Path) -> tuple[float, list]:
-    request = EvaluationRequest(policy="sos", policy_args={"batch_size": batch_size},
-                                episodes=load_recipe("sos-procedural-v1").split("test")
-                                .committed_path, modes=("cs", "cns", "ncns"),
-                                max_episodes_per_scene=EVAL_EPISODES_PER_SCENE)
+    request = EvaluationRequest(
+        policy="sos",
+        policy_args={"batch_size": batch_size},
+        episodes=load_recipe("sos-procedural-v1").split("test").committed_path,
+        modes=("cs", "cns", "ncns"),
+        max_episodes_per_scene=EVAL_EPISODES_PER_SCENE,
+    )
     t0 = time.perf_counter()
     results = evaluate(request, out, workers=1, progress=False)
     elapsed = time.perf_counter() - t0
@@ -81,20 +85,28 @@ def main() -> None:
     for n in (8, 32):
         single, batched = _env_rates(context, eps, n)
         rows.append([n, f"{single:,.0f}", f"{batched:,.0f}", f"{batched / single:.2f}"])
-    print_table(f"Batched vs per-episode env steps on {scene_id} (random actions, cs, 64x64, "
-                "one process)", ["episodes", "per-episode steps/s", "step_many steps/s",
-                                 "ratio"], rows)
+    print_table(
+        f"Batched vs per-episode env steps on {scene_id} (random actions, cs, 64x64, one process)",
+        ["episodes", "per-episode steps/s", "step_many steps/s", "ratio"],
+        rows,
+    )
 
     with tempfile.TemporaryDirectory() as tmp:
         _eval_rate(1, Path(tmp) / "warm.json")  # grids into the cache, torch imported
         single, rows_single = _eval_rate(1, Path(tmp) / "single.json")
         batched, rows_batched = _eval_rate(32, Path(tmp) / "batched.json")
     same = "yes" if rows_single == rows_batched else "NO"
-    print_table(f"evaluate --policy sos, {EVAL_EPISODES_PER_SCENE} test episodes per scene x 3 "
-                "modes, --workers 1 (grids cached)",
-                ["per episode (batch_size=1) episodes/s", "act_batch (32) episodes/s", "ratio",
-                 "same rows"],
-                [[f"{single:.2f}", f"{batched:.2f}", f"{batched / single:.2f}", same]])
+    print_table(
+        f"evaluate --policy sos, {EVAL_EPISODES_PER_SCENE} test episodes per scene x 3 "
+        "modes, --workers 1 (grids cached)",
+        [
+            "per episode (batch_size=1) episodes/s",
+            "act_batch (32) episodes/s",
+            "ratio",
+            "same rows",
+        ],
+        [[f"{single:.2f}", f"{batched:.2f}", f"{batched / single:.2f}", same]],
+    )
 
 
 if __name__ == "__main__":

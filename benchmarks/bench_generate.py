@@ -31,18 +31,41 @@ def main() -> None:
         total_eps += len(episodes)
         total_s += t_grid + t_sample
         caster = RayCaster.from_scene(scene)
-        gt_s = [median_seconds(lambda e=e: ground_truth(grid, caster, e.start_position[:2],
-                                                        e.target_position), 3)
-                for e in episodes[:6]]
+        gt_s = [
+            median_seconds(
+                lambda e=e: ground_truth(grid, caster, e.start_position[:2], e.target_position), 3
+            )
+            for e in episodes[:6]
+        ]
         fmm_s = median_seconds(lambda: distance_field(grid, episodes[0].start_position[:2]), 5)
-        rows.append([scene_arg, f"{grid.shape[0]}x{grid.shape[1]}", f"{t_grid:.2f}",
-                     f"{len(episodes) / t_sample:.1f}", f"{np.median(gt_s) * 1e3:.0f}",
-                     f"{fmm_s * 1e3:.0f}", f"{np.median(gt_s) / fmm_s:.2f}"])
-    print_table("Episode generation, one process (sos-procedural-v1 val scenes)",
-                ["scene", "grid", "grid s", "episodes/s (sampling)", "ground truth ms/episode",
-                 "full-grid FMM ms", "ratio (goal <= 3)"], rows)
-    print(f"\nOverall, grid included: {total_eps / total_s:.2f} episodes/s per core "
-          f"({total_eps} episodes in {total_s:.1f} s)")
+        rows.append(
+            [
+                scene_arg,
+                f"{grid.shape[0]}x{grid.shape[1]}",
+                f"{t_grid:.2f}",
+                f"{len(episodes) / t_sample:.1f}",
+                f"{np.median(gt_s) * 1e3:.0f}",
+                f"{fmm_s * 1e3:.0f}",
+                f"{np.median(gt_s) / fmm_s:.2f}",
+            ]
+        )
+    print_table(
+        "Episode generation, one process (sos-procedural-v1 val scenes)",
+        [
+            "scene",
+            "grid",
+            "grid s",
+            "episodes/s (sampling)",
+            "ground truth ms/episode",
+            "full-grid FMM ms",
+            "ratio (goal <= 3)",
+        ],
+        rows,
+    )
+    print(
+        f"\nOverall, grid included: {total_eps / total_s:.2f} episodes/s per core "
+        f"({total_eps} episodes in {total_s:.1f} s)"
+    )
 
 
 if __name__ == "__main__":

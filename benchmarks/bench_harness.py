@@ -52,10 +52,12 @@ def main() -> None:
         t_render = time.perf_counter() - t0
         harness, render = steps / t_harness, len(poses) / t_render
         rows.append([mode, f"{harness:,.0f}", f"{render:,.0f}", f"{harness / render:.2f}"])
-    print_table(f"Harness vs render-only on {scene_id} ({EPISODES} episodes of `random`, "
-                "128x128, one process)",
-                ["mode", "harness steps/s", "render-only frames/s (same poses)",
-                 "ratio (goal >= 0.8)"], rows)
+    print_table(
+        f"Harness vs render-only on {scene_id} ({EPISODES} episodes of `random`, "
+        "128x128, one process)",
+        ["mode", "harness steps/s", "render-only frames/s (same poses)", "ratio (goal >= 0.8)"],
+        rows,
+    )
 
 
 if __name__ == "__main__":

@@ -25,8 +25,9 @@ def main() -> None:
     rng = np.random.default_rng(0)
     rows, cols = np.nonzero(grid.free)
     pick = rng.integers(len(rows), size=FRAMES)
-    poses = np.column_stack([grid.cell_centers(rows[pick], cols[pick]),
-                             rng.uniform(0, 2 * np.pi, FRAMES)])
+    poses = np.column_stack(
+        [grid.cell_centers(rows[pick], cols[pick]), rng.uniform(0, 2 * np.pi, FRAMES)]
+    )
     caster = RayCaster.from_scene(scene)
     table = []
     for size in (64, 128, 256):
@@ -51,11 +52,20 @@ def main() -> None:
             ours_fps.append(best_rate(ours, FRAMES, repeats=3))
             raw_fps.append(best_rate(raw, FRAMES, repeats=3))
         o_fps, r_fps = float(np.median(ours_fps)), float(np.median(raw_fps))
-        table.append([f"{size}x{size}", f"{o_fps:,.0f}", f"{r_fps:,.0f}", f"{o_fps / r_fps:.2f}",
-                      f"{o_fps * size * size / 1e6:.1f}"])
-    print_table(f"Depth rendering on {SCENE} ({scene.triangle_count} triangles), one process",
-                ["resolution", "sos-bench frames/s", "raw embreex frames/s", "ratio",
-                 "Mrays/s"], table)
+        table.append(
+            [
+                f"{size}x{size}",
+                f"{o_fps:,.0f}",
+                f"{r_fps:,.0f}",
+                f"{o_fps / r_fps:.2f}",
+                f"{o_fps * size * size / 1e6:.1f}",
+            ]
+        )
+    print_table(
+        f"Depth rendering on {SCENE} ({scene.triangle_count} triangles), one process",
+        ["resolution", "sos-bench frames/s", "raw embreex frames/s", "ratio", "Mrays/s"],
+        table,
+    )
 
     # G for targets in a ~20 m scene
     big = load_scene(pick_scene_near(20.0))
@@ -66,17 +76,23 @@ def main() -> None:
     for k in rng.integers(len(rows), size=5):
         xy = big_grid.cell_centers(rows[k], cols[k])
         targets.append([xy[0], xy[1], 1.0])
-    secs = [median_seconds(lambda t=t: candidate_set(big_grid, big_caster, np.array(t)), 3)
-            for t in targets]
+    secs = [
+        median_seconds(lambda t=t: candidate_set(big_grid, big_caster, np.array(t)), 3)
+        for t in targets
+    ]
     sizes = [int(candidate_set(big_grid, big_caster, np.array(t)).sum()) for t in targets]
     ext = big.bounds[1] - big.bounds[0]
     grid_s = median_seconds(lambda: compute_grid(big), 3)
-    print_table(f"Candidate set G on {big.source} ({ext[0]:.1f} x {ext[1]:.1f} m, "
-                f"{big_grid.free.sum():,} navigable cells)",
-                ["quantity", "value"],
-                [["time to compute G (median of 5 targets)", f"{np.median(secs) * 1e3:.1f} ms"],
-                 ["|G| (median)", f"{int(np.median(sizes)):,} cells"],
-                 ["time to compute the grid", f"{grid_s * 1e3:.0f} ms"]])
+    print_table(
+        f"Candidate set G on {big.source} ({ext[0]:.1f} x {ext[1]:.1f} m, "
+        f"{big_grid.free.sum():,} navigable cells)",
+        ["quantity", "value"],
+        [
+            ["time to compute G (median of 5 targets)", f"{np.median(secs) * 1e3:.1f} ms"],
+            ["|G| (median)", f"{int(np.median(sizes)):,} cells"],
+            ["time to compute the grid", f"{grid_s * 1e3:.0f} ms"],
+        ],
+    )
 
 
 def pick_scene_near(side: float) -> str:

@@ -31,8 +31,10 @@ from .common import grid_and_episodes, median_seconds, print_table
 
 SCENES = 4
 EPISODES = 15
-REAL = ["aws_small_house_3d/small_house_collision.glb",
-        "aws_hospital_3d/hospital_floor1_collision.glb"]
+REAL = [
+    "aws_small_house_3d/small_house_collision.glb",
+    "aws_hospital_3d/hospital_floor1_collision.glb",
+]
 REAL_EPISODES = 8
 REPEATS = 2
 HM3D_SCENES, HM3D_EPISODES = 800, 10_000
@@ -50,8 +52,9 @@ def _generate(executor, out: Path) -> tuple[float, float]:
     split = load_recipe("sos-procedural-v1").split("val")
     jobs = scene_jobs(list(split.scenes[:SCENES]), EPISODES, 0, "bench", SamplingParameters())
     c0, t0 = _cpu_seconds(), time.perf_counter()
-    generate_episode_set(jobs, out, executor=executor, cache=CacheSettings(enabled=False),
-                         progress=False)
+    generate_episode_set(
+        jobs, out, executor=executor, cache=CacheSettings(enabled=False), progress=False
+    )
     return time.perf_counter() - t0, _cpu_seconds() - c0
 
 
@@ -97,18 +100,31 @@ def main() -> None:
         if label not in med:
             rows.append([label, "-", "-", "-", "-", 'not installed: pip install "sos-bench[ray]"'])
             continue
-        per_cpu = (f"{n / float(np.median(cpu[label])):.2f}" if not label.startswith("ray")
-                   else "-")
-        rows.append([label + (f" (+{t_init:.1f} s runtime start)" if label.startswith("ray")
-                              else ""),
-                     f"{med[label]:.1f}", f"{n / med[label]:.2f}", per_cpu,
-                     f"{med['local, 1 worker'] / med[label]:.2f}",
-                     f"{med['local, 2 workers'] / med[label]:.2f}"])
-    print_table(f"Generation, {SCENES} sos-procedural-v1 val scenes x {EPISODES} episodes "
-                f"({n} episodes, grid cache off, {os.cpu_count()} cores, median of {REPEATS} "
-                "interleaved runs)",
-                ["executor", "wall s", "episodes/s", "episodes per CPU-second",
-                 "speed-up vs 1 worker", "ratio to local, 2 workers"], rows)
+        per_cpu = f"{n / float(np.median(cpu[label])):.2f}" if not label.startswith("ray") else "-"
+        rows.append(
+            [
+                label + (f" (+{t_init:.1f} s runtime start)" if label.startswith("ray") else ""),
+                f"{med[label]:.1f}",
+                f"{n / med[label]:.2f}",
+                per_cpu,
+                f"{med['local, 1 worker'] / med[label]:.2f}",
+                f"{med['local, 2 workers'] / med[label]:.2f}",
+            ]
+        )
+    print_table(
+        f"Generation, {SCENES} sos-procedural-v1 val scenes x {EPISODES} episodes "
+        f"({n} episodes, grid cache off, {os.cpu_count()} cores, median of {REPEATS} "
+        "interleaved runs)",
+        [
+            "executor",
+            "wall s",
+            "episodes/s",
+            "episodes per CPU-second",
+            "speed-up vs 1 worker",
+            "ratio to local, 2 workers",
+        ],
+        rows,
+    )
     print(f"\nSame bytes from every executor and run: {'yes' if len(digests) == 1 else 'NO'}")
     per_core = n / float(np.median(cpu["local, 1 worker"]))
 
@@ -121,27 +137,41 @@ def main() -> None:
             real_rows.append([rel, "-", "-", "-", "scene file missing"])
             continue
         scene = load_scene(str(path))
-        grid, episodes, t_grid, t_sample = grid_and_episodes(scene, REAL_EPISODES,
-                                                             clock=time.process_time)
+        grid, episodes, t_grid, t_sample = grid_and_episodes(
+            scene, REAL_EPISODES, clock=time.process_time
+        )
         rate = len(episodes) / t_sample
         rates[scene.scene_id] = rate
         with tempfile.TemporaryDirectory(prefix="sos-bench-cache-") as cache_root:
             settings = CacheSettings(root=cache_root)
             cached_grid(scene, settings=settings)  # store
             t_load = median_seconds(lambda: cached_grid(scene, settings=settings), 5)
-        real_rows.append([scene.scene_id, f"{grid.shape[0]}x{grid.shape[1]}",
-                          f"{scene.triangle_count:,}", f"{rate:.2f}",
-                          f"{t_grid:.2f} s / {t_load * 1e3:.0f} ms"])
-    print_table("Per-core sampling rate on real buildings (one process, CPU time, grid excluded)",
-                ["scene", "grid", "triangles", "episodes/s", "grid: compute / cached load"],
-                real_rows)
+        real_rows.append(
+            [
+                scene.scene_id,
+                f"{grid.shape[0]}x{grid.shape[1]}",
+                f"{scene.triangle_count:,}",
+                f"{rate:.2f}",
+                f"{t_grid:.2f} s / {t_load * 1e3:.0f} ms",
+            ]
+        )
+    print_table(
+        "Per-core sampling rate on real buildings (one process, CPU time, grid excluded)",
+        ["scene", "grid", "triangles", "episodes/s", "grid: compute / cached load"],
+        real_rows,
+    )
 
     total = HM3D_SCENES * HM3D_EPISODES
-    ext = [[name, f"{rate:.2f}", f"{total / rate / 3600:,.0f}",
-            f"{total / rate / 3600 / 64:,.1f}"] for name, rate in rates.items()]
-    print_table(f"Extrapolation: {HM3D_SCENES} scenes x {HM3D_EPISODES:,} episodes "
-                f"({total:,} episodes) at a measured per-core rate",
-                ["per-core rate from", "episodes/s/core", "CPU-hours", "hours on 64 cores"], ext)
+    ext = [
+        [name, f"{rate:.2f}", f"{total / rate / 3600:,.0f}", f"{total / rate / 3600 / 64:,.1f}"]
+        for name, rate in rates.items()
+    ]
+    print_table(
+        f"Extrapolation: {HM3D_SCENES} scenes x {HM3D_EPISODES:,} episodes "
+        f"({total:,} episodes) at a measured per-core rate",
+        ["per-core rate from", "episodes/s/core", "CPU-hours", "hours on 64 cores"],
+        ext,
+    )
 
 
 if __name__ == "__main__":

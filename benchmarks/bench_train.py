@@ -35,8 +35,9 @@ def _make_env():
 
     import sos_bench.learn.envs  # noqa: F401
 
-    return gym.make("sos_bench.learn.envs:sos/Inspection-v1", episodes=_episodes(),
-                    depth_resolution=(64, 64))
+    return gym.make(
+        "sos_bench.learn.envs:sos/Inspection-v1", episodes=_episodes(), depth_resolution=(64, 64)
+    )
 
 
 def env_breakdown() -> dict:
@@ -67,8 +68,14 @@ def env_breakdown() -> dict:
         total = time.perf_counter() - t0
     finally:
         envs_module.rewards.inspection_reward_terms = original
-    poses = np.array([[e.start_position[0], e.start_position[1], e.start_yaw]
-                      for e in env._episodes if e.scene_id == env.episode.scene_id][:1] * 500)
+    poses = np.array(
+        [
+            [e.start_position[0], e.start_position[1], e.start_yaw]
+            for e in env._episodes
+            if e.scene_id == env.episode.scene_id
+        ][:1]
+        * 500
+    )
     render = env.sim.camera.render
     t0 = time.perf_counter()
     for p in poses:
@@ -89,8 +96,16 @@ def ppo_rate(vec_env: str, threads: int, epochs: int) -> dict:
     torch.set_num_threads(threads)
     cls = {"DummyVecEnv": DummyVecEnv, "SubprocVecEnv": SubprocVecEnv}[vec_env]
     venv = cls([_make_env for _ in range(ENVS)])
-    model = PPO("MultiInputPolicy", venv, n_steps=N_STEPS, batch_size=256, n_epochs=epochs,
-                seed=0, device="cpu", policy_kwargs=ppo_policy_kwargs())
+    model = PPO(
+        "MultiInputPolicy",
+        venv,
+        n_steps=N_STEPS,
+        batch_size=256,
+        n_epochs=epochs,
+        seed=0,
+        device="cpu",
+        policy_kwargs=ppo_policy_kwargs(),
+    )
     times = {"collect": 0.0}
 
     class Timer(BaseCallback):
@@ -121,25 +136,47 @@ def main() -> None:
     base = runs[0][1]
     env_total = STEPS * env["step"]
     share = lambda s: f"{100 * s / base['total']:.0f} %"  # noqa: E731
-    rows = [["PPO env steps/s (collection + updates)", f"{base['rate']:,.0f}"],
-            ["env steps/s alone (random actions)", f"{1 / env['step']:,.0f}"],
-            ["share of wall time: collection", share(base["collect"])],
-            ["  of which rendering (64x64)", share(STEPS * env["render"])],
-            ["  of which the reward", share(STEPS * env["reward"])],
-            ["  of which the rest of the env step (motion, collision, visibility)",
-             share(env_total - STEPS * (env["render"] + env["reward"]))],
-            ["  of which the network forward pass and buffers",
-             share(max(0.0, base["collect"] - env_total))],
-            ["share of wall time: PPO update (4 epochs, batch 256)",
-             share(base["total"] - base["collect"])]]
-    print_table(f"PPO training throughput, where the time goes ({ENVS} envs, DummyVecEnv, "
-                f"1 torch thread, 64x64 depth, {STEPS} steps)", ["quantity", "value"], rows)
-    rows = [[vec, threads, epochs, f"{r['rate']:,.0f}", f"{r['rate'] / base['rate']:.2f}",
-             f"{100 * r['collect'] / r['total']:.0f} %"]
-            for (vec, threads, epochs), r in runs]
-    print_table(f"PPO env steps/s by setting (same run, {ENVS} envs, 64x64, {STEPS} steps each)",
-                ["vector env", "torch threads", "epochs", "steps/s", "vs first row",
-                 "collection share"], rows)
+    rows = [
+        ["PPO env steps/s (collection + updates)", f"{base['rate']:,.0f}"],
+        ["env steps/s alone (random actions)", f"{1 / env['step']:,.0f}"],
+        ["share of wall time: collection", share(base["collect"])],
+        ["  of which rendering (64x64)", share(STEPS * env["render"])],
+        ["  of which the reward", share(STEPS * env["reward"])],
+        [
+            "  of which the rest of the env step (motion, collision, visibility)",
+            share(env_total - STEPS * (env["render"] + env["reward"])),
+        ],
+        [
+            "  of which the network forward pass and buffers",
+            share(max(0.0, base["collect"] - env_total)),
+        ],
+        [
+            "share of wall time: PPO update (4 epochs, batch 256)",
+            share(base["total"] - base["collect"]),
+        ],
+    ]
+    print_table(
+        f"PPO training throughput, where the time goes ({ENVS} envs, DummyVecEnv, "
+        f"1 torch thread, 64x64 depth, {STEPS} steps)",
+        ["quantity", "value"],
+        rows,
+    )
+    rows = [
+        [
+            vec,
+            threads,
+            epochs,
+            f"{r['rate']:,.0f}",
+            f"{r['rate'] / base['rate']:.2f}",
+            f"{100 * r['collect'] / r['total']:.0f} %",
+        ]
+        for (vec, threads, epochs), r in runs
+    ]
+    print_table(
+        f"PPO env steps/s by setting (same run, {ENVS} envs, 64x64, {STEPS} steps each)",
+        ["vector env", "torch threads", "epochs", "steps/s", "vs first row", "collection share"],
+        rows,
+    )
 
 
 if __name__ == "__main__":

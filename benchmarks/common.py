@@ -50,6 +50,7 @@ def grid_and_episodes(scene, episodes: int, clock=time.perf_counter):
     grid = compute_grid(scene)
     t_grid = time.perf_counter() - t0
     t0 = clock()
-    drawn, _ = sample_scene_episodes(scene, grid, episodes, np.random.SeedSequence(0), "bench",
-                                     SamplingParameters())
+    drawn, _ = sample_scene_episodes(
+        scene, grid, episodes, np.random.SeedSequence(0), "bench", SamplingParameters()
+    )
     return grid, drawn, t_grid, clock() - t0

@@ -7,13 +7,21 @@ import platform
 import sys
 import time
 
-BENCHMARKS = ["benchmarks.bench_render", "benchmarks.bench_generate", "benchmarks.bench_harness", "benchmarks.bench_batch",
-              "benchmarks.bench_train", "benchmarks.bench_scale"]
+BENCHMARKS = [
+    "benchmarks.bench_render",
+    "benchmarks.bench_generate",
+    "benchmarks.bench_harness",
+    "benchmarks.bench_batch",
+    "benchmarks.bench_train",
+    "benchmarks.bench_scale",
+]
 
 
 def main() -> None:
-    print(f"# sos-bench benchmarks ({time.strftime('%Y-%m-%d')}, Python {platform.python_version()}, "
-          f"{platform.machine()})")
+    print(
+        f"# sos-bench benchmarks ({time.strftime('%Y-%m-%d')}, Python {platform.python_version()}, "
+        f"{platform.machine()})"
+    )
     only = sys.argv[1:]
     for name in BENCHMARKS:
         if only and not any(o in name for o in only):

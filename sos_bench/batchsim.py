@@ -59,9 +59,13 @@ def _settle(sims: Sequence[EpisodeSim]) -> list[dict]:
             verdicts[k] = sim.target_observable()
     for members in by_context.values():
         context = sims[members[0]].context
-        seen = observable(context.caster, np.stack([sims[k].pose for k in members]),
-                          np.stack([sims[k].target_position for k in members]),
-                          float(context.grid.floor_height), context.spec)
+        seen = observable(
+            context.caster,
+            np.stack([sims[k].pose for k in members]),
+            np.stack([sims[k].target_position for k in members]),
+            float(context.grid.floor_height),
+            context.spec,
+        )
         for k, verdict in zip(members, seen):
             verdicts[k] = bool(verdict)
     return [sim.settle(verdict) for sim, verdict in zip(sims, verdicts)]

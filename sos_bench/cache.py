@@ -65,8 +65,9 @@ class CacheSettings:
     def from_env(cls, *, disable: bool = False) -> "CacheSettings":
         """The settings of this process: ``disable`` (``--no-cache``), SOS_BENCH_NO_CACHE and
         SOS_BENCH_CACHE."""
-        return cls(enabled=not disable and not _env_disabled(),
-                   root=os.environ.get(ENV_DIR) or None)
+        return cls(
+            enabled=not disable and not _env_disabled(), root=os.environ.get(ENV_DIR) or None
+        )
 
     @property
     def directory(self) -> Path:
@@ -79,6 +80,7 @@ DISABLED = CacheSettings(enabled=False)
 # --------------------------------------------------------------------------------------------
 # Keys
 # --------------------------------------------------------------------------------------------
+
 
 def spec_digest(spec) -> str:
     return hashlib.sha256(json.dumps(spec.to_dict(), sort_keys=True).encode()).hexdigest()
@@ -109,9 +111,15 @@ def grid_key(scene, spec=None) -> str:
     """The cache key of ``compute_grid(scene, spec)`` (hex sha256; see the module docstring)."""
     from .spec import DEFAULT_SPEC
 
-    data = {"kind": "grid", "format": CACHE_FORMAT_VERSION, "scene_sha256": scene.sha256,
-            "mesh_sha256": scene.mesh_sha256(), "floor_height": float(scene.floor_height).hex(),
-            "spec": spec_digest(spec or DEFAULT_SPEC), **_code_and_libraries()}
+    data = {
+        "kind": "grid",
+        "format": CACHE_FORMAT_VERSION,
+        "scene_sha256": scene.sha256,
+        "mesh_sha256": scene.mesh_sha256(),
+        "floor_height": float(scene.floor_height).hex(),
+        "spec": spec_digest(spec or DEFAULT_SPEC),
+        **_code_and_libraries(),
+    }
     return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()
 
 
@@ -122,6 +130,7 @@ def grid_path(settings: CacheSettings, key: str) -> Path:
 # --------------------------------------------------------------------------------------------
 # Grids
 # --------------------------------------------------------------------------------------------
+
 
 def cached_grid(scene, spec=None, *, settings: CacheSettings | None = None):
     """``compute_grid(scene, spec)``, through the cache (settings default: ``from_env()``)."""
@@ -158,14 +167,26 @@ def _load_grid(path: Path, key: str, scene, spec):
     except Exception:  # corrupt, truncated, not a zip, missing arrays: recompute and rewrite
         return None
     shape = arrays["free"].shape
-    if (len(shape) != 2 or any(a.shape != shape or a.dtype != dtype
-                               for (name, dtype), a in zip(_GRID_ARRAYS.items(), arrays.values()))
-            or origin.shape != (2,) or origin.dtype != np.float64
-            or resolution != float(spec.grid_resolution)
-            or floor_height != float(scene.floor_height)):
+    if (
+        len(shape) != 2
+        or any(
+            a.shape != shape or a.dtype != dtype
+            for (name, dtype), a in zip(_GRID_ARRAYS.items(), arrays.values())
+        )
+        or origin.shape != (2,)
+        or origin.dtype != np.float64
+        or resolution != float(spec.grid_resolution)
+        or floor_height != float(scene.floor_height)
+    ):
         return None
-    return Grid(free=arrays["free"], occupied=arrays["occupied"], floor=arrays["floor"],
-                resolution=resolution, origin=origin, floor_height=floor_height)
+    return Grid(
+        free=arrays["free"],
+        occupied=arrays["occupied"],
+        floor=arrays["floor"],
+        resolution=resolution,
+        origin=origin,
+        floor_height=floor_height,
+    )
 
 
 _warned_unwritable = False
@@ -176,24 +197,33 @@ def _store_grid(path: Path, key: str, grid) -> None:
     from .io_utils import atomic_write_bytes
 
     buf = io.BytesIO()
-    np.savez_compressed(buf, key=np.str_(key), free=grid.free, occupied=grid.occupied,
-                        floor=grid.floor,
-                        resolution=np.float64(grid.resolution),
-                        origin=np.asarray(grid.origin, dtype=np.float64),
-                        floor_height=np.float64(grid.floor_height))
+    np.savez_compressed(
+        buf,
+        key=np.str_(key),
+        free=grid.free,
+        occupied=grid.occupied,
+        floor=grid.floor,
+        resolution=np.float64(grid.resolution),
+        origin=np.asarray(grid.origin, dtype=np.float64),
+        floor_height=np.float64(grid.floor_height),
+    )
     try:
         atomic_write_bytes(path, buf.getvalue())
     except OSError as err:
         if not _warned_unwritable:
-            warnings.warn(f"sos-bench cache {path.parent} is not writable ({err}); grids are "
-                          f"recomputed every time (set {ENV_DIR} or use --no-cache)",
-                          RuntimeWarning, stacklevel=3)
+            warnings.warn(
+                f"sos-bench cache {path.parent} is not writable ({err}); grids are "
+                f"recomputed every time (set {ENV_DIR} or use --no-cache)",
+                RuntimeWarning,
+                stacklevel=3,
+            )
             _warned_unwritable = True
 
 
 # --------------------------------------------------------------------------------------------
 # `sos-bench cache info | clear`
 # --------------------------------------------------------------------------------------------
+
 
 def _entries(directory: Path) -> list[Path]:
     grids = directory / "grids"
@@ -206,9 +236,12 @@ def cache_info(directory=None) -> dict:
     """{path, entries, bytes, enabled} of the cache folder (default: ``default_cache_dir()``)."""
     directory = Path(directory) if directory else default_cache_dir()
     files = [p for p in _entries(directory) if p.suffix == ".npz" and not p.name.startswith(".")]
-    return {"path": str(directory), "entries": len(files),
-            "bytes": sum(p.stat().st_size for p in _entries(directory)),
-            "enabled": not _env_disabled()}
+    return {
+        "path": str(directory),
+        "entries": len(files),
+        "bytes": sum(p.stat().st_size for p in _entries(directory)),
+        "enabled": not _env_disabled(),
+    }
 
 
 def clear_cache(directory=None) -> dict:

@@ -32,8 +32,15 @@ class DepthCamera:
     ``render(poses)`` takes float [N, 3] poses (x, y, yaw) and returns float32 [N, H, W].
     """
 
-    def __init__(self, scene, spec: Spec = DEFAULT_SPEC, *, width: int | None = None,
-                 height: int | None = None, caster: RayCaster | None = None):
+    def __init__(
+        self,
+        scene,
+        spec: Spec = DEFAULT_SPEC,
+        *,
+        width: int | None = None,
+        height: int | None = None,
+        caster: RayCaster | None = None,
+    ):
         self.spec = spec
         self.width = int(width if width is not None else spec.image_width)
         self.height = int(height if height is not None else spec.image_height)
@@ -63,7 +70,7 @@ class DepthCamera:
         per_call = max(1, _MAX_RAYS_PER_CALL // pixels)
         max_depth = np.float32(self.spec.max_depth)
         for start in range(0, n, per_call):
-            chunk = poses[start:start + per_call]
+            chunk = poses[start : start + per_call]
             d = self.directions(chunk[:, 2]).reshape(-1, 3)
             o = np.empty_like(d)
             o[:, 0] = np.repeat(chunk[:, 0].astype(np.float32), pixels)
@@ -71,7 +78,7 @@ class DepthCamera:
             o[:, 2] = np.float32(self.eye_z)
             t = self.caster._scene.run(o, d, query="DISTANCE")
             np.minimum(t, max_depth, out=t)
-            out[start:start + len(chunk)] = t.reshape(len(chunk), pixels)
+            out[start : start + len(chunk)] = t.reshape(len(chunk), pixels)
         return out.reshape(n, self.height, self.width)
 
     def project(self, poses, points) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -25,16 +25,19 @@ from .spec import DEFAULT_SPEC, Spec
 __all__ = ["SceneContext", "scene_grid"]
 
 
-def scene_grid(scene: Scene, spec: Spec = DEFAULT_SPEC, *,
-               cache: CacheSettings | None = None) -> Grid:
+def scene_grid(
+    scene: Scene, spec: Spec = DEFAULT_SPEC, *, cache: CacheSettings | None = None
+) -> Grid:
     """``compute_grid(scene, spec)``, read from or stored in the cache when ``cache`` is given
     (``CacheSettings``; None: no cache). Raises NoFreeSpaceError when no cell is navigable."""
-    grid = compute_grid(scene, spec) if cache is None else cached_grid(scene, spec,
-                                                                       settings=cache)
+    grid = compute_grid(scene, spec) if cache is None else cached_grid(scene, spec, settings=cache)
     if not grid.free.any():
-        raise NoFreeSpaceError(scene.source, "no navigable cell after eroding free space by the "
-                               "agent radius; check the floor height and the up axis (sos-bench "
-                               "scenes info SCENE --floor-height Z --up y|z)")
+        raise NoFreeSpaceError(
+            scene.source,
+            "no navigable cell after eroding free space by the "
+            "agent radius; check the floor height and the up axis (sos-bench "
+            "scenes info SCENE --floor-height Z --up y|z)",
+        )
     return grid
 
 
@@ -50,8 +53,15 @@ class SceneContext:
     _cameras: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     @classmethod
-    def load(cls, source: str, spec: Spec = DEFAULT_SPEC, *, cache: CacheSettings | None = None,
-             up: str | None = None, floor_height: float | None = None) -> SceneContext:
+    def load(
+        cls,
+        source: str,
+        spec: Spec = DEFAULT_SPEC,
+        *,
+        cache: CacheSettings | None = None,
+        up: str | None = None,
+        floor_height: float | None = None,
+    ) -> SceneContext:
         """The context of the SCENE argument ``source`` (``scenes.load_scene``: a mesh file, a
         ROS map YAML or procedural:SEED; ``up`` and ``floor_height`` apply to mesh files).
         cache: the grid cache to read and fill (None: compute the grid)."""
@@ -59,18 +69,24 @@ class SceneContext:
         return cls.from_scene(scene, spec, cache=cache)
 
     @classmethod
-    def from_scene(cls, scene: Scene, spec: Spec = DEFAULT_SPEC, *,
-                   cache: CacheSettings | None = None) -> SceneContext:
+    def from_scene(
+        cls, scene: Scene, spec: Spec = DEFAULT_SPEC, *, cache: CacheSettings | None = None
+    ) -> SceneContext:
         """The context of a Scene already loaded (cache as in ``load``)."""
-        return cls(scene=scene, grid=scene_grid(scene, spec, cache=cache),
-                   caster=RayCaster.from_scene(scene), spec=spec)
+        return cls(
+            scene=scene,
+            grid=scene_grid(scene, spec, cache=cache),
+            caster=RayCaster.from_scene(scene),
+            spec=spec,
+        )
 
     def camera(self, height: int = 128, width: int = 128) -> DepthCamera:
         """The cached DepthCamera rendering height x width images."""
         key = (int(height), int(width))
         cam = self._cameras.get(key)
         if cam is None:
-            cam = DepthCamera(self.scene, self.spec, width=key[1], height=key[0],
-                              caster=self.caster)
+            cam = DepthCamera(
+                self.scene, self.spec, width=key[1], height=key[0], caster=self.caster
+            )
             self._cameras[key] = cam
         return cam

@@ -32,8 +32,15 @@ import numpy as np
 from .grid import Grid
 
 __all__ = [
-    "TOUCH_EPS", "CONTACT_BACKOFF", "segments_are_free", "segments_are_free_cells",
-    "segment_is_free", "polyline_is_free", "first_contact", "first_contact_face", "to_cells",
+    "TOUCH_EPS",
+    "CONTACT_BACKOFF",
+    "segments_are_free",
+    "segments_are_free_cells",
+    "segment_is_free",
+    "polyline_is_free",
+    "first_contact",
+    "first_contact_face",
+    "to_cells",
 ]
 
 TOUCH_EPS = 1e-9
@@ -53,13 +60,15 @@ def to_cells(grid: Grid, xy) -> np.ndarray:
 # --------------------------------------------------------------------------------------------
 # the segment test
 
+
 def segments_are_free_cells(grid: Grid, a, b) -> np.ndarray:
     """bool [N]: segments a[k] -> b[k] in cell units (float64 [N, 2], or a single [2] point:
     (0, 0) is the outer corner of cell [0, 0], x along columns) touch only free cells."""
     a = np.asarray(a, dtype=np.float64)
     b = np.asarray(b, dtype=np.float64)
-    a, b = np.broadcast_arrays(a.reshape(-1, 2) if a.ndim == 1 else a,
-                               b.reshape(-1, 2) if b.ndim == 1 else b)
+    a, b = np.broadcast_arrays(
+        a.reshape(-1, 2) if a.ndim == 1 else a, b.reshape(-1, 2) if b.ndim == 1 else b
+    )
     n = len(a)
     out = np.zeros(n, dtype=bool)
     if n == 0:
@@ -68,8 +77,7 @@ def segments_are_free_cells(grid: Grid, a, b) -> np.ndarray:
     h, w = grid.shape
     lo = np.minimum(a, b)
     hi = np.maximum(a, b)
-    inside = ((lo[:, 0] > eps) & (lo[:, 1] > eps) & (hi[:, 0] < w - eps)
-              & (hi[:, 1] < h - eps))
+    inside = (lo[:, 0] > eps) & (lo[:, 1] > eps) & (hi[:, 0] < w - eps) & (hi[:, 1] < h - eps)
     idx = np.flatnonzero(inside)
     if len(idx) == 0:
         return out
@@ -147,6 +155,7 @@ def polyline_is_free(grid: Grid, points) -> bool:
 # --------------------------------------------------------------------------------------------
 # first contact
 
+
 def _raw_contact(grid: Grid, ax: float, ay: float, dx: float, dy: float):
     """The first touch of the segment (ax, ay) + t (dx, dy), t in [0, 1] (cell units), with
     the closed squares of blocked cells grown by TOUCH_EPS (the segment test's tolerance).
@@ -166,7 +175,7 @@ def _raw_contact(grid: Grid, ax: float, ay: float, dx: float, dy: float):
     r_hi = min(math.floor(max(ay, by) + eps), h)
     if c_lo > c_hi or r_lo > r_hi:  # entirely outside the padded grid: touches the ring
         return 0.0, None, False
-    sub = grid.blocked_padded[r_lo + 1:r_hi + 2, c_lo + 1:c_hi + 2]
+    sub = grid.blocked_padded[r_lo + 1 : r_hi + 2, c_lo + 1 : c_hi + 2]
     rr, cc = np.nonzero(sub)
     if len(rr) == 0:
         return math.inf, None, False
@@ -217,8 +226,7 @@ def _slab(a: float, d: float, lo: np.ndarray, size: float):
     return (np.where(inside, -np.inf, np.inf), np.where(inside, np.inf, -np.inf))
 
 
-def first_contact_face(grid: Grid, a: np.ndarray, b: np.ndarray
-                       ) -> tuple[float, int | str | None]:
+def first_contact_face(grid: Grid, a: np.ndarray, b: np.ndarray) -> tuple[float, int | str | None]:
     """``first_contact`` of the segment a -> b (world xy, float64 [2]) with the kind of contact:
     (t in [0, 1], face: 0 | 1 | "concave" | "corner" | None). t = 1 and face None when the
     whole segment is inside the navigable grid; t = 0 and face None when a itself is not."""

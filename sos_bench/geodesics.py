@@ -71,8 +71,14 @@ from .freespace import segments_are_free_cells, to_cells
 from .grid import Grid
 
 __all__ = [
-    "GeodesicError", "PointNotFreeError", "PathResult", "polyline_length", "distance_field",
-    "shortest_path", "shortest_path_to_set", "geodesic_distance",
+    "GeodesicError",
+    "PointNotFreeError",
+    "PathResult",
+    "polyline_length",
+    "distance_field",
+    "shortest_path",
+    "shortest_path_to_set",
+    "geodesic_distance",
 ]
 
 VERTEX_OFFSET = 1e-3
@@ -108,7 +114,8 @@ class PointNotFreeError(GeodesicError):
         super().__init__(
             f"the {what} point ({self.xy[0]:.4f}, {self.xy[1]:.4f}) is not inside the navigable "
             "grid (it is outside the grid, in a blocked cell, or on the border of a blocked "
-            "cell); choose a point strictly inside a free cell")
+            "cell); choose a point strictly inside a free cell"
+        )
 
 
 @dataclass(frozen=True, eq=False)
@@ -126,6 +133,7 @@ class PathResult:
 
 # --------------------------------------------------------------------------------------------
 # the grid in cell units (its derived arrays are cached properties of the grid itself)
+
 
 class _GridData:
     """A grid seen in cell units for one query: references to the grid's cached arrays, plus
@@ -160,9 +168,9 @@ def _reflex_corners(gd: _GridData):
     e = VERTEX_OFFSET
     pts = np.column_stack([cc + sx * e, rr + sy * e])
     # free cells around the corner: the diagonal one and the two edge neighbours
-    ci = rr + np.where(sy > 0, 0, -1)   # row of the diagonal cell
+    ci = rr + np.where(sy > 0, 0, -1)  # row of the diagonal cell
     cj = cc + np.where(sx > 0, 0, -1)
-    oi = rr + np.where(sy > 0, -1, 0)   # the other row / column around the corner
+    oi = rr + np.where(sy > 0, -1, 0)  # the other row / column around the corner
     oj = cc + np.where(sx > 0, -1, 0)
     w = gd.w
     cells = np.column_stack([ci * w + cj, ci * w + oj, oi * w + cj]).astype(np.int64)
@@ -178,6 +186,7 @@ def polyline_length(points) -> float:
 # --------------------------------------------------------------------------------------------
 # fast marching
 
+
 def _fmm(phi: np.ndarray, region: np.ndarray) -> np.ndarray:
     """Second-order FMM distance (cell units) from the zero contour of phi within ``region``
     (bool [H, W]), cropped to the region's bounding box; inf outside the region."""
@@ -191,8 +200,11 @@ def _fmm(phi: np.ndarray, region: np.ndarray) -> np.ndarray:
     r0, r1, c0, c1 = rows[0], rows[-1] + 1, cols[0], cols[-1] + 1
     sub = region[r0:r1, c0:c1]
     # scikit-fmm reads the buffer as C-contiguous: a strided view gives wrong distances
-    d = skfmm.distance(np.ma.MaskedArray(np.ascontiguousarray(phi[r0:r1, c0:c1]),
-                                         mask=np.ascontiguousarray(~sub)), dx=1.0, order=2)
+    d = skfmm.distance(
+        np.ma.MaskedArray(np.ascontiguousarray(phi[r0:r1, c0:c1]), mask=np.ascontiguousarray(~sub)),
+        dx=1.0,
+        order=2,
+    )
     vals = np.ma.filled(d, np.inf).astype(np.float64)
     vals[~sub] = np.inf
     out[r0:r1, c0:c1] = vals
@@ -233,14 +245,15 @@ def _point_field_cells(gd: _GridData, p: np.ndarray, region: np.ndarray | None =
         region = gd.labels == gd.labels[i, j]
     h, w = gd.h, gd.w
     k = int(np.ceil(POINT_SOURCE_RADIUS)) + 1
-    ii, jj = np.mgrid[max(0, i - k):min(h, i + k + 1), max(0, j - k):min(w, j + k + 1)]
+    ii, jj = np.mgrid[max(0, i - k) : min(h, i + k + 1), max(0, j - k) : min(w, j + k + 1)]
     ii, jj = ii.ravel(), jj.ravel()
     centres = np.column_stack([jj + 0.5, ii + 0.5])
     dist = np.hypot(*(centres - p).T)
     near = region[ii, jj] & (dist <= POINT_SOURCE_RADIUS)
     seen = np.zeros(len(ii), dtype=bool)
-    seen[near] = segments_are_free_cells(gd.grid, np.broadcast_to(p, (int(near.sum()), 2)),
-                                         centres[near])
+    seen[near] = segments_are_free_cells(
+        gd.grid, np.broadcast_to(p, (int(near.sum()), 2)), centres[near]
+    )
     rr, cc = np.mgrid[0:h, 0:w]
     phi = np.hypot(cc + 0.5 - p[0], rr + 0.5 - p[1]) - POINT_SOURCE_RADIUS
     blind = near & ~seen
@@ -276,14 +289,16 @@ def distance_field(grid: Grid, sources) -> np.ndarray:
     if src.size == 2:
         u = _check_point(gd, src, "source")
         return _point_field_cells(gd, u) * gd.res
-    raise ValueError(f"sources must be a bool mask of shape {gd.free.shape} or an (x, y) point, "
-                     f"got an array of shape {src.shape} and dtype {src.dtype}")
+    raise ValueError(
+        f"sources must be a bool mask of shape {gd.free.shape} or an (x, y) point, "
+        f"got an array of shape {src.shape} and dtype {src.dtype}"
+    )
 
 
 # --------------------------------------------------------------------------------------------
 # path search
 
-_OFFS = np.stack(np.mgrid[-WINDOW:WINDOW + 1, -WINDOW:WINDOW + 1], axis=-1).reshape(-1, 2)
+_OFFS = np.stack(np.mgrid[-WINDOW : WINDOW + 1, -WINDOW : WINDOW + 1], axis=-1).reshape(-1, 2)
 
 
 def _local_values(gd: _GridData, dflat: np.ndarray, pts: np.ndarray) -> np.ndarray:
@@ -353,8 +368,7 @@ def _slack(v: float) -> tuple[float, float]:
     return 0.005 * v + 3.0, 0.02 * v + 3.0
 
 
-def _descend(gd: _GridData, dflat: np.ndarray, start: np.ndarray, goals: np.ndarray,
-             island: int):
+def _descend(gd: _GridData, dflat: np.ndarray, start: np.ndarray, goals: np.ndarray, island: int):
     """Greedy exact-heuristic descent (module docstring, step 2). Returns (vertices in cell
     units, index of the goal reached)."""
     pts_all, vcell, _ = gd.corners
@@ -442,8 +456,14 @@ def _cell_descent(gd: _GridData, dflat: np.ndarray, cur: np.ndarray, goals: np.n
     raise GeodesicError("internal error: the path search did not reach the goal")
 
 
-def _refine(gd: _GridData, start: np.ndarray, goals: np.ndarray, island: int, upper: float,
-            goal_mask: np.ndarray | None = None):
+def _refine(
+    gd: _GridData,
+    start: np.ndarray,
+    goals: np.ndarray,
+    island: int,
+    upper: float,
+    goal_mask: np.ndarray | None = None,
+):
     """Exact A* on the visibility graph of start, corner vertices and goals, with the admissible
     Euclidean heuristic of Alg. 1 (distance to the nearest goal), pruned by the length ``upper``
     of the path found by the descent. Only run when the pruned graph is small (at most
@@ -466,9 +486,13 @@ def _refine(gd: _GridData, start: np.ndarray, goals: np.ndarray, island: int, up
     if goal_mask is None or len(gidx) <= 64:
         h = np.full(len(vpts), np.inf)
         for s in range(0, len(gpts), 256):
-            g = gpts[s:s + 256]
-            h = np.minimum(h, np.hypot(vpts[:, None, 0] - g[None, :, 0],
-                                       vpts[:, None, 1] - g[None, :, 1]).min(axis=1))
+            g = gpts[s : s + 256]
+            h = np.minimum(
+                h,
+                np.hypot(vpts[:, None, 0] - g[None, :, 0], vpts[:, None, 1] - g[None, :, 1]).min(
+                    axis=1
+                ),
+            )
     else:
         from scipy import ndimage
 
@@ -511,12 +535,12 @@ def _refine(gd: _GridData, start: np.ndarray, goals: np.ndarray, island: int, up
             continue
         work += dg[cg].sum() + dv[cand].sum()
         ok = _segments_free_staged(gd, p, np.concatenate([gpts[cg], vpts[cand]]))
-        seen_g = cg[ok[:len(cg)]]
+        seen_g = cg[ok[: len(cg)]]
         if len(seen_g):
             k = seen_g[np.lexsort((goal_order[seen_g], dg[seen_g]))[0]]
             if gu + dg[k] < best:
                 best, best_goal, best_parent = gu + dg[k], int(k), u
-        ok = ok[len(cg):]
+        ok = ok[len(cg) :]
         if len(cand):
             for c in cand[ok]:
                 g_cost[c + 1] = new[c]
@@ -537,7 +561,7 @@ def _pull(gd: _GridData, pts: list) -> np.ndarray:
     out = [pts[0]]
     i = 0
     while i < len(pts) - 1:
-        later = pts[i + 1:]
+        later = pts[i + 1 :]
         ok = segments_are_free_cells(gd.grid, np.broadcast_to(pts[i], later.shape), later)
         j = i + 1 + int(np.flatnonzero(ok)[-1]) if ok.any() else i + 1
         out.append(pts[j])
@@ -545,8 +569,9 @@ def _pull(gd: _GridData, pts: list) -> np.ndarray:
     return np.asarray(out)
 
 
-def _result(gd: _GridData, path_cells: np.ndarray, start_xy: np.ndarray, goal_xy: np.ndarray,
-            goal_cell) -> PathResult:
+def _result(
+    gd: _GridData, path_cells: np.ndarray, start_xy: np.ndarray, goal_xy: np.ndarray, goal_cell
+) -> PathResult:
     pts = gd.to_world(path_cells)
     pts[0] = start_xy
     pts[-1] = goal_xy
@@ -555,8 +580,12 @@ def _result(gd: _GridData, path_cells: np.ndarray, start_xy: np.ndarray, goal_xy
     pts.setflags(write=False)
     goal_xy = goal_xy.copy()
     goal_xy.setflags(write=False)
-    return PathResult(points=pts, length=polyline_length(pts), goal_xy=goal_xy,
-                      goal_cell=(int(goal_cell[0]), int(goal_cell[1])))
+    return PathResult(
+        points=pts,
+        length=polyline_length(pts),
+        goal_xy=goal_xy,
+        goal_cell=(int(goal_cell[0]), int(goal_cell[1])),
+    )
 
 
 def shortest_path_to_set(grid: Grid, start_xy, goal_mask, *, field=None) -> PathResult | None:
@@ -589,8 +618,9 @@ def shortest_path_to_set(grid: Grid, start_xy, goal_mask, *, field=None) -> Path
         path, k = better
         path = _pull(gd, path)
     goal_xy = grid.cell_centers(gi[k], gj[k]).astype(np.float64)
-    return _result(gd, path, np.asarray(start_xy, dtype=np.float64).reshape(2), goal_xy,
-                   (gi[k], gj[k]))
+    return _result(
+        gd, path, np.asarray(start_xy, dtype=np.float64).reshape(2), goal_xy, (gi[k], gj[k])
+    )
 
 
 def shortest_path(grid: Grid, start_xy, goal_xy) -> PathResult | None:

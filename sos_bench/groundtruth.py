@@ -64,8 +64,9 @@ def resample_polyline(points: np.ndarray, step: float) -> tuple[np.ndarray, np.n
     return points[k] + seg[k] * frac[:, None], s
 
 
-def visible_length_along(caster: RayCaster, path: PathResult, target, floor_height: float,
-                         spec: Spec = DEFAULT_SPEC) -> float:
+def visible_length_along(
+    caster: RayCaster, path: PathResult, target, floor_height: float, spec: Spec = DEFAULT_SPEC
+) -> float:
     """Arc length along ``path`` of the first sample point from which T is observable (inf if none)."""
     pts, s = resample_polyline(path.points, NAVIGATION_SAMPLE_STEP)
     seen = observable_some_yaw(caster, pts, target, floor_height, spec)
@@ -73,15 +74,26 @@ def visible_length_along(caster: RayCaster, path: PathResult, target, floor_heig
     return float(s[hits[0]]) if len(hits) else float("inf")
 
 
-def ground_truth(grid: Grid, caster: RayCaster, start_xy, target,
-                 spec: Spec = DEFAULT_SPEC, *, goal_set: np.ndarray | None = None) -> GroundTruth:
+def ground_truth(
+    grid: Grid,
+    caster: RayCaster,
+    start_xy,
+    target,
+    spec: Spec = DEFAULT_SPEC,
+    *,
+    goal_set: np.ndarray | None = None,
+) -> GroundTruth:
     """The inspection and navigation ground truth of one start/target pair."""
     target = np.asarray(target, dtype=np.float64).reshape(3)
     start_xy = np.asarray(start_xy, dtype=np.float64).reshape(2)
     G = candidate_set(grid, caster, target, spec) if goal_set is None else goal_set
     inspection = shortest_path_to_set(grid, start_xy, G) if G.any() else None
     navigation = shortest_path(grid, start_xy, navigation_goal(grid, target[:2]))
-    visible = (visible_length_along(caster, navigation, target, grid.floor_height, spec)
-               if navigation is not None else float("inf"))
-    return GroundTruth(goal_set=G, inspection=inspection, navigation=navigation,
-                       navigation_visible_length=visible)
+    visible = (
+        visible_length_along(caster, navigation, target, grid.floor_height, spec)
+        if navigation is not None
+        else float("inf")
+    )
+    return GroundTruth(
+        goal_set=G, inspection=inspection, navigation=navigation, navigation_visible_length=visible
+    )

@@ -32,8 +32,18 @@ from typing import Callable, Hashable, Iterable, Sequence
 
 import numpy as np
 
-__all__ = ["spl", "soft_spl", "bootstrap_ci", "aggregate", "per_scene", "Metric", "METRICS",
-           "LEADERBOARD_METRICS", "METRIC_BY_KEY", "METRIC_KEYS"]
+__all__ = [
+    "spl",
+    "soft_spl",
+    "bootstrap_ci",
+    "aggregate",
+    "per_scene",
+    "Metric",
+    "METRICS",
+    "LEADERBOARD_METRICS",
+    "METRIC_BY_KEY",
+    "METRIC_KEYS",
+]
 
 
 @dataclass(frozen=True)
@@ -59,12 +69,24 @@ class Metric:
 
 #: The statistics ``aggregate`` reports, in order; adding a metric is one line here.
 METRICS = (
-    Metric("sr", "success", "SR", 1, percent=True, leaderboard=True,
-           description="success rate, the percentage of episodes in which the target became "
-                       "visible."),
-    Metric("spl", "spl", "SPL", 3, leaderboard=True,
-           description="success weighted by path length, the mean of `s * l / max(p, l)`, l "
-                       "the shortest inspection path."),
+    Metric(
+        "sr",
+        "success",
+        "SR",
+        1,
+        percent=True,
+        leaderboard=True,
+        description="success rate, the percentage of episodes in which the target became visible.",
+    ),
+    Metric(
+        "spl",
+        "spl",
+        "SPL",
+        3,
+        leaderboard=True,
+        description="success weighted by path length, the mean of `s * l / max(p, l)`, l "
+        "the shortest inspection path.",
+    ),
     Metric("soft_spl", "soft_spl", "SoftSPL", 3),
     Metric("collisions", "collisions", "Collisions", 2, higher_is_better=False),
 )
@@ -91,8 +113,9 @@ def _float_array(x, name: str, *, nonnegative: bool = True) -> np.ndarray:
     bad = ~np.isfinite(a)
     if bad.any():
         i = int(np.flatnonzero(bad.ravel())[0])
-        raise ValueError(f"{name}: non-finite value {a.ravel()[i]!r} at index {i} "
-                         f"({int(bad.sum())} in all)")
+        raise ValueError(
+            f"{name}: non-finite value {a.ravel()[i]!r} at index {i} ({int(bad.sum())} in all)"
+        )
     if nonnegative and (a < 0).any():
         i = int(np.flatnonzero((a < 0).ravel())[0])
         raise ValueError(f"{name}: negative length {a.ravel()[i]!r} at index {i}")
@@ -119,8 +142,9 @@ def _bool_array(x, name: str) -> np.ndarray:
 def _same_shape(**arrays: np.ndarray) -> None:
     shapes = {k: v.shape for k, v in arrays.items()}
     if len(set(shapes.values())) > 1:
-        raise ValueError("arrays differ in shape: "
-                         + ", ".join(f"{k} {s}" for k, s in shapes.items()))
+        raise ValueError(
+            "arrays differ in shape: " + ", ".join(f"{k} {s}" for k, s in shapes.items())
+        )
 
 
 # --------------------------------------------------------------------------------------------
@@ -201,8 +225,15 @@ def _apply_statistic(statistic: Callable, samples: np.ndarray) -> np.ndarray:
     return np.array([float(statistic(row)) for row in samples], dtype=np.float64)
 
 
-def bootstrap_ci(values, strata=None, *, seed: int, n_resamples: int = 2000,
-                 confidence: float = 0.95, statistic: Callable = np.mean):
+def bootstrap_ci(
+    values,
+    strata=None,
+    *,
+    seed: int,
+    n_resamples: int = 2000,
+    confidence: float = 0.95,
+    statistic: Callable = np.mean,
+):
     """Percentile bootstrap confidence interval, stratified by scene.
 
     Each resample draws, within every stratum, as many episodes as that stratum has (with
@@ -239,10 +270,15 @@ def bootstrap_ci(values, strata=None, *, seed: int, n_resamples: int = 2000,
     else:
         labels = list(strata) if not isinstance(strata, (str, bytes)) else None
         if labels is None or len(labels) != n:
-            raise ValueError(f"strata: expected {n} labels (one per value), got "
-                             f"{'a string' if labels is None else len(labels)}")
-    if isinstance(n_resamples, bool) or not isinstance(n_resamples, (int, np.integer)) \
-            or n_resamples < 1:
+            raise ValueError(
+                f"strata: expected {n} labels (one per value), got "
+                f"{'a string' if labels is None else len(labels)}"
+            )
+    if (
+        isinstance(n_resamples, bool)
+        or not isinstance(n_resamples, (int, np.integer))
+        or n_resamples < 1
+    ):
         raise ValueError(f"n_resamples: expected an integer >= 1, got {n_resamples!r}")
     if not (0.0 < float(confidence) < 1.0):
         raise ValueError(f"confidence: expected a value in (0, 1), got {confidence!r}")
@@ -266,8 +302,9 @@ def bootstrap_ci(values, strata=None, *, seed: int, n_resamples: int = 2000,
         r = min(chunk, int(n_resamples) - start)
         # [r, N] indices into v: for each stratum, r x n_s draws among its own members
         idx = np.concatenate(
-            [m[rng.integers(0, m.size, size=(r, m.size))] for m in members], axis=1)
-        stats[start:start + r] = _apply_statistic(statistic, v[idx])
+            [m[rng.integers(0, m.size, size=(r, m.size))] for m in members], axis=1
+        )
+        stats[start : start + r] = _apply_statistic(statistic, v[idx])
     if not np.isfinite(stats).all():
         raise ValueError("statistic: returned a non-finite value on a resample")
     alpha = (1.0 - float(confidence)) / 2.0
@@ -298,8 +335,12 @@ def _columns(rows: Sequence[dict]) -> dict:
         for k in _ROW_KEYS:
             cols[k].append(row[k])
     try:
-        success = _bool_array(np.asarray(cols["success"], dtype=object).astype(float)
-                              if cols["success"] else np.zeros(0, bool), "success")
+        success = _bool_array(
+            np.asarray(cols["success"], dtype=object).astype(float)
+            if cols["success"]
+            else np.zeros(0, bool),
+            "success",
+        )
     except (TypeError, ValueError) as e:
         raise ValueError(f"rows: field success: {e}") from None
     out = {"success": success.astype(np.float64)}
@@ -307,8 +348,11 @@ def _columns(rows: Sequence[dict]) -> dict:
         if k in ("success", "scene_id"):
             continue
         try:
-            out[k] = _float_array(np.asarray(cols[k], dtype=object).astype(float)
-                                  if cols[k] else np.zeros(0), k, nonnegative=True)
+            out[k] = _float_array(
+                np.asarray(cols[k], dtype=object).astype(float) if cols[k] else np.zeros(0),
+                k,
+                nonnegative=True,
+            )
         except (TypeError, ValueError) as e:
             raise ValueError(f"rows: field {e}") from None
     out["scene_id"] = cols["scene_id"]
@@ -318,11 +362,13 @@ def _columns(rows: Sequence[dict]) -> dict:
 def _block(est, low, high) -> dict:
     def clean(x):
         return None if x is None or not math.isfinite(x) else float(x)
+
     return {"mean": clean(est), "ci_low": clean(low), "ci_high": clean(high)}
 
 
-def aggregate(rows: Iterable[dict], *, seed: int, n_resamples: int = 2000,
-              confidence: float = 0.95) -> dict:
+def aggregate(
+    rows: Iterable[dict], *, seed: int, n_resamples: int = 2000, confidence: float = 0.95
+) -> dict:
     """Mean and stratified-bootstrap CI of SR, SPL, SoftSPL and collisions over episodes.
 
     Args:
@@ -343,20 +389,29 @@ def aggregate(rows: Iterable[dict], *, seed: int, n_resamples: int = 2000,
     cols = _columns(rows)
     out = {}
     for name, field in METRIC_KEYS.items():
-        out[name] = _block(*bootstrap_ci(cols[field], cols["scene_id"], seed=seed,
-                                         n_resamples=n_resamples, confidence=confidence))
+        out[name] = _block(
+            *bootstrap_ci(
+                cols[field],
+                cols["scene_id"],
+                seed=seed,
+                n_resamples=n_resamples,
+                confidence=confidence,
+            )
+        )
     out["episodes"] = len(rows)
     return out
 
 
-def per_scene(rows: Iterable[dict], *, seed: int, n_resamples: int = 2000,
-              confidence: float = 0.95) -> dict:
+def per_scene(
+    rows: Iterable[dict], *, seed: int, n_resamples: int = 2000, confidence: float = 0.95
+) -> dict:
     """``aggregate`` of each scene's episodes: ``{scene_id: block}``, keys sorted as strings."""
     rows = list(rows)
     _columns(rows)  # validate once, with row numbers of the whole list
     by_scene: dict = {}
     for row in rows:
         by_scene.setdefault(row["scene_id"], []).append(row)
-    return {sid: aggregate(by_scene[sid], seed=seed, n_resamples=n_resamples,
-                           confidence=confidence)
-            for sid in sorted(by_scene, key=str)}
+    return {
+        sid: aggregate(by_scene[sid], seed=seed, n_resamples=n_resamples, confidence=confidence)
+        for sid in sorted(by_scene, key=str)
+    }

@@ -54,8 +54,9 @@ class Mode(_ValueEnum):
         try:
             return cls(str(value).lower())
         except ValueError:
-            raise ValueError(f"unknown collision mode {value!r}; use one of "
-                             f"{', '.join(cls.values())}") from None
+            raise ValueError(
+                f"unknown collision mode {value!r}; use one of {', '.join(cls.values())}"
+            ) from None
 
 
 _MODE_LABELS = {Mode.CS: "C&S", Mode.CNS: "C&NS", Mode.NCNS: "NC&NS"}

@@ -39,8 +39,9 @@ class RayCaster:
         if o.shape != d.shape:
             raise ValueError(f"origins {o.shape} and directions {d.shape} differ")
         if tfar is not None:
-            tfar = np.ascontiguousarray(np.broadcast_to(np.asarray(tfar, dtype=np.float32),
-                                                        (len(o),)))
+            tfar = np.ascontiguousarray(
+                np.broadcast_to(np.asarray(tfar, dtype=np.float32), (len(o),))
+            )
         return o, d, tfar
 
     def distance(self, origins, directions, tfar=None) -> np.ndarray:

@@ -30,19 +30,47 @@ from .errors import SchemaError
 from .io_utils import atomic_path
 from .metrics import METRICS, aggregate, per_scene
 
-__all__ = ["RESULTS_SCHEMA_VERSION", "ROW_KEYS", "REQUIRED_KEYS", "ResultsError", "Results",
-           "build_results", "validate_results", "load_results", "method_name",
-           "trajectories_path", "write_trajectories", "read_trajectories", "git_hash"]
+__all__ = [
+    "RESULTS_SCHEMA_VERSION",
+    "ROW_KEYS",
+    "REQUIRED_KEYS",
+    "ResultsError",
+    "Results",
+    "build_results",
+    "validate_results",
+    "load_results",
+    "method_name",
+    "trajectories_path",
+    "write_trajectories",
+    "read_trajectories",
+    "git_hash",
+]
 
 RESULTS_SCHEMA_VERSION = "1"
 
 #: The keys of one per-episode row, in the order they are written.
-ROW_KEYS = ("episode_id", "scene_id", "mode", "success", "spl", "soft_spl", "path_length",
-            "steps", "collisions", "outcome")
+ROW_KEYS = (
+    "episode_id",
+    "scene_id",
+    "mode",
+    "success",
+    "spl",
+    "soft_spl",
+    "path_length",
+    "steps",
+    "collisions",
+    "outcome",
+)
 
 #: The keys a results file needs to be read (the leaderboard's table and header).
-REQUIRED_KEYS = ("sos_bench_version", "episodes_sha256", "episodes_evaluated", "policy",
-                 "privileged", "modes")
+REQUIRED_KEYS = (
+    "sos_bench_version",
+    "episodes_sha256",
+    "episodes_evaluated",
+    "policy",
+    "privileged",
+    "modes",
+)
 
 #: The fields of one statistic of a mode block.
 STAT_FIELDS = ("mean", "ci_low", "ci_high")
@@ -56,8 +84,9 @@ def git_hash() -> str | None:
     """The commit of the sos-bench checkout that runs, or None outside a git checkout."""
     root = Path(__file__).resolve().parents[1]
     try:
-        out = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True,
-                             text=True, timeout=5)
+        out = subprocess.run(
+            ["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5
+        )
         return out.stdout.strip() or None if out.returncode == 0 else None
     except (OSError, subprocess.SubprocessError):
         return None
@@ -75,11 +104,21 @@ def results_row(row: Mapping[str, Any]) -> dict:
     return {k: row[k] for k in ROW_KEYS}
 
 
-def build_results(*, episodes_file, episodes_sha256: str, episodes_requested: int, meta,
-                  policy: dict, privileged: bool, seed: int, max_steps: int,
-                  max_episodes_per_scene: int | None, modes: Sequence[str],
-                  rows: Iterable[Mapping[str, Any]],
-                  trajectories_file: str | None = None) -> dict:
+def build_results(
+    *,
+    episodes_file,
+    episodes_sha256: str,
+    episodes_requested: int,
+    meta,
+    policy: dict,
+    privileged: bool,
+    seed: int,
+    max_steps: int,
+    max_episodes_per_scene: int | None,
+    modes: Sequence[str],
+    rows: Iterable[Mapping[str, Any]],
+    trajectories_file: str | None = None,
+) -> dict:
     """The results dict of one evaluation (``json.dumps(..., indent=1)`` of it is the file).
 
     meta: the episode set's ``EpisodeSetMetadata``; policy: ``LoadedPolicy.describe()``; rows:
@@ -95,9 +134,15 @@ def build_results(*, episodes_file, episodes_sha256: str, episodes_requested: in
         "episodes_sha256": episodes_sha256,
         "episodes_requested": episodes_requested,
         "episodes_evaluated": len({r["episode_id"] for r in rows}),
-        "dataset": ({"name": meta.generator.get("dataset"), "split": meta.generator.get("split"),
-                     "schema_version": meta.schema_version}
-                    if meta.generator.get("dataset") else None),
+        "dataset": (
+            {
+                "name": meta.generator.get("dataset"),
+                "split": meta.generator.get("split"),
+                "schema_version": meta.schema_version,
+            }
+            if meta.generator.get("dataset")
+            else None
+        ),
         "spec": meta.spec.to_dict(),
         "policy": policy,
         "privileged": privileged,
@@ -172,8 +217,10 @@ def validate_results(result: Any, where: str) -> None:
                 if x is None:
                     continue
                 if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
-                    raise ResultsError(f"{where}: modes.{key}.{metric.key}.{field} must be a "
-                                       f"finite number or null, got {x!r}")
+                    raise ResultsError(
+                        f"{where}: modes.{key}.{metric.key}.{field} must be a "
+                        f"finite number or null, got {x!r}"
+                    )
     rows = result.get("episodes")
     if rows is None:
         return
@@ -184,8 +231,10 @@ def validate_results(result: Any, where: str) -> None:
             raise ResultsError(f"{where}: episodes[{i}] must be an object")
         missing = [k for k in ROW_KEYS if k not in row]
         if missing:
-            raise ResultsError(f"{where}: episodes[{i}] (episode {row.get('episode_id')!r}) "
-                               f"lacks {', '.join(missing)}")
+            raise ResultsError(
+                f"{where}: episodes[{i}] (episode {row.get('episode_id')!r}) "
+                f"lacks {', '.join(missing)}"
+            )
 
 
 # --------------------------------------------------------------------------------------------
@@ -217,8 +266,9 @@ class Results:
         try:
             data = json.loads(text)
         except json.JSONDecodeError as e:
-            raise ResultsError(f"{path}: not valid JSON (line {e.lineno}, column {e.colno}: "
-                               f"{e.msg})") from None
+            raise ResultsError(
+                f"{path}: not valid JSON (line {e.lineno}, column {e.colno}: {e.msg})"
+            ) from None
         validate_results(data, str(path))
         return cls(path, data)
 
@@ -232,8 +282,9 @@ class Results:
 
     def row(self, episode_id: str, mode: str) -> dict | None:
         """The row of one episode in one mode, or None when the file has none."""
-        return next((r for r in self.rows if r["episode_id"] == episode_id and r["mode"] == mode),
-                    None)
+        return next(
+            (r for r in self.rows if r["episode_id"] == episode_id and r["mode"] == mode), None
+        )
 
     @property
     def trajectories_path(self) -> Path | None:
@@ -276,11 +327,13 @@ def write_trajectories(out: Path, trajectories) -> Path:
     import pyarrow.parquet as pq
 
     path = trajectories_path(out)
-    table = pa.table({
-        "episode_id": pa.array([t[0] for t in trajectories], pa.string()),
-        "mode": pa.array([t[1] for t in trajectories], pa.string()),
-        "poses": pa.array([t[2] for t in trajectories], pa.list_(pa.list_(pa.float64(), 3))),
-    })
+    table = pa.table(
+        {
+            "episode_id": pa.array([t[0] for t in trajectories], pa.string()),
+            "mode": pa.array([t[1] for t in trajectories], pa.string()),
+            "poses": pa.array([t[2] for t in trajectories], pa.list_(pa.list_(pa.float64(), 3))),
+        }
+    )
     with atomic_path(path) as tmp:
         pq.write_table(table, tmp, compression="zstd")
     return path

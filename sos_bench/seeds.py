@@ -13,5 +13,7 @@ def spawn_seeds(root: int | np.random.SeedSequence, count: int) -> list[int]:
     """The ``count`` int64 seeds of the children of ``root`` (a seed, or a SeedSequence whose
     ``spawn`` is called: spawning again from the same sequence gives new children)."""
     sequence = root if isinstance(root, np.random.SeedSequence) else np.random.SeedSequence(root)
-    return [int(child.generate_state(1, np.uint64)[0] >> np.uint64(1))
-            for child in sequence.spawn(count)]
+    return [
+        int(child.generate_state(1, np.uint64)[0] >> np.uint64(1))
+        for child in sequence.spawn(count)
+    ]

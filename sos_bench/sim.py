@@ -74,9 +74,20 @@ from .modes import Mode, Outcome
 from .visibility import observable
 
 __all__ = [
-    "S_MAX", "PHI_MAX", "MAX_STEPS", "Mode", "CollisionMode", "Outcome", "MotionResult",
-    "SceneContext", "EpisodeSim", "apply_motion", "clip_action", "make_observation",
-    "observation_from_depth", "wrap_angle",
+    "S_MAX",
+    "PHI_MAX",
+    "MAX_STEPS",
+    "Mode",
+    "CollisionMode",
+    "Outcome",
+    "MotionResult",
+    "SceneContext",
+    "EpisodeSim",
+    "apply_motion",
+    "clip_action",
+    "make_observation",
+    "observation_from_depth",
+    "wrap_angle",
 ]
 
 S_MAX = 0.35
@@ -112,8 +123,10 @@ def _as_action(action) -> np.ndarray | str:
     except (TypeError, ValueError) as error:
         return f"it is not an array of numbers ({error})"
     if u.size != 3:
-        return (f"it must hold exactly 3 numbers (u1, u2, u3), got shape "
-                f"{np.shape(action)} ({u.size} values)")
+        return (
+            f"it must hold exactly 3 numbers (u1, u2, u3), got shape "
+            f"{np.shape(action)} ({u.size} values)"
+        )
     if not np.all(np.isfinite(u)):
         return f"it holds a non-finite value: {u.tolist()}"
     return u
@@ -125,12 +138,12 @@ def clip_action(action) -> np.ndarray:
     u = _as_action(action)
     if isinstance(u, str):
         raise ValueError(f"invalid action {action!r}: {u}")
-    return np.array([min(max(u[0], 0.0), 1.0), min(max(u[1], 0.0), 1.0),
-                     min(max(u[2], -1.0), 1.0)])
+    return np.array([min(max(u[0], 0.0), 1.0), min(max(u[1], 0.0), 1.0), min(max(u[2], -1.0), 1.0)])
 
 
 # --------------------------------------------------------------------------------------------
 # motion
+
 
 @dataclass(frozen=True, eq=False)
 class MotionResult:
@@ -150,8 +163,9 @@ def apply_motion(grid: Grid, pose, action, mode) -> MotionResult:
     (clipped here; ValueError if not three finite numbers) in collision ``mode``. Pure: the
     inputs are not modified. In ``ncns`` the returned pose is the contact point; ending the
     episode is the caller's business (``collided``)."""
-    return _motion(grid, np.asarray(pose, dtype=np.float64).reshape(3), clip_action(action),
-                   Mode.parse(mode))
+    return _motion(
+        grid, np.asarray(pose, dtype=np.float64).reshape(3), clip_action(action), Mode.parse(mode)
+    )
 
 
 def _motion(grid: Grid, pose: np.ndarray, u: np.ndarray, mode: Mode) -> MotionResult:
@@ -159,8 +173,9 @@ def _motion(grid: Grid, pose: np.ndarray, u: np.ndarray, mode: Mode) -> MotionRe
     x, y, yaw = float(pose[0]), float(pose[1]), float(pose[2])
     a = np.array([x, y])
     if u[0] > 0.5:
-        return MotionResult(np.array([x, y, wrap_angle(yaw + u[2] * PHI_MAX)]), 0.0, False,
-                            a[None].copy())
+        return MotionResult(
+            np.array([x, y, wrap_angle(yaw + u[2] * PHI_MAX)]), 0.0, False, a[None].copy()
+        )
     yaw = wrap_angle(yaw)
     s = float(u[1]) * S_MAX
     if s == 0.0:
@@ -196,6 +211,7 @@ def _motion(grid: Grid, pose: np.ndarray, u: np.ndarray, mode: Mode) -> MotionRe
 # --------------------------------------------------------------------------------------------
 # observation
 
+
 def make_observation(camera: DepthCamera, pose, target_xy, prev_actions, step: int) -> dict:
     """The observation dict of the module docstring, for the robot at ``pose`` (x, y, yaw).
 
@@ -203,8 +219,7 @@ def make_observation(camera: DepthCamera, pose, target_xy, prev_actions, step: i
     float [3, 3], the last three clipped actions, newest first (copied); step: steps taken.
     """
     pose = np.asarray(pose, dtype=np.float64).reshape(3)
-    return observation_from_depth(camera.render(pose[None])[0], pose, target_xy, prev_actions,
-                                  step)
+    return observation_from_depth(camera.render(pose[None])[0], pose, target_xy, prev_actions, step)
 
 
 def observation_from_depth(depth: np.ndarray, pose, target_xy, prev_actions, step: int) -> dict:
@@ -219,12 +234,18 @@ def observation_from_depth(depth: np.ndarray, pose, target_xy, prev_actions, ste
     if angle >= math.pi:
         angle = -math.pi
     prev = np.array(prev_actions, dtype=np.float64).reshape(3, 3)
-    return {"depth": depth, "target_vector": vec, "target_angle": float(angle),
-            "prev_actions": prev, "step": int(step)}
+    return {
+        "depth": depth,
+        "target_vector": vec,
+        "target_angle": float(angle),
+        "prev_actions": prev,
+        "step": int(step),
+    }
 
 
 # --------------------------------------------------------------------------------------------
 # episode simulator
+
 
 class EpisodeSim:
     """One episode of the benchmark in a scene (module docstring for the rules).
@@ -238,9 +259,17 @@ class EpisodeSim:
     navigable grid, or an episode of another scene, is refused with ValueError.
     """
 
-    def __init__(self, context: SceneContext, episode, mode, *,
-                 depth_resolution: tuple[int, int] = (128, 128), max_steps: int = MAX_STEPS,
-                 policy_name: str = "policy", success_test=None):
+    def __init__(
+        self,
+        context: SceneContext,
+        episode,
+        mode,
+        *,
+        depth_resolution: tuple[int, int] = (128, 128),
+        max_steps: int = MAX_STEPS,
+        policy_name: str = "policy",
+        success_test=None,
+    ):
         """success_test: an optional callable pose [3] -> bool replacing the visibility rule
         (training a point-goal navigation policy ends episodes near T instead); the benchmark
         itself never sets it."""
@@ -256,15 +285,19 @@ class EpisodeSim:
         self.policy_name = str(policy_name)
         scene_id = getattr(context.scene, "scene_id", None)
         if scene_id is not None and episode.scene_id != scene_id:
-            raise ValueError(f"episode {episode.episode_id!r} is in scene {episode.scene_id!r}, "
-                             f"the context holds scene {scene_id!r}")
+            raise ValueError(
+                f"episode {episode.episode_id!r} is in scene {episode.scene_id!r}, "
+                f"the context holds scene {scene_id!r}"
+            )
         self._target = np.asarray(episode.target_position, dtype=np.float64).reshape(3).copy()
         self._floor = float(context.grid.floor_height)
         start = np.asarray(episode.start_position, dtype=np.float64).reshape(-1)[:2]
         if not segment_is_free(context.grid, start, start):
-            raise ValueError(f"episode {episode.episode_id!r}: the start ({start[0]:.4f}, "
-                             f"{start[1]:.4f}) is not inside the navigable grid of this scene "
-                             "and spec")
+            raise ValueError(
+                f"episode {episode.episode_id!r}: the start ({start[0]:.4f}, "
+                f"{start[1]:.4f}) is not inside the navigable grid of this scene "
+                "and spec"
+            )
         self._start = np.array([start[0], start[1], wrap_angle(episode.start_yaw)])
         self._started = False
         self._clear()
@@ -329,14 +362,14 @@ class EpisodeSim:
         if self._success_test is not None:
             return bool(self._success_test(self._pose))
         ctx = self.context
-        return bool(observable(ctx.caster, self._pose[None], self._target, self._floor,
-                               ctx.spec)[0])
+        return bool(
+            observable(ctx.caster, self._pose[None], self._target, self._floor, ctx.spec)[0]
+        )
 
     def observation(self, depth: np.ndarray | None = None) -> dict:
         """The observation at the current pose; ``depth`` [H, W] if already rendered."""
         if depth is None:
-            return make_observation(self.camera, self._pose, self._target, self._prev,
-                                    self._steps)
+            return make_observation(self.camera, self._pose, self._target, self._prev, self._steps)
         return observation_from_depth(depth, self._pose, self._target, self._prev, self._steps)
 
     def _clear(self) -> None:
@@ -370,16 +403,20 @@ class EpisodeSim:
         self._pending = True
 
     def _refuse(self, reason: str) -> PolicyError:
-        return PolicyError(f"policy {self.policy_name!r} returned an invalid action at step "
-                           f"{self._steps} of episode {self.episode.episode_id!r}: {reason}")
+        return PolicyError(
+            f"policy {self.policy_name!r} returned an invalid action at step "
+            f"{self._steps} of episode {self.episode.episode_id!r}: {reason}"
+        )
 
     def move(self, action) -> MotionResult:
         """The first half of step(action): the motion, the outcome undecided until settle()."""
         if not self._started:
             raise RuntimeError("call reset() before step()")
         if self._outcome is not None:
-            raise RuntimeError(f"episode {self.episode.episode_id!r} is over "
-                               f"({self._outcome}); call reset() to start it again")
+            raise RuntimeError(
+                f"episode {self.episode.episode_id!r} is over "
+                f"({self._outcome}); call reset() to start it again"
+            )
         if self._pending:
             raise RuntimeError("settle() the previous start() or move() first")
         u = _as_action(action)
@@ -414,6 +451,11 @@ class EpisodeSim:
             self._outcome = Outcome.SUCCESS
         elif self._steps >= self.max_steps:
             self._outcome = Outcome.TIMEOUT
-        return {"collided": self._last_collided, "translation": self._last_translation,
-                "outcome": self._outcome, "steps": self._steps,
-                "path_length": self._path_length, "collisions": self._collisions}
+        return {
+            "collided": self._last_collided,
+            "translation": self._last_translation,
+            "outcome": self._outcome,
+            "steps": self._steps,
+            "path_length": self._path_length,
+            "collisions": self._collisions,
+        }

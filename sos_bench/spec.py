@@ -50,8 +50,15 @@ class Spec:
     version: str = SPEC_VERSION
 
     def __post_init__(self) -> None:
-        positive = ["agent_height", "camera_height", "hfov_deg", "max_depth", "sensor_range",
-                    "grid_resolution", "map_wall_height"]
+        positive = [
+            "agent_height",
+            "camera_height",
+            "hfov_deg",
+            "max_depth",
+            "sensor_range",
+            "grid_resolution",
+            "map_wall_height",
+        ]
         for name in positive:
             if not getattr(self, name) > 0:
                 raise ValueError(f"Spec.{name} must be > 0, got {getattr(self, name)!r}")

@@ -36,8 +36,11 @@ def format_summary(summary: dict) -> str:
         f"triangles    {s['triangles']:,}",
         f"grid         {s['grid_shape'][0]} x {s['grid_shape'][1]} cells of {s['grid_resolution']} m",
         f"free area    {s['free_area_m2']:.2f} m^2 navigable (after erosion)",
-        f"islands      {s['islands']}" + (
+        f"islands      {s['islands']}"
+        + (
             f"  (largest: {', '.join(f'{a:.2f}' for a in s['island_areas_m2'][:5])} m^2)"
-            if s["islands"] else ""),
+            if s["islands"]
+            else ""
+        ),
     ]
     return "\n".join(lines)

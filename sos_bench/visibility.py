@@ -23,8 +23,9 @@ from .raycast import RayCaster
 from .spec import DEFAULT_SPEC, Spec
 
 
-def line_of_sight_clear(caster: RayCaster, eyes: np.ndarray, target: np.ndarray,
-                        spec: Spec = DEFAULT_SPEC) -> np.ndarray:
+def line_of_sight_clear(
+    caster: RayCaster, eyes: np.ndarray, target: np.ndarray, spec: Spec = DEFAULT_SPEC
+) -> np.ndarray:
     """bool [N]: the segment from each eye [N, 3] to the target [3] (or targets [N, 3]) is clear."""
     eyes = np.asarray(eyes, dtype=np.float64).reshape(-1, 3)
     target = np.broadcast_to(np.asarray(target, dtype=np.float64), eyes.shape)
@@ -38,20 +39,23 @@ def line_of_sight_clear(caster: RayCaster, eyes: np.ndarray, target: np.ndarray,
     return clear
 
 
-def observable(caster: RayCaster, poses, target, floor_height: float,
-               spec: Spec = DEFAULT_SPEC) -> np.ndarray:
+def observable(
+    caster: RayCaster, poses, target, floor_height: float, spec: Spec = DEFAULT_SPEC
+) -> np.ndarray:
     """bool [N]: the target [3] (or one target per pose, [N, 3]) is observable from each pose
     [N, 3] (the rule above). Each pose's verdict is computed alone: the same bits whatever else
     is in the batch."""
     poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
-    targets = np.broadcast_to(np.asarray(target, dtype=np.float64).reshape(-1, 3),
-                              (len(poses), 3))
+    targets = np.broadcast_to(np.asarray(target, dtype=np.float64).reshape(-1, 3), (len(poses), 3))
     eye_z = floor_height + spec.camera_height
     fwd, right, up = camera_coordinates(poses, targets, eye_z)
     d_floor = np.hypot(targets[:, 0] - poses[:, 0], targets[:, 1] - poses[:, 1])
     with np.errstate(divide="ignore", invalid="ignore"):
-        in_view = (fwd > 0) & (np.abs(right) <= spec.tan_half_hfov * fwd) \
+        in_view = (
+            (fwd > 0)
+            & (np.abs(right) <= spec.tan_half_hfov * fwd)
             & (np.abs(up) <= spec.tan_half_vfov * fwd)
+        )
     ok = in_view & (d_floor > 0) & (d_floor <= spec.sensor_range)
     if ok.any():
         eyes = np.column_stack([poses[ok, :2], np.full(ok.sum(), eye_z)])
@@ -59,8 +63,9 @@ def observable(caster: RayCaster, poses, target, floor_height: float,
     return ok
 
 
-def observable_some_yaw(caster: RayCaster, points_xy: np.ndarray, target, floor_height: float,
-                        spec: Spec = DEFAULT_SPEC) -> np.ndarray:
+def observable_some_yaw(
+    caster: RayCaster, points_xy: np.ndarray, target, floor_height: float, spec: Spec = DEFAULT_SPEC
+) -> np.ndarray:
     """bool [N]: T [3] is observable from each floor point [N, 2] with the yaw that faces it
     (rotation in place is free): the rule above without its horizontal part; the rule of G."""
     target = np.asarray(target, dtype=np.float64).reshape(3)
@@ -88,14 +93,16 @@ def candidate_set(grid: Grid, caster: RayCaster, target, spec: Spec = DEFAULT_SP
         return mask
     rows, cols = np.nonzero(grid.free[r0:r1, c0:c1])
     rows, cols = rows + r0, cols + c0
-    seen = observable_some_yaw(caster, grid.cell_centers(rows, cols), target,
-                               grid.floor_height, spec)
+    seen = observable_some_yaw(
+        caster, grid.cell_centers(rows, cols), target, grid.floor_height, spec
+    )
     mask[rows[seen], cols[seen]] = True
     return mask
 
 
-def observable_from_depth(depth: np.ndarray, camera: DepthCamera, pose, target,
-                          *, window: int = 1) -> bool:
+def observable_from_depth(
+    depth: np.ndarray, camera: DepthCamera, pose, target, *, window: int = 1
+) -> bool:
     """The paper's image-based rule: T is observable iff it projects inside the image, its
     floor-plane distance is in (0, sensor_range], and the depth image at its pixel (the mean over
     a window x window patch clipped to the image, e.g. 5 as on the real robot) is at least T's own
@@ -112,5 +119,5 @@ def observable_from_depth(depth: np.ndarray, camera: DepthCamera, pose, target,
         return False
     r, c = int(row), int(col)
     half = window // 2
-    patch = depth[max(0, r - half):r + half + 1, max(0, c - half):c + half + 1]
+    patch = depth[max(0, r - half) : r + half + 1, max(0, c - half) : c + half + 1]
     return bool(patch.mean() >= fwd - spec.los_tolerance)

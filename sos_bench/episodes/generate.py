@@ -25,8 +25,13 @@ from ..cache import CacheSettings
 from ..errors import SosBenchError
 from ..executors import Executor, PartsFolder, Shard, resolve_cache, run_resumable
 from ..spec import DEFAULT_SPEC, Spec
-from .io import (episodes_to_bytes, read_episodes, read_episodes_metadata, write_episode_folder,
-                 write_episodes)
+from .io import (
+    episodes_to_bytes,
+    read_episodes,
+    read_episodes_metadata,
+    write_episode_folder,
+    write_episodes,
+)
 from .sampling import REJECTION_RULES, SamplingParameters, sample_scene_episodes
 from .schema import EpisodeSetMetadata
 
@@ -48,10 +53,18 @@ class SceneJob:
     changes the output. None: ``CacheSettings.from_env()`` where the job runs."""
 
     def key(self) -> str:
-        data = {"scene": self.scene, "episodes": self.episodes, "split": self.split,
-                "entropy": str(self.sequence.entropy), "spawn_key": list(self.sequence.spawn_key),
-                "params": self.params.to_dict(), "spec": self.spec.to_dict(), "up": self.up,
-                "floor_height": self.floor_height, "version": __version__}
+        data = {
+            "scene": self.scene,
+            "episodes": self.episodes,
+            "split": self.split,
+            "entropy": str(self.sequence.entropy),
+            "spawn_key": list(self.sequence.spawn_key),
+            "params": self.params.to_dict(),
+            "spec": self.spec.to_dict(),
+            "up": self.up,
+            "floor_height": self.floor_height,
+            "version": __version__,
+        }
         return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()
 
 
@@ -64,12 +77,22 @@ class GenerationReport:
     """rule -> count over all scenes."""
 
 
-def scene_jobs(scenes: list[str], episodes_per_scene: int, seed: int, split: str,
-               params: SamplingParameters, spec: Spec = DEFAULT_SPEC, *, up=None,
-               floor_height=None) -> list[SceneJob]:
+def scene_jobs(
+    scenes: list[str],
+    episodes_per_scene: int,
+    seed: int,
+    split: str,
+    params: SamplingParameters,
+    spec: Spec = DEFAULT_SPEC,
+    *,
+    up=None,
+    floor_height=None,
+) -> list[SceneJob]:
     sequences = np.random.SeedSequence(seed).spawn(len(scenes))
-    return [SceneJob(i, s, episodes_per_scene, split, seq, params, spec, up, floor_height)
-            for i, (s, seq) in enumerate(zip(scenes, sequences))]
+    return [
+        SceneJob(i, s, episodes_per_scene, split, seq, params, spec, up, floor_height)
+        for i, (s, seq) in enumerate(zip(scenes, sequences))
+    ]
 
 
 def scene_part_bytes(job: SceneJob) -> bytes:
@@ -79,12 +102,14 @@ def scene_part_bytes(job: SceneJob) -> bytes:
 
     scene = load_scene(job.scene, up=job.up, floor_height=job.floor_height, spec=job.spec)
     grid = cached_grid(scene, job.spec, settings=job.cache)
-    episodes, rejections = sample_scene_episodes(scene, grid, job.episodes, job.sequence,
-                                                 job.split, job.params, job.spec)
-    meta = EpisodeSetMetadata(spec=job.spec, generator={"job_key": job.key(),
-                                                        "rejections": rejections},
-                              scenes={scene.scene_id: {"source": job.scene,
-                                                       "sha256": scene.sha256}})
+    episodes, rejections = sample_scene_episodes(
+        scene, grid, job.episodes, job.sequence, job.split, job.params, job.spec
+    )
+    meta = EpisodeSetMetadata(
+        spec=job.spec,
+        generator={"job_key": job.key(), "rejections": rejections},
+        scenes={scene.scene_id: {"source": job.scene, "sha256": scene.sha256}},
+    )
     return episodes_to_bytes(episodes, meta)
 
 
@@ -107,10 +132,17 @@ def run_key(jobs: list[SceneJob]) -> str:
     return hashlib.sha256(json.dumps([job.key() for job in jobs]).encode()).hexdigest()
 
 
-def generate_episode_set(jobs: list[SceneJob], out: Path, *, workers: int | None = None,
-                         executor: Executor | None = None, cache: CacheSettings | None = None,
-                         generator_info: dict | None = None, progress: bool = True,
-                         partitioned: bool | None = None) -> GenerationReport:
+def generate_episode_set(
+    jobs: list[SceneJob],
+    out: Path,
+    *,
+    workers: int | None = None,
+    executor: Executor | None = None,
+    cache: CacheSettings | None = None,
+    generator_info: dict | None = None,
+    progress: bool = True,
+    partitioned: bool | None = None,
+) -> GenerationReport:
     """Run the jobs and write the episode set to ``out``; returns counts and rejections.
 
     executor: a ``sos_bench.executors`` executor (default: ``LocalExecutor(workers)``).
@@ -123,26 +155,42 @@ def generate_episode_set(jobs: list[SceneJob], out: Path, *, workers: int | None
     if partitioned is None:
         partitioned = out.suffix.lower() != ".parquet"
     cache = resolve_cache(cache)
-    jobs = [job if job.cache is not None else dataclasses.replace(job, cache=cache)
-            for job in jobs]
+    jobs = [job if job.cache is not None else dataclasses.replace(job, cache=cache) for job in jobs]
     reused = [0]
 
     def plan(folder: PartsFolder) -> list[Shard]:
-        todo = [Shard((job,)) for job in jobs
-                if _part_key(folder.part(_part_name(job))) != job.key()]
+        todo = [
+            Shard((job,)) for job in jobs if _part_key(folder.part(_part_name(job))) != job.key()
+        ]
         reused[0] = len(jobs) - len(todo)
         return todo
 
     def merge(folder: PartsFolder) -> GenerationReport:
         return _merge_parts(jobs, folder, out, partitioned, generator_info, reused[0])
 
-    return run_resumable(out, run_key(jobs), plan, _scene_shard, merge, total=len(jobs),
-                         executor=executor, workers=workers, progress=progress,
-                         description="generating", unit="scene")
+    return run_resumable(
+        out,
+        run_key(jobs),
+        plan,
+        _scene_shard,
+        merge,
+        total=len(jobs),
+        executor=executor,
+        workers=workers,
+        progress=progress,
+        description="generating",
+        unit="scene",
+    )
 
 
-def _merge_parts(jobs: list[SceneJob], folder: PartsFolder, out: Path, partitioned: bool,
-                 generator_info: dict | None, reused: int) -> GenerationReport:
+def _merge_parts(
+    jobs: list[SceneJob],
+    folder: PartsFolder,
+    out: Path,
+    partitioned: bool,
+    generator_info: dict | None,
+    reused: int,
+) -> GenerationReport:
     """Write the episode set from the parts, in scene order; refuse a part of another job."""
     parts = [folder.part(_part_name(job)) for job in jobs]
     scenes, totals, per_scene = {}, {r: 0 for r in REJECTION_RULES}, {}
@@ -151,11 +199,13 @@ def _merge_parts(jobs: list[SceneJob], folder: PartsFolder, out: Path, partition
         meta = read_episodes_metadata(part)
         if meta.generator.get("job_key") != job.key():
             raise folder.foreign_part(part.name)
-        (scene_id, entry), = meta.scenes.items()
+        ((scene_id, entry),) = meta.scenes.items()
         if scene_id in scenes:
-            raise SosBenchError(f"scene id {scene_id!r} comes from two scenes "
-                                f"({scenes[scene_id]['source']} and {entry['source']}); "
-                                "scene ids must be unique within an episode set")
+            raise SosBenchError(
+                f"scene id {scene_id!r} comes from two scenes "
+                f"({scenes[scene_id]['source']} and {entry['source']}); "
+                "scene ids must be unique within an episode set"
+            )
         scenes[scene_id] = entry
         scene_ids.append(scene_id)
         per_scene[scene_id] = meta.generator["rejections"]
@@ -163,11 +213,13 @@ def _merge_parts(jobs: list[SceneJob], folder: PartsFolder, out: Path, partition
             totals[rule] = totals.get(rule, 0) + n
     first = jobs[0] if jobs else None
     generator = dict(generator_info or {})
-    generator.update({
-        "sampling": first.params.to_dict() if first else {},
-        "episodes_per_scene": first.episodes if first else 0,
-        "rejections": per_scene,
-    })
+    generator.update(
+        {
+            "sampling": first.params.to_dict() if first else {},
+            "episodes_per_scene": first.episodes if first else 0,
+            "rejections": per_scene,
+        }
+    )
     spec = first.spec if first else DEFAULT_SPEC
     written = [0]
 
@@ -175,18 +227,25 @@ def _merge_parts(jobs: list[SceneJob], folder: PartsFolder, out: Path, partition
         for scene_id, part in zip(scene_ids, parts):
             eps, _ = read_episodes(part)
             written[0] += len(eps)
-            yield eps, EpisodeSetMetadata(spec=spec, scenes={scene_id: scenes[scene_id]},
-                                          generator={**generator,
-                                                     "rejections": {scene_id: per_scene[scene_id]}})
+            yield (
+                eps,
+                EpisodeSetMetadata(
+                    spec=spec,
+                    scenes={scene_id: scenes[scene_id]},
+                    generator={**generator, "rejections": {scene_id: per_scene[scene_id]}},
+                ),
+            )
 
     if partitioned:  # streamed: a folder of any size needs memory for one scene only
         write_episode_folder(out, scene_parts(), count=len(jobs))
     else:
         episodes = [e for eps, _ in scene_parts() for e in eps]
-        write_episodes(out, episodes, EpisodeSetMetadata(spec=spec, generator=generator,
-                                                         scenes=scenes))
-    return GenerationReport(episodes=written[0], scenes=len(jobs), reused_scenes=reused,
-                            rejections=totals)
+        write_episodes(
+            out, episodes, EpisodeSetMetadata(spec=spec, generator=generator, scenes=scenes)
+        )
+    return GenerationReport(
+        episodes=written[0], scenes=len(jobs), reused_scenes=reused, rejections=totals
+    )
 
 
 def _reporting(fn, job: SceneJob, *args):

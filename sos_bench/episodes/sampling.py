@@ -64,46 +64,73 @@ class NoEpisodeError(SosBenchError):
     """A scene where no episode satisfying the rules could be found."""
 
 
-def episode_from_ground_truth(gt, *, episode_id: str, scene_id: str, split: str, start_xy,
-                              start_yaw: float, target, floor_height: float, seed: int) -> Episode:
+def episode_from_ground_truth(
+    gt,
+    *,
+    episode_id: str,
+    scene_id: str,
+    split: str,
+    start_xy,
+    start_yaw: float,
+    target,
+    floor_height: float,
+    seed: int,
+) -> Episode:
     """The Episode record of a start, a target and their ground truth (``groundtruth.GroundTruth``
     with an inspection and a navigation path)."""
     s = np.asarray(start_xy, dtype=np.float64)
     t = np.asarray(target, dtype=np.float64)
     euclid = float(np.hypot(*(t[:2] - s)))
     return Episode(
-        episode_id=episode_id, scene_id=scene_id, split=split,
-        start_position=[s[0], s[1], floor_height], start_yaw=start_yaw,
-        target_position=t, euclidean_distance=euclid,
+        episode_id=episode_id,
+        scene_id=scene_id,
+        split=split,
+        start_position=[s[0], s[1], floor_height],
+        start_yaw=start_yaw,
+        target_position=t,
+        euclidean_distance=euclid,
         geodesic_distance=gt.navigation.length,
         geodesic_ratio=gt.navigation.length / euclid if euclid > 0 else float("inf"),
         inspection_goal=[gt.inspection.goal_xy[0], gt.inspection.goal_xy[1], floor_height],
-        inspection_path=gt.inspection.points, inspection_path_length=gt.inspection.length,
-        navigation_path=gt.navigation.points, navigation_path_length=gt.navigation.length,
+        inspection_path=gt.inspection.points,
+        inspection_path_length=gt.inspection.length,
+        navigation_path=gt.navigation.points,
+        navigation_path_length=gt.navigation.length,
         navigation_visible_length=gt.navigation_visible_length,
-        visible_cell_count=int(gt.goal_set.sum()), seed=seed)
+        visible_cell_count=int(gt.goal_set.sum()),
+        seed=seed,
+    )
 
 
 class EpisodeSampler:
     """Draws episodes in one scene; holds the grid and the ray caster."""
 
-    def __init__(self, scene, grid: Grid, params: SamplingParameters = SamplingParameters(),
-                 spec: Spec = DEFAULT_SPEC, caster: RayCaster | None = None):
+    def __init__(
+        self,
+        scene,
+        grid: Grid,
+        params: SamplingParameters = SamplingParameters(),
+        spec: Spec = DEFAULT_SPEC,
+        caster: RayCaster | None = None,
+    ):
         self.scene, self.grid, self.params, self.spec = scene, grid, params, spec
         self.caster = caster if caster is not None else RayCaster.from_scene(scene)
         areas = grid.island_areas()
         big = np.flatnonzero(areas >= params.min_island_area) + 1
         cells = np.isin(grid.islands, big) if len(big) else np.zeros(grid.shape, bool)
         self._rows, self._cols = np.nonzero(cells)
-        self._island_cells = {int(k): np.flatnonzero(grid.islands[self._rows, self._cols] == k)
-                              for k in big}
+        self._island_cells = {
+            int(k): np.flatnonzero(grid.islands[self._rows, self._cols] == k) for k in big
+        }
         self.rejections: Counter = Counter({rule: 0 for rule in REJECTION_RULES})
 
     def sample(self, episode_id: str, split: str, seed: int) -> Episode:
         """One episode drawn from default_rng(seed); raises NoEpisodeError after max_attempts."""
         if len(self._rows) == 0:
-            raise NoEpisodeError(f"{self.scene.source}: no island of at least "
-                                 f"{self.params.min_island_area} m^2 of navigable space")
+            raise NoEpisodeError(
+                f"{self.scene.source}: no island of at least "
+                f"{self.params.min_island_area} m^2 of navigable space"
+            )
         rng = np.random.default_rng(seed)
         for _ in range(self.params.max_attempts):
             episode = self._attempt(rng, episode_id, split, seed)
@@ -114,7 +141,8 @@ class EpisodeSampler:
             f"{self.scene.source}: no episode found in {self.params.max_attempts} attempts "
             f"(rejections so far: {counts}); the scene may be too small for start/target "
             f"distances of {self.params.min_distance}-{self.params.max_distance} m, or too open "
-            f"for geodesic/Euclidean ratios of {self.params.min_ratio}-{self.params.max_ratio}")
+            f"for geodesic/Euclidean ratios of {self.params.min_ratio}-{self.params.max_ratio}"
+        )
 
     def _attempt(self, rng, episode_id, split, seed) -> Episode | None:
         p, grid, spec = self.params, self.grid, self.spec
@@ -150,22 +178,36 @@ class EpisodeSampler:
             return self._reject("no_goal")
         if not np.isfinite(gt.navigation_visible_length):
             return self._reject("never_visible")
-        return episode_from_ground_truth(gt, episode_id=episode_id, scene_id=self.scene.scene_id,
-                                         split=split, start_xy=s_xy, start_yaw=yaw,
-                                         target=target, floor_height=grid.floor_height,
-                                         seed=seed)
+        return episode_from_ground_truth(
+            gt,
+            episode_id=episode_id,
+            scene_id=self.scene.scene_id,
+            split=split,
+            start_xy=s_xy,
+            start_yaw=yaw,
+            target=target,
+            floor_height=grid.floor_height,
+            seed=seed,
+        )
 
     def _reject(self, rule: str) -> None:
         self.rejections[rule] += 1
         return None
 
 
-def sample_scene_episodes(scene, grid: Grid, count: int, scene_sequence: np.random.SeedSequence,
-                          split: str, params: SamplingParameters = SamplingParameters(),
-                          spec: Spec = DEFAULT_SPEC) -> tuple[list[Episode], dict]:
+def sample_scene_episodes(
+    scene,
+    grid: Grid,
+    count: int,
+    scene_sequence: np.random.SeedSequence,
+    split: str,
+    params: SamplingParameters = SamplingParameters(),
+    spec: Spec = DEFAULT_SPEC,
+) -> tuple[list[Episode], dict]:
     """``count`` episodes of one scene and the rejection counts per rule."""
     sampler = EpisodeSampler(scene, grid, params, spec)
     seeds = spawn_seeds(scene_sequence, count)
-    episodes = [sampler.sample(f"{scene.scene_id}:{k:04d}", split, seed)
-                for k, seed in enumerate(seeds)]
+    episodes = [
+        sampler.sample(f"{scene.scene_id}:{k:04d}", split, seed) for k, seed in enumerate(seeds)
+    ]
     return episodes, dict(sampler.rejections)

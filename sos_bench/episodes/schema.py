@@ -33,25 +33,27 @@ METADATA_KEY = "sos_bench"
 VEC3 = pa.list_(pa.float64(), 3)
 POLYLINE = pa.list_(pa.list_(pa.float64(), 2))
 
-EPISODE_SCHEMA = pa.schema([
-    pa.field("episode_id", pa.string(), nullable=False),
-    pa.field("scene_id", pa.string(), nullable=False),
-    pa.field("split", pa.string(), nullable=False),
-    pa.field("start_position", VEC3, nullable=False),
-    pa.field("start_yaw", pa.float64(), nullable=False),
-    pa.field("target_position", VEC3, nullable=False),
-    pa.field("euclidean_distance", pa.float64(), nullable=False),
-    pa.field("geodesic_distance", pa.float64(), nullable=False),
-    pa.field("geodesic_ratio", pa.float64(), nullable=False),
-    pa.field("inspection_goal", VEC3, nullable=False),
-    pa.field("inspection_path", POLYLINE, nullable=False),
-    pa.field("inspection_path_length", pa.float64(), nullable=False),
-    pa.field("navigation_path", POLYLINE, nullable=False),
-    pa.field("navigation_path_length", pa.float64(), nullable=False),
-    pa.field("navigation_visible_length", pa.float64(), nullable=False),
-    pa.field("visible_cell_count", pa.int64(), nullable=False),
-    pa.field("seed", pa.int64(), nullable=False),
-])
+EPISODE_SCHEMA = pa.schema(
+    [
+        pa.field("episode_id", pa.string(), nullable=False),
+        pa.field("scene_id", pa.string(), nullable=False),
+        pa.field("split", pa.string(), nullable=False),
+        pa.field("start_position", VEC3, nullable=False),
+        pa.field("start_yaw", pa.float64(), nullable=False),
+        pa.field("target_position", VEC3, nullable=False),
+        pa.field("euclidean_distance", pa.float64(), nullable=False),
+        pa.field("geodesic_distance", pa.float64(), nullable=False),
+        pa.field("geodesic_ratio", pa.float64(), nullable=False),
+        pa.field("inspection_goal", VEC3, nullable=False),
+        pa.field("inspection_path", POLYLINE, nullable=False),
+        pa.field("inspection_path_length", pa.float64(), nullable=False),
+        pa.field("navigation_path", POLYLINE, nullable=False),
+        pa.field("navigation_path_length", pa.float64(), nullable=False),
+        pa.field("navigation_visible_length", pa.float64(), nullable=False),
+        pa.field("visible_cell_count", pa.int64(), nullable=False),
+        pa.field("seed", pa.int64(), nullable=False),
+    ]
+)
 
 SCHEMA_DOC = {
     "episode_id": "unique id of the episode within the file (string)",
@@ -62,17 +64,17 @@ SCHEMA_DOC = {
     "target_position": "world x, y, z of the 3D target T (m, [3])",
     "euclidean_distance": "straight-line distance from S to T on the floor plane (m)",
     "geodesic_distance": "shortest-path length from S to T on the navigable grid; equals "
-                         "navigation_path_length (m)",
+    "navigation_path_length (m)",
     "geodesic_ratio": "geodesic_distance / euclidean_distance (1)",
     "inspection_goal": "world x, y, z of G_opt, the closest viewpoint that sees T, on the floor "
-                       "(m, [3])",
+    "(m, [3])",
     "inspection_path": "x, y polyline of the shortest path from S to G_opt (m, [K, 2], K >= 1)",
     "inspection_path_length": "length of inspection_path (m)",
     "navigation_path": "x, y polyline of the shortest path from S to the position of T (m, [K, 2], "
-                       "K >= 1)",
+    "K >= 1)",
     "navigation_path_length": "length of navigation_path (m)",
     "navigation_visible_length": "length along navigation_path before its first viewpoint that "
-                                 "sees T (m)",
+    "sees T (m)",
     "visible_cell_count": "number of free grid cells from which T is visible (count)",
     "seed": "random seed the episode was drawn with (int64)",
 }
@@ -158,8 +160,9 @@ def _coerce(name: str, value: Any) -> Any:
     if name in POLYLINE_COLUMNS:
         array = _as_float_array(name, value)
         if array.ndim != 2 or array.shape[1] != 2 or array.shape[0] < 1:
-            raise ValueError(f"Episode.{name} must have shape (K, 2) with K >= 1, "
-                             f"got {array.shape}")
+            raise ValueError(
+                f"Episode.{name} must have shape (K, 2) with K >= 1, got {array.shape}"
+            )
         return _readonly(array)
     try:
         return float(value)
@@ -216,9 +219,12 @@ class EpisodeSetMetadata:
             raise ValueError("EpisodeSetMetadata.scenes must be a dict")
         for scene_id, entry in self.scenes.items():
             if not isinstance(entry, Mapping) or not all(
-                    isinstance(entry.get(key), str) for key in ("source", "sha256")):
-                raise ValueError(f"EpisodeSetMetadata.scenes[{scene_id!r}] must be a dict with "
-                                 f"string 'source' and 'sha256', got {entry!r}")
+                isinstance(entry.get(key), str) for key in ("source", "sha256")
+            ):
+                raise ValueError(
+                    f"EpisodeSetMetadata.scenes[{scene_id!r}] must be a dict with "
+                    f"string 'source' and 'sha256', got {entry!r}"
+                )
         object.__setattr__(self, "generator", _canonical(self.generator))
         object.__setattr__(self, "scenes", _canonical(self.scenes))
 
@@ -239,15 +245,22 @@ class EpisodeSetMetadata:
     def from_dict(cls, data: Mapping) -> "EpisodeSetMetadata":
         if not isinstance(data, Mapping):
             raise ValueError("episode-set metadata must be a JSON object")
-        missing = [k for k in ("schema_version", "sos_bench_version", "spec", "generator",
-                               "scenes") if k not in data]
+        missing = [
+            k
+            for k in ("schema_version", "sos_bench_version", "spec", "generator", "scenes")
+            if k not in data
+        ]
         if missing:
             raise ValueError(f"episode-set metadata lacks key(s): {', '.join(missing)}")
         if not isinstance(data["spec"], Mapping):
             raise ValueError("episode-set metadata 'spec' must be a JSON object")
-        return cls(spec=Spec.from_dict(dict(data["spec"])), generator=data["generator"],
-                   scenes=data["scenes"], schema_version=str(data["schema_version"]),
-                   sos_bench_version=str(data["sos_bench_version"]))
+        return cls(
+            spec=Spec.from_dict(dict(data["spec"])),
+            generator=data["generator"],
+            scenes=data["scenes"],
+            schema_version=str(data["schema_version"]),
+            sos_bench_version=str(data["sos_bench_version"]),
+        )
 
     @classmethod
     def from_json(cls, text: str | bytes) -> "EpisodeSetMetadata":
@@ -279,8 +292,9 @@ def _json_default(value: Any) -> Any:
 
 def _dumps(data: Any) -> str:
     try:
-        return json.dumps(data, sort_keys=True, separators=(",", ":"), allow_nan=False,
-                          default=_json_default)
+        return json.dumps(
+            data, sort_keys=True, separators=(",", ":"), allow_nan=False, default=_json_default
+        )
     except (TypeError, ValueError) as error:
         raise ValueError(f"episode-set metadata cannot be stored as JSON: {error}") from None
 

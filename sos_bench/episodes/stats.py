@@ -21,7 +21,9 @@ def episode_statistics(episodes) -> dict:
         "mean_geodesic_ratio": float(col("geodesic_ratio").mean()),
         "mean_inspection_path_length": float(insp.mean()),
         "mean_navigation_visible_length": float(vis.mean()),
-        "inspection_to_navigation_visible_ratio": float(insp.mean() / vis.mean()) if vis.mean() > 0 else float("nan"),
+        "inspection_to_navigation_visible_ratio": float(insp.mean() / vis.mean())
+        if vis.mean() > 0
+        else float("nan"),
         "share_inspection_shorter": float((insp < vis - 1e-9).mean()),
         "mean_visible_cell_count": float(col("visible_cell_count").mean()),
     }
@@ -39,8 +41,10 @@ def text_histogram(values, bins: int = 10, width: int = 40) -> list[str]:
     values = np.asarray(values, dtype=np.float64)
     counts, edges = np.histogram(values, bins=bins)
     top = max(int(counts.max()), 1)
-    return [f"  {lo:7.3f} - {hi:7.3f} | {'#' * int(round(width * c / top)):<{width}} {c}"
-            for lo, hi, c in zip(edges[:-1], edges[1:], counts)]
+    return [
+        f"  {lo:7.3f} - {hi:7.3f} | {'#' * int(round(width * c / top)):<{width}} {c}"
+        for lo, hi, c in zip(edges[:-1], edges[1:], counts)
+    ]
 
 
 def format_statistics(stats: dict, episodes) -> str:

@@ -25,5 +25,6 @@ def require_learn_extra(purpose: str, modules: tuple[str, ...] = TRAINING_MODULE
         try:
             importlib.import_module(module)
         except ImportError as err:
-            raise SosBenchError(f"{purpose} needs the learn extra ({err}); install it with: "
-                                f"{LEARN_INSTALL_HINT}") from None
+            raise SosBenchError(
+                f"{purpose} needs the learn extra ({err}); install it with: {LEARN_INSTALL_HINT}"
+            ) from None

@@ -47,53 +47,94 @@ class ObservationEncoder(nn.Module):
     """depth [B, H, W] (m), target_vector [B, 2], target_angle [B, 1], prev_actions [B, 3, 3]
     -> features [B, out_dim]. (Its parameter names are in stable-baselines3 checkpoints.)"""
 
-    def __init__(self, depth_resolution: Sequence[int], max_depth: float, *,
-                 cnn_out: int = CNN_OUT, vector_out: int = VECTOR_OUT,
-                 angle_out: int = ANGLE_OUT, actions_out: int = ACTIONS_OUT):
+    def __init__(
+        self,
+        depth_resolution: Sequence[int],
+        max_depth: float,
+        *,
+        cnn_out: int = CNN_OUT,
+        vector_out: int = VECTOR_OUT,
+        angle_out: int = ANGLE_OUT,
+        actions_out: int = ACTIONS_OUT,
+    ):
         super().__init__()
         h, w = depth_resolution
         self.max_depth = float(max_depth)
         self.cnn = nn.Sequential(
-            nn.Conv2d(1, 32, 8, stride=4), nn.ReLU(),
-            nn.Conv2d(32, 64, 4, stride=2), nn.ReLU(),
-            nn.Conv2d(64, 64, 3, stride=1), nn.ReLU(), nn.Flatten())
+            nn.Conv2d(1, 32, 8, stride=4),
+            nn.ReLU(),
+            nn.Conv2d(32, 64, 4, stride=2),
+            nn.ReLU(),
+            nn.Conv2d(64, 64, 3, stride=1),
+            nn.ReLU(),
+            nn.Flatten(),
+        )
         with torch.no_grad():
             n = self.cnn(torch.zeros(1, 1, h, w)).shape[1]
         self.cnn_head = nn.Sequential(nn.Linear(n, cnn_out), nn.ReLU())
         self.vector = nn.Sequential(nn.Linear(2, vector_out), nn.ReLU())
         self.angle = nn.Sequential(nn.Linear(1, angle_out), nn.ReLU())
-        self.actions = nn.Sequential(nn.Linear(PREVIOUS_ACTIONS * ACTION_SIZE, actions_out),
-                                     nn.ReLU())
+        self.actions = nn.Sequential(
+            nn.Linear(PREVIOUS_ACTIONS * ACTION_SIZE, actions_out), nn.ReLU()
+        )
         self.out_dim = cnn_out + vector_out + angle_out + actions_out
 
-    def forward(self, depth: torch.Tensor, target_vector: torch.Tensor,
-                target_angle: torch.Tensor, prev_actions: torch.Tensor) -> torch.Tensor:
+    def forward(
+        self,
+        depth: torch.Tensor,
+        target_vector: torch.Tensor,
+        target_angle: torch.Tensor,
+        prev_actions: torch.Tensor,
+    ) -> torch.Tensor:
         d = (depth.float() / self.max_depth).unsqueeze(1)
-        return torch.cat([self.cnn_head(self.cnn(d)),
-                          self.vector(target_vector.float() / 5.0),
-                          self.angle(target_angle.float() / np.pi),
-                          self.actions(prev_actions.float().reshape(
-                              len(depth), PREVIOUS_ACTIONS * ACTION_SIZE))], dim=1)
+        return torch.cat(
+            [
+                self.cnn_head(self.cnn(d)),
+                self.vector(target_vector.float() / 5.0),
+                self.angle(target_angle.float() / np.pi),
+                self.actions(
+                    prev_actions.float().reshape(len(depth), PREVIOUS_ACTIONS * ACTION_SIZE)
+                ),
+            ],
+            dim=1,
+        )
 
 
 class PolicyNetwork(nn.Module):
     """The trained policy: observations -> the mean of the action Gaussian (``forward``), and
     ``log_std``, its log standard deviations. ``save(path)`` / ``PolicyNetwork.load(path)``."""
 
-    def __init__(self, depth_resolution: Sequence[int], max_depth: float, *,
-                 cnn_out: int = CNN_OUT, vector_out: int = VECTOR_OUT,
-                 angle_out: int = ANGLE_OUT, actions_out: int = ACTIONS_OUT,
-                 net_arch: Sequence[int] = NET_ARCH):
+    def __init__(
+        self,
+        depth_resolution: Sequence[int],
+        max_depth: float,
+        *,
+        cnn_out: int = CNN_OUT,
+        vector_out: int = VECTOR_OUT,
+        angle_out: int = ANGLE_OUT,
+        actions_out: int = ACTIONS_OUT,
+        net_arch: Sequence[int] = NET_ARCH,
+    ):
         super().__init__()
         h, w = (int(v) for v in depth_resolution)
         # the constructor arguments as saved (sequences as lists)
-        self.arguments = {"depth_resolution": [h, w], "max_depth": float(max_depth),
-                          "cnn_out": int(cnn_out), "vector_out": int(vector_out),
-                          "angle_out": int(angle_out), "actions_out": int(actions_out),
-                          "net_arch": [int(width) for width in net_arch]}
-        self.encoder = ObservationEncoder((h, w), max_depth, cnn_out=cnn_out,
-                                          vector_out=vector_out, angle_out=angle_out,
-                                          actions_out=actions_out)
+        self.arguments = {
+            "depth_resolution": [h, w],
+            "max_depth": float(max_depth),
+            "cnn_out": int(cnn_out),
+            "vector_out": int(vector_out),
+            "angle_out": int(angle_out),
+            "actions_out": int(actions_out),
+            "net_arch": [int(width) for width in net_arch],
+        }
+        self.encoder = ObservationEncoder(
+            (h, w),
+            max_depth,
+            cnn_out=cnn_out,
+            vector_out=vector_out,
+            angle_out=angle_out,
+            actions_out=actions_out,
+        )
         layers: list[nn.Module] = []
         size = self.encoder.out_dim
         for width in self.arguments["net_arch"]:
@@ -109,13 +150,24 @@ class PolicyNetwork(nn.Module):
         h, w = self.arguments["depth_resolution"]
         return h, w
 
-    def forward(self, depth: torch.Tensor, target_vector: torch.Tensor,
-                target_angle: torch.Tensor, prev_actions: torch.Tensor) -> torch.Tensor:
-        return self.action_mean(self.policy_mlp(self.encoder(depth, target_vector, target_angle,
-                                                             prev_actions)))
+    def forward(
+        self,
+        depth: torch.Tensor,
+        target_vector: torch.Tensor,
+        target_angle: torch.Tensor,
+        prev_actions: torch.Tensor,
+    ) -> torch.Tensor:
+        return self.action_mean(
+            self.policy_mlp(self.encoder(depth, target_vector, target_angle, prev_actions))
+        )
 
-    def forward_each(self, depth: torch.Tensor, target_vector: torch.Tensor,
-                     target_angle: torch.Tensor, prev_actions: torch.Tensor) -> torch.Tensor:
+    def forward_each(
+        self,
+        depth: torch.Tensor,
+        target_vector: torch.Tensor,
+        target_angle: torch.Tensor,
+        prev_actions: torch.Tensor,
+    ) -> torch.Tensor:
         """``forward`` with each row the same bits as in a batch of one, whatever else is in
         the batch (batched evaluation gives the per-episode results). The first two
         convolutions run batched: their kernels round a row alike whatever the batch. The third
@@ -131,12 +183,18 @@ class PolicyNetwork(nn.Module):
         prev = prev_actions.float().reshape(len(depth), PREVIOUS_ACTIONS * ACTION_SIZE)
         rows = []
         for i in range(len(x)):
-            image = relu(nn.functional.conv2d(x[i:i + 1], conv3.weight, conv3.bias,
-                                              conv3.stride)).flatten(1)
-            h = torch.cat([relu(linear(image, head.weight, head.bias)),
-                           relu(linear(vec[i:i + 1], lv.weight, lv.bias)),
-                           relu(linear(ang[i:i + 1], la.weight, la.bias)),
-                           relu(linear(prev[i:i + 1], lp.weight, lp.bias))], dim=1)
+            image = relu(
+                nn.functional.conv2d(x[i : i + 1], conv3.weight, conv3.bias, conv3.stride)
+            ).flatten(1)
+            h = torch.cat(
+                [
+                    relu(linear(image, head.weight, head.bias)),
+                    relu(linear(vec[i : i + 1], lv.weight, lv.bias)),
+                    relu(linear(ang[i : i + 1], la.weight, la.bias)),
+                    relu(linear(prev[i : i + 1], lp.weight, lp.bias)),
+                ],
+                dim=1,
+            )
             for layer in hidden:
                 h = torch.tanh(linear(h, layer.weight, layer.bias))
             rows.append(linear(h, self.action_mean.weight, self.action_mean.bias))
@@ -144,10 +202,14 @@ class PolicyNetwork(nn.Module):
 
     def save(self, path: str | Path) -> None:
         """Write the network file (format above); atomic (a temporary file, then a rename)."""
-        payload = {"format": FORMAT, "format_version": FORMAT_VERSION,
-                   "arguments": self.arguments, "num_timesteps": int(self.num_timesteps),
-                   "versions": {"sos_bench": __version__, "torch": str(torch.__version__)},
-                   "state_dict": {k: v.detach().cpu() for k, v in self.state_dict().items()}}
+        payload = {
+            "format": FORMAT,
+            "format_version": FORMAT_VERSION,
+            "arguments": self.arguments,
+            "num_timesteps": int(self.num_timesteps),
+            "versions": {"sos_bench": __version__, "torch": str(torch.__version__)},
+            "state_dict": {k: v.detach().cpu() for k, v in self.state_dict().items()},
+        }
         path = Path(path)
         tmp = path.with_name(path.name + ".tmp")
         torch.save(payload, tmp)
@@ -163,25 +225,31 @@ class PolicyNetwork(nn.Module):
             if {"state_dict", "network", "depth_resolution"} <= set(payload):
                 raise WeightsFileError(
                     f"{path}: a policy export from before the network file format; convert it "
-                    f"with sos_bench.learn.network.convert_legacy_export(old, new)")
+                    f"with sos_bench.learn.network.convert_legacy_export(old, new)"
+                )
             raise WeightsFileError(f"{path}: not a sos-bench policy network file")
         version = payload.get("format_version")
         if version != FORMAT_VERSION:
             written = payload.get("versions", {}).get("sos_bench", "an unknown version")
             raise WeightsFileError(
                 f"{path}: network file format version {version!r} (written by sos-bench "
-                f"{written}); this sos-bench ({__version__}) reads version {FORMAT_VERSION}")
+                f"{written}); this sos-bench ({__version__}) reads version {FORMAT_VERSION}"
+            )
         arguments = payload.get("arguments")
         expected = set(inspect.signature(cls).parameters)
         if not isinstance(arguments, dict) or set(arguments) != expected:
-            raise WeightsFileError(f"{path}: the network arguments must be exactly "
-                                   f"{', '.join(sorted(expected))}; got {arguments!r}")
+            raise WeightsFileError(
+                f"{path}: the network arguments must be exactly "
+                f"{', '.join(sorted(expected))}; got {arguments!r}"
+            )
         network = build_without_rng(cls, arguments)
         try:
             network.load_state_dict(payload["state_dict"])
         except (KeyError, RuntimeError) as err:
-            raise WeightsFileError(f"{path}: the weights do not fit the network "
-                                   f"{arguments}: {str(err).splitlines()[0]}") from None
+            raise WeightsFileError(
+                f"{path}: the weights do not fit the network "
+                f"{arguments}: {str(err).splitlines()[0]}"
+            ) from None
         network.num_timesteps = int(payload.get("num_timesteps", 0))
         return network.eval()
 
@@ -196,21 +264,27 @@ def build_without_rng(cls: type[PolicyNetwork], arguments: dict) -> PolicyNetwor
 def read_payload(path: Path) -> dict:
     """The dict a (network or legacy export) file holds, loaded without running pickled code."""
     if not path.is_file():
-        raise WeightsFileError(f"{path}: weights file not found; train one with "
-                               "`sos-bench train ... --out RUN` (it writes RUN/policy.pt)")
+        raise WeightsFileError(
+            f"{path}: weights file not found; train one with "
+            "`sos-bench train ... --out RUN` (it writes RUN/policy.pt)"
+        )
     try:
         payload = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as err:  # a corrupt or foreign file: torch raises many kinds
-        raise WeightsFileError(f"{path}: not a torch weights file ({type(err).__name__}: "
-                               f"{str(err).splitlines()[0] if str(err) else ''})") from None
+        raise WeightsFileError(
+            f"{path}: not a torch weights file ({type(err).__name__}: "
+            f"{str(err).splitlines()[0] if str(err) else ''})"
+        ) from None
     if not isinstance(payload, dict):
         raise WeightsFileError(f"{path}: not a sos-bench policy network file")
     return payload
 
 
-LEGACY_PREFIXES = {"encoder.": "features_extractor.features.",
-                   "policy_mlp.": "mlp_extractor.policy_net.",
-                   "action_mean.": "action_net."}
+LEGACY_PREFIXES = {
+    "encoder.": "features_extractor.features.",
+    "policy_mlp.": "mlp_extractor.policy_net.",
+    "action_mean.": "action_net.",
+}
 """Our parameter names -> those of stable-baselines3's policy, which the exports before the
 network file format held."""
 
@@ -226,24 +300,31 @@ def convert_legacy_export(source: str | Path, target: str | Path) -> PolicyNetwo
     source = Path(source)
     payload = read_payload(source)
     if payload.get("format") == FORMAT:
-        raise WeightsFileError(f"{source}: already a network file (format version "
-                               f"{payload.get('format_version')!r})")
+        raise WeightsFileError(
+            f"{source}: already a network file (format version {payload.get('format_version')!r})"
+        )
     try:
         state = payload["state_dict"]
         widths = payload["network"]
-        arguments = {"depth_resolution": list(payload["depth_resolution"]),
-                     "max_depth": float(payload["max_depth"]),
-                     **{k: widths[k] for k in ("cnn_out", "vector_out", "angle_out",
-                                               "actions_out", "net_arch")}}
+        arguments = {
+            "depth_resolution": list(payload["depth_resolution"]),
+            "max_depth": float(payload["max_depth"]),
+            **{
+                k: widths[k]
+                for k in ("cnn_out", "vector_out", "angle_out", "actions_out", "net_arch")
+            },
+        }
     except (KeyError, TypeError) as err:
         raise WeightsFileError(f"{source}: not a policy export of sos-bench (no {err})") from None
     if "log_std" not in state:
-        raise WeightsFileError(f"{source}: no log_std (exported by an early sos-bench); export "
-                               "the run's checkpoint again with sos_bench.learn.train."
-                               "export_policy")
+        raise WeightsFileError(
+            f"{source}: no log_std (exported by an early sos-bench); export "
+            "the run's checkpoint again with sos_bench.learn.train."
+            "export_policy"
+        )
     ours = {"log_std": state["log_std"]}
     for own, theirs in LEGACY_PREFIXES.items():
-        ours.update({own + k[len(theirs):]: v for k, v in state.items() if k.startswith(theirs)})
+        ours.update({own + k[len(theirs) :]: v for k, v in state.items() if k.startswith(theirs)})
     network = build_without_rng(PolicyNetwork, arguments)
     network.load_state_dict(ours)
     network.num_timesteps = int(payload.get("num_timesteps", 0))

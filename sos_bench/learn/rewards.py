@@ -51,8 +51,10 @@ def orientation_reward(xy, yaw: float, target_xy) -> float:
 
 def navigation_reward(prev_xy, xy, goal_xy) -> float:
     g = np.asarray(goal_xy, float)
-    return NAV_SCALE * (float(np.hypot(*(np.asarray(prev_xy, float) - g)))
-                        - float(np.hypot(*(np.asarray(xy, float) - g))))
+    return NAV_SCALE * (
+        float(np.hypot(*(np.asarray(prev_xy, float) - g)))
+        - float(np.hypot(*(np.asarray(xy, float) - g)))
+    )
 
 
 def movement_penalty(xy, previous_xy) -> float:
@@ -63,10 +65,12 @@ def movement_penalty(xy, previous_xy) -> float:
 
 def inspection_reward_terms(prev_xy, xy, yaw, previous_xy, target_xy, goal_xy) -> dict:
     """The dense terms of a non-terminal step (their sum is the reward)."""
-    return {"orient": orientation_reward(xy, yaw, target_xy),
-            "nav": navigation_reward(prev_xy, xy, goal_xy),
-            "move": movement_penalty(xy, previous_xy),
-            "exp": STEP_PENALTY}
+    return {
+        "orient": orientation_reward(xy, yaw, target_xy),
+        "nav": navigation_reward(prev_xy, xy, goal_xy),
+        "move": movement_penalty(xy, previous_xy),
+        "exp": STEP_PENALTY,
+    }
 
 
 def pointnav_step_reward(prev_distance: float, distance: float) -> float:
