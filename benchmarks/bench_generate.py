@@ -6,8 +6,6 @@ Run: `make bench` or `.venv/bin/python -m benchmarks.bench_generate`.
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 
 from sos_bench.datasets import load_recipe

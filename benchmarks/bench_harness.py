@@ -10,12 +10,12 @@ import time
 
 import numpy as np
 
+from sos_bench.context import SceneContext
 from sos_bench.datasets import load_recipe
 from sos_bench.episodes import read_episodes
 from sos_bench.episodes.resolve import load_episode_scene
-from sos_bench.policies import load_policy
-from sos_bench.context import SceneContext
 from sos_bench.modes import Mode
+from sos_bench.policies import load_policy
 from sos_bench.sim import EpisodeSim
 
 from .common import print_table

@@ -62,7 +62,7 @@ class CacheSettings:
     root: str | None = None
 
     @classmethod
-    def from_env(cls, *, disable: bool = False) -> "CacheSettings":
+    def from_env(cls, *, disable: bool = False) -> CacheSettings:
         """The settings of this process: ``disable`` (``--no-cache``), SOS_BENCH_NO_CACHE and
         SOS_BENCH_CACHE."""
         return cls(

@@ -32,14 +32,14 @@ import numpy as np
 from .grid import Grid
 
 __all__ = [
-    "TOUCH_EPS",
     "CONTACT_BACKOFF",
-    "segments_are_free",
-    "segments_are_free_cells",
-    "segment_is_free",
-    "polyline_is_free",
+    "TOUCH_EPS",
     "first_contact",
     "first_contact_face",
+    "polyline_is_free",
+    "segment_is_free",
+    "segments_are_free",
+    "segments_are_free_cells",
     "to_cells",
 ]
 

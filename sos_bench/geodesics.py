@@ -72,13 +72,13 @@ from .grid import Grid
 
 __all__ = [
     "GeodesicError",
-    "PointNotFreeError",
     "PathResult",
-    "polyline_length",
+    "PointNotFreeError",
     "distance_field",
+    "geodesic_distance",
+    "polyline_length",
     "shortest_path",
     "shortest_path_to_set",
-    "geodesic_distance",
 ]
 
 VERTEX_OFFSET = 1e-3

@@ -27,22 +27,22 @@ strict JSON.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Hashable, Iterable, Sequence
 from dataclasses import dataclass
-from typing import Callable, Hashable, Iterable, Sequence
 
 import numpy as np
 
 __all__ = [
-    "spl",
-    "soft_spl",
-    "bootstrap_ci",
-    "aggregate",
-    "per_scene",
-    "Metric",
-    "METRICS",
     "LEADERBOARD_METRICS",
+    "METRICS",
     "METRIC_BY_KEY",
     "METRIC_KEYS",
+    "Metric",
+    "aggregate",
+    "bootstrap_ci",
+    "per_scene",
+    "soft_spl",
+    "spl",
 ]
 
 

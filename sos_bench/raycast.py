@@ -29,7 +29,7 @@ class RayCaster:
         self.triangle_count = len(triangles)
 
     @classmethod
-    def from_scene(cls, scene) -> "RayCaster":
+    def from_scene(cls, scene) -> RayCaster:
         return cls(scene.vertices, scene.faces)
 
     @staticmethod

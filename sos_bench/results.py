@@ -19,9 +19,10 @@ from __future__ import annotations
 import json
 import math
 import subprocess
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -31,19 +32,19 @@ from .io_utils import atomic_path
 from .metrics import METRICS, aggregate, per_scene
 
 __all__ = [
+    "REQUIRED_KEYS",
     "RESULTS_SCHEMA_VERSION",
     "ROW_KEYS",
-    "REQUIRED_KEYS",
-    "ResultsError",
     "Results",
+    "ResultsError",
     "build_results",
-    "validate_results",
+    "git_hash",
     "load_results",
     "method_name",
-    "trajectories_path",
-    "write_trajectories",
     "read_trajectories",
-    "git_hash",
+    "trajectories_path",
+    "validate_results",
+    "write_trajectories",
 ]
 
 RESULTS_SCHEMA_VERSION = "1"
@@ -249,7 +250,7 @@ class Results:
     data: Mapping[str, Any]
 
     @classmethod
-    def load(cls, path) -> "Results":
+    def load(cls, path) -> Results:
         """Read and validate a results file.
 
         Raises:

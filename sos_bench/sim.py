@@ -74,15 +74,15 @@ from .modes import Mode, Outcome
 from .visibility import observable
 
 __all__ = [
-    "S_MAX",
-    "PHI_MAX",
     "MAX_STEPS",
-    "Mode",
+    "PHI_MAX",
+    "S_MAX",
     "CollisionMode",
-    "Outcome",
-    "MotionResult",
-    "SceneContext",
     "EpisodeSim",
+    "Mode",
+    "MotionResult",
+    "Outcome",
+    "SceneContext",
     "apply_motion",
     "clip_action",
     "make_observation",

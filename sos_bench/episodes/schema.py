@@ -17,8 +17,9 @@ from __future__ import annotations
 import json
 import math
 import operator
+from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 import pyarrow as pa
@@ -131,7 +132,7 @@ class Episode:
         return {f.name: _to_python(getattr(self, f.name)) for f in fields(self)}
 
     @classmethod
-    def from_row(cls, row: Mapping[str, Any]) -> "Episode":
+    def from_row(cls, row: Mapping[str, Any]) -> Episode:
         """Build from a mapping with (at least) every column; extra keys are ignored."""
         missing = [f.name for f in fields(cls) if f.name not in row]
         if missing:
@@ -242,7 +243,7 @@ class EpisodeSetMetadata:
         return _dumps(self.to_dict())
 
     @classmethod
-    def from_dict(cls, data: Mapping) -> "EpisodeSetMetadata":
+    def from_dict(cls, data: Mapping) -> EpisodeSetMetadata:
         if not isinstance(data, Mapping):
             raise ValueError("episode-set metadata must be a JSON object")
         missing = [
@@ -263,7 +264,7 @@ class EpisodeSetMetadata:
         )
 
     @classmethod
-    def from_json(cls, text: str | bytes) -> "EpisodeSetMetadata":
+    def from_json(cls, text: str | bytes) -> EpisodeSetMetadata:
         return cls.from_dict(_loads(text))
 
     @staticmethod

@@ -68,8 +68,9 @@ def format_statistics(stats: dict, episodes) -> str:
 
 
 def save_statistics_plot(episodes, path) -> None:
-    from ..plots import save_figure
     import matplotlib
+
+    from ..plots import save_figure
 
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
