@@ -46,7 +46,7 @@ def _env_rates(context, episodes, n: int) -> tuple[float, float]:
     for sim in single:
         sim.reset()
     for step in range(STEPS):
-        for sim, action in zip(single, actions[step]):
+        for sim, action in zip(single, actions[step], strict=True):
             sim.step(action)
     t_single = time.perf_counter() - t0
     batch = sims()
@@ -55,7 +55,7 @@ def _env_rates(context, episodes, n: int) -> tuple[float, float]:
     for step in range(STEPS):
         step_many(batch, actions[step])
     t_batch = time.perf_counter() - t0
-    for a, b in zip(single, batch):
+    for a, b in zip(single, batch, strict=True):
         assert a.trajectory.tobytes() == b.trajectory.tobytes()
     steps = n * (STEPS + 1)
     return steps / t_single, steps / t_batch

@@ -6,6 +6,8 @@ Run: `make bench` or `.venv/bin/python -m benchmarks.bench_generate`.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from sos_bench.datasets import load_recipe
@@ -31,11 +33,16 @@ def main() -> None:
         caster = RayCaster.from_scene(scene)
         gt_s = [
             median_seconds(
-                lambda e=e: ground_truth(grid, caster, e.start_position[:2], e.target_position), 3
+                functools.partial(
+                    ground_truth, grid, caster, e.start_position[:2], e.target_position
+                ),
+                3,
             )
             for e in episodes[:6]
         ]
-        fmm_s = median_seconds(lambda: distance_field(grid, episodes[0].start_position[:2]), 5)
+        fmm_s = median_seconds(
+            functools.partial(distance_field, grid, episodes[0].start_position[:2]), 5
+        )
         rows.append(
             [
                 scene_arg,

@@ -5,6 +5,8 @@ Run: `make bench` or `.venv/bin/python -m benchmarks.bench_render`.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from sos_bench.camera import DepthCamera
@@ -40,11 +42,8 @@ def main() -> None:
         o[:, 2] = np.float32(cam.eye_z)
         raw_scene = caster._scene
 
-        def ours():
-            cam.render(poses)
-
-        def raw():
-            raw_scene.run(o, d, query="DISTANCE")
+        ours = functools.partial(cam.render, poses)
+        raw = functools.partial(raw_scene.run, o, d, query="DISTANCE")
 
         # interleave to share the machine's noise between both
         ours_fps, raw_fps = [], []

@@ -11,6 +11,7 @@ Run: `make bench` or `.venv/bin/python -m benchmarks.bench_scale`.
 
 from __future__ import annotations
 
+import functools
 import os
 import resource
 import tempfile
@@ -145,7 +146,7 @@ def main() -> None:
         with tempfile.TemporaryDirectory(prefix="sos-bench-cache-") as cache_root:
             settings = CacheSettings(root=cache_root)
             cached_grid(scene, settings=settings)  # store
-            t_load = median_seconds(lambda: cached_grid(scene, settings=settings), 5)
+            t_load = median_seconds(functools.partial(cached_grid, scene, settings=settings), 5)
         real_rows.append(
             [
                 scene.scene_id,

@@ -11,6 +11,9 @@ import time
 
 import numpy as np
 
+from sos_bench.datasets import load_recipe
+from sos_bench.learn import rewards
+
 from .common import print_table
 
 STEPS = 8192
@@ -25,8 +28,6 @@ CONFIGS = [  # (vector env, torch threads, PPO epochs); the first is the shipped
 
 
 def _episodes() -> str:
-    from sos_bench.datasets import load_recipe
-
     return str(load_recipe("sos-procedural-v1").split("test").committed_path)
 
 
@@ -42,8 +43,8 @@ def _make_env():
 
 def env_breakdown() -> dict:
     """Seconds per env step (random actions, scenes warmed up): total, rendering, reward."""
+    # gymnasium, imported by envs, is an optional dependency (the learn extra)
     from sos_bench.learn import envs as envs_module
-    from sos_bench.learn import rewards
 
     env = _make_env().unwrapped
     env.reset(seed=0)

@@ -5,6 +5,11 @@ from __future__ import annotations
 import statistics
 import time
 
+import numpy as np
+
+from sos_bench.episodes.sampling import SamplingParameters, sample_scene_episodes
+from sos_bench.grid import compute_grid
+
 
 def best_rate(fn, items: int, repeats: int = 5, min_time: float = 0.3) -> float:
     """Median over `repeats` of items/s, each measurement looping fn() for at least min_time."""
@@ -41,11 +46,6 @@ def print_table(title: str, header: list[str], rows: list[list]) -> None:
 def grid_and_episodes(scene, episodes: int, clock=time.perf_counter):
     """(grid, episodes, grid seconds (wall), sampling seconds (by clock)) for one scene: the
     grid, then `episodes` sampled from SeedSequence(0) with the default parameters."""
-    import numpy as np
-
-    from sos_bench.episodes.sampling import SamplingParameters, sample_scene_episodes
-    from sos_bench.grid import compute_grid
-
     t0 = time.perf_counter()
     grid = compute_grid(scene)
     t_grid = time.perf_counter() - t0

@@ -1,4 +1,5 @@
-"""`make bench`: every benchmark in turn; markdown tables on stdout (paste into docs/performance.md)."""
+"""`make bench`: every benchmark in turn; markdown tables on stdout (paste into
+docs/performance.md)."""
 
 from __future__ import annotations
 

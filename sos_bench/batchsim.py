@@ -39,11 +39,11 @@ def step_many(sims: Sequence[EpisodeSim], actions) -> list[tuple[dict, bool, dic
     episodes may be over."""
     if len(actions) != len(sims):
         raise ValueError(f"{len(sims)} episodes but {len(actions)} actions")
-    for sim, action in zip(sims, actions):
+    for sim, action in zip(sims, actions, strict=True):
         sim.move(action)
     infos = _settle(sims)
     observations = _observe(sims)
-    return [(obs, sim.done, info) for obs, sim, info in zip(observations, sims, infos)]
+    return [(obs, sim.done, info) for obs, sim, info in zip(observations, sims, infos, strict=True)]
 
 
 def _settle(sims: Sequence[EpisodeSim]) -> list[dict]:
@@ -66,9 +66,9 @@ def _settle(sims: Sequence[EpisodeSim]) -> list[dict]:
             float(context.grid.floor_height),
             context.spec,
         )
-        for k, verdict in zip(members, seen):
+        for k, verdict in zip(members, seen, strict=True):
             verdicts[k] = bool(verdict)
-    return [sim.settle(verdict) for sim, verdict in zip(sims, verdicts)]
+    return [sim.settle(verdict) for sim, verdict in zip(sims, verdicts, strict=True)]
 
 
 def _observe(sims: Sequence[EpisodeSim]) -> list[dict]:
@@ -79,6 +79,6 @@ def _observe(sims: Sequence[EpisodeSim]) -> list[dict]:
         by_camera.setdefault(id(sim.camera), []).append(k)
     for members in by_camera.values():
         images = sims[members[0]].camera.render(np.stack([sims[k].pose for k in members]))
-        for k, image in zip(members, images):
+        for k, image in zip(members, images, strict=True):
             depths[k] = image
-    return [sim.observation(depth) for sim, depth in zip(sims, depths)]
+    return [sim.observation(depth) for sim, depth in zip(sims, depths, strict=True)]

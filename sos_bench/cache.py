@@ -24,6 +24,7 @@ empty it. Visibility fields are not cached: one candidate set G costs about 5 ms
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import hashlib
 import io
@@ -171,7 +172,7 @@ def _load_grid(path: Path, key: str, scene, spec):
         len(shape) != 2
         or any(
             a.shape != shape or a.dtype != dtype
-            for (name, dtype), a in zip(_GRID_ARRAYS.items(), arrays.values())
+            for (name, dtype), a in zip(_GRID_ARRAYS.items(), arrays.values(), strict=True)
         )
         or origin.shape != (2,)
         or origin.dtype != np.float64
@@ -249,8 +250,6 @@ def clear_cache(directory=None) -> dict:
     directory = Path(directory) if directory else default_cache_dir()
     info = cache_info(directory)
     shutil.rmtree(directory / "grids", ignore_errors=True)
-    try:
+    with contextlib.suppress(OSError):
         directory.rmdir()  # only when now empty
-    except OSError:
-        pass
     return info

@@ -97,7 +97,8 @@ class DepthCamera:
 
 
 def camera_coordinates(poses: np.ndarray, points: np.ndarray, eye_z: float):
-    """(forward, right, up) coordinates [N] of world points [N, 3] in the camera frames of poses [N, 3]."""
+    """(forward, right, up) coordinates [N] of world points [N, 3] in the camera frames of poses
+    [N, 3]."""
     dx = points[:, 0] - poses[:, 0]
     dy = points[:, 1] - poses[:, 1]
     dz = points[:, 2] - eye_z

@@ -67,7 +67,8 @@ def resample_polyline(points: np.ndarray, step: float) -> tuple[np.ndarray, np.n
 def visible_length_along(
     caster: RayCaster, path: PathResult, target, floor_height: float, spec: Spec = DEFAULT_SPEC
 ) -> float:
-    """Arc length along ``path`` of the first sample point from which T is observable (inf if none)."""
+    """Arc length along ``path`` of the first sample point from which T is observable (inf if
+    none)."""
     pts, s = resample_polyline(path.points, NAVIGATION_SAMPLE_STEP)
     seen = observable_some_yaw(caster, pts, target, floor_height, spec)
     hits = np.flatnonzero(seen)

@@ -172,12 +172,12 @@ def spl(success, shortest, path_length) -> np.ndarray:
           shapes raise ValueError naming the argument.
     """
     s = _bool_array(success, "success")
-    l = _float_array(shortest, "shortest")
+    ell = _float_array(shortest, "shortest")  # l in the formula
     p = _float_array(path_length, "path_length")
-    _same_shape(success=s, shortest=l, path_length=p)
-    denom = np.maximum(p, l)
+    _same_shape(success=s, shortest=ell, path_length=p)
+    denom = np.maximum(p, ell)
     with np.errstate(divide="ignore", invalid="ignore"):
-        ratio = np.where(l > 0, l / np.where(denom > 0, denom, 1.0), 1.0)
+        ratio = np.where(ell > 0, ell / np.where(denom > 0, denom, 1.0), 1.0)
     return np.where(s, ratio, 0.0).astype(np.float64)
 
 

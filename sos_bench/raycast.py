@@ -1,4 +1,5 @@
-"""Embree ray casting over a scene mesh (embreex called directly: trimesh's wrappers are 2.5-3x slower).
+"""Embree ray casting over a scene mesh (embreex called directly: trimesh's wrappers are 2.5-3x
+slower).
 
 All queries are batched: origins and directions are float [N, 3]. Directions need not be unit
 length; distances are then in units of the direction's length (Embree's ray parameter t).

@@ -316,7 +316,8 @@ def load_results(paths) -> list[dict]:
 
 
 def trajectories_path(out: Path) -> Path:
-    """Where the trajectories of the results file ``out`` go: ``<out stem>.trajectories.parquet``."""
+    """Where the trajectories of the results file ``out`` go:
+    ``<out stem>.trajectories.parquet``."""
     out = Path(out)
     return out.with_name(out.stem + ".trajectories.parquet")
 

@@ -34,7 +34,8 @@ class Spec:
     image_height: int = 128
     """Height of the reference image (px); with square pixels it sets the vertical FOV."""
     max_depth: float = 10.0
-    """Depth images are z-depth clipped to [0, max_depth]; a ray that hits nothing reads max_depth."""
+    """Depth images are z-depth clipped to [0, max_depth]; a ray that hits nothing reads
+    max_depth."""
     sensor_range: float = 5.0
     """delta: a target farther than this on the floor plane is not observable (m)."""
     grid_resolution: float = 0.05

@@ -34,7 +34,8 @@ def format_summary(summary: dict) -> str:
         f"  (min {s['bounds_min']}, max {s['bounds_max']})",
         f"floor        z = {s['floor_height']:.3f} m",
         f"triangles    {s['triangles']:,}",
-        f"grid         {s['grid_shape'][0]} x {s['grid_shape'][1]} cells of {s['grid_resolution']} m",
+        f"grid         {s['grid_shape'][0]} x {s['grid_shape'][1]} cells "
+        f"of {s['grid_resolution']} m",
         f"free area    {s['free_area_m2']:.2f} m^2 navigable (after erosion)",
         f"islands      {s['islands']}"
         + (

@@ -91,7 +91,7 @@ def scene_jobs(
     sequences = np.random.SeedSequence(seed).spawn(len(scenes))
     return [
         SceneJob(i, s, episodes_per_scene, split, seq, params, spec, up, floor_height)
-        for i, (s, seq) in enumerate(zip(scenes, sequences))
+        for i, (s, seq) in enumerate(zip(scenes, sequences, strict=True))
     ]
 
 
@@ -195,7 +195,9 @@ def _merge_parts(
     parts = [folder.part(_part_name(job)) for job in jobs]
     scenes, totals, per_scene = {}, {r: 0 for r in REJECTION_RULES}, {}
     scene_ids = []
-    for job, part in zip(jobs, parts):  # metadata only: one scene's episodes in memory at a time
+    for job, part in zip(
+        jobs, parts, strict=True
+    ):  # metadata only: one scene's episodes in memory at a time
         meta = read_episodes_metadata(part)
         if meta.generator.get("job_key") != job.key():
             raise folder.foreign_part(part.name)
@@ -224,7 +226,7 @@ def _merge_parts(
     written = [0]
 
     def scene_parts():
-        for scene_id, part in zip(scene_ids, parts):
+        for scene_id, part in zip(scene_ids, parts, strict=True):
             eps, _ = read_episodes(part)
             written[0] += len(eps)
             yield (

@@ -42,8 +42,8 @@ def text_histogram(values, bins: int = 10, width: int = 40) -> list[str]:
     counts, edges = np.histogram(values, bins=bins)
     top = max(int(counts.max()), 1)
     return [
-        f"  {lo:7.3f} - {hi:7.3f} | {'#' * int(round(width * c / top)):<{width}} {c}"
-        for lo, hi, c in zip(edges[:-1], edges[1:], counts)
+        f"  {lo:7.3f} - {hi:7.3f} | {'#' * round(width * c / top):<{width}} {c}"
+        for lo, hi, c in zip(edges[:-1], edges[1:], counts, strict=True)
     ]
 
 
@@ -59,7 +59,8 @@ def format_statistics(stats: dict, episodes) -> str:
         f"mean navigation until visible {stats['mean_navigation_visible_length']:.3f} m",
         f"inspection / navigation       {stats['inspection_to_navigation_visible_ratio']:.3f} "
         f"(paper, Gibson: 2.10 / 2.45 = 0.857)",
-        f"inspection strictly shorter   {100 * stats['share_inspection_shorter']:.1f} % of episodes",
+        f"inspection strictly shorter   {100 * stats['share_inspection_shorter']:.1f} "
+        "% of episodes",
     ]
     for name, label in HISTOGRAM_COLUMNS.items():
         lines.append(f"\n{label}")
@@ -76,7 +77,7 @@ def save_statistics_plot(episodes, path) -> None:
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(2, 2, figsize=(9, 6.5))
-    for ax, (name, label) in zip(axes.ravel(), HISTOGRAM_COLUMNS.items()):
+    for ax, (name, label) in zip(axes.ravel(), HISTOGRAM_COLUMNS.items(), strict=True):
         ax.hist([getattr(e, name) for e in episodes], bins=20, color="#6a5acd", alpha=0.85)
         ax.set_xlabel(label)
         ax.set_ylabel("episodes")

@@ -295,7 +295,8 @@ def convert_legacy_export(source: str | Path, target: str | Path) -> PolicyNetwo
     network file at ``target`` (may equal ``source``); returns the network. The weights are
     copied unchanged, so the network acts exactly as the old loader did.
 
-        python -c "from sos_bench.learn.network import convert_legacy_export as c; c('old.pt', 'new.pt')"
+        python -c "from sos_bench.learn.network import convert_legacy_export as c; \\
+                   c('old.pt', 'new.pt')"
     """
     source = Path(source)
     payload = read_payload(source)
