@@ -37,6 +37,11 @@ from pathlib import Path
 
 import numpy as np
 
+from . import __version__, raycast
+from . import grid as grid_module  # called as grid_module.compute_grid: tests patch it there
+from .io_utils import atomic_write_bytes
+from .spec import DEFAULT_SPEC
+
 CACHE_FORMAT_VERSION = "2"  # 2: islands are derived from free, not stored
 ENV_DIR = "SOS_BENCH_CACHE"
 ENV_DISABLE = "SOS_BENCH_NO_CACHE"
@@ -89,12 +94,10 @@ def spec_digest(spec) -> str:
 
 @functools.lru_cache(maxsize=1)
 def _code_and_libraries() -> dict:
-    from importlib import metadata
-
-    from . import __version__, grid, raycast
+    from importlib import metadata  # slow to import; needed once per process
 
     code = hashlib.sha256()
-    for module in (grid, raycast):
+    for module in (grid_module, raycast):
         try:
             code.update(Path(module.__file__).read_bytes())
         except (OSError, TypeError):
@@ -110,8 +113,6 @@ def _code_and_libraries() -> dict:
 
 def grid_key(scene, spec=None) -> str:
     """The cache key of ``compute_grid(scene, spec)`` (hex sha256; see the module docstring)."""
-    from .spec import DEFAULT_SPEC
-
     data = {
         "kind": "grid",
         "format": CACHE_FORMAT_VERSION,
@@ -135,26 +136,21 @@ def grid_path(settings: CacheSettings, key: str) -> Path:
 
 def cached_grid(scene, spec=None, *, settings: CacheSettings | None = None):
     """``compute_grid(scene, spec)``, through the cache (settings default: ``from_env()``)."""
-    from .grid import compute_grid
-    from .spec import DEFAULT_SPEC
-
     spec = spec or DEFAULT_SPEC
     settings = settings if settings is not None else CacheSettings.from_env()
     if not settings.enabled:
-        return compute_grid(scene, spec)
+        return grid_module.compute_grid(scene, spec)
     key = grid_key(scene, spec)
     path = grid_path(settings, key)
     grid = _load_grid(path, key, scene, spec)
     if grid is None:
-        grid = compute_grid(scene, spec)
+        grid = grid_module.compute_grid(scene, spec)
         _store_grid(path, key, grid)
     return grid
 
 
 def _load_grid(path: Path, key: str, scene, spec):
     """The grid stored at path, or None when it is missing, unreadable or not this grid's."""
-    from .grid import Grid
-
     if not path.is_file():
         return None
     try:
@@ -180,7 +176,7 @@ def _load_grid(path: Path, key: str, scene, spec):
         or floor_height != float(scene.floor_height)
     ):
         return None
-    return Grid(
+    return grid_module.Grid(
         free=arrays["free"],
         occupied=arrays["occupied"],
         floor=arrays["floor"],
@@ -195,7 +191,6 @@ _warned_unwritable = False
 
 def _store_grid(path: Path, key: str, grid) -> None:
     global _warned_unwritable
-    from .io_utils import atomic_write_bytes
 
     buf = io.BytesIO()
     np.savez_compressed(

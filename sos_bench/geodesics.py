@@ -62,6 +62,7 @@ Distance fields
 
 from __future__ import annotations
 
+import heapq
 from dataclasses import dataclass
 
 import numpy as np
@@ -470,8 +471,6 @@ def _refine(
     REFINE_BUDGET corner vertices can lie on a shorter path): short paths, where the field's
     sub-cell errors would be a visible share of the length. Returns (vertices, goal index) of a
     path shorter than ``upper`` or None."""
-    import heapq
-
     if upper > REFINE_MAX_LENGTH:
         return None
     pts_all, vcell, _ = gd.corners

@@ -21,9 +21,10 @@ from pathlib import Path
 import numpy as np
 
 from .. import __version__
-from ..cache import CacheSettings
+from ..cache import CacheSettings, cached_grid
 from ..errors import SosBenchError
 from ..executors import Executor, PartsFolder, Shard, resolve_cache, run_resumable
+from ..scenes import load_scene
 from ..spec import DEFAULT_SPEC, Spec
 from .io import (
     episodes_to_bytes,
@@ -97,9 +98,6 @@ def scene_jobs(
 
 def scene_part_bytes(job: SceneJob) -> bytes:
     """Sample one scene's episodes; the Parquet bytes of its part file."""
-    from ..cache import cached_grid
-    from ..scenes import load_scene
-
     scene = load_scene(job.scene, up=job.up, floor_height=job.floor_height, spec=job.spec)
     grid = cached_grid(scene, job.spec, settings=job.cache)
     episodes, rejections = sample_scene_episodes(

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..plots import save_figure
+
 
 def episode_statistics(episodes) -> dict:
     """Counts, means and the paper's comparison: the mean shortest inspection path length vs the
@@ -70,8 +72,6 @@ def format_statistics(stats: dict, episodes) -> str:
 
 def save_statistics_plot(episodes, path) -> None:
     import matplotlib
-
-    from ..plots import save_figure
 
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
