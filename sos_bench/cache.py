@@ -40,7 +40,8 @@ import numpy as np
 from . import __version__, raycast
 from . import grid as grid_module  # called as grid_module.compute_grid: tests patch it there
 from .io_utils import atomic_write_bytes
-from .spec import DEFAULT_SPEC
+from .scenes.scene import Scene
+from .spec import DEFAULT_SPEC, Spec
 
 CACHE_FORMAT_VERSION = "2"  # 2: islands are derived from free, not stored
 ENV_DIR = "SOS_BENCH_CACHE"
@@ -88,7 +89,7 @@ DISABLED = CacheSettings(enabled=False)
 # --------------------------------------------------------------------------------------------
 
 
-def spec_digest(spec) -> str:
+def spec_digest(spec: Spec) -> str:
     return hashlib.sha256(json.dumps(spec.to_dict(), sort_keys=True).encode()).hexdigest()
 
 
@@ -99,8 +100,10 @@ def _code_and_libraries() -> dict:
     code = hashlib.sha256()
     for module in (grid_module, raycast):
         try:
+            if module.__file__ is None:  # no source file (frozen or zipped): name and version
+                raise OSError
             code.update(Path(module.__file__).read_bytes())
-        except (OSError, TypeError):
+        except OSError:
             code.update(f"{module.__name__}@{__version__}".encode())
     libraries = {}
     for name in ("numpy", "scipy", "embreex"):
@@ -111,7 +114,7 @@ def _code_and_libraries() -> dict:
     return {"code": code.hexdigest(), "libraries": libraries}
 
 
-def grid_key(scene, spec=None) -> str:
+def grid_key(scene: Scene, spec: Spec | None = None) -> str:
     """The cache key of ``compute_grid(scene, spec)`` (hex sha256; see the module docstring)."""
     data = {
         "kind": "grid",
@@ -134,7 +137,9 @@ def grid_path(settings: CacheSettings, key: str) -> Path:
 # --------------------------------------------------------------------------------------------
 
 
-def cached_grid(scene, spec=None, *, settings: CacheSettings | None = None):
+def cached_grid(
+    scene: Scene, spec: Spec | None = None, *, settings: CacheSettings | None = None
+) -> grid_module.Grid:
     """``compute_grid(scene, spec)``, through the cache (settings default: ``from_env()``)."""
     spec = spec or DEFAULT_SPEC
     settings = settings if settings is not None else CacheSettings.from_env()
@@ -149,7 +154,7 @@ def cached_grid(scene, spec=None, *, settings: CacheSettings | None = None):
     return grid
 
 
-def _load_grid(path: Path, key: str, scene, spec):
+def _load_grid(path: Path, key: str, scene: Scene, spec: Spec) -> grid_module.Grid | None:
     """The grid stored at path, or None when it is missing, unreadable or not this grid's."""
     if not path.is_file():
         return None
@@ -189,7 +194,7 @@ def _load_grid(path: Path, key: str, scene, spec):
 _warned_unwritable = False
 
 
-def _store_grid(path: Path, key: str, grid) -> None:
+def _store_grid(path: Path, key: str, grid: grid_module.Grid) -> None:
     global _warned_unwritable
 
     buf = io.BytesIO()
@@ -228,7 +233,7 @@ def _entries(directory: Path) -> list[Path]:
     return sorted(p for p in grids.rglob("*") if p.is_file())
 
 
-def cache_info(directory=None) -> dict:
+def cache_info(directory: str | Path | None = None) -> dict:
     """{path, entries, bytes, enabled} of the cache folder (default: ``default_cache_dir()``)."""
     directory = Path(directory) if directory else default_cache_dir()
     files = [p for p in _entries(directory) if p.suffix == ".npz" and not p.name.startswith(".")]
@@ -240,7 +245,7 @@ def cache_info(directory=None) -> dict:
     }
 
 
-def clear_cache(directory=None) -> dict:
+def clear_cache(directory: str | Path | None = None) -> dict:
     """Delete every cache entry (the ``grids`` folder, nothing else); returns what was there."""
     directory = Path(directory) if directory else default_cache_dir()
     info = cache_info(directory)

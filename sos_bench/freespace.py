@@ -28,6 +28,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import numpy.typing as npt
 
 from .grid import Grid
 
@@ -52,7 +53,7 @@ _CHUNK = 1 << 20  # column entries per vectorised block of the segment test
 _CORNER_TOL = 1e-7  # cells: a touch this close to a blocked cell's corner is a corner hit
 
 
-def to_cells(grid: Grid, xy) -> np.ndarray:
+def to_cells(grid: Grid, xy: npt.ArrayLike) -> np.ndarray:
     """World xy [..., 2] in cell units: (0, 0) the outer corner of cell [0, 0], x along columns."""
     return (np.asarray(xy, dtype=np.float64) - grid.origin) / grid.resolution
 
@@ -61,13 +62,13 @@ def to_cells(grid: Grid, xy) -> np.ndarray:
 # the segment test
 
 
-def segments_are_free_cells(grid: Grid, a, b) -> np.ndarray:
+def segments_are_free_cells(grid: Grid, a: npt.ArrayLike, b: npt.ArrayLike) -> np.ndarray:
     """bool [N]: segments a[k] -> b[k] in cell units (float64 [N, 2], or a single [2] point:
     (0, 0) is the outer corner of cell [0, 0], x along columns) touch only free cells."""
-    a = np.asarray(a, dtype=np.float64)
-    b = np.asarray(b, dtype=np.float64)
+    a0 = np.asarray(a, dtype=np.float64)
+    b0 = np.asarray(b, dtype=np.float64)
     a, b = np.broadcast_arrays(
-        a.reshape(-1, 2) if a.ndim == 1 else a, b.reshape(-1, 2) if b.ndim == 1 else b
+        a0.reshape(-1, 2) if a0.ndim == 1 else a0, b0.reshape(-1, 2) if b0.ndim == 1 else b0
     )
     n = len(a)
     out = np.zeros(n, dtype=bool)
@@ -133,18 +134,18 @@ def segments_are_free_cells(grid: Grid, a, b) -> np.ndarray:
     return out
 
 
-def segments_are_free(grid: Grid, a, b) -> np.ndarray:
+def segments_are_free(grid: Grid, a: npt.ArrayLike, b: npt.ArrayLike) -> np.ndarray:
     """bool [N]: each straight segment a[k] -> b[k] (world xy; a or b may be a single [2] point)
     touches only free cells (the definition in the module docstring)."""
     return segments_are_free_cells(grid, to_cells(grid, a), to_cells(grid, b))
 
 
-def segment_is_free(grid: Grid, a, b) -> bool:
+def segment_is_free(grid: Grid, a: npt.ArrayLike, b: npt.ArrayLike) -> bool:
     """The straight segment a -> b (world xy) touches only free cells (module docstring)."""
     return bool(segments_are_free(grid, np.reshape(a, (1, 2)), np.reshape(b, (1, 2)))[0])
 
 
-def polyline_is_free(grid: Grid, points) -> bool:
+def polyline_is_free(grid: Grid, points: npt.ArrayLike) -> bool:
     """Every segment of the polyline points [K, 2] (world xy) is free; a single point must be."""
     pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
     if len(pts) == 1:
@@ -156,7 +157,9 @@ def polyline_is_free(grid: Grid, points) -> bool:
 # first contact
 
 
-def _raw_contact(grid: Grid, ax: float, ay: float, dx: float, dy: float):
+def _raw_contact(
+    grid: Grid, ax: float, ay: float, dx: float, dy: float
+) -> tuple[float, int | str | None, bool]:
     """The first touch of the segment (ax, ay) + t (dx, dy), t in [0, 1] (cell units), with
     the closed squares of blocked cells grown by TOUCH_EPS (the segment test's tolerance).
 
@@ -205,6 +208,7 @@ def _raw_contact(grid: Grid, ax: float, ay: float, dx: float, dy: float):
     ex, ey = txe[hit][first], tye[hit][first]
     pure_x = bool(np.any((ex - ey) * abs(dy) > _CORNER_TOL))
     pure_y = bool(np.any((ey - ex) * abs(dx) > _CORNER_TOL))
+    face: int | str
     if pure_x and pure_y:
         face = "concave"
     elif pure_x:
@@ -216,7 +220,7 @@ def _raw_contact(grid: Grid, ax: float, ay: float, dx: float, dy: float):
     return t_touch, face, True
 
 
-def _slab(a: float, d: float, lo: np.ndarray, size: float):
+def _slab(a: float, d: float, lo: np.ndarray, size: float) -> tuple[np.ndarray, np.ndarray]:
     """Entry and exit t of a + t d through the slabs [lo, lo + size]."""
     if d != 0.0:
         t1 = (lo - a) / d
@@ -251,7 +255,7 @@ def first_contact_face(grid: Grid, a: np.ndarray, b: np.ndarray) -> tuple[float,
     return t, face
 
 
-def first_contact(grid: Grid, a, b) -> tuple[float, int | None]:
+def first_contact(grid: Grid, a: npt.ArrayLike, b: npt.ArrayLike) -> tuple[float, int | None]:
     """How far the point can move along the segment a -> b (world xy) inside the navigable grid.
 
     Returns (t, face_axis): the segment a -> a + t (b - a) passes ``segment_is_free`` and, when
@@ -263,7 +267,7 @@ def first_contact(grid: Grid, a, b) -> tuple[float, int | None]:
     corner is hit (faces of both kinds at once), or when a convex cell corner is hit exactly
     (both cells beside the corner are free: either tangent would do).
     """
-    a = np.asarray(a, dtype=np.float64).reshape(2)
-    b = np.asarray(b, dtype=np.float64).reshape(2)
-    t, face = first_contact_face(grid, a, b)
-    return t, (face if face in (0, 1) else None)
+    t, face = first_contact_face(
+        grid, np.asarray(a, dtype=np.float64).reshape(2), np.asarray(b, dtype=np.float64).reshape(2)
+    )
+    return t, (face if isinstance(face, int) else None)  # 0 or 1: the others are str or None

@@ -66,6 +66,7 @@ import heapq
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 from .errors import SosBenchError
 from .freespace import segments_are_free_cells, to_cells
@@ -109,7 +110,7 @@ class GeodesicError(SosBenchError):
 class PointNotFreeError(GeodesicError):
     """A start or goal point is not inside the navigable grid."""
 
-    def __init__(self, what: str, xy):
+    def __init__(self, what: str, xy: npt.ArrayLike) -> None:
         self.what = what
         self.xy = np.asarray(xy, dtype=np.float64).reshape(-1)
         super().__init__(
@@ -140,31 +141,31 @@ class _GridData:
     """A grid seen in cell units for one query: references to the grid's cached arrays, plus
     the corner vertices of the search (computed on first use)."""
 
-    def __init__(self, grid: Grid):
+    def __init__(self, grid: Grid) -> None:
         self.grid = grid
         self.free = grid.free
         self.h, self.w = grid.shape
         self.res = grid.resolution
         self.origin = grid.origin
         self.labels = grid.islands
-        self._corners = None
+        self._corners: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
     @property
-    def corners(self):
+    def corners(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Reflex corners of the free region: (vertex points [N, 2] in cell units, flat index of
         the cell holding each vertex [N], the three free cells around each corner [N, 3])."""
         if self._corners is None:
             self._corners = _reflex_corners(self)
         return self._corners
 
-    def to_cells(self, xy) -> np.ndarray:
+    def to_cells(self, xy: npt.ArrayLike) -> np.ndarray:
         return to_cells(self.grid, xy)
 
-    def to_world(self, u) -> np.ndarray:
+    def to_world(self, u: npt.ArrayLike) -> np.ndarray:
         return self.origin + np.asarray(u, dtype=np.float64) * self.res
 
 
-def _reflex_corners(gd: _GridData):
+def _reflex_corners(gd: _GridData) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     rr, cc, sx, sy = gd.grid.reflex_corners
     e = VERTEX_OFFSET
     pts = np.column_stack([cc + sx * e, rr + sy * e])
@@ -178,7 +179,7 @@ def _reflex_corners(gd: _GridData):
     return pts, (ci * w + cj).astype(np.int64), cells
 
 
-def polyline_length(points) -> float:
+def polyline_length(points: npt.ArrayLike) -> float:
     """Sum of the segment lengths of points [K, 2]."""
     pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
     return float(np.hypot(*np.diff(pts, axis=0).T).sum()) if len(pts) > 1 else 0.0
@@ -219,7 +220,9 @@ def _region_of(gd: _GridData, cells_mask: np.ndarray) -> np.ndarray:
     return np.isin(lab, ids) if len(ids) else np.zeros_like(gd.free)
 
 
-def _set_field_cells(gd: _GridData, sources: np.ndarray, region: np.ndarray | None = None):
+def _set_field_cells(
+    gd: _GridData, sources: np.ndarray, region: np.ndarray | None = None
+) -> np.ndarray:
     """FMM field (cell units) to the centres of the source cells (bool [H, W], free)."""
     from scipy import ndimage
 
@@ -239,7 +242,9 @@ def _set_field_cells(gd: _GridData, sources: np.ndarray, region: np.ndarray | No
     return d
 
 
-def _point_field_cells(gd: _GridData, p: np.ndarray, region: np.ndarray | None = None):
+def _point_field_cells(
+    gd: _GridData, p: np.ndarray, region: np.ndarray | None = None
+) -> np.ndarray:
     """FMM field (cell units) to the point p (cell units, inside the navigable grid)."""
     i, j = int(np.floor(p[1])), int(np.floor(p[0]))
     if region is None:
@@ -266,17 +271,17 @@ def _point_field_cells(gd: _GridData, p: np.ndarray, region: np.ndarray | None =
     return d
 
 
-def _check_point(gd: _GridData, xy, what: str) -> np.ndarray:
-    xy = np.asarray(xy, dtype=np.float64).reshape(-1)
-    if xy.shape != (2,) or not np.all(np.isfinite(xy)):
-        raise ValueError(f"the {what} point must be a finite (x, y) pair, got {xy!r}")
-    u = gd.to_cells(xy)
+def _check_point(gd: _GridData, xy: npt.ArrayLike, what: str) -> np.ndarray:
+    point = np.asarray(xy, dtype=np.float64).reshape(-1)
+    if point.shape != (2,) or not np.all(np.isfinite(point)):
+        raise ValueError(f"the {what} point must be a finite (x, y) pair, got {point!r}")
+    u = gd.to_cells(point)
     if not segments_are_free_cells(gd.grid, u[None], u[None])[0]:
-        raise PointNotFreeError(what, xy)
+        raise PointNotFreeError(what, point)
     return u
 
 
-def distance_field(grid: Grid, sources) -> np.ndarray:
+def distance_field(grid: Grid, sources: npt.ArrayLike) -> np.ndarray:
     """float64 [H, W]: geodesic distance (m, FMM) from ``sources`` to every cell centre; 0 at
     source cells, inf where not free or not connected to a source.
 
@@ -299,7 +304,7 @@ def distance_field(grid: Grid, sources) -> np.ndarray:
 # --------------------------------------------------------------------------------------------
 # path search
 
-_OFFS = np.stack(np.mgrid[-WINDOW : WINDOW + 1, -WINDOW : WINDOW + 1], axis=-1).reshape(-1, 2)
+_OFFS = np.stack(list(np.mgrid[-WINDOW : WINDOW + 1, -WINDOW : WINDOW + 1]), axis=-1).reshape(-1, 2)
 
 
 def _local_values(gd: _GridData, dflat: np.ndarray, pts: np.ndarray) -> np.ndarray:
@@ -369,7 +374,9 @@ def _slack(v: float) -> tuple[float, float]:
     return 0.005 * v + 3.0, 0.02 * v + 3.0
 
 
-def _descend(gd: _GridData, dflat: np.ndarray, start: np.ndarray, goals: np.ndarray, island: int):
+def _descend(
+    gd: _GridData, dflat: np.ndarray, start: np.ndarray, goals: np.ndarray, island: int
+) -> tuple[list[np.ndarray], int]:
     """Greedy exact-heuristic descent (module docstring, step 2). Returns (vertices in cell
     units, index of the goal reached)."""
     pts_all, vcell, _ = gd.corners
@@ -431,7 +438,9 @@ def _cheap_values(gd: _GridData, dflat: np.ndarray, keep: np.ndarray) -> np.ndar
     return (dflat[cells] + dist).min(axis=1)
 
 
-def _cell_descent(gd: _GridData, dflat: np.ndarray, cur: np.ndarray, goals: np.ndarray, path):
+def _cell_descent(
+    gd: _GridData, dflat: np.ndarray, cur: np.ndarray, goals: np.ndarray, path: list[np.ndarray]
+) -> tuple[list[np.ndarray], int]:
     """Fallback: through the current cell's centre, then to the 4-neighbour of least D until a
     goal is seen. Always succeeds inside a connected region; not used in practice."""
     path = list(path)
@@ -464,7 +473,7 @@ def _refine(
     island: int,
     upper: float,
     goal_mask: np.ndarray | None = None,
-):
+) -> tuple[list[np.ndarray], int] | None:
     """Exact A* on the visibility graph of start, corner vertices and goals, with the admissible
     Euclidean heuristic of Alg. 1 (distance to the nearest goal), pruned by the length ``upper``
     of the path found by the descent. Only run when the pruned graph is small (at most
@@ -554,9 +563,9 @@ def _refine(
     return path, int(gidx[best_goal])
 
 
-def _pull(gd: _GridData, pts: list) -> np.ndarray:
+def _pull(gd: _GridData, path: list[np.ndarray]) -> np.ndarray:
     """String pulling: from each kept vertex jump to the farthest later vertex it sees."""
-    pts = np.asarray(pts, dtype=np.float64)
+    pts = np.asarray(path, dtype=np.float64)
     out = [pts[0]]
     i = 0
     while i < len(pts) - 1:
@@ -569,7 +578,11 @@ def _pull(gd: _GridData, pts: list) -> np.ndarray:
 
 
 def _result(
-    gd: _GridData, path_cells: np.ndarray, start_xy: np.ndarray, goal_xy: np.ndarray, goal_cell
+    gd: _GridData,
+    path_cells: np.ndarray,
+    start_xy: np.ndarray,
+    goal_xy: np.ndarray,
+    goal_cell: tuple[int, int],
 ) -> PathResult:
     pts = gd.to_world(path_cells)
     pts[0] = start_xy
@@ -587,7 +600,13 @@ def _result(
     )
 
 
-def shortest_path_to_set(grid: Grid, start_xy, goal_mask, *, field=None) -> PathResult | None:
+def shortest_path_to_set(
+    grid: Grid,
+    start_xy: npt.ArrayLike,
+    goal_mask: npt.ArrayLike,
+    *,
+    field: npt.ArrayLike | None = None,
+) -> PathResult | None:
     """Alg. 1: the shortest path from start_xy to the nearest centre of a cell of ``goal_mask``
     (bool [H, W]; cells that are not free are ignored). None when no goal cell is reachable.
 
@@ -610,19 +629,19 @@ def shortest_path_to_set(grid: Grid, start_xy, goal_mask, *, field=None) -> Path
         d = np.where(region, np.asarray(field, dtype=np.float64) / gd.res, np.inf)
     gi, gj = np.nonzero(goals_m)  # row-major order: the tie rule
     goals = np.column_stack([gj + 0.5, gi + 0.5])
-    path, k = _descend(gd, d.ravel(), s, goals, island)
-    path = _pull(gd, path)
+    vertices, k = _descend(gd, d.ravel(), s, goals, island)
+    path = _pull(gd, vertices)
     better = _refine(gd, s, goals, island, polyline_length(path), goals_m)
     if better is not None:
-        path, k = better
-        path = _pull(gd, path)
+        vertices, k = better
+        path = _pull(gd, vertices)
     goal_xy = grid.cell_centers(gi[k], gj[k]).astype(np.float64)
     return _result(
         gd, path, np.asarray(start_xy, dtype=np.float64).reshape(2), goal_xy, (gi[k], gj[k])
     )
 
 
-def shortest_path(grid: Grid, start_xy, goal_xy) -> PathResult | None:
+def shortest_path(grid: Grid, start_xy: npt.ArrayLike, goal_xy: npt.ArrayLike) -> PathResult | None:
     """The shortest path from start_xy to the point goal_xy (both world xy strictly inside free
     cells). None when the goal is in another connected region. Raises PointNotFreeError."""
     gd = _GridData(grid)
@@ -633,20 +652,20 @@ def shortest_path(grid: Grid, start_xy, goal_xy) -> PathResult | None:
     gcell = (int(np.floor(g[1])), int(np.floor(g[0])))
     if lab[gcell] != island:
         return None
-    start_xy = np.asarray(start_xy, dtype=np.float64).reshape(2)
-    goal_xy = np.asarray(goal_xy, dtype=np.float64).reshape(2)
+    start = np.asarray(start_xy, dtype=np.float64).reshape(2)
+    goal = np.asarray(goal_xy, dtype=np.float64).reshape(2)
     if segments_are_free_cells(gd.grid, s[None], g[None])[0]:
-        return _result(gd, np.array([s, g]), start_xy, goal_xy, gcell)
+        return _result(gd, np.array([s, g]), start, goal, gcell)
     d = _point_field_cells(gd, g, lab == island)
-    path, _ = _descend(gd, d.ravel(), s, g[None], island)
-    path = _pull(gd, path)
+    vertices, _ = _descend(gd, d.ravel(), s, g[None], island)
+    path = _pull(gd, vertices)
     better = _refine(gd, s, g[None], island, polyline_length(path))
     if better is not None:
         path = _pull(gd, better[0])
-    return _result(gd, path, start_xy, goal_xy, gcell)
+    return _result(gd, path, start, goal, gcell)
 
 
-def geodesic_distance(grid: Grid, a_xy, b_xy) -> float:
+def geodesic_distance(grid: Grid, a_xy: npt.ArrayLike, b_xy: npt.ArrayLike) -> float:
     """Length (m) of ``shortest_path(grid, a_xy, b_xy)``; inf when unreachable."""
     res = shortest_path(grid, a_xy, b_xy)
     return float("inf") if res is None else res.length

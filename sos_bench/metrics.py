@@ -31,6 +31,7 @@ from collections.abc import Callable, Hashable, Iterable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 __all__ = [
     "LEADERBOARD_METRICS",
@@ -103,7 +104,7 @@ _MAX_CHUNK_ELEMENTS = 4_000_000
 # validation helpers
 
 
-def _float_array(x, name: str, *, nonnegative: bool = True) -> np.ndarray:
+def _float_array(x: npt.ArrayLike, name: str, *, nonnegative: bool = True) -> np.ndarray:
     try:
         a = np.asarray(x, dtype=np.float64)
     except (TypeError, ValueError) as e:
@@ -122,7 +123,7 @@ def _float_array(x, name: str, *, nonnegative: bool = True) -> np.ndarray:
     return a
 
 
-def _bool_array(x, name: str) -> np.ndarray:
+def _bool_array(x: npt.ArrayLike, name: str) -> np.ndarray:
     a = np.asarray(x)
     if a.ndim > 1:
         raise ValueError(f"{name}: expected a 1-D array [N], got shape {a.shape}")
@@ -151,7 +152,7 @@ def _same_shape(**arrays: np.ndarray) -> None:
 # per-episode metrics
 
 
-def spl(success, shortest, path_length) -> np.ndarray:
+def spl(success: npt.ArrayLike, shortest: npt.ArrayLike, path_length: npt.ArrayLike) -> np.ndarray:
     """Success weighted by (normalised inverse) path length, per episode.
 
     Args:
@@ -181,7 +182,9 @@ def spl(success, shortest, path_length) -> np.ndarray:
     return np.where(s, ratio, 0.0).astype(np.float64)
 
 
-def soft_spl(d_final, d_start, path_length) -> np.ndarray:
+def soft_spl(
+    d_final: npt.ArrayLike, d_start: npt.ArrayLike, path_length: npt.ArrayLike
+) -> np.ndarray:
     """habitat's SoftSPL, per episode (no success needed).
 
     Args:
@@ -226,14 +229,14 @@ def _apply_statistic(statistic: Callable, samples: np.ndarray) -> np.ndarray:
 
 
 def bootstrap_ci(
-    values,
-    strata=None,
+    values: npt.ArrayLike,
+    strata: Iterable[Hashable] | None = None,
     *,
     seed: int,
     n_resamples: int = 2000,
     confidence: float = 0.95,
     statistic: Callable = np.mean,
-):
+) -> tuple[float, float, float]:
     """Percentile bootstrap confidence interval, stratified by scene.
 
     Each resample draws, within every stratum, as many episodes as that stratum has (with
@@ -265,6 +268,7 @@ def bootstrap_ci(
     if v.ndim != 1:
         raise ValueError(f"values: expected a 1-D array [N], got shape {v.shape}")
     n = v.shape[0]
+    labels: list[Hashable] | None
     if strata is None:
         labels = [0] * n
     else:
@@ -319,13 +323,13 @@ def bootstrap_ci(
 _ROW_KEYS = (*dict.fromkeys(METRIC_KEYS.values()), "scene_id")
 
 
-def _row_name(row, i: int) -> str:
+def _row_name(row: object, i: int) -> str:
     eid = row.get("episode_id") if isinstance(row, dict) else None
     return f"row {i}" + (f" (episode {eid!r})" if eid is not None else "")
 
 
 def _columns(rows: Sequence[dict]) -> dict:
-    cols = {k: [] for k in _ROW_KEYS}
+    cols: dict[str, list] = {k: [] for k in _ROW_KEYS}
     for i, row in enumerate(rows):
         if not isinstance(row, dict):
             raise ValueError(f"{_row_name(row, i)}: expected a dict, got {type(row).__name__}")
@@ -343,7 +347,7 @@ def _columns(rows: Sequence[dict]) -> dict:
         )
     except (TypeError, ValueError) as e:
         raise ValueError(f"rows: field success: {e}") from None
-    out = {"success": success.astype(np.float64)}
+    out: dict[str, np.ndarray | list] = {"success": success.astype(np.float64)}
     for k in _ROW_KEYS:
         if k in ("success", "scene_id"):
             continue
@@ -359,8 +363,8 @@ def _columns(rows: Sequence[dict]) -> dict:
     return out
 
 
-def _block(est, low, high) -> dict:
-    def clean(x):
+def _block(est: float, low: float, high: float) -> dict:
+    def clean(x: float | None) -> float | None:
         return None if x is None or not math.isfinite(x) else float(x)
 
     return {"mean": clean(est), "ci_low": clean(low), "ci_high": clean(high)}
@@ -387,7 +391,7 @@ def aggregate(
     """
     rows = list(rows)
     cols = _columns(rows)
-    out = {}
+    out: dict[str, dict | int] = {}
     for name, field in METRIC_KEYS.items():
         out[name] = _block(
             *bootstrap_ci(

@@ -9,6 +9,9 @@ embreex holds the GIL, so scale across processes, not threads.
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
+
+from .scenes.scene import Scene
 
 MISS = np.inf
 
@@ -16,7 +19,7 @@ MISS = np.inf
 class RayCaster:
     """One Embree scene built from a triangle mesh (vertices [N, 3], faces [M, 3])."""
 
-    def __init__(self, vertices: np.ndarray, faces: np.ndarray):
+    def __init__(self, vertices: npt.ArrayLike, faces: npt.ArrayLike) -> None:
         from embreex import rtcore_scene
         from embreex.mesh_construction import TriangleMesh
 
@@ -30,56 +33,65 @@ class RayCaster:
         self.triangle_count = len(triangles)
 
     @classmethod
-    def from_scene(cls, scene) -> RayCaster:
+    def from_scene(cls, scene: Scene) -> RayCaster:
         return cls(scene.vertices, scene.faces)
 
     @staticmethod
-    def _prepare(origins, directions, tfar):
+    def _rays(origins: npt.ArrayLike, directions: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         o = np.ascontiguousarray(np.asarray(origins, dtype=np.float32).reshape(-1, 3))
         d = np.ascontiguousarray(np.asarray(directions, dtype=np.float32).reshape(-1, 3))
         if o.shape != d.shape:
             raise ValueError(f"origins {o.shape} and directions {d.shape} differ")
-        if tfar is not None:
-            tfar = np.ascontiguousarray(
-                np.broadcast_to(np.asarray(tfar, dtype=np.float32), (len(o),))
-            )
-        return o, d, tfar
+        return o, d
 
-    def distance(self, origins, directions, tfar=None) -> np.ndarray:
+    @staticmethod
+    def _far(tfar: npt.ArrayLike, n: int) -> np.ndarray:
+        return np.ascontiguousarray(np.broadcast_to(np.asarray(tfar, dtype=np.float32), (n,)))
+
+    def distance(
+        self, origins: npt.ArrayLike, directions: npt.ArrayLike, tfar: npt.ArrayLike | None = None
+    ) -> np.ndarray:
         """float64 [N]: ray parameter t of the first hit, ``inf`` for a miss (or beyond tfar)."""
-        o, d, tfar = self._prepare(origins, directions, tfar)
+        o, d = self._rays(origins, directions)
+        far = None if tfar is None else self._far(tfar, len(o))
         if len(o) == 0:
             return np.zeros(0)
-        if tfar is None:
+        if far is None:
             t = self._scene.run(o, d, query="DISTANCE")
         else:
-            t = self._scene.run(o, d, query="DISTANCE", dists=tfar.copy())
+            t = self._scene.run(o, d, query="DISTANCE", dists=far.copy())
         t = t.astype(np.float64)
         t[t >= 1e36] = MISS
-        if tfar is not None:
-            t[t >= tfar] = MISS
+        if far is not None:
+            t[t >= far] = MISS
         return t
 
-    def occluded(self, origins, directions, tfar) -> np.ndarray:
+    def occluded(
+        self, origins: npt.ArrayLike, directions: npt.ArrayLike, tfar: npt.ArrayLike
+    ) -> np.ndarray:
         """bool [N]: some geometry lies on the ray at parameter t in (0, tfar)."""
-        o, d, tfar = self._prepare(origins, directions, tfar)
+        o, d = self._rays(origins, directions)
+        far = self._far(tfar, len(o))
         if len(o) == 0:
             return np.zeros(0, dtype=bool)
-        hit = self._scene.run(o, d, query="OCCLUDED", dists=tfar.copy())
+        hit = self._scene.run(o, d, query="OCCLUDED", dists=far.copy())
         return np.asarray(hit) != -1
 
-    def first_hit(self, origins, directions, tfar=None) -> tuple[np.ndarray, np.ndarray]:
+    def first_hit(
+        self, origins: npt.ArrayLike, directions: npt.ArrayLike, tfar: npt.ArrayLike | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """(t [N] float64 with inf for a miss, geometric normal Ng [N, 3] float64 of the hit face).
 
         Ng follows the face winding: for counter-clockwise faces it points outward.
         """
-        o, d, tfar = self._prepare(origins, directions, tfar)
+        o, d = self._rays(origins, directions)
+        far = None if tfar is None else self._far(tfar, len(o))
         if len(o) == 0:
             return np.zeros(0), np.zeros((0, 3))
-        if tfar is None:
+        if far is None:
             out = self._scene.run(o, d, output=1)
         else:
-            out = self._scene.run(o, d, output=1, dists=tfar.copy())
+            out = self._scene.run(o, d, output=1, dists=far.copy())
         t = out["tfar"].astype(np.float64)
         miss = out["geomID"] == -1
         t[miss] = MISS

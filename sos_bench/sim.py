@@ -61,9 +61,12 @@ Observation (``make_observation``, the same dict for the harness and the Gymnasi
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+import numpy.typing as npt
 
 from .camera import DepthCamera
 from .context import SceneContext
@@ -72,6 +75,9 @@ from .freespace import first_contact_face, segment_is_free
 from .grid import Grid
 from .modes import Mode, Outcome
 from .visibility import observable
+
+if TYPE_CHECKING:  # the schema module imports pyarrow, which sim does not need at run time
+    from .episodes.schema import Episode
 
 __all__ = [
     "MAX_STEPS",
@@ -116,7 +122,7 @@ def wrap_angle(angle: float) -> float:
     return a
 
 
-def _as_action(action) -> np.ndarray | str:
+def _as_action(action: npt.ArrayLike) -> np.ndarray | str:
     """float64 [3] or the reason the action is refused."""
     try:
         u = np.asarray(action, dtype=np.float64).reshape(-1)
@@ -132,7 +138,7 @@ def _as_action(action) -> np.ndarray | str:
     return u
 
 
-def clip_action(action) -> np.ndarray:
+def clip_action(action: npt.ArrayLike) -> np.ndarray:
     """float64 [3]: the action clipped to [0, 1] x [0, 1] x [-1, 1]. Raises ValueError for an
     action that is not exactly three finite numbers."""
     u = _as_action(action)
@@ -158,7 +164,9 @@ class MotionResult:
     points: np.ndarray
 
 
-def apply_motion(grid: Grid, pose, action, mode) -> MotionResult:
+def apply_motion(
+    grid: Grid, pose: npt.ArrayLike, action: npt.ArrayLike, mode: Mode | str
+) -> MotionResult:
     """One step of the dynamics (module docstring) from ``pose`` (x, y, yaw) under ``action``
     (clipped here; ValueError if not three finite numbers) in collision ``mode``. Pure: the
     inputs are not modified. In ``ncns`` the returned pose is the contact point; ending the
@@ -193,7 +201,7 @@ def _motion(grid: Grid, pose: np.ndarray, u: np.ndarray, mode: Mode) -> MotionRe
             ax_, ay_ = abs(rest[0]), abs(rest[1])
             tie = abs(ax_ - ay_) <= _CORNER_TIE * max(ax_, ay_)
             face = None if tie else 0 if ay_ > ax_ else 1
-        slide = None
+        slide: np.ndarray | None = None
         if face == 0:
             slide = np.array([0.0, rest[1]])
         elif face == 1:
@@ -212,23 +220,37 @@ def _motion(grid: Grid, pose: np.ndarray, u: np.ndarray, mode: Mode) -> MotionRe
 # observation
 
 
-def make_observation(camera: DepthCamera, pose, target_xy, prev_actions, step: int) -> dict:
+def make_observation(
+    camera: DepthCamera,
+    pose: npt.ArrayLike,
+    target_xy: npt.ArrayLike,
+    prev_actions: npt.ArrayLike,
+    step: int,
+) -> dict:
     """The observation dict of the module docstring, for the robot at ``pose`` (x, y, yaw).
 
     target_xy: the target's world position (only x, y are read: [2] or [3]); prev_actions:
     float [3, 3], the last three clipped actions, newest first (copied); step: steps taken.
     """
-    pose = np.asarray(pose, dtype=np.float64).reshape(3)
-    return observation_from_depth(camera.render(pose[None])[0], pose, target_xy, prev_actions, step)
+    xyyaw = np.asarray(pose, dtype=np.float64).reshape(3)
+    return observation_from_depth(
+        camera.render(xyyaw[None])[0], xyyaw, target_xy, prev_actions, step
+    )
 
 
-def observation_from_depth(depth: np.ndarray, pose, target_xy, prev_actions, step: int) -> dict:
+def observation_from_depth(
+    depth: np.ndarray,
+    pose: npt.ArrayLike,
+    target_xy: npt.ArrayLike,
+    prev_actions: npt.ArrayLike,
+    step: int,
+) -> dict:
     """``make_observation`` with the depth image [H, W] already rendered from ``pose`` (batched
     stepping renders many poses in one call)."""
-    pose = np.asarray(pose, dtype=np.float64).reshape(3)
+    xyyaw = np.asarray(pose, dtype=np.float64).reshape(3)
     target = np.asarray(target_xy, dtype=np.float64).reshape(-1)
-    dx, dy = float(target[0] - pose[0]), float(target[1] - pose[1])
-    c, s = math.cos(pose[2]), math.sin(pose[2])
+    dx, dy = float(target[0] - xyyaw[0]), float(target[1] - xyyaw[1])
+    c, s = math.cos(xyyaw[2]), math.sin(xyyaw[2])
     vec = np.array([c * dx + s * dy, -s * dx + c * dy])
     angle = math.atan2(vec[1], vec[0])
     if angle >= math.pi:
@@ -262,14 +284,14 @@ class EpisodeSim:
     def __init__(
         self,
         context: SceneContext,
-        episode,
-        mode,
+        episode: Episode,
+        mode: Mode | str,
         *,
         depth_resolution: tuple[int, int] = (128, 128),
         max_steps: int = MAX_STEPS,
         policy_name: str = "policy",
-        success_test=None,
-    ):
+        success_test: Callable[[np.ndarray], bool] | None = None,
+    ) -> None:
         """success_test: an optional callable pose [3] -> bool replacing the visibility rule
         (training a point-goal navigation policy ends episodes near T instead); the benchmark
         itself never sets it."""
@@ -379,7 +401,7 @@ class EpisodeSim:
         self._collisions = 0
         self._prev = np.zeros((3, 3))
         self._poses = [self._pose.copy()]
-        self._outcome = None
+        self._outcome: Outcome | None = None
         self._pending = False
         self._last_collided = False
         self._last_translation = 0.0
@@ -391,7 +413,7 @@ class EpisodeSim:
         self.settle(self.target_observable())
         return self.observation()
 
-    def step(self, action):
+    def step(self, action: npt.ArrayLike) -> tuple[dict, bool, dict]:
         self.move(action)
         info = self.settle(self.target_observable() if self.awaits_visibility else False)
         return self.observation(), self._outcome is not None, info
@@ -408,7 +430,7 @@ class EpisodeSim:
             f"{self._steps} of episode {self.episode.episode_id!r}: {reason}"
         )
 
-    def move(self, action) -> MotionResult:
+    def move(self, action: npt.ArrayLike) -> MotionResult:
         """The first half of step(action): the motion, the outcome undecided until settle()."""
         if not self._started:
             raise RuntimeError("call reset() before step()")
