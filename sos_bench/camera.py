@@ -11,8 +11,10 @@ to [0, max_depth]; a ray that hits nothing reads max_depth.
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 
 from .raycast import RayCaster
+from .scenes.scene import Scene
 from .spec import DEFAULT_SPEC, Spec
 
 _MAX_RAYS_PER_CALL = 1 << 20
@@ -34,13 +36,13 @@ class DepthCamera:
 
     def __init__(
         self,
-        scene,
+        scene: Scene,
         spec: Spec = DEFAULT_SPEC,
         *,
         width: int | None = None,
         height: int | None = None,
         caster: RayCaster | None = None,
-    ):
+    ) -> None:
         self.spec = spec
         self.width = int(width if width is not None else spec.image_width)
         self.height = int(height if height is not None else spec.image_height)
@@ -53,7 +55,7 @@ class DepthCamera:
         self._x = xx.ravel().astype(np.float32)
         self._y = yy.ravel().astype(np.float32)
 
-    def directions(self, yaw: np.ndarray) -> np.ndarray:
+    def directions(self, yaw: npt.ArrayLike) -> np.ndarray:
         """float32 [N, H*W, 3]: ray directions (forward component 1) for the given yaws."""
         yaw = np.asarray(yaw, dtype=np.float64).reshape(-1, 1)
         c, s = np.cos(yaw).astype(np.float32), np.sin(yaw).astype(np.float32)
@@ -63,7 +65,7 @@ class DepthCamera:
         d[:, :, 2] = self._y
         return d
 
-    def render(self, poses) -> np.ndarray:
+    def render(self, poses: npt.ArrayLike) -> np.ndarray:
         poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
         n, pixels = len(poses), self._x.size
         out = np.empty((n, pixels), dtype=np.float32)
@@ -81,7 +83,9 @@ class DepthCamera:
             out[start : start + len(chunk)] = t.reshape(len(chunk), pixels)
         return out.reshape(n, self.height, self.width)
 
-    def project(self, poses, points) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def project(
+        self, poses: npt.ArrayLike, points: npt.ArrayLike
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Project world points [N, 3] seen from poses [N, 3].
 
         Returns (row float [N], col float [N], z-depth [N]); row/col are continuous pixel
@@ -96,7 +100,9 @@ class DepthCamera:
         return row, col, fwd
 
 
-def camera_coordinates(poses: np.ndarray, points: np.ndarray, eye_z: float):
+def camera_coordinates(
+    poses: np.ndarray, points: np.ndarray, eye_z: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(forward, right, up) coordinates [N] of world points [N, 3] in the camera frames of poses
     [N, 3]."""
     dx = points[:, 0] - poses[:, 0]

@@ -14,6 +14,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 from .geodesics import PathResult, shortest_path, shortest_path_to_set
 from .grid import Grid
@@ -38,7 +39,7 @@ class GroundTruth:
     navigation_visible_length: float
 
 
-def navigation_goal(grid: Grid, target_xy) -> np.ndarray:
+def navigation_goal(grid: Grid, target_xy: npt.ArrayLike) -> np.ndarray:
     """T's own position when its cell is navigable, else the nearest navigable cell centre."""
     target_xy = np.asarray(target_xy, dtype=np.float64).reshape(2)
     if grid.is_free(target_xy[None])[0]:
@@ -65,7 +66,11 @@ def resample_polyline(points: np.ndarray, step: float) -> tuple[np.ndarray, np.n
 
 
 def visible_length_along(
-    caster: RayCaster, path: PathResult, target, floor_height: float, spec: Spec = DEFAULT_SPEC
+    caster: RayCaster,
+    path: PathResult,
+    target: npt.ArrayLike,
+    floor_height: float,
+    spec: Spec = DEFAULT_SPEC,
 ) -> float:
     """Arc length along ``path`` of the first sample point from which T is observable (inf if
     none)."""
@@ -78,8 +83,8 @@ def visible_length_along(
 def ground_truth(
     grid: Grid,
     caster: RayCaster,
-    start_xy,
-    target,
+    start_xy: npt.ArrayLike,
+    target: npt.ArrayLike,
     spec: Spec = DEFAULT_SPEC,
     *,
     goal_set: np.ndarray | None = None,

@@ -22,7 +22,7 @@ import subprocess
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -30,6 +30,9 @@ from . import __version__
 from .errors import SchemaError
 from .io_utils import atomic_path
 from .metrics import METRICS, aggregate, per_scene
+
+if TYPE_CHECKING:  # the schema module imports pyarrow, which results imports only when needed
+    from .episodes.schema import EpisodeSetMetadata
 
 __all__ = [
     "REQUIRED_KEYS",
@@ -107,10 +110,10 @@ def results_row(row: Mapping[str, Any]) -> dict:
 
 def build_results(
     *,
-    episodes_file,
+    episodes_file: str | Path,
     episodes_sha256: str,
     episodes_requested: int,
-    meta,
+    meta: EpisodeSetMetadata,
     policy: dict,
     privileged: bool,
     seed: int,
@@ -126,15 +129,15 @@ def build_results(
     the per-episode rows, mode by mode in file order (``ROW_KEYS``); the aggregates and their
     bootstrap CIs are computed here, seeded by ``seed``.
     """
-    rows = [results_row(r) for r in rows]
-    results = {
+    episode_rows = [results_row(r) for r in rows]
+    results: dict[str, Any] = {
         "results_schema_version": RESULTS_SCHEMA_VERSION,
         "sos_bench_version": __version__,
         "git_hash": git_hash(),
         "episodes_file": str(episodes_file),
         "episodes_sha256": episodes_sha256,
         "episodes_requested": episodes_requested,
-        "episodes_evaluated": len({r["episode_id"] for r in rows}),
+        "episodes_evaluated": len({r["episode_id"] for r in episode_rows}),
         "dataset": (
             {
                 "name": meta.generator.get("dataset"),
@@ -152,10 +155,10 @@ def build_results(
         "max_episodes_per_scene": max_episodes_per_scene,
         "modes": {},
         "per_scene": {},
-        "episodes": rows,
+        "episodes": episode_rows,
     }
     for mode in modes:
-        mode_rows = [r for r in rows if r["mode"] == mode]
+        mode_rows = [r for r in episode_rows if r["mode"] == mode]
         results["modes"][mode] = aggregate(mode_rows, seed=seed)
         results["per_scene"][mode] = per_scene(mode_rows, seed=seed)
     if trajectories_file is not None:
@@ -250,7 +253,7 @@ class Results:
     data: Mapping[str, Any]
 
     @classmethod
-    def load(cls, path) -> Results:
+    def load(cls, path: str | Path) -> Results:
         """Read and validate a results file.
 
         Raises:
@@ -300,15 +303,16 @@ class Results:
         return read_trajectories(self.trajectories_path)
 
 
-def load_results(paths) -> list[dict]:
+def load_results(paths: str | Path | Iterable[str | Path]) -> list[dict]:
     """Parse and validate results files (one path or several), in the order given.
 
     Raises:
         ResultsError: see ``Results.load``.
     """
-    if isinstance(paths, (str, Path)):
-        paths = [paths]
-    return [dict(Results.load(path).data) for path in paths]
+    return [
+        dict(Results.load(path).data)
+        for path in ([paths] if isinstance(paths, (str, Path)) else paths)
+    ]
 
 
 # --------------------------------------------------------------------------------------------
@@ -322,7 +326,7 @@ def trajectories_path(out: Path) -> Path:
     return out.with_name(out.stem + ".trajectories.parquet")
 
 
-def write_trajectories(out: Path, trajectories) -> Path:
+def write_trajectories(out: Path, trajectories: Sequence[tuple[str, str, np.ndarray]]) -> Path:
     """Write ``(episode_id, mode, poses [K, 3])`` triples beside the results file ``out``
     (episode_id, mode, poses columns; atomically); returns the path."""
     import pyarrow as pa
@@ -341,7 +345,7 @@ def write_trajectories(out: Path, trajectories) -> Path:
     return path
 
 
-def read_trajectories(path) -> dict:
+def read_trajectories(path: str | Path) -> dict:
     """{(episode_id, mode): float64 [K, 3] poses} from a trajectories Parquet file."""
     import pyarrow.parquet as pq
 

@@ -16,6 +16,7 @@ averaged over a window as on the real robot) is ``observable_from_depth``.
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 
 from .camera import DepthCamera, camera_coordinates
 from .grid import Grid
@@ -40,7 +41,11 @@ def line_of_sight_clear(
 
 
 def observable(
-    caster: RayCaster, poses, target, floor_height: float, spec: Spec = DEFAULT_SPEC
+    caster: RayCaster,
+    poses: npt.ArrayLike,
+    target: npt.ArrayLike,
+    floor_height: float,
+    spec: Spec = DEFAULT_SPEC,
 ) -> np.ndarray:
     """bool [N]: the target [3] (or one target per pose, [N, 3]) is observable from each pose
     [N, 3] (the rule above). Each pose's verdict is computed alone: the same bits whatever else
@@ -64,7 +69,11 @@ def observable(
 
 
 def observable_some_yaw(
-    caster: RayCaster, points_xy: np.ndarray, target, floor_height: float, spec: Spec = DEFAULT_SPEC
+    caster: RayCaster,
+    points_xy: npt.ArrayLike,
+    target: npt.ArrayLike,
+    floor_height: float,
+    spec: Spec = DEFAULT_SPEC,
 ) -> np.ndarray:
     """bool [N]: T [3] is observable from each floor point [N, 2] with the yaw that faces it
     (rotation in place is free): the rule above without its horizontal part; the rule of G."""
@@ -79,7 +88,9 @@ def observable_some_yaw(
     return ok
 
 
-def candidate_set(grid: Grid, caster: RayCaster, target, spec: Spec = DEFAULT_SPEC) -> np.ndarray:
+def candidate_set(
+    grid: Grid, caster: RayCaster, target: npt.ArrayLike, spec: Spec = DEFAULT_SPEC
+) -> np.ndarray:
     """bool [H, W]: the navigable cells from which the target is observable with some yaw (G)."""
     target = np.asarray(target, dtype=np.float64).reshape(3)
     res = grid.resolution
@@ -101,7 +112,12 @@ def candidate_set(grid: Grid, caster: RayCaster, target, spec: Spec = DEFAULT_SP
 
 
 def observable_from_depth(
-    depth: np.ndarray, camera: DepthCamera, pose, target, *, window: int = 1
+    depth: np.ndarray,
+    camera: DepthCamera,
+    pose: npt.ArrayLike,
+    target: npt.ArrayLike,
+    *,
+    window: int = 1,
 ) -> bool:
     """The paper's image-based rule: T is observable iff it projects inside the image, its
     floor-plane distance is in (0, sensor_range], and the depth image at its pixel (the mean over
@@ -110,8 +126,8 @@ def observable_from_depth(
     spec = camera.spec
     pose = np.asarray(pose, dtype=np.float64).reshape(1, 3)
     target = np.asarray(target, dtype=np.float64).reshape(1, 3)
-    row, col, fwd = camera.project(pose, target)
-    row, col, fwd = float(row[0]), float(col[0]), float(fwd[0])
+    rows, cols, fwds = camera.project(pose, target)
+    row, col, fwd = float(rows[0]), float(cols[0]), float(fwds[0])
     d_floor = float(np.hypot(*(target[0, :2] - pose[0, :2])))
     if not (fwd > 0 and 0 < d_floor <= spec.sensor_range):
         return False

@@ -15,8 +15,10 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TypeVar
 
 import numpy as np
 
@@ -34,7 +36,9 @@ from .io import (
     write_episodes,
 )
 from .sampling import REJECTION_RULES, SamplingParameters, sample_scene_episodes
-from .schema import EpisodeSetMetadata
+from .schema import Episode, EpisodeSetMetadata
+
+T = TypeVar("T")
 
 
 @dataclass(frozen=True)
@@ -86,8 +90,8 @@ def scene_jobs(
     params: SamplingParameters,
     spec: Spec = DEFAULT_SPEC,
     *,
-    up=None,
-    floor_height=None,
+    up: str | None = None,
+    floor_height: float | None = None,
 ) -> list[SceneJob]:
     sequences = np.random.SeedSequence(seed).spawn(len(scenes))
     return [
@@ -191,11 +195,12 @@ def _merge_parts(
 ) -> GenerationReport:
     """Write the episode set from the parts, in scene order; refuse a part of another job."""
     parts = [folder.part(_part_name(job)) for job in jobs]
-    scenes, totals, per_scene = {}, {r: 0 for r in REJECTION_RULES}, {}
+    scenes: dict[str, dict] = {}
+    totals = {r: 0 for r in REJECTION_RULES}
+    per_scene: dict[str, dict] = {}
     scene_ids = []
-    for job, part in zip(
-        jobs, parts, strict=True
-    ):  # metadata only: one scene's episodes in memory at a time
+    # metadata only: one scene's episodes in memory at a time
+    for job, part in zip(jobs, parts, strict=True):
         meta = read_episodes_metadata(part)
         if meta.generator.get("job_key") != job.key():
             raise folder.foreign_part(part.name)
@@ -223,7 +228,7 @@ def _merge_parts(
     spec = first.spec if first else DEFAULT_SPEC
     written = [0]
 
-    def scene_parts():
+    def scene_parts() -> Iterator[tuple[list[Episode], EpisodeSetMetadata]]:
         for scene_id, part in zip(scene_ids, parts, strict=True):
             eps, _ = read_episodes(part)
             written[0] += len(eps)
@@ -248,7 +253,7 @@ def _merge_parts(
     )
 
 
-def _reporting(fn, job: SceneJob, *args):
+def _reporting(fn: Callable[..., T], job: SceneJob, *args: object) -> T:
     try:
         return fn(job, *args)
     except SosBenchError:
@@ -257,6 +262,6 @@ def _reporting(fn, job: SceneJob, *args):
         raise SosBenchError(f"{job.scene}: generation failed: {type(err).__name__}: {err}") from err
 
 
-def _scene_shard(job: SceneJob, emit) -> None:
+def _scene_shard(job: SceneJob, emit: Callable[[str, bytes], None]) -> None:
     """One shard of a run: sample one scene; its part records the job's key."""
     emit(_part_name(job), _reporting(scene_part_bytes, job))

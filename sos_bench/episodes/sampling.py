@@ -24,12 +24,14 @@ from collections import Counter
 from dataclasses import asdict, dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 from ..errors import SosBenchError
 from ..geodesics import distance_field
 from ..grid import Grid, window_around
-from ..groundtruth import ground_truth
+from ..groundtruth import GroundTruth, ground_truth
 from ..raycast import RayCaster
+from ..scenes.scene import Scene
 from ..seeds import spawn_seeds
 from ..spec import DEFAULT_SPEC, Spec
 from .schema import Episode
@@ -65,19 +67,21 @@ class NoEpisodeError(SosBenchError):
 
 
 def episode_from_ground_truth(
-    gt,
+    gt: GroundTruth,
     *,
     episode_id: str,
     scene_id: str,
     split: str,
-    start_xy,
+    start_xy: npt.ArrayLike,
     start_yaw: float,
-    target,
+    target: npt.ArrayLike,
     floor_height: float,
     seed: int,
 ) -> Episode:
     """The Episode record of a start, a target and their ground truth (``groundtruth.GroundTruth``
     with an inspection and a navigation path)."""
+    if gt.inspection is None or gt.navigation is None:
+        raise ValueError("the ground truth has no inspection or no navigation path")
     s = np.asarray(start_xy, dtype=np.float64)
     t = np.asarray(target, dtype=np.float64)
     euclid = float(np.hypot(*(t[:2] - s)))
@@ -85,13 +89,15 @@ def episode_from_ground_truth(
         episode_id=episode_id,
         scene_id=scene_id,
         split=split,
-        start_position=[s[0], s[1], floor_height],
+        start_position=np.array([s[0], s[1], floor_height]),
         start_yaw=start_yaw,
         target_position=t,
         euclidean_distance=euclid,
         geodesic_distance=gt.navigation.length,
         geodesic_ratio=gt.navigation.length / euclid if euclid > 0 else float("inf"),
-        inspection_goal=[gt.inspection.goal_xy[0], gt.inspection.goal_xy[1], floor_height],
+        inspection_goal=np.array(
+            [gt.inspection.goal_xy[0], gt.inspection.goal_xy[1], floor_height]
+        ),
         inspection_path=gt.inspection.points,
         inspection_path_length=gt.inspection.length,
         navigation_path=gt.navigation.points,
@@ -107,12 +113,12 @@ class EpisodeSampler:
 
     def __init__(
         self,
-        scene,
+        scene: Scene,
         grid: Grid,
         params: SamplingParameters = SamplingParameters(),
         spec: Spec = DEFAULT_SPEC,
         caster: RayCaster | None = None,
-    ):
+    ) -> None:
         self.scene, self.grid, self.params, self.spec = scene, grid, params, spec
         self.caster = caster if caster is not None else RayCaster.from_scene(scene)
         areas = grid.island_areas()
@@ -144,7 +150,9 @@ class EpisodeSampler:
             f"for geodesic/Euclidean ratios of {self.params.min_ratio}-{self.params.max_ratio}"
         )
 
-    def _attempt(self, rng, episode_id, split, seed) -> Episode | None:
+    def _attempt(
+        self, rng: np.random.Generator, episode_id: str, split: str, seed: int
+    ) -> Episode | None:
         p, grid, spec = self.params, self.grid, self.spec
         k = int(rng.integers(len(self._rows)))
         s_cell = (self._rows[k], self._cols[k])
@@ -157,27 +165,34 @@ class EpisodeSampler:
         t_xy = grid.cell_centers(*t_cell)
         euclid = float(np.hypot(*(t_xy - s_xy)))
         if not p.min_distance <= euclid <= p.max_distance:
-            return self._reject("distance")
+            self._reject("distance")
+            return None
         # geodesics with ratio <= max_ratio stay within euclid * max_ratio of S: a window suffices
         window, (r0, c0) = window_around(grid, s_xy, p.max_distance * p.max_ratio + 0.5)
         field = distance_field(window, s_xy)
         approx = field[t_cell[0] - r0, t_cell[1] - c0]
         # the FMM field is within ~0.5 % of the path length: a margin keeps borderline pairs
         if not p.min_ratio * 0.99 <= approx / euclid <= p.max_ratio * 1.01:
-            return self._reject("ratio")
+            self._reject("ratio")
+            return None
         target = np.array([t_xy[0], t_xy[1], grid.floor_height + height])
         gt = ground_truth(grid, self.caster, s_xy, target, spec)
         if gt.goal_set[s_cell]:
-            return self._reject("visible_at_start")
+            self._reject("visible_at_start")
+            return None
         if gt.navigation is None:
-            return self._reject("ratio")
+            self._reject("ratio")
+            return None
         ratio = gt.navigation.length / euclid
         if not p.min_ratio <= ratio <= p.max_ratio:
-            return self._reject("ratio")
+            self._reject("ratio")
+            return None
         if gt.inspection is None:
-            return self._reject("no_goal")
+            self._reject("no_goal")
+            return None
         if not np.isfinite(gt.navigation_visible_length):
-            return self._reject("never_visible")
+            self._reject("never_visible")
+            return None
         return episode_from_ground_truth(
             gt,
             episode_id=episode_id,
@@ -192,11 +207,10 @@ class EpisodeSampler:
 
     def _reject(self, rule: str) -> None:
         self.rejections[rule] += 1
-        return None
 
 
 def sample_scene_episodes(
-    scene,
+    scene: Scene,
     grid: Grid,
     count: int,
     scene_sequence: np.random.SeedSequence,

@@ -21,6 +21,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import numpy.typing as npt
 
 from ..modes import Outcome
 from ..sim import S_MAX
@@ -40,7 +41,7 @@ def terminal_reward(outcome: Outcome) -> float:
     return SUCCESS_REWARD if outcome == Outcome.SUCCESS else FAILURE_REWARD
 
 
-def orientation_reward(xy, yaw: float, target_xy) -> float:
+def orientation_reward(xy: npt.ArrayLike, yaw: float, target_xy: npt.ArrayLike) -> float:
     d = np.asarray(target_xy, float) - np.asarray(xy, float)
     norm = float(np.hypot(*d))
     if norm == 0.0:
@@ -49,7 +50,7 @@ def orientation_reward(xy, yaw: float, target_xy) -> float:
     return ORIENT_POSITIVE_SCALE * dot if dot > 0 else dot
 
 
-def navigation_reward(prev_xy, xy, goal_xy) -> float:
+def navigation_reward(prev_xy: npt.ArrayLike, xy: npt.ArrayLike, goal_xy: npt.ArrayLike) -> float:
     g = np.asarray(goal_xy, float)
     return NAV_SCALE * (
         float(np.hypot(*(np.asarray(prev_xy, float) - g)))
@@ -57,13 +58,20 @@ def navigation_reward(prev_xy, xy, goal_xy) -> float:
     )
 
 
-def movement_penalty(xy, previous_xy) -> float:
+def movement_penalty(xy: npt.ArrayLike, previous_xy: npt.ArrayLike) -> float:
     """previous_xy: [3, 2], the positions 1, 2 and 3 steps ago."""
     disp = np.hypot(*(np.asarray(previous_xy, float) - np.asarray(xy, float)).T)
     return MOVE_PENALTY if float(disp.max()) < S_MAX / 4 else 0.0
 
 
-def inspection_reward_terms(prev_xy, xy, yaw, previous_xy, target_xy, goal_xy) -> dict:
+def inspection_reward_terms(
+    prev_xy: npt.ArrayLike,
+    xy: npt.ArrayLike,
+    yaw: float,
+    previous_xy: npt.ArrayLike,
+    target_xy: npt.ArrayLike,
+    goal_xy: npt.ArrayLike,
+) -> dict:
     """The dense terms of a non-terminal step (their sum is the reward)."""
     return {
         "orient": orientation_reward(xy, yaw, target_xy),
