@@ -15,11 +15,13 @@ from pathlib import Path
 import numpy as np
 
 from sos_bench.batchsim import reset_many, step_many
+from sos_bench.context import SceneContext
 from sos_bench.datasets import load_recipe
 from sos_bench.episodes import read_episodes
 from sos_bench.episodes.resolve import load_episode_scene
+from sos_bench.episodes.schema import Episode
 from sos_bench.evaluate import EvaluationRequest, evaluate
-from sos_bench.sim import EpisodeSim, SceneContext
+from sos_bench.sim import EpisodeSim
 
 from .common import print_table
 
@@ -32,11 +34,11 @@ def _random_actions(n: int, seed: int) -> np.ndarray:
     return rng.uniform([0.0, 0.0, -1.0], [1.0, 1.0, 1.0], size=(STEPS, n, 3))
 
 
-def _env_rates(context, episodes, n: int) -> tuple[float, float]:
+def _env_rates(context: SceneContext, episodes: list[Episode], n: int) -> tuple[float, float]:
     eps = [episodes[k % len(episodes)] for k in range(n)]
     actions = _random_actions(n, n)
 
-    def sims():
+    def sims() -> list[EpisodeSim]:
         return [
             EpisodeSim(context, ep, "cs", depth_resolution=(64, 64), max_steps=10**6) for ep in eps
         ]

@@ -32,7 +32,7 @@ def main() -> None:
     loaded = load_policy("random")
     rows = []
     for mode in Mode.values():
-        poses, steps, t_harness = [], 0, 0.0
+        trajectories, steps, t_harness = [], 0, 0.0
         for k, ep in enumerate(eps):
             sim = EpisodeSim(context, ep, mode)
             loaded.policy.reset(seed=k)
@@ -43,8 +43,8 @@ def main() -> None:
                 obs, done, _ = sim.step(loaded.policy.act(obs))
             t_harness += time.perf_counter() - t0
             steps += sim.steps + 1  # reset renders a frame too
-            poses.append(sim.trajectory)
-        poses = np.concatenate(poses)
+            trajectories.append(sim.trajectory)
+        poses = np.concatenate(trajectories)
         cam = context.camera(128, 128)
         t0 = time.perf_counter()
         for pose in poses:

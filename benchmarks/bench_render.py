@@ -76,7 +76,7 @@ def main() -> None:
         xy = big_grid.cell_centers(rows[k], cols[k])
         targets.append([xy[0], xy[1], 1.0])
     secs = [
-        median_seconds(lambda t=t: candidate_set(big_grid, big_caster, np.array(t)), 3)
+        median_seconds(functools.partial(candidate_set, big_grid, big_caster, np.array(t)), 3)
         for t in targets
     ]
     sizes = [int(candidate_set(big_grid, big_caster, np.array(t)).sum()) for t in targets]

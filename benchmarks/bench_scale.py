@@ -17,6 +17,7 @@ import resource
 import tempfile
 import time
 from pathlib import Path
+from types import ModuleType
 
 import numpy as np
 
@@ -25,7 +26,7 @@ from sos_bench.datasets import load_recipe
 from sos_bench.episodes import file_sha256
 from sos_bench.episodes.generate import generate_episode_set, scene_jobs
 from sos_bench.episodes.sampling import SamplingParameters
-from sos_bench.executors import LocalExecutor
+from sos_bench.executors import Executor, LocalExecutor, RayExecutor
 from sos_bench.scenes import load_scene
 
 from .common import grid_and_episodes, median_seconds, print_table
@@ -48,7 +49,7 @@ def _cpu_seconds() -> float:
     return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
 
 
-def _generate(executor, out: Path) -> tuple[float, float]:
+def _generate(executor: Executor, out: Path) -> tuple[float, float]:
     """(wall s, CPU s of this process and its pool workers) of one generation run."""
     split = load_recipe("sos-procedural-v1").split("val")
     jobs = scene_jobs(list(split.scenes[:SCENES]), EPISODES, 0, "bench", SamplingParameters())
@@ -66,14 +67,15 @@ def main() -> None:
     digests = set()
     labels = ["local, 1 worker", "local, 2 workers", "ray, 2 CPUs"]
     t_init = None
+    ray: ModuleType | None
     try:
-        import ray
+        import ray as ray_module  # optional (the ray extra): its row is skipped without it
 
-        from sos_bench.executors import RayExecutor
+        ray = ray_module
     except ImportError:
         ray = None
-    with tempfile.TemporaryDirectory() as tmp:
-        tmp = Path(tmp)
+    with tempfile.TemporaryDirectory() as tmp_name:
+        tmp = Path(tmp_name)
         if ray is not None:
             t0 = time.perf_counter()
             ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
@@ -81,6 +83,7 @@ def main() -> None:
         try:
             for rep in range(REPEATS):  # interleaved, so outside load hits every executor alike
                 for label in labels:
+                    executor: Executor
                     if label.startswith("ray"):
                         if ray is None:
                             continue

@@ -8,6 +8,7 @@ Run: `make bench` or `.venv/bin/python -m benchmarks.bench_train`.
 from __future__ import annotations
 
 import time
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
@@ -15,6 +16,11 @@ from sos_bench.datasets import load_recipe
 from sos_bench.learn import rewards
 
 from .common import print_table
+
+if TYPE_CHECKING:  # gymnasium is optional (the learn extra): imported where it is used
+    import gymnasium as gym
+
+    from sos_bench.learn.envs import SosEnv
 
 STEPS = 8192
 ENVS = 8
@@ -31,7 +37,7 @@ def _episodes() -> str:
     return str(load_recipe("sos-procedural-v1").split("test").committed_path)
 
 
-def _make_env():
+def _make_env() -> gym.Env:
     import gymnasium as gym
 
     import sos_bench.learn.envs  # noqa: F401
@@ -46,15 +52,15 @@ def env_breakdown() -> dict:
     # gymnasium, imported by envs, is an optional dependency (the learn extra)
     from sos_bench.learn import envs as envs_module
 
-    env = _make_env().unwrapped
+    env = cast("SosEnv", _make_env().unwrapped)
     env.reset(seed=0)
     env.preload_scenes()
     spent = {"reward": 0.0}
     original = rewards.inspection_reward_terms
 
-    def timed_reward(*args):
+    def timed_reward(*args: Any, **kwargs: Any) -> dict:
         t = time.perf_counter()
-        out = original(*args)
+        out = original(*args, **kwargs)
         spent["reward"] += time.perf_counter() - t
         return out
 
@@ -69,15 +75,18 @@ def env_breakdown() -> dict:
         total = time.perf_counter() - t0
     finally:
         envs_module.rewards.inspection_reward_terms = original
+    episode, sim = env.episode, env.sim
+    if episode is None or sim is None:
+        raise RuntimeError("the environment has no episode after reset()")
     poses = np.array(
         [
             [e.start_position[0], e.start_position[1], e.start_yaw]
             for e in env._episodes
-            if e.scene_id == env.episode.scene_id
+            if e.scene_id == episode.scene_id
         ][:1]
         * 500
     )
-    render = env.sim.camera.render
+    render = sim.camera.render
     t0 = time.perf_counter()
     for p in poses:
         render(p[None])
@@ -110,13 +119,13 @@ def ppo_rate(vec_env: str, threads: int, epochs: int) -> dict:
     times = {"collect": 0.0}
 
     class Timer(BaseCallback):
-        def _on_rollout_start(self):
+        def _on_rollout_start(self) -> None:
             self.t = time.perf_counter()
 
-        def _on_rollout_end(self):
+        def _on_rollout_end(self) -> None:
             times["collect"] += time.perf_counter() - self.t
 
-        def _on_step(self):
+        def _on_step(self) -> bool:
             return True
 
     try:
@@ -137,7 +146,7 @@ def main() -> None:
     base = runs[0][1]
     env_total = STEPS * env["step"]
     share = lambda s: f"{100 * s / base['total']:.0f} %"  # noqa: E731
-    rows = [
+    rows: list[list] = [
         ["PPO env steps/s (collection + updates)", f"{base['rate']:,.0f}"],
         ["env steps/s alone (random actions)", f"{1 / env['step']:,.0f}"],
         ["share of wall time: collection", share(base["collect"])],

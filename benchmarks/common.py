@@ -4,14 +4,19 @@ from __future__ import annotations
 
 import statistics
 import time
+from collections.abc import Callable
 
 import numpy as np
 
 from sos_bench.episodes.sampling import SamplingParameters, sample_scene_episodes
-from sos_bench.grid import compute_grid
+from sos_bench.episodes.schema import Episode
+from sos_bench.grid import Grid, compute_grid
+from sos_bench.scenes.scene import Scene
 
 
-def best_rate(fn, items: int, repeats: int = 5, min_time: float = 0.3) -> float:
+def best_rate(
+    fn: Callable[[], object], items: int, repeats: int = 5, min_time: float = 0.3
+) -> float:
     """Median over `repeats` of items/s, each measurement looping fn() for at least min_time."""
     rates = []
     for _ in range(repeats):
@@ -26,7 +31,7 @@ def best_rate(fn, items: int, repeats: int = 5, min_time: float = 0.3) -> float:
     return statistics.median(rates)
 
 
-def median_seconds(fn, repeats: int = 5) -> float:
+def median_seconds(fn: Callable[[], object], repeats: int = 5) -> float:
     times = []
     for _ in range(repeats):
         start = time.perf_counter()
@@ -43,7 +48,9 @@ def print_table(title: str, header: list[str], rows: list[list]) -> None:
         print("| " + " | ".join(str(c) for c in row) + " |")
 
 
-def grid_and_episodes(scene, episodes: int, clock=time.perf_counter):
+def grid_and_episodes(
+    scene: Scene, episodes: int, clock: Callable[[], float] = time.perf_counter
+) -> tuple[Grid, list[Episode], float, float]:
     """(grid, episodes, grid seconds (wall), sampling seconds (by clock)) for one scene: the
     grid, then `episodes` sampled from SeedSequence(0) with the default parameters."""
     t0 = time.perf_counter()

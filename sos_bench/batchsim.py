@@ -18,6 +18,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
+import numpy.typing as npt
 
 from .sim import EpisodeSim
 from .visibility import observable
@@ -33,7 +34,9 @@ def reset_many(sims: Sequence[EpisodeSim]) -> list[dict]:
     return _observe(sims)
 
 
-def step_many(sims: Sequence[EpisodeSim], actions) -> list[tuple[dict, bool, dict]]:
+def step_many(
+    sims: Sequence[EpisodeSim], actions: Sequence[npt.ArrayLike] | np.ndarray
+) -> list[tuple[dict, bool, dict]]:
     """``[sim.step(a) for sim, a in zip(sims, actions)]``, batched: (observation, done, info)
     of each episode. ``actions``: one action per episode (e.g. float [N, 3]). None of the
     episodes may be over."""

@@ -7,6 +7,7 @@ Messages say what was wrong, where (file, episode, field) and what to do.
 from __future__ import annotations
 
 import difflib
+from collections.abc import Iterable
 
 
 class SosBenchError(Exception):
@@ -16,7 +17,7 @@ class SosBenchError(Exception):
 class SceneError(SosBenchError):
     """A scene argument or scene file cannot be used (missing, corrupt, wrong units, no floor)."""
 
-    def __init__(self, source: str, problem: str):
+    def __init__(self, source: str, problem: str) -> None:
         self.source = str(source)
         self.problem = problem
         super().__init__(self.source, problem)  # both args: picklable across processes
@@ -45,7 +46,7 @@ class DatasetError(SosBenchError):
     """An unknown dataset or split name, or a recipe that cannot be built."""
 
 
-def did_you_mean(name: str, choices) -> str:
+def did_you_mean(name: str, choices: Iterable[object]) -> str:
     """A ' Did you mean X?' suffix for an unknown name, or '' when nothing is close."""
     close = difflib.get_close_matches(str(name), [str(c) for c in choices], n=1)
     return f" Did you mean {close[0]!r}?" if close else ""

@@ -48,7 +48,7 @@ class Mode(_ValueEnum):
         return tuple(m.value for m in cls)
 
     @classmethod
-    def parse(cls, value) -> Mode:
+    def parse(cls, value: object) -> Mode:
         if isinstance(value, cls):
             return value
         try:

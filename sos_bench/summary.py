@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+from .grid import Grid
+from .scenes.scene import Scene
 
-def scene_summary(scene, grid) -> dict:
+
+def scene_summary(scene: Scene, grid: Grid) -> dict:
     (x0, y0, z0), (x1, y1, z1) = scene.bounds.tolist()
     areas = grid.island_areas()
     return {

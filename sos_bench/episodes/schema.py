@@ -125,7 +125,9 @@ class Episode:
             return NotImplemented
         return all(_same(getattr(self, f.name), getattr(other, f.name)) for f in fields(self))
 
-    __hash__ = None  # arrays are compared by value; an Episode is not a dict key
+    # arrays are compared by value: an Episode is not a dict key. mypy has no way to say
+    # "unhashable" other than this assignment, which it reports against object.__hash__.
+    __hash__ = None  # type: ignore[assignment]
 
     def to_row(self) -> dict[str, Any]:
         """Column name -> plain Python value (str, float, int, nested lists of float)."""

@@ -2,12 +2,17 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from pathlib import Path
+
 import numpy as np
+import numpy.typing as npt
 
 from ..plots import save_figure
+from .schema import Episode
 
 
-def episode_statistics(episodes) -> dict:
+def episode_statistics(episodes: Sequence[Episode]) -> dict:
     """Counts, means and the paper's comparison: the mean shortest inspection path length vs the
     mean length along the shortest navigation path until the target is visible
     (paper, Gibson: 2.1 m vs 2.45 m, ratio 0.857)."""
@@ -39,9 +44,8 @@ HISTOGRAM_COLUMNS = {
 }
 
 
-def text_histogram(values, bins: int = 10, width: int = 40) -> list[str]:
-    values = np.asarray(values, dtype=np.float64)
-    counts, edges = np.histogram(values, bins=bins)
+def text_histogram(values: npt.ArrayLike, bins: int = 10, width: int = 40) -> list[str]:
+    counts, edges = np.histogram(np.asarray(values, dtype=np.float64), bins=bins)
     top = max(int(counts.max()), 1)
     return [
         f"  {lo:7.3f} - {hi:7.3f} | {'#' * round(width * c / top):<{width}} {c}"
@@ -49,7 +53,7 @@ def text_histogram(values, bins: int = 10, width: int = 40) -> list[str]:
     ]
 
 
-def format_statistics(stats: dict, episodes) -> str:
+def format_statistics(stats: dict, episodes: Sequence[Episode]) -> str:
     if not stats["episodes"]:
         return "no episodes"
     lines = [
@@ -70,7 +74,7 @@ def format_statistics(stats: dict, episodes) -> str:
     return "\n".join(lines)
 
 
-def save_statistics_plot(episodes, path) -> None:
+def save_statistics_plot(episodes: Sequence[Episode], path: str | Path) -> None:
     import matplotlib
 
     matplotlib.use("Agg", force=False)

@@ -23,6 +23,7 @@ from __future__ import annotations
 import inspect
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any, cast
 
 import numpy as np
 import torch
@@ -56,7 +57,7 @@ class ObservationEncoder(nn.Module):
         vector_out: int = VECTOR_OUT,
         angle_out: int = ANGLE_OUT,
         actions_out: int = ACTIONS_OUT,
-    ):
+    ) -> None:
         super().__init__()
         h, w = depth_resolution
         self.max_depth = float(max_depth)
@@ -114,11 +115,11 @@ class PolicyNetwork(nn.Module):
         angle_out: int = ANGLE_OUT,
         actions_out: int = ACTIONS_OUT,
         net_arch: Sequence[int] = NET_ARCH,
-    ):
+    ) -> None:
         super().__init__()
         h, w = (int(v) for v in depth_resolution)
         # the constructor arguments as saved (sequences as lists)
-        self.arguments = {
+        self.arguments: dict[str, Any] = {
             "depth_resolution": [h, w],
             "max_depth": float(max_depth),
             "cnn_out": int(cnn_out),
@@ -176,8 +177,9 @@ class PolicyNetwork(nn.Module):
         enc = self.encoder
         linear, relu = nn.functional.linear, torch.relu
         x = enc.cnn[:4]((depth.float() / enc.max_depth).unsqueeze(1))
-        conv3, head = enc.cnn[4], enc.cnn_head[0]
-        lv, la, lp = enc.vector[0], enc.angle[0], enc.actions[0]
+        # nn.Sequential's items are typed as Module: name the layer types they hold
+        conv3, head = cast(nn.Conv2d, enc.cnn[4]), cast(nn.Linear, enc.cnn_head[0])
+        lv, la, lp = (cast(nn.Linear, seq[0]) for seq in (enc.vector, enc.angle, enc.actions))
         hidden = [m for m in self.policy_mlp if isinstance(m, nn.Linear)]
         vec, ang = target_vector.float() / 5.0, target_angle.float() / np.pi
         prev = prev_actions.float().reshape(len(depth), PREVIOUS_ACTIONS * ACTION_SIZE)
