@@ -27,7 +27,9 @@ ENVS = 8
 N_STEPS = 256
 CONFIGS = [  # (vector env, torch threads, PPO epochs); the first is the shipped runs' setting
     ("DummyVecEnv", 1, 4),
+    ("SosVecEnv", 1, 4),
     ("DummyVecEnv", 2, 4),
+    ("SosVecEnv", 2, 4),
     ("SubprocVecEnv", 2, 4),
     ("SubprocVecEnv", 2, 2),
 ]
@@ -102,10 +104,13 @@ def ppo_rate(vec_env: str, threads: int, epochs: int) -> dict:
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
     from sos_bench.learn.train import ppo_policy_kwargs
+    from sos_bench.learn.vecenv import SosVecEnv
 
     torch.set_num_threads(threads)
-    cls = {"DummyVecEnv": DummyVecEnv, "SubprocVecEnv": SubprocVecEnv}[vec_env]
-    venv = cls([_make_env for _ in range(ENVS)])
+
+    cls = {"DummyVecEnv": DummyVecEnv, "SubprocVecEnv": SubprocVecEnv, "SosVecEnv": SosVecEnv}
+    make = (lambda: _make_env().unwrapped) if vec_env == "SosVecEnv" else _make_env
+    venv = cls[vec_env]([make for _ in range(ENVS)])
     model = PPO(
         "MultiInputPolicy",
         venv,
