@@ -1,4 +1,5 @@
-"""`make bench`: every benchmark in turn; markdown tables on stdout (paste into docs/performance.md)."""
+"""`make bench`: every benchmark in turn; markdown tables on stdout (paste into
+docs/performance.md)."""
 
 from __future__ import annotations
 
@@ -7,13 +8,22 @@ import platform
 import sys
 import time
 
-BENCHMARKS = ["benchmarks.bench_render", "benchmarks.bench_generate", "benchmarks.bench_harness", "benchmarks.bench_batch",
-              "benchmarks.bench_train", "benchmarks.bench_scale", "benchmarks.bench_report"]
+BENCHMARKS = [
+    "benchmarks.bench_render",
+    "benchmarks.bench_generate",
+    "benchmarks.bench_harness",
+    "benchmarks.bench_batch",
+    "benchmarks.bench_train",
+    "benchmarks.bench_scale",
+    "benchmarks.bench_report",
+]
 
 
 def main() -> None:
-    print(f"# sos-bench benchmarks ({time.strftime('%Y-%m-%d')}, Python {platform.python_version()}, "
-          f"{platform.machine()})")
+    print(
+        f"# sos-bench benchmarks ({time.strftime('%Y-%m-%d')}, Python {platform.python_version()}, "
+        f"{platform.machine()})"
+    )
     only = sys.argv[1:]
     for name in BENCHMARKS:
         if only and not any(o in name for o in only):

@@ -18,6 +18,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
+import numpy.typing as npt
 
 from .sim import EpisodeSim
 from .visibility import observable
@@ -33,17 +34,19 @@ def reset_many(sims: Sequence[EpisodeSim]) -> list[dict]:
     return _observe(sims)
 
 
-def step_many(sims: Sequence[EpisodeSim], actions) -> list[tuple[dict, bool, dict]]:
+def step_many(
+    sims: Sequence[EpisodeSim], actions: Sequence[npt.ArrayLike] | np.ndarray
+) -> list[tuple[dict, bool, dict]]:
     """``[sim.step(a) for sim, a in zip(sims, actions)]``, batched: (observation, done, info)
     of each episode. ``actions``: one action per episode (e.g. float [N, 3]). None of the
     episodes may be over."""
     if len(actions) != len(sims):
         raise ValueError(f"{len(sims)} episodes but {len(actions)} actions")
-    for sim, action in zip(sims, actions):
+    for sim, action in zip(sims, actions, strict=True):
         sim.move(action)
     infos = _settle(sims)
     observations = _observe(sims)
-    return [(obs, sim.done, info) for obs, sim, info in zip(observations, sims, infos)]
+    return [(obs, sim.done, info) for obs, sim, info in zip(observations, sims, infos, strict=True)]
 
 
 def _settle(sims: Sequence[EpisodeSim]) -> list[dict]:
@@ -59,12 +62,16 @@ def _settle(sims: Sequence[EpisodeSim]) -> list[dict]:
             verdicts[k] = sim.target_observable()
     for members in by_context.values():
         context = sims[members[0]].context
-        seen = observable(context.caster, np.stack([sims[k].pose for k in members]),
-                          np.stack([sims[k].target_position for k in members]),
-                          float(context.grid.floor_height), context.spec)
-        for k, verdict in zip(members, seen):
+        seen = observable(
+            context.caster,
+            np.stack([sims[k].pose for k in members]),
+            np.stack([sims[k].target_position for k in members]),
+            float(context.grid.floor_height),
+            context.spec,
+        )
+        for k, verdict in zip(members, seen, strict=True):
             verdicts[k] = bool(verdict)
-    return [sim.settle(verdict) for sim, verdict in zip(sims, verdicts)]
+    return [sim.settle(verdict) for sim, verdict in zip(sims, verdicts, strict=True)]
 
 
 def _observe(sims: Sequence[EpisodeSim]) -> list[dict]:
@@ -75,6 +82,6 @@ def _observe(sims: Sequence[EpisodeSim]) -> list[dict]:
         by_camera.setdefault(id(sim.camera), []).append(k)
     for members in by_camera.values():
         images = sims[members[0]].camera.render(np.stack([sims[k].pose for k in members]))
-        for k, image in zip(members, images):
+        for k, image in zip(members, images, strict=True):
             depths[k] = image
-    return [sim.observation(depth) for sim, depth in zip(sims, depths)]
+    return [sim.observation(depth) for sim, depth in zip(sims, depths, strict=True)]

@@ -62,17 +62,25 @@ Distance fields
 
 from __future__ import annotations
 
+import heapq
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 from .errors import SosBenchError
 from .freespace import segments_are_free_cells, to_cells
 from .grid import Grid
 
 __all__ = [
-    "GeodesicError", "PointNotFreeError", "PathResult", "polyline_length", "distance_field",
-    "shortest_path", "shortest_path_to_set", "geodesic_distance",
+    "GeodesicError",
+    "PathResult",
+    "PointNotFreeError",
+    "distance_field",
+    "geodesic_distance",
+    "polyline_length",
+    "shortest_path",
+    "shortest_path_to_set",
 ]
 
 VERTEX_OFFSET = 1e-3
@@ -102,13 +110,14 @@ class GeodesicError(SosBenchError):
 class PointNotFreeError(GeodesicError):
     """A start or goal point is not inside the navigable grid."""
 
-    def __init__(self, what: str, xy):
+    def __init__(self, what: str, xy: npt.ArrayLike) -> None:
         self.what = what
         self.xy = np.asarray(xy, dtype=np.float64).reshape(-1)
         super().__init__(
             f"the {what} point ({self.xy[0]:.4f}, {self.xy[1]:.4f}) is not inside the navigable "
             "grid (it is outside the grid, in a blocked cell, or on the border of a blocked "
-            "cell); choose a point strictly inside a free cell")
+            "cell); choose a point strictly inside a free cell"
+        )
 
 
 @dataclass(frozen=True, eq=False)
@@ -127,49 +136,50 @@ class PathResult:
 # --------------------------------------------------------------------------------------------
 # the grid in cell units (its derived arrays are cached properties of the grid itself)
 
+
 class _GridData:
     """A grid seen in cell units for one query: references to the grid's cached arrays, plus
     the corner vertices of the search (computed on first use)."""
 
-    def __init__(self, grid: Grid):
+    def __init__(self, grid: Grid) -> None:
         self.grid = grid
         self.free = grid.free
         self.h, self.w = grid.shape
         self.res = grid.resolution
         self.origin = grid.origin
         self.labels = grid.islands
-        self._corners = None
+        self._corners: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
     @property
-    def corners(self):
+    def corners(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Reflex corners of the free region: (vertex points [N, 2] in cell units, flat index of
         the cell holding each vertex [N], the three free cells around each corner [N, 3])."""
         if self._corners is None:
             self._corners = _reflex_corners(self)
         return self._corners
 
-    def to_cells(self, xy) -> np.ndarray:
+    def to_cells(self, xy: npt.ArrayLike) -> np.ndarray:
         return to_cells(self.grid, xy)
 
-    def to_world(self, u) -> np.ndarray:
+    def to_world(self, u: npt.ArrayLike) -> np.ndarray:
         return self.origin + np.asarray(u, dtype=np.float64) * self.res
 
 
-def _reflex_corners(gd: _GridData):
+def _reflex_corners(gd: _GridData) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     rr, cc, sx, sy = gd.grid.reflex_corners
     e = VERTEX_OFFSET
     pts = np.column_stack([cc + sx * e, rr + sy * e])
     # free cells around the corner: the diagonal one and the two edge neighbours
-    ci = rr + np.where(sy > 0, 0, -1)   # row of the diagonal cell
+    ci = rr + np.where(sy > 0, 0, -1)  # row of the diagonal cell
     cj = cc + np.where(sx > 0, 0, -1)
-    oi = rr + np.where(sy > 0, -1, 0)   # the other row / column around the corner
+    oi = rr + np.where(sy > 0, -1, 0)  # the other row / column around the corner
     oj = cc + np.where(sx > 0, -1, 0)
     w = gd.w
     cells = np.column_stack([ci * w + cj, ci * w + oj, oi * w + cj]).astype(np.int64)
     return pts, (ci * w + cj).astype(np.int64), cells
 
 
-def polyline_length(points) -> float:
+def polyline_length(points: npt.ArrayLike) -> float:
     """Sum of the segment lengths of points [K, 2]."""
     pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
     return float(np.hypot(*np.diff(pts, axis=0).T).sum()) if len(pts) > 1 else 0.0
@@ -177,6 +187,7 @@ def polyline_length(points) -> float:
 
 # --------------------------------------------------------------------------------------------
 # fast marching
+
 
 def _fmm(phi: np.ndarray, region: np.ndarray) -> np.ndarray:
     """Second-order FMM distance (cell units) from the zero contour of phi within ``region``
@@ -191,8 +202,11 @@ def _fmm(phi: np.ndarray, region: np.ndarray) -> np.ndarray:
     r0, r1, c0, c1 = rows[0], rows[-1] + 1, cols[0], cols[-1] + 1
     sub = region[r0:r1, c0:c1]
     # scikit-fmm reads the buffer as C-contiguous: a strided view gives wrong distances
-    d = skfmm.distance(np.ma.MaskedArray(np.ascontiguousarray(phi[r0:r1, c0:c1]),
-                                         mask=np.ascontiguousarray(~sub)), dx=1.0, order=2)
+    d = skfmm.distance(
+        np.ma.MaskedArray(np.ascontiguousarray(phi[r0:r1, c0:c1]), mask=np.ascontiguousarray(~sub)),
+        dx=1.0,
+        order=2,
+    )
     vals = np.ma.filled(d, np.inf).astype(np.float64)
     vals[~sub] = np.inf
     out[r0:r1, c0:c1] = vals
@@ -206,7 +220,9 @@ def _region_of(gd: _GridData, cells_mask: np.ndarray) -> np.ndarray:
     return np.isin(lab, ids) if len(ids) else np.zeros_like(gd.free)
 
 
-def _set_field_cells(gd: _GridData, sources: np.ndarray, region: np.ndarray | None = None):
+def _set_field_cells(
+    gd: _GridData, sources: np.ndarray, region: np.ndarray | None = None
+) -> np.ndarray:
     """FMM field (cell units) to the centres of the source cells (bool [H, W], free)."""
     from scipy import ndimage
 
@@ -226,21 +242,24 @@ def _set_field_cells(gd: _GridData, sources: np.ndarray, region: np.ndarray | No
     return d
 
 
-def _point_field_cells(gd: _GridData, p: np.ndarray, region: np.ndarray | None = None):
+def _point_field_cells(
+    gd: _GridData, p: np.ndarray, region: np.ndarray | None = None
+) -> np.ndarray:
     """FMM field (cell units) to the point p (cell units, inside the navigable grid)."""
     i, j = int(np.floor(p[1])), int(np.floor(p[0]))
     if region is None:
         region = gd.labels == gd.labels[i, j]
     h, w = gd.h, gd.w
     k = int(np.ceil(POINT_SOURCE_RADIUS)) + 1
-    ii, jj = np.mgrid[max(0, i - k):min(h, i + k + 1), max(0, j - k):min(w, j + k + 1)]
+    ii, jj = np.mgrid[max(0, i - k) : min(h, i + k + 1), max(0, j - k) : min(w, j + k + 1)]
     ii, jj = ii.ravel(), jj.ravel()
     centres = np.column_stack([jj + 0.5, ii + 0.5])
     dist = np.hypot(*(centres - p).T)
     near = region[ii, jj] & (dist <= POINT_SOURCE_RADIUS)
     seen = np.zeros(len(ii), dtype=bool)
-    seen[near] = segments_are_free_cells(gd.grid, np.broadcast_to(p, (int(near.sum()), 2)),
-                                         centres[near])
+    seen[near] = segments_are_free_cells(
+        gd.grid, np.broadcast_to(p, (int(near.sum()), 2)), centres[near]
+    )
     rr, cc = np.mgrid[0:h, 0:w]
     phi = np.hypot(cc + 0.5 - p[0], rr + 0.5 - p[1]) - POINT_SOURCE_RADIUS
     blind = near & ~seen
@@ -252,17 +271,17 @@ def _point_field_cells(gd: _GridData, p: np.ndarray, region: np.ndarray | None =
     return d
 
 
-def _check_point(gd: _GridData, xy, what: str) -> np.ndarray:
-    xy = np.asarray(xy, dtype=np.float64).reshape(-1)
-    if xy.shape != (2,) or not np.all(np.isfinite(xy)):
-        raise ValueError(f"the {what} point must be a finite (x, y) pair, got {xy!r}")
-    u = gd.to_cells(xy)
+def _check_point(gd: _GridData, xy: npt.ArrayLike, what: str) -> np.ndarray:
+    point = np.asarray(xy, dtype=np.float64).reshape(-1)
+    if point.shape != (2,) or not np.all(np.isfinite(point)):
+        raise ValueError(f"the {what} point must be a finite (x, y) pair, got {point!r}")
+    u = gd.to_cells(point)
     if not segments_are_free_cells(gd.grid, u[None], u[None])[0]:
-        raise PointNotFreeError(what, xy)
+        raise PointNotFreeError(what, point)
     return u
 
 
-def distance_field(grid: Grid, sources) -> np.ndarray:
+def distance_field(grid: Grid, sources: npt.ArrayLike) -> np.ndarray:
     """float64 [H, W]: geodesic distance (m, FMM) from ``sources`` to every cell centre; 0 at
     source cells, inf where not free or not connected to a source.
 
@@ -276,14 +295,16 @@ def distance_field(grid: Grid, sources) -> np.ndarray:
     if src.size == 2:
         u = _check_point(gd, src, "source")
         return _point_field_cells(gd, u) * gd.res
-    raise ValueError(f"sources must be a bool mask of shape {gd.free.shape} or an (x, y) point, "
-                     f"got an array of shape {src.shape} and dtype {src.dtype}")
+    raise ValueError(
+        f"sources must be a bool mask of shape {gd.free.shape} or an (x, y) point, "
+        f"got an array of shape {src.shape} and dtype {src.dtype}"
+    )
 
 
 # --------------------------------------------------------------------------------------------
 # path search
 
-_OFFS = np.stack(np.mgrid[-WINDOW:WINDOW + 1, -WINDOW:WINDOW + 1], axis=-1).reshape(-1, 2)
+_OFFS = np.stack(list(np.mgrid[-WINDOW : WINDOW + 1, -WINDOW : WINDOW + 1]), axis=-1).reshape(-1, 2)
 
 
 def _local_values(gd: _GridData, dflat: np.ndarray, pts: np.ndarray) -> np.ndarray:
@@ -353,8 +374,9 @@ def _slack(v: float) -> tuple[float, float]:
     return 0.005 * v + 3.0, 0.02 * v + 3.0
 
 
-def _descend(gd: _GridData, dflat: np.ndarray, start: np.ndarray, goals: np.ndarray,
-             island: int):
+def _descend(
+    gd: _GridData, dflat: np.ndarray, start: np.ndarray, goals: np.ndarray, island: int
+) -> tuple[list[np.ndarray], int]:
     """Greedy exact-heuristic descent (module docstring, step 2). Returns (vertices in cell
     units, index of the goal reached)."""
     pts_all, vcell, _ = gd.corners
@@ -416,7 +438,9 @@ def _cheap_values(gd: _GridData, dflat: np.ndarray, keep: np.ndarray) -> np.ndar
     return (dflat[cells] + dist).min(axis=1)
 
 
-def _cell_descent(gd: _GridData, dflat: np.ndarray, cur: np.ndarray, goals: np.ndarray, path):
+def _cell_descent(
+    gd: _GridData, dflat: np.ndarray, cur: np.ndarray, goals: np.ndarray, path: list[np.ndarray]
+) -> tuple[list[np.ndarray], int]:
     """Fallback: through the current cell's centre, then to the 4-neighbour of least D until a
     goal is seen. Always succeeds inside a connected region; not used in practice."""
     path = list(path)
@@ -442,16 +466,20 @@ def _cell_descent(gd: _GridData, dflat: np.ndarray, cur: np.ndarray, goals: np.n
     raise GeodesicError("internal error: the path search did not reach the goal")
 
 
-def _refine(gd: _GridData, start: np.ndarray, goals: np.ndarray, island: int, upper: float,
-            goal_mask: np.ndarray | None = None):
+def _refine(
+    gd: _GridData,
+    start: np.ndarray,
+    goals: np.ndarray,
+    island: int,
+    upper: float,
+    goal_mask: np.ndarray | None = None,
+) -> tuple[list[np.ndarray], int] | None:
     """Exact A* on the visibility graph of start, corner vertices and goals, with the admissible
     Euclidean heuristic of Alg. 1 (distance to the nearest goal), pruned by the length ``upper``
     of the path found by the descent. Only run when the pruned graph is small (at most
     REFINE_BUDGET corner vertices can lie on a shorter path): short paths, where the field's
     sub-cell errors would be a visible share of the length. Returns (vertices, goal index) of a
     path shorter than ``upper`` or None."""
-    import heapq
-
     if upper > REFINE_MAX_LENGTH:
         return None
     pts_all, vcell, _ = gd.corners
@@ -466,9 +494,13 @@ def _refine(gd: _GridData, start: np.ndarray, goals: np.ndarray, island: int, up
     if goal_mask is None or len(gidx) <= 64:
         h = np.full(len(vpts), np.inf)
         for s in range(0, len(gpts), 256):
-            g = gpts[s:s + 256]
-            h = np.minimum(h, np.hypot(vpts[:, None, 0] - g[None, :, 0],
-                                       vpts[:, None, 1] - g[None, :, 1]).min(axis=1))
+            g = gpts[s : s + 256]
+            h = np.minimum(
+                h,
+                np.hypot(vpts[:, None, 0] - g[None, :, 0], vpts[:, None, 1] - g[None, :, 1]).min(
+                    axis=1
+                ),
+            )
     else:
         from scipy import ndimage
 
@@ -511,12 +543,12 @@ def _refine(gd: _GridData, start: np.ndarray, goals: np.ndarray, island: int, up
             continue
         work += dg[cg].sum() + dv[cand].sum()
         ok = _segments_free_staged(gd, p, np.concatenate([gpts[cg], vpts[cand]]))
-        seen_g = cg[ok[:len(cg)]]
+        seen_g = cg[ok[: len(cg)]]
         if len(seen_g):
             k = seen_g[np.lexsort((goal_order[seen_g], dg[seen_g]))[0]]
             if gu + dg[k] < best:
                 best, best_goal, best_parent = gu + dg[k], int(k), u
-        ok = ok[len(cg):]
+        ok = ok[len(cg) :]
         if len(cand):
             for c in cand[ok]:
                 g_cost[c + 1] = new[c]
@@ -531,13 +563,13 @@ def _refine(gd: _GridData, start: np.ndarray, goals: np.ndarray, island: int, up
     return path, int(gidx[best_goal])
 
 
-def _pull(gd: _GridData, pts: list) -> np.ndarray:
+def _pull(gd: _GridData, path: list[np.ndarray]) -> np.ndarray:
     """String pulling: from each kept vertex jump to the farthest later vertex it sees."""
-    pts = np.asarray(pts, dtype=np.float64)
+    pts = np.asarray(path, dtype=np.float64)
     out = [pts[0]]
     i = 0
     while i < len(pts) - 1:
-        later = pts[i + 1:]
+        later = pts[i + 1 :]
         ok = segments_are_free_cells(gd.grid, np.broadcast_to(pts[i], later.shape), later)
         j = i + 1 + int(np.flatnonzero(ok)[-1]) if ok.any() else i + 1
         out.append(pts[j])
@@ -545,8 +577,13 @@ def _pull(gd: _GridData, pts: list) -> np.ndarray:
     return np.asarray(out)
 
 
-def _result(gd: _GridData, path_cells: np.ndarray, start_xy: np.ndarray, goal_xy: np.ndarray,
-            goal_cell) -> PathResult:
+def _result(
+    gd: _GridData,
+    path_cells: np.ndarray,
+    start_xy: np.ndarray,
+    goal_xy: np.ndarray,
+    goal_cell: tuple[int, int],
+) -> PathResult:
     pts = gd.to_world(path_cells)
     pts[0] = start_xy
     pts[-1] = goal_xy
@@ -555,11 +592,21 @@ def _result(gd: _GridData, path_cells: np.ndarray, start_xy: np.ndarray, goal_xy
     pts.setflags(write=False)
     goal_xy = goal_xy.copy()
     goal_xy.setflags(write=False)
-    return PathResult(points=pts, length=polyline_length(pts), goal_xy=goal_xy,
-                      goal_cell=(int(goal_cell[0]), int(goal_cell[1])))
+    return PathResult(
+        points=pts,
+        length=polyline_length(pts),
+        goal_xy=goal_xy,
+        goal_cell=(int(goal_cell[0]), int(goal_cell[1])),
+    )
 
 
-def shortest_path_to_set(grid: Grid, start_xy, goal_mask, *, field=None) -> PathResult | None:
+def shortest_path_to_set(
+    grid: Grid,
+    start_xy: npt.ArrayLike,
+    goal_mask: npt.ArrayLike,
+    *,
+    field: npt.ArrayLike | None = None,
+) -> PathResult | None:
     """Alg. 1: the shortest path from start_xy to the nearest centre of a cell of ``goal_mask``
     (bool [H, W]; cells that are not free are ignored). None when no goal cell is reachable.
 
@@ -582,18 +629,19 @@ def shortest_path_to_set(grid: Grid, start_xy, goal_mask, *, field=None) -> Path
         d = np.where(region, np.asarray(field, dtype=np.float64) / gd.res, np.inf)
     gi, gj = np.nonzero(goals_m)  # row-major order: the tie rule
     goals = np.column_stack([gj + 0.5, gi + 0.5])
-    path, k = _descend(gd, d.ravel(), s, goals, island)
-    path = _pull(gd, path)
+    vertices, k = _descend(gd, d.ravel(), s, goals, island)
+    path = _pull(gd, vertices)
     better = _refine(gd, s, goals, island, polyline_length(path), goals_m)
     if better is not None:
-        path, k = better
-        path = _pull(gd, path)
+        vertices, k = better
+        path = _pull(gd, vertices)
     goal_xy = grid.cell_centers(gi[k], gj[k]).astype(np.float64)
-    return _result(gd, path, np.asarray(start_xy, dtype=np.float64).reshape(2), goal_xy,
-                   (gi[k], gj[k]))
+    return _result(
+        gd, path, np.asarray(start_xy, dtype=np.float64).reshape(2), goal_xy, (gi[k], gj[k])
+    )
 
 
-def shortest_path(grid: Grid, start_xy, goal_xy) -> PathResult | None:
+def shortest_path(grid: Grid, start_xy: npt.ArrayLike, goal_xy: npt.ArrayLike) -> PathResult | None:
     """The shortest path from start_xy to the point goal_xy (both world xy strictly inside free
     cells). None when the goal is in another connected region. Raises PointNotFreeError."""
     gd = _GridData(grid)
@@ -604,20 +652,20 @@ def shortest_path(grid: Grid, start_xy, goal_xy) -> PathResult | None:
     gcell = (int(np.floor(g[1])), int(np.floor(g[0])))
     if lab[gcell] != island:
         return None
-    start_xy = np.asarray(start_xy, dtype=np.float64).reshape(2)
-    goal_xy = np.asarray(goal_xy, dtype=np.float64).reshape(2)
+    start = np.asarray(start_xy, dtype=np.float64).reshape(2)
+    goal = np.asarray(goal_xy, dtype=np.float64).reshape(2)
     if segments_are_free_cells(gd.grid, s[None], g[None])[0]:
-        return _result(gd, np.array([s, g]), start_xy, goal_xy, gcell)
+        return _result(gd, np.array([s, g]), start, goal, gcell)
     d = _point_field_cells(gd, g, lab == island)
-    path, _ = _descend(gd, d.ravel(), s, g[None], island)
-    path = _pull(gd, path)
+    vertices, _ = _descend(gd, d.ravel(), s, g[None], island)
+    path = _pull(gd, vertices)
     better = _refine(gd, s, g[None], island, polyline_length(path))
     if better is not None:
         path = _pull(gd, better[0])
-    return _result(gd, path, start_xy, goal_xy, gcell)
+    return _result(gd, path, start, goal, gcell)
 
 
-def geodesic_distance(grid: Grid, a_xy, b_xy) -> float:
+def geodesic_distance(grid: Grid, a_xy: npt.ArrayLike, b_xy: npt.ArrayLike) -> float:
     """Length (m) of ``shortest_path(grid, a_xy, b_xy)``; inf when unreachable."""
     res = shortest_path(grid, a_xy, b_xy)
     return float("inf") if res is None else res.length

@@ -61,9 +61,12 @@ Observation (``make_observation``, the same dict for the harness and the Gymnasi
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+import numpy.typing as npt
 
 from .camera import DepthCamera
 from .context import SceneContext
@@ -73,10 +76,24 @@ from .grid import Grid
 from .modes import Mode, Outcome
 from .visibility import observable
 
+if TYPE_CHECKING:  # the schema module imports pyarrow, which sim does not need at run time
+    from .episodes.schema import Episode
+
 __all__ = [
-    "S_MAX", "PHI_MAX", "MAX_STEPS", "Mode", "CollisionMode", "Outcome", "MotionResult",
-    "SceneContext", "EpisodeSim", "apply_motion", "clip_action", "make_observation",
-    "observation_from_depth", "wrap_angle",
+    "MAX_STEPS",
+    "PHI_MAX",
+    "S_MAX",
+    "CollisionMode",
+    "EpisodeSim",
+    "Mode",
+    "MotionResult",
+    "Outcome",
+    "SceneContext",
+    "apply_motion",
+    "clip_action",
+    "make_observation",
+    "observation_from_depth",
+    "wrap_angle",
 ]
 
 S_MAX = 0.35
@@ -105,32 +122,34 @@ def wrap_angle(angle: float) -> float:
     return a
 
 
-def _as_action(action) -> np.ndarray | str:
+def _as_action(action: npt.ArrayLike) -> np.ndarray | str:
     """float64 [3] or the reason the action is refused."""
     try:
         u = np.asarray(action, dtype=np.float64).reshape(-1)
     except (TypeError, ValueError) as error:
         return f"it is not an array of numbers ({error})"
     if u.size != 3:
-        return (f"it must hold exactly 3 numbers (u1, u2, u3), got shape "
-                f"{np.shape(action)} ({u.size} values)")
+        return (
+            f"it must hold exactly 3 numbers (u1, u2, u3), got shape "
+            f"{np.shape(action)} ({u.size} values)"
+        )
     if not np.all(np.isfinite(u)):
         return f"it holds a non-finite value: {u.tolist()}"
     return u
 
 
-def clip_action(action) -> np.ndarray:
+def clip_action(action: npt.ArrayLike) -> np.ndarray:
     """float64 [3]: the action clipped to [0, 1] x [0, 1] x [-1, 1]. Raises ValueError for an
     action that is not exactly three finite numbers."""
     u = _as_action(action)
     if isinstance(u, str):
         raise ValueError(f"invalid action {action!r}: {u}")
-    return np.array([min(max(u[0], 0.0), 1.0), min(max(u[1], 0.0), 1.0),
-                     min(max(u[2], -1.0), 1.0)])
+    return np.array([min(max(u[0], 0.0), 1.0), min(max(u[1], 0.0), 1.0), min(max(u[2], -1.0), 1.0)])
 
 
 # --------------------------------------------------------------------------------------------
 # motion
+
 
 @dataclass(frozen=True, eq=False)
 class MotionResult:
@@ -145,13 +164,16 @@ class MotionResult:
     points: np.ndarray
 
 
-def apply_motion(grid: Grid, pose, action, mode) -> MotionResult:
+def apply_motion(
+    grid: Grid, pose: npt.ArrayLike, action: npt.ArrayLike, mode: Mode | str
+) -> MotionResult:
     """One step of the dynamics (module docstring) from ``pose`` (x, y, yaw) under ``action``
     (clipped here; ValueError if not three finite numbers) in collision ``mode``. Pure: the
     inputs are not modified. In ``ncns`` the returned pose is the contact point; ending the
     episode is the caller's business (``collided``)."""
-    return _motion(grid, np.asarray(pose, dtype=np.float64).reshape(3), clip_action(action),
-                   Mode.parse(mode))
+    return _motion(
+        grid, np.asarray(pose, dtype=np.float64).reshape(3), clip_action(action), Mode.parse(mode)
+    )
 
 
 def _motion(grid: Grid, pose: np.ndarray, u: np.ndarray, mode: Mode) -> MotionResult:
@@ -159,8 +181,9 @@ def _motion(grid: Grid, pose: np.ndarray, u: np.ndarray, mode: Mode) -> MotionRe
     x, y, yaw = float(pose[0]), float(pose[1]), float(pose[2])
     a = np.array([x, y])
     if u[0] > 0.5:
-        return MotionResult(np.array([x, y, wrap_angle(yaw + u[2] * PHI_MAX)]), 0.0, False,
-                            a[None].copy())
+        return MotionResult(
+            np.array([x, y, wrap_angle(yaw + u[2] * PHI_MAX)]), 0.0, False, a[None].copy()
+        )
     yaw = wrap_angle(yaw)
     s = float(u[1]) * S_MAX
     if s == 0.0:
@@ -178,7 +201,7 @@ def _motion(grid: Grid, pose: np.ndarray, u: np.ndarray, mode: Mode) -> MotionRe
             ax_, ay_ = abs(rest[0]), abs(rest[1])
             tie = abs(ax_ - ay_) <= _CORNER_TIE * max(ax_, ay_)
             face = None if tie else 0 if ay_ > ax_ else 1
-        slide = None
+        slide: np.ndarray | None = None
         if face == 0:
             slide = np.array([0.0, rest[1]])
         elif face == 1:
@@ -196,35 +219,55 @@ def _motion(grid: Grid, pose: np.ndarray, u: np.ndarray, mode: Mode) -> MotionRe
 # --------------------------------------------------------------------------------------------
 # observation
 
-def make_observation(camera: DepthCamera, pose, target_xy, prev_actions, step: int) -> dict:
+
+def make_observation(
+    camera: DepthCamera,
+    pose: npt.ArrayLike,
+    target_xy: npt.ArrayLike,
+    prev_actions: npt.ArrayLike,
+    step: int,
+) -> dict:
     """The observation dict of the module docstring, for the robot at ``pose`` (x, y, yaw).
 
     target_xy: the target's world position (only x, y are read: [2] or [3]); prev_actions:
     float [3, 3], the last three clipped actions, newest first (copied); step: steps taken.
     """
-    pose = np.asarray(pose, dtype=np.float64).reshape(3)
-    return observation_from_depth(camera.render(pose[None])[0], pose, target_xy, prev_actions,
-                                  step)
+    xyyaw = np.asarray(pose, dtype=np.float64).reshape(3)
+    return observation_from_depth(
+        camera.render(xyyaw[None])[0], xyyaw, target_xy, prev_actions, step
+    )
 
 
-def observation_from_depth(depth: np.ndarray, pose, target_xy, prev_actions, step: int) -> dict:
+def observation_from_depth(
+    depth: np.ndarray,
+    pose: npt.ArrayLike,
+    target_xy: npt.ArrayLike,
+    prev_actions: npt.ArrayLike,
+    step: int,
+) -> dict:
     """``make_observation`` with the depth image [H, W] already rendered from ``pose`` (batched
     stepping renders many poses in one call)."""
-    pose = np.asarray(pose, dtype=np.float64).reshape(3)
+    xyyaw = np.asarray(pose, dtype=np.float64).reshape(3)
     target = np.asarray(target_xy, dtype=np.float64).reshape(-1)
-    dx, dy = float(target[0] - pose[0]), float(target[1] - pose[1])
-    c, s = math.cos(pose[2]), math.sin(pose[2])
+    dx, dy = float(target[0] - xyyaw[0]), float(target[1] - xyyaw[1])
+    c, s = math.cos(xyyaw[2]), math.sin(xyyaw[2])
     vec = np.array([c * dx + s * dy, -s * dx + c * dy])
     angle = math.atan2(vec[1], vec[0])
     if angle >= math.pi:
         angle = -math.pi
     prev = np.array(prev_actions, dtype=np.float64).reshape(3, 3)
-    return {"depth": depth, "target_vector": vec, "target_angle": float(angle),
-            "prev_actions": prev, "step": int(step)}
+    return {
+        "depth": depth,
+        "target_vector": vec,
+        "target_angle": float(angle),
+        "prev_actions": prev,
+        "step": int(step),
+    }
 
 
 # --------------------------------------------------------------------------------------------
 # episode simulator
+
 
 class EpisodeSim:
     """One episode of the benchmark in a scene (module docstring for the rules).
@@ -238,9 +281,17 @@ class EpisodeSim:
     navigable grid, or an episode of another scene, is refused with ValueError.
     """
 
-    def __init__(self, context: SceneContext, episode, mode, *,
-                 depth_resolution: tuple[int, int] = (128, 128), max_steps: int = MAX_STEPS,
-                 policy_name: str = "policy", success_test=None):
+    def __init__(
+        self,
+        context: SceneContext,
+        episode: Episode,
+        mode: Mode | str,
+        *,
+        depth_resolution: tuple[int, int] = (128, 128),
+        max_steps: int = MAX_STEPS,
+        policy_name: str = "policy",
+        success_test: Callable[[np.ndarray], bool] | None = None,
+    ) -> None:
         """success_test: an optional callable pose [3] -> bool replacing the visibility rule
         (training a point-goal navigation policy ends episodes near T instead); the benchmark
         itself never sets it."""
@@ -256,15 +307,19 @@ class EpisodeSim:
         self.policy_name = str(policy_name)
         scene_id = getattr(context.scene, "scene_id", None)
         if scene_id is not None and episode.scene_id != scene_id:
-            raise ValueError(f"episode {episode.episode_id!r} is in scene {episode.scene_id!r}, "
-                             f"the context holds scene {scene_id!r}")
+            raise ValueError(
+                f"episode {episode.episode_id!r} is in scene {episode.scene_id!r}, "
+                f"the context holds scene {scene_id!r}"
+            )
         self._target = np.asarray(episode.target_position, dtype=np.float64).reshape(3).copy()
         self._floor = float(context.grid.floor_height)
         start = np.asarray(episode.start_position, dtype=np.float64).reshape(-1)[:2]
         if not segment_is_free(context.grid, start, start):
-            raise ValueError(f"episode {episode.episode_id!r}: the start ({start[0]:.4f}, "
-                             f"{start[1]:.4f}) is not inside the navigable grid of this scene "
-                             "and spec")
+            raise ValueError(
+                f"episode {episode.episode_id!r}: the start ({start[0]:.4f}, "
+                f"{start[1]:.4f}) is not inside the navigable grid of this scene "
+                "and spec"
+            )
         self._start = np.array([start[0], start[1], wrap_angle(episode.start_yaw)])
         self._started = False
         self._clear()
@@ -329,14 +384,14 @@ class EpisodeSim:
         if self._success_test is not None:
             return bool(self._success_test(self._pose))
         ctx = self.context
-        return bool(observable(ctx.caster, self._pose[None], self._target, self._floor,
-                               ctx.spec)[0])
+        return bool(
+            observable(ctx.caster, self._pose[None], self._target, self._floor, ctx.spec)[0]
+        )
 
     def observation(self, depth: np.ndarray | None = None) -> dict:
         """The observation at the current pose; ``depth`` [H, W] if already rendered."""
         if depth is None:
-            return make_observation(self.camera, self._pose, self._target, self._prev,
-                                    self._steps)
+            return make_observation(self.camera, self._pose, self._target, self._prev, self._steps)
         return observation_from_depth(depth, self._pose, self._target, self._prev, self._steps)
 
     def _clear(self) -> None:
@@ -346,7 +401,7 @@ class EpisodeSim:
         self._collisions = 0
         self._prev = np.zeros((3, 3))
         self._poses = [self._pose.copy()]
-        self._outcome = None
+        self._outcome: Outcome | None = None
         self._pending = False
         self._last_collided = False
         self._last_translation = 0.0
@@ -358,7 +413,7 @@ class EpisodeSim:
         self.settle(self.target_observable())
         return self.observation()
 
-    def step(self, action):
+    def step(self, action: npt.ArrayLike) -> tuple[dict, bool, dict]:
         self.move(action)
         info = self.settle(self.target_observable() if self.awaits_visibility else False)
         return self.observation(), self._outcome is not None, info
@@ -370,16 +425,20 @@ class EpisodeSim:
         self._pending = True
 
     def _refuse(self, reason: str) -> PolicyError:
-        return PolicyError(f"policy {self.policy_name!r} returned an invalid action at step "
-                           f"{self._steps} of episode {self.episode.episode_id!r}: {reason}")
+        return PolicyError(
+            f"policy {self.policy_name!r} returned an invalid action at step "
+            f"{self._steps} of episode {self.episode.episode_id!r}: {reason}"
+        )
 
-    def move(self, action) -> MotionResult:
+    def move(self, action: npt.ArrayLike) -> MotionResult:
         """The first half of step(action): the motion, the outcome undecided until settle()."""
         if not self._started:
             raise RuntimeError("call reset() before step()")
         if self._outcome is not None:
-            raise RuntimeError(f"episode {self.episode.episode_id!r} is over "
-                               f"({self._outcome}); call reset() to start it again")
+            raise RuntimeError(
+                f"episode {self.episode.episode_id!r} is over "
+                f"({self._outcome}); call reset() to start it again"
+            )
         if self._pending:
             raise RuntimeError("settle() the previous start() or move() first")
         u = _as_action(action)
@@ -414,6 +473,11 @@ class EpisodeSim:
             self._outcome = Outcome.SUCCESS
         elif self._steps >= self.max_steps:
             self._outcome = Outcome.TIMEOUT
-        return {"collided": self._last_collided, "translation": self._last_translation,
-                "outcome": self._outcome, "steps": self._steps,
-                "path_length": self._path_length, "collisions": self._collisions}
+        return {
+            "collided": self._last_collided,
+            "translation": self._last_translation,
+            "outcome": self._outcome,
+            "steps": self._steps,
+            "path_length": self._path_length,
+            "collisions": self._collisions,
+        }

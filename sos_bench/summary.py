@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+from .grid import Grid
+from .scenes.scene import Scene
 
-def scene_summary(scene, grid) -> dict:
+
+def scene_summary(scene: Scene, grid: Grid) -> dict:
     (x0, y0, z0), (x1, y1, z1) = scene.bounds.tolist()
     areas = grid.island_areas()
     return {
@@ -34,10 +37,14 @@ def format_summary(summary: dict) -> str:
         f"  (min {s['bounds_min']}, max {s['bounds_max']})",
         f"floor        z = {s['floor_height']:.3f} m",
         f"triangles    {s['triangles']:,}",
-        f"grid         {s['grid_shape'][0]} x {s['grid_shape'][1]} cells of {s['grid_resolution']} m",
+        f"grid         {s['grid_shape'][0]} x {s['grid_shape'][1]} cells "
+        f"of {s['grid_resolution']} m",
         f"free area    {s['free_area_m2']:.2f} m^2 navigable (after erosion)",
-        f"islands      {s['islands']}" + (
+        f"islands      {s['islands']}"
+        + (
             f"  (largest: {', '.join(f'{a:.2f}' for a in s['island_areas_m2'][:5])} m^2)"
-            if s["islands"] else ""),
+            if s["islands"]
+            else ""
+        ),
     ]
     return "\n".join(lines)

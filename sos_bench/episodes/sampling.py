@@ -24,12 +24,14 @@ from collections import Counter
 from dataclasses import asdict, dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 from ..errors import SosBenchError
 from ..geodesics import distance_field
 from ..grid import Grid, window_around
-from ..groundtruth import ground_truth
+from ..groundtruth import GroundTruth, ground_truth
 from ..raycast import RayCaster
+from ..scenes.scene import Scene
 from ..seeds import spawn_seeds
 from ..spec import DEFAULT_SPEC, Spec
 from .schema import Episode
@@ -64,46 +66,77 @@ class NoEpisodeError(SosBenchError):
     """A scene where no episode satisfying the rules could be found."""
 
 
-def episode_from_ground_truth(gt, *, episode_id: str, scene_id: str, split: str, start_xy,
-                              start_yaw: float, target, floor_height: float, seed: int) -> Episode:
+def episode_from_ground_truth(
+    gt: GroundTruth,
+    *,
+    episode_id: str,
+    scene_id: str,
+    split: str,
+    start_xy: npt.ArrayLike,
+    start_yaw: float,
+    target: npt.ArrayLike,
+    floor_height: float,
+    seed: int,
+) -> Episode:
     """The Episode record of a start, a target and their ground truth (``groundtruth.GroundTruth``
     with an inspection and a navigation path)."""
+    if gt.inspection is None or gt.navigation is None:
+        raise ValueError("the ground truth has no inspection or no navigation path")
     s = np.asarray(start_xy, dtype=np.float64)
     t = np.asarray(target, dtype=np.float64)
     euclid = float(np.hypot(*(t[:2] - s)))
     return Episode(
-        episode_id=episode_id, scene_id=scene_id, split=split,
-        start_position=[s[0], s[1], floor_height], start_yaw=start_yaw,
-        target_position=t, euclidean_distance=euclid,
+        episode_id=episode_id,
+        scene_id=scene_id,
+        split=split,
+        start_position=np.array([s[0], s[1], floor_height]),
+        start_yaw=start_yaw,
+        target_position=t,
+        euclidean_distance=euclid,
         geodesic_distance=gt.navigation.length,
         geodesic_ratio=gt.navigation.length / euclid if euclid > 0 else float("inf"),
-        inspection_goal=[gt.inspection.goal_xy[0], gt.inspection.goal_xy[1], floor_height],
-        inspection_path=gt.inspection.points, inspection_path_length=gt.inspection.length,
-        navigation_path=gt.navigation.points, navigation_path_length=gt.navigation.length,
+        inspection_goal=np.array(
+            [gt.inspection.goal_xy[0], gt.inspection.goal_xy[1], floor_height]
+        ),
+        inspection_path=gt.inspection.points,
+        inspection_path_length=gt.inspection.length,
+        navigation_path=gt.navigation.points,
+        navigation_path_length=gt.navigation.length,
         navigation_visible_length=gt.navigation_visible_length,
-        visible_cell_count=int(gt.goal_set.sum()), seed=seed)
+        visible_cell_count=int(gt.goal_set.sum()),
+        seed=seed,
+    )
 
 
 class EpisodeSampler:
     """Draws episodes in one scene; holds the grid and the ray caster."""
 
-    def __init__(self, scene, grid: Grid, params: SamplingParameters = SamplingParameters(),
-                 spec: Spec = DEFAULT_SPEC, caster: RayCaster | None = None):
+    def __init__(
+        self,
+        scene: Scene,
+        grid: Grid,
+        params: SamplingParameters = SamplingParameters(),
+        spec: Spec = DEFAULT_SPEC,
+        caster: RayCaster | None = None,
+    ) -> None:
         self.scene, self.grid, self.params, self.spec = scene, grid, params, spec
         self.caster = caster if caster is not None else RayCaster.from_scene(scene)
         areas = grid.island_areas()
         big = np.flatnonzero(areas >= params.min_island_area) + 1
         cells = np.isin(grid.islands, big) if len(big) else np.zeros(grid.shape, bool)
         self._rows, self._cols = np.nonzero(cells)
-        self._island_cells = {int(k): np.flatnonzero(grid.islands[self._rows, self._cols] == k)
-                              for k in big}
+        self._island_cells = {
+            int(k): np.flatnonzero(grid.islands[self._rows, self._cols] == k) for k in big
+        }
         self.rejections: Counter = Counter({rule: 0 for rule in REJECTION_RULES})
 
     def sample(self, episode_id: str, split: str, seed: int) -> Episode:
         """One episode drawn from default_rng(seed); raises NoEpisodeError after max_attempts."""
         if len(self._rows) == 0:
-            raise NoEpisodeError(f"{self.scene.source}: no island of at least "
-                                 f"{self.params.min_island_area} m^2 of navigable space")
+            raise NoEpisodeError(
+                f"{self.scene.source}: no island of at least "
+                f"{self.params.min_island_area} m^2 of navigable space"
+            )
         rng = np.random.default_rng(seed)
         for _ in range(self.params.max_attempts):
             episode = self._attempt(rng, episode_id, split, seed)
@@ -114,9 +147,12 @@ class EpisodeSampler:
             f"{self.scene.source}: no episode found in {self.params.max_attempts} attempts "
             f"(rejections so far: {counts}); the scene may be too small for start/target "
             f"distances of {self.params.min_distance}-{self.params.max_distance} m, or too open "
-            f"for geodesic/Euclidean ratios of {self.params.min_ratio}-{self.params.max_ratio}")
+            f"for geodesic/Euclidean ratios of {self.params.min_ratio}-{self.params.max_ratio}"
+        )
 
-    def _attempt(self, rng, episode_id, split, seed) -> Episode | None:
+    def _attempt(
+        self, rng: np.random.Generator, episode_id: str, split: str, seed: int
+    ) -> Episode | None:
         p, grid, spec = self.params, self.grid, self.spec
         k = int(rng.integers(len(self._rows)))
         s_cell = (self._rows[k], self._cols[k])
@@ -129,43 +165,63 @@ class EpisodeSampler:
         t_xy = grid.cell_centers(*t_cell)
         euclid = float(np.hypot(*(t_xy - s_xy)))
         if not p.min_distance <= euclid <= p.max_distance:
-            return self._reject("distance")
+            self._reject("distance")
+            return None
         # geodesics with ratio <= max_ratio stay within euclid * max_ratio of S: a window suffices
         window, (r0, c0) = window_around(grid, s_xy, p.max_distance * p.max_ratio + 0.5)
         field = distance_field(window, s_xy)
         approx = field[t_cell[0] - r0, t_cell[1] - c0]
         # the FMM field is within ~0.5 % of the path length: a margin keeps borderline pairs
         if not p.min_ratio * 0.99 <= approx / euclid <= p.max_ratio * 1.01:
-            return self._reject("ratio")
+            self._reject("ratio")
+            return None
         target = np.array([t_xy[0], t_xy[1], grid.floor_height + height])
         gt = ground_truth(grid, self.caster, s_xy, target, spec)
         if gt.goal_set[s_cell]:
-            return self._reject("visible_at_start")
+            self._reject("visible_at_start")
+            return None
         if gt.navigation is None:
-            return self._reject("ratio")
+            self._reject("ratio")
+            return None
         ratio = gt.navigation.length / euclid
         if not p.min_ratio <= ratio <= p.max_ratio:
-            return self._reject("ratio")
+            self._reject("ratio")
+            return None
         if gt.inspection is None:
-            return self._reject("no_goal")
+            self._reject("no_goal")
+            return None
         if not np.isfinite(gt.navigation_visible_length):
-            return self._reject("never_visible")
-        return episode_from_ground_truth(gt, episode_id=episode_id, scene_id=self.scene.scene_id,
-                                         split=split, start_xy=s_xy, start_yaw=yaw,
-                                         target=target, floor_height=grid.floor_height,
-                                         seed=seed)
+            self._reject("never_visible")
+            return None
+        return episode_from_ground_truth(
+            gt,
+            episode_id=episode_id,
+            scene_id=self.scene.scene_id,
+            split=split,
+            start_xy=s_xy,
+            start_yaw=yaw,
+            target=target,
+            floor_height=grid.floor_height,
+            seed=seed,
+        )
 
     def _reject(self, rule: str) -> None:
         self.rejections[rule] += 1
-        return None
 
 
-def sample_scene_episodes(scene, grid: Grid, count: int, scene_sequence: np.random.SeedSequence,
-                          split: str, params: SamplingParameters = SamplingParameters(),
-                          spec: Spec = DEFAULT_SPEC) -> tuple[list[Episode], dict]:
+def sample_scene_episodes(
+    scene: Scene,
+    grid: Grid,
+    count: int,
+    scene_sequence: np.random.SeedSequence,
+    split: str,
+    params: SamplingParameters = SamplingParameters(),
+    spec: Spec = DEFAULT_SPEC,
+) -> tuple[list[Episode], dict]:
     """``count`` episodes of one scene and the rejection counts per rule."""
     sampler = EpisodeSampler(scene, grid, params, spec)
     seeds = spawn_seeds(scene_sequence, count)
-    episodes = [sampler.sample(f"{scene.scene_id}:{k:04d}", split, seed)
-                for k, seed in enumerate(seeds)]
+    episodes = [
+        sampler.sample(f"{scene.scene_id}:{k:04d}", split, seed) for k, seed in enumerate(seeds)
+    ]
     return episodes, dict(sampler.rejections)
