@@ -45,29 +45,52 @@ class ObservationField:
     def array_shape(self, depth_resolution: tuple[int, int]) -> tuple[int, ...]:
         """The shape of the value in the array form (a scalar as (1,))."""
         sizes = {"H": int(depth_resolution[0]), "W": int(depth_resolution[1])}
-        return tuple(sizes.get(n, n) for n in self.shape) if self.shape else (1,)  # type: ignore[misc]
+        if not self.shape:
+            return (1,)
+        return tuple(sizes[n] if isinstance(n, str) else n for n in self.shape)
 
-    def bounds(self, depth_resolution: tuple[int, int], max_depth: float,
-               max_steps: int) -> tuple[np.ndarray, np.ndarray]:
+    def bounds(
+        self, depth_resolution: tuple[int, int], max_depth: float, max_steps: int
+    ) -> tuple[np.ndarray, np.ndarray]:
         """(low, high) arrays of the array form's shape."""
-        named = {"max_depth": float(max_depth), "max_steps": int(max_steps)}
+        named = {"max_depth": float(max_depth), "max_steps": float(max_steps)}
         shape = self.array_shape(depth_resolution)
-        low = named.get(self.low, self.low) if isinstance(self.low, str) else self.low
-        high = named.get(self.high, self.high) if isinstance(self.high, str) else self.high
-        return (np.broadcast_to(np.asarray(low, dtype=self.dtype), shape).copy(),
-                np.broadcast_to(np.asarray(high, dtype=self.dtype), shape).copy())
+        low = named[self.low] if isinstance(self.low, str) else self.low
+        high = named[self.high] if isinstance(self.high, str) else self.high
+        return (
+            np.broadcast_to(np.asarray(low, dtype=self.dtype), shape).copy(),
+            np.broadcast_to(np.asarray(high, dtype=self.dtype), shape).copy(),
+        )
 
 
 FIELDS = (
-    ObservationField("depth", "float32", ("H", "W"), 0.0, "max_depth",
-                     "z-depth image (section 5) at the policy's `depth_resolution` (default "
-                     "128 x 128), metres"),
-    ObservationField("target_vector", "float64", (2,), -math.inf, math.inf,
-                     "T's floor position in the body frame (x forward, y left), metres"),
-    ObservationField("target_angle", "float64", (), -math.pi, math.pi,
-                     "atan2 of `target_vector`, in [-pi, pi)"),
-    ObservationField("prev_actions", "float64", (3, 3), (0.0, 0.0, -1.0), 1.0,
-                     "the last three clipped actions, newest first, zeros at the start"),
+    ObservationField(
+        "depth",
+        "float32",
+        ("H", "W"),
+        0.0,
+        "max_depth",
+        "z-depth image (section 5) at the policy's `depth_resolution` (default 128 x 128), metres",
+    ),
+    ObservationField(
+        "target_vector",
+        "float64",
+        (2,),
+        -math.inf,
+        math.inf,
+        "T's floor position in the body frame (x forward, y left), metres",
+    ),
+    ObservationField(
+        "target_angle", "float64", (), -math.pi, math.pi, "atan2 of `target_vector`, in [-pi, pi)"
+    ),
+    ObservationField(
+        "prev_actions",
+        "float64",
+        (3, 3),
+        (0.0, 0.0, -1.0),
+        1.0,
+        "the last three clipped actions, newest first, zeros at the start",
+    ),
     ObservationField("step", "int64", (), 0, "max_steps", "steps taken so far in the episode"),
 )
 KEYS = tuple(field.key for field in FIELDS)
@@ -75,8 +98,9 @@ KEYS = tuple(field.key for field in FIELDS)
 
 def array_form(obs: dict) -> dict:
     """The observation with its scalars as 1-element arrays (the Gymnasium space's form)."""
-    return {f.key: np.array([obs[f.key]], dtype=f.dtype) if f.scalar else obs[f.key]
-            for f in FIELDS}
+    return {
+        f.key: np.array([obs[f.key]], dtype=f.dtype) if f.scalar else obs[f.key] for f in FIELDS
+    }
 
 
 def spec_table() -> str:

@@ -74,6 +74,7 @@ from .errors import PolicyError
 from .freespace import first_contact_face, segment_is_free
 from .grid import Grid
 from .modes import Mode, Outcome
+from .observation import KEYS as OBSERVATION_KEYS
 from .visibility import observable
 
 if TYPE_CHECKING:  # the schema module imports pyarrow, which sim does not need at run time
@@ -256,13 +257,8 @@ def observation_from_depth(
     if angle >= math.pi:
         angle = -math.pi
     prev = np.array(prev_actions, dtype=np.float64).reshape(3, 3)
-    return {
-        "depth": depth,
-        "target_vector": vec,
-        "target_angle": float(angle),
-        "prev_actions": prev,
-        "step": int(step),
-    }
+    values = (depth, vec, float(angle), prev, int(step))
+    return dict(zip(OBSERVATION_KEYS, values, strict=True))  # the contract's keys, in order
 
 
 # --------------------------------------------------------------------------------------------
