@@ -8,8 +8,14 @@ FREE_GREY = (0.62, 0.62, 0.62)
 OBSTACLE_WHITE = (1.0, 1.0, 1.0)
 NO_FLOOR = (0.15, 0.15, 0.17)
 ERODED = (0.80, 0.80, 0.80)
-ISLAND_TINTS = [(0.55, 0.68, 0.85), (0.85, 0.65, 0.50), (0.60, 0.80, 0.60), (0.80, 0.60, 0.80),
-                (0.85, 0.80, 0.50), (0.55, 0.80, 0.80)]
+ISLAND_TINTS = [
+    (0.55, 0.68, 0.85),
+    (0.85, 0.65, 0.50),
+    (0.60, 0.80, 0.60),
+    (0.80, 0.60, 0.80),
+    (0.85, 0.80, 0.50),
+    (0.55, 0.80, 0.80),
+]
 
 
 def grid_rgb(grid) -> np.ndarray:
@@ -57,10 +63,12 @@ def add_scale_bar(ax, span: float) -> None:
     length = _nice_length(span / 5.0)
     box = AuxTransformBox(ax.transData)
     box.add_artist(Rectangle((0, 0), length, span * 0.006, color="black"))
-    box.add_artist(Text(length / 2, span * 0.012, f"{length:g} m", ha="center", va="bottom",
-                        fontsize=9))
-    ax.add_artist(AnchoredOffsetbox(loc="lower right", child=box, frameon=True, pad=0.4,
-                                    borderpad=0.6))
+    box.add_artist(
+        Text(length / 2, span * 0.012, f"{length:g} m", ha="center", va="bottom", fontsize=9)
+    )
+    ax.add_artist(
+        AnchoredOffsetbox(loc="lower right", child=box, frameon=True, pad=0.4, borderpad=0.6)
+    )
 
 
 def _nice_length(x: float) -> float:
@@ -119,11 +127,12 @@ def split_polyline(points: np.ndarray, at: float) -> tuple[np.ndarray, np.ndarra
     k = int(np.clip(np.searchsorted(cum, at, side="right") - 1, 0, len(seg) - 1))
     frac = (at - cum[k]) / lengths[k] if lengths[k] > 0 else 0.0
     cut = points[k] + seg[k] * frac
-    return np.vstack([points[:k + 1], cut]), np.vstack([cut, points[k + 1:]])
+    return np.vstack([points[: k + 1], cut]), np.vstack([cut, points[k + 1 :]])
 
 
-def draw_episode(ax, grid, episode, goal_set, *, trajectories=None, fit=(),
-                 margin: float = 1.5) -> None:
+def draw_episode(
+    ax, grid, episode, goal_set, *, trajectories=None, fit=(), margin: float = 1.5
+) -> None:
     """Draw the paper's Fig. 3 on top-down axes (``new_top_down_axes``): cells that see the
     target light blue, shortest inspection path purple, navigation path orange until the
     target is visible and pink after, start (with heading) and target, a scale bar; with
@@ -136,21 +145,45 @@ def draw_episode(ax, grid, episode, goal_set, *, trajectories=None, fit=(),
     before, after = split_polyline(episode.navigation_path, episode.navigation_visible_length)
     ax.plot(*before.T, color=NAVIGATION_ORANGE, lw=2.2, label="navigation path (target hidden)")
     ax.plot(*after.T, color=NAVIGATION_PINK, lw=2.2, label="navigation path (target visible)")
-    ax.plot(*episode.inspection_path.T, color=INSPECTION_PURPLE, lw=2.6,
-            label=f"shortest inspection path ({episode.inspection_path_length:.2f} m)")
+    ax.plot(
+        *episode.inspection_path.T,
+        color=INSPECTION_PURPLE,
+        lw=2.6,
+        label=f"shortest inspection path ({episode.inspection_path_length:.2f} m)",
+    )
     for k, (label, xy) in enumerate((trajectories or {}).items()):
         xy = np.asarray(xy, dtype=np.float64)
-        ax.plot(*xy.T, color=TRAJECTORY_COLOURS[k % len(TRAJECTORY_COLOURS)], lw=1.6, ls="--",
-                marker=".", ms=3, label=label)
+        ax.plot(
+            *xy.T,
+            color=TRAJECTORY_COLOURS[k % len(TRAJECTORY_COLOURS)],
+            lw=1.6,
+            ls="--",
+            marker=".",
+            ms=3,
+            label=label,
+        )
     ax.plot(s[0], s[1], "o", color="#2b8a3e", ms=9, label="start")
-    ax.annotate("", xy=(s[0] + 0.6 * np.cos(episode.start_yaw), s[1] + 0.6 * np.sin(episode.start_yaw)),
-                xytext=(s[0], s[1]), arrowprops=dict(arrowstyle="->", color="#2b8a3e", lw=2))
-    ax.plot(t[0], t[1], "*", color="#c92a2a", ms=16, label=f"target (h = {t[2] - grid.floor_height:.2f} m)")
+    ax.annotate(
+        "",
+        xy=(s[0] + 0.6 * np.cos(episode.start_yaw), s[1] + 0.6 * np.sin(episode.start_yaw)),
+        xytext=(s[0], s[1]),
+        arrowprops=dict(arrowstyle="->", color="#2b8a3e", lw=2),
+    )
+    ax.plot(
+        t[0],
+        t[1],
+        "*",
+        color="#c92a2a",
+        ms=16,
+        label=f"target (h = {t[2] - grid.floor_height:.2f} m)",
+    )
     g = episode.inspection_goal
     ax.plot(g[0], g[1], "D", color=INSPECTION_PURPLE, ms=6)
-    pts = np.vstack([episode.navigation_path, episode.inspection_path, [s[:2]], [t[:2]]]
-                    + [np.asarray(v, float).reshape(-1, 2) for v in (trajectories or {}).values()]
-                    + [np.asarray(v, float).reshape(-1, 2) for v in fit])
+    pts = np.vstack(
+        [episode.navigation_path, episode.inspection_path, [s[:2]], [t[:2]]]
+        + [np.asarray(v, float).reshape(-1, 2) for v in (trajectories or {}).values()]
+        + [np.asarray(v, float).reshape(-1, 2) for v in fit]
+    )
     lo, hi = pts.min(axis=0) - margin, pts.max(axis=0) + margin
     ax.set_xlim(lo[0], hi[0])
     ax.set_ylim(lo[1], hi[1])
@@ -160,8 +193,16 @@ def draw_episode(ax, grid, episode, goal_set, *, trajectories=None, fit=(),
     ax.legend(loc="upper left", fontsize=7, framealpha=0.9)
 
 
-def save_episode_picture(grid, episode, goal_set, path, *, trajectories=None,
-                         title: str | None = None, margin: float = 1.5) -> None:
+def save_episode_picture(
+    grid,
+    episode,
+    goal_set,
+    path,
+    *,
+    trajectories=None,
+    title: str | None = None,
+    margin: float = 1.5,
+) -> None:
     """``draw_episode`` on new axes, written to ``path``.
 
     trajectories: optional {label: float [K, 2] world xy} drawn on top (evaluated methods).
@@ -190,16 +231,27 @@ def save_learning_curves(runs: dict, path, validation: dict | None = None) -> No
             rows = list(csv.DictReader(fh))
         steps = [int(r["timesteps"]) for r in rows]
         colour = TRAJECTORY_COLOURS[k % len(TRAJECTORY_COLOURS)]
-        ax_sr.plot(steps, [100 * float(r["success_rate"]) for r in rows], color=colour,
-                   label=label)
-        ax_rew.plot(steps, [float(r["episode_reward_mean"]) for r in rows], color=colour,
-                    label=label)
+        ax_sr.plot(steps, [100 * float(r["success_rate"]) for r in rows], color=colour, label=label)
+        ax_rew.plot(
+            steps, [float(r["episode_reward_mean"]) for r in rows], color=colour, label=label
+        )
         if validation and label in validation:
             points = sorted(validation[label])
-            axes[2].plot([p[0] for p in points], [p[2] for p in points], "o-", color=colour,
-                         label=f"{label} SPL")
-            axes[2].plot([p[0] for p in points], [p[1] for p in points], "s--", color=colour,
-                         alpha=0.6, label=f"{label} SR")
+            axes[2].plot(
+                [p[0] for p in points],
+                [p[2] for p in points],
+                "o-",
+                color=colour,
+                label=f"{label} SPL",
+            )
+            axes[2].plot(
+                [p[0] for p in points],
+                [p[1] for p in points],
+                "s--",
+                color=colour,
+                alpha=0.6,
+                label=f"{label} SR",
+            )
     ax_sr.set_xlabel("environment steps")
     ax_sr.set_ylabel("training success rate (%, last 200 episodes)")
     ax_rew.set_xlabel("environment steps")

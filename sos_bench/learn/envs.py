@@ -65,8 +65,12 @@ class LiveEpisodes:
         key = ("live", scene_arg, self.spec, self.params)
         if key not in _CONTEXTS:
             context = SceneContext.load(scene_arg, self.spec, cache=CacheSettings.from_env())
-            _CONTEXTS[key] = (EpisodeSampler(context.scene, context.grid, self.params, self.spec,
-                                             caster=context.caster), context)
+            _CONTEXTS[key] = (
+                EpisodeSampler(
+                    context.scene, context.grid, self.params, self.spec, caster=context.caster
+                ),
+                context,
+            )
         return _CONTEXTS[key]
 
     def draw(self, rng: np.random.Generator):
@@ -74,8 +78,9 @@ class LiveEpisodes:
         scene_arg = self.split.scenes[int(rng.integers(len(self.split.scenes)))]
         sampler, context = self._sampler(scene_arg)
         seed = int(rng.integers(2**63))
-        episode = sampler.sample(f"{sampler.scene.scene_id}:live-{seed:016x}", self.split.name,
-                                 seed)
+        episode = sampler.sample(
+            f"{sampler.scene.scene_id}:live-{seed:016x}", self.split.name, seed
+        )
         return episode, context
 
 
@@ -96,9 +101,18 @@ def to_env_observation(obs: dict) -> dict:
 class SosEnv(gym.Env):
     metadata = {"render_modes": []}
 
-    def __init__(self, episodes=None, *, dataset: str | None = None, split: str = "train",
-                 task: str = "inspection", mode: str = "ncns", depth_resolution=(64, 64),
-                 max_steps: int = MAX_STEPS, scenes_dir=None):
+    def __init__(
+        self,
+        episodes=None,
+        *,
+        dataset: str | None = None,
+        split: str = "train",
+        task: str = "inspection",
+        mode: str = "ncns",
+        depth_resolution=(64, 64),
+        max_steps: int = MAX_STEPS,
+        scenes_dir=None,
+    ):
         from ..datasets import load_recipe
         from ..episodes import read_episodes
 
@@ -107,8 +121,9 @@ class SosEnv(gym.Env):
         self._live = None
         if dataset is not None:
             if episodes is not None:
-                raise ValueError("give episodes (a file) or dataset (on-the-fly sampling), "
-                                 "not both")
+                raise ValueError(
+                    "give episodes (a file) or dataset (on-the-fly sampling), not both"
+                )
             self._live = LiveEpisodes(dataset, split, scenes_dir=scenes_dir)
             self._episodes, self._meta = [], None
             spec = self._live.spec
@@ -125,10 +140,12 @@ class SosEnv(gym.Env):
         self.task, self.mode, self.max_steps = task, mode, int(max_steps)
         self.depth_resolution = tuple(int(v) for v in depth_resolution)
         self.scenes_dir = scenes_dir
-        self.observation_space = observation_space(self.depth_resolution, spec.max_depth,
-                                                   self.max_steps)
-        self.action_space = spaces.Box(np.array([0.0, 0.0, -1.0], np.float32),
-                                       np.ones(3, np.float32), (3,), np.float32)
+        self.observation_space = observation_space(
+            self.depth_resolution, spec.max_depth, self.max_steps
+        )
+        self.action_space = spaces.Box(
+            np.array([0.0, 0.0, -1.0], np.float32), np.ones(3, np.float32), (3,), np.float32
+        )
         self._contexts: dict = {}
         self._fields: OrderedDict = OrderedDict()
         self.sim: EpisodeSim | None = None
@@ -142,8 +159,9 @@ class SosEnv(gym.Env):
             key = (self._meta.scenes[scene_id]["sha256"], self._meta.spec)
             if key not in _CONTEXTS:
                 scene = load_episode_scene(self._meta, scene_id, scenes_dir=self.scenes_dir)
-                _CONTEXTS[key] = SceneContext.from_scene(scene, self._meta.spec,
-                                                         cache=CacheSettings.from_env())
+                _CONTEXTS[key] = SceneContext.from_scene(
+                    scene, self._meta.spec, cache=CacheSettings.from_env()
+                )
             self._contexts[scene_id] = _CONTEXTS[key]
         return self._contexts[scene_id]
 
@@ -190,8 +208,10 @@ class SosEnv(gym.Env):
         options = options or {}
         if self._live is not None:
             if "episode_id" in options or "episode_index" in options:
-                raise ValueError("episode_id / episode_index need an episode file (episodes=); "
-                                 "this env draws its episodes on the fly")
+                raise ValueError(
+                    "episode_id / episode_index need an episode file (episodes=); "
+                    "this env draws its episodes on the fly"
+                )
             self.episode, context = self._live.draw(self.np_random)
         elif "episode_id" in options:
             matches = [e for e in self._episodes if e.episode_id == options["episode_id"]]
@@ -210,9 +230,15 @@ class SosEnv(gym.Env):
             self._field = self._distance_to_target(context, self.episode)
             radius = rewards.POINTNAV_SUCCESS_RADIUS
             success_test = lambda pose: float(np.hypot(*(pose[:2] - self._target_xy))) <= radius  # noqa: E731
-        self.sim = EpisodeSim(context, self.episode, self.mode,
-                              depth_resolution=self.depth_resolution, max_steps=self.max_steps,
-                              policy_name="agent", success_test=success_test)
+        self.sim = EpisodeSim(
+            context,
+            self.episode,
+            self.mode,
+            depth_resolution=self.depth_resolution,
+            max_steps=self.max_steps,
+            policy_name="agent",
+            success_test=success_test,
+        )
 
     def finish_reset(self, obs: dict) -> tuple[dict, dict]:
         """The second half of reset(), given the simulator's first observation."""
@@ -235,9 +261,14 @@ class SosEnv(gym.Env):
             reward = rewards.terminal_reward(self.sim.outcome)
             info["reward_terms"] = {"terminal": reward}
         elif self.task == "inspection":
-            terms = rewards.inspection_reward_terms(self._prev_xy, pose[:2], pose[2],
-                                                    np.array(self._history), self._target_xy,
-                                                    self.episode.inspection_goal[:2])
+            terms = rewards.inspection_reward_terms(
+                self._prev_xy,
+                pose[:2],
+                pose[2],
+                np.array(self._history),
+                self._target_xy,
+                self.episode.inspection_goal[:2],
+            )
             reward = float(sum(terms.values()))
             info["reward_terms"] = terms
         else:

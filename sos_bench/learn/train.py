@@ -28,8 +28,10 @@ if TYPE_CHECKING:
 
 # "module:id" makes gym.make import the module (and so register the ids) in subprocesses too
 VEC_ENVS = ("batched", "dummy", "subprocess")
-TASK_ENV = {"inspection": "sos_bench.learn.envs:sos/Inspection-v1",
-            "pointnav": "sos_bench.learn.envs:sos/PointNav-v1"}
+TASK_ENV = {
+    "inspection": "sos_bench.learn.envs:sos/Inspection-v1",
+    "pointnav": "sos_bench.learn.envs:sos/PointNav-v1",
+}
 
 
 def make_extractor_class():
@@ -45,16 +47,19 @@ def make_extractor_class():
             self.features = features
 
         def forward(self, obs):
-            return self.features(obs["depth"], obs["target_vector"], obs["target_angle"],
-                                 obs["prev_actions"])
+            return self.features(
+                obs["depth"], obs["target_vector"], obs["target_angle"], obs["prev_actions"]
+            )
 
     return PaperFeatures
 
 
 def ppo_policy_kwargs() -> dict:
     """policy_kwargs of SB3's MultiInputPolicy for the paper's network."""
-    return {"features_extractor_class": make_extractor_class(),
-            "net_arch": {"pi": list(NET_ARCH), "vf": list(NET_ARCH)}}
+    return {
+        "features_extractor_class": make_extractor_class(),
+        "net_arch": {"pi": list(NET_ARCH), "vf": list(NET_ARCH)},
+    }
 
 
 class _Curve:
@@ -68,11 +73,21 @@ class _Curve:
         self.file = open(path, "a", newline="")
         self.writer = csv.writer(self.file)
         if self.new:
-            self.writer.writerow(["timesteps", "episodes", "episode_reward_mean", "success_rate",
-                                  "collision_rate", "episode_length_mean", "steps_per_s",
-                                  "elapsed_s"])
-        self.rewards, self.success, self.collision, self.lengths = (deque(maxlen=200) for _ in
-                                                                    range(4))
+            self.writer.writerow(
+                [
+                    "timesteps",
+                    "episodes",
+                    "episode_reward_mean",
+                    "success_rate",
+                    "collision_rate",
+                    "episode_length_mean",
+                    "steps_per_s",
+                    "elapsed_s",
+                ]
+            )
+        self.rewards, self.success, self.collision, self.lengths = (
+            deque(maxlen=200) for _ in range(4)
+        )
         self.episodes = 0
         self.t0 = time.time()
         self.bar = tqdm(total=total, initial=start, unit="step", desc="training", smoothing=0.05)
@@ -114,14 +129,22 @@ def make_callback(curve: _Curve, out: Path, every: int, envs: int):
                 now = time.time()
                 rate = (n - self.n_last) / max(now - self.t_last, 1e-9)
                 self.t_last, self.n_last = now, n
-                curve.writer.writerow([n, curve.episodes, f"{np.mean(curve.rewards):.4f}",
-                                       f"{np.mean(curve.success):.4f}",
-                                       f"{np.mean(curve.collision):.4f}",
-                                       f"{np.mean(curve.lengths):.2f}", f"{rate:.1f}",
-                                       f"{now - curve.t0:.1f}"])
+                curve.writer.writerow(
+                    [
+                        n,
+                        curve.episodes,
+                        f"{np.mean(curve.rewards):.4f}",
+                        f"{np.mean(curve.success):.4f}",
+                        f"{np.mean(curve.collision):.4f}",
+                        f"{np.mean(curve.lengths):.2f}",
+                        f"{rate:.1f}",
+                        f"{now - curve.t0:.1f}",
+                    ]
+                )
                 curve.file.flush()
-                curve.bar.set_postfix(sr=f"{np.mean(curve.success):.2f}",
-                                      rew=f"{np.mean(curve.rewards):.1f}")
+                curve.bar.set_postfix(
+                    sr=f"{np.mean(curve.success):.2f}", rew=f"{np.mean(curve.rewards):.1f}"
+                )
                 self.last_row = n
             if n - self.last_ckpt >= every:
                 save_checkpoint(self.model, out)
@@ -150,10 +173,14 @@ def policy_network(model: PPO) -> PolicyNetwork:
 
     obs_space = model.observation_space
     policy = model.policy
-    network = build_without_rng(PolicyNetwork, {
-        "depth_resolution": list(obs_space["depth"].shape),
-        "max_depth": float(obs_space["depth"].high.max()),
-        "net_arch": list(NET_ARCH)})
+    network = build_without_rng(
+        PolicyNetwork,
+        {
+            "depth_resolution": list(obs_space["depth"].shape),
+            "max_depth": float(obs_space["depth"].high.max()),
+            "net_arch": list(NET_ARCH),
+        },
+    )
     network.encoder.load_state_dict(policy.features_extractor.features.state_dict())
     network.policy_mlp.load_state_dict(policy.mlp_extractor.policy_net.state_dict())
     network.action_mean.load_state_dict(policy.action_net.state_dict())
@@ -199,11 +226,27 @@ def latest_checkpoint(out: Path) -> Path | None:
     return ckpts[-1] if ckpts else None
 
 
-def train(task: str, steps: int, envs: int, seed: int, out: Path, *, episodes=None,
-          dataset: str | None = None, split: str = "train", depth_resolution=(64, 64), mode: str = "ncns", resume: bool = False,
-          checkpoint_every: int = 50_000, n_steps: int = 256, batch_size: int = 256,
-          n_epochs: int = 4, learning_rate: float = 3e-4, torch_threads: int = 1,
-          vec_env: str = "batched") -> Path:
+def train(
+    task: str,
+    steps: int,
+    envs: int,
+    seed: int,
+    out: Path,
+    *,
+    episodes=None,
+    dataset: str | None = None,
+    split: str = "train",
+    depth_resolution=(64, 64),
+    mode: str = "ncns",
+    resume: bool = False,
+    checkpoint_every: int = 50_000,
+    n_steps: int = 256,
+    batch_size: int = 256,
+    n_epochs: int = 4,
+    learning_rate: float = 3e-4,
+    torch_threads: int = 1,
+    vec_env: str = "batched",
+) -> Path:
     """Train PPO; returns the path of the exported torch-only policy (out/policy.pt).
 
     Episodes: an episode file (``episodes``) or on-the-fly sampling from a dataset split
@@ -228,46 +271,76 @@ def train(task: str, steps: int, envs: int, seed: int, out: Path, *, episodes=No
     out.mkdir(parents=True, exist_ok=True)
     if (episodes is None) == (dataset is None):
         raise ValueError("give episodes (an episode file) or dataset (on-the-fly sampling)")
-    source = ({"episodes": str(episodes)} if dataset is None
-              else {"dataset": dataset, "split": split})
-    config = {"task": task, "steps": steps, "envs": envs, "seed": seed,
-              **source, "depth_resolution": list(depth_resolution),
-              "mode": mode, "n_steps": n_steps, "batch_size": batch_size, "n_epochs": n_epochs,
-              "learning_rate": learning_rate}
+    source = (
+        {"episodes": str(episodes)} if dataset is None else {"dataset": dataset, "split": split}
+    )
+    config = {
+        "task": task,
+        "steps": steps,
+        "envs": envs,
+        "seed": seed,
+        **source,
+        "depth_resolution": list(depth_resolution),
+        "mode": mode,
+        "n_steps": n_steps,
+        "batch_size": batch_size,
+        "n_epochs": n_epochs,
+        "learning_rate": learning_rate,
+    }
     (out / "config.json").write_text(json.dumps(config, indent=2) + "\n")
 
     def make(i):
         def thunk():
             if vec_env == "batched":
-                env = SosEnv(**source, task=task, mode=mode,
-                             depth_resolution=tuple(depth_resolution))
+                env = SosEnv(
+                    **source, task=task, mode=mode, depth_resolution=tuple(depth_resolution)
+                )
             else:
-                env = gym.make(TASK_ENV[task], **source, mode=mode,
-                               depth_resolution=tuple(depth_resolution))
+                env = gym.make(
+                    TASK_ENV[task], **source, mode=mode, depth_resolution=tuple(depth_resolution)
+                )
             env.reset(seed=seed + i)
             return env
+
         return thunk
 
-    vec_cls = {"batched": SosVecEnv, "dummy": DummyVecEnv,
-               "subprocess": SubprocVecEnv if envs > 1 else DummyVecEnv}[vec_env]
+    vec_cls = {
+        "batched": SosVecEnv,
+        "dummy": DummyVecEnv,
+        "subprocess": SubprocVecEnv if envs > 1 else DummyVecEnv,
+    }[vec_env]
     venv = vec_cls([make(i) for i in range(envs)])
     venv.seed(seed)
     ckpt = latest_checkpoint(out) if resume else None
     if ckpt is not None:
         model = PPO.load(ckpt, env=venv, device="cpu")
     else:
-        model = PPO("MultiInputPolicy", venv, n_steps=n_steps, batch_size=batch_size,
-                    n_epochs=n_epochs, learning_rate=learning_rate, gamma=0.99,
-                    gae_lambda=0.95, clip_range=0.2, ent_coef=0.0, seed=seed, device="cpu",
-                    policy_kwargs=ppo_policy_kwargs())
+        model = PPO(
+            "MultiInputPolicy",
+            venv,
+            n_steps=n_steps,
+            batch_size=batch_size,
+            n_epochs=n_epochs,
+            learning_rate=learning_rate,
+            gamma=0.99,
+            gae_lambda=0.95,
+            clip_range=0.2,
+            ent_coef=0.0,
+            seed=seed,
+            device="cpu",
+            policy_kwargs=ppo_policy_kwargs(),
+        )
     model.set_logger(configure(str(out / "logs"), ["csv", "tensorboard"]))
     start = int(model.num_timesteps)
     remaining = max(0, steps - start)
     curve = _Curve(out / "learning_curve.csv", steps, start)
     try:
         with _sigterm_stops_training():
-            model.learn(total_timesteps=remaining, reset_num_timesteps=ckpt is None,
-                        callback=make_callback(curve, out, checkpoint_every, envs))
+            model.learn(
+                total_timesteps=remaining,
+                reset_num_timesteps=ckpt is None,
+                callback=make_callback(curve, out, checkpoint_every, envs),
+            )
     except KeyboardInterrupt:
         raise TrainingStopped(save_checkpoint(model, out)) from None
     else:

@@ -28,8 +28,10 @@ class SosVecEnv(DummyVecEnv):
         super().__init__(list(env_fns))
         for env in self.envs:
             if not isinstance(env, SosEnv):
-                raise TypeError(f"SosVecEnv needs SosEnv instances, got {type(env).__name__} "
-                                "(pass the env itself, not a gym.make wrapper)")
+                raise TypeError(
+                    f"SosVecEnv needs SosEnv instances, got {type(env).__name__} "
+                    "(pass the env itself, not a gym.make wrapper)"
+                )
 
     def reset(self):
         self._reset_envs(range(self.num_envs), self._seeds, self._options)
@@ -44,8 +46,9 @@ class SosVecEnv(DummyVecEnv):
         results = step_many([env.sim for env in envs], self.actions)
         finished = []
         for k, (env, result) in enumerate(zip(envs, results)):
-            obs, self.buf_rews[k], terminated, truncated, self.buf_infos[k] = \
-                env.finish_step(*result)
+            obs, self.buf_rews[k], terminated, truncated, self.buf_infos[k] = env.finish_step(
+                *result
+            )
             self.buf_dones[k] = terminated or truncated
             self.buf_infos[k]["TimeLimit.truncated"] = truncated and not terminated
             if self.buf_dones[k]:
@@ -55,8 +58,12 @@ class SosVecEnv(DummyVecEnv):
                 self._save_obs(k, obs)
         none = [None] * self.num_envs
         self._reset_envs(finished, none, none)
-        return (self._obs_from_buf(), np.copy(self.buf_rews), np.copy(self.buf_dones),
-                deepcopy(self.buf_infos))
+        return (
+            self._obs_from_buf(),
+            np.copy(self.buf_rews),
+            np.copy(self.buf_dones),
+            deepcopy(self.buf_infos),
+        )
 
     def _reset_envs(self, indices, seeds, options) -> None:
         indices = list(indices)

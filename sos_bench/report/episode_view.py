@@ -40,12 +40,15 @@ class EpisodeView:
     @property
     def title(self) -> str:
         ep = self.episode
-        return (f"{ep.episode_id}: inspection {ep.inspection_path_length:.2f} m, navigation "
-                f"until visible {ep.navigation_visible_length:.2f} m")
+        return (
+            f"{ep.episode_id}: inspection {ep.inspection_path_length:.2f} m, navigation "
+            f"until visible {ep.navigation_visible_length:.2f} m"
+        )
 
 
-def load_scene_context(metadata: EpisodeSetMetadata, scene_id: str, *,
-                       scenes_dir=None) -> SceneContext:
+def load_scene_context(
+    metadata: EpisodeSetMetadata, scene_id: str, *, scenes_dir=None
+) -> SceneContext:
     """The SceneContext of one scene of an episode set (the scene checked by its sha256)."""
     from ..episodes.resolve import load_episode_scene
 
@@ -53,13 +56,13 @@ def load_scene_context(metadata: EpisodeSetMetadata, scene_id: str, *,
     return SceneContext.from_scene(scene, metadata.spec)
 
 
-def episode_view(episode: Episode, metadata: EpisodeSetMetadata,
-                 context: SceneContext) -> EpisodeView:
+def episode_view(
+    episode: Episode, metadata: EpisodeSetMetadata, context: SceneContext
+) -> EpisodeView:
     """The view of an episode in the context of its scene (computes G)."""
     from ..visibility import candidate_set
 
-    goal_set = candidate_set(context.grid, context.caster, episode.target_position,
-                             metadata.spec)
+    goal_set = candidate_set(context.grid, context.caster, episode.target_position, metadata.spec)
     return EpisodeView(episode, metadata, context, goal_set)
 
 
@@ -74,8 +77,9 @@ def load_episode_view(episodes_file, episode_id: str, *, scenes_dir=None) -> Epi
     episodes, metadata = read_episodes(episodes_file)
     by_id = {e.episode_id: e for e in episodes}
     if episode_id not in by_id:
-        raise SosBenchError(f"{episodes_file}: no episode {episode_id!r}."
-                            + did_you_mean(episode_id, by_id))
+        raise SosBenchError(
+            f"{episodes_file}: no episode {episode_id!r}." + did_you_mean(episode_id, by_id)
+        )
     episode = by_id[episode_id]
     context = load_scene_context(metadata, episode.scene_id, scenes_dir=scenes_dir)
     return episode_view(episode, metadata, context)
@@ -92,8 +96,9 @@ class TrajectoryOverlay:
     """float64 [K, 3]: x, y, yaw from the start on."""
 
 
-def trajectory_overlays(results_files: Sequence, episode_id: str, mode: str
-                        ) -> list[TrajectoryOverlay]:
+def trajectory_overlays(
+    results_files: Sequence, episode_id: str, mode: str
+) -> list[TrajectoryOverlay]:
     """The given results files' trajectories of one episode and mode, in order.
 
     Raises:
@@ -109,16 +114,21 @@ def trajectory_overlays(results_files: Sequence, episode_id: str, mode: str
         if (episode_id, mode) not in trajs or row is None:
             raise SosBenchError(f"{path}: no trajectory for episode {episode_id!r} in mode {mode}")
         label = f"{res.method_name} ({row['outcome']}, {row['path_length']:.2f} m)"
-        overlays.append(TrajectoryOverlay(label, res.method_name, row,
-                                          trajs[(episode_id, mode)]))
+        overlays.append(TrajectoryOverlay(label, res.method_name, row, trajs[(episode_id, mode)]))
     return overlays
 
 
-def save_view_picture(view: EpisodeView, path: Path, *, overlays: Sequence = (),
-                      title: str | None = None) -> None:
+def save_view_picture(
+    view: EpisodeView, path: Path, *, overlays: Sequence = (), title: str | None = None
+) -> None:
     """The episode picture (the paper's Fig. 3; Fig. 4 with overlays) written to ``path``."""
     from ..plots import save_episode_picture
 
-    save_episode_picture(view.context.grid, view.episode, view.goal_set, path,
-                         trajectories={o.label: o.poses[:, :2] for o in overlays},
-                         title=title)
+    save_episode_picture(
+        view.context.grid,
+        view.episode,
+        view.goal_set,
+        path,
+        trajectories={o.label: o.poses[:, :2] for o in overlays},
+        title=title,
+    )

@@ -42,8 +42,9 @@ class TrajectoryFrames:
         return int(hits[0]) if hits.size else None
 
 
-def render_frames(context: SceneContext, poses, target, *, height: int = 64,
-                  width: int = 64) -> TrajectoryFrames:
+def render_frames(
+    context: SceneContext, poses, target, *, height: int = 64, width: int = 64
+) -> TrajectoryFrames:
     """Render the depth image of every pose [K, 3] of a trajectory in the scene of ``context``."""
     from ..visibility import observable
 
@@ -51,8 +52,7 @@ def render_frames(context: SceneContext, poses, target, *, height: int = 64,
     target = np.asarray(target, dtype=np.float64).reshape(3)
     camera = context.camera(height, width)
     depth = camera.render(poses)
-    visible = observable(context.caster, poses, target, context.scene.floor_height,
-                         context.spec)
+    visible = observable(context.caster, poses, target, context.scene.floor_height, context.spec)
     row, col, fwd = camera.project(poses, np.broadcast_to(target, poses.shape))
     inside = (fwd > 0) & (row >= 0) & (row < height) & (col >= 0) & (col < width)
     pixel = np.where(inside[:, None], np.column_stack([row, col]), np.nan)

@@ -115,8 +115,9 @@ def group_results(paths: Sequence) -> list[EpisodeSetEntry]:
         raise ResultsError("no results files given")
     groups: dict = {}
     for res in loaded:
-        groups.setdefault((res.data["episodes_sha256"], res.data["episodes_evaluated"]),
-                          []).append(res)
+        groups.setdefault((res.data["episodes_sha256"], res.data["episodes_evaluated"]), []).append(
+            res
+        )
     keys = Counter(_set_title(g)[0] for g in groups.values())
     sets = []
     for (sha, count), members in groups.items():
@@ -136,22 +137,36 @@ def group_results(paths: Sequence) -> list[EpisodeSetEntry]:
             used.add(s)
             policies.append(PolicyEntry(by_id[id(row.result)], row.name, s))
         modes = tuple(m for m, _ in MODES if any(m in d["modes"] for d in datas))
-        mode_tables = {m: leaderboard_table(datas, modes=[(m, MODE_LABELS[m])], metrics=METRICS)
-                       for m in modes}
-        sets.append(EpisodeSetEntry(key=key, title=f"{name} ({count} episodes)", sha256=sha,
-                                    episodes_evaluated=count, policies=tuple(policies),
-                                    modes=modes, table=table, mode_tables=mode_tables))
+        mode_tables = {
+            m: leaderboard_table(datas, modes=[(m, MODE_LABELS[m])], metrics=METRICS) for m in modes
+        }
+        sets.append(
+            EpisodeSetEntry(
+                key=key,
+                title=f"{name} ({count} episodes)",
+                sha256=sha,
+                episodes_evaluated=count,
+                policies=tuple(policies),
+                modes=modes,
+                table=table,
+                mode_tables=mode_tables,
+            )
+        )
     return sets
 
 
 def _badness(row: Mapping) -> tuple:
-    return (bool(row["success"]), float(row["spl"]), float(row["soft_spl"] or 0.0),
-            str(row["episode_id"]))
+    return (
+        bool(row["success"]),
+        float(row["spl"]),
+        float(row["soft_spl"] or 0.0),
+        str(row["episode_id"]),
+    )
 
 
 def worst_rows(rows: Sequence[Mapping], k: int) -> list:
     """The k worst rows: failures first, then the lowest SPL, SoftSPL, then by episode id."""
-    return sorted(rows, key=_badness)[:max(0, int(k))]
+    return sorted(rows, key=_badness)[: max(0, int(k))]
 
 
 def outcome_counts(rows: Sequence[Mapping]) -> dict:

@@ -113,8 +113,10 @@ def _episode_page(entry, view, trajectories, folder: Path, frame_size: int) -> s
     name = slug(ep.episode_id)
     assets = folder / f"episode-{name}"
     assets.mkdir(parents=True, exist_ok=True)
-    colours = {p.slug: TRAJECTORY_COLOURS[k % len(TRAJECTORY_COLOURS)]
-               for k, p in enumerate(entry.policies)}
+    colours = {
+        p.slug: TRAJECTORY_COLOURS[k % len(TRAJECTORY_COLOURS)]
+        for k, p in enumerate(entry.policies)
+    }
     runs: dict = {}
     sprites: dict = {}
     for mode in entry.modes:
@@ -125,28 +127,50 @@ def _episode_page(entry, view, trajectories, folder: Path, frame_size: int) -> s
                 continue
             key = hashlib.sha256(np.ascontiguousarray(poses).tobytes()).hexdigest()[:16]
             if key not in sprites:
-                frames = render_frames(view.context, poses, ep.target_position,
-                                       height=frame_size, width=frame_size)
+                frames = render_frames(
+                    view.context, poses, ep.target_position, height=frame_size, width=frame_size
+                )
                 save_sprite(frames, assets / f"depth-{key}.png")
                 sprites[key] = frames
             frames = sprites[key]
             runs.setdefault(mode, {})[policy.slug] = {
-                "poses": np.round(poses, 3).tolist(), "outcome": row["outcome"],
-                "sprite": f"episode-{name}/depth-{key}.png", "frames": len(poses),
-                "columns": min(len(poses), SPRITE_COLUMNS), "visible": frames.first_visible,
-                "target_pixel": [None if np.isnan(p).any() else np.round(p, 1).tolist()
-                                 for p in frames.target_pixel]}
+                "poses": np.round(poses, 3).tolist(),
+                "outcome": row["outcome"],
+                "sprite": f"episode-{name}/depth-{key}.png",
+                "frames": len(poses),
+                "columns": min(len(poses), SPRITE_COLUMNS),
+                "visible": frames.first_visible,
+                "target_pixel": [
+                    None if np.isnan(p).any() else np.round(p, 1).tolist()
+                    for p in frames.target_pixel
+                ],
+            }
     fit = [np.asarray(r["poses"])[:, :2] for by in runs.values() for r in by.values()]
     size, affine = _picture(view, fit, assets / "top.png")
-    return episode_page(entry, ep, picture=f"episode-{name}/top.png", picture_size=size,
-                        world_to_pixel=affine, runs=runs, colours=colours,
-                        frame_size=(frame_size, frame_size), fps=PLAYER_FPS)
+    return episode_page(
+        entry,
+        ep,
+        picture=f"episode-{name}/top.png",
+        picture_size=size,
+        world_to_pixel=affine,
+        runs=runs,
+        colours=colours,
+        frame_size=(frame_size, frame_size),
+        fps=PLAYER_FPS,
+    )
 
 
-def build_report(results_paths: Sequence, out, *, episodes_files: Sequence = (),
-                 worst: int = DEFAULT_WORST, episode_ids: Sequence[str] = (),
-                 scenes_dir=None, frame_size: int = DEFAULT_FRAME_SIZE,
-                 log: Callable[[str], None] | None = None) -> ReportSite:
+def build_report(
+    results_paths: Sequence,
+    out,
+    *,
+    episodes_files: Sequence = (),
+    worst: int = DEFAULT_WORST,
+    episode_ids: Sequence[str] = (),
+    scenes_dir=None,
+    frame_size: int = DEFAULT_FRAME_SIZE,
+    log: Callable[[str], None] | None = None,
+) -> ReportSite:
     """Write the site of ``results_paths`` into the folder ``out`` (module docstring).
 
     worst: episode pages for each policy's ``worst`` worst episodes in each mode; episode_ids:
@@ -165,28 +189,40 @@ def build_report(results_paths: Sequence, out, *, episodes_files: Sequence = (),
     all_ids = {str(r["episode_id"]) for e in sets for p in e.policies for r in p.results.rows}
     for eid in episode_ids:
         if eid not in all_ids:
-            raise SosBenchError(f"--episode {eid!r}: no results row has this episode id."
-                                + did_you_mean(eid, all_ids))
+            raise SosBenchError(
+                f"--episode {eid!r}: no results row has this episode id."
+                + did_you_mean(eid, all_ids)
+            )
     out.mkdir(parents=True, exist_ok=True)
     _write_assets(out)
     skipped, count = [], 0
     for entry in sets:
         folder = out / entry.key
         folder.mkdir(parents=True, exist_ok=True)
-        chosen = select_episodes(entry, worst, [e for e in episode_ids if e in
-                                                {str(r["episode_id"]) for p in entry.policies
-                                                 for r in p.results.rows}])
+        chosen = select_episodes(
+            entry,
+            worst,
+            [
+                e
+                for e in episode_ids
+                if e in {str(r["episode_id"]) for p in entry.policies for r in p.results.rows}
+            ],
+        )
         episodes_file = find_episodes_file(entry, episodes_files) if chosen else None
         pages: dict = {}
         if chosen and episodes_file is None:
             skipped.append(entry.key)
-            say(f"{entry.key}: no episode file with sha256 {entry.sha256[:12]} found; pass "
-                "--episodes FILE for episode pages")
+            say(
+                f"{entry.key}: no episode file with sha256 {entry.sha256[:12]} found; pass "
+                "--episodes FILE for episode pages"
+            )
         elif chosen:
             episodes, meta = read_episodes(episodes_file)
             by_id = {e.episode_id: e for e in episodes}
-            trajectories = {p.slug: (p.results.trajectories() if p.has_trajectories else {})
-                            for p in entry.policies}
+            trajectories = {
+                p.slug: (p.results.trajectories() if p.has_trajectories else {})
+                for p in entry.policies
+            }
             by_scene: dict = {}
             for eid in chosen:
                 if eid in by_id:
@@ -194,18 +230,21 @@ def build_report(results_paths: Sequence, out, *, episodes_files: Sequence = (),
             for scene_id, scene_episodes in by_scene.items():
                 context = load_scene_context(meta, scene_id, scenes_dir=scenes_dir)
                 for ep in scene_episodes:
-                    html = _episode_page(entry, episode_view(ep, meta, context), trajectories,
-                                         folder, frame_size)
+                    html = _episode_page(
+                        entry, episode_view(ep, meta, context), trajectories, folder, frame_size
+                    )
                     page_name = f"episode-{slug(ep.episode_id)}.html"
                     atomic_write_text(folder / page_name, html)
                     pages[ep.episode_id] = page_name
                     count += 1
             say(f"{entry.key}: {len(pages)} episode page(s) from {episodes_file}")
         for policy in entry.policies:
-            atomic_write_text(folder / f"policy-{policy.slug}.html",
-                              policy_page(entry, policy, pages, worst))
+            atomic_write_text(
+                folder / f"policy-{policy.slug}.html", policy_page(entry, policy, pages, worst)
+            )
         atomic_write_text(folder / "episodes.html", episodes_page(entry, pages))
     index = out / "index.html"
     atomic_write_text(index, index_page(sets))
-    return ReportSite(out=out, index=index, sets=tuple(sets), episode_pages=count,
-                      skipped_sets=tuple(skipped))
+    return ReportSite(
+        out=out, index=index, sets=tuple(sets), episode_pages=count, skipped_sets=tuple(skipped)
+    )

@@ -16,8 +16,10 @@ VIDEO_SUFFIXES = (".gif", ".mp4")
 VIDEO_FPS = 5
 #: Frames the last pose is held for, so that the end can be seen.
 HOLD_FRAMES = 5
-FFMPEG_HINT = ("writing .mp4 needs ffmpeg, which is not installed (Debian/Ubuntu: apt-get "
-               "install ffmpeg); or write a .gif")
+FFMPEG_HINT = (
+    "writing .mp4 needs ffmpeg, which is not installed (Debian/Ubuntu: apt-get "
+    "install ffmpeg); or write a .gif"
+)
 
 
 def check_video_path(path) -> None:
@@ -38,8 +40,9 @@ def _writer(path: Path, fps: int):
     return animation.FFMpegWriter(fps=fps, codec="libx264", extra_args=["-pix_fmt", "yuv420p"])
 
 
-def write_episode_video(view, overlays: Sequence, path, *, fps: int = VIDEO_FPS,
-                        depth_size: int | None = None) -> Path:
+def write_episode_video(
+    view, overlays: Sequence, path, *, fps: int = VIDEO_FPS, depth_size: int | None = None
+) -> Path:
     """Write the run of ``overlays[0]`` (a ``TrajectoryOverlay``) in the episode ``view`` as a
     video at ``path`` (.gif or .mp4): left the episode picture with every overlay's trajectory
     and the agent moving, right its depth image (the spec's resolution unless ``depth_size``)
@@ -66,8 +69,13 @@ def write_episode_video(view, overlays: Sequence, path, *, fps: int = VIDEO_FPS,
     run = overlays[0]
     spec = view.metadata.spec
     size = depth_size or spec.image_width
-    frames = render_frames(view.context, run.poses, view.episode.target_position,
-                           height=size if depth_size else spec.image_height, width=size)
+    frames = render_frames(
+        view.context,
+        run.poses,
+        view.episode.target_position,
+        height=size if depth_size else spec.image_height,
+        width=size,
+    )
     first = frames.first_visible
     poses = run.poses
 
@@ -75,8 +83,13 @@ def write_episode_video(view, overlays: Sequence, path, *, fps: int = VIDEO_FPS,
     ax_top = fig.add_axes((0.04, 0.08, 0.52, 0.82))
     ax_depth = fig.add_axes((0.62, 0.14, 0.34, 0.70))
     new_top_down_axes(view.context.grid, ax=ax_top)
-    draw_episode(ax_top, view.context.grid, view.episode, view.goal_set,
-                 trajectories={o.label: o.poses[:, :2] for o in overlays})
+    draw_episode(
+        ax_top,
+        view.context.grid,
+        view.episode,
+        view.goal_set,
+        trajectories={o.label: o.poses[:, :2] for o in overlays},
+    )
     ax_top.legend(loc="upper left", fontsize=6, framealpha=0.85)
     fig.suptitle(f"{view.episode.episode_id}: {run.label}", fontsize=10)
     colour = TRAJECTORY_COLOURS[0]
@@ -102,8 +115,9 @@ def write_episode_video(view, overlays: Sequence, path, *, fps: int = VIDEO_FPS,
         seen = first is not None and k >= first
         if seen:
             seen_at.set_data([poses[first, 0]], [poses[first, 1]])
-        caption.set_text(f"depth, step {k} / {count - 1}"
-                         + (f"   TARGET VISIBLE (step {first})" if seen else ""))
+        caption.set_text(
+            f"depth, step {k} / {count - 1}" + (f"   TARGET VISIBLE (step {first})" if seen else "")
+        )
         caption.set_color("#c92a2a" if seen else "black")
         ax_depth.patch.set_edgecolor("#c92a2a" if seen else "white")
         return agent, heading, image, ring, seen_at, caption

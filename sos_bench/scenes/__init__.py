@@ -20,9 +20,20 @@ PROCEDURAL_PREFIX = "procedural:"
 PROCEDURAL_V2_PREFIX = "procedural-v2:"
 PROCEDURAL_PREFIXES = (PROCEDURAL_PREFIX, PROCEDURAL_V2_PREFIX)
 
-__all__ = ["Scene", "load_scene", "MESH_SUFFIXES", "MAP_SUFFIXES", "PROCEDURAL_PREFIX",
-           "PROCEDURAL_V2_PREFIX", "PROCEDURAL_PREFIXES", "is_procedural_source",
-           "CEILING_MODES", "DEFAULT_CEILING", "CeilingOption", "parse_ceiling"]
+__all__ = [
+    "Scene",
+    "load_scene",
+    "MESH_SUFFIXES",
+    "MAP_SUFFIXES",
+    "PROCEDURAL_PREFIX",
+    "PROCEDURAL_V2_PREFIX",
+    "PROCEDURAL_PREFIXES",
+    "is_procedural_source",
+    "CEILING_MODES",
+    "DEFAULT_CEILING",
+    "CeilingOption",
+    "parse_ceiling",
+]
 
 
 def is_procedural_source(source: str) -> bool:
@@ -31,19 +42,26 @@ def is_procedural_source(source: str) -> bool:
 
 
 def _procedural_seed(arg: str, prefix: str) -> int:
-    seed_text = arg[len(prefix):]
+    seed_text = arg[len(prefix) :]
     try:
         seed = int(seed_text)
     except ValueError:
-        raise SceneError(arg, f"the seed {seed_text!r} is not an integer; "
-                         f"write {prefix}SEED, e.g. {prefix}0") from None
+        raise SceneError(
+            arg, f"the seed {seed_text!r} is not an integer; write {prefix}SEED, e.g. {prefix}0"
+        ) from None
     if seed < 0:
         raise SceneError(arg, "the seed must be >= 0")
     return seed
 
 
-def load_scene(arg: str, *, up: str | None = None, floor_height: float | None = None,
-               spec=None, ceiling: str | float | CeilingOption = DEFAULT_CEILING) -> Scene:
+def load_scene(
+    arg: str,
+    *,
+    up: str | None = None,
+    floor_height: float | None = None,
+    spec=None,
+    ceiling: str | float | CeilingOption = DEFAULT_CEILING,
+) -> Scene:
     """Load a SCENE argument. ``up`` ('y'|'z') and ``floor_height`` apply to mesh files only;
     ``ceiling`` ('auto' | 'none' | a height in m above the floor) to every form."""
     from ..spec import DEFAULT_SPEC
@@ -51,8 +69,9 @@ def load_scene(arg: str, *, up: str | None = None, floor_height: float | None = 
     spec = spec or DEFAULT_SPEC
     arg = str(arg)
     choice = parse_ceiling(ceiling, arg)
-    return apply_ceiling(_load_as_is(arg, up=up, floor_height=floor_height, spec=spec),
-                         choice, spec)
+    return apply_ceiling(
+        _load_as_is(arg, up=up, floor_height=floor_height, spec=spec), choice, spec
+    )
 
 
 def _load_as_is(arg: str, *, up, floor_height, spec) -> Scene:
@@ -75,9 +94,15 @@ def _load_as_is(arg: str, *, up, floor_height, spec) -> Scene:
 
         return load_mesh(path, up=up, floor_height=floor_height)
     if arg.startswith("procedural") or ":" in arg and not path.exists():
-        raise SceneError(arg, "unknown scene form; write procedural:SEED, procedural-v2:SEED, "
-                         f"a mesh file ({', '.join(MESH_SUFFIXES)}) or a ROS map YAML."
-                         + did_you_mean(arg.split(":")[0] + ":", PROCEDURAL_PREFIXES))
-    raise SceneError(arg, f"unsupported file type {suffix or '(none)'!r}; a SCENE is a mesh "
-                     f"file ({', '.join(MESH_SUFFIXES)}), a ROS map YAML (.yaml), "
-                     "procedural:SEED or procedural-v2:SEED")
+        raise SceneError(
+            arg,
+            "unknown scene form; write procedural:SEED, procedural-v2:SEED, "
+            f"a mesh file ({', '.join(MESH_SUFFIXES)}) or a ROS map YAML."
+            + did_you_mean(arg.split(":")[0] + ":", PROCEDURAL_PREFIXES),
+        )
+    raise SceneError(
+        arg,
+        f"unsupported file type {suffix or '(none)'!r}; a SCENE is a mesh "
+        f"file ({', '.join(MESH_SUFFIXES)}), a ROS map YAML (.yaml), "
+        "procedural:SEED or procedural-v2:SEED",
+    )

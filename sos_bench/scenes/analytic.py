@@ -16,17 +16,26 @@ WALL_THICKNESS = 0.1
 def box_mesh(lo, hi) -> tuple[np.ndarray, np.ndarray]:
     """A closed axis-aligned box [lo, hi] (3-vectors): 8 vertices, 12 outward triangles."""
     lo, hi = np.asarray(lo, float), np.asarray(hi, float)
-    corners = np.array([[x, y, z] for z in (lo[2], hi[2]) for y in (lo[1], hi[1])
-                        for x in (lo[0], hi[0])])
+    corners = np.array(
+        [[x, y, z] for z in (lo[2], hi[2]) for y in (lo[1], hi[1]) for x in (lo[0], hi[0])]
+    )
     # corner index = x_bit + 2 * y_bit + 4 * z_bit
-    faces = np.array([
-        [0, 2, 1], [1, 2, 3],  # bottom (-z)
-        [4, 5, 6], [5, 7, 6],  # top (+z)
-        [0, 1, 4], [1, 5, 4],  # y = lo (-y)
-        [2, 6, 3], [3, 6, 7],  # y = hi (+y)
-        [0, 4, 2], [2, 4, 6],  # x = lo (-x)
-        [1, 3, 5], [3, 7, 5],  # x = hi (+x)
-    ])
+    faces = np.array(
+        [
+            [0, 2, 1],
+            [1, 2, 3],  # bottom (-z)
+            [4, 5, 6],
+            [5, 7, 6],  # top (+z)
+            [0, 1, 4],
+            [1, 5, 4],  # y = lo (-y)
+            [2, 6, 3],
+            [3, 6, 7],  # y = hi (+y)
+            [0, 4, 2],
+            [2, 4, 6],  # x = lo (-x)
+            [1, 3, 5],
+            [3, 7, 5],  # x = hi (+x)
+        ]
+    )
     return corners, faces
 
 
@@ -48,28 +57,40 @@ def combine(parts) -> tuple[np.ndarray, np.ndarray]:
 def scene_from_boxes(name: str, floor_lo, floor_hi, boxes) -> Scene:
     """A scene of a floor quad over [floor_lo, floor_hi] and closed boxes given as (lo, hi) pairs."""
     v, f = combine([floor_quad(floor_lo, floor_hi)] + [box_mesh(lo, hi) for lo, hi in boxes])
-    return Scene(v, f, floor_height=0.0, scene_id=name, source=f"analytic:{name}",
-                 sha256=mesh_digest(v, f), kind="analytic")
+    return Scene(
+        v,
+        f,
+        floor_height=0.0,
+        scene_id=name,
+        source=f"analytic:{name}",
+        sha256=mesh_digest(v, f),
+        kind="analytic",
+    )
 
 
 def room_walls(x0, y0, x1, y1, height=2.5, t=WALL_THICKNESS):
     """Four walls whose inner faces are the rectangle [x0, x1] x [y0, y1]."""
-    return [((x0 - t, y0 - t, 0), (x1 + t, y0, height)),
-            ((x0 - t, y1, 0), (x1 + t, y1 + t, height)),
-            ((x0 - t, y0, 0), (x0, y1, height)),
-            ((x1, y0, 0), (x1 + t, y1, height))]
+    return [
+        ((x0 - t, y0 - t, 0), (x1 + t, y0, height)),
+        ((x0 - t, y1, 0), (x1 + t, y1 + t, height)),
+        ((x0 - t, y0, 0), (x0, y1, height)),
+        ((x1, y0, 0), (x1 + t, y1, height)),
+    ]
 
 
 def empty_room(width=4.0, depth=3.0) -> Scene:
     """Inner free rectangle [0, width] x [0, depth], walls 2.5 m high and 0.1 m thick."""
-    return scene_from_boxes("empty-room", (-0.1, -0.1), (width + 0.1, depth + 0.1),
-                            room_walls(0, 0, width, depth))
+    return scene_from_boxes(
+        "empty-room", (-0.1, -0.1), (width + 0.1, depth + 0.1), room_walls(0, 0, width, depth)
+    )
 
 
 def single_wall_room(width=6.0, depth=4.0, wall_x=3.0, wall_to=3.0) -> Scene:
     """A room with an inner wall along x = wall_x (0.1 m thick, centred) from y=0 to y=wall_to."""
     t = WALL_THICKNESS
-    boxes = room_walls(0, 0, width, depth) + [((wall_x - t / 2, 0, 0), (wall_x + t / 2, wall_to, 2.5))]
+    boxes = room_walls(0, 0, width, depth) + [
+        ((wall_x - t / 2, 0, 0), (wall_x + t / 2, wall_to, 2.5))
+    ]
     return scene_from_boxes("single-wall", (-t, -t), (width + t, depth + t), boxes)
 
 
@@ -77,13 +98,17 @@ def l_corridor(length=6.0, width=1.2) -> Scene:
     """An L-shaped corridor: the union of [0, length] x [0, width] and [0, width] x [0, length]."""
     t = WALL_THICKNESS
     boxes = room_walls(0, 0, length, length)
-    boxes.append(((width, width, 0), (length, length, 2.5)))  # the solid block filling the L's inside
+    boxes.append(
+        ((width, width, 0), (length, length, 2.5))
+    )  # the solid block filling the L's inside
     return scene_from_boxes("l-corridor", (-t, -t), (length + t, length + t), boxes)
 
 
 def table_and_shelf_room() -> Scene:
     """A 6 x 4 m room with a 0.75 m table at x in [1.5, 2.5] and a 2.0 m shelf at x in [3.5, 4.5]
     (both spanning y in [1.5, 2.5]): a camera at 1.25 m sees over the table, not over the shelf."""
-    boxes = room_walls(0, 0, 6, 4) + [((1.5, 1.5, 0), (2.5, 2.5, 0.75)),
-                                      ((3.5, 1.5, 0), (4.5, 2.5, 2.0))]
+    boxes = room_walls(0, 0, 6, 4) + [
+        ((1.5, 1.5, 0), (2.5, 2.5, 0.75)),
+        ((3.5, 1.5, 0), (4.5, 2.5, 2.0)),
+    ]
     return scene_from_boxes("table-and-shelf", (-0.1, -0.1), (6.1, 4.1), boxes)

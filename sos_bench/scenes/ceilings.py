@@ -39,16 +39,27 @@ import numpy as np
 from ..errors import SceneError
 from .scene import Scene
 
-__all__ = ["CEILING_MODES", "DEFAULT_CEILING", "CEILING_GAP", "AUTO_MIN_COVER", "COVER_SPACING",
-           "CeilingOption", "parse_ceiling", "map_ceiling_height", "ceiling_cover",
-           "ceiling_digest", "with_ceiling", "apply_ceiling"]
+__all__ = [
+    "CEILING_MODES",
+    "DEFAULT_CEILING",
+    "CEILING_GAP",
+    "AUTO_MIN_COVER",
+    "COVER_SPACING",
+    "CeilingOption",
+    "parse_ceiling",
+    "map_ceiling_height",
+    "ceiling_cover",
+    "ceiling_digest",
+    "with_ceiling",
+    "apply_ceiling",
+]
 
 CEILING_MODES = ("auto", "none")
 """The named options; any other option is a HEIGHT in metres."""
 DEFAULT_CEILING = "auto"
-CEILING_GAP = 0.01            # m between the top of the walls (or mesh) and an added ceiling
-AUTO_MIN_COVER = 0.5          # auto adds a ceiling to a mesh covered over less than this share
-COVER_SPACING = 0.25          # m between the sample points of ceiling_cover
+CEILING_GAP = 0.01  # m between the top of the walls (or mesh) and an added ceiling
+AUTO_MIN_COVER = 0.5  # auto adds a ceiling to a mesh covered over less than this share
+COVER_SPACING = 0.25  # m between the sample points of ceiling_cover
 
 
 @dataclass(frozen=True)
@@ -76,11 +87,17 @@ def parse_ceiling(option, source: str = "--ceiling") -> CeilingOption:
     try:
         height = float(text)
     except ValueError:
-        raise SceneError(source, f"invalid ceiling {option!r}: use auto, none or a height in "
-                         "metres above the floor (e.g. 2.51)") from None
+        raise SceneError(
+            source,
+            f"invalid ceiling {option!r}: use auto, none or a height in "
+            "metres above the floor (e.g. 2.51)",
+        ) from None
     if not math.isfinite(height) or height <= 0:
-        raise SceneError(source, f"invalid ceiling height {option!r}: it must be a positive "
-                         "number of metres above the floor")
+        raise SceneError(
+            source,
+            f"invalid ceiling height {option!r}: it must be a positive "
+            "number of metres above the floor",
+        )
     return CeilingOption("height", round(height, 3))
 
 
@@ -110,8 +127,9 @@ def ceiling_cover(scene: Scene, spec) -> tuple[float, int]:
     if len(origins) == 0:
         return 1.0, 0
     caster = RayCaster.from_scene(scene)
-    t_dn, n_dn = caster.first_hit(origins, np.tile([0.0, 0.0, -1.0], (len(origins), 1)),
-                                  tfar=2.0 * spec.max_climb)
+    t_dn, n_dn = caster.first_hit(
+        origins, np.tile([0.0, 0.0, -1.0], (len(origins), 1)), tfar=2.0 * spec.max_climb
+    )
     n_len = np.maximum(np.linalg.norm(n_dn, axis=1), 1e-30)
     floor = np.isfinite(t_dn) & (n_dn[:, 2] >= math.cos(math.radians(spec.max_slope_deg)) * n_len)
     t_up, n_up = caster.first_hit(origins, np.tile([0.0, 0.0, 1.0], (len(origins), 1)))
@@ -136,10 +154,14 @@ def with_ceiling(scene: Scene, height: float) -> Scene:
     quad = np.array([[x0, y0, z], [x1, y0, z], [x1, y1, z], [x0, y1, z]], dtype=np.float64)
     n = len(scene.vertices)
     faces = np.array([[0, 2, 1], [0, 3, 2]], dtype=np.int32) + n  # clockwise from above: -z
-    return replace(scene, vertices=np.concatenate([scene.vertices, quad]),
-                   faces=np.concatenate([scene.faces, faces]),
-                   sha256=ceiling_digest(scene.source_sha256, height), ceiling=float(height),
-                   source_sha256=scene.source_sha256)
+    return replace(
+        scene,
+        vertices=np.concatenate([scene.vertices, quad]),
+        faces=np.concatenate([scene.faces, faces]),
+        sha256=ceiling_digest(scene.source_sha256, height),
+        ceiling=float(height),
+        source_sha256=scene.source_sha256,
+    )
 
 
 def apply_ceiling(scene: Scene, option, spec) -> Scene:
@@ -149,9 +171,12 @@ def apply_ceiling(scene: Scene, option, spec) -> Scene:
         return scene
     if choice.mode == "height":
         if choice.height <= spec.agent_height:
-            raise SceneError(scene.source, f"ceiling height {choice.height:g} m must be above "
-                             f"agent_height ({spec.agent_height:g} m), or it would block the "
-                             "robot")
+            raise SceneError(
+                scene.source,
+                f"ceiling height {choice.height:g} m must be above "
+                f"agent_height ({spec.agent_height:g} m), or it would block the "
+                "robot",
+            )
         return with_ceiling(scene, choice.height)
     if scene.kind == "rosmap":
         return with_ceiling(scene, map_ceiling_height(spec))

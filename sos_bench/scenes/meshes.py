@@ -48,16 +48,16 @@ log = logging.getLogger(__name__)
 MESH_SUFFIXES = (".glb", ".gltf", ".obj", ".ply")
 UP_AXES = ("y", "z")
 
-UP_NORMAL_MIN = 0.95          # detect_up_axis: a face is "horizontal upward" above this
-UP_BIN = 0.05                 # m, height bins of detect_up_axis
-FLOOR_SLOPE_DEG = 45.0        # detect_floor_height: upward faces within this angle of +z
-FLOOR_BIN = 0.05              # m
-FLOOR_MIN_AREA = 1.0          # m^2
-FLOOR_MIN_FRACTION = 0.2      # of the largest cluster's area
+UP_NORMAL_MIN = 0.95  # detect_up_axis: a face is "horizontal upward" above this
+UP_BIN = 0.05  # m, height bins of detect_up_axis
+FLOOR_SLOPE_DEG = 45.0  # detect_floor_height: upward faces within this angle of +z
+FLOOR_BIN = 0.05  # m
+FLOOR_MIN_AREA = 1.0  # m^2
+FLOOR_MIN_FRACTION = 0.2  # of the largest cluster's area
 
-CM_VERTICAL = 20.0            # m
-CM_HORIZONTAL = 200.0         # m
-CM_ANY = 1000.0               # m
+CM_VERTICAL = 20.0  # m
+CM_HORIZONTAL = 200.0  # m
+CM_ANY = 1000.0  # m
 
 
 class NoFloorError(ValueError):
@@ -65,6 +65,7 @@ class NoFloorError(ValueError):
 
 
 # --------------------------------------------------------------------------- geometry helpers
+
 
 def _face_normals_areas(vertices: np.ndarray, faces: np.ndarray):
     tri = vertices[faces]
@@ -109,8 +110,10 @@ def up_axis_scores(vertices: np.ndarray, faces: np.ndarray) -> dict:
     if len(f) == 0:
         return {"y": 0.0, "z": 0.0}
     normals, areas, centroids = _face_normals_areas(v, f)
-    return {"y": _plane_score(normals, areas, centroids, 1),
-            "z": _plane_score(normals, areas, centroids, 2)}
+    return {
+        "y": _plane_score(normals, areas, centroids, 1),
+        "z": _plane_score(normals, areas, centroids, 2),
+    }
 
 
 def detect_up_axis(vertices: np.ndarray, faces: np.ndarray) -> str:
@@ -123,8 +126,9 @@ def detect_up_axis(vertices: np.ndarray, faces: np.ndarray) -> str:
     return "y" if scores["y"] > scores["z"] else "z"
 
 
-def detect_floor_height(vertices: np.ndarray, faces: np.ndarray, *,
-                        max_slope_deg: float = FLOOR_SLOPE_DEG) -> float:
+def detect_floor_height(
+    vertices: np.ndarray, faces: np.ndarray, *, max_slope_deg: float = FLOOR_SLOPE_DEG
+) -> float:
     """z of the lowest large upward surface of a z-up mesh (see the module docstring).
 
     Raises ``NoFloorError`` (a ValueError) when no cluster of upward faces reaches the
@@ -137,8 +141,7 @@ def detect_floor_height(vertices: np.ndarray, faces: np.ndarray, *,
     normals, areas, centroids = _face_normals_areas(v, f)
     sel = (normals[:, 2] >= np.cos(np.radians(max_slope_deg))) & (areas > 0)
     if not sel.any():
-        raise NoFloorError("no face points upwards (within "
-                           f"{max_slope_deg:g} deg of +z)")
+        raise NoFloorError(f"no face points upwards (within {max_slope_deg:g} deg of +z)")
     z = centroids[sel, 2]
     a = areas[sel]
     _, hist, face_bin = _bin_areas(z, a, FLOOR_BIN)
@@ -151,8 +154,9 @@ def detect_floor_height(vertices: np.ndarray, faces: np.ndarray, *,
         if not nonempty[i] or label[i] >= 0:
             continue
         k = len(cluster_area)
-        members = [j for j in (i - 1, i, i + 1)
-                   if 0 <= j < len(hist) and nonempty[j] and label[j] < 0]
+        members = [
+            j for j in (i - 1, i, i + 1) if 0 <= j < len(hist) and nonempty[j] and label[j] < 0
+        ]
         label[members] = k
         cluster_area.append(float(hist[members].sum()))
     cluster_area = np.asarray(cluster_area)
@@ -160,8 +164,9 @@ def detect_floor_height(vertices: np.ndarray, faces: np.ndarray, *,
     need = max(FLOOR_MIN_AREA, FLOOR_MIN_FRACTION * largest)
     ok = np.flatnonzero(cluster_area >= need)
     if len(ok) == 0:
-        raise NoFloorError(f"the largest upward surface has {largest:.3g} m^2, "
-                           f"less than {FLOOR_MIN_AREA:g} m^2")
+        raise NoFloorError(
+            f"the largest upward surface has {largest:.3g} m^2, less than {FLOOR_MIN_AREA:g} m^2"
+        )
     face_cluster = label[face_bin]
     # lowest qualifying cluster: the one with the smallest bin index
     lowest_bin = {k: int(np.flatnonzero(label == k).min()) for k in ok}
@@ -177,15 +182,20 @@ def check_units(vertices: np.ndarray) -> str | None:
     vertical = float(ext[2])
     text = f"extent {ext[0]:.4g} x {ext[1]:.4g} x {ext[2]:.4g} (x, y, z)"
     if vertical > CM_VERTICAL and horizontal > CM_HORIZONTAL:
-        return (f"{text}: over {CM_VERTICAL:g} high and over {CM_HORIZONTAL:g} wide "
-                "looks like centimetres; convert to metres (scale by 0.01)")
+        return (
+            f"{text}: over {CM_VERTICAL:g} high and over {CM_HORIZONTAL:g} wide "
+            "looks like centimetres; convert to metres (scale by 0.01)"
+        )
     if float(ext.max()) > CM_ANY:
-        return (f"{text}: an extent over {CM_ANY:g} looks like centimetres; convert to "
-                "metres (scale by 0.01)")
+        return (
+            f"{text}: an extent over {CM_ANY:g} looks like centimetres; convert to "
+            "metres (scale by 0.01)"
+        )
     return None
 
 
 # --------------------------------------------------------------------------- file reading
+
 
 def _normalise_up(up, source: str) -> str | None:
     if up is None:
@@ -201,8 +211,11 @@ def _normalise_up(up, source: str) -> str | None:
     hint = did_you_mean(text, UP_AXES) or did_you_mean(norm, UP_AXES)
     if not hint:
         hint = " Did you mean 'y' (a y-up file, e.g. a Habitat .glb) or 'z' (z-up)?"
-    raise SceneError(source, f"invalid up axis {up!r}: use 'y' or 'z', or leave it out to "
-                     "detect it from the geometry." + hint)
+    raise SceneError(
+        source,
+        f"invalid up axis {up!r}: use 'y' or 'z', or leave it out to "
+        "detect it from the geometry." + hint,
+    )
 
 
 def _gltf_buffer_files(path: Path) -> list[Path]:
@@ -231,11 +244,17 @@ def _read_triangles(path: Path, source: str):
     except Exception as exc:  # trimesh raises many types on corrupt input
         msg = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
         if isinstance(exc, FileNotFoundError):
-            raise SceneError(source, f"cannot read the mesh file {path.name!r}: a file it "
-                             f"refers to is missing ({msg[:200]})") from None
-        raise SceneError(source, f"cannot read the mesh file {path.name!r} "
-                         f"({type(exc).__name__}: {msg[:200]}); is it a valid "
-                         f"{path.suffix.lower()} file?") from None
+            raise SceneError(
+                source,
+                f"cannot read the mesh file {path.name!r}: a file it "
+                f"refers to is missing ({msg[:200]})",
+            ) from None
+        raise SceneError(
+            source,
+            f"cannot read the mesh file {path.name!r} "
+            f"({type(exc).__name__}: {msg[:200]}); is it a valid "
+            f"{path.suffix.lower()} file?",
+        ) from None
     verts, faces, offset = [], [], 0
     try:
         nodes = loaded.graph.nodes_geometry
@@ -252,11 +271,14 @@ def _read_triangles(path: Path, source: str):
             faces.append(np.asarray(geom.faces, dtype=np.int64) + offset)
             offset += len(v)
     except Exception as exc:
-        raise SceneError(source, f"cannot read the mesh file {path.name!r} "
-                         f"({type(exc).__name__}: {exc})") from None
+        raise SceneError(
+            source, f"cannot read the mesh file {path.name!r} ({type(exc).__name__}: {exc})"
+        ) from None
     if not faces:
-        raise SceneError(source, f"the mesh file {path.name!r} contains no triangles "
-                         "(empty, or only points/lines)")
+        raise SceneError(
+            source,
+            f"the mesh file {path.name!r} contains no triangles (empty, or only points/lines)",
+        )
     return np.concatenate(verts), np.concatenate(faces)
 
 
@@ -275,8 +297,11 @@ def load_mesh(path, *, up: str | None = None, floor_height: float | None = None)
     if not path.is_file():
         raise SceneError(source, f"{path.name!r} is not a file")
     if path.suffix.lower() not in MESH_SUFFIXES:
-        raise SceneError(source, f"unsupported mesh type {path.suffix or '(none)'!r} for "
-                         f"{path.name!r}; use one of {', '.join(MESH_SUFFIXES)}")
+        raise SceneError(
+            source,
+            f"unsupported mesh type {path.suffix or '(none)'!r} for "
+            f"{path.name!r}; use one of {', '.join(MESH_SUFFIXES)}",
+        )
 
     vertices, faces = _read_triangles(path, source)
     if not np.isfinite(vertices).all():
@@ -299,9 +324,12 @@ def load_mesh(path, *, up: str | None = None, floor_height: float | None = None)
             floor = detect_floor_height(vertices, faces)
         except NoFloorError as exc:
             other = "y" if up_axis == "z" else "z"
-            raise SceneError(source, f"no floor found in {path.name!r} with up axis "
-                             f"{up_axis!r}: {exc}. Is the up axis wrong? try --up {other}, "
-                             "or give --floor-height") from None
+            raise SceneError(
+                source,
+                f"no floor found in {path.name!r} with up axis "
+                f"{up_axis!r}: {exc}. Is the up axis wrong? try --up {other}, "
+                "or give --floor-height",
+            ) from None
     else:
         try:
             floor = float(floor_height)

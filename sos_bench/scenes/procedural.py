@@ -97,8 +97,10 @@ class Rect:
 
     def overlaps(self, other: "Rect") -> bool:
         """The interiors intersect (touching edges do not count)."""
-        return (min(self.x1, other.x1) - max(self.x0, other.x0) > _EPS
-                and min(self.y1, other.y1) - max(self.y0, other.y0) > _EPS)
+        return (
+            min(self.x1, other.x1) - max(self.x0, other.x0) > _EPS
+            and min(self.y1, other.y1) - max(self.y0, other.y0) > _EPS
+        )
 
     def distance(self, other: "Rect") -> float:
         dx = max(other.x0 - self.x1, self.x0 - other.x1, 0.0)
@@ -194,8 +196,9 @@ def procedural_layout(seed: int) -> Layout:
     """The plan of apartment ``seed`` (deterministic)."""
     rng = np.random.default_rng(np.random.SeedSequence(seed))
     t = WALL_THICKNESS
-    long_side, short_side = sorted((_mm(rng.uniform(*FOOTPRINT_RANGE)) for _ in range(2)),
-                                   reverse=True)
+    long_side, short_side = sorted(
+        (_mm(rng.uniform(*FOOTPRINT_RANGE)) for _ in range(2)), reverse=True
+    )
     with_corridor = long_side >= CORRIDOR_ALWAYS_FROM or rng.random() < 0.5
     bands, corridor_band = _bands(rng, short_side, with_corridor)
 
@@ -215,9 +218,17 @@ def procedural_layout(seed: int) -> Layout:
     doors = _doors(rng, spaces, corridor_index=len(rooms) if corridor is not None else None)
     walls = _walls(long_side, short_side, bands, rooms_by_band, doors)
     furniture = _furniture(rng, rooms, doors)
-    layout = Layout(seed=int(seed), size=(long_side, short_side), wall_thickness=t,
-                    wall_height=WALL_HEIGHT, rooms=tuple(rooms), corridor=corridor,
-                    doors=tuple(doors), walls=tuple(walls), furniture=tuple(furniture))
+    layout = Layout(
+        seed=int(seed),
+        size=(long_side, short_side),
+        wall_thickness=t,
+        wall_height=WALL_HEIGHT,
+        rooms=tuple(rooms),
+        corridor=corridor,
+        doors=tuple(doors),
+        walls=tuple(walls),
+        furniture=tuple(furniture),
+    )
     return _transposed(layout) if rng.random() < 0.5 else layout
 
 
@@ -343,8 +354,12 @@ def _walls(size_x: float, size_y: float, bands, rooms_by_band, doors: list[Door]
     """Footprints of the wall boxes: outer walls, walls between bands, walls between rooms."""
     t = WALL_THICKNESS
     inner_x1, inner_y1 = _mm(size_x - t), _mm(size_y - t)
-    runs = [Rect(0.0, 0.0, size_x, t), Rect(0.0, inner_y1, size_x, size_y),
-            Rect(0.0, t, t, inner_y1), Rect(inner_x1, t, size_x, inner_y1)]
+    runs = [
+        Rect(0.0, 0.0, size_x, t),
+        Rect(0.0, inner_y1, size_x, size_y),
+        Rect(0.0, t, t, inner_y1),
+        Rect(inner_x1, t, size_x, inner_y1),
+    ]
     for (_, below_top), (above_bottom, _) in zip(bands, bands[1:]):
         runs.append(Rect(t, below_top, inner_x1, above_bottom))
     for band_rooms in rooms_by_band:
@@ -356,21 +371,31 @@ def _walls(size_x: float, size_y: float, bands, rooms_by_band, doors: list[Door]
 def _cut_doorways(run: Rect, doors: list[Door]) -> list[Rect]:
     """The pieces of a straight wall that remain once the doorways inside it are cut out."""
     along_x = run.x_size > run.y_size
-    gaps = sorted((d.opening.x0, d.opening.x1) if along_x else (d.opening.y0, d.opening.y1)
-                  for d in doors if d.runs_along_x == along_x and _contains(run, d.opening))
+    gaps = sorted(
+        (d.opening.x0, d.opening.x1) if along_x else (d.opening.y0, d.opening.y1)
+        for d in doors
+        if d.runs_along_x == along_x and _contains(run, d.opening)
+    )
     lo, hi = (run.x0, run.x1) if along_x else (run.y0, run.y1)
     pieces, start = [], lo
     for gap_lo, gap_hi in gaps + [(hi, hi)]:
         if gap_lo - start > _EPS:
-            pieces.append(Rect(start, run.y0, gap_lo, run.y1) if along_x
-                          else Rect(run.x0, start, run.x1, gap_lo))
+            pieces.append(
+                Rect(start, run.y0, gap_lo, run.y1)
+                if along_x
+                else Rect(run.x0, start, run.x1, gap_lo)
+            )
         start = gap_hi
     return pieces
 
 
 def _contains(outer: Rect, inner: Rect) -> bool:
-    return (outer.x0 - _EPS <= inner.x0 and inner.x1 <= outer.x1 + _EPS
-            and outer.y0 - _EPS <= inner.y0 and inner.y1 <= outer.y1 + _EPS)
+    return (
+        outer.x0 - _EPS <= inner.x0
+        and inner.x1 <= outer.x1 + _EPS
+        and outer.y0 - _EPS <= inner.y0
+        and inner.y1 <= outer.y1 + _EPS
+    )
 
 
 def _furniture(rng, rooms: list[Rect], doors: list[Door]) -> list[Furniture]:
@@ -415,17 +440,23 @@ def _place_against_wall(rng, room: Rect, along: float, depth: float, keep_free, 
             2: Rect(room.x0, start, _mm(room.x0 + depth), end),
             3: Rect(_mm(room.x1 - depth), start, room.x1, end),
         }[side]
-        if (_gaps_to_walls_ok(footprint, room)
-                and not any(footprint.overlaps(zone) for zone in keep_free)
-                and all(footprint.distance(other) >= FURNITURE_GAP - _EPS for other in placed)):
+        if (
+            _gaps_to_walls_ok(footprint, room)
+            and not any(footprint.overlaps(zone) for zone in keep_free)
+            and all(footprint.distance(other) >= FURNITURE_GAP - _EPS for other in placed)
+        ):
             return footprint
     return None
 
 
 def _gaps_to_walls_ok(footprint: Rect, room: Rect) -> bool:
     """Inside the room and, on every side, touching the wall or leaving FURNITURE_GAP to it."""
-    gaps = (footprint.x0 - room.x0, room.x1 - footprint.x1,
-            footprint.y0 - room.y0, room.y1 - footprint.y1)
+    gaps = (
+        footprint.x0 - room.x0,
+        room.x1 - footprint.x1,
+        footprint.y0 - room.y0,
+        room.y1 - footprint.y1,
+    )
     return all(abs(g) < _EPS or g >= FURNITURE_GAP - _EPS for g in gaps)
 
 
@@ -446,14 +477,23 @@ def _transposed(layout: Layout) -> Layout:
 # Mesh
 
 # Corner k of a box is (x1 if k & 1 else x0, y1 if k & 2 else y0, z1 if k & 4 else z0).
-_BOX_FACES = np.array([
-    [0, 2, 1], [1, 2, 3],  # bottom, -z
-    [4, 5, 6], [5, 7, 6],  # top, +z
-    [0, 4, 2], [2, 4, 6],  # x0 side, -x
-    [1, 3, 5], [3, 7, 5],  # x1 side, +x
-    [0, 1, 4], [1, 5, 4],  # y0 side, -y
-    [2, 6, 3], [3, 6, 7],  # y1 side, +y
-], dtype=np.int64)
+_BOX_FACES = np.array(
+    [
+        [0, 2, 1],
+        [1, 2, 3],  # bottom, -z
+        [4, 5, 6],
+        [5, 7, 6],  # top, +z
+        [0, 4, 2],
+        [2, 4, 6],  # x0 side, -x
+        [1, 3, 5],
+        [3, 7, 5],  # x1 side, +x
+        [0, 1, 4],
+        [1, 5, 4],  # y0 side, -y
+        [2, 6, 3],
+        [3, 6, 7],  # y1 side, +y
+    ],
+    dtype=np.int64,
+)
 _CORNER_BITS = np.array([[k & 1, (k >> 1) & 1, (k >> 2) & 1] for k in range(8)], dtype=bool)
 
 
@@ -467,8 +507,9 @@ def box_mesh(lower: np.ndarray, upper: np.ndarray) -> tuple[np.ndarray, np.ndarr
 
 
 def _quad(rect: Rect, z: float, facing_up: bool) -> tuple[np.ndarray, np.ndarray]:
-    vertices = np.array([[rect.x0, rect.y0, z], [rect.x1, rect.y0, z],
-                         [rect.x1, rect.y1, z], [rect.x0, rect.y1, z]])
+    vertices = np.array(
+        [[rect.x0, rect.y0, z], [rect.x1, rect.y0, z], [rect.x1, rect.y1, z], [rect.x0, rect.y1, z]]
+    )
     faces = np.array([[0, 1, 2], [0, 2, 3]]) if facing_up else np.array([[0, 2, 1], [0, 3, 2]])
     return vertices, faces
 
@@ -479,14 +520,19 @@ def layout_mesh(layout: Layout) -> tuple[np.ndarray, np.ndarray]:
     Order: floor quad, ceiling quad, wall boxes, furniture boxes (12 faces per box).
     """
     footprints = rects_to_array(list(layout.walls) + [f.footprint for f in layout.furniture])
-    heights = np.array([layout.wall_height] * len(layout.walls)
-                       + [f.height for f in layout.furniture])
+    heights = np.array(
+        [layout.wall_height] * len(layout.walls) + [f.height for f in layout.furniture]
+    )
     zeros = np.zeros(len(heights))
-    boxes_v, boxes_f = box_mesh(np.column_stack([footprints[:, 0], footprints[:, 1], zeros]),
-                                np.column_stack([footprints[:, 2], footprints[:, 3], heights]))
-    parts = [_quad(layout.footprint, 0.0, facing_up=True),
-             _quad(layout.footprint, CEILING_HEIGHT, facing_up=False),
-             (boxes_v, boxes_f)]
+    boxes_v, boxes_f = box_mesh(
+        np.column_stack([footprints[:, 0], footprints[:, 1], zeros]),
+        np.column_stack([footprints[:, 2], footprints[:, 3], heights]),
+    )
+    parts = [
+        _quad(layout.footprint, 0.0, facing_up=True),
+        _quad(layout.footprint, CEILING_HEIGHT, facing_up=False),
+        (boxes_v, boxes_f),
+    ]
     vertices, faces, offset = [], [], 0
     for v, f in parts:
         vertices.append(v)
@@ -504,6 +550,13 @@ def rects_to_array(rects) -> np.ndarray:
 def procedural_scene(seed: int) -> Scene:
     """Apartment ``seed`` as a Scene (floor at z = 0)."""
     vertices, faces = layout_mesh(procedural_layout(seed))
-    return Scene(vertices, faces, floor_height=0.0, scene_id=f"procedural-{seed}",
-                 source=f"procedural:{seed}", sha256=mesh_digest(vertices, faces),
-                 kind="procedural", source_files=())
+    return Scene(
+        vertices,
+        faces,
+        floor_height=0.0,
+        scene_id=f"procedural-{seed}",
+        source=f"procedural:{seed}",
+        sha256=mesh_digest(vertices, faces),
+        kind="procedural",
+        source_files=(),
+    )

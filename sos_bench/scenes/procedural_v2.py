@@ -49,33 +49,60 @@ import numpy as np
 from .procedural import Rect, procedural_layout
 from .scene import Scene, mesh_digest
 
-__all__ = ["GENERATOR_VERSION", "FAMILIES", "TRAITS", "Solid", "Opening", "PlanV2",
-           "procedural_v2_plan", "plan_mesh", "procedural_v2_scene", "PLAN_RESOLUTION",
-           "CHECK_RADIUS"]
+__all__ = [
+    "GENERATOR_VERSION",
+    "FAMILIES",
+    "TRAITS",
+    "Solid",
+    "Opening",
+    "PlanV2",
+    "procedural_v2_plan",
+    "plan_mesh",
+    "procedural_v2_scene",
+    "PLAN_RESOLUTION",
+    "CHECK_RADIUS",
+]
 
 GENERATOR_VERSION = "2"
 FAMILIES = ("apartment", "office", "hall", "slam")
 FAMILY_WEIGHTS = (0.3, 0.25, 0.2, 0.25)
-TRAITS = ("free-standing", "rotated", "round", "legs", "clutter", "open-plan", "l-shape", "hall",
-          "pillars", "office-rows", "cubicles", "slanted-walls", "turned", "slam", "ragged",
-          "gaps", "streaks", "unknown")
+TRAITS = (
+    "free-standing",
+    "rotated",
+    "round",
+    "legs",
+    "clutter",
+    "open-plan",
+    "l-shape",
+    "hall",
+    "pillars",
+    "office-rows",
+    "cubicles",
+    "slanted-walls",
+    "turned",
+    "slam",
+    "ragged",
+    "gaps",
+    "streaks",
+    "unknown",
+)
 
-PLAN_RESOLUTION = 0.05        # m, the placement raster
-CHECK_RADIUS = 0.25           # m, erosion of the placement check (robot radius 0.1 + margins)
-SPLIT_WINDOW = 1.5            # m around a piece in which the split check runs
-PIECE_GAP = 0.1               # m kept between a new piece and everything else
-DOOR_CLEARANCE = 0.8          # m kept free of furniture in front of and behind a doorway
+PLAN_RESOLUTION = 0.05  # m, the placement raster
+CHECK_RADIUS = 0.25  # m, erosion of the placement check (robot radius 0.1 + margins)
+SPLIT_WINDOW = 1.5  # m around a piece in which the split check runs
+PIECE_GAP = 0.1  # m kept between a new piece and everything else
+DOOR_CLEARANCE = 0.8  # m kept free of furniture in front of and behind a doorway
 WALL_THICKNESS = 0.12
 WALL_HEIGHT = 2.5
 CEILING_GAP = 0.01
 HALL_WALL_HEIGHT = (2.7, 3.5)
 DOOR_WIDTH = (0.85, 1.1)
 DOOR_MARGIN = 0.15
-SLAM_MARGIN = 1.0             # m of unknown outside a SLAM plan's outer walls
-RAGGED_MIN_PART = 1.0         # m^2: ragged walls may cut off nothing larger than this
-SLAM_AREA_PER_TRACE = 4.0     # m^2 of room per furniture trace (beyond 1-3 per room)
-SLAM_SPECKS = 0.01            # share of cells within 0.5 m of a wall that are specks of noise
-SLAM_GAP_PROBABILITY = 0.5    # per wall piece
+SLAM_MARGIN = 1.0  # m of unknown outside a SLAM plan's outer walls
+RAGGED_MIN_PART = 1.0  # m^2: ragged walls may cut off nothing larger than this
+SLAM_AREA_PER_TRACE = 4.0  # m^2 of room per furniture trace (beyond 1-3 per room)
+SLAM_SPECKS = 0.01  # share of cells within 0.5 m of a wall that are specks of noise
+SLAM_GAP_PROBABILITY = 0.5  # per wall piece
 SLAM_BASES = ("apartment", "office", "hall")
 SLAM_BASE_WEIGHTS = (0.35, 0.4, 0.25)
 CIRCLE_SIDES = 16
@@ -185,7 +212,12 @@ def _placed(parts, cx, cy, yaw) -> list[_Part]:
 
 def _extent(parts) -> tuple[float, float, float, float]:
     pts = np.concatenate([p.polygon for p in parts])
-    return float(pts[:, 0].min()), float(pts[:, 1].min()), float(pts[:, 0].max()), float(pts[:, 1].max())
+    return (
+        float(pts[:, 0].min()),
+        float(pts[:, 1].min()),
+        float(pts[:, 0].max()),
+        float(pts[:, 1].max()),
+    )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -199,8 +231,11 @@ def _table(rng, w, d, h, kind="table") -> list[_Part]:
     parts = [_box(kind, 0, 0, w, d, h - top, h)]
     for sx in (-1, 1):
         for sy in (-1, 1):
-            parts.append(_box(kind + "-leg", sx * (w / 2 - 0.06), sy * (d / 2 - 0.06), leg, leg,
-                              0.0, h - top))
+            parts.append(
+                _box(
+                    kind + "-leg", sx * (w / 2 - 0.06), sy * (d / 2 - 0.06), leg, leg, 0.0, h - top
+                )
+            )
     return parts
 
 
@@ -233,9 +268,11 @@ def _dining_set(rng):
 def _round_table(rng):
     r = rng.uniform(0.4, 0.6)
     h = rng.uniform(0.72, 0.76)
-    parts = [_disc("round-table", 0, 0, r, h - 0.04, h),
-             _disc("round-table-leg", 0, 0, 0.05, 0.03, h - 0.04, 8),
-             _disc("round-table-leg", 0, 0, 0.25, 0.0, 0.03)]
+    parts = [
+        _disc("round-table", 0, 0, r, h - 0.04, h),
+        _disc("round-table-leg", 0, 0, 0.05, 0.03, h - 0.04, 8),
+        _disc("round-table-leg", 0, 0, 0.25, 0.0, 0.03),
+    ]
     n = int(rng.integers(2, 5))
     start = rng.uniform(0, 2 * math.pi)
     for k in range(n):
@@ -247,19 +284,33 @@ def _round_table(rng):
 
 
 def _sofa(w, d, kind="sofa") -> list[_Part]:
-    return [_box(kind, 0, 0.1, w, d - 0.2, 0.0, 0.45), _box(kind, 0, -d / 2 + 0.1, w, 0.2, 0.0, 0.85)]
+    return [
+        _box(kind, 0, 0.1, w, d - 0.2, 0.0, 0.45),
+        _box(kind, 0, -d / 2 + 0.1, w, 0.2, 0.0, 0.85),
+    ]
 
 
 def _sofa_group(rng):
     w, d = rng.uniform(1.6, 2.2), rng.uniform(0.85, 0.95)
     parts = _sofa(w, d)
     tw, td = rng.uniform(0.8, 1.2), rng.uniform(0.45, 0.6)
-    parts += [_Part(p.kind.replace("table", "coffee-table"), p.polygon + [0, d / 2 + 0.45 + td / 2],
-                    p.z0, p.z1) for p in _table(rng, tw, td, 0.42)]
+    parts += [
+        _Part(
+            p.kind.replace("table", "coffee-table"),
+            p.polygon + [0, d / 2 + 0.45 + td / 2],
+            p.z0,
+            p.z1,
+        )
+        for p in _table(rng, tw, td, 0.42)
+    ]
     if rng.random() < 0.6:
         side = 1 if rng.random() < 0.5 else -1
-        arm = _placed(_sofa(0.8, 0.8, "armchair"), side * (w / 2 + 0.55), d / 2 + 0.45 + td / 2,
-                      side * math.pi / 2)
+        arm = _placed(
+            _sofa(0.8, 0.8, "armchair"),
+            side * (w / 2 + 0.55),
+            d / 2 + 0.45 + td / 2,
+            side * math.pi / 2,
+        )
         parts += arm
     return parts, ("free-standing", "legs")
 
@@ -276,14 +327,19 @@ def _counter(rng):
 
 def _bed(rng):
     w, d = rng.uniform(1.4, 1.8), rng.uniform(1.95, 2.1)
-    parts = [_box("bed", 0, 0.04, w, d - 0.08, 0.0, 0.55), _box("bed", 0, -d / 2 + 0.04, w, 0.08, 0.0, 1.0)]
+    parts = [
+        _box("bed", 0, 0.04, w, d - 0.08, 0.0, 0.55),
+        _box("bed", 0, -d / 2 + 0.04, w, 0.08, 0.0, 1.0),
+    ]
     return parts, ("free-standing",)
 
 
 def _plant(rng):
     pot = rng.uniform(0.15, 0.22)
-    return [_disc("plant", 0, 0, pot, 0.0, 0.4, 12),
-            _disc("plant", 0, 0, rng.uniform(0.3, 0.45), 0.45, rng.uniform(1.0, 1.6), 10)], ("round",)
+    return [
+        _disc("plant", 0, 0, pot, 0.0, 0.4, 12),
+        _disc("plant", 0, 0, rng.uniform(0.3, 0.45), 0.45, rng.uniform(1.0, 1.6), 10),
+    ], ("round",)
 
 
 def _clutter(rng):
@@ -292,10 +348,22 @@ def _clutter(rng):
     for _ in range(int(rng.integers(1, 4))):
         x, y = rng.uniform(-0.35, 0.35, 2)
         if rng.random() < 0.5:
-            parts.append(_box("clutter", x, y, rng.uniform(0.2, 0.5), rng.uniform(0.2, 0.5), 0.0,
-                              rng.uniform(0.1, 0.6), rng.uniform(0, math.pi)))
+            parts.append(
+                _box(
+                    "clutter",
+                    x,
+                    y,
+                    rng.uniform(0.2, 0.5),
+                    rng.uniform(0.2, 0.5),
+                    0.0,
+                    rng.uniform(0.1, 0.6),
+                    rng.uniform(0, math.pi),
+                )
+            )
         else:
-            parts.append(_disc("clutter", x, y, rng.uniform(0.1, 0.22), 0.0, rng.uniform(0.3, 0.9), 12))
+            parts.append(
+                _disc("clutter", x, y, rng.uniform(0.1, 0.22), 0.0, rng.uniform(0.3, 0.9), 12)
+            )
     round_ = any(len(p.polygon) > 4 for p in parts)
     return parts, ("clutter", "round") if round_ else ("clutter",)
 
@@ -309,11 +377,14 @@ def _pillar_parts(rng, height):
 
 def _against_wall_piece(kind):
     def build(rng):
-        w, d, h = {"shelf": ((0.6, 1.2), (0.3, 0.45), (1.8, 2.2)),
-                   "wardrobe": ((0.9, 1.8), (0.55, 0.65), (1.9, 2.2)),
-                   "cabinet": ((0.6, 1.6), (0.4, 0.6), (0.4, 0.9)),
-                   "kitchen-counter": ((1.8, 3.0), (0.6, 0.62), (0.88, 0.92))}[kind]
+        w, d, h = {
+            "shelf": ((0.6, 1.2), (0.3, 0.45), (1.8, 2.2)),
+            "wardrobe": ((0.9, 1.8), (0.55, 0.65), (1.9, 2.2)),
+            "cabinet": ((0.6, 1.6), (0.4, 0.6), (0.4, 0.9)),
+            "kitchen-counter": ((1.8, 3.0), (0.6, 0.62), (0.88, 0.92)),
+        }[kind]
         return [_box(kind, 0, 0, rng.uniform(*w), rng.uniform(*d), 0.0, rng.uniform(*h))], ()
+
     return build
 
 
@@ -341,16 +412,32 @@ def _cubicle_pod(rng, desks_across: int, w: float, d: float, panel: float):
     return parts
 
 
-FREE_STANDING = {"dining-set": _dining_set, "round-table": _round_table, "sofa-group": _sofa_group,
-                 "island": _island, "counter": _counter, "plant": _plant}
-AGAINST_WALL = {"shelf": _against_wall_piece("shelf"), "wardrobe": _against_wall_piece("wardrobe"),
-                "cabinet": _against_wall_piece("cabinet"),
-                "kitchen-counter": _against_wall_piece("kitchen-counter"), "desk": _desk,
-                "bed": _bed}
+FREE_STANDING = {
+    "dining-set": _dining_set,
+    "round-table": _round_table,
+    "sofa-group": _sofa_group,
+    "island": _island,
+    "counter": _counter,
+    "plant": _plant,
+}
+AGAINST_WALL = {
+    "shelf": _against_wall_piece("shelf"),
+    "wardrobe": _against_wall_piece("wardrobe"),
+    "cabinet": _against_wall_piece("cabinet"),
+    "kitchen-counter": _against_wall_piece("kitchen-counter"),
+    "desk": _desk,
+    "bed": _bed,
+}
 # What each kind of space tries: (piece, weight); the number of tries grows with its area.
 MENUS = {
-    "living": (("sofa-group", 3), ("round-table", 1), ("shelf", 2), ("cabinet", 1), ("plant", 2),
-               ("dining-set", 1)),
+    "living": (
+        ("sofa-group", 3),
+        ("round-table", 1),
+        ("shelf", 2),
+        ("cabinet", 1),
+        ("plant", 2),
+        ("dining-set", 1),
+    ),
     "kitchen": (("island", 3), ("dining-set", 2), ("kitchen-counter", 3), ("plant", 1)),
     "bedroom": (("bed", 4), ("wardrobe", 2), ("cabinet", 1), ("desk", 1), ("plant", 1)),
     "office": (("desk", 4), ("shelf", 2), ("cabinet", 1), ("round-table", 1), ("plant", 1)),
@@ -373,8 +460,10 @@ class _PlanRaster:
 
     def __init__(self, x0: float, y0: float, x1: float, y1: float):
         self.origin = np.array([x0, y0])
-        self.shape = (int(math.ceil((y1 - y0) / PLAN_RESOLUTION)),
-                      int(math.ceil((x1 - x0) / PLAN_RESOLUTION)))
+        self.shape = (
+            int(math.ceil((y1 - y0) / PLAN_RESOLUTION)),
+            int(math.ceil((x1 - x0) / PLAN_RESOLUTION)),
+        )
         self.blocked = np.zeros(self.shape, dtype=bool)
         self.keepout = np.zeros(self.shape, dtype=bool)
 
@@ -428,7 +517,7 @@ class _PlanRaster:
         pc0, pc1 = max(wc0 - pad, 0), min(wc1 + pad, w)
         piece = np.zeros((pr1 - pr0, pc1 - pc0), dtype=bool)
         for rs, cs, inside in masks:
-            piece[rs.start - pr0:rs.stop - pr0, cs.start - pc0:cs.stop - pc0] |= inside
+            piece[rs.start - pr0 : rs.stop - pr0, cs.start - pc0 : cs.stop - pc0] |= inside
         if not piece.any():
             return False
         before = self.blocked[pr0:pr1, pc0:pc1]
@@ -456,11 +545,11 @@ class _PlanRaster:
 @dataclass
 class _Draft:
     size: tuple[float, float]
-    walls: list          # Rect
-    openings: list       # Opening
-    spaces: list         # (kind, Rect)
+    walls: list  # Rect
+    openings: list  # Opening
+    spaces: list  # (kind, Rect)
     traits: set
-    extra_solids: list   # Solid (cores, chamfers) that are not wall Rects
+    extra_solids: list  # Solid (cores, chamfers) that are not wall Rects
 
 
 def _mm(v: float) -> float:
@@ -486,8 +575,9 @@ def _cut_run(run: Rect, gaps) -> list[Rect]:
     for g0, g1 in sorted(gaps) + [(hi, hi)]:
         g0, g1 = min(max(g0, lo), hi), max(min(g1, hi), lo)
         if g0 - start > 1e-6:
-            pieces.append(Rect(start, run.y0, g0, run.y1) if along_x
-                          else Rect(run.x0, start, run.x1, g0))
+            pieces.append(
+                Rect(start, run.y0, g0, run.y1) if along_x else Rect(run.x0, start, run.x1, g0)
+            )
         start = max(start, g1)
     return pieces
 
@@ -511,8 +601,12 @@ def _band_building(rng, width: float, bands) -> _Draft:
         spans.append((_mm(y), _mm(y + depth), kind, sides))
         y += depth + t
     size = (_mm(width), _mm(y))
-    walls = [Rect(0.0, 0.0, size[0], t), Rect(0.0, _mm(size[1] - t), size[0], size[1]),
-             Rect(0.0, t, t, _mm(size[1] - t)), Rect(_mm(size[0] - t), t, size[0], _mm(size[1] - t))]
+    walls = [
+        Rect(0.0, 0.0, size[0], t),
+        Rect(0.0, _mm(size[1] - t), size[0], size[1]),
+        Rect(0.0, t, t, _mm(size[1] - t)),
+        Rect(_mm(size[0] - t), t, size[0], _mm(size[1] - t)),
+    ]
     spaces, by_band = [], []
     for y0, y1, kind, sides in spans:
         if sides is None:
@@ -528,8 +622,9 @@ def _band_building(rng, width: float, bands) -> _Draft:
     return _Draft(size, walls, [], spaces, set(), []), spans, by_band
 
 
-def _band_wall_with_doors(rng, draft: _Draft, y_lo: float, y_hi: float, spans,
-                          *, wide: bool = False, remove: bool = False) -> None:
+def _band_wall_with_doors(
+    rng, draft: _Draft, y_lo: float, y_hi: float, spans, *, wide: bool = False, remove: bool = False
+) -> None:
     """The wall between two bands (y_lo..y_hi) with one doorway (or wide opening) in each
     (x0, x1) span, or no wall at all (``remove``: one open plan)."""
     t = WALL_THICKNESS
@@ -548,8 +643,9 @@ def _band_wall_with_doors(rng, draft: _Draft, y_lo: float, y_hi: float, spans,
             gap = _door_gap(rng, x0, x1, DOOR_WIDTH[0])
         if gap is not None:
             gaps.append(gap)
-            draft.openings.append(Opening(((gap[0] + gap[1]) / 2, (y_lo + y_hi) / 2),
-                                          gap[1] - gap[0], True, wide))
+            draft.openings.append(
+                Opening(((gap[0] + gap[1]) / 2, (y_lo + y_hi) / 2), gap[1] - gap[0], True, wide)
+            )
     draft.walls += _cut_run(run, gaps)
 
 
@@ -566,14 +662,25 @@ def _office_draft(rng) -> _Draft:
     draft.traits.add("office-rows")
     _band_wall_with_doors(rng, draft, spans[0][1], spans[1][0], _x_spans(by_band[0]))
     if far[1] == "open-office":
-        _band_wall_with_doors(rng, draft, spans[1][1], spans[2][0], _segments(rng, draft.size[0]),
-                              wide=True, remove=rng.random() < 0.4)
+        _band_wall_with_doors(
+            rng,
+            draft,
+            spans[1][1],
+            spans[2][0],
+            _segments(rng, draft.size[0]),
+            wide=True,
+            remove=rng.random() < 0.4,
+        )
         draft.traits.add("open-plan")
     else:
         _band_wall_with_doors(rng, draft, spans[1][1], spans[2][0], _x_spans(by_band[2]))
     # some offices become meeting rooms
-    draft.spaces = [("meeting", r) if k == "office" and r.x_size * r.y_size > 13 and rng.random() < 0.5
-                    else (k, r) for k, r in draft.spaces]
+    draft.spaces = [
+        ("meeting", r)
+        if k == "office" and r.x_size * r.y_size > 13 and rng.random() < 0.5
+        else (k, r)
+        for k, r in draft.spaces
+    ]
     return draft
 
 
@@ -598,8 +705,9 @@ def _hall_draft(rng) -> _Draft:
     draft, spans, by_band = _band_building(rng, width, bands)
     draft.traits.add("hall")
     if side:
-        _band_wall_with_doors(rng, draft, spans[0][1], spans[1][0], _x_spans(by_band[1]),
-                              wide=rng.random() < 0.3)
+        _band_wall_with_doors(
+            rng, draft, spans[0][1], spans[1][0], _x_spans(by_band[1]), wide=rng.random() < 0.3
+        )
     hall_rect = draft.spaces[0][1]
     if rng.random() < 0.5:
         # a solid core in a lower corner: the hall becomes L-shaped
@@ -646,8 +754,12 @@ def _apartment_draft(rng) -> _Draft:
         spaces.append(("corridor", base.corridor))
     traits = set()
     # wide openings between neighbouring rooms: open plan, L- and T-shaped spaces
-    pairs = [(i, j, w) for i in range(len(rooms)) for j in range(i + 1, len(rooms))
-             if (w := _shared_wall(rooms[i], rooms[j])) is not None and max(w.x_size, w.y_size) >= 1.9]
+    pairs = [
+        (i, j, w)
+        for i in range(len(rooms))
+        for j in range(i + 1, len(rooms))
+        if (w := _shared_wall(rooms[i], rooms[j])) is not None and max(w.x_size, w.y_size) >= 1.9
+    ]
     if pairs:
         for k in rng.permutation(len(pairs))[: int(rng.integers(1, 3))]:
             i, j, wall = pairs[int(k)]
@@ -660,13 +772,19 @@ def _apartment_draft(rng) -> _Draft:
             for piece in walls:
                 # a piece of this wall: the same cross-section, overlapping the gap
                 if along_x:
-                    mine = (abs(piece.y0 - wall.y0) < 1e-6 and abs(piece.y1 - wall.y1) < 1e-6
-                            and piece.x_size > piece.y_size
-                            and min(piece.x1, gap[1]) > max(piece.x0, gap[0]))
+                    mine = (
+                        abs(piece.y0 - wall.y0) < 1e-6
+                        and abs(piece.y1 - wall.y1) < 1e-6
+                        and piece.x_size > piece.y_size
+                        and min(piece.x1, gap[1]) > max(piece.x0, gap[0])
+                    )
                 else:
-                    mine = (abs(piece.x0 - wall.x0) < 1e-6 and abs(piece.x1 - wall.x1) < 1e-6
-                            and piece.y_size > piece.x_size
-                            and min(piece.y1, gap[1]) > max(piece.y0, gap[0]))
+                    mine = (
+                        abs(piece.x0 - wall.x0) < 1e-6
+                        and abs(piece.x1 - wall.x1) < 1e-6
+                        and piece.y_size > piece.x_size
+                        and min(piece.y1, gap[1]) > max(piece.y0, gap[0])
+                    )
                 cut += _cut_run(piece, [gap]) if mine else [piece]
             walls = cut
             mid = (gap[0] + gap[1]) / 2
@@ -675,8 +793,11 @@ def _apartment_draft(rng) -> _Draft:
             traits.add("open-plan")
             a, b = rooms[i], rooms[j]
             # the union is a rectangle only when both rooms span the same stretch of the wall
-            same = ((abs(a.x0 - b.x0) < 0.2 and abs(a.x1 - b.x1) < 0.2) if along_x
-                    else (abs(a.y0 - b.y0) < 0.2 and abs(a.y1 - b.y1) < 0.2))
+            same = (
+                (abs(a.x0 - b.x0) < 0.2 and abs(a.x1 - b.x1) < 0.2)
+                if along_x
+                else (abs(a.y0 - b.y0) < 0.2 and abs(a.y1 - b.y1) < 0.2)
+            )
             if not same:
                 traits.add("l-shape")
     return _Draft(base.size, walls, openings, spaces, traits, [])
@@ -733,11 +854,15 @@ def _place_group(rng, raster: _PlanRaster, room: Rect, parts, against_wall: bool
             # the group's centre is at its frame origin shifted by the extent's centre along x
             placed = _placed(parts, cx, cy, yaw)
             shift = np.array([-(x0 + x1) / 2, 0.0]) @ np.array(
-                [[math.cos(yaw), math.sin(yaw)], [-math.sin(yaw), math.cos(yaw)]])
+                [[math.cos(yaw), math.sin(yaw)], [-math.sin(yaw), math.cos(yaw)]]
+            )
             placed = [_Part(p.kind, p.polygon + shift, p.z0, p.z1) for p in placed]
         else:
-            yaw = rng.uniform(0, 2 * math.pi) if rng.random() < 0.6 else \
-                int(rng.integers(4)) * math.pi / 2
+            yaw = (
+                rng.uniform(0, 2 * math.pi)
+                if rng.random() < 0.6
+                else int(rng.integers(4)) * math.pi / 2
+            )
             cx = rng.uniform(room.x0 + 0.3, room.x1 - 0.3)
             cy = rng.uniform(room.y0 + 0.3, room.y1 - 0.3)
             placed = _placed(parts, cx, cy, yaw)
@@ -836,31 +961,40 @@ def _slam_state(rng, draft: _Draft) -> tuple[np.ndarray, set]:
         area = room.x_size * room.y_size
         for _ in range(int(rng.integers(1, 4)) + int(area / SLAM_AREA_PER_TRACE)):
             what = rng.random()
-            cx, cy = rng.uniform(room.x0 + 0.4, room.x1 - 0.4), rng.uniform(room.y0 + 0.4, room.y1 - 0.4)
+            cx, cy = (
+                rng.uniform(room.x0 + 0.4, room.x1 - 0.4),
+                rng.uniform(room.y0 + 0.4, room.y1 - 0.4),
+            )
             yaw = rng.uniform(0, math.pi)
-            if what < 0.3:       # a table and its chairs: leg dots
+            if what < 0.3:  # a table and its chairs: leg dots
                 w, d = rng.uniform(0.8, 1.8), rng.uniform(0.6, 1.0)
                 legs = [[sx * w / 2, sy * d / 2] for sx in (-1, 1) for sy in (-1, 1)]
                 for k in range(int(rng.integers(0, 5))):
                     side = 1 if k % 2 else -1
                     x = rng.uniform(-w / 2, w / 2)
-                    legs += [[x + lx, side * (d / 2 + 0.25) + ly]
-                             for lx in (-0.2, 0.2) for ly in (-0.2, 0.2)]
-                polys = [_rect_polygon(*(np.array([cx, cy]) + _rot(yaw) @ leg), 0.06, 0.06, yaw)
-                         for leg in legs]
+                    legs += [
+                        [x + lx, side * (d / 2 + 0.25) + ly]
+                        for lx in (-0.2, 0.2)
+                        for ly in (-0.2, 0.2)
+                    ]
+                polys = [
+                    _rect_polygon(*(np.array([cx, cy]) + _rot(yaw) @ leg), 0.06, 0.06, yaw)
+                    for leg in legs
+                ]
                 if raster.try_place(polys, gap=0.0, respect_keepout=True):
                     traits.add("streaks")
-            elif what < 0.45:    # a speck of clutter
+            elif what < 0.45:  # a speck of clutter
                 if raster.try_place([_circle_polygon(cx, cy, rng.uniform(0.05, 0.2), 8)], gap=0.0):
                     traits.add("streaks")
-            elif what < 0.75:    # a thin occupied streak
+            elif what < 0.75:  # a thin occupied streak
                 length = rng.uniform(0.5, 2.5)
                 if raster.try_place([_rect_polygon(cx, cy, length, 0.05, yaw)], gap=0.0):
                     traits.add("streaks")
-            else:                # an unknown blob (behind furniture, glass, clutter)
+            else:  # an unknown blob (behind furniture, glass, clutter)
                 r = rng.uniform(0.25, 0.7)
-                blob = (_circle_polygon(0.0, 0.0, r, 10) * [1.0, rng.uniform(0.5, 1.0)]) @ \
-                    _rot(yaw).T + [cx, cy]
+                blob = (_circle_polygon(0.0, 0.0, r, 10) * [1.0, rng.uniform(0.5, 1.0)]) @ _rot(
+                    yaw
+                ).T + [cx, cy]
                 if raster.try_place([blob], gap=0.0):
                     traits.add("unknown")
                     rs_, cs_, in_ = raster.mask(blob)
@@ -885,7 +1019,9 @@ def _slam_state(rng, draft: _Draft) -> tuple[np.ndarray, set]:
     for depth, speck_share in ((3, SLAM_SPECKS), (1, 0.0)):  # milder when the first cuts off
         near_wall = ndimage.binary_dilation(walls, iterations=depth) & (state == FREE)
         band = ndimage.binary_dilation(walls, iterations=10) & (state == FREE)
-        grow = ((near_wall & (field > field.mean())) | (band & (specks < speck_share))) & ~door_zones
+        grow = (
+            (near_wall & (field > field.mean())) | (band & (specks < speck_share))
+        ) & ~door_zones
         trial = state.copy()
         trial[grow] = OCCUPIED
         if _large_parts(raster, trial != FREE) <= parts_before:
@@ -901,9 +1037,16 @@ def _slam_state(rng, draft: _Draft) -> tuple[np.ndarray, set]:
         lo, hi = (wall.x0, wall.x1) if along_x else (wall.y0, wall.y1)
         a = rng.uniform(lo + 0.2, hi - 0.5)
         b = a + rng.uniform(0.1, 0.3)
-        outer = (wall.y0 <= 0 or wall.y1 >= draft.size[1]) if along_x else \
-            (wall.x0 <= 0 or wall.x1 >= draft.size[0])
-        gap = Rect(a, wall.y0 - 0.05, b, wall.y1 + 0.05) if along_x else Rect(wall.x0 - 0.05, a, wall.x1 + 0.05, b)
+        outer = (
+            (wall.y0 <= 0 or wall.y1 >= draft.size[1])
+            if along_x
+            else (wall.x0 <= 0 or wall.x1 >= draft.size[0])
+        )
+        gap = (
+            Rect(a, wall.y0 - 0.05, b, wall.y1 + 0.05)
+            if along_x
+            else Rect(wall.x0 - 0.05, a, wall.x1 + 0.05, b)
+        )
         m_ = raster.mask(_rect_to_polygon(gap))
         if m_ is None:
             continue
@@ -912,8 +1055,11 @@ def _slam_state(rng, draft: _Draft) -> tuple[np.ndarray, set]:
         traits.add("gaps")
         if outer:
             c = np.array(gap.center)
-            outward = np.array([0.0, -1.0 if wall.y0 <= 0 else 1.0]) if along_x else \
-                np.array([-1.0 if wall.x0 <= 0 else 1.0, 0.0])
+            outward = (
+                np.array([0.0, -1.0 if wall.y0 <= 0 else 1.0])
+                if along_x
+                else np.array([-1.0 if wall.x0 <= 0 else 1.0, 0.0])
+            )
             for _ in range(int(rng.integers(2, 6))):
                 ang = math.atan2(outward[1], outward[0]) + rng.uniform(-0.6, 0.6)
                 length = rng.uniform(0.5, SLAM_MARGIN * 0.95)
@@ -930,7 +1076,7 @@ def _large_parts(raster: _PlanRaster, blocked: np.ndarray) -> int:
     from scipy import ndimage
 
     labels, n = ndimage.label(raster.robot_space(blocked))
-    sizes = np.bincount(labels.ravel())[1:] * PLAN_RESOLUTION ** 2
+    sizes = np.bincount(labels.ravel())[1:] * PLAN_RESOLUTION**2
     return int((sizes >= RAGGED_MIN_PART).sum())
 
 
@@ -962,10 +1108,14 @@ def procedural_v2_plan(seed: int) -> PlanV2:
     base = family
     if family == "slam":
         base = SLAM_BASES[int(pick.choice(len(SLAM_BASES), p=SLAM_BASE_WEIGHTS))]
-    draft = {"apartment": _apartment_draft, "office": _office_draft, "hall": _hall_draft}[base](pick)
+    draft = {"apartment": _apartment_draft, "office": _office_draft, "hall": _hall_draft}[base](
+        pick
+    )
     height = _mm(pick.uniform(*HALL_WALL_HEIGHT)) if base == "hall" else WALL_HEIGHT
     turn_rng = np.random.default_rng(turn_ss)
-    turn = float(turn_rng.uniform(0.0, math.pi / 2)) if turn_rng.random() < TURN_PROBABILITY else 0.0
+    turn = (
+        float(turn_rng.uniform(0.0, math.pi / 2)) if turn_rng.random() < TURN_PROBABILITY else 0.0
+    )
 
     solids: list[Solid] = []
     state = None
@@ -981,14 +1131,26 @@ def procedural_v2_plan(seed: int) -> PlanV2:
         rng = np.random.default_rng(furniture_ss)
         _chamfers(rng, draft, raster, height)
         _furnish(rng, draft, raster, solids, height)
-        solids = [Solid("wall", _as_tuple(_rect_to_polygon(w)), 0.0, height) for w in draft.walls] \
-            + draft.extra_solids + solids
+        solids = (
+            [Solid("wall", _as_tuple(_rect_to_polygon(w)), 0.0, height) for w in draft.walls]
+            + draft.extra_solids
+            + solids
+        )
         traits = set(draft.traits)
     if turn:
         traits.add("turned")
-    return PlanV2(seed=int(seed), family=family, size=draft.size, wall_height=height, turn=turn,
-                  spaces=tuple(draft.spaces), openings=tuple(draft.openings), solids=tuple(solids),
-                  traits=tuple(t for t in TRAITS if t in traits), state=state)
+    return PlanV2(
+        seed=int(seed),
+        family=family,
+        size=draft.size,
+        wall_height=height,
+        turn=turn,
+        spaces=tuple(draft.spaces),
+        openings=tuple(draft.openings),
+        solids=tuple(solids),
+        traits=tuple(t for t in TRAITS if t in traits),
+        state=state,
+    )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -999,8 +1161,9 @@ def prism_mesh(polygon: np.ndarray, z0: float, z1: float) -> tuple[np.ndarray, n
     """A closed prism over a convex counter-clockwise polygon [K, 2], outward normals."""
     p = np.asarray(polygon, dtype=np.float64)
     k = len(p)
-    vertices = np.concatenate([np.column_stack([p, np.full(k, z0)]),
-                               np.column_stack([p, np.full(k, z1)])])
+    vertices = np.concatenate(
+        [np.column_stack([p, np.full(k, z0)]), np.column_stack([p, np.full(k, z1)])]
+    )
     i = np.arange(1, k - 1)
     bottom = np.column_stack([np.zeros(k - 2, int), i + 1, i])
     top = np.column_stack([np.full(k - 2, k), k + i, k + i + 1])
@@ -1024,8 +1187,9 @@ def plan_mesh(plan: PlanV2) -> tuple[np.ndarray, np.ndarray]:
 
         m = SLAM_MARGIN
         image = plan.state[::-1]  # image row 0 is the top of the map
-        v, f = occupancy_mesh(image, PLAN_RESOLUTION, lambda xy: plan.to_world(xy - m),
-                              plan.wall_height)
+        v, f = occupancy_mesh(
+            image, PLAN_RESOLUTION, lambda xy: plan.to_world(xy - m), plan.wall_height
+        )
         parts.append((v, f))
         h, w = image.shape
         corners = plan.to_world(np.array([[0, 0], [w, 0], [w, h], [0, h]]) * PLAN_RESOLUTION - m)
@@ -1051,6 +1215,13 @@ def plan_mesh(plan: PlanV2) -> tuple[np.ndarray, np.ndarray]:
 def procedural_v2_scene(seed: int) -> Scene:
     """Building ``seed`` of generator v2 as a Scene (floor at z = 0, with its ceiling)."""
     vertices, faces = plan_mesh(procedural_v2_plan(seed))
-    return Scene(vertices, faces, floor_height=0.0, scene_id=f"procedural-v2-{seed}",
-                 source=f"procedural-v2:{seed}", sha256=mesh_digest(vertices, faces),
-                 kind="procedural", source_files=())
+    return Scene(
+        vertices,
+        faces,
+        floor_height=0.0,
+        scene_id=f"procedural-v2-{seed}",
+        source=f"procedural-v2:{seed}",
+        sha256=mesh_digest(vertices, faces),
+        kind="procedural",
+        source_files=(),
+    )

@@ -39,8 +39,17 @@ from ..errors import SceneError, did_you_mean
 from ..spec import DEFAULT_SPEC
 from .scene import Scene, files_digest
 
-__all__ = ["RosMap", "read_ros_map", "map_mesh", "occupancy_mesh", "load_ros_map", "FREE", "OCCUPIED", "UNKNOWN",
-           "MODES"]
+__all__ = [
+    "RosMap",
+    "read_ros_map",
+    "map_mesh",
+    "occupancy_mesh",
+    "load_ros_map",
+    "FREE",
+    "OCCUPIED",
+    "UNKNOWN",
+    "MODES",
+]
 
 FREE = 0
 OCCUPIED = 1
@@ -107,12 +116,14 @@ class RosMap:
         rows = np.asarray(rows, dtype=np.float64)
         cols = np.asarray(cols, dtype=np.float64)
         h = self.state.shape[0]
-        xy = np.stack([(cols + 0.5) * self.resolution,
-                       (h - 1 - rows + 0.5) * self.resolution], axis=-1)
+        xy = np.stack(
+            [(cols + 0.5) * self.resolution, (h - 1 - rows + 0.5) * self.resolution], axis=-1
+        )
         return self.map_to_world(xy)
 
 
 # --------------------------------------------------------------------------- reading
+
 
 def _number(data: dict, key: str, source: str, name: str) -> float:
     value = data[key]
@@ -142,14 +153,20 @@ def _parse_yaml(path: Path, source: str) -> dict:
         detail = " ".join(str(exc).split())
         raise SceneError(source, f"the map YAML {name!r} is malformed: {detail[:300]}") from None
     if not isinstance(data, dict):
-        raise SceneError(source, f"the map YAML {name!r} is not a mapping of keys to values "
-                         f"(got {type(data).__name__}); expected image, resolution, origin, "
-                         "negate, occupied_thresh, free_thresh")
+        raise SceneError(
+            source,
+            f"the map YAML {name!r} is not a mapping of keys to values "
+            f"(got {type(data).__name__}); expected image, resolution, origin, "
+            "negate, occupied_thresh, free_thresh",
+        )
     for key in REQUIRED:
         if key not in data:
             hint = did_you_mean(key, [str(k) for k in data])
-            raise SceneError(source, f"the map YAML {name!r} has no {key!r} key (required: "
-                             f"{', '.join(REQUIRED)}).{hint}")
+            raise SceneError(
+                source,
+                f"the map YAML {name!r} has no {key!r} key (required: "
+                f"{', '.join(REQUIRED)}).{hint}",
+            )
     return data
 
 
@@ -172,8 +189,9 @@ def _read_pixels(image: Path, source: str, yaml_name: str):
                 mode = "RGB"
             arr = np.asarray(im)
     except (UnidentifiedImageError, OSError, ValueError, SyntaxError) as exc:
-        raise SceneError(source, f"cannot read the map image {image.name!r} named in "
-                         f"{yaml_name!r}: {exc}") from None
+        raise SceneError(
+            source, f"cannot read the map image {image.name!r} named in {yaml_name!r}: {exc}"
+        ) from None
     if mode.startswith("I") or mode == "F":
         arr = arr.astype(np.float64)
         if mode != "F" and arr.max(initial=0) > 255:
@@ -189,9 +207,15 @@ def _read_pixels(image: Path, source: str, yaml_name: str):
     return value, opaque
 
 
-def classify(value: np.ndarray, *, negate: bool = False, occupied_thresh: float = 0.65,
-             free_thresh: float = 0.196, mode: str = "trinary",
-             opaque: np.ndarray | None = None) -> np.ndarray:
+def classify(
+    value: np.ndarray,
+    *,
+    negate: bool = False,
+    occupied_thresh: float = 0.65,
+    free_thresh: float = 0.196,
+    mode: str = "trinary",
+    opaque: np.ndarray | None = None,
+) -> np.ndarray:
     """int8 states (0 free, 1 occupied, -1 unknown) of pixel values 0..255 by map_server's rules."""
     value = np.asarray(value, dtype=np.float64)
     state = np.full(value.shape, UNKNOWN, dtype=np.int8)
@@ -226,15 +250,20 @@ def read_ros_map(path) -> RosMap:
 
     resolution = _number(data, "resolution", source, name)
     if resolution <= 0:
-        raise SceneError(source, f"{name}: resolution must be > 0 (m per pixel), got "
-                         f"{data['resolution']!r}")
+        raise SceneError(
+            source, f"{name}: resolution must be > 0 (m per pixel), got {data['resolution']!r}"
+        )
 
     origin = data["origin"]
-    if (not isinstance(origin, (list, tuple)) or len(origin) != 3
-            or any(isinstance(o, bool) or not isinstance(o, (int, float)) for o in origin)
-            or not all(math.isfinite(float(o)) for o in origin)):
-        raise SceneError(source, f"{name}: origin must be [x, y, yaw] (three numbers), got "
-                         f"{origin!r}")
+    if (
+        not isinstance(origin, (list, tuple))
+        or len(origin) != 3
+        or any(isinstance(o, bool) or not isinstance(o, (int, float)) for o in origin)
+        or not all(math.isfinite(float(o)) for o in origin)
+    ):
+        raise SceneError(
+            source, f"{name}: origin must be [x, y, yaw] (three numbers), got {origin!r}"
+        )
     origin = tuple(float(o) for o in origin)
 
     params = dict(DEFAULTS)
@@ -250,37 +279,63 @@ def read_ros_map(path) -> RosMap:
             raise SceneError(source, f"{name}: {key} must be in [0, 1], got {params[key]!r}")
     occ_t, free_t = params["occupied_thresh"], params["free_thresh"]
     if free_t > occ_t:
-        raise SceneError(source, f"{name}: free_thresh ({free_t:g}) must not exceed "
-                         f"occupied_thresh ({occ_t:g})")
+        raise SceneError(
+            source, f"{name}: free_thresh ({free_t:g}) must not exceed occupied_thresh ({occ_t:g})"
+        )
     mode = str(params["mode"]).strip().lower()
     if mode not in MODES:
-        raise SceneError(source, f"{name}: unknown mode {params['mode']!r}; use one of "
-                         f"{', '.join(MODES)}." + did_you_mean(mode, MODES))
+        raise SceneError(
+            source,
+            f"{name}: unknown mode {params['mode']!r}; use one of "
+            f"{', '.join(MODES)}." + did_you_mean(mode, MODES),
+        )
 
     if not image.exists():
-        raise SceneError(source, f"the map image {str(image_value)!r} named in {name!r} was "
-                         f"not found (looked for {image})")
+        raise SceneError(
+            source,
+            f"the map image {str(image_value)!r} named in {name!r} was "
+            f"not found (looked for {image})",
+        )
     if not image.is_file():
-        raise SceneError(source, f"the map image {str(image_value)!r} named in {name!r} is "
-                         "not a file")
+        raise SceneError(
+            source, f"the map image {str(image_value)!r} named in {name!r} is not a file"
+        )
     value, opaque = _read_pixels(image, source, name)
     if value.size == 0:
         raise SceneError(source, f"the map image {image.name!r} named in {name!r} is empty")
-    state = classify(value, negate=bool(negate), occupied_thresh=occ_t, free_thresh=free_t,
-                     mode=mode, opaque=opaque)
+    state = classify(
+        value,
+        negate=bool(negate),
+        occupied_thresh=occ_t,
+        free_thresh=free_t,
+        mode=mode,
+        opaque=opaque,
+    )
     if not (state == FREE).any():
         n_occ = int((state == OCCUPIED).sum())
         n_unk = int((state == UNKNOWN).sum())
-        raise SceneError(source, f"{name}: no free cells at free_thresh={free_t:g} "
-                         f"(occupied_thresh={occ_t:g}, negate={negate}, mode={mode}; "
-                         f"{n_occ} occupied, {n_unk} unknown of {state.size}); check "
-                         "negate/thresholds")
-    return RosMap(state=state, resolution=resolution, origin=origin, image=image,
-                  yaml_path=path, mode=mode, negate=bool(negate), occupied_thresh=occ_t,
-                  free_thresh=free_t)
+        raise SceneError(
+            source,
+            f"{name}: no free cells at free_thresh={free_t:g} "
+            f"(occupied_thresh={occ_t:g}, negate={negate}, mode={mode}; "
+            f"{n_occ} occupied, {n_unk} unknown of {state.size}); check "
+            "negate/thresholds",
+        )
+    return RosMap(
+        state=state,
+        resolution=resolution,
+        origin=origin,
+        image=image,
+        yaml_path=path,
+        mode=mode,
+        negate=bool(negate),
+        occupied_thresh=occ_t,
+        free_thresh=free_t,
+    )
 
 
 # --------------------------------------------------------------------------- mesh
+
 
 def _runs(mask: np.ndarray):
     """Runs of True along axis 1 of a 2D bool array: (line, start, stop) int64 arrays."""
@@ -355,28 +410,34 @@ def occupancy_mesh(state: np.ndarray, res: float, map_to_world, wall_height: flo
     # vertical grid lines x = c * res (c = 0..w): left cell col c-1, right cell col c
     left, right = pad[1:-1, :-1], pad[1:-1, 1:]
     for mask, normal_plus in ((left & ~right, True), (right & ~left, False)):
-        cols, ra, rb = _runs(mask.T)            # rows ra..rb-1 along line x = cols * res
+        cols, ra, rb = _runs(mask.T)  # rows ra..rb-1 along line x = cols * res
         if len(cols) == 0:
             continue
         x = cols * res
         y_lo, y_hi = (h - rb) * res, (h - ra) * res
         lo, hi = np.stack([x, y_lo], 1), np.stack([x, y_hi], 1)
         # +x normal: go up in y; -x normal: go down
-        quads.append(_vertical_quads(lo, hi, wall_height) if normal_plus
-                     else _vertical_quads(hi, lo, wall_height))
+        quads.append(
+            _vertical_quads(lo, hi, wall_height)
+            if normal_plus
+            else _vertical_quads(hi, lo, wall_height)
+        )
     # horizontal grid lines y = (h - r) * res (r = 0..h): upper cell row r-1, lower cell row r
     upper, lower = pad[:-1, 1:-1], pad[1:, 1:-1]
     for mask, normal_minus in ((upper & ~lower, True), (lower & ~upper, False)):
-        rows, ca, cb = _runs(mask)              # cols ca..cb-1 along line y = (h - rows) * res
+        rows, ca, cb = _runs(mask)  # cols ca..cb-1 along line y = (h - rows) * res
         if len(rows) == 0:
             continue
         y = (h - rows) * res
         xa, xb = np.stack([ca * res, y], 1), np.stack([cb * res, y], 1)
         # -y normal: go +x; +y normal: go -x
-        quads.append(_vertical_quads(xa, xb, wall_height) if normal_minus
-                     else _vertical_quads(xb, xa, wall_height))
+        quads.append(
+            _vertical_quads(xa, xb, wall_height)
+            if normal_minus
+            else _vertical_quads(xb, xa, wall_height)
+        )
 
-    q = np.concatenate(quads)                   # [K, 4, 3], map frame
+    q = np.concatenate(quads)  # [K, 4, 3], map frame
     verts = q.reshape(-1, 3)
     xy = map_to_world(verts[:, :2])
     verts = np.column_stack([xy, verts[:, 2]])
