@@ -33,11 +33,11 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from . import rewards
 from ..cache import CacheSettings
 from ..context import SceneContext
 from ..observation import FIELDS, array_form
 from ..sim import MAX_STEPS, EpisodeSim
+from . import rewards
 
 TASKS = ("inspection", "pointnav")
 _FIELD_CACHE = 256

@@ -13,8 +13,8 @@ import json
 import signal
 import threading
 import time
-from contextlib import contextmanager
 from collections import deque
+from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING
 

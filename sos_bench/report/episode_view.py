@@ -14,9 +14,9 @@ from typing import Any
 
 import numpy as np
 
+from ..context import SceneContext
 from ..episodes.schema import Episode, EpisodeSetMetadata
 from ..errors import SosBenchError, did_you_mean
-from ..context import SceneContext
 
 __all__ = [
     "EpisodeView",

@@ -11,6 +11,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..errors import SceneError, did_you_mean
+from ..spec import DEFAULT_SPEC, Spec
 from .ceilings import CEILING_MODES, DEFAULT_CEILING, CeilingOption, apply_ceiling, parse_ceiling
 from .scene import Scene
 
@@ -21,17 +22,17 @@ PROCEDURAL_V2_PREFIX = "procedural-v2:"
 PROCEDURAL_PREFIXES = (PROCEDURAL_PREFIX, PROCEDURAL_V2_PREFIX)
 
 __all__ = [
-    "Scene",
-    "load_scene",
-    "MESH_SUFFIXES",
-    "MAP_SUFFIXES",
-    "PROCEDURAL_PREFIX",
-    "PROCEDURAL_V2_PREFIX",
-    "PROCEDURAL_PREFIXES",
-    "is_procedural_source",
     "CEILING_MODES",
     "DEFAULT_CEILING",
+    "MAP_SUFFIXES",
+    "MESH_SUFFIXES",
+    "PROCEDURAL_PREFIX",
+    "PROCEDURAL_PREFIXES",
+    "PROCEDURAL_V2_PREFIX",
     "CeilingOption",
+    "Scene",
+    "is_procedural_source",
+    "load_scene",
     "parse_ceiling",
 ]
 
@@ -59,13 +60,11 @@ def load_scene(
     *,
     up: str | None = None,
     floor_height: float | None = None,
-    spec=None,
+    spec: Spec | None = None,
     ceiling: str | float | CeilingOption = DEFAULT_CEILING,
 ) -> Scene:
     """Load a SCENE argument. ``up`` ('y'|'z') and ``floor_height`` apply to mesh files only;
     ``ceiling`` ('auto' | 'none' | a height in m above the floor) to every form."""
-    from ..spec import DEFAULT_SPEC
-
     spec = spec or DEFAULT_SPEC
     arg = str(arg)
     choice = parse_ceiling(ceiling, arg)
@@ -74,7 +73,7 @@ def load_scene(
     )
 
 
-def _load_as_is(arg: str, *, up, floor_height, spec) -> Scene:
+def _load_as_is(arg: str, *, up: str | None, floor_height: float | None, spec: Spec) -> Scene:
     if arg.startswith(PROCEDURAL_PREFIX):
         from .procedural import procedural_scene
 
@@ -93,7 +92,7 @@ def _load_as_is(arg: str, *, up, floor_height, spec) -> Scene:
         from .meshes import load_mesh
 
         return load_mesh(path, up=up, floor_height=floor_height)
-    if arg.startswith("procedural") or ":" in arg and not path.exists():
+    if arg.startswith("procedural") or (":" in arg and not path.exists()):
         raise SceneError(
             arg,
             "unknown scene form; write procedural:SEED, procedural-v2:SEED, "

@@ -37,21 +37,22 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ..errors import SceneError
+from ..spec import Spec
 from .scene import Scene
 
 __all__ = [
-    "CEILING_MODES",
-    "DEFAULT_CEILING",
-    "CEILING_GAP",
     "AUTO_MIN_COVER",
+    "CEILING_GAP",
+    "CEILING_MODES",
     "COVER_SPACING",
+    "DEFAULT_CEILING",
     "CeilingOption",
-    "parse_ceiling",
-    "map_ceiling_height",
+    "apply_ceiling",
     "ceiling_cover",
     "ceiling_digest",
+    "map_ceiling_height",
+    "parse_ceiling",
     "with_ceiling",
-    "apply_ceiling",
 ]
 
 CEILING_MODES = ("auto", "none")
@@ -75,7 +76,9 @@ class CeilingOption:
         return f"{self.height:g}" if self.mode == "height" else self.mode
 
 
-def parse_ceiling(option, source: str = "--ceiling") -> CeilingOption:
+def parse_ceiling(
+    option: str | float | CeilingOption | None, source: str = "--ceiling"
+) -> CeilingOption:
     """'auto', 'none', a height (str or number, metres above the floor) or a CeilingOption."""
     if isinstance(option, CeilingOption):
         return option
@@ -101,12 +104,12 @@ def parse_ceiling(option, source: str = "--ceiling") -> CeilingOption:
     return CeilingOption("height", round(height, 3))
 
 
-def map_ceiling_height(spec) -> float:
+def map_ceiling_height(spec: Spec) -> float:
     """Height above the floor of the ceiling that ``auto`` gives a 2D-map extrusion (m)."""
     return round(spec.map_wall_height + CEILING_GAP, 3)
 
 
-def ceiling_cover(scene: Scene, spec) -> tuple[float, int]:
+def ceiling_cover(scene: Scene, spec: Spec) -> tuple[float, int]:
     """(share of the open floor with geometry above it, number of open floor points).
 
     Sample points lie on a ``COVER_SPACING`` lattice over the scene's x-y bounding box, at
@@ -164,12 +167,14 @@ def with_ceiling(scene: Scene, height: float) -> Scene:
     )
 
 
-def apply_ceiling(scene: Scene, option, spec) -> Scene:
+def apply_ceiling(scene: Scene, option: str | float | CeilingOption | None, spec: Spec) -> Scene:
     """The scene as the ``ceiling`` option makes it (see the module docstring)."""
     choice = parse_ceiling(option, scene.source)
     if choice.mode == "none":
         return scene
     if choice.mode == "height":
+        if choice.height is None:
+            raise SceneError(scene.source, "ceiling mode 'height' needs a height in metres")
         if choice.height <= spec.agent_height:
             raise SceneError(
                 scene.source,

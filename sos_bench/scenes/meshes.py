@@ -30,17 +30,18 @@ from pathlib import Path
 from urllib.parse import unquote
 
 import numpy as np
+import numpy.typing as npt
 
 from ..errors import SceneError, did_you_mean
 from .scene import Scene, files_digest
 
 __all__ = [
-    "load_mesh",
-    "detect_up_axis",
-    "detect_floor_height",
-    "y_up_to_z_up",
-    "check_units",
     "UP_AXES",
+    "check_units",
+    "detect_floor_height",
+    "detect_up_axis",
+    "load_mesh",
+    "y_up_to_z_up",
 ]
 
 log = logging.getLogger(__name__)
@@ -67,7 +68,9 @@ class NoFloorError(ValueError):
 # --------------------------------------------------------------------------- geometry helpers
 
 
-def _face_normals_areas(vertices: np.ndarray, faces: np.ndarray):
+def _face_normals_areas(
+    vertices: np.ndarray, faces: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     tri = vertices[faces]
     cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
     norm = np.linalg.norm(cross, axis=1)
@@ -79,7 +82,9 @@ def _face_normals_areas(vertices: np.ndarray, faces: np.ndarray):
     return normals, area, centroids
 
 
-def _bin_areas(heights: np.ndarray, areas: np.ndarray, size: float):
+def _bin_areas(
+    heights: np.ndarray, areas: np.ndarray, size: float
+) -> tuple[int, np.ndarray, np.ndarray]:
     """Histogram of areas by height: (first bin index, areas per bin, bin index of each face)."""
     idx = np.floor(heights / size).astype(np.int64)
     lo = int(idx.min())
@@ -87,13 +92,13 @@ def _bin_areas(heights: np.ndarray, areas: np.ndarray, size: float):
     return lo, hist, idx - lo
 
 
-def y_up_to_z_up(vertices: np.ndarray) -> np.ndarray:
+def y_up_to_z_up(vertices: npt.ArrayLike) -> np.ndarray:
     """(x, y, z) of a y-up file -> (x, -z, y) in the z-up world (+90 deg about x)."""
     v = np.asarray(vertices, dtype=np.float64)
     return np.stack([v[:, 0], -v[:, 2], v[:, 1]], axis=1)
 
 
-def _plane_score(normals, areas, centroids, axis: int) -> float:
+def _plane_score(normals: np.ndarray, areas: np.ndarray, centroids: np.ndarray, axis: int) -> float:
     sel = (normals[:, axis] > UP_NORMAL_MIN) & (areas > 0)
     if not sel.any():
         return 0.0
@@ -103,7 +108,7 @@ def _plane_score(normals, areas, centroids, axis: int) -> float:
     return float(window.max())
 
 
-def up_axis_scores(vertices: np.ndarray, faces: np.ndarray) -> dict:
+def up_axis_scores(vertices: npt.ArrayLike, faces: npt.ArrayLike) -> dict[str, float]:
     """{'y': score, 'z': score}: area (m^2) of the largest horizontal upward plane per up axis."""
     v = np.asarray(vertices, dtype=np.float64)
     f = np.asarray(faces, dtype=np.int64)
@@ -116,7 +121,7 @@ def up_axis_scores(vertices: np.ndarray, faces: np.ndarray) -> dict:
     }
 
 
-def detect_up_axis(vertices: np.ndarray, faces: np.ndarray) -> str:
+def detect_up_axis(vertices: npt.ArrayLike, faces: npt.ArrayLike) -> str:
     """'y' or 'z': the file axis along which the largest horizontal upward plane lies.
 
     Vertices are in the file's own frame. See the module docstring for the rule; ties
@@ -127,7 +132,7 @@ def detect_up_axis(vertices: np.ndarray, faces: np.ndarray) -> str:
 
 
 def detect_floor_height(
-    vertices: np.ndarray, faces: np.ndarray, *, max_slope_deg: float = FLOOR_SLOPE_DEG
+    vertices: npt.ArrayLike, faces: npt.ArrayLike, *, max_slope_deg: float = FLOOR_SLOPE_DEG
 ) -> float:
     """z of the lowest large upward surface of a z-up mesh (see the module docstring).
 
@@ -149,17 +154,16 @@ def detect_floor_height(
     # greedy clusters: the largest unassigned bin with its non-empty unassigned neighbours
     label = np.full(hist.shape, -1, dtype=np.int64)
     nonempty = hist > 0
-    cluster_area = []
+    cluster_areas: list[float] = []
     for i in np.argsort(-hist, kind="stable"):
         if not nonempty[i] or label[i] >= 0:
             continue
-        k = len(cluster_area)
         members = [
             j for j in (i - 1, i, i + 1) if 0 <= j < len(hist) and nonempty[j] and label[j] < 0
         ]
-        label[members] = k
-        cluster_area.append(float(hist[members].sum()))
-    cluster_area = np.asarray(cluster_area)
+        label[members] = len(cluster_areas)
+        cluster_areas.append(float(hist[members].sum()))
+    cluster_area = np.asarray(cluster_areas)
     largest = float(cluster_area.max())
     need = max(FLOOR_MIN_AREA, FLOOR_MIN_FRACTION * largest)
     ok = np.flatnonzero(cluster_area >= need)
@@ -170,12 +174,12 @@ def detect_floor_height(
     face_cluster = label[face_bin]
     # lowest qualifying cluster: the one with the smallest bin index
     lowest_bin = {k: int(np.flatnonzero(label == k).min()) for k in ok}
-    k = min(ok, key=lambda c: lowest_bin[c])
-    mine = face_cluster == k
+    floor_cluster = min(ok, key=lambda c: lowest_bin[c])
+    mine = face_cluster == floor_cluster
     return float(np.average(z[mine], weights=a[mine]))
 
 
-def check_units(vertices: np.ndarray) -> str | None:
+def check_units(vertices: npt.ArrayLike) -> str | None:
     """None when the z-up extents look like metres, else the reason they look like centimetres."""
     ext = np.ptp(np.asarray(vertices, dtype=np.float64), axis=0)
     horizontal = float(max(ext[0], ext[1]))
@@ -197,7 +201,7 @@ def check_units(vertices: np.ndarray) -> str | None:
 # --------------------------------------------------------------------------- file reading
 
 
-def _normalise_up(up, source: str) -> str | None:
+def _normalise_up(up: str | None, source: str) -> str | None:
     if up is None:
         return None
     text = str(up).strip().lower()
@@ -224,7 +228,7 @@ def _gltf_buffer_files(path: Path) -> list[Path]:
         doc = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, ValueError):
         return []
-    out = []
+    out: list[Path] = []
     for buf in doc.get("buffers", []) if isinstance(doc, dict) else []:
         uri = buf.get("uri") if isinstance(buf, dict) else None
         if isinstance(uri, str) and not uri.startswith("data:"):
@@ -234,7 +238,7 @@ def _gltf_buffer_files(path: Path) -> list[Path]:
     return out
 
 
-def _read_triangles(path: Path, source: str):
+def _read_triangles(path: Path, source: str) -> tuple[np.ndarray, np.ndarray]:
     """Vertices (float64, file frame) and faces (int64) of every triangle mesh in the file,
     with node transforms applied."""
     import trimesh
@@ -255,7 +259,11 @@ def _read_triangles(path: Path, source: str):
             f"({type(exc).__name__}: {msg[:200]}); is it a valid "
             f"{path.suffix.lower()} file?",
         ) from None
-    verts, faces, offset = [], [], 0
+    if not isinstance(loaded, trimesh.Scene):  # force="scene" always gives one
+        raise SceneError(source, f"cannot read the mesh file {path.name!r} as a scene")
+    verts: list[np.ndarray] = []
+    faces: list[np.ndarray] = []
+    offset = 0
     try:
         nodes = loaded.graph.nodes_geometry
         for node in nodes:
@@ -282,7 +290,9 @@ def _read_triangles(path: Path, source: str):
     return np.concatenate(verts), np.concatenate(faces)
 
 
-def load_mesh(path, *, up: str | None = None, floor_height: float | None = None) -> Scene:
+def load_mesh(
+    path: str | Path, *, up: str | None = None, floor_height: float | None = None
+) -> Scene:
     """Load a mesh file as a z-up metric ``Scene`` (kind 'mesh').
 
     up: None (detect, see ``detect_up_axis``), 'y' (y-up file) or 'z' (z-up file).

@@ -95,22 +95,22 @@ class Rect:
     def center(self) -> tuple[float, float]:
         return ((self.x0 + self.x1) / 2, (self.y0 + self.y1) / 2)
 
-    def overlaps(self, other: "Rect") -> bool:
+    def overlaps(self, other: Rect) -> bool:
         """The interiors intersect (touching edges do not count)."""
         return (
             min(self.x1, other.x1) - max(self.x0, other.x0) > _EPS
             and min(self.y1, other.y1) - max(self.y0, other.y0) > _EPS
         )
 
-    def distance(self, other: "Rect") -> float:
+    def distance(self, other: Rect) -> float:
         dx = max(other.x0 - self.x1, self.x0 - other.x1, 0.0)
         dy = max(other.y0 - self.y1, self.y0 - other.y1, 0.0)
         return math.hypot(dx, dy)
 
-    def grown(self, dx: float, dy: float) -> "Rect":
+    def grown(self, dx: float, dy: float) -> Rect:
         return Rect(self.x0 - dx, self.y0 - dy, self.x1 + dx, self.y1 + dy)
 
-    def transposed(self) -> "Rect":
+    def transposed(self) -> Rect:
         return Rect(self.y0, self.x0, self.y1, self.x1)
 
 

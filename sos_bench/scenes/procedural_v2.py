@@ -50,17 +50,17 @@ from .procedural import Rect, procedural_layout
 from .scene import Scene, mesh_digest
 
 __all__ = [
-    "GENERATOR_VERSION",
+    "CHECK_RADIUS",
     "FAMILIES",
+    "GENERATOR_VERSION",
+    "PLAN_RESOLUTION",
     "TRAITS",
-    "Solid",
     "Opening",
     "PlanV2",
-    "procedural_v2_plan",
+    "Solid",
     "plan_mesh",
+    "procedural_v2_plan",
     "procedural_v2_scene",
-    "PLAN_RESOLUTION",
-    "CHECK_RADIUS",
 ]
 
 GENERATOR_VERSION = "2"

@@ -40,15 +40,15 @@ from ..spec import DEFAULT_SPEC
 from .scene import Scene, files_digest
 
 __all__ = [
-    "RosMap",
-    "read_ros_map",
-    "map_mesh",
-    "occupancy_mesh",
-    "load_ros_map",
     "FREE",
+    "MODES",
     "OCCUPIED",
     "UNKNOWN",
-    "MODES",
+    "RosMap",
+    "load_ros_map",
+    "map_mesh",
+    "occupancy_mesh",
+    "read_ros_map",
 ]
 
 FREE = 0

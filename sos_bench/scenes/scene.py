@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -79,12 +80,12 @@ def mesh_digest(vertices: np.ndarray, faces: np.ndarray) -> str:
     return h.hexdigest()
 
 
-def files_digest(paths) -> str:
+def files_digest(paths: Iterable[str | Path]) -> str:
     """sha256 over the bytes of the given files, in order (one file: that file's plain sha256)."""
-    paths = [Path(p) for p in paths]
-    if len(paths) == 1:
-        return hashlib.sha256(paths[0].read_bytes()).hexdigest()
+    files = [Path(p) for p in paths]
+    if len(files) == 1:
+        return hashlib.sha256(files[0].read_bytes()).hexdigest()
     h = hashlib.sha256()
-    for p in paths:
+    for p in files:
         h.update(hashlib.sha256(p.read_bytes()).hexdigest().encode())
     return h.hexdigest()
