@@ -30,13 +30,15 @@ quad lies under them.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import numpy.typing as npt
 
 from ..errors import SceneError, did_you_mean
-from ..spec import DEFAULT_SPEC
+from ..spec import DEFAULT_SPEC, Spec
 from .scene import Scene, files_digest
 
 __all__ = [
@@ -106,19 +108,17 @@ class RosMap:
         c, s = math.cos(self.origin[2]), math.sin(self.origin[2])
         return np.array([[c, -s], [s, c]])
 
-    def map_to_world(self, xy) -> np.ndarray:
+    def map_to_world(self, xy: npt.ArrayLike) -> np.ndarray:
         """World x, y of map-frame points xy [..., 2] (map frame: lower-left corner at 0, 0)."""
-        xy = np.asarray(xy, dtype=np.float64)
-        return xy @ self.rotation.T + np.asarray(self.origin[:2], dtype=np.float64)
+        points = np.asarray(xy, dtype=np.float64)
+        return points @ self.rotation.T + np.asarray(self.origin[:2], dtype=np.float64)
 
-    def pixel_centers(self, rows, cols) -> np.ndarray:
+    def pixel_centers(self, rows: npt.ArrayLike, cols: npt.ArrayLike) -> np.ndarray:
         """World x, y [..., 2] of the centres of image pixels (rows, cols)."""
-        rows = np.asarray(rows, dtype=np.float64)
-        cols = np.asarray(cols, dtype=np.float64)
+        r = np.asarray(rows, dtype=np.float64)
+        c = np.asarray(cols, dtype=np.float64)
         h = self.state.shape[0]
-        xy = np.stack(
-            [(cols + 0.5) * self.resolution, (h - 1 - rows + 0.5) * self.resolution], axis=-1
-        )
+        xy = np.stack([(c + 0.5) * self.resolution, (h - 1 - r + 0.5) * self.resolution], axis=-1)
         return self.map_to_world(xy)
 
 
@@ -170,13 +170,14 @@ def _parse_yaml(path: Path, source: str) -> dict:
     return data
 
 
-def _read_pixels(image: Path, source: str, yaml_name: str):
+def _read_pixels(image: Path, source: str, yaml_name: str) -> tuple[np.ndarray, np.ndarray]:
     """(value float64 [H, W] in 0..255, opaque bool [H, W])."""
     from PIL import Image, UnidentifiedImageError
 
     try:
-        with Image.open(image) as im:
-            im.load()
+        with Image.open(image) as opened:
+            opened.load()
+            im: Image.Image = opened
             mode = im.mode
             if mode in ("P", "PA"):
                 im = im.convert("RGBA")
@@ -234,7 +235,7 @@ def classify(
     return state
 
 
-def read_ros_map(path) -> RosMap:
+def read_ros_map(path: str | Path) -> RosMap:
     """Read and classify a ROS map_server map (see the module docstring for the rules)."""
     path = Path(path)
     source = str(path)
@@ -266,18 +267,19 @@ def read_ros_map(path) -> RosMap:
         )
     origin = tuple(float(o) for o in origin)
 
-    params = dict(DEFAULTS)
+    params: dict[str, object] = dict(DEFAULTS)
     params.update({k: data[k] for k in DEFAULTS if k in data and data[k] is not None})
     negate = params["negate"]
     if isinstance(negate, bool):
         negate = int(negate)
     if negate not in (0, 1):
         raise SceneError(source, f"{name}: negate must be 0 or 1, got {params['negate']!r}")
+    thresholds: dict[str, float] = {}
     for key in ("occupied_thresh", "free_thresh"):
-        params[key] = _number(params, key, source, name)
-        if not 0.0 <= params[key] <= 1.0:
-            raise SceneError(source, f"{name}: {key} must be in [0, 1], got {params[key]!r}")
-    occ_t, free_t = params["occupied_thresh"], params["free_thresh"]
+        thresholds[key] = _number(params, key, source, name)
+        if not 0.0 <= thresholds[key] <= 1.0:
+            raise SceneError(source, f"{name}: {key} must be in [0, 1], got {thresholds[key]!r}")
+    occ_t, free_t = thresholds["occupied_thresh"], thresholds["free_thresh"]
     if free_t > occ_t:
         raise SceneError(
             source, f"{name}: free_thresh ({free_t:g}) must not exceed occupied_thresh ({occ_t:g})"
@@ -337,7 +339,7 @@ def read_ros_map(path) -> RosMap:
 # --------------------------------------------------------------------------- mesh
 
 
-def _runs(mask: np.ndarray):
+def _runs(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Runs of True along axis 1 of a 2D bool array: (line, start, stop) int64 arrays."""
     n = mask.shape[0]
     pad = np.zeros((n, mask.shape[1] + 2), dtype=np.int8)
@@ -348,7 +350,7 @@ def _runs(mask: np.ndarray):
     return line.astype(np.int64), start.astype(np.int64), stop.astype(np.int64)
 
 
-def _rectangles(solid: np.ndarray):
+def _rectangles(solid: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Greedy rectangles covering ``solid``: (r0, r1, c0, c1), rows r0..r1-1, cols c0..c1-1."""
     rows, c0, c1 = _runs(solid)
     if len(rows) == 0:
@@ -363,7 +365,7 @@ def _rectangles(solid: np.ndarray):
     return rows[first], rows[last] + 1, c0[first], c1[first]
 
 
-def _vertical_quads(a_xy: np.ndarray, b_xy: np.ndarray, height: float):
+def _vertical_quads(a_xy: np.ndarray, b_xy: np.ndarray, height: float) -> np.ndarray:
     """Corners [K, 4, 3] of vertical quads A0, B0, Bh, Ah (normal to the right of A->B)."""
     k = len(a_xy)
     q = np.zeros((k, 4, 3))
@@ -375,17 +377,24 @@ def _vertical_quads(a_xy: np.ndarray, b_xy: np.ndarray, height: float):
     return q
 
 
-def map_mesh(rosmap: RosMap, wall_height: float = DEFAULT_SPEC.map_wall_height):
+def map_mesh(
+    rosmap: RosMap, wall_height: float = DEFAULT_SPEC.map_wall_height
+) -> tuple[np.ndarray, np.ndarray]:
     """(vertices float64 [N, 3], faces int32 [M, 3]): floor and walls of a map, world frame."""
     return occupancy_mesh(rosmap.state, rosmap.resolution, rosmap.map_to_world, wall_height)
 
 
-def occupancy_mesh(state: np.ndarray, res: float, map_to_world, wall_height: float):
+def occupancy_mesh(
+    state: np.ndarray,
+    res: float,
+    map_to_world: Callable[[np.ndarray], np.ndarray],
+    wall_height: float,
+) -> tuple[np.ndarray, np.ndarray]:
     """Floor and walls (``map_mesh``'s rules) of an int8 state image [H, W] (row 0 at the top)
     of ``res`` m cells; ``map_to_world`` maps map-frame x, y [K, 2] to world x, y."""
     h, w = state.shape
     solid = state != FREE
-    quads = []
+    quads: list[np.ndarray] = []
 
     # floor: the whole map extent at z = 0, counter-clockwise from above
     floor = np.zeros((1, 4, 3))
@@ -442,11 +451,13 @@ def occupancy_mesh(state: np.ndarray, res: float, map_to_world, wall_height: flo
     xy = map_to_world(verts[:, :2])
     verts = np.column_stack([xy, verts[:, 2]])
     base = np.arange(len(q), dtype=np.int64)[:, None] * 4
-    faces = np.concatenate([base + [0, 1, 2], base + [0, 2, 3]], axis=1).reshape(-1, 3)
+    faces = np.concatenate(
+        [base + np.array([0, 1, 2]), base + np.array([0, 2, 3])], axis=1
+    ).reshape(-1, 3)
     return verts, faces.astype(np.int32)
 
 
-def load_ros_map(path, *, spec=DEFAULT_SPEC) -> Scene:
+def load_ros_map(path: str | Path, *, spec: Spec | None = DEFAULT_SPEC) -> Scene:
     """Load a ROS map YAML as a ``Scene`` (kind 'rosmap'): floor at z = 0 and walls
     ``spec.map_wall_height`` high over occupied and unknown cells, as the map gives it: the
     ceiling that ``load_scene`` adds by default comes from ``ceilings.apply_ceiling``."""
