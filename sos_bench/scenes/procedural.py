@@ -4,8 +4,9 @@ World frame z up, metres; the apartment covers [0, size_x] x [0, size_y] with th
 
 Layout (all from the seed): the short side of the footprint is cut into bands of rooms; apartments
 whose long side reaches ``CORRIDOR_ALWAYS_FROM`` (and half of the smaller ones) get a corridor band
-running the full length, with rooms on both sides. Each room band is cut into rooms along its length. Rooms are numbered in the
-order they were cut; ``Layout.spaces`` lists the rooms and then the corridor.
+running the full length, with rooms on both sides. Each room band is cut into rooms along its
+length. Rooms are numbered in the order they were cut; ``Layout.spaces`` lists the rooms and
+then the corridor.
 
 Rooms and the corridor are the clear floor between wall faces. Walls are ``WALL_THICKNESS`` thick
 and ``WALL_HEIGHT`` high. Doorways are full-height gaps in the walls (no lintel), so no wall piece
@@ -26,9 +27,12 @@ per piece of furniture. Coordinates are rounded to 1 mm so the mesh bytes are th
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass, replace
+from itertools import pairwise
 
 import numpy as np
+import numpy.typing as npt
 
 from .scene import Scene, mesh_digest
 
@@ -232,7 +236,9 @@ def procedural_layout(seed: int) -> Layout:
     return _transposed(layout) if rng.random() < 0.5 else layout
 
 
-def _split(rng, total: float, n: int, side_range) -> list[float]:
+def _split(
+    rng: np.random.Generator, total: float, n: int, side_range: tuple[float, float]
+) -> list[float]:
     """n lengths in side_range (rounded to mm) that sum to total."""
     lo, hi = side_range
     parts = np.full(n, total / n)
@@ -243,12 +249,12 @@ def _split(rng, total: float, n: int, side_range) -> list[float]:
             parts = trial
             break
     rounded = [_mm(p) for p in parts[:-1]]
-    return rounded + [_mm(total - sum(rounded))]
+    return [*rounded, _mm(total - sum(rounded))]
 
 
-def _positions(lengths, start: float) -> list[tuple[float, float]]:
+def _positions(lengths: Iterable[float], start: float) -> list[tuple[float, float]]:
     """(lo, hi) of consecutive clear spans of the given lengths, one wall apart."""
-    spans = []
+    spans: list[tuple[float, float]] = []
     lo = start
     for length in lengths:
         hi = _mm(lo + length)
@@ -257,7 +263,9 @@ def _positions(lengths, start: float) -> list[tuple[float, float]]:
     return spans
 
 
-def _part_count(rng, free: float, side_range, at_least: int = 1) -> int:
+def _part_count(
+    rng: np.random.Generator, free: float, side_range: tuple[float, float], at_least: int = 1
+) -> int:
     """A random number of spans (each a clear length plus one wall) that can fill ``free`` m."""
     lo, hi = side_range
     t = WALL_THICKNESS
@@ -266,7 +274,9 @@ def _part_count(rng, free: float, side_range, at_least: int = 1) -> int:
     return int(rng.integers(fewest, most + 1))
 
 
-def _cut(rng, length: float, side_range) -> list[tuple[float, float]]:
+def _cut(
+    rng: np.random.Generator, length: float, side_range: tuple[float, float]
+) -> list[tuple[float, float]]:
     """Cut a run of ``length`` m (outer walls at both ends) into clear spans in side_range."""
     t = WALL_THICKNESS
     free = length - t
@@ -274,7 +284,9 @@ def _cut(rng, length: float, side_range) -> list[tuple[float, float]]:
     return _positions(_split(rng, _mm(free - n * t), n, side_range), start=t)
 
 
-def _bands(rng, length: float, with_corridor: bool):
+def _bands(
+    rng: np.random.Generator, length: float, with_corridor: bool
+) -> tuple[list[tuple[float, float]], int | None]:
     """The (y0, y1) clear spans of the bands across the short side; the corridor's index or None."""
     if not with_corridor:
         return _cut(rng, length, ROOM_SIDE_RANGE), None
@@ -304,7 +316,7 @@ def _shared_wall(a: Rect, b: Rect) -> Rect | None:
     return None
 
 
-def _door_in(rng, a: int, b: int, wall: Rect) -> Door:
+def _door_in(rng: np.random.Generator, a: int, b: int, wall: Rect) -> Door:
     """A doorway of random width at a random place along the shared wall, clear of its ends."""
     along_x = wall.x_size > wall.y_size
     lo, hi = (wall.x0, wall.x1) if along_x else (wall.y0, wall.y1)
@@ -316,7 +328,7 @@ def _door_in(rng, a: int, b: int, wall: Rect) -> Door:
     return Door(a, b, opening)
 
 
-def _doors(rng, spaces: list[Rect], corridor_index: int | None) -> list[Door]:
+def _doors(rng: np.random.Generator, spaces: list[Rect], corridor_index: int | None) -> list[Door]:
     """A random spanning tree of doorways over the spaces, plus a few loop-closing ones."""
     min_wall = DOOR_WIDTH_RANGE[0] + 2 * DOOR_CORNER_MARGIN + 0.002  # slack for mm rounding
     candidates = []
@@ -336,7 +348,8 @@ def _doors(rng, spaces: list[Rect], corridor_index: int | None) -> list[Door]:
             k = parent[k]
         return k
 
-    tree, spare = [], []
+    tree: list[int] = []
+    spare: list[int] = []
     for k in np.argsort(weights, kind="stable"):
         i, j, _ = candidates[k]
         if root(i) != root(j):
@@ -345,12 +358,20 @@ def _doors(rng, spaces: list[Rect], corridor_index: int | None) -> list[Door]:
         else:
             spare.append(int(k))
     extra_count = min(len(spare), 1 + len(spaces) // 5)
-    extra = rng.choice(len(spare), size=extra_count, replace=False) if extra_count else []
+    extra: np.ndarray | list[int] = (
+        rng.choice(len(spare), size=extra_count, replace=False) if extra_count else []
+    )
     chosen = sorted(tree + [spare[e] for e in extra])
     return [_door_in(rng, *candidates[k]) for k in chosen]
 
 
-def _walls(size_x: float, size_y: float, bands, rooms_by_band, doors: list[Door]) -> list[Rect]:
+def _walls(
+    size_x: float,
+    size_y: float,
+    bands: list[tuple[float, float]],
+    rooms_by_band: Iterable[list[Rect]],
+    doors: list[Door],
+) -> list[Rect]:
     """Footprints of the wall boxes: outer walls, walls between bands, walls between rooms."""
     t = WALL_THICKNESS
     inner_x1, inner_y1 = _mm(size_x - t), _mm(size_y - t)
@@ -360,10 +381,10 @@ def _walls(size_x: float, size_y: float, bands, rooms_by_band, doors: list[Door]
         Rect(0.0, t, t, inner_y1),
         Rect(inner_x1, t, size_x, inner_y1),
     ]
-    for (_, below_top), (above_bottom, _) in zip(bands, bands[1:]):
+    for (_, below_top), (above_bottom, _) in pairwise(bands):
         runs.append(Rect(t, below_top, inner_x1, above_bottom))
     for band_rooms in rooms_by_band:
-        for left, right in zip(band_rooms, band_rooms[1:]):
+        for left, right in pairwise(band_rooms):
             runs.append(Rect(left.x1, left.y0, right.x0, left.y1))
     return [piece for run in runs for piece in _cut_doorways(run, doors)]
 
@@ -377,8 +398,9 @@ def _cut_doorways(run: Rect, doors: list[Door]) -> list[Rect]:
         if d.runs_along_x == along_x and _contains(run, d.opening)
     )
     lo, hi = (run.x0, run.x1) if along_x else (run.y0, run.y1)
-    pieces, start = [], lo
-    for gap_lo, gap_hi in gaps + [(hi, hi)]:
+    pieces: list[Rect] = []
+    start = lo
+    for gap_lo, gap_hi in [*gaps, (hi, hi)]:
         if gap_lo - start > _EPS:
             pieces.append(
                 Rect(start, run.y0, gap_lo, run.y1)
@@ -398,7 +420,7 @@ def _contains(outer: Rect, inner: Rect) -> bool:
     )
 
 
-def _furniture(rng, rooms: list[Rect], doors: list[Door]) -> list[Furniture]:
+def _furniture(rng: np.random.Generator, rooms: list[Rect], doors: list[Door]) -> list[Furniture]:
     pieces: list[Furniture] = []
     for index, room in enumerate(rooms):
         keep_free = [d.clearance.grown(0.05, 0.05) for d in doors if index in (d.a, d.b)]
@@ -419,7 +441,14 @@ def _furniture(rng, rooms: list[Rect], doors: list[Door]) -> list[Furniture]:
     return pieces
 
 
-def _place_against_wall(rng, room: Rect, along: float, depth: float, keep_free, placed):
+def _place_against_wall(
+    rng: np.random.Generator,
+    room: Rect,
+    along: float,
+    depth: float,
+    keep_free: list[Rect],
+    placed: list[Rect],
+) -> Rect | None:
     """A footprint with its back to a random wall of the room that breaks no placement rule."""
     for _ in range(PLACEMENT_ATTEMPTS):
         side = int(rng.integers(4))  # 0: wall at y0, 1: at y1, 2: at x0, 3: at x1
@@ -497,12 +526,12 @@ _BOX_FACES = np.array(
 _CORNER_BITS = np.array([[k & 1, (k >> 1) & 1, (k >> 2) & 1] for k in range(8)], dtype=bool)
 
 
-def box_mesh(lower: np.ndarray, upper: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Closed boxes with outward normals: vertices [K*8, 3] and faces [K*12, 3] for corners [K, 3]."""
-    lower = np.asarray(lower, dtype=np.float64).reshape(-1, 3)
-    upper = np.asarray(upper, dtype=np.float64).reshape(-1, 3)
-    corners = np.where(_CORNER_BITS[None], upper[:, None, :], lower[:, None, :])
-    faces = _BOX_FACES[None] + 8 * np.arange(len(lower))[:, None, None]
+def box_mesh(lower: npt.ArrayLike, upper: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+    """Closed boxes with outward normals: vertices [K*8, 3], faces [K*12, 3] for corners [K, 3]."""
+    lo = np.asarray(lower, dtype=np.float64).reshape(-1, 3)
+    hi = np.asarray(upper, dtype=np.float64).reshape(-1, 3)
+    corners = np.where(_CORNER_BITS[None], hi[:, None, :], lo[:, None, :])
+    faces = _BOX_FACES[None] + 8 * np.arange(len(lo))[:, None, None]
     return corners.reshape(-1, 3), faces.reshape(-1, 3)
 
 
@@ -533,16 +562,18 @@ def layout_mesh(layout: Layout) -> tuple[np.ndarray, np.ndarray]:
         _quad(layout.footprint, CEILING_HEIGHT, facing_up=False),
         (boxes_v, boxes_f),
     ]
-    vertices, faces, offset = [], [], 0
+    vertices_parts: list[np.ndarray] = []
+    faces: list[np.ndarray] = []
+    offset = 0
     for v, f in parts:
-        vertices.append(v)
+        vertices_parts.append(v)
         faces.append(f + offset)
         offset += len(v)
-    vertices = np.round(np.concatenate(vertices), 3) + 0.0  # + 0.0 turns -0.0 into 0.0
+    vertices = np.round(np.concatenate(vertices_parts), 3) + 0.0  # + 0.0 turns -0.0 into 0.0
     return vertices.astype(np.float64), np.concatenate(faces).astype(np.int32)
 
 
-def rects_to_array(rects) -> np.ndarray:
+def rects_to_array(rects: Iterable[Rect]) -> np.ndarray:
     """float64 [K, 4]: x0, y0, x1, y1 of each rectangle."""
     return np.array([[r.x0, r.y0, r.x1, r.y1] for r in rects], dtype=np.float64).reshape(-1, 4)
 
