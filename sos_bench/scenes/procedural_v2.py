@@ -43,8 +43,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import lru_cache
+from itertools import pairwise
 
 import numpy as np
+import numpy.typing as npt
 
 from .procedural import Rect, procedural_layout
 from .scene import Scene, mesh_digest
@@ -160,24 +162,24 @@ class PlanV2:
     def ceiling_height(self) -> float:
         return round(self.wall_height + CEILING_GAP, 3)
 
-    def to_world(self, xy) -> np.ndarray:
+    def to_world(self, xy: npt.ArrayLike) -> np.ndarray:
         """World x, y of plan-frame points [..., 2]."""
-        xy = np.asarray(xy, dtype=np.float64)
+        points = np.asarray(xy, dtype=np.float64)
         c, s = math.cos(self.turn), math.sin(self.turn)
-        return xy @ np.array([[c, s], [-s, c]])
+        return points @ np.array([[c, s], [-s, c]])
 
 
 # ---------------------------------------------------------------------------------------------
 # Geometry helpers
 
 
-def _rect_polygon(cx, cy, sx, sy, yaw=0.0) -> np.ndarray:
+def _rect_polygon(cx: float, cy: float, sx: float, sy: float, yaw: float = 0.0) -> np.ndarray:
     c, s = math.cos(yaw), math.sin(yaw)
     local = np.array([[-sx, -sy], [sx, -sy], [sx, sy], [-sx, sy]]) / 2
     return local @ np.array([[c, s], [-s, c]]) + [cx, cy]
 
 
-def _circle_polygon(cx, cy, r, sides=CIRCLE_SIDES) -> np.ndarray:
+def _circle_polygon(cx: float, cy: float, r: float, sides: int = CIRCLE_SIDES) -> np.ndarray:
     a = np.arange(sides) * (2 * math.pi / sides)
     return np.column_stack([cx + r * np.cos(a), cy + r * np.sin(a)])
 
@@ -297,7 +299,7 @@ def _sofa_group(rng):
     parts += [
         _Part(
             p.kind.replace("table", "coffee-table"),
-            p.polygon + [0, d / 2 + 0.45 + td / 2],
+            p.polygon + np.array([0, d / 2 + 0.45 + td / 2]),
             p.z0,
             p.z1,
         )
@@ -406,7 +408,9 @@ def _cubicle_pod(rng, desks_across: int, w: float, d: float, panel: float):
         for k in range(desks_across):
             x = -span / 2 + (k + 0.5) * w
             for p in _table(rng, w - 0.08, d - 0.06, 0.74, kind="desk"):
-                parts.append(_Part(p.kind, p.polygon + [x, side * (d / 2 + 0.03)], p.z0, p.z1))
+                parts.append(
+                    _Part(p.kind, p.polygon + np.array([x, side * (d / 2 + 0.03)]), p.z0, p.z1)
+                )
             yaw = (0.0 if side < 0 else math.pi) + math.pi + rng.uniform(-0.5, 0.5)
             parts += _chair(x + rng.uniform(-0.15, 0.15), side * (d + 0.3), yaw)
     return parts
@@ -461,8 +465,8 @@ class _PlanRaster:
     def __init__(self, x0: float, y0: float, x1: float, y1: float):
         self.origin = np.array([x0, y0])
         self.shape = (
-            int(math.ceil((y1 - y0) / PLAN_RESOLUTION)),
-            int(math.ceil((x1 - x0) / PLAN_RESOLUTION)),
+            math.ceil((y1 - y0) / PLAN_RESOLUTION),
+            math.ceil((x1 - x0) / PLAN_RESOLUTION),
         )
         self.blocked = np.zeros(self.shape, dtype=bool)
         self.keepout = np.zeros(self.shape, dtype=bool)
@@ -479,7 +483,7 @@ class _PlanRaster:
         rows = np.arange(lo[1], hi[1]) + 0.5
         gx, gy = np.meshgrid(cols, rows)
         inside = np.ones(gx.shape, dtype=bool)
-        for a, b in zip(p, np.roll(p, -1, axis=0)):
+        for a, b in zip(p, np.roll(p, -1, axis=0), strict=True):
             inside &= (b[0] - a[0]) * (gy - a[1]) - (b[1] - a[1]) * (gx - a[0]) >= -1e-9
         return slice(lo[1], hi[1]), slice(lo[0], hi[0]), inside
 
@@ -508,8 +512,8 @@ class _PlanRaster:
         r1 = max(m[0].stop for m in masks)
         c0 = min(m[1].start for m in masks)
         c1 = max(m[1].stop for m in masks)
-        win = int(math.ceil(SPLIT_WINDOW / PLAN_RESOLUTION))
-        pad = int(math.ceil(CHECK_RADIUS / PLAN_RESOLUTION)) + 2
+        win = math.ceil(SPLIT_WINDOW / PLAN_RESOLUTION)
+        pad = math.ceil(CHECK_RADIUS / PLAN_RESOLUTION) + 2
         h, w = self.shape
         wr0, wr1 = max(r0 - win, 0), min(r1 + win, h)
         wc0, wc1 = max(c0 - win, 0), min(c1 + win, w)
@@ -521,7 +525,7 @@ class _PlanRaster:
         if not piece.any():
             return False
         before = self.blocked[pr0:pr1, pc0:pc1]
-        gap_cells = int(round(gap / PLAN_RESOLUTION))
+        gap_cells = round(float(gap / PLAN_RESOLUTION))
         grown = ndimage.binary_dilation(piece, iterations=gap_cells) if gap_cells else piece
         avoid = before | self.keepout[pr0:pr1, pc0:pc1] if respect_keepout else before
         if (grown & avoid).any():
@@ -542,6 +546,12 @@ class _PlanRaster:
 # Plan builders: walls (Rects), openings and spaces in the plan frame
 
 
+_Band = tuple[float, str, tuple[float, float] | None]
+"""(depth, kind, room side range or None) of a band of ``_band_building``."""
+_Span = tuple[float, float, str, tuple[float, float] | None]
+"""(y0, y1, kind, room side range or None): where ``_band_building`` put a band."""
+
+
 @dataclass
 class _Draft:
     size: tuple[float, float]
@@ -559,7 +569,7 @@ def _mm(v: float) -> float:
 def _lengths(rng, total: float, lo: float, hi: float) -> list[float]:
     """Lengths in about [lo, hi] that sum to ``total`` (one wall thickness between them)."""
     t = WALL_THICKNESS
-    n = max(1, int(round((total + t) / (rng.uniform(lo, hi) + t))))
+    n = max(1, round(float((total + t) / (rng.uniform(lo, hi) + t))))
     free = total - (n - 1) * t
     raw = rng.uniform(0.85, 1.15, n)
     parts = [_mm(x) for x in raw / raw.sum() * free]
@@ -571,8 +581,9 @@ def _cut_run(run: Rect, gaps) -> list[Rect]:
     """The pieces of a straight wall left when the (lo, hi) gaps along it are cut out."""
     along_x = run.x_size >= run.y_size
     lo, hi = (run.x0, run.x1) if along_x else (run.y0, run.y1)
-    pieces, start = [], lo
-    for g0, g1 in sorted(gaps) + [(hi, hi)]:
+    pieces: list[Rect] = []
+    start = lo
+    for g0, g1 in [*sorted(gaps), (hi, hi)]:
         g0, g1 = min(max(g0, lo), hi), max(min(g1, hi), lo)
         if g0 - start > 1e-6:
             pieces.append(
@@ -591,12 +602,14 @@ def _door_gap(rng, lo: float, hi: float, width=None) -> tuple[float, float] | No
     return start, _mm(start + width)
 
 
-def _band_building(rng, width: float, bands) -> _Draft:
+def _band_building(
+    rng: np.random.Generator, width: float, bands: list[_Band]
+) -> tuple[_Draft, list[_Span], list[list[tuple[str, Rect]]]]:
     """Bands stacked along y (each (depth, kind, room side range or None)) between outer
     walls; room bands are cut into rooms along x. Walls between bands get doors later."""
     t = WALL_THICKNESS
     y = t
-    spans = []
+    spans: list[_Span] = []
     for depth, kind, sides in bands:
         spans.append((_mm(y), _mm(y + depth), kind, sides))
         y += depth + t
@@ -607,8 +620,10 @@ def _band_building(rng, width: float, bands) -> _Draft:
         Rect(0.0, t, t, _mm(size[1] - t)),
         Rect(_mm(size[0] - t), t, size[0], _mm(size[1] - t)),
     ]
-    spaces, by_band = [], []
+    spaces: list[tuple[str, Rect]] = []
+    by_band: list[list[tuple[str, Rect]]] = []
     for y0, y1, kind, sides in spans:
+        band: list[tuple[str, Rect]]
         if sides is None:
             band = [(kind, Rect(t, y0, _mm(size[0] - t), y1))]
         else:
@@ -616,7 +631,7 @@ def _band_building(rng, width: float, bands) -> _Draft:
             for length in _lengths(rng, size[0] - 2 * t, *sides):
                 band.append((kind, Rect(_mm(x), y0, _mm(x + length), y1)))
                 x += length + t
-            walls += [Rect(a.x1, y0, b.x0, y1) for (_, a), (_, b) in zip(band, band[1:])]
+            walls += [Rect(a.x1, y0, b.x0, y1) for (_, a), (_, b) in pairwise(band)]
         spaces += band
         by_band.append(band)
     return _Draft(size, walls, [], spaces, set(), []), spans, by_band
@@ -651,8 +666,9 @@ def _band_wall_with_doors(
 
 def _office_draft(rng) -> _Draft:
     width = rng.uniform(16.0, 30.0)
-    corridor = (rng.uniform(1.5, 2.2), "corridor", None)
-    offices = (rng.uniform(3.0, 4.5), "office", (2.6, 4.0))
+    corridor: _Band = (rng.uniform(1.5, 2.2), "corridor", None)
+    offices: _Band = (rng.uniform(3.0, 4.5), "office", (2.6, 4.0))
+    far: _Band
     other = rng.random()
     if other < 0.5:
         far = (rng.uniform(6.0, 10.0), "open-office", None)
@@ -692,12 +708,12 @@ def _segments(rng, width: float) -> list[tuple[float, float]]:
     """Two to four equal stretches along x, one wide opening in each."""
     n = int(rng.integers(2, 5))
     edges = np.linspace(WALL_THICKNESS, width - WALL_THICKNESS, n + 1)
-    return [(_mm(a), _mm(b)) for a, b in zip(edges[:-1], edges[1:])]
+    return [(_mm(a), _mm(b)) for a, b in pairwise(edges)]
 
 
 def _hall_draft(rng) -> _Draft:
     width = rng.uniform(12.0, 26.0)
-    hall = (rng.uniform(8.0, 15.0), "hall", None)
+    hall: _Band = (rng.uniform(8.0, 15.0), "hall", None)
     bands = [hall]
     side = rng.random() < 0.6
     if side:
@@ -749,7 +765,7 @@ def _apartment_draft(rng) -> _Draft:
     names = ["living", "kitchen", "bedroom", "office", "bedroom", "living"]
     for rank, index in enumerate(order):
         kinds[index] = names[rank % len(names)] if rank < 2 else str(rng.choice(names[2:]))
-    spaces = [(k, r) for k, r in zip(kinds, rooms)]
+    spaces = list(zip(kinds, rooms, strict=True))
     if base.corridor is not None:
         spaces.append(("corridor", base.corridor))
     traits = set()
@@ -833,8 +849,8 @@ def _as_tuple(polygon) -> tuple[tuple[float, float], ...]:
 def _place_group(rng, raster: _PlanRaster, room: Rect, parts, against_wall: bool):
     """Place a group in the room (free-standing at any angle, or its back to a wall); the
     placed parts or None."""
-    x0, y0, x1, y1 = _extent(parts)
-    w, d = x1 - x0, y1 - y0
+    x0, y0, x1, _ = _extent(parts)
+    w = x1 - x0
     for _ in range(PLACEMENT_ATTEMPTS):
         if against_wall:
             side = int(rng.integers(4))
@@ -881,7 +897,7 @@ def _furnish(rng, draft: _Draft, raster: _PlanRaster, solids: list, height: floa
         names = [m[0] for m in menu]
         weights = np.array([m[1] for m in menu], dtype=np.float64)
         area = room.x_size * room.y_size
-        tries = max(1, int(round(area / AREA_PER_PIECE.get(kind, DEFAULT_AREA_PER_PIECE))))
+        tries = max(1, round(float(area / AREA_PER_PIECE.get(kind, DEFAULT_AREA_PER_PIECE))))
         for _ in range(tries):
             name = names[int(rng.choice(len(names), p=weights / weights.sum()))]
             wall = name in AGAINST_WALL
@@ -977,10 +993,8 @@ def _slam_state(rng, draft: _Draft) -> tuple[np.ndarray, set]:
                         for lx in (-0.2, 0.2)
                         for ly in (-0.2, 0.2)
                     ]
-                polys = [
-                    _rect_polygon(*(np.array([cx, cy]) + _rot(yaw) @ leg), 0.06, 0.06, yaw)
-                    for leg in legs
-                ]
+                centers = [np.array([cx, cy]) + _rot(yaw) @ leg for leg in legs]
+                polys = [_rect_polygon(lx, ly, 0.06, 0.06, yaw) for lx, ly in centers]
                 if raster.try_place(polys, gap=0.0, respect_keepout=True):
                     traits.add("streaks")
             elif what < 0.45:  # a speck of clutter
@@ -1064,7 +1078,7 @@ def _slam_state(rng, draft: _Draft) -> tuple[np.ndarray, set]:
                 ang = math.atan2(outward[1], outward[0]) + rng.uniform(-0.6, 0.6)
                 length = rng.uniform(0.5, SLAM_MARGIN * 0.95)
                 mid = c + 0.5 * length * np.array([math.cos(ang), math.sin(ang)])
-                ray = raster.mask(_rect_polygon(*mid, length, 0.1, ang))
+                ray = raster.mask(_rect_polygon(mid[0], mid[1], length, 0.1, ang))
                 if ray is not None:
                     sub = state[ray[0], ray[1]]
                     sub[ray[2] & (sub == UNKNOWN)] = FREE
@@ -1075,7 +1089,7 @@ def _large_parts(raster: _PlanRaster, blocked: np.ndarray) -> int:
     """The number of parts of the robot's space of at least RAGGED_MIN_PART m^2."""
     from scipy import ndimage
 
-    labels, n = ndimage.label(raster.robot_space(blocked))
+    labels, _ = ndimage.label(raster.robot_space(blocked))
     sizes = np.bincount(labels.ravel())[1:] * PLAN_RESOLUTION**2
     return int((sizes >= RAGGED_MIN_PART).sum())
 
@@ -1173,7 +1187,7 @@ def prism_mesh(polygon: np.ndarray, z0: float, z1: float) -> tuple[np.ndarray, n
     return vertices, np.concatenate([bottom, top, sides])
 
 
-def _quad(corners: np.ndarray, z: float, facing_up: bool):
+def _quad(corners: np.ndarray, z: float, facing_up: bool) -> tuple[np.ndarray, np.ndarray]:
     v = np.column_stack([corners, np.full(4, z)])
     f = np.array([[0, 1, 2], [0, 2, 3]]) if facing_up else np.array([[0, 2, 1], [0, 3, 2]])
     return v, f
@@ -1181,7 +1195,7 @@ def _quad(corners: np.ndarray, z: float, facing_up: bool):
 
 def plan_mesh(plan: PlanV2) -> tuple[np.ndarray, np.ndarray]:
     """Vertices float64 [N, 3] (world frame, rounded to mm) and faces int32 [M, 3]."""
-    parts = []
+    parts: list[tuple[np.ndarray, np.ndarray]] = []
     if plan.state is not None:
         from .rosmaps import occupancy_mesh
 
@@ -1202,12 +1216,14 @@ def plan_mesh(plan: PlanV2) -> tuple[np.ndarray, np.ndarray]:
         for s in plan.solids:
             v, f = prism_mesh(plan.to_world(np.array(s.polygon)), s.z0, s.z1)
             parts.append((v, f))
-    vertices, faces, offset = [], [], 0
+    vertices_parts: list[np.ndarray] = []
+    faces: list[np.ndarray] = []
+    offset = 0
     for v, f in parts:
-        vertices.append(np.asarray(v, dtype=np.float64))
+        vertices_parts.append(np.asarray(v, dtype=np.float64))
         faces.append(np.asarray(f, dtype=np.int64) + offset)
         offset += len(v)
-    vertices = np.round(np.concatenate(vertices), 3) + 0.0
+    vertices = np.round(np.concatenate(vertices_parts), 3) + 0.0
     return vertices, np.concatenate(faces).astype(np.int32)
 
 
