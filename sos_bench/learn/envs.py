@@ -12,8 +12,8 @@ Episodes come from an episode file (``episodes=``, the fast way: ground truth pr
 generator's rules (sos_bench.episodes.sampling), seeded from the env's ``np_random``, which costs
 the ground truth of one episode (about 0.2 s) per reset.
 
-Ids: ``sos/Inspection-v1`` (the paper's reward, sos_bench.learn.rewards; episodes end when the target
-becomes visible, on a collision, or after max_steps) and ``sos/PointNav-v1`` (habitat-style
+Ids: ``sos/Inspection-v1`` (the paper's reward, sos_bench.learn.rewards; episodes end when the
+target becomes visible, on a collision, or after max_steps) and ``sos/PointNav-v1`` (habitat-style
 point-goal reward; episodes end within 0.2 m of the target, on a collision or after max_steps).
 Collisions end an episode with -10, as in the paper's training (mode ``ncns``); pass
 ``mode="cs"`` or ``"cns"`` to train with collisions allowed.
@@ -27,7 +27,9 @@ with the simulator's semantics (u1 <= 0.5 forward by u2 * 0.35 m, else turn by u
 from __future__ import annotations
 
 from collections import OrderedDict
+from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 import numpy as np
@@ -38,6 +40,10 @@ from ..context import SceneContext
 from ..observation import FIELDS, array_form
 from ..sim import MAX_STEPS, EpisodeSim
 from . import rewards
+
+if TYPE_CHECKING:  # the episode modules import pyarrow, which envs loads only when needed
+    from ..episodes.sampling import EpisodeSampler, SamplingParameters
+    from ..episodes.schema import Episode, EpisodeSetMetadata
 
 TASKS = ("inspection", "pointnav")
 _FIELD_CACHE = 256
@@ -50,7 +56,14 @@ class LiveEpisodes:
     """Episodes drawn on reset from the scenes of a dataset split (EpisodeSampler, ground truth
     included). Scenes are loaded on first use and shared by every env of the process."""
 
-    def __init__(self, dataset: str, split: str = "train", *, scenes_dir=None, params=None):
+    def __init__(
+        self,
+        dataset: str,
+        split: str = "train",
+        *,
+        scenes_dir: str | None = None,
+        params: SamplingParameters | None = None,
+    ) -> None:
         from ..datasets import load_recipe
         from ..episodes.sampling import SamplingParameters
         from ..spec import DEFAULT_SPEC
@@ -59,7 +72,7 @@ class LiveEpisodes:
         self.spec = DEFAULT_SPEC
         self.params = params if params is not None else SamplingParameters()
 
-    def _sampler(self, scene_arg: str):
+    def _sampler(self, scene_arg: str) -> tuple[EpisodeSampler, SceneContext]:
         from ..episodes.sampling import EpisodeSampler
 
         key = ("live", scene_arg, self.spec, self.params)
@@ -73,7 +86,7 @@ class LiveEpisodes:
             )
         return _CONTEXTS[key]
 
-    def draw(self, rng: np.random.Generator):
+    def draw(self, rng: np.random.Generator) -> tuple[Episode, SceneContext]:
         """(Episode, SceneContext): a scene of the split, then an episode in it, both from rng."""
         scene_arg = self.split.scenes[int(rng.integers(len(self.split.scenes)))]
         sampler, context = self._sampler(scene_arg)
@@ -84,9 +97,11 @@ class LiveEpisodes:
         return episode, context
 
 
-def observation_space(depth_resolution, max_depth: float, max_steps: int) -> spaces.Dict:
+def observation_space(
+    depth_resolution: tuple[int, int], max_depth: float, max_steps: int
+) -> spaces.Dict:
     """The Dict space of the observation contract (sos_bench.observation), scalars as (1,)."""
-    boxes = {}
+    boxes: dict[str, spaces.Space] = {}
     for field in FIELDS:
         low, high = field.bounds(depth_resolution, max_depth, max_steps)
         boxes[field.key] = spaces.Box(low, high, low.shape, np.dtype(field.dtype))
@@ -99,26 +114,29 @@ def to_env_observation(obs: dict) -> dict:
 
 
 class SosEnv(gym.Env):
-    metadata = {"render_modes": []}
+    # gymnasium declares metadata an instance attribute, so a ClassVar would not type-check
+    metadata: dict[str, Any] = {"render_modes": []}  # noqa: RUF012
 
     def __init__(
         self,
-        episodes=None,
+        episodes: str | Path | tuple[Sequence[Episode], EpisodeSetMetadata] | None = None,
         *,
         dataset: str | None = None,
         split: str = "train",
         task: str = "inspection",
         mode: str = "ncns",
-        depth_resolution=(64, 64),
+        depth_resolution: tuple[int, int] = (64, 64),
         max_steps: int = MAX_STEPS,
-        scenes_dir=None,
-    ):
+        scenes_dir: str | None = None,
+    ) -> None:
         from ..datasets import load_recipe
         from ..episodes import read_episodes
 
         if task not in TASKS:
             raise ValueError(f"task must be one of {TASKS}, got {task!r}")
-        self._live = None
+        self._live: LiveEpisodes | None = None
+        self._episodes: list[Episode]
+        self._meta: EpisodeSetMetadata | None
         if dataset is not None:
             if episodes is not None:
                 raise ValueError(
@@ -138,7 +156,9 @@ class SosEnv(gym.Env):
                 raise ValueError("no episodes")
             spec = self._meta.spec
         self.task, self.mode, self.max_steps = task, mode, int(max_steps)
-        self.depth_resolution = tuple(int(v) for v in depth_resolution)
+        if len(depth_resolution) != 2:
+            raise ValueError(f"depth_resolution must be (height, width), got {depth_resolution!r}")
+        self.depth_resolution = (int(depth_resolution[0]), int(depth_resolution[1]))
         self.scenes_dir = scenes_dir
         self.observation_space = observation_space(
             self.depth_resolution, spec.max_depth, self.max_steps
@@ -149,18 +169,21 @@ class SosEnv(gym.Env):
         self._contexts: dict = {}
         self._fields: OrderedDict = OrderedDict()
         self.sim: EpisodeSim | None = None
-        self.episode = None
+        self.episode: Episode | None = None
 
     # -- scenes and episodes --------------------------------------------------------------------
     def _context(self, scene_id: str) -> SceneContext:
         if scene_id not in self._contexts:
             from ..episodes.resolve import load_episode_scene
 
-            key = (self._meta.scenes[scene_id]["sha256"], self._meta.spec)
+            meta = self._meta
+            if meta is None:
+                raise RuntimeError("this env draws its episodes on the fly; it has no scene list")
+            key = (meta.scenes[scene_id]["sha256"], meta.spec)
             if key not in _CONTEXTS:
-                scene = load_episode_scene(self._meta, scene_id, scenes_dir=self.scenes_dir)
+                scene = load_episode_scene(meta, scene_id, scenes_dir=self.scenes_dir)
                 _CONTEXTS[key] = SceneContext.from_scene(
-                    scene, self._meta.spec, cache=CacheSettings.from_env()
+                    scene, meta.spec, cache=CacheSettings.from_env()
                 )
             self._contexts[scene_id] = _CONTEXTS[key]
         return self._contexts[scene_id]
@@ -172,7 +195,7 @@ class SosEnv(gym.Env):
             self._context(scene_id)
         return len(self._contexts)
 
-    def _distance_to_target(self, context, episode) -> np.ndarray:
+    def _distance_to_target(self, context: SceneContext, episode: Episode) -> np.ndarray:
         key = episode.episode_id
         if key not in self._fields:
             from ..geodesics import distance_field
@@ -184,8 +207,23 @@ class SosEnv(gym.Env):
                 self._fields.popitem(last=False)
         return self._fields[key]
 
-    def _geodesic(self, xy) -> float:
-        (r,), (c,) = self.sim.context.grid.world_to_cell(np.asarray(xy, float).reshape(1, 2))
+    @property
+    def current_sim(self) -> EpisodeSim:
+        """The simulator of the running episode (``sim``, once reset() or prepare_reset() ran)."""
+        if self.sim is None:
+            raise RuntimeError("call reset() before step()")
+        return self.sim
+
+    def _current(self) -> tuple[EpisodeSim, Episode]:
+        """The simulator and episode of the running episode."""
+        if self.sim is None or self.episode is None:
+            raise RuntimeError("call reset() before step()")
+        return self.sim, self.episode
+
+    def _geodesic(self, xy: np.ndarray) -> float:
+        (r,), (c,) = self._current()[0].context.grid.world_to_cell(
+            np.asarray(xy, float).reshape(1, 2)
+        )
         value = float(self._field[r, c])
         return value if np.isfinite(value) else float(np.hypot(*(self._target_xy - xy))) + 10.0
 
@@ -193,15 +231,19 @@ class SosEnv(gym.Env):
     # reset() and step() are each two halves around the simulator, public so that
     # sos_bench.learn.vecenv can step many envs with one batched simulator call between them.
 
-    def reset(self, *, seed=None, options=None):
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict, dict]:
         self.prepare_reset(seed=seed, options=options)
-        return self.finish_reset(self.sim.reset())
+        return self.finish_reset(self._current()[0].reset())
 
-    def step(self, action):
+    def step(self, action: np.ndarray) -> tuple[dict, float, bool, bool, dict]:
         self.prepare_step()
-        return self.finish_step(*self.sim.step(action))
+        return self.finish_step(*self._current()[0].step(action))
 
-    def prepare_reset(self, *, seed=None, options=None) -> None:
+    def prepare_reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> None:
         """The first half of reset(): the next episode chosen and its simulator (``self.sim``)
         made; the simulator's reset is the caller's."""
         super().reset(seed=seed)
@@ -212,27 +254,28 @@ class SosEnv(gym.Env):
                     "episode_id / episode_index need an episode file (episodes=); "
                     "this env draws its episodes on the fly"
                 )
-            self.episode, context = self._live.draw(self.np_random)
+            episode, context = self._live.draw(self.np_random)
         elif "episode_id" in options:
             matches = [e for e in self._episodes if e.episode_id == options["episode_id"]]
             if not matches:
                 raise ValueError(f"no episode {options['episode_id']!r}")
-            self.episode = matches[0]
+            episode = matches[0]
         elif "episode_index" in options:
-            self.episode = self._episodes[int(options["episode_index"])]
+            episode = self._episodes[int(options["episode_index"])]
         else:
-            self.episode = self._episodes[int(self.np_random.integers(len(self._episodes)))]
+            episode = self._episodes[int(self.np_random.integers(len(self._episodes)))]
+        self.episode = episode
         if self._live is None:
-            context = self._context(self.episode.scene_id)
-        self._target_xy = np.asarray(self.episode.target_position[:2], float)
+            context = self._context(episode.scene_id)
+        self._target_xy = np.asarray(episode.target_position[:2], np.float64)
         success_test = None
         if self.task == "pointnav":
-            self._field = self._distance_to_target(context, self.episode)
+            self._field = self._distance_to_target(context, episode)
             radius = rewards.POINTNAV_SUCCESS_RADIUS
             success_test = lambda pose: float(np.hypot(*(pose[:2] - self._target_xy))) <= radius  # noqa: E731
         self.sim = EpisodeSim(
             context,
-            self.episode,
+            episode,
             self.mode,
             depth_resolution=self.depth_resolution,
             max_steps=self.max_steps,
@@ -242,11 +285,12 @@ class SosEnv(gym.Env):
 
     def finish_reset(self, obs: dict) -> tuple[dict, dict]:
         """The second half of reset(), given the simulator's first observation."""
-        start = self.sim.pose[:2]
+        sim, episode = self._current()
+        start = sim.pose[:2]
         self._history = [start.copy(), start.copy(), start.copy()]  # 1, 2, 3 steps ago
         if self.task == "pointnav":
             self._last_geodesic = self._geodesic(start)
-        return to_env_observation(obs), {"episode_id": self.episode.episode_id}
+        return to_env_observation(obs), {"episode_id": episode.episode_id}
 
     def prepare_step(self) -> None:
         """The first half of step(action); the simulator's step is the caller's."""
@@ -254,11 +298,14 @@ class SosEnv(gym.Env):
             raise RuntimeError("call reset() before step()")
         self._prev_xy = self.sim.pose[:2]
 
-    def finish_step(self, obs: dict, done: bool, info: dict):
+    def finish_step(
+        self, obs: dict, done: bool, info: dict
+    ) -> tuple[dict, float, bool, bool, dict]:
         """The second half of step(): the reward of the simulator's step (obs, done, info)."""
-        pose = self.sim.pose
-        if done and self.sim.outcome is not None:
-            reward = rewards.terminal_reward(self.sim.outcome)
+        sim, episode = self._current()
+        pose = sim.pose
+        if done and sim.outcome is not None:
+            reward = rewards.terminal_reward(sim.outcome)
             info["reward_terms"] = {"terminal": reward}
         elif self.task == "inspection":
             terms = rewards.inspection_reward_terms(
@@ -267,7 +314,7 @@ class SosEnv(gym.Env):
                 pose[2],
                 np.array(self._history),
                 self._target_xy,
-                self.episode.inspection_goal[:2],
+                episode.inspection_goal[:2],
             )
             reward = float(sum(terms.values()))
             info["reward_terms"] = terms
@@ -276,8 +323,8 @@ class SosEnv(gym.Env):
             reward = rewards.pointnav_step_reward(self._last_geodesic, d)
             self._last_geodesic = d
             info["reward_terms"] = {"progress_and_slack": reward}
-        self._history = [pose[:2].copy()] + self._history[:2]
-        info["episode_id"] = self.episode.episode_id
+        self._history = [pose[:2].copy(), *self._history[:2]]
+        info["episode_id"] = episode.episode_id
         return to_env_observation(obs), float(reward), bool(done), False, info
 
 

@@ -9,11 +9,13 @@ it against DummyVecEnv over the same envs, bit for bit.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from copy import deepcopy
+from typing import Any
 
 import numpy as np
 from stable_baselines3.common.vec_env import DummyVecEnv
+from stable_baselines3.common.vec_env.base_vec_env import VecEnvObs, VecEnvStepReturn
 
 from ..batchsim import reset_many, step_many
 from .envs import SosEnv
@@ -24,28 +26,31 @@ __all__ = ["SosVecEnv"]
 class SosVecEnv(DummyVecEnv):
     """DummyVecEnv over SosEnv factories (each returns a new, unwrapped ``SosEnv``), batched."""
 
-    def __init__(self, env_fns: Sequence[Callable[[], SosEnv]]):
+    def __init__(self, env_fns: Sequence[Callable[[], SosEnv]]) -> None:
         super().__init__(list(env_fns))
+        self.sos_envs: list[SosEnv] = []
+        """``envs`` (the same objects), typed as the SosEnv instances they are."""
         for env in self.envs:
             if not isinstance(env, SosEnv):
                 raise TypeError(
                     f"SosVecEnv needs SosEnv instances, got {type(env).__name__} "
                     "(pass the env itself, not a gym.make wrapper)"
                 )
+            self.sos_envs.append(env)
 
-    def reset(self):
+    def reset(self) -> VecEnvObs:
         self._reset_envs(range(self.num_envs), self._seeds, self._options)
         self._reset_seeds()
         self._reset_options()
         return self._obs_from_buf()
 
-    def step_wait(self):
-        envs = self.envs
+    def step_wait(self) -> VecEnvStepReturn:
+        envs = self.sos_envs
         for env in envs:
             env.prepare_step()
-        results = step_many([env.sim for env in envs], self.actions)
+        results = step_many([env.current_sim for env in envs], self.actions)
         finished = []
-        for k, (env, result) in enumerate(zip(envs, results)):
+        for k, (env, result) in enumerate(zip(envs, results, strict=True)):
             obs, self.buf_rews[k], terminated, truncated, self.buf_infos[k] = env.finish_step(
                 *result
             )
@@ -56,7 +61,7 @@ class SosVecEnv(DummyVecEnv):
                 finished.append(k)
             else:
                 self._save_obs(k, obs)
-        none = [None] * self.num_envs
+        none: list[Any] = [None] * self.num_envs
         self._reset_envs(finished, none, none)
         return (
             self._obs_from_buf(),
@@ -65,11 +70,17 @@ class SosVecEnv(DummyVecEnv):
             deepcopy(self.buf_infos),
         )
 
-    def _reset_envs(self, indices, seeds, options) -> None:
-        indices = list(indices)
-        for k in indices:
-            self.envs[k].prepare_reset(seed=seeds[k], options=options[k] or None)
-        observations = reset_many([self.envs[k].sim for k in indices])
-        for k, obs in zip(indices, observations):
-            obs, self.reset_infos[k] = self.envs[k].finish_reset(obs)
+    def _reset_envs(
+        self,
+        indices: Iterable[int],
+        seeds: Sequence[int | None],
+        options: Sequence[dict[str, Any] | None],
+    ) -> None:
+        which = list(indices)
+        envs = self.sos_envs
+        for k in which:
+            envs[k].prepare_reset(seed=seeds[k], options=options[k] or None)
+        observations = reset_many([envs[k].current_sim for k in which])
+        for k, obs in zip(which, observations, strict=True):
+            obs, self.reset_infos[k] = envs[k].finish_reset(obs)
             self._save_obs(k, obs)
