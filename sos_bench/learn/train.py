@@ -14,9 +14,11 @@ import signal
 import threading
 import time
 from collections import deque
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import TYPE_CHECKING
+from types import FrameType
+from typing import TYPE_CHECKING, Any, NoReturn
 
 import numpy as np
 
@@ -24,7 +26,12 @@ from ..modes import Outcome
 from .network import NET_ARCH, ObservationEncoder, PolicyNetwork, build_without_rng
 
 if TYPE_CHECKING:
+    import gymnasium as gym
+    import torch
+    from gymnasium import spaces
     from stable_baselines3 import PPO
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 
 # "module:id" makes gym.make import the module (and so register the ids) in subprocesses too
 VEC_ENVS = ("batched", "dummy", "subprocess")
@@ -34,19 +41,21 @@ TASK_ENV = {
 }
 
 
-def make_extractor_class():
+def make_extractor_class() -> type[BaseFeaturesExtractor]:
     """The SB3 features extractor wrapping ObservationEncoder (defined lazily: SB3 is imported
     only when training)."""
     from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 
     class PaperFeatures(BaseFeaturesExtractor):
-        def __init__(self, observation_space, max_depth: float = 10.0):
+        def __init__(self, observation_space: spaces.Dict, max_depth: float = 10.0) -> None:
             depth_shape = observation_space["depth"].shape
+            if depth_shape is None:
+                raise ValueError("the observation space's 'depth' has no shape")
             features = ObservationEncoder(depth_shape, max_depth)
             super().__init__(observation_space, features_dim=features.out_dim)
             self.features = features
 
-        def forward(self, obs):
+        def forward(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
             return self.features(
                 obs["depth"], obs["target_vector"], obs["target_angle"], obs["prev_actions"]
             )
@@ -65,12 +74,13 @@ def ppo_policy_kwargs() -> dict:
 class _Curve:
     """Episode statistics from the vector env's infos -> a CSV learning curve and progress bar."""
 
-    def __init__(self, path: Path, total: int, start: int):
+    def __init__(self, path: Path, total: int, start: int) -> None:
         from tqdm import tqdm
 
         self.path = path
         self.new = not path.exists()
-        self.file = open(path, "a", newline="")
+        # closed by close(): the curve is appended to for the whole of training
+        self.file = open(path, "a", newline="")  # noqa: SIM115
         self.writer = csv.writer(self.file)
         if self.new:
             self.writer.writerow(
@@ -85,23 +95,25 @@ class _Curve:
                     "elapsed_s",
                 ]
             )
-        self.rewards, self.success, self.collision, self.lengths = (
-            deque(maxlen=200) for _ in range(4)
-        )
+        self.rewards: deque[float] = deque(maxlen=200)
+        self.success: deque[bool] = deque(maxlen=200)
+        self.collision: deque[bool] = deque(maxlen=200)
+        self.lengths: deque[int] = deque(maxlen=200)
         self.episodes = 0
         self.t0 = time.time()
         self.bar = tqdm(total=total, initial=start, unit="step", desc="training", smoothing=0.05)
 
-    def close(self):
+    def close(self) -> None:
         self.bar.close()
         self.file.close()
 
 
-def make_callback(curve: _Curve, out: Path, every: int, envs: int):
+def make_callback(curve: _Curve, out: Path, every: int, envs: int) -> BaseCallback:
+    from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback
 
     class Callback(BaseCallback):
-        def __init__(self):
+        def __init__(self) -> None:
             super().__init__()
             self.last_row = 0
             self.last_ckpt = 0
@@ -147,6 +159,10 @@ def make_callback(curve: _Curve, out: Path, every: int, envs: int):
                 )
                 self.last_row = n
             if n - self.last_ckpt >= every:
+                if not isinstance(self.model, PPO):
+                    raise TypeError(
+                        f"the callback saves PPO models, not {type(self.model).__name__}"
+                    )
                 save_checkpoint(self.model, out)
                 self.last_ckpt = n
             return True
@@ -154,7 +170,7 @@ def make_callback(curve: _Curve, out: Path, every: int, envs: int):
     return Callback()
 
 
-def save_checkpoint(model, out: Path) -> Path:
+def save_checkpoint(model: PPO, out: Path) -> Path:
     """Write out/checkpoints/step_N.zip (SB3, resumable) and out/policy.pt (torch-only export)."""
     ckpt_dir = out / "checkpoints"
     ckpt_dir.mkdir(parents=True, exist_ok=True)
@@ -170,18 +186,25 @@ def policy_network(model: PPO) -> PolicyNetwork:
     """The policy part of a PPO model (features, policy MLP, action head, log_std) as a
     PolicyNetwork, which acts with torch alone."""
     import torch
+    from gymnasium import spaces
 
     obs_space = model.observation_space
+    depth = obs_space["depth"] if isinstance(obs_space, spaces.Dict) else None
+    if not isinstance(depth, spaces.Box):
+        raise TypeError("the model's observation space has no 'depth' Box (not a SosEnv model)")
     policy = model.policy
+    features = policy.features_extractor.features
+    if not isinstance(features, ObservationEncoder):
+        raise TypeError("the model's features extractor is not the paper's ObservationEncoder")
     network = build_without_rng(
         PolicyNetwork,
         {
-            "depth_resolution": list(obs_space["depth"].shape),
-            "max_depth": float(obs_space["depth"].high.max()),
+            "depth_resolution": list(depth.shape),
+            "max_depth": float(depth.high.max()),
             "net_arch": list(NET_ARCH),
         },
     )
-    network.encoder.load_state_dict(policy.features_extractor.features.state_dict())
+    network.encoder.load_state_dict(features.state_dict())
     network.policy_mlp.load_state_dict(policy.mlp_extractor.policy_net.state_dict())
     network.action_mean.load_state_dict(policy.action_net.state_dict())
     with torch.no_grad():
@@ -198,20 +221,20 @@ def export_policy(model: PPO, path: Path) -> None:
 class TrainingStopped(KeyboardInterrupt):
     """Training was stopped by SIGTERM or Ctrl-C; the checkpoint at ``path`` holds its state."""
 
-    def __init__(self, path: Path | None = None):
+    def __init__(self, path: Path | None = None) -> None:
         super().__init__(str(path))
         self.path = path
 
 
 @contextmanager
-def _sigterm_stops_training():
+def _sigterm_stops_training() -> Iterator[None]:
     """SIGTERM (a cluster's pre-emption, `kill`) stops training like Ctrl-C does, so that the
     `finally` below still writes a checkpoint."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
 
-    def handler(signum, frame):
+    def handler(signum: int, frame: FrameType | None) -> NoReturn:
         raise TrainingStopped()
 
     previous = signal.signal(signal.SIGTERM, handler)
@@ -233,10 +256,10 @@ def train(
     seed: int,
     out: Path,
     *,
-    episodes=None,
+    episodes: str | Path | None = None,
     dataset: str | None = None,
     split: str = "train",
-    depth_resolution=(64, 64),
+    depth_resolution: tuple[int, int] = (64, 64),
     mode: str = "ncns",
     resume: bool = False,
     checkpoint_every: int = 50_000,
@@ -271,7 +294,10 @@ def train(
     out.mkdir(parents=True, exist_ok=True)
     if (episodes is None) == (dataset is None):
         raise ValueError("give episodes (an episode file) or dataset (on-the-fly sampling)")
-    source = (
+    if len(depth_resolution) != 2:
+        raise ValueError(f"depth_resolution must be (height, width), got {depth_resolution!r}")
+    resolution = (depth_resolution[0], depth_resolution[1])
+    source: dict[str, Any] = (
         {"episodes": str(episodes)} if dataset is None else {"dataset": dataset, "split": split}
     )
     config = {
@@ -289,16 +315,13 @@ def train(
     }
     (out / "config.json").write_text(json.dumps(config, indent=2) + "\n")
 
-    def make(i):
-        def thunk():
+    def make(i: int) -> Callable[[], gym.Env]:
+        def thunk() -> gym.Env:
+            env: gym.Env
             if vec_env == "batched":
-                env = SosEnv(
-                    **source, task=task, mode=mode, depth_resolution=tuple(depth_resolution)
-                )
+                env = SosEnv(**source, task=task, mode=mode, depth_resolution=resolution)
             else:
-                env = gym.make(
-                    TASK_ENV[task], **source, mode=mode, depth_resolution=tuple(depth_resolution)
-                )
+                env = gym.make(TASK_ENV[task], **source, mode=mode, depth_resolution=resolution)
             env.reset(seed=seed + i)
             return env
 
