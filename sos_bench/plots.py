@@ -2,7 +2,19 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Mapping, Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING
+
 import numpy as np
+import numpy.typing as npt
+
+if TYPE_CHECKING:  # matplotlib is imported only when a picture is drawn
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+
+    from .episodes.schema import Episode
+    from .grid import Grid
 
 FREE_GREY = (0.62, 0.62, 0.62)
 OBSTACLE_WHITE = (1.0, 1.0, 1.0)
@@ -18,10 +30,10 @@ ISLAND_TINTS = [
 ]
 
 
-def grid_rgb(grid) -> np.ndarray:
+def grid_rgb(grid: Grid) -> np.ndarray:
     """float [H, W, 3]: the main island grey, other islands tinted, obstacles white, eroded
     margin light grey, no floor dark. Row 0 is the smallest y (flip for display)."""
-    img = np.empty(grid.shape + (3,), dtype=float)
+    img = np.empty((*grid.shape, 3), dtype=float)
     img[:] = NO_FLOOR
     img[grid.floor & ~grid.occupied] = ERODED
     img[grid.occupied] = OBSTACLE_WHITE
@@ -31,7 +43,9 @@ def grid_rgb(grid) -> np.ndarray:
     return img
 
 
-def new_top_down_axes(grid, title: str | None = None, *, ax=None):
+def new_top_down_axes(
+    grid: Grid, title: str | None = None, *, ax: Axes | None = None
+) -> tuple[Figure, Axes]:
     """(figure, axes) showing the grid top-down; on ``ax`` when given (e.g. one panel of a
     video), else on a new figure sized to the grid."""
     import matplotlib
@@ -45,7 +59,12 @@ def new_top_down_axes(grid, title: str | None = None, *, ax=None):
     if ax is None:
         fig, ax = plt.subplots(figsize=(width, max(3.0, min(14.0, width * aspect)) + 0.6))
     else:
-        fig = ax.figure
+        from matplotlib.figure import Figure
+
+        parent = ax.figure
+        if not isinstance(parent, Figure):
+            raise ValueError("ax must belong to a figure of its own, not to a subfigure")
+        fig = parent
     ax.imshow(grid_rgb(grid), origin="lower", extent=(x0, x1, y0, y1), interpolation="nearest")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
@@ -55,7 +74,7 @@ def new_top_down_axes(grid, title: str | None = None, *, ax=None):
     return fig, ax
 
 
-def add_scale_bar(ax, span: float) -> None:
+def add_scale_bar(ax: Axes, span: float) -> None:
     from matplotlib.offsetbox import AnchoredOffsetbox, AuxTransformBox
     from matplotlib.patches import Rectangle
     from matplotlib.text import Text
@@ -79,26 +98,24 @@ def _nice_length(x: float) -> float:
     return float(10**exp)
 
 
-def save_figure(fig, path) -> None:
+def save_figure(fig: Figure, path: str | Path) -> None:
     """Write the figure atomically (PNG unless the suffix says otherwise) and close it."""
-    from pathlib import Path
-
     import matplotlib.pyplot as plt
 
     from .io_utils import atomic_path
 
-    path = Path(path)
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110, bbox_inches="tight", format=path.suffix.lstrip(".") or "png")
+    target = Path(path)
+    with atomic_path(target) as tmp:
+        fig.savefig(tmp, dpi=110, bbox_inches="tight", format=target.suffix.lstrip(".") or "png")
     plt.close(fig)
 
 
-def save_grid_picture(grid, path, title: str | None = None) -> None:
+def save_grid_picture(grid: Grid, path: str | Path, title: str | None = None) -> None:
     fig, _ = new_top_down_axes(grid, title)
     save_figure(fig, path)
 
 
-def save_depth_png(depth: np.ndarray, max_depth: float, path) -> None:
+def save_depth_png(depth: npt.ArrayLike, max_depth: float, path: str | Path) -> None:
     """A depth image as a greyscale PNG: near is dark, max_depth is white."""
     from PIL import Image
 
@@ -116,8 +133,9 @@ VISIBLE_BLUE = (0.68, 0.85, 1.0)
 TRAJECTORY_COLOURS = ["#1b9e77", "#d95f02", "#1f78b4", "#e7298a", "#66a61e", "#a6761d"]
 
 
-def split_polyline(points: np.ndarray, at: float) -> tuple[np.ndarray, np.ndarray]:
-    """The polyline cut at arc length `at`: (before [.., 2], after [.., 2]); the cut point is in both."""
+def split_polyline(points: npt.ArrayLike, at: float) -> tuple[np.ndarray, np.ndarray]:
+    """The polyline cut at arc length `at`: (before [.., 2], after [.., 2]); the cut point is
+    in both."""
     points = np.asarray(points, dtype=np.float64)
     seg = np.diff(points, axis=0)
     lengths = np.hypot(seg[:, 0], seg[:, 1])
@@ -131,7 +149,14 @@ def split_polyline(points: np.ndarray, at: float) -> tuple[np.ndarray, np.ndarra
 
 
 def draw_episode(
-    ax, grid, episode, goal_set, *, trajectories=None, fit=(), margin: float = 1.5
+    ax: Axes,
+    grid: Grid,
+    episode: Episode,
+    goal_set: np.ndarray,
+    *,
+    trajectories: Mapping[str, npt.ArrayLike] | None = None,
+    fit: Iterable[npt.ArrayLike] = (),
+    margin: float = 1.5,
 ) -> None:
     """Draw the paper's Fig. 3 on top-down axes (``new_top_down_axes``): cells that see the
     target light blue, shortest inspection path purple, navigation path orange until the
@@ -179,11 +204,15 @@ def draw_episode(
     )
     g = episode.inspection_goal
     ax.plot(g[0], g[1], "D", color=INSPECTION_PURPLE, ms=6)
-    pts = np.vstack(
-        [episode.navigation_path, episode.inspection_path, [s[:2]], [t[:2]]]
-        + [np.asarray(v, float).reshape(-1, 2) for v in (trajectories or {}).values()]
-        + [np.asarray(v, float).reshape(-1, 2) for v in fit]
-    )
+    blocks: list[npt.ArrayLike] = [
+        episode.navigation_path,
+        episode.inspection_path,
+        [s[:2]],
+        [t[:2]],
+        *(np.asarray(v, float).reshape(-1, 2) for v in (trajectories or {}).values()),
+        *(np.asarray(v, float).reshape(-1, 2) for v in fit),
+    ]
+    pts = np.vstack(blocks)
     lo, hi = pts.min(axis=0) - margin, pts.max(axis=0) + margin
     ax.set_xlim(lo[0], hi[0])
     ax.set_ylim(lo[1], hi[1])
@@ -194,12 +223,12 @@ def draw_episode(
 
 
 def save_episode_picture(
-    grid,
-    episode,
-    goal_set,
-    path,
+    grid: Grid,
+    episode: Episode,
+    goal_set: np.ndarray,
+    path: str | Path,
     *,
-    trajectories=None,
+    trajectories: Mapping[str, npt.ArrayLike] | None = None,
     title: str | None = None,
     margin: float = 1.5,
 ) -> None:
@@ -212,7 +241,11 @@ def save_episode_picture(
     save_figure(fig, path)
 
 
-def save_learning_curves(runs: dict, path, validation: dict | None = None) -> None:
+def save_learning_curves(
+    runs: Mapping[str, str | Path],
+    path: str | Path,
+    validation: Mapping[str, Sequence[tuple[int, float, float]]] | None = None,
+) -> None:
     """Learning curves from `sos-bench train` CSV files: {label: csv path} -> success rate and
     mean episode reward against environment steps. validation: {label: [(steps, SR, SPL)]}
     (fractions) of checkpoints evaluated with `sos-bench evaluate`, drawn in a third panel."""
