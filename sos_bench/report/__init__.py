@@ -7,6 +7,8 @@ Importing the package is cheap (the CLI reads its defaults); the builders load o
 
 from __future__ import annotations
 
+from typing import Any
+
 __all__ = [
     "DEFAULT_FRAME_SIZE",
     "DEFAULT_WORST",
@@ -21,7 +23,7 @@ DEFAULT_WORST = 3
 DEFAULT_FRAME_SIZE = 64
 
 
-def __getattr__(name: str):
+def __getattr__(name: str) -> Any:
     if name in ("ReportSite", "build_report"):
         from . import site
 

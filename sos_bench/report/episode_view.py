@@ -47,7 +47,7 @@ class EpisodeView:
 
 
 def load_scene_context(
-    metadata: EpisodeSetMetadata, scene_id: str, *, scenes_dir=None
+    metadata: EpisodeSetMetadata, scene_id: str, *, scenes_dir: str | None = None
 ) -> SceneContext:
     """The SceneContext of one scene of an episode set (the scene checked by its sha256)."""
     from ..episodes.resolve import load_episode_scene
@@ -66,7 +66,9 @@ def episode_view(
     return EpisodeView(episode, metadata, context, goal_set)
 
 
-def load_episode_view(episodes_file, episode_id: str, *, scenes_dir=None) -> EpisodeView:
+def load_episode_view(
+    episodes_file: str | Path, episode_id: str, *, scenes_dir: str | None = None
+) -> EpisodeView:
     """Read the episode ``episode_id`` of an episode file and build its view.
 
     Raises:

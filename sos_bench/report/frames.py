@@ -8,6 +8,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import numpy.typing as npt
 
 from ..context import SceneContext
 
@@ -43,7 +44,12 @@ class TrajectoryFrames:
 
 
 def render_frames(
-    context: SceneContext, poses, target, *, height: int = 64, width: int = 64
+    context: SceneContext,
+    poses: npt.ArrayLike,
+    target: npt.ArrayLike,
+    *,
+    height: int = 64,
+    width: int = 64,
 ) -> TrajectoryFrames:
     """Render the depth image of every pose [K, 3] of a trajectory in the scene of ``context``."""
     from ..visibility import observable

@@ -8,11 +8,16 @@ import html
 import json
 import re
 from collections.abc import Mapping, Sequence
+from typing import TYPE_CHECKING, Any
 
 from .. import __version__
 from ..leaderboard import FOOTNOTE, PRIVILEGED_TITLE, Cell, LeaderboardTable, block_cell
 from ..metrics import METRICS
 from .model import MODE_LABELS, EpisodeSetEntry, PolicyEntry, outcome_counts, worst_rows
+
+if TYPE_CHECKING:
+    from ..episodes.schema import Episode
+    from ..leaderboard import TableRow
 
 __all__ = [
     "episode_page",
@@ -62,7 +67,12 @@ def _cell_html(cell: Cell, col_key: str) -> str:
 
 
 def _table_html(
-    table: LeaderboardTable, rows, entry: EpisodeSetEntry, kind: str, tab: str, link_prefix: str
+    table: LeaderboardTable,
+    rows: Sequence[TableRow],
+    entry: EpisodeSetEntry,
+    kind: str,
+    tab: str,
+    link_prefix: str,
 ) -> str:
     head = "".join(
         f'<th data-col="{c.mode}:{c.metric.key}" data-higher='
@@ -74,7 +84,7 @@ def _table_html(
         policy = entry.policy(row.result)
         cells = "".join(
             _cell_html(cell, f"{c.mode}:{c.metric.key}")
-            for cell, c in zip(row.cells, table.columns)
+            for cell, c in zip(row.cells, table.columns, strict=True)
         )
         body.append(
             f'<tr data-policy="{policy.slug}"><th scope="row"><a href="{link_prefix}'
@@ -147,7 +157,7 @@ def _episode_link(eid: str, pages: Mapping[str, str]) -> str:
     return f'<a href="{esc(pages[eid])}">{esc(eid)}</a>' if eid in pages else esc(eid)
 
 
-def _rows_table(rows, pages: Mapping[str, str]) -> str:
+def _rows_table(rows: Sequence[Mapping[str, Any]], pages: Mapping[str, str]) -> str:
     body = "".join(
         f"<tr><td>{_episode_link(str(r['episode_id']), pages)}</td><td>{esc(str(r['scene_id']))}"
         f"</td><td>{_outcome(r)}</td><td>{r['steps']}</td><td>{r['path_length']:.2f}</td>"
@@ -197,7 +207,7 @@ def policy_page(
                 "<tr>"
                 + "".join(
                     _cell_html(cell, f"{c.mode}:{c.metric.key}")
-                    for cell, c in zip(row.cells, table.columns)
+                    for cell, c in zip(row.cells, table.columns, strict=True)
                 )
                 + "</tr></tbody></table>"
             )
@@ -300,7 +310,7 @@ def episodes_page(entry: EpisodeSetEntry, pages: Mapping[str, str]) -> str:
 
 def episode_page(
     entry: EpisodeSetEntry,
-    episode,
+    episode: Episode,
     *,
     picture: str,
     picture_size: tuple,

@@ -15,19 +15,25 @@ Episode pages need the episode file: the first of ``episodes_files``, the result
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+import numpy.typing as npt
 
 from ..errors import SosBenchError, did_you_mean
 from ..io_utils import atomic_write_text
 from . import DEFAULT_FRAME_SIZE, DEFAULT_WORST
 from .model import EpisodeSetEntry, group_results, select_episodes, slug
 from .pages import episode_page, episodes_page, index_page, policy_page
+
+if TYPE_CHECKING:  # the scene context (Embree, the grid) is imported only when pages need it
+    from .episode_view import EpisodeView
 
 __all__ = ["PLAYER_FPS", "ReportSite", "build_report", "find_episodes_file"]
 
@@ -60,10 +66,8 @@ def find_episodes_file(entry: EpisodeSetEntry, candidates: Sequence = ()) -> Pat
             paths.append(Path(data["episodes_file"]))
         ds = data.get("dataset") or {}
         if ds.get("name") and ds.get("split"):
-            try:
+            with contextlib.suppress(SosBenchError):
                 paths.append(load_recipe(ds["name"]).split(ds["split"]).committed_path)
-            except SosBenchError:
-                pass
     for path in dict.fromkeys(paths):
         if path.exists() and episodes_sha256(path) == entry.sha256:
             return path
@@ -78,7 +82,9 @@ def _write_assets(out: Path) -> None:
         atomic_write_text(folder / name, (static / name).read_text(encoding="utf-8"))
 
 
-def _picture(view, fit, path: Path) -> tuple[tuple[int, int], list[float]]:
+def _picture(
+    view: EpisodeView, fit: Iterable[npt.ArrayLike], path: Path
+) -> tuple[tuple[int, int], list[float]]:
     """Write the episode's top-down picture (no trajectories, its view fitted to ``fit``);
     returns its (width, height) in pixels and the affine world -> pixel map (ax, bx, ay, by):
     pixel x = ax * x + bx, pixel y = ay * y + by."""
@@ -90,10 +96,9 @@ def _picture(view, fit, path: Path) -> tuple[tuple[int, int], list[float]]:
 
     fig, ax = new_top_down_axes(view.context.grid, view.title)
     draw_episode(ax, view.context.grid, view.episode, view.goal_set, fit=fit)
-    renderer = fig.canvas.get_renderer()
     # the picture is the tight box (inches) at the figure's dpi: image pixel = display pixel
-    # minus the box's corner, y downwards
-    box = fig.get_tightbbox(renderer).padded(0.1)
+    # minus the box's corner, y downwards (no renderer given: the canvas's, as savefig uses)
+    box = fig.get_tightbbox().padded(0.1)
     (x0, y0), (x1, y1) = ax.transData.transform([(0.0, 0.0), (1.0, 1.0)])
     left, top = box.x0 * fig.dpi, box.y1 * fig.dpi
     affine = [float(x1 - x0), float(x0 - left), float(-(y1 - y0)), float(top - y0)]
@@ -105,7 +110,13 @@ def _picture(view, fit, path: Path) -> tuple[tuple[int, int], list[float]]:
     return (width, height), affine
 
 
-def _episode_page(entry, view, trajectories, folder: Path, frame_size: int) -> str:
+def _episode_page(
+    entry: EpisodeSetEntry,
+    view: EpisodeView,
+    trajectories: Mapping[str, Mapping[tuple[str, str], np.ndarray]],
+    folder: Path,
+    frame_size: int,
+) -> str:
     from ..plots import TRAJECTORY_COLOURS
     from .frames import SPRITE_COLUMNS, render_frames, save_sprite
 
@@ -161,13 +172,13 @@ def _episode_page(entry, view, trajectories, folder: Path, frame_size: int) -> s
 
 
 def build_report(
-    results_paths: Sequence,
-    out,
+    results_paths: Sequence[str | Path],
+    out: str | Path,
     *,
-    episodes_files: Sequence = (),
+    episodes_files: Sequence[str | Path] = (),
     worst: int = DEFAULT_WORST,
     episode_ids: Sequence[str] = (),
-    scenes_dir=None,
+    scenes_dir: str | None = None,
     frame_size: int = DEFAULT_FRAME_SIZE,
     log: Callable[[str], None] | None = None,
 ) -> ReportSite:

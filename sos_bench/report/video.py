@@ -5,10 +5,17 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..errors import OutputError
+
+if TYPE_CHECKING:  # matplotlib and the scene context are imported only when a video is written
+    from matplotlib.animation import AbstractMovieWriter
+    from matplotlib.artist import Artist
+
+    from .episode_view import EpisodeView, TrajectoryOverlay
 
 __all__ = ["VIDEO_FPS", "VIDEO_SUFFIXES", "check_video_path", "write_episode_video"]
 
@@ -22,12 +29,12 @@ FFMPEG_HINT = (
 )
 
 
-def check_video_path(path) -> None:
+def check_video_path(path: str | Path) -> None:
     """Raise OutputError unless ``path`` is a video this machine can write (suffix, ffmpeg)."""
     _writer(Path(path), VIDEO_FPS)
 
 
-def _writer(path: Path, fps: int):
+def _writer(path: Path, fps: int) -> AbstractMovieWriter:
     from matplotlib import animation
 
     suffix = path.suffix.lower()
@@ -41,7 +48,12 @@ def _writer(path: Path, fps: int):
 
 
 def write_episode_video(
-    view, overlays: Sequence, path, *, fps: int = VIDEO_FPS, depth_size: int | None = None
+    view: EpisodeView,
+    overlays: Sequence[TrajectoryOverlay],
+    path: str | Path,
+    *,
+    fps: int = VIDEO_FPS,
+    depth_size: int | None = None,
 ) -> Path:
     """Write the run of ``overlays[0]`` (a ``TrajectoryOverlay``) in the episode ``view`` as a
     video at ``path`` (.gif or .mp4): left the episode picture with every overlay's trajectory
@@ -104,7 +116,7 @@ def write_episode_video(
     caption = ax_depth.set_title("", fontsize=10)
     count = len(poses)
 
-    def draw(k: int):
+    def draw(k: int) -> tuple[Artist, ...]:
         k = min(k, count - 1)
         x, y, yaw = poses[k]
         agent.set_data([x], [y])
