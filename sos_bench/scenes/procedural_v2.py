@@ -41,6 +41,7 @@ Coordinates are rounded to 1 mm.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from functools import lru_cache
 from itertools import pairwise
@@ -188,6 +189,10 @@ def _rect_to_polygon(r: Rect) -> np.ndarray:
     return np.array([[r.x0, r.y0], [r.x1, r.y0], [r.x1, r.y1], [r.x0, r.y1]], dtype=np.float64)
 
 
+_Group = tuple[list["_Part"], tuple[str, ...]]
+"""A furniture builder's parts (piece frame) and the traits they show."""
+
+
 @dataclass(frozen=True)
 class _Part:
     """A furniture part in its piece's frame (front towards +y)."""
@@ -198,21 +203,32 @@ class _Part:
     z1: float
 
 
-def _box(kind, cx, cy, sx, sy, z0, z1, yaw=0.0) -> _Part:
+def _box(
+    kind: str,
+    cx: float,
+    cy: float,
+    sx: float,
+    sy: float,
+    z0: float,
+    z1: float,
+    yaw: float = 0.0,
+) -> _Part:
     return _Part(kind, _rect_polygon(cx, cy, sx, sy, yaw), z0, z1)
 
 
-def _disc(kind, cx, cy, r, z0, z1, sides=CIRCLE_SIDES) -> _Part:
+def _disc(
+    kind: str, cx: float, cy: float, r: float, z0: float, z1: float, sides: int = CIRCLE_SIDES
+) -> _Part:
     return _Part(kind, _circle_polygon(cx, cy, r, sides), z0, z1)
 
 
-def _placed(parts, cx, cy, yaw) -> list[_Part]:
+def _placed(parts: Iterable[_Part], cx: float, cy: float, yaw: float) -> list[_Part]:
     c, s = math.cos(yaw), math.sin(yaw)
     rot = np.array([[c, s], [-s, c]])
     return [_Part(p.kind, p.polygon @ rot + [cx, cy], p.z0, p.z1) for p in parts]
 
 
-def _extent(parts) -> tuple[float, float, float, float]:
+def _extent(parts: Iterable[_Part]) -> tuple[float, float, float, float]:
     pts = np.concatenate([p.polygon for p in parts])
     return (
         float(pts[:, 0].min()),
@@ -227,7 +243,9 @@ def _extent(parts) -> tuple[float, float, float, float]:
 # footprint, front towards +y), the traits it shows, and whether it stands against a wall.
 
 
-def _table(rng, w, d, h, kind="table") -> list[_Part]:
+def _table(
+    rng: np.random.Generator, w: float, d: float, h: float, kind: str = "table"
+) -> list[_Part]:
     top = 0.04
     leg = 0.05
     parts = [_box(kind, 0, 0, w, d, h - top, h)]
@@ -241,7 +259,7 @@ def _table(rng, w, d, h, kind="table") -> list[_Part]:
     return parts
 
 
-def _chair(cx, cy, yaw) -> list[_Part]:
+def _chair(cx: float, cy: float, yaw: float) -> list[_Part]:
     """A chair facing +y in its frame (seat on four legs, backrest at -y), placed at cx, cy."""
     parts = [_box("chair", 0, 0, 0.44, 0.44, 0.42, 0.46)]
     for sx in (-1, 1):
@@ -251,7 +269,7 @@ def _chair(cx, cy, yaw) -> list[_Part]:
     return _placed(parts, cx, cy, yaw)
 
 
-def _dining_set(rng):
+def _dining_set(rng: np.random.Generator) -> _Group:
     w, d = rng.uniform(1.2, 2.0), rng.uniform(0.75, 1.0)
     parts = _table(rng, w, d, rng.uniform(0.72, 0.76))
     per_side = max(1, int(w // 0.6))
@@ -267,7 +285,7 @@ def _dining_set(rng):
     return parts, ("free-standing", "legs")
 
 
-def _round_table(rng):
+def _round_table(rng: np.random.Generator) -> _Group:
     r = rng.uniform(0.4, 0.6)
     h = rng.uniform(0.72, 0.76)
     parts = [
@@ -285,14 +303,14 @@ def _round_table(rng):
     return parts, ("free-standing", "round", "legs")
 
 
-def _sofa(w, d, kind="sofa") -> list[_Part]:
+def _sofa(w: float, d: float, kind: str = "sofa") -> list[_Part]:
     return [
         _box(kind, 0, 0.1, w, d - 0.2, 0.0, 0.45),
         _box(kind, 0, -d / 2 + 0.1, w, 0.2, 0.0, 0.85),
     ]
 
 
-def _sofa_group(rng):
+def _sofa_group(rng: np.random.Generator) -> _Group:
     w, d = rng.uniform(1.6, 2.2), rng.uniform(0.85, 0.95)
     parts = _sofa(w, d)
     tw, td = rng.uniform(0.8, 1.2), rng.uniform(0.45, 0.6)
@@ -317,17 +335,17 @@ def _sofa_group(rng):
     return parts, ("free-standing", "legs")
 
 
-def _island(rng):
+def _island(rng: np.random.Generator) -> _Group:
     w, d = rng.uniform(1.2, 2.4), rng.uniform(0.6, 1.0)
     return [_box("island", 0, 0, w, d, 0.0, 0.9)], ("free-standing",)
 
 
-def _counter(rng):
+def _counter(rng: np.random.Generator) -> _Group:
     w, d = rng.uniform(2.0, 4.0), rng.uniform(0.6, 0.9)
     return [_box("counter", 0, 0, w, d, 0.0, rng.uniform(1.0, 1.15))], ("free-standing",)
 
 
-def _bed(rng):
+def _bed(rng: np.random.Generator) -> _Group:
     w, d = rng.uniform(1.4, 1.8), rng.uniform(1.95, 2.1)
     parts = [
         _box("bed", 0, 0.04, w, d - 0.08, 0.0, 0.55),
@@ -336,7 +354,7 @@ def _bed(rng):
     return parts, ("free-standing",)
 
 
-def _plant(rng):
+def _plant(rng: np.random.Generator) -> _Group:
     pot = rng.uniform(0.15, 0.22)
     return [
         _disc("plant", 0, 0, pot, 0.0, 0.4, 12),
@@ -344,7 +362,7 @@ def _plant(rng):
     ], ("round",)
 
 
-def _clutter(rng):
+def _clutter(rng: np.random.Generator) -> _Group:
     """One to three small objects: boxes and bins, some below max_climb (seen, not blocking)."""
     parts = []
     for _ in range(int(rng.integers(1, 4))):
@@ -370,15 +388,15 @@ def _clutter(rng):
     return parts, ("clutter", "round") if round_ else ("clutter",)
 
 
-def _pillar_parts(rng, height):
+def _pillar_parts(rng: np.random.Generator, height: float) -> _Group:
     if rng.random() < 0.6:
         return [_disc("pillar", 0, 0, rng.uniform(0.15, 0.3), 0.0, height)], ("pillars", "round")
     side = rng.uniform(0.3, 0.5)
     return [_box("pillar", 0, 0, side, side, 0.0, height)], ("pillars",)
 
 
-def _against_wall_piece(kind):
-    def build(rng):
+def _against_wall_piece(kind: str) -> Callable[[np.random.Generator], _Group]:
+    def build(rng: np.random.Generator) -> _Group:
         w, d, h = {
             "shelf": ((0.6, 1.2), (0.3, 0.45), (1.8, 2.2)),
             "wardrobe": ((0.9, 1.8), (0.55, 0.65), (1.9, 2.2)),
@@ -390,14 +408,16 @@ def _against_wall_piece(kind):
     return build
 
 
-def _desk(rng):
+def _desk(rng: np.random.Generator) -> _Group:
     w, d = rng.uniform(1.2, 1.6), rng.uniform(0.6, 0.8)
     parts = _table(rng, w, d, 0.74, kind="desk")
     parts += _chair(rng.uniform(-0.2, 0.2), d / 2 + 0.3, math.pi + rng.uniform(-0.6, 0.6))
     return parts, ("legs",)
 
 
-def _cubicle_pod(rng, desks_across: int, w: float, d: float, panel: float):
+def _cubicle_pod(
+    rng: np.random.Generator, desks_across: int, w: float, d: float, panel: float
+) -> list[_Part]:
     """Back-to-back desks (2 x desks_across) on legs with partitions and a chair each."""
     parts = []
     span = desks_across * w
@@ -462,7 +482,7 @@ class _PlanRaster:
     """Blocked cells of a plan at PLAN_RESOLUTION (row 0 = smallest y), a keep-out mask for
     furniture (doorway clearances), and the placement check of the module docstring."""
 
-    def __init__(self, x0: float, y0: float, x1: float, y1: float):
+    def __init__(self, x0: float, y0: float, x1: float, y1: float) -> None:
         self.origin = np.array([x0, y0])
         self.shape = (
             math.ceil((y1 - y0) / PLAN_RESOLUTION),
@@ -471,7 +491,7 @@ class _PlanRaster:
         self.blocked = np.zeros(self.shape, dtype=bool)
         self.keepout = np.zeros(self.shape, dtype=bool)
 
-    def mask(self, polygon: np.ndarray):
+    def mask(self, polygon: npt.ArrayLike) -> tuple[slice, slice, np.ndarray] | None:
         """(row slice, col slice, bool mask of the cells whose centre is inside the polygon),
         or None when the polygon leaves the raster."""
         p = (np.asarray(polygon) - self.origin) / PLAN_RESOLUTION
@@ -501,12 +521,19 @@ class _PlanRaster:
 
         return ndimage.distance_transform_edt(~blocked) * PLAN_RESOLUTION > CHECK_RADIUS
 
-    def try_place(self, polygons, *, gap: float = PIECE_GAP, respect_keepout: bool = True) -> bool:
+    def try_place(
+        self,
+        polygons: Iterable[npt.ArrayLike],
+        *,
+        gap: float = PIECE_GAP,
+        respect_keepout: bool = True,
+    ) -> bool:
         """Block the union of the polygons if the placement check passes; say whether it did."""
         from scipy import ndimage
 
-        masks = [self.mask(p) for p in polygons]
-        if any(m is None for m in masks):
+        found = [self.mask(p) for p in polygons]
+        masks = [m for m in found if m is not None]
+        if len(masks) < len(found):
             return False
         r0 = min(m[0].start for m in masks)
         r1 = max(m[0].stop for m in masks)
@@ -566,7 +593,7 @@ def _mm(v: float) -> float:
     return round(float(v), 3)
 
 
-def _lengths(rng, total: float, lo: float, hi: float) -> list[float]:
+def _lengths(rng: np.random.Generator, total: float, lo: float, hi: float) -> list[float]:
     """Lengths in about [lo, hi] that sum to ``total`` (one wall thickness between them)."""
     t = WALL_THICKNESS
     n = max(1, round(float((total + t) / (rng.uniform(lo, hi) + t))))
@@ -577,7 +604,7 @@ def _lengths(rng, total: float, lo: float, hi: float) -> list[float]:
     return parts
 
 
-def _cut_run(run: Rect, gaps) -> list[Rect]:
+def _cut_run(run: Rect, gaps: Iterable[tuple[float, float]]) -> list[Rect]:
     """The pieces of a straight wall left when the (lo, hi) gaps along it are cut out."""
     along_x = run.x_size >= run.y_size
     lo, hi = (run.x0, run.x1) if along_x else (run.y0, run.y1)
@@ -593,7 +620,9 @@ def _cut_run(run: Rect, gaps) -> list[Rect]:
     return pieces
 
 
-def _door_gap(rng, lo: float, hi: float, width=None) -> tuple[float, float] | None:
+def _door_gap(
+    rng: np.random.Generator, lo: float, hi: float, width: float | None = None
+) -> tuple[float, float] | None:
     room = hi - lo - 2 * DOOR_MARGIN
     width = _mm(rng.uniform(*DOOR_WIDTH) if width is None else width)
     if room < width:
@@ -638,7 +667,14 @@ def _band_building(
 
 
 def _band_wall_with_doors(
-    rng, draft: _Draft, y_lo: float, y_hi: float, spans, *, wide: bool = False, remove: bool = False
+    rng: np.random.Generator,
+    draft: _Draft,
+    y_lo: float,
+    y_hi: float,
+    spans: Iterable[tuple[float, float]],
+    *,
+    wide: bool = False,
+    remove: bool = False,
 ) -> None:
     """The wall between two bands (y_lo..y_hi) with one doorway (or wide opening) in each
     (x0, x1) span, or no wall at all (``remove``: one open plan)."""
@@ -664,7 +700,7 @@ def _band_wall_with_doors(
     draft.walls += _cut_run(run, gaps)
 
 
-def _office_draft(rng) -> _Draft:
+def _office_draft(rng: np.random.Generator) -> _Draft:
     width = rng.uniform(16.0, 30.0)
     corridor: _Band = (rng.uniform(1.5, 2.2), "corridor", None)
     offices: _Band = (rng.uniform(3.0, 4.5), "office", (2.6, 4.0))
@@ -700,18 +736,18 @@ def _office_draft(rng) -> _Draft:
     return draft
 
 
-def _x_spans(band) -> list[tuple[float, float]]:
+def _x_spans(band: Iterable[tuple[str, Rect]]) -> list[tuple[float, float]]:
     return [(r.x0, r.x1) for _, r in band]
 
 
-def _segments(rng, width: float) -> list[tuple[float, float]]:
+def _segments(rng: np.random.Generator, width: float) -> list[tuple[float, float]]:
     """Two to four equal stretches along x, one wide opening in each."""
     n = int(rng.integers(2, 5))
     edges = np.linspace(WALL_THICKNESS, width - WALL_THICKNESS, n + 1)
     return [(_mm(a), _mm(b)) for a, b in pairwise(edges)]
 
 
-def _hall_draft(rng) -> _Draft:
+def _hall_draft(rng: np.random.Generator) -> _Draft:
     width = rng.uniform(12.0, 26.0)
     hall: _Band = (rng.uniform(8.0, 15.0), "hall", None)
     bands = [hall]
@@ -752,7 +788,7 @@ def _shared_wall(a: Rect, b: Rect) -> Rect | None:
     return None
 
 
-def _apartment_draft(rng) -> _Draft:
+def _apartment_draft(rng: np.random.Generator) -> _Draft:
     base = procedural_layout(1_000_000_000 + int(rng.integers(1_000_000_000)))
     walls = list(base.walls)
     openings = []
@@ -819,7 +855,7 @@ def _apartment_draft(rng) -> _Draft:
     return _Draft(base.size, walls, openings, spaces, traits, [])
 
 
-def _chamfers(rng, draft: _Draft, raster: _PlanRaster, height: float) -> None:
+def _chamfers(rng: np.random.Generator, draft: _Draft, raster: _PlanRaster, height: float) -> None:
     """Slanted walls: triangular prisms across some room corners away from openings."""
     for kind, room in draft.spaces:
         if kind == "corridor" or min(room.x_size, room.y_size) < 3.0 or rng.random() > 0.35:
@@ -838,7 +874,7 @@ def _chamfers(rng, draft: _Draft, raster: _PlanRaster, height: float) -> None:
             draft.traits.add("slanted-walls")
 
 
-def _as_tuple(polygon) -> tuple[tuple[float, float], ...]:
+def _as_tuple(polygon: npt.ArrayLike) -> tuple[tuple[float, float], ...]:
     return tuple((_mm(x), _mm(y)) for x, y in np.asarray(polygon))
 
 
@@ -846,7 +882,13 @@ def _as_tuple(polygon) -> tuple[tuple[float, float], ...]:
 # Furnishing
 
 
-def _place_group(rng, raster: _PlanRaster, room: Rect, parts, against_wall: bool):
+def _place_group(
+    rng: np.random.Generator,
+    raster: _PlanRaster,
+    room: Rect,
+    parts: list[_Part],
+    against_wall: bool,
+) -> tuple[list[_Part] | None, float]:
     """Place a group in the room (free-standing at any angle, or its back to a wall); the
     placed parts or None."""
     x0, y0, x1, _ = _extent(parts)
@@ -887,7 +929,9 @@ def _place_group(rng, raster: _PlanRaster, room: Rect, parts, against_wall: bool
     return None, 0.0
 
 
-def _furnish(rng, draft: _Draft, raster: _PlanRaster, solids: list, height: float) -> None:
+def _furnish(
+    rng: np.random.Generator, draft: _Draft, raster: _PlanRaster, solids: list[Solid], height: float
+) -> None:
     for kind, room in draft.spaces:
         if kind == "hall":
             _pillars(rng, draft, raster, room, solids, height)
@@ -913,7 +957,13 @@ def _furnish(rng, draft: _Draft, raster: _PlanRaster, solids: list, height: floa
                 _record(draft, solids, placed, traits, yaw)
 
 
-def _record(draft: _Draft, solids: list, placed, traits, yaw: float) -> None:
+def _record(
+    draft: _Draft,
+    solids: list[Solid],
+    placed: Iterable[_Part],
+    traits: Iterable[str],
+    yaw: float,
+) -> None:
     for p in placed:
         solids.append(Solid(p.kind, _as_tuple(p.polygon), _mm(p.z0), _mm(p.z1)))
     draft.traits.update(traits)
@@ -921,7 +971,14 @@ def _record(draft: _Draft, solids: list, placed, traits, yaw: float) -> None:
         draft.traits.add("rotated")
 
 
-def _pillars(rng, draft, raster, hall: Rect, solids, height) -> None:
+def _pillars(
+    rng: np.random.Generator,
+    draft: _Draft,
+    raster: _PlanRaster,
+    hall: Rect,
+    solids: list[Solid],
+    height: float,
+) -> None:
     sx, sy = rng.uniform(3.5, 6.0, 2)
     parts, traits = _pillar_parts(rng, height)
     xs = np.arange(hall.x0 + rng.uniform(1.5, sx), hall.x1 - 1.2, sx)
@@ -933,7 +990,9 @@ def _pillars(rng, draft, raster, hall: Rect, solids, height) -> None:
                 _record(draft, solids, placed, traits, 0.0)
 
 
-def _cubicles(rng, draft, raster, area: Rect, solids) -> None:
+def _cubicles(
+    rng: np.random.Generator, draft: _Draft, raster: _PlanRaster, area: Rect, solids: list[Solid]
+) -> None:
     w, d = rng.uniform(1.3, 1.6), rng.uniform(0.65, 0.8)
     across = int(rng.integers(2, 4))
     panel = rng.uniform(1.1, 1.6)
@@ -955,7 +1014,7 @@ def _cubicles(rng, draft, raster, area: Rect, solids) -> None:
 # SLAM-like occupancy maps
 
 
-def _slam_state(rng, draft: _Draft) -> tuple[np.ndarray, set]:
+def _slam_state(rng: np.random.Generator, draft: _Draft) -> tuple[np.ndarray, set[str]]:
     """The draft drawn as a SLAM map: int8 [H, W] (row 0 = smallest y) with its traits."""
     from scipy import ndimage
 
@@ -964,7 +1023,10 @@ def _slam_state(rng, draft: _Draft) -> tuple[np.ndarray, set]:
     for wall in draft.walls:
         raster.fill_rect(wall)
     inside = np.zeros(raster.shape, dtype=bool)
-    rs, cs, ins = raster.mask(_rect_to_polygon(Rect(0.0, 0.0, *draft.size)))
+    footprint = raster.mask(_rect_to_polygon(Rect(0.0, 0.0, *draft.size)))
+    if footprint is None:
+        raise RuntimeError("a SLAM plan's raster does not cover its own footprint")
+    rs, cs, ins = footprint
     inside[rs, cs] = ins
     for o in draft.openings:
         _keepout(raster, o)
@@ -1011,8 +1073,10 @@ def _slam_state(rng, draft: _Draft) -> tuple[np.ndarray, set]:
                 ).T + [cx, cy]
                 if raster.try_place([blob], gap=0.0):
                     traits.add("unknown")
-                    rs_, cs_, in_ = raster.mask(blob)
-                    drawn_unknown[rs_, cs_] |= in_
+                    placed_blob = raster.mask(blob)  # not None: try_place found it inside
+                    if placed_blob is not None:
+                        rs_, cs_, in_ = placed_blob
+                        drawn_unknown[rs_, cs_] |= in_
 
     state = np.full(raster.shape, UNKNOWN, dtype=np.int8)
     state[inside] = FREE
