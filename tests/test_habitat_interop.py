@@ -15,7 +15,7 @@ import pytest
 import trimesh
 from click.testing import CliRunner
 
-from sos_bench.cli_interop import export_command, import_command
+from sos_bench.cli.interop import export_command, import_command
 from sos_bench.episodes import read_episodes
 from sos_bench.episodes.generate import generate_episode_set, scene_jobs
 from sos_bench.episodes.sampling import SamplingParameters

@@ -143,7 +143,7 @@ def test_the_shipped_weights_are_network_files(name):
 
 
 def test_importing_sos_bench_does_not_import_the_learn_extra():
-    code = ("import sys, sos_bench, sos_bench.cli, sos_bench.cli_learn, sos_bench.learn, "
+    code = ("import sys, sos_bench, sos_bench.cli, sos_bench.cli.learn, sos_bench.learn, "
             "sos_bench.evaluate, sos_bench.policies; "
             "sos_bench.policies.resolve_class('sos'); "
             "print(sorted(m for m in ('torch', 'gymnasium', 'stable_baselines3') "

@@ -7,7 +7,7 @@ import sys
 
 import click
 
-from .errors import SosBenchError
+from ..errors import SosBenchError
 
 
 def _friendly_errors(fn):

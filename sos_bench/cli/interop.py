@@ -10,7 +10,7 @@ from pathlib import Path
 
 import click
 
-from .cli_common import _friendly_errors
+from .common import _friendly_errors
 
 FORMATS = ["habitat"]
 
@@ -44,7 +44,7 @@ def export_command(fmt, episodes_file, out_dir, scenes_dir, scenes_out, scene_pr
     rule (the target is visible) is not habitat's (STOP near the goal): evaluate with
     `sos-bench evaluate`, see docs/habitat.md.
     """
-    from .interop.habitat import export_habitat
+    from ..interop.habitat import export_habitat
 
     report = export_habitat(episodes_file, out_dir, scenes_dir=scenes_dir, scenes_out=scenes_out,
                             scene_prefix=scene_prefix, goal_radius=goal_radius)
@@ -82,8 +82,8 @@ def import_command(fmt, dataset, scenes_dir, out, seed, target_height, split, re
     another storey, target unreachable, no viewpoint sees it) are dropped; episodes outside our
     distance/ratio bounds or visible from the start are kept. Both are listed.
     """
-    from .io_utils import atomic_write_text
-    from .interop.habitat import import_habitat
+    from ..io_utils import atomic_write_text
+    from ..interop.habitat import import_habitat
 
     report = import_habitat(dataset, scenes_dir, out, seed=seed, target_height=target_height,
                             split=split)

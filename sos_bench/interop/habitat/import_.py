@@ -44,11 +44,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import __version__
-from ..errors import SceneError, SchemaError, SosBenchError
-from ..io_utils import atomic_write_bytes
-from ..seeds import spawn_seeds
-from ..spec import DEFAULT_SPEC, Spec
+from ... import __version__
+from ...errors import SceneError, SchemaError, SosBenchError
+from ...io_utils import atomic_write_bytes
+from ...seeds import spawn_seeds
+from ...spec import DEFAULT_SPEC, Spec
 
 FORMAT = "habitat-pointnav-v1"
 HABITAT_FORWARD = (0.0, 0.0, -1.0)
@@ -257,7 +257,7 @@ class ExportReport:
 
 
 def _source_up_axis(source: Path) -> str:
-    from ..scenes.meshes import _read_triangles, detect_up_axis
+    from ...scenes.meshes import _read_triangles, detect_up_axis
 
     vertices, faces = _read_triangles(source, str(source))
     return detect_up_axis(vertices, faces)
@@ -351,8 +351,8 @@ def export_habitat(episodes_path, out_dir, *, scenes_dir=None, scenes_out=None,
     scene_prefix: prepended to every habitat scene_id (e.g. ``"gibson/"``), to match the layout
         below habitat's scenes_dir.
     """
-    from ..episodes import file_sha256, read_episodes
-    from ..episodes.resolve import load_episode_scene
+    from ...episodes import file_sha256, read_episodes
+    from ...episodes.resolve import load_episode_scene
 
     episodes_path, out_dir = Path(episodes_path), Path(out_dir)
     episodes, meta = read_episodes(episodes_path)
@@ -470,7 +470,7 @@ class ImportReport:
 
 class _SceneData:
     def __init__(self, path: Path, spec: Spec):
-        from ..context import SceneContext
+        from ...context import SceneContext
 
         context = SceneContext.load(str(path), spec)
         self.scene, self.grid, self.caster = context.scene, context.grid, context.caster
@@ -481,7 +481,7 @@ class _SceneData:
 def _snap_start(data: _SceneData, xy: np.ndarray, snap: float) -> tuple[np.ndarray | None, bool]:
     """(start, snapped): xy itself when inside the navigable grid, else the nearest free cell
     centre within ``snap`` m, else (None, False)."""
-    from ..freespace import segment_is_free
+    from ...freespace import segment_is_free
 
     if segment_is_free(data.grid, xy, xy):
         return xy, False
@@ -512,10 +512,10 @@ def import_habitat(dataset_path, scenes_dir, out_path, *, seed: int = 0,
     Rows breaking a rule of DROP_RULES are dropped, those breaking FLAG_RULES kept; both are
     listed in the report. Raises SosBenchError when no row is left.
     """
-    from ..episodes import EpisodeSetMetadata, write_episodes
-    from ..episodes.sampling import SamplingParameters, episode_from_ground_truth
-    from ..geodesics import PointNotFreeError
-    from ..groundtruth import ground_truth
+    from ...episodes import EpisodeSetMetadata, write_episodes
+    from ...episodes.sampling import SamplingParameters, episode_from_ground_truth
+    from ...geodesics import PointNotFreeError
+    from ...groundtruth import ground_truth
 
     dataset_path, out_path = Path(dataset_path), Path(out_path)
     params = params or SamplingParameters()

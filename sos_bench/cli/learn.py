@@ -7,9 +7,9 @@ from pathlib import Path
 
 import click
 
-from .cli_common import _friendly_errors
-from .learn import require_learn_extra
-from .modes import Mode
+from .common import _friendly_errors
+from ..learn import require_learn_extra
+from ..modes import Mode
 
 
 @click.command("train")
@@ -46,11 +46,11 @@ def train_command(task, steps, envs, seed, out, episodes, dataset, split, mode, 
         raise click.UsageError("give --episodes FILE (pre-generated episodes) or --dataset NAME "
                                "(episodes drawn on the fly from its --split)")
     if dataset is not None:
-        from .datasets import load_recipe
+        from ..datasets import load_recipe
 
         load_recipe(dataset).split(split)  # an unknown name fails here, with "did you mean"
     require_learn_extra("sos-bench train")
-    from .learn.train import TrainingStopped, train
+    from ..learn.train import TrainingStopped, train
 
     try:
         policy = train(task, steps, envs, seed, out, episodes=episodes, dataset=dataset,

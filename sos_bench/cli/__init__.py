@@ -9,10 +9,10 @@ from pathlib import Path
 
 import click
 
-from . import __version__
-from .cli_common import _friendly_errors
-from .modes import Mode
-from .errors import SosBenchError  # noqa: F401
+from .. import __version__
+from .common import _friendly_errors
+from ..modes import Mode
+from ..errors import SosBenchError  # noqa: F401
 
 
 def scene_options(fn):
@@ -27,7 +27,7 @@ def scene_options(fn):
 
 
 def _load(scene_arg, up, floor_height):
-    from .scenes import load_scene
+    from ..scenes import load_scene
 
     return load_scene(scene_arg, up=up, floor_height=floor_height)
 
@@ -54,8 +54,8 @@ def scenes():
 @_friendly_errors
 def scenes_info(scene, up, floor_height, as_json):
     """Print extent, triangle count, free area and islands of SCENE."""
-    from .context import scene_grid
-    from .summary import format_summary, scene_summary
+    from ..context import scene_grid
+    from ..summary import format_summary, scene_summary
 
     s = _load(scene, up, floor_height)
     summary = scene_summary(s, scene_grid(s))
@@ -69,7 +69,7 @@ def scenes_info(scene, up, floor_height, as_json):
 @_friendly_errors
 def scenes_grid(scene, up, floor_height, out):
     """Write the occupancy grid of SCENE as .npz (free, occupied, resolution, origin)."""
-    from .context import scene_grid
+    from ..context import scene_grid
 
     grid = scene_grid(_load(scene, up, floor_height))
     grid.save_npz(out)
@@ -84,8 +84,8 @@ def scenes_grid(scene, up, floor_height, out):
 @_friendly_errors
 def scenes_show(scene, up, floor_height, out):
     """Draw a top-down picture of SCENE: free grey, obstacles white, islands tinted, scale bar."""
-    from .context import scene_grid
-    from .plots import save_grid_picture
+    from ..context import scene_grid
+    from ..plots import save_grid_picture
 
     s = _load(scene, up, floor_height)
     grid = scene_grid(s)
@@ -118,9 +118,9 @@ def scenes_render(scene, up, floor_height, pose, width, height, out, png):
     """Render the z-depth image seen from POSE in SCENE (camera at the spec's height, level)."""
     import numpy as np
 
-    from .camera import DepthCamera
-    from .io_utils import atomic_path
-    from .plots import save_depth_png
+    from ..camera import DepthCamera
+    from ..io_utils import atomic_path
+    from ..plots import save_depth_png
 
     s = _load(scene, up, floor_height)
     cam = DepthCamera(s, width=width, height=height)
@@ -195,11 +195,11 @@ def generate(scene_args, dataset, split, episodes_per_scene, seed, out, workers,
     Rerunning the same command after an interruption reuses the finished scenes; the same
     arguments give the same bytes whatever the number of workers or the executor.
     """
-    from .cache import CacheSettings
-    from .datasets import load_recipe
-    from .episodes.generate import generate_episode_set, scene_jobs
-    from .episodes.sampling import SamplingParameters
-    from .executors import make_executor
+    from ..cache import CacheSettings
+    from ..datasets import load_recipe
+    from ..episodes.generate import generate_episode_set, scene_jobs
+    from ..episodes.sampling import SamplingParameters
+    from ..executors import make_executor
 
     if bool(scene_args) == bool(dataset):
         raise click.UsageError("give either --scene SCENE (repeatable) or --dataset NAME")
@@ -243,8 +243,8 @@ def generate(scene_args, dataset, split, episodes_per_scene, seed, out, workers,
 @_friendly_errors
 def stats(episodes_file, plot, as_json):
     """Counts, mean inspection vs navigation-until-visible lengths, histograms of an episode set."""
-    from .episodes import read_episodes
-    from .episodes.stats import episode_statistics, format_statistics, save_statistics_plot
+    from ..episodes import read_episodes
+    from ..episodes.stats import episode_statistics, format_statistics, save_statistics_plot
 
     episodes, _ = read_episodes(episodes_file)
     summary = episode_statistics(episodes)
@@ -256,8 +256,8 @@ def stats(episodes_file, plot, as_json):
 
 def _trajectory_overlays(results_files, episode_id, mode) -> dict:
     """{label: xy [K, 2]} of the given results files' trajectories of one episode and mode."""
-    from .errors import SosBenchError
-    from .results import Results
+    from ..errors import SosBenchError
+    from ..results import Results
 
     overlays = {}
     for path in results_files:
@@ -288,12 +288,12 @@ def _trajectory_overlays(results_files, episode_id, mode) -> dict:
 def show(episodes_file, episode_id, out, scenes_dir, results_files, mode):
     """Draw one episode in the layout of the paper's Figure 3: visible cells, inspection and navigation paths;
     with --results, the trajectories of evaluated methods on top (Fig. 4)."""
-    from .context import SceneContext
-    from .episodes import read_episodes
-    from .episodes.resolve import load_episode_scene
-    from .errors import SosBenchError, did_you_mean
-    from .plots import save_episode_picture
-    from .visibility import candidate_set
+    from ..context import SceneContext
+    from ..episodes import read_episodes
+    from ..episodes.resolve import load_episode_scene
+    from ..errors import SosBenchError, did_you_mean
+    from ..plots import save_episode_picture
+    from ..visibility import candidate_set
 
     episodes, meta = read_episodes(episodes_file)
     by_id = {e.episode_id: e for e in episodes}
@@ -312,8 +312,8 @@ def show(episodes_file, episode_id, out, scenes_dir, results_files, mode):
 
 
 def _episodes_path(episodes, dataset, split) -> Path:
-    from .datasets import load_recipe
-    from .errors import DatasetError
+    from ..datasets import load_recipe
+    from ..errors import DatasetError
 
     if bool(episodes) == bool(dataset):
         raise click.UsageError("give either --episodes FILE.parquet or --dataset NAME --split SPLIT")
@@ -371,10 +371,10 @@ def evaluate(policy, policy_args, episodes, dataset, split, mode, seed, workers,
     Rerunning the same command after an interruption skips the finished episodes; the same
     seed gives the same results whatever the number of workers or the executor.
     """
-    from .cache import CacheSettings
-    from .evaluate import MODES, EvaluationRequest, evaluate as run_evaluation
-    from .executors import make_executor
-    from .policies import parse_policy_args
+    from ..cache import CacheSettings
+    from ..evaluate import MODES, EvaluationRequest, evaluate as run_evaluation
+    from ..executors import make_executor
+    from ..policies import parse_policy_args
 
     request = EvaluationRequest(policy=policy, policy_args=parse_policy_args(policy_args),
                                 episodes=_episodes_path(episodes, dataset, split),
@@ -404,8 +404,8 @@ def evaluate(policy, policy_args, episodes, dataset, split, mode, seed, workers,
 @_friendly_errors
 def leaderboard(results_files, out, check):
     """Build the leaderboard table (the paper's Table I layout, with CIs) from results files."""
-    from .leaderboard import check_leaderboard, leaderboard_markdown, write_leaderboard
-    from .results import load_results
+    from ..leaderboard import check_leaderboard, leaderboard_markdown, write_leaderboard
+    from ..results import load_results
 
     if check:
         if out is None:
@@ -433,7 +433,7 @@ def cache():
 @_friendly_errors
 def cache_info(as_json):
     """Print the cache folder, its number of entries and their size."""
-    from .cache import cache_info as info
+    from ..cache import cache_info as info
 
     summary = info()
     if as_json:
@@ -448,7 +448,7 @@ def cache_info(as_json):
 @_friendly_errors
 def cache_clear():
     """Delete every cache entry (results never depend on the cache)."""
-    from .cache import clear_cache
+    from ..cache import clear_cache
 
     removed = clear_cache()
     click.echo(f"removed {removed['entries']} entries ({removed['bytes'] / 1e6:.1f} MB) from "
@@ -471,17 +471,17 @@ def demo(seed, episodes_per_scene, workers, out_dir):
     """The main job on the embedded default, end to end: a procedural apartment (summary and
     picture), the sos-procedural-v1 test split (reused, or generated when missing), the
     baselines evaluated in all modes, the leaderboard, and a picture of one episode."""
-    from .context import SceneContext, scene_grid
-    from .datasets import load_recipe
-    from .episodes import read_episodes
-    from .episodes.generate import generate_episode_set, scene_jobs
-    from .episodes.resolve import load_episode_scene
-    from .episodes.sampling import SamplingParameters
-    from .evaluate import MODES, EvaluationRequest, evaluate as run_evaluation
-    from .leaderboard import leaderboard_markdown
-    from .plots import save_episode_picture, save_grid_picture
-    from .summary import format_summary, scene_summary
-    from .visibility import candidate_set
+    from ..context import SceneContext, scene_grid
+    from ..datasets import load_recipe
+    from ..episodes import read_episodes
+    from ..episodes.generate import generate_episode_set, scene_jobs
+    from ..episodes.resolve import load_episode_scene
+    from ..episodes.sampling import SamplingParameters
+    from ..evaluate import MODES, EvaluationRequest, evaluate as run_evaluation
+    from ..leaderboard import leaderboard_markdown
+    from ..plots import save_episode_picture, save_grid_picture
+    from ..summary import format_summary, scene_summary
+    from ..visibility import candidate_set
 
     out_dir.mkdir(parents=True, exist_ok=True)
     s = _load(f"procedural:{seed}", None, None)
@@ -531,8 +531,8 @@ def demo(seed, episodes_per_scene, workers, out_dir):
 
 
 def _register_extra_commands() -> None:
-    from .cli_interop import export_command, import_command
-    from .cli_learn import train_command
+    from .interop import export_command, import_command
+    from .learn import train_command
 
     for command in (train_command, export_command, import_command):
         main.add_command(command)
