@@ -1,8 +1,17 @@
-"""Top-down pictures of grids (and, later, episodes and trajectories), written with matplotlib."""
+"""Top-down pictures of grids, episodes and trajectories, written with matplotlib."""
 
 from __future__ import annotations
 
+from typing import Iterable
+
 import numpy as np
+
+from .context import SceneContext
+from .episodes.resolve import load_episode_scene
+from .episodes.schema import Episode, EpisodeSetMetadata
+from .modes import Mode
+from .results import trajectory_overlays
+from .visibility import candidate_set
 
 FREE_GREY = (0.62, 0.62, 0.62)
 OBSTACLE_WHITE = (1.0, 1.0, 1.0)
@@ -155,6 +164,20 @@ def save_episode_picture(grid, episode, goal_set, path, *, trajectories=None,
     add_scale_bar(ax, hi[0] - lo[0])
     ax.legend(loc="upper left", fontsize=7, framealpha=0.9)
     save_figure(fig, path)
+
+
+def episode_picture(meta: EpisodeSetMetadata, episode: Episode, path, *, scenes_dir=None,
+                    results_files: Iterable = (), mode: str = Mode.NCNS.value,
+                    title: str | None = None) -> None:
+    """``save_episode_picture`` of one episode of an episode set: its scene (``scenes_dir``: where
+    to find file scenes that moved since generation), the candidate set G of its target, and the
+    trajectories in ``mode`` of the results files given (``results.trajectory_overlays``)."""
+    scene = load_episode_scene(meta, episode.scene_id, scenes_dir=scenes_dir)
+    context = SceneContext.from_scene(scene, meta.spec)
+    goal_set = candidate_set(context.grid, context.caster, episode.target_position, meta.spec)
+    overlays = trajectory_overlays(results_files, episode.episode_id, mode)
+    save_episode_picture(context.grid, episode, goal_set, path, trajectories=overlays,
+                         title=title)
 
 
 def save_learning_curves(runs: dict, path, validation: dict | None = None) -> None:

@@ -26,13 +26,14 @@ from typing import Any, Iterable, Mapping, Sequence
 import numpy as np
 
 from . import __version__
-from .errors import SchemaError
+from .errors import SchemaError, SosBenchError
 from .io_utils import atomic_path
 from .metrics import METRICS, aggregate, per_scene
 
 __all__ = ["RESULTS_SCHEMA_VERSION", "ROW_KEYS", "REQUIRED_KEYS", "ResultsError", "Results",
            "build_results", "validate_results", "load_results", "method_name",
-           "trajectories_path", "write_trajectories", "read_trajectories", "git_hash"]
+           "trajectories_path", "write_trajectories", "read_trajectories", "trajectory_overlays",
+           "git_hash"]
 
 RESULTS_SCHEMA_VERSION = "1"
 
@@ -257,6 +258,25 @@ def load_results(paths) -> list[dict]:
     if isinstance(paths, (str, Path)):
         paths = [paths]
     return [dict(Results.load(path).data) for path in paths]
+
+
+def trajectory_overlays(results_files: Iterable, episode_id: str, mode: str) -> dict:
+    """{label: xy [K, 2]} of the given results files' trajectories of one episode and mode,
+    labelled ``"METHOD (OUTCOME, LENGTH m)"`` (the pictures' legend), in the order given.
+
+    Raises:
+        SosBenchError: a file has no trajectory (or row) of that episode in that mode.
+    """
+    overlays = {}
+    for path in results_files:
+        res = Results.load(path)
+        trajs = res.trajectories()
+        row = res.row(episode_id, mode)
+        if (episode_id, mode) not in trajs or row is None:
+            raise SosBenchError(f"{path}: no trajectory for episode {episode_id!r} in mode {mode}")
+        label = f"{res.method_name} ({row['outcome']}, {row['path_length']:.2f} m)"
+        overlays[label] = trajs[(episode_id, mode)][:, :2]
+    return overlays
 
 
 # --------------------------------------------------------------------------------------------

@@ -1,16 +1,19 @@
-"""What every command shares: user errors as one line on stderr and exit status 2."""
+"""What the commands share: user errors as one line on stderr and exit status 2, the SCENE and
+executor options, and the EPISODES / --dataset / --split resolution of the commands that read an
+episode set."""
 
 from __future__ import annotations
 
 import functools
 import sys
+from pathlib import Path
 
 import click
 
 from ..errors import SosBenchError
 
 
-def _friendly_errors(fn):
+def friendly_errors(fn):
     """Print a SosBenchError as one line on stderr and exit 2, without a traceback."""
 
     @functools.wraps(fn)
@@ -22,3 +25,52 @@ def _friendly_errors(fn):
             sys.exit(2)
 
     return wrapper
+
+
+def scene_options(fn):
+    """The SCENE argument with --up and --floor-height (the scenes commands)."""
+    fn = click.option("--floor-height", type=float, default=None,
+                      help="Mesh files: z (after the up-axis conversion) of the floor to use; "
+                           "default: the lowest large floor.")(fn)
+    fn = click.option("--up", type=click.Choice(["y", "z"]), default=None,
+                      help="Mesh files: the up axis of the file; default: detected from the "
+                           "geometry (Habitat/Gibson .glb files are y-up).")(fn)
+    fn = click.argument("scene", metavar="SCENE")(fn)
+    return fn
+
+
+def executor_options(fn):
+    """--executor, --ray-address and --no-cache (generate and evaluate)."""
+    fn = click.option("--no-cache", is_flag=True,
+                      help="Do not use the derived-data cache (grids; $SOS_BENCH_CACHE or "
+                           "~/.cache/sos-bench); SOS_BENCH_NO_CACHE=1 does the same. The cache "
+                           "never changes the output.")(fn)
+    fn = click.option("--ray-address", default=None, metavar="ADDRESS",
+                      help="With --executor ray: the cluster to use (auto, HOST:PORT or "
+                           "ray://HOST:10001); default: a local Ray runtime with --workers "
+                           "CPUs. See docs/cluster.md.")(fn)
+    fn = click.option("--executor", type=click.Choice(["local", "ray"]), default="local",
+                      show_default=True,
+                      help="Where the per-scene work runs: local processes, or Ray tasks "
+                           '(pip install "sos-bench[ray]"). Does not change the output.')(fn)
+    return fn
+
+
+def episodes_path(episodes, dataset, split) -> Path:
+    """The episode file of --episodes FILE, or of --dataset NAME --split SPLIT (its committed
+    split); a UsageError unless exactly one of them is given."""
+    from ..datasets import load_recipe
+    from ..errors import DatasetError
+
+    if bool(episodes) == bool(dataset):
+        raise click.UsageError("give either --episodes FILE.parquet or --dataset NAME --split SPLIT")
+    if episodes:
+        return Path(episodes)
+    if not split:
+        raise click.UsageError("--dataset needs --split (e.g. --split test)")
+    path = load_recipe(dataset).split(split).committed_path
+    if not path.exists():
+        raise DatasetError(f"dataset {dataset!r} split {split!r} has no committed episode file "
+                           f"({path}); generate it with: sos-bench generate --dataset {dataset} "
+                           f"--split {split} --out FILE.parquet, then pass --episodes FILE.parquet")
+    return path

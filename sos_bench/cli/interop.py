@@ -10,7 +10,7 @@ from pathlib import Path
 
 import click
 
-from .common import _friendly_errors
+from .common import friendly_errors
 
 FORMATS = ["habitat"]
 
@@ -33,7 +33,7 @@ FORMATS = ["habitat"]
                    "scenes_dir (e.g. 'sos/').")
 @click.option("--goal-radius", type=float, default=0.2, show_default=True,
               help="Radius written on each goal (m; habitat's PointNav success distance).")
-@_friendly_errors
+@friendly_errors
 def export_command(fmt, episodes_file, out_dir, scenes_dir, scenes_out, scene_prefix,
                    goal_radius):
     """Export an episode file for another simulator (habitat-lab PointNav-v1).
@@ -73,7 +73,7 @@ def export_command(fmt, episodes_file, out_dir, scenes_dir, scenes_out, scene_pr
 @click.option("--report", "report_file", type=click.Path(dir_okay=False, path_type=Path),
               default=None, help="Also write the full report (every dropped and reported "
                                  "episode id) as JSON.")
-@_friendly_errors
+@friendly_errors
 def import_command(fmt, dataset, scenes_dir, out, seed, target_height, split, report_file):
     """Import a habitat-lab PointNav dataset and compute our ground truth for each episode.
 

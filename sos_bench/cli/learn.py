@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from .common import _friendly_errors
+from .common import friendly_errors
 from ..learn import require_learn_extra
 from ..modes import Mode
 
@@ -38,7 +38,7 @@ from ..modes import Mode
 @click.option("--checkpoint-every", type=click.IntRange(1), default=50_000, show_default=True)
 @click.option("--subprocess", is_flag=True, help="Environments in subprocesses (SubprocVecEnv).")
 @click.option("--torch-threads", type=click.IntRange(1), default=1, show_default=True)
-@_friendly_errors
+@friendly_errors
 def train_command(task, steps, envs, seed, out, episodes, dataset, split, mode, depth_size,
                   resume, checkpoint_every, subprocess, torch_threads):
     """Train a policy with PPO (stable-baselines3) on CPU and export it for torch-only use."""

@@ -31,6 +31,14 @@ from .sampling import REJECTION_RULES, SamplingParameters, sample_scene_episodes
 from .schema import EpisodeSetMetadata
 
 
+DEFAULT_EPISODES_PER_SCENE = 10
+"""Episodes per scene of a scene list given without a dataset recipe (a recipe has its own)."""
+DEFAULT_SEED = 0
+"""Root seed of a scene list given without a dataset recipe."""
+DEFAULT_SPLIT = "custom"
+"""Split name recorded for a scene list given without a dataset recipe."""
+
+
 @dataclass(frozen=True)
 class SceneJob:
     index: int

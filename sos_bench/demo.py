@@ -1,0 +1,102 @@
+"""The demo: the main job on the embedded default, end to end.
+
+A procedural apartment (its summary and top-down picture), the sos-procedural-v1 test split
+(the committed file, or generated when missing), the baselines evaluated in all modes on the
+first episodes of each scene, their leaderboard, and a picture of one episode with two
+baselines' trajectories. ``sos-bench demo`` runs it; ``echo`` receives what it prints.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+from .context import scene_grid
+from .datasets import load_recipe
+from .episodes import read_episodes
+from .episodes.generate import generate_episode_set, scene_jobs
+from .episodes.sampling import SamplingParameters
+from .evaluate import MODES, EvaluationRequest, evaluate
+from .leaderboard import leaderboard_markdown
+from .modes import Mode
+from .plots import episode_picture, save_grid_picture
+from .scenes import load_scene
+from .summary import format_summary, scene_summary
+
+__all__ = ["DEMO_POLICIES", "DemoOutputs", "run_demo"]
+
+DEMO_POLICIES = ("random", "obstacle-avoider", "oracle-navigation", "oracle-inspection")
+"""The baselines the demo evaluates, in the leaderboard's order."""
+PICTURE_POLICIES = ("obstacle-avoider", "oracle-navigation")
+"""The baselines whose trajectories the episode picture shows (mode ncns)."""
+DATASET = "sos-procedural-v1"
+SPLIT = "test"
+EVALUATION_SEED = 0
+DEFAULT_SEED = 0
+"""The procedural scene shown first."""
+DEFAULT_EPISODES_PER_SCENE = 3
+DEFAULT_OUT_DIR = Path("out/demo")
+
+
+@dataclass(frozen=True)
+class DemoOutputs:
+    """What ``run_demo`` wrote (and read: ``episodes`` may be the committed split)."""
+
+    scene_picture: Path
+    episodes: Path
+    results: tuple[Path, ...]
+    """One results file per policy of DEMO_POLICIES, with trajectories."""
+    leaderboard: Path
+    episode_picture: Path
+
+
+def run_demo(*, seed: int = DEFAULT_SEED, episodes_per_scene: int = DEFAULT_EPISODES_PER_SCENE,
+             workers: int | None = None, out_dir: Path = DEFAULT_OUT_DIR,
+             echo: Callable[[str], None] = print) -> DemoOutputs:
+    """Run the demo into ``out_dir``: scene ``procedural:{seed}``, the baselines on the first
+    ``episodes_per_scene`` episodes of each test scene (``workers`` processes; None: all
+    cores). Each line of its account goes to ``echo``."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    s = load_scene(f"procedural:{seed}")
+    grid = scene_grid(s)
+    echo(format_summary(scene_summary(s, grid)))
+    picture = out_dir / f"{s.scene_id}.png"
+    save_grid_picture(grid, picture, title=f"{s.scene_id} (top-down)")
+    echo(f"wrote {picture}\n")
+
+    split = load_recipe(DATASET).split(SPLIT)
+    episodes_file = split.committed_path
+    if episodes_file.exists():
+        echo(f"reusing the committed test split {episodes_file}")
+    else:
+        episodes_file = out_dir / f"{DATASET}-{SPLIT}.parquet"
+        echo(f"generating the test split into {episodes_file}")
+        jobs = scene_jobs(list(split.scenes), split.episodes_per_scene, split.seed, SPLIT,
+                          SamplingParameters())
+        generate_episode_set(jobs, episodes_file, workers=workers,
+                             generator_info={"dataset": DATASET, "split": SPLIT,
+                                             "seed": split.seed})
+    results, results_files = [], []
+    for policy in DEMO_POLICIES:
+        echo(f"evaluating {policy} on {episodes_per_scene} episode(s) per scene, all modes")
+        request = EvaluationRequest(policy=policy, policy_args={}, episodes=episodes_file,
+                                    modes=MODES, seed=EVALUATION_SEED, trajectories=True,
+                                    max_episodes_per_scene=episodes_per_scene)
+        results_files.append(out_dir / "results" / f"{policy}.json")
+        results.append(evaluate(request, results_files[-1], workers=workers, progress=False))
+    markdown = leaderboard_markdown(results)
+    leaderboard = out_dir / "leaderboard.md"
+    leaderboard.write_text(markdown)
+    echo("\n" + markdown)
+    echo(f"wrote {leaderboard} (the full-split table is leaderboards/{DATASET}-{SPLIT}.md)")
+
+    episodes, meta = read_episodes(episodes_file)
+    ep_picture = out_dir / "episode.png"
+    episode_picture(meta, episodes[0], ep_picture, mode=Mode.NCNS.value,
+                    results_files=[out_dir / "results" / f"{p}.json" for p in PICTURE_POLICIES])
+    echo(f"wrote {ep_picture}")
+    return DemoOutputs(scene_picture=picture, episodes=episodes_file,
+                       results=tuple(results_files), leaderboard=leaderboard,
+                       episode_picture=ep_picture)
