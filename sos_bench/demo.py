@@ -8,9 +8,9 @@ baselines' trajectories. ``sos-bench demo`` runs it; ``echo`` receives what it p
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
 
 from .context import scene_grid
 from .datasets import load_recipe

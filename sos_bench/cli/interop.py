@@ -10,6 +10,7 @@ from pathlib import Path
 
 import click
 
+from ..interop.habitat import GOAL_RADIUS
 from .common import friendly_errors
 
 FORMATS = ["habitat"]
@@ -31,7 +32,7 @@ FORMATS = ["habitat"]
 @click.option("--scene-prefix", default="", show_default=True,
               help="Prefix of every habitat scene_id, to match the layout below habitat's "
                    "scenes_dir (e.g. 'sos/').")
-@click.option("--goal-radius", type=float, default=0.2, show_default=True,
+@click.option("--goal-radius", type=float, default=GOAL_RADIUS, show_default=True,
               help="Radius written on each goal (m; habitat's PointNav success distance).")
 @friendly_errors
 def export_command(fmt, episodes_file, out_dir, scenes_dir, scenes_out, scene_prefix,
@@ -82,8 +83,8 @@ def import_command(fmt, dataset, scenes_dir, out, seed, target_height, split, re
     another storey, target unreachable, no viewpoint sees it) are dropped; episodes outside our
     distance/ratio bounds or visible from the start are kept. Both are listed.
     """
-    from ..io_utils import atomic_write_text
     from ..interop.habitat import import_habitat
+    from ..io_utils import atomic_write_text
 
     report = import_habitat(dataset, scenes_dir, out, seed=seed, target_height=target_height,
                             split=split)

@@ -7,9 +7,9 @@ from pathlib import Path
 
 import click
 
-from .common import friendly_errors
 from ..learn import require_learn_extra
 from ..modes import Mode
+from .common import friendly_errors
 
 
 @click.command("train")
