@@ -1,4 +1,4 @@
-"""Interoperability with other benchmarks' episode formats (habitat-lab PointNav: habitat.py)."""
+"""Interoperability with other benchmarks' episode formats (habitat-lab PointNav: habitat/)."""
 
 from sos_bench.interop.habitat import (DROP_RULES, FLAG_RULES, ExportReport, ImportReport,
                                        export_habitat, habitat_rotation_to_yaw, habitat_to_z_up,
