@@ -10,7 +10,8 @@ from pathlib import Path
 
 import click
 
-from ..errors import SosBenchError
+from ..datasets import load_recipe
+from ..errors import DatasetError, SosBenchError
 
 
 def friendly_errors(fn):
@@ -59,9 +60,6 @@ def executor_options(fn):
 def episodes_path(episodes, dataset, split) -> Path:
     """The episode file of --episodes FILE, or of --dataset NAME --split SPLIT (its committed
     split); a UsageError unless exactly one of them is given."""
-    from ..datasets import load_recipe
-    from ..errors import DatasetError
-
     if bool(episodes) == bool(dataset):
         raise click.UsageError("give either --episodes FILE.parquet or --dataset NAME --split SPLIT")
     if episodes:
