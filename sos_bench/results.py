@@ -27,7 +27,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from . import __version__
-from .errors import SchemaError
+from .errors import SchemaError, SosBenchError
 from .io_utils import atomic_path
 from .metrics import METRICS, aggregate, per_scene
 
@@ -39,12 +39,14 @@ __all__ = [
     "RESULTS_SCHEMA_VERSION",
     "ROW_KEYS",
     "Results",
+    "TrajectoryOverlay",
     "ResultsError",
     "build_results",
     "git_hash",
     "load_results",
     "method_name",
     "read_trajectories",
+    "trajectory_overlays",
     "trajectories_path",
     "validate_results",
     "write_trajectories",
@@ -313,6 +315,38 @@ def load_results(paths: str | Path | Iterable[str | Path]) -> list[dict]:
         dict(Results.load(path).data)
         for path in ([paths] if isinstance(paths, (str, Path)) else paths)
     ]
+
+
+@dataclass(frozen=True)
+class TrajectoryOverlay:
+    """One evaluated method's trajectory of an episode in a mode, labelled for a legend
+    (``"METHOD (OUTCOME, LENGTH m)"``)."""
+
+    label: str
+    method: str
+    row: dict
+    poses: np.ndarray
+    """float64 [K, 3]: x, y, yaw from the start on."""
+
+
+def trajectory_overlays(
+    results_files: Iterable, episode_id: str, mode: str
+) -> list[TrajectoryOverlay]:
+    """The given results files' trajectories of one episode and mode, in the order given.
+
+    Raises:
+        SosBenchError: a file has no trajectory (or row) of that episode in that mode.
+    """
+    overlays = []
+    for path in results_files:
+        res = Results.load(path)
+        trajs = res.trajectories()
+        row = res.row(episode_id, mode)
+        if (episode_id, mode) not in trajs or row is None:
+            raise SosBenchError(f"{path}: no trajectory for episode {episode_id!r} in mode {mode}")
+        label = f"{res.method_name} ({row['outcome']}, {row['path_length']:.2f} m)"
+        overlays.append(TrajectoryOverlay(label, res.method_name, row, trajs[(episode_id, mode)]))
+    return overlays
 
 
 # --------------------------------------------------------------------------------------------

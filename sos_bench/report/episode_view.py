@@ -10,13 +10,13 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 from ..episodes.schema import Episode, EpisodeSetMetadata
 from ..errors import SosBenchError, did_you_mean
 from ..context import SceneContext
+from ..results import TrajectoryOverlay
 
 __all__ = [
     "EpisodeView",
@@ -24,7 +24,6 @@ __all__ = [
     "load_episode_view",
     "load_scene_context",
     "save_view_picture",
-    "trajectory_overlays",
 ]
 
 
@@ -81,40 +80,8 @@ def load_episode_view(episodes_file, episode_id: str, *, scenes_dir=None) -> Epi
     return episode_view(episode, metadata, context)
 
 
-@dataclass(frozen=True)
-class TrajectoryOverlay:
-    """One evaluated method's trajectory of an episode in a mode, labelled for a legend."""
-
-    label: str
-    method: str
-    row: Any
-    poses: np.ndarray
-    """float64 [K, 3]: x, y, yaw from the start on."""
-
-
-def trajectory_overlays(results_files: Sequence, episode_id: str, mode: str
-                        ) -> list[TrajectoryOverlay]:
-    """The given results files' trajectories of one episode and mode, in order.
-
-    Raises:
-        SosBenchError: a file has no trajectory (or row) for the episode in that mode.
-    """
-    from ..results import Results
-
-    overlays = []
-    for path in results_files:
-        res = Results.load(path)
-        trajs = res.trajectories()
-        row = res.row(episode_id, mode)
-        if (episode_id, mode) not in trajs or row is None:
-            raise SosBenchError(f"{path}: no trajectory for episode {episode_id!r} in mode {mode}")
-        label = f"{res.method_name} ({row['outcome']}, {row['path_length']:.2f} m)"
-        overlays.append(TrajectoryOverlay(label, res.method_name, row,
-                                          trajs[(episode_id, mode)]))
-    return overlays
-
-
-def save_view_picture(view: EpisodeView, path: Path, *, overlays: Sequence = (),
+def save_view_picture(view: EpisodeView, path: Path, *,
+                      overlays: Sequence[TrajectoryOverlay] = (),
                       title: str | None = None) -> None:
     """The episode picture (the paper's Fig. 3; Fig. 4 with overlays) written to ``path``."""
     from ..plots import save_episode_picture

@@ -7,9 +7,9 @@ from pathlib import Path
 
 import click
 
-from .cli_common import _friendly_errors
-from .learn import require_learn_extra
-from .modes import Mode
+from ..learn import require_learn_extra
+from ..modes import Mode
+from .common import friendly_errors
 
 
 @click.command("train")
@@ -42,7 +42,7 @@ from .modes import Mode
                    "scene); dummy: one env after another; subprocess: SubprocVecEnv.")
 @click.option("--subprocess", is_flag=True, help="Same as --vec-env subprocess.")
 @click.option("--torch-threads", type=click.IntRange(1), default=1, show_default=True)
-@_friendly_errors
+@friendly_errors
 def train_command(task, steps, envs, seed, out, episodes, dataset, split, mode, depth_size,
                   resume, checkpoint_every, vec_env, subprocess, torch_threads):
     """Train a policy with PPO (stable-baselines3) on CPU and export it for torch-only use."""
@@ -50,11 +50,11 @@ def train_command(task, steps, envs, seed, out, episodes, dataset, split, mode, 
         raise click.UsageError("give --episodes FILE (pre-generated episodes) or --dataset NAME "
                                "(episodes drawn on the fly from its --split)")
     if dataset is not None:
-        from .datasets import load_recipe
+        from ..datasets import load_recipe
 
         load_recipe(dataset).split(split)  # an unknown name fails here, with "did you mean"
     require_learn_extra("sos-bench train")
-    from .learn.train import TrainingStopped, train
+    from ..learn.train import TrainingStopped, train
 
     try:
         policy = train(task, steps, envs, seed, out, episodes=episodes, dataset=dataset,
