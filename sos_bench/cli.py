@@ -401,26 +401,31 @@ def evaluate(policy, policy_args, episodes, dataset, split, mode, seed, workers,
               help="Write the markdown table here (default: print it).")
 @click.option("--check", is_flag=True,
               help="Fail (exit 1) when --out does not match the table built from the results.")
+@click.option("--separate-tables", is_flag=True,
+              help="Results of different settings (episode set, max steps, spec, schema) get "
+                   "a table each instead of being refused.")
 @_friendly_errors
-def leaderboard(results_files, out, check):
-    """Build the leaderboard table (the paper's Table I layout, with CIs) from results files."""
-    from .leaderboard import check_leaderboard, leaderboard_markdown, write_leaderboard
-    from .results import load_results
+def leaderboard(results_files, out, check, separate_tables):
+    """Build the leaderboard table (the paper's Table I layout, with CIs) from results files.
+
+    Every number printed is recomputed from the files' per-episode rows; a file whose stored
+    numbers differ from its rows is refused, naming the field."""
+    from .leaderboard import check_leaderboard, leaderboard_of_files, write_leaderboard
 
     if check:
         if out is None:
             raise click.UsageError("--check needs --out (the committed table)")
-        if not check_leaderboard(out, results_files):
+        if not check_leaderboard(out, results_files, separate_tables=separate_tables):
             click.echo(f"{out} does not match its results; rebuild it with: sos-bench "
                        f"leaderboard {' '.join(map(str, results_files))} --out {out}", err=True)
             sys.exit(1)
         click.echo(f"{out} matches its {len(results_files)} results file(s)")
         return
     if out:
-        write_leaderboard(out, results_files)
+        write_leaderboard(out, results_files, separate_tables=separate_tables)
         click.echo(f"wrote {out}")
     else:
-        click.echo(leaderboard_markdown(load_results(results_files)))
+        click.echo(leaderboard_of_files(results_files, separate_tables=separate_tables))
 
 
 @main.group()

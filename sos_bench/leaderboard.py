@@ -24,11 +24,12 @@ from pathlib import Path
 
 from .io_utils import atomic_write_text
 from .metrics import LEADERBOARD_METRICS, METRIC_BY_KEY, Metric
-from .results import ResultsError, load_results, method_name, validate_results
+from .results import (ResultsError, load_results, load_verified_results, method_name,
+                      validate_results)
 from .modes import Mode
 
-__all__ = ["MODES", "ResultsError", "leaderboard_markdown", "load_results",
-           "check_leaderboard", "write_leaderboard"]
+__all__ = ["MODES", "ResultsError", "leaderboard_markdown", "leaderboard_of_files",
+           "load_results", "check_leaderboard", "write_leaderboard"]
 
 #: (results key, column label) of the three evaluation modes, in table order.
 MODES = tuple((mode.value, mode.label) for mode in Mode)
@@ -187,19 +188,77 @@ def _footnote() -> str:
 FOOTNOTE = _footnote()
 
 
-def leaderboard_markdown(results: list[dict]) -> str:
+#: Settings that change what a row means: results that differ in one never share a table.
+SETTINGS = ("results_schema_version", "max_steps", "spec", "dataset_schema_version")
+
+
+def _setting(result: dict, name: str):
+    if name == "dataset_schema_version":
+        return (result.get("dataset") or {}).get("schema_version")
+    return result.get(name)
+
+
+def _settings_key(result: dict) -> str:
+    return json.dumps({"episodes_sha256": result["episodes_sha256"],
+                       "episodes_evaluated": result["episodes_evaluated"],
+                       **{name: _setting(result, name) for name in SETTINGS}},
+                      sort_keys=True, default=str)
+
+
+def _check_settings(results: list[dict]) -> None:
+    for name in SETTINGS:
+        values: dict = {}
+        for r in results:
+            values.setdefault(json.dumps(_setting(r, name), sort_keys=True, default=str),
+                              []).append(method_name(r))
+        if len(values) > 1:
+            raise ResultsError(f"results differ in {name} (rows of other settings cannot share "
+                               "a table): " + "; ".join(f"{k[:60]}: {', '.join(v)}"
+                                                        for k, v in sorted(values.items()))
+                               + "; use --separate-tables for one table per setting")
+
+
+def leaderboard_markdown(results: list[dict], *, separate_tables: bool = False) -> str:
     """The leaderboard for ``results`` (parsed results files) as markdown, ending in a newline.
+
+    separate_tables: results whose settings (episode set, number of episodes, ``SETTINGS``)
+    differ get one section each, instead of being refused.
 
     Raises:
         ResultsError (a ValueError): no results, a result lacking a needed key, or results that
             disagree on ``episodes_sha256`` (different episode sets cannot share a table), on
-            the number of episodes evaluated, or on the dataset name/split.
+            the number of episodes evaluated, on the dataset name/split, or on a ``SETTINGS``
+            entry (max_steps, spec, schema versions).
     """
     results = list(results)
     if not results:
         raise ResultsError("no results to tabulate")
     for i, r in enumerate(results):
         validate_results(r, f"results[{i}] ({method_name(r)})")
+    if separate_tables:
+        groups: dict = {}
+        for r in results:
+            groups.setdefault(_settings_key(r), []).append(r)
+        if len(groups) > 1:
+            lines = ["# sos-bench leaderboard", ""]
+            for k, key in enumerate(sorted(groups), 1):
+                settings = json.loads(key)
+                spec = settings["spec"]
+                spec_text = (", ".join(f"{n} {v}" for n, v in sorted(spec.items()))
+                             if isinstance(spec, dict) else str(spec))
+                lines += [f"## Settings {k}: max_steps {settings['max_steps']}; results schema "
+                          f"{settings['results_schema_version']}", "",
+                          f"Spec: {spec_text}.", ""]
+                lines += _body(groups[key])
+            lines.append(FOOTNOTE)
+            return "\n".join(lines) + "\n"
+    lines = ["# sos-bench leaderboard", ""] + _body(results)
+    lines.append(FOOTNOTE)
+    return "\n".join(lines) + "\n"
+
+
+def _body(results: list[dict]) -> list[str]:
+    """The header line and the tables of results that may share a table (else ResultsError)."""
     shas = {}
     for r in results:
         shas.setdefault(r["episodes_sha256"], []).append(method_name(r))
@@ -209,36 +268,44 @@ def leaderboard_markdown(results: list[dict]) -> str:
                            + "; ".join(f"{sha[:SHA_PREFIX]}: {', '.join(names)}"
                                        for sha, names in sorted(shas.items())))
     header = _header(results)
+    _check_settings(results)
     named = sorted(zip(_display_names(results), results), key=_sort_key)
     plain = [(n, r) for n, r in named if not r["privileged"]]
     privileged = [(n, r) for n, r in named if r["privileged"]]
 
-    lines = ["# sos-bench leaderboard", "", header, ""]
+    lines = [header, ""]
     if plain:
         lines += _table(plain, bold_best=True) + [""]
     if privileged:
         lines += [f"### {PRIVILEGED_TITLE}", ""] + _table(privileged, bold_best=False) + [""]
-    lines.append(FOOTNOTE)
-    return "\n".join(lines) + "\n"
+    return lines
 
 
 # --------------------------------------------------------------------------------------------
 # files
 
 
-def write_leaderboard(markdown_path, results_paths) -> str:
+def leaderboard_of_files(results_paths, *, separate_tables: bool = False) -> str:
+    """The leaderboard of results files, every number recomputed from their per-episode rows
+    (``results.load_verified_results``: a file whose stored numbers differ is refused)."""
+    return leaderboard_markdown(load_verified_results(results_paths),
+                                separate_tables=separate_tables)
+
+
+def write_leaderboard(markdown_path, results_paths, *, separate_tables: bool = False) -> str:
     """Render the leaderboard of ``results_paths`` and write it atomically; returns the text."""
-    text = leaderboard_markdown(load_results(results_paths))
+    text = leaderboard_of_files(results_paths, separate_tables=separate_tables)
     atomic_write_text(markdown_path, text)
     return text
 
 
-def check_leaderboard(markdown_path, results_paths) -> bool:
-    """True when the file at ``markdown_path`` equals the markdown regenerated from the results.
+def check_leaderboard(markdown_path, results_paths, *, separate_tables: bool = False) -> bool:
+    """True when the file at ``markdown_path`` equals the markdown regenerated from the results
+    (numbers recomputed from their rows, as ``leaderboard_of_files``).
 
-    A missing markdown file is False; unusable results raise ResultsError.
+    A missing markdown file is False; unusable or tampered results raise ResultsError.
     """
-    expected = leaderboard_markdown(load_results(results_paths))
+    expected = leaderboard_of_files(results_paths, separate_tables=separate_tables)
     try:
         current = Path(markdown_path).read_bytes().decode("utf-8")
     except (FileNotFoundError, UnicodeDecodeError):

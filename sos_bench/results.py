@@ -31,7 +31,8 @@ from .io_utils import atomic_path
 from .metrics import METRICS, aggregate, per_scene
 
 __all__ = ["RESULTS_SCHEMA_VERSION", "ROW_KEYS", "REQUIRED_KEYS", "ResultsError", "Results",
-           "build_results", "validate_results", "load_results", "method_name",
+           "build_results", "validate_results", "verify_results", "load_results",
+           "load_verified_results", "recomputed_results", "method_name",
            "trajectories_path", "write_trajectories", "read_trajectories", "git_hash"]
 
 RESULTS_SCHEMA_VERSION = "1"
@@ -189,6 +190,124 @@ def validate_results(result: Any, where: str) -> None:
 
 
 # --------------------------------------------------------------------------------------------
+# verification: every number a reader prints comes from the per-episode rows
+
+
+def _row_problem(row: Mapping[str, Any], max_steps: Any) -> str | None:
+    """What is inconsistent inside one results row (field and value), or None."""
+    from .modes import Outcome
+
+    def number(field, lo=0.0, hi=math.inf):
+        x = row[field]
+        if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x) \
+                or not lo <= x <= hi:
+            return f"{field} is {x!r}, expected a finite number in [{lo}, {hi}]"
+        return None
+
+    if not isinstance(row["success"], bool):
+        return f"success is {row['success']!r}, expected true or false"
+    outcomes = tuple(o.value for o in Outcome)
+    if row["outcome"] not in outcomes:
+        return f"outcome is {row['outcome']!r}, expected one of {', '.join(outcomes)}"
+    if row["success"] != (row["outcome"] == Outcome.SUCCESS.value):
+        return f"success is {row['success']!r} but outcome is {row['outcome']!r}"
+    for field, hi in (("spl", 1.0), ("soft_spl", 1.0), ("path_length", math.inf)):
+        problem = number(field, 0.0, hi)
+        if problem:
+            return problem
+    if not row["success"] and row["spl"] != 0.0:
+        return f"spl is {row['spl']!r} for an episode that did not succeed"
+    for field in ("steps", "collisions"):
+        x = row[field]
+        if isinstance(x, bool) or not isinstance(x, int) or x < 0:
+            return f"{field} is {x!r}, expected an integer >= 0"
+    if isinstance(max_steps, int) and row["steps"] > max_steps:
+        return f"steps is {row['steps']} > max_steps {max_steps}"
+    if row["collisions"] > row["steps"]:
+        return f"collisions is {row['collisions']} > steps {row['steps']}"
+    return None
+
+
+def _first_difference(stored: Any, computed: Any, field: str) -> str | None:
+    """The dotted name of the first field where ``stored`` differs from ``computed``."""
+    if isinstance(computed, dict):
+        if not isinstance(stored, dict):
+            return field
+        for key in computed:
+            diff = _first_difference(stored.get(key), computed[key], f"{field}.{key}")
+            if diff:
+                return diff
+        extra = sorted(set(stored) - set(computed), key=str)
+        return f"{field}.{extra[0]}" if extra else None
+    return None if stored == computed else field
+
+
+def _lookup(data: Mapping[str, Any], dotted: str) -> Any:
+    for key in dotted.split("."):
+        data = data.get(key) if isinstance(data, Mapping) else None
+    return data
+
+
+def recomputed_results(result: Mapping[str, Any], where: str) -> dict:
+    """A copy of a (validated) results dict whose aggregates (``modes``, ``per_scene``,
+    ``episodes_evaluated``) are recomputed from its per-episode rows, after checking each row.
+
+    Raises:
+        ResultsError: no rows, a row inconsistent in itself (names the episode, mode and
+            field), rows of a mode the file does not list, modes with different episodes.
+    """
+    rows = result.get("episodes")
+    if not rows:
+        raise ResultsError(f"{where}: has no per-episode rows (episodes); its numbers cannot be "
+                           "checked; evaluate again")
+    modes = list(result["modes"])
+    seen: dict[str, list] = {m: [] for m in modes}
+    for i, row in enumerate(rows):
+        label = f"{where}: episodes[{i}] (episode {row.get('episode_id')!r}, mode " \
+                f"{row.get('mode')!r})"
+        if row["mode"] not in seen:
+            raise ResultsError(f"{label}: mode is not one of the file's modes "
+                               f"({', '.join(modes)})")
+        problem = _row_problem(row, result.get("max_steps"))
+        if problem:
+            raise ResultsError(f"{label}: {problem}")
+        seen[row["mode"]].append(row)
+    ids = {m: [r["episode_id"] for r in seen[m]] for m in modes}
+    for m in modes:
+        if len(set(ids[m])) != len(ids[m]):
+            dup = next(e for e in ids[m] if ids[m].count(e) > 1)
+            raise ResultsError(f"{where}: episode {dup!r} appears twice in mode {m}")
+        if set(ids[m]) != set(ids[modes[0]]):
+            odd = sorted(set(ids[m]) ^ set(ids[modes[0]]))[0]
+            raise ResultsError(f"{where}: modes {modes[0]} and {m} differ in their episodes "
+                               f"(e.g. {odd!r})")
+    seed = result.get("seed", 0)
+    out = dict(result)
+    try:
+        out["modes"] = {m: aggregate(seen[m], seed=seed) for m in modes}
+        out["per_scene"] = {m: per_scene(seen[m], seed=seed) for m in modes}
+    except ValueError as err:
+        raise ResultsError(f"{where}: {err}") from None
+    out["episodes_evaluated"] = len(set(ids[modes[0]])) if modes else 0
+    return out
+
+
+def verify_results(result: Mapping[str, Any], where: str) -> dict:
+    """``recomputed_results``, and refuse a file whose stored numbers differ from those its
+    rows give (ResultsError naming the field and the stored and recomputed values)."""
+    computed = recomputed_results(result, where)
+    for field in ("episodes_evaluated", "modes", "per_scene"):
+        if field == "per_scene" and "per_scene" not in result:
+            continue
+        diff = _first_difference(result.get(field), computed[field], field)
+        if diff:
+            raise ResultsError(f"{where}: {diff} is {_lookup(result, diff)!r} but its "
+                               f"per-episode rows give {_lookup(computed, diff)!r}; the file "
+                               "was edited or is damaged: evaluate again")
+    return computed
+
+
+# --------------------------------------------------------------------------------------------
 # loading
 
 
@@ -257,6 +376,14 @@ def load_results(paths) -> list[dict]:
     if isinstance(paths, (str, Path)):
         paths = [paths]
     return [dict(Results.load(path).data) for path in paths]
+
+
+def load_verified_results(paths) -> list[dict]:
+    """``load_results``, each file checked by ``verify_results``; its aggregates are the ones
+    recomputed from its rows (what the leaderboard prints)."""
+    if isinstance(paths, (str, Path)):
+        paths = [paths]
+    return [verify_results(Results.load(path).data, str(path)) for path in paths]
 
 
 # --------------------------------------------------------------------------------------------

@@ -249,14 +249,25 @@ def test_load_results_roundtrip(tmp_path):
     assert load_results(_write(tmp_path, res)) == res
 
 
+def _committed_results_copies(tmp_path, names=("random", "oracle-navigation")):
+    root = Path(__file__).resolve().parents[1] / "leaderboards" / "sos-procedural-v1-test"
+    paths = []
+    for name in names:
+        p = tmp_path / f"{name}.json"
+        p.write_bytes((root / f"{name}.json").read_bytes())
+        paths.append(p)
+    return paths
+
+
 def test_check_leaderboard(tmp_path):
-    paths = _write(tmp_path, synthetic_results())
+    paths = _committed_results_copies(tmp_path, ("random", "obstacle-avoider",
+                                                 "oracle-navigation"))
     md = tmp_path / "leaderboard.md"
     assert not check_leaderboard(md, paths)  # missing
     text = write_leaderboard(md, paths)
     assert md.read_text(encoding="utf-8") == text
     assert check_leaderboard(md, paths)
-    md.write_text(text.replace("0.602", "0.603"), encoding="utf-8")
+    md.write_text(text.replace("|", "| ", 1), encoding="utf-8")
     assert not check_leaderboard(md, paths)
     md.write_text(text + "\n", encoding="utf-8")
     assert not check_leaderboard(md, paths)
