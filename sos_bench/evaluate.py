@@ -81,16 +81,32 @@ def _call_with_timeout(fn, arg, timeout: float | None):
         signal.signal(signal.SIGALRM, previous)
 
 
+def plugin_grid(context):
+    """The Grid a privileged policy sees: private copies of the simulator's arrays, so that
+    nothing a policy writes (even after ``setflags(write=True)``) reaches the simulator."""
+    return dataclasses.replace(context.grid)
+
+
+def plugin_episode(episode):
+    """The Episode record a privileged policy sees: a copy with private arrays (as above)."""
+    return dataclasses.replace(episode)
+
+
 def run_episode(context, loaded, episode, mode: str, seed: int, *, goal_field=None,
                 step_timeout=None, max_steps: int = MAX_STEPS,
-                keep_trajectory: bool = False) -> dict:
-    """One episode of one policy in one mode; returns its results row (and trajectory)."""
+                keep_trajectory: bool = False, privileged_grid=None) -> dict:
+    """One episode of one policy in one mode; returns its results row (and trajectory).
+
+    privileged_grid: the ``plugin_grid`` to give a privileged policy (default: a new copy)."""
     from .policies import PrivilegedInfo
 
     sim = EpisodeSim(context, episode, mode, depth_resolution=loaded.depth_resolution,
                      max_steps=max_steps, policy_name=loaded.id)
     policy = loaded.policy
     where = f"policy {loaded.id!r}, episode {episode.episode_id!r}"
+    if loaded.privileged:
+        privileged_grid = privileged_grid if privileged_grid is not None else plugin_grid(context)
+        their_episode = plugin_episode(episode)
     try:
         policy.reset(seed=seed)
     except Exception as err:
@@ -99,8 +115,8 @@ def run_episode(context, loaded, episode, mode: str, seed: int, *, goal_field=No
     done = sim.outcome is not None
     while not done:
         if loaded.privileged:
-            obs["privileged"] = PrivilegedInfo(pose=sim.pose.copy(), episode=episode,
-                                               grid=context.grid)
+            obs["privileged"] = PrivilegedInfo(pose=sim.pose, episode=their_episode,
+                                               grid=privileged_grid)
         try:
             action = _call_with_timeout(policy.act, obs, step_timeout)
         except _StepTimeout:
@@ -170,7 +186,8 @@ def run_episodes_batched(context, loaded, jobs, fields: GoalFields, *, step_time
     policy = loaded.policy
     queue = deque(jobs)
     free_slots = list(range(loaded.batch_size))[::-1]
-    running: list = []  # [slot, job, sim, obs]
+    running: list = []  # [slot, job, sim, obs, the policy's copy of the episode]
+    privileged_grid = plugin_grid(context) if loaded.privileged else None
     done: list = []
 
     def finish(slot, job, sim):
@@ -197,14 +214,15 @@ def run_episodes_batched(context, loaded, jobs, fields: GoalFields, *, step_time
             if sim.done:
                 finish(slot, job, sim)
             else:
-                running.append([slot, job, sim, obs])
+                running.append([slot, job, sim, obs,
+                                plugin_episode(job.episode) if loaded.privileged else None])
         if not running:
             continue
         observations = []
-        for slot, job, sim, obs in running:
+        for slot, job, sim, obs, their_episode in running:
             if loaded.privileged:
-                obs["privileged"] = PrivilegedInfo(pose=sim.pose.copy(), episode=job.episode,
-                                                   grid=context.grid)
+                obs["privileged"] = PrivilegedInfo(pose=sim.pose, episode=their_episode,
+                                                   grid=privileged_grid)
             observations.append(obs)
         slots = [entry[0] for entry in running]
         where = (f"policy {loaded.id!r}, episodes "
@@ -295,9 +313,11 @@ def evaluate_scene(request: EvaluationRequest, meta, scene_id: str, items, on_ro
     if loaded.batch_size > 1:
         return run_episodes_batched(context, loaded, jobs, fields, on_row=on_row, **options)
     done = []
+    privileged_grid = plugin_grid(context) if loaded.privileged else None
     for job in jobs:
         result = run_episode(context, loaded, job.episode, job.mode, job.seed,
-                             goal_field=fields.take(job), **options)
+                             goal_field=fields.take(job), privileged_grid=privileged_grid,
+                             **options)
         if on_row is not None:
             on_row(job.index, job.mode, result)
         done.append((job.index, job.mode, result))

@@ -75,7 +75,8 @@ class Policy(Protocol):
 @dataclass(frozen=True)
 class PrivilegedInfo:
     """What a privileged policy gets in obs["privileged"] each step: the current pose
-    (float64 [3]: x, y, yaw), the Episode record (ground truth included) and the Grid."""
+    (float64 [3]: x, y, yaw), the Episode record (ground truth included) and the Grid. All
+    three are the policy's own copies: writing to them never reaches the simulator."""
 
     pose: np.ndarray
     episode: Any

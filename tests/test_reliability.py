@@ -120,3 +120,108 @@ def test_different_spec_or_schema_do_not_share_a_table(tmp_path):
         _edit(paths[1], change)
         result = CliRunner().invoke(main, ["leaderboard", *map(str, paths)])
         _one_line_error(result, needle)
+
+
+# ------------------------------------------------------------------------------------------
+# shared fixtures: a small episode file (2 scenes x 2 episodes of the committed test split)
+
+
+TEST_SPLIT = ROOT / "datasets" / "sos-procedural-v1" / "test.parquet"
+
+
+@pytest.fixture(scope="module")
+def small_episodes(tmp_path_factory):
+    from sos_bench.episodes import read_episodes
+    from sos_bench.episodes.io import write_episodes
+    from sos_bench.episodes.schema import EpisodeSetMetadata
+
+    episodes, meta = read_episodes(TEST_SPLIT)
+    scenes = sorted({e.scene_id for e in episodes})[:2]
+    keep = [e for s in scenes for e in [x for x in episodes if x.scene_id == s][:2]]
+    path = tmp_path_factory.mktemp("small") / "small.parquet"
+    write_episodes(path, keep, EpisodeSetMetadata(
+        spec=meta.spec, generator=meta.generator, scenes={s: meta.scenes[s] for s in scenes}))
+    return path
+
+
+def _plugin(tmp_path, body, name="plugin.py"):
+    import textwrap
+
+    path = tmp_path / name
+    path.write_text(textwrap.dedent(body))
+    return str(path)
+
+
+def _evaluate(policy, episodes, out, **options):
+    from sos_bench.evaluate import EvaluationRequest, evaluate
+
+    request = EvaluationRequest(policy=policy, policy_args=options.pop("args", {}),
+                                episodes=episodes, modes=options.pop("modes", ("cs", "ncns")),
+                                max_steps=options.pop("max_steps", 30), **options)
+    return evaluate(request, out, workers=1, progress=False)
+
+
+# ------------------------------------------------------------------------------------------
+# 3. nothing a privileged plugin does to what it is given reaches the simulator
+
+VANDAL = """
+import numpy as np
+
+def vandalise(obs, vandal):
+    if not vandal:
+        return
+    info = obs["privileged"]
+    grid, episode = info.grid, info.episode
+    for name in ("free", "occupied", "floor"):
+        array = getattr(grid, name)
+        array.setflags(write=True)
+        array[...] = name != "occupied"
+    grid.origin.setflags(write=True)
+    grid.origin[:] += 1.0
+    for name in ("start_position", "target_position", "inspection_goal", "inspection_path"):
+        array = getattr(episode, name)
+        array.setflags(write=True)
+        array[...] = 0.0
+    object.__setattr__(episode, "inspection_path_length", 1e-3)
+    object.__setattr__(grid, "resolution", 1.0)
+    for key in ("depth", "target_vector", "prev_actions", "pose"):
+        array = obs[key] if key != "pose" else info.pose
+        array[...] = 0.0
+
+def action(step):
+    return [0.0, 1.0, 0.0] if step % 9 else [1.0, 0.0, 0.6]
+
+class P:
+    privileged = True
+    def __init__(self, vandal=False):
+        self.vandal = vandal
+    def reset(self, *, seed):
+        self.t = 0
+    def act(self, obs):
+        vandalise(obs, self.vandal)
+        self.t += 1
+        return action(self.t)
+
+class B(P):
+    batch_size = 3
+    def reset(self, *, seed, slot=0):
+        self.t = getattr(self, "t", {})
+        self.t[slot] = 0
+    def act_batch(self, obs_list, slots):
+        out = []
+        for obs, slot in zip(obs_list, slots):
+            vandalise(obs, self.vandal)
+            self.t[slot] += 1
+            out.append(action(self.t[slot]))
+        return out
+"""
+
+
+@pytest.mark.parametrize("cls", ["P", "B"])  # per-episode act() and batched act_batch()
+def test_a_privileged_plugin_cannot_change_the_simulator(small_episodes, tmp_path, cls):
+    plugin = _plugin(tmp_path, VANDAL)
+    clean = _evaluate(f"{plugin}:{cls}", small_episodes, tmp_path / "clean.json")
+    vandal = _evaluate(f"{plugin}:{cls}", small_episodes, tmp_path / "vandal.json",
+                       args={"vandal": True})
+    assert clean["episodes"] == vandal["episodes"]
+    assert sum(row["collisions"] for row in clean["episodes"]) > 0  # the walls mattered
