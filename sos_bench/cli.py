@@ -352,8 +352,9 @@ def _episodes_path(episodes, dataset, split) -> Path:
               help="Results JSON (e.g. results/NAME.json).")
 @click.option("--trajectories", is_flag=True,
               help="Also write every trajectory to <out stem>.trajectories.parquet.")
-@click.option("--step-timeout", type=float, default=None,
-              help="Seconds a policy may take for one act() before the run stops.")
+@click.option("--step-timeout", type=click.FloatRange(min=0, max=1e9), default=None,
+              help="Seconds a policy may take for one reset(), act() or act_batch() before the "
+                   "run stops (default: 60, evaluate.DEFAULT_STEP_TIMEOUT); 0: no limit.")
 @click.option("--max-steps", type=click.IntRange(1), default=100, show_default=True)
 @click.option("--max-episodes-per-scene", type=click.IntRange(1), default=None,
               help="Only the first N episodes of each scene (a quick look; such results do not "
@@ -372,10 +373,13 @@ def evaluate(policy, policy_args, episodes, dataset, split, mode, seed, workers,
     seed gives the same results whatever the number of workers or the executor.
     """
     from .cache import CacheSettings
-    from .evaluate import MODES, EvaluationRequest, evaluate as run_evaluation
+    from .evaluate import DEFAULT_STEP_TIMEOUT, MODES, EvaluationRequest
+    from .evaluate import evaluate as run_evaluation
     from .executors import make_executor
     from .policies import parse_policy_args
 
+    if step_timeout is None:
+        step_timeout = DEFAULT_STEP_TIMEOUT
     request = EvaluationRequest(policy=policy, policy_args=parse_policy_args(policy_args),
                                 episodes=_episodes_path(episodes, dataset, split),
                                 modes=MODES if mode == "all" else (mode,), seed=seed,

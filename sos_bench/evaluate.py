@@ -34,6 +34,10 @@ from .sim import MAX_STEPS, EpisodeSim
 
 MODES = Mode.values()
 
+DEFAULT_STEP_TIMEOUT = 60.0
+"""Seconds a policy's reset(), act() or act_batch() may take before the run stops
+(``--step-timeout``; 0 or None: no limit)."""
+
 
 @dataclass(frozen=True)
 class EvaluationRequest:
@@ -43,13 +47,22 @@ class EvaluationRequest:
     modes: tuple
     seed: int = 0
     trajectories: bool = False
-    step_timeout: float | None = None
+    step_timeout: float | None = DEFAULT_STEP_TIMEOUT
+    """Seconds per reset()/act()/act_batch() call; 0 or None: no limit. Not part of the key
+    (a row either is computed within it or the run stops)."""
     max_steps: int = MAX_STEPS
     scenes_dir: str | None = None
     max_episodes_per_scene: int | None = None
     """Evaluate only the first N episodes (file order) of each scene (quick runs, the demo)."""
     cache: CacheSettings | None = None
     """The grid cache; not part of the key (it never changes a result). None: from_env()."""
+
+    def __post_init__(self) -> None:
+        timeout = self.step_timeout
+        if timeout is not None and (isinstance(timeout, bool) or not timeout >= 0
+                                    or timeout == float("inf")):
+            raise ValueError(f"step_timeout must be a number of seconds >= 0 (0: no limit), "
+                             f"got {timeout!r}")
 
     def key(self, episodes_sha256: str, policy_sha256: str | None = None) -> str:
         data = {"policy": self.policy, "args": self.policy_args, "episodes": episodes_sha256,
@@ -65,8 +78,20 @@ class _StepTimeout(Exception):
     pass
 
 
+def plugin_failure(where: str, call: str, err: BaseException) -> PolicyError:
+    """The one-line error for a policy call that raised (or called sys.exit)."""
+    if isinstance(err, SystemExit):
+        return PolicyError(f"{where}: {call} called sys.exit({err.code!r}); a policy must not "
+                           "end the process")
+    return PolicyError(f"{where}: {call} raised {type(err).__name__}: {err}")
+
+
 def _call_with_timeout(fn, arg, timeout: float | None):
-    if not timeout:
+    """``fn(arg)``, interrupted after ``timeout`` seconds (SIGALRM; in the main thread only:
+    elsewhere, where signals cannot be used, without a limit)."""
+    import threading
+
+    if not timeout or threading.current_thread() is not threading.main_thread():
         return fn(arg)
 
     def on_alarm(signum, frame):
@@ -108,9 +133,12 @@ def run_episode(context, loaded, episode, mode: str, seed: int, *, goal_field=No
         privileged_grid = privileged_grid if privileged_grid is not None else plugin_grid(context)
         their_episode = plugin_episode(episode)
     try:
-        policy.reset(seed=seed)
-    except Exception as err:
-        raise PolicyError(f"{where}: reset() raised {type(err).__name__}: {err}") from None
+        _call_with_timeout(lambda s: policy.reset(seed=s), seed, step_timeout)
+    except _StepTimeout:
+        raise PolicyError(f"{where}: reset() did not return within {step_timeout} s "
+                          "(--step-timeout)") from None
+    except (Exception, SystemExit) as err:
+        raise plugin_failure(where, "reset()", err) from None
     obs = sim.reset()
     done = sim.outcome is not None
     while not done:
@@ -122,9 +150,8 @@ def run_episode(context, loaded, episode, mode: str, seed: int, *, goal_field=No
         except _StepTimeout:
             raise PolicyError(f"{where}, step {sim.steps}: act() did not return within "
                               f"{step_timeout} s (--step-timeout)") from None
-        except Exception as err:
-            raise PolicyError(f"{where}, step {sim.steps}: act() raised "
-                              f"{type(err).__name__}: {err}") from None
+        except (Exception, SystemExit) as err:
+            raise plugin_failure(f"{where}, step {sim.steps}", "act()", err) from None
         obs, done, _ = sim.step(action)
     return episode_row(context, sim, goal_field, keep_trajectory)
 
@@ -204,11 +231,15 @@ def run_episodes_batched(context, loaded, jobs, fields: GoalFields, *, step_time
             sim = EpisodeSim(context, job.episode, job.mode,
                              depth_resolution=loaded.depth_resolution, max_steps=max_steps,
                              policy_name=loaded.id)
+            where = f"policy {loaded.id!r}, episode {job.episode.episode_id!r}"
             try:
-                policy.reset(seed=job.seed, slot=slot)
-            except Exception as err:
-                raise PolicyError(f"policy {loaded.id!r}, episode {job.episode.episode_id!r}: "
-                                  f"reset() raised {type(err).__name__}: {err}") from None
+                _call_with_timeout(lambda s: policy.reset(seed=s, slot=slot), job.seed,
+                                   step_timeout)
+            except _StepTimeout:
+                raise PolicyError(f"{where}: reset() did not return within {step_timeout} s "
+                                  "(--step-timeout)") from None
+            except (Exception, SystemExit) as err:
+                raise plugin_failure(where, "reset()", err) from None
             starting.append((slot, job, sim))
         for (slot, job, sim), obs in zip(starting, reset_many([s for _, _, s in starting])):
             if sim.done:
@@ -234,9 +265,8 @@ def run_episodes_batched(context, loaded, jobs, fields: GoalFields, *, step_time
         except _StepTimeout:
             raise PolicyError(f"{where}: act_batch() did not return within {step_timeout} s "
                               "(--step-timeout)") from None
-        except Exception as err:
-            raise PolicyError(f"{where}: act_batch() raised {type(err).__name__}: {err}"
-                              ) from None
+        except (Exception, SystemExit) as err:
+            raise plugin_failure(where, "act_batch()", err) from None
         if len(actions) != len(running):
             raise PolicyError(f"{where}: act_batch() returned {len(actions)} actions for "
                               f"{len(running)} observations")

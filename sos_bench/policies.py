@@ -161,14 +161,14 @@ def resolve_class(spec: str):
             module = importlib.util.module_from_spec(module_spec)
             sys.modules[mod_name] = module
             module_spec.loader.exec_module(module)
-        except Exception as err:
+        except (Exception, SystemExit) as err:
             sys.modules.pop(mod_name, None)
             raise PolicyError(f"--policy {spec!r}: importing {path} failed: "
                               f"{type(err).__name__}: {err}") from None
     else:
         try:
             module = importlib.import_module(where)
-        except Exception as err:
+        except (Exception, SystemExit) as err:
             raise PolicyError(f"--policy {spec!r}: cannot import module {where!r}: "
                               f"{type(err).__name__}: {err}") from None
     cls = getattr(module, cls_name, None)
@@ -192,7 +192,7 @@ def load_policy(spec: str, args: dict | None = None) -> LoadedPolicy:
     except TypeError as err:
         raise PolicyError(f"--policy {spec!r}: {cls.__name__}({', '.join(args)}) failed: {err}"
                           ) from None
-    except Exception as err:
+    except (Exception, SystemExit) as err:
         raise PolicyError(f"--policy {spec!r}: constructing {cls.__name__} failed: "
                           f"{type(err).__name__}: {err}") from None
     res = getattr(policy, "depth_resolution", DEFAULT_DEPTH_RESOLUTION)

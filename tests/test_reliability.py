@@ -225,3 +225,122 @@ def test_a_privileged_plugin_cannot_change_the_simulator(small_episodes, tmp_pat
                        args={"vandal": True})
     assert clean["episodes"] == vandal["episodes"]
     assert sum(row["collisions"] for row in clean["episodes"]) > 0  # the walls mattered
+
+
+# ------------------------------------------------------------------------------------------
+# 5 and 9. a default timeout on every policy call, validated options, sys.exit in a plugin
+
+SLOW = """
+import sys
+import time
+
+class Forever:
+    def reset(self, *, seed): pass
+    def act(self, obs):
+        while True:
+            time.sleep(0.01)
+
+class ResetForever(Forever):
+    def reset(self, *, seed):
+        while True:
+            time.sleep(0.01)
+
+class BatchForever:
+    batch_size = 2
+    def reset(self, *, seed, slot=0): pass
+    def act(self, obs): return [1, 0, 1]
+    def act_batch(self, obs_list, slots):
+        while True:
+            time.sleep(0.01)
+
+class BatchResetForever(BatchForever):
+    def reset(self, *, seed, slot=0):
+        while True:
+            time.sleep(0.01)
+
+class SlowOnce:
+    def reset(self, *, seed): self.slept = False
+    def act(self, obs):
+        if not self.slept:
+            time.sleep(0.4)
+            self.slept = True
+        return [1, 0, 1]
+
+class Exits:
+    def reset(self, *, seed): pass
+    def act(self, obs): sys.exit(3)
+
+class ExitsInBatch(BatchForever):
+    def act_batch(self, obs_list, slots): sys.exit(4)
+"""
+
+
+def test_the_default_step_timeout_is_60_seconds():
+    from sos_bench.evaluate import DEFAULT_STEP_TIMEOUT, EvaluationRequest
+
+    assert DEFAULT_STEP_TIMEOUT == 60.0
+    request = EvaluationRequest(policy="random", policy_args={}, episodes=TEST_SPLIT,
+                                modes=("cs",))
+    assert request.step_timeout == DEFAULT_STEP_TIMEOUT
+    help_text = CliRunner().invoke(main, ["evaluate", "--help"]).output
+    assert f"default: {DEFAULT_STEP_TIMEOUT:g}" in help_text
+    with pytest.raises(ValueError, match="step_timeout"):
+        EvaluationRequest(policy="random", policy_args={}, episodes=TEST_SPLIT, modes=("cs",),
+                          step_timeout=-1)
+
+
+def test_the_cli_passes_the_default_timeout(small_episodes, tmp_path, monkeypatch):
+    import sos_bench.evaluate as evaluation
+
+    seen = {}
+
+    def fake(request, out, **options):
+        seen["timeout"] = request.step_timeout
+        raise SosBenchError("stop here")
+
+    monkeypatch.setattr(evaluation, "evaluate", fake)
+    args = ["evaluate", "--policy", "random", "--episodes", str(small_episodes), "--out",
+            str(tmp_path / "r.json")]
+    CliRunner().invoke(main, args)
+    assert seen["timeout"] == 60.0
+    CliRunner().invoke(main, args + ["--step-timeout", "0"])
+    assert seen["timeout"] == 0.0
+
+
+def test_a_negative_step_timeout_is_an_option_error(small_episodes, tmp_path):
+    result = CliRunner().invoke(main, ["evaluate", "--policy", "random", "--episodes",
+                                       str(small_episodes), "--step-timeout", "-1", "--out",
+                                       str(tmp_path / "r.json")])
+    assert result.exit_code == 2
+    assert "Invalid value for '--step-timeout'" in result.output
+    assert "policy" not in result.output.lower().split("--step-timeout")[-1]
+
+
+@pytest.mark.parametrize("cls, call", [("Forever", "act()"), ("ResetForever", "reset()"),
+                                       ("BatchForever", "act_batch()"),
+                                       ("BatchResetForever", "reset()")])
+def test_a_policy_call_that_never_returns_is_stopped(small_episodes, tmp_path, cls, call):
+    from sos_bench.errors import PolicyError
+
+    plugin = _plugin(tmp_path, SLOW)
+    with pytest.raises(PolicyError, match=rf"{call.replace('(', '.').replace(')', '.')} did "
+                                          r"not return within 0.3 s"):
+        _evaluate(f"{plugin}:{cls}", small_episodes, tmp_path / "r.json", step_timeout=0.3,
+                  modes=("cs",))
+
+
+def test_step_timeout_zero_means_no_limit(small_episodes, tmp_path):
+    plugin = _plugin(tmp_path, SLOW)
+    results = _evaluate(f"{plugin}:SlowOnce", small_episodes, tmp_path / "r.json",
+                        step_timeout=0, modes=("cs",), max_steps=3,
+                        max_episodes_per_scene=1)
+    assert len(results["episodes"]) == 2
+
+
+@pytest.mark.parametrize("cls, code", [("Exits", "3"), ("ExitsInBatch", "4")])
+def test_sys_exit_in_a_plugin_is_a_one_line_error(small_episodes, tmp_path, cls, code):
+    plugin = _plugin(tmp_path, SLOW)
+    result = CliRunner().invoke(main, ["evaluate", "--policy", f"{plugin}:{cls}", "--episodes",
+                                       str(small_episodes), "--mode", "cs", "--workers", "1",
+                                       "--quiet", "--out", str(tmp_path / "r.json")])
+    _one_line_error(result, f"sys.exit({code})", cls)
