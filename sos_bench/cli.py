@@ -248,7 +248,8 @@ def stats(episodes_file, plot, as_json):
 
     episodes, _ = read_episodes(episodes_file)
     summary = episode_statistics(episodes)
-    click.echo(json.dumps(summary, indent=2) if as_json else format_statistics(summary, episodes))
+    click.echo(json.dumps(summary, indent=2, allow_nan=False) if as_json
+               else format_statistics(summary, episodes))
     if plot:
         save_statistics_plot(episodes, plot)
         click.echo(f"wrote {plot}")

@@ -344,3 +344,34 @@ def test_sys_exit_in_a_plugin_is_a_one_line_error(small_episodes, tmp_path, cls,
                                        str(small_episodes), "--mode", "cs", "--workers", "1",
                                        "--quiet", "--out", str(tmp_path / "r.json")])
     _one_line_error(result, f"sys.exit({code})", cls)
+
+
+def _rewrite_episodes(src, dst, change_episode=None, change_meta=None):
+    """A copy of an episode file with ``change_episode(i, episode) -> episode`` applied."""
+    from sos_bench.episodes import read_episodes
+    from sos_bench.episodes.io import write_episodes
+
+    episodes, meta = read_episodes(src)
+    if change_episode is not None:
+        episodes = [change_episode(i, e) for i, e in enumerate(episodes)]
+    if change_meta is not None:
+        meta = change_meta(meta)
+    write_episodes(dst, episodes, meta)
+    return dst
+
+
+def test_stats_json_is_strict_json(small_episodes, tmp_path):
+    import dataclasses
+
+    path = _rewrite_episodes(small_episodes, tmp_path / "zero.parquet", lambda i, e:
+                             dataclasses.replace(e, navigation_visible_length=0.0))
+    result = CliRunner().invoke(main, ["stats", str(path), "--json"])
+    assert result.exit_code == 0, result.output
+
+    def refuse(constant):
+        raise AssertionError(f"{constant} is not JSON")
+
+    data = json.loads(result.output, parse_constant=refuse)
+    assert data["inspection_to_navigation_visible_ratio"] is None
+    text = CliRunner().invoke(main, ["stats", str(path)]).output
+    assert "inspection / navigation       n/a" in text

@@ -8,7 +8,8 @@ import numpy as np
 def episode_statistics(episodes) -> dict:
     """Counts, means and the paper's comparison: the mean shortest inspection path length vs the
     mean length along the shortest navigation path until the target is visible
-    (paper, Gibson: 2.1 m vs 2.45 m, ratio 0.857)."""
+    (paper, Gibson: 2.1 m vs 2.45 m, ratio 0.857). Strict JSON: a ratio without a
+    denominator (every navigation-until-visible length 0) is None, never NaN."""
     if not episodes:
         return {"episodes": 0, "scenes": 0}
     col = lambda name: np.array([getattr(e, name) for e in episodes], dtype=np.float64)  # noqa: E731
@@ -21,7 +22,8 @@ def episode_statistics(episodes) -> dict:
         "mean_geodesic_ratio": float(col("geodesic_ratio").mean()),
         "mean_inspection_path_length": float(insp.mean()),
         "mean_navigation_visible_length": float(vis.mean()),
-        "inspection_to_navigation_visible_ratio": float(insp.mean() / vis.mean()) if vis.mean() > 0 else float("nan"),
+        "inspection_to_navigation_visible_ratio": (float(insp.mean() / vis.mean())
+                                                   if vis.mean() > 0 else None),
         "share_inspection_shorter": float((insp < vis - 1e-9).mean()),
         "mean_visible_cell_count": float(col("visible_cell_count").mean()),
     }
@@ -43,6 +45,10 @@ def text_histogram(values, bins: int = 10, width: int = 40) -> list[str]:
             for lo, hi, c in zip(edges[:-1], edges[1:], counts)]
 
 
+def _ratio(value) -> str:
+    return "n/a" if value is None else f"{value:.3f}"
+
+
 def format_statistics(stats: dict, episodes) -> str:
     if not stats["episodes"]:
         return "no episodes"
@@ -53,8 +59,8 @@ def format_statistics(stats: dict, episodes) -> str:
         f"(ratio {stats['mean_geodesic_ratio']:.3f})",
         f"mean shortest inspection path {stats['mean_inspection_path_length']:.3f} m",
         f"mean navigation until visible {stats['mean_navigation_visible_length']:.3f} m",
-        f"inspection / navigation       {stats['inspection_to_navigation_visible_ratio']:.3f} "
-        f"(paper, Gibson: 2.10 / 2.45 = 0.857)",
+        f"inspection / navigation       {_ratio(stats['inspection_to_navigation_visible_ratio'])}"
+        " (paper, Gibson: 2.10 / 2.45 = 0.857)",
         f"inspection strictly shorter   {100 * stats['share_inspection_shorter']:.1f} % of episodes",
     ]
     for name, label in HISTOGRAM_COLUMNS.items():
