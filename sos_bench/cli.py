@@ -302,7 +302,8 @@ def show(episodes_file, episode_id, out, scenes_dir, results_files, mode):
         raise SosBenchError(f"{episodes_file}: no episode {episode_id!r}."
                             + did_you_mean(episode_id, by_id))
     ep = by_id[episode_id]
-    scene = load_episode_scene(meta, ep.scene_id, scenes_dir=scenes_dir)
+    scene = load_episode_scene(meta, ep.scene_id, scenes_dir=scenes_dir,
+                               episodes_path=episodes_file)
     context = SceneContext.from_scene(scene, meta.spec)
     goal_set = candidate_set(context.grid, context.caster, ep.target_position, meta.spec)
     overlays = _trajectory_overlays(results_files, episode_id, mode)
@@ -529,7 +530,7 @@ def demo(seed, episodes_per_scene, workers, out_dir):
 
     episodes, meta = read_episodes(episodes_file)
     ep = episodes[0]
-    scene = load_episode_scene(meta, ep.scene_id)
+    scene = load_episode_scene(meta, ep.scene_id, episodes_path=episodes_file)
     context = SceneContext.from_scene(scene, meta.spec)
     goal_set = candidate_set(context.grid, context.caster, ep.target_position, meta.spec)
     overlays = _trajectory_overlays([out_dir / "results" / f"{p}.json" for p in

@@ -331,7 +331,8 @@ def evaluate_scene(request: EvaluationRequest, meta, scene_id: str, items, on_ro
 
     if not items:
         return []
-    scene = load_episode_scene(meta, scene_id, scenes_dir=request.scenes_dir)
+    scene = load_episode_scene(meta, scene_id, scenes_dir=request.scenes_dir,
+                               episodes_path=request.episodes)
     cache = request.cache if request.cache is not None else CacheSettings.from_env()
     context = SceneContext.from_scene(scene, meta.spec, cache=cache)
     loaded = load_policy(request.policy, request.policy_args)

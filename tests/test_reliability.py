@@ -375,3 +375,139 @@ def test_stats_json_is_strict_json(small_episodes, tmp_path):
     assert data["inspection_to_navigation_visible_ratio"] is None
     text = CliRunner().invoke(main, ["stats", str(path)]).output
     assert "inspection / navigation       n/a" in text
+
+
+# ------------------------------------------------------------------------------------------
+# 4. scene sources resolve only inside the scene roots, refused before anything is opened
+
+
+def _write_map(folder, name="room", image_name=None, image_value=None):
+    import numpy as np
+    from PIL import Image
+
+    folder.mkdir(parents=True, exist_ok=True)
+    pixels = np.full((40, 40), 254, np.uint8)
+    pixels[0, :] = pixels[-1, :] = pixels[:, 0] = pixels[:, -1] = 0
+    image = folder / (image_name or f"{name}.pgm")
+    Image.fromarray(pixels).save(image)
+    yaml = folder / f"{name}.yaml"
+    yaml.write_text(f"image: {image_value or image.name}\nresolution: 0.1\n"
+                    "origin: [0.0, 0.0, 0.0]\n")
+    return yaml
+
+
+@pytest.fixture()
+def opened(monkeypatch):
+    """Every path opened through open / io.open / os.open while the test runs."""
+    import builtins
+    import io
+    import os
+
+    seen = []
+    real_open, real_os_open = builtins.open, os.open
+
+    def spy_open(file, *args, **kwargs):
+        if isinstance(file, (str, bytes, os.PathLike)):
+            seen.append(os.path.realpath(file))
+        return real_open(file, *args, **kwargs)
+
+    def spy_os_open(path, *args, **kwargs):
+        seen.append(os.path.realpath(path))
+        return real_os_open(path, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "open", spy_open)
+    monkeypatch.setattr(io, "open", spy_open)
+    monkeypatch.setattr(os, "open", spy_os_open)
+    return seen
+
+
+def _meta_with(scene_id, source, sha):
+    from sos_bench.episodes.schema import EpisodeSetMetadata
+    from sos_bench.spec import DEFAULT_SPEC
+
+    return EpisodeSetMetadata(spec=DEFAULT_SPEC, scenes={scene_id: {"source": str(source),
+                                                                    "sha256": sha}})
+
+
+def test_a_scene_source_outside_the_roots_is_refused_before_it_is_opened(tmp_path, opened,
+                                                                         monkeypatch):
+    from sos_bench.episodes.resolve import load_episode_scene
+    from sos_bench.errors import SceneError
+    from sos_bench.scenes import load_scene
+
+    monkeypatch.delenv("SOS_BENCH_SCENES_DIR", raising=False)
+    outside = _write_map(tmp_path / "elsewhere")
+    sha = load_scene(outside).sha256
+    episodes = tmp_path / "data" / "episodes.parquet"
+    opened.clear()
+    with pytest.raises(SceneError, match="outside the scene roots"):
+        load_episode_scene(_meta_with("room", outside, sha), "room", episodes_path=episodes)
+    assert not [p for p in opened if "elsewhere" in p]
+    # the same file is found once its folder is a root: --scenes-dir, or $SOS_BENCH_SCENES_DIR
+    scene = load_episode_scene(_meta_with("room", outside, sha), "room", episodes_path=episodes,
+                               scenes_dir=tmp_path / "elsewhere")
+    assert scene.scene_id == "room"
+    monkeypatch.setenv("SOS_BENCH_SCENES_DIR", str(tmp_path / "elsewhere"))
+    assert load_episode_scene(_meta_with("room", outside, sha), "room",
+                              episodes_path=episodes).scene_id == "room"
+    # beside the episode file is inside too; a symbolic link out of the roots is not
+    monkeypatch.delenv("SOS_BENCH_SCENES_DIR")
+    beside = _write_map(tmp_path / "data")
+    assert load_episode_scene(_meta_with("room", beside, load_scene(beside).sha256), "room",
+                              episodes_path=episodes).scene_id == "room"
+    (tmp_path / "data" / "link.yaml").symlink_to(outside)
+    opened.clear()
+    with pytest.raises(SceneError, match="outside the scene roots"):
+        load_episode_scene(_meta_with("link", tmp_path / "data" / "link.yaml", sha), "link",
+                           episodes_path=episodes)
+    assert not [p for p in opened if "elsewhere" in p]
+
+
+def test_evaluate_refuses_an_absolute_source_outside_the_roots(small_episodes, tmp_path,
+                                                               opened, monkeypatch):
+    import dataclasses
+
+    monkeypatch.delenv("SOS_BENCH_SCENES_DIR", raising=False)
+    secret = tmp_path / "secret" / "shadow.yaml"
+    secret.parent.mkdir()
+    secret.write_text("image: shadow.pgm\n")
+
+    def point_outside(meta):
+        scenes = {sid: {"source": str(secret), "sha256": e["sha256"]}
+                  for sid, e in meta.scenes.items()}
+        return dataclasses.replace(meta, scenes=scenes)
+
+    (tmp_path / "data").mkdir()
+    path = _rewrite_episodes(small_episodes, tmp_path / "data" / "e.parquet",
+                             change_meta=point_outside)
+    opened.clear()
+    result = CliRunner().invoke(main, ["evaluate", "--policy", "random", "--episodes", str(path),
+                                       "--mode", "cs", "--workers", "1", "--quiet", "--out",
+                                       str(tmp_path / "r.json")])
+    _one_line_error(result, "shadow.yaml", "outside the scene roots")
+    assert str(secret) not in opened
+
+
+def test_a_ros_map_image_outside_its_folder_is_refused_before_it_is_opened(tmp_path, opened):
+    secret = tmp_path / "secret.pgm"
+    secret.write_bytes(b"P5\n1 1\n255\n\x00")
+    for value in (str(secret), "../secret.pgm"):
+        yaml = _write_map(tmp_path / "maps", image_value=value)
+        opened.clear()
+        result = CliRunner().invoke(main, ["scenes", "info", str(yaml)])
+        _one_line_error(result, "outside the YAML's folder")
+        assert str(secret) not in opened
+    (tmp_path / "maps3" / "img").mkdir(parents=True)
+    yaml = _write_map(tmp_path / "maps3", image_name="img/room.pgm", image_value="img/room.pgm")
+    assert CliRunner().invoke(main, ["scenes", "info", str(yaml)]).exit_code == 0
+
+
+def test_a_scene_id_that_does_not_match_its_scene_is_named(tmp_path):
+    from sos_bench.episodes.resolve import load_episode_scene
+    from sos_bench.errors import SchemaError
+    from sos_bench.scenes import load_scene
+
+    yaml = _write_map(tmp_path)
+    with pytest.raises(SchemaError, match=r"e.parquet: scene_id 'kitchen'.*scene 'room'"):
+        load_episode_scene(_meta_with("kitchen", yaml, load_scene(yaml).sha256), "kitchen",
+                           episodes_path=tmp_path / "e.parquet")

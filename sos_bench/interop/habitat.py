@@ -374,7 +374,8 @@ def export_habitat(episodes_path, out_dir, *, scenes_dir=None, scenes_out=None,
                 if own is not None and own.exists() and own.resolve() == target.resolve():
                     raise SosBenchError(f"{target}: would overwrite the scene's own file; "
                                         "choose another scenes_out folder")
-                _write_y_up_glb(load_episode_scene(meta, scene_id, scenes_dir=scenes_dir),
+                _write_y_up_glb(load_episode_scene(meta, scene_id, scenes_dir=scenes_dir,
+                                                   episodes_path=episodes_path),
                                 target)
                 written[scene_id] = target
             else:

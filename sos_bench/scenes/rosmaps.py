@@ -2,7 +2,8 @@
 
 Reading (``read_ros_map``) follows map_server / nav2 map_io:
 
-* YAML keys: ``image`` (relative to the YAML's folder, or absolute), ``resolution`` (m/px),
+* YAML keys: ``image`` (relative to the YAML's folder, or absolute; either way beside the YAML or
+  below it, else refused before it is opened), ``resolution`` (m/px),
   ``origin`` [x, y, yaw] (the pose of the lower-left pixel's outer corner), ``negate`` (default 0),
   ``occupied_thresh`` (default 0.65), ``free_thresh`` (default 0.196), ``mode``
   (trinary | scale | raw, default trinary). ``image``, ``resolution`` and ``origin`` are required.
@@ -30,6 +31,7 @@ quad lies under them.
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -223,6 +225,10 @@ def read_ros_map(path) -> RosMap:
     image = Path(image_value.strip())
     if not image.is_absolute():
         image = path.parent / image
+    folder = os.path.realpath(path.parent)
+    if os.path.commonpath([folder, os.path.realpath(image)]) != folder:  # nothing opened yet
+        raise SceneError(source, f"{name}: the map image {str(image_value)!r} lies outside the "
+                         "YAML's folder; a map's image must sit beside the YAML or below it")
 
     resolution = _number(data, "resolution", source, name)
     if resolution <= 0:
