@@ -319,6 +319,27 @@ def _part_name(mode: str, index: int) -> str:
     return f"{mode}-{index:06d}.json"
 
 
+def check_episodes_on_grid(episodes, grid, where) -> None:
+    """SchemaError (naming ``where``, the episode and the field) for an episode whose start is
+    not on the navigable grid or whose target lies outside the grid."""
+    from .errors import SchemaError
+    from .freespace import segment_is_free
+
+    height, width = grid.shape
+    for episode in episodes:
+        start = np.asarray(episode.start_position[:2], dtype=np.float64)
+        if not segment_is_free(grid, start, start):
+            raise SchemaError(f"{where}: episode_id {episode.episode_id!r}: start_position "
+                              f"({start[0]:.3f}, {start[1]:.3f}) is not on the navigable grid "
+                              f"of scene {episode.scene_id!r}")
+        (row,), (col,) = grid.world_to_cell(np.asarray(episode.target_position[:2])[None])
+        if not (0 <= row < height and 0 <= col < width):
+            x, y = episode.target_position[:2]
+            raise SchemaError(f"{where}: episode_id {episode.episode_id!r}: target_position "
+                              f"({x:.3f}, {y:.3f}) lies outside the grid of scene "
+                              f"{episode.scene_id!r}")
+
+
 def evaluate_scene(request: EvaluationRequest, meta, scene_id: str, items, on_row=None
                    ) -> list[tuple[int, str, dict]]:
     """Evaluate one scene's episodes. items: ``(file index, episode row, policy seed, modes)``
@@ -338,7 +359,9 @@ def evaluate_scene(request: EvaluationRequest, meta, scene_id: str, items, on_ro
     loaded = load_policy(request.policy, request.policy_args)
     options = {"step_timeout": request.step_timeout, "max_steps": request.max_steps,
                "keep_trajectory": request.trajectories}
-    jobs = [EpisodeJob(i, Episode.from_row(row), mode, seed)
+    episodes = {i: Episode.from_row(row) for i, row, _seed, _modes in items}
+    check_episodes_on_grid(episodes.values(), context.grid, request.episodes)
+    jobs = [EpisodeJob(i, episodes[i], mode, seed)
             for i, row, seed, modes in items for mode in modes]
     fields = GoalFields(context, jobs)
     if loaded.batch_size > 1:

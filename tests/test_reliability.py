@@ -511,3 +511,40 @@ def test_a_scene_id_that_does_not_match_its_scene_is_named(tmp_path):
     with pytest.raises(SchemaError, match=r"e.parquet: scene_id 'kitchen'.*scene 'room'"):
         load_episode_scene(_meta_with("kitchen", yaml, load_scene(yaml).sha256), "kitchen",
                            episodes_path=tmp_path / "e.parquet")
+
+
+# ------------------------------------------------------------------------------------------
+# 6. episode files validated on read (finite values) and against their scene (on the grid)
+
+
+@pytest.mark.parametrize("field, value", [
+    ("start_yaw", float("nan")), ("geodesic_distance", float("inf")),
+    ("start_position", [0.0, float("nan"), 0.0]),
+    ("inspection_path", [[0.0, 0.0], [1.0, float("-inf")]]),
+])
+def test_non_finite_values_are_refused_on_read(small_episodes, tmp_path, field, value):
+    import dataclasses
+
+    path = _rewrite_episodes(small_episodes, tmp_path / "bad.parquet", lambda i, e:
+                             dataclasses.replace(e, **{field: value}) if i == 2 else e)
+    from sos_bench.episodes import read_episodes
+
+    eid = read_episodes(small_episodes)[0][2].episode_id
+    result = CliRunner().invoke(main, ["stats", str(path)])
+    _one_line_error(result, "bad.parquet", eid, field, "non-finite")
+
+
+@pytest.mark.parametrize("field, value", [("start_position", [500.0, 500.0, 0.0]),
+                                          ("target_position", [-400.0, 3.0, 1.0])])
+def test_positions_off_the_grid_are_named(small_episodes, tmp_path, field, value):
+    import dataclasses
+
+    path = _rewrite_episodes(small_episodes, tmp_path / "off.parquet", lambda i, e:
+                             dataclasses.replace(e, **{field: value}) if i == 1 else e)
+    from sos_bench.episodes import read_episodes
+
+    eid = read_episodes(small_episodes)[0][1].episode_id
+    result = CliRunner().invoke(main, ["evaluate", "--policy", "random", "--episodes", str(path),
+                                       "--mode", "cs", "--workers", "1", "--quiet", "--out",
+                                       str(tmp_path / "r.json")])
+    _one_line_error(result, "off.parquet", eid, field)

@@ -3,7 +3,10 @@
 Writes are atomic (a temporary file beside the target, then os.replace) and deterministic: the
 same episodes and metadata give byte-identical files with the same pyarrow version (the file
 records pyarrow's version in its `created_by` field). Readers refuse, with ``SchemaError``
-naming the file, anything that is not a valid schema-v1 episode file.
+naming the file (and the episode and column), anything that is not a valid schema-v1 episode
+file: missing or mistyped columns, nulls, non-finite numbers, duplicate ids, scene ids the
+metadata does not list. (Positions are checked against the scene's grid where the scene is
+loaded: ``evaluate.check_episodes_on_grid``.)
 
 A partitioned episode set is a folder of ``NNNNN-<scene_id>.parquet`` files, one per scene in
 scene order (NNNNN the scene's index, so the file names sort in scene order), nothing else.
@@ -373,6 +376,21 @@ def _check_values(path: Path, table: pa.Table, metadata: EpisodeSetMetadata) -> 
         if empty.size:
             raise SchemaError(f"{path}: column {name!r} is an empty polyline for "
                               f"{where(int(empty[0]))}")
+    for name in EPISODE_SCHEMA.names:
+        column = table.column(name).combine_chunks()
+        parents = None
+        while pa.types.is_list(column.type) or pa.types.is_fixed_size_list(column.type):
+            rows_of = pc.list_parent_indices(column).to_numpy(zero_copy_only=False)
+            parents = rows_of if parents is None else parents[rows_of]
+            column = pc.list_flatten(column)
+        if not pa.types.is_floating(column.type) or len(column) == 0:
+            continue
+        values = column.to_numpy(zero_copy_only=False)
+        bad = np.flatnonzero(~np.isfinite(values))
+        if bad.size:
+            row = int(bad[0]) if parents is None else int(parents[bad[0]])
+            raise SchemaError(f"{path}: {where(row)}: column {name!r} holds the non-finite value "
+                              f"{values[bad[0]]!r}; every number must be finite")
     seen = set()
     for episode_id in ids:
         if episode_id in seen:
