@@ -37,6 +37,11 @@ class PolicyError(SosBenchError):
     """A policy plugin cannot be loaded or misbehaves (names the policy, episode and step)."""
 
 
+class OutputError(SosBenchError):
+    """An output path that cannot be written: a folder where a file is wanted, a path under a
+    file, a read-only folder, a full disk (names the path and the reason)."""
+
+
 class DatasetError(SosBenchError):
     """An unknown dataset or split name, or a recipe that cannot be built."""
 

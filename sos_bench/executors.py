@@ -37,7 +37,7 @@ from typing import Any, Callable, Iterator, Sequence, TypeVar
 
 from .cache import CacheSettings
 from .errors import SosBenchError
-from .io_utils import atomic_write_bytes, atomic_write_text
+from .io_utils import atomic_write_bytes, atomic_write_text, check_output_path
 
 T = TypeVar("T")
 
@@ -346,7 +346,8 @@ def _shard_by_value(compute: Callable, args: tuple) -> list[tuple[str, bytes]]:
 def run_resumable(out: Path, run_key: str, plan: Callable[[PartsFolder], Sequence[Shard]],
                   compute: Callable, merge: Callable[[PartsFolder], T], *,
                   total: int, executor: Executor | None = None, workers: int | None = None,
-                  progress: bool = True, description: str = "", unit: str = "part") -> T:
+                  progress: bool = True, description: str = "", unit: str = "part",
+                  folder_output: bool = False) -> T:
     """Run sharded work into ``out``, resumably; returns what ``merge`` returns.
 
     The run holds ``<out>.lock`` (``RunLock``) throughout, and keeps its finished parts in
@@ -356,12 +357,15 @@ def run_resumable(out: Path, run_key: str, plan: Callable[[PartsFolder], Sequenc
     executor that shares the driver's filesystem each worker writes its parts itself; otherwise
     they come back by value and the driver writes them. ``merge(folder)`` then writes the
     output (atomically) from the parts and the folder is removed. ``total``: the parts of the
-    whole run (the progress bar's length).
+    whole run (the progress bar's length). ``out`` is checked first (``check_output_path``;
+    ``folder_output``: it is a folder), so an output that cannot be written fails before any
+    work.
     """
     from tqdm import tqdm
 
     executor = resolve_executor(executor, workers)
     out = Path(out)
+    check_output_path(out, folder=folder_output)
     folder = PartsFolder.for_output(out, run_key)
     with RunLock(out):
         folder.open()

@@ -1,4 +1,9 @@
-"""Atomic file writes: a temporary file in the same folder, then os.replace."""
+"""Atomic file writes (a temporary file in the same folder, then os.replace) and the check of an
+output path before any work.
+
+Every failure to write (a read-only folder, a full disk, a path under a file) is an
+``OutputError``: one line naming the path and the reason, never a traceback.
+"""
 
 from __future__ import annotations
 
@@ -7,13 +12,45 @@ import tempfile
 from contextlib import contextmanager
 from pathlib import Path
 
+from .errors import OutputError
+
+
+def _cannot_write(path, err: OSError) -> OutputError:
+    reason = err.strerror or str(err) or type(err).__name__
+    return OutputError(f"{path}: cannot write it ({reason})")
+
+
+def check_output_path(path, *, folder: bool = False) -> None:
+    """Refuse at once an output that could not be written at the end: an existing folder where a
+    file is wanted (or a file where a folder is wanted, ``folder=True``), a path below a file,
+    or a folder this process may not write in. Creates nothing."""
+    path = Path(path)
+    if path.is_dir() and not folder:
+        raise OutputError(f"{path}: is a folder; name a file to write")
+    if path.exists() and folder and not path.is_dir():
+        raise OutputError(f"{path}: exists and is a file; name a folder to write")
+    parent = path.parent
+    while not parent.exists() and parent != parent.parent:
+        if parent.is_symlink():  # a dangling link: mkdir would fail below it
+            raise OutputError(f"{path}: {parent} is a broken symbolic link")
+        parent = parent.parent
+    if not parent.is_dir():
+        raise OutputError(f"{path}: {parent} is a file, not a folder")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise OutputError(f"{path}: the folder {parent} is not writable (read-only or not "
+                          "yours); choose another output")
+
 
 @contextmanager
 def atomic_path(path):
-    """Yield a temporary path beside ``path``; on success it replaces ``path`` atomically."""
+    """Yield a temporary path beside ``path``; on success it replaces ``path`` atomically.
+    An OSError while writing (ENOSPC, EROFS, EACCES, ...) becomes an OutputError."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    except OSError as err:
+        raise _cannot_write(path, err) from None
     os.close(fd)
     umask = os.umask(0)
     os.umask(umask)
@@ -21,11 +58,13 @@ def atomic_path(path):
     try:
         yield Path(tmp)
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as err:
         try:
             os.unlink(tmp)
         except FileNotFoundError:
             pass
+        if isinstance(err, OSError):
+            raise _cannot_write(path, err) from None
         raise
 
 

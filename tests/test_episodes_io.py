@@ -14,7 +14,7 @@ from sos_bench import __version__
 from sos_bench.episodes import (EPISODE_SCHEMA, METADATA_KEY, SCHEMA_DOC, SCHEMA_VERSION, Episode,
                                 EpisodeSetMetadata, file_sha256, read_episodes,
                                 read_episodes_table, write_episodes)
-from sos_bench.errors import SchemaError
+from sos_bench.errors import SchemaError, SosBenchError
 from sos_bench.spec import Spec
 
 FIELD_ORDER = ["episode_id", "scene_id", "split", "start_position", "start_yaw",
@@ -258,7 +258,7 @@ def test_failed_write_keeps_the_existing_file_and_leaves_no_temp(tmp_path, writt
         raise OSError("disk full")
 
     monkeypatch.setattr(pq, "write_table", half_write)
-    with pytest.raises(OSError, match="disk full"):
+    with pytest.raises(SosBenchError, match="cannot write it .disk full"):  # OutputError
         write_episodes(written, [make_episode(5)], make_metadata())
     assert written.read_bytes() == before
     assert list(tmp_path.iterdir()) == [written]

@@ -164,7 +164,9 @@ def test_a_failed_write_leaves_no_folder_and_no_temp(both, tmp_path, monkeypatch
         real(table, where, **kw)
 
     monkeypatch.setattr(pq, "write_table", second_fails)
-    with pytest.raises(OSError, match="disk full"):
+    from sos_bench.errors import OutputError
+
+    with pytest.raises(OutputError, match="new: cannot write it .disk full"):
         write_episode_folder(tmp_path / "new", parts)
     assert list(tmp_path.iterdir()) == [] or [p.name for p in tmp_path.iterdir()] == ["cache"]
 
@@ -176,7 +178,7 @@ def test_a_failed_rewrite_keeps_the_old_folder(both, tmp_path, monkeypatch):
     before = {p.name: p.read_bytes() for p in target.iterdir()}
     parts = parts_of(folder)
     monkeypatch.setattr(pq, "write_table", lambda *a, **k: (_ for _ in ()).throw(OSError("x")))
-    with pytest.raises(OSError):
+    with pytest.raises(SosBenchError, match="cannot write it"):  # an OutputError, one line
         write_episode_folder(target, parts[:1])
     assert {p.name: p.read_bytes() for p in target.iterdir()} == before
     assert sorted(p.name for p in tmp_path.iterdir() if p.name != "cache") == ["set"]

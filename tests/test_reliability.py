@@ -548,3 +548,90 @@ def test_positions_off_the_grid_are_named(small_episodes, tmp_path, field, value
                                        "--mode", "cs", "--workers", "1", "--quiet", "--out",
                                        str(tmp_path / "r.json")])
     _one_line_error(result, "off.parquet", eid, field)
+
+
+# ------------------------------------------------------------------------------------------
+# 6. output paths checked before any work; a full disk at the final write is one line
+
+
+@pytest.fixture()
+def no_work(monkeypatch):
+    """Fail the test if any scene is evaluated or sampled."""
+    import sos_bench.episodes.generate as generation
+    import sos_bench.evaluate as evaluation
+
+    def forbidden(*args, **kwargs):
+        raise AssertionError("work started before the output was checked")
+
+    monkeypatch.setattr(evaluation, "evaluate_scene", forbidden)
+    monkeypatch.setattr(generation, "scene_part_bytes", forbidden)
+
+
+def _bad_outputs(tmp_path, monkeypatch):
+    folder = tmp_path / "a-folder.json"
+    folder.mkdir()
+    a_file = tmp_path / "a-file"
+    a_file.write_text("x")
+    read_only = tmp_path / "read-only"
+    read_only.mkdir()
+    import os
+
+    real_access = os.access
+    monkeypatch.setattr(os, "access", lambda p, mode, **kw: (
+        False if Path(p) == read_only else real_access(p, mode, **kw)))
+    return [(folder, "is a folder"), (a_file / "r.json", "is a file, not a folder"),
+            (read_only / "r.json", "not writable")]
+
+
+def test_evaluate_checks_its_output_before_any_work(small_episodes, tmp_path, monkeypatch,
+                                                    no_work):
+    from sos_bench.errors import OutputError
+
+    for out, reason in _bad_outputs(tmp_path, monkeypatch):
+        result = CliRunner().invoke(main, ["evaluate", "--policy", "random", "--episodes",
+                                           str(small_episodes), "--workers", "1", "--quiet",
+                                           "--out", str(out)])
+        if out.is_dir():  # click's own check of --out: an option error, exit 2
+            assert result.exit_code == 2 and "is a directory" in result.output
+        else:
+            _one_line_error(result, str(out), reason)
+        with pytest.raises(OutputError, match=reason):
+            _evaluate("random", small_episodes, out)
+
+
+def test_generate_checks_its_output_before_any_work(tmp_path, monkeypatch, no_work):
+    a_file = tmp_path / "a-file"
+    a_file.write_text("x")
+    cases = [(out.with_suffix(".parquet") if out.suffix == ".json" else out, reason)
+             for out, reason in _bad_outputs(tmp_path, monkeypatch)]
+    (tmp_path / "a-folder.parquet").mkdir()
+    cases += [(a_file, "exists and is a file")]
+    for out, reason in cases:
+        result = CliRunner().invoke(main, ["generate", "--scene", "procedural:3",
+                                           "--episodes-per-scene", "1", "--workers", "1",
+                                           "--quiet", "--out", str(out)])
+        _one_line_error(result, str(out), reason)
+
+
+def test_a_full_disk_at_the_final_write_is_one_line_and_resumable(small_episodes, tmp_path,
+                                                                  monkeypatch):
+    import errno
+    import os
+
+    out = tmp_path / "r.json"
+    real_replace = os.replace
+
+    def full(src, dst, **kwargs):
+        if Path(dst) == out:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return real_replace(src, dst, **kwargs)
+
+    args = ["evaluate", "--policy", "random", "--episodes", str(small_episodes), "--mode", "cs",
+            "--workers", "1", "--quiet", "--out", str(out)]
+    monkeypatch.setattr(os, "replace", full)
+    result = CliRunner().invoke(main, args)
+    _one_line_error(result, str(out), "No space left on device")
+    assert not out.exists() and not list(tmp_path.glob(".r.json.*.tmp"))
+    assert len(list((tmp_path / "r.json.parts").glob("cs-*.json"))) == 4  # rows kept
+    monkeypatch.setattr(os, "replace", real_replace)
+    assert CliRunner().invoke(main, args).exit_code == 0 and out.exists()

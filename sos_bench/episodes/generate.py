@@ -25,8 +25,8 @@ from ..cache import CacheSettings
 from ..errors import SosBenchError
 from ..executors import Executor, PartsFolder, Shard, resolve_cache, run_resumable
 from ..spec import DEFAULT_SPEC, Spec
-from .io import (episodes_to_bytes, read_episodes, read_episodes_metadata, write_episode_folder,
-                 write_episodes)
+from .io import (check_episode_folder_target, episodes_to_bytes, read_episodes,
+                 read_episodes_metadata, write_episode_folder, write_episodes)
 from .sampling import REJECTION_RULES, SamplingParameters, sample_scene_episodes
 from .schema import EpisodeSetMetadata
 
@@ -136,9 +136,11 @@ def generate_episode_set(jobs: list[SceneJob], out: Path, *, workers: int | None
     def merge(folder: PartsFolder) -> GenerationReport:
         return _merge_parts(jobs, folder, out, partitioned, generator_info, reused[0])
 
+    if partitioned:
+        check_episode_folder_target(out)  # before any sampling
     return run_resumable(out, run_key(jobs), plan, _scene_shard, merge, total=len(jobs),
                          executor=executor, workers=workers, progress=progress,
-                         description="generating", unit="scene")
+                         description="generating", unit="scene", folder_output=partitioned)
 
 
 def _merge_parts(jobs: list[SceneJob], folder: PartsFolder, out: Path, partitioned: bool,

@@ -40,8 +40,8 @@ import pyarrow.parquet as pq
 
 from sos_bench.episodes.schema import (EPISODE_SCHEMA, METADATA_KEY, POLYLINE_COLUMNS,
                                        SCHEMA_VERSION, Episode, EpisodeSetMetadata)
-from sos_bench.errors import SchemaError, SosBenchError
-from sos_bench.io_utils import atomic_path
+from sos_bench.errors import OutputError, SchemaError, SosBenchError
+from sos_bench.io_utils import atomic_path, check_output_path
 
 PARTITION_KEY = "partition"
 """``generator`` key of a partition file's metadata: ``{"index": i, "count": n}``."""
@@ -111,16 +111,12 @@ def write_episode_folder(path, parts: Iterable[tuple[Sequence[Episode], EpisodeS
     if count is None:
         parts = list(parts)
         count = len(parts)
-    if path.exists() and not path.is_dir():
-        raise SosBenchError(f"{path}: exists and is a file; an episode folder cannot replace it "
-                            "(name the output FILE.parquet for one file)")
-    if path.is_dir():
-        others = [p.name for p in path.iterdir() if p.suffix != ".parquet"]
-        if others:
-            raise SosBenchError(f"{path}: exists and holds other things than episode files "
-                                f"({', '.join(sorted(others)[:3])}); choose another --out")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
+    check_episode_folder_target(path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
+    except OSError as error:
+        raise OutputError(f"{path}: cannot write it ({error.strerror or error})") from None
     old = None
     names = []
     try:
@@ -145,14 +141,31 @@ def write_episode_folder(path, parts: Iterable[tuple[Sequence[Episode], EpisodeS
             os.rmdir(old)
             os.rename(path, old)
         os.rename(tmp, path)
-    except BaseException:
+    except BaseException as error:
         shutil.rmtree(tmp, ignore_errors=True)
         if old is not None and old.exists() and not path.exists():
             os.rename(old, path)
+        if isinstance(error, OSError):
+            raise OutputError(f"{path}: cannot write it ({error.strerror or error})") from None
         raise
     if old is not None:
         shutil.rmtree(old, ignore_errors=True)
     return [path / name for name in names]
+
+
+def check_episode_folder_target(path) -> None:
+    """Refuse (SosBenchError) a ``path`` an episode folder cannot replace: a file, or a folder
+    holding other things than ``.parquet`` files; then check it can be written at all."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise SosBenchError(f"{path}: exists and is a file; an episode folder cannot replace it "
+                            "(name the output FILE.parquet for one file)")
+    if path.is_dir():
+        others = [p.name for p in path.iterdir() if p.suffix != ".parquet"]
+        if others:
+            raise SosBenchError(f"{path}: exists and holds other things than episode files "
+                                f"({', '.join(sorted(others)[:3])}); choose another --out")
+    check_output_path(path, folder=True)
 
 
 def read_episodes_metadata(path) -> EpisodeSetMetadata:
