@@ -15,7 +15,26 @@ from .modes import Mode
 from .errors import SosBenchError  # noqa: F401
 
 
+def _set_max_cells(ctx, param, value):
+    # an environment variable, so that local workers and a local Ray runtime inherit it
+    import os
+
+    if value is not None:
+        os.environ["SOS_BENCH_MAX_CELLS"] = str(value)
+    return value
+
+
+def max_cells_option(fn):
+    """--max-cells: the largest grid a scene may make (grid.DEFAULT_MAX_CELLS)."""
+    return click.option("--max-cells", type=click.IntRange(1), default=None, expose_value=False,
+                        callback=_set_max_cells, metavar="N",
+                        help="Refuse a scene whose occupancy grid would have more than N cells "
+                             "(default: 25000000, or $SOS_BENCH_MAX_CELLS), before any "
+                             "memory is allocated.")(fn)
+
+
 def scene_options(fn):
+    fn = max_cells_option(fn)
     fn = click.option("--floor-height", type=float, default=None,
                       help="Mesh files: z (after the up-axis conversion) of the floor to use; "
                            "default: the lowest large floor.")(fn)
@@ -136,7 +155,8 @@ def scenes_render(scene, up, floor_height, pose, width, height, out, png):
 
 
 def executor_options(fn):
-    """--executor, --ray-address and --no-cache (generate and evaluate)."""
+    """--executor, --ray-address, --no-cache and --max-cells (generate and evaluate)."""
+    fn = max_cells_option(fn)
     fn = click.option("--no-cache", is_flag=True,
                       help="Do not use the derived-data cache (grids; $SOS_BENCH_CACHE or "
                            "~/.cache/sos-bench); SOS_BENCH_NO_CACHE=1 does the same. The cache "

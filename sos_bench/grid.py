@@ -150,6 +150,32 @@ class Grid:
 # Computing the grid of a scene
 # --------------------------------------------------------------------------------------------
 
+DEFAULT_MAX_CELLS = 25_000_000
+"""The most cells a grid may have (5000 x 5000: 250 m x 250 m at 5 cm) unless raised with
+``--max-cells`` / ``$SOS_BENCH_MAX_CELLS``: a bigger grid is refused before anything is
+allocated (a map in the wrong units would otherwise ask for gigabytes)."""
+
+MAX_CELLS_ENV = "SOS_BENCH_MAX_CELLS"
+
+
+def max_grid_cells() -> int:
+    """The cell limit of this process: ``$SOS_BENCH_MAX_CELLS`` when set, else the default."""
+    import os
+
+    from .errors import SosBenchError
+
+    text = os.environ.get(MAX_CELLS_ENV)
+    if not text:
+        return DEFAULT_MAX_CELLS
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise SosBenchError(f"${MAX_CELLS_ENV}={text!r}: expected a whole number of cells >= 1")
+    return value
+
+
 _MARGIN_CELLS = 2
 _NORMAL_OFFSET = 1e-5  # m: vertical faces are rasterised this far inside their solid
 _BISECT_EDGE = 0.25    # m: projected triangles are split until no edge is longer
@@ -180,6 +206,16 @@ def compute_grid(scene, spec=None) -> Grid:
     origin = np.floor(lo / res) * res - _MARGIN_CELLS * res
     shape_wh = np.ceil((hi - origin) / res).astype(int) + _MARGIN_CELLS
     width, height = int(shape_wh[0]), int(shape_wh[1])
+    limit = max_grid_cells()
+    if width * height > limit:
+        from .errors import SceneError
+
+        extent = hi - lo
+        raise SceneError(scene.source, f"its grid would have {height} x {width} = "
+                         f"{width * height:,} cells ({extent[0]:.0f} m x {extent[1]:.0f} m at "
+                         f"{res} m), more than the limit of {limit:,}; check the scene's units "
+                         "(a map's resolution is in m per pixel), or raise the limit with "
+                         f"--max-cells N (or ${MAX_CELLS_ENV})")
 
     occupied = _rasterise_slab(scene.triangles, floor_z + spec.max_climb,
                                floor_z + spec.agent_height, origin, res, (height, width))

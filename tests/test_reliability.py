@@ -635,3 +635,44 @@ def test_a_full_disk_at_the_final_write_is_one_line_and_resumable(small_episodes
     assert len(list((tmp_path / "r.json.parts").glob("cs-*.json"))) == 4  # rows kept
     monkeypatch.setattr(os, "replace", real_replace)
     assert CliRunner().invoke(main, args).exit_code == 0 and out.exists()
+
+
+# ------------------------------------------------------------------------------------------
+# 6. a grid over the cell limit is refused before anything is allocated
+
+
+def test_a_huge_grid_is_refused_before_allocation_with_a_hint(tmp_path, monkeypatch):
+    import yaml as yaml_lib
+
+    import sos_bench.grid as grid_module
+
+    def forbidden(*args, **kwargs):
+        raise AssertionError("the grid was allocated")
+
+    monkeypatch.setattr(grid_module, "_rasterise_slab", forbidden)
+    monkeypatch.delenv("SOS_BENCH_MAX_CELLS", raising=False)
+    path = _write_map(tmp_path)
+    data = yaml_lib.safe_load(path.read_text())
+    data["resolution"] = 50.0  # 40 px x 50 m: 2 km, 40000 x 40000 cells at 5 cm
+    path.write_text(yaml_lib.safe_dump(data))
+    result = CliRunner().invoke(main, ["scenes", "info", str(path)])
+    _one_line_error(result, "room.yaml", "1,600,", "--max-cells")
+
+
+def test_max_cells_lowers_and_raises_the_limit(tmp_path, monkeypatch):
+    from sos_bench.grid import DEFAULT_MAX_CELLS, MAX_CELLS_ENV, max_grid_cells
+
+    monkeypatch.delenv(MAX_CELLS_ENV, raising=False)
+    assert max_grid_cells() == DEFAULT_MAX_CELLS
+    help_text = CliRunner().invoke(main, ["scenes", "info", "--help"]).output
+    assert f"{DEFAULT_MAX_CELLS}" in help_text
+    path = _write_map(tmp_path)  # 4 m x 4 m: about 6400 cells
+    monkeypatch.setenv(MAX_CELLS_ENV, str(DEFAULT_MAX_CELLS))  # the option sets it; restored
+    result = CliRunner().invoke(main, ["scenes", "info", str(path), "--max-cells", "1000"])
+    _one_line_error(result, "more than the limit of 1,000", "--max-cells")
+    result = CliRunner().invoke(main, ["scenes", "info", str(path), "--max-cells", "100000"])
+    assert result.exit_code == 0, result.output
+    result = CliRunner().invoke(main, ["scenes", "info", str(path), "--max-cells", "0"])
+    assert result.exit_code == 2 and "Invalid value for '--max-cells'" in result.output
+    assert "--max-cells" in CliRunner().invoke(main, ["evaluate", "--help"]).output
+    assert "--max-cells" in CliRunner().invoke(main, ["generate", "--help"]).output
