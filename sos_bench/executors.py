@@ -82,6 +82,7 @@ class LocalExecutor(Executor):
 
     workers: the most processes at once (default: all cores); never more than there are calls.
     With one process (or one call) the calls run in the driver's own process, one after another.
+    Workers die with the driver (``die_with_driver``).
     """
 
     name = "local"
@@ -105,8 +106,8 @@ class LocalExecutor(Executor):
         from concurrent.futures import ProcessPoolExecutor, as_completed
 
         ctx = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=self.pool_size(len(args_list)),
-                                 mp_context=ctx) as pool:
+        with ProcessPoolExecutor(max_workers=self.pool_size(len(args_list)), mp_context=ctx,
+                                 initializer=die_with_driver, initargs=(os.getpid(),)) as pool:
             futures = {pool.submit(fn, *args): index for index, args in enumerate(args_list)}
             try:
                 for future in as_completed(futures):
@@ -118,6 +119,38 @@ class LocalExecutor(Executor):
 
     def describe(self) -> str:
         return f"local ({self.workers or os.cpu_count() or 1} worker(s))"
+
+
+PR_SET_PDEATHSIG = 1  # linux/prctl.h
+
+
+def die_with_driver(driver_pid: int) -> None:
+    """Worker initializer: the worker ends when its driver dies, even by ``kill -9`` (it would
+    otherwise go on computing and writing parts). Linux: ``prctl(PR_SET_PDEATHSIG, SIGKILL)``;
+    elsewhere, or if that fails, a daemon thread that polls the parent pid each second."""
+    import signal
+    import sys
+    import threading
+    import time
+
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+
+            libc = ctypes.CDLL(None, use_errno=True)
+            if libc.prctl(PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0) == 0:
+                if os.getppid() != driver_pid:  # the driver died before prctl took effect
+                    os._exit(1)
+                return
+        except (OSError, AttributeError):
+            pass
+
+    def watch() -> None:
+        while os.getppid() == driver_pid:
+            time.sleep(1.0)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="sos-bench-driver-watch", daemon=True).start()
 
 
 def import_ray():

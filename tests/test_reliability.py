@@ -676,3 +676,77 @@ def test_max_cells_lowers_and_raises_the_limit(tmp_path, monkeypatch):
     assert result.exit_code == 2 and "Invalid value for '--max-cells'" in result.output
     assert "--max-cells" in CliRunner().invoke(main, ["evaluate", "--help"]).output
     assert "--max-cells" in CliRunner().invoke(main, ["generate", "--help"]).output
+
+
+# ------------------------------------------------------------------------------------------
+# 8. workers die with their driver (kill -9 of the driver)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (FileNotFoundError, IndexError):
+        return False
+    return state not in ("Z", "X")  # a zombie waiting for its reaper has stopped
+
+
+def test_kill_9_of_the_driver_ends_its_workers(tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    (tmp_path / "sleeper.py").write_text(
+        "import os, time\n"
+        "def work(folder, k):\n"
+        "    open(os.path.join(folder, f'{k}.pid'), 'w').write(str(os.getpid()))\n"
+        "    time.sleep(300)\n")
+    driver = (
+        "import sys\n"
+        "import sleeper\n"
+        "from sos_bench.executors import LocalExecutor\n"
+        f"list(LocalExecutor(2).map_unordered(sleeper.work, [({str(tmp_path)!r}, 0), "
+        f"({str(tmp_path)!r}, 1)]))\n")
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(tmp_path), str(ROOT)]))
+    process = subprocess.Popen([sys.executable, "-c", driver], env=env)
+    try:
+        deadline = time.monotonic() + 120
+        while len(list(tmp_path.glob("*.pid"))) < 2:
+            assert time.monotonic() < deadline and process.poll() is None, "workers never ran"
+            time.sleep(0.2)
+        pids = [int(p.read_text()) for p in tmp_path.glob("*.pid")]
+        assert all(_alive(pid) for pid in pids)
+        process.send_signal(signal.SIGKILL)
+        process.wait()
+        deadline = time.monotonic() + 10
+        while any(_alive(pid) for pid in pids) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert not any(_alive(pid) for pid in pids)
+    finally:
+        if process.poll() is None:
+            process.kill()
+        for p in tmp_path.glob("*.pid"):
+            pid = int(p.read_text())
+            if _alive(pid):
+                os.kill(pid, signal.SIGKILL)
+
+
+def test_the_fallback_watch_thread_ends_a_worker_whose_driver_died(tmp_path):
+    """Where prctl is not available: the watch thread of die_with_driver."""
+    import subprocess
+    import sys
+
+    script = (
+        "import ctypes, os, time\n"
+        "from sos_bench import executors\n"
+        "def no_libc(*args, **kwargs):\n"
+        "    raise OSError('no libc here')\n"
+        "ctypes.CDLL = no_libc\n"  # no prctl: the watch thread must do it
+        "executors.die_with_driver(os.getppid() + 10**7)\n"  # a driver that is already gone
+        "time.sleep(30)\n"
+        "raise SystemExit(0)\n")
+    env = {"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"}
+    result = subprocess.run([sys.executable, "-c", script], env=env, timeout=20,
+                            capture_output=True, text=True)
+    assert result.returncode == 1 and not result.stderr, result.stderr
