@@ -750,3 +750,74 @@ def test_the_fallback_watch_thread_ends_a_worker_whose_driver_died(tmp_path):
     result = subprocess.run([sys.executable, "-c", script], env=env, timeout=20,
                             capture_output=True, text=True)
     assert result.returncode == 1 and not result.stderr, result.stderr
+
+
+# ------------------------------------------------------------------------------------------
+# 1 and 7 (fixed before this module): the issue's cases, reproduced
+
+
+def test_two_generate_runs_on_one_output_do_not_mix(tmp_path):
+    """Issue case 1: a second run on the same --out exits 2 at once naming the first; the
+    first writes its own rows (the same bytes as a run alone)."""
+    import os
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "x.parquet"
+    first = ["--scene", "procedural:3", "--scene", "procedural:4", "--episodes-per-scene", "4",
+             "--seed", "0", "--workers", "1", "--quiet"]
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    process = subprocess.Popen([sys.executable, "-m", "sos_bench.cli", "generate", *first,
+                                "--out", str(out)], env=env)
+    lock = tmp_path / "x.parquet.lock"
+    deadline = time.monotonic() + 60
+    while not lock.exists():
+        assert time.monotonic() < deadline and process.poll() is None, "no lock was taken"
+        time.sleep(0.02)
+    second = CliRunner().invoke(main, ["generate", "--scene", "procedural:3", "--scene",
+                                       "procedural:12", "--episodes-per-scene", "4", "--seed",
+                                       "1", "--workers", "1", "--quiet", "--out", str(out)])
+    assert process.wait(timeout=300) == 0
+    _one_line_error(second, "being written by another run", f"pid {process.pid}")
+    alone = tmp_path / "alone.parquet"
+    assert CliRunner().invoke(main, ["generate", *first, "--out", str(alone)]).exit_code == 0
+    assert out.read_bytes() == alone.read_bytes()
+
+
+FAILS_AT = """
+import os
+
+class P:
+    def reset(self, *, seed):
+        self.resets = getattr(self, "resets", 0) + 1
+        if str(self.resets) == os.environ.get("SOS_TEST_FAIL_AT"):
+            raise RuntimeError("interrupted")
+    def act(self, obs):
+        return [1.0, 0.0, 1.0]
+"""
+
+
+def test_a_rerun_adding_trajectories_does_not_reuse_rows_without_them(small_episodes, tmp_path,
+                                                                      monkeypatch):
+    """Issue case 7: the rows of a run without --trajectories are not reused by one with it."""
+    import shutil
+
+    from sos_bench.results import Results
+
+    plugin = _plugin(tmp_path, FAILS_AT)
+    out = tmp_path / "r.json"
+    args = ["evaluate", "--policy", f"{plugin}:P", "--episodes", str(small_episodes), "--mode",
+            "cs", "--workers", "1", "--quiet", "--max-steps", "5", "--out", str(out)]
+    monkeypatch.setenv("SOS_TEST_FAIL_AT", "2")  # each scene's policy: its second episode
+    result = CliRunner().invoke(main, args)
+    _one_line_error(result, "interrupted")
+    parts = tmp_path / "r.json.parts"
+    assert len(list(parts.glob("cs-*.json"))) == 1
+    monkeypatch.delenv("SOS_TEST_FAIL_AT")
+    result = CliRunner().invoke(main, args + ["--trajectories"])
+    _one_line_error(result, "different run")
+    shutil.rmtree(parts)
+    assert CliRunner().invoke(main, args + ["--trajectories"]).exit_code == 0
+    results = Results.load(out)
+    assert len(results.trajectories()) == len(results.rows) == 4
