@@ -37,9 +37,10 @@ class PolicyError(SosBenchError):
     """A policy plugin cannot be loaded or misbehaves (names the policy, episode and step)."""
 
 
-class OutputError(SosBenchError):
+class OutputError(SosBenchError, OSError):
     """An output path that cannot be written: a folder where a file is wanted, a path under a
-    file, a read-only folder, a full disk (names the path and the reason)."""
+    file, a read-only folder, a full disk (names the path and the reason). Also an OSError, so
+    code that tolerates a failed write (the grid cache) still does."""
 
 
 class DatasetError(SosBenchError):

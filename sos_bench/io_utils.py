@@ -16,6 +16,8 @@ from .errors import OutputError
 
 
 def _cannot_write(path, err: OSError) -> OutputError:
+    if isinstance(err, OutputError):
+        return err
     reason = err.strerror or str(err) or type(err).__name__
     return OutputError(f"{path}: cannot write it ({reason})")
 
