@@ -821,3 +821,28 @@ def test_a_rerun_adding_trajectories_does_not_reuse_rows_without_them(small_epis
     assert CliRunner().invoke(main, args + ["--trajectories"]).exit_code == 0
     results = Results.load(out)
     assert len(results.trajectories()) == len(results.rows) == 4
+
+
+def test_habitat_export_does_not_read_a_scene_outside_the_roots(small_episodes, tmp_path,
+                                                                 opened, monkeypatch):
+    import dataclasses
+
+    from sos_bench.errors import SceneError
+    from sos_bench.interop.habitat import export_habitat
+
+    monkeypatch.delenv("SOS_BENCH_SCENES_DIR", raising=False)
+    secret = tmp_path / "secret" / "house.glb"
+    secret.parent.mkdir()
+    secret.write_bytes(b"glTF not really")
+
+    def point_outside(meta):
+        return dataclasses.replace(meta, scenes={sid: {"source": str(secret), "sha256": "0" * 64}
+                                                 for sid in meta.scenes})
+
+    (tmp_path / "data").mkdir()
+    path = _rewrite_episodes(small_episodes, tmp_path / "data" / "e.parquet",
+                             change_meta=point_outside)
+    opened.clear()
+    with pytest.raises(SceneError, match="outside the scene roots"):
+        export_habitat(path, tmp_path / "out")
+    assert str(secret) not in opened

@@ -53,13 +53,19 @@ def resolve_scene_source(source: str, roots, scenes_dir=None) -> str:
     found = next((c for c in allowed if c.exists()), None)
     if found is not None:
         return str(found)
-    where = ", ".join(str(r) for r in roots)
     if any(c.exists() for c in candidates if c not in allowed):
-        raise SceneError(source, "lies outside the scene roots (the episode set's folder, "
-                         f"--scenes-dir, $SOS_BENCH_SCENES_DIR: {where}) and is not opened; "
-                         "put the scene below one of them or pass its folder as --scenes-dir")
+        raise outside_roots_error(source, roots)
     raise SceneError(source, "scene file not found inside the scene roots "
-                     f"({where}); pass the folder holding it as --scenes-dir")
+                     f"({', '.join(str(r) for r in roots)}); pass the folder holding it as "
+                     "--scenes-dir")
+
+
+def outside_roots_error(source, roots) -> SceneError:
+    """The refusal of a scene file outside every scene root."""
+    return SceneError(str(source), "lies outside the scene roots (the episode set's folder, "
+                      "--scenes-dir, $SOS_BENCH_SCENES_DIR: "
+                      f"{', '.join(str(r) for r in roots)}) and is not opened; put the scene "
+                      "below one of them or pass its folder as --scenes-dir")
 
 
 def load_episode_scene(metadata: EpisodeSetMetadata, scene_id: str, *, scenes_dir=None,

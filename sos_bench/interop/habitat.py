@@ -263,25 +263,32 @@ def _source_up_axis(source: Path) -> str:
     return detect_up_axis(vertices, faces)
 
 
-def _scene_file(source: str, scenes_dir) -> Path | None:
+def _scene_file(source: str, scenes_dir, roots=None) -> Path | None:
+    """The scene's file (as ``episodes.resolve``); with ``roots``, one outside them is refused
+    (SceneError) before it is read."""
+    from ..episodes.resolve import inside_roots, outside_roots_error
+
     if source.startswith("procedural:"):
         return None
     path = Path(source)
-    if path.exists() or not scenes_dir:
-        return path
-    parts = path.parts
-    for candidate in [Path(scenes_dir) / path.name] + [Path(scenes_dir).joinpath(*parts[k:])
-                                                        for k in range(1, len(parts))]:
-        if candidate.exists():
-            return candidate
-    return path
+    found = path
+    if not path.exists() and scenes_dir:
+        parts = path.parts
+        for candidate in [Path(scenes_dir) / path.name] + [Path(scenes_dir).joinpath(*parts[k:])
+                                                            for k in range(1, len(parts))]:
+            if candidate.exists():
+                found = candidate
+                break
+    if roots is not None and found.exists() and not inside_roots(found, roots):
+        raise outside_roots_error(source, roots)
+    return found
 
 
-def _needs_conversion(source: str, scenes_dir) -> tuple[bool, str]:
+def _needs_conversion(source: str, scenes_dir, roots=None) -> tuple[bool, str]:
     """(True, why) when habitat cannot load the scene's own file in our frame."""
     if source.startswith("procedural:"):
         return True, "a procedural scene has no mesh file"
-    path = _scene_file(source, scenes_dir)
+    path = _scene_file(source, scenes_dir, roots)
     suffix = path.suffix.lower()
     if suffix in (".yaml", ".yml"):
         return True, "a ROS map has no mesh file"
@@ -352,9 +359,10 @@ def export_habitat(episodes_path, out_dir, *, scenes_dir=None, scenes_out=None,
         below habitat's scenes_dir.
     """
     from ..episodes import file_sha256, read_episodes
-    from ..episodes.resolve import load_episode_scene
+    from ..episodes.resolve import load_episode_scene, scene_roots
 
     episodes_path, out_dir = Path(episodes_path), Path(out_dir)
+    roots = scene_roots(episodes_path=episodes_path, scenes_dir=scenes_dir)
     episodes, meta = read_episodes(episodes_path)
     if not episodes:
         raise SosBenchError(f"{episodes_path}: has no episodes to export")
@@ -364,13 +372,13 @@ def export_habitat(episodes_path, out_dir, *, scenes_dir=None, scenes_out=None,
     habitat_ids, written, warnings = {}, {}, []
     for scene_id in used:
         source = meta.scenes[scene_id]["source"]
-        convert, why = _needs_conversion(source, scenes_dir)
+        convert, why = _needs_conversion(source, scenes_dir, roots)
         name = Path(source).name
         if convert:
             name = f"{scene_id}.glb"
             if scenes_out is not None:
                 target = Path(scenes_out) / name
-                own = _scene_file(source, scenes_dir)
+                own = _scene_file(source, scenes_dir, roots)
                 if own is not None and own.exists() and own.resolve() == target.resolve():
                     raise SosBenchError(f"{target}: would overwrite the scene's own file; "
                                         "choose another scenes_out folder")
