@@ -233,7 +233,7 @@ def run_episodes_batched(context, loaded, jobs, fields: GoalFields, *, step_time
                              policy_name=loaded.id)
             where = f"policy {loaded.id!r}, episode {job.episode.episode_id!r}"
             try:
-                _call_with_timeout(lambda s: policy.reset(seed=s, slot=slot), job.seed,
+                _call_with_timeout(lambda s, slot=slot: policy.reset(seed=s, slot=slot), job.seed,
                                    step_timeout)
             except _StepTimeout:
                 raise PolicyError(f"{where}: reset() did not return within {step_timeout} s "

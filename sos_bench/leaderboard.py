@@ -246,9 +246,9 @@ def leaderboard_markdown(results: list[dict], *, separate_tables: bool = False) 
                 spec = settings["spec"]
                 spec_text = (", ".join(f"{n} {v}" for n, v in sorted(spec.items()))
                              if isinstance(spec, dict) else str(spec))
-                lines += [f"## Settings {k}: max_steps {settings['max_steps']}; results schema "
-                          f"{settings['results_schema_version']}", "",
-                          f"Spec: {spec_text}.", ""]
+                title = (f"## Settings {k}: max_steps {settings['max_steps']}; results "
+                         f"schema {settings['results_schema_version']}")
+                lines += [title, "", f"Spec: {spec_text}.", ""]
                 lines += _body(groups[key])
             lines.append(FOOTNOTE)
             return "\n".join(lines) + "\n"

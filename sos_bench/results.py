@@ -278,7 +278,7 @@ def recomputed_results(result: Mapping[str, Any], where: str) -> dict:
             dup = next(e for e in ids[m] if ids[m].count(e) > 1)
             raise ResultsError(f"{where}: episode {dup!r} appears twice in mode {m}")
         if set(ids[m]) != set(ids[modes[0]]):
-            odd = sorted(set(ids[m]) ^ set(ids[modes[0]]))[0]
+            odd = min(set(ids[m]) ^ set(ids[modes[0]]))
             raise ResultsError(f"{where}: modes {modes[0]} and {m} differ in their episodes "
                                f"(e.g. {odd!r})")
     seed = result.get("seed", 0)

@@ -747,7 +747,7 @@ def test_the_fallback_watch_thread_ends_a_worker_whose_driver_died(tmp_path):
         "time.sleep(30)\n"
         "raise SystemExit(0)\n")
     env = {"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"}
-    result = subprocess.run([sys.executable, "-c", script], env=env, timeout=20,
+    result = subprocess.run([sys.executable, "-c", script], env=env, timeout=20, check=False,
                             capture_output=True, text=True)
     assert result.returncode == 1 and not result.stderr, result.stderr
 
