@@ -78,8 +78,11 @@ class _StepTimeout(Exception):
     pass
 
 
-def plugin_failure(where: str, call: str, err: BaseException) -> PolicyError:
-    """The one-line error for a policy call that raised (or called sys.exit)."""
+def plugin_failure(where: str, call: str, err: BaseException, timeout=None) -> PolicyError:
+    """The one-line error for a policy call that raised, called sys.exit or timed out."""
+    if isinstance(err, _StepTimeout):
+        return PolicyError(f"{where}: {call} did not return within {timeout} s "
+                           "(--step-timeout)")
     if isinstance(err, SystemExit):
         return PolicyError(f"{where}: {call} called sys.exit({err.code!r}); a policy must not "
                            "end the process")
@@ -134,11 +137,8 @@ def run_episode(context, loaded, episode, mode: str, seed: int, *, goal_field=No
         their_episode = plugin_episode(episode)
     try:
         _call_with_timeout(lambda s: policy.reset(seed=s), seed, step_timeout)
-    except _StepTimeout:
-        raise PolicyError(f"{where}: reset() did not return within {step_timeout} s "
-                          "(--step-timeout)") from None
     except (Exception, SystemExit) as err:
-        raise plugin_failure(where, "reset()", err) from None
+        raise plugin_failure(where, "reset()", err, step_timeout) from None
     obs = sim.reset()
     done = sim.outcome is not None
     while not done:
@@ -147,11 +147,9 @@ def run_episode(context, loaded, episode, mode: str, seed: int, *, goal_field=No
                                                grid=privileged_grid)
         try:
             action = _call_with_timeout(policy.act, obs, step_timeout)
-        except _StepTimeout:
-            raise PolicyError(f"{where}, step {sim.steps}: act() did not return within "
-                              f"{step_timeout} s (--step-timeout)") from None
         except (Exception, SystemExit) as err:
-            raise plugin_failure(f"{where}, step {sim.steps}", "act()", err) from None
+            raise plugin_failure(f"{where}, step {sim.steps}", "act()", err,
+                                 step_timeout) from None
         obs, done, _ = sim.step(action)
     return episode_row(context, sim, goal_field, keep_trajectory)
 
@@ -235,11 +233,8 @@ def run_episodes_batched(context, loaded, jobs, fields: GoalFields, *, step_time
             try:
                 _call_with_timeout(lambda s, slot=slot: policy.reset(seed=s, slot=slot), job.seed,
                                    step_timeout)
-            except _StepTimeout:
-                raise PolicyError(f"{where}: reset() did not return within {step_timeout} s "
-                                  "(--step-timeout)") from None
             except (Exception, SystemExit) as err:
-                raise plugin_failure(where, "reset()", err) from None
+                raise plugin_failure(where, "reset()", err, step_timeout) from None
             starting.append((slot, job, sim))
         for (slot, job, sim), obs in zip(starting, reset_many([s for _, _, s in starting])):
             if sim.done:
@@ -260,13 +255,10 @@ def run_episodes_batched(context, loaded, jobs, fields: GoalFields, *, step_time
                  f"{', '.join(repr(e[1].episode.episode_id) for e in running[:3])}"
                  f"{' ...' if len(running) > 3 else ''}")
         try:
-            actions = _call_with_timeout(lambda obs: policy.act_batch(obs, slots), observations,
-                                         step_timeout)
-        except _StepTimeout:
-            raise PolicyError(f"{where}: act_batch() did not return within {step_timeout} s "
-                              "(--step-timeout)") from None
+            actions = _call_with_timeout(lambda obs, slots=slots: policy.act_batch(obs, slots),
+                                         observations, step_timeout)
         except (Exception, SystemExit) as err:
-            raise plugin_failure(where, "act_batch()", err) from None
+            raise plugin_failure(where, "act_batch()", err, step_timeout) from None
         if len(actions) != len(running):
             raise PolicyError(f"{where}: act_batch() returned {len(actions)} actions for "
                               f"{len(running)} observations")
