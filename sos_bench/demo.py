@@ -98,7 +98,8 @@ def run_demo(*, seed: int = DEFAULT_SEED, episodes_per_scene: int = DEFAULT_EPIS
     echo(f"wrote {leaderboard} (the full-split table is leaderboards/{DATASET}-{SPLIT}.md)")
 
     episodes, meta = read_episodes(episodes_file)
-    view = episode_view(episodes[0], meta, load_scene_context(meta, episodes[0].scene_id))
+    context = load_scene_context(meta, episodes[0].scene_id, episodes_path=episodes_file)
+    view = episode_view(episodes[0], meta, context)
     overlays = trajectory_overlays([out_dir / "results" / f"{p}.json" for p in PICTURE_POLICIES],
                                    view.episode.episode_id, Mode.NCNS.value)
     ep_picture = out_dir / "episode.png"

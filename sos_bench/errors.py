@@ -42,6 +42,12 @@ class WeightsFileError(PolicyError):
     """A policy network file is missing, not a network file, or of another format version."""
 
 
+class OutputError(SosBenchError, OSError):
+    """An output path that cannot be written: a folder where a file is wanted, a path under a
+    file, a read-only folder, a full disk (names the path and the reason). Also an OSError, so
+    code that tolerates a failed write (the grid cache) still does."""
+
+
 class DatasetError(SosBenchError):
     """An unknown dataset or split name, or a recipe that cannot be built."""
 

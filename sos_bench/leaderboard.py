@@ -27,12 +27,13 @@ from typing import Mapping
 
 from .io_utils import atomic_write_text
 from .metrics import LEADERBOARD_METRICS, METRIC_BY_KEY, Metric
-from .results import ResultsError, load_results, method_name, validate_results
+from .results import (ResultsError, load_results, load_verified_results, method_name,
+                      validate_results)
 from .modes import Mode
 
 __all__ = ["MODES", "ResultsError", "Column", "Cell", "TableRow", "LeaderboardTable",
            "leaderboard_table", "leaderboard_markdown", "block_cell", "display_names",
-           "format_value", "load_results", "check_leaderboard", "write_leaderboard", "FOOTNOTE",
+           "format_value", "load_results", "leaderboard_of_files", "check_leaderboard", "write_leaderboard", "FOOTNOTE",
            "PRIVILEGED_TITLE"]
 
 #: (results key, column label) of the three evaluation modes, in table order.
@@ -266,6 +267,36 @@ def _footnote() -> str:
 FOOTNOTE = _footnote()
 
 
+#: Settings that change what a row means: results that differ in one never share a table.
+SETTINGS = ("results_schema_version", "max_steps", "spec", "dataset_schema_version")
+
+
+def _setting(result: dict, name: str):
+    if name == "dataset_schema_version":
+        return (result.get("dataset") or {}).get("schema_version")
+    return result.get(name)
+
+
+def _settings_key(result: dict) -> str:
+    return json.dumps({"episodes_sha256": result["episodes_sha256"],
+                       "episodes_evaluated": result["episodes_evaluated"],
+                       **{name: _setting(result, name) for name in SETTINGS}},
+                      sort_keys=True, default=str)
+
+
+def _check_settings(results: list[dict]) -> None:
+    for name in SETTINGS:
+        values: dict = {}
+        for r in results:
+            values.setdefault(json.dumps(_setting(r, name), sort_keys=True, default=str),
+                              []).append(method_name(r))
+        if len(values) > 1:
+            raise ResultsError(f"results differ in {name} (rows of other settings cannot share "
+                               "a table): " + "; ".join(f"{k[:60]}: {', '.join(v)}"
+                                                        for k, v in sorted(values.items()))
+                               + "; use --separate-tables for one table per setting")
+
+
 def leaderboard_table(results: list[dict], *, modes=MODES,
                       metrics=None) -> LeaderboardTable:
     """The leaderboard of ``results`` (parsed results files) as cells, with the columns of
@@ -275,7 +306,8 @@ def leaderboard_table(results: list[dict], *, modes=MODES,
     Raises:
         ResultsError (a ValueError): no results, a result lacking a needed key, or results that
             disagree on ``episodes_sha256`` (different episode sets cannot share a table), on
-            the number of episodes evaluated, or on the dataset name/split.
+            the number of episodes evaluated, on the dataset name/split, or on a ``SETTINGS``
+            entry (max_steps, spec, schema versions).
     """
     results = list(results)
     if not results:
@@ -291,6 +323,7 @@ def leaderboard_table(results: list[dict], *, modes=MODES,
                            + "; ".join(f"{sha[:SHA_PREFIX]}: {', '.join(names)}"
                                        for sha, names in sorted(shas.items())))
     header = _header(results)
+    _check_settings(results)
     named = sorted(zip(display_names(results), results), key=_sort_key)
     columns = _columns(modes, LEADERBOARD_METRICS if metrics is None else metrics)
     return LeaderboardTable(
@@ -300,39 +333,70 @@ def leaderboard_table(results: list[dict], *, modes=MODES,
                          bold_best=False))
 
 
-def leaderboard_markdown(results: list[dict]) -> str:
+def leaderboard_markdown(results: list[dict], *, separate_tables: bool = False) -> str:
     """The leaderboard for ``results`` (parsed results files) as markdown, ending in a newline.
+
+    separate_tables: results whose settings (episode set, number of episodes, ``SETTINGS``)
+    differ get one section each, instead of being refused.
 
     Raises:
         ResultsError: see ``leaderboard_table``.
     """
-    table = leaderboard_table(results)
-    lines = ["# sos-bench leaderboard", "", table.header, ""]
+    results = list(results)
+    groups: dict = {}
+    for r in results:
+        groups.setdefault(_settings_key(r), []).append(r)
+    lines = ["# sos-bench leaderboard", ""]
+    if separate_tables and len(groups) > 1:
+        for k, key in enumerate(sorted(groups), 1):
+            settings = json.loads(key)
+            spec = settings["spec"]
+            spec_text = (", ".join(f"{n} {v}" for n, v in sorted(spec.items()))
+                         if isinstance(spec, dict) else str(spec))
+            lines += [f"## Settings {k}: max_steps {settings['max_steps']}; results schema "
+                      f"{settings['results_schema_version']}", "", f"Spec: {spec_text}.", ""]
+            lines += _markdown_body(leaderboard_table(groups[key]))
+    else:
+        lines += _markdown_body(leaderboard_table(results))
+    lines.append(FOOTNOTE)
+    return "\n".join(lines) + "\n"
+
+
+def _markdown_body(table: LeaderboardTable) -> list[str]:
+    """The header line and the tables of one leaderboard."""
+    lines = [table.header, ""]
     if table.plain:
         lines += _table(table.plain, table.columns) + [""]
     if table.privileged:
         lines += [f"### {PRIVILEGED_TITLE}", ""] + _table(table.privileged, table.columns) + [""]
-    lines.append(FOOTNOTE)
-    return "\n".join(lines) + "\n"
+    return lines
 
 
 # --------------------------------------------------------------------------------------------
 # files
 
 
-def write_leaderboard(markdown_path, results_paths) -> str:
+def leaderboard_of_files(results_paths, *, separate_tables: bool = False) -> str:
+    """The leaderboard of results files, every number recomputed from their per-episode rows
+    (``results.load_verified_results``: a file whose stored numbers differ is refused)."""
+    return leaderboard_markdown(load_verified_results(results_paths),
+                                separate_tables=separate_tables)
+
+
+def write_leaderboard(markdown_path, results_paths, *, separate_tables: bool = False) -> str:
     """Render the leaderboard of ``results_paths`` and write it atomically; returns the text."""
-    text = leaderboard_markdown(load_results(results_paths))
+    text = leaderboard_of_files(results_paths, separate_tables=separate_tables)
     atomic_write_text(markdown_path, text)
     return text
 
 
-def check_leaderboard(markdown_path, results_paths) -> bool:
-    """True when the file at ``markdown_path`` equals the markdown regenerated from the results.
+def check_leaderboard(markdown_path, results_paths, *, separate_tables: bool = False) -> bool:
+    """True when the file at ``markdown_path`` equals the markdown regenerated from the results
+    (numbers recomputed from their rows, as ``leaderboard_of_files``).
 
-    A missing markdown file is False; unusable results raise ResultsError.
+    A missing markdown file is False; unusable or tampered results raise ResultsError.
     """
-    expected = leaderboard_markdown(load_results(results_paths))
+    expected = leaderboard_of_files(results_paths, separate_tables=separate_tables)
     try:
         current = Path(markdown_path).read_bytes().decode("utf-8")
     except (FileNotFoundError, UnicodeDecodeError):

@@ -34,8 +34,9 @@ from .common import episodes_path, executor_options, friendly_errors
               help="Results JSON (e.g. results/NAME.json).")
 @click.option("--trajectories", is_flag=True,
               help="Also write every trajectory to <out stem>.trajectories.parquet.")
-@click.option("--step-timeout", type=float, default=None,
-              help="Seconds a policy may take for one act() before the run stops.")
+@click.option("--step-timeout", type=click.FloatRange(min=0, max=1e9), default=None,
+              help="Seconds a policy may take for one reset(), act() or act_batch() before the "
+                   "run stops (default: 60, evaluate.DEFAULT_STEP_TIMEOUT); 0: no limit.")
 @click.option("--max-steps", type=click.IntRange(1), default=100, show_default=True)
 @click.option("--max-episodes-per-scene", type=click.IntRange(1), default=None,
               help="Only the first N episodes of each scene (a quick look; such results do not "
@@ -54,10 +55,13 @@ def evaluate(policy, policy_args, episodes, dataset, split, mode, seed, workers,
     seed gives the same results whatever the number of workers or the executor.
     """
     from ..cache import CacheSettings
-    from ..evaluate import MODES, EvaluationRequest, evaluate as run_evaluation
+    from ..evaluate import DEFAULT_STEP_TIMEOUT, MODES, EvaluationRequest
+    from ..evaluate import evaluate as run_evaluation
     from ..executors import make_executor
     from ..policies import parse_policy_args
 
+    if step_timeout is None:
+        step_timeout = DEFAULT_STEP_TIMEOUT
     request = EvaluationRequest(policy=policy, policy_args=parse_policy_args(policy_args),
                                 episodes=episodes_path(episodes, dataset, split),
                                 modes=MODES if mode == "all" else (mode,), seed=seed,
@@ -83,23 +87,28 @@ def evaluate(policy, policy_args, episodes, dataset, split, mode, seed, workers,
               help="Write the markdown table here (default: print it).")
 @click.option("--check", is_flag=True,
               help="Fail (exit 1) when --out does not match the table built from the results.")
+@click.option("--separate-tables", is_flag=True,
+              help="Results of different settings (episode set, max steps, spec, schema) get "
+                   "a table each instead of being refused.")
 @friendly_errors
-def leaderboard(results_files, out, check):
-    """Build the leaderboard table (the paper's Table I layout, with CIs) from results files."""
-    from ..leaderboard import check_leaderboard, leaderboard_markdown, write_leaderboard
-    from ..results import load_results
+def leaderboard(results_files, out, check, separate_tables):
+    """Build the leaderboard table (the paper's Table I layout, with CIs) from results files.
+
+    Every number printed is recomputed from the files' per-episode rows; a file whose stored
+    numbers differ from its rows is refused, naming the field."""
+    from ..leaderboard import check_leaderboard, leaderboard_of_files, write_leaderboard
 
     if check:
         if out is None:
             raise click.UsageError("--check needs --out (the committed table)")
-        if not check_leaderboard(out, results_files):
+        if not check_leaderboard(out, results_files, separate_tables=separate_tables):
             click.echo(f"{out} does not match its results; rebuild it with: sos-bench "
                        f"leaderboard {' '.join(map(str, results_files))} --out {out}", err=True)
             sys.exit(1)
         click.echo(f"{out} matches its {len(results_files)} results file(s)")
         return
     if out:
-        write_leaderboard(out, results_files)
+        write_leaderboard(out, results_files, separate_tables=separate_tables)
         click.echo(f"wrote {out}")
     else:
-        click.echo(leaderboard_markdown(load_results(results_files)))
+        click.echo(leaderboard_of_files(results_files, separate_tables=separate_tables))

@@ -29,6 +29,7 @@ from ..executors import Executor, PartsFolder, Shard, resolve_cache, run_resumab
 from ..scenes import load_scene
 from ..spec import DEFAULT_SPEC, Spec
 from .io import (
+    check_episode_folder_target,
     episodes_to_bytes,
     read_episodes,
     read_episodes_metadata,
@@ -178,6 +179,8 @@ def generate_episode_set(
     def merge(folder: PartsFolder) -> GenerationReport:
         return _merge_parts(jobs, folder, out, partitioned, generator_info, reused[0])
 
+    if partitioned:
+        check_episode_folder_target(out)  # before any sampling
     return run_resumable(
         out,
         run_key(jobs),
@@ -190,6 +193,7 @@ def generate_episode_set(
         progress=progress,
         description="generating",
         unit="scene",
+        folder_output=partitioned,
     )
 
 

@@ -44,11 +44,13 @@ class EpisodeView:
 
 
 def load_scene_context(metadata: EpisodeSetMetadata, scene_id: str, *,
-                       scenes_dir=None) -> SceneContext:
-    """The SceneContext of one scene of an episode set (the scene checked by its sha256)."""
+                       scenes_dir=None, episodes_path=None) -> SceneContext:
+    """The SceneContext of one scene of an episode set (the scene checked by its sha256;
+    ``episodes_path``, the set's file or folder, is one of the scene roots)."""
     from ..episodes.resolve import load_episode_scene
 
-    scene = load_episode_scene(metadata, scene_id, scenes_dir=scenes_dir)
+    scene = load_episode_scene(metadata, scene_id, scenes_dir=scenes_dir,
+                               episodes_path=episodes_path)
     return SceneContext.from_scene(scene, metadata.spec)
 
 
@@ -76,7 +78,8 @@ def load_episode_view(episodes_file, episode_id: str, *, scenes_dir=None) -> Epi
         raise SosBenchError(f"{episodes_file}: no episode {episode_id!r}."
                             + did_you_mean(episode_id, by_id))
     episode = by_id[episode_id]
-    context = load_scene_context(metadata, episode.scene_id, scenes_dir=scenes_dir)
+    context = load_scene_context(metadata, episode.scene_id, scenes_dir=scenes_dir,
+                                 episodes_path=episodes_file)
     return episode_view(episode, metadata, context)
 
 

@@ -192,7 +192,8 @@ def build_report(results_paths: Sequence, out, *, episodes_files: Sequence = (),
                 if eid in by_id:
                     by_scene.setdefault(by_id[eid].scene_id, []).append(by_id[eid])
             for scene_id, scene_episodes in by_scene.items():
-                context = load_scene_context(meta, scene_id, scenes_dir=scenes_dir)
+                context = load_scene_context(meta, scene_id, scenes_dir=scenes_dir,
+                                             episodes_path=episodes_file)
                 for ep in scene_episodes:
                     html = _episode_page(entry, episode_view(ep, meta, context), trajectories,
                                          folder, frame_size)

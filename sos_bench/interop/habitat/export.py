@@ -22,6 +22,7 @@ import numpy as np
 from ... import __version__
 from ...errors import SosBenchError
 from ...io_utils import atomic_write_bytes
+from ...scenes import is_procedural_source
 from .files import FORMAT, MARKER, write_json_gz
 from .frames import yaw_to_habitat_rotation, z_up_to_habitat
 
@@ -67,25 +68,32 @@ def _source_up_axis(source: Path) -> str:
     return detect_up_axis(vertices, faces)
 
 
-def _scene_file(source: str, scenes_dir) -> Path | None:
-    if source.startswith("procedural:"):
+def _scene_file(source: str, scenes_dir, roots=None) -> Path | None:
+    """The scene's file (as ``episodes.resolve``); with ``roots``, one outside them is refused
+    (SceneError) before it is read."""
+    from ...episodes.resolve import inside_roots, outside_roots_error
+
+    if is_procedural_source(source):
         return None
     path = Path(source)
-    if path.exists() or not scenes_dir:
-        return path
-    parts = path.parts
-    for candidate in [Path(scenes_dir) / path.name] + [Path(scenes_dir).joinpath(*parts[k:])
-                                                        for k in range(1, len(parts))]:
-        if candidate.exists():
-            return candidate
-    return path
+    found = path
+    if not path.exists() and scenes_dir:
+        parts = path.parts
+        for candidate in [Path(scenes_dir) / path.name] + [Path(scenes_dir).joinpath(*parts[k:])
+                                                            for k in range(1, len(parts))]:
+            if candidate.exists():
+                found = candidate
+                break
+    if roots is not None and found.exists() and not inside_roots(found, roots):
+        raise outside_roots_error(source, roots)
+    return found
 
 
-def _needs_conversion(source: str, scenes_dir) -> tuple[bool, str]:
+def _needs_conversion(source: str, scenes_dir, roots=None) -> tuple[bool, str]:
     """(True, why) when habitat cannot load the scene's own file in our frame."""
-    if source.startswith("procedural:"):
+    if is_procedural_source(source):
         return True, "a procedural scene has no mesh file"
-    path = _scene_file(source, scenes_dir)
+    path = _scene_file(source, scenes_dir, roots)
     suffix = path.suffix.lower()
     if suffix in (".yaml", ".yml"):
         return True, "a ROS map has no mesh file"
@@ -156,9 +164,10 @@ def export_habitat(episodes_path, out_dir, *, scenes_dir=None, scenes_out=None,
         below habitat's scenes_dir.
     """
     from ...episodes import file_sha256, read_episodes
-    from ...episodes.resolve import load_episode_scene
+    from ...episodes.resolve import load_episode_scene, scene_roots
 
     episodes_path, out_dir = Path(episodes_path), Path(out_dir)
+    roots = scene_roots(episodes_path=episodes_path, scenes_dir=scenes_dir)
     episodes, meta = read_episodes(episodes_path)
     if not episodes:
         raise SosBenchError(f"{episodes_path}: has no episodes to export")
@@ -168,17 +177,18 @@ def export_habitat(episodes_path, out_dir, *, scenes_dir=None, scenes_out=None,
     habitat_ids, written, warnings = {}, {}, []
     for scene_id in used:
         source = meta.scenes[scene_id]["source"]
-        convert, why = _needs_conversion(source, scenes_dir)
+        convert, why = _needs_conversion(source, scenes_dir, roots)
         name = Path(source).name
         if convert:
             name = f"{scene_id}.glb"
             if scenes_out is not None:
                 target = Path(scenes_out) / name
-                own = _scene_file(source, scenes_dir)
+                own = _scene_file(source, scenes_dir, roots)
                 if own is not None and own.exists() and own.resolve() == target.resolve():
                     raise SosBenchError(f"{target}: would overwrite the scene's own file; "
                                         "choose another scenes_out folder")
-                _write_y_up_glb(load_episode_scene(meta, scene_id, scenes_dir=scenes_dir),
+                _write_y_up_glb(load_episode_scene(meta, scene_id, scenes_dir=scenes_dir,
+                                                   episodes_path=episodes_path),
                                 target)
                 written[scene_id] = target
             else:
