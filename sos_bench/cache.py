@@ -191,12 +191,10 @@ def _load_grid(path: Path, key: str, scene: Scene, spec: Spec) -> grid_module.Gr
     )
 
 
-_warned_unwritable = False
+_warned_unwritable: set[Path] = set()  # cache folders already warned about (once each)
 
 
 def _store_grid(path: Path, key: str, grid: grid_module.Grid) -> None:
-    global _warned_unwritable
-
     buf = io.BytesIO()
     np.savez_compressed(
         buf,
@@ -211,14 +209,14 @@ def _store_grid(path: Path, key: str, grid: grid_module.Grid) -> None:
     try:
         atomic_write_bytes(path, buf.getvalue())
     except OSError as err:
-        if not _warned_unwritable:
+        if path.parent not in _warned_unwritable:
             warnings.warn(
                 f"sos-bench cache {path.parent} is not writable ({err}); grids are "
                 f"recomputed every time (set {ENV_DIR} or use --no-cache)",
                 RuntimeWarning,
                 stacklevel=3,
             )
-            _warned_unwritable = True
+            _warned_unwritable.add(path.parent)
 
 
 # --------------------------------------------------------------------------------------------

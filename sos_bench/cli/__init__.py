@@ -31,7 +31,8 @@ def main():
 
     A robot must reach, by the shortest path, any viewpoint from which a 3D target is visible.
     SCENE arguments take three forms: a mesh file (.glb/.gltf/.obj/.ply), a ROS map YAML, or
-    procedural:SEED (the embedded default apartments).
+    procedural:SEED (the embedded default apartments; procedural-v2:SEED, the second
+    generator).
     """
 
 

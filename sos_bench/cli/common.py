@@ -46,9 +46,33 @@ def max_cells_option(fn):
                              "memory is allocated.")(fn)
 
 
+CEILING_HELP = ("auto: a 2D map gets a ceiling at 2.51 m, a mesh without one over most of its "
+                "floor gets one above its top (docs/spec.md section 3); none: as the file is; "
+                "a HEIGHT in metres above the floor: a ceiling there.")
+
+
+def ceiling_option(fn):
+    """--ceiling auto|none|HEIGHT (checked here: a bad value is a usage error)."""
+    return click.option("--ceiling", default="auto", show_default=True,
+                        metavar="auto|none|HEIGHT", callback=_check_ceiling,
+                        help=CEILING_HELP)(fn)
+
+
+def _check_ceiling(ctx, param, value):
+    from ..errors import SosBenchError
+    from ..scenes import parse_ceiling
+
+    try:
+        return parse_ceiling(value).text
+    except SosBenchError as err:
+        raise click.BadParameter(str(err)) from None
+
+
 def scene_options(fn):
-    """The SCENE argument with --up, --floor-height and --max-cells (the scenes commands)."""
+    """The SCENE argument with --up, --floor-height, --ceiling and --max-cells (the scenes
+    commands)."""
     fn = max_cells_option(fn)
+    fn = ceiling_option(fn)
     fn = click.option("--floor-height", type=float, default=None,
                       help="Mesh files: z (after the up-axis conversion) of the floor to use; "
                            "default: the lowest large floor.")(fn)

@@ -10,7 +10,7 @@ import click
 from ..episodes.generate import DEFAULT_EPISODES_PER_SCENE, DEFAULT_SEED, DEFAULT_SPLIT
 from ..episodes.sampling import SamplingParameters
 from ..modes import Mode
-from .common import executor_options, friendly_errors
+from .common import ceiling_option, executor_options, friendly_errors
 
 SAMPLING = SamplingParameters()
 """The default sampling rules (the options' defaults)."""
@@ -51,12 +51,13 @@ SAMPLING = SamplingParameters()
               help="Attempts per episode before a scene is declared unable to give one.")
 @click.option("--up", type=click.Choice(["y", "z"]), default=None,
               help="Mesh scenes: the up axis (default: detected).")
+@ceiling_option
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 @executor_options
 @friendly_errors
 def generate(scene_args, dataset, split, episodes_per_scene, seed, out, workers, scenes_dir,
              min_distance, max_distance, min_ratio, max_ratio, min_island_area, max_attempts,
-             up, quiet, executor, ray_address, no_cache):
+             up, ceiling, quiet, executor, ray_address, no_cache):
     """Sample start/target episodes with ground truth and write them as Parquet (schema v1).
 
     Rerunning the same command after an interruption reuses the finished scenes; the same
@@ -90,7 +91,8 @@ def generate(scene_args, dataset, split, episodes_per_scene, seed, out, workers,
     except ValueError as err:
         raise click.UsageError(str(err)) from None
     info.update({"split": split, "seed": seed})
-    jobs = scene_jobs(scene_list, episodes_per_scene, seed, split, params, up=up)
+    jobs = scene_jobs(scene_list, episodes_per_scene, seed, split, params, up=up,
+                      ceiling=ceiling)
     with make_executor(executor, workers=workers, ray_address=ray_address) as runner:
         report = generate_episode_set(jobs, out, executor=runner, generator_info=info,
                                       cache=CacheSettings.from_env(disable=no_cache),

@@ -10,10 +10,10 @@ import click
 from .common import friendly_errors, scene_options
 
 
-def _load(scene_arg, up, floor_height):
+def _load(scene_arg, up, floor_height, ceiling):
     from ..scenes import load_scene
 
-    return load_scene(scene_arg, up=up, floor_height=floor_height)
+    return load_scene(scene_arg, up=up, floor_height=floor_height, ceiling=ceiling)
 
 
 @click.group("scenes")
@@ -25,12 +25,12 @@ def scenes():
 @scene_options
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
 @friendly_errors
-def scenes_info(scene, up, floor_height, as_json):
+def scenes_info(scene, up, floor_height, ceiling, as_json):
     """Print extent, triangle count, free area and islands of SCENE."""
     from ..context import scene_grid
     from ..summary import format_summary, scene_summary
 
-    s = _load(scene, up, floor_height)
+    s = _load(scene, up, floor_height, ceiling)
     summary = scene_summary(s, scene_grid(s))
     click.echo(json.dumps(summary, indent=2) if as_json else format_summary(summary))
 
@@ -40,11 +40,11 @@ def scenes_info(scene, up, floor_height, as_json):
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True,
               help="Output .npz with arrays free, occupied, resolution, origin.")
 @friendly_errors
-def scenes_grid(scene, up, floor_height, out):
+def scenes_grid(scene, up, floor_height, ceiling, out):
     """Write the occupancy grid of SCENE as .npz (free, occupied, resolution, origin)."""
     from ..context import scene_grid
 
-    grid = scene_grid(_load(scene, up, floor_height))
+    grid = scene_grid(_load(scene, up, floor_height, ceiling))
     grid.save_npz(out)
     click.echo(f"wrote {out} ({grid.shape[0]} x {grid.shape[1]} cells, "
                f"{grid.free.sum()} navigable)")
@@ -55,12 +55,12 @@ def scenes_grid(scene, up, floor_height, out):
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True,
               help="Output picture (.png).")
 @friendly_errors
-def scenes_show(scene, up, floor_height, out):
+def scenes_show(scene, up, floor_height, ceiling, out):
     """Draw a top-down picture of SCENE: free grey, obstacles white, islands tinted, scale bar."""
     from ..context import scene_grid
     from ..plots import save_grid_picture
 
-    s = _load(scene, up, floor_height)
+    s = _load(scene, up, floor_height, ceiling)
     grid = scene_grid(s)
     save_grid_picture(grid, out, title=f"{s.scene_id}: {grid.free.sum() * grid.resolution**2:.1f}"
                                        f" m^2 navigable, {grid.island_count} island(s)")
@@ -87,7 +87,7 @@ def _parse_pose(ctx, param, value):
               help="Output .npy (float32 z-depth, metres, row 0 at the top).")
 @click.option("--png", is_flag=True, help="Also write a greyscale PNG beside the .npy.")
 @friendly_errors
-def scenes_render(scene, up, floor_height, pose, width, height, out, png):
+def scenes_render(scene, up, floor_height, ceiling, pose, width, height, out, png):
     """Render the z-depth image seen from POSE in SCENE (camera at the spec's height, level)."""
     import numpy as np
 
@@ -95,7 +95,7 @@ def scenes_render(scene, up, floor_height, pose, width, height, out, png):
     from ..io_utils import atomic_path
     from ..plots import save_depth_png
 
-    s = _load(scene, up, floor_height)
+    s = _load(scene, up, floor_height, ceiling)
     cam = DepthCamera(s, width=width, height=height)
     depth = cam.render([pose])[0]
     with atomic_path(out) as tmp:

@@ -26,7 +26,7 @@ from .. import __version__
 from ..cache import CacheSettings, cached_grid
 from ..errors import SosBenchError
 from ..executors import Executor, PartsFolder, Shard, resolve_cache, run_resumable
-from ..scenes import load_scene
+from ..scenes import DEFAULT_CEILING, load_scene, parse_ceiling
 from ..spec import DEFAULT_SPEC, Spec
 from .io import (
     check_episode_folder_target,
@@ -62,6 +62,8 @@ class SceneJob:
     spec: Spec
     up: str | None = None
     floor_height: float | None = None
+    ceiling: str = DEFAULT_CEILING
+    """The ``ceiling`` option of load_scene ('auto', 'none' or a height), as text."""
     cache: CacheSettings | None = None
     """How to get the scene's grid (the derived-data cache); not part of the key: it never
     changes the output. None: ``CacheSettings.from_env()`` where the job runs."""
@@ -79,6 +81,8 @@ class SceneJob:
             "floor_height": self.floor_height,
             "version": __version__,
         }
+        if self.ceiling != DEFAULT_CEILING:  # keys of jobs with the default stay as they were
+            data["ceiling"] = self.ceiling
         return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()
 
 
@@ -101,17 +105,21 @@ def scene_jobs(
     *,
     up: str | None = None,
     floor_height: float | None = None,
+    ceiling: str = DEFAULT_CEILING,
 ) -> list[SceneJob]:
     sequences = np.random.SeedSequence(seed).spawn(len(scenes))
+    ceiling = parse_ceiling(ceiling).text
     return [
-        SceneJob(i, s, episodes_per_scene, split, seq, params, spec, up, floor_height)
+        SceneJob(i, s, episodes_per_scene, split, seq, params, spec, up, floor_height, ceiling)
         for i, (s, seq) in enumerate(zip(scenes, sequences, strict=True))
     ]
 
 
 def scene_part_bytes(job: SceneJob) -> bytes:
     """Sample one scene's episodes; the Parquet bytes of its part file."""
-    scene = load_scene(job.scene, up=job.up, floor_height=job.floor_height, spec=job.spec)
+    scene = load_scene(
+        job.scene, up=job.up, floor_height=job.floor_height, spec=job.spec, ceiling=job.ceiling
+    )
     grid = cached_grid(scene, job.spec, settings=job.cache)
     episodes, rejections = sample_scene_episodes(
         scene, grid, job.episodes, job.sequence, job.split, job.params, job.spec
@@ -119,9 +127,18 @@ def scene_part_bytes(job: SceneJob) -> bytes:
     meta = EpisodeSetMetadata(
         spec=job.spec,
         generator={"job_key": job.key(), "rejections": rejections},
-        scenes={scene.scene_id: {"source": job.scene, "sha256": scene.sha256}},
+        scenes={scene.scene_id: scene_entry(job, scene.sha256)},
     )
     return episodes_to_bytes(episodes, meta)
+
+
+def scene_entry(job: SceneJob, sha256: str) -> dict:
+    """The metadata entry of a job's scene: its source and sha256, and its ceiling option when
+    not the default (so that it is loaded again the same way: episodes.resolve)."""
+    entry = {"source": job.scene, "sha256": sha256}
+    if job.ceiling != DEFAULT_CEILING:
+        entry["ceiling"] = job.ceiling
+    return entry
 
 
 def _part_name(job: SceneJob) -> str:

@@ -77,17 +77,23 @@ def load_episode_scene(metadata: EpisodeSetMetadata, scene_id: str, *, scenes_di
     episodes_path: the episode file or folder the metadata comes from (its folder is a scene
     root, and errors name it). File scenes load only from inside ``scene_roots``.
     """
-    from ..scenes import PROCEDURAL_PREFIX, load_scene
+    from ..scenes import DEFAULT_CEILING, is_procedural_source, load_scene
 
     if scene_id not in metadata.scenes:
         raise SceneError(scene_id, "not listed in the episode file's metadata; known scenes: "
                          + ", ".join(sorted(metadata.scenes)[:10]))
     entry = metadata.scenes[scene_id]
     source = entry["source"]
-    if not source.startswith(PROCEDURAL_PREFIX):
+    if not is_procedural_source(source):
         roots = scene_roots(episodes_path=episodes_path, scenes_dir=scenes_dir)
         source = resolve_scene_source(source, roots, scenes_dir)
-    scene = load_scene(source, spec=metadata.spec)
+    ceiling = entry.get("ceiling", DEFAULT_CEILING)
+    scene = load_scene(source, spec=metadata.spec, ceiling=ceiling)
+    if "ceiling" not in entry and scene.sha256 != entry["sha256"] \
+            and scene.source_sha256 == entry["sha256"]:
+        # generated before sos-bench added default ceilings (docs/spec.md section 3): the scene
+        # as it was then is the one without the ceiling
+        scene = load_scene(source, spec=metadata.spec, ceiling="none")
     if check_sha256 and scene.sha256 != entry["sha256"]:
         raise SceneError(source, f"its sha256 {scene.sha256[:12]}... differs from the one the "
                          f"episodes were generated on ({entry['sha256'][:12]}...): the scene "
