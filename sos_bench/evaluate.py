@@ -34,6 +34,10 @@ from .sim import MAX_STEPS, EpisodeSim
 
 MODES = Mode.values()
 
+DEFAULT_STEP_TIMEOUT = 60.0
+"""Seconds a policy's reset(), act() or act_batch() may take before the run stops
+(``--step-timeout``; 0 or None: no limit)."""
+
 
 @dataclass(frozen=True)
 class EvaluationRequest:
@@ -43,13 +47,22 @@ class EvaluationRequest:
     modes: tuple
     seed: int = 0
     trajectories: bool = False
-    step_timeout: float | None = None
+    step_timeout: float | None = DEFAULT_STEP_TIMEOUT
+    """Seconds per reset()/act()/act_batch() call; 0 or None: no limit. Not part of the key
+    (a row either is computed within it or the run stops)."""
     max_steps: int = MAX_STEPS
     scenes_dir: str | None = None
     max_episodes_per_scene: int | None = None
     """Evaluate only the first N episodes (file order) of each scene (quick runs, the demo)."""
     cache: CacheSettings | None = None
     """The grid cache; not part of the key (it never changes a result). None: from_env()."""
+
+    def __post_init__(self) -> None:
+        timeout = self.step_timeout
+        if timeout is not None and (isinstance(timeout, bool) or not timeout >= 0
+                                    or timeout == float("inf")):
+            raise ValueError(f"step_timeout must be a number of seconds >= 0 (0: no limit), "
+                             f"got {timeout!r}")
 
     def key(self, episodes_sha256: str, policy_sha256: str | None = None) -> str:
         data = {"policy": self.policy, "args": self.policy_args, "episodes": episodes_sha256,
@@ -65,8 +78,23 @@ class _StepTimeout(Exception):
     pass
 
 
+def plugin_failure(where: str, call: str, err: BaseException, timeout=None) -> PolicyError:
+    """The one-line error for a policy call that raised, called sys.exit or timed out."""
+    if isinstance(err, _StepTimeout):
+        return PolicyError(f"{where}: {call} did not return within {timeout} s "
+                           "(--step-timeout)")
+    if isinstance(err, SystemExit):
+        return PolicyError(f"{where}: {call} called sys.exit({err.code!r}); a policy must not "
+                           "end the process")
+    return PolicyError(f"{where}: {call} raised {type(err).__name__}: {err}")
+
+
 def _call_with_timeout(fn, arg, timeout: float | None):
-    if not timeout:
+    """``fn(arg)``, interrupted after ``timeout`` seconds (SIGALRM; in the main thread only:
+    elsewhere, where signals cannot be used, without a limit)."""
+    import threading
+
+    if not timeout or threading.current_thread() is not threading.main_thread():
         return fn(arg)
 
     def on_alarm(signum, frame):
@@ -81,34 +109,47 @@ def _call_with_timeout(fn, arg, timeout: float | None):
         signal.signal(signal.SIGALRM, previous)
 
 
+def plugin_grid(context):
+    """The Grid a privileged policy sees: private copies of the simulator's arrays, so that
+    nothing a policy writes (even after ``setflags(write=True)``) reaches the simulator."""
+    return dataclasses.replace(context.grid)
+
+
+def plugin_episode(episode):
+    """The Episode record a privileged policy sees: a copy with private arrays (as above)."""
+    return dataclasses.replace(episode)
+
+
 def run_episode(context, loaded, episode, mode: str, seed: int, *, goal_field=None,
                 step_timeout=None, max_steps: int = MAX_STEPS,
-                keep_trajectory: bool = False) -> dict:
-    """One episode of one policy in one mode; returns its results row (and trajectory)."""
+                keep_trajectory: bool = False, privileged_grid=None) -> dict:
+    """One episode of one policy in one mode; returns its results row (and trajectory).
+
+    privileged_grid: the ``plugin_grid`` to give a privileged policy (default: a new copy)."""
     from .policies import PrivilegedInfo
 
     sim = EpisodeSim(context, episode, mode, depth_resolution=loaded.depth_resolution,
                      max_steps=max_steps, policy_name=loaded.id)
     policy = loaded.policy
     where = f"policy {loaded.id!r}, episode {episode.episode_id!r}"
+    if loaded.privileged:
+        privileged_grid = privileged_grid if privileged_grid is not None else plugin_grid(context)
+        their_episode = plugin_episode(episode)
     try:
-        policy.reset(seed=seed)
-    except Exception as err:
-        raise PolicyError(f"{where}: reset() raised {type(err).__name__}: {err}") from None
+        _call_with_timeout(lambda s: policy.reset(seed=s), seed, step_timeout)
+    except (Exception, SystemExit) as err:
+        raise plugin_failure(where, "reset()", err, step_timeout) from None
     obs = sim.reset()
     done = sim.outcome is not None
     while not done:
         if loaded.privileged:
-            obs["privileged"] = PrivilegedInfo(pose=sim.pose.copy(), episode=episode,
-                                               grid=context.grid)
+            obs["privileged"] = PrivilegedInfo(pose=sim.pose, episode=their_episode,
+                                               grid=privileged_grid)
         try:
             action = _call_with_timeout(policy.act, obs, step_timeout)
-        except _StepTimeout:
-            raise PolicyError(f"{where}, step {sim.steps}: act() did not return within "
-                              f"{step_timeout} s (--step-timeout)") from None
-        except Exception as err:
-            raise PolicyError(f"{where}, step {sim.steps}: act() raised "
-                              f"{type(err).__name__}: {err}") from None
+        except (Exception, SystemExit) as err:
+            raise plugin_failure(f"{where}, step {sim.steps}", "act()", err,
+                                 step_timeout) from None
         obs, done, _ = sim.step(action)
     return episode_row(context, sim, goal_field, keep_trajectory)
 
@@ -170,7 +211,8 @@ def run_episodes_batched(context, loaded, jobs, fields: GoalFields, *, step_time
     policy = loaded.policy
     queue = deque(jobs)
     free_slots = list(range(loaded.batch_size))[::-1]
-    running: list = []  # [slot, job, sim, obs]
+    running: list = []  # [slot, job, sim, obs, the policy's copy of the episode]
+    privileged_grid = plugin_grid(context) if loaded.privileged else None
     done: list = []
 
     def finish(slot, job, sim):
@@ -187,38 +229,36 @@ def run_episodes_batched(context, loaded, jobs, fields: GoalFields, *, step_time
             sim = EpisodeSim(context, job.episode, job.mode,
                              depth_resolution=loaded.depth_resolution, max_steps=max_steps,
                              policy_name=loaded.id)
+            where = f"policy {loaded.id!r}, episode {job.episode.episode_id!r}"
             try:
-                policy.reset(seed=job.seed, slot=slot)
-            except Exception as err:
-                raise PolicyError(f"policy {loaded.id!r}, episode {job.episode.episode_id!r}: "
-                                  f"reset() raised {type(err).__name__}: {err}") from None
+                _call_with_timeout(lambda s, slot=slot: policy.reset(seed=s, slot=slot), job.seed,
+                                   step_timeout)
+            except (Exception, SystemExit) as err:
+                raise plugin_failure(where, "reset()", err, step_timeout) from None
             starting.append((slot, job, sim))
         for (slot, job, sim), obs in zip(starting, reset_many([s for _, _, s in starting])):
             if sim.done:
                 finish(slot, job, sim)
             else:
-                running.append([slot, job, sim, obs])
+                running.append([slot, job, sim, obs,
+                                plugin_episode(job.episode) if loaded.privileged else None])
         if not running:
             continue
         observations = []
-        for slot, job, sim, obs in running:
+        for slot, job, sim, obs, their_episode in running:
             if loaded.privileged:
-                obs["privileged"] = PrivilegedInfo(pose=sim.pose.copy(), episode=job.episode,
-                                                   grid=context.grid)
+                obs["privileged"] = PrivilegedInfo(pose=sim.pose, episode=their_episode,
+                                                   grid=privileged_grid)
             observations.append(obs)
         slots = [entry[0] for entry in running]
         where = (f"policy {loaded.id!r}, episodes "
                  f"{', '.join(repr(e[1].episode.episode_id) for e in running[:3])}"
                  f"{' ...' if len(running) > 3 else ''}")
         try:
-            actions = _call_with_timeout(lambda obs: policy.act_batch(obs, slots), observations,
-                                         step_timeout)
-        except _StepTimeout:
-            raise PolicyError(f"{where}: act_batch() did not return within {step_timeout} s "
-                              "(--step-timeout)") from None
-        except Exception as err:
-            raise PolicyError(f"{where}: act_batch() raised {type(err).__name__}: {err}"
-                              ) from None
+            actions = _call_with_timeout(lambda obs, slots=slots: policy.act_batch(obs, slots),
+                                         observations, step_timeout)
+        except (Exception, SystemExit) as err:
+            raise plugin_failure(where, "act_batch()", err, step_timeout) from None
         if len(actions) != len(running):
             raise PolicyError(f"{where}: act_batch() returned {len(actions)} actions for "
                               f"{len(running)} observations")
@@ -271,6 +311,27 @@ def _part_name(mode: str, index: int) -> str:
     return f"{mode}-{index:06d}.json"
 
 
+def check_episodes_on_grid(episodes, grid, where) -> None:
+    """SchemaError (naming ``where``, the episode and the field) for an episode whose start is
+    not on the navigable grid or whose target lies outside the grid."""
+    from .errors import SchemaError
+    from .freespace import segment_is_free
+
+    height, width = grid.shape
+    for episode in episodes:
+        start = np.asarray(episode.start_position[:2], dtype=np.float64)
+        if not segment_is_free(grid, start, start):
+            raise SchemaError(f"{where}: episode_id {episode.episode_id!r}: start_position "
+                              f"({start[0]:.3f}, {start[1]:.3f}) is not on the navigable grid "
+                              f"of scene {episode.scene_id!r}")
+        (row,), (col,) = grid.world_to_cell(np.asarray(episode.target_position[:2])[None])
+        if not (0 <= row < height and 0 <= col < width):
+            x, y = episode.target_position[:2]
+            raise SchemaError(f"{where}: episode_id {episode.episode_id!r}: target_position "
+                              f"({x:.3f}, {y:.3f}) lies outside the grid of scene "
+                              f"{episode.scene_id!r}")
+
+
 def evaluate_scene(request: EvaluationRequest, meta, scene_id: str, items, on_row=None
                    ) -> list[tuple[int, str, dict]]:
     """Evaluate one scene's episodes. items: ``(file index, episode row, policy seed, modes)``
@@ -283,21 +344,26 @@ def evaluate_scene(request: EvaluationRequest, meta, scene_id: str, items, on_ro
 
     if not items:
         return []
-    scene = load_episode_scene(meta, scene_id, scenes_dir=request.scenes_dir)
+    scene = load_episode_scene(meta, scene_id, scenes_dir=request.scenes_dir,
+                               episodes_path=request.episodes)
     cache = request.cache if request.cache is not None else CacheSettings.from_env()
     context = SceneContext.from_scene(scene, meta.spec, cache=cache)
     loaded = load_policy(request.policy, request.policy_args)
     options = {"step_timeout": request.step_timeout, "max_steps": request.max_steps,
                "keep_trajectory": request.trajectories}
-    jobs = [EpisodeJob(i, Episode.from_row(row), mode, seed)
+    episodes = {i: Episode.from_row(row) for i, row, _seed, _modes in items}
+    check_episodes_on_grid(episodes.values(), context.grid, request.episodes)
+    jobs = [EpisodeJob(i, episodes[i], mode, seed)
             for i, row, seed, modes in items for mode in modes]
     fields = GoalFields(context, jobs)
     if loaded.batch_size > 1:
         return run_episodes_batched(context, loaded, jobs, fields, on_row=on_row, **options)
     done = []
+    privileged_grid = plugin_grid(context) if loaded.privileged else None
     for job in jobs:
         result = run_episode(context, loaded, job.episode, job.mode, job.seed,
-                             goal_field=fields.take(job), **options)
+                             goal_field=fields.take(job), privileged_grid=privileged_grid,
+                             **options)
         if on_row is not None:
             on_row(job.index, job.mode, result)
         done.append((job.index, job.mode, result))

@@ -3,7 +3,10 @@
 Writes are atomic (a temporary file beside the target, then os.replace) and deterministic: the
 same episodes and metadata give byte-identical files with the same pyarrow version (the file
 records pyarrow's version in its `created_by` field). Readers refuse, with ``SchemaError``
-naming the file, anything that is not a valid schema-v1 episode file.
+naming the file (and the episode and column), anything that is not a valid schema-v1 episode
+file: missing or mistyped columns, nulls, non-finite numbers, duplicate ids, scene ids the
+metadata does not list. (Positions are checked against the scene's grid where the scene is
+loaded: ``evaluate.check_episodes_on_grid``.)
 
 A partitioned episode set is a folder of ``NNNNN-<scene_id>.parquet`` files, one per scene in
 scene order (NNNNN the scene's index, so the file names sort in scene order), nothing else.
@@ -37,8 +40,8 @@ import pyarrow.parquet as pq
 
 from sos_bench.episodes.schema import (EPISODE_SCHEMA, METADATA_KEY, POLYLINE_COLUMNS,
                                        SCHEMA_VERSION, Episode, EpisodeSetMetadata)
-from sos_bench.errors import SchemaError, SosBenchError
-from sos_bench.io_utils import atomic_path
+from sos_bench.errors import OutputError, SchemaError, SosBenchError
+from sos_bench.io_utils import atomic_path, check_output_path
 
 PARTITION_KEY = "partition"
 """``generator`` key of a partition file's metadata: ``{"index": i, "count": n}``."""
@@ -108,16 +111,12 @@ def write_episode_folder(path, parts: Iterable[tuple[Sequence[Episode], EpisodeS
     if count is None:
         parts = list(parts)
         count = len(parts)
-    if path.exists() and not path.is_dir():
-        raise SosBenchError(f"{path}: exists and is a file; an episode folder cannot replace it "
-                            "(name the output FILE.parquet for one file)")
-    if path.is_dir():
-        others = [p.name for p in path.iterdir() if p.suffix != ".parquet"]
-        if others:
-            raise SosBenchError(f"{path}: exists and holds other things than episode files "
-                                f"({', '.join(sorted(others)[:3])}); choose another --out")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
+    check_episode_folder_target(path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
+    except OSError as error:
+        raise OutputError(f"{path}: cannot write it ({error.strerror or error})") from None
     old = None
     names = []
     try:
@@ -142,14 +141,31 @@ def write_episode_folder(path, parts: Iterable[tuple[Sequence[Episode], EpisodeS
             os.rmdir(old)
             os.rename(path, old)
         os.rename(tmp, path)
-    except BaseException:
+    except BaseException as error:
         shutil.rmtree(tmp, ignore_errors=True)
         if old is not None and old.exists() and not path.exists():
             os.rename(old, path)
+        if isinstance(error, OSError):
+            raise OutputError(f"{path}: cannot write it ({error.strerror or error})") from None
         raise
     if old is not None:
         shutil.rmtree(old, ignore_errors=True)
     return [path / name for name in names]
+
+
+def check_episode_folder_target(path) -> None:
+    """Refuse (SosBenchError) a ``path`` an episode folder cannot replace: a file, or a folder
+    holding other things than ``.parquet`` files; then check it can be written at all."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise SosBenchError(f"{path}: exists and is a file; an episode folder cannot replace it "
+                            "(name the output FILE.parquet for one file)")
+    if path.is_dir():
+        others = [p.name for p in path.iterdir() if p.suffix != ".parquet"]
+        if others:
+            raise SosBenchError(f"{path}: exists and holds other things than episode files "
+                                f"({', '.join(sorted(others)[:3])}); choose another --out")
+    check_output_path(path, folder=True)
 
 
 def read_episodes_metadata(path) -> EpisodeSetMetadata:
@@ -373,6 +389,21 @@ def _check_values(path: Path, table: pa.Table, metadata: EpisodeSetMetadata) -> 
         if empty.size:
             raise SchemaError(f"{path}: column {name!r} is an empty polyline for "
                               f"{where(int(empty[0]))}")
+    for name in EPISODE_SCHEMA.names:
+        column = table.column(name).combine_chunks()
+        parents = None
+        while pa.types.is_list(column.type) or pa.types.is_fixed_size_list(column.type):
+            rows_of = pc.list_parent_indices(column).to_numpy(zero_copy_only=False)
+            parents = rows_of if parents is None else parents[rows_of]
+            column = pc.list_flatten(column)
+        if not pa.types.is_floating(column.type) or len(column) == 0:
+            continue
+        values = column.to_numpy(zero_copy_only=False)
+        bad = np.flatnonzero(~np.isfinite(values))
+        if bad.size:
+            row = int(bad[0]) if parents is None else int(parents[bad[0]])
+            raise SchemaError(f"{path}: {where(row)}: column {name!r} holds the non-finite value "
+                              f"{values[bad[0]]!r}; every number must be finite")
     seen = set()
     for episode_id in ids:
         if episode_id in seen:

@@ -135,6 +135,7 @@ class SosEnv(gym.Env):
         if task not in TASKS:
             raise ValueError(f"task must be one of {TASKS}, got {task!r}")
         self._live: LiveEpisodes | None = None
+        self._episodes_path: Path | None = None
         self._episodes: list[Episode]
         self._meta: EpisodeSetMetadata | None
         if dataset is not None:
@@ -150,6 +151,7 @@ class SosEnv(gym.Env):
                 episodes = load_recipe("sos-procedural-v1").split("test").committed_path
             if isinstance(episodes, (str, Path)):
                 self._episodes, self._meta = read_episodes(episodes)
+                self._episodes_path = Path(episodes)
             else:
                 self._episodes, self._meta = list(episodes[0]), episodes[1]
             if not self._episodes:
@@ -181,7 +183,9 @@ class SosEnv(gym.Env):
                 raise RuntimeError("this env draws its episodes on the fly; it has no scene list")
             key = (meta.scenes[scene_id]["sha256"], meta.spec)
             if key not in _CONTEXTS:
-                scene = load_episode_scene(meta, scene_id, scenes_dir=self.scenes_dir)
+                scene = load_episode_scene(
+                    meta, scene_id, scenes_dir=self.scenes_dir, episodes_path=self._episodes_path
+                )
                 _CONTEXTS[key] = SceneContext.from_scene(
                     scene, meta.spec, cache=CacheSettings.from_env()
                 )

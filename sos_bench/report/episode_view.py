@@ -10,13 +10,13 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 from ..context import SceneContext
 from ..episodes.schema import Episode, EpisodeSetMetadata
 from ..errors import SosBenchError, did_you_mean
+from ..results import TrajectoryOverlay
 
 __all__ = [
     "EpisodeView",
@@ -24,7 +24,6 @@ __all__ = [
     "load_episode_view",
     "load_scene_context",
     "save_view_picture",
-    "trajectory_overlays",
 ]
 
 
@@ -47,12 +46,19 @@ class EpisodeView:
 
 
 def load_scene_context(
-    metadata: EpisodeSetMetadata, scene_id: str, *, scenes_dir: str | None = None
+    metadata: EpisodeSetMetadata,
+    scene_id: str,
+    *,
+    scenes_dir: str | None = None,
+    episodes_path: str | Path | None = None,
 ) -> SceneContext:
-    """The SceneContext of one scene of an episode set (the scene checked by its sha256)."""
+    """The SceneContext of one scene of an episode set (the scene checked by its sha256;
+    ``episodes_path``, the set's file or folder, is one of the scene roots)."""
     from ..episodes.resolve import load_episode_scene
 
-    scene = load_episode_scene(metadata, scene_id, scenes_dir=scenes_dir)
+    scene = load_episode_scene(
+        metadata, scene_id, scenes_dir=scenes_dir, episodes_path=episodes_path
+    )
     return SceneContext.from_scene(scene, metadata.spec)
 
 
@@ -83,45 +89,18 @@ def load_episode_view(
             f"{episodes_file}: no episode {episode_id!r}." + did_you_mean(episode_id, by_id)
         )
     episode = by_id[episode_id]
-    context = load_scene_context(metadata, episode.scene_id, scenes_dir=scenes_dir)
+    context = load_scene_context(
+        metadata, episode.scene_id, scenes_dir=scenes_dir, episodes_path=episodes_file
+    )
     return episode_view(episode, metadata, context)
 
 
-@dataclass(frozen=True)
-class TrajectoryOverlay:
-    """One evaluated method's trajectory of an episode in a mode, labelled for a legend."""
-
-    label: str
-    method: str
-    row: Any
-    poses: np.ndarray
-    """float64 [K, 3]: x, y, yaw from the start on."""
-
-
-def trajectory_overlays(
-    results_files: Sequence, episode_id: str, mode: str
-) -> list[TrajectoryOverlay]:
-    """The given results files' trajectories of one episode and mode, in order.
-
-    Raises:
-        SosBenchError: a file has no trajectory (or row) for the episode in that mode.
-    """
-    from ..results import Results
-
-    overlays = []
-    for path in results_files:
-        res = Results.load(path)
-        trajs = res.trajectories()
-        row = res.row(episode_id, mode)
-        if (episode_id, mode) not in trajs or row is None:
-            raise SosBenchError(f"{path}: no trajectory for episode {episode_id!r} in mode {mode}")
-        label = f"{res.method_name} ({row['outcome']}, {row['path_length']:.2f} m)"
-        overlays.append(TrajectoryOverlay(label, res.method_name, row, trajs[(episode_id, mode)]))
-    return overlays
-
-
 def save_view_picture(
-    view: EpisodeView, path: Path, *, overlays: Sequence = (), title: str | None = None
+    view: EpisodeView,
+    path: Path,
+    *,
+    overlays: Sequence[TrajectoryOverlay] = (),
+    title: str | None = None,
 ) -> None:
     """The episode picture (the paper's Fig. 3; Fig. 4 with overlays) written to ``path``."""
     from ..plots import save_episode_picture
