@@ -56,9 +56,14 @@ class DemoOutputs:
     """The HTML report's index.html."""
 
 
-def run_demo(*, seed: int = DEFAULT_SEED, episodes_per_scene: int = DEFAULT_EPISODES_PER_SCENE,
-             workers: int | None = None, out_dir: Path = DEFAULT_OUT_DIR,
-             echo: Callable[[str], None] = print) -> DemoOutputs:
+def run_demo(
+    *,
+    seed: int = DEFAULT_SEED,
+    episodes_per_scene: int = DEFAULT_EPISODES_PER_SCENE,
+    workers: int | None = None,
+    out_dir: Path = DEFAULT_OUT_DIR,
+    echo: Callable[[str], None] = print,
+) -> DemoOutputs:
     """Run the demo into ``out_dir``: scene ``procedural:{seed}``, the baselines on the first
     ``episodes_per_scene`` episodes of each test scene (``workers`` processes; None: all
     cores). Each line of its account goes to ``echo``."""
@@ -78,17 +83,27 @@ def run_demo(*, seed: int = DEFAULT_SEED, episodes_per_scene: int = DEFAULT_EPIS
     else:
         episodes_file = out_dir / f"{DATASET}-{SPLIT}.parquet"
         echo(f"generating the test split into {episodes_file}")
-        jobs = scene_jobs(list(split.scenes), split.episodes_per_scene, split.seed, SPLIT,
-                          SamplingParameters())
-        generate_episode_set(jobs, episodes_file, workers=workers,
-                             generator_info={"dataset": DATASET, "split": SPLIT,
-                                             "seed": split.seed})
+        jobs = scene_jobs(
+            list(split.scenes), split.episodes_per_scene, split.seed, SPLIT, SamplingParameters()
+        )
+        generate_episode_set(
+            jobs,
+            episodes_file,
+            workers=workers,
+            generator_info={"dataset": DATASET, "split": SPLIT, "seed": split.seed},
+        )
     results, results_files = [], []
     for policy in DEMO_POLICIES:
         echo(f"evaluating {policy} on {episodes_per_scene} episode(s) per scene, all modes")
-        request = EvaluationRequest(policy=policy, policy_args={}, episodes=episodes_file,
-                                    modes=MODES, seed=EVALUATION_SEED, trajectories=True,
-                                    max_episodes_per_scene=episodes_per_scene)
+        request = EvaluationRequest(
+            policy=policy,
+            policy_args={},
+            episodes=episodes_file,
+            modes=MODES,
+            seed=EVALUATION_SEED,
+            trajectories=True,
+            max_episodes_per_scene=episodes_per_scene,
+        )
         results_files.append(out_dir / "results" / f"{policy}.json")
         results.append(evaluate(request, results_files[-1], workers=workers, progress=False))
     markdown = leaderboard_markdown(results)
@@ -100,13 +115,21 @@ def run_demo(*, seed: int = DEFAULT_SEED, episodes_per_scene: int = DEFAULT_EPIS
     episodes, meta = read_episodes(episodes_file)
     context = load_scene_context(meta, episodes[0].scene_id, episodes_path=episodes_file)
     view = episode_view(episodes[0], meta, context)
-    overlays = trajectory_overlays([out_dir / "results" / f"{p}.json" for p in PICTURE_POLICIES],
-                                   view.episode.episode_id, Mode.NCNS.value)
+    overlays = trajectory_overlays(
+        [out_dir / "results" / f"{p}.json" for p in PICTURE_POLICIES],
+        view.episode.episode_id,
+        Mode.NCNS.value,
+    )
     ep_picture = out_dir / "episode.png"
     save_view_picture(view, ep_picture, overlays=overlays)
     echo(f"wrote {ep_picture}")
     site = build_report(results_files, out_dir / "report")
     echo(f"wrote the report: {site.index}")
-    return DemoOutputs(scene_picture=picture, episodes=episodes_file,
-                       results=tuple(results_files), leaderboard=leaderboard,
-                       episode_picture=ep_picture, report=site.index)
+    return DemoOutputs(
+        scene_picture=picture,
+        episodes=episodes_file,
+        results=tuple(results_files),
+        leaderboard=leaderboard,
+        episode_picture=ep_picture,
+        report=site.index,
+    )

@@ -59,19 +59,26 @@ class EvaluationRequest:
 
     def __post_init__(self) -> None:
         timeout = self.step_timeout
-        if timeout is not None and (isinstance(timeout, bool) or not timeout >= 0
-                                    or timeout == float("inf")):
-            raise ValueError(f"step_timeout must be a number of seconds >= 0 (0: no limit), "
-                             f"got {timeout!r}")
+        if timeout is not None and (
+            isinstance(timeout, bool) or not timeout >= 0 or timeout == float("inf")
+        ):
+            raise ValueError(
+                f"step_timeout must be a number of seconds >= 0 (0: no limit), got {timeout!r}"
+            )
 
     def key(self, episodes_sha256: str, policy_sha256: str | None = None) -> str:
-        data = {"policy": self.policy, "args": self.policy_args, "episodes": episodes_sha256,
-                "policy_sha256": policy_sha256,
-                "seed": self.seed, "max_steps": self.max_steps, "version": __version__,
-                "limit": self.max_episodes_per_scene, "trajectories": self.trajectories}
+        data = {
+            "policy": self.policy,
+            "args": self.policy_args,
+            "episodes": episodes_sha256,
+            "policy_sha256": policy_sha256,
+            "seed": self.seed,
+            "max_steps": self.max_steps,
+            "version": __version__,
+            "limit": self.max_episodes_per_scene,
+            "trajectories": self.trajectories,
+        }
         return hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode()).hexdigest()
-
-
 
 
 class _StepTimeout(Exception):
@@ -81,11 +88,11 @@ class _StepTimeout(Exception):
 def plugin_failure(where: str, call: str, err: BaseException, timeout=None) -> PolicyError:
     """The one-line error for a policy call that raised, called sys.exit or timed out."""
     if isinstance(err, _StepTimeout):
-        return PolicyError(f"{where}: {call} did not return within {timeout} s "
-                           "(--step-timeout)")
+        return PolicyError(f"{where}: {call} did not return within {timeout} s (--step-timeout)")
     if isinstance(err, SystemExit):
-        return PolicyError(f"{where}: {call} called sys.exit({err.code!r}); a policy must not "
-                           "end the process")
+        return PolicyError(
+            f"{where}: {call} called sys.exit({err.code!r}); a policy must not end the process"
+        )
     return PolicyError(f"{where}: {call} raised {type(err).__name__}: {err}")
 
 
@@ -120,16 +127,32 @@ def plugin_episode(episode):
     return dataclasses.replace(episode)
 
 
-def run_episode(context, loaded, episode, mode: str, seed: int, *, goal_field=None,
-                step_timeout=None, max_steps: int = MAX_STEPS,
-                keep_trajectory: bool = False, privileged_grid=None) -> dict:
+def run_episode(
+    context,
+    loaded,
+    episode,
+    mode: str,
+    seed: int,
+    *,
+    goal_field=None,
+    step_timeout=None,
+    max_steps: int = MAX_STEPS,
+    keep_trajectory: bool = False,
+    privileged_grid=None,
+) -> dict:
     """One episode of one policy in one mode; returns its results row (and trajectory).
 
     privileged_grid: the ``plugin_grid`` to give a privileged policy (default: a new copy)."""
     from .policies import PrivilegedInfo
 
-    sim = EpisodeSim(context, episode, mode, depth_resolution=loaded.depth_resolution,
-                     max_steps=max_steps, policy_name=loaded.id)
+    sim = EpisodeSim(
+        context,
+        episode,
+        mode,
+        depth_resolution=loaded.depth_resolution,
+        max_steps=max_steps,
+        policy_name=loaded.id,
+    )
     policy = loaded.policy
     where = f"policy {loaded.id!r}, episode {episode.episode_id!r}"
     if loaded.privileged:
@@ -143,13 +166,13 @@ def run_episode(context, loaded, episode, mode: str, seed: int, *, goal_field=No
     done = sim.outcome is not None
     while not done:
         if loaded.privileged:
-            obs["privileged"] = PrivilegedInfo(pose=sim.pose, episode=their_episode,
-                                               grid=privileged_grid)
+            obs["privileged"] = PrivilegedInfo(
+                pose=sim.pose, episode=their_episode, grid=privileged_grid
+            )
         try:
             action = _call_with_timeout(policy.act, obs, step_timeout)
         except (Exception, SystemExit) as err:
-            raise plugin_failure(f"{where}, step {sim.steps}", "act()", err,
-                                 step_timeout) from None
+            raise plugin_failure(f"{where}, step {sim.steps}", "act()", err, step_timeout) from None
         obs, done, _ = sim.step(action)
     return episode_row(context, sim, goal_field, keep_trajectory)
 
@@ -193,9 +216,17 @@ class GoalFields:
         return field
 
 
-def run_episodes_batched(context, loaded, jobs, fields: GoalFields, *, step_timeout=None,
-                         max_steps: int = MAX_STEPS, keep_trajectory: bool = False,
-                         on_row=None) -> list:
+def run_episodes_batched(
+    context,
+    loaded,
+    jobs,
+    fields: GoalFields,
+    *,
+    step_timeout=None,
+    max_steps: int = MAX_STEPS,
+    keep_trajectory: bool = False,
+    on_row=None,
+) -> list:
     """The jobs of one scene run in lockstep for a policy with ``act_batch``: at most
     ``loaded.batch_size`` episodes at once, one ``act_batch`` call per step for all of them
     (sos_bench.batchsim renders and tests visibility in one call each). Episode k starts in a
@@ -226,13 +257,19 @@ def run_episodes_batched(context, loaded, jobs, fields: GoalFields, *, step_time
         starting = []
         while queue and free_slots:
             job, slot = queue.popleft(), free_slots.pop()
-            sim = EpisodeSim(context, job.episode, job.mode,
-                             depth_resolution=loaded.depth_resolution, max_steps=max_steps,
-                             policy_name=loaded.id)
+            sim = EpisodeSim(
+                context,
+                job.episode,
+                job.mode,
+                depth_resolution=loaded.depth_resolution,
+                max_steps=max_steps,
+                policy_name=loaded.id,
+            )
             where = f"policy {loaded.id!r}, episode {job.episode.episode_id!r}"
             try:
-                _call_with_timeout(lambda s, slot=slot: policy.reset(seed=s, slot=slot), job.seed,
-                                   step_timeout)
+                _call_with_timeout(
+                    lambda s, slot=slot: policy.reset(seed=s, slot=slot), job.seed, step_timeout
+                )
             except (Exception, SystemExit) as err:
                 raise plugin_failure(where, "reset()", err, step_timeout) from None
             starting.append((slot, job, sim))
@@ -240,28 +277,41 @@ def run_episodes_batched(context, loaded, jobs, fields: GoalFields, *, step_time
             if sim.done:
                 finish(slot, job, sim)
             else:
-                running.append([slot, job, sim, obs,
-                                plugin_episode(job.episode) if loaded.privileged else None])
+                running.append(
+                    [
+                        slot,
+                        job,
+                        sim,
+                        obs,
+                        plugin_episode(job.episode) if loaded.privileged else None,
+                    ]
+                )
         if not running:
             continue
         observations = []
         for slot, job, sim, obs, their_episode in running:
             if loaded.privileged:
-                obs["privileged"] = PrivilegedInfo(pose=sim.pose, episode=their_episode,
-                                                   grid=privileged_grid)
+                obs["privileged"] = PrivilegedInfo(
+                    pose=sim.pose, episode=their_episode, grid=privileged_grid
+                )
             observations.append(obs)
         slots = [entry[0] for entry in running]
-        where = (f"policy {loaded.id!r}, episodes "
-                 f"{', '.join(repr(e[1].episode.episode_id) for e in running[:3])}"
-                 f"{' ...' if len(running) > 3 else ''}")
+        where = (
+            f"policy {loaded.id!r}, episodes "
+            f"{', '.join(repr(e[1].episode.episode_id) for e in running[:3])}"
+            f"{' ...' if len(running) > 3 else ''}"
+        )
         try:
-            actions = _call_with_timeout(lambda obs, slots=slots: policy.act_batch(obs, slots),
-                                         observations, step_timeout)
+            actions = _call_with_timeout(
+                lambda obs, slots=slots: policy.act_batch(obs, slots), observations, step_timeout
+            )
         except (Exception, SystemExit) as err:
             raise plugin_failure(where, "act_batch()", err, step_timeout) from None
         if len(actions) != len(running):
-            raise PolicyError(f"{where}: act_batch() returned {len(actions)} actions for "
-                              f"{len(running)} observations")
+            raise PolicyError(
+                f"{where}: act_batch() returned {len(actions)} actions for "
+                f"{len(running)} observations"
+            )
         results = step_many([entry[2] for entry in running], actions)
         still = []
         for entry, (obs, finished, _) in zip(running, results):
@@ -281,11 +331,18 @@ def episode_row(context, sim, goal_field, keep_trajectory: bool) -> dict:
     episode = sim.episode
     l = float(episode.inspection_path_length)
     p = float(sim.path_length)
-    row = {"episode_id": episode.episode_id, "scene_id": episode.scene_id,
-           "mode": sim.mode.value, "success": bool(sim.success),
-           "spl": float(spl(np.array([sim.success]), np.array([l]), np.array([p]))[0]),
-           "soft_spl": None, "path_length": p, "steps": int(sim.steps),
-           "collisions": int(sim.collisions), "outcome": sim.outcome.value}
+    row = {
+        "episode_id": episode.episode_id,
+        "scene_id": episode.scene_id,
+        "mode": sim.mode.value,
+        "success": bool(sim.success),
+        "spl": float(spl(np.array([sim.success]), np.array([l]), np.array([p]))[0]),
+        "soft_spl": None,
+        "path_length": p,
+        "steps": int(sim.steps),
+        "collisions": int(sim.collisions),
+        "outcome": sim.outcome.value,
+    }
     if goal_field is not None:
         d0 = _field_at(context.grid, goal_field, episode.start_position[:2])
         d1 = 0.0 if sim.success else _field_at(context.grid, goal_field, sim.pose[:2])
@@ -321,19 +378,24 @@ def check_episodes_on_grid(episodes, grid, where) -> None:
     for episode in episodes:
         start = np.asarray(episode.start_position[:2], dtype=np.float64)
         if not segment_is_free(grid, start, start):
-            raise SchemaError(f"{where}: episode_id {episode.episode_id!r}: start_position "
-                              f"({start[0]:.3f}, {start[1]:.3f}) is not on the navigable grid "
-                              f"of scene {episode.scene_id!r}")
+            raise SchemaError(
+                f"{where}: episode_id {episode.episode_id!r}: start_position "
+                f"({start[0]:.3f}, {start[1]:.3f}) is not on the navigable grid "
+                f"of scene {episode.scene_id!r}"
+            )
         (row,), (col,) = grid.world_to_cell(np.asarray(episode.target_position[:2])[None])
         if not (0 <= row < height and 0 <= col < width):
             x, y = episode.target_position[:2]
-            raise SchemaError(f"{where}: episode_id {episode.episode_id!r}: target_position "
-                              f"({x:.3f}, {y:.3f}) lies outside the grid of scene "
-                              f"{episode.scene_id!r}")
+            raise SchemaError(
+                f"{where}: episode_id {episode.episode_id!r}: target_position "
+                f"({x:.3f}, {y:.3f}) lies outside the grid of scene "
+                f"{episode.scene_id!r}"
+            )
 
 
-def evaluate_scene(request: EvaluationRequest, meta, scene_id: str, items, on_row=None
-                   ) -> list[tuple[int, str, dict]]:
+def evaluate_scene(
+    request: EvaluationRequest, meta, scene_id: str, items, on_row=None
+) -> list[tuple[int, str, dict]]:
     """Evaluate one scene's episodes. items: ``(file index, episode row, policy seed, modes)``
     for every episode with rows to compute (episode rows as ``Episode.to_row`` / the table give
     them). Returns ``(index, mode, results row)`` for each; ``on_row`` gets each as it is done."""
@@ -344,44 +406,69 @@ def evaluate_scene(request: EvaluationRequest, meta, scene_id: str, items, on_ro
 
     if not items:
         return []
-    scene = load_episode_scene(meta, scene_id, scenes_dir=request.scenes_dir,
-                               episodes_path=request.episodes)
+    scene = load_episode_scene(
+        meta, scene_id, scenes_dir=request.scenes_dir, episodes_path=request.episodes
+    )
     cache = request.cache if request.cache is not None else CacheSettings.from_env()
     context = SceneContext.from_scene(scene, meta.spec, cache=cache)
     loaded = load_policy(request.policy, request.policy_args)
-    options = {"step_timeout": request.step_timeout, "max_steps": request.max_steps,
-               "keep_trajectory": request.trajectories}
+    options = {
+        "step_timeout": request.step_timeout,
+        "max_steps": request.max_steps,
+        "keep_trajectory": request.trajectories,
+    }
     episodes = {i: Episode.from_row(row) for i, row, _seed, _modes in items}
     check_episodes_on_grid(episodes.values(), context.grid, request.episodes)
-    jobs = [EpisodeJob(i, episodes[i], mode, seed)
-            for i, row, seed, modes in items for mode in modes]
+    jobs = [
+        EpisodeJob(i, episodes[i], mode, seed) for i, row, seed, modes in items for mode in modes
+    ]
     fields = GoalFields(context, jobs)
     if loaded.batch_size > 1:
         return run_episodes_batched(context, loaded, jobs, fields, on_row=on_row, **options)
     done = []
     privileged_grid = plugin_grid(context) if loaded.privileged else None
     for job in jobs:
-        result = run_episode(context, loaded, job.episode, job.mode, job.seed,
-                             goal_field=fields.take(job), privileged_grid=privileged_grid,
-                             **options)
+        result = run_episode(
+            context,
+            loaded,
+            job.episode,
+            job.mode,
+            job.seed,
+            goal_field=fields.take(job),
+            privileged_grid=privileged_grid,
+            **options,
+        )
         if on_row is not None:
             on_row(job.index, job.mode, result)
         done.append((job.index, job.mode, result))
     return done
 
 
-def _scene_parts(request: EvaluationRequest, meta, scene_id: str, items, run_key: str,
-                 emit: Callable[[str, bytes], None]) -> None:
+def _scene_parts(
+    request: EvaluationRequest,
+    meta,
+    scene_id: str,
+    items,
+    run_key: str,
+    emit: Callable[[str, bytes], None],
+) -> None:
     """One shard of a run: a scene's items; each (mode, episode) row is a part that records the
     run's key."""
+
     def on_row(i, mode, row):
         emit(_part_name(mode, i), json.dumps({"run_key": run_key, "row": row}).encode("utf-8"))
 
     evaluate_scene(request, meta, scene_id, items, on_row=on_row)
 
 
-def evaluate(request: EvaluationRequest, out: Path, *, workers: int | None = None,
-             executor: Executor | None = None, progress: bool = True) -> dict:
+def evaluate(
+    request: EvaluationRequest,
+    out: Path,
+    *,
+    workers: int | None = None,
+    executor: Executor | None = None,
+    progress: bool = True,
+) -> dict:
     """Run the request and write the results JSON to ``out``; returns the results dict.
 
     executor: a ``sos_bench.executors`` executor (default: ``LocalExecutor(workers)``).
@@ -404,7 +491,7 @@ def evaluate(request: EvaluationRequest, out: Path, *, workers: int | None = Non
     for i, ep in enumerate(episodes):
         by_scene.setdefault(ep.scene_id, []).append(i)
     if request.max_episodes_per_scene:
-        by_scene = {s: idx[:request.max_episodes_per_scene] for s, idx in by_scene.items()}
+        by_scene = {s: idx[: request.max_episodes_per_scene] for s, idx in by_scene.items()}
     selected = sorted(i for idx in by_scene.values() for i in idx)
 
     def plan(folder: PartsFolder) -> list[Shard]:
@@ -412,13 +499,18 @@ def evaluate(request: EvaluationRequest, out: Path, *, workers: int | None = Non
         for scene_id, idx in by_scene.items():
             items = []
             for i in idx:
-                modes = tuple(m for m in request.modes
-                              if not folder.part(_part_name(m, i)).exists())
+                modes = tuple(
+                    m for m in request.modes if not folder.part(_part_name(m, i)).exists()
+                )
                 if modes:
                     items.append((i, table_rows[i], seeds[i], modes))
             if items:
-                shards.append(Shard((request, meta, scene_id, items, key),
-                                    parts=sum(len(modes) for *_, modes in items)))
+                shards.append(
+                    Shard(
+                        (request, meta, scene_id, items, key),
+                        parts=sum(len(modes) for *_, modes in items),
+                    )
+                )
         return shards
 
     def merge(folder: PartsFolder) -> dict:
@@ -434,17 +526,34 @@ def evaluate(request: EvaluationRequest, out: Path, *, workers: int | None = Non
                 if traj is not None:
                     trajectories.append((row["episode_id"], mode, traj))
                 rows.append(row)
-        trajectories_file = (write_trajectories(out, trajectories).name if trajectories
-                             else None)
+        trajectories_file = write_trajectories(out, trajectories).name if trajectories else None
         results = build_results(
-            episodes_file=request.episodes, episodes_sha256=sha, episodes_requested=len(episodes),
-            meta=meta, policy=loaded.describe(), privileged=loaded.privileged, seed=request.seed,
-            max_steps=request.max_steps, max_episodes_per_scene=request.max_episodes_per_scene,
-            modes=request.modes, rows=rows, trajectories_file=trajectories_file)
+            episodes_file=request.episodes,
+            episodes_sha256=sha,
+            episodes_requested=len(episodes),
+            meta=meta,
+            policy=loaded.describe(),
+            privileged=loaded.privileged,
+            seed=request.seed,
+            max_steps=request.max_steps,
+            max_episodes_per_scene=request.max_episodes_per_scene,
+            modes=request.modes,
+            rows=rows,
+            trajectories_file=trajectories_file,
+        )
         atomic_write_text(out, results_json(results))
         return results
 
-    return run_resumable(out, key, plan, _scene_parts, merge,
-                         total=len(selected) * len(request.modes), executor=executor,
-                         workers=workers, progress=progress,
-                         description=f"evaluating {request.policy}", unit="episode")
+    return run_resumable(
+        out,
+        key,
+        plan,
+        _scene_parts,
+        merge,
+        total=len(selected) * len(request.modes),
+        executor=executor,
+        workers=workers,
+        progress=progress,
+        description=f"evaluating {request.policy}",
+        unit="episode",
+    )

@@ -43,8 +43,10 @@ T = TypeVar("T")
 
 EXECUTORS = ("local", "ray")
 
-RAY_INSTALL_HINT = ('pip install "sos-bench[ray]" (or pip install "ray[default]") in the '
-                    'environment that runs sos-bench')
+RAY_INSTALL_HINT = (
+    'pip install "sos-bench[ray]" (or pip install "ray[default]") in the '
+    "environment that runs sos-bench"
+)
 
 
 class Executor:
@@ -106,8 +108,12 @@ class LocalExecutor(Executor):
         from concurrent.futures import ProcessPoolExecutor, as_completed
 
         ctx = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=self.pool_size(len(args_list)), mp_context=ctx,
-                                 initializer=die_with_driver, initargs=(os.getpid(),)) as pool:
+        with ProcessPoolExecutor(
+            max_workers=self.pool_size(len(args_list)),
+            mp_context=ctx,
+            initializer=die_with_driver,
+            initargs=(os.getpid(),),
+        ) as pool:
             futures = {pool.submit(fn, *args): index for index, args in enumerate(args_list)}
             try:
                 for future in as_completed(futures):
@@ -158,8 +164,10 @@ def import_ray():
     try:
         import ray
     except ImportError as err:
-        raise SosBenchError(f"--executor ray needs Ray, which is not installed ({err}); install "
-                            f"it with: {RAY_INSTALL_HINT}") from None
+        raise SosBenchError(
+            f"--executor ray needs Ray, which is not installed ({err}); install "
+            f"it with: {RAY_INSTALL_HINT}"
+        ) from None
     return ray
 
 
@@ -178,12 +186,15 @@ class RayExecutor(Executor):
     name = "ray"
     shares_filesystem = False
 
-    def __init__(self, address: str | None = None, num_cpus: int | None = None, *,
-                 log_to_driver: bool = True):
+    def __init__(
+        self, address: str | None = None, num_cpus: int | None = None, *, log_to_driver: bool = True
+    ):
         self._ray = import_ray()
         if address and num_cpus is not None:
-            raise SosBenchError("--workers (Ray's num_cpus) applies to a local Ray runtime only; "
-                                "a cluster (--ray-address) runs as many tasks as it has CPUs")
+            raise SosBenchError(
+                "--workers (Ray's num_cpus) applies to a local Ray runtime only; "
+                "a cluster (--ray-address) runs as many tasks as it has CPUs"
+            )
         self.address = address or None
         self.num_cpus = None if num_cpus is None else int(num_cpus)
         self.log_to_driver = log_to_driver
@@ -265,12 +276,15 @@ def _check_reachable(address: str, timeout: float = 5.0) -> None:
     try:
         socket.create_connection((host, port), timeout=timeout).close()
     except OSError as err:
-        raise SosBenchError(f"cannot reach the Ray cluster at {address} ({err}); is `ray start "
-                            "--head` running there and its port open? (docs/cluster.md)") from None
+        raise SosBenchError(
+            f"cannot reach the Ray cluster at {address} ({err}); is `ray start "
+            "--head` running there and its port open? (docs/cluster.md)"
+        ) from None
 
 
-def make_executor(kind: str = "local", *, workers: int | None = None,
-                  ray_address: str | None = None) -> Executor:
+def make_executor(
+    kind: str = "local", *, workers: int | None = None, ray_address: str | None = None
+) -> Executor:
     """The executor the command-line options name (``--executor``, ``--workers``,
     ``--ray-address``). With Ray, ``workers`` is the local runtime's CPU count."""
     if kind not in EXECUTORS:
@@ -332,7 +346,8 @@ class PartsFolder:
                 raise SosBenchError(
                     f"{self.path} holds the unfinished parts of a different run (other "
                     "arguments, episodes, seed, policy, its code or weights); delete it or "
-                    "choose another --out")
+                    "choose another --out"
+                )
         atomic_write_text(key_file, json.dumps({"key": self.run_key}))
 
     def write(self, name: str, data: bytes) -> None:
@@ -340,9 +355,11 @@ class PartsFolder:
 
     def foreign_part(self, name: str) -> SosBenchError:
         """The error for a part written by another run (its key is not this run's)."""
-        return SosBenchError(f"{self.part(name)} was written by a different run (its key is "
-                             "not this run's); another run used the same --out? Delete "
-                             f"{self.path} and run again")
+        return SosBenchError(
+            f"{self.part(name)} was written by a different run (its key is "
+            "not this run's); another run used the same --out? Delete "
+            f"{self.path} and run again"
+        )
 
     def remove(self) -> None:
         shutil.rmtree(self.path, ignore_errors=True)
@@ -376,11 +393,21 @@ def _shard_by_value(compute: Callable, args: tuple) -> list[tuple[str, bytes]]:
     return parts
 
 
-def run_resumable(out: Path, run_key: str, plan: Callable[[PartsFolder], Sequence[Shard]],
-                  compute: Callable, merge: Callable[[PartsFolder], T], *,
-                  total: int, executor: Executor | None = None, workers: int | None = None,
-                  progress: bool = True, description: str = "", unit: str = "part",
-                  folder_output: bool = False) -> T:
+def run_resumable(
+    out: Path,
+    run_key: str,
+    plan: Callable[[PartsFolder], Sequence[Shard]],
+    compute: Callable,
+    merge: Callable[[PartsFolder], T],
+    *,
+    total: int,
+    executor: Executor | None = None,
+    workers: int | None = None,
+    progress: bool = True,
+    description: str = "",
+    unit: str = "part",
+    folder_output: bool = False,
+) -> T:
     """Run sharded work into ``out``, resumably; returns what ``merge`` returns.
 
     The run holds ``<out>.lock`` (``RunLock``) throughout, and keeps its finished parts in
@@ -403,16 +430,23 @@ def run_resumable(out: Path, run_key: str, plan: Callable[[PartsFolder], Sequenc
     with RunLock(out):
         folder.open()
         shards = list(plan(folder))
-        bar = tqdm(total=total, initial=total - sum(s.parts for s in shards), unit=unit,
-                   desc=description, disable=not progress)
+        bar = tqdm(
+            total=total,
+            initial=total - sum(s.parts for s in shards),
+            unit=unit,
+            desc=description,
+            disable=not progress,
+        )
         try:
             if executor.shares_filesystem:
                 for _, count in executor.map_unordered(
-                        _shard_to_parts, [(compute, s.args, folder) for s in shards]):
+                    _shard_to_parts, [(compute, s.args, folder) for s in shards]
+                ):
                     bar.update(count)
             else:
                 for _, parts in executor.map_unordered(
-                        _shard_by_value, [(compute, s.args) for s in shards]):
+                    _shard_by_value, [(compute, s.args) for s in shards]
+                ):
                     for name, data in parts:
                         folder.write(name, data)
                     bar.update(len(parts))
@@ -469,9 +503,11 @@ class RunLock:
                 holder = self._read_holder(fd)
                 os.close(fd)
                 who = holder.describe() if holder else "another process"
-                raise RunLockedError(f"{self.out} is being written by another "
-                                     f"run ({who}); wait for it, or stop it, or choose another "
-                                     f"output (lock: {self.path})") from None
+                raise RunLockedError(
+                    f"{self.out} is being written by another "
+                    f"run ({who}); wait for it, or stop it, or choose another "
+                    f"output (lock: {self.path})"
+                ) from None
             except OSError:
                 os.close(fd)
                 raise
@@ -482,8 +518,11 @@ class RunLock:
             if same:  # else the holder removed the file between our open and flock: retry
                 break
             os.close(fd)
-        holder = LockHolder(os.getpid(), socket.gethostname(),
-                            datetime.now(timezone.utc).isoformat(timespec="seconds"))
+        holder = LockHolder(
+            os.getpid(),
+            socket.gethostname(),
+            datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        )
         os.ftruncate(fd, 0)
         os.pwrite(fd, json.dumps(dataclasses.asdict(holder)).encode(), 0)
         self._fd = fd

@@ -38,13 +38,14 @@ class Grid:
         for name in ("free", "occupied", "floor"):
             array = np.array(getattr(self, name), dtype=bool)
             if array.ndim != 2:
-                raise ValueError(f"grid.{name} must be a 2D boolean array, got shape "
-                                 f"{array.shape}")
+                raise ValueError(f"grid.{name} must be a 2D boolean array, got shape {array.shape}")
             array.setflags(write=False)
             object.__setattr__(self, name, array)
         if self.occupied.shape != self.free.shape or self.floor.shape != self.free.shape:
-            raise ValueError(f"grid arrays differ in shape: free {self.free.shape}, occupied "
-                             f"{self.occupied.shape}, floor {self.floor.shape}")
+            raise ValueError(
+                f"grid arrays differ in shape: free {self.free.shape}, occupied "
+                f"{self.occupied.shape}, floor {self.floor.shape}"
+            )
         origin = np.array(self.origin, dtype=np.float64).reshape(2)
         origin.setflags(write=False)
         object.__setattr__(self, "origin", origin)
@@ -53,8 +54,10 @@ class Grid:
 
     def __reduce__(self):
         # rebuilt through __init__ (read-only copies; derived arrays recomputed when asked)
-        return (Grid, (self.free, self.occupied, self.floor, self.resolution, self.origin,
-                       self.floor_height))
+        return (
+            Grid,
+            (self.free, self.occupied, self.floor, self.resolution, self.origin, self.floor_height),
+        )
 
     @functools.cached_property
     def islands(self) -> np.ndarray:
@@ -84,8 +87,8 @@ class Grid:
         ll, lr, ul, ur = b[:-1, :-1], b[:-1, 1:], b[1:, :-1], b[1:, 1:]
         count = ll.astype(np.int8) + lr + ul + ur
         rr, cc = np.nonzero(count == 1)
-        sx = np.where(ll[rr, cc] | ul[rr, cc], 1.0, -1.0)   # blocked on the left -> go right
-        sy = np.where(ll[rr, cc] | lr[rr, cc], 1.0, -1.0)   # blocked below -> go up
+        sx = np.where(ll[rr, cc] | ul[rr, cc], 1.0, -1.0)  # blocked on the left -> go right
+        sy = np.where(ll[rr, cc] | lr[rr, cc], 1.0, -1.0)  # blocked below -> go up
         for array in (rr, cc, sx, sy):
             array.setflags(write=False)
         return rr, cc, sx, sy
@@ -140,9 +143,13 @@ class Grid:
         import io
 
         buf = io.BytesIO()
-        np.savez_compressed(buf, free=self.free.astype(bool), occupied=self.occupied.astype(bool),
-                            resolution=np.float64(self.resolution),
-                            origin=np.asarray(self.origin, dtype=np.float64))
+        np.savez_compressed(
+            buf,
+            free=self.free.astype(bool),
+            occupied=self.occupied.astype(bool),
+            resolution=np.float64(self.resolution),
+            origin=np.asarray(self.origin, dtype=np.float64),
+        )
         atomic_write_bytes(path, buf.getvalue())
 
 
@@ -178,8 +185,8 @@ def max_grid_cells() -> int:
 
 _MARGIN_CELLS = 2
 _NORMAL_OFFSET = 1e-5  # m: vertical faces are rasterised this far inside their solid
-_BISECT_EDGE = 0.25    # m: projected triangles are split until no edge is longer
-_SAT_EPS = 1e-9        # m: strict overlap (touching a cell's border is not overlapping it)
+_BISECT_EDGE = 0.25  # m: projected triangles are split until no edge is longer
+_SAT_EPS = 1e-9  # m: strict overlap (touching a cell's border is not overlapping it)
 
 
 def compute_grid(scene, spec=None) -> Grid:
@@ -211,27 +218,38 @@ def compute_grid(scene, spec=None) -> Grid:
         from .errors import SceneError
 
         extent = hi - lo
-        raise SceneError(scene.source, f"its grid would have {height} x {width} = "
-                         f"{width * height:,} cells ({extent[0]:.0f} m x {extent[1]:.0f} m at "
-                         f"{res} m), more than the limit of {limit:,}; check the scene's units "
-                         "(a map's resolution is in m per pixel), or raise the limit with "
-                         f"--max-cells N (or ${MAX_CELLS_ENV})")
+        raise SceneError(
+            scene.source,
+            f"its grid would have {height} x {width} = "
+            f"{width * height:,} cells ({extent[0]:.0f} m x {extent[1]:.0f} m at "
+            f"{res} m), more than the limit of {limit:,}; check the scene's units "
+            "(a map's resolution is in m per pixel), or raise the limit with "
+            f"--max-cells N (or ${MAX_CELLS_ENV})",
+        )
 
-    occupied = _rasterise_slab(scene.triangles, floor_z + spec.max_climb,
-                               floor_z + spec.agent_height, origin, res, (height, width))
+    occupied = _rasterise_slab(
+        scene.triangles,
+        floor_z + spec.max_climb,
+        floor_z + spec.agent_height,
+        origin,
+        res,
+        (height, width),
+    )
 
     caster = RayCaster.from_scene(scene)
     rows, cols = np.mgrid[0:height, 0:width]
-    xy = np.stack([origin[0] + (cols.ravel() + 0.5) * res,
-                   origin[1] + (rows.ravel() + 0.5) * res], axis=1)
+    xy = np.stack(
+        [origin[0] + (cols.ravel() + 0.5) * res, origin[1] + (rows.ravel() + 0.5) * res], axis=1
+    )
     start = np.column_stack([xy, np.full(len(xy), floor_z + spec.max_climb)])
 
     t_up, n_up = caster.first_hit(start, np.tile([0.0, 0.0, 1.0], (len(xy), 1)))
     inside = np.isfinite(t_up) & (n_up[:, 2] > 0)
     occupied |= inside.reshape(height, width)
 
-    t_dn, n_dn = caster.first_hit(start, np.tile([0.0, 0.0, -1.0], (len(xy), 1)),
-                                  tfar=2.0 * spec.max_climb)
+    t_dn, n_dn = caster.first_hit(
+        start, np.tile([0.0, 0.0, -1.0], (len(xy), 1)), tfar=2.0 * spec.max_climb
+    )
     cos_slope = np.cos(np.radians(spec.max_slope_deg))
     n_len = np.linalg.norm(n_dn, axis=1)
     up_facing = n_dn[:, 2] >= cos_slope * np.maximum(n_len, 1e-30)
@@ -240,8 +258,14 @@ def compute_grid(scene, spec=None) -> Grid:
     blocked = occupied | ~floor
     clearance = ndimage.distance_transform_edt(~blocked) * res
     free = ~blocked & (clearance > spec.agent_radius + 1e-9)
-    return Grid(free=free, occupied=occupied, floor=floor, resolution=res,
-                origin=origin.astype(np.float64), floor_height=floor_z)
+    return Grid(
+        free=free,
+        occupied=occupied,
+        floor=floor,
+        resolution=res,
+        origin=origin.astype(np.float64),
+        floor_height=floor_z,
+    )
 
 
 def label_islands(free: np.ndarray) -> np.ndarray:
@@ -252,8 +276,9 @@ def label_islands(free: np.ndarray) -> np.ndarray:
     if count == 0:
         return labels.astype(np.int32)
     sizes = np.bincount(labels.ravel(), minlength=count + 1)[1:]
-    first = ndimage.minimum(np.arange(labels.size).reshape(labels.shape), labels,
-                            index=np.arange(1, count + 1))
+    first = ndimage.minimum(
+        np.arange(labels.size).reshape(labels.shape), labels, index=np.arange(1, count + 1)
+    )
     order = np.lexsort((np.asarray(first), -sizes))  # by size desc, then first cell
     remap = np.zeros(count + 1, dtype=np.int32)
     remap[order + 1] = np.arange(1, count + 1, dtype=np.int32)
@@ -300,8 +325,14 @@ def _clip_below(tris: np.ndarray, keep: np.ndarray, z: float, keep_above: bool):
     return np.concatenate(out_tris), np.concatenate(out_parent)
 
 
-def _rasterise_slab(tris3: np.ndarray, z_lo: float, z_hi: float, origin: np.ndarray,
-                    res: float, shape: tuple[int, int]) -> np.ndarray:
+def _rasterise_slab(
+    tris3: np.ndarray,
+    z_lo: float,
+    z_hi: float,
+    origin: np.ndarray,
+    res: float,
+    shape: tuple[int, int],
+) -> np.ndarray:
     """bool [H, W]: cells overlapped (positive area) by the parts of triangles in [z_lo, z_hi]."""
     height, width = shape
     grid = np.zeros(shape, dtype=bool)
@@ -327,7 +358,7 @@ def _rasterise_slab(tris3: np.ndarray, z_lo: float, z_hi: float, origin: np.ndar
     offs_r, offs_c = offs_r.ravel(), offs_c.ravel()
     eps = _SAT_EPS / res
     for start in range(0, len(rel), 20000):
-        t = rel[start:start + 20000]
+        t = rel[start : start + 20000]
         r0 = np.floor(t[:, :, 1].min(axis=1)).astype(np.int64)
         c0 = np.floor(t[:, :, 0].min(axis=1)).astype(np.int64)
         rows = r0[:, None] + offs_r[None, :]
@@ -342,9 +373,14 @@ def _bisect_until(tri2: np.ndarray, max_edge: float) -> np.ndarray:
     """Split 2D triangles [M, 3, 2] at the midpoint of their longest edge until all edges <= max_edge."""
     done = []
     while len(tri2):
-        e = np.stack([np.linalg.norm(tri2[:, 1] - tri2[:, 0], axis=1),
-                      np.linalg.norm(tri2[:, 2] - tri2[:, 1], axis=1),
-                      np.linalg.norm(tri2[:, 0] - tri2[:, 2], axis=1)], axis=1)
+        e = np.stack(
+            [
+                np.linalg.norm(tri2[:, 1] - tri2[:, 0], axis=1),
+                np.linalg.norm(tri2[:, 2] - tri2[:, 1], axis=1),
+                np.linalg.norm(tri2[:, 0] - tri2[:, 2], axis=1),
+            ],
+            axis=1,
+        )
         longest = e.max(axis=1)
         small = longest <= max_edge
         done.append(tri2[small])
@@ -360,8 +396,9 @@ def _bisect_until(tri2: np.ndarray, max_edge: float) -> np.ndarray:
     return np.concatenate(done) if done else tri2
 
 
-def _triangles_overlap_cells(t: np.ndarray, rows: np.ndarray, cols: np.ndarray,
-                             eps: float) -> np.ndarray:
+def _triangles_overlap_cells(
+    t: np.ndarray, rows: np.ndarray, cols: np.ndarray, eps: float
+) -> np.ndarray:
     """Separating-axis test of triangles t [M, 3, 2] (cell units) against unit cells [M, K].
 
     True where the overlap is strictly positive (more than eps in every axis).
@@ -393,8 +430,14 @@ def crop_grid(grid: Grid, rows: slice, cols: slice) -> tuple[Grid, tuple[int, in
     c0, _, _ = cols.indices(grid.shape[1])
     free = grid.free[rows, cols]
     origin = grid.origin + np.array([c0, r0]) * grid.resolution
-    sub = Grid(free=free, occupied=grid.occupied[rows, cols], floor=grid.floor[rows, cols],
-               resolution=grid.resolution, origin=origin, floor_height=grid.floor_height)
+    sub = Grid(
+        free=free,
+        occupied=grid.occupied[rows, cols],
+        floor=grid.floor[rows, cols],
+        resolution=grid.resolution,
+        origin=origin,
+        floor_height=grid.floor_height,
+    )
     return sub, (r0, c0)
 
 
@@ -403,5 +446,6 @@ def window_around(grid: Grid, xy, half_size: float) -> tuple[Grid, tuple[int, in
     (r,), (c,) = grid.world_to_cell(np.asarray(xy, dtype=np.float64).reshape(1, 2))
     k = int(np.ceil(half_size / grid.resolution)) + 1
     h, w = grid.shape
-    return crop_grid(grid, slice(max(0, r - k), min(h, r + k + 1)),
-                     slice(max(0, c - k), min(w, c + k + 1)))
+    return crop_grid(
+        grid, slice(max(0, r - k), min(h, r + k + 1)), slice(max(0, c - k), min(w, c + k + 1))
+    )

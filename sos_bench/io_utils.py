@@ -40,8 +40,10 @@ def check_output_path(path, *, folder: bool = False) -> None:
     if not parent.is_dir():
         raise OutputError(f"{path}: {parent} is a file, not a folder")
     if not os.access(parent, os.W_OK | os.X_OK):
-        raise OutputError(f"{path}: the folder {parent} is not writable (read-only or not "
-                          "yours); choose another output")
+        raise OutputError(
+            f"{path}: the folder {parent} is not writable (read-only or not "
+            "yours); choose another output"
+        )
 
 
 @contextmanager

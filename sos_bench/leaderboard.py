@@ -27,14 +27,34 @@ from typing import Mapping
 
 from .io_utils import atomic_write_text
 from .metrics import LEADERBOARD_METRICS, METRIC_BY_KEY, Metric
-from .results import (ResultsError, load_results, load_verified_results, method_name,
-                      validate_results)
+from .results import (
+    ResultsError,
+    load_results,
+    load_verified_results,
+    method_name,
+    validate_results,
+)
 from .modes import Mode
 
-__all__ = ["MODES", "ResultsError", "Column", "Cell", "TableRow", "LeaderboardTable",
-           "leaderboard_table", "leaderboard_markdown", "block_cell", "display_names",
-           "format_value", "load_results", "leaderboard_of_files", "check_leaderboard", "write_leaderboard", "FOOTNOTE",
-           "PRIVILEGED_TITLE"]
+__all__ = [
+    "MODES",
+    "ResultsError",
+    "Column",
+    "Cell",
+    "TableRow",
+    "LeaderboardTable",
+    "leaderboard_table",
+    "leaderboard_markdown",
+    "block_cell",
+    "display_names",
+    "format_value",
+    "load_results",
+    "leaderboard_of_files",
+    "check_leaderboard",
+    "write_leaderboard",
+    "FOOTNOTE",
+    "PRIVILEGED_TITLE",
+]
 
 #: (results key, column label) of the three evaluation modes, in table order.
 MODES = tuple((mode.value, mode.label) for mode in Mode)
@@ -144,8 +164,11 @@ def _make_cell(stat, metric: Metric, bold: bool) -> Cell:
         return Cell(None, None, None, None, None, False)
     mean, low, high = stat
     value = _fmt(metric, mean) + (" %" if metric.percent else "")
-    ci = (f"[{_fmt(metric, low)}, {_fmt(metric, high)}]"
-          if low is not None and high is not None else None)
+    ci = (
+        f"[{_fmt(metric, low)}, {_fmt(metric, high)}]"
+        if low is not None and high is not None
+        else None
+    )
     return Cell(mean, low, high, value, ci, bold)
 
 
@@ -156,11 +179,15 @@ def _escape(text: str) -> str:
 def display_names(results: list[dict]) -> list[str]:
     """Method names; results sharing a name get whichever of policy id, args and seed differ
     among them appended, e.g. ``Random (seed 1)``."""
+
     def parts(r):
         pol = r["policy"]
         args = pol.get("args")
-        args = (", ".join(f"{k}={json.dumps(v, sort_keys=True)}" for k, v in sorted(args.items()))
-                if isinstance(args, dict) else json.dumps(args, sort_keys=True))
+        args = (
+            ", ".join(f"{k}={json.dumps(v, sort_keys=True)}" for k, v in sorted(args.items()))
+            if isinstance(args, dict)
+            else json.dumps(args, sort_keys=True)
+        )
         return {"id": str(pol.get("id")), "args": args, "seed": f"seed {r.get('seed')}"}
 
     base = [method_name(r) for r in results]
@@ -169,8 +196,11 @@ def display_names(results: list[dict]) -> list[str]:
         group = [parts(o) for o, ob in zip(results, base) if ob == b]
         if len(group) > 1:
             mine = parts(r)
-            extra = [mine[k] for k in ("id", "args", "seed")
-                     if len({g[k] for g in group}) > 1 and mine[k]]
+            extra = [
+                mine[k]
+                for k in ("id", "args", "seed")
+                if len({g[k] for g in group}) > 1 and mine[k]
+            ]
             if extra:
                 b = f"{b} ({'; '.join(extra)})"
         names.append(b)
@@ -185,8 +215,11 @@ def _rows(named: list[tuple[str, dict]], columns: tuple, *, bold_best: bool) -> 
     best = {}
     if bold_best:
         for col in columns:
-            vals = [_rounded(col.metric, s[0]) for _n, r in named
-                    if (s := _stat(r, col.mode, col.metric)) is not None]
+            vals = [
+                _rounded(col.metric, s[0])
+                for _n, r in named
+                if (s := _stat(r, col.mode, col.metric)) is not None
+            ]
             best_of = max if col.metric.higher_is_better else min
             best[col] = best_of(vals) if vals else None
     rows = []
@@ -194,8 +227,11 @@ def _rows(named: list[tuple[str, dict]], columns: tuple, *, bold_best: bool) -> 
         cells = []
         for col in columns:
             s = _stat(r, col.mode, col.metric)
-            b = (s is not None and best.get(col) is not None
-                 and _rounded(col.metric, s[0]) == best[col])
+            b = (
+                s is not None
+                and best.get(col) is not None
+                and _rounded(col.metric, s[0]) == best[col]
+            )
             cells.append(_make_cell(s, col.metric, b))
         rows.append(TableRow(name, r, tuple(cells)))
     return tuple(rows)
@@ -206,8 +242,7 @@ def _table(rows: tuple, columns: tuple) -> list[str]:
     rule = "|:---|" + "---:|" * len(columns)
     lines = [header, rule]
     for row in rows:
-        lines.append(f"| {_escape(row.name)} | " + " | ".join(c.markdown for c in row.cells)
-                     + " |")
+        lines.append(f"| {_escape(row.name)} | " + " | ".join(c.markdown for c in row.cells) + " |")
     return lines
 
 
@@ -217,8 +252,12 @@ def _sort_key(item):
     s = _stat(r, mode, metric)
     value = s[0] if s is not None else 0.0
     # last key: the modes themselves, so that even identical names sort deterministically
-    return (s is None, -value if metric.higher_is_better else value, name,
-            json.dumps(r["modes"], sort_keys=True, default=str))
+    return (
+        s is None,
+        -value if metric.higher_is_better else value,
+        name,
+        json.dumps(r["modes"], sort_keys=True, default=str),
+    )
 
 
 def _header(results: list[dict]) -> str:
@@ -230,27 +269,33 @@ def _header(results: list[dict]) -> str:
             key = (ds.get("name"), ds.get("split"))
             datasets.setdefault(key, []).append(n)
     if len(datasets) > 1:
-        raise ResultsError("results name different datasets for the same episodes: "
-                           + "; ".join(f"{k[0]}/{k[1]}: {', '.join(v)}"
-                                       for k, v in sorted(datasets.items(), key=str)))
+        raise ResultsError(
+            "results name different datasets for the same episodes: "
+            + "; ".join(
+                f"{k[0]}/{k[1]}: {', '.join(v)}" for k, v in sorted(datasets.items(), key=str)
+            )
+        )
     counts = {}
     for r, n in zip(results, names):
         counts.setdefault(r["episodes_evaluated"], []).append(n)
     if len(counts) > 1:
-        raise ResultsError("results evaluated different numbers of episodes (partial runs cannot "
-                           "share a table): "
-                           + "; ".join(f"{k}: {', '.join(v)}"
-                                       for k, v in sorted(counts.items(), key=str)))
+        raise ResultsError(
+            "results evaluated different numbers of episodes (partial runs cannot "
+            "share a table): "
+            + "; ".join(f"{k}: {', '.join(v)}" for k, v in sorted(counts.items(), key=str))
+        )
     if datasets:
-        (dname, split), = datasets
+        ((dname, split),) = datasets
         what = f"dataset **{dname}**" + (f", split **{split}**" if split else "")
     else:
         what = "a plain episode file (no named dataset)"
     versions = sorted({str(r["sos_bench_version"]) for r in results})
     count = next(iter(counts))
     sha = results[0]["episodes_sha256"][:SHA_PREFIX]
-    return (f"Episodes: {what}; {count} episodes; sos-bench {', '.join(versions)}; "
-            f"episodes sha256 `{sha}`.")
+    return (
+        f"Episodes: {what}; {count} episodes; sos-bench {', '.join(versions)}; "
+        f"episodes sha256 `{sha}`."
+    )
 
 
 def _footnote() -> str:
@@ -278,27 +323,34 @@ def _setting(result: dict, name: str):
 
 
 def _settings_key(result: dict) -> str:
-    return json.dumps({"episodes_sha256": result["episodes_sha256"],
-                       "episodes_evaluated": result["episodes_evaluated"],
-                       **{name: _setting(result, name) for name in SETTINGS}},
-                      sort_keys=True, default=str)
+    return json.dumps(
+        {
+            "episodes_sha256": result["episodes_sha256"],
+            "episodes_evaluated": result["episodes_evaluated"],
+            **{name: _setting(result, name) for name in SETTINGS},
+        },
+        sort_keys=True,
+        default=str,
+    )
 
 
 def _check_settings(results: list[dict]) -> None:
     for name in SETTINGS:
         values: dict = {}
         for r in results:
-            values.setdefault(json.dumps(_setting(r, name), sort_keys=True, default=str),
-                              []).append(method_name(r))
+            values.setdefault(
+                json.dumps(_setting(r, name), sort_keys=True, default=str), []
+            ).append(method_name(r))
         if len(values) > 1:
-            raise ResultsError(f"results differ in {name} (rows of other settings cannot share "
-                               "a table): " + "; ".join(f"{k[:60]}: {', '.join(v)}"
-                                                        for k, v in sorted(values.items()))
-                               + "; use --separate-tables for one table per setting")
+            raise ResultsError(
+                f"results differ in {name} (rows of other settings cannot share "
+                "a table): "
+                + "; ".join(f"{k[:60]}: {', '.join(v)}" for k, v in sorted(values.items()))
+                + "; use --separate-tables for one table per setting"
+            )
 
 
-def leaderboard_table(results: list[dict], *, modes=MODES,
-                      metrics=None) -> LeaderboardTable:
+def leaderboard_table(results: list[dict], *, modes=MODES, metrics=None) -> LeaderboardTable:
     """The leaderboard of ``results`` (parsed results files) as cells, with the columns of
     ``metrics`` (default: ``LEADERBOARD_METRICS``, read at call time) in each of ``modes``
     ((key, label) pairs); the markdown table is the default.
@@ -318,19 +370,23 @@ def leaderboard_table(results: list[dict], *, modes=MODES,
     for r in results:
         shas.setdefault(r["episodes_sha256"], []).append(method_name(r))
     if len(shas) > 1:
-        raise ResultsError("results disagree on episodes_sha256 (different episode sets cannot "
-                           "share a table): "
-                           + "; ".join(f"{sha[:SHA_PREFIX]}: {', '.join(names)}"
-                                       for sha, names in sorted(shas.items())))
+        raise ResultsError(
+            "results disagree on episodes_sha256 (different episode sets cannot "
+            "share a table): "
+            + "; ".join(
+                f"{sha[:SHA_PREFIX]}: {', '.join(names)}" for sha, names in sorted(shas.items())
+            )
+        )
     header = _header(results)
     _check_settings(results)
     named = sorted(zip(display_names(results), results), key=_sort_key)
     columns = _columns(modes, LEADERBOARD_METRICS if metrics is None else metrics)
     return LeaderboardTable(
-        header=header, columns=columns,
+        header=header,
+        columns=columns,
         plain=_rows([(n, r) for n, r in named if not r["privileged"]], columns, bold_best=True),
-        privileged=_rows([(n, r) for n, r in named if r["privileged"]], columns,
-                         bold_best=False))
+        privileged=_rows([(n, r) for n, r in named if r["privileged"]], columns, bold_best=False),
+    )
 
 
 def leaderboard_markdown(results: list[dict], *, separate_tables: bool = False) -> str:
@@ -351,10 +407,18 @@ def leaderboard_markdown(results: list[dict], *, separate_tables: bool = False) 
         for k, key in enumerate(sorted(groups), 1):
             settings = json.loads(key)
             spec = settings["spec"]
-            spec_text = (", ".join(f"{n} {v}" for n, v in sorted(spec.items()))
-                         if isinstance(spec, dict) else str(spec))
-            lines += [f"## Settings {k}: max_steps {settings['max_steps']}; results schema "
-                      f"{settings['results_schema_version']}", "", f"Spec: {spec_text}.", ""]
+            spec_text = (
+                ", ".join(f"{n} {v}" for n, v in sorted(spec.items()))
+                if isinstance(spec, dict)
+                else str(spec)
+            )
+            lines += [
+                f"## Settings {k}: max_steps {settings['max_steps']}; results schema "
+                f"{settings['results_schema_version']}",
+                "",
+                f"Spec: {spec_text}.",
+                "",
+            ]
             lines += _markdown_body(leaderboard_table(groups[key]))
     else:
         lines += _markdown_body(leaderboard_table(results))
@@ -379,8 +443,9 @@ def _markdown_body(table: LeaderboardTable) -> list[str]:
 def leaderboard_of_files(results_paths, *, separate_tables: bool = False) -> str:
     """The leaderboard of results files, every number recomputed from their per-episode rows
     (``results.load_verified_results``: a file whose stored numbers differ is refused)."""
-    return leaderboard_markdown(load_verified_results(results_paths),
-                                separate_tables=separate_tables)
+    return leaderboard_markdown(
+        load_verified_results(results_paths), separate_tables=separate_tables
+    )
 
 
 def write_leaderboard(markdown_path, results_paths, *, separate_tables: bool = False) -> str:

@@ -256,8 +256,12 @@ def _row_problem(row: Mapping[str, Any], max_steps: Any) -> str | None:
 
     def number(field, lo=0.0, hi=math.inf):
         x = row[field]
-        if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x) \
-                or not lo <= x <= hi:
+        if (
+            isinstance(x, bool)
+            or not isinstance(x, (int, float))
+            or not math.isfinite(x)
+            or not lo <= x <= hi
+        ):
             return f"{field} is {x!r}, expected a finite number in [{lo}, {hi}]"
         return None
 
@@ -315,16 +319,18 @@ def recomputed_results(result: Mapping[str, Any], where: str) -> dict:
     """
     rows = result.get("episodes")
     if not rows:
-        raise ResultsError(f"{where}: has no per-episode rows (episodes); its numbers cannot be "
-                           "checked; evaluate again")
+        raise ResultsError(
+            f"{where}: has no per-episode rows (episodes); its numbers cannot be "
+            "checked; evaluate again"
+        )
     modes = list(result["modes"])
     seen: dict[str, list] = {m: [] for m in modes}
     for i, row in enumerate(rows):
-        label = f"{where}: episodes[{i}] (episode {row.get('episode_id')!r}, mode " \
-                f"{row.get('mode')!r})"
+        label = (
+            f"{where}: episodes[{i}] (episode {row.get('episode_id')!r}, mode {row.get('mode')!r})"
+        )
         if row["mode"] not in seen:
-            raise ResultsError(f"{label}: mode is not one of the file's modes "
-                               f"({', '.join(modes)})")
+            raise ResultsError(f"{label}: mode is not one of the file's modes ({', '.join(modes)})")
         problem = _row_problem(row, result.get("max_steps"))
         if problem:
             raise ResultsError(f"{label}: {problem}")
@@ -336,8 +342,9 @@ def recomputed_results(result: Mapping[str, Any], where: str) -> dict:
             raise ResultsError(f"{where}: episode {dup!r} appears twice in mode {m}")
         if set(ids[m]) != set(ids[modes[0]]):
             odd = min(set(ids[m]) ^ set(ids[modes[0]]))
-            raise ResultsError(f"{where}: modes {modes[0]} and {m} differ in their episodes "
-                               f"(e.g. {odd!r})")
+            raise ResultsError(
+                f"{where}: modes {modes[0]} and {m} differ in their episodes (e.g. {odd!r})"
+            )
     seed = result.get("seed", 0)
     out = dict(result)
     try:
@@ -358,9 +365,11 @@ def verify_results(result: Mapping[str, Any], where: str) -> dict:
             continue
         diff = _first_difference(result.get(field), computed[field], field)
         if diff:
-            raise ResultsError(f"{where}: {diff} is {_lookup(result, diff)!r} but its "
-                               f"per-episode rows give {_lookup(computed, diff)!r}; the file "
-                               "was edited or is damaged: evaluate again")
+            raise ResultsError(
+                f"{where}: {diff} is {_lookup(result, diff)!r} but its "
+                f"per-episode rows give {_lookup(computed, diff)!r}; the file "
+                "was edited or is damaged: evaluate again"
+            )
     return computed
 
 

@@ -35,8 +35,18 @@ def main():
     """
 
 
-for _command in (scenes.scenes, episodes.generate, episodes.stats, episodes.show,
-                 evaluation.evaluate, evaluation.leaderboard, learn.train_command,
-                 interop.export_command, interop.import_command, report.report, cache.cache,
-                 demo.demo):
+for _command in (
+    scenes.scenes,
+    episodes.generate,
+    episodes.stats,
+    episodes.show,
+    evaluation.evaluate,
+    evaluation.leaderboard,
+    learn.train_command,
+    interop.export_command,
+    interop.import_command,
+    report.report,
+    cache.cache,
+    demo.demo,
+):
     main.add_command(_command)

@@ -25,9 +25,11 @@ def cache_info(as_json):
     if as_json:
         click.echo(json.dumps(summary, indent=2))
         return
-    click.echo(f"path: {summary['path']}\nentries: {summary['entries']}\n"
-               f"size: {summary['bytes'] / 1e6:.1f} MB"
-               + ("" if summary["enabled"] else "\n(disabled by SOS_BENCH_NO_CACHE)"))
+    click.echo(
+        f"path: {summary['path']}\nentries: {summary['entries']}\n"
+        f"size: {summary['bytes'] / 1e6:.1f} MB"
+        + ("" if summary["enabled"] else "\n(disabled by SOS_BENCH_NO_CACHE)")
+    )
 
 
 @cache.command("clear")
@@ -37,5 +39,7 @@ def cache_clear():
     from ..cache import clear_cache
 
     removed = clear_cache()
-    click.echo(f"removed {removed['entries']} entries ({removed['bytes'] / 1e6:.1f} MB) from "
-               f"{removed['path']}")
+    click.echo(
+        f"removed {removed['entries']} entries ({removed['bytes'] / 1e6:.1f} MB) from "
+        f"{removed['path']}"
+    )

@@ -12,43 +12,107 @@ from .common import episodes_path, executor_options, friendly_errors
 
 
 @click.command("evaluate")
-@click.option("--policy", required=True, metavar="P",
-              help="module.path:ClassName, path/to/file.py:ClassName, or an alias: random, "
-                   "obstacle-avoider, oracle-inspection, oracle-navigation.")
-@click.option("--policy-arg", "policy_args", multiple=True, metavar="KEY=VALUE",
-              help="Constructor argument (repeatable); VALUE is parsed as JSON when it can be.")
-@click.option("--episodes", type=click.Path(), default=None,
-              help="An episode file (Parquet, schema v1) or an episode folder (one file per "
-                   "scene, as generate writes for an --out without .parquet).")
+@click.option(
+    "--policy",
+    required=True,
+    metavar="P",
+    help="module.path:ClassName, path/to/file.py:ClassName, or an alias: random, "
+    "obstacle-avoider, oracle-inspection, oracle-navigation.",
+)
+@click.option(
+    "--policy-arg",
+    "policy_args",
+    multiple=True,
+    metavar="KEY=VALUE",
+    help="Constructor argument (repeatable); VALUE is parsed as JSON when it can be.",
+)
+@click.option(
+    "--episodes",
+    type=click.Path(),
+    default=None,
+    help="An episode file (Parquet, schema v1) or an episode folder (one file per "
+    "scene, as generate writes for an --out without .parquet).",
+)
 @click.option("--dataset", default=None, help="A dataset name (its committed split is used).")
 @click.option("--split", default=None, help="With --dataset: the split.")
-@click.option("--mode", "mode", type=click.Choice([*Mode.values(), "all"]), default="all",
-              show_default=True, help="Collision mode: cs (collisions, sliding), cns (collisions, "
-                                      "no sliding), ncns (a collision ends the episode), or all.")
-@click.option("--seed", type=int, default=0, show_default=True,
-              help="Seeds the policy (per episode) and the bootstrap CIs.")
-@click.option("--workers", type=click.IntRange(1), default=None,
-              help="Processes across scenes (default: all cores; with --executor ray, the "
-                   "local Ray runtime's CPUs). Does not change the results.")
-@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True,
-              help="Results JSON (e.g. results/NAME.json).")
-@click.option("--trajectories", is_flag=True,
-              help="Also write every trajectory to <out stem>.trajectories.parquet.")
-@click.option("--step-timeout", type=click.FloatRange(min=0, max=1e9), default=None,
-              help="Seconds a policy may take for one reset(), act() or act_batch() before the "
-                   "run stops (default: 60, evaluate.DEFAULT_STEP_TIMEOUT); 0: no limit.")
+@click.option(
+    "--mode",
+    "mode",
+    type=click.Choice([*Mode.values(), "all"]),
+    default="all",
+    show_default=True,
+    help="Collision mode: cs (collisions, sliding), cns (collisions, "
+    "no sliding), ncns (a collision ends the episode), or all.",
+)
+@click.option(
+    "--seed",
+    type=int,
+    default=0,
+    show_default=True,
+    help="Seeds the policy (per episode) and the bootstrap CIs.",
+)
+@click.option(
+    "--workers",
+    type=click.IntRange(1),
+    default=None,
+    help="Processes across scenes (default: all cores; with --executor ray, the "
+    "local Ray runtime's CPUs). Does not change the results.",
+)
+@click.option(
+    "--out",
+    type=click.Path(dir_okay=False, path_type=Path),
+    required=True,
+    help="Results JSON (e.g. results/NAME.json).",
+)
+@click.option(
+    "--trajectories",
+    is_flag=True,
+    help="Also write every trajectory to <out stem>.trajectories.parquet.",
+)
+@click.option(
+    "--step-timeout",
+    type=click.FloatRange(min=0, max=1e9),
+    default=None,
+    help="Seconds a policy may take for one reset(), act() or act_batch() before the "
+    "run stops (default: 60, evaluate.DEFAULT_STEP_TIMEOUT); 0: no limit.",
+)
 @click.option("--max-steps", type=click.IntRange(1), default=100, show_default=True)
-@click.option("--max-episodes-per-scene", type=click.IntRange(1), default=None,
-              help="Only the first N episodes of each scene (a quick look; such results do not "
-                   "share a leaderboard with full runs).")
-@click.option("--scenes-dir", type=click.Path(file_okay=False), default=None,
-              help="Where to find file scenes that moved since generation.")
+@click.option(
+    "--max-episodes-per-scene",
+    type=click.IntRange(1),
+    default=None,
+    help="Only the first N episodes of each scene (a quick look; such results do not "
+    "share a leaderboard with full runs).",
+)
+@click.option(
+    "--scenes-dir",
+    type=click.Path(file_okay=False),
+    default=None,
+    help="Where to find file scenes that moved since generation.",
+)
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 @executor_options
 @friendly_errors
-def evaluate(policy, policy_args, episodes, dataset, split, mode, seed, workers, out,
-             trajectories, step_timeout, max_steps, max_episodes_per_scene, scenes_dir, quiet,
-             executor, ray_address, no_cache):
+def evaluate(
+    policy,
+    policy_args,
+    episodes,
+    dataset,
+    split,
+    mode,
+    seed,
+    workers,
+    out,
+    trajectories,
+    step_timeout,
+    max_steps,
+    max_episodes_per_scene,
+    scenes_dir,
+    quiet,
+    executor,
+    ray_address,
+    no_cache,
+):
     """Score a policy on an episode set: SR, SPL, SoftSPL and collisions with 95 % CIs.
 
     Rerunning the same command after an interruption skips the finished episodes; the same
@@ -62,34 +126,59 @@ def evaluate(policy, policy_args, episodes, dataset, split, mode, seed, workers,
 
     if step_timeout is None:
         step_timeout = DEFAULT_STEP_TIMEOUT
-    request = EvaluationRequest(policy=policy, policy_args=parse_policy_args(policy_args),
-                                episodes=episodes_path(episodes, dataset, split),
-                                modes=MODES if mode == "all" else (mode,), seed=seed,
-                                trajectories=trajectories, step_timeout=step_timeout,
-                                max_steps=max_steps, scenes_dir=scenes_dir,
-                                max_episodes_per_scene=max_episodes_per_scene,
-                                cache=CacheSettings.from_env(disable=no_cache))
+    request = EvaluationRequest(
+        policy=policy,
+        policy_args=parse_policy_args(policy_args),
+        episodes=episodes_path(episodes, dataset, split),
+        modes=MODES if mode == "all" else (mode,),
+        seed=seed,
+        trajectories=trajectories,
+        step_timeout=step_timeout,
+        max_steps=max_steps,
+        scenes_dir=scenes_dir,
+        max_episodes_per_scene=max_episodes_per_scene,
+        cache=CacheSettings.from_env(disable=no_cache),
+    )
     with make_executor(executor, workers=workers, ray_address=ray_address) as runner:
         results = run_evaluation(request, out, executor=runner, progress=not quiet)
-    click.echo(f"wrote {out}: {results['episodes_evaluated']} episodes, policy "
-               f"{results['policy']['name']}" + (" (privileged)" if results["privileged"] else ""))
+    click.echo(
+        f"wrote {out}: {results['episodes_evaluated']} episodes, policy "
+        f"{results['policy']['name']}" + (" (privileged)" if results["privileged"] else "")
+    )
     for m, agg in results["modes"].items():
-        click.echo(f"  {m:5s} SR {100 * agg['sr']['mean']:5.1f} % [{100 * agg['sr']['ci_low']:.1f}, "
-                   f"{100 * agg['sr']['ci_high']:.1f}]  SPL {agg['spl']['mean']:.3f} "
-                   f"[{agg['spl']['ci_low']:.3f}, {agg['spl']['ci_high']:.3f}]  "
-                   f"collisions {agg['collisions']['mean']:.2f}")
+        click.echo(
+            f"  {m:5s} SR {100 * agg['sr']['mean']:5.1f} % [{100 * agg['sr']['ci_low']:.1f}, "
+            f"{100 * agg['sr']['ci_high']:.1f}]  SPL {agg['spl']['mean']:.3f} "
+            f"[{agg['spl']['ci_low']:.3f}, {agg['spl']['ci_high']:.3f}]  "
+            f"collisions {agg['collisions']['mean']:.2f}"
+        )
 
 
 @click.command("leaderboard")
-@click.argument("results_files", nargs=-1, required=True, metavar="RESULTS.json...",
-                type=click.Path(dir_okay=False, path_type=Path))
-@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), default=None,
-              help="Write the markdown table here (default: print it).")
-@click.option("--check", is_flag=True,
-              help="Fail (exit 1) when --out does not match the table built from the results.")
-@click.option("--separate-tables", is_flag=True,
-              help="Results of different settings (episode set, max steps, spec, schema) get "
-                   "a table each instead of being refused.")
+@click.argument(
+    "results_files",
+    nargs=-1,
+    required=True,
+    metavar="RESULTS.json...",
+    type=click.Path(dir_okay=False, path_type=Path),
+)
+@click.option(
+    "--out",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="Write the markdown table here (default: print it).",
+)
+@click.option(
+    "--check",
+    is_flag=True,
+    help="Fail (exit 1) when --out does not match the table built from the results.",
+)
+@click.option(
+    "--separate-tables",
+    is_flag=True,
+    help="Results of different settings (episode set, max steps, spec, schema) get "
+    "a table each instead of being refused.",
+)
 @friendly_errors
 def leaderboard(results_files, out, check, separate_tables):
     """Build the leaderboard table (the paper's Table I layout, with CIs) from results files.
@@ -102,8 +191,11 @@ def leaderboard(results_files, out, check, separate_tables):
         if out is None:
             raise click.UsageError("--check needs --out (the committed table)")
         if not check_leaderboard(out, results_files, separate_tables=separate_tables):
-            click.echo(f"{out} does not match its results; rebuild it with: sos-bench "
-                       f"leaderboard {' '.join(map(str, results_files))} --out {out}", err=True)
+            click.echo(
+                f"{out} does not match its results; rebuild it with: sos-bench "
+                f"leaderboard {' '.join(map(str, results_files))} --out {out}",
+                err=True,
+            )
             sys.exit(1)
         click.echo(f"{out} matches its {len(results_files)} results file(s)")
         return

@@ -17,26 +17,49 @@ FORMATS = ["habitat"]
 
 
 @click.command("export")
-@click.option("--format", "fmt", type=click.Choice(FORMATS), default="habitat", show_default=True,
-              help="Dataset format to write: habitat = habitat-lab PointNav-v1 "
-                   "(OUT_DIR/SPLIT/SPLIT.json.gz + OUT_DIR/SPLIT/content/SCENE.json.gz).")
-@click.argument("episodes_file", metavar="EPISODES.parquet",
-                type=click.Path(dir_okay=False, path_type=Path))
+@click.option(
+    "--format",
+    "fmt",
+    type=click.Choice(FORMATS),
+    default="habitat",
+    show_default=True,
+    help="Dataset format to write: habitat = habitat-lab PointNav-v1 "
+    "(OUT_DIR/SPLIT/SPLIT.json.gz + OUT_DIR/SPLIT/content/SCENE.json.gz).",
+)
+@click.argument(
+    "episodes_file", metavar="EPISODES.parquet", type=click.Path(dir_okay=False, path_type=Path)
+)
 @click.argument("out_dir", metavar="OUT_DIR", type=click.Path(file_okay=False, path_type=Path))
-@click.option("--scenes-dir", type=click.Path(file_okay=False), default=None,
-              help="Where to find file scenes that moved since the episodes were generated.")
-@click.option("--scenes-out", type=click.Path(file_okay=False, path_type=Path), default=None,
-              help="Write y-up .glb copies of the scenes habitat cannot load as they are "
-                   "(procedural scenes, ROS maps, z-up or non-glTF meshes) into this folder "
-                   "(put it, or its contents, under habitat's scenes_dir).")
-@click.option("--scene-prefix", default="", show_default=True,
-              help="Prefix of every habitat scene_id, to match the layout below habitat's "
-                   "scenes_dir (e.g. 'sos/').")
-@click.option("--goal-radius", type=float, default=GOAL_RADIUS, show_default=True,
-              help="Radius written on each goal (m; habitat's PointNav success distance).")
+@click.option(
+    "--scenes-dir",
+    type=click.Path(file_okay=False),
+    default=None,
+    help="Where to find file scenes that moved since the episodes were generated.",
+)
+@click.option(
+    "--scenes-out",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=None,
+    help="Write y-up .glb copies of the scenes habitat cannot load as they are "
+    "(procedural scenes, ROS maps, z-up or non-glTF meshes) into this folder "
+    "(put it, or its contents, under habitat's scenes_dir).",
+)
+@click.option(
+    "--scene-prefix",
+    default="",
+    show_default=True,
+    help="Prefix of every habitat scene_id, to match the layout below habitat's "
+    "scenes_dir (e.g. 'sos/').",
+)
+@click.option(
+    "--goal-radius",
+    type=float,
+    default=GOAL_RADIUS,
+    show_default=True,
+    help="Radius written on each goal (m; habitat's PointNav success distance).",
+)
 @friendly_errors
-def export_command(fmt, episodes_file, out_dir, scenes_dir, scenes_out, scene_prefix,
-                   goal_radius):
+def export_command(fmt, episodes_file, out_dir, scenes_dir, scenes_out, scene_prefix, goal_radius):
     """Export an episode file for another simulator (habitat-lab PointNav-v1).
 
     Positions are converted to habitat's y-up frame ((x, y, z) -> (x, z, -y)), the start yaw to
@@ -47,33 +70,70 @@ def export_command(fmt, episodes_file, out_dir, scenes_dir, scenes_out, scene_pr
     """
     from ..interop.habitat import export_habitat
 
-    report = export_habitat(episodes_file, out_dir, scenes_dir=scenes_dir, scenes_out=scenes_out,
-                            scene_prefix=scene_prefix, goal_radius=goal_radius)
+    report = export_habitat(
+        episodes_file,
+        out_dir,
+        scenes_dir=scenes_dir,
+        scenes_out=scenes_out,
+        scene_prefix=scene_prefix,
+        goal_radius=goal_radius,
+    )
     for line in report.summary_lines():
         click.echo(line, err=line.startswith("warning:"))
 
 
 @click.command("import")
-@click.option("--format", "fmt", type=click.Choice(FORMATS), default="habitat", show_default=True,
-              help="Dataset format to read: habitat = habitat-lab PointNav-v1.")
-@click.argument("dataset", metavar="DATASET.json.gz",
-                type=click.Path(dir_okay=False, path_type=Path))
-@click.option("--scenes-dir", type=click.Path(file_okay=False), required=True,
-              help="Folder the dataset's scene_ids are relative to (habitat's scenes_dir, "
-                   "e.g. data/scene_datasets).")
-@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True,
-              help="Output episode file (Parquet, schema v1; written atomically).")
-@click.option("--seed", type=int, default=0, show_default=True,
-              help="Root seed of the target heights drawn for episodes without one.")
-@click.option("--target-height", type=float, default=None,
-              help="Target height above the floor (m) for episodes without one; default: "
-                   "uniform in the spec's range, seeded per episode.")
-@click.option("--split", default=None,
-              help="Split name to record (default: the episode's own when exported by "
-                   "sos-bench, else the dataset file's name, e.g. val).")
-@click.option("--report", "report_file", type=click.Path(dir_okay=False, path_type=Path),
-              default=None, help="Also write the full report (every dropped and reported "
-                                 "episode id) as JSON.")
+@click.option(
+    "--format",
+    "fmt",
+    type=click.Choice(FORMATS),
+    default="habitat",
+    show_default=True,
+    help="Dataset format to read: habitat = habitat-lab PointNav-v1.",
+)
+@click.argument(
+    "dataset", metavar="DATASET.json.gz", type=click.Path(dir_okay=False, path_type=Path)
+)
+@click.option(
+    "--scenes-dir",
+    type=click.Path(file_okay=False),
+    required=True,
+    help="Folder the dataset's scene_ids are relative to (habitat's scenes_dir, "
+    "e.g. data/scene_datasets).",
+)
+@click.option(
+    "--out",
+    type=click.Path(dir_okay=False, path_type=Path),
+    required=True,
+    help="Output episode file (Parquet, schema v1; written atomically).",
+)
+@click.option(
+    "--seed",
+    type=int,
+    default=0,
+    show_default=True,
+    help="Root seed of the target heights drawn for episodes without one.",
+)
+@click.option(
+    "--target-height",
+    type=float,
+    default=None,
+    help="Target height above the floor (m) for episodes without one; default: "
+    "uniform in the spec's range, seeded per episode.",
+)
+@click.option(
+    "--split",
+    default=None,
+    help="Split name to record (default: the episode's own when exported by "
+    "sos-bench, else the dataset file's name, e.g. val).",
+)
+@click.option(
+    "--report",
+    "report_file",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="Also write the full report (every dropped and reported episode id) as JSON.",
+)
 @friendly_errors
 def import_command(fmt, dataset, scenes_dir, out, seed, target_height, split, report_file):
     """Import a habitat-lab PointNav dataset and compute our ground truth for each episode.
@@ -86,8 +146,9 @@ def import_command(fmt, dataset, scenes_dir, out, seed, target_height, split, re
     from ..interop.habitat import import_habitat
     from ..io_utils import atomic_write_text
 
-    report = import_habitat(dataset, scenes_dir, out, seed=seed, target_height=target_height,
-                            split=split)
+    report = import_habitat(
+        dataset, scenes_dir, out, seed=seed, target_height=target_height, split=split
+    )
     for line in report.summary_lines():
         click.echo(line)
     if report_file:

@@ -13,42 +13,89 @@ from .common import friendly_errors
 
 
 @click.command("train")
-@click.option("--task", type=click.Choice(["inspection", "pointnav"]), required=True,
-              help="inspection: the paper's reward (sos); pointnav: DD-PPO-style point-goal.")
+@click.option(
+    "--task",
+    type=click.Choice(["inspection", "pointnav"]),
+    required=True,
+    help="inspection: the paper's reward (sos); pointnav: DD-PPO-style point-goal.",
+)
 @click.option("--steps", type=click.IntRange(1), required=True, help="Total environment steps.")
-@click.option("--envs", type=click.IntRange(1), default=8, show_default=True,
-              help="Parallel environments.")
+@click.option(
+    "--envs", type=click.IntRange(1), default=8, show_default=True, help="Parallel environments."
+)
 @click.option("--seed", type=int, default=0, show_default=True)
-@click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True,
-              help="Run folder: checkpoints/, logs/ (TensorBoard, CSV), learning_curve.csv, "
-                   "policy.pt (torch-only export).")
-@click.option("--episodes", type=click.Path(dir_okay=False), default=None,
-              help="Training episodes (e.g. the train split: sos-bench generate --dataset "
-                   "sos-procedural-v1 --split train --out train.parquet).")
-@click.option("--dataset", default=None,
-              help="Instead of --episodes: draw episodes on the fly from this dataset's "
-                   "--split (e.g. sos-procedural-v1; about 0.2 s of ground truth per episode).")
+@click.option(
+    "--out",
+    type=click.Path(file_okay=False, path_type=Path),
+    required=True,
+    help="Run folder: checkpoints/, logs/ (TensorBoard, CSV), learning_curve.csv, "
+    "policy.pt (torch-only export).",
+)
+@click.option(
+    "--episodes",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="Training episodes (e.g. the train split: sos-bench generate --dataset "
+    "sos-procedural-v1 --split train --out train.parquet).",
+)
+@click.option(
+    "--dataset",
+    default=None,
+    help="Instead of --episodes: draw episodes on the fly from this dataset's "
+    "--split (e.g. sos-procedural-v1; about 0.2 s of ground truth per episode).",
+)
 @click.option("--split", default="train", show_default=True, help="Split of --dataset.")
-@click.option("--mode", type=click.Choice(Mode.values()), default=Mode.NCNS.value,
-              show_default=True, help="Collision mode while training (ncns: a collision ends "
-                                      "the episode with -10, as in the paper).")
-@click.option("--depth-size", type=click.IntRange(36, 512), default=64, show_default=True,
-              help="Square depth image side (px).")
+@click.option(
+    "--mode",
+    type=click.Choice(Mode.values()),
+    default=Mode.NCNS.value,
+    show_default=True,
+    help="Collision mode while training (ncns: a collision ends "
+    "the episode with -10, as in the paper).",
+)
+@click.option(
+    "--depth-size",
+    type=click.IntRange(36, 512),
+    default=64,
+    show_default=True,
+    help="Square depth image side (px).",
+)
 @click.option("--resume", is_flag=True, help="Continue from the newest checkpoint in --out.")
 @click.option("--checkpoint-every", type=click.IntRange(1), default=50_000, show_default=True)
-@click.option("--vec-env", type=click.Choice(["batched", "dummy", "subprocess"]),
-              default="batched", show_default=True,
-              help="batched: every env stepped in one batched simulator call (one render per "
-                   "scene); dummy: one env after another; subprocess: SubprocVecEnv.")
+@click.option(
+    "--vec-env",
+    type=click.Choice(["batched", "dummy", "subprocess"]),
+    default="batched",
+    show_default=True,
+    help="batched: every env stepped in one batched simulator call (one render per "
+    "scene); dummy: one env after another; subprocess: SubprocVecEnv.",
+)
 @click.option("--subprocess", is_flag=True, help="Same as --vec-env subprocess.")
 @click.option("--torch-threads", type=click.IntRange(1), default=1, show_default=True)
 @friendly_errors
-def train_command(task, steps, envs, seed, out, episodes, dataset, split, mode, depth_size,
-                  resume, checkpoint_every, vec_env, subprocess, torch_threads):
+def train_command(
+    task,
+    steps,
+    envs,
+    seed,
+    out,
+    episodes,
+    dataset,
+    split,
+    mode,
+    depth_size,
+    resume,
+    checkpoint_every,
+    vec_env,
+    subprocess,
+    torch_threads,
+):
     """Train a policy with PPO (stable-baselines3) on CPU and export it for torch-only use."""
     if (episodes is None) == (dataset is None):
-        raise click.UsageError("give --episodes FILE (pre-generated episodes) or --dataset NAME "
-                               "(episodes drawn on the fly from its --split)")
+        raise click.UsageError(
+            "give --episodes FILE (pre-generated episodes) or --dataset NAME "
+            "(episodes drawn on the fly from its --split)"
+        )
     if dataset is not None:
         from ..datasets import load_recipe
 
@@ -57,14 +104,30 @@ def train_command(task, steps, envs, seed, out, episodes, dataset, split, mode, 
     from ..learn.train import TrainingStopped, train
 
     try:
-        policy = train(task, steps, envs, seed, out, episodes=episodes, dataset=dataset,
-                       split=split, depth_resolution=(depth_size, depth_size), mode=mode, resume=resume,
-                       checkpoint_every=checkpoint_every,
-                       vec_env="subprocess" if subprocess else vec_env,
-                       torch_threads=torch_threads)
+        policy = train(
+            task,
+            steps,
+            envs,
+            seed,
+            out,
+            episodes=episodes,
+            dataset=dataset,
+            split=split,
+            depth_resolution=(depth_size, depth_size),
+            mode=mode,
+            resume=resume,
+            checkpoint_every=checkpoint_every,
+            vec_env="subprocess" if subprocess else vec_env,
+            torch_threads=torch_threads,
+        )
     except TrainingStopped as stop:
-        click.echo(f"\nstopped; saved {stop.path} and {Path(out) / 'policy.pt'}. Continue with "
-                   "the same command and --resume.", err=True)
+        click.echo(
+            f"\nstopped; saved {stop.path} and {Path(out) / 'policy.pt'}. Continue with "
+            "the same command and --resume.",
+            err=True,
+        )
         sys.exit(130)
-    click.echo(f"wrote {policy}; evaluate it with: sos-bench evaluate --policy "
-               f"baselines/learned.py:LearnedPolicy --policy-arg weights={policy} ...")
+    click.echo(
+        f"wrote {policy}; evaluate it with: sos-bench evaluate --policy "
+        f"baselines/learned.py:LearnedPolicy --policy-arg weights={policy} ..."
+    )

@@ -38,8 +38,14 @@ import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
-from sos_bench.episodes.schema import (EPISODE_SCHEMA, METADATA_KEY, POLYLINE_COLUMNS,
-                                       SCHEMA_VERSION, Episode, EpisodeSetMetadata)
+from sos_bench.episodes.schema import (
+    EPISODE_SCHEMA,
+    METADATA_KEY,
+    POLYLINE_COLUMNS,
+    SCHEMA_VERSION,
+    Episode,
+    EpisodeSetMetadata,
+)
 from sos_bench.errors import OutputError, SchemaError, SosBenchError
 from sos_bench.io_utils import atomic_path, check_output_path
 
@@ -84,8 +90,10 @@ def _checked_table(episodes, metadata) -> pa.Table:
     if not isinstance(metadata, EpisodeSetMetadata):
         raise TypeError(f"metadata must be an EpisodeSetMetadata, got {type(metadata).__name__}")
     if metadata.schema_version != SCHEMA_VERSION:
-        raise ValueError(f"cannot write schema_version {metadata.schema_version!r}; this writer "
-                         f"writes schema_version {SCHEMA_VERSION!r}")
+        raise ValueError(
+            f"cannot write schema_version {metadata.schema_version!r}; this writer "
+            f"writes schema_version {SCHEMA_VERSION!r}"
+        )
     return _episodes_to_table(list(episodes), metadata)
 
 
@@ -97,8 +105,9 @@ def partition_file_name(index: int, count: int, scene_id: str) -> str:
     return f"{index:0{width}d}-{safe}.parquet"
 
 
-def write_episode_folder(path, parts: Iterable[tuple[Sequence[Episode], EpisodeSetMetadata]],
-                         count: int | None = None) -> list[Path]:
+def write_episode_folder(
+    path, parts: Iterable[tuple[Sequence[Episode], EpisodeSetMetadata]], count: int | None = None
+) -> list[Path]:
     """Write a partitioned episode set: part k (its episodes and its metadata, which must list
     exactly one scene) to ``path/partition_file_name(k, n, scene_id)``, atomically as a whole.
 
@@ -123,14 +132,19 @@ def write_episode_folder(path, parts: Iterable[tuple[Sequence[Episode], EpisodeS
         os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp makes it 0700; a dataset is for sharing
         for index, (episodes, metadata) in enumerate(parts):
             if len(metadata.scenes) != 1:
-                raise ValueError(f"part {index}: a partition file lists exactly one scene, got "
-                                 f"{len(metadata.scenes)}")
+                raise ValueError(
+                    f"part {index}: a partition file lists exactly one scene, got "
+                    f"{len(metadata.scenes)}"
+                )
             generator = dict(metadata.generator)
             generator[PARTITION_KEY] = {"index": index, "count": count}
-            metadata = EpisodeSetMetadata(spec=metadata.spec, generator=generator,
-                                          scenes=metadata.scenes,
-                                          schema_version=metadata.schema_version,
-                                          sos_bench_version=metadata.sos_bench_version)
+            metadata = EpisodeSetMetadata(
+                spec=metadata.spec,
+                generator=generator,
+                scenes=metadata.scenes,
+                schema_version=metadata.schema_version,
+                sos_bench_version=metadata.sos_bench_version,
+            )
             (scene_id,) = metadata.scenes
             names.append(partition_file_name(index, count, scene_id))
             pq.write_table(_checked_table(episodes, metadata), tmp / names[-1], **_WRITE_OPTIONS)
@@ -158,13 +172,17 @@ def check_episode_folder_target(path) -> None:
     holding other things than ``.parquet`` files; then check it can be written at all."""
     path = Path(path)
     if path.exists() and not path.is_dir():
-        raise SosBenchError(f"{path}: exists and is a file; an episode folder cannot replace it "
-                            "(name the output FILE.parquet for one file)")
+        raise SosBenchError(
+            f"{path}: exists and is a file; an episode folder cannot replace it "
+            "(name the output FILE.parquet for one file)"
+        )
     if path.is_dir():
         others = [p.name for p in path.iterdir() if p.suffix != ".parquet"]
         if others:
-            raise SosBenchError(f"{path}: exists and holds other things than episode files "
-                                f"({', '.join(sorted(others)[:3])}); choose another --out")
+            raise SosBenchError(
+                f"{path}: exists and holds other things than episode files "
+                f"({', '.join(sorted(others)[:3])}); choose another --out"
+            )
     check_output_path(path, folder=True)
 
 
@@ -187,8 +205,11 @@ def _umask() -> int:
 def episode_folder_files(path) -> list[Path]:
     """The Parquet files of an episode folder, by name (names starting with . or _ skipped,
     as pyarrow.dataset does)."""
-    return sorted(p for p in Path(path).iterdir()
-                  if p.suffix == ".parquet" and p.is_file() and not p.name.startswith((".", "_")))
+    return sorted(
+        p
+        for p in Path(path).iterdir()
+        if p.suffix == ".parquet" and p.is_file() and not p.name.startswith((".", "_"))
+    )
 
 
 def read_episodes_table(path) -> tuple[pa.Table, EpisodeSetMetadata]:
@@ -243,18 +264,24 @@ def _ordered_folder_files(path: Path) -> list[Path]:
     counts = {p.get("count") for p in parts}
     indices = sorted(p["index"] for p in parts if isinstance(p.get("index"), int))
     if len(counts) != 1 or indices != list(range(len(files))) or counts != {len(files)}:
-        expected = max(c for c in counts if isinstance(c, int)) if any(
-            isinstance(c, int) for c in counts) else len(files)
+        expected = (
+            max(c for c in counts if isinstance(c, int))
+            if any(isinstance(c, int) for c in counts)
+            else len(files)
+        )
         missing = sorted(set(range(expected)) - set(indices))
-        raise SchemaError(f"{path}: an incomplete or mixed partitioned episode set: "
-                          f"{len(files)} file(s) for {expected} part(s)"
-                          + (f", part(s) {missing[:5]} missing" if missing else "")
-                          + "; regenerate it")
+        raise SchemaError(
+            f"{path}: an incomplete or mixed partitioned episode set: "
+            f"{len(files)} file(s) for {expected} part(s)"
+            + (f", part(s) {missing[:5]} missing" if missing else "")
+            + "; regenerate it"
+        )
     return [f for _, f in sorted(zip((p["index"] for p in parts), files))]
 
 
-def _merge_metadata(path: Path, files: list[Path], metas: list[EpisodeSetMetadata]
-                    ) -> EpisodeSetMetadata:
+def _merge_metadata(
+    path: Path, files: list[Path], metas: list[EpisodeSetMetadata]
+) -> EpisodeSetMetadata:
     def common(meta: EpisodeSetMetadata) -> dict:
         data = meta.to_dict()
         generator = dict(data["generator"])
@@ -268,20 +295,28 @@ def _merge_metadata(path: Path, files: list[Path], metas: list[EpisodeSetMetadat
     scenes, rejections = {}, {}
     for file, meta in zip(files, metas):
         if common(meta) != first:
-            raise SchemaError(f"{path}: {file.name} and {files[0].name} come from different "
-                              "generation runs (their spec, generator or versions differ)")
+            raise SchemaError(
+                f"{path}: {file.name} and {files[0].name} come from different "
+                "generation runs (their spec, generator or versions differ)"
+            )
         for scene_id, entry in meta.scenes.items():
             if scenes.setdefault(scene_id, entry) != entry:
-                raise SchemaError(f"{path}: {file.name} records scene {scene_id!r} with another "
-                                  "source or sha256 than an earlier file")
+                raise SchemaError(
+                    f"{path}: {file.name} records scene {scene_id!r} with another "
+                    "source or sha256 than an earlier file"
+                )
         rejections.update(meta.generator.get("rejections") or {})
     generator = dict(metas[0].generator)
     generator.pop(PARTITION_KEY, None)
     if any("rejections" in m.generator for m in metas):
         generator["rejections"] = rejections
-    return EpisodeSetMetadata(spec=metas[0].spec, generator=generator, scenes=scenes,
-                              schema_version=metas[0].schema_version,
-                              sos_bench_version=metas[0].sos_bench_version)
+    return EpisodeSetMetadata(
+        spec=metas[0].spec,
+        generator=generator,
+        scenes=scenes,
+        schema_version=metas[0].schema_version,
+        sos_bench_version=metas[0].sos_bench_version,
+    )
 
 
 def read_episodes(path) -> tuple[list[Episode], EpisodeSetMetadata]:
@@ -337,8 +372,10 @@ def _episodes_to_table(episodes: list, metadata: EpisodeSetMetadata) -> pa.Table
             raise ValueError(f"duplicate episode_id {episode.episode_id!r}")
         seen.add(episode.episode_id)
         if episode.scene_id not in metadata.scenes:
-            raise ValueError(f"episode {episode.episode_id!r}: scene_id {episode.scene_id!r} is "
-                             f"not in metadata.scenes")
+            raise ValueError(
+                f"episode {episode.episode_id!r}: scene_id {episode.scene_id!r} is "
+                f"not in metadata.scenes"
+            )
     rows = [episode.to_row() for episode in episodes]
     columns = [pa.array([row[f.name] for row in rows], type=f.type) for f in EPISODE_SCHEMA]
     schema = EPISODE_SCHEMA.with_metadata({METADATA_KEY: metadata.to_json()})
@@ -348,13 +385,16 @@ def _episodes_to_table(episodes: list, metadata: EpisodeSetMetadata) -> pa.Table
 def _read_metadata(path: Path, schema: pa.Schema) -> EpisodeSetMetadata:
     raw = (schema.metadata or {}).get(METADATA_KEY.encode())
     if raw is None:
-        raise SchemaError(f"{path}: not an episode file: Parquet metadata key {METADATA_KEY!r} "
-                          f"is missing")
+        raise SchemaError(
+            f"{path}: not an episode file: Parquet metadata key {METADATA_KEY!r} is missing"
+        )
     try:
         version = EpisodeSetMetadata.version_of(raw)
         if version != SCHEMA_VERSION:
-            raise SchemaError(f"{path}: unknown episode schema_version {version!r}; this "
-                              f"sos-bench reads schema_version {SCHEMA_VERSION!r}")
+            raise SchemaError(
+                f"{path}: unknown episode schema_version {version!r}; this "
+                f"sos-bench reads schema_version {SCHEMA_VERSION!r}"
+            )
         return EpisodeSetMetadata.from_json(raw)
     except ValueError as error:
         raise SchemaError(f"{path}: bad {METADATA_KEY!r} metadata: {error}") from None
@@ -369,8 +409,9 @@ def _check_columns(path: Path, schema: pa.Schema) -> None:
             raise SchemaError(f"{path}: column {expected.name!r} appears more than once")
         found = schema.field(expected.name).type
         if not found.equals(expected.type):
-            raise SchemaError(f"{path}: column {expected.name!r} has type {found}, expected "
-                              f"{expected.type}")
+            raise SchemaError(
+                f"{path}: column {expected.name!r} has type {found}, expected {expected.type}"
+            )
 
 
 def _check_values(path: Path, table: pa.Table, metadata: EpisodeSetMetadata) -> None:
@@ -387,8 +428,9 @@ def _check_values(path: Path, table: pa.Table, metadata: EpisodeSetMetadata) -> 
         lengths = pc.list_value_length(table.column(name)).to_numpy()
         empty = np.flatnonzero(lengths < 1)
         if empty.size:
-            raise SchemaError(f"{path}: column {name!r} is an empty polyline for "
-                              f"{where(int(empty[0]))}")
+            raise SchemaError(
+                f"{path}: column {name!r} is an empty polyline for {where(int(empty[0]))}"
+            )
     for name in EPISODE_SCHEMA.names:
         column = table.column(name).combine_chunks()
         parents = None
@@ -402,8 +444,10 @@ def _check_values(path: Path, table: pa.Table, metadata: EpisodeSetMetadata) -> 
         bad = np.flatnonzero(~np.isfinite(values))
         if bad.size:
             row = int(bad[0]) if parents is None else int(parents[bad[0]])
-            raise SchemaError(f"{path}: {where(row)}: column {name!r} holds the non-finite value "
-                              f"{values[bad[0]]!r}; every number must be finite")
+            raise SchemaError(
+                f"{path}: {where(row)}: column {name!r} holds the non-finite value "
+                f"{values[bad[0]]!r}; every number must be finite"
+            )
     seen = set()
     for episode_id in ids:
         if episode_id in seen:
@@ -411,8 +455,9 @@ def _check_values(path: Path, table: pa.Table, metadata: EpisodeSetMetadata) -> 
         seen.add(episode_id)
     for row, scene_id in enumerate(table.column("scene_id").to_pylist()):
         if scene_id not in metadata.scenes:
-            raise SchemaError(f"{path}: {where(row)}: scene_id {scene_id!r} is not in the "
-                              f"metadata's scenes")
+            raise SchemaError(
+                f"{path}: {where(row)}: scene_id {scene_id!r} is not in the metadata's scenes"
+            )
 
 
 def _null_rows(array: pa.Array) -> np.ndarray:

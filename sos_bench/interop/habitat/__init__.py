@@ -9,17 +9,57 @@ Each module's docstring describes its part of the format (docs/habitat.md: the w
 """
 
 from .export import GOAL_RADIUS, ExportReport, export_habitat
-from .files import (DEFAULT_SCENE_PATH_PREFIX, FORMAT, MARKER, HabitatFormatError,
-                    read_habitat_dataset, read_json_gz, resolve_habitat_scene, write_json_gz)
-from .frames import (HABITAT_FORWARD, HABITAT_UP, habitat_rotation_to_yaw, habitat_to_z_up,
-                     rotate_vector, yaw_to_habitat_rotation, z_up_to_habitat)
-from .import_ import (DROP_RULES, FLAG_RULES, FLOOR_TOLERANCE, START_SNAP, ImportReport,
-                      import_habitat)
+from .files import (
+    DEFAULT_SCENE_PATH_PREFIX,
+    FORMAT,
+    MARKER,
+    HabitatFormatError,
+    read_habitat_dataset,
+    read_json_gz,
+    resolve_habitat_scene,
+    write_json_gz,
+)
+from .frames import (
+    HABITAT_FORWARD,
+    HABITAT_UP,
+    habitat_rotation_to_yaw,
+    habitat_to_z_up,
+    rotate_vector,
+    yaw_to_habitat_rotation,
+    z_up_to_habitat,
+)
+from .import_ import (
+    DROP_RULES,
+    FLAG_RULES,
+    FLOOR_TOLERANCE,
+    START_SNAP,
+    ImportReport,
+    import_habitat,
+)
 
 __all__ = [
-    "ExportReport", "ImportReport", "HabitatFormatError", "export_habitat", "import_habitat", "z_up_to_habitat",
-    "habitat_to_z_up", "yaw_to_habitat_rotation", "habitat_rotation_to_yaw", "rotate_vector",
-    "read_habitat_dataset", "resolve_habitat_scene", "DROP_RULES", "FLAG_RULES",
-    "read_json_gz", "write_json_gz", "FORMAT", "DEFAULT_SCENE_PATH_PREFIX", "MARKER", "GOAL_RADIUS",
-    "START_SNAP", "FLOOR_TOLERANCE", "HABITAT_FORWARD", "HABITAT_UP",
+    "ExportReport",
+    "ImportReport",
+    "HabitatFormatError",
+    "export_habitat",
+    "import_habitat",
+    "z_up_to_habitat",
+    "habitat_to_z_up",
+    "yaw_to_habitat_rotation",
+    "habitat_rotation_to_yaw",
+    "rotate_vector",
+    "read_habitat_dataset",
+    "resolve_habitat_scene",
+    "DROP_RULES",
+    "FLAG_RULES",
+    "read_json_gz",
+    "write_json_gz",
+    "FORMAT",
+    "DEFAULT_SCENE_PATH_PREFIX",
+    "MARKER",
+    "GOAL_RADIUS",
+    "START_SNAP",
+    "FLOOR_TOLERANCE",
+    "HABITAT_FORWARD",
+    "HABITAT_UP",
 ]

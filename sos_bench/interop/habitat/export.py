@@ -50,11 +50,14 @@ class ExportReport:
     warnings: list = field(default_factory=list)
 
     def summary_lines(self) -> list[str]:
-        lines = [f"wrote {self.episodes} episodes of {len(self.scenes)} scene(s) to "
-                 f"{self.out_dir} (habitat PointNav-v1)"]
+        lines = [
+            f"wrote {self.episodes} episodes of {len(self.scenes)} scene(s) to "
+            f"{self.out_dir} (habitat PointNav-v1)"
+        ]
         for split, stub in self.split_files.items():
-            lines.append(f"  split {split}: {stub} + {len(self.content_files[split])} "
-                         f"content file(s)")
+            lines.append(
+                f"  split {split}: {stub} + {len(self.content_files[split])} content file(s)"
+            )
         for scene_id, path in self.written_scenes.items():
             lines.append(f"  scene {scene_id}: wrote y-up {path}")
         lines += [f"warning: {w}" for w in self.warnings]
@@ -79,8 +82,9 @@ def _scene_file(source: str, scenes_dir, roots=None) -> Path | None:
     found = path
     if not path.exists() and scenes_dir:
         parts = path.parts
-        for candidate in [Path(scenes_dir) / path.name] + [Path(scenes_dir).joinpath(*parts[k:])
-                                                            for k in range(1, len(parts))]:
+        for candidate in [Path(scenes_dir) / path.name] + [
+            Path(scenes_dir).joinpath(*parts[k:]) for k in range(1, len(parts))
+        ]:
             if candidate.exists():
                 found = candidate
                 break
@@ -109,8 +113,9 @@ def _needs_conversion(source: str, scenes_dir, roots=None) -> tuple[bool, str]:
 def _write_y_up_glb(scene, path: Path) -> None:
     import trimesh
 
-    mesh = trimesh.Trimesh(vertices=z_up_to_habitat(scene.vertices), faces=scene.faces,
-                           process=False)
+    mesh = trimesh.Trimesh(
+        vertices=z_up_to_habitat(scene.vertices), faces=scene.faces, process=False
+    )
     atomic_write_bytes(path, mesh.export(file_type="glb"))
 
 
@@ -151,8 +156,15 @@ def _check_name(name: str, what: str) -> None:
         raise SosBenchError(f"{what} {name!r} cannot be used as a file name")
 
 
-def export_habitat(episodes_path, out_dir, *, scenes_dir=None, scenes_out=None,
-                   scene_prefix: str = "", goal_radius: float = GOAL_RADIUS) -> ExportReport:
+def export_habitat(
+    episodes_path,
+    out_dir,
+    *,
+    scenes_dir=None,
+    scenes_out=None,
+    scene_prefix: str = "",
+    goal_radius: float = GOAL_RADIUS,
+) -> ExportReport:
     """Write the episode file ``episodes_path`` as a habitat-lab PointNav-v1 dataset in ``out_dir``.
 
     scenes_dir: where to look for file scenes that moved since generation.
@@ -185,15 +197,22 @@ def export_habitat(episodes_path, out_dir, *, scenes_dir=None, scenes_out=None,
                 target = Path(scenes_out) / name
                 own = _scene_file(source, scenes_dir, roots)
                 if own is not None and own.exists() and own.resolve() == target.resolve():
-                    raise SosBenchError(f"{target}: would overwrite the scene's own file; "
-                                        "choose another scenes_out folder")
-                _write_y_up_glb(load_episode_scene(meta, scene_id, scenes_dir=scenes_dir,
-                                                   episodes_path=episodes_path),
-                                target)
+                    raise SosBenchError(
+                        f"{target}: would overwrite the scene's own file; "
+                        "choose another scenes_out folder"
+                    )
+                _write_y_up_glb(
+                    load_episode_scene(
+                        meta, scene_id, scenes_dir=scenes_dir, episodes_path=episodes_path
+                    ),
+                    target,
+                )
                 written[scene_id] = target
             else:
-                warnings.append(f"scene {scene_id}: {why}; habitat cannot load it as it is: "
-                                f"export with a scenes_out folder (--scenes-out) to write {name}")
+                warnings.append(
+                    f"scene {scene_id}: {why}; habitat cannot load it as it is: "
+                    f"export with a scenes_out folder (--scenes-out) to write {name}"
+                )
         elif why:
             warnings.append(f"scene {scene_id}: {why}")
         habitat_ids[scene_id] = scene_prefix + name
@@ -202,8 +221,10 @@ def export_habitat(episodes_path, out_dir, *, scenes_dir=None, scenes_out=None,
     for scene_id, hid in habitat_ids.items():
         name = os.path.splitext(os.path.basename(hid))[0]
         if name in names:
-            raise SosBenchError(f"scenes {names[name]!r} and {scene_id!r} would share the habitat "
-                                f"content file {name}.json.gz; rename one of the scene files")
+            raise SosBenchError(
+                f"scenes {names[name]!r} and {scene_id!r} would share the habitat "
+                f"content file {name}.json.gz; rename one of the scene files"
+            )
         names[name] = scene_id
 
     splits: dict[str, dict[str, list]] = {}
@@ -211,12 +232,19 @@ def export_habitat(episodes_path, out_dir, *, scenes_dir=None, scenes_out=None,
         hid = habitat_ids[e.scene_id]
         name = os.path.splitext(os.path.basename(hid))[0]
         splits.setdefault(e.split, {}).setdefault(name, []).append(
-            _habitat_episode(e, hid, meta.scenes[e.scene_id]["sha256"], goal_radius))
+            _habitat_episode(e, hid, meta.scenes[e.scene_id]["sha256"], goal_radius)
+        )
 
     stub_meta = meta.to_dict()
-    stub_meta.update({"format": FORMAT, "exported_from": str(episodes_path),
-                      "episodes_sha256": file_sha256(episodes_path), "exporter": __version__,
-                      "habitat_scene_ids": habitat_ids})
+    stub_meta.update(
+        {
+            "format": FORMAT,
+            "exported_from": str(episodes_path),
+            "episodes_sha256": file_sha256(episodes_path),
+            "exporter": __version__,
+            "habitat_scene_ids": habitat_ids,
+        }
+    )
     split_files, content_files = {}, {}
     for split in sorted(splits):
         _check_name(split, "split name")
@@ -227,14 +255,25 @@ def export_habitat(episodes_path, out_dir, *, scenes_dir=None, scenes_out=None,
             path = content / f"{name}.json.gz"
             write_json_gz(path, {"episodes": splits[split][name]})
             content_files[split][name] = path
-        stale = sorted(p.name for p in content.glob("*.json.gz")
-                       if p.name[: -len(".json.gz")] not in splits[split])
+        stale = sorted(
+            p.name
+            for p in content.glob("*.json.gz")
+            if p.name[: -len(".json.gz")] not in splits[split]
+        )
         if stale:
-            warnings.append(f"{content} also holds {', '.join(stale)} from elsewhere; habitat-lab "
-                            "loads every file there: remove them")
+            warnings.append(
+                f"{content} also holds {', '.join(stale)} from elsewhere; habitat-lab "
+                "loads every file there: remove them"
+            )
         stub = out_dir / split / f"{split}.json.gz"
         write_json_gz(stub, {"episodes": [], "sos_bench": stub_meta})
         split_files[split] = stub
-    return ExportReport(out_dir=out_dir, episodes=len(episodes), split_files=split_files,
-                        content_files=content_files, scenes=habitat_ids, written_scenes=written,
-                        warnings=warnings)
+    return ExportReport(
+        out_dir=out_dir,
+        episodes=len(episodes),
+        split_files=split_files,
+        content_files=content_files,
+        scenes=habitat_ids,
+        written_scenes=written,
+        warnings=warnings,
+    )

@@ -25,8 +25,16 @@ from pathlib import Path
 from ...errors import SceneError, SchemaError
 from ...io_utils import atomic_write_bytes
 
-__all__ = ["FORMAT", "DEFAULT_SCENE_PATH_PREFIX", "MARKER", "HabitatFormatError",
-           "write_json_gz", "read_json_gz", "read_habitat_dataset", "resolve_habitat_scene"]
+__all__ = [
+    "FORMAT",
+    "DEFAULT_SCENE_PATH_PREFIX",
+    "MARKER",
+    "HabitatFormatError",
+    "write_json_gz",
+    "read_json_gz",
+    "read_habitat_dataset",
+    "resolve_habitat_scene",
+]
 
 FORMAT = "habitat-pointnav-v1"
 DEFAULT_SCENE_PATH_PREFIX = "data/scene_datasets/"
@@ -64,8 +72,9 @@ def read_json_gz(path) -> dict:
     except (OSError, EOFError, UnicodeDecodeError, ValueError) as err:
         raise HabitatFormatError(f"{path}: not a gzip JSON habitat dataset ({err})") from None
     if not isinstance(data, dict) or not isinstance(data.get("episodes"), list):
-        raise HabitatFormatError(f"{path}: not a habitat dataset: expected a JSON object with "
-                                 "an 'episodes' list")
+        raise HabitatFormatError(
+            f"{path}: not a habitat dataset: expected a JSON object with an 'episodes' list"
+        )
     return data
 
 
@@ -96,8 +105,11 @@ def resolve_habitat_scene(scene_id: str, scenes_dir) -> Path:
     ``data/scene_datasets/`` prefix), else with leading folders dropped one by one, else an
     absolute scene_id as it is. SceneError naming the paths tried when none exists."""
     text = str(scene_id)
-    rel = text[len(DEFAULT_SCENE_PATH_PREFIX):] if text.startswith(DEFAULT_SCENE_PATH_PREFIX) \
+    rel = (
+        text[len(DEFAULT_SCENE_PATH_PREFIX) :]
+        if text.startswith(DEFAULT_SCENE_PATH_PREFIX)
         else text
+    )
     parts = [p for p in Path(rel).parts if p not in ("/", "\\") and not p.endswith(":\\")]
     candidates = []
     if scenes_dir is not None:
@@ -108,5 +120,8 @@ def resolve_habitat_scene(scene_id: str, scenes_dir) -> Path:
         if candidate.is_file():
             return candidate
     tried = ", ".join(str(c) for c in candidates[:4]) or "(no scenes_dir given)"
-    raise SceneError(text, f"scene file not found (tried {tried}); pass the folder that holds "
-                     "the dataset's scenes as --scenes-dir (habitat's scenes_dir)")
+    raise SceneError(
+        text,
+        f"scene file not found (tried {tried}); pass the folder that holds "
+        "the dataset's scenes as --scenes-dir (habitat's scenes_dir)",
+    )

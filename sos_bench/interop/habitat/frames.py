@@ -14,8 +14,15 @@ import math
 
 import numpy as np
 
-__all__ = ["HABITAT_FORWARD", "HABITAT_UP", "z_up_to_habitat", "habitat_to_z_up",
-           "yaw_to_habitat_rotation", "rotate_vector", "habitat_rotation_to_yaw"]
+__all__ = [
+    "HABITAT_FORWARD",
+    "HABITAT_UP",
+    "z_up_to_habitat",
+    "habitat_to_z_up",
+    "yaw_to_habitat_rotation",
+    "rotate_vector",
+    "habitat_rotation_to_yaw",
+]
 
 HABITAT_FORWARD = (0.0, 0.0, -1.0)
 """The agent's forward axis in habitat's frame."""

@@ -15,8 +15,14 @@ from ...spec import DEFAULT_SPEC, Spec
 from .files import FORMAT, MARKER, HabitatFormatError, read_habitat_dataset, resolve_habitat_scene
 from .frames import habitat_rotation_to_yaw, habitat_to_z_up
 
-__all__ = ["START_SNAP", "FLOOR_TOLERANCE", "DROP_RULES", "FLAG_RULES", "ImportReport",
-           "import_habitat"]
+__all__ = [
+    "START_SNAP",
+    "FLOOR_TOLERANCE",
+    "DROP_RULES",
+    "FLAG_RULES",
+    "ImportReport",
+    "import_habitat",
+]
 
 START_SNAP = 0.1
 """m: an imported start outside the navigable grid moves to the nearest free cell centre
@@ -25,8 +31,15 @@ FLOOR_TOLERANCE = 0.5
 """m: an imported start or goal whose height differs more from the scene's floor is on another
 storey (habitat's generator's same-floor limit) and is dropped."""
 
-DROP_RULES = ("duplicate_id", "other_floor", "start_not_navigable", "zero_distance",
-              "target_unreachable", "no_goal", "never_visible")
+DROP_RULES = (
+    "duplicate_id",
+    "other_floor",
+    "start_not_navigable",
+    "zero_distance",
+    "target_unreachable",
+    "no_goal",
+    "never_visible",
+)
 """Import rules whose breach leaves no ground truth (or a non-finite column): row dropped."""
 FLAG_RULES = ("start_snapped", "target_not_navigable", "distance", "ratio", "visible_at_start")
 """Import rules that are only reported: the row is kept with its ground truth."""
@@ -71,22 +84,34 @@ class ImportReport:
     target_heights: dict
 
     def summary_lines(self, max_ids: int = 20) -> list[str]:
-        lines = [f"wrote {self.out}: {self.episodes_written} of {self.episodes_read} episodes "
-                 f"from {len(self.scenes)} scene(s)"]
-        for title, groups in (("dropped (no ground truth)", self.dropped),
-                              ("kept, but reported", self.flagged)):
+        lines = [
+            f"wrote {self.out}: {self.episodes_written} of {self.episodes_read} episodes "
+            f"from {len(self.scenes)} scene(s)"
+        ]
+        for title, groups in (
+            ("dropped (no ground truth)", self.dropped),
+            ("kept, but reported", self.flagged),
+        ):
             for rule, ids in groups.items():
                 if ids:
-                    shown = ", ".join(ids[:max_ids]) + (f", ... ({len(ids) - max_ids} more)"
-                                                        if len(ids) > max_ids else "")
+                    shown = ", ".join(ids[:max_ids]) + (
+                        f", ... ({len(ids) - max_ids} more)" if len(ids) > max_ids else ""
+                    )
                     lines.append(f"  {title}: {rule} {len(ids)}: {shown}")
         return lines
 
     def to_dict(self) -> dict:
-        return {"dataset": str(self.dataset), "out": str(self.out),
-                "episodes_read": self.episodes_read, "episodes_written": self.episodes_written,
-                "dropped": self.dropped, "flagged": self.flagged, "scenes": self.scenes,
-                "spec_from_file": self.spec_from_file, "target_heights": self.target_heights}
+        return {
+            "dataset": str(self.dataset),
+            "out": str(self.out),
+            "episodes_read": self.episodes_read,
+            "episodes_written": self.episodes_written,
+            "dropped": self.dropped,
+            "flagged": self.flagged,
+            "scenes": self.scenes,
+            "spec_from_file": self.spec_from_file,
+            "target_heights": self.target_heights,
+        }
 
 
 class _SceneData:
@@ -113,10 +138,19 @@ def _snap_start(data: _SceneData, xy: np.ndarray, snap: float) -> tuple[np.ndarr
     return None, False
 
 
-def import_habitat(dataset_path, scenes_dir, out_path, *, seed: int = 0,
-                   target_height: float | None = None, split: str | None = None,
-                   params=None, spec: Spec | None = None, start_snap: float = START_SNAP,
-                   floor_tolerance: float = FLOOR_TOLERANCE) -> ImportReport:
+def import_habitat(
+    dataset_path,
+    scenes_dir,
+    out_path,
+    *,
+    seed: int = 0,
+    target_height: float | None = None,
+    split: str | None = None,
+    params=None,
+    spec: Spec | None = None,
+    start_snap: float = START_SNAP,
+    floor_tolerance: float = FLOOR_TOLERANCE,
+) -> ImportReport:
     """Read a habitat PointNav dataset, compute our ground truth, write a schema-v1 episode file.
 
     dataset_path: a split file ``{split}.json.gz`` (its ``content/`` files when present, as
@@ -142,21 +176,23 @@ def import_habitat(dataset_path, scenes_dir, out_path, *, seed: int = 0,
     params = params or SamplingParameters()
     raw_episodes, top = read_habitat_dataset(dataset_path)
     ours_meta = top.get("sos_bench") if isinstance(top.get("sos_bench"), dict) else None
-    spec_from_file = spec is None and ours_meta is not None and isinstance(
-        ours_meta.get("spec"), dict)
+    spec_from_file = (
+        spec is None and ours_meta is not None and isinstance(ours_meta.get("spec"), dict)
+    )
     if spec is None:
         try:
             spec = Spec.from_dict(dict(ours_meta["spec"])) if spec_from_file else DEFAULT_SPEC
         except (TypeError, ValueError) as err:
             raise HabitatFormatError(f"{dataset_path}: bad sos_bench spec ({err})") from None
     if target_height is not None and not (math.isfinite(target_height) and target_height > 0):
-        raise SosBenchError(f"target height must be a positive number of metres, got "
-                            f"{target_height!r}")
+        raise SosBenchError(
+            f"target height must be a positive number of metres, got {target_height!r}"
+        )
     default_split = split or _split_name(dataset_path)
     seeds = spawn_seeds(seed, len(raw_episodes))
 
-    scenes: dict[str, _SceneData] = {}      # resolved path -> data
-    scene_ids: dict[str, str] = {}          # our scene_id -> resolved path
+    scenes: dict[str, _SceneData] = {}  # resolved path -> data
+    scene_ids: dict[str, str] = {}  # our scene_id -> resolved path
     dropped = {rule: [] for rule in DROP_RULES}
     flagged = {rule: [] for rule in FLAG_RULES}
     heights = {"info": 0, "fixed": 0, "drawn": 0}
@@ -169,8 +205,9 @@ def import_habitat(dataset_path, scenes_dir, out_path, *, seed: int = 0,
             habitat_id = str(raw["episode_id"])
             where = f"{file}: episode_id {habitat_id!r}"
             start_h = _float_list(raw["start_position"], 3, "start_position")
-            rotation = _float_list(raw.get("start_rotation", [0.0, 0.0, 0.0, 1.0]), 4,
-                                   "start_rotation")
+            rotation = _float_list(
+                raw.get("start_rotation", [0.0, 0.0, 0.0, 1.0]), 4, "start_rotation"
+            )
             goals = raw["goals"]
             if not isinstance(goals, list) or not goals or not isinstance(goals[0], dict):
                 raise ValueError("goals must be a non-empty list of {position, radius}")
@@ -191,9 +228,11 @@ def import_habitat(dataset_path, scenes_dir, out_path, *, seed: int = 0,
             scenes[key] = _SceneData(path, spec)
             sid = scenes[key].scene.scene_id
             if sid in scene_ids and scene_ids[sid] != key:
-                raise SosBenchError(f"scene id {sid!r} comes from two scenes ({scene_ids[sid]} "
-                                    f"and {key}); scene ids (file names without extension) "
-                                    "must be unique within an episode set")
+                raise SosBenchError(
+                    f"scene id {sid!r} comes from two scenes ({scene_ids[sid]} "
+                    f"and {key}); scene ids (file names without extension) "
+                    "must be unique within an episode set"
+                )
             scene_ids[sid] = key
         data = scenes[key]
         grid, floor = data.grid, data.grid.floor_height
@@ -255,20 +294,34 @@ def import_habitat(dataset_path, scenes_dir, out_path, *, seed: int = 0,
         (r,), (c,) = grid.world_to_cell(start_xy[None])
         if gt.goal_set[r, c]:
             flagged["visible_at_start"].append(episode_id)
-        row_split = str(info["split"]) if ours and info.get("split") and split is None \
-            else default_split
-        rows.append(episode_from_ground_truth(
-            gt, episode_id=episode_id, scene_id=data.scene.scene_id, split=row_split,
-            start_xy=start_xy, start_yaw=yaw, target=target, floor_height=floor,
-            seed=episode_seed))
+        row_split = (
+            str(info["split"]) if ours and info.get("split") and split is None else default_split
+        )
+        rows.append(
+            episode_from_ground_truth(
+                gt,
+                episode_id=episode_id,
+                scene_id=data.scene.scene_id,
+                split=row_split,
+                start_xy=start_xy,
+                start_yaw=yaw,
+                target=target,
+                floor_height=floor,
+                seed=episode_seed,
+            )
+        )
 
     if not rows:
         counts = ", ".join(f"{rule} {len(ids)}" for rule, ids in dropped.items() if ids)
-        raise SosBenchError(f"{dataset_path}: none of its {len(raw_episodes)} episodes could be "
-                            f"imported (dropped: {counts or 'none read'})")
+        raise SosBenchError(
+            f"{dataset_path}: none of its {len(raw_episodes)} episodes could be "
+            f"imported (dropped: {counts or 'none read'})"
+        )
     used = {e.scene_id for e in rows}
-    meta_scenes = {sid: {"source": scene_ids[sid], "sha256": scenes[scene_ids[sid]].scene.sha256}
-                   for sid in sorted(used)}
+    meta_scenes = {
+        sid: {"source": scene_ids[sid], "sha256": scenes[scene_ids[sid]].scene.sha256}
+        for sid in sorted(used)
+    }
     generator = {
         "imported_from": str(dataset_path),
         "format": FORMAT,
@@ -277,15 +330,26 @@ def import_habitat(dataset_path, scenes_dir, out_path, *, seed: int = 0,
         "target_height": target_height,
         "target_heights": heights,
         "sampling": params.to_dict(),
-        "import": {"read": len(raw_episodes), "written": len(rows),
-                   "dropped": {r: len(v) for r, v in dropped.items()},
-                   "flagged": {r: len(v) for r, v in flagged.items()}},
+        "import": {
+            "read": len(raw_episodes),
+            "written": len(rows),
+            "dropped": {r: len(v) for r, v in dropped.items()},
+            "flagged": {r: len(v) for r, v in flagged.items()},
+        },
     }
     if ours_meta is not None and isinstance(ours_meta.get("generator"), dict):
         generator["exported_generator"] = ours_meta["generator"]
-    write_episodes(out_path, rows, EpisodeSetMetadata(spec=spec, generator=generator,
-                                                      scenes=meta_scenes))
-    return ImportReport(dataset=dataset_path, out=out_path, episodes_read=len(raw_episodes),
-                        episodes_written=len(rows), dropped=dropped, flagged=flagged,
-                        scenes={sid: scene_ids[sid] for sid in sorted(scene_ids)},
-                        spec_from_file=spec_from_file, target_heights=heights)
+    write_episodes(
+        out_path, rows, EpisodeSetMetadata(spec=spec, generator=generator, scenes=meta_scenes)
+    )
+    return ImportReport(
+        dataset=dataset_path,
+        out=out_path,
+        episodes_read=len(raw_episodes),
+        episodes_written=len(rows),
+        dropped=dropped,
+        flagged=flagged,
+        scenes={sid: scene_ids[sid] for sid in sorted(scene_ids)},
+        spec_from_file=spec_from_file,
+        target_heights=heights,
+    )
