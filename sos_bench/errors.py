@@ -43,9 +43,10 @@ class WeightsFileError(PolicyError):
 
 
 class OutputError(SosBenchError, OSError):
-    """An output path that cannot be written: a folder where a file is wanted, a path under a
-    file, a read-only folder, a full disk (names the path and the reason). Also an OSError, so
-    code that tolerates a failed write (the grid cache) still does."""
+    """An output that cannot be written as asked: a folder where a file is wanted, a path under a
+    file, a read-only folder, a full disk (names the path and the reason), a video format whose
+    encoder is missing. Also an OSError, so code that tolerates a failed write (the grid cache)
+    still does."""
 
 
 class DatasetError(SosBenchError):
@@ -56,7 +57,3 @@ def did_you_mean(name: str, choices: Iterable[object]) -> str:
     """A ' Did you mean X?' suffix for an unknown name, or '' when nothing is close."""
     close = difflib.get_close_matches(str(name), [str(c) for c in choices], n=1)
     return f" Did you mean {close[0]!r}?" if close else ""
-
-
-class OutputError(SosBenchError):
-    """An output cannot be written as asked (e.g. a video format whose encoder is missing)."""
