@@ -16,21 +16,37 @@ import dataclasses
 import hashlib
 import json
 import signal
+import threading
+from collections import deque
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
+from typing import Any, ParamSpec, TypeVar
 
 import numpy as np
+import numpy.typing as npt
 
 from . import __version__
+from .batchsim import reset_many, step_many
 from .cache import CacheSettings
-from .errors import PolicyError
+from .context import SceneContext
+from .episodes import Episode, read_episodes_table
+from .episodes.io import episodes_from_rows, episodes_sha256
+from .episodes.resolve import load_episode_scene
+from .episodes.schema import EpisodeSetMetadata
+from .errors import PolicyError, SchemaError
 from .executors import Executor, PartsFolder, Shard, resolve_cache, run_resumable
+from .freespace import segment_is_free
+from .geodesics import distance_field
+from .grid import Grid
 from .io_utils import atomic_write_text
+from .metrics import soft_spl, spl
 from .modes import Mode
+from .policies import LoadedPolicy, PrivilegedInfo, load_policy
 from .results import build_results, results_json, write_trajectories
 from .seeds import spawn_seeds
 from .sim import MAX_STEPS, EpisodeSim
+from .visibility import candidate_set
 
 MODES = Mode.values()
 
@@ -42,9 +58,9 @@ DEFAULT_STEP_TIMEOUT = 60.0
 @dataclass(frozen=True)
 class EvaluationRequest:
     policy: str
-    policy_args: dict
+    policy_args: dict[str, Any]
     episodes: Path
-    modes: tuple
+    modes: tuple[str, ...]
     seed: int = 0
     trajectories: bool = False
     step_timeout: float | None = DEFAULT_STEP_TIMEOUT
@@ -85,7 +101,9 @@ class _StepTimeout(Exception):
     pass
 
 
-def plugin_failure(where: str, call: str, err: BaseException, timeout=None) -> PolicyError:
+def plugin_failure(
+    where: str, call: str, err: BaseException, timeout: float | None = None
+) -> PolicyError:
     """The one-line error for a policy call that raised, called sys.exit or timed out."""
     if isinstance(err, _StepTimeout):
         return PolicyError(f"{where}: {call} did not return within {timeout} s (--step-timeout)")
@@ -96,55 +114,60 @@ def plugin_failure(where: str, call: str, err: BaseException, timeout=None) -> P
     return PolicyError(f"{where}: {call} raised {type(err).__name__}: {err}")
 
 
-def _call_with_timeout(fn, arg, timeout: float | None):
-    """``fn(arg)``, interrupted after ``timeout`` seconds (SIGALRM; in the main thread only:
-    elsewhere, where signals cannot be used, without a limit)."""
-    import threading
+_Params = ParamSpec("_Params")
+_Result = TypeVar("_Result")
 
+
+def _call_with_timeout(
+    timeout: float | None,
+    fn: Callable[_Params, _Result],
+    *args: _Params.args,
+    **kwargs: _Params.kwargs,
+) -> _Result:
+    """``fn(*args, **kwargs)``, interrupted after ``timeout`` seconds (SIGALRM; in the main
+    thread only: elsewhere, where signals cannot be used, without a limit)."""
     if not timeout or threading.current_thread() is not threading.main_thread():
-        return fn(arg)
+        return fn(*args, **kwargs)
 
-    def on_alarm(signum, frame):
+    def on_alarm(signum: int, frame: object) -> None:
         raise _StepTimeout
 
     previous = signal.signal(signal.SIGALRM, on_alarm)
     signal.setitimer(signal.ITIMER_REAL, timeout)
     try:
-        return fn(arg)
+        return fn(*args, **kwargs)
     finally:
         signal.setitimer(signal.ITIMER_REAL, 0)
         signal.signal(signal.SIGALRM, previous)
 
 
-def plugin_grid(context):
+def plugin_grid(context: SceneContext) -> Grid:
     """The Grid a privileged policy sees: private copies of the simulator's arrays, so that
     nothing a policy writes (even after ``setflags(write=True)``) reaches the simulator."""
     return dataclasses.replace(context.grid)
 
 
-def plugin_episode(episode):
+def plugin_episode(episode: Episode) -> Episode:
     """The Episode record a privileged policy sees: a copy with private arrays (as above)."""
     return dataclasses.replace(episode)
 
 
 def run_episode(
-    context,
-    loaded,
-    episode,
+    context: SceneContext,
+    loaded: LoadedPolicy,
+    episode: Episode,
     mode: str,
     seed: int,
     *,
-    goal_field=None,
-    step_timeout=None,
+    goal_field: np.ndarray | None = None,
+    step_timeout: float | None = None,
     max_steps: int = MAX_STEPS,
     keep_trajectory: bool = False,
-    privileged_grid=None,
+    privileged_grid: Grid | None = None,
 ) -> dict:
     """One episode of one policy in one mode; returns its results row (and trajectory).
 
     privileged_grid: the ``plugin_grid`` to give a privileged policy (default: a new copy)."""
-    from .policies import PrivilegedInfo
-
     sim = EpisodeSim(
         context,
         episode,
@@ -159,7 +182,7 @@ def run_episode(
         privileged_grid = privileged_grid if privileged_grid is not None else plugin_grid(context)
         their_episode = plugin_episode(episode)
     try:
-        _call_with_timeout(lambda s: policy.reset(seed=s), seed, step_timeout)
+        _call_with_timeout(step_timeout, policy.reset, seed=seed)
     except (Exception, SystemExit) as err:
         raise plugin_failure(where, "reset()", err, step_timeout) from None
     obs = sim.reset()
@@ -170,7 +193,7 @@ def run_episode(
                 pose=sim.pose, episode=their_episode, grid=privileged_grid
             )
         try:
-            action = _call_with_timeout(policy.act, obs, step_timeout)
+            action = _call_with_timeout(step_timeout, policy.act, obs)
         except (Exception, SystemExit) as err:
             raise plugin_failure(f"{where}, step {sim.steps}", "act()", err, step_timeout) from None
         obs, done, _ = sim.step(action)
@@ -182,7 +205,7 @@ class EpisodeJob:
     """One (episode, mode) of a scene shard: its file index in the episode set and policy seed."""
 
     index: int
-    episode: object
+    episode: Episode
     mode: str
     seed: int
 
@@ -191,7 +214,7 @@ class GoalFields:
     """The SoftSPL distance field of each episode (to its candidate set G), computed when its
     first job asks and dropped after its last job: a scene's fields never all sit in memory."""
 
-    def __init__(self, context, jobs):
+    def __init__(self, context: SceneContext, jobs: Iterable[EpisodeJob]) -> None:
         self.context = context
         self._left: dict[int, int] = {}
         for job in jobs:
@@ -200,9 +223,6 @@ class GoalFields:
 
     def take(self, job: EpisodeJob) -> np.ndarray:
         """The job's field; each job takes it once."""
-        from .geodesics import distance_field
-        from .visibility import candidate_set
-
         field = self._fields.get(job.index)
         if field is None:
             ctx = self.context
@@ -216,17 +236,21 @@ class GoalFields:
         return field
 
 
+RowCallback = Callable[[int, str, dict], None]
+"""Called with (file index, mode, results row) of each row as it is done."""
+
+
 def run_episodes_batched(
-    context,
-    loaded,
-    jobs,
+    context: SceneContext,
+    loaded: LoadedPolicy,
+    jobs: Iterable[EpisodeJob],
     fields: GoalFields,
     *,
-    step_timeout=None,
+    step_timeout: float | None = None,
     max_steps: int = MAX_STEPS,
     keep_trajectory: bool = False,
-    on_row=None,
-) -> list:
+    on_row: RowCallback | None = None,
+) -> list[tuple[int, str, dict]]:
     """The jobs of one scene run in lockstep for a policy with ``act_batch``: at most
     ``loaded.batch_size`` episodes at once, one ``act_batch`` call per step for all of them
     (sos_bench.batchsim renders and tests visibility in one call each). Episode k starts in a
@@ -234,19 +258,14 @@ def run_episodes_batched(
     next job (job order). Each row is what ``run_episode`` gives when the policy's actions
     for an episode do not depend on the other episodes of the batch. Returns ``(index, mode,
     row)`` per job; ``on_row`` gets each as it is done."""
-    from collections import deque
-
-    from .batchsim import reset_many, step_many
-    from .policies import PrivilegedInfo
-
     policy = loaded.policy
     queue = deque(jobs)
     free_slots = list(range(loaded.batch_size))[::-1]
-    running: list = []  # [slot, job, sim, obs, the policy's copy of the episode]
+    running: list[list[Any]] = []  # [slot, job, sim, obs, the policy's copy of the episode]
     privileged_grid = plugin_grid(context) if loaded.privileged else None
-    done: list = []
+    done: list[tuple[int, str, dict]] = []
 
-    def finish(slot, job, sim):
+    def finish(slot: int, job: EpisodeJob, sim: EpisodeSim) -> None:
         row = episode_row(context, sim, fields.take(job), keep_trajectory)
         if on_row is not None:
             on_row(job.index, job.mode, row)
@@ -254,7 +273,7 @@ def run_episodes_batched(
         free_slots.append(slot)
 
     while queue or running:
-        starting = []
+        starting: list[tuple[int, EpisodeJob, EpisodeSim]] = []
         while queue and free_slots:
             job, slot = queue.popleft(), free_slots.pop()
             sim = EpisodeSim(
@@ -267,13 +286,13 @@ def run_episodes_batched(
             )
             where = f"policy {loaded.id!r}, episode {job.episode.episode_id!r}"
             try:
-                _call_with_timeout(
-                    lambda s, slot=slot: policy.reset(seed=s, slot=slot), job.seed, step_timeout
-                )
+                _call_with_timeout(step_timeout, policy.reset, seed=job.seed, slot=slot)
             except (Exception, SystemExit) as err:
                 raise plugin_failure(where, "reset()", err, step_timeout) from None
             starting.append((slot, job, sim))
-        for (slot, job, sim), obs in zip(starting, reset_many([s for _, _, s in starting])):
+        for (slot, job, sim), obs in zip(
+            starting, reset_many([s for _, _, s in starting]), strict=True
+        ):
             if sim.done:
                 finish(slot, job, sim)
             else:
@@ -289,7 +308,7 @@ def run_episodes_batched(
         if not running:
             continue
         observations = []
-        for slot, job, sim, obs, their_episode in running:
+        for _slot, _job, sim, obs, their_episode in running:
             if loaded.privileged:
                 obs["privileged"] = PrivilegedInfo(
                     pose=sim.pose, episode=their_episode, grid=privileged_grid
@@ -302,9 +321,7 @@ def run_episodes_batched(
             f"{' ...' if len(running) > 3 else ''}"
         )
         try:
-            actions = _call_with_timeout(
-                lambda obs, slots=slots: policy.act_batch(obs, slots), observations, step_timeout
-            )
+            actions = _call_with_timeout(step_timeout, policy.act_batch, observations, slots)
         except (Exception, SystemExit) as err:
             raise plugin_failure(where, "act_batch()", err, step_timeout) from None
         if len(actions) != len(running):
@@ -314,7 +331,7 @@ def run_episodes_batched(
             )
         results = step_many([entry[2] for entry in running], actions)
         still = []
-        for entry, (obs, finished, _) in zip(running, results):
+        for entry, (obs, finished, _) in zip(running, results, strict=True):
             if finished:
                 finish(entry[0], entry[1], entry[2])
             else:
@@ -324,19 +341,21 @@ def run_episodes_batched(
     return done
 
 
-def episode_row(context, sim, goal_field, keep_trajectory: bool) -> dict:
+def episode_row(
+    context: SceneContext, sim: EpisodeSim, goal_field: np.ndarray | None, keep_trajectory: bool
+) -> dict:
     """The results row of a finished episode (its trajectory too, if asked)."""
-    from .metrics import soft_spl, spl
-
+    if sim.outcome is None:
+        raise ValueError(f"episode {sim.episode.episode_id!r} is not finished")
     episode = sim.episode
-    l = float(episode.inspection_path_length)
+    inspection_length = float(episode.inspection_path_length)
     p = float(sim.path_length)
     row = {
         "episode_id": episode.episode_id,
         "scene_id": episode.scene_id,
         "mode": sim.mode.value,
         "success": bool(sim.success),
-        "spl": float(spl(np.array([sim.success]), np.array([l]), np.array([p]))[0]),
+        "spl": float(spl(np.array([sim.success]), np.array([inspection_length]), np.array([p]))[0]),
         "soft_spl": None,
         "path_length": p,
         "steps": int(sim.steps),
@@ -352,7 +371,7 @@ def episode_row(context, sim, goal_field, keep_trajectory: bool) -> dict:
     return row
 
 
-def _field_at(grid, field, xy) -> float:
+def _field_at(grid: Grid, field: np.ndarray, xy: npt.ArrayLike) -> float:
     (r,), (c,) = grid.world_to_cell(np.asarray(xy, float).reshape(1, 2))
     value = float(field[r, c])
     if np.isfinite(value):
@@ -368,12 +387,9 @@ def _part_name(mode: str, index: int) -> str:
     return f"{mode}-{index:06d}.json"
 
 
-def check_episodes_on_grid(episodes, grid, where) -> None:
+def check_episodes_on_grid(episodes: Iterable[Episode], grid: Grid, where: str | Path) -> None:
     """SchemaError (naming ``where``, the episode and the field) for an episode whose start is
     not on the navigable grid or whose target lies outside the grid."""
-    from .errors import SchemaError
-    from .freespace import segment_is_free
-
     height, width = grid.shape
     for episode in episodes:
         start = np.asarray(episode.start_position[:2], dtype=np.float64)
@@ -393,17 +409,20 @@ def check_episodes_on_grid(episodes, grid, where) -> None:
             )
 
 
+SceneItem = tuple[int, dict, int, tuple[str, ...]]
+"""(file index, episode row, policy seed, modes) of an episode with rows to compute."""
+
+
 def evaluate_scene(
-    request: EvaluationRequest, meta, scene_id: str, items, on_row=None
+    request: EvaluationRequest,
+    meta: EpisodeSetMetadata,
+    scene_id: str,
+    items: Sequence[SceneItem],
+    on_row: RowCallback | None = None,
 ) -> list[tuple[int, str, dict]]:
     """Evaluate one scene's episodes. items: ``(file index, episode row, policy seed, modes)``
     for every episode with rows to compute (episode rows as ``Episode.to_row`` / the table give
     them). Returns ``(index, mode, results row)`` for each; ``on_row`` gets each as it is done."""
-    from .context import SceneContext
-    from .episodes import Episode
-    from .episodes.resolve import load_episode_scene
-    from .policies import load_policy
-
     if not items:
         return []
     scene = load_episode_scene(
@@ -412,11 +431,6 @@ def evaluate_scene(
     cache = request.cache if request.cache is not None else CacheSettings.from_env()
     context = SceneContext.from_scene(scene, meta.spec, cache=cache)
     loaded = load_policy(request.policy, request.policy_args)
-    options = {
-        "step_timeout": request.step_timeout,
-        "max_steps": request.max_steps,
-        "keep_trajectory": request.trajectories,
-    }
     episodes = {i: Episode.from_row(row) for i, row, _seed, _modes in items}
     check_episodes_on_grid(episodes.values(), context.grid, request.episodes)
     jobs = [
@@ -424,7 +438,16 @@ def evaluate_scene(
     ]
     fields = GoalFields(context, jobs)
     if loaded.batch_size > 1:
-        return run_episodes_batched(context, loaded, jobs, fields, on_row=on_row, **options)
+        return run_episodes_batched(
+            context,
+            loaded,
+            jobs,
+            fields,
+            on_row=on_row,
+            step_timeout=request.step_timeout,
+            max_steps=request.max_steps,
+            keep_trajectory=request.trajectories,
+        )
     done = []
     privileged_grid = plugin_grid(context) if loaded.privileged else None
     for job in jobs:
@@ -436,7 +459,9 @@ def evaluate_scene(
             job.seed,
             goal_field=fields.take(job),
             privileged_grid=privileged_grid,
-            **options,
+            step_timeout=request.step_timeout,
+            max_steps=request.max_steps,
+            keep_trajectory=request.trajectories,
         )
         if on_row is not None:
             on_row(job.index, job.mode, result)
@@ -446,16 +471,16 @@ def evaluate_scene(
 
 def _scene_parts(
     request: EvaluationRequest,
-    meta,
+    meta: EpisodeSetMetadata,
     scene_id: str,
-    items,
+    items: Sequence[SceneItem],
     run_key: str,
     emit: Callable[[str, bytes], None],
 ) -> None:
     """One shard of a run: a scene's items; each (mode, episode) row is a part that records the
     run's key."""
 
-    def on_row(i, mode, row):
+    def on_row(i: int, mode: str, row: dict) -> None:
         emit(_part_name(mode, i), json.dumps({"run_key": run_key, "row": row}).encode("utf-8"))
 
     evaluate_scene(request, meta, scene_id, items, on_row=on_row)
@@ -473,10 +498,6 @@ def evaluate(
 
     executor: a ``sos_bench.executors`` executor (default: ``LocalExecutor(workers)``).
     """
-    from .episodes import read_episodes_table
-    from .episodes.io import episodes_from_rows, episodes_sha256
-    from .policies import load_policy
-
     out = Path(out)
     request = dataclasses.replace(request, cache=resolve_cache(request.cache))
     table, meta = read_episodes_table(request.episodes)
@@ -497,7 +518,7 @@ def evaluate(
     def plan(folder: PartsFolder) -> list[Shard]:
         shards = []
         for scene_id, idx in by_scene.items():
-            items = []
+            items: list[SceneItem] = []
             for i in idx:
                 modes = tuple(
                     m for m in request.modes if not folder.part(_part_name(m, i)).exists()

@@ -16,14 +16,14 @@ from pathlib import Path
 from .errors import OutputError
 
 
-def _cannot_write(path, err: OSError) -> OutputError:
+def _cannot_write(path: str | Path, err: OSError) -> OutputError:
     if isinstance(err, OutputError):
         return err
     reason = err.strerror or str(err) or type(err).__name__
     return OutputError(f"{path}: cannot write it ({reason})")
 
 
-def check_output_path(path, *, folder: bool = False) -> None:
+def check_output_path(path: str | Path, *, folder: bool = False) -> None:
     """Refuse at once an output that could not be written at the end: an existing folder where a
     file is wanted (or a file where a folder is wanted, ``folder=True``), a path below a file,
     or a folder this process may not write in. Creates nothing."""

@@ -26,7 +26,7 @@ __all__ = ["main"]
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, "--version", prog_name="sos-bench")
-def main():
+def main() -> None:
     """sos-bench: the benchmark for perceptive inspection.
 
     A robot must reach, by the shortest path, any viewpoint from which a 3D target is visible.

@@ -10,14 +10,14 @@ from .common import friendly_errors
 
 
 @click.group("cache")
-def cache():
+def cache() -> None:
     """The derived-data cache (occupancy grids): $SOS_BENCH_CACHE, else ~/.cache/sos-bench."""
 
 
 @cache.command("info")
 @click.option("--json", "as_json", is_flag=True, help="Print path, entries and bytes as JSON.")
 @friendly_errors
-def cache_info(as_json):
+def cache_info(as_json: bool) -> None:
     """Print the cache folder, its number of entries and their size."""
     from ..cache import cache_info as info
 
@@ -34,7 +34,7 @@ def cache_info(as_json):
 
 @cache.command("clear")
 @friendly_errors
-def cache_clear():
+def cache_clear() -> None:
     """Delete every cache entry (results never depend on the cache)."""
     from ..cache import clear_cache
 

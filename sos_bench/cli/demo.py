@@ -31,7 +31,7 @@ from .common import friendly_errors
     show_default=True,
 )
 @friendly_errors
-def demo(seed, episodes_per_scene, workers, out_dir):
+def demo(seed: int, episodes_per_scene: int, workers: int | None, out_dir: Path) -> None:
     """The main job on the embedded default, end to end: a procedural apartment (summary and
     picture), the sos-procedural-v1 test split (reused, or generated when missing), the
     baselines evaluated in all modes, the leaderboard, and a picture of one episode."""

@@ -94,25 +94,25 @@ from .common import episodes_path, executor_options, friendly_errors
 @executor_options
 @friendly_errors
 def evaluate(
-    policy,
-    policy_args,
-    episodes,
-    dataset,
-    split,
-    mode,
-    seed,
-    workers,
-    out,
-    trajectories,
-    step_timeout,
-    max_steps,
-    max_episodes_per_scene,
-    scenes_dir,
-    quiet,
-    executor,
-    ray_address,
-    no_cache,
-):
+    policy: str,
+    policy_args: tuple[str, ...],
+    episodes: str | None,
+    dataset: str | None,
+    split: str | None,
+    mode: str,
+    seed: int,
+    workers: int | None,
+    out: Path,
+    trajectories: bool,
+    step_timeout: float | None,
+    max_steps: int,
+    max_episodes_per_scene: int | None,
+    scenes_dir: str | None,
+    quiet: bool,
+    executor: str,
+    ray_address: str | None,
+    no_cache: bool,
+) -> None:
     """Score a policy on an episode set: SR, SPL, SoftSPL and collisions with 95 % CIs.
 
     Rerunning the same command after an interruption skips the finished episodes; the same
@@ -180,7 +180,9 @@ def evaluate(
     "a table each instead of being refused.",
 )
 @friendly_errors
-def leaderboard(results_files, out, check, separate_tables):
+def leaderboard(
+    results_files: tuple[Path, ...], out: Path | None, check: bool, separate_tables: bool
+) -> None:
     """Build the leaderboard table (the paper's Table I layout, with CIs) from results files.
 
     Every number printed is recomputed from the files' per-episode rows; a file whose stored

@@ -53,7 +53,14 @@ from .common import friendly_errors
     help="Where to find file scenes that moved since generation.",
 )
 @friendly_errors
-def report(results_files, out, episodes_files, worst, episode_ids, scenes_dir):
+def report(
+    results_files: tuple[Path, ...],
+    out: Path,
+    episodes_files: tuple[Path, ...],
+    worst: int,
+    episode_ids: tuple[str, ...],
+    scenes_dir: str | None,
+) -> None:
     """Build a static HTML report: leaderboards (sortable, per-mode tabs), a page per policy,
     episode pages with trajectories and a depth-frame player (see docs/report.md)."""
     from ..report import build_report
