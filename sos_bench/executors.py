@@ -25,21 +25,25 @@ when a RayExecutor is made.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import os
 import shutil
 import socket
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Any, Callable, Iterator, Sequence, TypeVar
+from types import ModuleType
+from typing import Any, TypeVar
 
 from .cache import CacheSettings
 from .errors import SosBenchError
 from .io_utils import atomic_write_bytes, atomic_write_text, check_output_path
 
 T = TypeVar("T")
+_ExecutorT = TypeVar("_ExecutorT", bound="Executor")
 
 EXECUTORS = ("local", "ray")
 
@@ -69,10 +73,10 @@ class Executor:
     def close(self) -> None:
         """Release what the executor started (a no-op for local processes)."""
 
-    def __enter__(self):
+    def __enter__(self: _ExecutorT) -> _ExecutorT:
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.close()
 
     def describe(self) -> str:
@@ -90,7 +94,7 @@ class LocalExecutor(Executor):
     name = "local"
     shares_filesystem = True
 
-    def __init__(self, workers: int | None = None):
+    def __init__(self, workers: int | None = None) -> None:
         if workers is not None and int(workers) < 1:
             raise ValueError(f"workers must be >= 1, got {workers!r}")
         self.workers = None if workers is None else int(workers)
@@ -98,7 +102,7 @@ class LocalExecutor(Executor):
     def pool_size(self, calls: int) -> int:
         return max(1, min(self.workers or os.cpu_count() or 1, calls or 1))
 
-    def map_unordered(self, fn, args_list):
+    def map_unordered(self, fn: Callable, args_list: Sequence[tuple]) -> Iterator[tuple[int, Any]]:
         args_list = list(args_list)
         if self.pool_size(len(args_list)) == 1:
             for index, args in enumerate(args_list):
@@ -159,7 +163,7 @@ def die_with_driver(driver_pid: int) -> None:
     threading.Thread(target=watch, name="sos-bench-driver-watch", daemon=True).start()
 
 
-def import_ray():
+def import_ray() -> ModuleType:
     """The ``ray`` module, or a SosBenchError saying how to install it."""
     try:
         import ray
@@ -188,7 +192,7 @@ class RayExecutor(Executor):
 
     def __init__(
         self, address: str | None = None, num_cpus: int | None = None, *, log_to_driver: bool = True
-    ):
+    ) -> None:
         self._ray = import_ray()
         if address and num_cpus is not None:
             raise SosBenchError(
@@ -200,7 +204,7 @@ class RayExecutor(Executor):
         self.log_to_driver = log_to_driver
         self._started = False
 
-    def _ensure_runtime(self):
+    def _ensure_runtime(self) -> ModuleType:
         ray = self._ray
         if not ray.is_initialized():
             kwargs: dict = {"include_dashboard": False, "log_to_driver": self.log_to_driver}
@@ -217,7 +221,7 @@ class RayExecutor(Executor):
             self._started = True
         return ray
 
-    def map_unordered(self, fn, args_list):
+    def map_unordered(self, fn: Callable, args_list: Sequence[tuple]) -> Iterator[tuple[int, Any]]:
         args_list = list(args_list)
         if not args_list:
             return
@@ -239,13 +243,12 @@ class RayExecutor(Executor):
                     yield index_of[ref], result
         except BaseException:
             for ref in pending:
-                try:
+                # already finished or gone: nothing to cancel
+                with contextlib.suppress(Exception):
                     ray.cancel(ref)
-                except Exception:  # already finished or gone: nothing to cancel
-                    pass
             raise
 
-    def __enter__(self):
+    def __enter__(self) -> RayExecutor:
         self._ensure_runtime()  # connection errors before any work or progress bar
         return self
 
@@ -258,7 +261,7 @@ class RayExecutor(Executor):
         return f"ray ({self.address or 'local runtime'})"
 
 
-def _call(fn, *args):
+def _call(fn: Callable[..., T], *args: Any) -> T:
     """The one Ray remote function: any picklable callable (builtins included) with its args."""
     return fn(*args)
 
@@ -267,7 +270,6 @@ def _check_reachable(address: str, timeout: float = 5.0) -> None:
     """Fail fast on a HOST:PORT (or ray://HOST:PORT) nobody answers on: Ray itself retries for
     minutes. "auto" and other forms are left to Ray."""
     import re
-    import socket
 
     match = re.fullmatch(r"(?:ray://)?\[?([^\]/]+?)\]?:(\d+)", address.strip())
     if not match:
@@ -326,7 +328,7 @@ class PartsFolder:
     run_key: str
 
     @classmethod
-    def for_output(cls, out: Path, run_key: str) -> "PartsFolder":
+    def for_output(cls, out: Path, run_key: str) -> PartsFolder:
         out = Path(out)
         return cls(out.with_name(out.name + ".parts"), run_key)
 
@@ -485,7 +487,7 @@ class RunLock:
     run fail at once with a RunLockedError naming it. Released (and the file removed) on exit.
     """
 
-    def __init__(self, out: Path):
+    def __init__(self, out: Path) -> None:
         self.out = Path(out)
         self.path = self.out.with_name(self.out.name + ".lock")
         self._fd: int | None = None
@@ -538,16 +540,15 @@ class RunLock:
     def release(self) -> None:
         if self._fd is None:
             return
-        try:
-            os.unlink(self.path)  # while still locked: a waiting run then sees a new file
-        except FileNotFoundError:
-            pass
+        # unlinked while still locked: a waiting run then sees a new file
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(self.path)
         os.close(self._fd)
         self._fd = None
 
-    def __enter__(self) -> "RunLock":
+    def __enter__(self) -> RunLock:
         self.acquire()
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.release()

@@ -8,9 +8,20 @@ y in [origin[1] + i*res, origin[1] + (i+1)*res); its centre is
 from __future__ import annotations
 
 import functools
+import io
+import os
 from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
+
+from .errors import SceneError, SosBenchError
+from .io_utils import atomic_write_bytes
+from .raycast import RayCaster
+from .scenes.scene import Scene
+from .spec import DEFAULT_SPEC, Spec
 
 
 @dataclass(frozen=True, eq=False)
@@ -52,7 +63,7 @@ class Grid:
         object.__setattr__(self, "resolution", float(self.resolution))
         object.__setattr__(self, "floor_height", float(self.floor_height))
 
-    def __reduce__(self):
+    def __reduce__(self) -> tuple[type[Grid], tuple[Any, ...]]:
         # rebuilt through __init__ (read-only copies; derived arrays recomputed when asked)
         return (
             Grid,
@@ -106,7 +117,7 @@ class Grid:
         counts = np.bincount(self.islands.ravel(), minlength=self.island_count + 1)[1:]
         return counts * self.resolution**2
 
-    def cell_centers(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+    def cell_centers(self, rows: npt.ArrayLike, cols: npt.ArrayLike) -> np.ndarray:
         """float64 [N, 2]: world x, y of the centres of cells (rows[k], cols[k])."""
         rows = np.asarray(rows)
         cols = np.asarray(cols)
@@ -114,14 +125,14 @@ class Grid:
         y = self.origin[1] + (rows + 0.5) * self.resolution
         return np.stack([x, y], axis=-1)
 
-    def world_to_cell(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def world_to_cell(self, xy: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """Row and column (int64) of the cells containing world points xy [..., 2] (unclipped)."""
         xy = np.asarray(xy, dtype=np.float64)
         cols = np.floor((xy[..., 0] - self.origin[0]) / self.resolution).astype(np.int64)
         rows = np.floor((xy[..., 1] - self.origin[1]) / self.resolution).astype(np.int64)
         return rows, cols
 
-    def is_free(self, xy: np.ndarray) -> np.ndarray:
+    def is_free(self, xy: npt.ArrayLike) -> np.ndarray:
         """bool [...]: the points lie in navigable cells (False outside the grid)."""
         rows, cols = self.world_to_cell(xy)
         h, w = self.shape
@@ -137,11 +148,9 @@ class Grid:
         lo = np.asarray(self.origin, dtype=np.float64)
         return np.stack([lo, lo + np.array([w, h]) * self.resolution])
 
-    def save_npz(self, path) -> None:
-        """Write exactly free, occupied, resolution, origin (the documented grid file), atomically."""
-        from .io_utils import atomic_write_bytes
-        import io
-
+    def save_npz(self, path: str | Path) -> None:
+        """Write exactly free, occupied, resolution, origin (the documented grid file),
+        atomically."""
         buf = io.BytesIO()
         np.savez_compressed(
             buf,
@@ -167,10 +176,6 @@ MAX_CELLS_ENV = "SOS_BENCH_MAX_CELLS"
 
 def max_grid_cells() -> int:
     """The cell limit of this process: ``$SOS_BENCH_MAX_CELLS`` when set, else the default."""
-    import os
-
-    from .errors import SosBenchError
-
     text = os.environ.get(MAX_CELLS_ENV)
     if not text:
         return DEFAULT_MAX_CELLS
@@ -189,7 +194,7 @@ _BISECT_EDGE = 0.25  # m: projected triangles are split until no edge is longer
 _SAT_EPS = 1e-9  # m: strict overlap (touching a cell's border is not overlapping it)
 
 
-def compute_grid(scene, spec=None) -> Grid:
+def compute_grid(scene: Scene, spec: Spec | None = None) -> Grid:
     """The occupancy grid and navigable free space of ``scene`` under ``spec`` (docs/spec.md).
 
     occupied: some part of a triangle between floor + max_climb and floor + agent_height
@@ -203,9 +208,6 @@ def compute_grid(scene, spec=None) -> Grid:
     """
     from scipy import ndimage
 
-    from .raycast import RayCaster
-    from .spec import DEFAULT_SPEC
-
     spec = spec or DEFAULT_SPEC
     res = float(spec.grid_resolution)
     floor_z = float(scene.floor_height)
@@ -215,8 +217,6 @@ def compute_grid(scene, spec=None) -> Grid:
     width, height = int(shape_wh[0]), int(shape_wh[1])
     limit = max_grid_cells()
     if width * height > limit:
-        from .errors import SceneError
-
         extent = hi - lo
         raise SceneError(
             scene.source,
@@ -285,7 +285,9 @@ def label_islands(free: np.ndarray) -> np.ndarray:
     return remap[labels]
 
 
-def _clip_below(tris: np.ndarray, keep: np.ndarray, z: float, keep_above: bool):
+def _clip_below(
+    tris: np.ndarray, keep: np.ndarray, z: float, keep_above: bool
+) -> tuple[np.ndarray, np.ndarray]:
     """Clip triangles [M, 3, 3] to the half-space z >= z (keep_above) or z <= z.
 
     Returns (triangles [K, 3, 3], parent index [K]); quads are split into two triangles.
@@ -297,7 +299,7 @@ def _clip_below(tris: np.ndarray, keep: np.ndarray, z: float, keep_above: bool):
     out_tris = [tris[n_in == 3]]
     out_parent = [keep[n_in == 3]]
 
-    def cut(a, b, da, db):
+    def cut(a: np.ndarray, b: np.ndarray, da: np.ndarray, db: np.ndarray) -> np.ndarray:
         t = (da / (da - db))[:, None]
         return a + (b - a) * t
 
@@ -370,7 +372,8 @@ def _rasterise_slab(
 
 
 def _bisect_until(tri2: np.ndarray, max_edge: float) -> np.ndarray:
-    """Split 2D triangles [M, 3, 2] at the midpoint of their longest edge until all edges <= max_edge."""
+    """Split 2D triangles [M, 3, 2] at the midpoint of their longest edge until all edges
+    <= max_edge."""
     done = []
     while len(tri2):
         e = np.stack(
@@ -441,7 +444,7 @@ def crop_grid(grid: Grid, rows: slice, cols: slice) -> tuple[Grid, tuple[int, in
     return sub, (r0, c0)
 
 
-def window_around(grid: Grid, xy, half_size: float) -> tuple[Grid, tuple[int, int]]:
+def window_around(grid: Grid, xy: npt.ArrayLike, half_size: float) -> tuple[Grid, tuple[int, int]]:
     """The sub-grid of cells within half_size metres (Chebyshev) of the point xy."""
     (r,), (c,) = grid.world_to_cell(np.asarray(xy, dtype=np.float64).reshape(1, 2))
     k = int(np.ceil(half_size / grid.resolution)) + 1
