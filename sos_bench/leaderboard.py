@@ -13,20 +13,22 @@ Results are read and validated by ``sos_bench.results``; the table uses their
 Layout: a title, one line naming the episode set, the table of comparable methods, the
 privileged methods (oracles that use the map) in a second table, and a footnote. SR is printed
 as a percentage with one decimal, SPL with three, each followed by its 95 % CI in brackets; a
-mode a result lacks is "–". In each column of the first table the best value, compared at the
-printed precision, is bold (ties all bold). Rows are sorted by SPL (NC&NS), best first, then by
-name.
+mode a result lacks is an en dash (``DASH``). In each column of the first table the best value,
+compared at the printed precision, is bold (ties all bold). Rows are sorted by SPL (NC&NS), best
+first, then by name.
 """
 
 from __future__ import annotations
 
 import json
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Mapping
+from typing import Any
 
 from .io_utils import atomic_write_text
 from .metrics import LEADERBOARD_METRICS, METRIC_BY_KEY, Metric
+from .modes import Mode
 from .results import (
     ResultsError,
     load_results,
@@ -34,26 +36,25 @@ from .results import (
     method_name,
     validate_results,
 )
-from .modes import Mode
 
 __all__ = [
+    "FOOTNOTE",
     "MODES",
-    "ResultsError",
-    "Column",
+    "PRIVILEGED_TITLE",
     "Cell",
-    "TableRow",
+    "Column",
     "LeaderboardTable",
-    "leaderboard_table",
-    "leaderboard_markdown",
+    "ResultsError",
+    "TableRow",
     "block_cell",
+    "check_leaderboard",
     "display_names",
     "format_value",
-    "load_results",
+    "leaderboard_markdown",
     "leaderboard_of_files",
-    "check_leaderboard",
+    "leaderboard_table",
+    "load_results",
     "write_leaderboard",
-    "FOOTNOTE",
-    "PRIVILEGED_TITLE",
 ]
 
 #: (results key, column label) of the three evaluation modes, in table order.
@@ -71,12 +72,16 @@ PRIVILEGED_TITLE = "Privileged (use the map; not comparable)"
 # formatting
 
 
-def _stat(result: dict, mode: str, metric: Metric):
+_Stat = tuple[float, float | None, float | None]
+"""(mean, ci_low, ci_high) of one statistic."""
+
+
+def _stat(result: Mapping[str, Any], mode: str, metric: Metric) -> _Stat | None:
     """(mean, low, high) of one cell, or None when the result lacks it."""
     return _block_stat(result["modes"].get(mode), metric)
 
 
-def _block_stat(block, metric: Metric):
+def _block_stat(block: Mapping[str, Any] | None, metric: Metric) -> _Stat | None:
     stat = (block or {}).get(metric.key)
     if not isinstance(stat, dict) or stat.get("mean") is None:
         return None
@@ -138,8 +143,8 @@ class Cell:
 class TableRow:
     name: str
     """The display name (``display_names``)."""
-    result: Mapping
-    cells: tuple
+    result: Mapping[str, Any]
+    cells: tuple[Cell, ...]
 
 
 @dataclass(frozen=True)
@@ -148,18 +153,18 @@ class LeaderboardTable:
     the comparable rows and the privileged ones, each sorted (module docstring)."""
 
     header: str
-    columns: tuple
-    plain: tuple
-    privileged: tuple
+    columns: tuple[Column, ...]
+    plain: tuple[TableRow, ...]
+    privileged: tuple[TableRow, ...]
 
 
-def block_cell(block, metric: Metric) -> Cell:
+def block_cell(block: Mapping[str, Any] | None, metric: Metric) -> Cell:
     """The cell (not bold) of ``metric`` in an aggregate block (a mode's or a scene's, as
     ``metrics.aggregate`` makes it), printed as in the table."""
     return _make_cell(_block_stat(block, metric), metric, False)
 
 
-def _make_cell(stat, metric: Metric, bold: bool) -> Cell:
+def _make_cell(stat: _Stat | None, metric: Metric, bold: bool) -> Cell:
     if stat is None:
         return Cell(None, None, None, None, None, False)
     mean, low, high = stat
@@ -180,7 +185,7 @@ def display_names(results: list[dict]) -> list[str]:
     """Method names; results sharing a name get whichever of policy id, args and seed differ
     among them appended, e.g. ``Random (seed 1)``."""
 
-    def parts(r):
+    def parts(r: Mapping[str, Any]) -> dict[str, str]:
         pol = r["policy"]
         args = pol.get("args")
         args = (
@@ -192,8 +197,8 @@ def display_names(results: list[dict]) -> list[str]:
 
     base = [method_name(r) for r in results]
     names = []
-    for r, b in zip(results, base):
-        group = [parts(o) for o, ob in zip(results, base) if ob == b]
+    for r, b in zip(results, base, strict=True):
+        group = [parts(o) for o, ob in zip(results, base, strict=True) if ob == b]
         if len(group) > 1:
             mine = parts(r)
             extra = [
@@ -207,12 +212,14 @@ def display_names(results: list[dict]) -> list[str]:
     return names
 
 
-def _columns(modes, metrics) -> tuple:
+def _columns(modes: Iterable[tuple[str, str]], metrics: Sequence[Metric]) -> tuple[Column, ...]:
     return tuple(Column(mode, label, metric) for mode, label in modes for metric in metrics)
 
 
-def _rows(named: list[tuple[str, dict]], columns: tuple, *, bold_best: bool) -> tuple:
-    best = {}
+def _rows(
+    named: list[tuple[str, dict]], columns: tuple[Column, ...], *, bold_best: bool
+) -> tuple[TableRow, ...]:
+    best: dict[Column, float | None] = {}
     if bold_best:
         for col in columns:
             vals = [
@@ -237,7 +244,7 @@ def _rows(named: list[tuple[str, dict]], columns: tuple, *, bold_best: bool) -> 
     return tuple(rows)
 
 
-def _table(rows: tuple, columns: tuple) -> list[str]:
+def _table(rows: tuple[TableRow, ...], columns: tuple[Column, ...]) -> list[str]:
     header = "| Method | " + " | ".join(col.label for col in columns) + " |"
     rule = "|:---|" + "---:|" * len(columns)
     lines = [header, rule]
@@ -246,7 +253,7 @@ def _table(rows: tuple, columns: tuple) -> list[str]:
     return lines
 
 
-def _sort_key(item):
+def _sort_key(item: tuple[str, dict]) -> tuple[bool, float, str, str]:
     name, r = item
     mode, metric = SORT_BY[0], METRIC_BY_KEY[SORT_BY[1]]
     s = _stat(r, mode, metric)
@@ -262,8 +269,8 @@ def _sort_key(item):
 
 def _header(results: list[dict]) -> str:
     names = [method_name(r) for r in results]
-    datasets = {}
-    for r, n in zip(results, names):
+    datasets: dict[tuple[str | None, str | None], list[str]] = {}
+    for r, n in zip(results, names, strict=True):
         ds = r.get("dataset")
         if ds:
             key = (ds.get("name"), ds.get("split"))
@@ -275,8 +282,8 @@ def _header(results: list[dict]) -> str:
                 f"{k[0]}/{k[1]}: {', '.join(v)}" for k, v in sorted(datasets.items(), key=str)
             )
         )
-    counts = {}
-    for r, n in zip(results, names):
+    counts: dict[int, list[str]] = {}
+    for r, n in zip(results, names, strict=True):
         counts.setdefault(r["episodes_evaluated"], []).append(n)
     if len(counts) > 1:
         raise ResultsError(
@@ -316,7 +323,7 @@ FOOTNOTE = _footnote()
 SETTINGS = ("results_schema_version", "max_steps", "spec", "dataset_schema_version")
 
 
-def _setting(result: dict, name: str):
+def _setting(result: dict, name: str) -> Any:
     if name == "dataset_schema_version":
         return (result.get("dataset") or {}).get("schema_version")
     return result.get(name)
@@ -336,7 +343,7 @@ def _settings_key(result: dict) -> str:
 
 def _check_settings(results: list[dict]) -> None:
     for name in SETTINGS:
-        values: dict = {}
+        values: dict[str, list[str]] = {}
         for r in results:
             values.setdefault(
                 json.dumps(_setting(r, name), sort_keys=True, default=str), []
@@ -350,7 +357,12 @@ def _check_settings(results: list[dict]) -> None:
             )
 
 
-def leaderboard_table(results: list[dict], *, modes=MODES, metrics=None) -> LeaderboardTable:
+def leaderboard_table(
+    results: list[dict],
+    *,
+    modes: Iterable[tuple[str, str]] = MODES,
+    metrics: Sequence[Metric] | None = None,
+) -> LeaderboardTable:
     """The leaderboard of ``results`` (parsed results files) as cells, with the columns of
     ``metrics`` (default: ``LEADERBOARD_METRICS``, read at call time) in each of ``modes``
     ((key, label) pairs); the markdown table is the default.
@@ -366,7 +378,7 @@ def leaderboard_table(results: list[dict], *, modes=MODES, metrics=None) -> Lead
         raise ResultsError("no results to tabulate")
     for i, r in enumerate(results):
         validate_results(r, f"results[{i}] ({method_name(r)})")
-    shas = {}
+    shas: dict[str, list[str]] = {}
     for r in results:
         shas.setdefault(r["episodes_sha256"], []).append(method_name(r))
     if len(shas) > 1:
@@ -379,7 +391,7 @@ def leaderboard_table(results: list[dict], *, modes=MODES, metrics=None) -> Lead
         )
     header = _header(results)
     _check_settings(results)
-    named = sorted(zip(display_names(results), results), key=_sort_key)
+    named = sorted(zip(display_names(results), results, strict=True), key=_sort_key)
     columns = _columns(modes, LEADERBOARD_METRICS if metrics is None else metrics)
     return LeaderboardTable(
         header=header,
@@ -399,7 +411,7 @@ def leaderboard_markdown(results: list[dict], *, separate_tables: bool = False) 
         ResultsError: see ``leaderboard_table``.
     """
     results = list(results)
-    groups: dict = {}
+    groups: dict[str, list[dict]] = {}
     for r in results:
         groups.setdefault(_settings_key(r), []).append(r)
     lines = ["# sos-bench leaderboard", ""]
@@ -430,9 +442,9 @@ def _markdown_body(table: LeaderboardTable) -> list[str]:
     """The header line and the tables of one leaderboard."""
     lines = [table.header, ""]
     if table.plain:
-        lines += _table(table.plain, table.columns) + [""]
+        lines += [*_table(table.plain, table.columns), ""]
     if table.privileged:
-        lines += [f"### {PRIVILEGED_TITLE}", ""] + _table(table.privileged, table.columns) + [""]
+        lines += [f"### {PRIVILEGED_TITLE}", "", *_table(table.privileged, table.columns), ""]
     return lines
 
 
@@ -440,7 +452,9 @@ def _markdown_body(table: LeaderboardTable) -> list[str]:
 # files
 
 
-def leaderboard_of_files(results_paths, *, separate_tables: bool = False) -> str:
+def leaderboard_of_files(
+    results_paths: Iterable[str | Path], *, separate_tables: bool = False
+) -> str:
     """The leaderboard of results files, every number recomputed from their per-episode rows
     (``results.load_verified_results``: a file whose stored numbers differ is refused)."""
     return leaderboard_markdown(
@@ -448,14 +462,18 @@ def leaderboard_of_files(results_paths, *, separate_tables: bool = False) -> str
     )
 
 
-def write_leaderboard(markdown_path, results_paths, *, separate_tables: bool = False) -> str:
+def write_leaderboard(
+    markdown_path: str | Path, results_paths: Iterable[str | Path], *, separate_tables: bool = False
+) -> str:
     """Render the leaderboard of ``results_paths`` and write it atomically; returns the text."""
     text = leaderboard_of_files(results_paths, separate_tables=separate_tables)
     atomic_write_text(markdown_path, text)
     return text
 
 
-def check_leaderboard(markdown_path, results_paths, *, separate_tables: bool = False) -> bool:
+def check_leaderboard(
+    markdown_path: str | Path, results_paths: Iterable[str | Path], *, separate_tables: bool = False
+) -> bool:
     """True when the file at ``markdown_path`` equals the markdown regenerated from the results
     (numbers recomputed from their rows, as ``leaderboard_of_files``).
 
