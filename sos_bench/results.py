@@ -30,6 +30,7 @@ from . import __version__
 from .errors import SchemaError, SosBenchError
 from .io_utils import atomic_path
 from .metrics import METRICS, aggregate, per_scene
+from .modes import Outcome
 
 if TYPE_CHECKING:  # the schema module imports pyarrow, which results imports only when needed
     from .episodes.schema import EpisodeSetMetadata
@@ -39,17 +40,17 @@ __all__ = [
     "RESULTS_SCHEMA_VERSION",
     "ROW_KEYS",
     "Results",
-    "TrajectoryOverlay",
     "ResultsError",
+    "TrajectoryOverlay",
     "build_results",
-    "load_verified_results",
-    "recomputed_results",
     "git_hash",
     "load_results",
+    "load_verified_results",
     "method_name",
     "read_trajectories",
-    "trajectory_overlays",
+    "recomputed_results",
     "trajectories_path",
+    "trajectory_overlays",
     "validate_results",
     "verify_results",
     "write_trajectories",
@@ -252,9 +253,8 @@ def validate_results(result: Any, where: str) -> None:
 
 def _row_problem(row: Mapping[str, Any], max_steps: Any) -> str | None:
     """What is inconsistent inside one results row (field and value), or None."""
-    from .modes import Outcome
 
-    def number(field, lo=0.0, hi=math.inf):
+    def number(field: str, lo: float = 0.0, hi: float = math.inf) -> str | None:
         x = row[field]
         if (
             isinstance(x, bool)
@@ -304,9 +304,10 @@ def _first_difference(stored: Any, computed: Any, field: str) -> str | None:
 
 
 def _lookup(data: Mapping[str, Any], dotted: str) -> Any:
+    value: Any = data
     for key in dotted.split("."):
-        data = data.get(key) if isinstance(data, Mapping) else None
-    return data
+        value = value.get(key) if isinstance(value, Mapping) else None
+    return value
 
 
 def recomputed_results(result: Mapping[str, Any], where: str) -> dict:
@@ -460,7 +461,7 @@ class TrajectoryOverlay:
 
 
 def trajectory_overlays(
-    results_files: Iterable, episode_id: str, mode: str
+    results_files: Iterable[str | Path], episode_id: str, mode: str
 ) -> list[TrajectoryOverlay]:
     """The given results files' trajectories of one episode and mode, in the order given.
 
@@ -479,7 +480,7 @@ def trajectory_overlays(
     return overlays
 
 
-def load_verified_results(paths) -> list[dict]:
+def load_verified_results(paths: str | Path | Iterable[str | Path]) -> list[dict]:
     """``load_results``, each file checked by ``verify_results``; its aggregates are the ones
     recomputed from its rows (what the leaderboard prints)."""
     if isinstance(paths, (str, Path)):
