@@ -30,8 +30,9 @@ import os
 import re
 import shutil
 import tempfile
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
-from typing import Iterable, Sequence
+from typing import Any
 
 import numpy as np
 import pyarrow as pa
@@ -67,7 +68,9 @@ _WRITE_OPTIONS = dict(
 )
 
 
-def write_episodes(path, episodes: Sequence[Episode], metadata: EpisodeSetMetadata) -> None:
+def write_episodes(
+    path: str | Path, episodes: Sequence[Episode], metadata: EpisodeSetMetadata
+) -> None:
     """Write ``episodes`` (in the given order) and ``metadata`` to one Parquet file at ``path``.
 
     Raises ValueError on a duplicate episode_id, a scene_id missing from ``metadata.scenes``
@@ -86,7 +89,7 @@ def episodes_to_bytes(episodes: Sequence[Episode], metadata: EpisodeSetMetadata)
     return sink.getvalue().to_pybytes()
 
 
-def _checked_table(episodes, metadata) -> pa.Table:
+def _checked_table(episodes: Iterable[Episode], metadata: EpisodeSetMetadata) -> pa.Table:
     if not isinstance(metadata, EpisodeSetMetadata):
         raise TypeError(f"metadata must be an EpisodeSetMetadata, got {type(metadata).__name__}")
     if metadata.schema_version != SCHEMA_VERSION:
@@ -106,7 +109,9 @@ def partition_file_name(index: int, count: int, scene_id: str) -> str:
 
 
 def write_episode_folder(
-    path, parts: Iterable[tuple[Sequence[Episode], EpisodeSetMetadata]], count: int | None = None
+    path: str | Path,
+    parts: Iterable[tuple[Sequence[Episode], EpisodeSetMetadata]],
+    count: int | None = None,
 ) -> list[Path]:
     """Write a partitioned episode set: part k (its episodes and its metadata, which must list
     exactly one scene) to ``path/partition_file_name(k, n, scene_id)``, atomically as a whole.
@@ -127,7 +132,7 @@ def write_episode_folder(
     except OSError as error:
         raise OutputError(f"{path}: cannot write it ({error.strerror or error})") from None
     old = None
-    names = []
+    names: list[str] = []
     try:
         os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp makes it 0700; a dataset is for sharing
         for index, (episodes, metadata) in enumerate(parts):
@@ -167,7 +172,7 @@ def write_episode_folder(
     return [path / name for name in names]
 
 
-def check_episode_folder_target(path) -> None:
+def check_episode_folder_target(path: str | Path) -> None:
     """Refuse (SosBenchError) a ``path`` an episode folder cannot replace: a file, or a folder
     holding other things than ``.parquet`` files; then check it can be written at all."""
     path = Path(path)
@@ -186,7 +191,7 @@ def check_episode_folder_target(path) -> None:
     check_output_path(path, folder=True)
 
 
-def read_episodes_metadata(path) -> EpisodeSetMetadata:
+def read_episodes_metadata(path: str | Path) -> EpisodeSetMetadata:
     """Only the metadata of an episode file (its footer; no rows are read)."""
     path = Path(path)
     try:
@@ -202,7 +207,7 @@ def _umask() -> int:
     return mask
 
 
-def episode_folder_files(path) -> list[Path]:
+def episode_folder_files(path: str | Path) -> list[Path]:
     """The Parquet files of an episode folder, by name (names starting with . or _ skipped,
     as pyarrow.dataset does)."""
     return sorted(
@@ -212,7 +217,7 @@ def episode_folder_files(path) -> list[Path]:
     )
 
 
-def read_episodes_table(path) -> tuple[pa.Table, EpisodeSetMetadata]:
+def read_episodes_table(path: str | Path) -> tuple[pa.Table, EpisodeSetMetadata]:
     """The episode columns (exactly ``EPISODE_SCHEMA``, extra columns dropped) and metadata, of
     an episode file or an episode folder (module docstring)."""
     path = Path(path)
@@ -253,13 +258,12 @@ def _ordered_folder_files(path: Path) -> list[Path]:
     files = episode_folder_files(path)
     if not files:
         raise SchemaError(f"{path}: a folder with no episode files (*.parquet)")
-    parts = []
-    for file in files:
-        parts.append(read_episodes_metadata(file).generator.get(PARTITION_KEY))
-    if all(p is None for p in parts):
+    recorded = [read_episodes_metadata(file).generator.get(PARTITION_KEY) for file in files]
+    if all(p is None for p in recorded):
         return files  # a folder of plain episode files: read in name order
-    if any(not isinstance(p, dict) for p in parts):
-        odd = files[next(k for k, p in enumerate(parts) if not isinstance(p, dict))]
+    parts = [p for p in recorded if isinstance(p, dict)]
+    if len(parts) != len(recorded):
+        odd = files[next(k for k, p in enumerate(recorded) if not isinstance(p, dict))]
         raise SchemaError(f"{path}: {odd.name} is not a part of the same partitioned episode set")
     counts = {p.get("count") for p in parts}
     indices = sorted(p["index"] for p in parts if isinstance(p.get("index"), int))
@@ -276,7 +280,7 @@ def _ordered_folder_files(path: Path) -> list[Path]:
             + (f", part(s) {missing[:5]} missing" if missing else "")
             + "; regenerate it"
         )
-    return [f for _, f in sorted(zip((p["index"] for p in parts), files))]
+    return [f for _, f in sorted(zip((p["index"] for p in parts), files, strict=True))]
 
 
 def _merge_metadata(
@@ -292,8 +296,9 @@ def _merge_metadata(
         return data
 
     first = common(metas[0])
-    scenes, rejections = {}, {}
-    for file, meta in zip(files, metas):
+    scenes: dict[str, Any] = {}
+    rejections: dict[str, Any] = {}
+    for file, meta in zip(files, metas, strict=True):
         if common(meta) != first:
             raise SchemaError(
                 f"{path}: {file.name} and {files[0].name} come from different "
@@ -319,18 +324,20 @@ def _merge_metadata(
     )
 
 
-def read_episodes(path) -> tuple[list[Episode], EpisodeSetMetadata]:
+def read_episodes(path: str | Path) -> tuple[list[Episode], EpisodeSetMetadata]:
     """The episodes of the file (or folder), in file order, and its metadata."""
     table, metadata = read_episodes_table(path)
     return episodes_from_table(table, path), metadata
 
 
-def episodes_from_table(table: pa.Table, path="episodes") -> list[Episode]:
+def episodes_from_table(table: pa.Table, path: str | Path = "episodes") -> list[Episode]:
     """Episode records of the rows of a table as ``read_episodes_table`` returns it."""
     return episodes_from_rows(table.to_pylist(), path)
 
 
-def episodes_from_rows(rows, path="episodes") -> list[Episode]:
+def episodes_from_rows(
+    rows: Iterable[Mapping[str, Any]], path: str | Path = "episodes"
+) -> list[Episode]:
     """Episode records of rows (dicts, as ``pa.Table.to_pylist`` gives them)."""
     episodes = []
     for row in rows:
@@ -341,7 +348,7 @@ def episodes_from_rows(rows, path="episodes") -> list[Episode]:
     return episodes
 
 
-def file_sha256(path) -> str:
+def file_sha256(path: str | Path) -> str:
     """Hex sha256 digest of the file's bytes."""
     digest = hashlib.sha256()
     with open(path, "rb") as stream:
@@ -350,7 +357,7 @@ def file_sha256(path) -> str:
     return digest.hexdigest()
 
 
-def episodes_sha256(path) -> str:
+def episodes_sha256(path: str | Path) -> str:
     """The ``episodes_sha256`` of an episode set: ``file_sha256`` of a file; of a folder, the
     sha256 of its files' hex digests (64 lowercase ASCII characters each) concatenated in
     partition order (the order their rows are read in)."""
@@ -363,8 +370,8 @@ def episodes_sha256(path) -> str:
     return digest.hexdigest()
 
 
-def _episodes_to_table(episodes: list, metadata: EpisodeSetMetadata) -> pa.Table:
-    seen = set()
+def _episodes_to_table(episodes: list[Episode], metadata: EpisodeSetMetadata) -> pa.Table:
+    seen: set[str] = set()
     for episode in episodes:
         if not isinstance(episode, Episode):
             raise TypeError(f"episodes must be Episode objects, got {type(episode).__name__}")
@@ -448,7 +455,7 @@ def _check_values(path: Path, table: pa.Table, metadata: EpisodeSetMetadata) -> 
                 f"{path}: {where(row)}: column {name!r} holds the non-finite value "
                 f"{values[bad[0]]!r}; every number must be finite"
             )
-    seen = set()
+    seen: set[str] = set()
     for episode_id in ids:
         if episode_id in seen:
             raise SchemaError(f"{path}: duplicate episode_id {episode_id!r}")
