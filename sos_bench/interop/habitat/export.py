@@ -14,15 +14,19 @@ path length S -> T's floor point, habitat's meaning) and our ground truth: ``tar
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from ... import __version__
+from ...episodes import Episode, file_sha256, read_episodes
+from ...episodes.resolve import inside_roots, load_episode_scene, outside_roots_error, scene_roots
 from ...errors import SosBenchError
 from ...io_utils import atomic_write_bytes
-from ...scenes import is_procedural_source
+from ...scenes import Scene, is_procedural_source
+from ...scenes.meshes import _read_triangles, detect_up_axis
 from .files import FORMAT, MARKER, write_json_gz
 from .frames import yaw_to_habitat_rotation, z_up_to_habitat
 
@@ -43,11 +47,11 @@ class ExportReport:
 
     out_dir: Path
     episodes: int
-    split_files: dict
-    content_files: dict
-    scenes: dict
-    written_scenes: dict = field(default_factory=dict)
-    warnings: list = field(default_factory=list)
+    split_files: dict[str, Path]
+    content_files: dict[str, dict[str, Path]]
+    scenes: dict[str, str]
+    written_scenes: dict[str, Path] = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
 
     def summary_lines(self) -> list[str]:
         lines = [
@@ -65,17 +69,15 @@ class ExportReport:
 
 
 def _source_up_axis(source: Path) -> str:
-    from ...scenes.meshes import _read_triangles, detect_up_axis
-
     vertices, faces = _read_triangles(source, str(source))
     return detect_up_axis(vertices, faces)
 
 
-def _scene_file(source: str, scenes_dir, roots=None) -> Path | None:
-    """The scene's file (as ``episodes.resolve``); with ``roots``, one outside them is refused
-    (SceneError) before it is read."""
-    from ...episodes.resolve import inside_roots, outside_roots_error
-
+def _scene_file(
+    source: str, scenes_dir: str | Path | None, roots: Sequence[Path] | None = None
+) -> Path | None:
+    """The scene's file (as ``episodes.resolve``), None for a procedural scene; with
+    ``roots``, one outside them is refused (SceneError) before it is read."""
     if is_procedural_source(source):
         return None
     path = Path(source)
@@ -93,11 +95,13 @@ def _scene_file(source: str, scenes_dir, roots=None) -> Path | None:
     return found
 
 
-def _needs_conversion(source: str, scenes_dir, roots=None) -> tuple[bool, str]:
+def _needs_conversion(
+    source: str, scenes_dir: str | Path | None, roots: Sequence[Path] | None = None
+) -> tuple[bool, str]:
     """(True, why) when habitat cannot load the scene's own file in our frame."""
-    if is_procedural_source(source):
-        return True, "a procedural scene has no mesh file"
     path = _scene_file(source, scenes_dir, roots)
+    if path is None:
+        return True, "a procedural scene has no mesh file"
     suffix = path.suffix.lower()
     if suffix in (".yaml", ".yml"):
         return True, "a ROS map has no mesh file"
@@ -110,16 +114,19 @@ def _needs_conversion(source: str, scenes_dir, roots=None) -> tuple[bool, str]:
     return False, ""
 
 
-def _write_y_up_glb(scene, path: Path) -> None:
+def _write_y_up_glb(scene: Scene, path: Path) -> None:
     import trimesh
 
     mesh = trimesh.Trimesh(
         vertices=z_up_to_habitat(scene.vertices), faces=scene.faces, process=False
     )
-    atomic_write_bytes(path, mesh.export(file_type="glb"))
+    data = mesh.export(file_type="glb")
+    if not isinstance(data, bytes):  # trimesh's export returns bytes for binary formats
+        raise TypeError(f"trimesh exported a glb as {type(data).__name__}, not bytes")
+    atomic_write_bytes(path, data)
 
 
-def _habitat_episode(e, habitat_scene_id: str, sha256: str, goal_radius: float) -> dict:
+def _habitat_episode(e: Episode, habitat_scene_id: str, sha256: str, goal_radius: float) -> dict:
     floor = float(e.start_position[2])
     target = np.asarray(e.target_position, dtype=np.float64)
     goal = np.array([target[0], target[1], floor])
@@ -157,11 +164,11 @@ def _check_name(name: str, what: str) -> None:
 
 
 def export_habitat(
-    episodes_path,
-    out_dir,
+    episodes_path: str | Path,
+    out_dir: str | Path,
     *,
-    scenes_dir=None,
-    scenes_out=None,
+    scenes_dir: str | Path | None = None,
+    scenes_out: str | Path | None = None,
     scene_prefix: str = "",
     goal_radius: float = GOAL_RADIUS,
 ) -> ExportReport:
@@ -175,9 +182,6 @@ def export_habitat(
     scene_prefix: prepended to every habitat scene_id (e.g. ``"gibson/"``), to match the layout
         below habitat's scenes_dir.
     """
-    from ...episodes import file_sha256, read_episodes
-    from ...episodes.resolve import load_episode_scene, scene_roots
-
     episodes_path, out_dir = Path(episodes_path), Path(out_dir)
     roots = scene_roots(episodes_path=episodes_path, scenes_dir=scenes_dir)
     episodes, meta = read_episodes(episodes_path)
@@ -186,7 +190,9 @@ def export_habitat(
     if not goal_radius > 0:
         raise SosBenchError(f"goal radius must be > 0, got {goal_radius!r}")
     used = sorted({e.scene_id for e in episodes})
-    habitat_ids, written, warnings = {}, {}, []
+    habitat_ids: dict[str, str] = {}
+    written: dict[str, Path] = {}
+    warnings: list[str] = []
     for scene_id in used:
         source = meta.scenes[scene_id]["source"]
         convert, why = _needs_conversion(source, scenes_dir, roots)
@@ -217,7 +223,7 @@ def export_habitat(
             warnings.append(f"scene {scene_id}: {why}")
         habitat_ids[scene_id] = scene_prefix + name
 
-    names = {}
+    names: dict[str, str] = {}
     for scene_id, hid in habitat_ids.items():
         name = os.path.splitext(os.path.basename(hid))[0]
         if name in names:
@@ -245,7 +251,8 @@ def export_habitat(
             "habitat_scene_ids": habitat_ids,
         }
     )
-    split_files, content_files = {}, {}
+    split_files: dict[str, Path] = {}
+    content_files: dict[str, dict[str, Path]] = {}
     for split in sorted(splits):
         _check_name(split, "split name")
         content = out_dir / split / "content"

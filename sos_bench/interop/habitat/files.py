@@ -21,19 +21,20 @@ import gzip
 import io
 import json
 from pathlib import Path
+from typing import Any
 
 from ...errors import SceneError, SchemaError
 from ...io_utils import atomic_write_bytes
 
 __all__ = [
-    "FORMAT",
     "DEFAULT_SCENE_PATH_PREFIX",
+    "FORMAT",
     "MARKER",
     "HabitatFormatError",
-    "write_json_gz",
-    "read_json_gz",
     "read_habitat_dataset",
+    "read_json_gz",
     "resolve_habitat_scene",
+    "write_json_gz",
 ]
 
 FORMAT = "habitat-pointnav-v1"
@@ -47,11 +48,11 @@ class HabitatFormatError(SchemaError):
     """A habitat dataset file that cannot be read as PointNav-v1 (names the file and episode)."""
 
 
-def _dumps(data) -> str:
+def _dumps(data: Any) -> str:
     return json.dumps(data, sort_keys=True, separators=(",", ":"), allow_nan=False)
 
 
-def write_json_gz(path, data) -> None:
+def write_json_gz(path: str | Path, data: Any) -> None:
     """Deterministic gzip JSON (sorted keys, mtime 0, no file name in the header), atomically."""
     buf = io.BytesIO()
     with gzip.GzipFile(filename="", mode="wb", fileobj=buf, mtime=0, compresslevel=9) as gz:
@@ -59,7 +60,7 @@ def write_json_gz(path, data) -> None:
     atomic_write_bytes(path, buf.getvalue())
 
 
-def read_json_gz(path) -> dict:
+def read_json_gz(path: str | Path) -> dict:
     """A gzip JSON (or plain JSON) file as a dict; HabitatFormatError naming the file otherwise."""
     path = Path(path)
     if not path.is_file():
@@ -78,7 +79,7 @@ def read_json_gz(path) -> dict:
     return data
 
 
-def read_habitat_dataset(path) -> tuple[list[tuple[Path, dict]], dict]:
+def read_habitat_dataset(path: str | Path) -> tuple[list[tuple[Path, dict]], dict]:
     """(episodes as (file, raw dict) in habitat-lab's order, the split file's JSON).
 
     As habitat-lab: when the folder of ``path`` holds the content folder (``content/``, or the
@@ -100,7 +101,7 @@ def read_habitat_dataset(path) -> tuple[list[tuple[Path, dict]], dict]:
     return episodes, data
 
 
-def resolve_habitat_scene(scene_id: str, scenes_dir) -> Path:
+def resolve_habitat_scene(scene_id: str, scenes_dir: str | Path | None) -> Path:
     """The file of a habitat scene_id: ``scenes_dir/scene_id`` (without habitat's
     ``data/scene_datasets/`` prefix), else with leading folders dropped one by one, else an
     absolute scene_id as it is. SceneError naming the paths tried when none exists."""
@@ -111,7 +112,7 @@ def resolve_habitat_scene(scene_id: str, scenes_dir) -> Path:
         else text
     )
     parts = [p for p in Path(rel).parts if p not in ("/", "\\") and not p.endswith(":\\")]
-    candidates = []
+    candidates: list[Path] = []
     if scenes_dir is not None:
         candidates += [Path(scenes_dir).joinpath(*parts[k:]) for k in range(len(parts))]
     if Path(text).is_absolute():

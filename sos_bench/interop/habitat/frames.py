@@ -13,15 +13,16 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import numpy.typing as npt
 
 __all__ = [
     "HABITAT_FORWARD",
     "HABITAT_UP",
-    "z_up_to_habitat",
-    "habitat_to_z_up",
-    "yaw_to_habitat_rotation",
-    "rotate_vector",
     "habitat_rotation_to_yaw",
+    "habitat_to_z_up",
+    "rotate_vector",
+    "yaw_to_habitat_rotation",
+    "z_up_to_habitat",
 ]
 
 HABITAT_FORWARD = (0.0, 0.0, -1.0)
@@ -29,13 +30,13 @@ HABITAT_FORWARD = (0.0, 0.0, -1.0)
 HABITAT_UP = (0.0, 1.0, 0.0)
 
 
-def z_up_to_habitat(xyz) -> np.ndarray:
+def z_up_to_habitat(xyz: npt.ArrayLike) -> np.ndarray:
     """Our world (x, y, z), z up -> habitat (x, z, -y), y up. Works on [..., 3]."""
     p = np.asarray(xyz, dtype=np.float64)
     return np.stack([p[..., 0], p[..., 2], -p[..., 1]], axis=-1)
 
 
-def habitat_to_z_up(xyz) -> np.ndarray:
+def habitat_to_z_up(xyz: npt.ArrayLike) -> np.ndarray:
     """Habitat (x, y, z), y up -> our world (x, -z, y), z up. Works on [..., 3]."""
     p = np.asarray(xyz, dtype=np.float64)
     return np.stack([p[..., 0], -p[..., 2], p[..., 1]], axis=-1)
@@ -50,7 +51,7 @@ def yaw_to_habitat_rotation(yaw: float) -> list[float]:
     return [0.0, math.sin(a / 2.0), 0.0, math.cos(a / 2.0)]
 
 
-def rotate_vector(quaternion_xyzw, vector) -> np.ndarray:
+def rotate_vector(quaternion_xyzw: npt.ArrayLike, vector: npt.ArrayLike) -> np.ndarray:
     """The vector [3] rotated by the unit quaternion [x, y, z, w] (normalised first)."""
     q = np.asarray(quaternion_xyzw, dtype=np.float64).reshape(4)
     norm = float(np.linalg.norm(q))
@@ -63,7 +64,7 @@ def rotate_vector(quaternion_xyzw, vector) -> np.ndarray:
     return v + w * t + np.cross(u, t)
 
 
-def habitat_rotation_to_yaw(quaternion_xyzw) -> float:
+def habitat_rotation_to_yaw(quaternion_xyzw: npt.ArrayLike) -> float:
     """Our yaw in [0, 2 pi) of a habitat agent rotation [x, y, z, w] (its forward's heading)."""
     fx, _, fz = rotate_vector(quaternion_xyzw, HABITAT_FORWARD)
     if math.hypot(fx, fz) < 1e-9:

@@ -6,20 +6,27 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
+from ...context import SceneContext
+from ...episodes import Episode, EpisodeSetMetadata, write_episodes
+from ...episodes.sampling import SamplingParameters, episode_from_ground_truth
 from ...errors import SosBenchError
+from ...freespace import segment_is_free
+from ...geodesics import PointNotFreeError
+from ...groundtruth import ground_truth
 from ...seeds import spawn_seeds
 from ...spec import DEFAULT_SPEC, Spec
 from .files import FORMAT, MARKER, HabitatFormatError, read_habitat_dataset, resolve_habitat_scene
 from .frames import habitat_rotation_to_yaw, habitat_to_z_up
 
 __all__ = [
-    "START_SNAP",
-    "FLOOR_TOLERANCE",
     "DROP_RULES",
     "FLAG_RULES",
+    "FLOOR_TOLERANCE",
+    "START_SNAP",
     "ImportReport",
     "import_habitat",
 ]
@@ -53,7 +60,7 @@ def _split_name(path: Path) -> str:
     return path.stem
 
 
-def _float_list(value, n: int, what: str) -> list[float]:
+def _float_list(value: Any, n: int, what: str) -> list[float]:
     try:
         out = [float(v) for v in value]
     except (TypeError, ValueError):
@@ -77,11 +84,11 @@ class ImportReport:
     out: Path
     episodes_read: int
     episodes_written: int
-    dropped: dict
-    flagged: dict
-    scenes: dict
+    dropped: dict[str, list[str]]
+    flagged: dict[str, list[str]]
+    scenes: dict[str, str]
     spec_from_file: bool
-    target_heights: dict
+    target_heights: dict[str, int]
 
     def summary_lines(self, max_ids: int = 20) -> list[str]:
         lines = [
@@ -115,9 +122,7 @@ class ImportReport:
 
 
 class _SceneData:
-    def __init__(self, path: Path, spec: Spec):
-        from ...context import SceneContext
-
+    def __init__(self, path: Path, spec: Spec) -> None:
         context = SceneContext.load(str(path), spec)
         self.scene, self.grid, self.caster = context.scene, context.grid, context.caster
         rows, cols = np.nonzero(self.grid.free)
@@ -127,8 +132,6 @@ class _SceneData:
 def _snap_start(data: _SceneData, xy: np.ndarray, snap: float) -> tuple[np.ndarray | None, bool]:
     """(start, snapped): xy itself when inside the navigable grid, else the nearest free cell
     centre within ``snap`` m, else (None, False)."""
-    from ...freespace import segment_is_free
-
     if segment_is_free(data.grid, xy, xy):
         return xy, False
     d = np.hypot(*(data.free_centres - xy).T)
@@ -139,14 +142,14 @@ def _snap_start(data: _SceneData, xy: np.ndarray, snap: float) -> tuple[np.ndarr
 
 
 def import_habitat(
-    dataset_path,
-    scenes_dir,
-    out_path,
+    dataset_path: str | Path,
+    scenes_dir: str | Path | None,
+    out_path: str | Path,
     *,
     seed: int = 0,
     target_height: float | None = None,
     split: str | None = None,
-    params=None,
+    params: SamplingParameters | None = None,
     spec: Spec | None = None,
     start_snap: float = START_SNAP,
     floor_tolerance: float = FLOOR_TOLERANCE,
@@ -167,21 +170,15 @@ def import_habitat(
     Rows breaking a rule of DROP_RULES are dropped, those breaking FLAG_RULES kept; both are
     listed in the report. Raises SosBenchError when no row is left.
     """
-    from ...episodes import EpisodeSetMetadata, write_episodes
-    from ...episodes.sampling import SamplingParameters, episode_from_ground_truth
-    from ...geodesics import PointNotFreeError
-    from ...groundtruth import ground_truth
-
     dataset_path, out_path = Path(dataset_path), Path(out_path)
     params = params or SamplingParameters()
     raw_episodes, top = read_habitat_dataset(dataset_path)
     ours_meta = top.get("sos_bench") if isinstance(top.get("sos_bench"), dict) else None
-    spec_from_file = (
-        spec is None and ours_meta is not None and isinstance(ours_meta.get("spec"), dict)
-    )
+    file_spec = ours_meta.get("spec") if ours_meta is not None else None
+    spec_from_file = spec is None and isinstance(file_spec, dict)
     if spec is None:
         try:
-            spec = Spec.from_dict(dict(ours_meta["spec"])) if spec_from_file else DEFAULT_SPEC
+            spec = Spec.from_dict(dict(file_spec)) if isinstance(file_spec, dict) else DEFAULT_SPEC
         except (TypeError, ValueError) as err:
             raise HabitatFormatError(f"{dataset_path}: bad sos_bench spec ({err})") from None
     if target_height is not None and not (math.isfinite(target_height) and target_height > 0):
@@ -193,10 +190,11 @@ def import_habitat(
 
     scenes: dict[str, _SceneData] = {}  # resolved path -> data
     scene_ids: dict[str, str] = {}  # our scene_id -> resolved path
-    dropped = {rule: [] for rule in DROP_RULES}
-    flagged = {rule: [] for rule in FLAG_RULES}
+    dropped: dict[str, list[str]] = {rule: [] for rule in DROP_RULES}
+    flagged: dict[str, list[str]] = {rule: [] for rule in FLAG_RULES}
     heights = {"info": 0, "fixed": 0, "drawn": 0}
-    rows, seen = [], set()
+    rows: list[Episode] = []
+    seen: set[str] = set()
     for k, (file, raw) in enumerate(raw_episodes):
         where = f"{file}: episode {k}"
         try:
