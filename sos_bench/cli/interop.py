@@ -10,7 +10,8 @@ from pathlib import Path
 
 import click
 
-from ..interop.habitat import GOAL_RADIUS
+from ..interop.habitat import GOAL_RADIUS, export_habitat, import_habitat
+from ..io_utils import atomic_write_text
 from .common import friendly_errors
 
 FORMATS = ["habitat"]
@@ -59,7 +60,15 @@ FORMATS = ["habitat"]
     help="Radius written on each goal (m; habitat's PointNav success distance).",
 )
 @friendly_errors
-def export_command(fmt, episodes_file, out_dir, scenes_dir, scenes_out, scene_prefix, goal_radius):
+def export_command(
+    fmt: str,
+    episodes_file: Path,
+    out_dir: Path,
+    scenes_dir: str | None,
+    scenes_out: Path | None,
+    scene_prefix: str,
+    goal_radius: float,
+) -> None:
     """Export an episode file for another simulator (habitat-lab PointNav-v1).
 
     Positions are converted to habitat's y-up frame ((x, y, z) -> (x, z, -y)), the start yaw to
@@ -68,8 +77,6 @@ def export_command(fmt, episodes_file, out_dir, scenes_dir, scenes_out, scene_pr
     rule (the target is visible) is not habitat's (STOP near the goal): evaluate with
     `sos-bench evaluate`, see docs/habitat.md.
     """
-    from ..interop.habitat import export_habitat
-
     report = export_habitat(
         episodes_file,
         out_dir,
@@ -135,7 +142,16 @@ def export_command(fmt, episodes_file, out_dir, scenes_dir, scenes_out, scene_pr
     help="Also write the full report (every dropped and reported episode id) as JSON.",
 )
 @friendly_errors
-def import_command(fmt, dataset, scenes_dir, out, seed, target_height, split, report_file):
+def import_command(
+    fmt: str,
+    dataset: Path,
+    scenes_dir: str,
+    out: Path,
+    seed: int,
+    target_height: float | None,
+    split: str | None,
+    report_file: Path | None,
+) -> None:
     """Import a habitat-lab PointNav dataset and compute our ground truth for each episode.
 
     The target is the goal's floor point at the target height; the start is snapped to the
@@ -143,9 +159,6 @@ def import_command(fmt, dataset, scenes_dir, out, seed, target_height, split, re
     another storey, target unreachable, no viewpoint sees it) are dropped; episodes outside our
     distance/ratio bounds or visible from the start are kept. Both are listed.
     """
-    from ..interop.habitat import import_habitat
-    from ..io_utils import atomic_write_text
-
     report = import_habitat(
         dataset, scenes_dir, out, seed=seed, target_height=target_height, split=split
     )

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import click
 
+from ..datasets import load_recipe
 from ..learn import require_learn_extra
 from ..modes import Mode
 from .common import friendly_errors
@@ -74,22 +75,22 @@ from .common import friendly_errors
 @click.option("--torch-threads", type=click.IntRange(1), default=1, show_default=True)
 @friendly_errors
 def train_command(
-    task,
-    steps,
-    envs,
-    seed,
-    out,
-    episodes,
-    dataset,
-    split,
-    mode,
-    depth_size,
-    resume,
-    checkpoint_every,
-    vec_env,
-    subprocess,
-    torch_threads,
-):
+    task: str,
+    steps: int,
+    envs: int,
+    seed: int,
+    out: Path,
+    episodes: str | None,
+    dataset: str | None,
+    split: str,
+    mode: str,
+    depth_size: int,
+    resume: bool,
+    checkpoint_every: int,
+    vec_env: str,
+    subprocess: bool,
+    torch_threads: int,
+) -> None:
     """Train a policy with PPO (stable-baselines3) on CPU and export it for torch-only use."""
     if (episodes is None) == (dataset is None):
         raise click.UsageError(
@@ -97,8 +98,6 @@ def train_command(
             "(episodes drawn on the fly from its --split)"
         )
     if dataset is not None:
-        from ..datasets import load_recipe
-
         load_recipe(dataset).split(split)  # an unknown name fails here, with "did you mean"
     require_learn_extra("sos-bench train")
     from ..learn.train import TrainingStopped, train
