@@ -43,10 +43,10 @@ class WeightsFileError(PolicyError):
 
 
 class OutputError(SosBenchError, OSError):
-    """An output that cannot be written as asked: a folder where a file is wanted, a path under
-    a file, a read-only folder, a full disk, a video format whose encoder is missing (names the
-    path and the reason). Also an OSError, so code that tolerates a failed write (the grid
-    cache) still does."""
+    """An output that cannot be written as asked: a folder where a file is wanted, a path under a
+    file, a read-only folder, a full disk (names the path and the reason), a video format whose
+    encoder is missing. Also an OSError, so code that tolerates a failed write (the grid cache)
+    still does."""
 
 
 class DatasetError(SosBenchError):

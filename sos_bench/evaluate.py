@@ -16,21 +16,37 @@ import dataclasses
 import hashlib
 import json
 import signal
+import threading
+from collections import deque
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
+from typing import Any, ParamSpec, TypeVar
 
 import numpy as np
+import numpy.typing as npt
 
 from . import __version__
+from .batchsim import reset_many, step_many
 from .cache import CacheSettings
-from .errors import PolicyError
+from .context import SceneContext
+from .episodes import Episode, read_episodes_table
+from .episodes.io import episodes_from_rows, episodes_sha256
+from .episodes.resolve import load_episode_scene
+from .episodes.schema import EpisodeSetMetadata
+from .errors import PolicyError, SchemaError
 from .executors import Executor, PartsFolder, Shard, resolve_cache, run_resumable
+from .freespace import segment_is_free
+from .geodesics import distance_field
+from .grid import Grid
 from .io_utils import atomic_write_text
+from .metrics import soft_spl, spl
 from .modes import Mode
+from .policies import LoadedPolicy, PrivilegedInfo, load_policy
 from .results import build_results, results_json, write_trajectories
 from .seeds import spawn_seeds
 from .sim import MAX_STEPS, EpisodeSim
+from .visibility import candidate_set
 
 MODES = Mode.values()
 
@@ -42,9 +58,9 @@ DEFAULT_STEP_TIMEOUT = 60.0
 @dataclass(frozen=True)
 class EvaluationRequest:
     policy: str
-    policy_args: dict
+    policy_args: dict[str, Any]
     episodes: Path
-    modes: tuple
+    modes: tuple[str, ...]
     seed: int = 0
     trajectories: bool = False
     step_timeout: float | None = DEFAULT_STEP_TIMEOUT
@@ -59,97 +75,127 @@ class EvaluationRequest:
 
     def __post_init__(self) -> None:
         timeout = self.step_timeout
-        if timeout is not None and (isinstance(timeout, bool) or not timeout >= 0
-                                    or timeout == float("inf")):
-            raise ValueError(f"step_timeout must be a number of seconds >= 0 (0: no limit), "
-                             f"got {timeout!r}")
+        if timeout is not None and (
+            isinstance(timeout, bool) or not timeout >= 0 or timeout == float("inf")
+        ):
+            raise ValueError(
+                f"step_timeout must be a number of seconds >= 0 (0: no limit), got {timeout!r}"
+            )
 
     def key(self, episodes_sha256: str, policy_sha256: str | None = None) -> str:
-        data = {"policy": self.policy, "args": self.policy_args, "episodes": episodes_sha256,
-                "policy_sha256": policy_sha256,
-                "seed": self.seed, "max_steps": self.max_steps, "version": __version__,
-                "limit": self.max_episodes_per_scene, "trajectories": self.trajectories}
+        data = {
+            "policy": self.policy,
+            "args": self.policy_args,
+            "episodes": episodes_sha256,
+            "policy_sha256": policy_sha256,
+            "seed": self.seed,
+            "max_steps": self.max_steps,
+            "version": __version__,
+            "limit": self.max_episodes_per_scene,
+            "trajectories": self.trajectories,
+        }
         return hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode()).hexdigest()
-
-
 
 
 class _StepTimeout(Exception):
     pass
 
 
-def plugin_failure(where: str, call: str, err: BaseException, timeout=None) -> PolicyError:
+def plugin_failure(
+    where: str, call: str, err: BaseException, timeout: float | None = None
+) -> PolicyError:
     """The one-line error for a policy call that raised, called sys.exit or timed out."""
     if isinstance(err, _StepTimeout):
-        return PolicyError(f"{where}: {call} did not return within {timeout} s "
-                           "(--step-timeout)")
+        return PolicyError(f"{where}: {call} did not return within {timeout} s (--step-timeout)")
     if isinstance(err, SystemExit):
-        return PolicyError(f"{where}: {call} called sys.exit({err.code!r}); a policy must not "
-                           "end the process")
+        return PolicyError(
+            f"{where}: {call} called sys.exit({err.code!r}); a policy must not end the process"
+        )
     return PolicyError(f"{where}: {call} raised {type(err).__name__}: {err}")
 
 
-def _call_with_timeout(fn, arg, timeout: float | None):
-    """``fn(arg)``, interrupted after ``timeout`` seconds (SIGALRM; in the main thread only:
-    elsewhere, where signals cannot be used, without a limit)."""
-    import threading
+_Params = ParamSpec("_Params")
+_Result = TypeVar("_Result")
 
+
+def _call_with_timeout(
+    timeout: float | None,
+    fn: Callable[_Params, _Result],
+    *args: _Params.args,
+    **kwargs: _Params.kwargs,
+) -> _Result:
+    """``fn(*args, **kwargs)``, interrupted after ``timeout`` seconds (SIGALRM; in the main
+    thread only: elsewhere, where signals cannot be used, without a limit)."""
     if not timeout or threading.current_thread() is not threading.main_thread():
-        return fn(arg)
+        return fn(*args, **kwargs)
 
-    def on_alarm(signum, frame):
+    def on_alarm(signum: int, frame: object) -> None:
         raise _StepTimeout
 
     previous = signal.signal(signal.SIGALRM, on_alarm)
     signal.setitimer(signal.ITIMER_REAL, timeout)
     try:
-        return fn(arg)
+        return fn(*args, **kwargs)
     finally:
         signal.setitimer(signal.ITIMER_REAL, 0)
         signal.signal(signal.SIGALRM, previous)
 
 
-def plugin_grid(context):
+def plugin_grid(context: SceneContext) -> Grid:
     """The Grid a privileged policy sees: private copies of the simulator's arrays, so that
     nothing a policy writes (even after ``setflags(write=True)``) reaches the simulator."""
     return dataclasses.replace(context.grid)
 
 
-def plugin_episode(episode):
+def plugin_episode(episode: Episode) -> Episode:
     """The Episode record a privileged policy sees: a copy with private arrays (as above)."""
     return dataclasses.replace(episode)
 
 
-def run_episode(context, loaded, episode, mode: str, seed: int, *, goal_field=None,
-                step_timeout=None, max_steps: int = MAX_STEPS,
-                keep_trajectory: bool = False, privileged_grid=None) -> dict:
+def run_episode(
+    context: SceneContext,
+    loaded: LoadedPolicy,
+    episode: Episode,
+    mode: str,
+    seed: int,
+    *,
+    goal_field: np.ndarray | None = None,
+    step_timeout: float | None = None,
+    max_steps: int = MAX_STEPS,
+    keep_trajectory: bool = False,
+    privileged_grid: Grid | None = None,
+) -> dict:
     """One episode of one policy in one mode; returns its results row (and trajectory).
 
     privileged_grid: the ``plugin_grid`` to give a privileged policy (default: a new copy)."""
-    from .policies import PrivilegedInfo
-
-    sim = EpisodeSim(context, episode, mode, depth_resolution=loaded.depth_resolution,
-                     max_steps=max_steps, policy_name=loaded.id)
+    sim = EpisodeSim(
+        context,
+        episode,
+        mode,
+        depth_resolution=loaded.depth_resolution,
+        max_steps=max_steps,
+        policy_name=loaded.id,
+    )
     policy = loaded.policy
     where = f"policy {loaded.id!r}, episode {episode.episode_id!r}"
     if loaded.privileged:
         privileged_grid = privileged_grid if privileged_grid is not None else plugin_grid(context)
         their_episode = plugin_episode(episode)
     try:
-        _call_with_timeout(lambda s: policy.reset(seed=s), seed, step_timeout)
+        _call_with_timeout(step_timeout, policy.reset, seed=seed)
     except (Exception, SystemExit) as err:
         raise plugin_failure(where, "reset()", err, step_timeout) from None
     obs = sim.reset()
     done = sim.outcome is not None
     while not done:
         if loaded.privileged:
-            obs["privileged"] = PrivilegedInfo(pose=sim.pose, episode=their_episode,
-                                               grid=privileged_grid)
+            obs["privileged"] = PrivilegedInfo(
+                pose=sim.pose, episode=their_episode, grid=privileged_grid
+            )
         try:
-            action = _call_with_timeout(policy.act, obs, step_timeout)
+            action = _call_with_timeout(step_timeout, policy.act, obs)
         except (Exception, SystemExit) as err:
-            raise plugin_failure(f"{where}, step {sim.steps}", "act()", err,
-                                 step_timeout) from None
+            raise plugin_failure(f"{where}, step {sim.steps}", "act()", err, step_timeout) from None
         obs, done, _ = sim.step(action)
     return episode_row(context, sim, goal_field, keep_trajectory)
 
@@ -159,7 +205,7 @@ class EpisodeJob:
     """One (episode, mode) of a scene shard: its file index in the episode set and policy seed."""
 
     index: int
-    episode: object
+    episode: Episode
     mode: str
     seed: int
 
@@ -168,7 +214,7 @@ class GoalFields:
     """The SoftSPL distance field of each episode (to its candidate set G), computed when its
     first job asks and dropped after its last job: a scene's fields never all sit in memory."""
 
-    def __init__(self, context, jobs):
+    def __init__(self, context: SceneContext, jobs: Iterable[EpisodeJob]) -> None:
         self.context = context
         self._left: dict[int, int] = {}
         for job in jobs:
@@ -177,9 +223,6 @@ class GoalFields:
 
     def take(self, job: EpisodeJob) -> np.ndarray:
         """The job's field; each job takes it once."""
-        from .geodesics import distance_field
-        from .visibility import candidate_set
-
         field = self._fields.get(job.index)
         if field is None:
             ctx = self.context
@@ -193,9 +236,21 @@ class GoalFields:
         return field
 
 
-def run_episodes_batched(context, loaded, jobs, fields: GoalFields, *, step_timeout=None,
-                         max_steps: int = MAX_STEPS, keep_trajectory: bool = False,
-                         on_row=None) -> list:
+RowCallback = Callable[[int, str, dict], None]
+"""Called with (file index, mode, results row) of each row as it is done."""
+
+
+def run_episodes_batched(
+    context: SceneContext,
+    loaded: LoadedPolicy,
+    jobs: Iterable[EpisodeJob],
+    fields: GoalFields,
+    *,
+    step_timeout: float | None = None,
+    max_steps: int = MAX_STEPS,
+    keep_trajectory: bool = False,
+    on_row: RowCallback | None = None,
+) -> list[tuple[int, str, dict]]:
     """The jobs of one scene run in lockstep for a policy with ``act_batch``: at most
     ``loaded.batch_size`` episodes at once, one ``act_batch`` call per step for all of them
     (sos_bench.batchsim renders and tests visibility in one call each). Episode k starts in a
@@ -203,19 +258,14 @@ def run_episodes_batched(context, loaded, jobs, fields: GoalFields, *, step_time
     next job (job order). Each row is what ``run_episode`` gives when the policy's actions
     for an episode do not depend on the other episodes of the batch. Returns ``(index, mode,
     row)`` per job; ``on_row`` gets each as it is done."""
-    from collections import deque
-
-    from .batchsim import reset_many, step_many
-    from .policies import PrivilegedInfo
-
     policy = loaded.policy
     queue = deque(jobs)
     free_slots = list(range(loaded.batch_size))[::-1]
-    running: list = []  # [slot, job, sim, obs, the policy's copy of the episode]
+    running: list[list[Any]] = []  # [slot, job, sim, obs, the policy's copy of the episode]
     privileged_grid = plugin_grid(context) if loaded.privileged else None
-    done: list = []
+    done: list[tuple[int, str, dict]] = []
 
-    def finish(slot, job, sim):
+    def finish(slot: int, job: EpisodeJob, sim: EpisodeSim) -> None:
         row = episode_row(context, sim, fields.take(job), keep_trajectory)
         if on_row is not None:
             on_row(job.index, job.mode, row)
@@ -223,48 +273,65 @@ def run_episodes_batched(context, loaded, jobs, fields: GoalFields, *, step_time
         free_slots.append(slot)
 
     while queue or running:
-        starting = []
+        starting: list[tuple[int, EpisodeJob, EpisodeSim]] = []
         while queue and free_slots:
             job, slot = queue.popleft(), free_slots.pop()
-            sim = EpisodeSim(context, job.episode, job.mode,
-                             depth_resolution=loaded.depth_resolution, max_steps=max_steps,
-                             policy_name=loaded.id)
+            sim = EpisodeSim(
+                context,
+                job.episode,
+                job.mode,
+                depth_resolution=loaded.depth_resolution,
+                max_steps=max_steps,
+                policy_name=loaded.id,
+            )
             where = f"policy {loaded.id!r}, episode {job.episode.episode_id!r}"
             try:
-                _call_with_timeout(lambda s, slot=slot: policy.reset(seed=s, slot=slot), job.seed,
-                                   step_timeout)
+                _call_with_timeout(step_timeout, policy.reset, seed=job.seed, slot=slot)
             except (Exception, SystemExit) as err:
                 raise plugin_failure(where, "reset()", err, step_timeout) from None
             starting.append((slot, job, sim))
-        for (slot, job, sim), obs in zip(starting, reset_many([s for _, _, s in starting])):
+        for (slot, job, sim), obs in zip(
+            starting, reset_many([s for _, _, s in starting]), strict=True
+        ):
             if sim.done:
                 finish(slot, job, sim)
             else:
-                running.append([slot, job, sim, obs,
-                                plugin_episode(job.episode) if loaded.privileged else None])
+                running.append(
+                    [
+                        slot,
+                        job,
+                        sim,
+                        obs,
+                        plugin_episode(job.episode) if loaded.privileged else None,
+                    ]
+                )
         if not running:
             continue
         observations = []
-        for slot, job, sim, obs, their_episode in running:
+        for _slot, _job, sim, obs, their_episode in running:
             if loaded.privileged:
-                obs["privileged"] = PrivilegedInfo(pose=sim.pose, episode=their_episode,
-                                                   grid=privileged_grid)
+                obs["privileged"] = PrivilegedInfo(
+                    pose=sim.pose, episode=their_episode, grid=privileged_grid
+                )
             observations.append(obs)
         slots = [entry[0] for entry in running]
-        where = (f"policy {loaded.id!r}, episodes "
-                 f"{', '.join(repr(e[1].episode.episode_id) for e in running[:3])}"
-                 f"{' ...' if len(running) > 3 else ''}")
+        where = (
+            f"policy {loaded.id!r}, episodes "
+            f"{', '.join(repr(e[1].episode.episode_id) for e in running[:3])}"
+            f"{' ...' if len(running) > 3 else ''}"
+        )
         try:
-            actions = _call_with_timeout(lambda obs, slots=slots: policy.act_batch(obs, slots),
-                                         observations, step_timeout)
+            actions = _call_with_timeout(step_timeout, policy.act_batch, observations, slots)
         except (Exception, SystemExit) as err:
             raise plugin_failure(where, "act_batch()", err, step_timeout) from None
         if len(actions) != len(running):
-            raise PolicyError(f"{where}: act_batch() returned {len(actions)} actions for "
-                              f"{len(running)} observations")
+            raise PolicyError(
+                f"{where}: act_batch() returned {len(actions)} actions for "
+                f"{len(running)} observations"
+            )
         results = step_many([entry[2] for entry in running], actions)
         still = []
-        for entry, (obs, finished, _) in zip(running, results):
+        for entry, (obs, finished, _) in zip(running, results, strict=True):
             if finished:
                 finish(entry[0], entry[1], entry[2])
             else:
@@ -274,18 +341,27 @@ def run_episodes_batched(context, loaded, jobs, fields: GoalFields, *, step_time
     return done
 
 
-def episode_row(context, sim, goal_field, keep_trajectory: bool) -> dict:
+def episode_row(
+    context: SceneContext, sim: EpisodeSim, goal_field: np.ndarray | None, keep_trajectory: bool
+) -> dict:
     """The results row of a finished episode (its trajectory too, if asked)."""
-    from .metrics import soft_spl, spl
-
+    if sim.outcome is None:
+        raise ValueError(f"episode {sim.episode.episode_id!r} is not finished")
     episode = sim.episode
-    l = float(episode.inspection_path_length)
+    inspection_length = float(episode.inspection_path_length)
     p = float(sim.path_length)
-    row = {"episode_id": episode.episode_id, "scene_id": episode.scene_id,
-           "mode": sim.mode.value, "success": bool(sim.success),
-           "spl": float(spl(np.array([sim.success]), np.array([l]), np.array([p]))[0]),
-           "soft_spl": None, "path_length": p, "steps": int(sim.steps),
-           "collisions": int(sim.collisions), "outcome": sim.outcome.value}
+    row = {
+        "episode_id": episode.episode_id,
+        "scene_id": episode.scene_id,
+        "mode": sim.mode.value,
+        "success": bool(sim.success),
+        "spl": float(spl(np.array([sim.success]), np.array([inspection_length]), np.array([p]))[0]),
+        "soft_spl": None,
+        "path_length": p,
+        "steps": int(sim.steps),
+        "collisions": int(sim.collisions),
+        "outcome": sim.outcome.value,
+    }
     if goal_field is not None:
         d0 = _field_at(context.grid, goal_field, episode.start_position[:2])
         d1 = 0.0 if sim.success else _field_at(context.grid, goal_field, sim.pose[:2])
@@ -295,7 +371,7 @@ def episode_row(context, sim, goal_field, keep_trajectory: bool) -> dict:
     return row
 
 
-def _field_at(grid, field, xy) -> float:
+def _field_at(grid: Grid, field: np.ndarray, xy: npt.ArrayLike) -> float:
     (r,), (c,) = grid.world_to_cell(np.asarray(xy, float).reshape(1, 2))
     value = float(field[r, c])
     if np.isfinite(value):
@@ -311,85 +387,117 @@ def _part_name(mode: str, index: int) -> str:
     return f"{mode}-{index:06d}.json"
 
 
-def check_episodes_on_grid(episodes, grid, where) -> None:
+def check_episodes_on_grid(episodes: Iterable[Episode], grid: Grid, where: str | Path) -> None:
     """SchemaError (naming ``where``, the episode and the field) for an episode whose start is
     not on the navigable grid or whose target lies outside the grid."""
-    from .errors import SchemaError
-    from .freespace import segment_is_free
-
     height, width = grid.shape
     for episode in episodes:
         start = np.asarray(episode.start_position[:2], dtype=np.float64)
         if not segment_is_free(grid, start, start):
-            raise SchemaError(f"{where}: episode_id {episode.episode_id!r}: start_position "
-                              f"({start[0]:.3f}, {start[1]:.3f}) is not on the navigable grid "
-                              f"of scene {episode.scene_id!r}")
+            raise SchemaError(
+                f"{where}: episode_id {episode.episode_id!r}: start_position "
+                f"({start[0]:.3f}, {start[1]:.3f}) is not on the navigable grid "
+                f"of scene {episode.scene_id!r}"
+            )
         (row,), (col,) = grid.world_to_cell(np.asarray(episode.target_position[:2])[None])
         if not (0 <= row < height and 0 <= col < width):
             x, y = episode.target_position[:2]
-            raise SchemaError(f"{where}: episode_id {episode.episode_id!r}: target_position "
-                              f"({x:.3f}, {y:.3f}) lies outside the grid of scene "
-                              f"{episode.scene_id!r}")
+            raise SchemaError(
+                f"{where}: episode_id {episode.episode_id!r}: target_position "
+                f"({x:.3f}, {y:.3f}) lies outside the grid of scene "
+                f"{episode.scene_id!r}"
+            )
 
 
-def evaluate_scene(request: EvaluationRequest, meta, scene_id: str, items, on_row=None
-                   ) -> list[tuple[int, str, dict]]:
+SceneItem = tuple[int, dict, int, tuple[str, ...]]
+"""(file index, episode row, policy seed, modes) of an episode with rows to compute."""
+
+
+def evaluate_scene(
+    request: EvaluationRequest,
+    meta: EpisodeSetMetadata,
+    scene_id: str,
+    items: Sequence[SceneItem],
+    on_row: RowCallback | None = None,
+) -> list[tuple[int, str, dict]]:
     """Evaluate one scene's episodes. items: ``(file index, episode row, policy seed, modes)``
     for every episode with rows to compute (episode rows as ``Episode.to_row`` / the table give
     them). Returns ``(index, mode, results row)`` for each; ``on_row`` gets each as it is done."""
-    from .context import SceneContext
-    from .episodes import Episode
-    from .episodes.resolve import load_episode_scene
-    from .policies import load_policy
-
     if not items:
         return []
-    scene = load_episode_scene(meta, scene_id, scenes_dir=request.scenes_dir,
-                               episodes_path=request.episodes)
+    scene = load_episode_scene(
+        meta, scene_id, scenes_dir=request.scenes_dir, episodes_path=request.episodes
+    )
     cache = request.cache if request.cache is not None else CacheSettings.from_env()
     context = SceneContext.from_scene(scene, meta.spec, cache=cache)
     loaded = load_policy(request.policy, request.policy_args)
-    options = {"step_timeout": request.step_timeout, "max_steps": request.max_steps,
-               "keep_trajectory": request.trajectories}
     episodes = {i: Episode.from_row(row) for i, row, _seed, _modes in items}
     check_episodes_on_grid(episodes.values(), context.grid, request.episodes)
-    jobs = [EpisodeJob(i, episodes[i], mode, seed)
-            for i, row, seed, modes in items for mode in modes]
+    jobs = [
+        EpisodeJob(i, episodes[i], mode, seed) for i, row, seed, modes in items for mode in modes
+    ]
     fields = GoalFields(context, jobs)
     if loaded.batch_size > 1:
-        return run_episodes_batched(context, loaded, jobs, fields, on_row=on_row, **options)
+        return run_episodes_batched(
+            context,
+            loaded,
+            jobs,
+            fields,
+            on_row=on_row,
+            step_timeout=request.step_timeout,
+            max_steps=request.max_steps,
+            keep_trajectory=request.trajectories,
+        )
     done = []
     privileged_grid = plugin_grid(context) if loaded.privileged else None
     for job in jobs:
-        result = run_episode(context, loaded, job.episode, job.mode, job.seed,
-                             goal_field=fields.take(job), privileged_grid=privileged_grid,
-                             **options)
+        result = run_episode(
+            context,
+            loaded,
+            job.episode,
+            job.mode,
+            job.seed,
+            goal_field=fields.take(job),
+            privileged_grid=privileged_grid,
+            step_timeout=request.step_timeout,
+            max_steps=request.max_steps,
+            keep_trajectory=request.trajectories,
+        )
         if on_row is not None:
             on_row(job.index, job.mode, result)
         done.append((job.index, job.mode, result))
     return done
 
 
-def _scene_parts(request: EvaluationRequest, meta, scene_id: str, items, run_key: str,
-                 emit: Callable[[str, bytes], None]) -> None:
+def _scene_parts(
+    request: EvaluationRequest,
+    meta: EpisodeSetMetadata,
+    scene_id: str,
+    items: Sequence[SceneItem],
+    run_key: str,
+    emit: Callable[[str, bytes], None],
+) -> None:
     """One shard of a run: a scene's items; each (mode, episode) row is a part that records the
     run's key."""
-    def on_row(i, mode, row):
+
+    def on_row(i: int, mode: str, row: dict) -> None:
         emit(_part_name(mode, i), json.dumps({"run_key": run_key, "row": row}).encode("utf-8"))
 
     evaluate_scene(request, meta, scene_id, items, on_row=on_row)
 
 
-def evaluate(request: EvaluationRequest, out: Path, *, workers: int | None = None,
-             executor: Executor | None = None, progress: bool = True) -> dict:
+def evaluate(
+    request: EvaluationRequest,
+    out: Path,
+    *,
+    workers: int | None = None,
+    executor: Executor | None = None,
+    progress: bool = True,
+) -> dict:
     """Run the request and write the results JSON to ``out``; returns the results dict.
 
     executor: a ``sos_bench.executors`` executor (default: ``LocalExecutor(workers)``).
     """
-    from .episodes import read_episodes_table
-    from .episodes.io import episodes_from_rows, episodes_sha256
-    from .policies import load_policy
-
     out = Path(out)
     request = dataclasses.replace(request, cache=resolve_cache(request.cache))
     table, meta = read_episodes_table(request.episodes)
@@ -404,21 +512,26 @@ def evaluate(request: EvaluationRequest, out: Path, *, workers: int | None = Non
     for i, ep in enumerate(episodes):
         by_scene.setdefault(ep.scene_id, []).append(i)
     if request.max_episodes_per_scene:
-        by_scene = {s: idx[:request.max_episodes_per_scene] for s, idx in by_scene.items()}
+        by_scene = {s: idx[: request.max_episodes_per_scene] for s, idx in by_scene.items()}
     selected = sorted(i for idx in by_scene.values() for i in idx)
 
     def plan(folder: PartsFolder) -> list[Shard]:
         shards = []
         for scene_id, idx in by_scene.items():
-            items = []
+            items: list[SceneItem] = []
             for i in idx:
-                modes = tuple(m for m in request.modes
-                              if not folder.part(_part_name(m, i)).exists())
+                modes = tuple(
+                    m for m in request.modes if not folder.part(_part_name(m, i)).exists()
+                )
                 if modes:
                     items.append((i, table_rows[i], seeds[i], modes))
             if items:
-                shards.append(Shard((request, meta, scene_id, items, key),
-                                    parts=sum(len(modes) for *_, modes in items)))
+                shards.append(
+                    Shard(
+                        (request, meta, scene_id, items, key),
+                        parts=sum(len(modes) for *_, modes in items),
+                    )
+                )
         return shards
 
     def merge(folder: PartsFolder) -> dict:
@@ -434,17 +547,34 @@ def evaluate(request: EvaluationRequest, out: Path, *, workers: int | None = Non
                 if traj is not None:
                     trajectories.append((row["episode_id"], mode, traj))
                 rows.append(row)
-        trajectories_file = (write_trajectories(out, trajectories).name if trajectories
-                             else None)
+        trajectories_file = write_trajectories(out, trajectories).name if trajectories else None
         results = build_results(
-            episodes_file=request.episodes, episodes_sha256=sha, episodes_requested=len(episodes),
-            meta=meta, policy=loaded.describe(), privileged=loaded.privileged, seed=request.seed,
-            max_steps=request.max_steps, max_episodes_per_scene=request.max_episodes_per_scene,
-            modes=request.modes, rows=rows, trajectories_file=trajectories_file)
+            episodes_file=request.episodes,
+            episodes_sha256=sha,
+            episodes_requested=len(episodes),
+            meta=meta,
+            policy=loaded.describe(),
+            privileged=loaded.privileged,
+            seed=request.seed,
+            max_steps=request.max_steps,
+            max_episodes_per_scene=request.max_episodes_per_scene,
+            modes=request.modes,
+            rows=rows,
+            trajectories_file=trajectories_file,
+        )
         atomic_write_text(out, results_json(results))
         return results
 
-    return run_resumable(out, key, plan, _scene_parts, merge,
-                         total=len(selected) * len(request.modes), executor=executor,
-                         workers=workers, progress=progress,
-                         description=f"evaluating {request.policy}", unit="episode")
+    return run_resumable(
+        out,
+        key,
+        plan,
+        _scene_parts,
+        merge,
+        total=len(selected) * len(request.modes),
+        executor=executor,
+        workers=workers,
+        progress=progress,
+        description=f"evaluating {request.policy}",
+        unit="episode",
+    )

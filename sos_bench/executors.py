@@ -25,26 +25,32 @@ when a RayExecutor is made.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import os
 import shutil
 import socket
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Any, Callable, Iterator, Sequence, TypeVar
+from types import ModuleType
+from typing import Any, TypeVar
 
 from .cache import CacheSettings
 from .errors import SosBenchError
 from .io_utils import atomic_write_bytes, atomic_write_text, check_output_path
 
 T = TypeVar("T")
+_ExecutorT = TypeVar("_ExecutorT", bound="Executor")
 
 EXECUTORS = ("local", "ray")
 
-RAY_INSTALL_HINT = ('pip install "sos-bench[ray]" (or pip install "ray[default]") in the '
-                    'environment that runs sos-bench')
+RAY_INSTALL_HINT = (
+    'pip install "sos-bench[ray]" (or pip install "ray[default]") in the '
+    "environment that runs sos-bench"
+)
 
 
 class Executor:
@@ -67,10 +73,10 @@ class Executor:
     def close(self) -> None:
         """Release what the executor started (a no-op for local processes)."""
 
-    def __enter__(self):
+    def __enter__(self: _ExecutorT) -> _ExecutorT:
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.close()
 
     def describe(self) -> str:
@@ -88,7 +94,7 @@ class LocalExecutor(Executor):
     name = "local"
     shares_filesystem = True
 
-    def __init__(self, workers: int | None = None):
+    def __init__(self, workers: int | None = None) -> None:
         if workers is not None and int(workers) < 1:
             raise ValueError(f"workers must be >= 1, got {workers!r}")
         self.workers = None if workers is None else int(workers)
@@ -96,7 +102,7 @@ class LocalExecutor(Executor):
     def pool_size(self, calls: int) -> int:
         return max(1, min(self.workers or os.cpu_count() or 1, calls or 1))
 
-    def map_unordered(self, fn, args_list):
+    def map_unordered(self, fn: Callable, args_list: Sequence[tuple]) -> Iterator[tuple[int, Any]]:
         args_list = list(args_list)
         if self.pool_size(len(args_list)) == 1:
             for index, args in enumerate(args_list):
@@ -106,8 +112,12 @@ class LocalExecutor(Executor):
         from concurrent.futures import ProcessPoolExecutor, as_completed
 
         ctx = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=self.pool_size(len(args_list)), mp_context=ctx,
-                                 initializer=die_with_driver, initargs=(os.getpid(),)) as pool:
+        with ProcessPoolExecutor(
+            max_workers=self.pool_size(len(args_list)),
+            mp_context=ctx,
+            initializer=die_with_driver,
+            initargs=(os.getpid(),),
+        ) as pool:
             futures = {pool.submit(fn, *args): index for index, args in enumerate(args_list)}
             try:
                 for future in as_completed(futures):
@@ -153,13 +163,15 @@ def die_with_driver(driver_pid: int) -> None:
     threading.Thread(target=watch, name="sos-bench-driver-watch", daemon=True).start()
 
 
-def import_ray():
+def import_ray() -> ModuleType:
     """The ``ray`` module, or a SosBenchError saying how to install it."""
     try:
         import ray
     except ImportError as err:
-        raise SosBenchError(f"--executor ray needs Ray, which is not installed ({err}); install "
-                            f"it with: {RAY_INSTALL_HINT}") from None
+        raise SosBenchError(
+            f"--executor ray needs Ray, which is not installed ({err}); install "
+            f"it with: {RAY_INSTALL_HINT}"
+        ) from None
     return ray
 
 
@@ -178,18 +190,21 @@ class RayExecutor(Executor):
     name = "ray"
     shares_filesystem = False
 
-    def __init__(self, address: str | None = None, num_cpus: int | None = None, *,
-                 log_to_driver: bool = True):
+    def __init__(
+        self, address: str | None = None, num_cpus: int | None = None, *, log_to_driver: bool = True
+    ) -> None:
         self._ray = import_ray()
         if address and num_cpus is not None:
-            raise SosBenchError("--workers (Ray's num_cpus) applies to a local Ray runtime only; "
-                                "a cluster (--ray-address) runs as many tasks as it has CPUs")
+            raise SosBenchError(
+                "--workers (Ray's num_cpus) applies to a local Ray runtime only; "
+                "a cluster (--ray-address) runs as many tasks as it has CPUs"
+            )
         self.address = address or None
         self.num_cpus = None if num_cpus is None else int(num_cpus)
         self.log_to_driver = log_to_driver
         self._started = False
 
-    def _ensure_runtime(self):
+    def _ensure_runtime(self) -> ModuleType:
         ray = self._ray
         if not ray.is_initialized():
             kwargs: dict = {"include_dashboard": False, "log_to_driver": self.log_to_driver}
@@ -206,7 +221,7 @@ class RayExecutor(Executor):
             self._started = True
         return ray
 
-    def map_unordered(self, fn, args_list):
+    def map_unordered(self, fn: Callable, args_list: Sequence[tuple]) -> Iterator[tuple[int, Any]]:
         args_list = list(args_list)
         if not args_list:
             return
@@ -228,13 +243,12 @@ class RayExecutor(Executor):
                     yield index_of[ref], result
         except BaseException:
             for ref in pending:
-                try:
+                # already finished or gone: nothing to cancel
+                with contextlib.suppress(Exception):
                     ray.cancel(ref)
-                except Exception:  # already finished or gone: nothing to cancel
-                    pass
             raise
 
-    def __enter__(self):
+    def __enter__(self) -> RayExecutor:
         self._ensure_runtime()  # connection errors before any work or progress bar
         return self
 
@@ -247,7 +261,7 @@ class RayExecutor(Executor):
         return f"ray ({self.address or 'local runtime'})"
 
 
-def _call(fn, *args):
+def _call(fn: Callable[..., T], *args: Any) -> T:
     """The one Ray remote function: any picklable callable (builtins included) with its args."""
     return fn(*args)
 
@@ -256,7 +270,6 @@ def _check_reachable(address: str, timeout: float = 5.0) -> None:
     """Fail fast on a HOST:PORT (or ray://HOST:PORT) nobody answers on: Ray itself retries for
     minutes. "auto" and other forms are left to Ray."""
     import re
-    import socket
 
     match = re.fullmatch(r"(?:ray://)?\[?([^\]/]+?)\]?:(\d+)", address.strip())
     if not match:
@@ -265,12 +278,15 @@ def _check_reachable(address: str, timeout: float = 5.0) -> None:
     try:
         socket.create_connection((host, port), timeout=timeout).close()
     except OSError as err:
-        raise SosBenchError(f"cannot reach the Ray cluster at {address} ({err}); is `ray start "
-                            "--head` running there and its port open? (docs/cluster.md)") from None
+        raise SosBenchError(
+            f"cannot reach the Ray cluster at {address} ({err}); is `ray start "
+            "--head` running there and its port open? (docs/cluster.md)"
+        ) from None
 
 
-def make_executor(kind: str = "local", *, workers: int | None = None,
-                  ray_address: str | None = None) -> Executor:
+def make_executor(
+    kind: str = "local", *, workers: int | None = None, ray_address: str | None = None
+) -> Executor:
     """The executor the command-line options name (``--executor``, ``--workers``,
     ``--ray-address``). With Ray, ``workers`` is the local runtime's CPU count."""
     if kind not in EXECUTORS:
@@ -312,7 +328,7 @@ class PartsFolder:
     run_key: str
 
     @classmethod
-    def for_output(cls, out: Path, run_key: str) -> "PartsFolder":
+    def for_output(cls, out: Path, run_key: str) -> PartsFolder:
         out = Path(out)
         return cls(out.with_name(out.name + ".parts"), run_key)
 
@@ -332,7 +348,8 @@ class PartsFolder:
                 raise SosBenchError(
                     f"{self.path} holds the unfinished parts of a different run (other "
                     "arguments, episodes, seed, policy, its code or weights); delete it or "
-                    "choose another --out")
+                    "choose another --out"
+                )
         atomic_write_text(key_file, json.dumps({"key": self.run_key}))
 
     def write(self, name: str, data: bytes) -> None:
@@ -340,9 +357,11 @@ class PartsFolder:
 
     def foreign_part(self, name: str) -> SosBenchError:
         """The error for a part written by another run (its key is not this run's)."""
-        return SosBenchError(f"{self.part(name)} was written by a different run (its key is "
-                             "not this run's); another run used the same --out? Delete "
-                             f"{self.path} and run again")
+        return SosBenchError(
+            f"{self.part(name)} was written by a different run (its key is "
+            "not this run's); another run used the same --out? Delete "
+            f"{self.path} and run again"
+        )
 
     def remove(self) -> None:
         shutil.rmtree(self.path, ignore_errors=True)
@@ -376,11 +395,21 @@ def _shard_by_value(compute: Callable, args: tuple) -> list[tuple[str, bytes]]:
     return parts
 
 
-def run_resumable(out: Path, run_key: str, plan: Callable[[PartsFolder], Sequence[Shard]],
-                  compute: Callable, merge: Callable[[PartsFolder], T], *,
-                  total: int, executor: Executor | None = None, workers: int | None = None,
-                  progress: bool = True, description: str = "", unit: str = "part",
-                  folder_output: bool = False) -> T:
+def run_resumable(
+    out: Path,
+    run_key: str,
+    plan: Callable[[PartsFolder], Sequence[Shard]],
+    compute: Callable,
+    merge: Callable[[PartsFolder], T],
+    *,
+    total: int,
+    executor: Executor | None = None,
+    workers: int | None = None,
+    progress: bool = True,
+    description: str = "",
+    unit: str = "part",
+    folder_output: bool = False,
+) -> T:
     """Run sharded work into ``out``, resumably; returns what ``merge`` returns.
 
     The run holds ``<out>.lock`` (``RunLock``) throughout, and keeps its finished parts in
@@ -403,16 +432,23 @@ def run_resumable(out: Path, run_key: str, plan: Callable[[PartsFolder], Sequenc
     with RunLock(out):
         folder.open()
         shards = list(plan(folder))
-        bar = tqdm(total=total, initial=total - sum(s.parts for s in shards), unit=unit,
-                   desc=description, disable=not progress)
+        bar = tqdm(
+            total=total,
+            initial=total - sum(s.parts for s in shards),
+            unit=unit,
+            desc=description,
+            disable=not progress,
+        )
         try:
             if executor.shares_filesystem:
                 for _, count in executor.map_unordered(
-                        _shard_to_parts, [(compute, s.args, folder) for s in shards]):
+                    _shard_to_parts, [(compute, s.args, folder) for s in shards]
+                ):
                     bar.update(count)
             else:
                 for _, parts in executor.map_unordered(
-                        _shard_by_value, [(compute, s.args) for s in shards]):
+                    _shard_by_value, [(compute, s.args) for s in shards]
+                ):
                     for name, data in parts:
                         folder.write(name, data)
                     bar.update(len(parts))
@@ -451,7 +487,7 @@ class RunLock:
     run fail at once with a RunLockedError naming it. Released (and the file removed) on exit.
     """
 
-    def __init__(self, out: Path):
+    def __init__(self, out: Path) -> None:
         self.out = Path(out)
         self.path = self.out.with_name(self.out.name + ".lock")
         self._fd: int | None = None
@@ -469,9 +505,11 @@ class RunLock:
                 holder = self._read_holder(fd)
                 os.close(fd)
                 who = holder.describe() if holder else "another process"
-                raise RunLockedError(f"{self.out} is being written by another "
-                                     f"run ({who}); wait for it, or stop it, or choose another "
-                                     f"output (lock: {self.path})") from None
+                raise RunLockedError(
+                    f"{self.out} is being written by another "
+                    f"run ({who}); wait for it, or stop it, or choose another "
+                    f"output (lock: {self.path})"
+                ) from None
             except OSError:
                 os.close(fd)
                 raise
@@ -482,8 +520,11 @@ class RunLock:
             if same:  # else the holder removed the file between our open and flock: retry
                 break
             os.close(fd)
-        holder = LockHolder(os.getpid(), socket.gethostname(),
-                            datetime.now(timezone.utc).isoformat(timespec="seconds"))
+        holder = LockHolder(
+            os.getpid(),
+            socket.gethostname(),
+            datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        )
         os.ftruncate(fd, 0)
         os.pwrite(fd, json.dumps(dataclasses.asdict(holder)).encode(), 0)
         self._fd = fd
@@ -499,16 +540,15 @@ class RunLock:
     def release(self) -> None:
         if self._fd is None:
             return
-        try:
-            os.unlink(self.path)  # while still locked: a waiting run then sees a new file
-        except FileNotFoundError:
-            pass
+        # unlinked while still locked: a waiting run then sees a new file
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(self.path)
         os.close(self._fd)
         self._fd = None
 
-    def __enter__(self) -> "RunLock":
+    def __enter__(self) -> RunLock:
         self.acquire()
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.release()

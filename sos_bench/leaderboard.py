@@ -13,28 +13,49 @@ Results are read and validated by ``sos_bench.results``; the table uses their
 Layout: a title, one line naming the episode set, the table of comparable methods, the
 privileged methods (oracles that use the map) in a second table, and a footnote. SR is printed
 as a percentage with one decimal, SPL with three, each followed by its 95 % CI in brackets; a
-mode a result lacks is "–". In each column of the first table the best value, compared at the
-printed precision, is bold (ties all bold). Rows are sorted by SPL (NC&NS), best first, then by
-name.
+mode a result lacks is an en dash (``DASH``). In each column of the first table the best value,
+compared at the printed precision, is bold (ties all bold). Rows are sorted by SPL (NC&NS), best
+first, then by name.
 """
 
 from __future__ import annotations
 
 import json
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Mapping
+from typing import Any
 
 from .io_utils import atomic_write_text
 from .metrics import LEADERBOARD_METRICS, METRIC_BY_KEY, Metric
-from .results import (ResultsError, load_results, load_verified_results, method_name,
-                      validate_results)
 from .modes import Mode
+from .results import (
+    ResultsError,
+    load_results,
+    load_verified_results,
+    method_name,
+    validate_results,
+)
 
-__all__ = ["MODES", "ResultsError", "Column", "Cell", "TableRow", "LeaderboardTable",
-           "leaderboard_table", "leaderboard_markdown", "block_cell", "display_names",
-           "format_value", "load_results", "leaderboard_of_files", "check_leaderboard", "write_leaderboard", "FOOTNOTE",
-           "PRIVILEGED_TITLE"]
+__all__ = [
+    "FOOTNOTE",
+    "MODES",
+    "PRIVILEGED_TITLE",
+    "Cell",
+    "Column",
+    "LeaderboardTable",
+    "ResultsError",
+    "TableRow",
+    "block_cell",
+    "check_leaderboard",
+    "display_names",
+    "format_value",
+    "leaderboard_markdown",
+    "leaderboard_of_files",
+    "leaderboard_table",
+    "load_results",
+    "write_leaderboard",
+]
 
 #: (results key, column label) of the three evaluation modes, in table order.
 MODES = tuple((mode.value, mode.label) for mode in Mode)
@@ -51,12 +72,16 @@ PRIVILEGED_TITLE = "Privileged (use the map; not comparable)"
 # formatting
 
 
-def _stat(result: dict, mode: str, metric: Metric):
+_Stat = tuple[float, float | None, float | None]
+"""(mean, ci_low, ci_high) of one statistic."""
+
+
+def _stat(result: Mapping[str, Any], mode: str, metric: Metric) -> _Stat | None:
     """(mean, low, high) of one cell, or None when the result lacks it."""
     return _block_stat(result["modes"].get(mode), metric)
 
 
-def _block_stat(block, metric: Metric):
+def _block_stat(block: Mapping[str, Any] | None, metric: Metric) -> _Stat | None:
     stat = (block or {}).get(metric.key)
     if not isinstance(stat, dict) or stat.get("mean") is None:
         return None
@@ -118,8 +143,8 @@ class Cell:
 class TableRow:
     name: str
     """The display name (``display_names``)."""
-    result: Mapping
-    cells: tuple
+    result: Mapping[str, Any]
+    cells: tuple[Cell, ...]
 
 
 @dataclass(frozen=True)
@@ -128,24 +153,27 @@ class LeaderboardTable:
     the comparable rows and the privileged ones, each sorted (module docstring)."""
 
     header: str
-    columns: tuple
-    plain: tuple
-    privileged: tuple
+    columns: tuple[Column, ...]
+    plain: tuple[TableRow, ...]
+    privileged: tuple[TableRow, ...]
 
 
-def block_cell(block, metric: Metric) -> Cell:
+def block_cell(block: Mapping[str, Any] | None, metric: Metric) -> Cell:
     """The cell (not bold) of ``metric`` in an aggregate block (a mode's or a scene's, as
     ``metrics.aggregate`` makes it), printed as in the table."""
     return _make_cell(_block_stat(block, metric), metric, False)
 
 
-def _make_cell(stat, metric: Metric, bold: bool) -> Cell:
+def _make_cell(stat: _Stat | None, metric: Metric, bold: bool) -> Cell:
     if stat is None:
         return Cell(None, None, None, None, None, False)
     mean, low, high = stat
     value = _fmt(metric, mean) + (" %" if metric.percent else "")
-    ci = (f"[{_fmt(metric, low)}, {_fmt(metric, high)}]"
-          if low is not None and high is not None else None)
+    ci = (
+        f"[{_fmt(metric, low)}, {_fmt(metric, high)}]"
+        if low is not None and high is not None
+        else None
+    )
     return Cell(mean, low, high, value, ci, bold)
 
 
@@ -156,37 +184,49 @@ def _escape(text: str) -> str:
 def display_names(results: list[dict]) -> list[str]:
     """Method names; results sharing a name get whichever of policy id, args and seed differ
     among them appended, e.g. ``Random (seed 1)``."""
-    def parts(r):
+
+    def parts(r: Mapping[str, Any]) -> dict[str, str]:
         pol = r["policy"]
         args = pol.get("args")
-        args = (", ".join(f"{k}={json.dumps(v, sort_keys=True)}" for k, v in sorted(args.items()))
-                if isinstance(args, dict) else json.dumps(args, sort_keys=True))
+        args = (
+            ", ".join(f"{k}={json.dumps(v, sort_keys=True)}" for k, v in sorted(args.items()))
+            if isinstance(args, dict)
+            else json.dumps(args, sort_keys=True)
+        )
         return {"id": str(pol.get("id")), "args": args, "seed": f"seed {r.get('seed')}"}
 
     base = [method_name(r) for r in results]
     names = []
-    for r, b in zip(results, base):
-        group = [parts(o) for o, ob in zip(results, base) if ob == b]
+    for r, b in zip(results, base, strict=True):
+        group = [parts(o) for o, ob in zip(results, base, strict=True) if ob == b]
         if len(group) > 1:
             mine = parts(r)
-            extra = [mine[k] for k in ("id", "args", "seed")
-                     if len({g[k] for g in group}) > 1 and mine[k]]
+            extra = [
+                mine[k]
+                for k in ("id", "args", "seed")
+                if len({g[k] for g in group}) > 1 and mine[k]
+            ]
             if extra:
                 b = f"{b} ({'; '.join(extra)})"
         names.append(b)
     return names
 
 
-def _columns(modes, metrics) -> tuple:
+def _columns(modes: Iterable[tuple[str, str]], metrics: Sequence[Metric]) -> tuple[Column, ...]:
     return tuple(Column(mode, label, metric) for mode, label in modes for metric in metrics)
 
 
-def _rows(named: list[tuple[str, dict]], columns: tuple, *, bold_best: bool) -> tuple:
-    best = {}
+def _rows(
+    named: list[tuple[str, dict]], columns: tuple[Column, ...], *, bold_best: bool
+) -> tuple[TableRow, ...]:
+    best: dict[Column, float | None] = {}
     if bold_best:
         for col in columns:
-            vals = [_rounded(col.metric, s[0]) for _n, r in named
-                    if (s := _stat(r, col.mode, col.metric)) is not None]
+            vals = [
+                _rounded(col.metric, s[0])
+                for _n, r in named
+                if (s := _stat(r, col.mode, col.metric)) is not None
+            ]
             best_of = max if col.metric.higher_is_better else min
             best[col] = best_of(vals) if vals else None
     rows = []
@@ -194,63 +234,75 @@ def _rows(named: list[tuple[str, dict]], columns: tuple, *, bold_best: bool) -> 
         cells = []
         for col in columns:
             s = _stat(r, col.mode, col.metric)
-            b = (s is not None and best.get(col) is not None
-                 and _rounded(col.metric, s[0]) == best[col])
+            b = (
+                s is not None
+                and best.get(col) is not None
+                and _rounded(col.metric, s[0]) == best[col]
+            )
             cells.append(_make_cell(s, col.metric, b))
         rows.append(TableRow(name, r, tuple(cells)))
     return tuple(rows)
 
 
-def _table(rows: tuple, columns: tuple) -> list[str]:
+def _table(rows: tuple[TableRow, ...], columns: tuple[Column, ...]) -> list[str]:
     header = "| Method | " + " | ".join(col.label for col in columns) + " |"
     rule = "|:---|" + "---:|" * len(columns)
     lines = [header, rule]
     for row in rows:
-        lines.append(f"| {_escape(row.name)} | " + " | ".join(c.markdown for c in row.cells)
-                     + " |")
+        lines.append(f"| {_escape(row.name)} | " + " | ".join(c.markdown for c in row.cells) + " |")
     return lines
 
 
-def _sort_key(item):
+def _sort_key(item: tuple[str, dict]) -> tuple[bool, float, str, str]:
     name, r = item
     mode, metric = SORT_BY[0], METRIC_BY_KEY[SORT_BY[1]]
     s = _stat(r, mode, metric)
     value = s[0] if s is not None else 0.0
     # last key: the modes themselves, so that even identical names sort deterministically
-    return (s is None, -value if metric.higher_is_better else value, name,
-            json.dumps(r["modes"], sort_keys=True, default=str))
+    return (
+        s is None,
+        -value if metric.higher_is_better else value,
+        name,
+        json.dumps(r["modes"], sort_keys=True, default=str),
+    )
 
 
 def _header(results: list[dict]) -> str:
     names = [method_name(r) for r in results]
-    datasets = {}
-    for r, n in zip(results, names):
+    datasets: dict[tuple[str | None, str | None], list[str]] = {}
+    for r, n in zip(results, names, strict=True):
         ds = r.get("dataset")
         if ds:
             key = (ds.get("name"), ds.get("split"))
             datasets.setdefault(key, []).append(n)
     if len(datasets) > 1:
-        raise ResultsError("results name different datasets for the same episodes: "
-                           + "; ".join(f"{k[0]}/{k[1]}: {', '.join(v)}"
-                                       for k, v in sorted(datasets.items(), key=str)))
-    counts = {}
-    for r, n in zip(results, names):
+        raise ResultsError(
+            "results name different datasets for the same episodes: "
+            + "; ".join(
+                f"{k[0]}/{k[1]}: {', '.join(v)}" for k, v in sorted(datasets.items(), key=str)
+            )
+        )
+    counts: dict[int, list[str]] = {}
+    for r, n in zip(results, names, strict=True):
         counts.setdefault(r["episodes_evaluated"], []).append(n)
     if len(counts) > 1:
-        raise ResultsError("results evaluated different numbers of episodes (partial runs cannot "
-                           "share a table): "
-                           + "; ".join(f"{k}: {', '.join(v)}"
-                                       for k, v in sorted(counts.items(), key=str)))
+        raise ResultsError(
+            "results evaluated different numbers of episodes (partial runs cannot "
+            "share a table): "
+            + "; ".join(f"{k}: {', '.join(v)}" for k, v in sorted(counts.items(), key=str))
+        )
     if datasets:
-        (dname, split), = datasets
+        ((dname, split),) = datasets
         what = f"dataset **{dname}**" + (f", split **{split}**" if split else "")
     else:
         what = "a plain episode file (no named dataset)"
     versions = sorted({str(r["sos_bench_version"]) for r in results})
     count = next(iter(counts))
     sha = results[0]["episodes_sha256"][:SHA_PREFIX]
-    return (f"Episodes: {what}; {count} episodes; sos-bench {', '.join(versions)}; "
-            f"episodes sha256 `{sha}`.")
+    return (
+        f"Episodes: {what}; {count} episodes; sos-bench {', '.join(versions)}; "
+        f"episodes sha256 `{sha}`."
+    )
 
 
 def _footnote() -> str:
@@ -271,34 +323,46 @@ FOOTNOTE = _footnote()
 SETTINGS = ("results_schema_version", "max_steps", "spec", "dataset_schema_version")
 
 
-def _setting(result: dict, name: str):
+def _setting(result: dict, name: str) -> Any:
     if name == "dataset_schema_version":
         return (result.get("dataset") or {}).get("schema_version")
     return result.get(name)
 
 
 def _settings_key(result: dict) -> str:
-    return json.dumps({"episodes_sha256": result["episodes_sha256"],
-                       "episodes_evaluated": result["episodes_evaluated"],
-                       **{name: _setting(result, name) for name in SETTINGS}},
-                      sort_keys=True, default=str)
+    return json.dumps(
+        {
+            "episodes_sha256": result["episodes_sha256"],
+            "episodes_evaluated": result["episodes_evaluated"],
+            **{name: _setting(result, name) for name in SETTINGS},
+        },
+        sort_keys=True,
+        default=str,
+    )
 
 
 def _check_settings(results: list[dict]) -> None:
     for name in SETTINGS:
-        values: dict = {}
+        values: dict[str, list[str]] = {}
         for r in results:
-            values.setdefault(json.dumps(_setting(r, name), sort_keys=True, default=str),
-                              []).append(method_name(r))
+            values.setdefault(
+                json.dumps(_setting(r, name), sort_keys=True, default=str), []
+            ).append(method_name(r))
         if len(values) > 1:
-            raise ResultsError(f"results differ in {name} (rows of other settings cannot share "
-                               "a table): " + "; ".join(f"{k[:60]}: {', '.join(v)}"
-                                                        for k, v in sorted(values.items()))
-                               + "; use --separate-tables for one table per setting")
+            raise ResultsError(
+                f"results differ in {name} (rows of other settings cannot share "
+                "a table): "
+                + "; ".join(f"{k[:60]}: {', '.join(v)}" for k, v in sorted(values.items()))
+                + "; use --separate-tables for one table per setting"
+            )
 
 
-def leaderboard_table(results: list[dict], *, modes=MODES,
-                      metrics=None) -> LeaderboardTable:
+def leaderboard_table(
+    results: list[dict],
+    *,
+    modes: Iterable[tuple[str, str]] = MODES,
+    metrics: Sequence[Metric] | None = None,
+) -> LeaderboardTable:
     """The leaderboard of ``results`` (parsed results files) as cells, with the columns of
     ``metrics`` (default: ``LEADERBOARD_METRICS``, read at call time) in each of ``modes``
     ((key, label) pairs); the markdown table is the default.
@@ -314,23 +378,27 @@ def leaderboard_table(results: list[dict], *, modes=MODES,
         raise ResultsError("no results to tabulate")
     for i, r in enumerate(results):
         validate_results(r, f"results[{i}] ({method_name(r)})")
-    shas = {}
+    shas: dict[str, list[str]] = {}
     for r in results:
         shas.setdefault(r["episodes_sha256"], []).append(method_name(r))
     if len(shas) > 1:
-        raise ResultsError("results disagree on episodes_sha256 (different episode sets cannot "
-                           "share a table): "
-                           + "; ".join(f"{sha[:SHA_PREFIX]}: {', '.join(names)}"
-                                       for sha, names in sorted(shas.items())))
+        raise ResultsError(
+            "results disagree on episodes_sha256 (different episode sets cannot "
+            "share a table): "
+            + "; ".join(
+                f"{sha[:SHA_PREFIX]}: {', '.join(names)}" for sha, names in sorted(shas.items())
+            )
+        )
     header = _header(results)
     _check_settings(results)
-    named = sorted(zip(display_names(results), results), key=_sort_key)
+    named = sorted(zip(display_names(results), results, strict=True), key=_sort_key)
     columns = _columns(modes, LEADERBOARD_METRICS if metrics is None else metrics)
     return LeaderboardTable(
-        header=header, columns=columns,
+        header=header,
+        columns=columns,
         plain=_rows([(n, r) for n, r in named if not r["privileged"]], columns, bold_best=True),
-        privileged=_rows([(n, r) for n, r in named if r["privileged"]], columns,
-                         bold_best=False))
+        privileged=_rows([(n, r) for n, r in named if r["privileged"]], columns, bold_best=False),
+    )
 
 
 def leaderboard_markdown(results: list[dict], *, separate_tables: bool = False) -> str:
@@ -343,7 +411,7 @@ def leaderboard_markdown(results: list[dict], *, separate_tables: bool = False) 
         ResultsError: see ``leaderboard_table``.
     """
     results = list(results)
-    groups: dict = {}
+    groups: dict[str, list[dict]] = {}
     for r in results:
         groups.setdefault(_settings_key(r), []).append(r)
     lines = ["# sos-bench leaderboard", ""]
@@ -351,10 +419,18 @@ def leaderboard_markdown(results: list[dict], *, separate_tables: bool = False) 
         for k, key in enumerate(sorted(groups), 1):
             settings = json.loads(key)
             spec = settings["spec"]
-            spec_text = (", ".join(f"{n} {v}" for n, v in sorted(spec.items()))
-                         if isinstance(spec, dict) else str(spec))
-            lines += [f"## Settings {k}: max_steps {settings['max_steps']}; results schema "
-                      f"{settings['results_schema_version']}", "", f"Spec: {spec_text}.", ""]
+            spec_text = (
+                ", ".join(f"{n} {v}" for n, v in sorted(spec.items()))
+                if isinstance(spec, dict)
+                else str(spec)
+            )
+            lines += [
+                f"## Settings {k}: max_steps {settings['max_steps']}; results schema "
+                f"{settings['results_schema_version']}",
+                "",
+                f"Spec: {spec_text}.",
+                "",
+            ]
             lines += _markdown_body(leaderboard_table(groups[key]))
     else:
         lines += _markdown_body(leaderboard_table(results))
@@ -366,9 +442,9 @@ def _markdown_body(table: LeaderboardTable) -> list[str]:
     """The header line and the tables of one leaderboard."""
     lines = [table.header, ""]
     if table.plain:
-        lines += _table(table.plain, table.columns) + [""]
+        lines += [*_table(table.plain, table.columns), ""]
     if table.privileged:
-        lines += [f"### {PRIVILEGED_TITLE}", ""] + _table(table.privileged, table.columns) + [""]
+        lines += [f"### {PRIVILEGED_TITLE}", "", *_table(table.privileged, table.columns), ""]
     return lines
 
 
@@ -376,21 +452,28 @@ def _markdown_body(table: LeaderboardTable) -> list[str]:
 # files
 
 
-def leaderboard_of_files(results_paths, *, separate_tables: bool = False) -> str:
+def leaderboard_of_files(
+    results_paths: Iterable[str | Path], *, separate_tables: bool = False
+) -> str:
     """The leaderboard of results files, every number recomputed from their per-episode rows
     (``results.load_verified_results``: a file whose stored numbers differ is refused)."""
-    return leaderboard_markdown(load_verified_results(results_paths),
-                                separate_tables=separate_tables)
+    return leaderboard_markdown(
+        load_verified_results(results_paths), separate_tables=separate_tables
+    )
 
 
-def write_leaderboard(markdown_path, results_paths, *, separate_tables: bool = False) -> str:
+def write_leaderboard(
+    markdown_path: str | Path, results_paths: Iterable[str | Path], *, separate_tables: bool = False
+) -> str:
     """Render the leaderboard of ``results_paths`` and write it atomically; returns the text."""
     text = leaderboard_of_files(results_paths, separate_tables=separate_tables)
     atomic_write_text(markdown_path, text)
     return text
 
 
-def check_leaderboard(markdown_path, results_paths, *, separate_tables: bool = False) -> bool:
+def check_leaderboard(
+    markdown_path: str | Path, results_paths: Iterable[str | Path], *, separate_tables: bool = False
+) -> bool:
     """True when the file at ``markdown_path`` equals the markdown regenerated from the results
     (numbers recomputed from their rows, as ``leaderboard_of_files``).
 

@@ -30,6 +30,7 @@ from . import __version__
 from .errors import SchemaError, SosBenchError
 from .io_utils import atomic_path
 from .metrics import METRICS, aggregate, per_scene
+from .modes import Outcome
 
 if TYPE_CHECKING:  # the schema module imports pyarrow, which results imports only when needed
     from .episodes.schema import EpisodeSetMetadata
@@ -39,17 +40,17 @@ __all__ = [
     "RESULTS_SCHEMA_VERSION",
     "ROW_KEYS",
     "Results",
-    "TrajectoryOverlay",
     "ResultsError",
+    "TrajectoryOverlay",
     "build_results",
-    "load_verified_results",
-    "recomputed_results",
     "git_hash",
     "load_results",
+    "load_verified_results",
     "method_name",
     "read_trajectories",
-    "trajectory_overlays",
+    "recomputed_results",
     "trajectories_path",
+    "trajectory_overlays",
     "validate_results",
     "verify_results",
     "write_trajectories",
@@ -252,12 +253,15 @@ def validate_results(result: Any, where: str) -> None:
 
 def _row_problem(row: Mapping[str, Any], max_steps: Any) -> str | None:
     """What is inconsistent inside one results row (field and value), or None."""
-    from .modes import Outcome
 
-    def number(field, lo=0.0, hi=math.inf):
+    def number(field: str, lo: float = 0.0, hi: float = math.inf) -> str | None:
         x = row[field]
-        if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x) \
-                or not lo <= x <= hi:
+        if (
+            isinstance(x, bool)
+            or not isinstance(x, (int, float))
+            or not math.isfinite(x)
+            or not lo <= x <= hi
+        ):
             return f"{field} is {x!r}, expected a finite number in [{lo}, {hi}]"
         return None
 
@@ -300,9 +304,10 @@ def _first_difference(stored: Any, computed: Any, field: str) -> str | None:
 
 
 def _lookup(data: Mapping[str, Any], dotted: str) -> Any:
+    value: Any = data
     for key in dotted.split("."):
-        data = data.get(key) if isinstance(data, Mapping) else None
-    return data
+        value = value.get(key) if isinstance(value, Mapping) else None
+    return value
 
 
 def recomputed_results(result: Mapping[str, Any], where: str) -> dict:
@@ -315,16 +320,18 @@ def recomputed_results(result: Mapping[str, Any], where: str) -> dict:
     """
     rows = result.get("episodes")
     if not rows:
-        raise ResultsError(f"{where}: has no per-episode rows (episodes); its numbers cannot be "
-                           "checked; evaluate again")
+        raise ResultsError(
+            f"{where}: has no per-episode rows (episodes); its numbers cannot be "
+            "checked; evaluate again"
+        )
     modes = list(result["modes"])
     seen: dict[str, list] = {m: [] for m in modes}
     for i, row in enumerate(rows):
-        label = f"{where}: episodes[{i}] (episode {row.get('episode_id')!r}, mode " \
-                f"{row.get('mode')!r})"
+        label = (
+            f"{where}: episodes[{i}] (episode {row.get('episode_id')!r}, mode {row.get('mode')!r})"
+        )
         if row["mode"] not in seen:
-            raise ResultsError(f"{label}: mode is not one of the file's modes "
-                               f"({', '.join(modes)})")
+            raise ResultsError(f"{label}: mode is not one of the file's modes ({', '.join(modes)})")
         problem = _row_problem(row, result.get("max_steps"))
         if problem:
             raise ResultsError(f"{label}: {problem}")
@@ -336,8 +343,9 @@ def recomputed_results(result: Mapping[str, Any], where: str) -> dict:
             raise ResultsError(f"{where}: episode {dup!r} appears twice in mode {m}")
         if set(ids[m]) != set(ids[modes[0]]):
             odd = min(set(ids[m]) ^ set(ids[modes[0]]))
-            raise ResultsError(f"{where}: modes {modes[0]} and {m} differ in their episodes "
-                               f"(e.g. {odd!r})")
+            raise ResultsError(
+                f"{where}: modes {modes[0]} and {m} differ in their episodes (e.g. {odd!r})"
+            )
     seed = result.get("seed", 0)
     out = dict(result)
     try:
@@ -358,9 +366,11 @@ def verify_results(result: Mapping[str, Any], where: str) -> dict:
             continue
         diff = _first_difference(result.get(field), computed[field], field)
         if diff:
-            raise ResultsError(f"{where}: {diff} is {_lookup(result, diff)!r} but its "
-                               f"per-episode rows give {_lookup(computed, diff)!r}; the file "
-                               "was edited or is damaged: evaluate again")
+            raise ResultsError(
+                f"{where}: {diff} is {_lookup(result, diff)!r} but its "
+                f"per-episode rows give {_lookup(computed, diff)!r}; the file "
+                "was edited or is damaged: evaluate again"
+            )
     return computed
 
 
@@ -451,7 +461,7 @@ class TrajectoryOverlay:
 
 
 def trajectory_overlays(
-    results_files: Iterable, episode_id: str, mode: str
+    results_files: Iterable[str | Path], episode_id: str, mode: str
 ) -> list[TrajectoryOverlay]:
     """The given results files' trajectories of one episode and mode, in the order given.
 
@@ -470,7 +480,7 @@ def trajectory_overlays(
     return overlays
 
 
-def load_verified_results(paths) -> list[dict]:
+def load_verified_results(paths: str | Path | Iterable[str | Path]) -> list[dict]:
     """``load_results``, each file checked by ``verify_results``; its aggregates are the ones
     recomputed from its rows (what the leaderboard prints)."""
     if isinstance(paths, (str, Path)):

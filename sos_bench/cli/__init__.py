@@ -26,7 +26,7 @@ __all__ = ["main"]
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, "--version", prog_name="sos-bench")
-def main():
+def main() -> None:
     """sos-bench: the benchmark for perceptive inspection.
 
     A robot must reach, by the shortest path, any viewpoint from which a 3D target is visible.
@@ -36,8 +36,18 @@ def main():
     """
 
 
-for _command in (scenes.scenes, episodes.generate, episodes.stats, episodes.show,
-                 evaluation.evaluate, evaluation.leaderboard, learn.train_command,
-                 interop.export_command, interop.import_command, report.report, cache.cache,
-                 demo.demo):
+for _command in (
+    scenes.scenes,
+    episodes.generate,
+    episodes.stats,
+    episodes.show,
+    evaluation.evaluate,
+    evaluation.leaderboard,
+    learn.train_command,
+    interop.export_command,
+    interop.import_command,
+    report.report,
+    cache.cache,
+    demo.demo,
+):
     main.add_command(_command)

@@ -30,16 +30,23 @@ import os
 import re
 import shutil
 import tempfile
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
-from typing import Iterable, Sequence
+from typing import Any
 
 import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
-from sos_bench.episodes.schema import (EPISODE_SCHEMA, METADATA_KEY, POLYLINE_COLUMNS,
-                                       SCHEMA_VERSION, Episode, EpisodeSetMetadata)
+from sos_bench.episodes.schema import (
+    EPISODE_SCHEMA,
+    METADATA_KEY,
+    POLYLINE_COLUMNS,
+    SCHEMA_VERSION,
+    Episode,
+    EpisodeSetMetadata,
+)
 from sos_bench.errors import OutputError, SchemaError, SosBenchError
 from sos_bench.io_utils import atomic_path, check_output_path
 
@@ -61,7 +68,9 @@ _WRITE_OPTIONS = dict(
 )
 
 
-def write_episodes(path, episodes: Sequence[Episode], metadata: EpisodeSetMetadata) -> None:
+def write_episodes(
+    path: str | Path, episodes: Sequence[Episode], metadata: EpisodeSetMetadata
+) -> None:
     """Write ``episodes`` (in the given order) and ``metadata`` to one Parquet file at ``path``.
 
     Raises ValueError on a duplicate episode_id, a scene_id missing from ``metadata.scenes``
@@ -80,12 +89,14 @@ def episodes_to_bytes(episodes: Sequence[Episode], metadata: EpisodeSetMetadata)
     return sink.getvalue().to_pybytes()
 
 
-def _checked_table(episodes, metadata) -> pa.Table:
+def _checked_table(episodes: Iterable[Episode], metadata: EpisodeSetMetadata) -> pa.Table:
     if not isinstance(metadata, EpisodeSetMetadata):
         raise TypeError(f"metadata must be an EpisodeSetMetadata, got {type(metadata).__name__}")
     if metadata.schema_version != SCHEMA_VERSION:
-        raise ValueError(f"cannot write schema_version {metadata.schema_version!r}; this writer "
-                         f"writes schema_version {SCHEMA_VERSION!r}")
+        raise ValueError(
+            f"cannot write schema_version {metadata.schema_version!r}; this writer "
+            f"writes schema_version {SCHEMA_VERSION!r}"
+        )
     return _episodes_to_table(list(episodes), metadata)
 
 
@@ -97,8 +108,11 @@ def partition_file_name(index: int, count: int, scene_id: str) -> str:
     return f"{index:0{width}d}-{safe}.parquet"
 
 
-def write_episode_folder(path, parts: Iterable[tuple[Sequence[Episode], EpisodeSetMetadata]],
-                         count: int | None = None) -> list[Path]:
+def write_episode_folder(
+    path: str | Path,
+    parts: Iterable[tuple[Sequence[Episode], EpisodeSetMetadata]],
+    count: int | None = None,
+) -> list[Path]:
     """Write a partitioned episode set: part k (its episodes and its metadata, which must list
     exactly one scene) to ``path/partition_file_name(k, n, scene_id)``, atomically as a whole.
 
@@ -118,19 +132,24 @@ def write_episode_folder(path, parts: Iterable[tuple[Sequence[Episode], EpisodeS
     except OSError as error:
         raise OutputError(f"{path}: cannot write it ({error.strerror or error})") from None
     old = None
-    names = []
+    names: list[str] = []
     try:
         os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp makes it 0700; a dataset is for sharing
         for index, (episodes, metadata) in enumerate(parts):
             if len(metadata.scenes) != 1:
-                raise ValueError(f"part {index}: a partition file lists exactly one scene, got "
-                                 f"{len(metadata.scenes)}")
+                raise ValueError(
+                    f"part {index}: a partition file lists exactly one scene, got "
+                    f"{len(metadata.scenes)}"
+                )
             generator = dict(metadata.generator)
             generator[PARTITION_KEY] = {"index": index, "count": count}
-            metadata = EpisodeSetMetadata(spec=metadata.spec, generator=generator,
-                                          scenes=metadata.scenes,
-                                          schema_version=metadata.schema_version,
-                                          sos_bench_version=metadata.sos_bench_version)
+            metadata = EpisodeSetMetadata(
+                spec=metadata.spec,
+                generator=generator,
+                scenes=metadata.scenes,
+                schema_version=metadata.schema_version,
+                sos_bench_version=metadata.sos_bench_version,
+            )
             (scene_id,) = metadata.scenes
             names.append(partition_file_name(index, count, scene_id))
             pq.write_table(_checked_table(episodes, metadata), tmp / names[-1], **_WRITE_OPTIONS)
@@ -153,22 +172,26 @@ def write_episode_folder(path, parts: Iterable[tuple[Sequence[Episode], EpisodeS
     return [path / name for name in names]
 
 
-def check_episode_folder_target(path) -> None:
+def check_episode_folder_target(path: str | Path) -> None:
     """Refuse (SosBenchError) a ``path`` an episode folder cannot replace: a file, or a folder
     holding other things than ``.parquet`` files; then check it can be written at all."""
     path = Path(path)
     if path.exists() and not path.is_dir():
-        raise SosBenchError(f"{path}: exists and is a file; an episode folder cannot replace it "
-                            "(name the output FILE.parquet for one file)")
+        raise SosBenchError(
+            f"{path}: exists and is a file; an episode folder cannot replace it "
+            "(name the output FILE.parquet for one file)"
+        )
     if path.is_dir():
         others = [p.name for p in path.iterdir() if p.suffix != ".parquet"]
         if others:
-            raise SosBenchError(f"{path}: exists and holds other things than episode files "
-                                f"({', '.join(sorted(others)[:3])}); choose another --out")
+            raise SosBenchError(
+                f"{path}: exists and holds other things than episode files "
+                f"({', '.join(sorted(others)[:3])}); choose another --out"
+            )
     check_output_path(path, folder=True)
 
 
-def read_episodes_metadata(path) -> EpisodeSetMetadata:
+def read_episodes_metadata(path: str | Path) -> EpisodeSetMetadata:
     """Only the metadata of an episode file (its footer; no rows are read)."""
     path = Path(path)
     try:
@@ -184,14 +207,17 @@ def _umask() -> int:
     return mask
 
 
-def episode_folder_files(path) -> list[Path]:
+def episode_folder_files(path: str | Path) -> list[Path]:
     """The Parquet files of an episode folder, by name (names starting with . or _ skipped,
     as pyarrow.dataset does)."""
-    return sorted(p for p in Path(path).iterdir()
-                  if p.suffix == ".parquet" and p.is_file() and not p.name.startswith((".", "_")))
+    return sorted(
+        p
+        for p in Path(path).iterdir()
+        if p.suffix == ".parquet" and p.is_file() and not p.name.startswith((".", "_"))
+    )
 
 
-def read_episodes_table(path) -> tuple[pa.Table, EpisodeSetMetadata]:
+def read_episodes_table(path: str | Path) -> tuple[pa.Table, EpisodeSetMetadata]:
     """The episode columns (exactly ``EPISODE_SCHEMA``, extra columns dropped) and metadata, of
     an episode file or an episode folder (module docstring)."""
     path = Path(path)
@@ -232,29 +258,34 @@ def _ordered_folder_files(path: Path) -> list[Path]:
     files = episode_folder_files(path)
     if not files:
         raise SchemaError(f"{path}: a folder with no episode files (*.parquet)")
-    parts = []
-    for file in files:
-        parts.append(read_episodes_metadata(file).generator.get(PARTITION_KEY))
-    if all(p is None for p in parts):
+    recorded = [read_episodes_metadata(file).generator.get(PARTITION_KEY) for file in files]
+    if all(p is None for p in recorded):
         return files  # a folder of plain episode files: read in name order
-    if any(not isinstance(p, dict) for p in parts):
-        odd = files[next(k for k, p in enumerate(parts) if not isinstance(p, dict))]
+    parts = [p for p in recorded if isinstance(p, dict)]
+    if len(parts) != len(recorded):
+        odd = files[next(k for k, p in enumerate(recorded) if not isinstance(p, dict))]
         raise SchemaError(f"{path}: {odd.name} is not a part of the same partitioned episode set")
     counts = {p.get("count") for p in parts}
     indices = sorted(p["index"] for p in parts if isinstance(p.get("index"), int))
     if len(counts) != 1 or indices != list(range(len(files))) or counts != {len(files)}:
-        expected = max(c for c in counts if isinstance(c, int)) if any(
-            isinstance(c, int) for c in counts) else len(files)
+        expected = (
+            max(c for c in counts if isinstance(c, int))
+            if any(isinstance(c, int) for c in counts)
+            else len(files)
+        )
         missing = sorted(set(range(expected)) - set(indices))
-        raise SchemaError(f"{path}: an incomplete or mixed partitioned episode set: "
-                          f"{len(files)} file(s) for {expected} part(s)"
-                          + (f", part(s) {missing[:5]} missing" if missing else "")
-                          + "; regenerate it")
-    return [f for _, f in sorted(zip((p["index"] for p in parts), files))]
+        raise SchemaError(
+            f"{path}: an incomplete or mixed partitioned episode set: "
+            f"{len(files)} file(s) for {expected} part(s)"
+            + (f", part(s) {missing[:5]} missing" if missing else "")
+            + "; regenerate it"
+        )
+    return [f for _, f in sorted(zip((p["index"] for p in parts), files, strict=True))]
 
 
-def _merge_metadata(path: Path, files: list[Path], metas: list[EpisodeSetMetadata]
-                    ) -> EpisodeSetMetadata:
+def _merge_metadata(
+    path: Path, files: list[Path], metas: list[EpisodeSetMetadata]
+) -> EpisodeSetMetadata:
     def common(meta: EpisodeSetMetadata) -> dict:
         data = meta.to_dict()
         generator = dict(data["generator"])
@@ -265,37 +296,48 @@ def _merge_metadata(path: Path, files: list[Path], metas: list[EpisodeSetMetadat
         return data
 
     first = common(metas[0])
-    scenes, rejections = {}, {}
-    for file, meta in zip(files, metas):
+    scenes: dict[str, Any] = {}
+    rejections: dict[str, Any] = {}
+    for file, meta in zip(files, metas, strict=True):
         if common(meta) != first:
-            raise SchemaError(f"{path}: {file.name} and {files[0].name} come from different "
-                              "generation runs (their spec, generator or versions differ)")
+            raise SchemaError(
+                f"{path}: {file.name} and {files[0].name} come from different "
+                "generation runs (their spec, generator or versions differ)"
+            )
         for scene_id, entry in meta.scenes.items():
             if scenes.setdefault(scene_id, entry) != entry:
-                raise SchemaError(f"{path}: {file.name} records scene {scene_id!r} with another "
-                                  "source or sha256 than an earlier file")
+                raise SchemaError(
+                    f"{path}: {file.name} records scene {scene_id!r} with another "
+                    "source or sha256 than an earlier file"
+                )
         rejections.update(meta.generator.get("rejections") or {})
     generator = dict(metas[0].generator)
     generator.pop(PARTITION_KEY, None)
     if any("rejections" in m.generator for m in metas):
         generator["rejections"] = rejections
-    return EpisodeSetMetadata(spec=metas[0].spec, generator=generator, scenes=scenes,
-                              schema_version=metas[0].schema_version,
-                              sos_bench_version=metas[0].sos_bench_version)
+    return EpisodeSetMetadata(
+        spec=metas[0].spec,
+        generator=generator,
+        scenes=scenes,
+        schema_version=metas[0].schema_version,
+        sos_bench_version=metas[0].sos_bench_version,
+    )
 
 
-def read_episodes(path) -> tuple[list[Episode], EpisodeSetMetadata]:
+def read_episodes(path: str | Path) -> tuple[list[Episode], EpisodeSetMetadata]:
     """The episodes of the file (or folder), in file order, and its metadata."""
     table, metadata = read_episodes_table(path)
     return episodes_from_table(table, path), metadata
 
 
-def episodes_from_table(table: pa.Table, path="episodes") -> list[Episode]:
+def episodes_from_table(table: pa.Table, path: str | Path = "episodes") -> list[Episode]:
     """Episode records of the rows of a table as ``read_episodes_table`` returns it."""
     return episodes_from_rows(table.to_pylist(), path)
 
 
-def episodes_from_rows(rows, path="episodes") -> list[Episode]:
+def episodes_from_rows(
+    rows: Iterable[Mapping[str, Any]], path: str | Path = "episodes"
+) -> list[Episode]:
     """Episode records of rows (dicts, as ``pa.Table.to_pylist`` gives them)."""
     episodes = []
     for row in rows:
@@ -306,7 +348,7 @@ def episodes_from_rows(rows, path="episodes") -> list[Episode]:
     return episodes
 
 
-def file_sha256(path) -> str:
+def file_sha256(path: str | Path) -> str:
     """Hex sha256 digest of the file's bytes."""
     digest = hashlib.sha256()
     with open(path, "rb") as stream:
@@ -315,7 +357,7 @@ def file_sha256(path) -> str:
     return digest.hexdigest()
 
 
-def episodes_sha256(path) -> str:
+def episodes_sha256(path: str | Path) -> str:
     """The ``episodes_sha256`` of an episode set: ``file_sha256`` of a file; of a folder, the
     sha256 of its files' hex digests (64 lowercase ASCII characters each) concatenated in
     partition order (the order their rows are read in)."""
@@ -328,8 +370,8 @@ def episodes_sha256(path) -> str:
     return digest.hexdigest()
 
 
-def _episodes_to_table(episodes: list, metadata: EpisodeSetMetadata) -> pa.Table:
-    seen = set()
+def _episodes_to_table(episodes: list[Episode], metadata: EpisodeSetMetadata) -> pa.Table:
+    seen: set[str] = set()
     for episode in episodes:
         if not isinstance(episode, Episode):
             raise TypeError(f"episodes must be Episode objects, got {type(episode).__name__}")
@@ -337,8 +379,10 @@ def _episodes_to_table(episodes: list, metadata: EpisodeSetMetadata) -> pa.Table
             raise ValueError(f"duplicate episode_id {episode.episode_id!r}")
         seen.add(episode.episode_id)
         if episode.scene_id not in metadata.scenes:
-            raise ValueError(f"episode {episode.episode_id!r}: scene_id {episode.scene_id!r} is "
-                             f"not in metadata.scenes")
+            raise ValueError(
+                f"episode {episode.episode_id!r}: scene_id {episode.scene_id!r} is "
+                f"not in metadata.scenes"
+            )
     rows = [episode.to_row() for episode in episodes]
     columns = [pa.array([row[f.name] for row in rows], type=f.type) for f in EPISODE_SCHEMA]
     schema = EPISODE_SCHEMA.with_metadata({METADATA_KEY: metadata.to_json()})
@@ -348,13 +392,16 @@ def _episodes_to_table(episodes: list, metadata: EpisodeSetMetadata) -> pa.Table
 def _read_metadata(path: Path, schema: pa.Schema) -> EpisodeSetMetadata:
     raw = (schema.metadata or {}).get(METADATA_KEY.encode())
     if raw is None:
-        raise SchemaError(f"{path}: not an episode file: Parquet metadata key {METADATA_KEY!r} "
-                          f"is missing")
+        raise SchemaError(
+            f"{path}: not an episode file: Parquet metadata key {METADATA_KEY!r} is missing"
+        )
     try:
         version = EpisodeSetMetadata.version_of(raw)
         if version != SCHEMA_VERSION:
-            raise SchemaError(f"{path}: unknown episode schema_version {version!r}; this "
-                              f"sos-bench reads schema_version {SCHEMA_VERSION!r}")
+            raise SchemaError(
+                f"{path}: unknown episode schema_version {version!r}; this "
+                f"sos-bench reads schema_version {SCHEMA_VERSION!r}"
+            )
         return EpisodeSetMetadata.from_json(raw)
     except ValueError as error:
         raise SchemaError(f"{path}: bad {METADATA_KEY!r} metadata: {error}") from None
@@ -369,8 +416,9 @@ def _check_columns(path: Path, schema: pa.Schema) -> None:
             raise SchemaError(f"{path}: column {expected.name!r} appears more than once")
         found = schema.field(expected.name).type
         if not found.equals(expected.type):
-            raise SchemaError(f"{path}: column {expected.name!r} has type {found}, expected "
-                              f"{expected.type}")
+            raise SchemaError(
+                f"{path}: column {expected.name!r} has type {found}, expected {expected.type}"
+            )
 
 
 def _check_values(path: Path, table: pa.Table, metadata: EpisodeSetMetadata) -> None:
@@ -387,8 +435,9 @@ def _check_values(path: Path, table: pa.Table, metadata: EpisodeSetMetadata) -> 
         lengths = pc.list_value_length(table.column(name)).to_numpy()
         empty = np.flatnonzero(lengths < 1)
         if empty.size:
-            raise SchemaError(f"{path}: column {name!r} is an empty polyline for "
-                              f"{where(int(empty[0]))}")
+            raise SchemaError(
+                f"{path}: column {name!r} is an empty polyline for {where(int(empty[0]))}"
+            )
     for name in EPISODE_SCHEMA.names:
         column = table.column(name).combine_chunks()
         parents = None
@@ -402,17 +451,20 @@ def _check_values(path: Path, table: pa.Table, metadata: EpisodeSetMetadata) -> 
         bad = np.flatnonzero(~np.isfinite(values))
         if bad.size:
             row = int(bad[0]) if parents is None else int(parents[bad[0]])
-            raise SchemaError(f"{path}: {where(row)}: column {name!r} holds the non-finite value "
-                              f"{values[bad[0]]!r}; every number must be finite")
-    seen = set()
+            raise SchemaError(
+                f"{path}: {where(row)}: column {name!r} holds the non-finite value "
+                f"{values[bad[0]]!r}; every number must be finite"
+            )
+    seen: set[str] = set()
     for episode_id in ids:
         if episode_id in seen:
             raise SchemaError(f"{path}: duplicate episode_id {episode_id!r}")
         seen.add(episode_id)
     for row, scene_id in enumerate(table.column("scene_id").to_pylist()):
         if scene_id not in metadata.scenes:
-            raise SchemaError(f"{path}: {where(row)}: scene_id {scene_id!r} is not in the "
-                              f"metadata's scenes")
+            raise SchemaError(
+                f"{path}: {where(row)}: scene_id {scene_id!r} is not in the metadata's scenes"
+            )
 
 
 def _null_rows(array: pa.Array) -> np.ndarray:

@@ -14,15 +14,19 @@ path length S -> T's floor point, habitat's meaning) and our ground truth: ``tar
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from ... import __version__
+from ...episodes import Episode, file_sha256, read_episodes
+from ...episodes.resolve import inside_roots, load_episode_scene, outside_roots_error, scene_roots
 from ...errors import SosBenchError
 from ...io_utils import atomic_write_bytes
-from ...scenes import is_procedural_source
+from ...scenes import Scene, is_procedural_source
+from ...scenes.meshes import _read_triangles, detect_up_axis
 from .files import FORMAT, MARKER, write_json_gz
 from .frames import yaw_to_habitat_rotation, z_up_to_habitat
 
@@ -43,18 +47,21 @@ class ExportReport:
 
     out_dir: Path
     episodes: int
-    split_files: dict
-    content_files: dict
-    scenes: dict
-    written_scenes: dict = field(default_factory=dict)
-    warnings: list = field(default_factory=list)
+    split_files: dict[str, Path]
+    content_files: dict[str, dict[str, Path]]
+    scenes: dict[str, str]
+    written_scenes: dict[str, Path] = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
 
     def summary_lines(self) -> list[str]:
-        lines = [f"wrote {self.episodes} episodes of {len(self.scenes)} scene(s) to "
-                 f"{self.out_dir} (habitat PointNav-v1)"]
+        lines = [
+            f"wrote {self.episodes} episodes of {len(self.scenes)} scene(s) to "
+            f"{self.out_dir} (habitat PointNav-v1)"
+        ]
         for split, stub in self.split_files.items():
-            lines.append(f"  split {split}: {stub} + {len(self.content_files[split])} "
-                         f"content file(s)")
+            lines.append(
+                f"  split {split}: {stub} + {len(self.content_files[split])} content file(s)"
+            )
         for scene_id, path in self.written_scenes.items():
             lines.append(f"  scene {scene_id}: wrote y-up {path}")
         lines += [f"warning: {w}" for w in self.warnings]
@@ -62,25 +69,24 @@ class ExportReport:
 
 
 def _source_up_axis(source: Path) -> str:
-    from ...scenes.meshes import _read_triangles, detect_up_axis
-
     vertices, faces = _read_triangles(source, str(source))
     return detect_up_axis(vertices, faces)
 
 
-def _scene_file(source: str, scenes_dir, roots=None) -> Path | None:
-    """The scene's file (as ``episodes.resolve``); with ``roots``, one outside them is refused
-    (SceneError) before it is read."""
-    from ...episodes.resolve import inside_roots, outside_roots_error
-
+def _scene_file(
+    source: str, scenes_dir: str | Path | None, roots: Sequence[Path] | None = None
+) -> Path | None:
+    """The scene's file (as ``episodes.resolve``), None for a procedural scene; with
+    ``roots``, one outside them is refused (SceneError) before it is read."""
     if is_procedural_source(source):
         return None
     path = Path(source)
     found = path
     if not path.exists() and scenes_dir:
         parts = path.parts
-        for candidate in [Path(scenes_dir) / path.name] + [Path(scenes_dir).joinpath(*parts[k:])
-                                                            for k in range(1, len(parts))]:
+        for candidate in [Path(scenes_dir) / path.name] + [
+            Path(scenes_dir).joinpath(*parts[k:]) for k in range(1, len(parts))
+        ]:
             if candidate.exists():
                 found = candidate
                 break
@@ -89,11 +95,13 @@ def _scene_file(source: str, scenes_dir, roots=None) -> Path | None:
     return found
 
 
-def _needs_conversion(source: str, scenes_dir, roots=None) -> tuple[bool, str]:
+def _needs_conversion(
+    source: str, scenes_dir: str | Path | None, roots: Sequence[Path] | None = None
+) -> tuple[bool, str]:
     """(True, why) when habitat cannot load the scene's own file in our frame."""
-    if is_procedural_source(source):
-        return True, "a procedural scene has no mesh file"
     path = _scene_file(source, scenes_dir, roots)
+    if path is None:
+        return True, "a procedural scene has no mesh file"
     suffix = path.suffix.lower()
     if suffix in (".yaml", ".yml"):
         return True, "a ROS map has no mesh file"
@@ -106,15 +114,19 @@ def _needs_conversion(source: str, scenes_dir, roots=None) -> tuple[bool, str]:
     return False, ""
 
 
-def _write_y_up_glb(scene, path: Path) -> None:
+def _write_y_up_glb(scene: Scene, path: Path) -> None:
     import trimesh
 
-    mesh = trimesh.Trimesh(vertices=z_up_to_habitat(scene.vertices), faces=scene.faces,
-                           process=False)
-    atomic_write_bytes(path, mesh.export(file_type="glb"))
+    mesh = trimesh.Trimesh(
+        vertices=z_up_to_habitat(scene.vertices), faces=scene.faces, process=False
+    )
+    data = mesh.export(file_type="glb")
+    if not isinstance(data, bytes):  # trimesh's export returns bytes for binary formats
+        raise TypeError(f"trimesh exported a glb as {type(data).__name__}, not bytes")
+    atomic_write_bytes(path, data)
 
 
-def _habitat_episode(e, habitat_scene_id: str, sha256: str, goal_radius: float) -> dict:
+def _habitat_episode(e: Episode, habitat_scene_id: str, sha256: str, goal_radius: float) -> dict:
     floor = float(e.start_position[2])
     target = np.asarray(e.target_position, dtype=np.float64)
     goal = np.array([target[0], target[1], floor])
@@ -151,8 +163,15 @@ def _check_name(name: str, what: str) -> None:
         raise SosBenchError(f"{what} {name!r} cannot be used as a file name")
 
 
-def export_habitat(episodes_path, out_dir, *, scenes_dir=None, scenes_out=None,
-                   scene_prefix: str = "", goal_radius: float = GOAL_RADIUS) -> ExportReport:
+def export_habitat(
+    episodes_path: str | Path,
+    out_dir: str | Path,
+    *,
+    scenes_dir: str | Path | None = None,
+    scenes_out: str | Path | None = None,
+    scene_prefix: str = "",
+    goal_radius: float = GOAL_RADIUS,
+) -> ExportReport:
     """Write the episode file ``episodes_path`` as a habitat-lab PointNav-v1 dataset in ``out_dir``.
 
     scenes_dir: where to look for file scenes that moved since generation.
@@ -163,9 +182,6 @@ def export_habitat(episodes_path, out_dir, *, scenes_dir=None, scenes_out=None,
     scene_prefix: prepended to every habitat scene_id (e.g. ``"gibson/"``), to match the layout
         below habitat's scenes_dir.
     """
-    from ...episodes import file_sha256, read_episodes
-    from ...episodes.resolve import load_episode_scene, scene_roots
-
     episodes_path, out_dir = Path(episodes_path), Path(out_dir)
     roots = scene_roots(episodes_path=episodes_path, scenes_dir=scenes_dir)
     episodes, meta = read_episodes(episodes_path)
@@ -174,7 +190,9 @@ def export_habitat(episodes_path, out_dir, *, scenes_dir=None, scenes_out=None,
     if not goal_radius > 0:
         raise SosBenchError(f"goal radius must be > 0, got {goal_radius!r}")
     used = sorted({e.scene_id for e in episodes})
-    habitat_ids, written, warnings = {}, {}, []
+    habitat_ids: dict[str, str] = {}
+    written: dict[str, Path] = {}
+    warnings: list[str] = []
     for scene_id in used:
         source = meta.scenes[scene_id]["source"]
         convert, why = _needs_conversion(source, scenes_dir, roots)
@@ -185,25 +203,34 @@ def export_habitat(episodes_path, out_dir, *, scenes_dir=None, scenes_out=None,
                 target = Path(scenes_out) / name
                 own = _scene_file(source, scenes_dir, roots)
                 if own is not None and own.exists() and own.resolve() == target.resolve():
-                    raise SosBenchError(f"{target}: would overwrite the scene's own file; "
-                                        "choose another scenes_out folder")
-                _write_y_up_glb(load_episode_scene(meta, scene_id, scenes_dir=scenes_dir,
-                                                   episodes_path=episodes_path),
-                                target)
+                    raise SosBenchError(
+                        f"{target}: would overwrite the scene's own file; "
+                        "choose another scenes_out folder"
+                    )
+                _write_y_up_glb(
+                    load_episode_scene(
+                        meta, scene_id, scenes_dir=scenes_dir, episodes_path=episodes_path
+                    ),
+                    target,
+                )
                 written[scene_id] = target
             else:
-                warnings.append(f"scene {scene_id}: {why}; habitat cannot load it as it is: "
-                                f"export with a scenes_out folder (--scenes-out) to write {name}")
+                warnings.append(
+                    f"scene {scene_id}: {why}; habitat cannot load it as it is: "
+                    f"export with a scenes_out folder (--scenes-out) to write {name}"
+                )
         elif why:
             warnings.append(f"scene {scene_id}: {why}")
         habitat_ids[scene_id] = scene_prefix + name
 
-    names = {}
+    names: dict[str, str] = {}
     for scene_id, hid in habitat_ids.items():
         name = os.path.splitext(os.path.basename(hid))[0]
         if name in names:
-            raise SosBenchError(f"scenes {names[name]!r} and {scene_id!r} would share the habitat "
-                                f"content file {name}.json.gz; rename one of the scene files")
+            raise SosBenchError(
+                f"scenes {names[name]!r} and {scene_id!r} would share the habitat "
+                f"content file {name}.json.gz; rename one of the scene files"
+            )
         names[name] = scene_id
 
     splits: dict[str, dict[str, list]] = {}
@@ -211,13 +238,21 @@ def export_habitat(episodes_path, out_dir, *, scenes_dir=None, scenes_out=None,
         hid = habitat_ids[e.scene_id]
         name = os.path.splitext(os.path.basename(hid))[0]
         splits.setdefault(e.split, {}).setdefault(name, []).append(
-            _habitat_episode(e, hid, meta.scenes[e.scene_id]["sha256"], goal_radius))
+            _habitat_episode(e, hid, meta.scenes[e.scene_id]["sha256"], goal_radius)
+        )
 
     stub_meta = meta.to_dict()
-    stub_meta.update({"format": FORMAT, "exported_from": str(episodes_path),
-                      "episodes_sha256": file_sha256(episodes_path), "exporter": __version__,
-                      "habitat_scene_ids": habitat_ids})
-    split_files, content_files = {}, {}
+    stub_meta.update(
+        {
+            "format": FORMAT,
+            "exported_from": str(episodes_path),
+            "episodes_sha256": file_sha256(episodes_path),
+            "exporter": __version__,
+            "habitat_scene_ids": habitat_ids,
+        }
+    )
+    split_files: dict[str, Path] = {}
+    content_files: dict[str, dict[str, Path]] = {}
     for split in sorted(splits):
         _check_name(split, "split name")
         content = out_dir / split / "content"
@@ -227,14 +262,25 @@ def export_habitat(episodes_path, out_dir, *, scenes_dir=None, scenes_out=None,
             path = content / f"{name}.json.gz"
             write_json_gz(path, {"episodes": splits[split][name]})
             content_files[split][name] = path
-        stale = sorted(p.name for p in content.glob("*.json.gz")
-                       if p.name[: -len(".json.gz")] not in splits[split])
+        stale = sorted(
+            p.name
+            for p in content.glob("*.json.gz")
+            if p.name[: -len(".json.gz")] not in splits[split]
+        )
         if stale:
-            warnings.append(f"{content} also holds {', '.join(stale)} from elsewhere; habitat-lab "
-                            "loads every file there: remove them")
+            warnings.append(
+                f"{content} also holds {', '.join(stale)} from elsewhere; habitat-lab "
+                "loads every file there: remove them"
+            )
         stub = out_dir / split / f"{split}.json.gz"
         write_json_gz(stub, {"episodes": [], "sos_bench": stub_meta})
         split_files[split] = stub
-    return ExportReport(out_dir=out_dir, episodes=len(episodes), split_files=split_files,
-                        content_files=content_files, scenes=habitat_ids, written_scenes=written,
-                        warnings=warnings)
+    return ExportReport(
+        out_dir=out_dir,
+        episodes=len(episodes),
+        split_files=split_files,
+        content_files=content_files,
+        scenes=habitat_ids,
+        written_scenes=written,
+        warnings=warnings,
+    )

@@ -6,17 +6,30 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
+from ...context import SceneContext
+from ...episodes import Episode, EpisodeSetMetadata, write_episodes
+from ...episodes.sampling import SamplingParameters, episode_from_ground_truth
 from ...errors import SosBenchError
+from ...freespace import segment_is_free
+from ...geodesics import PointNotFreeError
+from ...groundtruth import ground_truth
 from ...seeds import spawn_seeds
 from ...spec import DEFAULT_SPEC, Spec
 from .files import FORMAT, MARKER, HabitatFormatError, read_habitat_dataset, resolve_habitat_scene
 from .frames import habitat_rotation_to_yaw, habitat_to_z_up
 
-__all__ = ["START_SNAP", "FLOOR_TOLERANCE", "DROP_RULES", "FLAG_RULES", "ImportReport",
-           "import_habitat"]
+__all__ = [
+    "DROP_RULES",
+    "FLAG_RULES",
+    "FLOOR_TOLERANCE",
+    "START_SNAP",
+    "ImportReport",
+    "import_habitat",
+]
 
 START_SNAP = 0.1
 """m: an imported start outside the navigable grid moves to the nearest free cell centre
@@ -25,8 +38,15 @@ FLOOR_TOLERANCE = 0.5
 """m: an imported start or goal whose height differs more from the scene's floor is on another
 storey (habitat's generator's same-floor limit) and is dropped."""
 
-DROP_RULES = ("duplicate_id", "other_floor", "start_not_navigable", "zero_distance",
-              "target_unreachable", "no_goal", "never_visible")
+DROP_RULES = (
+    "duplicate_id",
+    "other_floor",
+    "start_not_navigable",
+    "zero_distance",
+    "target_unreachable",
+    "no_goal",
+    "never_visible",
+)
 """Import rules whose breach leaves no ground truth (or a non-finite column): row dropped."""
 FLAG_RULES = ("start_snapped", "target_not_navigable", "distance", "ratio", "visible_at_start")
 """Import rules that are only reported: the row is kept with its ground truth."""
@@ -40,7 +60,7 @@ def _split_name(path: Path) -> str:
     return path.stem
 
 
-def _float_list(value, n: int, what: str) -> list[float]:
+def _float_list(value: Any, n: int, what: str) -> list[float]:
     try:
         out = [float(v) for v in value]
     except (TypeError, ValueError):
@@ -64,35 +84,45 @@ class ImportReport:
     out: Path
     episodes_read: int
     episodes_written: int
-    dropped: dict
-    flagged: dict
-    scenes: dict
+    dropped: dict[str, list[str]]
+    flagged: dict[str, list[str]]
+    scenes: dict[str, str]
     spec_from_file: bool
-    target_heights: dict
+    target_heights: dict[str, int]
 
     def summary_lines(self, max_ids: int = 20) -> list[str]:
-        lines = [f"wrote {self.out}: {self.episodes_written} of {self.episodes_read} episodes "
-                 f"from {len(self.scenes)} scene(s)"]
-        for title, groups in (("dropped (no ground truth)", self.dropped),
-                              ("kept, but reported", self.flagged)):
+        lines = [
+            f"wrote {self.out}: {self.episodes_written} of {self.episodes_read} episodes "
+            f"from {len(self.scenes)} scene(s)"
+        ]
+        for title, groups in (
+            ("dropped (no ground truth)", self.dropped),
+            ("kept, but reported", self.flagged),
+        ):
             for rule, ids in groups.items():
                 if ids:
-                    shown = ", ".join(ids[:max_ids]) + (f", ... ({len(ids) - max_ids} more)"
-                                                        if len(ids) > max_ids else "")
+                    shown = ", ".join(ids[:max_ids]) + (
+                        f", ... ({len(ids) - max_ids} more)" if len(ids) > max_ids else ""
+                    )
                     lines.append(f"  {title}: {rule} {len(ids)}: {shown}")
         return lines
 
     def to_dict(self) -> dict:
-        return {"dataset": str(self.dataset), "out": str(self.out),
-                "episodes_read": self.episodes_read, "episodes_written": self.episodes_written,
-                "dropped": self.dropped, "flagged": self.flagged, "scenes": self.scenes,
-                "spec_from_file": self.spec_from_file, "target_heights": self.target_heights}
+        return {
+            "dataset": str(self.dataset),
+            "out": str(self.out),
+            "episodes_read": self.episodes_read,
+            "episodes_written": self.episodes_written,
+            "dropped": self.dropped,
+            "flagged": self.flagged,
+            "scenes": self.scenes,
+            "spec_from_file": self.spec_from_file,
+            "target_heights": self.target_heights,
+        }
 
 
 class _SceneData:
-    def __init__(self, path: Path, spec: Spec):
-        from ...context import SceneContext
-
+    def __init__(self, path: Path, spec: Spec) -> None:
         context = SceneContext.load(str(path), spec)
         self.scene, self.grid, self.caster = context.scene, context.grid, context.caster
         rows, cols = np.nonzero(self.grid.free)
@@ -102,8 +132,6 @@ class _SceneData:
 def _snap_start(data: _SceneData, xy: np.ndarray, snap: float) -> tuple[np.ndarray | None, bool]:
     """(start, snapped): xy itself when inside the navigable grid, else the nearest free cell
     centre within ``snap`` m, else (None, False)."""
-    from ...freespace import segment_is_free
-
     if segment_is_free(data.grid, xy, xy):
         return xy, False
     d = np.hypot(*(data.free_centres - xy).T)
@@ -113,10 +141,19 @@ def _snap_start(data: _SceneData, xy: np.ndarray, snap: float) -> tuple[np.ndarr
     return None, False
 
 
-def import_habitat(dataset_path, scenes_dir, out_path, *, seed: int = 0,
-                   target_height: float | None = None, split: str | None = None,
-                   params=None, spec: Spec | None = None, start_snap: float = START_SNAP,
-                   floor_tolerance: float = FLOOR_TOLERANCE) -> ImportReport:
+def import_habitat(
+    dataset_path: str | Path,
+    scenes_dir: str | Path | None,
+    out_path: str | Path,
+    *,
+    seed: int = 0,
+    target_height: float | None = None,
+    split: str | None = None,
+    params: SamplingParameters | None = None,
+    spec: Spec | None = None,
+    start_snap: float = START_SNAP,
+    floor_tolerance: float = FLOOR_TOLERANCE,
+) -> ImportReport:
     """Read a habitat PointNav dataset, compute our ground truth, write a schema-v1 episode file.
 
     dataset_path: a split file ``{split}.json.gz`` (its ``content/`` files when present, as
@@ -133,34 +170,31 @@ def import_habitat(dataset_path, scenes_dir, out_path, *, seed: int = 0,
     Rows breaking a rule of DROP_RULES are dropped, those breaking FLAG_RULES kept; both are
     listed in the report. Raises SosBenchError when no row is left.
     """
-    from ...episodes import EpisodeSetMetadata, write_episodes
-    from ...episodes.sampling import SamplingParameters, episode_from_ground_truth
-    from ...geodesics import PointNotFreeError
-    from ...groundtruth import ground_truth
-
     dataset_path, out_path = Path(dataset_path), Path(out_path)
     params = params or SamplingParameters()
     raw_episodes, top = read_habitat_dataset(dataset_path)
     ours_meta = top.get("sos_bench") if isinstance(top.get("sos_bench"), dict) else None
-    spec_from_file = spec is None and ours_meta is not None and isinstance(
-        ours_meta.get("spec"), dict)
+    file_spec = ours_meta.get("spec") if ours_meta is not None else None
+    spec_from_file = spec is None and isinstance(file_spec, dict)
     if spec is None:
         try:
-            spec = Spec.from_dict(dict(ours_meta["spec"])) if spec_from_file else DEFAULT_SPEC
+            spec = Spec.from_dict(dict(file_spec)) if isinstance(file_spec, dict) else DEFAULT_SPEC
         except (TypeError, ValueError) as err:
             raise HabitatFormatError(f"{dataset_path}: bad sos_bench spec ({err})") from None
     if target_height is not None and not (math.isfinite(target_height) and target_height > 0):
-        raise SosBenchError(f"target height must be a positive number of metres, got "
-                            f"{target_height!r}")
+        raise SosBenchError(
+            f"target height must be a positive number of metres, got {target_height!r}"
+        )
     default_split = split or _split_name(dataset_path)
     seeds = spawn_seeds(seed, len(raw_episodes))
 
-    scenes: dict[str, _SceneData] = {}      # resolved path -> data
-    scene_ids: dict[str, str] = {}          # our scene_id -> resolved path
-    dropped = {rule: [] for rule in DROP_RULES}
-    flagged = {rule: [] for rule in FLAG_RULES}
+    scenes: dict[str, _SceneData] = {}  # resolved path -> data
+    scene_ids: dict[str, str] = {}  # our scene_id -> resolved path
+    dropped: dict[str, list[str]] = {rule: [] for rule in DROP_RULES}
+    flagged: dict[str, list[str]] = {rule: [] for rule in FLAG_RULES}
     heights = {"info": 0, "fixed": 0, "drawn": 0}
-    rows, seen = [], set()
+    rows: list[Episode] = []
+    seen: set[str] = set()
     for k, (file, raw) in enumerate(raw_episodes):
         where = f"{file}: episode {k}"
         try:
@@ -169,8 +203,9 @@ def import_habitat(dataset_path, scenes_dir, out_path, *, seed: int = 0,
             habitat_id = str(raw["episode_id"])
             where = f"{file}: episode_id {habitat_id!r}"
             start_h = _float_list(raw["start_position"], 3, "start_position")
-            rotation = _float_list(raw.get("start_rotation", [0.0, 0.0, 0.0, 1.0]), 4,
-                                   "start_rotation")
+            rotation = _float_list(
+                raw.get("start_rotation", [0.0, 0.0, 0.0, 1.0]), 4, "start_rotation"
+            )
             goals = raw["goals"]
             if not isinstance(goals, list) or not goals or not isinstance(goals[0], dict):
                 raise ValueError("goals must be a non-empty list of {position, radius}")
@@ -191,9 +226,11 @@ def import_habitat(dataset_path, scenes_dir, out_path, *, seed: int = 0,
             scenes[key] = _SceneData(path, spec)
             sid = scenes[key].scene.scene_id
             if sid in scene_ids and scene_ids[sid] != key:
-                raise SosBenchError(f"scene id {sid!r} comes from two scenes ({scene_ids[sid]} "
-                                    f"and {key}); scene ids (file names without extension) "
-                                    "must be unique within an episode set")
+                raise SosBenchError(
+                    f"scene id {sid!r} comes from two scenes ({scene_ids[sid]} "
+                    f"and {key}); scene ids (file names without extension) "
+                    "must be unique within an episode set"
+                )
             scene_ids[sid] = key
         data = scenes[key]
         grid, floor = data.grid, data.grid.floor_height
@@ -255,20 +292,34 @@ def import_habitat(dataset_path, scenes_dir, out_path, *, seed: int = 0,
         (r,), (c,) = grid.world_to_cell(start_xy[None])
         if gt.goal_set[r, c]:
             flagged["visible_at_start"].append(episode_id)
-        row_split = str(info["split"]) if ours and info.get("split") and split is None \
-            else default_split
-        rows.append(episode_from_ground_truth(
-            gt, episode_id=episode_id, scene_id=data.scene.scene_id, split=row_split,
-            start_xy=start_xy, start_yaw=yaw, target=target, floor_height=floor,
-            seed=episode_seed))
+        row_split = (
+            str(info["split"]) if ours and info.get("split") and split is None else default_split
+        )
+        rows.append(
+            episode_from_ground_truth(
+                gt,
+                episode_id=episode_id,
+                scene_id=data.scene.scene_id,
+                split=row_split,
+                start_xy=start_xy,
+                start_yaw=yaw,
+                target=target,
+                floor_height=floor,
+                seed=episode_seed,
+            )
+        )
 
     if not rows:
         counts = ", ".join(f"{rule} {len(ids)}" for rule, ids in dropped.items() if ids)
-        raise SosBenchError(f"{dataset_path}: none of its {len(raw_episodes)} episodes could be "
-                            f"imported (dropped: {counts or 'none read'})")
+        raise SosBenchError(
+            f"{dataset_path}: none of its {len(raw_episodes)} episodes could be "
+            f"imported (dropped: {counts or 'none read'})"
+        )
     used = {e.scene_id for e in rows}
-    meta_scenes = {sid: {"source": scene_ids[sid], "sha256": scenes[scene_ids[sid]].scene.sha256}
-                   for sid in sorted(used)}
+    meta_scenes = {
+        sid: {"source": scene_ids[sid], "sha256": scenes[scene_ids[sid]].scene.sha256}
+        for sid in sorted(used)
+    }
     generator = {
         "imported_from": str(dataset_path),
         "format": FORMAT,
@@ -277,15 +328,26 @@ def import_habitat(dataset_path, scenes_dir, out_path, *, seed: int = 0,
         "target_height": target_height,
         "target_heights": heights,
         "sampling": params.to_dict(),
-        "import": {"read": len(raw_episodes), "written": len(rows),
-                   "dropped": {r: len(v) for r, v in dropped.items()},
-                   "flagged": {r: len(v) for r, v in flagged.items()}},
+        "import": {
+            "read": len(raw_episodes),
+            "written": len(rows),
+            "dropped": {r: len(v) for r, v in dropped.items()},
+            "flagged": {r: len(v) for r, v in flagged.items()},
+        },
     }
     if ours_meta is not None and isinstance(ours_meta.get("generator"), dict):
         generator["exported_generator"] = ours_meta["generator"]
-    write_episodes(out_path, rows, EpisodeSetMetadata(spec=spec, generator=generator,
-                                                      scenes=meta_scenes))
-    return ImportReport(dataset=dataset_path, out=out_path, episodes_read=len(raw_episodes),
-                        episodes_written=len(rows), dropped=dropped, flagged=flagged,
-                        scenes={sid: scene_ids[sid] for sid in sorted(scene_ids)},
-                        spec_from_file=spec_from_file, target_heights=heights)
+    write_episodes(
+        out_path, rows, EpisodeSetMetadata(spec=spec, generator=generator, scenes=meta_scenes)
+    )
+    return ImportReport(
+        dataset=dataset_path,
+        out=out_path,
+        episodes_read=len(raw_episodes),
+        episodes_written=len(rows),
+        dropped=dropped,
+        flagged=flagged,
+        scenes={sid: scene_ids[sid] for sid in sorted(scene_ids)},
+        spec_from_file=spec_from_file,
+        target_heights=heights,
+    )
