@@ -227,7 +227,7 @@ def build_report(
                 f"{entry.key}: no episode file with sha256 {entry.sha256[:12]} found; pass "
                 "--episodes FILE for episode pages"
             )
-        elif chosen:
+        elif chosen and episodes_file is not None:
             episodes, meta = read_episodes(episodes_file)
             by_id = {e.episode_id: e for e in episodes}
             trajectories = {

@@ -41,6 +41,7 @@ __all__ = [
     "detect_floor_height",
     "detect_up_axis",
     "load_mesh",
+    "read_mesh_triangles",
     "y_up_to_z_up",
 ]
 
@@ -238,7 +239,7 @@ def _gltf_buffer_files(path: Path) -> list[Path]:
     return out
 
 
-def _read_triangles(path: Path, source: str) -> tuple[np.ndarray, np.ndarray]:
+def read_mesh_triangles(path: Path, source: str) -> tuple[np.ndarray, np.ndarray]:
     """Vertices (float64, file frame) and faces (int64) of every triangle mesh in the file,
     with node transforms applied."""
     import trimesh
@@ -313,7 +314,7 @@ def load_mesh(
             f"{path.name!r}; use one of {', '.join(MESH_SUFFIXES)}",
         )
 
-    vertices, faces = _read_triangles(path, source)
+    vertices, faces = read_mesh_triangles(path, source)
     if not np.isfinite(vertices).all():
         raise SceneError(source, f"the mesh {path.name!r} has non-finite (NaN/inf) vertices")
     if faces.min() < 0 or faces.max() >= len(vertices):

@@ -26,7 +26,7 @@ from ...episodes.resolve import inside_roots, load_episode_scene, outside_roots_
 from ...errors import SosBenchError
 from ...io_utils import atomic_write_bytes
 from ...scenes import Scene, is_procedural_source
-from ...scenes.meshes import _read_triangles, detect_up_axis
+from ...scenes.meshes import detect_up_axis, read_mesh_triangles
 from .files import FORMAT, MARKER, write_json_gz
 from .frames import yaw_to_habitat_rotation, z_up_to_habitat
 
@@ -69,7 +69,7 @@ class ExportReport:
 
 
 def _source_up_axis(source: Path) -> str:
-    vertices, faces = _read_triangles(source, str(source))
+    vertices, faces = read_mesh_triangles(source, str(source))
     return detect_up_axis(vertices, faces)
 
 
