@@ -4,7 +4,6 @@ episode set."""
 
 from __future__ import annotations
 
-
 import functools
 import os
 import sys
@@ -66,6 +65,16 @@ def _check_ceiling(ctx, param, value):
         return parse_ceiling(value).text
     except SosBenchError as err:
         raise click.BadParameter(str(err)) from None
+
+
+results_files_argument = click.argument(
+    "results_files",
+    nargs=-1,
+    required=True,
+    metavar="RESULTS.json...",
+    type=click.Path(dir_okay=False, path_type=Path),
+)
+"""RESULTS.json...: results files written by evaluate (leaderboard, report)."""
 
 
 def scene_options(fn):

@@ -8,7 +8,7 @@ from pathlib import Path
 import click
 
 from ..modes import Mode
-from .common import episodes_path, executor_options, friendly_errors
+from .common import episodes_path, executor_options, friendly_errors, results_files_argument
 
 
 @click.command("evaluate")
@@ -155,13 +155,7 @@ def evaluate(
 
 
 @click.command("leaderboard")
-@click.argument(
-    "results_files",
-    nargs=-1,
-    required=True,
-    metavar="RESULTS.json...",
-    type=click.Path(dir_okay=False, path_type=Path),
-)
+@results_files_argument
 @click.option(
     "--out",
     type=click.Path(dir_okay=False, path_type=Path),

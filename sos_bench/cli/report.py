@@ -7,17 +7,11 @@ from pathlib import Path
 import click
 
 from ..report import DEFAULT_WORST
-from .common import friendly_errors
+from .common import friendly_errors, results_files_argument
 
 
 @click.command("report")
-@click.argument(
-    "results_files",
-    nargs=-1,
-    required=True,
-    metavar="RESULTS.json...",
-    type=click.Path(dir_okay=False, path_type=Path),
-)
+@results_files_argument
 @click.option(
     "--out",
     type=click.Path(file_okay=False, path_type=Path),

@@ -98,9 +98,8 @@ def scenes_render(scene, up, floor_height, ceiling, pose, width, height, out, pn
     s = _load(scene, up, floor_height, ceiling)
     cam = DepthCamera(s, width=width, height=height)
     depth = cam.render([pose])[0]
-    with atomic_path(out) as tmp:
-        with open(tmp, "wb") as fh:
-            np.save(fh, depth)
+    with atomic_path(out) as tmp, open(tmp, "wb") as fh:
+        np.save(fh, depth)
     click.echo(f"wrote {out} ({height} x {width}, depth {depth.min():.2f}-{depth.max():.2f} m)")
     if png:
         png_path = out.with_suffix(".png")
