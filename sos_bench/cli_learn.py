@@ -67,4 +67,4 @@ def train_command(task, steps, envs, seed, out, episodes, dataset, split, mode, 
                    "the same command and --resume.", err=True)
         sys.exit(130)
     click.echo(f"wrote {policy}; evaluate it with: sos-bench evaluate --policy "
-               f"baselines/learned.py:LearnedPolicy --policy-arg weights={policy} ...")
+               f"sos_bench.baselines.learned:LearnedPolicy --policy-arg weights={policy} ...")

@@ -3,8 +3,12 @@
 A recipe is a JSON file ``datasets/NAME.json``:
 ``{"name", "description", "scenes_root", "splits": {SPLIT: {"scenes", "episodes_per_scene", "seed"}}}``.
 Scene entries are SCENE arguments; when ``scenes_root`` is set (a folder, relative to the
-repository root), file scenes are relative to it. A committed episode set of a split lies at
-``datasets/NAME/SPLIT.parquet``. ``SOS_BENCH_DATASETS`` overrides the recipes folder.
+folder that holds ``datasets/``: the repository root in a clone), file scenes are relative to it.
+A committed episode set of a split lies at ``datasets/NAME/SPLIT.parquet``.
+
+The recipes and committed splits are package data: ``sos_bench/data/datasets`` (in a clone, a
+link to the top-level ``datasets/`` folder, their one copy; in a wheel or sdist, the files
+themselves). ``SOS_BENCH_DATASETS`` overrides the recipes folder.
 """
 
 from __future__ import annotations
@@ -16,18 +20,20 @@ from pathlib import Path
 
 from .errors import DatasetError, did_you_mean
 
-REPO_ROOT = Path(__file__).resolve().parents[1]
+PACKAGED_DATASETS = Path(__file__).resolve().parent / "data" / "datasets"
+"""The recipes and committed splits shipped with the package (package data)."""
 
 
 def shared_scenes_dir(scenes_root: str = "../shared/scenes") -> Path:
     """Where a recipe's real scenes are: $SOS_BENCH_SCENES_DIR when set (a clone that does not
-    sit next to the scenes folder), else ``scenes_root`` relative to the repository."""
+    sit next to the scenes folder, or an installed package), else ``scenes_root`` relative to
+    the folder holding the recipes folder (the repository root in a clone)."""
     env = os.environ.get("SOS_BENCH_SCENES_DIR")
-    return Path(env) if env else REPO_ROOT / scenes_root
+    return Path(env) if env else datasets_dir().resolve().parent / scenes_root
 
 
 def datasets_dir() -> Path:
-    return Path(os.environ.get("SOS_BENCH_DATASETS", REPO_ROOT / "datasets"))
+    return Path(os.environ.get("SOS_BENCH_DATASETS", PACKAGED_DATASETS))
 
 
 @dataclass(frozen=True)

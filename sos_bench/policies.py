@@ -49,18 +49,16 @@ import numpy as np
 
 from .errors import PolicyError, did_you_mean
 
-REPO_ROOT = Path(__file__).resolve().parents[1]
-BASELINES_DIR = REPO_ROOT / "baselines"
-
 ALIASES = {
-    "random": "baselines/random_policy.py:RandomPolicy",
-    "obstacle-avoider": "baselines/obstacle_avoider.py:ObstacleAvoider",
-    "oracle-navigation": "baselines/oracles.py:NavigationOracle",
-    "oracle-inspection": "baselines/oracles.py:InspectionOracle",
-    "sos": "baselines/learned.py:SosPolicy",
-    "ddppo": "baselines/learned.py:DDPPOPolicy",
+    "random": "sos_bench.baselines.random_policy:RandomPolicy",
+    "obstacle-avoider": "sos_bench.baselines.obstacle_avoider:ObstacleAvoider",
+    "oracle-navigation": "sos_bench.baselines.oracles:NavigationOracle",
+    "oracle-inspection": "sos_bench.baselines.oracles:InspectionOracle",
+    "sos": "sos_bench.baselines.learned:SosPolicy",
+    "ddppo": "sos_bench.baselines.learned:DDPPOPolicy",
 }
-"""Built-in policies, written against this public API only (baselines/)."""
+"""Built-in policies, written against this public API only (the ``sos_bench.baselines``
+subpackage; imported as modules, so they work the same from a clone and an installed wheel)."""
 
 DEFAULT_DEPTH_RESOLUTION = (128, 128)
 
@@ -151,7 +149,7 @@ def resolve_class(spec: str):
     if where.endswith(".py"):
         path = Path(where)
         if not path.is_absolute():
-            path = (REPO_ROOT / path) if spec in ALIASES else path.resolve()
+            path = path.resolve()
         if not path.exists():
             raise PolicyError(f"--policy {spec!r}: file {path} not found")
         mod_name = f"sos_bench_plugin_{abs(hash(str(path)))}"

@@ -167,7 +167,7 @@ def test_tiny_training_run_writes_a_checkpoint_that_loads_with_torch_alone(tmp_p
     ckpt = latest_checkpoint(out)
     assert ckpt is not None and ckpt.name == "step_000000512.zip"
     sys.path.insert(0, str(REPO))
-    from baselines.learned import LearnedPolicy
+    from sos_bench.baselines.learned import LearnedPolicy
 
     policy = LearnedPolicy(str(policy_path))
     env = gym.make("sos/Inspection-v1", episodes=str(TEST_SPLIT),
@@ -308,8 +308,8 @@ def test_learning_curve_picture_with_validation_points(tmp_path):
 
     from sos_bench.plots import save_learning_curves
 
-    curves = {"sos": REPO / "baselines/weights/sos-learning_curve.csv",
-              "ddppo": REPO / "baselines/weights/ddppo-learning_curve.csv"}
+    curves = {"sos": REPO / "sos_bench/baselines/weights/sos-learning_curve.csv",
+              "ddppo": REPO / "sos_bench/baselines/weights/ddppo-learning_curve.csv"}
     save_learning_curves(curves, tmp_path / "two.png")
     save_learning_curves(curves, tmp_path / "three.png",
                          validation={"sos": [(10**6, 0.9, 0.6), (5 * 10**5, 0.8, 0.5)]})

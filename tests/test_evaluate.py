@@ -69,7 +69,7 @@ def test_results_schema(episodes_file, tmp_path):
         assert key in on_disk
     import hashlib
 
-    source = Path(__file__).resolve().parents[1] / "baselines" / "random_policy.py"
+    source = Path(__file__).resolve().parents[1] / "sos_bench" / "baselines" / "random_policy.py"
     assert on_disk["policy"] == {"id": "random", "args": {}, "name": "Random",
                                  "sha256": hashlib.sha256(source.read_bytes()).hexdigest()}
     agg = on_disk["modes"]["ncns"]

@@ -137,7 +137,7 @@ def test_legacy_exports_are_refused_and_convert(tmp_path):
 
 @pytest.mark.parametrize("name", ["sos", "ddppo"])
 def test_the_shipped_weights_are_network_files(name):
-    network = PolicyNetwork.load(REPO / "baselines" / "weights" / f"{name}.pt")
+    network = PolicyNetwork.load(REPO / "sos_bench" / "baselines" / "weights" / f"{name}.pt")
     assert network.depth_resolution == (64, 64) and network.arguments["net_arch"] == [64, 64]
     assert network.num_timesteps >= 1_000_000
 

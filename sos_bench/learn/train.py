@@ -3,7 +3,7 @@
 Network (paper Fig. 5, sos_bench.learn.network): SB3's MultiInputPolicy with the
 ObservationEncoder as features extractor and MLP heads for the policy and the value (64, 64).
 Checkpoints are SB3 zip files; the policy part is also exported as a PolicyNetwork file that
-`baselines/learned.py` loads with torch alone (no stable-baselines3 at evaluation time).
+`sos_bench/baselines/learned.py` loads with torch alone (no stable-baselines3 at evaluation time).
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """A policy trained with `sos-bench train`, loaded with torch alone (no stable-baselines3).
 
-    sos-bench evaluate --policy baselines/learned.py:LearnedPolicy --policy-arg weights=RUN/policy.pt ...
+    sos-bench evaluate --policy sos_bench.baselines.learned:LearnedPolicy --policy-arg weights=RUN/policy.pt ...
 
 The file is a network file of sos_bench.learn.network (PolicyNetwork.save: the policy part of the
 PPO network, with its constructor arguments), as `sos-bench train` exports it. The action is
