@@ -10,6 +10,7 @@ from pathlib import Path
 import click
 
 from . import __version__
+from .spec import SPEC_VERSION
 from .cli_common import _friendly_errors
 from .modes import Mode
 from .errors import SosBenchError  # noqa: F401
@@ -33,7 +34,8 @@ def _load(scene_arg, up, floor_height):
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
-@click.version_option(__version__, "--version", prog_name="sos-bench")
+@click.version_option(__version__, "--version", prog_name="sos-bench",
+                      message=f"%(prog)s %(version)s (spec {SPEC_VERSION})")
 def main():
     """sos-bench: the benchmark for perceptive inspection.
 

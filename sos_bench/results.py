@@ -55,6 +55,8 @@ class ResultsError(SchemaError, ValueError):
 def git_hash() -> str | None:
     """The commit of the sos-bench checkout that runs, or None outside a git checkout."""
     root = Path(__file__).resolve().parents[1]
+    if not (root / "pyproject.toml").is_file():  # an installed package: its folder is no checkout
+        return None
     try:
         out = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True,
                              text=True, timeout=5)

@@ -1,0 +1,119 @@
+"""The package as a new user gets it: build the sdist and, from it, the wheel; install the wheel
+(no -e) into a fresh virtual environment; run the commands there from a folder outside the clone.
+
+Everything a command needs (recipes, the committed split, the baselines and their weights) must
+come from the installed package: PYTHONPATH is dropped and the working folder is a temporary
+one, so nothing of this checkout can be found by accident. The dependencies come from the
+package registry under constraints.txt (the versions the committed split was generated with),
+torch from the machine's wheel folder as `make` installs it.
+
+Marked ``wheel`` (``pytest -m wheel`` runs only these; ``make test`` runs them with the rest).
+It takes a few minutes: the install, then the whole sos-procedural-v1 test split generated again.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tarfile
+from pathlib import Path
+
+import pytest
+
+from sos_bench import __version__
+from sos_bench.datasets import load_recipe
+from sos_bench.episodes import file_sha256
+from sos_bench.spec import SPEC_VERSION
+
+pytestmark = pytest.mark.wheel
+
+REPO = Path(__file__).resolve().parents[1]
+TORCH = "torch==2.13.0"  # the learn extra's pin; `sos` needs torch alone
+COPY_IGNORE = shutil.ignore_patterns(".git", ".venv", "build", "dist", "*.egg-info",
+                                     "__pycache__", ".pytest_cache", "out", "results", "runs")
+
+
+def run(args, cwd, env, timeout=1200) -> str:
+    done = subprocess.run(args, cwd=cwd, env=env, capture_output=True, text=True,
+                          timeout=timeout)
+    assert done.returncode == 0, (f"{' '.join(map(str, args))} failed ({done.returncode}):\n"
+                                  f"{done.stdout[-3000:]}\n{done.stderr[-3000:]}")
+    return done.stdout
+
+
+@pytest.fixture(scope="module")
+def installed(tmp_path_factory):
+    """(bin folder, environment, working folder) of a fresh venv holding only the built wheel
+    and its dependencies."""
+    root = tmp_path_factory.mktemp("wheel")
+    source, dist, venv, work = root / "src", root / "dist", root / "venv", root / "work"
+    # A copy, so that building writes nothing into the checkout (egg-info, build/); the link
+    # sos_bench/data/datasets -> ../../datasets is copied as a link, as git checks it out.
+    shutil.copytree(REPO, source, symlinks=True, ignore=COPY_IGNORE)
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("PYTHONPATH", "SOS_BENCH_DATASETS", "SOS_BENCH_SCENES_DIR",
+                        "VIRTUAL_ENV")}
+    env["SOS_BENCH_CACHE"] = str(root / "cache")  # a new user's: empty
+    base_python = getattr(sys, "_base_executable", sys.executable)
+    run([base_python, "-m", "venv", str(venv)], root, env)
+    bin_dir = venv / "bin"
+    env["PATH"] = f"{bin_dir}{os.pathsep}{env.get('PATH', '')}"
+    pip = [str(bin_dir / "python"), "-m", "pip", "install", "-q"]
+    # `build` lives in this venv only: it builds the sdist, then the wheel from the sdist (so
+    # the sdist is checked to carry everything too).
+    run([*pip, "build"], root, env)
+    run([str(bin_dir / "python"), "-m", "build", "--outdir", str(dist), str(source)], root, env)
+    wheels, sdists = sorted(dist.glob("*.whl")), sorted(dist.glob("*.tar.gz"))
+    assert len(wheels) == 1 and len(sdists) == 1, sorted(dist.iterdir())
+    with tarfile.open(sdists[0]) as sdist:
+        names = {n.split("/", 1)[1] for n in sdist.getnames() if "/" in n}
+    for needed in ("sos_bench/data/datasets/sos-procedural-v1.json",
+                   "sos_bench/data/datasets/sos-procedural-v1/test.parquet",
+                   "sos_bench/baselines/weights/sos.pt", "sos_bench/baselines/learned.py"):
+        assert needed in names, f"the sdist lacks {needed}"
+    run([*pip, "-c", str(REPO / "constraints.txt"), TORCH, str(wheels[0])], root, env)
+    work.mkdir()
+    return bin_dir, env, work
+
+
+def test_the_installed_package_is_the_wheel_not_this_checkout(installed):
+    bin_dir, env, work = installed
+    where = run([str(bin_dir / "python"), "-c", "import sos_bench; print(sos_bench.__file__)"],
+                work, env).strip()
+    assert Path(where).is_relative_to(bin_dir.parent) and "site-packages" in where
+    version = run([str(bin_dir / "sos-bench"), "--version"], work, env)
+    assert __version__ in version and f"spec {SPEC_VERSION}" in version
+
+
+def test_demo_runs_from_the_installed_package(installed):
+    bin_dir, env, work = installed
+    out = run([str(bin_dir / "sos-bench"), "demo", "--episodes-per-scene", "1", "--workers",
+               "2", "--out-dir", "demo"], work, env)
+    assert "reusing the committed test split" in out
+    assert (work / "demo" / "leaderboard.md").is_file() and (work / "demo" / "episode.png").is_file()
+
+
+def test_the_trained_policy_evaluates_from_the_installed_package(installed):
+    bin_dir, env, work = installed
+    cli = str(bin_dir / "sos-bench")
+    run([cli, "generate", "--scene", "procedural:3000", "--episodes-per-scene", "2", "--out",
+         "two.parquet", "--workers", "1", "--quiet"], work, env)
+    run([cli, "evaluate", "--policy", "sos", "--episodes", "two.parquet", "--mode", "ncns",
+         "--workers", "1", "--quiet", "--out", "sos.json"], work, env)
+    results = json.loads((work / "sos.json").read_text())
+    assert results["episodes_evaluated"] == 2
+    assert results["sos_bench_version"] == __version__
+    assert results["spec"]["version"] == SPEC_VERSION
+    assert results["policy"]["sha256"], "the weights were not found and digested"
+    assert results["git_hash"] is None, "an installed package is not a git checkout"
+
+
+def test_generate_reproduces_the_committed_test_split(installed):
+    bin_dir, env, work = installed
+    run([str(bin_dir / "sos-bench"), "generate", "--dataset", "sos-procedural-v1", "--split",
+         "test", "--out", "test.parquet", "--workers", "2", "--quiet"], work, env)
+    assert file_sha256(work / "test.parquet") == file_sha256(
+        load_recipe("sos-procedural-v1").split("test").committed_path)
