@@ -318,3 +318,25 @@ def test_learning_curve_picture_with_validation_points(tmp_path):
     assert two.shape[0] == three.shape[0]
     assert three.shape[1] / two.shape[1] == pytest.approx(1.5, rel=0.02)
     assert three.std() > 10  # not a blank image
+
+
+def test_an_env_needs_an_episode_source_and_never_defaults_to_the_test_split(tmp_path):
+    from sos_bench.episodes.generate import generate_episode_set, scene_jobs
+    from sos_bench.episodes.sampling import SamplingParameters
+    from sos_bench.errors import DatasetError
+
+    with pytest.raises(DatasetError, match="needs an episode source"):
+        gym.make("sos/Inspection-v1")
+    live = gym.make("sos/Inspection-v1", dataset="sos-procedural-v1",
+                    depth_resolution=(16, 16)).unwrapped
+    live.reset(seed=3)
+    assert live.episode.split == "train"
+    assert live.episode.scene_id.replace("procedural-", "procedural:") in (
+        load_recipe("sos-procedural-v1").split("train").scenes)
+    folder = tmp_path / "episodes"  # an episode folder, as generate writes it
+    generate_episode_set(scene_jobs(["procedural:3000"], 2, 0, "custom", SamplingParameters()),
+                         folder, workers=1, progress=False)
+    assert folder.is_dir()
+    env = gym.make("sos/Inspection-v1", episodes=folder, depth_resolution=(16, 16)).unwrapped
+    env.reset(seed=0)
+    assert env.episode.split == "custom"

@@ -2,15 +2,17 @@
 
     import gymnasium as gym
     import sos_bench.learn.envs  # registers the ids
-    env = gym.make("sos/Inspection-v1", episodes="datasets/sos-procedural-v1/test.parquet")
+    env = gym.make("sos/Inspection-v1", episodes="train-30.parquet")   # or an episode folder
+    env = gym.make("sos/Inspection-v1", dataset="sos-procedural-v1")    # split="train"
     # in subprocesses (SubprocVecEnv), name the module so that gym.make imports it:
     env = gym.make("sos_bench.learn.envs:sos/Inspection-v1", episodes=...)
 
-Episodes come from an episode file (``episodes=``, the fast way: ground truth precomputed by
-``sos-bench generate``) or are drawn on the fly from a dataset split's scenes
-(``dataset="sos-procedural-v1", split="train"``): each reset samples a new episode with the
-generator's rules (sos_bench.episodes.sampling), seeded from the env's ``np_random``, which costs
-the ground truth of one episode (about 0.2 s) per reset.
+An environment needs an episode source, and there is no default one (never the test split):
+an episode file or folder (``episodes=``, the fast way: ground truth precomputed by
+``sos-bench generate``), or a dataset split's scenes (``dataset="sos-procedural-v1"``,
+``split="train"`` by default) from which episodes are drawn on the fly: each reset samples a
+new episode with the generator's rules (sos_bench.episodes.sampling), seeded from the env's
+``np_random``, which costs the ground truth of one episode (about 0.2 s) per reset.
 
 Ids: ``sos/Inspection-v1`` (the paper's reward, sos_bench.learn.rewards; episodes end when the target
 becomes visible, on a collision, or after max_steps) and ``sos/PointNav-v1`` (habitat-style
@@ -36,6 +38,7 @@ from gymnasium import spaces
 from . import rewards
 from ..cache import CacheSettings
 from ..context import SceneContext
+from ..errors import DatasetError
 from ..observation import FIELDS, array_form
 from ..sim import MAX_STEPS, EpisodeSim
 
@@ -99,7 +102,6 @@ class SosEnv(gym.Env):
     def __init__(self, episodes=None, *, dataset: str | None = None, split: str = "train",
                  task: str = "inspection", mode: str = "ncns", depth_resolution=(64, 64),
                  max_steps: int = MAX_STEPS, scenes_dir=None):
-        from ..datasets import load_recipe
         from ..episodes import read_episodes
 
         if task not in TASKS:
@@ -114,7 +116,9 @@ class SosEnv(gym.Env):
             spec = self._live.spec
         else:
             if episodes is None:
-                episodes = load_recipe("sos-procedural-v1").split("test").committed_path
+                raise DatasetError("an environment needs an episode source: episodes=FILE or "
+                                   "FOLDER, or dataset=NAME (episodes drawn on the fly from its "
+                                   "split, 'train' by default)")
             if isinstance(episodes, (str, Path)):
                 self._episodes, self._meta = read_episodes(episodes)
             else:
