@@ -163,6 +163,13 @@ def test_tiny_training_run_writes_a_checkpoint_that_loads_with_torch_alone(tmp_p
                         depth_resolution=(48, 48), n_steps=128, batch_size=64, n_epochs=1,
                         checkpoint_every=256)
     assert policy_path.exists() and (out / "learning_curve.csv").exists()
+    import json
+
+    from sos_bench.episodes import file_sha256
+
+    config = json.loads((out / "config.json").read_text())  # portable: no path of this machine
+    assert config["episodes"] == TEST_SPLIT.name
+    assert config["episodes_sha256"] == file_sha256(TEST_SPLIT)
     assert any((out / "logs").glob("events.out.tfevents*"))
     ckpt = latest_checkpoint(out)
     assert ckpt is not None and ckpt.name == "step_000000512.zip"
@@ -340,3 +347,14 @@ def test_an_env_needs_an_episode_source_and_never_defaults_to_the_test_split(tmp
     env = gym.make("sos/Inspection-v1", episodes=folder, depth_resolution=(16, 16)).unwrapped
     env.reset(seed=0)
     assert env.episode.split == "custom"
+
+
+def test_shipped_training_configs_name_no_path_of_the_machine_that_trained():
+    import json
+
+    configs = [*sorted((REPO / "sos_bench" / "baselines" / "weights").glob("*-config.json")),
+               *sorted((REPO / "runs").glob("*/config.json"))]
+    assert len(configs) >= 4
+    for path in configs:
+        for key, value in json.loads(path.read_text()).items():
+            assert not (isinstance(value, str) and Path(value).is_absolute()), (path, key)

@@ -194,6 +194,18 @@ def _sigterm_stops_training():
         signal.signal(signal.SIGTERM, previous)
 
 
+def portable_source(source: dict) -> dict:
+    """The episode source as config.json records it: a dataset split as named; an episode file
+    or folder by its name and its ``episodes_sha256`` (what identifies it on any machine), never
+    by the path it had on the machine that trained."""
+    if "episodes" not in source:
+        return dict(source)
+    from ..episodes.io import episodes_sha256
+
+    path = Path(source["episodes"])
+    return {"episodes": path.name, "episodes_sha256": episodes_sha256(path)}
+
+
 def latest_checkpoint(out: Path) -> Path | None:
     ckpts = sorted((out / "checkpoints").glob("step_*.zip"))
     return ckpts[-1] if ckpts else None
@@ -231,7 +243,7 @@ def train(task: str, steps: int, envs: int, seed: int, out: Path, *, episodes=No
     source = ({"episodes": str(episodes)} if dataset is None
               else {"dataset": dataset, "split": split})
     config = {"task": task, "steps": steps, "envs": envs, "seed": seed,
-              **source, "depth_resolution": list(depth_resolution),
+              **portable_source(source), "depth_resolution": list(depth_resolution),
               "mode": mode, "n_steps": n_steps, "batch_size": batch_size, "n_epochs": n_epochs,
               "learning_rate": learning_rate}
     (out / "config.json").write_text(json.dumps(config, indent=2) + "\n")
