@@ -19,8 +19,7 @@ FORMATS = ["habitat"]
 @click.option("--format", "fmt", type=click.Choice(FORMATS), default="habitat", show_default=True,
               help="Dataset format to write: habitat = habitat-lab PointNav-v1 "
                    "(OUT_DIR/SPLIT/SPLIT.json.gz + OUT_DIR/SPLIT/content/SCENE.json.gz).")
-@click.argument("episodes_file", metavar="EPISODES.parquet",
-                type=click.Path(dir_okay=False, path_type=Path))
+@click.argument("episodes_file", metavar="EPISODES", type=click.Path(path_type=Path))
 @click.argument("out_dir", metavar="OUT_DIR", type=click.Path(file_okay=False, path_type=Path))
 @click.option("--scenes-dir", type=click.Path(file_okay=False), default=None,
               help="Where to find file scenes that moved since the episodes were generated.")
@@ -36,7 +35,7 @@ FORMATS = ["habitat"]
 @_friendly_errors
 def export_command(fmt, episodes_file, out_dir, scenes_dir, scenes_out, scene_prefix,
                    goal_radius):
-    """Export an episode file for another simulator (habitat-lab PointNav-v1).
+    """Export an episode file or folder for another simulator (habitat-lab PointNav-v1).
 
     Positions are converted to habitat's y-up frame ((x, y, z) -> (x, z, -y)), the start yaw to
     habitat's agent quaternion, the goal is the target's floor point, and our ground truth

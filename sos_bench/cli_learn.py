@@ -22,9 +22,10 @@ from .modes import Mode
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True,
               help="Run folder: checkpoints/, logs/ (TensorBoard, CSV), learning_curve.csv, "
                    "policy.pt (torch-only export).")
-@click.option("--episodes", type=click.Path(dir_okay=False), default=None,
-              help="Training episodes (e.g. the train split: sos-bench generate --dataset "
-                   "sos-procedural-v1 --split train --out train.parquet).")
+@click.option("--episodes", type=click.Path(), default=None,
+              help="Training episodes, a file or an episode folder (e.g. the train split: "
+                   "sos-bench generate --dataset sos-procedural-v1 --split train --out "
+                   "train.parquet).")
 @click.option("--dataset", default=None,
               help="Instead of --episodes: draw episodes on the fly from this dataset's "
                    "--split (e.g. sos-procedural-v1; about 0.2 s of ground truth per episode).")

@@ -21,7 +21,10 @@ def run(*args):
 
 
 def test_version_and_help_on_every_command():
-    assert __version__ in run("--version").output
+    from sos_bench.spec import SPEC_VERSION
+
+    version = run("--version").output
+    assert __version__ in version and f"spec {SPEC_VERSION}" in version
     for cmd in (["--help"], ["scenes", "--help"], ["scenes", "info", "--help"],
                 ["scenes", "grid", "--help"], ["scenes", "show", "--help"],
                 ["scenes", "render", "--help"], ["generate", "--help"], ["stats", "--help"],
@@ -116,3 +119,23 @@ def test_generate_stats_show(tmp_path):
     r = CliRunner().invoke(main, ["generate", "--dataset", "sos-procedurl-v1", "--split", "test",
                                   "--out", str(tmp_path / "x.parquet")])
     assert r.exit_code == 2 and "Did you mean 'sos-procedural-v1'" in r.output
+
+
+def test_every_episodes_argument_takes_a_file_or_a_folder():
+    import click
+
+    def commands(group, prefix=()):
+        for name, command in group.commands.items():
+            if isinstance(command, click.Group):
+                yield from commands(command, (*prefix, name))
+            else:
+                yield (*prefix, name), command
+
+    seen = []
+    for name, command in commands(main):
+        for param in command.params:
+            if param.name in ("episodes", "episodes_file"):
+                seen.append(name)
+                assert isinstance(param.type, click.Path) and param.type.dir_okay, name
+                assert param.type.file_okay, name
+    assert {("evaluate",), ("stats",), ("show",), ("export",), ("train",)} <= set(seen)

@@ -393,6 +393,23 @@ def test_cli_export_and_import(work, tmp_path):
     assert len(read_episodes(out)[0]) == 4
 
 
+def test_cli_exports_an_episode_folder_like_the_file(work, tmp_path):
+    from sos_bench.episodes.io import episodes_sha256
+
+    folder = tmp_path / "episodes"  # the same episodes as work["episodes"], as a folder
+    jobs = scene_jobs([str(work["glb"])], 4, seed=5, split="val", params=SamplingParameters())
+    generate_episode_set(jobs, folder, workers=1, progress=False)
+    assert folder.is_dir()
+    result = CliRunner().invoke(export_command, [str(folder), str(tmp_path / "hab")])
+    assert result.exit_code == 0, result.output
+    assert "wrote 4 episodes" in result.output
+    content = "val/content/apartment.json.gz"
+    assert read_json_gz(tmp_path / "hab" / content) == read_json_gz(work["out"] / content)
+    stub = read_json_gz(tmp_path / "hab" / "val" / "val.json.gz")
+    assert stub["sos_bench"]["episodes_sha256"] == episodes_sha256(folder)
+    assert stub["sos_bench"]["exported_from"] == "episodes"  # its name, not this machine's path
+
+
 def test_cli_lists_dropped_episodes_and_fails_in_one_line(work, tmp_path):
     path, scenes_dir = _foreign_dataset(work, tmp_path)
     runner = CliRunner()

@@ -341,7 +341,7 @@ def _check_name(name: str, what: str) -> None:
 
 def export_habitat(episodes_path, out_dir, *, scenes_dir=None, scenes_out=None,
                    scene_prefix: str = "", goal_radius: float = GOAL_RADIUS) -> ExportReport:
-    """Write the episode file ``episodes_path`` as a habitat-lab PointNav-v1 dataset in ``out_dir``.
+    """Write the episode file or folder ``episodes_path`` as a habitat-lab PointNav-v1 dataset in ``out_dir``.
 
     scenes_dir: where to look for file scenes that moved since generation.
     scenes_out: a folder to write y-up .glb copies of the scenes habitat cannot load as they are
@@ -351,7 +351,8 @@ def export_habitat(episodes_path, out_dir, *, scenes_dir=None, scenes_out=None,
     scene_prefix: prepended to every habitat scene_id (e.g. ``"gibson/"``), to match the layout
         below habitat's scenes_dir.
     """
-    from ..episodes import file_sha256, read_episodes
+    from ..episodes import read_episodes
+    from ..episodes.io import episodes_sha256
     from ..episodes.resolve import load_episode_scene
 
     episodes_path, out_dir = Path(episodes_path), Path(out_dir)
@@ -400,8 +401,8 @@ def export_habitat(episodes_path, out_dir, *, scenes_dir=None, scenes_out=None,
             _habitat_episode(e, hid, meta.scenes[e.scene_id]["sha256"], goal_radius))
 
     stub_meta = meta.to_dict()
-    stub_meta.update({"format": FORMAT, "exported_from": str(episodes_path),
-                      "episodes_sha256": file_sha256(episodes_path), "exporter": __version__,
+    stub_meta.update({"format": FORMAT, "exported_from": episodes_path.name,
+                      "episodes_sha256": episodes_sha256(episodes_path), "exporter": __version__,
                       "habitat_scene_ids": habitat_ids})
     split_files, content_files = {}, {}
     for split in sorted(splits):
