@@ -211,11 +211,12 @@ def generate(scene_args, dataset, split, episodes_per_scene, seed, out, workers,
             raise click.UsageError("--dataset needs --split (e.g. --split test)")
         recipe_split = load_recipe(dataset).split(split, scenes_dir)
         scene_list = list(recipe_split.scenes)
+        sources = list(recipe_split.sources)  # recorded: portable, not this machine's paths
         episodes_per_scene = episodes_per_scene or recipe_split.episodes_per_scene
         seed = recipe_split.seed if seed is None else seed
         info = {"dataset": dataset}
     else:
-        scene_list = list(scene_args)
+        scene_list, sources = list(scene_args), None
         split = split or "custom"
         episodes_per_scene = episodes_per_scene or 10
         seed = 0 if seed is None else seed
@@ -226,7 +227,8 @@ def generate(scene_args, dataset, split, episodes_per_scene, seed, out, workers,
     except ValueError as err:
         raise click.UsageError(str(err)) from None
     info.update({"split": split, "seed": seed})
-    jobs = scene_jobs(scene_list, episodes_per_scene, seed, split, params, up=up)
+    jobs = scene_jobs(scene_list, episodes_per_scene, seed, split, params, up=up,
+                      sources=sources)
     with make_executor(executor, workers=workers, ray_address=ray_address) as runner:
         report = generate_episode_set(jobs, out, executor=runner, generator_info=info,
                                       cache=CacheSettings.from_env(disable=no_cache),

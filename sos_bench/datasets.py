@@ -43,6 +43,9 @@ class Split:
     scenes: tuple[str, ...]
     episodes_per_scene: int
     seed: int
+    sources: tuple[str, ...] = ()
+    """The scene entries as the recipe writes them (``procedural:SEED``, paths below the scenes
+    root), parallel to ``scenes``: what episode files record, the same on every machine."""
 
     @property
     def committed_path(self) -> Path:
@@ -65,7 +68,8 @@ class Recipe:
             shared_scenes_dir(self.scenes_root) if self.scenes_root else None)
         scenes = tuple(s if s.startswith("procedural:") or root is None else str(root / s)
                        for s in entry["scenes"])
-        return Split(self.name, name, scenes, int(entry["episodes_per_scene"]), int(entry["seed"]))
+        return Split(self.name, name, scenes, int(entry["episodes_per_scene"]), int(entry["seed"]),
+                     sources=tuple(entry["scenes"]))
 
 
 def dataset_names() -> list[str]:
@@ -84,3 +88,12 @@ def load_recipe(name: str) -> Recipe:
                       scenes_root=data.get("scenes_root"), splits=dict(data["splits"]))
     except (ValueError, KeyError, TypeError) as err:
         raise DatasetError(f"{path}: not a valid dataset recipe ({err})") from None
+
+
+def recipe_scenes_root(dataset: str | None) -> Path | None:
+    """Where the file scenes of the named recipe are on this machine (``shared_scenes_dir`` of
+    its ``scenes_root``), or None when it names no known recipe or the recipe has no root."""
+    if not dataset or dataset not in dataset_names():
+        return None
+    recipe = load_recipe(dataset)
+    return shared_scenes_dir(recipe.scenes_root) if recipe.scenes_root else None

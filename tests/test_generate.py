@@ -169,3 +169,47 @@ def test_scenes_dir_environment_variable_moves_a_recipes_real_scenes(monkeypatch
     assert split.scenes and all(s.startswith(str(tmp_path) + "/") for s in split.scenes)
     assert load_recipe("sos-real-v1").split("test", scenes_dir="/x").scenes[0].startswith("/x/")
     assert load_recipe("sos-procedural-v1").split("test").scenes[0].startswith("procedural:")
+
+
+def test_a_recipe_episode_file_records_portable_scene_sources(tmp_path, monkeypatch):
+    """Episodes of a recipe with a scenes root record each scene as the recipe names it (the
+    path below the root), never this machine's path, and load through the root wherever it is."""
+    import json
+
+    import trimesh
+    from click.testing import CliRunner
+
+    from sos_bench.cli import main
+    from sos_bench.episodes.resolve import load_episode_scene
+    from sos_bench.errors import SosBenchError
+    from sos_bench.scenes.procedural import procedural_scene
+
+    recipes, scenes = tmp_path / "datasets", tmp_path / "scenes"
+    (scenes / "apt").mkdir(parents=True)
+    recipes.mkdir()
+    v = np.asarray(procedural_scene(3).vertices)
+    mesh = trimesh.Trimesh(vertices=np.stack([v[:, 0], v[:, 2], -v[:, 1]], axis=1),
+                           faces=procedural_scene(3).faces, process=False)
+    (scenes / "apt" / "apartment.glb").write_bytes(mesh.export(file_type="glb"))
+    (recipes / "mini.json").write_text(json.dumps({
+        "name": "mini", "scenes_root": "scenes",
+        "splits": {"test": {"scenes": ["apt/apartment.glb"], "episodes_per_scene": 2,
+                            "seed": 1}}}))
+    monkeypatch.setenv("SOS_BENCH_DATASETS", str(recipes))
+    monkeypatch.delenv("SOS_BENCH_SCENES_DIR", raising=False)
+    out = tmp_path / "mini.parquet"
+    result = CliRunner().invoke(main, ["generate", "--dataset", "mini", "--split", "test",
+                                       "--out", str(out), "--workers", "1", "--quiet"])
+    assert result.exit_code == 0, result.output
+    _, meta = read_episodes(out)
+    (scene_id, entry), = meta.scenes.items()
+    assert entry["source"] == "apt/apartment.glb"
+    assert str(tmp_path) not in json.dumps(meta.to_dict())
+    assert load_episode_scene(meta, scene_id).sha256 == entry["sha256"]  # via the recipe's root
+    moved = tmp_path / "elsewhere"
+    scenes.rename(moved)
+    with pytest.raises(SosBenchError):
+        load_episode_scene(meta, scene_id)
+    assert load_episode_scene(meta, scene_id, scenes_dir=moved).sha256 == entry["sha256"]
+    monkeypatch.setenv("SOS_BENCH_SCENES_DIR", str(moved))
+    assert load_episode_scene(meta, scene_id).sha256 == entry["sha256"]

@@ -46,9 +46,17 @@ class SceneJob:
     cache: CacheSettings | None = None
     """How to get the scene's grid (the derived-data cache); not part of the key: it never
     changes the output. None: ``CacheSettings.from_env()`` where the job runs."""
+    source: str | None = None
+    """What the metadata records as the scene's source when it is not ``scene``: a portable
+    name (a recipe's entry, a path below its scenes root; load_episode_scene resolves it
+    through the scene roots), never the path the scene has on this machine."""
+
+    @property
+    def recorded_source(self) -> str:
+        return self.source if self.source is not None else self.scene
 
     def key(self) -> str:
-        data = {"scene": self.scene, "episodes": self.episodes, "split": self.split,
+        data = {"scene": self.recorded_source, "episodes": self.episodes, "split": self.split,
                 "entropy": str(self.sequence.entropy), "spawn_key": list(self.sequence.spawn_key),
                 "params": self.params.to_dict(), "spec": self.spec.to_dict(), "up": self.up,
                 "floor_height": self.floor_height, "version": __version__}
@@ -66,10 +74,16 @@ class GenerationReport:
 
 def scene_jobs(scenes: list[str], episodes_per_scene: int, seed: int, split: str,
                params: SamplingParameters, spec: Spec = DEFAULT_SPEC, *, up=None,
-               floor_height=None) -> list[SceneJob]:
+               floor_height=None, sources: list[str] | None = None) -> list[SceneJob]:
+    """One job per scene; ``sources``: the portable names to record, parallel to ``scenes``
+    (a recipe split's ``sources``), else the SCENE arguments are recorded as given."""
     sequences = np.random.SeedSequence(seed).spawn(len(scenes))
-    return [SceneJob(i, s, episodes_per_scene, split, seq, params, spec, up, floor_height)
-            for i, (s, seq) in enumerate(zip(scenes, sequences))]
+    names = list(sources) if sources is not None else [None] * len(scenes)
+    if len(names) != len(scenes):
+        raise ValueError(f"{len(names)} sources for {len(scenes)} scenes")
+    return [SceneJob(i, s, episodes_per_scene, split, seq, params, spec, up, floor_height,
+                     source=None if name == s else name)
+            for i, (s, seq, name) in enumerate(zip(scenes, sequences, names))]
 
 
 def scene_part_bytes(job: SceneJob) -> bytes:
@@ -83,7 +97,7 @@ def scene_part_bytes(job: SceneJob) -> bytes:
                                                  job.split, job.params, job.spec)
     meta = EpisodeSetMetadata(spec=job.spec, generator={"job_key": job.key(),
                                                         "rejections": rejections},
-                              scenes={scene.scene_id: {"source": job.scene,
+                              scenes={scene.scene_id: {"source": job.recorded_source,
                                                        "sha256": scene.sha256}})
     return episodes_to_bytes(episodes, meta)
 

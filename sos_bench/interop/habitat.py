@@ -263,25 +263,17 @@ def _source_up_axis(source: Path) -> str:
     return detect_up_axis(vertices, faces)
 
 
-def _scene_file(source: str, scenes_dir) -> Path | None:
-    if source.startswith("procedural:"):
-        return None
-    path = Path(source)
-    if path.exists() or not scenes_dir:
-        return path
-    parts = path.parts
-    for candidate in [Path(scenes_dir) / path.name] + [Path(scenes_dir).joinpath(*parts[k:])
-                                                        for k in range(1, len(parts))]:
-        if candidate.exists():
-            return candidate
-    return path
+def _scene_file(source: str) -> Path | None:
+    """The file of a source as ``scene_source`` found it (None for a procedural scene)."""
+    return None if source.startswith("procedural:") else Path(source)
 
 
-def _needs_conversion(source: str, scenes_dir) -> tuple[bool, str]:
-    """(True, why) when habitat cannot load the scene's own file in our frame."""
+def _needs_conversion(source: str) -> tuple[bool, str]:
+    """(True, why) when habitat cannot load the scene's own file (``source``, as
+    ``scene_source`` found it) in our frame."""
     if source.startswith("procedural:"):
         return True, "a procedural scene has no mesh file"
-    path = _scene_file(source, scenes_dir)
+    path = _scene_file(source)
     suffix = path.suffix.lower()
     if suffix in (".yaml", ".yml"):
         return True, "a ROS map has no mesh file"
@@ -353,7 +345,7 @@ def export_habitat(episodes_path, out_dir, *, scenes_dir=None, scenes_out=None,
     """
     from ..episodes import read_episodes
     from ..episodes.io import episodes_sha256
-    from ..episodes.resolve import load_episode_scene
+    from ..episodes.resolve import load_episode_scene, scene_source
 
     episodes_path, out_dir = Path(episodes_path), Path(out_dir)
     episodes, meta = read_episodes(episodes_path)
@@ -364,14 +356,14 @@ def export_habitat(episodes_path, out_dir, *, scenes_dir=None, scenes_out=None,
     used = sorted({e.scene_id for e in episodes})
     habitat_ids, written, warnings = {}, {}, []
     for scene_id in used:
-        source = meta.scenes[scene_id]["source"]
-        convert, why = _needs_conversion(source, scenes_dir)
+        source = scene_source(meta, scene_id, scenes_dir=scenes_dir)
+        convert, why = _needs_conversion(source)
         name = Path(source).name
         if convert:
             name = f"{scene_id}.glb"
             if scenes_out is not None:
                 target = Path(scenes_out) / name
-                own = _scene_file(source, scenes_dir)
+                own = _scene_file(source)
                 if own is not None and own.exists() and own.resolve() == target.resolve():
                     raise SosBenchError(f"{target}: would overwrite the scene's own file; "
                                         "choose another scenes_out folder")
