@@ -436,3 +436,18 @@ def test_extra_columns_are_ignored(tmp_path, written, episodes):
     back, meta = read_episodes(path)
     assert back == episodes and meta == make_metadata()
     assert read_episodes_table(path)[0].schema == EPISODE_SCHEMA
+
+
+def test_the_spec_column_table_names_the_types_the_files_have():
+    """docs/spec.md section 9 gives each column's type as a reader of the file sees it (list
+    children are `element`, Parquet's name, in the files), for the committed split."""
+    import re
+    from pathlib import Path
+
+    from sos_bench.datasets import load_recipe
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "spec.md").read_text()
+    documented = dict(re.findall(r"^\| `(\w+)` \| `([^`]+)` \|", text, flags=re.M))
+    schema = pq.read_schema(load_recipe("sos-procedural-v1").split("test").committed_path)
+    assert {name: documented.get(name) for name in schema.names} == {
+        field.name: str(field.type) for field in schema}
