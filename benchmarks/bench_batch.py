@@ -15,11 +15,13 @@ from pathlib import Path
 import numpy as np
 
 from sos_bench.batchsim import reset_many, step_many
+from sos_bench.context import SceneContext
 from sos_bench.datasets import load_recipe
 from sos_bench.episodes import read_episodes
 from sos_bench.episodes.resolve import load_episode_scene
+from sos_bench.episodes.schema import Episode
 from sos_bench.evaluate import EvaluationRequest, evaluate
-from sos_bench.sim import EpisodeSim, SceneContext
+from sos_bench.sim import EpisodeSim
 
 from .common import print_table
 
@@ -32,20 +34,21 @@ def _random_actions(n: int, seed: int) -> np.ndarray:
     return rng.uniform([0.0, 0.0, -1.0], [1.0, 1.0, 1.0], size=(STEPS, n, 3))
 
 
-def _env_rates(context, episodes, n: int) -> tuple[float, float]:
+def _env_rates(context: SceneContext, episodes: list[Episode], n: int) -> tuple[float, float]:
     eps = [episodes[k % len(episodes)] for k in range(n)]
     actions = _random_actions(n, n)
 
-    def sims():
-        return [EpisodeSim(context, ep, "cs", depth_resolution=(64, 64), max_steps=10**6)
-                for ep in eps]
+    def sims() -> list[EpisodeSim]:
+        return [
+            EpisodeSim(context, ep, "cs", depth_resolution=(64, 64), max_steps=10**6) for ep in eps
+        ]
 
     single = sims()
     t0 = time.perf_counter()
     for sim in single:
         sim.reset()
     for step in range(STEPS):
-        for sim, action in zip(single, actions[step]):
+        for sim, action in zip(single, actions[step], strict=True):
             sim.step(action)
     t_single = time.perf_counter() - t0
     batch = sims()
@@ -54,7 +57,7 @@ def _env_rates(context, episodes, n: int) -> tuple[float, float]:
     for step in range(STEPS):
         step_many(batch, actions[step])
     t_batch = time.perf_counter() - t0
-    for a, b in zip(single, batch):
+    for a, b in zip(single, batch, strict=True):
         assert a.trajectory.tobytes() == b.trajectory.tobytes()
     steps = n * (STEPS + 1)
     return steps / t_single, steps / t_batch
@@ -63,10 +66,13 @@ def _env_rates(context, episodes, n: int) -> tuple[float, float]:
 def _eval_rate(batch_size: int, out: Path) -> tuple[float, float, list]:
     """(episodes per wall second, episodes per CPU second of this process, the rows); CPU
     time because the machine may be shared (--workers 1 runs everything in this process)."""
-    request = EvaluationRequest(policy="sos", policy_args={"batch_size": batch_size},
-                                episodes=load_recipe("sos-procedural-v1").split("test")
-                                .committed_path, modes=("cs", "cns", "ncns"),
-                                max_episodes_per_scene=EVAL_EPISODES_PER_SCENE)
+    request = EvaluationRequest(
+        policy="sos",
+        policy_args={"batch_size": batch_size},
+        episodes=load_recipe("sos-procedural-v1").split("test").committed_path,
+        modes=("cs", "cns", "ncns"),
+        max_episodes_per_scene=EVAL_EPISODES_PER_SCENE,
+    )
     t0, c0 = time.perf_counter(), time.process_time()
     results = evaluate(request, out, workers=1, progress=False)
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
@@ -84,22 +90,38 @@ def main() -> None:
     for n in (8, 32):
         single, batched = _env_rates(context, eps, n)
         rows.append([n, f"{single:,.0f}", f"{batched:,.0f}", f"{batched / single:.2f}"])
-    print_table(f"Batched vs per-episode env steps on {scene_id} (random actions, cs, 64x64, "
-                "one process)", ["episodes", "per-episode steps/s", "step_many steps/s",
-                                 "ratio"], rows)
+    print_table(
+        f"Batched vs per-episode env steps on {scene_id} (random actions, cs, 64x64, one process)",
+        ["episodes", "per-episode steps/s", "step_many steps/s", "ratio"],
+        rows,
+    )
 
     with tempfile.TemporaryDirectory() as tmp:
         _eval_rate(1, Path(tmp) / "warm.json")  # grids into the cache, torch imported
         single, single_cpu, rows_single = _eval_rate(1, Path(tmp) / "single.json")
         batched, batched_cpu, rows_batched = _eval_rate(32, Path(tmp) / "batched.json")
     same = "yes" if rows_single == rows_batched else "NO"
-    print_table(f"evaluate --policy sos, {EVAL_EPISODES_PER_SCENE} test episodes per scene x 3 "
-                "modes, --workers 1 (grids cached)",
-                ["", "per episode (batch_size=1)", "act_batch (32)", "ratio", "same rows"],
-                [["episodes / wall s", f"{single:.2f}", f"{batched:.2f}",
-                  f"{batched / single:.2f}", same],
-                 ["episodes / CPU s", f"{single_cpu:.2f}", f"{batched_cpu:.2f}",
-                  f"{batched_cpu / single_cpu:.2f}", same]])
+    print_table(
+        f"evaluate --policy sos, {EVAL_EPISODES_PER_SCENE} test episodes per scene x 3 "
+        "modes, --workers 1 (grids cached)",
+        ["", "per episode (batch_size=1)", "act_batch (32)", "ratio", "same rows"],
+        [
+            [
+                "episodes / wall s",
+                f"{single:.2f}",
+                f"{batched:.2f}",
+                f"{batched / single:.2f}",
+                same,
+            ],
+            [
+                "episodes / CPU s",
+                f"{single_cpu:.2f}",
+                f"{batched_cpu:.2f}",
+                f"{batched_cpu / single_cpu:.2f}",
+                same,
+            ],
+        ],
+    )
 
 
 if __name__ == "__main__":

@@ -10,12 +10,12 @@ import time
 
 import numpy as np
 
+from sos_bench.context import SceneContext
 from sos_bench.datasets import load_recipe
 from sos_bench.episodes import read_episodes
 from sos_bench.episodes.resolve import load_episode_scene
-from sos_bench.policies import load_policy
-from sos_bench.context import SceneContext
 from sos_bench.modes import Mode
+from sos_bench.policies import load_policy
 from sos_bench.sim import EpisodeSim
 
 from .common import print_table
@@ -32,7 +32,7 @@ def main() -> None:
     loaded = load_policy("random")
     rows = []
     for mode in Mode.values():
-        poses, steps, t_harness = [], 0, 0.0
+        trajectories, steps, t_harness = [], 0, 0.0
         for k, ep in enumerate(eps):
             sim = EpisodeSim(context, ep, mode)
             loaded.policy.reset(seed=k)
@@ -43,8 +43,8 @@ def main() -> None:
                 obs, done, _ = sim.step(loaded.policy.act(obs))
             t_harness += time.perf_counter() - t0
             steps += sim.steps + 1  # reset renders a frame too
-            poses.append(sim.trajectory)
-        poses = np.concatenate(poses)
+            trajectories.append(sim.trajectory)
+        poses = np.concatenate(trajectories)
         cam = context.camera(128, 128)
         t0 = time.perf_counter()
         for pose in poses:
@@ -52,10 +52,12 @@ def main() -> None:
         t_render = time.perf_counter() - t0
         harness, render = steps / t_harness, len(poses) / t_render
         rows.append([mode, f"{harness:,.0f}", f"{render:,.0f}", f"{harness / render:.2f}"])
-    print_table(f"Harness vs render-only on {scene_id} ({EPISODES} episodes of `random`, "
-                "128x128, one process)",
-                ["mode", "harness steps/s", "render-only frames/s (same poses)",
-                 "ratio (goal >= 0.8)"], rows)
+    print_table(
+        f"Harness vs render-only on {scene_id} ({EPISODES} episodes of `random`, "
+        "128x128, one process)",
+        ["mode", "harness steps/s", "render-only frames/s (same poses)", "ratio (goal >= 0.8)"],
+        rows,
+    )
 
 
 if __name__ == "__main__":

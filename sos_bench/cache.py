@@ -24,6 +24,7 @@ empty it. Visibility fields are not cached: one candidate set G costs about 5 ms
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import hashlib
 import io
@@ -35,6 +36,12 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
+from . import __version__, raycast
+from . import grid as grid_module  # called as grid_module.compute_grid: tests patch it there
+from .io_utils import atomic_write_bytes
+from .scenes.scene import Scene
+from .spec import DEFAULT_SPEC, Spec
 
 CACHE_FORMAT_VERSION = "2"  # 2: islands are derived from free, not stored
 ENV_DIR = "SOS_BENCH_CACHE"
@@ -62,11 +69,12 @@ class CacheSettings:
     root: str | None = None
 
     @classmethod
-    def from_env(cls, *, disable: bool = False) -> "CacheSettings":
+    def from_env(cls, *, disable: bool = False) -> CacheSettings:
         """The settings of this process: ``disable`` (``--no-cache``), SOS_BENCH_NO_CACHE and
         SOS_BENCH_CACHE."""
-        return cls(enabled=not disable and not _env_disabled(),
-                   root=os.environ.get(ENV_DIR) or None)
+        return cls(
+            enabled=not disable and not _env_disabled(), root=os.environ.get(ENV_DIR) or None
+        )
 
     @property
     def directory(self) -> Path:
@@ -80,21 +88,22 @@ DISABLED = CacheSettings(enabled=False)
 # Keys
 # --------------------------------------------------------------------------------------------
 
-def spec_digest(spec) -> str:
+
+def spec_digest(spec: Spec) -> str:
     return hashlib.sha256(json.dumps(spec.to_dict(), sort_keys=True).encode()).hexdigest()
 
 
 @functools.lru_cache(maxsize=1)
 def _code_and_libraries() -> dict:
-    from importlib import metadata
-
-    from . import __version__, grid, raycast
+    from importlib import metadata  # slow to import; needed once per process
 
     code = hashlib.sha256()
-    for module in (grid, raycast):
+    for module in (grid_module, raycast):
         try:
+            if module.__file__ is None:  # no source file (frozen or zipped): name and version
+                raise OSError
             code.update(Path(module.__file__).read_bytes())
-        except (OSError, TypeError):
+        except OSError:
             code.update(f"{module.__name__}@{__version__}".encode())
     libraries = {}
     for name in ("numpy", "scipy", "embreex"):
@@ -105,13 +114,17 @@ def _code_and_libraries() -> dict:
     return {"code": code.hexdigest(), "libraries": libraries}
 
 
-def grid_key(scene, spec=None) -> str:
+def grid_key(scene: Scene, spec: Spec | None = None) -> str:
     """The cache key of ``compute_grid(scene, spec)`` (hex sha256; see the module docstring)."""
-    from .spec import DEFAULT_SPEC
-
-    data = {"kind": "grid", "format": CACHE_FORMAT_VERSION, "scene_sha256": scene.sha256,
-            "mesh_sha256": scene.mesh_sha256(), "floor_height": float(scene.floor_height).hex(),
-            "spec": spec_digest(spec or DEFAULT_SPEC), **_code_and_libraries()}
+    data = {
+        "kind": "grid",
+        "format": CACHE_FORMAT_VERSION,
+        "scene_sha256": scene.sha256,
+        "mesh_sha256": scene.mesh_sha256(),
+        "floor_height": float(scene.floor_height).hex(),
+        "spec": spec_digest(spec or DEFAULT_SPEC),
+        **_code_and_libraries(),
+    }
     return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()
 
 
@@ -123,28 +136,26 @@ def grid_path(settings: CacheSettings, key: str) -> Path:
 # Grids
 # --------------------------------------------------------------------------------------------
 
-def cached_grid(scene, spec=None, *, settings: CacheSettings | None = None):
-    """``compute_grid(scene, spec)``, through the cache (settings default: ``from_env()``)."""
-    from .grid import compute_grid
-    from .spec import DEFAULT_SPEC
 
+def cached_grid(
+    scene: Scene, spec: Spec | None = None, *, settings: CacheSettings | None = None
+) -> grid_module.Grid:
+    """``compute_grid(scene, spec)``, through the cache (settings default: ``from_env()``)."""
     spec = spec or DEFAULT_SPEC
     settings = settings if settings is not None else CacheSettings.from_env()
     if not settings.enabled:
-        return compute_grid(scene, spec)
+        return grid_module.compute_grid(scene, spec)
     key = grid_key(scene, spec)
     path = grid_path(settings, key)
     grid = _load_grid(path, key, scene, spec)
     if grid is None:
-        grid = compute_grid(scene, spec)
+        grid = grid_module.compute_grid(scene, spec)
         _store_grid(path, key, grid)
     return grid
 
 
-def _load_grid(path: Path, key: str, scene, spec):
+def _load_grid(path: Path, key: str, scene: Scene, spec: Spec) -> grid_module.Grid | None:
     """The grid stored at path, or None when it is missing, unreadable or not this grid's."""
-    from .grid import Grid
-
     if not path.is_file():
         return None
     try:
@@ -158,42 +169,60 @@ def _load_grid(path: Path, key: str, scene, spec):
     except Exception:  # corrupt, truncated, not a zip, missing arrays: recompute and rewrite
         return None
     shape = arrays["free"].shape
-    if (len(shape) != 2 or any(a.shape != shape or a.dtype != dtype
-                               for (name, dtype), a in zip(_GRID_ARRAYS.items(), arrays.values()))
-            or origin.shape != (2,) or origin.dtype != np.float64
-            or resolution != float(spec.grid_resolution)
-            or floor_height != float(scene.floor_height)):
+    if (
+        len(shape) != 2
+        or any(
+            a.shape != shape or a.dtype != dtype
+            for (name, dtype), a in zip(_GRID_ARRAYS.items(), arrays.values(), strict=True)
+        )
+        or origin.shape != (2,)
+        or origin.dtype != np.float64
+        or resolution != float(spec.grid_resolution)
+        or floor_height != float(scene.floor_height)
+    ):
         return None
-    return Grid(free=arrays["free"], occupied=arrays["occupied"], floor=arrays["floor"],
-                resolution=resolution, origin=origin, floor_height=floor_height)
+    return grid_module.Grid(
+        free=arrays["free"],
+        occupied=arrays["occupied"],
+        floor=arrays["floor"],
+        resolution=resolution,
+        origin=origin,
+        floor_height=floor_height,
+    )
 
 
-_warned_unwritable = False
+_warned_unwritable: set[Path] = set()  # cache folders already warned about (once each)
 
 
-def _store_grid(path: Path, key: str, grid) -> None:
-    global _warned_unwritable
-    from .io_utils import atomic_write_bytes
-
+def _store_grid(path: Path, key: str, grid: grid_module.Grid) -> None:
     buf = io.BytesIO()
-    np.savez_compressed(buf, key=np.str_(key), free=grid.free, occupied=grid.occupied,
-                        floor=grid.floor,
-                        resolution=np.float64(grid.resolution),
-                        origin=np.asarray(grid.origin, dtype=np.float64),
-                        floor_height=np.float64(grid.floor_height))
+    np.savez_compressed(
+        buf,
+        key=np.str_(key),
+        free=grid.free,
+        occupied=grid.occupied,
+        floor=grid.floor,
+        resolution=np.float64(grid.resolution),
+        origin=np.asarray(grid.origin, dtype=np.float64),
+        floor_height=np.float64(grid.floor_height),
+    )
     try:
         atomic_write_bytes(path, buf.getvalue())
     except OSError as err:
-        if not _warned_unwritable:
-            warnings.warn(f"sos-bench cache {path.parent} is not writable ({err}); grids are "
-                          f"recomputed every time (set {ENV_DIR} or use --no-cache)",
-                          RuntimeWarning, stacklevel=3)
-            _warned_unwritable = True
+        if path.parent not in _warned_unwritable:
+            warnings.warn(
+                f"sos-bench cache {path.parent} is not writable ({err}); grids are "
+                f"recomputed every time (set {ENV_DIR} or use --no-cache)",
+                RuntimeWarning,
+                stacklevel=3,
+            )
+            _warned_unwritable.add(path.parent)
 
 
 # --------------------------------------------------------------------------------------------
 # `sos-bench cache info | clear`
 # --------------------------------------------------------------------------------------------
+
 
 def _entries(directory: Path) -> list[Path]:
     grids = directory / "grids"
@@ -202,22 +231,23 @@ def _entries(directory: Path) -> list[Path]:
     return sorted(p for p in grids.rglob("*") if p.is_file())
 
 
-def cache_info(directory=None) -> dict:
+def cache_info(directory: str | Path | None = None) -> dict:
     """{path, entries, bytes, enabled} of the cache folder (default: ``default_cache_dir()``)."""
     directory = Path(directory) if directory else default_cache_dir()
     files = [p for p in _entries(directory) if p.suffix == ".npz" and not p.name.startswith(".")]
-    return {"path": str(directory), "entries": len(files),
-            "bytes": sum(p.stat().st_size for p in _entries(directory)),
-            "enabled": not _env_disabled()}
+    return {
+        "path": str(directory),
+        "entries": len(files),
+        "bytes": sum(p.stat().st_size for p in _entries(directory)),
+        "enabled": not _env_disabled(),
+    }
 
 
-def clear_cache(directory=None) -> dict:
+def clear_cache(directory: str | Path | None = None) -> dict:
     """Delete every cache entry (the ``grids`` folder, nothing else); returns what was there."""
     directory = Path(directory) if directory else default_cache_dir()
     info = cache_info(directory)
     shutil.rmtree(directory / "grids", ignore_errors=True)
-    try:
+    with contextlib.suppress(OSError):
         directory.rmdir()  # only when now empty
-    except OSError:
-        pass
     return info

@@ -11,8 +11,10 @@ to [0, max_depth]; a ray that hits nothing reads max_depth.
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 
 from .raycast import RayCaster
+from .scenes.scene import Scene
 from .spec import DEFAULT_SPEC, Spec
 
 _MAX_RAYS_PER_CALL = 1 << 20
@@ -32,8 +34,15 @@ class DepthCamera:
     ``render(poses)`` takes float [N, 3] poses (x, y, yaw) and returns float32 [N, H, W].
     """
 
-    def __init__(self, scene, spec: Spec = DEFAULT_SPEC, *, width: int | None = None,
-                 height: int | None = None, caster: RayCaster | None = None):
+    def __init__(
+        self,
+        scene: Scene,
+        spec: Spec = DEFAULT_SPEC,
+        *,
+        width: int | None = None,
+        height: int | None = None,
+        caster: RayCaster | None = None,
+    ) -> None:
         self.spec = spec
         self.width = int(width if width is not None else spec.image_width)
         self.height = int(height if height is not None else spec.image_height)
@@ -46,7 +55,7 @@ class DepthCamera:
         self._x = xx.ravel().astype(np.float32)
         self._y = yy.ravel().astype(np.float32)
 
-    def directions(self, yaw: np.ndarray) -> np.ndarray:
+    def directions(self, yaw: npt.ArrayLike) -> np.ndarray:
         """float32 [N, H*W, 3]: ray directions (forward component 1) for the given yaws."""
         yaw = np.asarray(yaw, dtype=np.float64).reshape(-1, 1)
         c, s = np.cos(yaw).astype(np.float32), np.sin(yaw).astype(np.float32)
@@ -56,14 +65,14 @@ class DepthCamera:
         d[:, :, 2] = self._y
         return d
 
-    def render(self, poses) -> np.ndarray:
+    def render(self, poses: npt.ArrayLike) -> np.ndarray:
         poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
         n, pixels = len(poses), self._x.size
         out = np.empty((n, pixels), dtype=np.float32)
         per_call = max(1, _MAX_RAYS_PER_CALL // pixels)
         max_depth = np.float32(self.spec.max_depth)
         for start in range(0, n, per_call):
-            chunk = poses[start:start + per_call]
+            chunk = poses[start : start + per_call]
             d = self.directions(chunk[:, 2]).reshape(-1, 3)
             o = np.empty_like(d)
             o[:, 0] = np.repeat(chunk[:, 0].astype(np.float32), pixels)
@@ -71,10 +80,12 @@ class DepthCamera:
             o[:, 2] = np.float32(self.eye_z)
             t = self.caster._scene.run(o, d, query="DISTANCE")
             np.minimum(t, max_depth, out=t)
-            out[start:start + len(chunk)] = t.reshape(len(chunk), pixels)
+            out[start : start + len(chunk)] = t.reshape(len(chunk), pixels)
         return out.reshape(n, self.height, self.width)
 
-    def project(self, poses, points) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def project(
+        self, poses: npt.ArrayLike, points: npt.ArrayLike
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Project world points [N, 3] seen from poses [N, 3].
 
         Returns (row float [N], col float [N], z-depth [N]); row/col are continuous pixel
@@ -89,8 +100,11 @@ class DepthCamera:
         return row, col, fwd
 
 
-def camera_coordinates(poses: np.ndarray, points: np.ndarray, eye_z: float):
-    """(forward, right, up) coordinates [N] of world points [N, 3] in the camera frames of poses [N, 3]."""
+def camera_coordinates(
+    poses: np.ndarray, points: np.ndarray, eye_z: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(forward, right, up) coordinates [N] of world points [N, 3] in the camera frames of poses
+    [N, 3]."""
     dx = points[:, 0] - poses[:, 0]
     dy = points[:, 1] - poses[:, 1]
     dz = points[:, 2] - eye_z

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .errors import DatasetError, did_you_mean
+from .scenes import is_procedural_source
 
 PACKAGED_DATASETS = Path(__file__).resolve().parent / "data" / "datasets"
 """The recipes and committed splits shipped with the package (package data)."""
@@ -66,7 +67,7 @@ class Recipe:
         entry = self.splits[name]
         root = Path(scenes_dir) if scenes_dir else (
             shared_scenes_dir(self.scenes_root) if self.scenes_root else None)
-        scenes = tuple(s if s.startswith("procedural:") or root is None else str(root / s)
+        scenes = tuple(s if is_procedural_source(s) or root is None else str(root / s)
                        for s in entry["scenes"])
         return Split(self.name, name, scenes, int(entry["episodes_per_scene"]), int(entry["seed"]),
                      sources=tuple(entry["scenes"]))

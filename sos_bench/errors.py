@@ -7,6 +7,7 @@ Messages say what was wrong, where (file, episode, field) and what to do.
 from __future__ import annotations
 
 import difflib
+from collections.abc import Iterable
 
 
 class SosBenchError(Exception):
@@ -16,7 +17,7 @@ class SosBenchError(Exception):
 class SceneError(SosBenchError):
     """A scene argument or scene file cannot be used (missing, corrupt, wrong units, no floor)."""
 
-    def __init__(self, source: str, problem: str):
+    def __init__(self, source: str, problem: str) -> None:
         self.source = str(source)
         self.problem = problem
         super().__init__(self.source, problem)  # both args: picklable across processes
@@ -41,11 +42,18 @@ class WeightsFileError(PolicyError):
     """A policy network file is missing, not a network file, or of another format version."""
 
 
+class OutputError(SosBenchError, OSError):
+    """An output that cannot be written as asked: a folder where a file is wanted, a path under
+    a file, a read-only folder, a full disk, a video format whose encoder is missing (names the
+    path and the reason). Also an OSError, so code that tolerates a failed write (the grid
+    cache) still does."""
+
+
 class DatasetError(SosBenchError):
     """An unknown dataset or split name, or a recipe that cannot be built."""
 
 
-def did_you_mean(name: str, choices) -> str:
+def did_you_mean(name: str, choices: Iterable[object]) -> str:
     """A ' Did you mean X?' suffix for an unknown name, or '' when nothing is close."""
     close = difflib.get_close_matches(str(name), [str(c) for c in choices], n=1)
     return f" Did you mean {close[0]!r}?" if close else ""

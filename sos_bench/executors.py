@@ -37,7 +37,7 @@ from typing import Any, Callable, Iterator, Sequence, TypeVar
 
 from .cache import CacheSettings
 from .errors import SosBenchError
-from .io_utils import atomic_write_bytes, atomic_write_text
+from .io_utils import atomic_write_bytes, atomic_write_text, check_output_path
 
 T = TypeVar("T")
 
@@ -82,6 +82,7 @@ class LocalExecutor(Executor):
 
     workers: the most processes at once (default: all cores); never more than there are calls.
     With one process (or one call) the calls run in the driver's own process, one after another.
+    Workers die with the driver (``die_with_driver``).
     """
 
     name = "local"
@@ -105,8 +106,8 @@ class LocalExecutor(Executor):
         from concurrent.futures import ProcessPoolExecutor, as_completed
 
         ctx = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=self.pool_size(len(args_list)),
-                                 mp_context=ctx) as pool:
+        with ProcessPoolExecutor(max_workers=self.pool_size(len(args_list)), mp_context=ctx,
+                                 initializer=die_with_driver, initargs=(os.getpid(),)) as pool:
             futures = {pool.submit(fn, *args): index for index, args in enumerate(args_list)}
             try:
                 for future in as_completed(futures):
@@ -118,6 +119,38 @@ class LocalExecutor(Executor):
 
     def describe(self) -> str:
         return f"local ({self.workers or os.cpu_count() or 1} worker(s))"
+
+
+PR_SET_PDEATHSIG = 1  # linux/prctl.h
+
+
+def die_with_driver(driver_pid: int) -> None:
+    """Worker initializer: the worker ends when its driver dies, even by ``kill -9`` (it would
+    otherwise go on computing and writing parts). Linux: ``prctl(PR_SET_PDEATHSIG, SIGKILL)``;
+    elsewhere, or if that fails, a daemon thread that polls the parent pid each second."""
+    import signal
+    import sys
+    import threading
+    import time
+
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+
+            libc = ctypes.CDLL(None, use_errno=True)
+            if libc.prctl(PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0) == 0:
+                if os.getppid() != driver_pid:  # the driver died before prctl took effect
+                    os._exit(1)
+                return
+        except (OSError, AttributeError):
+            pass
+
+    def watch() -> None:
+        while os.getppid() == driver_pid:
+            time.sleep(1.0)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="sos-bench-driver-watch", daemon=True).start()
 
 
 def import_ray():
@@ -346,7 +379,8 @@ def _shard_by_value(compute: Callable, args: tuple) -> list[tuple[str, bytes]]:
 def run_resumable(out: Path, run_key: str, plan: Callable[[PartsFolder], Sequence[Shard]],
                   compute: Callable, merge: Callable[[PartsFolder], T], *,
                   total: int, executor: Executor | None = None, workers: int | None = None,
-                  progress: bool = True, description: str = "", unit: str = "part") -> T:
+                  progress: bool = True, description: str = "", unit: str = "part",
+                  folder_output: bool = False) -> T:
     """Run sharded work into ``out``, resumably; returns what ``merge`` returns.
 
     The run holds ``<out>.lock`` (``RunLock``) throughout, and keeps its finished parts in
@@ -356,12 +390,15 @@ def run_resumable(out: Path, run_key: str, plan: Callable[[PartsFolder], Sequenc
     executor that shares the driver's filesystem each worker writes its parts itself; otherwise
     they come back by value and the driver writes them. ``merge(folder)`` then writes the
     output (atomically) from the parts and the folder is removed. ``total``: the parts of the
-    whole run (the progress bar's length).
+    whole run (the progress bar's length). ``out`` is checked first (``check_output_path``;
+    ``folder_output``: it is a folder), so an output that cannot be written fails before any
+    work.
     """
     from tqdm import tqdm
 
     executor = resolve_executor(executor, workers)
     out = Path(out)
+    check_output_path(out, folder=folder_output)
     folder = PartsFolder.for_output(out, run_key)
     with RunLock(out):
         folder.open()

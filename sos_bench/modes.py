@@ -48,14 +48,15 @@ class Mode(_ValueEnum):
         return tuple(m.value for m in cls)
 
     @classmethod
-    def parse(cls, value) -> "Mode":
+    def parse(cls, value: object) -> Mode:
         if isinstance(value, cls):
             return value
         try:
             return cls(str(value).lower())
         except ValueError:
-            raise ValueError(f"unknown collision mode {value!r}; use one of "
-                             f"{', '.join(cls.values())}") from None
+            raise ValueError(
+                f"unknown collision mode {value!r}; use one of {', '.join(cls.values())}"
+            ) from None
 
 
 _MODE_LABELS = {Mode.CS: "C&S", Mode.CNS: "C&NS", Mode.NCNS: "NC&NS"}

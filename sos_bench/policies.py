@@ -73,7 +73,8 @@ class Policy(Protocol):
 @dataclass(frozen=True)
 class PrivilegedInfo:
     """What a privileged policy gets in obs["privileged"] each step: the current pose
-    (float64 [3]: x, y, yaw), the Episode record (ground truth included) and the Grid."""
+    (float64 [3]: x, y, yaw), the Episode record (ground truth included) and the Grid. All
+    three are the policy's own copies: writing to them never reaches the simulator."""
 
     pose: np.ndarray
     episode: Any
@@ -158,14 +159,14 @@ def resolve_class(spec: str):
             module = importlib.util.module_from_spec(module_spec)
             sys.modules[mod_name] = module
             module_spec.loader.exec_module(module)
-        except Exception as err:
+        except (Exception, SystemExit) as err:
             sys.modules.pop(mod_name, None)
             raise PolicyError(f"--policy {spec!r}: importing {path} failed: "
                               f"{type(err).__name__}: {err}") from None
     else:
         try:
             module = importlib.import_module(where)
-        except Exception as err:
+        except (Exception, SystemExit) as err:
             raise PolicyError(f"--policy {spec!r}: cannot import module {where!r}: "
                               f"{type(err).__name__}: {err}") from None
     cls = getattr(module, cls_name, None)
@@ -189,7 +190,7 @@ def load_policy(spec: str, args: dict | None = None) -> LoadedPolicy:
     except TypeError as err:
         raise PolicyError(f"--policy {spec!r}: {cls.__name__}({', '.join(args)}) failed: {err}"
                           ) from None
-    except Exception as err:
+    except (Exception, SystemExit) as err:
         raise PolicyError(f"--policy {spec!r}: constructing {cls.__name__} failed: "
                           f"{type(err).__name__}: {err}") from None
     res = getattr(policy, "depth_resolution", DEFAULT_DEPTH_RESOLUTION)

@@ -19,30 +19,67 @@ from __future__ import annotations
 import json
 import math
 import subprocess
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterable, Mapping, Sequence
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from . import __version__
-from .errors import SchemaError
+from .errors import SchemaError, SosBenchError
 from .io_utils import atomic_path
 from .metrics import METRICS, aggregate, per_scene
 
-__all__ = ["RESULTS_SCHEMA_VERSION", "ROW_KEYS", "REQUIRED_KEYS", "ResultsError", "Results",
-           "build_results", "validate_results", "load_results", "method_name",
-           "trajectories_path", "write_trajectories", "read_trajectories", "git_hash"]
+if TYPE_CHECKING:  # the schema module imports pyarrow, which results imports only when needed
+    from .episodes.schema import EpisodeSetMetadata
+
+__all__ = [
+    "REQUIRED_KEYS",
+    "RESULTS_SCHEMA_VERSION",
+    "ROW_KEYS",
+    "Results",
+    "TrajectoryOverlay",
+    "ResultsError",
+    "build_results",
+    "load_verified_results",
+    "recomputed_results",
+    "git_hash",
+    "load_results",
+    "method_name",
+    "read_trajectories",
+    "trajectory_overlays",
+    "trajectories_path",
+    "validate_results",
+    "verify_results",
+    "write_trajectories",
+]
 
 RESULTS_SCHEMA_VERSION = "1"
 
 #: The keys of one per-episode row, in the order they are written.
-ROW_KEYS = ("episode_id", "scene_id", "mode", "success", "spl", "soft_spl", "path_length",
-            "steps", "collisions", "outcome")
+ROW_KEYS = (
+    "episode_id",
+    "scene_id",
+    "mode",
+    "success",
+    "spl",
+    "soft_spl",
+    "path_length",
+    "steps",
+    "collisions",
+    "outcome",
+)
 
 #: The keys a results file needs to be read (the leaderboard's table and header).
-REQUIRED_KEYS = ("sos_bench_version", "episodes_sha256", "episodes_evaluated", "policy",
-                 "privileged", "modes")
+REQUIRED_KEYS = (
+    "sos_bench_version",
+    "episodes_sha256",
+    "episodes_evaluated",
+    "policy",
+    "privileged",
+    "modes",
+)
 
 #: The fields of one statistic of a mode block.
 STAT_FIELDS = ("mean", "ci_low", "ci_high")
@@ -58,8 +95,9 @@ def git_hash() -> str | None:
     if not (root / "pyproject.toml").is_file():  # an installed package: its folder is no checkout
         return None
     try:
-        out = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True,
-                             text=True, timeout=5)
+        out = subprocess.run(
+            ["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5
+        )
         return out.stdout.strip() or None if out.returncode == 0 else None
     except (OSError, subprocess.SubprocessError):
         return None
@@ -77,29 +115,45 @@ def results_row(row: Mapping[str, Any]) -> dict:
     return {k: row[k] for k in ROW_KEYS}
 
 
-def build_results(*, episodes_file, episodes_sha256: str, episodes_requested: int, meta,
-                  policy: dict, privileged: bool, seed: int, max_steps: int,
-                  max_episodes_per_scene: int | None, modes: Sequence[str],
-                  rows: Iterable[Mapping[str, Any]],
-                  trajectories_file: str | None = None) -> dict:
+def build_results(
+    *,
+    episodes_file: str | Path,
+    episodes_sha256: str,
+    episodes_requested: int,
+    meta: EpisodeSetMetadata,
+    policy: dict,
+    privileged: bool,
+    seed: int,
+    max_steps: int,
+    max_episodes_per_scene: int | None,
+    modes: Sequence[str],
+    rows: Iterable[Mapping[str, Any]],
+    trajectories_file: str | None = None,
+) -> dict:
     """The results dict of one evaluation (``json.dumps(..., indent=1)`` of it is the file).
 
     meta: the episode set's ``EpisodeSetMetadata``; policy: ``LoadedPolicy.describe()``; rows:
     the per-episode rows, mode by mode in file order (``ROW_KEYS``); the aggregates and their
     bootstrap CIs are computed here, seeded by ``seed``.
     """
-    rows = [results_row(r) for r in rows]
-    results = {
+    episode_rows = [results_row(r) for r in rows]
+    results: dict[str, Any] = {
         "results_schema_version": RESULTS_SCHEMA_VERSION,
         "sos_bench_version": __version__,
         "git_hash": git_hash(),
         "episodes_file": str(episodes_file),
         "episodes_sha256": episodes_sha256,
         "episodes_requested": episodes_requested,
-        "episodes_evaluated": len({r["episode_id"] for r in rows}),
-        "dataset": ({"name": meta.generator.get("dataset"), "split": meta.generator.get("split"),
-                     "schema_version": meta.schema_version}
-                    if meta.generator.get("dataset") else None),
+        "episodes_evaluated": len({r["episode_id"] for r in episode_rows}),
+        "dataset": (
+            {
+                "name": meta.generator.get("dataset"),
+                "split": meta.generator.get("split"),
+                "schema_version": meta.schema_version,
+            }
+            if meta.generator.get("dataset")
+            else None
+        ),
         "spec": meta.spec.to_dict(),
         "policy": policy,
         "privileged": privileged,
@@ -108,10 +162,10 @@ def build_results(*, episodes_file, episodes_sha256: str, episodes_requested: in
         "max_episodes_per_scene": max_episodes_per_scene,
         "modes": {},
         "per_scene": {},
-        "episodes": rows,
+        "episodes": episode_rows,
     }
     for mode in modes:
-        mode_rows = [r for r in rows if r["mode"] == mode]
+        mode_rows = [r for r in episode_rows if r["mode"] == mode]
         results["modes"][mode] = aggregate(mode_rows, seed=seed)
         results["per_scene"][mode] = per_scene(mode_rows, seed=seed)
     if trajectories_file is not None:
@@ -174,8 +228,10 @@ def validate_results(result: Any, where: str) -> None:
                 if x is None:
                     continue
                 if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
-                    raise ResultsError(f"{where}: modes.{key}.{metric.key}.{field} must be a "
-                                       f"finite number or null, got {x!r}")
+                    raise ResultsError(
+                        f"{where}: modes.{key}.{metric.key}.{field} must be a "
+                        f"finite number or null, got {x!r}"
+                    )
     rows = result.get("episodes")
     if rows is None:
         return
@@ -186,8 +242,128 @@ def validate_results(result: Any, where: str) -> None:
             raise ResultsError(f"{where}: episodes[{i}] must be an object")
         missing = [k for k in ROW_KEYS if k not in row]
         if missing:
-            raise ResultsError(f"{where}: episodes[{i}] (episode {row.get('episode_id')!r}) "
-                               f"lacks {', '.join(missing)}")
+            raise ResultsError(
+                f"{where}: episodes[{i}] (episode {row.get('episode_id')!r}) "
+                f"lacks {', '.join(missing)}"
+            )
+
+
+# --------------------------------------------------------------------------------------------
+# verification: every number a reader prints comes from the per-episode rows
+
+
+def _row_problem(row: Mapping[str, Any], max_steps: Any) -> str | None:
+    """What is inconsistent inside one results row (field and value), or None."""
+    from .modes import Outcome
+
+    def number(field, lo=0.0, hi=math.inf):
+        x = row[field]
+        if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x) \
+                or not lo <= x <= hi:
+            return f"{field} is {x!r}, expected a finite number in [{lo}, {hi}]"
+        return None
+
+    if not isinstance(row["success"], bool):
+        return f"success is {row['success']!r}, expected true or false"
+    outcomes = tuple(o.value for o in Outcome)
+    if row["outcome"] not in outcomes:
+        return f"outcome is {row['outcome']!r}, expected one of {', '.join(outcomes)}"
+    if row["success"] != (row["outcome"] == Outcome.SUCCESS.value):
+        return f"success is {row['success']!r} but outcome is {row['outcome']!r}"
+    for field, hi in (("spl", 1.0), ("soft_spl", 1.0), ("path_length", math.inf)):
+        problem = number(field, 0.0, hi)
+        if problem:
+            return problem
+    if not row["success"] and row["spl"] != 0.0:
+        return f"spl is {row['spl']!r} for an episode that did not succeed"
+    for field in ("steps", "collisions"):
+        x = row[field]
+        if isinstance(x, bool) or not isinstance(x, int) or x < 0:
+            return f"{field} is {x!r}, expected an integer >= 0"
+    if isinstance(max_steps, int) and row["steps"] > max_steps:
+        return f"steps is {row['steps']} > max_steps {max_steps}"
+    if row["collisions"] > row["steps"]:
+        return f"collisions is {row['collisions']} > steps {row['steps']}"
+    return None
+
+
+def _first_difference(stored: Any, computed: Any, field: str) -> str | None:
+    """The dotted name of the first field where ``stored`` differs from ``computed``."""
+    if isinstance(computed, dict):
+        if not isinstance(stored, dict):
+            return field
+        for key in computed:
+            diff = _first_difference(stored.get(key), computed[key], f"{field}.{key}")
+            if diff:
+                return diff
+        extra = sorted(set(stored) - set(computed), key=str)
+        return f"{field}.{extra[0]}" if extra else None
+    return None if stored == computed else field
+
+
+def _lookup(data: Mapping[str, Any], dotted: str) -> Any:
+    for key in dotted.split("."):
+        data = data.get(key) if isinstance(data, Mapping) else None
+    return data
+
+
+def recomputed_results(result: Mapping[str, Any], where: str) -> dict:
+    """A copy of a (validated) results dict whose aggregates (``modes``, ``per_scene``,
+    ``episodes_evaluated``) are recomputed from its per-episode rows, after checking each row.
+
+    Raises:
+        ResultsError: no rows, a row inconsistent in itself (names the episode, mode and
+            field), rows of a mode the file does not list, modes with different episodes.
+    """
+    rows = result.get("episodes")
+    if not rows:
+        raise ResultsError(f"{where}: has no per-episode rows (episodes); its numbers cannot be "
+                           "checked; evaluate again")
+    modes = list(result["modes"])
+    seen: dict[str, list] = {m: [] for m in modes}
+    for i, row in enumerate(rows):
+        label = f"{where}: episodes[{i}] (episode {row.get('episode_id')!r}, mode " \
+                f"{row.get('mode')!r})"
+        if row["mode"] not in seen:
+            raise ResultsError(f"{label}: mode is not one of the file's modes "
+                               f"({', '.join(modes)})")
+        problem = _row_problem(row, result.get("max_steps"))
+        if problem:
+            raise ResultsError(f"{label}: {problem}")
+        seen[row["mode"]].append(row)
+    ids = {m: [r["episode_id"] for r in seen[m]] for m in modes}
+    for m in modes:
+        if len(set(ids[m])) != len(ids[m]):
+            dup = next(e for e in ids[m] if ids[m].count(e) > 1)
+            raise ResultsError(f"{where}: episode {dup!r} appears twice in mode {m}")
+        if set(ids[m]) != set(ids[modes[0]]):
+            odd = min(set(ids[m]) ^ set(ids[modes[0]]))
+            raise ResultsError(f"{where}: modes {modes[0]} and {m} differ in their episodes "
+                               f"(e.g. {odd!r})")
+    seed = result.get("seed", 0)
+    out = dict(result)
+    try:
+        out["modes"] = {m: aggregate(seen[m], seed=seed) for m in modes}
+        out["per_scene"] = {m: per_scene(seen[m], seed=seed) for m in modes}
+    except ValueError as err:
+        raise ResultsError(f"{where}: {err}") from None
+    out["episodes_evaluated"] = len(set(ids[modes[0]])) if modes else 0
+    return out
+
+
+def verify_results(result: Mapping[str, Any], where: str) -> dict:
+    """``recomputed_results``, and refuse a file whose stored numbers differ from those its
+    rows give (ResultsError naming the field and the stored and recomputed values)."""
+    computed = recomputed_results(result, where)
+    for field in ("episodes_evaluated", "modes", "per_scene"):
+        if field == "per_scene" and "per_scene" not in result:
+            continue
+        diff = _first_difference(result.get(field), computed[field], field)
+        if diff:
+            raise ResultsError(f"{where}: {diff} is {_lookup(result, diff)!r} but its "
+                               f"per-episode rows give {_lookup(computed, diff)!r}; the file "
+                               "was edited or is damaged: evaluate again")
+    return computed
 
 
 # --------------------------------------------------------------------------------------------
@@ -202,7 +378,7 @@ class Results:
     data: Mapping[str, Any]
 
     @classmethod
-    def load(cls, path) -> "Results":
+    def load(cls, path: str | Path) -> Results:
         """Read and validate a results file.
 
         Raises:
@@ -219,8 +395,9 @@ class Results:
         try:
             data = json.loads(text)
         except json.JSONDecodeError as e:
-            raise ResultsError(f"{path}: not valid JSON (line {e.lineno}, column {e.colno}: "
-                               f"{e.msg})") from None
+            raise ResultsError(
+                f"{path}: not valid JSON (line {e.lineno}, column {e.colno}: {e.msg})"
+            ) from None
         validate_results(data, str(path))
         return cls(path, data)
 
@@ -234,8 +411,9 @@ class Results:
 
     def row(self, episode_id: str, mode: str) -> dict | None:
         """The row of one episode in one mode, or None when the file has none."""
-        return next((r for r in self.rows if r["episode_id"] == episode_id and r["mode"] == mode),
-                    None)
+        return next(
+            (r for r in self.rows if r["episode_id"] == episode_id and r["mode"] == mode), None
+        )
 
     @property
     def trajectories_path(self) -> Path | None:
@@ -250,15 +428,56 @@ class Results:
         return read_trajectories(self.trajectories_path)
 
 
-def load_results(paths) -> list[dict]:
+def load_results(paths: str | Path | Iterable[str | Path]) -> list[dict]:
     """Parse and validate results files (one path or several), in the order given.
 
     Raises:
         ResultsError: see ``Results.load``.
     """
+    return [
+        dict(Results.load(path).data)
+        for path in ([paths] if isinstance(paths, (str, Path)) else paths)
+    ]
+
+
+@dataclass(frozen=True)
+class TrajectoryOverlay:
+    """One evaluated method's trajectory of an episode in a mode, labelled for a legend
+    (``"METHOD (OUTCOME, LENGTH m)"``)."""
+
+    label: str
+    method: str
+    row: dict
+    poses: np.ndarray
+    """float64 [K, 3]: x, y, yaw from the start on."""
+
+
+def trajectory_overlays(
+    results_files: Iterable, episode_id: str, mode: str
+) -> list[TrajectoryOverlay]:
+    """The given results files' trajectories of one episode and mode, in the order given.
+
+    Raises:
+        SosBenchError: a file has no trajectory (or row) of that episode in that mode.
+    """
+    overlays = []
+    for path in results_files:
+        res = Results.load(path)
+        trajs = res.trajectories()
+        row = res.row(episode_id, mode)
+        if (episode_id, mode) not in trajs or row is None:
+            raise SosBenchError(f"{path}: no trajectory for episode {episode_id!r} in mode {mode}")
+        label = f"{res.method_name} ({row['outcome']}, {row['path_length']:.2f} m)"
+        overlays.append(TrajectoryOverlay(label, res.method_name, row, trajs[(episode_id, mode)]))
+    return overlays
+
+
+def load_verified_results(paths) -> list[dict]:
+    """``load_results``, each file checked by ``verify_results``; its aggregates are the ones
+    recomputed from its rows (what the leaderboard prints)."""
     if isinstance(paths, (str, Path)):
         paths = [paths]
-    return [dict(Results.load(path).data) for path in paths]
+    return [verify_results(Results.load(path).data, str(path)) for path in paths]
 
 
 # --------------------------------------------------------------------------------------------
@@ -266,29 +485,32 @@ def load_results(paths) -> list[dict]:
 
 
 def trajectories_path(out: Path) -> Path:
-    """Where the trajectories of the results file ``out`` go: ``<out stem>.trajectories.parquet``."""
+    """Where the trajectories of the results file ``out`` go:
+    ``<out stem>.trajectories.parquet``."""
     out = Path(out)
     return out.with_name(out.stem + ".trajectories.parquet")
 
 
-def write_trajectories(out: Path, trajectories) -> Path:
+def write_trajectories(out: Path, trajectories: Sequence[tuple[str, str, np.ndarray]]) -> Path:
     """Write ``(episode_id, mode, poses [K, 3])`` triples beside the results file ``out``
     (episode_id, mode, poses columns; atomically); returns the path."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
     path = trajectories_path(out)
-    table = pa.table({
-        "episode_id": pa.array([t[0] for t in trajectories], pa.string()),
-        "mode": pa.array([t[1] for t in trajectories], pa.string()),
-        "poses": pa.array([t[2] for t in trajectories], pa.list_(pa.list_(pa.float64(), 3))),
-    })
+    table = pa.table(
+        {
+            "episode_id": pa.array([t[0] for t in trajectories], pa.string()),
+            "mode": pa.array([t[1] for t in trajectories], pa.string()),
+            "poses": pa.array([t[2] for t in trajectories], pa.list_(pa.list_(pa.float64(), 3))),
+        }
+    )
     with atomic_path(path) as tmp:
         pq.write_table(table, tmp, compression="zstd")
     return path
 
 
-def read_trajectories(path) -> dict:
+def read_trajectories(path: str | Path) -> dict:
     """{(episode_id, mode): float64 [K, 3] poses} from a trajectories Parquet file."""
     import pyarrow.parquet as pq
 

@@ -34,7 +34,8 @@ class Spec:
     image_height: int = 128
     """Height of the reference image (px); with square pixels it sets the vertical FOV."""
     max_depth: float = 10.0
-    """Depth images are z-depth clipped to [0, max_depth]; a ray that hits nothing reads max_depth."""
+    """Depth images are z-depth clipped to [0, max_depth]; a ray that hits nothing reads
+    max_depth."""
     sensor_range: float = 5.0
     """delta: a target farther than this on the floor plane is not observable (m)."""
     grid_resolution: float = 0.05
@@ -50,8 +51,15 @@ class Spec:
     version: str = SPEC_VERSION
 
     def __post_init__(self) -> None:
-        positive = ["agent_height", "camera_height", "hfov_deg", "max_depth", "sensor_range",
-                    "grid_resolution", "map_wall_height"]
+        positive = [
+            "agent_height",
+            "camera_height",
+            "hfov_deg",
+            "max_depth",
+            "sensor_range",
+            "grid_resolution",
+            "map_wall_height",
+        ]
         for name in positive:
             if not getattr(self, name) > 0:
                 raise ValueError(f"Spec.{name} must be > 0, got {getattr(self, name)!r}")
@@ -84,7 +92,7 @@ class Spec:
         return dataclasses.asdict(self)
 
     @classmethod
-    def from_dict(cls, data: dict) -> "Spec":
+    def from_dict(cls, data: dict) -> Spec:
         known = {f.name for f in dataclasses.fields(cls)}
         unknown = sorted(set(data) - known)
         if unknown:

@@ -15,7 +15,7 @@ import pytest
 import trimesh
 from click.testing import CliRunner
 
-from sos_bench.cli_interop import export_command, import_command
+from sos_bench.cli.interop import export_command, import_command
 from sos_bench.episodes import read_episodes
 from sos_bench.episodes.generate import generate_episode_set, scene_jobs
 from sos_bench.episodes.sampling import SamplingParameters
@@ -400,7 +400,8 @@ def test_cli_exports_an_episode_folder_like_the_file(work, tmp_path):
     jobs = scene_jobs([str(work["glb"])], 4, seed=5, split="val", params=SamplingParameters())
     generate_episode_set(jobs, folder, workers=1, progress=False)
     assert folder.is_dir()
-    result = CliRunner().invoke(export_command, [str(folder), str(tmp_path / "hab")])
+    result = CliRunner().invoke(export_command, [str(folder), str(tmp_path / "hab"),
+                                                 "--scenes-dir", str(work["scenes"])])
     assert result.exit_code == 0, result.output
     assert "wrote 4 episodes" in result.output
     content = "val/content/apartment.json.gz"

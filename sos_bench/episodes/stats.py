@@ -2,13 +2,21 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from pathlib import Path
+
 import numpy as np
+import numpy.typing as npt
+
+from ..plots import save_figure
+from .schema import Episode
 
 
-def episode_statistics(episodes) -> dict:
+def episode_statistics(episodes: Sequence[Episode]) -> dict:
     """Counts, means and the paper's comparison: the mean shortest inspection path length vs the
     mean length along the shortest navigation path until the target is visible
-    (paper, Gibson: 2.1 m vs 2.45 m, ratio 0.857)."""
+    (paper, Gibson: 2.1 m vs 2.45 m, ratio 0.857). Strict JSON: a ratio without a
+    denominator (every navigation-until-visible length 0) is None, never NaN."""
     if not episodes:
         return {"episodes": 0, "scenes": 0}
     col = lambda name: np.array([getattr(e, name) for e in episodes], dtype=np.float64)  # noqa: E731
@@ -21,7 +29,9 @@ def episode_statistics(episodes) -> dict:
         "mean_geodesic_ratio": float(col("geodesic_ratio").mean()),
         "mean_inspection_path_length": float(insp.mean()),
         "mean_navigation_visible_length": float(vis.mean()),
-        "inspection_to_navigation_visible_ratio": float(insp.mean() / vis.mean()) if vis.mean() > 0 else float("nan"),
+        "inspection_to_navigation_visible_ratio": (
+            float(insp.mean() / vis.mean()) if vis.mean() > 0 else None
+        ),
         "share_inspection_shorter": float((insp < vis - 1e-9).mean()),
         "mean_visible_cell_count": float(col("visible_cell_count").mean()),
     }
@@ -35,15 +45,20 @@ HISTOGRAM_COLUMNS = {
 }
 
 
-def text_histogram(values, bins: int = 10, width: int = 40) -> list[str]:
-    values = np.asarray(values, dtype=np.float64)
-    counts, edges = np.histogram(values, bins=bins)
+def text_histogram(values: npt.ArrayLike, bins: int = 10, width: int = 40) -> list[str]:
+    counts, edges = np.histogram(np.asarray(values, dtype=np.float64), bins=bins)
     top = max(int(counts.max()), 1)
-    return [f"  {lo:7.3f} - {hi:7.3f} | {'#' * int(round(width * c / top)):<{width}} {c}"
-            for lo, hi, c in zip(edges[:-1], edges[1:], counts)]
+    return [
+        f"  {lo:7.3f} - {hi:7.3f} | {'#' * round(width * c / top):<{width}} {c}"
+        for lo, hi, c in zip(edges[:-1], edges[1:], counts, strict=True)
+    ]
 
 
-def format_statistics(stats: dict, episodes) -> str:
+def _ratio(value: float | None) -> str:
+    return "n/a" if value is None else f"{value:.3f}"
+
+
+def format_statistics(stats: dict, episodes: Sequence[Episode]) -> str:
     if not stats["episodes"]:
         return "no episodes"
     lines = [
@@ -53,9 +68,10 @@ def format_statistics(stats: dict, episodes) -> str:
         f"(ratio {stats['mean_geodesic_ratio']:.3f})",
         f"mean shortest inspection path {stats['mean_inspection_path_length']:.3f} m",
         f"mean navigation until visible {stats['mean_navigation_visible_length']:.3f} m",
-        f"inspection / navigation       {stats['inspection_to_navigation_visible_ratio']:.3f} "
-        f"(paper, Gibson: 2.10 / 2.45 = 0.857)",
-        f"inspection strictly shorter   {100 * stats['share_inspection_shorter']:.1f} % of episodes",
+        f"inspection / navigation       {_ratio(stats['inspection_to_navigation_visible_ratio'])}"
+        " (paper, Gibson: 2.10 / 2.45 = 0.857)",
+        f"inspection strictly shorter   {100 * stats['share_inspection_shorter']:.1f} "
+        "% of episodes",
     ]
     for name, label in HISTOGRAM_COLUMNS.items():
         lines.append(f"\n{label}")
@@ -63,15 +79,14 @@ def format_statistics(stats: dict, episodes) -> str:
     return "\n".join(lines)
 
 
-def save_statistics_plot(episodes, path) -> None:
-    from ..plots import save_figure
+def save_statistics_plot(episodes: Sequence[Episode], path: str | Path) -> None:
     import matplotlib
 
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(2, 2, figsize=(9, 6.5))
-    for ax, (name, label) in zip(axes.ravel(), HISTOGRAM_COLUMNS.items()):
+    for ax, (name, label) in zip(axes.ravel(), HISTOGRAM_COLUMNS.items(), strict=True):
         ax.hist([getattr(e, name) for e in episodes], bins=20, color="#6a5acd", alpha=0.85)
         ax.set_xlabel(label)
         ax.set_ylabel("episodes")

@@ -107,6 +107,7 @@ class SosEnv(gym.Env):
         if task not in TASKS:
             raise ValueError(f"task must be one of {TASKS}, got {task!r}")
         self._live = None
+        self._episodes_path: Path | None = None
         if dataset is not None:
             if episodes is not None:
                 raise ValueError("give episodes (a file) or dataset (on-the-fly sampling), "
@@ -121,6 +122,7 @@ class SosEnv(gym.Env):
                                    "split, 'train' by default)")
             if isinstance(episodes, (str, Path)):
                 self._episodes, self._meta = read_episodes(episodes)
+                self._episodes_path = Path(episodes)
             else:
                 self._episodes, self._meta = list(episodes[0]), episodes[1]
             if not self._episodes:
@@ -145,7 +147,8 @@ class SosEnv(gym.Env):
 
             key = (self._meta.scenes[scene_id]["sha256"], self._meta.spec)
             if key not in _CONTEXTS:
-                scene = load_episode_scene(self._meta, scene_id, scenes_dir=self.scenes_dir)
+                scene = load_episode_scene(self._meta, scene_id, scenes_dir=self.scenes_dir,
+                                           episodes_path=self._episodes_path)
                 _CONTEXTS[key] = SceneContext.from_scene(scene, self._meta.spec,
                                                          cache=CacheSettings.from_env())
             self._contexts[scene_id] = _CONTEXTS[key]

@@ -10,7 +10,8 @@ from pathlib import Path
 
 import click
 
-from .cli_common import _friendly_errors
+from ..interop.habitat import GOAL_RADIUS
+from .common import friendly_errors
 
 FORMATS = ["habitat"]
 
@@ -30,9 +31,9 @@ FORMATS = ["habitat"]
 @click.option("--scene-prefix", default="", show_default=True,
               help="Prefix of every habitat scene_id, to match the layout below habitat's "
                    "scenes_dir (e.g. 'sos/').")
-@click.option("--goal-radius", type=float, default=0.2, show_default=True,
+@click.option("--goal-radius", type=float, default=GOAL_RADIUS, show_default=True,
               help="Radius written on each goal (m; habitat's PointNav success distance).")
-@_friendly_errors
+@friendly_errors
 def export_command(fmt, episodes_file, out_dir, scenes_dir, scenes_out, scene_prefix,
                    goal_radius):
     """Export an episode file or folder for another simulator (habitat-lab PointNav-v1).
@@ -43,7 +44,7 @@ def export_command(fmt, episodes_file, out_dir, scenes_dir, scenes_out, scene_pr
     rule (the target is visible) is not habitat's (STOP near the goal): evaluate with
     `sos-bench evaluate`, see docs/habitat.md.
     """
-    from .interop.habitat import export_habitat
+    from ..interop.habitat import export_habitat
 
     report = export_habitat(episodes_file, out_dir, scenes_dir=scenes_dir, scenes_out=scenes_out,
                             scene_prefix=scene_prefix, goal_radius=goal_radius)
@@ -72,7 +73,7 @@ def export_command(fmt, episodes_file, out_dir, scenes_dir, scenes_out, scene_pr
 @click.option("--report", "report_file", type=click.Path(dir_okay=False, path_type=Path),
               default=None, help="Also write the full report (every dropped and reported "
                                  "episode id) as JSON.")
-@_friendly_errors
+@friendly_errors
 def import_command(fmt, dataset, scenes_dir, out, seed, target_height, split, report_file):
     """Import a habitat-lab PointNav dataset and compute our ground truth for each episode.
 
@@ -81,8 +82,8 @@ def import_command(fmt, dataset, scenes_dir, out, seed, target_height, split, re
     another storey, target unreachable, no viewpoint sees it) are dropped; episodes outside our
     distance/ratio bounds or visible from the start are kept. Both are listed.
     """
-    from .io_utils import atomic_write_text
-    from .interop.habitat import import_habitat
+    from ..interop.habitat import import_habitat
+    from ..io_utils import atomic_write_text
 
     report = import_habitat(dataset, scenes_dir, out, seed=seed, target_height=target_height,
                             split=split)

@@ -1,0 +1,118 @@
+"""What the commands share: user errors as one line on stderr and exit status 2, the SCENE and
+executor options, and the EPISODES / --dataset / --split resolution of the commands that read an
+episode set."""
+
+from __future__ import annotations
+
+
+import functools
+import os
+import sys
+from pathlib import Path
+
+import click
+
+from ..datasets import load_recipe
+from ..errors import DatasetError, SosBenchError
+
+
+def friendly_errors(fn):
+    """Print a SosBenchError as one line on stderr and exit 2, without a traceback."""
+
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        try:
+            return fn(*args, **kwargs)
+        except SosBenchError as err:
+            click.echo(f"error: {err}", err=True)
+            sys.exit(2)
+
+    return wrapper
+
+
+def _set_max_cells(ctx, param, value):
+    # an environment variable, so that local workers and a local Ray runtime inherit it
+    if value is not None:
+        os.environ["SOS_BENCH_MAX_CELLS"] = str(value)
+    return value
+
+
+def max_cells_option(fn):
+    """--max-cells: the largest grid a scene may make (grid.DEFAULT_MAX_CELLS)."""
+    return click.option("--max-cells", type=click.IntRange(1), default=None, expose_value=False,
+                        callback=_set_max_cells, metavar="N",
+                        help="Refuse a scene whose occupancy grid would have more than N cells "
+                             "(default: 25000000, or $SOS_BENCH_MAX_CELLS), before any "
+                             "memory is allocated.")(fn)
+
+
+CEILING_HELP = ("auto: a 2D map gets a ceiling at 2.51 m, a mesh without one over most of its "
+                "floor gets one above its top (docs/spec.md section 3); none: as the file is; "
+                "a HEIGHT in metres above the floor: a ceiling there.")
+
+
+def ceiling_option(fn):
+    """--ceiling auto|none|HEIGHT (checked here: a bad value is a usage error)."""
+    return click.option("--ceiling", default="auto", show_default=True,
+                        metavar="auto|none|HEIGHT", callback=_check_ceiling,
+                        help=CEILING_HELP)(fn)
+
+
+def _check_ceiling(ctx, param, value):
+    from ..errors import SosBenchError
+    from ..scenes import parse_ceiling
+
+    try:
+        return parse_ceiling(value).text
+    except SosBenchError as err:
+        raise click.BadParameter(str(err)) from None
+
+
+def scene_options(fn):
+    """The SCENE argument with --up, --floor-height, --ceiling and --max-cells (the scenes
+    commands)."""
+    fn = max_cells_option(fn)
+    fn = ceiling_option(fn)
+    fn = click.option("--floor-height", type=float, default=None,
+                      help="Mesh files: z (after the up-axis conversion) of the floor to use; "
+                           "default: the lowest large floor.")(fn)
+    fn = click.option("--up", type=click.Choice(["y", "z"]), default=None,
+                      help="Mesh files: the up axis of the file; default: detected from the "
+                           "geometry (Habitat/Gibson .glb files are y-up).")(fn)
+    fn = click.argument("scene", metavar="SCENE")(fn)
+    return fn
+
+
+def executor_options(fn):
+    """--executor, --ray-address, --no-cache and --max-cells (generate and evaluate)."""
+    fn = max_cells_option(fn)
+    fn = click.option("--no-cache", is_flag=True,
+                      help="Do not use the derived-data cache (grids; $SOS_BENCH_CACHE or "
+                           "~/.cache/sos-bench); SOS_BENCH_NO_CACHE=1 does the same. The cache "
+                           "never changes the output.")(fn)
+    fn = click.option("--ray-address", default=None, metavar="ADDRESS",
+                      help="With --executor ray: the cluster to use (auto, HOST:PORT or "
+                           "ray://HOST:10001); default: a local Ray runtime with --workers "
+                           "CPUs. See docs/cluster.md.")(fn)
+    fn = click.option("--executor", type=click.Choice(["local", "ray"]), default="local",
+                      show_default=True,
+                      help="Where the per-scene work runs: local processes, or Ray tasks "
+                           '(pip install "sos-bench[ray]"). Does not change the output.')(fn)
+    return fn
+
+
+def episodes_path(episodes, dataset, split) -> Path:
+    """The episode file of --episodes FILE, or of --dataset NAME --split SPLIT (its committed
+    split); a UsageError unless exactly one of them is given."""
+    if bool(episodes) == bool(dataset):
+        raise click.UsageError("give either --episodes FILE.parquet or --dataset NAME --split SPLIT")
+    if episodes:
+        return Path(episodes)
+    if not split:
+        raise click.UsageError("--dataset needs --split (e.g. --split test)")
+    path = load_recipe(dataset).split(split).committed_path
+    if not path.exists():
+        raise DatasetError(f"dataset {dataset!r} split {split!r} has no committed episode file "
+                           f"({path}); generate it with: sos-bench generate --dataset {dataset} "
+                           f"--split {split} --out FILE.parquet, then pass --episodes FILE.parquet")
+    return path
