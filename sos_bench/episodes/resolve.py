@@ -86,7 +86,6 @@ def load_episode_scene(metadata: EpisodeSetMetadata, scene_id: str, *, scenes_di
     root, and errors name it). File scenes load only from inside ``scene_roots``.
     """
     from ..datasets import recipe_scenes_root
-
     from ..scenes import DEFAULT_CEILING, is_procedural_source, load_scene
 
     if scene_id not in metadata.scenes:
