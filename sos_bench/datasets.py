@@ -98,14 +98,3 @@ def recipe_scenes_root(dataset: str | None) -> Path | None:
         return None
     recipe = load_recipe(dataset)
     return shared_scenes_dir(recipe.scenes_root) if recipe.scenes_root else None
-
-
-def portable_episodes_name(path) -> str:
-    """How a results file names an episode set, the same on every machine: a committed split as
-    ``DATASET/SPLIT.parquet`` (relative to the recipes folder), any other file or folder by its
-    name (its ``episodes_sha256`` is what identifies it), never by this machine's path."""
-    path = Path(path)
-    try:
-        return path.resolve().relative_to(datasets_dir().resolve()).as_posix()
-    except ValueError:
-        return path.name

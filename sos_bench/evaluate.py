@@ -24,7 +24,6 @@ import numpy as np
 
 from . import __version__
 from .cache import CacheSettings
-from .datasets import portable_episodes_name
 from .errors import PolicyError
 from .executors import Executor, PartsFolder, Shard, resolve_cache, run_resumable
 from .io_utils import atomic_write_text
@@ -438,8 +437,7 @@ def evaluate(request: EvaluationRequest, out: Path, *, workers: int | None = Non
         trajectories_file = (write_trajectories(out, trajectories).name if trajectories
                              else None)
         results = build_results(
-            episodes_file=portable_episodes_name(request.episodes), episodes_sha256=sha,
-            episodes_requested=len(episodes),
+            episodes_file=request.episodes, episodes_sha256=sha, episodes_requested=len(episodes),
             meta=meta, policy=loaded.describe(), privileged=loaded.privileged, seed=request.seed,
             max_steps=request.max_steps, max_episodes_per_scene=request.max_episodes_per_scene,
             modes=request.modes, rows=rows, trajectories_file=trajectories_file)

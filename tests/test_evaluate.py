@@ -67,11 +67,6 @@ def test_results_schema(episodes_file, tmp_path):
     for key in ("sos_bench_version", "git_hash", "episodes_sha256", "episodes_requested",
                 "episodes_evaluated", "policy", "privileged", "seed", "modes", "episodes"):
         assert key in on_disk
-    assert on_disk["episodes_file"] == Path(episodes_file).name  # not this machine's path
-    from sos_bench.datasets import load_recipe, portable_episodes_name
-
-    committed = load_recipe("sos-procedural-v1").split("test").committed_path
-    assert portable_episodes_name(committed) == "sos-procedural-v1/test.parquet"
     import hashlib
 
     source = Path(__file__).resolve().parents[1] / "sos_bench" / "baselines" / "random_policy.py"

@@ -124,7 +124,7 @@ def test_evaluating_the_folder_gives_the_rows_of_the_file(both, tmp_path):
     a, b = run(single, tmp_path / "a.json"), run(folder, tmp_path / "b.json")
     assert a["episodes"] == b["episodes"] and a["modes"] == b["modes"]
     assert b["episodes_sha256"] == episodes_sha256(folder) != a["episodes_sha256"]
-    assert b["episodes_file"] == folder.name  # its name, not this machine's path
+    assert b["episodes_file"] == str(folder)
 
 
 def test_cli_generate_folder_and_evaluate_it(tmp_path):

@@ -93,9 +93,8 @@ def test_demo_runs_from_the_installed_package(installed):
     out = run([str(bin_dir / "sos-bench"), "demo", "--episodes-per-scene", "1", "--workers",
                "2", "--out-dir", "demo"], work, env)
     assert "reusing the committed test split" in out
-    assert (work / "demo" / "leaderboard.md").is_file() and (work / "demo" / "episode.png").is_file()
-    random = json.loads((work / "demo" / "results" / "random.json").read_text())
-    assert random["episodes_file"] == "sos-procedural-v1/test.parquet"  # no path of the venv
+    assert (work / "demo" / "leaderboard.md").is_file()
+    assert (work / "demo" / "episode.png").is_file()
 
 
 def test_the_trained_policy_evaluates_from_the_installed_package(installed):
@@ -106,7 +105,7 @@ def test_the_trained_policy_evaluates_from_the_installed_package(installed):
     run([cli, "evaluate", "--policy", "sos", "--episodes", "two.parquet", "--mode", "ncns",
          "--workers", "1", "--quiet", "--out", "sos.json"], work, env)
     results = json.loads((work / "sos.json").read_text())
-    assert results["episodes_evaluated"] == 2 and results["episodes_file"] == "two.parquet"
+    assert results["episodes_evaluated"] == 2
     assert results["sos_bench_version"] == __version__
     assert results["spec"]["version"] == SPEC_VERSION
     assert results["policy"]["sha256"], "the weights were not found and digested"
