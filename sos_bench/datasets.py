@@ -3,8 +3,12 @@
 A recipe is a JSON file ``datasets/NAME.json``:
 ``{"name", "description", "scenes_root", "splits": {SPLIT: {"scenes", "episodes_per_scene", "seed"}}}``.
 Scene entries are SCENE arguments; when ``scenes_root`` is set (a folder, relative to the
-repository root), file scenes are relative to it. A committed episode set of a split lies at
-``datasets/NAME/SPLIT.parquet``. ``SOS_BENCH_DATASETS`` overrides the recipes folder.
+folder that holds ``datasets/``: the repository root in a clone), file scenes are relative to it.
+A committed episode set of a split lies at ``datasets/NAME/SPLIT.parquet``.
+
+The recipes and committed splits are package data: ``sos_bench/data/datasets`` (in a clone, a
+link to the top-level ``datasets/`` folder, their one copy; in a wheel or sdist, the files
+themselves). ``SOS_BENCH_DATASETS`` overrides the recipes folder.
 """
 
 from __future__ import annotations
@@ -17,18 +21,20 @@ from pathlib import Path
 from .errors import DatasetError, did_you_mean
 from .scenes import is_procedural_source
 
-REPO_ROOT = Path(__file__).resolve().parents[1]
+PACKAGED_DATASETS = Path(__file__).resolve().parent / "data" / "datasets"
+"""The recipes and committed splits shipped with the package (package data)."""
 
 
 def shared_scenes_dir(scenes_root: str = "../shared/scenes") -> Path:
     """Where a recipe's real scenes are: $SOS_BENCH_SCENES_DIR when set (a clone that does not
-    sit next to the scenes folder), else ``scenes_root`` relative to the repository."""
+    sit next to the scenes folder, or an installed package), else ``scenes_root`` relative to
+    the folder holding the recipes folder (the repository root in a clone)."""
     env = os.environ.get("SOS_BENCH_SCENES_DIR")
-    return Path(env) if env else REPO_ROOT / scenes_root
+    return Path(env) if env else datasets_dir().resolve().parent / scenes_root
 
 
 def datasets_dir() -> Path:
-    return Path(os.environ.get("SOS_BENCH_DATASETS", REPO_ROOT / "datasets"))
+    return Path(os.environ.get("SOS_BENCH_DATASETS", PACKAGED_DATASETS))
 
 
 @dataclass(frozen=True)
@@ -38,6 +44,9 @@ class Split:
     scenes: tuple[str, ...]
     episodes_per_scene: int
     seed: int
+    sources: tuple[str, ...] = ()
+    """The scene entries as the recipe writes them (``procedural:SEED``, paths below the scenes
+    root), parallel to ``scenes``: what episode files record, the same on every machine."""
 
     @property
     def committed_path(self) -> Path:
@@ -60,7 +69,8 @@ class Recipe:
             shared_scenes_dir(self.scenes_root) if self.scenes_root else None)
         scenes = tuple(s if is_procedural_source(s) or root is None else str(root / s)
                        for s in entry["scenes"])
-        return Split(self.name, name, scenes, int(entry["episodes_per_scene"]), int(entry["seed"]))
+        return Split(self.name, name, scenes, int(entry["episodes_per_scene"]), int(entry["seed"]),
+                     sources=tuple(entry["scenes"]))
 
 
 def dataset_names() -> list[str]:
@@ -79,3 +89,12 @@ def load_recipe(name: str) -> Recipe:
                       scenes_root=data.get("scenes_root"), splits=dict(data["splits"]))
     except (ValueError, KeyError, TypeError) as err:
         raise DatasetError(f"{path}: not a valid dataset recipe ({err})") from None
+
+
+def recipe_scenes_root(dataset: str | None) -> Path | None:
+    """Where the file scenes of the named recipe are on this machine (``shared_scenes_dir`` of
+    its ``scenes_root``), or None when it names no known recipe or the recipe has no root."""
+    if not dataset or dataset not in dataset_names():
+        return None
+    recipe = load_recipe(dataset)
+    return shared_scenes_dir(recipe.scenes_root) if recipe.scenes_root else None

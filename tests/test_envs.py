@@ -163,11 +163,18 @@ def test_tiny_training_run_writes_a_checkpoint_that_loads_with_torch_alone(tmp_p
                         depth_resolution=(48, 48), n_steps=128, batch_size=64, n_epochs=1,
                         checkpoint_every=256)
     assert policy_path.exists() and (out / "learning_curve.csv").exists()
+    import json
+
+    from sos_bench.episodes import file_sha256
+
+    config = json.loads((out / "config.json").read_text())  # portable: no path of this machine
+    assert config["episodes"] == TEST_SPLIT.name
+    assert config["episodes_sha256"] == file_sha256(TEST_SPLIT)
     assert any((out / "logs").glob("events.out.tfevents*"))
     ckpt = latest_checkpoint(out)
     assert ckpt is not None and ckpt.name == "step_000000512.zip"
     sys.path.insert(0, str(REPO))
-    from baselines.learned import LearnedPolicy
+    from sos_bench.baselines.learned import LearnedPolicy
 
     policy = LearnedPolicy(str(policy_path))
     env = gym.make("sos/Inspection-v1", episodes=str(TEST_SPLIT),
@@ -308,8 +315,8 @@ def test_learning_curve_picture_with_validation_points(tmp_path):
 
     from sos_bench.plots import save_learning_curves
 
-    curves = {"sos": REPO / "baselines/weights/sos-learning_curve.csv",
-              "ddppo": REPO / "baselines/weights/ddppo-learning_curve.csv"}
+    curves = {"sos": REPO / "sos_bench/baselines/weights/sos-learning_curve.csv",
+              "ddppo": REPO / "sos_bench/baselines/weights/ddppo-learning_curve.csv"}
     save_learning_curves(curves, tmp_path / "two.png")
     save_learning_curves(curves, tmp_path / "three.png",
                          validation={"sos": [(10**6, 0.9, 0.6), (5 * 10**5, 0.8, 0.5)]})
@@ -318,3 +325,36 @@ def test_learning_curve_picture_with_validation_points(tmp_path):
     assert two.shape[0] == three.shape[0]
     assert three.shape[1] / two.shape[1] == pytest.approx(1.5, rel=0.02)
     assert three.std() > 10  # not a blank image
+
+
+def test_an_env_needs_an_episode_source_and_never_defaults_to_the_test_split(tmp_path):
+    from sos_bench.episodes.generate import generate_episode_set, scene_jobs
+    from sos_bench.episodes.sampling import SamplingParameters
+    from sos_bench.errors import DatasetError
+
+    with pytest.raises(DatasetError, match="needs an episode source"):
+        gym.make("sos/Inspection-v1")
+    live = gym.make("sos/Inspection-v1", dataset="sos-procedural-v1",
+                    depth_resolution=(16, 16)).unwrapped
+    live.reset(seed=3)
+    assert live.episode.split == "train"
+    assert live.episode.scene_id.replace("procedural-", "procedural:") in (
+        load_recipe("sos-procedural-v1").split("train").scenes)
+    folder = tmp_path / "episodes"  # an episode folder, as generate writes it
+    generate_episode_set(scene_jobs(["procedural:3000"], 2, 0, "custom", SamplingParameters()),
+                         folder, workers=1, progress=False)
+    assert folder.is_dir()
+    env = gym.make("sos/Inspection-v1", episodes=folder, depth_resolution=(16, 16)).unwrapped
+    env.reset(seed=0)
+    assert env.episode.split == "custom"
+
+
+def test_shipped_training_configs_name_no_path_of_the_machine_that_trained():
+    import json
+
+    configs = [*sorted((REPO / "sos_bench" / "baselines" / "weights").glob("*-config.json")),
+               *sorted((REPO / "runs").glob("*/config.json"))]
+    assert len(configs) >= 4
+    for path in configs:
+        for key, value in json.loads(path.read_text()).items():
+            assert not (isinstance(value, str) and Path(value).is_absolute()), (path, key)

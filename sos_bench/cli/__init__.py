@@ -19,13 +19,19 @@ from __future__ import annotations
 import click
 
 from .. import __version__
+from ..spec import SPEC_VERSION
 from . import cache, demo, episodes, evaluation, interop, learn, report, scenes
 
 __all__ = ["main"]
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
-@click.version_option(__version__, "--version", prog_name="sos-bench")
+@click.version_option(
+    __version__,
+    "--version",
+    prog_name="sos-bench",
+    message=f"%(prog)s %(version)s (spec {SPEC_VERSION})",
+)
 def main() -> None:
     """sos-bench: the benchmark for perceptive inspection.
 

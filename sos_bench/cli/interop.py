@@ -27,9 +27,7 @@ FORMATS = ["habitat"]
     help="Dataset format to write: habitat = habitat-lab PointNav-v1 "
     "(OUT_DIR/SPLIT/SPLIT.json.gz + OUT_DIR/SPLIT/content/SCENE.json.gz).",
 )
-@click.argument(
-    "episodes_file", metavar="EPISODES.parquet", type=click.Path(dir_okay=False, path_type=Path)
-)
+@click.argument("episodes_file", metavar="EPISODES", type=click.Path(path_type=Path))
 @click.argument("out_dir", metavar="OUT_DIR", type=click.Path(file_okay=False, path_type=Path))
 @click.option(
     "--scenes-dir",
@@ -69,7 +67,7 @@ def export_command(
     scene_prefix: str,
     goal_radius: float,
 ) -> None:
-    """Export an episode file for another simulator (habitat-lab PointNav-v1).
+    """Export an episode file or folder for another simulator (habitat-lab PointNav-v1).
 
     Positions are converted to habitat's y-up frame ((x, y, z) -> (x, z, -y)), the start yaw to
     habitat's agent quaternion, the goal is the target's floor point, and our ground truth

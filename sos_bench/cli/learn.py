@@ -34,10 +34,10 @@ from .common import friendly_errors
 )
 @click.option(
     "--episodes",
-    type=click.Path(dir_okay=False),
+    type=click.Path(),
     default=None,
-    help="Training episodes (e.g. the train split: sos-bench generate --dataset "
-    "sos-procedural-v1 --split train --out train.parquet).",
+    help="Training episodes, a file or an episode folder (e.g. the train split: "
+    "sos-bench generate --dataset sos-procedural-v1 --split train --out train.parquet).",
 )
 @click.option(
     "--dataset",
@@ -128,5 +128,5 @@ def train_command(
         sys.exit(130)
     click.echo(
         f"wrote {policy}; evaluate it with: sos-bench evaluate --policy "
-        f"baselines/learned.py:LearnedPolicy --policy-arg weights={policy} ..."
+        f"sos_bench.baselines.learned:LearnedPolicy --policy-arg weights={policy} ..."
     )

@@ -67,10 +67,18 @@ class SceneJob:
     cache: CacheSettings | None = None
     """How to get the scene's grid (the derived-data cache); not part of the key: it never
     changes the output. None: ``CacheSettings.from_env()`` where the job runs."""
+    source: str | None = None
+    """What the metadata records as the scene's source when it is not ``scene``: a portable
+    name (a recipe's entry, a path below its scenes root; load_episode_scene resolves it
+    through the scene roots), never the path the scene has on this machine."""
+
+    @property
+    def recorded_source(self) -> str:
+        return self.source if self.source is not None else self.scene
 
     def key(self) -> str:
         data = {
-            "scene": self.scene,
+            "scene": self.recorded_source,
             "episodes": self.episodes,
             "split": self.split,
             "entropy": str(self.sequence.entropy),
@@ -106,12 +114,19 @@ def scene_jobs(
     up: str | None = None,
     floor_height: float | None = None,
     ceiling: str = DEFAULT_CEILING,
+    sources: list[str] | None = None,
 ) -> list[SceneJob]:
+    """One job per scene; ``sources``: the portable names to record, parallel to ``scenes``
+    (a recipe split's ``sources``), else the SCENE arguments are recorded as given."""
     sequences = np.random.SeedSequence(seed).spawn(len(scenes))
     ceiling = parse_ceiling(ceiling).text
+    names = list(sources) if sources is not None else [None] * len(scenes)
+    if len(names) != len(scenes):
+        raise ValueError(f"{len(names)} sources for {len(scenes)} scenes")
     return [
-        SceneJob(i, s, episodes_per_scene, split, seq, params, spec, up, floor_height, ceiling)
-        for i, (s, seq) in enumerate(zip(scenes, sequences, strict=True))
+        SceneJob(i, s, episodes_per_scene, split, seq, params, spec, up, floor_height, ceiling,
+                 source=None if name == s else name)
+        for i, (s, seq, name) in enumerate(zip(scenes, sequences, names, strict=True))
     ]
 
 
@@ -135,7 +150,7 @@ def scene_part_bytes(job: SceneJob) -> bytes:
 def scene_entry(job: SceneJob, sha256: str) -> dict:
     """The metadata entry of a job's scene: its source and sha256, and its ceiling option when
     not the default (so that it is loaded again the same way: episodes.resolve)."""
-    entry = {"source": job.scene, "sha256": sha256}
+    entry = {"source": job.recorded_source, "sha256": sha256}
     if job.ceiling != DEFAULT_CEILING:
         entry["ceiling"] = job.ceiling
     return entry

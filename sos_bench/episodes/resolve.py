@@ -18,11 +18,15 @@ from ..errors import SceneError, SchemaError
 from .schema import EpisodeSetMetadata
 
 
-def scene_roots(*, episodes_path=None, scenes_dir=None) -> tuple[Path, ...]:
-    """The folders file scenes may come from (module docstring), resolved, without repeats."""
-    from ..datasets import shared_scenes_dir
+def scene_roots(*, episodes_path=None, scenes_dir=None, dataset=None) -> tuple[Path, ...]:
+    """The folders file scenes may come from (module docstring), resolved, without repeats;
+    ``dataset``: the recipe the episodes were made from (its scenes root is one too)."""
+    from ..datasets import recipe_scenes_root, shared_scenes_dir
 
     roots = []
+    recipe_root = recipe_scenes_root(dataset)
+    if recipe_root is not None:
+        roots.append(recipe_root)
     if episodes_path is not None:
         roots.append(Path(episodes_path).resolve().parent)
     if scenes_dir:
@@ -47,6 +51,8 @@ def resolve_scene_source(source: str, roots, scenes_dir=None) -> str:
     candidates = [Path(source)]
     if scenes_dir:
         parts = Path(source).parts
+        if not Path(source).is_absolute():  # a portable source: the path below a scene root
+            candidates.append(Path(scenes_dir) / source)
         candidates.append(Path(scenes_dir) / Path(source).name)
         candidates += [Path(scenes_dir).joinpath(*parts[k:]) for k in range(1, len(parts))]
     allowed = [c for c in candidates if inside_roots(c, roots)]
@@ -74,9 +80,12 @@ def load_episode_scene(metadata: EpisodeSetMetadata, scene_id: str, *, scenes_di
 
     scenes_dir: a folder to look in for file scenes whose recorded path does not exist here
     (the file name is kept; for dataset recipes, the path below the recipe's scenes root).
+    Without it, the episodes of a dataset recipe (which record the path below its scenes root,
+    the same on every machine) are looked up below that recipe's scenes root on this machine.
     episodes_path: the episode file or folder the metadata comes from (its folder is a scene
     root, and errors name it). File scenes load only from inside ``scene_roots``.
     """
+    from ..datasets import recipe_scenes_root
     from ..scenes import DEFAULT_CEILING, is_procedural_source, load_scene
 
     if scene_id not in metadata.scenes:
@@ -85,8 +94,9 @@ def load_episode_scene(metadata: EpisodeSetMetadata, scene_id: str, *, scenes_di
     entry = metadata.scenes[scene_id]
     source = entry["source"]
     if not is_procedural_source(source):
-        roots = scene_roots(episodes_path=episodes_path, scenes_dir=scenes_dir)
-        source = resolve_scene_source(source, roots, scenes_dir)
+        dataset = metadata.generator.get("dataset")
+        roots = scene_roots(episodes_path=episodes_path, scenes_dir=scenes_dir, dataset=dataset)
+        source = resolve_scene_source(source, roots, scenes_dir or recipe_scenes_root(dataset))
     ceiling = entry.get("ceiling", DEFAULT_CEILING)
     scene = load_scene(source, spec=metadata.spec, ceiling=ceiling)
     if "ceiling" not in entry and scene.sha256 != entry["sha256"] \

@@ -3,7 +3,7 @@
 Network (paper Fig. 5, sos_bench.learn.network): SB3's MultiInputPolicy with the
 ObservationEncoder as features extractor and MLP heads for the policy and the value (64, 64).
 Checkpoints are SB3 zip files; the policy part is also exported as a PolicyNetwork file that
-`baselines/learned.py` loads with torch alone (no stable-baselines3 at evaluation time).
+`sos_bench/baselines/learned.py` loads with torch alone (no stable-baselines3 at evaluation time).
 """
 
 from __future__ import annotations
@@ -244,6 +244,18 @@ def _sigterm_stops_training() -> Iterator[None]:
         signal.signal(signal.SIGTERM, previous)
 
 
+def portable_source(source: dict) -> dict:
+    """The episode source as config.json records it: a dataset split as named; an episode file
+    or folder by its name and its ``episodes_sha256`` (what identifies it on any machine), never
+    by the path it had on the machine that trained."""
+    if "episodes" not in source:
+        return dict(source)
+    from ..episodes.io import episodes_sha256
+
+    path = Path(source["episodes"])
+    return {"episodes": path.name, "episodes_sha256": episodes_sha256(path)}
+
+
 def latest_checkpoint(out: Path) -> Path | None:
     ckpts = sorted((out / "checkpoints").glob("step_*.zip"))
     return ckpts[-1] if ckpts else None
@@ -305,7 +317,7 @@ def train(
         "steps": steps,
         "envs": envs,
         "seed": seed,
-        **source,
+        **portable_source(source),
         "depth_resolution": list(depth_resolution),
         "mode": mode,
         "n_steps": n_steps,

@@ -84,7 +84,8 @@ def _scene_file(
     found = path
     if not path.exists() and scenes_dir:
         parts = path.parts
-        for candidate in [Path(scenes_dir) / path.name] + [
+        own = [] if path.is_absolute() else [Path(scenes_dir) / path]  # below a scene root
+        for candidate in own + [Path(scenes_dir) / path.name] + [
             Path(scenes_dir).joinpath(*parts[k:]) for k in range(1, len(parts))
         ]:
             if candidate.exists():
@@ -172,7 +173,8 @@ def export_habitat(
     scene_prefix: str = "",
     goal_radius: float = GOAL_RADIUS,
 ) -> ExportReport:
-    """Write the episode file ``episodes_path`` as a habitat-lab PointNav-v1 dataset in ``out_dir``.
+    """Write the episode file or folder ``episodes_path`` as a habitat-lab PointNav-v1 dataset
+    in ``out_dir``.
 
     scenes_dir: where to look for file scenes that moved since generation.
     scenes_out: a folder to write y-up .glb copies of the scenes habitat cannot load as they are
@@ -182,9 +184,14 @@ def export_habitat(
     scene_prefix: prepended to every habitat scene_id (e.g. ``"gibson/"``), to match the layout
         below habitat's scenes_dir.
     """
+    from ...datasets import recipe_scenes_root
+    from ...episodes.io import episodes_sha256
+
     episodes_path, out_dir = Path(episodes_path), Path(out_dir)
-    roots = scene_roots(episodes_path=episodes_path, scenes_dir=scenes_dir)
     episodes, meta = read_episodes(episodes_path)
+    dataset = meta.generator.get("dataset")
+    roots = scene_roots(episodes_path=episodes_path, scenes_dir=scenes_dir, dataset=dataset)
+    lookup = scenes_dir or recipe_scenes_root(dataset)  # where a portable source lies
     if not episodes:
         raise SosBenchError(f"{episodes_path}: has no episodes to export")
     if not goal_radius > 0:
@@ -195,13 +202,13 @@ def export_habitat(
     warnings: list[str] = []
     for scene_id in used:
         source = meta.scenes[scene_id]["source"]
-        convert, why = _needs_conversion(source, scenes_dir, roots)
+        convert, why = _needs_conversion(source, lookup, roots)
         name = Path(source).name
         if convert:
             name = f"{scene_id}.glb"
             if scenes_out is not None:
                 target = Path(scenes_out) / name
-                own = _scene_file(source, scenes_dir, roots)
+                own = _scene_file(source, lookup, roots)
                 if own is not None and own.exists() and own.resolve() == target.resolve():
                     raise SosBenchError(
                         f"{target}: would overwrite the scene's own file; "
@@ -245,8 +252,8 @@ def export_habitat(
     stub_meta.update(
         {
             "format": FORMAT,
-            "exported_from": str(episodes_path),
-            "episodes_sha256": file_sha256(episodes_path),
+            "exported_from": Path(episodes_path).name,
+            "episodes_sha256": episodes_sha256(episodes_path),
             "exporter": __version__,
             "habitat_scene_ids": habitat_ids,
         }
