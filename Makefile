@@ -23,7 +23,7 @@ $(STAMP_TEST): pyproject.toml constraints.txt | $(BIN)/python
 demo: $(STAMP_RUN)
 	$(BIN)/sos-bench demo
 
-test: $(STAMP_TEST)
+test: lint
 	$(BIN)/python -m pytest -q
 
 # Static checks (ruff lint and format, mypy); configured in pyproject.toml.

@@ -46,10 +46,12 @@ def grown_results(data: dict, episodes: int) -> dict:
     out["episodes"] = rows
     out["episodes_evaluated"] = out["episodes_requested"] = episodes
     out["episodes_sha256"] = "0" * 64  # a synthetic set: no episode file matches it
-    out["modes"] = {m: aggregate([r for r in rows if r["mode"] == m], seed=data["seed"])
-                    for m in data["modes"]}
-    out["per_scene"] = {m: per_scene([r for r in rows if r["mode"] == m], seed=data["seed"])
-                        for m in data["modes"]}
+    out["modes"] = {
+        m: aggregate([r for r in rows if r["mode"] == m], seed=data["seed"]) for m in data["modes"]
+    }
+    out["per_scene"] = {
+        m: per_scene([r for r in rows if r["mode"] == m], seed=data["seed"]) for m in data["modes"]
+    }
     out.pop("trajectories_file", None)
     return out
 
@@ -77,22 +79,36 @@ def main() -> None:
         (entry,) = site.sets
         folder = site.out / entry.key
         policy_pages = sorted(folder.glob("policy-*.html"))
-        rows = [["index.html (leaderboard, 4 tabs)", _kb(site.index)],
-                ["largest policy page", _kb(max(policy_pages, key=lambda p: p.stat().st_size))],
-                ["episodes.html (every episode x policy, 3 tabs)", _kb(folder / "episodes.html")],
-                ["whole site", f"{_tree_bytes(site.out) / 1024:,.0f}"]]
-        print_table(f"Report of {EPISODES:,} episodes x {len(paths)} policies x 3 modes, "
-                    f"no episode pages: built in {t_tables:.1f} s (one process)",
-                    ["page", "KiB"], rows)
+        rows = [
+            ["index.html (leaderboard, 4 tabs)", _kb(site.index)],
+            ["largest policy page", _kb(max(policy_pages, key=lambda p: p.stat().st_size))],
+            ["episodes.html (every episode x policy, 3 tabs)", _kb(folder / "episodes.html")],
+            ["whole site", f"{_tree_bytes(site.out) / 1024:,.0f}"],
+        ]
+        print_table(
+            f"Report of {EPISODES:,} episodes x {len(paths)} policies x 3 modes, "
+            f"no episode pages: built in {t_tables:.1f} s (one process)",
+            ["page", "KiB"],
+            rows,
+        )
 
         split = load_recipe("sos-procedural-v1").split("test")
         player_paths = []
         for policy in PLAYER_POLICIES:
             out = tmp / "players" / f"{policy}.json"
-            evaluate(EvaluationRequest(policy=policy, policy_args={},
-                                       episodes=split.committed_path, modes=MODES,
-                                       trajectories=True, max_episodes_per_scene=1),
-                     out, workers=1, progress=False)
+            evaluate(
+                EvaluationRequest(
+                    policy=policy,
+                    policy_args={},
+                    episodes=split.committed_path,
+                    modes=MODES,
+                    trajectories=True,
+                    max_episodes_per_scene=1,
+                ),
+                out,
+                workers=1,
+                progress=False,
+            )
             player_paths.append(out)
         t0 = time.perf_counter()
         site = build_report(player_paths, tmp / "players-site", worst=DEFAULT_WORST)
@@ -106,15 +122,27 @@ def main() -> None:
         bound = POLICIES_AT_SCALE * len(MODES) * DEFAULT_WORST
         # a page's cost is about linear in its trajectories (the frames rendered)
         estimate = bound * per_page * POLICIES_AT_SCALE / len(PLAYER_POLICIES)
-        print_table(f"Episode pages (depth players, 64x64 frames): {len(PLAYER_POLICIES)} "
-                    f"baselines x 3 modes with trajectories, worst {DEFAULT_WORST} per policy "
-                    f"and mode -> {len(pages)} pages",
-                    ["build s", "s per episode page", "HTML KiB per page",
-                     "picture + frames KiB per page",
-                     f"estimate for {POLICIES_AT_SCALE} policies ({bound} pages at most)"],
-                    [[f"{t_pages:.1f}", f"{per_page:.2f}", f"{html / 1024:,.0f}",
-                      f"{assets / 1024:,.0f}",
-                      f"{estimate:.0f} s"]])
+        print_table(
+            f"Episode pages (depth players, 64x64 frames): {len(PLAYER_POLICIES)} "
+            f"baselines x 3 modes with trajectories, worst {DEFAULT_WORST} per policy "
+            f"and mode -> {len(pages)} pages",
+            [
+                "build s",
+                "s per episode page",
+                "HTML KiB per page",
+                "picture + frames KiB per page",
+                f"estimate for {POLICIES_AT_SCALE} policies ({bound} pages at most)",
+            ],
+            [
+                [
+                    f"{t_pages:.1f}",
+                    f"{per_page:.2f}",
+                    f"{html / 1024:,.0f}",
+                    f"{assets / 1024:,.0f}",
+                    f"{estimate:.0f} s",
+                ]
+            ],
+        )
 
 
 if __name__ == "__main__":

@@ -1,7 +1,7 @@
 """Dataset recipes: named scene lists per split with episode counts and seeds (datasets/*.json).
 
-A recipe is a JSON file ``datasets/NAME.json``:
-``{"name", "description", "scenes_root", "splits": {SPLIT: {"scenes", "episodes_per_scene", "seed"}}}``.
+A recipe is a JSON file ``datasets/NAME.json``: ``{"name", "description", "scenes_root",
+"splits": {SPLIT: {"scenes", "episodes_per_scene", "seed"}}}``.
 Scene entries are SCENE arguments; when ``scenes_root`` is set (a folder, relative to the
 folder that holds ``datasets/``: the repository root in a clone), file scenes are relative to it.
 A committed episode set of a split lies at ``datasets/NAME/SPLIT.parquet``.
@@ -62,15 +62,27 @@ class Recipe:
 
     def split(self, name: str, scenes_dir: str | None = None) -> Split:
         if name not in self.splits:
-            raise DatasetError(f"dataset {self.name!r} has no split {name!r}; its splits are "
-                               f"{', '.join(self.splits)}." + did_you_mean(name, self.splits))
+            raise DatasetError(
+                f"dataset {self.name!r} has no split {name!r}; its splits are "
+                f"{', '.join(self.splits)}." + did_you_mean(name, self.splits)
+            )
         entry = self.splits[name]
-        root = Path(scenes_dir) if scenes_dir else (
-            shared_scenes_dir(self.scenes_root) if self.scenes_root else None)
-        scenes = tuple(s if is_procedural_source(s) or root is None else str(root / s)
-                       for s in entry["scenes"])
-        return Split(self.name, name, scenes, int(entry["episodes_per_scene"]), int(entry["seed"]),
-                     sources=tuple(entry["scenes"]))
+        root = (
+            Path(scenes_dir)
+            if scenes_dir
+            else (shared_scenes_dir(self.scenes_root) if self.scenes_root else None)
+        )
+        scenes = tuple(
+            s if is_procedural_source(s) or root is None else str(root / s) for s in entry["scenes"]
+        )
+        return Split(
+            self.name,
+            name,
+            scenes,
+            int(entry["episodes_per_scene"]),
+            int(entry["seed"]),
+            sources=tuple(entry["scenes"]),
+        )
 
 
 def dataset_names() -> list[str]:
@@ -81,12 +93,18 @@ def load_recipe(name: str) -> Recipe:
     path = datasets_dir() / f"{name}.json"
     if not path.exists():
         names = dataset_names()
-        raise DatasetError(f"unknown dataset {name!r}; known: {', '.join(names) or '(none)'}."
-                           + did_you_mean(name, names))
+        raise DatasetError(
+            f"unknown dataset {name!r}; known: {', '.join(names) or '(none)'}."
+            + did_you_mean(name, names)
+        )
     try:
         data = json.loads(path.read_text())
-        return Recipe(name=data["name"], description=data.get("description", ""),
-                      scenes_root=data.get("scenes_root"), splits=dict(data["splits"]))
+        return Recipe(
+            name=data["name"],
+            description=data.get("description", ""),
+            scenes_root=data.get("scenes_root"),
+            splits=dict(data["splits"]),
+        )
     except (ValueError, KeyError, TypeError) as err:
         raise DatasetError(f"{path}: not a valid dataset recipe ({err})") from None
 

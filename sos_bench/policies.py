@@ -35,6 +35,7 @@ trained `sos` and `ddppo`, which need the `learn` extra). `--policy-arg key=valu
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import importlib
 import importlib.util
@@ -109,15 +110,13 @@ def policy_digest(policy) -> str | None:
     import hashlib
 
     digest = hashlib.sha256()
-    files = []
-    try:
-        files.append(inspect.getsourcefile(type(policy)))
-    except TypeError:  # a built-in class has no source file
-        pass
+    candidates: list[str | None] = []
+    with contextlib.suppress(TypeError):  # a built-in class has no source file
+        candidates.append(inspect.getsourcefile(type(policy)))
     weights = getattr(policy, "weights_path", None)
     if weights is not None:
-        files.append(str(weights))
-    files = [f for f in files if f and Path(f).is_file()]
+        candidates.append(str(weights))
+    files = [f for f in candidates if f and Path(f).is_file()]
     if not files:
         return None
     for f in files:
@@ -143,9 +142,11 @@ def resolve_class(spec: str):
     """The class named by `module:Class`, `file.py:Class` or an alias."""
     target = ALIASES.get(spec, spec)
     if ":" not in target:
-        raise PolicyError(f"--policy {spec!r}: expected module.path:ClassName, "
-                          f"path/to/file.py:ClassName or one of {', '.join(ALIASES)}."
-                          + did_you_mean(spec, ALIASES))
+        raise PolicyError(
+            f"--policy {spec!r}: expected module.path:ClassName, "
+            f"path/to/file.py:ClassName or one of {', '.join(ALIASES)}."
+            + did_you_mean(spec, ALIASES)
+        )
     where, cls_name = target.rsplit(":", 1)
     if where.endswith(".py"):
         path = Path(where)
@@ -156,24 +157,29 @@ def resolve_class(spec: str):
         mod_name = f"sos_bench_plugin_{abs(hash(str(path)))}"
         try:
             module_spec = importlib.util.spec_from_file_location(mod_name, path)
+            if module_spec is None or module_spec.loader is None:
+                raise ImportError(f"{path} is not a Python module")
             module = importlib.util.module_from_spec(module_spec)
             sys.modules[mod_name] = module
             module_spec.loader.exec_module(module)
         except (Exception, SystemExit) as err:
             sys.modules.pop(mod_name, None)
-            raise PolicyError(f"--policy {spec!r}: importing {path} failed: "
-                              f"{type(err).__name__}: {err}") from None
+            raise PolicyError(
+                f"--policy {spec!r}: importing {path} failed: {type(err).__name__}: {err}"
+            ) from None
     else:
         try:
             module = importlib.import_module(where)
         except (Exception, SystemExit) as err:
-            raise PolicyError(f"--policy {spec!r}: cannot import module {where!r}: "
-                              f"{type(err).__name__}: {err}") from None
+            raise PolicyError(
+                f"--policy {spec!r}: cannot import module {where!r}: {type(err).__name__}: {err}"
+            ) from None
     cls = getattr(module, cls_name, None)
     if cls is None:
         names = [n for n, v in vars(module).items() if inspect.isclass(v)]
-        raise PolicyError(f"--policy {spec!r}: {where} has no class {cls_name!r}."
-                          + did_you_mean(cls_name, names))
+        raise PolicyError(
+            f"--policy {spec!r}: {where} has no class {cls_name!r}." + did_you_mean(cls_name, names)
+        )
     return cls
 
 
@@ -183,28 +189,39 @@ def load_policy(spec: str, args: dict | None = None) -> LoadedPolicy:
     cls = resolve_class(spec)
     for method in ("reset", "act"):
         if not callable(getattr(cls, method, None)):
-            raise PolicyError(f"--policy {spec!r}: {cls.__name__} has no {method}() method; a "
-                              "policy needs reset(self, *, seed) and act(self, obs)")
+            raise PolicyError(
+                f"--policy {spec!r}: {cls.__name__} has no {method}() method; a "
+                "policy needs reset(self, *, seed) and act(self, obs)"
+            )
     try:
         policy = cls(**args)
     except TypeError as err:
-        raise PolicyError(f"--policy {spec!r}: {cls.__name__}({', '.join(args)}) failed: {err}"
-                          ) from None
+        raise PolicyError(
+            f"--policy {spec!r}: {cls.__name__}({', '.join(args)}) failed: {err}"
+        ) from None
     except (Exception, SystemExit) as err:
-        raise PolicyError(f"--policy {spec!r}: constructing {cls.__name__} failed: "
-                          f"{type(err).__name__}: {err}") from None
+        raise PolicyError(
+            f"--policy {spec!r}: constructing {cls.__name__} failed: {type(err).__name__}: {err}"
+        ) from None
     res = getattr(policy, "depth_resolution", DEFAULT_DEPTH_RESOLUTION)
     try:
         h, w = (int(v) for v in res)
         if h < 1 or w < 1:
             raise ValueError
     except (TypeError, ValueError):
-        raise PolicyError(f"--policy {spec!r}: depth_resolution must be (H, W) with positive "
-                          f"integers, got {res!r}") from None
-    return LoadedPolicy(policy=policy, id=spec, args=args,
-                        name=str(getattr(policy, "name", cls.__name__)),
-                        privileged=bool(getattr(policy, "privileged", False)),
-                        depth_resolution=(h, w), batch_size=_batch_size(spec, policy))
+        raise PolicyError(
+            f"--policy {spec!r}: depth_resolution must be (H, W) with positive "
+            f"integers, got {res!r}"
+        ) from None
+    return LoadedPolicy(
+        policy=policy,
+        id=spec,
+        args=args,
+        name=str(getattr(policy, "name", cls.__name__)),
+        privileged=bool(getattr(policy, "privileged", False)),
+        depth_resolution=(h, w),
+        batch_size=_batch_size(spec, policy),
+    )
 
 
 DEFAULT_BATCH_SIZE = 32
@@ -219,11 +236,12 @@ def _batch_size(spec: str, policy) -> int:
     except (TypeError, ValueError):
         takes_slot = False
     if not takes_slot:
-        raise PolicyError(f"--policy {spec!r}: {type(policy).__name__} has act_batch() but its "
-                          "reset() takes no slot; a batched policy needs reset(self, *, seed, "
-                          "slot=0) and act_batch(self, obs_list, slots)")
+        raise PolicyError(
+            f"--policy {spec!r}: {type(policy).__name__} has act_batch() but its "
+            "reset() takes no slot; a batched policy needs reset(self, *, seed, "
+            "slot=0) and act_batch(self, obs_list, slots)"
+        )
     size = getattr(policy, "batch_size", DEFAULT_BATCH_SIZE)
     if isinstance(size, bool) or not isinstance(size, int) or size < 1:
-        raise PolicyError(f"--policy {spec!r}: batch_size must be a positive integer, got "
-                          f"{size!r}")
+        raise PolicyError(f"--policy {spec!r}: batch_size must be a positive integer, got {size!r}")
     return size

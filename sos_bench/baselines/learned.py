@@ -1,6 +1,7 @@
 """A policy trained with `sos-bench train`, loaded with torch alone (no stable-baselines3).
 
-    sos-bench evaluate --policy sos_bench.baselines.learned:LearnedPolicy --policy-arg weights=RUN/policy.pt ...
+    sos-bench evaluate --policy sos_bench.baselines.learned:LearnedPolicy \
+        --policy-arg weights=RUN/policy.pt ...
 
 The file is a network file of sos_bench.learn.network (PolicyNetwork.save: the policy part of the
 PPO network, with its constructor arguments), as `sos-bench train` exports it. The action is
@@ -24,8 +25,14 @@ class LearnedPolicy:
 
     batch_size = 32
 
-    def __init__(self, weights: str, name: str | None = None, threads: int = 1,
-                 deterministic: bool | None = None, batch_size: int | None = None):
+    def __init__(
+        self,
+        weights: str,
+        name: str | None = None,
+        threads: int = 1,
+        deterministic: bool | None = None,
+        batch_size: int | None = None,
+    ):
         require_learn_extra("a learned policy", modules=("torch",))
         import torch
 
@@ -63,7 +70,7 @@ class LearnedPolicy:
         action = mean.numpy().astype(np.float64)
         if not self.deterministic:
             std = np.exp(self.log_std.numpy().astype(np.float64))
-            for row, slot in zip(action, slots):
+            for row, slot in zip(action, slots, strict=True):
                 rng = self._rngs.setdefault(slot, np.random.default_rng(0))
                 row += std * rng.standard_normal(3)
         return np.clip(action, [0.0, 0.0, -1.0], [1.0, 1.0, 1.0])
@@ -81,10 +88,17 @@ class SosPolicy(LearnedPolicy):
 
     name = "SOS (PPO, inspection reward)"
 
-    def __init__(self, weights: str | None = None, deterministic: bool | None = None,
-                 batch_size: int | None = None):
-        super().__init__(weights or str(WEIGHTS_DIR / "sos.pt"), deterministic=deterministic,
-                         batch_size=batch_size)
+    def __init__(
+        self,
+        weights: str | None = None,
+        deterministic: bool | None = None,
+        batch_size: int | None = None,
+    ):
+        super().__init__(
+            weights or str(WEIGHTS_DIR / "sos.pt"),
+            deterministic=deterministic,
+            batch_size=batch_size,
+        )
 
 
 class DDPPOPolicy(LearnedPolicy):
@@ -95,7 +109,14 @@ class DDPPOPolicy(LearnedPolicy):
     name = "DD-PPO-style point-goal (PPO)"
     deterministic = False  # sampled actions, as habitat-lab evaluates DD-PPO (and better on val)
 
-    def __init__(self, weights: str | None = None, deterministic: bool | None = None,
-                 batch_size: int | None = None):
-        super().__init__(weights or str(WEIGHTS_DIR / "ddppo.pt"), deterministic=deterministic,
-                         batch_size=batch_size)
+    def __init__(
+        self,
+        weights: str | None = None,
+        deterministic: bool | None = None,
+        batch_size: int | None = None,
+    ):
+        super().__init__(
+            weights or str(WEIGHTS_DIR / "ddppo.pt"),
+            deterministic=deterministic,
+            batch_size=batch_size,
+        )

@@ -35,8 +35,10 @@ class _PathFollower:
         info = obs["privileged"]
         x, y, yaw = (float(v) for v in info.pose)
         path = np.asarray(self._path(info.episode), dtype=float)
-        while self._k < len(path) and math.hypot(path[self._k, 0] - x,
-                                                 path[self._k, 1] - y) <= self.reach:
+        while (
+            self._k < len(path)
+            and math.hypot(path[self._k, 0] - x, path[self._k, 1] - y) <= self.reach
+        ):
             self._k += 1
         if self._k >= len(path):
             t = info.episode.target_position

@@ -13,5 +13,6 @@ class RandomPolicy:
         self._rng = np.random.default_rng(seed)
 
     def act(self, obs) -> np.ndarray:
-        return np.array([self._rng.uniform(0, 1), self._rng.uniform(0, 1),
-                         self._rng.uniform(-1, 1)])
+        return np.array(
+            [self._rng.uniform(0, 1), self._rng.uniform(0, 1), self._rng.uniform(-1, 1)]
+        )

@@ -38,23 +38,36 @@ def _set_max_cells(ctx, param, value):
 
 def max_cells_option(fn):
     """--max-cells: the largest grid a scene may make (grid.DEFAULT_MAX_CELLS)."""
-    return click.option("--max-cells", type=click.IntRange(1), default=None, expose_value=False,
-                        callback=_set_max_cells, metavar="N",
-                        help="Refuse a scene whose occupancy grid would have more than N cells "
-                             "(default: 25000000, or $SOS_BENCH_MAX_CELLS), before any "
-                             "memory is allocated.")(fn)
+    return click.option(
+        "--max-cells",
+        type=click.IntRange(1),
+        default=None,
+        expose_value=False,
+        callback=_set_max_cells,
+        metavar="N",
+        help="Refuse a scene whose occupancy grid would have more than N cells "
+        "(default: 25000000, or $SOS_BENCH_MAX_CELLS), before any "
+        "memory is allocated.",
+    )(fn)
 
 
-CEILING_HELP = ("auto: a 2D map gets a ceiling at 2.51 m, a mesh without one over most of its "
-                "floor gets one above its top (docs/spec.md section 3); none: as the file is; "
-                "a HEIGHT in metres above the floor: a ceiling there.")
+CEILING_HELP = (
+    "auto: a 2D map gets a ceiling at 2.51 m, a mesh without one over most of its "
+    "floor gets one above its top (docs/spec.md section 3); none: as the file is; "
+    "a HEIGHT in metres above the floor: a ceiling there."
+)
 
 
 def ceiling_option(fn):
     """--ceiling auto|none|HEIGHT (checked here: a bad value is a usage error)."""
-    return click.option("--ceiling", default="auto", show_default=True,
-                        metavar="auto|none|HEIGHT", callback=_check_ceiling,
-                        help=CEILING_HELP)(fn)
+    return click.option(
+        "--ceiling",
+        default="auto",
+        show_default=True,
+        metavar="auto|none|HEIGHT",
+        callback=_check_ceiling,
+        help=CEILING_HELP,
+    )(fn)
 
 
 def _check_ceiling(ctx, param, value):
@@ -82,12 +95,20 @@ def scene_options(fn):
     commands)."""
     fn = max_cells_option(fn)
     fn = ceiling_option(fn)
-    fn = click.option("--floor-height", type=float, default=None,
-                      help="Mesh files: z (after the up-axis conversion) of the floor to use; "
-                           "default: the lowest large floor.")(fn)
-    fn = click.option("--up", type=click.Choice(["y", "z"]), default=None,
-                      help="Mesh files: the up axis of the file; default: detected from the "
-                           "geometry (Habitat/Gibson .glb files are y-up).")(fn)
+    fn = click.option(
+        "--floor-height",
+        type=float,
+        default=None,
+        help="Mesh files: z (after the up-axis conversion) of the floor to use; "
+        "default: the lowest large floor.",
+    )(fn)
+    fn = click.option(
+        "--up",
+        type=click.Choice(["y", "z"]),
+        default=None,
+        help="Mesh files: the up axis of the file; default: detected from the "
+        "geometry (Habitat/Gibson .glb files are y-up).",
+    )(fn)
     fn = click.argument("scene", metavar="SCENE")(fn)
     return fn
 
@@ -95,18 +116,29 @@ def scene_options(fn):
 def executor_options(fn):
     """--executor, --ray-address, --no-cache and --max-cells (generate and evaluate)."""
     fn = max_cells_option(fn)
-    fn = click.option("--no-cache", is_flag=True,
-                      help="Do not use the derived-data cache (grids; $SOS_BENCH_CACHE or "
-                           "~/.cache/sos-bench); SOS_BENCH_NO_CACHE=1 does the same. The cache "
-                           "never changes the output.")(fn)
-    fn = click.option("--ray-address", default=None, metavar="ADDRESS",
-                      help="With --executor ray: the cluster to use (auto, HOST:PORT or "
-                           "ray://HOST:10001); default: a local Ray runtime with --workers "
-                           "CPUs. See docs/cluster.md.")(fn)
-    fn = click.option("--executor", type=click.Choice(["local", "ray"]), default="local",
-                      show_default=True,
-                      help="Where the per-scene work runs: local processes, or Ray tasks "
-                           '(pip install "sos-bench[ray]"). Does not change the output.')(fn)
+    fn = click.option(
+        "--no-cache",
+        is_flag=True,
+        help="Do not use the derived-data cache (grids; $SOS_BENCH_CACHE or "
+        "~/.cache/sos-bench); SOS_BENCH_NO_CACHE=1 does the same. The cache "
+        "never changes the output.",
+    )(fn)
+    fn = click.option(
+        "--ray-address",
+        default=None,
+        metavar="ADDRESS",
+        help="With --executor ray: the cluster to use (auto, HOST:PORT or "
+        "ray://HOST:10001); default: a local Ray runtime with --workers "
+        "CPUs. See docs/cluster.md.",
+    )(fn)
+    fn = click.option(
+        "--executor",
+        type=click.Choice(["local", "ray"]),
+        default="local",
+        show_default=True,
+        help="Where the per-scene work runs: local processes, or Ray tasks "
+        '(pip install "sos-bench[ray]"). Does not change the output.',
+    )(fn)
     return fn
 
 
@@ -114,14 +146,18 @@ def episodes_path(episodes, dataset, split) -> Path:
     """The episode file of --episodes FILE, or of --dataset NAME --split SPLIT (its committed
     split); a UsageError unless exactly one of them is given."""
     if bool(episodes) == bool(dataset):
-        raise click.UsageError("give either --episodes FILE.parquet or --dataset NAME --split SPLIT")
+        raise click.UsageError(
+            "give either --episodes FILE.parquet or --dataset NAME --split SPLIT"
+        )
     if episodes:
         return Path(episodes)
     if not split:
         raise click.UsageError("--dataset needs --split (e.g. --split test)")
     path = load_recipe(dataset).split(split).committed_path
     if not path.exists():
-        raise DatasetError(f"dataset {dataset!r} split {split!r} has no committed episode file "
-                           f"({path}); generate it with: sos-bench generate --dataset {dataset} "
-                           f"--split {split} --out FILE.parquet, then pass --episodes FILE.parquet")
+        raise DatasetError(
+            f"dataset {dataset!r} split {split!r} has no committed episode file "
+            f"({path}); generate it with: sos-bench generate --dataset {dataset} "
+            f"--split {split} --out FILE.parquet, then pass --episodes FILE.parquet"
+        )
     return path

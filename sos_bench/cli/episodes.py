@@ -17,47 +17,124 @@ SAMPLING = SamplingParameters()
 
 
 @click.command("generate")
-@click.option("--scene", "scene_args", multiple=True, metavar="SCENE",
-              help="A scene to sample in (repeatable). Either --scene or --dataset.")
+@click.option(
+    "--scene",
+    "scene_args",
+    multiple=True,
+    metavar="SCENE",
+    help="A scene to sample in (repeatable). Either --scene or --dataset.",
+)
 @click.option("--dataset", default=None, help="A dataset recipe name, e.g. sos-procedural-v1.")
-@click.option("--split", default=None, help="With --dataset: the split (train, val, test). "
-              f"With --scene: the split name to record (default: {DEFAULT_SPLIT}).")
-@click.option("--episodes-per-scene", type=click.IntRange(1), default=None,
-              help=f"Episodes per scene (default: the recipe's, or {DEFAULT_EPISODES_PER_SCENE}).")
-@click.option("--seed", type=int, default=None,
-              help=f"Root seed (default: the recipe's, or {DEFAULT_SEED}).")
-@click.option("--out", type=click.Path(path_type=Path), required=True,
-              help="Output: FILE.parquet for one Parquet file, any other name for a folder of "
-                   "one Parquet file per scene (a dataset for pyarrow, pandas, polars, duckdb); "
-                   "written atomically.")
-@click.option("--workers", type=click.IntRange(1), default=None,
-              help="Processes across scenes (default: all cores; with --executor ray, the "
-                   "local Ray runtime's CPUs). Does not change the output.")
-@click.option("--scenes-dir", type=click.Path(file_okay=False), default=None,
-              help="With --dataset: the folder holding the recipe's file scenes.")
-@click.option("--min-distance", type=float, default=SAMPLING.min_distance, show_default=True,
-              help="Smallest floor-plane distance S-T (m).")
-@click.option("--max-distance", type=float, default=SAMPLING.max_distance, show_default=True,
-              help="Largest floor-plane distance S-T (m).")
-@click.option("--min-ratio", type=float, default=SAMPLING.min_ratio, show_default=True,
-              help="Smallest geodesic / Euclidean ratio.")
-@click.option("--max-ratio", type=float, default=SAMPLING.max_ratio, show_default=True,
-              help="Largest geodesic / Euclidean ratio.")
-@click.option("--min-island-area", type=float, default=SAMPLING.min_island_area,
-              show_default=True,
-              help="Islands of navigable space smaller than this (m^2) are not sampled.")
-@click.option("--max-attempts", type=click.IntRange(1), default=SAMPLING.max_attempts,
-              show_default=True,
-              help="Attempts per episode before a scene is declared unable to give one.")
-@click.option("--up", type=click.Choice(["y", "z"]), default=None,
-              help="Mesh scenes: the up axis (default: detected).")
+@click.option(
+    "--split",
+    default=None,
+    help="With --dataset: the split (train, val, test). "
+    f"With --scene: the split name to record (default: {DEFAULT_SPLIT}).",
+)
+@click.option(
+    "--episodes-per-scene",
+    type=click.IntRange(1),
+    default=None,
+    help=f"Episodes per scene (default: the recipe's, or {DEFAULT_EPISODES_PER_SCENE}).",
+)
+@click.option(
+    "--seed", type=int, default=None, help=f"Root seed (default: the recipe's, or {DEFAULT_SEED})."
+)
+@click.option(
+    "--out",
+    type=click.Path(path_type=Path),
+    required=True,
+    help="Output: FILE.parquet for one Parquet file, any other name for a folder of "
+    "one Parquet file per scene (a dataset for pyarrow, pandas, polars, duckdb); "
+    "written atomically.",
+)
+@click.option(
+    "--workers",
+    type=click.IntRange(1),
+    default=None,
+    help="Processes across scenes (default: all cores; with --executor ray, the "
+    "local Ray runtime's CPUs). Does not change the output.",
+)
+@click.option(
+    "--scenes-dir",
+    type=click.Path(file_okay=False),
+    default=None,
+    help="With --dataset: the folder holding the recipe's file scenes.",
+)
+@click.option(
+    "--min-distance",
+    type=float,
+    default=SAMPLING.min_distance,
+    show_default=True,
+    help="Smallest floor-plane distance S-T (m).",
+)
+@click.option(
+    "--max-distance",
+    type=float,
+    default=SAMPLING.max_distance,
+    show_default=True,
+    help="Largest floor-plane distance S-T (m).",
+)
+@click.option(
+    "--min-ratio",
+    type=float,
+    default=SAMPLING.min_ratio,
+    show_default=True,
+    help="Smallest geodesic / Euclidean ratio.",
+)
+@click.option(
+    "--max-ratio",
+    type=float,
+    default=SAMPLING.max_ratio,
+    show_default=True,
+    help="Largest geodesic / Euclidean ratio.",
+)
+@click.option(
+    "--min-island-area",
+    type=float,
+    default=SAMPLING.min_island_area,
+    show_default=True,
+    help="Islands of navigable space smaller than this (m^2) are not sampled.",
+)
+@click.option(
+    "--max-attempts",
+    type=click.IntRange(1),
+    default=SAMPLING.max_attempts,
+    show_default=True,
+    help="Attempts per episode before a scene is declared unable to give one.",
+)
+@click.option(
+    "--up",
+    type=click.Choice(["y", "z"]),
+    default=None,
+    help="Mesh scenes: the up axis (default: detected).",
+)
 @ceiling_option
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 @executor_options
 @friendly_errors
-def generate(scene_args, dataset, split, episodes_per_scene, seed, out, workers, scenes_dir,
-             min_distance, max_distance, min_ratio, max_ratio, min_island_area, max_attempts,
-             up, ceiling, quiet, executor, ray_address, no_cache):
+def generate(
+    scene_args,
+    dataset,
+    split,
+    episodes_per_scene,
+    seed,
+    out,
+    workers,
+    scenes_dir,
+    min_distance,
+    max_distance,
+    min_ratio,
+    max_ratio,
+    min_island_area,
+    max_attempts,
+    up,
+    ceiling,
+    quiet,
+    executor,
+    ray_address,
+    no_cache,
+):
     """Sample start/target episodes with ground truth and write them as Parquet (schema v1).
 
     Rerunning the same command after an interruption reuses the finished scenes; the same
@@ -86,28 +163,44 @@ def generate(scene_args, dataset, split, episodes_per_scene, seed, out, workers,
         episodes_per_scene = episodes_per_scene or DEFAULT_EPISODES_PER_SCENE
         seed = DEFAULT_SEED if seed is None else seed
     try:
-        params = SamplingParameters(min_distance=min_distance, max_distance=max_distance,
-                                    min_ratio=min_ratio, max_ratio=max_ratio,
-                                    min_island_area=min_island_area, max_attempts=max_attempts)
+        params = SamplingParameters(
+            min_distance=min_distance,
+            max_distance=max_distance,
+            min_ratio=min_ratio,
+            max_ratio=max_ratio,
+            min_island_area=min_island_area,
+            max_attempts=max_attempts,
+        )
     except ValueError as err:
         raise click.UsageError(str(err)) from None
     info.update({"split": split, "seed": seed})
-    jobs = scene_jobs(scene_list, episodes_per_scene, seed, split, params, up=up,
-                      ceiling=ceiling, sources=sources)
+    jobs = scene_jobs(
+        scene_list, episodes_per_scene, seed, split, params, up=up, ceiling=ceiling, sources=sources
+    )
     with make_executor(executor, workers=workers, ray_address=ray_address) as runner:
-        report = generate_episode_set(jobs, out, executor=runner, generator_info=info,
-                                      cache=CacheSettings.from_env(disable=no_cache),
-                                      progress=not quiet)
-    click.echo(f"wrote {out}: {report.episodes} episodes from {report.scenes} scene(s)"
-               + (f" ({report.reused_scenes} reused from an earlier run)"
-                  if report.reused_scenes else ""))
+        report = generate_episode_set(
+            jobs,
+            out,
+            executor=runner,
+            generator_info=info,
+            cache=CacheSettings.from_env(disable=no_cache),
+            progress=not quiet,
+        )
+    click.echo(
+        f"wrote {out}: {report.episodes} episodes from {report.scenes} scene(s)"
+        + (f" ({report.reused_scenes} reused from an earlier run)" if report.reused_scenes else "")
+    )
     click.echo("rejections: " + ", ".join(f"{k} {v}" for k, v in report.rejections.items()))
 
 
 @click.command("stats")
 @click.argument("episodes_file", metavar="EPISODES", type=click.Path(path_type=Path))
-@click.option("--plot", type=click.Path(dir_okay=False, path_type=Path), default=None,
-              help="Also write the histograms as a PNG.")
+@click.option(
+    "--plot",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="Also write the histograms as a PNG.",
+)
 @click.option("--json", "as_json", is_flag=True, help="Print the statistics as JSON.")
 @friendly_errors
 def stats(episodes_file, plot, as_json):
@@ -117,8 +210,11 @@ def stats(episodes_file, plot, as_json):
 
     episodes, _ = read_episodes(episodes_file)
     summary = episode_statistics(episodes)
-    click.echo(json.dumps(summary, indent=2, allow_nan=False) if as_json
-               else format_statistics(summary, episodes))
+    click.echo(
+        json.dumps(summary, indent=2, allow_nan=False)
+        if as_json
+        else format_statistics(summary, episodes)
+    )
     if plot:
         save_statistics_plot(episodes, plot)
         click.echo(f"wrote {plot}")
@@ -127,23 +223,45 @@ def stats(episodes_file, plot, as_json):
 @click.command("show")
 @click.argument("episodes_file", metavar="EPISODES", type=click.Path(path_type=Path))
 @click.option("--episode", "episode_id", required=True, help="The episode_id to draw.")
-@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), default=None,
-              help="Output picture (.png).")
-@click.option("--video", type=click.Path(dir_okay=False, path_type=Path), default=None,
-              help="Also (or instead) write the episode as a video (.gif, or .mp4 with "
-                   "ffmpeg): the first --results file's run, top-down and depth side by side.")
-@click.option("--scenes-dir", type=click.Path(file_okay=False), default=None,
-              help="Where to find file scenes that moved since generation.")
-@click.option("--results", "results_files", multiple=True,
-              type=click.Path(dir_okay=False, path_type=Path),
-              help="Overlay this method's trajectory (a results JSON evaluated with "
-                   "--trajectories; repeatable), as the paper's Fig. 4.")
-@click.option("--mode", type=click.Choice(Mode.values()), default=Mode.NCNS.value,
-              show_default=True, help="With --results: the mode whose trajectory to draw.")
+@click.option(
+    "--out",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="Output picture (.png).",
+)
+@click.option(
+    "--video",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="Also (or instead) write the episode as a video (.gif, or .mp4 with "
+    "ffmpeg): the first --results file's run, top-down and depth side by side.",
+)
+@click.option(
+    "--scenes-dir",
+    type=click.Path(file_okay=False),
+    default=None,
+    help="Where to find file scenes that moved since generation.",
+)
+@click.option(
+    "--results",
+    "results_files",
+    multiple=True,
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="Overlay this method's trajectory (a results JSON evaluated with "
+    "--trajectories; repeatable), as the paper's Fig. 4.",
+)
+@click.option(
+    "--mode",
+    type=click.Choice(Mode.values()),
+    default=Mode.NCNS.value,
+    show_default=True,
+    help="With --results: the mode whose trajectory to draw.",
+)
 @friendly_errors
 def show(episodes_file, episode_id, out, video, scenes_dir, results_files, mode):
-    """Draw one episode in the layout of the paper's Figure 3: visible cells, inspection and navigation paths;
-    with --results, the trajectories of evaluated methods on top (Fig. 4); with --video, a video."""
+    """Draw one episode in the layout of the paper's Figure 3: visible cells, inspection and
+    navigation paths; with --results, the trajectories of evaluated methods on top (Fig. 4);
+    with --video, a video."""
     from ..report.episode_view import load_episode_view, save_view_picture
     from ..report.video import check_video_path, write_episode_video
     from ..results import trajectory_overlays

@@ -37,8 +37,12 @@ def scenes_info(scene, up, floor_height, ceiling, as_json):
 
 @scenes.command("grid")
 @scene_options
-@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True,
-              help="Output .npz with arrays free, occupied, resolution, origin.")
+@click.option(
+    "--out",
+    type=click.Path(dir_okay=False, path_type=Path),
+    required=True,
+    help="Output .npz with arrays free, occupied, resolution, origin.",
+)
 @friendly_errors
 def scenes_grid(scene, up, floor_height, ceiling, out):
     """Write the occupancy grid of SCENE as .npz (free, occupied, resolution, origin)."""
@@ -46,14 +50,19 @@ def scenes_grid(scene, up, floor_height, ceiling, out):
 
     grid = scene_grid(_load(scene, up, floor_height, ceiling))
     grid.save_npz(out)
-    click.echo(f"wrote {out} ({grid.shape[0]} x {grid.shape[1]} cells, "
-               f"{grid.free.sum()} navigable)")
+    click.echo(
+        f"wrote {out} ({grid.shape[0]} x {grid.shape[1]} cells, {grid.free.sum()} navigable)"
+    )
 
 
 @scenes.command("show")
 @scene_options
-@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True,
-              help="Output picture (.png).")
+@click.option(
+    "--out",
+    type=click.Path(dir_okay=False, path_type=Path),
+    required=True,
+    help="Output picture (.png).",
+)
 @friendly_errors
 def scenes_show(scene, up, floor_height, ceiling, out):
     """Draw a top-down picture of SCENE: free grey, obstacles white, islands tinted, scale bar."""
@@ -62,8 +71,12 @@ def scenes_show(scene, up, floor_height, ceiling, out):
 
     s = _load(scene, up, floor_height, ceiling)
     grid = scene_grid(s)
-    save_grid_picture(grid, out, title=f"{s.scene_id}: {grid.free.sum() * grid.resolution**2:.1f}"
-                                       f" m^2 navigable, {grid.island_count} island(s)")
+    save_grid_picture(
+        grid,
+        out,
+        title=f"{s.scene_id}: {grid.free.sum() * grid.resolution**2:.1f}"
+        f" m^2 navigable, {grid.island_count} island(s)",
+    )
     click.echo(f"wrote {out}")
 
 
@@ -79,12 +92,21 @@ def _parse_pose(ctx, param, value):
 
 @scenes.command("render")
 @scene_options
-@click.option("--pose", required=True, callback=_parse_pose, metavar="X,Y,YAW",
-              help="Camera pose: world x, y (m) and yaw (rad, counter-clockwise from +x).")
+@click.option(
+    "--pose",
+    required=True,
+    callback=_parse_pose,
+    metavar="X,Y,YAW",
+    help="Camera pose: world x, y (m) and yaw (rad, counter-clockwise from +x).",
+)
 @click.option("--width", type=click.IntRange(1, 4096), default=128, show_default=True)
 @click.option("--height", type=click.IntRange(1, 4096), default=128, show_default=True)
-@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True,
-              help="Output .npy (float32 z-depth, metres, row 0 at the top).")
+@click.option(
+    "--out",
+    type=click.Path(dir_okay=False, path_type=Path),
+    required=True,
+    help="Output .npy (float32 z-depth, metres, row 0 at the top).",
+)
 @click.option("--png", is_flag=True, help="Also write a greyscale PNG beside the .npy.")
 @friendly_errors
 def scenes_render(scene, up, floor_height, ceiling, pose, width, height, out, png):

@@ -124,8 +124,19 @@ def scene_jobs(
     if len(names) != len(scenes):
         raise ValueError(f"{len(names)} sources for {len(scenes)} scenes")
     return [
-        SceneJob(i, s, episodes_per_scene, split, seq, params, spec, up, floor_height, ceiling,
-                 source=None if name == s else name)
+        SceneJob(
+            i,
+            s,
+            episodes_per_scene,
+            split,
+            seq,
+            params,
+            spec,
+            up,
+            floor_height,
+            ceiling,
+            source=None if name == s else name,
+        )
         for i, (s, seq, name) in enumerate(zip(scenes, sequences, names, strict=True))
     ]
 

@@ -61,21 +61,33 @@ def resolve_scene_source(source: str, roots, scenes_dir=None) -> str:
         return str(found)
     if any(c.exists() for c in candidates if c not in allowed):
         raise outside_roots_error(source, roots)
-    raise SceneError(source, "scene file not found inside the scene roots "
-                     f"({', '.join(str(r) for r in roots)}); pass the folder holding it as "
-                     "--scenes-dir")
+    raise SceneError(
+        source,
+        "scene file not found inside the scene roots "
+        f"({', '.join(str(r) for r in roots)}); pass the folder holding it as "
+        "--scenes-dir",
+    )
 
 
 def outside_roots_error(source, roots) -> SceneError:
     """The refusal of a scene file outside every scene root."""
-    return SceneError(str(source), "lies outside the scene roots (the episode set's folder, "
-                      "--scenes-dir, $SOS_BENCH_SCENES_DIR: "
-                      f"{', '.join(str(r) for r in roots)}) and is not opened; put the scene "
-                      "below one of them or pass its folder as --scenes-dir")
+    return SceneError(
+        str(source),
+        "lies outside the scene roots (the episode set's folder, "
+        "--scenes-dir, $SOS_BENCH_SCENES_DIR: "
+        f"{', '.join(str(r) for r in roots)}) and is not opened; put the scene "
+        "below one of them or pass its folder as --scenes-dir",
+    )
 
 
-def load_episode_scene(metadata: EpisodeSetMetadata, scene_id: str, *, scenes_dir=None,
-                       episodes_path=None, check_sha256: bool = True):
+def load_episode_scene(
+    metadata: EpisodeSetMetadata,
+    scene_id: str,
+    *,
+    scenes_dir=None,
+    episodes_path=None,
+    check_sha256: bool = True,
+):
     """The Scene of ``scene_id`` as recorded in the metadata (source, sha256).
 
     scenes_dir: a folder to look in for file scenes whose recorded path does not exist here
@@ -89,8 +101,11 @@ def load_episode_scene(metadata: EpisodeSetMetadata, scene_id: str, *, scenes_di
     from ..scenes import DEFAULT_CEILING, is_procedural_source, load_scene
 
     if scene_id not in metadata.scenes:
-        raise SceneError(scene_id, "not listed in the episode file's metadata; known scenes: "
-                         + ", ".join(sorted(metadata.scenes)[:10]))
+        raise SceneError(
+            scene_id,
+            "not listed in the episode file's metadata; known scenes: "
+            + ", ".join(sorted(metadata.scenes)[:10]),
+        )
     entry = metadata.scenes[scene_id]
     source = entry["source"]
     if not is_procedural_source(source):
@@ -99,17 +114,25 @@ def load_episode_scene(metadata: EpisodeSetMetadata, scene_id: str, *, scenes_di
         source = resolve_scene_source(source, roots, scenes_dir or recipe_scenes_root(dataset))
     ceiling = entry.get("ceiling", DEFAULT_CEILING)
     scene = load_scene(source, spec=metadata.spec, ceiling=ceiling)
-    if "ceiling" not in entry and scene.sha256 != entry["sha256"] \
-            and scene.source_sha256 == entry["sha256"]:
+    if (
+        "ceiling" not in entry
+        and scene.sha256 != entry["sha256"]
+        and scene.source_sha256 == entry["sha256"]
+    ):
         # generated before sos-bench added default ceilings (docs/spec.md section 3): the scene
         # as it was then is the one without the ceiling
         scene = load_scene(source, spec=metadata.spec, ceiling="none")
     if check_sha256 and scene.sha256 != entry["sha256"]:
-        raise SceneError(source, f"its sha256 {scene.sha256[:12]}... differs from the one the "
-                         f"episodes were generated on ({entry['sha256'][:12]}...): the scene "
-                         "file changed; regenerate the episodes or restore the file")
+        raise SceneError(
+            source,
+            f"its sha256 {scene.sha256[:12]}... differs from the one the "
+            f"episodes were generated on ({entry['sha256'][:12]}...): the scene "
+            "file changed; regenerate the episodes or restore the file",
+        )
     if scene.scene_id != scene_id:
-        raise SchemaError(f"{episodes_path or 'episode set'}: scene_id {scene_id!r}: its source "
-                          f"{entry['source']} is the scene {scene.scene_id!r}; the metadata's "
-                          "scenes do not match their files")
+        raise SchemaError(
+            f"{episodes_path or 'episode set'}: scene_id {scene_id!r}: its source "
+            f"{entry['source']} is the scene {scene.scene_id!r}; the metadata's "
+            "scenes do not match their files"
+        )
     return scene

@@ -150,9 +150,11 @@ class SosEnv(gym.Env):
             spec = self._live.spec
         else:
             if episodes is None:
-                raise DatasetError("an environment needs an episode source: episodes=FILE or "
-                                   "FOLDER, or dataset=NAME (episodes drawn on the fly from its "
-                                   "split, 'train' by default)")
+                raise DatasetError(
+                    "an environment needs an episode source: episodes=FILE or "
+                    "FOLDER, or dataset=NAME (episodes drawn on the fly from its "
+                    "split, 'train' by default)"
+                )
             if isinstance(episodes, (str, Path)):
                 self._episodes, self._meta = read_episodes(episodes)
                 self._episodes_path = Path(episodes)

@@ -9,6 +9,7 @@ Checkpoints are SB3 zip files; the policy part is also exported as a PolicyNetwo
 from __future__ import annotations
 
 import csv
+import functools
 import json
 import signal
 import threading
@@ -22,6 +23,7 @@ from typing import TYPE_CHECKING, Any, NoReturn
 
 import numpy as np
 
+from ..executors import RunLock
 from ..modes import Outcome
 from .network import NET_ARCH, ObservationEncoder, PolicyNetwork, build_without_rng
 
@@ -261,6 +263,22 @@ def latest_checkpoint(out: Path) -> Path | None:
     return ckpts[-1] if ckpts else None
 
 
+def _locked_run_folder(fn: Callable[..., Path]) -> Callable[..., Path]:
+    """Run ``fn`` holding the run folder's lock (``<out>.lock``, executors.RunLock): a second
+    training on the same folder fails at once naming the first; keyword options pass through
+    to ``fn``, which refuses unknown ones."""
+
+    @functools.wraps(fn)
+    def locked(task: str, steps: int, envs: int, seed: int, out: Path, **options: Any) -> Path:
+        out = Path(out)
+        out.mkdir(parents=True, exist_ok=True)
+        with RunLock(out):
+            return fn(task, steps, envs, seed, out, **options)
+
+    return locked
+
+
+@_locked_run_folder
 def train(
     task: str,
     steps: int,

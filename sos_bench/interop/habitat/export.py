@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from ... import __version__
-from ...episodes import Episode, file_sha256, read_episodes
+from ...episodes import Episode, read_episodes
 from ...episodes.resolve import inside_roots, load_episode_scene, outside_roots_error, scene_roots
 from ...errors import SosBenchError
 from ...io_utils import atomic_write_bytes
@@ -85,9 +85,11 @@ def _scene_file(
     if not path.exists() and scenes_dir:
         parts = path.parts
         own = [] if path.is_absolute() else [Path(scenes_dir) / path]  # below a scene root
-        for candidate in own + [Path(scenes_dir) / path.name] + [
-            Path(scenes_dir).joinpath(*parts[k:]) for k in range(1, len(parts))
-        ]:
+        for candidate in (
+            own
+            + [Path(scenes_dir) / path.name]
+            + [Path(scenes_dir).joinpath(*parts[k:]) for k in range(1, len(parts))]
+        ):
             if candidate.exists():
                 found = candidate
                 break
