@@ -116,3 +116,13 @@ def recipe_scenes_root(dataset: str | None) -> Path | None:
         return None
     recipe = load_recipe(dataset)
     return shared_scenes_dir(recipe.scenes_root) if recipe.scenes_root else None
+
+
+def portable_episodes_name(path: str | Path) -> str:
+    """How a results file names its episode set: a committed split as ``DATASET/SPLIT.parquet``
+    (relative to the recipes folder: the same on every machine, found again through the recipe),
+    any other file or folder as it was given (the user's own files)."""
+    try:
+        return Path(path).resolve().relative_to(datasets_dir().resolve()).as_posix()
+    except ValueError:
+        return str(path)

@@ -30,6 +30,7 @@ from . import __version__
 from .batchsim import reset_many, step_many
 from .cache import CacheSettings
 from .context import SceneContext
+from .datasets import portable_episodes_name
 from .episodes import Episode, read_episodes_table
 from .episodes.io import episodes_from_rows, episodes_sha256
 from .episodes.resolve import load_episode_scene
@@ -549,7 +550,7 @@ def evaluate(
                 rows.append(row)
         trajectories_file = write_trajectories(out, trajectories).name if trajectories else None
         results = build_results(
-            episodes_file=request.episodes,
+            episodes_file=portable_episodes_name(request.episodes),
             episodes_sha256=sha,
             episodes_requested=len(episodes),
             meta=meta,

@@ -57,3 +57,8 @@ def test_act_batch_returning_too_few_actions_is_named(tmp_path):
     """)
     with pytest.raises(PolicyError, match="act_batch\\(\\) returned 1 actions for 4"):
         _rows(spec, {}, tmp_path, "short")
+
+
+def test_results_name_a_committed_split_portably(tmp_path):
+    results = _rows("random", {}, tmp_path, "portable")
+    assert results["episodes_file"] == "sos-procedural-v1/test.parquet"
