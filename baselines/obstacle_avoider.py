@@ -1,64 +1,213 @@
-"""Obstacle avoider, inspired by habitat's Goal Follower: turn toward the target, go forward when
-the centre of the depth image is clear, turn away (to the more open side) otherwise.
-Uses only the public observation (depth, target angle, step)."""
+"""Obstacle avoider: a goal follower that never drives into what it has seen.
+
+It uses only the public observation (depth, target vector, its own past actions) and the
+public robot/camera constants (``sos_bench.spec.DEFAULT_SPEC``); no map, no privileged info.
+The algorithm and the reasons for its parameters are in docs/obstacle-avoider.md. In short:
+
+1. Odometry. The target is fixed in the world, so its body-frame vector gives the robot's
+   pose in the frame of its start pose exactly (rotations are its own turns, read from
+   ``prev_actions``; the translation, slides and collision stops included, follows from the
+   target vector). No collision signal is needed.
+2. Memory. Every depth pixel is back-projected; points in the height band that blocks the
+   robot become occupied cells of a small occupancy map (0.05 m cells, 24 m a side, anchored
+   at the start pose), points on the floor mark cells as seen. The map is never forgotten, so
+   an obstacle that drops below the camera's view (the lowest ray meets the floor 1.25 m
+   ahead) is still avoided.
+3. Heading. A fast-marching distance field to the target over that map (occupied cells grown
+   by the robot radius and a margin are walls; unseen cells are free but slower than seen
+   floor) gives the direction to go; the robot turns toward it.
+4. Safety. A forward step is shortened so that every point of its swept segment stays more
+   than ``clearance`` (robot radius + margin) from every occupied cell; a step that cannot go
+   at least ``min_step`` becomes a turn. A step that the odometry shows was cut short marks
+   the cell in front as occupied (an obstacle it could not see).
+"""
+
+from __future__ import annotations
 
 import math
 
 import numpy as np
+import skfmm
+from scipy import ndimage
 
-S_MAX = 0.35
-PHI_MAX = math.pi / 4
+from sos_bench.spec import DEFAULT_SPEC
 
-
-CAMERA_HEIGHT = 1.25  # m, docs/spec.md
-HFOV = math.pi / 2
-
-
-def floor_depth(h: int, w: int) -> np.ndarray:
-    """float [h]: the z-depth at which each image row meets an empty floor (inf above the horizon)."""
-    focal = (w / 2) / math.tan(HFOV / 2)
-    y = (h / 2 - np.arange(h) - 0.5) / focal
-    with np.errstate(divide="ignore"):
-        return np.where(y < 0, CAMERA_HEIGHT / -y, np.inf)
+S_MAX = 0.35  # m, forward step at u2 = 1 (docs/spec.md section 10)
+PHI_MAX = math.pi / 4  # rad, turn at |u3| = 1
 
 
 class ObstacleAvoider:
     name = "Obstacle Avoider"
-    depth_resolution = (64, 64)
+    depth_resolution = (128, 128)
 
-    def __init__(self, clearance: float = 0.45, aim_tolerance_deg: float = 10.0,
-                 escape_steps: int = 3):
-        self.clearance = float(clearance)
+    def __init__(self, margin: float = 0.12, plan_margin: float = 0.2, cell: float = 0.05,
+                 map_size: float = 24.0, unseen_speed: float = 0.5, min_step: float = 0.05,
+                 aim_tolerance_deg: float = 5.0):
+        spec = DEFAULT_SPEC
+        self.clearance = spec.agent_radius + float(margin)
+        """Closest approach (m) of the robot's centre to a mapped obstacle cell."""
+        self.plan_clearance = spec.agent_radius + float(plan_margin)
+        """Occupied cells grown by this (m) are walls for the distance field."""
+        self.cell = float(cell)
+        self.size = int(round(float(map_size) / self.cell))
+        self.unseen_speed = float(unseen_speed)
+        self.min_step = float(min_step)
         self.aim_tolerance = math.radians(aim_tolerance_deg)
-        self.escape_steps = int(escape_steps)
+        self.camera_height = spec.camera_height
+        self.max_depth = spec.max_depth
+        self.sensor_range = spec.sensor_range
+        self.obstacle_band = (spec.max_climb / 2, spec.agent_height + 0.05)
+        self.floor_band = 0.05
+        h, w = self.depth_resolution
+        focal = (w / 2) / spec.tan_half_hfov
+        self.ray_right = (np.arange(w) + 0.5 - w / 2) / focal  # X per unit z-depth
+        self.ray_up = (h / 2 - np.arange(h) - 0.5) / focal  # Y per unit z-depth
 
+    # -- episode state ----------------------------------------------------------------------
     def reset(self, *, seed: int) -> None:
-        self._escaping = 0
-        self._last_depth = None
+        self.occupied = np.zeros((self.size, self.size), dtype=bool)
+        self.seen = np.zeros((self.size, self.size), dtype=bool)
+        self.yaw = 0.0
+        self.target = None  # the target in the start frame
+        self.pose = np.zeros(2)
+        self.commanded = None  # (position before, commanded translation vector)
+
+    def to_cell(self, xy: np.ndarray) -> np.ndarray:
+        return np.floor(np.asarray(xy) / self.cell).astype(np.int64) + self.size // 2
+
+    def cell_centre(self, ij: np.ndarray) -> np.ndarray:
+        return (np.asarray(ij, dtype=np.float64) - self.size // 2 + 0.5) * self.cell
+
+    def mark(self, grid: np.ndarray, xy: np.ndarray) -> None:
+        ij = self.to_cell(xy)
+        inside = np.all((ij >= 0) & (ij < self.size), axis=1)
+        grid[ij[inside, 1], ij[inside, 0]] = True
+
+    # -- perception -------------------------------------------------------------------------
+    def update_pose(self, obs) -> None:
+        prev = obs["prev_actions"][0]
+        if obs["step"] > 0 and prev[0] > 0.5:
+            self.yaw = math.remainder(self.yaw + prev[2] * PHI_MAX, math.tau)
+        vec = np.asarray(obs["target_vector"], dtype=np.float64)
+        c, s = math.cos(self.yaw), math.sin(self.yaw)
+        if self.target is None:
+            self.target = vec.copy()
+        self.pose = self.target - np.array([c * vec[0] - s * vec[1], s * vec[0] + c * vec[1]])
+        if self.commanded is not None:
+            before, translation = self.commanded
+            moved = float(np.dot(self.pose - before, translation)) / max(
+                np.linalg.norm(translation), 1e-9)
+            if moved < np.linalg.norm(translation) - 1e-3:
+                # cut short by something it could not see: mark it just ahead
+                heading = translation / np.linalg.norm(translation)
+                side = np.array([-heading[1], heading[0]])
+                ahead = self.pose + heading * (DEFAULT_SPEC.agent_radius + self.cell)
+                self.mark(self.occupied, ahead + np.outer(np.linspace(-0.1, 0.1, 5), side))
+            self.commanded = None
+
+    def update_map(self, depth: np.ndarray) -> None:
+        d = np.asarray(depth, dtype=np.float64)
+        hit = (d < self.max_depth - 1e-3) & (d > 0)
+        forward = d
+        left = -self.ray_right[None, :] * d
+        height = self.camera_height + self.ray_up[:, None] * d
+        c, s = math.cos(self.yaw), math.sin(self.yaw)
+        x = self.pose[0] + c * forward - s * left
+        y = self.pose[1] + s * forward + c * left
+        near = hit & (np.hypot(forward, left) < self.sensor_range + 1.0)
+        low, high = self.obstacle_band
+        obstacle = near & (height > low) & (height < high)
+        floor = near & (height < self.floor_band)
+        self.mark(self.occupied, np.column_stack([x[obstacle], y[obstacle]]))
+        self.mark(self.seen, np.column_stack([x[floor], y[floor]]))
+
+    # -- decision ---------------------------------------------------------------------------
+    def free_run(self, heading: float) -> float:
+        """How far (m, up to S_MAX) the robot can go along ``heading`` keeping ``clearance``
+        from every occupied cell (or, where it starts closer, not getting any closer)."""
+        reach = S_MAX + self.clearance + 2 * self.cell
+        lo = self.to_cell(self.pose - reach)
+        hi = self.to_cell(self.pose + reach) + 1
+        lo, hi = np.clip(lo, 0, self.size), np.clip(hi, 0, self.size)
+        rows, cols = np.nonzero(self.occupied[lo[1]:hi[1], lo[0]:hi[0]])
+        if len(rows) == 0:
+            return S_MAX
+        centres = self.cell_centre(np.column_stack([cols + lo[0], rows + lo[1]]))
+        ts = np.linspace(0.0, S_MAX, 15)
+        points = self.pose + np.outer(ts, [math.cos(heading), math.sin(heading)])
+        dist = np.sqrt(((points[:, None, :] - centres[None, :, :]) ** 2).sum(-1)).min(1)
+        ok = dist > self.clearance
+        if dist[0] <= self.clearance:  # it starts too close: it may only move away
+            ok |= dist >= dist[0] - 1e-9
+        bad = np.nonzero(~ok)[0]
+        if len(bad) == 0:
+            return S_MAX
+        return float(ts[bad[0] - 1]) if bad[0] > 0 else 0.0
+
+    def distance_field(self) -> np.ndarray | None:
+        """Travel time to the target over the map (masked where blocked), or None."""
+        step = 2  # plan on 0.1 m cells
+        cell = self.cell * step
+        occ = self.occupied.reshape(self.size // step, step, self.size // step, step).any((1, 3))
+        seen = self.seen.reshape(self.size // step, step, self.size // step, step).any((1, 3))
+        to_obstacle = ndimage.distance_transform_edt(~occ) * cell
+        n = occ.shape[0]
+        centres = (np.arange(n) - n // 2 + 0.5) * cell
+        gx, gy = np.meshgrid(centres, centres)
+        to_target = np.hypot(gx - self.target[0], gy - self.target[1])
+        to_robot = np.hypot(gx - self.pose[0], gy - self.pose[1])
+        for clearance in (self.plan_clearance, self.clearance, DEFAULT_SPEC.agent_radius):
+            blocked = (to_obstacle <= clearance) & (to_target > 0.3) & (to_robot > cell)
+            speed = np.where(seen, 1.0, self.unseen_speed)
+            # prefer keeping away from obstacles
+            speed = speed * np.clip(to_obstacle / (clearance + 0.3), 0.2, 1.0)
+            phi = np.ma.MaskedArray(to_target - 0.15, mask=blocked)
+            try:
+                field = skfmm.travel_time(phi, speed, dx=cell)
+            except ValueError:
+                continue
+            ij = self.to_cell(self.pose) // step
+            if not np.ma.is_masked(field[ij[1], ij[0]]):
+                return field, cell, step
+        return None
 
     def act(self, obs) -> np.ndarray:
-        depth = np.asarray(obs["depth"])
-        h, w = depth.shape
-        # pixels from camera height down that are nearer than the empty floor would be: obstacles
-        band = depth[int(0.4 * h):]
-        obstacle = band < 0.95 * floor_depth(h, w)[int(0.4 * h):, None]
-        middle = np.where(obstacle, band, np.inf)[:, w // 4: 3 * w // 4]
-        ahead = float(middle.min())
-        # a forward step that left the image unchanged ran into something out of view
-        last, self._last_depth = self._last_depth, depth.copy()
-        moved_forward = obs["prev_actions"][0, 0] <= 0.5 and obs["prev_actions"][0, 1] > 0
-        stuck = moved_forward and last is not None and np.abs(depth - last).max() < 1e-4
-        clear = ahead > self.clearance and not stuck
-        angle = float(obs["target_angle"])
-        if self._escaping and clear:
-            self._escaping -= 1
-            return np.array([0.0, min(1.0, (ahead - self.clearance) / S_MAX), 0.0])
-        if abs(angle) > self.aim_tolerance and not self._escaping:
-            return np.array([1.0, 0.0, float(np.clip(angle / PHI_MAX, -1, 1))])
-        if clear:
-            self._escaping = 0
-            return np.array([0.0, min(1.0, (ahead - self.clearance) / S_MAX), 0.0])
-        open_depth = np.where(obstacle, band, 10.0)
-        left, right = open_depth[:, : w // 2].mean(), open_depth[:, w // 2:].mean()
-        self._escaping = self.escape_steps
-        return np.array([1.0, 0.0, 1.0 if left >= right else -1.0])
+        self.update_pose(obs)
+        self.update_map(obs["depth"])
+        planned = self.distance_field()
+        angle_to_target = math.atan2(self.target[1] - self.pose[1], self.target[0] - self.pose[0])
+        if planned is None:
+            desired = angle_to_target
+        else:
+            desired = self.downhill(*planned)
+        error = math.remainder(desired - self.yaw, math.tau)
+        if abs(error) > self.aim_tolerance:
+            return np.array([1.0, 0.0, float(np.clip(error / PHI_MAX, -1.0, 1.0))])
+        run = self.free_run(self.yaw)
+        if run < self.min_step:
+            return np.array([1.0, 0.0, 1.0 if error >= 0 else -1.0])
+        heading = np.array([math.cos(self.yaw), math.sin(self.yaw)])
+        self.commanded = (self.pose.copy(), heading * run)
+        return np.array([0.0, run / S_MAX, 0.0])
+
+    def downhill(self, field, cell: float, step: int) -> float:
+        """The heading whose point one step ahead has the least travel time left."""
+        angles = self.yaw + np.linspace(-math.pi, math.pi, 72, endpoint=False)
+        best, best_value = None, math.inf
+        n = field.shape[0]
+        filled = field.filled(np.inf)
+        for radius in (S_MAX, 2 * S_MAX):
+            points = self.pose + radius * np.column_stack([np.cos(angles), np.sin(angles)])
+            ij = np.floor(points / cell).astype(int) + n // 2
+            inside = np.all((ij >= 0) & (ij < n), axis=1)
+            values = np.full(len(angles), np.inf)
+            values[inside] = filled[ij[inside, 1], ij[inside, 0]]
+            # a small preference for the current heading avoids dithering
+            values = values + 0.02 * np.abs(np.remainder(angles - self.yaw + math.pi, math.tau)
+                                            - math.pi)
+            k = int(np.argmin(values))
+            if values[k] < best_value:
+                best, best_value = float(angles[k]), float(values[k])
+            if np.isfinite(best_value):
+                break
+        return best if best is not None else self.yaw
