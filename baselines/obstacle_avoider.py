@@ -42,7 +42,7 @@ class ObstacleAvoider:
 
     def __init__(self, margin: float = 0.12, plan_margin: float = 0.2, cell: float = 0.05,
                  map_size: float = 24.0, unseen_speed: float = 0.5, min_step: float = 0.05,
-                 aim_tolerance_deg: float = 5.0):
+                 aim_tolerance_deg: float = 5.0, scan_turns: int = 6, look_limit: int = 2):
         spec = DEFAULT_SPEC
         self.clearance = spec.agent_radius + float(margin)
         """Closest approach (m) of the robot's centre to a mapped obstacle cell."""
@@ -53,13 +53,16 @@ class ObstacleAvoider:
         self.unseen_speed = float(unseen_speed)
         self.min_step = float(min_step)
         self.aim_tolerance = math.radians(aim_tolerance_deg)
+        self.scan_turns = int(scan_turns)
+        self.look_limit = int(look_limit)
+        self.tan_half_hfov = spec.tan_half_hfov
+        self.focal = focal = (self.depth_resolution[1] / 2) / spec.tan_half_hfov
         self.camera_height = spec.camera_height
         self.max_depth = spec.max_depth
         self.sensor_range = spec.sensor_range
         self.obstacle_band = (spec.max_climb / 2, spec.agent_height + 0.05)
         self.floor_band = 0.05
         h, w = self.depth_resolution
-        focal = (w / 2) / spec.tan_half_hfov
         self.ray_right = (np.arange(w) + 0.5 - w / 2) / focal  # X per unit z-depth
         self.ray_up = (h / 2 - np.arange(h) - 0.5) / focal  # Y per unit z-depth
 
@@ -67,6 +70,9 @@ class ObstacleAvoider:
     def reset(self, *, seed: int) -> None:
         self.occupied = np.zeros((self.size, self.size), dtype=bool)
         self.seen = np.zeros((self.size, self.size), dtype=bool)
+        self.viewed = np.zeros((self.size, self.size), dtype=bool)
+        self.scan_direction = 0.0
+        self.looks = 0  # turns made to look at the sides of a step, since the last move
         self.yaw = 0.0
         self.target = None  # the target in the start frame
         self.pose = np.zeros(2)
@@ -120,29 +126,81 @@ class ObstacleAvoider:
         floor = near & (height < self.floor_band)
         self.mark(self.occupied, np.column_stack([x[obstacle], y[obstacle]]))
         self.mark(self.seen, np.column_stack([x[floor], y[floor]]))
+        self.update_viewed(d)
+
+    def update_viewed(self, depth: np.ndarray) -> None:
+        """Mark the cells near the robot that lie in the view, in front of what the rows at
+        the horizon see (nothing at least as tall as the camera stands there)."""
+        h, w = depth.shape
+        horizon = depth[h // 2 - 1: h // 2 + 1].min(0)
+        reach = S_MAX + self.clearance + 4 * self.cell
+        lo = np.clip(self.to_cell(self.pose - reach), 0, self.size)
+        hi = np.clip(self.to_cell(self.pose + reach) + 1, 0, self.size)
+        cols, rows = np.meshgrid(np.arange(lo[0], hi[0]), np.arange(lo[1], hi[1]))
+        centres = self.cell_centre(np.column_stack([cols.ravel(), rows.ravel()])) - self.pose
+        c, s = math.cos(self.yaw), math.sin(self.yaw)
+        forward = c * centres[:, 0] + s * centres[:, 1]
+        left = -s * centres[:, 0] + c * centres[:, 1]
+        ahead = forward > 1e-6
+        column = np.full(len(forward), -1)
+        column[ahead] = np.floor(-left[ahead] / forward[ahead] * self.focal + w / 2).astype(int)
+        inside = ahead & (column >= 0) & (column < w)
+        inside[inside] &= forward[inside] < horizon[column[inside]]
+        self.viewed[rows.ravel()[inside], cols.ravel()[inside]] = True
 
     # -- decision ---------------------------------------------------------------------------
-    def free_run(self, heading: float) -> float:
+    def free_run(self, heading: float, need_viewed: bool = False) -> float:
         """How far (m, up to S_MAX) the robot can go along ``heading`` keeping ``clearance``
-        from every occupied cell (or, where it starts closer, not getting any closer)."""
+        from every occupied cell (or, where it starts closer, not getting any closer); with
+        ``need_viewed``, also only as far as every cell ahead within the robot radius plus a
+        cell of its path has been in view."""
         reach = S_MAX + self.clearance + 2 * self.cell
-        lo = self.to_cell(self.pose - reach)
-        hi = self.to_cell(self.pose + reach) + 1
-        lo, hi = np.clip(lo, 0, self.size), np.clip(hi, 0, self.size)
-        rows, cols = np.nonzero(self.occupied[lo[1]:hi[1], lo[0]:hi[0]])
-        if len(rows) == 0:
-            return S_MAX
-        centres = self.cell_centre(np.column_stack([cols + lo[0], rows + lo[1]]))
+        lo = np.clip(self.to_cell(self.pose - reach), 0, self.size)
+        hi = np.clip(self.to_cell(self.pose + reach) + 1, 0, self.size)
         ts = np.linspace(0.0, S_MAX, 15)
-        points = self.pose + np.outer(ts, [math.cos(heading), math.sin(heading)])
-        dist = np.sqrt(((points[:, None, :] - centres[None, :, :]) ** 2).sum(-1)).min(1)
-        ok = dist > self.clearance
-        if dist[0] <= self.clearance:  # it starts too close: it may only move away
-            ok |= dist >= dist[0] - 1e-9
+        direction = np.array([math.cos(heading), math.sin(heading)])
+        points = self.pose + np.outer(ts, direction)
+        ok = np.ones(len(ts), dtype=bool)
+        rows, cols = np.nonzero(self.occupied[lo[1]:hi[1], lo[0]:hi[0]])
+        if len(rows):
+            centres = self.cell_centre(np.column_stack([cols + lo[0], rows + lo[1]]))
+            dist = np.sqrt(((points[:, None, :] - centres[None, :, :]) ** 2).sum(-1))
+            # within the clearance of a cell it may only move away from that cell (it can
+            # start there, or have been put there by a slide)
+            too_close = (dist <= self.clearance) & (dist < dist[0] - 1e-9)
+            ok = ~too_close.any(1)
+            if dist[0].min() <= self.clearance:
+                # and, so close that the grid's cells matter, within 30 deg of straight away
+                # from the nearest cells (a corner: from both walls)
+                nearest = dist[0] <= dist[0].min() + self.cell
+                away = ((self.pose - centres[nearest]) / dist[0, nearest, None]).sum(0)
+                away /= max(float(np.linalg.norm(away)), 1e-9)
+                if float(away @ direction) < math.cos(math.radians(30)):
+                    ok[1:] = False
+        if need_viewed:
+            rows, cols = np.nonzero(~self.viewed[lo[1]:hi[1], lo[0]:hi[0]])
+            centres = self.cell_centre(np.column_stack([cols + lo[0], rows + lo[1]]))
+            centres = centres[(centres - self.pose) @ direction > 0]
+            if len(centres):
+                dist = np.sqrt(((points[:, None, :] - centres[None, :, :]) ** 2).sum(-1))
+                ok[1:] &= dist[1:].min(1) > DEFAULT_SPEC.agent_radius + self.cell
         bad = np.nonzero(~ok)[0]
         if len(bad) == 0:
             return S_MAX
         return float(ts[bad[0] - 1]) if bad[0] > 0 else 0.0
+
+    def unviewed_side(self, heading: float) -> float:
+        """+1 when the cells not yet in view next to a step along ``heading`` lie more to its
+        left, else -1."""
+        reach = S_MAX + self.clearance
+        lo = np.clip(self.to_cell(self.pose - reach), 0, self.size)
+        hi = np.clip(self.to_cell(self.pose + reach) + 1, 0, self.size)
+        rows, cols = np.nonzero(~self.viewed[lo[1]:hi[1], lo[0]:hi[0]])
+        rel = self.cell_centre(np.column_stack([cols + lo[0], rows + lo[1]])) - self.pose
+        forward = rel @ np.array([math.cos(heading), math.sin(heading)])
+        left = rel @ np.array([-math.sin(heading), math.cos(heading)])
+        near = (forward > 0) & (np.abs(left) < S_MAX)
+        return 1.0 if left[near].sum() >= 0 else -1.0
 
     def distance_field(self) -> np.ndarray | None:
         """Travel time to the target over the map (masked where blocked), or None."""
@@ -156,8 +214,13 @@ class ObstacleAvoider:
         gx, gy = np.meshgrid(centres, centres)
         to_target = np.hypot(gx - self.target[0], gy - self.target[1])
         to_robot = np.hypot(gx - self.pose[0], gy - self.pose[1])
+        ij = self.to_cell(self.pose) // step
+        # where the robot already is closer than a clearance, the cells as far from obstacles
+        # as it is stay open, so that it can move along and away
+        at_robot = to_obstacle[ij[1], ij[0]]
         for clearance in (self.plan_clearance, self.clearance, DEFAULT_SPEC.agent_radius):
-            blocked = (to_obstacle <= clearance) & (to_target > 0.3) & (to_robot > cell)
+            clearance = min(clearance, at_robot - 0.5 * cell)
+            blocked = (to_obstacle <= clearance) & (to_target > 0.3) & (to_robot > 0.5 * cell)
             speed = np.where(seen, 1.0, self.unseen_speed)
             # prefer keeping away from obstacles
             speed = speed * np.clip(to_obstacle / (clearance + 0.3), 0.2, 1.0)
@@ -166,7 +229,6 @@ class ObstacleAvoider:
                 field = skfmm.travel_time(phi, speed, dx=cell)
             except ValueError:
                 continue
-            ij = self.to_cell(self.pose) // step
             if not np.ma.is_masked(field[ij[1], ij[0]]):
                 return field, cell, step
         return None
@@ -174,10 +236,14 @@ class ObstacleAvoider:
     def act(self, obs) -> np.ndarray:
         self.update_pose(obs)
         self.update_map(obs["depth"])
+        if obs["step"] < self.scan_turns:
+            # born in an unknown place: look all around before the first move
+            if obs["step"] == 0:
+                self.scan_direction = 1.0 if obs["target_angle"] >= 0 else -1.0
+            return np.array([1.0, 0.0, self.scan_direction])
         planned = self.distance_field()
-        angle_to_target = math.atan2(self.target[1] - self.pose[1], self.target[0] - self.pose[0])
         if planned is None:
-            desired = angle_to_target
+            desired = math.atan2(self.target[1] - self.pose[1], self.target[0] - self.pose[0])
         else:
             desired = self.downhill(*planned)
         error = math.remainder(desired - self.yaw, math.tau)
@@ -186,28 +252,33 @@ class ObstacleAvoider:
         run = self.free_run(self.yaw)
         if run < self.min_step:
             return np.array([1.0, 0.0, 1.0 if error >= 0 else -1.0])
+        viewed_run = self.free_run(self.yaw, need_viewed=True)
+        if viewed_run < self.min_step and self.looks < self.look_limit:
+            # part of the step's sides was never in view: look there first
+            self.looks += 1
+            return np.array([1.0, 0.0, self.unviewed_side(self.yaw)])
+        if viewed_run >= self.min_step:
+            run = viewed_run
+        self.looks = 0
         heading = np.array([math.cos(self.yaw), math.sin(self.yaw)])
         self.commanded = (self.pose.copy(), heading * run)
         return np.array([0.0, run / S_MAX, 0.0])
 
     def downhill(self, field, cell: float, step: int) -> float:
-        """The heading whose point one step ahead has the least travel time left."""
+        """The heading whose free run ends where the least travel time is left (72 headings;
+        a heading the robot cannot advance along at least ``min_step`` is never chosen)."""
         angles = self.yaw + np.linspace(-math.pi, math.pi, 72, endpoint=False)
-        best, best_value = None, math.inf
+        runs = np.array([self.free_run(a) for a in angles])
         n = field.shape[0]
-        filled = field.filled(np.inf)
-        for radius in (S_MAX, 2 * S_MAX):
-            points = self.pose + radius * np.column_stack([np.cos(angles), np.sin(angles)])
-            ij = np.floor(points / cell).astype(int) + n // 2
-            inside = np.all((ij >= 0) & (ij < n), axis=1)
-            values = np.full(len(angles), np.inf)
-            values[inside] = filled[ij[inside, 1], ij[inside, 0]]
-            # a small preference for the current heading avoids dithering
-            values = values + 0.02 * np.abs(np.remainder(angles - self.yaw + math.pi, math.tau)
-                                            - math.pi)
-            k = int(np.argmin(values))
-            if values[k] < best_value:
-                best, best_value = float(angles[k]), float(values[k])
-            if np.isfinite(best_value):
-                break
-        return best if best is not None else self.yaw
+        points = self.pose + runs[:, None] * np.column_stack([np.cos(angles), np.sin(angles)])
+        ij = np.floor(points / cell).astype(int) + n // 2
+        inside = np.all((ij >= 0) & (ij < n), axis=1) & (runs >= self.min_step)
+        values = np.full(len(angles), np.inf)
+        values[inside] = np.ma.filled(field, np.inf)[ij[inside, 1], ij[inside, 0]]
+        if not np.isfinite(values).any():
+            if runs.max() >= self.min_step:  # no way known: the longest free run
+                return float(angles[runs.argmax()])
+            return self.yaw + PHI_MAX  # boxed in: look around
+        # a small preference for the current heading avoids dithering
+        turn = np.abs(np.remainder(angles - self.yaw + math.pi, math.tau) - math.pi)
+        return float(angles[int(np.argmin(values + 0.02 * turn))])
