@@ -49,7 +49,7 @@ class ObstacleAvoider:
         self.plan_clearance = spec.agent_radius + float(plan_margin)
         """Occupied cells grown by this (m) are walls for the distance field."""
         self.cell = float(cell)
-        self.size = int(round(float(map_size) / self.cell))
+        self.size = 2 * round(float(map_size) / self.cell / 2)  # even: planned on 2 x 2 cells
         self.unseen_speed = float(unseen_speed)
         self.min_step = float(min_step)
         self.aim_tolerance = math.radians(aim_tolerance_deg)
@@ -151,7 +151,7 @@ class ObstacleAvoider:
     # -- decision ---------------------------------------------------------------------------
     def free_run(self, heading: float, need_viewed: bool = False) -> float:
         """How far (m, up to S_MAX) the robot can go along ``heading`` keeping ``clearance``
-        from every occupied cell (or, where it starts closer, not getting any closer); with
+        from every occupied cell (or, where it is already closer, only moving away); with
         ``need_viewed``, also only as far as every cell ahead within the robot radius plus a
         cell of its path has been in view."""
         reach = S_MAX + self.clearance + 2 * self.cell
@@ -202,8 +202,9 @@ class ObstacleAvoider:
         near = (forward > 0) & (np.abs(left) < S_MAX)
         return 1.0 if left[near].sum() >= 0 else -1.0
 
-    def distance_field(self) -> np.ndarray | None:
-        """Travel time to the target over the map (masked where blocked), or None."""
+    def distance_field(self) -> tuple[np.ndarray, float, int] | None:
+        """(travel time to the target over the map on 2 x 2 cells, masked where blocked; that
+        cell's side; 2), or None when no clearance leaves the robot a way out."""
         step = 2  # plan on 0.1 m cells
         cell = self.cell * step
         occ = self.occupied.reshape(self.size // step, step, self.size // step, step).any((1, 3))
