@@ -34,6 +34,7 @@ from sos_bench.spec import DEFAULT_SPEC
 
 S_MAX = 0.35  # m, forward step at u2 = 1 (docs/spec.md section 10)
 PHI_MAX = math.pi / 4  # rad, turn at |u3| = 1
+PLAN_BORDER = 4.0  # m: the distance field covers the robot and the target and this around
 
 
 class ObstacleAvoider:
@@ -154,40 +155,44 @@ class ObstacleAvoider:
         from every occupied cell (or, where it is already closer, only moving away); with
         ``need_viewed``, also only as far as every cell ahead within the robot radius plus a
         cell of its path has been in view."""
+        return float(self.free_runs(np.array([heading]), need_viewed)[0])
+
+    def free_runs(self, headings: np.ndarray, need_viewed: bool = False) -> np.ndarray:
+        """``free_run`` of each of ``headings`` (float [A]), in one pass."""
         reach = S_MAX + self.clearance + 2 * self.cell
         lo = np.clip(self.to_cell(self.pose - reach), 0, self.size)
         hi = np.clip(self.to_cell(self.pose + reach) + 1, 0, self.size)
         ts = np.linspace(0.0, S_MAX, 15)
-        direction = np.array([math.cos(heading), math.sin(heading)])
-        points = self.pose + np.outer(ts, direction)
-        ok = np.ones(len(ts), dtype=bool)
+        directions = np.column_stack([np.cos(headings), np.sin(headings)])  # [A, 2]
+        points = self.pose + ts[None, :, None] * directions[:, None, :]  # [A, T, 2]
+        ok = np.ones(points.shape[:2], dtype=bool)
         rows, cols = np.nonzero(self.occupied[lo[1]:hi[1], lo[0]:hi[0]])
         if len(rows):
             centres = self.cell_centre(np.column_stack([cols + lo[0], rows + lo[1]]))
-            dist = np.sqrt(((points[:, None, :] - centres[None, :, :]) ** 2).sum(-1))
+            dist = np.sqrt(((points[:, :, None, :] - centres) ** 2).sum(-1))  # [A, T, N]
+            start = dist[0, 0]
             # within the clearance of a cell it may only move away from that cell (it can
             # start there, or have been put there by a slide)
-            too_close = (dist <= self.clearance) & (dist < dist[0] - 1e-9)
-            ok = ~too_close.any(1)
-            if dist[0].min() <= self.clearance:
+            ok = ~((dist <= self.clearance) & (dist < start - 1e-9)).any(2)
+            if start.min() <= self.clearance:
                 # and, so close that the grid's cells matter, within 30 deg of straight away
                 # from the nearest cells (a corner: from both walls)
-                nearest = dist[0] <= dist[0].min() + self.cell
-                away = ((self.pose - centres[nearest]) / dist[0, nearest, None]).sum(0)
+                nearest = start <= start.min() + self.cell
+                away = ((self.pose - centres[nearest]) / start[nearest, None]).sum(0)
                 away /= max(float(np.linalg.norm(away)), 1e-9)
-                if float(away @ direction) < math.cos(math.radians(30)):
-                    ok[1:] = False
+                ok[:, 1:] &= (directions @ away >= math.cos(math.radians(30)))[:, None]
         if need_viewed:
             rows, cols = np.nonzero(~self.viewed[lo[1]:hi[1], lo[0]:hi[0]])
             centres = self.cell_centre(np.column_stack([cols + lo[0], rows + lo[1]]))
-            centres = centres[(centres - self.pose) @ direction > 0]
             if len(centres):
-                dist = np.sqrt(((points[:, None, :] - centres[None, :, :]) ** 2).sum(-1))
-                ok[1:] &= dist[1:].min(1) > DEFAULT_SPEC.agent_radius + self.cell
-        bad = np.nonzero(~ok)[0]
-        if len(bad) == 0:
-            return S_MAX
-        return float(ts[bad[0] - 1]) if bad[0] > 0 else 0.0
+                ahead = directions @ (centres - self.pose).T > 0  # [A, M]
+                dist = np.sqrt(((points[:, 1:, None, :] - centres) ** 2).sum(-1))
+                dist = np.where(ahead[:, None, :], dist, np.inf)
+                ok[:, 1:] &= dist.min(2) > DEFAULT_SPEC.agent_radius + self.cell
+        bad = ~ok
+        first = bad.argmax(1)
+        runs = np.where(first > 0, ts[np.maximum(first - 1, 0)], 0.0)
+        return np.where(bad.any(1), runs, S_MAX)
 
     def unviewed_side(self, heading: float) -> float:
         """+1 when the cells not yet in view next to a step along ``heading`` lie more to its
@@ -207,15 +212,21 @@ class ObstacleAvoider:
         cell's side; 2), or None when no clearance leaves the robot a way out."""
         step = 2  # plan on 0.1 m cells
         cell = self.cell * step
-        occ = self.occupied.reshape(self.size // step, step, self.size // step, step).any((1, 3))
-        seen = self.seen.reshape(self.size // step, step, self.size // step, step).any((1, 3))
+        n = self.size // step
+        occ = self.occupied.reshape(n, step, n, step).any((1, 3))
+        seen = self.seen.reshape(n, step, n, step).any((1, 3))
+        # only a window around the robot and the target (4 m beyond both), for speed
+        lo = np.floor((np.minimum(self.pose, self.target) - PLAN_BORDER) / cell).astype(int)
+        hi = np.floor((np.maximum(self.pose, self.target) + PLAN_BORDER) / cell).astype(int)
+        lo, hi = np.clip(lo + n // 2, 0, n), np.clip(hi + n // 2 + 1, 0, n)
+        window = (slice(lo[1], hi[1]), slice(lo[0], hi[0]))
+        occ, seen = occ[window], seen[window]
         to_obstacle = ndimage.distance_transform_edt(~occ) * cell
-        n = occ.shape[0]
-        centres = (np.arange(n) - n // 2 + 0.5) * cell
-        gx, gy = np.meshgrid(centres, centres)
+        gx, gy = np.meshgrid((np.arange(lo[0], hi[0]) - n // 2 + 0.5) * cell,
+                             (np.arange(lo[1], hi[1]) - n // 2 + 0.5) * cell)
         to_target = np.hypot(gx - self.target[0], gy - self.target[1])
         to_robot = np.hypot(gx - self.pose[0], gy - self.pose[1])
-        ij = self.to_cell(self.pose) // step
+        ij = self.to_cell(self.pose) // step - lo
         # where the robot already is closer than a clearance, the cells as far from obstacles
         # as it is stay open, so that it can move along and away
         at_robot = to_obstacle[ij[1], ij[0]]
@@ -231,7 +242,9 @@ class ObstacleAvoider:
             except ValueError:
                 continue
             if not np.ma.is_masked(field[ij[1], ij[0]]):
-                return field, cell, step
+                full = np.full((n, n), np.inf)
+                full[window] = np.ma.filled(field, np.inf)
+                return full, cell, step
         return None
 
     def act(self, obs) -> np.ndarray:
@@ -269,7 +282,7 @@ class ObstacleAvoider:
         """The heading whose free run ends where the least travel time is left (72 headings;
         a heading the robot cannot advance along at least ``min_step`` is never chosen)."""
         angles = self.yaw + np.linspace(-math.pi, math.pi, 72, endpoint=False)
-        runs = np.array([self.free_run(a) for a in angles])
+        runs = self.free_runs(angles)
         n = field.shape[0]
         points = self.pose + runs[:, None] * np.column_stack([np.cos(angles), np.sin(angles)])
         ij = np.floor(points / cell).astype(int) + n // 2
