@@ -41,9 +41,18 @@ class ObstacleAvoider:
     name = "Obstacle Avoider"
     depth_resolution = (128, 128)
 
-    def __init__(self, margin: float = 0.12, plan_margin: float = 0.2, cell: float = 0.05,
-                 map_size: float = 24.0, unseen_speed: float = 0.5, min_step: float = 0.05,
-                 aim_tolerance_deg: float = 5.0, scan_turns: int = 6, look_limit: int = 2):
+    def __init__(
+        self,
+        margin: float = 0.12,
+        plan_margin: float = 0.2,
+        cell: float = 0.05,
+        map_size: float = 24.0,
+        unseen_speed: float = 0.5,
+        min_step: float = 0.05,
+        aim_tolerance_deg: float = 5.0,
+        scan_turns: int = 6,
+        look_limit: int = 2,
+    ):
         spec = DEFAULT_SPEC
         self.clearance = spec.agent_radius + float(margin)
         """Closest approach (m) of the robot's centre to a mapped obstacle cell."""
@@ -75,9 +84,10 @@ class ObstacleAvoider:
         self.scan_direction = 0.0
         self.looks = 0  # turns made to look at the sides of a step, since the last move
         self.yaw = 0.0
-        self.target = None  # the target in the start frame
+        self.target: np.ndarray | None = None  # the target in the start frame
         self.pose = np.zeros(2)
-        self.commanded = None  # (position before, commanded translation vector)
+        # (position before, commanded translation vector)
+        self.commanded: tuple[np.ndarray, np.ndarray] | None = None
 
     def to_cell(self, xy: np.ndarray) -> np.ndarray:
         return np.floor(np.asarray(xy) / self.cell).astype(np.int64) + self.size // 2
@@ -89,6 +99,12 @@ class ObstacleAvoider:
         ij = self.to_cell(xy)
         inside = np.all((ij >= 0) & (ij < self.size), axis=1)
         grid[ij[inside, 1], ij[inside, 0]] = True
+
+    def target_xy(self) -> np.ndarray:
+        """The target in the start frame (known from the first observation on)."""
+        if self.target is None:
+            raise RuntimeError("act() before the episode's first observation")
+        return self.target
 
     # -- perception -------------------------------------------------------------------------
     def update_pose(self, obs) -> None:
@@ -103,7 +119,8 @@ class ObstacleAvoider:
         if self.commanded is not None:
             before, translation = self.commanded
             moved = float(np.dot(self.pose - before, translation)) / max(
-                np.linalg.norm(translation), 1e-9)
+                float(np.linalg.norm(translation)), 1e-9
+            )
             if moved < np.linalg.norm(translation) - 1e-3:
                 # cut short by something it could not see: mark it just ahead
                 heading = translation / np.linalg.norm(translation)
@@ -133,7 +150,7 @@ class ObstacleAvoider:
         """Mark the cells near the robot that lie in the view, in front of what the rows at
         the horizon see (nothing at least as tall as the camera stands there)."""
         h, w = depth.shape
-        horizon = depth[h // 2 - 1: h // 2 + 1].min(0)
+        horizon = depth[h // 2 - 1 : h // 2 + 1].min(0)
         reach = S_MAX + self.clearance + 4 * self.cell
         lo = np.clip(self.to_cell(self.pose - reach), 0, self.size)
         hi = np.clip(self.to_cell(self.pose + reach) + 1, 0, self.size)
@@ -166,7 +183,7 @@ class ObstacleAvoider:
         directions = np.column_stack([np.cos(headings), np.sin(headings)])  # [A, 2]
         points = self.pose + ts[None, :, None] * directions[:, None, :]  # [A, T, 2]
         ok = np.ones(points.shape[:2], dtype=bool)
-        rows, cols = np.nonzero(self.occupied[lo[1]:hi[1], lo[0]:hi[0]])
+        rows, cols = np.nonzero(self.occupied[lo[1] : hi[1], lo[0] : hi[0]])
         if len(rows):
             centres = self.cell_centre(np.column_stack([cols + lo[0], rows + lo[1]]))
             dist = np.sqrt(((points[:, :, None, :] - centres) ** 2).sum(-1))  # [A, T, N]
@@ -182,7 +199,7 @@ class ObstacleAvoider:
                 away /= max(float(np.linalg.norm(away)), 1e-9)
                 ok[:, 1:] &= (directions @ away >= math.cos(math.radians(30)))[:, None]
         if need_viewed:
-            rows, cols = np.nonzero(~self.viewed[lo[1]:hi[1], lo[0]:hi[0]])
+            rows, cols = np.nonzero(~self.viewed[lo[1] : hi[1], lo[0] : hi[0]])
             centres = self.cell_centre(np.column_stack([cols + lo[0], rows + lo[1]]))
             if len(centres):
                 ahead = directions @ (centres - self.pose).T > 0  # [A, M]
@@ -200,7 +217,7 @@ class ObstacleAvoider:
         reach = S_MAX + self.clearance
         lo = np.clip(self.to_cell(self.pose - reach), 0, self.size)
         hi = np.clip(self.to_cell(self.pose + reach) + 1, 0, self.size)
-        rows, cols = np.nonzero(~self.viewed[lo[1]:hi[1], lo[0]:hi[0]])
+        rows, cols = np.nonzero(~self.viewed[lo[1] : hi[1], lo[0] : hi[0]])
         rel = self.cell_centre(np.column_stack([cols + lo[0], rows + lo[1]])) - self.pose
         forward = rel @ np.array([math.cos(heading), math.sin(heading)])
         left = rel @ np.array([-math.sin(heading), math.cos(heading)])
@@ -213,18 +230,21 @@ class ObstacleAvoider:
         step = 2  # plan on 0.1 m cells
         cell = self.cell * step
         n = self.size // step
-        occ = self.occupied.reshape(n, step, n, step).any((1, 3))
-        seen = self.seen.reshape(n, step, n, step).any((1, 3))
+        occ = np.asarray(self.occupied.reshape(n, step, n, step).any((1, 3)))
+        seen = np.asarray(self.seen.reshape(n, step, n, step).any((1, 3)))
+        target = self.target_xy()
         # only a window around the robot and the target (4 m beyond both), for speed
-        lo = np.floor((np.minimum(self.pose, self.target) - PLAN_BORDER) / cell).astype(int)
-        hi = np.floor((np.maximum(self.pose, self.target) + PLAN_BORDER) / cell).astype(int)
+        lo = np.floor((np.minimum(self.pose, target) - PLAN_BORDER) / cell).astype(int)
+        hi = np.floor((np.maximum(self.pose, target) + PLAN_BORDER) / cell).astype(int)
         lo, hi = np.clip(lo + n // 2, 0, n), np.clip(hi + n // 2 + 1, 0, n)
         window = (slice(lo[1], hi[1]), slice(lo[0], hi[0]))
         occ, seen = occ[window], seen[window]
         to_obstacle = ndimage.distance_transform_edt(~occ) * cell
-        gx, gy = np.meshgrid((np.arange(lo[0], hi[0]) - n // 2 + 0.5) * cell,
-                             (np.arange(lo[1], hi[1]) - n // 2 + 0.5) * cell)
-        to_target = np.hypot(gx - self.target[0], gy - self.target[1])
+        gx, gy = np.meshgrid(
+            (np.arange(lo[0], hi[0]) - n // 2 + 0.5) * cell,
+            (np.arange(lo[1], hi[1]) - n // 2 + 0.5) * cell,
+        )
+        to_target = np.hypot(gx - target[0], gy - target[1])
         to_robot = np.hypot(gx - self.pose[0], gy - self.pose[1])
         ij = self.to_cell(self.pose) // step - lo
         # where the robot already is closer than a clearance, the cells as far from obstacles
@@ -257,7 +277,8 @@ class ObstacleAvoider:
             return np.array([1.0, 0.0, self.scan_direction])
         planned = self.distance_field()
         if planned is None:
-            desired = math.atan2(self.target[1] - self.pose[1], self.target[0] - self.pose[0])
+            target = self.target_xy()
+            desired = math.atan2(target[1] - self.pose[1], target[0] - self.pose[0])
         else:
             desired = self.downhill(*planned)
         error = math.remainder(desired - self.yaw, math.tau)
