@@ -42,6 +42,7 @@ import importlib.util
 import inspect
 import json
 import sys
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
@@ -105,7 +106,7 @@ class LoadedPolicy:
         return {"id": self.id, "args": self.args, "name": self.name, "sha256": self.sha256}
 
 
-def policy_digest(policy) -> str | None:
+def policy_digest(policy: object) -> str | None:
     """sha256 over the source file of the policy's class and its ``weights_path`` file, if any."""
     import hashlib
 
@@ -124,7 +125,7 @@ def policy_digest(policy) -> str | None:
     return digest.hexdigest()
 
 
-def parse_policy_args(pairs) -> dict:
+def parse_policy_args(pairs: Iterable[str] | None) -> dict[str, Any]:
     """['k=v', ...] -> {k: json-or-str}; raises PolicyError on an item without '='."""
     out = {}
     for item in pairs or ():
@@ -138,7 +139,7 @@ def parse_policy_args(pairs) -> dict:
     return out
 
 
-def resolve_class(spec: str):
+def resolve_class(spec: str) -> type:
     """The class named by `module:Class`, `file.py:Class` or an alias."""
     target = ALIASES.get(spec, spec)
     if ":" not in target:

@@ -7,19 +7,25 @@ from __future__ import annotations
 import functools
 import os
 import sys
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any, ParamSpec, TypeVar
 
 import click
 
 from ..datasets import load_recipe
 from ..errors import DatasetError, SosBenchError
 
+F = TypeVar("F", bound=Callable[..., Any])
+P = ParamSpec("P")
+R = TypeVar("R")
 
-def friendly_errors(fn):
+
+def friendly_errors(fn: Callable[P, R]) -> Callable[P, R]:
     """Print a SosBenchError as one line on stderr and exit 2, without a traceback."""
 
     @functools.wraps(fn)
-    def wrapper(*args, **kwargs):
+    def wrapper(*args: P.args, **kwargs: P.kwargs) -> R:
         try:
             return fn(*args, **kwargs)
         except SosBenchError as err:
@@ -29,14 +35,14 @@ def friendly_errors(fn):
     return wrapper
 
 
-def _set_max_cells(ctx, param, value):
+def _set_max_cells(ctx: click.Context, param: click.Parameter, value: int | None) -> int | None:
     # an environment variable, so that local workers and a local Ray runtime inherit it
     if value is not None:
         os.environ["SOS_BENCH_MAX_CELLS"] = str(value)
     return value
 
 
-def max_cells_option(fn):
+def max_cells_option(fn: F) -> F:
     """--max-cells: the largest grid a scene may make (grid.DEFAULT_MAX_CELLS)."""
     return click.option(
         "--max-cells",
@@ -58,7 +64,7 @@ CEILING_HELP = (
 )
 
 
-def ceiling_option(fn):
+def ceiling_option(fn: F) -> F:
     """--ceiling auto|none|HEIGHT (checked here: a bad value is a usage error)."""
     return click.option(
         "--ceiling",
@@ -70,7 +76,7 @@ def ceiling_option(fn):
     )(fn)
 
 
-def _check_ceiling(ctx, param, value):
+def _check_ceiling(ctx: click.Context, param: click.Parameter, value: str) -> str:
     from ..errors import SosBenchError
     from ..scenes import parse_ceiling
 
@@ -90,7 +96,7 @@ results_files_argument = click.argument(
 """RESULTS.json...: results files written by evaluate (leaderboard, report)."""
 
 
-def scene_options(fn):
+def scene_options(fn: F) -> F:
     """The SCENE argument with --up, --floor-height, --ceiling and --max-cells (the scenes
     commands)."""
     fn = max_cells_option(fn)
@@ -113,7 +119,7 @@ def scene_options(fn):
     return fn
 
 
-def executor_options(fn):
+def executor_options(fn: F) -> F:
     """--executor, --ray-address, --no-cache and --max-cells (generate and evaluate)."""
     fn = max_cells_option(fn)
     fn = click.option(
@@ -142,7 +148,7 @@ def executor_options(fn):
     return fn
 
 
-def episodes_path(episodes, dataset, split) -> Path:
+def episodes_path(episodes: str | None, dataset: str | None, split: str | None) -> Path:
     """The episode file of --episodes FILE, or of --dataset NAME --split SPLIT (its committed
     split); a UsageError unless exactly one of them is given."""
     if bool(episodes) == bool(dataset):
@@ -151,7 +157,7 @@ def episodes_path(episodes, dataset, split) -> Path:
         )
     if episodes:
         return Path(episodes)
-    if not split:
+    if not split or not dataset:
         raise click.UsageError("--dataset needs --split (e.g. --split test)")
     path = load_recipe(dataset).split(split).committed_path
     if not path.exists():

@@ -114,27 +114,27 @@ SAMPLING = SamplingParameters()
 @executor_options
 @friendly_errors
 def generate(
-    scene_args,
-    dataset,
-    split,
-    episodes_per_scene,
-    seed,
-    out,
-    workers,
-    scenes_dir,
-    min_distance,
-    max_distance,
-    min_ratio,
-    max_ratio,
-    min_island_area,
-    max_attempts,
-    up,
-    ceiling,
-    quiet,
-    executor,
-    ray_address,
-    no_cache,
-):
+    scene_args: tuple[str, ...],
+    dataset: str | None,
+    split: str | None,
+    episodes_per_scene: int | None,
+    seed: int | None,
+    out: Path,
+    workers: int | None,
+    scenes_dir: str | None,
+    min_distance: float,
+    max_distance: float,
+    min_ratio: float,
+    max_ratio: float,
+    min_island_area: float,
+    max_attempts: int,
+    up: str | None,
+    ceiling: str,
+    quiet: bool,
+    executor: str,
+    ray_address: str | None,
+    no_cache: bool,
+) -> None:
     """Sample start/target episodes with ground truth and write them as Parquet (schema v1).
 
     Rerunning the same command after an interruption reuses the finished scenes; the same
@@ -147,7 +147,7 @@ def generate(
 
     if bool(scene_args) == bool(dataset):
         raise click.UsageError("give either --scene SCENE (repeatable) or --dataset NAME")
-    info = {}
+    info: dict[str, object] = {}
     if dataset:
         if not split:
             raise click.UsageError("--dataset needs --split (e.g. --split test)")
@@ -203,7 +203,7 @@ def generate(
 )
 @click.option("--json", "as_json", is_flag=True, help="Print the statistics as JSON.")
 @friendly_errors
-def stats(episodes_file, plot, as_json):
+def stats(episodes_file: Path, plot: Path | None, as_json: bool) -> None:
     """Counts, mean inspection vs navigation-until-visible lengths, histograms of an episode set."""
     from ..episodes import read_episodes
     from ..episodes.stats import episode_statistics, format_statistics, save_statistics_plot
@@ -258,7 +258,15 @@ def stats(episodes_file, plot, as_json):
     help="With --results: the mode whose trajectory to draw.",
 )
 @friendly_errors
-def show(episodes_file, episode_id, out, video, scenes_dir, results_files, mode):
+def show(
+    episodes_file: Path,
+    episode_id: str,
+    out: Path | None,
+    video: Path | None,
+    scenes_dir: str | None,
+    results_files: tuple[Path, ...],
+    mode: str,
+) -> None:
     """Draw one episode in the layout of the paper's Figure 3: visible cells, inspection and
     navigation paths; with --results, the trajectories of evaluated methods on top (Fig. 4);
     with --video, a video."""

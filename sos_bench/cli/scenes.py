@@ -17,7 +17,7 @@ def _load(scene_arg, up, floor_height, ceiling):
 
 
 @click.group("scenes")
-def scenes():
+def scenes() -> None:
     """Inspect scenes: summary, occupancy grid, top-down picture, depth images."""
 
 
@@ -25,7 +25,9 @@ def scenes():
 @scene_options
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
 @friendly_errors
-def scenes_info(scene, up, floor_height, ceiling, as_json):
+def scenes_info(
+    scene: str, up: str | None, floor_height: float | None, ceiling: str, as_json: bool
+) -> None:
     """Print extent, triangle count, free area and islands of SCENE."""
     from ..context import scene_grid
     from ..summary import format_summary, scene_summary
@@ -44,7 +46,9 @@ def scenes_info(scene, up, floor_height, ceiling, as_json):
     help="Output .npz with arrays free, occupied, resolution, origin.",
 )
 @friendly_errors
-def scenes_grid(scene, up, floor_height, ceiling, out):
+def scenes_grid(
+    scene: str, up: str | None, floor_height: float | None, ceiling: str, out: Path
+) -> None:
     """Write the occupancy grid of SCENE as .npz (free, occupied, resolution, origin)."""
     from ..context import scene_grid
 
@@ -64,7 +68,9 @@ def scenes_grid(scene, up, floor_height, ceiling, out):
     help="Output picture (.png).",
 )
 @friendly_errors
-def scenes_show(scene, up, floor_height, ceiling, out):
+def scenes_show(
+    scene: str, up: str | None, floor_height: float | None, ceiling: str, out: Path
+) -> None:
     """Draw a top-down picture of SCENE: free grey, obstacles white, islands tinted, scale bar."""
     from ..context import scene_grid
     from ..plots import save_grid_picture
@@ -109,7 +115,17 @@ def _parse_pose(ctx, param, value):
 )
 @click.option("--png", is_flag=True, help="Also write a greyscale PNG beside the .npy.")
 @friendly_errors
-def scenes_render(scene, up, floor_height, ceiling, pose, width, height, out, png):
+def scenes_render(
+    scene: str,
+    up: str | None,
+    floor_height: float | None,
+    ceiling: str,
+    pose: tuple[float, float, float],
+    width: int,
+    height: int,
+    out: Path,
+    png: bool,
+) -> None:
     """Render the z-depth image seen from POSE in SCENE (camera at the spec's height, level)."""
     import numpy as np
 

@@ -12,13 +12,23 @@ is refused before anything opens it (a ROS map's image must lie beside or below 
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from ..errors import SceneError, SchemaError
 from .schema import EpisodeSetMetadata
 
+if TYPE_CHECKING:  # the scenes package loads trimesh; resolve imports it when it loads one
+    from ..scenes import Scene
 
-def scene_roots(*, episodes_path=None, scenes_dir=None, dataset=None) -> tuple[Path, ...]:
+
+def scene_roots(
+    *,
+    episodes_path: str | Path | None = None,
+    scenes_dir: str | Path | None = None,
+    dataset: str | None = None,
+) -> tuple[Path, ...]:
     """The folders file scenes may come from (module docstring), resolved, without repeats;
     ``dataset``: the recipe the episodes were made from (its scenes root is one too)."""
     from ..datasets import recipe_scenes_root, shared_scenes_dir
@@ -38,13 +48,15 @@ def scene_roots(*, episodes_path=None, scenes_dir=None, dataset=None) -> tuple[P
     return tuple(dict.fromkeys(Path(os.path.realpath(r)) for r in roots))
 
 
-def inside_roots(path, roots) -> bool:
+def inside_roots(path: str | Path, roots: Sequence[Path]) -> bool:
     """Whether ``path`` (symbolic links and ``..`` resolved, nothing opened) lies in a root."""
     real = Path(os.path.realpath(path))
     return any(real == root or real.is_relative_to(root) for root in roots)
 
 
-def resolve_scene_source(source: str, roots, scenes_dir=None) -> str:
+def resolve_scene_source(
+    source: str, roots: Sequence[Path], scenes_dir: str | Path | None = None
+) -> str:
     """The file to load for a recorded scene ``source``: the recorded path, else (when it does
     not exist) the same file name, or path tail, below ``scenes_dir``; only inside ``roots``
     (SceneError otherwise, before anything is opened)."""
@@ -69,7 +81,7 @@ def resolve_scene_source(source: str, roots, scenes_dir=None) -> str:
     )
 
 
-def outside_roots_error(source, roots) -> SceneError:
+def outside_roots_error(source: str, roots: Sequence[Path]) -> SceneError:
     """The refusal of a scene file outside every scene root."""
     return SceneError(
         str(source),
@@ -84,10 +96,10 @@ def load_episode_scene(
     metadata: EpisodeSetMetadata,
     scene_id: str,
     *,
-    scenes_dir=None,
-    episodes_path=None,
+    scenes_dir: str | Path | None = None,
+    episodes_path: str | Path | None = None,
     check_sha256: bool = True,
-):
+) -> Scene:
     """The Scene of ``scene_id`` as recorded in the metadata (source, sha256).
 
     scenes_dir: a folder to look in for file scenes whose recorded path does not exist here
