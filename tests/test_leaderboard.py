@@ -296,3 +296,26 @@ def test_committed_leaderboard_matches_its_results_and_the_committed_split():
     for mode in ("cs", "cns", "ncns"):
         assert oracle["modes"][mode]["sr"]["mean"] >= 0.99
         assert oracle["modes"][mode]["spl"]["mean"] >= 0.95
+
+
+@pytest.mark.parametrize("dataset", ["sos-procedural-v1", "sos-procedural-v2"])
+def test_every_committed_leaderboard_matches_its_results_and_split(dataset):
+    import json
+    from pathlib import Path
+
+    from sos_bench.datasets import load_recipe
+    from sos_bench.episodes import file_sha256
+
+    root = Path(__file__).resolve().parents[1] / "leaderboards"
+    results = sorted((root / f"{dataset}-test").glob("*.json"))
+    assert {p.stem for p in results} >= {"random", "oracle-navigation", "oracle-inspection", "sos"}
+    assert check_leaderboard(root / f"{dataset}-test.md", results)
+    sha = file_sha256(load_recipe(dataset).split("test").committed_path)
+    for path in results:
+        data = json.loads(path.read_text())
+        assert data["episodes_sha256"] == sha and data["episodes_evaluated"] == 420
+        assert data["episodes_file"] == f"{dataset}/test.parquet"  # no machine path
+        if data["policy"]["id"] == "oracle-inspection":
+            for mode in ("cs", "cns", "ncns"):
+                assert data["modes"][mode]["sr"]["mean"] == 1.0
+                assert data["modes"][mode]["spl"]["mean"] >= 0.999
