@@ -1,4 +1,5 @@
-"""`sos-bench train`: PPO training from the command line (needs the `learn` extra)."""
+"""`sos-bench train`: PPO (or, for the point-goal task, DAgger) training from the command line
+(needs the `learn` extra)."""
 
 from __future__ import annotations
 
@@ -73,6 +74,34 @@ from .common import friendly_errors
 )
 @click.option("--subprocess", is_flag=True, help="Same as --vec-env subprocess.")
 @click.option("--torch-threads", type=click.IntRange(1), default=1, show_default=True)
+@click.option(
+    "--algorithm",
+    type=click.Choice(["ppo", "dagger"]),
+    default="ppo",
+    show_default=True,
+    help="dagger (with --task pointnav, --episodes): imitation of the navigation oracle "
+    "(sos_bench/learn/dagger.py); --steps is then the number of labelled states in all.",
+)
+@click.option(
+    "--iterations",
+    type=click.IntRange(1),
+    default=20,
+    show_default=True,
+    help="dagger: iterations (--steps / --iterations labelled states each).",
+)
+@click.option(
+    "--val-episodes",
+    type=click.Path(exists=True),
+    default=None,
+    help="dagger: val episodes whose point-goal success is measured after every "
+    "iteration (best.pt: the best iteration).",
+)
+@click.option(
+    "--val-limit",
+    type=click.IntRange(1),
+    default=None,
+    help="dagger: val episodes per iteration, spread over --val-episodes (default: all).",
+)
 @friendly_errors
 def train_command(
     task: str,
@@ -90,8 +119,13 @@ def train_command(
     vec_env: str,
     subprocess: bool,
     torch_threads: int,
+    algorithm: str,
+    iterations: int,
+    val_episodes: str | None,
+    val_limit: int | None,
 ) -> None:
-    """Train a policy with PPO (stable-baselines3) on CPU and export it for torch-only use."""
+    """Train a policy with PPO (stable-baselines3), or a point-goal policy with DAgger
+    (--algorithm dagger), on CPU, and export it for torch-only use."""
     if (episodes is None) == (dataset is None):
         raise click.UsageError(
             "give --episodes FILE (pre-generated episodes) or --dataset NAME "
@@ -100,6 +134,12 @@ def train_command(
     if dataset is not None:
         load_recipe(dataset).split(split)  # an unknown name fails here, with "did you mean"
     require_learn_extra("sos-bench train")
+    if algorithm == "dagger":
+        run_dagger(
+            task, steps, envs, seed, out, episodes, mode, depth_size, resume, torch_threads,
+            iterations, val_episodes, val_limit,
+        )
+        return
     from ..learn.train import TrainingStopped, train
 
     try:
@@ -129,4 +169,53 @@ def train_command(
     click.echo(
         f"wrote {policy}; evaluate it with: sos-bench evaluate --policy "
         f"sos_bench.baselines.learned:LearnedPolicy --policy-arg weights={policy} ..."
+    )
+
+
+def run_dagger(
+    task: str,
+    steps: int,
+    envs: int,
+    seed: int,
+    out: Path,
+    episodes: str | None,
+    mode: str,
+    depth_size: int,
+    resume: bool,
+    torch_threads: int,
+    iterations: int,
+    val_episodes: str | None,
+    val_limit: int | None,
+) -> None:
+    """`sos-bench train --algorithm dagger`: sos_bench.learn.dagger.train_dagger."""
+    if task != "pointnav":
+        raise click.UsageError("--algorithm dagger imitates the navigation oracle: --task pointnav")
+    if episodes is None:
+        raise click.UsageError("--algorithm dagger needs --episodes FILE (not --dataset)")
+    from ..learn.dagger import DaggerConfig, describe_best, train_dagger
+    from ..learn.train import TrainingStopped
+
+    config = DaggerConfig(
+        iterations=iterations,
+        steps_per_iteration=-(-steps // iterations),
+        envs=envs,
+        seed=seed,
+        mode=mode,
+        depth_resolution=(depth_size, depth_size),
+        val_limit=val_limit,
+        torch_threads=torch_threads,
+    )
+    try:
+        policy = train_dagger(out, episodes, config, val_episodes=val_episodes, resume=resume)
+    except TrainingStopped as stop:
+        click.echo(
+            f"\nstopped; the last complete iteration is {stop.path}. Continue with the same "
+            "command and --resume.",
+            err=True,
+        )
+        sys.exit(130)
+    click.echo(describe_best(out))
+    click.echo(
+        f"wrote {policy}; evaluate it with: sos-bench evaluate --policy "
+        f"sos_bench.baselines.learned:DDPPOPolicy --policy-arg weights={policy} ..."
     )

@@ -224,6 +224,19 @@ class SosEnv(gym.Env):
             raise RuntimeError("call reset() before step()")
         return self.sim
 
+    @property
+    def episode_count(self) -> int:
+        """How many episodes the episode file holds (0 for an env drawing them on the fly)."""
+        return len(self._episodes)
+
+    @property
+    def target_distance_field(self) -> np.ndarray:
+        """float32 [H, W]: the geodesic distance (m) of every cell to the running episode's
+        navigation goal (``pointnav`` only: its reward's field; inf where unreachable)."""
+        if self.task != "pointnav" or self.sim is None:
+            raise RuntimeError("the distance field exists for a running pointnav episode")
+        return self._field
+
     def _current(self) -> tuple[EpisodeSim, Episode]:
         """The simulator and episode of the running episode."""
         if self.sim is None or self.episode is None:

@@ -229,7 +229,7 @@ class TrainingStopped(KeyboardInterrupt):
 
 
 @contextmanager
-def _sigterm_stops_training() -> Iterator[None]:
+def sigterm_stops_training() -> Iterator[None]:
     """SIGTERM (a cluster's pre-emption, `kill`) stops training like Ctrl-C does, so that the
     `finally` below still writes a checkpoint."""
     if threading.current_thread() is not threading.main_thread():
@@ -388,7 +388,7 @@ def train(
     remaining = max(0, steps - start)
     curve = _Curve(out / "learning_curve.csv", steps, start)
     try:
-        with _sigterm_stops_training():
+        with sigterm_stops_training():
             model.learn(
                 total_timesteps=remaining,
                 reset_num_timesteps=ckpt is None,

@@ -1,0 +1,675 @@
+"""DAgger: the point-goal baseline (``ddppo``) trained by imitation of the navigation oracle.
+
+Ross et al.'s DAgger on the point-goal env (``sos/PointNav-v1``): each iteration rolls out a
+mixture of the expert and the current student in many envs at once (one batched simulator call
+per step, sos_bench.batchsim, as SosVecEnv does), labels every visited state with the expert's
+action for that state, adds the labelled states to the aggregated dataset, and fits the
+student (the PolicyNetwork of sos_bench.learn.network, which ``ddppo`` loads) on all of it by
+supervised learning. Iteration i executes the expert's action with probability
+``beta_decay ** i`` at each step (iteration 0: the expert alone, i.e. behaviour cloning), the
+student's (its Gaussian's mean) otherwise.
+
+The expert (``ReplanningExpert``) is NavigationOracle (sos_bench.baselines.oracles) from the
+current state: the oracle follows a stored shortest path, which the student leaves, so the
+expert gives the oracle the path from the current pose to the next vertex of a shortest path
+to the target: among the corner vertices known for the episode (those of its navigation path
+and of every path replanned since) and the goal, the one seen from the pose (free segment)
+with the least straight-line distance plus geodesic distance to the goal (the env's distance
+field); when none is seen, a new shortest path (sos_bench.geodesics.shortest_path, about 50 ms)
+from the pose. Two tolerances make the labels learnable: a heading error within
+``heading_tolerance`` is a forward move rather than a turn (the oracle turns for any error
+above 1e-9 rad, which a regressed action never hits, so the student would turn by tiny angles
+forever) and a vertex within ``waypoint_reach`` counts as reached. With both 0 (1e-6 m) the
+expert's action on the oracle's own trajectory is the oracle's (tests/test_dagger.py).
+
+The fit: Adam on the squared error of the Gaussian's mean to the label, u1 always, u2 (the
+distance) on forward labels only and u3 (the angle) on turn labels only (the other value is
+ignored by the simulator); then the log standard deviations are set to their maximum-likelihood
+value for that mean, log of the root-mean-square residual of each value where it counts.
+
+Run folder: ``config.json`` (the arguments; episode files by name and sha256),
+``dataset/iter_NNN.npz`` (the states labelled in iteration NNN: depth as uint8 of
+depth / max_depth, the other observation values as float32, the expert's action),
+``policies/iter_NNN.pt`` (the student after iteration NNN, a PolicyNetwork file),
+``learning_curve.csv`` (per iteration: beta, samples, the rollouts' and the val episodes'
+point-goal success), ``policy.pt`` (the last iteration) and ``best.pt`` (the iteration with the
+highest val point-goal success, the first on ties). Everything is seeded from the seed and the
+iteration (numpy SeedSequence, a torch Generator): a run resumed after iteration k writes the
+same dataset shards and weights as one that was not stopped. SIGTERM or Ctrl-C stops a run
+(TrainingStopped); the unfinished iteration is redone on ``resume``.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import math
+import shutil
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from ..baselines.oracles import NavigationOracle
+from ..batchsim import reset_many, step_many
+from ..errors import SosBenchError
+from ..executors import RunLock
+from ..freespace import segments_are_free
+from ..geodesics import shortest_path
+from ..modes import Outcome
+from ..policies import PrivilegedInfo
+from ..sim import PHI_MAX, S_MAX
+from .network import PolicyNetwork
+from .train import TrainingStopped, portable_source, sigterm_stops_training
+
+if TYPE_CHECKING:
+    import torch
+
+    from ..grid import Grid
+    from .envs import SosEnv
+
+ORACLE_REACH = 1e-6
+"""m: the oracle's own reach (NavigationOracle.reach)."""
+DEPTH_LEVELS = 255
+"""Depth is stored as round(depth / max_depth * DEPTH_LEVELS), uint8 (at most 2 cm off at 10 m)."""
+OBSERVATION_ARRAYS = ("depth", "target_vector", "target_angle", "prev_actions")
+CURVE_COLUMNS = (
+    "iteration",
+    "beta",
+    "samples",
+    "total_samples",
+    "rollout_episodes",
+    "rollout_pointgoal_success",
+    "val_episodes",
+    "val_pointgoal_success",
+    "fit_loss",
+    "log_std",
+    "rollout_s",
+    "fit_s",
+    "val_s",
+)
+
+
+class DaggerError(SosBenchError):
+    """A DAgger run cannot go on as asked."""
+
+
+@dataclass(frozen=True)
+class DaggerConfig:
+    """The recipe; every value is recorded in config.json."""
+
+    iterations: int = 20
+    steps_per_iteration: int = 4096
+    """Labelled states per iteration (env steps, rounded up to a multiple of envs)."""
+    envs: int = 16
+    seed: int = 0
+    mode: str = "cs"
+    depth_resolution: tuple[int, int] = (64, 64)
+    beta_decay: float = 0.5
+    """Iteration i executes the expert's action with probability beta_decay ** i."""
+    fit_steps: int = 400
+    """Adam steps per iteration, on minibatches drawn from the whole aggregated dataset."""
+    batch_size: int = 256
+    learning_rate: float = 3e-4
+    heading_tolerance: float = 0.15
+    """rad: the expert moves forward instead of turning when the heading error is this small."""
+    waypoint_reach: float = 0.05
+    """m: a path vertex this near counts as reached."""
+    val_limit: int | None = None
+    """Val episodes evaluated per iteration (spread evenly over the file); None: all."""
+    torch_threads: int = 1
+
+
+# ---------------------------------------------------------------------------------------------
+# the expert
+
+
+class ReplanningExpert:
+    """NavigationOracle's action from any pose of one point-goal episode (module docstring).
+
+    grid: the navigable grid; episode: the Episode (its navigation path and target); field: the
+    geodesic distance (m) of every cell to the navigation goal (SosEnv.target_distance_field)."""
+
+    def __init__(
+        self,
+        grid: Grid,
+        episode: Any,
+        field: np.ndarray,
+        *,
+        heading_tolerance: float = 0.0,
+        waypoint_reach: float = ORACLE_REACH,
+    ) -> None:
+        self.grid, self.episode, self.field = grid, episode, field
+        self.heading_tolerance = float(heading_tolerance)
+        self.reach = max(float(waypoint_reach), ORACLE_REACH)
+        path = np.asarray(episode.navigation_path, dtype=np.float64).reshape(-1, 2)
+        self.goal = path[-1].copy()
+        self.vertices = path[1:-1].copy()
+        """Corner vertices known for the episode (the goal apart)."""
+        self.replans = 0
+        self.oracle = NavigationOracle()
+
+    def _field_at(self, points: np.ndarray) -> np.ndarray:
+        rows, cols = self.grid.world_to_cell(points)
+        h, w = self.field.shape
+        inside = (rows >= 0) & (rows < h) & (cols >= 0) & (cols < w)
+        values = np.full(len(points), np.inf)
+        values[inside] = self.field[rows[inside], cols[inside]]
+        return values
+
+    def waypoint(self, xy: np.ndarray) -> np.ndarray:
+        """The next vertex of a shortest path from xy to the goal: the known vertex seen from xy
+        with the least distance plus field value, or, when that one is within reach, the same
+        among those nearer the goal that it sees; else a new shortest path's first vertex."""
+        candidates = np.vstack([self.vertices, self.goal[None]])
+        field = self._field_at(candidates)
+        dist = np.hypot(*(candidates - xy).T)
+        cost = dist + field
+        seen = self._seen(xy, candidates, np.isfinite(field))
+        if seen.any():
+            k = int(np.argmin(np.where(seen, cost, np.inf)))
+            if dist[k] > self.reach or k == len(candidates) - 1:
+                return candidates[k]
+            ahead = self._seen(candidates[k], candidates, field < field[k])
+            if ahead.any():
+                return candidates[int(np.argmin(np.where(ahead, cost, np.inf)))]
+        self.replans += 1
+        try:
+            path = shortest_path(self.grid, xy, self.goal)
+        except SosBenchError:  # the pose on a cell border (a slide's end): head for the goal
+            path = None
+        if path is None:
+            return self.goal
+        ahead = path.points[1:]
+        far = np.hypot(*(ahead - xy).T) > self.reach
+        far[-1] = True
+        ahead = ahead[int(np.argmax(far)) :]
+        self.vertices = np.vstack([ahead[:-1], self.vertices])
+        return ahead[0].copy()
+
+    def _seen(self, xy: np.ndarray, points: np.ndarray, which: np.ndarray) -> np.ndarray:
+        """bool [N]: ``which`` and the segment xy -> points[k] is free."""
+        out = np.asarray(which, dtype=bool).copy()
+        idx = np.flatnonzero(out)
+        if len(idx):
+            out[idx] = segments_are_free(self.grid, np.broadcast_to(xy, (len(idx), 2)), points[idx])
+        return out
+
+    def act(self, pose: np.ndarray) -> np.ndarray:
+        """float64 [3]: the oracle's action at ``pose`` (x, y, yaw) toward ``waypoint``."""
+        pose = np.asarray(pose, dtype=np.float64).reshape(3)
+        xy = pose[:2].copy()
+        waypoint = self.waypoint(xy)
+        episode = dataclasses.replace(self.episode, navigation_path=np.stack([xy, waypoint]))
+        self.oracle.reset(seed=0)
+        action = np.asarray(
+            self.oracle.act(
+                {"privileged": PrivilegedInfo(pose=pose.copy(), episode=episode, grid=self.grid)}
+            ),
+            dtype=np.float64,
+        )
+        distance = float(np.hypot(*(waypoint - xy)))
+        if (
+            action[0] > 0.5
+            and abs(action[2]) * PHI_MAX <= self.heading_tolerance
+            and distance > self.reach
+        ):
+            action = np.array([0.0, min(distance, S_MAX) / S_MAX, 0.0])
+        return action
+
+
+# ---------------------------------------------------------------------------------------------
+# envs stepped together
+
+
+def start_episodes(envs: Sequence[SosEnv], episode_indices: Sequence[int]) -> list[dict]:
+    """Reset envs[k] to episode episode_indices[k] (one batched call); their observations."""
+    for env, index in zip(envs, episode_indices, strict=True):
+        env.prepare_reset(options={"episode_index": int(index)})
+    observations = reset_many([env.current_sim for env in envs])
+    return [env.finish_reset(obs)[0] for env, obs in zip(envs, observations, strict=True)]
+
+
+def step_envs(envs: Sequence[SosEnv], actions: np.ndarray) -> list[dict]:
+    """One step of every env (one batched call); their observations."""
+    for env in envs:
+        env.prepare_step()
+    results = step_many([env.current_sim for env in envs], actions)
+    return [env.finish_step(*result)[0] for env, result in zip(envs, results, strict=True)]
+
+
+def batch_arrays(observations: Sequence[dict]) -> dict[str, np.ndarray]:
+    """The network's inputs of a list of env observations, stacked (float32)."""
+    return {
+        key: np.stack([np.asarray(o[key], dtype=np.float32) for o in observations])
+        for key in OBSERVATION_ARRAYS
+    }
+
+
+def student_actions(network: PolicyNetwork, observations: Sequence[dict]) -> np.ndarray:
+    """The student's actions (its Gaussian's mean, clipped to the action box) [N, 3]."""
+    import torch
+
+    arrays = batch_arrays(observations)
+    with torch.no_grad():
+        mean = network(*(torch.from_numpy(arrays[key]) for key in OBSERVATION_ARRAYS))
+    return np.clip(mean.numpy().astype(np.float64), [0.0, 0.0, -1.0], [1.0, 1.0, 1.0])
+
+
+def make_expert(env: SosEnv, config: DaggerConfig) -> ReplanningExpert:
+    sim = env.current_sim
+    return ReplanningExpert(
+        sim.context.grid,
+        sim.episode,
+        env.target_distance_field,
+        heading_tolerance=config.heading_tolerance,
+        waypoint_reach=config.waypoint_reach,
+    )
+
+
+@dataclass(frozen=True)
+class Rollouts:
+    """The states labelled in one iteration (arrays as in a dataset shard) and their episodes."""
+
+    arrays: dict[str, np.ndarray]
+    episodes: int
+    """Episodes that ended during the rollouts."""
+    successes: int
+
+
+def collect(
+    envs: Sequence[SosEnv],
+    network: PolicyNetwork,
+    config: DaggerConfig,
+    beta: float,
+    rng: np.random.Generator,
+    steps: int,
+) -> Rollouts:
+    """Roll out the beta-mixture of expert and student for ceil(steps / len(envs)) steps of
+    every env (episodes drawn from rng), labelling every state with the expert's action."""
+    n_episodes = envs[0].episode_count
+    max_depth = float(envs[0].observation_space["depth"].high.max())
+    observations = start_episodes(envs, rng.integers(n_episodes, size=len(envs)))
+    experts = [make_expert(env, config) for env in envs]
+    records: dict[str, list[np.ndarray]] = {key: [] for key in (*OBSERVATION_ARRAYS, "action")}
+    ended = successes = 0
+    for _ in range(-(-steps // len(envs))):
+        labels = np.stack([expert.act(env.current_sim.pose) for env, expert in zip(envs, experts, strict=True)])
+        arrays = batch_arrays(observations)
+        for key in OBSERVATION_ARRAYS:
+            records[key].append(arrays[key])
+        records["action"].append(labels.astype(np.float32))
+        use_expert = rng.random(len(envs)) < beta
+        actions = labels.copy()
+        if not use_expert.all():  # the student acts for all envs: one batch shape, fast
+            actions[~use_expert] = student_actions(network, observations)[~use_expert]
+        observations = step_envs(envs, actions)
+        done = [k for k, env in enumerate(envs) if env.current_sim.done]
+        for k in done:
+            ended += 1
+            successes += int(envs[k].current_sim.outcome is Outcome.SUCCESS)
+        if done:
+            fresh = start_episodes([envs[k] for k in done], rng.integers(n_episodes, size=len(done)))
+            for k, obs in zip(done, fresh, strict=True):
+                observations[k] = obs
+                experts[k] = make_expert(envs[k], config)
+    stacked = {key: np.concatenate(values) for key, values in records.items()}
+    stacked["depth"] = np.round(
+        np.clip(stacked["depth"] / max_depth, 0.0, 1.0) * DEPTH_LEVELS
+    ).astype(np.uint8)
+    return Rollouts(stacked, ended, successes)
+
+
+def pointgoal_success(
+    envs: Sequence[SosEnv], act: Any, episode_indices: Sequence[int]
+) -> float:
+    """The fraction of the episodes (indices into the envs' episode file) that end in success
+    (within 0.2 m of the target) when ``act(envs_running, observations) -> actions [N, 3]``
+    acts; the episodes run in lockstep, len(envs) at a time."""
+    queue = list(episode_indices)
+    slots: list[int] = []  # env index of every running episode
+    observations: dict[int, dict] = {}
+    successes = 0
+
+    def fill() -> None:
+        free = [k for k in range(len(envs)) if k not in slots][: len(queue)]
+        if not free:
+            return
+        fresh = start_episodes([envs[k] for k in free], [queue.pop(0) for _ in free])
+        for k, obs in zip(free, fresh, strict=True):
+            slots.append(k)
+            observations[k] = obs
+
+    fill()
+    while slots:
+        running = [envs[k] for k in slots]
+        actions = act(running, [observations[k] for k in slots])
+        for k, obs in zip(slots, step_envs(running, actions), strict=True):
+            observations[k] = obs
+        for k in list(slots):
+            sim = envs[k].current_sim
+            if sim.done:
+                successes += int(sim.outcome is Outcome.SUCCESS)
+                slots.remove(k)
+        fill()
+    return successes / max(len(episode_indices), 1)
+
+
+def spread_indices(n: int, limit: int | None) -> list[int]:
+    """``limit`` indices spread evenly over range(n) (all of them when limit is None)."""
+    if limit is None or limit >= n:
+        return list(range(n))
+    return sorted({int(round(v)) for v in np.linspace(0, n - 1, limit)})
+
+
+# ---------------------------------------------------------------------------------------------
+# the fit
+
+
+def load_shards(paths: Sequence[Path]) -> dict[str, np.ndarray]:
+    arrays: dict[str, list[np.ndarray]] = {}
+    for path in paths:
+        with np.load(path) as shard:
+            for key in (*OBSERVATION_ARRAYS, "action"):
+                arrays.setdefault(key, []).append(shard[key])
+    return {key: np.concatenate(values) for key, values in arrays.items()}
+
+
+def action_weights(labels: np.ndarray) -> np.ndarray:
+    """float32 [N, 3]: which action values count (u1 always; u2 on forward, u3 on turn labels)."""
+    turn = labels[:, 0] > 0.5
+    return np.stack([np.ones(len(labels)), ~turn, turn], axis=1).astype(np.float32)
+
+
+def _inputs(data: dict[str, np.ndarray], idx: np.ndarray, max_depth: float) -> list[torch.Tensor]:
+    import torch
+
+    depth = torch.from_numpy(data["depth"][idx]).float() * (max_depth / DEPTH_LEVELS)
+    return [depth, *(torch.from_numpy(data[key][idx]) for key in OBSERVATION_ARRAYS[1:])]
+
+
+def fit(
+    network: PolicyNetwork,
+    data: dict[str, np.ndarray],
+    config: DaggerConfig,
+    generator: torch.Generator,
+) -> float:
+    """Fit the network's mean to the labels (config.fit_steps Adam steps), then set its log
+    standard deviations to their maximum-likelihood values; the mean loss of the last 50 steps."""
+    import torch
+
+    max_depth = float(network.arguments["max_depth"])
+    labels = torch.from_numpy(data["action"])
+    weights = torch.from_numpy(action_weights(data["action"]))
+    params = [p for name, p in network.named_parameters() if name != "log_std"]
+    optimizer = torch.optim.Adam(params, lr=config.learning_rate)
+    network.train()
+    losses = []
+    n = len(labels)
+    for _ in range(config.fit_steps):
+        idx = torch.randint(n, (min(config.batch_size, n),), generator=generator).numpy()
+        pred = network(*_inputs(data, idx, max_depth))
+        w = weights[idx]
+        loss = (((pred - labels[idx]) ** 2) * w).sum() / w.sum()
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+        losses.append(loss.item())
+    network.eval()
+    squared = torch.zeros(3, dtype=torch.float64)
+    counts = torch.zeros(3, dtype=torch.float64)
+    with torch.no_grad():
+        for start in range(0, n, 1024):
+            idx = np.arange(start, min(start + 1024, n))
+            pred = network(*_inputs(data, idx, max_depth))
+            w = weights[idx]
+            squared += (((pred - labels[idx]) ** 2) * w).sum(0).double()
+            counts += w.sum(0).double()
+        rms = torch.sqrt(squared / counts.clamp(min=1.0)).clamp(min=1e-3)
+        network.log_std.copy_(torch.log(rms).float())
+    return float(np.mean(losses[-50:]))
+
+
+# ---------------------------------------------------------------------------------------------
+# the run
+
+
+def beta_of(config: DaggerConfig, iteration: int) -> float:
+    return float(config.beta_decay**iteration)
+
+
+def iteration_seeds(seed: int, iteration: int) -> tuple[np.random.Generator, int]:
+    """(the rollouts' numpy Generator, the fit's torch seed) of one iteration."""
+    rollout, fitting = np.random.SeedSequence(seed, spawn_key=(iteration,)).spawn(2)
+    return np.random.default_rng(rollout), int(fitting.generate_state(1, np.uint64)[0] >> 1)
+
+
+def initial_network(config: DaggerConfig, max_depth: float) -> PolicyNetwork:
+    import torch
+
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(config.seed)
+        return PolicyNetwork(config.depth_resolution, max_depth)
+
+
+def completed_iterations(out: Path) -> int:
+    """How many iterations of the run folder are complete (shard and policy written)."""
+    n = 0
+    while (out / "dataset" / f"iter_{n:03d}.npz").is_file() and (
+        out / "policies" / f"iter_{n:03d}.pt"
+    ).is_file():
+        n += 1
+    return n
+
+
+def write_shard(path: Path, arrays: dict[str, np.ndarray]) -> None:
+    tmp = path.with_name(path.stem + ".tmp.npz")
+    np.savez_compressed(tmp, **arrays)
+    tmp.replace(path)
+
+
+def write_curve(out: Path, rows: list[dict]) -> None:
+    tmp = out / "learning_curve.csv.tmp"
+    with open(tmp, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(CURVE_COLUMNS))
+        writer.writeheader()
+        writer.writerows(rows)
+    tmp.replace(out / "learning_curve.csv")
+
+
+def train_dagger(
+    out: Path,
+    episodes: str | Path,
+    config: DaggerConfig,
+    *,
+    val_episodes: str | Path | None = None,
+    resume: bool = False,
+    progress: bool = True,
+) -> Path:
+    """Run DAgger (module docstring) into the run folder ``out``; returns out/best.pt (out/policy.pt
+    without val episodes). ``resume``: continue after the last complete iteration."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    with RunLock(out):
+        return _run(out, Path(episodes), config, val_episodes, resume, progress)
+
+
+def _run(
+    out: Path,
+    episodes: Path,
+    config: DaggerConfig,
+    val_episodes: str | Path | None,
+    resume: bool,
+    progress: bool,
+) -> Path:
+    import torch
+    from tqdm import tqdm
+
+    from .envs import SosEnv
+
+    torch.set_num_threads(int(config.torch_threads))
+    done = completed_iterations(out)
+    if done and not resume:
+        raise DaggerError(
+            f"{out} holds {done} DAgger iterations; continue them with --resume or "
+            "choose another --out"
+        )
+    record = {
+        "algorithm": "dagger",
+        "task": "pointnav",
+        **portable_source({"episodes": str(episodes)}),
+        "val": None if val_episodes is None else portable_source({"episodes": str(val_episodes)}),
+        **{k: v for k, v in dataclasses.asdict(config).items()},
+    }
+    record["depth_resolution"] = list(config.depth_resolution)
+    config_path = out / "config.json"
+    if done and config_path.is_file():
+        previous = json.loads(config_path.read_text())
+        if {k: v for k, v in previous.items() if k != "iterations"} != {
+            k: v for k, v in record.items() if k != "iterations"
+        }:
+            raise DaggerError(
+                f"{config_path}: the run was started with other arguments; resume it with "
+                "the same ones (only --iterations may change)"
+            )
+    config_path.write_text(json.dumps(record, indent=2) + "\n")
+    (out / "dataset").mkdir(exist_ok=True)
+    (out / "policies").mkdir(exist_ok=True)
+
+    def make_envs(path: str | Path) -> list[SosEnv]:
+        return [
+            SosEnv(
+                path,
+                task="pointnav",
+                mode=config.mode,
+                depth_resolution=config.depth_resolution,
+            )
+            for _ in range(config.envs)
+        ]
+
+    envs = make_envs(episodes)
+    val_envs = make_envs(val_episodes) if val_episodes is not None else None
+    max_depth = float(envs[0].observation_space["depth"].high.max())
+    if done:
+        network = PolicyNetwork.load(out / "policies" / f"iter_{done - 1:03d}.pt")
+    else:
+        network = initial_network(config, max_depth)
+    rows = read_rows(out)[:done]
+    val_indices = (
+        spread_indices(val_envs[0].episode_count, config.val_limit)
+        if val_envs is not None
+        else []
+    )
+    bar = tqdm(
+        total=config.iterations, initial=done, unit="iter", desc="dagger", disable=not progress
+    )
+    try:
+        with sigterm_stops_training():
+            for iteration in range(done, config.iterations):
+                rng, torch_seed = iteration_seeds(config.seed, iteration)
+                beta = beta_of(config, iteration)
+                t0 = time.time()
+                rollouts = collect(envs, network, config, beta, rng, config.steps_per_iteration)
+                shard = out / "dataset" / f"iter_{iteration:03d}.npz"
+                write_shard(shard, rollouts.arrays)
+                t1 = time.time()
+                data = load_shards(
+                    [out / "dataset" / f"iter_{i:03d}.npz" for i in range(iteration + 1)]
+                )
+                generator = torch.Generator().manual_seed(torch_seed)
+                loss = fit(network, data, config, generator)
+                network.num_timesteps = len(data["action"])
+                network.save(out / "policies" / f"iter_{iteration:03d}.pt")
+                t2 = time.time()
+                val = math.nan
+                if val_envs is not None:
+                    val = pointgoal_success(
+                        val_envs, lambda _e, obs: student_actions(network, obs), val_indices
+                    )
+                t3 = time.time()
+                rows.append(
+                    {
+                        "iteration": iteration,
+                        "beta": f"{beta:.6g}",
+                        "samples": len(rollouts.arrays["action"]),
+                        "total_samples": len(data["action"]),
+                        "rollout_episodes": rollouts.episodes,
+                        "rollout_pointgoal_success": f"{rollouts.successes / max(rollouts.episodes, 1):.4f}",
+                        "val_episodes": len(val_indices),
+                        "val_pointgoal_success": f"{val:.4f}",
+                        "fit_loss": f"{loss:.5f}",
+                        "log_std": " ".join(f"{v:.3f}" for v in network.log_std.tolist()),
+                        "rollout_s": f"{t1 - t0:.1f}",
+                        "fit_s": f"{t2 - t1:.1f}",
+                        "val_s": f"{t3 - t2:.1f}",
+                    }
+                )
+                write_curve(out, rows)
+                finish_iteration(out, rows)
+                bar.update(1)
+                bar.set_postfix(val_sr=f"{val:.3f}", samples=len(data["action"]))
+    except KeyboardInterrupt:
+        last = completed_iterations(out)
+        raise TrainingStopped(
+            out / "policies" / f"iter_{last - 1:03d}.pt" if last else None
+        ) from None
+    finally:
+        bar.close()
+    return out / ("best.pt" if val_envs is not None else "policy.pt")
+
+
+def read_rows(out: Path) -> list[dict]:
+    path = out / "learning_curve.csv"
+    if not path.is_file():
+        return []
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def best_iteration(rows: list[dict]) -> int | None:
+    """The iteration with the highest val point-goal success (the first on ties), or None."""
+    scored = [
+        (float(r["val_pointgoal_success"]), -int(r["iteration"]))
+        for r in rows
+        if not math.isnan(float(r["val_pointgoal_success"]))
+    ]
+    return -max(scored)[1] if scored else None
+
+
+def finish_iteration(out: Path, rows: list[dict]) -> None:
+    """policy.pt: the last iteration; best.pt: the best on val (copies of policies/iter_N.pt)."""
+    last = int(rows[-1]["iteration"])
+    for name, iteration in (("policy.pt", last), ("best.pt", best_iteration(rows))):
+        if iteration is None:
+            continue
+        tmp = out / (name + ".tmp")
+        shutil.copyfile(out / "policies" / f"iter_{iteration:03d}.pt", tmp)
+        tmp.replace(out / name)
+
+
+def describe_best(out: Path) -> str:
+    """One line: the best iteration on val and its point-goal success."""
+    rows = read_rows(Path(out))
+    best = best_iteration(rows)
+    if best is None:
+        return "no val episodes: policy.pt is the last iteration"
+    row = rows[best]
+    return (
+        f"best on val: iteration {best} ({row['total_samples']} samples), point-goal "
+        f"success {float(row['val_pointgoal_success']):.1%} -> best.pt"
+    )
+
+
+__all__ = [
+    "DaggerConfig",
+    "DaggerError",
+    "ReplanningExpert",
+    "collect",
+    "fit",
+    "pointgoal_success",
+    "train_dagger",
+]
