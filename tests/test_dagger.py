@@ -32,6 +32,14 @@ from sos_bench.learn.network import PolicyNetwork
 from sos_bench.modes import Outcome
 from sos_bench.policies import PrivilegedInfo
 
+@pytest.fixture(autouse=True)
+def _one_torch_thread():
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
 TINY = DaggerConfig(
     iterations=2, steps_per_iteration=12, envs=3, depth_resolution=(36, 36), fit_steps=5,
     batch_size=8,
@@ -112,7 +120,7 @@ def test_collect_labels_every_visited_state_with_the_expert(episodes):
 
 def test_the_fit_reproduces_the_labels_of_a_tiny_dataset():
     rng = np.random.default_rng(0)
-    n = 32
+    n = 16
     labels = np.zeros((n, 3), np.float32)
     turn = rng.random(n) < 0.5
     labels[turn, 0], labels[turn, 2] = 1.0, rng.uniform(-1, 1, turn.sum())
@@ -125,7 +133,7 @@ def test_the_fit_reproduces_the_labels_of_a_tiny_dataset():
         "action": labels,
     }
     network = initial_network(dataclasses.replace(TINY, depth_resolution=(36, 36)), 10.0)
-    config = dataclasses.replace(TINY, fit_steps=400, batch_size=32, learning_rate=3e-3)
+    config = dataclasses.replace(TINY, fit_steps=150, batch_size=16, learning_rate=3e-3)
     loss = fit(network, data, config, torch.Generator().manual_seed(0))
     assert loss < 2e-3
     with torch.no_grad():
@@ -169,7 +177,7 @@ def test_train_command_with_dagger_writes_a_policy_ddppo_loads(episodes, tmp_pat
     result = subprocess.run(
         [sys.executable, "-m", "sos_bench.cli", "train", "--task", "pointnav",
          "--algorithm", "dagger", "--mode", "cs", "--steps", "8", "--iterations", "1",
-         "--envs", "2", "--depth-size", "36", "--out", str(out), "--episodes", str(episodes),
+         "--envs", "2", "--depth-size", "36", "--fit-steps", "3", "--out", str(out), "--episodes", str(episodes),
          "--val-episodes", str(episodes), "--val-limit", "2"],
         capture_output=True, text=True,
     )

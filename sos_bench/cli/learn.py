@@ -102,6 +102,13 @@ from .common import friendly_errors
     default=None,
     help="dagger: val episodes per iteration, spread over --val-episodes (default: all).",
 )
+@click.option(
+    "--fit-steps",
+    type=click.IntRange(1),
+    default=400,
+    show_default=True,
+    help="dagger: Adam steps (batch 256) per iteration on the aggregated dataset.",
+)
 @friendly_errors
 def train_command(
     task: str,
@@ -123,6 +130,7 @@ def train_command(
     iterations: int,
     val_episodes: str | None,
     val_limit: int | None,
+    fit_steps: int,
 ) -> None:
     """Train a policy with PPO (stable-baselines3), or a point-goal policy with DAgger
     (--algorithm dagger), on CPU, and export it for torch-only use."""
@@ -133,11 +141,18 @@ def train_command(
         )
     if dataset is not None:
         load_recipe(dataset).split(split)  # an unknown name fails here, with "did you mean"
+    if algorithm == "dagger":
+        if task != "pointnav":
+            raise click.UsageError(
+                "--algorithm dagger imitates the navigation oracle: --task pointnav"
+            )
+        if episodes is None:
+            raise click.UsageError("--algorithm dagger needs --episodes FILE (not --dataset)")
     require_learn_extra("sos-bench train")
     if algorithm == "dagger":
         run_dagger(
-            task, steps, envs, seed, out, episodes, mode, depth_size, resume, torch_threads,
-            iterations, val_episodes, val_limit,
+            steps, envs, seed, out, episodes, mode, depth_size, resume, torch_threads,
+            iterations, val_episodes, val_limit, fit_steps,
         )
         return
     from ..learn.train import TrainingStopped, train
@@ -173,12 +188,11 @@ def train_command(
 
 
 def run_dagger(
-    task: str,
     steps: int,
     envs: int,
     seed: int,
     out: Path,
-    episodes: str | None,
+    episodes: str,
     mode: str,
     depth_size: int,
     resume: bool,
@@ -186,12 +200,9 @@ def run_dagger(
     iterations: int,
     val_episodes: str | None,
     val_limit: int | None,
+    fit_steps: int,
 ) -> None:
     """`sos-bench train --algorithm dagger`: sos_bench.learn.dagger.train_dagger."""
-    if task != "pointnav":
-        raise click.UsageError("--algorithm dagger imitates the navigation oracle: --task pointnav")
-    if episodes is None:
-        raise click.UsageError("--algorithm dagger needs --episodes FILE (not --dataset)")
     from ..learn.dagger import DaggerConfig, describe_best, train_dagger
     from ..learn.train import TrainingStopped
 
@@ -203,6 +214,7 @@ def run_dagger(
         mode=mode,
         depth_resolution=(depth_size, depth_size),
         val_limit=val_limit,
+        fit_steps=fit_steps,
         torch_threads=torch_threads,
     )
     try:
