@@ -73,6 +73,22 @@ from .common import friendly_errors
 )
 @click.option("--subprocess", is_flag=True, help="Same as --vec-env subprocess.")
 @click.option("--torch-threads", type=click.IntRange(1), default=1, show_default=True)
+@click.option(
+    "--ceilings",
+    type=click.Choice(["random", "scene"]),
+    default="random",
+    show_default=True,
+    help="random: each episode shows its scene in a ceiling variant drawn at reset (none, "
+    "2.2-3.6 m, with holes; sos_bench/learn/ceilings.py), so that the policy cannot depend "
+    "on the ceiling; scene: the scenes as they are.",
+)
+@click.option(
+    "--init",
+    "init",
+    type=click.Path(exists=True, dir_okay=False, path_type=Path),
+    help="Warm start a new run from an SB3 checkpoint (.zip) or a policy file (.pt, e.g. "
+    "sos_bench/baselines/weights/sos.pt); ignored with --resume.",
+)
 @friendly_errors
 def train_command(
     task: str,
@@ -90,6 +106,8 @@ def train_command(
     vec_env: str,
     subprocess: bool,
     torch_threads: int,
+    ceilings: str,
+    init: Path | None,
 ) -> None:
     """Train a policy with PPO (stable-baselines3) on CPU and export it for torch-only use."""
     if (episodes is None) == (dataset is None):
@@ -100,6 +118,7 @@ def train_command(
     if dataset is not None:
         load_recipe(dataset).split(split)  # an unknown name fails here, with "did you mean"
     require_learn_extra("sos-bench train")
+    from ..learn.ceilings import CEILING_RANDOMISATION
     from ..learn.train import TrainingStopped, train
 
     try:
@@ -118,6 +137,8 @@ def train_command(
             checkpoint_every=checkpoint_every,
             vec_env="subprocess" if subprocess else vec_env,
             torch_threads=torch_threads,
+            ceilings=CEILING_RANDOMISATION if ceilings == "random" else None,
+            init=init,
         )
     except TrainingStopped as stop:
         click.echo(

@@ -18,7 +18,10 @@ Ids: ``sos/Inspection-v1`` (the paper's reward, sos_bench.learn.rewards; episode
 target becomes visible, on a collision, or after max_steps) and ``sos/PointNav-v1`` (habitat-style
 point-goal reward; episodes end within 0.2 m of the target, on a collision or after max_steps).
 Collisions end an episode with -10, as in the paper's training (mode ``ncns``); pass
-``mode="cs"`` or ``"cns"`` to train with collisions allowed.
+``mode="cs"`` or ``"cns"`` to train with collisions allowed. ``ceilings=CeilingRandomisation()``
+(sos_bench.learn.ceilings) shows each episode's scene in a ceiling variant drawn at reset (none,
+another height, holes), so that a policy cannot depend on the ceiling; None (the default): the
+scenes as they are.
 
 The observation is a Dict with exactly what the harness gives a plugin, produced by the same
 ``sim.make_observation``: ``depth`` float32 [H, W], ``target_vector`` [2], ``target_angle`` [1],
@@ -43,6 +46,7 @@ from ..errors import DatasetError
 from ..observation import FIELDS, array_form
 from ..sim import MAX_STEPS, EpisodeSim
 from . import rewards
+from .ceilings import CeilingRandomisation, ceiling_variant_contexts
 
 if TYPE_CHECKING:  # the episode modules import pyarrow, which envs loads only when needed
     from ..episodes.sampling import EpisodeSampler, SamplingParameters
@@ -131,6 +135,7 @@ class SosEnv(gym.Env):
         depth_resolution: tuple[int, int] = (64, 64),
         max_steps: int = MAX_STEPS,
         scenes_dir: str | None = None,
+        ceilings: CeilingRandomisation | None = None,
     ) -> None:
         from ..episodes import read_episodes
 
@@ -168,6 +173,7 @@ class SosEnv(gym.Env):
             raise ValueError(f"depth_resolution must be (height, width), got {depth_resolution!r}")
         self.depth_resolution = (int(depth_resolution[0]), int(depth_resolution[1]))
         self.scenes_dir = scenes_dir
+        self.ceilings = ceilings
         self.observation_space = observation_space(
             self.depth_resolution, spec.max_depth, self.max_steps
         )
@@ -204,6 +210,14 @@ class SosEnv(gym.Env):
         for scene_id in sorted({e.scene_id for e in self._episodes}):
             self._context(scene_id)
         return len(self._contexts)
+
+    def _ceiling_variants(self, context: SceneContext) -> list[SceneContext]:
+        key = ("ceilings", context.scene.sha256, context.spec, self.ceilings)
+        if key not in _CONTEXTS:
+            if self.ceilings is None:
+                raise RuntimeError("this env shows the scenes as they are")
+            _CONTEXTS[key] = ceiling_variant_contexts(context, self.ceilings)
+        return _CONTEXTS[key]
 
     def _distance_to_target(self, context: SceneContext, episode: Episode) -> np.ndarray:
         key = episode.episode_id
@@ -277,6 +291,9 @@ class SosEnv(gym.Env):
         self.episode = episode
         if self._live is None:
             context = self._context(episode.scene_id)
+        if self.ceilings is not None:
+            variants = self._ceiling_variants(context)
+            context = variants[int(self.np_random.integers(len(variants)))]
         self._target_xy = np.asarray(episode.target_position[:2], np.float64)
         success_test = None
         if self.task == "pointnav":

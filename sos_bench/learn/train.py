@@ -9,6 +9,7 @@ Checkpoints are SB3 zip files; the policy part is also exported as a PolicyNetwo
 from __future__ import annotations
 
 import csv
+import dataclasses
 import functools
 import json
 import signal
@@ -25,6 +26,7 @@ import numpy as np
 
 from ..executors import RunLock
 from ..modes import Outcome
+from .ceilings import CeilingRandomisation
 from .network import NET_ARCH, ObservationEncoder, PolicyNetwork, build_without_rng
 
 if TYPE_CHECKING:
@@ -220,6 +222,47 @@ def export_policy(model: PPO, path: Path) -> None:
     policy_network(model).save(path)
 
 
+def file_sha256(path: Path) -> str:
+    import hashlib
+
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def warm_start(model: PPO, init: Path) -> None:
+    """Copy into ``model`` the weights of an SB3 checkpoint (.zip: the whole policy, value
+    network included) or of a PolicyNetwork file (.pt: encoder, policy MLP, action head and
+    log-std; the value network keeps its fresh weights). The observation spaces must agree."""
+    import torch
+    from stable_baselines3 import PPO
+
+    from ..errors import SosBenchError
+
+    init = Path(init)
+    if not init.is_file():
+        raise SosBenchError(f"{init}: no such warm-start file (--init takes a .zip or a .pt)")
+    policy = model.policy
+    try:
+        if init.suffix == ".zip":
+            source = PPO.load(init, device="cpu")
+            policy.load_state_dict(source.policy.state_dict())
+            return
+        network = PolicyNetwork.load(init)
+        for extractor in {policy.features_extractor, policy.pi_features_extractor}:
+            features = extractor.features
+            if not isinstance(features, ObservationEncoder):
+                raise ValueError("the model's features extractor is not the ObservationEncoder")
+            features.load_state_dict(network.encoder.state_dict())
+        policy.mlp_extractor.policy_net.load_state_dict(network.policy_mlp.state_dict())
+        policy.action_net.load_state_dict(network.action_mean.state_dict())
+        with torch.no_grad():
+            policy.log_std.copy_(network.log_std)
+    except (RuntimeError, ValueError, KeyError) as exc:
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise SosBenchError(
+            f"{init}: cannot warm-start from it (another network or observation size?): {first}"
+        ) from None
+
+
 class TrainingStopped(KeyboardInterrupt):
     """Training was stopped by SIGTERM or Ctrl-C; the checkpoint at ``path`` holds its state."""
 
@@ -299,13 +342,19 @@ def train(
     learning_rate: float = 3e-4,
     torch_threads: int = 1,
     vec_env: str = "batched",
+    ceilings: CeilingRandomisation | None = None,
+    init: Path | None = None,
 ) -> Path:
     """Train PPO; returns the path of the exported torch-only policy (out/policy.pt).
 
     Episodes: an episode file (``episodes``) or on-the-fly sampling from a dataset split
     (``dataset``, ``split``; about 0.2 s of ground truth per episode). ``vec_env``: one of
     VEC_ENVS: ``batched`` (SosVecEnv: all envs stepped in one batched simulator call, the
-    default), ``dummy`` (DummyVecEnv: one env after another), ``subprocess`` (SubprocVecEnv)."""
+    default), ``dummy`` (DummyVecEnv: one env after another), ``subprocess`` (SubprocVecEnv).
+    ``ceilings``: the ceiling randomisation of every env (sos_bench.learn.ceilings; None: the
+    scenes as they are). ``init``: warm start of a new run from an SB3 checkpoint (.zip: policy
+    and value networks) or a PolicyNetwork file (.pt: the policy part; the value network starts
+    fresh); ignored when resuming."""
     import gymnasium as gym
     import torch
     from stable_baselines3 import PPO
@@ -342,16 +391,31 @@ def train(
         "batch_size": batch_size,
         "n_epochs": n_epochs,
         "learning_rate": learning_rate,
+        "ceilings": None if ceilings is None else dataclasses.asdict(ceilings),
     }
+    if init is not None:
+        config["init"] = {"file": Path(init).name, "sha256": file_sha256(Path(init))}
     (out / "config.json").write_text(json.dumps(config, indent=2) + "\n")
 
     def make(i: int) -> Callable[[], gym.Env]:
         def thunk() -> gym.Env:
             env: gym.Env
             if vec_env == "batched":
-                env = SosEnv(**source, task=task, mode=mode, depth_resolution=resolution)
+                env = SosEnv(
+                    **source,
+                    task=task,
+                    mode=mode,
+                    depth_resolution=resolution,
+                    ceilings=ceilings,
+                )
             else:
-                env = gym.make(TASK_ENV[task], **source, mode=mode, depth_resolution=resolution)
+                env = gym.make(
+                    TASK_ENV[task],
+                    **source,
+                    mode=mode,
+                    depth_resolution=resolution,
+                    ceilings=ceilings,
+                )
             env.reset(seed=seed + i)
             return env
 
@@ -383,6 +447,8 @@ def train(
             device="cpu",
             policy_kwargs=ppo_policy_kwargs(),
         )
+        if init is not None:
+            warm_start(model, Path(init))
     model.set_logger(configure(str(out / "logs"), ["csv", "tensorboard"]))
     start = int(model.num_timesteps)
     remaining = max(0, steps - start)
