@@ -438,13 +438,26 @@ def leaderboard_markdown(results: list[dict], *, separate_tables: bool = False) 
     return "\n".join(lines) + "\n"
 
 
+def training_notes(table: LeaderboardTable) -> list[str]:
+    """One line per row whose results record how its policy was trained (``policy.training``,
+    learned policies), in the table's order: ``(name): (training)``."""
+    return [
+        f"{row.name}: {row.result['policy']['training']}"
+        for row in (*table.plain, *table.privileged)
+        if isinstance(row.result.get("policy", {}).get("training"), str)
+    ]
+
+
 def _markdown_body(table: LeaderboardTable) -> list[str]:
-    """The header line and the tables of one leaderboard."""
+    """The header line, the tables of one leaderboard and the training of its learned rows."""
     lines = [table.header, ""]
     if table.plain:
         lines += [*_table(table.plain, table.columns), ""]
     if table.privileged:
         lines += [f"### {PRIVILEGED_TITLE}", "", *_table(table.privileged, table.columns), ""]
+    notes = training_notes(table)
+    if notes:
+        lines += ["Training of the learned rows:", "", *(f"- {_escape(n)}" for n in notes), ""]
     return lines
 
 

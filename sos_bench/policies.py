@@ -13,6 +13,8 @@ and, optionally,
                                            # results are marked privileged and listed apart
     name = "My method"                     # class attribute: the name shown in leaderboards
     batch_size = 32                        # with act_batch: the most episodes per call
+    training = "PPO, 2M steps, ..."        # one line: how it was trained (results and
+                                           # leaderboards carry it)
 
 and, for a policy that acts for many episodes in one call (a network: one forward pass),
 
@@ -94,6 +96,9 @@ class LoadedPolicy:
     depth_resolution: tuple[int, int]
     batch_size: int = 1
     """Episodes per ``act_batch`` call; 1 for a policy without act_batch (act per episode)."""
+    training: str | None = None
+    """How the policy was trained (its optional ``training`` attribute: one line, e.g. a learned
+    policy's steps and recipe); results files and leaderboards carry it."""
 
     @functools.cached_property
     def sha256(self) -> str | None:
@@ -103,7 +108,10 @@ class LoadedPolicy:
         return policy_digest(self.policy)
 
     def describe(self) -> dict:
-        return {"id": self.id, "args": self.args, "name": self.name, "sha256": self.sha256}
+        described = {"id": self.id, "args": self.args, "name": self.name, "sha256": self.sha256}
+        if self.training is not None:
+            described["training"] = self.training
+        return described
 
 
 def policy_digest(policy: object) -> str | None:
@@ -222,7 +230,17 @@ def load_policy(spec: str, args: dict | None = None) -> LoadedPolicy:
         privileged=bool(getattr(policy, "privileged", False)),
         depth_resolution=(h, w),
         batch_size=_batch_size(spec, policy),
+        training=_training(spec, policy),
     )
+
+
+def _training(spec: str, policy: object) -> str | None:
+    training = getattr(policy, "training", None)
+    if training is None:
+        return None
+    if not isinstance(training, str) or "\n" in training:
+        raise PolicyError(f"--policy {spec!r}: its training must be one line of text")
+    return training
 
 
 DEFAULT_BATCH_SIZE = 32

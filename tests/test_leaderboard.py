@@ -319,3 +319,14 @@ def test_every_committed_leaderboard_matches_its_results_and_split(dataset):
             for mode in ("cs", "cns", "ncns"):
                 assert data["modes"][mode]["sr"]["mean"] == 1.0
                 assert data["modes"][mode]["spl"]["mean"] >= 0.999
+
+
+def test_learned_rows_carry_how_they_were_trained():
+    results = synthetic_results()
+    results[1]["policy"]["training"] = "PPO; inspection reward; 1,750,008 steps; seed 0"
+    results[3]["policy"]["training"] = "DAgger | then PPO; 2,000,000 steps"
+    md = leaderboard_markdown(results)
+    notes = md[md.index("Training of the learned rows:"):].splitlines()
+    assert notes[2] == "- Ours: PPO; inspection reward; 1,750,008 steps; seed 0"
+    assert notes[3] == "- DD-PPO: DAgger \\| then PPO; 2,000,000 steps"  # in the table's order
+    assert "Training of the learned rows" not in leaderboard_markdown(synthetic_results())

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from sos_bench.learn import require_learn_extra
+from sos_bench.learn.runs import run_config_of, training_summary
 
 
 class LearnedPolicy:
@@ -55,6 +56,8 @@ class LearnedPolicy:
         if batch_size is not None:
             self.batch_size = batch_size  # 1: evaluate calls it per episode (same results)
         self.num_timesteps = self.network.num_timesteps
+        config = run_config_of(self.weights_path)
+        self.training = None if config is None else training_summary(config, self.num_timesteps)
 
     def reset(self, *, seed: int, slot: int = 0) -> None:
         self._rngs[slot] = np.random.default_rng(seed)
