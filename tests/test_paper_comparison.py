@@ -1,0 +1,34 @@
+"""docs/paper-comparison.md shows sos_bench.paper's table of the committed v1 results."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from sos_bench.paper import PAPER_TABLE_I, paper_comparison_markdown, paper_comparison_rows
+from sos_bench.results import load_results
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_the_page_shows_the_table_of_the_committed_results():
+    files = sorted((ROOT / "leaderboards" / "sos-procedural-v1-test").glob("*.json"))
+    table = paper_comparison_markdown(paper_comparison_rows(load_results(files)))
+    page = (ROOT / "docs" / "paper-comparison.md").read_text()
+    begin, end = "<!-- paper-comparison table: begin -->\n", "<!-- paper-comparison table: end -->"
+    assert page[page.index(begin) + len(begin):page.index(end)] == table
+
+
+def test_the_paper_values_are_table_one_as_printed():
+    tex = (ROOT.parent / "shared" / "paper" / "sight-over-site.tex")
+    text = tex.read_text() if tex.is_file() else None
+    rows = {r.method: r for r in PAPER_TABLE_I}
+    assert rows["Ours"].sr["ncns"] == 81.49 and rows["DD-PPO"].spl["cns"] == 0.3351
+    if text is not None:  # where the paper is at hand, every value is in its table
+        for row in PAPER_TABLE_I:
+            for mode in ("cs", "cns", "ncns"):
+                assert f"{row.sr[mode]:g}\\%" in text and f"{row.spl[mode]:g}" in text
+
+
+def test_a_missing_policy_shows_dashes():
+    table = paper_comparison_markdown(paper_comparison_rows([]))
+    assert table.count("\u2013") == 4 * 7  # 6 values and the name of each of the 4 rows
