@@ -170,6 +170,11 @@ def test_a_resumed_run_writes_the_same_dataset_and_weights(episodes, tmp_path):
     config = json.loads((whole / "config.json").read_text())
     assert config["episodes"] == "episodes.parquet" and config["algorithm"] == "dagger"
     assert str(tmp_path) not in (whole / "config.json").read_text()
+    from sos_bench.learn.runs import training_summary
+
+    assert training_summary(config, 24).startswith(
+        "DAGGER; imitation of the navigation oracle; mode cs; 24 steps; episodes episodes.parquet"
+    )
 
 
 def test_train_command_with_dagger_writes_a_policy_ddppo_loads(episodes, tmp_path):

@@ -109,6 +109,22 @@ from .common import friendly_errors
     show_default=True,
     help="dagger: Adam steps (batch 256) per iteration on the aggregated dataset.",
 )
+@click.option(
+    "--ceilings",
+    type=click.Choice(["random", "scene"]),
+    default="random",
+    show_default=True,
+    help="random: each episode shows its scene in a ceiling variant drawn at reset (none, "
+    "2.2-3.6 m, with holes; sos_bench/learn/ceilings.py), so that the policy cannot depend "
+    "on the ceiling; scene: the scenes as they are.",
+)
+@click.option(
+    "--init",
+    "init",
+    type=click.Path(exists=True, dir_okay=False, path_type=Path),
+    help="Warm start a new run from an SB3 checkpoint (.zip) or a policy file (.pt, e.g. "
+    "sos_bench/baselines/weights/sos.pt); ignored with --resume.",
+)
 @friendly_errors
 def train_command(
     task: str,
@@ -126,6 +142,8 @@ def train_command(
     vec_env: str,
     subprocess: bool,
     torch_threads: int,
+    ceilings: str,
+    init: Path | None,
     algorithm: str,
     iterations: int,
     val_episodes: str | None,
@@ -152,9 +170,10 @@ def train_command(
     if algorithm == "dagger":
         run_dagger(
             steps, envs, seed, out, episodes, mode, depth_size, resume, torch_threads,
-            iterations, val_episodes, val_limit, fit_steps,
+            iterations, val_episodes, val_limit, fit_steps, ceilings, init,
         )
         return
+    from ..learn.ceilings import CEILING_RANDOMISATION
     from ..learn.train import TrainingStopped, train
 
     try:
@@ -173,6 +192,8 @@ def train_command(
             checkpoint_every=checkpoint_every,
             vec_env="subprocess" if subprocess else vec_env,
             torch_threads=torch_threads,
+            ceilings=CEILING_RANDOMISATION if ceilings == "random" else None,
+            init=init,
         )
     except TrainingStopped as stop:
         click.echo(
@@ -201,8 +222,11 @@ def run_dagger(
     val_episodes: str | None,
     val_limit: int | None,
     fit_steps: int,
+    ceilings: str,
+    init: Path | None,
 ) -> None:
     """`sos-bench train --algorithm dagger`: sos_bench.learn.dagger.train_dagger."""
+    from ..learn.ceilings import CEILING_RANDOMISATION
     from ..learn.dagger import DaggerConfig, describe_best, train_dagger
     from ..learn.train import TrainingStopped
 
@@ -216,9 +240,12 @@ def run_dagger(
         val_limit=val_limit,
         fit_steps=fit_steps,
         torch_threads=torch_threads,
+        ceilings=CEILING_RANDOMISATION if ceilings == "random" else None,
     )
     try:
-        policy = train_dagger(out, episodes, config, val_episodes=val_episodes, resume=resume)
+        policy = train_dagger(
+            out, episodes, config, val_episodes=val_episodes, resume=resume, init=init
+        )
     except TrainingStopped as stop:
         click.echo(
             f"\nstopped; the last complete iteration is {stop.path}. Continue with the same "

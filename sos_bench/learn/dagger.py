@@ -63,8 +63,9 @@ from ..geodesics import shortest_path
 from ..modes import Outcome
 from ..policies import PrivilegedInfo
 from ..sim import PHI_MAX, S_MAX
+from .ceilings import CeilingRandomisation
 from .network import PolicyNetwork
-from .train import TrainingStopped, portable_source, sigterm_stops_training
+from .train import TrainingStopped, file_sha256, portable_source, sigterm_stops_training
 
 if TYPE_CHECKING:
     import torch
@@ -122,6 +123,9 @@ class DaggerConfig:
     val_limit: int | None = None
     """Val episodes evaluated per iteration (spread evenly over the file); None: all."""
     torch_threads: int = 1
+    ceilings: CeilingRandomisation | None = None
+    """The training envs' ceiling randomisation (sos_bench.learn.ceilings); val sees the scenes
+    as they are."""
 
 
 # ---------------------------------------------------------------------------------------------
@@ -226,10 +230,14 @@ class ReplanningExpert:
 # envs stepped together
 
 
-def start_episodes(envs: Sequence[SosEnv], episode_indices: Sequence[int]) -> list[dict]:
-    """Reset envs[k] to episode episode_indices[k] (one batched call); their observations."""
-    for env, index in zip(envs, episode_indices, strict=True):
-        env.prepare_reset(options={"episode_index": int(index)})
+def start_episodes(
+    envs: Sequence[SosEnv], episode_indices: Sequence[int], seeds: Sequence[int] | None = None
+) -> list[dict]:
+    """Reset envs[k] to episode episode_indices[k] (one batched call), each env seeded with
+    seeds[k] (its ceiling variant; default: the episode index); their observations."""
+    seeds = episode_indices if seeds is None else seeds
+    for env, index, seed in zip(envs, episode_indices, seeds, strict=True):
+        env.prepare_reset(seed=int(seed), options={"episode_index": int(index)})
     observations = reset_many([env.current_sim for env in envs])
     return [env.finish_reset(obs)[0] for env, obs in zip(envs, observations, strict=True)]
 
@@ -293,7 +301,10 @@ def collect(
     every env (episodes drawn from rng), labelling every state with the expert's action."""
     n_episodes = envs[0].episode_count
     max_depth = float(envs[0].observation_space["depth"].high.max())
-    observations = start_episodes(envs, rng.integers(n_episodes, size=len(envs)))
+    def draw(n: int) -> tuple[np.ndarray, np.ndarray]:
+        return rng.integers(n_episodes, size=n), rng.integers(2**31, size=n)
+
+    observations = start_episodes(envs, *draw(len(envs)))
     experts = [make_expert(env, config) for env in envs]
     records: dict[str, list[np.ndarray]] = {key: [] for key in (*OBSERVATION_ARRAYS, "action")}
     ended = successes = 0
@@ -313,7 +324,7 @@ def collect(
             ended += 1
             successes += int(envs[k].current_sim.outcome is Outcome.SUCCESS)
         if done:
-            fresh = start_episodes([envs[k] for k in done], rng.integers(n_episodes, size=len(done)))
+            fresh = start_episodes([envs[k] for k in done], *draw(len(done)))
             for k, obs in zip(done, fresh, strict=True):
                 observations[k] = obs
                 experts[k] = make_expert(envs[k], config)
@@ -488,14 +499,16 @@ def train_dagger(
     *,
     val_episodes: str | Path | None = None,
     resume: bool = False,
+    init: Path | None = None,
     progress: bool = True,
 ) -> Path:
     """Run DAgger (module docstring) into the run folder ``out``; returns out/best.pt (out/policy.pt
-    without val episodes). ``resume``: continue after the last complete iteration."""
+    without val episodes). ``resume``: continue after the last complete iteration. ``init``: a
+    PolicyNetwork file the student starts from (a warm start; recorded in config.json)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     with RunLock(out):
-        return _run(out, Path(episodes), config, val_episodes, resume, progress)
+        return _run(out, Path(episodes), config, val_episodes, resume, init, progress)
 
 
 def _run(
@@ -504,6 +517,7 @@ def _run(
     config: DaggerConfig,
     val_episodes: str | Path | None,
     resume: bool,
+    init: Path | None,
     progress: bool,
 ) -> Path:
     import torch
@@ -526,11 +540,16 @@ def _run(
         **{k: v for k, v in dataclasses.asdict(config).items()},
     }
     record["depth_resolution"] = list(config.depth_resolution)
+    record["steps"] = config.iterations * -(-config.steps_per_iteration // config.envs) * config.envs
+    if init is not None:
+        record["init"] = {"file": Path(init).name, "sha256": file_sha256(Path(init))}
+    record = json.loads(json.dumps(record))  # as config.json will hold it (tuples as lists)
     config_path = out / "config.json"
     if done and config_path.is_file():
         previous = json.loads(config_path.read_text())
-        if {k: v for k, v in previous.items() if k != "iterations"} != {
-            k: v for k, v in record.items() if k != "iterations"
+        free = ("iterations", "steps")
+        if {k: v for k, v in previous.items() if k not in free} != {
+            k: v for k, v in record.items() if k not in free
         }:
             raise DaggerError(
                 f"{config_path}: the run was started with other arguments; resume it with "
@@ -540,22 +559,30 @@ def _run(
     (out / "dataset").mkdir(exist_ok=True)
     (out / "policies").mkdir(exist_ok=True)
 
-    def make_envs(path: str | Path) -> list[SosEnv]:
+    def make_envs(path: str | Path, ceilings: CeilingRandomisation | None) -> list[SosEnv]:
         return [
             SosEnv(
                 path,
                 task="pointnav",
                 mode=config.mode,
                 depth_resolution=config.depth_resolution,
+                ceilings=ceilings,
             )
             for _ in range(config.envs)
         ]
 
-    envs = make_envs(episodes)
-    val_envs = make_envs(val_episodes) if val_episodes is not None else None
+    envs = make_envs(episodes, config.ceilings)
+    val_envs = make_envs(val_episodes, None) if val_episodes is not None else None
     max_depth = float(envs[0].observation_space["depth"].high.max())
     if done:
         network = PolicyNetwork.load(out / "policies" / f"iter_{done - 1:03d}.pt")
+    elif init is not None:
+        network = PolicyNetwork.load(init)
+        if network.depth_resolution != tuple(config.depth_resolution):
+            raise DaggerError(
+                f"{init}: a network for {network.depth_resolution} depth images; this run "
+                f"renders {tuple(config.depth_resolution)} (--depth-size)"
+            )
     else:
         network = initial_network(config, max_depth)
     rows = read_rows(out)[:done]
