@@ -7,7 +7,7 @@ action for that state, adds the labelled states to the aggregated dataset, and f
 student (the PolicyNetwork of sos_bench.learn.network, which ``ddppo`` loads) on all of it by
 supervised learning. Iteration i executes the expert's action with probability
 ``beta_decay ** i`` at each step (iteration 0: the expert alone, i.e. behaviour cloning), the
-student's (its Gaussian's mean) otherwise.
+student's (a sample of its Gaussian, as `ddppo` acts; the mean with ``sampled=False``) otherwise.
 
 The expert (``ReplanningExpert``) is NavigationOracle (sos_bench.baselines.oracles) from the
 current state: the oracle follows a stored shortest path, which the student leaves, so the
@@ -116,6 +116,10 @@ class DaggerConfig:
     """Adam steps per iteration, on minibatches drawn from the whole aggregated dataset."""
     batch_size: int = 256
     learning_rate: float = 3e-4
+    sampled: bool = True
+    """The student samples its actions from its Gaussian (as ``ddppo`` is evaluated) in the
+    rollouts and on val; False: it acts with the mean (which stalls: a mean turn of ~0 where
+    the labels disagree on the side)."""
     heading_tolerance: float = 0.15
     """rad: the expert moves forward instead of turning when the heading error is this small."""
     waypoint_reach: float = 0.05
@@ -258,14 +262,21 @@ def batch_arrays(observations: Sequence[dict]) -> dict[str, np.ndarray]:
     }
 
 
-def student_actions(network: PolicyNetwork, observations: Sequence[dict]) -> np.ndarray:
-    """The student's actions (its Gaussian's mean, clipped to the action box) [N, 3]."""
+def student_actions(
+    network: PolicyNetwork, observations: Sequence[dict], rng: np.random.Generator | None = None
+) -> np.ndarray:
+    """The student's actions [N, 3], clipped to the action box: its Gaussian's mean, or with
+    ``rng`` a sample of the Gaussian (as ``ddppo`` acts, sos_bench.baselines.learned)."""
     import torch
 
     arrays = batch_arrays(observations)
     with torch.no_grad():
         mean = network(*(torch.from_numpy(arrays[key]) for key in OBSERVATION_ARRAYS))
-    return np.clip(mean.numpy().astype(np.float64), [0.0, 0.0, -1.0], [1.0, 1.0, 1.0])
+    action = mean.numpy().astype(np.float64)
+    if rng is not None:
+        std = np.exp(network.log_std.detach().numpy().astype(np.float64))
+        action = action + std * rng.standard_normal(action.shape)
+    return np.clip(action, [0.0, 0.0, -1.0], [1.0, 1.0, 1.0])
 
 
 def make_expert(env: SosEnv, config: DaggerConfig) -> ReplanningExpert:
@@ -317,7 +328,8 @@ def collect(
         use_expert = rng.random(len(envs)) < beta
         actions = labels.copy()
         if not use_expert.all():  # the student acts for all envs: one batch shape, fast
-            actions[~use_expert] = student_actions(network, observations)[~use_expert]
+            student = student_actions(network, observations, rng if config.sampled else None)
+            actions[~use_expert] = student[~use_expert]
         observations = step_envs(envs, actions)
         done = [k for k, env in enumerate(envs) if env.current_sim.done]
         for k in done:
@@ -453,10 +465,17 @@ def beta_of(config: DaggerConfig, iteration: int) -> float:
     return float(config.beta_decay**iteration)
 
 
-def iteration_seeds(seed: int, iteration: int) -> tuple[np.random.Generator, int]:
-    """(the rollouts' numpy Generator, the fit's torch seed) of one iteration."""
-    rollout, fitting = np.random.SeedSequence(seed, spawn_key=(iteration,)).spawn(2)
-    return np.random.default_rng(rollout), int(fitting.generate_state(1, np.uint64)[0] >> 1)
+def iteration_seeds(
+    seed: int, iteration: int
+) -> tuple[np.random.Generator, int, np.random.Generator]:
+    """(the rollouts' numpy Generator, the fit's torch seed, the val rollouts' Generator) of
+    one iteration."""
+    rollout, fitting, val = np.random.SeedSequence(seed, spawn_key=(iteration,)).spawn(3)
+    return (
+        np.random.default_rng(rollout),
+        int(fitting.generate_state(1, np.uint64)[0] >> 1),
+        np.random.default_rng(val),
+    )
 
 
 def initial_network(config: DaggerConfig, max_depth: float) -> PolicyNetwork:
@@ -597,7 +616,7 @@ def _run(
     try:
         with sigterm_stops_training():
             for iteration in range(done, config.iterations):
-                rng, torch_seed = iteration_seeds(config.seed, iteration)
+                rng, torch_seed, val_rng = iteration_seeds(config.seed, iteration)
                 beta = beta_of(config, iteration)
                 t0 = time.time()
                 rollouts = collect(envs, network, config, beta, rng, config.steps_per_iteration)
@@ -614,8 +633,9 @@ def _run(
                 t2 = time.time()
                 val = math.nan
                 if val_envs is not None:
+                    acting = val_rng if config.sampled else None
                     val = pointgoal_success(
-                        val_envs, lambda _e, obs: student_actions(network, obs), val_indices
+                        val_envs, lambda _e, obs: student_actions(network, obs, acting), val_indices
                     )
                 t3 = time.time()
                 rows.append(
