@@ -30,7 +30,8 @@ what else is in the batch).
 
 `--policy` takes `module.path:ClassName`, `path/to/file.py:ClassName`, or a built-in alias
 (`random`, `obstacle-avoider`, `oracle-inspection`, `oracle-navigation`, and the
-trained `sos` and `ddppo`, which need the `learn` extra). `--policy-arg key=value`
+trained `sos`, `sos-v1` (the first `sos`, kept for old results) and `ddppo`, which need
+the `learn` extra). `--policy-arg key=value`
 (repeatable) is passed to the constructor; values are parsed as JSON when they parse
 (`n=3`, `gain=0.5`, `flag=true`), otherwise kept as strings.
 """
@@ -59,6 +60,7 @@ ALIASES = {
     "oracle-navigation": "sos_bench.baselines.oracles:NavigationOracle",
     "oracle-inspection": "sos_bench.baselines.oracles:InspectionOracle",
     "sos": "sos_bench.baselines.learned:SosPolicy",
+    "sos-v1": "sos_bench.baselines.learned:SosV1Policy",
     "ddppo": "sos_bench.baselines.learned:DDPPOPolicy",
 }
 """Built-in policies, written against this public API only (the ``sos_bench.baselines``

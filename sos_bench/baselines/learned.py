@@ -104,6 +104,25 @@ class SosPolicy(LearnedPolicy):
         )
 
 
+class SosV1Policy(SosPolicy):
+    """The first shipped `sos` (trained on sos-procedural-v1 only, one ceiling height), kept
+    under the versioned alias `sos-v1` so that results made with it stay reproducible."""
+
+    name = "SOS v1 (PPO, inspection reward; procedural v1)"
+
+    def __init__(
+        self,
+        weights: str | None = None,
+        deterministic: bool | None = None,
+        batch_size: int | None = None,
+    ):
+        super().__init__(
+            weights or str(WEIGHTS_DIR / "sos-v1.pt"),
+            deterministic=deterministic,
+            batch_size=batch_size,
+        )
+
+
 class DDPPOPolicy(LearnedPolicy):
     """DD-PPO-style point-goal navigation: PPO with habitat's PointNav reward, trained like
     habitat's DD-PPO with sliding along walls (`sos-bench train --task pointnav --mode cs`),
