@@ -133,7 +133,9 @@ def test_the_fit_reproduces_the_labels_of_a_tiny_dataset():
         "action": labels,
     }
     network = initial_network(dataclasses.replace(TINY, depth_resolution=(36, 36)), 10.0)
-    config = dataclasses.replace(TINY, fit_steps=150, batch_size=16, learning_rate=3e-3)
+    config = dataclasses.replace(
+        TINY, fit_steps=150, batch_size=16, learning_rate=3e-3, masked_loss=True
+    )
     loss = fit(network, data, config, torch.Generator().manual_seed(0))
     assert loss < 2e-3
     with torch.no_grad():

@@ -22,10 +22,10 @@ above 1e-9 rad, which a regressed action never hits, so the student would turn b
 forever) and a vertex within ``waypoint_reach`` counts as reached. With both 0 (1e-6 m) the
 expert's action on the oracle's own trajectory is the oracle's (tests/test_dagger.py).
 
-The fit: Adam on the squared error of the Gaussian's mean to the label, u1 always, u2 (the
-distance) on forward labels only and u3 (the angle) on turn labels only (the other value is
-ignored by the simulator); then the log standard deviations are set to their maximum-likelihood
-value for that mean, log of the root-mean-square residual of each value where it counts.
+The fit: Adam on the squared error of the Gaussian's mean to the label (every value; with
+``masked_loss`` u2, the distance, on forward labels only and u3, the angle, on turn labels only,
+the value the simulator reads); then the log standard deviations are set to their
+maximum-likelihood value for that mean, log of the root-mean-square residual of each value.
 
 Run folder: ``config.json`` (the arguments; episode files by name and sha256),
 ``dataset/iter_NNN.npz`` (the states labelled in iteration NNN: depth as uint8 of
@@ -120,8 +120,12 @@ class DaggerConfig:
     """The student samples its actions from its Gaussian (as ``ddppo`` is evaluated) in the
     rollouts and on val; False: it acts with the mean (which stalls: a mean turn of ~0 where
     the labels disagree on the side)."""
-    heading_tolerance: float = 0.15
-    """rad: the expert moves forward instead of turning when the heading error is this small."""
+    masked_loss: bool = False
+    """Fit u2 on forward labels and u3 on turn labels only (the simulator ignores the other);
+    False: every value, so that a sampled flip of u1 meets u2 or u3 near 0, harmless."""
+    heading_tolerance: float = 0.3
+    """rad: the expert moves forward instead of turning when the heading error is this small
+    (the sampled student's turns are off by some 20 degrees)."""
     waypoint_reach: float = 0.05
     """m: a path vertex this near counts as reached."""
     val_limit: int | None = None
@@ -402,8 +406,11 @@ def load_shards(paths: Sequence[Path]) -> dict[str, np.ndarray]:
     return {key: np.concatenate(values) for key, values in arrays.items()}
 
 
-def action_weights(labels: np.ndarray) -> np.ndarray:
-    """float32 [N, 3]: which action values count (u1 always; u2 on forward, u3 on turn labels)."""
+def action_weights(labels: np.ndarray, masked: bool = True) -> np.ndarray:
+    """float32 [N, 3]: which action values count (u1 always; u2 on forward, u3 on turn labels;
+    all of them unless ``masked``)."""
+    if not masked:
+        return np.ones(labels.shape, np.float32)
     turn = labels[:, 0] > 0.5
     return np.stack([np.ones(len(labels)), ~turn, turn], axis=1).astype(np.float32)
 
@@ -427,7 +434,7 @@ def fit(
 
     max_depth = float(network.arguments["max_depth"])
     labels = torch.from_numpy(data["action"])
-    weights = torch.from_numpy(action_weights(data["action"]))
+    weights = torch.from_numpy(action_weights(data["action"], config.masked_loss))
     params = [p for name, p in network.named_parameters() if name != "log_std"]
     optimizer = torch.optim.Adam(params, lr=config.learning_rate)
     network.train()
