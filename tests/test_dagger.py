@@ -156,7 +156,12 @@ def test_a_resumed_run_writes_the_same_dataset_and_weights(episodes, tmp_path):
     train_dagger(split, episodes, dataclasses.replace(TINY, iterations=1), progress=False)
     with pytest.raises(DaggerError, match="--resume"):
         train_dagger(split, episodes, TINY, progress=False)
+    # stopped after iteration 1's files but before its curve row: iteration 1 is redone
     train_dagger(split, episodes, TINY, resume=True, progress=False)
+    curve = split / "learning_curve.csv"
+    curve.write_text("".join(curve.read_text().splitlines(keepends=True)[:2]))
+    train_dagger(split, episodes, TINY, resume=True, progress=False)
+    assert len(curve.read_text().splitlines()) == 3
     for i in range(2):
         name = f"iter_{i:03d}.npz"
         assert (whole / "dataset" / name).read_bytes() == (split / "dataset" / name).read_bytes()

@@ -552,7 +552,8 @@ def _run(
     from .envs import SosEnv
 
     torch.set_num_threads(int(config.torch_threads))
-    done = completed_iterations(out)
+    # an iteration stopped after its policy file but before its curve row is redone
+    done = min(completed_iterations(out), len(read_rows(out)))
     if done and not resume:
         raise DaggerError(
             f"{out} holds {done} DAgger iterations; continue them with --resume or "
