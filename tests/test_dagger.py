@@ -32,6 +32,7 @@ from sos_bench.learn.network import PolicyNetwork
 from sos_bench.modes import Outcome
 from sos_bench.policies import PrivilegedInfo
 
+
 @pytest.fixture(autouse=True)
 def _one_torch_thread():
     threads = torch.get_num_threads()
@@ -104,7 +105,7 @@ def test_collect_labels_every_visited_state_with_the_expert(episodes):
     observations = start_episodes(again, rng.integers(again[0].episode_count, size=2))
     experts = [make_expert(env, TINY) for env in again]
     for step in range(5):
-        labels = np.stack([x.act(e.current_sim.pose) for e, x in zip(again, experts)])
+        labels = np.stack([x.act(e.current_sim.pose) for e, x in zip(again, experts, strict=True)])
         for k in range(2):
             row = 2 * step + k
             np.testing.assert_array_equal(arrays["action"][row], labels[k].astype(np.float32))
@@ -189,7 +190,8 @@ def test_train_command_with_dagger_writes_a_policy_ddppo_loads(episodes, tmp_pat
     result = subprocess.run(
         [sys.executable, "-m", "sos_bench.cli", "train", "--task", "pointnav",
          "--algorithm", "dagger", "--mode", "cs", "--steps", "8", "--iterations", "1",
-         "--envs", "2", "--depth-size", "36", "--fit-steps", "3", "--out", str(out), "--episodes", str(episodes),
+         "--envs", "2", "--depth-size", "36", "--fit-steps", "3", "--out", str(out),
+         "--episodes", str(episodes),
          "--val-episodes", str(episodes), "--val-limit", "2"],
         capture_output=True, text=True,
     )

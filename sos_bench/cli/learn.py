@@ -160,19 +160,12 @@ def train_command(
     if dataset is not None:
         load_recipe(dataset).split(split)  # an unknown name fails here, with "did you mean"
     if algorithm == "dagger":
-        if task != "pointnav":
-            raise click.UsageError(
-                "--algorithm dagger imitates the navigation oracle: --task pointnav"
-            )
-        if episodes is None:
-            raise click.UsageError("--algorithm dagger needs --episodes FILE (not --dataset)")
-    require_learn_extra("sos-bench train")
-    if algorithm == "dagger":
         run_dagger(
-            steps, envs, seed, out, episodes, mode, depth_size, resume, torch_threads,
+            task, steps, envs, seed, out, episodes, mode, depth_size, resume, torch_threads,
             iterations, val_episodes, val_limit, fit_steps, ceilings, init,
-        )
+        )  # fmt: skip
         return
+    require_learn_extra("sos-bench train")
     from ..learn.ceilings import CEILING_RANDOMISATION
     from ..learn.train import TrainingStopped, train
 
@@ -209,11 +202,12 @@ def train_command(
 
 
 def run_dagger(
+    task: str,
     steps: int,
     envs: int,
     seed: int,
     out: Path,
-    episodes: str,
+    episodes: str | None,
     mode: str,
     depth_size: int,
     resume: bool,
@@ -226,6 +220,11 @@ def run_dagger(
     init: Path | None,
 ) -> None:
     """`sos-bench train --algorithm dagger`: sos_bench.learn.dagger.train_dagger."""
+    if task != "pointnav":
+        raise click.UsageError("--algorithm dagger imitates the navigation oracle: --task pointnav")
+    if episodes is None:
+        raise click.UsageError("--algorithm dagger needs --episodes FILE (not --dataset)")
+    require_learn_extra("sos-bench train")
     from ..learn.ceilings import CEILING_RANDOMISATION
     from ..learn.dagger import DaggerConfig, describe_best, train_dagger
     from ..learn.train import TrainingStopped

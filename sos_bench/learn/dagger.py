@@ -43,6 +43,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import functools
 import json
 import math
 import shutil
@@ -50,7 +51,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
@@ -239,7 +240,9 @@ class ReplanningExpert:
 
 
 def start_episodes(
-    envs: Sequence[SosEnv], episode_indices: Sequence[int], seeds: Sequence[int] | None = None
+    envs: Sequence[SosEnv],
+    episode_indices: Sequence[int] | np.ndarray,
+    seeds: Sequence[int] | np.ndarray | None = None,
 ) -> list[dict]:
     """Reset envs[k] to episode episode_indices[k] (one batched call), each env seeded with
     seeds[k] (its ceiling variant; default: the episode index); their observations."""
@@ -283,6 +286,23 @@ def student_actions(
     return np.clip(action, [0.0, 0.0, -1.0], [1.0, 1.0, 1.0])
 
 
+def acting_student(
+    network: PolicyNetwork,
+    rng: np.random.Generator | None,
+    envs: Sequence[SosEnv],
+    observations: Sequence[dict],
+) -> np.ndarray:
+    """``pointgoal_success``'s act: the student's actions (sampled with rng, else the mean)."""
+    return student_actions(network, observations, rng)
+
+
+def depth_limit(env: SosEnv) -> float:
+    """The max_depth of the env's depth images (m)."""
+    from gymnasium import spaces
+
+    return float(cast(spaces.Dict, env.observation_space)["depth"].high.max())  # type: ignore[attr-defined]
+
+
 def make_expert(env: SosEnv, config: DaggerConfig) -> ReplanningExpert:
     sim = env.current_sim
     return ReplanningExpert(
@@ -315,7 +335,8 @@ def collect(
     """Roll out the beta-mixture of expert and student for ceil(steps / len(envs)) steps of
     every env (episodes drawn from rng), labelling every state with the expert's action."""
     n_episodes = envs[0].episode_count
-    max_depth = float(envs[0].observation_space["depth"].high.max())
+    max_depth = depth_limit(envs[0])
+
     def draw(n: int) -> tuple[np.ndarray, np.ndarray]:
         return rng.integers(n_episodes, size=n), rng.integers(2**31, size=n)
 
@@ -324,7 +345,9 @@ def collect(
     records: dict[str, list[np.ndarray]] = {key: [] for key in (*OBSERVATION_ARRAYS, "action")}
     ended = successes = 0
     for _ in range(-(-steps // len(envs))):
-        labels = np.stack([expert.act(env.current_sim.pose) for env, expert in zip(envs, experts, strict=True)])
+        labels = np.stack(
+            [expert.act(env.current_sim.pose) for env, expert in zip(envs, experts, strict=True)]
+        )
         arrays = batch_arrays(observations)
         for key in OBSERVATION_ARRAYS:
             records[key].append(arrays[key])
@@ -351,9 +374,7 @@ def collect(
     return Rollouts(stacked, ended, successes)
 
 
-def pointgoal_success(
-    envs: Sequence[SosEnv], act: Any, episode_indices: Sequence[int]
-) -> float:
+def pointgoal_success(envs: Sequence[SosEnv], act: Any, episode_indices: Sequence[int]) -> float:
     """The fraction of the episodes (indices into the envs' episode file) that end in success
     (within 0.2 m of the target) when ``act(envs_running, observations) -> actions [N, 3]``
     acts; the episodes run in lockstep, len(envs) at a time."""
@@ -390,7 +411,7 @@ def spread_indices(n: int, limit: int | None) -> list[int]:
     """``limit`` indices spread evenly over range(n) (all of them when limit is None)."""
     if limit is None or limit >= n:
         return list(range(n))
-    return sorted({int(round(v)) for v in np.linspace(0, n - 1, limit)})
+    return sorted({round(float(v)) for v in np.linspace(0, n - 1, limit)})
 
 
 # ---------------------------------------------------------------------------------------------
@@ -505,7 +526,7 @@ def completed_iterations(out: Path) -> int:
 
 def write_shard(path: Path, arrays: dict[str, np.ndarray]) -> None:
     tmp = path.with_name(path.stem + ".tmp.npz")
-    np.savez_compressed(tmp, **arrays)
+    np.savez_compressed(tmp, **arrays)  # type: ignore[arg-type]  # numpy's stub: allow_pickle
     tmp.replace(path)
 
 
@@ -567,7 +588,9 @@ def _run(
         **{k: v for k, v in dataclasses.asdict(config).items()},
     }
     record["depth_resolution"] = list(config.depth_resolution)
-    record["steps"] = config.iterations * -(-config.steps_per_iteration // config.envs) * config.envs
+    record["steps"] = (
+        config.iterations * -(-config.steps_per_iteration // config.envs) * config.envs
+    )
     if init is not None:
         record["init"] = {"file": Path(init).name, "sha256": file_sha256(Path(init))}
     record = json.loads(json.dumps(record))  # as config.json will hold it (tuples as lists)
@@ -600,7 +623,7 @@ def _run(
 
     envs = make_envs(episodes, config.ceilings)
     val_envs = make_envs(val_episodes, None) if val_episodes is not None else None
-    max_depth = float(envs[0].observation_space["depth"].high.max())
+    max_depth = depth_limit(envs[0])
     if done:
         network = PolicyNetwork.load(out / "policies" / f"iter_{done - 1:03d}.pt")
     elif init is not None:
@@ -614,9 +637,7 @@ def _run(
         network = initial_network(config, max_depth)
     rows = read_rows(out)[:done]
     val_indices = (
-        spread_indices(val_envs[0].episode_count, config.val_limit)
-        if val_envs is not None
-        else []
+        spread_indices(val_envs[0].episode_count, config.val_limit) if val_envs is not None else []
     )
     bar = tqdm(
         total=config.iterations, initial=done, unit="iter", desc="dagger", disable=not progress
@@ -641,9 +662,12 @@ def _run(
                 t2 = time.time()
                 val = math.nan
                 if val_envs is not None:
-                    acting = val_rng if config.sampled else None
                     val = pointgoal_success(
-                        val_envs, lambda _e, obs: student_actions(network, obs, acting), val_indices
+                        val_envs,
+                        functools.partial(
+                            acting_student, network, val_rng if config.sampled else None
+                        ),
+                        val_indices,
                     )
                 t3 = time.time()
                 rows.append(
@@ -653,7 +677,9 @@ def _run(
                         "samples": len(rollouts.arrays["action"]),
                         "total_samples": len(data["action"]),
                         "rollout_episodes": rollouts.episodes,
-                        "rollout_pointgoal_success": f"{rollouts.successes / max(rollouts.episodes, 1):.4f}",
+                        "rollout_pointgoal_success": (
+                            f"{rollouts.successes / max(rollouts.episodes, 1):.4f}"
+                        ),
                         "val_episodes": len(val_indices),
                         "val_pointgoal_success": f"{val:.4f}",
                         "fit_loss": f"{loss:.5f}",
