@@ -3,8 +3,8 @@
 ``reset_many(sims)`` and ``step_many(sims, actions)`` do for a list of ``EpisodeSim`` what
 ``sim.reset()`` and ``sim.step(action)`` do for one, with the same numbers bit for bit: the
 motion and collisions of each episode are computed alone (cheap, exact scalar geometry), and
-the two costly parts are batched: the visibility test of every episode of a scene is one Embree
-occlusion query, and the depth images of every episode of a scene at one resolution are one
+the two costly parts are batched: the visibility test of every episode of a scene (and rule) is
+one Embree query, and the depth images of every episode of a scene at one resolution are one
 Embree call. The episodes may mix scenes, collision modes and resolutions. Each episode's
 numbers do not depend on what else is in the batch (``tests/test_batchsim.py`` checks every
 mode, collisions and slides included).
@@ -21,7 +21,6 @@ import numpy as np
 import numpy.typing as npt
 
 from .sim import EpisodeSim
-from .visibility import observable
 
 __all__ = ["reset_many", "step_many"]
 
@@ -52,17 +51,17 @@ def step_many(
 def _settle(sims: Sequence[EpisodeSim]) -> list[dict]:
     """settle() every episode, with one visibility query per scene for those that need it."""
     verdicts = [False] * len(sims)
-    by_context: dict[int, list[int]] = {}
+    by_context: dict[tuple[int, str], list[int]] = {}
     for k, sim in enumerate(sims):
         if not sim.awaits_visibility:
             continue
         if sim.uses_visibility_rule:
-            by_context.setdefault(id(sim.context), []).append(k)
+            by_context.setdefault((id(sim.context), sim.visibility.name), []).append(k)
         else:
             verdicts[k] = sim.target_observable()
     for members in by_context.values():
         context = sims[members[0]].context
-        seen = observable(
+        seen = sims[members[0]].visibility.observable(
             context.caster,
             np.stack([sims[k].pose for k in members]),
             np.stack([sims[k].target_position for k in members]),

@@ -78,7 +78,7 @@ class DepthCamera:
             o[:, 0] = np.repeat(chunk[:, 0].astype(np.float32), pixels)
             o[:, 1] = np.repeat(chunk[:, 1].astype(np.float32), pixels)
             o[:, 2] = np.float32(self.eye_z)
-            t = self.caster._scene.run(o, d, query="DISTANCE")
+            t = self.caster.depth_along(o, d)
             np.minimum(t, max_depth, out=t)
             out[start : start + len(chunk)] = t.reshape(len(chunk), pixels)
         return out.reshape(n, self.height, self.width)
@@ -98,6 +98,45 @@ class DepthCamera:
             col = self.width / 2.0 + self.focal * right / fwd
             row = self.height / 2.0 - self.focal * up / fwd
         return row, col, fwd
+
+
+def pixel_depths(
+    caster: RayCaster,
+    eye_z: float,
+    spec: Spec,
+    poses: npt.ArrayLike,
+    rows: npt.ArrayLike,
+    cols: npt.ArrayLike,
+    *,
+    width: int | None = None,
+    height: int | None = None,
+) -> np.ndarray:
+    """float32 [N, K]: the depth of pixels (rows [N, K], cols [N, K], ints inside the image) of
+    the width x height image (default: spec's reference image) seen from poses [N, 3]: the same
+    rays and the same numbers, bit for bit, as those pixels of ``DepthCamera.render``, without
+    rendering the other pixels."""
+    width = int(width if width is not None else spec.image_width)
+    height = int(height if height is not None else spec.image_height)
+    poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
+    rows = np.asarray(rows, dtype=np.int64).reshape(len(poses), -1)
+    cols = np.asarray(cols, dtype=np.int64).reshape(len(poses), -1)
+    if rows.size == 0:
+        return np.zeros(rows.shape, dtype=np.float32)
+    x, y, _ = image_plane(width, height, spec.hfov_deg)
+    px, py = x.astype(np.float32)[cols], y.astype(np.float32)[rows]  # as render's meshgrid
+    yaw = poses[:, 2].reshape(-1, 1)
+    c, s = np.cos(yaw).astype(np.float32), np.sin(yaw).astype(np.float32)
+    d = np.empty((*rows.shape, 3), dtype=np.float32)
+    d[..., 0] = c + px * s
+    d[..., 1] = s - px * c
+    d[..., 2] = py
+    o = np.empty_like(d)
+    o[..., 0] = poses[:, 0].astype(np.float32)[:, None]
+    o[..., 1] = poses[:, 1].astype(np.float32)[:, None]
+    o[..., 2] = np.float32(eye_z)
+    t = caster.depth_along(o.reshape(-1, 3), d.reshape(-1, 3))
+    np.minimum(t, np.float32(spec.max_depth), out=t)
+    return t.reshape(rows.shape)
 
 
 def camera_coordinates(

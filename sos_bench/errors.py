@@ -53,6 +53,10 @@ class DatasetError(SosBenchError):
     """An unknown dataset or split name, or a recipe that cannot be built."""
 
 
+class ConditionError(SosBenchError):
+    """An unknown visibility rule or noise model name, or a noise parameter out of range."""
+
+
 def did_you_mean(name: str, choices: Iterable[object]) -> str:
     """A ' Did you mean X?' suffix for an unknown name, or '' when nothing is close."""
     close = difflib.get_close_matches(str(name), [str(c) for c in choices], n=1)

@@ -29,6 +29,7 @@ import numpy.typing as npt
 from . import __version__
 from .batchsim import reset_many, step_many
 from .cache import CacheSettings
+from .conditions import DEFAULT_CONDITIONS, Conditions
 from .context import SceneContext
 from .datasets import portable_episodes_name
 from .episodes import Episode, read_episodes_table
@@ -40,6 +41,7 @@ from .executors import Executor, PartsFolder, Shard, resolve_cache, run_resumabl
 from .freespace import segment_is_free
 from .geodesics import distance_field
 from .grid import Grid
+from .groundtruth import ground_truth
 from .io_utils import atomic_write_text
 from .metrics import soft_spl, spl
 from .modes import Mode
@@ -47,7 +49,7 @@ from .policies import LoadedPolicy, PrivilegedInfo, load_policy
 from .results import build_results, results_json, write_trajectories
 from .seeds import spawn_seeds
 from .sim import MAX_STEPS, EpisodeSim
-from .visibility import candidate_set
+from .visibility import VisibilityRule, candidate_set
 
 MODES = Mode.values()
 
@@ -73,6 +75,8 @@ class EvaluationRequest:
     """Evaluate only the first N episodes (file order) of each scene (quick runs, the demo)."""
     cache: CacheSettings | None = None
     """The grid cache; not part of the key (it never changes a result). None: from_env()."""
+    conditions: Conditions = DEFAULT_CONDITIONS
+    """The visibility rule and the noise models (``sos_bench.conditions``)."""
 
     def __post_init__(self) -> None:
         timeout = self.step_timeout
@@ -95,6 +99,8 @@ class EvaluationRequest:
             "limit": self.max_episodes_per_scene,
             "trajectories": self.trajectories,
         }
+        if not self.conditions.is_default:  # default runs keep the key they always had
+            data["conditions"] = self.conditions.to_dict()
         return hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode()).hexdigest()
 
 
@@ -165,10 +171,13 @@ def run_episode(
     max_steps: int = MAX_STEPS,
     keep_trajectory: bool = False,
     privileged_grid: Grid | None = None,
+    conditions: Conditions = DEFAULT_CONDITIONS,
 ) -> dict:
     """One episode of one policy in one mode; returns its results row (and trajectory).
 
-    privileged_grid: the ``plugin_grid`` to give a privileged policy (default: a new copy)."""
+    privileged_grid: the ``plugin_grid`` to give a privileged policy (default: a new copy).
+    conditions: the visibility rule and noise; the episode's ground truth must be that of its
+    rule (``episode_by_rule``); the noise is seeded by ``noise_seed(seed)``."""
     sim = EpisodeSim(
         context,
         episode,
@@ -176,6 +185,8 @@ def run_episode(
         depth_resolution=loaded.depth_resolution,
         max_steps=max_steps,
         policy_name=loaded.id,
+        conditions=conditions,
+        noise_seed=noise_seed(seed),
     )
     policy = loaded.policy
     where = f"policy {loaded.id!r}, episode {episode.episode_id!r}"
@@ -201,6 +212,49 @@ def run_episode(
     return episode_row(context, sim, goal_field, keep_trajectory)
 
 
+def noise_seed(policy_seed: int) -> int:
+    """The seed of an episode's noise generators: the first child of its policy seed's
+    SeedSequence (the same in every mode; never the stream the policy is seeded with)."""
+    (child,) = np.random.SeedSequence(policy_seed).spawn(1)
+    return int(child.generate_state(1, np.uint64)[0] >> np.uint64(1))
+
+
+def episode_by_rule(
+    context: SceneContext, episode: Episode, rule: VisibilityRule
+) -> tuple[Episode, np.ndarray]:
+    """(the episode with its inspection ground truth recomputed by ``rule``, its candidate set
+    G), docs/spec.md section 6. The geometric rule is the episode file's own: returned as it
+    is. When G is empty or unreachable by the rule, the episode keeps its file's inspection
+    path (no policy can succeed: its rows score 0) and G is that of the geometric rule."""
+    if rule.geometric:
+        return episode, candidate_set(
+            context.grid, context.caster, episode.target_position, context.spec
+        )
+    truth = ground_truth(
+        context.grid,
+        context.caster,
+        episode.start_position[:2],
+        episode.target_position,
+        context.spec,
+        rule=rule,
+    )
+    if truth.inspection is None:
+        return episode, candidate_set(
+            context.grid, context.caster, episode.target_position, context.spec
+        )
+    floor = float(episode.start_position[2])
+    goal = truth.inspection.goal_xy
+    changed = dataclasses.replace(
+        episode,
+        inspection_goal=np.array([goal[0], goal[1], floor]),
+        inspection_path=truth.inspection.points,
+        inspection_path_length=truth.inspection.length,
+        navigation_visible_length=truth.navigation_visible_length,
+        visible_cell_count=int(truth.goal_set.sum()),
+    )
+    return changed, truth.goal_set
+
+
 @dataclass(frozen=True)
 class EpisodeJob:
     """One (episode, mode) of a scene shard: its file index in the episode set and policy seed."""
@@ -215,8 +269,15 @@ class GoalFields:
     """The SoftSPL distance field of each episode (to its candidate set G), computed when its
     first job asks and dropped after its last job: a scene's fields never all sit in memory."""
 
-    def __init__(self, context: SceneContext, jobs: Iterable[EpisodeJob]) -> None:
+    def __init__(
+        self,
+        context: SceneContext,
+        jobs: Iterable[EpisodeJob],
+        goal_sets: dict[int, np.ndarray] | None = None,
+    ) -> None:
+        """goal_sets: G by file index where already computed (the non-geometric rules)."""
         self.context = context
+        self._goal_sets = goal_sets or {}
         self._left: dict[int, int] = {}
         for job in jobs:
             self._left[job.index] = self._left.get(job.index, 0) + 1
@@ -227,7 +288,9 @@ class GoalFields:
         field = self._fields.get(job.index)
         if field is None:
             ctx = self.context
-            G = candidate_set(ctx.grid, ctx.caster, job.episode.target_position, ctx.spec)
+            G = self._goal_sets.get(job.index)
+            if G is None:
+                G = candidate_set(ctx.grid, ctx.caster, job.episode.target_position, ctx.spec)
             field = distance_field(ctx.grid, G)
         self._left[job.index] -= 1
         if self._left[job.index]:
@@ -251,6 +314,7 @@ def run_episodes_batched(
     max_steps: int = MAX_STEPS,
     keep_trajectory: bool = False,
     on_row: RowCallback | None = None,
+    conditions: Conditions = DEFAULT_CONDITIONS,
 ) -> list[tuple[int, str, dict]]:
     """The jobs of one scene run in lockstep for a policy with ``act_batch``: at most
     ``loaded.batch_size`` episodes at once, one ``act_batch`` call per step for all of them
@@ -284,6 +348,8 @@ def run_episodes_batched(
                 depth_resolution=loaded.depth_resolution,
                 max_steps=max_steps,
                 policy_name=loaded.id,
+                conditions=conditions,
+                noise_seed=noise_seed(job.seed),
             )
             where = f"policy {loaded.id!r}, episode {job.episode.episode_id!r}"
             try:
@@ -434,10 +500,15 @@ def evaluate_scene(
     loaded = load_policy(request.policy, request.policy_args)
     episodes = {i: Episode.from_row(row) for i, row, _seed, _modes in items}
     check_episodes_on_grid(episodes.values(), context.grid, request.episodes)
+    conditions = request.conditions
+    goal_sets: dict[int, np.ndarray] = {}
+    if not conditions.rule.geometric:
+        for i in episodes:
+            episodes[i], goal_sets[i] = episode_by_rule(context, episodes[i], conditions.rule)
     jobs = [
         EpisodeJob(i, episodes[i], mode, seed) for i, row, seed, modes in items for mode in modes
     ]
-    fields = GoalFields(context, jobs)
+    fields = GoalFields(context, jobs, goal_sets)
     if loaded.batch_size > 1:
         return run_episodes_batched(
             context,
@@ -448,6 +519,7 @@ def evaluate_scene(
             step_timeout=request.step_timeout,
             max_steps=request.max_steps,
             keep_trajectory=request.trajectories,
+            conditions=conditions,
         )
     done = []
     privileged_grid = plugin_grid(context) if loaded.privileged else None
@@ -463,6 +535,7 @@ def evaluate_scene(
             step_timeout=request.step_timeout,
             max_steps=request.max_steps,
             keep_trajectory=request.trajectories,
+            conditions=conditions,
         )
         if on_row is not None:
             on_row(job.index, job.mode, result)
@@ -562,6 +635,7 @@ def evaluate(
             modes=request.modes,
             rows=rows,
             trajectories_file=trajectories_file,
+            conditions=request.conditions.record(),
         )
         atomic_write_text(out, results_json(results))
         return results

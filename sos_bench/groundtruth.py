@@ -20,7 +20,7 @@ from .geodesics import PathResult, shortest_path, shortest_path_to_set
 from .grid import Grid
 from .raycast import RayCaster
 from .spec import DEFAULT_SPEC, Spec
-from .visibility import candidate_set, observable_some_yaw
+from .visibility import VisibilityRule, candidate_set, visibility_rule
 
 NAVIGATION_SAMPLE_STEP = 0.01
 """m: spacing of the points tested for visibility along the navigation path."""
@@ -71,11 +71,12 @@ def visible_length_along(
     target: npt.ArrayLike,
     floor_height: float,
     spec: Spec = DEFAULT_SPEC,
+    rule: VisibilityRule | str | None = None,
 ) -> float:
-    """Arc length along ``path`` of the first sample point from which T is observable (inf if
-    none)."""
+    """Arc length along ``path`` of the first sample point from which T is observable facing it
+    by ``rule`` (default geometric; inf if none)."""
     pts, s = resample_polyline(path.points, NAVIGATION_SAMPLE_STEP)
-    seen = observable_some_yaw(caster, pts, target, floor_height, spec)
+    seen = visibility_rule(rule).observable_facing(caster, pts, target, floor_height, spec)
     hits = np.flatnonzero(seen)
     return float(s[hits[0]]) if len(hits) else float("inf")
 
@@ -88,15 +89,17 @@ def ground_truth(
     spec: Spec = DEFAULT_SPEC,
     *,
     goal_set: np.ndarray | None = None,
+    rule: VisibilityRule | str | None = None,
 ) -> GroundTruth:
-    """The inspection and navigation ground truth of one start/target pair."""
+    """The inspection and navigation ground truth of one start/target pair, by the visibility
+    ``rule`` (default geometric, the rule of episode files)."""
     target = np.asarray(target, dtype=np.float64).reshape(3)
     start_xy = np.asarray(start_xy, dtype=np.float64).reshape(2)
-    G = candidate_set(grid, caster, target, spec) if goal_set is None else goal_set
+    G = candidate_set(grid, caster, target, spec, rule) if goal_set is None else goal_set
     inspection = shortest_path_to_set(grid, start_xy, G) if G.any() else None
     navigation = shortest_path(grid, start_xy, navigation_goal(grid, target[:2]))
     visible = (
-        visible_length_along(caster, navigation, target, grid.floor_height, spec)
+        visible_length_along(caster, navigation, target, grid.floor_height, spec, rule)
         if navigation is not None
         else float("inf")
     )

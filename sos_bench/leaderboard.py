@@ -26,6 +26,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from .conditions import Conditions
 from .io_utils import atomic_write_text
 from .metrics import LEADERBOARD_METRICS, METRIC_BY_KEY, Metric
 from .modes import Mode
@@ -320,12 +321,14 @@ FOOTNOTE = _footnote()
 
 
 #: Settings that change what a row means: results that differ in one never share a table.
-SETTINGS = ("results_schema_version", "max_steps", "spec", "dataset_schema_version")
+SETTINGS = ("results_schema_version", "max_steps", "spec", "dataset_schema_version", "conditions")
 
 
 def _setting(result: dict, name: str) -> Any:
     if name == "dataset_schema_version":
         return (result.get("dataset") or {}).get("schema_version")
+    if name == "conditions":  # a file without them ran under the defaults
+        return Conditions.from_record(result.get("conditions")).to_dict()
     return result.get(name)
 
 
@@ -424,9 +427,11 @@ def leaderboard_markdown(results: list[dict], *, separate_tables: bool = False) 
                 if isinstance(spec, dict)
                 else str(spec)
             )
+            conditions = Conditions.from_record(settings["conditions"])
             lines += [
                 f"## Settings {k}: max_steps {settings['max_steps']}; results schema "
-                f"{settings['results_schema_version']}",
+                f"{settings['results_schema_version']}"
+                + ("" if conditions.is_default else f"; {conditions.label()}"),
                 "",
                 f"Spec: {spec_text}.",
                 "",

@@ -66,6 +66,11 @@ class RayCaster:
             t[t >= far] = MISS
         return t
 
+    def depth_along(self, origins: np.ndarray, directions: np.ndarray) -> np.ndarray:
+        """float32 [N]: Embree's raw ray parameter of the first hit (a huge value for a miss),
+        for float32 [N, 3] rays; what the depth camera clips to max_depth."""
+        return self._scene.run(origins, directions, query="DISTANCE")
+
     def occluded(
         self, origins: npt.ArrayLike, directions: npt.ArrayLike, tfar: npt.ArrayLike
     ) -> np.ndarray:

@@ -5,7 +5,8 @@ A results file (docs/spec.md) is one JSON object written by ``evaluate``::
     {"results_schema_version": "1", "sos_bench_version", "git_hash", "episodes_file",
      "episodes_sha256", "episodes_requested", "episodes_evaluated", "dataset" | null, "spec",
      "policy": {"id", "args", "name", ...}, "privileged", "seed", "max_steps",
-     "max_episodes_per_scene", "modes": {mode: block}, "per_scene": {mode: {scene: block}},
+     "max_episodes_per_scene", "conditions"?, "modes": {mode: block},
+     "per_scene": {mode: {scene: block}},
      "episodes": [row, ...], "trajectories_file"?}
 
 a ``block`` as ``metrics.aggregate`` makes it and a row with exactly the keys ``ROW_KEYS``. With
@@ -130,12 +131,15 @@ def build_results(
     modes: Sequence[str],
     rows: Iterable[Mapping[str, Any]],
     trajectories_file: str | None = None,
+    conditions: Mapping[str, str] | None = None,
 ) -> dict:
     """The results dict of one evaluation (``json.dumps(..., indent=1)`` of it is the file).
 
     meta: the episode set's ``EpisodeSetMetadata``; policy: ``LoadedPolicy.describe()``; rows:
     the per-episode rows, mode by mode in file order (``ROW_KEYS``); the aggregates and their
-    bootstrap CIs are computed here, seeded by ``seed``.
+    bootstrap CIs are computed here, seeded by ``seed``. conditions:
+    ``Conditions.record()``, stored after ``max_episodes_per_scene`` when not None (default
+    runs store nothing, so their files keep their bytes).
     """
     episode_rows = [results_row(r) for r in rows]
     results: dict[str, Any] = {
@@ -161,6 +165,7 @@ def build_results(
         "seed": seed,
         "max_steps": max_steps,
         "max_episodes_per_scene": max_episodes_per_scene,
+        **({"conditions": dict(conditions)} if conditions is not None else {}),
         "modes": {},
         "per_scene": {},
         "episodes": episode_rows,

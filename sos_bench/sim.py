@@ -56,6 +56,14 @@ Observation (``make_observation``, the same dict for the harness and the Gymnasi
     ``prev_actions``  float64 [3, 3]: the last three *clipped* actions, newest first (row 0 is
                       the action of the previous step), zero rows before the first steps;
     ``step``          int: the number of steps taken so far.
+
+Conditions (``sos_bench.conditions.Conditions``, docs/spec.md section 15)
+    ``visibility`` picks the success test's rule (``visibility.VISIBILITY_RULES``; geometric by
+    default). ``depth_noise`` corrupts the observation's depth image and ``actuation_noise``
+    makes the executed motion differ from the commanded one, with ``target_vector`` and
+    ``target_angle`` then read from a drifting odometry estimate (``sos_bench.noise``). The
+    success test, collisions, path length and ``pose`` stay those of the true pose. The noise
+    is drawn from generators spawned from ``noise_seed`` and restarted by every reset.
 """
 
 from __future__ import annotations
@@ -69,13 +77,14 @@ import numpy as np
 import numpy.typing as npt
 
 from .camera import DepthCamera
+from .conditions import DEFAULT_CONDITIONS, Conditions
 from .context import SceneContext
 from .errors import PolicyError
 from .freespace import first_contact_face, segment_is_free
 from .grid import Grid
 from .modes import Mode, Outcome
+from .noise import NoiseStreams, Odometry
 from .observation import KEYS as OBSERVATION_KEYS
-from .visibility import observable
 
 if TYPE_CHECKING:  # the schema module imports pyarrow, which sim does not need at run time
     from .episodes.schema import Episode
@@ -287,11 +296,19 @@ class EpisodeSim:
         max_steps: int = MAX_STEPS,
         policy_name: str = "policy",
         success_test: Callable[[np.ndarray], bool] | None = None,
+        conditions: Conditions = DEFAULT_CONDITIONS,
+        noise_seed: int = 0,
     ) -> None:
         """success_test: an optional callable pose [3] -> bool replacing the visibility rule
         (training a point-goal navigation policy ends episodes near T instead); the benchmark
-        itself never sets it."""
+        itself never sets it. conditions: the visibility rule and noise (module docstring);
+        noise_seed: the seed of the episode's noise generators (read only with noise)."""
         self.context = context
+        self.conditions = conditions
+        self.visibility = conditions.rule
+        self._depth_noise = conditions.depth
+        self._actuation = conditions.actuation
+        self._noise = NoiseStreams(int(noise_seed))
         self._success_test = success_test
         self.episode = episode
         self.mode = Mode.parse(mode)
@@ -381,14 +398,33 @@ class EpisodeSim:
             return bool(self._success_test(self._pose))
         ctx = self.context
         return bool(
-            observable(ctx.caster, self._pose[None], self._target, self._floor, ctx.spec)[0]
+            self.visibility.observable(
+                ctx.caster, self._pose[None], self._target, self._floor, ctx.spec
+            )[0]
         )
 
+    @property
+    def estimated_pose(self) -> np.ndarray:
+        """The pose the robot believes it has: the odometry estimate under actuation noise, else
+        the true pose."""
+        return self._pose.copy() if self._odometry is None else self._odometry.pose.copy()
+
     def observation(self, depth: np.ndarray | None = None) -> dict:
-        """The observation at the current pose; ``depth`` [H, W] if already rendered."""
+        """The observation at the current pose; ``depth`` [H, W] (noise-free) if already
+        rendered."""
+        if not self.conditions.noisy:
+            if depth is None:
+                return make_observation(
+                    self.camera, self._pose, self._target, self._prev, self._steps
+                )
+            return observation_from_depth(depth, self._pose, self._target, self._prev, self._steps)
         if depth is None:
-            return make_observation(self.camera, self._pose, self._target, self._prev, self._steps)
-        return observation_from_depth(depth, self._pose, self._target, self._prev, self._steps)
+            depth = self.camera.render(self._pose[None])[0]
+        if self._depth_noise is not None:
+            depth = self._depth_noise.apply(depth, self._depth_rng, self.context.spec.max_depth)
+        return observation_from_depth(
+            depth, self.estimated_pose, self._target, self._prev, self._steps
+        )
 
     def _clear(self) -> None:
         self._pose = self._start.copy()
@@ -401,6 +437,8 @@ class EpisodeSim:
         self._pending = False
         self._last_collided = False
         self._last_translation = 0.0
+        self._depth_rng, self._actuation_rng, self._odometry_rng = self._noise.fresh()
+        self._odometry = None if self._actuation is None else Odometry(self._start)
 
     def reset(self) -> dict:
         """Start (or restart) the episode at its start pose; the first observation. The episode
@@ -441,7 +479,10 @@ class EpisodeSim:
         if isinstance(u, str):
             raise self._refuse(u)
         u = clip_action(u)
-        res = _motion(self.context.grid, self._pose, u, self.mode)
+        if self._actuation is None:
+            res = _motion(self.context.grid, self._pose, u, self.mode)
+        else:
+            res = self._noisy_motion(u)
         self._pose = res.pose
         self._steps += 1
         self._path_length += res.translation
@@ -453,6 +494,33 @@ class EpisodeSim:
         self._last_collided = res.collided
         self._last_translation = res.translation
         return res
+
+    def _noisy_motion(self, u: np.ndarray) -> MotionResult:
+        """The executed motion of the clipped action u under actuation noise (noise.py), its
+        translation collision-tested on the true pose; the odometry integrates its measure."""
+        noise, grid = self._actuation, self.context.grid
+        assert noise is not None and self._odometry is not None
+        x, y, yaw = (float(v) for v in self._pose)
+        step, turn = (0.0, float(u[2]) * PHI_MAX) if u[0] > 0.5 else (float(u[1]) * S_MAX, 0.0)
+        along, lateral, d_yaw = noise.executed(self._actuation_rng, step, turn)
+        length = math.hypot(along, lateral)
+        if length > 0.0:
+            heading = wrap_angle(yaw + math.atan2(lateral, along))
+            moved = _motion(
+                grid, np.array([x, y, heading]), np.array([0.0, length / S_MAX, 0.0]), self.mode
+            )
+            translation, collided, points = moved.translation, moved.collided, moved.points
+            x1, y1 = float(moved.pose[0]), float(moved.pose[1])
+        else:
+            translation, collided, points = 0.0, False, np.array([[x, y]])
+            x1, y1 = x, y
+        yaw1 = wrap_angle(yaw + d_yaw)
+        c, s = math.cos(yaw), math.sin(yaw)
+        forward, side = c * (x1 - x) + s * (y1 - y), -s * (x1 - x) + c * (y1 - y)
+        turned = wrap_angle(yaw1 - yaw)
+        e_forward, e_side, e_yaw = noise.odometry_error(self._odometry_rng, translation, turned)
+        self._odometry.integrate(forward + e_forward, side + e_side, turned + e_yaw)
+        return MotionResult(np.array([x1, y1, yaw1]), translation, collided, points)
 
     def settle(self, target_observable: bool) -> dict:
         """The second half of reset() or step(): decide the outcome, given whether the target

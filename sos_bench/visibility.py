@@ -11,14 +11,27 @@ The candidate set G (Alg. 1) holds every navigable cell whose centre satisfies 2
 vertical part of 1 for the yaw that faces T (rotation in place is free, so the yaw is not a
 constraint). The image-based form of the paper (depth at the projected pixel, optionally
 averaged over a window as on the real robot) is ``observable_from_depth``.
+
+The rules an evaluation can use (``VISIBILITY_RULES``, ``--visibility``; docs/spec.md section 6):
+``geometric`` (the rule above, the default), ``depth`` (the paper's depth-pixel rule on the
+reference image: the depth at T's pixel is at least T's z-depth minus los_tolerance) and
+``depth5x5`` (the same with the mean over the 5 x 5 window around the pixel, clipped to the
+image, as on the paper's real robot). The image-based rules read only the pixels they need
+(``camera.pixel_depths``: the same numbers as a rendered reference image) of the noise-free
+scene. Their candidate set holds the cells from which the rule holds for the yaw facing T in
+both columns beside the image centre line (an even-width image puts T exactly on the line
+between two pixels, so a robot facing T up to rounding sees it in either).
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import numpy.typing as npt
 
-from .camera import DepthCamera, camera_coordinates
+from .camera import DepthCamera, camera_coordinates, image_plane, pixel_depths
+from .errors import ConditionError, did_you_mean
 from .grid import Grid
 from .raycast import RayCaster
 from .spec import DEFAULT_SPEC, Spec
@@ -89,9 +102,15 @@ def observable_some_yaw(
 
 
 def candidate_set(
-    grid: Grid, caster: RayCaster, target: npt.ArrayLike, spec: Spec = DEFAULT_SPEC
+    grid: Grid,
+    caster: RayCaster,
+    target: npt.ArrayLike,
+    spec: Spec = DEFAULT_SPEC,
+    rule: VisibilityRule | str | None = None,
 ) -> np.ndarray:
-    """bool [H, W]: the navigable cells from which the target is observable with some yaw (G)."""
+    """bool [H, W]: the navigable cells from which the target is observable with some yaw (G)
+    by ``rule`` (default: geometric; ``VisibilityRule.observable_facing``)."""
+    rule = visibility_rule(rule)
     target = np.asarray(target, dtype=np.float64).reshape(3)
     res = grid.resolution
     h, w = grid.shape
@@ -104,7 +123,7 @@ def candidate_set(
         return mask
     rows, cols = np.nonzero(grid.free[r0:r1, c0:c1])
     rows, cols = rows + r0, cols + c0
-    seen = observable_some_yaw(
+    seen = rule.observable_facing(
         caster, grid.cell_centers(rows, cols), target, grid.floor_height, spec
     )
     mask[rows[seen], cols[seen]] = True
@@ -133,7 +152,157 @@ def observable_from_depth(
         return False
     if not (0 <= row < camera.height and 0 <= col < camera.width):
         return False
-    r, c = int(row), int(col)
-    half = window // 2
-    patch = depth[max(0, r - half) : r + half + 1, max(0, c - half) : c + half + 1]
-    return bool(patch.mean() >= fwd - spec.los_tolerance)
+    rows_k, cols_k, valid = window_pixels(
+        np.array([int(row)]), np.array([int(col)]), window, camera.height, camera.width
+    )
+    values = depth[rows_k, cols_k]
+    return bool(window_verdict(values, valid, np.array([fwd]), spec.los_tolerance)[0])
+
+
+def window_pixels(
+    rows: np.ndarray, cols: np.ndarray, window: int, height: int, width: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(rows [N, k*k], cols [N, k*k], valid [N, k*k]): the window x window pixels around each
+    pixel (rows [N], cols [N]), row-major; those outside the image are clamped and not valid."""
+    offsets = np.arange(window) - window // 2
+    dr, dc = np.meshgrid(offsets, offsets, indexing="ij")
+    rr = rows[:, None] + dr.ravel()[None, :]
+    cc = cols[:, None] + dc.ravel()[None, :]
+    valid = (rr >= 0) & (rr < height) & (cc >= 0) & (cc < width)
+    return np.clip(rr, 0, height - 1), np.clip(cc, 0, width - 1), valid
+
+
+def window_verdict(
+    values: np.ndarray, valid: np.ndarray, fwd: np.ndarray, los_tolerance: float
+) -> np.ndarray:
+    """bool [N]: the mean depth over each window's valid pixels (values [N, K]) is at least the
+    target's z-depth (fwd [N]) minus los_tolerance; the one summation of every image rule."""
+    total = np.where(valid, values.astype(np.float64), 0.0).sum(axis=1)
+    return total / valid.sum(axis=1) >= fwd - los_tolerance
+
+
+def observable_in_depth(
+    caster: RayCaster,
+    poses: npt.ArrayLike,
+    target: npt.ArrayLike,
+    floor_height: float,
+    spec: Spec = DEFAULT_SPEC,
+    *,
+    window: int = 1,
+    columns: npt.ArrayLike | None = None,
+) -> np.ndarray:
+    """bool [N]: the image-based rule (``observable_from_depth``) from each pose [N, 3] on the
+    noise-free reference image (spec.image_width x image_height), for T [3] or one T per pose;
+    only the window's pixels are cast. columns: int [N, C], test T in each of these pixel
+    columns instead of the one it projects to (all must hold; the candidate set's facing yaw)."""
+    poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
+    targets = np.broadcast_to(np.asarray(target, dtype=np.float64).reshape(-1, 3), (len(poses), 3))
+    width, height = spec.image_width, spec.image_height
+    _, _, focal = image_plane(width, height, spec.hfov_deg)
+    eye_z = floor_height + spec.camera_height
+    fwd, right, up = camera_coordinates(poses, targets, eye_z)
+    d_floor = np.hypot(targets[:, 0] - poses[:, 0], targets[:, 1] - poses[:, 1])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        col = width / 2.0 + focal * right / fwd
+        row = height / 2.0 - focal * up / fwd
+        ok = (fwd > 0) & (d_floor > 0) & (d_floor <= spec.sensor_range)
+        ok &= (row >= 0) & (row < height)
+        if columns is None:
+            ok &= (col >= 0) & (col < width)
+    idx = np.flatnonzero(ok)
+    if len(idx) == 0:
+        return ok
+    cols = (
+        np.floor(col[idx]).astype(np.int64)[:, None]
+        if columns is None
+        else np.asarray(columns, dtype=np.int64).reshape(len(poses), -1)[idx]
+    )
+    rows = np.repeat(np.floor(row[idx]).astype(np.int64)[:, None], cols.shape[1], axis=1)
+    n, per = cols.shape
+    rr, cc, valid = window_pixels(rows.ravel(), cols.ravel(), window, height, width)
+    depths = pixel_depths(caster, eye_z, spec, np.repeat(poses[idx], per, axis=0), rr, cc)
+    seen = window_verdict(depths, valid, np.repeat(fwd[idx], per), spec.los_tolerance)
+    ok[idx] = seen.reshape(n, per).all(axis=1)
+    return ok
+
+
+def centre_columns(width: int) -> np.ndarray:
+    """int [C]: the pixel columns beside the image centre line (two for an even width, the
+    centre pixel for an odd one): where T falls for a yaw facing it, up to rounding."""
+    return np.unique([int(np.floor(width / 2.0 - 0.25)), int(np.floor(width / 2.0 + 0.25))])
+
+
+@dataclass(frozen=True)
+class VisibilityRule:
+    """A rule deciding whether T is observable (module docstring). window: None for the
+    geometric rule, else the side of the depth window of the image-based rule."""
+
+    name: str
+    window: int | None
+    description: str
+
+    @property
+    def geometric(self) -> bool:
+        return self.window is None
+
+    def observable(
+        self,
+        caster: RayCaster,
+        poses: npt.ArrayLike,
+        target: npt.ArrayLike,
+        floor_height: float,
+        spec: Spec = DEFAULT_SPEC,
+    ) -> np.ndarray:
+        """bool [N]: T [3] (or one per pose, [N, 3]) is observable from each pose [N, 3] with
+        its own yaw: the success test of the simulator. Each pose's verdict is computed alone."""
+        if self.window is None:
+            return observable(caster, poses, target, floor_height, spec)
+        return observable_in_depth(caster, poses, target, floor_height, spec, window=self.window)
+
+    def observable_facing(
+        self,
+        caster: RayCaster,
+        points_xy: npt.ArrayLike,
+        target: npt.ArrayLike,
+        floor_height: float,
+        spec: Spec = DEFAULT_SPEC,
+    ) -> np.ndarray:
+        """bool [N]: T [3] is observable from each floor point [N, 2] turned to face it: the
+        rule of the candidate set G (and of the navigation path's first view)."""
+        if self.window is None:
+            return observable_some_yaw(caster, points_xy, target, floor_height, spec)
+        target = np.asarray(target, dtype=np.float64).reshape(3)
+        pts = np.asarray(points_xy, dtype=np.float64).reshape(-1, 2)
+        yaw = np.arctan2(target[1] - pts[:, 1], target[0] - pts[:, 0])
+        poses = np.column_stack([pts, yaw])
+        centre = centre_columns(spec.image_width)
+        columns = np.broadcast_to(centre, (len(pts), len(centre)))
+        return observable_in_depth(
+            caster, poses, target, floor_height, spec, window=self.window, columns=columns
+        )
+
+
+GEOMETRIC = VisibilityRule(
+    "geometric", None, "line of sight from the camera centre to T (the default)"
+)
+DEPTH = VisibilityRule("depth", 1, "the depth at T's pixel of the reference image (paper III-B)")
+DEPTH_5X5 = VisibilityRule(
+    "depth5x5", 5, "the mean depth over the 5 x 5 window around T's pixel (paper IV-C)"
+)
+VISIBILITY_RULES = {rule.name: rule for rule in (GEOMETRIC, DEPTH, DEPTH_5X5)}
+"""The rules by name, the default first."""
+
+
+def visibility_rule(rule: VisibilityRule | str | None) -> VisibilityRule:
+    """The rule named ``rule`` (None: geometric); ConditionError for an unknown name."""
+    if rule is None:
+        return GEOMETRIC
+    if isinstance(rule, VisibilityRule):
+        return rule
+    found = VISIBILITY_RULES.get(str(rule))
+    if found is None:
+        raise ConditionError(
+            f"unknown visibility rule {rule!r}; use one of {', '.join(VISIBILITY_RULES)}."
+            + did_you_mean(rule, VISIBILITY_RULES)
+        )
+    return found

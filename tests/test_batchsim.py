@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from sos_bench.batchsim import reset_many, step_many
+from sos_bench.conditions import Conditions
 from sos_bench.datasets import load_recipe
 from sos_bench.episodes import read_episodes
 from sos_bench.episodes.resolve import load_episode_scene
@@ -31,7 +32,18 @@ def _actions(seed: int, n: int = 100) -> np.ndarray:
     return u
 
 
-def _sims(episodes, contexts):
+def _no_conditions(k: int, m: int) -> Conditions:
+    return Conditions()
+
+
+def _mixed_conditions(k: int, m: int) -> Conditions:
+    """Every visibility rule and noise model, mixed within the batch."""
+    return Conditions(visibility=("geometric", "depth", "depth5x5")[(k + m) % 3],
+                      depth_noise=("none", "stereo", "kinect")[k % 3],
+                      actuation_noise=("none", "locobot")[(k + 1) % 2])
+
+
+def _sims(episodes, contexts, conditions_of=_no_conditions):
     sims, plans = [], []
     for k, ep in enumerate(episodes):
         for m, mode in enumerate(MODES):
@@ -41,7 +53,8 @@ def _sims(episodes, contexts):
                 target = np.asarray(ep.target_position[:2], float)
                 success_test = lambda pose, t=target: float(np.hypot(*(pose[:2] - t))) <= 1.0  # noqa: E731
             sims.append(EpisodeSim(contexts[ep.scene_id], ep, mode, depth_resolution=resolution,
-                                   max_steps=60, success_test=success_test))
+                                   max_steps=60, success_test=success_test,
+                                   conditions=conditions_of(k, m), noise_seed=1000 + k))
             plans.append(_actions(100 * k + m) if k % 3 else ep)
     return sims, plans
 
@@ -70,9 +83,11 @@ def _same_observation(a: dict, b: dict) -> None:
     assert a["target_angle"] == b["target_angle"] and a["step"] == b["step"]
 
 
-def test_batched_stepping_is_bit_identical_to_single_episodes(episodes_and_contexts):
+@pytest.mark.parametrize("conditions_of", [_no_conditions, _mixed_conditions])
+def test_batched_stepping_is_bit_identical_to_single_episodes(episodes_and_contexts,
+                                                              conditions_of):
     episodes, contexts = episodes_and_contexts
-    single, plans = _sims(episodes, contexts)
+    single, plans = _sims(episodes, contexts, conditions_of)
     expected = []
     for sim, plan in zip(single, plans):
         record = [sim.reset()]
@@ -80,7 +95,7 @@ def test_batched_stepping_is_bit_identical_to_single_episodes(episodes_and_conte
             record.append(sim.step(_action(sim, plan)))
         expected.append((record, sim.trajectory, sim.outcome))
 
-    batch, _ = _sims(episodes, contexts)
+    batch, _ = _sims(episodes, contexts, conditions_of)
     got = [[obs] for obs in reset_many(batch)]
     running = [k for k, sim in enumerate(batch) if not sim.done]
     while running:

@@ -10,6 +10,7 @@ import pytest
 from click.testing import CliRunner
 
 from sos_bench.cli import main
+from sos_bench.conditions import Conditions
 from sos_bench.episodes.generate import generate_episode_set, scene_jobs
 from sos_bench.episodes.sampling import SamplingParameters
 from sos_bench.errors import PolicyError, SosBenchError
@@ -49,6 +50,58 @@ def test_inspection_oracle_is_perfect_in_every_mode(episodes_file, tmp_path):
     poses = traj[(row["episode_id"], row["mode"])]
     steps = np.hypot(*np.diff(poses[:, :2], axis=0).T).sum()
     assert steps == pytest.approx(row["path_length"])
+
+
+@pytest.mark.parametrize("visibility", ["depth", "depth5x5"])
+def test_inspection_oracle_is_perfect_under_the_image_rules(episodes_file, tmp_path, visibility):
+    """The ground truth is recomputed with the rule of the run, so the oracle that follows it
+    still scores SR 100 % and SPL 1 (docs/spec.md section 6), and the rule is recorded."""
+    conditions = Conditions(visibility=visibility)
+    res = evaluate(request(episodes_file, "oracle-inspection", conditions=conditions),
+                   tmp_path / "o.json", workers=1, progress=False)
+    for mode in MODES:
+        assert res["modes"][mode]["sr"]["mean"] == 1.0
+        assert res["modes"][mode]["spl"]["mean"] == pytest.approx(1.0, abs=1e-9)
+    assert res["conditions"] == {"visibility": visibility, "depth_noise": "none",
+                                 "actuation_noise": "none"}
+    assert list(res)[list(res).index("max_episodes_per_scene") + 1] == "conditions"
+
+
+def test_default_conditions_leave_the_results_and_the_run_key_as_they_were(episodes_file,
+                                                                          tmp_path):
+    plain = request(episodes_file, "random", modes=("cs",))
+    spelled = request(episodes_file, "random", modes=("cs",), conditions=Conditions())
+    assert plain.key("sha") == spelled.key("sha")
+    assert request(episodes_file, "random", modes=("cs",),
+                   conditions=Conditions(depth_noise="stereo")).key("sha") != plain.key("sha")
+    res = evaluate(spelled, tmp_path / "r.json", workers=1, progress=False)
+    assert "conditions" not in res
+
+
+def test_noisy_runs_are_reproducible_and_differ_from_noise_free_ones(episodes_file, tmp_path):
+    noisy = Conditions(depth_noise="kinect", actuation_noise="locobot")
+    a = evaluate(request(episodes_file, "obstacle-avoider", modes=("cns",), conditions=noisy),
+                 tmp_path / "a.json", workers=1, progress=False)
+    b = evaluate(request(episodes_file, "obstacle-avoider", modes=("cns",), conditions=noisy),
+                 tmp_path / "b.json", workers=2, progress=False)
+    clean = evaluate(request(episodes_file, "obstacle-avoider", modes=("cns",)),
+                     tmp_path / "c.json", workers=1, progress=False)
+    assert a["episodes"] == b["episodes"]
+    assert a["episodes"] != clean["episodes"]
+
+
+def test_evaluate_cli_takes_the_conditions(episodes_file, tmp_path):
+    out = tmp_path / "cli.json"
+    result = CliRunner().invoke(main, [
+        "evaluate", "--policy", "random", "--episodes", str(episodes_file), "--mode", "cs",
+        "--workers", "1", "--quiet", "--out", str(out), "--visibility", "depth",
+        "--depth-noise", "stereo", "--actuation-noise", "locobot"])
+    assert result.exit_code == 0, result.output
+    assert json.loads(out.read_text())["conditions"] == {
+        "visibility": "depth", "depth_noise": "stereo", "actuation_noise": "locobot"}
+    bad = CliRunner().invoke(main, ["evaluate", "--policy", "random", "--episodes",
+                                    str(episodes_file), "--out", str(out), "--visibility", "x"])
+    assert bad.exit_code == 2 and "geometric" in bad.output
 
 
 def test_navigation_oracle_succeeds_but_walks_at_least_as_far(episodes_file, tmp_path):

@@ -112,6 +112,23 @@ def test_different_max_steps_do_not_share_a_table(tmp_path):
     assert "Random" in text and "Obstacle" in text
 
 
+def test_different_conditions_do_not_share_a_table(tmp_path):
+    from sos_bench.leaderboard import leaderboard_of_files
+
+    paths = _copy_results(tmp_path)
+    conditions = {"visibility": "depth5x5", "depth_noise": "stereo", "actuation_noise": "none"}
+    _edit(paths[1], lambda d: d.update(conditions=conditions))
+    result = CliRunner().invoke(main, ["leaderboard", *map(str, paths)])
+    _one_line_error(result, "conditions", "--separate-tables")
+    text = leaderboard_of_files(paths, separate_tables=True)
+    assert text.count("## Settings") == 2
+    assert "visibility depth5x5, depth noise stereo, actuation noise none" in text
+    # spelling the defaults out is the same setting as leaving them out
+    _edit(paths[1], lambda d: d.update(conditions={**conditions, "visibility": "geometric",
+                                                   "depth_noise": "none"}))
+    assert "## Settings" not in leaderboard_of_files(paths)
+
+
 def test_different_spec_or_schema_do_not_share_a_table(tmp_path):
     for change, needle in ((lambda d: d["spec"].update(agent_radius=0.2), "spec"),
                            (lambda d: d.update(results_schema_version="2"),

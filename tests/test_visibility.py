@@ -149,3 +149,126 @@ def test_image_rule_agrees_with_the_geometric_rule_away_from_edges_and_differs_a
     assert verdicts(2.810) == (False, False, True)
     assert verdicts(2.900) == (True, True, True)
     assert verdicts(2.700) == (False, False, False)
+
+
+# --------------------------------------------------------------------------------------------
+# the rules of --visibility: geometric, depth, depth5x5
+
+from sos_bench.camera import pixel_depths  # noqa: E402
+from sos_bench.errors import ConditionError  # noqa: E402
+from sos_bench.scenes.analytic import room_walls, scene_from_boxes  # noqa: E402
+from sos_bench.visibility import (  # noqa: E402
+    DEPTH,
+    DEPTH_5X5,
+    GEOMETRIC,
+    VISIBILITY_RULES,
+    centre_columns,
+    visibility_rule,
+)
+
+
+def _room_with_boxes(*boxes):
+    """The 6 x 4 m empty room (walls 2.5 m) with extra closed boxes (lo, hi)."""
+    return scene_from_boxes("boxes", (-0.1, -0.1), (6.1, 4.1),
+                            [*room_walls(0.0, 0.0, 6.0, 4.0), *boxes])
+
+
+def _yaw_putting_target_at_column(col: float, pose_xy, target) -> float:
+    """The yaw from which T projects at continuous column ``col`` of the 128-px reference image."""
+    bearing = math.atan2(target[1] - pose_xy[1], target[0] - pose_xy[0])
+    return bearing + math.atan((col - 64.0) / 64.0)
+
+
+def test_pixel_depths_are_the_rendered_pixels_bit_for_bit():
+    scene = table_and_shelf_room()
+    cam = DepthCamera(scene)
+    rng = np.random.default_rng(3)
+    poses = np.column_stack([rng.uniform(0.3, 5.7, 40), rng.uniform(0.3, 3.7, 40),
+                             rng.uniform(-3, 3, 40)])
+    rows, cols = rng.integers(0, 128, (40, 9)), rng.integers(0, 128, (40, 9))
+    got = pixel_depths(cam.caster, cam.eye_z, cam.spec, poses, rows, cols)
+    want = cam.render(poses)[np.arange(40)[:, None], rows, cols]
+    assert got.dtype == np.float32 and got.tobytes() == want.tobytes()
+
+
+def test_thin_pole_hides_the_pixel_but_not_the_line_of_sight():
+    # T at (5, 2, 1.2) seen from (1, 2) with T at column 64.9: the line of sight runs along
+    # y = 2, pixel 64's centre ray (0.4 px to the left of T) crosses x = 3 at y = 2.0125, where
+    # a 9 mm pole stands (y in [2.008, 2.017]): geometry sees T, the depth pixel reads the pole
+    # (2 m < 4 m); in the 5 x 5 window only that column of 5 pixels hits the pole: the mean
+    # (20 x ~5 m + 5 x 2 m) / 25 = 4.4 m exceeds T's 4 m.
+    target = np.array([5.0, 2.0, 1.2])
+    scene = _room_with_boxes(((2.995, 2.008, 0.0), (3.005, 2.017, 2.5)))
+    caster = RayCaster.from_scene(scene)
+    pose = np.array([[1.0, 2.0, _yaw_putting_target_at_column(64.9, (1.0, 2.0), target)]])
+    verdicts = [bool(r.observable(caster, pose, target, 0.0)[0]) for r in (GEOMETRIC, DEPTH,
+                                                                          DEPTH_5X5)]
+    assert verdicts == [True, False, True]
+    # the same verdicts as the image form on a rendered image
+    cam = DepthCamera(scene, caster=caster)
+    image = cam.render(pose)[0]
+    assert observable_from_depth(image, cam, pose[0], target) is False
+    assert observable_from_depth(image, cam, pose[0], target, window=5) is True
+    assert image[int(64 + 64 * 0.05 / 4), 64] == pytest.approx(2.0 - 0.005, abs=0.01)
+
+
+def test_near_box_beside_the_target_fails_only_the_5x5_window():
+    # T at the centre of pixel 64 (column 64.5): its pixel ray runs exactly to T. A box 1 m
+    # ahead covers the ray directions of columns 65 and 66 (y in [1.96, 1.99] at x = 2, i.e.
+    # 1.6 and 3.1 cm right of the line): geometry and the pixel see T (y = 2 is clear), the
+    # 5 x 5 mean is (15 x ~5 m + 10 x ~1 m) / 25 = 3.4 m < 4 m.
+    target = np.array([5.0, 2.0, 1.2])
+    scene = _room_with_boxes(((1.99, 1.96, 0.0), (2.01, 1.99, 2.5)))
+    caster = RayCaster.from_scene(scene)
+    pose = np.array([[1.0, 2.0, _yaw_putting_target_at_column(64.5, (1.0, 2.0), target)]])
+    verdicts = [bool(r.observable(caster, pose, target, 0.0)[0]) for r in (GEOMETRIC, DEPTH,
+                                                                          DEPTH_5X5)]
+    assert verdicts == [True, True, False]
+    cam = DepthCamera(scene, caster=caster)
+    image = cam.render(pose)[0]
+    r = int(64 + 64 * 0.05 / 4)
+    window = image[r - 2:r + 3, 62:67]
+    assert np.count_nonzero(window < 1.5) == 10  # columns 65 and 66 see the box
+    assert window.mean() < 4.0 - 0.02
+
+
+def test_depth_rules_candidate_set_is_the_rule_at_the_facing_yaw_in_both_centre_columns():
+    # independent of observable_in_depth's own column handling: render the image turned a hair
+    # left and right of facing T (T in pixel 64, then 63) and apply the image form to each
+    scene = single_wall_room(width=6.0, depth=4.0, wall_x=3.0, wall_to=3.0)
+    spec = Spec()
+    grid = compute_grid(scene, spec)
+    caster = RayCaster.from_scene(scene)
+    cam = DepthCamera(scene, spec, caster=caster)
+    target = np.array([4.0, 3.2, 1.0])
+    assert centre_columns(128).tolist() == [63, 64] and centre_columns(127).tolist() == [63]
+    rows, cols = np.nonzero(grid.free)
+    centres = grid.cell_centers(rows, cols)
+    near_edge = np.abs(np.hypot(*(centres - [3.0, 3.0]).T) - 0.0) < 5.0
+    rng = np.random.default_rng(1)
+    pick = rng.choice(np.flatnonzero(near_edge), 60, replace=False)
+    for rule in (DEPTH, DEPTH_5X5):
+        G = candidate_set(grid, caster, target, spec, rule)
+        for k in pick:
+            xy = centres[k]
+            yaw = math.atan2(target[1] - xy[1], target[0] - xy[0])
+            both = []
+            for eps in (1e-9, -1e-9):
+                pose = np.array([xy[0], xy[1], yaw + eps])
+                both.append(observable_from_depth(cam.render(pose[None])[0], cam, pose, target,
+                                                  window=rule.window))
+            assert G[rows[k], cols[k]] == all(both), (rule.name, xy)
+    # the geometric rule's set is the one of the episode files
+    np.testing.assert_array_equal(candidate_set(grid, caster, target, spec, GEOMETRIC),
+                                  candidate_set(grid, caster, target, spec))
+    G1 = candidate_set(grid, caster, target, spec, DEPTH)
+    G5 = candidate_set(grid, caster, target, spec, DEPTH_5X5)
+    G0 = candidate_set(grid, caster, target, spec)
+    assert G1.sum() > 100 and (G1 != G0).sum() < 0.05 * G0.sum() and (G5 != G1).any()
+
+
+def test_visibility_rules_by_name():
+    assert list(VISIBILITY_RULES) == ["geometric", "depth", "depth5x5"]
+    assert visibility_rule(None) is GEOMETRIC and visibility_rule("depth5x5").window == 5
+    with pytest.raises(ConditionError, match="unknown visibility rule 'depth5'; use one of .*depth5x5"):
+        visibility_rule("depth5")

@@ -148,6 +148,39 @@ def executor_options(fn: F) -> F:
     return fn
 
 
+def condition_options(fn: F) -> F:
+    """--visibility, --depth-noise and --actuation-noise (sos_bench.conditions)."""
+    from ..noise import ACTUATION_NOISE_MODELS, DEPTH_NOISE_MODELS
+    from ..visibility import VISIBILITY_RULES
+
+    fn = click.option(
+        "--actuation-noise",
+        type=click.Choice(list(ACTUATION_NOISE_MODELS)),
+        default="none",
+        show_default=True,
+        help="Executed motion differs from the commanded one (seeded per episode) and the "
+        "target vector comes from drifting odometry; locobot: habitat-sim's LoCoBot model "
+        "(docs/spec.md section 15).",
+    )(fn)
+    fn = click.option(
+        "--depth-noise",
+        type=click.Choice(list(DEPTH_NOISE_MODELS)),
+        default="none",
+        show_default=True,
+        help="Seeded noise on the policy's depth image: stereo (ZED 2i-like) or kinect "
+        "(Kinect v1); the success test stays noise-free (docs/spec.md section 15).",
+    )(fn)
+    fn = click.option(
+        "--visibility",
+        type=click.Choice(list(VISIBILITY_RULES)),
+        default="geometric",
+        show_default=True,
+        help="The success test and the ground truth: geometric line of sight, the paper's "
+        "depth-pixel rule (depth) or its 5 x 5 window (depth5x5); docs/spec.md section 6.",
+    )(fn)
+    return fn
+
+
 def episodes_path(episodes: str | None, dataset: str | None, split: str | None) -> Path:
     """The episode file of --episodes FILE, or of --dataset NAME --split SPLIT (its committed
     split); a UsageError unless exactly one of them is given."""

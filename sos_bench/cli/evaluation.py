@@ -8,7 +8,13 @@ from pathlib import Path
 import click
 
 from ..modes import Mode
-from .common import episodes_path, executor_options, friendly_errors, results_files_argument
+from .common import (
+    condition_options,
+    episodes_path,
+    executor_options,
+    friendly_errors,
+    results_files_argument,
+)
 
 
 @click.command("evaluate")
@@ -91,6 +97,7 @@ from .common import episodes_path, executor_options, friendly_errors, results_fi
     help="Where to find file scenes that moved since generation.",
 )
 @click.option("--quiet", is_flag=True, help="No progress bar.")
+@condition_options
 @executor_options
 @friendly_errors
 def evaluate(
@@ -109,6 +116,9 @@ def evaluate(
     max_episodes_per_scene: int | None,
     scenes_dir: str | None,
     quiet: bool,
+    visibility: str,
+    depth_noise: str,
+    actuation_noise: str,
     executor: str,
     ray_address: str | None,
     no_cache: bool,
@@ -119,6 +129,7 @@ def evaluate(
     seed gives the same results whatever the number of workers or the executor.
     """
     from ..cache import CacheSettings
+    from ..conditions import Conditions
     from ..evaluate import DEFAULT_STEP_TIMEOUT, MODES, EvaluationRequest
     from ..evaluate import evaluate as run_evaluation
     from ..executors import make_executor
@@ -138,6 +149,7 @@ def evaluate(
         scenes_dir=scenes_dir,
         max_episodes_per_scene=max_episodes_per_scene,
         cache=CacheSettings.from_env(disable=no_cache),
+        conditions=Conditions(visibility, depth_noise, actuation_noise),
     )
     with make_executor(executor, workers=workers, ray_address=ray_address) as runner:
         results = run_evaluation(request, out, executor=runner, progress=not quiet)
