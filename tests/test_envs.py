@@ -110,6 +110,35 @@ def test_observations_equal_the_harness_for_the_same_episode_and_actions():
             break
 
 
+def test_envs_take_the_evaluation_conditions_and_seed_the_noise_from_np_random():
+    noisy = dict(visibility="depth5x5", depth_noise="kinect", actuation_noise="locobot")
+    env = gym.make("sos/Inspection-v1", episodes=str(TEST_SPLIT), depth_resolution=(32, 32),
+                   **noisy).unwrapped
+    check_env(env, skip_render_check=True)
+    clean = gym.make("sos/Inspection-v1", episodes=str(TEST_SPLIT),
+                     depth_resolution=(32, 32)).unwrapped
+
+    def run(e, seed):
+        obs, _ = e.reset(seed=seed, options={"episode_index": 3})
+        record = [obs]
+        for k in range(6):
+            obs, *_ = e.step(np.array([0.0, 1.0, 0.0] if k % 2 else [1.0, 0.0, 0.5], np.float32))
+            record.append(obs)
+        return record, e.sim
+
+    a, sim = run(env, 5)
+    b, _ = run(env, 5)
+    c, clean_sim = run(clean, 5)
+    assert sim.conditions.to_dict() == noisy and sim.visibility.window == 5
+    assert clean_sim.conditions.is_default
+    for x, y in zip(a, b):
+        assert all(np.array_equal(x[k], y[k]) for k in x)
+    assert not np.array_equal(a[0]["depth"], c[0]["depth"])  # the depth is noisy from reset
+    assert not np.array_equal(a[-1]["target_vector"], c[-1]["target_vector"])  # odometry
+    with pytest.raises(Exception, match="unknown depth noise model"):
+        gym.make("sos/Inspection-v1", episodes=str(TEST_SPLIT), depth_noise="stero")
+
+
 def test_pointnav_ends_near_the_target():
     ep, _ = _first_episode()
     env = gym.make("sos/PointNav-v1", episodes=str(TEST_SPLIT), depth_resolution=(16, 16),

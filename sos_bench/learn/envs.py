@@ -21,7 +21,11 @@ Collisions end an episode with -10, as in the paper's training (mode ``ncns``); 
 ``mode="cs"`` or ``"cns"`` to train with collisions allowed. ``ceilings=CeilingRandomisation()``
 (sos_bench.learn.ceilings) shows each episode's scene in a ceiling variant drawn at reset (none,
 another height, holes), so that a policy cannot depend on the ceiling; None (the default): the
-scenes as they are.
+scenes as they are. ``visibility``, ``depth_noise`` and ``actuation_noise`` take the names of
+``sos-bench evaluate``'s options (sos_bench.conditions), to train under the rule and the noise
+a policy is evaluated with; each episode's noise is seeded from the env's ``np_random`` (drawn
+only when there is noise). The rewards read the true pose, and the inspection reward's G_opt
+is the episode file's (geometric) one.
 
 The observation is a Dict with exactly what the harness gives a plugin, produced by the same
 ``sim.make_observation``: ``depth`` float32 [H, W], ``target_vector`` [2], ``target_angle`` [1],
@@ -41,6 +45,7 @@ import numpy as np
 from gymnasium import spaces
 
 from ..cache import CacheSettings
+from ..conditions import Conditions
 from ..context import SceneContext
 from ..errors import DatasetError
 from ..observation import FIELDS, array_form
@@ -136,6 +141,9 @@ class SosEnv(gym.Env):
         max_steps: int = MAX_STEPS,
         scenes_dir: str | None = None,
         ceilings: CeilingRandomisation | None = None,
+        visibility: str = "geometric",
+        depth_noise: str = "none",
+        actuation_noise: str = "none",
     ) -> None:
         from ..episodes import read_episodes
 
@@ -174,6 +182,7 @@ class SosEnv(gym.Env):
         self.depth_resolution = (int(depth_resolution[0]), int(depth_resolution[1]))
         self.scenes_dir = scenes_dir
         self.ceilings = ceilings
+        self.conditions = Conditions(visibility, depth_noise, actuation_noise)
         self.observation_space = observation_space(
             self.depth_resolution, spec.max_depth, self.max_steps
         )
@@ -308,6 +317,8 @@ class SosEnv(gym.Env):
             max_steps=self.max_steps,
             policy_name="agent",
             success_test=success_test,
+            conditions=self.conditions,
+            noise_seed=int(self.np_random.integers(2**63)) if self.conditions.noisy else 0,
         )
 
     def finish_reset(self, obs: dict) -> tuple[dict, dict]:
