@@ -172,9 +172,9 @@ def test_odometry_error_and_drift_grow_with_the_distance():
     assert finals[:, 1].std() > math.sqrt(20) * 0.007  # heading errors add lateral drift
 
 
-def make_episode(start_xy, yaw, target):
+def make_episode(start_xy, yaw, target, scene_id="empty-room"):
     x, y = start_xy
-    return Episode(episode_id="empty-room:0000", scene_id="empty-room", split="test",
+    return Episode(episode_id=f"{scene_id}:0000", scene_id=scene_id, split="test",
                    start_position=[x, y, 0.0], start_yaw=yaw, target_position=target,
                    euclidean_distance=float(np.hypot(target[0] - x, target[1] - y)),
                    geodesic_distance=1.0, geodesic_ratio=1.0, inspection_goal=[x, y, 0.0],
@@ -235,3 +235,22 @@ def test_depth_noise_reaches_the_observation_not_the_success_test(room):
         a, b = sim.step([1.0, 0.0, 1.0]), clean.step([1.0, 0.0, 1.0])
         assert a[1] == b[1]
     assert sim.success and clean.success and sim.steps == clean.steps == 3  # 135 deg: T 45 deg off
+
+
+def test_the_simulators_success_test_is_the_rule_of_its_conditions():
+    # the thin pole of tests/test_visibility.py: from (1, 2), T at column 64.9 is seen by the
+    # line of sight and by the 5 x 5 window, not by its own pixel (the pole's)
+    from sos_bench.scenes.analytic import room_walls, scene_from_boxes
+
+    scene = scene_from_boxes("boxes", (-0.1, -0.1), (6.1, 4.1),
+                             [*room_walls(0.0, 0.0, 6.0, 4.0),
+                              ((2.995, 2.008, 0.0), (3.005, 2.017, 2.5))])
+    context = SceneContext.from_scene(scene)
+    yaw = math.atan(0.9 / 64.0)
+    episode = make_episode((1.0, 2.0), yaw, (5.0, 2.0, 1.2), scene_id="boxes")
+    outcomes = {}
+    for rule in ("geometric", "depth", "depth5x5"):
+        sim = EpisodeSim(context, episode, "cns", conditions=Conditions(visibility=rule))
+        sim.reset()
+        outcomes[rule] = sim.success
+    assert outcomes == {"geometric": True, "depth": False, "depth5x5": True}
