@@ -8,7 +8,10 @@ A committed episode set of a split lies at ``datasets/NAME/SPLIT.parquet``.
 
 The recipes and committed splits are package data: ``sos_bench/data/datasets`` (in a clone, a
 link to the top-level ``datasets/`` folder, their one copy; in a wheel or sdist, the files
-themselves). ``SOS_BENCH_DATASETS`` overrides the recipes folder.
+themselves). ``SOS_BENCH_DATASETS`` overrides the recipes folder. So are the third-party
+buildings a recipe uses: ``sos_bench/data/scenes`` (in a clone, a link to the top-level
+``scenes/`` folder), beside the recipes folder, so that a recipe's ``"scenes_root": "scenes"``
+finds them in a clone and in an installed package alike.
 """
 
 from __future__ import annotations
@@ -24,11 +27,16 @@ from .scenes import is_procedural_source
 PACKAGED_DATASETS = Path(__file__).resolve().parent / "data" / "datasets"
 """The recipes and committed splits shipped with the package (package data)."""
 
+PACKAGED_SCENES = Path(__file__).resolve().parent / "data" / "scenes"
+"""The buildings shipped with the package (package data; each folder with its license and
+SOURCE.txt, scenes/README.md): always a scene root (``episodes.resolve.scene_roots``)."""
+
 
 def shared_scenes_dir(scenes_root: str = "../shared/scenes") -> Path:
-    """Where a recipe's real scenes are: $SOS_BENCH_SCENES_DIR when set (a clone that does not
-    sit next to the scenes folder, or an installed package), else ``scenes_root`` relative to
-    the folder holding the recipes folder (the repository root in a clone)."""
+    """Where a recipe's real scenes are: $SOS_BENCH_SCENES_DIR when set (another copy of them),
+    else ``scenes_root`` relative to the folder holding the recipes folder (the repository root
+    in a clone, ``sos_bench/data`` in an installed package: ``scenes`` is the packaged
+    buildings, ``PACKAGED_SCENES``, in both)."""
     env = os.environ.get("SOS_BENCH_SCENES_DIR")
     return Path(env) if env else datasets_dir().resolve().parent / scenes_root
 

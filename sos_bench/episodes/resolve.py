@@ -2,8 +2,9 @@
 
 An episode file names its scenes' files (``metadata.scenes[id]["source"]``); such a file may
 come from anyone, so a source is used only where it lies inside a *scene root*: the folder
-holding the episode set, ``--scenes-dir``, ``$SOS_BENCH_SCENES_DIR`` and the dataset recipes'
-scenes folder (``datasets.shared_scenes_dir``); procedural scenes are built in and name no file.
+holding the episode set, ``--scenes-dir``, ``$SOS_BENCH_SCENES_DIR``, the dataset recipes'
+scenes folder (``datasets.shared_scenes_dir``) and the buildings shipped with the package
+(``datasets.PACKAGED_SCENES``); procedural scenes are built in and name no file.
 Paths are compared after resolving symbolic links and ``..``, and a source outside every root
 is refused before anything opens it (a ROS map's image must lie beside or below its YAML:
 ``scenes.rosmaps``).
@@ -31,7 +32,7 @@ def scene_roots(
 ) -> tuple[Path, ...]:
     """The folders file scenes may come from (module docstring), resolved, without repeats;
     ``dataset``: the recipe the episodes were made from (its scenes root is one too)."""
-    from ..datasets import recipe_scenes_root, shared_scenes_dir
+    from ..datasets import PACKAGED_SCENES, recipe_scenes_root, shared_scenes_dir
 
     roots = []
     recipe_root = recipe_scenes_root(dataset)
@@ -45,6 +46,7 @@ def scene_roots(
     if env:
         roots.append(Path(env))
     roots.append(shared_scenes_dir())
+    roots.append(PACKAGED_SCENES)
     return tuple(dict.fromkeys(Path(os.path.realpath(r)) for r in roots))
 
 
