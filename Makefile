@@ -5,7 +5,7 @@ BIN     = $(VENV)/bin
 STAMP_RUN  = $(VENV)/.installed-run
 STAMP_TEST = $(VENV)/.installed-test
 
-.PHONY: demo test lint bench clean
+.PHONY: demo test lint bench leaderboard-real clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -36,6 +36,21 @@ lint: $(STAMP_TEST)
 
 bench: $(STAMP_TEST)
 	$(BIN)/python -m benchmarks.run_all
+
+# The sos-real-v1 leaderboard from scratch: each policy evaluated on the committed test split,
+# one after another, then the table and the per-building table (docs/). Only some policies
+# again (e.g. after new weights): make leaderboard-real REAL_POLICIES=sos
+REAL_POLICIES ?= sos ddppo obstacle-avoider random oracle-inspection oracle-navigation
+REAL_BOARD     = leaderboards/sos-real-v1-test
+
+leaderboard-real: $(STAMP_TEST)
+	for policy in $(REAL_POLICIES); do \
+	  $(BIN)/sos-bench evaluate --policy $$policy --dataset sos-real-v1 --split test \
+	    --mode all --workers 1 --quiet --out $(REAL_BOARD)/$$policy.json || exit 1; \
+	done
+	$(BIN)/sos-bench leaderboard $(REAL_BOARD)/*.json --out $(REAL_BOARD).md
+	$(BIN)/sos-bench leaderboard $(REAL_BOARD)/*.json --per-scene \
+	  --out docs/real-buildings-per-building.md
 
 clean:
 	rm -rf $(VENV) build dist *.egg-info

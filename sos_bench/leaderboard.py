@@ -16,6 +16,10 @@ as a percentage with one decimal, SPL with three, each followed by its 95 % CI i
 mode a result lacks is an en dash (``DASH``). In each column of the first table the best value,
 compared at the printed precision, is bold (ties all bold). Rows are sorted by SPL (NC&NS), best
 first, then by name.
+
+``per_scene_markdown`` prints the same results per scene: one table per mode and metric
+(NC&NS first), a row per scene and a column per method (the leaderboard's order, privileged
+methods last), from the results' ``per_scene`` blocks; its last row is the leaderboard's cell.
 """
 
 from __future__ import annotations
@@ -54,6 +58,7 @@ __all__ = [
     "leaderboard_of_files",
     "leaderboard_table",
     "load_results",
+    "per_scene_markdown",
     "write_leaderboard",
 ]
 
@@ -449,37 +454,104 @@ def _markdown_body(table: LeaderboardTable) -> list[str]:
 
 
 # --------------------------------------------------------------------------------------------
+# per scene
+
+PER_SCENE_TITLE = "# sos-bench results per scene"
+ALL_SCENES = "All scenes"
+PRIVILEGED_MARK = "\u2020"  # dagger: a privileged method's column
+
+
+def per_scene_markdown(results: list[dict]) -> str:
+    """SR and SPL of every scene for ``results`` (parsed results files) as markdown, ending in
+    a newline (module docstring). A result without a mode's ``per_scene`` block prints dashes.
+
+    Raises:
+        ResultsError: see ``leaderboard_table`` (the same results share a per-scene table).
+    """
+    table = leaderboard_table(results)
+    rows = table.plain + table.privileged
+    names = [
+        _escape(row.name) + (f" {PRIVILEGED_MARK}" if row.result["privileged"] else "")
+        for row in rows
+    ]
+    lines = [PER_SCENE_TITLE, "", table.header, ""]
+    for mode, mode_label in sorted(MODES, key=lambda m: m[0] != SORT_BY[0]):
+        blocks = [(row.result.get("per_scene") or {}).get(mode) or {} for row in rows]
+        scenes = sorted({sid for block in blocks for sid in block}, key=str)
+        if not scenes:
+            continue
+        for metric in LEADERBOARD_METRICS:
+            lines += [
+                f"## {metric.label} ({mode_label})",
+                "",
+                "| Scene | Episodes | " + " | ".join(names) + " |",
+                "|:---|---:|" + "---:|" * len(rows),
+            ]
+            for sid in scenes:
+                counts = {b[sid].get("episodes") for b in blocks if sid in b}
+                count = str(counts.pop()) if len(counts) == 1 else DASH
+                cells = [block_cell(b.get(sid), metric).markdown for b in blocks]
+                lines.append(f"| {_escape(str(sid))} | {count} | " + " | ".join(cells) + " |")
+            totals = [block_cell(row.result["modes"].get(mode), metric).markdown for row in rows]
+            episodes = str(rows[0].result["episodes_evaluated"])
+            lines += [f"| {ALL_SCENES} | {episodes} | " + " | ".join(totals) + " |", ""]
+    lines.append(
+        "Brackets: 95 % percentile bootstrap confidence interval over the scene's episodes "
+        f"(in the last row, over all episodes, stratified by scene, as in the leaderboard). "
+        f"{PRIVILEGED_MARK}: {PRIVILEGED_TITLE.lower()}. Columns sorted as the leaderboard's "
+        "rows. Modes: C&S = collisions with sliding, C&NS = collisions without sliding, "
+        "NC&NS = a collision ends the episode."
+    )
+    return "\n".join(lines) + "\n"
+
+
+# --------------------------------------------------------------------------------------------
 # files
 
 
 def leaderboard_of_files(
-    results_paths: Iterable[str | Path], *, separate_tables: bool = False
+    results_paths: Iterable[str | Path], *, separate_tables: bool = False, per_scene: bool = False
 ) -> str:
     """The leaderboard of results files, every number recomputed from their per-episode rows
-    (``results.load_verified_results``: a file whose stored numbers differ is refused)."""
-    return leaderboard_markdown(
-        load_verified_results(results_paths), separate_tables=separate_tables
-    )
+    (``results.load_verified_results``: a file whose stored numbers differ is refused);
+    per_scene: their ``per_scene_markdown`` instead (one table, so not with separate_tables).
+    """
+    results = load_verified_results(results_paths)
+    if per_scene:
+        if separate_tables:
+            raise ValueError("a per-scene table has no separate tables")
+        return per_scene_markdown(results)
+    return leaderboard_markdown(results, separate_tables=separate_tables)
 
 
 def write_leaderboard(
-    markdown_path: str | Path, results_paths: Iterable[str | Path], *, separate_tables: bool = False
+    markdown_path: str | Path,
+    results_paths: Iterable[str | Path],
+    *,
+    separate_tables: bool = False,
+    per_scene: bool = False,
 ) -> str:
     """Render the leaderboard of ``results_paths`` and write it atomically; returns the text."""
-    text = leaderboard_of_files(results_paths, separate_tables=separate_tables)
+    text = leaderboard_of_files(results_paths, separate_tables=separate_tables, per_scene=per_scene)
     atomic_write_text(markdown_path, text)
     return text
 
 
 def check_leaderboard(
-    markdown_path: str | Path, results_paths: Iterable[str | Path], *, separate_tables: bool = False
+    markdown_path: str | Path,
+    results_paths: Iterable[str | Path],
+    *,
+    separate_tables: bool = False,
+    per_scene: bool = False,
 ) -> bool:
     """True when the file at ``markdown_path`` equals the markdown regenerated from the results
     (numbers recomputed from their rows, as ``leaderboard_of_files``).
 
     A missing markdown file is False; unusable or tampered results raise ResultsError.
     """
-    expected = leaderboard_of_files(results_paths, separate_tables=separate_tables)
+    expected = leaderboard_of_files(
+        results_paths, separate_tables=separate_tables, per_scene=per_scene
+    )
     try:
         current = Path(markdown_path).read_bytes().decode("utf-8")
     except (FileNotFoundError, UnicodeDecodeError):

@@ -154,7 +154,7 @@ def test_recipe_splits_are_scene_disjoint():
 def test_real_recipe_lists_existing_scenes_and_generates_on_one(tmp_path):
     split = load_recipe("sos-real-v1").split("test")
     missing = [s for s in split.scenes if not __import__("pathlib").Path(s).exists()]
-    assert not missing, f"scenes of sos-real-v1 missing (is ../shared/scenes there?): {missing}"
+    assert not missing, f"scenes of sos-real-v1 missing (the shipped scenes/): {missing}"
     jobs = scene_jobs([split.scenes[0]], 2, seed=0, split="test", params=SamplingParameters())
     report = generate_episode_set(jobs, tmp_path / "real.parquet", workers=1, progress=False)
     episodes, meta = read_episodes(tmp_path / "real.parquet")

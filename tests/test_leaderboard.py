@@ -10,7 +10,7 @@ import pytest
 
 from sos_bench.errors import SosBenchError
 from sos_bench.leaderboard import (ResultsError, check_leaderboard, leaderboard_markdown,
-                                   load_results, write_leaderboard)
+                                   load_results, per_scene_markdown, write_leaderboard)
 
 GOLDEN = Path(__file__).parent / "golden" / "leaderboard.md"
 SHA = "3f9a1c0b7d2e4f6a8b0c1d2e3f4a5b6c7d8e9f0a1b2c3d4e5f6a7b8c9d0e1f2a"
@@ -298,7 +298,7 @@ def test_committed_leaderboard_matches_its_results_and_the_committed_split():
         assert oracle["modes"][mode]["spl"]["mean"] >= 0.95
 
 
-@pytest.mark.parametrize("dataset", ["sos-procedural-v1", "sos-procedural-v2"])
+@pytest.mark.parametrize("dataset", ["sos-procedural-v1", "sos-procedural-v2", "sos-real-v1"])
 def test_every_committed_leaderboard_matches_its_results_and_split(dataset):
     import json
     from pathlib import Path
@@ -310,12 +310,96 @@ def test_every_committed_leaderboard_matches_its_results_and_split(dataset):
     results = sorted((root / f"{dataset}-test").glob("*.json"))
     assert {p.stem for p in results} >= {"random", "oracle-navigation", "oracle-inspection", "sos"}
     assert check_leaderboard(root / f"{dataset}-test.md", results)
-    sha = file_sha256(load_recipe(dataset).split("test").committed_path)
+    split = load_recipe(dataset).split("test")
+    sha = file_sha256(split.committed_path)
     for path in results:
         data = json.loads(path.read_text())
-        assert data["episodes_sha256"] == sha and data["episodes_evaluated"] == 420
+        assert data["episodes_sha256"] == sha
+        assert data["episodes_evaluated"] == len(split.scenes) * split.episodes_per_scene
         assert data["episodes_file"] == f"{dataset}/test.parquet"  # no machine path
         if data["policy"]["id"] == "oracle-inspection":
             for mode in ("cs", "cns", "ncns"):
                 assert data["modes"][mode]["sr"]["mean"] == 1.0
                 assert data["modes"][mode]["spl"]["mean"] >= 0.999
+
+
+# -------------------------------------------------------------------------------- per scene
+
+PER_SCENE_GOLDEN = Path(__file__).parent / "golden" / "leaderboard-per-scene.md"
+
+
+def _scene(sr, spl, episodes=30):
+    return {**_mode(sr, spl), "episodes": episodes}
+
+
+def synthetic_per_scene_results():
+    """Random, Ours and the oracle with per-scene blocks in NC&NS only (C&S and C&NS have
+    none, so they get no table); Random lacks the scene `office`."""
+    random, ours, _, _, oracle = synthetic_results()
+    random["per_scene"] = {"ncns": {"house": _scene((0.8, 0.6, 0.95), (0.03, 0.0, 0.06))}}
+    ours["per_scene"] = {"ncns": {
+        "house": _scene((0.9, 0.8, 1.0), (0.65, 0.55, 0.75)),
+        "office": _scene((0.7333, 0.5667, 0.9), (0.5, 0.39, 0.61)),
+    }}
+    oracle["per_scene"] = {"ncns": {
+        "house": _scene((1.0, 1.0, 1.0), (0.97, 0.96, 0.98)),
+        "office": _scene((1.0, 1.0, 1.0), (0.96, 0.95, 0.97)),
+    }}
+    return [random, ours, oracle]
+
+
+def test_per_scene_golden():
+    md = per_scene_markdown(synthetic_per_scene_results())
+    assert md == PER_SCENE_GOLDEN.read_text(encoding="utf-8"), (
+        "per-scene formatting changed; if intended, regenerate "
+        "tests/golden/leaderboard-per-scene.md and check it by eye")
+
+
+def test_per_scene_rows_columns_and_totals():
+    res = synthetic_per_scene_results()
+    md = per_scene_markdown(res)
+    assert per_scene_markdown(res[::-1]) == md
+    assert "(C&S)" not in md and "(C&NS)" not in md
+    sr = md.split("## SR (NC&NS)")[1].split("## SPL (NC&NS)")[0]
+    lines = [line for line in sr.splitlines() if line.startswith("| ")]
+    # columns: the leaderboard's order, the privileged oracle last and marked
+    assert lines[0] == ("| Scene | Episodes | Ours | Random | Shortest-path oracle \u2020 |")
+    assert lines[2] == "| house | 30 | 90.0 % [80.0, 100.0] | 80.0 % [60.0, 95.0] | " \
+                       "100.0 % [100.0, 100.0] |"
+    assert lines[3].startswith("| office | 30 | 73.3 % [56.7, 90.0] | \u2013 | ")
+    # the last row is the leaderboard's cell of the mode
+    assert lines[4].startswith("| All scenes | 420 | 81.5 % [77.4, 85.2] | 81.5 % [77.4, 85.2]")
+
+
+def test_per_scene_check_and_cli(tmp_path):
+    from click.testing import CliRunner
+
+    from sos_bench.cli import main
+
+    paths = _committed_results_copies(tmp_path, ("random", "oracle-navigation"))
+    md = tmp_path / "per-scene.md"
+    text = write_leaderboard(md, paths, per_scene=True)
+    assert text.startswith("# sos-bench results per scene")
+    assert check_leaderboard(md, paths, per_scene=True)
+    assert not check_leaderboard(md, paths)
+    runner = CliRunner()
+    ok = runner.invoke(main, ["leaderboard", *map(str, paths), "--per-scene", "--check",
+                              "--out", str(md)])
+    assert ok.exit_code == 0, ok.output
+    md.write_text(text.replace("procedural-3000", "procedural-3001", 1), encoding="utf-8")
+    bad = runner.invoke(main, ["leaderboard", *map(str, paths), "--per-scene", "--check",
+                               "--out", str(md)])
+    assert bad.exit_code == 1 and "--per-scene --out" in bad.output
+    both = runner.invoke(main, ["leaderboard", *map(str, paths), "--per-scene",
+                                "--separate-tables"])
+    assert both.exit_code == 2 and "do not go together" in both.output
+
+
+def test_the_committed_per_building_table_matches_the_real_results():
+    root = Path(__file__).resolve().parents[1]
+    results = sorted((root / "leaderboards" / "sos-real-v1-test").glob("*.json"))
+    assert len(results) == 6
+    assert check_leaderboard(root / "docs" / "real-buildings-per-building.md", results,
+                             per_scene=True), (
+        "rebuild it with: sos-bench leaderboard leaderboards/sos-real-v1-test/*.json "
+        "--per-scene --out docs/real-buildings-per-building.md")

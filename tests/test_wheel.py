@@ -19,6 +19,7 @@ import shutil
 import subprocess
 import sys
 import tarfile
+import zipfile
 from pathlib import Path
 
 import pytest
@@ -70,10 +71,19 @@ def installed(tmp_path_factory):
     assert len(wheels) == 1 and len(sdists) == 1, sorted(dist.iterdir())
     with tarfile.open(sdists[0]) as sdist:
         names = {n.split("/", 1)[1] for n in sdist.getnames() if "/" in n}
+    # the shipped buildings: every file (scene, license, SOURCE.txt) of the clone's scenes/
+    buildings = {f"sos_bench/data/scenes/{p.relative_to(REPO / 'scenes').as_posix()}"
+                 for p in (REPO / "scenes").rglob("*") if p.is_file()}
+    assert "sos_bench/data/scenes/nav2_depot/LICENSE" in buildings
     for needed in ("sos_bench/data/datasets/sos-procedural-v1.json",
                    "sos_bench/data/datasets/sos-procedural-v1/test.parquet",
-                   "sos_bench/baselines/weights/sos.pt", "sos_bench/baselines/learned.py"):
+                   "sos_bench/data/datasets/sos-real-v1/test.parquet",
+                   "sos_bench/baselines/weights/sos.pt", "sos_bench/baselines/learned.py",
+                   *sorted(buildings)):
         assert needed in names, f"the sdist lacks {needed}"
+    with zipfile.ZipFile(wheels[0]) as wheel:
+        missing = buildings - set(wheel.namelist())
+    assert not missing, f"the wheel lacks {sorted(missing)}"
     run([*pip, "-c", str(REPO / "constraints.txt"), TORCH, str(wheels[0])], root, env)
     work.mkdir()
     return bin_dir, env, work

@@ -173,9 +173,19 @@ def evaluate(
     help="Results of different settings (episode set, max steps, spec, schema) get "
     "a table each instead of being refused.",
 )
+@click.option(
+    "--per-scene",
+    is_flag=True,
+    help="SR and SPL of every scene instead: a row per scene, a column per method, "
+    "a table per mode and metric.",
+)
 @friendly_errors
 def leaderboard(
-    results_files: tuple[Path, ...], out: Path | None, check: bool, separate_tables: bool
+    results_files: tuple[Path, ...],
+    out: Path | None,
+    check: bool,
+    separate_tables: bool,
+    per_scene: bool,
 ) -> None:
     """Build the leaderboard table (the paper's Table I layout, with CIs) from results files.
 
@@ -183,20 +193,24 @@ def leaderboard(
     numbers differ from its rows is refused, naming the field."""
     from ..leaderboard import check_leaderboard, leaderboard_of_files, write_leaderboard
 
+    if per_scene and separate_tables:
+        raise click.UsageError("--per-scene and --separate-tables do not go together")
+    how = {"separate_tables": separate_tables, "per_scene": per_scene}
     if check:
         if out is None:
             raise click.UsageError("--check needs --out (the committed table)")
-        if not check_leaderboard(out, results_files, separate_tables=separate_tables):
+        if not check_leaderboard(out, results_files, **how):
+            flag = " --per-scene" if per_scene else ""
             click.echo(
                 f"{out} does not match its results; rebuild it with: sos-bench "
-                f"leaderboard {' '.join(map(str, results_files))} --out {out}",
+                f"leaderboard {' '.join(map(str, results_files))}{flag} --out {out}",
                 err=True,
             )
             sys.exit(1)
         click.echo(f"{out} matches its {len(results_files)} results file(s)")
         return
     if out:
-        write_leaderboard(out, results_files, separate_tables=separate_tables)
+        write_leaderboard(out, results_files, **how)
         click.echo(f"wrote {out}")
     else:
-        click.echo(leaderboard_of_files(results_files, separate_tables=separate_tables))
+        click.echo(leaderboard_of_files(results_files, **how))
