@@ -364,11 +364,11 @@ def test_per_scene_rows_columns_and_totals():
     lines = [line for line in sr.splitlines() if line.startswith("| ")]
     # columns: the leaderboard's order, the privileged oracle last and marked
     assert lines[0] == ("| Scene | Episodes | Ours | Random | Shortest-path oracle \u2020 |")
-    assert lines[2] == "| house | 30 | 90.0 % [80.0, 100.0] | 80.0 % [60.0, 95.0] | " \
+    assert lines[1] == "| house | 30 | 90.0 % [80.0, 100.0] | 80.0 % [60.0, 95.0] | " \
                        "100.0 % [100.0, 100.0] |"
-    assert lines[3].startswith("| office | 30 | 73.3 % [56.7, 90.0] | \u2013 | ")
+    assert lines[2].startswith("| office | 30 | 73.3 % [56.7, 90.0] | \u2013 | ")
     # the last row is the leaderboard's cell of the mode
-    assert lines[4].startswith("| All scenes | 420 | 81.5 % [77.4, 85.2] | 81.5 % [77.4, 85.2]")
+    assert lines[3].startswith("| All scenes | 420 | 81.5 % [77.4, 85.2] | 81.5 % [77.4, 85.2]")
 
 
 def test_per_scene_check_and_cli(tmp_path):
