@@ -150,3 +150,21 @@ def test_train_warm_starts_from_a_policy_file_and_records_it(tmp_path):
         str(tmp_path / "bad"), "--episodes", TEST_SPLIT, "--init", str(TEST_SPLIT),
     ])
     assert r.exit_code != 0 and "test.parquet" in r.output and "Traceback" not in r.output
+
+
+def test_train_takes_the_evaluation_conditions_and_records_them(tmp_path):
+    out = tmp_path / "run"
+    r = CliRunner().invoke(main, [
+        "train", "--task", "inspection", "--steps", "8", "--envs", "2", "--out", str(out),
+        "--episodes", TEST_SPLIT, "--depth-noise", "stereo", "--actuation-noise", "locobot",
+        "--ceilings", "scene", "--checkpoint-every", "1000000",
+    ])
+    assert r.exit_code == 0, r.output
+    config = json.loads((out / "config.json").read_text())
+    assert config["conditions"] == {"visibility": "geometric", "depth_noise": "stereo",
+                                    "actuation_noise": "locobot"}
+    assert config["ceilings"] is None
+    r = CliRunner().invoke(main, ["train", "--task", "inspection", "--steps", "8", "--out",
+                                  str(tmp_path / "x"), "--episodes", TEST_SPLIT,
+                                  "--depth-noise", "lidar"])
+    assert r.exit_code == 2 and "lidar" in r.output

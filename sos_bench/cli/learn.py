@@ -7,10 +7,11 @@ from pathlib import Path
 
 import click
 
+from ..conditions import Conditions
 from ..datasets import load_recipe
 from ..learn import require_learn_extra
 from ..modes import Mode
-from .common import friendly_errors
+from .common import condition_options, friendly_errors
 
 
 @click.command("train")
@@ -89,6 +90,7 @@ from .common import friendly_errors
     help="Warm start a new run from an SB3 checkpoint (.zip) or a policy file (.pt, e.g. "
     "sos_bench/baselines/weights/sos.pt); ignored with --resume.",
 )
+@condition_options
 @friendly_errors
 def train_command(
     task: str,
@@ -108,6 +110,9 @@ def train_command(
     torch_threads: int,
     ceilings: str,
     init: Path | None,
+    visibility: str,
+    depth_noise: str,
+    actuation_noise: str,
 ) -> None:
     """Train a policy with PPO (stable-baselines3) on CPU and export it for torch-only use."""
     if (episodes is None) == (dataset is None):
@@ -139,6 +144,7 @@ def train_command(
             torch_threads=torch_threads,
             ceilings=CEILING_RANDOMISATION if ceilings == "random" else None,
             init=init,
+            conditions=Conditions(visibility, depth_noise, actuation_noise),
         )
     except TrainingStopped as stop:
         click.echo(

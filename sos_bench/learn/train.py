@@ -24,6 +24,7 @@ from typing import TYPE_CHECKING, Any, NoReturn
 
 import numpy as np
 
+from ..conditions import DEFAULT_CONDITIONS, Conditions
 from ..executors import RunLock
 from ..modes import Outcome
 from .ceilings import CeilingRandomisation
@@ -344,6 +345,7 @@ def train(
     vec_env: str = "batched",
     ceilings: CeilingRandomisation | None = None,
     init: Path | None = None,
+    conditions: Conditions = DEFAULT_CONDITIONS,
 ) -> Path:
     """Train PPO; returns the path of the exported torch-only policy (out/policy.pt).
 
@@ -354,7 +356,8 @@ def train(
     ``ceilings``: the ceiling randomisation of every env (sos_bench.learn.ceilings; None: the
     scenes as they are). ``init``: warm start of a new run from an SB3 checkpoint (.zip: policy
     and value networks) or a PolicyNetwork file (.pt: the policy part; the value network starts
-    fresh); ignored when resuming."""
+    fresh); ignored when resuming. ``conditions``: the visibility rule and the noise models of
+    every env (sos_bench.conditions), so that a policy can be trained with noise."""
     import gymnasium as gym
     import torch
     from stable_baselines3 import PPO
@@ -393,6 +396,8 @@ def train(
         "learning_rate": learning_rate,
         "ceilings": None if ceilings is None else dataclasses.asdict(ceilings),
     }
+    if not conditions.is_default:
+        config["conditions"] = conditions.to_dict()
     if init is not None:
         config["init"] = {"file": Path(init).name, "sha256": file_sha256(Path(init))}
     (out / "config.json").write_text(json.dumps(config, indent=2) + "\n")
@@ -407,6 +412,9 @@ def train(
                     mode=mode,
                     depth_resolution=resolution,
                     ceilings=ceilings,
+                    visibility=conditions.visibility,
+                    depth_noise=conditions.depth_noise,
+                    actuation_noise=conditions.actuation_noise,
                 )
             else:
                 env = gym.make(
@@ -415,6 +423,9 @@ def train(
                     mode=mode,
                     depth_resolution=resolution,
                     ceilings=ceilings,
+                    visibility=conditions.visibility,
+                    depth_noise=conditions.depth_noise,
+                    actuation_noise=conditions.actuation_noise,
                 )
             env.reset(seed=seed + i)
             return env
