@@ -5,7 +5,7 @@ BIN     = $(VENV)/bin
 STAMP_RUN  = $(VENV)/.installed-run
 STAMP_TEST = $(VENV)/.installed-test
 
-.PHONY: demo test lint bench leaderboard-real clean
+.PHONY: demo test lint bench leaderboards leaderboard-real clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -37,20 +37,30 @@ lint: $(STAMP_TEST)
 bench: $(STAMP_TEST)
 	$(BIN)/python -m benchmarks.run_all
 
-# The sos-real-v1 leaderboard from scratch: each policy evaluated on the committed test split,
-# one after another, then the table and the per-building table (docs/). Only some policies
-# again (e.g. after new weights): make leaderboard-real REAL_POLICIES=sos
-REAL_POLICIES ?= sos ddppo obstacle-avoider random oracle-inspection oracle-navigation
-REAL_BOARD     = leaderboards/sos-real-v1-test
+# A committed leaderboard from scratch: each policy evaluated on the dataset's committed test
+# split, one after another, then the table (and for sos-real-v1 the per-building table in
+# docs/). Only some policies again (e.g. after new weights):
+#   make leaderboard-sos-procedural-v2 POLICIES=sos
+# make leaderboards: all three; make leaderboard-real: sos-real-v1 (REAL_POLICIES, as before).
+POLICIES ?= sos ddppo obstacle-avoider random oracle-inspection oracle-navigation
+REAL_POLICIES ?= $(POLICIES)
+WORKERS ?= 1
+LEADERBOARDS = sos-procedural-v1 sos-procedural-v2 sos-real-v1
 
-leaderboard-real: $(STAMP_TEST)
-	for policy in $(REAL_POLICIES); do \
-	  $(BIN)/sos-bench evaluate --policy $$policy --dataset sos-real-v1 --split test \
-	    --mode all --workers 1 --quiet --out $(REAL_BOARD)/$$policy.json || exit 1; \
+leaderboard-%: $(STAMP_TEST)
+	for policy in $(POLICIES); do \
+	  $(BIN)/sos-bench evaluate --policy $$policy --dataset $* --split test \
+	    --mode all --workers $(WORKERS) --quiet --out leaderboards/$*-test/$$policy.json || exit 1; \
 	done
-	$(BIN)/sos-bench leaderboard $(REAL_BOARD)/*.json --out $(REAL_BOARD).md
-	$(BIN)/sos-bench leaderboard $(REAL_BOARD)/*.json --per-scene \
-	  --out docs/real-buildings-per-building.md
+	$(BIN)/sos-bench leaderboard leaderboards/$*-test/*.json --out leaderboards/$*-test.md
+	if [ "$*" = sos-real-v1 ]; then \
+	  $(BIN)/sos-bench leaderboard leaderboards/$*-test/*.json --per-scene \
+	    --out docs/real-buildings-per-building.md; fi
+
+leaderboard-real:
+	$(MAKE) leaderboard-sos-real-v1 POLICIES="$(REAL_POLICIES)"
+
+leaderboards: $(addprefix leaderboard-,$(LEADERBOARDS))
 
 clean:
 	rm -rf $(VENV) build dist *.egg-info
