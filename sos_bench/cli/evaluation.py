@@ -8,7 +8,13 @@ from pathlib import Path
 import click
 
 from ..modes import Mode
-from .common import episodes_path, executor_options, friendly_errors, results_files_argument
+from .common import (
+    condition_options,
+    episodes_path,
+    executor_options,
+    friendly_errors,
+    results_files_argument,
+)
 
 
 @click.command("evaluate")
@@ -91,6 +97,7 @@ from .common import episodes_path, executor_options, friendly_errors, results_fi
     help="Where to find file scenes that moved since generation.",
 )
 @click.option("--quiet", is_flag=True, help="No progress bar.")
+@condition_options
 @executor_options
 @friendly_errors
 def evaluate(
@@ -109,6 +116,9 @@ def evaluate(
     max_episodes_per_scene: int | None,
     scenes_dir: str | None,
     quiet: bool,
+    visibility: str,
+    depth_noise: str,
+    actuation_noise: str,
     executor: str,
     ray_address: str | None,
     no_cache: bool,
@@ -119,6 +129,7 @@ def evaluate(
     seed gives the same results whatever the number of workers or the executor.
     """
     from ..cache import CacheSettings
+    from ..conditions import Conditions
     from ..evaluate import DEFAULT_STEP_TIMEOUT, MODES, EvaluationRequest
     from ..evaluate import evaluate as run_evaluation
     from ..executors import make_executor
@@ -138,6 +149,7 @@ def evaluate(
         scenes_dir=scenes_dir,
         max_episodes_per_scene=max_episodes_per_scene,
         cache=CacheSettings.from_env(disable=no_cache),
+        conditions=Conditions(visibility, depth_noise, actuation_noise),
     )
     with make_executor(executor, workers=workers, ray_address=ray_address) as runner:
         results = run_evaluation(request, out, executor=runner, progress=not quiet)
@@ -173,9 +185,19 @@ def evaluate(
     help="Results of different settings (episode set, max steps, spec, schema) get "
     "a table each instead of being refused.",
 )
+@click.option(
+    "--per-scene",
+    is_flag=True,
+    help="SR and SPL of every scene instead: a row per scene, a column per method, "
+    "a table per mode and metric.",
+)
 @friendly_errors
 def leaderboard(
-    results_files: tuple[Path, ...], out: Path | None, check: bool, separate_tables: bool
+    results_files: tuple[Path, ...],
+    out: Path | None,
+    check: bool,
+    separate_tables: bool,
+    per_scene: bool,
 ) -> None:
     """Build the leaderboard table (the paper's Table I layout, with CIs) from results files.
 
@@ -183,20 +205,24 @@ def leaderboard(
     numbers differ from its rows is refused, naming the field."""
     from ..leaderboard import check_leaderboard, leaderboard_of_files, write_leaderboard
 
+    if per_scene and separate_tables:
+        raise click.UsageError("--per-scene and --separate-tables do not go together")
+    how = {"separate_tables": separate_tables, "per_scene": per_scene}
     if check:
         if out is None:
             raise click.UsageError("--check needs --out (the committed table)")
-        if not check_leaderboard(out, results_files, separate_tables=separate_tables):
+        if not check_leaderboard(out, results_files, **how):
+            flag = " --per-scene" if per_scene else ""
             click.echo(
                 f"{out} does not match its results; rebuild it with: sos-bench "
-                f"leaderboard {' '.join(map(str, results_files))} --out {out}",
+                f"leaderboard {' '.join(map(str, results_files))}{flag} --out {out}",
                 err=True,
             )
             sys.exit(1)
         click.echo(f"{out} matches its {len(results_files)} results file(s)")
         return
     if out:
-        write_leaderboard(out, results_files, separate_tables=separate_tables)
+        write_leaderboard(out, results_files, **how)
         click.echo(f"wrote {out}")
     else:
-        click.echo(leaderboard_of_files(results_files, separate_tables=separate_tables))
+        click.echo(leaderboard_of_files(results_files, **how))

@@ -8,10 +8,11 @@ from pathlib import Path
 
 import click
 
+from ..conditions import Conditions
 from ..datasets import load_recipe
 from ..learn import require_learn_extra
 from ..modes import Mode
-from .common import friendly_errors
+from .common import condition_options, friendly_errors
 
 
 @click.command("train")
@@ -125,6 +126,7 @@ from .common import friendly_errors
     help="Warm start a new run from an SB3 checkpoint (.zip) or a policy file (.pt, e.g. "
     "sos_bench/baselines/weights/sos.pt); ignored with --resume.",
 )
+@condition_options
 @friendly_errors
 def train_command(
     task: str,
@@ -144,6 +146,9 @@ def train_command(
     torch_threads: int,
     ceilings: str,
     init: Path | None,
+    visibility: str,
+    depth_noise: str,
+    actuation_noise: str,
     algorithm: str,
     iterations: int,
     val_episodes: str | None,
@@ -160,6 +165,11 @@ def train_command(
     if dataset is not None:
         load_recipe(dataset).split(split)  # an unknown name fails here, with "did you mean"
     if algorithm == "dagger":
+        if Conditions(visibility, depth_noise, actuation_noise) != Conditions():
+            raise click.UsageError(
+                "--algorithm dagger trains under the standard conditions (no --visibility, "
+                "--depth-noise or --actuation-noise)"
+            )
         run_dagger(
             task, steps, envs, seed, out, episodes, mode, depth_size, resume, torch_threads,
             iterations, val_episodes, val_limit, fit_steps, ceilings, init,
@@ -187,6 +197,7 @@ def train_command(
             torch_threads=torch_threads,
             ceilings=CEILING_RANDOMISATION if ceilings == "random" else None,
             init=init,
+            conditions=Conditions(visibility, depth_noise, actuation_noise),
         )
     except TrainingStopped as stop:
         click.echo(
