@@ -261,7 +261,7 @@ def test_cli_leaderboard_check_uses_the_library(tmp_path):
     r = CliRunner().invoke(main, ["leaderboard", *results, "--out", str(committed), "--check"])
     assert r.exit_code == 0 and "matches its 6 results file(s)" in r.output, r.output
     copy = tmp_path / "lb.md"
-    copy.write_bytes(committed.read_bytes().replace(b"0.631", b"0.632"))
+    copy.write_bytes(committed.read_bytes().replace(b"0.721", b"0.722"))
     r = CliRunner().invoke(main, ["leaderboard", *results, "--out", str(copy), "--check"])
     assert r.exit_code == 1 and "does not match" in r.output
     r = CliRunner().invoke(main, ["leaderboard", *results, "--out", str(tmp_path / "new.md")])

@@ -20,7 +20,8 @@ def test_the_summary_names_algorithm_task_steps_episodes_and_warm_start():
     live = {"algorithm": "dagger", "task": "pointnav", "dataset": "sos-procedural-v2",
             "split": "train", "steps": 10}
     assert training_summary(live, None) == (
-        "DAGGER; point-goal reward; 10 steps; episodes sos-procedural-v2 train (sampled on the fly)")
+        "DAGGER; imitation of the navigation oracle; 10 steps; episodes sos-procedural-v2 train "
+        "(sampled on the fly)")
 
 
 def test_the_run_config_is_found_beside_the_weights(tmp_path):
