@@ -130,6 +130,12 @@ def test_train_warm_starts_from_a_policy_file_and_records_it(tmp_path):
     config = json.loads((out / "config.json").read_text())
     assert config["init"]["file"] == "sos.pt" and len(config["init"]["sha256"]) == 64
     assert config["ceilings"]["variants"] == CeilingRandomisation().variants
+    r = CliRunner().invoke(main, [
+        "train", "--task", "inspection", "--steps", "16", "--envs", "2", "--out", str(out),
+        "--episodes", TEST_SPLIT, "--resume", "--checkpoint-every", "1000000",
+    ])
+    assert r.exit_code == 0, r.output
+    assert json.loads((out / "config.json").read_text())["init"] == config["init"]  # kept
     # the warm start itself: a fresh PPO model given the file's weights acts as the file does
     import torch
     from stable_baselines3 import PPO

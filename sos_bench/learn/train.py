@@ -400,6 +400,11 @@ def train(
         config["conditions"] = conditions.to_dict()
     if init is not None:
         config["init"] = {"file": Path(init).name, "sha256": file_sha256(Path(init))}
+    elif resume and (out / "config.json").is_file():
+        # a resumed run keeps the record of the warm start its first part made
+        earlier = json.loads((out / "config.json").read_text())
+        if "init" in earlier:
+            config["init"] = earlier["init"]
     (out / "config.json").write_text(json.dumps(config, indent=2) + "\n")
 
     def make(i: int) -> Callable[[], gym.Env]:
