@@ -94,7 +94,7 @@ def test_files_that_are_not_network_files_are_refused(tmp_path):
     payload = torch.load(tmp_path / "net.pt", weights_only=True)
     payload["arguments"]["net_arc"] = payload["arguments"].pop("net_arch")
     torch.save(payload, tmp_path / "typo.pt")
-    with pytest.raises(WeightsFileError, match="arguments must be exactly"):
+    with pytest.raises(WeightsFileError, match="network arguments must be"):
         PolicyNetwork.load(tmp_path / "typo.pt")
     payload["arguments"]["net_arch"] = [32, 16]
     del payload["arguments"]["net_arc"]

@@ -8,7 +8,8 @@ PPO network, with its constructor arguments), as `sos-bench train` exports it. T
 the Gaussian's mean, clipped to the action box (``deterministic=True``, the default), or, with
 ``--policy-arg deterministic=false``, a sample from the Gaussian drawn from the episode's seed,
 clipped the same way (as stable-baselines3 does while training, and as habitat-lab evaluates
-DD-PPO).
+DD-PPO). A network trained with `sos-bench train --memory N` also reads its egocentric memory,
+which the policy builds per episode from the observations (sos_bench.memory), as in training.
 """
 
 from pathlib import Path
@@ -17,6 +18,7 @@ import numpy as np
 
 from sos_bench.learn import require_learn_extra
 from sos_bench.learn.runs import run_config_of, training_summary
+from sos_bench.memory import EgocentricMemory
 
 WEIGHTS_DIR = Path(__file__).resolve().parent / "weights"
 
@@ -65,11 +67,14 @@ class LearnedPolicy:
         if batch_size is not None:
             self.batch_size = batch_size  # 1: evaluate calls it per episode (same results)
         self.num_timesteps = self.network.num_timesteps
+        self._memories: dict[int, EgocentricMemory] = {}
         config = run_config_of(self.weights_path)
         self.training = None if config is None else training_summary(config, self.num_timesteps)
 
     def reset(self, *, seed: int, slot: int = 0) -> None:
         self._rngs[slot] = np.random.default_rng(seed)
+        if self.network.memory_cells:
+            self._memories.setdefault(slot, EgocentricMemory(self.network.memory_cells)).reset()
 
     def act_batch(self, obs_list, slots) -> np.ndarray:
         t = self._torch
@@ -78,7 +83,15 @@ class LearnedPolicy:
             vec = t.as_tensor(np.stack([o["target_vector"] for o in obs_list]))
             ang = t.as_tensor(np.array([[float(np.ravel(o["target_angle"])[0])] for o in obs_list]))
             prev = t.as_tensor(np.stack([o["prev_actions"] for o in obs_list]))
-            mean = self.network.forward_each(depth, vec, ang, prev)
+            memory = None
+            if self.network.memory_cells:
+                # each episode's memory, advanced by its observation (sos_bench.memory)
+                memory = t.as_tensor(
+                    np.stack(
+                        [self._memories[s].update(o) for o, s in zip(obs_list, slots, strict=True)]
+                    )
+                )
+            mean = self.network.forward_each(depth, vec, ang, prev, memory)
         action = mean.numpy().astype(np.float64)
         if not self.deterministic:
             std = np.exp(self.log_std.numpy().astype(np.float64))

@@ -12,6 +12,7 @@ from ..conditions import Conditions
 from ..datasets import load_recipe
 from ..learn import require_learn_extra
 from ..learn.runs import DEFAULT_LEARNING_RATE
+from ..memory import MEMORY_CELLS
 from ..modes import Mode
 from .common import condition_options, friendly_errors
 
@@ -135,6 +136,17 @@ from .common import condition_options, friendly_errors
     help="PPO: Adam's learning rate (also for a resumed run, and for a warm start; e.g. 1e-4 "
     "to fine-tune a trained policy).",
 )
+@click.option(
+    "--memory",
+    "memory_cells",
+    type=click.IntRange(0),
+    default=0,
+    show_default=True,
+    help="PPO: give the network an egocentric memory of N x N cells (6 m a side: remembered "
+    "obstacles and visits, built from its own observations; sos_bench/memory.py), e.g. "
+    f"{MEMORY_CELLS}; 0: the paper's network. A warm start from a network without memory "
+    "starts acting exactly as it did.",
+)
 @condition_options
 @friendly_errors
 def train_command(
@@ -164,6 +176,7 @@ def train_command(
     val_limit: int | None,
     fit_steps: int,
     learning_rate: float,
+    memory_cells: int,
 ) -> None:
     """Train a policy with PPO (stable-baselines3), or a point-goal policy with DAgger
     (--algorithm dagger), on CPU, and export it for torch-only use."""
@@ -174,7 +187,11 @@ def train_command(
         )
     if dataset is not None:
         load_recipe(dataset).split(split)  # an unknown name fails here, with "did you mean"
+    if memory_cells % 2:
+        raise click.BadParameter(f"must be even, got {memory_cells}", param_hint="--memory")
     if algorithm == "dagger":
+        if memory_cells:
+            raise click.UsageError("--memory is for PPO; --algorithm dagger trains without it")
         if Conditions(visibility, depth_noise, actuation_noise) != Conditions():
             raise click.UsageError(
                 "--algorithm dagger trains under the standard conditions (no --visibility, "
@@ -209,6 +226,7 @@ def train_command(
             init=init,
             conditions=Conditions(visibility, depth_noise, actuation_noise),
             learning_rate=learning_rate,
+            memory_cells=memory_cells,
         )
     except TrainingStopped as stop:
         click.echo(

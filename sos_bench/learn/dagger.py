@@ -61,6 +61,7 @@ from ..errors import SosBenchError
 from ..executors import RunLock
 from ..freespace import segments_are_free
 from ..geodesics import shortest_path
+from ..memory import MEMORY_KEY
 from ..modes import Outcome
 from ..policies import PrivilegedInfo
 from ..sim import PHI_MAX, S_MAX
@@ -262,10 +263,13 @@ def step_envs(envs: Sequence[SosEnv], actions: np.ndarray) -> list[dict]:
 
 
 def batch_arrays(observations: Sequence[dict]) -> dict[str, np.ndarray]:
-    """The network's inputs of a list of env observations, stacked (float32)."""
+    """The network's inputs of a list of env observations, stacked (float32); the memory too
+    where the envs give one (``SosEnv(memory_cells=N)``)."""
+    keys: tuple[str, ...] = OBSERVATION_ARRAYS
+    if MEMORY_KEY in observations[0]:
+        keys = (*keys, MEMORY_KEY)
     return {
-        key: np.stack([np.asarray(o[key], dtype=np.float32) for o in observations])
-        for key in OBSERVATION_ARRAYS
+        key: np.stack([np.asarray(o[key], dtype=np.float32) for o in observations]) for key in keys
     }
 
 
@@ -277,8 +281,10 @@ def student_actions(
     import torch
 
     arrays = batch_arrays(observations)
+    memory = torch.from_numpy(arrays[MEMORY_KEY]) if network.memory_cells else None
     with torch.no_grad():
-        mean = network(*(torch.from_numpy(arrays[key]) for key in OBSERVATION_ARRAYS))
+        inputs = (torch.from_numpy(arrays[key]) for key in OBSERVATION_ARRAYS)
+        mean = network(*inputs, memory)
     action = mean.numpy().astype(np.float64)
     if rng is not None:
         std = np.exp(network.log_std.detach().numpy().astype(np.float64))

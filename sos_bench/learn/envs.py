@@ -48,6 +48,7 @@ from ..cache import CacheSettings
 from ..conditions import Conditions
 from ..context import SceneContext
 from ..errors import DatasetError
+from ..memory import MEMORY_KEY, EgocentricMemory
 from ..observation import array_form, gym_fields
 from ..sim import MAX_STEPS, EpisodeSim
 from . import rewards
@@ -116,14 +117,20 @@ def observation_space(
     max_depth: float,
     max_steps: int,
     target_normal: bool = False,
+    memory_cells: int = 0,
 ) -> spaces.Dict:
     """The Dict space of the observation contract (sos_bench.observation), scalars as (1,);
     with ``target_normal`` also the surface target's normal (off by default: the shipped
-    networks were trained on the space without it)."""
+    networks were trained on the space without it); with ``memory_cells`` N > 0 also
+    ``memory``, float32 [2, N, N] in [0, 1] (sos_bench.memory: what the policy remembers,
+    computed from the observations)."""
     boxes: dict[str, spaces.Space] = {}
     for field in gym_fields(target_normal):
         low, high = field.bounds(depth_resolution, max_depth, max_steps)
         boxes[field.key] = spaces.Box(low, high, low.shape, np.dtype(field.dtype))
+    if memory_cells:
+        shape = (2, int(memory_cells), int(memory_cells))
+        boxes[MEMORY_KEY] = spaces.Box(0.0, 1.0, shape, np.float32)
     return spaces.Dict(boxes)
 
 
@@ -152,9 +159,12 @@ class SosEnv(gym.Env):
         depth_noise: str = "none",
         actuation_noise: str = "none",
         target_normal: bool = False,
+        memory_cells: int = 0,
     ) -> None:
         """target_normal: add the observation's ``target_normal`` (docs/spec.md section 16) to
-        the space; off by default, so the space is the one the shipped networks expect."""
+        the space; off by default, so the space is the one the shipped networks expect.
+        memory_cells: N > 0 adds ``memory`` [2, N, N], the egocentric map that
+        sos_bench.memory.EgocentricMemory builds from the observations (0: none)."""
         from ..episodes import read_episodes
 
         if task not in TASKS:
@@ -194,8 +204,13 @@ class SosEnv(gym.Env):
         self.ceilings = ceilings
         self.conditions = Conditions(visibility, depth_noise, actuation_noise)
         self.target_normal = bool(target_normal)
+        self.memory = EgocentricMemory(int(memory_cells), spec) if memory_cells else None
         self.observation_space = observation_space(
-            self.depth_resolution, spec.max_depth, self.max_steps, self.target_normal
+            self.depth_resolution,
+            spec.max_depth,
+            self.max_steps,
+            self.target_normal,
+            int(memory_cells),
         )
         self.action_space = spaces.Box(
             np.array([0.0, 0.0, -1.0], np.float32), np.ones(3, np.float32), (3,), np.float32
@@ -352,7 +367,16 @@ class SosEnv(gym.Env):
         self._history = [start.copy(), start.copy(), start.copy()]  # 1, 2, 3 steps ago
         if self.task == "pointnav":
             self._last_geodesic = self._geodesic(start)
-        return to_env_observation(obs, self.target_normal), {"episode_id": episode.episode_id}
+        if self.memory is not None:
+            self.memory.reset()
+        return self._env_observation(obs), {"episode_id": episode.episode_id}
+
+    def _env_observation(self, obs: dict) -> dict:
+        """The Gymnasium form of a harness observation, the memory updated with it."""
+        out = to_env_observation(obs, self.target_normal)
+        if self.memory is not None:
+            out[MEMORY_KEY] = self.memory.update(obs)
+        return out
 
     def prepare_step(self) -> None:
         """The first half of step(action); the simulator's step is the caller's."""
@@ -387,7 +411,7 @@ class SosEnv(gym.Env):
             info["reward_terms"] = {"progress_and_slack": reward}
         self._history = [pose[:2].copy(), *self._history[:2]]
         info["episode_id"] = episode.episode_id
-        return to_env_observation(obs, self.target_normal), float(reward), bool(done), False, info
+        return self._env_observation(obs), float(reward), bool(done), False, info
 
 
 def _register() -> None:

@@ -42,6 +42,12 @@ ANGLE_OUT = 16
 ACTIONS_OUT = 32
 NET_ARCH = (64, 64)
 """Hidden layers of the policy MLP (and, in training, of the value MLP)."""
+MEMORY_OUT = 64
+MEMORY_CHANNELS = 2
+"""The memory input (sos_bench.memory): [2, N, N], obstacles and visits."""
+MEMORY_ARGUMENTS = ("memory_cells", "memory_out")
+"""Constructor arguments that a network without memory does not save (files from before the
+memory branch load unchanged)."""
 
 
 class ObservationEncoder(nn.Module):
@@ -57,6 +63,8 @@ class ObservationEncoder(nn.Module):
         vector_out: int = VECTOR_OUT,
         angle_out: int = ANGLE_OUT,
         actions_out: int = ACTIONS_OUT,
+        memory_cells: int = 0,
+        memory_out: int = MEMORY_OUT,
     ) -> None:
         super().__init__()
         h, w = depth_resolution
@@ -79,6 +87,13 @@ class ObservationEncoder(nn.Module):
             nn.Linear(PREVIOUS_ACTIONS * ACTION_SIZE, actions_out), nn.ReLU()
         )
         self.out_dim = cnn_out + vector_out + angle_out + actions_out
+        self.memory_cells = int(memory_cells)
+        self.memory: nn.Sequential | None = None
+        if self.memory_cells:
+            self.memory = nn.Sequential(
+                nn.Linear(MEMORY_CHANNELS * self.memory_cells**2, memory_out), nn.ReLU()
+            )
+            self.out_dim += memory_out
 
     def forward(
         self,
@@ -86,19 +101,20 @@ class ObservationEncoder(nn.Module):
         target_vector: torch.Tensor,
         target_angle: torch.Tensor,
         prev_actions: torch.Tensor,
+        memory: torch.Tensor | None = None,
     ) -> torch.Tensor:
         d = (depth.float() / self.max_depth).unsqueeze(1)
-        return torch.cat(
-            [
-                self.cnn_head(self.cnn(d)),
-                self.vector(target_vector.float() / 5.0),
-                self.angle(target_angle.float() / np.pi),
-                self.actions(
-                    prev_actions.float().reshape(len(depth), PREVIOUS_ACTIONS * ACTION_SIZE)
-                ),
-            ],
-            dim=1,
-        )
+        parts = [
+            self.cnn_head(self.cnn(d)),
+            self.vector(target_vector.float() / 5.0),
+            self.angle(target_angle.float() / np.pi),
+            self.actions(prev_actions.float().reshape(len(depth), PREVIOUS_ACTIONS * ACTION_SIZE)),
+        ]
+        if self.memory is not None:
+            if memory is None:
+                raise ValueError("this network has a memory branch: pass the memory")
+            parts.append(self.memory(memory.float().reshape(len(depth), -1)))
+        return torch.cat(parts, dim=1)
 
 
 class PolicyNetwork(nn.Module):
@@ -115,6 +131,8 @@ class PolicyNetwork(nn.Module):
         angle_out: int = ANGLE_OUT,
         actions_out: int = ACTIONS_OUT,
         net_arch: Sequence[int] = NET_ARCH,
+        memory_cells: int = 0,
+        memory_out: int = MEMORY_OUT,
     ) -> None:
         super().__init__()
         h, w = (int(v) for v in depth_resolution)
@@ -128,6 +146,8 @@ class PolicyNetwork(nn.Module):
             "actions_out": int(actions_out),
             "net_arch": [int(width) for width in net_arch],
         }
+        if memory_cells:
+            self.arguments.update(memory_cells=int(memory_cells), memory_out=int(memory_out))
         self.encoder = ObservationEncoder(
             (h, w),
             max_depth,
@@ -135,6 +155,8 @@ class PolicyNetwork(nn.Module):
             vector_out=vector_out,
             angle_out=angle_out,
             actions_out=actions_out,
+            memory_cells=memory_cells,
+            memory_out=memory_out,
         )
         layers: list[nn.Module] = []
         size = self.encoder.out_dim
@@ -151,15 +173,21 @@ class PolicyNetwork(nn.Module):
         h, w = self.arguments["depth_resolution"]
         return h, w
 
+    @property
+    def memory_cells(self) -> int:
+        """N of the memory input [2, N, N] (sos_bench.memory); 0: a network without memory."""
+        return self.encoder.memory_cells
+
     def forward(
         self,
         depth: torch.Tensor,
         target_vector: torch.Tensor,
         target_angle: torch.Tensor,
         prev_actions: torch.Tensor,
+        memory: torch.Tensor | None = None,
     ) -> torch.Tensor:
         return self.action_mean(
-            self.policy_mlp(self.encoder(depth, target_vector, target_angle, prev_actions))
+            self.policy_mlp(self.encoder(depth, target_vector, target_angle, prev_actions, memory))
         )
 
     def forward_each(
@@ -168,6 +196,7 @@ class PolicyNetwork(nn.Module):
         target_vector: torch.Tensor,
         target_angle: torch.Tensor,
         prev_actions: torch.Tensor,
+        memory: torch.Tensor | None = None,
     ) -> torch.Tensor:
         """``forward`` with each row the same bits as in a batch of one, whatever else is in
         the batch (batched evaluation gives the per-episode results). The first two
@@ -190,18 +219,25 @@ class PolicyNetwork(nn.Module):
         mb, mw = self.action_mean.bias, self.action_mean.weight.t()
         vec, ang = target_vector.float() / 5.0, target_angle.float() / np.pi
         prev = prev_actions.float().reshape(len(depth), PREVIOUS_ACTIONS * ACTION_SIZE)
+        remembered = None
+        if enc.memory is not None:
+            if memory is None:
+                raise ValueError("this network has a memory branch: pass the memory")
+            lm = cast(nn.Linear, enc.memory[0])
+            mb_, mw_ = lm.bias, lm.weight.t()
+            remembered = memory.float().reshape(len(depth), -1)
         rows = []
         for i in range(len(x)):
             image = relu(torch.conv2d(x[i : i + 1], conv3.weight, conv3.bias, conv3.stride))
-            h = torch.cat(
-                [
-                    relu(addmm(hb, image.flatten(1), hw)),
-                    relu(addmm(vb, vec[i : i + 1], vw)),
-                    relu(addmm(ab, ang[i : i + 1], aw)),
-                    relu(addmm(pb, prev[i : i + 1], pw)),
-                ],
-                dim=1,
-            )
+            parts = [
+                relu(addmm(hb, image.flatten(1), hw)),
+                relu(addmm(vb, vec[i : i + 1], vw)),
+                relu(addmm(ab, ang[i : i + 1], aw)),
+                relu(addmm(pb, prev[i : i + 1], pw)),
+            ]
+            if remembered is not None:
+                parts.append(relu(addmm(mb_, remembered[i : i + 1], mw_)))
+            h = torch.cat(parts, dim=1)
             for bias, weight in hidden:
                 h = torch.tanh(addmm(bias, h, weight))
             rows.append(addmm(mb, h, mw))
@@ -244,10 +280,13 @@ class PolicyNetwork(nn.Module):
             )
         arguments = payload.get("arguments")
         expected = set(inspect.signature(cls).parameters)
-        if not isinstance(arguments, dict) or set(arguments) != expected:
+        if not isinstance(arguments, dict) or not (
+            expected - set(MEMORY_ARGUMENTS) <= set(arguments) <= expected
+        ):
             raise WeightsFileError(
-                f"{path}: the network arguments must be exactly "
-                f"{', '.join(sorted(expected))}; got {arguments!r}"
+                f"{path}: the network arguments must be "
+                f"{', '.join(sorted(expected - set(MEMORY_ARGUMENTS)))} (and, for a network with "
+                f"memory, {', '.join(MEMORY_ARGUMENTS)}); got {arguments!r}"
             )
         network = build_without_rng(cls, arguments)
         try:

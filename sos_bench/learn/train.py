@@ -26,6 +26,7 @@ import numpy as np
 
 from ..conditions import DEFAULT_CONDITIONS, Conditions
 from ..executors import RunLock
+from ..memory import MEMORY_KEY
 from ..modes import Outcome
 from .ceilings import CeilingRandomisation
 from .network import NET_ARCH, ObservationEncoder, PolicyNetwork, build_without_rng
@@ -57,13 +58,19 @@ def make_extractor_class() -> type[BaseFeaturesExtractor]:
             depth_shape = observation_space["depth"].shape
             if depth_shape is None:
                 raise ValueError("the observation space's 'depth' has no shape")
-            features = ObservationEncoder(depth_shape, max_depth)
+            memory = observation_space.spaces.get(MEMORY_KEY)
+            cells = 0 if memory is None or memory.shape is None else int(memory.shape[-1])
+            features = ObservationEncoder(depth_shape, max_depth, memory_cells=cells)
             super().__init__(observation_space, features_dim=features.out_dim)
             self.features = features
 
         def forward(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
             return self.features(
-                obs["depth"], obs["target_vector"], obs["target_angle"], obs["prev_actions"]
+                obs["depth"],
+                obs["target_vector"],
+                obs["target_angle"],
+                obs["prev_actions"],
+                obs.get(MEMORY_KEY),
             )
 
     return PaperFeatures
@@ -202,14 +209,14 @@ def policy_network(model: PPO) -> PolicyNetwork:
     features = policy.features_extractor.features
     if not isinstance(features, ObservationEncoder):
         raise TypeError("the model's features extractor is not the paper's ObservationEncoder")
-    network = build_without_rng(
-        PolicyNetwork,
-        {
-            "depth_resolution": list(depth.shape),
-            "max_depth": float(depth.high.max()),
-            "net_arch": list(NET_ARCH),
-        },
-    )
+    arguments: dict[str, Any] = {
+        "depth_resolution": list(depth.shape),
+        "max_depth": float(depth.high.max()),
+        "net_arch": list(NET_ARCH),
+    }
+    if features.memory_cells:
+        arguments["memory_cells"] = features.memory_cells
+    network = build_without_rng(PolicyNetwork, arguments)
     network.encoder.load_state_dict(features.state_dict())
     network.policy_mlp.load_state_dict(policy.mlp_extractor.policy_net.state_dict())
     network.action_mean.load_state_dict(policy.action_net.state_dict())
@@ -230,10 +237,43 @@ def file_sha256(path: Path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
+def load_grown(module: torch.nn.Module, source: dict[str, torch.Tensor]) -> None:
+    """Load ``source`` into ``module``, which may have grown a memory branch: a parameter of
+    the same shape is copied; a 2-D weight with more columns (a layer after the encoder, whose
+    output gained the memory's features at its end) gets the source in its first columns and
+    zeros in the rest, so that the module computes what the source did; a parameter the source
+    lacks (the memory branch) keeps its initial value. Any other difference raises ValueError."""
+    import torch
+
+    own = module.state_dict()
+    missing = set(source) - set(own)
+    if missing:
+        raise ValueError(f"parameters not in this network: {', '.join(sorted(missing))}")
+    grown = {}
+    for key, value in own.items():
+        if key not in source:
+            if ".memory." not in f".{key}":
+                raise ValueError(f"the source has no {key}")
+            grown[key] = value
+            continue
+        old = source[key]
+        if old.shape == value.shape:
+            grown[key] = old
+        elif old.dim() == 2 and old.shape[0] == value.shape[0] and old.shape[1] < value.shape[1]:
+            padded = torch.zeros_like(value)
+            padded[:, : old.shape[1]] = old
+            grown[key] = padded
+        else:
+            raise ValueError(f"{key}: {tuple(old.shape)} does not fit {tuple(value.shape)}")
+    module.load_state_dict(grown)
+
+
 def warm_start(model: PPO, init: Path) -> None:
     """Copy into ``model`` the weights of an SB3 checkpoint (.zip: the whole policy, value
     network included) or of a PolicyNetwork file (.pt: encoder, policy MLP, action head and
-    log-std; the value network keeps its fresh weights). The observation spaces must agree."""
+    log-std; the value network keeps its fresh weights). The observation spaces must agree,
+    except that the model may have a memory the source lacks (``load_grown``: it starts
+    acting exactly as the source did)."""
     import torch
     from stable_baselines3 import PPO
 
@@ -246,15 +286,15 @@ def warm_start(model: PPO, init: Path) -> None:
     try:
         if init.suffix == ".zip":
             source = PPO.load(init, device="cpu")
-            policy.load_state_dict(source.policy.state_dict())
+            load_grown(policy, source.policy.state_dict())
             return
         network = PolicyNetwork.load(init)
         for extractor in {policy.features_extractor, policy.pi_features_extractor}:
             features = extractor.features
             if not isinstance(features, ObservationEncoder):
                 raise ValueError("the model's features extractor is not the ObservationEncoder")
-            features.load_state_dict(network.encoder.state_dict())
-        policy.mlp_extractor.policy_net.load_state_dict(network.policy_mlp.state_dict())
+            load_grown(features, network.encoder.state_dict())
+        load_grown(policy.mlp_extractor.policy_net, network.policy_mlp.state_dict())
         policy.action_net.load_state_dict(network.action_mean.state_dict())
         with torch.no_grad():
             policy.log_std.copy_(network.log_std)
@@ -347,6 +387,7 @@ def train(
     ceilings: CeilingRandomisation | None = None,
     init: Path | None = None,
     conditions: Conditions = DEFAULT_CONDITIONS,
+    memory_cells: int = 0,
 ) -> Path:
     """Train PPO; returns the path of the exported torch-only policy (out/policy.pt).
 
@@ -358,7 +399,9 @@ def train(
     scenes as they are). ``init``: warm start of a new run from an SB3 checkpoint (.zip: policy
     and value networks) or a PolicyNetwork file (.pt: the policy part; the value network starts
     fresh); ignored when resuming. ``conditions``: the visibility rule and the noise models of
-    every env (sos_bench.conditions), so that a policy can be trained with noise."""
+    every env (sos_bench.conditions), so that a policy can be trained with noise.
+    ``memory_cells``: N > 0 gives the network the egocentric memory [2, N, N] of
+    sos_bench.memory (0: the paper's network, without memory)."""
     import gymnasium as gym
     import torch
     from stable_baselines3 import PPO
@@ -400,6 +443,8 @@ def train(
     }
     if not conditions.is_default:
         config["conditions"] = conditions.to_dict()
+    if memory_cells:
+        config["memory_cells"] = int(memory_cells)
     if init is not None:
         config["init"] = {"file": Path(init).name, "sha256": file_sha256(Path(init))}
     elif resume and (out / "config.json").is_file():
@@ -422,6 +467,7 @@ def train(
                     visibility=conditions.visibility,
                     depth_noise=conditions.depth_noise,
                     actuation_noise=conditions.actuation_noise,
+                    memory_cells=memory_cells,
                 )
             else:
                 env = gym.make(
@@ -433,6 +479,7 @@ def train(
                     visibility=conditions.visibility,
                     depth_noise=conditions.depth_noise,
                     actuation_noise=conditions.actuation_noise,
+                    memory_cells=memory_cells,
                 )
             env.reset(seed=seed + i)
             return env

@@ -1,0 +1,159 @@
+"""What a policy can remember of its episode from its own observations: its pose (odometry) and
+an egocentric map of what it has seen and where it has been.
+
+Odometry. The target is fixed in the world, so its body-frame vector gives the robot's pose in
+the frame of its start pose exactly: the rotations are its own turns, read from
+``prev_actions`` (a turn always happens; under actuation noise the commanded one is used), and
+the translation, slides and collision stops included, follows from the target vector.
+
+Map. Two grids in the start frame, ``WORLD_CELL`` m cells, ``WORLD_SIDE`` m a side centred on
+the start: ``occupied`` (a depth pixel's point within the band that blocks the robot and within
+sensor range plus 1 m) and ``visits`` (how many observations the robot made from the cell).
+Each observation gives ``EgocentricMemory.update(obs)``, float32 [2, N, N]: both grids binned
+onto N x N cells of ``VIEW_SIDE`` m a side around the robot in its body frame (row 0 ahead, the
+last row behind; column 0 left, the last right; the robot between the middle rows and
+columns): channel 0 is 1 where a remembered obstacle lies in the cell, channel 1 the visits
+of the cell, capped at ``VISIT_CAP`` and divided by it.
+
+Nothing here reads the simulator: the same observations give the same memory in training
+(sos_bench.learn.envs) and in evaluation (sos_bench.baselines.learned).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .camera import image_plane
+from .sim import PHI_MAX
+from .spec import DEFAULT_SPEC, Spec
+
+__all__ = ["MEMORY_CELLS", "MEMORY_KEY", "EgocentricMemory", "Odometry"]
+
+MEMORY_KEY = "memory"
+"""The key of the memory in the Gymnasium observation (``SosEnv(memory_cells=N)``) and in the
+observations a learned policy with memory feeds its network."""
+
+MEMORY_CELLS = 24
+"""N: cells of the egocentric view a side (the networks' default)."""
+VIEW_SIDE = 6.0
+"""m: side of the egocentric view (0.25 m cells at N = 24)."""
+WORLD_CELL = 0.1
+WORLD_SIDE = 48.0
+"""m: the start-frame grids reach 24 m from the start (100 steps of 0.35 m go at most 35 m)."""
+VISIT_CAP = 4
+
+
+class Odometry:
+    """The robot's pose (x, y, yaw) in the frame of its start pose, from the observations."""
+
+    def __init__(self) -> None:
+        self.reset()
+
+    def reset(self) -> None:
+        self.yaw = 0.0
+        self.target: np.ndarray | None = None
+        """The target in the start frame (known from the first observation on)."""
+        self.pose = np.zeros(2)
+
+    def update(self, obs: dict) -> None:
+        """Advance by one observation (the harness's or the Gymnasium form)."""
+        prev = np.asarray(obs["prev_actions"], dtype=np.float64)[0]
+        step = int(np.ravel(obs["step"])[0])
+        if step > 0 and prev[0] > 0.5:
+            self.yaw = math.remainder(self.yaw + float(prev[2]) * PHI_MAX, math.tau)
+        vec = np.asarray(obs["target_vector"], dtype=np.float64)
+        c, s = math.cos(self.yaw), math.sin(self.yaw)
+        if self.target is None:
+            self.target = vec.copy()
+        self.pose = self.target - np.array([c * vec[0] - s * vec[1], s * vec[0] + c * vec[1]])
+
+
+class EgocentricMemory:
+    """One episode's map (module docstring). ``reset()`` at the start of an episode, then
+    ``update(obs)`` with every observation, the first included."""
+
+    def __init__(self, cells: int = MEMORY_CELLS, spec: Spec = DEFAULT_SPEC) -> None:
+        if cells < 2 or cells % 2:
+            raise ValueError(f"the memory's cells must be an even number >= 2, got {cells}")
+        self.cells = int(cells)
+        self.spec = spec
+        self.size = round(WORLD_SIDE / WORLD_CELL)
+        self.band = (spec.max_climb / 2, spec.agent_height + 0.05)
+        self.odometry = Odometry()
+        self._rays: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
+        self.reset()
+
+    def reset(self) -> None:
+        self.odometry.reset()
+        self.occupied = np.zeros((self.size, self.size), dtype=bool)
+        self.visits = np.zeros((self.size, self.size), dtype=np.int16)
+
+    def rays(self, shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+        """(right [W], up [H]): image-plane coordinates per unit z-depth (sos_bench.camera)."""
+        if shape not in self._rays:
+            h, w = shape
+            right, up, _ = image_plane(w, h, self.spec.hfov_deg)
+            self._rays[shape] = (right, up)
+        return self._rays[shape]
+
+    def world_cells(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(rows, cols) of start-frame points [K, 2] in the grids, the points outside dropped."""
+        ij = np.floor(np.asarray(xy) / WORLD_CELL).astype(np.int64) + self.size // 2
+        inside = np.all((ij >= 0) & (ij < self.size), axis=1)
+        return ij[inside, 1], ij[inside, 0]
+
+    def update(self, obs: dict) -> np.ndarray:
+        """float32 [2, N, N]: the memory after this observation (module docstring)."""
+        odo = self.odometry
+        odo.update(obs)
+        depth = np.asarray(obs["depth"], dtype=np.float64)
+        right, up = self.rays(depth.shape)
+        spec = self.spec
+        hit = (depth > 0) & (depth < spec.max_depth - 1e-3)
+        left = -right[None, :] * depth
+        height = spec.camera_height + up[:, None] * depth
+        low, high = self.band
+        near = hit & (np.hypot(depth, left) < spec.sensor_range + 1.0)
+        obstacle = near & (height > low) & (height < high)
+        c, s = math.cos(odo.yaw), math.sin(odo.yaw)
+        fwd, lft = depth[obstacle], left[obstacle]
+        points = np.column_stack([odo.pose[0] + c * fwd - s * lft, odo.pose[1] + s * fwd + c * lft])
+        rows, cols = self.world_cells(points)
+        self.occupied[rows, cols] = True
+        rows, cols = self.world_cells(odo.pose[None])
+        self.visits[rows, cols] += 1
+        return self.view()
+
+    def view(self) -> np.ndarray:
+        """float32 [2, N, N]: the grids around the current pose in the body frame."""
+        odo = self.odometry
+        n = self.cells
+        out = np.zeros((2, n, n), dtype=np.float32)
+        reach = VIEW_SIDE / math.sqrt(2)
+        centre = self.size // 2
+        lo = np.floor((odo.pose - reach) / WORLD_CELL).astype(int) + centre
+        hi = np.floor((odo.pose + reach) / WORLD_CELL).astype(int) + centre + 1
+        lo, hi = np.clip(lo, 0, self.size), np.clip(hi, 0, self.size)
+        window = (slice(lo[1], hi[1]), slice(lo[0], hi[0]))
+        c, s = math.cos(odo.yaw), math.sin(odo.yaw)
+        cell = VIEW_SIDE / n
+        for channel, grid in enumerate((self.occupied[window], self.visits[window])):
+            rows, cols = np.nonzero(grid)
+            if not len(rows):
+                continue
+            x = (cols + lo[0] - self.size // 2 + 0.5) * WORLD_CELL - odo.pose[0]
+            y = (rows + lo[1] - self.size // 2 + 0.5) * WORLD_CELL - odo.pose[1]
+            forward = c * x + s * y
+            left = -s * x + c * y
+            r = np.floor((VIEW_SIDE / 2 - forward) / cell).astype(np.int64)
+            k = np.floor((VIEW_SIDE / 2 - left) / cell).astype(np.int64)
+            inside = (r >= 0) & (r < n) & (k >= 0) & (k < n)
+            if channel == 0:
+                out[0, r[inside], k[inside]] = 1.0
+            else:
+                np.add.at(out[1], (r[inside], k[inside]), grid[rows[inside], cols[inside]])
+        np.minimum(out[1], VISIT_CAP, out=out[1])
+        out[1] /= VISIT_CAP
+        return out
