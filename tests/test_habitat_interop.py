@@ -430,3 +430,40 @@ def test_cli_lists_dropped_episodes_and_fails_in_one_line(work, tmp_path):
     for command in (export_command, import_command):
         result = runner.invoke(command, ["--help"])
         assert result.exit_code == 0 and "habitat" in result.output
+
+
+def test_surface_targets_round_trip_with_their_normal(work, tmp_path):
+    episodes_file = work["root"] / "surface.parquet"  # beside the scene's folder, as work's
+    jobs = scene_jobs([str(work["glb"])], 3, seed=8, split="val",
+                      params=SamplingParameters(target_kind="surface"))
+    generate_episode_set(jobs, episodes_file, workers=1, progress=False)
+    export_habitat(episodes_file, tmp_path / "hab")
+    rows = read_json_gz(tmp_path / "hab/val/content/apartment.json.gz")["episodes"]
+    original, _ = read_episodes(episodes_file)
+    for row, e in zip(rows, original):
+        assert row["info"]["target_kind"] == "surface"
+        assert np.allclose(habitat_to_z_up(row["info"]["target_normal"]), e.target_normal)
+        # the PointNav goal is the approach point in front of the face, not T's floor position
+        goal = habitat_to_z_up(row["goals"][0]["position"])[:2]
+        assert np.allclose(goal, e.navigation_path[-1])
+        assert not np.allclose(goal, e.target_position[:2])
+    back = tmp_path / "back.parquet"
+    report = import_habitat(tmp_path / "hab/val/val.json.gz", work["scenes"], back)
+    assert report.episodes_written == 3 and not any(report.dropped.values())
+    imported, _ = read_episodes(back)
+    for a, b in zip(original, imported):
+        assert b.target_kind == "surface" and np.allclose(a.target_normal, b.target_normal)
+        assert np.abs(a.target_position - b.target_position).max() <= 1e-6
+        for name in ("inspection_path_length", "navigation_path_length", "euclidean_distance",
+                     "navigation_visible_length"):
+            assert abs(getattr(a, name) - getattr(b, name)) <= 1e-6, name
+        assert a.visible_cell_count == b.visible_cell_count
+    # a row whose info names an unknown kind is refused, naming the episode and the field
+    bad = read_json_gz(tmp_path / "hab/val/content/apartment.json.gz")
+    bad["episodes"][0]["info"]["target_kind"] = "plane"
+    (tmp_path / "bad").mkdir()
+    (tmp_path / "bad/val.json.gz").write_bytes(gzip.compress(json.dumps(bad).encode()))
+    from sos_bench.interop.habitat import HabitatFormatError
+
+    with pytest.raises(HabitatFormatError, match="target_kind.*plane"):
+        import_habitat(tmp_path / "bad/val.json.gz", work["scenes"], tmp_path / "bad.parquet")

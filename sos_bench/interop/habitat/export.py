@@ -27,6 +27,7 @@ from ...errors import SosBenchError
 from ...io_utils import atomic_write_bytes
 from ...scenes import Scene, is_procedural_source
 from ...scenes.meshes import detect_up_axis, read_mesh_triangles
+from ...surface import POINT
 from .files import FORMAT, MARKER, write_json_gz
 from .frames import yaw_to_habitat_rotation, z_up_to_habitat
 
@@ -132,7 +133,10 @@ def _write_y_up_glb(scene: Scene, path: Path) -> None:
 def _habitat_episode(e: Episode, habitat_scene_id: str, sha256: str, goal_radius: float) -> dict:
     floor = float(e.start_position[2])
     target = np.asarray(e.target_position, dtype=np.float64)
-    goal = np.array([target[0], target[1], floor])
+    # a surface target's goal is its approach point (the navigation path's end, in front of its
+    # face; docs/spec.md section 16), a point target's its floor position
+    goal_xy = target[:2] if e.target_kind == POINT else np.asarray(e.navigation_path)[-1]
+    goal = np.array([goal_xy[0], goal_xy[1], floor])
     info = {
         "geodesic_distance": e.geodesic_distance,
         "euclidean_distance": e.euclidean_distance,
@@ -151,6 +155,9 @@ def _habitat_episode(e: Episode, habitat_scene_id: str, sha256: str, goal_radius
         "scene_sha256": sha256,
         MARKER: "1",
     }
+    if e.target_kind != POINT:
+        info["target_kind"] = e.target_kind
+        info["target_normal"] = z_up_to_habitat(e.target_normal).tolist()
     return {
         "episode_id": e.episode_id,
         "scene_id": habitat_scene_id,

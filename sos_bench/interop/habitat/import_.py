@@ -1,5 +1,5 @@
-"""Import: a habitat-lab PointNav dataset as a schema-v1 episode file with our ground truth
-(``import_habitat``)."""
+"""Import: a habitat-lab PointNav dataset as an episode file with our ground truth
+(``import_habitat``; schema v1, or v2 where it holds surface targets that our exporter wrote)."""
 
 from __future__ import annotations
 
@@ -19,6 +19,7 @@ from ...geodesics import PointNotFreeError
 from ...groundtruth import ground_truth
 from ...seeds import spawn_seeds
 from ...spec import DEFAULT_SPEC, Spec
+from ...surface import POINT, SURFACE, approach_point
 from .files import FORMAT, MARKER, HabitatFormatError, read_habitat_dataset, resolve_habitat_scene
 from .frames import habitat_rotation_to_yaw, habitat_to_z_up
 
@@ -215,6 +216,17 @@ def import_habitat(
                 raise ValueError("info must be a JSON object")
             habitat_scene = raw["scene_id"]
             yaw = habitat_rotation_to_yaw(rotation)
+            surface_target = None  # (T, n_T) of a surface target our exporter wrote
+            if info.get(MARKER) is not None and info.get("target_kind", POINT) != POINT:
+                if info["target_kind"] != SURFACE:
+                    raise ValueError(
+                        f"info.target_kind must be {POINT!r} or {SURFACE!r}, "
+                        f"got {info['target_kind']!r}"
+                    )
+                surface_target = (
+                    habitat_to_z_up(_float_list(info["target_position"], 3, "target_position")),
+                    habitat_to_z_up(_float_list(info["target_normal"], 3, "target_normal")),
+                )
         except KeyError as err:
             raise HabitatFormatError(f"{where}: lacks the field {err.args[0]!r}") from None
         except (TypeError, ValueError) as err:
@@ -251,7 +263,17 @@ def import_habitat(
         if snapped:
             flagged["start_snapped"].append(episode_id)
         target_xy = habitat_to_z_up(goal_h)[:2]
-        euclid = float(np.hypot(*(target_xy - start_xy)))
+        normal = approach = None
+        if surface_target is not None:
+            target_xy, normal = surface_target[0][:2], surface_target[1]
+            (r,), (c,) = grid.world_to_cell(start_xy[None])
+            approach = approach_point(
+                grid, surface_target[0], normal, allowed=grid.islands == grid.islands[r, c]
+            )
+            if approach is None:
+                dropped["target_unreachable"].append(episode_id)
+                continue
+        euclid = float(np.hypot(*((target_xy if approach is None else approach) - start_xy)))
         if euclid == 0.0:
             dropped["zero_distance"].append(episode_id)
             continue
@@ -268,7 +290,15 @@ def import_habitat(
         target = np.array([target_xy[0], target_xy[1], floor + height])
 
         try:
-            gt = ground_truth(grid, data.caster, start_xy, target, spec)
+            gt = ground_truth(
+                grid,
+                data.caster,
+                start_xy,
+                target,
+                spec,
+                normal=normal,
+                navigation_goal_xy=approach,
+            )
         except PointNotFreeError:  # T's floor point on the border of a blocked cell
             dropped["target_unreachable"].append(episode_id)
             continue
@@ -282,7 +312,7 @@ def import_habitat(
             dropped["never_visible"].append(episode_id)
             continue
         heights[source] += 1
-        if not grid.is_free(target_xy[None])[0]:
+        if not grid.is_free((target_xy if approach is None else approach)[None])[0]:
             flagged["target_not_navigable"].append(episode_id)
         if not params.min_distance <= euclid <= params.max_distance:
             flagged["distance"].append(episode_id)
@@ -306,6 +336,7 @@ def import_habitat(
                 target=target,
                 floor_height=floor,
                 seed=episode_seed,
+                target_normal=normal,
             )
         )
 
