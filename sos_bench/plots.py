@@ -148,6 +148,10 @@ def split_polyline(points: npt.ArrayLike, at: float) -> tuple[np.ndarray, np.nda
     return np.vstack([points[: k + 1], cut]), np.vstack([cut, points[k + 1 :]])
 
 
+NORMAL_ARROW = 0.8
+"""m: the length of a surface target's normal arrow in episode pictures."""
+
+
 def draw_episode(
     ax: Axes,
     grid: Grid,
@@ -160,7 +164,8 @@ def draw_episode(
 ) -> None:
     """Draw the paper's Fig. 3 on top-down axes (``new_top_down_axes``): cells that see the
     target light blue, shortest inspection path purple, navigation path orange until the
-    target is visible and pink after, start (with heading) and target, a scale bar; with
+    target is visible and pink after, start (with heading) and target (a surface target with
+    its face normal), a scale bar; with
     trajectories ({label: float [K, 2] world xy}), those too (Fig. 4). The view is the
     episode's paths, the trajectories and the points of ``fit`` (arrays [.., 2]) plus margin."""
     img = grid_rgb(grid)
@@ -202,6 +207,17 @@ def draw_episode(
         ms=16,
         label=f"target (h = {t[2] - grid.floor_height:.2f} m)",
     )
+    normal = episode.surface_normal
+    if normal is not None:
+        # the face a surface target is read from, seen from above (its horizontal part)
+        tip = t[:2] + NORMAL_ARROW * np.asarray(normal[:2], dtype=np.float64)
+        ax.plot(*np.stack([t[:2], tip]).T, color="#c92a2a", lw=2.4, label="target's face normal")
+        ax.annotate(
+            "",
+            xy=tuple(tip),
+            xytext=(t[0], t[1]),
+            arrowprops=dict(arrowstyle="->", color="#c92a2a", lw=2.4),
+        )
     g = episode.inspection_goal
     ax.plot(g[0], g[1], "D", color=INSPECTION_PURPLE, ms=6)
     blocks: list[npt.ArrayLike] = [

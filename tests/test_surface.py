@@ -231,3 +231,28 @@ def test_surface_fields_are_checked():
         surface_episode([5.0, 3.0], 0.0, kind="gauge")
     with pytest.raises(ValueError, match="point target"):
         surface_episode([5.0, 3.0], 0.0, kind="point")
+
+
+def test_the_episode_picture_draws_a_surface_targets_normal():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from sos_bench.episodes.sampling import EpisodeSampler, SamplingParameters
+    from sos_bench.plots import NORMAL_ARROW, draw_episode, new_top_down_axes
+
+    ctx = SceneContext.load("procedural:3", DEFAULT_SPEC)
+    drawn = {}
+    for kind in ("surface", "point"):
+        sampler = EpisodeSampler(ctx.scene, ctx.grid, SamplingParameters(target_kind=kind),
+                                 DEFAULT_SPEC, caster=ctx.caster)
+        episode = sampler.sample(f"procedural-3:{kind}", "val", 4)
+        goal_set = candidate_set(ctx.grid, ctx.caster, episode.target_position, DEFAULT_SPEC,
+                                 normal=episode.surface_normal)
+        fig, ax = new_top_down_axes(ctx.grid, kind)
+        draw_episode(ax, ctx.grid, episode, goal_set)
+        drawn[kind] = (episode, {line.get_label(): line for line in ax.get_lines()})
+    episode, lines = drawn["surface"]
+    arrow = lines["target's face normal"].get_xydata()
+    t, n = episode.target_position[:2], episode.target_normal[:2]
+    assert np.allclose(arrow, [t, t + NORMAL_ARROW * n])
+    assert "target's face normal" not in drawn["point"][1]
