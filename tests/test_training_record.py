@@ -21,6 +21,9 @@ def test_the_summary_names_algorithm_task_steps_episodes_and_warm_start():
     assert training_summary(chained, 5).endswith(
         "warm start from step_1.zip (run A); learning rate 0.0001; randomised ceilings")
     assert "learning rate" not in training_summary(dict(config, learning_rate=3e-4), 5)
+    assert training_summary(dict(config, memory_cells=24), 5).endswith(
+        "randomised ceilings; egocentric memory 24 x 24")
+    assert "memory" not in training_summary(config, 5)
     live = {"algorithm": "dagger", "task": "pointnav", "dataset": "sos-procedural-v2",
             "split": "train", "steps": 10}
     assert training_summary(live, None) == (

@@ -47,7 +47,8 @@ def _episodes_text(config: dict[str, Any]) -> str:
 
 def training_summary(config: dict[str, Any], steps: int | None) -> str:
     """One line: algorithm, task reward, training mode, steps (``steps``: those of the weights,
-    else the config's), episodes, seed, and the warm start and ceiling randomisation if any."""
+    else the config's), episodes, seed, and the warm start, ceiling randomisation and memory if
+    any."""
     algorithm = str(config.get("algorithm", "ppo")).upper()
     parts = [algorithm]
     task = config.get("task")
@@ -72,4 +73,7 @@ def training_summary(config: dict[str, Any], steps: int | None) -> str:
         parts.append(f"learning rate {rate:g}")
     if config.get("ceilings"):
         parts.append("randomised ceilings")
+    if config.get("memory_cells"):
+        cells = int(config["memory_cells"])
+        parts.append(f"egocentric memory {cells} x {cells}")
     return "; ".join(parts)
