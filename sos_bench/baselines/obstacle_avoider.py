@@ -4,10 +4,10 @@ It uses only the public observation (depth, target vector, its own past actions)
 public robot/camera constants (``sos_bench.spec.DEFAULT_SPEC``); no map, no privileged info.
 The algorithm and the reasons for its parameters are in docs/obstacle-avoider.md. In short:
 
-1. Odometry. The target is fixed in the world, so its body-frame vector gives the robot's
-   pose in the frame of its start pose exactly (rotations are its own turns, read from
-   ``prev_actions``; the translation, slides and collision stops included, follows from the
-   target vector). No collision signal is needed.
+1. Odometry (sos_bench.memory.Odometry). The target is fixed in the world, so its body-frame
+   vector gives the robot's pose in the frame of its start pose exactly (rotations are its own
+   turns, read from ``prev_actions``; the translation, slides and collision stops included,
+   follows from the target vector). No collision signal is needed.
 2. Memory. Every depth pixel is back-projected; points in the height band that blocks the
    robot become occupied cells of a small occupancy map (0.05 m cells, 24 m a side, anchored
    at the start pose), points on the floor mark cells as seen. The map is never forgotten, so
@@ -30,6 +30,7 @@ import numpy as np
 import skfmm
 from scipy import ndimage
 
+from sos_bench.memory import Odometry
 from sos_bench.spec import DEFAULT_SPEC
 
 S_MAX = 0.35  # m, forward step at u2 = 1 (docs/spec.md section 10)
@@ -83,11 +84,23 @@ class ObstacleAvoider:
         self.viewed = np.zeros((self.size, self.size), dtype=bool)
         self.scan_direction = 0.0
         self.looks = 0  # turns made to look at the sides of a step, since the last move
-        self.yaw = 0.0
-        self.target: np.ndarray | None = None  # the target in the start frame
-        self.pose = np.zeros(2)
+        self.odometry = Odometry()
         # (position before, commanded translation vector)
         self.commanded: tuple[np.ndarray, np.ndarray] | None = None
+
+    @property
+    def yaw(self) -> float:
+        return self.odometry.yaw
+
+    @property
+    def pose(self) -> np.ndarray:
+        """The robot's position in the start frame (odometry)."""
+        return self.odometry.pose
+
+    @property
+    def target(self) -> np.ndarray | None:
+        """The target in the start frame (known from the first observation on)."""
+        return self.odometry.target
 
     def to_cell(self, xy: np.ndarray) -> np.ndarray:
         return np.floor(np.asarray(xy) / self.cell).astype(np.int64) + self.size // 2
@@ -108,14 +121,7 @@ class ObstacleAvoider:
 
     # -- perception -------------------------------------------------------------------------
     def update_pose(self, obs) -> None:
-        prev = obs["prev_actions"][0]
-        if obs["step"] > 0 and prev[0] > 0.5:
-            self.yaw = math.remainder(self.yaw + prev[2] * PHI_MAX, math.tau)
-        vec = np.asarray(obs["target_vector"], dtype=np.float64)
-        c, s = math.cos(self.yaw), math.sin(self.yaw)
-        if self.target is None:
-            self.target = vec.copy()
-        self.pose = self.target - np.array([c * vec[0] - s * vec[1], s * vec[0] + c * vec[1]])
+        self.odometry.update(obs)
         if self.commanded is not None:
             before, translation = self.commanded
             moved = float(np.dot(self.pose - before, translation)) / max(
