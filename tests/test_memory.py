@@ -196,3 +196,10 @@ def test_train_with_memory_records_it_and_exports_a_memory_network(tmp_path):
     assert json.loads((out / "config.json").read_text())["memory_cells"] == 24
     policy = LearnedPolicy(weights=str(out / "policy.pt"))
     assert policy.network.memory_cells == 24
+    # resuming it without --memory is a one-line error that names the flag
+    r = CliRunner().invoke(main, [
+        "train", "--task", "pointnav", "--mode", "cs", "--steps", "16", "--envs", "2",
+        "--out", str(out), "--episodes", TEST_SPLIT, "--resume",
+    ])
+    assert r.exit_code != 0 and "resume it with --memory 24" in r.output
+    assert "Traceback" not in r.output and len(r.output.strip().splitlines()) == 1

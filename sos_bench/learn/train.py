@@ -445,13 +445,23 @@ def train(
         config["conditions"] = conditions.to_dict()
     if memory_cells:
         config["memory_cells"] = int(memory_cells)
+    earlier = None
+    if resume and (out / "config.json").is_file():
+        earlier = json.loads((out / "config.json").read_text())
+        before = int(earlier.get("memory_cells", 0))
+        if before != memory_cells and latest_checkpoint(out) is not None:
+            from ..errors import SosBenchError
+
+            raise SosBenchError(
+                f"{out}: its network has "
+                + (f"a memory of {before} x {before} cells" if before else "no memory")
+                + f"; resume it with --memory {before}"
+            )
     if init is not None:
         config["init"] = {"file": Path(init).name, "sha256": file_sha256(Path(init))}
-    elif resume and (out / "config.json").is_file():
+    elif earlier is not None and "init" in earlier:
         # a resumed run keeps the record of the warm start its first part made
-        earlier = json.loads((out / "config.json").read_text())
-        if "init" in earlier:
-            config["init"] = earlier["init"]
+        config["init"] = earlier["init"]
     (out / "config.json").write_text(json.dumps(config, indent=2) + "\n")
 
     def make(i: int) -> Callable[[], gym.Env]:
