@@ -240,7 +240,7 @@ def test_tiny_training_run_writes_a_checkpoint_that_loads_with_torch_alone(tmp_p
     assert latest_checkpoint(out).name == "step_000000768.zip"
 
 
-@pytest.mark.parametrize("alias", ["sos", "sos-v1", "ddppo", "ddppo-v1"])
+@pytest.mark.parametrize("alias", ["sos", "sos-v1", "ddppo", "ddppo-v2", "ddppo-v1"])
 def test_the_shipped_policies_load_and_act(alias):
     from sos_bench.policies import load_policy
 

@@ -86,9 +86,13 @@ class LearnedPolicy:
             memory = None
             if self.network.memory_cells:
                 # each episode's memory, advanced by its observation (sos_bench.memory)
+                cells = self.network.memory_cells
                 memory = t.as_tensor(
                     np.stack(
-                        [self._memories[s].update(o) for o, s in zip(obs_list, slots, strict=True)]
+                        [
+                            self._memories.setdefault(s, EgocentricMemory(cells)).update(o)
+                            for o, s in zip(obs_list, slots, strict=True)
+                        ]
                     )
                 )
             mean = self.network.forward_each(depth, vec, ang, prev, memory)
@@ -123,11 +127,20 @@ class SosV1Policy(SosPolicy):
 class DDPPOPolicy(LearnedPolicy):
     """DD-PPO-style point-goal navigation: PPO with habitat's PointNav reward, trained like
     habitat's DD-PPO with sliding along walls (`sos-bench train --task pointnav --mode cs`),
-    scored like any policy (its episodes end when the target is visible)."""
+    with a memory as DD-PPO has (ours: the egocentric map of sos_bench.memory, DD-PPO's an
+    LSTM), scored like any policy (its episodes end when the target is visible)."""
 
     name = "DD-PPO-style point-goal (PPO)"
     deterministic = False  # sampled actions, as habitat-lab evaluates DD-PPO (and better on val)
     default_weights = "ddppo.pt"
+
+
+class DDPPOV2Policy(DDPPOPolicy):
+    """The second shipped `ddppo` (point-goal PPO on sos-procedural-v2 from `sos`, 1.1M steps,
+    without memory), kept under the versioned alias `ddppo-v2`."""
+
+    name = "DD-PPO-style point-goal v2 (PPO; no memory)"
+    default_weights = "ddppo-v2.pt"
 
 
 class DDPPOV1Policy(DDPPOPolicy):
