@@ -74,7 +74,14 @@ class LearnedPolicy:
     def reset(self, *, seed: int, slot: int = 0) -> None:
         self._rngs[slot] = np.random.default_rng(seed)
         if self.network.memory_cells:
-            self._memories.setdefault(slot, EgocentricMemory(self.network.memory_cells)).reset()
+            self.memory_of(slot).reset()
+
+    def memory_of(self, slot: int) -> EgocentricMemory:
+        """The egocentric memory of the episode in ``slot`` (made once per slot, reset per
+        episode)."""
+        if slot not in self._memories:
+            self._memories[slot] = EgocentricMemory(self.network.memory_cells)
+        return self._memories[slot]
 
     def act_batch(self, obs_list, slots) -> np.ndarray:
         t = self._torch
@@ -86,13 +93,9 @@ class LearnedPolicy:
             memory = None
             if self.network.memory_cells:
                 # each episode's memory, advanced by its observation (sos_bench.memory)
-                cells = self.network.memory_cells
                 memory = t.as_tensor(
                     np.stack(
-                        [
-                            self._memories.setdefault(s, EgocentricMemory(cells)).update(o)
-                            for o, s in zip(obs_list, slots, strict=True)
-                        ]
+                        [self.memory_of(s).update(o) for o, s in zip(obs_list, slots, strict=True)]
                     )
                 )
             mean = self.network.forward_each(depth, vec, ang, prev, memory)
