@@ -387,3 +387,27 @@ def test_shipped_training_configs_name_no_path_of_the_machine_that_trained():
     for path in configs:
         for key, value in json.loads(path.read_text()).items():
             assert not (isinstance(value, str) and Path(value).is_absolute()), (path, key)
+
+
+def test_a_capped_action_std_holds_in_the_rollouts_and_the_exported_policy(tmp_path):
+    import json
+
+    import torch
+    from stable_baselines3 import PPO
+
+    from sos_bench.learn.train import latest_checkpoint, train
+
+    out = tmp_path / "run"
+    cap = 0.2
+    train("inspection", 512, 2, 0, out, episodes=str(TEST_SPLIT), depth_resolution=(36, 36),
+          n_steps=128, batch_size=64, n_epochs=1, checkpoint_every=10**9, max_action_std=cap)
+    assert json.loads((out / "config.json").read_text())["max_action_std"] == cap
+    # SB3 starts at log std 0 (std 1): the cap took it down before the first rollout, and the
+    # updates after it moved it by at most a little (the last update follows the last cap)
+    log_std = PPO.load(latest_checkpoint(out), device="cpu").policy.log_std.detach().numpy()
+    assert np.all(log_std < np.log(cap) + 0.05), log_std
+    exported = torch.load(out / "policy.pt", weights_only=True)["state_dict"]["log_std"].numpy()
+    np.testing.assert_allclose(exported, log_std, atol=1e-6)
+    with pytest.raises(ValueError, match="max_action_std"):
+        train("inspection", 64, 1, 0, tmp_path / "bad", episodes=str(TEST_SPLIT),
+              depth_resolution=(36, 36), max_action_std=0.0)

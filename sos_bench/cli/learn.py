@@ -147,6 +147,15 @@ from .common import condition_options, friendly_errors
     f"{MEMORY_CELLS}; 0: the paper's network. A warm start from a network without memory "
     "starts acting exactly as it did.",
 )
+@click.option(
+    "--max-action-std",
+    type=click.FloatRange(min=0.0, min_open=True),
+    default=None,
+    help="PPO: cap the standard deviation of the policy's Gaussian at this value (every "
+    "action value, before every rollout; also for a resumed run), so that training acts "
+    "nearly as a deterministic evaluation does, e.g. 0.15 to fine-tune `sos`; default: "
+    "learned freely.",
+)
 @condition_options
 @friendly_errors
 def train_command(
@@ -177,6 +186,7 @@ def train_command(
     fit_steps: int,
     learning_rate: float,
     memory_cells: int,
+    max_action_std: float | None,
 ) -> None:
     """Train a policy with PPO (stable-baselines3), or a point-goal policy with DAgger
     (--algorithm dagger), on CPU, and export it for torch-only use."""
@@ -192,6 +202,8 @@ def train_command(
     if algorithm == "dagger":
         if memory_cells:
             raise click.UsageError("--memory is for PPO; --algorithm dagger trains without it")
+        if max_action_std is not None:
+            raise click.UsageError("--max-action-std is for PPO; DAgger fits the mean")
         if Conditions(visibility, depth_noise, actuation_noise) != Conditions():
             raise click.UsageError(
                 "--algorithm dagger trains under the standard conditions (no --visibility, "
@@ -227,6 +239,7 @@ def train_command(
             conditions=Conditions(visibility, depth_noise, actuation_noise),
             learning_rate=learning_rate,
             memory_cells=memory_cells,
+            max_action_std=max_action_std,
         )
     except TrainingStopped as stop:
         click.echo(

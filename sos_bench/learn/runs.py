@@ -47,8 +47,8 @@ def _episodes_text(config: dict[str, Any]) -> str:
 
 def training_summary(config: dict[str, Any], steps: int | None) -> str:
     """One line: algorithm, task reward, training mode, steps (``steps``: those of the weights,
-    else the config's), episodes, seed, and the warm start, ceiling randomisation and memory if
-    any."""
+    else the config's), episodes, seed, and the warm start, ceiling randomisation, memory and
+    action-noise cap if any."""
     algorithm = str(config.get("algorithm", "ppo")).upper()
     parts = [algorithm]
     task = config.get("task")
@@ -76,4 +76,6 @@ def training_summary(config: dict[str, Any], steps: int | None) -> str:
     if config.get("memory_cells"):
         cells = int(config["memory_cells"])
         parts.append(f"egocentric memory {cells} x {cells}")
+    if config.get("max_action_std"):
+        parts.append(f"action std capped at {float(config['max_action_std']):g}")
     return "; ".join(parts)

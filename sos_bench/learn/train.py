@@ -12,6 +12,7 @@ import csv
 import dataclasses
 import functools
 import json
+import math
 import signal
 import threading
 import time
@@ -121,7 +122,17 @@ class _Curve:
         self.file.close()
 
 
-def make_callback(curve: _Curve, out: Path, every: int, envs: int) -> BaseCallback:
+def cap_action_std(model: PPO, max_std: float) -> None:
+    """Cap the standard deviation of the policy's Gaussian (every action value) at max_std."""
+    import torch
+
+    with torch.no_grad():
+        model.policy.log_std.clamp_(max=math.log(max_std))
+
+
+def make_callback(
+    curve: _Curve, out: Path, every: int, envs: int, max_action_std: float | None = None
+) -> BaseCallback:
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback
 
@@ -133,6 +144,11 @@ def make_callback(curve: _Curve, out: Path, every: int, envs: int) -> BaseCallba
             self.ep_reward = np.zeros(envs)
             self.ep_len = np.zeros(envs, dtype=int)
             self.t_last, self.n_last = time.time(), 0
+
+        def _on_rollout_start(self) -> None:
+            # before every rollout, so after every update: the rollouts act with the cap
+            if max_action_std is not None and isinstance(self.model, PPO):
+                cap_action_std(self.model, max_action_std)
 
         def _on_step(self) -> bool:
             rewards = self.locals["rewards"]
@@ -388,6 +404,7 @@ def train(
     init: Path | None = None,
     conditions: Conditions = DEFAULT_CONDITIONS,
     memory_cells: int = 0,
+    max_action_std: float | None = None,
 ) -> Path:
     """Train PPO; returns the path of the exported torch-only policy (out/policy.pt).
 
@@ -401,7 +418,10 @@ def train(
     fresh); ignored when resuming. ``conditions``: the visibility rule and the noise models of
     every env (sos_bench.conditions), so that a policy can be trained with noise.
     ``memory_cells``: N > 0 gives the network the egocentric memory [2, N, N] of
-    sos_bench.memory (0: the paper's network, without memory)."""
+    sos_bench.memory (0: the paper's network, without memory). ``max_action_std``: the
+    standard deviation of the policy's Gaussian is capped at this value (every action value)
+    before every rollout, so that training acts nearly as a deterministic evaluation does
+    (None: learned freely, as SB3 does)."""
     import gymnasium as gym
     import torch
     from stable_baselines3 import PPO
@@ -445,6 +465,10 @@ def train(
         config["conditions"] = conditions.to_dict()
     if memory_cells:
         config["memory_cells"] = int(memory_cells)
+    if max_action_std is not None:
+        if not max_action_std > 0:
+            raise ValueError(f"max_action_std must be > 0, got {max_action_std!r}")
+        config["max_action_std"] = float(max_action_std)
     earlier = None
     if resume and (out / "config.json").is_file():
         earlier = json.loads((out / "config.json").read_text())
@@ -535,7 +559,7 @@ def train(
             model.learn(
                 total_timesteps=remaining,
                 reset_num_timesteps=ckpt is None,
-                callback=make_callback(curve, out, checkpoint_every, envs),
+                callback=make_callback(curve, out, checkpoint_every, envs, max_action_std),
             )
     except KeyboardInterrupt:
         raise TrainingStopped(save_checkpoint(model, out)) from None
