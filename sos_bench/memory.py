@@ -6,14 +6,18 @@ the frame of its start pose exactly: the rotations are its own turns, read from
 ``prev_actions`` (a turn always happens; under actuation noise the commanded one is used), and
 the translation, slides and collision stops included, follows from the target vector.
 
-Map. Two grids in the start frame, ``WORLD_CELL`` m cells, ``WORLD_SIDE`` m a side centred on
+Map. Three grids in the start frame, ``WORLD_CELL`` m cells, ``WORLD_SIDE`` m a side centred on
 the start: ``occupied`` (a depth pixel's point within the band that blocks the robot and within
-sensor range plus 1 m) and ``visits`` (how many observations the robot made from the cell).
-Each observation gives ``EgocentricMemory.update(obs)``, float32 [2, N, N]: both grids binned
-onto N x N cells of ``VIEW_SIDE`` m a side around the robot in its body frame (row 0 ahead, the
-last row behind; column 0 left, the last right; the robot between the middle rows and
-columns): channel 0 is 1 where a remembered obstacle lies in the cell, channel 1 the visits
-of the cell, capped at ``VISIT_CAP`` and divided by it.
+sensor range plus 1 m), ``visits`` (how many observations the robot made from the cell) and
+``bumps`` (the cells just ahead of the robot after a forward move that the odometry shows was
+cut short: an obstacle it ran into, which the camera may never have shown, since the lowest
+ray meets the floor 1.25 m ahead). Each observation gives ``EgocentricMemory.update(obs)``,
+float32 [C, N, N]: the grids binned onto N x N cells of ``VIEW_SIDE`` m a side around the robot
+in its body frame (row 0 ahead, the last row behind; column 0 left, the last right; the robot
+between the middle rows and columns): channel 0 is 1 where a remembered obstacle lies in the
+cell, channel 1 the visits of the cell, capped at ``VISIT_CAP`` and divided by it, channel 2
+(C = 3, ``MEMORY_CHANNELS``) 1 where a bump lies in the cell. C = 2 is the first layout,
+without bumps, which networks trained before the bump channel read.
 
 Nothing here reads the simulator: the same observations give the same memory in training
 (sos_bench.learn.envs) and in evaluation (sos_bench.baselines.learned).
@@ -26,10 +30,10 @@ import math
 import numpy as np
 
 from .camera import image_plane
-from .sim import PHI_MAX
+from .sim import PHI_MAX, S_MAX
 from .spec import DEFAULT_SPEC, Spec
 
-__all__ = ["MEMORY_CELLS", "MEMORY_KEY", "EgocentricMemory", "Odometry"]
+__all__ = ["MEMORY_CELLS", "MEMORY_CHANNELS", "MEMORY_KEY", "EgocentricMemory", "Odometry"]
 
 MEMORY_KEY = "memory"
 """The key of the memory in the Gymnasium observation (``SosEnv(memory_cells=N)``) and in the
@@ -43,6 +47,16 @@ WORLD_CELL = 0.1
 WORLD_SIDE = 48.0
 """m: the start-frame grids reach 24 m from the start (100 steps of 0.35 m go at most 35 m)."""
 VISIT_CAP = 4
+MEMORY_CHANNELS = 3
+"""C of the memory [C, N, N]: obstacles, visits, bumps (2: the first layout, without bumps)."""
+CHANNEL_CHOICES = (2, 3)
+BUMP_SHARE = 0.5
+"""A forward move that advances less than this share of the commanded step was cut short."""
+BUMP_MIN_STEP = 0.05
+"""m: commanded steps shorter than this mark no bump (too short to tell)."""
+BUMP_DEPTHS = (0.05, 0.15, 0.25)
+"""m beyond the robot's radius along its heading: the points a bump marks (the obstacle's
+face and what lies behind it, into the view cell ahead of the robot's own)."""
 
 
 class Odometry:
@@ -74,10 +88,15 @@ class EgocentricMemory:
     """One episode's map (module docstring). ``reset()`` at the start of an episode, then
     ``update(obs)`` with every observation, the first included."""
 
-    def __init__(self, cells: int = MEMORY_CELLS, spec: Spec = DEFAULT_SPEC) -> None:
+    def __init__(
+        self, cells: int = MEMORY_CELLS, spec: Spec = DEFAULT_SPEC, channels: int = MEMORY_CHANNELS
+    ) -> None:
         if cells < 2 or cells % 2:
             raise ValueError(f"the memory's cells must be an even number >= 2, got {cells}")
+        if channels not in CHANNEL_CHOICES:
+            raise ValueError(f"the memory's channels must be 2 or 3, got {channels!r}")
         self.cells = int(cells)
+        self.channels = int(channels)
         self.spec = spec
         self.size = round(WORLD_SIDE / WORLD_CELL)
         self.band = (spec.max_climb / 2, spec.agent_height + 0.05)
@@ -89,6 +108,7 @@ class EgocentricMemory:
         self.odometry.reset()
         self.occupied = np.zeros((self.size, self.size), dtype=bool)
         self.visits = np.zeros((self.size, self.size), dtype=np.int16)
+        self.bumps = np.zeros((self.size, self.size), dtype=bool)
 
     def rays(self, shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
         """(right [W], up [H]): image-plane coordinates per unit z-depth (sos_bench.camera)."""
@@ -105,9 +125,12 @@ class EgocentricMemory:
         return ij[inside, 1], ij[inside, 0]
 
     def update(self, obs: dict) -> np.ndarray:
-        """float32 [2, N, N]: the memory after this observation (module docstring)."""
+        """float32 [C, N, N]: the memory after this observation (module docstring)."""
         odo = self.odometry
+        before, yaw_before = odo.pose.copy(), odo.yaw
         odo.update(obs)
+        if self.channels == 3:
+            self.mark_bump(obs, before, yaw_before)
         depth = np.asarray(obs["depth"], dtype=np.float64)
         right, up = self.rays(depth.shape)
         spec = self.spec
@@ -126,11 +149,29 @@ class EgocentricMemory:
         self.visits[rows, cols] += 1
         return self.view()
 
+    def mark_bump(self, obs: dict, before: np.ndarray, yaw_before: float) -> None:
+        """Mark the cell ahead of the robot if the move that led to ``obs`` was a forward move
+        cut short (advanced less than BUMP_SHARE of the commanded step along the heading)."""
+        if int(np.ravel(obs["step"])[0]) == 0:
+            return
+        prev = np.asarray(obs["prev_actions"], dtype=np.float64)[0]
+        if prev[0] > 0.5:  # a turn
+            return
+        commanded = float(np.clip(prev[1], 0.0, 1.0)) * S_MAX
+        if commanded < BUMP_MIN_STEP:
+            return
+        heading = np.array([math.cos(yaw_before), math.sin(yaw_before)])
+        if float((self.odometry.pose - before) @ heading) >= BUMP_SHARE * commanded:
+            return
+        reach = self.spec.agent_radius + np.array(BUMP_DEPTHS)
+        rows, cols = self.world_cells(self.odometry.pose + reach[:, None] * heading)
+        self.bumps[rows, cols] = True
+
     def view(self) -> np.ndarray:
-        """float32 [2, N, N]: the grids around the current pose in the body frame."""
+        """float32 [C, N, N]: the grids around the current pose in the body frame."""
         odo = self.odometry
         n = self.cells
-        out = np.zeros((2, n, n), dtype=np.float32)
+        out = np.zeros((self.channels, n, n), dtype=np.float32)
         reach = VIEW_SIDE / math.sqrt(2)
         centre = self.size // 2
         lo = np.floor((odo.pose - reach) / WORLD_CELL).astype(int) + centre
@@ -139,7 +180,8 @@ class EgocentricMemory:
         window = (slice(lo[1], hi[1]), slice(lo[0], hi[0]))
         c, s = math.cos(odo.yaw), math.sin(odo.yaw)
         cell = VIEW_SIDE / n
-        for channel, grid in enumerate((self.occupied[window], self.visits[window])):
+        grids = (self.occupied, self.visits, self.bumps)[: self.channels]
+        for channel, grid in enumerate(g[window] for g in grids):
             rows, cols = np.nonzero(grid)
             if not len(rows):
                 continue
@@ -150,8 +192,8 @@ class EgocentricMemory:
             r = np.floor((VIEW_SIDE / 2 - forward) / cell).astype(np.int64)
             k = np.floor((VIEW_SIDE / 2 - left) / cell).astype(np.int64)
             inside = (r >= 0) & (r < n) & (k >= 0) & (k < n)
-            if channel == 0:
-                out[0, r[inside], k[inside]] = 1.0
+            if channel != 1:
+                out[channel, r[inside], k[inside]] = 1.0
             else:
                 np.add.at(out[1], (r[inside], k[inside]), grid[rows[inside], cols[inside]])
         np.minimum(out[1], VISIT_CAP, out=out[1])

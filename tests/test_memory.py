@@ -87,6 +87,70 @@ def test_a_wall_ahead_fills_one_row_and_visits_count_up_to_the_cap():
     assert not memory.view().any()
 
 
+def _still(step, action):
+    """An observation after ``action`` that left the robot where it was (target vector and
+    depth unchanged)."""
+    return {"depth": np.full((64, 64), 9.99, np.float32), "target_vector": np.array([3.0, 1.0]),
+            "prev_actions": np.array([action] * 3, float), "step": step}
+
+
+def test_a_forward_move_cut_short_marks_a_bump_ahead_and_nothing_else_does():
+    memory = EgocentricMemory(24)
+    assert memory.update(_still(0, [0, 0, 0])).shape == (3, 24, 24)
+    assert not memory.update(_still(1, [1.0, 0.0, 0.0])).any(axis=(1, 2))[2]  # a turn by 0
+    assert not memory.update(_still(2, [0.0, 0.1, 0.0]))[2].any()  # 3.5 cm: too short to tell
+    view = memory.update(_still(3, [0.0, 1.0, 0.0]))  # 35 cm commanded, 0 made: a bump
+    # points 0.15, 0.25 and 0.35 m ahead (radius 0.1 m + 0.05, 0.15, 0.25): world cells
+    # centred 0.15, 0.25, 0.35 m ahead, view rows floor((3 - x) / 0.25) = 11, 11, 10; column 11
+    assert np.argwhere(view[2]).tolist() == [[10, 11], [11, 11]]
+    assert not view[0].any()  # the camera saw nothing: only the bump channel knows
+    # a full step (the target 0.35 m closer along the heading) marks nothing new
+    moved = {**_still(4, [0.0, 1.0, 0.0]), "target_vector": np.array([2.65, 1.0])}
+    assert memory.bumps.sum() == 3
+    memory.update(moved)
+    assert memory.bumps.sum() == 3
+    # the first layout has no bump channel and marks none
+    first = EgocentricMemory(24, channels=2)
+    first.update(_still(0, [0, 0, 0]))
+    assert first.update(_still(1, [0.0, 1.0, 0.0])).shape == (2, 24, 24) and not first.bumps.any()
+    with pytest.raises(ValueError, match="channels"):
+        EgocentricMemory(24, channels=4)
+
+
+def test_bumps_are_marked_where_the_simulator_stopped_the_robot():
+    from sos_bench.learn.envs import SosEnv
+
+    env = SosEnv(TEST_SPLIT, mode="cns", max_steps=80)  # cns: a blocked move stops dead
+    rng = np.random.default_rng(8)
+    stops = frees = 0
+    for index in (0, 7, 33):
+        env.prepare_reset(seed=0, options={"episode_index": index})
+        sim = env.current_sim
+        memory = EgocentricMemory(24)
+        memory.update(sim.reset())
+        done = False
+        while not done:
+            turn = rng.random() < 0.3
+            action = np.array([1.0, 0.0, rng.uniform(-1, 1)]) if turn else np.array([0, 1.0, 0])
+            before = sim.pose.copy()
+            marked = int(memory.bumps.sum())
+            obs, done, _ = sim.step(action)
+            memory.update(obs)
+            moved = np.hypot(*(sim.pose[:2] - before[:2]))
+            if turn:
+                assert memory.bumps.sum() == marked
+            elif moved < 0.5 * 0.35:
+                stops += 1
+                # the cells 0.15-0.35 m ahead of the true pose (start frame) are bumps
+                xy, yaw = _start_frame(sim.pose, sim.episode)
+                ahead = xy + np.outer([0.15, 0.25, 0.35], [math.cos(yaw), math.sin(yaw)])
+                assert memory.bumps[memory.world_cells(ahead)].all()
+            else:
+                frees += 1
+                assert memory.bumps.sum() == marked
+    assert stops > 3 and frees > 10
+
+
 def test_the_memory_must_have_an_even_side():
     with pytest.raises(ValueError, match="even"):
         EgocentricMemory(5)
@@ -95,11 +159,11 @@ def test_the_memory_must_have_an_even_side():
     assert r.exit_code == 2 and "--memory" in r.output and "even" in r.output
 
 
-def _memory_inputs(n, cells=24):
+def _memory_inputs(n, cells=24, channels=3):
     g = torch.Generator().manual_seed(2)
     return (torch.rand(n, 64, 64, generator=g) * 10, torch.randn(n, 2, generator=g),
             torch.rand(n, 1, generator=g), torch.rand(n, 3, 3, generator=g),
-            (torch.rand(n, 2, cells, cells, generator=g) > 0.8).float())
+            (torch.rand(n, channels, cells, cells, generator=g) > 0.8).float())
 
 
 def test_a_memory_network_saves_loads_and_forward_each_matches(tmp_path):
@@ -122,6 +186,13 @@ def test_a_memory_network_saves_loads_and_forward_each_matches(tmp_path):
             loaded(*inputs[:4])
     # a network without memory saves no memory arguments (files as before)
     assert "memory_cells" not in PolicyNetwork((64, 64), 10.0).arguments
+    # a file from before the bump channel names no channels: it reads the first layout
+    from sos_bench.baselines.learned import WEIGHTS_DIR
+
+    payload = torch.load(WEIGHTS_DIR / "ddppo.pt", weights_only=True)
+    assert "memory_channels" not in payload["arguments"]
+    assert PolicyNetwork.load(WEIGHTS_DIR / "ddppo.pt").memory_channels == 2
+    assert loaded.memory_channels == 3 and loaded.arguments["memory_channels"] == 3
 
 
 def test_a_warm_start_into_a_memory_network_acts_as_its_source(tmp_path):
@@ -135,7 +206,7 @@ def test_a_warm_start_into_a_memory_network_acts_as_its_source(tmp_path):
 
     weights = WEIGHTS_DIR / "sos.pt"
     venv = DummyVecEnv([lambda: SosEnv(TEST_SPLIT, memory_cells=24)])
-    assert venv.observation_space["memory"].shape == (2, 24, 24)
+    assert venv.observation_space["memory"].shape == (3, 24, 24)
     model = PPO("MultiInputPolicy", venv, n_steps=16, batch_size=16, seed=0, device="cpu",
                 policy_kwargs=ppo_policy_kwargs())
     warm_start(model, weights)
@@ -203,3 +274,44 @@ def test_train_with_memory_records_it_and_exports_a_memory_network(tmp_path):
     ])
     assert r.exit_code != 0 and "resume it with --memory 24" in r.output
     assert "Traceback" not in r.output and len(r.output.strip().splitlines()) == 1
+
+
+def test_a_run_of_the_first_layout_resumes_in_it_and_warm_starts_a_bump_network(tmp_path):
+    import json
+
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from sos_bench.learn.envs import SosEnv
+    from sos_bench.learn.network import PolicyNetwork
+    from sos_bench.learn.train import (latest_checkpoint, policy_network, ppo_policy_kwargs,
+                                       train, warm_start)
+
+    # a checkpoint saved before the bump channel existed loads in its own layout
+    from pathlib import Path
+
+    committed = Path(__file__).parents[1] / "runs/ddppo-mem/checkpoints/step_002179072.zip"
+    assert PPO.load(committed, device="cpu").observation_space["memory"].shape == (2, 24, 24)
+    out = tmp_path / "first"
+    options = dict(episodes=TEST_SPLIT, depth_resolution=(36, 36), n_steps=32, batch_size=32,
+                   n_epochs=1, checkpoint_every=10**9, memory_cells=24)
+    train("pointnav", 32, 1, 0, out, memory_channels=2, **options)
+    train("pointnav", 64, 1, 0, out, resume=True, **options)  # (the default is 3)
+    checkpoint = latest_checkpoint(out)
+    assert checkpoint.name == "step_000000064.zip"
+    assert PPO.load(checkpoint, device="cpu").observation_space["memory"].shape == (2, 24, 24)
+    assert json.loads((out / "config.json").read_text())["memory_channels"] == 2
+    # a new run with the bump channel, warm-started from it, acts as it did
+    venv = DummyVecEnv([lambda: SosEnv(TEST_SPLIT, depth_resolution=(36, 36), memory_cells=24)])
+    model = PPO("MultiInputPolicy", venv, n_steps=16, batch_size=16, seed=0, device="cpu",
+                policy_kwargs=ppo_policy_kwargs())
+    warm_start(model, checkpoint)
+    grown, source = policy_network(model).eval(), PolicyNetwork.load(out / "policy.pt")
+    assert (grown.memory_channels, source.memory_channels) == (3, 2)
+    g = torch.Generator().manual_seed(3)
+    inputs = (torch.rand(5, 36, 36, generator=g) * 10, torch.randn(5, 2, generator=g),
+              torch.rand(5, 1, generator=g), torch.rand(5, 3, 3, generator=g))
+    memory = (torch.rand(5, 3, 24, 24, generator=g) > 0.7).float()
+    with torch.no_grad():
+        torch.testing.assert_close(grown(*inputs, memory), source(*inputs, memory[:, :2]),
+                                   rtol=0, atol=1e-6)

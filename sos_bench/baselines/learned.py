@@ -80,7 +80,9 @@ class LearnedPolicy:
         """The egocentric memory of the episode in ``slot`` (made once per slot, reset per
         episode)."""
         if slot not in self._memories:
-            self._memories[slot] = EgocentricMemory(self.network.memory_cells)
+            self._memories[slot] = EgocentricMemory(
+                self.network.memory_cells, channels=self.network.memory_channels
+            )
         return self._memories[slot]
 
     def act_batch(self, obs_list, slots) -> np.ndarray:

@@ -48,7 +48,7 @@ from ..cache import CacheSettings
 from ..conditions import Conditions
 from ..context import SceneContext
 from ..errors import DatasetError
-from ..memory import MEMORY_KEY, EgocentricMemory
+from ..memory import MEMORY_CHANNELS, MEMORY_KEY, EgocentricMemory
 from ..observation import array_form, gym_fields
 from ..sim import MAX_STEPS, EpisodeSim
 from . import rewards
@@ -118,18 +118,19 @@ def observation_space(
     max_steps: int,
     target_normal: bool = False,
     memory_cells: int = 0,
+    memory_channels: int = MEMORY_CHANNELS,
 ) -> spaces.Dict:
     """The Dict space of the observation contract (sos_bench.observation), scalars as (1,);
     with ``target_normal`` also the surface target's normal (off by default: the shipped
     networks were trained on the space without it); with ``memory_cells`` N > 0 also
-    ``memory``, float32 [2, N, N] in [0, 1] (sos_bench.memory: what the policy remembers,
-    computed from the observations)."""
+    ``memory``, float32 [C, N, N] in [0, 1], C = ``memory_channels`` (sos_bench.memory: what
+    the policy remembers, computed from the observations)."""
     boxes: dict[str, spaces.Space] = {}
     for field in gym_fields(target_normal):
         low, high = field.bounds(depth_resolution, max_depth, max_steps)
         boxes[field.key] = spaces.Box(low, high, low.shape, np.dtype(field.dtype))
     if memory_cells:
-        shape = (2, int(memory_cells), int(memory_cells))
+        shape = (int(memory_channels), int(memory_cells), int(memory_cells))
         boxes[MEMORY_KEY] = spaces.Box(0.0, 1.0, shape, np.float32)
     return spaces.Dict(boxes)
 
@@ -160,11 +161,13 @@ class SosEnv(gym.Env):
         actuation_noise: str = "none",
         target_normal: bool = False,
         memory_cells: int = 0,
+        memory_channels: int = MEMORY_CHANNELS,
     ) -> None:
         """target_normal: add the observation's ``target_normal`` (docs/spec.md section 16) to
         the space; off by default, so the space is the one the shipped networks expect.
-        memory_cells: N > 0 adds ``memory`` [2, N, N], the egocentric map that
-        sos_bench.memory.EgocentricMemory builds from the observations (0: none)."""
+        memory_cells: N > 0 adds ``memory`` [C, N, N], the egocentric map that
+        sos_bench.memory.EgocentricMemory builds from the observations (0: none);
+        memory_channels: C (3: obstacles, visits, bumps; 2: the first layout, without bumps)."""
         from ..episodes import read_episodes
 
         if task not in TASKS:
@@ -204,13 +207,16 @@ class SosEnv(gym.Env):
         self.ceilings = ceilings
         self.conditions = Conditions(visibility, depth_noise, actuation_noise)
         self.target_normal = bool(target_normal)
-        self.memory = EgocentricMemory(int(memory_cells), spec) if memory_cells else None
+        self.memory = None
+        if memory_cells:
+            self.memory = EgocentricMemory(int(memory_cells), spec, int(memory_channels))
         self.observation_space = observation_space(
             self.depth_resolution,
             spec.max_depth,
             self.max_steps,
             self.target_normal,
             int(memory_cells),
+            int(memory_channels),
         )
         self.action_space = spaces.Box(
             np.array([0.0, 0.0, -1.0], np.float32), np.ones(3, np.float32), (3,), np.float32

@@ -31,6 +31,7 @@ from torch import nn
 
 from .. import __version__
 from ..errors import WeightsFileError
+from ..memory import MEMORY_CHANNELS
 
 FORMAT = "sos-bench policy network"
 FORMAT_VERSION = 1
@@ -43,9 +44,10 @@ ACTIONS_OUT = 32
 NET_ARCH = (64, 64)
 """Hidden layers of the policy MLP (and, in training, of the value MLP)."""
 MEMORY_OUT = 64
-MEMORY_CHANNELS = 2
-"""The memory input (sos_bench.memory): [2, N, N], obstacles and visits."""
-MEMORY_ARGUMENTS = ("memory_cells", "memory_out")
+FIRST_MEMORY_CHANNELS = 2
+"""The memory channels of a network file that does not name them (saved before the bump
+channel: obstacles and visits)."""
+MEMORY_ARGUMENTS = ("memory_cells", "memory_out", "memory_channels")
 """Constructor arguments that a network without memory does not save (files from before the
 memory branch load unchanged)."""
 
@@ -65,6 +67,9 @@ class ObservationEncoder(nn.Module):
         actions_out: int = ACTIONS_OUT,
         memory_cells: int = 0,
         memory_out: int = MEMORY_OUT,
+        # 2, not MEMORY_CHANNELS: stable-baselines3 checkpoints from before the bump channel
+        # pickle a features extractor that builds this encoder without naming the channels
+        memory_channels: int = FIRST_MEMORY_CHANNELS,
     ) -> None:
         super().__init__()
         h, w = depth_resolution
@@ -88,10 +93,11 @@ class ObservationEncoder(nn.Module):
         )
         self.out_dim = cnn_out + vector_out + angle_out + actions_out
         self.memory_cells = int(memory_cells)
+        self.memory_channels = int(memory_channels)
         self.memory: nn.Sequential | None = None
         if self.memory_cells:
             self.memory = nn.Sequential(
-                nn.Linear(MEMORY_CHANNELS * self.memory_cells**2, memory_out), nn.ReLU()
+                nn.Linear(self.memory_channels * self.memory_cells**2, memory_out), nn.ReLU()
             )
             self.out_dim += memory_out
 
@@ -133,6 +139,7 @@ class PolicyNetwork(nn.Module):
         net_arch: Sequence[int] = NET_ARCH,
         memory_cells: int = 0,
         memory_out: int = MEMORY_OUT,
+        memory_channels: int = MEMORY_CHANNELS,
     ) -> None:
         super().__init__()
         h, w = (int(v) for v in depth_resolution)
@@ -147,7 +154,11 @@ class PolicyNetwork(nn.Module):
             "net_arch": [int(width) for width in net_arch],
         }
         if memory_cells:
-            self.arguments.update(memory_cells=int(memory_cells), memory_out=int(memory_out))
+            self.arguments.update(
+                memory_cells=int(memory_cells),
+                memory_out=int(memory_out),
+                memory_channels=int(memory_channels),
+            )
         self.encoder = ObservationEncoder(
             (h, w),
             max_depth,
@@ -157,6 +168,7 @@ class PolicyNetwork(nn.Module):
             actions_out=actions_out,
             memory_cells=memory_cells,
             memory_out=memory_out,
+            memory_channels=memory_channels,
         )
         layers: list[nn.Module] = []
         size = self.encoder.out_dim
@@ -175,8 +187,14 @@ class PolicyNetwork(nn.Module):
 
     @property
     def memory_cells(self) -> int:
-        """N of the memory input [2, N, N] (sos_bench.memory); 0: a network without memory."""
+        """N of the memory input [C, N, N] (sos_bench.memory); 0: a network without memory."""
         return self.encoder.memory_cells
+
+    @property
+    def memory_channels(self) -> int:
+        """C of the memory input [C, N, N] (sos_bench.memory.MEMORY_CHANNELS; 2: the first
+        layout, without bumps)."""
+        return self.encoder.memory_channels
 
     def forward(
         self,
@@ -288,6 +306,8 @@ class PolicyNetwork(nn.Module):
                 f"{', '.join(sorted(expected - set(MEMORY_ARGUMENTS)))} (and, for a network with "
                 f"memory, {', '.join(MEMORY_ARGUMENTS)}); got {arguments!r}"
             )
+        if arguments.get("memory_cells") and "memory_channels" not in arguments:
+            arguments = {**arguments, "memory_channels": FIRST_MEMORY_CHANNELS}
         network = build_without_rng(cls, arguments)
         try:
             network.load_state_dict(payload["state_dict"])

@@ -27,10 +27,16 @@ import numpy as np
 
 from ..conditions import DEFAULT_CONDITIONS, Conditions
 from ..executors import RunLock
-from ..memory import MEMORY_KEY
+from ..memory import MEMORY_CHANNELS, MEMORY_KEY
 from ..modes import Outcome
 from .ceilings import CeilingRandomisation
-from .network import NET_ARCH, ObservationEncoder, PolicyNetwork, build_without_rng
+from .network import (
+    FIRST_MEMORY_CHANNELS,
+    NET_ARCH,
+    ObservationEncoder,
+    PolicyNetwork,
+    build_without_rng,
+)
 from .runs import DEFAULT_LEARNING_RATE
 
 if TYPE_CHECKING:
@@ -60,8 +66,12 @@ def make_extractor_class() -> type[BaseFeaturesExtractor]:
             if depth_shape is None:
                 raise ValueError("the observation space's 'depth' has no shape")
             memory = observation_space.spaces.get(MEMORY_KEY)
-            cells = 0 if memory is None or memory.shape is None else int(memory.shape[-1])
-            features = ObservationEncoder(depth_shape, max_depth, memory_cells=cells)
+            shape = None if memory is None else memory.shape
+            cells = 0 if shape is None else int(shape[-1])
+            channels = MEMORY_CHANNELS if shape is None else int(shape[0])
+            features = ObservationEncoder(
+                depth_shape, max_depth, memory_cells=cells, memory_channels=channels
+            )
             super().__init__(observation_space, features_dim=features.out_dim)
             self.features = features
 
@@ -232,6 +242,7 @@ def policy_network(model: PPO) -> PolicyNetwork:
     }
     if features.memory_cells:
         arguments["memory_cells"] = features.memory_cells
+        arguments["memory_channels"] = features.memory_channels
     network = build_without_rng(PolicyNetwork, arguments)
     network.encoder.load_state_dict(features.state_dict())
     network.policy_mlp.load_state_dict(policy.mlp_extractor.policy_net.state_dict())
@@ -404,6 +415,7 @@ def train(
     init: Path | None = None,
     conditions: Conditions = DEFAULT_CONDITIONS,
     memory_cells: int = 0,
+    memory_channels: int = MEMORY_CHANNELS,
     max_action_std: float | None = None,
 ) -> Path:
     """Train PPO; returns the path of the exported torch-only policy (out/policy.pt).
@@ -418,7 +430,9 @@ def train(
     fresh); ignored when resuming. ``conditions``: the visibility rule and the noise models of
     every env (sos_bench.conditions), so that a policy can be trained with noise.
     ``memory_cells``: N > 0 gives the network the egocentric memory [2, N, N] of
-    sos_bench.memory (0: the paper's network, without memory). ``max_action_std``: the
+    sos_bench.memory (0: the paper's network, without memory), of ``memory_channels`` channels
+    (a resumed run keeps those of its config; runs from before the bump channel have 2).
+    ``max_action_std``: the
     standard deviation of the policy's Gaussian is capped at this value (every action value)
     before every rollout, so that training acts nearly as a deterministic evaluation does
     (None: learned freely, as SB3 does)."""
@@ -463,12 +477,6 @@ def train(
     }
     if not conditions.is_default:
         config["conditions"] = conditions.to_dict()
-    if memory_cells:
-        config["memory_cells"] = int(memory_cells)
-    if max_action_std is not None:
-        if not max_action_std > 0:
-            raise ValueError(f"max_action_std must be > 0, got {max_action_std!r}")
-        config["max_action_std"] = float(max_action_std)
     earlier = None
     if resume and (out / "config.json").is_file():
         earlier = json.loads((out / "config.json").read_text())
@@ -481,6 +489,15 @@ def train(
                 + (f"a memory of {before} x {before} cells" if before else "no memory")
                 + f"; resume it with --memory {before}"
             )
+        if before and latest_checkpoint(out) is not None:
+            memory_channels = int(earlier.get("memory_channels", FIRST_MEMORY_CHANNELS))
+    if memory_cells:
+        config["memory_cells"] = int(memory_cells)
+        config["memory_channels"] = int(memory_channels)
+    if max_action_std is not None:
+        if not max_action_std > 0:
+            raise ValueError(f"max_action_std must be > 0, got {max_action_std!r}")
+        config["max_action_std"] = float(max_action_std)
     if init is not None:
         config["init"] = {"file": Path(init).name, "sha256": file_sha256(Path(init))}
     elif earlier is not None and "init" in earlier:
@@ -502,6 +519,7 @@ def train(
                     depth_noise=conditions.depth_noise,
                     actuation_noise=conditions.actuation_noise,
                     memory_cells=memory_cells,
+                    memory_channels=memory_channels,
                 )
             else:
                 env = gym.make(
@@ -514,6 +532,7 @@ def train(
                     depth_noise=conditions.depth_noise,
                     actuation_noise=conditions.actuation_noise,
                     memory_cells=memory_cells,
+                    memory_channels=memory_channels,
                 )
             env.reset(seed=seed + i)
             return env
