@@ -411,3 +411,15 @@ def test_a_capped_action_std_holds_in_the_rollouts_and_the_exported_policy(tmp_p
     with pytest.raises(ValueError, match="max_action_std"):
         train("inspection", 64, 1, 0, tmp_path / "bad", episodes=str(TEST_SPLIT),
               depth_resolution=(36, 36), max_action_std=0.0)
+
+
+def test_dagger_refuses_an_action_std_cap_in_one_line():
+    from click.testing import CliRunner
+
+    from sos_bench.cli import main
+
+    r = CliRunner().invoke(main, ["train", "--task", "pointnav", "--algorithm", "dagger",
+                                  "--steps", "8", "--out", "x", "--episodes", str(TEST_SPLIT),
+                                  "--max-action-std", "0.1"])
+    assert r.exit_code == 2 and "--max-action-std is for PPO" in r.output
+    assert "Traceback" not in r.output
