@@ -429,7 +429,7 @@ def train(
     and value networks) or a PolicyNetwork file (.pt: the policy part; the value network starts
     fresh); ignored when resuming. ``conditions``: the visibility rule and the noise models of
     every env (sos_bench.conditions), so that a policy can be trained with noise.
-    ``memory_cells``: N > 0 gives the network the egocentric memory [2, N, N] of
+    ``memory_cells``: N > 0 gives the network the egocentric memory [C, N, N] of
     sos_bench.memory (0: the paper's network, without memory), of ``memory_channels`` channels
     (a resumed run keeps those of its config; runs from before the bump channel have 2).
     ``max_action_std``: the
