@@ -30,10 +30,17 @@ import math
 import numpy as np
 
 from .camera import image_plane
-from .sim import PHI_MAX, S_MAX
+from .sim import commanded_motion
 from .spec import DEFAULT_SPEC, Spec
 
-__all__ = ["MEMORY_CELLS", "MEMORY_CHANNELS", "MEMORY_KEY", "EgocentricMemory", "Odometry"]
+__all__ = [
+    "FIRST_MEMORY_CHANNELS",
+    "MEMORY_CELLS",
+    "MEMORY_CHANNELS",
+    "MEMORY_KEY",
+    "EgocentricMemory",
+    "Odometry",
+]
 
 MEMORY_KEY = "memory"
 """The key of the memory in the Gymnasium observation (``SosEnv(memory_cells=N)``) and in the
@@ -48,8 +55,11 @@ WORLD_SIDE = 48.0
 """m: the start-frame grids reach 24 m from the start (100 steps of 0.35 m go at most 35 m)."""
 VISIT_CAP = 4
 MEMORY_CHANNELS = 3
-"""C of the memory [C, N, N]: obstacles, visits, bumps (2: the first layout, without bumps)."""
-CHANNEL_CHOICES = (2, 3)
+"""C of the memory [C, N, N]: obstacles, visits, bumps."""
+FIRST_MEMORY_CHANNELS = 2
+"""C of the first layout (obstacles, visits; no bumps), which networks and checkpoints saved
+before the bump channel read."""
+CHANNEL_CHOICES = (FIRST_MEMORY_CHANNELS, MEMORY_CHANNELS)
 BUMP_SHARE = 0.5
 """A forward move that advances less than this share of the commanded step was cut short."""
 BUMP_MIN_STEP = 0.05
@@ -74,9 +84,9 @@ class Odometry:
     def update(self, obs: dict) -> None:
         """Advance by one observation (the harness's or the Gymnasium form)."""
         prev = np.asarray(obs["prev_actions"], dtype=np.float64)[0]
-        step = int(np.ravel(obs["step"])[0])
-        if step > 0 and prev[0] > 0.5:
-            self.yaw = math.remainder(self.yaw + float(prev[2]) * PHI_MAX, math.tau)
+        if int(np.ravel(obs["step"])[0]) > 0:
+            _, turn = commanded_motion(prev)
+            self.yaw = math.remainder(self.yaw + turn, math.tau)
         vec = np.asarray(obs["target_vector"], dtype=np.float64)
         c, s = math.cos(self.yaw), math.sin(self.yaw)
         if self.target is None:
@@ -94,12 +104,16 @@ class EgocentricMemory:
         if cells < 2 or cells % 2:
             raise ValueError(f"the memory's cells must be an even number >= 2, got {cells}")
         if channels not in CHANNEL_CHOICES:
-            raise ValueError(f"the memory's channels must be 2 or 3, got {channels!r}")
+            raise ValueError(
+                f"the memory's channels must be one of {CHANNEL_CHOICES}, got {channels!r}"
+            )
         self.cells = int(cells)
         self.channels = int(channels)
         self.spec = spec
         self.size = round(WORLD_SIDE / WORLD_CELL)
         self.band = (spec.max_climb / 2, spec.agent_height + 0.05)
+        self.bump_reach = spec.agent_radius + np.array(BUMP_DEPTHS)
+        """m ahead of the robot's centre: the points a bump marks."""
         self.odometry = Odometry()
         self._rays: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
         self.reset()
@@ -154,17 +168,13 @@ class EgocentricMemory:
         cut short (advanced less than BUMP_SHARE of the commanded step along the heading)."""
         if int(np.ravel(obs["step"])[0]) == 0:
             return
-        prev = np.asarray(obs["prev_actions"], dtype=np.float64)[0]
-        if prev[0] > 0.5:  # a turn
-            return
-        commanded = float(np.clip(prev[1], 0.0, 1.0)) * S_MAX
-        if commanded < BUMP_MIN_STEP:
+        commanded, _ = commanded_motion(np.asarray(obs["prev_actions"], dtype=np.float64)[0])
+        if commanded < BUMP_MIN_STEP:  # a turn, or a step too short to tell
             return
         heading = np.array([math.cos(yaw_before), math.sin(yaw_before)])
         if float((self.odometry.pose - before) @ heading) >= BUMP_SHARE * commanded:
             return
-        reach = self.spec.agent_radius + np.array(BUMP_DEPTHS)
-        rows, cols = self.world_cells(self.odometry.pose + reach[:, None] * heading)
+        rows, cols = self.world_cells(self.odometry.pose + self.bump_reach[:, None] * heading)
         self.bumps[rows, cols] = True
 
     def view(self) -> np.ndarray:

@@ -110,6 +110,7 @@ __all__ = [
     "SceneContext",
     "apply_motion",
     "clip_action",
+    "commanded_motion",
     "make_observation",
     "observation_from_depth",
     "wrap_angle",
@@ -164,6 +165,14 @@ def clip_action(action: npt.ArrayLike) -> np.ndarray:
     if isinstance(u, str):
         raise ValueError(f"invalid action {action!r}: {u}")
     return np.array([min(max(u[0], 0.0), 1.0), min(max(u[1], 0.0), 1.0), min(max(u[2], -1.0), 1.0)])
+
+
+def commanded_motion(u: np.ndarray) -> tuple[float, float]:
+    """(forward step in m, turn in rad) that a clipped action ``u`` commands: a turn by
+    u3 * PHI_MAX if u1 > 0.5, else a step of u2 * S_MAX."""
+    if u[0] > 0.5:
+        return 0.0, float(u[2]) * PHI_MAX
+    return float(u[1]) * S_MAX, 0.0
 
 
 # --------------------------------------------------------------------------------------------
@@ -525,7 +534,7 @@ class EpisodeSim:
         noise, grid = self._actuation, self.context.grid
         assert noise is not None and self._odometry is not None
         x, y, yaw = (float(v) for v in self._pose)
-        step, turn = (0.0, float(u[2]) * PHI_MAX) if u[0] > 0.5 else (float(u[1]) * S_MAX, 0.0)
+        step, turn = commanded_motion(u)
         along, lateral, d_yaw = noise.executed(self._actuation_rng, step, turn)
         length = math.hypot(along, lateral)
         if length > 0.0:

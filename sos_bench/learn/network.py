@@ -31,7 +31,7 @@ from torch import nn
 
 from .. import __version__
 from ..errors import WeightsFileError
-from ..memory import MEMORY_CHANNELS
+from ..memory import FIRST_MEMORY_CHANNELS, MEMORY_CHANNELS
 
 FORMAT = "sos-bench policy network"
 FORMAT_VERSION = 1
@@ -44,9 +44,6 @@ ACTIONS_OUT = 32
 NET_ARCH = (64, 64)
 """Hidden layers of the policy MLP (and, in training, of the value MLP)."""
 MEMORY_OUT = 64
-FIRST_MEMORY_CHANNELS = 2
-"""The memory channels of a network file that does not name them (saved before the bump
-channel: obstacles and visits)."""
 MEMORY_ARGUMENTS = ("memory_cells", "memory_out", "memory_channels")
 """Constructor arguments that a network without memory does not save (files from before the
 memory branch load unchanged)."""

@@ -27,16 +27,10 @@ import numpy as np
 
 from ..conditions import DEFAULT_CONDITIONS, Conditions
 from ..executors import RunLock
-from ..memory import MEMORY_CHANNELS, MEMORY_KEY
+from ..memory import FIRST_MEMORY_CHANNELS, MEMORY_CHANNELS, MEMORY_KEY
 from ..modes import Outcome
 from .ceilings import CeilingRandomisation
-from .network import (
-    FIRST_MEMORY_CHANNELS,
-    NET_ARCH,
-    ObservationEncoder,
-    PolicyNetwork,
-    build_without_rng,
-)
+from .network import NET_ARCH, ObservationEncoder, PolicyNetwork, build_without_rng
 from .runs import DEFAULT_LEARNING_RATE
 
 if TYPE_CHECKING:
@@ -432,10 +426,9 @@ def train(
     ``memory_cells``: N > 0 gives the network the egocentric memory [C, N, N] of
     sos_bench.memory (0: the paper's network, without memory), of ``memory_channels`` channels
     (a resumed run keeps those of its config; runs from before the bump channel have 2).
-    ``max_action_std``: the
-    standard deviation of the policy's Gaussian is capped at this value (every action value)
-    before every rollout, so that training acts nearly as a deterministic evaluation does
-    (None: learned freely, as SB3 does)."""
+    ``max_action_std``: the standard deviation of the policy's Gaussian is capped at this
+    value (every action value) before every rollout, so that training acts nearly as a
+    deterministic evaluation does (None: learned freely, as SB3 does)."""
     import gymnasium as gym
     import torch
     from stable_baselines3 import PPO
@@ -481,7 +474,8 @@ def train(
     if resume and (out / "config.json").is_file():
         earlier = json.loads((out / "config.json").read_text())
         before = int(earlier.get("memory_cells", 0))
-        if before != memory_cells and latest_checkpoint(out) is not None:
+        has_checkpoint = latest_checkpoint(out) is not None
+        if before != memory_cells and has_checkpoint:
             from ..errors import SosBenchError
 
             raise SosBenchError(
@@ -489,7 +483,7 @@ def train(
                 + (f"a memory of {before} x {before} cells" if before else "no memory")
                 + f"; resume it with --memory {before}"
             )
-        if before and latest_checkpoint(out) is not None:
+        if before and has_checkpoint:
             memory_channels = int(earlier.get("memory_channels", FIRST_MEMORY_CHANNELS))
     if memory_cells:
         config["memory_cells"] = int(memory_cells)
