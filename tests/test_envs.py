@@ -88,6 +88,38 @@ def test_collision_ends_the_episode_with_minus_ten():
     assert reward == (10 if env.sim.outcome == "success" else -10)
 
 
+def test_the_collision_penalty_falls_on_the_steps_a_collision_cut_short_only():
+    # the same seeded actions with and without the penalty: the same steps, and the rewards
+    # differ by the penalty exactly on the non-terminal steps the simulator reported collided
+    ep, _ = _first_episode()
+    rng = np.random.default_rng(4)
+    actions = [np.array([0, 1, 0], np.float32) if rng.random() < 0.7
+               else np.array([1, 0, rng.uniform(-1, 1)], np.float32) for _ in range(100)]
+    runs = []
+    for penalty in (0.0, 0.3):
+        env = gym.make("sos/PointNav-v1", episodes=str(TEST_SPLIT), depth_resolution=(16, 16),
+                       mode="cs", collision_penalty=penalty).unwrapped
+        env.reset(seed=0, options={"episode_id": ep.episode_id})
+        steps = []
+        for a in actions:
+            _, reward, terminated, truncated, info = env.step(a)
+            steps.append((reward, info["collided"], terminated or truncated, info["reward_terms"]))
+            if terminated or truncated:
+                break
+        runs.append(steps)
+    free, penalised = runs
+    assert len(free) == len(penalised)
+    hits = [k for k, (_, collided, done, _) in enumerate(free) if collided and not done]
+    assert len(hits) >= 3  # the walk does hit walls, so the test can fail
+    for k, ((r0, c0, d0, t0), (r1, c1, d1, t1)) in enumerate(zip(free, penalised)):
+        assert (c0, d0) == (c1, d1)
+        assert "collision" not in t0
+        assert r1 == pytest.approx(r0 - (0.3 if k in hits else 0.0), abs=1e-12)
+        assert ("collision" in t1) == (not d1)
+    with pytest.raises(ValueError, match="collision_penalty"):
+        gym.make("sos/PointNav-v1", episodes=str(TEST_SPLIT), collision_penalty=-1.0)
+
+
 def test_observations_equal_the_harness_for_the_same_episode_and_actions():
     ep, meta = _first_episode()
     env = gym.make("sos/Inspection-v1", episodes=str(TEST_SPLIT), depth_resolution=(24, 32),
@@ -408,6 +440,15 @@ def test_a_capped_action_std_holds_in_the_rollouts_and_the_exported_policy(tmp_p
     assert np.all(log_std < np.log(cap) + 0.05), log_std
     exported = torch.load(out / "policy.pt", weights_only=True)["state_dict"]["log_std"].numpy()
     np.testing.assert_allclose(exported, log_std, atol=1e-6)
+    penalised = tmp_path / "penalised"
+    train("pointnav", 256, 2, 0, penalised, episodes=str(TEST_SPLIT), depth_resolution=(36, 36),
+          n_steps=128, batch_size=64, n_epochs=1, checkpoint_every=10**9, collision_penalty=0.25)
+    assert json.loads((penalised / "config.json").read_text())["collision_penalty"] == 0.25
+    # resumed without naming it, the run keeps its own reward
+    train("pointnav", 512, 2, 0, penalised, episodes=str(TEST_SPLIT), depth_resolution=(36, 36),
+          n_steps=128, batch_size=64, n_epochs=1, checkpoint_every=10**9, resume=True)
+    assert json.loads((penalised / "config.json").read_text())["collision_penalty"] == 0.25
+    assert "collision_penalty" not in json.loads((out / "config.json").read_text())
     with pytest.raises(ValueError, match="max_action_std"):
         train("inspection", 64, 1, 0, tmp_path / "bad", episodes=str(TEST_SPLIT),
               depth_resolution=(36, 36), max_action_std=0.0)
@@ -422,4 +463,9 @@ def test_dagger_refuses_an_action_std_cap_in_one_line():
                                   "--steps", "8", "--out", "x", "--episodes", str(TEST_SPLIT),
                                   "--max-action-std", "0.1"])
     assert r.exit_code == 2 and "--max-action-std is for PPO" in r.output
+    assert "Traceback" not in r.output
+    r = CliRunner().invoke(main, ["train", "--task", "pointnav", "--algorithm", "dagger",
+                                  "--steps", "8", "--out", "x", "--episodes", str(TEST_SPLIT),
+                                  "--collision-penalty", "0.2"])
+    assert r.exit_code == 2 and "--collision-penalty is for PPO" in r.output
     assert "Traceback" not in r.output

@@ -27,6 +27,9 @@ def test_the_summary_names_algorithm_task_steps_episodes_and_warm_start():
     assert training_summary(dict(config, max_action_std=0.15), 5).endswith(
         "randomised ceilings; action std capped at 0.15")
     assert "capped" not in training_summary(config, 5)
+    assert training_summary(dict(config, collision_penalty=0.2), 5).endswith(
+        "randomised ceilings; collision penalty 0.2 per step")
+    assert "penalty" not in training_summary(config, 5)
     live = {"algorithm": "dagger", "task": "pointnav", "dataset": "sos-procedural-v2",
             "split": "train", "steps": 10}
     assert training_summary(live, None) == (

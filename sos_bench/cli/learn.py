@@ -156,6 +156,15 @@ from .common import condition_options, friendly_errors
     "nearly as a deterministic evaluation does, e.g. 0.15 to fine-tune `sos`; default: "
     "learned freely.",
 )
+@click.option(
+    "--collision-penalty",
+    type=click.FloatRange(min=0.0),
+    default=0.0,
+    show_default=True,
+    help="PPO: subtract this from the reward of every step that a collision cut short "
+    "(neither the paper's reward nor habitat's has one; a resumed run keeps its own), "
+    "e.g. 0.2 for a point-goal agent that pushes against obstacles.",
+)
 @condition_options
 @friendly_errors
 def train_command(
@@ -187,6 +196,7 @@ def train_command(
     learning_rate: float,
     memory_cells: int,
     max_action_std: float | None,
+    collision_penalty: float,
 ) -> None:
     """Train a policy with PPO (stable-baselines3), or a point-goal policy with DAgger
     (--algorithm dagger), on CPU, and export it for torch-only use."""
@@ -204,6 +214,8 @@ def train_command(
             raise click.UsageError("--memory is for PPO; --algorithm dagger trains without it")
         if max_action_std is not None:
             raise click.UsageError("--max-action-std is for PPO; DAgger fits the mean")
+        if collision_penalty:
+            raise click.UsageError("--collision-penalty is for PPO; DAgger has no reward")
         if Conditions(visibility, depth_noise, actuation_noise) != Conditions():
             raise click.UsageError(
                 "--algorithm dagger trains under the standard conditions (no --visibility, "
@@ -240,6 +252,7 @@ def train_command(
             learning_rate=learning_rate,
             memory_cells=memory_cells,
             max_action_std=max_action_std,
+            collision_penalty=collision_penalty,
         )
     except TrainingStopped as stop:
         click.echo(

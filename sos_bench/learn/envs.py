@@ -35,6 +35,7 @@ with the simulator's semantics (u1 <= 0.5 forward by u2 * 0.35 m, else turn by u
 
 from __future__ import annotations
 
+import math
 from collections import OrderedDict
 from collections.abc import Sequence
 from pathlib import Path
@@ -162,12 +163,15 @@ class SosEnv(gym.Env):
         target_normal: bool = False,
         memory_cells: int = 0,
         memory_channels: int = MEMORY_CHANNELS,
+        collision_penalty: float = 0.0,
     ) -> None:
         """target_normal: add the observation's ``target_normal`` (docs/spec.md section 16) to
         the space; off by default, so the space is the one the shipped networks expect.
         memory_cells: N > 0 adds ``memory`` [C, N, N], the egocentric map that
         sos_bench.memory.EgocentricMemory builds from the observations (0: none);
-        memory_channels: C (3: obstacles, visits, bumps; 2: the first layout, without bumps)."""
+        memory_channels: C (3: obstacles, visits, bumps; 2: the first layout, without bumps).
+        collision_penalty: subtracted from the reward of every non-terminal step the simulator
+        cut short (sos_bench.learn.rewards; 0: the rewards of the paper and of habitat)."""
         from ..episodes import read_episodes
 
         if task not in TASKS:
@@ -200,6 +204,9 @@ class SosEnv(gym.Env):
                 raise ValueError("no episodes")
             spec = self._meta.spec
         self.task, self.mode, self.max_steps = task, mode, int(max_steps)
+        if not (math.isfinite(collision_penalty) and collision_penalty >= 0):
+            raise ValueError(f"collision_penalty must be >= 0, got {collision_penalty!r}")
+        self.collision_penalty = float(collision_penalty)
         if len(depth_resolution) != 2:
             raise ValueError(f"depth_resolution must be (height, width), got {depth_resolution!r}")
         self.depth_resolution = (int(depth_resolution[0]), int(depth_resolution[1]))
@@ -415,6 +422,10 @@ class SosEnv(gym.Env):
             reward = rewards.pointnav_step_reward(self._last_geodesic, d)
             self._last_geodesic = d
             info["reward_terms"] = {"progress_and_slack": reward}
+        if not done and self.collision_penalty:
+            term = rewards.collision_term(bool(info.get("collided")), self.collision_penalty)
+            info["reward_terms"]["collision"] = term
+            reward += term
         self._history = [pose[:2].copy(), *self._history[:2]]
         info["episode_id"] = episode.episode_id
         return self._env_observation(obs), float(reward), bool(done), False, info

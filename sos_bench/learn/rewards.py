@@ -14,6 +14,9 @@ PointNav (the DD-PPO-style baseline): habitat's PointNav reward (progress 1 per 
 on reaching within 0.2 m of T, -10 on collision or timeout; otherwise 4 (d_{k-1} - d_k) - 0.04,
 d the geodesic distance to T. (Unscaled, the progress term was too weak against the -10 of the
 timeout: a run with it made no progress in 140k steps.)
+Optional, for either task (not in the paper nor in habitat): a collision penalty, minus
+``collision_penalty`` on every non-terminal step that the simulator cut short (train's
+``collision_penalty``; 0 by default, the rewards above unchanged).
 """
 
 from __future__ import annotations
@@ -83,3 +86,8 @@ def inspection_reward_terms(
 
 def pointnav_step_reward(prev_distance: float, distance: float) -> float:
     return POINTNAV_SCALE * float(prev_distance - distance) + POINTNAV_SLACK
+
+
+def collision_term(collided: bool, penalty: float) -> float:
+    """The collision penalty of one non-terminal step (penalty >= 0; 0 when not collided)."""
+    return -float(penalty) if collided else 0.0

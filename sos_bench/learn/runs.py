@@ -76,6 +76,8 @@ def training_summary(config: dict[str, Any], steps: int | None) -> str:
     if config.get("memory_cells"):
         cells = int(config["memory_cells"])
         parts.append(f"egocentric memory {cells} x {cells}")
+    if config.get("collision_penalty"):
+        parts.append(f"collision penalty {float(config['collision_penalty']):g} per step")
     if config.get("max_action_std"):
         parts.append(f"action std capped at {float(config['max_action_std']):g}")
     return "; ".join(parts)

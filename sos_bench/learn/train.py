@@ -411,6 +411,7 @@ def train(
     memory_cells: int = 0,
     memory_channels: int = MEMORY_CHANNELS,
     max_action_std: float | None = None,
+    collision_penalty: float = 0.0,
 ) -> Path:
     """Train PPO; returns the path of the exported torch-only policy (out/policy.pt).
 
@@ -428,7 +429,10 @@ def train(
     (a resumed run keeps those of its config; runs from before the bump channel have 2).
     ``max_action_std``: the standard deviation of the policy's Gaussian is capped at this
     value (every action value) before every rollout, so that training acts nearly as a
-    deterministic evaluation does (None: learned freely, as SB3 does)."""
+    deterministic evaluation does (None: learned freely, as SB3 does). ``collision_penalty``:
+    subtracted from the reward of every non-terminal step the simulator cut short
+    (sos_bench.learn.rewards; 0: the paper's and habitat's rewards; a resumed run keeps its
+    config's)."""
     import gymnasium as gym
     import torch
     from stable_baselines3 import PPO
@@ -488,6 +492,12 @@ def train(
     if memory_cells:
         config["memory_cells"] = int(memory_cells)
         config["memory_channels"] = int(memory_channels)
+    if earlier is not None and latest_checkpoint(out) is not None:
+        collision_penalty = float(earlier.get("collision_penalty", 0.0))
+    if not (math.isfinite(collision_penalty) and collision_penalty >= 0):
+        raise ValueError(f"collision_penalty must be >= 0, got {collision_penalty!r}")
+    if collision_penalty:
+        config["collision_penalty"] = float(collision_penalty)
     if max_action_std is not None:
         if not max_action_std > 0:
             raise ValueError(f"max_action_std must be > 0, got {max_action_std!r}")
@@ -514,6 +524,7 @@ def train(
                     actuation_noise=conditions.actuation_noise,
                     memory_cells=memory_cells,
                     memory_channels=memory_channels,
+                    collision_penalty=collision_penalty,
                 )
             else:
                 env = gym.make(
@@ -527,6 +538,7 @@ def train(
                     actuation_noise=conditions.actuation_noise,
                     memory_cells=memory_cells,
                     memory_channels=memory_channels,
+                    collision_penalty=collision_penalty,
                 )
             env.reset(seed=seed + i)
             return env
