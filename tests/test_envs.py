@@ -266,13 +266,16 @@ def test_tiny_training_run_writes_a_checkpoint_that_loads_with_torch_alone(tmp_p
     assert payload["arguments"]["depth_resolution"] == [48, 48]
     assert not any(k.startswith(("features_extractor", "mlp_extractor", "action_net"))
                    for k in payload["state_dict"])
-    # --resume continues from the checkpoint
-    train("inspection", 768, 2, 0, out, episodes=str(TEST_SPLIT), depth_resolution=(48, 48),
-          n_steps=128, batch_size=64, n_epochs=1, checkpoint_every=10**9, resume=True)
-    assert latest_checkpoint(out).name == "step_000000768.zip"
+    # --resume continues from the checkpoint, and saves where a run never stopped would have
+    # (every 384 steps: 768, then the end), not on its first step (256, 512: the first part)
+    train("inspection", 1024, 2, 0, out, episodes=str(TEST_SPLIT), depth_resolution=(48, 48),
+          n_steps=128, batch_size=64, n_epochs=1, checkpoint_every=384, resume=True)
+    assert latest_checkpoint(out).name == "step_000001024.zip"
+    assert sorted(p.name for p in (out / "checkpoints").glob("step_*.zip")) == [
+        "step_000000256.zip", "step_000000512.zip", "step_000000768.zip", "step_000001024.zip"]
 
 
-@pytest.mark.parametrize("alias", ["sos", "sos-v1", "ddppo", "ddppo-v2", "ddppo-v1"])
+@pytest.mark.parametrize("alias", ["sos", "sos-v1", "ddppo", "ddppo-v3", "ddppo-v2", "ddppo-v1"])
 def test_the_shipped_policies_load_and_act(alias):
     from sos_bench.policies import load_policy
 

@@ -149,6 +149,13 @@ def make_callback(
             self.ep_len = np.zeros(envs, dtype=int)
             self.t_last, self.n_last = time.time(), 0
 
+        def _on_training_start(self) -> None:
+            # a resumed run counts on from its checkpoint: its next row and checkpoint are due
+            # where they would have been had it never stopped
+            n0 = self.num_timesteps
+            self.last_row = self.n_last = n0
+            self.last_ckpt = n0 - n0 % every
+
         def _on_rollout_start(self) -> None:
             # before every rollout, so after every update: the rollouts act with the cap
             if max_action_std is not None and isinstance(self.model, PPO):
