@@ -140,6 +140,14 @@ class DDPPOPolicy(LearnedPolicy):
     default_weights = "ddppo.pt"
 
 
+class DDPPOV3Policy(DDPPOPolicy):
+    """The third shipped `ddppo` (point-goal PPO with memory on sos-procedural-v2, 1.6M steps
+    from `ddppo-v2`, without a collision penalty), kept under the versioned alias `ddppo-v3`."""
+
+    name = "DD-PPO-style point-goal v3 (PPO with memory)"
+    default_weights = "ddppo-v3.pt"
+
+
 class DDPPOV2Policy(DDPPOPolicy):
     """The second shipped `ddppo` (point-goal PPO on sos-procedural-v2 from `sos`, 1.1M steps,
     without memory), kept under the versioned alias `ddppo-v2`."""
