@@ -189,9 +189,10 @@ def test_a_memory_network_saves_loads_and_forward_each_matches(tmp_path):
     # a file from before the bump channel names no channels: it reads the first layout
     from sos_bench.baselines.learned import WEIGHTS_DIR
 
-    payload = torch.load(WEIGHTS_DIR / "ddppo.pt", weights_only=True)
+    payload = torch.load(WEIGHTS_DIR / "ddppo-v3.pt", weights_only=True)
     assert "memory_channels" not in payload["arguments"]
-    assert PolicyNetwork.load(WEIGHTS_DIR / "ddppo.pt").memory_channels == 2
+    assert PolicyNetwork.load(WEIGHTS_DIR / "ddppo-v3.pt").memory_channels == 2
+    assert PolicyNetwork.load(WEIGHTS_DIR / "ddppo.pt").memory_channels == 3
     assert loaded.memory_channels == 3 and loaded.arguments["memory_channels"] == 3
 
 
@@ -214,7 +215,10 @@ def test_a_warm_start_into_a_memory_network_acts_as_its_source(tmp_path):
     assert grown.memory_cells == 24
     inputs = _memory_inputs(6)
     with torch.no_grad():
-        assert torch.equal(grown(*inputs), source(*inputs[:4]))
+        # zero weights on the memory's features: the same actions up to float rounding (a
+        # wider matrix product may sum in another order on some CPUs; wrong weights differ by
+        # far more)
+        torch.testing.assert_close(grown(*inputs), source(*inputs[:4]), rtol=0, atol=1e-6)
     # a checkpoint (.zip) of a model without memory: the value network grows the same way
     model.save(tmp_path / "plain.zip")  # (this one has memory: refused into a smaller model)
     plain_env = DummyVecEnv([lambda: SosEnv(TEST_SPLIT)])
@@ -232,7 +236,7 @@ def test_a_warm_start_into_a_memory_network_acts_as_its_source(tmp_path):
     with torch.no_grad():
         value = model.policy.predict_values(model.policy.obs_to_tensor(obs)[0])
         expected = plain.policy.predict_values(plain.policy.obs_to_tensor(plain_obs)[0])
-    assert torch.equal(value, expected)
+    torch.testing.assert_close(value, expected, rtol=0, atol=1e-6)
 
 
 def test_a_learned_policy_with_memory_evaluates_batched_as_per_episode(tmp_path):
