@@ -35,7 +35,6 @@ with the simulator's semantics (u1 <= 0.5 forward by u2 * 0.35 m, else turn by u
 
 from __future__ import annotations
 
-import math
 from collections import OrderedDict
 from collections.abc import Sequence
 from pathlib import Path
@@ -204,9 +203,7 @@ class SosEnv(gym.Env):
                 raise ValueError("no episodes")
             spec = self._meta.spec
         self.task, self.mode, self.max_steps = task, mode, int(max_steps)
-        if not (math.isfinite(collision_penalty) and collision_penalty >= 0):
-            raise ValueError(f"collision_penalty must be >= 0, got {collision_penalty!r}")
-        self.collision_penalty = float(collision_penalty)
+        self.collision_penalty = rewards.checked_collision_penalty(collision_penalty)
         if len(depth_resolution) != 2:
             raise ValueError(f"depth_resolution must be (height, width), got {depth_resolution!r}")
         self.depth_resolution = (int(depth_resolution[0]), int(depth_resolution[1]))

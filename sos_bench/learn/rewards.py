@@ -88,6 +88,13 @@ def pointnav_step_reward(prev_distance: float, distance: float) -> float:
     return POINTNAV_SCALE * float(prev_distance - distance) + POINTNAV_SLACK
 
 
+def checked_collision_penalty(penalty: float) -> float:
+    """``penalty`` as a float; ValueError unless it is finite and >= 0."""
+    if not (math.isfinite(penalty) and penalty >= 0):
+        raise ValueError(f"collision_penalty must be >= 0, got {penalty!r}")
+    return float(penalty)
+
+
 def collision_term(collided: bool, penalty: float) -> float:
     """The collision penalty of one non-terminal step (penalty >= 0; 0 when not collided)."""
     return -float(penalty) if collided else 0.0

@@ -31,6 +31,7 @@ from ..memory import FIRST_MEMORY_CHANNELS, MEMORY_CHANNELS, MEMORY_KEY
 from ..modes import Outcome
 from .ceilings import CeilingRandomisation
 from .network import NET_ARCH, ObservationEncoder, PolicyNetwork, build_without_rng
+from .rewards import checked_collision_penalty
 from .runs import DEFAULT_LEARNING_RATE
 
 if TYPE_CHECKING:
@@ -501,8 +502,7 @@ def train(
         config["memory_channels"] = int(memory_channels)
     if earlier is not None and latest_checkpoint(out) is not None:
         collision_penalty = float(earlier.get("collision_penalty", 0.0))
-    if not (math.isfinite(collision_penalty) and collision_penalty >= 0):
-        raise ValueError(f"collision_penalty must be >= 0, got {collision_penalty!r}")
+    collision_penalty = checked_collision_penalty(collision_penalty)
     if collision_penalty:
         config["collision_penalty"] = float(collision_penalty)
     if max_action_std is not None:
