@@ -30,7 +30,7 @@ what else is in the batch).
 
 `--policy` takes `module.path:ClassName`, `path/to/file.py:ClassName`, or a built-in alias
 (`random`, `obstacle-avoider`, `oracle-inspection`, `oracle-navigation`, and the
-trained `sos`, `ddppo`, and `sos-v1`, `ddppo-v1`, `ddppo-v2` and `ddppo-v3` (earlier ones,
+trained `sos`, `ddppo`, and `sos-v1`, `ddppo-v1` to `ddppo-v4` (earlier ones,
 kept for old results), which need the `learn` extra). `--policy-arg key=value`
 (repeatable) is passed to the constructor; values are parsed as JSON when they parse
 (`n=3`, `gain=0.5`, `flag=true`), otherwise kept as strings.
@@ -65,6 +65,7 @@ ALIASES = {
     "ddppo-v1": "sos_bench.baselines.learned:DDPPOV1Policy",
     "ddppo-v2": "sos_bench.baselines.learned:DDPPOV2Policy",
     "ddppo-v3": "sos_bench.baselines.learned:DDPPOV3Policy",
+    "ddppo-v4": "sos_bench.baselines.learned:DDPPOV4Policy",
 }
 """Built-in policies, written against this public API only (the ``sos_bench.baselines``
 subpackage; imported as modules, so they work the same from a clone and an installed wheel)."""

@@ -275,7 +275,7 @@ def test_tiny_training_run_writes_a_checkpoint_that_loads_with_torch_alone(tmp_p
         "step_000000256.zip", "step_000000512.zip", "step_000000768.zip", "step_000001024.zip"]
 
 
-@pytest.mark.parametrize("alias", ["sos", "sos-v1", "ddppo", "ddppo-v3", "ddppo-v2", "ddppo-v1"])
+@pytest.mark.parametrize("alias", ["sos", "sos-v1", "ddppo", "ddppo-v4", "ddppo-v3", "ddppo-v2", "ddppo-v1"])
 def test_the_shipped_policies_load_and_act(alias):
     from sos_bench.policies import load_policy
 

@@ -140,6 +140,14 @@ class DDPPOPolicy(LearnedPolicy):
     default_weights = "ddppo.pt"
 
 
+class DDPPOV4Policy(DDPPOPolicy):
+    """The fourth shipped `ddppo` (800k steps from `ddppo-v3` with the memory's bump channel and
+    a collision penalty of 0.2, learning rate 1e-4), kept under the versioned alias `ddppo-v4`."""
+
+    name = "DD-PPO-style point-goal v4 (PPO with memory, collision penalty)"
+    default_weights = "ddppo-v4.pt"
+
+
 class DDPPOV3Policy(DDPPOPolicy):
     """The third shipped `ddppo` (point-goal PPO with memory on sos-procedural-v2, 1.6M steps
     from `ddppo-v2`, without a collision penalty), kept under the versioned alias `ddppo-v3`."""
