@@ -70,6 +70,11 @@ ALIASES = {
 """Built-in policies, written against this public API only (the ``sos_bench.baselines``
 subpackage; imported as modules, so they work the same from a clone and an installed wheel)."""
 
+LEARNED_ALIASES = tuple(
+    alias for alias, target in ALIASES.items() if target.startswith("sos_bench.baselines.learned:")
+)
+"""The built-in aliases of trained networks (shipped weights; they need the `learn` extra)."""
+
 DEFAULT_DEPTH_RESOLUTION = (128, 128)
 
 

@@ -16,6 +16,7 @@ from sos_bench.datasets import load_recipe
 from sos_bench.episodes import read_episodes
 from sos_bench.episodes.resolve import load_episode_scene
 from sos_bench.context import SceneContext
+from sos_bench.policies import LEARNED_ALIASES
 from sos_bench.sim import EpisodeSim
 
 REPO = Path(__file__).resolve().parents[1]
@@ -275,7 +276,7 @@ def test_tiny_training_run_writes_a_checkpoint_that_loads_with_torch_alone(tmp_p
         "step_000000256.zip", "step_000000512.zip", "step_000000768.zip", "step_000001024.zip"]
 
 
-@pytest.mark.parametrize("alias", ["sos", "sos-v1", "ddppo", "ddppo-v4", "ddppo-v3", "ddppo-v2", "ddppo-v1"])
+@pytest.mark.parametrize("alias", LEARNED_ALIASES)
 def test_the_shipped_policies_load_and_act(alias):
     from sos_bench.policies import load_policy
 

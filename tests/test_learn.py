@@ -14,6 +14,7 @@ from sos_bench.datasets import load_recipe
 from sos_bench.errors import WeightsFileError
 from sos_bench.learn.network import (FORMAT_VERSION, LEGACY_PREFIXES, PolicyNetwork,
                                      convert_legacy_export)
+from sos_bench.policies import LEARNED_ALIASES
 
 REPO = Path(__file__).resolve().parents[1]
 TEST_SPLIT = load_recipe("sos-procedural-v1").split("test").committed_path
@@ -135,7 +136,7 @@ def test_legacy_exports_are_refused_and_convert(tmp_path):
         convert_legacy_export(tmp_path / "older.pt", tmp_path / "x.pt")
 
 
-@pytest.mark.parametrize("name", ["sos", "sos-v1", "ddppo", "ddppo-v4", "ddppo-v3", "ddppo-v2", "ddppo-v1"])
+@pytest.mark.parametrize("name", LEARNED_ALIASES)
 def test_the_shipped_weights_are_network_files(name):
     network = PolicyNetwork.load(REPO / "sos_bench" / "baselines" / "weights" / f"{name}.pt")
     assert network.depth_resolution == (64, 64) and network.arguments["net_arch"] == [64, 64]

@@ -7,7 +7,7 @@ import json
 import pytest
 
 from sos_bench.learn.runs import run_config_of, training_summary
-from sos_bench.policies import load_policy
+from sos_bench.policies import LEARNED_ALIASES, load_policy
 
 
 def test_the_summary_names_algorithm_task_steps_episodes_and_warm_start():
@@ -49,7 +49,7 @@ def test_the_run_config_is_found_beside_the_weights(tmp_path):
     assert run_config_of(tmp_path / "none" / "x.pt") is None
 
 
-@pytest.mark.parametrize("alias", ["sos", "sos-v1", "ddppo", "ddppo-v4", "ddppo-v3", "ddppo-v2", "ddppo-v1"])
+@pytest.mark.parametrize("alias", LEARNED_ALIASES)
 def test_results_of_the_shipped_learned_policies_say_how_they_were_trained(alias):
     described = load_policy(alias).describe()
     assert "steps" in described["training"] and "episodes" in described["training"]
