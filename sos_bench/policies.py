@@ -30,7 +30,7 @@ what else is in the batch).
 
 `--policy` takes `module.path:ClassName`, `path/to/file.py:ClassName`, or a built-in alias
 (`random`, `obstacle-avoider`, `oracle-inspection`, `oracle-navigation`, and the
-trained `sos`, `ddppo`, and `sos-v1`, `ddppo-v1` to `ddppo-v4` (earlier ones,
+trained `sos`, `ddppo`, and `sos-v1`, `sos-v2`, `ddppo-v1` to `ddppo-v4` (earlier ones,
 kept for old results), which need the `learn` extra). `--policy-arg key=value`
 (repeatable) is passed to the constructor; values are parsed as JSON when they parse
 (`n=3`, `gain=0.5`, `flag=true`), otherwise kept as strings.
@@ -61,6 +61,7 @@ ALIASES = {
     "oracle-inspection": "sos_bench.baselines.oracles:InspectionOracle",
     "sos": "sos_bench.baselines.learned:SosPolicy",
     "sos-v1": "sos_bench.baselines.learned:SosV1Policy",
+    "sos-v2": "sos_bench.baselines.learned:SosV2Policy",
     "ddppo": "sos_bench.baselines.learned:DDPPOPolicy",
     "ddppo-v1": "sos_bench.baselines.learned:DDPPOV1Policy",
     "ddppo-v2": "sos_bench.baselines.learned:DDPPOV2Policy",

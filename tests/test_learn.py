@@ -140,15 +140,17 @@ def test_legacy_exports_are_refused_and_convert(tmp_path):
 def test_the_shipped_weights_are_network_files(name):
     network = PolicyNetwork.load(REPO / "sos_bench" / "baselines" / "weights" / f"{name}.pt")
     assert network.depth_resolution == (64, 64) and network.arguments["net_arch"] == [64, 64]
-    # the steps of the run that made them (sos: warm-started from the v1 run, docs/training.md)
+    # the steps of the run that made them (docs/training.md). sos-v2: warm-started from the v1
+    # run; sos: 600k steps with memory, 32 envs, warm-started from a fine-tune of sos-v2;
     # ddppo-v2: 500k steps of its second part, warm-started from the first (600k, from sos);
     # ddppo-v3: 1.6M steps with memory, warm-started from ddppo-v2; ddppo-v4: 800k steps with
     # the memory's bump channel and a collision penalty, warm-started from ddppo-v3; ddppo: 400k
     # more at a third of the learning rate, warm-started from ddppo-v4
-    assert network.num_timesteps == {"sos": 800_000, "sos-v1": 1_750_008, "ddppo": 400_000,
+    assert network.num_timesteps == {"sos": 600_000, "sos-v2": 800_000, "sos-v1": 1_750_008,
+                                     "ddppo": 400_000,
                                      "ddppo-v4": 800_000, "ddppo-v3": 1_600_000, "ddppo-v2": 500_000,
                                      "ddppo-v1": 1_500_000}[name]
-    assert network.memory_cells == (24 if name in ("ddppo", "ddppo-v4", "ddppo-v3") else 0)
+    assert network.memory_cells == (24 if name in ("sos", "ddppo", "ddppo-v4", "ddppo-v3") else 0)
     if network.memory_cells:
         assert network.memory_channels == (2 if name == "ddppo-v3" else 3)
 

@@ -120,7 +120,7 @@ def test_train_warm_starts_from_a_policy_file_and_records_it(tmp_path):
     from sos_bench.baselines.learned import WEIGHTS_DIR
     from sos_bench.learn.network import PolicyNetwork
 
-    weights = WEIGHTS_DIR / "sos.pt"
+    weights = WEIGHTS_DIR / "sos-v2.pt"  # a network without memory
     out = tmp_path / "run"
     r = CliRunner().invoke(main, [
         "train", "--task", "inspection", "--steps", "8", "--envs", "2", "--out", str(out),
@@ -128,7 +128,7 @@ def test_train_warm_starts_from_a_policy_file_and_records_it(tmp_path):
     ])
     assert r.exit_code == 0, r.output
     config = json.loads((out / "config.json").read_text())
-    assert config["init"]["file"] == "sos.pt" and len(config["init"]["sha256"]) == 64
+    assert config["init"]["file"] == "sos-v2.pt" and len(config["init"]["sha256"]) == 64
     assert config["ceilings"]["variants"] == CeilingRandomisation().variants
     r = CliRunner().invoke(main, [
         "train", "--task", "inspection", "--steps", "1024", "--envs", "2", "--out", str(out),

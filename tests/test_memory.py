@@ -205,7 +205,7 @@ def test_a_warm_start_into_a_memory_network_acts_as_its_source(tmp_path):
     from sos_bench.learn.network import PolicyNetwork
     from sos_bench.learn.train import policy_network, ppo_policy_kwargs, warm_start
 
-    weights = WEIGHTS_DIR / "sos.pt"
+    weights = WEIGHTS_DIR / "sos-v2.pt"  # the paper's reactive network
     venv = DummyVecEnv([lambda: SosEnv(TEST_SPLIT, memory_cells=24)])
     assert venv.observation_space["memory"].shape == (3, 24, 24)
     model = PPO("MultiInputPolicy", venv, n_steps=16, batch_size=16, seed=0, device="cpu",

@@ -115,10 +115,21 @@ class LearnedPolicy:
 
 class SosPolicy(LearnedPolicy):
     """The paper's method: PPO with the inspection reward (`sos-bench train --task inspection`);
-    the shipped weights and how they were trained: docs/training.md."""
+    the shipped weights read the egocentric memory of sos_bench.memory besides the paper's
+    inputs (since `sos-v2`, which is the paper's reactive network); how they were trained:
+    docs/training.md."""
 
     name = "SOS (PPO, inspection reward)"
     default_weights = "sos.pt"
+
+
+class SosV2Policy(SosPolicy):
+    """The second shipped `sos` (the paper's reactive network, 800k steps on sos-procedural-v2
+    with randomised ceilings, warm-started from `sos-v1`), kept under the versioned alias
+    `sos-v2`."""
+
+    name = "SOS v2 (PPO, inspection reward; reactive)"
+    default_weights = "sos-v2.pt"
 
 
 class SosV1Policy(SosPolicy):
