@@ -1,7 +1,6 @@
 """docs/robustness.md is the table of the results in docs/robustness/, made under the
 conditions its rows name (docs/make_robustness_table.py)."""
 
-import importlib.util
 import json
 from pathlib import Path
 
@@ -11,16 +10,8 @@ from sos_bench.results import load_verified_results
 DOCS = Path(__file__).resolve().parents[1] / "docs"
 
 
-def _script():
-    spec = importlib.util.spec_from_file_location("make_robustness_table",
-                                                  DOCS / "make_robustness_table.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-def test_the_robustness_table_is_its_results():
-    script = _script()
+def test_the_robustness_table_is_its_results(docs_script):
+    script = docs_script("make_robustness_table")
     text = (DOCS / "robustness.md").read_text(encoding="utf-8")
     assert script.table() in text
     load_verified_results(sorted((DOCS / "robustness").glob("*.json")))  # numbers = rows
