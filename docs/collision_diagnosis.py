@@ -17,16 +17,17 @@ clear), that is, in a depth frame the policy received.
 from __future__ import annotations
 
 import collections
-import json
 import math
 import sys
 
 import numpy as np
 import pandas as pd
 
-from sos_bench.episodes.io import read_episodes
+from sos_bench.episodes.io import read_episodes_metadata
 from sos_bench.episodes.resolve import load_episode_scene
+from sos_bench.errors import SosBenchError
 from sos_bench.raycast import RayCaster
+from sos_bench.results import Results
 from sos_bench.visibility import observable
 
 HEIGHTS = np.arange(0.05, 1.55, 0.05)
@@ -56,29 +57,21 @@ def obstacle(caster: RayCaster, floor: float, pose: np.ndarray) -> tuple[float, 
 
 
 def main(results_path: str, episodes_path: str) -> None:
-    with open(results_path) as f:
-        results = json.load(f)
-    collided = {
-        e["episode_id"]
-        for e in results["episodes"]
-        if e["mode"] == "ncns" and e["outcome"] == "collision"
-    }
-    trajectories = pd.read_parquet(results_path.removesuffix(".json") + ".trajectories.parquet")
-    trajectories = trajectories[
-        (trajectories["mode"] == "ncns") & trajectories.episode_id.isin(collided)
-    ]
-    episodes, metadata = read_episodes(episodes_path)
-    by_id = {e.episode_id: e for e in episodes}
+    results = Results.load(results_path)
+    trajectories = results.trajectories()
+    metadata = read_episodes_metadata(episodes_path)
     spec = metadata.spec
     scenes: dict = {}
     rows = []
-    for _, row in trajectories.iterrows():
-        episode = by_id[row.episode_id]
-        if episode.scene_id not in scenes:
-            scene = load_episode_scene(metadata, episode.scene_id, episodes_path=episodes_path)
-            scenes[episode.scene_id] = (scene.floor_height, RayCaster.from_scene(scene))
-        floor, caster = scenes[episode.scene_id]
-        poses = np.array([np.asarray(p) for p in row.poses])
+    for result in results.rows:
+        if result["mode"] != "ncns" or result["outcome"] != "collision":
+            continue
+        scene_id = result["scene_id"]
+        if scene_id not in scenes:
+            scene = load_episode_scene(metadata, scene_id, episodes_path=episodes_path)
+            scenes[scene_id] = (scene.floor_height, RayCaster.from_scene(scene))
+        floor, caster = scenes[scene_id]
+        poses = trajectories[(result["episode_id"], "ncns")]
         contact = poses[-1]
         turns = 0
         for k in range(len(poses) - 2, 0, -1):
@@ -91,7 +84,7 @@ def main(results_path: str, episodes_path: str) -> None:
             seen = bool(observable(caster, poses[:-1], face, floor, spec).any())
         rows.append(
             dict(
-                episode=row.episode_id,
+                episode=result["episode_id"],
                 steps=len(poses) - 1,
                 turns_before=turns,
                 low=low,
@@ -115,4 +108,7 @@ def main(results_path: str, episodes_path: str) -> None:
 if __name__ == "__main__":
     if len(sys.argv) != 3:
         sys.exit("usage: python docs/collision_diagnosis.py RESULTS.json EPISODES.parquet")
-    main(sys.argv[1], sys.argv[2])
+    try:
+        main(sys.argv[1], sys.argv[2])
+    except SosBenchError as error:
+        sys.exit(f"error: {error}")
