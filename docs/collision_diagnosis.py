@@ -7,8 +7,8 @@ RESULTS.json: `sos-bench evaluate ... --mode ncns --trajectories --out RESULTS.j
 EPISODES.parquet (its trajectories file lies beside it). For every collision it prints the
 steps taken, the turns just before the last (forward) step, the height range of what lies
 within 0.25 m of the contact point (horizontal rays at 0.05-1.5 m above the floor, along the
-heading and 30 and 60 degrees to either side; none: the contact is with a corner the rays
-miss), and whether the point 1 cm in front of that obstacle's face at its top was
+heading and 30, 60 and 90 degrees to either side, so that a wall grazed by the robot's side
+counts; none: a corner between the rays), and whether the point 1 cm in front of that obstacle's face at its top was
 observable from any earlier pose of the episode by the benchmark's own visibility rule
 (`sos_bench.visibility.observable`: in the camera's view, within sensor range, line of sight
 clear), that is, in a depth frame the policy received.
@@ -31,7 +31,7 @@ from sos_bench.results import Results
 from sos_bench.visibility import observable
 
 HEIGHTS = np.arange(0.05, 1.55, 0.05)
-SIDE_ANGLES = (0.0, -0.5, 0.5, -1.0, 1.0)
+SIDE_ANGLES = (0.0, -0.5, 0.5, -1.0, 1.0, -math.pi / 2, math.pi / 2)
 NEAR = 0.25
 
 
