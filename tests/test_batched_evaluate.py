@@ -13,8 +13,14 @@ TEST_SPLIT = load_recipe("sos-procedural-v1").split("test").committed_path
 
 
 def _rows(policy, args, tmp_path, name):
-    request = EvaluationRequest(policy=policy, policy_args=args, episodes=TEST_SPLIT,
-                                modes=("cs", "ncns"), max_episodes_per_scene=2, max_steps=40)
+    request = EvaluationRequest(
+        policy=policy,
+        policy_args=args,
+        episodes=TEST_SPLIT,
+        modes=("cs", "ncns"),
+        max_episodes_per_scene=2,
+        max_steps=40,
+    )
     return evaluate(request, tmp_path / f"{name}.json", workers=1, progress=False)
 
 
@@ -37,24 +43,30 @@ def _plugin(tmp_path, body):
 
 
 def test_a_batched_policy_needs_a_slot_in_reset(tmp_path):
-    spec = _plugin(tmp_path, """
+    spec = _plugin(
+        tmp_path,
+        """
         class P:
             def reset(self, *, seed): pass
             def act(self, obs): return [0, 0, 0]
             def act_batch(self, obs_list, slots): return [[0, 0, 0]] * len(obs_list)
-    """)
+    """,
+    )
     with pytest.raises(PolicyError, match="reset\\(\\) takes no slot"):
         load_policy(spec)
 
 
 def test_act_batch_returning_too_few_actions_is_named(tmp_path):
-    spec = _plugin(tmp_path, """
+    spec = _plugin(
+        tmp_path,
+        """
         class P:
             batch_size = 4
             def reset(self, *, seed, slot=0): pass
             def act(self, obs): return [0, 0, 0]
             def act_batch(self, obs_list, slots): return [[1, 0, 1]]
-    """)
+    """,
+    )
     with pytest.raises(PolicyError, match="act_batch\\(\\) returned 1 actions for 4"):
         _rows(spec, {}, tmp_path, "short")
 

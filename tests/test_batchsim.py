@@ -23,7 +23,9 @@ def episodes_and_contexts(request):
     episodes, meta = read_episodes(load_recipe(request.param).split("test").committed_path)
     scene_ids = sorted({e.scene_id for e in episodes})[:3]
     chosen = [e for s in scene_ids for e in [x for x in episodes if x.scene_id == s][:4]]
-    contexts = {s: SceneContext.from_scene(load_episode_scene(meta, s), meta.spec) for s in scene_ids}
+    contexts = {
+        s: SceneContext.from_scene(load_episode_scene(meta, s), meta.spec) for s in scene_ids
+    }
     return chosen, contexts
 
 
@@ -41,9 +43,11 @@ def _no_conditions(k: int, m: int) -> Conditions:
 
 def _mixed_conditions(k: int, m: int) -> Conditions:
     """Every visibility rule and noise model, mixed within the batch."""
-    return Conditions(visibility=("geometric", "depth", "depth5x5")[(k + m) % 3],
-                      depth_noise=("none", "stereo", "kinect")[k % 3],
-                      actuation_noise=("none", "locobot")[(k + 1) % 2])
+    return Conditions(
+        visibility=("geometric", "depth", "depth5x5")[(k + m) % 3],
+        depth_noise=("none", "stereo", "kinect")[k % 3],
+        actuation_noise=("none", "locobot")[(k + 1) % 2],
+    )
 
 
 def _sims(episodes, contexts, conditions_of=_no_conditions):
@@ -55,9 +59,18 @@ def _sims(episodes, contexts, conditions_of=_no_conditions):
             if k % 5 == 4:  # a point-goal success test replaces the visibility rule
                 target = np.asarray(ep.target_position[:2], float)
                 success_test = lambda pose, t=target: float(np.hypot(*(pose[:2] - t))) <= 1.0  # noqa: E731
-            sims.append(EpisodeSim(contexts[ep.scene_id], ep, mode, depth_resolution=resolution,
-                                   max_steps=60, success_test=success_test,
-                                   conditions=conditions_of(k, m), noise_seed=1000 + k))
+            sims.append(
+                EpisodeSim(
+                    contexts[ep.scene_id],
+                    ep,
+                    mode,
+                    depth_resolution=resolution,
+                    max_steps=60,
+                    success_test=success_test,
+                    conditions=conditions_of(k, m),
+                    noise_seed=1000 + k,
+                )
+            )
             plan = ep
             if ep.is_surface:  # the loose follower below stops short of G's edge
                 plan = InspectionOracle()
@@ -93,8 +106,7 @@ def _same_observation(a: dict, b: dict) -> None:
 
 
 @pytest.mark.parametrize("conditions_of", [_no_conditions, _mixed_conditions])
-def test_batched_stepping_is_bit_identical_to_single_episodes(episodes_and_contexts,
-                                                              conditions_of):
+def test_batched_stepping_is_bit_identical_to_single_episodes(episodes_and_contexts, conditions_of):
     episodes, contexts = episodes_and_contexts
     single, plans = _sims(episodes, contexts, conditions_of)
     expected = []
@@ -108,8 +120,9 @@ def test_batched_stepping_is_bit_identical_to_single_episodes(episodes_and_conte
     got = [[obs] for obs in reset_many(batch)]
     running = [k for k, sim in enumerate(batch) if not sim.done]
     while running:
-        results = step_many([batch[k] for k in running],
-                            np.stack([_action(batch[k], plans[k]) for k in running]))
+        results = step_many(
+            [batch[k] for k in running], np.stack([_action(batch[k], plans[k]) for k in running])
+        )
         for k, result in zip(running, results):
             got[k].append(result)
         running = [k for k in running if not batch[k].done]
@@ -132,9 +145,12 @@ def test_batched_stepping_is_bit_identical_to_single_episodes(episodes_and_conte
         return  # the motion is the same code as for point targets, covered below
     assert {"success", "collision", "timeout"} <= outcomes
     assert sum(sim.collisions for sim in batch if sim.mode.value == "cs") > 0
-    slid = any(info["collided"] and info["translation"] > 0
-               for k, sim in enumerate(batch) if sim.mode.value == "cs"
-               for _, _, info in got[k][1:])
+    slid = any(
+        info["collided"] and info["translation"] > 0
+        for k, sim in enumerate(batch)
+        if sim.mode.value == "cs"
+        for _, _, info in got[k][1:]
+    )
     assert slid
 
 
@@ -151,14 +167,16 @@ def test_step_many_refuses_a_finished_episode_and_a_wrong_count(episodes_and_con
 
 
 def test_a_pose_shared_by_episodes_is_rendered_once_and_each_gets_its_own_image(
-        episodes_and_contexts, monkeypatch):
+    episodes_and_contexts, monkeypatch
+):
     episodes, contexts = episodes_and_contexts
     ep = episodes[0]
     context = contexts[ep.scene_id]
 
     def sims():
-        return [EpisodeSim(context, ep, mode, depth_resolution=(64, 64), max_steps=30)
-                for mode in MODES]
+        return [
+            EpisodeSim(context, ep, mode, depth_resolution=(64, 64), max_steps=30) for mode in MODES
+        ]
 
     single = sims()
     expected = [[sim.reset()] for sim in single]
@@ -172,8 +190,11 @@ def test_a_pose_shared_by_episodes_is_rendered_once_and_each_gets_its_own_image(
     camera = context.camera(64, 64)
     rendered = []
     real_render = type(camera).render
-    monkeypatch.setattr(type(camera), "render",
-                        lambda self, poses: rendered.append(len(poses)) or real_render(self, poses))
+    monkeypatch.setattr(
+        type(camera),
+        "render",
+        lambda self, poses: rendered.append(len(poses)) or real_render(self, poses),
+    )
     batch = sims()
     got = [[obs] for obs in reset_many(batch)]
     assert rendered == [1]  # three episodes at one start pose: one frame
@@ -182,7 +203,9 @@ def test_a_pose_shared_by_episodes_is_rendered_once_and_each_gets_its_own_image(
     for a in actions:
         if not running:
             break
-        for k, (obs, _, _) in zip(running, step_many([batch[k] for k in running], [a] * len(running))):
+        for k, (obs, _, _) in zip(
+            running, step_many([batch[k] for k in running], [a] * len(running))
+        ):
             got[k].append(obs)
         running = [k for k in running if not batch[k].done]
     for k in range(3):

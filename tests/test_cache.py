@@ -9,8 +9,15 @@ import pytest
 from click.testing import CliRunner
 
 from sos_bench import grid as grid_mod
-from sos_bench.cache import (CacheSettings, cache_info, cached_grid, clear_cache,
-                             default_cache_dir, grid_key, grid_path)
+from sos_bench.cache import (
+    CacheSettings,
+    cache_info,
+    cached_grid,
+    clear_cache,
+    default_cache_dir,
+    grid_key,
+    grid_path,
+)
 from sos_bench.cli import main
 from sos_bench.episodes import file_sha256
 from sos_bench.episodes.generate import generate_episode_set, scene_jobs
@@ -60,8 +67,9 @@ def count_computes(monkeypatch):
     return calls
 
 
-def test_cached_grid_is_the_computed_grid_and_is_stored_once(scene, reference, cache_dir,
-                                                            monkeypatch):
+def test_cached_grid_is_the_computed_grid_and_is_stored_once(
+    scene, reference, cache_dir, monkeypatch
+):
     calls = count_computes(monkeypatch)
     first = cached_grid(scene, DEFAULT_SPEC)
     second = cached_grid(scene, DEFAULT_SPEC)
@@ -107,8 +115,9 @@ def test_a_corrupt_entry_is_ignored_and_rewritten(scene, reference, monkeypatch,
 
 
 def test_disabled_cache_writes_nothing(scene, reference, cache_dir, monkeypatch):
-    assert_same_grid(cached_grid(scene, DEFAULT_SPEC, settings=CacheSettings(enabled=False)),
-                     reference)
+    assert_same_grid(
+        cached_grid(scene, DEFAULT_SPEC, settings=CacheSettings(enabled=False)), reference
+    )
     monkeypatch.setenv("SOS_BENCH_NO_CACHE", "1")
     assert CacheSettings.from_env().enabled is False
     assert_same_grid(cached_grid(scene, DEFAULT_SPEC), reference)
@@ -154,8 +163,7 @@ def test_default_location(monkeypatch, tmp_path):
 
 def test_generation_bytes_do_not_depend_on_the_cache(tmp_path, cache_dir):
     def run(name, cache):
-        jobs = scene_jobs(["procedural:3"], 3, seed=2, split="custom",
-                          params=SamplingParameters())
+        jobs = scene_jobs(["procedural:3"], 3, seed=2, split="custom", params=SamplingParameters())
         generate_episode_set(jobs, tmp_path / name, workers=1, progress=False, cache=cache)
         return file_sha256(tmp_path / name)
 
@@ -172,10 +180,19 @@ def test_evaluation_rows_do_not_depend_on_the_cache(tmp_path):
     generate_episode_set(jobs, tmp_path / "e.parquet", workers=1, progress=False)
 
     def run(name, cache):
-        return evaluate(EvaluationRequest(policy="random", policy_args={},
-                                          episodes=tmp_path / "e.parquet", modes=("cs",), seed=1,
-                                          cache=cache), tmp_path / name, workers=1,
-                        progress=False)["episodes"]
+        return evaluate(
+            EvaluationRequest(
+                policy="random",
+                policy_args={},
+                episodes=tmp_path / "e.parquet",
+                modes=("cs",),
+                seed=1,
+                cache=cache,
+            ),
+            tmp_path / name,
+            workers=1,
+            progress=False,
+        )["episodes"]
 
     assert run("a.json", CacheSettings(enabled=False)) == run("b.json", None)
 
@@ -197,14 +214,39 @@ def test_cli_cache_info_and_clear(scene, cache_dir):
 
 def test_cli_no_cache_flag(tmp_path, cache_dir):
     out = tmp_path / "e.parquet"
-    r = CliRunner().invoke(main, ["generate", "--scene", "procedural:3", "--episodes-per-scene",
-                                  "1", "--out", str(out), "--workers", "1", "--quiet",
-                                  "--no-cache"])
+    r = CliRunner().invoke(
+        main,
+        [
+            "generate",
+            "--scene",
+            "procedural:3",
+            "--episodes-per-scene",
+            "1",
+            "--out",
+            str(out),
+            "--workers",
+            "1",
+            "--quiet",
+            "--no-cache",
+        ],
+    )
     assert r.exit_code == 0, r.output
     assert not cache_dir.exists()
-    r = CliRunner().invoke(main, ["generate", "--scene", "procedural:3", "--episodes-per-scene",
-                                  "1", "--out", str(tmp_path / "f.parquet"), "--workers", "1",
-                                  "--quiet"])
+    r = CliRunner().invoke(
+        main,
+        [
+            "generate",
+            "--scene",
+            "procedural:3",
+            "--episodes-per-scene",
+            "1",
+            "--out",
+            str(tmp_path / "f.parquet"),
+            "--workers",
+            "1",
+            "--quiet",
+        ],
+    )
     assert r.exit_code == 0 and cache_info()["entries"] == 1
     assert file_sha256(out) == file_sha256(tmp_path / "f.parquet")
     assert Path(cache_info()["path"]) == cache_dir

@@ -30,8 +30,11 @@ def test_z_depth_is_constant_across_a_facing_wall(room):
     depth = cam.render([[2.0, 1.5, 0.0]])[0]
     # rays to the x=4 wall at image x with |x| < 1.5/2 see the wall at z-depth 2 (not ray length)
     x, y, _ = image_plane(32, 32, 90.0)
-    on_wall = (np.abs(x)[None, :] * 2.0 < 1.5) & ((1.25 + y[:, None] * 2.0) < 2.5) & \
-              ((1.25 + y[:, None] * 2.0) > 0.0)
+    on_wall = (
+        (np.abs(x)[None, :] * 2.0 < 1.5)
+        & ((1.25 + y[:, None] * 2.0) < 2.5)
+        & ((1.25 + y[:, None] * 2.0) > 0.0)
+    )
     np.testing.assert_allclose(depth[on_wall], 2.0, atol=1e-5)
 
 
@@ -54,7 +57,7 @@ def test_any_resolution_and_batch_equals_single(room):
     batch = cam.render(poses)
     assert batch.shape == (3, 7, 13)
     for k in range(3):
-        np.testing.assert_array_equal(batch[k], cam.render(poses[k:k + 1])[0])
+        np.testing.assert_array_equal(batch[k], cam.render(poses[k : k + 1])[0])
 
 
 def test_depth_is_clipped_to_max_depth():

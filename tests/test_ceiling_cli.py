@@ -1,14 +1,13 @@
 """--ceiling on the command line: scenes commands and generate, recorded and reloaded."""
 
 import json
-from pathlib import Path
 
 from click.testing import CliRunner
+from shared_scenes import SCENES
 
 from sos_bench.cli import main
 from sos_bench.episodes import read_episodes
 from sos_bench.episodes.resolve import load_episode_scene
-from shared_scenes import SCENES
 
 INTEL = SCENES / "intel_research_lab" / "intel.yaml"
 
@@ -28,12 +27,26 @@ def test_scenes_info_takes_the_ceiling_option():
 
 def test_generate_records_a_non_default_ceiling_and_evaluation_reloads_it(tmp_path):
     out = tmp_path / "eps.parquet"
-    r = CliRunner().invoke(main, ["generate", "--scene", str(INTEL), "--episodes-per-scene", "2",
-                                  "--ceiling", "none", "--out", str(out), "--workers", "1",
-                                  "--quiet"])
+    r = CliRunner().invoke(
+        main,
+        [
+            "generate",
+            "--scene",
+            str(INTEL),
+            "--episodes-per-scene",
+            "2",
+            "--ceiling",
+            "none",
+            "--out",
+            str(out),
+            "--workers",
+            "1",
+            "--quiet",
+        ],
+    )
     assert r.exit_code == 0, r.output
     episodes, meta = read_episodes(out)
-    (scene_id, entry), = meta.scenes.items()
+    ((scene_id, entry),) = meta.scenes.items()
     assert entry["ceiling"] == "none"
     scene = load_episode_scene(meta, scene_id, episodes_path=out)
     assert scene.sha256 == entry["sha256"] == scene.source_sha256

@@ -32,7 +32,8 @@ def small_map(tmp_path, name="m"):
     Image.fromarray(img).save(tmp_path / f"{name}.pgm")
     (tmp_path / f"{name}.yaml").write_text(
         f"image: {name}.pgm\nresolution: 0.1\norigin: [1.0, 2.0, 0.0]\n"
-        "negate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n")
+        "negate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n"
+    )
     return tmp_path / f"{name}.yaml"
 
 
@@ -69,11 +70,11 @@ def test_ros_map_gets_a_ceiling_by_default(tmp_path):
     assert map_ceiling_height(DEFAULT_SPEC) == 2.51
     assert scene.ceiling == 2.51
     n = len(as_is.faces)
-    np.testing.assert_array_equal(scene.vertices[:len(as_is.vertices)], as_is.vertices)
+    np.testing.assert_array_equal(scene.vertices[: len(as_is.vertices)], as_is.vertices)
     np.testing.assert_array_equal(scene.faces[:n], as_is.faces)
     assert len(scene.faces) == n + 2
     assert down_quads(scene)[n:].all()
-    new = scene.vertices[len(as_is.vertices):]
+    new = scene.vertices[len(as_is.vertices) :]
     assert np.allclose(new[:, 2], 2.51)
     np.testing.assert_allclose(new[:, :2].min(0), as_is.bounds[0, :2])
     np.testing.assert_allclose(new[:, :2].max(0), as_is.bounds[1, :2])
@@ -148,7 +149,9 @@ def test_mesh_half_covered_follows_the_threshold(tmp_path):
     # a lid over part of the room: the share of covered open floor decides
     room = empty_room(width=4.0)
     for lid_to, added in ((1.2, True), (3.0, False)):
-        v, f = combine([(room.vertices, room.faces), box_mesh((-0.1, -0.1, 2.5), (lid_to, 3.1, 2.6))])
+        v, f = combine(
+            [(room.vertices, room.faces), box_mesh((-0.1, -0.1, 2.5), (lid_to, 3.1, 2.6))]
+        )
         path = tmp_path / f"lid{lid_to}.ply"
         trimesh.Trimesh(v, f, process=False).export(path)
         raw = load_scene(str(path), ceiling="none")
@@ -156,13 +159,16 @@ def test_mesh_half_covered_follows_the_threshold(tmp_path):
         assert (load_scene(str(path)).ceiling is not None) == added
 
 
-@pytest.mark.parametrize("rel, expected", [
-    ("aws_small_house_3d/small_house_collision.glb", 3.01),
-    ("aws_bookstore_3d/bookstore_collision.glb", 3.438),
-    ("aws_hospital_3d/hospital_floor1_collision.glb", None),        # has its own ceiling
-    ("aws_hospital_3d/hospital_floor1_walls_floor_only.glb", 3.01),
-    ("intel_research_lab/intel.yaml", 2.51),
-])
+@pytest.mark.parametrize(
+    "rel, expected",
+    [
+        ("aws_small_house_3d/small_house_collision.glb", 3.01),
+        ("aws_bookstore_3d/bookstore_collision.glb", 3.438),
+        ("aws_hospital_3d/hospital_floor1_collision.glb", None),  # has its own ceiling
+        ("aws_hospital_3d/hospital_floor1_walls_floor_only.glb", 3.01),
+        ("intel_research_lab/intel.yaml", 2.51),
+    ],
+)
 def test_real_buildings(rel, expected):
     path = SCENES / rel
     assert path.exists(), f"{path} is missing: these tests need ../shared/scenes"

@@ -13,7 +13,9 @@ from sos_bench.visibility import observable
 
 def _low_box_scene():
     # a box 0.47 m high whose face is the plane x = 2.2
-    return scene_from_boxes("low-box", (0.0, 0.0), (4.0, 2.0), [((2.2, 0.5, 0.0), (2.6, 1.5, 0.47))])
+    return scene_from_boxes(
+        "low-box", (0.0, 0.0), (4.0, 2.0), [((2.2, 0.5, 0.0), (2.6, 1.5, 0.47))]
+    )
 
 
 def test_obstacle_height_range_and_face_point(docs_script):
@@ -32,9 +34,11 @@ def test_a_low_obstacle_drops_out_of_view_near_it(docs_script):
     caster = RayCaster.from_scene(_low_box_scene())
     _, _, face = script.obstacle(caster, 0.0, np.array([2.05, 1.0, 0.0]))
     drop = DEFAULT_SPEC.camera_height - face[2]  # 0.8 m: out of the 45-degree half-FOV nearer
-    poses = [[face[0] - drop - 0.05, 1.0, 0.0],   # just beyond: in view
-             [face[0] - drop + 0.05, 1.0, 0.0],   # just inside: below the lowest ray
-             [0.5, 1.0, math.pi]]                  # facing away
+    poses = [
+        [face[0] - drop - 0.05, 1.0, 0.0],  # just beyond: in view
+        [face[0] - drop + 0.05, 1.0, 0.0],  # just inside: below the lowest ray
+        [0.5, 1.0, math.pi],
+    ]  # facing away
     assert observable(caster, poses, face, 0.0).tolist() == [True, False, False]
 
 

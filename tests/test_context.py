@@ -38,7 +38,7 @@ def test_cached_and_uncached_contexts_hold_the_same_grid(tmp_path, monkeypatch):
     monkeypatch.setattr(grid_mod, "compute_grid", counting)
     settings = CacheSettings(enabled=True, root=str(tmp_path / "cache"))
     uncached = SceneContext.load("procedural:3", DEFAULT_SPEC)
-    first = SceneContext.load("procedural:3", DEFAULT_SPEC, cache=settings)   # computed, stored
+    first = SceneContext.load("procedural:3", DEFAULT_SPEC, cache=settings)  # computed, stored
     n_computed = len(computed)
     second = SceneContext.load("procedural:3", DEFAULT_SPEC, cache=settings)  # read back
     assert len(computed) == n_computed, "the second load must come from the cache"

@@ -42,7 +42,11 @@ def _one_torch_thread():
 
 
 TINY = DaggerConfig(
-    iterations=2, steps_per_iteration=12, envs=3, depth_resolution=(36, 36), fit_steps=5,
+    iterations=2,
+    steps_per_iteration=12,
+    envs=3,
+    depth_resolution=(36, 36),
+    fit_steps=5,
     batch_size=8,
 )
 
@@ -51,9 +55,20 @@ TINY = DaggerConfig(
 def episodes(tmp_path_factory):
     path = tmp_path_factory.mktemp("dagger") / "episodes.parquet"
     subprocess.run(
-        [sys.executable, "-m", "sos_bench.cli", "generate", "--scene", "procedural-v2:5",
-         "--episodes-per-scene", "4", "--out", str(path)],
-        check=True, capture_output=True,
+        [
+            sys.executable,
+            "-m",
+            "sos_bench.cli",
+            "generate",
+            "--scene",
+            "procedural-v2:5",
+            "--episodes-per-scene",
+            "4",
+            "--out",
+            str(path),
+        ],
+        check=True,
+        capture_output=True,
     )
     return path
 
@@ -188,26 +203,71 @@ def test_a_resumed_run_writes_the_same_dataset_and_weights(episodes, tmp_path):
 def test_train_command_with_dagger_writes_a_policy_ddppo_loads(episodes, tmp_path):
     out = tmp_path / "run"
     result = subprocess.run(
-        [sys.executable, "-m", "sos_bench.cli", "train", "--task", "pointnav",
-         "--algorithm", "dagger", "--mode", "cs", "--steps", "8", "--iterations", "1",
-         "--envs", "2", "--depth-size", "36", "--fit-steps", "3", "--out", str(out),
-         "--episodes", str(episodes),
-         "--val-episodes", str(episodes), "--val-limit", "2"],
-        capture_output=True, text=True,
+        [
+            sys.executable,
+            "-m",
+            "sos_bench.cli",
+            "train",
+            "--task",
+            "pointnav",
+            "--algorithm",
+            "dagger",
+            "--mode",
+            "cs",
+            "--steps",
+            "8",
+            "--iterations",
+            "1",
+            "--envs",
+            "2",
+            "--depth-size",
+            "36",
+            "--fit-steps",
+            "3",
+            "--out",
+            str(out),
+            "--episodes",
+            str(episodes),
+            "--val-episodes",
+            str(episodes),
+            "--val-limit",
+            "2",
+        ],
+        capture_output=True,
+        text=True,
     )
     assert result.returncode == 0, result.stderr[-2000:]
     assert "best on val: iteration 0" in result.stdout
     from sos_bench.policies import load_policy
 
     loaded = load_policy("ddppo", {"weights": str(out / "best.pt")})
-    obs = {"depth": np.zeros((36, 36), np.float32), "target_vector": np.array([1.0, 0.0]),
-           "target_angle": 0.0, "prev_actions": np.zeros((3, 3)), "step": 0}
+    obs = {
+        "depth": np.zeros((36, 36), np.float32),
+        "target_vector": np.array([1.0, 0.0]),
+        "target_angle": 0.0,
+        "prev_actions": np.zeros((3, 3)),
+        "step": 0,
+    }
     loaded.policy.reset(seed=0)
     assert loaded.policy.act(obs).shape == (3,)
     bad = subprocess.run(
-        [sys.executable, "-m", "sos_bench.cli", "train", "--task", "inspection",
-         "--algorithm", "dagger", "--steps", "8", "--out", str(tmp_path / "x"),
-         "--episodes", str(episodes)],
-        capture_output=True, text=True,
+        [
+            sys.executable,
+            "-m",
+            "sos_bench.cli",
+            "train",
+            "--task",
+            "inspection",
+            "--algorithm",
+            "dagger",
+            "--steps",
+            "8",
+            "--out",
+            str(tmp_path / "x"),
+            "--episodes",
+            str(episodes),
+        ],
+        capture_output=True,
+        text=True,
     )
     assert bad.returncode != 0 and "--task pointnav" in bad.stderr

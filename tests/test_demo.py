@@ -22,16 +22,25 @@ def demo_run(tmp_path_factory):
     root = tmp_path_factory.mktemp("demo")
     recipes = root / "recipes"
     recipes.mkdir()
-    (recipes / "sos-procedural-v1.json").write_text(json.dumps({
-        "name": "sos-procedural-v1", "scenes_root": None,
-        "splits": {"test": {"scenes": ["procedural:3"], "episodes_per_scene": 1, "seed": 5}}}))
+    (recipes / "sos-procedural-v1.json").write_text(
+        json.dumps(
+            {
+                "name": "sos-procedural-v1",
+                "scenes_root": None,
+                "splits": {
+                    "test": {"scenes": ["procedural:3"], "episodes_per_scene": 1, "seed": 5}
+                },
+            }
+        )
+    )
     lines = []
     # module scope: conftest's per-test cache folder is not set yet, so name one here
     with pytest.MonkeyPatch.context() as mp:
         mp.setenv("SOS_BENCH_DATASETS", str(recipes))
         mp.setenv("SOS_BENCH_CACHE", str(root / "cache"))
-        outputs = run_demo(seed=4, episodes_per_scene=1, workers=1, out_dir=root / "out",
-                           echo=lines.append)
+        outputs = run_demo(
+            seed=4, episodes_per_scene=1, workers=1, out_dir=root / "out", echo=lines.append
+        )
     return outputs, lines, root / "out"
 
 
@@ -67,9 +76,20 @@ def test_show_draws_the_picture_of_the_episode_view(demo_run, tmp_path):
     episodes, _ = read_episodes(outputs.episodes)
     ep = episodes[0]
     results = [str(p) for p in outputs.results[1:3]]
-    r = CliRunner().invoke(main, ["show", str(outputs.episodes), "--episode", ep.episode_id,
-                                  "--out", str(tmp_path / "cli.png"), "--mode", "cs",
-                                  *[a for p in results for a in ("--results", p)]])
+    r = CliRunner().invoke(
+        main,
+        [
+            "show",
+            str(outputs.episodes),
+            "--episode",
+            ep.episode_id,
+            "--out",
+            str(tmp_path / "cli.png"),
+            "--mode",
+            "cs",
+            *[a for p in results for a in ("--results", p)],
+        ],
+    )
     assert r.exit_code == 0, r.output
     view = load_episode_view(outputs.episodes, ep.episode_id)
     overlays = trajectory_overlays([Path(p) for p in results], ep.episode_id, "cs")

@@ -11,11 +11,11 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import sos_bench.learn.envs  # noqa: F401
-from sos_bench.learn import rewards
+from sos_bench.context import SceneContext
 from sos_bench.datasets import load_recipe
 from sos_bench.episodes import read_episodes
 from sos_bench.episodes.resolve import load_episode_scene
-from sos_bench.context import SceneContext
+from sos_bench.learn import rewards
 from sos_bench.policies import LEARNED_ALIASES
 from sos_bench.sim import EpisodeSim
 
@@ -53,8 +53,9 @@ def _first_episode():
 
 
 def test_env_rewards_match_the_terms_along_a_trajectory():
-    env = gym.make("sos/Inspection-v1", episodes=str(TEST_SPLIT), depth_resolution=(16, 16),
-                   max_steps=6).unwrapped
+    env = gym.make(
+        "sos/Inspection-v1", episodes=str(TEST_SPLIT), depth_resolution=(16, 16), max_steps=6
+    ).unwrapped
     ep, _ = _first_episode()
     env.reset(seed=0, options={"episode_id": ep.episode_id})
     positions = [env.sim.pose[:2].copy()] * 3
@@ -67,10 +68,12 @@ def test_env_rewards_match_the_terms_along_a_trajectory():
             assert reward == rewards.terminal_reward(env.sim.outcome)
             assert env.sim.outcome == "timeout" or k < len(actions) - 1
             break
-        expected = (rewards.orientation_reward(pose[:2], pose[2], ep.target_position[:2])
-                    + rewards.navigation_reward(prev, pose[:2], ep.inspection_goal[:2])
-                    + rewards.movement_penalty(pose[:2], np.array(positions[:3]))
-                    + rewards.STEP_PENALTY)
+        expected = (
+            rewards.orientation_reward(pose[:2], pose[2], ep.target_position[:2])
+            + rewards.navigation_reward(prev, pose[:2], ep.inspection_goal[:2])
+            + rewards.movement_penalty(pose[:2], np.array(positions[:3]))
+            + rewards.STEP_PENALTY
+        )
         assert reward == pytest.approx(expected)
         positions = [pose[:2].copy()] + positions[:2]
     else:
@@ -78,8 +81,9 @@ def test_env_rewards_match_the_terms_along_a_trajectory():
 
 
 def test_collision_ends_the_episode_with_minus_ten():
-    env = gym.make("sos/Inspection-v1", episodes=str(TEST_SPLIT),
-                   depth_resolution=(16, 16)).unwrapped
+    env = gym.make(
+        "sos/Inspection-v1", episodes=str(TEST_SPLIT), depth_resolution=(16, 16)
+    ).unwrapped
     env.reset(seed=3)
     for _ in range(200):
         _, reward, terminated, _, info = env.step(np.array([0, 1, 0], np.float32))
@@ -94,12 +98,21 @@ def test_the_collision_penalty_falls_on_the_steps_a_collision_cut_short_only():
     # differ by the penalty exactly on the non-terminal steps the simulator reported collided
     ep, _ = _first_episode()
     rng = np.random.default_rng(4)
-    actions = [np.array([0, 1, 0], np.float32) if rng.random() < 0.7
-               else np.array([1, 0, rng.uniform(-1, 1)], np.float32) for _ in range(100)]
+    actions = [
+        np.array([0, 1, 0], np.float32)
+        if rng.random() < 0.7
+        else np.array([1, 0, rng.uniform(-1, 1)], np.float32)
+        for _ in range(100)
+    ]
     runs = []
     for penalty in (0.0, 0.3):
-        env = gym.make("sos/PointNav-v1", episodes=str(TEST_SPLIT), depth_resolution=(16, 16),
-                       mode="cs", collision_penalty=penalty).unwrapped
+        env = gym.make(
+            "sos/PointNav-v1",
+            episodes=str(TEST_SPLIT),
+            depth_resolution=(16, 16),
+            mode="cs",
+            collision_penalty=penalty,
+        ).unwrapped
         env.reset(seed=0, options={"episode_id": ep.episode_id})
         steps = []
         for a in actions:
@@ -123,8 +136,9 @@ def test_the_collision_penalty_falls_on_the_steps_a_collision_cut_short_only():
 
 def test_observations_equal_the_harness_for_the_same_episode_and_actions():
     ep, meta = _first_episode()
-    env = gym.make("sos/Inspection-v1", episodes=str(TEST_SPLIT), depth_resolution=(24, 32),
-                   mode="cs").unwrapped
+    env = gym.make(
+        "sos/Inspection-v1", episodes=str(TEST_SPLIT), depth_resolution=(24, 32), mode="cs"
+    ).unwrapped
     obs_env, _ = env.reset(seed=0, options={"episode_id": ep.episode_id})
     ctx = SceneContext.from_scene(load_episode_scene(meta, ep.scene_id), meta.spec)
     sim = EpisodeSim(ctx, ep, "cs", depth_resolution=(24, 32))
@@ -145,11 +159,13 @@ def test_observations_equal_the_harness_for_the_same_episode_and_actions():
 
 def test_envs_take_the_evaluation_conditions_and_seed_the_noise_from_np_random():
     noisy = dict(visibility="depth5x5", depth_noise="kinect", actuation_noise="locobot")
-    env = gym.make("sos/Inspection-v1", episodes=str(TEST_SPLIT), depth_resolution=(32, 32),
-                   **noisy).unwrapped
+    env = gym.make(
+        "sos/Inspection-v1", episodes=str(TEST_SPLIT), depth_resolution=(32, 32), **noisy
+    ).unwrapped
     check_env(env, skip_render_check=True)
-    clean = gym.make("sos/Inspection-v1", episodes=str(TEST_SPLIT),
-                     depth_resolution=(32, 32)).unwrapped
+    clean = gym.make(
+        "sos/Inspection-v1", episodes=str(TEST_SPLIT), depth_resolution=(32, 32)
+    ).unwrapped
 
     def run(e, seed):
         obs, _ = e.reset(seed=seed, options={"episode_index": 3})
@@ -174,8 +190,9 @@ def test_envs_take_the_evaluation_conditions_and_seed_the_noise_from_np_random()
 
 def test_pointnav_ends_near_the_target():
     ep, _ = _first_episode()
-    env = gym.make("sos/PointNav-v1", episodes=str(TEST_SPLIT), depth_resolution=(16, 16),
-                   mode="cns").unwrapped
+    env = gym.make(
+        "sos/PointNav-v1", episodes=str(TEST_SPLIT), depth_resolution=(16, 16), mode="cns"
+    ).unwrapped
     env.reset(seed=0, options={"episode_id": ep.episode_id})
     path = np.asarray(ep.navigation_path)
     k, reward, terminated = 1, 0.0, False
@@ -198,9 +215,11 @@ def test_pointnav_ends_near_the_target():
 def test_vectorised_gymnasium_and_sb3_subprocess():
     from stable_baselines3.common.vec_env import SubprocVecEnv
 
-    make = lambda: gym.make("sos_bench.learn.envs:sos/Inspection-v1",  # noqa: E731
-                            episodes=str(TEST_SPLIT),
-                            depth_resolution=(16, 16))
+    make = lambda: gym.make(
+        "sos_bench.learn.envs:sos/Inspection-v1",
+        episodes=str(TEST_SPLIT),
+        depth_resolution=(16, 16),
+    )
     venv = gym.vector.SyncVectorEnv([make, make])
     obs, _ = venv.reset(seed=0)
     assert obs["depth"].shape == (2, 16, 16)
@@ -221,9 +240,19 @@ def test_tiny_training_run_writes_a_checkpoint_that_loads_with_torch_alone(tmp_p
     from sos_bench.learn.train import latest_checkpoint, train
 
     out = tmp_path / "run"
-    policy_path = train("inspection", 512, 2, 0, out, episodes=str(TEST_SPLIT),
-                        depth_resolution=(48, 48), n_steps=128, batch_size=64, n_epochs=1,
-                        checkpoint_every=256)
+    policy_path = train(
+        "inspection",
+        512,
+        2,
+        0,
+        out,
+        episodes=str(TEST_SPLIT),
+        depth_resolution=(48, 48),
+        n_steps=128,
+        batch_size=64,
+        n_epochs=1,
+        checkpoint_every=256,
+    )
     assert policy_path.exists() and (out / "learning_curve.csv").exists()
     import json
 
@@ -239,8 +268,9 @@ def test_tiny_training_run_writes_a_checkpoint_that_loads_with_torch_alone(tmp_p
     from sos_bench.baselines.learned import LearnedPolicy
 
     policy = LearnedPolicy(str(policy_path))
-    env = gym.make("sos/Inspection-v1", episodes=str(TEST_SPLIT),
-                   depth_resolution=(48, 48)).unwrapped
+    env = gym.make(
+        "sos/Inspection-v1", episodes=str(TEST_SPLIT), depth_resolution=(48, 48)
+    ).unwrapped
     obs, _ = env.reset(seed=5)
     model = PPO.load(ckpt, device="cpu")
     expected, _ = model.predict(obs, deterministic=True)
@@ -265,15 +295,33 @@ def test_tiny_training_run_writes_a_checkpoint_that_loads_with_torch_alone(tmp_p
     payload = torch.load(policy_path, weights_only=True)
     assert payload["format_version"] == 1 and payload["num_timesteps"] == 512
     assert payload["arguments"]["depth_resolution"] == [48, 48]
-    assert not any(k.startswith(("features_extractor", "mlp_extractor", "action_net"))
-                   for k in payload["state_dict"])
+    assert not any(
+        k.startswith(("features_extractor", "mlp_extractor", "action_net"))
+        for k in payload["state_dict"]
+    )
     # --resume continues from the checkpoint, and saves where a run never stopped would have
     # (every 384 steps: 768, then the end), not on its first step (256, 512: the first part)
-    train("inspection", 1024, 2, 0, out, episodes=str(TEST_SPLIT), depth_resolution=(48, 48),
-          n_steps=128, batch_size=64, n_epochs=1, checkpoint_every=384, resume=True)
+    train(
+        "inspection",
+        1024,
+        2,
+        0,
+        out,
+        episodes=str(TEST_SPLIT),
+        depth_resolution=(48, 48),
+        n_steps=128,
+        batch_size=64,
+        n_epochs=1,
+        checkpoint_every=384,
+        resume=True,
+    )
     assert latest_checkpoint(out).name == "step_000001024.zip"
     assert sorted(p.name for p in (out / "checkpoints").glob("step_*.zip")) == [
-        "step_000000256.zip", "step_000000512.zip", "step_000000768.zip", "step_000001024.zip"]
+        "step_000000256.zip",
+        "step_000000512.zip",
+        "step_000000768.zip",
+        "step_000001024.zip",
+    ]
 
 
 @pytest.mark.parametrize("alias", LEARNED_ALIASES)
@@ -283,8 +331,9 @@ def test_the_shipped_policies_load_and_act(alias):
     loaded = load_policy(alias)
     assert loaded.depth_resolution == (64, 64) and not loaded.privileged
     assert loaded.policy.num_timesteps >= 100_000
-    env = gym.make("sos/Inspection-v1", episodes=str(TEST_SPLIT),
-                   depth_resolution=(64, 64)).unwrapped
+    env = gym.make(
+        "sos/Inspection-v1", episodes=str(TEST_SPLIT), depth_resolution=(64, 64)
+    ).unwrapped
     obs, _ = env.reset(seed=0)
     action = loaded.policy.act(obs)
     assert action.shape == (3,) and np.all(np.isfinite(action))
@@ -297,9 +346,26 @@ def test_sigterm_stops_training_with_a_checkpoint_to_resume_from(tmp_path):
     import time
 
     out = tmp_path / "run"
-    cmd = [sys.executable, "-m", "sos_bench.cli", "train", "--task", "inspection",
-           "--steps", "1000000", "--envs", "2", "--depth-size", "48", "--out", str(out),
-           "--episodes", str(TEST_SPLIT), "--checkpoint-every", "1000000"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "sos_bench.cli",
+        "train",
+        "--task",
+        "inspection",
+        "--steps",
+        "1000000",
+        "--envs",
+        "2",
+        "--depth-size",
+        "48",
+        "--out",
+        str(out),
+        "--episodes",
+        str(TEST_SPLIT),
+        "--checkpoint-every",
+        "1000000",
+    ]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         deadline = time.time() + 300
@@ -324,8 +390,14 @@ def test_sigterm_stops_training_with_a_checkpoint_to_resume_from(tmp_path):
 
 def test_on_the_fly_episodes_from_a_split():
     split = load_recipe("sos-procedural-v1").split("val")
-    make = lambda: gym.make("sos/Inspection-v1", dataset="sos-procedural-v1",  # noqa: E731
-                            split="val", depth_resolution=(16, 16)).unwrapped
+    make = lambda: (
+        gym.make(
+            "sos/Inspection-v1",
+            dataset="sos-procedural-v1",
+            split="val",
+            depth_resolution=(16, 16),
+        ).unwrapped
+    )
     a, b = make(), make()
     check_env(a, skip_render_check=True)
     a.reset(seed=11)
@@ -334,7 +406,9 @@ def test_on_the_fly_episodes_from_a_split():
     for k in range(4):
         ea, eb = a.episode, b.episode
         assert ea == eb  # same seed, same episodes, ground truth included
-        assert ea.split == "val" and ea.scene_id.replace("procedural-", "procedural:") in split.scenes
+        assert (
+            ea.split == "val" and ea.scene_id.replace("procedural-", "procedural:") in split.scenes
+        )
         assert 3.5 <= ea.euclidean_distance <= 4.5 and 1.1 <= ea.geodesic_ratio <= 1.5
         assert ea.inspection_path_length <= ea.navigation_path_length + 1e-9
         seen.add(ea.episode_id)
@@ -363,15 +437,45 @@ def test_train_command_draws_episodes_on_the_fly(tmp_path):
     from sos_bench.cli import main
 
     out = tmp_path / "live"
-    result = CliRunner().invoke(main, ["train", "--task", "inspection", "--steps", "256",
-                                       "--envs", "1", "--depth-size", "48", "--out", str(out),
-                                       "--dataset", "sos-procedural-v1", "--split", "val"])
+    result = CliRunner().invoke(
+        main,
+        [
+            "train",
+            "--task",
+            "inspection",
+            "--steps",
+            "256",
+            "--envs",
+            "1",
+            "--depth-size",
+            "48",
+            "--out",
+            str(out),
+            "--dataset",
+            "sos-procedural-v1",
+            "--split",
+            "val",
+        ],
+    )
     assert result.exit_code == 0, result.output
     assert json.loads((out / "config.json").read_text())["dataset"] == "sos-procedural-v1"
     assert (out / "policy.pt").exists()
-    both = CliRunner().invoke(main, ["train", "--task", "inspection", "--steps", "256",
-                                     "--out", str(out), "--dataset", "sos-procedural-v1",
-                                     "--episodes", str(TEST_SPLIT)])
+    both = CliRunner().invoke(
+        main,
+        [
+            "train",
+            "--task",
+            "inspection",
+            "--steps",
+            "256",
+            "--out",
+            str(out),
+            "--dataset",
+            "sos-procedural-v1",
+            "--episodes",
+            str(TEST_SPLIT),
+        ],
+    )
     assert both.exit_code == 2 and "--episodes FILE" in both.output
 
 
@@ -380,13 +484,19 @@ def test_learning_curve_picture_with_validation_points(tmp_path):
 
     from sos_bench.plots import save_learning_curves
 
-    curves = {"sos": REPO / "sos_bench/baselines/weights/sos-learning_curve.csv",
-              "ddppo": REPO / "sos_bench/baselines/weights/ddppo-learning_curve.csv"}
+    curves = {
+        "sos": REPO / "sos_bench/baselines/weights/sos-learning_curve.csv",
+        "ddppo": REPO / "sos_bench/baselines/weights/ddppo-learning_curve.csv",
+    }
     save_learning_curves(curves, tmp_path / "two.png")
-    save_learning_curves(curves, tmp_path / "three.png",
-                         validation={"sos": [(10**6, 0.9, 0.6), (5 * 10**5, 0.8, 0.5)]})
-    two, three = (np.asarray(Image.open(tmp_path / f).convert("RGB")) for f in
-                  ("two.png", "three.png"))
+    save_learning_curves(
+        curves,
+        tmp_path / "three.png",
+        validation={"sos": [(10**6, 0.9, 0.6), (5 * 10**5, 0.8, 0.5)]},
+    )
+    two, three = (
+        np.asarray(Image.open(tmp_path / f).convert("RGB")) for f in ("two.png", "three.png")
+    )
     assert two.shape[0] == three.shape[0]
     assert three.shape[1] / two.shape[1] == pytest.approx(1.5, rel=0.02)
     assert three.std() > 10  # not a blank image
@@ -399,15 +509,21 @@ def test_an_env_needs_an_episode_source_and_never_defaults_to_the_test_split(tmp
 
     with pytest.raises(DatasetError, match="needs an episode source"):
         gym.make("sos/Inspection-v1")
-    live = gym.make("sos/Inspection-v1", dataset="sos-procedural-v1",
-                    depth_resolution=(16, 16)).unwrapped
+    live = gym.make(
+        "sos/Inspection-v1", dataset="sos-procedural-v1", depth_resolution=(16, 16)
+    ).unwrapped
     live.reset(seed=3)
     assert live.episode.split == "train"
     assert live.episode.scene_id.replace("procedural-", "procedural:") in (
-        load_recipe("sos-procedural-v1").split("train").scenes)
+        load_recipe("sos-procedural-v1").split("train").scenes
+    )
     folder = tmp_path / "episodes"  # an episode folder, as generate writes it
-    generate_episode_set(scene_jobs(["procedural:3000"], 2, 0, "custom", SamplingParameters()),
-                         folder, workers=1, progress=False)
+    generate_episode_set(
+        scene_jobs(["procedural:3000"], 2, 0, "custom", SamplingParameters()),
+        folder,
+        workers=1,
+        progress=False,
+    )
     assert folder.is_dir()
     env = gym.make("sos/Inspection-v1", episodes=folder, depth_resolution=(16, 16)).unwrapped
     env.reset(seed=0)
@@ -417,8 +533,10 @@ def test_an_env_needs_an_episode_source_and_never_defaults_to_the_test_split(tmp
 def test_shipped_training_configs_name_no_path_of_the_machine_that_trained():
     import json
 
-    configs = [*sorted((REPO / "sos_bench" / "baselines" / "weights").glob("*-config.json")),
-               *sorted((REPO / "runs").glob("*/config.json"))]
+    configs = [
+        *sorted((REPO / "sos_bench" / "baselines" / "weights").glob("*-config.json")),
+        *sorted((REPO / "runs").glob("*/config.json")),
+    ]
     assert len(configs) >= 4
     for path in configs:
         for key, value in json.loads(path.read_text()).items():
@@ -435,8 +553,20 @@ def test_a_capped_action_std_holds_in_the_rollouts_and_the_exported_policy(tmp_p
 
     out = tmp_path / "run"
     cap = 0.2
-    train("inspection", 512, 2, 0, out, episodes=str(TEST_SPLIT), depth_resolution=(36, 36),
-          n_steps=128, batch_size=64, n_epochs=1, checkpoint_every=10**9, max_action_std=cap)
+    train(
+        "inspection",
+        512,
+        2,
+        0,
+        out,
+        episodes=str(TEST_SPLIT),
+        depth_resolution=(36, 36),
+        n_steps=128,
+        batch_size=64,
+        n_epochs=1,
+        checkpoint_every=10**9,
+        max_action_std=cap,
+    )
     assert json.loads((out / "config.json").read_text())["max_action_std"] == cap
     # SB3 starts at log std 0 (std 1): the cap took it down before the first rollout, and the
     # updates after it moved it by at most a little (the last update follows the last cap)
@@ -445,17 +575,49 @@ def test_a_capped_action_std_holds_in_the_rollouts_and_the_exported_policy(tmp_p
     exported = torch.load(out / "policy.pt", weights_only=True)["state_dict"]["log_std"].numpy()
     np.testing.assert_allclose(exported, log_std, atol=1e-6)
     penalised = tmp_path / "penalised"
-    train("pointnav", 256, 2, 0, penalised, episodes=str(TEST_SPLIT), depth_resolution=(36, 36),
-          n_steps=128, batch_size=64, n_epochs=1, checkpoint_every=10**9, collision_penalty=0.25)
+    train(
+        "pointnav",
+        256,
+        2,
+        0,
+        penalised,
+        episodes=str(TEST_SPLIT),
+        depth_resolution=(36, 36),
+        n_steps=128,
+        batch_size=64,
+        n_epochs=1,
+        checkpoint_every=10**9,
+        collision_penalty=0.25,
+    )
     assert json.loads((penalised / "config.json").read_text())["collision_penalty"] == 0.25
     # resumed without naming it, the run keeps its own reward
-    train("pointnav", 512, 2, 0, penalised, episodes=str(TEST_SPLIT), depth_resolution=(36, 36),
-          n_steps=128, batch_size=64, n_epochs=1, checkpoint_every=10**9, resume=True)
+    train(
+        "pointnav",
+        512,
+        2,
+        0,
+        penalised,
+        episodes=str(TEST_SPLIT),
+        depth_resolution=(36, 36),
+        n_steps=128,
+        batch_size=64,
+        n_epochs=1,
+        checkpoint_every=10**9,
+        resume=True,
+    )
     assert json.loads((penalised / "config.json").read_text())["collision_penalty"] == 0.25
     assert "collision_penalty" not in json.loads((out / "config.json").read_text())
     with pytest.raises(ValueError, match="max_action_std"):
-        train("inspection", 64, 1, 0, tmp_path / "bad", episodes=str(TEST_SPLIT),
-              depth_resolution=(36, 36), max_action_std=0.0)
+        train(
+            "inspection",
+            64,
+            1,
+            0,
+            tmp_path / "bad",
+            episodes=str(TEST_SPLIT),
+            depth_resolution=(36, 36),
+            max_action_std=0.0,
+        )
 
 
 def test_dagger_refuses_an_action_std_cap_in_one_line():
@@ -463,13 +625,43 @@ def test_dagger_refuses_an_action_std_cap_in_one_line():
 
     from sos_bench.cli import main
 
-    r = CliRunner().invoke(main, ["train", "--task", "pointnav", "--algorithm", "dagger",
-                                  "--steps", "8", "--out", "x", "--episodes", str(TEST_SPLIT),
-                                  "--max-action-std", "0.1"])
+    r = CliRunner().invoke(
+        main,
+        [
+            "train",
+            "--task",
+            "pointnav",
+            "--algorithm",
+            "dagger",
+            "--steps",
+            "8",
+            "--out",
+            "x",
+            "--episodes",
+            str(TEST_SPLIT),
+            "--max-action-std",
+            "0.1",
+        ],
+    )
     assert r.exit_code == 2 and "--max-action-std is for PPO" in r.output
     assert "Traceback" not in r.output
-    r = CliRunner().invoke(main, ["train", "--task", "pointnav", "--algorithm", "dagger",
-                                  "--steps", "8", "--out", "x", "--episodes", str(TEST_SPLIT),
-                                  "--collision-penalty", "0.2"])
+    r = CliRunner().invoke(
+        main,
+        [
+            "train",
+            "--task",
+            "pointnav",
+            "--algorithm",
+            "dagger",
+            "--steps",
+            "8",
+            "--out",
+            "x",
+            "--episodes",
+            str(TEST_SPLIT),
+            "--collision-penalty",
+            "0.2",
+        ],
+    )
     assert r.exit_code == 2 and "--collision-penalty is for PPO" in r.output
     assert "Traceback" not in r.output

@@ -11,30 +11,63 @@ import pyarrow.parquet as pq
 import pytest
 
 from sos_bench import __version__
-from sos_bench.episodes import (EPISODE_SCHEMA, METADATA_KEY, SCHEMA_DOC, SCHEMA_VERSION, Episode,
-                                EpisodeSetMetadata, file_sha256, read_episodes,
-                                read_episodes_table, write_episodes)
+from sos_bench.episodes import (
+    EPISODE_SCHEMA,
+    METADATA_KEY,
+    SCHEMA_DOC,
+    SCHEMA_VERSION,
+    Episode,
+    EpisodeSetMetadata,
+    file_sha256,
+    read_episodes,
+    read_episodes_table,
+    write_episodes,
+)
 from sos_bench.errors import SchemaError, SosBenchError
 from sos_bench.spec import Spec
 
-FIELD_ORDER = ["episode_id", "scene_id", "split", "start_position", "start_yaw",
-               "target_position", "euclidean_distance", "geodesic_distance", "geodesic_ratio",
-               "inspection_goal", "inspection_path", "inspection_path_length", "navigation_path",
-               "navigation_path_length", "navigation_visible_length", "visible_cell_count", "seed"]
+FIELD_ORDER = [
+    "episode_id",
+    "scene_id",
+    "split",
+    "start_position",
+    "start_yaw",
+    "target_position",
+    "euclidean_distance",
+    "geodesic_distance",
+    "geodesic_ratio",
+    "inspection_goal",
+    "inspection_path",
+    "inspection_path_length",
+    "navigation_path",
+    "navigation_path_length",
+    "navigation_visible_length",
+    "visible_cell_count",
+    "seed",
+]
 
 
 def make_episode(i: int, scene_id: str = "room_a", **changes) -> Episode:
     k = i + 1  # polylines of different lengths, starting at the start position
     path = np.stack([np.linspace(0.5 * i, 3.0, k + 1), np.linspace(1.0, 2.0 + i, k + 1)], axis=1)
     fields = dict(
-        episode_id=f"ep-{i:03d}", scene_id=scene_id, split="val",
-        start_position=[0.5 * i, 1.0, 0.25], start_yaw=0.1 * i - 1.0,
-        target_position=[3.0, 2.0 + i, 1.2], euclidean_distance=2.5 + i,
-        geodesic_distance=1.75 + i, geodesic_ratio=1.0 + 0.125 * i,
-        inspection_goal=[path[-1, 0], path[-1, 1], 0.25], inspection_path=path,
-        inspection_path_length=1.75 + i, navigation_path=path[::-1][::-1].copy() * 1.5,
-        navigation_path_length=4.0 + i, navigation_visible_length=0.5 * i,
-        visible_cell_count=100 + i, seed=2**40 + i,
+        episode_id=f"ep-{i:03d}",
+        scene_id=scene_id,
+        split="val",
+        start_position=[0.5 * i, 1.0, 0.25],
+        start_yaw=0.1 * i - 1.0,
+        target_position=[3.0, 2.0 + i, 1.2],
+        euclidean_distance=2.5 + i,
+        geodesic_distance=1.75 + i,
+        geodesic_ratio=1.0 + 0.125 * i,
+        inspection_goal=[path[-1, 0], path[-1, 1], 0.25],
+        inspection_path=path,
+        inspection_path_length=1.75 + i,
+        navigation_path=path[::-1][::-1].copy() * 1.5,
+        navigation_path_length=4.0 + i,
+        navigation_visible_length=0.5 * i,
+        visible_cell_count=100 + i,
+        seed=2**40 + i,
     )
     fields.update(changes)
     return Episode(**fields)
@@ -44,8 +77,10 @@ def make_metadata(**changes) -> EpisodeSetMetadata:
     fields = dict(
         spec=Spec(sensor_range=4.0, target_height_min=0.6),
         generator={"episodes_per_scene": 3, "min_geodesic_ratio": 1.1, "seed": 7},
-        scenes={"room_a": {"source": "procedural:room_a", "sha256": "a" * 64},
-                "room_b": {"source": "scenes/room_b.glb", "sha256": "b" * 64}},
+        scenes={
+            "room_a": {"source": "procedural:room_a", "sha256": "a" * 64},
+            "room_b": {"source": "scenes/room_b.glb", "sha256": "b" * 64},
+        },
     )
     fields.update(changes)
     return EpisodeSetMetadata(**fields)
@@ -75,8 +110,10 @@ def valid_table(path) -> pa.Table:
 
 # --- the record ----------------------------------------------------------------------------------
 
+
 def test_episode_fields_and_schema_columns_are_the_fixed_names_in_order():
     from dataclasses import fields
+
     # schema v2's surface columns come after v1's, which keep their names and order
     assert [f.name for f in fields(Episode)] == FIELD_ORDER + ["target_kind", "target_normal"]
     assert EPISODE_SCHEMA.names == FIELD_ORDER
@@ -107,20 +144,23 @@ def test_episode_holds_read_only_float_arrays_and_plain_scalars():
     assert make_episode(2) == e and make_episode(1) != e
 
 
-@pytest.mark.parametrize("field, value", [
-    ("start_position", [1.0, 2.0]),
-    ("target_position", [[1.0, 2.0, 3.0]]),
-    ("inspection_goal", None),
-    ("inspection_path", np.zeros((0, 2))),
-    ("inspection_path", np.zeros((3, 3))),
-    ("navigation_path", [0.0, 1.0]),
-    ("episode_id", ""),
-    ("scene_id", 3),
-    ("seed", 1.5),
-    ("visible_cell_count", True),
-    ("seed", 2**63),
-    ("start_yaw", "north"),
-])
+@pytest.mark.parametrize(
+    "field, value",
+    [
+        ("start_position", [1.0, 2.0]),
+        ("target_position", [[1.0, 2.0, 3.0]]),
+        ("inspection_goal", None),
+        ("inspection_path", np.zeros((0, 2))),
+        ("inspection_path", np.zeros((3, 3))),
+        ("navigation_path", [0.0, 1.0]),
+        ("episode_id", ""),
+        ("scene_id", 3),
+        ("seed", 1.5),
+        ("visible_cell_count", True),
+        ("seed", 2**63),
+        ("start_yaw", "north"),
+    ],
+)
 def test_episode_refuses_bad_shapes_and_types(field, value):
     with pytest.raises(ValueError, match=field):
         make_episode(1, **{field: value})
@@ -150,6 +190,7 @@ def test_metadata_json_is_sorted_compact_and_round_trips():
 
 
 # --- round trip ----------------------------------------------------------------------------------
+
 
 def test_round_trip_gives_equal_episodes_and_metadata(written, episodes):
     back, meta = read_episodes(written)
@@ -199,8 +240,9 @@ def test_pandas_reads_the_file(written, episodes):
     assert list(df.columns) == FIELD_ORDER
     assert df["episode_id"].tolist() == [e.episode_id for e in episodes]
     assert df["seed"].dtype == np.int64
-    np.testing.assert_array_equal(np.asarray(df["start_position"].iloc[1]),
-                                  episodes[1].start_position)
+    np.testing.assert_array_equal(
+        np.asarray(df["start_position"].iloc[1]), episodes[1].start_position
+    )
     assert [Episode.from_row(row) for _, row in df.iterrows()] == episodes
 
 
@@ -212,12 +254,15 @@ def test_pyarrow_dataset_reads_the_file(written):
 
 # --- determinism ---------------------------------------------------------------------------------
 
+
 def test_same_inputs_give_identical_bytes(tmp_path, episodes):
     a, b = tmp_path / "a.parquet", tmp_path / "b.parquet"
     write_episodes(a, episodes, make_metadata())
-    write_episodes(b, [make_episode(0), make_episode(1, scene_id="room_b"), make_episode(2)],
-                   make_metadata(generator={"seed": 7, "min_geodesic_ratio": 1.1,
-                                            "episodes_per_scene": 3}))
+    write_episodes(
+        b,
+        [make_episode(0), make_episode(1, scene_id="room_b"), make_episode(2)],
+        make_metadata(generator={"seed": 7, "min_geodesic_ratio": 1.1, "episodes_per_scene": 3}),
+    )
     assert a.read_bytes() == b.read_bytes()
     assert file_sha256(a) == file_sha256(b)
 
@@ -236,6 +281,7 @@ def test_file_sha256_is_the_digest_of_the_bytes(written):
 
 
 # --- atomicity -----------------------------------------------------------------------------------
+
 
 class ExplodingList(list):
     def __iter__(self):
@@ -275,6 +321,7 @@ def test_failed_iteration_keeps_the_existing_file(written):
 
 # --- refusals on write ---------------------------------------------------------------------------
 
+
 def test_duplicate_episode_ids_are_refused_and_nothing_is_written(tmp_path):
     path = tmp_path / "dup.parquet"
     with pytest.raises(ValueError, match="ep-001"):
@@ -295,6 +342,7 @@ def test_other_schema_version_is_not_written(tmp_path):
 
 
 # --- refusals on read ----------------------------------------------------------------------------
+
 
 def test_missing_file_is_refused(tmp_path):
     with pytest.raises(SchemaError, match="nothere.parquet.*not found"):
@@ -339,14 +387,18 @@ def test_missing_column_is_refused_naming_it(tmp_path, written):
         read_episodes(path)
 
 
-@pytest.mark.parametrize("column, new_type, found", [
-    ("seed", pa.float64(), "double"),
-    ("start_position", pa.list_(pa.float64()), "list<"),
-    ("inspection_path", pa.list_(pa.list_(pa.float32(), 2)), "float"),
-    ("episode_id", pa.large_string(), "large_string"),
-])
-def test_mistyped_column_is_refused_naming_it_with_both_types(tmp_path, written, column,
-                                                              new_type, found):
+@pytest.mark.parametrize(
+    "column, new_type, found",
+    [
+        ("seed", pa.float64(), "double"),
+        ("start_position", pa.list_(pa.float64()), "list<"),
+        ("inspection_path", pa.list_(pa.list_(pa.float32(), 2)), "float"),
+        ("episode_id", pa.large_string(), "large_string"),
+    ],
+)
+def test_mistyped_column_is_refused_naming_it_with_both_types(
+    tmp_path, written, column, new_type, found
+):
     path = tmp_path / "typed.parquet"
     table = valid_table(written)
     index = table.schema.get_field_index(column)
@@ -382,8 +434,9 @@ def test_null_inside_a_polyline_is_refused(tmp_path, written):
     paths = table.column("navigation_path").to_pylist()
     paths[2][1][0] = None  # a null coordinate (a null pair is unreadable to pyarrow itself)
     index = table.schema.get_field_index("navigation_path")
-    table = table.set_column(index, "navigation_path",
-                             pa.array(paths, EPISODE_SCHEMA.field("navigation_path").type))
+    table = table.set_column(
+        index, "navigation_path", pa.array(paths, EPISODE_SCHEMA.field("navigation_path").type)
+    )
     write_raw(path, table, make_metadata().to_json())
     with pytest.raises(SchemaError, match="nested.parquet.*'navigation_path'.*'ep-002'"):
         read_episodes_table(path)
@@ -404,8 +457,9 @@ def test_empty_polyline_in_the_file_is_refused(tmp_path, written):
     paths = table.column("inspection_path").to_pylist()
     paths[0] = []
     index = table.schema.get_field_index("inspection_path")
-    table = table.set_column(index, "inspection_path",
-                             pa.array(paths, EPISODE_SCHEMA.field("inspection_path").type))
+    table = table.set_column(
+        index, "inspection_path", pa.array(paths, EPISODE_SCHEMA.field("inspection_path").type)
+    )
     write_raw(path, table, make_metadata().to_json())
     for read in (read_episodes, read_episodes_table):
         with pytest.raises(SchemaError, match="empty_path.parquet.*'inspection_path'.*'ep-000'"):
@@ -451,4 +505,5 @@ def test_the_spec_column_table_names_the_types_the_files_have():
     documented = dict(re.findall(r"^\| `(\w+)` \| `([^`]+)` \|", text, flags=re.M))
     schema = pq.read_schema(load_recipe("sos-procedural-v1").split("test").committed_path)
     assert {name: documented.get(name) for name in schema.names} == {
-        field.name: str(field.type) for field in schema}
+        field.name: str(field.type) for field in schema
+    }

@@ -1,7 +1,6 @@
 """The harness end to end: plugins, oracles, determinism, resume, bad policies, results schema."""
 
 import json
-import math
 import textwrap
 from pathlib import Path
 
@@ -9,15 +8,15 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
+from sos_bench import evaluate as evaluate_mod
 from sos_bench.cli import main
 from sos_bench.conditions import Conditions
 from sos_bench.episodes.generate import generate_episode_set, scene_jobs
 from sos_bench.episodes.sampling import SamplingParameters
 from sos_bench.errors import PolicyError, SosBenchError
-from sos_bench import evaluate as evaluate_mod
 from sos_bench.evaluate import EvaluationRequest, evaluate
-from sos_bench.results import read_trajectories
 from sos_bench.policies import load_policy, parse_policy_args
+from sos_bench.results import read_trajectories
 
 MODES = ("cs", "cns", "ncns")
 
@@ -25,20 +24,30 @@ MODES = ("cs", "cns", "ncns")
 @pytest.fixture(scope="module")
 def episodes_file(tmp_path_factory):
     out = tmp_path_factory.mktemp("eval") / "eps.parquet"
-    jobs = scene_jobs(["procedural:3", "procedural:11"], 4, seed=5, split="custom",
-                      params=SamplingParameters())
+    jobs = scene_jobs(
+        ["procedural:3", "procedural:11"], 4, seed=5, split="custom", params=SamplingParameters()
+    )
     generate_episode_set(jobs, out, workers=1, progress=False)
     return out
 
 
 def request(episodes_file, policy, **kw):
-    return EvaluationRequest(policy=policy, policy_args=kw.pop("args", {}),
-                             episodes=episodes_file, modes=kw.pop("modes", MODES), **kw)
+    return EvaluationRequest(
+        policy=policy,
+        policy_args=kw.pop("args", {}),
+        episodes=episodes_file,
+        modes=kw.pop("modes", MODES),
+        **kw,
+    )
 
 
 def test_inspection_oracle_is_perfect_in_every_mode(episodes_file, tmp_path):
-    res = evaluate(request(episodes_file, "oracle-inspection", trajectories=True),
-                   tmp_path / "o.json", workers=1, progress=False)
+    res = evaluate(
+        request(episodes_file, "oracle-inspection", trajectories=True),
+        tmp_path / "o.json",
+        workers=1,
+        progress=False,
+    )
     assert res["privileged"] is True
     for mode in MODES:
         assert res["modes"][mode]["sr"]["mean"] >= 0.99
@@ -57,80 +66,165 @@ def test_inspection_oracle_is_perfect_under_the_image_rules(episodes_file, tmp_p
     """The ground truth is recomputed with the rule of the run, so the oracle that follows it
     still scores SR 100 % and SPL 1 (docs/spec.md section 6), and the rule is recorded."""
     conditions = Conditions(visibility=visibility)
-    res = evaluate(request(episodes_file, "oracle-inspection", conditions=conditions),
-                   tmp_path / "o.json", workers=1, progress=False)
+    res = evaluate(
+        request(episodes_file, "oracle-inspection", conditions=conditions),
+        tmp_path / "o.json",
+        workers=1,
+        progress=False,
+    )
     for mode in MODES:
         assert res["modes"][mode]["sr"]["mean"] == 1.0
         assert res["modes"][mode]["spl"]["mean"] == pytest.approx(1.0, abs=1e-9)
-    assert res["conditions"] == {"visibility": visibility, "depth_noise": "none",
-                                 "actuation_noise": "none"}
+    assert res["conditions"] == {
+        "visibility": visibility,
+        "depth_noise": "none",
+        "actuation_noise": "none",
+    }
     assert list(res)[list(res).index("max_episodes_per_scene") + 1] == "conditions"
 
 
-def test_default_conditions_leave_the_results_and_the_run_key_as_they_were(episodes_file,
-                                                                          tmp_path):
+def test_default_conditions_leave_the_results_and_the_run_key_as_they_were(episodes_file, tmp_path):
     plain = request(episodes_file, "random", modes=("cs",))
     spelled = request(episodes_file, "random", modes=("cs",), conditions=Conditions())
     assert plain.key("sha") == spelled.key("sha")
-    assert request(episodes_file, "random", modes=("cs",),
-                   conditions=Conditions(depth_noise="stereo")).key("sha") != plain.key("sha")
+    assert request(
+        episodes_file, "random", modes=("cs",), conditions=Conditions(depth_noise="stereo")
+    ).key("sha") != plain.key("sha")
     res = evaluate(spelled, tmp_path / "r.json", workers=1, progress=False)
     assert "conditions" not in res
 
 
 def test_noisy_runs_are_reproducible_and_differ_from_noise_free_ones(episodes_file, tmp_path):
     noisy = Conditions(depth_noise="kinect", actuation_noise="locobot")
-    a = evaluate(request(episodes_file, "obstacle-avoider", modes=("cns",), conditions=noisy),
-                 tmp_path / "a.json", workers=1, progress=False)
-    b = evaluate(request(episodes_file, "obstacle-avoider", modes=("cns",), conditions=noisy),
-                 tmp_path / "b.json", workers=2, progress=False)
-    clean = evaluate(request(episodes_file, "obstacle-avoider", modes=("cns",)),
-                     tmp_path / "c.json", workers=1, progress=False)
+    a = evaluate(
+        request(episodes_file, "obstacle-avoider", modes=("cns",), conditions=noisy),
+        tmp_path / "a.json",
+        workers=1,
+        progress=False,
+    )
+    b = evaluate(
+        request(episodes_file, "obstacle-avoider", modes=("cns",), conditions=noisy),
+        tmp_path / "b.json",
+        workers=2,
+        progress=False,
+    )
+    clean = evaluate(
+        request(episodes_file, "obstacle-avoider", modes=("cns",)),
+        tmp_path / "c.json",
+        workers=1,
+        progress=False,
+    )
     assert a["episodes"] == b["episodes"]
     assert a["episodes"] != clean["episodes"]
 
 
 def test_evaluate_cli_takes_the_conditions(episodes_file, tmp_path):
     out = tmp_path / "cli.json"
-    result = CliRunner().invoke(main, [
-        "evaluate", "--policy", "random", "--episodes", str(episodes_file), "--mode", "cs",
-        "--workers", "1", "--quiet", "--out", str(out), "--visibility", "depth",
-        "--depth-noise", "stereo", "--actuation-noise", "locobot"])
+    result = CliRunner().invoke(
+        main,
+        [
+            "evaluate",
+            "--policy",
+            "random",
+            "--episodes",
+            str(episodes_file),
+            "--mode",
+            "cs",
+            "--workers",
+            "1",
+            "--quiet",
+            "--out",
+            str(out),
+            "--visibility",
+            "depth",
+            "--depth-noise",
+            "stereo",
+            "--actuation-noise",
+            "locobot",
+        ],
+    )
     assert result.exit_code == 0, result.output
     assert json.loads(out.read_text())["conditions"] == {
-        "visibility": "depth", "depth_noise": "stereo", "actuation_noise": "locobot"}
-    bad = CliRunner().invoke(main, ["evaluate", "--policy", "random", "--episodes",
-                                    str(episodes_file), "--out", str(out), "--visibility", "x"])
+        "visibility": "depth",
+        "depth_noise": "stereo",
+        "actuation_noise": "locobot",
+    }
+    bad = CliRunner().invoke(
+        main,
+        [
+            "evaluate",
+            "--policy",
+            "random",
+            "--episodes",
+            str(episodes_file),
+            "--out",
+            str(out),
+            "--visibility",
+            "x",
+        ],
+    )
     assert bad.exit_code == 2 and "geometric" in bad.output
 
 
 def test_navigation_oracle_succeeds_but_walks_at_least_as_far(episodes_file, tmp_path):
-    nav = evaluate(request(episodes_file, "oracle-navigation", modes=("cns",)),
-                   tmp_path / "n.json", workers=1, progress=False)
+    nav = evaluate(
+        request(episodes_file, "oracle-navigation", modes=("cns",)),
+        tmp_path / "n.json",
+        workers=1,
+        progress=False,
+    )
     assert nav["modes"]["cns"]["sr"]["mean"] >= 0.99
     for row in nav["episodes"]:
         assert row["spl"] <= 1.0 + 1e-12
 
 
 def test_results_schema(episodes_file, tmp_path):
-    res = evaluate(request(episodes_file, "random", modes=("ncns",), seed=3),
-                   tmp_path / "r.json", workers=1, progress=False)
+    res = evaluate(
+        request(episodes_file, "random", modes=("ncns",), seed=3),
+        tmp_path / "r.json",
+        workers=1,
+        progress=False,
+    )
     on_disk = json.loads((tmp_path / "r.json").read_text())
     assert on_disk == json.loads(json.dumps(res))
-    for key in ("sos_bench_version", "git_hash", "episodes_sha256", "episodes_requested",
-                "episodes_evaluated", "policy", "privileged", "seed", "modes", "episodes"):
+    for key in (
+        "sos_bench_version",
+        "git_hash",
+        "episodes_sha256",
+        "episodes_requested",
+        "episodes_evaluated",
+        "policy",
+        "privileged",
+        "seed",
+        "modes",
+        "episodes",
+    ):
         assert key in on_disk
     import hashlib
 
     source = Path(__file__).resolve().parents[1] / "sos_bench" / "baselines" / "random_policy.py"
-    assert on_disk["policy"] == {"id": "random", "args": {}, "name": "Random",
-                                 "sha256": hashlib.sha256(source.read_bytes()).hexdigest()}
+    assert on_disk["policy"] == {
+        "id": "random",
+        "args": {},
+        "name": "Random",
+        "sha256": hashlib.sha256(source.read_bytes()).hexdigest(),
+    }
     agg = on_disk["modes"]["ncns"]
     for metric in ("sr", "spl", "soft_spl", "collisions"):
         assert agg[metric]["ci_low"] <= agg[metric]["mean"] <= agg[metric]["ci_high"]
     for row in on_disk["episodes"]:
-        assert set(row) == {"episode_id", "scene_id", "mode", "success", "spl", "soft_spl",
-                            "path_length", "steps", "collisions", "outcome"}
+        assert set(row) == {
+            "episode_id",
+            "scene_id",
+            "mode",
+            "success",
+            "spl",
+            "soft_spl",
+            "path_length",
+            "steps",
+            "collisions",
+            "outcome",
+        }
         assert row["outcome"] in ("success", "timeout", "collision")
         assert (row["outcome"] == "success") == row["success"]
         assert 0 <= row["soft_spl"] <= 1 and 0 <= row["spl"] <= 1
@@ -139,13 +233,16 @@ def test_results_schema(episodes_file, tmp_path):
 
 
 def test_same_results_whatever_the_worker_count(episodes_file, tmp_path):
-    one = evaluate(request(episodes_file, "random", seed=9), tmp_path / "a.json", workers=1,
-                   progress=False)
-    two = evaluate(request(episodes_file, "random", seed=9), tmp_path / "b.json", workers=2,
-                   progress=False)
+    one = evaluate(
+        request(episodes_file, "random", seed=9), tmp_path / "a.json", workers=1, progress=False
+    )
+    two = evaluate(
+        request(episodes_file, "random", seed=9), tmp_path / "b.json", workers=2, progress=False
+    )
     assert one["episodes"] == two["episodes"] and one["modes"] == two["modes"]
-    other = evaluate(request(episodes_file, "random", seed=10), tmp_path / "c.json", workers=1,
-                     progress=False)
+    other = evaluate(
+        request(episodes_file, "random", seed=10), tmp_path / "c.json", workers=1, progress=False
+    )
     assert other["episodes"] != one["episodes"]
 
 
@@ -165,18 +262,24 @@ def _interrupt_after(monkeypatch, n: int) -> dict:
     return calls
 
 
-def test_resume_skips_finished_rows_and_gives_the_same_results(episodes_file, tmp_path,
-                                                               monkeypatch):
-    full = evaluate(request(episodes_file, "random", seed=4), tmp_path / "full.json", workers=1,
-                    progress=False)
+def test_resume_skips_finished_rows_and_gives_the_same_results(
+    episodes_file, tmp_path, monkeypatch
+):
+    full = evaluate(
+        request(episodes_file, "random", seed=4), tmp_path / "full.json", workers=1, progress=False
+    )
     real = evaluate_mod.run_episode
     calls = _interrupt_after(monkeypatch, 5)
     with pytest.raises(KeyboardInterrupt):
-        evaluate(request(episodes_file, "random", seed=4), tmp_path / "part.json", workers=1,
-                 progress=False)
+        evaluate(
+            request(episodes_file, "random", seed=4),
+            tmp_path / "part.json",
+            workers=1,
+            progress=False,
+        )
     assert not (tmp_path / "part.json").exists()
     assert len(list((tmp_path / "part.json.parts").glob("*-*.json"))) == 5
-    calls["n"] = -10**9
+    calls["n"] = -(10**9)
     counted = {"n": 0}
 
     def counting(*args, **kw):
@@ -184,18 +287,18 @@ def test_resume_skips_finished_rows_and_gives_the_same_results(episodes_file, tm
         return real(*args, **kw)
 
     monkeypatch.setattr(evaluate_mod, "run_episode", counting)
-    resumed = evaluate(request(episodes_file, "random", seed=4), tmp_path / "part.json",
-                       workers=1, progress=False)
+    resumed = evaluate(
+        request(episodes_file, "random", seed=4), tmp_path / "part.json", workers=1, progress=False
+    )
     assert counted["n"] == 8 * 3 - 5
     assert resumed["episodes"] == full["episodes"]
 
 
-
-def test_resume_refuses_rows_of_other_policy_code_or_weights(episodes_file, tmp_path,
-                                                             monkeypatch):
+def test_resume_refuses_rows_of_other_policy_code_or_weights(episodes_file, tmp_path, monkeypatch):
     plugin = tmp_path / "fixed.py"
     weights = tmp_path / "w.txt"
-    plugin.write_text(textwrap.dedent(f"""
+    plugin.write_text(
+        textwrap.dedent(f"""
         import numpy as np
         class Forward:
             def __init__(self):
@@ -204,7 +307,8 @@ def test_resume_refuses_rows_of_other_policy_code_or_weights(episodes_file, tmp_
                 pass
             def act(self, obs):
                 return np.array([0.0, 1.0, 0.0])
-    """))
+    """)
+    )
     weights.write_text("one")
     loaded = load_policy(f"{plugin}:Forward")
     assert loaded.sha256 is not None and loaded.describe()["sha256"] == loaded.sha256
@@ -222,7 +326,8 @@ def test_resume_refuses_rows_of_other_policy_code_or_weights(episodes_file, tmp_
     res = evaluate(req, tmp_path / "r.json", workers=1, progress=False)
     assert res["policy"]["sha256"] == loaded.sha256 and len(res["episodes"]) == 8
 
-BAD_POLICIES = textwrap.dedent('''
+
+BAD_POLICIES = textwrap.dedent("""
     import time
     import numpy as np
 
@@ -257,7 +362,7 @@ BAD_POLICIES = textwrap.dedent('''
             self.gain, self.label = gain, label
         def reset(self, *, seed): pass
         def act(self, obs): return np.array([1.0, 0.0, self.gain])
-''')
+""")
 
 
 @pytest.fixture()
@@ -267,18 +372,36 @@ def plugin_file(tmp_path):
     return path
 
 
-@pytest.mark.parametrize("cls, fragment", [
-    ("NoAct", "has no act() method"),
-    ("NaNAction", "step 0"),
-    ("WrongShape", "step 0"),
-    ("Raises", "RuntimeError: boom"),
-])
-def test_bad_policies_are_named_with_episode_and_step(episodes_file, plugin_file, tmp_path, cls,
-                                                      fragment):
+@pytest.mark.parametrize(
+    "cls, fragment",
+    [
+        ("NoAct", "has no act() method"),
+        ("NaNAction", "step 0"),
+        ("WrongShape", "step 0"),
+        ("Raises", "RuntimeError: boom"),
+    ],
+)
+def test_bad_policies_are_named_with_episode_and_step(
+    episodes_file, plugin_file, tmp_path, cls, fragment
+):
     out = tmp_path / f"{cls}.json"
-    r = CliRunner().invoke(main, ["evaluate", "--policy", f"{plugin_file}:{cls}", "--episodes",
-                                  str(episodes_file), "--mode", "cs", "--workers", "1",
-                                  "--quiet", "--out", str(out)])
+    r = CliRunner().invoke(
+        main,
+        [
+            "evaluate",
+            "--policy",
+            f"{plugin_file}:{cls}",
+            "--episodes",
+            str(episodes_file),
+            "--mode",
+            "cs",
+            "--workers",
+            "1",
+            "--quiet",
+            "--out",
+            str(out),
+        ],
+    )
     assert r.exit_code == 2, r.output
     assert fragment in r.output and "Traceback" not in r.output
     if cls != "NoAct":
@@ -288,23 +411,32 @@ def test_bad_policies_are_named_with_episode_and_step(episodes_file, plugin_file
 
 def test_an_exception_loses_no_finished_episode(episodes_file, plugin_file, tmp_path):
     with pytest.raises(PolicyError, match="procedural-3:0001"):
-        evaluate(request(episodes_file, f"{plugin_file}:Raises", modes=("cs",)),
-                 tmp_path / "r.json", workers=1, progress=False)
+        evaluate(
+            request(episodes_file, f"{plugin_file}:Raises", modes=("cs",)),
+            tmp_path / "r.json",
+            workers=1,
+            progress=False,
+        )
     assert len(list((tmp_path / "r.json.parts").glob("cs-*.json"))) == 1
 
 
 def test_a_hanging_policy_is_stopped_by_the_step_timeout(episodes_file, plugin_file, tmp_path):
     with pytest.raises(PolicyError, match="did not return within 0.2 s"):
-        evaluate(request(episodes_file, f"{plugin_file}:Hangs", modes=("cs",),
-                         step_timeout=0.2), tmp_path / "h.json", workers=1, progress=False)
+        evaluate(
+            request(episodes_file, f"{plugin_file}:Hangs", modes=("cs",), step_timeout=0.2),
+            tmp_path / "h.json",
+            workers=1,
+            progress=False,
+        )
 
 
 def test_policy_loading_forms_and_errors(plugin_file, monkeypatch):
     monkeypatch.syspath_prepend(str(plugin_file.parent))
     by_module = load_policy("my_policies:Configurable", {"gain": 0.5})
     assert by_module.policy.gain == 0.5 and by_module.name == "Configurable"
-    by_file = load_policy(f"{plugin_file}:Configurable", parse_policy_args(
-        ["gain=-1", "label=hello"]))
+    by_file = load_policy(
+        f"{plugin_file}:Configurable", parse_policy_args(["gain=-1", "label=hello"])
+    )
     assert by_file.policy.gain == -1 and by_file.policy.label == "hello"
     assert load_policy("random").privileged is False
     assert load_policy("oracle-inspection").privileged is True
@@ -321,6 +453,10 @@ def test_policy_loading_forms_and_errors(plugin_file, monkeypatch):
 
 
 def test_obstacle_avoider_moves_and_turns(episodes_file, tmp_path):
-    res = evaluate(request(episodes_file, "obstacle-avoider", modes=("cs",)),
-                   tmp_path / "oa.json", workers=1, progress=False)
+    res = evaluate(
+        request(episodes_file, "obstacle-avoider", modes=("cs",)),
+        tmp_path / "oa.json",
+        workers=1,
+        progress=False,
+    )
     assert sum(r["path_length"] for r in res["episodes"]) > 0

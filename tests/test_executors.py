@@ -28,11 +28,13 @@ def private_cache(tmp_path, monkeypatch):
 
 
 def jobs(seed=7, episodes=3, scenes=SCENES, **params):
-    return scene_jobs(scenes, episodes, seed=seed, split="custom",
-                      params=SamplingParameters(**params))
+    return scene_jobs(
+        scenes, episodes, seed=seed, split="custom", params=SamplingParameters(**params)
+    )
 
 
 # --- the local executor --------------------------------------------------------------------------
+
 
 @pytest.mark.parametrize("workers", [1, 2])
 def test_local_executor_maps_every_call_once(workers):
@@ -61,12 +63,14 @@ def test_make_executor_checks_its_options():
 
 # --- Ray stays optional --------------------------------------------------------------------------
 
+
 def test_importing_sos_bench_does_not_import_ray():
-    code = ("import sys, sos_bench, sos_bench.cli, sos_bench.executors, sos_bench.cache, "
-            "sos_bench.evaluate, sos_bench.episodes.generate; "
-            "sos_bench.executors.LocalExecutor(1); print('ray' in sys.modules)")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         check=True)
+    code = (
+        "import sys, sos_bench, sos_bench.cli, sos_bench.executors, sos_bench.cache, "
+        "sos_bench.evaluate, sos_bench.episodes.generate; "
+        "sos_bench.executors.LocalExecutor(1); print('ray' in sys.modules)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
 
 
@@ -74,9 +78,18 @@ def test_missing_ray_is_a_clear_error(monkeypatch, tmp_path):
     monkeypatch.setitem(sys.modules, "ray", None)  # `import ray` now raises ImportError
     with pytest.raises(SosBenchError, match=r'pip install "sos-bench\[ray\]"'):
         RayExecutor()
-    for args in (["generate", "--scene", "procedural:3", "--out", str(tmp_path / "e.parquet")],
-                 ["evaluate", "--policy", "random", "--episodes", str(tmp_path / "e.parquet"),
-                  "--out", str(tmp_path / "r.json")]):
+    for args in (
+        ["generate", "--scene", "procedural:3", "--out", str(tmp_path / "e.parquet")],
+        [
+            "evaluate",
+            "--policy",
+            "random",
+            "--episodes",
+            str(tmp_path / "e.parquet"),
+            "--out",
+            str(tmp_path / "r.json"),
+        ],
+    ):
         r = CliRunner().invoke(main, args + ["--executor", "ray", "--quiet"])
         assert r.exit_code == 2, r.output
         assert "needs Ray" in r.output and 'pip install "sos-bench[ray]"' in r.output
@@ -85,6 +98,7 @@ def test_missing_ray_is_a_clear_error(monkeypatch, tmp_path):
 
 
 # --- Ray: the same outputs as local processes -----------------------------------------------
+
 
 @pytest.fixture(scope="module")
 def ray_runtime():
@@ -100,8 +114,9 @@ def ray_runtime():
 @pytest.fixture(scope="module")
 def local_outputs(tmp_path_factory):
     root = tmp_path_factory.mktemp("local")
-    generate_episode_set(jobs(), root / "eps.parquet", workers=1, progress=False,
-                         generator_info=INFO)
+    generate_episode_set(
+        jobs(), root / "eps.parquet", workers=1, progress=False, generator_info=INFO
+    )
     generate_episode_set(jobs(), root / "eps", workers=1, progress=False, generator_info=INFO)
     return root
 
@@ -119,10 +134,12 @@ def test_ray_executor_maps_and_reraises_the_task_error(ray_runtime):
 
 def test_ray_generation_writes_the_same_bytes_as_local(ray_runtime, local_outputs, tmp_path):
     with RayExecutor() as ex:
-        report = generate_episode_set(jobs(), tmp_path / "eps.parquet", executor=ex,
-                                      progress=False, generator_info=INFO)
-        generate_episode_set(jobs(), tmp_path / "eps", executor=ex, progress=False,
-                             generator_info=INFO)
+        report = generate_episode_set(
+            jobs(), tmp_path / "eps.parquet", executor=ex, progress=False, generator_info=INFO
+        )
+        generate_episode_set(
+            jobs(), tmp_path / "eps", executor=ex, progress=False, generator_info=INFO
+        )
     assert report.episodes == 6 and report.scenes == 2
     assert file_sha256(tmp_path / "eps.parquet") == file_sha256(local_outputs / "eps.parquet")
     ray_files = episode_folder_files(tmp_path / "eps")
@@ -134,16 +151,28 @@ def test_ray_generation_writes_the_same_bytes_as_local(ray_runtime, local_output
 
 def test_ray_evaluation_gives_the_same_rows_as_local(ray_runtime, local_outputs, tmp_path):
     def request(episodes):
-        return EvaluationRequest(policy="random", policy_args={}, episodes=episodes,
-                                 modes=("cs", "ncns"), seed=3, max_episodes_per_scene=2)
+        return EvaluationRequest(
+            policy="random",
+            policy_args={},
+            episodes=episodes,
+            modes=("cs", "ncns"),
+            seed=3,
+            max_episodes_per_scene=2,
+        )
 
-    local = evaluate(request(local_outputs / "eps.parquet"), tmp_path / "local.json", workers=1,
-                     progress=False)
+    local = evaluate(
+        request(local_outputs / "eps.parquet"), tmp_path / "local.json", workers=1, progress=False
+    )
     with RayExecutor() as ex:
-        ray_file = evaluate(request(local_outputs / "eps.parquet"), tmp_path / "ray.json",
-                            executor=ex, progress=False)
-        ray_folder = evaluate(request(local_outputs / "eps"), tmp_path / "rayd.json",
-                              executor=ex, progress=False)
+        ray_file = evaluate(
+            request(local_outputs / "eps.parquet"),
+            tmp_path / "ray.json",
+            executor=ex,
+            progress=False,
+        )
+        ray_folder = evaluate(
+            request(local_outputs / "eps"), tmp_path / "rayd.json", executor=ex, progress=False
+        )
     assert len(local["episodes"]) == 2 * 2 * 2
     for other in (ray_file, ray_folder):
         assert other["episodes"] == local["episodes"]
@@ -152,8 +181,9 @@ def test_ray_evaluation_gives_the_same_rows_as_local(ray_runtime, local_outputs,
 
 
 def test_ray_generation_error_is_the_one_line_message(ray_runtime, tmp_path):
-    bad = jobs(scenes=["procedural:3"], episodes=1, min_distance=40, max_distance=45,
-               max_attempts=50)
+    bad = jobs(
+        scenes=["procedural:3"], episodes=1, min_distance=40, max_distance=45, max_attempts=50
+    )
     with RayExecutor() as ex, pytest.raises(SosBenchError, match="no episode found in 50"):
         generate_episode_set(bad, tmp_path / "x.parquet", executor=ex, progress=False)
     assert not (tmp_path / "x.parquet").exists()
@@ -161,8 +191,21 @@ def test_ray_generation_error_is_the_one_line_message(ray_runtime, tmp_path):
 
 def test_cli_generate_with_ray(ray_runtime, local_outputs, tmp_path):
     out = tmp_path / "cli.parquet"
-    r = CliRunner().invoke(main, ["generate", *sum((["--scene", s] for s in SCENES), []),
-                                  "--episodes-per-scene", "3", "--seed", "7", "--out", str(out),
-                                  "--executor", "ray", "--quiet"])
+    r = CliRunner().invoke(
+        main,
+        [
+            "generate",
+            *sum((["--scene", s] for s in SCENES), []),
+            "--episodes-per-scene",
+            "3",
+            "--seed",
+            "7",
+            "--out",
+            str(out),
+            "--executor",
+            "ray",
+            "--quiet",
+        ],
+    )
     assert r.exit_code == 0, r.output
     assert file_sha256(out) == file_sha256(local_outputs / "eps.parquet")

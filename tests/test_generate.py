@@ -56,8 +56,10 @@ def test_every_row_obeys_the_sampling_rules(small_set):
             (rs,), (cs,) = grid.world_to_cell(s[None, :2])
             (rt,), (ct,) = grid.world_to_cell(t[None, :2])
             assert grid.islands[rs, cs] == grid.islands[rt, ct] > 0
-            for path, length in ((e.inspection_path, e.inspection_path_length),
-                                 (e.navigation_path, e.navigation_path_length)):
+            for path, length in (
+                (e.inspection_path, e.inspection_path_length),
+                (e.navigation_path, e.navigation_path_length),
+            ):
                 assert np.allclose(path[0], s[:2])
                 assert polyline_length(path) == pytest.approx(length)
                 pts, _ = resample_polyline(path, 0.01)
@@ -123,8 +125,13 @@ def test_metadata_records_spec_parameters_and_rejections(small_set):
 def test_a_scene_too_small_for_the_rules_fails_with_a_clear_message(tmp_path):
     from sos_bench.errors import SosBenchError
 
-    jobs = scene_jobs(["procedural:3"], 1, seed=0, split="custom",
-                      params=SamplingParameters(min_distance=40, max_distance=45, max_attempts=50))
+    jobs = scene_jobs(
+        ["procedural:3"],
+        1,
+        seed=0,
+        split="custom",
+        params=SamplingParameters(min_distance=40, max_distance=45, max_attempts=50),
+    )
     with pytest.raises(SosBenchError, match="no episode found in 50 attempts"):
         generate_episode_set(jobs, tmp_path / "x.parquet", workers=1, progress=False)
     assert not (tmp_path / "x.parquet").exists()
@@ -134,12 +141,17 @@ def test_the_committed_test_split_is_reproduced_byte_for_byte(tmp_path):
     split = load_recipe("sos-procedural-v1").split("test")
     assert split.committed_path.exists(), "the committed test split is missing"
     assert len(split.scenes) == 14 and split.episodes_per_scene == 30
-    jobs = scene_jobs(list(split.scenes), split.episodes_per_scene, split.seed, "test",
-                      SamplingParameters())
+    jobs = scene_jobs(
+        list(split.scenes), split.episodes_per_scene, split.seed, "test", SamplingParameters()
+    )
     out = tmp_path / "test.parquet"
-    generate_episode_set(jobs, out, workers=2, progress=False,
-                         generator_info={"dataset": "sos-procedural-v1", "split": "test",
-                                         "seed": split.seed})
+    generate_episode_set(
+        jobs,
+        out,
+        workers=2,
+        progress=False,
+        generator_info={"dataset": "sos-procedural-v1", "split": "test", "seed": split.seed},
+    )
     assert file_sha256(out) == file_sha256(split.committed_path)
 
 
@@ -188,21 +200,44 @@ def test_a_recipe_episode_file_records_portable_scene_sources(tmp_path, monkeypa
     (scenes / "apt").mkdir(parents=True)
     recipes.mkdir()
     v = np.asarray(procedural_scene(3).vertices)
-    mesh = trimesh.Trimesh(vertices=np.stack([v[:, 0], v[:, 2], -v[:, 1]], axis=1),
-                           faces=procedural_scene(3).faces, process=False)
+    mesh = trimesh.Trimesh(
+        vertices=np.stack([v[:, 0], v[:, 2], -v[:, 1]], axis=1),
+        faces=procedural_scene(3).faces,
+        process=False,
+    )
     (scenes / "apt" / "apartment.glb").write_bytes(mesh.export(file_type="glb"))
-    (recipes / "mini.json").write_text(json.dumps({
-        "name": "mini", "scenes_root": "scenes",
-        "splits": {"test": {"scenes": ["apt/apartment.glb"], "episodes_per_scene": 2,
-                            "seed": 1}}}))
+    (recipes / "mini.json").write_text(
+        json.dumps(
+            {
+                "name": "mini",
+                "scenes_root": "scenes",
+                "splits": {
+                    "test": {"scenes": ["apt/apartment.glb"], "episodes_per_scene": 2, "seed": 1}
+                },
+            }
+        )
+    )
     monkeypatch.setenv("SOS_BENCH_DATASETS", str(recipes))
     monkeypatch.delenv("SOS_BENCH_SCENES_DIR", raising=False)
     out = tmp_path / "mini.parquet"
-    result = CliRunner().invoke(main, ["generate", "--dataset", "mini", "--split", "test",
-                                       "--out", str(out), "--workers", "1", "--quiet"])
+    result = CliRunner().invoke(
+        main,
+        [
+            "generate",
+            "--dataset",
+            "mini",
+            "--split",
+            "test",
+            "--out",
+            str(out),
+            "--workers",
+            "1",
+            "--quiet",
+        ],
+    )
     assert result.exit_code == 0, result.output
     _, meta = read_episodes(out)
-    (scene_id, entry), = meta.scenes.items()
+    ((scene_id, entry),) = meta.scenes.items()
     assert entry["source"] == "apt/apartment.glb"
     assert str(tmp_path) not in json.dumps(meta.to_dict())
     assert load_episode_scene(meta, scene_id).sha256 == entry["sha256"]  # via the recipe's root

@@ -8,15 +8,21 @@ real buildings.
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
 from scipy import ndimage
 
 from sos_bench.freespace import polyline_is_free, segment_is_free, segments_are_free
-from sos_bench.geodesics import (PathResult, PointNotFreeError, distance_field, geodesic_distance,
-                                 polyline_length, shortest_path, shortest_path_to_set)
+from sos_bench.geodesics import (
+    PathResult,
+    PointNotFreeError,
+    distance_field,
+    geodesic_distance,
+    polyline_length,
+    shortest_path,
+    shortest_path_to_set,
+)
 from sos_bench.grid import Grid
 
 RES = 0.05
@@ -25,8 +31,14 @@ from shared_scenes import SCENES
 
 def make_grid(free, resolution=RES, origin=(0.0, 0.0)) -> Grid:
     free = np.asarray(free, dtype=bool)
-    return Grid(free=free, occupied=~free, floor=np.ones_like(free), resolution=float(resolution),
-                origin=np.asarray(origin, dtype=np.float64), floor_height=0.0)
+    return Grid(
+        free=free,
+        occupied=~free,
+        floor=np.ones_like(free),
+        resolution=float(resolution),
+        origin=np.asarray(origin, dtype=np.float64),
+        floor_height=0.0,
+    )
 
 
 def dense_samples(points, step=0.01):
@@ -67,6 +79,7 @@ def room(h, w):
 # ---------------------------------------------------------------------------------------------
 # the segment test
 
+
 def lattice_grid():
     """6 x 6 cells of 1 m, border blocked, and the blocked cell (2, 2) = [2, 3] x [2, 3]."""
     free = room(6, 6)
@@ -86,9 +99,9 @@ def test_segment_through_a_blocked_cells_corner_is_not_free():
 
 def test_segment_along_a_blocked_cells_edge_is_not_free():
     g = lattice_grid()
-    assert not segment_is_free(g, (3.0, 1.5), (3.0, 4.5))      # along x = 3, right edge
+    assert not segment_is_free(g, (3.0, 1.5), (3.0, 4.5))  # along x = 3, right edge
     assert segment_is_free(g, (3.0 + 1e-6, 1.5), (3.0 + 1e-6, 4.5))
-    assert not segment_is_free(g, (1.5, 2.0), (4.5, 2.0))      # along y = 2, bottom edge
+    assert not segment_is_free(g, (1.5, 2.0), (4.5, 2.0))  # along y = 2, bottom edge
     assert segment_is_free(g, (1.5, 2.0 - 1e-6), (4.5, 2.0 - 1e-6))
     # along the grid's blocked border ring: the inner face x = 1 touches it
     assert not segment_is_free(g, (1.0, 1.5), (1.0, 4.5))
@@ -96,13 +109,13 @@ def test_segment_along_a_blocked_cells_edge_is_not_free():
 
 def test_points_and_endpoints():
     g = lattice_grid()
-    assert segment_is_free(g, (1.5, 1.5), (1.5, 1.5))          # a point inside a free cell
-    assert not segment_is_free(g, (2.5, 2.5), (2.5, 2.5))      # inside the blocked cell
-    assert not segment_is_free(g, (2.0, 2.5), (2.0, 2.5))      # on its border x = 2
-    assert segment_is_free(g, (2.0, 1.5), (2.0, 1.5))          # on a border of free cells only
+    assert segment_is_free(g, (1.5, 1.5), (1.5, 1.5))  # a point inside a free cell
+    assert not segment_is_free(g, (2.5, 2.5), (2.5, 2.5))  # inside the blocked cell
+    assert not segment_is_free(g, (2.0, 2.5), (2.0, 2.5))  # on its border x = 2
+    assert segment_is_free(g, (2.0, 1.5), (2.0, 1.5))  # on a border of free cells only
     assert segment_is_free(g, (2.0, 1.5), (2.0, 1.5)) is True  # a plain bool
-    assert not segment_is_free(g, (1.5, 1.5), (2.5, 2.0))      # ends on the blocked border
-    assert not segment_is_free(g, (1.5, 1.5), (7.0, 1.5))      # leaves the grid
+    assert not segment_is_free(g, (1.5, 1.5), (2.5, 2.0))  # ends on the blocked border
+    assert not segment_is_free(g, (1.5, 1.5), (7.0, 1.5))  # leaves the grid
     assert not segment_is_free(g, (-1.0, 1.5), (1.5, 1.5))
     assert segment_is_free(g, (1.5, 1.5), (4.5, 1.5))
 
@@ -124,7 +137,7 @@ def random_blocks(rng, h, w, n_blocks, max_side):
     free = room(h, w)
     for _ in range(n_blocks):
         i, j = rng.integers(0, h), rng.integers(0, w)
-        free[i:i + rng.integers(1, max_side + 1), j:j + rng.integers(1, max_side + 1)] = False
+        free[i : i + rng.integers(1, max_side + 1), j : j + rng.integers(1, max_side + 1)] = False
     return free
 
 
@@ -138,9 +151,10 @@ def test_segment_test_against_dense_sampling_and_exact_geometry():
     g = make_grid(free, origin=origin)
     # blocked squares in cell units, with the outside of the grid as a frame
     bi, bj = np.nonzero(~free)
-    blocked = shapely.unary_union([box(j, i, j + 1, i + 1) for i, j in zip(bi, bj)]
-                                  + [box(-5, -5, 205, 0), box(-5, 200, 205, 205),
-                                     box(-5, -5, 0, 205), box(200, -5, 205, 205)])
+    blocked = shapely.unary_union(
+        [box(j, i, j + 1, i + 1) for i, j in zip(bi, bj)]
+        + [box(-5, -5, 205, 0), box(-5, 200, 205, 205), box(-5, -5, 0, 205), box(200, -5, 205, 205)]
+    )
     n = 1500
     a = rng.uniform(1.0, 199.0, size=(n, 2))
     ang = rng.uniform(0, 2 * np.pi, n)
@@ -151,7 +165,8 @@ def test_segment_test_against_dense_sampling_and_exact_geometry():
     k = 300
     a[:k] = np.floor(a[:k]) + rng.choice([0.0, 0.5], size=(k, 2))
     b[:k] = a[:k] + rng.integers(-60, 61, size=(k, 1)) * rng.choice(
-        [[1, 0], [0, 1], [1, 1], [1, -1], [2, 1]], size=k)
+        [[1, 0], [0, 1], [1, 1], [1, -1], [2, 1]], size=k
+    )
     b[:k] = np.clip(b[:k], 0.5, 199.5)
     ours = segments_are_free(g, origin + a * RES, origin + b * RES)
     # brute force: samples every 0.002 cell, the cell holding each
@@ -162,18 +177,25 @@ def test_segment_test_against_dense_sampling_and_exact_geometry():
         brute[s] = free[np.floor(p[:, 1]).astype(int), np.floor(p[:, 0]).astype(int)].all()
     assert not (ours & ~brute).any(), "a segment through a blocked cell was declared free"
     # exact: free iff the segment keeps a positive distance from every blocked square
-    dist = np.array([blocked.distance(LineString([a[s], b[s]])) if np.any(a[s] != b[s])
-                     else blocked.distance(shapely.Point(a[s])) for s in range(n)])
+    dist = np.array(
+        [
+            blocked.distance(LineString([a[s], b[s]]))
+            if np.any(a[s] != b[s])
+            else blocked.distance(shapely.Point(a[s]))
+            for s in range(n)
+        ]
+    )
     assert np.array_equal(ours, dist > 1e-7)
     assert ours.sum() > 200 and (~ours).sum() > 200  # both outcomes exercised
-    assert (dist[:k] == 0).sum() > 20                 # incl. touching lattice lines / corners
+    assert (dist[:k] == 0).sum() > 20  # incl. touching lattice lines / corners
 
 
 # ---------------------------------------------------------------------------------------------
 # hand-computed paths
 
+
 def test_empty_room_is_a_straight_line():
-    g = make_grid(room(62, 82), origin=(-1.0, 0.5))     # 4 x 3 m inside
+    g = make_grid(room(62, 82), origin=(-1.0, 0.5))  # 4 x 3 m inside
     s, t = (-0.73, 0.81), (2.88, 3.41)
     r = shortest_path(g, s, t)
     check_path(g, r, s, t)
@@ -192,7 +214,7 @@ def wall_with_gap():
 
 def test_wall_with_gap_detours_around_the_wall_end():
     g = wall_with_gap()
-    s, t = (1.025, 1.025), (1.2, 3.3)   # s at a cell centre, where the field is sampled
+    s, t = (1.025, 1.025), (1.2, 3.3)  # s at a cell centre, where the field is sampled
     r = shortest_path(g, s, t)
     check_path(g, r, s, t)
     c1, c2 = np.array([3.0, 1.9]), np.array([3.0, 2.1])  # the wall end's two corners
@@ -228,7 +250,7 @@ def test_l_shaped_corridor():
 
 def test_unreachable_goal_in_another_island():
     free = room(60, 100)
-    free[:, 49:51] = False                 # a full wall: two islands
+    free[:, 49:51] = False  # a full wall: two islands
     g = make_grid(free)
     s, t = (1.0, 1.0), (4.0, 2.0)
     assert shortest_path(g, s, t) is None
@@ -248,7 +270,7 @@ def test_unreachable_goal_in_another_island():
 def test_cells_touching_only_at_a_corner_are_not_connected():
     free = np.zeros((20, 20), dtype=bool)
     free[2:10, 2:10] = True
-    free[10:18, 10:18] = True              # meets the first square only at the point (0.5, 0.5)
+    free[10:18, 10:18] = True  # meets the first square only at the point (0.5, 0.5)
     g = make_grid(free)
     assert shortest_path(g, (0.3, 0.3), (0.7, 0.7)) is None
     assert not segment_is_free(g, (0.45, 0.45), (0.55, 0.55))
@@ -257,13 +279,13 @@ def test_cells_touching_only_at_a_corner_are_not_connected():
 def test_start_outside_the_navigable_grid_raises():
     g = wall_with_gap()
     with pytest.raises(PointNotFreeError, match="start"):
-        shortest_path(g, (1.0, 2.0), (1.0, 3.0))          # inside the wall
+        shortest_path(g, (1.0, 2.0), (1.0, 3.0))  # inside the wall
     with pytest.raises(PointNotFreeError, match="goal"):
-        shortest_path(g, (1.0, 1.0), (9.0, 3.0))          # outside the grid
+        shortest_path(g, (1.0, 1.0), (9.0, 3.0))  # outside the grid
     with pytest.raises(PointNotFreeError):
-        shortest_path(g, (1.0, 1.9), (1.0, 1.0))          # on the wall's border
+        shortest_path(g, (1.0, 1.9), (1.0, 1.0))  # on the wall's border
     with pytest.raises(PointNotFreeError):
-        shortest_path_to_set(g, (0.02, 1.0), g.free)      # in the blocked border ring
+        shortest_path_to_set(g, (0.02, 1.0), g.free)  # in the blocked border ring
     with pytest.raises(PointNotFreeError):
         distance_field(g, (1.0, 2.0))
 
@@ -271,13 +293,13 @@ def test_start_outside_the_navigable_grid_raises():
 def test_start_anywhere_in_a_cell_and_goal_set_ends_at_a_cell_centre():
     g = wall_with_gap()
     goal = np.zeros_like(g.free)
-    goal[60:64, 20:24] = True              # x in [1.0, 1.2], y in [3.0, 3.2]
+    goal[60:64, 20:24] = True  # x in [1.0, 1.2], y in [3.0, 3.2]
     s = (1.0137, 1.0421)
     r = shortest_path_to_set(g, s, goal)
     check_path(g, r, s)
     assert goal[r.goal_cell]
     np.testing.assert_allclose(r.goal_xy, g.cell_centers(*r.goal_cell), atol=1e-12)
-    assert r.goal_cell == (60, 23)         # the nearest corner of the goal block
+    assert r.goal_cell == (60, 23)  # the nearest corner of the goal block
     c1, c2 = np.array([3.0, 1.9]), np.array([3.0, 2.1])
     exact = np.linalg.norm(c1 - s) + 0.2 + np.linalg.norm(r.goal_xy - c2)
     assert exact <= r.length <= exact + 1e-3
@@ -293,6 +315,7 @@ def test_start_anywhere_in_a_cell_and_goal_set_ends_at_a_cell_centre():
 # ---------------------------------------------------------------------------------------------
 # distance fields
 
+
 def test_distance_field_of_a_point_in_an_empty_room():
     g = make_grid(room(102, 102), origin=(5.0, -2.0))
     p = np.array([7.513, 0.488])
@@ -304,7 +327,7 @@ def test_distance_field_of_a_point_in_an_empty_room():
     err = d[rows, cols] - euclid
     far = euclid > 0.5
     assert np.median(np.abs(err[far]) / euclid[far]) < 0.002
-    assert np.abs(err).max() < 0.5 * RES                     # never off by half a cell
+    assert np.abs(err).max() < 0.5 * RES  # never off by half a cell
     near = euclid < 2 * RES
     np.testing.assert_allclose(d[rows, cols][near], euclid[near], atol=1e-12)
 
@@ -313,7 +336,7 @@ def test_distance_field_of_a_set_and_its_zeros():
     g = wall_with_gap()
     src = np.zeros_like(g.free)
     src[60:70, 10:15] = True
-    src[0, 0] = True                       # not free: ignored
+    src[0, 0] = True  # not free: ignored
     d = distance_field(g, src)
     assert (d[src & g.free] == 0).all() and np.isinf(d[0, 0])
     assert (d[g.free & ~src] > 0).all()
@@ -332,6 +355,7 @@ def test_distance_field_of_a_set_and_its_zeros():
 
 # ---------------------------------------------------------------------------------------------
 # Alg. 1 on random grids
+
 
 @pytest.mark.parametrize("seed", range(6))
 def test_path_to_a_set_is_the_nearest_single_goal(seed):
@@ -367,6 +391,7 @@ def test_path_to_a_set_is_the_nearest_single_goal(seed):
 # ---------------------------------------------------------------------------------------------
 # exact Euclidean shortest paths on real buildings
 
+
 def exact_environment(island: np.ndarray):
     """extremitypathfinder environment on the polygon of free cells (cell units): the union of
     the free cell squares on the integer lattice, shrunk by 1e-4 cell so that cells touching at a
@@ -381,15 +406,18 @@ def exact_environment(island: np.ndarray):
     boxes = []
     for i in range(island.shape[0]):
         edges = np.diff(np.concatenate([[0], island[i].astype(np.int8), [0]]))
-        boxes += [box(a, i, b, i + 1) for a, b in zip(np.flatnonzero(edges == 1),
-                                                     np.flatnonzero(edges == -1))]
+        boxes += [
+            box(a, i, b, i + 1)
+            for a, b in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1))
+        ]
     poly = shapely.unary_union(boxes).buffer(-1e-4, join_style="mitre")
     if poly.geom_type != "Polygon":
         poly = max(poly.geoms, key=lambda p: p.area)
     poly = orient(poly, 1.0)  # boundary counter-clockwise, holes clockwise
     rng = np.random.default_rng(0)
-    jitter = lambda ring: (np.asarray(ring.coords[:-1])  # noqa: E731
-                           + rng.uniform(-2e-5, 2e-5, (len(ring.coords) - 1, 2)))
+    jitter = lambda ring: (
+        np.asarray(ring.coords[:-1]) + rng.uniform(-2e-5, 2e-5, (len(ring.coords) - 1, 2))
+    )
     outer, holes = jitter(poly.exterior), [jitter(h) for h in poly.interiors]
     assert shapely.Polygon(outer, holes).is_valid
     env = epf.PolygonEnvironment()
@@ -409,7 +437,7 @@ def building_crop(grid: Grid, size=150, max_corners=250):
     best = None
     for i in range(0, max(1, h - size), 30):
         for j in range(0, max(1, w - size), 30):
-            win = grid.free[i:i + size, j:j + size]
+            win = grid.free[i : i + size, j : j + size]
             lab, n = ndimage.label(win)
             if n == 0:
                 continue
@@ -428,8 +456,10 @@ BUILDINGS = ["aws_small_house/map.yaml", "aws_bookstore/map.yaml", "intel_resear
 @pytest.mark.parametrize("scene", BUILDINGS)
 def test_against_exact_shortest_paths_on_real_buildings(scene):
     path = SCENES / scene
-    assert path.exists(), (f"{path} is missing: these tests need the real scenes in "
-                           "../shared/scenes beside the repository, or $SOS_BENCH_SCENES_DIR")
+    assert path.exists(), (
+        f"{path} is missing: these tests need the real scenes in "
+        "../shared/scenes beside the repository, or $SOS_BENCH_SCENES_DIR"
+    )
     from sos_bench.grid import compute_grid
     from sos_bench.scenes import load_scene
 
@@ -461,12 +491,17 @@ def test_against_exact_shortest_paths_on_real_buildings(scene):
     for _ in range(2):
         k = rng.integers(len(rows))
         goal = np.zeros_like(grid.free)
-        goal[max(0, rows[k] - 2):rows[k] + 3, max(0, cols[k] - 2):cols[k] + 3] = True
+        goal[max(0, rows[k] - 2) : rows[k] + 3, max(0, cols[k] - 2) : cols[k] + 3] = True
         goal &= grid.free
         a = rng.integers(len(rows))
         s = grid.cell_centers(rows[a], cols[a])
         r = shortest_path_to_set(grid, s, goal)
         check_path(grid, r, s)
-        exact = min(env.find_shortest_path(to_cells(s), to_cells(grid.cell_centers(i, j)))[1]
-                    for i, j in zip(*np.nonzero(goal))) * grid.resolution
+        exact = (
+            min(
+                env.find_shortest_path(to_cells(s), to_cells(grid.cell_centers(i, j)))[1]
+                for i, j in zip(*np.nonzero(goal))
+            )
+            * grid.resolution
+        )
         assert exact - 1e-4 <= r.length <= exact * 1.01 + 1e-4

@@ -42,15 +42,20 @@ def test_goal_fields_give_the_full_fields_distances():
     fell_back = 0
     for ctx, episodes in _scene_episodes():
         free_rows, free_cols = np.nonzero(ctx.grid.free)
-        jobs = [EpisodeJob(i, ep, mode, 0) for i, ep in enumerate(episodes) for mode in ("cs", "ncns")]
+        jobs = [
+            EpisodeJob(i, ep, mode, 0) for i, ep in enumerate(episodes) for mode in ("cs", "ncns")
+        ]
         fields = GoalFields(ctx, jobs)
         for job in jobs:
             G = candidate_set(ctx.grid, ctx.caster, job.episode.target_position, ctx.spec)
             full = distance_field(ctx.grid, G)
             k = rng.integers(len(free_rows))
             far = ctx.grid.cell_centers(free_rows[k : k + 1], free_cols[k : k + 1])[0]
-            points = [job.episode.start_position[:2], far] if job.mode == "ncns" else [
-                job.episode.start_position[:2]]
+            points = (
+                [job.episode.start_position[:2], far]
+                if job.mode == "ncns"
+                else [job.episode.start_position[:2]]
+            )
             expected = [field_at(ctx.grid, full, p) for p in points]
             assert fields.distances(job, points) == expected
             fell_back += int(job.mode == "ncns" and expected[1] >= GoalFields.band(job.episode))

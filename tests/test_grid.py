@@ -4,8 +4,13 @@ import numpy as np
 import pytest
 
 from sos_bench.grid import compute_grid, label_islands
-from sos_bench.scenes.analytic import (empty_room, room_walls, scene_from_boxes, single_wall_room,
-                                       table_and_shelf_room)
+from sos_bench.scenes.analytic import (
+    empty_room,
+    room_walls,
+    scene_from_boxes,
+    single_wall_room,
+    table_and_shelf_room,
+)
 from sos_bench.spec import Spec
 
 
@@ -48,7 +53,8 @@ def test_single_wall_blocks_two_cell_columns():
     wall = cells_with_centres_in(grid, 2.95, 3.05, 0.0, 3.0)
     assert grid.occupied[wall].all()
     beside = cells_with_centres_in(grid, 2.9, 2.95, 0.0, 3.0) | cells_with_centres_in(
-        grid, 3.05, 3.1, 0.0, 3.0)
+        grid, 3.05, 3.1, 0.0, 3.0
+    )
     assert not grid.occupied[beside].any()
     assert not grid.occupied[cells_with_centres_in(grid, 2.9, 3.1, 3.0, 4.0)].any()
     assert grid.island_count == 1
@@ -65,9 +71,9 @@ def test_table_and_shelf_are_obstacles_including_their_interiors():
 
 def test_geometry_below_climb_or_above_agent_height_does_not_block():
     boxes = room_walls(0, 0, 4, 3) + [
-        ((0.5, 0.5, 0.0), (1.5, 1.5, 0.15)),   # a 15 cm mat: climbable
-        ((2.0, 0.5, 1.6), (3.0, 1.5, 2.0)),    # a shelf hanging above the robot
-        ((2.0, 2.0, 1.0), (3.0, 2.5, 1.2)),    # a shelf hanging at body height: blocks
+        ((0.5, 0.5, 0.0), (1.5, 1.5, 0.15)),  # a 15 cm mat: climbable
+        ((2.0, 0.5, 1.6), (3.0, 1.5, 2.0)),  # a shelf hanging above the robot
+        ((2.0, 2.0, 1.0), (3.0, 2.5, 1.2)),  # a shelf hanging at body height: blocks
     ]
     grid = compute_grid(scene_from_boxes("mixed", (-0.1, -0.1), (4.1, 3.1), boxes))
     mat = cells_with_centres_in(grid, 0.5, 1.5, 0.5, 1.5)
@@ -97,9 +103,9 @@ def test_cells_without_floor_are_not_navigable():
 
 def test_island_labels_are_ordered_by_area():
     free = np.zeros((10, 20), bool)
-    free[1:3, 1:3] = True      # 4 cells, first in row-major order
-    free[5:9, 5:15] = True     # 40 cells
-    free[1:3, 10:13] = True    # 6 cells
+    free[1:3, 1:3] = True  # 4 cells, first in row-major order
+    free[5:9, 5:15] = True  # 40 cells
+    free[1:3, 10:13] = True  # 6 cells
     labels = label_islands(free)
     assert labels[6, 6] == 1 and labels[1, 10] == 2 and labels[1, 1] == 3
     assert (labels[~free] == 0).all()

@@ -78,8 +78,9 @@ def test_inspection_length_is_the_minimum_of_single_goal_geodesics():
 def test_every_point_of_the_paths_is_navigable():
     scene = single_wall_room()
     grid = compute_grid(scene)
-    gt = ground_truth(grid, RayCaster.from_scene(scene), np.array([1.525, 1.025]),
-                      np.array([4.525, 1.025, 0.8]))
+    gt = ground_truth(
+        grid, RayCaster.from_scene(scene), np.array([1.525, 1.025]), np.array([4.525, 1.025, 0.8])
+    )
     for path in (gt.inspection, gt.navigation):
         pts, _ = resample_polyline(path.points, 0.005)
         assert grid.is_free(pts).all()

@@ -20,27 +20,46 @@ from sos_bench.episodes import read_episodes
 from sos_bench.episodes.generate import generate_episode_set, scene_jobs
 from sos_bench.episodes.sampling import SamplingParameters
 from sos_bench.grid import compute_grid
-from sos_bench.interop.habitat import (DROP_RULES, FLAG_RULES, export_habitat,
-                                       habitat_rotation_to_yaw, habitat_to_z_up, import_habitat,
-                                       read_json_gz, yaw_to_habitat_rotation, z_up_to_habitat)
+from sos_bench.interop.habitat import (
+    DROP_RULES,
+    FLAG_RULES,
+    export_habitat,
+    habitat_rotation_to_yaw,
+    habitat_to_z_up,
+    import_habitat,
+    read_json_gz,
+    yaw_to_habitat_rotation,
+    z_up_to_habitat,
+)
 from sos_bench.scenes import load_scene
 from sos_bench.scenes.meshes import detect_up_axis, y_up_to_z_up
 from sos_bench.scenes.procedural import procedural_scene
 
 # the fields habitat-lab's NavigationEpisode accepts (it is an attrs class: others are errors)
-HABITAT_EPISODE_FIELDS = {"episode_id", "scene_id", "scene_dataset_config",
-                          "additional_obj_config_paths", "start_position", "start_rotation",
-                          "info", "goals", "start_room", "shortest_paths"}
+HABITAT_EPISODE_FIELDS = {
+    "episode_id",
+    "scene_id",
+    "scene_dataset_config",
+    "additional_obj_config_paths",
+    "start_position",
+    "start_rotation",
+    "info",
+    "goals",
+    "start_room",
+    "shortest_paths",
+}
 
 
 def quaternion_matrix(q) -> np.ndarray:
     """Rotation matrix of a unit quaternion [x, y, z, w] (the textbook formula)."""
     x, y, z, w = np.asarray(q, dtype=np.float64) / np.linalg.norm(q)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
 
 
 def angle_diff(a: float, b: float) -> float:
@@ -50,8 +69,9 @@ def angle_diff(a: float, b: float) -> float:
 def write_y_up_glb(scene, path: Path) -> None:
     v = np.asarray(scene.vertices)
     y_up = np.stack([v[:, 0], v[:, 2], -v[:, 1]], axis=1)  # (x, y, z) -> (x, z, -y)
-    path.write_bytes(trimesh.Trimesh(vertices=y_up, faces=scene.faces, process=False)
-                     .export(file_type="glb"))
+    path.write_bytes(
+        trimesh.Trimesh(vertices=y_up, faces=scene.faces, process=False).export(file_type="glb")
+    )
 
 
 @pytest.fixture(scope="module")
@@ -68,11 +88,19 @@ def work(tmp_path_factory):
     generate_episode_set(jobs, episodes_file, workers=1, progress=False)
     out = root / "habitat"
     report = export_habitat(episodes_file, out)
-    return {"root": root, "scenes": scenes, "glb": glb, "original": original,
-            "episodes": episodes_file, "out": out, "report": report}
+    return {
+        "root": root,
+        "scenes": scenes,
+        "glb": glb,
+        "original": original,
+        "episodes": episodes_file,
+        "out": out,
+        "report": report,
+    }
 
 
 # ------------------------------------------------------------------------------------ frames
+
 
 def test_frame_conversion_is_the_proper_rotation_of_the_spec():
     m = z_up_to_habitat(np.eye(3))  # rows: images of the unit vectors
@@ -86,8 +114,12 @@ def test_frame_conversion_is_the_proper_rotation_of_the_spec():
 
 
 def test_start_rotation_turns_habitat_forward_to_our_heading():
-    yaws = np.concatenate([np.linspace(0, 2 * np.pi, 73, endpoint=False),
-                           np.random.default_rng(1).uniform(0, 2 * np.pi, 50)])
+    yaws = np.concatenate(
+        [
+            np.linspace(0, 2 * np.pi, 73, endpoint=False),
+            np.random.default_rng(1).uniform(0, 2 * np.pi, 50),
+        ]
+    )
     for yaw in yaws:
         q = yaw_to_habitat_rotation(yaw)
         assert np.linalg.norm(q) == pytest.approx(1.0)
@@ -119,15 +151,19 @@ def test_y_up_gltf_loads_without_a_flag(work):
 
 # ------------------------------------------------------------------------------------ export
 
+
 def test_export_writes_habitat_pointnav_layout(work):
     out, report = work["out"], work["report"]
     episodes, meta = read_episodes(work["episodes"])
     stub = out / "val" / "val.json.gz"
     content = out / "val" / "content" / "apartment.json.gz"
     assert report.split_files == {"val": stub} and report.content_files["val"] == {
-        "apartment": content}
+        "apartment": content
+    }
     assert sorted(p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file()) == [
-        "val/content/apartment.json.gz", "val/val.json.gz"]
+        "val/content/apartment.json.gz",
+        "val/val.json.gz",
+    ]
     assert report.warnings == [] and report.scenes == {"apartment": "apartment.glb"}
     head = read_json_gz(stub)
     assert head["episodes"] == [] and head["sos_bench"]["spec"] == meta.spec.to_dict()
@@ -162,6 +198,7 @@ def test_export_bytes_are_reproducible(work, tmp_path):
 
 # ------------------------------------------------------------------------------- round trip
 
+
 def test_round_trip_gives_the_same_episodes(work, tmp_path):
     back = tmp_path / "back.parquet"
     report = import_habitat(work["out"] / "val" / "val.json.gz", work["scenes"], back)
@@ -179,14 +216,21 @@ def test_round_trip_gives_the_same_episodes(work, tmp_path):
         for name in ("start_position", "target_position", "inspection_goal"):
             assert np.abs(getattr(a, name) - getattr(b, name)).max() <= 1e-6, name
         assert angle_diff(a.start_yaw, b.start_yaw) < 1e-9
-        for name in ("inspection_path_length", "navigation_path_length", "geodesic_distance",
-                     "navigation_visible_length", "euclidean_distance", "geodesic_ratio"):
+        for name in (
+            "inspection_path_length",
+            "navigation_path_length",
+            "geodesic_distance",
+            "navigation_visible_length",
+            "euclidean_distance",
+            "geodesic_ratio",
+        ):
             assert abs(getattr(a, name) - getattr(b, name)) <= 1e-6, name
         assert a.visible_cell_count == b.visible_cell_count
         assert np.allclose(a.inspection_path, b.inspection_path, atol=1e-6)
 
 
 # --------------------------------------------------------------------------- foreign datasets
+
 
 def _foreign_dataset(work, root: Path) -> tuple[Path, Path]:
     """A habitat-style file (episodes inline, no sos-bench info, ids '0'..) with one episode per
@@ -220,13 +264,13 @@ def _foreign_dataset(work, root: Path) -> tuple[Path, Path]:
     centres = grid.cell_centers(rr, cc)
     near = centres[np.argmin(np.abs(np.hypot(*(centres - s0[:2]).T) - 1.5))]
     episodes = [
-        row("0"),                                                   # plain, kept
-        row("1", source=rows[1]),                                   # plain, kept
-        row("2", start=s0 + [0, 0, 3.0]),                           # another storey
-        row("3", start=s0 + [-100.0, 0, 0]),                        # far off the grid
-        row("4", start=snapped_start),                              # snapped
-        row("5", goal=np.append(near, s0[2])),                      # too close
-        row("1", source=rows[2]),                                   # duplicate id
+        row("0"),  # plain, kept
+        row("1", source=rows[1]),  # plain, kept
+        row("2", start=s0 + [0, 0, 3.0]),  # another storey
+        row("3", start=s0 + [-100.0, 0, 0]),  # far off the grid
+        row("4", start=snapped_start),  # snapped
+        row("5", goal=np.append(near, s0[2])),  # too close
+        row("1", source=rows[2]),  # duplicate id
     ]
     path = root / "val.json.gz"
     path.write_bytes(gzip.compress(json.dumps({"episodes": episodes}).encode()))
@@ -271,21 +315,29 @@ def test_import_drops_rows_without_ground_truth(tmp_path):
     no distance. Those rows are dropped and listed; the valid one is kept."""
     from sos_bench.scenes.analytic import room_walls, scene_from_boxes
 
-    boxes = room_walls(0, 0, 4, 3) + room_walls(4.1, 0, 8.1, 3) + [((1.0, 1.0, 0),
-                                                                     (1.6, 1.6, 2.5))]
+    boxes = room_walls(0, 0, 4, 3) + room_walls(4.1, 0, 8.1, 3) + [((1.0, 1.0, 0), (1.6, 1.6, 2.5))]
     scene = scene_from_boxes("two-rooms", (-0.1, -0.1), (8.2, 3.1), boxes)
     write_y_up_glb(scene, tmp_path / "two-rooms.glb")
     start = [3.025, 2.025, 0.0]
 
     def episode(episode_id, goal_xy):
-        return {"episode_id": episode_id, "scene_id": "two-rooms.glb",
-                "start_position": z_up_to_habitat(start).tolist(),
-                "start_rotation": [0.0, 0.0, 0.0, 1.0], "info": {"geodesic_distance": 1.0},
-                "goals": [{"position": z_up_to_habitat([*goal_xy, 0.0]).tolist(),
-                           "radius": 0.2}]}
+        return {
+            "episode_id": episode_id,
+            "scene_id": "two-rooms.glb",
+            "start_position": z_up_to_habitat(start).tolist(),
+            "start_rotation": [0.0, 0.0, 0.0, 1.0],
+            "info": {"geodesic_distance": 1.0},
+            "goals": [{"position": z_up_to_habitat([*goal_xy, 0.0]).tolist(), "radius": 0.2}],
+        }
 
-    data = {"episodes": [episode("0", (6.025, 1.525)), episode("1", (1.3, 1.3)),
-                         episode("2", start[:2]), episode("3", (0.525, 0.525))]}
+    data = {
+        "episodes": [
+            episode("0", (6.025, 1.525)),
+            episode("1", (1.3, 1.3)),
+            episode("2", start[:2]),
+            episode("3", (0.525, 0.525)),
+        ]
+    }
     path = tmp_path / "val.json.gz"
     path.write_bytes(gzip.compress(json.dumps(data).encode()))
     report = import_habitat(path, tmp_path, tmp_path / "out.parquet", target_height=1.0)
@@ -302,6 +354,7 @@ def test_import_drops_rows_without_ground_truth(tmp_path):
     data["episodes"] = data["episodes"][:3]
     path.write_bytes(gzip.compress(json.dumps(data).encode()))
     from sos_bench.errors import SosBenchError
+
     with pytest.raises(SosBenchError, match="none of its 3 episodes"):
         import_habitat(path, tmp_path, tmp_path / "none.parquet", target_height=1.0)
     assert not (tmp_path / "none.parquet").exists()
@@ -314,8 +367,7 @@ def test_import_draws_target_heights_per_episode_from_the_seed(work, tmp_path):
         import_habitat(path, scenes_dir, tmp_path / name, seed=seed)
         episodes, meta = read_episodes(tmp_path / name)
         floor = episodes[0].start_position[2]
-        return ({e.episode_id: (e.target_position[2] - floor, e.seed) for e in episodes},
-                meta.spec)
+        return ({e.episode_id: (e.target_position[2] - floor, e.seed) for e in episodes}, meta.spec)
 
     a, spec = heights(3, "a.parquet")
     b, _ = heights(3, "b.parquet")
@@ -326,8 +378,10 @@ def test_import_draws_target_heights_per_episode_from_the_seed(work, tmp_path):
     seeds = {k: s for k, (_, s) in a.items()}
     assert len(set(seeds.values())) == len(seeds)
     # episode k draws from SeedSequence(seed).spawn(n)[k]: the kept episodes keep their k
-    expected = [int(s.generate_state(1, np.uint64)[0] >> np.uint64(1))
-                for s in np.random.SeedSequence(3).spawn(7)]
+    expected = [
+        int(s.generate_state(1, np.uint64)[0] >> np.uint64(1))
+        for s in np.random.SeedSequence(3).spawn(7)
+    ]
     assert seeds["apartment:0"] == expected[0] and seeds["apartment:4"] == expected[4]
     h0 = np.random.default_rng(expected[0]).uniform(spec.target_height_min, spec.target_height_max)
     assert a["apartment:0"][0] == pytest.approx(h0)
@@ -351,8 +405,9 @@ def test_export_of_a_procedural_scene_writes_a_y_up_copy(tmp_path):
     generate_episode_set(jobs, episodes_file, workers=1, progress=False)
     plain = export_habitat(episodes_file, tmp_path / "plain")
     assert len(plain.warnings) == 1 and "--scenes-out" in plain.warnings[0]
-    report = export_habitat(episodes_file, tmp_path / "hab", scenes_out=tmp_path / "scenes",
-                            scene_prefix="sos/")
+    report = export_habitat(
+        episodes_file, tmp_path / "hab", scenes_out=tmp_path / "scenes", scene_prefix="sos/"
+    )
     glb = tmp_path / "scenes" / "procedural-3.glb"
     assert report.written_scenes == {"procedural-3": glb} and report.warnings == []
     rows = read_json_gz(tmp_path / "hab/test/content/procedural-3.json.gz")["episodes"]
@@ -362,8 +417,9 @@ def test_export_of_a_procedural_scene_writes_a_y_up_copy(tmp_path):
     # import resolves sos/procedural-3.glb below the folder that holds sos/
     (tmp_path / "root").mkdir()
     (tmp_path / "root" / "sos").symlink_to(tmp_path / "scenes", target_is_directory=True)
-    back = import_habitat(tmp_path / "hab/test/test.json.gz", tmp_path / "root",
-                          tmp_path / "back.parquet")
+    back = import_habitat(
+        tmp_path / "hab/test/test.json.gz", tmp_path / "root", tmp_path / "back.parquet"
+    )
     assert back.episodes_written == 2
     original, _ = read_episodes(episodes_file)
     imported, meta = read_episodes(tmp_path / "back.parquet")
@@ -375,18 +431,32 @@ def test_export_of_a_procedural_scene_writes_a_y_up_copy(tmp_path):
 
 # ------------------------------------------------------------------------------------------ CLI
 
+
 def test_cli_export_and_import(work, tmp_path):
     runner = CliRunner()
-    result = runner.invoke(export_command, ["--format", "habitat", str(work["episodes"]),
-                                            str(tmp_path / "hab")])
+    result = runner.invoke(
+        export_command, ["--format", "habitat", str(work["episodes"]), str(tmp_path / "hab")]
+    )
     assert result.exit_code == 0, result.output
     assert "wrote 4 episodes" in result.output
     assert (tmp_path / "hab" / "val" / "content" / "apartment.json.gz").is_file()
     out = tmp_path / "back.parquet"
-    result = runner.invoke(import_command, [
-        "--format", "habitat", str(tmp_path / "hab" / "val" / "val.json.gz"),
-        "--scenes-dir", str(work["scenes"]), "--out", str(out), "--seed", "1",
-        "--report", str(tmp_path / "report.json")])
+    result = runner.invoke(
+        import_command,
+        [
+            "--format",
+            "habitat",
+            str(tmp_path / "hab" / "val" / "val.json.gz"),
+            "--scenes-dir",
+            str(work["scenes"]),
+            "--out",
+            str(out),
+            "--seed",
+            "1",
+            "--report",
+            str(tmp_path / "report.json"),
+        ],
+    )
     assert result.exit_code == 0, result.output
     assert f"wrote {out}: 4 of 4 episodes" in result.output
     assert json.loads((tmp_path / "report.json").read_text())["episodes_written"] == 4
@@ -400,8 +470,9 @@ def test_cli_exports_an_episode_folder_like_the_file(work, tmp_path):
     jobs = scene_jobs([str(work["glb"])], 4, seed=5, split="val", params=SamplingParameters())
     generate_episode_set(jobs, folder, workers=1, progress=False)
     assert folder.is_dir()
-    result = CliRunner().invoke(export_command, [str(folder), str(tmp_path / "hab"),
-                                                 "--scenes-dir", str(work["scenes"])])
+    result = CliRunner().invoke(
+        export_command, [str(folder), str(tmp_path / "hab"), "--scenes-dir", str(work["scenes"])]
+    )
     assert result.exit_code == 0, result.output
     assert "wrote 4 episodes" in result.output
     content = "val/content/apartment.json.gz"
@@ -414,18 +485,36 @@ def test_cli_exports_an_episode_folder_like_the_file(work, tmp_path):
 def test_cli_lists_dropped_episodes_and_fails_in_one_line(work, tmp_path):
     path, scenes_dir = _foreign_dataset(work, tmp_path)
     runner = CliRunner()
-    result = runner.invoke(import_command, [str(path), "--scenes-dir", str(scenes_dir),
-                                            "--out", str(tmp_path / "x.parquet"),
-                                            "--target-height", "1.0"])
+    result = runner.invoke(
+        import_command,
+        [
+            str(path),
+            "--scenes-dir",
+            str(scenes_dir),
+            "--out",
+            str(tmp_path / "x.parquet"),
+            "--target-height",
+            "1.0",
+        ],
+    )
     assert result.exit_code == 0, result.output
     assert "start_not_navigable 1: apartment:3" in result.output
     assert "start_snapped 1: apartment:4" in result.output
-    result = runner.invoke(import_command, [str(tmp_path / "missing.json.gz"), "--scenes-dir",
-                                            str(scenes_dir), "--out", str(tmp_path / "y.parquet")])
+    result = runner.invoke(
+        import_command,
+        [
+            str(tmp_path / "missing.json.gz"),
+            "--scenes-dir",
+            str(scenes_dir),
+            "--out",
+            str(tmp_path / "y.parquet"),
+        ],
+    )
     assert result.exit_code == 2
     assert result.output.strip().count("\n") == 0 and result.output.startswith("error: ")
-    result = runner.invoke(export_command, ["--format", "gibson", str(work["episodes"]),
-                                            str(tmp_path / "z")])
+    result = runner.invoke(
+        export_command, ["--format", "gibson", str(work["episodes"]), str(tmp_path / "z")]
+    )
     assert result.exit_code == 2 and "gibson" in result.output
     for command in (export_command, import_command):
         result = runner.invoke(command, ["--help"])
@@ -434,8 +523,9 @@ def test_cli_lists_dropped_episodes_and_fails_in_one_line(work, tmp_path):
 
 def test_surface_targets_round_trip_with_their_normal(work, tmp_path):
     episodes_file = work["root"] / "surface.parquet"  # beside the scene's folder, as work's
-    jobs = scene_jobs([str(work["glb"])], 3, seed=8, split="val",
-                      params=SamplingParameters(target_kind="surface"))
+    jobs = scene_jobs(
+        [str(work["glb"])], 3, seed=8, split="val", params=SamplingParameters(target_kind="surface")
+    )
     generate_episode_set(jobs, episodes_file, workers=1, progress=False)
     export_habitat(episodes_file, tmp_path / "hab")
     rows = read_json_gz(tmp_path / "hab/val/content/apartment.json.gz")["episodes"]
@@ -454,8 +544,12 @@ def test_surface_targets_round_trip_with_their_normal(work, tmp_path):
     for a, b in zip(original, imported):
         assert b.target_kind == "surface" and np.allclose(a.target_normal, b.target_normal)
         assert np.abs(a.target_position - b.target_position).max() <= 1e-6
-        for name in ("inspection_path_length", "navigation_path_length", "euclidean_distance",
-                     "navigation_visible_length"):
+        for name in (
+            "inspection_path_length",
+            "navigation_path_length",
+            "euclidean_distance",
+            "navigation_visible_length",
+        ):
             assert abs(getattr(a, name) - getattr(b, name)) <= 1e-6, name
         assert a.visible_cell_count == b.visible_cell_count
     # a row whose info names an unknown kind is refused, naming the episode and the field

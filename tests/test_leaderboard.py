@@ -9,8 +9,14 @@ from pathlib import Path
 import pytest
 
 from sos_bench.errors import SosBenchError
-from sos_bench.leaderboard import (ResultsError, check_leaderboard, leaderboard_markdown,
-                                   load_results, per_scene_markdown, write_leaderboard)
+from sos_bench.leaderboard import (
+    ResultsError,
+    check_leaderboard,
+    leaderboard_markdown,
+    load_results,
+    per_scene_markdown,
+    write_leaderboard,
+)
 
 GOLDEN = Path(__file__).parent / "golden" / "leaderboard.md"
 SHA = "3f9a1c0b7d2e4f6a8b0c1d2e3f4a5b6c7d8e9f0a1b2c3d4e5f6a7b8c9d0e1f2a"
@@ -21,17 +27,27 @@ def _stat(mean, low, high):
 
 
 def _mode(sr, spl):
-    return {"sr": _stat(*sr), "spl": _stat(*spl),
-            "soft_spl": _stat(0.5, 0.45, 0.55), "collisions": _stat(1.0, 0.8, 1.2)}
+    return {
+        "sr": _stat(*sr),
+        "spl": _stat(*spl),
+        "soft_spl": _stat(0.5, 0.45, 0.55),
+        "collisions": _stat(1.0, 0.8, 1.2),
+    }
 
 
 def _result(pid, name, modes, *, privileged=False, sha=SHA, seed=0, evaluated=420):
     return {
-        "sos_bench_version": "0.1.0", "git_hash": "abc123", "episodes_sha256": sha,
-        "episodes_requested": 420, "episodes_evaluated": evaluated,
+        "sos_bench_version": "0.1.0",
+        "git_hash": "abc123",
+        "episodes_sha256": sha,
+        "episodes_requested": 420,
+        "episodes_evaluated": evaluated,
         "dataset": {"name": "sos-procedural-v1", "split": "test", "schema_version": "1"},
-        "policy": {"id": pid, "args": {}, "name": name}, "privileged": privileged,
-        "seed": seed, "modes": modes, "episodes": [],
+        "policy": {"id": pid, "args": {}, "name": name},
+        "privileged": privileged,
+        "seed": seed,
+        "modes": modes,
+        "episodes": [],
     }
 
 
@@ -40,30 +56,51 @@ def synthetic_results():
     SR (NC&NS) at the printed precision, Obstacle Avoider lacks C&NS, and an oracle that is
     better everywhere but privileged."""
     return [
-        _result("random", "Random", {
-            "cs": _mode((0.2067, 0.1690, 0.2452), (0.0628, 0.0501, 0.0760)),
-            "cns": _mode((0.1587, 0.1250, 0.1952), (0.0302, 0.0231, 0.0380)),
-            "ncns": _mode((0.81488, 0.7740, 0.8524), (0.0264, 0.0190, 0.0345)),
-        }),
-        _result("ours", "Ours", {
-            "cs": _mode((0.9207, 0.8952, 0.9452), (0.6657, 0.6402, 0.6911)),
-            "cns": _mode((0.9038, 0.8762, 0.9310), (0.6536, 0.6270, 0.6799)),
-            "ncns": _mode((0.8149, 0.7738, 0.8524), (0.6021, 0.5710, 0.6330)),
-        }),
-        _result("obstacle_avoider", "Obstacle Avoider", {
-            "cs": _mode((0.137, 0.1071, 0.1690), (0.1017, 0.0790, 0.1250)),
-            "ncns": _mode((0.137, 0.1071, 0.1690), (0.1017, 0.0790, 0.1250)),
-        }),
-        _result("ddppo", "DD-PPO", {
-            "cs": _mode((0.9375, 0.9143, 0.9595), (0.6224, 0.5990, 0.6460)),
-            "cns": _mode((0.7428, 0.7000, 0.7833), (0.3351, 0.3080, 0.3620)),
-            "ncns": _mode((0.1961, 0.1595, 0.2357), (0.1233, 0.0990, 0.1480)),
-        }),
-        _result("oracle", "Shortest-path oracle", {
-            "cs": _mode((1.0, 1.0, 1.0), (0.9812, 0.9760, 0.9860)),
-            "cns": _mode((1.0, 1.0, 1.0), (0.9790, 0.9735, 0.9841)),
-            "ncns": _mode((1.0, 1.0, 1.0), (0.9655, 0.9590, 0.9716)),
-        }, privileged=True),
+        _result(
+            "random",
+            "Random",
+            {
+                "cs": _mode((0.2067, 0.1690, 0.2452), (0.0628, 0.0501, 0.0760)),
+                "cns": _mode((0.1587, 0.1250, 0.1952), (0.0302, 0.0231, 0.0380)),
+                "ncns": _mode((0.81488, 0.7740, 0.8524), (0.0264, 0.0190, 0.0345)),
+            },
+        ),
+        _result(
+            "ours",
+            "Ours",
+            {
+                "cs": _mode((0.9207, 0.8952, 0.9452), (0.6657, 0.6402, 0.6911)),
+                "cns": _mode((0.9038, 0.8762, 0.9310), (0.6536, 0.6270, 0.6799)),
+                "ncns": _mode((0.8149, 0.7738, 0.8524), (0.6021, 0.5710, 0.6330)),
+            },
+        ),
+        _result(
+            "obstacle_avoider",
+            "Obstacle Avoider",
+            {
+                "cs": _mode((0.137, 0.1071, 0.1690), (0.1017, 0.0790, 0.1250)),
+                "ncns": _mode((0.137, 0.1071, 0.1690), (0.1017, 0.0790, 0.1250)),
+            },
+        ),
+        _result(
+            "ddppo",
+            "DD-PPO",
+            {
+                "cs": _mode((0.9375, 0.9143, 0.9595), (0.6224, 0.5990, 0.6460)),
+                "cns": _mode((0.7428, 0.7000, 0.7833), (0.3351, 0.3080, 0.3620)),
+                "ncns": _mode((0.1961, 0.1595, 0.2357), (0.1233, 0.0990, 0.1480)),
+            },
+        ),
+        _result(
+            "oracle",
+            "Shortest-path oracle",
+            {
+                "cs": _mode((1.0, 1.0, 1.0), (0.9812, 0.9760, 0.9860)),
+                "cns": _mode((1.0, 1.0, 1.0), (0.9790, 0.9735, 0.9841)),
+                "ncns": _mode((1.0, 1.0, 1.0), (0.9655, 0.9590, 0.9716)),
+            },
+            privileged=True,
+        ),
     ]
 
 
@@ -93,7 +130,8 @@ def test_golden():
     md = leaderboard_markdown(synthetic_results())
     assert md == GOLDEN.read_text(encoding="utf-8"), (
         "leaderboard formatting changed; if intended, regenerate tests/golden/leaderboard.md "
-        "and check it by eye")
+        "and check it by eye"
+    )
 
 
 def test_independent_of_input_order():
@@ -260,8 +298,7 @@ def _committed_results_copies(tmp_path, names=("random", "oracle-navigation")):
 
 
 def test_check_leaderboard(tmp_path):
-    paths = _committed_results_copies(tmp_path, ("random", "obstacle-avoider",
-                                                 "oracle-navigation"))
+    paths = _committed_results_copies(tmp_path, ("random", "obstacle-avoider", "oracle-navigation"))
     md = tmp_path / "leaderboard.md"
     assert not check_leaderboard(md, paths)  # missing
     text = write_leaderboard(md, paths)
@@ -285,8 +322,12 @@ def test_committed_leaderboard_matches_its_results_and_the_committed_split():
 
     root = Path(__file__).resolve().parents[1] / "leaderboards"
     results = sorted((root / "sos-procedural-v1-test").glob("*.json"))
-    assert {p.stem for p in results} >= {"random", "obstacle-avoider", "oracle-navigation",
-                                         "oracle-inspection"}
+    assert {p.stem for p in results} >= {
+        "random",
+        "obstacle-avoider",
+        "oracle-navigation",
+        "oracle-inspection",
+    }
     assert check_leaderboard(root / "sos-procedural-v1-test.md", results)
     sha = file_sha256(load_recipe("sos-procedural-v1").split("test").committed_path)
     for path in results:
@@ -298,8 +339,9 @@ def test_committed_leaderboard_matches_its_results_and_the_committed_split():
         assert oracle["modes"][mode]["spl"]["mean"] >= 0.95
 
 
-@pytest.mark.parametrize("dataset", ["sos-procedural-v1", "sos-procedural-v2", "sos-real-v1",
-                                     "sos-surface-v1"])
+@pytest.mark.parametrize(
+    "dataset", ["sos-procedural-v1", "sos-procedural-v2", "sos-real-v1", "sos-surface-v1"]
+)
 def test_every_committed_leaderboard_matches_its_results_and_split(dataset):
     import json
     from pathlib import Path
@@ -329,7 +371,7 @@ def test_learned_rows_carry_how_they_were_trained():
     results[1]["policy"]["training"] = "PPO; inspection reward; 1,750,008 steps; seed 0"
     results[3]["policy"]["training"] = "DAgger | then PPO; 2,000,000 steps"
     md = leaderboard_markdown(results)
-    notes = md[md.index("Training of the learned rows:"):].splitlines()
+    notes = md[md.index("Training of the learned rows:") :].splitlines()
     assert notes[2] == "- Ours: PPO; inspection reward; 1,750,008 steps; seed 0"
     assert notes[3] == "- DD-PPO: DAgger \\| then PPO; 2,000,000 steps"  # in the table's order
     assert "Training of the learned rows" not in leaderboard_markdown(synthetic_results())
@@ -349,14 +391,18 @@ def synthetic_per_scene_results():
     none, so they get no table); Random lacks the scene `office`."""
     random, ours, _, _, oracle = synthetic_results()
     random["per_scene"] = {"ncns": {"house": _scene((0.8, 0.6, 0.95), (0.03, 0.0, 0.06))}}
-    ours["per_scene"] = {"ncns": {
-        "house": _scene((0.9, 0.8, 1.0), (0.65, 0.55, 0.75)),
-        "office": _scene((0.7333, 0.5667, 0.9), (0.5, 0.39, 0.61)),
-    }}
-    oracle["per_scene"] = {"ncns": {
-        "house": _scene((1.0, 1.0, 1.0), (0.97, 0.96, 0.98)),
-        "office": _scene((1.0, 1.0, 1.0), (0.96, 0.95, 0.97)),
-    }}
+    ours["per_scene"] = {
+        "ncns": {
+            "house": _scene((0.9, 0.8, 1.0), (0.65, 0.55, 0.75)),
+            "office": _scene((0.7333, 0.5667, 0.9), (0.5, 0.39, 0.61)),
+        }
+    }
+    oracle["per_scene"] = {
+        "ncns": {
+            "house": _scene((1.0, 1.0, 1.0), (0.97, 0.96, 0.98)),
+            "office": _scene((1.0, 1.0, 1.0), (0.96, 0.95, 0.97)),
+        }
+    }
     return [random, ours, oracle]
 
 
@@ -364,7 +410,8 @@ def test_per_scene_golden():
     md = per_scene_markdown(synthetic_per_scene_results())
     assert md == PER_SCENE_GOLDEN.read_text(encoding="utf-8"), (
         "per-scene formatting changed; if intended, regenerate "
-        "tests/golden/leaderboard-per-scene.md and check it by eye")
+        "tests/golden/leaderboard-per-scene.md and check it by eye"
+    )
 
 
 def test_per_scene_rows_columns_and_totals():
@@ -376,8 +423,10 @@ def test_per_scene_rows_columns_and_totals():
     lines = [line for line in sr.splitlines() if line.startswith("| ")]
     # columns: the leaderboard's order, the privileged oracle last and marked
     assert lines[0] == ("| Scene | Episodes | Ours | Random | Shortest-path oracle \u2020 |")
-    assert lines[1] == "| house | 30 | 90.0 % [80.0, 100.0] | 80.0 % [60.0, 95.0] | " \
-                       "100.0 % [100.0, 100.0] |"
+    assert (
+        lines[1] == "| house | 30 | 90.0 % [80.0, 100.0] | 80.0 % [60.0, 95.0] | "
+        "100.0 % [100.0, 100.0] |"
+    )
     assert lines[2].startswith("| office | 30 | 73.3 % [56.7, 90.0] | \u2013 | ")
     # the last row is the leaderboard's cell of the mode
     assert lines[3].startswith("| All scenes | 420 | 81.5 % [77.4, 85.2] | 81.5 % [77.4, 85.2]")
@@ -395,15 +444,18 @@ def test_per_scene_check_and_cli(tmp_path):
     assert check_leaderboard(md, paths, per_scene=True)
     assert not check_leaderboard(md, paths)
     runner = CliRunner()
-    ok = runner.invoke(main, ["leaderboard", *map(str, paths), "--per-scene", "--check",
-                              "--out", str(md)])
+    ok = runner.invoke(
+        main, ["leaderboard", *map(str, paths), "--per-scene", "--check", "--out", str(md)]
+    )
     assert ok.exit_code == 0, ok.output
     md.write_text(text.replace("procedural-3000", "procedural-3001", 1), encoding="utf-8")
-    bad = runner.invoke(main, ["leaderboard", *map(str, paths), "--per-scene", "--check",
-                               "--out", str(md)])
+    bad = runner.invoke(
+        main, ["leaderboard", *map(str, paths), "--per-scene", "--check", "--out", str(md)]
+    )
     assert bad.exit_code == 1 and "--per-scene --out" in bad.output
-    both = runner.invoke(main, ["leaderboard", *map(str, paths), "--per-scene",
-                                "--separate-tables"])
+    both = runner.invoke(
+        main, ["leaderboard", *map(str, paths), "--per-scene", "--separate-tables"]
+    )
     assert both.exit_code == 2 and "do not go together" in both.output
 
 
@@ -411,7 +463,9 @@ def test_the_committed_per_building_table_matches_the_real_results():
     root = Path(__file__).resolve().parents[1]
     results = sorted((root / "leaderboards" / "sos-real-v1-test").glob("*.json"))
     assert len(results) == 6
-    assert check_leaderboard(root / "docs" / "real-buildings-per-building.md", results,
-                             per_scene=True), (
+    assert check_leaderboard(
+        root / "docs" / "real-buildings-per-building.md", results, per_scene=True
+    ), (
         "rebuild it with: sos-bench leaderboard leaderboards/sos-real-v1-test/*.json "
-        "--per-scene --out docs/real-buildings-per-building.md")
+        "--per-scene --out docs/real-buildings-per-building.md"
+    )

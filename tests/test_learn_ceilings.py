@@ -42,7 +42,7 @@ def test_without_ceiling_removes_only_the_top_quad(room):
     bare = without_ceiling(scene)
     assert len(scene.faces) - len(bare.faces) == 2  # the procedural ceiling is one quad
     (r, c) = np.argwhere(room.grid.free)[0]
-    (x, y), = room.grid.cell_centers([r], [c])
+    ((x, y),) = room.grid.cell_centers([r], [c])
     assert _up_hit(scene, x, y) == pytest.approx(2.51 - 1.25, abs=1e-4)
     assert np.isinf(_up_hit(bare, x, y))
     assert without_ceiling(bare) is bare  # no ceiling left to remove
@@ -122,19 +122,51 @@ def test_train_warm_starts_from_a_policy_file_and_records_it(tmp_path):
 
     weights = WEIGHTS_DIR / "sos-v2.pt"  # a network without memory
     out = tmp_path / "run"
-    r = CliRunner().invoke(main, [
-        "train", "--task", "inspection", "--steps", "8", "--envs", "2", "--out", str(out),
-        "--episodes", TEST_SPLIT, "--init", str(weights), "--checkpoint-every", "1000000",
-    ])
+    r = CliRunner().invoke(
+        main,
+        [
+            "train",
+            "--task",
+            "inspection",
+            "--steps",
+            "8",
+            "--envs",
+            "2",
+            "--out",
+            str(out),
+            "--episodes",
+            TEST_SPLIT,
+            "--init",
+            str(weights),
+            "--checkpoint-every",
+            "1000000",
+        ],
+    )
     assert r.exit_code == 0, r.output
     config = json.loads((out / "config.json").read_text())
     assert config["init"]["file"] == "sos-v2.pt" and len(config["init"]["sha256"]) == 64
     assert config["ceilings"]["variants"] == CeilingRandomisation().variants
-    r = CliRunner().invoke(main, [
-        "train", "--task", "inspection", "--steps", "1024", "--envs", "2", "--out", str(out),
-        "--episodes", TEST_SPLIT, "--resume", "--checkpoint-every", "1000000",
-        "--learning-rate", "1e-4",
-    ])
+    r = CliRunner().invoke(
+        main,
+        [
+            "train",
+            "--task",
+            "inspection",
+            "--steps",
+            "1024",
+            "--envs",
+            "2",
+            "--out",
+            str(out),
+            "--episodes",
+            TEST_SPLIT,
+            "--resume",
+            "--checkpoint-every",
+            "1000000",
+            "--learning-rate",
+            "1e-4",
+        ],
+    )
     assert r.exit_code == 0, r.output
     resumed = json.loads((out / "config.json").read_text())
     assert resumed["init"] == config["init"]  # kept
@@ -152,34 +184,90 @@ def test_train_warm_starts_from_a_policy_file_and_records_it(tmp_path):
     from sos_bench.learn.train import policy_network, ppo_policy_kwargs, warm_start
 
     venv = DummyVecEnv([lambda: SosEnv(TEST_SPLIT, depth_resolution=(64, 64))])
-    model = PPO("MultiInputPolicy", venv, n_steps=16, batch_size=16, seed=0, device="cpu",
-                policy_kwargs=ppo_policy_kwargs())
+    model = PPO(
+        "MultiInputPolicy",
+        venv,
+        n_steps=16,
+        batch_size=16,
+        seed=0,
+        device="cpu",
+        policy_kwargs=ppo_policy_kwargs(),
+    )
     fresh = policy_network(model).state_dict()
     warm_start(model, weights)
     start, copied = PolicyNetwork.load(weights).state_dict(), policy_network(model).state_dict()
     assert all(torch.equal(start[k], copied[k]) for k in start)
     assert not all(torch.equal(start[k], fresh[k]) for k in start)
 
-    r = CliRunner().invoke(main, [
-        "train", "--task", "inspection", "--steps", "8", "--envs", "2", "--out",
-        str(tmp_path / "bad"), "--episodes", TEST_SPLIT, "--init", str(TEST_SPLIT),
-    ])
+    r = CliRunner().invoke(
+        main,
+        [
+            "train",
+            "--task",
+            "inspection",
+            "--steps",
+            "8",
+            "--envs",
+            "2",
+            "--out",
+            str(tmp_path / "bad"),
+            "--episodes",
+            TEST_SPLIT,
+            "--init",
+            str(TEST_SPLIT),
+        ],
+    )
     assert r.exit_code != 0 and "test.parquet" in r.output and "Traceback" not in r.output
 
 
 def test_train_takes_the_evaluation_conditions_and_records_them(tmp_path):
     out = tmp_path / "run"
-    r = CliRunner().invoke(main, [
-        "train", "--task", "inspection", "--steps", "8", "--envs", "2", "--out", str(out),
-        "--episodes", TEST_SPLIT, "--depth-noise", "stereo", "--actuation-noise", "locobot",
-        "--ceilings", "scene", "--checkpoint-every", "1000000",
-    ])
+    r = CliRunner().invoke(
+        main,
+        [
+            "train",
+            "--task",
+            "inspection",
+            "--steps",
+            "8",
+            "--envs",
+            "2",
+            "--out",
+            str(out),
+            "--episodes",
+            TEST_SPLIT,
+            "--depth-noise",
+            "stereo",
+            "--actuation-noise",
+            "locobot",
+            "--ceilings",
+            "scene",
+            "--checkpoint-every",
+            "1000000",
+        ],
+    )
     assert r.exit_code == 0, r.output
     config = json.loads((out / "config.json").read_text())
-    assert config["conditions"] == {"visibility": "geometric", "depth_noise": "stereo",
-                                    "actuation_noise": "locobot"}
+    assert config["conditions"] == {
+        "visibility": "geometric",
+        "depth_noise": "stereo",
+        "actuation_noise": "locobot",
+    }
     assert config["ceilings"] is None
-    r = CliRunner().invoke(main, ["train", "--task", "inspection", "--steps", "8", "--out",
-                                  str(tmp_path / "x"), "--episodes", TEST_SPLIT,
-                                  "--depth-noise", "lidar"])
+    r = CliRunner().invoke(
+        main,
+        [
+            "train",
+            "--task",
+            "inspection",
+            "--steps",
+            "8",
+            "--out",
+            str(tmp_path / "x"),
+            "--episodes",
+            TEST_SPLIT,
+            "--depth-noise",
+            "lidar",
+        ],
+    )
     assert r.exit_code == 2 and "lidar" in r.output

@@ -66,8 +66,12 @@ def test_remembered_cells_are_placed_in_the_body_frame():
 
 def test_a_wall_ahead_fills_one_row_and_visits_count_up_to_the_cap():
     memory = EgocentricMemory(24)
-    obs = {"depth": np.full((64, 64), 2.0, np.float32), "target_vector": np.array([3.0, 1.0]),
-           "prev_actions": np.zeros((3, 3)), "step": 0}
+    obs = {
+        "depth": np.full((64, 64), 2.0, np.float32),
+        "target_vector": np.array([3.0, 1.0]),
+        "prev_actions": np.zeros((3, 3)),
+        "step": 0,
+    }
     view = memory.update(obs)
     # a wall 2 m ahead, seen across the 90 deg view: its points fall in the 0.1 m world cells
     # centred 2.05 m ahead (row floor((3 - 2.05) / 0.25) = 3) and from 1.95 m left to 1.95 m
@@ -80,8 +84,9 @@ def test_a_wall_ahead_fills_one_row_and_visits_count_up_to_the_cap():
         view = memory.update(obs)
     assert view[1, 11, 11] == 1.0  # 7 visits, capped at 4
     # nothing beyond sensor range + 1 m is remembered
-    far = EgocentricMemory(24).update({**obs, "depth": np.full((64, 64), 6.5, np.float32),
-                                       "step": 0})
+    far = EgocentricMemory(24).update(
+        {**obs, "depth": np.full((64, 64), 6.5, np.float32), "step": 0}
+    )
     assert not far[0].any()
     memory.reset()
     assert not memory.view().any()
@@ -90,8 +95,12 @@ def test_a_wall_ahead_fills_one_row_and_visits_count_up_to_the_cap():
 def _still(step, action):
     """An observation after ``action`` that left the robot where it was (target vector and
     depth unchanged)."""
-    return {"depth": np.full((64, 64), 9.99, np.float32), "target_vector": np.array([3.0, 1.0]),
-            "prev_actions": np.array([action] * 3, float), "step": step}
+    return {
+        "depth": np.full((64, 64), 9.99, np.float32),
+        "target_vector": np.array([3.0, 1.0]),
+        "prev_actions": np.array([action] * 3, float),
+        "step": step,
+    }
 
 
 def test_a_forward_move_cut_short_marks_a_bump_ahead_and_nothing_else_does():
@@ -154,16 +163,36 @@ def test_bumps_are_marked_where_the_simulator_stopped_the_robot():
 def test_the_memory_must_have_an_even_side():
     with pytest.raises(ValueError, match="even"):
         EgocentricMemory(5)
-    r = CliRunner().invoke(main, ["train", "--task", "inspection", "--steps", "8", "--envs", "1",
-                                  "--out", "x", "--episodes", TEST_SPLIT, "--memory", "5"])
+    r = CliRunner().invoke(
+        main,
+        [
+            "train",
+            "--task",
+            "inspection",
+            "--steps",
+            "8",
+            "--envs",
+            "1",
+            "--out",
+            "x",
+            "--episodes",
+            TEST_SPLIT,
+            "--memory",
+            "5",
+        ],
+    )
     assert r.exit_code == 2 and "--memory" in r.output and "even" in r.output
 
 
 def _memory_inputs(n, cells=24, channels=3):
     g = torch.Generator().manual_seed(2)
-    return (torch.rand(n, 64, 64, generator=g) * 10, torch.randn(n, 2, generator=g),
-            torch.rand(n, 1, generator=g), torch.rand(n, 3, 3, generator=g),
-            (torch.rand(n, channels, cells, cells, generator=g) > 0.8).float())
+    return (
+        torch.rand(n, 64, 64, generator=g) * 10,
+        torch.randn(n, 2, generator=g),
+        torch.rand(n, 1, generator=g),
+        torch.rand(n, 3, 3, generator=g),
+        (torch.rand(n, channels, cells, cells, generator=g) > 0.8).float(),
+    )
 
 
 def test_a_memory_network_saves_loads_and_forward_each_matches(tmp_path):
@@ -176,7 +205,7 @@ def test_a_memory_network_saves_loads_and_forward_each_matches(tmp_path):
     loaded = PolicyNetwork.load(tmp_path / "m.pt")
     inputs = _memory_inputs(9)
     with torch.no_grad():
-        alone = torch.cat([loaded(*(x[i:i + 1] for x in inputs)) for i in range(9)])
+        alone = torch.cat([loaded(*(x[i : i + 1] for x in inputs)) for i in range(9)])
         assert torch.equal(loaded.forward_each(*inputs), alone)
         assert torch.equal(net(*inputs), loaded(*inputs))
         # the memory matters: other memories, other actions
@@ -208,8 +237,15 @@ def test_a_warm_start_into_a_memory_network_acts_as_its_source(tmp_path):
     weights = WEIGHTS_DIR / "sos-v2.pt"  # the paper's reactive network
     venv = DummyVecEnv([lambda: SosEnv(TEST_SPLIT, memory_cells=24)])
     assert venv.observation_space["memory"].shape == (3, 24, 24)
-    model = PPO("MultiInputPolicy", venv, n_steps=16, batch_size=16, seed=0, device="cpu",
-                policy_kwargs=ppo_policy_kwargs())
+    model = PPO(
+        "MultiInputPolicy",
+        venv,
+        n_steps=16,
+        batch_size=16,
+        seed=0,
+        device="cpu",
+        policy_kwargs=ppo_policy_kwargs(),
+    )
     warm_start(model, weights)
     grown, source = policy_network(model).eval(), PolicyNetwork.load(weights)
     assert grown.memory_cells == 24
@@ -222,8 +258,15 @@ def test_a_warm_start_into_a_memory_network_acts_as_its_source(tmp_path):
     # a checkpoint (.zip) of a model without memory: the value network grows the same way
     model.save(tmp_path / "plain.zip")  # (this one has memory: refused into a smaller model)
     plain_env = DummyVecEnv([lambda: SosEnv(TEST_SPLIT)])
-    plain = PPO("MultiInputPolicy", plain_env, n_steps=16, batch_size=16, seed=0, device="cpu",
-                policy_kwargs=ppo_policy_kwargs())
+    plain = PPO(
+        "MultiInputPolicy",
+        plain_env,
+        n_steps=16,
+        batch_size=16,
+        seed=0,
+        device="cpu",
+        policy_kwargs=ppo_policy_kwargs(),
+    )
     from sos_bench.errors import SosBenchError
 
     with pytest.raises(SosBenchError, match="cannot warm-start"):
@@ -250,9 +293,14 @@ def test_a_learned_policy_with_memory_evaluates_batched_as_per_episode(tmp_path)
         request = EvaluationRequest(
             policy="sos_bench.baselines.learned:LearnedPolicy",
             policy_args={"weights": str(tmp_path / "m.pt"), "batch_size": size},
-            episodes=TEST_SPLIT, modes=("cs",), max_episodes_per_scene=1, max_steps=30)
-        rows[size] = evaluate(request, tmp_path / f"{size}.json", workers=1,
-                              progress=False)["episodes"]
+            episodes=TEST_SPLIT,
+            modes=("cs",),
+            max_episodes_per_scene=1,
+            max_steps=30,
+        )
+        rows[size] = evaluate(request, tmp_path / f"{size}.json", workers=1, progress=False)[
+            "episodes"
+        ]
     assert rows[5] == rows[1] and len(rows[1]) == 14
 
 
@@ -260,11 +308,30 @@ def test_train_with_memory_records_it_and_exports_a_memory_network(tmp_path):
     from sos_bench.baselines.learned import WEIGHTS_DIR, LearnedPolicy
 
     out = tmp_path / "run"
-    r = CliRunner().invoke(main, [
-        "train", "--task", "pointnav", "--mode", "cs", "--steps", "8", "--envs", "2",
-        "--out", str(out), "--episodes", TEST_SPLIT, "--memory", "24",
-        "--init", str(WEIGHTS_DIR / "ddppo.pt"), "--checkpoint-every", "1000000",
-    ])
+    r = CliRunner().invoke(
+        main,
+        [
+            "train",
+            "--task",
+            "pointnav",
+            "--mode",
+            "cs",
+            "--steps",
+            "8",
+            "--envs",
+            "2",
+            "--out",
+            str(out),
+            "--episodes",
+            TEST_SPLIT,
+            "--memory",
+            "24",
+            "--init",
+            str(WEIGHTS_DIR / "ddppo.pt"),
+            "--checkpoint-every",
+            "1000000",
+        ],
+    )
     assert r.exit_code == 0, r.output
     import json
 
@@ -272,10 +339,25 @@ def test_train_with_memory_records_it_and_exports_a_memory_network(tmp_path):
     policy = LearnedPolicy(weights=str(out / "policy.pt"))
     assert policy.network.memory_cells == 24
     # resuming it without --memory is a one-line error that names the flag
-    r = CliRunner().invoke(main, [
-        "train", "--task", "pointnav", "--mode", "cs", "--steps", "16", "--envs", "2",
-        "--out", str(out), "--episodes", TEST_SPLIT, "--resume",
-    ])
+    r = CliRunner().invoke(
+        main,
+        [
+            "train",
+            "--task",
+            "pointnav",
+            "--mode",
+            "cs",
+            "--steps",
+            "16",
+            "--envs",
+            "2",
+            "--out",
+            str(out),
+            "--episodes",
+            TEST_SPLIT,
+            "--resume",
+        ],
+    )
     assert r.exit_code != 0 and "resume it with --memory 24" in r.output
     assert "Traceback" not in r.output and len(r.output.strip().splitlines()) == 1
 
@@ -283,22 +365,34 @@ def test_train_with_memory_records_it_and_exports_a_memory_network(tmp_path):
 def test_a_run_of_the_first_layout_resumes_in_it_and_warm_starts_a_bump_network(tmp_path):
     import json
 
+    # a checkpoint saved before the bump channel existed loads in its own layout
+    from pathlib import Path
+
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import DummyVecEnv
 
     from sos_bench.learn.envs import SosEnv
     from sos_bench.learn.network import PolicyNetwork
-    from sos_bench.learn.train import (latest_checkpoint, policy_network, ppo_policy_kwargs,
-                                       train, warm_start)
-
-    # a checkpoint saved before the bump channel existed loads in its own layout
-    from pathlib import Path
+    from sos_bench.learn.train import (
+        latest_checkpoint,
+        policy_network,
+        ppo_policy_kwargs,
+        train,
+        warm_start,
+    )
 
     committed = Path(__file__).parents[1] / "runs/ddppo-mem/checkpoints/step_002179072.zip"
     assert PPO.load(committed, device="cpu").observation_space["memory"].shape == (2, 24, 24)
     out = tmp_path / "first"
-    options = dict(episodes=TEST_SPLIT, depth_resolution=(36, 36), n_steps=32, batch_size=32,
-                   n_epochs=1, checkpoint_every=10**9, memory_cells=24)
+    options = dict(
+        episodes=TEST_SPLIT,
+        depth_resolution=(36, 36),
+        n_steps=32,
+        batch_size=32,
+        n_epochs=1,
+        checkpoint_every=10**9,
+        memory_cells=24,
+    )
     train("pointnav", 32, 1, 0, out, memory_channels=2, **options)
     train("pointnav", 64, 1, 0, out, resume=True, **options)  # (the default is 3)
     checkpoint = latest_checkpoint(out)
@@ -307,15 +401,27 @@ def test_a_run_of_the_first_layout_resumes_in_it_and_warm_starts_a_bump_network(
     assert json.loads((out / "config.json").read_text())["memory_channels"] == 2
     # a new run with the bump channel, warm-started from it, acts as it did
     venv = DummyVecEnv([lambda: SosEnv(TEST_SPLIT, depth_resolution=(36, 36), memory_cells=24)])
-    model = PPO("MultiInputPolicy", venv, n_steps=16, batch_size=16, seed=0, device="cpu",
-                policy_kwargs=ppo_policy_kwargs())
+    model = PPO(
+        "MultiInputPolicy",
+        venv,
+        n_steps=16,
+        batch_size=16,
+        seed=0,
+        device="cpu",
+        policy_kwargs=ppo_policy_kwargs(),
+    )
     warm_start(model, checkpoint)
     grown, source = policy_network(model).eval(), PolicyNetwork.load(out / "policy.pt")
     assert (grown.memory_channels, source.memory_channels) == (3, 2)
     g = torch.Generator().manual_seed(3)
-    inputs = (torch.rand(5, 36, 36, generator=g) * 10, torch.randn(5, 2, generator=g),
-              torch.rand(5, 1, generator=g), torch.rand(5, 3, 3, generator=g))
+    inputs = (
+        torch.rand(5, 36, 36, generator=g) * 10,
+        torch.randn(5, 2, generator=g),
+        torch.rand(5, 1, generator=g),
+        torch.rand(5, 3, 3, generator=g),
+    )
     memory = (torch.rand(5, 3, 24, 24, generator=g) > 0.7).float()
     with torch.no_grad():
-        torch.testing.assert_close(grown(*inputs, memory), source(*inputs, memory[:, :2]),
-                                   rtol=0, atol=1e-6)
+        torch.testing.assert_close(
+            grown(*inputs, memory), source(*inputs, memory[:, :2]), rtol=0, atol=1e-6
+        )

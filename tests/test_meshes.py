@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import trimesh
+from shared_scenes import SCENES
 
 from sos_bench.errors import SceneError
 from sos_bench.scenes import load_scene
@@ -18,8 +19,6 @@ from sos_bench.scenes.meshes import (
     y_up_to_z_up,
 )
 from sos_bench.scenes.scene import files_digest
-
-from shared_scenes import SCENES
 
 # file -> (floor height, tolerance, approximate x/y extent in metres)
 SHARED_MESHES = {
@@ -36,18 +35,22 @@ PLY = "habitat_simple_room/receptacle_mesh_simple_room_table.ply"
 
 def scenes_dir() -> Path:
     if not SCENES.is_dir():
-        pytest.fail(f"the shared scenes folder {SCENES} is missing; these tests need the "
-                    "real scenes in ../shared/scenes next to the repository, or set "
-                    "SOS_BENCH_SCENES_DIR")
+        pytest.fail(
+            f"the shared scenes folder {SCENES} is missing; these tests need the "
+            "real scenes in ../shared/scenes next to the repository, or set "
+            "SOS_BENCH_SCENES_DIR"
+        )
     return SCENES
 
 
 def source_sha256(folder: Path, name: str) -> str:
     """The sha256 that the folder's SOURCE.txt records for a file."""
     text = (folder / "SOURCE.txt").read_text()
-    m = re.search(rf"(?:local_file|repo_path): (?:\S*/)?{re.escape(name)}\s*\n(?:.*\n)*?"
-                  r"\s*sha256: ([0-9a-f]{64})",
-                  text)
+    m = re.search(
+        rf"(?:local_file|repo_path): (?:\S*/)?{re.escape(name)}\s*\n(?:.*\n)*?"
+        r"\s*sha256: ([0-9a-f]{64})",
+        text,
+    )
     assert m, f"no sha256 for {name} in {folder / 'SOURCE.txt'}"
     return m.group(1)
 
@@ -80,9 +83,11 @@ def combine(*parts):
 
 def room(floor_z=0.0):
     """A z-up test room: 6 x 4 m floor, a 1 x 1 m table at 0.8 m, four 3 m walls (inward)."""
-    parts = [horizontal_quad(0, 0, 6, 4, floor_z),
-             horizontal_quad(2, 1, 3, 2, floor_z + 0.8),
-             horizontal_quad(0, 0, 6, 4, floor_z + 3.0, down=True)]
+    parts = [
+        horizontal_quad(0, 0, 6, 4, floor_z),
+        horizontal_quad(2, 1, 3, 2, floor_z + 0.8),
+        horizontal_quad(0, 0, 6, 4, floor_z + 3.0, down=True),
+    ]
     z0, z1 = floor_z, floor_z + 3.0
     parts.append(quad([[0, 0, z0], [6, 0, z0], [6, 0, z1], [0, 0, z1]], reverse=True))
     parts.append(quad([[6, 0, z0], [6, 4, z0], [6, 4, z1], [6, 0, z1]], reverse=True))
@@ -97,6 +102,7 @@ def write_mesh(path: Path, vertices, faces) -> Path:
 
 
 # --------------------------------------------------------------------------- shared scenes
+
 
 def test_shared_scene_files_present():
     folder = scenes_dir()
@@ -132,7 +138,7 @@ def test_shared_mesh_loads(rel):
     np.testing.assert_array_equal(again.vertices, scene.vertices)
     assert again.floor_height == scene.floor_height and again.sha256 == scene.sha256
     default = load_scene(str(path))
-    np.testing.assert_array_equal(default.vertices[:len(scene.vertices)], scene.vertices)
+    np.testing.assert_array_equal(default.vertices[: len(scene.vertices)], scene.vertices)
     assert default.source_sha256 == scene.sha256
 
 
@@ -170,6 +176,7 @@ def test_shared_ply_is_y_up_and_lies_on_the_table():
 
 
 # --------------------------------------------------------------------------- up axis
+
 
 def test_y_up_glb_round_trip(tmp_path):
     """A z-up mesh rotated to y-up and exported as .glb loads back as the original."""
@@ -227,6 +234,7 @@ def test_invalid_up_axis(tmp_path, bad, suggestion):
 
 # --------------------------------------------------------------------------- floor height
 
+
 def test_floor_height_of_room():
     for z in (0.0, 0.3, -0.28, 1.7):
         v, f = room(z)
@@ -234,10 +242,10 @@ def test_floor_height_of_room():
 
 
 def test_floor_is_lowest_large_surface():
-    big_low = horizontal_quad(0, 0, 10, 10, 0.0)       # 100 m^2 at 0
-    bigger_high = horizontal_quad(0, 0, 10, 15, 3.0)   # 150 m^2 at 3
+    big_low = horizontal_quad(0, 0, 10, 10, 0.0)  # 100 m^2 at 0
+    bigger_high = horizontal_quad(0, 0, 10, 15, 3.0)  # 150 m^2 at 3
     tiny_below = horizontal_quad(0, 0, 0.7, 0.7, -1.0)  # 0.49 m^2 < 1 m^2
-    small_below = horizontal_quad(0, 0, 5, 5, -2.0)    # 25 m^2 < 0.2 * 150
+    small_below = horizontal_quad(0, 0, 5, 5, -2.0)  # 25 m^2 < 0.2 * 150
     assert detect_floor_height(*combine(big_low, bigger_high)) == pytest.approx(0.0)
     assert detect_floor_height(*combine(big_low, bigger_high, tiny_below)) == pytest.approx(0.0)
     assert detect_floor_height(*combine(big_low, bigger_high, small_below)) == pytest.approx(0.0)
@@ -274,10 +282,12 @@ def test_floor_height_override(tmp_path):
 
 # --------------------------------------------------------------------------- formats
 
+
 def test_gltf_with_external_buffers(tmp_path):
     v, f = room()
     files = trimesh.exchange.gltf.export_gltf(
-        trimesh.Scene(trimesh.Trimesh(vertices=v, faces=f, process=False)))
+        trimesh.Scene(trimesh.Trimesh(vertices=v, faces=f, process=False))
+    )
     for name, data in files.items():
         (tmp_path / name).write_bytes(data)
     gltf = tmp_path / "model.gltf"
@@ -297,10 +307,16 @@ def test_gltf_with_external_buffers(tmp_path):
 def test_multi_node_scene_applies_transforms(tmp_path):
     v, f = room()
     s = trimesh.Scene()
-    s.add_geometry(trimesh.Trimesh(v, f, process=False), node_name="a",
-                   transform=trimesh.transformations.translation_matrix([10, 0, 0]))
-    s.add_geometry(trimesh.Trimesh(v, f, process=False), node_name="b",
-                   transform=trimesh.transformations.rotation_matrix(np.pi / 2, [0, 0, 1]))
+    s.add_geometry(
+        trimesh.Trimesh(v, f, process=False),
+        node_name="a",
+        transform=trimesh.transformations.translation_matrix([10, 0, 0]),
+    )
+    s.add_geometry(
+        trimesh.Trimesh(v, f, process=False),
+        node_name="b",
+        transform=trimesh.transformations.rotation_matrix(np.pi / 2, [0, 0, 1]),
+    )
     path = tmp_path / "two.glb"
     s.export(str(path))
     scene = load_mesh(path)
@@ -311,6 +327,7 @@ def test_multi_node_scene_applies_transforms(tmp_path):
 
 
 # --------------------------------------------------------------------------- bad input
+
 
 def check_error(path, match, **kw):
     with pytest.raises(SceneError, match=match) as err:
@@ -356,11 +373,13 @@ def test_empty_mesh(tmp_path):
 def test_all_ceiling(tmp_path):
     v, f = horizontal_quad(0, 0, 5, 5, 2.5, down=True)
     path = tmp_path / "ceiling.ply"
-    path.write_text("ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\n"
-                    "property float y\nproperty float z\nelement face 2\n"
-                    "property list uchar int vertex_indices\nend_header\n"
-                    + "".join(f"{a} {b} {c}\n" for a, b, c in v)
-                    + "".join(f"3 {a} {b} {c}\n" for a, b, c in f))
+    path.write_text(
+        "ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\n"
+        "property float y\nproperty float z\nelement face 2\n"
+        "property list uchar int vertex_indices\nend_header\n"
+        + "".join(f"{a} {b} {c}\n" for a, b, c in v)
+        + "".join(f"3 {a} {b} {c}\n" for a, b, c in f)
+    )
     msg = check_error(path, "no floor found")
     assert "up axis wrong" in msg and "--up" in msg
     # with an explicit floor height there is nothing to detect
@@ -411,24 +430,45 @@ def _write_basis_glb(path: Path, vertices_zup: np.ndarray, faces: np.ndarray) ->
         binary += blob + b"\x00" * ((-len(blob)) % 4)
     doc = {
         "asset": {"version": "2.0"},
-        "extensionsUsed": ["KHR_texture_basisu"], "extensionsRequired": ["KHR_texture_basisu"],
-        "scene": 0, "scenes": [{"nodes": [0]}], "nodes": [{"mesh": 0}],
-        "meshes": [{"primitives": [{"attributes": {"POSITION": 0, "TEXCOORD_0": 1},
-                                    "indices": 2, "material": 0}]}],
+        "extensionsUsed": ["KHR_texture_basisu"],
+        "extensionsRequired": ["KHR_texture_basisu"],
+        "scene": 0,
+        "scenes": [{"nodes": [0]}],
+        "nodes": [{"mesh": 0}],
+        "meshes": [
+            {
+                "primitives": [
+                    {"attributes": {"POSITION": 0, "TEXCOORD_0": 1}, "indices": 2, "material": 0}
+                ]
+            }
+        ],
         "materials": [{"pbrMetallicRoughness": {"baseColorTexture": {"index": 0}}}],
         "textures": [{"extensions": {"KHR_texture_basisu": {"source": 0}}}],
         "images": [{"bufferView": 3, "mimeType": "image/ktx2"}],
         "accessors": [
-            {"bufferView": 0, "componentType": 5126, "count": len(v), "type": "VEC3",
-             "min": v_yup.min(0).tolist(), "max": v_yup.max(0).tolist()},
+            {
+                "bufferView": 0,
+                "componentType": 5126,
+                "count": len(v),
+                "type": "VEC3",
+                "min": v_yup.min(0).tolist(),
+                "max": v_yup.max(0).tolist(),
+            },
             {"bufferView": 1, "componentType": 5126, "count": len(v), "type": "VEC2"},
-            {"bufferView": 2, "componentType": 5125, "count": len(idx), "type": "SCALAR"}],
-        "bufferViews": views, "buffers": [{"byteLength": len(binary)}]}
+            {"bufferView": 2, "componentType": 5125, "count": len(idx), "type": "SCALAR"},
+        ],
+        "bufferViews": views,
+        "buffers": [{"byteLength": len(binary)}],
+    }
     js = json.dumps(doc).encode()
     js += b" " * ((-len(js)) % 4)
-    path.write_bytes(struct.pack("<III", 0x46546C67, 2, 28 + len(js) + len(binary))
-                     + struct.pack("<II", len(js), 0x4E4F534A) + js
-                     + struct.pack("<II", len(binary), 0x004E4942) + binary)
+    path.write_bytes(
+        struct.pack("<III", 0x46546C67, 2, 28 + len(js) + len(binary))
+        + struct.pack("<II", len(js), 0x4E4F534A)
+        + js
+        + struct.pack("<II", len(binary), 0x004E4942)
+        + binary
+    )
 
 
 def test_hm3d_style_basis_textured_glb_loads_its_geometry(tmp_path):

@@ -10,7 +10,6 @@ import pytest
 
 from sos_bench.metrics import aggregate, bootstrap_ci, per_scene, soft_spl, spl
 
-
 # ------------------------------------------------------------------------------------ SPL
 
 
@@ -31,20 +30,26 @@ def test_spl_failure_is_zero_whatever_the_path():
 
 def test_spl_zero_shortest_gives_success():
     # l == 0: target visible from the start; SPL = s whatever p is
-    np.testing.assert_array_equal(spl([True, True, False], [0.0, 0.0, 0.0], [0.0, 2.0, 0.0]),
-                                  [1.0, 1.0, 0.0])
+    np.testing.assert_array_equal(
+        spl([True, True, False], [0.0, 0.0, 0.0], [0.0, 2.0, 0.0]), [1.0, 1.0, 0.0]
+    )
 
 
 def test_spl_accepts_zero_one_success():
     np.testing.assert_allclose(spl([1, 0], [1.0, 1.0], [2.0, 2.0]), [0.5, 0.0])
 
 
-@pytest.mark.parametrize("arg, bad", [("success", [1, float("nan")]),
-                                      ("shortest", [1.0, float("nan")]),
-                                      ("shortest", [1.0, float("inf")]),
-                                      ("path_length", [1.0, -float("inf")]),
-                                      ("path_length", [1.0, -1.0]),
-                                      ("success", [1, 2])])
+@pytest.mark.parametrize(
+    "arg, bad",
+    [
+        ("success", [1, float("nan")]),
+        ("shortest", [1.0, float("nan")]),
+        ("shortest", [1.0, float("inf")]),
+        ("path_length", [1.0, -float("inf")]),
+        ("path_length", [1.0, -1.0]),
+        ("success", [1, 2]),
+    ],
+)
 def test_spl_rejects_bad_input_naming_the_argument(arg, bad):
     kwargs = {"success": [1, 1], "shortest": [1.0, 1.0], "path_length": [1.0, 1.0], arg: bad}
     with pytest.raises(ValueError, match=arg):
@@ -143,8 +148,9 @@ def test_bootstrap_other_statistic_and_confidence():
     m, lo, hi = bootstrap_ci(v, None, seed=0, statistic=np.median)
     assert m == 24.5 and lo <= m <= hi
     # a statistic without `axis` falls back to a per-resample loop, same numbers
-    m2, lo2, hi2 = bootstrap_ci(v, None, seed=0, statistic=lambda x: float(np.median(x)),
-                                n_resamples=300)
+    m2, lo2, hi2 = bootstrap_ci(
+        v, None, seed=0, statistic=lambda x: float(np.median(x)), n_resamples=300
+    )
     assert (m2, lo2, hi2) == bootstrap_ci(v, None, seed=0, statistic=np.median, n_resamples=300)
     _m, lo50, hi50 = bootstrap_ci(v, None, seed=0, confidence=0.5)
     _m, lo99, hi99 = bootstrap_ci(v, None, seed=0, confidence=0.99)
@@ -168,9 +174,18 @@ def test_bootstrap_errors():
 
 
 def _rows(n=40):
-    return [{"episode_id": str(i), "scene_id": f"scene{i % 4}", "success": i % 3 == 0,
-             "spl": 0.6 if i % 3 == 0 else 0.0, "soft_spl": 0.25 + 0.01 * (i % 7),
-             "collisions": i % 5, "mode": "cs"} for i in range(n)]
+    return [
+        {
+            "episode_id": str(i),
+            "scene_id": f"scene{i % 4}",
+            "success": i % 3 == 0,
+            "spl": 0.6 if i % 3 == 0 else 0.0,
+            "soft_spl": 0.25 + 0.01 * (i % 7),
+            "collisions": i % 5,
+            "mode": "cs",
+        }
+        for i in range(n)
+    ]
 
 
 def test_aggregate_shape_values_and_json():
@@ -186,7 +201,7 @@ def test_aggregate_shape_values_and_json():
         assert set(b) == {"mean", "ci_low", "ci_high"}
         assert b["ci_low"] <= b["mean"] <= b["ci_high"]
         assert all(type(x) is float for x in b.values())
-    assert 0.0 <= out["sr"]["ci_low"] and out["sr"]["ci_high"] <= 1.0
+    assert out["sr"]["ci_low"] >= 0.0 and out["sr"]["ci_high"] <= 1.0
     assert json.loads(json.dumps(out, allow_nan=False)) == out
     assert aggregate(rows, seed=0) == out
 

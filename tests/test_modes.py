@@ -44,8 +44,10 @@ def test_modes_in_table_order_with_their_labels():
 
 
 def test_spawn_seeds_is_the_first_word_of_each_child_shifted():
-    expected = [int(s.generate_state(1, np.uint64)[0] >> np.uint64(1))
-                for s in np.random.SeedSequence(3).spawn(7)]
+    expected = [
+        int(s.generate_state(1, np.uint64)[0] >> np.uint64(1))
+        for s in np.random.SeedSequence(3).spawn(7)
+    ]
     assert spawn_seeds(3, 7) == expected
     assert spawn_seeds(np.random.SeedSequence(3), 7) == expected
     assert all(0 <= s < 2**63 for s in expected)

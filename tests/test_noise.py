@@ -9,6 +9,7 @@ import pytest
 
 from sos_bench.conditions import DEFAULT_CONDITIONS, Conditions
 from sos_bench.context import SceneContext
+from sos_bench.episodes.schema import Episode
 from sos_bench.errors import ConditionError
 from sos_bench.freespace import segment_is_free
 from sos_bench.noise import (
@@ -21,7 +22,6 @@ from sos_bench.noise import (
     edge_pixels,
     truncated_normal,
 )
-from sos_bench.episodes.schema import Episode
 from sos_bench.scenes.analytic import empty_room
 from sos_bench.sim import EpisodeSim
 
@@ -106,7 +106,10 @@ def test_models_by_name():
         Conditions(actuation_noise="spot")
     assert DEFAULT_CONDITIONS.record() is None and DEFAULT_CONDITIONS.is_default
     assert Conditions(visibility="depth").record() == {
-        "visibility": "depth", "depth_noise": "none", "actuation_noise": "none"}
+        "visibility": "depth",
+        "depth_noise": "none",
+        "actuation_noise": "none",
+    }
     assert Conditions.from_record(None) == DEFAULT_CONDITIONS
 
 
@@ -174,13 +177,25 @@ def test_odometry_error_and_drift_grow_with_the_distance():
 
 def make_episode(start_xy, yaw, target, scene_id="empty-room"):
     x, y = start_xy
-    return Episode(episode_id=f"{scene_id}:0000", scene_id=scene_id, split="test",
-                   start_position=[x, y, 0.0], start_yaw=yaw, target_position=target,
-                   euclidean_distance=float(np.hypot(target[0] - x, target[1] - y)),
-                   geodesic_distance=1.0, geodesic_ratio=1.0, inspection_goal=[x, y, 0.0],
-                   inspection_path=[[x, y]], inspection_path_length=0.0,
-                   navigation_path=[[x, y]], navigation_path_length=0.0,
-                   navigation_visible_length=0.0, visible_cell_count=0, seed=0)
+    return Episode(
+        episode_id=f"{scene_id}:0000",
+        scene_id=scene_id,
+        split="test",
+        start_position=[x, y, 0.0],
+        start_yaw=yaw,
+        target_position=target,
+        euclidean_distance=float(np.hypot(target[0] - x, target[1] - y)),
+        geodesic_distance=1.0,
+        geodesic_ratio=1.0,
+        inspection_goal=[x, y, 0.0],
+        inspection_path=[[x, y]],
+        inspection_path_length=0.0,
+        navigation_path=[[x, y]],
+        navigation_path_length=0.0,
+        navigation_visible_length=0.0,
+        visible_cell_count=0,
+        seed=0,
+    )
 
 
 @pytest.fixture(scope="module")
@@ -205,8 +220,9 @@ def test_the_simulator_moves_noisily_on_the_true_pose_and_observes_through_odome
         # the observation is T seen from the estimate, not from the true pose
         c, s = math.cos(est[2]), math.sin(est[2])
         d = np.array([5.0 - est[0], 0.2 - est[1]])
-        np.testing.assert_allclose(obs["target_vector"], [c * d[0] + s * d[1],
-                                                          -s * d[0] + c * d[1]], atol=1e-12)
+        np.testing.assert_allclose(
+            obs["target_vector"], [c * d[0] + s * d[1], -s * d[0] + c * d[1]], atol=1e-12
+        )
         gaps.append(math.hypot(*(est[:2] - pose[:2])))
     assert sim.collisions > 0  # it drove into the walls, on the true pose
     assert gaps[-1] > 0 and max(gaps) > 0.005
@@ -224,8 +240,9 @@ def test_the_simulator_moves_noisily_on_the_true_pose_and_observes_through_odome
 def test_depth_noise_reaches_the_observation_not_the_success_test(room):
     target = (3.5, 1.5, 1.25)
     episode = make_episode((0.5, 1.5), math.pi, target)  # facing away
-    sim = EpisodeSim(room, episode, "cns", conditions=Conditions(depth_noise="stereo"),
-                     noise_seed=1)
+    sim = EpisodeSim(
+        room, episode, "cns", conditions=Conditions(depth_noise="stereo"), noise_seed=1
+    )
     clean = EpisodeSim(room, episode, "cns")
     noisy_obs, clean_obs = sim.reset(), clean.reset()
     assert noisy_obs["depth"].shape == clean_obs["depth"].shape
@@ -242,9 +259,12 @@ def test_the_simulators_success_test_is_the_rule_of_its_conditions():
     # line of sight and by the 5 x 5 window, not by its own pixel (the pole's)
     from sos_bench.scenes.analytic import room_walls, scene_from_boxes
 
-    scene = scene_from_boxes("boxes", (-0.1, -0.1), (6.1, 4.1),
-                             [*room_walls(0.0, 0.0, 6.0, 4.0),
-                              ((2.995, 2.008, 0.0), (3.005, 2.017, 2.5))])
+    scene = scene_from_boxes(
+        "boxes",
+        (-0.1, -0.1),
+        (6.1, 4.1),
+        [*room_walls(0.0, 0.0, 6.0, 4.0), ((2.995, 2.008, 0.0), (3.005, 2.017, 2.5))],
+    )
     context = SceneContext.from_scene(scene)
     yaw = math.atan(0.9 / 64.0)
     episode = make_episode((1.0, 2.0), yaw, (5.0, 2.0, 1.2), scene_id="boxes")

@@ -32,20 +32,34 @@ def low_box_room():
     """An 8 x 4 m room cut across by a 0.4 m high, 0.3 m deep box at x in [4, 4.3] and a tall
     panel behind it: a robot that comes from x < 4 loses the whole box from view once it is
     nearer than 1.25 - 0.4 - 0.3 = 0.55 m."""
-    boxes = room_walls(0, 0, 8, 4) + [((BOX_X, 0, 0), (BOX_X + BOX_DEPTH, 4, BOX_HEIGHT)),
-                                      ((6.0, 1.0, 0), (6.2, 3.0, 2.5))]
+    boxes = room_walls(0, 0, 8, 4) + [
+        ((BOX_X, 0, 0), (BOX_X + BOX_DEPTH, 4, BOX_HEIGHT)),
+        ((6.0, 1.0, 0), (6.2, 3.0, 2.5)),
+    ]
     return SceneContext.from_scene(scene_from_boxes("low-box", (-0.1, -0.1), (8.1, 4.1), boxes))
 
 
 def episode(start_xy, yaw, target) -> Episode:
     x, y = start_xy
-    return Episode(episode_id="low-box:0000", scene_id="low-box", split="test",
-                   start_position=[x, y, 0.0], start_yaw=yaw, target_position=target,
-                   euclidean_distance=float(np.hypot(target[0] - x, target[1] - y)),
-                   geodesic_distance=1.0, geodesic_ratio=1.0, inspection_goal=[x, y, 0.0],
-                   inspection_path=[[x, y]], inspection_path_length=0.0,
-                   navigation_path=[[x, y]], navigation_path_length=0.0,
-                   navigation_visible_length=0.0, visible_cell_count=0, seed=0)
+    return Episode(
+        episode_id="low-box:0000",
+        scene_id="low-box",
+        split="test",
+        start_position=[x, y, 0.0],
+        start_yaw=yaw,
+        target_position=target,
+        euclidean_distance=float(np.hypot(target[0] - x, target[1] - y)),
+        geodesic_distance=1.0,
+        geodesic_ratio=1.0,
+        inspection_goal=[x, y, 0.0],
+        inspection_path=[[x, y]],
+        inspection_path_length=0.0,
+        navigation_path=[[x, y]],
+        navigation_path_length=0.0,
+        navigation_visible_length=0.0,
+        visible_cell_count=0,
+        seed=0,
+    )
 
 
 def run(context, ep, policy, mode, steps=60):
@@ -61,7 +75,8 @@ def run(context, ep, policy, mode, steps=60):
 
 
 def test_a_low_box_that_dropped_below_the_view_stops_a_robot_that_wants_to_go_through(
-        low_box_room, monkeypatch):
+    low_box_room, monkeypatch
+):
     policy = load_policy("obstacle-avoider").policy
     # a goal follower that only ever wants to go straight ahead (+x), into the box
     monkeypatch.setattr(policy, "distance_field", lambda: None)
@@ -107,19 +122,30 @@ def test_odometry_from_the_target_vector_is_exact_with_slides(low_box_room):
         policy.update_pose(obs)
         world = start + np.array([[c, -s], [s, c]]) @ policy.pose
         assert world == pytest.approx(sim.pose[:2], abs=1e-9)
-        assert math.remainder(policy.yaw + ep.start_yaw - sim.pose[2], math.tau) \
-            == pytest.approx(0, abs=1e-9)
+        assert math.remainder(policy.yaw + ep.start_yaw - sim.pose[2], math.tau) == pytest.approx(
+            0, abs=1e-9
+        )
     assert sim.collisions > 0  # the run did slide
 
 
 def test_it_never_collides_on_generated_apartment_episodes(tmp_path):
     out = tmp_path / "eps.parquet"
-    jobs = scene_jobs(["procedural:1000", "procedural:1001"], 3, seed=7, split="custom",
-                      params=SamplingParameters())
+    jobs = scene_jobs(
+        ["procedural:1000", "procedural:1001"],
+        3,
+        seed=7,
+        split="custom",
+        params=SamplingParameters(),
+    )
     generate_episode_set(jobs, out, workers=1, progress=False)
-    res = evaluate(EvaluationRequest(policy="obstacle-avoider", policy_args={}, episodes=out,
-                                     modes=("ncns", "cs")), tmp_path / "r.json", workers=1,
-                   progress=False)
+    res = evaluate(
+        EvaluationRequest(
+            policy="obstacle-avoider", policy_args={}, episodes=out, modes=("ncns", "cs")
+        ),
+        tmp_path / "r.json",
+        workers=1,
+        progress=False,
+    )
     assert res["modes"]["ncns"]["collisions"]["mean"] == 0
     assert not [r for r in res["episodes"] if r["outcome"] == "collision"]
     # no collision in ncns and none in cs: the same trajectories, the same success

@@ -15,11 +15,11 @@ def test_the_page_shows_the_table_of_the_committed_results():
     table = paper_comparison_markdown(paper_comparison_rows(load_results(files)))
     page = (ROOT / "docs" / "paper-comparison.md").read_text()
     begin, end = "<!-- paper-comparison table: begin -->\n", "<!-- paper-comparison table: end -->"
-    assert page[page.index(begin) + len(begin):page.index(end)] == table
+    assert page[page.index(begin) + len(begin) : page.index(end)] == table
 
 
 def test_the_paper_values_are_table_one_as_printed():
-    tex = (ROOT.parent / "shared" / "paper" / "sight-over-site.tex")
+    tex = ROOT.parent / "shared" / "paper" / "sight-over-site.tex"
     text = tex.read_text() if tex.is_file() else None
     rows = {r.method: r for r in PAPER_TABLE_I}
     assert rows["Ours"].sr["ncns"] == 81.49 and rows["DD-PPO"].spl["cns"] == 0.3351

@@ -13,8 +13,12 @@ from click.testing import CliRunner
 from sos_bench.cli import main
 from sos_bench.episodes import EPISODE_SCHEMA, file_sha256, read_episodes, read_episodes_table
 from sos_bench.episodes.generate import generate_episode_set, scene_jobs
-from sos_bench.episodes.io import (PARTITION_KEY, episode_folder_files, episodes_sha256,
-                                   write_episode_folder)
+from sos_bench.episodes.io import (
+    PARTITION_KEY,
+    episode_folder_files,
+    episodes_sha256,
+    write_episode_folder,
+)
 from sos_bench.episodes.sampling import SamplingParameters
 from sos_bench.errors import SchemaError, SosBenchError
 from sos_bench.evaluate import EvaluationRequest, evaluate
@@ -35,21 +39,34 @@ def jobs():
 def both(tmp_path_factory):
     """The same episode set as one file and as a folder."""
     root = tmp_path_factory.mktemp("part")
-    generate_episode_set(jobs(), root / "eps.parquet", workers=1, progress=False,
-                         generator_info={"split": "custom", "seed": 7})
-    report = generate_episode_set(jobs(), root / "eps", workers=2, progress=False,
-                                  generator_info={"split": "custom", "seed": 7})
+    generate_episode_set(
+        jobs(),
+        root / "eps.parquet",
+        workers=1,
+        progress=False,
+        generator_info={"split": "custom", "seed": 7},
+    )
+    report = generate_episode_set(
+        jobs(),
+        root / "eps",
+        workers=2,
+        progress=False,
+        generator_info={"split": "custom", "seed": 7},
+    )
     return root / "eps.parquet", root / "eps", report
 
 
 def test_folder_holds_one_file_per_scene_in_scene_order(both):
     single, folder, report = both
     assert report.episodes == 8 and report.scenes == 2
-    assert sorted(p.name for p in folder.iterdir()) == ["00000-procedural-3.parquet",
-                                                        "00001-procedural-11.parquet"]
+    assert sorted(p.name for p in folder.iterdir()) == [
+        "00000-procedural-3.parquet",
+        "00001-procedural-11.parquet",
+    ]
     assert sorted(p.name for p in folder.parent.iterdir()) == ["eps", "eps.parquet"]  # no temp
-    for k, (file, scene_id) in enumerate(zip(episode_folder_files(folder),
-                                             ["procedural-3", "procedural-11"])):
+    for k, (file, scene_id) in enumerate(
+        zip(episode_folder_files(folder), ["procedural-3", "procedural-11"])
+    ):
         episodes, meta = read_episodes(file)  # each part is a complete episode file
         assert list(meta.scenes) == [scene_id] and {e.scene_id for e in episodes} == {scene_id}
         assert meta.generator[PARTITION_KEY] == {"index": k, "count": 2}
@@ -85,24 +102,31 @@ def test_pandas_reads_the_folder(both):
     assert df["geodesic_distance"].tolist() == df1["geodesic_distance"].tolist()
 
 
-@pytest.mark.skipif(importlib.util.find_spec("polars") is None, reason="polars not installed "
-                    "(optional; pyarrow and pandas are checked above)")
+@pytest.mark.skipif(
+    importlib.util.find_spec("polars") is None,
+    reason="polars not installed (optional; pyarrow and pandas are checked above)",
+)
 def test_polars_reads_the_folder(both):
     import polars as pl
 
     _, folder, _ = both
-    assert pl.read_parquet(folder)["episode_id"].to_list() == pd.read_parquet(folder)[
-        "episode_id"].tolist()
+    assert (
+        pl.read_parquet(folder)["episode_id"].to_list()
+        == pd.read_parquet(folder)["episode_id"].tolist()
+    )
 
 
-@pytest.mark.skipif(importlib.util.find_spec("duckdb") is None, reason="duckdb not installed "
-                    "(optional; pyarrow and pandas are checked above)")
+@pytest.mark.skipif(
+    importlib.util.find_spec("duckdb") is None,
+    reason="duckdb not installed (optional; pyarrow and pandas are checked above)",
+)
 def test_duckdb_reads_the_folder(both):
     import duckdb
 
     _, folder, _ = both
     assert duckdb.sql(f"select count(*) from read_parquet('{folder}/*.parquet')").fetchall() == [
-        (8,)]
+        (8,)
+    ]
 
 
 def test_folder_sha256_is_over_the_file_digests_in_order(both):
@@ -117,9 +141,19 @@ def test_evaluating_the_folder_gives_the_rows_of_the_file(both, tmp_path):
     single, folder, _ = both
 
     def run(path, out):
-        return evaluate(EvaluationRequest(policy="random", policy_args={}, episodes=path,
-                                          modes=("ncns",), seed=1, max_episodes_per_scene=2),
-                        out, workers=1, progress=False)
+        return evaluate(
+            EvaluationRequest(
+                policy="random",
+                policy_args={},
+                episodes=path,
+                modes=("ncns",),
+                seed=1,
+                max_episodes_per_scene=2,
+            ),
+            out,
+            workers=1,
+            progress=False,
+        )
 
     a, b = run(single, tmp_path / "a.json"), run(folder, tmp_path / "b.json")
     assert a["episodes"] == b["episodes"] and a["modes"] == b["modes"]
@@ -129,18 +163,47 @@ def test_evaluating_the_folder_gives_the_rows_of_the_file(both, tmp_path):
 
 def test_cli_generate_folder_and_evaluate_it(tmp_path):
     out = tmp_path / "set"
-    r = CliRunner().invoke(main, ["generate", "--scene", "procedural:3", "--episodes-per-scene",
-                                  "2", "--seed", "1", "--out", str(out), "--workers", "1",
-                                  "--quiet"])
+    r = CliRunner().invoke(
+        main,
+        [
+            "generate",
+            "--scene",
+            "procedural:3",
+            "--episodes-per-scene",
+            "2",
+            "--seed",
+            "1",
+            "--out",
+            str(out),
+            "--workers",
+            "1",
+            "--quiet",
+        ],
+    )
     assert r.exit_code == 0, r.output
     assert [p.name for p in out.iterdir()] == ["00000-procedural-3.parquet"]
-    r = CliRunner().invoke(main, ["evaluate", "--policy", "random", "--episodes", str(out),
-                                  "--mode", "ncns", "--workers", "1", "--out",
-                                  str(tmp_path / "r.json"), "--quiet"])
+    r = CliRunner().invoke(
+        main,
+        [
+            "evaluate",
+            "--policy",
+            "random",
+            "--episodes",
+            str(out),
+            "--mode",
+            "ncns",
+            "--workers",
+            "1",
+            "--out",
+            str(tmp_path / "r.json"),
+            "--quiet",
+        ],
+    )
     assert r.exit_code == 0 and "2 episodes" in r.output, r.output
 
 
 # --- atomic writes --------------------------------------------------------------------------------
+
 
 def parts_of(folder):
     files = episode_folder_files(folder)
@@ -213,6 +276,7 @@ def test_a_folder_with_other_things_is_not_replaced(both, tmp_path):
 
 
 # --- refusals on read -----------------------------------------------------------------------------
+
 
 def test_an_incomplete_folder_is_refused(both, tmp_path):
     _, folder, _ = both

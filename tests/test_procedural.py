@@ -33,8 +33,7 @@ def _boxes(scene, layout):
     assert scene.vertices.shape[0] == 8 + 8 * count
     assert scene.faces.shape[0] == 4 + 12 * count
     vertices = scene.vertices[8:].reshape(count, 8, 3)
-    faces = (scene.faces[4:].reshape(count, 12, 3)
-             - 8 - 8 * np.arange(count)[:, None, None])
+    faces = scene.faces[4:].reshape(count, 12, 3) - 8 - 8 * np.arange(count)[:, None, None]
     return vertices, faces
 
 
@@ -52,6 +51,7 @@ def _root(parent, k):
 
 
 # --- determinism and the Scene record -------------------------------------------------------
+
 
 def test_same_seed_gives_identical_mesh_bytes():
     a, b = procedural_scene(7), procedural_scene(7)
@@ -91,6 +91,7 @@ def test_layout_is_deterministic():
 
 # --- the plan -------------------------------------------------------------------------------
 
+
 @pytest.mark.parametrize("seed", SEEDS)
 def test_footprint_rooms_doors(seed, layouts):
     layout = layouts[seed]
@@ -103,7 +104,7 @@ def test_footprint_rooms_doors(seed, layouts):
         assert 1.2 - TOL <= min(layout.corridor.x_size, layout.corridor.y_size) <= 1.8 + TOL
     spaces = layout.spaces
     for i, a in enumerate(spaces):
-        for b in spaces[i + 1:]:
+        for b in spaces[i + 1 :]:
             assert not a.overlaps(b)
         for wall in layout.walls:
             assert not a.overlaps(wall)
@@ -144,7 +145,7 @@ def test_furniture_rules(seed, layouts):
         lo, hi = FURNITURE_TYPES[piece.kind][2]
         assert lo - TOL <= piece.height <= hi + TOL
         assert 0.4 - TOL <= piece.height <= 0.9 + TOL or 1.8 - TOL <= piece.height <= 2.2 + TOL
-        for other in layout.furniture[k + 1:]:
+        for other in layout.furniture[k + 1 :]:
             if other.room == piece.room:  # pieces in different rooms have a wall between them
                 assert fp.distance(other.footprint) >= 0.5 - TOL
 
@@ -209,6 +210,7 @@ def test_walls_make_detours():
 
 
 # --- the mesh -------------------------------------------------------------------------------
+
 
 @pytest.mark.parametrize("seed", SEEDS)
 def test_mesh_sanity(seed, layouts):

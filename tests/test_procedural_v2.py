@@ -56,9 +56,14 @@ def test_same_seed_same_bytes_and_no_global_rng():
     assert load_scene("procedural:7").sha256 != scene.sha256
 
 
-@pytest.mark.parametrize("arg, message", [("procedural-v2:x", "not an integer"),
-                                          ("procedural-v2:-3", ">= 0"),
-                                          ("procedural-v3:1", "procedural-v2:")])
+@pytest.mark.parametrize(
+    "arg, message",
+    [
+        ("procedural-v2:x", "not an integer"),
+        ("procedural-v2:-3", ">= 0"),
+        ("procedural-v3:1", "procedural-v2:"),
+    ],
+)
 def test_bad_arguments(arg, message):
     with pytest.raises(SceneError, match=message):
         load_scene(arg)
@@ -81,12 +86,12 @@ def _plan_xy(plan, world_xy):
 
 def test_navigable_one_main_island(built):
     for seed, (plan, _, grid) in built.items():
-        free = grid.free.sum() * grid.resolution ** 2
+        free = grid.free.sum() * grid.resolution**2
         assert free > 40.0, seed
         areas = np.bincount(grid.islands[grid.islands > 0])
         # islands: 1 holds the building; the rest are pockets between pieces, under 1 m^2 each
         assert areas[1] >= 0.98 * grid.free.sum(), seed
-        assert (areas[2:] * grid.resolution ** 2 < 1.0).all(), seed
+        assert (areas[2:] * grid.resolution**2 < 1.0).all(), seed
 
 
 def test_doors_are_passable(built):
@@ -97,7 +102,7 @@ def test_doors_are_passable(built):
             x, y = plan.to_world(np.array(o.center))
             j = int(np.floor((x - grid.origin[0]) / grid.resolution))
             i = int(np.floor((y - grid.origin[1]) / grid.resolution))
-            assert (grid.islands[i - 1:i + 2, j - 1:j + 2] == 1).any(), (seed, o)
+            assert (grid.islands[i - 1 : i + 2, j - 1 : j + 2] == 1).any(), (seed, o)
 
 
 def test_furniture_never_seals_a_room(built):
@@ -107,9 +112,13 @@ def test_furniture_never_seals_a_room(built):
         local = _plan_xy(plan, centres)
         island = grid.islands[rows, cols]
         for kind, room in plan.spaces:
-            inside = ((local[:, 0] > room.x0) & (local[:, 0] < room.x1)
-                      & (local[:, 1] > room.y0) & (local[:, 1] < room.y1))
-            assert inside.sum() * grid.resolution ** 2 > 1.0, (seed, kind, room)
+            inside = (
+                (local[:, 0] > room.x0)
+                & (local[:, 0] < room.x1)
+                & (local[:, 1] > room.y0)
+                & (local[:, 1] < room.y1)
+            )
+            assert inside.sum() * grid.resolution**2 > 1.0, (seed, kind, room)
             assert (island[inside] == 1).mean() >= 0.95, (seed, kind, room)
 
 
@@ -152,8 +161,11 @@ def test_recipe_is_scene_disjoint_with_every_family_in_each_split():
     v1 = load_recipe("sos-procedural-v1")
     splits = {name: recipe.split(name) for name in ("train", "val", "test")}
     scenes = {name: set(split.scenes) for name, split in splits.items()}
-    assert not (scenes["train"] & scenes["val"] or scenes["train"] & scenes["test"]
-                or scenes["val"] & scenes["test"])
+    assert not (
+        scenes["train"] & scenes["val"]
+        or scenes["train"] & scenes["test"]
+        or scenes["val"] & scenes["test"]
+    )
     for name, split in splits.items():
         assert len(split.scenes) == len(v1.split(name).scenes)
         assert split.episodes_per_scene == v1.split(name).episodes_per_scene
@@ -186,10 +198,15 @@ def test_the_committed_v2_test_split_is_reproduced_byte_for_byte(tmp_path):
     from sos_bench.episodes.sampling import SamplingParameters
 
     split = load_recipe("sos-procedural-v2").split("test")
-    jobs = scene_jobs(list(split.scenes), split.episodes_per_scene, split.seed, "test",
-                      SamplingParameters())
+    jobs = scene_jobs(
+        list(split.scenes), split.episodes_per_scene, split.seed, "test", SamplingParameters()
+    )
     out = tmp_path / "test.parquet"
-    generate_episode_set(jobs, out, workers=2, progress=False,
-                         generator_info={"dataset": "sos-procedural-v2", "split": "test",
-                                         "seed": split.seed})
+    generate_episode_set(
+        jobs,
+        out,
+        workers=2,
+        progress=False,
+        generator_info={"dataset": "sos-procedural-v2", "split": "test", "seed": split.seed},
+    )
     assert file_sha256(out) == file_sha256(split.committed_path)

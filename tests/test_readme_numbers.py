@@ -25,8 +25,14 @@ def test_the_readme_summary_matches_the_committed_results():
     readme = (ROOT / "README.md").read_text()
     rows = re.findall(r"^\| `([a-z-]+)`[^|]*\|(.*)\|$", readme, flags=re.MULTILINE)
     table = {policy: [c.strip() for c in cells.split("|")] for policy, cells in rows}
-    policies = ("sos", "obstacle-avoider", "ddppo", "random", "oracle-inspection",
-                "oracle-navigation")
+    policies = (
+        "sos",
+        "obstacle-avoider",
+        "ddppo",
+        "random",
+        "oracle-inspection",
+        "oracle-navigation",
+    )
     assert set(policies) <= set(table), "the README's leaderboard summary lost a row"
     for policy in policies:
         assert table[policy] == [_quoted(policy, s) for s in SPLITS], policy

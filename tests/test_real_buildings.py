@@ -30,8 +30,11 @@ REPO = Path(__file__).resolve().parents[1]
 LICENSE_NAMES = ("LICENSE", "licence.txt")
 LICENSES = {"MIT-0", "MIT", "BSD", "Apache-2.0", "CC-BY-1.0"}
 # Written for this repository (upstream declares the license in a package manifest only).
-LICENSES_WRITTEN_HERE = {"willow_garage_full_5cm/LICENSE", "upenn_levine_lobby/LICENSE",
-                         "nav2_depot/LICENSE"}
+LICENSES_WRITTEN_HERE = {
+    "willow_garage_full_5cm/LICENSE",
+    "upenn_levine_lobby/LICENSE",
+    "nav2_depot/LICENSE",
+}
 
 
 def _folders() -> list[Path]:
@@ -60,8 +63,9 @@ def test_the_shipped_buildings_are_the_recipes_and_each_has_its_license_and_sour
         assert folder.name in top_readme, f"README.md does not attribute {folder.name}"
         # every file is accounted for: upstream ones with the sha256 SOURCE.txt records
         source = (folder / "SOURCE.txt").read_text()
-        recorded = dict(re.findall(r"local_file: (\S+)\n\s+size_bytes: \d+\n\s+sha256: (\w+)",
-                                   source))
+        recorded = dict(
+            re.findall(r"local_file: (\S+)\n\s+size_bytes: \d+\n\s+sha256: (\w+)", source)
+        )
         for path in sorted(folder.iterdir()):
             if path.name in ("SOURCE.txt", "LICENSE"):
                 continue
@@ -104,8 +108,9 @@ def test_the_committed_split_resolves_from_a_copy_of_the_package_without_shared(
     no ../shared beside it, run with no variable: every scene of the committed split loads,
     from the copy, with the sha256 its episodes were generated on."""
     site = tmp_path / "site"
-    shutil.copytree(REPO / "sos_bench", site / "sos_bench",
-                    ignore=shutil.ignore_patterns("__pycache__"))
+    shutil.copytree(
+        REPO / "sos_bench", site / "sos_bench", ignore=shutil.ignore_patterns("__pycache__")
+    )
     (tmp_path / "work").mkdir()
     script = """
 import json, sys
@@ -121,11 +126,20 @@ print(json.dumps({
     "scenes": {sid: load_episode_scene(meta, sid).source for sid in meta.scenes},
 }))
 """
-    env = {k: v for k, v in os.environ.items()
-           if k not in ("SOS_BENCH_DATASETS", "SOS_BENCH_SCENES_DIR")}
+    env = {
+        k: v
+        for k, v in os.environ.items()
+        if k not in ("SOS_BENCH_DATASETS", "SOS_BENCH_SCENES_DIR")
+    }
     env["PYTHONPATH"] = str(site)
-    done = subprocess.run([sys.executable, "-c", script], cwd=tmp_path / "work", env=env,
-                          capture_output=True, text=True, timeout=600)
+    done = subprocess.run(
+        [sys.executable, "-c", script],
+        cwd=tmp_path / "work",
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert done.returncode == 0, done.stderr[-3000:]
     out = json.loads(done.stdout.splitlines()[-1])
     assert Path(out["package"]).is_relative_to(site)
@@ -152,12 +166,22 @@ def test_one_building_of_the_committed_real_test_split_is_reproduced(tmp_path):
     seed of the split's SeedSequence, so the same episodes) is regenerated here."""
     split = load_recipe("sos-real-v1").split("test")
     index = split.sources.index("intel_research_lab/intel.yaml")
-    jobs = scene_jobs(list(split.scenes), split.episodes_per_scene, split.seed, "test",
-                      SamplingParameters(), sources=list(split.sources))
+    jobs = scene_jobs(
+        list(split.scenes),
+        split.episodes_per_scene,
+        split.seed,
+        "test",
+        SamplingParameters(),
+        sources=list(split.sources),
+    )
     out = tmp_path / "intel.parquet"
-    generate_episode_set([jobs[index]], out, workers=1, progress=False,
-                         generator_info={"dataset": "sos-real-v1", "split": "test",
-                                         "seed": split.seed})
+    generate_episode_set(
+        [jobs[index]],
+        out,
+        workers=1,
+        progress=False,
+        generator_info={"dataset": "sos-real-v1", "split": "test", "seed": split.seed},
+    )
     mine, meta = read_episodes_table(out)
     committed, committed_meta = read_episodes_table(split.committed_path)
     (scene_id,) = meta.scenes

@@ -62,8 +62,9 @@ def test_edited_aggregate_fails_check_naming_the_field(tmp_path):
     table = tmp_path / "table.md"
     CliRunner().invoke(main, ["leaderboard", *map(str, paths), "--out", str(table)])
     _edit(paths[0], lambda d: d["modes"]["ncns"]["sr"].update(mean=0.99))
-    result = CliRunner().invoke(main, ["leaderboard", *map(str, paths), "--out", str(table),
-                                       "--check"])
+    result = CliRunner().invoke(
+        main, ["leaderboard", *map(str, paths), "--out", str(table), "--check"]
+    )
     _one_line_error(result, "random.json", "modes.ncns.sr.mean", "0.99")
     result = CliRunner().invoke(main, ["leaderboard", *map(str, paths)])  # rebuilding too
     _one_line_error(result, "modes.ncns.sr.mean")
@@ -124,15 +125,20 @@ def test_different_conditions_do_not_share_a_table(tmp_path):
     assert text.count("## Settings") == 2
     assert "visibility depth5x5, depth noise stereo, actuation noise none" in text
     # spelling the defaults out is the same setting as leaving them out
-    _edit(paths[1], lambda d: d.update(conditions={**conditions, "visibility": "geometric",
-                                                   "depth_noise": "none"}))
+    _edit(
+        paths[1],
+        lambda d: d.update(
+            conditions={**conditions, "visibility": "geometric", "depth_noise": "none"}
+        ),
+    )
     assert "## Settings" not in leaderboard_of_files(paths)
 
 
 def test_different_spec_or_schema_do_not_share_a_table(tmp_path):
-    for change, needle in ((lambda d: d["spec"].update(agent_radius=0.2), "spec"),
-                           (lambda d: d.update(results_schema_version="2"),
-                            "results_schema_version")):
+    for change, needle in (
+        (lambda d: d["spec"].update(agent_radius=0.2), "spec"),
+        (lambda d: d.update(results_schema_version="2"), "results_schema_version"),
+    ):
         paths = _copy_results(tmp_path)
         _edit(paths[1], change)
         result = CliRunner().invoke(main, ["leaderboard", *map(str, paths)])
@@ -156,8 +162,13 @@ def small_episodes(tmp_path_factory):
     scenes = sorted({e.scene_id for e in episodes})[:2]
     keep = [e for s in scenes for e in [x for x in episodes if x.scene_id == s][:2]]
     path = tmp_path_factory.mktemp("small") / "small.parquet"
-    write_episodes(path, keep, EpisodeSetMetadata(
-        spec=meta.spec, generator=meta.generator, scenes={s: meta.scenes[s] for s in scenes}))
+    write_episodes(
+        path,
+        keep,
+        EpisodeSetMetadata(
+            spec=meta.spec, generator=meta.generator, scenes={s: meta.scenes[s] for s in scenes}
+        ),
+    )
     return path
 
 
@@ -172,9 +183,14 @@ def _plugin(tmp_path, body, name="plugin.py"):
 def _evaluate(policy, episodes, out, **options):
     from sos_bench.evaluate import EvaluationRequest, evaluate
 
-    request = EvaluationRequest(policy=policy, policy_args=options.pop("args", {}),
-                                episodes=episodes, modes=options.pop("modes", ("cs", "ncns")),
-                                max_steps=options.pop("max_steps", 30), **options)
+    request = EvaluationRequest(
+        policy=policy,
+        policy_args=options.pop("args", {}),
+        episodes=episodes,
+        modes=options.pop("modes", ("cs", "ncns")),
+        max_steps=options.pop("max_steps", 30),
+        **options,
+    )
     return evaluate(request, out, workers=1, progress=False)
 
 
@@ -238,8 +254,9 @@ class B(P):
 def test_a_privileged_plugin_cannot_change_the_simulator(small_episodes, tmp_path, cls):
     plugin = _plugin(tmp_path, VANDAL)
     clean = _evaluate(f"{plugin}:{cls}", small_episodes, tmp_path / "clean.json")
-    vandal = _evaluate(f"{plugin}:{cls}", small_episodes, tmp_path / "vandal.json",
-                       args={"vandal": True})
+    vandal = _evaluate(
+        f"{plugin}:{cls}", small_episodes, tmp_path / "vandal.json", args={"vandal": True}
+    )
     assert clean["episodes"] == vandal["episodes"]
     assert sum(row["collisions"] for row in clean["episodes"]) > 0  # the walls mattered
 
@@ -296,14 +313,14 @@ def test_the_default_step_timeout_is_60_seconds():
     from sos_bench.evaluate import DEFAULT_STEP_TIMEOUT, EvaluationRequest
 
     assert DEFAULT_STEP_TIMEOUT == 60.0
-    request = EvaluationRequest(policy="random", policy_args={}, episodes=TEST_SPLIT,
-                                modes=("cs",))
+    request = EvaluationRequest(policy="random", policy_args={}, episodes=TEST_SPLIT, modes=("cs",))
     assert request.step_timeout == DEFAULT_STEP_TIMEOUT
     help_text = CliRunner().invoke(main, ["evaluate", "--help"]).output
     assert f"default: {DEFAULT_STEP_TIMEOUT:g}" in help_text
     with pytest.raises(ValueError, match="step_timeout"):
-        EvaluationRequest(policy="random", policy_args={}, episodes=TEST_SPLIT, modes=("cs",),
-                          step_timeout=-1)
+        EvaluationRequest(
+            policy="random", policy_args={}, episodes=TEST_SPLIT, modes=("cs",), step_timeout=-1
+        )
 
 
 def test_the_cli_passes_the_default_timeout(small_episodes, tmp_path, monkeypatch):
@@ -316,8 +333,15 @@ def test_the_cli_passes_the_default_timeout(small_episodes, tmp_path, monkeypatc
         raise SosBenchError("stop here")
 
     monkeypatch.setattr(evaluation, "evaluate", fake)
-    args = ["evaluate", "--policy", "random", "--episodes", str(small_episodes), "--out",
-            str(tmp_path / "r.json")]
+    args = [
+        "evaluate",
+        "--policy",
+        "random",
+        "--episodes",
+        str(small_episodes),
+        "--out",
+        str(tmp_path / "r.json"),
+    ]
     CliRunner().invoke(main, args)
     assert seen["timeout"] == 60.0
     CliRunner().invoke(main, args + ["--step-timeout", "0"])
@@ -325,41 +349,82 @@ def test_the_cli_passes_the_default_timeout(small_episodes, tmp_path, monkeypatc
 
 
 def test_a_negative_step_timeout_is_an_option_error(small_episodes, tmp_path):
-    result = CliRunner().invoke(main, ["evaluate", "--policy", "random", "--episodes",
-                                       str(small_episodes), "--step-timeout", "-1", "--out",
-                                       str(tmp_path / "r.json")])
+    result = CliRunner().invoke(
+        main,
+        [
+            "evaluate",
+            "--policy",
+            "random",
+            "--episodes",
+            str(small_episodes),
+            "--step-timeout",
+            "-1",
+            "--out",
+            str(tmp_path / "r.json"),
+        ],
+    )
     assert result.exit_code == 2
     assert "Invalid value for '--step-timeout'" in result.output
     assert "policy" not in result.output.lower().split("--step-timeout")[-1]
 
 
-@pytest.mark.parametrize("cls, call", [("Forever", "act()"), ("ResetForever", "reset()"),
-                                       ("BatchForever", "act_batch()"),
-                                       ("BatchResetForever", "reset()")])
+@pytest.mark.parametrize(
+    "cls, call",
+    [
+        ("Forever", "act()"),
+        ("ResetForever", "reset()"),
+        ("BatchForever", "act_batch()"),
+        ("BatchResetForever", "reset()"),
+    ],
+)
 def test_a_policy_call_that_never_returns_is_stopped(small_episodes, tmp_path, cls, call):
     from sos_bench.errors import PolicyError
 
     plugin = _plugin(tmp_path, SLOW)
-    with pytest.raises(PolicyError, match=rf"{call.replace('(', '.').replace(')', '.')} did "
-                                          r"not return within 0.3 s"):
-        _evaluate(f"{plugin}:{cls}", small_episodes, tmp_path / "r.json", step_timeout=0.3,
-                  modes=("cs",))
+    with pytest.raises(
+        PolicyError,
+        match=rf"{call.replace('(', '.').replace(')', '.')} did "
+        r"not return within 0.3 s",
+    ):
+        _evaluate(
+            f"{plugin}:{cls}", small_episodes, tmp_path / "r.json", step_timeout=0.3, modes=("cs",)
+        )
 
 
 def test_step_timeout_zero_means_no_limit(small_episodes, tmp_path):
     plugin = _plugin(tmp_path, SLOW)
-    results = _evaluate(f"{plugin}:SlowOnce", small_episodes, tmp_path / "r.json",
-                        step_timeout=0, modes=("cs",), max_steps=3,
-                        max_episodes_per_scene=1)
+    results = _evaluate(
+        f"{plugin}:SlowOnce",
+        small_episodes,
+        tmp_path / "r.json",
+        step_timeout=0,
+        modes=("cs",),
+        max_steps=3,
+        max_episodes_per_scene=1,
+    )
     assert len(results["episodes"]) == 2
 
 
 @pytest.mark.parametrize("cls, code", [("Exits", "3"), ("ExitsInBatch", "4")])
 def test_sys_exit_in_a_plugin_is_a_one_line_error(small_episodes, tmp_path, cls, code):
     plugin = _plugin(tmp_path, SLOW)
-    result = CliRunner().invoke(main, ["evaluate", "--policy", f"{plugin}:{cls}", "--episodes",
-                                       str(small_episodes), "--mode", "cs", "--workers", "1",
-                                       "--quiet", "--out", str(tmp_path / "r.json")])
+    result = CliRunner().invoke(
+        main,
+        [
+            "evaluate",
+            "--policy",
+            f"{plugin}:{cls}",
+            "--episodes",
+            str(small_episodes),
+            "--mode",
+            "cs",
+            "--workers",
+            "1",
+            "--quiet",
+            "--out",
+            str(tmp_path / "r.json"),
+        ],
+    )
     _one_line_error(result, f"sys.exit({code})", cls)
 
 
@@ -380,8 +445,11 @@ def _rewrite_episodes(src, dst, change_episode=None, change_meta=None):
 def test_stats_json_is_strict_json(small_episodes, tmp_path):
     import dataclasses
 
-    path = _rewrite_episodes(small_episodes, tmp_path / "zero.parquet", lambda i, e:
-                             dataclasses.replace(e, navigation_visible_length=0.0))
+    path = _rewrite_episodes(
+        small_episodes,
+        tmp_path / "zero.parquet",
+        lambda i, e: dataclasses.replace(e, navigation_visible_length=0.0),
+    )
     result = CliRunner().invoke(main, ["stats", str(path), "--json"])
     assert result.exit_code == 0, result.output
 
@@ -408,8 +476,9 @@ def _write_map(folder, name="room", image_name=None, image_value=None):
     image = folder / (image_name or f"{name}.pgm")
     Image.fromarray(pixels).save(image)
     yaml = folder / f"{name}.yaml"
-    yaml.write_text(f"image: {image_value or image.name}\nresolution: 0.1\n"
-                    "origin: [0.0, 0.0, 0.0]\n")
+    yaml.write_text(
+        f"image: {image_value or image.name}\nresolution: 0.1\norigin: [0.0, 0.0, 0.0]\n"
+    )
     return yaml
 
 
@@ -442,12 +511,14 @@ def _meta_with(scene_id, source, sha):
     from sos_bench.episodes.schema import EpisodeSetMetadata
     from sos_bench.spec import DEFAULT_SPEC
 
-    return EpisodeSetMetadata(spec=DEFAULT_SPEC, scenes={scene_id: {"source": str(source),
-                                                                    "sha256": sha}})
+    return EpisodeSetMetadata(
+        spec=DEFAULT_SPEC, scenes={scene_id: {"source": str(source), "sha256": sha}}
+    )
 
 
-def test_a_scene_source_outside_the_roots_is_refused_before_it_is_opened(tmp_path, opened,
-                                                                         monkeypatch):
+def test_a_scene_source_outside_the_roots_is_refused_before_it_is_opened(
+    tmp_path, opened, monkeypatch
+):
     from sos_bench.episodes.resolve import load_episode_scene
     from sos_bench.errors import SceneError
     from sos_bench.scenes import load_scene
@@ -461,27 +532,41 @@ def test_a_scene_source_outside_the_roots_is_refused_before_it_is_opened(tmp_pat
         load_episode_scene(_meta_with("room", outside, sha), "room", episodes_path=episodes)
     assert not [p for p in opened if "elsewhere" in p]
     # the same file is found once its folder is a root: --scenes-dir, or $SOS_BENCH_SCENES_DIR
-    scene = load_episode_scene(_meta_with("room", outside, sha), "room", episodes_path=episodes,
-                               scenes_dir=tmp_path / "elsewhere")
+    scene = load_episode_scene(
+        _meta_with("room", outside, sha),
+        "room",
+        episodes_path=episodes,
+        scenes_dir=tmp_path / "elsewhere",
+    )
     assert scene.scene_id == "room"
     monkeypatch.setenv("SOS_BENCH_SCENES_DIR", str(tmp_path / "elsewhere"))
-    assert load_episode_scene(_meta_with("room", outside, sha), "room",
-                              episodes_path=episodes).scene_id == "room"
+    assert (
+        load_episode_scene(
+            _meta_with("room", outside, sha), "room", episodes_path=episodes
+        ).scene_id
+        == "room"
+    )
     # beside the episode file is inside too; a symbolic link out of the roots is not
     monkeypatch.delenv("SOS_BENCH_SCENES_DIR")
     beside = _write_map(tmp_path / "data")
-    assert load_episode_scene(_meta_with("room", beside, load_scene(beside).sha256), "room",
-                              episodes_path=episodes).scene_id == "room"
+    assert (
+        load_episode_scene(
+            _meta_with("room", beside, load_scene(beside).sha256), "room", episodes_path=episodes
+        ).scene_id
+        == "room"
+    )
     (tmp_path / "data" / "link.yaml").symlink_to(outside)
     opened.clear()
     with pytest.raises(SceneError, match="outside the scene roots"):
-        load_episode_scene(_meta_with("link", tmp_path / "data" / "link.yaml", sha), "link",
-                           episodes_path=episodes)
+        load_episode_scene(
+            _meta_with("link", tmp_path / "data" / "link.yaml", sha), "link", episodes_path=episodes
+        )
     assert not [p for p in opened if "elsewhere" in p]
 
 
-def test_evaluate_refuses_an_absolute_source_outside_the_roots(small_episodes, tmp_path,
-                                                               opened, monkeypatch):
+def test_evaluate_refuses_an_absolute_source_outside_the_roots(
+    small_episodes, tmp_path, opened, monkeypatch
+):
     import dataclasses
 
     monkeypatch.delenv("SOS_BENCH_SCENES_DIR", raising=False)
@@ -490,17 +575,33 @@ def test_evaluate_refuses_an_absolute_source_outside_the_roots(small_episodes, t
     secret.write_text("image: shadow.pgm\n")
 
     def point_outside(meta):
-        scenes = {sid: {"source": str(secret), "sha256": e["sha256"]}
-                  for sid, e in meta.scenes.items()}
+        scenes = {
+            sid: {"source": str(secret), "sha256": e["sha256"]} for sid, e in meta.scenes.items()
+        }
         return dataclasses.replace(meta, scenes=scenes)
 
     (tmp_path / "data").mkdir()
-    path = _rewrite_episodes(small_episodes, tmp_path / "data" / "e.parquet",
-                             change_meta=point_outside)
+    path = _rewrite_episodes(
+        small_episodes, tmp_path / "data" / "e.parquet", change_meta=point_outside
+    )
     opened.clear()
-    result = CliRunner().invoke(main, ["evaluate", "--policy", "random", "--episodes", str(path),
-                                       "--mode", "cs", "--workers", "1", "--quiet", "--out",
-                                       str(tmp_path / "r.json")])
+    result = CliRunner().invoke(
+        main,
+        [
+            "evaluate",
+            "--policy",
+            "random",
+            "--episodes",
+            str(path),
+            "--mode",
+            "cs",
+            "--workers",
+            "1",
+            "--quiet",
+            "--out",
+            str(tmp_path / "r.json"),
+        ],
+    )
     _one_line_error(result, "shadow.yaml", "outside the scene roots")
     assert str(secret) not in opened
 
@@ -526,24 +627,34 @@ def test_a_scene_id_that_does_not_match_its_scene_is_named(tmp_path):
 
     yaml = _write_map(tmp_path)
     with pytest.raises(SchemaError, match=r"e.parquet: scene_id 'kitchen'.*scene 'room'"):
-        load_episode_scene(_meta_with("kitchen", yaml, load_scene(yaml).sha256), "kitchen",
-                           episodes_path=tmp_path / "e.parquet")
+        load_episode_scene(
+            _meta_with("kitchen", yaml, load_scene(yaml).sha256),
+            "kitchen",
+            episodes_path=tmp_path / "e.parquet",
+        )
 
 
 # ------------------------------------------------------------------------------------------
 # 6. episode files validated on read (finite values) and against their scene (on the grid)
 
 
-@pytest.mark.parametrize("field, value", [
-    ("start_yaw", float("nan")), ("geodesic_distance", float("inf")),
-    ("start_position", [0.0, float("nan"), 0.0]),
-    ("inspection_path", [[0.0, 0.0], [1.0, float("-inf")]]),
-])
+@pytest.mark.parametrize(
+    "field, value",
+    [
+        ("start_yaw", float("nan")),
+        ("geodesic_distance", float("inf")),
+        ("start_position", [0.0, float("nan"), 0.0]),
+        ("inspection_path", [[0.0, 0.0], [1.0, float("-inf")]]),
+    ],
+)
 def test_non_finite_values_are_refused_on_read(small_episodes, tmp_path, field, value):
     import dataclasses
 
-    path = _rewrite_episodes(small_episodes, tmp_path / "bad.parquet", lambda i, e:
-                             dataclasses.replace(e, **{field: value}) if i == 2 else e)
+    path = _rewrite_episodes(
+        small_episodes,
+        tmp_path / "bad.parquet",
+        lambda i, e: dataclasses.replace(e, **{field: value}) if i == 2 else e,
+    )
     from sos_bench.episodes import read_episodes
 
     eid = read_episodes(small_episodes)[0][2].episode_id
@@ -551,19 +662,38 @@ def test_non_finite_values_are_refused_on_read(small_episodes, tmp_path, field, 
     _one_line_error(result, "bad.parquet", eid, field, "non-finite")
 
 
-@pytest.mark.parametrize("field, value", [("start_position", [500.0, 500.0, 0.0]),
-                                          ("target_position", [-400.0, 3.0, 1.0])])
+@pytest.mark.parametrize(
+    "field, value",
+    [("start_position", [500.0, 500.0, 0.0]), ("target_position", [-400.0, 3.0, 1.0])],
+)
 def test_positions_off_the_grid_are_named(small_episodes, tmp_path, field, value):
     import dataclasses
 
-    path = _rewrite_episodes(small_episodes, tmp_path / "off.parquet", lambda i, e:
-                             dataclasses.replace(e, **{field: value}) if i == 1 else e)
+    path = _rewrite_episodes(
+        small_episodes,
+        tmp_path / "off.parquet",
+        lambda i, e: dataclasses.replace(e, **{field: value}) if i == 1 else e,
+    )
     from sos_bench.episodes import read_episodes
 
     eid = read_episodes(small_episodes)[0][1].episode_id
-    result = CliRunner().invoke(main, ["evaluate", "--policy", "random", "--episodes", str(path),
-                                       "--mode", "cs", "--workers", "1", "--quiet", "--out",
-                                       str(tmp_path / "r.json")])
+    result = CliRunner().invoke(
+        main,
+        [
+            "evaluate",
+            "--policy",
+            "random",
+            "--episodes",
+            str(path),
+            "--mode",
+            "cs",
+            "--workers",
+            "1",
+            "--quiet",
+            "--out",
+            str(tmp_path / "r.json"),
+        ],
+    )
     _one_line_error(result, "off.parquet", eid, field)
 
 
@@ -594,20 +724,37 @@ def _bad_outputs(tmp_path, monkeypatch):
     import os
 
     real_access = os.access
-    monkeypatch.setattr(os, "access", lambda p, mode, **kw: (
-        False if Path(p) == read_only else real_access(p, mode, **kw)))
-    return [(folder, "is a folder"), (a_file / "r.json", "is a file, not a folder"),
-            (read_only / "r.json", "not writable")]
+    monkeypatch.setattr(
+        os,
+        "access",
+        lambda p, mode, **kw: False if Path(p) == read_only else real_access(p, mode, **kw),
+    )
+    return [
+        (folder, "is a folder"),
+        (a_file / "r.json", "is a file, not a folder"),
+        (read_only / "r.json", "not writable"),
+    ]
 
 
-def test_evaluate_checks_its_output_before_any_work(small_episodes, tmp_path, monkeypatch,
-                                                    no_work):
+def test_evaluate_checks_its_output_before_any_work(small_episodes, tmp_path, monkeypatch, no_work):
     from sos_bench.errors import OutputError
 
     for out, reason in _bad_outputs(tmp_path, monkeypatch):
-        result = CliRunner().invoke(main, ["evaluate", "--policy", "random", "--episodes",
-                                           str(small_episodes), "--workers", "1", "--quiet",
-                                           "--out", str(out)])
+        result = CliRunner().invoke(
+            main,
+            [
+                "evaluate",
+                "--policy",
+                "random",
+                "--episodes",
+                str(small_episodes),
+                "--workers",
+                "1",
+                "--quiet",
+                "--out",
+                str(out),
+            ],
+        )
         if out.is_dir():  # click's own check of --out: an option error, exit 2
             assert result.exit_code == 2 and "is a directory" in result.output
         else:
@@ -619,19 +766,34 @@ def test_evaluate_checks_its_output_before_any_work(small_episodes, tmp_path, mo
 def test_generate_checks_its_output_before_any_work(tmp_path, monkeypatch, no_work):
     a_file = tmp_path / "a-file"
     a_file.write_text("x")
-    cases = [(out.with_suffix(".parquet") if out.suffix == ".json" else out, reason)
-             for out, reason in _bad_outputs(tmp_path, monkeypatch)]
+    cases = [
+        (out.with_suffix(".parquet") if out.suffix == ".json" else out, reason)
+        for out, reason in _bad_outputs(tmp_path, monkeypatch)
+    ]
     (tmp_path / "a-folder.parquet").mkdir()
     cases += [(a_file, "exists and is a file")]
     for out, reason in cases:
-        result = CliRunner().invoke(main, ["generate", "--scene", "procedural:3",
-                                           "--episodes-per-scene", "1", "--workers", "1",
-                                           "--quiet", "--out", str(out)])
+        result = CliRunner().invoke(
+            main,
+            [
+                "generate",
+                "--scene",
+                "procedural:3",
+                "--episodes-per-scene",
+                "1",
+                "--workers",
+                "1",
+                "--quiet",
+                "--out",
+                str(out),
+            ],
+        )
         _one_line_error(result, str(out), reason)
 
 
-def test_a_full_disk_at_the_final_write_is_one_line_and_resumable(small_episodes, tmp_path,
-                                                                  monkeypatch):
+def test_a_full_disk_at_the_final_write_is_one_line_and_resumable(
+    small_episodes, tmp_path, monkeypatch
+):
     import errno
     import os
 
@@ -643,8 +805,20 @@ def test_a_full_disk_at_the_final_write_is_one_line_and_resumable(small_episodes
             raise OSError(errno.ENOSPC, "No space left on device")
         return real_replace(src, dst, **kwargs)
 
-    args = ["evaluate", "--policy", "random", "--episodes", str(small_episodes), "--mode", "cs",
-            "--workers", "1", "--quiet", "--out", str(out)]
+    args = [
+        "evaluate",
+        "--policy",
+        "random",
+        "--episodes",
+        str(small_episodes),
+        "--mode",
+        "cs",
+        "--workers",
+        "1",
+        "--quiet",
+        "--out",
+        str(out),
+    ]
     monkeypatch.setattr(os, "replace", full)
     result = CliRunner().invoke(main, args)
     _one_line_error(result, str(out), "No space left on device")
@@ -718,13 +892,15 @@ def test_kill_9_of_the_driver_ends_its_workers(tmp_path):
         "import os, time\n"
         "def work(folder, k):\n"
         "    open(os.path.join(folder, f'{k}.pid'), 'w').write(str(os.getpid()))\n"
-        "    time.sleep(300)\n")
+        "    time.sleep(300)\n"
+    )
     driver = (
         "import sys\n"
         "import sleeper\n"
         "from sos_bench.executors import LocalExecutor\n"
         f"list(LocalExecutor(2).map_unordered(sleeper.work, [({str(tmp_path)!r}, 0), "
-        f"({str(tmp_path)!r}, 1)]))\n")
+        f"({str(tmp_path)!r}, 1)]))\n"
+    )
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(tmp_path), str(ROOT)]))
     process = subprocess.Popen([sys.executable, "-c", driver], env=env)
     try:
@@ -762,10 +938,17 @@ def test_the_fallback_watch_thread_ends_a_worker_whose_driver_died(tmp_path):
         "ctypes.CDLL = no_libc\n"  # no prctl: the watch thread must do it
         "executors.die_with_driver(os.getppid() + 10**7)\n"  # a driver that is already gone
         "time.sleep(30)\n"
-        "raise SystemExit(0)\n")
+        "raise SystemExit(0)\n"
+    )
     env = {"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"}
-    result = subprocess.run([sys.executable, "-c", script], env=env, timeout=20, check=False,
-                            capture_output=True, text=True)
+    result = subprocess.run(
+        [sys.executable, "-c", script],
+        env=env,
+        timeout=20,
+        check=False,
+        capture_output=True,
+        text=True,
+    )
     assert result.returncode == 1 and not result.stderr, result.stderr
 
 
@@ -782,19 +965,47 @@ def test_two_generate_runs_on_one_output_do_not_mix(tmp_path):
     import time
 
     out = tmp_path / "x.parquet"
-    first = ["--scene", "procedural:3", "--scene", "procedural:4", "--episodes-per-scene", "4",
-             "--seed", "0", "--workers", "1", "--quiet"]
+    first = [
+        "--scene",
+        "procedural:3",
+        "--scene",
+        "procedural:4",
+        "--episodes-per-scene",
+        "4",
+        "--seed",
+        "0",
+        "--workers",
+        "1",
+        "--quiet",
+    ]
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    process = subprocess.Popen([sys.executable, "-m", "sos_bench.cli", "generate", *first,
-                                "--out", str(out)], env=env)
+    process = subprocess.Popen(
+        [sys.executable, "-m", "sos_bench.cli", "generate", *first, "--out", str(out)], env=env
+    )
     lock = tmp_path / "x.parquet.lock"
     deadline = time.monotonic() + 60
     while not lock.exists():
         assert time.monotonic() < deadline and process.poll() is None, "no lock was taken"
         time.sleep(0.02)
-    second = CliRunner().invoke(main, ["generate", "--scene", "procedural:3", "--scene",
-                                       "procedural:12", "--episodes-per-scene", "4", "--seed",
-                                       "1", "--workers", "1", "--quiet", "--out", str(out)])
+    second = CliRunner().invoke(
+        main,
+        [
+            "generate",
+            "--scene",
+            "procedural:3",
+            "--scene",
+            "procedural:12",
+            "--episodes-per-scene",
+            "4",
+            "--seed",
+            "1",
+            "--workers",
+            "1",
+            "--quiet",
+            "--out",
+            str(out),
+        ],
+    )
     assert process.wait(timeout=300) == 0
     _one_line_error(second, "being written by another run", f"pid {process.pid}")
     alone = tmp_path / "alone.parquet"
@@ -815,8 +1026,9 @@ class P:
 """
 
 
-def test_a_rerun_adding_trajectories_does_not_reuse_rows_without_them(small_episodes, tmp_path,
-                                                                      monkeypatch):
+def test_a_rerun_adding_trajectories_does_not_reuse_rows_without_them(
+    small_episodes, tmp_path, monkeypatch
+):
     """Issue case 7: the rows of a run without --trajectories are not reused by one with it."""
     import shutil
 
@@ -824,8 +1036,22 @@ def test_a_rerun_adding_trajectories_does_not_reuse_rows_without_them(small_epis
 
     plugin = _plugin(tmp_path, FAILS_AT)
     out = tmp_path / "r.json"
-    args = ["evaluate", "--policy", f"{plugin}:P", "--episodes", str(small_episodes), "--mode",
-            "cs", "--workers", "1", "--quiet", "--max-steps", "5", "--out", str(out)]
+    args = [
+        "evaluate",
+        "--policy",
+        f"{plugin}:P",
+        "--episodes",
+        str(small_episodes),
+        "--mode",
+        "cs",
+        "--workers",
+        "1",
+        "--quiet",
+        "--max-steps",
+        "5",
+        "--out",
+        str(out),
+    ]
     monkeypatch.setenv("SOS_TEST_FAIL_AT", "2")  # each scene's policy: its second episode
     result = CliRunner().invoke(main, args)
     _one_line_error(result, "interrupted")
@@ -840,8 +1066,9 @@ def test_a_rerun_adding_trajectories_does_not_reuse_rows_without_them(small_epis
     assert len(results.trajectories()) == len(results.rows) == 4
 
 
-def test_habitat_export_does_not_read_a_scene_outside_the_roots(small_episodes, tmp_path,
-                                                                 opened, monkeypatch):
+def test_habitat_export_does_not_read_a_scene_outside_the_roots(
+    small_episodes, tmp_path, opened, monkeypatch
+):
     import dataclasses
 
     from sos_bench.errors import SceneError
@@ -853,12 +1080,14 @@ def test_habitat_export_does_not_read_a_scene_outside_the_roots(small_episodes, 
     secret.write_bytes(b"glTF not really")
 
     def point_outside(meta):
-        return dataclasses.replace(meta, scenes={sid: {"source": str(secret), "sha256": "0" * 64}
-                                                 for sid in meta.scenes})
+        return dataclasses.replace(
+            meta, scenes={sid: {"source": str(secret), "sha256": "0" * 64} for sid in meta.scenes}
+        )
 
     (tmp_path / "data").mkdir()
-    path = _rewrite_episodes(small_episodes, tmp_path / "data" / "e.parquet",
-                             change_meta=point_outside)
+    path = _rewrite_episodes(
+        small_episodes, tmp_path / "data" / "e.parquet", change_meta=point_outside
+    )
     opened.clear()
     with pytest.raises(SceneError, match="outside the scene roots"):
         export_habitat(path, tmp_path / "out")

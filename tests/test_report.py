@@ -29,9 +29,17 @@ from sos_bench.report.model import group_results, select_episodes, worst_rows
 
 MODES = ("cs", "cns", "ncns")
 POLICIES = ("oracle-inspection", "random", "obstacle-avoider")
-CHROMIUM_FLAGS = ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-quic",
-                  "--no-first-run", "--disable-background-networking",
-                  "--disable-component-update", "--disable-sync", "--window-size=1400,1000")
+CHROMIUM_FLAGS = (
+    "--headless=new",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--window-size=1400,1000",
+)
 
 
 @pytest.fixture(scope="module")
@@ -40,15 +48,21 @@ def evaluated(tmp_path_factory):
     with trajectories; random without trajectories in a copy evaluated with another seed."""
     folder = tmp_path_factory.mktemp("report")
     episodes = folder / "eps.parquet"
-    jobs = scene_jobs(["procedural:3", "procedural:11"], 2, seed=5, split="custom",
-                      params=SamplingParameters())
+    jobs = scene_jobs(
+        ["procedural:3", "procedural:11"], 2, seed=5, split="custom", params=SamplingParameters()
+    )
     generate_episode_set(jobs, episodes, workers=1, progress=False)
     paths = []
     for policy in POLICIES:
         out = folder / "results" / f"{policy}.json"
-        evaluate(EvaluationRequest(policy=policy, policy_args={}, episodes=episodes,
-                                   modes=MODES, trajectories=True), out, workers=1,
-                 progress=False)
+        evaluate(
+            EvaluationRequest(
+                policy=policy, policy_args={}, episodes=episodes, modes=MODES, trajectories=True
+            ),
+            out,
+            workers=1,
+            progress=False,
+        )
         paths.append(out)
     return episodes, paths
 
@@ -64,9 +78,11 @@ def _find_binary(*names):
         path = shutil.which(name)
         if path:
             return path
-    pytest.fail(f"none of {', '.join(names)} is installed; the report's browser tests need "
-                "Debian's chromium and chromium-driver (.ci/run installs them: apt-get install "
-                "chromium chromium-driver)")
+    pytest.fail(
+        f"none of {', '.join(names)} is installed; the report's browser tests need "
+        "Debian's chromium and chromium-driver (.ci/run installs them: apt-get install "
+        "chromium chromium-driver)"
+    )
 
 
 @pytest.fixture(scope="module")
@@ -108,7 +124,9 @@ def _console_errors(browser) -> list:
 def _visible_panel(browser, selector_root="section.episode-set"):
     return browser.execute_script(
         "return Array.from(document.querySelectorAll(arguments[0] + ' [data-panel]'))"
-        ".filter(p => !p.hidden).map(p => p.dataset.panel)", selector_root)
+        ".filter(p => !p.hidden).map(p => p.dataset.panel)",
+        selector_root,
+    )
 
 
 def _table_rows(table):
@@ -125,8 +143,9 @@ def _expected_cell(block, metric_key: str) -> str:
     """A cell formatted from the results file's numbers, independently of the report code."""
     stat = block[metric_key]
     if metric_key == "sr":
-        return (f"{100 * stat['mean']:.1f} % [{100 * stat['ci_low']:.1f}, "
-                f"{100 * stat['ci_high']:.1f}]")
+        return (
+            f"{100 * stat['mean']:.1f} % [{100 * stat['ci_low']:.1f}, {100 * stat['ci_high']:.1f}]"
+        )
     digits = 2 if metric_key == "collisions" else 3
     return f"{stat['mean']:.{digits}f} [{stat['ci_low']:.{digits}f}, {stat['ci_high']:.{digits}f}]"
 
@@ -188,8 +207,10 @@ def test_site_layout_and_episode_rule(site, evaluated):
             (worst,) = worst_rows(policy.rows(mode), 1)
             assert worst["episode_id"] in chosen
             # failures first, then the lowest SPL
-            assert all((worst["success"], worst["spl"]) <= (r["success"], r["spl"])
-                       for r in policy.rows(mode))
+            assert all(
+                (worst["success"], worst["spl"]) <= (r["success"], r["spl"])
+                for r in policy.rows(mode)
+            )
     html = (folder / "episodes.html").read_text()
     assert html.count("<tr>") >= 4 * len(MODES)
     text = site.index.read_text()
@@ -212,8 +233,9 @@ def test_refusals(evaluated, tmp_path):
     _episodes, paths = evaluated
     with pytest.raises(SosBenchError, match="no results row has this episode id"):
         build_report(paths, tmp_path / "s", episode_ids=["procedural-3:9999"])
-    r = CliRunner().invoke(main, ["report", str(tmp_path / "missing.json"), "--out",
-                                  str(tmp_path / "s")])
+    r = CliRunner().invoke(
+        main, ["report", str(tmp_path / "missing.json"), "--out", str(tmp_path / "s")]
+    )
     assert r.exit_code == 2 and "results file not found" in r.output
 
 
@@ -244,8 +266,19 @@ def test_set_without_its_episode_file_gets_no_episode_pages(evaluated, tmp_path,
 
 def test_cli_report_prints_the_index(evaluated, tmp_path):
     _episodes, paths = evaluated
-    r = CliRunner().invoke(main, ["report", *map(str, paths), "--out", str(tmp_path / "s"),
-                                  "--worst", "0", "--episode", "procedural-3:0000"])
+    r = CliRunner().invoke(
+        main,
+        [
+            "report",
+            *map(str, paths),
+            "--out",
+            str(tmp_path / "s"),
+            "--worst",
+            "0",
+            "--episode",
+            "procedural-3:0000",
+        ],
+    )
     assert r.exit_code == 0, r.output
     assert f"wrote {tmp_path / 's' / 'index.html'}" in r.output
     assert "1 episode page(s)" in r.output
@@ -257,8 +290,9 @@ def test_cli_report_prints_the_index(evaluated, tmp_path):
 
 def test_leaderboard_rows_and_numbers_match_the_results(browser, site, evaluated, tmp_path):
     _episodes, paths = evaluated
-    results = {json.loads(p.read_text())["policy"]["name"]: json.loads(p.read_text())
-               for p in paths}
+    results = {
+        json.loads(p.read_text())["policy"]["name"]: json.loads(p.read_text()) for p in paths
+    }
     markdown = _markdown_rows(leaderboard_markdown(list(results.values())))
     _open(browser, site.index)
     browser.save_screenshot(str(tmp_path / "index.png"))
@@ -267,26 +301,36 @@ def test_leaderboard_rows_and_numbers_match_the_results(browser, site, evaluated
     seen = set()
     for table in tables:
         heads = [th.text for th in table.find_elements("css selector", "thead th")][1:]
-        assert heads == ["SR (C&S)", "SPL (C&S)", "SR (C&NS)", "SPL (C&NS)", "SR (NC&NS)",
-                         "SPL (NC&NS)"]
+        assert heads == [
+            "SR (C&S)",
+            "SPL (C&S)",
+            "SR (C&NS)",
+            "SPL (C&NS)",
+            "SR (NC&NS)",
+            "SPL (NC&NS)",
+        ]
         for name, cells, _values in _table_rows(table):
             seen.add(name)
             assert cells == markdown[name]
-            expected = [_expected_cell(results[name]["modes"][m], k)
-                        for m in MODES for k in ("sr", "spl")]
+            expected = [
+                _expected_cell(results[name]["modes"][m], k) for m in MODES for k in ("sr", "spl")
+            ]
             assert cells == expected
     assert seen == set(results)
-    privileged = browser.find_elements("css selector",
-                                       "[data-panel=all] table[data-kind=privileged] tbody tr")
+    privileged = browser.find_elements(
+        "css selector", "[data-panel=all] table[data-kind=privileged] tbody tr"
+    )
     assert [tr.find_element("css selector", "th").text for tr in privileged] == [
-        "Oracle (shortest inspection path)"]
+        "Oracle (shortest inspection path)"
+    ]
     assert _console_errors(browser) == []
 
 
 def test_sorting_and_mode_tabs(browser, site, evaluated, tmp_path):
     _episodes, paths = evaluated
-    results = {json.loads(p.read_text())["policy"]["name"]: json.loads(p.read_text())
-               for p in paths}
+    results = {
+        json.loads(p.read_text())["policy"]["name"]: json.loads(p.read_text()) for p in paths
+    }
     _open(browser, site.index)
     table = browser.find_element("css selector", "[data-panel=all] table[data-kind=plain]")
     before = [name for name, _c, _v in _table_rows(table)]
@@ -294,8 +338,9 @@ def test_sorting_and_mode_tabs(browser, site, evaluated, tmp_path):
     column = 1  # SR (C&S), after the method
     header.click()
     values = [float(v[column - 1]) for _n, _c, v in _table_rows(table)]
-    assert values == sorted(values, reverse=True) and header.get_attribute("aria-sort") == \
-        "descending"
+    assert (
+        values == sorted(values, reverse=True) and header.get_attribute("aria-sort") == "descending"
+    )
     header.click()
     values = [float(v[column - 1]) for _n, _c, v in _table_rows(table)]
     assert values == sorted(values) and header.get_attribute("aria-sort") == "ascending"
@@ -312,8 +357,10 @@ def test_sorting_and_mode_tabs(browser, site, evaluated, tmp_path):
         heads = [th.text for th in table.find_elements("css selector", "thead th")][1:]
         assert heads == [f"{m} ({label})" for m in ("SR", "SPL", "SoftSPL", "Collisions")]
         for name, cells, _values in _table_rows(table):
-            assert cells == [_expected_cell(results[name]["modes"][mode], k)
-                             for k in ("sr", "spl", "soft_spl", "collisions")]
+            assert cells == [
+                _expected_cell(results[name]["modes"][mode], k)
+                for k in ("sr", "spl", "soft_spl", "collisions")
+            ]
     browser.save_screenshot(str(tmp_path / "index-ncns.png"))
     assert _console_errors(browser) == []
 
@@ -324,20 +371,26 @@ def test_episode_page_shows_its_picture_and_plays_its_frames(browser, site, tmp_
     page = min(folder.glob("episode-*.html"))
     _open(browser, page)
     img = browser.find_element("css selector", ".topdown img")
-    _wait(lambda: browser.execute_script("return arguments[0].complete && "
-                                         "arguments[0].naturalWidth > 0", img), what="picture")
+    _wait(
+        lambda: browser.execute_script(
+            "return arguments[0].complete && arguments[0].naturalWidth > 0", img
+        ),
+        what="picture",
+    )
     selected = browser.find_element("id", "episode-modes").get_attribute("data-selected")
     shown = browser.execute_script(
         "return Array.from(document.querySelectorAll('.topdown polyline'))"
         ".filter(l => l.style.display !== 'none')"
-        ".map(l => l.dataset.mode + ':' + l.dataset.policy)")
+        ".map(l => l.dataset.mode + ':' + l.dataset.policy)"
+    )
     assert sorted(shown) == sorted(f"{selected}:{p.slug}" for p in entry.policies)
     # toggling a policy hides its line
     first = entry.policies[0].slug
     browser.find_element("css selector", f"input[data-toggle-policy='{first}']").click()
     shown = browser.execute_script(
         "return Array.from(document.querySelectorAll('.topdown polyline'))"
-        ".filter(l => l.style.display !== 'none').map(l => l.dataset.policy)")
+        ".filter(l => l.style.display !== 'none').map(l => l.dataset.policy)"
+    )
     assert first not in shown and len(shown) == len(entry.policies) - 1
 
     player = browser.find_element("css selector", ".player")
@@ -356,8 +409,10 @@ def test_episode_page_shows_its_picture_and_plays_its_frames(browser, site, tmp_
     Select(browser.find_element("id", "player-policy")).select_by_value(oracle.slug)
     _wait(lambda: player.get_attribute("data-loaded") == "1", what="oracle frames")
     frames = int(browser.find_element("id", "frame-slider").get_attribute("max"))
-    browser.execute_script("var s = document.getElementById('frame-slider'); s.value = s.max;"
-                           "s.dispatchEvent(new Event('input'));")
+    browser.execute_script(
+        "var s = document.getElementById('frame-slider'); s.value = s.max;"
+        "s.dispatchEvent(new Event('input'));"
+    )
     assert int(player.get_attribute("data-frame")) == frames
     status = browser.find_element("id", "player-status")
     assert "target visible" in status.text and "visible" in status.get_attribute("class")
@@ -371,13 +426,19 @@ def test_every_page_opens_without_errors_and_its_links_exist(browser, site, tmp_
     assert len(pages) >= 1 + 3 + 1 + site.episode_pages
     for k, page in enumerate(pages):
         _open(browser, page)
-        _wait(lambda: browser.execute_script(
-            "return Array.from(document.images).every(i => i.complete)"), what="images")
+        _wait(
+            lambda: browser.execute_script(
+                "return Array.from(document.images).every(i => i.complete)"
+            ),
+            what="images",
+        )
         broken = browser.execute_script(
-            "return Array.from(document.images).filter(i => !i.naturalWidth).map(i => i.src)")
+            "return Array.from(document.images).filter(i => !i.naturalWidth).map(i => i.src)"
+        )
         assert broken == [], page
         for href in browser.execute_script(
-                "return Array.from(document.querySelectorAll('a[href]')).map(a => a.href)"):
+            "return Array.from(document.querySelectorAll('a[href]')).map(a => a.href)"
+        ):
             url = urlparse(href)
             assert url.scheme == "file", (page, href)
             assert Path(unquote(url.path)).exists(), (page, href)
@@ -394,9 +455,17 @@ def _show(episodes, paths, *extra):
     from sos_bench.episodes import read_episodes
 
     eid = read_episodes(episodes)[0][0].episode_id
-    return CliRunner().invoke(main, ["show", str(episodes), "--episode", eid,
-                                     *[a for p in paths for a in ("--results", str(p))],
-                                     *map(str, extra)])
+    return CliRunner().invoke(
+        main,
+        [
+            "show",
+            str(episodes),
+            "--episode",
+            eid,
+            *[a for p in paths for a in ("--results", str(p))],
+            *map(str, extra),
+        ],
+    )
 
 
 def test_show_video_gif(evaluated, tmp_path):

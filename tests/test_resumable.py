@@ -19,8 +19,14 @@ from sos_bench.episodes.generate import generate_episode_set, scene_jobs
 from sos_bench.episodes.sampling import SamplingParameters
 from sos_bench.errors import SosBenchError
 from sos_bench.evaluate import EvaluationRequest, evaluate
-from sos_bench.executors import (Executor, LocalExecutor, RunLock, RunLockedError, Shard,
-                                 run_resumable)
+from sos_bench.executors import (
+    Executor,
+    LocalExecutor,
+    RunLock,
+    RunLockedError,
+    Shard,
+    run_resumable,
+)
 from sos_bench.leaderboard import leaderboard_markdown
 from sos_bench.metrics import LEADERBOARD_METRICS, Metric
 from sos_bench.results import ROW_KEYS, Results, ResultsError, load_results
@@ -30,6 +36,7 @@ COMMITTED = ROOT / "leaderboards" / "sos-procedural-v1-test"
 
 
 # --- run_resumable on toy work ---------------------------------------------------------------
+
 
 def square_parts(numbers, emit):
     """A shard: one part per number, its square."""
@@ -55,21 +62,31 @@ def toy_run(out, key="k1", *, numbers=range(6), executor=None, compute=square_pa
     def plan(folder):
         todo = [n for n in numbers if not folder.part(f"{n:03d}.txt").exists()]
         seen["todo"] = todo
-        return [Shard((todo[i:i + 2],), parts=len(todo[i:i + 2]))
-                for i in range(0, len(todo), 2)]
+        return [
+            Shard((todo[i : i + 2],), parts=len(todo[i : i + 2])) for i in range(0, len(todo), 2)
+        ]
 
     def merge(folder):
         total = sum(int(folder.part(f"{n:03d}.txt").read_text()) for n in numbers)
         Path(out).write_text(str(total))
         return total
 
-    result = run_resumable(out, key, plan, compute, merge, total=len(numbers),
-                           executor=executor or LocalExecutor(1), progress=False)
+    result = run_resumable(
+        out,
+        key,
+        plan,
+        compute,
+        merge,
+        total=len(numbers),
+        executor=executor or LocalExecutor(1),
+        progress=False,
+    )
     return result, seen["todo"]
 
 
-@pytest.mark.parametrize("executor", [LocalExecutor(1), InProcessByValue()],
-                         ids=["shared-filesystem", "by-value"])
+@pytest.mark.parametrize(
+    "executor", [LocalExecutor(1), InProcessByValue()], ids=["shared-filesystem", "by-value"]
+)
 def test_a_run_merges_its_parts_and_leaves_only_the_output(tmp_path, executor):
     out = tmp_path / "out.txt"
     assert toy_run(out, executor=executor)[0] == sum(n * n for n in range(6))
@@ -89,7 +106,11 @@ def test_an_interrupted_run_resumes_with_the_finished_parts(tmp_path):
         toy_run(out, compute=dies_at_3)
     assert not out.exists() and not (tmp_path / "out.txt.lock").exists()
     assert sorted(p.name for p in (tmp_path / "out.txt.parts").iterdir()) == [
-        "000.txt", "001.txt", "002.txt", "run.json"]
+        "000.txt",
+        "001.txt",
+        "002.txt",
+        "run.json",
+    ]
     result, todo = toy_run(out)
     assert todo == [3, 4, 5] and result == sum(n * n for n in range(6))
 
@@ -104,6 +125,7 @@ def test_the_parts_of_a_different_run_are_refused(tmp_path):
 
 
 # --- the run lock --------------------------------------------------------------------------------
+
 
 def test_a_second_run_on_a_locked_output_fails_at_once_naming_the_holder(tmp_path):
     out = tmp_path / "out.txt"
@@ -122,8 +144,15 @@ def test_a_stale_lock_of_a_dead_process_is_taken_over(tmp_path):
     out = tmp_path / "out.txt"
     lock = tmp_path / "out.txt.lock"
     # what a process killed with -9 leaves behind: the file, and no flock on it
-    lock.write_text(json.dumps({"pid": 2 ** 22 + 12345, "host": socket.gethostname(),
-                                "started": "2026-01-01T00:00:00+00:00"}))
+    lock.write_text(
+        json.dumps(
+            {
+                "pid": 2**22 + 12345,
+                "host": socket.gethostname(),
+                "started": "2026-01-01T00:00:00+00:00",
+            }
+        )
+    )
     assert toy_run(out)[0] == 55
     assert not lock.exists()
 
@@ -141,9 +170,21 @@ def test_the_lock_records_its_holder_while_held(tmp_path):
 def test_cli_generate_on_a_locked_output_exits_2_with_one_line(tmp_path):
     out = tmp_path / "e.parquet"
     with RunLock(out):
-        r = CliRunner().invoke(main, ["generate", "--scene", "procedural:3",
-                                      "--episodes-per-scene", "1", "--workers", "1", "--quiet",
-                                      "--out", str(out)])
+        r = CliRunner().invoke(
+            main,
+            [
+                "generate",
+                "--scene",
+                "procedural:3",
+                "--episodes-per-scene",
+                "1",
+                "--workers",
+                "1",
+                "--quiet",
+                "--out",
+                str(out),
+            ],
+        )
     assert r.exit_code == 2, r.output
     assert "is being written by another run" in r.output and "Traceback" not in r.output
     assert not out.exists()
@@ -151,16 +192,19 @@ def test_cli_generate_on_a_locked_output_exits_2_with_one_line(tmp_path):
 
 # --- parts of another run inside a run's folder -----------------------------------------------
 
+
 def jobs(seed=7):
-    return scene_jobs(["procedural:3", "procedural:11"], 2, seed=seed, split="custom",
-                      params=SamplingParameters())
+    return scene_jobs(
+        ["procedural:3", "procedural:11"], 2, seed=seed, split="custom", params=SamplingParameters()
+    )
 
 
 def test_generate_refuses_a_part_written_by_another_run(tmp_path, monkeypatch):
     foreign = generate_mod.scene_part_bytes(jobs(seed=8)[1])  # another run's scene 1
     real = generate_mod.scene_part_bytes
-    monkeypatch.setattr(generate_mod, "scene_part_bytes",
-                        lambda job: foreign if job.index == 1 else real(job))
+    monkeypatch.setattr(
+        generate_mod, "scene_part_bytes", lambda job: foreign if job.index == 1 else real(job)
+    )
     with pytest.raises(SosBenchError, match="00001.parquet was written by a different run"):
         generate_episode_set(jobs(), tmp_path / "e.parquet", workers=1, progress=False)
     assert not (tmp_path / "e.parquet").exists()
@@ -176,8 +220,9 @@ def episodes_file(tmp_path_factory):
 def test_evaluate_refuses_a_row_written_by_another_run(episodes_file, tmp_path, monkeypatch):
     from sos_bench import evaluate as evaluate_mod
 
-    request = EvaluationRequest(policy="random", policy_args={}, episodes=episodes_file,
-                                modes=("cs",), seed=1)
+    request = EvaluationRequest(
+        policy="random", policy_args={}, episodes=episodes_file, modes=("cs",), seed=1
+    )
     real = evaluate_mod.run_episode
     calls = []
 
@@ -205,10 +250,21 @@ def test_evaluate_refuses_a_row_written_by_another_run(episodes_file, tmp_path, 
 
 # --- the results schema -------------------------------------------------------------------------
 
+
 def test_results_load_gives_rows_and_trajectories(episodes_file, tmp_path):
-    res = evaluate(EvaluationRequest(policy="random", policy_args={}, episodes=episodes_file,
-                                     modes=("ncns",), seed=2, trajectories=True),
-                   tmp_path / "r.json", workers=1, progress=False)
+    res = evaluate(
+        EvaluationRequest(
+            policy="random",
+            policy_args={},
+            episodes=episodes_file,
+            modes=("ncns",),
+            seed=2,
+            trajectories=True,
+        ),
+        tmp_path / "r.json",
+        workers=1,
+        progress=False,
+    )
     loaded = Results.load(tmp_path / "r.json")
     assert loaded.data == json.loads(json.dumps(res)) and loaded.method_name == "Random"
     eid = res["episodes"][0]["episode_id"]
@@ -237,16 +293,24 @@ def test_results_without_trajectories_say_so(tmp_path):
 
 # --- the leaderboard's columns come from the metric definitions ---------------------------------
 
+
 def test_a_metric_added_to_the_definitions_becomes_a_column(monkeypatch):
     results = load_results(sorted(COMMITTED.glob("*.json")))
-    collisions = Metric("collisions", "collisions", "Coll.", 2, higher_is_better=False,
-                        leaderboard=True, description="collisions per episode.")
-    monkeypatch.setattr(leaderboard_mod, "LEADERBOARD_METRICS", LEADERBOARD_METRICS
-                        + (collisions,))
+    collisions = Metric(
+        "collisions",
+        "collisions",
+        "Coll.",
+        2,
+        higher_is_better=False,
+        leaderboard=True,
+        description="collisions per episode.",
+    )
+    monkeypatch.setattr(leaderboard_mod, "LEADERBOARD_METRICS", LEADERBOARD_METRICS + (collisions,))
     md = leaderboard_markdown(results)
     header = next(line for line in md.splitlines() if line.startswith("| Method"))
     assert header.count("| Coll. (") == 3 and header.index("SPL (C&S)") < header.index(
-        "Coll. (C&S)") < header.index("SR (C&NS)")
+        "Coll. (C&S)"
+    ) < header.index("SR (C&NS)")
     # lower is better: the bold value of the column is the smallest printed one
     plain = md.split("### ")[0]
     rows = [line.split(" | ") for line in plain.splitlines() if line.startswith("| ")][1:]
@@ -275,14 +339,20 @@ def test_adding_trajectories_is_another_run(episodes_file, tmp_path, monkeypatch
     def interrupted(*args, **kw):
         raise KeyboardInterrupt
 
-    request = EvaluationRequest(policy="random", policy_args={}, episodes=episodes_file,
-                                modes=("cs",), seed=1)
+    request = EvaluationRequest(
+        policy="random", policy_args={}, episodes=episodes_file, modes=("cs",), seed=1
+    )
     monkeypatch.setattr(evaluate_mod, "run_episode", interrupted)
     with pytest.raises(KeyboardInterrupt):
         evaluate(request, tmp_path / "r.json", workers=1, progress=False)
     monkeypatch.undo()
-    with_trajectories = EvaluationRequest(policy="random", policy_args={},
-                                          episodes=episodes_file, modes=("cs",), seed=1,
-                                          trajectories=True)
+    with_trajectories = EvaluationRequest(
+        policy="random",
+        policy_args={},
+        episodes=episodes_file,
+        modes=("cs",),
+        seed=1,
+        trajectories=True,
+    )
     with pytest.raises(SosBenchError, match="different run"):
         evaluate(with_trajectories, tmp_path / "r.json", workers=1, progress=False)

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from PIL import Image
+from shared_scenes import SCENES
 
 from sos_bench.errors import SceneError
 from sos_bench.scenes import load_scene
@@ -23,8 +24,6 @@ from sos_bench.scenes.rosmaps import (
 )
 from sos_bench.scenes.scene import files_digest
 from sos_bench.spec import Spec
-
-from shared_scenes import SCENES
 
 SHARED_MAPS = [
     "aces_ut_austin/aces.yaml",
@@ -48,22 +47,41 @@ H = 2.5  # default map wall height
 
 def scenes_dir() -> Path:
     if not SCENES.is_dir():
-        pytest.fail(f"the shared scenes folder {SCENES} is missing; these tests need the "
-                    "real maps in ../shared/scenes next to the repository, or set "
-                    "SOS_BENCH_SCENES_DIR")
+        pytest.fail(
+            f"the shared scenes folder {SCENES} is missing; these tests need the "
+            "real maps in ../shared/scenes next to the repository, or set "
+            "SOS_BENCH_SCENES_DIR"
+        )
     return SCENES
 
 
-def write_map(folder: Path, pixels, *, name="m", ext="pgm", yaml_extra="", resolution=0.1,
-              origin=(0.0, 0.0, 0.0), negate=0, occ=0.65, free=0.196, mode=None,
-              image_name=None) -> Path:
+def write_map(
+    folder: Path,
+    pixels,
+    *,
+    name="m",
+    ext="pgm",
+    yaml_extra="",
+    resolution=0.1,
+    origin=(0.0, 0.0, 0.0),
+    negate=0,
+    occ=0.65,
+    free=0.196,
+    mode=None,
+    image_name=None,
+) -> Path:
     """Write an image (uint8 [H, W] grey or [H, W, C] colour) and its YAML; return the YAML."""
     pixels = np.asarray(pixels, dtype=np.uint8)
     image = folder / (image_name or f"{name}.{ext}")
     Image.fromarray(pixels).save(image)
-    lines = [f"image: {image.name}", f"resolution: {resolution}",
-             f"origin: [{origin[0]}, {origin[1]}, {origin[2]}]", f"negate: {negate}",
-             f"occupied_thresh: {occ}", f"free_thresh: {free}"]
+    lines = [
+        f"image: {image.name}",
+        f"resolution: {resolution}",
+        f"origin: [{origin[0]}, {origin[1]}, {origin[2]}]",
+        f"negate: {negate}",
+        f"occupied_thresh: {occ}",
+        f"free_thresh: {free}",
+    ]
     if mode:
         lines.append(f"mode: {mode}")
     path = folder / f"{name}.yaml"
@@ -167,8 +185,10 @@ def test_raw_mode(tmp_path):
 def test_rgb_png_averages_channels(tmp_path):
     # mean of R, G, B, not luminance: (0, 255, 0) -> 85 occ (luminance 150 would be unknown);
     # (255, 255, 0) -> 170 unknown (luminance 226 would be free)
-    rgb = np.array([[[0, 255, 0], [255, 255, 0], [10, 20, 30], [250, 254, 255],
-                     [200, 210, 205]]], dtype=np.uint8)
+    rgb = np.array(
+        [[[0, 255, 0], [255, 255, 0], [10, 20, 30], [250, 254, 255], [200, 210, 205]]],
+        dtype=np.uint8,
+    )
     m = read_ros_map(write_map(tmp_path, rgb, ext="png"))
     assert m.state.tolist() == [[O, U, O, F, U]]
 
@@ -198,13 +218,16 @@ def test_unknown_is_never_free(tmp_path):
 
 # --------------------------------------------------------------------------- wall mesh
 
-PATTERN = np.array([
-    [254, 254, 254, 254, 254, 254, 254],
-    [254, 0, 0, 0, 254, 205, 254],
-    [254, 0, 0, 0, 254, 205, 205],
-    [254, 254, 254, 0, 254, 254, 254],
-    [0, 254, 254, 254, 254, 0, 254],
-], dtype=np.uint8)
+PATTERN = np.array(
+    [
+        [254, 254, 254, 254, 254, 254, 254],
+        [254, 0, 0, 0, 254, 205, 254],
+        [254, 0, 0, 0, 254, 205, 205],
+        [254, 254, 254, 0, 254, 254, 254],
+        [0, 254, 254, 254, 254, 0, 254],
+    ],
+    dtype=np.uint8,
+)
 
 
 def test_walls_exactly_over_occupied_and_unknown_cells(tmp_path):
@@ -224,8 +247,14 @@ def test_walls_exactly_over_occupied_and_unknown_cells(tmp_path):
     expected = np.where(solid, H, 0.0)[:, :, None, None] * np.ones(rr.shape)
     np.testing.assert_allclose(z, expected, atol=1e-9)
     # outside the map there is nothing
-    outside = np.array([[-1.05, 2.25], [-1.0 + w * res + 0.05, 2.25], [-0.5, 2.0 - 0.05],
-                        [-0.5, 2.0 + h * res + 0.05]])
+    outside = np.array(
+        [
+            [-1.05, 2.25],
+            [-1.0 + w * res + 0.05, 2.25],
+            [-0.5, 2.0 - 0.05],
+            [-0.5, 2.0 + h * res + 0.05],
+        ]
+    )
     assert np.isnan(down_hits(scene.vertices, scene.faces, outside)).all()
 
 
@@ -328,11 +357,13 @@ def test_origin_with_yaw(tmp_path):
     expected = np.array([ox - (h - 0.5) * res, oy + (w - 0.5) * res])
     np.testing.assert_allclose(m.pixel_centers(0, w - 1), expected, atol=1e-12)
     # lower-left pixel (row h-1, col 0): centre at (0.5, 0.5) res in the map frame
-    np.testing.assert_allclose(m.pixel_centers(h - 1, 0), [ox - 0.5 * res, oy + 0.5 * res],
-                               atol=1e-12)
+    np.testing.assert_allclose(
+        m.pixel_centers(h - 1, 0), [ox - 0.5 * res, oy + 0.5 * res], atol=1e-12
+    )
     scene = load_ros_map(path)
-    z = down_hits(scene.vertices, scene.faces,
-                  [expected, [ox + (w - 0.5) * res, oy + (h - 0.5) * res]])
+    z = down_hits(
+        scene.vertices, scene.faces, [expected, [ox + (w - 0.5) * res, oy + (h - 0.5) * res]]
+    )
     assert z[0] == pytest.approx(H)  # the wall is at the rotated place
     assert np.isnan(z[1])  # not at the unrotated one (outside the rotated map)
     lo, hi = scene.bounds
@@ -348,6 +379,7 @@ def test_map_mesh_is_a_function_of_the_map(tmp_path):
 
 
 # --------------------------------------------------------------------------- shared maps
+
 
 def source_fractions(yaml_path: Path):
     text = (yaml_path.parent / "SOURCE.txt").read_text()
@@ -420,6 +452,7 @@ def test_willow_2010_grey_walls_stay_walls():
 
 # --------------------------------------------------------------------------- bad input
 
+
 def check_error(path, match):
     with pytest.raises(SceneError, match=match) as err:
         load_ros_map(path)
@@ -454,8 +487,9 @@ def test_malformed_yaml(tmp_path):
 @pytest.mark.parametrize("key", ["image", "resolution", "origin"])
 def test_missing_required_key(tmp_path, key):
     path = write_map(tmp_path, PATTERN)
-    text = "".join(line + "\n" for line in path.read_text().splitlines()
-                   if not line.startswith(key + ":"))
+    text = "".join(
+        line + "\n" for line in path.read_text().splitlines() if not line.startswith(key + ":")
+    )
     path.write_text(text)
     msg = check_error(path, f"no '{key}' key")
     assert key in msg
@@ -504,18 +538,23 @@ def test_non_numeric_resolution_and_origin(tmp_path):
 
 
 def test_no_free_cell(tmp_path):
-    msg = check_error(write_map(tmp_path, np.full((5, 5), 205, dtype=np.uint8)),
-                      "no free cells at free_thresh=0.196")
+    msg = check_error(
+        write_map(tmp_path, np.full((5, 5), 205, dtype=np.uint8)),
+        "no free cells at free_thresh=0.196",
+    )
     assert "negate" in msg
     # a map written with the opposite convention: everything free becomes occupied
-    check_error(write_map(tmp_path, np.full((5, 5), 254, dtype=np.uint8), name="n", negate=1),
-                "no free cells")
+    check_error(
+        write_map(tmp_path, np.full((5, 5), 254, dtype=np.uint8), name="n", negate=1),
+        "no free cells",
+    )
 
 
 def test_bad_mode_negate_thresholds(tmp_path):
     msg = check_error(write_map(tmp_path, PATTERN, mode="trinay"), "unknown mode")
     assert "Did you mean 'trinary'" in msg
     check_error(write_map(tmp_path, PATTERN, name="n", negate=2), "negate must be 0 or 1")
-    check_error(write_map(tmp_path, PATTERN, name="t", occ=0.1, free=0.5),
-                "must not exceed occupied_thresh")
+    check_error(
+        write_map(tmp_path, PATTERN, name="t", occ=0.1, free=0.5), "must not exceed occupied_thresh"
+    )
     check_error(write_map(tmp_path, PATTERN, name="u", occ=1.5), r"must be in \[0, 1\]")

@@ -12,17 +12,26 @@ import math
 import numpy as np
 import pytest
 
+from sos_bench.context import SceneContext
 from sos_bench.episodes.generate import generate_episode_set, scene_jobs
 from sos_bench.episodes.io import read_episodes
 from sos_bench.episodes.sampling import SamplingParameters
 from sos_bench.episodes.schema import Episode
 from sos_bench.errors import PolicyError
-from sos_bench.context import SceneContext
 from sos_bench.freespace import CONTACT_BACKOFF, first_contact, segment_is_free
 from sos_bench.grid import Grid
 from sos_bench.scenes.analytic import empty_room
-from sos_bench.sim import (MAX_STEPS, PHI_MAX, S_MAX, CollisionMode, EpisodeSim, apply_motion,
-                           clip_action, make_observation, wrap_angle)
+from sos_bench.sim import (
+    MAX_STEPS,
+    PHI_MAX,
+    S_MAX,
+    CollisionMode,
+    EpisodeSim,
+    apply_motion,
+    clip_action,
+    make_observation,
+    wrap_angle,
+)
 from sos_bench.visibility import observable
 
 C45 = math.cos(math.pi / 4)
@@ -41,19 +50,37 @@ def apartment():
 
 def make_grid(free, resolution=0.05, origin=(0.0, 0.0)) -> Grid:
     free = np.asarray(free, dtype=bool)
-    return Grid(free=free, occupied=~free, floor=np.ones_like(free), resolution=float(resolution),
-                origin=np.asarray(origin, dtype=np.float64), floor_height=0.0)
+    return Grid(
+        free=free,
+        occupied=~free,
+        floor=np.ones_like(free),
+        resolution=float(resolution),
+        origin=np.asarray(origin, dtype=np.float64),
+        floor_height=0.0,
+    )
 
 
 def make_episode(start_xy, yaw, target, scene_id="empty-room", episode_id="empty-room:0000"):
     x, y = start_xy
-    return Episode(episode_id=episode_id, scene_id=scene_id, split="test",
-                   start_position=[x, y, 0.0], start_yaw=yaw, target_position=target,
-                   euclidean_distance=float(np.hypot(target[0] - x, target[1] - y)),
-                   geodesic_distance=1.0, geodesic_ratio=1.0, inspection_goal=[x, y, 0.0],
-                   inspection_path=[[x, y]], inspection_path_length=0.0,
-                   navigation_path=[[x, y]], navigation_path_length=0.0,
-                   navigation_visible_length=0.0, visible_cell_count=0, seed=0)
+    return Episode(
+        episode_id=episode_id,
+        scene_id=scene_id,
+        split="test",
+        start_position=[x, y, 0.0],
+        start_yaw=yaw,
+        target_position=target,
+        euclidean_distance=float(np.hypot(target[0] - x, target[1] - y)),
+        geodesic_distance=1.0,
+        geodesic_ratio=1.0,
+        inspection_goal=[x, y, 0.0],
+        inspection_path=[[x, y]],
+        inspection_path_length=0.0,
+        navigation_path=[[x, y]],
+        navigation_path_length=0.0,
+        navigation_visible_length=0.0,
+        visible_cell_count=0,
+        seed=0,
+    )
 
 
 BEHIND = (0.5, 1.5, 1.0)  # a target behind a robot near the east wall that faces east
@@ -77,8 +104,9 @@ def test_the_room_grid_is_the_hand_computed_rectangle(room):
 # --------------------------------------------------------------------------------------------
 # free motion, rotation, clipping
 
+
 def test_constants_follow_the_paper():
-    assert S_MAX == 0.35 and PHI_MAX == pytest.approx(math.pi / 4) and MAX_STEPS == 100
+    assert S_MAX == 0.35 and pytest.approx(math.pi / 4) == PHI_MAX and MAX_STEPS == 100
     assert {m.value for m in CollisionMode} == {"cs", "cns", "ncns"}
     assert CollisionMode.parse("CS") is CollisionMode.CS
     with pytest.raises(ValueError, match="collision mode"):
@@ -92,15 +120,19 @@ def test_free_forward_moves_are_exact(room, mode):
         res = apply_motion(room.grid, pose, move(u2), mode)
         s = u2 * S_MAX
         assert res.translation == s and not res.collided
-        np.testing.assert_allclose(res.pose, [pose[0] + s * math.cos(0.3),
-                                              pose[1] + s * math.sin(0.3), 0.3],
-                                   rtol=0, atol=1e-15)
+        np.testing.assert_allclose(
+            res.pose,
+            [pose[0] + s * math.cos(0.3), pose[1] + s * math.sin(0.3), 0.3],
+            rtol=0,
+            atol=1e-15,
+        )
         pose = res.pose
 
 
 def test_path_length_sums_the_translations_exactly(room):
-    sim = EpisodeSim(room, make_episode((2.0, 1.5), math.pi, (3.5, 1.5, 1.0)), "cns",
-                     depth_resolution=(8, 8))
+    sim = EpisodeSim(
+        room, make_episode((2.0, 1.5), math.pi, (3.5, 1.5, 1.0)), "cns", depth_resolution=(8, 8)
+    )
     sim.reset()
     for u2 in (0.2, 0.5, 1.0):
         _, done, info = sim.step(move(u2))
@@ -136,8 +168,9 @@ def test_yaw_is_kept_wrapped(room):
     below = float(np.nextafter(-math.pi, -math.inf))  # + 2 pi rounds to exactly pi
     assert -math.pi <= wrap_angle(below) < math.pi
     assert wrap_angle(5.0) == pytest.approx(5.0 - 2 * math.pi)
-    sim = EpisodeSim(room, make_episode((1.0, 1.5), 5.0, (3.5, 1.5, 1.0)), "cs",
-                     depth_resolution=(8, 8))
+    sim = EpisodeSim(
+        room, make_episode((1.0, 1.5), 5.0, (3.5, 1.5, 1.0)), "cs", depth_resolution=(8, 8)
+    )
     assert sim.pose[2] == pytest.approx(5.0 - 2 * math.pi)
 
 
@@ -158,6 +191,7 @@ def test_out_of_range_values_are_clipped(room):
 
 # --------------------------------------------------------------------------------------------
 # collisions
+
 
 def test_cns_stops_at_the_contact_point(room):
     res = apply_motion(room.grid, [3.7, 1.5, 0.0], move(), "cns")
@@ -272,7 +306,8 @@ def test_motion_stays_inside_the_navigable_grid(apartment, mode):
         assert grid.is_free(res.pose[:2]) and segment_is_free(grid, res.pose[:2], res.pose[:2])
         np.testing.assert_array_equal(pts[-1], res.pose[:2])
         assert res.translation == pytest.approx(
-            float(np.hypot(*np.diff(pts, axis=0).T).sum()) if len(pts) > 1 else 0.0, abs=1e-12)
+            float(np.hypot(*np.diff(pts, axis=0).T).sum()) if len(pts) > 1 else 0.0, abs=1e-12
+        )
         assert -math.pi <= res.pose[2] < math.pi
         collided += res.collided
         slid += len(pts) == 3
@@ -310,10 +345,15 @@ def test_first_contact_agrees_with_segment_is_free():
 # --------------------------------------------------------------------------------------------
 # success and timeout
 
+
 def test_success_after_one_known_rotation(room):
     # bearing -80 degrees: out of the 90 degree FOV; after -45 degrees it is at -35 degrees
-    sim = EpisodeSim(room, make_episode((1.0, 1.5), math.radians(80), (3.0, 1.5, 1.0)), "ncns",
-                     depth_resolution=(8, 8))
+    sim = EpisodeSim(
+        room,
+        make_episode((1.0, 1.5), math.radians(80), (3.0, 1.5, 1.0)),
+        "ncns",
+        depth_resolution=(8, 8),
+    )
     sim.reset()
     assert sim.outcome is None
     _, done, info = sim.step(turn(-1.0))
@@ -325,8 +365,9 @@ def test_success_after_one_known_rotation(room):
 
 
 def test_a_target_seen_from_the_start_succeeds_at_step_zero(room):
-    sim = EpisodeSim(room, make_episode((1.0, 1.5), 0.0, (3.0, 1.5, 1.0)), "cs",
-                     depth_resolution=(8, 8))
+    sim = EpisodeSim(
+        room, make_episode((1.0, 1.5), 0.0, (3.0, 1.5, 1.0)), "cs", depth_resolution=(8, 8)
+    )
     obs = sim.reset()
     assert sim.success and sim.steps == 0 and obs["step"] == 0
     with pytest.raises(RuntimeError):
@@ -336,8 +377,13 @@ def test_a_target_seen_from_the_start_succeeds_at_step_zero(room):
 
 
 def test_timeout_after_max_steps(room):
-    sim = EpisodeSim(room, make_episode((1.0, 1.5), math.pi, (3.0, 1.5, 1.0)), "cs",
-                     depth_resolution=(8, 8), max_steps=5)
+    sim = EpisodeSim(
+        room,
+        make_episode((1.0, 1.5), math.pi, (3.0, 1.5, 1.0)),
+        "cs",
+        depth_resolution=(8, 8),
+        max_steps=5,
+    )
     sim.reset()
     dones = [sim.step(turn(0.0))[1] for _ in range(5)]
     assert dones == [False] * 4 + [True]
@@ -364,18 +410,21 @@ def test_turning_in_place_never_succeeds_on_project_episodes(apartment, project_
         start = np.asarray(episode.start_position)
         yaws = np.linspace(-math.pi, math.pi, 72, endpoint=False)
         poses = np.column_stack([np.tile(start[:2], (72, 1)), yaws])
-        assert not observable(apartment.caster, poses, episode.target_position,
-                              apartment.grid.floor_height, apartment.spec).any()
-        sim = EpisodeSim(apartment, episode, "ncns", depth_resolution=(4, 4),
-                         policy_name="spinner")
+        assert not observable(
+            apartment.caster,
+            poses,
+            episode.target_position,
+            apartment.grid.floor_height,
+            apartment.spec,
+        ).any()
+        sim = EpisodeSim(apartment, episode, "ncns", depth_resolution=(4, 4), policy_name="spinner")
         sim.reset()
         done = False
         while not done:
             _, done, _ = sim.step(turn(1.0 if sim.steps % 2 else 0.37))
         assert sim.outcome == "timeout" and sim.steps == MAX_STEPS
         assert sim.path_length == 0.0 and sim.collisions == 0
-        np.testing.assert_array_equal(sim.trajectory[:, :2],
-                                      np.tile(start[:2], (MAX_STEPS + 1, 1)))
+        np.testing.assert_array_equal(sim.trajectory[:, :2], np.tile(start[:2], (MAX_STEPS + 1, 1)))
 
 
 def test_an_episode_of_another_scene_or_off_the_grid_is_refused(room):
@@ -388,14 +437,29 @@ def test_an_episode_of_another_scene_or_off_the_grid_is_refused(room):
 # --------------------------------------------------------------------------------------------
 # invalid actions
 
-@pytest.mark.parametrize("bad", [
-    [math.nan, 0.5, 0.0], [0.0, math.inf, 0.0], [1.0, 0.0, -math.inf], [0.1, 0.2],
-    [0.0, 0.1, 0.2, 0.3], np.zeros((2, 3)), "abc", None, [],
-])
+
+@pytest.mark.parametrize(
+    "bad",
+    [
+        [math.nan, 0.5, 0.0],
+        [0.0, math.inf, 0.0],
+        [1.0, 0.0, -math.inf],
+        [0.1, 0.2],
+        [0.0, 0.1, 0.2, 0.3],
+        np.zeros((2, 3)),
+        "abc",
+        None,
+        [],
+    ],
+)
 def test_invalid_actions_raise_policy_error_naming_policy_episode_and_step(room, bad):
-    sim = EpisodeSim(room, make_episode((2.0, 1.5), math.pi, (3.5, 1.5, 1.0),
-                                        episode_id="empty-room:0007"),
-                     "cs", depth_resolution=(8, 8), policy_name="my-policy")
+    sim = EpisodeSim(
+        room,
+        make_episode((2.0, 1.5), math.pi, (3.5, 1.5, 1.0), episode_id="empty-room:0007"),
+        "cs",
+        depth_resolution=(8, 8),
+        policy_name="my-policy",
+    )
     sim.reset()
     sim.step(move(0.1))
     sim.step(np.array([[1.0], [0.0], [0.5]]))  # any shape with 3 values is accepted
@@ -417,13 +481,24 @@ def test_apply_motion_refuses_a_non_finite_action(room):
 # --------------------------------------------------------------------------------------------
 # observation
 
+
 def test_observation_layout_and_values(room):
     # robot at (1, 1) facing +y, target at (3, 1): 2 m to its right
-    sim = EpisodeSim(room, make_episode((1.0, 1.0), math.pi / 2, (3.0, 1.0, 1.0)), "cs",
-                     depth_resolution=(24, 32))
+    sim = EpisodeSim(
+        room,
+        make_episode((1.0, 1.0), math.pi / 2, (3.0, 1.0, 1.0)),
+        "cs",
+        depth_resolution=(24, 32),
+    )
     obs = sim.reset()
-    assert set(obs) == {"depth", "target_vector", "target_angle", "prev_actions", "step",
-                        "target_normal"}
+    assert set(obs) == {
+        "depth",
+        "target_vector",
+        "target_angle",
+        "prev_actions",
+        "step",
+        "target_normal",
+    }
     assert obs["target_normal"].tolist() == [0.0, 0.0, 0.0]  # a point target
     assert obs["depth"].dtype == np.float32 and obs["depth"].shape == (24, 32)
     assert obs["target_vector"].dtype == np.float64 and obs["target_vector"].shape == (2,)
@@ -432,8 +507,7 @@ def test_observation_layout_and_values(room):
     assert obs["target_angle"] == pytest.approx(-math.pi / 2)
     assert obs["prev_actions"].dtype == np.float64 and obs["prev_actions"].shape == (3, 3)
     assert not obs["prev_actions"].any() and obs["step"] == 0 and isinstance(obs["step"], int)
-    np.testing.assert_array_equal(obs["depth"],
-                                  room.camera(24, 32).render(sim.pose[None])[0])
+    np.testing.assert_array_equal(obs["depth"], room.camera(24, 32).render(sim.pose[None])[0])
 
     a1, a2, a3, a4 = [-0.5, 0.5, 0.0], [0.9, 2.0, -3.0], [0.2, 0.0, 0.7], [0.7, 0.1, 0.0]
     obs = sim.step(a1)[0]  # moves 0.175 m north
@@ -443,13 +517,13 @@ def test_observation_layout_and_values(room):
     assert sim.outcome is None
     for a in (a3, a4):
         obs, _, _ = sim.step(a)
-    np.testing.assert_array_equal(obs["prev_actions"],
-                                  [[0.7, 0.1, 0.0], [0.2, 0.0, 0.7], [0.9, 1.0, -1.0]])
+    np.testing.assert_array_equal(
+        obs["prev_actions"], [[0.7, 0.1, 0.0], [0.2, 0.0, 0.7], [0.9, 1.0, -1.0]]
+    )
     assert obs["step"] == 4
     np.testing.assert_array_equal(obs["depth"], room.camera(24, 32).render(sim.pose[None])[0])
     # the same dict through the pure function
-    again = make_observation(room.camera(24, 32), sim.pose, (3.0, 1.0, 1.0),
-                             obs["prev_actions"], 4)
+    again = make_observation(room.camera(24, 32), sim.pose, (3.0, 1.0, 1.0), obs["prev_actions"], 4)
     for key in again:  # the pure function has no target_normal (the harness adds it)
         np.testing.assert_array_equal(again[key], obs[key])
 

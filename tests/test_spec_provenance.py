@@ -18,7 +18,9 @@ def provenance_rows() -> list[str]:
 
 
 def test_every_spec_and_sampling_field_has_a_provenance_row():
-    named = {name for row in provenance_rows() for name in re.findall(r"`(\w+)`", row.split("|")[1])}
+    named = {
+        name for row in provenance_rows() for name in re.findall(r"`(\w+)`", row.split("|")[1])
+    }
     fields = [f.name for f in dataclasses.fields(Spec) if f.name != "version"]
     fields += [f.name for f in dataclasses.fields(SamplingParameters)]
     assert sorted(set(fields) - named) == []

@@ -9,15 +9,26 @@ import pyarrow.parquet as pq
 import pytest
 
 from sos_bench.context import SceneContext
-from sos_bench.episodes import EPISODE_SCHEMA, Episode, EpisodeSetMetadata, read_episodes, write_episodes
+from sos_bench.episodes import (
+    EPISODE_SCHEMA,
+    Episode,
+    EpisodeSetMetadata,
+    read_episodes,
+    write_episodes,
+)
 from sos_bench.episodes.schema import EPISODE_SCHEMA_V2, METADATA_KEY
 from sos_bench.grid import compute_grid
 from sos_bench.raycast import RayCaster
 from sos_bench.scenes.analytic import room_walls, scene_from_boxes
 from sos_bench.sim import EpisodeSim
 from sos_bench.spec import DEFAULT_SPEC
-from sos_bench.surface import (DEFAULT_SURFACE, SurfaceSpec, approach_point, reading_conditions,
-                               surface_faces)
+from sos_bench.surface import (
+    DEFAULT_SURFACE,
+    SurfaceSpec,
+    approach_point,
+    reading_conditions,
+    surface_faces,
+)
 from sos_bench.visibility import GEOMETRIC, VISIBILITY_RULES, candidate_set
 
 EYE = DEFAULT_SPEC.camera_height  # 1.25 m: a gauge at this height is seen along a level ray
@@ -28,7 +39,9 @@ PILLAR = ((6.0, 2.85, 0.0), (6.3, 3.15, 2.5))
 
 def room(pillar: bool):
     boxes = room_walls(0, 0, 8, 6) + ([PILLAR] if pillar else [])
-    return scene_from_boxes("gauge-room" + ("-pillar" if pillar else ""), (-0.1, -0.1), (8.1, 6.1), boxes)
+    return scene_from_boxes(
+        "gauge-room" + ("-pillar" if pillar else ""), (-0.1, -0.1), (8.1, 6.1), boxes
+    )
 
 
 @pytest.fixture(scope="module")
@@ -95,19 +108,26 @@ def test_the_back_of_a_face_is_never_read(open_room):
 
 
 def test_the_image_rules_add_the_same_conditions(open_room):
-    poses = [facing(at_angle(59.0)), facing(at_angle(61.0)), facing([8.0 - 2.99, 3.0]),
-             facing([8.0 - 3.01, 3.0])]
+    poses = [
+        facing(at_angle(59.0)),
+        facing(at_angle(61.0)),
+        facing([8.0 - 2.99, 3.0]),
+        facing([8.0 - 3.01, 3.0]),
+    ]
     for rule in VISIBILITY_RULES.values():
         assert seen(open_room, poses, rule) == [True, False, True, False], rule.name
 
 
 def test_a_zero_normal_is_a_point_target_bit_for_bit(open_room):
     rng = np.random.default_rng(3)
-    poses = np.column_stack([rng.uniform(0.2, 7.8, 200), rng.uniform(0.2, 5.8, 200),
-                             rng.uniform(-np.pi, np.pi, 200)])
+    poses = np.column_stack(
+        [rng.uniform(0.2, 7.8, 200), rng.uniform(0.2, 5.8, 200), rng.uniform(-np.pi, np.pi, 200)]
+    )
     for rule in VISIBILITY_RULES.values():
         point = rule.observable(open_room, poses, GAUGE - [0.5, 0, 0], 0.0)
-        zero = rule.observable(open_room, poses, GAUGE - [0.5, 0, 0], 0.0, DEFAULT_SPEC, np.zeros(3))
+        zero = rule.observable(
+            open_room, poses, GAUGE - [0.5, 0, 0], 0.0, DEFAULT_SPEC, np.zeros(3)
+        )
         assert point.tobytes() == zero.tobytes()
 
 
@@ -141,8 +161,9 @@ def test_the_approach_point_is_in_front_of_the_face():
 def test_faces_are_sides_and_tops_within_the_height_band():
     table = ((3.0, 2.0, 0.0), (4.0, 3.0, 0.75))
     high = ((1.0, 1.0, 1.8), (2.0, 2.0, 2.0))  # a box wholly above the 1.5 m band
-    faces = surface_faces(scene_from_boxes("t", (-0.1, -0.1), (8.1, 6.1),
-                                           room_walls(0, 0, 8, 6) + [table, high]))
+    faces = surface_faces(
+        scene_from_boxes("t", (-0.1, -0.1), (8.1, 6.1), room_walls(0, 0, 8, 6) + [table, high])
+    )
     n = faces.normals
     assert np.all((np.abs(n[:, 2]) < 1e-12) | (n[:, 2] == 1.0))  # no floor, no underside
     tops = faces.corners[n[:, 2] == 1.0]
@@ -154,15 +175,30 @@ def test_faces_are_sides_and_tops_within_the_height_band():
 
 # --- the simulator ------------------------------------------------------------------------------
 
+
 def surface_episode(start_xy, yaw, normal=NORMAL, kind="surface"):
     x, y = start_xy
-    return Episode(episode_id="gauge-room:0000", scene_id="gauge-room", split="test",
-                   start_position=[x, y, 0.0], start_yaw=yaw, target_position=GAUGE,
-                   euclidean_distance=1.0, geodesic_distance=1.0, geodesic_ratio=1.0,
-                   inspection_goal=[x, y, 0.0], inspection_path=[[x, y]],
-                   inspection_path_length=0.0, navigation_path=[[x, y]],
-                   navigation_path_length=0.0, navigation_visible_length=0.0,
-                   visible_cell_count=1, seed=0, target_kind=kind, target_normal=normal)
+    return Episode(
+        episode_id="gauge-room:0000",
+        scene_id="gauge-room",
+        split="test",
+        start_position=[x, y, 0.0],
+        start_yaw=yaw,
+        target_position=GAUGE,
+        euclidean_distance=1.0,
+        geodesic_distance=1.0,
+        geodesic_ratio=1.0,
+        inspection_goal=[x, y, 0.0],
+        inspection_path=[[x, y]],
+        inspection_path_length=0.0,
+        navigation_path=[[x, y]],
+        navigation_path_length=0.0,
+        navigation_visible_length=0.0,
+        visible_cell_count=1,
+        seed=0,
+        target_kind=kind,
+        target_normal=normal,
+    )
 
 
 @pytest.fixture(scope="module")
@@ -171,10 +207,14 @@ def context():
 
 
 def test_the_simulator_succeeds_by_the_surface_rule(context):
-    near = EpisodeSim(context, surface_episode([8.0 - 2.99, 3.0], 0.0), "cs", depth_resolution=(8, 8))
+    near = EpisodeSim(
+        context, surface_episode([8.0 - 2.99, 3.0], 0.0), "cs", depth_resolution=(8, 8)
+    )
     near.reset()
     assert near.outcome == "success"
-    far = EpisodeSim(context, surface_episode([8.0 - 3.01, 3.0], 0.0), "cs", depth_resolution=(8, 8))
+    far = EpisodeSim(
+        context, surface_episode([8.0 - 3.01, 3.0], 0.0), "cs", depth_resolution=(8, 8)
+    )
     far.reset()
     assert far.outcome is None
     far.step([0.0, 0.1, 0.0])  # 0.035 m closer: 2.975 m
@@ -182,21 +222,34 @@ def test_the_simulator_succeeds_by_the_surface_rule(context):
 
 
 def test_the_observation_gives_the_normal_in_the_body_frame(context):
-    sim = EpisodeSim(context, surface_episode([4.0, 1.0], math.pi / 2), "cs", depth_resolution=(8, 8))
+    sim = EpisodeSim(
+        context, surface_episode([4.0, 1.0], math.pi / 2), "cs", depth_resolution=(8, 8)
+    )
     obs = sim.reset()
     # facing +y: forward is +y, left is -x; n_T = -x is to the robot's left
     np.testing.assert_allclose(obs["target_normal"], [0.0, 1.0, 0.0], atol=1e-12)
-    point = Episode(**{**surface_episode([4.0, 1.0], 0.0).__dict__, "target_kind": "point",
-                       "target_normal": np.zeros(3)})
-    assert EpisodeSim(context, point, "cs", depth_resolution=(8, 8)).reset()["target_normal"].tolist() == [0.0] * 3
+    point = Episode(
+        **{
+            **surface_episode([4.0, 1.0], 0.0).__dict__,
+            "target_kind": "point",
+            "target_normal": np.zeros(3),
+        }
+    )
+    assert (
+        EpisodeSim(context, point, "cs", depth_resolution=(8, 8)).reset()["target_normal"].tolist()
+        == [0.0] * 3
+    )
 
 
 # --- schema v2 ----------------------------------------------------------------------------------
 
+
 def metadata(version="1"):
-    return EpisodeSetMetadata(spec=DEFAULT_SPEC, scenes={"gauge-room": {"source": "analytic:x",
-                                                                        "sha256": "0" * 64}},
-                              schema_version=version)
+    return EpisodeSetMetadata(
+        spec=DEFAULT_SPEC,
+        scenes={"gauge-room": {"source": "analytic:x", "sha256": "0" * 64}},
+        schema_version=version,
+    )
 
 
 def test_surface_episodes_are_written_as_schema_v2_and_read_back(tmp_path):
@@ -212,8 +265,13 @@ def test_surface_episodes_are_written_as_schema_v2_and_read_back(tmp_path):
 
 
 def test_point_episodes_stay_schema_v1(tmp_path):
-    point = Episode(**{**surface_episode([5.0, 3.0], 0.0).__dict__, "target_kind": "point",
-                       "target_normal": np.zeros(3)})
+    point = Episode(
+        **{
+            **surface_episode([5.0, 3.0], 0.0).__dict__,
+            "target_kind": "point",
+            "target_normal": np.zeros(3),
+        }
+    )
     path = tmp_path / "v1.parquet"
     write_episodes(path, [point], metadata())
     assert pq.read_schema(path).remove_metadata() == EPISODE_SCHEMA
@@ -243,11 +301,21 @@ def test_the_episode_picture_draws_a_surface_targets_normal():
     ctx = SceneContext.load("procedural:3", DEFAULT_SPEC)
     drawn = {}
     for kind in ("surface", "point"):
-        sampler = EpisodeSampler(ctx.scene, ctx.grid, SamplingParameters(target_kind=kind),
-                                 DEFAULT_SPEC, caster=ctx.caster)
+        sampler = EpisodeSampler(
+            ctx.scene,
+            ctx.grid,
+            SamplingParameters(target_kind=kind),
+            DEFAULT_SPEC,
+            caster=ctx.caster,
+        )
         episode = sampler.sample(f"procedural-3:{kind}", "val", 4)
-        goal_set = candidate_set(ctx.grid, ctx.caster, episode.target_position, DEFAULT_SPEC,
-                                 normal=episode.surface_normal)
+        goal_set = candidate_set(
+            ctx.grid,
+            ctx.caster,
+            episode.target_position,
+            DEFAULT_SPEC,
+            normal=episode.surface_normal,
+        )
         fig, ax = new_top_down_axes(ctx.grid, kind)
         draw_episode(ax, ctx.grid, episode, goal_set)
         drawn[kind] = (episode, {line.get_label(): line for line in ax.get_lines()})

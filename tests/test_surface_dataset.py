@@ -48,11 +48,22 @@ def test_scenes_of_the_committed_split_are_reproduced(tmp_path, split, source):
     """The whole split takes a few minutes on 2 cores; two scenes of it (their own seeds of
     the split's SeedSequence, so the same episodes) are regenerated here."""
     index = split.sources.index(source)
-    jobs = scene_jobs(list(split.scenes), split.episodes_per_scene, split.seed, "test",
-                      SamplingParameters(target_kind="surface"), sources=list(split.sources))
+    jobs = scene_jobs(
+        list(split.scenes),
+        split.episodes_per_scene,
+        split.seed,
+        "test",
+        SamplingParameters(target_kind="surface"),
+        sources=list(split.sources),
+    )
     out = tmp_path / "part.parquet"
-    generate_episode_set([jobs[index]], out, workers=1, progress=False,
-                         generator_info={"dataset": DATASET, "split": "test", "seed": split.seed})
+    generate_episode_set(
+        [jobs[index]],
+        out,
+        workers=1,
+        progress=False,
+        generator_info={"dataset": DATASET, "split": "test", "seed": split.seed},
+    )
     mine, meta = read_episodes_table(out)
     committed, committed_meta = read_episodes_table(split.committed_path)
     (scene_id,) = meta.scenes
@@ -79,15 +90,21 @@ def test_the_ground_truth_follows_the_surface_rule(split):
             assert a is not None and a.tolist() == e.navigation_path[-1].tolist()
             assert e.euclidean_distance == pytest.approx(np.hypot(*(a - e.start_position[:2])))
             assert 3.5 <= e.euclidean_distance <= 4.5
-            assert not GEOMETRIC.observable_facing(context.caster, [start[:2]], e.target_position,
-                                                   context.grid.floor_height, meta.spec,
-                                                   e.target_normal)[0]
+            assert not GEOMETRIC.observable_facing(
+                context.caster,
+                [start[:2]],
+                e.target_position,
+                context.grid.floor_height,
+                meta.spec,
+                e.target_normal,
+            )[0]
 
 
 def test_the_inspection_oracle_solves_every_episode_in_every_mode(split):
     """Generator, rule and simulator agree: the committed oracle results (leaderboard)."""
-    data = json.loads((ROOT / "leaderboards" / f"{DATASET}-test" / "oracle-inspection.json")
-                      .read_text())
+    data = json.loads(
+        (ROOT / "leaderboards" / f"{DATASET}-test" / "oracle-inspection.json").read_text()
+    )
     assert data["episodes_evaluated"] == len(split.scenes) * split.episodes_per_scene
     for mode in ("cs", "cns", "ncns"):
         assert data["modes"][mode]["sr"]["mean"] == 1.0
@@ -118,11 +135,25 @@ def test_a_file_sampled_with_other_surface_constants_is_refused(split, tmp_path)
     assert meta["generator"]["sampling"]["surface"] == DEFAULT_SURFACE.to_dict()
     meta["generator"]["sampling"]["surface"]["reading_range"] = 2.5
     bad = tmp_path / "bad.parquet"
-    pq.write_table(table.replace_schema_metadata(
-        {**table.schema.metadata, b"sos_bench": json.dumps(meta).encode()}), bad)
+    pq.write_table(
+        table.replace_schema_metadata(
+            {**table.schema.metadata, b"sos_bench": json.dumps(meta).encode()}
+        ),
+        bad,
+    )
     with pytest.raises(SchemaError, match=r"bad.parquet: .*reading_range=2.5.*reading_range=3.0"):
         read_episodes(bad)
-    r = CliRunner().invoke(main, ["evaluate", "--policy", "random", "--episodes", str(bad),
-                                  "--out", str(tmp_path / "r.json")])
+    r = CliRunner().invoke(
+        main,
+        [
+            "evaluate",
+            "--policy",
+            "random",
+            "--episodes",
+            str(bad),
+            "--out",
+            str(tmp_path / "r.json"),
+        ],
+    )
     assert r.exit_code != 0 and "reading_range=2.5" in r.output
     assert "Traceback" not in r.output and not (tmp_path / "r.json").exists()

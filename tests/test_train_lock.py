@@ -16,8 +16,23 @@ def test_a_locked_run_folder_is_refused_before_any_work(tmp_path):
     with RunLock(out):
         with pytest.raises(RunLockedError, match="being written by another run"):
             train("inspection", 64, 1, 0, out, episodes=TEST_SPLIT, depth_resolution=(36, 36))
-        r = CliRunner().invoke(main, ["train", "--task", "inspection", "--steps", "64",
-                                      "--envs", "1", "--depth-size", "36", "--out", str(out),
-                                      "--episodes", TEST_SPLIT])
+        r = CliRunner().invoke(
+            main,
+            [
+                "train",
+                "--task",
+                "inspection",
+                "--steps",
+                "64",
+                "--envs",
+                "1",
+                "--depth-size",
+                "36",
+                "--out",
+                str(out),
+                "--episodes",
+                TEST_SPLIT,
+            ],
+        )
         assert r.exit_code == 2 and "being written by another run" in r.output
     assert not (out / "config.json").exists()  # nothing written by the refused runs

@@ -15,8 +15,14 @@ TEST_SPLIT = str(load_recipe("sos-procedural-v1").split("test").committed_path)
 
 def _factories(task: str, n: int):
     def make(k):
-        return lambda: SosEnv(TEST_SPLIT, task=task, mode=("cs", "cns", "ncns")[k % 3],
-                              depth_resolution=(24, 32), max_steps=12)
+        return lambda: SosEnv(
+            TEST_SPLIT,
+            task=task,
+            mode=("cs", "cns", "ncns")[k % 3],
+            depth_resolution=(24, 32),
+            max_steps=12,
+        )
+
     return [make(k) for k in range(n)]
 
 

@@ -17,11 +17,13 @@ def test_facing_and_field_of_view():
     scene = empty_room(6.0, 4.0)
     caster = RayCaster.from_scene(scene)
     target = [4.0, 2.0, 1.0]
-    poses = [[1.0, 2.0, 0.0],                 # facing it
-             [1.0, 2.0, math.pi],             # facing away
-             [1.0, 2.0, math.radians(44)],    # target 44 deg right of the axis: inside 45
-             [1.0, 2.0, math.radians(46)],    # 46 deg: outside the 90 deg FOV
-             [4.0, 2.0, 0.0]]                 # d_target = 0: not observable
+    poses = [
+        [1.0, 2.0, 0.0],  # facing it
+        [1.0, 2.0, math.pi],  # facing away
+        [1.0, 2.0, math.radians(44)],  # target 44 deg right of the axis: inside 45
+        [1.0, 2.0, math.radians(46)],  # 46 deg: outside the 90 deg FOV
+        [4.0, 2.0, 0.0],
+    ]  # d_target = 0: not observable
     assert observable(caster, poses, target, 0.0).tolist() == [True, False, True, False, False]
 
 
@@ -32,11 +34,11 @@ def test_vertical_field_of_view_and_range():
     assert observable(caster, [[5.30, 2.0, 0.0]], low, 0.0).tolist() == [False]
     assert observable(caster, [[5.20, 2.0, 0.0]], low, 0.0).tolist() == [True]
     far = [11.0, 2.0, 1.25]
-    assert observable(caster, [[6.05, 2.0, 0.0]], far, 0.0).tolist() == [True]   # 4.95 m
+    assert observable(caster, [[6.05, 2.0, 0.0]], far, 0.0).tolist() == [True]  # 4.95 m
     assert observable(caster, [[5.95, 2.0, 0.0]], far, 0.0).tolist() == [False]  # 5.05 m > delta
     # a wide (non-square) reference image has a smaller vertical FOV
     wide = Spec(image_width=256, image_height=128)  # tan(vfov/2) = 0.5
-    assert observable(caster, [[4.4, 2.0, 0.0]], low, 0.0, wide).tolist() == [True]   # 1.6 m
+    assert observable(caster, [[4.4, 2.0, 0.0]], low, 0.0, wide).tolist() == [True]  # 1.6 m
     assert observable(caster, [[4.6, 2.0, 0.0]], low, 0.0, wide).tolist() == [False]  # 1.4 m
 
 
@@ -117,8 +119,9 @@ def test_image_rule_agrees_with_the_geometric_rule_away_from_edges_and_differs_a
     geo = observable(caster, poses, target, 0.0)
     depths = cam.render(poses)
     img1 = np.array([observable_from_depth(d, cam, p, target) for d, p in zip(depths, poses)])
-    img5 = np.array([observable_from_depth(d, cam, p, target, window=5)
-                     for d, p in zip(depths, poses)])
+    img5 = np.array(
+        [observable_from_depth(d, cam, p, target, window=5) for d, p in zip(depths, poses)]
+    )
     assert geo.sum() > 20 and (~geo).sum() > 20
     assert (img1 == geo).mean() > 0.97
     # where they differ, the line of sight passes close to the wall's end (3.0, 3.0)
@@ -135,15 +138,18 @@ def test_image_rule_agrees_with_the_geometric_rule_away_from_edges_and_differs_a
     assert (img5 != img1).any()
     for p in poses[img5 != img1]:
         assert miss_distance_to_corner(p) < 0.25
+
     # a grazing line of sight 1 cm past the wall's end: clear geometrically, while the pixel's
     # centre ray (1.5 cm wide at 1 m) meets the wall; and just behind the end, the 5 x 5 mean
     # of near wall and far background depths exceeds the target's depth: a false 'visible'
     def verdicts(y):
         pose = np.array([2.0, y, math.atan2(target[1] - y, target[0] - 2.0)])
         d = cam.render(pose[None])[0]
-        return (bool(observable(caster, pose[None], target, 0.0)[0]),
-                observable_from_depth(d, cam, pose, target),
-                observable_from_depth(d, cam, pose, target, window=5))
+        return (
+            bool(observable(caster, pose[None], target, 0.0)[0]),
+            observable_from_depth(d, cam, pose, target),
+            observable_from_depth(d, cam, pose, target, window=5),
+        )
 
     assert verdicts(2.825) == (True, False, True)
     assert verdicts(2.810) == (False, False, True)
@@ -169,8 +175,9 @@ from sos_bench.visibility import (  # noqa: E402
 
 def _room_with_boxes(*boxes):
     """The 6 x 4 m empty room (walls 2.5 m) with extra closed boxes (lo, hi)."""
-    return scene_from_boxes("boxes", (-0.1, -0.1), (6.1, 4.1),
-                            [*room_walls(0.0, 0.0, 6.0, 4.0), *boxes])
+    return scene_from_boxes(
+        "boxes", (-0.1, -0.1), (6.1, 4.1), [*room_walls(0.0, 0.0, 6.0, 4.0), *boxes]
+    )
 
 
 def _yaw_putting_target_at_column(col: float, pose_xy, target) -> float:
@@ -183,8 +190,9 @@ def test_pixel_depths_are_the_rendered_pixels_bit_for_bit():
     scene = table_and_shelf_room()
     cam = DepthCamera(scene)
     rng = np.random.default_rng(3)
-    poses = np.column_stack([rng.uniform(0.3, 5.7, 40), rng.uniform(0.3, 3.7, 40),
-                             rng.uniform(-3, 3, 40)])
+    poses = np.column_stack(
+        [rng.uniform(0.3, 5.7, 40), rng.uniform(0.3, 3.7, 40), rng.uniform(-3, 3, 40)]
+    )
     rows, cols = rng.integers(0, 128, (40, 9)), rng.integers(0, 128, (40, 9))
     got = pixel_depths(cam.caster, cam.eye_z, cam.spec, poses, rows, cols)
     want = cam.render(poses)[np.arange(40)[:, None], rows, cols]
@@ -201,8 +209,9 @@ def test_thin_pole_hides_the_pixel_but_not_the_line_of_sight():
     scene = _room_with_boxes(((2.995, 2.008, 0.0), (3.005, 2.017, 2.5)))
     caster = RayCaster.from_scene(scene)
     pose = np.array([[1.0, 2.0, _yaw_putting_target_at_column(64.9, (1.0, 2.0), target)]])
-    verdicts = [bool(r.observable(caster, pose, target, 0.0)[0]) for r in (GEOMETRIC, DEPTH,
-                                                                          DEPTH_5X5)]
+    verdicts = [
+        bool(r.observable(caster, pose, target, 0.0)[0]) for r in (GEOMETRIC, DEPTH, DEPTH_5X5)
+    ]
     assert verdicts == [True, False, True]
     # the same verdicts as the image form on a rendered image
     cam = DepthCamera(scene, caster=caster)
@@ -221,13 +230,14 @@ def test_near_box_beside_the_target_fails_only_the_5x5_window():
     scene = _room_with_boxes(((1.99, 1.96, 0.0), (2.01, 1.99, 2.5)))
     caster = RayCaster.from_scene(scene)
     pose = np.array([[1.0, 2.0, _yaw_putting_target_at_column(64.5, (1.0, 2.0), target)]])
-    verdicts = [bool(r.observable(caster, pose, target, 0.0)[0]) for r in (GEOMETRIC, DEPTH,
-                                                                          DEPTH_5X5)]
+    verdicts = [
+        bool(r.observable(caster, pose, target, 0.0)[0]) for r in (GEOMETRIC, DEPTH, DEPTH_5X5)
+    ]
     assert verdicts == [True, True, False]
     cam = DepthCamera(scene, caster=caster)
     image = cam.render(pose)[0]
     r = int(64 + 64 * 0.05 / 4)
-    window = image[r - 2:r + 3, 62:67]
+    window = image[r - 2 : r + 3, 62:67]
     assert np.count_nonzero(window < 1.5) == 10  # columns 65 and 66 see the box
     assert window.mean() < 4.0 - 0.02
 
@@ -255,12 +265,17 @@ def test_depth_rules_candidate_set_is_the_rule_at_the_facing_yaw_in_both_centre_
             both = []
             for eps in (1e-9, -1e-9):
                 pose = np.array([xy[0], xy[1], yaw + eps])
-                both.append(observable_from_depth(cam.render(pose[None])[0], cam, pose, target,
-                                                  window=rule.window))
+                both.append(
+                    observable_from_depth(
+                        cam.render(pose[None])[0], cam, pose, target, window=rule.window
+                    )
+                )
             assert G[rows[k], cols[k]] == all(both), (rule.name, xy)
     # the geometric rule's set is the one of the episode files
-    np.testing.assert_array_equal(candidate_set(grid, caster, target, spec, GEOMETRIC),
-                                  candidate_set(grid, caster, target, spec))
+    np.testing.assert_array_equal(
+        candidate_set(grid, caster, target, spec, GEOMETRIC),
+        candidate_set(grid, caster, target, spec),
+    )
     G1 = candidate_set(grid, caster, target, spec, DEPTH)
     G5 = candidate_set(grid, caster, target, spec, DEPTH_5X5)
     G0 = candidate_set(grid, caster, target, spec)
@@ -270,5 +285,7 @@ def test_depth_rules_candidate_set_is_the_rule_at_the_facing_yaw_in_both_centre_
 def test_visibility_rules_by_name():
     assert list(VISIBILITY_RULES) == ["geometric", "depth", "depth5x5"]
     assert visibility_rule(None) is GEOMETRIC and visibility_rule("depth5x5").window == 5
-    with pytest.raises(ConditionError, match="unknown visibility rule 'depth5'; use one of .*depth5x5"):
+    with pytest.raises(
+        ConditionError, match="unknown visibility rule 'depth5'; use one of .*depth5x5"
+    ):
         visibility_rule("depth5")

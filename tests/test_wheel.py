@@ -33,15 +33,26 @@ pytestmark = pytest.mark.wheel
 
 REPO = Path(__file__).resolve().parents[1]
 TORCH = "torch==2.13.0"  # the learn extra's pin; `sos` needs torch alone
-COPY_IGNORE = shutil.ignore_patterns(".git", ".venv", "build", "dist", "*.egg-info",
-                                     "__pycache__", ".pytest_cache", "out", "results", "runs")
+COPY_IGNORE = shutil.ignore_patterns(
+    ".git",
+    ".venv",
+    "build",
+    "dist",
+    "*.egg-info",
+    "__pycache__",
+    ".pytest_cache",
+    "out",
+    "results",
+    "runs",
+)
 
 
 def run(args, cwd, env, timeout=1200) -> str:
-    done = subprocess.run(args, cwd=cwd, env=env, capture_output=True, text=True,
-                          timeout=timeout)
-    assert done.returncode == 0, (f"{' '.join(map(str, args))} failed ({done.returncode}):\n"
-                                  f"{done.stdout[-3000:]}\n{done.stderr[-3000:]}")
+    done = subprocess.run(args, cwd=cwd, env=env, capture_output=True, text=True, timeout=timeout)
+    assert done.returncode == 0, (
+        f"{' '.join(map(str, args))} failed ({done.returncode}):\n"
+        f"{done.stdout[-3000:]}\n{done.stderr[-3000:]}"
+    )
     return done.stdout
 
 
@@ -54,9 +65,11 @@ def installed(tmp_path_factory):
     # A copy, so that building writes nothing into the checkout (egg-info, build/); the link
     # sos_bench/data/datasets -> ../../datasets is copied as a link, as git checks it out.
     shutil.copytree(REPO, source, symlinks=True, ignore=COPY_IGNORE)
-    env = {k: v for k, v in os.environ.items()
-           if k not in ("PYTHONPATH", "SOS_BENCH_DATASETS", "SOS_BENCH_SCENES_DIR",
-                        "VIRTUAL_ENV")}
+    env = {
+        k: v
+        for k, v in os.environ.items()
+        if k not in ("PYTHONPATH", "SOS_BENCH_DATASETS", "SOS_BENCH_SCENES_DIR", "VIRTUAL_ENV")
+    }
     env["SOS_BENCH_CACHE"] = str(root / "cache")  # a new user's: empty
     base_python = getattr(sys, "_base_executable", sys.executable)
     run([base_python, "-m", "venv", str(venv)], root, env)
@@ -72,14 +85,20 @@ def installed(tmp_path_factory):
     with tarfile.open(sdists[0]) as sdist:
         names = {n.split("/", 1)[1] for n in sdist.getnames() if "/" in n}
     # the shipped buildings: every file (scene, license, SOURCE.txt) of the clone's scenes/
-    buildings = {f"sos_bench/data/scenes/{p.relative_to(REPO / 'scenes').as_posix()}"
-                 for p in (REPO / "scenes").rglob("*") if p.is_file()}
+    buildings = {
+        f"sos_bench/data/scenes/{p.relative_to(REPO / 'scenes').as_posix()}"
+        for p in (REPO / "scenes").rglob("*")
+        if p.is_file()
+    }
     assert "sos_bench/data/scenes/nav2_depot/LICENSE" in buildings
-    for needed in ("sos_bench/data/datasets/sos-procedural-v1.json",
-                   "sos_bench/data/datasets/sos-procedural-v1/test.parquet",
-                   "sos_bench/data/datasets/sos-real-v1/test.parquet",
-                   "sos_bench/baselines/weights/sos.pt", "sos_bench/baselines/learned.py",
-                   *sorted(buildings)):
+    for needed in (
+        "sos_bench/data/datasets/sos-procedural-v1.json",
+        "sos_bench/data/datasets/sos-procedural-v1/test.parquet",
+        "sos_bench/data/datasets/sos-real-v1/test.parquet",
+        "sos_bench/baselines/weights/sos.pt",
+        "sos_bench/baselines/learned.py",
+        *sorted(buildings),
+    ):
         assert needed in names, f"the sdist lacks {needed}"
     with zipfile.ZipFile(wheels[0]) as wheel:
         missing = buildings - set(wheel.namelist())
@@ -91,8 +110,9 @@ def installed(tmp_path_factory):
 
 def test_the_installed_package_is_the_wheel_not_this_checkout(installed):
     bin_dir, env, work = installed
-    where = run([str(bin_dir / "python"), "-c", "import sos_bench; print(sos_bench.__file__)"],
-                work, env).strip()
+    where = run(
+        [str(bin_dir / "python"), "-c", "import sos_bench; print(sos_bench.__file__)"], work, env
+    ).strip()
     assert Path(where).is_relative_to(bin_dir.parent) and "site-packages" in where
     version = run([str(bin_dir / "sos-bench"), "--version"], work, env)
     assert __version__ in version and f"spec {SPEC_VERSION}" in version
@@ -100,8 +120,20 @@ def test_the_installed_package_is_the_wheel_not_this_checkout(installed):
 
 def test_demo_runs_from_the_installed_package(installed):
     bin_dir, env, work = installed
-    out = run([str(bin_dir / "sos-bench"), "demo", "--episodes-per-scene", "1", "--workers",
-               "2", "--out-dir", "demo"], work, env)
+    out = run(
+        [
+            str(bin_dir / "sos-bench"),
+            "demo",
+            "--episodes-per-scene",
+            "1",
+            "--workers",
+            "2",
+            "--out-dir",
+            "demo",
+        ],
+        work,
+        env,
+    )
     assert "reusing the committed test split" in out
     assert (work / "demo" / "leaderboard.md").is_file()
     assert (work / "demo" / "episode.png").is_file()
@@ -110,10 +142,42 @@ def test_demo_runs_from_the_installed_package(installed):
 def test_the_trained_policy_evaluates_from_the_installed_package(installed):
     bin_dir, env, work = installed
     cli = str(bin_dir / "sos-bench")
-    run([cli, "generate", "--scene", "procedural:3000", "--episodes-per-scene", "2", "--out",
-         "two.parquet", "--workers", "1", "--quiet"], work, env)
-    run([cli, "evaluate", "--policy", "sos", "--episodes", "two.parquet", "--mode", "ncns",
-         "--workers", "1", "--quiet", "--out", "sos.json"], work, env)
+    run(
+        [
+            cli,
+            "generate",
+            "--scene",
+            "procedural:3000",
+            "--episodes-per-scene",
+            "2",
+            "--out",
+            "two.parquet",
+            "--workers",
+            "1",
+            "--quiet",
+        ],
+        work,
+        env,
+    )
+    run(
+        [
+            cli,
+            "evaluate",
+            "--policy",
+            "sos",
+            "--episodes",
+            "two.parquet",
+            "--mode",
+            "ncns",
+            "--workers",
+            "1",
+            "--quiet",
+            "--out",
+            "sos.json",
+        ],
+        work,
+        env,
+    )
     results = json.loads((work / "sos.json").read_text())
     assert results["episodes_evaluated"] == 2
     assert results["sos_bench_version"] == __version__
@@ -124,7 +188,23 @@ def test_the_trained_policy_evaluates_from_the_installed_package(installed):
 
 def test_generate_reproduces_the_committed_test_split(installed):
     bin_dir, env, work = installed
-    run([str(bin_dir / "sos-bench"), "generate", "--dataset", "sos-procedural-v1", "--split",
-         "test", "--out", "test.parquet", "--workers", "2", "--quiet"], work, env)
+    run(
+        [
+            str(bin_dir / "sos-bench"),
+            "generate",
+            "--dataset",
+            "sos-procedural-v1",
+            "--split",
+            "test",
+            "--out",
+            "test.parquet",
+            "--workers",
+            "2",
+            "--quiet",
+        ],
+        work,
+        env,
+    )
     assert file_sha256(work / "test.parquet") == file_sha256(
-        load_recipe("sos-procedural-v1").split("test").committed_path)
+        load_recipe("sos-procedural-v1").split("test").committed_path
+    )
