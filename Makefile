@@ -5,7 +5,7 @@ BIN     = $(VENV)/bin
 STAMP_RUN  = $(VENV)/.installed-run
 STAMP_TEST = $(VENV)/.installed-test
 
-.PHONY: demo test lint bench leaderboards leaderboard-real clean
+.PHONY: demo test system-deps lint bench leaderboards leaderboard-real clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -23,7 +23,12 @@ $(STAMP_TEST): pyproject.toml constraints.txt | $(BIN)/python
 demo: $(STAMP_RUN)
 	$(BIN)/sos-bench demo
 
-test: lint
+# The Debian packages the tests need (chromium, chromium-driver, ffmpeg): installed with apt-get
+# when missing and run as root, else it stops with the command to run; a no-op when present.
+system-deps:
+	bash scripts/system-deps.sh
+
+test: system-deps lint
 	$(BIN)/python -m pytest -q
 
 # Static checks (ruff lint and format, mypy); configured in pyproject.toml.
