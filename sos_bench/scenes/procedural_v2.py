@@ -61,7 +61,9 @@ __all__ = [
     "Opening",
     "PlanV2",
     "Solid",
+    "build_procedural_v2_plan",
     "plan_mesh",
+    "procedural_v2_family",
     "procedural_v2_plan",
     "procedural_v2_scene",
 ]
@@ -1177,12 +1179,33 @@ def _keepout(raster: _PlanRaster, o: Opening) -> None:
 # The plan
 
 
-def procedural_v2_plan(seed: int) -> PlanV2:
-    """The plan of building ``seed`` (deterministic)."""
-    root = np.random.SeedSequence(int(seed))
-    layout_ss, furniture_ss, map_ss, turn_ss = root.spawn(4)
+def _family_draw(
+    seed: int,
+) -> tuple[str, np.random.Generator, tuple[np.random.SeedSequence, ...]]:
+    """The family of building ``seed`` (the first draw of its layout generator), that generator
+    (to draw the rest of the layout from) and the seed sequences of the furniture, the SLAM map
+    and the turn."""
+    layout_ss, *others = np.random.SeedSequence(int(seed)).spawn(4)
     pick = np.random.default_rng(layout_ss)
     family = FAMILIES[int(pick.choice(len(FAMILIES), p=FAMILY_WEIGHTS))]
+    return family, pick, tuple(others)
+
+
+def procedural_v2_family(seed: int) -> str:
+    """The family of building ``seed`` (one of ``FAMILIES``) without building its plan: equal to
+    ``procedural_v2_plan(seed).family``."""
+    return _family_draw(seed)[0]
+
+
+def procedural_v2_plan(seed: int) -> PlanV2:
+    """The plan of building ``seed`` (deterministic). Cached: the same seed returns the same
+    record (its SLAM ``state`` is read-only)."""
+    return _cached_plan(int(seed))
+
+
+def build_procedural_v2_plan(seed: int) -> PlanV2:
+    """``procedural_v2_plan`` built afresh, around the cache."""
+    family, pick, (furniture_ss, map_ss, turn_ss) = _family_draw(seed)
     base = family
     if family == "slam":
         base = SLAM_BASES[int(pick.choice(len(SLAM_BASES), p=SLAM_BASE_WEIGHTS))]
@@ -1199,6 +1222,7 @@ def procedural_v2_plan(seed: int) -> PlanV2:
     state = None
     if family == "slam":
         state, slam_traits = _slam_state(np.random.default_rng(map_ss), draft)
+        state.flags.writeable = False  # the plan is cached and shared
         traits = set(draft.traits) | slam_traits
     else:
         raster = _PlanRaster(0.0, 0.0, *draft.size)
@@ -1229,6 +1253,9 @@ def procedural_v2_plan(seed: int) -> PlanV2:
         traits=tuple(t for t in TRAITS if t in traits),
         state=state,
     )
+
+
+_cached_plan = lru_cache(maxsize=64)(build_procedural_v2_plan)
 
 
 # ---------------------------------------------------------------------------------------------
