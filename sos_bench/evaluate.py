@@ -47,7 +47,7 @@ from .io_utils import atomic_write_text
 from .metrics import soft_spl, spl
 from .modes import Mode
 from .policies import LoadedPolicy, PrivilegedInfo, load_policy
-from .results import build_results, results_json, write_trajectories
+from .results import RESULTS_OUTPUT, build_results, results_json, write_trajectories
 from .seeds import spawn_seeds
 from .sim import MAX_STEPS, EpisodeSim
 from .visibility import VisibilityRule, candidate_set
@@ -698,4 +698,5 @@ def evaluate(
         progress=progress,
         description=f"evaluating {request.policy}",
         unit="episode",
+        replaces=RESULTS_OUTPUT,
     )

@@ -40,7 +40,7 @@ from typing import Any, TypeVar
 
 from .cache import CacheSettings
 from .errors import SosBenchError
-from .io_utils import atomic_write_bytes, atomic_write_text, check_output_path
+from .io_utils import OutputKind, atomic_write_bytes, atomic_write_text, check_output_path
 
 T = TypeVar("T")
 _ExecutorT = TypeVar("_ExecutorT", bound="Executor")
@@ -409,6 +409,7 @@ def run_resumable(
     description: str = "",
     unit: str = "part",
     folder_output: bool = False,
+    replaces: OutputKind | None = None,
 ) -> T:
     """Run sharded work into ``out``, resumably; returns what ``merge`` returns.
 
@@ -420,14 +421,14 @@ def run_resumable(
     they come back by value and the driver writes them. ``merge(folder)`` then writes the
     output (atomically) from the parts and the folder is removed. ``total``: the parts of the
     whole run (the progress bar's length). ``out`` is checked first (``check_output_path``;
-    ``folder_output``: it is a folder), so an output that cannot be written fails before any
-    work.
+    ``folder_output``: it is a folder; ``replaces``: the kind of existing file it may replace),
+    so an output that cannot be written, or must not be, fails before any work.
     """
     from tqdm import tqdm
 
     executor = resolve_executor(executor, workers)
     out = Path(out)
-    check_output_path(out, folder=folder_output)
+    check_output_path(out, folder=folder_output, replaces=replaces)
     folder = PartsFolder.for_output(out, run_key)
     with RunLock(out):
         folder.open()

@@ -9,8 +9,9 @@ from __future__ import annotations
 
 import os
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager, suppress
+from dataclasses import dataclass
 from pathlib import Path
 
 from .errors import OutputError
@@ -23,13 +24,32 @@ def _cannot_write(path: str | Path, err: OSError) -> OutputError:
     return OutputError(f"{path}: cannot write it ({reason})")
 
 
-def check_output_path(path: str | Path, *, folder: bool = False) -> None:
+@dataclass(frozen=True)
+class OutputKind:
+    """What a command writes, and how to recognise an existing file of that kind: a run may
+    replace an earlier output of its own kind, never another file (an episode file, a scene)."""
+
+    name: str
+    """e.g. "a results file"."""
+    recognises: Callable[[Path], bool]
+    """True for an existing file of this kind (reads at most what it needs)."""
+
+
+def check_output_path(
+    path: str | Path, *, folder: bool = False, replaces: OutputKind | None = None
+) -> None:
     """Refuse at once an output that could not be written at the end: an existing folder where a
     file is wanted (or a file where a folder is wanted, ``folder=True``), a path below a file,
-    or a folder this process may not write in. Creates nothing."""
+    or a folder this process may not write in; with ``replaces``, also an existing file that is
+    not of that kind (it would be lost). Creates nothing."""
     path = Path(path)
     if path.is_dir() and not folder:
         raise OutputError(f"{path}: is a folder; name a file to write")
+    if replaces is not None and path.is_file() and not replaces.recognises(path):
+        raise OutputError(
+            f"{path}: exists and is not {replaces.name}; writing there would replace it. "
+            "Choose another output (or remove the file first)"
+        )
     if path.exists() and folder and not path.is_dir():
         raise OutputError(f"{path}: exists and is a file; name a folder to write")
     parent = path.parent

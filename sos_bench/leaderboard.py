@@ -31,11 +31,12 @@ from pathlib import Path
 from typing import Any
 
 from .conditions import Conditions
-from .io_utils import atomic_write_text
+from .io_utils import OutputKind, atomic_write_text, check_output_path
 from .metrics import LEADERBOARD_METRICS, METRIC_BY_KEY, Metric
 from .modes import Mode
 from .results import (
     ResultsError,
+    is_results_file,
     load_results,
     load_verified_results,
     method_name,
@@ -360,7 +361,7 @@ def _check_settings(results: list[dict]) -> None:
             raise ResultsError(
                 f"results differ in {name} (rows of other settings cannot share "
                 "a table): "
-                + "; ".join(f"{k[:60]}: {', '.join(v)}" for k, v in sorted(values.items()))
+                + "; ".join(f"{k}: {', '.join(v)}" for k, v in sorted(values.items()))
                 + "; use --separate-tables for one table per setting"
             )
 
@@ -561,6 +562,18 @@ def leaderboard_of_files(
     return leaderboard_markdown(results, separate_tables=separate_tables)
 
 
+def _is_table_file(path: Path) -> bool:
+    try:
+        Path(path).read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError):
+        return False
+    return not is_results_file(path)
+
+
+TABLE_OUTPUT = OutputKind("a markdown table", _is_table_file)
+"""What ``leaderboard --out`` may replace: an earlier table (markdown), never results or data."""
+
+
 def write_leaderboard(
     markdown_path: str | Path,
     results_paths: Iterable[str | Path],
@@ -568,7 +581,10 @@ def write_leaderboard(
     separate_tables: bool = False,
     per_scene: bool = False,
 ) -> str:
-    """Render the leaderboard of ``results_paths`` and write it atomically; returns the text."""
+    """Render the leaderboard of ``results_paths`` and write it atomically; returns the text.
+    An existing file at ``markdown_path`` is replaced only if it is a text file other than a
+    results file (a slip such as ``--out results.json`` loses nothing)."""
+    check_output_path(markdown_path, replaces=TABLE_OUTPUT)
     text = leaderboard_of_files(results_paths, separate_tables=separate_tables, per_scene=per_scene)
     atomic_write_text(markdown_path, text)
     return text

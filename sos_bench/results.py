@@ -29,7 +29,7 @@ import numpy as np
 
 from . import __version__
 from .errors import SchemaError, SosBenchError
-from .io_utils import atomic_path
+from .io_utils import OutputKind, atomic_path
 from .metrics import METRICS, aggregate, per_scene
 from .modes import Outcome
 
@@ -89,6 +89,20 @@ STAT_FIELDS = ("mean", "ci_low", "ci_high")
 
 class ResultsError(SchemaError, ValueError):
     """Results that cannot be read or cannot share one table (names the file or method)."""
+
+
+def is_results_file(path: Path) -> bool:
+    """True when ``path`` holds a JSON object with a results schema version (a results file of
+    any version, valid or not: what an evaluation may replace)."""
+    try:
+        data = json.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+        return False
+    return isinstance(data, dict) and "results_schema_version" in data
+
+
+RESULTS_OUTPUT = OutputKind("a results file", is_results_file)
+"""What ``evaluate`` writes: it replaces an earlier results file, never another file."""
 
 
 def git_hash() -> str | None:
@@ -440,6 +454,11 @@ class Results:
         """``read_trajectories`` of its trajectories file (ResultsError when it has none)."""
         if self.trajectories_path is None:
             raise ResultsError(f"{self.path}: has no trajectories; evaluate with --trajectories")
+        if not self.trajectories_path.is_file():
+            raise ResultsError(
+                f"{self.path}: its trajectories file {self.trajectories_path} is missing; copy "
+                f"it beside {self.path.name}, or evaluate again with --trajectories"
+            )
         return read_trajectories(self.trajectories_path)
 
 

@@ -31,8 +31,20 @@ def friendly_errors(fn: Callable[P, R]) -> Callable[P, R]:
         except SosBenchError as err:
             click.echo(f"error: {err}", err=True)
             sys.exit(2)
+        except OSError as err:
+            # a file the command could not read or write (a read-only folder, a path below a
+            # file, a lock that is a folder): the user's to fix, so one line, not a traceback
+            click.echo(f"error: {os_error_line(err)}", err=True)
+            sys.exit(2)
 
     return wrapper
+
+
+def os_error_line(err: OSError) -> str:
+    """``PATH: reason`` of an OSError (both paths of a failed rename)."""
+    reason = err.strerror or str(err) or type(err).__name__
+    paths = [str(p) for p in (err.filename, err.filename2) if p is not None]
+    return f"{' -> '.join(paths)}: {reason}" if paths else reason
 
 
 def _set_max_cells(ctx: click.Context, param: click.Parameter, value: int | None) -> int | None:

@@ -29,6 +29,7 @@ from ..executors import Executor, PartsFolder, Shard, resolve_cache, run_resumab
 from ..scenes import DEFAULT_CEILING, load_scene, parse_ceiling
 from ..spec import DEFAULT_SPEC, Spec
 from .io import (
+    EPISODE_OUTPUT,
     check_episode_folder_target,
     episodes_to_bytes,
     read_episodes,
@@ -237,6 +238,7 @@ def generate_episode_set(
         description="generating",
         unit="scene",
         folder_output=partitioned,
+        replaces=None if partitioned else EPISODE_OUTPUT,
     )
 
 

@@ -51,7 +51,7 @@ from sos_bench.episodes.schema import (
     schema_version_of,
 )
 from sos_bench.errors import OutputError, SchemaError, SosBenchError
-from sos_bench.io_utils import atomic_path, check_output_path
+from sos_bench.io_utils import OutputKind, atomic_path, check_output_path
 
 PARTITION_KEY = "partition"
 """``generator`` key of a partition file's metadata: ``{"index": i, "count": n}``."""
@@ -198,6 +198,20 @@ def check_episode_folder_target(path: str | Path) -> None:
                 f"({', '.join(sorted(others)[:3])}); choose another --out"
             )
     check_output_path(path, folder=True)
+
+
+def is_episode_file(path: Path) -> bool:
+    """True when ``path`` is a Parquet file carrying episode metadata (what ``generate`` may
+    replace); reads only the footer."""
+    try:
+        schema = pq.read_schema(path)
+    except (pa.ArrowException, OSError):
+        return False
+    return METADATA_KEY.encode() in (schema.metadata or {})
+
+
+EPISODE_OUTPUT = OutputKind("an episode file", is_episode_file)
+"""What ``generate`` writes to FILE.parquet: it replaces an earlier episode file, nothing else."""
 
 
 def read_episodes_metadata(path: str | Path) -> EpisodeSetMetadata:

@@ -27,7 +27,7 @@ import numpy as np
 import numpy.typing as npt
 
 from ..errors import SosBenchError, did_you_mean
-from ..io_utils import atomic_write_text
+from ..io_utils import atomic_write_text, check_output_path
 from . import DEFAULT_FRAME_SIZE, DEFAULT_WORST
 from .model import EpisodeSetEntry, group_results, select_episodes, slug
 from .pages import episode_page, episodes_page, index_page, policy_page
@@ -196,6 +196,7 @@ def build_report(
 
     say = log or (lambda _line: None)
     out = Path(out)
+    check_output_path(out, folder=True)
     sets = group_results(results_paths)
     all_ids = {str(r["episode_id"]) for e in sets for p in e.policies for r in p.results.rows}
     for eid in episode_ids:

@@ -1,0 +1,202 @@
+"""Trust, round two (issue 28): no command writes over one of its inputs or over a file of
+another kind, and the bad inputs found by trying the tool as a new user are one line each.
+
+docs/reliability.md lists each guarantee with the test here that shows it.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+
+from sos_bench.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
+TEST_SPLIT = ROOT / "datasets" / "sos-procedural-v1" / "test.parquet"
+COMMITTED_RESULTS = ROOT / "leaderboards" / "sos-procedural-v1-test"
+
+
+def _one_line_error(result, *needles):
+    """The CLI failed with exit status 2 and one 'error: ...' line naming every needle."""
+    assert result.exit_code == 2, result.output
+    lines = [line for line in result.output.splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith("error: "), result.output
+    for needle in needles:
+        assert needle in lines[0], (needle, lines[0])
+    return lines[0]
+
+
+@pytest.fixture(scope="module")
+def two_episodes(tmp_path_factory):
+    """Two episodes of one scene of the committed v1 test split, as their own file."""
+    from sos_bench.episodes import read_episodes
+    from sos_bench.episodes.io import write_episodes
+    from sos_bench.episodes.schema import EpisodeSetMetadata
+
+    episodes, meta = read_episodes(TEST_SPLIT)
+    scene = sorted({e.scene_id for e in episodes})[0]
+    keep = [e for e in episodes if e.scene_id == scene][:2]
+    path = tmp_path_factory.mktemp("two") / "two.parquet"
+    write_episodes(
+        path,
+        keep,
+        EpisodeSetMetadata(
+            spec=meta.spec, generator=meta.generator, scenes={scene: meta.scenes[scene]}
+        ),
+    )
+    return path
+
+
+@pytest.fixture
+def no_work(monkeypatch):
+    """Fail the test if any scene is evaluated or sampled."""
+    import sos_bench.episodes.generate as generation
+    import sos_bench.evaluate as evaluation
+
+    def forbidden(*args, **kwargs):
+        raise AssertionError("work started before the output was checked")
+
+    monkeypatch.setattr(evaluation, "evaluate_scene", forbidden)
+    monkeypatch.setattr(generation, "scene_part_bytes", forbidden)
+
+
+def _evaluate_cli(episodes, out, *extra):
+    return CliRunner().invoke(
+        main,
+        [
+            "evaluate",
+            "--policy",
+            "random",
+            "--episodes",
+            str(episodes),
+            "--mode",
+            "ncns",
+            "--max-steps",
+            "5",
+            "--workers",
+            "1",
+            "--quiet",
+            "--out",
+            str(out),
+            *extra,
+        ],
+    )
+
+
+def test_evaluate_never_writes_over_its_episode_file(two_episodes, tmp_path, no_work):
+    episodes = tmp_path / "eps.parquet"
+    shutil.copy(two_episodes, episodes)
+    before = episodes.read_bytes()
+    result = _evaluate_cli(episodes, episodes)
+    _one_line_error(result, str(episodes), "is not a results file")
+    assert episodes.read_bytes() == before
+    assert not list(tmp_path.glob("*.parts")) and not list(tmp_path.glob("*.lock"))
+
+
+def test_evaluate_never_writes_over_a_scene_file(two_episodes, tmp_path, no_work):
+    scene = tmp_path / "building.obj"
+    scene.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
+    before = scene.read_bytes()
+    _one_line_error(_evaluate_cli(two_episodes, scene), str(scene), "is not a results file")
+    assert scene.read_bytes() == before
+
+
+def test_evaluate_replaces_its_own_earlier_results(two_episodes, tmp_path):
+    out = tmp_path / "r.json"
+    first = _evaluate_cli(two_episodes, out)
+    assert first.exit_code == 0, first.output
+    second = _evaluate_cli(two_episodes, out, "--seed", "1")
+    assert second.exit_code == 0, second.output
+    assert json.loads(out.read_text())["seed"] == 1
+
+
+def test_generate_never_writes_over_a_file_that_is_not_an_episode_file(tmp_path, no_work):
+    results = tmp_path / "results.parquet"  # e.g. a trajectories file, or any other Parquet
+    shutil.copy(COMMITTED_RESULTS / "random.json", results)
+    before = results.read_bytes()
+    result = CliRunner().invoke(
+        main,
+        [
+            "generate",
+            "--scene",
+            "procedural:3",
+            "--episodes-per-scene",
+            "1",
+            "--quiet",
+            "--out",
+            str(results),
+        ],
+    )
+    _one_line_error(result, str(results), "is not an episode file")
+    assert results.read_bytes() == before
+
+
+def test_leaderboard_never_writes_over_a_results_file(tmp_path):
+    a, b = (tmp_path / "random.json", tmp_path / "oracle.json")
+    shutil.copy(COMMITTED_RESULTS / "random.json", a)
+    shutil.copy(COMMITTED_RESULTS / "oracle-inspection.json", b)
+    before = b.read_bytes()
+    result = CliRunner().invoke(main, ["leaderboard", str(a), "--out", str(b)])
+    _one_line_error(result, str(b), "is not a markdown table")
+    assert b.read_bytes() == before
+    table = tmp_path / "table.md"
+    for _ in range(2):  # an earlier table is replaced
+        result = CliRunner().invoke(main, ["leaderboard", str(a), "--out", str(table)])
+        assert result.exit_code == 0, result.output
+
+
+def test_report_under_a_file_is_one_line(tmp_path):
+    a_file = tmp_path / "a-file"
+    a_file.write_text("x")
+    result = CliRunner().invoke(
+        main, ["report", str(COMMITTED_RESULTS / "random.json"), "--out", str(a_file / "site")]
+    )
+    _one_line_error(result, "a-file", "not a folder")
+
+
+def test_a_lock_that_cannot_be_created_is_one_line(two_episodes, tmp_path, no_work):
+    out = tmp_path / "r.json"
+    (tmp_path / "r.json.lock").mkdir()  # the lock's path is taken by a folder
+    _one_line_error(_evaluate_cli(two_episodes, out), "r.json.lock")
+
+
+def test_show_with_results_copied_without_trajectories_is_one_line(two_episodes, tmp_path):
+    out = tmp_path / "r.json"
+    assert _evaluate_cli(two_episodes, out, "--trajectories").exit_code == 0
+    copied = tmp_path / "copy"
+    copied.mkdir()
+    shutil.copy(out, copied / "r.json")
+    episode_id = json.loads(out.read_text())["episodes"][0]["episode_id"]
+    result = CliRunner().invoke(
+        main,
+        [
+            "show",
+            str(two_episodes),
+            "--episode",
+            episode_id,
+            "--results",
+            str(copied / "r.json"),
+            "--out",
+            str(tmp_path / "x.png"),
+        ],
+    )
+    _one_line_error(result, "r.trajectories.parquet", "is missing", "--trajectories")
+
+
+def test_results_of_other_conditions_are_named_in_full(tmp_path):
+    a, b = (tmp_path / "a.json", tmp_path / "b.json")
+    shutil.copy(COMMITTED_RESULTS / "random.json", a)
+    data = json.loads((COMMITTED_RESULTS / "obstacle-avoider.json").read_text())
+    data["conditions"] = {
+        "visibility": "geometric",
+        "depth_noise": "kinect",
+        "actuation_noise": "locobot",
+    }
+    b.write_text(json.dumps(data))
+    result = CliRunner().invoke(main, ["leaderboard", str(a), str(b)])
+    line = _one_line_error(result, "differ in conditions", "--separate-tables")
+    assert '"actuation_noise": "locobot"' in line and '"depth_noise": "kinect"' in line
