@@ -243,7 +243,9 @@ def bootstrap_ci(
     replacement), pools them and takes ``statistic`` of the pool; the interval is the
     ``(1 - confidence) / 2`` and ``(1 + confidence) / 2`` percentiles (numpy's linear
     interpolation) of the ``n_resamples`` statistics. Stratum sizes are thus kept fixed, as
-    in the benchmark (a fixed number of episodes per scene).
+    in the benchmark (a fixed number of episodes per scene). When any stratum has a single
+    episode (e.g. ``--max-episodes-per-scene 1``), the bootstrap is not stratified: all N
+    episodes are resampled together, since a stratum of one carries no variance.
 
     Args:
         values: [N] float, finite (bool is accepted and read as 0/1).
@@ -297,6 +299,10 @@ def bootstrap_ci(
     groups: dict[Hashable, list[int]] = {}
     for i, key in enumerate(labels):
         groups.setdefault(key, []).append(i)
+    if any(len(ix) < 2 for ix in groups.values()):
+        # a stratum of one is redrawn as itself, so it would carry none of the variance (one
+        # episode per scene would give a zero-width interval): resample all episodes together
+        groups = {0: list(range(n))}
     members = [np.asarray(ix, dtype=np.intp) for ix in groups.values()]
 
     rng = np.random.default_rng(seed)

@@ -10,6 +10,7 @@ import json
 import shutil
 from pathlib import Path
 
+import numpy as np
 import pytest
 from click.testing import CliRunner
 
@@ -200,3 +201,18 @@ def test_results_of_other_conditions_are_named_in_full(tmp_path):
     result = CliRunner().invoke(main, ["leaderboard", str(a), str(b)])
     line = _one_line_error(result, "differ in conditions", "--separate-tables")
     assert '"actuation_noise": "locobot"' in line and '"depth_noise": "kinect"' in line
+
+
+def test_one_episode_per_scene_gives_an_interval_of_nonzero_width():
+    from sos_bench.metrics import bootstrap_ci
+
+    rng = np.random.default_rng(0)
+    values = rng.random(14)
+    scenes = [f"scene-{i}" for i in range(14)]  # one episode per scene
+    est, low, high = bootstrap_ci(values, scenes, seed=0)
+    assert low < est < high
+    # exactly the unstratified bootstrap, the honest fallback
+    assert (est, low, high) == bootstrap_ci(values, None, seed=0)
+    # strata of two or more stay stratified: another interval than the pooled one
+    two_each = [f"scene-{i // 2}" for i in range(14)]
+    assert bootstrap_ci(values, two_each, seed=0) != bootstrap_ci(values, None, seed=0)
