@@ -16,11 +16,30 @@ from pathlib import Path
 
 import numpy as np
 
+from sos_bench.errors import WeightsFileError
 from sos_bench.learn import require_learn_extra
 from sos_bench.learn.runs import run_config_of, training_summary
 from sos_bench.memory import EgocentricMemory
 
 WEIGHTS_DIR = Path(__file__).resolve().parent / "weights"
+
+IN_THE_WHEEL = ("sos", "sos-v1", "ddppo")
+"""The aliases whose weights (WEIGHTS_DIR/ALIAS.pt, with ALIAS-config.json and
+ALIAS-learning_curve.csv) the wheel ships (pyproject.toml's package-data lists the same files);
+the superseded versions' weights are in the repository's clone only."""
+
+
+def not_installed(file: str) -> str:
+    """The one-line error for a shipped weights file missing from this installation: in an
+    installed wheel, the superseded versions' weights (only in the repository's clone)."""
+    alias = Path(file).stem
+    shipped = ", ".join(IN_THE_WHEEL[:-1]) + f" and {IN_THE_WHEEL[-1]}"
+    return (
+        f"{alias}: its weights {file} are not in this installation (the wheel ships those of "
+        f"{shipped} only); they are in the repository's clone, "
+        f"sos_bench/baselines/weights/{file}: load them with --policy {alias} "
+        f"--policy-arg weights=PATH/TO/{file}"
+    )
 
 
 class LearnedPolicy:
@@ -52,6 +71,8 @@ class LearnedPolicy:
             if self.default_weights is None:
                 raise ValueError("weights is required: --policy-arg weights=RUN/policy.pt")
             weights = str(WEIGHTS_DIR / self.default_weights)
+            if not Path(weights).is_file():
+                raise WeightsFileError(not_installed(self.default_weights))
         self.weights_path = Path(weights)
         self.network = PolicyNetwork.load(self.weights_path)
         self.depth_resolution = self.network.depth_resolution
