@@ -58,10 +58,41 @@ class Split:
     root), parallel to ``scenes``: what episode files record, the same on every machine."""
     target_kind: str = "point"
     """The kind of target the split's episodes have (``point`` or ``surface``)."""
+    committed_sha256: str | None = None
+    """The sha256 the recipe pins for the split's committed episode file (None: none committed)."""
 
     @property
     def committed_path(self) -> Path:
         return datasets_dir() / self.dataset / f"{self.name}.parquet"
+
+    def committed_file(self) -> Path:
+        """The committed episode file of the split, after checking its bytes against the
+        recipe's pin (DatasetError when it is missing, not pinned, or edited)."""
+        from .episodes.io import file_sha256
+
+        path = self.committed_path
+        where = f"dataset {self.dataset!r} split {self.name!r}"
+        if not path.is_file():
+            raise DatasetError(
+                f"{where} has no committed episode file ({path}); generate it with: sos-bench "
+                f"generate --dataset {self.dataset} --split {self.name} --out FILE.parquet, "
+                "then pass --episodes FILE.parquet"
+            )
+        if self.committed_sha256 is None:
+            raise DatasetError(
+                f"{path}: the recipe of {self.dataset!r} pins no sha256 for split {self.name!r} "
+                "(committed_sha256), so the file cannot be trusted as the dataset; pass it "
+                "with --episodes instead"
+            )
+        digest = file_sha256(path)
+        if digest != self.committed_sha256:
+            raise DatasetError(
+                f"{path}: its sha256 {digest[:12]}... is not the {self.committed_sha256[:12]}... "
+                f"that the recipe pins: the file was changed. Restore it (git checkout, or "
+                f"reinstall sos-bench), or regenerate it with: sos-bench generate --dataset "
+                f"{self.dataset} --split {self.name} --out FILE.parquet"
+            )
+        return path
 
 
 @dataclass(frozen=True)
@@ -94,6 +125,7 @@ class Recipe:
             int(entry["seed"]),
             sources=tuple(entry["scenes"]),
             target_kind=str(entry.get("target_kind", "point")),
+            committed_sha256=entry.get("committed_sha256"),
         )
 
 

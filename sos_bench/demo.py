@@ -79,6 +79,7 @@ def run_demo(
     split = load_recipe(DATASET).split(SPLIT)
     episodes_file = split.committed_path
     if episodes_file.exists():
+        episodes_file = split.committed_file()  # its bytes checked against the recipe's pin
         echo(f"reusing the committed test split {episodes_file}")
     else:
         episodes_file = out_dir / f"{DATASET}-{SPLIT}.parquet"

@@ -47,9 +47,18 @@ FIELD_ORDER = [
 ]
 
 
+def _polyline_length(path: np.ndarray) -> float:
+    return float(np.hypot(*np.diff(path, axis=0).T).sum())
+
+
 def make_episode(i: int, scene_id: str = "room_a", **changes) -> Episode:
+    """Episode i, its ground truth consistent as read_episodes checks it: paths from the start,
+    stored lengths those of the paths, the Euclidean distance that of start and target."""
     k = i + 1  # polylines of different lengths, starting at the start position
     path = np.stack([np.linspace(0.5 * i, 3.0, k + 1), np.linspace(1.0, 2.0 + i, k + 1)], axis=1)
+    navigation = np.vstack([path, [[3.0, 2.5 + i]]])
+    euclidean = float(np.hypot(3.0 - 0.5 * i, 1.0 + i))
+    geodesic = _polyline_length(navigation)
     fields = dict(
         episode_id=f"ep-{i:03d}",
         scene_id=scene_id,
@@ -57,14 +66,14 @@ def make_episode(i: int, scene_id: str = "room_a", **changes) -> Episode:
         start_position=[0.5 * i, 1.0, 0.25],
         start_yaw=0.1 * i - 1.0,
         target_position=[3.0, 2.0 + i, 1.2],
-        euclidean_distance=2.5 + i,
-        geodesic_distance=1.75 + i,
-        geodesic_ratio=1.0 + 0.125 * i,
+        euclidean_distance=euclidean,
+        geodesic_distance=geodesic,
+        geodesic_ratio=geodesic / euclidean,
         inspection_goal=[path[-1, 0], path[-1, 1], 0.25],
         inspection_path=path,
-        inspection_path_length=1.75 + i,
-        navigation_path=path[::-1][::-1].copy() * 1.5,
-        navigation_path_length=4.0 + i,
+        inspection_path_length=_polyline_length(path),
+        navigation_path=navigation,
+        navigation_path_length=geodesic,
         navigation_visible_length=0.5 * i,
         visible_cell_count=100 + i,
         seed=2**40 + i,

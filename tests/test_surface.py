@@ -265,11 +265,16 @@ def test_surface_episodes_are_written_as_schema_v2_and_read_back(tmp_path):
 
 
 def test_point_episodes_stay_schema_v1(tmp_path):
+    surface = surface_episode([5.0, 3.0], 0.0)
+    # a point target's Euclidean distance is the start's to the target on the floor (read checks)
+    floor = float(np.hypot(*(np.asarray(GAUGE[:2]) - [5.0, 3.0])))
     point = Episode(
         **{
-            **surface_episode([5.0, 3.0], 0.0).__dict__,
+            **surface.__dict__,
             "target_kind": "point",
             "target_normal": np.zeros(3),
+            "euclidean_distance": floor,
+            "geodesic_distance": floor,
         }
     )
     path = tmp_path / "v1.parquet"

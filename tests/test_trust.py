@@ -216,3 +216,94 @@ def test_one_episode_per_scene_gives_an_interval_of_nonzero_width():
     # strata of two or more stay stratified: another interval than the pooled one
     two_each = [f"scene-{i // 2}" for i in range(14)]
     assert bootstrap_ci(values, two_each, seed=0) != bootstrap_ci(values, None, seed=0)
+
+
+def _edited_split(tmp_path, column, change, row=3):
+    """The committed v1 test split with one value of ``column`` in ``row`` changed (the rest of
+    the file, its metadata included, as committed)."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    table = pq.read_table(TEST_SPLIT)
+    values = table.column(column).to_pylist()
+    values[row] = change(values[row])
+    index = table.schema.get_field_index(column)
+    table = table.set_column(
+        index, table.schema.field(column), pa.array(values, table.schema.field(column).type)
+    )
+    out = tmp_path / "edited.parquet"
+    pq.write_table(table, out)
+    return out, table.column("episode_id")[row].as_py()
+
+
+@pytest.mark.parametrize(
+    ("column", "change", "needle"),
+    [
+        ("inspection_path_length", lambda v: -v, "is negative"),
+        ("navigation_visible_length", lambda v: -1.0, "is negative"),
+        ("visible_cell_count", lambda v: 0, "G is empty"),
+        ("inspection_path_length", lambda v: v + 0.5, "m long"),
+        ("inspection_path", lambda v: [[v[0][0] + 1.0, v[0][1]], *v[1:]], "does not begin at"),
+        ("inspection_goal", lambda v: [v[0] + 0.3, v[1], v[2]], "does not end at inspection_goal"),
+        ("target_position", lambda v: [v[0] + 1.0, v[1], v[2]], "moved without its ground truth"),
+        ("geodesic_distance", lambda v: v + 0.2, "geodesic_ratio"),
+    ],
+)
+def test_ground_truth_that_does_not_hold_together_is_refused_on_read(
+    tmp_path, column, change, needle
+):
+    path, episode_id = _edited_split(tmp_path, column, change)
+    result = CliRunner().invoke(main, ["stats", str(path)])
+    line = _one_line_error(result, str(path), episode_id, needle)
+    assert column in line or needle == "G is empty"
+
+
+def test_the_committed_splits_pass_the_ground_truth_checks():
+    from sos_bench.episodes import read_episodes
+
+    for split in sorted((ROOT / "datasets").glob("*/test.parquet")):
+        episodes, _ = read_episodes(split)
+        assert len(episodes) > 0
+
+
+def test_every_committed_split_is_pinned_by_its_recipe():
+    from sos_bench.datasets import dataset_names, load_recipe
+    from sos_bench.episodes.io import file_sha256
+
+    pinned = 0
+    for name in dataset_names():
+        recipe = load_recipe(name)
+        for split_name in recipe.splits:
+            split = recipe.split(split_name)
+            if split.committed_path.exists():
+                assert split.committed_sha256 == file_sha256(split.committed_path), split
+                assert split.committed_file() == split.committed_path
+                pinned += 1
+            else:
+                assert split.committed_sha256 is None, split
+    assert pinned == 4
+
+
+def test_an_edited_committed_split_is_refused_as_the_dataset(tmp_path, monkeypatch, no_work):
+    datasets = tmp_path / "datasets"
+    shutil.copytree(ROOT / "datasets", datasets)
+    edited = datasets / "sos-procedural-v1" / "test.parquet"
+    data = bytearray(edited.read_bytes())
+    data[-100] ^= 1  # one bit in the footer
+    edited.write_bytes(bytes(data))
+    monkeypatch.setenv("SOS_BENCH_DATASETS", str(datasets))
+    result = CliRunner().invoke(
+        main,
+        [
+            "evaluate",
+            "--policy",
+            "random",
+            "--dataset",
+            "sos-procedural-v1",
+            "--split",
+            "test",
+            "--out",
+            str(tmp_path / "r.json"),
+        ],
+    )
+    _one_line_error(result, str(edited), "recipe pins", "regenerate")

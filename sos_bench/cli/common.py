@@ -14,7 +14,7 @@ from typing import Any, ParamSpec, TypeVar
 import click
 
 from ..datasets import load_recipe
-from ..errors import DatasetError, SosBenchError
+from ..errors import SosBenchError
 
 F = TypeVar("F", bound=Callable[..., Any])
 P = ParamSpec("P")
@@ -204,11 +204,4 @@ def episodes_path(episodes: str | None, dataset: str | None, split: str | None) 
         return Path(episodes)
     if not split or not dataset:
         raise click.UsageError("--dataset needs --split (e.g. --split test)")
-    path = load_recipe(dataset).split(split).committed_path
-    if not path.exists():
-        raise DatasetError(
-            f"dataset {dataset!r} split {split!r} has no committed episode file "
-            f"({path}); generate it with: sos-bench generate --dataset {dataset} "
-            f"--split {split} --out FILE.parquet, then pass --episodes FILE.parquet"
-        )
-    return path
+    return load_recipe(dataset).split(split).committed_file()

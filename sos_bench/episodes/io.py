@@ -31,7 +31,7 @@ import os
 import re
 import shutil
 import tempfile
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -52,6 +52,7 @@ from sos_bench.episodes.schema import (
 )
 from sos_bench.errors import OutputError, SchemaError, SosBenchError
 from sos_bench.io_utils import OutputKind, atomic_path, check_output_path
+from sos_bench.surface import POINT
 
 PARTITION_KEY = "partition"
 """``generator`` key of a partition file's metadata: ``{"index": i, "count": n}``."""
@@ -505,6 +506,7 @@ def _check_values(path: Path, table: pa.Table, metadata: EpisodeSetMetadata) -> 
                 f"{path}: {where(row)}: column {name!r} holds the non-finite value "
                 f"{values[bad[0]]!r}; every number must be finite"
             )
+    _check_ground_truth(path, table, where)
     seen: set[str] = set()
     for episode_id in ids:
         if episode_id in seen:
@@ -515,6 +517,107 @@ def _check_values(path: Path, table: pa.Table, metadata: EpisodeSetMetadata) -> 
             raise SchemaError(
                 f"{path}: {where(row)}: scene_id {scene_id!r} is not in the metadata's scenes"
             )
+
+
+#: Lengths and counts of the ground truth, which are never negative.
+NONNEGATIVE_COLUMNS = (
+    "euclidean_distance",
+    "geodesic_distance",
+    "geodesic_ratio",
+    "inspection_path_length",
+    "navigation_path_length",
+    "navigation_visible_length",
+)
+#: Distances that must agree to this (m): the stored values are computed from the same numbers.
+_LENGTH_TOLERANCE = 1e-6
+
+
+def _polyline(table: pa.Table, name: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(points [P, 2], first point of each row [N], polyline length of each row [N])."""
+    column = table.column(name).combine_chunks()
+    offsets = column.offsets.to_numpy()
+    points = pc.list_flatten(pc.list_flatten(column)).to_numpy(zero_copy_only=False)
+    points = points.reshape(-1, 2)
+    segments = np.hypot(*np.diff(points, axis=0).T) if len(points) > 1 else np.zeros(0)
+    segments = np.append(segments, 0.0)
+    segments[offsets[1:-1] - 1] = 0.0  # no segment from one row's last point to the next's first
+    cumulative = np.concatenate([[0.0], np.cumsum(segments)])
+    lengths = cumulative[offsets[1:] - 1] - cumulative[offsets[:-1]]
+    return points, offsets, lengths
+
+
+def _check_ground_truth(path: Path, table: pa.Table, where: Callable[[int], str]) -> None:
+    """The cheap checks of the stored ground truth (no scene needed): lengths and counts
+    non-negative, G not empty, each path from the start (the inspection path to the stored
+    inspection goal) with the stored length, and the geodesic ratio of the stored distances.
+    An edit of one number without the others is refused here."""
+
+    def refuse(row: int, message: str) -> None:
+        raise SchemaError(f"{path}: {where(int(row))}: {message}")
+
+    if table.num_rows == 0:
+        return
+    for name in NONNEGATIVE_COLUMNS:
+        values = table.column(name).to_numpy()
+        bad = np.flatnonzero(values < 0)
+        if bad.size:
+            refuse(
+                bad[0], f"column {name!r} is negative ({float(values[bad[0]]):.6g}); it is a length"
+            )
+    cells = table.column("visible_cell_count").to_numpy()
+    if (cells < 1).any():
+        refuse(
+            np.flatnonzero(cells < 1)[0],
+            "column 'visible_cell_count' is 0: the target is seen from nowhere (its candidate "
+            "set G is empty, e.g. a target inside a wall)",
+        )
+    start = np.stack(table.column("start_position").to_numpy(zero_copy_only=False))[:, :2]
+    goal = np.stack(table.column("inspection_goal").to_numpy(zero_copy_only=False))[:, :2]
+    for name, end in (("inspection_path", goal), ("navigation_path", None)):
+        points, offsets, lengths = _polyline(table, name)
+        off = np.flatnonzero(np.abs(points[offsets[:-1]] - start).max(axis=1) > _LENGTH_TOLERANCE)
+        if off.size:
+            refuse(off[0], f"column {name!r} does not begin at start_position")
+        if end is not None:
+            off = np.flatnonzero(np.abs(points[offsets[1:] - 1] - end).max(axis=1) > 1e-6)
+            if off.size:
+                refuse(off[0], f"column {name!r} does not end at inspection_goal")
+        stored_name = f"{name}_length"
+        stored = table.column(stored_name).to_numpy()
+        off = np.flatnonzero(np.abs(lengths - stored) > _LENGTH_TOLERANCE * (1 + stored))
+        if off.size:
+            refuse(
+                off[0],
+                f"column {stored_name!r} is {float(stored[off[0]]):.6g} but its path {name!r} is "
+                f"{float(lengths[off[0]]):.6g} m long",
+            )
+    geodesic = table.column("geodesic_distance").to_numpy()
+    euclidean = table.column("euclidean_distance").to_numpy()
+    target = np.stack(table.column("target_position").to_numpy(zero_copy_only=False))[:, :2]
+    point = (
+        np.asarray(table.column("target_kind").to_pylist()) == POINT
+        if "target_kind" in table.schema.names
+        else np.ones(table.num_rows, dtype=bool)
+    )
+    floor_distance = np.hypot(*(target - start).T)
+    off = np.flatnonzero(point & (np.abs(floor_distance - euclidean) > _LENGTH_TOLERANCE))
+    if off.size:
+        refuse(
+            off[0],
+            f"column 'euclidean_distance' is {float(euclidean[off[0]]):.6g}, but start_position and "
+            f"target_position are {float(floor_distance[off[0]]):.6g} m apart on the floor (a target "
+            "moved without its ground truth?)",
+        )
+    ratio = table.column("geodesic_ratio").to_numpy()
+    with np.errstate(divide="ignore", invalid="ignore"):
+        expected = np.where(euclidean > 0, geodesic / euclidean, ratio)
+    off = np.flatnonzero(np.abs(expected - ratio) > 1e-9 * (1 + np.abs(ratio)))
+    if off.size:
+        refuse(
+            off[0],
+            f"column 'geodesic_ratio' is {float(ratio[off[0]]):.6g}, but geodesic_distance / "
+            f"euclidean_distance is {float(expected[off[0]]):.6g}",
+        )
 
 
 def _null_rows(array: pa.Array) -> np.ndarray:
