@@ -378,9 +378,33 @@ def recomputed_results(result: Mapping[str, Any], where: str) -> dict:
     return out
 
 
+def check_builtin_identity(result: Mapping[str, Any], where: str) -> None:
+    """Refuse results of a built-in policy (an alias of ``policies.ALIASES``) whose recorded
+    ``privileged`` is not the policy's own: an oracle's file edited to ``privileged: false``
+    would otherwise move into the comparable table."""
+    from .policies import ALIASES, resolve_class
+
+    policy = result.get("policy")
+    alias = policy.get("id") if isinstance(policy, Mapping) else None
+    if alias not in ALIASES:
+        return
+    try:
+        cls = resolve_class(alias)
+    except SosBenchError:  # e.g. a renamed class: nothing to compare with
+        return
+    expected = bool(getattr(cls, "privileged", False))
+    if bool(result.get("privileged")) != expected:
+        raise ResultsError(
+            f"{where}: privileged is {result.get('privileged')!r}, but the built-in policy "
+            f"{alias!r} is {'privileged' if expected else 'not privileged'}: the file was "
+            "edited; evaluate again"
+        )
+
+
 def verify_results(result: Mapping[str, Any], where: str) -> dict:
     """``recomputed_results``, and refuse a file whose stored numbers differ from those its
     rows give (ResultsError naming the field and the stored and recomputed values)."""
+    check_builtin_identity(result, where)
     computed = recomputed_results(result, where)
     for field in ("episodes_evaluated", "modes", "per_scene"):
         if field == "per_scene" and "per_scene" not in result:

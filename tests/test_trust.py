@@ -307,3 +307,22 @@ def test_an_edited_committed_split_is_refused_as_the_dataset(tmp_path, monkeypat
         ],
     )
     _one_line_error(result, str(edited), "recipe pins", "regenerate")
+
+
+def test_an_oracle_edited_to_unprivileged_is_refused(tmp_path):
+    oracle = tmp_path / "oracle.json"
+    data = json.loads((COMMITTED_RESULTS / "oracle-inspection.json").read_text())
+    assert data["privileged"] is True
+    data["privileged"] = False
+    oracle.write_text(json.dumps(data))
+    result = CliRunner().invoke(
+        main, ["leaderboard", str(COMMITTED_RESULTS / "random.json"), str(oracle)]
+    )
+    _one_line_error(result, str(oracle), "privileged", "oracle-inspection", "edited")
+    # and a built-in unprivileged policy cannot claim the privileged table's shelter either
+    avoider = tmp_path / "avoider.json"
+    data = json.loads((COMMITTED_RESULTS / "obstacle-avoider.json").read_text())
+    data["privileged"] = True
+    avoider.write_text(json.dumps(data))
+    result = CliRunner().invoke(main, ["leaderboard", str(avoider)])
+    _one_line_error(result, str(avoider), "not privileged")
