@@ -11,54 +11,29 @@ from collections.abc import Iterable
 import numpy as np
 import numpy.typing as npt
 
+from .building_parts import Rect, combine, quad
+from .building_parts import box_mesh as boxes_mesh
 from .scene import Scene, mesh_digest
 
 WALL_THICKNESS = 0.1
 
 
+# the faces of one box in the order analytic scenes have always had (bottom, top, -y, +y, -x, +x):
+# building_parts.box_mesh's rows reordered, so the analytic scenes keep their bytes
+_FACE_ORDER = np.array([0, 1, 2, 3, 8, 9, 10, 11, 4, 5, 6, 7])
+
+
 def box_mesh(lo: npt.ArrayLike, hi: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
     """A closed axis-aligned box [lo, hi] (3-vectors): 8 vertices, 12 outward triangles."""
-    a, b = np.asarray(lo, float), np.asarray(hi, float)
-    corners = np.array(
-        [[x, y, z] for z in (a[2], b[2]) for y in (a[1], b[1]) for x in (a[0], b[0])]
-    )
-    # corner index = x_bit + 2 * y_bit + 4 * z_bit
-    faces = np.array(
-        [
-            [0, 2, 1],
-            [1, 2, 3],  # bottom (-z)
-            [4, 5, 6],
-            [5, 7, 6],  # top (+z)
-            [0, 1, 4],
-            [1, 5, 4],  # y = lo (-y)
-            [2, 6, 3],
-            [3, 6, 7],  # y = hi (+y)
-            [0, 4, 2],
-            [2, 4, 6],  # x = lo (-x)
-            [1, 3, 5],
-            [3, 7, 5],  # x = hi (+x)
-        ]
-    )
-    return corners, faces
+    vertices, faces = boxes_mesh(lo, hi)
+    return vertices, faces[_FACE_ORDER]
 
 
 def floor_quad(
     lo_xy: tuple[float, float], hi_xy: tuple[float, float], z: float = 0.0
 ) -> tuple[np.ndarray, np.ndarray]:
-    (x0, y0), (x1, y1) = lo_xy, hi_xy
-    v = np.array([[x0, y0, z], [x1, y0, z], [x1, y1, z], [x0, y1, z]], float)
-    return v, np.array([[0, 1, 2], [0, 2, 3]])
-
-
-def combine(parts: Iterable[tuple[npt.ArrayLike, npt.ArrayLike]]) -> tuple[np.ndarray, np.ndarray]:
-    vertices: list[np.ndarray] = []
-    faces: list[np.ndarray] = []
-    offset = 0
-    for v, f in parts:
-        vertices.append(np.asarray(v, float))
-        faces.append(np.asarray(f) + offset)
-        offset += len(vertices[-1])
-    return np.concatenate(vertices), np.concatenate(faces).astype(np.int32)
+    """An upward quad at height z over the rectangle [lo_xy, hi_xy]."""
+    return quad(Rect(*lo_xy, *hi_xy).corners, z, facing_up=True)
 
 
 def scene_from_boxes(

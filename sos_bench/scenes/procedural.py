@@ -32,8 +32,8 @@ from dataclasses import dataclass, replace
 from itertools import pairwise
 
 import numpy as np
-import numpy.typing as npt
 
+from .building_parts import EPS, Rect, box_mesh, mm, mm_mesh, quad, shared_wall
 from .scene import Scene, mesh_digest
 
 GENERATOR_VERSION = "1"
@@ -70,52 +70,6 @@ ROOM_FURNISHINGS = (
     ("table", "shelf", "cabinet", "shelf", "sofa"),
 )
 FURNITURE_PER_ROOM = (2, 5)
-
-_EPS = 1e-6
-
-
-def _mm(value: float) -> float:
-    return round(float(value), 3)
-
-
-@dataclass(frozen=True)
-class Rect:
-    """Axis-aligned rectangle [x0, x1] x [y0, y1] on the floor plane (m)."""
-
-    x0: float
-    y0: float
-    x1: float
-    y1: float
-
-    @property
-    def x_size(self) -> float:
-        return self.x1 - self.x0
-
-    @property
-    def y_size(self) -> float:
-        return self.y1 - self.y0
-
-    @property
-    def center(self) -> tuple[float, float]:
-        return ((self.x0 + self.x1) / 2, (self.y0 + self.y1) / 2)
-
-    def overlaps(self, other: Rect) -> bool:
-        """The interiors intersect (touching edges do not count)."""
-        return (
-            min(self.x1, other.x1) - max(self.x0, other.x0) > _EPS
-            and min(self.y1, other.y1) - max(self.y0, other.y0) > _EPS
-        )
-
-    def distance(self, other: Rect) -> float:
-        dx = max(other.x0 - self.x1, self.x0 - other.x1, 0.0)
-        dy = max(other.y0 - self.y1, self.y0 - other.y1, 0.0)
-        return math.hypot(dx, dy)
-
-    def grown(self, dx: float, dy: float) -> Rect:
-        return Rect(self.x0 - dx, self.y0 - dy, self.x1 + dx, self.y1 + dy)
-
-    def transposed(self) -> Rect:
-        return Rect(self.y0, self.x0, self.y1, self.x1)
 
 
 @dataclass(frozen=True)
@@ -201,7 +155,7 @@ def procedural_layout(seed: int) -> Layout:
     rng = np.random.default_rng(np.random.SeedSequence(seed))
     t = WALL_THICKNESS
     long_side, short_side = sorted(
-        (_mm(rng.uniform(*FOOTPRINT_RANGE)) for _ in range(2)), reverse=True
+        (mm(rng.uniform(*FOOTPRINT_RANGE)) for _ in range(2)), reverse=True
     )
     with_corridor = long_side >= CORRIDOR_ALWAYS_FROM or rng.random() < 0.5
     bands, corridor_band = _bands(rng, short_side, with_corridor)
@@ -211,7 +165,7 @@ def procedural_layout(seed: int) -> Layout:
     corridor = None
     for index, (y0, y1) in enumerate(bands):
         if index == corridor_band:
-            corridor = Rect(t, y0, _mm(long_side - t), y1)
+            corridor = Rect(t, y0, mm(long_side - t), y1)
             rooms_by_band.append([corridor])
             continue
         band_rooms = [Rect(x0, y0, x1, y1) for x0, x1 in _cut(rng, long_side, ROOM_SIDE_RANGE)]
@@ -248,8 +202,8 @@ def _split(
         if trial.min() >= lo and trial.max() <= hi:
             parts = trial
             break
-    rounded = [_mm(p) for p in parts[:-1]]
-    return [*rounded, _mm(total - sum(rounded))]
+    rounded = [mm(p) for p in parts[:-1]]
+    return [*rounded, mm(total - sum(rounded))]
 
 
 def _positions(lengths: Iterable[float], start: float) -> list[tuple[float, float]]:
@@ -257,9 +211,9 @@ def _positions(lengths: Iterable[float], start: float) -> list[tuple[float, floa
     spans: list[tuple[float, float]] = []
     lo = start
     for length in lengths:
-        hi = _mm(lo + length)
+        hi = mm(lo + length)
         spans.append((lo, hi))
-        lo = _mm(hi + WALL_THICKNESS)
+        lo = mm(hi + WALL_THICKNESS)
     return spans
 
 
@@ -281,7 +235,7 @@ def _cut(
     t = WALL_THICKNESS
     free = length - t
     n = _part_count(rng, free, side_range)
-    return _positions(_split(rng, _mm(free - n * t), n, side_range), start=t)
+    return _positions(_split(rng, mm(free - n * t), n, side_range), start=t)
 
 
 def _bands(
@@ -291,29 +245,13 @@ def _bands(
     if not with_corridor:
         return _cut(rng, length, ROOM_SIDE_RANGE), None
     t = WALL_THICKNESS
-    corridor_width = _mm(rng.uniform(*CORRIDOR_WIDTH_RANGE))
+    corridor_width = mm(rng.uniform(*CORRIDOR_WIDTH_RANGE))
     free = length - t - (corridor_width + t)
     n = _part_count(rng, free, ROOM_SIDE_RANGE, at_least=2)
-    depths = _split(rng, _mm(free - n * t), n, ROOM_SIDE_RANGE)
+    depths = _split(rng, mm(free - n * t), n, ROOM_SIDE_RANGE)
     corridor_index = int(rng.integers(1, n))
     depths.insert(corridor_index, corridor_width)
     return _positions(depths, start=t), corridor_index
-
-
-def _shared_wall(a: Rect, b: Rect) -> Rect | None:
-    """The stretch of wall that separates a and b, when they face each other across one wall."""
-    t = WALL_THICKNESS
-    y_lo, y_hi = max(a.y0, b.y0), min(a.y1, b.y1)
-    x_lo, x_hi = max(a.x0, b.x0), min(a.x1, b.x1)
-    if y_hi - y_lo > _EPS:
-        for left, right in ((a, b), (b, a)):
-            if abs(right.x0 - left.x1 - t) < _EPS:
-                return Rect(left.x1, y_lo, right.x0, y_hi)
-    if x_hi - x_lo > _EPS:
-        for low, high in ((a, b), (b, a)):
-            if abs(high.y0 - low.y1 - t) < _EPS:
-                return Rect(x_lo, low.y1, x_hi, high.y0)
-    return None
 
 
 def _door_in(rng: np.random.Generator, a: int, b: int, wall: Rect) -> Door:
@@ -322,8 +260,8 @@ def _door_in(rng: np.random.Generator, a: int, b: int, wall: Rect) -> Door:
     lo, hi = (wall.x0, wall.x1) if along_x else (wall.y0, wall.y1)
     room_for_door = hi - lo - 2 * DOOR_CORNER_MARGIN
     width = math.floor(min(rng.uniform(*DOOR_WIDTH_RANGE), room_for_door) * 1000) / 1000
-    start = _mm(lo + DOOR_CORNER_MARGIN + rng.random() * max(room_for_door - width, 0.0))
-    end = _mm(start + width)
+    start = mm(lo + DOOR_CORNER_MARGIN + rng.random() * max(room_for_door - width, 0.0))
+    end = mm(start + width)
     opening = Rect(start, wall.y0, end, wall.y1) if along_x else Rect(wall.x0, start, wall.x1, end)
     return Door(a, b, opening)
 
@@ -334,7 +272,7 @@ def _doors(rng: np.random.Generator, spaces: list[Rect], corridor_index: int | N
     candidates = []
     for i in range(len(spaces)):
         for j in range(i + 1, len(spaces)):
-            wall = _shared_wall(spaces[i], spaces[j])
+            wall = shared_wall(spaces[i], spaces[j], WALL_THICKNESS)
             if wall is not None and max(wall.x_size, wall.y_size) >= min_wall:
                 candidates.append((i, j, wall))
     # Kruskal over random weights; doors onto the corridor weigh less, as in real flats.
@@ -374,7 +312,7 @@ def _walls(
 ) -> list[Rect]:
     """Footprints of the wall boxes: outer walls, walls between bands, walls between rooms."""
     t = WALL_THICKNESS
-    inner_x1, inner_y1 = _mm(size_x - t), _mm(size_y - t)
+    inner_x1, inner_y1 = mm(size_x - t), mm(size_y - t)
     runs = [
         Rect(0.0, 0.0, size_x, t),
         Rect(0.0, inner_y1, size_x, size_y),
@@ -401,7 +339,7 @@ def _cut_doorways(run: Rect, doors: list[Door]) -> list[Rect]:
     pieces: list[Rect] = []
     start = lo
     for gap_lo, gap_hi in [*gaps, (hi, hi)]:
-        if gap_lo - start > _EPS:
+        if gap_lo - start > EPS:
             pieces.append(
                 Rect(start, run.y0, gap_lo, run.y1)
                 if along_x
@@ -413,10 +351,10 @@ def _cut_doorways(run: Rect, doors: list[Door]) -> list[Rect]:
 
 def _contains(outer: Rect, inner: Rect) -> bool:
     return (
-        outer.x0 - _EPS <= inner.x0
-        and inner.x1 <= outer.x1 + _EPS
-        and outer.y0 - _EPS <= inner.y0
-        and inner.y1 <= outer.y1 + _EPS
+        outer.x0 - EPS <= inner.x0
+        and inner.x1 <= outer.x1 + EPS
+        and outer.y0 - EPS <= inner.y0
+        and inner.y1 <= outer.y1 + EPS
     )
 
 
@@ -433,7 +371,7 @@ def _furniture(rng: np.random.Generator, rooms: list[Rect], doors: list[Door]) -
         for kind in kinds:
             if len(placed) == wanted:
                 break
-            along, depth, height = (_mm(rng.uniform(*r)) for r in FURNITURE_TYPES[kind])
+            along, depth, height = (mm(rng.uniform(*r)) for r in FURNITURE_TYPES[kind])
             footprint = _place_against_wall(rng, room, along, depth, keep_free, placed)
             if footprint is not None:
                 placed.append(footprint)
@@ -461,18 +399,18 @@ def _place_against_wall(
             start = lo
         elif hi - (start + along) < FURNITURE_GAP:
             start = hi - along
-        start = _mm(start)
-        end = _mm(start + along)
+        start = mm(start)
+        end = mm(start + along)
         footprint = {
-            0: Rect(start, room.y0, end, _mm(room.y0 + depth)),
-            1: Rect(start, _mm(room.y1 - depth), end, room.y1),
-            2: Rect(room.x0, start, _mm(room.x0 + depth), end),
-            3: Rect(_mm(room.x1 - depth), start, room.x1, end),
+            0: Rect(start, room.y0, end, mm(room.y0 + depth)),
+            1: Rect(start, mm(room.y1 - depth), end, room.y1),
+            2: Rect(room.x0, start, mm(room.x0 + depth), end),
+            3: Rect(mm(room.x1 - depth), start, room.x1, end),
         }[side]
         if (
             _gaps_to_walls_ok(footprint, room)
             and not any(footprint.overlaps(zone) for zone in keep_free)
-            and all(footprint.distance(other) >= FURNITURE_GAP - _EPS for other in placed)
+            and all(footprint.distance(other) >= FURNITURE_GAP - EPS for other in placed)
         ):
             return footprint
     return None
@@ -486,7 +424,7 @@ def _gaps_to_walls_ok(footprint: Rect, room: Rect) -> bool:
         footprint.y0 - room.y0,
         room.y1 - footprint.y1,
     )
-    return all(abs(g) < _EPS or g >= FURNITURE_GAP - _EPS for g in gaps)
+    return all(abs(g) < EPS or g >= FURNITURE_GAP - EPS for g in gaps)
 
 
 def _transposed(layout: Layout) -> Layout:
@@ -505,43 +443,6 @@ def _transposed(layout: Layout) -> Layout:
 # ---------------------------------------------------------------------------------------------
 # Mesh
 
-# Corner k of a box is (x1 if k & 1 else x0, y1 if k & 2 else y0, z1 if k & 4 else z0).
-_BOX_FACES = np.array(
-    [
-        [0, 2, 1],
-        [1, 2, 3],  # bottom, -z
-        [4, 5, 6],
-        [5, 7, 6],  # top, +z
-        [0, 4, 2],
-        [2, 4, 6],  # x0 side, -x
-        [1, 3, 5],
-        [3, 7, 5],  # x1 side, +x
-        [0, 1, 4],
-        [1, 5, 4],  # y0 side, -y
-        [2, 6, 3],
-        [3, 6, 7],  # y1 side, +y
-    ],
-    dtype=np.int64,
-)
-_CORNER_BITS = np.array([[k & 1, (k >> 1) & 1, (k >> 2) & 1] for k in range(8)], dtype=bool)
-
-
-def box_mesh(lower: npt.ArrayLike, upper: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
-    """Closed boxes with outward normals: vertices [K*8, 3], faces [K*12, 3] for corners [K, 3]."""
-    lo = np.asarray(lower, dtype=np.float64).reshape(-1, 3)
-    hi = np.asarray(upper, dtype=np.float64).reshape(-1, 3)
-    corners = np.where(_CORNER_BITS[None], hi[:, None, :], lo[:, None, :])
-    faces = _BOX_FACES[None] + 8 * np.arange(len(lo))[:, None, None]
-    return corners.reshape(-1, 3), faces.reshape(-1, 3)
-
-
-def _quad(rect: Rect, z: float, facing_up: bool) -> tuple[np.ndarray, np.ndarray]:
-    vertices = np.array(
-        [[rect.x0, rect.y0, z], [rect.x1, rect.y0, z], [rect.x1, rect.y1, z], [rect.x0, rect.y1, z]]
-    )
-    faces = np.array([[0, 1, 2], [0, 2, 3]]) if facing_up else np.array([[0, 2, 1], [0, 3, 2]])
-    return vertices, faces
-
 
 def layout_mesh(layout: Layout) -> tuple[np.ndarray, np.ndarray]:
     """Vertices float64 [N, 3] (rounded to mm) and faces int32 [M, 3] of a layout.
@@ -557,20 +458,14 @@ def layout_mesh(layout: Layout) -> tuple[np.ndarray, np.ndarray]:
         np.column_stack([footprints[:, 0], footprints[:, 1], zeros]),
         np.column_stack([footprints[:, 2], footprints[:, 3], heights]),
     )
-    parts = [
-        _quad(layout.footprint, 0.0, facing_up=True),
-        _quad(layout.footprint, CEILING_HEIGHT, facing_up=False),
-        (boxes_v, boxes_f),
-    ]
-    vertices_parts: list[np.ndarray] = []
-    faces: list[np.ndarray] = []
-    offset = 0
-    for v, f in parts:
-        vertices_parts.append(v)
-        faces.append(f + offset)
-        offset += len(v)
-    vertices = np.round(np.concatenate(vertices_parts), 3) + 0.0  # + 0.0 turns -0.0 into 0.0
-    return vertices.astype(np.float64), np.concatenate(faces).astype(np.int32)
+    corners = layout.footprint.corners
+    return mm_mesh(
+        [
+            quad(corners, 0.0, facing_up=True),
+            quad(corners, CEILING_HEIGHT, facing_up=False),
+            (boxes_v, boxes_f),
+        ]
+    )
 
 
 def rects_to_array(rects: Iterable[Rect]) -> np.ndarray:
