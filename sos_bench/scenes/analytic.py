@@ -91,16 +91,6 @@ def single_wall_room(
     return scene_from_boxes("single-wall", (-t, -t), (width + t, depth + t), boxes)
 
 
-def l_corridor(length: float = 6.0, width: float = 1.2) -> Scene:
-    """An L-shaped corridor: the union of [0, length] x [0, width] and [0, width] x [0, length]."""
-    t = WALL_THICKNESS
-    boxes = room_walls(0, 0, length, length)
-    boxes.append(
-        ((width, width, 0), (length, length, 2.5))
-    )  # the solid block filling the L's inside
-    return scene_from_boxes("l-corridor", (-t, -t), (length + t, length + t), boxes)
-
-
 def table_and_shelf_room() -> Scene:
     """A 6 x 4 m room with a 0.75 m table at x in [1.5, 2.5] and a 2.0 m shelf at x in [3.5, 4.5]
     (both spanning y in [1.5, 2.5]): a camera at 1.25 m sees over the table, not over the shelf."""
