@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import click
 
@@ -15,6 +16,10 @@ from ..learn.runs import DEFAULT_LEARNING_RATE
 from ..memory import MEMORY_CELLS
 from ..modes import Mode
 from .common import condition_options, friendly_errors
+
+if TYPE_CHECKING:
+    from ..learn.ceilings import CeilingRandomisation
+    from ..learn.train import TrainConfig
 
 
 @click.command("train")
@@ -167,93 +172,28 @@ from .common import condition_options, friendly_errors
 )
 @condition_options
 @friendly_errors
-def train_command(
-    task: str,
-    steps: int,
-    envs: int,
-    seed: int,
-    out: Path,
-    episodes: str | None,
-    dataset: str | None,
-    split: str,
-    mode: str,
-    depth_size: int,
-    resume: bool,
-    checkpoint_every: int,
-    vec_env: str,
-    subprocess: bool,
-    torch_threads: int,
-    ceilings: str,
-    init: Path | None,
-    visibility: str,
-    depth_noise: str,
-    actuation_noise: str,
-    algorithm: str,
-    iterations: int,
-    val_episodes: str | None,
-    val_limit: int | None,
-    fit_steps: int,
-    learning_rate: float,
-    memory_cells: int,
-    max_action_std: float | None,
-    collision_penalty: float,
-) -> None:
+def train_command(algorithm: str, out: Path, resume: bool, **options: Any) -> None:
     """Train a policy with PPO (stable-baselines3), or a point-goal policy with DAgger
     (--algorithm dagger), on CPU, and export it for torch-only use."""
-    if (episodes is None) == (dataset is None):
+    if (options["episodes"] is None) == (options["dataset"] is None):
         raise click.UsageError(
             "give --episodes FILE (pre-generated episodes) or --dataset NAME "
             "(episodes drawn on the fly from its --split)"
         )
-    if dataset is not None:
-        load_recipe(dataset).split(split)  # an unknown name fails here, with "did you mean"
+    if options["dataset"] is not None:
+        # an unknown name fails here, with "did you mean"
+        load_recipe(options["dataset"]).split(options["split"])
+    memory_cells = options["memory_cells"]
     if memory_cells % 2:
         raise click.BadParameter(f"must be even, got {memory_cells}", param_hint="--memory")
     if algorithm == "dagger":
-        if memory_cells:
-            raise click.UsageError("--memory is for PPO; --algorithm dagger trains without it")
-        if max_action_std is not None:
-            raise click.UsageError("--max-action-std is for PPO; DAgger fits the mean")
-        if collision_penalty:
-            raise click.UsageError("--collision-penalty is for PPO; DAgger has no reward")
-        if Conditions(visibility, depth_noise, actuation_noise) != Conditions():
-            raise click.UsageError(
-                "--algorithm dagger trains under the standard conditions (no --visibility, "
-                "--depth-noise or --actuation-noise)"
-            )
-        run_dagger(
-            task, steps, envs, seed, out, episodes, mode, depth_size, resume, torch_threads,
-            iterations, val_episodes, val_limit, fit_steps, ceilings, init,
-        )  # fmt: skip
+        run_dagger(out, resume, options)
         return
     require_learn_extra("sos-bench train")
-    from ..learn.ceilings import CEILING_RANDOMISATION
-    from ..learn.train import TrainingStopped, train
+    from ..learn.train import TrainingStopped, train_ppo
 
     try:
-        policy = train(
-            task,
-            steps,
-            envs,
-            seed,
-            out,
-            episodes=episodes,
-            dataset=dataset,
-            split=split,
-            depth_resolution=(depth_size, depth_size),
-            mode=mode,
-            resume=resume,
-            checkpoint_every=checkpoint_every,
-            vec_env="subprocess" if subprocess else vec_env,
-            torch_threads=torch_threads,
-            ceilings=CEILING_RANDOMISATION if ceilings == "random" else None,
-            init=init,
-            conditions=Conditions(visibility, depth_noise, actuation_noise),
-            learning_rate=learning_rate,
-            memory_cells=memory_cells,
-            max_action_std=max_action_std,
-            collision_penalty=collision_penalty,
-        )
+        policy = train_ppo(ppo_config(options), out, resume=resume)
     except TrainingStopped as stop:
         click.echo(
             f"\nstopped; saved {stop.path} and {Path(out) / 'policy.pt'}. Continue with "
@@ -267,49 +207,88 @@ def train_command(
     )
 
 
-def run_dagger(
-    task: str,
-    steps: int,
-    envs: int,
-    seed: int,
-    out: Path,
-    episodes: str | None,
-    mode: str,
-    depth_size: int,
-    resume: bool,
-    torch_threads: int,
-    iterations: int,
-    val_episodes: str | None,
-    val_limit: int | None,
-    fit_steps: int,
-    ceilings: str,
-    init: Path | None,
-) -> None:
+def _ceilings(option: str) -> CeilingRandomisation | None:
+    """--ceilings: random (the training randomisation) or scene (the scenes as they are)."""
+    from ..learn.ceilings import CEILING_RANDOMISATION
+
+    return CEILING_RANDOMISATION if option == "random" else None
+
+
+def ppo_config(options: dict[str, Any]) -> TrainConfig:
+    """The TrainConfig of `sos-bench train`'s options (those of DAgger alone are ignored)."""
+    from ..learn.train import TrainConfig
+
+    size = options["depth_size"]
+    return TrainConfig(
+        task=options["task"],
+        steps=options["steps"],
+        envs=options["envs"],
+        seed=options["seed"],
+        episodes=options["episodes"],
+        dataset=options["dataset"],
+        split=options["split"],
+        depth_resolution=(size, size),
+        mode=options["mode"],
+        checkpoint_every=options["checkpoint_every"],
+        vec_env="subprocess" if options["subprocess"] else options["vec_env"],
+        torch_threads=options["torch_threads"],
+        ceilings=_ceilings(options["ceilings"]),
+        init=options["init"],
+        conditions=_conditions(options),
+        learning_rate=options["learning_rate"],
+        memory_cells=options["memory_cells"],
+        max_action_std=options["max_action_std"],
+        collision_penalty=options["collision_penalty"],
+    )
+
+
+def _conditions(options: dict[str, Any]) -> Conditions:
+    return Conditions(options["visibility"], options["depth_noise"], options["actuation_noise"])
+
+
+def run_dagger(out: Path, resume: bool, options: dict[str, Any]) -> None:
     """`sos-bench train --algorithm dagger`: sos_bench.learn.dagger.train_dagger."""
-    if task != "pointnav":
+    if options["memory_cells"]:
+        raise click.UsageError("--memory is for PPO; --algorithm dagger trains without it")
+    if options["max_action_std"] is not None:
+        raise click.UsageError("--max-action-std is for PPO; DAgger fits the mean")
+    if options["collision_penalty"]:
+        raise click.UsageError("--collision-penalty is for PPO; DAgger has no reward")
+    if _conditions(options) != Conditions():
+        raise click.UsageError(
+            "--algorithm dagger trains under the standard conditions (no --visibility, "
+            "--depth-noise or --actuation-noise)"
+        )
+    if options["task"] != "pointnav":
         raise click.UsageError("--algorithm dagger imitates the navigation oracle: --task pointnav")
+    episodes = options["episodes"]
     if episodes is None:
         raise click.UsageError("--algorithm dagger needs --episodes FILE (not --dataset)")
     require_learn_extra("sos-bench train")
-    from ..learn.ceilings import CEILING_RANDOMISATION
     from ..learn.dagger import DaggerConfig, describe_best, train_dagger
     from ..learn.train import TrainingStopped
 
+    size, iterations = options["depth_size"], options["iterations"]
     config = DaggerConfig(
         iterations=iterations,
-        steps_per_iteration=-(-steps // iterations),
-        envs=envs,
-        seed=seed,
-        mode=mode,
-        depth_resolution=(depth_size, depth_size),
-        val_limit=val_limit,
-        fit_steps=fit_steps,
-        torch_threads=torch_threads,
-        ceilings=CEILING_RANDOMISATION if ceilings == "random" else None,
+        steps_per_iteration=-(-options["steps"] // iterations),
+        envs=options["envs"],
+        seed=options["seed"],
+        mode=options["mode"],
+        depth_resolution=(size, size),
+        val_limit=options["val_limit"],
+        fit_steps=options["fit_steps"],
+        torch_threads=options["torch_threads"],
+        ceilings=_ceilings(options["ceilings"]),
     )
     try:
         policy = train_dagger(
-            out, episodes, config, val_episodes=val_episodes, resume=resume, init=init
+            out,
+            episodes,
+            config,
+            val_episodes=options["val_episodes"],
+            resume=resume,
+            init=options["init"],
         )
     except TrainingStopped as stop:
         click.echo(

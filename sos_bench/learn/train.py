@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import csv
 import dataclasses
-import functools
 import json
 import math
 import signal
@@ -19,6 +18,7 @@ import time
 from collections import deque
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from dataclasses import dataclass
 from pathlib import Path
 from types import FrameType
 from typing import TYPE_CHECKING, Any, NoReturn
@@ -41,6 +41,7 @@ if TYPE_CHECKING:
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
+    from stable_baselines3.common.vec_env import VecEnv
 
 # "module:id" makes gym.make import the module (and so register the ids) in subprocesses too
 VEC_ENVS = ("batched", "dummy", "subprocess")
@@ -377,51 +378,9 @@ def latest_checkpoint(out: Path) -> Path | None:
     return ckpts[-1] if ckpts else None
 
 
-def _locked_run_folder(fn: Callable[..., Path]) -> Callable[..., Path]:
-    """Run ``fn`` holding the run folder's lock (``<out>.lock``, executors.RunLock): a second
-    training on the same folder fails at once naming the first; keyword options pass through
-    to ``fn``, which refuses unknown ones."""
-
-    @functools.wraps(fn)
-    def locked(task: str, steps: int, envs: int, seed: int, out: Path, **options: Any) -> Path:
-        out = Path(out)
-        out.mkdir(parents=True, exist_ok=True)
-        with RunLock(out):
-            return fn(task, steps, envs, seed, out, **options)
-
-    return locked
-
-
-@_locked_run_folder
-def train(
-    task: str,
-    steps: int,
-    envs: int,
-    seed: int,
-    out: Path,
-    *,
-    episodes: str | Path | None = None,
-    dataset: str | None = None,
-    split: str = "train",
-    depth_resolution: tuple[int, int] = (64, 64),
-    mode: str = "ncns",
-    resume: bool = False,
-    checkpoint_every: int = 50_000,
-    n_steps: int = 256,
-    batch_size: int = 256,
-    n_epochs: int = 4,
-    learning_rate: float = DEFAULT_LEARNING_RATE,
-    torch_threads: int = 1,
-    vec_env: str = "batched",
-    ceilings: CeilingRandomisation | None = None,
-    init: Path | None = None,
-    conditions: Conditions = DEFAULT_CONDITIONS,
-    memory_cells: int = 0,
-    memory_channels: int = MEMORY_CHANNELS,
-    max_action_std: float | None = None,
-    collision_penalty: float = 0.0,
-) -> Path:
-    """Train PPO; returns the path of the exported torch-only policy (out/policy.pt).
+@dataclass(frozen=True)
+class TrainConfig:
+    """A PPO run's recipe (``sos-bench train``); ``record`` gives the config.json it writes.
 
     Episodes: an episode file (``episodes``) or on-the-fly sampling from a dataset split
     (``dataset``, ``split``; about 0.2 s of ground truth per episode). ``vec_env``: one of
@@ -441,113 +400,144 @@ def train(
     subtracted from the reward of every non-terminal step the simulator cut short
     (sos_bench.learn.rewards; 0: the paper's and habitat's rewards; a resumed run keeps its
     config's)."""
+
+    task: str
+    steps: int
+    envs: int = 8
+    seed: int = 0
+    episodes: str | Path | None = None
+    dataset: str | None = None
+    split: str = "train"
+    depth_resolution: tuple[int, int] = (64, 64)
+    mode: str = "ncns"
+    checkpoint_every: int = 50_000
+    n_steps: int = 256
+    batch_size: int = 256
+    n_epochs: int = 4
+    learning_rate: float = DEFAULT_LEARNING_RATE
+    torch_threads: int = 1
+    vec_env: str = "batched"
+    ceilings: CeilingRandomisation | None = None
+    init: Path | None = None
+    conditions: Conditions = DEFAULT_CONDITIONS
+    memory_cells: int = 0
+    memory_channels: int = MEMORY_CHANNELS
+    max_action_std: float | None = None
+    collision_penalty: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.task not in TASK_ENV:
+            raise ValueError(f"task must be one of {', '.join(TASK_ENV)}")
+        if self.vec_env not in VEC_ENVS:
+            raise ValueError(f"vec_env must be one of {', '.join(VEC_ENVS)}, got {self.vec_env!r}")
+        if (self.episodes is None) == (self.dataset is None):
+            raise ValueError("give episodes (an episode file) or dataset (on-the-fly sampling)")
+        if len(self.depth_resolution) != 2:
+            raise ValueError(
+                f"depth_resolution must be (height, width), got {self.depth_resolution!r}"
+            )
+        checked_collision_penalty(self.collision_penalty)
+        if self.max_action_std is not None and not self.max_action_std > 0:
+            raise ValueError(f"max_action_std must be > 0, got {self.max_action_std!r}")
+
+    @property
+    def source(self) -> dict[str, Any]:
+        """The episode source as SosEnv takes it: an episode file, or a dataset's split."""
+        if self.dataset is None:
+            return {"episodes": str(self.episodes)}
+        return {"dataset": self.dataset, "split": self.split}
+
+    def record(self, earlier_init: dict | None = None) -> dict[str, Any]:
+        """The run's config.json; ``earlier_init``: the warm start recorded by the first part
+        of a resumed run, kept when this part has none."""
+        config: dict[str, Any] = {
+            "task": self.task,
+            "steps": self.steps,
+            "envs": self.envs,
+            "seed": self.seed,
+            **portable_source(self.source),
+            "depth_resolution": list(self.depth_resolution),
+            "mode": self.mode,
+            "n_steps": self.n_steps,
+            "batch_size": self.batch_size,
+            "n_epochs": self.n_epochs,
+            "learning_rate": self.learning_rate,
+            "ceilings": None if self.ceilings is None else dataclasses.asdict(self.ceilings),
+        }
+        if not self.conditions.is_default:
+            config["conditions"] = self.conditions.to_dict()
+        if self.memory_cells:
+            config["memory_cells"] = int(self.memory_cells)
+            config["memory_channels"] = int(self.memory_channels)
+        if self.collision_penalty:
+            config["collision_penalty"] = float(self.collision_penalty)
+        if self.max_action_std is not None:
+            config["max_action_std"] = float(self.max_action_std)
+        if self.init is not None:
+            config["init"] = {"file": Path(self.init).name, "sha256": file_sha256(Path(self.init))}
+        elif earlier_init is not None:
+            config["init"] = earlier_init
+        return config
+
+    def env_options(self) -> dict[str, Any]:
+        """The keyword arguments of every training env (SosEnv, or gym.make of TASK_ENV)."""
+        return {
+            **self.source,
+            "mode": self.mode,
+            "depth_resolution": (self.depth_resolution[0], self.depth_resolution[1]),
+            "ceilings": self.ceilings,
+            "visibility": self.conditions.visibility,
+            "depth_noise": self.conditions.depth_noise,
+            "actuation_noise": self.conditions.actuation_noise,
+            "memory_cells": self.memory_cells,
+            "memory_channels": self.memory_channels,
+            "collision_penalty": self.collision_penalty,
+        }
+
+
+def resumed_config(config: TrainConfig, out: Path) -> tuple[TrainConfig, dict | None]:
+    """(``config`` with what a resumed run keeps of its folder's first part, that part's
+    config.json or None). With a checkpoint to resume, the network's memory must be the same
+    (SosBenchError otherwise); its memory channels and collision penalty are the config's."""
+    path = out / "config.json"
+    if not path.is_file():
+        return config, None
+    earlier = json.loads(path.read_text())
+    if latest_checkpoint(out) is None:
+        return config, earlier
+    before = int(earlier.get("memory_cells", 0))
+    if before != config.memory_cells:
+        from ..errors import SosBenchError
+
+        raise SosBenchError(
+            f"{out}: its network has "
+            + (f"a memory of {before} x {before} cells" if before else "no memory")
+            + f"; resume it with --memory {before}"
+        )
+    kept: dict[str, Any] = {"collision_penalty": float(earlier.get("collision_penalty", 0.0))}
+    if before:
+        kept["memory_channels"] = int(earlier.get("memory_channels", FIRST_MEMORY_CHANNELS))
+    return dataclasses.replace(config, **kept), earlier
+
+
+def make_vec_env(config: TrainConfig) -> VecEnv:
+    """The training envs of ``config`` (env i reset with seed + i), in its vector env."""
     import gymnasium as gym
-    import torch
-    from stable_baselines3 import PPO
-    from stable_baselines3.common.logger import configure
-    from stable_baselines3.common.utils import ConstantSchedule
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
     from .envs import SosEnv  # (registers the ids)
     from .vecenv import SosVecEnv
 
-    if task not in TASK_ENV:
-        raise ValueError(f"task must be one of {', '.join(TASK_ENV)}")
-    if vec_env not in VEC_ENVS:
-        raise ValueError(f"vec_env must be one of {', '.join(VEC_ENVS)}, got {vec_env!r}")
-    torch.set_num_threads(int(torch_threads))
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    if (episodes is None) == (dataset is None):
-        raise ValueError("give episodes (an episode file) or dataset (on-the-fly sampling)")
-    if len(depth_resolution) != 2:
-        raise ValueError(f"depth_resolution must be (height, width), got {depth_resolution!r}")
-    resolution = (depth_resolution[0], depth_resolution[1])
-    source: dict[str, Any] = (
-        {"episodes": str(episodes)} if dataset is None else {"dataset": dataset, "split": split}
-    )
-    config = {
-        "task": task,
-        "steps": steps,
-        "envs": envs,
-        "seed": seed,
-        **portable_source(source),
-        "depth_resolution": list(depth_resolution),
-        "mode": mode,
-        "n_steps": n_steps,
-        "batch_size": batch_size,
-        "n_epochs": n_epochs,
-        "learning_rate": learning_rate,
-        "ceilings": None if ceilings is None else dataclasses.asdict(ceilings),
-    }
-    if not conditions.is_default:
-        config["conditions"] = conditions.to_dict()
-    earlier = None
-    if resume and (out / "config.json").is_file():
-        earlier = json.loads((out / "config.json").read_text())
-        before = int(earlier.get("memory_cells", 0))
-        has_checkpoint = latest_checkpoint(out) is not None
-        if before != memory_cells and has_checkpoint:
-            from ..errors import SosBenchError
-
-            raise SosBenchError(
-                f"{out}: its network has "
-                + (f"a memory of {before} x {before} cells" if before else "no memory")
-                + f"; resume it with --memory {before}"
-            )
-        if before and has_checkpoint:
-            memory_channels = int(earlier.get("memory_channels", FIRST_MEMORY_CHANNELS))
-    if memory_cells:
-        config["memory_cells"] = int(memory_cells)
-        config["memory_channels"] = int(memory_channels)
-    if earlier is not None and latest_checkpoint(out) is not None:
-        collision_penalty = float(earlier.get("collision_penalty", 0.0))
-    collision_penalty = checked_collision_penalty(collision_penalty)
-    if collision_penalty:
-        config["collision_penalty"] = float(collision_penalty)
-    if max_action_std is not None:
-        if not max_action_std > 0:
-            raise ValueError(f"max_action_std must be > 0, got {max_action_std!r}")
-        config["max_action_std"] = float(max_action_std)
-    if init is not None:
-        config["init"] = {"file": Path(init).name, "sha256": file_sha256(Path(init))}
-    elif earlier is not None and "init" in earlier:
-        # a resumed run keeps the record of the warm start its first part made
-        config["init"] = earlier["init"]
-    (out / "config.json").write_text(json.dumps(config, indent=2) + "\n")
+    options = config.env_options()
 
     def make(i: int) -> Callable[[], gym.Env]:
         def thunk() -> gym.Env:
             env: gym.Env
-            if vec_env == "batched":
-                env = SosEnv(
-                    **source,
-                    task=task,
-                    mode=mode,
-                    depth_resolution=resolution,
-                    ceilings=ceilings,
-                    visibility=conditions.visibility,
-                    depth_noise=conditions.depth_noise,
-                    actuation_noise=conditions.actuation_noise,
-                    memory_cells=memory_cells,
-                    memory_channels=memory_channels,
-                    collision_penalty=collision_penalty,
-                )
+            if config.vec_env == "batched":
+                env = SosEnv(task=config.task, **options)
             else:
-                env = gym.make(
-                    TASK_ENV[task],
-                    **source,
-                    mode=mode,
-                    depth_resolution=resolution,
-                    ceilings=ceilings,
-                    visibility=conditions.visibility,
-                    depth_noise=conditions.depth_noise,
-                    actuation_noise=conditions.actuation_noise,
-                    memory_cells=memory_cells,
-                    memory_channels=memory_channels,
-                    collision_penalty=collision_penalty,
-                )
-            env.reset(seed=seed + i)
+                env = gym.make(TASK_ENV[config.task], **options)
+            env.reset(seed=config.seed + i)
             return env
 
         return thunk
@@ -555,43 +545,80 @@ def train(
     vec_cls = {
         "batched": SosVecEnv,
         "dummy": DummyVecEnv,
-        "subprocess": SubprocVecEnv if envs > 1 else DummyVecEnv,
-    }[vec_env]
-    venv = vec_cls([make(i) for i in range(envs)])
-    venv.seed(seed)
+        "subprocess": SubprocVecEnv if config.envs > 1 else DummyVecEnv,
+    }[config.vec_env]
+    venv = vec_cls([make(i) for i in range(config.envs)])
+    venv.seed(config.seed)
+    return venv
+
+
+def ppo_model(config: TrainConfig, venv: VecEnv, checkpoint: Path | None) -> PPO:
+    """The model to train: the checkpoint's (at the learning rate given now, not the
+    checkpoint's: SB3 keeps it in two attributes), or a new one, warm-started from
+    ``config.init`` if given."""
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.utils import ConstantSchedule
+
+    rate = config.learning_rate
+    if checkpoint is not None:
+        rates = {"learning_rate": rate, "lr_schedule": ConstantSchedule(rate)}
+        return PPO.load(checkpoint, env=venv, device="cpu", custom_objects=rates)
+    model = PPO(
+        "MultiInputPolicy",
+        venv,
+        n_steps=config.n_steps,
+        batch_size=config.batch_size,
+        n_epochs=config.n_epochs,
+        learning_rate=rate,
+        gamma=0.99,
+        gae_lambda=0.95,
+        clip_range=0.2,
+        ent_coef=0.0,
+        seed=config.seed,
+        device="cpu",
+        policy_kwargs=ppo_policy_kwargs(),
+    )
+    if config.init is not None:
+        warm_start(model, Path(config.init))
+    return model
+
+
+def train_ppo(config: TrainConfig, out: Path, *, resume: bool = False) -> Path:
+    """Train PPO as ``config`` says into the run folder ``out``; returns the path of the
+    exported torch-only policy (out/policy.pt). ``resume``: continue from the newest
+    checkpoint in ``out`` (``resumed_config``). The folder is locked for the whole run
+    (``<out>.lock``, executors.RunLock): a second training on it fails at once naming the
+    first."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    with RunLock(out):
+        return _train_locked(config, out, resume)
+
+
+def _train_locked(config: TrainConfig, out: Path, resume: bool) -> Path:
+    import torch
+    from stable_baselines3.common.logger import configure
+
+    torch.set_num_threads(int(config.torch_threads))
+    earlier = None
+    if resume:
+        config, earlier = resumed_config(config, out)
+    record = config.record(earlier_init=None if earlier is None else earlier.get("init"))
+    (out / "config.json").write_text(json.dumps(record, indent=2) + "\n")
+    venv = make_vec_env(config)
     ckpt = latest_checkpoint(out) if resume else None
-    if ckpt is not None:
-        # the learning rate given now, not the checkpoint's (SB3 keeps it in two attributes)
-        rate = {"learning_rate": learning_rate, "lr_schedule": ConstantSchedule(learning_rate)}
-        model = PPO.load(ckpt, env=venv, device="cpu", custom_objects=rate)
-    else:
-        model = PPO(
-            "MultiInputPolicy",
-            venv,
-            n_steps=n_steps,
-            batch_size=batch_size,
-            n_epochs=n_epochs,
-            learning_rate=learning_rate,
-            gamma=0.99,
-            gae_lambda=0.95,
-            clip_range=0.2,
-            ent_coef=0.0,
-            seed=seed,
-            device="cpu",
-            policy_kwargs=ppo_policy_kwargs(),
-        )
-        if init is not None:
-            warm_start(model, Path(init))
+    model = ppo_model(config, venv, ckpt)
     model.set_logger(configure(str(out / "logs"), ["csv", "tensorboard"]))
     start = int(model.num_timesteps)
-    remaining = max(0, steps - start)
-    curve = _Curve(out / "learning_curve.csv", steps, start)
+    remaining = max(0, config.steps - start)
+    curve = _Curve(out / "learning_curve.csv", config.steps, start)
+    callback = make_callback(
+        curve, out, config.checkpoint_every, config.envs, config.max_action_std
+    )
     try:
         with sigterm_stops_training():
             model.learn(
-                total_timesteps=remaining,
-                reset_num_timesteps=ckpt is None,
-                callback=make_callback(curve, out, checkpoint_every, envs, max_action_std),
+                total_timesteps=remaining, reset_num_timesteps=ckpt is None, callback=callback
             )
     except KeyboardInterrupt:
         raise TrainingStopped(save_checkpoint(model, out)) from None
@@ -601,3 +628,11 @@ def train(
         curve.close()
         venv.close()
     return out / "policy.pt"
+
+
+def train(
+    task: str, steps: int, envs: int, seed: int, out: Path, *, resume: bool = False, **options: Any
+) -> Path:
+    """``train_ppo(TrainConfig(task, steps, envs, seed, **options), out, resume=resume)``:
+    the keyword form (an unknown option is a TypeError)."""
+    return train_ppo(TrainConfig(task, steps, envs, seed, **options), out, resume=resume)
