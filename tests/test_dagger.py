@@ -16,18 +16,17 @@ from sos_bench.learn.dagger import (
     DEPTH_LEVELS,
     DaggerConfig,
     DaggerError,
-    ReplanningExpert,
     action_weights,
     collect,
     fit,
     initial_network,
     load_shards,
     make_expert,
-    start_episodes,
-    step_envs,
     train_dagger,
 )
 from sos_bench.learn.envs import SosEnv
+from sos_bench.learn.expert import ReplanningExpert
+from sos_bench.learn.lockstep import start_episodes, step_envs
 from sos_bench.learn.network import PolicyNetwork
 from sos_bench.modes import Outcome
 from sos_bench.policies import PrivilegedInfo

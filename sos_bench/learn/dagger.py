@@ -9,18 +9,9 @@ supervised learning. Iteration i executes the expert's action with probability
 ``beta_decay ** i`` at each step (iteration 0: the expert alone, i.e. behaviour cloning), the
 student's (a sample of its Gaussian, as `ddppo` acts; the mean with ``sampled=False``) otherwise.
 
-The expert (``ReplanningExpert``) is NavigationOracle (sos_bench.baselines.oracles) from the
-current state: the oracle follows a stored shortest path, which the student leaves, so the
-expert gives the oracle the path from the current pose to the next vertex of a shortest path
-to the target: among the corner vertices known for the episode (those of its navigation path
-and of every path replanned since) and the goal, the one seen from the pose (free segment)
-with the least straight-line distance plus geodesic distance to the goal (the env's distance
-field); when none is seen, a new shortest path (sos_bench.geodesics.shortest_path, about 50 ms)
-from the pose. Two tolerances make the labels learnable: a heading error within
-``heading_tolerance`` is a forward move rather than a turn (the oracle turns for any error
-above 1e-9 rad, which a regressed action never hits, so the student would turn by tiny angles
-forever) and a vertex within ``waypoint_reach`` counts as reached. With both 0 (1e-6 m) the
-expert's action on the oracle's own trajectory is the oracle's (tests/test_dagger.py).
+The expert is ``ReplanningExpert`` (sos_bench.learn.expert): NavigationOracle from the
+current state, with tolerances that make its labels learnable; the envs are stepped together
+and the val probe is ``pointgoal_success`` (sos_bench.learn.lockstep).
 
 The fit: Adam on the squared error of the Gaussian's mean to the label (every value; with
 ``masked_loss`` u2, the distance, on forward labels only and u3, the angle, on turn labels only,
@@ -51,35 +42,36 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, cast
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..baselines.oracles import NavigationOracle
-from ..batchsim import reset_many, step_many
 from ..errors import SosBenchError
 from ..executors import RunLock
-from ..freespace import segments_are_free
-from ..geodesics import shortest_path
-from ..memory import MEMORY_KEY
 from ..modes import Outcome
-from ..policies import PrivilegedInfo
-from ..sim import PHI_MAX, S_MAX
 from .ceilings import CeilingRandomisation
+from .expert import ReplanningExpert
+from .lockstep import (
+    OBSERVATION_ARRAYS,
+    acting_student,
+    batch_arrays,
+    depth_limit,
+    pointgoal_success,
+    spread_indices,
+    start_episodes,
+    step_envs,
+    student_actions,
+)
 from .network import PolicyNetwork
 from .train import TrainingStopped, file_sha256, portable_source, sigterm_stops_training
 
 if TYPE_CHECKING:
     import torch
 
-    from ..grid import Grid
     from .envs import SosEnv
 
-ORACLE_REACH = 1e-6
-"""m: the oracle's own reach (NavigationOracle.reach)."""
 DEPTH_LEVELS = 255
 """Depth is stored as round(depth / max_depth * DEPTH_LEVELS), uint8 (at most 2 cm off at 10 m)."""
-OBSERVATION_ARRAYS = ("depth", "target_vector", "target_angle", "prev_actions")
 CURVE_COLUMNS = (
     "iteration",
     "beta",
@@ -136,177 +128,6 @@ class DaggerConfig:
     ceilings: CeilingRandomisation | None = None
     """The training envs' ceiling randomisation (sos_bench.learn.ceilings); val sees the scenes
     as they are."""
-
-
-# ---------------------------------------------------------------------------------------------
-# the expert
-
-
-class ReplanningExpert:
-    """NavigationOracle's action from any pose of one point-goal episode (module docstring).
-
-    grid: the navigable grid; episode: the Episode (its navigation path and target); field: the
-    geodesic distance (m) of every cell to the navigation goal (SosEnv.target_distance_field)."""
-
-    def __init__(
-        self,
-        grid: Grid,
-        episode: Any,
-        field: np.ndarray,
-        *,
-        heading_tolerance: float = 0.0,
-        waypoint_reach: float = ORACLE_REACH,
-    ) -> None:
-        self.grid, self.episode, self.field = grid, episode, field
-        self.heading_tolerance = float(heading_tolerance)
-        self.reach = max(float(waypoint_reach), ORACLE_REACH)
-        path = np.asarray(episode.navigation_path, dtype=np.float64).reshape(-1, 2)
-        self.goal = path[-1].copy()
-        self.vertices = path[1:-1].copy()
-        """Corner vertices known for the episode (the goal apart)."""
-        self.replans = 0
-        self.oracle = NavigationOracle()
-
-    def _field_at(self, points: np.ndarray) -> np.ndarray:
-        rows, cols = self.grid.world_to_cell(points)
-        h, w = self.field.shape
-        inside = (rows >= 0) & (rows < h) & (cols >= 0) & (cols < w)
-        values = np.full(len(points), np.inf)
-        values[inside] = self.field[rows[inside], cols[inside]]
-        return values
-
-    def waypoint(self, xy: np.ndarray) -> np.ndarray:
-        """The next vertex of a shortest path from xy to the goal: the known vertex seen from xy
-        with the least distance plus field value, or, when that one is within reach, the same
-        among those nearer the goal that it sees; else a new shortest path's first vertex."""
-        candidates = np.vstack([self.vertices, self.goal[None]])
-        field = self._field_at(candidates)
-        dist = np.hypot(*(candidates - xy).T)
-        cost = dist + field
-        seen = self._seen(xy, candidates, np.isfinite(field))
-        if seen.any():
-            k = int(np.argmin(np.where(seen, cost, np.inf)))
-            if dist[k] > self.reach or k == len(candidates) - 1:
-                return candidates[k]
-            ahead = self._seen(candidates[k], candidates, field < field[k])
-            if ahead.any():
-                return candidates[int(np.argmin(np.where(ahead, cost, np.inf)))]
-        self.replans += 1
-        try:
-            path = shortest_path(self.grid, xy, self.goal)
-        except SosBenchError:  # the pose on a cell border (a slide's end): head for the goal
-            path = None
-        if path is None:
-            return self.goal
-        ahead = path.points[1:]
-        far = np.hypot(*(ahead - xy).T) > self.reach
-        far[-1] = True
-        ahead = ahead[int(np.argmax(far)) :]
-        self.vertices = np.vstack([ahead[:-1], self.vertices])
-        return ahead[0].copy()
-
-    def _seen(self, xy: np.ndarray, points: np.ndarray, which: np.ndarray) -> np.ndarray:
-        """bool [N]: ``which`` and the segment xy -> points[k] is free."""
-        out = np.asarray(which, dtype=bool).copy()
-        idx = np.flatnonzero(out)
-        if len(idx):
-            out[idx] = segments_are_free(self.grid, np.broadcast_to(xy, (len(idx), 2)), points[idx])
-        return out
-
-    def act(self, pose: np.ndarray) -> np.ndarray:
-        """float64 [3]: the oracle's action at ``pose`` (x, y, yaw) toward ``waypoint``."""
-        pose = np.asarray(pose, dtype=np.float64).reshape(3)
-        xy = pose[:2].copy()
-        waypoint = self.waypoint(xy)
-        episode = dataclasses.replace(self.episode, navigation_path=np.stack([xy, waypoint]))
-        self.oracle.reset(seed=0)
-        action = np.asarray(
-            self.oracle.act(
-                {"privileged": PrivilegedInfo(pose=pose.copy(), episode=episode, grid=self.grid)}
-            ),
-            dtype=np.float64,
-        )
-        distance = float(np.hypot(*(waypoint - xy)))
-        if (
-            action[0] > 0.5
-            and abs(action[2]) * PHI_MAX <= self.heading_tolerance
-            and distance > self.reach
-        ):
-            action = np.array([0.0, min(distance, S_MAX) / S_MAX, 0.0])
-        return action
-
-
-# ---------------------------------------------------------------------------------------------
-# envs stepped together
-
-
-def start_episodes(
-    envs: Sequence[SosEnv],
-    episode_indices: Sequence[int] | np.ndarray,
-    seeds: Sequence[int] | np.ndarray | None = None,
-) -> list[dict]:
-    """Reset envs[k] to episode episode_indices[k] (one batched call), each env seeded with
-    seeds[k] (its ceiling variant; default: the episode index); their observations."""
-    seeds = episode_indices if seeds is None else seeds
-    for env, index, seed in zip(envs, episode_indices, seeds, strict=True):
-        env.prepare_reset(seed=int(seed), options={"episode_index": int(index)})
-    observations = reset_many([env.current_sim for env in envs])
-    return [env.finish_reset(obs)[0] for env, obs in zip(envs, observations, strict=True)]
-
-
-def step_envs(envs: Sequence[SosEnv], actions: np.ndarray) -> list[dict]:
-    """One step of every env (one batched call); their observations."""
-    for env in envs:
-        env.prepare_step()
-    results = step_many([env.current_sim for env in envs], actions)
-    return [env.finish_step(*result)[0] for env, result in zip(envs, results, strict=True)]
-
-
-def batch_arrays(observations: Sequence[dict]) -> dict[str, np.ndarray]:
-    """The network's inputs of a list of env observations, stacked (float32); the memory too
-    where the envs give one (``SosEnv(memory_cells=N)``)."""
-    keys: tuple[str, ...] = OBSERVATION_ARRAYS
-    if MEMORY_KEY in observations[0]:
-        keys = (*keys, MEMORY_KEY)
-    return {
-        key: np.stack([np.asarray(o[key], dtype=np.float32) for o in observations]) for key in keys
-    }
-
-
-def student_actions(
-    network: PolicyNetwork, observations: Sequence[dict], rng: np.random.Generator | None = None
-) -> np.ndarray:
-    """The student's actions [N, 3], clipped to the action box: its Gaussian's mean, or with
-    ``rng`` a sample of the Gaussian (as ``ddppo`` acts, sos_bench.baselines.learned)."""
-    import torch
-
-    arrays = batch_arrays(observations)
-    memory = torch.from_numpy(arrays[MEMORY_KEY]) if network.memory_cells else None
-    with torch.no_grad():
-        inputs = (torch.from_numpy(arrays[key]) for key in OBSERVATION_ARRAYS)
-        mean = network(*inputs, memory)
-    action = mean.numpy().astype(np.float64)
-    if rng is not None:
-        std = np.exp(network.log_std.detach().numpy().astype(np.float64))
-        action = action + std * rng.standard_normal(action.shape)
-    return np.clip(action, [0.0, 0.0, -1.0], [1.0, 1.0, 1.0])
-
-
-def acting_student(
-    network: PolicyNetwork,
-    rng: np.random.Generator | None,
-    envs: Sequence[SosEnv],
-    observations: Sequence[dict],
-) -> np.ndarray:
-    """``pointgoal_success``'s act: the student's actions (sampled with rng, else the mean)."""
-    return student_actions(network, observations, rng)
-
-
-def depth_limit(env: SosEnv) -> float:
-    """The max_depth of the env's depth images (m)."""
-    from gymnasium import spaces
-
-    return float(cast(spaces.Dict, env.observation_space)["depth"].high.max())  # type: ignore[attr-defined]
 
 
 def make_expert(env: SosEnv, config: DaggerConfig) -> ReplanningExpert:
@@ -378,46 +199,6 @@ def collect(
         np.clip(stacked["depth"] / max_depth, 0.0, 1.0) * DEPTH_LEVELS
     ).astype(np.uint8)
     return Rollouts(stacked, ended, successes)
-
-
-def pointgoal_success(envs: Sequence[SosEnv], act: Any, episode_indices: Sequence[int]) -> float:
-    """The fraction of the episodes (indices into the envs' episode file) that end in success
-    (within 0.2 m of the target) when ``act(envs_running, observations) -> actions [N, 3]``
-    acts; the episodes run in lockstep, len(envs) at a time."""
-    queue = list(episode_indices)
-    slots: list[int] = []  # env index of every running episode
-    observations: dict[int, dict] = {}
-    successes = 0
-
-    def fill() -> None:
-        free = [k for k in range(len(envs)) if k not in slots][: len(queue)]
-        if not free:
-            return
-        fresh = start_episodes([envs[k] for k in free], [queue.pop(0) for _ in free])
-        for k, obs in zip(free, fresh, strict=True):
-            slots.append(k)
-            observations[k] = obs
-
-    fill()
-    while slots:
-        running = [envs[k] for k in slots]
-        actions = act(running, [observations[k] for k in slots])
-        for k, obs in zip(slots, step_envs(running, actions), strict=True):
-            observations[k] = obs
-        for k in list(slots):
-            sim = envs[k].current_sim
-            if sim.done:
-                successes += int(sim.outcome is Outcome.SUCCESS)
-                slots.remove(k)
-        fill()
-    return successes / max(len(episode_indices), 1)
-
-
-def spread_indices(n: int, limit: int | None) -> list[int]:
-    """``limit`` indices spread evenly over range(n) (all of them when limit is None)."""
-    if limit is None or limit >= n:
-        return list(range(n))
-    return sorted({round(float(v)) for v in np.linspace(0, n - 1, limit)})
 
 
 # ---------------------------------------------------------------------------------------------
@@ -754,9 +535,7 @@ def describe_best(out: Path) -> str:
 __all__ = [
     "DaggerConfig",
     "DaggerError",
-    "ReplanningExpert",
     "collect",
     "fit",
-    "pointgoal_success",
     "train_dagger",
 ]
