@@ -4,7 +4,7 @@
                    options, the --episodes / --dataset / --split resolution
     scenes.py      scenes info | grid | show | render
     episodes.py    generate, stats, show (--video)
-    evaluation.py  evaluate, leaderboard
+    evaluation.py  evaluate, leaderboard, verify
     learn.py       train (the learn extra)
     interop.py     export, import (habitat-lab PointNav-v1)
     report.py      report (the HTML site, sos_bench.report)
@@ -49,6 +49,7 @@ for _command in (
     episodes.show,
     evaluation.evaluate,
     evaluation.leaderboard,
+    evaluation.verify,
     learn.train_command,
     interop.export_command,
     interop.import_command,

@@ -226,3 +226,70 @@ def leaderboard(
         click.echo(f"wrote {out}")
     else:
         click.echo(leaderboard_of_files(results_files, **how))
+
+
+@click.command("verify")
+@click.argument("file", metavar="RESULTS.json|EPISODES", type=click.Path(path_type=Path))
+@click.option(
+    "--episodes",
+    type=click.Path(path_type=Path),
+    default=None,
+    help="With RESULTS.json: the episode file it was evaluated on, when not at its recorded "
+    "path nor a committed split (matched by sha256).",
+)
+@click.option(
+    "--sample",
+    type=click.FloatRange(min=0, max=1, min_open=True),
+    default=1.0,
+    show_default=True,
+    metavar="F",
+    help="Recompute a seeded sample of this fraction of the episodes (all their modes).",
+)
+@click.option(
+    "--sample-seed", type=int, default=0, show_default=True, help="Seeds the --sample draw."
+)
+@click.option(
+    "--scenes-dir",
+    type=click.Path(file_okay=False),
+    default=None,
+    help="Where to find file scenes that moved since generation.",
+)
+@click.option("--quiet", is_flag=True, help="No progress bar.")
+@friendly_errors
+def verify(
+    file: Path,
+    episodes: Path | None,
+    sample: float,
+    sample_seed: int,
+    scenes_dir: str | None,
+    quiet: bool,
+) -> None:
+    """Recompute what a file claims and compare it exactly.
+
+    RESULTS.json: re-run the recorded policy (name, arguments, seed, max steps, conditions) on
+    the recorded episodes and compare every row field by field. EPISODES (a file or folder):
+    recompute every episode's ground truth from its start and target. Exit 0 when all match;
+    1 with the first mismatching episode and field otherwise."""
+    from ..verify import is_results_path, verify_episode_file, verify_results_file
+
+    if is_results_path(file):
+        outcome = verify_results_file(
+            file,
+            episodes=episodes,
+            sample=sample,
+            sample_seed=sample_seed,
+            scenes_dir=scenes_dir,
+            progress=not quiet,
+        )
+    else:
+        if episodes is not None:
+            raise click.UsageError("--episodes goes with a RESULTS.json file")
+        outcome = verify_episode_file(
+            file, sample=sample, sample_seed=sample_seed, scenes_dir=scenes_dir, progress=not quiet
+        )
+    for note in outcome.notes:
+        click.echo(f"note: {note}", err=True)
+    if not outcome.ok:
+        click.echo(f"mismatch: {outcome.summary()}", err=True)
+        sys.exit(1)
+    click.echo(outcome.summary())

@@ -1,0 +1,367 @@
+"""``sos-bench verify``: show that a results file's rows, or an episode file's ground truth, come
+out of this code again.
+
+- ``verify_results_file``: re-run the recorded policy (its name, arguments, seed, step limit and
+  conditions, as the file records them) on all recorded episodes or a seeded sample of them, and
+  compare every row field by field, exactly. ``leaderboard --check`` shows that a table is the one
+  its rows give; this shows that the rows are the ones the policy gives.
+- ``verify_episode_file``: recompute the ground truth of all episodes or a seeded sample from
+  their start and target (the generator's own functions) and compare every stored field exactly.
+
+Both return a ``Verification``; the first difference is reported as a ``Mismatch`` naming the
+episode, the mode (results) and the field. The comparison is one pure function,
+``first_mismatch``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .errors import SosBenchError
+
+__all__ = [
+    "Mismatch",
+    "Verification",
+    "VerifyError",
+    "first_mismatch",
+    "sample_indices",
+    "verify_episode_file",
+    "verify_results_file",
+]
+
+
+class VerifyError(SosBenchError):
+    """What ``verify`` was given cannot be checked (the episode file evaluated is not found or is
+    another one, a results file of a policy that cannot be loaded here, ...)."""
+
+
+@dataclass(frozen=True)
+class Mismatch:
+    """The first difference found: ``field`` of ``episode_id`` (in ``mode``, for results)."""
+
+    episode_id: str
+    field: str
+    recorded: Any
+    recomputed: Any
+    mode: str | None = None
+
+    def describe(self) -> str:
+        where = f"episode {self.episode_id!r}" + (f" mode {self.mode}" if self.mode else "")
+        return (
+            f"{where}: {self.field} is {self.recorded!r} in the file but "
+            f"{self.recomputed!r} when recomputed"
+        )
+
+
+@dataclass(frozen=True)
+class Verification:
+    """What was checked and the first mismatch, if any."""
+
+    path: Path
+    checked: int
+    """Rows (results: episode and mode) or episodes (episode files) recomputed."""
+    total: int
+    """Rows or episodes the file holds."""
+    mismatch: Mismatch | None
+    notes: tuple[str, ...] = ()
+    """Things worth knowing that do not fail the check (e.g. the policy's code changed)."""
+
+    @property
+    def ok(self) -> bool:
+        return self.mismatch is None
+
+    def summary(self) -> str:
+        what = "rows" if self.path.suffix == ".json" else "episodes"
+        if self.mismatch is None:
+            return f"{self.path}: {self.checked} of {self.total} {what} recomputed, all identical"
+        return f"{self.path}: {self.mismatch.describe()}"
+
+
+def sample_indices(count: int, fraction: float, seed: int) -> list[int]:
+    """A seeded sample of ``ceil(fraction * count)`` indices of ``range(count)``, sorted
+    (all of them for ``fraction`` 1). ``fraction`` in (0, 1]."""
+    if not 0 < fraction <= 1:
+        raise VerifyError(f"--sample {fraction!r}: expected a fraction in (0, 1]")
+    size = min(count, math.ceil(fraction * count))
+    if size >= count:
+        return list(range(count))
+    rng = np.random.default_rng(seed)
+    return sorted(int(i) for i in rng.choice(count, size=size, replace=False))
+
+
+def _plain(value: Any) -> Any:
+    """JSON's view of a value (what a results file stores): tuples as lists, numpy as Python."""
+    return json.loads(json.dumps(value, default=_numpy_default))
+
+
+def _numpy_default(value: Any) -> Any:
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    raise TypeError(f"{type(value).__name__} is not JSON serialisable")
+
+
+def first_mismatch(
+    recorded: Iterable[Mapping[str, Any]],
+    recomputed: Mapping[tuple[str, str | None], Mapping[str, Any]],
+    *,
+    fields: Sequence[str],
+    with_mode: bool,
+) -> Mismatch | None:
+    """The first field, in the order of ``recorded`` and of ``fields``, where a recorded row
+    differs from the recomputed row of the same key ((episode_id, mode), or (episode_id, None)
+    without modes). Values are compared as JSON stores them, exactly (floats to the last bit).
+    A recorded row without a recomputed one is a mismatch of the field ``(row)``."""
+    for row in recorded:
+        key = (str(row["episode_id"]), str(row["mode"]) if with_mode else None)
+        other = recomputed.get(key)
+        if other is None:
+            return Mismatch(key[0], "(row)", "present", "missing", key[1])
+        for name in fields:
+            a, b = _plain(row.get(name)), _plain(other.get(name))
+            if a != b:
+                return Mismatch(key[0], name, a, b, key[1])
+    return None
+
+
+# --------------------------------------------------------------------------------------------
+# results files
+
+
+def _episodes_of(results: Mapping[str, Any], path: Path, episodes: str | Path | None) -> Path:
+    """The episode file a results file was evaluated on: ``episodes`` if given, else the
+    committed split its dataset names (checked against the recipe's pin), else the recorded
+    path as given or beside the results file; its sha256 must be the recorded one."""
+    from .datasets import load_recipe
+    from .episodes.io import episodes_sha256
+
+    recorded_sha = results.get("episodes_sha256")
+    candidates: list[Path] = []
+    if episodes is not None:
+        candidates.append(Path(episodes))
+    else:
+        dataset = results.get("dataset") or {}
+        if dataset.get("name") and dataset.get("split"):
+            candidates.append(load_recipe(dataset["name"]).split(dataset["split"]).committed_file())
+        name = results.get("episodes_file")
+        if name:
+            candidates += [Path(name), path.parent / name]
+    for candidate in dict.fromkeys(candidates):
+        if candidate.exists():
+            digest = episodes_sha256(candidate)
+            if digest == recorded_sha:
+                return candidate
+            if episodes is not None:
+                raise VerifyError(
+                    f"{candidate}: its sha256 {digest[:12]}... is not the episode set "
+                    f"{path} was evaluated on ({str(recorded_sha)[:12]}...)"
+                )
+    raise VerifyError(
+        f"{path}: the episode set it was evaluated on ({results.get('episodes_file')!r}, sha256 "
+        f"{str(recorded_sha)[:12]}...) is not found; pass it with --episodes FILE"
+    )
+
+
+def verify_results_file(
+    path: str | Path,
+    *,
+    episodes: str | Path | None = None,
+    sample: float = 1.0,
+    sample_seed: int = 0,
+    scenes_dir: str | None = None,
+    progress: bool = False,
+) -> Verification:
+    """Re-run the recorded policy on the recorded episodes (all, or a seeded sample of
+    ``sample``, the same episodes in every mode) and compare the rows exactly.
+
+    The file is first read as ``leaderboard`` reads it (aggregates recomputed from the rows, a
+    built-in policy's identity checked). Raises VerifyError (or ResultsError, SchemaError) when
+    the run cannot be reproduced here at all."""
+    from tqdm import tqdm
+
+    from .cache import CacheSettings
+    from .conditions import Conditions
+    from .episodes import read_episodes_table
+    from .episodes.io import episodes_from_rows
+    from .evaluate import EvaluationRequest, evaluate_scene
+    from .policies import load_policy
+    from .results import ROW_KEYS, Results, verify_results
+    from .seeds import spawn_seeds
+
+    path = Path(path)
+    results = Results.load(path).data
+    verify_results(results, str(path))
+    episodes_path = _episodes_of(results, path, episodes)
+    policy = results["policy"]
+    notes = []
+    loaded = load_policy(policy["id"], policy.get("args") or {})
+    if loaded.sha256 != policy.get("sha256"):
+        notes.append(
+            f"the policy's code or weights differ from those recorded (sha256 "
+            f"{str(policy.get('sha256'))[:12]}... recorded, {str(loaded.sha256)[:12]}... here); "
+            "the rows are compared all the same"
+        )
+    if bool(loaded.privileged) != bool(results.get("privileged")):
+        raise VerifyError(
+            f"{path}: privileged is {results.get('privileged')!r}, but {policy['id']!r} loads as "
+            f"{'privileged' if loaded.privileged else 'not privileged'}"
+        )
+    modes = tuple(results["modes"])
+    request = EvaluationRequest(
+        policy=policy["id"],
+        policy_args=dict(policy.get("args") or {}),
+        episodes=episodes_path,
+        modes=modes,
+        seed=int(results["seed"]),
+        max_steps=int(results["max_steps"]),
+        scenes_dir=scenes_dir,
+        max_episodes_per_scene=results.get("max_episodes_per_scene"),
+        cache=CacheSettings.from_env(),
+        conditions=Conditions.from_record(results.get("conditions")),
+    )
+    table, meta = read_episodes_table(episodes_path)
+    table_rows = table.to_pylist()
+    all_episodes = episodes_from_rows(table_rows, episodes_path)
+    index_of = {e.episode_id: i for i, e in enumerate(all_episodes)}
+    seeds = spawn_seeds(request.seed, len(all_episodes))
+    rows = list(results["episodes"])
+    recorded_ids = list(dict.fromkeys(str(r["episode_id"]) for r in rows))
+    unknown = [e for e in recorded_ids if e not in index_of]
+    if unknown:
+        raise VerifyError(f"{path}: episode {unknown[0]!r} is not in {episodes_path}")
+    chosen = {recorded_ids[i] for i in sample_indices(len(recorded_ids), sample, sample_seed)}
+    by_scene: dict[str, list] = {}
+    for episode_id in recorded_ids:
+        if episode_id in chosen:
+            i = index_of[episode_id]
+            scene_modes = tuple(
+                m
+                for m in modes
+                if any(r["episode_id"] == episode_id and r["mode"] == m for r in rows)
+            )
+            by_scene.setdefault(all_episodes[i].scene_id, []).append(
+                (i, table_rows[i], seeds[i], scene_modes)
+            )
+    recomputed: dict[tuple[str, str | None], dict] = {}
+    bar = tqdm(
+        total=sum(len(it[3]) for v in by_scene.values() for it in v),
+        unit="row",
+        desc=f"verifying {path.name}",
+        disable=not progress,
+    )
+    for scene_id, items in by_scene.items():
+        for _i, mode, row in evaluate_scene(request, meta, scene_id, items):
+            recomputed[(str(row["episode_id"]), mode)] = dict(row)
+            bar.update(1)
+    bar.close()
+    checked = [r for r in rows if r["episode_id"] in chosen]
+    fields = [k for k in ROW_KEYS if k not in ("episode_id", "mode")]
+    mismatch = first_mismatch(checked, recomputed, fields=fields, with_mode=True)
+    return Verification(path, len(checked), len(rows), mismatch, tuple(notes))
+
+
+# --------------------------------------------------------------------------------------------
+# episode files
+
+#: The stored fields of an episode that its ground truth determines (all but the identity).
+GROUND_TRUTH_FIELDS = (
+    "euclidean_distance",
+    "geodesic_distance",
+    "geodesic_ratio",
+    "inspection_goal",
+    "inspection_path",
+    "inspection_path_length",
+    "navigation_path",
+    "navigation_path_length",
+    "navigation_visible_length",
+    "visible_cell_count",
+)
+
+
+def verify_episode_file(
+    path: str | Path,
+    *,
+    sample: float = 1.0,
+    sample_seed: int = 0,
+    scenes_dir: str | None = None,
+    progress: bool = False,
+) -> Verification:
+    """Recompute the ground truth of every episode (or a seeded sample of ``sample``) from its
+    start and target, as the generator does, and compare every stored field exactly. A surface
+    target's approach point (the navigation path's end, chosen when the target was sampled) is
+    taken from the file; everything measured from it is recomputed."""
+    from tqdm import tqdm
+
+    from .cache import CacheSettings
+    from .context import SceneContext
+    from .episodes import read_episodes
+    from .episodes.resolve import load_episode_scene
+    from .episodes.sampling import episode_from_ground_truth
+    from .groundtruth import ground_truth
+
+    path = Path(path)
+    episodes, meta = read_episodes(path)
+    chosen = sample_indices(len(episodes), sample, sample_seed)
+    by_scene: dict[str, list] = {}
+    for i in chosen:
+        by_scene.setdefault(episodes[i].scene_id, []).append(episodes[i])
+    recomputed: dict[tuple[str, str | None], dict] = {}
+    bar = tqdm(
+        total=len(chosen), unit="episode", desc=f"verifying {path.name}", disable=not progress
+    )
+    for scene_id, scene_episodes in by_scene.items():
+        scene = load_episode_scene(meta, scene_id, scenes_dir=scenes_dir, episodes_path=path)
+        context = SceneContext.from_scene(scene, meta.spec, cache=CacheSettings.from_env())
+        for episode in scene_episodes:
+            normal = episode.surface_normal
+            truth = ground_truth(
+                context.grid,
+                context.caster,
+                episode.start_position[:2],
+                episode.target_position,
+                context.spec,
+                normal=normal,
+                navigation_goal_xy=None if normal is None else episode.navigation_path[-1],
+            )
+            if truth.inspection is None or truth.navigation is None:
+                recomputed[(episode.episode_id, None)] = {"visible_cell_count": 0}
+            else:
+                again = episode_from_ground_truth(
+                    truth,
+                    episode_id=episode.episode_id,
+                    scene_id=episode.scene_id,
+                    split=episode.split,
+                    start_xy=episode.start_position[:2],
+                    start_yaw=episode.start_yaw,
+                    target=episode.target_position,
+                    floor_height=float(episode.start_position[2]),
+                    seed=episode.seed,
+                    target_normal=normal,
+                )
+                recomputed[(episode.episode_id, None)] = _episode_fields(again)
+            bar.update(1)
+    bar.close()
+    recorded = [
+        {"episode_id": episodes[i].episode_id, **_episode_fields(episodes[i])} for i in chosen
+    ]
+    mismatch = first_mismatch(recorded, recomputed, fields=GROUND_TRUTH_FIELDS, with_mode=False)
+    return Verification(path, len(chosen), len(episodes), mismatch)
+
+
+def _episode_fields(episode: Any) -> dict:
+    return {name: getattr(episode, name) for name in GROUND_TRUTH_FIELDS} | {
+        "episode_id": episode.episode_id
+    }
+
+
+def is_results_path(path: str | Path) -> bool:
+    """Whether ``verify`` reads ``path`` as a results file (JSON) rather than an episode set."""
+    return Path(path).suffix.lower() == ".json"
