@@ -326,3 +326,12 @@ def test_an_oracle_edited_to_unprivileged_is_refused(tmp_path):
     avoider.write_text(json.dumps(data))
     result = CliRunner().invoke(main, ["leaderboard", str(avoider)])
     _one_line_error(result, str(avoider), "not privileged")
+
+
+def test_evaluate_help_lists_every_alias():
+    from sos_bench.policies import ALIASES
+
+    result = CliRunner().invoke(main, ["evaluate", "--help"])
+    text = " ".join(result.output.split())
+    for alias in ALIASES:
+        assert alias in text, alias

@@ -8,6 +8,7 @@ from pathlib import Path
 import click
 
 from ..modes import Mode
+from ..policies import ALIASES
 from .common import (
     condition_options,
     episodes_path,
@@ -22,8 +23,9 @@ from .common import (
     "--policy",
     required=True,
     metavar="P",
-    help="module.path:ClassName, path/to/file.py:ClassName, or an alias: random, "
-    "obstacle-avoider, oracle-inspection, oracle-navigation.",
+    help="module.path:ClassName, path/to/file.py:ClassName, or an alias: "
+    + ", ".join(ALIASES)
+    + " (the learned ones need the learn extra).",
 )
 @click.option(
     "--policy-arg",
