@@ -335,3 +335,16 @@ def test_evaluate_help_lists_every_alias():
     text = " ".join(result.output.split())
     for alias in ALIASES:
         assert alias in text, alias
+
+
+def test_a_learned_policy_with_other_weights_is_labelled_with_their_digest():
+    from sos_bench.baselines.learned import WEIGHTS_DIR, SosPolicy
+    from sos_bench.episodes.io import file_sha256
+
+    shipped = SosPolicy()
+    assert shipped.name == SosPolicy.name
+    assert SosPolicy(weights=str(WEIGHTS_DIR / "sos.pt")).name == SosPolicy.name
+    other = WEIGHTS_DIR / "sos-v1.pt"
+    custom = SosPolicy(weights=str(other))
+    assert custom.name == f"{SosPolicy.name} (custom weights {file_sha256(other)[:12]})"
+    assert SosPolicy(weights=str(other), name="Mine").name == "Mine"

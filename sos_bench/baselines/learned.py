@@ -42,6 +42,13 @@ def not_installed(file: str) -> str:
     )
 
 
+def _same_file(a: Path, b: Path) -> bool:
+    try:
+        return a.resolve() == b.resolve() or a.samefile(b)
+    except OSError:
+        return False
+
+
 class LearnedPolicy:
     name = "Learned (PPO)"
 
@@ -67,13 +74,19 @@ class LearnedPolicy:
 
         # one thread: evaluation runs one process per core, and batch-1 inference gains nothing
         torch.set_num_threads(int(threads))
+        shipped = None if self.default_weights is None else WEIGHTS_DIR / self.default_weights
         if weights is None:
-            if self.default_weights is None:
+            if shipped is None:
                 raise ValueError("weights is required: --policy-arg weights=RUN/policy.pt")
-            weights = str(WEIGHTS_DIR / self.default_weights)
+            weights = str(shipped)
             if not Path(weights).is_file():
-                raise WeightsFileError(not_installed(self.default_weights))
+                raise WeightsFileError(not_installed(str(self.default_weights)))
         self.weights_path = Path(weights)
+        if not name and (shipped is None or not _same_file(self.weights_path, shipped)):
+            # a row of other weights must not read like the shipped policy's row
+            from sos_bench.episodes.io import file_sha256
+
+            self.name = f"{self.name} (custom weights {file_sha256(self.weights_path)[:12]})"
         self.network = PolicyNetwork.load(self.weights_path)
         self.depth_resolution = self.network.depth_resolution
         self._torch = torch
