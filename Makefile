@@ -29,7 +29,7 @@ system-deps:
 	bash scripts/system-deps.sh
 
 test: system-deps lint
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n 2 --dist loadfile --no-loadscope-reorder --durations=25
 
 # Static checks (ruff lint and format, mypy); configured in pyproject.toml.
 LINT_PATHS = sos_bench benchmarks

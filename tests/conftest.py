@@ -1,17 +1,127 @@
-"""Test-wide settings: the derived-data cache lives in a temporary folder, never in ~/.cache;
-``docs_script`` loads a script of docs/ as a module."""
+"""Test-wide settings: the derived-data cache lives in a temporary folder, never in ~/.cache, and
+is shared by the whole run (all pytest-xdist workers: its writes are atomic, its keys cover
+everything a grid depends on); ``episode_set`` makes the small generated episode files that
+several modules use, once per run; ``docs_script`` loads a script of docs/ as a module."""
 
+import hashlib
 import importlib.util
+import json
+import os
 from pathlib import Path
 
 import pytest
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"
 
+SLOW_FIRST = {
+    "test_procedural_v2.py": "test_the_committed_v2_test_split_is_reproduced_byte_for_byte",
+    "test_wheel.py": None,  # its first test builds and installs the wheel (the module fixture)
+    "test_generate.py": "test_the_committed_test_split_is_reproduced_byte_for_byte",
+}
+"""Modules of a minute or more (a whole committed split regenerated; the wheel built and
+installed), collected first, and the slowest test of each first in its module: under
+pytest-xdist (``make test``: -n 2 --dist loadfile --no-loadscope-reorder) they start at once,
+instead of ending the run on one worker, and no other module waits queued behind them."""
+
+
+def pytest_collection_modifyitems(session, config, items):
+    """The SLOW_FIRST modules first, each one's slowest test first; each module's tests stay
+    together, and the other tests in their order."""
+    rank = {name: k for k, name in enumerate(SLOW_FIRST)}
+
+    def key(item):
+        module = item.path.name
+        return rank.get(module, len(rank)), item.name != SLOW_FIRST.get(module)
+
+    items.sort(key=key)
+
+
+def shared_root(tmp_path_factory) -> Path:
+    """The run's temporary folder: under pytest-xdist each worker's basetemp is a folder of it
+    (popen-gw0, ...), so this is the one place all workers share; without xdist, basetemp."""
+    base = tmp_path_factory.getbasetemp()
+    return base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _session_cache(tmp_path_factory):
+    """SOS_BENCH_CACHE for the whole run, set before any fixture (module fixtures included)."""
+    folder = str(shared_root(tmp_path_factory) / "sos-bench-cache")
+    before = os.environ.get("SOS_BENCH_CACHE")
+    os.environ["SOS_BENCH_CACHE"] = folder
+    yield folder
+    if before is None:
+        os.environ.pop("SOS_BENCH_CACHE", None)
+    else:
+        os.environ["SOS_BENCH_CACHE"] = before
+
 
 @pytest.fixture(autouse=True)
-def _private_cache(tmp_path_factory, monkeypatch):
-    monkeypatch.setenv("SOS_BENCH_CACHE", str(tmp_path_factory.getbasetemp() / "sos-bench-cache"))
+def _private_cache(_session_cache, monkeypatch):
+    monkeypatch.setenv("SOS_BENCH_CACHE", _session_cache)
+
+
+@pytest.fixture(scope="session")
+def episode_set(tmp_path_factory):
+    """episode_set(scenes, episodes_per_scene, seed, split="custom", generator_info=None): the
+    path of that generated episode file (default sampling rules, one worker), made once per run
+    and shared by every module and xdist worker that asks for the same arguments. Read only:
+    a test that changes an episode file copies it first."""
+    from sos_bench.episodes.generate import generate_episode_set, scene_jobs
+    from sos_bench.episodes.sampling import SamplingParameters
+
+    root = shared_root(tmp_path_factory) / "episode-sets"
+
+    def make(scenes, episodes_per_scene, seed, split="custom", generator_info=None):
+        args = [list(scenes), episodes_per_scene, seed, split, generator_info]
+        name = hashlib.sha256(json.dumps(args, sort_keys=True).encode()).hexdigest()[:16]
+        path = root / f"{name}.parquet"
+        if not path.exists():
+            # made in this worker's own folder, then renamed into place: a worker that made
+            # the same file meanwhile wrote the same bytes
+            tmp = tmp_path_factory.mktemp("episode-set") / path.name
+            jobs = scene_jobs(list(scenes), episodes_per_scene, seed, split, SamplingParameters())
+            generate_episode_set(
+                jobs, tmp, workers=1, progress=False, generator_info=generator_info
+            )
+            root.mkdir(parents=True, exist_ok=True)
+            os.replace(tmp, path)
+        return path
+
+    return make
+
+
+@pytest.fixture(scope="session")
+def committed_slice(tmp_path_factory):
+    """committed_slice(dataset, scenes=3, per_scene=2): the first ``per_scene`` episodes of each
+    of the first ``scenes`` scenes (file order) of the dataset's committed test split, as their
+    own episode file (rows and metadata as committed), made once per run and worker."""
+    from sos_bench.datasets import load_recipe
+    from sos_bench.episodes import read_episodes
+    from sos_bench.episodes.io import write_episodes
+    from sos_bench.episodes.schema import EpisodeSetMetadata
+
+    made = {}
+
+    def make(dataset, scenes=3, per_scene=2):
+        if (dataset, scenes, per_scene) not in made:
+            episodes, meta = read_episodes(load_recipe(dataset).split("test").committed_path)
+            ids = list(dict.fromkeys(e.scene_id for e in episodes))[:scenes]
+            keep = [e for s in ids for e in [x for x in episodes if x.scene_id == s][:per_scene]]
+            path = tmp_path_factory.mktemp("slice") / f"{dataset}-{scenes}x{per_scene}.parquet"
+            write_episodes(
+                path,
+                keep,
+                EpisodeSetMetadata(
+                    spec=meta.spec,
+                    generator=meta.generator,
+                    scenes={s: meta.scenes[s] for s in ids},
+                ),
+            )
+            made[dataset, scenes, per_scene] = path
+        return made[dataset, scenes, per_scene]
+
+    return make
 
 
 @pytest.fixture

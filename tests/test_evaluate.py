@@ -11,8 +11,6 @@ from click.testing import CliRunner
 from sos_bench import evaluate as evaluate_mod
 from sos_bench.cli import main
 from sos_bench.conditions import Conditions
-from sos_bench.episodes.generate import generate_episode_set, scene_jobs
-from sos_bench.episodes.sampling import SamplingParameters
 from sos_bench.errors import PolicyError, SosBenchError
 from sos_bench.evaluate import EvaluationRequest, evaluate
 from sos_bench.policies import load_policy, parse_policy_args
@@ -21,14 +19,14 @@ from sos_bench.results import read_trajectories
 MODES = ("cs", "cns", "ncns")
 
 
+# Property runs (same rows whatever the workers, resume, noise): the first 2 episodes of each
+# scene, 30 steps each; what they check does not need whole episodes.
+SHORT = {"max_episodes_per_scene": 2, "max_steps": 30}
+
+
 @pytest.fixture(scope="module")
-def episodes_file(tmp_path_factory):
-    out = tmp_path_factory.mktemp("eval") / "eps.parquet"
-    jobs = scene_jobs(
-        ["procedural:3", "procedural:11"], 4, seed=5, split="custom", params=SamplingParameters()
-    )
-    generate_episode_set(jobs, out, workers=1, progress=False)
-    return out
+def episodes_file(episode_set):
+    return episode_set(["procedural:3", "procedural:11"], 4, seed=5)
 
 
 def request(episodes_file, policy, **kw):
@@ -97,24 +95,24 @@ def test_default_conditions_leave_the_results_and_the_run_key_as_they_were(episo
 def test_noisy_runs_are_reproducible_and_differ_from_noise_free_ones(episodes_file, tmp_path):
     noisy = Conditions(depth_noise="kinect", actuation_noise="locobot")
     a = evaluate(
-        request(episodes_file, "obstacle-avoider", modes=("cns",), conditions=noisy),
+        request(episodes_file, "obstacle-avoider", modes=("cns",), conditions=noisy, **SHORT),
         tmp_path / "a.json",
         workers=1,
         progress=False,
     )
     b = evaluate(
-        request(episodes_file, "obstacle-avoider", modes=("cns",), conditions=noisy),
+        request(episodes_file, "obstacle-avoider", modes=("cns",), conditions=noisy, **SHORT),
         tmp_path / "b.json",
         workers=2,
         progress=False,
     )
     clean = evaluate(
-        request(episodes_file, "obstacle-avoider", modes=("cns",)),
+        request(episodes_file, "obstacle-avoider", modes=("cns",), **SHORT),
         tmp_path / "c.json",
         workers=1,
         progress=False,
     )
-    assert a["episodes"] == b["episodes"]
+    assert len(a["episodes"]) == 4 and a["episodes"] == b["episodes"]
     assert a["episodes"] != clean["episodes"]
 
 
@@ -234,14 +232,24 @@ def test_results_schema(episodes_file, tmp_path):
 
 def test_same_results_whatever_the_worker_count(episodes_file, tmp_path):
     one = evaluate(
-        request(episodes_file, "random", seed=9), tmp_path / "a.json", workers=1, progress=False
+        request(episodes_file, "random", seed=9, **SHORT),
+        tmp_path / "a.json",
+        workers=1,
+        progress=False,
     )
     two = evaluate(
-        request(episodes_file, "random", seed=9), tmp_path / "b.json", workers=2, progress=False
+        request(episodes_file, "random", seed=9, **SHORT),
+        tmp_path / "b.json",
+        workers=2,
+        progress=False,
     )
+    assert len(one["episodes"]) == 4 * 3
     assert one["episodes"] == two["episodes"] and one["modes"] == two["modes"]
     other = evaluate(
-        request(episodes_file, "random", seed=10), tmp_path / "c.json", workers=1, progress=False
+        request(episodes_file, "random", seed=10, **SHORT),
+        tmp_path / "c.json",
+        workers=1,
+        progress=False,
     )
     assert other["episodes"] != one["episodes"]
 
@@ -266,13 +274,16 @@ def test_resume_skips_finished_rows_and_gives_the_same_results(
     episodes_file, tmp_path, monkeypatch
 ):
     full = evaluate(
-        request(episodes_file, "random", seed=4), tmp_path / "full.json", workers=1, progress=False
+        request(episodes_file, "random", seed=4, **SHORT),
+        tmp_path / "full.json",
+        workers=1,
+        progress=False,
     )
     real = evaluate_mod.run_episode
     calls = _interrupt_after(monkeypatch, 5)
     with pytest.raises(KeyboardInterrupt):
         evaluate(
-            request(episodes_file, "random", seed=4),
+            request(episodes_file, "random", seed=4, **SHORT),
             tmp_path / "part.json",
             workers=1,
             progress=False,
@@ -288,9 +299,12 @@ def test_resume_skips_finished_rows_and_gives_the_same_results(
 
     monkeypatch.setattr(evaluate_mod, "run_episode", counting)
     resumed = evaluate(
-        request(episodes_file, "random", seed=4), tmp_path / "part.json", workers=1, progress=False
+        request(episodes_file, "random", seed=4, **SHORT),
+        tmp_path / "part.json",
+        workers=1,
+        progress=False,
     )
-    assert counted["n"] == 8 * 3 - 5
+    assert counted["n"] == 4 * 3 - 5
     assert resumed["episodes"] == full["episodes"]
 
 
@@ -314,7 +328,7 @@ def test_resume_refuses_rows_of_other_policy_code_or_weights(episodes_file, tmp_
     assert loaded.sha256 is not None and loaded.describe()["sha256"] == loaded.sha256
     real = evaluate_mod.run_episode
     _interrupt_after(monkeypatch, 2)
-    req = request(episodes_file, f"{plugin}:Forward", modes=("cs",))
+    req = request(episodes_file, f"{plugin}:Forward", modes=("cs",), max_steps=30)
     with pytest.raises(KeyboardInterrupt):
         evaluate(req, tmp_path / "r.json", workers=1, progress=False)
     monkeypatch.setattr(evaluate_mod, "run_episode", real)
@@ -454,7 +468,7 @@ def test_policy_loading_forms_and_errors(plugin_file, monkeypatch):
 
 def test_obstacle_avoider_moves_and_turns(episodes_file, tmp_path):
     res = evaluate(
-        request(episodes_file, "obstacle-avoider", modes=("cs",)),
+        request(episodes_file, "obstacle-avoider", modes=("cs",), max_steps=30),
         tmp_path / "oa.json",
         workers=1,
         progress=False,

@@ -13,6 +13,7 @@ from sos_bench.scenes.procedural_v2 import (
     FAMILIES,
     TRAITS,
     plan_mesh,
+    procedural_v2_family,
     procedural_v2_plan,
     procedural_v2_scene,
 )
@@ -37,7 +38,7 @@ def built():
 def test_families_of_the_seeds_below():
     for family, seeds in SEEDS.items():
         for seed in seeds:
-            assert procedural_v2_plan(seed).family == family
+            assert procedural_v2_family(seed) == family
 
 
 def test_same_seed_same_bytes_and_no_global_rng():
@@ -85,7 +86,7 @@ def _plan_xy(plan, world_xy):
 
 
 def test_navigable_one_main_island(built):
-    for seed, (plan, _, grid) in built.items():
+    for seed, (_plan, _, grid) in built.items():
         free = grid.free.sum() * grid.resolution**2
         assert free > 40.0, seed
         areas = np.bincount(grid.islands[grid.islands > 0])
@@ -172,7 +173,7 @@ def test_recipe_is_scene_disjoint_with_every_family_in_each_split():
         assert all(s.startswith("procedural-v2:") for s in split.scenes)
     for name in ("val", "test"):
         seeds = [int(s.split(":")[1]) for s in splits[name].scenes]
-        assert {procedural_v2_plan(s).family for s in seeds} == set(FAMILIES)
+        assert {procedural_v2_family(s) for s in seeds} == set(FAMILIES)
     # a scenes folder only moves file scenes
     assert recipe.split("test", scenes_dir="/elsewhere").scenes == splits["test"].scenes
 

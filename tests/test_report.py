@@ -19,8 +19,6 @@ import pytest
 from click.testing import CliRunner
 
 from sos_bench.cli import main
-from sos_bench.episodes.generate import generate_episode_set, scene_jobs
-from sos_bench.episodes.sampling import SamplingParameters
 from sos_bench.errors import SosBenchError
 from sos_bench.evaluate import EvaluationRequest, evaluate
 from sos_bench.leaderboard import leaderboard_markdown
@@ -43,15 +41,11 @@ CHROMIUM_FLAGS = (
 
 
 @pytest.fixture(scope="module")
-def evaluated(tmp_path_factory):
+def evaluated(tmp_path_factory, episode_set):
     """(episode file, [results files]) of three baselines on 2 scenes x 2 episodes, all modes,
     with trajectories; random without trajectories in a copy evaluated with another seed."""
     folder = tmp_path_factory.mktemp("report")
-    episodes = folder / "eps.parquet"
-    jobs = scene_jobs(
-        ["procedural:3", "procedural:11"], 2, seed=5, split="custom", params=SamplingParameters()
-    )
-    generate_episode_set(jobs, episodes, workers=1, progress=False)
+    episodes = episode_set(["procedural:3", "procedural:11"], 2, seed=5)
     paths = []
     for policy in POLICIES:
         out = folder / "results" / f"{policy}.json"
@@ -488,7 +482,8 @@ def test_show_video_gif(evaluated, tmp_path):
 def test_show_video_mp4(evaluated, tmp_path):
     episodes, paths = evaluated
     assert shutil.which("ffmpeg"), ".ci/run installs ffmpeg (apt-get install ffmpeg)"
-    r = _show(episodes, paths[1:2], "--video", tmp_path / "run.mp4", "--mode", "cs")
+    # the oracle's run: its short episode is a short video (random's runs all 100 steps)
+    r = _show(episodes, paths[:1], "--video", tmp_path / "run.mp4", "--mode", "cs")
     assert r.exit_code == 0, r.output
     data = (tmp_path / "run.mp4").read_bytes()
     assert data[4:8] == b"ftyp" and len(data) > 1000
