@@ -6,7 +6,8 @@ environments build their observation space and their array form from it
 section 11 is ``spec_table()``.
 
 The harness gives scalars (``target_angle``, ``step``) as Python numbers; the Gymnasium form
-gives every value as an array, scalars as 1-element arrays (``array_form``).
+gives every value as an array, scalars as 1-element arrays (``array_form``), and
+``harness_form`` turns it back into the plugin's view (``learn.envs.PolicyView`` applies it).
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ __all__ = [
     "ObservationField",
     "array_form",
     "body_frame_normal",
+    "harness_form",
     "spec_table",
 ]
 
@@ -139,6 +141,23 @@ def array_form(obs: dict, target_normal: bool = False) -> dict:
         f.key: np.array([obs[f.key]], dtype=f.dtype) if f.scalar else obs[f.key]
         for f in gym_fields(target_normal)
     }
+
+
+def harness_form(obs: dict) -> dict:
+    """The inverse of ``array_form``: the observation as the harness gives it to a plugin, its
+    scalars as Python numbers (``target_angle`` a float, ``step`` an int); other keys (e.g. the
+    egocentric memory of a memory network's environment) unchanged. A plugin's ``act`` runs on
+    this view in ``evaluate`` and on a Gymnasium environment alike (``learn.envs.PolicyView``)."""
+    scalars = {f.key: f for f in (*FIELDS, TARGET_NORMAL) if f.scalar}
+    out = {}
+    for key, value in obs.items():
+        field = scalars.get(key)
+        if field is None:
+            out[key] = value
+        else:
+            number = np.asarray(value).reshape(-1)[0]
+            out[key] = int(number) if field.dtype.startswith("int") else float(number)
+    return out
 
 
 def spec_table() -> str:

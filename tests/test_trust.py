@@ -348,3 +348,65 @@ def test_a_learned_policy_with_other_weights_is_labelled_with_their_digest():
     custom = SosPolicy(weights=str(other))
     assert custom.name == f"{SosPolicy.name} (custom weights {file_sha256(other)[:12]})"
     assert SosPolicy(weights=str(other), name="Mine").name == "Mine"
+
+
+TURN_THEN_GO = """
+import numpy as np
+
+class TurnThenGo:
+    depth_resolution = (64, 64)
+
+    def reset(self, *, seed):
+        self.rng = np.random.default_rng(seed)
+
+    def act(self, obs):
+        if abs(obs["target_angle"]) > 0.2:
+            return np.array([1.0, 0.0, np.clip(obs["target_angle"] / (np.pi / 4), -1, 1)])
+        return np.array([0.0, 1.0, 0.0])
+"""
+
+
+def test_the_readme_plugin_runs_unchanged_in_evaluate_and_on_the_env(two_episodes, tmp_path):
+    """One observation contract: the README's TurnThenGo on evaluate's observation and, through
+    PolicyView, on the Gymnasium environment's (whose Dict space keeps 1-element arrays)."""
+    import gymnasium as gym
+
+    from sos_bench.learn.envs import PolicyView
+    from sos_bench.observation import array_form, harness_form
+
+    plugin = tmp_path / "my_policy.py"
+    plugin.write_text(TURN_THEN_GO)
+    result = _evaluate_cli(two_episodes, tmp_path / "r.json", "--policy", f"{plugin}:TurnThenGo")
+    assert result.exit_code == 0, result.output
+    namespace: dict = {}
+    exec(TURN_THEN_GO, namespace)
+    policy = namespace["TurnThenGo"]()
+    policy.reset(seed=0)
+    raw = gym.make("sos/Inspection-v1", episodes=str(two_episodes), depth_resolution=(64, 64))
+    obs, _ = raw.reset(seed=0)
+    assert obs["target_angle"].shape == (1,) and obs["step"].shape == (1,)  # the learning form
+    env = PolicyView(raw)
+    obs, _ = env.reset(seed=0)
+    assert type(obs["target_angle"]) is float and type(obs["step"]) is int
+    for _ in range(3):
+        obs, _reward, terminated, truncated, _info = env.step(policy.act(obs))
+        if terminated or truncated:
+            break
+    back = harness_form(array_form(obs))  # the two forms convert into each other exactly
+    assert back["step"] == obs["step"] and back["target_angle"] == obs["target_angle"]
+    assert type(back["step"]) is int and np.array_equal(back["depth"], obs["depth"])
+
+
+def test_gym_make_finds_the_environments_in_a_fresh_interpreter(two_episodes):
+    import subprocess
+    import sys
+
+    code = (
+        "import gymnasium as gym\n"
+        f"env = gym.make('sos_bench:sos/Inspection-v1', episodes={str(two_episodes)!r})\n"
+        "obs, info = env.reset(seed=0)\n"
+        "print(sorted(obs))\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert "'target_angle'" in done.stdout

@@ -49,10 +49,11 @@ from ..conditions import Conditions
 from ..context import SceneContext
 from ..errors import DatasetError
 from ..memory import MEMORY_CHANNELS, MEMORY_KEY, EgocentricMemory
-from ..observation import array_form, gym_fields
+from ..observation import array_form, gym_fields, harness_form
 from ..sim import MAX_STEPS, EpisodeSim
 from . import rewards
 from .ceilings import CeilingRandomisation, ceiling_variant_contexts
+from .registration import register_envs
 
 if TYPE_CHECKING:  # the episode modules import pyarrow, which envs loads only when needed
     from ..episodes.sampling import EpisodeSampler, SamplingParameters
@@ -428,10 +429,19 @@ class SosEnv(gym.Env):
         return self._env_observation(obs), float(reward), bool(done), False, info
 
 
-def _register() -> None:
-    for env_id, task in (("sos/Inspection-v1", "inspection"), ("sos/PointNav-v1", "pointnav")):
-        if env_id not in gym.registry:
-            gym.register(env_id, entry_point="sos_bench.learn.envs:SosEnv", kwargs={"task": task})
+class PolicyView(gym.ObservationWrapper):
+    """The environment's observations as the harness gives them to a plugin
+    (``observation.harness_form``: ``target_angle`` a float, ``step`` an int), so that a policy
+    written for ``sos-bench evaluate`` runs on the environment unchanged::
+
+        env = PolicyView(gym.make("sos/Inspection-v1", episodes="eps.parquet"))
+        obs, info = env.reset(seed=0)
+        obs, reward, terminated, truncated, info = env.step(policy.act(obs))
+
+    The observation space stays the Dict of arrays (what learning libraries read)."""
+
+    def observation(self, observation: dict) -> dict:
+        return harness_form(observation)
 
 
-_register()
+register_envs()
