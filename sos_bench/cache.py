@@ -11,11 +11,12 @@ and stored there. The key is the sha256 of everything the grid depends on:
   ``raycast.py``) and the versions of numpy, scipy and embreex.
 
 So the cache cannot change a result: a stale entry is simply never looked up again.
-A file that cannot be read, or whose arrays do not match the key, scene and spec, is ignored and
-rewritten. Writes go to a temporary file beside the target and are renamed into place
-(``os.replace``), so concurrent writers (workers, Ray tasks, several runs) are safe: a reader
-sees a whole file or none. A cache folder that cannot be written is not an error (the grid is
-computed every time; one warning).
+A file that cannot be read, whose arrays do not match the key, scene and spec, or whose content
+is not that of the sha256 it was stored with (an edited or damaged entry), is ignored and
+rewritten: what the cache returns is what was computed. Writes go to a temporary file beside
+the target and are renamed into place (``os.replace``), so concurrent writers (workers, Ray
+tasks, several runs) are safe: a reader sees a whole file or none. A cache folder that cannot
+be written is not an error (the grid is computed every time; one warning).
 
 Location: ``$SOS_BENCH_CACHE``, else ``~/.cache/sos-bench``. Disable it with ``--no-cache`` or
 ``SOS_BENCH_NO_CACHE=1``. ``sos-bench cache info`` and ``sos-bench cache clear`` inspect and
@@ -43,7 +44,7 @@ from .io_utils import atomic_write_bytes
 from .scenes.scene import Scene
 from .spec import DEFAULT_SPEC, Spec
 
-CACHE_FORMAT_VERSION = "2"  # 2: islands are derived from free, not stored
+CACHE_FORMAT_VERSION = "3"  # 2: islands derived from free, not stored; 3: a content digest
 ENV_DIR = "SOS_BENCH_CACHE"
 ENV_DISABLE = "SOS_BENCH_NO_CACHE"
 _GRID_ARRAYS = {"free": np.bool_, "occupied": np.bool_, "floor": np.bool_}
@@ -166,8 +167,11 @@ def _load_grid(path: Path, key: str, scene: Scene, spec: Spec) -> grid_module.Gr
             resolution = float(data["resolution"][()])
             origin = np.asarray(data["origin"])
             floor_height = float(data["floor_height"][()])
+            stored_digest = str(data["digest"][()])
     except Exception:  # corrupt, truncated, not a zip, missing arrays: recompute and rewrite
         return None
+    if stored_digest != _content_digest(key, arrays, resolution, origin, floor_height):
+        return None  # an edited or damaged entry: never returned, recomputed and rewritten
     shape = arrays["free"].shape
     if (
         len(shape) != 2
@@ -194,11 +198,29 @@ def _load_grid(path: Path, key: str, scene: Scene, spec: Spec) -> grid_module.Gr
 _warned_unwritable: set[Path] = set()  # cache folders already warned about (once each)
 
 
+def _content_digest(
+    key: str, arrays: dict, resolution: float, origin: np.ndarray, floor_height: float
+) -> str:
+    """sha256 of everything an entry returns: what ``_load_grid`` checks before returning it."""
+    digest = hashlib.sha256(key.encode())
+    for name in _GRID_ARRAYS:
+        array = np.ascontiguousarray(arrays[name])
+        digest.update(f"{name}{array.shape}{array.dtype}".encode())
+        digest.update(array.tobytes())
+    digest.update(np.float64(resolution).tobytes())
+    digest.update(np.asarray(origin, dtype=np.float64).tobytes())
+    digest.update(np.float64(floor_height).tobytes())
+    return digest.hexdigest()
+
+
 def _store_grid(path: Path, key: str, grid: grid_module.Grid) -> None:
     buf = io.BytesIO()
+    arrays = {"free": grid.free, "occupied": grid.occupied, "floor": grid.floor}
+    digest = _content_digest(key, arrays, grid.resolution, grid.origin, grid.floor_height)
     np.savez_compressed(
         buf,
         key=np.str_(key),
+        digest=np.str_(digest),
         free=grid.free,
         occupied=grid.occupied,
         floor=grid.floor,

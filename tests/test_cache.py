@@ -91,7 +91,7 @@ def test_key_follows_scene_floor_and_spec(scene):
     assert key != grid_key(replace(scene, floor_height=scene.floor_height + 0.01), DEFAULT_SPEC)
 
 
-@pytest.mark.parametrize("damage", ["garbage", "truncated", "empty", "other_key"])
+@pytest.mark.parametrize("damage", ["garbage", "truncated", "empty", "other_key", "edited"])
 def test_a_corrupt_entry_is_ignored_and_rewritten(scene, reference, monkeypatch, damage):
     cached_grid(scene, DEFAULT_SPEC)
     entry = grid_path(CacheSettings(), grid_key(scene, DEFAULT_SPEC))
@@ -102,6 +102,16 @@ def test_a_corrupt_entry_is_ignored_and_rewritten(scene, reference, monkeypatch,
         entry.write_bytes(good[: len(good) // 2])
     elif damage == "empty":
         entry.write_bytes(b"")
+    elif damage == "edited":  # a readable entry of this key whose grid was changed
+        import io
+
+        with np.load(entry) as data:
+            arrays = {k: data[k] for k in data.files}
+        arrays["free"] = arrays["free"].copy()
+        arrays["free"][arrays["free"].shape[0] // 2, :] = False  # a wall across the scene
+        buf = io.BytesIO()
+        np.savez_compressed(buf, **arrays)
+        entry.write_bytes(buf.getvalue())
     else:  # a valid entry of another scene under this key
         other = load_scene("procedural:11")
         cached_grid(other, DEFAULT_SPEC)
