@@ -164,59 +164,6 @@ GoalDistances = Callable[[Sequence[npt.ArrayLike]], list[float]]
 """SoftSPL's distance to G (m) at each of the given world points (x, y)."""
 
 
-def run_episode(
-    context: SceneContext,
-    loaded: LoadedPolicy,
-    episode: Episode,
-    mode: str,
-    seed: int,
-    *,
-    goal_distances: GoalDistances | None = None,
-    step_timeout: float | None = None,
-    max_steps: int = MAX_STEPS,
-    keep_trajectory: bool = False,
-    privileged_grid: Grid | None = None,
-    conditions: Conditions = DEFAULT_CONDITIONS,
-) -> dict:
-    """One episode of one policy in one mode; returns its results row (and trajectory).
-
-    privileged_grid: the ``plugin_grid`` to give a privileged policy (default: a new copy).
-    conditions: the visibility rule and noise; the episode's ground truth must be that of its
-    rule (``episode_by_rule``); the noise is seeded by ``noise_seed(seed)``."""
-    sim = EpisodeSim(
-        context,
-        episode,
-        mode,
-        depth_resolution=loaded.depth_resolution,
-        max_steps=max_steps,
-        policy_name=loaded.id,
-        conditions=conditions,
-        noise_seed=noise_seed(seed),
-    )
-    policy = loaded.policy
-    where = f"policy {loaded.id!r}, episode {episode.episode_id!r}"
-    if loaded.privileged:
-        privileged_grid = privileged_grid if privileged_grid is not None else plugin_grid(context)
-        their_episode = plugin_episode(episode)
-    try:
-        _call_with_timeout(step_timeout, policy.reset, seed=seed)
-    except (Exception, SystemExit) as err:
-        raise plugin_failure(where, "reset()", err, step_timeout) from None
-    obs = sim.reset()
-    done = sim.outcome is not None
-    while not done:
-        if loaded.privileged:
-            obs["privileged"] = PrivilegedInfo(
-                pose=sim.pose, episode=their_episode, grid=privileged_grid
-            )
-        try:
-            action = _call_with_timeout(step_timeout, policy.act, obs)
-        except (Exception, SystemExit) as err:
-            raise plugin_failure(f"{where}, step {sim.steps}", "act()", err, step_timeout) from None
-        obs, done, _ = sim.step(action)
-    return episode_row(sim, goal_distances, keep_trajectory)
-
-
 def noise_seed(policy_seed: int) -> int:
     """The seed of an episode's noise generators: the first child of its policy seed's
     SeedSequence (the same in every mode; never the stream the policy is seeded with)."""
@@ -341,34 +288,55 @@ RowCallback = Callable[[int, str, dict], None]
 """Called with (file index, mode, results row) of each row as it is done."""
 
 
-def run_episodes_batched(
+@dataclass(frozen=True)
+class _Running:
+    """An episode under way in ``run_episodes``: its slot, job, simulator, latest observation
+    and the policy's copy of its Episode (privileged policies)."""
+
+    slot: int
+    job: EpisodeJob
+    sim: EpisodeSim
+    obs: dict
+    their_episode: Episode | None
+
+
+def run_episodes(
     context: SceneContext,
     loaded: LoadedPolicy,
     jobs: Iterable[EpisodeJob],
-    fields: GoalFields,
+    goal_distances: Callable[[EpisodeJob], GoalDistances | None],
     *,
     step_timeout: float | None = None,
     max_steps: int = MAX_STEPS,
     keep_trajectory: bool = False,
     on_row: RowCallback | None = None,
     conditions: Conditions = DEFAULT_CONDITIONS,
+    privileged_grid: Grid | None = None,
 ) -> list[tuple[int, str, dict]]:
-    """The jobs of one scene run in lockstep for a policy with ``act_batch``: at most
-    ``loaded.batch_size`` episodes at once, one ``act_batch`` call per step for all of them
-    (sos_bench.batchsim renders and tests visibility in one call each). Episode k starts in a
-    free slot s with ``reset(seed=..., slot=s)``; a finished episode frees its slot for the
-    next job (job order). Each row is what ``run_episode`` gives when the policy's actions
-    for an episode do not depend on the other episodes of the batch. Returns ``(index, mode,
-    row)`` per job; ``on_row`` gets each as it is done."""
+    """The episode loop: the jobs of one scene in lockstep, at most ``loaded.batch_size`` at
+    once (one for a policy without ``act_batch``: a single episode is a batch of one), every
+    step of all of them in one batched simulator call (sos_bench.batchsim renders and tests
+    visibility in one call each). A policy with ``act_batch`` (batch_size > 1) starts episode
+    k in a free slot s with ``reset(seed=..., slot=s)`` and acts for all with one
+    ``act_batch`` call per step; any other with ``reset(seed=...)`` and ``act(obs)``. A
+    finished episode frees its slot for the next job (job order); a policy whose actions for
+    an episode do not depend on the other episodes of the batch gets the same rows at any
+    batch size. ``goal_distances(job)``: SoftSPL's distances of the job's episode (None: no
+    SoftSPL); ``privileged_grid``: the ``plugin_grid`` a privileged policy sees (default: a
+    new copy); ``conditions``: the visibility rule and noise (the episodes' ground truth must
+    be that of the rule, ``episode_by_rule``; the noise is seeded by ``noise_seed(job.seed)``).
+    Returns ``(index, mode, row)`` per job; ``on_row`` gets each as it is done."""
     policy = loaded.policy
+    batched = loaded.batch_size > 1
     queue = deque(jobs)
     free_slots = list(range(loaded.batch_size))[::-1]
-    running: list[list[Any]] = []  # [slot, job, sim, obs, the policy's copy of the episode]
-    privileged_grid = plugin_grid(context) if loaded.privileged else None
+    running: list[_Running] = []
+    if loaded.privileged and privileged_grid is None:
+        privileged_grid = plugin_grid(context)
     done: list[tuple[int, str, dict]] = []
 
     def finish(slot: int, job: EpisodeJob, sim: EpisodeSim) -> None:
-        row = episode_row(sim, functools.partial(fields.distances, job), keep_trajectory)
+        row = episode_row(sim, goal_distances(job), keep_trajectory)
         if on_row is not None:
             on_row(job.index, job.mode, row)
         done.append((job.index, job.mode, row))
@@ -389,8 +357,9 @@ def run_episodes_batched(
                 noise_seed=noise_seed(job.seed),
             )
             where = f"policy {loaded.id!r}, episode {job.episode.episode_id!r}"
+            slot_argument = {"slot": slot} if batched else {}
             try:
-                _call_with_timeout(step_timeout, policy.reset, seed=job.seed, slot=slot)
+                _call_with_timeout(step_timeout, policy.reset, seed=job.seed, **slot_argument)
             except (Exception, SystemExit) as err:
                 raise plugin_failure(where, "reset()", err, step_timeout) from None
             starting.append((slot, job, sim))
@@ -400,49 +369,88 @@ def run_episodes_batched(
             if sim.done:
                 finish(slot, job, sim)
             else:
-                running.append(
-                    [
-                        slot,
-                        job,
-                        sim,
-                        obs,
-                        plugin_episode(job.episode) if loaded.privileged else None,
-                    ]
-                )
+                their_episode = plugin_episode(job.episode) if loaded.privileged else None
+                running.append(_Running(slot, job, sim, obs, their_episode))
         if not running:
             continue
-        observations = []
-        for _slot, _job, sim, obs, their_episode in running:
+        for run in running:
             if loaded.privileged:
-                obs["privileged"] = PrivilegedInfo(
-                    pose=sim.pose, episode=their_episode, grid=privileged_grid
+                run.obs["privileged"] = PrivilegedInfo(
+                    pose=run.sim.pose, episode=run.their_episode, grid=privileged_grid
                 )
-            observations.append(obs)
-        slots = [entry[0] for entry in running]
-        where = (
-            f"policy {loaded.id!r}, episodes "
-            f"{', '.join(repr(e[1].episode.episode_id) for e in running[:3])}"
-            f"{' ...' if len(running) > 3 else ''}"
-        )
-        try:
-            actions = _call_with_timeout(step_timeout, policy.act_batch, observations, slots)
-        except (Exception, SystemExit) as err:
-            raise plugin_failure(where, "act_batch()", err, step_timeout) from None
-        if len(actions) != len(running):
-            raise PolicyError(
-                f"{where}: act_batch() returned {len(actions)} actions for "
-                f"{len(running)} observations"
-            )
-        results = step_many([entry[2] for entry in running], actions, observe_done=False)
+        actions = _actions(loaded, running, step_timeout)
+        results = step_many([run.sim for run in running], actions, observe_done=False)
         still = []
-        for entry, (next_obs, finished, _) in zip(running, results, strict=True):
+        for run, (next_obs, finished, _) in zip(running, results, strict=True):
             if finished or next_obs is None:
-                finish(entry[0], entry[1], entry[2])
+                finish(run.slot, run.job, run.sim)
             else:
-                entry[3] = next_obs
-                still.append(entry)
+                still.append(dataclasses.replace(run, obs=next_obs))
         running = still
     return done
+
+
+def _actions(
+    loaded: LoadedPolicy, running: Sequence[_Running], step_timeout: float | None
+) -> Sequence[Any]:
+    """The policy's actions for the running episodes: one ``act_batch`` call, or ``act`` for
+    the one episode of a policy without it."""
+    policy = loaded.policy
+    if loaded.batch_size == 1:
+        (run,) = running
+        where = (
+            f"policy {loaded.id!r}, episode {run.job.episode.episode_id!r}, step {run.sim.steps}"
+        )
+        try:
+            return [_call_with_timeout(step_timeout, policy.act, run.obs)]
+        except (Exception, SystemExit) as err:
+            raise plugin_failure(where, "act()", err, step_timeout) from None
+    where = (
+        f"policy {loaded.id!r}, episodes "
+        f"{', '.join(repr(run.job.episode.episode_id) for run in running[:3])}"
+        f"{' ...' if len(running) > 3 else ''}"
+    )
+    observations = [run.obs for run in running]
+    slots = [run.slot for run in running]
+    try:
+        actions = _call_with_timeout(step_timeout, policy.act_batch, observations, slots)
+    except (Exception, SystemExit) as err:
+        raise plugin_failure(where, "act_batch()", err, step_timeout) from None
+    if len(actions) != len(running):
+        raise PolicyError(
+            f"{where}: act_batch() returned {len(actions)} actions for {len(running)} observations"
+        )
+    return actions
+
+
+def run_episode(
+    context: SceneContext,
+    loaded: LoadedPolicy,
+    episode: Episode,
+    mode: str,
+    seed: int,
+    *,
+    goal_distances: GoalDistances | None = None,
+    step_timeout: float | None = None,
+    max_steps: int = MAX_STEPS,
+    keep_trajectory: bool = False,
+    privileged_grid: Grid | None = None,
+    conditions: Conditions = DEFAULT_CONDITIONS,
+) -> dict:
+    """One episode of one policy in one mode (``run_episodes`` with a batch of one); returns
+    its results row (and trajectory)."""
+    ((_, _, row),) = run_episodes(
+        context,
+        loaded,
+        [EpisodeJob(0, episode, mode, seed)],
+        lambda job: goal_distances,
+        step_timeout=step_timeout,
+        max_steps=max_steps,
+        keep_trajectory=keep_trajectory,
+        conditions=conditions,
+        privileged_grid=privileged_grid,
+    )
+    return row
 
 
 def episode_row(
@@ -555,33 +563,30 @@ def evaluate_scene(
         EpisodeJob(i, episodes[i], mode, seed) for i, row, seed, modes in items for mode in modes
     ]
     fields = GoalFields(context, jobs, goal_sets)
+
+    def distances(job: EpisodeJob) -> GoalDistances:
+        return functools.partial(fields.distances, job)
+
+    options: dict[str, Any] = {
+        "step_timeout": request.step_timeout,
+        "max_steps": request.max_steps,
+        "keep_trajectory": request.trajectories,
+        "conditions": conditions,
+    }
     if loaded.batch_size > 1:
-        return run_episodes_batched(
-            context,
-            loaded,
-            jobs,
-            fields,
-            on_row=on_row,
-            step_timeout=request.step_timeout,
-            max_steps=request.max_steps,
-            keep_trajectory=request.trajectories,
-            conditions=conditions,
-        )
+        return run_episodes(context, loaded, jobs, distances, on_row=on_row, **options)
     done = []
     privileged_grid = plugin_grid(context) if loaded.privileged else None
-    for job in jobs:
+    for job in jobs:  # one batch of one after another
         result = run_episode(
             context,
             loaded,
             job.episode,
             job.mode,
             job.seed,
-            goal_distances=functools.partial(fields.distances, job),
+            goal_distances=distances(job),
             privileged_grid=privileged_grid,
-            step_timeout=request.step_timeout,
-            max_steps=request.max_steps,
-            keep_trajectory=request.trajectories,
-            conditions=conditions,
+            **options,
         )
         if on_row is not None:
             on_row(job.index, job.mode, result)
