@@ -28,6 +28,16 @@ IN_THE_WHEEL = ("sos", "sos-v1", "ddppo")
 ALIAS-learning_curve.csv) the wheel ships (pyproject.toml's package-data lists the same files);
 the superseded versions' weights are in the repository's clone only."""
 
+SUPERSEDED_SHA256 = {
+    "sos-v2.pt": "fef65c422f205f9ea45813a83fa3e7a3f92529276f6bfc436b47a7f7e428016b",
+    "ddppo-v1.pt": "b56685abaafb4daf5ea6117677d66351cdb4141a96b74825d176c360890c088a",
+    "ddppo-v2.pt": "95dd2d9a26f1696fcc49e9611254265e74b74ccdbde8c7f521f23dd311589d6c",
+    "ddppo-v3.pt": "9b60d97f6eaaab5a15d6fb0fdb9b131f386068e19fe74dc863061917cad60728",
+    "ddppo-v4.pt": "3f4bc5fc1eac3b3b7d18a2492b346214f376ccc5ba6d204cf2afb0379bf605e5",
+}
+"""The digests of the weights outside the wheel (they never change): given by path from the
+clone to an installed wheel's alias, they are still that alias's own weights, not custom ones."""
+
 
 def not_installed(file: str) -> str:
     """The one-line error for a shipped weights file missing from this installation: in an
@@ -82,7 +92,7 @@ class LearnedPolicy:
             if not Path(weights).is_file():
                 raise WeightsFileError(not_installed(str(self.default_weights)))
         self.weights_path = Path(weights)
-        if not name and (shipped is None or not _same_file(self.weights_path, shipped)):
+        if not name and not self._own_weights(self.weights_path, shipped):
             # a row of other weights must not read like the shipped policy's row
             from sos_bench.episodes.io import file_sha256
 
@@ -104,6 +114,20 @@ class LearnedPolicy:
         self._memories: dict[int, EgocentricMemory] = {}
         config = run_config_of(self.weights_path)
         self.training = None if config is None else training_summary(config, self.num_timesteps)
+
+    def _own_weights(self, path: Path, shipped: Path | None) -> bool:
+        """Whether ``path`` holds this alias's shipped weights: the file itself, or (outside
+        the wheel) a file with their recorded digest."""
+        if shipped is None:
+            return False
+        if _same_file(path, shipped):
+            return True
+        digest = SUPERSEDED_SHA256.get(str(self.default_weights))
+        if digest is None or not path.is_file():
+            return False
+        from sos_bench.episodes.io import file_sha256
+
+        return file_sha256(path) == digest
 
     def reset(self, *, seed: int, slot: int = 0) -> None:
         self._rngs[slot] = np.random.default_rng(seed)
