@@ -618,10 +618,12 @@ def evaluate(
     workers: int | None = None,
     executor: Executor | None = None,
     progress: bool = True,
+    restart: bool = False,
 ) -> dict:
     """Run the request and write the results JSON to ``out``; returns the results dict.
 
     executor: a ``sos_bench.executors`` executor (default: ``LocalExecutor(workers)``).
+    restart: discard the finished rows under ``<out>.parts/`` (of this run or another).
     """
     out = Path(out)
     request = dataclasses.replace(request, cache=resolve_cache(request.cache))
@@ -704,4 +706,5 @@ def evaluate(
         description=f"evaluating {request.policy}",
         unit="episode",
         replaces=RESULTS_OUTPUT,
+        restart=restart,
     )

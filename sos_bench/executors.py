@@ -16,7 +16,8 @@ where results always come back to the driver by value and the driver writes them
 needs a shared filesystem for the scene files only, never for outputs).
 
 ``run_resumable`` is the runner both commands use on top of an executor: the shards' finished
-parts under ``<out>.parts/`` (keyed by the run, so a rerun resumes and another run is refused),
+parts under ``<out>.parts/`` (keyed by the run, so a rerun resumes, a run of other arguments
+is refused while parts of another run are there, and ``--restart`` discards them),
 a lock on the output (``<out>.lock``), the progress bar, the merge into the output, cleanup.
 
 Ray is an optional dependency (``pip install "sos-bench[ray]"``): this module imports it only
@@ -335,22 +336,46 @@ class PartsFolder:
     def part(self, name: str) -> Path:
         return self.path / name
 
-    def open(self) -> None:
-        """Create the folder for this run; refuse one that holds another run's parts."""
-        self.path.mkdir(parents=True, exist_ok=True)
+    def finished_parts(self) -> list[Path]:
+        """The parts in the folder: every file but ``run.json`` and the hidden temporary files
+        of writes that never finished (``atomic_write_bytes``)."""
+        if not self.path.is_dir():
+            return []
+        return sorted(
+            p for p in self.path.iterdir() if p.name != RUN_KEY_FILE and not p.name.startswith(".")
+        )
+
+    def open(self, *, restart: bool = False) -> None:
+        """Create the folder for this run.
+
+        A folder of another run (``run.json`` holds another key) that holds no finished part
+        (a run refused or crashed before its first part) is taken over; one with finished
+        parts is refused, saying how to resume them or discard them. ``restart``: discard
+        whatever the folder holds, this run's parts included, and start afresh.
+        """
         key_file = self.path / RUN_KEY_FILE
-        if key_file.exists():
-            try:
-                key = json.loads(key_file.read_text()).get("key")
-            except (OSError, ValueError, AttributeError):
-                key = None
-            if key != self.run_key:
+        if restart and self.path.exists():
+            shutil.rmtree(self.path)
+        elif key_file.exists() and self._recorded_key(key_file) != self.run_key:
+            finished = self.finished_parts()
+            if finished:
                 raise SosBenchError(
-                    f"{self.path} holds the unfinished parts of a different run (other "
-                    "arguments, episodes, seed, policy, its code or weights); delete it or "
-                    "choose another --out"
+                    f"{self.path} holds {len(finished)} finished part(s) of a different run "
+                    "(other arguments, episodes, seed, policy, its code or weights); rerun "
+                    "with that run's arguments to resume it, pass --restart to discard its "
+                    "parts, or choose another --out"
                 )
+            shutil.rmtree(self.path)  # nothing finished: nothing to keep
+        self.path.mkdir(parents=True, exist_ok=True)
         atomic_write_text(key_file, json.dumps({"key": self.run_key}))
+
+    @staticmethod
+    def _recorded_key(key_file: Path) -> str | None:
+        try:
+            key = json.loads(key_file.read_text()).get("key")
+        except (OSError, ValueError, AttributeError):
+            return None
+        return key if isinstance(key, str) else None
 
     def write(self, name: str, data: bytes) -> None:
         atomic_write_bytes(self.part(name), data)
@@ -410,11 +435,14 @@ def run_resumable(
     unit: str = "part",
     folder_output: bool = False,
     replaces: OutputKind | None = None,
+    restart: bool = False,
 ) -> T:
     """Run sharded work into ``out``, resumably; returns what ``merge`` returns.
 
     The run holds ``<out>.lock`` (``RunLock``) throughout, and keeps its finished parts in
-    ``<out>.parts/`` (``PartsFolder``; a folder of another run is refused). ``plan(folder)``
+    ``<out>.parts/`` (``PartsFolder``; a folder of another run is refused when it holds a
+    finished part, taken over when it holds none; ``restart``: its parts are discarded first,
+    whoever wrote them). ``plan(folder)``
     gives the shards with work left (the caller skips the parts it finds done);
     ``compute(*shard.args, emit)``, a module-level function, computes one shard. With an
     executor that shares the driver's filesystem each worker writes its parts itself; otherwise
@@ -431,7 +459,7 @@ def run_resumable(
     check_output_path(out, folder=folder_output, replaces=replaces)
     folder = PartsFolder.for_output(out, run_key)
     with RunLock(out):
-        folder.open()
+        folder.open(restart=restart)
         shards = list(plan(folder))
         bar = tqdm(
             total=total,

@@ -117,8 +117,13 @@ def test_an_interrupted_run_resumes_with_the_finished_parts(tmp_path):
 
 def test_the_parts_of_a_different_run_are_refused(tmp_path):
     out = tmp_path / "out.txt"
+
+    def one_part_then_interrupted(numbers, emit):  # a folder without parts is taken over
+        emit(f"{numbers[0]:03d}.txt", str(numbers[0] ** 2).encode())
+        raise KeyboardInterrupt
+
     with pytest.raises(KeyboardInterrupt):
-        toy_run(out, compute=lambda numbers, emit: (_ for _ in ()).throw(KeyboardInterrupt))
+        toy_run(out, compute=one_part_then_interrupted)
     with pytest.raises(SosBenchError, match="different run"):
         toy_run(out, key="another")
     assert toy_run(out)[0] == 55
@@ -336,8 +341,14 @@ def test_cli_leaderboard_check_uses_the_library(tmp_path):
 def test_adding_trajectories_is_another_run(episodes_file, tmp_path, monkeypatch):
     from sos_bench import evaluate as evaluate_mod
 
-    def interrupted(*args, **kw):
-        raise KeyboardInterrupt
+    real = evaluate_mod.run_episode
+    calls = []
+
+    def interrupted(*args, **kw):  # one finished row (a folder without any is taken over)
+        calls.append(1)
+        if len(calls) > 1:
+            raise KeyboardInterrupt
+        return real(*args, **kw)
 
     request = EvaluationRequest(
         policy="random", policy_args={}, episodes=episodes_file, modes=("cs",), seed=1

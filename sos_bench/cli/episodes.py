@@ -118,6 +118,12 @@ SAMPLING = SamplingParameters()
 )
 @ceiling_option
 @click.option("--quiet", is_flag=True, help="No progress bar.")
+@click.option(
+    "--restart",
+    is_flag=True,
+    help="Discard the finished scenes that an earlier run left under <out>.parts/ "
+    "(this command's or another's) instead of resuming them.",
+)
 @executor_options
 @friendly_errors
 def generate(
@@ -139,6 +145,7 @@ def generate(
     target_kind: str | None,
     ceiling: str,
     quiet: bool,
+    restart: bool,
     executor: str,
     ray_address: str | None,
     no_cache: bool,
@@ -146,8 +153,9 @@ def generate(
     """Sample start/target episodes with ground truth and write them as Parquet (schema v1; v2
     with --target-kind surface).
 
-    Rerunning the same command after an interruption reuses the finished scenes; the same
-    arguments give the same bytes whatever the number of workers or the executor.
+    Rerunning the same command after an interruption reuses the finished scenes (--restart
+    discards them); the same arguments give the same bytes whatever the number of workers or
+    the executor.
     """
     from ..cache import CacheSettings
     from ..datasets import load_recipe
@@ -196,12 +204,46 @@ def generate(
             generator_info=info,
             cache=CacheSettings.from_env(disable=no_cache),
             progress=not quiet,
+            restart=restart,
         )
     click.echo(
         f"wrote {out}: {report.episodes} episodes from {report.scenes} scene(s)"
         + (f" ({report.reused_scenes} reused from an earlier run)" if report.reused_scenes else "")
     )
     click.echo("rejections: " + ", ".join(f"{k} {v}" for k, v in report.rejections.items()))
+    _warn_of_scenes_outside_the_roots(jobs, out, dataset)
+
+
+def _warn_of_scenes_outside_the_roots(jobs: list, out: Path, dataset: str | None) -> None:
+    """One line on stderr when a file scene of the new episode set lies outside the scene roots
+    that `evaluate` will search for it (``episodes.resolve``: the set's folder,
+    $SOS_BENCH_SCENES_DIR, the recipe's scenes folder, the shipped buildings), naming the
+    ``--scenes-dir`` that `evaluate` will need: it refuses such a scene otherwise."""
+    from ..datasets import recipe_scenes_root
+    from ..episodes.resolve import resolve_scene_source, scene_roots
+    from ..errors import SceneError
+    from ..scenes import is_procedural_source
+
+    roots = scene_roots(episodes_path=out, dataset=dataset)
+    outside = []
+    for job in jobs:
+        if is_procedural_source(job.recorded_source):
+            continue
+        try:
+            resolve_scene_source(job.recorded_source, roots, recipe_scenes_root(dataset))
+        except SceneError:
+            outside.append(job.scene)
+    if not outside:
+        return
+    folders = sorted({str(Path(scene).resolve().parent) for scene in outside})
+    others = f" and {len(outside) - 1} other scene(s)" if len(outside) > 1 else ""
+    click.echo(
+        f"warning: scene {outside[0]}{others} lie(s) outside the scene roots of {out} (its "
+        "folder, $SOS_BENCH_SCENES_DIR, the recipes' scenes folder): `sos-bench evaluate` "
+        f"refuses them unless given --scenes-dir DIR (DIR: {' or '.join(folders)}), or move "
+        "them below the episode set's folder",
+        err=True,
+    )
 
 
 @click.command("stats")

@@ -99,6 +99,12 @@ from .common import (
     help="Where to find file scenes that moved since generation.",
 )
 @click.option("--quiet", is_flag=True, help="No progress bar.")
+@click.option(
+    "--restart",
+    is_flag=True,
+    help="Discard the finished episodes that an earlier run left under <out>.parts/ "
+    "(this command's or another's) instead of resuming them.",
+)
 @condition_options
 @executor_options
 @friendly_errors
@@ -118,6 +124,7 @@ def evaluate(
     max_episodes_per_scene: int | None,
     scenes_dir: str | None,
     quiet: bool,
+    restart: bool,
     visibility: str,
     depth_noise: str,
     actuation_noise: str,
@@ -127,8 +134,9 @@ def evaluate(
 ) -> None:
     """Score a policy on an episode set: SR, SPL, SoftSPL and collisions with 95 % CIs.
 
-    Rerunning the same command after an interruption skips the finished episodes; the same
-    seed gives the same results whatever the number of workers or the executor.
+    Rerunning the same command after an interruption skips the finished episodes (--restart
+    discards them); the same seed gives the same results whatever the number of workers or
+    the executor.
     """
     from ..cache import CacheSettings
     from ..conditions import Conditions
@@ -154,7 +162,7 @@ def evaluate(
         conditions=Conditions(visibility, depth_noise, actuation_noise),
     )
     with make_executor(executor, workers=workers, ray_address=ray_address) as runner:
-        results = run_evaluation(request, out, executor=runner, progress=not quiet)
+        results = run_evaluation(request, out, executor=runner, progress=not quiet, restart=restart)
     click.echo(
         f"wrote {out}: {results['episodes_evaluated']} episodes, policy "
         f"{results['policy']['name']}" + (" (privileged)" if results["privileged"] else "")

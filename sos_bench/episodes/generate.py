@@ -197,6 +197,7 @@ def generate_episode_set(
     generator_info: dict | None = None,
     progress: bool = True,
     partitioned: bool | None = None,
+    restart: bool = False,
 ) -> GenerationReport:
     """Run the jobs and write the episode set to ``out``; returns counts and rejections.
 
@@ -205,6 +206,7 @@ def generate_episode_set(
     the driver, so a SOS_BENCH_CACHE set here is used by every worker).
     partitioned: write a folder of one file per scene; default: unless ``out`` ends in
     ``.parquet``. The files hold exactly the episodes of the single file, in the same order.
+    restart: discard the finished scenes under ``<out>.parts/`` (of this run or another).
     """
     out = Path(out)
     if partitioned is None:
@@ -239,6 +241,7 @@ def generate_episode_set(
         unit="scene",
         folder_output=partitioned,
         replaces=None if partitioned else EPISODE_OUTPUT,
+        restart=restart,
     )
 
 
