@@ -84,13 +84,15 @@ def test_collision_ends_the_episode_with_minus_ten():
     env = gym.make(
         "sos/Inspection-v1", episodes=str(TEST_SPLIT), depth_resolution=(16, 16)
     ).unwrapped
-    env.reset(seed=3)
-    for _ in range(200):
-        _, reward, terminated, _, info = env.step(np.array([0, 1, 0], np.float32))
-        if terminated:
+    env.reset(seed=3)  # an episode whose start faces a wall in reach (it ends at step 11)
+    for step in range(200):
+        _, reward, terminated, truncated, _ = env.step(np.array([0, 1, 0], np.float32))
+        if terminated or truncated:
+            ended_at = step
             break
-    assert env.sim.outcome in ("collision", "success")
-    assert reward == (10 if env.sim.outcome == "success" else -10)
+    assert terminated and not truncated and ended_at < 20
+    assert env.sim.outcome == "collision"  # not a success, nor the timeout (also -10)
+    assert reward == -10
 
 
 def test_the_collision_penalty_falls_on_the_steps_a_collision_cut_short_only():

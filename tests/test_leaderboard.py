@@ -307,8 +307,9 @@ def test_check_leaderboard(tmp_path):
     md.write_text(text.replace("|", "| ", 1), encoding="utf-8")
     assert not check_leaderboard(md, paths)
     md.write_text(text + "\n", encoding="utf-8")
-    assert not check_leaderboard(md, paths)
-    assert check_leaderboard(md, paths[:0] + paths) is False
+    assert check_leaderboard(md, paths) is False  # one newline more; a plain bool
+    md.write_text(text, encoding="utf-8")
+    assert check_leaderboard(md, (p for p in paths)) is True  # any iterable, read once
     write_leaderboard(md, paths[:2])
     assert check_leaderboard(md, paths[:2]) and not check_leaderboard(md, paths)
 

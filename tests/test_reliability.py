@@ -300,6 +300,14 @@ class SlowOnce:
             self.slept = True
         return [1, 0, 1]
 
+class RecordsTheAlarm(SlowOnce):
+    # appends the seconds left on the step alarm (SIGALRM's timer; 0: none set) at each act()
+    def act(self, obs):
+        import os, signal
+        with open(os.environ["SOS_TEST_ALARM_LOG"], "a") as log:
+            log.write(f"{signal.getitimer(signal.ITIMER_REAL)[0]}\\n")
+        return super().act(obs)
+
 class Exits:
     def reset(self, *, seed): pass
     def act(self, obs): sys.exit(3)
@@ -391,18 +399,27 @@ def test_a_policy_call_that_never_returns_is_stopped(small_episodes, tmp_path, c
         )
 
 
-def test_step_timeout_zero_means_no_limit(small_episodes, tmp_path):
+def test_step_timeout_zero_means_no_limit(small_episodes, tmp_path, monkeypatch):
+    """With 0 no alarm runs during act() (a 0.4 s call passes); with the default one does, set
+    to 60 s: the two are told apart by the timer the policy sees, not by waiting a minute."""
     plugin = _plugin(tmp_path, SLOW)
-    results = _evaluate(
-        f"{plugin}:SlowOnce",
-        small_episodes,
-        tmp_path / "r.json",
-        step_timeout=0,
-        modes=("cs",),
-        max_steps=3,
-        max_episodes_per_scene=1,
-    )
-    assert len(results["episodes"]) == 2
+    left = {}
+    for name, options in (("zero", {"step_timeout": 0}), ("default", {})):
+        log = tmp_path / f"{name}.log"
+        monkeypatch.setenv("SOS_TEST_ALARM_LOG", str(log))
+        results = _evaluate(
+            f"{plugin}:RecordsTheAlarm",
+            small_episodes,
+            tmp_path / f"{name}.json",
+            modes=("cs",),
+            max_steps=3,
+            max_episodes_per_scene=1,
+            **options,
+        )
+        assert len(results["episodes"]) == 2
+        left[name] = [float(v) for v in log.read_text().split()]
+    assert left["zero"] and set(left["zero"]) == {0.0}
+    assert left["default"] and all(59.0 < v <= 60.0 for v in left["default"])
 
 
 @pytest.mark.parametrize("cls, code", [("Exits", "3"), ("ExitsInBatch", "4")])

@@ -13,7 +13,6 @@ from click.testing import CliRunner
 
 from sos_bench import leaderboard as leaderboard_mod
 from sos_bench.cli import main
-from sos_bench.episodes import file_sha256
 from sos_bench.episodes import generate as generate_mod
 from sos_bench.episodes.generate import generate_episode_set, scene_jobs
 from sos_bench.episodes.sampling import SamplingParameters
@@ -335,7 +334,6 @@ def test_cli_leaderboard_check_uses_the_library(tmp_path):
     assert r.exit_code == 1 and "does not match" in r.output
     r = CliRunner().invoke(main, ["leaderboard", *results, "--out", str(tmp_path / "new.md")])
     assert r.exit_code == 0 and (tmp_path / "new.md").read_bytes() == committed.read_bytes()
-    assert file_sha256(tmp_path / "new.md") == file_sha256(committed)
 
 
 def test_adding_trajectories_is_another_run(episodes_file, tmp_path, monkeypatch):

@@ -254,11 +254,22 @@ def test_depth_rules_candidate_set_is_the_rule_at_the_facing_yaw_in_both_centre_
     assert centre_columns(128).tolist() == [63, 64] and centre_columns(127).tolist() == [63]
     rows, cols = np.nonzero(grid.free)
     centres = grid.cell_centers(rows, cols)
-    near_edge = np.abs(np.hypot(*(centres - [3.0, 3.0]).T) - 0.0) < 5.0
+    # the cells whose sight line to T passes within 2 cm of a corner of the wall's end (x 2.95
+    # and 3.05, y 3), where the two centre columns can part (about 40 % of these cells)
+    along = centres - target[:2]
+
+    def passes_within(corner, distance):
+        t = np.clip(((corner - target[:2]) @ along.T) / (along**2).sum(axis=1), 0, 1)
+        return np.hypot(*(target[:2] + t[:, None] * along - corner).T) < distance
+
+    near_edge = passes_within(np.array([2.95, 3.0]), 0.02)
+    near_edge |= passes_within(np.array([3.05, 3.0]), 0.02)
+    assert 60 < near_edge.sum() < 0.1 * len(centres)
     rng = np.random.default_rng(1)
     pick = rng.choice(np.flatnonzero(near_edge), 60, replace=False)
     for rule in (DEPTH, DEPTH_5X5):
         G = candidate_set(grid, caster, target, spec, rule)
+        parted = 0
         for k in pick:
             xy = centres[k]
             yaw = math.atan2(target[1] - xy[1], target[0] - xy[0])
@@ -271,6 +282,8 @@ def test_depth_rules_candidate_set_is_the_rule_at_the_facing_yaw_in_both_centre_
                     )
                 )
             assert G[rows[k], cols[k]] == all(both), (rule.name, xy)
+            parted += both[0] != both[1]
+        assert parted >= 5, rule.name  # cells where "both columns" is not "either column"
     # the geometric rule's set is the one of the episode files
     np.testing.assert_array_equal(
         candidate_set(grid, caster, target, spec, GEOMETRIC),
