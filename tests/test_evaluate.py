@@ -48,8 +48,8 @@ def test_inspection_oracle_is_perfect_in_every_mode(episodes_file, tmp_path):
     )
     assert res["privileged"] is True
     for mode in MODES:
-        assert res["modes"][mode]["sr"]["mean"] >= 0.99
-        assert res["modes"][mode]["spl"]["mean"] >= 0.95
+        assert res["modes"][mode]["sr"]["mean"] == 1.0
+        assert res["modes"][mode]["spl"]["mean"] == pytest.approx(1.0, abs=1e-9)
         assert res["modes"][mode]["collisions"]["mean"] == 0
     traj = read_trajectories(tmp_path / res["trajectories_file"])
     assert len(traj) == 8 * 3
@@ -171,9 +171,18 @@ def test_navigation_oracle_succeeds_but_walks_at_least_as_far(episodes_file, tmp
         workers=1,
         progress=False,
     )
-    assert nav["modes"]["cns"]["sr"]["mean"] >= 0.99
+    from sos_bench.episodes import read_episodes
+
+    assert nav["modes"]["cns"]["sr"]["mean"] == 1.0
+    optimum = {e.episode_id: e.inspection_path_length for e in read_episodes(episodes_file)[0]}
+    # it stops where T is first seen from its navigation path, which may be inside a cell of G
+    # short of the cell's centre: up to half a cell diagonal before the optimum's end
+    slack = 0.5 * np.hypot(0.05, 0.05)
     for row in nav["episodes"]:
+        assert row["path_length"] >= optimum[row["episode_id"]] - slack
         assert row["spl"] <= 1.0 + 1e-12
+    longer = [row["path_length"] > optimum[row["episode_id"]] + 0.05 for row in nav["episodes"]]
+    assert sum(longer) >= len(longer) // 2  # and mostly farther: it is not the optimum
 
 
 def test_results_schema(episodes_file, tmp_path):
@@ -419,7 +428,7 @@ def test_bad_policies_are_named_with_episode_and_step(
     assert r.exit_code == 2, r.output
     assert fragment in r.output and "Traceback" not in r.output
     if cls != "NoAct":
-        assert "episode 'procedural-3:000" in r.output and cls in r.output or "policy" in r.output
+        assert "episode 'procedural-3:000" in r.output and cls in r.output
     assert not out.exists()
 
 
