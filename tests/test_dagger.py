@@ -249,11 +249,13 @@ def test_train_command_with_dagger_writes_a_policy_ddppo_loads(episodes, tmp_pat
     }
     loaded.policy.reset(seed=0)
     assert loaded.policy.act(obs).shape == (3,)
-    bad = subprocess.run(
+    from click.testing import CliRunner
+
+    from sos_bench.cli import main
+
+    bad = CliRunner().invoke(  # refused before any work: in this process, not a new one
+        main,
         [
-            sys.executable,
-            "-m",
-            "sos_bench.cli",
             "train",
             "--task",
             "inspection",
@@ -266,7 +268,6 @@ def test_train_command_with_dagger_writes_a_policy_ddppo_loads(episodes, tmp_pat
             "--episodes",
             str(episodes),
         ],
-        capture_output=True,
-        text=True,
     )
-    assert bad.returncode != 0 and "--task pointnav" in bad.stderr
+    assert bad.exit_code != 0 and "--task pointnav" in bad.stderr
+    assert not (tmp_path / "x").exists()

@@ -158,6 +158,7 @@ def test_ray_evaluation_gives_the_same_rows_as_local(ray_runtime, local_outputs,
             modes=("cs", "ncns"),
             seed=3,
             max_episodes_per_scene=2,
+            max_steps=30,  # same rows is the property: short episodes show it
         )
 
     local = evaluate(
