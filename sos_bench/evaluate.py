@@ -16,13 +16,11 @@ import dataclasses
 import functools
 import hashlib
 import json
-import signal
-import threading
 from collections import deque
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, ParamSpec, TypeVar
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -47,6 +45,7 @@ from .io_utils import atomic_write_text
 from .metrics import soft_spl, spl
 from .modes import Mode
 from .policies import LoadedPolicy, PrivilegedInfo, load_policy
+from .policy_sandbox import call_with_timeout, plugin_episode, plugin_failure, plugin_grid
 from .results import RESULTS_OUTPUT, build_results, results_json, write_trajectories
 from .seeds import spawn_seeds
 from .sim import MAX_STEPS, EpisodeSim
@@ -103,61 +102,6 @@ class EvaluationRequest:
         if not self.conditions.is_default:  # default runs keep the key they always had
             data["conditions"] = self.conditions.to_dict()
         return hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode()).hexdigest()
-
-
-class _StepTimeout(Exception):
-    pass
-
-
-def plugin_failure(
-    where: str, call: str, err: BaseException, timeout: float | None = None
-) -> PolicyError:
-    """The one-line error for a policy call that raised, called sys.exit or timed out."""
-    if isinstance(err, _StepTimeout):
-        return PolicyError(f"{where}: {call} did not return within {timeout} s (--step-timeout)")
-    if isinstance(err, SystemExit):
-        return PolicyError(
-            f"{where}: {call} called sys.exit({err.code!r}); a policy must not end the process"
-        )
-    return PolicyError(f"{where}: {call} raised {type(err).__name__}: {err}")
-
-
-_Params = ParamSpec("_Params")
-_Result = TypeVar("_Result")
-
-
-def _call_with_timeout(
-    timeout: float | None,
-    fn: Callable[_Params, _Result],
-    *args: _Params.args,
-    **kwargs: _Params.kwargs,
-) -> _Result:
-    """``fn(*args, **kwargs)``, interrupted after ``timeout`` seconds (SIGALRM; in the main
-    thread only: elsewhere, where signals cannot be used, without a limit)."""
-    if not timeout or threading.current_thread() is not threading.main_thread():
-        return fn(*args, **kwargs)
-
-    def on_alarm(signum: int, frame: object) -> None:
-        raise _StepTimeout
-
-    previous = signal.signal(signal.SIGALRM, on_alarm)
-    signal.setitimer(signal.ITIMER_REAL, timeout)
-    try:
-        return fn(*args, **kwargs)
-    finally:
-        signal.setitimer(signal.ITIMER_REAL, 0)
-        signal.signal(signal.SIGALRM, previous)
-
-
-def plugin_grid(context: SceneContext) -> Grid:
-    """The Grid a privileged policy sees: private copies of the simulator's arrays, so that
-    nothing a policy writes (even after ``setflags(write=True)``) reaches the simulator."""
-    return dataclasses.replace(context.grid)
-
-
-def plugin_episode(episode: Episode) -> Episode:
-    """The Episode record a privileged policy sees: a copy with private arrays (as above)."""
-    return dataclasses.replace(episode)
 
 
 GoalDistances = Callable[[Sequence[npt.ArrayLike]], list[float]]
@@ -359,7 +303,7 @@ def run_episodes(
             where = f"policy {loaded.id!r}, episode {job.episode.episode_id!r}"
             slot_argument = {"slot": slot} if batched else {}
             try:
-                _call_with_timeout(step_timeout, policy.reset, seed=job.seed, **slot_argument)
+                call_with_timeout(step_timeout, policy.reset, seed=job.seed, **slot_argument)
             except (Exception, SystemExit) as err:
                 raise plugin_failure(where, "reset()", err, step_timeout) from None
             starting.append((slot, job, sim))
@@ -402,7 +346,7 @@ def _actions(
             f"policy {loaded.id!r}, episode {run.job.episode.episode_id!r}, step {run.sim.steps}"
         )
         try:
-            return [_call_with_timeout(step_timeout, policy.act, run.obs)]
+            return [call_with_timeout(step_timeout, policy.act, run.obs)]
         except (Exception, SystemExit) as err:
             raise plugin_failure(where, "act()", err, step_timeout) from None
     where = (
@@ -413,7 +357,7 @@ def _actions(
     observations = [run.obs for run in running]
     slots = [run.slot for run in running]
     try:
-        actions = _call_with_timeout(step_timeout, policy.act_batch, observations, slots)
+        actions = call_with_timeout(step_timeout, policy.act_batch, observations, slots)
     except (Exception, SystemExit) as err:
         raise plugin_failure(where, "act_batch()", err, step_timeout) from None
     if len(actions) != len(running):

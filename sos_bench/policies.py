@@ -26,7 +26,9 @@ and, for a policy that acts for many episodes in one call (a network: one forwar
 ``slots[i]`` (an int in [0, batch_size)), started by ``reset(seed=..., slot=slots[i])``; a
 slot is reused once its episode is over. Keep per-episode state (memory, random streams) per
 slot, and make each row's action independent of the other rows (so results do not depend on
-what else is in the batch).
+what else is in the batch). Every call runs under the harness's guard
+(``sos_bench.policy_sandbox``: a time limit, one-line errors, private copies for a privileged
+policy).
 
 `--policy` takes `module.path:ClassName`, `path/to/file.py:ClassName`, or a built-in alias
 (`random`, `obstacle-avoider`, `oracle-inspection`, `oracle-navigation`, and the
