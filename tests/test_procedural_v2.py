@@ -12,6 +12,7 @@ from sos_bench.scenes.ceilings import ceiling_cover
 from sos_bench.scenes.procedural_v2 import (
     FAMILIES,
     TRAITS,
+    build_procedural_v2_plan,
     plan_mesh,
     procedural_v2_family,
     procedural_v2_plan,
@@ -42,9 +43,10 @@ def test_families_of_the_seeds_below():
 
 
 def test_same_seed_same_bytes_and_no_global_rng():
+    # built afresh: procedural_v2_plan is cached, so it would hand the same plan twice
     state = np.random.get_state()[1].copy()
-    a = plan_mesh(procedural_v2_plan(7))
-    b = plan_mesh(procedural_v2_plan(7))
+    a = plan_mesh(build_procedural_v2_plan(7))
+    b = plan_mesh(build_procedural_v2_plan(7))
     assert (np.random.get_state()[1] == state).all()
     assert mesh_digest(*a) == mesh_digest(*b)
     digests = {mesh_digest(*plan_mesh(procedural_v2_plan(s))) for s in range(6)}
