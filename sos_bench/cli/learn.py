@@ -12,6 +12,7 @@ import click
 from ..conditions import Conditions
 from ..datasets import load_recipe
 from ..learn import require_learn_extra
+from ..learn.registration import TASKS, VEC_ENVS
 from ..learn.runs import DEFAULT_LEARNING_RATE
 from ..memory import MEMORY_CELLS
 from ..modes import Mode
@@ -25,7 +26,7 @@ if TYPE_CHECKING:
 @click.command("train")
 @click.option(
     "--task",
-    type=click.Choice(["inspection", "pointnav"]),
+    type=click.Choice(TASKS),
     required=True,
     help="inspection: the paper's reward (sos); pointnav: DD-PPO-style point-goal.",
 )
@@ -74,7 +75,7 @@ if TYPE_CHECKING:
 @click.option("--checkpoint-every", type=click.IntRange(1), default=50_000, show_default=True)
 @click.option(
     "--vec-env",
-    type=click.Choice(["batched", "dummy", "subprocess"]),
+    type=click.Choice(VEC_ENVS),
     default="batched",
     show_default=True,
     help="batched: every env stepped in one batched simulator call (one render per "

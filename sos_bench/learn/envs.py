@@ -53,13 +53,12 @@ from ..observation import array_form, gym_fields, harness_form
 from ..sim import MAX_STEPS, EpisodeSim
 from . import rewards
 from .ceilings import CeilingRandomisation, ceiling_variant_contexts
-from .registration import register_envs
+from .registration import TASKS, register_envs
 
 if TYPE_CHECKING:  # the episode modules import pyarrow, which envs loads only when needed
     from ..episodes.sampling import EpisodeSampler, SamplingParameters
     from ..episodes.schema import Episode, EpisodeSetMetadata
 
-TASKS = ("inspection", "pointnav")
 _FIELD_CACHE = 256
 _CONTEXTS: dict = {}
 """Scene contexts shared by every env of a process (a DummyVecEnv holds many envs): (scene

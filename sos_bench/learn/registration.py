@@ -1,12 +1,22 @@
 """The Gymnasium ids of the environments, registered without importing the environments
 (nor torch): ``learn.envs`` registers them on import, and so does ``import sos_bench`` when
 gymnasium is already imported, so that ``gym.make("sos_bench:sos/Inspection-v1", ...)`` works
-in a fresh interpreter (Gymnasium imports the module named before the colon)."""
+in a fresh interpreter (Gymnasium imports the module named before the colon). The names of
+the training tasks and of the vector envs training steps them in are defined here, once, so
+that the CLI offers them without importing torch."""
 
 from __future__ import annotations
 
-ENV_TASKS = {"sos/Inspection-v1": "inspection", "sos/PointNav-v1": "pointnav"}
-"""Gymnasium id -> the environment's task (``SosEnv(task=...)``)."""
+TASK_ENV_IDS = {"inspection": "sos/Inspection-v1", "pointnav": "sos/PointNav-v1"}
+"""The tasks (``SosEnv(task=...)``, ``sos-bench train --task``): inspection, the paper's reward
+(``sos``); pointnav, habitat's point-goal reward (``ddppo``); each -> its Gymnasium id."""
+TASKS = tuple(TASK_ENV_IDS)
+ENV_TASKS = {env_id: task for task, env_id in TASK_ENV_IDS.items()}
+"""Gymnasium id -> the environment's task."""
+VEC_ENVS = ("batched", "dummy", "subprocess")
+"""How training steps its envs (``TrainConfig.vec_env``, ``sos-bench train --vec-env``):
+batched (SosVecEnv, one batched simulator call), dummy (DummyVecEnv), subprocess
+(SubprocVecEnv)."""
 
 
 def register_envs() -> None:

@@ -31,6 +31,7 @@ from ..memory import FIRST_MEMORY_CHANNELS, MEMORY_CHANNELS, MEMORY_KEY
 from ..modes import Outcome
 from .ceilings import CeilingRandomisation
 from .network import NET_ARCH, ObservationEncoder, PolicyNetwork, build_without_rng
+from .registration import TASK_ENV_IDS, VEC_ENVS
 from .rewards import checked_collision_penalty
 from .runs import DEFAULT_LEARNING_RATE
 
@@ -44,11 +45,7 @@ if TYPE_CHECKING:
     from stable_baselines3.common.vec_env import VecEnv
 
 # "module:id" makes gym.make import the module (and so register the ids) in subprocesses too
-VEC_ENVS = ("batched", "dummy", "subprocess")
-TASK_ENV = {
-    "inspection": "sos_bench.learn.envs:sos/Inspection-v1",
-    "pointnav": "sos_bench.learn.envs:sos/PointNav-v1",
-}
+TASK_ENV = {task: f"sos_bench.learn.envs:{env_id}" for task, env_id in TASK_ENV_IDS.items()}
 
 
 def make_extractor_class() -> type[BaseFeaturesExtractor]:
