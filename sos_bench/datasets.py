@@ -68,7 +68,7 @@ class Split:
     def committed_file(self) -> Path:
         """The committed episode file of the split, after checking its bytes against the
         recipe's pin (DatasetError when it is missing, not pinned, or edited)."""
-        from .episodes.io import file_sha256
+        from .io_utils import file_sha256
 
         path = self.committed_path
         where = f"dataset {self.dataset!r} split {self.name!r}"

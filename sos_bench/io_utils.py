@@ -1,5 +1,5 @@
-"""Atomic file writes (a temporary file in the same folder, then os.replace) and the check of an
-output path before any work.
+"""Atomic file writes (a temporary file in the same folder, then os.replace), the check of an
+output path before any work, and a file's sha256 (``file_sha256``).
 
 Every failure to write (a read-only folder, a full disk, a path under a file) is an
 ``OutputError``: one line naming the path and the reason, never a traceback.
@@ -7,6 +7,7 @@ Every failure to write (a read-only folder, a full disk, a path under a file) is
 
 from __future__ import annotations
 
+import hashlib
 import os
 import tempfile
 from collections.abc import Callable, Iterator
@@ -98,3 +99,12 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> None:
 
 def atomic_write_text(path: str | Path, text: str) -> None:
     atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def file_sha256(path: str | Path) -> str:
+    """Hex sha256 digest of the file's bytes."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as stream:
+        for block in iter(lambda: stream.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()

@@ -51,7 +51,7 @@ from sos_bench.episodes.schema import (
     schema_version_of,
 )
 from sos_bench.errors import OutputError, SchemaError, SosBenchError
-from sos_bench.io_utils import OutputKind, atomic_path, check_output_path
+from sos_bench.io_utils import OutputKind, atomic_path, check_output_path, file_sha256
 from sos_bench.surface import POINT
 
 PARTITION_KEY = "partition"
@@ -374,15 +374,6 @@ def episodes_from_rows(
     return episodes
 
 
-def file_sha256(path: str | Path) -> str:
-    """Hex sha256 digest of the file's bytes."""
-    digest = hashlib.sha256()
-    with open(path, "rb") as stream:
-        for block in iter(lambda: stream.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
-
-
 def episodes_sha256(path: str | Path) -> str:
     """The ``episodes_sha256`` of an episode set: ``file_sha256`` of a file; of a folder, the
     sha256 of its files' hex digests (64 lowercase ASCII characters each) concatenated in
@@ -604,9 +595,9 @@ def _check_ground_truth(path: Path, table: pa.Table, where: Callable[[int], str]
     if off.size:
         refuse(
             off[0],
-            f"column 'euclidean_distance' is {float(euclidean[off[0]]):.6g}, but start_position and "
-            f"target_position are {float(floor_distance[off[0]]):.6g} m apart on the floor (a target "
-            "moved without its ground truth?)",
+            f"column 'euclidean_distance' is {float(euclidean[off[0]]):.6g}, but start_position "
+            f"and target_position are {float(floor_distance[off[0]]):.6g} m apart on the floor "
+            "(a target moved without its ground truth?)",
         )
     ratio = table.column("geodesic_ratio").to_numpy()
     with np.errstate(divide="ignore", invalid="ignore"):

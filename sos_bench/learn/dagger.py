@@ -48,6 +48,7 @@ import numpy as np
 
 from ..errors import SosBenchError
 from ..executors import RunLock
+from ..io_utils import file_sha256
 from ..modes import Outcome
 from .ceilings import CeilingRandomisation
 from .expert import ReplanningExpert
@@ -63,7 +64,7 @@ from .lockstep import (
     student_actions,
 )
 from .network import PolicyNetwork
-from .train import TrainingStopped, file_sha256, portable_source, sigterm_stops_training
+from .train import TrainingStopped, portable_source, sigterm_stops_training
 
 if TYPE_CHECKING:
     import torch

@@ -27,6 +27,7 @@ import numpy as np
 
 from ..conditions import DEFAULT_CONDITIONS, Conditions
 from ..executors import RunLock
+from ..io_utils import file_sha256
 from ..memory import FIRST_MEMORY_CHANNELS, MEMORY_CHANNELS, MEMORY_KEY
 from ..modes import Outcome
 from .ceilings import CeilingRandomisation
@@ -256,12 +257,6 @@ def policy_network(model: PPO) -> PolicyNetwork:
 def export_policy(model: PPO, path: Path) -> None:
     """Save the policy part of a PPO model as a network file (sos_bench.learn.network)."""
     policy_network(model).save(path)
-
-
-def file_sha256(path: Path) -> str:
-    import hashlib
-
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
 def load_grown(module: torch.nn.Module, source: dict[str, torch.Tensor]) -> None:
