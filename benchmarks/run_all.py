@@ -16,6 +16,7 @@ BENCHMARKS = [
     "benchmarks.bench_train",
     "benchmarks.bench_scale",
     "benchmarks.bench_report",
+    "benchmarks.bench_rosmaps",
 ]
 
 

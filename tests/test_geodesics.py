@@ -2,16 +2,21 @@
 
 Hand-computed cases on grids built directly, properties on random grids, and an exact check
 against extremitypathfinder (Euclidean shortest paths in the polygon of free cells) on crops of
-real buildings.
+real buildings. extremitypathfinder and shapely are test dependencies (`make test` installs
+them): imported plainly, so that a missing one fails the file instead of skipping the checks.
 """
 
 from __future__ import annotations
 
 import math
 
+import extremitypathfinder as epf
 import numpy as np
 import pytest
+import shapely
 from scipy import ndimage
+from shapely.geometry import LineString, box
+from shapely.geometry.polygon import orient
 
 from sos_bench.freespace import polyline_is_free, segment_is_free, segments_are_free
 from sos_bench.geodesics import (
@@ -142,8 +147,6 @@ def random_blocks(rng, h, w, n_blocks, max_side):
 
 
 def test_segment_test_against_dense_sampling_and_exact_geometry():
-    shapely = pytest.importorskip("shapely")
-    from shapely.geometry import LineString, box
 
     rng = np.random.default_rng(7)
     free = random_blocks(rng, 200, 200, 120, 6)
@@ -398,11 +401,6 @@ def exact_environment(island: np.ndarray):
     corner do not connect (the grid's rule) and the solver's matrices stay regular. The vertices
     are then jittered by up to 2e-5 cell: on the exact lattice a segment can run along edges
     through two obstacles' touching corners, which the solver takes for visible."""
-    epf = pytest.importorskip("extremitypathfinder")
-    shapely = pytest.importorskip("shapely")
-    from shapely.geometry import box
-    from shapely.geometry.polygon import orient
-
     boxes = []
     for i in range(island.shape[0]):
         edges = np.diff(np.concatenate([[0], island[i].astype(np.int8), [0]]))

@@ -19,14 +19,16 @@ def test_the_page_shows_the_table_of_the_committed_results():
 
 
 def test_the_paper_values_are_table_one_as_printed():
+    """Every value is in the paper's table (the paper's source is in ../shared/paper beside the
+    repository, with the real scenes: the test fails, never skips, without it)."""
     tex = ROOT.parent / "shared" / "paper" / "sight-over-site.tex"
-    text = tex.read_text() if tex.is_file() else None
+    assert tex.is_file(), f"{tex} is missing: this test needs the paper's source beside the clone"
+    text = tex.read_text()
     rows = {r.method: r for r in PAPER_TABLE_I}
     assert rows["Ours"].sr["ncns"] == 81.49 and rows["DD-PPO"].spl["cns"] == 0.3351
-    if text is not None:  # where the paper is at hand, every value is in its table
-        for row in PAPER_TABLE_I:
-            for mode in ("cs", "cns", "ncns"):
-                assert f"{row.sr[mode]:g}\\%" in text and f"{row.spl[mode]:g}" in text
+    for row in PAPER_TABLE_I:
+        for mode in ("cs", "cns", "ncns"):
+            assert f"{row.sr[mode]:g}\\%" in text and f"{row.spl[mode]:g}" in text
 
 
 def test_a_missing_policy_shows_dashes():

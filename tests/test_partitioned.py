@@ -1,10 +1,11 @@
 """Partitioned episode sets: a folder of one Parquet file per scene, atomic, read as one dataset."""
 
 import hashlib
-import importlib.util
 import shutil
 
+import duckdb
 import pandas as pd
+import polars as pl
 import pyarrow.dataset as ds
 import pyarrow.parquet as pq
 import pytest
@@ -102,13 +103,7 @@ def test_pandas_reads_the_folder(both):
     assert df["geodesic_distance"].tolist() == df1["geodesic_distance"].tolist()
 
 
-@pytest.mark.skipif(
-    importlib.util.find_spec("polars") is None,
-    reason="polars not installed (optional; pyarrow and pandas are checked above)",
-)
 def test_polars_reads_the_folder(both):
-    import polars as pl
-
     _, folder, _ = both
     assert (
         pl.read_parquet(folder)["episode_id"].to_list()
@@ -116,13 +111,7 @@ def test_polars_reads_the_folder(both):
     )
 
 
-@pytest.mark.skipif(
-    importlib.util.find_spec("duckdb") is None,
-    reason="duckdb not installed (optional; pyarrow and pandas are checked above)",
-)
 def test_duckdb_reads_the_folder(both):
-    import duckdb
-
     _, folder, _ = both
     assert duckdb.sql(f"select count(*) from read_parquet('{folder}/*.parquet')").fetchall() == [
         (8,)

@@ -188,7 +188,8 @@ def test_free_space_is_one_island(seed, layouts):
 
 def test_walls_make_detours():
     """Some 3.5-4.5 m pairs must have walking / straight-line distance in [1.1, 1.5]."""
-    skfmm = pytest.importorskip("skfmm")
+    import skfmm  # a runtime dependency: a missing one fails here
+
     rng = np.random.default_rng(0)
     ratios = []
     for seed in range(3):

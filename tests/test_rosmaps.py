@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 import re
-import time
 from pathlib import Path
 
 import numpy as np
@@ -402,10 +401,7 @@ def test_shared_map_loads(rel):
     assert (m.state == O).mean() == pytest.approx(occ, abs=6e-4)
     assert (m.state == F).mean() == pytest.approx(free, abs=6e-4)
     assert (m.state == U).mean() == pytest.approx(unk, abs=6e-4)
-    t = time.perf_counter()
-    scene = load_ros_map(path)
-    elapsed = time.perf_counter() - t
-    assert elapsed < 5.0
+    scene = load_ros_map(path)  # its time: benchmarks/bench_rosmaps.py
     assert 0 < scene.triangle_count < 2_000_000
     assert scene.kind == "rosmap" and scene.floor_height == 0.0
     assert scene.scene_id == path.stem and scene.source == str(path)
