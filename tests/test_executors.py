@@ -102,7 +102,8 @@ def test_missing_ray_is_a_clear_error(monkeypatch, tmp_path):
 
 @pytest.fixture(scope="module")
 def ray_runtime():
-    ray = pytest.importorskip("ray", reason="Ray is in the test extra: pip install -e '.[test]'")
+    import ray  # the test extra has it: without Ray these tests fail, never skip
+
     started = not ray.is_initialized()
     if started:
         ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
