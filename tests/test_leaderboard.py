@@ -336,8 +336,8 @@ def test_committed_leaderboard_matches_its_results_and_the_committed_split():
         assert data["episodes_sha256"] == sha and data["episodes_evaluated"] == 420
     oracle = json.loads((root / "sos-procedural-v1-test" / "oracle-inspection.json").read_text())
     for mode in ("cs", "cns", "ncns"):
-        assert oracle["modes"][mode]["sr"]["mean"] >= 0.99
-        assert oracle["modes"][mode]["spl"]["mean"] >= 0.95
+        assert oracle["modes"][mode]["sr"]["mean"] == 1.0
+        assert oracle["modes"][mode]["spl"]["mean"] == pytest.approx(1.0, abs=1e-9)
 
 
 @pytest.mark.parametrize(
@@ -364,7 +364,7 @@ def test_every_committed_leaderboard_matches_its_results_and_split(dataset):
         if data["policy"]["id"] == "oracle-inspection":
             for mode in ("cs", "cns", "ncns"):
                 assert data["modes"][mode]["sr"]["mean"] == 1.0
-                assert data["modes"][mode]["spl"]["mean"] >= 0.999
+                assert data["modes"][mode]["spl"]["mean"] == pytest.approx(1.0, abs=1e-9)
 
 
 def test_learned_rows_carry_how_they_were_trained():

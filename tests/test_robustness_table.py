@@ -4,6 +4,8 @@ conditions its rows name (docs/make_robustness_table.py)."""
 import json
 from pathlib import Path
 
+import pytest
+
 from sos_bench.conditions import Conditions
 from sos_bench.results import load_verified_results
 
@@ -23,4 +25,5 @@ def test_the_robustness_table_is_its_results(docs_script):
             assert data["max_episodes_per_scene"] == script.EPISODES_PER_SCENE
             if policy == "oracle-inspection" and conditions.actuation is None:
                 for block in data["modes"].values():
-                    assert block["sr"]["mean"] == 1.0 and block["spl"]["mean"] > 0.9999
+                    assert block["sr"]["mean"] == 1.0
+                    assert block["spl"]["mean"] == pytest.approx(1.0, abs=1e-9)
