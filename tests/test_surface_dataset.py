@@ -108,7 +108,7 @@ def test_the_inspection_oracle_solves_every_episode_in_every_mode(split):
     assert data["episodes_evaluated"] == len(split.scenes) * split.episodes_per_scene
     for mode in ("cs", "cns", "ncns"):
         assert data["modes"][mode]["sr"]["mean"] == 1.0
-        assert data["modes"][mode]["spl"]["mean"] == pytest.approx(1.0, abs=5e-4)
+        assert data["modes"][mode]["spl"]["mean"] == pytest.approx(1.0, abs=1e-9)
 
 
 def test_the_gymnasium_env_adds_the_normal_only_when_asked(split):
