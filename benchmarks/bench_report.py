@@ -20,7 +20,7 @@ import time
 from pathlib import Path
 
 from sos_bench.datasets import load_recipe
-from sos_bench.evaluate import MODES, EvaluationRequest, evaluate
+from sos_bench.evaluate import ALL_MODES, EvaluationRequest, evaluate
 from sos_bench.metrics import aggregate, per_scene
 from sos_bench.report import DEFAULT_WORST, build_report
 
@@ -101,7 +101,7 @@ def main() -> None:
                     policy=policy,
                     policy_args={},
                     episodes=split.committed_path,
-                    modes=MODES,
+                    modes=ALL_MODES,
                     trajectories=True,
                     max_episodes_per_scene=1,
                 ),
@@ -119,7 +119,7 @@ def main() -> None:
         html = sum(p.stat().st_size for p in pages) / len(pages)
         assets = sum(_tree_bytes(folder / p.stem) for p in pages) / len(pages)
         per_page = t_pages / len(pages)
-        bound = POLICIES_AT_SCALE * len(MODES) * DEFAULT_WORST
+        bound = POLICIES_AT_SCALE * len(ALL_MODES) * DEFAULT_WORST
         # a page's cost is about linear in its trajectories (the frames rendered)
         estimate = bound * per_page * POLICIES_AT_SCALE / len(PLAYER_POLICIES)
         print_table(

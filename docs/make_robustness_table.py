@@ -1,8 +1,8 @@
 """Evaluate every baseline under each visibility rule and noise model and write docs/robustness.md.
 
 Run from the repository root:
-    python docs/make_robustness_table.py              # evaluate what is missing, then the table
-    python docs/make_robustness_table.py --table-only # the table from the results in docs/robustness/
+    python docs/make_robustness_table.py               # evaluate what is missing, then the table
+    python docs/make_robustness_table.py --table-only  # the table of docs/robustness/'s results
 
 The episodes are the first EPISODES_PER_SCENE episodes of each scene of the sos-procedural-v1
 test split (a quick look: the intervals are wide); one results file per (policy, conditions) in
@@ -17,7 +17,7 @@ from pathlib import Path
 
 from sos_bench.conditions import Conditions
 from sos_bench.datasets import load_recipe
-from sos_bench.evaluate import MODES, EvaluationRequest, evaluate
+from sos_bench.evaluate import ALL_MODES, EvaluationRequest, evaluate
 from sos_bench.io_utils import atomic_write_text
 from sos_bench.modes import Mode
 
@@ -54,7 +54,7 @@ def run_missing() -> None:
                 policy=policy,
                 policy_args={},
                 episodes=episodes,
-                modes=MODES,
+                modes=ALL_MODES,
                 max_episodes_per_scene=EPISODES_PER_SCENE,
                 conditions=conditions,
             )
@@ -63,16 +63,16 @@ def run_missing() -> None:
 
 def table() -> str:
     header = "| policy | conditions | " + " | ".join(
-        f"SR {Mode(m).label} | SPL {Mode(m).label}" for m in MODES
+        f"SR {Mode(m).label} | SPL {Mode(m).label}" for m in ALL_MODES
     )
-    lines = [header + " |", "|---|---|" + "---:|---:|" * len(MODES)]
+    lines = [header + " |", "|---|---|" + "---:|---:|" * len(ALL_MODES)]
     evaluated = set()
     for policy in POLICIES:
         for label in CONDITIONS:
             data = json.loads(results_path(policy, label).read_text(encoding="utf-8"))
             evaluated.add(data["episodes_evaluated"])
             cells = []
-            for m in MODES:
+            for m in ALL_MODES:
                 block = data["modes"][m]
                 cells.append(f"{100 * block['sr']['mean']:.1f}")
                 cells.append(f"{block['spl']['mean']:.3f}")

@@ -17,7 +17,7 @@ from .datasets import load_recipe
 from .episodes import read_episodes
 from .episodes.generate import generate_episode_set, scene_jobs
 from .episodes.sampling import SamplingParameters
-from .evaluate import MODES, EvaluationRequest, evaluate
+from .evaluate import ALL_MODES, EvaluationRequest, evaluate
 from .leaderboard import leaderboard_markdown
 from .modes import Mode
 from .plots import save_grid_picture
@@ -100,7 +100,7 @@ def run_demo(
             policy=policy,
             policy_args={},
             episodes=episodes_file,
-            modes=MODES,
+            modes=ALL_MODES,
             seed=EVALUATION_SEED,
             trajectories=True,
             max_episodes_per_scene=episodes_per_scene,

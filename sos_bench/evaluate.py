@@ -51,7 +51,8 @@ from .seeds import spawn_seeds
 from .sim import MAX_STEPS, EpisodeSim
 from .visibility import VisibilityRule, candidate_set
 
-MODES = Mode.values()
+ALL_MODES = Mode.values()
+"""The modes ``--mode all`` evaluates, in results order."""
 
 DEFAULT_STEP_TIMEOUT = 60.0
 """Seconds a policy's reset(), act() or act_batch() may take before the run stops

@@ -45,7 +45,7 @@ from .results import (
 
 __all__ = [
     "FOOTNOTE",
-    "MODES",
+    "MODE_COLUMNS",
     "PRIVILEGED_TITLE",
     "Cell",
     "Column",
@@ -65,7 +65,7 @@ __all__ = [
 ]
 
 #: (results key, column label) of the three evaluation modes, in table order.
-MODES = tuple((mode.value, mode.label) for mode in Mode)
+MODE_COLUMNS = tuple((mode.value, mode.label) for mode in Mode)
 
 #: Rows are sorted by this (mode, metric key), best first.
 SORT_BY = ("ncns", "spl")
@@ -319,7 +319,7 @@ def _footnote() -> str:
         + " Brackets: 95 % percentile bootstrap confidence interval, stratified by scene. "
         "Modes: C&S = collisions with sliding, C&NS = collisions without sliding, "
         "NC&NS = a collision ends the episode. Bold: the best comparable value of each column "
-        f"(ties all bold). Rows sorted by {metric.label} ({dict(MODES)[mode]})."
+        f"(ties all bold). Rows sorted by {metric.label} ({dict(MODE_COLUMNS)[mode]})."
     )
 
 
@@ -369,7 +369,7 @@ def _check_settings(results: list[dict]) -> None:
 def leaderboard_table(
     results: list[dict],
     *,
-    modes: Iterable[tuple[str, str]] = MODES,
+    modes: Iterable[tuple[str, str]] = MODE_COLUMNS,
     metrics: Sequence[Metric] | None = None,
 ) -> LeaderboardTable:
     """The leaderboard of ``results`` (parsed results files) as cells, with the columns of
@@ -513,7 +513,7 @@ def per_scene_markdown(results: list[dict]) -> str:
         for row in rows
     ]
     lines = [PER_SCENE_TITLE, "", table.header, ""]
-    for mode, mode_label in sorted(MODES, key=lambda m: m[0] != SORT_BY[0]):
+    for mode, mode_label in sorted(MODE_COLUMNS, key=lambda m: m[0] != SORT_BY[0]):
         blocks = [(row.result.get("per_scene") or {}).get(mode) or {} for row in rows]
         scenes = sorted({sid for block in blocks for sid in block}, key=str)
         if not scenes:

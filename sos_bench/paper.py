@@ -67,8 +67,6 @@ PAIRS = (
 )
 """(the paper's row, our policy id)."""
 
-MODES = tuple(m.value for m in Mode)
-
 
 def paper_comparison_rows(
     results: Iterable[Mapping[str, Any]],
@@ -93,9 +91,10 @@ def paper_comparison_markdown(rows: list[tuple[PaperRow, Mapping[str, Any] | Non
     """A markdown table: per mode, the paper's SR and SPL and ours, one line per paper row."""
     head = ["Method", "source"] + [f"{label} ({m.label})" for m in Mode for label in ("SR", "SPL")]
     lines = ["| " + " | ".join(head) + " |", "|:---|:---|" + "---:|" * (len(head) - 2)]
+    modes = Mode.values()
     for paper, ours in rows:
-        paper_cells = [c for m in MODES for c in (f"{paper.sr[m]:g} %", f"{paper.spl[m]:g}")]
-        our_cells = [c for m in MODES for c in (_ours(ours, m, "sr"), _ours(ours, m, "spl"))]
+        paper_cells = [c for m in modes for c in (f"{paper.sr[m]:g} %", f"{paper.spl[m]:g}")]
+        our_cells = [c for m in modes for c in (_ours(ours, m, "sr"), _ours(ours, m, "spl"))]
         name = str((ours or {}).get("policy", {}).get("id", "\u2013"))
         lines.append("| " + " | ".join([paper.method, "paper (Gibson)", *paper_cells]) + " |")
         lines.append("| " + " | ".join(["", f"ours: `{name}`", *our_cells]) + " |")

@@ -9,7 +9,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-from sos_bench.leaderboard import MODES as TABLE_MODES
+from sos_bench.leaderboard import MODE_COLUMNS as TABLE_MODES
 from sos_bench.modes import Mode, Outcome
 from sos_bench.seeds import spawn_seeds
 from sos_bench.sim import CollisionMode

@@ -140,7 +140,7 @@ def evaluate(
     """
     from ..cache import CacheSettings
     from ..conditions import Conditions
-    from ..evaluate import DEFAULT_STEP_TIMEOUT, MODES, EvaluationRequest
+    from ..evaluate import ALL_MODES, DEFAULT_STEP_TIMEOUT, EvaluationRequest
     from ..evaluate import evaluate as run_evaluation
     from ..executors import make_executor
     from ..policies import parse_policy_args
@@ -151,7 +151,7 @@ def evaluate(
         policy=policy,
         policy_args=parse_policy_args(policy_args),
         episodes=episodes_path(episodes, dataset, split),
-        modes=MODES if mode == "all" else (mode,),
+        modes=ALL_MODES if mode == "all" else (mode,),
         seed=seed,
         trajectories=trajectories,
         step_timeout=step_timeout,

@@ -17,7 +17,7 @@ from collections import Counter
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
-from ..leaderboard import MODES, SHA_PREFIX, LeaderboardTable, leaderboard_table
+from ..leaderboard import MODE_COLUMNS, SHA_PREFIX, LeaderboardTable, leaderboard_table
 from ..metrics import METRICS
 from ..results import Results, ResultsError
 
@@ -33,7 +33,7 @@ __all__ = [
     "worst_rows",
 ]
 
-MODE_LABELS = dict(MODES)
+MODE_LABELS = dict(MODE_COLUMNS)
 #: Outcomes in the order tables list them (any other outcome follows, sorted).
 OUTCOME_ORDER = ("success", "timeout", "collision")
 
@@ -83,7 +83,7 @@ class EpisodeSetEntry:
     policies: tuple
     """PolicyEntry, in table order (comparable rows, then privileged)."""
     modes: tuple
-    """The modes any of its results evaluated, in ``MODES`` order."""
+    """The modes any of its results evaluated, in ``MODE_COLUMNS`` order."""
     table: LeaderboardTable
     mode_tables: Mapping
 
@@ -136,7 +136,7 @@ def group_results(paths: Sequence) -> list[EpisodeSetEntry]:
                 s, n = f"{base}-{n}", n + 1
             used.add(s)
             policies.append(PolicyEntry(by_id[id(row.result)], row.name, s))
-        modes = tuple(m for m, _ in MODES if any(m in d["modes"] for d in datas))
+        modes = tuple(m for m, _ in MODE_COLUMNS if any(m in d["modes"] for d in datas))
         mode_tables = {
             m: leaderboard_table(datas, modes=[(m, MODE_LABELS[m])], metrics=METRICS) for m in modes
         }
