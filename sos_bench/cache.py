@@ -82,9 +82,6 @@ class CacheSettings:
         return Path(self.root).expanduser() if self.root else default_cache_dir()
 
 
-DISABLED = CacheSettings(enabled=False)
-
-
 # --------------------------------------------------------------------------------------------
 # Keys
 # --------------------------------------------------------------------------------------------

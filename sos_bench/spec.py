@@ -84,10 +84,6 @@ class Spec:
         """Square pixels: the vertical half-FOV tangent scales with the image aspect."""
         return self.tan_half_hfov * self.image_height / self.image_width
 
-    @property
-    def vfov_deg(self) -> float:
-        return math.degrees(2.0 * math.atan(self.tan_half_vfov))
-
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
 

@@ -87,13 +87,6 @@ def schema_version_of(episodes: Any) -> str:
     )
 
 
-SURFACE_SCHEMA_DOC = {
-    "target_kind": "`point` (the paper's target, seen from any side) or `surface` (a point on "
-    "a mesh face, section 16) (string)",
-    "target_normal": "unit outward normal n_T of a surface target's face; 0, 0, 0 for a point "
-    "target (1, [3])",
-}
-
 SCHEMA_DOC = {
     "episode_id": "unique id of the episode within the file (string)",
     "scene_id": "id of the scene the episode is in; a key of the metadata's `scenes` (string)",
