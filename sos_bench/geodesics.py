@@ -20,6 +20,10 @@ Paths (``PathResult``)
       (``goal_xy``, ``goal_cell``). Ties are broken deterministically (the same inputs give the
       same path); from the last vertex, among equally near goal centres, the first in row-major
       order (smallest row, then column) is taken.
+    * ``shortest_path_to_set(grid, S, mask, goal_values=V)``: each goal cell c costs V[c] (m)
+      more; the goal is the centre minimising path length + V (the shortest path to a set whose
+      cells carry the cost of what follows them: a leg of a tour, sos_bench/tours.py). With V
+      zero it is the path above; the field is then ``seeded_distance_field(grid, mask, V)``.
     * Unreachable goals (no goal cell, or the goal in another connected region) give ``None``.
       A start or goal point that is not inside the navigable grid raises ``PointNotFreeError``
       (a ``SosBenchError``).
@@ -58,6 +62,10 @@ Distance fields
     and diagonal to the grid (where the 4-neighbour stencil measures nearly Manhattan lengths);
     wrapping 180 degrees around a wall end adds about 1.3 cells. Path lengths (and
     ``geodesic_distance``) are always polyline lengths and are not affected.
+
+    ``seeded_distance_field(grid, sources, values)`` (sos_bench/seeded_fields.py, exported
+    here): min over source cells c of values[c] + the distance from c, for sources with unequal
+    initial values, which scikit-fmm (marching from a zero level set) cannot take.
 """
 
 from __future__ import annotations
@@ -71,14 +79,18 @@ import numpy.typing as npt
 from .errors import SosBenchError
 from .freespace import segments_are_free_cells, to_cells
 from .grid import Grid
+from .seeded_fields import CentreGraph, centre_graph, seeded_distance_field
 
 __all__ = [
+    "CentreGraph",
     "GeodesicError",
     "PathResult",
     "PointNotFreeError",
+    "centre_graph",
     "distance_field",
     "geodesic_distance",
     "polyline_length",
+    "seeded_distance_field",
     "shortest_path",
     "shortest_path_to_set",
 ]
@@ -395,11 +407,22 @@ def _slack(v: float) -> tuple[float, float]:
     return 0.005 * v + 3.0, 0.02 * v + 3.0
 
 
+def _to_goals(goals: np.ndarray, p: np.ndarray, cost: np.ndarray | None) -> np.ndarray:
+    """|p - g| (cells), plus each goal's cost (cells) when there are costs."""
+    d = np.hypot(goals[:, 0] - p[0], goals[:, 1] - p[1])
+    return d if cost is None else d + cost
+
+
 def _descend(
-    gd: _GridData, dflat: np.ndarray, start: np.ndarray, goals: np.ndarray, island: int
+    gd: _GridData,
+    dflat: np.ndarray,
+    start: np.ndarray,
+    goals: np.ndarray,
+    island: int,
+    cost: np.ndarray | None = None,
 ) -> tuple[list[np.ndarray], int]:
-    """Greedy exact-heuristic descent (module docstring, step 2). Returns (vertices in cell
-    units, index of the goal reached)."""
+    """Greedy exact-heuristic descent (module docstring, step 2); a goal's key is its distance
+    plus its cost. Returns (vertices in cell units, index of the goal reached)."""
     pts_all, vcell, _ = gd.corners
     keep = gd.labels.ravel()[vcell] == island
     vpts = pts_all[keep]
@@ -413,7 +436,7 @@ def _descend(
         best_v = np.where(np.isnan(vval), vval_cheap, vval)
         below, above = _slack(cur_val)
         lo, hi = cur_val - below, cur_val + above
-        dg = np.hypot(goals[:, 0] - cur[0], goals[:, 1] - cur[1])
+        dg = _to_goals(goals, cur, cost)
         for wide in (False, True):
             prog = (best_v < cur_val - 1e-9) & (dv > 1e-9)
             if not wide:
@@ -439,7 +462,7 @@ def _descend(
             if k >= 0:
                 break
         else:
-            return _cell_descent(gd, dflat, cur, goals, path)
+            return _cell_descent(gd, dflat, cur, goals, path, cost)
         o = order[k]
         if kind[o] == 0:
             path.append(goals[ids[o]])
@@ -447,7 +470,7 @@ def _descend(
         cur = vpts[ids[o]]
         cur_val = float(best_v[ids[o]])
         path.append(cur)
-    return _cell_descent(gd, dflat, cur, goals, path)
+    return _cell_descent(gd, dflat, cur, goals, path, cost)
 
 
 def _cheap_values(gd: _GridData, dflat: np.ndarray, keep: np.ndarray) -> np.ndarray:
@@ -460,7 +483,12 @@ def _cheap_values(gd: _GridData, dflat: np.ndarray, keep: np.ndarray) -> np.ndar
 
 
 def _cell_descent(
-    gd: _GridData, dflat: np.ndarray, cur: np.ndarray, goals: np.ndarray, path: list[np.ndarray]
+    gd: _GridData,
+    dflat: np.ndarray,
+    cur: np.ndarray,
+    goals: np.ndarray,
+    path: list[np.ndarray],
+    cost: np.ndarray | None = None,
 ) -> tuple[list[np.ndarray], int]:
     """Fallback: through the current cell's centre, then to the 4-neighbour of least D until a
     goal is seen. Always succeeds inside a connected region; not used in practice."""
@@ -468,8 +496,7 @@ def _cell_descent(
     i, j = int(np.floor(cur[1])), int(np.floor(cur[0]))
     for _ in range(gd.h * gd.w + 1):
         here = np.array([j + 0.5, i + 0.5])
-        dg = np.hypot(goals[:, 0] - here[0], goals[:, 1] - here[1])
-        order = np.lexsort((np.arange(len(goals)), dg))
+        order = np.lexsort((np.arange(len(goals)), _to_goals(goals, here, cost)))
         if not np.allclose(path[-1], here):
             path.append(here)
         k = _first_free(gd, here, goals[order[:64]])
@@ -494,21 +521,22 @@ def _refine(
     island: int,
     upper: float,
     goal_mask: np.ndarray | None = None,
+    cost: np.ndarray | None = None,
 ) -> tuple[list[np.ndarray], int] | None:
     """Exact A* on the visibility graph of start, corner vertices and goals, with the admissible
     Euclidean heuristic of Alg. 1 (distance to the nearest goal), pruned by the length ``upper``
     of the path found by the descent. Only run when the pruned graph is small (at most
     REFINE_BUDGET corner vertices can lie on a shorter path): short paths, where the field's
     sub-cell errors would be a visible share of the length. Returns (vertices, goal index) of a
-    path shorter than ``upper`` or None."""
-    if upper > REFINE_MAX_LENGTH:
+    path shorter than ``upper`` or None. With goal costs (cells) a path's key is its length plus
+    its goal's cost, ``upper`` the descent's key; the length limit applies to the path."""
+    if upper - (0.0 if cost is None else float(cost.min())) > REFINE_MAX_LENGTH:
         return None
     pts_all, vcell, _ = gd.corners
     vpts = pts_all[gd.labels.ravel()[vcell] == island]
     ds = np.hypot(vpts[:, 0] - start[0], vpts[:, 1] - start[1])
     vpts, ds = vpts[ds < upper], ds[ds < upper]
-    dgs = np.hypot(goals[:, 0] - start[0], goals[:, 1] - start[1])
-    gidx = np.flatnonzero(dgs < upper)
+    gidx = np.flatnonzero(_to_goals(goals, start, cost) < upper)
     if len(gidx) == 0 or len(gidx) > REFINE_MAX_GOALS or len(vpts) > 8 * REFINE_BUDGET:
         return None
     gpts = goals[gidx]
@@ -534,6 +562,9 @@ def _refine(
         edt = ndimage.distance_transform_edt(~goal_mask[r0:r1, c0:c1])
         off = np.hypot(vpts[:, 0] - (cj + 0.5), vpts[:, 1] - (ci + 0.5))
         h = np.maximum(edt[ci - r0, cj - c0] - off, 0.0)
+    gcost = None if cost is None else cost[gidx]
+    if gcost is not None:
+        h = h + gcost.min()
     keep = ds + h < upper - 1e-9
     vpts, h = vpts[keep], h[keep]
     if len(vpts) > REFINE_BUDGET:
@@ -556,7 +587,8 @@ def _refine(
             break
         p, gu = pos[u], g_cost[u]
         dg = np.hypot(gpts[:, 0] - p[0], gpts[:, 1] - p[1])
-        cg = np.flatnonzero(gu + dg < best)
+        key = dg if gcost is None else dg + gcost
+        cg = np.flatnonzero(gu + key < best)
         dv = np.hypot(vpts[:, 0] - p[0], vpts[:, 1] - p[1])
         new = gu + dv
         cand = np.flatnonzero((new + h < best) & (new < g_cost[1:] - 1e-12))
@@ -566,9 +598,9 @@ def _refine(
         ok = _segments_free_staged(gd, p, np.concatenate([gpts[cg], vpts[cand]]))
         seen_g = cg[ok[: len(cg)]]
         if len(seen_g):
-            k = seen_g[np.lexsort((goal_order[seen_g], dg[seen_g]))[0]]
-            if gu + dg[k] < best:
-                best, best_goal, best_parent = gu + dg[k], int(k), u
+            k = seen_g[np.lexsort((goal_order[seen_g], key[seen_g]))[0]]
+            if gu + key[k] < best:
+                best, best_goal, best_parent = gu + key[k], int(k), u
         ok = ok[len(cg) :]
         if len(cand):
             for c in cand[ok]:
@@ -627,11 +659,15 @@ def shortest_path_to_set(
     goal_mask: npt.ArrayLike,
     *,
     field: npt.ArrayLike | None = None,
+    goal_values: npt.ArrayLike | None = None,
 ) -> PathResult | None:
     """Alg. 1: the shortest path from start_xy to the nearest centre of a cell of ``goal_mask``
     (bool [H, W]; cells that are not free are ignored). None when no goal cell is reachable.
 
     field: optionally ``distance_field(grid, goal_mask)`` computed once for several starts.
+    goal_values: float [H, W] (m), a cost added at each goal cell (inf: not a goal); the goal is
+    then the centre of least length + cost, field ``seeded_distance_field(grid, goal_mask,
+    goal_values)`` (by default computed here).
     Raises PointNotFreeError when the start is not inside the navigable grid.
     """
     gd = _GridData(grid)
@@ -642,17 +678,24 @@ def shortest_path_to_set(
     island = int(gd.labels[int(np.floor(s[1])), int(np.floor(s[0]))])
     region = gd.labels == island
     goals_m = mask & region
+    values = None if goal_values is None else np.asarray(goal_values, dtype=np.float64) / gd.res
+    if values is not None:
+        goals_m &= np.isfinite(values)
     if not goals_m.any():
         return None
-    if field is None:
+    if field is not None:
+        d = np.where(region, np.asarray(field, dtype=np.float64) / gd.res, np.inf)
+    elif values is None:
         d = _set_field_cells(gd, goals_m, region)
     else:
-        d = np.where(region, np.asarray(field, dtype=np.float64) / gd.res, np.inf)
+        d = seeded_distance_field(grid, goals_m, np.asarray(goal_values)) / gd.res
     gi, gj = np.nonzero(goals_m)  # row-major order: the tie rule
     goals = np.column_stack([gj + 0.5, gi + 0.5])
-    vertices, k = _descend(gd, d.ravel(), s, goals, island)
+    cost = None if values is None else values[gi, gj]
+    vertices, k = _descend(gd, d.ravel(), s, goals, island, cost)
     path = _pull(gd, vertices)
-    better = _refine(gd, s, goals, island, polyline_length(path), goals_m)
+    upper = polyline_length(path) + (0.0 if cost is None else cost[k])
+    better = _refine(gd, s, goals, island, upper, goals_m, cost)
     if better is not None:
         vertices, k = better
         path = _pull(gd, vertices)

@@ -1,0 +1,248 @@
+"""The shortest tour: the ground truth of an inspection round (docs/spec.md section 17).
+
+For a start S and candidate sets G_1..G_K (bool [H, W] masks, one per target, from
+``visibility.candidate_set``), a **tour** is a path from S through a goal point of every G_k,
+where goal points are cell centres as in Alg. 1 (``geodesics.shortest_path_to_set``): the
+polyline S -> g_1 -> ... -> g_L, each leg a shortest path, every g_l the centre of a cell of some
+G_k and every G_k holding at least one g_l. One goal serves every target whose G_k holds it (a
+cell that sees two targets serves both); turning in place is free, so a goal is only a point.
+
+- ``shortest_tour``: the shortest tour, the targets in any order;
+- ``ordered_tour``: the shortest tour serving the targets in a given order (goal l serves the
+  next targets of the order whose sets hold it, at least one);
+- ``nearest_first_tour``: ``ordered_tour`` in the order of increasing straight-line (floor
+  plane) distance from S to the targets, ties by index: what a naive robot does.
+
+Algorithm (a subset dynamic programme over distance fields, Held-Karp with fields for cities).
+For a set M of targets still to serve let R_M(x) be the length of the shortest path from x that
+serves M, and next(M) the targets that may come first (all of M; in an ordered tour the first of
+M in the order). Then R_{} = 0 and
+
+    R_M(x) = min over k in next(M), c in G_k of  d(x, c) + R_{M - k}(c),
+
+a distance field from the cells of the G_k, k in next(M), seeded with the values v_M(c) = min
+over those k of R_{M - k}(c): ``seeded_fields.seeded_distance_field``, computed for M in order of
+size (2^K - 1 fields for ``shortest_tour``; K for ``ordered_tour``). The tour is then traced
+forward: from p = S and M = all targets, the leg is ``shortest_path_to_set(grid, p, cells of the
+G_k for k in next(M), goal_values=v_M, field=R_M)``, the any-angle path to the goal c of least
+|path| + v_M(c), with the descent, exact visibility-graph refinement and string pulling of a
+single-target path; c serves every target of next(M) whose set holds it (repeatedly, in an ordered
+tour), M loses them and p becomes c. The legs' lengths are polyline lengths, so a tour is never
+shorter than the exact one; the fields (shortest polylines through cell centres) only choose the
+order and the goals. With K = 1 the tour is ``shortest_path_to_set(grid, S, G_1)`` itself, today's
+inspection ground truth, bit for bit. ``tests/test_tours.py`` checks every tour against the
+exact optimum over all K! orders on an exact polygon solver.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from .freespace import segments_are_free
+from .geodesics import (
+    GeodesicError,
+    PathResult,
+    PointNotFreeError,
+    polyline_length,
+    shortest_path_to_set,
+)
+from .grid import Grid
+from .seeded_fields import centre_graph, seeded_distance_field
+
+__all__ = [
+    "MAX_TARGETS",
+    "Tour",
+    "TourError",
+    "nearest_first_order",
+    "nearest_first_tour",
+    "ordered_tour",
+    "shortest_tour",
+]
+
+MAX_TARGETS = 8
+"""Targets per tour at most (2^K - 1 fields: 255 at K = 8)."""
+
+
+class TourError(GeodesicError):
+    """A tour query cannot be answered as asked (bad sets, order or targets)."""
+
+
+@dataclass(frozen=True, eq=False)
+class Tour:
+    """A tour. legs: one shortest path per goal, the first from the start, each next from the
+    previous goal (``PathResult``: points, length, goal_xy, goal_cell). served: per leg, the
+    targets (indices into the input sets) its goal serves first, ascending. order: the targets in
+    the order served (``served`` flattened). points: float64 [M, 2], the legs joined (the start
+    first, each goal once). length: polyline length of ``points`` (m). first_seen: per target
+    (input order), the arc length (m) along the tour of the goal that serves it (the sum of the
+    lengths of the legs up to it)."""
+
+    legs: tuple[PathResult, ...]
+    served: tuple[tuple[int, ...], ...]
+    order: tuple[int, ...]
+    points: np.ndarray
+    length: float
+    first_seen: tuple[float, ...]
+
+    @property
+    def goal_cells(self) -> tuple[tuple[int, int], ...]:
+        """(row, col) of each leg's goal."""
+        return tuple(leg.goal_cell for leg in self.legs)
+
+    @property
+    def goal_points(self) -> np.ndarray:
+        """float64 [L, 2]: each leg's goal (a cell centre)."""
+        return np.array([leg.goal_xy for leg in self.legs], dtype=np.float64).reshape(-1, 2)
+
+
+def nearest_first_order(start_xy: npt.ArrayLike, targets_xy: npt.ArrayLike) -> tuple[int, ...]:
+    """Target indices by increasing floor-plane distance from the start (targets [K, 2] or
+    [K, 3] world coordinates; ties: the smaller index first)."""
+    s = np.asarray(start_xy, dtype=np.float64).reshape(-1)[:2]
+    t = np.asarray(targets_xy, dtype=np.float64)
+    if t.ndim != 2 or t.shape[1] not in (2, 3) or len(t) == 0:
+        raise TourError(f"targets must be a [K, 2] or [K, 3] array of points, got shape {t.shape}")
+    d = np.hypot(t[:, 0] - s[0], t[:, 1] - s[1])
+    return tuple(int(k) for k in np.lexsort((np.arange(len(t)), d)))
+
+
+def shortest_tour(
+    grid: Grid, start_xy: npt.ArrayLike, goal_sets: Sequence[npt.ArrayLike]
+) -> Tour | None:
+    """The shortest tour from start_xy through every goal set, in any order (module docstring).
+    None when a set has no free cell in the start's connected region."""
+    sets = _check_sets(grid, goal_sets)
+    return _tour(grid, start_xy, sets, None)
+
+
+def ordered_tour(
+    grid: Grid,
+    start_xy: npt.ArrayLike,
+    goal_sets: Sequence[npt.ArrayLike],
+    order: Sequence[int],
+) -> Tour | None:
+    """The shortest tour serving the sets in ``order`` (a permutation of 0..K-1). None when a
+    set has no free cell in the start's connected region."""
+    sets = _check_sets(grid, goal_sets)
+    perm = tuple(int(k) for k in order)
+    if sorted(perm) != list(range(len(sets))):
+        raise TourError(f"order must be a permutation of 0..{len(sets) - 1}, got {perm}")
+    return _tour(grid, start_xy, sets, perm)
+
+
+def nearest_first_tour(
+    grid: Grid,
+    start_xy: npt.ArrayLike,
+    goal_sets: Sequence[npt.ArrayLike],
+    targets_xy: npt.ArrayLike,
+) -> Tour | None:
+    """``ordered_tour`` in ``nearest_first_order(start_xy, targets_xy)``."""
+    order = nearest_first_order(start_xy, targets_xy)
+    if len(order) != len(goal_sets):
+        raise TourError(f"{len(order)} targets for {len(goal_sets)} goal sets")
+    return ordered_tour(grid, start_xy, goal_sets, order)
+
+
+# --------------------------------------------------------------------------------------------
+
+
+def _check_sets(grid: Grid, goal_sets: Sequence[npt.ArrayLike]) -> list[np.ndarray]:
+    sets = [np.asarray(g) for g in goal_sets]
+    if not 1 <= len(sets) <= MAX_TARGETS:
+        raise TourError(f"a tour takes 1 to {MAX_TARGETS} goal sets, got {len(sets)}")
+    for k, g in enumerate(sets):
+        if g.shape != grid.shape or g.dtype != bool:
+            raise TourError(
+                f"goal set {k} must be a bool mask of the grid's shape {grid.shape}, "
+                f"got {g.dtype} {g.shape}"
+            )
+    return sets
+
+
+def _next_targets(remaining: int, order: tuple[int, ...] | None) -> list[int]:
+    """The targets (bit indices of ``remaining``) that may be served first."""
+    if order is None:
+        return [k for k in range(remaining.bit_length()) if remaining >> k & 1]
+    return [next(k for k in order if remaining >> k & 1)]
+
+
+def _states(k: int, order: tuple[int, ...] | None) -> list[int]:
+    """The sets of targets still to serve that a tour can reach, smallest first."""
+    if order is None:
+        return sorted(range(1, 1 << k), key=lambda m: (m.bit_count(), m))
+    return [sum(1 << t for t in order[i:]) for i in range(k - 1, -1, -1)]
+
+
+def _tour(
+    grid: Grid, start_xy: npt.ArrayLike, sets: list[np.ndarray], order: tuple[int, ...] | None
+) -> Tour | None:
+    start = np.asarray(start_xy, dtype=np.float64).reshape(-1)
+    if start.shape != (2,) or not np.all(np.isfinite(start)):
+        raise ValueError(f"the start point must be a finite (x, y) pair, got {start!r}")
+    if not segments_are_free(grid, start, start)[0]:
+        raise PointNotFreeError("start", start)
+    (r,), (c,) = grid.world_to_cell(start[None])
+    region = grid.islands == grid.islands[r, c]
+    goals = [g & grid.free & region for g in sets]
+    if not all(g.any() for g in goals):
+        return None
+    if len(goals) == 1:  # the single-target ground truth, by the same call
+        leg = shortest_path_to_set(grid, start, sets[0])
+        return None if leg is None else _join([leg], [(0,)], 1)
+    graph = centre_graph(grid, region)
+    fields: dict[int, np.ndarray] = {}
+    values: dict[int, np.ndarray] = {}
+    for m in _states(len(goals), order):
+        v = np.full(grid.shape, np.inf)
+        for k in _next_targets(m, order):
+            rest = m & ~(1 << k)
+            after = fields[rest] if rest else np.zeros(grid.shape)
+            v = np.where(goals[k], np.minimum(v, after), v)
+        values[m] = v
+        fields[m] = seeded_distance_field(grid, np.isfinite(v), v, graph=graph)
+    legs: list[PathResult] = []
+    served: list[tuple[int, ...]] = []
+    p, m = start, (1 << len(goals)) - 1
+    while m:
+        leg = shortest_path_to_set(
+            grid, p, np.isfinite(values[m]), field=fields[m], goal_values=values[m]
+        )
+        if leg is None:  # every set is in the region: unreachable only by an internal error
+            raise GeodesicError("internal error: a tour leg found no goal")
+        i, j = leg.goal_cell
+        now: list[int] = []
+        while m:
+            hit = [k for k in _next_targets(m, order) if goals[k][i, j]]
+            if not hit:
+                break
+            now += hit
+            m &= ~sum(1 << k for k in hit)
+        if not now:
+            raise GeodesicError("internal error: a tour leg ended at a goal serving no target")
+        legs.append(leg)
+        served.append(tuple(sorted(now)) if order is None else tuple(now))
+        p = leg.goal_xy
+    return _join(legs, served, len(goals))
+
+
+def _join(legs: list[PathResult], served: list[tuple[int, ...]], k: int) -> Tour:
+    points = np.concatenate([legs[0].points] + [leg.points[1:] for leg in legs[1:]])
+    points.setflags(write=False)
+    seen = [0.0] * k
+    at = 0.0
+    for leg, targets in zip(legs, served, strict=True):
+        at += leg.length
+        for t in targets:
+            seen[t] = at
+    return Tour(
+        legs=tuple(legs),
+        served=tuple(served),
+        order=tuple(t for targets in served for t in targets),
+        points=points,
+        length=polyline_length(points),
+        first_seen=tuple(seen),
+    )
