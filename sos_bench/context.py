@@ -32,11 +32,17 @@ def scene_grid(
     (``CacheSettings``; None: no cache). Raises NoFreeSpaceError when no cell is navigable."""
     grid = compute_grid(scene, spec) if cache is None else cached_grid(scene, spec, settings=cache)
     if not grid.free.any():
+        hint = (
+            "check the floor height and the up axis (sos-bench scenes info SCENE "
+            "--floor-height Z --up y|z)"
+        )
+        if scene.kind == "mesh":
+            from .scenes.meshes import inverted_normals_reason
+
+            inverted = inverted_normals_reason(scene.vertices, scene.faces)
+            hint = inverted.hint(hint) if inverted is not None else hint
         raise NoFreeSpaceError(
-            scene.source,
-            "no navigable cell after eroding free space by the "
-            "agent radius; check the floor height and the up axis (sos-bench "
-            "scenes info SCENE --floor-height Z --up y|z)",
+            scene.source, f"no navigable cell after eroding free space by the agent radius; {hint}"
         )
     return grid
 

@@ -7,9 +7,11 @@ y in [origin[1] + i*res, origin[1] + (i+1)*res); its centre is
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import io
 import os
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -194,7 +196,83 @@ _BISECT_EDGE = 0.25  # m: projected triangles are split until no edge is longer
 _SAT_EPS = 1e-9  # m: strict overlap (touching a cell's border is not overlapping it)
 
 
-def compute_grid(scene: Scene, spec: Spec | None = None) -> Grid:
+def grid_frame(scene: Scene, spec: Spec | None = None) -> tuple[np.ndarray, tuple[int, int]]:
+    """(origin [2], (height, width)) of the grid of ``scene`` under ``spec``: its x-y bounds
+    with a margin of ``_MARGIN_CELLS``, from the bounds alone. A grid over the cell limit
+    (``max_grid_cells``) is refused here (SceneError with the hint), so every step that costs
+    memory in proportion to the scene's area (the ceiling test of a mesh, the rasterisation)
+    can call it first."""
+    spec = spec or DEFAULT_SPEC
+    res = float(spec.grid_resolution)
+    lo, hi = scene.bounds[0, :2], scene.bounds[1, :2]
+    origin = np.floor(lo / res) * res - _MARGIN_CELLS * res
+    shape_wh = np.ceil((hi - origin) / res).astype(int) + _MARGIN_CELLS
+    width, height = int(shape_wh[0]), int(shape_wh[1])
+    limit = max_grid_cells()
+    if width * height > limit:
+        extent = hi - lo
+        raise SceneError(
+            scene.source,
+            f"its grid would have {height} x {width} = "
+            f"{width * height:,} cells ({extent[0]:.0f} m x {extent[1]:.0f} m at "
+            f"{res} m), more than the limit of {limit:,}; check the scene's units "
+            "(a map's resolution is in m per pixel), or raise the limit with "
+            f"--max-cells N (or ${MAX_CELLS_ENV})",
+        )
+    return origin, (height, width)
+
+
+GRID_PROGRESS_CELLS = 4_000_000
+"""Grids of at least this many cells (100 m x 100 m at 5 cm: tens of seconds) show a progress
+bar while they are computed, on a terminal (``compute_grid``'s ``progress``)."""
+
+QUIET_ENV = "SOS_BENCH_QUIET"
+"""Set (to anything but '' or '0') by the commands' ``--quiet``: no grid progress bar, in the
+command's process or its local workers (they inherit it)."""
+
+
+@contextlib.contextmanager
+def quiet_grids(quiet: bool = True) -> Iterator[None]:
+    """Within the block (``quiet``), no grid shows a progress bar, in this process or in the
+    local workers started meanwhile (``$SOS_BENCH_QUIET``, restored after)."""
+    if not quiet:
+        yield
+        return
+    previous = os.environ.get(QUIET_ENV)
+    os.environ[QUIET_ENV] = "1"
+    try:
+        yield
+    finally:
+        if previous is None:
+            os.environ.pop(QUIET_ENV, None)
+        else:
+            os.environ[QUIET_ENV] = previous
+
+
+_RAY_BLOCK = 1_000_000  # cells whose rays are cast together (the unit of the progress bar)
+_TRIANGLE_BLOCK = 20_000  # triangles rasterised together
+
+
+def _grid_progress(scene: Scene, cells: int, blocks: int, progress: bool | None) -> Any:
+    """The tqdm bar of one grid's computation (stderr, removed when done). ``progress``: True
+    or False; None: only for a grid of at least GRID_PROGRESS_CELLS cells, when stderr is a
+    terminal, $SOS_BENCH_QUIET is not set and this is no worker process (the bars of workers
+    would overwrite their command's own)."""
+    import multiprocessing
+
+    from tqdm import tqdm
+
+    disable: bool | None = not progress  # tqdm: None disables it when stderr is no terminal
+    if progress is None:
+        quiet = os.environ.get(QUIET_ENV, "") not in ("", "0")
+        worker = multiprocessing.parent_process() is not None
+        disable = True if cells < GRID_PROGRESS_CELLS or quiet or worker else None
+    return tqdm(
+        total=blocks, desc=f"grid of {scene.scene_id}", unit="block", leave=False, disable=disable
+    )
+
+
+def compute_grid(scene: Scene, spec: Spec | None = None, *, progress: bool | None = None) -> Grid:
     """The occupancy grid and navigable free space of ``scene`` under ``spec`` (docs/spec.md).
 
     occupied: some part of a triangle between floor + max_climb and floor + agent_height
@@ -211,49 +289,27 @@ def compute_grid(scene: Scene, spec: Spec | None = None) -> Grid:
     spec = spec or DEFAULT_SPEC
     res = float(spec.grid_resolution)
     floor_z = float(scene.floor_height)
-    lo, hi = scene.bounds[0, :2], scene.bounds[1, :2]
-    origin = np.floor(lo / res) * res - _MARGIN_CELLS * res
-    shape_wh = np.ceil((hi - origin) / res).astype(int) + _MARGIN_CELLS
-    width, height = int(shape_wh[0]), int(shape_wh[1])
-    limit = max_grid_cells()
-    if width * height > limit:
-        extent = hi - lo
-        raise SceneError(
-            scene.source,
-            f"its grid would have {height} x {width} = "
-            f"{width * height:,} cells ({extent[0]:.0f} m x {extent[1]:.0f} m at "
-            f"{res} m), more than the limit of {limit:,}; check the scene's units "
-            "(a map's resolution is in m per pixel), or raise the limit with "
-            f"--max-cells N (or ${MAX_CELLS_ENV})",
+    origin, (height, width) = grid_frame(scene, spec)
+
+    rows_per_block = max(1, _RAY_BLOCK // max(width, 1))
+    ray_blocks = range(0, height, rows_per_block)
+    with _grid_progress(scene, height * width, len(ray_blocks), progress) as bar:
+        occupied = _rasterise_slab(
+            scene.triangles,
+            floor_z + spec.max_climb,
+            floor_z + spec.agent_height,
+            origin,
+            res,
+            (height, width),
+            on_block=lambda blocks: _extend(bar, blocks + len(ray_blocks)),
         )
-
-    occupied = _rasterise_slab(
-        scene.triangles,
-        floor_z + spec.max_climb,
-        floor_z + spec.agent_height,
-        origin,
-        res,
-        (height, width),
-    )
-
-    caster = RayCaster.from_scene(scene)
-    rows, cols = np.mgrid[0:height, 0:width]
-    xy = np.stack(
-        [origin[0] + (cols.ravel() + 0.5) * res, origin[1] + (rows.ravel() + 0.5) * res], axis=1
-    )
-    start = np.column_stack([xy, np.full(len(xy), floor_z + spec.max_climb)])
-
-    t_up, n_up = caster.first_hit(start, np.tile([0.0, 0.0, 1.0], (len(xy), 1)))
-    inside = np.isfinite(t_up) & (n_up[:, 2] > 0)
-    occupied |= inside.reshape(height, width)
-
-    t_dn, n_dn = caster.first_hit(
-        start, np.tile([0.0, 0.0, -1.0], (len(xy), 1)), tfar=2.0 * spec.max_climb
-    )
-    cos_slope = np.cos(np.radians(spec.max_slope_deg))
-    n_len = np.linalg.norm(n_dn, axis=1)
-    up_facing = n_dn[:, 2] >= cos_slope * np.maximum(n_len, 1e-30)
-    floor = (np.isfinite(t_dn) & up_facing).reshape(height, width)
+        caster = RayCaster.from_scene(scene)
+        floor = np.zeros((height, width), dtype=bool)
+        for r0 in ray_blocks:  # every ray is cast alone: the blocks change no cell
+            r1 = min(r0 + rows_per_block, height)
+            inside, floor[r0:r1] = _cast_floor_rays(caster, scene, spec, origin, r0, r1, width)
+            occupied[r0:r1] |= inside
+            bar.update(1)
 
     blocked = occupied | ~floor
     clearance = ndimage.distance_transform_edt(~blocked) * res
@@ -266,6 +322,48 @@ def compute_grid(scene: Scene, spec: Spec | None = None) -> Grid:
         origin=origin.astype(np.float64),
         floor_height=floor_z,
     )
+
+
+def _extend(bar: Any, total: int) -> None:
+    """One block done; the bar's length is known once the rasterisation has split its
+    triangles (its blocks, then the ray blocks)."""
+    if bar.total != total:
+        bar.total = total
+        bar.refresh()
+    bar.update(1)
+
+
+def _cast_floor_rays(
+    caster: RayCaster,
+    scene: Scene,
+    spec: Spec,
+    origin: np.ndarray,
+    r0: int,
+    r1: int,
+    width: int,
+) -> tuple[np.ndarray, np.ndarray]:
+    """(inside, floor), bool [r1 - r0, W], of the grid rows r0 to r1 (``compute_grid``): from
+    each cell centre at floor + max_climb, the upward ray first meets a back face (inside a
+    solid), and the downward ray meets an upward face within 2 max_climb (floor)."""
+    res = float(spec.grid_resolution)
+    floor_z = float(scene.floor_height)
+    rows, cols = np.mgrid[r0:r1, 0:width]
+    xy = np.stack(
+        [origin[0] + (cols.ravel() + 0.5) * res, origin[1] + (rows.ravel() + 0.5) * res], axis=1
+    )
+    start = np.column_stack([xy, np.full(len(xy), floor_z + spec.max_climb)])
+
+    t_up, n_up = caster.first_hit(start, np.tile([0.0, 0.0, 1.0], (len(xy), 1)))
+    inside = np.isfinite(t_up) & (n_up[:, 2] > 0)
+
+    t_dn, n_dn = caster.first_hit(
+        start, np.tile([0.0, 0.0, -1.0], (len(xy), 1)), tfar=2.0 * spec.max_climb
+    )
+    cos_slope = np.cos(np.radians(spec.max_slope_deg))
+    n_len = np.linalg.norm(n_dn, axis=1)
+    up_facing = n_dn[:, 2] >= cos_slope * np.maximum(n_len, 1e-30)
+    floor = np.isfinite(t_dn) & up_facing
+    return inside.reshape(r1 - r0, width), floor.reshape(r1 - r0, width)
 
 
 def label_islands(free: np.ndarray) -> np.ndarray:
@@ -334,8 +432,10 @@ def _rasterise_slab(
     origin: np.ndarray,
     res: float,
     shape: tuple[int, int],
+    on_block: Callable[[int], None] | None = None,
 ) -> np.ndarray:
-    """bool [H, W]: cells overlapped (positive area) by the parts of triangles in [z_lo, z_hi]."""
+    """bool [H, W]: cells overlapped (positive area) by the parts of triangles in [z_lo, z_hi].
+    ``on_block(blocks)``: called after each block of triangles, with the number of blocks."""
     height, width = shape
     grid = np.zeros(shape, dtype=bool)
     tris3 = np.asarray(tris3, dtype=np.float64)
@@ -359,8 +459,9 @@ def _rasterise_slab(
     offs_r, offs_c = np.mgrid[0:span, 0:span]
     offs_r, offs_c = offs_r.ravel(), offs_c.ravel()
     eps = _SAT_EPS / res
-    for start in range(0, len(rel), 20000):
-        t = rel[start : start + 20000]
+    blocks = range(0, len(rel), _TRIANGLE_BLOCK)
+    for start in blocks:
+        t = rel[start : start + _TRIANGLE_BLOCK]
         r0 = np.floor(t[:, :, 1].min(axis=1)).astype(np.int64)
         c0 = np.floor(t[:, :, 0].min(axis=1)).astype(np.int64)
         rows = r0[:, None] + offs_r[None, :]
@@ -368,6 +469,8 @@ def _rasterise_slab(
         hit = _triangles_overlap_cells(t, rows, cols, eps)
         ok = hit & (rows >= 0) & (rows < height) & (cols >= 0) & (cols < width)
         grid[rows[ok], cols[ok]] = True
+        if on_block is not None:
+            on_block(len(blocks))
     return grid
 
 

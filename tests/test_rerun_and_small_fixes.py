@@ -276,3 +276,262 @@ def test_generate_says_nothing_of_scenes_inside_the_roots(tmp_path, monkeypatch)
     result = CliRunner().invoke(main, ["generate", *scenes, *GENERATE, *QUIET, "--out", str(out)])
     assert result.exit_code == 0, result.output
     assert result.stderr == ""
+
+
+# --- the cell limit comes before the ceiling test of a mesh ---------------------------------------
+
+
+def _export(mesh, path: Path) -> Path:
+    mesh.export(path)
+    return path
+
+
+def _thin_mesh(size: float):
+    """Two triangles size x size m at z = 0 and a 1 m box in the middle."""
+    import trimesh
+
+    floor = trimesh.Trimesh(
+        vertices=[[0, 0, 0], [size, 0, 0], [size, size, 0], [0, size, 0]],
+        faces=[[0, 1, 2], [0, 2, 3]],
+    )
+    box = trimesh.creation.box(extents=[1, 1, 1])
+    box.apply_translation([size / 2, size / 2, 0.5])
+    return trimesh.util.concatenate([floor, box])
+
+
+def test_max_cells_refuses_a_huge_mesh_before_the_ceiling_test_allocates(tmp_path, monkeypatch):
+    """900 x 900 m: 324 million cells. The default ceiling (auto) used to cast 13 million
+    rays (2.6 GB, 11 s) before the refusal."""
+    import time
+    import tracemalloc
+
+    from sos_bench.errors import SceneError
+    from sos_bench.scenes import load_scene
+
+    monkeypatch.delenv("SOS_BENCH_MAX_CELLS", raising=False)
+    path = _export(_thin_mesh(900.0), tmp_path / "huge.ply")
+    load_scene(str(path), ceiling="none")  # warm the imports; loading itself is cheap
+    tracemalloc.start()
+    began = time.perf_counter()
+    try:
+        with pytest.raises(SceneError, match=r"324,144,016 cells .*--max-cells"):
+            load_scene(str(path))  # ceiling auto
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert time.perf_counter() - began < 5.0
+    assert peak < 20_000_000, peak  # bytes: the refusal allocates nothing in proportion
+    result = CliRunner().invoke(main, ["scenes", "info", str(path)])
+    _one_line_error(result, "huge.ply", "more than the limit of 25,000,000", "--max-cells")
+
+
+# --- inverted normals get the hint about normals -----------------------------------------------
+
+
+def _box_room(invert: bool):
+    """A closed 10 x 10 m slab with four closed 2.5 m walls (every part watertight)."""
+    import trimesh
+
+    parts = []
+    for extents, centre in [
+        ([10, 10, 0.2], [5, 5, -0.1]),
+        ([10, 0.2, 2.5], [5, 0.1, 1.25]),
+        ([10, 0.2, 2.5], [5, 9.9, 1.25]),
+        ([0.2, 10, 2.5], [0.1, 5, 1.25]),
+        ([0.2, 10, 2.5], [9.9, 5, 1.25]),
+    ]:
+        box = trimesh.creation.box(extents=extents)
+        box.apply_translation(centre)
+        parts.append(box)
+    mesh = trimesh.util.concatenate(parts)
+    if invert:
+        mesh.invert()
+    return mesh
+
+
+def _open_floor(invert: bool):
+    import trimesh
+
+    mesh = trimesh.Trimesh(
+        vertices=[[0, 0, 0], [10, 0, 0], [10, 10, 0], [0, 10, 0]], faces=[[0, 1, 2], [0, 2, 3]]
+    )
+    if invert:
+        mesh.invert()
+    return mesh
+
+
+def test_a_closed_mesh_wound_inward_gets_the_normals_hint(tmp_path):
+    path = _export(_box_room(invert=True), tmp_path / "inverted.ply")
+    line = _one_line_error(
+        CliRunner().invoke(main, ["scenes", "info", str(path)]),
+        "inverted.ply",
+        "closed parts wind inward",
+        "normals inverted",
+        "mesh.invert()",
+    )
+    assert "--floor-height" not in line and "--up" not in line  # not the other hint
+    good = _export(_box_room(invert=False), tmp_path / "good.ply")
+    assert CliRunner().invoke(main, ["scenes", "info", str(good)]).exit_code == 0
+
+
+def test_an_open_floor_facing_down_gets_the_normals_hint_beside_the_up_axis(tmp_path):
+    path = _export(_open_floor(invert=True), tmp_path / "down.ply")
+    _one_line_error(
+        CliRunner().invoke(main, ["scenes", "info", str(path)]),
+        "down.ply",
+        "no floor found",
+        "--up y",  # a lone downward quad may also be a ceiling seen with the wrong up axis
+        "the faces of its floor (z = 0.00) face down (100 m^2",
+        "normals inverted",
+    )
+
+
+def test_meshes_wound_outward_show_no_inverted_normals():
+    from sos_bench.scenes.meshes import inverted_normals_reason
+
+    for mesh in (_box_room(invert=False), _open_floor(invert=False), _thin_mesh(20.0)):
+        assert inverted_normals_reason(mesh.vertices, mesh.faces) is None
+    for mesh, certain in ((_box_room(invert=True), True), (_open_floor(invert=True), False)):
+        found = inverted_normals_reason(mesh.vertices, mesh.faces)
+        assert found is not None and found.certain is certain
+
+
+# --- a progress bar while a big grid is computed ------------------------------------------------
+
+
+class _Terminal:
+    """A stderr that says it is a terminal (tqdm shows bars only there by default)."""
+
+    def __init__(self):
+        import io
+
+        self.buffer = io.StringIO()
+
+    def isatty(self):
+        return True
+
+    def write(self, text):
+        return self.buffer.write(text)
+
+    def flush(self):
+        pass
+
+
+def test_a_big_grid_shows_a_progress_bar_on_a_terminal_unless_quiet(monkeypatch):
+    import sys
+
+    import sos_bench.grid as grid_mod
+    from sos_bench.scenes import load_scene
+
+    scene = load_scene("procedural:3")
+    reference = grid_mod.compute_grid(scene, progress=False)
+    monkeypatch.setattr(grid_mod, "_RAY_BLOCK", 5_000)  # many ray blocks on a small scene
+    monkeypatch.delenv(grid_mod.QUIET_ENV, raising=False)
+
+    def bar_text(**options):
+        terminal = _Terminal()
+        monkeypatch.setattr(sys, "stderr", terminal)
+        try:
+            grid = grid_mod.compute_grid(scene, **options)
+        finally:
+            monkeypatch.setattr(sys, "stderr", sys.__stderr__)
+        for name in ("free", "occupied", "floor"):  # the blocks change no cell
+            assert np.array_equal(getattr(grid, name), getattr(reference, name)), name
+        return terminal.buffer.getvalue()
+
+    assert bar_text() == ""  # under GRID_PROGRESS_CELLS: no bar
+    monkeypatch.setattr(grid_mod, "GRID_PROGRESS_CELLS", 1)
+    shown = bar_text()
+    assert f"grid of {scene.scene_id}:" in shown and "block/s" in shown
+    with grid_mod.quiet_grids():
+        assert bar_text() == ""
+        assert grid_mod.os.environ[grid_mod.QUIET_ENV] == "1"
+    assert grid_mod.QUIET_ENV not in grid_mod.os.environ  # restored
+    assert bar_text(progress=False) == ""
+    assert "grid of " in bar_text(progress=True)
+
+
+def test_quiet_commands_pass_quiet_to_the_grids(tmp_path, monkeypatch):
+    """generate and evaluate --quiet set $SOS_BENCH_QUIET while they run (local workers inherit
+    it), and restore it after."""
+    import sos_bench.grid as grid_mod
+    from sos_bench.episodes import generate as generate_mod
+
+    monkeypatch.delenv(grid_mod.QUIET_ENV, raising=False)
+    seen = []
+    real = generate_mod.scene_part_bytes
+
+    def spy(job):
+        seen.append(grid_mod.os.environ.get(grid_mod.QUIET_ENV))
+        return real(job)
+
+    monkeypatch.setattr(generate_mod, "scene_part_bytes", spy)
+    args = ["generate", "--scene", "procedural:3", "--episodes-per-scene", "1", *QUIET]
+    assert CliRunner().invoke(main, [*args, "--out", str(tmp_path / "e.parquet")]).exit_code == 0
+    assert (
+        CliRunner().invoke(main, [*args[:-1], "--out", str(tmp_path / "f.parquet")]).exit_code == 0
+    )
+    assert seen == ["1", None]
+    assert grid_mod.QUIET_ENV not in grid_mod.os.environ
+
+
+# --- docs --------------------------------------------------------------------------------------
+
+
+def _doc_commands(doc: Path) -> list[list[str]]:
+    import re
+    import shlex
+
+    commands = []
+    for block in re.findall(r"```bash\n(.*?)```", doc.read_text(), flags=re.S):
+        for line in block.splitlines():
+            words = shlex.split(line, comments=True)
+            if words[:1] == ["sos-bench"]:
+                commands.append(words[1:])
+    return commands
+
+
+def test_the_surface_targets_examples_parse_with_their_required_options():
+    import click
+
+    commands = _doc_commands(ROOT / "docs" / "surface-targets.md")
+    assert len(commands) >= 3
+    for words in commands:
+        group_ctx = main.make_context("sos-bench", list(words), resilient_parsing=True)
+        command = main.get_command(group_ctx, words[0])
+        assert command is not None, words
+        try:
+            command.make_context(words[0], list(words[1:]))
+        except click.UsageError as err:  # a missing --out is one
+            pytest.fail(f"sos-bench {' '.join(words)}: {err}")
+    assert "--split test --mode all --out results/P.json" in " ".join(
+        (ROOT / "docs" / "surface-targets.md").read_text().split()
+    )
+
+
+# --- train's progress bar stops at its total ----------------------------------------------------
+
+
+def test_the_training_bar_stops_at_its_total_when_the_last_rollout_runs_past_it(tmp_path):
+    """SB3 collects whole rollouts (n_steps x envs), so a run of 100 steps with 8 envs steps
+    to 104 or beyond; the bar counted every env step and ran past its total."""
+    from types import SimpleNamespace
+
+    from sos_bench.learn.train import _Curve, make_callback
+
+    envs = 8
+    curve = _Curve(tmp_path / "learning_curve.csv", total=100, start=16)
+    callback = make_callback(curve, tmp_path, every=10**9, envs=envs)
+    model = SimpleNamespace(num_timesteps=16)
+    callback.init_callback(model)
+    step = {"rewards": np.zeros(envs), "dones": np.zeros(envs, bool), "infos": [{}] * envs}
+    callback.on_training_start(step, {})
+    counts = []
+    try:
+        for _ in range(20):  # to 176 steps
+            model.num_timesteps += envs
+            callback.on_step()
+            counts.append(curve.bar.n)
+    finally:
+        curve.close()
+    assert counts[0] == 24 and counts[-1] == 100 and max(counts) == 100

@@ -161,6 +161,7 @@ def generate(
     from ..datasets import load_recipe
     from ..episodes.generate import generate_episode_set, scene_jobs
     from ..executors import make_executor
+    from ..grid import quiet_grids
 
     if bool(scene_args) == bool(dataset):
         raise click.UsageError("give either --scene SCENE (repeatable) or --dataset NAME")
@@ -196,7 +197,10 @@ def generate(
     jobs = scene_jobs(
         scene_list, episodes_per_scene, seed, split, params, up=up, ceiling=ceiling, sources=sources
     )
-    with make_executor(executor, workers=workers, ray_address=ray_address) as runner:
+    with (
+        quiet_grids(quiet),
+        make_executor(executor, workers=workers, ray_address=ray_address) as runner,
+    ):
         report = generate_episode_set(
             jobs,
             out,

@@ -143,6 +143,7 @@ def evaluate(
     from ..evaluate import ALL_MODES, DEFAULT_STEP_TIMEOUT, EvaluationRequest
     from ..evaluate import evaluate as run_evaluation
     from ..executors import make_executor
+    from ..grid import quiet_grids
     from ..policies import parse_policy_args
 
     if step_timeout is None:
@@ -161,7 +162,10 @@ def evaluate(
         cache=CacheSettings.from_env(disable=no_cache),
         conditions=Conditions(visibility, depth_noise, actuation_noise),
     )
-    with make_executor(executor, workers=workers, ray_address=ray_address) as runner:
+    with (
+        quiet_grids(quiet),
+        make_executor(executor, workers=workers, ray_address=ray_address) as runner,
+    ):
         results = run_evaluation(request, out, executor=runner, progress=not quiet, restart=restart)
     click.echo(
         f"wrote {out}: {results['episodes_evaluated']} episodes, policy "

@@ -175,7 +175,9 @@ def make_callback(
                 curve.lengths.append(self.ep_len[i])
                 curve.episodes += 1
                 self.ep_reward[i], self.ep_len[i] = 0.0, 0
-            curve.bar.update(envs)
+            # SB3 ends with a whole rollout, past the total steps: the bar stops at its total
+            done = min(self.num_timesteps, int(curve.bar.total or self.num_timesteps))
+            curve.bar.update(max(0, done - int(curve.bar.n)))
             n = self.num_timesteps
             if n - self.last_row >= 2048 and curve.rewards:
                 now = time.time()

@@ -18,7 +18,9 @@ Options (``parse_ceiling``):
   - procedural scenes: never; their generators build their own ceiling.
   - mesh files: when the upward rays of ``ceiling_cover`` find geometry over less than
     ``AUTO_MIN_COVER`` (half) of the scene's open floor; the ceiling is then ``CEILING_GAP``
-    above the top of the mesh (its highest vertex), so it never cuts through a wall.
+    above the top of the mesh (its highest vertex), so it never cuts through a wall. A mesh
+    whose grid would exceed the cell limit (``grid.grid_frame``, ``--max-cells``) is refused
+    before those rays, whose number grows with the area as the grid's does.
   - other kinds (the analytic test scenes): never.
 
 A ceiling above ``agent_height`` changes neither the occupancy grid nor the visibility ground
@@ -186,6 +188,9 @@ def apply_ceiling(scene: Scene, option: str | float | CeilingOption | None, spec
     if scene.kind == "rosmap":
         return with_ceiling(scene, map_ceiling_height(spec))
     if scene.kind == "mesh":
+        from ..grid import grid_frame
+
+        grid_frame(scene, spec)  # the cell limit before the cover's rays, which scale alike
         cover, _ = ceiling_cover(scene, spec)
         if cover < AUTO_MIN_COVER:
             top = float(scene.bounds[1, 2])

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import json
 import logging
+from dataclasses import dataclass
 from pathlib import Path
 from urllib.parse import unquote
 
@@ -37,9 +38,11 @@ from .scene import Scene, files_digest
 
 __all__ = [
     "UP_AXES",
+    "InvertedNormals",
     "check_units",
     "detect_floor_height",
     "detect_up_axis",
+    "inverted_normals_reason",
     "load_mesh",
     "read_mesh_triangles",
     "y_up_to_z_up",
@@ -199,6 +202,91 @@ def check_units(vertices: npt.ArrayLike) -> str | None:
     return None
 
 
+INVERTED_HINT = (
+    "are its normals inverted (faces wound clockwise seen from outside)? flip them "
+    "(trimesh: mesh.invert(); Blender: Mesh > Normals > Flip) and load it again"
+)
+
+
+@dataclass(frozen=True)
+class InvertedNormals:
+    """Evidence that a mesh's faces are wound inside out (``inverted_normals_reason``)."""
+
+    reason: str
+    certain: bool
+    """True when closed parts show it (their volume is negative); False for open surfaces,
+    where a floor facing down might also be a ceiling seen with the wrong up axis."""
+
+    def hint(self, other_hint: str) -> str:
+        """The hint of an error: the normals, and ``other_hint`` too unless certain."""
+        normals = f"{self.reason}: {INVERTED_HINT}"
+        return normals if self.certain else f"{other_hint}; or, {normals}"
+
+
+def inverted_normals_reason(
+    vertices: npt.ArrayLike, faces: npt.ArrayLike
+) -> InvertedNormals | None:
+    """Why the faces of a z-up mesh look wound inside out, or None. For the error paths only
+    (a mesh without a floor or without a navigable cell): it costs a connectivity pass.
+
+    The mesh's connected parts are of two kinds. Closed (watertight) parts: inverted when
+    those of negative volume (faces wound inward) outweigh those of positive volume. Open
+    surfaces: inverted when their lowest horizontal surface, the floor (the rule of
+    ``detect_floor_height`` on the faces whose normal is within 45 deg of +z or of -z), has
+    more of its area facing down than up. (A closed slab's underside faces down by right, so
+    closed parts never count as floor.)
+    """
+    import trimesh
+
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64)
+    if len(f) == 0:
+        return None
+    merged = trimesh.Trimesh(vertices=v, faces=f, process=True)  # shared vertices joined
+    inward = outward = 0.0
+    open_parts: list[tuple[np.ndarray, np.ndarray]] = []
+    for part in merged.split(only_watertight=False):
+        if part.is_watertight:
+            volume = float(part.volume)
+            inward, outward = inward + max(-volume, 0.0), outward + max(volume, 0.0)
+        else:
+            open_parts.append((np.asarray(part.vertices), np.asarray(part.faces)))
+    if inward > outward:
+        return InvertedNormals(
+            f"its closed parts wind inward (negative volume: {inward:.3g} m^3 "
+            f"against {outward:.3g} m^3 wound outward)",
+            certain=True,
+        )
+    if not open_parts:
+        return None
+    offsets = np.cumsum([0] + [len(pv) for pv, _ in open_parts[:-1]])
+    v = np.concatenate([pv for pv, _ in open_parts])
+    f = np.concatenate([pf + o for (_, pf), o in zip(open_parts, offsets, strict=True)])
+    normals, areas, centroids = _face_normals_areas(v, f)
+    flat = np.flatnonzero(
+        (np.abs(normals[:, 2]) >= np.cos(np.radians(FLOOR_SLOPE_DEG))) & (areas > 0)
+    )
+    if len(flat) == 0:
+        return None
+    down = normals[flat, 2] < 0
+    facing_up = f[flat].copy()
+    facing_up[down] = facing_up[down][:, ::-1]
+    try:
+        floor = detect_floor_height(v, facing_up)
+    except NoFloorError:
+        return None
+    near = np.abs(centroids[flat, 2] - floor) <= 1.5 * FLOOR_BIN
+    up_area = float(areas[flat][near & ~down].sum())
+    down_area = float(areas[flat][near & down].sum())
+    if down_area > up_area:
+        return InvertedNormals(
+            f"the faces of its floor (z = {floor:.2f}) face down ({down_area:.3g} m^2 "
+            f"against {up_area:.3g} m^2 facing up)",
+            certain=False,
+        )
+    return None
+
+
 # --------------------------------------------------------------------------- file reading
 
 
@@ -335,11 +423,12 @@ def load_mesh(
             floor = detect_floor_height(vertices, faces)
         except NoFloorError as exc:
             other = "y" if up_axis == "z" else "z"
+            hint = f"Is the up axis wrong? try --up {other}, or give --floor-height"
+            inverted = inverted_normals_reason(vertices, faces)
             raise SceneError(
                 source,
-                f"no floor found in {path.name!r} with up axis "
-                f"{up_axis!r}: {exc}. Is the up axis wrong? try --up {other}, "
-                "or give --floor-height",
+                f"no floor found in {path.name!r} with up axis {up_axis!r}: {exc}. "
+                + (hint if inverted is None else inverted.hint(hint)),
             ) from None
     else:
         try:
