@@ -17,6 +17,7 @@ BENCHMARKS = [
     "benchmarks.bench_scale",
     "benchmarks.bench_report",
     "benchmarks.bench_rosmaps",
+    "benchmarks.bench_tours",
 ]
 
 

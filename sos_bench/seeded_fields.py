@@ -57,7 +57,8 @@ def _segment_patterns() -> tuple[tuple[int, int, np.ndarray], ...]:
 class CentreGraph:
     """The graph of one region: nodes its free cells (flat indices ``cells``, row-major) and a
     last, virtual node without edges; edges the free segments between their centres at most
-    SEED_REACH cells apart, both directions, weights in cells (CSR: indptr, indices, weights)."""
+    SEED_REACH cells apart, both directions, weights in cells (CSR: indptr, indices, weights;
+    each row's edges in the order of the directions)."""
 
     cells: np.ndarray
     indptr: np.ndarray
@@ -68,28 +69,32 @@ class CentreGraph:
 def centre_graph(grid: Grid, region: npt.ArrayLike) -> CentreGraph:
     """The CentreGraph of the free cells of ``region`` (bool [H, W], e.g. one island; a segment
     that touches only free cells never leaves the 4-connected component it starts in)."""
-    import scipy.sparse as sp
-
     cells = np.asarray(region, dtype=bool) & grid.free
     n, p = int(cells.sum()), SEED_REACH + 1
     sub = np.pad(cells, p)
     node = np.full(sub.shape, -1, dtype=np.int64)
     node[sub] = np.arange(n)
     h, w = cells.shape
-    src, dst, wts = [], [], []
+
+    def shifted(a: np.ndarray, di: int, dj: int) -> np.ndarray:
+        """The value of the padded array a at x + (di, dj), for every cell x."""
+        return a[p + di : p + di + h, p + dj : p + dj + w]
+
+    columns, lengths = [], []
     for di, dj, touched in _segment_patterns():
         ok = cells.copy()
         for pi, pj in touched:
-            ok &= sub[p + pi : p + pi + h, p + pj : p + pj + w]
-        a, b = node[p : p + h, p : p + w][ok], node[p + di : p + di + h, p + dj : p + dj + w][ok]
-        src += [a, b]
-        dst += [b, a]
-        wts.append(np.full(2 * len(a), math.hypot(di, dj)))
-    m = sp.csr_matrix(
-        (np.concatenate(wts), (np.concatenate(src), np.concatenate(dst))), shape=(n + 1, n + 1)
-    )
-    m.sort_indices()
-    return CentreGraph(np.flatnonzero(cells), m.indptr, m.indices, m.data)
+            ok &= shifted(sub, pi, pj)
+        back = np.pad(ok, p)  # the edge x -> x - d exists where the edge x - d -> x does
+        columns.append(np.where(ok, shifted(node, di, dj), -1)[cells])
+        columns.append(np.where(shifted(back, -di, -dj), shifted(node, -di, -dj), -1)[cells])
+        lengths += [math.hypot(di, dj)] * 2
+    table = np.column_stack(columns) if n else np.zeros((0, len(columns)), dtype=np.int64)
+    valid = table >= 0
+    indptr = np.concatenate([[0], np.cumsum(valid.sum(axis=1)), [int(valid.sum())]])
+    weights = np.broadcast_to(np.array(lengths), table.shape)[valid]
+    indices = table[valid].astype(np.int32)
+    return CentreGraph(np.flatnonzero(cells), indptr.astype(np.int32), indices, weights)
 
 
 def seeded_distance_field(
@@ -117,8 +122,8 @@ def seeded_distance_field(
     m = sp.csr_matrix(
         (
             np.concatenate([graph.weights, vals.ravel()[graph.cells[seed]] / grid.resolution]),
-            np.concatenate([graph.indices, seed]),
-            np.append(graph.indptr[:-1], graph.indptr[-1] + len(seed)),
+            np.concatenate([graph.indices, seed.astype(np.int32)]),
+            np.append(graph.indptr[:-1], np.int32(graph.indptr[-1] + len(seed))),
         ),
         shape=(n + 1, n + 1),
     )
