@@ -12,15 +12,14 @@ import click
 from ..conditions import Conditions
 from ..datasets import load_recipe
 from ..learn import require_learn_extra
+from ..learn.config import TrainConfig
 from ..learn.registration import TASKS, VEC_ENVS
-from ..learn.runs import DEFAULT_LEARNING_RATE
 from ..memory import MEMORY_CELLS
 from ..modes import Mode
 from .common import condition_options, friendly_errors
 
 if TYPE_CHECKING:
     from ..learn.ceilings import CeilingRandomisation
-    from ..learn.train import TrainConfig
 
 
 @click.command("train")
@@ -32,9 +31,13 @@ if TYPE_CHECKING:
 )
 @click.option("--steps", type=click.IntRange(1), required=True, help="Total environment steps.")
 @click.option(
-    "--envs", type=click.IntRange(1), default=8, show_default=True, help="Parallel environments."
+    "--envs",
+    type=click.IntRange(1),
+    default=TrainConfig.envs,
+    show_default=True,
+    help="Parallel environments.",
 )
-@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--seed", type=int, default=TrainConfig.seed, show_default=True)
 @click.option(
     "--out",
     type=click.Path(file_okay=False, path_type=Path),
@@ -55,11 +58,11 @@ if TYPE_CHECKING:
     help="Instead of --episodes: draw episodes on the fly from this dataset's "
     "--split (e.g. sos-procedural-v1; about 0.2 s of ground truth per episode).",
 )
-@click.option("--split", default="train", show_default=True, help="Split of --dataset.")
+@click.option("--split", default=TrainConfig.split, show_default=True, help="Split of --dataset.")
 @click.option(
     "--mode",
     type=click.Choice(Mode.values()),
-    default=Mode.NCNS.value,
+    default=TrainConfig.mode,
     show_default=True,
     help="Collision mode while training (ncns: a collision ends "
     "the episode with -10, as in the paper).",
@@ -67,22 +70,29 @@ if TYPE_CHECKING:
 @click.option(
     "--depth-size",
     type=click.IntRange(36, 512),
-    default=64,
+    default=TrainConfig.depth_resolution[0],
     show_default=True,
     help="Square depth image side (px).",
 )
 @click.option("--resume", is_flag=True, help="Continue from the newest checkpoint in --out.")
-@click.option("--checkpoint-every", type=click.IntRange(1), default=50_000, show_default=True)
+@click.option(
+    "--checkpoint-every",
+    type=click.IntRange(1),
+    default=TrainConfig.checkpoint_every,
+    show_default=True,
+)
 @click.option(
     "--vec-env",
     type=click.Choice(VEC_ENVS),
-    default="batched",
+    default=TrainConfig.vec_env,
     show_default=True,
     help="batched: every env stepped in one batched simulator call (one render per "
     "scene); dummy: one env after another; subprocess: SubprocVecEnv.",
 )
 @click.option("--subprocess", is_flag=True, help="Same as --vec-env subprocess.")
-@click.option("--torch-threads", type=click.IntRange(1), default=1, show_default=True)
+@click.option(
+    "--torch-threads", type=click.IntRange(1), default=TrainConfig.torch_threads, show_default=True
+)
 @click.option(
     "--algorithm",
     type=click.Choice(["ppo", "dagger"]),
@@ -137,7 +147,7 @@ if TYPE_CHECKING:
 @click.option(
     "--learning-rate",
     type=click.FloatRange(min=0.0, min_open=True),
-    default=DEFAULT_LEARNING_RATE,
+    default=TrainConfig.learning_rate,
     show_default=True,
     help="PPO: Adam's learning rate (also for a resumed run, and for a warm start; e.g. 1e-4 "
     "to fine-tune a trained policy).",
@@ -146,7 +156,7 @@ if TYPE_CHECKING:
     "--memory",
     "memory_cells",
     type=click.IntRange(0),
-    default=0,
+    default=TrainConfig.memory_cells,
     show_default=True,
     help="PPO: give the network an egocentric memory of N x N cells (6 m a side: remembered "
     "obstacles and visits, built from its own observations; sos_bench/memory.py), e.g. "
@@ -165,7 +175,7 @@ if TYPE_CHECKING:
 @click.option(
     "--collision-penalty",
     type=click.FloatRange(min=0.0),
-    default=0.0,
+    default=TrainConfig.collision_penalty,
     show_default=True,
     help="PPO: subtract this from the reward of every step that a collision cut short "
     "(neither the paper's reward nor habitat's has one; a resumed run keeps its own), "
@@ -217,8 +227,6 @@ def _ceilings(option: str) -> CeilingRandomisation | None:
 
 def ppo_config(options: dict[str, Any]) -> TrainConfig:
     """The TrainConfig of `sos-bench train`'s options (those of DAgger alone are ignored)."""
-    from ..learn.train import TrainConfig
-
     size = options["depth_size"]
     return TrainConfig(
         task=options["task"],

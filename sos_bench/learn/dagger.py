@@ -51,6 +51,7 @@ from ..executors import RunLock
 from ..io_utils import file_sha256
 from ..modes import Outcome
 from .ceilings import CeilingRandomisation
+from .config import portable_source
 from .expert import ReplanningExpert
 from .lockstep import (
     OBSERVATION_ARRAYS,
@@ -64,7 +65,7 @@ from .lockstep import (
     student_actions,
 )
 from .network import PolicyNetwork
-from .train import TrainingStopped, portable_source, sigterm_stops_training
+from .train import TrainingStopped, sigterm_stops_training
 
 if TYPE_CHECKING:
     import torch

@@ -18,23 +18,18 @@ import time
 from collections import deque
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass
 from pathlib import Path
 from types import FrameType
 from typing import TYPE_CHECKING, Any, NoReturn
 
 import numpy as np
 
-from ..conditions import DEFAULT_CONDITIONS, Conditions
 from ..executors import RunLock
-from ..io_utils import file_sha256
 from ..memory import FIRST_MEMORY_CHANNELS, MEMORY_CHANNELS, MEMORY_KEY
 from ..modes import Outcome
-from .ceilings import CeilingRandomisation
+from .config import TrainConfig
 from .network import NET_ARCH, ObservationEncoder, PolicyNetwork, build_without_rng
-from .registration import TASK_ENV_IDS, VEC_ENVS
-from .rewards import checked_collision_penalty
-from .runs import DEFAULT_LEARNING_RATE
+from .registration import TASK_ENV_IDS
 
 if TYPE_CHECKING:
     import gymnasium as gym
@@ -355,138 +350,9 @@ def sigterm_stops_training() -> Iterator[None]:
         signal.signal(signal.SIGTERM, previous)
 
 
-def portable_source(source: dict) -> dict:
-    """The episode source as config.json records it: a dataset split as named; an episode file
-    or folder by its name and its ``episodes_sha256`` (what identifies it on any machine), never
-    by the path it had on the machine that trained."""
-    if "episodes" not in source:
-        return dict(source)
-    from ..episodes.io import episodes_sha256
-
-    path = Path(source["episodes"])
-    return {"episodes": path.name, "episodes_sha256": episodes_sha256(path)}
-
-
 def latest_checkpoint(out: Path) -> Path | None:
     ckpts = sorted((out / "checkpoints").glob("step_*.zip"))
     return ckpts[-1] if ckpts else None
-
-
-@dataclass(frozen=True)
-class TrainConfig:
-    """A PPO run's recipe (``sos-bench train``); ``record`` gives the config.json it writes.
-
-    Episodes: an episode file (``episodes``) or on-the-fly sampling from a dataset split
-    (``dataset``, ``split``; about 0.2 s of ground truth per episode). ``vec_env``: one of
-    VEC_ENVS: ``batched`` (SosVecEnv: all envs stepped in one batched simulator call, the
-    default), ``dummy`` (DummyVecEnv: one env after another), ``subprocess`` (SubprocVecEnv).
-    ``ceilings``: the ceiling randomisation of every env (sos_bench.learn.ceilings; None: the
-    scenes as they are). ``init``: warm start of a new run from an SB3 checkpoint (.zip: policy
-    and value networks) or a PolicyNetwork file (.pt: the policy part; the value network starts
-    fresh); ignored when resuming. ``conditions``: the visibility rule and the noise models of
-    every env (sos_bench.conditions), so that a policy can be trained with noise.
-    ``memory_cells``: N > 0 gives the network the egocentric memory [C, N, N] of
-    sos_bench.memory (0: the paper's network, without memory), of ``memory_channels`` channels
-    (a resumed run keeps those of its config; runs from before the bump channel have 2).
-    ``max_action_std``: the standard deviation of the policy's Gaussian is capped at this
-    value (every action value) before every rollout, so that training acts nearly as a
-    deterministic evaluation does (None: learned freely, as SB3 does). ``collision_penalty``:
-    subtracted from the reward of every non-terminal step the simulator cut short
-    (sos_bench.learn.rewards; 0: the paper's and habitat's rewards; a resumed run keeps its
-    config's)."""
-
-    task: str
-    steps: int
-    envs: int = 8
-    seed: int = 0
-    episodes: str | Path | None = None
-    dataset: str | None = None
-    split: str = "train"
-    depth_resolution: tuple[int, int] = (64, 64)
-    mode: str = "ncns"
-    checkpoint_every: int = 50_000
-    n_steps: int = 256
-    batch_size: int = 256
-    n_epochs: int = 4
-    learning_rate: float = DEFAULT_LEARNING_RATE
-    torch_threads: int = 1
-    vec_env: str = "batched"
-    ceilings: CeilingRandomisation | None = None
-    init: Path | None = None
-    conditions: Conditions = DEFAULT_CONDITIONS
-    memory_cells: int = 0
-    memory_channels: int = MEMORY_CHANNELS
-    max_action_std: float | None = None
-    collision_penalty: float = 0.0
-
-    def __post_init__(self) -> None:
-        if self.task not in TASK_ENV:
-            raise ValueError(f"task must be one of {', '.join(TASK_ENV)}")
-        if self.vec_env not in VEC_ENVS:
-            raise ValueError(f"vec_env must be one of {', '.join(VEC_ENVS)}, got {self.vec_env!r}")
-        if (self.episodes is None) == (self.dataset is None):
-            raise ValueError("give episodes (an episode file) or dataset (on-the-fly sampling)")
-        if len(self.depth_resolution) != 2:
-            raise ValueError(
-                f"depth_resolution must be (height, width), got {self.depth_resolution!r}"
-            )
-        checked_collision_penalty(self.collision_penalty)
-        if self.max_action_std is not None and not self.max_action_std > 0:
-            raise ValueError(f"max_action_std must be > 0, got {self.max_action_std!r}")
-
-    @property
-    def source(self) -> dict[str, Any]:
-        """The episode source as SosEnv takes it: an episode file, or a dataset's split."""
-        if self.dataset is None:
-            return {"episodes": str(self.episodes)}
-        return {"dataset": self.dataset, "split": self.split}
-
-    def record(self, earlier_init: dict | None = None) -> dict[str, Any]:
-        """The run's config.json; ``earlier_init``: the warm start recorded by the first part
-        of a resumed run, kept when this part has none."""
-        config: dict[str, Any] = {
-            "task": self.task,
-            "steps": self.steps,
-            "envs": self.envs,
-            "seed": self.seed,
-            **portable_source(self.source),
-            "depth_resolution": list(self.depth_resolution),
-            "mode": self.mode,
-            "n_steps": self.n_steps,
-            "batch_size": self.batch_size,
-            "n_epochs": self.n_epochs,
-            "learning_rate": self.learning_rate,
-            "ceilings": None if self.ceilings is None else dataclasses.asdict(self.ceilings),
-        }
-        if not self.conditions.is_default:
-            config["conditions"] = self.conditions.to_dict()
-        if self.memory_cells:
-            config["memory_cells"] = int(self.memory_cells)
-            config["memory_channels"] = int(self.memory_channels)
-        if self.collision_penalty:
-            config["collision_penalty"] = float(self.collision_penalty)
-        if self.max_action_std is not None:
-            config["max_action_std"] = float(self.max_action_std)
-        if self.init is not None:
-            config["init"] = {"file": Path(self.init).name, "sha256": file_sha256(Path(self.init))}
-        elif earlier_init is not None:
-            config["init"] = earlier_init
-        return config
-
-    def env_options(self) -> dict[str, Any]:
-        """The keyword arguments of every training env (SosEnv, or gym.make of TASK_ENV)."""
-        return {
-            **self.source,
-            "mode": self.mode,
-            "depth_resolution": (self.depth_resolution[0], self.depth_resolution[1]),
-            "ceilings": self.ceilings,
-            "visibility": self.conditions.visibility,
-            "depth_noise": self.conditions.depth_noise,
-            "actuation_noise": self.conditions.actuation_noise,
-            "memory_cells": self.memory_cells,
-            "memory_channels": self.memory_channels,
-            "collision_penalty": self.collision_penalty,
-        }
 
 
 def resumed_config(config: TrainConfig, out: Path) -> tuple[TrainConfig, dict | None]:
