@@ -12,7 +12,7 @@ import click
 from ..conditions import Conditions
 from ..datasets import load_recipe
 from ..learn import require_learn_extra
-from ..learn.config import TrainConfig
+from ..learn.config import DaggerConfig, TrainConfig
 from ..learn.registration import TASKS, VEC_ENVS
 from ..memory import MEMORY_CELLS
 from ..modes import Mode
@@ -104,7 +104,7 @@ if TYPE_CHECKING:
 @click.option(
     "--iterations",
     type=click.IntRange(1),
-    default=20,
+    default=DaggerConfig.iterations,
     show_default=True,
     help="dagger: iterations (--steps / --iterations labelled states each).",
 )
@@ -124,7 +124,7 @@ if TYPE_CHECKING:
 @click.option(
     "--fit-steps",
     type=click.IntRange(1),
-    default=400,
+    default=DaggerConfig.fit_steps,
     show_default=True,
     help="dagger: Adam steps (batch 256) per iteration on the aggregated dataset.",
 )
@@ -274,7 +274,7 @@ def run_dagger(out: Path, resume: bool, options: dict[str, Any]) -> None:
     if episodes is None:
         raise click.UsageError("--algorithm dagger needs --episodes FILE (not --dataset)")
     require_learn_extra("sos-bench train")
-    from ..learn.dagger import DaggerConfig, describe_best, train_dagger
+    from ..learn.dagger import describe_best, train_dagger
     from ..learn.train import TrainingStopped
 
     size, iterations = options["depth_size"], options["iterations"]

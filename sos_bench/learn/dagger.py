@@ -51,7 +51,7 @@ from ..executors import RunLock
 from ..io_utils import file_sha256
 from ..modes import Outcome
 from .ceilings import CeilingRandomisation
-from .config import portable_source
+from .config import DaggerConfig, portable_source
 from .expert import ReplanningExpert
 from .lockstep import (
     OBSERVATION_ARRAYS,
@@ -93,43 +93,6 @@ CURVE_COLUMNS = (
 
 class DaggerError(SosBenchError):
     """A DAgger run cannot go on as asked."""
-
-
-@dataclass(frozen=True)
-class DaggerConfig:
-    """The recipe; every value is recorded in config.json."""
-
-    iterations: int = 20
-    steps_per_iteration: int = 4096
-    """Labelled states per iteration (env steps, rounded up to a multiple of envs)."""
-    envs: int = 16
-    seed: int = 0
-    mode: str = "cs"
-    depth_resolution: tuple[int, int] = (64, 64)
-    beta_decay: float = 0.5
-    """Iteration i executes the expert's action with probability beta_decay ** i."""
-    fit_steps: int = 400
-    """Adam steps per iteration, on minibatches drawn from the whole aggregated dataset."""
-    batch_size: int = 256
-    learning_rate: float = 3e-4
-    sampled: bool = True
-    """The student samples its actions from its Gaussian (as ``ddppo`` is evaluated) in the
-    rollouts and on val; False: it acts with the mean (which stalls: a mean turn of ~0 where
-    the labels disagree on the side)."""
-    masked_loss: bool = False
-    """Fit u2 on forward labels and u3 on turn labels only (the simulator ignores the other);
-    False: every value, so that a sampled flip of u1 meets u2 or u3 near 0, harmless."""
-    heading_tolerance: float = 0.3
-    """rad: the expert moves forward instead of turning when the heading error is this small
-    (the sampled student's turns are off by some 20 degrees)."""
-    waypoint_reach: float = 0.05
-    """m: a path vertex this near counts as reached."""
-    val_limit: int | None = None
-    """Val episodes evaluated per iteration (spread evenly over the file); None: all."""
-    torch_threads: int = 1
-    ceilings: CeilingRandomisation | None = None
-    """The training envs' ceiling randomisation (sos_bench.learn.ceilings); val sees the scenes
-    as they are."""
 
 
 def make_expert(env: SosEnv, config: DaggerConfig) -> ReplanningExpert:
