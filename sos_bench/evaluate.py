@@ -40,7 +40,7 @@ from .executors import Executor, PartsFolder, Shard, resolve_cache, run_resumabl
 from .freespace import segment_is_free
 from .geodesics import distance_field
 from .grid import Grid
-from .groundtruth import ground_truth
+from .groundtruth import episode_ground_truth
 from .io_utils import atomic_write_text
 from .metrics import soft_spl, spl
 from .modes import Mode
@@ -128,17 +128,7 @@ def episode_by_rule(
         return episode, candidate_set(
             context.grid, context.caster, episode.target_position, context.spec, normal=normal
         )
-    truth = ground_truth(
-        context.grid,
-        context.caster,
-        episode.start_position[:2],
-        episode.target_position,
-        context.spec,
-        rule=rule,
-        normal=normal,
-        # a surface target's navigation path ends at its approach point (docs/spec.md sec. 16)
-        navigation_goal_xy=None if normal is None else episode.navigation_path[-1],
-    )
+    truth = episode_ground_truth(context.grid, context.caster, episode, context.spec, rule=rule)
     if truth.inspection is None:
         return episode, candidate_set(
             context.grid, context.caster, episode.target_position, context.spec, normal=normal

@@ -12,6 +12,7 @@ For a start S (world xy) and a target T (world xyz):
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -115,4 +116,28 @@ def ground_truth(
     )
     return GroundTruth(
         goal_set=G, inspection=inspection, navigation=navigation, navigation_visible_length=visible
+    )
+
+
+def episode_ground_truth(
+    grid: Grid,
+    caster: RayCaster,
+    episode: Any,
+    spec: Spec = DEFAULT_SPEC,
+    *,
+    rule: VisibilityRule | str | None = None,
+) -> GroundTruth:
+    """``ground_truth`` of a stored episode (an ``episodes.Episode``) from its start and target:
+    a surface target's normal and approach point (the end of its navigation path, chosen when
+    it was sampled; docs/spec.md section 16) are the episode's own."""
+    normal = episode.surface_normal
+    return ground_truth(
+        grid,
+        caster,
+        episode.start_position[:2],
+        episode.target_position,
+        spec,
+        rule=rule,
+        normal=normal,
+        navigation_goal_xy=None if normal is None else episode.navigation_path[-1],
     )

@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from .episodes.schema import EPISODE_SCHEMA
 from .errors import SosBenchError
 
 __all__ = [
@@ -271,19 +272,18 @@ def verify_results_file(
 # --------------------------------------------------------------------------------------------
 # episode files
 
-#: The stored fields of an episode that its ground truth determines (all but the identity).
-GROUND_TRUTH_FIELDS = (
-    "euclidean_distance",
-    "geodesic_distance",
-    "geodesic_ratio",
-    "inspection_goal",
-    "inspection_path",
-    "inspection_path_length",
-    "navigation_path",
-    "navigation_path_length",
-    "navigation_visible_length",
-    "visible_cell_count",
+#: What an episode is given (who, where, the draw); every other column of schema v1 is its ground
+#: truth, which verify recomputes from these.
+EPISODE_INPUTS = (
+    "episode_id",
+    "scene_id",
+    "split",
+    "start_position",
+    "start_yaw",
+    "target_position",
+    "seed",
 )
+GROUND_TRUTH_FIELDS = tuple(name for name in EPISODE_SCHEMA.names if name not in EPISODE_INPUTS)
 
 
 def verify_episode_file(
@@ -305,7 +305,7 @@ def verify_episode_file(
     from .episodes import read_episodes
     from .episodes.resolve import load_episode_scene
     from .episodes.sampling import episode_from_ground_truth
-    from .groundtruth import ground_truth
+    from .groundtruth import episode_ground_truth
 
     path = Path(path)
     episodes, meta = read_episodes(path)
@@ -321,16 +321,7 @@ def verify_episode_file(
         scene = load_episode_scene(meta, scene_id, scenes_dir=scenes_dir, episodes_path=path)
         context = SceneContext.from_scene(scene, meta.spec, cache=CacheSettings.from_env())
         for episode in scene_episodes:
-            normal = episode.surface_normal
-            truth = ground_truth(
-                context.grid,
-                context.caster,
-                episode.start_position[:2],
-                episode.target_position,
-                context.spec,
-                normal=normal,
-                navigation_goal_xy=None if normal is None else episode.navigation_path[-1],
-            )
+            truth = episode_ground_truth(context.grid, context.caster, episode, context.spec)
             if truth.inspection is None or truth.navigation is None:
                 recomputed[(episode.episode_id, None)] = {"visible_cell_count": 0}
             else:
@@ -344,7 +335,7 @@ def verify_episode_file(
                     target=episode.target_position,
                     floor_height=float(episode.start_position[2]),
                     seed=episode.seed,
-                    target_normal=normal,
+                    target_normal=episode.surface_normal,
                 )
                 recomputed[(episode.episode_id, None)] = _episode_fields(again)
             bar.update(1)

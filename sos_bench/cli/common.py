@@ -131,6 +131,15 @@ def scene_options(fn: F) -> F:
     return fn
 
 
+scenes_dir_option = click.option(
+    "--scenes-dir",
+    type=click.Path(file_okay=False),
+    default=None,
+    help="Where to find file scenes that moved since generation.",
+)
+"""--scenes-dir DIR: the commands that read an episode set's scenes again."""
+
+
 def executor_options(fn: F) -> F:
     """--executor, --ray-address, --no-cache and --max-cells (generate and evaluate)."""
     fn = max_cells_option(fn)

@@ -10,7 +10,7 @@ import click
 from ..episodes.generate import DEFAULT_EPISODES_PER_SCENE, DEFAULT_SEED, DEFAULT_SPLIT
 from ..episodes.sampling import SamplingParameters
 from ..modes import Mode
-from .common import ceiling_option, executor_options, friendly_errors
+from .common import ceiling_option, executor_options, friendly_errors, scenes_dir_option
 
 SAMPLING = SamplingParameters()
 """The default sampling rules (the options' defaults)."""
@@ -293,12 +293,7 @@ def stats(episodes_file: Path, plot: Path | None, as_json: bool) -> None:
     help="Also (or instead) write the episode as a video (.gif, or .mp4 with "
     "ffmpeg): the first --results file's run, top-down and depth side by side.",
 )
-@click.option(
-    "--scenes-dir",
-    type=click.Path(file_okay=False),
-    default=None,
-    help="Where to find file scenes that moved since generation.",
-)
+@scenes_dir_option
 @click.option(
     "--results",
     "results_files",

@@ -15,6 +15,7 @@ from .common import (
     executor_options,
     friendly_errors,
     results_files_argument,
+    scenes_dir_option,
 )
 
 
@@ -92,12 +93,7 @@ from .common import (
     help="Only the first N episodes of each scene (a quick look; such results do not "
     "share a leaderboard with full runs).",
 )
-@click.option(
-    "--scenes-dir",
-    type=click.Path(file_okay=False),
-    default=None,
-    help="Where to find file scenes that moved since generation.",
-)
+@scenes_dir_option
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 @click.option(
     "--restart",
@@ -262,12 +258,7 @@ def leaderboard(
 @click.option(
     "--sample-seed", type=int, default=0, show_default=True, help="Seeds the --sample draw."
 )
-@click.option(
-    "--scenes-dir",
-    type=click.Path(file_okay=False),
-    default=None,
-    help="Where to find file scenes that moved since generation.",
-)
+@scenes_dir_option
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 @friendly_errors
 def verify(

@@ -7,7 +7,7 @@ from pathlib import Path
 import click
 
 from ..report import DEFAULT_WORST
-from .common import friendly_errors, results_files_argument
+from .common import friendly_errors, results_files_argument, scenes_dir_option
 
 
 @click.command("report")
@@ -40,12 +40,7 @@ from .common import friendly_errors, results_files_argument
     metavar="ID",
     help="Also give this episode a page (repeatable).",
 )
-@click.option(
-    "--scenes-dir",
-    type=click.Path(file_okay=False),
-    default=None,
-    help="Where to find file scenes that moved since generation.",
-)
+@scenes_dir_option
 @friendly_errors
 def report(
     results_files: tuple[Path, ...],
