@@ -8,10 +8,10 @@ EPISODES.parquet (its trajectories file lies beside it). For every collision it 
 steps taken, the turns just before the last (forward) step, the height range of what lies
 within 0.25 m of the contact point (horizontal rays at 0.05-1.5 m above the floor, along the
 heading and 30, 60 and 90 degrees to either side, so that a wall grazed by the robot's side
-counts; none: a corner between the rays), and whether the point 1 cm in front of that obstacle's face at its top was
-observable from any earlier pose of the episode by the benchmark's own visibility rule
-(`sos_bench.visibility.observable`: in the camera's view, within sensor range, line of sight
-clear), that is, in a depth frame the policy received.
+counts; none: a corner between the rays), and whether the point 1 cm in front of that
+obstacle's face at its top was observable from any earlier pose of the episode by the
+benchmark's own visibility rule (`sos_bench.visibility.observable`: in the camera's view,
+within sensor range, line of sight clear), that is, in a depth frame the policy received.
 """
 
 from __future__ import annotations

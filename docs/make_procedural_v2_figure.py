@@ -58,7 +58,7 @@ def draw(ax, plan) -> None:
 
 def main() -> None:
     fig, axes = plt.subplots(2, 2, figsize=(9, 7.5))
-    for ax, seed in zip(axes.ravel(), SEEDS):
+    for ax, seed in zip(axes.ravel(), SEEDS, strict=True):
         draw(ax, procedural_v2_plan(seed))
     fig.text(
         0.5,

@@ -110,7 +110,7 @@ def test_batched_stepping_is_bit_identical_to_single_episodes(episodes_and_conte
     episodes, contexts = episodes_and_contexts
     single, plans = _sims(episodes, contexts, conditions_of)
     expected = []
-    for sim, plan in zip(single, plans):
+    for sim, plan in zip(single, plans, strict=True):
         record = [sim.reset()]
         while not sim.done:
             record.append(sim.step(_action(sim, plan)))
@@ -123,7 +123,7 @@ def test_batched_stepping_is_bit_identical_to_single_episodes(episodes_and_conte
         results = step_many(
             [batch[k] for k in running], np.stack([_action(batch[k], plans[k]) for k in running])
         )
-        for k, result in zip(running, results):
+        for k, result in zip(running, results, strict=True):
             got[k].append(result)
         running = [k for k in running if not batch[k].done]
 
@@ -133,7 +133,7 @@ def test_batched_stepping_is_bit_identical_to_single_episodes(episodes_and_conte
         assert sim.trajectory.tobytes() == trajectory.tobytes()
         assert len(got[k]) == len(record)
         _same_observation(got[k][0], record[0])
-        for (obs, done, info), (obs1, done1, info1) in zip(got[k][1:], record[1:]):
+        for (obs, done, info), (obs1, done1, info1) in zip(got[k][1:], record[1:], strict=True):
             _same_observation(obs, obs1)
             assert done == done1 and info == info1
 
@@ -181,7 +181,7 @@ def test_a_pose_shared_by_episodes_is_rendered_once_and_each_gets_its_own_image(
     single = sims()
     expected = [[sim.reset()] for sim in single]
     actions = _actions(7, 30)
-    for sim, record in zip(single, expected):
+    for sim, record in zip(single, expected, strict=True):
         for a in actions:
             if sim.done:
                 break
@@ -204,12 +204,12 @@ def test_a_pose_shared_by_episodes_is_rendered_once_and_each_gets_its_own_image(
         if not running:
             break
         for k, (obs, _, _) in zip(
-            running, step_many([batch[k] for k in running], [a] * len(running))
+            running, step_many([batch[k] for k in running], [a] * len(running)), strict=True
         ):
             got[k].append(obs)
         running = [k for k in running if not batch[k].done]
     for k in range(3):
         assert len(got[k]) == len(expected[k])
-        for obs, obs1 in zip(got[k], expected[k]):
+        for obs, obs1 in zip(got[k], expected[k], strict=True):
             _same_observation(obs, obs1)
     assert sum(rendered) < sum(len(g) for g in got)  # frames were shared

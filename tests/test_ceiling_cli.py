@@ -45,7 +45,7 @@ def test_generate_records_a_non_default_ceiling_and_evaluation_reloads_it(tmp_pa
         ],
     )
     assert r.exit_code == 0, r.output
-    episodes, meta = read_episodes(out)
+    _, meta = read_episodes(out)
     ((scene_id, entry),) = meta.scenes.items()
     assert entry["ceiling"] == "none"
     scene = load_episode_scene(meta, scene_id, episodes_path=out)

@@ -23,7 +23,7 @@ def assert_same_grid(a, b):
         assert x.dtype == y.dtype and np.array_equal(x, y), name
     assert (a.resolution, a.floor_height) == (b.resolution, b.floor_height)
     assert np.array_equal(a.origin, b.origin)
-    for x, y in zip(a.reflex_corners, b.reflex_corners):
+    for x, y in zip(a.reflex_corners, b.reflex_corners, strict=True):
         assert np.array_equal(x, y)
 
 

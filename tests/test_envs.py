@@ -62,7 +62,7 @@ def test_env_rewards_match_the_terms_along_a_trajectory():
     actions = [[1, 0, 0.5], [0, 0.5, 0], [0, 0.2, 0], [1, 0, -1], [0, 1, 0], [0, 0.1, 0]]
     for k, a in enumerate(actions):
         prev = env.sim.pose[:2].copy()
-        _, reward, terminated, truncated, info = env.step(np.array(a, np.float32))
+        _, reward, terminated, _, _ = env.step(np.array(a, np.float32))
         pose = env.sim.pose
         if terminated:
             assert reward == rewards.terminal_reward(env.sim.outcome)
@@ -75,7 +75,7 @@ def test_env_rewards_match_the_terms_along_a_trajectory():
             + rewards.STEP_PENALTY
         )
         assert reward == pytest.approx(expected)
-        positions = [pose[:2].copy()] + positions[:2]
+        positions = [pose[:2].copy(), *positions[:2]]
     else:
         pytest.fail("the 6-step episode did not end")
 
@@ -127,7 +127,7 @@ def test_the_collision_penalty_falls_on_the_steps_a_collision_cut_short_only():
     assert len(free) == len(penalised)
     hits = [k for k, (_, collided, done, _) in enumerate(free) if collided and not done]
     assert len(hits) >= 3  # the walk does hit walls, so the test can fail
-    for k, ((r0, c0, d0, t0), (r1, c1, d1, t1)) in enumerate(zip(free, penalised)):
+    for k, ((r0, c0, d0, t0), (r1, c1, d1, t1)) in enumerate(zip(free, penalised, strict=True)):
         assert (c0, d0) == (c1, d1)
         assert "collision" not in t0
         assert r1 == pytest.approx(r0 - (0.3 if k in hits else 0.0), abs=1e-12)
@@ -182,7 +182,7 @@ def test_envs_take_the_evaluation_conditions_and_seed_the_noise_from_np_random()
     c, clean_sim = run(clean, 5)
     assert sim.conditions.to_dict() == noisy and sim.visibility.window == 5
     assert clean_sim.conditions.is_default
-    for x, y in zip(a, b):
+    for x, y in zip(a, b, strict=True):
         assert all(np.array_equal(x[k], y[k]) for k in x)
     assert not np.array_equal(a[0]["depth"], c[0]["depth"])  # the depth is noisy from reset
     assert not np.array_equal(a[-1]["target_vector"], c[-1]["target_vector"])  # odometry
@@ -217,20 +217,22 @@ def test_pointnav_ends_near_the_target():
 def test_vectorised_gymnasium_and_sb3_subprocess():
     from stable_baselines3.common.vec_env import SubprocVecEnv
 
-    make = lambda: gym.make(
-        "sos_bench.learn.envs:sos/Inspection-v1",
-        episodes=str(TEST_SPLIT),
-        depth_resolution=(16, 16),
-    )
+    def make():
+        return gym.make(
+            "sos_bench.learn.envs:sos/Inspection-v1",
+            episodes=str(TEST_SPLIT),
+            depth_resolution=(16, 16),
+        )
+
     venv = gym.vector.SyncVectorEnv([make, make])
     obs, _ = venv.reset(seed=0)
     assert obs["depth"].shape == (2, 16, 16)
-    obs, r, term, trunc, _ = venv.step(venv.action_space.sample())
+    obs, r, _, _, _ = venv.step(venv.action_space.sample())
     assert r.shape == (2,)
     venv.close()
     sub = SubprocVecEnv([make, make])
     obs = sub.reset()
-    obs, r, done, infos = sub.step(np.array([[1, 0, 1], [0, 0.5, 0]], np.float32))
+    obs, r, _, _ = sub.step(np.array([[1, 0, 1], [0, 0.5, 0]], np.float32))
     assert obs["depth"].shape == (2, 16, 16) and r.shape == (2,)
     sub.close()
 
@@ -392,20 +394,21 @@ def test_sigterm_stops_training_with_a_checkpoint_to_resume_from(tmp_path):
 
 def test_on_the_fly_episodes_from_a_split():
     split = load_recipe("sos-procedural-v1").split("val")
-    make = lambda: (
-        gym.make(
+
+    def make():
+        return gym.make(
             "sos/Inspection-v1",
             dataset="sos-procedural-v1",
             split="val",
             depth_resolution=(16, 16),
         ).unwrapped
-    )
+
     a, b = make(), make()
     check_env(a, skip_render_check=True)
     a.reset(seed=11)
     b.reset(seed=11)
     seen = set()
-    for k in range(4):
+    for _ in range(4):
         ea, eb = a.episode, b.episode
         assert ea == eb  # same seed, same episodes, ground truth included
         assert (

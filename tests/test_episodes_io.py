@@ -124,7 +124,7 @@ def test_episode_fields_and_schema_columns_are_the_fixed_names_in_order():
     from dataclasses import fields
 
     # schema v2's surface columns come after v1's, which keep their names and order
-    assert [f.name for f in fields(Episode)] == FIELD_ORDER + ["target_kind", "target_normal"]
+    assert [f.name for f in fields(Episode)] == [*FIELD_ORDER, "target_kind", "target_normal"]
     assert EPISODE_SCHEMA.names == FIELD_ORDER
     assert sorted(SCHEMA_DOC) == sorted(FIELD_ORDER)
     assert all(isinstance(text, str) and text for text in SCHEMA_DOC.values())
@@ -314,7 +314,7 @@ def test_failed_write_keeps_the_existing_file_and_leaves_no_temp(tmp_path, writt
         raise OSError("disk full")
 
     monkeypatch.setattr(pq, "write_table", half_write)
-    with pytest.raises(SosBenchError, match="cannot write it .disk full"):  # OutputError
+    with pytest.raises(SosBenchError, match=r"cannot write it \(disk full"):  # OutputError
         write_episodes(written, [make_episode(5)], make_metadata())
     assert written.read_bytes() == before
     assert list(tmp_path.iterdir()) == [written]
@@ -354,28 +354,28 @@ def test_other_schema_version_is_not_written(tmp_path):
 
 
 def test_missing_file_is_refused(tmp_path):
-    with pytest.raises(SchemaError, match="nothere.parquet.*not found"):
+    with pytest.raises(SchemaError, match=r"nothere\.parquet.*not found"):
         read_episodes(tmp_path / "nothere.parquet")
 
 
 def test_non_parquet_file_is_refused(tmp_path):
     path = tmp_path / "notes.parquet"
     path.write_text("episode_id,scene_id\nep-0,room_a\n")
-    with pytest.raises(SchemaError, match="notes.parquet.*Parquet"):
+    with pytest.raises(SchemaError, match=r"notes\.parquet.*Parquet"):
         read_episodes(path)
 
 
 def test_parquet_without_sos_bench_metadata_is_refused(tmp_path, written):
     path = tmp_path / "plain.parquet"
     write_raw(path, valid_table(written), None)
-    with pytest.raises(SchemaError, match="plain.parquet.*'sos_bench'.*missing"):
+    with pytest.raises(SchemaError, match=r"plain\.parquet.*'sos_bench'.*missing"):
         read_episodes(path)
 
 
 def test_bad_metadata_json_is_refused(tmp_path, written):
     path = tmp_path / "badjson.parquet"
     write_raw(path, valid_table(written), "{not json")
-    with pytest.raises(SchemaError, match="badjson.parquet.*JSON"):
+    with pytest.raises(SchemaError, match=r"badjson\.parquet.*JSON"):
         read_episodes(path)
 
 
@@ -384,7 +384,7 @@ def test_unknown_schema_version_is_refused_naming_both_versions(tmp_path, writte
     data = json.loads(make_metadata().to_json())
     data["schema_version"] = "7"
     write_raw(path, valid_table(written), json.dumps(data))
-    with pytest.raises(SchemaError, match="future.parquet.*'7'.*'1'"):
+    with pytest.raises(SchemaError, match=r"future\.parquet.*'7'.*'1'"):
         read_episodes(path)
 
 
@@ -392,7 +392,7 @@ def test_missing_column_is_refused_naming_it(tmp_path, written):
     path = tmp_path / "short.parquet"
     table = valid_table(written)
     write_raw(path, table.drop_columns(["geodesic_ratio"]), make_metadata().to_json())
-    with pytest.raises(SchemaError, match="short.parquet.*missing column.*geodesic_ratio"):
+    with pytest.raises(SchemaError, match=r"short\.parquet.*missing column.*geodesic_ratio"):
         read_episodes(path)
 
 
@@ -433,7 +433,7 @@ def test_null_scalar_is_refused_naming_column_and_episode(tmp_path, written):
     table = table.set_column(7, "geodesic_distance", pa.array(values, pa.float64()))
     write_raw(path, table, make_metadata().to_json())
     for read in (read_episodes, read_episodes_table):
-        with pytest.raises(SchemaError, match="nulls.parquet.*'geodesic_distance'.*'ep-001'"):
+        with pytest.raises(SchemaError, match=r"nulls\.parquet.*'geodesic_distance'.*'ep-001'"):
             read(path)
 
 
@@ -447,7 +447,7 @@ def test_null_inside_a_polyline_is_refused(tmp_path, written):
         index, "navigation_path", pa.array(paths, EPISODE_SCHEMA.field("navigation_path").type)
     )
     write_raw(path, table, make_metadata().to_json())
-    with pytest.raises(SchemaError, match="nested.parquet.*'navigation_path'.*'ep-002'"):
+    with pytest.raises(SchemaError, match=r"nested\.parquet.*'navigation_path'.*'ep-002'"):
         read_episodes_table(path)
 
 
@@ -456,7 +456,7 @@ def test_null_episode_id_is_refused_naming_the_row(tmp_path, written):
     table = nullable(valid_table(written))
     table = table.set_column(0, "episode_id", pa.array(["ep-000", None, "ep-002"], pa.string()))
     write_raw(path, table, make_metadata().to_json())
-    with pytest.raises(SchemaError, match="noid.parquet.*'episode_id'.*row 1"):
+    with pytest.raises(SchemaError, match=r"noid\.parquet.*'episode_id'.*row 1"):
         read_episodes_table(path)
 
 
@@ -471,7 +471,7 @@ def test_empty_polyline_in_the_file_is_refused(tmp_path, written):
     )
     write_raw(path, table, make_metadata().to_json())
     for read in (read_episodes, read_episodes_table):
-        with pytest.raises(SchemaError, match="empty_path.parquet.*'inspection_path'.*'ep-000'"):
+        with pytest.raises(SchemaError, match=r"empty_path\.parquet.*'inspection_path'.*'ep-000'"):
             read(path)
 
 
@@ -480,7 +480,7 @@ def test_duplicate_ids_in_the_file_are_refused(tmp_path, written):
     table = valid_table(written)
     table = table.set_column(0, "episode_id", pa.array(["ep-000", "ep-001", "ep-000"], pa.string()))
     write_raw(path, table, make_metadata().to_json())
-    with pytest.raises(SchemaError, match="dupfile.parquet.*duplicate.*'ep-000'"):
+    with pytest.raises(SchemaError, match=r"dupfile\.parquet.*duplicate.*'ep-000'"):
         read_episodes(path)
 
 
@@ -488,7 +488,7 @@ def test_scene_missing_from_the_metadata_is_refused(tmp_path, written):
     path = tmp_path / "noscene.parquet"
     meta = make_metadata(scenes={"room_a": {"source": "procedural:room_a", "sha256": "a" * 64}})
     write_raw(path, valid_table(written), meta.to_json())
-    with pytest.raises(SchemaError, match="noscene.parquet.*'ep-001'.*'room_b'"):
+    with pytest.raises(SchemaError, match=r"noscene\.parquet.*'ep-001'.*'room_b'"):
         read_episodes(path)
 
 

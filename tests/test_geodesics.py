@@ -8,6 +8,7 @@ them): imported plainly, so that a missing one fails the file instead of skippin
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import extremitypathfinder as epf
@@ -17,6 +18,7 @@ import shapely
 from scipy import ndimage
 from shapely.geometry import LineString, box
 from shapely.geometry.polygon import orient
+from shared_scenes import SCENES
 
 from sos_bench.freespace import polyline_is_free, segment_is_free, segments_are_free
 from sos_bench.geodesics import (
@@ -31,7 +33,6 @@ from sos_bench.geodesics import (
 from sos_bench.grid import Grid
 
 RES = 0.05
-from shared_scenes import SCENES
 
 
 def make_grid(free, resolution=RES, origin=(0.0, 0.0)) -> Grid:
@@ -50,8 +51,8 @@ def dense_samples(points, step=0.01):
     """Points every ``step`` m along a polyline (both ends of every segment included)."""
     pts = np.asarray(points, dtype=np.float64)
     out = [pts[:1]]
-    for a, b in zip(pts[:-1], pts[1:]):
-        n = max(1, int(math.ceil(np.linalg.norm(b - a) / step)))
+    for a, b in itertools.pairwise(pts):
+        n = max(1, math.ceil(np.linalg.norm(b - a) / step))
         t = np.linspace(0.0, 1.0, n + 1)[1:, None]
         out.append(a + (b - a) * t)
     return np.concatenate(out)
@@ -68,7 +69,7 @@ def check_path(grid, res: PathResult, start, goal=None):
         np.testing.assert_array_equal(res.goal_xy, np.asarray(goal, dtype=np.float64))
     assert res.length == pytest.approx(polyline_length(pts), rel=1e-12, abs=1e-12)
     assert tuple(int(v) for v in grid.world_to_cell(res.goal_xy)) == res.goal_cell
-    for a, b in zip(pts[:-1], pts[1:]):
+    for a, b in itertools.pairwise(pts):
         assert segment_is_free(grid, a, b)
     assert polyline_is_free(grid, pts)
     assert grid.is_free(dense_samples(pts)).all()
@@ -133,7 +134,7 @@ def test_vectorised_variant_matches_the_scalar_test():
     b = rng.uniform(g.extent[0], g.extent[1], size=(300, 2))
     vec = segments_are_free(g, a, b)
     assert vec.dtype == bool and vec.shape == (300,)
-    assert list(vec) == [segment_is_free(g, p, q) for p, q in zip(a, b)]
+    assert list(vec) == [segment_is_free(g, p, q) for p, q in zip(a, b, strict=True)]
     one = segments_are_free(g, a[0], b)  # one start, many ends
     assert list(one) == [segment_is_free(g, a[0], q) for q in b]
 
@@ -155,7 +156,7 @@ def test_segment_test_against_dense_sampling_and_exact_geometry():
     # blocked squares in cell units, with the outside of the grid as a frame
     bi, bj = np.nonzero(~free)
     blocked = shapely.unary_union(
-        [box(j, i, j + 1, i + 1) for i, j in zip(bi, bj)]
+        [box(j, i, j + 1, i + 1) for i, j in zip(bi, bj, strict=True)]
         + [box(-5, -5, 205, 0), box(-5, 200, 205, 205), box(-5, -5, 0, 205), box(200, -5, 205, 205)]
     )
     n = 1500
@@ -380,7 +381,7 @@ def test_path_to_a_set_is_the_nearest_single_goal(seed):
     check_path(g, r, start)
     assert goal[r.goal_cell]
     singles = {}
-    for i, j in zip(*np.nonzero(goal & main)):
+    for i, j in zip(*np.nonzero(goal & main), strict=True):
         singles[(i, j)] = shortest_path(g, start, g.cell_centers(i, j)).length
     best = min(singles.values())
     assert r.length == pytest.approx(best, rel=0.005, abs=1e-3)
@@ -406,16 +407,17 @@ def exact_environment(island: np.ndarray):
         edges = np.diff(np.concatenate([[0], island[i].astype(np.int8), [0]]))
         boxes += [
             box(a, i, b, i + 1)
-            for a, b in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1))
+            for a, b in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1), strict=True)
         ]
     poly = shapely.unary_union(boxes).buffer(-1e-4, join_style="mitre")
     if poly.geom_type != "Polygon":
         poly = max(poly.geoms, key=lambda p: p.area)
     poly = orient(poly, 1.0)  # boundary counter-clockwise, holes clockwise
     rng = np.random.default_rng(0)
-    jitter = lambda ring: (
-        np.asarray(ring.coords[:-1]) + rng.uniform(-2e-5, 2e-5, (len(ring.coords) - 1, 2))
-    )
+
+    def jitter(ring):
+        return np.asarray(ring.coords[:-1]) + rng.uniform(-2e-5, 2e-5, (len(ring.coords) - 1, 2))
+
     outer, holes = jitter(poly.exterior), [jitter(h) for h in poly.interiors]
     assert shapely.Polygon(outer, holes).is_valid
     env = epf.PolygonEnvironment()
@@ -498,7 +500,7 @@ def test_against_exact_shortest_paths_on_real_buildings(scene):
         exact = (
             min(
                 env.find_shortest_path(to_cells(s), to_cells(grid.cell_centers(i, j)))[1]
-                for i, j in zip(*np.nonzero(goal))
+                for i, j in zip(*np.nonzero(goal), strict=True)
             )
             * grid.resolution
         )

@@ -70,7 +70,8 @@ def test_table_and_shelf_are_obstacles_including_their_interiors():
 
 
 def test_geometry_below_climb_or_above_agent_height_does_not_block():
-    boxes = room_walls(0, 0, 4, 3) + [
+    boxes = [
+        *room_walls(0, 0, 4, 3),
         ((0.5, 0.5, 0.0), (1.5, 1.5, 0.15)),  # a 15 cm mat: climbable
         ((2.0, 0.5, 1.6), (3.0, 1.5, 2.0)),  # a shelf hanging above the robot
         ((2.0, 2.0, 1.0), (3.0, 2.5, 1.2)),  # a shelf hanging at body height: blocks

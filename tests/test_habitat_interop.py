@@ -171,7 +171,7 @@ def test_export_writes_habitat_pointnav_layout(work):
     assert (Path(os.path.dirname(str(stub))) / "content").is_dir()
     rows = read_json_gz(content)["episodes"]
     assert [r["episode_id"] for r in rows] == [e.episode_id for e in episodes]
-    for row, e in zip(rows, episodes):
+    for row, e in zip(rows, episodes, strict=True):
         assert set(row) <= HABITAT_EPISODE_FIELDS
         assert os.path.splitext(os.path.basename(row["scene_id"]))[0] == "apartment"
         s, t = e.start_position, e.target_position
@@ -211,7 +211,7 @@ def test_round_trip_gives_the_same_episodes(work, tmp_path):
     assert meta1.scenes == meta0.scenes  # the same file, the same sha256
     assert meta1.spec == meta0.spec
     assert [e.episode_id for e in imported] == [e.episode_id for e in original]
-    for a, b in zip(original, imported):
+    for a, b in zip(original, imported, strict=True):
         assert (a.scene_id, a.split, a.seed) == (b.scene_id, b.split, b.seed)
         for name in ("start_position", "target_position", "inspection_goal"):
             assert np.abs(getattr(a, name) - getattr(b, name)).max() <= 1e-6, name
@@ -266,8 +266,8 @@ def _foreign_dataset(work, root: Path) -> tuple[Path, Path]:
     episodes = [
         row("0"),  # plain, kept
         row("1", source=rows[1]),  # plain, kept
-        row("2", start=s0 + [0, 0, 3.0]),  # another storey
-        row("3", start=s0 + [-100.0, 0, 0]),  # far off the grid
+        row("2", start=s0 + np.array([0, 0, 3.0])),  # another storey
+        row("3", start=s0 + np.array([-100.0, 0, 0])),  # far off the grid
         row("4", start=snapped_start),  # snapped
         row("5", goal=np.append(near, s0[2])),  # too close
         row("1", source=rows[2]),  # duplicate id
@@ -424,7 +424,7 @@ def test_export_of_a_procedural_scene_writes_a_y_up_copy(tmp_path):
     original, _ = read_episodes(episodes_file)
     imported, meta = read_episodes(tmp_path / "back.parquet")
     assert list(meta.scenes) == ["procedural-3"]
-    for a, b in zip(original, imported):
+    for a, b in zip(original, imported, strict=True):
         assert np.abs(a.start_position - b.start_position).max() <= 1e-6
         assert abs(a.inspection_path_length - b.inspection_path_length) < 0.05
 
@@ -530,7 +530,7 @@ def test_surface_targets_round_trip_with_their_normal(work, tmp_path):
     export_habitat(episodes_file, tmp_path / "hab")
     rows = read_json_gz(tmp_path / "hab/val/content/apartment.json.gz")["episodes"]
     original, _ = read_episodes(episodes_file)
-    for row, e in zip(rows, original):
+    for row, e in zip(rows, original, strict=True):
         assert row["info"]["target_kind"] == "surface"
         assert np.allclose(habitat_to_z_up(row["info"]["target_normal"]), e.target_normal)
         # the PointNav goal is the approach point in front of the face, not T's floor position
@@ -541,7 +541,7 @@ def test_surface_targets_round_trip_with_their_normal(work, tmp_path):
     report = import_habitat(tmp_path / "hab/val/val.json.gz", work["scenes"], back)
     assert report.episodes_written == 3 and not any(report.dropped.values())
     imported, _ = read_episodes(back)
-    for a, b in zip(original, imported):
+    for a, b in zip(original, imported, strict=True):
         assert b.target_kind == "surface" and np.allclose(a.target_normal, b.target_normal)
         assert np.abs(a.target_position - b.target_position).max() <= 1e-6
         for name in (
@@ -559,5 +559,5 @@ def test_surface_targets_round_trip_with_their_normal(work, tmp_path):
     (tmp_path / "bad/val.json.gz").write_bytes(gzip.compress(json.dumps(bad).encode()))
     from sos_bench.interop.habitat import HabitatFormatError
 
-    with pytest.raises(HabitatFormatError, match="target_kind.*plane"):
+    with pytest.raises(HabitatFormatError, match=r"target_kind.*plane"):
         import_habitat(tmp_path / "bad/val.json.gz", work["scenes"], tmp_path / "bad.parquet")

@@ -215,11 +215,11 @@ def test_duplicate_names_disambiguated():
     res = synthetic_results()[:2]
     extra = copy.deepcopy(res[0])
     extra["seed"] = 1
-    rows = _rows(leaderboard_markdown(res + [extra]))
+    rows = _rows(leaderboard_markdown([*res, extra]))
     assert "Random (seed 0)" in rows and "Random (seed 1)" in rows
     extra["seed"] = 0
     extra["policy"]["args"] = {"turn_prob": 0.5}
-    rows = _rows(leaderboard_markdown(res + [extra]))
+    rows = _rows(leaderboard_markdown([*res, extra]))
     assert "Random (turn_prob=0.5)" in rows and "Random ()" not in rows
 
 
@@ -268,17 +268,17 @@ def test_refuses_empty_and_invalid():
 
 
 def test_load_results_errors_name_the_file(tmp_path):
-    with pytest.raises(ResultsError, match="nope.json.*not found"):
+    with pytest.raises(ResultsError, match=r"nope\.json.*not found"):
         load_results([tmp_path / "nope.json"])
     bad = tmp_path / "bad.json"
     bad.write_text("{not json")
-    with pytest.raises(ResultsError, match="bad.json.*not valid JSON"):
+    with pytest.raises(ResultsError, match=r"bad\.json.*not valid JSON"):
         load_results([bad])
     partial = tmp_path / "partial.json"
     r = synthetic_results()[0]
     del r["episodes_sha256"]
     partial.write_text(json.dumps(r))
-    with pytest.raises(ResultsError, match="partial.json.*episodes_sha256"):
+    with pytest.raises(ResultsError, match=r"partial\.json.*episodes_sha256"):
         load_results([partial])
 
 

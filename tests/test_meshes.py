@@ -226,7 +226,7 @@ def test_explicit_up_overrides_detection(tmp_path):
 def test_invalid_up_axis(tmp_path, bad, suggestion):
     v, f = room()
     path = write_mesh(tmp_path / "room.glb", v, f)
-    with pytest.raises(SceneError, match="(?i)did you mean") as err:
+    with pytest.raises(SceneError, match=r"(?i)did you mean") as err:
         load_mesh(path, up=bad)
     assert suggestion in str(err.value)
     assert "room.glb" in str(err.value)
@@ -300,7 +300,7 @@ def test_gltf_with_external_buffers(tmp_path):
     assert scene.sha256 == files_digest([Path(p) for p in scene.source_files])
     assert scene.sha256 != files_digest([gltf])
     bins[0].unlink()
-    with pytest.raises(SceneError, match="model.gltf"):
+    with pytest.raises(SceneError, match=r"model\.gltf"):
         load_mesh(gltf)
 
 
@@ -338,7 +338,7 @@ def check_error(path, match, **kw):
 
 def test_missing_file(tmp_path):
     check_error(tmp_path / "nowhere.glb", "not found")
-    with pytest.raises(SceneError, match="nowhere.glb"):
+    with pytest.raises(SceneError, match=r"nowhere\.glb"):
         load_scene(str(tmp_path / "nowhere.glb"))
 
 

@@ -100,7 +100,7 @@ def test_depth_noise_is_seeded_and_draws_a_fixed_amount():
 def test_models_by_name():
     assert depth_noise_model("none") is None and depth_noise_model("stereo") is STEREO
     assert actuation_noise_model("locobot") is LOCOBOT and actuation_noise_model(None) is None
-    with pytest.raises(ConditionError, match="unknown depth noise model 'kinnect'.*'kinect'"):
+    with pytest.raises(ConditionError, match=r"unknown depth noise model 'kinnect'.*'kinect'"):
         depth_noise_model("kinnect")
     with pytest.raises(ConditionError, match="unknown actuation noise model"):
         Conditions(actuation_noise="spot")
@@ -214,7 +214,7 @@ def test_the_simulator_moves_noisily_on_the_true_pose_and_observes_through_odome
     gaps = []
     for k in range(40):
         action = [0.0, 1.0, 0.0] if k % 4 else [1.0, 0.0, 0.7]
-        obs, done, info = sim.step(action)
+        obs, _, _ = sim.step(action)
         pose, est = sim.pose, sim.estimated_pose
         assert segment_is_free(room.grid, pose[:2], pose[:2])  # never leaves free space
         # the observation is T seen from the estimate, not from the true pose

@@ -32,7 +32,8 @@ def low_box_room():
     """An 8 x 4 m room cut across by a 0.4 m high, 0.3 m deep box at x in [4, 4.3] and a tall
     panel behind it: a robot that comes from x < 4 loses the whole box from view once it is
     nearer than 1.25 - 0.4 - 0.3 = 0.55 m."""
-    boxes = room_walls(0, 0, 8, 4) + [
+    boxes = [
+        *room_walls(0, 0, 8, 4),
         ((BOX_X, 0, 0), (BOX_X + BOX_DEPTH, 4, BOX_HEIGHT)),
         ((6.0, 1.0, 0), (6.2, 3.0, 2.5)),
     ]

@@ -58,7 +58,7 @@ def both(tmp_path_factory):
 
 
 def test_folder_holds_one_file_per_scene_in_scene_order(both):
-    single, folder, report = both
+    _, folder, report = both
     assert report.episodes == 8 and report.scenes == 2
     assert sorted(p.name for p in folder.iterdir()) == [
         "00000-procedural-3.parquet",
@@ -66,7 +66,7 @@ def test_folder_holds_one_file_per_scene_in_scene_order(both):
     ]
     assert sorted(p.name for p in folder.parent.iterdir()) == ["eps", "eps.parquet"]  # no temp
     for k, (file, scene_id) in enumerate(
-        zip(episode_folder_files(folder), ["procedural-3", "procedural-11"])
+        zip(episode_folder_files(folder), ["procedural-3", "procedural-11"], strict=True)
     ):
         episodes, meta = read_episodes(file)  # each part is a complete episode file
         assert list(meta.scenes) == [scene_id] and {e.scene_id for e in episodes} == {scene_id}
@@ -218,7 +218,7 @@ def test_a_failed_write_leaves_no_folder_and_no_temp(both, tmp_path, monkeypatch
     monkeypatch.setattr(pq, "write_table", second_fails)
     from sos_bench.errors import OutputError
 
-    with pytest.raises(OutputError, match="new: cannot write it .disk full"):
+    with pytest.raises(OutputError, match=r"new: cannot write it \(disk full"):
         write_episode_folder(tmp_path / "new", parts)
     assert list(tmp_path.iterdir()) == [] or [p.name for p in tmp_path.iterdir()] == ["cache"]
 

@@ -171,7 +171,7 @@ def _free_space(layout, resolution=0.05, agent_radius=0.1):
     occupied = np.zeros((ny, nx), dtype=bool)
     for r in list(layout.walls) + [piece.footprint for piece in layout.furniture]:
         occupied[np.ix_((ys >= r.y0) & (ys < r.y1), (xs >= r.x0) & (xs < r.x1))] = True
-    grow = int(round(agent_radius / resolution))
+    grow = round(agent_radius / resolution)
     return ~ndimage.binary_dilation(occupied, iterations=grow), resolution
 
 
@@ -234,12 +234,12 @@ def test_mesh_sanity(seed, layouts):
     footprints = list(layout.walls) + [piece.footprint for piece in layout.furniture]
     heights = [WALL_HEIGHT] * len(layout.walls) + [piece.height for piece in layout.furniture]
     assert np.all(faces[0] == faces), "every box uses the same 12 triangles"
-    for v, fp, height in zip(vertices, footprints, heights):
+    for v, fp, height in zip(vertices, footprints, heights, strict=True):
         assert np.allclose(v.min(axis=0), [fp.x0, fp.y0, 0.0])
         assert np.allclose(v.max(axis=0), [fp.x1, fp.y1, height])
     box = trimesh.Trimesh(vertices[0], faces[0], process=False)
     assert box.is_watertight and box.is_winding_consistent
-    for v, fp, height in zip(vertices, footprints, heights):
+    for v, fp, height in zip(vertices, footprints, heights, strict=True):
         box = trimesh.Trimesh(v, faces[0], process=False)
         assert box.volume == pytest.approx(fp.x_size * fp.y_size * height, rel=1e-6)
 

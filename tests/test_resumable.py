@@ -209,7 +209,7 @@ def test_generate_refuses_a_part_written_by_another_run(tmp_path, monkeypatch):
     monkeypatch.setattr(
         generate_mod, "scene_part_bytes", lambda job: foreign if job.index == 1 else real(job)
     )
-    with pytest.raises(SosBenchError, match="00001.parquet was written by a different run"):
+    with pytest.raises(SosBenchError, match=r"00001\.parquet was written by a different run"):
         generate_episode_set(jobs(), tmp_path / "e.parquet", workers=1, progress=False)
     assert not (tmp_path / "e.parquet").exists()
 
@@ -244,7 +244,7 @@ def test_evaluate_refuses_a_row_written_by_another_run(episodes_file, tmp_path, 
     data = json.loads(part.read_text())
     assert set(data) == {"run_key", "row"} and set(data["row"]) == set(ROW_KEYS)
     part.write_text(json.dumps({**data, "run_key": "someone else"}))
-    with pytest.raises(SosBenchError, match="cs-000001.json was written by a different run"):
+    with pytest.raises(SosBenchError, match=r"cs-000001\.json was written by a different run"):
         evaluate(request, tmp_path / "r.json", workers=1, progress=False)
     part.write_text(json.dumps(data))
     resumed = evaluate(request, tmp_path / "r.json", workers=1, progress=False)
@@ -309,7 +309,7 @@ def test_a_metric_added_to_the_definitions_becomes_a_column(monkeypatch):
         leaderboard=True,
         description="collisions per episode.",
     )
-    monkeypatch.setattr(leaderboard_mod, "LEADERBOARD_METRICS", LEADERBOARD_METRICS + (collisions,))
+    monkeypatch.setattr(leaderboard_mod, "LEADERBOARD_METRICS", (*LEADERBOARD_METRICS, collisions))
     md = leaderboard_markdown(results)
     header = next(line for line in md.splitlines() if line.startswith("| Method"))
     assert header.count("| Coll. (") == 3 and header.index("SPL (C&S)") < header.index(

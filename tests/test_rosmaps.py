@@ -40,7 +40,7 @@ SHARED_MAPS = [
     "willow_garage_full_5cm/willow-full-0.05.yaml",
 ]
 
-F, O, U = FREE, OCCUPIED, UNKNOWN
+F, X, U = FREE, OCCUPIED, UNKNOWN  # X: occupied (the letter O would read as a zero)
 H = 2.5  # default map wall height
 
 
@@ -127,7 +127,7 @@ def test_trinary_thresholds(tmp_path):
     # p = (255 - v) / 255: 89 -> 0.651 occ, 90 -> 0.647 unknown, 205 -> 0.19608 unknown (> 0.196),
     # 206 -> 0.192 free
     m = read_ros_map(write_map(tmp_path, [GREYS]))
-    assert m.state.tolist() == [[O, O, U, U, U, U, F, F, F, F]]
+    assert m.state.tolist() == [[X, X, U, U, U, U, F, F, F, F]]
     assert m.state.dtype == np.int8
     assert m.mode == "trinary" and not m.negate
 
@@ -135,19 +135,19 @@ def test_trinary_thresholds(tmp_path):
 def test_negate(tmp_path):
     # p = v / 255: 0 free; 50 -> 0.19608 unknown; 49 -> 0.192 free; 166 -> 0.651 occ
     m = read_ros_map(write_map(tmp_path, [[0, 49, 50, 100, 165, 166, 205, 254]], negate=1))
-    assert m.state.tolist() == [[F, F, U, U, U, O, O, O]]
+    assert m.state.tolist() == [[F, F, U, U, U, X, X, X]]
     assert m.negate
 
 
 def test_thresholds_from_yaml(tmp_path):
     # free_thresh 0.5: 150 (p 0.41) is free; occupied_thresh 0.9: 20 (p 0.92) occ, 40 (p 0.84) not
     m = read_ros_map(write_map(tmp_path, [[20, 40, 150, 120]], occ=0.9, free=0.5))
-    assert m.state.tolist() == [[O, U, F, U]]
+    assert m.state.tolist() == [[X, U, F, U]]
     assert m.occupied_thresh == 0.9 and m.free_thresh == 0.5
     # strict inequalities: p == free_thresh is not free, p == occupied_thresh is not occupied
     # (204 -> p = 51/255 = 0.2 exactly, 51 -> p = 0.8 exactly)
     e = read_ros_map(write_map(tmp_path, [[204, 205, 51, 50]], name="e", occ=0.8, free=0.2))
-    assert e.state.tolist() == [[U, F, U, O]]
+    assert e.state.tolist() == [[U, F, U, X]]
 
 
 def test_defaults_when_keys_are_missing(tmp_path):
@@ -155,7 +155,7 @@ def test_defaults_when_keys_are_missing(tmp_path):
     path = tmp_path / "d.yaml"
     path.write_text("image: d.pgm\nresolution: 0.05\norigin: [0, 0, 0]\n")
     m = read_ros_map(path)
-    assert m.state.tolist() == [[O, O, U, U, U, U, F, F, F, F]]
+    assert m.state.tolist() == [[X, X, U, U, U, U, F, F, F, F]]
     assert (m.occupied_thresh, m.free_thresh, m.negate, m.mode) == (0.65, 0.196, False, "trinary")
 
 
@@ -165,18 +165,18 @@ def test_scale_mode(tmp_path):
     rgba[0, :, 3] = [255, 255, 255, 128, 0]
     # in-between probabilities are unknown; a not fully opaque pixel is unknown (as nav2)
     m = read_ros_map(write_map(tmp_path, rgba, ext="png", mode="scale"))
-    assert m.state.tolist() == [[O, U, F, U, U]]
+    assert m.state.tolist() == [[X, U, F, U, U]]
     assert m.mode == "scale"
     # trinary ignores alpha
     t = read_ros_map(write_map(tmp_path, rgba, name="t", ext="png", mode="trinary"))
-    assert t.state.tolist() == [[O, U, F, F, O]]
+    assert t.state.tolist() == [[X, U, F, F, X]]
 
 
 def test_raw_mode(tmp_path):
     # raw: the value is the occupancy in percent; above 100 is unknown; negate is ignored
     v = [[0, 19, 20, 50, 65, 66, 100, 101, 255]]
     m = read_ros_map(write_map(tmp_path, v, mode="raw"))
-    assert m.state.tolist() == [[F, F, U, U, U, O, O, U, U]]
+    assert m.state.tolist() == [[F, F, U, U, U, X, X, U, U]]
     n = read_ros_map(write_map(tmp_path, v, name="n", mode="raw", negate=1))
     assert n.state.tolist() == m.state.tolist()
 
@@ -189,16 +189,16 @@ def test_rgb_png_averages_channels(tmp_path):
         dtype=np.uint8,
     )
     m = read_ros_map(write_map(tmp_path, rgb, ext="png"))
-    assert m.state.tolist() == [[O, U, O, F, U]]
+    assert m.state.tolist() == [[X, U, X, F, U]]
 
 
 def test_grey_png_and_palette_png(tmp_path):
     m = read_ros_map(write_map(tmp_path, [GREYS], ext="png"))
-    assert m.state.tolist() == [[O, O, U, U, U, U, F, F, F, F]]
+    assert m.state.tolist() == [[X, X, U, U, U, U, F, F, F, F]]
     pal = Image.fromarray(np.array([[0, 205, 254]], dtype=np.uint8)).convert("P")
     pal.save(tmp_path / "p.png")
     (tmp_path / "p.yaml").write_text("image: p.png\nresolution: 0.1\norigin: [0, 0, 0]\n")
-    assert read_ros_map(tmp_path / "p.yaml").state.tolist() == [[O, U, F]]
+    assert read_ros_map(tmp_path / "p.yaml").state.tolist() == [[X, U, F]]
 
 
 def test_unknown_is_never_free(tmp_path):
@@ -398,7 +398,7 @@ def test_shared_map_loads(rel):
     path = scenes_dir() / rel
     m = read_ros_map(path)
     occ, free, unk = source_fractions(path)
-    assert (m.state == O).mean() == pytest.approx(occ, abs=6e-4)
+    assert (m.state == X).mean() == pytest.approx(occ, abs=6e-4)
     assert (m.state == F).mean() == pytest.approx(free, abs=6e-4)
     assert (m.state == U).mean() == pytest.approx(unk, abs=6e-4)
     scene = load_ros_map(path)  # its time: benchmarks/bench_rosmaps.py
@@ -458,7 +458,7 @@ def check_error(path, match):
 
 def test_missing_yaml(tmp_path):
     check_error(tmp_path / "nomap.yaml", "not found")
-    with pytest.raises(SceneError, match="nomap.yaml"):
+    with pytest.raises(SceneError, match=r"nomap\.yaml"):
         load_scene(str(tmp_path / "nomap.yaml"))
 
 

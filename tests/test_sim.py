@@ -7,6 +7,7 @@ hand-made grids for exact corner hits, and properties on a procedural apartment.
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -301,7 +302,7 @@ def test_motion_stays_inside_the_navigable_grid(apartment, mode):
         u = rng.uniform([-0.2, 0.3, -1.0], [0.9, 1.5, 1.0])  # mostly long moves
         res = apply_motion(grid, pose, u, mode)
         pts = res.points
-        for a, b in zip(pts[:-1], pts[1:]):
+        for a, b in itertools.pairwise(pts):
             assert segment_is_free(grid, a, b)
         assert grid.is_free(res.pose[:2]) and segment_is_free(grid, res.pose[:2], res.pose[:2])
         np.testing.assert_array_equal(pts[-1], res.pose[:2])

@@ -162,7 +162,7 @@ def test_faces_are_sides_and_tops_within_the_height_band():
     table = ((3.0, 2.0, 0.0), (4.0, 3.0, 0.75))
     high = ((1.0, 1.0, 1.8), (2.0, 2.0, 2.0))  # a box wholly above the 1.5 m band
     faces = surface_faces(
-        scene_from_boxes("t", (-0.1, -0.1), (8.1, 6.1), room_walls(0, 0, 8, 6) + [table, high])
+        scene_from_boxes("t", (-0.1, -0.1), (8.1, 6.1), [*room_walls(0, 0, 8, 6), table, high])
     )
     n = faces.normals
     assert np.all((np.abs(n[:, 2]) < 1e-12) | (n[:, 2] == 1.0))  # no floor, no underside
@@ -321,7 +321,7 @@ def test_the_episode_picture_draws_a_surface_targets_normal():
             DEFAULT_SPEC,
             normal=episode.surface_normal,
         )
-        fig, ax = new_top_down_axes(ctx.grid, kind)
+        _, ax = new_top_down_axes(ctx.grid, kind)
         draw_episode(ax, ctx.grid, episode, goal_set)
         drawn[kind] = (episode, {line.get_label(): line for line in ax.get_lines()})
     episode, lines = drawn["surface"]

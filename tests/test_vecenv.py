@@ -51,9 +51,9 @@ def test_batched_vec_env_matches_dummy_vec_env_bit_for_bit(task):
         actions = rng.uniform([0, 0, -1], [1, 1, 1], size=(n, 3)).astype(np.float32)
         actions[rng.random(n) < 0.6, 0] = 0.0
         out_d, out_b = dummy.step(actions), batched.step(actions)
-        for name, a, b in zip(("obs", "rewards", "dones", "infos"), out_d, out_b):
+        for name, a, b in zip(("obs", "rewards", "dones", "infos"), out_d, out_b, strict=True):
             if name == "infos":
-                for k, (ia, ib) in enumerate(zip(a, b)):
+                for k, (ia, ib) in enumerate(zip(a, b, strict=True)):
                     _same(ia, ib, f"step {step} info {k}")
             else:
                 _same(a, b, f"step {step} {name}")

@@ -118,9 +118,14 @@ def test_image_rule_agrees_with_the_geometric_rule_away_from_edges_and_differs_a
     poses = np.column_stack([xy, yaw])
     geo = observable(caster, poses, target, 0.0)
     depths = cam.render(poses)
-    img1 = np.array([observable_from_depth(d, cam, p, target) for d, p in zip(depths, poses)])
+    img1 = np.array(
+        [observable_from_depth(d, cam, p, target) for d, p in zip(depths, poses, strict=True)]
+    )
     img5 = np.array(
-        [observable_from_depth(d, cam, p, target, window=5) for d, p in zip(depths, poses)]
+        [
+            observable_from_depth(d, cam, p, target, window=5)
+            for d, p in zip(depths, poses, strict=True)
+        ]
     )
     assert geo.sum() > 20 and (~geo).sum() > 20
     assert (img1 == geo).mean() > 0.97
@@ -299,6 +304,6 @@ def test_visibility_rules_by_name():
     assert list(VISIBILITY_RULES) == ["geometric", "depth", "depth5x5"]
     assert visibility_rule(None) is GEOMETRIC and visibility_rule("depth5x5").window == 5
     with pytest.raises(
-        ConditionError, match="unknown visibility rule 'depth5'; use one of .*depth5x5"
+        ConditionError, match=r"unknown visibility rule 'depth5'; use one of .*depth5x5"
     ):
         visibility_rule("depth5")
