@@ -45,8 +45,8 @@ from .scene import Scene, files_digest
 
 __all__ = [
     "FREE",
-    "MODES",
     "OCCUPIED",
+    "PGM_MODES",
     "UNKNOWN",
     "RosMap",
     "load_ros_map",
@@ -58,7 +58,7 @@ __all__ = [
 FREE = 0
 OCCUPIED = 1
 UNKNOWN = -1
-MODES = ("trinary", "scale", "raw")
+PGM_MODES = ("trinary", "scale", "raw")
 DEFAULTS = {"negate": 0, "occupied_thresh": 0.65, "free_thresh": 0.196, "mode": "trinary"}
 REQUIRED = ("image", "resolution", "origin")
 
@@ -294,11 +294,11 @@ def read_ros_map(path: str | Path) -> RosMap:
             source, f"{name}: free_thresh ({free_t:g}) must not exceed occupied_thresh ({occ_t:g})"
         )
     mode = str(params["mode"]).strip().lower()
-    if mode not in MODES:
+    if mode not in PGM_MODES:
         raise SceneError(
             source,
             f"{name}: unknown mode {params['mode']!r}; use one of "
-            f"{', '.join(MODES)}." + did_you_mean(mode, MODES),
+            f"{', '.join(PGM_MODES)}." + did_you_mean(mode, PGM_MODES),
         )
 
     if not image.exists():

@@ -9,6 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..io_utils import file_sha256
+
 
 @dataclass(frozen=True, eq=False)
 class Scene:
@@ -84,8 +86,8 @@ def files_digest(paths: Iterable[str | Path]) -> str:
     """sha256 over the bytes of the given files, in order (one file: that file's plain sha256)."""
     files = [Path(p) for p in paths]
     if len(files) == 1:
-        return hashlib.sha256(files[0].read_bytes()).hexdigest()
+        return file_sha256(files[0])
     h = hashlib.sha256()
     for p in files:
-        h.update(hashlib.sha256(p.read_bytes()).hexdigest().encode())
+        h.update(file_sha256(p).encode())
     return h.hexdigest()
