@@ -352,7 +352,7 @@ def test_the_cli_passes_the_default_timeout(small_episodes, tmp_path, monkeypatc
     ]
     CliRunner().invoke(main, args)
     assert seen["timeout"] == 60.0
-    CliRunner().invoke(main, args + ["--step-timeout", "0"])
+    CliRunner().invoke(main, [*args, "--step-timeout", "0"])
     assert seen["timeout"] == 0.0
 
 
@@ -1075,10 +1075,10 @@ def test_a_rerun_adding_trajectories_does_not_reuse_rows_without_them(
     parts = tmp_path / "r.json.parts"
     assert len(list(parts.glob("cs-*.json"))) == 1
     monkeypatch.delenv("SOS_TEST_FAIL_AT")
-    result = CliRunner().invoke(main, args + ["--trajectories"])
+    result = CliRunner().invoke(main, [*args, "--trajectories"])
     _one_line_error(result, "different run")
     shutil.rmtree(parts)
-    assert CliRunner().invoke(main, args + ["--trajectories"]).exit_code == 0
+    assert CliRunner().invoke(main, [*args, "--trajectories"]).exit_code == 0
     results = Results.load(out)
     assert len(results.trajectories()) == len(results.rows) == 4
 
