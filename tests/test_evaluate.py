@@ -444,7 +444,7 @@ def test_an_exception_loses_no_finished_episode(episodes_file, plugin_file, tmp_
 
 
 def test_a_hanging_policy_is_stopped_by_the_step_timeout(episodes_file, plugin_file, tmp_path):
-    with pytest.raises(PolicyError, match="did not return within 0.2 s"):
+    with pytest.raises(PolicyError, match=r"did not return within 0\.2 s"):
         evaluate(
             request(episodes_file, f"{plugin_file}:Hangs", modes=("cs",), step_timeout=0.2),
             tmp_path / "h.json",

@@ -90,7 +90,7 @@ def test_missing_ray_is_a_clear_error(monkeypatch, tmp_path):
             str(tmp_path / "r.json"),
         ],
     ):
-        r = CliRunner().invoke(main, args + ["--executor", "ray", "--quiet"])
+        r = CliRunner().invoke(main, [*args, "--executor", "ray", "--quiet"])
         assert r.exit_code == 2, r.output
         assert "needs Ray" in r.output and 'pip install "sos-bench[ray]"' in r.output
         assert "Traceback" not in r.output
@@ -197,7 +197,7 @@ def test_cli_generate_with_ray(ray_runtime, local_outputs, tmp_path):
         main,
         [
             "generate",
-            *sum((["--scene", s] for s in SCENES), []),
+            *[arg for s in SCENES for arg in ("--scene", s)],
             "--episodes-per-scene",
             "3",
             "--seed",

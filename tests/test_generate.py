@@ -169,7 +169,7 @@ def test_real_recipe_lists_existing_scenes_and_generates_on_one(tmp_path):
     assert not missing, f"scenes of sos-real-v1 missing (the shipped scenes/): {missing}"
     jobs = scene_jobs([split.scenes[0]], 2, seed=0, split="test", params=SamplingParameters())
     report = generate_episode_set(jobs, tmp_path / "real.parquet", workers=1, progress=False)
-    episodes, meta = read_episodes(tmp_path / "real.parquet")
+    _, meta = read_episodes(tmp_path / "real.parquet")
     assert report.episodes == 2 and list(meta.scenes) == ["small_house_collision"]
 
 
