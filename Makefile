@@ -32,7 +32,7 @@ test: system-deps lint
 	$(BIN)/python -m pytest -q -n 2 --dist loadfile --no-loadscope-reorder --durations=25
 
 # Static checks (ruff lint and format, mypy); configured in pyproject.toml.
-LINT_PATHS = sos_bench benchmarks
+LINT_PATHS = sos_bench benchmarks tests docs/*.py
 
 lint: $(STAMP_TEST)
 	$(BIN)/ruff check $(LINT_PATHS)
