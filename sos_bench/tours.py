@@ -51,7 +51,7 @@ from .geodesics import (
     shortest_path_to_set,
 )
 from .grid import Grid
-from .seeded_fields import centre_graph, seeded_distance_field
+from .seeded_fields import CentreGraph, centre_graph, seeded_distance_field
 
 __all__ = [
     "MAX_TARGETS",
@@ -111,12 +111,18 @@ def nearest_first_order(start_xy: npt.ArrayLike, targets_xy: npt.ArrayLike) -> t
 
 
 def shortest_tour(
-    grid: Grid, start_xy: npt.ArrayLike, goal_sets: Sequence[npt.ArrayLike]
+    grid: Grid,
+    start_xy: npt.ArrayLike,
+    goal_sets: Sequence[npt.ArrayLike],
+    *,
+    graph: CentreGraph | None = None,
 ) -> Tour | None:
     """The shortest tour from start_xy through every goal set, in any order (module docstring).
-    None when a set has no free cell in the start's connected region."""
+    None when a set has no free cell in the start's connected region. graph: optionally
+    ``seeded_fields.centre_graph(grid, island)`` of the start's island, built once for several
+    episodes (by default built here; unused when K = 1)."""
     sets = _check_sets(grid, goal_sets)
-    return _tour(grid, start_xy, sets, None)
+    return _tour(grid, start_xy, sets, None, graph)
 
 
 def ordered_tour(
@@ -124,14 +130,16 @@ def ordered_tour(
     start_xy: npt.ArrayLike,
     goal_sets: Sequence[npt.ArrayLike],
     order: Sequence[int],
+    *,
+    graph: CentreGraph | None = None,
 ) -> Tour | None:
     """The shortest tour serving the sets in ``order`` (a permutation of 0..K-1). None when a
-    set has no free cell in the start's connected region."""
+    set has no free cell in the start's connected region. graph: as in ``shortest_tour``."""
     sets = _check_sets(grid, goal_sets)
     perm = tuple(int(k) for k in order)
     if sorted(perm) != list(range(len(sets))):
         raise TourError(f"order must be a permutation of 0..{len(sets) - 1}, got {perm}")
-    return _tour(grid, start_xy, sets, perm)
+    return _tour(grid, start_xy, sets, perm, graph)
 
 
 def nearest_first_tour(
@@ -139,12 +147,14 @@ def nearest_first_tour(
     start_xy: npt.ArrayLike,
     goal_sets: Sequence[npt.ArrayLike],
     targets_xy: npt.ArrayLike,
+    *,
+    graph: CentreGraph | None = None,
 ) -> Tour | None:
     """``ordered_tour`` in ``nearest_first_order(start_xy, targets_xy)``."""
     order = nearest_first_order(start_xy, targets_xy)
     if len(order) != len(goal_sets):
         raise TourError(f"{len(order)} targets for {len(goal_sets)} goal sets")
-    return ordered_tour(grid, start_xy, goal_sets, order)
+    return ordered_tour(grid, start_xy, goal_sets, order, graph=graph)
 
 
 # --------------------------------------------------------------------------------------------
@@ -178,7 +188,11 @@ def _states(k: int, order: tuple[int, ...] | None) -> list[int]:
 
 
 def _tour(
-    grid: Grid, start_xy: npt.ArrayLike, sets: list[np.ndarray], order: tuple[int, ...] | None
+    grid: Grid,
+    start_xy: npt.ArrayLike,
+    sets: list[np.ndarray],
+    order: tuple[int, ...] | None,
+    graph: CentreGraph | None,
 ) -> Tour | None:
     start = np.asarray(start_xy, dtype=np.float64).reshape(-1)
     if start.shape != (2,) or not np.all(np.isfinite(start)):
@@ -193,7 +207,10 @@ def _tour(
     if len(goals) == 1:  # the single-target ground truth, by the same call
         leg = shortest_path_to_set(grid, start, sets[0])
         return None if leg is None else _join([leg], [(0,)], 1)
-    graph = centre_graph(grid, region)
+    if graph is None:
+        graph = centre_graph(grid, region)
+    elif not np.array_equal(graph.cells, np.flatnonzero(region & grid.free)):
+        raise TourError("the graph given is not the centre graph of the start's island")
     fields: dict[int, np.ndarray] = {}
     values: dict[int, np.ndarray] = {}
     for m in _states(len(goals), order):

@@ -281,6 +281,13 @@ def test_the_same_input_gives_the_same_bytes():
     assert (a.length, a.order, a.served) == (b.length, b.order, b.served)
     assert a.first_seen == b.first_seen
     assert a.goal_points.tobytes() == b.goal_points.tobytes()
+    # a graph built once gives the same tour; one of another region is refused
+    (r,), (c,) = grid.world_to_cell(start[None])
+    island = grid.islands == grid.islands[r, c]
+    again = shortest_tour(grid, start, sets, graph=centre_graph(grid, island))
+    assert again.points.tobytes() == a.points.tobytes() and again.order == a.order
+    with pytest.raises(TourError, match="not the centre graph of the start's island"):
+        shortest_tour(grid, start, sets, graph=centre_graph(grid, island & (grid.islands < 0)))
 
 
 def test_seeded_field_in_an_open_room():
