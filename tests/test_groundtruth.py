@@ -21,11 +21,12 @@ def test_range_only_inspection_path_in_an_empty_room():
     caster = RayCaster.from_scene(scene)
     S, T = np.array([1.025, 2.025]), np.array([10.025, 2.025, 1.25])
     gt = ground_truth(grid, caster, S, T)
-    assert gt.inspection.length == pytest.approx(4.0, abs=0.03)
-    assert np.hypot(*(gt.inspection.goal_xy - T[:2])) <= 5.0
+    # the cell centre (5.025, 2.025) is exactly 5 m from T, on the line: 4 m, not about 4 m
+    assert gt.inspection.length == pytest.approx(4.0, abs=1e-9)
+    assert gt.inspection.goal_xy.tolist() == [5.025, 2.025]
     assert gt.navigation.length == pytest.approx(9.0, abs=1e-9)
-    # along the straight navigation path T becomes visible at 4 m as well
-    assert gt.navigation_visible_length == pytest.approx(4.0, abs=0.02)
+    # along the straight navigation path T becomes visible at 4 m as well (a sample point)
+    assert gt.navigation_visible_length == pytest.approx(4.0, abs=1e-9)
 
 
 def test_inspection_goal_beyond_a_wall_end():
