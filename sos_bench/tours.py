@@ -211,23 +211,25 @@ def _tour(
         graph = centre_graph(grid, region)
     elif not np.array_equal(graph.cells, np.flatnonzero(region & grid.free)):
         raise TourError("the graph given is not the centre graph of the start's island")
-    fields: dict[int, np.ndarray] = {}
-    values: dict[int, np.ndarray] = {}
-    for m in _states(len(goals), order):
+    fields: dict[int, np.ndarray] = {}  # R_M in metres (kept whole: the legs' heuristic)
+
+    def values(m: int) -> np.ndarray:
+        """v_M: on the cells of G_k, k in next(M), the least R_{M - k}; inf elsewhere."""
         v = np.full(grid.shape, np.inf)
         for k in _next_targets(m, order):
             rest = m & ~(1 << k)
-            after = fields[rest] if rest else np.zeros(grid.shape)
-            v = np.where(goals[k], np.minimum(v, after), v)
-        values[m] = v
+            v[goals[k]] = np.minimum(v[goals[k]], fields[rest][goals[k]] if rest else 0.0)
+        return v
+
+    for m in _states(len(goals), order):
+        v = values(m)
         fields[m] = seeded_distance_field(grid, np.isfinite(v), v, graph=graph)
     legs: list[PathResult] = []
     served: list[tuple[int, ...]] = []
     p, m = start, (1 << len(goals)) - 1
     while m:
-        leg = shortest_path_to_set(
-            grid, p, np.isfinite(values[m]), field=fields[m], goal_values=values[m]
-        )
+        v = values(m)
+        leg = shortest_path_to_set(grid, p, np.isfinite(v), field=fields[m], goal_values=v)
         if leg is None:  # every set is in the region: unreachable only by an internal error
             raise GeodesicError("internal error: a tour leg found no goal")
         i, j = leg.goal_cell
