@@ -52,7 +52,7 @@ SHRINK = 1e-4
 
 
 @functools.cache
-def pillar_grid() -> Grid:
+def pillar_scene():
     """A 5 x 4 m room with three pillars and a wall stub."""
     boxes = [
         *room_walls(0, 0, 5, 4),
@@ -61,7 +61,12 @@ def pillar_grid() -> Grid:
         ((3.6, 0.6, 0), (3.9, 1.4, 2.0)),
         ((2.0, 3.0, 0), (2.1, 4.0, 2.5)),
     ]
-    return compute_grid(scene_from_boxes("pillars", (-0.1, -0.1), (5.1, 4.1), boxes))
+    return scene_from_boxes("pillars", (-0.1, -0.1), (5.1, 4.1), boxes)
+
+
+@functools.cache
+def pillar_grid() -> Grid:
+    return compute_grid(pillar_scene())
 
 
 @functools.cache
@@ -217,6 +222,32 @@ def test_the_shortest_tour_is_the_exact_optimum_over_all_orders(case):
     naive = nearest_first_tour(grid, start, sets, targets)
     assert naive.order == nearest_first_order(start, targets)
     assert naive.length >= best - ABS_TOL
+
+
+def test_real_candidate_sets_against_the_exact_optimum_over_their_boundaries():
+    """Candidate sets of three targets (1,500-3,600 cells each, section 6) around the pillars.
+    The reference over all goal centres would take too long; over the sets' boundary cells
+    (a cell of G with a 4-neighbour outside it) it is E_b >= E, and E_b <= E + 1.42 K cells (a
+    tour through an inner centre crosses the boundary within half a cell diagonal of a boundary
+    centre). So the standard implies E_b - 1.42 K cells - ABS_TOL <= tour <= 1.01 E_b."""
+    from scipy import ndimage
+
+    from sos_bench.raycast import RayCaster
+    from sos_bench.spec import DEFAULT_SPEC
+    from sos_bench.visibility import candidate_set
+
+    grid, caster = pillar_grid(), RayCaster.from_scene(pillar_scene())
+    start = centre(grid, (0.5, 0.5))
+    targets = [(3.05, 2.1, 1.0), (3.95, 1.0, 0.8), (2.15, 3.5, 1.2)]
+    sets = [candidate_set(grid, caster, np.array(t), DEFAULT_SPEC) for t in targets]
+    assert all(g.sum() > 1000 for g in sets)
+    tour = shortest_tour(grid, start, sets)
+    check_tour(grid, tour, start, sets)
+    boundary = [g & ~ndimage.binary_erosion(g) for g in sets]
+    best, _ = ExactTours(grid, start, boundary).optimum(len(sets))
+    assert tour.length <= best * (1 + REL_TOL) + ABS_TOL
+    assert tour.length >= best - 1.42 * len(sets) * grid.resolution - ABS_TOL
+    assert tour.length == pytest.approx(best, rel=1e-3)  # measured: 1e-5
 
 
 def test_one_target_is_todays_ground_truth_bit_for_bit():
