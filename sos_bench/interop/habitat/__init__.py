@@ -3,6 +3,7 @@
     frames.py   our z-up world <-> habitat's y-up frame: points, the agent's start rotation
     files.py    the dataset files: layout, deterministic gzip JSON, reading both forms, scenes
     export.py   ``export_habitat``: an episode file -> a PointNav-v1 dataset (+ y-up scenes)
+    glb.py      the y-up .glb copy of a scene, float32 vertices that keep the scene's grid
     import_.py  ``import_habitat``: a PointNav-v1 dataset -> an episode file with ground truth
 
 Each module's docstring describes its part of the format (docs/habitat.md: the whole).

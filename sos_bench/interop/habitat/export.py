@@ -24,12 +24,13 @@ from ... import __version__
 from ...episodes import Episode, read_episodes
 from ...episodes.resolve import inside_roots, load_episode_scene, outside_roots_error, scene_roots
 from ...errors import SosBenchError
-from ...io_utils import atomic_write_bytes
-from ...scenes import Scene, is_procedural_source
+from ...grid import compute_grid
+from ...scenes import is_procedural_source
 from ...scenes.meshes import detect_up_axis, read_mesh_triangles
 from ...surface import POINT
 from .files import FORMAT, MARKER, write_json_gz
 from .frames import yaw_to_habitat_rotation, z_up_to_habitat
+from .glb import write_y_up_glb
 
 __all__ = ["GOAL_RADIUS", "ExportReport", "export_habitat"]
 
@@ -118,18 +119,6 @@ def _needs_conversion(
     return False, ""
 
 
-def _write_y_up_glb(scene: Scene, path: Path) -> None:
-    import trimesh
-
-    mesh = trimesh.Trimesh(
-        vertices=z_up_to_habitat(scene.vertices), faces=scene.faces, process=False
-    )
-    data = mesh.export(file_type="glb")
-    if not isinstance(data, bytes):  # trimesh's export returns bytes for binary formats
-        raise TypeError(f"trimesh exported a glb as {type(data).__name__}, not bytes")
-    atomic_write_bytes(path, data)
-
-
 def _habitat_episode(e: Episode, habitat_scene_id: str, sha256: str, goal_radius: float) -> dict:
     floor = float(e.start_position[2])
     target = np.asarray(e.target_position, dtype=np.float64)
@@ -189,7 +178,8 @@ def export_habitat(
     scenes_out: a folder to write y-up .glb copies of the scenes habitat cannot load as they are
         (procedural scenes, ROS maps, z-up or non-glTF meshes), named ``{scene_id}.glb``; y-up
         .glb/.gltf scenes are referenced by their own file name. Without it those scenes are
-        listed in the report's warnings.
+        listed in the report's warnings. The copies' float32 vertices are rounded so that they
+        rasterise to the scene's own grid under the file's spec (``glb.grid_safe_float32``).
     scene_prefix: prepended to every habitat scene_id (e.g. ``"gibson/"``), to match the layout
         below habitat's scenes_dir.
     """
@@ -223,12 +213,10 @@ def export_habitat(
                         f"{target}: would overwrite the scene's own file; "
                         "choose another scenes_out folder"
                     )
-                _write_y_up_glb(
-                    load_episode_scene(
-                        meta, scene_id, scenes_dir=scenes_dir, episodes_path=episodes_path
-                    ),
-                    target,
+                scene = load_episode_scene(
+                    meta, scene_id, scenes_dir=scenes_dir, episodes_path=episodes_path
                 )
+                write_y_up_glb(scene, target, compute_grid(scene, meta.spec), meta.spec)
                 written[scene_id] = target
             else:
                 warnings.append(
