@@ -16,9 +16,10 @@ For each sampled episode:
 
 Only the part of S's island that the paths can use is handed to the solver: the exact path
 from S to P is no longer than the stored one (length L), so it stays in the ellipse
-|x - S| + |x - P| <= L, and a path from S shorter than L stays in the disk of radius L; the
-exact distance in such a crop is the one in the whole island (tests/test_geodesics.py keeps the
-solver to a few hundred corners, as here: it is pure Python without numba).
+|x - S| + |x - P| <= L, and the paths shorter than L from S to any cell of a set stay in the
+union of such ellipses; the exact distance in such a crop is the one in the whole island
+(tests/test_geodesics.py keeps the solver to a few hundred corners, as here: it is pure Python
+without numba).
 
 G_opt is the nearest cell of G, not only a cell of it: with d(v) the exact distance from S to
 each vertex v of the solver's visibility graph (Dijkstra; d(S) = 0), the distance to a cell
@@ -27,7 +28,7 @@ last corner it turns at, or straight from S); no cell of G may be nearer than th
 allows (1 %). G itself comes from the project's visibility rule (``candidate_set``, checked by
 tests/test_visibility.py); this file checks the paths.
 
-The sample (8 episodes, 4 scenes) takes about 17 s of CPU, most of it in the solver.
+The sample (8 episodes, 4 scenes) takes about 15 s of CPU, half of it in the solver.
 """
 
 from __future__ import annotations
@@ -42,6 +43,7 @@ import pytest
 import shapely
 from extremitypathfinder import PolygonEnvironment
 from extremitypathfinder import utils as epf_utils
+from scipy import ndimage
 from shapely.geometry import LineString, box
 from shapely.geometry.polygon import orient
 
@@ -190,14 +192,24 @@ def island_of(grid, xy) -> np.ndarray:
     return grid.islands == grid.islands[r, c]
 
 
-def crop(grid, island: np.ndarray, start, end, length: float) -> np.ndarray:
-    """The cells of ``island`` that a path from ``start`` of at most ``length`` (to ``end`` when
-    given) can touch: cell centres within half a cell diagonal of the disk or ellipse."""
+def crop(grid, island: np.ndarray, start, ends, length: float) -> np.ndarray:
+    """The cells of ``island`` that a path from ``start`` to one of the points ``ends`` [N, 2]
+    no longer than ``length`` can touch: |c - S| + min over the ends |c - P| within half a cell
+    diagonal of ``length`` at the cell centre c (a union of ellipses)."""
+    if len(ends) == 0:
+        return np.zeros_like(island)
     rows, cols = np.nonzero(island)
     centres = grid.cell_centers(rows, cols)
     reach = np.hypot(*(centres - start).T)
-    if end is not None:
-        reach = reach + np.hypot(*(centres - end).T)
+    ends = np.asarray(ends, dtype=np.float64).reshape(-1, 2)
+    if len(ends) == 1:
+        reach = reach + np.hypot(*(centres - ends[0]).T)
+    else:  # the distance to the nearest end, from a transform over the lattice of cell centres
+        marks = np.zeros(island.shape, dtype=bool)
+        (er, ec) = grid.world_to_cell(ends)
+        marks[er, ec] = True
+        to_ends = ndimage.distance_transform_edt(~marks) * grid.resolution
+        reach = reach + to_ends[rows, cols]
     keep = reach <= length + grid.resolution * math.sqrt(2)
     mask = np.zeros_like(island)
     mask[rows[keep], cols[keep]] = True
@@ -287,17 +299,17 @@ def test_stored_paths_are_shortest(split, episode_id):
     (gr,), (gc,) = grid.world_to_cell(goal[None])
     assert goal_set[gr, gc] and np.allclose(goal, grid.cell_centers(gr, gc), atol=1e-9)
     nav_goal = expected_navigation_goal(grid, e, island)
-    # one solver for both paths: the island's cells within reach of either (module docstring)
-    reach = crop(grid, island, start, None, e.inspection_path_length + SLACK)
-    reach |= crop(grid, island, start, nav_goal, e.navigation_path_length + SLACK)
-    exact = Exact(grid, reach, start)
     length = e.inspection_path_length
-    check_shortest(exact, e.inspection_path, length, exact.distance(goal), f"{episode_id} G_opt")
-    # and no cell of G is nearer than the stored length allows (within 1 %)
+    limit = (length - ABS_TOL) / (1 + REL_TOL)  # no cell of G may be nearer (1 %)
     rows, cols = np.nonzero(goal_set & island)
     centres = grid.cell_centers(rows, cols)
-    limit = (length - ABS_TOL) / (1 + REL_TOL)
     centres = centres[np.hypot(*(centres - start).T) < limit]
+    # one solver for the three checks: the island's cells within reach of each (docstring)
+    reach = crop(grid, island, start, goal[None], length + SLACK)
+    reach |= crop(grid, island, start, centres, limit)
+    reach |= crop(grid, island, start, nav_goal[None], e.navigation_path_length + SLACK)
+    exact = Exact(grid, reach, start)
+    check_shortest(exact, e.inspection_path, length, exact.distance(goal), f"{episode_id} G_opt")
     nearer = exact.nearer_than(centres, limit)
     assert not nearer.any(), f"{episode_id}: cells of G nearer than G_opt: {centres[nearer][:3]}"
 
