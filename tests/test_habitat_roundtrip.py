@@ -110,3 +110,16 @@ def test_committed_real_split_round_trips_exactly_on_a_ros_map(tmp_path):
         # |G|: a ray through a wall corner that moved by one float32 step can be decided the
         # other way (measured: 10 of these 30 episodes, at most 11 cells of 10,000-27,000)
         assert abs(r.visible_cell_count - e.visible_cell_count) <= 1e-3 * e.visible_cell_count
+
+
+def test_a_procedural_apartments_copy_rasterises_to_its_own_grid(tmp_path):
+    """procedural:3001 of the sos-procedural-v1 test split (boxes with shared corners and table
+    tops on cell edges): nearest float32 rounding changed 68 of its free cells."""
+    scene = load_scene("procedural:3001")
+    grid = compute_grid(scene)
+    write_y_up_glb(scene, tmp_path / "safe.glb", grid)
+    same_grid(compute_grid(load_scene(str(tmp_path / "safe.glb"))), grid)
+    write_y_up_glb(scene, tmp_path / "nearest.glb")
+    assert not np.array_equal(
+        compute_grid(load_scene(str(tmp_path / "nearest.glb"))).free, grid.free
+    )

@@ -24,8 +24,10 @@ cell edge, decided from the scene's own grid:
   them, against their outward normals); among the allowed choices the one whose neighbour cells
   are occupied too is preferred (at a reflex corner: the cell opposite the free one);
 * nearest rounding stays where it is harmless: it moves the coordinate the chosen way, or into
-  an occupied cell, or (across a vertical face) out of its wall by at most 5e-6 m, half the
-  1e-5 m that the rasteriser pushes a vertical face into its solid; otherwise the coordinate
+  an occupied cell when no face there runs across the move (a face end moving along its
+  line), or (across the vertical faces there, when no face there runs along that
+  axis: no face end moves) out of its wall by at most 5e-6 m, half the 1e-5 m that the
+  rasteriser pushes a vertical face into its solid; otherwise the coordinate
   is rounded the chosen way, to its other float32 neighbour. In a map that is the end of a wall
   face at a convex corner: it is shortened by less than one float32 step instead of reaching
   into the free cell beyond;
@@ -108,13 +110,24 @@ def _face_sides(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return sides
 
 
-def _in_slab(vertices: np.ndarray, faces: np.ndarray, floor: float, spec: Spec) -> np.ndarray:
-    """bool [N]: the vertex is on a face that reaches into the slab the grid rasterises
-    (floor + max_climb to floor + agent_height); the others only meet rays at cell centres."""
+def _slab_faces(vertices: np.ndarray, faces: np.ndarray, floor: float, spec: Spec) -> np.ndarray:
+    """bool [M]: the face reaches into the slab the grid rasterises (floor + max_climb to
+    floor + agent_height); the others only meet rays at cell centres."""
     z = vertices[faces, 2]
-    reach = (z.max(axis=1) >= floor + spec.max_climb) & (z.min(axis=1) <= floor + spec.agent_height)
-    out = np.zeros(len(vertices), dtype=bool)
-    out[faces[reach].ravel()] = True
+    return (z.max(axis=1) >= floor + spec.max_climb) & (z.min(axis=1) <= floor + spec.agent_height)
+
+
+def _runs_along(vertices: np.ndarray, faces: np.ndarray, slab: np.ndarray) -> np.ndarray:
+    """bool [N, 2]: per vertex and axis, a face of the slab at the vertex runs along that axis
+    (any but a vertical face facing along it), so moving the vertex along it moves an end."""
+    tri = vertices[faces]
+    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    length = np.linalg.norm(n, axis=1)
+    vertical = (length > 0) & (np.abs(n[:, 2]) <= _VERTICAL * length)
+    out = np.zeros((len(vertices), 2), dtype=bool)
+    for axis in (0, 1):
+        facing = vertical & (np.abs(n[:, axis]) > _AXIS * length)
+        out[faces[slab & ~facing].ravel(), axis] = True
     return out
 
 
@@ -142,7 +155,10 @@ def grid_safe_float32(scene: Scene, grid: Grid, spec: Spec = DEFAULT_SPEC) -> np
     line = grid.origin[None, :] + edge * res
     step = up - down
     near = np.abs(xy - line) <= step + _EDGE_SLACK
-    near &= _in_slab(vertices, faces, grid.floor_height, spec)[:, None]
+    slab = _slab_faces(vertices, faces, grid.floor_height, spec)
+    in_slab = np.zeros(len(vertices), dtype=bool)
+    in_slab[faces[slab].ravel()] = True
+    near &= in_slab[:, None]
     sides = _face_sides(vertices, faces)
     cell = np.floor(u).astype(np.int64)  # the cell of an axis that is not on an edge
 
@@ -176,9 +192,14 @@ def grid_safe_float32(scene: Scene, grid: Grid, spec: Spec = DEFAULT_SPEC) -> np
     towards = np.sign(nearest - xy).astype(np.int64)
     signs = np.where(directed, best, 0).astype(np.int64)
     harmless = (towards == 0) | (towards == signs)
-    harmless[:, 0] |= _occupied_at(grid, index(1, signs[:, 1]), index(0, towards[:, 0]))
-    harmless[:, 1] |= _occupied_at(grid, index(1, towards[:, 1]), index(0, signs[:, 0]))
-    harmless |= (sides != 0) & (np.abs(nearest - xy) <= _ACROSS_SLACK)
+    runs = _runs_along(vertices, faces, slab)
+    # into an occupied cell: only where no face at the vertex runs across the move (it would
+    # sweep along its whole length, through other cells)
+    into_x = _occupied_at(grid, index(1, signs[:, 1]), index(0, towards[:, 0]))
+    into_y = _occupied_at(grid, index(1, towards[:, 1]), index(0, signs[:, 0]))
+    harmless[:, 0] |= into_x & ~runs[:, 1]
+    harmless[:, 1] |= into_y & ~runs[:, 0]
+    harmless |= (sides != 0) & ~runs & (np.abs(nearest - xy) <= _ACROSS_SLACK)
     chosen = np.where(best > 0, up, down)
     out[:, :2] = np.where(directed & ~harmless, chosen, nearest)
     _keep_frame(out, vertices, down, up, sides, grid)
