@@ -135,3 +135,16 @@ def docs_script():
         return module
 
     return load
+
+
+@pytest.fixture
+def no_work(monkeypatch):
+    """Fail the test if any scene is evaluated or sampled (an output checked before any work)."""
+    import sos_bench.episodes.generate as generation
+    import sos_bench.evaluate as evaluation
+
+    def forbidden(*args, **kwargs):
+        raise AssertionError("work started before the output was checked")
+
+    monkeypatch.setattr(evaluation, "evaluate_scene", forbidden)
+    monkeypatch.setattr(generation, "scene_part_bytes", forbidden)

@@ -10,6 +10,7 @@ import json
 from pathlib import Path
 
 import pytest
+from cli_checks import one_line_error
 from click.testing import CliRunner
 
 from sos_bench.cli import main
@@ -18,16 +19,6 @@ from sos_bench.errors import SosBenchError
 ROOT = Path(__file__).resolve().parents[1]
 COMMITTED_RESULTS = ROOT / "leaderboards" / "sos-procedural-v1-test"
 COMMITTED_TABLE = ROOT / "leaderboards" / "sos-procedural-v1-test.md"
-
-
-def _one_line_error(result, *needles):
-    """The CLI failed with exit status 2 and one 'error: ...' line naming every needle."""
-    assert result.exit_code == 2, result.output
-    lines = [line for line in result.output.splitlines() if line.strip()]
-    assert len(lines) == 1 and lines[0].startswith("error: "), result.output
-    for needle in needles:
-        assert needle in lines[0], (needle, lines[0])
-    return lines[0]
 
 
 def _copy_results(tmp_path, names=("random", "obstacle-avoider")):
@@ -65,9 +56,9 @@ def test_edited_aggregate_fails_check_naming_the_field(tmp_path):
     result = CliRunner().invoke(
         main, ["leaderboard", *map(str, paths), "--out", str(table), "--check"]
     )
-    _one_line_error(result, "random.json", "modes.ncns.sr.mean", "0.99")
+    one_line_error(result, "random.json", "modes.ncns.sr.mean", "0.99")
     result = CliRunner().invoke(main, ["leaderboard", *map(str, paths)])  # rebuilding too
-    _one_line_error(result, "modes.ncns.sr.mean")
+    one_line_error(result, "modes.ncns.sr.mean")
 
 
 def test_edited_row_fails_naming_the_episode_and_field(tmp_path):
@@ -80,7 +71,7 @@ def test_edited_row_fails_naming_the_episode_and_field(tmp_path):
     _edit(paths[0], flip)
     eid = json.loads(paths[0].read_text())["episodes"][5]["episode_id"]
     result = CliRunner().invoke(main, ["leaderboard", *map(str, paths)])
-    _one_line_error(result, eid, "success", "outcome")
+    one_line_error(result, eid, "success", "outcome")
 
     # a consistent edit of one row still changes the recomputed aggregates
     paths = _copy_results(tmp_path)
@@ -91,14 +82,14 @@ def test_edited_row_fails_naming_the_episode_and_field(tmp_path):
 
     _edit(paths[0], succeed)
     result = CliRunner().invoke(main, ["leaderboard", *map(str, paths)])
-    _one_line_error(result, "modes.", "per-episode rows give")
+    one_line_error(result, "modes.", "per-episode rows give")
 
 
 def test_rows_removed_are_refused(tmp_path):
     paths = _copy_results(tmp_path)
     _edit(paths[0], lambda d: d.update(episodes=[]))
     result = CliRunner().invoke(main, ["leaderboard", *map(str, paths)])
-    _one_line_error(result, "no per-episode rows")
+    one_line_error(result, "no per-episode rows")
 
 
 def test_different_max_steps_do_not_share_a_table(tmp_path):
@@ -107,7 +98,7 @@ def test_different_max_steps_do_not_share_a_table(tmp_path):
     paths = _copy_results(tmp_path)
     _edit(paths[1], lambda d: d.update(max_steps=300))  # its rows (<= 100 steps) stay valid
     result = CliRunner().invoke(main, ["leaderboard", *map(str, paths)])
-    _one_line_error(result, "max_steps", "--separate-tables")
+    one_line_error(result, "max_steps", "--separate-tables")
     text = leaderboard_of_files(paths, separate_tables=True)
     assert text.count("## Settings") == 2 and "max_steps 300" in text
     assert "Random" in text and "Obstacle" in text
@@ -120,7 +111,7 @@ def test_different_conditions_do_not_share_a_table(tmp_path):
     conditions = {"visibility": "depth5x5", "depth_noise": "stereo", "actuation_noise": "none"}
     _edit(paths[1], lambda d: d.update(conditions=conditions))
     result = CliRunner().invoke(main, ["leaderboard", *map(str, paths)])
-    _one_line_error(result, "conditions", "--separate-tables")
+    one_line_error(result, "conditions", "--separate-tables")
     text = leaderboard_of_files(paths, separate_tables=True)
     assert text.count("## Settings") == 2
     assert "visibility depth5x5, depth noise stereo, actuation noise none" in text
@@ -142,7 +133,7 @@ def test_different_spec_or_schema_do_not_share_a_table(tmp_path):
         paths = _copy_results(tmp_path)
         _edit(paths[1], change)
         result = CliRunner().invoke(main, ["leaderboard", *map(str, paths)])
-        _one_line_error(result, needle)
+        one_line_error(result, needle)
 
 
 # ------------------------------------------------------------------------------------------
@@ -423,7 +414,7 @@ def test_step_timeout_zero_means_no_limit(small_episodes, tmp_path, monkeypatch)
 
 
 @pytest.mark.parametrize("cls, code", [("Exits", "3"), ("ExitsInBatch", "4")])
-def test_sys_exit_in_a_plugin_is_a_one_line_error(small_episodes, tmp_path, cls, code):
+def test_sys_exit_in_a_plugin_is_aone_line_error(small_episodes, tmp_path, cls, code):
     plugin = _plugin(tmp_path, SLOW)
     result = CliRunner().invoke(
         main,
@@ -442,7 +433,7 @@ def test_sys_exit_in_a_plugin_is_a_one_line_error(small_episodes, tmp_path, cls,
             str(tmp_path / "r.json"),
         ],
     )
-    _one_line_error(result, f"sys.exit({code})", cls)
+    one_line_error(result, f"sys.exit({code})", cls)
 
 
 def _rewrite_episodes(src, dst, change_episode=None, change_meta=None):
@@ -619,7 +610,7 @@ def test_evaluate_refuses_an_absolute_source_outside_the_roots(
             str(tmp_path / "r.json"),
         ],
     )
-    _one_line_error(result, "shadow.yaml", "outside the scene roots")
+    one_line_error(result, "shadow.yaml", "outside the scene roots")
     assert str(secret) not in opened
 
 
@@ -630,7 +621,7 @@ def test_a_ros_map_image_outside_its_folder_is_refused_before_it_is_opened(tmp_p
         yaml = _write_map(tmp_path / "maps", image_value=value)
         opened.clear()
         result = CliRunner().invoke(main, ["scenes", "info", str(yaml)])
-        _one_line_error(result, "outside the YAML's folder")
+        one_line_error(result, "outside the YAML's folder")
         assert str(secret) not in opened
     (tmp_path / "maps3" / "img").mkdir(parents=True)
     yaml = _write_map(tmp_path / "maps3", image_name="img/room.pgm", image_value="img/room.pgm")
@@ -676,7 +667,7 @@ def test_non_finite_values_are_refused_on_read(small_episodes, tmp_path, field, 
 
     eid = read_episodes(small_episodes)[0][2].episode_id
     result = CliRunner().invoke(main, ["stats", str(path)])
-    _one_line_error(result, "bad.parquet", eid, field, "non-finite")
+    one_line_error(result, "bad.parquet", eid, field, "non-finite")
 
 
 @pytest.mark.parametrize(
@@ -711,24 +702,11 @@ def test_positions_off_the_grid_are_named(small_episodes, tmp_path, field, value
             str(tmp_path / "r.json"),
         ],
     )
-    _one_line_error(result, "off.parquet", eid, field)
+    one_line_error(result, "off.parquet", eid, field)
 
 
 # ------------------------------------------------------------------------------------------
 # 6. output paths checked before any work; a full disk at the final write is one line
-
-
-@pytest.fixture()
-def no_work(monkeypatch):
-    """Fail the test if any scene is evaluated or sampled."""
-    import sos_bench.episodes.generate as generation
-    import sos_bench.evaluate as evaluation
-
-    def forbidden(*args, **kwargs):
-        raise AssertionError("work started before the output was checked")
-
-    monkeypatch.setattr(evaluation, "evaluate_scene", forbidden)
-    monkeypatch.setattr(generation, "scene_part_bytes", forbidden)
 
 
 def _bad_outputs(tmp_path, monkeypatch):
@@ -775,7 +753,7 @@ def test_evaluate_checks_its_output_before_any_work(small_episodes, tmp_path, mo
         if out.is_dir():  # click's own check of --out: an option error, exit 2
             assert result.exit_code == 2 and "is a directory" in result.output
         else:
-            _one_line_error(result, str(out), reason)
+            one_line_error(result, str(out), reason)
         with pytest.raises(OutputError, match=reason):
             _evaluate("random", small_episodes, out)
 
@@ -805,7 +783,7 @@ def test_generate_checks_its_output_before_any_work(tmp_path, monkeypatch, no_wo
                 str(out),
             ],
         )
-        _one_line_error(result, str(out), reason)
+        one_line_error(result, str(out), reason)
 
 
 def test_a_full_disk_at_the_final_write_is_one_line_and_resumable(
@@ -838,7 +816,7 @@ def test_a_full_disk_at_the_final_write_is_one_line_and_resumable(
     ]
     monkeypatch.setattr(os, "replace", full)
     result = CliRunner().invoke(main, args)
-    _one_line_error(result, str(out), "No space left on device")
+    one_line_error(result, str(out), "No space left on device")
     assert not out.exists() and not list(tmp_path.glob(".r.json.*.tmp"))
     assert len(list((tmp_path / "r.json.parts").glob("cs-*.json"))) == 4  # rows kept
     monkeypatch.setattr(os, "replace", real_replace)
@@ -864,7 +842,7 @@ def test_a_huge_grid_is_refused_before_allocation_with_a_hint(tmp_path, monkeypa
     data["resolution"] = 50.0  # 40 px x 50 m: 2 km, 40000 x 40000 cells at 5 cm
     path.write_text(yaml_lib.safe_dump(data))
     result = CliRunner().invoke(main, ["scenes", "info", str(path)])
-    _one_line_error(result, "room.yaml", "1,600,", "--max-cells")
+    one_line_error(result, "room.yaml", "1,600,", "--max-cells")
 
 
 def test_max_cells_lowers_and_raises_the_limit(tmp_path, monkeypatch):
@@ -877,7 +855,7 @@ def test_max_cells_lowers_and_raises_the_limit(tmp_path, monkeypatch):
     path = _write_map(tmp_path)  # 4 m x 4 m: about 6400 cells
     monkeypatch.setenv(MAX_CELLS_ENV, str(DEFAULT_MAX_CELLS))  # the option sets it; restored
     result = CliRunner().invoke(main, ["scenes", "info", str(path), "--max-cells", "1000"])
-    _one_line_error(result, "more than the limit of 1,000", "--max-cells")
+    one_line_error(result, "more than the limit of 1,000", "--max-cells")
     result = CliRunner().invoke(main, ["scenes", "info", str(path), "--max-cells", "100000"])
     assert result.exit_code == 0, result.output
     result = CliRunner().invoke(main, ["scenes", "info", str(path), "--max-cells", "0"])
@@ -1024,7 +1002,7 @@ def test_two_generate_runs_on_one_output_do_not_mix(tmp_path):
         ],
     )
     assert process.wait(timeout=300) == 0
-    _one_line_error(second, "being written by another run", f"pid {process.pid}")
+    one_line_error(second, "being written by another run", f"pid {process.pid}")
     alone = tmp_path / "alone.parquet"
     assert CliRunner().invoke(main, ["generate", *first, "--out", str(alone)]).exit_code == 0
     assert out.read_bytes() == alone.read_bytes()
@@ -1071,12 +1049,12 @@ def test_a_rerun_adding_trajectories_does_not_reuse_rows_without_them(
     ]
     monkeypatch.setenv("SOS_TEST_FAIL_AT", "2")  # each scene's policy: its second episode
     result = CliRunner().invoke(main, args)
-    _one_line_error(result, "interrupted")
+    one_line_error(result, "interrupted")
     parts = tmp_path / "r.json.parts"
     assert len(list(parts.glob("cs-*.json"))) == 1
     monkeypatch.delenv("SOS_TEST_FAIL_AT")
     result = CliRunner().invoke(main, [*args, "--trajectories"])
-    _one_line_error(result, "different run")
+    one_line_error(result, "different run")
     shutil.rmtree(parts)
     assert CliRunner().invoke(main, [*args, "--trajectories"]).exit_code == 0
     results = Results.load(out)

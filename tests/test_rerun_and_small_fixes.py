@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from cli_checks import one_line_error
 from click.testing import CliRunner
 
 from sos_bench.cli import main
@@ -18,17 +19,6 @@ from sos_bench.errors import SosBenchError
 from sos_bench.executors import LocalExecutor, Shard, run_resumable
 
 ROOT = Path(__file__).resolve().parents[1]
-
-
-def _one_line_error(result, *needles):
-    """The CLI failed with exit status 2 and one 'error: ...' line naming every needle."""
-    assert result.exit_code == 2, result.output
-    lines = [line for line in result.output.splitlines() if line.strip()]
-    assert len(lines) == 1 and lines[0].startswith("error: "), result.output
-    assert "Traceback" not in result.output
-    for needle in needles:
-        assert needle in lines[0], (needle, lines[0])
-    return lines[0]
 
 
 # --- run_resumable: a folder without finished parts is taken over -------------------------------
@@ -185,7 +175,7 @@ def test_evaluate_rerun_after_a_failure_before_any_episode_is_not_refused(
     plugin.write_text(textwrap.dedent(FAILS_AT))
     out = tmp_path / "r.json"
     monkeypatch.setenv("SOS_TEST_FAIL_AT", "1")  # the first episode's reset
-    _one_line_error(CliRunner().invoke(main, _evaluate_args(f"{plugin}:P", map_episodes, out)))
+    one_line_error(CliRunner().invoke(main, _evaluate_args(f"{plugin}:P", map_episodes, out)))
     assert sorted(p.name for p in (tmp_path / "r.json.parts").iterdir()) == ["run.json"]
     # the fixed rerun (here: another policy, another key) runs
     result = CliRunner().invoke(main, _evaluate_args("random", map_episodes, out))
@@ -201,10 +191,10 @@ def test_evaluate_names_the_finished_rows_of_another_run_and_restart_discards_th
     plugin.write_text(textwrap.dedent(FAILS_AT))
     out = tmp_path / "r.json"
     monkeypatch.setenv("SOS_TEST_FAIL_AT", "2")  # after one finished row
-    _one_line_error(CliRunner().invoke(main, _evaluate_args(f"{plugin}:P", map_episodes, out)))
+    one_line_error(CliRunner().invoke(main, _evaluate_args(f"{plugin}:P", map_episodes, out)))
     assert len(list((tmp_path / "r.json.parts").glob("cs-*.json"))) == 1
     args = _evaluate_args("random", map_episodes, out)
-    _one_line_error(
+    one_line_error(
         CliRunner().invoke(main, args), "1 finished part(s) of a different run", "--restart"
     )
     result = CliRunner().invoke(main, [*args, "--restart"])
@@ -234,7 +224,7 @@ def test_generate_restart_discards_the_scenes_of_another_run(tmp_path, monkeypat
     monkeypatch.setattr(generate_mod, "scene_part_bytes", real)
     assert (tmp_path / "e.parquet.parts" / "00000.parquet").exists()
     other = args("e.parquet", "--seed", "5")
-    _one_line_error(
+    one_line_error(
         CliRunner().invoke(main, other), "1 finished part(s) of a different run", "--restart"
     )
     result = CliRunner().invoke(main, [*other, "--restart"])
@@ -263,7 +253,7 @@ def test_generate_warns_of_a_scene_outside_the_roots_naming_the_flag(tmp_path, m
     assert f"--scenes-dir DIR (DIR: {tmp_path.resolve() / 'elsewhere'})" in warnings[0]
     # the warning is right: evaluate refuses the scene without the flag and runs with it
     evaluate = _evaluate_args("random", out, tmp_path / "r.json")
-    _one_line_error(CliRunner().invoke(main, evaluate), "outside the scene roots")
+    one_line_error(CliRunner().invoke(main, evaluate), "outside the scene roots")
     flagged = CliRunner().invoke(main, [*evaluate, "--scenes-dir", str(tmp_path / "elsewhere")])
     assert flagged.exit_code == 0, flagged.output
 
@@ -322,7 +312,7 @@ def test_max_cells_refuses_a_huge_mesh_before_the_ceiling_test_allocates(tmp_pat
     assert time.perf_counter() - began < 5.0
     assert peak < 20_000_000, peak  # bytes: the refusal allocates nothing in proportion
     result = CliRunner().invoke(main, ["scenes", "info", str(path)])
-    _one_line_error(result, "huge.ply", "more than the limit of 25,000,000", "--max-cells")
+    one_line_error(result, "huge.ply", "more than the limit of 25,000,000", "--max-cells")
 
 
 # --- inverted normals get the hint about normals -----------------------------------------------
@@ -362,7 +352,7 @@ def _open_floor(invert: bool):
 
 def test_a_closed_mesh_wound_inward_gets_the_normals_hint(tmp_path):
     path = _export(_box_room(invert=True), tmp_path / "inverted.ply")
-    line = _one_line_error(
+    line = one_line_error(
         CliRunner().invoke(main, ["scenes", "info", str(path)]),
         "inverted.ply",
         "closed parts wind inward",
@@ -376,7 +366,7 @@ def test_a_closed_mesh_wound_inward_gets_the_normals_hint(tmp_path):
 
 def test_an_open_floor_facing_down_gets_the_normals_hint_beside_the_up_axis(tmp_path):
     path = _export(_open_floor(invert=True), tmp_path / "down.ply")
-    _one_line_error(
+    one_line_error(
         CliRunner().invoke(main, ["scenes", "info", str(path)]),
         "down.ply",
         "no floor found",

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from cli_checks import one_line_error
 from click.testing import CliRunner
 
 from sos_bench.cli import main
@@ -19,16 +20,6 @@ from sos_bench.cli import main
 ROOT = Path(__file__).resolve().parents[1]
 TEST_SPLIT = ROOT / "datasets" / "sos-procedural-v1" / "test.parquet"
 COMMITTED_RESULTS = ROOT / "leaderboards" / "sos-procedural-v1-test"
-
-
-def _one_line_error(result, *needles):
-    """The CLI failed with exit status 2 and one 'error: ...' line naming every needle."""
-    assert result.exit_code == 2, result.output
-    lines = [line for line in result.output.splitlines() if line.strip()]
-    assert len(lines) == 1 and lines[0].startswith("error: "), result.output
-    for needle in needles:
-        assert needle in lines[0], (needle, lines[0])
-    return lines[0]
 
 
 @pytest.fixture(scope="module")
@@ -50,19 +41,6 @@ def two_episodes(tmp_path_factory):
         ),
     )
     return path
-
-
-@pytest.fixture
-def no_work(monkeypatch):
-    """Fail the test if any scene is evaluated or sampled."""
-    import sos_bench.episodes.generate as generation
-    import sos_bench.evaluate as evaluation
-
-    def forbidden(*args, **kwargs):
-        raise AssertionError("work started before the output was checked")
-
-    monkeypatch.setattr(evaluation, "evaluate_scene", forbidden)
-    monkeypatch.setattr(generation, "scene_part_bytes", forbidden)
 
 
 def _evaluate_cli(episodes, out, *extra):
@@ -93,7 +71,7 @@ def test_evaluate_never_writes_over_its_episode_file(two_episodes, tmp_path, no_
     shutil.copy(two_episodes, episodes)
     before = episodes.read_bytes()
     result = _evaluate_cli(episodes, episodes)
-    _one_line_error(result, str(episodes), "is not a results file")
+    one_line_error(result, str(episodes), "is not a results file")
     assert episodes.read_bytes() == before
     assert not list(tmp_path.glob("*.parts")) and not list(tmp_path.glob("*.lock"))
 
@@ -102,7 +80,7 @@ def test_evaluate_never_writes_over_a_scene_file(two_episodes, tmp_path, no_work
     scene = tmp_path / "building.obj"
     scene.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
     before = scene.read_bytes()
-    _one_line_error(_evaluate_cli(two_episodes, scene), str(scene), "is not a results file")
+    one_line_error(_evaluate_cli(two_episodes, scene), str(scene), "is not a results file")
     assert scene.read_bytes() == before
 
 
@@ -132,7 +110,7 @@ def test_generate_never_writes_over_a_file_that_is_not_an_episode_file(tmp_path,
             str(results),
         ],
     )
-    _one_line_error(result, str(results), "is not an episode file")
+    one_line_error(result, str(results), "is not an episode file")
     assert results.read_bytes() == before
 
 
@@ -142,7 +120,7 @@ def test_leaderboard_never_writes_over_a_results_file(tmp_path):
     shutil.copy(COMMITTED_RESULTS / "oracle-inspection.json", b)
     before = b.read_bytes()
     result = CliRunner().invoke(main, ["leaderboard", str(a), "--out", str(b)])
-    _one_line_error(result, str(b), "is not a markdown table")
+    one_line_error(result, str(b), "is not a markdown table")
     assert b.read_bytes() == before
     table = tmp_path / "table.md"
     for _ in range(2):  # an earlier table is replaced
@@ -156,13 +134,13 @@ def test_report_under_a_file_is_one_line(tmp_path):
     result = CliRunner().invoke(
         main, ["report", str(COMMITTED_RESULTS / "random.json"), "--out", str(a_file / "site")]
     )
-    _one_line_error(result, "a-file", "not a folder")
+    one_line_error(result, "a-file", "not a folder")
 
 
 def test_a_lock_that_cannot_be_created_is_one_line(two_episodes, tmp_path, no_work):
     out = tmp_path / "r.json"
     (tmp_path / "r.json.lock").mkdir()  # the lock's path is taken by a folder
-    _one_line_error(_evaluate_cli(two_episodes, out), "r.json.lock")
+    one_line_error(_evaluate_cli(two_episodes, out), "r.json.lock")
 
 
 def test_show_with_results_copied_without_trajectories_is_one_line(two_episodes, tmp_path):
@@ -185,7 +163,7 @@ def test_show_with_results_copied_without_trajectories_is_one_line(two_episodes,
             str(tmp_path / "x.png"),
         ],
     )
-    _one_line_error(result, "r.trajectories.parquet", "is missing", "--trajectories")
+    one_line_error(result, "r.trajectories.parquet", "is missing", "--trajectories")
 
 
 def test_results_of_other_conditions_are_named_in_full(tmp_path):
@@ -199,7 +177,7 @@ def test_results_of_other_conditions_are_named_in_full(tmp_path):
     }
     b.write_text(json.dumps(data))
     result = CliRunner().invoke(main, ["leaderboard", str(a), str(b)])
-    line = _one_line_error(result, "differ in conditions", "--separate-tables")
+    line = one_line_error(result, "differ in conditions", "--separate-tables")
     assert '"actuation_noise": "locobot"' in line and '"depth_noise": "kinect"' in line
 
 
@@ -254,7 +232,7 @@ def test_ground_truth_that_does_not_hold_together_is_refused_on_read(
 ):
     path, episode_id = _edited_split(tmp_path, column, change)
     result = CliRunner().invoke(main, ["stats", str(path)])
-    line = _one_line_error(result, str(path), episode_id, needle)
+    line = one_line_error(result, str(path), episode_id, needle)
     assert column in line or needle == "G is empty"
 
 
@@ -306,7 +284,7 @@ def test_an_edited_committed_split_is_refused_as_the_dataset(tmp_path, monkeypat
             str(tmp_path / "r.json"),
         ],
     )
-    _one_line_error(result, str(edited), "recipe pins", "regenerate")
+    one_line_error(result, str(edited), "recipe pins", "regenerate")
 
 
 def test_an_oracle_edited_to_unprivileged_is_refused(tmp_path):
@@ -318,14 +296,14 @@ def test_an_oracle_edited_to_unprivileged_is_refused(tmp_path):
     result = CliRunner().invoke(
         main, ["leaderboard", str(COMMITTED_RESULTS / "random.json"), str(oracle)]
     )
-    _one_line_error(result, str(oracle), "privileged", "oracle-inspection", "edited")
+    one_line_error(result, str(oracle), "privileged", "oracle-inspection", "edited")
     # and a built-in unprivileged policy cannot claim the privileged table's shelter either
     avoider = tmp_path / "avoider.json"
     data = json.loads((COMMITTED_RESULTS / "obstacle-avoider.json").read_text())
     data["privileged"] = True
     avoider.write_text(json.dumps(data))
     result = CliRunner().invoke(main, ["leaderboard", str(avoider)])
-    _one_line_error(result, str(avoider), "not privileged")
+    one_line_error(result, str(avoider), "not privileged")
 
 
 def test_evaluate_help_lists_every_alias():
