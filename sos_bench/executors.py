@@ -20,7 +20,7 @@ parts under ``<out>.parts/`` (keyed by the run, so a rerun resumes, a run of oth
 is refused while parts of another run are there, and ``--restart`` discards them),
 a lock on the output (``<out>.lock``), the progress bar, the merge into the output, cleanup.
 
-Ray is an optional dependency (``pip install "sos-bench[ray]"``): this module imports it only
+Ray is an optional dependency (``pip install -e ".[ray]"``): this module imports it only
 when a RayExecutor is made.
 """
 
@@ -49,8 +49,8 @@ _ExecutorT = TypeVar("_ExecutorT", bound="Executor")
 EXECUTORS = ("local", "ray")
 
 RAY_INSTALL_HINT = (
-    'pip install "sos-bench[ray]" (or pip install "ray[default]") in the '
-    "environment that runs sos-bench"
+    'pip install "ray[default]" in the environment that runs sos-bench (in a clone: '
+    'pip install -e ".[ray]")'
 )
 
 

@@ -76,7 +76,7 @@ def test_importing_sos_bench_does_not_import_ray():
 
 def test_missing_ray_is_a_clear_error(monkeypatch, tmp_path):
     monkeypatch.setitem(sys.modules, "ray", None)  # `import ray` now raises ImportError
-    with pytest.raises(SosBenchError, match=r'pip install "sos-bench\[ray\]"'):
+    with pytest.raises(SosBenchError, match=r'pip install "ray\[default\]"'):
         RayExecutor()
     for args in (
         ["generate", "--scene", "procedural:3", "--out", str(tmp_path / "e.parquet")],
@@ -92,7 +92,7 @@ def test_missing_ray_is_a_clear_error(monkeypatch, tmp_path):
     ):
         r = CliRunner().invoke(main, [*args, "--executor", "ray", "--quiet"])
         assert r.exit_code == 2, r.output
-        assert "needs Ray" in r.output and 'pip install "sos-bench[ray]"' in r.output
+        assert "needs Ray" in r.output and 'pip install "ray[default]"' in r.output
         assert "Traceback" not in r.output
     assert not (tmp_path / "e.parquet").exists()
 

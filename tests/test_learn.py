@@ -213,7 +213,10 @@ def test_importing_sos_bench_does_not_import_the_learn_extra():
 
 def test_a_missing_learn_extra_is_a_one_line_error(monkeypatch, tmp_path):
     monkeypatch.setitem(sys.modules, "torch", None)  # `import torch` now raises ImportError
-    hint = 'install it with: pip install "sos-bench[learn]"'
+    from sos_bench.learn import LEARN_INSTALL_HINT
+
+    hint = f"install it with: {LEARN_INSTALL_HINT}"
+    assert 'pip install -e ".[learn]"' in hint and "torch==2.13.0" in hint
     r = CliRunner().invoke(
         main,
         [

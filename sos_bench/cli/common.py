@@ -164,7 +164,7 @@ def executor_options(fn: F) -> F:
         default="local",
         show_default=True,
         help="Where the per-scene work runs: local processes, or Ray tasks "
-        '(pip install "sos-bench[ray]"). Does not change the output.',
+        '(pip install "ray[default]"). Does not change the output.',
     )(fn)
     return fn
 

@@ -12,7 +12,11 @@ import importlib
 
 from ..errors import SosBenchError
 
-LEARN_INSTALL_HINT = 'pip install "sos-bench[learn]"'
+LEARN_INSTALL_HINT = (
+    'pip install -e ".[learn]" (in a clone; for an installed wheel: pip install "torch==2.13.0" '
+    "gymnasium stable-baselines3 tensorboard)"
+)
+"""sos-bench is not on a package index, so the hint names what a clone and a wheel need."""
 TRAINING_MODULES = ("torch", "gymnasium", "stable_baselines3", "tensorboard")
 """What `sos-bench train` imports (SB3 writes its TensorBoard logs with tensorboard); a learned
 policy needs torch alone."""
