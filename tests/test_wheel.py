@@ -26,6 +26,7 @@ import pyarrow as pa
 import pytest
 
 from sos_bench import __version__
+from sos_bench.baselines.learned import IN_THE_WHEEL
 from sos_bench.datasets import load_recipe
 from sos_bench.episodes import file_sha256
 from sos_bench.spec import SPEC_VERSION
@@ -103,7 +104,15 @@ def installed(tmp_path_factory):
         assert needed in names, f"the sdist lacks {needed}"
     with zipfile.ZipFile(wheels[0]) as wheel:
         missing = buildings - set(wheel.namelist())
+        weights = {n.rsplit("/", 1)[1] for n in wheel.namelist() if "/baselines/weights/" in n}
     assert not missing, f"the wheel lacks {sorted(missing)}"
+    # the current weights and the paper reproduction's, each with its config and curve; the
+    # superseded versions stay in the clone (sos_bench/baselines/learned.py, IN_THE_WHEEL)
+    assert weights == {
+        f"{alias}{suffix}"
+        for alias in IN_THE_WHEEL
+        for suffix in (".pt", "-config.json", "-learning_curve.csv")
+    }, sorted(weights)
     run([*pip, "-c", str(REPO / "constraints.txt"), TORCH, str(wheels[0])], root, env)
     work.mkdir()
     return bin_dir, env, work
