@@ -12,6 +12,7 @@ from pathlib import Path
 import pytest
 from cli_checks import one_line_error
 from click.testing import CliRunner
+from toy_runs import FAILS_AT
 
 from sos_bench.cli import main
 from sos_bench.errors import SosBenchError
@@ -1006,19 +1007,6 @@ def test_two_generate_runs_on_one_output_do_not_mix(tmp_path):
     alone = tmp_path / "alone.parquet"
     assert CliRunner().invoke(main, ["generate", *first, "--out", str(alone)]).exit_code == 0
     assert out.read_bytes() == alone.read_bytes()
-
-
-FAILS_AT = """
-import os
-
-class P:
-    def reset(self, *, seed):
-        self.resets = getattr(self, "resets", 0) + 1
-        if str(self.resets) == os.environ.get("SOS_TEST_FAIL_AT"):
-            raise RuntimeError("interrupted")
-    def act(self, obs):
-        return [1.0, 0.0, 1.0]
-"""
 
 
 def test_a_rerun_adding_trajectories_does_not_reuse_rows_without_them(

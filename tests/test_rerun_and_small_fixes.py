@@ -13,20 +13,15 @@ import numpy as np
 import pytest
 from cli_checks import one_line_error
 from click.testing import CliRunner
+from toy_runs import FAILS_AT, toy_run
 
 from sos_bench.cli import main
 from sos_bench.errors import SosBenchError
-from sos_bench.executors import LocalExecutor, Shard, run_resumable
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 # --- run_resumable: a folder without finished parts is taken over -------------------------------
-
-
-def square_parts(numbers, emit):
-    for n in numbers:
-        emit(f"{n:03d}.txt", str(n * n).encode())
 
 
 def dies_at(stop):
@@ -45,36 +40,6 @@ def _dies_at_0(numbers, emit):
 
 def _dies_at_3(numbers, emit):
     return dies_at(3)(numbers, emit)
-
-
-def toy_run(out, key, *, compute=square_parts, restart=False):
-    numbers = list(range(6))
-    todo_seen = {}
-
-    def plan(folder):
-        todo = [n for n in numbers if not folder.part(f"{n:03d}.txt").exists()]
-        todo_seen["todo"] = todo
-        return [
-            Shard((todo[i : i + 2],), parts=len(todo[i : i + 2])) for i in range(0, len(todo), 2)
-        ]
-
-    def merge(folder):
-        total = sum(int(folder.part(f"{n:03d}.txt").read_text()) for n in numbers)
-        Path(out).write_text(str(total))
-        return total
-
-    result = run_resumable(
-        out,
-        key,
-        plan,
-        compute,
-        merge,
-        total=len(numbers),
-        executor=LocalExecutor(1),
-        progress=False,
-        restart=restart,
-    )
-    return result, todo_seen["todo"]
 
 
 def test_a_run_that_finished_nothing_does_not_block_a_run_of_other_arguments(tmp_path):
@@ -148,19 +113,6 @@ def map_episodes(tmp_path_factory):
     )
     assert result.exit_code == 0, result.output
     return out
-
-
-FAILS_AT = """
-import os
-
-class P:
-    def reset(self, *, seed):
-        self.resets = getattr(self, "resets", 0) + 1
-        if str(self.resets) == os.environ.get("SOS_TEST_FAIL_AT"):
-            raise RuntimeError("interrupted")
-    def act(self, obs):
-        return [1.0, 0.0, 1.0]
-"""
 
 
 def _evaluate_args(policy, episodes, out):

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
+from toy_runs import toy_run
 
 from sos_bench import leaderboard as leaderboard_mod
 from sos_bench.cli import main
@@ -23,8 +24,6 @@ from sos_bench.executors import (
     LocalExecutor,
     RunLock,
     RunLockedError,
-    Shard,
-    run_resumable,
 )
 from sos_bench.leaderboard import leaderboard_markdown
 from sos_bench.metrics import LEADERBOARD_METRICS, Metric
@@ -37,12 +36,6 @@ COMMITTED = ROOT / "leaderboards" / "sos-procedural-v1-test"
 # --- run_resumable on toy work ---------------------------------------------------------------
 
 
-def square_parts(numbers, emit):
-    """A shard: one part per number, its square."""
-    for n in numbers:
-        emit(f"{n:03d}.txt", str(n * n).encode())
-
-
 class InProcessByValue(Executor):
     """An executor that, like Ray, does not share the driver's files (runs in this process)."""
 
@@ -52,35 +45,6 @@ class InProcessByValue(Executor):
     def map_unordered(self, fn, args_list):
         for index, args in enumerate(args_list):
             yield index, fn(*args)
-
-
-def toy_run(out, key="k1", *, numbers=range(6), executor=None, compute=square_parts):
-    numbers = list(numbers)
-    seen = {}
-
-    def plan(folder):
-        todo = [n for n in numbers if not folder.part(f"{n:03d}.txt").exists()]
-        seen["todo"] = todo
-        return [
-            Shard((todo[i : i + 2],), parts=len(todo[i : i + 2])) for i in range(0, len(todo), 2)
-        ]
-
-    def merge(folder):
-        total = sum(int(folder.part(f"{n:03d}.txt").read_text()) for n in numbers)
-        Path(out).write_text(str(total))
-        return total
-
-    result = run_resumable(
-        out,
-        key,
-        plan,
-        compute,
-        merge,
-        total=len(numbers),
-        executor=executor or LocalExecutor(1),
-        progress=False,
-    )
-    return result, seen["todo"]
 
 
 @pytest.mark.parametrize(
