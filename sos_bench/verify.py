@@ -239,17 +239,14 @@ def verify_results_file(
     if unknown:
         raise VerifyError(f"{path}: episode {unknown[0]!r} is not in {episodes_path}")
     chosen = {recorded_ids[i] for i in sample_indices(len(recorded_ids), sample, sample_seed)}
+    recorded = {(str(r["episode_id"]), str(r["mode"])) for r in rows}
     by_scene: dict[str, list] = {}
     for episode_id in recorded_ids:
         if episode_id in chosen:
             i = index_of[episode_id]
-            scene_modes = tuple(
-                m
-                for m in modes
-                if any(r["episode_id"] == episode_id and r["mode"] == m for r in rows)
-            )
+            episode_modes = tuple(m for m in modes if (episode_id, m) in recorded)
             by_scene.setdefault(all_episodes[i].scene_id, []).append(
-                (i, table_rows[i], seeds[i], scene_modes)
+                (i, table_rows[i], seeds[i], episode_modes)
             )
     recomputed: dict[tuple[str, str | None], dict] = {}
     bar = tqdm(
