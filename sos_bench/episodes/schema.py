@@ -118,7 +118,8 @@ INT_COLUMNS = ("visible_cell_count", "seed")
 _INT64 = np.iinfo(np.int64)
 
 
-def _readonly(array: np.ndarray) -> np.ndarray:
+def readonly_array(array: np.ndarray) -> np.ndarray:
+    """A read-only private float64 copy of ``array`` (the records' vectors and polylines)."""
     array = np.array(array, dtype=np.float64)  # always a private copy
     array.setflags(write=False)
     return array
@@ -180,7 +181,7 @@ class Episode:
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, Episode):
             return NotImplemented
-        return all(_same(getattr(self, f.name), getattr(other, f.name)) for f in fields(self))
+        return all(same_value(getattr(self, f.name), getattr(other, f.name)) for f in fields(self))
 
     # arrays are compared by value: an Episode is not a dict key. mypy has no way to say
     # "unhashable" other than this assignment, which it reports against object.__hash__.
@@ -192,7 +193,7 @@ class Episode:
         target)."""
         version = schema_version_of([self]) if schema_version is None else schema_version
         names = episode_schema(version).names
-        return {name: _to_python(getattr(self, name)) for name in names}
+        return {name: to_python(getattr(self, name)) for name in names}
 
     @classmethod
     def from_row(cls, row: Mapping[str, Any]) -> Episode:
@@ -207,47 +208,65 @@ class Episode:
 
 def _coerce(name: str, value: Any) -> Any:
     if name in STRING_COLUMNS:
-        if not isinstance(value, str) or not value:
-            raise ValueError(f"Episode.{name} must be a non-empty string, got {value!r}")
-        return value
+        return check_string("Episode", name, value)
     if name in INT_COLUMNS:
-        try:
-            number = operator.index(value)
-        except TypeError:
-            raise ValueError(f"Episode.{name} must be an integer, got {value!r}") from None
-        if isinstance(value, (bool, np.bool_)) or not _INT64.min <= number <= _INT64.max:
-            raise ValueError(f"Episode.{name} must be an int64, got {value!r}")
-        return int(number)
+        return check_int64("Episode", name, value)
     if name in VECTOR_COLUMNS:
-        array = _as_float_array(name, value)
+        array = as_float_array(name, value)
         if array.shape != (3,):
             raise ValueError(f"Episode.{name} must have shape (3,), got {array.shape}")
-        return _readonly(array)
+        return readonly_array(array)
     if name in POLYLINE_COLUMNS:
-        array = _as_float_array(name, value)
+        array = as_float_array(name, value)
         if array.ndim != 2 or array.shape[1] != 2 or array.shape[0] < 1:
             raise ValueError(
                 f"Episode.{name} must have shape (K, 2) with K >= 1, got {array.shape}"
             )
-        return _readonly(array)
+        return readonly_array(array)
+    return check_float("Episode", name, value)
+
+
+def check_string(record: str, name: str, value: Any) -> str:
+    """``value`` if it is a non-empty string; else ValueError naming ``record.name``."""
+    if not isinstance(value, str) or not value:
+        raise ValueError(f"{record}.{name} must be a non-empty string, got {value!r}")
+    return value
+
+
+def check_int64(record: str, name: str, value: Any) -> int:
+    """``value`` as an int if it is an integer (not a bool) within int64; else ValueError."""
+    try:
+        number = operator.index(value)
+    except TypeError:
+        raise ValueError(f"{record}.{name} must be an integer, got {value!r}") from None
+    if isinstance(value, (bool, np.bool_)) or not _INT64.min <= number <= _INT64.max:
+        raise ValueError(f"{record}.{name} must be an int64, got {value!r}")
+    return int(number)
+
+
+def check_float(record: str, name: str, value: Any) -> float:
+    """``value`` as a float; ValueError naming ``record.name`` when it is not a number."""
     try:
         return float(value)
     except (TypeError, ValueError):
-        raise ValueError(f"Episode.{name} must be a number, got {value!r}") from None
+        raise ValueError(f"{record}.{name} must be a number, got {value!r}") from None
 
 
-def _as_float_array(name: str, value: Any) -> np.ndarray:
+def as_float_array(name: str, value: Any, record: str = "Episode") -> np.ndarray:
+    """``value`` as a float64 array (a pandas object array of rows too); ValueError naming
+    ``record.name`` when it is None or not numbers."""
     if value is None:
-        raise ValueError(f"Episode.{name} must be an array, got None")
+        raise ValueError(f"{record}.{name} must be an array, got None")
     if isinstance(value, np.ndarray) and value.dtype == object:
         value = list(value)  # pandas reads a polyline as an object array of [2] arrays
     try:
         return np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError) as error:
-        raise ValueError(f"Episode.{name} must be an array of numbers: {error}") from None
+        raise ValueError(f"{record}.{name} must be an array of numbers: {error}") from None
 
 
-def _same(a: Any, b: Any) -> bool:
+def same_value(a: Any, b: Any) -> bool:
+    """Equality of record fields: arrays by value, NaN equal to NaN."""
     if isinstance(a, np.ndarray):
         return isinstance(b, np.ndarray) and np.array_equal(a, b, equal_nan=True)
     if isinstance(a, float) and isinstance(b, float) and math.isnan(a) and math.isnan(b):
@@ -255,7 +274,8 @@ def _same(a: Any, b: Any) -> bool:
     return a == b
 
 
-def _to_python(value: Any) -> Any:
+def to_python(value: Any) -> Any:
+    """A field as a plain Python value (arrays as nested lists), for a Parquet row."""
     return value.tolist() if isinstance(value, np.ndarray) else value
 
 

@@ -1,0 +1,122 @@
+"""Tour episodes (schema v3): the record, its Parquet columns and its checks."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pyarrow as pa
+import pytest
+
+from sos_bench.episodes.tour_schema import (
+    MAX_TOUR_TARGETS,
+    SCHEMA_DOC,
+    TOUR_EPISODE_SCHEMA,
+    TOUR_SCHEMA_VERSION,
+    TourEpisode,
+)
+
+_L = 2.0 + math.hypot(2.0, 3.0)
+_PATH = [[0.0, 0.0], [2.0, 0.0], [0.0, 3.0]]
+
+
+def tour_episode(**changes) -> TourEpisode:
+    """A consistent hand-made two-target episode: S at the origin, goals (2, 0) then (0, 3)."""
+    fields = dict(
+        episode_id="e0",
+        scene_id="scene",
+        split="test",
+        start_position=[0.0, 0.0, 0.0],
+        start_yaw=0.5,
+        target_positions=[[3.0, 0.0, 1.0], [0.0, 4.0, 1.2]],
+        target_kinds=("point", "surface"),
+        target_normals=[[0.0, 0.0, 0.0], [0.0, -1.0, 0.0]],
+        euclidean_distances=[3.0, 4.0],
+        visible_cell_counts=(5, 6),
+        tour_path=_PATH,
+        tour_length=_L,
+        tour_order=(0, 1),
+        tour_goals=[[2.0, 0.0], [0.0, 3.0]],
+        first_seen_lengths=[2.0, _L],
+        subset_tour_lengths=[2.0, 3.0, _L],
+        nearest_first_order=(0, 1),
+        nearest_first_path=_PATH,
+        nearest_first_length=_L,
+        greedy_order=(0, 1),
+        greedy_path=_PATH,
+        greedy_length=_L,
+        max_steps=60,
+        seed=7,
+    )
+    fields.update(changes)
+    return TourEpisode(**fields)
+
+
+def test_the_record_holds_read_only_float64_arrays_and_tuples():
+    episode = tour_episode()
+    assert episode.target_count == 2
+    assert TOUR_SCHEMA_VERSION == "3" and MAX_TOUR_TARGETS == 5
+    for name in ("start_position", "target_positions", "tour_path", "subset_tour_lengths"):
+        array = getattr(episode, name)
+        assert array.dtype == np.float64 and not array.flags.writeable
+    assert episode.tour_order == (0, 1) and isinstance(episode.visible_cell_counts, tuple)
+    normals = episode.target_surface_normals
+    assert normals[0] is None and np.array_equal(normals[1], [0.0, -1.0, 0.0])
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        episode.tour_length = 1.0  # type: ignore[misc]
+
+
+def test_a_row_and_an_arrow_table_give_the_record_back():
+    episode = tour_episode()
+    row = episode.to_row()
+    assert list(row) == TOUR_EPISODE_SCHEMA.names
+    table = pa.Table.from_pylist([row], schema=TOUR_EPISODE_SCHEMA)
+    assert TourEpisode.from_row(table.to_pylist()[0]) == episode
+    assert TourEpisode.from_row(table.to_pandas().iloc[0].to_dict()) == episode
+    assert tour_episode(seed=8) != episode
+
+
+def test_the_schema_doc_describes_exactly_the_columns():
+    assert list(SCHEMA_DOC) == TOUR_EPISODE_SCHEMA.names
+    assert [f.name for f in dataclasses.fields(TourEpisode)] == TOUR_EPISODE_SCHEMA.names
+
+
+_SIX = [[float(k), 1.0, 1.0] for k in range(1, 7)]
+
+
+@pytest.mark.parametrize(
+    ("changes", "field", "words"),
+    [
+        ({"target_positions": _SIX}, "target_positions", "1 to 5"),
+        ({"target_positions": [[3.0, 0.0]]}, "target_positions", "shape"),
+        ({"target_kinds": ("point",)}, "target_kinds", "1 entries for 2"),
+        ({"target_kinds": ("point", "label")}, "target_kinds[1]", "must be one of"),
+        ({"target_normals": [[0, 0, 0], [0, 0, 0]]}, "target_normals[1]", "unit"),
+        ({"euclidean_distances": [3.0, 4.5]}, "euclidean_distances[1]", "apart on the floor"),
+        ({"euclidean_distances": [3.0]}, "euclidean_distances", "shape"),
+        ({"visible_cell_counts": (5, 0)}, "visible_cell_counts[1]", "empty"),
+        ({"tour_order": (0, 0)}, "tour_order", "permutation"),
+        ({"greedy_order": (1, 2)}, "greedy_order", "permutation"),
+        ({"nearest_first_order": (0,)}, "nearest_first_order", "1 entries"),
+        ({"tour_path": [[0.5, 0.0], [2.0, 0.0], [0.0, 3.0]]}, "tour_path", "begin at"),
+        ({"tour_length": _L + 0.1}, "tour_length", "m long"),
+        ({"greedy_path": [[0.0, 0.0], [0.0, 3.0]]}, "greedy_length", "m long"),
+        ({"subset_tour_lengths": [2.0, _L]}, "subset_tour_lengths", "2^K - 1 = 3"),
+        ({"subset_tour_lengths": [2.0, -3.0, _L]}, "subset_tour_lengths[1]", "negative"),
+        ({"subset_tour_lengths": [2.0, 3.0, 4.0]}, "subset_tour_lengths", "tour_length"),
+        ({"first_seen_lengths": [2.0, _L + 1]}, "first_seen_lengths[1]", "beyond"),
+        ({"tour_goals": [[2.0, 0.0]] * 3}, "tour_goals", "3 goals"),
+        ({"tour_goals": [[2.0, 0.0], [0.0, 2.0]]}, "tour_path", "end at"),
+        ({"max_steps": 0}, "max_steps", ">= 1"),
+        ({"seed": 1.5}, "seed", "integer"),
+        ({"episode_id": ""}, "episode_id", "non-empty"),
+    ],
+)
+def test_a_record_that_does_not_match_its_targets_is_refused_naming_the_field(
+    changes, field, words
+):
+    with pytest.raises(ValueError, match=r"^[^\n]*$") as caught:
+        tour_episode(**changes)
+    message = str(caught.value)
+    assert f"TourEpisode.{field}" in message and words in message, message
