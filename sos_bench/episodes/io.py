@@ -8,6 +8,10 @@ file: missing or mistyped columns, nulls, non-finite numbers, duplicate ids, sce
 metadata does not list. (Positions are checked against the scene's grid where the scene is
 loaded: ``evaluate.check_episodes_on_grid``.)
 
+Every data page written carries a Parquet page checksum (CRC-32 of its bytes) and every read
+verifies it: a corrupted page is a ``SchemaError`` naming the file, never a changed value. Pages
+without a checksum (files of earlier versions) are read unverified, as before.
+
 A partitioned episode set is a folder of ``NNNNN-<scene_id>.parquet`` files, one per scene in
 scene order (NNNNN the scene's index, so the file names sort in scene order), nothing else.
 Every file is a complete schema-v1 episode file on its own: its metadata's ``scenes`` and
@@ -69,7 +73,25 @@ _WRITE_OPTIONS = dict(
     use_dictionary=True,
     write_statistics=True,
     store_schema=True,
+    write_page_checksum=True,
 )
+
+_READ_OPTIONS = dict(page_checksum_verification=True)
+"""Every page that carries a checksum is verified on read (pages without one pass)."""
+
+_CHECKSUM_FAILURE = "CRC checksum verification failed"
+"""What pyarrow's error says when a page does not match its checksum."""
+
+
+def _unreadable(path: Path, error: Exception) -> SchemaError:
+    """The one-line error of a Parquet file that cannot be read: corrupted (a page fails its
+    checksum) or not Parquet at all."""
+    if _CHECKSUM_FAILURE in str(error):
+        return SchemaError(
+            f"{path}: corrupted: a Parquet page does not match its checksum ({error}); "
+            "restore the file from its source or regenerate it"
+        )
+    return SchemaError(f"{path}: not a readable Parquet file ({error})")
 
 
 def write_episodes(
@@ -219,10 +241,10 @@ def read_episodes_metadata(path: str | Path) -> EpisodeSetMetadata:
     """Only the metadata of an episode file (its footer; no rows are read)."""
     path = Path(path)
     try:
-        with pq.ParquetFile(path) as parquet:
+        with pq.ParquetFile(path, **_READ_OPTIONS) as parquet:
             return _read_metadata(path, parquet.schema_arrow)
     except (pa.ArrowException, OSError) as error:
-        raise SchemaError(f"{path}: not a readable Parquet file ({error})") from None
+        raise _unreadable(path, error) from None
 
 
 def _umask() -> int:
@@ -253,14 +275,14 @@ def read_episodes_table(path: str | Path) -> tuple[pa.Table, EpisodeSetMetadata]
     if not path.is_file():
         raise SchemaError(f"{path}: not a file")
     try:
-        with pq.ParquetFile(path) as parquet:
+        with pq.ParquetFile(path, **_READ_OPTIONS) as parquet:
             schema = parquet.schema_arrow
             metadata = _read_metadata(path, schema)
             columns = episode_schema(metadata.schema_version)
             _check_columns(path, schema, columns)
             table = parquet.read(columns=columns.names, use_threads=False)
     except (pa.ArrowException, OSError) as error:
-        raise SchemaError(f"{path}: not a readable Parquet file ({error})") from None
+        raise _unreadable(path, error) from None
     table = table.select(columns.names)
     _check_values(path, table, metadata)
     return table.cast(columns), metadata
