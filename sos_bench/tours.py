@@ -11,7 +11,12 @@ cell that sees two targets serves both); turning in place is free, so a goal is 
 - ``ordered_tour``: the shortest tour serving the targets in a given order (goal l serves the
   next targets of the order whose sets hold it, at least one);
 - ``nearest_first_tour``: ``ordered_tour`` in the order of increasing straight-line (floor
-  plane) distance from S to the targets, ties by index: what a naive robot does.
+  plane) distance from S to the targets, ties by index: what a naive robot does;
+- ``greedy_tour``: from S repeatedly the shortest path to the nearest G_k not yet served (one
+  distance field per leg): what ``oracle-greedy`` follows;
+- ``shortest_tour_with_subsets``: ``shortest_tour`` and the length of the shortest tour serving
+  each non-empty subset of the targets (the reference of the progress-weighted PPL), traced from
+  the programme's fields R_M, which it computes for every M anyway.
 
 Algorithm (a subset dynamic programme over distance fields, Held-Karp with fields for cities).
 For a set M of targets still to serve let R_M(x) be the length of the shortest path from x that
@@ -57,10 +62,12 @@ __all__ = [
     "MAX_TARGETS",
     "Tour",
     "TourError",
+    "greedy_tour",
     "nearest_first_order",
     "nearest_first_tour",
     "ordered_tour",
     "shortest_tour",
+    "shortest_tour_with_subsets",
 ]
 
 MAX_TARGETS = 8
@@ -125,6 +132,61 @@ def shortest_tour(
     return _tour(grid, start_xy, sets, None, graph)
 
 
+def shortest_tour_with_subsets(
+    grid: Grid,
+    start_xy: npt.ArrayLike,
+    goal_sets: Sequence[npt.ArrayLike],
+    *,
+    graph: CentreGraph | None = None,
+) -> tuple[Tour, tuple[float, ...]] | None:
+    """``shortest_tour`` and the subset lengths: for every non-empty set M of the targets (entry
+    M - 1, bit k for target k) the length (m) of the shortest tour from start_xy serving exactly
+    the targets of M, traced like the tour from the same fields R_M (2^K - 1 fields in all, as
+    ``shortest_tour``; each subset costs its legs' path extraction only). The last entry is the
+    tour's length. None when a set has no free cell in the start's connected region."""
+    sets = _check_sets(grid, goal_sets)
+    start, region, goals = _start_and_goals(grid, start_xy, sets)
+    if not all(g.any() for g in goals):
+        return None
+    if len(goals) == 1:
+        tour = _tour(grid, start, sets, None, graph)
+        return None if tour is None else (tour, (tour.length,))
+    programme = _Programme(grid, start, region, goals, None, graph)
+    full = (1 << len(goals)) - 1
+    lengths = [programme.trace(m).length for m in range(1, full)]
+    tour = programme.trace(full)
+    return tour, (*lengths, tour.length)
+
+
+def greedy_tour(
+    grid: Grid, start_xy: npt.ArrayLike, goal_sets: Sequence[npt.ArrayLike]
+) -> Tour | None:
+    """The greedy tour (what ``oracle-greedy`` follows): from the start, repeatedly the
+    shortest path (``geodesics.shortest_path_to_set``, one distance field per leg) to the
+    nearest goal centre of the union of the sets not yet served; the goal serves every unserved
+    target whose set holds it. None when a set has no free cell in the start's connected
+    region. With K = 1 it is ``shortest_tour``."""
+    sets = _check_sets(grid, goal_sets)
+    start, _, goals = _start_and_goals(grid, start_xy, sets)
+    if not all(g.any() for g in goals):
+        return None
+    legs: list[PathResult] = []
+    served: list[tuple[int, ...]] = []
+    p, m = start, (1 << len(goals)) - 1
+    while m:
+        left = _next_targets(m, None)
+        leg = shortest_path_to_set(grid, p, np.logical_or.reduce([goals[k] for k in left]))
+        if leg is None:  # every set is in the region: unreachable only by an internal error
+            raise GeodesicError("internal error: a greedy leg found no goal")
+        i, j = leg.goal_cell
+        now = tuple(k for k in left if goals[k][i, j])
+        legs.append(leg)
+        served.append(now)
+        m &= ~sum(1 << k for k in now)
+        p = leg.goal_xy
+    return _join(legs, served, len(goals))
+
+
 def ordered_tour(
     grid: Grid,
     start_xy: npt.ArrayLike,
@@ -187,13 +249,10 @@ def _states(k: int, order: tuple[int, ...] | None) -> list[int]:
     return [sum(1 << t for t in order[i:]) for i in range(k - 1, -1, -1)]
 
 
-def _tour(
-    grid: Grid,
-    start_xy: npt.ArrayLike,
-    sets: list[np.ndarray],
-    order: tuple[int, ...] | None,
-    graph: CentreGraph | None,
-) -> Tour | None:
+def _start_and_goals(
+    grid: Grid, start_xy: npt.ArrayLike, sets: list[np.ndarray]
+) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:
+    """(the start, its island, the sets' free cells in that island); refuses a bad start."""
     start = np.asarray(start_xy, dtype=np.float64).reshape(-1)
     if start.shape != (2,) or not np.all(np.isfinite(start)):
         raise ValueError(f"the start point must be a finite (x, y) pair, got {start!r}")
@@ -201,51 +260,81 @@ def _tour(
         raise PointNotFreeError("start", start)
     (r,), (c,) = grid.world_to_cell(start[None])
     region = grid.islands == grid.islands[r, c]
-    goals = [g & grid.free & region for g in sets]
+    return start, region, [g & grid.free & region for g in sets]
+
+
+class _Programme:
+    """The subset programme's fields R_M for the states of ``order`` (module docstring), and
+    the forward trace of the tour serving any state M from the start."""
+
+    def __init__(
+        self,
+        grid: Grid,
+        start: np.ndarray,
+        region: np.ndarray,
+        goals: list[np.ndarray],
+        order: tuple[int, ...] | None,
+        graph: CentreGraph | None,
+    ) -> None:
+        if graph is None:
+            graph = centre_graph(grid, region)
+        elif not np.array_equal(graph.cells, np.flatnonzero(region & grid.free)):
+            raise TourError("the graph given is not the centre graph of the start's island")
+        self.grid, self.start, self.goals, self.order = grid, start, goals, order
+        self.fields: dict[int, np.ndarray] = {}  # R_M in metres (kept whole: the legs' heuristic)
+        for m in _states(len(goals), order):
+            v = self.values(m)
+            self.fields[m] = seeded_distance_field(grid, np.isfinite(v), v, graph=graph)
+
+    def values(self, m: int) -> np.ndarray:
+        """v_M: on the cells of G_k, k in next(M), the least R_{M - k}; inf elsewhere."""
+        goals, v = self.goals, np.full(self.grid.shape, np.inf)
+        for k in _next_targets(m, self.order):
+            rest = m & ~(1 << k)
+            v[goals[k]] = np.minimum(v[goals[k]], self.fields[rest][goals[k]] if rest else 0.0)
+        return v
+
+    def trace(self, m: int) -> Tour:
+        """The tour from the start serving the targets of state m (path extraction only)."""
+        grid, goals, order = self.grid, self.goals, self.order
+        legs: list[PathResult] = []
+        served: list[tuple[int, ...]] = []
+        p = self.start
+        while m:
+            v = self.values(m)
+            leg = shortest_path_to_set(grid, p, np.isfinite(v), field=self.fields[m], goal_values=v)
+            if leg is None:  # every set is in the region: unreachable only by an internal error
+                raise GeodesicError("internal error: a tour leg found no goal")
+            i, j = leg.goal_cell
+            now: list[int] = []
+            while m:
+                hit = [k for k in _next_targets(m, order) if goals[k][i, j]]
+                if not hit:
+                    break
+                now += hit
+                m &= ~sum(1 << k for k in hit)
+            if not now:
+                raise GeodesicError("internal error: a tour leg ended at a goal serving no target")
+            legs.append(leg)
+            served.append(tuple(sorted(now)) if order is None else tuple(now))
+            p = leg.goal_xy
+        return _join(legs, served, len(goals))
+
+
+def _tour(
+    grid: Grid,
+    start_xy: npt.ArrayLike,
+    sets: list[np.ndarray],
+    order: tuple[int, ...] | None,
+    graph: CentreGraph | None,
+) -> Tour | None:
+    start, region, goals = _start_and_goals(grid, start_xy, sets)
     if not all(g.any() for g in goals):
         return None
     if len(goals) == 1:  # the single-target ground truth, by the same call
         leg = shortest_path_to_set(grid, start, sets[0])
         return None if leg is None else _join([leg], [(0,)], 1)
-    if graph is None:
-        graph = centre_graph(grid, region)
-    elif not np.array_equal(graph.cells, np.flatnonzero(region & grid.free)):
-        raise TourError("the graph given is not the centre graph of the start's island")
-    fields: dict[int, np.ndarray] = {}  # R_M in metres (kept whole: the legs' heuristic)
-
-    def values(m: int) -> np.ndarray:
-        """v_M: on the cells of G_k, k in next(M), the least R_{M - k}; inf elsewhere."""
-        v = np.full(grid.shape, np.inf)
-        for k in _next_targets(m, order):
-            rest = m & ~(1 << k)
-            v[goals[k]] = np.minimum(v[goals[k]], fields[rest][goals[k]] if rest else 0.0)
-        return v
-
-    for m in _states(len(goals), order):
-        v = values(m)
-        fields[m] = seeded_distance_field(grid, np.isfinite(v), v, graph=graph)
-    legs: list[PathResult] = []
-    served: list[tuple[int, ...]] = []
-    p, m = start, (1 << len(goals)) - 1
-    while m:
-        v = values(m)
-        leg = shortest_path_to_set(grid, p, np.isfinite(v), field=fields[m], goal_values=v)
-        if leg is None:  # every set is in the region: unreachable only by an internal error
-            raise GeodesicError("internal error: a tour leg found no goal")
-        i, j = leg.goal_cell
-        now: list[int] = []
-        while m:
-            hit = [k for k in _next_targets(m, order) if goals[k][i, j]]
-            if not hit:
-                break
-            now += hit
-            m &= ~sum(1 << k for k in hit)
-        if not now:
-            raise GeodesicError("internal error: a tour leg ended at a goal serving no target")
-        legs.append(leg)
-        served.append(tuple(sorted(now)) if order is None else tuple(now))
-        p = leg.goal_xy
-    return _join(legs, served, len(goals))
+    return _Programme(grid, start, region, goals, order, graph).trace((1 << len(goals)) - 1)
 
 
 def _join(legs: list[PathResult], served: list[tuple[int, ...]], k: int) -> Tour:

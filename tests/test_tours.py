@@ -38,10 +38,12 @@ from sos_bench.seeded_fields import centre_graph, seeded_distance_field
 from sos_bench.tours import (
     Tour,
     TourError,
+    greedy_tour,
     nearest_first_order,
     nearest_first_tour,
     ordered_tour,
     shortest_tour,
+    shortest_tour_with_subsets,
 )
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -224,6 +226,44 @@ def test_the_shortest_tour_is_the_exact_optimum_over_all_orders(case):
     assert naive.length >= best - ABS_TOL
 
 
+@pytest.mark.parametrize("case", range(len(CASES)))
+def test_subset_lengths_and_the_greedy_tour_against_the_exact_solver(case):
+    """Every subset's tour length against brute force over the subset's orders on the exact
+    solver; the full set's entry is the tour's length; the greedy tour is a tour, never shorter
+    than the shortest one, each leg to the nearest unserved set."""
+    name, start, blobs = CASES[case]
+    grid = GRIDS[name]()
+    start = centre(grid, start)
+    sets = [blob(grid, xy, r) for xy, r in blobs]
+    k = len(sets)
+    exact = ExactTours(grid, start, sets)
+    tour, subsets = shortest_tour_with_subsets(grid, start, sets)
+    plain = shortest_tour(grid, start, sets)
+    assert tour.points.tobytes() == plain.points.tobytes() and tour.order == plain.order
+    assert len(subsets) == 2**k - 1 and subsets[-1] == tour.length
+    for mask in range(1, 2**k):
+        members = [t for t in range(k) if mask >> t & 1]
+        best = min(exact.ordered(o) for o in itertools.permutations(members))
+        got = subsets[mask - 1]
+        assert best - ABS_TOL <= got <= best * (1 + REL_TOL) + ABS_TOL, (mask, got, best)
+        if len(members) == 1:  # one set: the plain shortest path to it
+            (t,) = members
+            assert got == shortest_tour(grid, start, [sets[t]]).length
+    greedy = greedy_tour(grid, start, sets)
+    check_tour(grid, greedy, start, sets)
+    assert greedy.length >= tour.length - ABS_TOL
+    assert greedy.length >= exact.ordered(greedy.order) - ABS_TOL
+    left, p = set(range(k)), start
+    for leg, served in zip(greedy.legs, greedy.served, strict=True):
+        nearest = shortest_path_to_set(grid, p, np.logical_or.reduce([sets[t] for t in left]))
+        assert leg.points.tobytes() == nearest.points.tobytes()
+        i, j = leg.goal_cell
+        assert set(served) == {t for t in left if sets[t][i, j]}
+        left -= set(served)
+        p = leg.goal_xy
+    assert not left
+
+
 def test_real_candidate_sets_against_the_exact_optimum_over_their_boundaries():
     """Candidate sets of three targets (1,500-3,600 cells each, section 6) around the pillars.
     The reference over all goal centres would take too long; over the sets' boundary cells
@@ -273,12 +313,16 @@ def test_one_target_is_todays_ground_truth_bit_for_bit():
             shortest_tour(grid, start, [goal_set]),
             ordered_tour(grid, start, [goal_set], [0]),
             nearest_first_tour(grid, start, [goal_set], e.target_position[None]),
+            greedy_tour(grid, start, [goal_set]),
+            shortest_tour_with_subsets(grid, start, [goal_set])[0],
         ):
             assert tour.points.tobytes() == np.asarray(e.inspection_path).tobytes()
             assert tour.length == e.inspection_path_length
             assert tour.first_seen == (e.inspection_path_length,)
             assert tour.goal_points[0].tobytes() == np.asarray(e.inspection_goal[:2]).tobytes()
             assert tour.order == (0,) and tour.served == ((0,),)
+        _, subsets = shortest_tour_with_subsets(grid, start, [goal_set])
+        assert subsets == (e.inspection_path_length,)
 
 
 def test_a_cell_seeing_two_targets_serves_both():
