@@ -31,7 +31,8 @@ what else is in the batch). Every call runs under the harness's guard
 policy).
 
 `--policy` takes `module.path:ClassName`, `path/to/file.py:ClassName`, or a built-in alias
-(`random`, `obstacle-avoider`, `oracle-inspection`, `oracle-navigation`, and the
+(`random`, `obstacle-avoider`, `oracle-inspection`, `oracle-navigation`, the tour oracles
+`oracle-tour` and `oracle-greedy`, and the
 trained `sos`, `ddppo`, and `sos-v1`, `sos-v2`, `ddppo-v1` to `ddppo-v4` (earlier ones,
 kept for old results), which need the `learn` extra). `--policy-arg key=value`
 (repeatable) is passed to the constructor; values are parsed as JSON when they parse
@@ -61,6 +62,8 @@ ALIASES = {
     "obstacle-avoider": "sos_bench.baselines.obstacle_avoider:ObstacleAvoider",
     "oracle-navigation": "sos_bench.baselines.oracles:NavigationOracle",
     "oracle-inspection": "sos_bench.baselines.oracles:InspectionOracle",
+    "oracle-tour": "sos_bench.baselines.oracles:TourOracle",
+    "oracle-greedy": "sos_bench.baselines.oracles:GreedyOracle",
     "sos": "sos_bench.baselines.learned:SosPolicy",
     "sos-v1": "sos_bench.baselines.learned:SosV1Policy",
     "sos-v2": "sos_bench.baselines.learned:SosV2Policy",
