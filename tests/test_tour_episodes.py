@@ -4,11 +4,15 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
+import pyarrow.parquet as pq
 import pytest
 
+from sos_bench.episodes.io import read_episodes, read_episodes_table, write_episodes
+from sos_bench.episodes.schema import METADATA_KEY, Episode, EpisodeSetMetadata
 from sos_bench.episodes.tour_schema import (
     MAX_TOUR_TARGETS,
     SCHEMA_DOC,
@@ -16,7 +20,10 @@ from sos_bench.episodes.tour_schema import (
     TOUR_SCHEMA_VERSION,
     TourEpisode,
 )
+from sos_bench.errors import SchemaError
+from sos_bench.spec import DEFAULT_SPEC
 
+ROOT = Path(__file__).resolve().parents[1]
 _L = 2.0 + math.hypot(2.0, 3.0)
 _PATH = [[0.0, 0.0], [2.0, 0.0], [0.0, 3.0]]
 
@@ -120,3 +127,71 @@ def test_a_record_that_does_not_match_its_targets_is_refused_naming_the_field(
         tour_episode(**changes)
     message = str(caught.value)
     assert f"TourEpisode.{field}" in message and words in message, message
+
+
+# --- files ----------------------------------------------------------------------------------
+
+
+def _metadata() -> EpisodeSetMetadata:
+    return EpisodeSetMetadata(
+        spec=DEFAULT_SPEC, scenes={"scene": {"source": "analytic:test", "sha256": "0" * 64}}
+    )
+
+
+def test_a_v3_file_round_trips_and_v1_files_still_read_as_episodes(tmp_path):
+    episodes = [tour_episode(), tour_episode(episode_id="e1", seed=8)]
+    path = tmp_path / "tours.parquet"
+    write_episodes(path, episodes, _metadata())
+    back, meta = read_episodes(path)
+    assert meta.schema_version == TOUR_SCHEMA_VERSION
+    assert all(isinstance(e, TourEpisode) for e in back) and back == episodes
+    table, _ = read_episodes_table(path)
+    assert table.schema.names == TOUR_EPISODE_SCHEMA.names
+    again = tmp_path / "again.parquet"
+    write_episodes(again, back, meta)
+    assert again.read_bytes() == path.read_bytes()
+    # a v1 file of the committed splits: Episode records, unchanged
+    v1, v1_meta = read_episodes(ROOT / "datasets" / "sos-procedural-v1" / "test.parquet")
+    assert v1_meta.schema_version == "1" and all(type(e) is Episode for e in v1)
+
+
+def test_tour_and_single_target_episodes_do_not_share_a_file(tmp_path):
+    v1, _ = read_episodes(ROOT / "datasets" / "sos-procedural-v1" / "test.parquet")
+    with pytest.raises(ValueError, match="cannot share one file"):
+        write_episodes(tmp_path / "x.parquet", [tour_episode(), v1[0]], _metadata())
+    assert not (tmp_path / "x.parquet").exists()
+
+
+def _write_rows(path, rows) -> None:
+    """A v3 file with these rows as they are (no record checks), as an edited file would be."""
+    meta = dataclasses.replace(_metadata(), schema_version=TOUR_SCHEMA_VERSION)
+    schema = TOUR_EPISODE_SCHEMA.with_metadata({METADATA_KEY: meta.to_json()})
+    pq.write_table(pa.Table.from_pylist(rows, schema=schema), path)
+
+
+@pytest.mark.parametrize(
+    ("column", "value", "words"),
+    [
+        ("target_positions", _SIX, "TourEpisode.target_positions holds 6 targets"),
+        ("visible_cell_counts", [5, 0], "TourEpisode.visible_cell_counts[1] is 0"),
+        ("tour_order", [1, 1], "TourEpisode.tour_order must be a permutation"),
+        ("tour_path", [[0.5, 0.0], [2.0, 0.0], [0.0, 3.0]], "tour_path does not begin at"),
+        ("subset_tour_lengths", [2.0, _L], "TourEpisode.subset_tour_lengths has shape (2,)"),
+        ("greedy_length", -1.0, "TourEpisode.greedy_length is -1.0"),
+        ("target_kinds", ["point"], "TourEpisode.target_kinds has 1 entries for 2"),
+        ("tour_length", float("nan"), "column 'tour_length' holds the non-finite value"),
+    ],
+)
+def test_a_bad_v3_file_is_refused_on_read_in_one_line_naming_episode_and_field(
+    tmp_path, column, value, words
+):
+    rows = [tour_episode().to_row(), tour_episode(episode_id="e1").to_row()]
+    rows[1][column] = value
+    path = tmp_path / "bad.parquet"
+    _write_rows(path, rows)
+    for read in (read_episodes, read_episodes_table):
+        with pytest.raises(SchemaError) as caught:
+            read(path)
+        message = str(caught.value)
+        assert "\n" not in message and "episode_id 'e1'" in message, message
+        assert words in message, message

@@ -8,6 +8,11 @@ file: missing or mistyped columns, nulls, non-finite numbers, duplicate ids, sce
 metadata does not list. (Positions are checked against the scene's grid where the scene is
 loaded: ``evaluate.check_episodes_on_grid``.)
 
+Schema v3 files (tour episodes, ``tour_schema.TourEpisode``) are read and written by the same
+functions: ``read_episodes`` returns ``TourEpisode`` records for them, ``Episode`` records for
+v1 and v2 files, and ``write_episodes`` writes v3 when given tour episodes. A v3 file's ground
+truth is checked by building its records (``TourEpisode``'s checks), one line naming the episode.
+
 Every data page written carries a Parquet page checksum (CRC-32 of its bytes) and every read
 verifies it: a corrupted page is a ``SchemaError`` naming the file, never a changed value. Pages
 without a checksum (files of earlier versions) are read unverified, as before.
@@ -54,6 +59,12 @@ from sos_bench.episodes.schema import (
     episode_schema,
     schema_version_of,
 )
+from sos_bench.episodes.tour_schema import (
+    TOUR_EPISODE_SCHEMA,
+    TOUR_POLYLINE_COLUMNS,
+    TOUR_SCHEMA_VERSION,
+    TourEpisode,
+)
 from sos_bench.errors import OutputError, SchemaError, SosBenchError
 from sos_bench.io_utils import OutputKind, atomic_path, check_output_path, file_sha256
 from sos_bench.surface import POINT
@@ -76,6 +87,15 @@ _WRITE_OPTIONS = dict(
     write_page_checksum=True,
 )
 
+READABLE_VERSIONS = (*READABLE_SCHEMA_VERSIONS, TOUR_SCHEMA_VERSION)
+"""Every schema version this reader reads: v1 and v2 as ``Episode``, v3 as ``TourEpisode``."""
+
+
+def file_columns(version: str) -> pa.Schema:
+    """The columns of an episode file of schema ``version`` (one of READABLE_VERSIONS)."""
+    return TOUR_EPISODE_SCHEMA if version == TOUR_SCHEMA_VERSION else episode_schema(version)
+
+
 _READ_OPTIONS = dict(page_checksum_verification=True)
 """Every page that carries a checksum is verified on read (pages without one pass)."""
 
@@ -95,9 +115,12 @@ def _unreadable(path: Path, error: Exception) -> SchemaError:
 
 
 def write_episodes(
-    path: str | Path, episodes: Sequence[Episode], metadata: EpisodeSetMetadata
+    path: str | Path,
+    episodes: Sequence[Episode] | Sequence[TourEpisode],
+    metadata: EpisodeSetMetadata,
 ) -> None:
-    """Write ``episodes`` (in the given order) and ``metadata`` to one Parquet file at ``path``.
+    """Write ``episodes`` (in the given order) and ``metadata`` to one Parquet file at ``path``
+    (schema v3 for ``TourEpisode`` records, v1 or v2 for ``Episode`` records).
 
     Raises ValueError on a duplicate episode_id, a scene_id missing from ``metadata.scenes``
     or a metadata schema_version other than this writer's; then nothing is written.
@@ -107,7 +130,9 @@ def write_episodes(
         pq.write_table(table, tmp, **_WRITE_OPTIONS)
 
 
-def episodes_to_bytes(episodes: Sequence[Episode], metadata: EpisodeSetMetadata) -> bytes:
+def episodes_to_bytes(
+    episodes: Sequence[Episode] | Sequence[TourEpisode], metadata: EpisodeSetMetadata
+) -> bytes:
     """The bytes ``write_episodes`` would write (for shipping a part between processes)."""
     table = _checked_table(episodes, metadata)
     sink = pa.BufferOutputStream()
@@ -115,13 +140,19 @@ def episodes_to_bytes(episodes: Sequence[Episode], metadata: EpisodeSetMetadata)
     return sink.getvalue().to_pybytes()
 
 
-def _checked_table(episodes: Iterable[Episode], metadata: EpisodeSetMetadata) -> pa.Table:
+def _checked_table(
+    episodes: Iterable[Episode] | Iterable[TourEpisode], metadata: EpisodeSetMetadata
+) -> pa.Table:
     """The table of the episodes in the schema they need: v1 for point targets only (v1 files
-    keep their bytes), v2 when any is a surface target (the metadata's "1" becomes "2")."""
+    keep their bytes), v2 when any is a surface target, v3 for tour episodes (the metadata's
+    "1" becomes "2" or "3"); tour and single-target episodes do not share a file."""
     if not isinstance(metadata, EpisodeSetMetadata):
         raise TypeError(f"metadata must be an EpisodeSetMetadata, got {type(metadata).__name__}")
-    episodes = list(episodes)
-    needed = schema_version_of(episodes)
+    records: list[Episode | TourEpisode] = list(episodes)
+    tours = sum(isinstance(e, TourEpisode) for e in records)
+    if 0 < tours < len(records):
+        raise ValueError("tour episodes and single-target episodes cannot share one file")
+    needed = TOUR_SCHEMA_VERSION if tours else schema_version_of(records)
     if metadata.schema_version not in (SCHEMA_VERSION, needed):
         raise ValueError(
             f"cannot write schema_version {metadata.schema_version!r} for these episodes; this "
@@ -129,7 +160,7 @@ def _checked_table(episodes: Iterable[Episode], metadata: EpisodeSetMetadata) ->
         )
     if metadata.schema_version != needed:
         metadata = dataclasses.replace(metadata, schema_version=needed)
-    return _episodes_to_table(episodes, metadata)
+    return _episodes_to_table(records, metadata)
 
 
 def partition_file_name(index: int, count: int, scene_id: str) -> str:
@@ -142,7 +173,7 @@ def partition_file_name(index: int, count: int, scene_id: str) -> str:
 
 def write_episode_folder(
     path: str | Path,
-    parts: Iterable[tuple[Sequence[Episode], EpisodeSetMetadata]],
+    parts: Iterable[tuple[Sequence[Episode] | Sequence[TourEpisode], EpisodeSetMetadata]],
     count: int | None = None,
 ) -> list[Path]:
     """Write a partitioned episode set: part k (its episodes and its metadata, which must list
@@ -278,7 +309,7 @@ def read_episodes_table(path: str | Path) -> tuple[pa.Table, EpisodeSetMetadata]
         with pq.ParquetFile(path, **_READ_OPTIONS) as parquet:
             schema = parquet.schema_arrow
             metadata = _read_metadata(path, schema)
-            columns = episode_schema(metadata.schema_version)
+            columns = file_columns(metadata.schema_version)
             _check_columns(path, schema, columns)
             table = parquet.read(columns=columns.names, use_threads=False)
     except (pa.ArrowException, OSError) as error:
@@ -372,25 +403,28 @@ def _merge_metadata(
     )
 
 
-def read_episodes(path: str | Path) -> tuple[list[Episode], EpisodeSetMetadata]:
-    """The episodes of the file (or folder), in file order, and its metadata."""
+def read_episodes(path: str | Path) -> tuple[list[Any], EpisodeSetMetadata]:
+    """The episodes of the file (or folder), in file order, and its metadata: ``Episode``
+    records of a v1 or v2 file, ``TourEpisode`` records of a v3 file."""
     table, metadata = read_episodes_table(path)
     return episodes_from_table(table, path), metadata
 
 
-def episodes_from_table(table: pa.Table, path: str | Path = "episodes") -> list[Episode]:
+def episodes_from_table(table: pa.Table, path: str | Path = "episodes") -> list[Any]:
     """Episode records of the rows of a table as ``read_episodes_table`` returns it."""
     return episodes_from_rows(table.to_pylist(), path)
 
 
 def episodes_from_rows(
     rows: Iterable[Mapping[str, Any]], path: str | Path = "episodes"
-) -> list[Episode]:
-    """Episode records of rows (dicts, as ``pa.Table.to_pylist`` gives them)."""
-    episodes = []
+) -> list[Any]:
+    """Episode records of rows (dicts, as ``pa.Table.to_pylist`` gives them): a ``TourEpisode``
+    of a row of schema v3 (it has ``target_positions``), an ``Episode`` otherwise."""
+    episodes: list[Any] = []
     for row in rows:
         try:
-            episodes.append(Episode.from_row(row))
+            record = TourEpisode if "target_positions" in row else Episode
+            episodes.append(record.from_row(row))
         except ValueError as error:
             raise SchemaError(f"{path}: episode_id {row['episode_id']!r}: {error}") from None
     return episodes
@@ -409,11 +443,15 @@ def episodes_sha256(path: str | Path) -> str:
     return digest.hexdigest()
 
 
-def _episodes_to_table(episodes: list[Episode], metadata: EpisodeSetMetadata) -> pa.Table:
+def _episodes_to_table(
+    episodes: list[Episode | TourEpisode], metadata: EpisodeSetMetadata
+) -> pa.Table:
     seen: set[str] = set()
     for episode in episodes:
-        if not isinstance(episode, Episode):
-            raise TypeError(f"episodes must be Episode objects, got {type(episode).__name__}")
+        if not isinstance(episode, (Episode, TourEpisode)):
+            raise TypeError(
+                f"episodes must be Episode or TourEpisode objects, got {type(episode).__name__}"
+            )
         if episode.episode_id in seen:
             raise ValueError(f"duplicate episode_id {episode.episode_id!r}")
         seen.add(episode.episode_id)
@@ -423,7 +461,7 @@ def _episodes_to_table(episodes: list[Episode], metadata: EpisodeSetMetadata) ->
                 f"not in metadata.scenes"
             )
     rows = [episode.to_row(metadata.schema_version) for episode in episodes]
-    written = episode_schema(metadata.schema_version)
+    written = file_columns(metadata.schema_version)
     columns = [pa.array([row[f.name] for row in rows], type=f.type) for f in written]
     schema = written.with_metadata({METADATA_KEY: metadata.to_json()})
     return pa.Table.from_arrays(columns, schema=schema)
@@ -437,10 +475,10 @@ def _read_metadata(path: Path, schema: pa.Schema) -> EpisodeSetMetadata:
         )
     try:
         version = EpisodeSetMetadata.version_of(raw)
-        if version not in READABLE_SCHEMA_VERSIONS:
+        if version not in READABLE_VERSIONS:
             raise SchemaError(
                 f"{path}: unknown episode schema_version {version!r}; this sos-bench reads "
-                f"schema_version {' and '.join(repr(v) for v in READABLE_SCHEMA_VERSIONS)}"
+                f"schema_version {', '.join(repr(v) for v in READABLE_VERSIONS)}"
             )
         metadata = EpisodeSetMetadata.from_json(raw)
     except ValueError as error:
@@ -495,7 +533,8 @@ def _check_values(path: Path, table: pa.Table, metadata: EpisodeSetMetadata) -> 
         rows = _null_rows(table.column(name).combine_chunks())
         if rows.size:
             raise SchemaError(f"{path}: column {name!r} is null for {where(int(rows[0]))}")
-    for name in POLYLINE_COLUMNS:
+    tour = metadata.schema_version == TOUR_SCHEMA_VERSION
+    for name in TOUR_POLYLINE_COLUMNS if tour else POLYLINE_COLUMNS:
         lengths = pc.list_value_length(table.column(name)).to_numpy()
         empty = np.flatnonzero(lengths < 1)
         if empty.size:
@@ -519,7 +558,10 @@ def _check_values(path: Path, table: pa.Table, metadata: EpisodeSetMetadata) -> 
                 f"{path}: {where(row)}: column {name!r} holds the non-finite value "
                 f"{values[bad[0]]!r}; every number must be finite"
             )
-    _check_ground_truth(path, table, where)
+    if tour:  # the record's own checks (tour_schema.TourEpisode), one line naming the episode
+        episodes_from_rows(table.to_pylist(), path)
+    else:
+        _check_ground_truth(path, table, where)
     seen: set[str] = set()
     for episode_id in ids:
         if episode_id in seen:
