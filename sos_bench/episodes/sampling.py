@@ -199,16 +199,52 @@ class EpisodeSampler:
             f"for geodesic/Euclidean ratios of {self.params.min_ratio}-{self.params.max_ratio}"
         )
 
-    def _attempt(
-        self, rng: np.random.Generator, episode_id: str, split: str, seed: int
-    ) -> Episode | None:
-        p, grid, spec = self.params, self.grid, self.spec
+    def draw_start(self, rng: np.random.Generator) -> tuple[int, int]:
+        """S's cell: uniform over the free cells of the islands sampled (one draw)."""
         k = int(rng.integers(len(self._rows)))
-        s_cell = (self._rows[k], self._cols[k])
+        return (self._rows[k], self._cols[k])
+
+    def draw_point_target(
+        self, rng: np.random.Generator, s_cell: tuple[int, int]
+    ) -> tuple[np.ndarray, tuple[int, int]]:
+        """A point target: world x, y, z of a cell centre uniform over S's island, its height
+        uniform in the spec's band above the floor (two draws: the cell, the height); and the
+        cell."""
+        grid, spec = self.grid, self.spec
         same = self._island_cells[int(grid.islands[s_cell])]
         m = same[int(rng.integers(len(same)))]
         t_cell = (self._rows[m], self._cols[m])
+        t_xy = grid.cell_centers(*t_cell)
         height = float(rng.uniform(spec.target_height_min, spec.target_height_max))
+        return np.array([t_xy[0], t_xy[1], grid.floor_height + height]), t_cell
+
+    def draw_surface_target(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        """A surface target: a point and its face's unit normal, uniform by area over the
+        scene's sides and tops (``surface.draw_surface_point``)."""
+        assert self._faces is not None
+        return draw_surface_point(self._faces, rng)
+
+    def surface_approach(
+        self, target: np.ndarray, normal: np.ndarray, s_cell: tuple[int, int]
+    ) -> np.ndarray | str:
+        """The approach point A of a surface target on S's island, or the rule it fails
+        (``target_height``: outside the height band; ``no_approach``)."""
+        grid, spec = self.grid, self.spec
+        height = float(target[2]) - grid.floor_height
+        if not spec.target_height_min <= height <= spec.target_height_max:
+            return "target_height"
+        island = int(grid.islands[s_cell])
+        if island not in self._island_masks:
+            self._island_masks[island] = grid.islands == island
+        approach = approach_point(grid, target, normal, allowed=self._island_masks[island])
+        return "no_approach" if approach is None else approach
+
+    def _attempt(
+        self, rng: np.random.Generator, episode_id: str, split: str, seed: int
+    ) -> Episode | None:
+        p, grid = self.params, self.grid
+        s_cell = self.draw_start(rng)
+        target, t_cell = self.draw_point_target(rng, s_cell)
         yaw = float(rng.uniform(0.0, 2.0 * np.pi))
         s_xy = grid.cell_centers(*s_cell)
         t_xy = grid.cell_centers(*t_cell)
@@ -224,8 +260,7 @@ class EpisodeSampler:
         if not p.min_ratio * 0.99 <= approx / euclid <= p.max_ratio * 1.01:
             self._reject("ratio")
             return None
-        target = np.array([t_xy[0], t_xy[1], grid.floor_height + height])
-        gt = ground_truth(grid, self.caster, s_xy, target, spec)
+        gt = ground_truth(grid, self.caster, s_xy, target, self.spec)
         return self._accepted(gt, s_cell, euclid, yaw, target, None, episode_id, split, seed)
 
     def _attempt_surface(
@@ -234,21 +269,12 @@ class EpisodeSampler:
         """One attempt of surface-target sampling (module docstring; draws: S cell, the face,
         two barycentric numbers, yaw)."""
         p, grid, spec = self.params, self.grid, self.spec
-        assert self._faces is not None
-        k = int(rng.integers(len(self._rows)))
-        s_cell = (self._rows[k], self._cols[k])
-        target, normal = draw_surface_point(self._faces, rng)
+        s_cell = self.draw_start(rng)
+        target, normal = self.draw_surface_target(rng)
         yaw = float(rng.uniform(0.0, 2.0 * np.pi))
-        height = float(target[2]) - grid.floor_height
-        if not spec.target_height_min <= height <= spec.target_height_max:
-            self._reject("target_height")
-            return None
-        island = int(grid.islands[s_cell])
-        if island not in self._island_masks:
-            self._island_masks[island] = grid.islands == island
-        approach = approach_point(grid, target, normal, allowed=self._island_masks[island])
-        if approach is None:
-            self._reject("no_approach")
+        approach = self.surface_approach(target, normal, s_cell)
+        if isinstance(approach, str):
+            self._reject(approach)
             return None
         s_xy = grid.cell_centers(*s_cell)
         euclid = float(np.hypot(*(approach - s_xy)))
