@@ -3,12 +3,12 @@
 ``reset_many(sims)`` and ``step_many(sims, actions)`` do for a list of ``EpisodeSim`` what
 ``sim.reset()`` and ``sim.step(action)`` do for one, with the same numbers bit for bit: the
 motion and collisions of each episode are computed alone (cheap, exact scalar geometry), and
-the two costly parts are batched: the visibility test of every episode of a scene (and rule) is
-one Embree query, and the depth images of every episode of a scene at one resolution are one
-Embree call, in which a pose that several episodes share is rendered once. The episodes may
-mix scenes, collision modes and resolutions. Each episode's numbers do not depend on what else
-is in the batch (``tests/test_batchsim.py`` checks every mode, collisions and slides
-included).
+the two costly parts are batched: the visibility test of every unseen target of every episode
+of a scene (and rule) is one Embree query, and the depth images of every episode of a scene at
+one resolution are one Embree call, in which a pose that several episodes share is rendered
+once. The episodes may mix scenes, collision modes, resolutions and numbers of targets. Each
+episode's numbers do not depend on what else is in the batch (``tests/test_batchsim.py`` checks
+every mode, collisions and slides included).
 
 Finished episodes are the caller's business: leave them out of the next call (evaluation) or
 replace them by new ones and reset those (training).
@@ -76,8 +76,9 @@ def step_many(
 
 
 def _settle(sims: Sequence[EpisodeSim]) -> list[dict]:
-    """settle() every episode, with one visibility query per scene for those that need it."""
-    verdicts = [False] * len(sims)
+    """settle() every episode, with one visibility query per scene (and rule) for those that
+    need it: one row per unseen target of each (a single-target episode is one row)."""
+    verdicts: list[bool | np.ndarray] = [False] * len(sims)
     by_context: dict[tuple[int, str], list[int]] = {}
     for k, sim in enumerate(sims):
         if not sim.awaits_visibility:
@@ -85,20 +86,26 @@ def _settle(sims: Sequence[EpisodeSim]) -> list[dict]:
         if sim.uses_visibility_rule:
             by_context.setdefault((id(sim.context), sim.visibility.name), []).append(k)
         else:
-            verdicts[k] = sim.target_observable()
+            verdicts[k] = sim.targets_observable()
     for members in by_context.values():
         context = sims[members[0]].context
-        surface = any(sims[k].episode.is_surface for k in members)
+        unseen = {k: sims[k].unseen_targets for k in members}
+        rows = [(k, t) for k in members for t in unseen[k]]
+        targets = {k: sims[k].targets for k in members}
+        surface = any(targets[k].surface[unseen[k]].any() for k in members)
+        poses = {k: sims[k].pose for k in members}
         seen = sims[members[0]].visibility.observable(
             context.caster,
-            np.stack([sims[k].pose for k in members]),
-            np.stack([sims[k].target_position for k in members]),
+            np.stack([poses[k] for k, _ in rows]),
+            np.stack([targets[k].positions[t] for k, t in rows]),
             float(context.grid.floor_height),
             context.spec,
-            np.stack([sims[k].target_normal for k in members]) if surface else None,
+            np.stack([targets[k].normals[t] for k, t in rows]) if surface else None,
         )
-        for k, verdict in zip(members, seen, strict=True):
-            verdicts[k] = bool(verdict)
+        for k in members:
+            verdicts[k] = np.zeros(targets[k].count, dtype=bool)
+        for (k, t), verdict in zip(rows, seen, strict=True):
+            verdicts[k][t] = bool(verdict)  # type: ignore[index]
     return [sim.settle(verdict) for sim, verdict in zip(sims, verdicts, strict=True)]
 
 

@@ -394,6 +394,8 @@ def episode_row(
     """The results row of a finished episode (its trajectory too, if asked)."""
     if sim.outcome is None:
         raise ValueError(f"episode {sim.episode.episode_id!r} is not finished")
+    if not isinstance(sim.episode, Episode):
+        raise TypeError(f"episode {sim.episode.episode_id!r}: tour rows are not written yet")
     episode = sim.episode
     inspection_length = float(episode.inspection_path_length)
     p = float(sim.path_length)

@@ -8,6 +8,11 @@ section 11 is ``spec_table()``.
 The harness gives scalars (``target_angle``, ``step``) as Python numbers; the Gymnasium form
 gives every value as an array, scalars as 1-element arrays (``array_form``), and
 ``harness_form`` turns it back into the plugin's view (``learn.envs.PolicyView`` applies it).
+
+Tour episodes (several targets, docs/spec.md section 11) add ``TOUR_FIELDS``: one slot per
+target up to ``K_MAX`` (``episodes.tour_schema.MAX_TOUR_TARGETS``), padded with zeros and
+masked; ``tour_slots`` computes them. The single-target keys then hold the unseen target nearest
+in straight-line (floor-plane) distance (``nearest_unseen``).
 """
 
 from __future__ import annotations
@@ -17,16 +22,25 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .episodes.tour_schema import MAX_TOUR_TARGETS
+
 __all__ = [
     "FIELDS",
     "HARNESS_KEYS",
     "KEYS",
+    "K_MAX",
     "TARGET_NORMAL",
+    "TOUR_FIELDS",
+    "TOUR_KEYS",
     "ObservationField",
     "array_form",
     "body_frame_normal",
+    "body_frame_vector",
     "harness_form",
+    "nearest_unseen",
     "spec_table",
+    "tour_slots",
+    "tour_spec_table",
 ]
 
 
@@ -122,6 +136,102 @@ HARNESS_KEYS = (*KEYS, TARGET_NORMAL.key)
 """The keys of the observation the harness gives a policy (EpisodeSim.observation)."""
 
 
+K_MAX = MAX_TOUR_TARGETS
+"""Target slots of a tour observation (K_max)."""
+
+TOUR_FIELDS = (
+    ObservationField(
+        "targets_vector",
+        "float64",
+        (K_MAX, 2),
+        -math.inf,
+        math.inf,
+        "each target's floor position in the body frame (x forward, y left), metres; slot k is "
+        "target k of the episode, rows past K are 0",
+    ),
+    ObservationField(
+        "targets_angle",
+        "float64",
+        (K_MAX,),
+        -math.pi,
+        math.pi,
+        "atan2 of each row of `targets_vector`, in [-pi, pi); 0 past K",
+    ),
+    ObservationField(
+        "targets_normal",
+        "float64",
+        (K_MAX, 3),
+        -1.0,
+        1.0,
+        "each target's n_T in the body frame as `target_normal`; 0, 0, 0 for a point target and "
+        "past K",
+    ),
+    ObservationField(
+        "targets_seen",
+        "int8",
+        (K_MAX,),
+        0,
+        1,
+        "1 once the target has been seen (its visibility test passed at a settle), else 0",
+    ),
+    ObservationField(
+        "targets_mask", "int8", (K_MAX,), 0, 1, "1 for the K slots that hold a target, 0 past K"
+    ),
+)
+"""The slots of a tour episode's observation, after ``HARNESS_KEYS`` (tour episodes only)."""
+TOUR_KEYS = tuple(field.key for field in TOUR_FIELDS)
+
+
+def body_frame_vector(target_xy: np.ndarray, pose: np.ndarray) -> np.ndarray:
+    """float64 [2]: the world floor point ``target_xy`` ([2] or [3]) in the body frame of
+    ``pose`` (x, y, yaw): x forward, y left."""
+    dx, dy = float(target_xy[0] - pose[0]), float(target_xy[1] - pose[1])
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    return np.array([c * dx + s * dy, -s * dx + c * dy])
+
+
+def body_frame_angle(vector: np.ndarray) -> float:
+    """atan2 of a body-frame vector [2], in [-pi, pi)."""
+    angle = math.atan2(vector[1], vector[0])
+    return -math.pi if angle >= math.pi else angle
+
+
+def nearest_unseen(position_xy: np.ndarray, targets: np.ndarray, seen: np.ndarray) -> int:
+    """The index of the unseen target (targets [K, 3], seen bool [K]) nearest to the floor
+    point ``position_xy`` in straight-line floor-plane distance, ties to the smaller index;
+    among all targets when every one is seen. 0 for a single target."""
+    if len(targets) == 1:
+        return 0
+    d = np.hypot(targets[:, 0] - position_xy[0], targets[:, 1] - position_xy[1])
+    candidates = ~seen if not seen.all() else np.ones_like(seen)
+    return int(np.argmin(np.where(candidates, d, np.inf)))  # argmin: the first of equal ones
+
+
+def tour_slots(
+    pose: np.ndarray, targets: np.ndarray, normals: np.ndarray, seen: np.ndarray
+) -> dict:
+    """The ``TOUR_FIELDS`` of a robot at ``pose`` (x, y, yaw) for targets [K, 3] (world),
+    normals [K, 3] (world; zero rows for point targets) and seen bool [K], K <= K_MAX: slot k
+    is target k, computed as the single-target keys are (``body_frame_vector``, bit for bit),
+    rows k >= K zero."""
+    count = len(targets)
+    if not 1 <= count <= K_MAX:
+        raise ValueError(f"a tour observation holds 1 to {K_MAX} targets, got {count}")
+    vectors = np.zeros((K_MAX, 2))
+    angles = np.zeros(K_MAX)
+    frame_normals = np.zeros((K_MAX, 3))
+    for k in range(count):
+        vectors[k] = body_frame_vector(targets[k], pose)
+        angles[k] = body_frame_angle(vectors[k])
+        frame_normals[k] = body_frame_normal(normals[k], float(pose[2]))
+    flags = np.zeros(K_MAX, dtype=np.int8)
+    flags[:count] = np.asarray(seen, dtype=bool)
+    mask = np.zeros(K_MAX, dtype=np.int8)
+    mask[:count] = 1
+    values = (vectors, angles, frame_normals, flags, mask)
+    return dict(zip(TOUR_KEYS, values, strict=True))
+
+
 def body_frame_normal(normal: np.ndarray, yaw: float) -> np.ndarray:
     """float64 [3]: a world vector (n_T) in the body frame of a robot with heading ``yaw``."""
     c, s = math.cos(yaw), math.sin(yaw)
@@ -164,4 +274,14 @@ def spec_table() -> str:
     """The markdown table of docs/spec.md section 11."""
     rows = ["| key | type | meaning |", "|---|---|---|"]
     rows += [f"| `{f.key}` | {f.doc_type()} | {f.meaning} |" for f in (*FIELDS, TARGET_NORMAL)]
+    return "\n".join(rows) + "\n"
+
+
+def tour_spec_table() -> str:
+    """The markdown table of the tour slots in docs/spec.md section 11 (K_max written out)."""
+    rows = ["| key | type | meaning |", "|---|---|---|"]
+    rows += [
+        f"| `{f.key}` | {f.doc_type().replace(str(K_MAX), 'K_max', 1)} | {f.meaning} |"
+        for f in TOUR_FIELDS
+    ]
     return "\n".join(rows) + "\n"

@@ -60,6 +60,19 @@ Observation (``make_observation``, the same dict for the harness and the Gymnasi
                       n_T of a surface target in the body frame (x forward, y left, z up), zero
                       for a point target (docs/spec.md section 16).
 
+Tours (several targets, ``TourEpisode``; docs/spec.md section 11)
+    The simulator holds a target set (positions [K, 3], normals [K, 3], surface flags [K]) and a
+    seen mask; an ``Episode`` is a set of one, by the same code. Each settle (after ``reset``
+    and after each step that did not end in an ``ncns`` collision) tests every unseen target
+    with the visibility rule from the pose; a target that passes is *seen* (for good; its step
+    is its first-seen step, targets seen at one step in index order). The episode is a success
+    when every target is seen; ``ncns`` collisions and the timeout as above, the budget of a
+    tour being its own ``max_steps``. ``target_vector``, ``target_angle`` and ``target_normal``
+    hold the *current* target: the unseen target nearest in floor-plane straight-line distance
+    to the observation's (estimated) position, ties to the smaller index (every target when all
+    are seen; for a single target the target itself). A tour's observation also holds the slot
+    arrays ``observation.TOUR_FIELDS``.
+
 Surface targets
     For a surface target (``episode.target_kind == "surface"``) the success test is the
     visibility rule with the surface conditions (``surface.reading_conditions``), the same code
@@ -79,7 +92,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
@@ -93,10 +106,18 @@ from .grid import Grid
 from .modes import Mode, Outcome
 from .noise import NoiseStreams, Odometry
 from .observation import KEYS as OBSERVATION_KEYS
-from .observation import TARGET_NORMAL, body_frame_normal
+from .observation import (
+    TARGET_NORMAL,
+    body_frame_angle,
+    body_frame_normal,
+    body_frame_vector,
+    nearest_unseen,
+    tour_slots,
+)
 
-if TYPE_CHECKING:  # the schema module imports pyarrow, which sim does not need at run time
+if TYPE_CHECKING:
     from .episodes.schema import Episode
+    from .episodes.tour_schema import TourEpisode
 
 __all__ = [
     "MAX_STEPS",
@@ -108,6 +129,7 @@ __all__ = [
     "MotionResult",
     "Outcome",
     "SceneContext",
+    "TargetSet",
     "apply_motion",
     "clip_action",
     "commanded_motion",
@@ -277,12 +299,8 @@ def observation_from_depth(
     stepping renders many poses in one call)."""
     xyyaw = np.asarray(pose, dtype=np.float64).reshape(3)
     target = np.asarray(target_xy, dtype=np.float64).reshape(-1)
-    dx, dy = float(target[0] - xyyaw[0]), float(target[1] - xyyaw[1])
-    c, s = math.cos(xyyaw[2]), math.sin(xyyaw[2])
-    vec = np.array([c * dx + s * dy, -s * dx + c * dy])
-    angle = math.atan2(vec[1], vec[0])
-    if angle >= math.pi:
-        angle = -math.pi
+    vec = body_frame_vector(target, xyyaw)
+    angle = body_frame_angle(vec)
     prev = np.array(prev_actions, dtype=np.float64).reshape(3, 3)
     values = (depth, vec, float(angle), prev, int(step))
     return dict(zip(OBSERVATION_KEYS, values, strict=True))  # the contract's keys, in order
@@ -290,6 +308,46 @@ def observation_from_depth(
 
 # --------------------------------------------------------------------------------------------
 # episode simulator
+
+
+@dataclass(frozen=True, eq=False)
+class TargetSet:
+    """The targets of an episode: positions float64 [K, 3] (world), normals float64 [K, 3]
+    (n_T of surface targets, zero rows for point targets), surface bool [K]; ``tour``: from a
+    ``TourEpisode`` (its observation holds the slots), not from a single-target ``Episode``."""
+
+    positions: np.ndarray
+    normals: np.ndarray
+    surface: np.ndarray
+    tour: bool
+
+    @classmethod
+    def of(cls, episode: Episode | TourEpisode) -> TargetSet:
+        """The targets of an Episode (a set of one) or a TourEpisode."""
+        positions = getattr(episode, "target_positions", None)
+        if positions is None:
+            single: Episode = episode  # type: ignore[assignment]
+            return cls(
+                np.asarray(single.target_position, dtype=np.float64).reshape(1, 3).copy(),
+                np.asarray(single.target_normal, dtype=np.float64).reshape(1, 3).copy(),
+                np.array([single.is_surface]),
+                False,
+            )
+        tour: TourEpisode = episode  # type: ignore[assignment]
+        return cls(
+            np.asarray(positions, dtype=np.float64).reshape(-1, 3).copy(),
+            np.asarray(tour.target_normals, dtype=np.float64).reshape(-1, 3).copy(),
+            np.array([kind == "surface" for kind in tour.target_kinds]),
+            True,
+        )
+
+    @property
+    def count(self) -> int:
+        return len(self.positions)
+
+    def surface_normal(self, k: int) -> np.ndarray | None:
+        """n_T of target k if it is a surface target, else None (the rules' argument)."""
+        return self.normals[k] if self.surface[k] else None
 
 
 class EpisodeSim:
@@ -301,13 +359,15 @@ class EpisodeSim:
     ``reset`` first. Calling ``step`` once the episode is over raises RuntimeError; ``reset``
     starts it again. ``depth_resolution`` is (height, width). The start pose is
     (start_position x, y, start_yaw wrapped to [-pi, pi)); a start that is not inside the
-    navigable grid, or an episode of another scene, is refused with ValueError.
+    navigable grid, or an episode of another scene, is refused with ValueError. ``episode``:
+    an ``Episode`` or a ``TourEpisode`` (module docstring, Tours); the info of a tour's step
+    also holds ``targets_seen`` (count) and ``newly_seen`` (the targets seen at this settle).
     """
 
     def __init__(
         self,
         context: SceneContext,
-        episode: Episode,
+        episode: Episode | TourEpisode,
         mode: Mode | str,
         *,
         depth_resolution: tuple[int, int] = (128, 128),
@@ -319,8 +379,10 @@ class EpisodeSim:
     ) -> None:
         """success_test: an optional callable pose [3] -> bool replacing the visibility rule
         (training a point-goal navigation policy ends episodes near T instead); the benchmark
-        itself never sets it. conditions: the visibility rule and noise (module docstring);
-        noise_seed: the seed of the episode's noise generators (read only with noise)."""
+        itself never sets it; for a tour its verdict applies to every unseen target.
+        conditions: the visibility rule and noise (module docstring); noise_seed: the seed of
+        the episode's noise generators (read only with noise). max_steps: the step budget of
+        a single-target episode; a tour's is its own ``max_steps``."""
         self.context = context
         self.conditions = conditions
         self.visibility = conditions.rule
@@ -334,7 +396,9 @@ class EpisodeSim:
         self.camera = context.camera(height, width)
         if int(max_steps) < 1:
             raise ValueError(f"max_steps must be >= 1, got {max_steps!r}")
-        self.max_steps = int(max_steps)
+        self.targets = TargetSet.of(episode)
+        budget = getattr(episode, "max_steps", None) if self.targets.tour else None
+        self.max_steps = int(max_steps) if budget is None else int(budget)
         self.policy_name = str(policy_name)
         scene_id = getattr(context.scene, "scene_id", None)
         if scene_id is not None and episode.scene_id != scene_id:
@@ -342,9 +406,6 @@ class EpisodeSim:
                 f"episode {episode.episode_id!r} is in scene {episode.scene_id!r}, "
                 f"the context holds scene {scene_id!r}"
             )
-        self._target = np.asarray(episode.target_position, dtype=np.float64).reshape(3).copy()
-        self._normal = episode.target_normal.copy()
-        self._surface_normal = self._normal if episode.is_surface else None
         self._floor = float(context.grid.floor_height)
         start = np.asarray(episode.start_position, dtype=np.float64).reshape(-1)[:2]
         if not segment_is_free(context.grid, start, start):
@@ -393,13 +454,40 @@ class EpisodeSim:
 
     @property
     def target_position(self) -> np.ndarray:
-        """float64 [3]: the target T (world)."""
-        return self._target.copy()
+        """float64 [3]: the current target (world): T of a single-target episode; of a tour,
+        the one the single-target keys of the observation at the current pose hold."""
+        return self.targets.positions[self.current_target].copy()
 
     @property
     def target_normal(self) -> np.ndarray:
-        """float64 [3]: n_T of a surface target (world), zero for a point target."""
-        return self._normal.copy()
+        """float64 [3]: n_T of the current target (world), zero for a point target."""
+        return self.targets.normals[self.current_target].copy()
+
+    @property
+    def current_target(self) -> int:
+        """The index of the target the single-target keys hold: the unseen target nearest to
+        the (estimated) position (module docstring); 0 for a single target."""
+        return nearest_unseen(self.estimated_pose[:2], self.targets.positions, self._seen)
+
+    @property
+    def target_count(self) -> int:
+        """K, the number of targets (1 for an ``Episode``)."""
+        return self.targets.count
+
+    @property
+    def seen(self) -> np.ndarray:
+        """bool [K]: the targets seen so far."""
+        return self._seen.copy()
+
+    @property
+    def seen_order(self) -> tuple[int, ...]:
+        """The targets in the order seen (those of one settle by index)."""
+        return tuple(self._seen_order)
+
+    @property
+    def first_seen_steps(self) -> tuple[int, ...]:
+        """Per target, the step at which it was first seen (0: from the start), -1 if never."""
+        return tuple(int(v) for v in self._first_seen)
 
     # -- dynamics ---------------------------------------------------------------------------
     # reset() and step() are each two halves, public so that sos_bench.batchsim can run the
@@ -417,21 +505,44 @@ class EpisodeSim:
         """False when a success_test replaces the visibility rule (point-goal training)."""
         return self._success_test is None
 
-    def target_observable(self) -> bool:
-        """The success test from the current pose: the visibility rule (or the success_test)."""
+    @property
+    def unseen_targets(self) -> np.ndarray:
+        """int [U]: the indices of the targets not yet seen (those a settle tests)."""
+        return np.flatnonzero(~self._seen)
+
+    def targets_observable(self) -> np.ndarray:
+        """bool [K]: the success test of every unseen target from the current pose (the
+        visibility rule, or the success_test); False for the targets already seen."""
+        verdicts = np.zeros(self.targets.count, dtype=bool)
+        unseen = self.unseen_targets
         if self._success_test is not None:
-            return bool(self._success_test(self._pose))
-        ctx = self.context
-        return bool(
-            self.visibility.observable(
-                ctx.caster,
+            verdicts[unseen] = bool(self._success_test(self._pose))
+            return verdicts
+        if unseen.size == 1:  # a single target: the call of one target, as it always was
+            (k,) = unseen
+            verdicts[k] = self.visibility.observable(
+                self.context.caster,
                 self._pose[None],
-                self._target,
+                self.targets.positions[k],
                 self._floor,
-                ctx.spec,
-                self._surface_normal,
+                self.context.spec,
+                self.targets.surface_normal(k),
             )[0]
-        )
+        elif unseen.size:
+            verdicts[unseen] = self.visibility.observable(
+                self.context.caster,
+                np.repeat(self._pose[None], unseen.size, axis=0),
+                self.targets.positions[unseen],
+                self._floor,
+                self.context.spec,
+                self.targets.normals[unseen] if self.targets.surface[unseen].any() else None,
+            )
+        return verdicts
+
+    def target_observable(self) -> bool:
+        """Whether any unseen target passes the success test from the current pose (for a
+        single target: the success test)."""
+        return bool(self.targets_observable().any())
 
     @property
     def estimated_pose(self) -> np.ndarray:
@@ -442,21 +553,28 @@ class EpisodeSim:
     def observation(self, depth: np.ndarray | None = None) -> dict:
         """The observation at the current pose; ``depth`` [H, W] (noise-free) if already
         rendered. Its ``target_normal`` is in the body frame of the pose the observation's
-        ``target_vector`` uses."""
+        ``target_vector`` uses; a tour's also holds ``observation.TOUR_FIELDS``."""
+        targets = self.targets
         if not self.conditions.noisy:
             pose = self._pose
+            target = nearest_unseen(pose[:2], targets.positions, self._seen)
+            xyz = targets.positions[target]
             if depth is None:
-                obs = make_observation(self.camera, pose, self._target, self._prev, self._steps)
+                obs = make_observation(self.camera, pose, xyz, self._prev, self._steps)
             else:
-                obs = observation_from_depth(depth, pose, self._target, self._prev, self._steps)
+                obs = observation_from_depth(depth, pose, xyz, self._prev, self._steps)
         else:
             if depth is None:
                 depth = self.camera.render(self._pose[None])[0]
             if self._depth_noise is not None:
                 depth = self._depth_noise.apply(depth, self._depth_rng, self.context.spec.max_depth)
             pose = self.estimated_pose
-            obs = observation_from_depth(depth, pose, self._target, self._prev, self._steps)
-        obs[TARGET_NORMAL.key] = body_frame_normal(self._normal, float(pose[2]))
+            target = nearest_unseen(pose[:2], targets.positions, self._seen)
+            xyz = targets.positions[target]
+            obs = observation_from_depth(depth, pose, xyz, self._prev, self._steps)
+        obs[TARGET_NORMAL.key] = body_frame_normal(targets.normals[target], float(pose[2]))
+        if targets.tour:
+            obs.update(tour_slots(pose, targets.positions, targets.normals, self._seen))
         return obs
 
     def _clear(self) -> None:
@@ -470,19 +588,24 @@ class EpisodeSim:
         self._pending = False
         self._last_collided = False
         self._last_translation = 0.0
+        self._seen = np.zeros(self.targets.count, dtype=bool)
+        self._first_seen = np.full(self.targets.count, -1, dtype=np.int64)
+        self._seen_order: list[int] = []
+        self._newly_seen: tuple[int, ...] = ()
         self._depth_rng, self._actuation_rng, self._odometry_rng = self._noise.fresh()
         self._odometry = None if self._actuation is None else Odometry(self._start)
 
     def reset(self) -> dict:
         """Start (or restart) the episode at its start pose; the first observation. The episode
-        may be over at once (outcome "success" at step 0) if the target is seen from the start."""
+        may be over at once (outcome "success" at step 0) if every target is seen from the
+        start."""
         self.start()
-        self.settle(self.target_observable())
+        self.settle(self.targets_observable())
         return self.observation()
 
     def step(self, action: npt.ArrayLike) -> tuple[dict, bool, dict]:
         self.move(action)
-        info = self.settle(self.target_observable() if self.awaits_visibility else False)
+        info = self.settle(self.targets_observable() if self.awaits_visibility else False)
         return self.observation(), self._outcome is not None, info
 
     def start(self) -> None:
@@ -555,22 +678,25 @@ class EpisodeSim:
         self._odometry.integrate(forward + e_forward, side + e_side, turned + e_yaw)
         return MotionResult(np.array([x1, y1, yaw1]), translation, collided, points)
 
-    def settle(self, target_observable: bool) -> dict:
-        """The second half of reset() or step(): decide the outcome, given whether the target
-        is observable from the current pose (read only when ``awaits_visibility``). Returns
-        step()'s info dict."""
+    def settle(self, target_observable: bool | npt.ArrayLike) -> dict:
+        """The second half of reset() or step(): decide the outcome, given which targets are
+        observable from the current pose (read only when ``awaits_visibility``): bool [K], one
+        verdict per target (those of targets already seen are ignored), or one bool for every
+        unseen target (a single target's verdict). Returns step()'s info dict."""
         if not self._pending:
             raise RuntimeError("settle() follows start() or move()")
         self._pending = False
+        self._newly_seen = ()
         if self._steps == 0:
-            self._outcome = Outcome.SUCCESS if target_observable else None
+            self._see(target_observable)
+            self._outcome = Outcome.SUCCESS if self._seen.all() else None
         elif self._last_collided and self.mode is Mode.NCNS:
             self._outcome = Outcome.COLLISION
-        elif target_observable:
+        elif self._see(target_observable):
             self._outcome = Outcome.SUCCESS
         elif self._steps >= self.max_steps:
             self._outcome = Outcome.TIMEOUT
-        return {
+        info: dict[str, Any] = {
             "collided": self._last_collided,
             "translation": self._last_translation,
             "outcome": self._outcome,
@@ -578,3 +704,22 @@ class EpisodeSim:
             "path_length": self._path_length,
             "collisions": self._collisions,
         }
+        if self.targets.tour:
+            info["targets_seen"] = int(self._seen.sum())
+            info["newly_seen"] = self._newly_seen
+        return info
+
+    def _see(self, verdicts: bool | npt.ArrayLike) -> bool:
+        """Mark the unseen targets whose verdict is True as seen at this step; whether every
+        target is now seen."""
+        count = self.targets.count
+        observed = np.asarray(verdicts, dtype=bool).reshape(-1)
+        if observed.size not in (1, count):
+            raise ValueError(f"settle() takes 1 or {count} verdicts, got {observed.size}")
+        new = np.flatnonzero(np.broadcast_to(observed, (count,)) & ~self._seen)
+        if new.size:
+            self._seen[new] = True
+            self._first_seen[new] = self._steps
+            self._seen_order.extend(int(k) for k in new)
+            self._newly_seen = tuple(int(k) for k in new)
+        return bool(self._seen.all())
