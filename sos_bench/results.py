@@ -564,13 +564,18 @@ def write_trajectories(out: Path, trajectories: Sequence[tuple[str, str, np.ndar
         }
     )
     with atomic_path(path) as tmp:
-        pq.write_table(table, tmp, compression="zstd")
+        pq.write_table(table, tmp, compression="zstd", write_page_checksum=True)
     return path
 
 
 def read_trajectories(path: str | Path) -> dict:
-    """{(episode_id, mode): float64 [K, 3] poses} from a trajectories Parquet file."""
+    """{(episode_id, mode): float64 [K, 3] poses} from a trajectories Parquet file (its page
+    checksums verified: a corrupted page is a ResultsError naming the file)."""
+    import pyarrow as pa
     import pyarrow.parquet as pq
 
-    table = pq.read_table(path).to_pylist()
+    try:
+        table = pq.read_table(path, page_checksum_verification=True).to_pylist()
+    except (pa.ArrowException, OSError) as error:
+        raise ResultsError(f"{path}: not a readable trajectories file ({error})") from None
     return {(r["episode_id"], r["mode"]): np.asarray(r["poses"], dtype=float) for r in table}
