@@ -27,7 +27,8 @@ if TYPE_CHECKING:
     "--task",
     type=click.Choice(TASKS),
     required=True,
-    help="inspection: the paper's reward (sos); pointnav: DD-PPO-style point-goal.",
+    help="inspection: the paper's reward (sos); pointnav: DD-PPO-style point-goal; tour: "
+    "inspection tours (sos/InspectionTour-v1, tour episodes of schema v3).",
 )
 @click.option("--steps", type=click.IntRange(1), required=True, help="Total environment steps.")
 @click.option(

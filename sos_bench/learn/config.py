@@ -40,6 +40,8 @@ def portable_source(source: dict) -> dict:
 class TrainConfig:
     """A PPO run's recipe (``sos-bench train``); ``record`` gives the config.json it writes.
 
+    ``task``: one of TASKS (inspection, pointnav; tour: sos/InspectionTour-v1 on tour episodes,
+    the paper's network reading the single-target keys, which hold the nearest unseen target).
     Episodes: an episode file (``episodes``) or on-the-fly sampling from a dataset split
     (``dataset``, ``split``; about 0.2 s of ground truth per episode). ``vec_env``: one of
     VEC_ENVS: ``batched`` (SosVecEnv: all envs stepped in one batched simulator call, the

@@ -15,8 +15,12 @@ new episode with the generator's rules (sos_bench.episodes.sampling), seeded fro
 ``np_random``, which costs the ground truth of one episode (about 0.2 s) per reset.
 
 Ids: ``sos/Inspection-v1`` (the paper's reward, sos_bench.learn.rewards; episodes end when the
-target becomes visible, on a collision, or after max_steps) and ``sos/PointNav-v1`` (habitat-style
-point-goal reward; episodes end within 0.2 m of the target, on a collision or after max_steps).
+target becomes visible, on a collision, or after max_steps), ``sos/PointNav-v1`` (habitat-style
+point-goal reward; episodes end within 0.2 m of the target, on a collision or after max_steps)
+and ``sos/InspectionTour-v1`` (task ``tour``: tour episodes of several targets, episode schema
+v3; the inspection reward summed over the unseen targets with a bonus per target seen,
+``rewards.tour_reward_terms``; episodes end when every target has been seen, on a collision or
+after the episode's own step budget, ``TourEpisode.max_steps``).
 Collisions end an episode with -10, as in the paper's training (mode ``ncns``); pass
 ``mode="cs"`` or ``"cns"`` to train with collisions allowed. ``ceilings=CeilingRandomisation()``
 (sos_bench.learn.ceilings) shows each episode's scene in a ceiling variant drawn at reset (none,
@@ -31,6 +35,10 @@ The observation is a Dict with exactly what the harness gives a plugin, produced
 ``sim.make_observation``: ``depth`` float32 [H, W], ``target_vector`` [2], ``target_angle`` [1],
 ``prev_actions`` [3, 3], ``step`` [1] (scalars as 1-element arrays). The action is a Box of 3
 with the simulator's semantics (u1 <= 0.5 forward by u2 * 0.35 m, else turn by u3 * pi/4).
+The tour task's observation also holds the tour slots (``observation.TOUR_FIELDS``:
+``targets_vector`` [K_max, 2], ``targets_angle``, ``targets_normal``, ``targets_seen``,
+``targets_mask``), and its single-target keys hold the unseen target nearest in straight-line
+distance (the simulator's rule), so that a single-target network trains on tours unchanged.
 """
 
 from __future__ import annotations
@@ -38,7 +46,7 @@ from __future__ import annotations
 from collections import OrderedDict
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 import gymnasium as gym
 import numpy as np
@@ -49,7 +57,7 @@ from ..conditions import Conditions
 from ..context import SceneContext
 from ..errors import DatasetError
 from ..memory import MEMORY_CHANNELS, MEMORY_KEY, EgocentricMemory
-from ..observation import array_form, gym_fields, harness_form
+from ..observation import TOUR_FIELDS, array_form, gym_fields, harness_form
 from ..sim import MAX_STEPS, EpisodeSim
 from . import rewards
 from .ceilings import CeilingRandomisation, ceiling_variant_contexts
@@ -58,6 +66,7 @@ from .registration import TASKS, register_envs
 if TYPE_CHECKING:  # the episode modules import pyarrow, which envs loads only when needed
     from ..episodes.sampling import EpisodeSampler, SamplingParameters
     from ..episodes.schema import Episode, EpisodeSetMetadata
+    from ..episodes.tour_schema import TourEpisode
 
 _FIELD_CACHE = 256
 _CONTEXTS: dict = {}
@@ -119,14 +128,16 @@ def observation_space(
     target_normal: bool = False,
     memory_cells: int = 0,
     memory_channels: int = MEMORY_CHANNELS,
+    tour: bool = False,
 ) -> spaces.Dict:
     """The Dict space of the observation contract (sos_bench.observation), scalars as (1,);
     with ``target_normal`` also the surface target's normal (off by default: the shipped
     networks were trained on the space without it); with ``memory_cells`` N > 0 also
     ``memory``, float32 [C, N, N] in [0, 1], C = ``memory_channels`` (sos_bench.memory: what
-    the policy remembers, computed from the observations)."""
+    the policy remembers, computed from the observations); with ``tour`` also the tour slots
+    (``observation.TOUR_FIELDS``)."""
     boxes: dict[str, spaces.Space] = {}
-    for field in gym_fields(target_normal):
+    for field in (*gym_fields(target_normal), *(TOUR_FIELDS if tour else ())):
         low, high = field.bounds(depth_resolution, max_depth, max_steps)
         boxes[field.key] = spaces.Box(low, high, low.shape, np.dtype(field.dtype))
     if memory_cells:
@@ -135,9 +146,13 @@ def observation_space(
     return spaces.Dict(boxes)
 
 
-def to_env_observation(obs: dict, target_normal: bool = False) -> dict:
-    """The harness observation with its scalars as 1-element arrays (the Dict space's form)."""
-    return array_form(obs, target_normal)
+def to_env_observation(obs: dict, target_normal: bool = False, tour: bool = False) -> dict:
+    """The harness observation with its scalars as 1-element arrays (the Dict space's form);
+    ``tour``: with the tour slots (arrays already)."""
+    out = array_form(obs, target_normal)
+    if tour:
+        out.update((f.key, obs[f.key]) for f in TOUR_FIELDS)
+    return out
 
 
 class SosEnv(gym.Env):
@@ -146,7 +161,10 @@ class SosEnv(gym.Env):
 
     def __init__(
         self,
-        episodes: str | Path | tuple[Sequence[Episode], EpisodeSetMetadata] | None = None,
+        episodes: str
+        | Path
+        | tuple[Sequence[Episode | TourEpisode], EpisodeSetMetadata]
+        | None = None,
         *,
         dataset: str | None = None,
         split: str = "train",
@@ -170,14 +188,17 @@ class SosEnv(gym.Env):
         sos_bench.memory.EgocentricMemory builds from the observations (0: none);
         memory_channels: C (3: obstacles, visits, bumps; 2: the first layout, without bumps).
         collision_penalty: subtracted from the reward of every non-terminal step the simulator
-        cut short (sos_bench.learn.rewards; 0: the rewards of the paper and of habitat)."""
+        cut short (sos_bench.learn.rewards; 0: the rewards of the paper and of habitat).
+        task: ``inspection`` and ``pointnav`` take single-target episodes, ``tour`` tour
+        episodes (schema v3); max_steps is the budget of a single-target episode, a tour's is
+        its own (``TourEpisode.max_steps``)."""
         from ..episodes import read_episodes
 
         if task not in TASKS:
             raise ValueError(f"task must be one of {TASKS}, got {task!r}")
         self._live: LiveEpisodes | None = None
         self._episodes_path: Path | None = None
-        self._episodes: list[Episode]
+        self._episodes: list[Episode | TourEpisode]
         self._meta: EpisodeSetMetadata | None
         if dataset is not None:
             if episodes is not None:
@@ -201,8 +222,16 @@ class SosEnv(gym.Env):
                 self._episodes, self._meta = list(episodes[0]), episodes[1]
             if not self._episodes:
                 raise ValueError("no episodes")
+            _check_episode_kind(task, self._episodes, episodes)
             spec = self._meta.spec
         self.task, self.mode, self.max_steps = task, mode, int(max_steps)
+        self.tour = task == "tour"
+        if self.tour and self._live is not None:
+            raise DatasetError("the tour task draws no episodes on the fly yet: give episodes=")
+        if self.tour:
+            # the space's bound of ``step``: the longest budget of the file (each episode ends
+            # at its own)
+            self.max_steps = max(int(getattr(e, "max_steps", 0)) for e in self._episodes)
         self.collision_penalty = rewards.checked_collision_penalty(collision_penalty)
         if len(depth_resolution) != 2:
             raise ValueError(f"depth_resolution must be (height, width), got {depth_resolution!r}")
@@ -221,6 +250,7 @@ class SosEnv(gym.Env):
             self.target_normal,
             int(memory_cells),
             int(memory_channels),
+            self.tour,
         )
         self.action_space = spaces.Box(
             np.array([0.0, 0.0, -1.0], np.float32), np.ones(3, np.float32), (3,), np.float32
@@ -228,7 +258,7 @@ class SosEnv(gym.Env):
         self._contexts: dict = {}
         self._fields: OrderedDict = OrderedDict()
         self.sim: EpisodeSim | None = None
-        self.episode: Episode | None = None
+        self.episode: Episode | TourEpisode | None = None
 
     # -- scenes and episodes --------------------------------------------------------------------
     def _context(self, scene_id: str) -> SceneContext:
@@ -296,7 +326,7 @@ class SosEnv(gym.Env):
             raise RuntimeError("the distance field exists for a running pointnav episode")
         return self._field
 
-    def _current(self) -> tuple[EpisodeSim, Episode]:
+    def _current(self) -> tuple[EpisodeSim, Episode | TourEpisode]:
         """The simulator and episode of the running episode."""
         if self.sim is None or self.episode is None:
             raise RuntimeError("call reset() before step()")
@@ -330,6 +360,7 @@ class SosEnv(gym.Env):
         made; the simulator's reset is the caller's."""
         super().reset(seed=seed)
         options = options or {}
+        episode: Episode | TourEpisode
         if self._live is not None:
             if "episode_id" in options or "episode_index" in options:
                 raise ValueError(
@@ -352,10 +383,18 @@ class SosEnv(gym.Env):
         if self.ceilings is not None:
             variants = self._ceiling_variants(context)
             context = variants[int(self.np_random.integers(len(variants)))]
-        self._target_xy = np.asarray(episode.target_position[:2], np.float64)
         success_test = None
+        if self.tour:
+            tour = cast("TourEpisode", episode)
+            self._tour_targets = np.asarray(tour.target_positions[:, :2], np.float64)
+            self._tour_goals = rewards.tour_target_goals(
+                tour.tour_order, tour.first_seen_lengths, tour.tour_goals
+            )
+        else:
+            single = cast("Episode", episode)
+            self._target_xy = np.asarray(single.target_position[:2], np.float64)
         if self.task == "pointnav":
-            self._field = self._distance_to_target(context, episode)
+            self._field = self._distance_to_target(context, cast("Episode", episode))
             radius = rewards.POINTNAV_SUCCESS_RADIUS
             success_test = lambda pose: float(np.hypot(*(pose[:2] - self._target_xy))) <= radius  # noqa: E731
         self.sim = EpisodeSim(
@@ -377,13 +416,14 @@ class SosEnv(gym.Env):
         self._history = [start.copy(), start.copy(), start.copy()]  # 1, 2, 3 steps ago
         if self.task == "pointnav":
             self._last_geodesic = self._geodesic(start)
+        self._seen_before = sim.seen
         if self.memory is not None:
             self.memory.reset()
         return self._env_observation(obs), {"episode_id": episode.episode_id}
 
     def _env_observation(self, obs: dict) -> dict:
         """The Gymnasium form of a harness observation, the memory updated with it."""
-        out = to_env_observation(obs, self.target_normal)
+        out = to_env_observation(obs, self.target_normal, self.tour)
         if self.memory is not None:
             out[MEMORY_KEY] = self.memory.update(obs)
         return out
@@ -400,9 +440,15 @@ class SosEnv(gym.Env):
         """The second half of step(): the reward of the simulator's step (obs, done, info)."""
         sim, episode = self._current()
         pose = sim.pose
+        seen = sim.seen
+        seen_now = int(np.count_nonzero(seen & ~self._seen_before))
+        self._seen_before = seen
         if done and sim.outcome is not None:
             reward = rewards.terminal_reward(sim.outcome)
             info["reward_terms"] = {"terminal": reward}
+            if self.tour:
+                info["reward_terms"]["seen"] = rewards.tour_seen_bonus(seen_now)
+                reward += info["reward_terms"]["seen"]
         elif self.task == "inspection":
             terms = rewards.inspection_reward_terms(
                 self._prev_xy,
@@ -410,7 +456,20 @@ class SosEnv(gym.Env):
                 pose[2],
                 np.array(self._history),
                 self._target_xy,
-                episode.inspection_goal[:2],
+                cast("Episode", episode).inspection_goal[:2],
+            )
+            reward = float(sum(terms.values()))
+            info["reward_terms"] = terms
+        elif self.tour:
+            terms = rewards.tour_reward_terms(
+                self._prev_xy,
+                pose[:2],
+                pose[2],
+                np.array(self._history),
+                self._tour_targets,
+                self._tour_goals,
+                ~seen,
+                seen_now,
             )
             reward = float(sum(terms.values()))
             info["reward_terms"] = terms
@@ -426,6 +485,23 @@ class SosEnv(gym.Env):
         self._history = [pose[:2].copy(), *self._history[:2]]
         info["episode_id"] = episode.episode_id
         return self._env_observation(obs), float(reward), bool(done), False, info
+
+
+def _check_episode_kind(task: str, episodes: Sequence[Any], source: object) -> None:
+    """DatasetError unless the episodes are of the task's kind: tour episodes (schema v3) for
+    ``tour``, single-target ones for the other tasks."""
+    tours = sum(1 for e in episodes if hasattr(e, "target_positions"))
+    where = source if isinstance(source, (str, Path)) else "the episodes given"
+    if task == "tour" and tours < len(episodes):
+        raise DatasetError(
+            f"{where}: the tour task (sos/InspectionTour-v1) needs tour episodes (schema v3, "
+            "e.g. sos-bench generate --scene SCENE --targets K); these are single-target"
+        )
+    if task != "tour" and tours:
+        raise DatasetError(
+            f"{where}: holds tour episodes (schema v3); train them with the tour task "
+            f"(sos/InspectionTour-v1, --task tour), not {task!r}"
+        )
 
 
 class PolicyView(gym.ObservationWrapper):

@@ -7,9 +7,14 @@ that the CLI offers them without importing torch."""
 
 from __future__ import annotations
 
-TASK_ENV_IDS = {"inspection": "sos/Inspection-v1", "pointnav": "sos/PointNav-v1"}
+TASK_ENV_IDS = {
+    "inspection": "sos/Inspection-v1",
+    "pointnav": "sos/PointNav-v1",
+    "tour": "sos/InspectionTour-v1",
+}
 """The tasks (``SosEnv(task=...)``, ``sos-bench train --task``): inspection, the paper's reward
-(``sos``); pointnav, habitat's point-goal reward (``ddppo``); each -> its Gymnasium id."""
+(``sos``); pointnav, habitat's point-goal reward (``ddppo``); tour, the inspection reward summed
+over the unseen targets of a tour episode (docs/spec.md section 14); each -> its Gymnasium id."""
 TASKS = tuple(TASK_ENV_IDS)
 ENV_TASKS = {env_id: task for task, env_id in TASK_ENV_IDS.items()}
 """Gymnasium id -> the environment's task."""
