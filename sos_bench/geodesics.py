@@ -273,9 +273,11 @@ def _set_field_cells(
 
 
 def _point_field_cells(
-    gd: _GridData, p: np.ndarray, region: np.ndarray | None = None
+    gd: _GridData, p: np.ndarray, region: np.ndarray | None = None, limit: float = np.inf
 ) -> np.ndarray:
-    """FMM field (cell units) to the point p (cell units, inside the navigable grid)."""
+    """FMM field (cell units) to the point p (cell units, inside the navigable grid); with a
+    finite ``limit`` (cell units) only up to it: inf at and beyond, the full field's values
+    below (the march stops there: _fmm's narrow band)."""
     i, j = int(np.floor(p[1])), int(np.floor(p[0]))
     if region is None:
         region = gd.labels == gd.labels[i, j]
@@ -296,7 +298,10 @@ def _point_field_cells(
     # near the point but not seen from it (behind a corner or across a wall): outside the disc,
     # never on its border (a zero of phi would be a source)
     phi[ii[blind], jj[blind]] = 0.5
-    d = _fmm(phi, region) + POINT_SOURCE_RADIUS
+    narrow = max(float(limit) - POINT_SOURCE_RADIUS, 1e-9) if np.isfinite(limit) else 0.0
+    d = _fmm(phi, region, narrow) + POINT_SOURCE_RADIUS
+    if np.isfinite(limit):
+        d[d >= limit] = np.inf
     d[ii[seen], jj[seen]] = dist[seen]
     return d
 
@@ -317,17 +322,19 @@ def distance_field(grid: Grid, sources: npt.ArrayLike, limit: float | None = Non
 
     sources: bool [H, W] mask of source cells (cells that are not free are ignored), or a world
     point (x, y) inside the navigable grid (distance to that point).
-    limit (m, mask sources only): march only that far; cells at or beyond it are inf and every
-    finite value is bit for bit the full field's (a fraction of the cost for a near goal).
+    limit (m): march only that far; cells at or beyond it are inf and every finite value is
+    bit for bit the full field's (a fraction of the cost for a near goal). A point source's
+    cells within the limit of the disc around it (POINT_SOURCE_RADIUS) keep their exact
+    distances.
     """
     gd = _GridData(grid)
     src = np.asarray(sources)
+    cells_limit = np.inf if limit is None else float(limit) / gd.res
     if src.shape == gd.free.shape and src.dtype == bool:
-        cells_limit = np.inf if limit is None else float(limit) / gd.res
         return _set_field_cells(gd, src & gd.free, limit=cells_limit) * gd.res
     if src.size == 2:
         u = _check_point(gd, src, "source")
-        return _point_field_cells(gd, u) * gd.res
+        return _point_field_cells(gd, u, limit=cells_limit) * gd.res
     raise ValueError(
         f"sources must be a bool mask of shape {gd.free.shape} or an (x, y) point, "
         f"got an array of shape {src.shape} and dtype {src.dtype}"

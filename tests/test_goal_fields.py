@@ -60,3 +60,25 @@ def test_goal_fields_give_the_full_fields_distances():
             assert fields.distances(job, points) == expected
             fell_back += int(job.mode == "ncns" and expected[1] >= GoalFields.band(job.episode))
     assert fell_back > 0  # some points lay beyond the first march
+
+
+def test_a_limited_point_field_has_the_full_values_below_its_limit():
+    """The ratio pre-check of episode sampling marches a point source's field only as far as it
+    reads it: below the limit every value is the full field's bit for bit."""
+    from sos_bench.grid import window_around
+
+    for source in ("procedural:3", "procedural-v2:3003"):
+        ctx = SceneContext.load(source)
+        rows, cols = np.nonzero(ctx.grid.free)
+        rng = np.random.default_rng(7)
+        for k in rng.integers(len(rows), size=6):
+            xy = ctx.grid.cell_centers(rows[k], cols[k])
+            window, _ = window_around(ctx.grid, xy, 7.25)
+            full = distance_field(window, xy)
+            limit = float(rng.uniform(0.5, 6.5))
+            limited = distance_field(window, xy, limit=limit)
+            finite = np.isfinite(limited)
+            assert np.array_equal(limited[finite], full[finite])  # bit for bit
+            assert (limited[finite] < limit).all()
+            assert ((full >= limit) <= ~finite).all()
+            assert (np.isfinite(full) & (full < limit) <= finite).all()

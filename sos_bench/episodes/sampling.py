@@ -50,6 +50,7 @@ from ..surface import (
     draw_surface_point,
     surface_faces,
 )
+from ..visibility import candidate_set
 from .schema import Episode
 
 REJECTION_RULES = ("distance", "ratio", "visible_at_start", "no_goal", "never_visible")
@@ -252,16 +253,37 @@ class EpisodeSampler:
         if not p.min_distance <= euclid <= p.max_distance:
             self._reject("distance")
             return None
-        # geodesics with ratio <= max_ratio stay within euclid * max_ratio of S: a window suffices
         window, (r0, c0) = window_around(grid, s_xy, p.max_distance * p.max_ratio + 0.5)
-        field = distance_field(window, s_xy)
-        approx = field[t_cell[0] - r0, t_cell[1] - c0]
+        approx = self._precheck_distance(window, s_xy, euclid)[t_cell[0] - r0, t_cell[1] - c0]
         # the FMM field is within ~0.5 % of the path length: a margin keeps borderline pairs
         if not p.min_ratio * 0.99 <= approx / euclid <= p.max_ratio * 1.01:
             self._reject("ratio")
             return None
-        gt = ground_truth(grid, self.caster, s_xy, target, self.spec)
+        goal_set = self._goal_set_unless_seen_at_start(target, None, s_cell)
+        if goal_set is None:
+            return None
+        gt = ground_truth(grid, self.caster, s_xy, target, self.spec, goal_set=goal_set)
         return self._accepted(gt, s_cell, euclid, yaw, target, None, episode_id, split, seed)
+
+    def _precheck_distance(self, window: Grid, s_xy: np.ndarray, euclid: float) -> np.ndarray:
+        """The ratio pre-check's FMM field from S in ``window`` (geodesics with ratio <=
+        max_ratio stay within euclid * max_ratio of S: a window suffices), marched only as far
+        as the check reads it (inf beyond: rejected either way; the values below are the full
+        field's bit for bit, so the same attempts pass)."""
+        limit = self.params.max_ratio * 1.01 * euclid + self.grid.resolution
+        return distance_field(window, s_xy, limit=limit)
+
+    def _goal_set_unless_seen_at_start(
+        self, target: np.ndarray, normal: np.ndarray | None, s_cell: tuple[int, int]
+    ) -> np.ndarray | None:
+        """G of the target, or None with ``visible_at_start`` counted when S's cell is in it:
+        the first rule after the ground truth (``_accepted``), tested before its paths are
+        computed (the same episodes and counts, none of the paths of a rejected one)."""
+        goal_set = candidate_set(self.grid, self.caster, target, self.spec, None, normal)
+        if goal_set[s_cell]:
+            self._reject("visible_at_start")
+            return None
+        return goal_set
 
     def _attempt_surface(
         self, rng: np.random.Generator, episode_id: str, split: str, seed: int
@@ -282,14 +304,23 @@ class EpisodeSampler:
             self._reject("distance")
             return None
         window, (r0, c0) = window_around(grid, s_xy, p.max_distance * p.max_ratio + 0.5)
-        field = distance_field(window, s_xy)
         (ar,), (ac,) = grid.world_to_cell(approach[None])
-        approx = field[ar - r0, ac - c0]
+        approx = self._precheck_distance(window, s_xy, euclid)[ar - r0, ac - c0]
         if not p.min_ratio * 0.99 <= approx / euclid <= p.max_ratio * 1.01:
             self._reject("ratio")
             return None
+        goal_set = self._goal_set_unless_seen_at_start(target, normal, s_cell)
+        if goal_set is None:
+            return None
         gt = ground_truth(
-            grid, self.caster, s_xy, target, spec, normal=normal, navigation_goal_xy=approach
+            grid,
+            self.caster,
+            s_xy,
+            target,
+            spec,
+            goal_set=goal_set,
+            normal=normal,
+            navigation_goal_xy=approach,
         )
         return self._accepted(gt, s_cell, euclid, yaw, target, normal, episode_id, split, seed)
 
