@@ -3,9 +3,15 @@
 
 Everything a command needs (recipes, the committed split, the baselines and their weights) must
 come from the installed package: PYTHONPATH is dropped and the working folder is a temporary
-one, so nothing of this checkout can be found by accident. The dependencies come from the
-package registry under constraints.txt (the versions the committed split was generated with),
-torch from the machine's wheel folder as `make` installs it.
+one, so nothing of this checkout can be found by accident.
+
+The dependencies are the ones this test run's environment installed from the package registry
+(`make` or .ci/run, under constraints.txt, from the same pyproject.toml): the fresh venv sees
+them through a folder of links to every distribution of this environment except sos-bench
+itself (neither its code nor its editable install nor its metadata), so the wheel is the only
+sos-bench the venv can import. Installing torch and the rest a second time would add a minute
+of unpacking and test nothing more: the wheel's declared requirements are checked to be
+pyproject.toml's, and `pip check` in the venv checks that they are met.
 
 Marked ``wheel`` (``pytest -m wheel`` runs only these; ``make test`` runs them with the rest).
 It takes a few minutes: the build and install, then two scenes of the sos-procedural-v1 test split.
@@ -34,7 +40,6 @@ from sos_bench.spec import SPEC_VERSION
 pytestmark = pytest.mark.wheel
 
 REPO = Path(__file__).resolve().parents[1]
-TORCH = "torch==2.13.0"  # the learn extra's pin; `sos` needs torch alone
 COPY_IGNORE = shutil.ignore_patterns(
     ".git",
     ".venv",
@@ -74,14 +79,15 @@ def installed(tmp_path_factory):
     }
     env["SOS_BENCH_CACHE"] = str(root / "cache")  # a new user's: empty
     base_python = getattr(sys, "_base_executable", sys.executable)
-    run([base_python, "-m", "venv", str(venv)], root, env)
+    run([base_python, "-m", "venv", "--without-pip", str(venv)], root, env)
     bin_dir = venv / "bin"
     env["PATH"] = f"{bin_dir}{os.pathsep}{env.get('PATH', '')}"
-    pip = [str(bin_dir / "python"), "-m", "pip", "install", "-q"]
-    # `build` lives in this venv only: it builds the sdist, then the wheel from the sdist (so
-    # the sdist is checked to carry everything too).
-    run([*pip, "build"], root, env)
-    run([str(bin_dir / "python"), "-m", "build", "--outdir", str(dist), str(source)], root, env)
+    python = str(bin_dir / "python")
+    fresh_site = Path(run([python, "-c", PURELIB], root, env).strip())
+    (fresh_site / "test-dependencies.pth").write_text(f"{link_dependencies(root / 'deps')}\n")
+    # the sdist, then the wheel from the sdist (so the sdist is checked to carry everything
+    # too), with this environment's `build` and setuptools (the test extra's)
+    run([python, "-m", "build", "--no-isolation", "--outdir", str(dist), str(source)], root, env)
     wheels, sdists = sorted(dist.glob("*.whl")), sorted(dist.glob("*.tar.gz"))
     assert len(wheels) == 1 and len(sdists) == 1, sorted(dist.iterdir())
     with tarfile.open(sdists[0]) as sdist:
@@ -113,9 +119,85 @@ def installed(tmp_path_factory):
         for alias in IN_THE_WHEEL
         for suffix in (".pt", "-config.json", "-learning_curve.csv")
     }, sorted(weights)
-    run([*pip, "-c", str(REPO / "constraints.txt"), TORCH, str(wheels[0])], root, env)
+    pip = [python, "-m", "pip", "--disable-pip-version-check"]
+    run([*pip, "install", "-q", "--no-deps", "--no-index", str(wheels[0])], root, env)
+    run([*pip, "check"], root, env)
     work.mkdir()
     return bin_dir, env, work
+
+
+PURELIB = "import sysconfig; print(sysconfig.get_paths()['purelib'])"
+BORROWED_ROOTS = ("sos-bench", "torch", "pip", "build", "setuptools")
+"""What the venv is given, with all they require: sos-bench's own requirements, torch (the
+learned baselines need torch alone; the learn extra's other packages are for training), and
+the tools that build and install the wheel (the build-system's setuptools)."""
+
+
+def dependency_closure(roots=BORROWED_ROOTS) -> list:
+    """The installed distributions that ``roots`` require, transitively (markers evaluated
+    for this interpreter, no extras but those a requirement names), the roots' own
+    sos-bench excluded."""
+    import importlib.metadata as metadata
+
+    from packaging.requirements import Requirement
+    from packaging.utils import canonicalize_name
+
+    seen: dict[str, metadata.Distribution] = {}
+    todo = [(name, ()) for name in roots]
+    while todo:
+        name, extras = todo.pop()
+        dist = metadata.distribution(name)
+        key = canonicalize_name(dist.metadata["Name"])
+        for req in map(Requirement, dist.requires or ()):
+            wanted = [{"extra": e} for e in (extras or ("",))]
+            applies = req.marker is None or any(req.marker.evaluate(env) for env in wanted)
+            if applies and canonicalize_name(req.name) not in seen:
+                todo.append((req.name, tuple(req.extras)))
+        seen[key] = dist
+    seen.pop("sos-bench", None)
+    return list(seen.values())
+
+
+def link_dependencies(folder: Path) -> Path:
+    """A folder of links to the top-level entries (packages, modules, .dist-info, .libs) of the
+    installed distributions of ``dependency_closure``: the fresh venv's dependencies on its
+    sys.path. A folder named in a .pth file is added to sys.path as it is (its own .pth files
+    are not run), and nothing of sos-bench's own install is in it."""
+    import sysconfig
+
+    site = Path(sysconfig.get_paths()["purelib"])
+    folder.mkdir()
+    for dist in dependency_closure():
+        for name in {Path(str(f)).parts[0] for f in dist.files or ()}:
+            entry = site / name
+            wanted = name != ".." and not name.endswith(".pth") and entry.exists()
+            if wanted and not (folder / name).exists():
+                (folder / name).symlink_to(entry)
+    return folder
+
+
+def test_the_wheel_declares_the_dependencies_of_pyproject(installed):
+    """What a user's pip would install with the wheel: its Requires-Dist are pyproject.toml's
+    dependencies and extras (the venv of this module borrows them, see the module docstring)."""
+    import tomllib
+
+    bin_dir, env, work = installed
+    project = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]
+    script = (
+        "import importlib.metadata as m, json; "
+        "print(json.dumps(m.distribution('sos-bench').requires))"
+    )
+    declared = json.loads(run([str(bin_dir / "python"), "-c", script], work, env))
+    expected = list(project["dependencies"]) + [
+        f'{req}; extra == "{extra}"'
+        for extra, reqs in project["optional-dependencies"].items()
+        for req in reqs
+    ]
+
+    def normal(requirement: str) -> str:
+        return requirement.replace(" ", "").replace("'", '"')
+
+    assert sorted(map(normal, declared)) == sorted(map(normal, expected))
 
 
 def test_the_installed_package_is_the_wheel_not_this_checkout(installed):
