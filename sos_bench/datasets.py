@@ -2,7 +2,9 @@
 
 A recipe is a JSON file ``datasets/NAME.json``: ``{"name", "description", "scenes_root",
 "splits": {SPLIT: {"scenes", "episodes_per_scene", "seed"}}}``; a split may also name its
-``"target_kind"`` (``point``, the default, or ``surface``: docs/spec.md section 16).
+``"target_kind"`` (``point``, the default, or ``surface``: docs/spec.md section 16) and a list of
+``"targets"`` (K per episode, cycled: the split's episodes are tour episodes, docs/spec.md
+"Tour episodes").
 Scene entries are SCENE arguments; when ``scenes_root`` is set (a folder, relative to the
 folder that holds ``datasets/``: the repository root in a clone), file scenes are relative to it.
 A committed episode set of a split lies at ``datasets/NAME/SPLIT.parquet``.
@@ -60,6 +62,9 @@ class Split:
     """The kind of target the split's episodes have (``point`` or ``surface``)."""
     committed_sha256: str | None = None
     """The sha256 the recipe pins for the split's committed episode file (None: none committed)."""
+    targets: tuple[int, ...] = ()
+    """K per episode, cycled by the episode's index within its scene (a tour split); empty for a
+    split of single-target episodes."""
 
     @property
     def committed_path(self) -> Path:
@@ -126,7 +131,20 @@ class Recipe:
             sources=tuple(entry["scenes"]),
             target_kind=str(entry.get("target_kind", "point")),
             committed_sha256=entry.get("committed_sha256"),
+            targets=_targets(self.name, name, entry.get("targets", [])),
         )
+
+
+def _targets(dataset: str, split: str, value: object) -> tuple[int, ...]:
+    """A split's ``targets`` list: positive integers (tour_sampling checks the range)."""
+    if not isinstance(value, list) or not all(
+        isinstance(k, int) and not isinstance(k, bool) and k >= 1 for k in value
+    ):
+        raise DatasetError(
+            f"dataset {dataset!r} split {split!r}: 'targets' must be a list of target counts "
+            f"(positive integers), got {value!r}"
+        )
+    return tuple(value)
 
 
 def dataset_names() -> list[str]:

@@ -11,8 +11,11 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
+from sos_bench.datasets import load_recipe
+from sos_bench.episodes.generate import generate_episode_set, scene_jobs
 from sos_bench.episodes.io import read_episodes, read_episodes_table, write_episodes
 from sos_bench.episodes.schema import METADATA_KEY, Episode, EpisodeSetMetadata
+from sos_bench.episodes.tour_sampling import TourSamplingParameters
 from sos_bench.episodes.tour_schema import (
     MAX_TOUR_TARGETS,
     SCHEMA_DOC,
@@ -22,6 +25,7 @@ from sos_bench.episodes.tour_schema import (
 )
 from sos_bench.errors import SchemaError
 from sos_bench.spec import DEFAULT_SPEC
+from sos_bench.tours import greedy_tour, nearest_first_order, shortest_tour_with_subsets
 
 ROOT = Path(__file__).resolve().parents[1]
 _L = 2.0 + math.hypot(2.0, 3.0)
@@ -195,3 +199,121 @@ def test_a_bad_v3_file_is_refused_on_read_in_one_line_naming_episode_and_field(
         message = str(caught.value)
         assert "\n" not in message and "episode_id 'e1'" in message, message
         assert words in message, message
+
+
+# --- sampling and generation -----------------------------------------------------------------
+
+TOUR_SCENES = ["procedural:3", "procedural:11"]
+
+
+@pytest.fixture(scope="module")
+def tour_set(tmp_path_factory):
+    """Tour episodes of two small scenes by the command line (K cycled 2, 3)."""
+    from click.testing import CliRunner
+
+    from sos_bench.cli import main
+
+    out = tmp_path_factory.mktemp("tours") / "tours.parquet"
+    args = ["generate", *(a for s in TOUR_SCENES for a in ("--scene", s)), "--targets", "2,3"]
+    args += ["--episodes-per-scene", "3", "--seed", "5", "--out", str(out), "--quiet"]
+    result = CliRunner().invoke(main, [*args, "--workers", "2"])
+    assert result.exit_code == 0, result.output
+    return out
+
+
+def test_every_tour_episode_obeys_the_sampling_rules(tour_set):
+    from sos_bench.geodesics import polyline_length, shortest_path_to_set
+    from sos_bench.grid import compute_grid
+    from sos_bench.raycast import RayCaster
+    from sos_bench.scenes import load_scene
+    from sos_bench.sim import S_MAX
+    from sos_bench.visibility import candidate_set, observable
+
+    episodes, meta = read_episodes(tour_set)
+    assert meta.schema_version == "3" and len(episodes) == 6
+    assert meta.generator["sampling"]["targets"] == [2, 3]
+    p = TourSamplingParameters(targets=(2, 3))
+    for scene_id, entry in meta.scenes.items():
+        scene = load_scene(entry["source"])
+        grid, caster = compute_grid(scene, meta.spec), RayCaster.from_scene(scene)
+        mine = [e for e in episodes if e.scene_id == scene_id]
+        assert [e.target_count for e in mine] == [2, 3, 2]  # cycled by the episode's index
+        for e in mine:
+            s, k = e.start_position, e.target_count
+            floor = e.target_positions[:, :2]
+            assert (p.min_distance <= e.euclidean_distances).all()
+            assert (e.euclidean_distances <= p.max_distance).all()
+            gaps = np.hypot(*(floor[:, None] - floor[None]).transpose(2, 0, 1))
+            assert (gaps[~np.eye(k, dtype=bool)] >= p.min_separation).all()
+            band = e.target_positions[:, 2] - grid.floor_height
+            assert ((band >= 0.5) & (band <= 1.5)).all() and e.target_kinds == ("point",) * k
+            assert k * 1.0 <= e.tour_length <= k * 4.0
+            assert e.max_steps == math.ceil(2 * e.tour_length / S_MAX) + 20 * k
+            yaws = np.radians(np.arange(360))
+            poses = np.column_stack([np.full(360, s[0]), np.full(360, s[1]), yaws])
+            sets = []
+            for t, target in enumerate(e.target_positions):
+                assert not observable(caster, poses, target, grid.floor_height, meta.spec).any()
+                sets.append(candidate_set(grid, caster, target, meta.spec))
+                assert e.visible_cell_counts[t] == sets[-1].sum()
+            # the stored ground truth is the tours module's, from these sets
+            tour, subsets = shortest_tour_with_subsets(grid, s[:2], sets)
+            assert e.tour_path.tobytes() == tour.points.tobytes() and e.tour_order == tour.order
+            assert e.subset_tour_lengths.tolist() == list(subsets)
+            assert e.first_seen_lengths.tolist() == list(tour.first_seen)
+            for t in range(k):
+                alone = shortest_path_to_set(grid, s[:2], sets[t])
+                assert e.subset_tour_lengths[(1 << t) - 1] == alone.length
+            greedy = greedy_tour(grid, s[:2], sets)
+            assert e.greedy_path.tobytes() == greedy.points.tobytes()
+            assert e.greedy_length >= e.tour_length - 1e-4
+            assert e.nearest_first_order == nearest_first_order(s, e.target_positions)
+            assert e.nearest_first_length >= e.tour_length - 1e-4
+            assert polyline_length(e.nearest_first_path) == pytest.approx(e.nearest_first_length)
+
+
+def test_the_same_seed_gives_the_same_bytes_whatever_the_worker_count(tour_set, tmp_path):
+    params = TourSamplingParameters(targets=(2, 3))
+    jobs = scene_jobs(TOUR_SCENES, 3, seed=5, split="custom", params=params)
+    out = tmp_path / "again.parquet"
+    generate_episode_set(
+        jobs, out, workers=1, progress=False, generator_info={"split": "custom", "seed": 5}
+    )
+    assert out.read_bytes() == tour_set.read_bytes()
+
+
+def test_the_tour_recipe_is_scene_disjoint_over_v2_scenes_and_the_real_buildings():
+    tours, v2, real = (load_recipe(n) for n in ("sos-tour-v1", "sos-procedural-v2", "sos-real-v1"))
+    splits = {name: tours.split(name) for name in ("train", "val", "test")}
+    scenes = {name: set(split.sources) for name, split in splits.items()}
+    assert not (scenes["train"] & scenes["val"]) and not (scenes["test"] & scenes["train"])
+    assert scenes["test"] == set(real.split("test").sources) and len(scenes["test"]) == 9
+    v2_test = set(v2.split("test").sources)
+    assert all(s.startswith("procedural-v2:") for s in scenes["train"] | scenes["val"])
+    assert not ((scenes["train"] | scenes["val"]) & v2_test)
+    for split in splits.values():
+        assert split.targets == (2, 3, 4, 5) and split.episodes_per_scene % 4 == 0
+
+
+@pytest.mark.parametrize(
+    ("args", "words"),
+    [
+        (["--targets", "6"], ["--targets", "from 1 to 5"]),
+        (["--targets", "2,x"], ["--targets", "2,3,4,5"]),
+        (["--targets", "2", "--min-ratio", "1.2"], ["--min-ratio", "tour episodes"]),
+        (["--min-separation", "1"], ["--min-separation needs --targets"]),
+    ],
+)
+def test_bad_tour_options_are_usage_errors(tmp_path, no_work, args, words):
+    from click.testing import CliRunner
+
+    from sos_bench.cli import main
+
+    out = tmp_path / "x.parquet"
+    result = CliRunner().invoke(
+        main, ["generate", "--scene", "procedural:3", "--out", str(out), *args]
+    )
+    assert result.exit_code == 2 and "Traceback" not in result.output, result.output
+    (line,) = [line for line in result.output.splitlines() if line.startswith("Error: ")]
+    assert all(word in line for word in words), line
+    assert not out.exists()

@@ -9,11 +9,14 @@ import click
 
 from ..episodes.generate import DEFAULT_EPISODES_PER_SCENE, DEFAULT_SEED, DEFAULT_SPLIT
 from ..episodes.sampling import SamplingParameters
+from ..episodes.tour_sampling import TourSamplingParameters
 from ..modes import Mode
 from .common import ceiling_option, executor_options, friendly_errors, scenes_dir_option
 
 SAMPLING = SamplingParameters()
 """The default sampling rules (the options' defaults)."""
+TOUR_SAMPLING = TourSamplingParameters()
+"""The default rules of tour episodes (``--targets``)."""
 
 
 @click.command("generate")
@@ -116,6 +119,23 @@ SAMPLING = SamplingParameters()
     help="point: the paper's targets in free space; surface: points on walls and furniture "
     "faces, read from in front (docs/spec.md section 16). Default: the recipe's, or point.",
 )
+@click.option(
+    "--targets",
+    default=None,
+    metavar="K[,K...]",
+    help="Make tour episodes of K targets each (1-5), or a list like 2,3,4,5 cycled by "
+    "episode (docs/spec.md, Tour episodes; schema v3). Default: the recipe's, or none "
+    "(single-target episodes).",
+)
+@click.option(
+    "--min-separation",
+    type=float,
+    default=None,
+    help="With tour episodes: smallest floor-plane distance between two targets (m; "
+    f"default {TOUR_SAMPLING.min_separation}). --min-distance and --max-distance bound each "
+    f"target's distance from S (defaults {TOUR_SAMPLING.min_distance} and "
+    f"{TOUR_SAMPLING.max_distance} for tours).",
+)
 @ceiling_option
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 @click.option(
@@ -143,6 +163,8 @@ def generate(
     max_attempts: int,
     up: str | None,
     target_kind: str | None,
+    targets: str | None,
+    min_separation: float | None,
     ceiling: str,
     quiet: bool,
     restart: bool,
@@ -151,7 +173,7 @@ def generate(
     no_cache: bool,
 ) -> None:
     """Sample start/target episodes with ground truth and write them as Parquet (schema v1; v2
-    with --target-kind surface).
+    with --target-kind surface; tour episodes of several targets, schema v3, with --targets).
 
     Rerunning the same command after an interruption reuses the finished scenes (--restart
     discards them); the same arguments give the same bytes whatever the number of workers or
@@ -175,22 +197,52 @@ def generate(
         episodes_per_scene = episodes_per_scene or recipe_split.episodes_per_scene
         seed = recipe_split.seed if seed is None else seed
         target_kind = target_kind or recipe_split.target_kind
+        counts = _target_counts(targets) if targets else recipe_split.targets
         info = {"dataset": dataset}
     else:
         scene_list, sources = list(scene_args), None
         split = split or DEFAULT_SPLIT
         episodes_per_scene = episodes_per_scene or DEFAULT_EPISODES_PER_SCENE
         seed = DEFAULT_SEED if seed is None else seed
+        counts = _target_counts(targets) if targets else ()
+    given = _given_options()
+    params: SamplingParameters | TourSamplingParameters
     try:
-        params = SamplingParameters(
-            min_distance=min_distance,
-            max_distance=max_distance,
-            min_ratio=min_ratio,
-            max_ratio=max_ratio,
-            min_island_area=min_island_area,
-            max_attempts=max_attempts,
-            target_kind=target_kind or "point",
-        )
+        if counts:
+            for name in ("min_ratio", "max_ratio"):
+                if name in given:
+                    raise click.UsageError(
+                        f"--{name.replace('_', '-')} does not apply to tour episodes (--targets)"
+                    )
+            params = TourSamplingParameters(
+                targets=counts,
+                min_distance=min_distance
+                if "min_distance" in given
+                else TOUR_SAMPLING.min_distance,
+                max_distance=max_distance
+                if "max_distance" in given
+                else TOUR_SAMPLING.max_distance,
+                min_separation=TOUR_SAMPLING.min_separation
+                if min_separation is None
+                else min_separation,
+                min_island_area=min_island_area,
+                max_attempts=max_attempts
+                if "max_attempts" in given
+                else TOUR_SAMPLING.max_attempts,
+                target_kind=target_kind or "point",
+            )
+        elif min_separation is not None:
+            raise click.UsageError("--min-separation needs --targets (tour episodes)")
+        else:
+            params = SamplingParameters(
+                min_distance=min_distance,
+                max_distance=max_distance,
+                min_ratio=min_ratio,
+                max_ratio=max_ratio,
+                min_island_area=min_island_area,
+                max_attempts=max_attempts,
+                target_kind=target_kind or "point",
+            )
     except ValueError as err:
         raise click.UsageError(str(err)) from None
     info.update({"split": split, "seed": seed})
@@ -216,6 +268,34 @@ def generate(
     )
     click.echo("rejections: " + ", ".join(f"{k} {v}" for k, v in report.rejections.items()))
     _warn_of_scenes_outside_the_roots(jobs, out, dataset)
+
+
+def _target_counts(text: str) -> tuple[int, ...]:
+    """--targets: K or a comma-separated list of K (1 to MAX_TOUR_TARGETS)."""
+    from ..episodes.tour_schema import MAX_TOUR_TARGETS
+
+    try:
+        counts = tuple(int(part) for part in text.split(","))
+    except ValueError:
+        counts = ()
+    if not counts or not all(1 <= k <= MAX_TOUR_TARGETS for k in counts):
+        raise click.BadParameter(
+            f"{text!r}: give K or a list like 2,3,4,5, each from 1 to {MAX_TOUR_TARGETS}",
+            param_hint="--targets",
+        )
+    return counts
+
+
+def _given_options() -> set[str]:
+    """The options of the running command given on the command line (not their defaults)."""
+    from click.core import ParameterSource
+
+    ctx = click.get_current_context()
+    return {
+        name
+        for name in ctx.params
+        if ctx.get_parameter_source(name) not in (ParameterSource.DEFAULT, None)
+    }
 
 
 def _warn_of_scenes_outside_the_roots(jobs: list, out: Path, dataset: str | None) -> None:

@@ -39,6 +39,8 @@ from .io import (
 )
 from .sampling import REJECTION_RULES, SamplingParameters, sample_scene_episodes
 from .schema import Episode, EpisodeSetMetadata
+from .tour_sampling import TourSamplingParameters, sample_scene_tours
+from .tour_schema import TourEpisode
 
 T = TypeVar("T")
 
@@ -59,7 +61,8 @@ class SceneJob:
     episodes: int
     split: str
     sequence: np.random.SeedSequence
-    params: SamplingParameters
+    params: SamplingParameters | TourSamplingParameters
+    """Single-target sampling, or tour sampling (the scene's episodes are tour episodes)."""
     spec: Spec
     up: str | None = None
     floor_height: float | None = None
@@ -109,7 +112,7 @@ def scene_jobs(
     episodes_per_scene: int,
     seed: int,
     split: str,
-    params: SamplingParameters,
+    params: SamplingParameters | TourSamplingParameters,
     spec: Spec = DEFAULT_SPEC,
     *,
     up: str | None = None,
@@ -148,9 +151,15 @@ def scene_part_bytes(job: SceneJob) -> bytes:
         job.scene, up=job.up, floor_height=job.floor_height, spec=job.spec, ceiling=job.ceiling
     )
     grid = cached_grid(scene, job.spec, settings=job.cache)
-    episodes, rejections = sample_scene_episodes(
-        scene, grid, job.episodes, job.sequence, job.split, job.params, job.spec
-    )
+    episodes: list[Episode] | list[TourEpisode]
+    if isinstance(job.params, TourSamplingParameters):
+        episodes, rejections = sample_scene_tours(
+            scene, grid, job.episodes, job.sequence, job.split, job.params, job.spec
+        )
+    else:
+        episodes, rejections = sample_scene_episodes(
+            scene, grid, job.episodes, job.sequence, job.split, job.params, job.spec
+        )
     meta = EpisodeSetMetadata(
         spec=job.spec,
         generator={"job_key": job.key(), "rejections": rejections},
@@ -256,7 +265,8 @@ def _merge_parts(
     """Write the episode set from the parts, in scene order; refuse a part of another job."""
     parts = [folder.part(_part_name(job)) for job in jobs]
     scenes: dict[str, dict] = {}
-    totals = {r: 0 for r in REJECTION_RULES}
+    tours = bool(jobs) and isinstance(jobs[0].params, TourSamplingParameters)
+    totals = {r: 0 for r in (jobs[0].params.rejection_rules if tours else REJECTION_RULES)}
     per_scene: dict[str, dict] = {}
     scene_ids = []
     # metadata only: one scene's episodes in memory at a time
@@ -288,7 +298,7 @@ def _merge_parts(
     spec = first.spec if first else DEFAULT_SPEC
     written = [0]
 
-    def scene_parts() -> Iterator[tuple[list[Episode], EpisodeSetMetadata]]:
+    def scene_parts() -> Iterator[tuple[list[Episode | TourEpisode], EpisodeSetMetadata]]:
         for scene_id, part in zip(scene_ids, parts, strict=True):
             eps, _ = read_episodes(part)
             written[0] += len(eps)

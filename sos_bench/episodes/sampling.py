@@ -176,16 +176,7 @@ class EpisodeSampler:
 
     def sample(self, episode_id: str, split: str, seed: int) -> Episode:
         """One episode drawn from default_rng(seed); raises NoEpisodeError after max_attempts."""
-        if len(self._rows) == 0:
-            raise NoEpisodeError(
-                f"{self.scene.source}: no island of at least "
-                f"{self.params.min_island_area} m^2 of navigable space"
-            )
-        if self._faces is not None and len(self._faces) == 0:
-            raise NoEpisodeError(
-                f"{self.scene.source}: no wall, furniture side or top within the target "
-                "height band to put a surface target on"
-            )
+        self.check_can_sample()
         attempt = self._attempt if self._faces is None else self._attempt_surface
         rng = np.random.default_rng(seed)
         for _ in range(self.params.max_attempts):
@@ -199,6 +190,20 @@ class EpisodeSampler:
             f"distances of {self.params.min_distance}-{self.params.max_distance} m, or too open "
             f"for geodesic/Euclidean ratios of {self.params.min_ratio}-{self.params.max_ratio}"
         )
+
+    def check_can_sample(self) -> None:
+        """NoEpisodeError when the scene has no island to start in, or no face for a surface
+        target."""
+        if len(self._rows) == 0:
+            raise NoEpisodeError(
+                f"{self.scene.source}: no island of at least "
+                f"{self.params.min_island_area} m^2 of navigable space"
+            )
+        if self._faces is not None and len(self._faces) == 0:
+            raise NoEpisodeError(
+                f"{self.scene.source}: no wall, furniture side or top within the target "
+                "height band to put a surface target on"
+            )
 
     def draw_start(self, rng: np.random.Generator) -> tuple[int, int]:
         """S's cell: uniform over the free cells of the islands sampled (one draw)."""
