@@ -319,3 +319,32 @@ def test_batched_stepping_gives_the_tour_env_the_bits_of_dummy_vec_env():
         assert [i["reward_terms"] for i in info_d] == [i["reward_terms"] for i in info_b]
         ends += int(done_d.sum())
     assert ends >= n
+
+
+def test_tours_drawn_on_the_fly_from_a_split_are_seeded_by_the_env():
+    from sos_bench.errors import DatasetError
+    from sos_bench.learn.envs import LiveEpisodes, SosEnv
+
+    def make():
+        return SosEnv(
+            task="tour",
+            dataset="sos-procedural-v1",
+            split="val",
+            targets=(2,),
+            depth_resolution=(16, 16),
+        )
+
+    env = make()
+    obs, info = env.reset(seed=5)
+    episode = env.episode
+    assert episode.target_count == 2 and ":live-" in info["episode_id"]
+    assert obs["targets_mask"].tolist() == [1, 1, 0, 0, 0] and not env.sim.seen.any()
+    assert env.sim.max_steps == episode.max_steps <= env.max_steps
+    assert env.observation_space.contains(obs)
+    again, _ = make().reset(seed=5)
+    assert all(np.array_equal(obs[k], again[k]) for k in obs)
+    with pytest.raises(DatasetError, match="single-target episodes; the tour task"):
+        SosEnv(task="tour", dataset="sos-procedural-v1", split="val")
+    with pytest.raises(DatasetError, match="holds tour episodes: draw them with the tour task"):
+        SosEnv(task="inspection", dataset="sos-tour-v1", split="val")
+    assert LiveEpisodes("sos-tour-v1", "val", tour=True).params.targets == (2, 3, 4, 5)

@@ -18,7 +18,8 @@ Ids: ``sos/Inspection-v1`` (the paper's reward, sos_bench.learn.rewards; episode
 target becomes visible, on a collision, or after max_steps), ``sos/PointNav-v1`` (habitat-style
 point-goal reward; episodes end within 0.2 m of the target, on a collision or after max_steps)
 and ``sos/InspectionTour-v1`` (task ``tour``: tour episodes of several targets, episode schema
-v3; the inspection reward summed over the unseen targets with a bonus per target seen,
+v3, from a file or drawn on the fly from a tour split such as ``dataset="sos-tour-v1"``;
+the inspection reward summed over the unseen targets with a bonus per target seen,
 ``rewards.tour_reward_terms``; episodes end when every target has been seen, on a collision or
 after the episode's own step budget, ``TourEpisode.max_steps``).
 Collisions end an episode with -10, as in the paper's training (mode ``ncns``); pass
@@ -66,6 +67,7 @@ from .registration import TASKS, register_envs
 if TYPE_CHECKING:  # the episode modules import pyarrow, which envs loads only when needed
     from ..episodes.sampling import EpisodeSampler, SamplingParameters
     from ..episodes.schema import Episode, EpisodeSetMetadata
+    from ..episodes.tour_sampling import TourSampler, TourSamplingParameters
     from ..episodes.tour_schema import TourEpisode
 
 _FIELD_CACHE = 256
@@ -76,7 +78,9 @@ sha256, spec) -> SceneContext, so that each scene's grid and Embree scene are bu
 
 class LiveEpisodes:
     """Episodes drawn on reset from the scenes of a dataset split (EpisodeSampler, ground truth
-    included). Scenes are loaded on first use and shared by every env of the process."""
+    included; with ``tour``, tour episodes by the TourSampler, K drawn from ``targets``, by
+    default the split's). Scenes are loaded on first use and shared by every env of the
+    process."""
 
     def __init__(
         self,
@@ -84,41 +88,79 @@ class LiveEpisodes:
         split: str = "train",
         *,
         scenes_dir: str | None = None,
-        params: SamplingParameters | None = None,
+        params: SamplingParameters | TourSamplingParameters | None = None,
+        tour: bool = False,
+        targets: Sequence[int] | None = None,
     ) -> None:
         from ..datasets import load_recipe
         from ..episodes.sampling import SamplingParameters
+        from ..episodes.tour_sampling import TourSamplingParameters
         from ..spec import DEFAULT_SPEC
 
         self.split = load_recipe(dataset).split(split, scenes_dir=scenes_dir)
         self.spec = DEFAULT_SPEC
-        self.params = (
-            params if params is not None else SamplingParameters(target_kind=self.split.target_kind)
-        )
+        self.tour = bool(tour)
+        counts = tuple(int(k) for k in targets) if targets else self.split.targets
+        where = f"dataset {dataset!r} split {split!r}"
+        self.params: SamplingParameters | TourSamplingParameters
+        if params is not None:
+            self.params = params
+        elif self.tour:
+            if not counts:
+                raise DatasetError(
+                    f"{where} holds single-target episodes; the tour task draws tours from a "
+                    "split with targets (e.g. sos-tour-v1) or with targets=(K, ...) given"
+                )
+            self.params = TourSamplingParameters(targets=counts, target_kind=self.split.target_kind)
+        elif counts:
+            raise DatasetError(f"{where} holds tour episodes: draw them with the tour task")
+        else:
+            self.params = SamplingParameters(target_kind=self.split.target_kind)
 
-    def _sampler(self, scene_arg: str) -> tuple[EpisodeSampler, SceneContext]:
+    @property
+    def max_steps(self) -> int:
+        """The longest step budget a drawn tour can have (its tour as long as the rules allow,
+        ``tour_sampling.tour_step_budget``); MAX_STEPS for single-target episodes."""
+        from ..episodes.tour_sampling import TourSamplingParameters, tour_step_budget
+
+        p = self.params
+        if not isinstance(p, TourSamplingParameters):
+            return MAX_STEPS
+        k = max(p.targets)
+        return tour_step_budget(k * p.max_tour_length_per_target, k)
+
+    def _sampler(self, scene_arg: str) -> tuple[EpisodeSampler | TourSampler, SceneContext]:
         from ..episodes.sampling import EpisodeSampler
+        from ..episodes.tour_sampling import TourSampler, TourSamplingParameters
 
         key = ("live", scene_arg, self.spec, self.params)
         if key not in _CONTEXTS:
             context = SceneContext.load(scene_arg, self.spec, cache=CacheSettings.from_env())
-            _CONTEXTS[key] = (
-                EpisodeSampler(
-                    context.scene, context.grid, self.params, self.spec, caster=context.caster
-                ),
-                context,
+            p = self.params
+            sampler = (
+                TourSampler(context.scene, context.grid, p, self.spec, caster=context.caster)
+                if isinstance(p, TourSamplingParameters)
+                else EpisodeSampler(
+                    context.scene, context.grid, p, self.spec, caster=context.caster
+                )
             )
+            _CONTEXTS[key] = (sampler, context)
         return _CONTEXTS[key]
 
-    def draw(self, rng: np.random.Generator) -> tuple[Episode, SceneContext]:
-        """(Episode, SceneContext): a scene of the split, then an episode in it, both from rng."""
+    def draw(self, rng: np.random.Generator) -> tuple[Episode | TourEpisode, SceneContext]:
+        """(episode, SceneContext): a scene of the split, then an episode in it (of a tour:
+        then K, uniform over the targets list), all from rng."""
+        from ..episodes.sampling import EpisodeSampler
+
         scene_arg = self.split.scenes[int(rng.integers(len(self.split.scenes)))]
         sampler, context = self._sampler(scene_arg)
         seed = int(rng.integers(2**63))
-        episode = sampler.sample(
-            f"{sampler.scene.scene_id}:live-{seed:016x}", self.split.name, seed
-        )
-        return episode, context
+        name = f"{sampler.scene.scene_id}:live-{seed:016x}"
+        if isinstance(sampler, EpisodeSampler):
+            return sampler.sample(name, self.split.name, seed), context
+        counts = sampler.params.targets
+        k = counts[int(rng.integers(len(counts)))]
+        return sampler.sample(name, self.split.name, seed, k), context
 
 
 def observation_space(
@@ -181,6 +223,7 @@ class SosEnv(gym.Env):
         memory_cells: int = 0,
         memory_channels: int = MEMORY_CHANNELS,
         collision_penalty: float = 0.0,
+        targets: Sequence[int] | None = None,
     ) -> None:
         """target_normal: add the observation's ``target_normal`` (docs/spec.md section 16) to
         the space; off by default, so the space is the one the shipped networks expect.
@@ -191,7 +234,8 @@ class SosEnv(gym.Env):
         cut short (sos_bench.learn.rewards; 0: the rewards of the paper and of habitat).
         task: ``inspection`` and ``pointnav`` take single-target episodes, ``tour`` tour
         episodes (schema v3); max_steps is the budget of a single-target episode, a tour's is
-        its own (``TourEpisode.max_steps``)."""
+        its own (``TourEpisode.max_steps``). targets: the tour task drawing episodes on the fly
+        (``dataset=``) gives each K drawn from this list (default: the split's ``targets``)."""
         from ..episodes import read_episodes
 
         if task not in TASKS:
@@ -205,7 +249,9 @@ class SosEnv(gym.Env):
                 raise ValueError(
                     "give episodes (a file) or dataset (on-the-fly sampling), not both"
                 )
-            self._live = LiveEpisodes(dataset, split, scenes_dir=scenes_dir)
+            self._live = LiveEpisodes(
+                dataset, split, scenes_dir=scenes_dir, tour=task == "tour", targets=targets
+            )
             self._episodes, self._meta = [], None
             spec = self._live.spec
         else:
@@ -226,12 +272,14 @@ class SosEnv(gym.Env):
             spec = self._meta.spec
         self.task, self.mode, self.max_steps = task, mode, int(max_steps)
         self.tour = task == "tour"
-        if self.tour and self._live is not None:
-            raise DatasetError("the tour task draws no episodes on the fly yet: give episodes=")
         if self.tour:
-            # the space's bound of ``step``: the longest budget of the file (each episode ends
-            # at its own)
-            self.max_steps = max(int(getattr(e, "max_steps", 0)) for e in self._episodes)
+            # the space's bound of ``step``: the longest budget of the file, or of the tours
+            # the rules can draw (each episode ends at its own)
+            self.max_steps = (
+                self._live.max_steps
+                if self._live is not None
+                else max(int(getattr(e, "max_steps", 0)) for e in self._episodes)
+            )
         self.collision_penalty = rewards.checked_collision_penalty(collision_penalty)
         if len(depth_resolution) != 2:
             raise ValueError(f"depth_resolution must be (height, width), got {depth_resolution!r}")
