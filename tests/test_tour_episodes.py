@@ -317,3 +317,17 @@ def test_bad_tour_options_are_usage_errors(tmp_path, no_work, args, words):
     (line,) = [line for line in result.output.splitlines() if line.startswith("Error: ")]
     assert all(word in line for word in words), line
     assert not out.exists()
+
+
+def test_the_spec_table_of_v3_columns_is_the_schema_doc_with_the_files_types(tmp_path):
+    """docs/spec.md section 18 lists every v3 column, in file order, with the type a reader of a
+    v3 file sees and SCHEMA_DOC's text (regenerate the table from SCHEMA_DOC when it changes)."""
+    import re
+
+    text = (ROOT / "docs" / "spec.md").read_text()
+    section = text[text.index("## 18. Tour episodes") :]
+    rows = re.findall(r"^\| `(\w+)` \| `([^`]+)` \| (.*) \|$", section, flags=re.M)
+    path = tmp_path / "one.parquet"
+    write_episodes(path, [tour_episode()], _metadata())
+    schema = pq.read_schema(path)
+    assert rows == [(f.name, str(f.type), SCHEMA_DOC[f.name]) for f in schema]

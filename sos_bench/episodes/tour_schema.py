@@ -87,7 +87,8 @@ SCHEMA_DOC = {
     "target_kinds": "`point` or `surface`, per target ([K] strings)",
     "target_normals": "n_T of each surface target (unit); 0, 0, 0 for a point target ([K, 3])",
     "euclidean_distances": "straight-line distance from S to each T_k on the floor plane (m, [K])",
-    "visible_cell_counts": "|G_k|: free grid cells from which T_k is visible, each >= 1 ([K])",
+    "visible_cell_counts": "the size of each G_k: free grid cells from which T_k is visible, "
+    "each >= 1 (count, [K])",
     "tour_path": "x, y polyline of the shortest tour from S through a goal of every G_k, in any "
     "order (m, [M, 2], starts at S)",
     "tour_length": "length of tour_path (m)",
