@@ -8,6 +8,11 @@ set (a file or a folder) and hands every shard its scene's episodes. The run is 
 (``executors.run_resumable``): each finished (mode, episode) row is a part under ``<out>.parts/``
 recording the run's key, and a rerun with the same arguments skips them. The results file
 (``sos_bench.results``; schema in docs/spec.md) is written last, atomically.
+
+Tour episode sets (schema v3, ``TourEpisode``) run through the same code: each episode has its
+own step budget (``max_steps``), its rows add ``results.TOUR_ROW_KEYS`` (``episode_row``) and
+their ``spl`` is the tour SPL; they have no SoftSPL (null) and are evaluated under the
+geometric visibility rule only (their ground truth is that rule's).
 """
 
 from __future__ import annotations
@@ -35,6 +40,7 @@ from .episodes import Episode, read_episodes_table
 from .episodes.io import episodes_from_rows, episodes_sha256
 from .episodes.resolve import load_episode_scene
 from .episodes.schema import EpisodeSetMetadata
+from .episodes.tour_schema import TourEpisode
 from .errors import PolicyError, SchemaError
 from .executors import Executor, PartsFolder, Shard, resolve_cache, run_resumable
 from .freespace import segment_is_free
@@ -49,6 +55,7 @@ from .policy_sandbox import call_with_timeout, plugin_episode, plugin_failure, p
 from .results import RESULTS_OUTPUT, build_results, results_json, write_trajectories
 from .seeds import spawn_seeds
 from .sim import MAX_STEPS, EpisodeSim
+from .tour_evaluation import OrderedLength, TourOrders, check_tour_conditions, tour_row
 from .visibility import VisibilityRule, candidate_set
 
 ALL_MODES = Mode.values()
@@ -151,7 +158,7 @@ class EpisodeJob:
     """One (episode, mode) of a scene shard: its file index in the episode set and policy seed."""
 
     index: int
-    episode: Episode
+    episode: Episode | TourEpisode
     mode: str
     seed: int
 
@@ -185,15 +192,16 @@ class GoalFields:
         return 1.1 * float(episode.inspection_path_length) + 0.5
 
     def _field(self, job: EpisodeJob, limit: float | None) -> np.ndarray:
-        ctx = self.context
+        ctx, episode = self.context, job.episode
+        assert isinstance(episode, Episode)  # a tour has no SoftSPL (evaluate_scene)
         G = self._goal_sets.get(job.index)
         if G is None:
             G = candidate_set(
                 ctx.grid,
                 ctx.caster,
-                job.episode.target_position,
+                episode.target_position,
                 ctx.spec,
-                normal=job.episode.surface_normal,
+                normal=episode.surface_normal,
             )
             self._goal_sets[job.index] = G
         return distance_field(ctx.grid, G, limit=limit)
@@ -204,6 +212,7 @@ class GoalFields:
         grid = self.context.grid
         entry = self._fields.get(job.index)
         if entry is None:
+            assert isinstance(job.episode, Episode)
             limit = self.band(job.episode)
             entry = (self._field(job, limit), limit)
         field, limit = entry
@@ -232,7 +241,7 @@ class _Running:
     job: EpisodeJob
     sim: EpisodeSim
     obs: dict
-    their_episode: Episode | None
+    their_episode: Episode | TourEpisode | None
 
 
 def run_episodes(
@@ -247,6 +256,7 @@ def run_episodes(
     on_row: RowCallback | None = None,
     conditions: Conditions = DEFAULT_CONDITIONS,
     privileged_grid: Grid | None = None,
+    ordered_lengths: Callable[[EpisodeJob], OrderedLength | None] | None = None,
 ) -> list[tuple[int, str, dict]]:
     """The episode loop: the jobs of one scene in lockstep, at most ``loaded.batch_size`` at
     once (one for a policy without ``act_batch``: a single episode is a batch of one), every
@@ -259,8 +269,10 @@ def run_episodes(
     batch size. ``goal_distances(job)``: SoftSPL's distances of the job's episode (None: no
     SoftSPL); ``privileged_grid``: the ``plugin_grid`` a privileged policy sees (default: a
     new copy); ``conditions``: the visibility rule and noise (the episodes' ground truth must
-    be that of the rule, ``episode_by_rule``; the noise is seeded by ``noise_seed(job.seed)``).
-    Returns ``(index, mode, row)`` per job; ``on_row`` gets each as it is done."""
+    be that of the rule, ``episode_by_rule``; the noise is seeded by ``noise_seed(job.seed)``);
+    ``ordered_lengths(job)``: the order regret's reference of a tour job (default: a
+    ``TourOrders`` of the context). Returns ``(index, mode, row)`` per job; ``on_row`` gets each
+    as it is done."""
     policy = loaded.policy
     batched = loaded.batch_size > 1
     queue = deque(jobs)
@@ -269,9 +281,12 @@ def run_episodes(
     if loaded.privileged and privileged_grid is None:
         privileged_grid = plugin_grid(context)
     done: list[tuple[int, str, dict]] = []
+    if ordered_lengths is None:
+        orders = TourOrders(context)
+        ordered_lengths = lambda job: orders.of(job.episode)  # noqa: E731
 
     def finish(slot: int, job: EpisodeJob, sim: EpisodeSim) -> None:
-        row = episode_row(sim, goal_distances(job), keep_trajectory)
+        row = episode_row(sim, goal_distances(job), keep_trajectory, ordered_lengths(job))
         if on_row is not None:
             on_row(job.index, job.mode, row)
         done.append((job.index, job.mode, row))
@@ -304,7 +319,11 @@ def run_episodes(
             if sim.done:
                 finish(slot, job, sim)
             else:
-                their_episode = plugin_episode(job.episode) if loaded.privileged else None
+                their_episode = (
+                    plugin_episode(job.episode)  # type: ignore[arg-type]  # tours: a copy too
+                    if loaded.privileged
+                    else None
+                )
                 running.append(_Running(slot, job, sim, obs, their_episode))
         if not running:
             continue
@@ -361,7 +380,7 @@ def _actions(
 def run_episode(
     context: SceneContext,
     loaded: LoadedPolicy,
-    episode: Episode,
+    episode: Episode | TourEpisode,
     mode: str,
     seed: int,
     *,
@@ -371,9 +390,11 @@ def run_episode(
     keep_trajectory: bool = False,
     privileged_grid: Grid | None = None,
     conditions: Conditions = DEFAULT_CONDITIONS,
+    ordered_length: OrderedLength | None = None,
 ) -> dict:
     """One episode of one policy in one mode (``run_episodes`` with a batch of one); returns
-    its results row (and trajectory)."""
+    its results row (and trajectory). ordered_length: a tour's order regret reference
+    (default: computed on the context's grid)."""
     ((_, _, row),) = run_episodes(
         context,
         loaded,
@@ -384,18 +405,27 @@ def run_episode(
         keep_trajectory=keep_trajectory,
         conditions=conditions,
         privileged_grid=privileged_grid,
+        ordered_lengths=None if ordered_length is None else lambda job: ordered_length,
     )
     return row
 
 
 def episode_row(
-    sim: EpisodeSim, goal_distances: GoalDistances | None, keep_trajectory: bool
+    sim: EpisodeSim,
+    goal_distances: GoalDistances | None,
+    keep_trajectory: bool,
+    ordered_length: OrderedLength | None = None,
 ) -> dict:
-    """The results row of a finished episode (its trajectory too, if asked)."""
+    """The results row of a finished episode (its trajectory too, if asked).
+
+    Of a tour episode (``tour_row``): ``ROW_KEYS`` with ``success`` = every target seen, ``spl``
+    = the tour SPL ``s * tour_length / max(p, tour_length)``, ``soft_spl`` null, then
+    ``results.TOUR_ROW_KEYS``; ``ordered_length``: the order regret's reference (default: a
+    ``TourOrders`` of the simulator's context)."""
     if sim.outcome is None:
         raise ValueError(f"episode {sim.episode.episode_id!r} is not finished")
-    if not isinstance(sim.episode, Episode):
-        raise TypeError(f"episode {sim.episode.episode_id!r}: tour rows are not written yet")
+    if isinstance(sim.episode, TourEpisode):
+        return tour_row(sim, sim.episode, keep_trajectory, ordered_length)
     episode = sim.episode
     inspection_length = float(episode.inspection_path_length)
     p = float(sim.path_length)
@@ -445,9 +475,12 @@ def _part_name(mode: str, index: int) -> str:
     return f"{mode}-{index:06d}.json"
 
 
-def check_episodes_on_grid(episodes: Iterable[Episode], grid: Grid, where: str | Path) -> None:
+def check_episodes_on_grid(
+    episodes: Iterable[Episode | TourEpisode], grid: Grid, where: str | Path
+) -> None:
     """SchemaError (naming ``where``, the episode and the field) for an episode whose start is
-    not on the navigable grid or whose target lies outside the grid."""
+    not on the navigable grid or whose target (a tour's: any of its targets) lies outside the
+    grid."""
     height, width = grid.shape
     for episode in episodes:
         start = np.asarray(episode.start_position[:2], dtype=np.float64)
@@ -457,14 +490,21 @@ def check_episodes_on_grid(episodes: Iterable[Episode], grid: Grid, where: str |
                 f"({start[0]:.3f}, {start[1]:.3f}) is not on the navigable grid "
                 f"of scene {episode.scene_id!r}"
             )
-        (row,), (col,) = grid.world_to_cell(np.asarray(episode.target_position[:2])[None])
-        if not (0 <= row < height and 0 <= col < width):
-            x, y = episode.target_position[:2]
-            raise SchemaError(
-                f"{where}: episode_id {episode.episode_id!r}: target_position "
-                f"({x:.3f}, {y:.3f}) lies outside the grid of scene "
-                f"{episode.scene_id!r}"
-            )
+        if isinstance(episode, TourEpisode):
+            targets = [
+                (f"target_positions[{k}]", t) for k, t in enumerate(episode.target_positions)
+            ]
+        else:
+            targets = [("target_position", episode.target_position)]
+        for field, target in targets:
+            (row,), (col,) = grid.world_to_cell(np.asarray(target[:2])[None])
+            if not (0 <= row < height and 0 <= col < width):
+                x, y = target[:2]
+                raise SchemaError(
+                    f"{where}: episode_id {episode.episode_id!r}: {field} "
+                    f"({x:.3f}, {y:.3f}) lies outside the grid of scene "
+                    f"{episode.scene_id!r}"
+                )
 
 
 SceneItem = tuple[int, dict, int, tuple[str, ...]]
@@ -489,19 +529,25 @@ def evaluate_scene(
     cache = request.cache if request.cache is not None else CacheSettings.from_env()
     context = SceneContext.from_scene(scene, meta.spec, cache=cache)
     loaded = load_policy(request.policy, request.policy_args)
-    episodes = {i: Episode.from_row(row) for i, row, _seed, _modes in items}
+    records = episodes_from_rows([row for _i, row, _seed, _modes in items], request.episodes)
+    episodes = {item[0]: record for item, record in zip(items, records, strict=True)}
     check_episodes_on_grid(episodes.values(), context.grid, request.episodes)
     conditions = request.conditions
+    check_tour_conditions(episodes.values(), conditions, request.episodes)
     goal_sets: dict[int, np.ndarray] = {}
     if not conditions.rule.geometric:
-        for i in episodes:
-            episodes[i], goal_sets[i] = episode_by_rule(context, episodes[i], conditions.rule)
+        for i, episode in episodes.items():
+            assert isinstance(episode, Episode)  # check_tour_conditions: no tours here
+            episodes[i], goal_sets[i] = episode_by_rule(context, episode, conditions.rule)
     jobs = [
         EpisodeJob(i, episodes[i], mode, seed) for i, row, seed, modes in items for mode in modes
     ]
-    fields = GoalFields(context, jobs, goal_sets)
+    fields = GoalFields(context, [j for j in jobs if isinstance(j.episode, Episode)], goal_sets)
+    orders = TourOrders(context)
 
-    def distances(job: EpisodeJob) -> GoalDistances:
+    def distances(job: EpisodeJob) -> GoalDistances | None:
+        if isinstance(job.episode, TourEpisode):
+            return None  # a tour has no SoftSPL
         return functools.partial(fields.distances, job)
 
     options: dict[str, Any] = {
@@ -511,7 +557,15 @@ def evaluate_scene(
         "conditions": conditions,
     }
     if loaded.batch_size > 1:
-        return run_episodes(context, loaded, jobs, distances, on_row=on_row, **options)
+        return run_episodes(
+            context,
+            loaded,
+            jobs,
+            distances,
+            on_row=on_row,
+            ordered_lengths=lambda job: orders.of(job.episode),
+            **options,
+        )
     done = []
     privileged_grid = plugin_grid(context) if loaded.privileged else None
     for job in jobs:  # one batch of one after another
@@ -523,6 +577,7 @@ def evaluate_scene(
             job.seed,
             goal_distances=distances(job),
             privileged_grid=privileged_grid,
+            ordered_length=orders.of(job.episode),
             **options,
         )
         if on_row is not None:
@@ -567,6 +622,7 @@ def evaluate(
     table, meta = read_episodes_table(request.episodes)
     table_rows = table.to_pylist()
     episodes = episodes_from_rows(table_rows, request.episodes)
+    check_tour_conditions(episodes, request.conditions, request.episodes)
     sha = episodes_sha256(request.episodes)
     loaded = load_policy(request.policy, request.policy_args)  # fail early, in this process
     seeds = spawn_seeds(request.seed, len(episodes))

@@ -11,6 +11,15 @@ nearest cell of the success region G (any cell from which the target is visible)
 geodesic distance to the nearest cell of G. The caller computes both; this module only combines
 them.
 
+Tour metrics (episodes with K targets, docs/spec.md section 12)
+- ``progress``: the fraction of the targets seen, ``seen / K``;
+- ``tour_spl``: ``s * l_tour / max(p, l_tour)``, ``spl`` with the shortest tour's length;
+- ``ppl``: MultiON's progress-weighted path length, ``progress * L_seen / max(p, L_seen)`` with
+  ``L_seen`` the shortest tour serving exactly the targets seen (``seen_tour_length``);
+- ``order_regret``: of a successful episode, ``l(order) / l_tour - 1``, l(order) the shortest
+  tour serving the targets in the order the policy saw them (``tours.ordered_tour``: computed
+  where the scene's grid is, in evaluation).
+
 Aggregates
 ----------
 ``bootstrap_ci`` is a percentile bootstrap stratified by scene; ``aggregate`` and ``per_scene``
@@ -18,6 +27,13 @@ turn per-episode rows into the JSON blocks stored in results files::
 
     {"sr": {"mean", "ci_low", "ci_high"}, "spl": {...}, "soft_spl": {...},
      "collisions": {...}, "episodes": N}
+
+and, for the rows of tour episodes (they hold ``target_count``), ``TOUR_BLOCK_METRICS``::
+
+    {"sr", "spl", "collisions", "progress", "tour_spl", "ppl", "order_regret", "episodes"}
+
+(no ``soft_spl``: a tour has no single region to measure a distance to; ``order_regret`` over
+the successful episodes only, None when there are none).
 
 SR is a fraction in [0, 1] (the leaderboard prints it as a percentage). Values are plain Python
 floats; a statistic of zero episodes is ``None`` (JSON ``null``), never NaN, so every block is
@@ -38,12 +54,19 @@ __all__ = [
     "METRICS",
     "METRIC_BY_KEY",
     "METRIC_KEYS",
+    "TOUR_BLOCK_METRICS",
+    "TOUR_METRICS",
     "Metric",
     "aggregate",
     "bootstrap_ci",
+    "order_regret",
     "per_scene",
+    "ppl",
+    "progress",
+    "seen_tour_length",
     "soft_spl",
     "spl",
+    "tour_spl",
 ]
 
 
@@ -92,6 +115,51 @@ METRICS = (
     Metric("collisions", "collisions", "Collisions", 2, higher_is_better=False),
 )
 LEADERBOARD_METRICS = tuple(m for m in METRICS if m.leaderboard)
+
+#: The statistics of tour episodes beyond METRICS (their rows' fields of the same names).
+TOUR_METRICS = (
+    Metric(
+        "progress",
+        "progress",
+        "Progress",
+        3,
+        leaderboard=True,
+        description="the mean fraction of the targets seen.",
+    ),
+    Metric(
+        "tour_spl",
+        "tour_spl",
+        "Tour SPL",
+        3,
+        leaderboard=True,
+        description="the mean of `s * l / max(p, l)`, l the shortest tour through every "
+        "target's candidate set.",
+    ),
+    Metric(
+        "ppl",
+        "ppl",
+        "PPL",
+        3,
+        leaderboard=True,
+        description="progress weighted by path length, the mean of `progress * L / max(p, L)`, "
+        "L the shortest tour serving exactly the targets seen.",
+    ),
+    Metric(
+        "order_regret",
+        "order_regret",
+        "Order regret",
+        3,
+        higher_is_better=False,
+        leaderboard=True,
+        description="over the successful episodes, the mean of `l(order) / l - 1`, l(order) the "
+        "shortest tour in the order the targets were seen.",
+    ),
+)
+#: The statistics of a tour results file's mode blocks, in order (``aggregate``).
+TOUR_BLOCK_METRICS = (
+    *(m for m in METRICS if m.key != "soft_spl"),
+    *TOUR_METRICS,
+)
 METRIC_BY_KEY = {m.key: m for m in METRICS}
 #: metric key -> the row field it comes from.
 METRIC_KEYS = {m.key: m.row_field for m in METRICS}
@@ -211,6 +279,128 @@ def soft_spl(
     progress = np.maximum(0.0, 1.0 - df / safe)
     eff = safe / np.maximum(safe, p)
     return np.where(pos, progress * eff, 1.0).astype(np.float64)
+
+
+def _count_array(x: npt.ArrayLike, name: str) -> np.ndarray:
+    a = _float_array(x, name)
+    if (a != np.round(a)).any():
+        i = int(np.flatnonzero(a != np.round(a))[0])
+        raise ValueError(f"{name}: expected whole numbers, got {a[i]!r} at index {i}")
+    return a
+
+
+def progress(seen: npt.ArrayLike, target_count: npt.ArrayLike) -> np.ndarray:
+    """The fraction of a tour's targets seen, per episode.
+
+    Args:
+        seen: [N] int >= 0: targets seen in the episode.
+        target_count: [N] int >= 1: K, the episode's targets.
+
+    Returns:
+        [N] float64 in [0, 1]: ``seen / K``.
+
+    Raises:
+        ValueError: non-integers, K < 1, seen > K or mismatched shapes (naming the argument).
+    """
+    n = _count_array(seen, "seen")
+    k = _count_array(target_count, "target_count")
+    _same_shape(seen=n, target_count=k)
+    if (k < 1).any():
+        raise ValueError(f"target_count: must be >= 1, got {k[k < 1][0]!r}")
+    if (n > k).any():
+        i = int(np.flatnonzero(n > k)[0])
+        raise ValueError(f"seen: {n[i]!r} targets seen of {k[i]!r} at index {i}")
+    return (n / k).astype(np.float64)
+
+
+def tour_spl(
+    success: npt.ArrayLike, tour_length: npt.ArrayLike, path_length: npt.ArrayLike
+) -> np.ndarray:
+    """Tour SPL, per episode: ``spl`` with l the length of the shortest tour.
+
+    Args:
+        success: [N] bool: every target was seen.
+        tour_length: [N] float >= 0: l_tour, the shortest tour through every G_k, metres.
+        path_length: [N] float >= 0: p, metres.
+
+    Returns:
+        [N] float64 in [0, 1]: ``s * l_tour / max(p, l_tour)`` (s when l_tour = 0), the rules
+        of ``spl``.
+    """
+    return spl(success, tour_length, path_length)
+
+
+def seen_tour_length(subset_tour_lengths: npt.ArrayLike, seen: npt.ArrayLike) -> float:
+    """L_seen: the length of the shortest tour serving exactly the targets seen.
+
+    Args:
+        subset_tour_lengths: [2^K - 1] float >= 0: entry mask - 1 is the shortest tour serving
+            exactly the targets of mask (bit k: target k), as ``TourEpisode`` stores it.
+        seen: [K] bool: which targets were seen.
+
+    Returns:
+        ``subset_tour_lengths[mask - 1]`` for the mask of the seen targets; 0.0 when none is.
+    """
+    lengths = _float_array(subset_tour_lengths, "subset_tour_lengths")
+    flags = _bool_array(seen, "seen")
+    if lengths.shape != ((1 << flags.size) - 1,):
+        raise ValueError(
+            f"subset_tour_lengths: {flags.size} targets need {(1 << flags.size) - 1} entries, "
+            f"got {lengths.size}"
+        )
+    mask = sum(1 << k for k in np.flatnonzero(flags))
+    return float(lengths[mask - 1]) if mask else 0.0
+
+
+def ppl(
+    progress: npt.ArrayLike, seen_length: npt.ArrayLike, path_length: npt.ArrayLike
+) -> np.ndarray:
+    """Progress weighted by path length (MultiON's PPL), per episode.
+
+    Args:
+        progress: [N] float in [0, 1]: the fraction of the targets seen (``progress``).
+        seen_length: [N] float >= 0: L_seen, the shortest tour serving exactly the targets seen
+            (``seen_tour_length``; 0 when none is), metres.
+        path_length: [N] float >= 0: p, metres.
+
+    Returns:
+        [N] float64 in [0, 1]: ``progress * L_seen / max(p, L_seen)``; where L_seen = 0 (what was
+        seen is seen from the start by turning) the weight is 1, as ``spl``'s for l = 0, so PPL
+        is the progress (0 when nothing was seen).
+    """
+    f = _float_array(progress, "progress")
+    if (f > 1).any():
+        raise ValueError(f"progress: {f[f > 1][0]!r} is above 1")
+    weight = spl(np.ones(f.shape, dtype=bool), seen_length, path_length)
+    _same_shape(progress=f, seen_length=weight)
+    return (f * weight).astype(np.float64)
+
+
+ZERO_TOUR = 1e-9
+"""m: a shortest tour this short is no tour (``order_regret`` is 0 there)."""
+
+
+def order_regret(ordered_length: npt.ArrayLike, tour_length: npt.ArrayLike) -> np.ndarray:
+    """How much longer the best tour in the policy's order is than the shortest tour.
+
+    Args:
+        ordered_length: [N] float >= 0: l(order), the shortest tour serving the targets in the
+            order the policy saw them (``tours.ordered_tour(...).length``), metres.
+        tour_length: [N] float >= 0: l_tour, the shortest tour in any order, metres.
+
+    Returns:
+        [N] float64: ``l(order) / l_tour - 1``; 0 where l_tour <= ZERO_TOUR (1e-9 m: every
+        target seen from the start by turning, every order optimal; a start a rounding error
+        off its cell centre gives such a length). 0 for the optimal order. Both lengths are traced
+        polylines, so another order's may come out shorter by the tour's tolerance (docs/spec.md
+        section 17, under 1 %): the value is then slightly negative, as measured.
+    """
+    ordered = _float_array(ordered_length, "ordered_length")
+    best = _float_array(tour_length, "tour_length")
+    _same_shape(ordered_length=ordered, tour_length=best)
+    real = best > ZERO_TOUR
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(real, ordered / np.where(real, best, 1.0) - 1.0, 0.0)
 
 
 # --------------------------------------------------------------------------------------------
@@ -376,10 +566,45 @@ def _block(est: float, low: float, high: float) -> dict:
     return {"mean": clean(est), "ci_low": clean(low), "ci_high": clean(high)}
 
 
+def _tour_columns(rows: Sequence[dict]) -> dict:
+    """The tour metrics' columns of tour rows (order_regret only of the successful ones, with
+    its own scene labels under ``order_regret_scene_id``)."""
+    out: dict[str, np.ndarray | list] = {}
+    for metric in TOUR_METRICS:
+        values, scenes = [], []
+        for i, row in enumerate(rows):
+            if metric.row_field not in row:
+                raise ValueError(f"{_row_name(row, i)}: missing key {metric.row_field}")
+            value = row[metric.row_field]
+            if metric.key == "order_regret":
+                if not row["success"]:
+                    continue
+                if value is None:
+                    raise ValueError(f"{_row_name(row, i)}: order_regret is None on success")
+            values.append(value)
+            scenes.append(row["scene_id"])
+        try:
+            out[metric.row_field] = _float_array(
+                np.asarray(values, dtype=object).astype(float) if values else np.zeros(0),
+                metric.row_field,
+                nonnegative=metric.key != "order_regret",
+            )
+        except (TypeError, ValueError) as e:
+            raise ValueError(f"rows: field {e}") from None
+        out[f"{metric.row_field}_scene_id"] = scenes
+    return out
+
+
+def is_tour_rows(rows: Sequence[dict]) -> bool:
+    """Whether the rows are those of tour episodes (they hold ``target_count``)."""
+    return bool(rows) and isinstance(rows[0], dict) and "target_count" in rows[0]
+
+
 def aggregate(
     rows: Iterable[dict], *, seed: int, n_resamples: int = 2000, confidence: float = 0.95
 ) -> dict:
-    """Mean and stratified-bootstrap CI of SR, SPL, SoftSPL and collisions over episodes.
+    """Mean and stratified-bootstrap CI of SR, SPL, SoftSPL and collisions over episodes; of
+    tour rows, ``TOUR_BLOCK_METRICS`` (module docstring).
 
     Args:
         rows: per-episode dicts with keys success (bool), spl, soft_spl (float),
@@ -396,6 +621,8 @@ def aggregate(
         ValueError: a row lacks a key or holds an invalid value (names the row and field).
     """
     rows = list(rows)
+    if is_tour_rows(rows):
+        return _tour_aggregate(rows, seed=seed, n_resamples=n_resamples, confidence=confidence)
     cols = _columns(rows)
     out: dict[str, dict | int] = {}
     for name, field in METRIC_KEYS.items():
@@ -412,12 +639,40 @@ def aggregate(
     return out
 
 
+def _tour_checked_columns(rows: list[dict]) -> dict:
+    """The columns of tour rows, every row checked (their soft_spl is null: not read)."""
+    for i, row in enumerate(rows):
+        if not isinstance(row, dict) or "target_count" not in row:
+            raise ValueError(f"{_row_name(row, i)}: expected a tour row (target_count)")
+    return {**_columns([{**row, "soft_spl": 0.0} for row in rows]), **_tour_columns(rows)}
+
+
+def _tour_aggregate(rows: list[dict], *, seed: int, n_resamples: int, confidence: float) -> dict:
+    """``aggregate`` of tour rows: every statistic of TOUR_BLOCK_METRICS, each bootstrapped with
+    the same seed, stratified by scene (order regret over the successful episodes)."""
+    cols = _tour_checked_columns(rows)
+    out: dict[str, dict | int] = {}
+    for metric in TOUR_BLOCK_METRICS:
+        strata = cols.get(f"{metric.row_field}_scene_id", cols["scene_id"])
+        out[metric.key] = _block(
+            *bootstrap_ci(
+                cols[metric.row_field],
+                strata,
+                seed=seed,
+                n_resamples=n_resamples,
+                confidence=confidence,
+            )
+        )
+    out["episodes"] = len(rows)
+    return out
+
+
 def per_scene(
     rows: Iterable[dict], *, seed: int, n_resamples: int = 2000, confidence: float = 0.95
 ) -> dict:
     """``aggregate`` of each scene's episodes: ``{scene_id: block}``, keys sorted as strings."""
     rows = list(rows)
-    _columns(rows)  # validate once, with row numbers of the whole list
+    _tour_checked_columns(rows) if is_tour_rows(rows) else _columns(rows)  # validate once
     by_scene: dict = {}
     for row in rows:
         by_scene.setdefault(row["scene_id"], []).append(row)

@@ -11,6 +11,11 @@ A results file (docs/spec.md) is one JSON object written by ``evaluate``::
 
 a ``block`` as ``metrics.aggregate`` makes it and a row with exactly the keys ``ROW_KEYS``. With
 ``--trajectories`` the poses live beside it in ``<out stem>.trajectories.parquet``.
+
+The results of a tour episode set (episode schema v3) have ``results_schema_version`` "2"
+(``TOUR_RESULTS_SCHEMA_VERSION``), rows with ``ROW_KEYS`` and then ``TOUR_ROW_KEYS``, and mode
+blocks of ``metrics.TOUR_BLOCK_METRICS``; files of single-target sets are as they always were
+(version "1"), and both are read.
 ``build_results`` makes the dict (its key order is the file's), ``validate_results`` checks what a
 reader needs (the leaderboard, ``show --results``) and ``Results.load`` reads a file.
 """
@@ -30,7 +35,7 @@ import numpy as np
 from . import __version__
 from .errors import SchemaError, SosBenchError
 from .io_utils import OutputKind, atomic_path
-from .metrics import METRICS, aggregate, per_scene
+from .metrics import METRICS, TOUR_METRICS, aggregate, per_scene
 from .modes import Outcome
 
 if TYPE_CHECKING:  # the schema module imports pyarrow, which results imports only when needed
@@ -40,6 +45,8 @@ __all__ = [
     "REQUIRED_KEYS",
     "RESULTS_SCHEMA_VERSION",
     "ROW_KEYS",
+    "TOUR_RESULTS_SCHEMA_VERSION",
+    "TOUR_ROW_KEYS",
     "Results",
     "ResultsError",
     "TrajectoryOverlay",
@@ -58,6 +65,8 @@ __all__ = [
 ]
 
 RESULTS_SCHEMA_VERSION = "1"
+TOUR_RESULTS_SCHEMA_VERSION = "2"
+"""The version of the results of tour episode sets (their rows add ``TOUR_ROW_KEYS``)."""
 
 #: The keys of one per-episode row, in the order they are written.
 ROW_KEYS = (
@@ -72,6 +81,33 @@ ROW_KEYS = (
     "collisions",
     "outcome",
 )
+
+#: The keys a row of a tour episode adds after ``ROW_KEYS``, in the order they are written:
+#: K, the targets seen (count), their indices in the order seen, each target's first-seen step
+#: (-1: never), the tour metrics (``metrics``; order_regret null unless the episode succeeded)
+#: and the episode's step budget. A tour row's ``spl`` is its tour SPL; its ``soft_spl`` null.
+TOUR_ROW_KEYS = (
+    "target_count",
+    "targets_seen",
+    "seen_order",
+    "first_seen_steps",
+    "progress",
+    "tour_spl",
+    "ppl",
+    "order_regret",
+    "max_steps",
+)
+
+
+def is_tour_row(row: Mapping[str, Any]) -> bool:
+    """A row of a tour episode (it holds ``target_count``)."""
+    return "target_count" in row
+
+
+def row_keys(row: Mapping[str, Any]) -> tuple[str, ...]:
+    """The keys of a results row: ``ROW_KEYS``, and ``TOUR_ROW_KEYS`` for a tour episode's."""
+    return (*ROW_KEYS, *TOUR_ROW_KEYS) if is_tour_row(row) else ROW_KEYS
+
 
 #: The keys a results file needs to be read (the leaderboard's table and header).
 REQUIRED_KEYS = (
@@ -124,11 +160,13 @@ def git_hash() -> str | None:
 
 
 def results_row(row: Mapping[str, Any]) -> dict:
-    """The row with exactly ``ROW_KEYS``, in schema order (ValueError when one is missing)."""
-    missing = [k for k in ROW_KEYS if k not in row]
+    """The row with exactly ``row_keys(row)``, in schema order (ValueError when one is
+    missing)."""
+    keys = row_keys(row)
+    missing = [k for k in keys if k not in row]
     if missing:
         raise ValueError(f"results row {row.get('episode_id')!r}: missing {', '.join(missing)}")
-    return {k: row[k] for k in ROW_KEYS}
+    return {k: row[k] for k in keys}
 
 
 def build_results(
@@ -150,14 +188,18 @@ def build_results(
     """The results dict of one evaluation (``json.dumps(..., indent=1)`` of it is the file).
 
     meta: the episode set's ``EpisodeSetMetadata``; policy: ``LoadedPolicy.describe()``; rows:
-    the per-episode rows, mode by mode in file order (``ROW_KEYS``); the aggregates and their
+    the per-episode rows, mode by mode in file order (``row_keys``); the version is
+    ``TOUR_RESULTS_SCHEMA_VERSION`` for a tour episode set (schema v3); the aggregates and their
     bootstrap CIs are computed here, seeded by ``seed``. conditions:
     ``Conditions.record()``, stored after ``max_episodes_per_scene`` when not None (default
     runs store nothing, so their files keep their bytes).
     """
+    from .episodes.tour_schema import TOUR_SCHEMA_VERSION
+
     episode_rows = [results_row(r) for r in rows]
+    tours = meta.schema_version == TOUR_SCHEMA_VERSION
     results: dict[str, Any] = {
-        "results_schema_version": RESULTS_SCHEMA_VERSION,
+        "results_schema_version": TOUR_RESULTS_SCHEMA_VERSION if tours else RESULTS_SCHEMA_VERSION,
         "sos_bench_version": __version__,
         "git_hash": git_hash(),
         "episodes_file": str(episodes_file),
@@ -237,7 +279,7 @@ def validate_results(result: Any, where: str) -> None:
             continue
         if not isinstance(block, dict):
             raise ResultsError(f"{where}: modes.{key} must be an object")
-        for metric in METRICS:
+        for metric in (*METRICS, *TOUR_METRICS):
             stat = block.get(metric.key)
             if stat is None:
                 continue
@@ -260,7 +302,7 @@ def validate_results(result: Any, where: str) -> None:
     for i, row in enumerate(rows):
         if not isinstance(row, dict):
             raise ResultsError(f"{where}: episodes[{i}] must be an object")
-        missing = [k for k in ROW_KEYS if k not in row]
+        missing = [k for k in row_keys(row) if k not in row]
         if missing:
             raise ResultsError(
                 f"{where}: episodes[{i}] (episode {row.get('episode_id')!r}) "
@@ -293,20 +335,71 @@ def _row_problem(row: Mapping[str, Any], max_steps: Any) -> str | None:
         return f"outcome is {row['outcome']!r}, expected one of {', '.join(outcomes)}"
     if row["success"] != (row["outcome"] == Outcome.SUCCESS.value):
         return f"success is {row['success']!r} but outcome is {row['outcome']!r}"
+    tour = is_tour_row(row)
     for field, hi in (("spl", 1.0), ("soft_spl", 1.0), ("path_length", math.inf)):
+        if tour and field == "soft_spl" and row[field] is None:
+            continue
         problem = number(field, 0.0, hi)
         if problem:
             return problem
     if not row["success"] and row["spl"] != 0.0:
         return f"spl is {row['spl']!r} for an episode that did not succeed"
-    for field in ("steps", "collisions"):
+    for field in ("steps", "collisions", *(("max_steps",) if tour else ())):
         x = row[field]
         if isinstance(x, bool) or not isinstance(x, int) or x < 0:
             return f"{field} is {x!r}, expected an integer >= 0"
-    if isinstance(max_steps, int) and row["steps"] > max_steps:
-        return f"steps is {row['steps']} > max_steps {max_steps}"
+    limit = row["max_steps"] if tour else max_steps
+    if isinstance(limit, int) and row["steps"] > limit:
+        return f"steps is {row['steps']} > max_steps {limit}"
     if row["collisions"] > row["steps"]:
         return f"collisions is {row['collisions']} > steps {row['steps']}"
+    return _tour_row_problem(row, number) if tour else None
+
+
+def _tour_row_problem(row: Mapping[str, Any], number: Any) -> str | None:
+    """What is inconsistent among a tour row's own fields (``TOUR_ROW_KEYS``), or None."""
+
+    def count(x: Any, lo: int, hi: int) -> bool:
+        return not isinstance(x, bool) and isinstance(x, int) and lo <= x <= hi
+
+    k, n = row["target_count"], row["targets_seen"]
+    if not count(k, 1, 1 << 30):
+        return f"target_count is {k!r}, expected an integer >= 1"
+    if not count(n, 0, k):
+        return f"targets_seen is {n!r}, expected an integer in [0, {k}]"
+    if row["success"] != (n == k):
+        return f"success is {row['success']!r} with {n} of {k} targets seen"
+    order, first = row["seen_order"], row["first_seen_steps"]
+    if (
+        not isinstance(order, list)
+        or len(order) != n
+        or len(set(map(str, order))) != n
+        or not all(count(t, 0, k - 1) for t in order)
+    ):
+        return f"seen_order is {order!r}, expected {n} distinct target indices in [0, {k - 1}]"
+    if not isinstance(first, list) or len(first) != k:
+        return f"first_seen_steps is {first!r}, expected {k} steps"
+    if not all(count(s, -1, row["steps"]) for s in first):
+        return f"first_seen_steps is {first!r}, expected steps in [-1, {row['steps']}]"
+    if sorted(t for t in range(k) if first[t] >= 0) != sorted(order) or [
+        first[t] for t in order
+    ] != sorted(first[t] for t in order):
+        return f"first_seen_steps {first!r} do not match seen_order {order!r}"
+    for field in ("progress", "tour_spl", "ppl"):
+        problem = number(field, 0.0, 1.0)
+        if problem:
+            return problem
+    if row["progress"] != n / k:
+        return f"progress is {row['progress']!r}, but {n} of {k} targets were seen"
+    if row["tour_spl"] != row["spl"]:
+        return f"tour_spl is {row['tour_spl']!r} but spl is {row['spl']!r} (the same, for a tour)"
+    if row["ppl"] > row["progress"]:
+        return f"ppl is {row['ppl']!r} > progress {row['progress']!r}"
+    regret = row["order_regret"]
+    if row["success"] != (regret is not None):
+        return f"order_regret is {regret!r}, expected a number exactly when the episode succeeded"
+    if regret is not None:
+        return number("order_regret", -1.0, math.inf)
     return None
 
 

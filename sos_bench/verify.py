@@ -194,7 +194,7 @@ def verify_results_file(
     from .episodes.io import episodes_from_rows
     from .evaluate import EvaluationRequest, evaluate_scene
     from .policies import load_policy
-    from .results import ROW_KEYS, Results, verify_results
+    from .results import Results, row_keys, verify_results
     from .seeds import spawn_seeds
 
     path = Path(path)
@@ -261,7 +261,7 @@ def verify_results_file(
             bar.update(1)
     bar.close()
     checked = [r for r in rows if r["episode_id"] in chosen]
-    fields = [k for k in ROW_KEYS if k not in ("episode_id", "mode")]
+    fields = [k for k in row_keys(rows[0]) if k not in ("episode_id", "mode")]  # tours: more
     mismatch = first_mismatch(checked, recomputed, fields=fields, with_mode=True)
     return Verification(path, len(checked), len(rows), mismatch, tuple(notes))
 

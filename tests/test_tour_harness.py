@@ -18,10 +18,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from sos_bench import metrics
 from sos_bench.batchsim import reset_many, step_many
 from sos_bench.context import SceneContext
+from sos_bench.episodes.io import read_episodes, write_episodes
 from sos_bench.episodes.schema import Episode
 from sos_bench.episodes.tour_schema import MAX_TOUR_TARGETS, TourEpisode
+from sos_bench.errors import SosBenchError
+from sos_bench.evaluate import EvaluationRequest, evaluate, run_episode
 from sos_bench.modes import Mode
 from sos_bench.observation import (
     HARNESS_KEYS,
@@ -31,9 +35,25 @@ from sos_bench.observation import (
     body_frame_normal,
     tour_spec_table,
 )
-from sos_bench.scenes.analytic import empty_room
+from sos_bench.policies import load_policy
+from sos_bench.results import (
+    RESULTS_SCHEMA_VERSION,
+    ROW_KEYS,
+    TOUR_RESULTS_SCHEMA_VERSION,
+    TOUR_ROW_KEYS,
+    Results,
+    ResultsError,
+    verify_results,
+)
+from sos_bench.scenes.analytic import empty_room, room_walls, scene_from_boxes
 from sos_bench.sim import S_MAX, EpisodeSim, make_observation
-from sos_bench.tours import greedy_tour, nearest_first_tour, shortest_tour_with_subsets
+from sos_bench.tour_evaluation import TourOrders, tour_row
+from sos_bench.tours import (
+    greedy_tour,
+    nearest_first_tour,
+    ordered_tour,
+    shortest_tour_with_subsets,
+)
 from sos_bench.visibility import candidate_set
 
 SPEC = Path(__file__).resolve().parents[1] / "docs" / "spec.md"
@@ -57,7 +77,16 @@ def room():
     return SceneContext.from_scene(empty_room())
 
 
-def tour_episode(context, targets, *, start=START, yaw=math.pi, max_steps=None, eid="tour:0"):
+def tour_episode(
+    context,
+    targets,
+    *,
+    start=START,
+    yaw=math.pi,
+    max_steps=None,
+    eid="tour:0",
+    scene_id="empty-room",
+):
     """A TourEpisode with its ground truth from sos_bench.tours (as the generator computes it)."""
     grid, floor = context.grid, float(context.grid.floor_height)
     sets = [candidate_set(grid, context.caster, t, context.spec) for t in targets]
@@ -71,7 +100,7 @@ def tour_episode(context, targets, *, start=START, yaw=math.pi, max_steps=None, 
     budget = math.ceil(2.0 * tour.length / S_MAX) + 20 * k if max_steps is None else max_steps
     return TourEpisode(
         episode_id=eid,
-        scene_id="empty-room",
+        scene_id=scene_id,
         split="test",
         start_position=[start[0], start[1], floor],
         start_yaw=yaw,
@@ -294,3 +323,263 @@ def test_a_single_target_episode_runs_as_before(room, mode):
 
 def test_the_spec_documents_the_slots():
     assert tour_spec_table() in SPEC.read_text()
+
+
+# ------------------------------------------------------------------------------------ metrics
+
+
+def test_progress_tour_spl_and_order_regret_by_hand():
+    np.testing.assert_array_equal(metrics.progress([0, 1, 3], [2, 2, 3]), [0.0, 0.5, 1.0])
+    np.testing.assert_array_equal(
+        metrics.tour_spl([True, False, True, True], [4.0, 4.0, 0.0, 4.0], [5.0, 3.0, 7.0, 3.0]),
+        [0.8, 0.0, 1.0, 1.0],
+    )
+    np.testing.assert_array_equal(
+        metrics.order_regret([5.0, 4.0, 0.0], [4.0, 4.0, 0.0]), [0.25, 0.0, 0.0]
+    )
+    with pytest.raises(ValueError, match="seen"):
+        metrics.progress([3], [2])
+    with pytest.raises(ValueError, match="target_count"):
+        metrics.progress([0], [0])
+
+
+def test_ppl_of_partial_tours_by_hand():
+    subsets = [2.0, 3.0, 4.0]  # {T0}: 2 m, {T1}: 3 m, {T0, T1}: 4 m
+    assert metrics.seen_tour_length(subsets, [True, False]) == 2.0
+    assert metrics.seen_tour_length(subsets, [False, True]) == 3.0
+    assert metrics.seen_tour_length(subsets, [True, True]) == 4.0
+    assert metrics.seen_tour_length(subsets, [False, False]) == 0.0
+    # T1 seen after 6 m: half the targets, at twice their tour's length
+    np.testing.assert_array_equal(
+        metrics.ppl(
+            [0.5, 0.5, 1.0, 0.0, 0.5], [3.0, 3.0, 4.0, 0.0, 0.0], [6.0, 2.0, 5.0, 9.0, 1.0]
+        ),
+        [0.25, 0.5, 0.8, 0.0, 0.5],
+    )
+    with pytest.raises(ValueError, match="entries"):
+        metrics.seen_tour_length([1.0, 2.0], [True, False])
+
+
+def tour_rows():
+    """Tour rows of two scenes (as evaluation writes them), two of them unsuccessful."""
+    rows = []
+    for i, (scene, seen, regret) in enumerate(
+        [("a", 2, 0.0), ("a", 1, None), ("a", 2, 0.1), ("b", 2, 0.3), ("b", 0, None), ("b", 2, 0)]
+    ):
+        rows.append(
+            {
+                "episode_id": f"{scene}:{i}",
+                "scene_id": scene,
+                "success": seen == 2,
+                "spl": 0.5 if seen == 2 else 0.0,
+                "soft_spl": None,
+                "collisions": i % 2,
+                "target_count": 2,
+                "targets_seen": seen,
+                "progress": seen / 2,
+                "tour_spl": 0.5 if seen == 2 else 0.0,
+                "ppl": 0.1 * i * seen / 2,
+                "order_regret": regret,
+            }
+        )
+    return rows
+
+
+def test_the_tour_aggregates_have_stratified_bootstrap_intervals():
+    rows = tour_rows()
+    block = metrics.aggregate(rows, seed=7, n_resamples=500)
+    assert list(block) == [*(m.key for m in metrics.TOUR_BLOCK_METRICS), "episodes"]
+    assert "soft_spl" not in block and block["episodes"] == 6
+    scenes = [r["scene_id"] for r in rows]
+    for key in ("progress", "ppl", "tour_spl"):
+        values = [r[key] for r in rows]
+        mean, low, high = metrics.bootstrap_ci(values, scenes, seed=7, n_resamples=500)
+        assert block[key] == {"mean": mean, "ci_low": low, "ci_high": high}
+    assert block["progress"]["mean"] == pytest.approx(9 / 12)
+    won = [r for r in rows if r["success"]]  # order regret: the successful episodes only
+    mean, low, high = metrics.bootstrap_ci(
+        [r["order_regret"] for r in won], [r["scene_id"] for r in won], seed=7, n_resamples=500
+    )
+    assert block["order_regret"] == {"mean": mean, "ci_low": low, "ci_high": high}
+    assert mean == pytest.approx(0.1) and low < mean < high
+    assert block["sr"]["mean"] == pytest.approx(4 / 6)
+    failed = metrics.aggregate([r for r in rows if not r["success"]], seed=7, n_resamples=50)
+    assert failed["order_regret"] == {"mean": None, "ci_low": None, "ci_high": None}
+    per_scene = metrics.per_scene(rows, seed=7, n_resamples=50)
+    assert sorted(per_scene) == ["a", "b"] and per_scene["b"]["episodes"] == 3
+
+
+def test_a_successful_tour_row_needs_its_order_regret():
+    rows = tour_rows()
+    rows[0]["order_regret"] = None
+    with pytest.raises(ValueError, match="order_regret"):
+        metrics.aggregate(rows, seed=0, n_resamples=10)
+
+
+# ------------------------------------------------------------------------- the order's reference
+
+
+@pytest.fixture(scope="module")
+def corridor():
+    """An 8 x 2 m corridor with a 1.2 m wall stub near each end (x = 1 and x = 7, from y = 0):
+    a target behind each stub is seen only from beyond it."""
+    boxes = [
+        *room_walls(0, 0, 8, 2),
+        ((0.95, 0.0, 0.0), (1.05, 1.2, 2.5)),
+        ((6.95, 0.0, 0.0), (7.05, 1.2, 2.5)),
+    ]
+    return SceneContext.from_scene(scene_from_boxes("corridor", (-0.1, -0.1), (8.1, 2.1), boxes))
+
+
+def corridor_tour(corridor, **kw):
+    """Behind the left stub (T0, nearer the start) and the right one (T1)."""
+    targets = [[0.4, 0.3, 1.0], [7.6, 0.3, 1.0]]
+    return tour_episode(corridor, targets, start=(3.025, 1.025), scene_id="corridor", **kw)
+
+
+def test_order_regret_is_zero_for_the_optimal_order_and_positive_otherwise(corridor):
+    episode = corridor_tour(corridor)
+    assert episode.tour_order == (0, 1) and episode.tour_length > 6.0
+    orders = TourOrders(corridor)
+    assert orders.length(episode, (0, 1)) == episode.tour_length  # its own order: no new tour
+    assert metrics.order_regret([orders.length(episode, (0, 1))], [episode.tour_length])[0] == 0
+    sets = orders._goal_sets(episode)
+    start = episode.start_position[:2]
+    again = ordered_tour(corridor.grid, start, sets, (0, 1)).length
+    assert again == pytest.approx(episode.tour_length, abs=1e-9)
+    reverse = ordered_tour(corridor.grid, start, sets, (1, 0)).length
+    assert orders.length(episode, (1, 0)) == reverse
+    regret = metrics.order_regret([reverse], [episode.tour_length])[0]
+    # the detour is twice the start's distance to the right stub less that to the left one
+    assert 0.2 < regret < 0.4
+
+
+# ------------------------------------------------------------------------------ results rows
+
+
+def run_script(sim, actions):
+    sim.reset()
+    for action in actions:
+        if sim.done:
+            break
+        sim.step(action)
+    return sim
+
+
+def test_the_row_of_a_tour_seen_by_turning(room, four):
+    sim = run_script(EpisodeSim(room, four, "cs", depth_resolution=(8, 8)), [TURN] * 4)
+    row = tour_row(sim, four, keep_trajectory=False)
+    assert tuple(row) == (*ROW_KEYS, *TOUR_ROW_KEYS)
+    assert four.tour_length < 1e-12  # every target is seen from S by turning
+    assert row["success"] and row["outcome"] == "success" and row["steps"] == 4
+    assert row["soft_spl"] is None and row["spl"] == row["tour_spl"] == 1.0
+    assert (row["target_count"], row["targets_seen"], row["progress"]) == (4, 4, 1.0)
+    assert row["seen_order"] == [2, 1, 3, 0] and row["first_seen_steps"] == [4, 2, 1, 2]
+    assert row["ppl"] == 1.0 and row["order_regret"] == 0.0 and row["max_steps"] == 81
+    timed_out = tour_episode(room, TARGETS, max_steps=3)
+    sim = run_script(EpisodeSim(room, timed_out, "cs", depth_resolution=(8, 8)), [TURN] * 4)
+    row = tour_row(sim, timed_out, keep_trajectory=False)
+    assert (row["outcome"], row["targets_seen"], row["progress"]) == ("timeout", 3, 0.75)
+    assert row["spl"] == 0.0 and row["ppl"] == 0.75 and row["order_regret"] is None
+    assert row["first_seen_steps"] == [-1, 2, 1, 2]
+
+
+def test_the_ppl_of_a_partial_tour(corridor):
+    """Walk left past the left stub (T0 seen), then stop: half the targets, PPL by hand."""
+    episode = corridor_tour(corridor, max_steps=30)
+    sim = EpisodeSim(corridor, episode, "cs", depth_resolution=(8, 8))
+    sim.reset()  # facing -x (yaw pi) from (3.025, 1.025): up to y = 1.625, left to x = 0.6
+    run = [[1.0, 0.0, -1.0], [1.0, 0.0, -1.0]]  # face +y
+    run += [[0.0, 0.6 / S_MAX, 0.0], [1.0, 0.0, 1.0], [1.0, 0.0, 1.0]]  # 0.6 m up, face -x
+    run += [FORWARD] * 6 + [[0.0, 0.325 / S_MAX, 0.0]]  # 2.425 m left, over the stub
+    run += [[1.0, 0.0, 1.0]]  # face down-left: T0 at 36 degrees
+    for action in run:
+        if sim.seen[0]:
+            break
+        sim.step(action)
+    assert sim.seen.tolist() == [True, False]
+    while not sim.done:
+        sim.step([1.0, 0.0, 0.0])  # turn by 0: stand still until the budget
+    row = tour_row(sim, episode, keep_trajectory=False)
+    p, l0 = row["path_length"], episode.subset_tour_lengths[0]  # {T0} alone
+    assert row["outcome"] == "timeout" and row["progress"] == 0.5 and row["seen_order"] == [0]
+    assert 0.0 < l0 < p
+    assert row["ppl"] == 0.5 * l0 / p
+    assert row["spl"] == 0.0 and row["order_regret"] is None
+
+
+@pytest.fixture(scope="module")
+def tour_file(episode_set, tmp_path_factory):
+    """A v3 file of two tours on procedural:3 (targets of generated episodes, start of the
+    first), ground truth by sos_bench.tours."""
+    source = episode_set(["procedural:3"], 6, seed=5)
+    episodes, meta = read_episodes(source)
+    context = SceneContext.load("procedural:3")
+    tours = []
+    for n, (first, last) in enumerate(((0, 3), (3, 5))):
+        group = episodes[first:last]
+        start = tuple(group[0].start_position[:2])
+        tours.append(
+            tour_episode(
+                context,
+                [e.target_position.tolist() for e in group],
+                start=start,
+                yaw=group[0].start_yaw,
+                eid=f"{group[0].scene_id}:tour{n}",
+                scene_id=group[0].scene_id,
+            )
+        )
+    path = tmp_path_factory.mktemp("tours") / "tours.parquet"
+    write_episodes(path, tours, meta)
+    return path
+
+
+def test_evaluate_runs_a_tour_file_in_every_mode(tour_file, tmp_path):
+    out = tmp_path / "random.json"
+    request = EvaluationRequest("random", {}, tour_file, tuple(Mode.values()), seed=3)
+    results = evaluate(request, out, workers=1, progress=False)
+    assert results["results_schema_version"] == TOUR_RESULTS_SCHEMA_VERSION == "2"
+    assert RESULTS_SCHEMA_VERSION == "1"
+    rows = results["episodes"]
+    assert len(rows) == 6 and all(tuple(r) == (*ROW_KEYS, *TOUR_ROW_KEYS) for r in rows)
+    episodes, _ = read_episodes(tour_file)
+    budgets = {e.episode_id: e.max_steps for e in episodes}
+    for row in rows:
+        assert row["max_steps"] == budgets[row["episode_id"]] and row["steps"] <= row["max_steps"]
+        assert row["target_count"] in (2, 3) and row["soft_spl"] is None
+    block = results["modes"]["cs"]
+    assert list(block) == [*(m.key for m in metrics.TOUR_BLOCK_METRICS), "episodes"]
+    loaded = Results.load(out)
+    assert verify_results(loaded.data, str(out))["modes"] == results["modes"]
+    edited = dict(loaded.data, episodes=[dict(rows[0], progress=0.9), *rows[1:]])
+    with pytest.raises(ResultsError, match="progress"):
+        verify_results(edited, "edited")
+
+
+def test_the_oracle_tour_order_has_no_regret(tour_file):
+    """Each episode's own order, run by a scripted privileged follower of tour_path."""
+    episodes, meta = read_episodes(tour_file)
+    context = SceneContext.load("procedural:3", meta.spec)
+    loaded = load_policy("oracle-tour", {})
+    for episode in episodes:
+        row = run_episode(context, loaded, episode, "cs", 0)
+        assert row["success"] and row["targets_seen"] == episode.target_count
+        assert row["tour_spl"] == pytest.approx(1.0, abs=1e-6)
+        if tuple(row["seen_order"]) == episode.tour_order:
+            assert row["order_regret"] == 0.0
+        else:  # targets seen on the way sooner than the tour serves them
+            assert row["order_regret"] >= -0.01
+
+
+def test_tours_refuse_the_image_rules(tour_file, tmp_path):
+    from sos_bench.conditions import Conditions
+
+    request = EvaluationRequest(
+        "random",
+        {},
+        tour_file,
+        ("cs",),
+        conditions=Conditions.from_record({"visibility": "depth"}),
+    )
+    with pytest.raises(SosBenchError, match="geometric visibility rule only"):
+        evaluate(request, tmp_path / "r.json", workers=1, progress=False)
