@@ -25,7 +25,12 @@ from sos_bench.episodes.tour_schema import (
 )
 from sos_bench.errors import SchemaError
 from sos_bench.spec import DEFAULT_SPEC
-from sos_bench.tours import greedy_tour, nearest_first_order, shortest_tour_with_subsets
+from sos_bench.tours import (
+    greedy_tour,
+    nearest_first_order,
+    nearest_first_tour,
+    shortest_tour_with_subsets,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 _L = 2.0 + math.hypot(2.0, 3.0)
@@ -256,19 +261,24 @@ def test_every_tour_episode_obeys_the_sampling_rules(tour_set):
                 assert not observable(caster, poses, target, grid.floor_height, meta.spec).any()
                 sets.append(candidate_set(grid, caster, target, meta.spec))
                 assert e.visible_cell_counts[t] == sets[-1].sum()
-            # the stored ground truth is the tours module's, from these sets
-            tour, subsets = shortest_tour_with_subsets(grid, s[:2], sets)
+            # the stored ground truth is the tours module's, from these sets: the programme's
+            # tour, or the nearest-first or greedy tour where shorter
+            programme, subsets = shortest_tour_with_subsets(grid, s[:2], sets)
+            naive = nearest_first_tour(grid, s[:2], sets, e.target_positions)
+            greedy = greedy_tour(grid, s[:2], sets)
+            tour = min((programme, naive, greedy), key=lambda t: t.length)
             assert e.tour_path.tobytes() == tour.points.tobytes() and e.tour_order == tour.order
-            assert e.subset_tour_lengths.tolist() == list(subsets)
+            assert e.subset_tour_lengths.tolist() == [*subsets[:-1], tour.length]
             assert e.first_seen_lengths.tolist() == list(tour.first_seen)
+            assert e.tour_length <= programme.length
             for t in range(k):
                 alone = shortest_path_to_set(grid, s[:2], sets[t])
                 assert e.subset_tour_lengths[(1 << t) - 1] == alone.length
-            greedy = greedy_tour(grid, s[:2], sets)
             assert e.greedy_path.tobytes() == greedy.points.tobytes()
-            assert e.greedy_length >= e.tour_length - 1e-4
+            assert e.nearest_first_path.tobytes() == naive.points.tobytes()
+            assert e.greedy_length >= e.tour_length
             assert e.nearest_first_order == nearest_first_order(s, e.target_positions)
-            assert e.nearest_first_length >= e.tour_length - 1e-4
+            assert e.nearest_first_length >= e.tour_length
             assert polyline_length(e.nearest_first_path) == pytest.approx(e.nearest_first_length)
 
 

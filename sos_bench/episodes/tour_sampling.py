@@ -16,7 +16,10 @@ as for single-target episodes (``sampling.py``), so one episode can be regenerat
        visible_at_start  T_k is observable from S with some yaw (S's cell is in G_k)
        no_goal           G_k has no free cell in S's island
      (surface targets: ``target_height`` and ``no_approach`` come first, as in sampling.py);
-  3. the shortest tour (``tours.shortest_tour_with_subsets``); the attempt starts over unless
+  3. the shortest tour: ``tours.shortest_tour_with_subsets``'s, or the nearest-first or the
+     greedy tour where one of them is shorter (the programme chooses its legs' goals on the
+     seeded fields, so a tour of the same order can be shorter by millimetres; the full set's
+     subset length is then that tour's); the attempt starts over unless
      K * min_tour_length_per_target <= its length <= K * max_tour_length_per_target
      (``tour_length``).
 
@@ -186,14 +189,18 @@ class TourSampler:
         result = shortest_tour_with_subsets(grid, s_xy, sets, graph=graph)
         if result is None:  # every G_k has a cell in S's island: an internal error
             raise NoEpisodeError(f"{self.scene.source}: internal error: no tour")
-        tour, subsets = result
-        if not k * p.min_tour_length_per_target <= tour.length <= k * p.max_tour_length_per_target:
-            self.rejections["tour_length"] += 1
-            return None
+        programme, subsets = result
         positions = np.array(targets)
         naive = nearest_first_tour(grid, s_xy, sets, positions, graph=graph)
         greedy = greedy_tour(grid, s_xy, sets)
         assert naive is not None and greedy is not None
+        # the programme's tour unless another is shorter (its legs' goals are chosen on the
+        # seeded fields: a tour of the same order can be shorter by millimetres)
+        tour = min((programme, naive, greedy), key=lambda t: t.length)
+        subsets = (*subsets[:-1], tour.length)
+        if not k * p.min_tour_length_per_target <= tour.length <= k * p.max_tour_length_per_target:
+            self.rejections["tour_length"] += 1
+            return None
         return TourEpisode(
             episode_id=episode_id,
             scene_id=self.scene.scene_id,
