@@ -14,6 +14,7 @@ if TYPE_CHECKING:  # matplotlib is imported only when a picture is drawn
     from matplotlib.figure import Figure
 
     from .episodes.schema import Episode
+    from .episodes.tour_schema import TourEpisode
     from .grid import Grid
 
 FREE_GREY = (0.62, 0.62, 0.62)
@@ -155,19 +156,37 @@ NORMAL_ARROW = 0.8
 def draw_episode(
     ax: Axes,
     grid: Grid,
-    episode: Episode,
+    episode: Episode | TourEpisode,
     goal_set: np.ndarray,
     *,
     trajectories: Mapping[str, npt.ArrayLike] | None = None,
     fit: Iterable[npt.ArrayLike] = (),
     margin: float = 1.5,
+    seen_steps: Mapping[str, Sequence[int]] | None = None,
 ) -> None:
     """Draw the paper's Fig. 3 on top-down axes (``new_top_down_axes``): cells that see the
     target light blue, shortest inspection path purple, navigation path orange until the
     target is visible and pink after, start (with heading) and target (a surface target with
     its face normal), a scale bar; with
     trajectories ({label: float [K, 2] world xy}), those too (Fig. 4). The view is the
-    episode's paths, the trajectories and the points of ``fit`` (arrays [.., 2]) plus margin."""
+    episode's paths, the trajectories and the points of ``fit`` (arrays [.., 2]) plus margin.
+
+    A tour episode (``TourEpisode``, goal_set then bool [K, H, W], one G_k per target) is drawn
+    by ``draw_tour_episode`` (with ``seen_steps``; ignored for a single target)."""
+    from .episodes.tour_schema import TourEpisode
+
+    if isinstance(episode, TourEpisode):
+        draw_tour_episode(
+            ax,
+            grid,
+            episode,
+            goal_set,
+            trajectories=trajectories,
+            seen_steps=seen_steps,
+            fit=fit,
+            margin=margin,
+        )
+        return
     img = grid_rgb(grid)
     img[goal_set & grid.free] = VISIBLE_BLUE
     ax.images[0].set_data(img)
@@ -238,22 +257,159 @@ def draw_episode(
     ax.legend(loc="upper left", fontsize=7, framealpha=0.9)
 
 
+TARGET_COLOURS = ["#c92a2a", "#e67700", "#0c8599", "#a61e4d", "#5c940d"]
+"""Colour of target k of a tour (and, paler, of its G_k), cycled past five."""
+SEVERAL_BLUE = (0.45, 0.62, 0.90)
+"""Cells that see more than one target of a tour."""
+
+
+def _pale(colour: str, amount: float = 0.62) -> np.ndarray:
+    from matplotlib.colors import to_rgb
+
+    return amount * np.ones(3) + (1.0 - amount) * np.asarray(to_rgb(colour))
+
+
+def _fit_view(ax: Axes, blocks: Sequence[npt.ArrayLike], margin: float) -> None:
+    pts = np.vstack([np.asarray(b, dtype=np.float64).reshape(-1, 2) for b in blocks])
+    lo, hi = pts.min(axis=0) - margin, pts.max(axis=0) + margin
+    ax.set_xlim(lo[0], hi[0])
+    ax.set_ylim(lo[1], hi[1])
+    for artist in list(ax.artists):
+        artist.remove()
+    add_scale_bar(ax, hi[0] - lo[0])
+
+
+def draw_tour_episode(
+    ax: Axes,
+    grid: Grid,
+    episode: TourEpisode,
+    goal_sets: npt.ArrayLike,
+    *,
+    trajectories: Mapping[str, npt.ArrayLike] | None = None,
+    seen_steps: Mapping[str, Sequence[int]] | None = None,
+    fit: Iterable[npt.ArrayLike] = (),
+    margin: float = 1.5,
+) -> None:
+    """Draw a tour episode on top-down axes (``new_top_down_axes``): each target T_k (a star
+    numbered k + 1, in its colour; a surface target with its face normal) and its candidate set
+    G_k (bool [K, H, W]; its cells tinted the target's pale colour, cells that see several
+    targets blue), the shortest tour (purple, its goals as diamonds) with its length and order,
+    the start with its heading and a scale bar; with trajectories ({label: float [N, 2] world
+    xy}), those dashed, and with seen_steps ({label: per target the step it was first seen, -1
+    if never}, the results rows' ``first_seen_steps``) a ring in the target's colour at the
+    trajectory's point of that step. The view is fitted as in ``draw_episode``."""
+    sets = np.asarray(goal_sets, dtype=bool).reshape(-1, *grid.shape)
+    targets = np.asarray(episode.target_positions, dtype=np.float64)
+    colours = [TARGET_COLOURS[k % len(TARGET_COLOURS)] for k in range(len(targets))]
+    img = grid_rgb(grid)
+    for k, g in enumerate(sets):
+        img[g & grid.free] = _pale(colours[k])
+    several = (sets.sum(axis=0) > 1) & grid.free
+    img[several] = SEVERAL_BLUE
+    ax.images[0].set_data(img)
+    if several.any():
+        ax.fill([], [], color=SEVERAL_BLUE, label="cells that see several targets")
+    order = " → ".join(f"T{k + 1}" for k in episode.tour_order)
+    ax.plot(
+        *episode.tour_path.T,
+        color=INSPECTION_PURPLE,
+        lw=2.6,
+        label=f"shortest tour ({episode.tour_length:.2f} m: {order})",
+    )
+    goals = np.asarray(episode.tour_goals, dtype=np.float64).reshape(-1, 2)
+    ax.plot(*goals.T, "D", color=INSPECTION_PURPLE, ms=6, ls="none")
+    for j, (label, xy) in enumerate((trajectories or {}).items()):
+        xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+        colour = TRAJECTORY_COLOURS[j % len(TRAJECTORY_COLOURS)]
+        ax.plot(*xy.T, color=colour, lw=1.6, ls="--", marker=".", ms=3, label=label)
+        for k, step in enumerate((seen_steps or {}).get(label, ())):
+            if 0 <= int(step) < len(xy):
+                x, y = xy[int(step)]
+                ax.plot(x, y, "o", mfc="none", mec=colours[k], mew=2.2, ms=11, zorder=5)
+                ax.annotate(
+                    f"{k + 1}",
+                    (x, y),
+                    xytext=(5, 5),
+                    textcoords="offset points",
+                    color=colours[k],
+                    fontsize=8,
+                    fontweight="bold",
+                )
+    s = episode.start_position
+    ax.plot(s[0], s[1], "o", color="#2b8a3e", ms=9, label="start")
+    ax.annotate(
+        "",
+        xy=(s[0] + 0.6 * np.cos(episode.start_yaw), s[1] + 0.6 * np.sin(episode.start_yaw)),
+        xytext=(s[0], s[1]),
+        arrowprops=dict(arrowstyle="->", color="#2b8a3e", lw=2),
+    )
+    normals = episode.target_surface_normals
+    for k, t in enumerate(targets):
+        ax.plot(
+            t[0],
+            t[1],
+            "*",
+            color=colours[k],
+            mec="black",
+            mew=0.5,
+            ms=15,
+            label=f"T{k + 1} (h = {t[2] - grid.floor_height:.2f} m; {int(sets[k].sum())} cells "
+            "see it)",
+        )
+        ax.annotate(
+            f"T{k + 1}", (t[0], t[1]), xytext=(6, -12), textcoords="offset points", fontsize=8
+        )
+        normal = normals[k]
+        if normal is not None:
+            tip = t[:2] + NORMAL_ARROW * np.asarray(normal[:2], dtype=np.float64)
+            ax.annotate(
+                "",
+                xy=tuple(tip),
+                xytext=(t[0], t[1]),
+                arrowprops=dict(arrowstyle="->", color=colours[k], lw=2.4),
+            )
+    if (seen_steps or {}) and trajectories:
+        ax.plot([], [], "o", mfc="none", mec="black", mew=2.2, ms=9, label="first seen (k)")
+    _fit_view(
+        ax,
+        [
+            episode.tour_path,
+            [s[:2]],
+            targets[:, :2],
+            *(np.asarray(v, float).reshape(-1, 2) for v in (trajectories or {}).values()),
+            *(np.asarray(v, float).reshape(-1, 2) for v in fit),
+        ],
+        margin,
+    )
+    ax.legend(loc="upper left", fontsize=7, framealpha=0.9)
+
+
 def save_episode_picture(
     grid: Grid,
-    episode: Episode,
+    episode: Episode | TourEpisode,
     goal_set: np.ndarray,
     path: str | Path,
     *,
     trajectories: Mapping[str, npt.ArrayLike] | None = None,
     title: str | None = None,
     margin: float = 1.5,
+    seen_steps: Mapping[str, Sequence[int]] | None = None,
 ) -> None:
     """``draw_episode`` on new axes, written to ``path``.
 
     trajectories: optional {label: float [K, 2] world xy} drawn on top (evaluated methods).
+    seen_steps: (tour episodes) ``draw_tour_episode``'s markers of when each target was seen.
     """
     fig, ax = new_top_down_axes(grid, title or f"episode {episode.episode_id}")
-    draw_episode(ax, grid, episode, goal_set, trajectories=trajectories, margin=margin)
+    draw_episode(
+        ax,
+        grid,
+        episode,
+        goal_set,
+        trajectories=trajectories,
+        seen_steps=seen_steps,
+        margin=margin,
+    )
     save_figure(fig, path)
 
 

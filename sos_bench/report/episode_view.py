@@ -1,4 +1,5 @@
-"""One episode ready to draw: its scene context (grid, ray caster, cameras) and its goal set G.
+"""One episode ready to draw: its scene context (grid, ray caster, cameras) and its goal set G
+(for a tour episode, one G_k per target).
 
 The one home of the pipeline behind ``sos-bench show``, the demo's episode picture, the report's
 episode pages and the videos: episode file -> episode and metadata -> the scene it was
@@ -15,6 +16,7 @@ import numpy as np
 
 from ..context import SceneContext
 from ..episodes.schema import Episode, EpisodeSetMetadata
+from ..episodes.tour_schema import TourEpisode
 from ..errors import SosBenchError, did_you_mean
 from ..results import TrajectoryOverlay
 
@@ -29,9 +31,10 @@ __all__ = [
 
 @dataclass(frozen=True)
 class EpisodeView:
-    """An episode, the metadata of its set, its scene's context and G (bool [H, W])."""
+    """An episode, the metadata of its set, its scene's context and G (bool [H, W]); for a
+    tour episode G_1..G_K (bool [K, H, W])."""
 
-    episode: Episode
+    episode: Episode | TourEpisode
     metadata: EpisodeSetMetadata
     context: SceneContext
     goal_set: np.ndarray
@@ -39,6 +42,11 @@ class EpisodeView:
     @property
     def title(self) -> str:
         ep = self.episode
+        if isinstance(ep, TourEpisode):
+            return (
+                f"{ep.episode_id}: {ep.target_count} targets, shortest tour "
+                f"{ep.tour_length:.2f} m, greedy tour {ep.greedy_length:.2f} m"
+            )
         return (
             f"{ep.episode_id}: inspection {ep.inspection_path_length:.2f} m, navigation "
             f"until visible {ep.navigation_visible_length:.2f} m"
@@ -63,11 +71,17 @@ def load_scene_context(
 
 
 def episode_view(
-    episode: Episode, metadata: EpisodeSetMetadata, context: SceneContext
+    episode: Episode | TourEpisode, metadata: EpisodeSetMetadata, context: SceneContext
 ) -> EpisodeView:
-    """The view of an episode in the context of its scene (computes G)."""
+    """The view of an episode in the context of its scene (computes G, or each G_k)."""
     from ..visibility import candidate_set
 
+    if isinstance(episode, TourEpisode):
+        sets = [
+            candidate_set(context.grid, context.caster, t, metadata.spec, normal=n)
+            for t, n in zip(episode.target_positions, episode.target_surface_normals, strict=True)
+        ]
+        return EpisodeView(episode, metadata, context, np.stack(sets))
     goal_set = candidate_set(
         context.grid,
         context.caster,
@@ -108,9 +122,14 @@ def save_view_picture(
     overlays: Sequence[TrajectoryOverlay] = (),
     title: str | None = None,
 ) -> None:
-    """The episode picture (the paper's Fig. 3; Fig. 4 with overlays) written to ``path``."""
+    """The episode picture (the paper's Fig. 3; Fig. 4 with overlays) written to ``path``; for
+    a tour episode every target, its G_k, the shortest tour and where each overlay first saw
+    each target (its row's ``first_seen_steps``)."""
     from ..plots import save_episode_picture
 
+    seen_steps = None
+    if isinstance(view.episode, TourEpisode):
+        seen_steps = {o.label: tuple(o.row.get("first_seen_steps") or ()) for o in overlays}
     save_episode_picture(
         view.context.grid,
         view.episode,
@@ -118,4 +137,5 @@ def save_view_picture(
         path,
         trajectories={o.label: o.poses[:, :2] for o in overlays},
         title=title,
+        seen_steps=seen_steps,
     )

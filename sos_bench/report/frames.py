@@ -1,21 +1,28 @@
 """Depth frames along a trajectory, re-rendered with the scene's DepthCamera, and the moment the
-target became visible (``seen_at``: the run's own verdict)."""
+target became visible (``seen_at``: the run's own verdict). For a tour episode the ringed target
+of each frame is the one the observation's single-target keys held there (``frame_targets``)."""
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import numpy.typing as npt
 
 from ..context import SceneContext
 
+if TYPE_CHECKING:
+    from ..episodes.schema import Episode
+    from ..episodes.tour_schema import TourEpisode
+
 __all__ = [
     "SPRITE_COLUMNS",
     "TrajectoryFrames",
     "display_depth",
+    "frame_targets",
     "render_frames",
     "save_sprite",
     "seen_at",
@@ -46,6 +53,27 @@ def seen_at(row: dict, poses: npt.ArrayLike) -> int | None:
     return len(np.asarray(poses)) - 1 if row.get("success") else None
 
 
+def frame_targets(episode: Episode | TourEpisode, row: dict, poses: npt.ArrayLike) -> np.ndarray:
+    """float64 [N, 3]: per pose [N, 3] of a run, the target its observation's single-target keys
+    held: T of a single-target episode; of a tour, the unseen target nearest in floor-plane
+    distance (``observation.nearest_unseen``), a target counting as seen from the step of the
+    row's ``first_seen_steps`` on (every target once all are seen)."""
+    poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
+    from ..episodes.tour_schema import TourEpisode
+    from ..observation import nearest_unseen
+
+    if not isinstance(episode, TourEpisode):
+        single = np.asarray(episode.target_position, dtype=np.float64)
+        return np.repeat(single.reshape(1, 3), len(poses), axis=0)
+    targets = np.asarray(episode.target_positions, dtype=np.float64)
+    first = np.asarray(row.get("first_seen_steps") or [-1] * len(targets), dtype=np.int64)
+    out = np.empty((len(poses), 3))
+    for i, pose in enumerate(poses):
+        seen = (first >= 0) & (first <= i)
+        out[i] = targets[nearest_unseen(pose[:2], targets, seen)]
+    return out
+
+
 def render_frames(
     context: SceneContext,
     poses: npt.ArrayLike,
@@ -54,12 +82,13 @@ def render_frames(
     height: int = 64,
     width: int = 64,
 ) -> TrajectoryFrames:
-    """Render the depth image of every pose [K, 3] of a trajectory in the scene of ``context``."""
+    """Render the depth image of every pose [K, 3] of a trajectory in the scene of ``context``;
+    ``target``: the target [3] to locate in every frame, or one per pose [K, 3]."""
     poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
-    target = np.asarray(target, dtype=np.float64).reshape(3)
+    target = np.broadcast_to(np.asarray(target, dtype=np.float64).reshape(-1, 3), poses.shape)
     camera = context.camera(height, width)
     depth = camera.render(poses)
-    row, col, fwd = camera.project(poses, np.broadcast_to(target, poses.shape))
+    row, col, fwd = camera.project(poses, target)
     inside = (fwd > 0) & (row >= 0) & (row < height) & (col >= 0) & (col < width)
     pixel = np.where(inside[:, None], np.column_stack([row, col]), np.nan)
     return TrajectoryFrames(depth, pixel, float(context.spec.max_depth))

@@ -17,6 +17,7 @@ from .model import MODE_LABELS, EpisodeSetEntry, PolicyEntry, outcome_counts, wo
 
 if TYPE_CHECKING:
     from ..episodes.schema import Episode
+    from ..episodes.tour_schema import TourEpisode
     from ..leaderboard import TableRow
 
 __all__ = [
@@ -310,7 +311,7 @@ def episodes_page(entry: EpisodeSetEntry, pages: Mapping[str, str]) -> str:
 
 def episode_page(
     entry: EpisodeSetEntry,
-    episode: Episode,
+    episode: Episode | TourEpisode,
     *,
     picture: str,
     picture_size: tuple,
@@ -324,7 +325,11 @@ def episode_page(
     tab), each policy's row, and the depth-frame player.
 
     runs: {mode: {policy slug: {"poses", "sprite", "frames", "columns", "visible",
-    "target_pixel", "outcome"}}}; picture_size: (width, height) pixels of the picture."""
+    "target_pixel", "outcome"}}} (for a tour also "first_seen": per target the step it was
+    first seen, -1 if never: a numbered ring there); picture_size: (width, height) pixels of
+    the picture."""
+    from ..plots import TARGET_COLOURS
+
     width, height = picture_size
     t = world_to_pixel
     lines = []
@@ -337,6 +342,18 @@ def episode_page(
                 f'<polyline data-policy="{s}" data-mode="{mode}" stroke="{colours[s]}" '
                 f'points="{pts}"/>'
             )
+            for k, step in enumerate(run.get("first_seen") or ()):
+                if not 0 <= step < len(run["poses"]):
+                    continue
+                x, y, _yaw = run["poses"][step]
+                colour = TARGET_COLOURS[k % len(TARGET_COLOURS)]
+                px, py = t[0] * x + t[1], t[2] * y + t[3]
+                lines.append(
+                    f'<g class="seen-mark" data-policy="{s}" data-mode="{mode}">'
+                    f'<circle cx="{px:.1f}" cy="{py:.1f}" r="7" stroke="{colour}"/>'
+                    f'<text x="{px + 8:.1f}" y="{py - 6:.1f}" fill="{colour}">{k + 1}</text>'
+                    f"<title>T{k + 1} first seen at step {step}</title></g>"
+                )
     svg = (
         f'<svg viewBox="0 0 {width} {height}" preserveAspectRatio="none">{"".join(lines)}'
         '<line id="agent-heading" stroke="#000" stroke-width="2.5" style="display:none"/>'
@@ -350,6 +367,7 @@ def episode_page(
         if any(p.slug in by for by in runs.values())
     )
     ep = episode
+    tour = hasattr(ep, "target_positions")
     row_panels = []
     for mode in entry.modes:
         rows = [
@@ -359,11 +377,13 @@ def episode_page(
         body = "".join(
             f'<tr><th scope="row"><a href="policy-{p.slug}.html">{esc(p.name)}</a></th>'
             + (
-                f"<td>{_outcome(r)}</td><td>{r['steps']}</td><td>{r['path_length']:.2f}</td>"
+                f"<td>{_outcome(r)}</td>"
+                + (f"<td>{_seen(r)}</td>" if tour else "")
+                + f"<td>{r['steps']}</td><td>{r['path_length']:.2f}</td>"
                 f"<td>{r['spl']:.3f}</td><td>{(r['soft_spl'] or 0.0):.3f}</td>"
                 f"<td>{r['collisions']}</td>"
                 if r
-                else '<td colspan="6" class="missing">not evaluated</td>'
+                else f'<td colspan="{7 if tour else 6}" class="missing">not evaluated</td>'
             )
             + "</tr>"
             for p, r in rows
@@ -374,8 +394,9 @@ def episode_page(
                 MODE_LABELS[mode],
                 (
                     '<table class="sortable episode-rows"><thead><tr><th data-sort-type='
-                    '"text">Method</th><th data-sort-type="text">Outcome</th><th data-'
-                    'higher="0">Steps</th><th data-higher="0">Path (m)</th><th>SPL</th>'
+                    '"text">Method</th><th data-sort-type="text">Outcome</th>'
+                    + ('<th data-sort-type="text">Seen (order)</th>' if tour else "")
+                    + '<th data-higher="0">Steps</th><th data-higher="0">Path (m)</th><th>SPL</th>'
                     '<th>SoftSPL</th><th data-higher="0">Collisions</th></tr></thead>'
                     f"<tbody>{body}</tbody></table>"
                 ),
@@ -404,10 +425,7 @@ def episode_page(
     )
     body = (
         f"<h1>Episode {esc(ep.episode_id)}</h1>"
-        f'<p class="meta">Scene {esc(ep.scene_id)}; shortest inspection path '
-        f"{ep.inspection_path_length:.2f} m; navigation path {ep.navigation_path_length:.2f} m "
-        f"(target visible after {ep.navigation_visible_length:.2f} m); straight line "
-        f"{ep.euclidean_distance:.2f} m; {ep.visible_cell_count} cells see the target.</p>"
+        + _episode_meta(ep)
         + _tabs(
             row_panels,
             "episode-modes",
@@ -426,4 +444,34 @@ def episode_page(
         body,
         root="../",
         nav=[("Leaderboard", f"../index.html#set-{entry.key}"), ("Episodes", "episodes.html")],
+    )
+
+
+def _episode_meta(ep: Episode | TourEpisode) -> str:
+    """The line under an episode page's title: its ground truth."""
+    from ..episodes.tour_schema import TourEpisode
+
+    if isinstance(ep, TourEpisode):
+        order = " \u2192 ".join(f"T{k + 1}" for k in ep.tour_order)
+        cells = ", ".join(f"T{k + 1} {n}" for k, n in enumerate(ep.visible_cell_counts))
+        return (
+            f'<p class="meta">Scene {esc(ep.scene_id)}; {ep.target_count} targets; shortest '
+            f"tour {ep.tour_length:.2f} m ({esc(order)}); greedy tour {ep.greedy_length:.2f} m; "
+            f"nearest-first tour {ep.nearest_first_length:.2f} m; budget {ep.max_steps} steps; "
+            f"cells that see each target: {esc(cells)}. Rings: where a run first saw each "
+            "target.</p>"
+        )
+    return (
+        f'<p class="meta">Scene {esc(ep.scene_id)}; shortest inspection path '
+        f"{ep.inspection_path_length:.2f} m; navigation path {ep.navigation_path_length:.2f} m "
+        f"(target visible after {ep.navigation_visible_length:.2f} m); straight line "
+        f"{ep.euclidean_distance:.2f} m; {ep.visible_cell_count} cells see the target.</p>"
+    )
+
+
+def _seen(row: Mapping[str, Any]) -> str:
+    """A tour row's targets seen, of K, and the order it saw them in."""
+    order = " \u2192 ".join(f"T{k + 1}" for k in row.get("seen_order") or ())
+    return esc(f"{row.get('targets_seen', 0)}/{row.get('target_count', '?')}") + (
+        f" ({esc(order)})" if order else ""
     )

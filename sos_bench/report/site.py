@@ -118,7 +118,7 @@ def _episode_page(
     frame_size: int,
 ) -> str:
     from ..plots import TRAJECTORY_COLOURS
-    from .frames import SPRITE_COLUMNS, render_frames, save_sprite, seen_at
+    from .frames import SPRITE_COLUMNS, frame_targets, render_frames, save_sprite, seen_at
 
     ep = view.episode
     name = slug(ep.episode_id)
@@ -139,7 +139,11 @@ def _episode_page(
             key = hashlib.sha256(np.ascontiguousarray(poses).tobytes()).hexdigest()[:16]
             if key not in sprites:
                 frames = render_frames(
-                    view.context, poses, ep.target_position, height=frame_size, width=frame_size
+                    view.context,
+                    poses,
+                    frame_targets(ep, row, poses),
+                    height=frame_size,
+                    width=frame_size,
                 )
                 save_sprite(frames, assets / f"depth-{key}.png")
                 sprites[key] = frames
@@ -151,6 +155,11 @@ def _episode_page(
                 "frames": len(poses),
                 "columns": min(len(poses), SPRITE_COLUMNS),
                 "visible": seen_at(row, poses),
+                **(
+                    {"first_seen": list(row["first_seen_steps"])}
+                    if "first_seen_steps" in row
+                    else {}
+                ),
                 "target_pixel": [
                     None if np.isnan(p).any() else np.round(p, 1).tolist()
                     for p in frames.target_pixel

@@ -72,7 +72,7 @@ def write_episode_video(
 
     from ..io_utils import atomic_path
     from ..plots import TRAJECTORY_COLOURS, draw_episode, new_top_down_axes
-    from .frames import display_depth, render_frames, seen_at
+    from .frames import display_depth, frame_targets, render_frames, seen_at
 
     path = Path(path)
     writer = _writer(path, fps)
@@ -84,7 +84,7 @@ def write_episode_video(
     frames = render_frames(
         view.context,
         run.poses,
-        view.episode.target_position,
+        frame_targets(view.episode, run.row, run.poses),
         height=size if depth_size else spec.image_height,
         width=size,
     )

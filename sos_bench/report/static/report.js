@@ -76,7 +76,7 @@ function setupEpisode() {
     return box && !box.checked;
   }
   function refreshLines() {
-    svg.querySelectorAll("polyline").forEach(function (line) {
+    svg.querySelectorAll("polyline, .seen-mark").forEach(function (line) {
       line.style.display = (line.dataset.mode === state.mode && !hidden(line.dataset.policy)) ? "" : "none";
     });
   }

@@ -1,0 +1,206 @@
+"""The baselines on tour episodes (issue 29): oracle-tour scores SR 100 % and tour SPL 1.000 in
+every mode (generator, simulator and visibility agree), oracle-greedy walks exactly the greedy
+tour, every single-target baseline runs unchanged, and the pictures draw every target.
+
+Episodes: generated here on procedural:3 by the tour generator (point targets, K = 2..5, and
+surface targets, K = 3)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from cli_checks import one_line_error
+from click.testing import CliRunner
+
+from sos_bench.cli import main
+from sos_bench.episodes import read_episodes
+from sos_bench.evaluate import EvaluationRequest, evaluate
+from sos_bench.policies import load_policy
+
+MODES = ("cs", "cns", "ncns")
+SCENE = "procedural:3"
+
+
+def _generate(folder, name, *args):
+    out = folder / name
+    result = CliRunner().invoke(
+        main,
+        ["generate", "--scene", SCENE, "--seed", "5", "--workers", "1", "--out", str(out), *args],
+    )
+    assert result.exit_code == 0, result.output
+    return out
+
+
+@pytest.fixture(scope="module")
+def tour_files(tmp_path_factory):
+    """{kind: tour episode file}: 4 point-target episodes (K = 2, 3, 4, 5) and 2 surface-target
+    episodes (K = 3) of procedural:3."""
+    folder = tmp_path_factory.mktemp("tours")
+    return {
+        "point": _generate(
+            folder, "point.parquet", "--targets", "2,3,4,5", "--episodes-per-scene", "4"
+        ),
+        "surface": _generate(
+            folder,
+            "surface.parquet",
+            "--targets",
+            "3",
+            "--target-kind",
+            "surface",
+            "--episodes-per-scene",
+            "2",
+        ),
+    }
+
+
+def _evaluate(episodes, policy, out, modes=MODES, **kwargs):
+    evaluate(
+        EvaluationRequest(policy=policy, policy_args={}, episodes=episodes, modes=modes, **kwargs),
+        out,
+        workers=1,
+        progress=False,
+    )
+    return json.loads(out.read_text())
+
+
+@pytest.fixture(scope="module")
+def oracle_results(tour_files, tmp_path_factory):
+    """{(kind, oracle): results dict}, every mode, the point set with trajectories."""
+    folder = tmp_path_factory.mktemp("oracle-results")
+    return {
+        (kind, oracle): _evaluate(
+            path, oracle, folder / f"{kind}-{oracle}.json", trajectories=kind == "point"
+        )
+        for kind, path in tour_files.items()
+        for oracle in ("oracle-tour", "oracle-greedy")
+    }
+
+
+@pytest.mark.parametrize("kind", ["point", "surface"])
+def test_oracle_tour_sees_every_target_along_the_shortest_tour(oracle_results, tour_files, kind):
+    episodes, _ = read_episodes(tour_files[kind])
+    by_id = {e.episode_id: e for e in episodes}
+    assert {e.target_count for e in episodes} == ({2, 3, 4, 5} if kind == "point" else {3})
+    res = oracle_results[(kind, "oracle-tour")]
+    assert res["privileged"] is True
+    for mode in MODES:
+        block = res["modes"][mode]
+        assert block["sr"]["mean"] == 1.0, mode
+        assert block["progress"]["mean"] == 1.0, mode
+        # the tolerance of the inspection oracle's check (tests/test_evaluate.py)
+        assert block["tour_spl"]["mean"] == pytest.approx(1.0, abs=1e-9), mode
+        assert block["collisions"]["mean"] == 0.0
+    for row in res["episodes"]:
+        ep = by_id[row["episode_id"]]
+        assert row["outcome"] == "success" and row["targets_seen"] == ep.target_count
+        assert row["path_length"] <= ep.tour_length + 1e-9
+        assert row["tour_spl"] == pytest.approx(1.0, abs=1e-9)
+        assert row["steps"] <= ep.max_steps
+
+
+@pytest.mark.parametrize("kind", ["point", "surface"])
+def test_oracle_greedy_walks_the_greedy_tour(oracle_results, tour_files, kind):
+    episodes, _ = read_episodes(tour_files[kind])
+    by_id = {e.episode_id: e for e in episodes}
+    res = oracle_results[(kind, "oracle-greedy")]
+    assert res["privileged"] is True
+    for row in res["episodes"]:
+        ep = by_id[row["episode_id"]]
+        assert row["success"], row
+        # it sees each target no later than the greedy tour's goal for it: never a longer walk
+        assert row["path_length"] <= ep.greedy_length + 1e-9
+        assert row["tour_spl"] == pytest.approx(
+            ep.tour_length / max(row["path_length"], ep.tour_length)
+        )
+    if kind == "point":  # on this set the order matters: greedy walks farther somewhere
+        assert res["modes"]["ncns"]["tour_spl"]["mean"] < 0.95
+
+
+@pytest.mark.parametrize("policy", ["random", "obstacle-avoider", "sos"])
+def test_single_target_baselines_run_unchanged_on_tours(tour_files, tmp_path, policy):
+    """Through the single-target keys (the nearest unseen target): the first two episodes
+    (K = 2 and 3), NC&NS."""
+    episodes, _ = read_episodes(tour_files["point"])
+    res = _evaluate(
+        tour_files["point"], policy, tmp_path / "r.json", modes=("ncns",), max_episodes_per_scene=2
+    )
+    assert res["privileged"] is False
+    rows = res["episodes"]
+    assert sorted(r["episode_id"] for r in rows) == sorted(e.episode_id for e in episodes[:2])
+    for row in rows:
+        assert 0 <= row["targets_seen"] <= row["target_count"]
+        assert row["steps"] <= row["max_steps"]
+
+
+def test_tour_oracles_refuse_single_target_episodes(episode_set, tmp_path):
+    single = episode_set([SCENE], 1, seed=5)
+    args = ["--policy", "oracle-tour", "--episodes", str(single), "--out", str(tmp_path / "r")]
+    result = CliRunner().invoke(main, ["evaluate", *args, "--quiet", "--workers", "1"])
+    one_line_error(result, "tour episodes only")
+    assert load_policy("oracle-greedy").privileged and load_policy("oracle-tour").privileged
+
+
+# ------------------------------------------------------------------------------------ pictures
+
+
+def test_tour_picture_draws_every_target_and_the_seen_marks(tour_files, oracle_results, tmp_path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from sos_bench.plots import draw_episode, new_top_down_axes
+    from sos_bench.report.episode_view import load_episode_view
+
+    episodes, _ = read_episodes(tour_files["point"])
+    ep = max(episodes, key=lambda e: e.target_count)
+    view = load_episode_view(tour_files["point"], ep.episode_id)
+    assert view.goal_set.shape == (ep.target_count, *view.context.grid.shape)
+    assert [int(g.sum()) for g in view.goal_set] == list(ep.visible_cell_counts)
+    row = next(
+        r
+        for r in oracle_results[("point", "oracle-tour")]["episodes"]
+        if r["episode_id"] == ep.episode_id and r["mode"] == "ncns"
+    )
+    poses = np.repeat(np.asarray(ep.tour_path)[:1], row["steps"] + 1, axis=0)
+    fig, ax = new_top_down_axes(view.context.grid)
+    draw_episode(
+        ax,
+        view.context.grid,
+        ep,
+        view.goal_set,
+        trajectories={"run": poses},
+        seen_steps={"run": row["first_seen_steps"]},
+    )
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    for k in range(ep.target_count):
+        assert any(label.startswith(f"T{k + 1} (") for label in labels), labels
+    assert any(label.startswith(f"shortest tour ({ep.tour_length:.2f} m") for label in labels)
+    rings = [line for line in ax.lines if line.get_marker() == "o" and line.get_mfc() == "none"]
+    assert len(rings) == ep.target_count + 1  # one per target seen, and the legend's
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
+
+
+def test_show_draws_a_tour_episode_with_a_run(tour_files, oracle_results, tmp_path):
+    episodes, _ = read_episodes(tour_files["point"])
+    ep = episodes[0]
+    results = tmp_path / "oracle-tour.json"
+    _evaluate(tour_files["point"], "oracle-tour", results, modes=("ncns",), trajectories=True)
+    out = tmp_path / "tour.png"
+    result = CliRunner().invoke(
+        main,
+        [
+            "show",
+            str(tour_files["point"]),
+            "--episode",
+            ep.episode_id,
+            "--results",
+            str(results),
+            "--out",
+            str(out),
+        ],
+    )
+    assert result.exit_code == 0, result.output
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and out.stat().st_size > 20_000
