@@ -17,6 +17,12 @@ mode a result lacks is an en dash (``DASH``). In each column of the first table 
 compared at the printed precision, is bold (ties all bold). Rows are sorted by SPL (NC&NS), best
 first, then by name.
 
+Tours (results of tour episode sets, ``is_tour_result``: their mode blocks hold ``tour_spl``):
+the same header, then three tables, each with the privileged rows (the tour oracles) apart: SR and
+tour SPL in every mode; progress, PPL and order regret in every mode; SR and tour SPL of the
+episodes of each number of targets K (NC&NS; ``per_k_blocks`` aggregates the rows of that K with
+the result's seed), rows in the order of the first table; then ``TOUR_FOOTNOTE``.
+
 ``per_scene_markdown`` prints the same results per scene: one table per mode and metric
 (NC&NS first), a row per scene and a column per method (the leaderboard's order, privileged
 methods last), from the results' ``per_scene`` blocks; its last row is the leaderboard's cell.
@@ -47,6 +53,7 @@ __all__ = [
     "FOOTNOTE",
     "MODE_COLUMNS",
     "PRIVILEGED_TITLE",
+    "TOUR_FOOTNOTE",
     "Cell",
     "Column",
     "LeaderboardTable",
@@ -56,11 +63,14 @@ __all__ = [
     "check_leaderboard",
     "display_names",
     "format_value",
+    "is_tour_result",
     "leaderboard_markdown",
     "leaderboard_of_files",
     "leaderboard_table",
     "load_results",
+    "per_k_blocks",
     "per_scene_markdown",
+    "tour_markdown_body",
     "write_leaderboard",
 ]
 
@@ -442,11 +452,18 @@ def leaderboard_markdown(results: list[dict], *, separate_tables: bool = False) 
                 f"Spec: {spec_text}.",
                 "",
             ]
-            lines += _markdown_body(leaderboard_table(groups[key]))
+            lines += _body(groups[key])
     else:
-        lines += _markdown_body(leaderboard_table(results))
-    lines.append(FOOTNOTE)
+        lines += _body(results)
+    lines.append(TOUR_FOOTNOTE if any(map(is_tour_result, results)) else FOOTNOTE)
     return "\n".join(lines) + "\n"
+
+
+def _body(results: list[dict]) -> list[str]:
+    """The lines of one leaderboard (a tour leaderboard for the results of tour episodes)."""
+    if any(map(is_tour_result, results)):
+        return tour_markdown_body(results)
+    return _markdown_body(leaderboard_table(results))
 
 
 def training_notes(table: LeaderboardTable) -> list[str]:
@@ -489,6 +506,115 @@ def _surface_targets(table: LeaderboardTable) -> bool:
         (row.result.get("dataset") or {}).get("schema_version") == SURFACE_SCHEMA_VERSION
         for row in (*table.plain, *table.privileged)
     )
+
+
+# --------------------------------------------------------------------------------------------
+# tours
+
+#: The metrics of a tour leaderboard's two tables of all episodes, in each mode (tour_spl is
+#: the rows' spl; the sort key, ``SORT_BY``, is the same statistic).
+TOUR_MAIN_METRICS = ("sr", "tour_spl")
+TOUR_DETAIL_METRICS = ("progress", "ppl", "order_regret")
+#: The per-K table: these metrics of the episodes with K targets, in this mode.
+TOUR_PER_K_METRICS = ("sr", "tour_spl")
+TOUR_PER_K_MODE = "ncns"
+
+
+def is_tour_result(result: Mapping[str, Any]) -> bool:
+    """The result of a tour episode set (its mode blocks hold tour SPL)."""
+    return any(
+        isinstance(block, Mapping) and "tour_spl" in block
+        for block in (result.get("modes") or {}).values()
+    )
+
+
+def _tour_metric(key: str) -> Metric:
+    from .metrics import TOUR_METRICS
+
+    found = {m.key: m for m in (*LEADERBOARD_METRICS, *TOUR_METRICS)}[key]
+    if key == "sr":  # the same statistic, said of a tour
+        from dataclasses import replace
+
+        found = replace(
+            found,
+            description="success rate, the percentage of episodes in which every target was seen.",
+        )
+    return found
+
+
+def per_k_blocks(result: Mapping[str, Any], mode: str = TOUR_PER_K_MODE) -> dict[int, dict]:
+    """{K: the aggregate block (``metrics.aggregate``, the result's seed) of the rows of
+    ``mode`` with K targets}, K ascending, from the result's per-episode rows."""
+    from .metrics import aggregate
+
+    by_k: dict[int, list[dict]] = {}
+    for row in result.get("episodes") or []:
+        if row.get("mode") == mode and "target_count" in row:
+            by_k.setdefault(int(row["target_count"]), []).append(row)
+    return {k: aggregate(by_k[k], seed=result.get("seed", 0)) for k in sorted(by_k)}
+
+
+def tour_markdown_body(results: list[dict]) -> list[str]:
+    """The lines of the leaderboard of tour results (``leaderboard_table``'s checks and row
+    order): SR and tour SPL in every mode; progress, PPL and order regret in every mode; SR and
+    tour SPL per number of targets K (NC&NS, from the rows); each with the privileged rows
+    (the oracles) in a table of their own, and the training notes of the learned rows."""
+    main = leaderboard_table(results, metrics=[_tour_metric(k) for k in TOUR_MAIN_METRICS])
+    detail = leaderboard_table(results, metrics=[_tour_metric(k) for k in TOUR_DETAIL_METRICS])
+    per_k = [(r, {f"k{k}": block for k, block in per_k_blocks(r).items()}) for r in results]
+    counts = sorted({int(key[1:]) for _r, blocks in per_k for key in blocks})
+    k_columns = _columns(
+        [(f"k{k}", f"K = {k}") for k in counts], [_tour_metric(k) for k in TOUR_PER_K_METRICS]
+    )
+    by_id = {id(r): blocks for r, blocks in per_k}
+    mode_label = dict(MODE_COLUMNS)[TOUR_PER_K_MODE]
+
+    def k_rows(rows: tuple[TableRow, ...], bold: bool) -> tuple[TableRow, ...]:
+        named = [(row.name, {**row.result, "modes": by_id[id(row.result)]}) for row in rows]
+        return _rows(named, k_columns, bold_best=bold)
+
+    lines = [main.header, ""]
+    for title, table in (
+        ("All episodes: SR and tour SPL", main),
+        ("All episodes: progress, PPL and order regret", detail),
+    ):
+        lines += [f"## {title}", ""]
+        lines += _plain_and_privileged(table.plain, table.privileged, table.columns)
+    lines += [f"## By number of targets K ({mode_label})", ""]
+    lines += _plain_and_privileged(
+        k_rows(main.plain, True), k_rows(main.privileged, False), k_columns
+    )
+    notes = training_notes(main)
+    if notes:
+        lines += ["Training of the learned rows:", "", *(f"- {_escape(n)}" for n in notes), ""]
+    return lines
+
+
+def _plain_and_privileged(
+    plain: tuple[TableRow, ...], privileged: tuple[TableRow, ...], columns: tuple[Column, ...]
+) -> list[str]:
+    lines = []
+    if plain:
+        lines += [*_table(plain, columns), ""]
+    if privileged:
+        lines += [f"### {PRIVILEGED_TITLE}", "", *_table(privileged, columns), ""]
+    return lines
+
+
+def _tour_footnote() -> str:
+    keys = dict.fromkeys((*TOUR_MAIN_METRICS, *TOUR_DETAIL_METRICS))
+    return (
+        " ".join(f"{m.label}: {m.description}" for m in map(_tour_metric, keys))
+        + " A target counts once it has been seen; an episode ends when every target has been "
+        "seen, at its step budget, or (NC&NS) at a collision. Brackets: 95 % percentile "
+        "bootstrap confidence interval, stratified by scene (order regret: over the successful "
+        "episodes). Modes: C&S = collisions with sliding, C&NS = collisions without sliding, "
+        "NC&NS = a collision ends the episode. Bold: the best comparable value of each column "
+        "(ties all bold). Rows sorted by tour SPL (NC&NS)."
+    )
+
+
+TOUR_FOOTNOTE = _tour_footnote()
 
 
 # --------------------------------------------------------------------------------------------
