@@ -10,7 +10,8 @@ gives every value as an array, scalars as 1-element arrays (``array_form``), and
 ``harness_form`` turns it back into the plugin's view (``learn.envs.PolicyView`` applies it).
 
 Tour episodes (several targets, docs/spec.md section 11) add ``TOUR_FIELDS``: one slot per
-target up to ``K_MAX`` (``episodes.tour_schema.MAX_TOUR_TARGETS``), padded with zeros and
+target up to ``K_MAX`` (``MAX_TOUR_TARGETS``, defined here and re-exported by
+``episodes.tour_schema``, so that the simulator needs no pyarrow), padded with zeros and
 masked; ``tour_slots`` computes them. The single-target keys then hold the unseen target nearest
 in straight-line (floor-plane) distance (``nearest_unseen``).
 """
@@ -22,13 +23,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .episodes.tour_schema import MAX_TOUR_TARGETS
-
 __all__ = [
     "FIELDS",
     "HARNESS_KEYS",
     "KEYS",
     "K_MAX",
+    "MAX_TOUR_TARGETS",
     "TARGET_NORMAL",
     "TOUR_FIELDS",
     "TOUR_KEYS",
@@ -136,6 +136,9 @@ HARNESS_KEYS = (*KEYS, TARGET_NORMAL.key)
 """The keys of the observation the harness gives a policy (EpisodeSim.observation)."""
 
 
+MAX_TOUR_TARGETS = 5
+"""K_max: the observation's target slots; a tour episode with more targets is refused
+(episodes.tour_schema re-exports it)."""
 K_MAX = MAX_TOUR_TARGETS
 """Target slots of a tour observation (K_max)."""
 

@@ -35,12 +35,11 @@ from sos_bench.episodes.schema import (
     same_value,
     to_python,
 )
+from sos_bench.observation import MAX_TOUR_TARGETS
 from sos_bench.surface import POINT, SURFACE, TARGET_KINDS
 
 TOUR_SCHEMA_VERSION = "3"
 """The version of files of tour episodes (``TourEpisode``)."""
-MAX_TOUR_TARGETS = 5
-"""K_max: the observation's target slots; a tour episode with more targets is refused."""
 
 _LENGTH_TOLERANCE = 1e-6
 """m, relative to 1 + the length: a stored length and the length of its polyline agree to this."""
