@@ -341,3 +341,23 @@ def test_the_spec_table_of_v3_columns_is_the_schema_doc_with_the_files_types(tmp
     write_episodes(path, [tour_episode()], _metadata())
     schema = pq.read_schema(path)
     assert rows == [(f.name, str(f.type), SCHEMA_DOC[f.name]) for f in schema]
+
+
+def test_stats_summarises_a_tour_set_per_k(tmp_path):
+    import json
+
+    from click.testing import CliRunner
+
+    from sos_bench.cli import main
+
+    path = tmp_path / "tours.parquet"
+    write_episodes(path, [tour_episode(), tour_episode(episode_id="e1")], _metadata())
+    result = CliRunner().invoke(main, ["stats", str(path), "--json"])
+    assert result.exit_code == 0, result.output
+    stats = json.loads(result.output)
+    assert stats["episodes"] == 2 and stats["by_target_count"]["2"]["mean_tour_length"] == _L
+    assert stats["mean_greedy_to_tour"] == 1.0 and stats["mean_max_steps"] == 60
+    text = CliRunner().invoke(main, ["stats", str(path)])
+    assert text.exit_code == 0 and "tour episodes 2 in 1 scene(s)" in text.output
+    refused = CliRunner().invoke(main, ["stats", str(path), "--plot", str(tmp_path / "p.png")])
+    assert refused.exit_code == 2 and "single-target" in refused.output

@@ -343,9 +343,24 @@ def _warn_of_scenes_outside_the_roots(jobs: list, out: Path, dataset: str | None
 def stats(episodes_file: Path, plot: Path | None, as_json: bool) -> None:
     """Counts, mean inspection vs navigation-until-visible lengths, histograms of an episode set."""
     from ..episodes import read_episodes
-    from ..episodes.stats import episode_statistics, format_statistics, save_statistics_plot
+    from ..episodes.stats import (
+        episode_statistics,
+        format_statistics,
+        format_tour_statistics,
+        save_statistics_plot,
+        tour_statistics,
+    )
+    from ..episodes.tour_schema import TourEpisode
+    from ..errors import SosBenchError
 
     episodes, _ = read_episodes(episodes_file)
+    if episodes and isinstance(episodes[0], TourEpisode):
+        if plot:
+            raise SosBenchError(f"{episodes_file}: --plot draws single-target episode sets only")
+        summary = tour_statistics(episodes)
+        text = format_tour_statistics(summary)
+        click.echo(json.dumps(summary, indent=2, allow_nan=False) if as_json else text)
+        return
     summary = episode_statistics(episodes)
     click.echo(
         json.dumps(summary, indent=2, allow_nan=False)

@@ -10,6 +10,7 @@ import numpy.typing as npt
 
 from ..plots import save_figure
 from .schema import Episode
+from .tour_schema import TourEpisode
 
 
 def episode_statistics(episodes: Sequence[Episode]) -> dict:
@@ -92,3 +93,53 @@ def save_statistics_plot(episodes: Sequence[Episode], path: str | Path) -> None:
         ax.set_ylabel("episodes")
     fig.tight_layout()
     save_figure(fig, path)
+
+
+def tour_statistics(episodes: Sequence[TourEpisode]) -> dict:
+    """Counts and means of a set of tour episodes, overall and per K: the shortest tour's length,
+    the nearest-first and greedy tours against it (mean ratio, and the share where the
+    nearest-first order is the tour's), the step budget. Strict JSON."""
+    if not episodes:
+        return {"episodes": 0, "scenes": 0, "by_target_count": {}}
+
+    def summary(group: Sequence[TourEpisode]) -> dict:
+        tour = np.array([e.tour_length for e in group])
+        ratio = lambda name: float(  # noqa: E731
+            np.mean([getattr(e, name) / e.tour_length if e.tour_length > 0 else 1.0 for e in group])
+        )
+        return {
+            "episodes": len(group),
+            "mean_tour_length": float(tour.mean()),
+            "mean_nearest_first_to_tour": ratio("nearest_first_length"),
+            "mean_greedy_to_tour": ratio("greedy_length"),
+            "share_nearest_first_order_optimal": float(
+                np.mean([e.nearest_first_order == e.tour_order for e in group])
+            ),
+            "mean_max_steps": float(np.mean([e.max_steps for e in group])),
+        }
+
+    counts = sorted({e.target_count for e in episodes})
+    return {
+        "scenes": len({e.scene_id for e in episodes}),
+        **summary(episodes),
+        "by_target_count": {
+            str(k): summary([e for e in episodes if e.target_count == k]) for k in counts
+        },
+    }
+
+
+def format_tour_statistics(stats: dict) -> str:
+    if not stats["episodes"]:
+        return "no episodes"
+    lines = [f"tour episodes {stats['episodes']} in {stats['scenes']} scene(s)"]
+    lines.append(
+        "K      episodes  tour (m)  nearest-first/tour  greedy/tour  NF order optimal  budget"
+    )
+    rows = [("all", stats), *stats["by_target_count"].items()]
+    for k, s in rows:
+        lines.append(
+            f"{k:<6} {s['episodes']:>8}  {s['mean_tour_length']:8.2f}  "
+            f"{s['mean_nearest_first_to_tour']:18.3f}  {s['mean_greedy_to_tour']:11.3f}  "
+            f"{100 * s['share_nearest_first_order_optimal']:15.0f} %  {s['mean_max_steps']:6.0f}"
+        )
+    return "\n".join(lines)
