@@ -128,7 +128,8 @@ def evaluate(
     ray_address: str | None,
     no_cache: bool,
 ) -> None:
-    """Score a policy on an episode set: SR, SPL, SoftSPL and collisions with 95 % CIs.
+    """Score a policy on an episode set: SR, SPL, SoftSPL and collisions with 95 % CIs (a tour
+    set: SR, tour SPL, progress, PPL, order regret and collisions).
 
     Rerunning the same command after an interruption skips the finished episodes (--restart
     discards them); the same seed gives the same results whatever the number of workers or
@@ -167,13 +168,52 @@ def evaluate(
         f"wrote {out}: {results['episodes_evaluated']} episodes, policy "
         f"{results['policy']['name']}" + (" (privileged)" if results["privileged"] else "")
     )
+    for line in summary_lines(results):
+        click.echo(line)
+
+
+_TOUR_SUMMARY_LABELS = {"progress": "progress", "ppl": "PPL", "order_regret": "order regret"}
+"""The statistics of a tour set's second summary line (metrics.TOUR_METRICS keys), labelled."""
+
+
+def _statistic(label: str, block: dict, decimals: int) -> str:
+    """``label mean [ci_low, ci_high]``, or ``label n/a`` for a statistic of no episodes."""
+    if block["mean"] is None:
+        return f"{label} n/a"
+    low, high = (
+        "n/a" if block[k] is None else f"{block[k]:.{decimals}f}" for k in ("ci_low", "ci_high")
+    )
+    return f"{label} {block['mean']:.{decimals}f} [{low}, {high}]"
+
+
+def summary_lines(results: dict) -> list[str]:
+    """What `evaluate` prints per mode after the run: SR and SPL with their 95 % CIs and the
+    mean collisions. For a tour set (results schema ``TOUR_RESULTS_SCHEMA_VERSION``) the SPL is
+    the tour SPL, and a second line gives progress, PPL and order regret with their CIs (order
+    regret, a mean over the successful episodes, is n/a when none succeeded)."""
+    from ..metrics import TOUR_METRICS
+    from ..results import TOUR_RESULTS_SCHEMA_VERSION
+
+    tours = results.get("results_schema_version") == TOUR_RESULTS_SCHEMA_VERSION
+    lines = []
     for m, agg in results["modes"].items():
-        click.echo(
+        spl = agg["tour_spl"] if tours else agg["spl"]
+        lines.append(
             f"  {m:5s} SR {100 * agg['sr']['mean']:5.1f} % [{100 * agg['sr']['ci_low']:.1f}, "
-            f"{100 * agg['sr']['ci_high']:.1f}]  SPL {agg['spl']['mean']:.3f} "
-            f"[{agg['spl']['ci_low']:.3f}, {agg['spl']['ci_high']:.3f}]  "
+            f"{100 * agg['sr']['ci_high']:.1f}]  {'tour SPL' if tours else 'SPL'} "
+            f"{spl['mean']:.3f} [{spl['ci_low']:.3f}, {spl['ci_high']:.3f}]  "
             f"collisions {agg['collisions']['mean']:.2f}"
         )
+        if tours:
+            lines.append(
+                " " * 8
+                + "  ".join(
+                    _statistic(_TOUR_SUMMARY_LABELS[metric.key], agg[metric.key], metric.decimals)
+                    for metric in TOUR_METRICS
+                    if metric.key in _TOUR_SUMMARY_LABELS
+                )
+            )
+    return lines
 
 
 @click.command("leaderboard")
