@@ -95,8 +95,14 @@ function setupEpisode() {
     var seen = run.visible !== null && frame >= run.visible;
     marker.classList.toggle("visible", run.visible === frame);
     status.classList.toggle("visible", seen);
-    status.textContent = run.visible === null ? run.outcome + " (the target never became visible)"
-      : seen ? "target visible (step " + run.visible + ")" : "target not yet visible";
+    if (run.first_seen) {  // a tour: how many targets have been seen by this frame
+      var count = run.first_seen.filter(function (s) { return s >= 0 && s <= frame; }).length;
+      status.textContent = count + " of " + run.first_seen.length + " targets seen"
+        + (seen ? " (all by step " + run.visible + ")" : run.visible === null ? " (" + run.outcome + ")" : "");
+    } else {
+      status.textContent = run.visible === null ? run.outcome + " (the target never became visible)"
+        : seen ? "target visible (step " + run.visible + ")" : "target not yet visible";
+    }
     var pose = run.poses[frame], p = toPixel(pose[0], pose[1]), q = toPixel(pose[0] + 0.4 * Math.cos(pose[2]), pose[1] + 0.4 * Math.sin(pose[2]));
     agent.setAttribute("cx", p[0]); agent.setAttribute("cy", p[1]);
     heading.setAttribute("x1", p[0]); heading.setAttribute("y1", p[1]);
