@@ -348,3 +348,19 @@ def test_tours_drawn_on_the_fly_from_a_split_are_seeded_by_the_env():
     with pytest.raises(DatasetError, match="holds tour episodes: draw them with the tour task"):
         SosEnv(task="inspection", dataset="sos-tour-v1", split="val")
     assert LiveEpisodes("sos-tour-v1", "val", tour=True).params.targets == (2, 3, 4, 5)
+
+
+def test_train_refuses_a_split_of_the_other_kind_before_making_its_run_folder(tmp_path):
+    from click.testing import CliRunner
+
+    from sos_bench.cli import main
+
+    for task, dataset, message in [
+        ("tour", "sos-procedural-v1", "holds single-target episodes; --task tour needs"),
+        ("inspection", "sos-tour-v1", "holds tour episodes: train it with --task tour"),
+    ]:
+        out = tmp_path / task
+        args = ["train", "--task", task, "--steps", "8", "--out", str(out), "--dataset", dataset]
+        result = CliRunner().invoke(main, [*args, "--split", "val"])
+        assert result.exit_code == 2 and message in result.output, result.output
+        assert not out.exists()

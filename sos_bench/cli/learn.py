@@ -193,8 +193,16 @@ def train_command(algorithm: str, out: Path, resume: bool, **options: Any) -> No
             "(episodes drawn on the fly from its --split)"
         )
     if options["dataset"] is not None:
-        # an unknown name fails here, with "did you mean"
-        load_recipe(options["dataset"]).split(options["split"])
+        # an unknown name fails here, with "did you mean"; so does a split of the other kind
+        split = load_recipe(options["dataset"]).split(options["split"])
+        if (options["task"] == "tour") != bool(split.targets):
+            where = f"--dataset {options['dataset']} --split {split.name}"
+            raise click.UsageError(
+                f"{where} holds tour episodes: train it with --task tour"
+                if split.targets
+                else f"{where} holds single-target episodes; --task tour needs a tour split "
+                "(e.g. --dataset sos-tour-v1) or --episodes FILE of tour episodes"
+            )
     memory_cells = options["memory_cells"]
     if memory_cells % 2:
         raise click.BadParameter(f"must be even, got {memory_cells}", param_hint="--memory")
