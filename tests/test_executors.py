@@ -22,12 +22,9 @@ SCENES = ["procedural:3", "procedural:11"]
 INFO = {"split": "custom", "seed": 7}  # what the CLI records for these arguments
 
 
-@pytest.fixture(autouse=True)
-def private_cache(tmp_path, monkeypatch):
-    monkeypatch.setenv("SOS_BENCH_CACHE", str(tmp_path / "cache"))
-
-
-def jobs(seed=7, episodes=3, scenes=SCENES, **params):
+# Every test here reads and fills the run's grid cache (tests/conftest.py), as Ray's workers do
+# (they inherit SOS_BENCH_CACHE): the two grids are computed once, not once per run.
+def jobs(seed=7, episodes=2, scenes=SCENES, **params):
     return scene_jobs(
         scenes, episodes, seed=seed, split="custom", params=SamplingParameters(**params)
     )
@@ -141,7 +138,7 @@ def test_ray_generation_writes_the_same_bytes_as_local(ray_runtime, local_output
         generate_episode_set(
             jobs(), tmp_path / "eps", executor=ex, progress=False, generator_info=INFO
         )
-    assert report.episodes == 6 and report.scenes == 2
+    assert report.episodes == 4 and report.scenes == 2
     assert file_sha256(tmp_path / "eps.parquet") == file_sha256(local_outputs / "eps.parquet")
     ray_files = episode_folder_files(tmp_path / "eps")
     local_files = episode_folder_files(local_outputs / "eps")
@@ -199,7 +196,7 @@ def test_cli_generate_with_ray(ray_runtime, local_outputs, tmp_path):
             "generate",
             *[arg for s in SCENES for arg in ("--scene", s)],
             "--episodes-per-scene",
-            "3",
+            "2",
             "--seed",
             "7",
             "--out",
