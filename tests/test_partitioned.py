@@ -27,11 +27,6 @@ from sos_bench.evaluate import EvaluationRequest, evaluate
 SCENES = ["procedural:3", "procedural:11"]
 
 
-@pytest.fixture(autouse=True)
-def private_cache(tmp_path, monkeypatch):
-    monkeypatch.setenv("SOS_BENCH_CACHE", str(tmp_path / "cache"))
-
-
 def jobs():
     return scene_jobs(SCENES, 4, seed=7, split="custom", params=SamplingParameters())
 
@@ -220,7 +215,7 @@ def test_a_failed_write_leaves_no_folder_and_no_temp(both, tmp_path, monkeypatch
 
     with pytest.raises(OutputError, match=r"new: cannot write it \(disk full"):
         write_episode_folder(tmp_path / "new", parts)
-    assert list(tmp_path.iterdir()) == [] or [p.name for p in tmp_path.iterdir()] == ["cache"]
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_a_failed_rewrite_keeps_the_old_folder(both, tmp_path, monkeypatch):
@@ -233,7 +228,7 @@ def test_a_failed_rewrite_keeps_the_old_folder(both, tmp_path, monkeypatch):
     with pytest.raises(SosBenchError, match="cannot write it"):  # an OutputError, one line
         write_episode_folder(target, parts[:1])
     assert {p.name: p.read_bytes() for p in target.iterdir()} == before
-    assert sorted(p.name for p in tmp_path.iterdir() if p.name != "cache") == ["set"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["set"]
 
 
 def test_parts_may_stream_and_a_wrong_count_writes_nothing(both, tmp_path):
@@ -243,7 +238,7 @@ def test_parts_may_stream_and_a_wrong_count_writes_nothing(both, tmp_path):
     assert read_episodes(tmp_path / "streamed") == read_episodes(folder)
     with pytest.raises(ValueError, match="count=3"):
         write_episode_folder(tmp_path / "short", iter(parts), count=3)
-    assert sorted(p.name for p in tmp_path.iterdir() if p.name != "cache") == ["streamed"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["streamed"]
 
 
 def test_rewriting_replaces_the_whole_folder(both, tmp_path):
