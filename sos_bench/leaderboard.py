@@ -70,6 +70,7 @@ __all__ = [
     "load_results",
     "per_k_blocks",
     "per_scene_markdown",
+    "tour_main_metrics",
     "tour_markdown_body",
     "write_leaderboard",
 ]
@@ -542,6 +543,11 @@ def _tour_metric(key: str) -> Metric:
     return found
 
 
+def tour_main_metrics() -> list[Metric]:
+    """The metrics of a tour leaderboard's first table (``TOUR_MAIN_METRICS``)."""
+    return [_tour_metric(k) for k in TOUR_MAIN_METRICS]
+
+
 def per_k_blocks(result: Mapping[str, Any], mode: str = TOUR_PER_K_MODE) -> dict[int, dict]:
     """{K: the aggregate block (``metrics.aggregate``, the result's seed) of the rows of
     ``mode`` with K targets}, K ascending, from the result's per-episode rows."""
@@ -559,7 +565,7 @@ def tour_markdown_body(results: list[dict]) -> list[str]:
     order): SR and tour SPL in every mode; progress, PPL and order regret in every mode; SR and
     tour SPL per number of targets K (NC&NS, from the rows); each with the privileged rows
     (the oracles) in a table of their own, and the training notes of the learned rows."""
-    main = leaderboard_table(results, metrics=[_tour_metric(k) for k in TOUR_MAIN_METRICS])
+    main = leaderboard_table(results, metrics=tour_main_metrics())
     detail = leaderboard_table(results, metrics=[_tour_metric(k) for k in TOUR_DETAIL_METRICS])
     per_k = [(r, {f"k{k}": block for k, block in per_k_blocks(r).items()}) for r in results]
     counts = sorted({int(key[1:]) for _r, blocks in per_k for key in blocks})

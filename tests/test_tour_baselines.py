@@ -66,16 +66,22 @@ def _evaluate(episodes, policy, out, modes=MODES, **kwargs):
 
 
 @pytest.fixture(scope="module")
-def oracle_results(tour_files, tmp_path_factory):
-    """{(kind, oracle): results dict}, every mode, the point set with trajectories."""
+def oracle_files(tour_files, tmp_path_factory):
+    """{(kind, oracle): results file}, every mode, the point set with trajectories."""
     folder = tmp_path_factory.mktemp("oracle-results")
-    return {
-        (kind, oracle): _evaluate(
-            path, oracle, folder / f"{kind}-{oracle}.json", trajectories=kind == "point"
-        )
-        for kind, path in tour_files.items()
-        for oracle in ("oracle-tour", "oracle-greedy")
-    }
+    files = {}
+    for kind, path in tour_files.items():
+        for oracle in ("oracle-tour", "oracle-greedy"):
+            out = folder / f"{kind}-{oracle}.json"
+            _evaluate(path, oracle, out, trajectories=kind == "point")
+            files[(kind, oracle)] = out
+    return files
+
+
+@pytest.fixture(scope="module")
+def oracle_results(oracle_files):
+    """{(kind, oracle): results dict} of ``oracle_files``."""
+    return {key: json.loads(path.read_text()) for key, path in oracle_files.items()}
 
 
 @pytest.mark.parametrize("kind", ["point", "surface"])
@@ -183,11 +189,10 @@ def test_tour_picture_draws_every_target_and_the_seen_marks(tour_files, oracle_r
     plt.close(fig)
 
 
-def test_show_draws_a_tour_episode_with_a_run(tour_files, oracle_results, tmp_path):
+def test_show_draws_a_tour_episode_with_a_run(tour_files, oracle_files, tmp_path):
     episodes, _ = read_episodes(tour_files["point"])
     ep = episodes[0]
-    results = tmp_path / "oracle-tour.json"
-    _evaluate(tour_files["point"], "oracle-tour", results, modes=("ncns",), trajectories=True)
+    results = oracle_files[("point", "oracle-tour")]
     out = tmp_path / "tour.png"
     result = CliRunner().invoke(
         main,
@@ -204,3 +209,24 @@ def test_show_draws_a_tour_episode_with_a_run(tour_files, oracle_results, tmp_pa
     )
     assert result.exit_code == 0, result.output
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and out.stat().st_size > 20_000
+
+
+def test_report_of_tour_results(tour_files, oracle_files, tmp_path):
+    """The report's index holds the tour table and footnote; an episode page the tour's ground
+    truth, a ring per target a run saw and the targets each run saw."""
+    from sos_bench.leaderboard import TOUR_FOOTNOTE
+    from sos_bench.report import build_report
+    from sos_bench.report.pages import esc
+
+    files = [oracle_files[("point", o)] for o in ("oracle-tour", "oracle-greedy")]
+    ep = max(read_episodes(tour_files["point"])[0], key=lambda e: e.target_count)
+    site = build_report(files, tmp_path / "site", worst=0, episode_ids=[ep.episode_id])
+    index = site.index.read_text()
+    assert "Tour SPL (NC&amp;NS)" in index and "Order regret" in index
+    assert esc(TOUR_FOOTNOTE.split(".")[0], quote=False) in index
+    page = next(site.out.glob("*/episode-*.html"))
+    assert page.name == f"episode-{ep.episode_id.replace(':', '-')}.html"
+    html = page.read_text()
+    assert f"{ep.target_count} targets; shortest tour {ep.tour_length:.2f} m" in html
+    assert html.count('class="seen-mark"') == 2 * len(MODES) * ep.target_count  # 2 oracles
+    assert f"{ep.target_count}/{ep.target_count} (" in html  # Seen (order)

@@ -17,8 +17,15 @@ from collections import Counter
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
-from ..leaderboard import MODE_COLUMNS, SHA_PREFIX, LeaderboardTable, leaderboard_table
-from ..metrics import METRICS
+from ..leaderboard import (
+    MODE_COLUMNS,
+    SHA_PREFIX,
+    LeaderboardTable,
+    is_tour_result,
+    leaderboard_table,
+    tour_main_metrics,
+)
+from ..metrics import METRICS, TOUR_BLOCK_METRICS
 from ..results import Results, ResultsError
 
 __all__ = [
@@ -74,7 +81,8 @@ class PolicyEntry:
 @dataclass(frozen=True)
 class EpisodeSetEntry:
     """The results of one episode set: ``table`` is the markdown leaderboard's, ``mode_tables``
-    one table per mode with every metric of ``metrics.METRICS``."""
+    one table per mode with every metric of ``metrics`` (``metrics.METRICS``; of a tour set,
+    ``metrics.TOUR_BLOCK_METRICS``)."""
 
     key: str
     title: str
@@ -86,6 +94,7 @@ class EpisodeSetEntry:
     """The modes any of its results evaluated, in ``MODE_COLUMNS`` order."""
     table: LeaderboardTable
     mode_tables: Mapping
+    metrics: tuple = METRICS
 
     def policy(self, result: Mapping) -> PolicyEntry:
         """The entry of a table row's result."""
@@ -125,7 +134,9 @@ def group_results(paths: Sequence) -> list[EpisodeSetEntry]:
         if keys[key] > 1:
             key = f"{key}-{count}"
         datas = [m.data for m in members]
-        table = leaderboard_table(datas)
+        tours = any(map(is_tour_result, datas))
+        # a tour set's "All modes" table: SR and tour SPL (the markdown's first table)
+        table = leaderboard_table(datas, metrics=tour_main_metrics() if tours else None)
         by_id = {id(m.data): m for m in members}
         used: set = set()
         policies = []
@@ -137,8 +148,9 @@ def group_results(paths: Sequence) -> list[EpisodeSetEntry]:
             used.add(s)
             policies.append(PolicyEntry(by_id[id(row.result)], row.name, s))
         modes = tuple(m for m, _ in MODE_COLUMNS if any(m in d["modes"] for d in datas))
+        metrics = TOUR_BLOCK_METRICS if tours else METRICS
         mode_tables = {
-            m: leaderboard_table(datas, modes=[(m, MODE_LABELS[m])], metrics=METRICS) for m in modes
+            m: leaderboard_table(datas, modes=[(m, MODE_LABELS[m])], metrics=metrics) for m in modes
         }
         sets.append(
             EpisodeSetEntry(
@@ -150,6 +162,7 @@ def group_results(paths: Sequence) -> list[EpisodeSetEntry]:
                 modes=modes,
                 table=table,
                 mode_tables=mode_tables,
+                metrics=metrics,
             )
         )
     return sets

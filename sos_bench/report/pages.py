@@ -11,8 +11,15 @@ from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING, Any
 
 from .. import __version__
-from ..leaderboard import FOOTNOTE, PRIVILEGED_TITLE, Cell, LeaderboardTable, block_cell
-from ..metrics import METRICS
+from ..leaderboard import (
+    FOOTNOTE,
+    PRIVILEGED_TITLE,
+    TOUR_FOOTNOTE,
+    Cell,
+    LeaderboardTable,
+    block_cell,
+)
+from ..metrics import TOUR_BLOCK_METRICS
 from .model import MODE_LABELS, EpisodeSetEntry, PolicyEntry, outcome_counts, worst_rows
 
 if TYPE_CHECKING:
@@ -133,6 +140,7 @@ def leaderboard_section(entry: EpisodeSetEntry) -> str:
     """The leaderboard of one set: all modes (the markdown table), then one tab per mode with
     every metric."""
     prefix = f"{entry.key}/"
+    footnote = TOUR_FOOTNOTE if entry.metrics == TOUR_BLOCK_METRICS else FOOTNOTE
     panels = [("all", "All modes", _tables(entry.table, entry, "all", prefix))]
     panels += [
         (m, MODE_LABELS[m], _tables(entry.mode_tables[m], entry, m, prefix)) for m in entry.modes
@@ -140,7 +148,7 @@ def leaderboard_section(entry: EpisodeSetEntry) -> str:
     return (
         f'<section class="episode-set" id="set-{entry.key}" data-set="{entry.key}">'
         f'<h2>{esc(entry.title)}</h2><p class="meta">{markdown_inline(entry.table.header)}'
-        f'</p>{_tabs(panels)}<p class="footnote">{markdown_inline(FOOTNOTE)}</p>'
+        f'</p>{_tabs(panels)}<p class="footnote">{markdown_inline(footnote)}</p>'
         f'<p><a href="{prefix}episodes.html">Every episode and its outcomes</a></p></section>'
     )
 
@@ -224,7 +232,7 @@ def policy_page(
         scenes = (data.get("per_scene") or {}).get(mode) or {}
         scene_rows = "".join(
             f"<tr><td>{esc(str(sid))}</td><td>{block.get('episodes', '')}</td>"
-            + "".join(_cell_html(block_cell(block, m), f"{mode}:{m.key}") for m in METRICS)
+            + "".join(_cell_html(block_cell(block, m), f"{mode}:{m.key}") for m in entry.metrics)
             + "</tr>"
             for sid, block in scenes.items()
         )
@@ -232,7 +240,8 @@ def policy_page(
             '<table class="sortable per-scene"><thead><tr><th data-sort-type="text">'
             "Scene</th><th>Episodes</th>"
             + "".join(
-                f'<th data-higher="{int(m.higher_is_better)}">{esc(m.label)}</th>' for m in METRICS
+                f'<th data-higher="{int(m.higher_is_better)}">{esc(m.label)}</th>'
+                for m in entry.metrics
             )
             + f"</tr></thead><tbody>{scene_rows}</tbody></table>"
         )
