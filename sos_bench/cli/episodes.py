@@ -416,7 +416,8 @@ def show(
 ) -> None:
     """Draw one episode in the layout of the paper's Figure 3: visible cells, inspection and
     navigation paths; with --results, the trajectories of evaluated methods on top (Fig. 4);
-    with --video, a video."""
+    with --video, a video. A tour episode (several targets): every target and its visible
+    cells, the shortest tour, and a ring where each run first saw each target."""
     from ..report.episode_view import load_episode_view, save_view_picture
     from ..report.video import check_video_path, write_episode_video
     from ..results import trajectory_overlays
