@@ -361,3 +361,34 @@ def test_stats_summarises_a_tour_set_per_k(tmp_path):
     assert text.exit_code == 0 and "tour episodes 2 in 1 scene(s)" in text.output
     refused = CliRunner().invoke(main, ["stats", str(path), "--plot", str(tmp_path / "p.png")])
     assert refused.exit_code == 2 and "single-target" in refused.output
+
+
+def test_one_building_of_the_committed_test_split_regenerates_row_for_row():
+    """The committed sos-tour-v1 test split (its sha256 pinned in the recipe) holds, for its
+    smallest building, exactly the rows and rejections that generating that building's scene
+    job gives now (the whole split takes minutes: docs/performance.md, Tour generation)."""
+    from sos_bench.episodes.generate import scene_part_bytes
+    from sos_bench.episodes.io import read_episodes_metadata
+
+    split = load_recipe("sos-tour-v1").split("test")
+    committed = split.committed_file()
+    params = TourSamplingParameters(targets=split.targets)
+    jobs = scene_jobs(
+        list(split.scenes),
+        split.episodes_per_scene,
+        split.seed,
+        "test",
+        params,
+        sources=list(split.sources),
+    )
+    job = jobs[split.sources.index("aws_small_house_3d/small_house_collision.glb")]
+    part = pq.read_table(pa.BufferReader(scene_part_bytes(job)))
+    rows = part.to_pylist()
+    assert len(rows) == split.episodes_per_scene
+    scene_id = rows[0]["scene_id"]
+    stored = [r for r in pq.read_table(committed).to_pylist() if r["scene_id"] == scene_id]
+    assert rows == stored
+    meta = read_episodes_metadata(committed)
+    part_meta = EpisodeSetMetadata.from_json(part.schema.metadata[METADATA_KEY.encode()])
+    assert part_meta.generator["rejections"] == meta.generator["rejections"][scene_id]
+    assert part_meta.scenes[scene_id] == meta.scenes[scene_id]
