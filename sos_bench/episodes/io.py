@@ -116,7 +116,7 @@ def _unreadable(path: Path, error: Exception) -> SchemaError:
 
 def write_episodes(
     path: str | Path,
-    episodes: Sequence[Episode] | Sequence[TourEpisode],
+    episodes: Sequence[Episode | TourEpisode],
     metadata: EpisodeSetMetadata,
 ) -> None:
     """Write ``episodes`` (in the given order) and ``metadata`` to one Parquet file at ``path``
@@ -131,7 +131,7 @@ def write_episodes(
 
 
 def episodes_to_bytes(
-    episodes: Sequence[Episode] | Sequence[TourEpisode], metadata: EpisodeSetMetadata
+    episodes: Sequence[Episode | TourEpisode], metadata: EpisodeSetMetadata
 ) -> bytes:
     """The bytes ``write_episodes`` would write (for shipping a part between processes)."""
     table = _checked_table(episodes, metadata)
@@ -141,7 +141,7 @@ def episodes_to_bytes(
 
 
 def _checked_table(
-    episodes: Iterable[Episode] | Iterable[TourEpisode], metadata: EpisodeSetMetadata
+    episodes: Iterable[Episode | TourEpisode], metadata: EpisodeSetMetadata
 ) -> pa.Table:
     """The table of the episodes in the schema they need: v1 for point targets only (v1 files
     keep their bytes), v2 when any is a surface target, v3 for tour episodes (the metadata's
@@ -173,7 +173,7 @@ def partition_file_name(index: int, count: int, scene_id: str) -> str:
 
 def write_episode_folder(
     path: str | Path,
-    parts: Iterable[tuple[Sequence[Episode] | Sequence[TourEpisode], EpisodeSetMetadata]],
+    parts: Iterable[tuple[Sequence[Episode | TourEpisode], EpisodeSetMetadata]],
     count: int | None = None,
 ) -> list[Path]:
     """Write a partitioned episode set: part k (its episodes and its metadata, which must list
