@@ -392,3 +392,26 @@ def test_one_building_of_the_committed_test_split_regenerates_row_for_row():
     part_meta = EpisodeSetMetadata.from_json(part.schema.metadata[METADATA_KEY.encode()])
     assert part_meta.generator["rejections"] == meta.generator["rejections"][scene_id]
     assert part_meta.scenes[scene_id] == meta.scenes[scene_id]
+
+
+def test_surface_tours_put_every_target_on_a_face_seen_from_in_front(tmp_path):
+    from sos_bench.grid import compute_grid
+    from sos_bench.raycast import RayCaster
+    from sos_bench.scenes import load_scene
+    from sos_bench.visibility import candidate_set
+
+    scene = load_scene("procedural:3")
+    grid = compute_grid(scene, DEFAULT_SPEC)
+    params = TourSamplingParameters(targets=(2, 3), target_kind="surface")
+    jobs = scene_jobs(["procedural:3"], 2, seed=4, split="custom", params=params)
+    generate_episode_set(jobs, tmp_path / "s.parquet", workers=1, progress=False)
+    episodes, meta = read_episodes(tmp_path / "s.parquet")
+    assert meta.generator["sampling"]["surface"]["reading_range"] == 3.0
+    caster = RayCaster.from_scene(scene)
+    for e in episodes:
+        assert e.target_kinds == ("surface",) * e.target_count
+        s_cell = tuple(int(v[0]) for v in grid.world_to_cell(e.start_position[None, :2]))
+        for t, normal in enumerate(e.target_surface_normals):
+            assert normal is not None and abs(np.linalg.norm(normal) - 1) < 1e-9
+            g = candidate_set(grid, caster, e.target_positions[t], meta.spec, None, normal)
+            assert g.sum() == e.visible_cell_counts[t] and not g[s_cell]
