@@ -18,6 +18,9 @@ $(STAMP_TEST): pyproject.toml constraints.txt | $(BIN)/python
 	$(BIN)/pip install -q -c constraints.txt -e ".[test]"
 	# test-only exact solver; its numpy<2 pin is stale (it runs with numpy 2, which pyarrow needs)
 	$(BIN)/pip install -q --no-deps "extremitypathfinder==2.7.2"
+	# test-only routing solver (tests/test_tours_ortools.py); its protobuf<6.34 pin is stale (it
+	# runs with the protobuf 7 that ray and tensorboard need); its other dependencies: [test]
+	$(BIN)/pip install -q --no-deps "ortools==9.15.6755"
 	touch $@ $(STAMP_RUN)
 
 demo: $(STAMP_RUN)
