@@ -124,6 +124,28 @@ def test_oracle_greedy_walks_the_greedy_tour(oracle_results, tour_files, kind):
         assert res["modes"]["ncns"]["tour_spl"]["mean"] < 0.95
 
 
+@pytest.mark.parametrize("episode_id", ["hospital_floor1_collision:0002", "intel:0002"])
+def test_oracle_tour_sees_a_target_exactly_at_the_sensor_range(episode_id):
+    """Two goals of the committed test split see a target from exactly the sensor range (5 m:
+    100 cells, and 28 x 96 cells); the robot reaches a goal only to rounding, and the oracle
+    nudges 1e-10 m closer (oracles.NUDGE) where facing the target was not enough."""
+    from sos_bench.baselines.oracles import NUDGE
+    from sos_bench.datasets import load_recipe
+    from sos_bench.evaluate import run_episode
+    from sos_bench.report.episode_view import load_scene_context
+
+    path = load_recipe("sos-tour-v1").split("test").committed_path
+    episodes, metadata = read_episodes(path)
+    ep = next(e for e in episodes if e.episode_id == episode_id)
+    context = load_scene_context(metadata, ep.scene_id, episodes_path=path)
+    goals = np.asarray(ep.tour_goals)
+    ranges = np.hypot(*(ep.target_positions[None, :, :2] - goals[:, None]).T)
+    assert np.isclose(ranges, metadata.spec.sensor_range, rtol=0, atol=1e-12).any()
+    row = run_episode(context, load_policy("oracle-tour"), ep, "ncns", 0)
+    assert row["success"], row
+    assert ep.tour_length <= row["path_length"] <= ep.tour_length + ep.target_count * NUDGE
+
+
 @pytest.mark.parametrize("policy", ["random", "obstacle-avoider", "sos"])
 def test_single_target_baselines_run_unchanged_on_tours(tour_files, tmp_path, policy):
     """Through the single-target keys (the nearest unseen target): the first two episodes

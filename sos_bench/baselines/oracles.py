@@ -78,6 +78,12 @@ class NavigationOracle(_PathFollower):
 # tours (episodes with several targets, docs/spec.md "Tour episodes")
 
 _ALIGNED = 1e-9  # rad: a heading this close to the wanted one faces it
+NUDGE = 1e-10
+"""m: the step toward a faced target that stayed unseen. A goal is a cell centre, and a target
+may lie exactly at the sensor range from it (targets and goals on the 0.05 m lattice: a
+distance of 100 cells, or 28 x 96); the robot reaches the centre only to rounding (1e-15 m),
+possibly just beyond the range, so it steps this far closer once and looks again (1e-10 m of
+path: tour SPL 1 to 1e-9)."""
 
 
 def _turn_toward(x: float, y: float, yaw: float, point) -> tuple[float, np.ndarray]:
@@ -94,7 +100,8 @@ def _arc_lengths(path: np.ndarray) -> np.ndarray:
 class _TourFollower:
     """Follows a polyline of a tour episode (``_path``) as ``_PathFollower`` does, and at its
     goal vertices turns in place toward the targets served there, one after the other, until
-    the harness marks each seen (``obs["targets_seen"]``). ``_stops`` says which vertices are
+    the harness marks each seen (``obs["targets_seen"]``; a target faced and still unseen gets
+    one ``NUDGE`` closer first). ``_stops`` says which vertices are
     goals and what to look at there: a tuple of targets (known), or None (probe: the unseen
     targets of ``_order`` in turn, stopping at the first that facing does not reveal). At the
     path's end it turns toward the nearest unseen target."""
@@ -108,6 +115,7 @@ class _TourFollower:
         self._stops: dict[int, tuple[int, ...] | None] | None = None
         self._looking: list[int] | None = None  # targets still to face at the current vertex
         self._probing = False
+        self._nudged: set[tuple[int, int]] = set()  # (vertex, target) pairs nudged toward
 
     def _path(self, episode) -> np.ndarray:
         raise NotImplementedError
@@ -140,7 +148,10 @@ class _TourFollower:
                 err, turn = _turn_toward(x, y, yaw, targets[self._looking[0]])
                 if abs(err) > _ALIGNED:
                     return turn
-                # facing it and not seen: a probe ends here (not served at this goal)
+                if (self._k, self._looking[0]) not in self._nudged:
+                    self._nudged.add((self._k, self._looking[0]))
+                    return np.array([0.0, NUDGE / S_MAX, 0.0])
+                # facing it, nudged, and not seen: a probe ends here (not served at this goal)
                 if self._probing:
                     self._looking.clear()
                 else:
