@@ -7,6 +7,7 @@ import copy
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from sos_bench.leaderboard import (
     FOOTNOTE,
@@ -175,3 +176,31 @@ def test_single_target_results_keep_their_table():
     assert not is_tour_result(single)
     md = leaderboard_markdown([single])
     assert "## " not in md and md.endswith(FOOTNOTE + "\n")
+
+
+def test_the_committed_tour_leaderboard_matches_its_results_and_split():
+    """leaderboards/sos-tour-v1-test.md is the table of its results files, every one made on
+    the committed test split; the tour oracle scores SR 100 % and tour SPL 1.000 in every mode
+    there (the check that generator, simulator and visibility agree on the real buildings)."""
+    import json
+
+    from sos_bench.datasets import load_recipe
+    from sos_bench.episodes import file_sha256
+    from sos_bench.leaderboard import check_leaderboard
+
+    root = Path(__file__).resolve().parents[1] / "leaderboards"
+    results = sorted((root / "sos-tour-v1-test").glob("*.json"))
+    assert {p.stem for p in results} >= {"oracle-tour", "oracle-greedy", "random", "sos"}
+    assert check_leaderboard(root / "sos-tour-v1-test.md", results)
+    split = load_recipe("sos-tour-v1").split("test")
+    sha = file_sha256(split.committed_path)
+    for path in results:
+        data = json.loads(path.read_text())
+        assert data["episodes_sha256"] == sha
+        assert data["episodes_evaluated"] == len(split.scenes) * split.episodes_per_scene
+        assert data["episodes_file"] == "sos-tour-v1/test.parquet"  # no machine path
+        assert sorted(data["modes"]) == sorted(MODES)
+        if data["policy"]["id"] == "oracle-tour":
+            for mode in MODES:
+                assert data["modes"][mode]["sr"]["mean"] == 1.0
+                assert data["modes"][mode]["tour_spl"]["mean"] == pytest.approx(1.0, abs=1e-9)
