@@ -6,10 +6,10 @@ import math
 
 import numpy as np
 import pytest
+from hand_made import hand_made_episode
 
 from sos_bench.conditions import DEFAULT_CONDITIONS, Conditions
 from sos_bench.context import SceneContext
-from sos_bench.episodes.schema import Episode
 from sos_bench.errors import ConditionError
 from sos_bench.freespace import segment_is_free
 from sos_bench.noise import (
@@ -176,26 +176,7 @@ def test_odometry_error_and_drift_grow_with_the_distance():
 
 
 def make_episode(start_xy, yaw, target, scene_id="empty-room"):
-    x, y = start_xy
-    return Episode(
-        episode_id=f"{scene_id}:0000",
-        scene_id=scene_id,
-        split="test",
-        start_position=[x, y, 0.0],
-        start_yaw=yaw,
-        target_position=target,
-        euclidean_distance=float(np.hypot(target[0] - x, target[1] - y)),
-        geodesic_distance=1.0,
-        geodesic_ratio=1.0,
-        inspection_goal=[x, y, 0.0],
-        inspection_path=[[x, y]],
-        inspection_path_length=0.0,
-        navigation_path=[[x, y]],
-        navigation_path_length=0.0,
-        navigation_visible_length=0.0,
-        visible_cell_count=0,
-        seed=0,
-    )
+    return hand_made_episode(start_xy, yaw, target, scene_id=scene_id)
 
 
 @pytest.fixture(scope="module")

@@ -11,6 +11,7 @@ import math
 
 import numpy as np
 import pytest
+from hand_made import hand_made_episode
 
 from sos_bench.context import SceneContext
 from sos_bench.episodes.generate import generate_episode_set, scene_jobs
@@ -41,26 +42,7 @@ def low_box_room():
 
 
 def episode(start_xy, yaw, target) -> Episode:
-    x, y = start_xy
-    return Episode(
-        episode_id="low-box:0000",
-        scene_id="low-box",
-        split="test",
-        start_position=[x, y, 0.0],
-        start_yaw=yaw,
-        target_position=target,
-        euclidean_distance=float(np.hypot(target[0] - x, target[1] - y)),
-        geodesic_distance=1.0,
-        geodesic_ratio=1.0,
-        inspection_goal=[x, y, 0.0],
-        inspection_path=[[x, y]],
-        inspection_path_length=0.0,
-        navigation_path=[[x, y]],
-        navigation_path_length=0.0,
-        navigation_visible_length=0.0,
-        visible_cell_count=0,
-        seed=0,
-    )
+    return hand_made_episode(start_xy, yaw, target, scene_id="low-box")
 
 
 def run(context, ep, policy, mode, steps=60):

@@ -12,12 +12,12 @@ import math
 
 import numpy as np
 import pytest
+from hand_made import hand_made_episode
 
 from sos_bench.context import SceneContext
 from sos_bench.episodes.generate import generate_episode_set, scene_jobs
 from sos_bench.episodes.io import read_episodes
 from sos_bench.episodes.sampling import SamplingParameters
-from sos_bench.episodes.schema import Episode
 from sos_bench.errors import PolicyError
 from sos_bench.freespace import CONTACT_BACKOFF, first_contact, segment_is_free
 from sos_bench.grid import Grid
@@ -62,26 +62,7 @@ def make_grid(free, resolution=0.05, origin=(0.0, 0.0)) -> Grid:
 
 
 def make_episode(start_xy, yaw, target, scene_id="empty-room", episode_id="empty-room:0000"):
-    x, y = start_xy
-    return Episode(
-        episode_id=episode_id,
-        scene_id=scene_id,
-        split="test",
-        start_position=[x, y, 0.0],
-        start_yaw=yaw,
-        target_position=target,
-        euclidean_distance=float(np.hypot(target[0] - x, target[1] - y)),
-        geodesic_distance=1.0,
-        geodesic_ratio=1.0,
-        inspection_goal=[x, y, 0.0],
-        inspection_path=[[x, y]],
-        inspection_path_length=0.0,
-        navigation_path=[[x, y]],
-        navigation_path_length=0.0,
-        navigation_visible_length=0.0,
-        visible_cell_count=0,
-        seed=0,
-    )
+    return hand_made_episode(start_xy, yaw, target, scene_id=scene_id, episode_id=episode_id)
 
 
 BEHIND = (0.5, 1.5, 1.0)  # a target behind a robot near the east wall that faces east

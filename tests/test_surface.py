@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
+from hand_made import hand_made_episode
 
 from sos_bench.context import SceneContext
 from sos_bench.episodes import (
@@ -177,25 +178,13 @@ def test_faces_are_sides_and_tops_within_the_height_band():
 
 
 def surface_episode(start_xy, yaw, normal=NORMAL, kind="surface"):
-    x, y = start_xy
-    return Episode(
-        episode_id="gauge-room:0000",
+    return hand_made_episode(
+        start_xy,
+        yaw,
+        GAUGE,
         scene_id="gauge-room",
-        split="test",
-        start_position=[x, y, 0.0],
-        start_yaw=yaw,
-        target_position=GAUGE,
-        euclidean_distance=1.0,
-        geodesic_distance=1.0,
-        geodesic_ratio=1.0,
-        inspection_goal=[x, y, 0.0],
-        inspection_path=[[x, y]],
-        inspection_path_length=0.0,
-        navigation_path=[[x, y]],
-        navigation_path_length=0.0,
-        navigation_visible_length=0.0,
         visible_cell_count=1,
-        seed=0,
+        euclidean_distance=1.0,
         target_kind=kind,
         target_normal=normal,
     )

@@ -17,12 +17,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hand_made import hand_made_episode
 
 from sos_bench import metrics
 from sos_bench.batchsim import reset_many, step_many
 from sos_bench.context import SceneContext
 from sos_bench.episodes.io import read_episodes, write_episodes
-from sos_bench.episodes.schema import Episode
 from sos_bench.episodes.tour_schema import MAX_TOUR_TARGETS, TourEpisode
 from sos_bench.errors import SosBenchError
 from sos_bench.evaluate import EvaluationRequest, evaluate, run_episode
@@ -127,25 +127,8 @@ def tour_episode(
 
 
 def single_episode(target, *, start=START, yaw=math.pi, eid="single:0"):
-    x, y = start
-    return Episode(
-        episode_id=eid,
-        scene_id="empty-room",
-        split="test",
-        start_position=[x, y, 0.0],
-        start_yaw=yaw,
-        target_position=target,
-        euclidean_distance=float(np.hypot(target[0] - x, target[1] - y)),
-        geodesic_distance=1.0,
-        geodesic_ratio=1.0,
-        inspection_goal=[x, y, 0.0],
-        inspection_path=[[x, y]],
-        inspection_path_length=0.0,
-        navigation_path=[[x, y]],
-        navigation_path_length=0.0,
-        navigation_visible_length=0.0,
-        visible_cell_count=1,
-        seed=0,
+    return hand_made_episode(
+        start, yaw, target, scene_id="empty-room", episode_id=eid, visible_cell_count=1
     )
 
 
