@@ -1,10 +1,14 @@
 """What a policy can remember of its episode from its own observations: its pose (odometry) and
 an egocentric map of what it has seen and where it has been.
 
-Odometry. The target is fixed in the world, so its body-frame vector gives the robot's pose in
+Odometry. A landmark fixed in the world gives, by its body-frame vector, the robot's pose in
 the frame of its start pose exactly: the rotations are its own turns, read from
 ``prev_actions`` (a turn always happens; under actuation noise the commanded one is used), and
-the translation, slides and collision stops included, follows from the target vector.
+the translation, slides and collision stops included, follows from the landmark's vector
+(``landmark_vector``: the target of a single-target episode; on a tour, target 0 of the
+episode, its slot of ``targets_vector``, since the single-target keys then hold the nearest
+unseen target, which changes each time one is seen). The current target (``target_vector``) is
+then placed in the start frame from the pose.
 
 Map. Three grids in the start frame, ``WORLD_CELL`` m cells, ``WORLD_SIDE`` m a side centred on
 the start: ``occupied`` (a depth pixel's point within the band that blocks the robot and within
@@ -40,6 +44,7 @@ __all__ = [
     "MEMORY_KEY",
     "EgocentricMemory",
     "Odometry",
+    "landmark_vector",
 ]
 
 MEMORY_KEY = "memory"
@@ -69,16 +74,42 @@ BUMP_DEPTHS = (0.05, 0.15, 0.25)
 face and what lies behind it, into the view cell ahead of the robot's own)."""
 
 
+TOUR_VECTORS = "targets_vector"
+"""The key of the tour slots' body-frame vectors (one of ``observation.TOUR_KEYS``): slot k is
+target k of the episode, fixed in the world."""
+
+
+def landmark_vector(obs: dict) -> np.ndarray:
+    """float64 [2]: the body-frame vector (x forward, y left) of the observation's landmark, a
+    floor point fixed in the world all episode, from which ``Odometry`` reads the pose: slot 0
+    of ``targets_vector`` (target 0) where the observation has the tour slots, else
+    ``target_vector`` (the single target). On a tour ``target_vector`` holds the nearest unseen
+    target, which switches when one is seen, so it is no landmark there."""
+    if TOUR_VECTORS in obs:
+        return np.asarray(obs[TOUR_VECTORS], dtype=np.float64)[0]
+    return np.asarray(obs["target_vector"], dtype=np.float64)
+
+
+def _rotated(c: float, s: float, vec: np.ndarray) -> np.ndarray:
+    """The body-frame vector ``vec`` [2] in the start frame of a robot with cos, sin of yaw."""
+    return np.array([c * vec[0] - s * vec[1], s * vec[0] + c * vec[1]])
+
+
 class Odometry:
-    """The robot's pose (x, y, yaw) in the frame of its start pose, from the observations."""
+    """The robot's pose (x, y, yaw) in the frame of its start pose, from the observations, and
+    the current target in that frame (module docstring)."""
 
     def __init__(self) -> None:
         self.reset()
 
     def reset(self) -> None:
         self.yaw = 0.0
+        self.landmark: np.ndarray | None = None
+        """The landmark (``landmark_vector``) in the start frame (from the first observation
+        on)."""
         self.target: np.ndarray | None = None
-        """The target in the start frame (known from the first observation on)."""
+        """The current target (``target_vector``) in the start frame (from the first observation
+        on): the landmark itself on a single-target episode, on a tour the nearest unseen one."""
         self.pose = np.zeros(2)
 
     def update(self, obs: dict) -> None:
@@ -87,11 +118,16 @@ class Odometry:
         if int(np.ravel(obs["step"])[0]) > 0:
             _, turn = commanded_motion(prev)
             self.yaw = math.remainder(self.yaw + turn, math.tau)
-        vec = np.asarray(obs["target_vector"], dtype=np.float64)
+        vec = landmark_vector(obs)
         c, s = math.cos(self.yaw), math.sin(self.yaw)
-        if self.target is None:
-            self.target = vec.copy()
-        self.pose = self.target - np.array([c * vec[0] - s * vec[1], s * vec[0] + c * vec[1]])
+        if self.landmark is None:
+            self.landmark = vec.copy()
+        self.pose = self.landmark - _rotated(c, s, vec)
+        if TOUR_VECTORS in obs:
+            current = np.asarray(obs["target_vector"], dtype=np.float64)
+            self.target = self.pose + _rotated(c, s, current)
+        else:
+            self.target = self.landmark
 
 
 class EgocentricMemory:

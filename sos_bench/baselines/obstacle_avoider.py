@@ -4,10 +4,12 @@ It uses only the public observation (depth, target vector, its own past actions)
 public robot/camera constants (``sos_bench.spec.DEFAULT_SPEC``); no map, no privileged info.
 The algorithm and the reasons for its parameters are in docs/obstacle-avoider.md. In short:
 
-1. Odometry (sos_bench.memory.Odometry). The target is fixed in the world, so its body-frame
-   vector gives the robot's pose in the frame of its start pose exactly (rotations are its own
-   turns, read from ``prev_actions``; the translation, slides and collision stops included,
-   follows from the target vector). No collision signal is needed.
+1. Odometry (sos_bench.memory.Odometry). A landmark fixed in the world (the target; on a tour,
+   target 0 of the episode: sos_bench.memory.landmark_vector) gives, by its body-frame vector,
+   the robot's pose in the frame of its start pose exactly (rotations are its own turns, read
+   from ``prev_actions``; the translation, slides and collision stops included, follows from
+   the landmark's vector). No collision signal is needed. The goal is the current target (the
+   single-target keys: on a tour the nearest unseen one) placed in that frame from the pose.
 2. Memory. Every depth pixel is back-projected; points in the height band that blocks the
    robot become occupied cells of a small occupancy map (0.05 m cells, 24 m a side, anchored
    at the start pose), points on the floor mark cells as seen. The map is never forgotten, so
@@ -99,7 +101,8 @@ class ObstacleAvoider:
 
     @property
     def target(self) -> np.ndarray | None:
-        """The target in the start frame (known from the first observation on)."""
+        """The current target in the start frame (known from the first observation on; on a
+        tour the nearest unseen one, sos_bench.memory.Odometry.target)."""
         return self.odometry.target
 
     def to_cell(self, xy: np.ndarray) -> np.ndarray:
