@@ -49,11 +49,16 @@ bench: $(STAMP_TEST)
 # split, one after another, then the table (and for sos-real-v1 the per-building table in
 # docs/). Only some policies again (e.g. after new weights):
 #   make leaderboard-sos-procedural-v2 POLICIES=sos
-# make leaderboards: all four; make leaderboard-real: sos-real-v1 (REAL_POLICIES, as before).
+# make leaderboards: all five; make leaderboard-real: sos-real-v1 (REAL_POLICIES, as before);
+# the tours' table sos-tour-v1 evaluates TOUR_POLICIES (the tour oracles instead of the
+# single-target ones; POLICIES=... on the command line still picks some).
 POLICIES ?= sos ddppo obstacle-avoider random oracle-inspection oracle-navigation
 REAL_POLICIES ?= $(POLICIES)
+TOUR_POLICIES ?= oracle-tour oracle-greedy random obstacle-avoider sos ddppo
 WORKERS ?= 1
-LEADERBOARDS = sos-procedural-v1 sos-procedural-v2 sos-real-v1 sos-surface-v1
+LEADERBOARDS = sos-procedural-v1 sos-procedural-v2 sos-real-v1 sos-surface-v1 sos-tour-v1
+
+leaderboard-sos-tour-v1: POLICIES = $(TOUR_POLICIES)
 
 leaderboard-%: $(STAMP_TEST)
 	for policy in $(POLICIES); do \
