@@ -9,12 +9,12 @@ baselines' trajectories. ``sos-bench demo`` runs it; ``echo`` receives what it p
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from .context import scene_grid
 from .datasets import load_recipe
-from .episodes import read_episodes
+from .episodes import read_episodes, write_episodes
 from .episodes.generate import generate_episode_set, scene_jobs
 from .episodes.sampling import SamplingParameters
 from .evaluate import ALL_MODES, EvaluationRequest, evaluate
@@ -60,13 +60,17 @@ def run_demo(
     *,
     seed: int = DEFAULT_SEED,
     episodes_per_scene: int = DEFAULT_EPISODES_PER_SCENE,
+    scenes: int | None = None,
     workers: int | None = None,
     out_dir: Path = DEFAULT_OUT_DIR,
     echo: Callable[[str], None] = print,
 ) -> DemoOutputs:
     """Run the demo into ``out_dir``: scene ``procedural:{seed}``, the baselines on the first
-    ``episodes_per_scene`` episodes of each test scene (``workers`` processes; None: all
-    cores). Each line of its account goes to ``echo``."""
+    ``episodes_per_scene`` episodes of each test scene, or of the first ``scenes`` of them
+    (None: all; the episodes of those scenes are written to an episode file of ``out_dir``),
+    with ``workers`` processes (None: all cores). Each line of its account goes to ``echo``."""
+    if scenes is not None and scenes < 1:
+        raise ValueError(f"scenes must be >= 1, got {scenes!r}")
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     s = load_scene(f"procedural:{seed}")
@@ -77,18 +81,23 @@ def run_demo(
     echo(f"wrote {picture}\n")
 
     split = load_recipe(DATASET).split(SPLIT)
+    n_scenes = len(split.scenes) if scenes is None else min(scenes, len(split.scenes))
     episodes_file = split.committed_path
     if episodes_file.exists():
         episodes_file = split.committed_file()  # its bytes checked against the recipe's pin
         echo(f"reusing the committed test split {episodes_file}")
+        if n_scenes < len(split.scenes):
+            episodes_file = first_scenes(episodes_file, n_scenes, out_dir)
+            echo(f"its first {n_scenes} scene(s): {episodes_file}")
     else:
         episodes_file = out_dir / f"{DATASET}-{SPLIT}.parquet"
-        echo(f"generating the test split into {episodes_file}")
+        part = f" (its first {n_scenes} scene(s))" if n_scenes < len(split.scenes) else ""
+        echo(f"generating the test split into {episodes_file}{part}")
         jobs = scene_jobs(
             list(split.scenes), split.episodes_per_scene, split.seed, SPLIT, SamplingParameters()
         )
         generate_episode_set(
-            jobs,
+            jobs[:n_scenes],
             episodes_file,
             workers=workers,
             generator_info={"dataset": DATASET, "split": SPLIT, "seed": split.seed},
@@ -134,3 +143,15 @@ def run_demo(
         episode_picture=ep_picture,
         report=site.index,
     )
+
+
+def first_scenes(episodes_file: Path, n_scenes: int, out_dir: Path) -> Path:
+    """The episodes of the first ``n_scenes`` scenes (file order) of ``episodes_file``, written
+    to ``out_dir`` with the same metadata (its scenes those kept)."""
+    episodes, meta = read_episodes(episodes_file)
+    kept = list(dict.fromkeys(e.scene_id for e in episodes))[:n_scenes]
+    subset = [e for e in episodes if e.scene_id in kept]
+    meta = replace(meta, scenes={k: v for k, v in meta.scenes.items() if k in kept})
+    path = out_dir / f"{DATASET}-{SPLIT}-first-{n_scenes}-scenes.parquet"
+    write_episodes(path, subset, meta)
+    return path

@@ -95,3 +95,18 @@ def test_show_draws_the_picture_of_the_episode_view(demo_run, tmp_path):
     overlays = trajectory_overlays([Path(p) for p in results], ep.episode_id, "cs")
     save_view_picture(view, tmp_path / "lib.png", overlays=overlays, title=view.title)
     assert (tmp_path / "cli.png").read_bytes() == (tmp_path / "lib.png").read_bytes()
+
+
+def test_the_first_scenes_of_the_committed_split_are_its_rows(tmp_path):
+    """`demo --scenes N`: the episodes of the first N scenes of the committed split, unchanged."""
+    from sos_bench.datasets import load_recipe
+    from sos_bench.demo import first_scenes
+
+    committed = load_recipe("sos-procedural-v1").split("test").committed_file()
+    episodes, meta = read_episodes(committed)
+    path = first_scenes(committed, 2, tmp_path)
+    subset, subset_meta = read_episodes(path)
+    wanted = list(dict.fromkeys(e.scene_id for e in episodes))[:2]
+    assert subset == [e for e in episodes if e.scene_id in wanted] and len(subset) == 60
+    assert sorted(subset_meta.scenes) == sorted(wanted)
+    assert subset_meta.spec == meta.spec and subset_meta.generator == meta.generator

@@ -212,10 +212,11 @@ def test_the_installed_package_is_the_wheel_not_this_checkout(installed):
 
 def test_demo_runs_from_the_installed_package(installed):
     bin_dir, env, work = installed
-    # The demo reads and writes this run's grid cache (tests/conftest.py), so that the 14 grids
-    # of the test split are computed once in the suite. Its keys hold the code and library
-    # versions that make a grid, so an entry of this checkout is one of the wheel's only when
-    # it is the same grid. The other tests here start from a new user's empty cache.
+    # The demo (on 2 of the 14 scenes: the packaging is the property) reads and writes this
+    # run's grid cache (tests/conftest.py), so that the grids are computed once in the suite.
+    # Its keys hold the code and library versions that make a grid, so an entry of this
+    # checkout is one of the wheel's only when it is the same grid. The other tests here start
+    # from a new user's empty cache.
     env = {**env, "SOS_BENCH_CACHE": os.environ["SOS_BENCH_CACHE"]}
     out = run(
         [
@@ -223,6 +224,8 @@ def test_demo_runs_from_the_installed_package(installed):
             "demo",
             "--episodes-per-scene",
             "1",
+            "--scenes",
+            "2",
             "--workers",
             "2",
             "--out-dir",
@@ -232,6 +235,7 @@ def test_demo_runs_from_the_installed_package(installed):
         env,
     )
     assert "reusing the committed test split" in out
+    assert "its first 2 scene(s)" in out
     assert (work / "demo" / "leaderboard.md").is_file()
     assert (work / "demo" / "episode.png").is_file()
 

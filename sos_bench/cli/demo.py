@@ -22,6 +22,12 @@ from .common import friendly_errors
     help="Episodes of each test scene to evaluate the baselines on.",
 )
 @click.option(
+    "--scenes",
+    type=click.IntRange(1),
+    default=None,
+    help="Evaluate on the first N scenes of the test split only (default: all 14): a quicker look.",
+)
+@click.option(
     "--workers", type=click.IntRange(1), default=None, help="Processes (default: all cores)."
 )
 @click.option(
@@ -31,13 +37,16 @@ from .common import friendly_errors
     show_default=True,
 )
 @friendly_errors
-def demo(seed: int, episodes_per_scene: int, workers: int | None, out_dir: Path) -> None:
+def demo(
+    seed: int, episodes_per_scene: int, scenes: int | None, workers: int | None, out_dir: Path
+) -> None:
     """The main job on the embedded default, end to end: a procedural apartment (summary and
     picture), the sos-procedural-v1 test split (reused, or generated when missing), the
     baselines evaluated in all modes, the leaderboard, and a picture of one episode."""
     run_demo(
         seed=seed,
         episodes_per_scene=episodes_per_scene,
+        scenes=scenes,
         workers=workers,
         out_dir=out_dir,
         echo=click.echo,
