@@ -32,7 +32,9 @@ from __future__ import annotations
 
 import math
 from collections import Counter
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass
+from typing import Any
 
 import numpy as np
 
@@ -66,6 +68,49 @@ TURN_STEPS_PER_TARGET = 20
 def tour_step_budget(tour_length: float, target_count: int) -> int:
     """max_steps of a tour episode: ceil(2 * tour_length / S_MAX) + 20 * K."""
     return math.ceil(2.0 * tour_length / S_MAX) + TURN_STEPS_PER_TARGET * target_count
+
+
+def tour_ground_truth(
+    grid: Grid,
+    start_xy: np.ndarray,
+    positions: np.ndarray,
+    goal_sets: Sequence[np.ndarray],
+    *,
+    graph: CentreGraph | None = None,
+) -> dict[str, Any] | None:
+    """The ground truth of a tour episode from its start S (x, y), its targets (positions
+    [K, 3]) and their candidate sets G_k (bool [H, W]): the ``TourEpisode`` fields from
+    ``euclidean_distances`` to ``max_steps`` by name (module docstring, step 3, and the budget).
+    ``graph`` is the centre graph of S's island (``centre_graph``) the sampler passes. None when
+    a G_k has no free cell in S's island. The sampler and ``sos-bench verify`` both call this."""
+    result = shortest_tour_with_subsets(grid, start_xy, goal_sets, graph=graph)
+    if result is None:
+        return None
+    programme, subsets = result
+    naive = nearest_first_tour(grid, start_xy, goal_sets, positions, graph=graph)
+    greedy = greedy_tour(grid, start_xy, goal_sets)
+    assert naive is not None and greedy is not None
+    # the programme's tour unless another is shorter (its legs' goals are chosen on the
+    # seeded fields: a tour of the same order can be shorter by millimetres)
+    tour = min((programme, naive, greedy), key=lambda t: t.length)
+    subsets = (*subsets[:-1], tour.length)
+    return {
+        "euclidean_distances": np.hypot(*(positions[:, :2] - start_xy).T),
+        "visible_cell_counts": tuple(int(g.sum()) for g in goal_sets),
+        "tour_path": tour.points,
+        "tour_length": tour.length,
+        "tour_order": tour.order,
+        "tour_goals": tour.goal_points,
+        "first_seen_lengths": np.array(tour.first_seen),
+        "subset_tour_lengths": np.array(subsets),
+        "nearest_first_order": naive.order,
+        "nearest_first_path": naive.points,
+        "nearest_first_length": naive.length,
+        "greedy_order": greedy.order,
+        "greedy_path": greedy.points,
+        "greedy_length": greedy.length,
+        "max_steps": tour_step_budget(tour.length, len(goal_sets)),
+    }
 
 
 @dataclass(frozen=True)
@@ -186,19 +231,12 @@ class TourSampler:
             targets.append(drawn[0])
             normals.append(drawn[1])
             sets.append(drawn[2])
-        result = shortest_tour_with_subsets(grid, s_xy, sets, graph=graph)
-        if result is None:  # every G_k has a cell in S's island: an internal error
-            raise NoEpisodeError(f"{self.scene.source}: internal error: no tour")
-        programme, subsets = result
         positions = np.array(targets)
-        naive = nearest_first_tour(grid, s_xy, sets, positions, graph=graph)
-        greedy = greedy_tour(grid, s_xy, sets)
-        assert naive is not None and greedy is not None
-        # the programme's tour unless another is shorter (its legs' goals are chosen on the
-        # seeded fields: a tour of the same order can be shorter by millimetres)
-        tour = min((programme, naive, greedy), key=lambda t: t.length)
-        subsets = (*subsets[:-1], tour.length)
-        if not k * p.min_tour_length_per_target <= tour.length <= k * p.max_tour_length_per_target:
+        truth = tour_ground_truth(grid, s_xy, positions, sets, graph=graph)
+        if truth is None:  # every G_k has a cell in S's island: an internal error
+            raise NoEpisodeError(f"{self.scene.source}: internal error: no tour")
+        length = truth["tour_length"]
+        if not k * p.min_tour_length_per_target <= length <= k * p.max_tour_length_per_target:
             self.rejections["tour_length"] += 1
             return None
         return TourEpisode(
@@ -210,22 +248,8 @@ class TourSampler:
             target_positions=positions,
             target_kinds=tuple(POINT if n is None else SURFACE for n in normals),
             target_normals=np.array([np.zeros(3) if n is None else n for n in normals]),
-            euclidean_distances=np.hypot(*(positions[:, :2] - s_xy).T),
-            visible_cell_counts=tuple(int(g.sum()) for g in sets),
-            tour_path=tour.points,
-            tour_length=tour.length,
-            tour_order=tour.order,
-            tour_goals=tour.goal_points,
-            first_seen_lengths=np.array(tour.first_seen),
-            subset_tour_lengths=np.array(subsets),
-            nearest_first_order=naive.order,
-            nearest_first_path=naive.points,
-            nearest_first_length=naive.length,
-            greedy_order=greedy.order,
-            greedy_path=greedy.points,
-            greedy_length=greedy.length,
-            max_steps=tour_step_budget(tour.length, k),
             seed=seed,
+            **truth,
         )
 
     def _island(self, s_cell: tuple[int, int]) -> tuple[np.ndarray, CentreGraph]:
