@@ -6,7 +6,8 @@ out of this code again.
   compare every row field by field, exactly. ``leaderboard --check`` shows that a table is the one
   its rows give; this shows that the rows are the ones the policy gives.
 - ``verify_episode_file``: recompute the ground truth of all episodes or a seeded sample from
-  their start and target (the generator's own functions) and compare every stored field exactly.
+  their start and target(s) (the generator's own functions; tour files too) and compare every
+  stored field exactly.
 
 Both return a ``Verification``; the first difference is reported as a ``Mismatch`` naming the
 episode, the mode (results) and the field. The comparison is one pure function,
@@ -25,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from .episodes.schema import EPISODE_SCHEMA
+from .episodes.tour_schema import TOUR_EPISODE_SCHEMA, TourEpisode
 from .errors import SosBenchError
 
 __all__ = [
@@ -281,6 +283,22 @@ EPISODE_INPUTS = (
     "seed",
 )
 GROUND_TRUTH_FIELDS = tuple(name for name in EPISODE_SCHEMA.names if name not in EPISODE_INPUTS)
+#: What a tour episode is given; every other column of schema v3 is its ground truth
+#: (``tour_sampling.tour_ground_truth``'s fields), recomputed by verify.
+TOUR_EPISODE_INPUTS = (
+    "episode_id",
+    "scene_id",
+    "split",
+    "start_position",
+    "start_yaw",
+    "target_positions",
+    "target_kinds",
+    "target_normals",
+    "seed",
+)
+TOUR_GROUND_TRUTH_FIELDS = tuple(
+    name for name in TOUR_EPISODE_SCHEMA.names if name not in TOUR_EPISODE_INPUTS
+)
 
 
 def verify_episode_file(
@@ -294,7 +312,9 @@ def verify_episode_file(
     """Recompute the ground truth of every episode (or a seeded sample of ``sample``) from its
     start and target, as the generator does, and compare every stored field exactly. A surface
     target's approach point (the navigation path's end, chosen when the target was sampled) is
-    taken from the file; everything measured from it is recomputed."""
+    taken from the file; everything measured from it is recomputed. A tour file (schema v3):
+    each target's G_k and the tour ground truth from the start and targets
+    (``TOUR_GROUND_TRUTH_FIELDS``, by the sampler's own ``tour_ground_truth``)."""
     from tqdm import tqdm
 
     from .cache import CacheSettings
@@ -310,6 +330,7 @@ def verify_episode_file(
     by_scene: dict[str, list] = {}
     for i in chosen:
         by_scene.setdefault(episodes[i].scene_id, []).append(episodes[i])
+    tours = bool(episodes) and isinstance(episodes[0], TourEpisode)
     recomputed: dict[tuple[str, str | None], dict] = {}
     bar = tqdm(
         total=len(chosen), unit="episode", desc=f"verifying {path.name}", disable=not progress
@@ -317,6 +338,12 @@ def verify_episode_file(
     for scene_id, scene_episodes in by_scene.items():
         scene = load_episode_scene(meta, scene_id, scenes_dir=scenes_dir, episodes_path=path)
         context = SceneContext.from_scene(scene, meta.spec, cache=CacheSettings.from_env())
+        if tours:
+            graphs: dict[int, Any] = {}
+            for episode in scene_episodes:
+                recomputed[(episode.episode_id, None)] = _tour_truth(context, episode, graphs)
+                bar.update(1)
+            continue
         for episode in scene_episodes:
             truth = episode_ground_truth(context.grid, context.caster, episode, context.spec)
             if truth.inspection is None or truth.navigation is None:
@@ -337,11 +364,42 @@ def verify_episode_file(
                 recomputed[(episode.episode_id, None)] = _episode_fields(again)
             bar.update(1)
     bar.close()
+    fields = TOUR_GROUND_TRUTH_FIELDS if tours else GROUND_TRUTH_FIELDS
     recorded = [
-        {"episode_id": episodes[i].episode_id, **_episode_fields(episodes[i])} for i in chosen
+        {"episode_id": episodes[i].episode_id}
+        | {name: getattr(episodes[i], name) for name in fields}
+        for i in chosen
     ]
-    mismatch = first_mismatch(recorded, recomputed, fields=GROUND_TRUTH_FIELDS, with_mode=False)
+    mismatch = first_mismatch(recorded, recomputed, fields=fields, with_mode=False)
     return Verification(path, len(chosen), len(episodes), mismatch)
+
+
+def _tour_truth(context: Any, episode: Any, graphs: dict[int, Any]) -> dict:
+    """The ground truth of a tour episode recomputed from its start and targets as the sampler
+    computes it: each G_k by ``visibility.candidate_set`` (the surface rule for a surface
+    target), then ``tour_sampling.tour_ground_truth`` with the centre graph of S's island
+    (built once per island of a scene, in ``graphs``). Without a tour (a G_k with no cell in
+    S's island) only ``visible_cell_counts`` is recomputed."""
+    from .episodes.tour_sampling import tour_ground_truth
+    from .seeded_fields import centre_graph
+    from .visibility import candidate_set
+
+    grid = context.grid
+    start_xy = episode.start_position[:2]
+    sets = [
+        candidate_set(grid, context.caster, target, context.spec, None, normal)
+        for target, normal in zip(
+            episode.target_positions, episode.target_surface_normals, strict=True
+        )
+    ]
+    rows, cols = grid.world_to_cell(start_xy)
+    label = int(grid.islands[int(rows), int(cols)])
+    if label not in graphs:
+        graphs[label] = centre_graph(grid, grid.islands == label)
+    truth = tour_ground_truth(grid, start_xy, episode.target_positions, sets, graph=graphs[label])
+    if truth is None:
+        return {"visible_cell_counts": tuple(int(g.sum()) for g in sets)}
+    return truth
 
 
 def _episode_fields(episode: Any) -> dict:

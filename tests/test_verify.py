@@ -22,8 +22,17 @@ from sos_bench.verify import (
 )
 
 ROOT = Path(__file__).resolve().parents[1]
-LEADERBOARDS = ("sos-procedural-v1", "sos-procedural-v2", "sos-real-v1", "sos-surface-v1")
+LEADERBOARDS = (
+    "sos-procedural-v1",
+    "sos-procedural-v2",
+    "sos-real-v1",
+    "sos-surface-v1",
+    "sos-tour-v1",
+)
 ONE_EPISODE = 1e-9  # --sample: ceil(F * N) = 1 episode, all its modes
+SPLIT_SAMPLE = {"sos-tour-v1": (0.025, 2)}
+"""--sample and the episodes it gives where not 1 % (>= 3): the 72 tours, 2 (K = 2, 2 s each)."""
+TOUR_SPLIT = ROOT / "datasets" / "sos-tour-v1" / "test.parquet"
 
 
 @pytest.mark.parametrize("dataset", LEADERBOARDS)
@@ -39,11 +48,62 @@ def test_every_committed_results_file_reproduces_a_sample_of_its_rows(dataset):
 
 @pytest.mark.parametrize("dataset", LEADERBOARDS)
 def test_every_committed_split_reproduces_the_ground_truth_of_a_sample(dataset):
+    sample, least = SPLIT_SAMPLE.get(dataset, (0.01, 3))
     outcome = verify_episode_file(
-        ROOT / "datasets" / dataset / "test.parquet", sample=0.01, sample_seed=2026
+        ROOT / "datasets" / dataset / "test.parquet", sample=sample, sample_seed=2026
     )
     assert outcome.mismatch is None, outcome.summary()
-    assert outcome.checked >= 3
+    assert outcome.checked >= least
+
+
+def test_the_committed_tour_split_verifies_on_the_cli():
+    """Seed 2026 draws levinelobby:0005 (K = 3, 7 subset tours): every tour field recomputed."""
+    args = ["verify", str(TOUR_SPLIT), "--sample", str(ONE_EPISODE), "--sample-seed", "2026"]
+    result = CliRunner().invoke(main, [*args, "--quiet"])
+    assert result.exit_code == 0, result.output
+    assert result.output.endswith("1 of 72 episodes recomputed, all identical\n"), result.output
+
+
+@pytest.mark.parametrize(
+    ("field", "edit"),
+    [
+        ("visible_cell_counts", lambda row: row["visible_cell_counts"].__setitem__(1, 1)),
+        # a subset's length: the reader checks only the last (the whole tour's)
+        ("subset_tour_lengths", lambda row: row["subset_tour_lengths"].__setitem__(0, 9.75)),
+        # greedy_path with its length: the reader checks that they agree and that it starts at S
+        ("greedy_path", lambda row: _move_last_point(row, "greedy_path", "greedy_length")),
+    ],
+)
+def test_an_edited_tour_field_is_found_in_one_line_naming_episode_and_field(tmp_path, field, edit):
+    """Two K = 2 tours of the smallest building, the second edited where the reader cannot
+    see it (it refuses inconsistent records on read): exit 1, one line, no traceback."""
+    table = pq.read_table(TOUR_SPLIT)
+    rows = [
+        r
+        for r in table.to_pylist()
+        if r["episode_id"] in ("small_house_collision:0000", "small_house_collision:0004")
+    ]
+    assert [len(r["target_positions"]) for r in rows] == [2, 2]
+    edit(rows[1])
+    edited = tmp_path / "tours.parquet"
+    pq.write_table(pa.Table.from_pylist(rows, schema=table.schema), edited)
+    result = CliRunner().invoke(main, ["verify", str(edited), "--quiet"])
+    assert result.exit_code == 1, result.output
+    assert isinstance(result.exception, SystemExit), result.exc_info  # no traceback
+    (line,) = result.output.splitlines()
+    assert line.startswith(
+        f"mismatch: {edited}: episode 'small_house_collision:0004': {field} is "
+    ), line
+
+
+def _move_last_point(row: dict, path: str, length: str) -> None:
+    """Move the polyline's last point 0.1 m along x, its stored length made to agree."""
+    import numpy as np
+
+    points = np.asarray(row[path], dtype=np.float64)
+    points[-1, 0] += 0.1
+    row[path] = points.tolist()
+    row[length] = float(np.hypot(*np.diff(points, axis=0).T).sum())
 
 
 def test_a_consistently_edited_row_is_found_naming_episode_mode_and_field(tmp_path):
