@@ -4,8 +4,9 @@ which on a tour hold the nearest unseen target and switch when one is seen. Its 
 is the true pose in the start frame across every switch, its current target is the target the
 keys hold, and obstacle-avoider (whose goal that is) runs a tour episode of the committed test
 split to its end; before, its pose jumped at the first switch and it failed at
-small_house_collision:0000 step 15 (IndexError). The committed tour rows of the three policies
-that read sos_bench.memory re-run identically on a seeded episode."""
+small_house_collision:0000 step 15 (IndexError). The committed tour rows of the policies that
+read sos_bench.memory re-run identically in tests/test_verify.py (sos-tour-v1 among its
+leaderboards)."""
 
 from __future__ import annotations
 
@@ -94,20 +95,3 @@ def test_obstacle_avoider_runs_a_tour_episode_to_its_end(tour):
     row = run_episode(context, load_policy("obstacle-avoider"), episode, "ncns", 0)
     assert row["outcome"] in ("success", "collision", "timeout")
     assert row["targets_seen"] >= 1 and row["steps"] <= episode.max_steps
-
-
-@pytest.mark.parametrize("policy", ["obstacle-avoider", "sos", "ddppo"])
-def test_the_committed_tour_rows_of_the_odometry_users_reproduce(policy):
-    """The policies that read sos_bench.memory (the avoider's odometry, the networks' egocentric
-    memory): a seeded episode of their committed sos-tour-v1 results, every mode, re-run
-    identically (as tests/test_verify.py does for the single-target tables)."""
-    import json
-    from pathlib import Path
-
-    from sos_bench.verify import verify_results_file
-
-    path = Path(__file__).resolve().parents[1] / "leaderboards" / "sos-tour-v1-test"
-    path = path / f"{policy}.json"
-    outcome = verify_results_file(path, sample=1e-9, sample_seed=2026)
-    assert outcome.mismatch is None, outcome.summary()
-    assert outcome.checked == len(json.loads(path.read_text())["modes"])
