@@ -259,7 +259,8 @@ def test_every_committed_split_is_pinned_by_its_recipe():
                 pinned += 1
             else:
                 assert split.committed_sha256 is None, split
-    assert pinned == 4
+    committed = sorted((ROOT / "datasets").glob("*/*.parquet"))  # every file is some split's
+    assert len(committed) >= 5 and pinned == len(committed), committed
 
 
 def test_an_edited_committed_split_is_refused_as_the_dataset(tmp_path, monkeypatch, no_work):
