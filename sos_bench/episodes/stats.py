@@ -112,8 +112,11 @@ def tour_statistics(episodes: Sequence[TourEpisode]) -> dict:
             "mean_tour_length": float(tour.mean()),
             "mean_nearest_first_to_tour": ratio("nearest_first_length"),
             "mean_greedy_to_tour": ratio("greedy_length"),
+            # the stored tour is never longer than the nearest-first one (spec section 18), so
+            # equal lengths mean the naive order is optimal; comparing the orders themselves
+            # misses ties (two targets served by one goal, orders of equal length)
             "share_nearest_first_order_optimal": float(
-                np.mean([e.nearest_first_order == e.tour_order for e in group])
+                np.mean([e.nearest_first_length <= e.tour_length for e in group])
             ),
             "mean_max_steps": float(np.mean([e.max_steps for e in group])),
         }
