@@ -30,6 +30,18 @@ LEADERBOARDS = (
     "sos-tour-v1",
 )
 ONE_EPISODE = 1e-9  # --sample: ceil(F * N) = 1 episode, all its modes
+RESULTS_SAMPLE_SEED = {
+    "sos-procedural-v1": 284,  # procedural-3003:0012
+    "sos-procedural-v2": 16,  # procedural-v2-3007:0016
+    "sos-real-v1": 169,  # depot:0004
+    "sos-surface-v1": 315,  # small_house_collision:0006
+    "sos-tour-v1": 2026,  # levinelobby:0005 (K = 3: tests/test_tour_memory.py's episode)
+}
+"""The seeded episode each table's six files re-run: one whose rows end in all three outcomes
+(a success, a collision and a timeout among the six policies and three modes), in a small
+scene, and of the fewest steps of those (seed 2026 drew csail:0005 for sos-surface-v1: 1,168
+steps in a large building, 22 s). The tour table keeps the episode on which the old
+Odometry failed."""
 SPLIT_SAMPLE = {"sos-tour-v1": (0.025, 2)}
 """--sample and the episodes it gives where not 1 % (>= 3): the 72 tours, 2 (K = 2, 2 s each)."""
 TOUR_SPLIT = ROOT / "datasets" / "sos-tour-v1" / "test.parquet"
@@ -39,11 +51,19 @@ TOUR_SPLIT = ROOT / "datasets" / "sos-tour-v1" / "test.parquet"
 def test_every_committed_results_file_reproduces_a_sample_of_its_rows(dataset):
     files = sorted((ROOT / "leaderboards" / f"{dataset}-test").glob("*.json"))
     assert len(files) == 6
+    outcomes = set()
     for path in files:
         # the same seeded episode in each file of a table: one scene to load for all six
-        outcome = verify_results_file(path, sample=ONE_EPISODE, sample_seed=2026)
+        seed = RESULTS_SAMPLE_SEED[dataset]
+        outcome = verify_results_file(path, sample=ONE_EPISODE, sample_seed=seed)
         assert outcome.mismatch is None, outcome.summary()
         assert outcome.checked == len(json.loads(path.read_text())["modes"])  # 1 episode x modes
+        rows = json.loads(path.read_text())["episodes"]
+        ids = list(dict.fromkeys(r["episode_id"] for r in rows))
+        (k,) = sample_indices(len(ids), ONE_EPISODE, seed)
+        outcomes.update(r["outcome"] for r in rows if r["episode_id"] == ids[k])
+    if dataset != "sos-tour-v1":  # the rows re-run end in every outcome
+        assert outcomes == {"success", "collision", "timeout"}, outcomes
 
 
 @pytest.mark.parametrize("dataset", LEADERBOARDS)
