@@ -1,4 +1,5 @@
-"""SosVecEnv (batched stepping) against DummyVecEnv over the same envs: the same bits."""
+"""SosVecEnv (batched stepping) and SosProcessVecEnv (worker processes, shared memory) against
+DummyVecEnv over the same envs: the same bits, auto-resets and seeding included."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 
 from sos_bench.datasets import load_recipe
 from sos_bench.learn.envs import SosEnv
-from sos_bench.learn.vecenv import SosVecEnv
+from sos_bench.learn.vecenv import SosProcessVecEnv, SosVecEnv
 
 TEST_SPLIT = str(load_recipe("sos-procedural-v1").split("test").committed_path)
 
@@ -31,34 +32,57 @@ def _same(a, b, where: str) -> None:
         assert a.keys() == b.keys(), where
         for key in a:
             _same(a[key], b[key], f"{where}.{key}")
+    elif isinstance(a, (list, tuple)):
+        assert type(a) is type(b) and len(a) == len(b), where
+        for k, (x, y) in enumerate(zip(a, b, strict=True)):
+            _same(x, y, f"{where}[{k}]")
     elif isinstance(a, np.ndarray):
         assert a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes(), where
     else:
         assert a == b and type(a) is type(b), where
 
 
-@pytest.mark.parametrize("task", ["inspection", "pointnav"])
-def test_batched_vec_env_matches_dummy_vec_env_bit_for_bit(task):
+def _vec_env(kind: str, task: str, n: int):
+    if kind == "batched":
+        return SosVecEnv(_factories(task, n))
+    return SosProcessVecEnv(_factories(task, n), workers=int(kind.split("-")[0]))
+
+
+@pytest.mark.parametrize(
+    ("task", "kind"),
+    [
+        ("inspection", "batched"),
+        ("pointnav", "batched"),
+        ("inspection", "1-worker"),
+        ("inspection", "2-workers"),
+        ("pointnav", "2-workers"),
+    ],
+)
+def test_batched_vec_envs_match_dummy_vec_env_bit_for_bit(task, kind):
     n, steps = 5, 40
-    dummy, batched = DummyVecEnv(_factories(task, n)), SosVecEnv(_factories(task, n))
-    for venv in (dummy, batched):
-        venv.seed(7)
-    _same(dummy.reset(), batched.reset(), "reset")
-    _same(dummy.reset_infos, batched.reset_infos, "reset_infos")
-    rng = np.random.default_rng(0)
-    resets = 0
-    for step in range(steps):
-        actions = rng.uniform([0, 0, -1], [1, 1, 1], size=(n, 3)).astype(np.float32)
-        actions[rng.random(n) < 0.6, 0] = 0.0
-        out_d, out_b = dummy.step(actions), batched.step(actions)
-        for name, a, b in zip(("obs", "rewards", "dones", "infos"), out_d, out_b, strict=True):
-            if name == "infos":
-                for k, (ia, ib) in enumerate(zip(a, b, strict=True)):
-                    _same(ia, ib, f"step {step} info {k}")
-            else:
+    dummy, batched = DummyVecEnv(_factories(task, n)), _vec_env(kind, task, n)
+    try:
+        for venv in (dummy, batched):
+            venv.seed(7)
+        first = dummy.reset()
+        _same(first, batched.reset(), "reset")
+        _same(dummy.reset_infos, batched.reset_infos, "reset_infos")
+        rng = np.random.default_rng(0)
+        resets = 0
+        for step in range(steps):
+            actions = rng.uniform([0, 0, -1], [1, 1, 1], size=(n, 3)).astype(np.float32)
+            actions[rng.random(n) < 0.6, 0] = 0.0
+            out_d, out_b = dummy.step(actions), batched.step(actions)
+            for name, a, b in zip(("obs", "rewards", "dones", "infos"), out_d, out_b, strict=True):
                 _same(a, b, f"step {step} {name}")
-        resets += int(out_d[2].sum())
-    assert resets >= n  # episodes ended (max_steps 12) and were replaced mid-run
+            _same(dummy.reset_infos, batched.reset_infos, f"step {step} reset_infos")
+            resets += int(out_d[2].sum())
+        assert resets >= n  # episodes ended (max_steps 12) and were replaced mid-run
+        # the same seed again: the same first observations, bit for bit
+        batched.seed(7)
+        _same(first, batched.reset(), "reset after seed(7) again")
+    finally:
+        batched.close()
 
 
 def test_sos_vec_env_refuses_wrapped_envs():
