@@ -17,11 +17,19 @@ from sos_bench.sim import EpisodeSim, SceneContext
 MODES = ("cs", "cns", "ncns")
 
 
-@pytest.fixture(scope="module", params=["sos-procedural-v1", "sos-surface-v1"])
+SCENES = {
+    "sos-procedural-v1": ("procedural-3000", "procedural-3001", "procedural-3002"),
+    # a mesh, a ROS map and a procedural building, each small (the first three by name were
+    # aces, bookstore and csail: 8 s of set-up in the two large maps)
+    "sos-surface-v1": ("bookstore_collision", "depot", "procedural-v2-3000"),
+}
+
+
+@pytest.fixture(scope="module", params=sorted(SCENES))
 def episodes_and_contexts(request):
     """Point targets, and surface targets (their own success test and observation entry)."""
     episodes, meta = read_episodes(load_recipe(request.param).split("test").committed_path)
-    scene_ids = sorted({e.scene_id for e in episodes})[:3]
+    scene_ids = list(SCENES[request.param])
     chosen = [e for s in scene_ids for e in [x for x in episodes if x.scene_id == s][:4]]
     contexts = {
         s: SceneContext.from_scene(load_episode_scene(meta, s), meta.spec) for s in scene_ids
