@@ -370,14 +370,19 @@ def test_sigterm_stops_training_with_a_checkpoint_to_resume_from(tmp_path):
         "--checkpoint-every",
         "1000000",
     ]
+    from sos_bench.learn.config import TrainConfig
+
+    # SB3 writes a row of logs/progress.csv after each rollout (before its update): one row is
+    # one whole rollout of n_steps per env, so the signal comes mid-training
+    rollout = TrainConfig(task="inspection", steps=1, episodes=TEST_SPLIT).n_steps * 2
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         deadline = time.time() + 300
-        curve = out / "learning_curve.csv"
+        progress = out / "logs" / "progress.csv"
         while time.time() < deadline and proc.poll() is None:
-            if curve.exists() and len(curve.read_text().splitlines()) >= 2:
+            if progress.exists() and len(progress.read_text().splitlines()) >= 2:
                 break
-            time.sleep(0.5)
+            time.sleep(0.2)
         assert proc.poll() is None, proc.communicate()[1][-2000:]
         proc.send_signal(signal.SIGTERM)
         _, err = proc.communicate(timeout=120)
@@ -388,7 +393,7 @@ def test_sigterm_stops_training_with_a_checkpoint_to_resume_from(tmp_path):
     from sos_bench.learn.train import latest_checkpoint
 
     ckpt = latest_checkpoint(out)
-    assert ckpt is not None and int(ckpt.stem.split("_")[1]) >= 2048
+    assert ckpt is not None and int(ckpt.stem.split("_")[1]) >= rollout
     assert (out / "policy.pt").exists()
 
 
