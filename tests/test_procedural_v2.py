@@ -125,8 +125,14 @@ def test_furniture_never_seals_a_room(built):
             assert (island[inside] == 1).mean() >= 0.95, (seed, kind, room)
 
 
+TRAIT_SEEDS = sorted(set(range(10)) | set(ALL_SEEDS))
+"""The first ten seeds (every family and every trait among them) and the two of each family
+above (12 and 18 beyond ten; their plans cached by ``built``): 12 plans of 0.5 s each, where
+seeds 0-39 took 22 s."""
+
+
 def test_traits_present_across_seeds():
-    plans = [procedural_v2_plan(s) for s in range(40)]
+    plans = [procedural_v2_plan(s) for s in TRAIT_SEEDS]
     assert {p.family for p in plans} == set(FAMILIES)
     seen = {t for p in plans for t in p.traits}
     assert seen == set(TRAITS)
