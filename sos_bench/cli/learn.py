@@ -1,5 +1,5 @@
 """`sos-bench train`: PPO (or, for the point-goal task, DAgger) training from the command line
-(needs the `learn` extra)."""
+(needs the `learn` extra; `--engine rllib`, PPO on Ray's RLlib, also the `rllib` extra)."""
 
 from __future__ import annotations
 
@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import click
+from click.core import ParameterSource
 
 from ..conditions import Conditions
 from ..datasets import load_recipe
@@ -20,6 +21,10 @@ from .common import condition_options, friendly_errors
 
 if TYPE_CHECKING:
     from ..learn.ceilings import CeilingRandomisation
+
+ENGINES = ("sb3", "rllib")
+"""`sos-bench train --engine`: stable-baselines3 (sos_bench.learn.train) or Ray's RLlib
+(sos_bench.learn.rllib_engine)."""
 
 
 @click.command("train")
@@ -182,11 +187,37 @@ if TYPE_CHECKING:
     "(neither the paper's reward nor habitat's has one; a resumed run keeps its own), "
     "e.g. 0.2 for a point-goal agent that pushes against obstacles.",
 )
+@click.option(
+    "--engine",
+    type=click.Choice(ENGINES),
+    default="sb3",
+    show_default=True,
+    help="PPO's engine: sb3 (stable-baselines3, the envs in this process or --vec-env's); "
+    "rllib (Ray's RLlib: the same network, envs, reward and options, the envs stepped by "
+    "--env-runners Ray processes on a local Ray runtime or a cluster, --ray-address; "
+    'needs pip install "sos-bench[rllib]"; docs/cluster.md).',
+)
+@click.option(
+    "--env-runners",
+    type=click.IntRange(0),
+    default=2,
+    show_default=True,
+    help="rllib: env runners (Ray processes of one CPU each), each stepping --envs / N of "
+    "the envs (--envs must be a multiple); 0: the envs in this process.",
+)
+@click.option(
+    "--ray-address",
+    default=None,
+    metavar="ADDRESS",
+    help="rllib: the Ray cluster to train on (auto, HOST:PORT or ray://HOST:10001); "
+    "default: $RAY_ADDRESS, else a local Ray runtime.",
+)
 @condition_options
 @friendly_errors
 def train_command(algorithm: str, out: Path, resume: bool, **options: Any) -> None:
-    """Train a policy with PPO (stable-baselines3), or a point-goal policy with DAgger
-    (--algorithm dagger), on CPU, and export it for torch-only use."""
+    """Train a policy with PPO (stable-baselines3, or RLlib with --engine rllib), or a
+    point-goal policy with DAgger (--algorithm dagger), on CPU, and export it for torch-only
+    use."""
     if (options["episodes"] is None) == (options["dataset"] is None):
         raise click.UsageError(
             "give --episodes FILE (pre-generated episodes) or --dataset NAME "
@@ -206,6 +237,7 @@ def train_command(algorithm: str, out: Path, resume: bool, **options: Any) -> No
     memory_cells = options["memory_cells"]
     if memory_cells % 2:
         raise click.BadParameter(f"must be even, got {memory_cells}", param_hint="--memory")
+    check_engine_options(algorithm, options)
     if algorithm == "dagger":
         run_dagger(out, resume, options)
         return
@@ -213,7 +245,10 @@ def train_command(algorithm: str, out: Path, resume: bool, **options: Any) -> No
     from ..learn.train import TrainingStopped, train_ppo
 
     try:
-        policy = train_ppo(ppo_config(options), out, resume=resume)
+        if options["engine"] == "rllib":
+            policy = run_rllib(out, resume, options)
+        else:
+            policy = train_ppo(ppo_config(options), out, resume=resume)
     except TrainingStopped as stop:
         click.echo(
             f"\nstopped; saved {stop.path} and {Path(out) / 'policy.pt'}. Continue with "
@@ -224,6 +259,43 @@ def train_command(algorithm: str, out: Path, resume: bool, **options: Any) -> No
     click.echo(
         f"wrote {policy}; evaluate it with: sos-bench evaluate --policy "
         f"sos_bench.baselines.learned:LearnedPolicy --policy-arg weights={policy} ..."
+    )
+
+
+def check_engine_options(algorithm: str, options: dict[str, Any]) -> None:
+    """UsageError for an option the chosen engine does not take."""
+    source = click.get_current_context().get_parameter_source
+    given = {
+        name
+        for name in ("env_runners", "ray_address", "vec_env", "subprocess")
+        if source(name) not in (None, ParameterSource.DEFAULT)
+    }
+    if options["engine"] == "rllib":
+        if algorithm != "ppo":
+            raise click.UsageError("--engine rllib trains PPO (not --algorithm dagger)")
+        if given & {"vec_env", "subprocess"}:
+            raise click.UsageError(
+                "--vec-env and --subprocess are for --engine sb3; RLlib's env runners step "
+                "the envs (--env-runners)"
+            )
+    elif given & {"env_runners", "ray_address"}:
+        raise click.UsageError("--env-runners and --ray-address need --engine rllib")
+
+
+def run_rllib(out: Path, resume: bool, options: dict[str, Any]) -> Path:
+    """`sos-bench train --engine rllib`: sos_bench.learn.rllib_engine.train_rllib; an env
+    runner that died: its error in one line, after a checkpoint to --resume from."""
+    from ..learn.rllib_engine import require_rllib_extra
+
+    require_rllib_extra()
+    from ..learn.rllib_engine import train_rllib
+
+    return train_rllib(
+        ppo_config(options),
+        out,
+        env_runners=options["env_runners"],
+        ray_address=options["ray_address"],
+        resume=resume,
     )
 
 
