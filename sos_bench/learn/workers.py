@@ -22,6 +22,7 @@ from __future__ import annotations
 import contextlib
 import pickle
 import signal
+import threading
 import traceback
 from collections import OrderedDict
 from collections.abc import Sequence
@@ -112,6 +113,14 @@ def worker_main(conn: Connection, payload: bytes, index: int) -> None:
     main process goes (its end of the pipe closed)."""
     # Ctrl-C reaches the whole process group: the main process decides (and closes us)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        from tqdm import tqdm
+
+        # tqdm's default lock is a named semaphore (in /dev/shm) that a killed worker would
+        # leave to the resource tracker; a worker's bars need no lock across processes
+        tqdm.set_lock(threading.RLock())
+    except ImportError:
+        pass
     try:
         _serve(conn, payload)
     except (EOFError, BrokenPipeError, KeyboardInterrupt):
