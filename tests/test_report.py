@@ -43,7 +43,8 @@ CHROMIUM_FLAGS = (
 @pytest.fixture(scope="module")
 def evaluated(tmp_path_factory, episode_set):
     """(episode file, [results files]) of three baselines on 2 scenes x 2 episodes, all modes,
-    with trajectories; random without trajectories in a copy evaluated with another seed."""
+    with trajectories, at most 50 steps (a report draws any run; random's run to the limit);
+    random without trajectories in a copy evaluated with another seed."""
     folder = tmp_path_factory.mktemp("report")
     episodes = episode_set(["procedural:3", "procedural:11"], 2, seed=5)
     paths = []
@@ -51,7 +52,12 @@ def evaluated(tmp_path_factory, episode_set):
         out = folder / "results" / f"{policy}.json"
         evaluate(
             EvaluationRequest(
-                policy=policy, policy_args={}, episodes=episodes, modes=MODES, trajectories=True
+                policy=policy,
+                policy_args={},
+                episodes=episodes,
+                modes=MODES,
+                trajectories=True,
+                max_steps=50,
             ),
             out,
             workers=1,
