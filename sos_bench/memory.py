@@ -23,6 +23,9 @@ cell, channel 1 the visits of the cell, capped at ``VISIT_CAP`` and divided by i
 (C = 3, ``MEMORY_CHANNELS``) 1 where a bump lies in the cell. C = 2 is the first layout,
 without bumps, which networks trained before the bump channel read.
 
+``MemoryBatch`` holds the memories of several episodes (a batched policy's slots) and updates
+them with one numpy call per operation over the batch, to the same arrays bit for bit.
+
 Nothing here reads the simulator: the same observations give the same memory in training
 (sos_bench.learn.envs) and in evaluation (sos_bench.baselines.learned).
 """
@@ -130,6 +133,23 @@ class Odometry:
             self.target = self.landmark
 
 
+def bump_heading(
+    obs: dict, before: np.ndarray, yaw_before: float, pose: np.ndarray
+) -> np.ndarray | None:
+    """The start-frame heading [2] of the move that led to ``obs`` (from ``before``, yaw
+    ``yaw_before`` to ``pose``) if it was a forward move cut short (advanced less than
+    BUMP_SHARE of the commanded step along the heading), else None."""
+    if int(np.ravel(obs["step"])[0]) == 0:
+        return None
+    commanded, _ = commanded_motion(np.asarray(obs["prev_actions"], dtype=np.float64)[0])
+    if commanded < BUMP_MIN_STEP:  # a turn, or a step too short to tell
+        return None
+    heading = np.array([math.cos(yaw_before), math.sin(yaw_before)])
+    if float((pose - before) @ heading) >= BUMP_SHARE * commanded:
+        return None
+    return heading
+
+
 class EgocentricMemory:
     """One episode's map (module docstring). ``reset()`` at the start of an episode, then
     ``update(obs)`` with every observation, the first included."""
@@ -201,14 +221,9 @@ class EgocentricMemory:
 
     def mark_bump(self, obs: dict, before: np.ndarray, yaw_before: float) -> None:
         """Mark the cell ahead of the robot if the move that led to ``obs`` was a forward move
-        cut short (advanced less than BUMP_SHARE of the commanded step along the heading)."""
-        if int(np.ravel(obs["step"])[0]) == 0:
-            return
-        commanded, _ = commanded_motion(np.asarray(obs["prev_actions"], dtype=np.float64)[0])
-        if commanded < BUMP_MIN_STEP:  # a turn, or a step too short to tell
-            return
-        heading = np.array([math.cos(yaw_before), math.sin(yaw_before)])
-        if float((self.odometry.pose - before) @ heading) >= BUMP_SHARE * commanded:
+        cut short (``bump_heading``)."""
+        heading = bump_heading(obs, before, yaw_before, self.odometry.pose)
+        if heading is None:
             return
         rows, cols = self.world_cells(self.odometry.pose + self.bump_reach[:, None] * heading)
         self.bumps[rows, cols] = True
@@ -244,4 +259,169 @@ class EgocentricMemory:
                 np.add.at(out[1], (r[inside], k[inside]), grid[rows[inside], cols[inside]])
         np.minimum(out[1], VISIT_CAP, out=out[1])
         out[1] /= VISIT_CAP
+        return out
+
+
+VIEW_WINDOW = math.floor(2 * VIEW_SIDE / math.sqrt(2) / WORLD_CELL) + 3
+"""World cells a side of the window ``MemoryBatch`` cuts around each pose: at least the
+``hi - lo`` of ``EgocentricMemory.view`` (85 or 86 cells), the same for every row."""
+
+
+class MemoryBatch:
+    """The egocentric memories of several episodes, updated together: ``update(obs_list,
+    slots)`` gives, for every observation, what ``EgocentricMemory.update`` gives for it in
+    the memory of its slot (the same float32 arrays, bit for bit: tests/test_memory_batched.py),
+    with one numpy call per operation over the batch. The grids of all slots are stacked
+    ([slots, S, S]); each slot keeps its own ``Odometry``. ``reset(slot)`` at the start of the
+    slot's episode."""
+
+    def __init__(
+        self, cells: int = MEMORY_CELLS, spec: Spec = DEFAULT_SPEC, channels: int = MEMORY_CHANNELS
+    ) -> None:
+        self.single = EgocentricMemory(cells, spec, channels)
+        """The layout (cells, channels, grid size, band, rays) and the reference update."""
+        self.rows: dict[int, int] = {}
+        """slot -> its row of the stacked grids (in the order slots first appear)."""
+        self.odometry: list[Odometry] = []
+        size = self.single.size
+        self.occupied = np.zeros((0, size, size), dtype=bool)
+        self.visits = np.zeros((0, size, size), dtype=np.int16)
+        self.bumps = np.zeros((0, size, size), dtype=bool)
+
+    def row_of(self, slot: int) -> int:
+        """The row of ``slot`` in the stacked grids (a new slot gets empty grids)."""
+        if slot not in self.rows:
+            row = self.rows[slot] = len(self.odometry)
+            self.odometry.append(Odometry())
+            if row >= len(self.occupied):
+                grow = max(1, len(self.occupied))  # double the rows: amortised copies
+                self.occupied, self.visits, self.bumps = (
+                    np.concatenate([grid, np.zeros((grow, *grid.shape[1:]), grid.dtype)])
+                    for grid in (self.occupied, self.visits, self.bumps)
+                )
+        return self.rows[slot]
+
+    def reset(self, slot: int) -> None:
+        row = self.row_of(slot)
+        self.odometry[row].reset()
+        self.occupied[row] = False
+        self.visits[row] = 0
+        self.bumps[row] = False
+
+    def update(self, obs_list: list[dict], slots: list[int]) -> np.ndarray:
+        """float32 [B, C, N, N]: the memory of each observation's slot after it (slots
+        distinct)."""
+        if len(set(slots)) != len(slots):
+            raise ValueError(f"the slots of one memory update must be distinct, got {slots}")
+        rows = np.array([self.row_of(s) for s in slots], dtype=np.int64)
+        one = self.single
+        pose = np.empty((len(rows), 2))
+        cos_sin = np.empty((len(rows), 2))
+        bumps: list[np.ndarray] = []
+        for k, (obs, row) in enumerate(zip(obs_list, rows, strict=True)):
+            odo = self.odometry[row]
+            before, yaw_before = odo.pose.copy(), odo.yaw
+            odo.update(obs)
+            pose[k] = odo.pose
+            cos_sin[k] = math.cos(odo.yaw), math.sin(odo.yaw)
+            if one.channels == MEMORY_CHANNELS:
+                heading = bump_heading(obs, before, yaw_before, odo.pose)
+                if heading is not None:
+                    points = odo.pose + one.bump_reach[:, None] * heading
+                    bumps.append(np.column_stack([np.full(len(points), row), points]))
+        if bumps:
+            marked = np.concatenate(bumps)
+            self._mark(self.bumps, marked[:, 0].astype(np.int64), marked[:, 1], marked[:, 2])
+        self._map_obstacles(obs_list, rows, pose, cos_sin)
+        flat, inside = self._cells(rows, pose[:, 0], pose[:, 1])
+        np.add.at(self.visits.reshape(-1), flat[inside], 1)
+        return self._view(rows, pose, cos_sin)
+
+    def _cells(
+        self, rows: np.ndarray, x: np.ndarray, y: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(flat [K], inside [K]): the flat indices into the stacked grids of start-frame
+        points (x, y) of the rows ``rows``, and which lie in the grids (as world_cells)."""
+        size = self.single.size
+        col = np.floor(x / WORLD_CELL).astype(np.int64) + size // 2
+        row = np.floor(y / WORLD_CELL).astype(np.int64) + size // 2
+        inside = (col >= 0) & (col < size) & (row >= 0) & (row < size)
+        return (rows * size + row) * size + col, inside
+
+    def _mark(self, grid: np.ndarray, rows: np.ndarray, x: np.ndarray, y: np.ndarray) -> None:
+        flat, inside = self._cells(rows, x, y)
+        grid.reshape(-1)[flat[inside]] = True
+
+    def _map_obstacles(
+        self, obs_list: list[dict], rows: np.ndarray, pose: np.ndarray, cos_sin: np.ndarray
+    ) -> None:
+        """The depth pixels' obstacle points into ``occupied``: EgocentricMemory.update's
+        points and cells, the same numbers, computed for fewer pixels. A pixel under one of
+        the same depth in its image column is skipped when that one is in the height band:
+        its point (a function of the column and the depth: a wall's pixels down a column) is
+        that one's, obstacle or not. The sensor-range test ``hypot(depth, left) < range``
+        is decided from the squares where they are clear of the limit (by 1e-9, far beyond
+        their rounding) and by ``hypot`` elsewhere."""
+        one = self.single
+        spec = one.spec
+        depth = np.stack([np.asarray(o["depth"], dtype=np.float64) for o in obs_list])
+        right, up = one.rays(depth.shape[1:])
+        low, high = one.band
+        height = spec.camera_height + up[None, :, None] * depth
+        banded = (depth > 0) & (depth < spec.max_depth - 1e-3) & (height > low) & (height < high)
+        first = banded.copy()
+        first[:, 1:] &= ~(banded[:, :-1] & (depth[:, 1:] == depth[:, :-1]))
+        idx = np.flatnonzero(first)
+        fwd = depth.reshape(-1)[idx]
+        lft = -right[idx % depth.shape[2]] * fwd
+        limit = spec.sensor_range + 1.0
+        squares = fwd * fwd + lft * lft
+        near = squares < limit * limit
+        unsure = np.abs(squares - limit * limit) <= 1e-9 * limit * limit
+        if unsure.any():
+            near[unsure] = np.hypot(fwd[unsure], lft[unsure]) < limit
+        k = idx[near] // (depth.shape[1] * depth.shape[2])
+        fwd, lft = fwd[near], lft[near]
+        c, s = cos_sin[k, 0], cos_sin[k, 1]
+        x = pose[k, 0] + c * fwd - s * lft
+        y = pose[k, 1] + s * fwd + c * lft
+        self._mark(self.occupied, rows[k], x, y)
+
+    def _view(self, rows: np.ndarray, pose: np.ndarray, cos_sin: np.ndarray) -> np.ndarray:
+        """float32 [B, C, N, N]: each row's grids around its pose (EgocentricMemory.view),
+        from one window of VIEW_WINDOW cells a side per row: it holds the view's window, and
+        its other cells lie more than the view's half-diagonal from the pose (out of view)."""
+        one = self.single
+        n, size, b = one.cells, one.size, len(rows)
+        out = np.zeros((b, one.channels, n, n), dtype=np.float32)
+        reach = VIEW_SIDE / math.sqrt(2)
+        centre = size // 2
+        lo = np.floor((pose - reach) / WORLD_CELL).astype(int) + centre
+        start = np.clip(lo, 0, size - VIEW_WINDOW)
+        cell = VIEW_SIDE / n
+        grids = (self.occupied, self.visits, self.bumps)[: one.channels]
+        for channel, grid in enumerate(grids):
+            windows = np.lib.stride_tricks.sliding_window_view(
+                grid, (VIEW_WINDOW, VIEW_WINDOW), axis=(1, 2)
+            )[rows, start[:, 1], start[:, 0]]
+            flat = np.flatnonzero(windows)
+            if not len(flat):
+                continue
+            k, cell_of = np.divmod(flat, VIEW_WINDOW * VIEW_WINDOW)
+            wr, wc = np.divmod(cell_of, VIEW_WINDOW)
+            x = (wc + start[k, 0] - size // 2 + 0.5) * WORLD_CELL - pose[k, 0]
+            y = (wr + start[k, 1] - size // 2 + 0.5) * WORLD_CELL - pose[k, 1]
+            c, s = cos_sin[k, 0], cos_sin[k, 1]
+            forward = c * x + s * y
+            left = -s * x + c * y
+            r = np.floor((VIEW_SIDE / 2 - forward) / cell).astype(np.int64)
+            q = np.floor((VIEW_SIDE / 2 - left) / cell).astype(np.int64)
+            inside = (r >= 0) & (r < n) & (q >= 0) & (q < n)
+            if channel != 1:
+                out[k[inside], channel, r[inside], q[inside]] = 1.0
+            else:
+                values = windows.reshape(-1)[flat[inside]]
+                np.add.at(out[:, 1], (k[inside], r[inside], q[inside]), values)
+        np.minimum(out[:, 1], VISIT_CAP, out=out[:, 1])
+        out[:, 1] /= VISIT_CAP
         return out

@@ -19,7 +19,7 @@ import numpy as np
 from sos_bench.errors import WeightsFileError
 from sos_bench.learn import require_learn_extra
 from sos_bench.learn.runs import run_config_of, training_summary
-from sos_bench.memory import EgocentricMemory
+from sos_bench.memory import MemoryBatch
 
 WEIGHTS_DIR = Path(__file__).resolve().parent / "weights"
 
@@ -111,7 +111,13 @@ class LearnedPolicy:
         if batch_size is not None:
             self.batch_size = batch_size  # 1: evaluate calls it per episode (same results)
         self.num_timesteps = self.network.num_timesteps
-        self._memories: dict[int, EgocentricMemory] = {}
+        self.memory: MemoryBatch | None = None
+        """The egocentric memories of the slots' episodes, updated together (a network
+        trained with memory)."""
+        if self.network.memory_cells:
+            self.memory = MemoryBatch(
+                self.network.memory_cells, channels=self.network.memory_channels
+            )
         config = run_config_of(self.weights_path)
         self.training = None if config is None else training_summary(config, self.num_timesteps)
 
@@ -131,17 +137,8 @@ class LearnedPolicy:
 
     def reset(self, *, seed: int, slot: int = 0) -> None:
         self._rngs[slot] = np.random.default_rng(seed)
-        if self.network.memory_cells:
-            self.memory_of(slot).reset()
-
-    def memory_of(self, slot: int) -> EgocentricMemory:
-        """The egocentric memory of the episode in ``slot`` (made once per slot, reset per
-        episode)."""
-        if slot not in self._memories:
-            self._memories[slot] = EgocentricMemory(
-                self.network.memory_cells, channels=self.network.memory_channels
-            )
-        return self._memories[slot]
+        if self.memory is not None:
+            self.memory.reset(slot)
 
     def act_batch(self, obs_list, slots) -> np.ndarray:
         t = self._torch
@@ -151,13 +148,9 @@ class LearnedPolicy:
             ang = t.as_tensor(np.array([[float(np.ravel(o["target_angle"])[0])] for o in obs_list]))
             prev = t.as_tensor(np.stack([o["prev_actions"] for o in obs_list]))
             memory = None
-            if self.network.memory_cells:
-                # each episode's memory, advanced by its observation (sos_bench.memory)
-                memory = t.as_tensor(
-                    np.stack(
-                        [self.memory_of(s).update(o) for o, s in zip(obs_list, slots, strict=True)]
-                    )
-                )
+            if self.memory is not None:
+                # each episode's memory, advanced by its observation, all in one update
+                memory = t.as_tensor(self.memory.update(obs_list, list(slots)))
             mean = self.network.forward_each(depth, vec, ang, prev, memory)
         action = mean.numpy().astype(np.float64)
         if not self.deterministic:
