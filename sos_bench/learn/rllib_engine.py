@@ -262,19 +262,25 @@ def module_class() -> type:
 
 
 # -- the algorithm -----------------------------------------------------------------------------
-def ppo_config(config: TrainConfig, env_runners: int) -> Any:
-    """RLlib's PPOConfig of ``config`` with ``env_runners`` remote env runners (0: the envs in
-    this process), each stepping envs / env_runners of the config's envs."""
-    from ray.rllib.algorithms.ppo import PPOConfig
-    from ray.rllib.core.rl_module.rl_module import RLModuleSpec
-
+def envs_per_runner(config: TrainConfig, env_runners: int) -> int:
+    """The envs each env runner steps (all of them with 0 runners: this process's); a
+    SosBenchError when --envs is no multiple of --env-runners."""
     runners = max(1, env_runners)
     if config.envs % runners:
         raise SosBenchError(
             f"--envs {config.envs} does not split over --env-runners {env_runners}: "
             "give a multiple of the env runners"
         )
-    per_runner = config.envs // runners
+    return config.envs // runners
+
+
+def ppo_config(config: TrainConfig, env_runners: int) -> Any:
+    """RLlib's PPOConfig of ``config`` with ``env_runners`` remote env runners (0: the envs in
+    this process), each stepping envs / env_runners of the config's envs."""
+    from ray.rllib.algorithms.ppo import PPOConfig
+    from ray.rllib.core.rl_module.rl_module import RLModuleSpec
+
+    per_runner = envs_per_runner(config, env_runners)
     return (
         PPOConfig()
         .framework("torch")
@@ -324,16 +330,17 @@ def start_ray(address: str | None, env_runners: int) -> bool:
     True when this call started it. A cluster with fewer CPUs than env runners is refused."""
     import ray
 
+    address = address or os.environ.get("RAY_ADDRESS") or None
+    if address:
+        _check_reachable(address)
     if ray.is_initialized():
         return False
-    address = address or os.environ.get("RAY_ADDRESS") or None
     kwargs: dict[str, Any] = {
         "include_dashboard": False,
         "log_to_driver": False,
         "logging_level": "ERROR",
     }
     if address:
-        _check_reachable(address)
         kwargs["address"] = address
     else:
         kwargs["num_cpus"] = max(os.cpu_count() or 1, env_runners)
@@ -552,6 +559,7 @@ def train_rllib(
     """Train PPO with RLlib as ``config`` says into the run folder ``out`` (locked for the run,
     as train.train_ppo); returns out/policy.pt. ``resume``: continue from the newest
     checkpoint (``train.resumed_config``)."""
+    envs_per_runner(config, env_runners)  # before any work
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     with RunLock(out):
