@@ -14,7 +14,8 @@ of unpacking and test nothing more: the wheel's declared requirements are checke
 pyproject.toml's, and `pip check` in the venv checks that they are met.
 
 Marked ``wheel`` (``pytest -m wheel`` runs only these; ``make test`` runs them with the rest).
-It takes a few minutes: the build and install, then two scenes of the sos-procedural-v1 test split.
+It takes a few minutes: the build and install, then one or two scenes of the sos-procedural-v1
+test split.
 """
 
 from __future__ import annotations
@@ -212,8 +213,9 @@ def test_the_installed_package_is_the_wheel_not_this_checkout(installed):
 
 def test_demo_runs_from_the_installed_package(installed):
     bin_dir, env, work = installed
-    # The demo (on 2 of the 14 scenes: the packaging is the property) reads and writes this
-    # run's grid cache (tests/conftest.py), so that the grids are computed once in the suite.
+    # The demo (on 1 of the 14 scenes, in one process: the packaging is the property; worker
+    # processes give the same rows: tests/test_evaluate.py, test_generate.py) reads and writes
+    # this run's grid cache (tests/conftest.py), so that the grids are computed once in the suite.
     # Its keys hold the code and library versions that make a grid, so an entry of this
     # checkout is one of the wheel's only when it is the same grid. The other tests here start
     # from a new user's empty cache.
@@ -225,9 +227,9 @@ def test_demo_runs_from_the_installed_package(installed):
             "--episodes-per-scene",
             "1",
             "--scenes",
-            "2",
+            "1",
             "--workers",
-            "2",
+            "1",
             "--out-dir",
             "demo",
         ],
@@ -235,7 +237,7 @@ def test_demo_runs_from_the_installed_package(installed):
         env,
     )
     assert "reusing the committed test split" in out
-    assert "its first 2 scene(s)" in out
+    assert "its first 1 scene(s)" in out
     assert (work / "demo" / "leaderboard.md").is_file()
     assert (work / "demo" / "episode.png").is_file()
 
