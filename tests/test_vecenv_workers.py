@@ -88,6 +88,9 @@ def test_the_vec_env_api_reaches_each_env_in_its_worker():
             venv.step(bad)
         _, rewards, dones, infos = venv.step(_actions(n))
         assert rewards.dtype == np.float32 and dones.dtype == bool and len(infos) == n
+        venv.step_async(_actions(n))
+        venv.reset()  # the pending step's replies are read first, not taken for the reset's
+        assert len(venv.step(_actions(n))[3]) == n
         segment = _segment(venv)
         assert segment.exists()
     finally:

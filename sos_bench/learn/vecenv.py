@@ -302,6 +302,8 @@ class SosProcessVecEnv(VecEnv):
 
     # -- the VecEnv API ---------------------------------------------------------------------
     def reset(self) -> VecEnvObs:
+        if self._waiting:  # a step_async() not waited for: its replies first
+            self.step_wait()
         replies = self._call(
             "reset",
             {

@@ -1,0 +1,204 @@
+"""Vector-env throughput on these cores: env steps/s with random actions of the in-process
+SosVecEnv (every env in one batched simulator call) against SosProcessVecEnv with 1 and 2
+worker processes (each stepping its share in one batched call, buffers in shared memory),
+the speed-ups, the start-up cost and the per-step synchronisation cost.
+
+All the vector envs of one env count are alive at once and measured in turn, several times
+(interleaved; the median), so that the ratios come from one run under one load.
+
+Run: `.venv/bin/python -m benchmarks.bench_vecenv` (about 1-2 minutes on an idle machine).
+"""
+
+from __future__ import annotations
+
+import os
+import statistics
+import time
+from typing import Any
+
+import numpy as np
+
+from sos_bench.datasets import load_recipe
+
+from .common import print_table
+
+ENV_COUNTS = (8, 16)
+WORKERS = (1, 2)
+DEPTH = (64, 64)
+STEPS = 150
+"""Vector steps per measurement (STEPS x envs env steps)."""
+REPEATS = 3
+WARMUP = 20
+SYNC_CALLS = 200
+
+
+def _episodes() -> str:
+    return str(load_recipe("sos-procedural-v1").split("test").committed_path)
+
+
+def _make_env() -> Any:
+    from sos_bench.learn.envs import SosEnv
+
+    return SosEnv(_episodes(), task="inspection", depth_resolution=DEPTH)
+
+
+def _actions(n: int, steps: int, seed: int) -> np.ndarray:
+    """float32 [steps, n, 3], uniform over the action box (half of them turns)."""
+    rng = np.random.default_rng(seed)
+    low, high = np.array([0.0, 0.0, -1.0]), np.ones(3)
+    return rng.uniform(low, high, size=(steps, n, 3)).astype(np.float32)
+
+
+def _build(kind: str, n: int, start_method: str | None = None) -> tuple[Any, float]:
+    """(vector env seeded and reset with every scene built in every process, seconds)."""
+    from sos_bench.learn.vecenv import SosProcessVecEnv, SosVecEnv
+
+    t0 = time.perf_counter()
+    venv: Any
+    if kind == "in-process":
+        venv = SosVecEnv([_make_env] * n)
+    else:
+        venv = SosProcessVecEnv([_make_env] * n, workers=int(kind), start_method=start_method)
+    venv.env_method("preload_scenes")
+    venv.seed(0)
+    venv.reset()
+    return venv, time.perf_counter() - t0
+
+
+def _worker_cpu(venv: Any) -> float:
+    """CPU seconds (user + system) the workers of ``venv`` have used (Linux /proc; 0.0 for
+    the in-process env, nan where there is no /proc)."""
+    total = 0.0
+    for process in getattr(venv, "processes", []):
+        try:
+            with open(f"/proc/{process.pid}/stat") as f:
+                fields = f.read().rsplit(")", 1)[1].split()
+        except OSError:
+            return float("nan")
+        total += (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    return total
+
+
+def _rate(venv: Any, actions: np.ndarray) -> tuple[float, float, float]:
+    """(env steps/s, main-process CPU s per env step, workers' CPU s per env step)."""
+    n = actions.size // 3
+    t0, c0, w0 = time.perf_counter(), time.process_time(), _worker_cpu(venv)
+    for a in actions:
+        venv.step(a)
+    wall, cpu, workers = (
+        time.perf_counter() - t0,
+        time.process_time() - c0,
+        _worker_cpu(venv) - w0,
+    )
+    return n / wall, cpu / n, workers / n
+
+
+def _sync_us(venv: Any) -> float:
+    """Median microseconds of a round trip to every env's process that does nothing."""
+    times = []
+    for _ in range(SYNC_CALLS):
+        t0 = time.perf_counter()
+        venv.get_attr("max_steps")
+        times.append(time.perf_counter() - t0)
+    return 1e6 * statistics.median(times)
+
+
+def measure(n: int) -> dict[str, dict[str, float]]:
+    """Per kind (in-process, 1, 2 workers): median env steps/s, start-up s, sync us."""
+    kinds = ["in-process", *(str(w) for w in WORKERS)]
+    built = {kind: _build(kind, n) for kind in kinds}
+    rates: dict[str, list[tuple[float, float, float]]] = {kind: [] for kind in kinds}
+    try:
+        for kind in kinds:
+            _rate(built[kind][0], _actions(n, WARMUP, seed=1))  # (episodes under way)
+        for rep in range(REPEATS):
+            actions = _actions(n, STEPS, seed=100 + rep)
+            for kind in kinds if rep % 2 == 0 else kinds[::-1]:
+                rates[kind].append(_rate(built[kind][0], actions))
+        sync = {kind: _sync_us(built[kind][0]) for kind in kinds}
+    finally:
+        for venv, _ in built.values():
+            venv.close()
+    return {
+        kind: {
+            "rate": statistics.median(r[0] for r in rates[kind]),
+            "main_cpu": statistics.median(r[1] for r in rates[kind]),
+            "worker_cpu": statistics.median(r[2] for r in rates[kind]),
+            "startup": built[kind][1],
+            "constructor": float(getattr(built[kind][0], "startup_s", float("nan"))),
+            "sync": sync[kind],
+        }
+        for kind in kinds
+    }
+
+
+def startup_by_method(n: int = 8, workers: int = 2) -> dict[str, float]:
+    """Seconds to a reset vector env of ``workers`` processes, by start method."""
+    out = {}
+    for method in ("forkserver", "spawn"):
+        venv, seconds = _build(str(workers), n, start_method=method)
+        venv.close()
+        out[method] = seconds
+    return out
+
+
+def main() -> None:
+    load_before = os.getloadavg()[0]
+    t0 = time.perf_counter()
+    results = {n: measure(n) for n in ENV_COUNTS}
+    methods = startup_by_method()
+    rows: list[list] = []
+    for n, by_kind in results.items():
+        base, one = by_kind["in-process"]["rate"], by_kind["1"]["rate"]
+        for kind, r in by_kind.items():
+            label = "SosVecEnv (in-process)" if kind == "in-process" else f"{kind} worker(s)"
+            rows.append(
+                [
+                    n,
+                    label,
+                    f"{r['rate']:,.0f}",
+                    f"{r['rate'] / base:.2f}",
+                    "-" if kind == "in-process" else f"{r['rate'] / one:.2f}",
+                    f"{1e6 * r['main_cpu']:.0f}",
+                    f"{1e6 * r['worker_cpu']:.0f}",
+                    f"{r['startup']:.1f}",
+                    f"{r['sync']:.0f}",
+                ]
+            )
+    print_table(
+        f"Vector env steps/s, random actions ({DEPTH[0]}x{DEPTH[1]} depth, sos-procedural-v1 "
+        f"test episodes, inspection, median of {REPEATS} x {STEPS} vector steps, "
+        f"{os.cpu_count()} cores, load average {load_before:.1f} at the start)",
+        [
+            "envs",
+            "vector env",
+            "env steps/s",
+            "vs in-process",
+            "vs 1 worker",
+            "main CPU us / env step",
+            "workers' CPU us / env step",
+            "start-up s (built, scenes loaded, reset)",
+            "round trip us (get_attr)",
+        ],
+        rows,
+    )
+    for n, by_kind in results.items():
+        # the model of docs/performance.md: a vector step of n envs over N workers takes
+        # W / N (the workers, in parallel) + M (the main process, serial): 2 workers on 2
+        # idle cores go (W + M) / (W / 2 + M) times as fast as one
+        w, m = by_kind["1"]["worker_cpu"], by_kind["1"]["main_cpu"]
+        print(
+            f"\n{n} envs, 1 worker: W = {1e6 * w:.0f} us and M = {1e6 * m:.0f} us of CPU per "
+            f"env step: 2 workers on 2 idle cores should give {(w + m) / (w / 2 + m):.2f}x, "
+            f"and the main process saturates at {w / max(m, 1e-9):.0f} busy workers"
+        )
+    print_table(
+        "Start-up of 2 workers (8 envs) by start method: seconds to a reset vector env",
+        ["start method", "seconds"],
+        [[m, f"{s:.1f}"] for m, s in methods.items()],
+    )
+    print(f"\n(bench_vecenv ran {time.perf_counter() - t0:.0f} s)")
+
+
+if __name__ == "__main__":
+    main()
