@@ -276,8 +276,13 @@ class MemoryBatch:
     slot's episode."""
 
     def __init__(
-        self, cells: int = MEMORY_CELLS, spec: Spec = DEFAULT_SPEC, channels: int = MEMORY_CHANNELS
+        self,
+        cells: int = MEMORY_CELLS,
+        spec: Spec = DEFAULT_SPEC,
+        channels: int = MEMORY_CHANNELS,
+        slots: int = 1,
     ) -> None:
+        """``slots``: how many slots to make room for at once (more grow the grids)."""
         self.single = EgocentricMemory(cells, spec, channels)
         """The layout (cells, channels, grid size, band, rays) and the reference update."""
         self.rows: dict[int, int] = {}
@@ -287,6 +292,20 @@ class MemoryBatch:
         self.occupied = np.zeros((0, size, size), dtype=bool)
         self.visits = np.zeros((0, size, size), dtype=np.int16)
         self.bumps = np.zeros((0, size, size), dtype=bool)
+        self._windows: tuple[np.ndarray, ...] = ()
+        self._grow(max(1, int(slots)))
+
+    def _grow(self, rows: int) -> None:
+        """``rows`` more rows of empty grids, and the views of their windows."""
+        self.occupied, self.visits, self.bumps = (
+            np.concatenate([grid, np.zeros((rows, *grid.shape[1:]), grid.dtype)])
+            for grid in (self.occupied, self.visits, self.bumps)
+        )
+        # [rows, S - W + 1, S - W + 1, W, W]: window (y, x) of a row, without a copy
+        self._windows = tuple(
+            np.lib.stride_tricks.sliding_window_view(grid, (VIEW_WINDOW, VIEW_WINDOW), (1, 2))
+            for grid in (self.occupied, self.visits, self.bumps)
+        )
 
     def row_of(self, slot: int) -> int:
         """The row of ``slot`` in the stacked grids (a new slot gets empty grids)."""
@@ -294,11 +313,7 @@ class MemoryBatch:
             row = self.rows[slot] = len(self.odometry)
             self.odometry.append(Odometry())
             if row >= len(self.occupied):
-                grow = max(1, len(self.occupied))  # double the rows: amortised copies
-                self.occupied, self.visits, self.bumps = (
-                    np.concatenate([grid, np.zeros((grow, *grid.shape[1:]), grid.dtype)])
-                    for grid in (self.occupied, self.visits, self.bumps)
-                )
+                self._grow(len(self.occupied))  # double the rows: amortised copies
         return self.rows[slot]
 
     def reset(self, slot: int) -> None:
@@ -399,11 +414,8 @@ class MemoryBatch:
         lo = np.floor((pose - reach) / WORLD_CELL).astype(int) + centre
         start = np.clip(lo, 0, size - VIEW_WINDOW)
         cell = VIEW_SIDE / n
-        grids = (self.occupied, self.visits, self.bumps)[: one.channels]
-        for channel, grid in enumerate(grids):
-            windows = np.lib.stride_tricks.sliding_window_view(
-                grid, (VIEW_WINDOW, VIEW_WINDOW), axis=(1, 2)
-            )[rows, start[:, 1], start[:, 0]]
+        for channel, view in enumerate(self._windows[: one.channels]):
+            windows = view[rows, start[:, 1], start[:, 0]]
             flat = np.flatnonzero(windows)
             if not len(flat):
                 continue

@@ -116,7 +116,10 @@ class LearnedPolicy:
         trained with memory)."""
         if self.network.memory_cells:
             self.memory = MemoryBatch(
-                self.network.memory_cells, channels=self.network.memory_channels
+                self.network.memory_cells,
+                channels=self.network.memory_channels,
+                # room for the slots evaluate uses (a bad batch_size is its to name)
+                slots=self.batch_size if isinstance(self.batch_size, int) else 1,
             )
         config = run_config_of(self.weights_path)
         self.training = None if config is None else training_summary(config, self.num_timesteps)
