@@ -4,8 +4,7 @@ writes the same dataset and weights as an uninterrupted one."""
 
 import dataclasses
 import json
-import subprocess
-import sys
+import shutil
 
 import numpy as np
 import pytest
@@ -51,24 +50,12 @@ TINY = DaggerConfig(
 
 
 @pytest.fixture(scope="module")
-def episodes(tmp_path_factory):
+def episodes(episode_set, tmp_path_factory):
+    """4 episodes of procedural-v2:5, seed 0 (as `sos-bench generate --scene procedural-v2:5
+    --episodes-per-scene 4` draws them; made once per run, tests/conftest.py), as
+    episodes.parquet (the name a run's config records)."""
     path = tmp_path_factory.mktemp("dagger") / "episodes.parquet"
-    subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "sos_bench.cli",
-            "generate",
-            "--scene",
-            "procedural-v2:5",
-            "--episodes-per-scene",
-            "4",
-            "--out",
-            str(path),
-        ],
-        check=True,
-        capture_output=True,
-    )
+    shutil.copyfile(episode_set(["procedural-v2:5"], 4, seed=0), path)
     return path
 
 
@@ -200,12 +187,14 @@ def test_a_resumed_run_writes_the_same_dataset_and_weights(episodes, tmp_path):
 
 
 def test_train_command_with_dagger_writes_a_policy_ddppo_loads(episodes, tmp_path):
+    from click.testing import CliRunner
+
+    from sos_bench.cli import main
+
     out = tmp_path / "run"
-    result = subprocess.run(
+    result = CliRunner().invoke(  # the command in this process (the training is the property)
+        main,
         [
-            sys.executable,
-            "-m",
-            "sos_bench.cli",
             "train",
             "--task",
             "pointnav",
@@ -232,10 +221,8 @@ def test_train_command_with_dagger_writes_a_policy_ddppo_loads(episodes, tmp_pat
             "--val-limit",
             "2",
         ],
-        capture_output=True,
-        text=True,
     )
-    assert result.returncode == 0, result.stderr[-2000:]
+    assert result.exit_code == 0, (result.output[-2000:], result.exc_info)
     assert "best on val: iteration 0" in result.stdout
     from sos_bench.policies import load_policy
 
@@ -249,11 +236,7 @@ def test_train_command_with_dagger_writes_a_policy_ddppo_loads(episodes, tmp_pat
     }
     loaded.policy.reset(seed=0)
     assert loaded.policy.act(obs).shape == (3,)
-    from click.testing import CliRunner
-
-    from sos_bench.cli import main
-
-    bad = CliRunner().invoke(  # refused before any work: in this process, not a new one
+    bad = CliRunner().invoke(  # refused before any work
         main,
         [
             "train",
