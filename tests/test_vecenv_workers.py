@@ -8,7 +8,7 @@ import gc
 import os
 import signal
 import time
-from pathlib import Path
+from multiprocessing import shared_memory
 
 import numpy as np
 import pytest
@@ -18,7 +18,6 @@ from sos_bench.learn.envs import SosEnv
 from sos_bench.learn.vecenv import SosProcessVecEnv, SosVecEnv, VecEnvWorkerError
 
 TEST_SPLIT = str(load_recipe("sos-procedural-v1").split("test").committed_path)
-SHM = Path("/dev/shm")
 
 
 def _factories(n: int, bad: int | None = None, how: str = "raise"):
@@ -44,9 +43,24 @@ def _factories(n: int, bad: int | None = None, how: str = "raise"):
     return [make(k) for k in range(n)]
 
 
-def _segment(venv: SosProcessVecEnv) -> Path:
+class _Segment:
+    """A shared-memory block by name: ``exists()`` attaches to it (portable: no /dev/shm)."""
+
+    def __init__(self, name: str) -> None:
+        self.name = name
+
+    def exists(self) -> bool:
+        try:
+            block = shared_memory.SharedMemory(name=self.name)
+        except FileNotFoundError:
+            return False
+        block.close()
+        return True
+
+
+def _segment(venv: SosProcessVecEnv) -> _Segment:
     assert venv._shm is not None
-    return SHM / venv._shm.name
+    return _Segment(venv._shm.name)
 
 
 def _actions(n: int) -> np.ndarray:
@@ -152,14 +166,30 @@ def test_a_worker_that_hangs_is_reported_after_the_timeout():
     assert not any(p.is_alive() for p in venv.processes)
 
 
-def test_a_failing_factory_fails_the_start_up_and_leaves_nothing_running():
-    before = set(SHM.iterdir())
+def test_a_failing_factory_fails_the_start_up_and_leaves_nothing_running(monkeypatch):
+    created, started = [], []
+
+    class Recording(shared_memory.SharedMemory):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            created.append(self.name)
+
+    real_init = SosProcessVecEnv.__init__
+
+    def recording_init(self, *args, **kwargs):
+        started.append(self)
+        real_init(self, *args, **kwargs)
+
+    monkeypatch.setattr(shared_memory, "SharedMemory", Recording)
+    monkeypatch.setattr(SosProcessVecEnv, "__init__", recording_init)
     with pytest.raises(VecEnvWorkerError) as caught:
         SosProcessVecEnv(_factories(3, bad=2, how="start-up"), workers=2)
     message = str(caught.value)
     assert "worker 1 of 2 (envs 1-2" in message and "during start-up" in message
     assert "failed: FileNotFoundError: no such episodes file: broken.parquet" in message
-    assert set(SHM.iterdir()) <= before
+    assert not any(_Segment(name).exists() for name in created)
+    assert len(started[0].processes) == 2
+    assert not any(p.is_alive() for p in started[0].processes)
     for bad in (0, 4, 1.5):
         with pytest.raises(ValueError, match="workers must be an int from 1 to"):
             SosProcessVecEnv(_factories(3), workers=bad)  # type: ignore[arg-type]
