@@ -9,11 +9,11 @@ from sos_bench.cli import main
 from sos_bench.episodes import read_episodes
 from sos_bench.episodes.resolve import load_episode_scene
 
-INTEL = SCENES / "intel_research_lab" / "intel.yaml"
+DEPOT = SCENES / "nav2_depot" / "depot.yaml"  # a small 2D (ROS) map: 311 x 608 cells
 
 
 def _info(*args):
-    r = CliRunner().invoke(main, ["scenes", "info", str(INTEL), "--json", *args])
+    r = CliRunner().invoke(main, ["scenes", "info", str(DEPOT), "--json", *args])
     assert r.exit_code == 0, r.output
     return json.loads(r.output)
 
@@ -21,7 +21,7 @@ def _info(*args):
 def test_scenes_info_takes_the_ceiling_option():
     auto, none, high = _info(), _info("--ceiling", "none"), _info("--ceiling", "3.2")
     assert auto["triangles"] == none["triangles"] + 2 == high["triangles"] + 0
-    r = CliRunner().invoke(main, ["scenes", "info", str(INTEL), "--ceiling", "low"])
+    r = CliRunner().invoke(main, ["scenes", "info", str(DEPOT), "--ceiling", "low"])
     assert r.exit_code == 2 and "invalid ceiling" in r.output
 
 
@@ -32,7 +32,7 @@ def test_generate_records_a_non_default_ceiling_and_evaluation_reloads_it(tmp_pa
         [
             "generate",
             "--scene",
-            str(INTEL),
+            str(DEPOT),
             "--episodes-per-scene",
             "2",
             "--ceiling",
