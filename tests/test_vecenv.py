@@ -14,7 +14,7 @@ from sos_bench.learn.vecenv import SosProcessVecEnv, SosVecEnv
 TEST_SPLIT = str(load_recipe("sos-procedural-v1").split("test").committed_path)
 
 
-def _factories(task: str, n: int):
+def _factories(task: str, n: int, memory_cells: int = 0):
     def make(k):
         return lambda: SosEnv(
             TEST_SPLIT,
@@ -22,6 +22,7 @@ def _factories(task: str, n: int):
             mode=("cs", "cns", "ncns")[k % 3],
             depth_resolution=(24, 32),
             max_steps=12,
+            memory_cells=memory_cells,
         )
 
     return [make(k) for k in range(n)]
@@ -42,25 +43,27 @@ def _same(a, b, where: str) -> None:
         assert a == b and type(a) is type(b), where
 
 
-def _vec_env(kind: str, task: str, n: int):
+def _vec_env(kind: str, factories: list):
     if kind == "batched":
-        return SosVecEnv(_factories(task, n))
-    return SosProcessVecEnv(_factories(task, n), workers=int(kind.split("-")[0]))
+        return SosVecEnv(factories)
+    return SosProcessVecEnv(factories, workers=int(kind.split("-")[0]))
 
 
 @pytest.mark.parametrize(
-    ("task", "kind"),
+    ("task", "kind", "memory_cells"),
     [
-        ("inspection", "batched"),
-        ("pointnav", "batched"),
-        ("inspection", "1-worker"),
-        ("inspection", "2-workers"),
-        ("pointnav", "2-workers"),
+        ("inspection", "batched", 0),
+        ("pointnav", "batched", 0),
+        ("inspection", "1-worker", 0),
+        ("inspection", "2-workers", 0),
+        ("pointnav", "2-workers", 0),
+        ("inspection", "2-workers", 8),  # the egocentric memory: per-env state, a Dict key
     ],
 )
-def test_batched_vec_envs_match_dummy_vec_env_bit_for_bit(task, kind):
+def test_batched_vec_envs_match_dummy_vec_env_bit_for_bit(task, kind, memory_cells):
     n, steps = 5, 40
-    dummy, batched = DummyVecEnv(_factories(task, n)), _vec_env(kind, task, n)
+    dummy = DummyVecEnv(_factories(task, n, memory_cells))
+    batched = _vec_env(kind, _factories(task, n, memory_cells))
     try:
         for venv in (dummy, batched):
             venv.seed(7)
