@@ -27,7 +27,7 @@ WORKERS = (1, 2)
 DEPTH = (64, 64)
 STEPS = 150
 """Vector steps per measurement (STEPS x envs env steps)."""
-REPEATS = 3
+REPEATS = 5
 WARMUP = 20
 SYNC_CALLS = 200
 

@@ -93,6 +93,9 @@ def test_the_vec_env_api_reaches_each_env_in_its_worker():
             venv.get_attr("max_steps", indices=[5])
         venv.seed(0)
         venv.reset()
+        # a value that cannot cross (the simulator holds an Embree scene): the env goes on
+        with pytest.raises(TypeError, match="reply does not pickle"):
+            venv.get_attr("current_sim", indices=[0])
         # bad actions: one line, and the env goes on
         with pytest.raises(ValueError, match=r"shape \(5, 3\)"):
             venv.step(np.zeros((4, 3)))

@@ -196,7 +196,12 @@ def _loop(
                 reply = ("ok", _env_call(batch.envs, message))
         except Exception as error:
             reply = _failure(command, error)
-        conn.send(reply)
+        try:
+            conn.send(reply)  # pickled whole before a byte is written
+        except (EOFError, BrokenPipeError):
+            raise
+        except Exception as error:  # a value that does not pickle (an attribute's)
+            conn.send(_failure(command, TypeError(f"the reply does not pickle: {error}")))
 
 
 def _env_call(envs: list, message: tuple) -> Any:
