@@ -287,12 +287,22 @@ def test_load_results_roundtrip(tmp_path):
     assert load_results(_write(tmp_path, res)) == res
 
 
-def _committed_results_copies(tmp_path, names=("random", "oracle-navigation")):
+def _committed_results_copies(tmp_path, names=("random", "oracle-navigation"), scenes=2):
+    """Copies of committed sos-procedural-v1 results files cut to the rows of their first
+    ``scenes`` scenes (60 episodes x 3 modes of 1,260 rows), their aggregates recomputed from
+    those rows: valid results files a table is made of, whose bootstrap intervals take a
+    fraction of the time (the check compares the text, whatever the number of rows)."""
+    from sos_bench.results import recomputed_results
+
     root = Path(__file__).resolve().parents[1] / "leaderboards" / "sos-procedural-v1-test"
     paths = []
     for name in names:
+        data = json.loads((root / f"{name}.json").read_text())
+        keep = list(dict.fromkeys(r["scene_id"] for r in data["episodes"]))[:scenes]
+        data["episodes"] = [r for r in data["episodes"] if r["scene_id"] in keep]
+        data.update(recomputed_results(data, name))
         p = tmp_path / f"{name}.json"
-        p.write_bytes((root / f"{name}.json").read_bytes())
+        p.write_text(json.dumps(data, indent=1))
         paths.append(p)
     return paths
 
