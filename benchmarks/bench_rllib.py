@@ -1,0 +1,166 @@
+"""PPO on RLlib against PPO on stable-baselines3: learning curves and throughput (issue 30).
+
+Both engines train the same network (sos_bench.learn.network) on the same episodes with the
+same seeds and PPO settings (`sos-bench train --engine sb3|rllib`, sos_bench/learn/
+rllib_engine.py), one run after the other, interleaved by seed. The table gives, at every
+fifth of --steps, each engine's success rate and episode reward (the learning curve's window of
+the last 200 episodes) as the mean over the seeds and their range [min, max], and the env steps
+per second of training; the last line says whether the two engines end alike: their ranges
+over the seeds overlap, or their means differ by no more than the wider range.
+
+    nice -n 10 python -m benchmarks.bench_rllib --steps 100000 --seeds 0 1 --out runs/engines
+    python -m benchmarks.bench_rllib --steps 8192 --seeds 0 --env-runners 1 2 --out /tmp/t
+
+Needs the rllib extra (pip install -e ".[rllib]"). The episodes: the committed test split of
+sos-procedural-v1 (a benchmark of the engines, not a policy to ship). Runs already in --out
+(a policy.pt in their folder) are read, not trained again.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from sos_bench.datasets import load_recipe
+from sos_bench.learn.config import TrainConfig
+
+from .common import print_table
+
+MILESTONES = 5
+
+
+def run(
+    out: Path, engine: str, seed: int, steps: int, env_runners: int, envs: int, depth: int
+) -> Path:
+    """Train one run (unless its folder already holds a policy.pt); returns its folder."""
+    folder = out / (f"sb3-seed{seed}" if engine == "sb3" else f"rllib-x{env_runners}-seed{seed}")
+    if (folder / "policy.pt").is_file():
+        return folder
+    config = TrainConfig(
+        "inspection",
+        steps,
+        envs=envs,
+        seed=seed,
+        depth_resolution=(depth, depth),
+        episodes=str(load_recipe("sos-procedural-v1").split("test").committed_path),
+        checkpoint_every=10**9,
+    )
+    t0 = time.time()
+    if engine == "sb3":
+        from sos_bench.learn.train import train_ppo
+
+        train_ppo(config, folder)
+    else:
+        from sos_bench.learn.rllib_engine import train_rllib
+
+        train_rllib(config, folder, env_runners=env_runners)
+    (folder / "wall_s.txt").write_text(f"{time.time() - t0:.1f}\n")
+    return folder
+
+
+def curve(folder: Path) -> list[dict[str, float]]:
+    with open(folder / "learning_curve.csv", newline="") as f:
+        return [{k: float(v) for k, v in row.items()} for row in csv.DictReader(f)]
+
+
+def sampling_rate(folder: Path) -> float:
+    """Env steps per second of RLlib's sampling (out/logs/learner.jsonl: the steps of each
+    iteration over its sampling timer), the first iteration left out (the envs start)."""
+    rows = [json.loads(line) for line in (folder / "logs" / "learner.jsonl").open()]
+    steps = np.diff([0] + [r["timesteps"] for r in rows])
+    rates = [n / r["sample_s"] for n, r in zip(steps, rows, strict=True) if r.get("sample_s")]
+    return float(np.median(rates[1:] or rates)) if rates else float("nan")
+
+
+def at(rows: list[dict[str, float]], step: float, key: str, slack: int) -> float:
+    """The curve's value at the last row at or before ``step`` + ``slack`` (nan before the
+    first row); slack: --envs, as RLlib's rollout of n_steps per env counts up to envs - 1
+    steps more (a reset after an episode takes a step of the vector env, uncounted)."""
+    before = [r[key] for r in rows if r["timesteps"] <= step + slack]
+    return before[-1] if before else float("nan")
+
+
+def spread(values: list[float]) -> str:
+    v = np.array(values, dtype=float)
+    if len(v) == 1:
+        return f"{v[0]:.3f}"
+    return f"{v.mean():.3f} [{v.min():.3f}, {v.max():.3f}]"
+
+
+def alike(a: list[float], b: list[float]) -> bool:
+    """The two engines' values over the seeds overlap, or their means differ by no more than
+    the wider of their ranges."""
+    overlap = min(max(a), max(b)) >= max(min(a), min(b))
+    width = max(max(a) - min(a), max(b) - min(b))
+    return overlap or abs(float(np.mean(a)) - float(np.mean(b))) <= width
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, default=100_000)
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
+    parser.add_argument("--envs", type=int, default=8)
+    parser.add_argument("--depth-size", type=int, default=64)
+    parser.add_argument("--env-runners", type=int, nargs="+", default=[2])
+    parser.add_argument("--engines", nargs="+", default=["sb3", "rllib"])
+    parser.add_argument("--out", type=Path, required=True)
+    args = parser.parse_args()
+    kinds = [("sb3", 0)] if "sb3" in args.engines else []
+    if "rllib" in args.engines:
+        kinds += [("rllib", n) for n in args.env_runners]
+    folders: dict[tuple[str, int], list[Path]] = {kind: [] for kind in kinds}
+    for seed in args.seeds:
+        for engine, runners in kinds:
+            folders[(engine, runners)].append(
+                run(args.out, engine, seed, args.steps, runners, args.envs, args.depth_size)
+            )
+    name = {kind: kind[0] if kind[0] == "sb3" else f"rllib x{kind[1]}" for kind in kinds}
+    curves = {kind: [curve(f) for f in fs] for kind, fs in folders.items()}
+    table = []
+    for i in range(1, MILESTONES + 1):
+        step = args.steps * i / MILESTONES
+        row = [f"{step:,.0f}"]
+        for kind in kinds:
+            row.append(spread([at(c, step, "success_rate", args.envs) for c in curves[kind]]))
+            row.append(
+                spread([at(c, step, "episode_reward_mean", args.envs) for c in curves[kind]])
+            )
+        table.append(row)
+    header = ["steps"]
+    for kind in kinds:
+        header += [f"{name[kind]} SR", f"{name[kind]} reward"]
+    print_table(
+        f"Learning curves: SR and episode reward, mean [min, max] over seeds {args.seeds}",
+        header,
+        table,
+    )
+    for kind in kinds:
+        if kind[0] == "rllib":
+            sampling = [sampling_rate(f) for f in folders[kind]]
+            print(
+                f"{name[kind]}: {np.mean(sampling):.0f} env steps/s while sampling "
+                f"({np.mean(sampling) / max(kind[1], 1):.0f} per env runner; RLlib's sampling "
+                "timer, the update excluded)"
+            )
+        rates = [np.median([r["steps_per_s"] for r in c[1:] or c]) for c in curves[kind]]
+        walls = [float((f / "wall_s.txt").read_text()) for f in folders[kind]]
+        print(
+            f"{name[kind]}: {np.mean(rates):.0f} env steps/s while training (median of the "
+            f"curve's rows), {np.mean(walls):.0f} s wall per run of {args.steps:,} steps"
+        )
+    if ("sb3", 0) in curves:
+        for kind in kinds[1:]:
+            for key in ("success_rate", "episode_reward_mean"):
+                a = [at(c, args.steps, key, args.envs) for c in curves[("sb3", 0)]]
+                b = [at(c, args.steps, key, args.envs) for c in curves[kind]]
+                verdict = "alike" if alike(a, b) else "NOT alike"
+                print(f"{key} at {args.steps:,} steps, sb3 vs {name[kind]}: {verdict}")
+
+
+if __name__ == "__main__":
+    main()
