@@ -7,6 +7,7 @@ import json
 from pathlib import Path
 
 import pytest
+from results_copies import committed_results_copies
 
 from sos_bench.errors import SosBenchError
 from sos_bench.leaderboard import (
@@ -287,28 +288,8 @@ def test_load_results_roundtrip(tmp_path):
     assert load_results(_write(tmp_path, res)) == res
 
 
-def _committed_results_copies(tmp_path, names=("random", "oracle-navigation"), scenes=2):
-    """Copies of committed sos-procedural-v1 results files cut to the rows of their first
-    ``scenes`` scenes (60 episodes x 3 modes of 1,260 rows), their aggregates recomputed from
-    those rows: valid results files a table is made of, whose bootstrap intervals take a
-    fraction of the time (the check compares the text, whatever the number of rows)."""
-    from sos_bench.results import recomputed_results
-
-    root = Path(__file__).resolve().parents[1] / "leaderboards" / "sos-procedural-v1-test"
-    paths = []
-    for name in names:
-        data = json.loads((root / f"{name}.json").read_text())
-        keep = list(dict.fromkeys(r["scene_id"] for r in data["episodes"]))[:scenes]
-        data["episodes"] = [r for r in data["episodes"] if r["scene_id"] in keep]
-        data.update(recomputed_results(data, name))
-        p = tmp_path / f"{name}.json"
-        p.write_text(json.dumps(data, indent=1))
-        paths.append(p)
-    return paths
-
-
 def test_check_leaderboard(tmp_path):
-    paths = _committed_results_copies(tmp_path, ("random", "obstacle-avoider", "oracle-navigation"))
+    paths = committed_results_copies(tmp_path, ("random", "obstacle-avoider", "oracle-navigation"))
     md = tmp_path / "leaderboard.md"
     assert not check_leaderboard(md, paths)  # missing
     text = write_leaderboard(md, paths)
@@ -448,7 +429,7 @@ def test_per_scene_check_and_cli(tmp_path):
 
     from sos_bench.cli import main
 
-    paths = _committed_results_copies(tmp_path, ("random", "oracle-navigation"))
+    paths = committed_results_copies(tmp_path, ("random", "oracle-navigation"))
     md = tmp_path / "per-scene.md"
     text = write_leaderboard(md, paths, per_scene=True)
     assert text.startswith("# sos-bench results per scene")

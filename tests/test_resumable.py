@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
+from results_copies import committed_results_copies
 from toy_runs import toy_run
 
 from sos_bench import leaderboard as leaderboard_mod
@@ -288,16 +289,22 @@ def test_a_metric_added_to_the_definitions_becomes_a_column(monkeypatch):
 
 
 def test_cli_leaderboard_check_uses_the_library(tmp_path):
-    results = [str(p) for p in sorted(COMMITTED.glob("*.json"))]
-    committed = ROOT / "leaderboards" / "sos-procedural-v1-test.md"
-    r = CliRunner().invoke(main, ["leaderboard", *results, "--out", str(committed), "--check"])
+    """The CLI's table and --check are the library's (write_leaderboard, check_leaderboard), on
+    the six committed results files cut to two scenes (tests/results_copies.py; the committed
+    table against the whole files: tests/test_leaderboard.py)."""
+    names = sorted(p.stem for p in COMMITTED.glob("*.json"))
+    results = [str(p) for p in committed_results_copies(tmp_path, names)]
+    table = tmp_path / "table.md"
+    text = leaderboard_mod.write_leaderboard(table, results)
+    r = CliRunner().invoke(main, ["leaderboard", *results, "--out", str(table), "--check"])
     assert r.exit_code == 0 and "matches its 6 results file(s)" in r.output, r.output
+    spl = re.search(r"\d\.\d{3}", text)  # the first SPL of the table, 0.001 more
     copy = tmp_path / "lb.md"
-    copy.write_bytes(committed.read_bytes().replace(b"0.721", b"0.722"))
+    copy.write_text(f"{text[: spl.start()]}{float(spl[0]) + 0.001:.3f}{text[spl.end() :]}")
     r = CliRunner().invoke(main, ["leaderboard", *results, "--out", str(copy), "--check"])
     assert r.exit_code == 1 and "does not match" in r.output
     r = CliRunner().invoke(main, ["leaderboard", *results, "--out", str(tmp_path / "new.md")])
-    assert r.exit_code == 0 and (tmp_path / "new.md").read_bytes() == committed.read_bytes()
+    assert r.exit_code == 0 and (tmp_path / "new.md").read_text() == text
 
 
 def test_adding_trajectories_is_another_run(episodes_file, tmp_path, monkeypatch):
