@@ -180,17 +180,26 @@ def test_generate_refuses_a_part_written_by_another_run(tmp_path, monkeypatch):
 
 
 @pytest.fixture(scope="module")
-def episodes_file(tmp_path_factory):
-    out = tmp_path_factory.mktemp("eps") / "eps.parquet"
-    generate_episode_set(jobs(), out, workers=1, progress=False)
-    return out
+def episodes_file(episode_set):
+    """2 episodes of procedural:3 and :11 (the run's shared file, tests/conftest.py)."""
+    return episode_set(["procedural:3", "procedural:11"], 2, seed=5)
+
+
+STEPS = 30
+"""max_steps of the runs below: resuming, refusing another run's rows and loading rows do not
+need whole episodes (random's run to the default 100 steps)."""
 
 
 def test_evaluate_refuses_a_row_written_by_another_run(episodes_file, tmp_path, monkeypatch):
     from sos_bench import evaluate as evaluate_mod
 
     request = EvaluationRequest(
-        policy="random", policy_args={}, episodes=episodes_file, modes=("cs",), seed=1
+        policy="random",
+        policy_args={},
+        episodes=episodes_file,
+        modes=("cs",),
+        seed=1,
+        max_steps=STEPS,
     )
     real = evaluate_mod.run_episode
     calls = []
@@ -229,6 +238,7 @@ def test_results_load_gives_rows_and_trajectories(episodes_file, tmp_path):
             modes=("ncns",),
             seed=2,
             trajectories=True,
+            max_steps=STEPS,
         ),
         tmp_path / "r.json",
         workers=1,
@@ -320,7 +330,12 @@ def test_adding_trajectories_is_another_run(episodes_file, tmp_path, monkeypatch
         return real(*args, **kw)
 
     request = EvaluationRequest(
-        policy="random", policy_args={}, episodes=episodes_file, modes=("cs",), seed=1
+        policy="random",
+        policy_args={},
+        episodes=episodes_file,
+        modes=("cs",),
+        seed=1,
+        max_steps=STEPS,
     )
     monkeypatch.setattr(evaluate_mod, "run_episode", interrupted)
     with pytest.raises(KeyboardInterrupt):
@@ -333,6 +348,7 @@ def test_adding_trajectories_is_another_run(episodes_file, tmp_path, monkeypatch
         modes=("cs",),
         seed=1,
         trajectories=True,
+        max_steps=STEPS,
     )
     with pytest.raises(SosBenchError, match="different run"):
         evaluate(with_trajectories, tmp_path / "r.json", workers=1, progress=False)
