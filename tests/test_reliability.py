@@ -12,6 +12,7 @@ from pathlib import Path
 import pytest
 from cli_checks import one_line_error
 from click.testing import CliRunner
+from results_copies import committed_results_copies
 from toy_runs import FAILS_AT
 
 from sos_bench.cli import main
@@ -23,12 +24,10 @@ COMMITTED_TABLE = ROOT / "leaderboards" / "sos-procedural-v1-test.md"
 
 
 def _copy_results(tmp_path, names=("random", "obstacle-avoider")):
-    paths = []
-    for name in names:
-        p = tmp_path / f"{name}.json"
-        p.write_bytes((COMMITTED_RESULTS / f"{name}.json").read_bytes())
-        paths.append(p)
-    return paths
+    """Copies of two committed results files, cut to their first two scenes (the checks below
+    refuse an edit whatever the number of rows; the committed table from the whole files:
+    test_committed_table_is_recomputed_from_rows_byte_identical)."""
+    return committed_results_copies(tmp_path, names)
 
 
 def _edit(path, change):
