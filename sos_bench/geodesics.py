@@ -79,6 +79,7 @@ import numpy.typing as npt
 from .errors import SosBenchError
 from .freespace import segments_are_free_cells, to_cells
 from .grid import Grid
+from .marching import fmm, point_field_in_box, point_field_on
 from .seeded_fields import CentreGraph, centre_graph, seeded_distance_field
 
 __all__ = [
@@ -99,8 +100,6 @@ VERTEX_OFFSET = 1e-3
 """Cells: a corner vertex sits this far along x and along y inside the free diagonal cell."""
 SET_SOURCE_RADIUS = 0.5
 """Cells: FMM initial field radius around goal-set cell centres (must stay below one cell)."""
-POINT_SOURCE_RADIUS = 2.0
-"""Cells: FMM initial field radius around a point source (at least sqrt(2)/2 cell)."""
 REFINE_BUDGET = 200
 """Corner vertices: the exact search runs when at most this many can lie on a shorter path..."""
 REFINE_MAX_LENGTH = 250.0
@@ -159,8 +158,13 @@ class _GridData:
         self.h, self.w = grid.shape
         self.res = grid.resolution
         self.origin = grid.origin
-        self.labels = grid.islands
         self._corners: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+
+    @property
+    def labels(self) -> np.ndarray:
+        """The grid's islands (computed on first use: a field in a box around a point labels
+        the box only, ``marching.point_field_in_box``)."""
+        return self.grid.islands
 
     @property
     def corners(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -201,33 +205,6 @@ def polyline_length(points: npt.ArrayLike) -> float:
 # fast marching
 
 
-def _fmm(phi: np.ndarray, region: np.ndarray, narrow: float = 0.0) -> np.ndarray:
-    """Second-order FMM distance (cell units) from the zero contour of phi within ``region``
-    (bool [H, W]), cropped to the region's bounding box; inf outside the region. With
-    ``narrow`` > 0 the march stops at that distance: cells beyond it are inf, and every finite
-    value is the full march's (the FMM accepts cells in increasing order)."""
-    import skfmm
-
-    out = np.full(phi.shape, np.inf)
-    rows = np.flatnonzero(region.any(axis=1))
-    cols = np.flatnonzero(region.any(axis=0))
-    if len(rows) == 0:
-        return out
-    r0, r1, c0, c1 = rows[0], rows[-1] + 1, cols[0], cols[-1] + 1
-    sub = region[r0:r1, c0:c1]
-    # scikit-fmm reads the buffer as C-contiguous: a strided view gives wrong distances
-    d = skfmm.distance(
-        np.ma.MaskedArray(np.ascontiguousarray(phi[r0:r1, c0:c1]), mask=np.ascontiguousarray(~sub)),
-        dx=1.0,
-        order=2,
-        narrow=narrow,
-    )
-    vals = np.ma.filled(d, np.inf).astype(np.float64)
-    vals[~sub] = np.inf
-    out[r0:r1, c0:c1] = vals
-    return out
-
-
 def _region_of(gd: _GridData, cells_mask: np.ndarray) -> np.ndarray:
     lab = gd.labels
     ids = np.unique(lab[cells_mask])
@@ -265,7 +242,7 @@ def _set_field_cells(
     phi[r0:r1, c0:c1] = ndimage.distance_transform_edt(~sources[r0:r1, c0:c1])
     phi -= SET_SOURCE_RADIUS
     narrow = max(float(limit) - SET_SOURCE_RADIUS, 1e-9) if np.isfinite(limit) else 0.0
-    d = _fmm(phi, region, narrow) + SET_SOURCE_RADIUS
+    d = fmm(phi, region, narrow) + SET_SOURCE_RADIUS
     if np.isfinite(limit):
         d[d >= limit] = np.inf
     d[sources] = 0.0
@@ -277,33 +254,16 @@ def _point_field_cells(
 ) -> np.ndarray:
     """FMM field (cell units) to the point p (cell units, inside the navigable grid); with a
     finite ``limit`` (cell units) only up to it: inf at and beyond, the full field's values
-    below (the march stops there: _fmm's narrow band)."""
+    below (the march stops there: _fmm's narrow band; marched in a box around p where that
+    gives the same values, ``marching.point_field_in_box``)."""
+    if region is None and np.isfinite(limit):
+        boxed = point_field_in_box(gd.grid, p, limit)
+        if boxed is not None:
+            return boxed
     i, j = int(np.floor(p[1])), int(np.floor(p[0]))
     if region is None:
         region = gd.labels == gd.labels[i, j]
-    h, w = gd.h, gd.w
-    k = int(np.ceil(POINT_SOURCE_RADIUS)) + 1
-    ii, jj = np.mgrid[max(0, i - k) : min(h, i + k + 1), max(0, j - k) : min(w, j + k + 1)]
-    ii, jj = ii.ravel(), jj.ravel()
-    centres = np.column_stack([jj + 0.5, ii + 0.5])
-    dist = np.hypot(*(centres - p).T)
-    near = region[ii, jj] & (dist <= POINT_SOURCE_RADIUS)
-    seen = np.zeros(len(ii), dtype=bool)
-    seen[near] = segments_are_free_cells(
-        gd.grid, np.broadcast_to(p, (int(near.sum()), 2)), centres[near]
-    )
-    rr, cc = np.mgrid[0:h, 0:w]
-    phi = np.hypot(cc + 0.5 - p[0], rr + 0.5 - p[1]) - POINT_SOURCE_RADIUS
-    blind = near & ~seen
-    # near the point but not seen from it (behind a corner or across a wall): outside the disc,
-    # never on its border (a zero of phi would be a source)
-    phi[ii[blind], jj[blind]] = 0.5
-    narrow = max(float(limit) - POINT_SOURCE_RADIUS, 1e-9) if np.isfinite(limit) else 0.0
-    d = _fmm(phi, region, narrow) + POINT_SOURCE_RADIUS
-    if np.isfinite(limit):
-        d[d >= limit] = np.inf
-    d[ii[seen], jj[seen]] = dist[seen]
-    return d
+    return point_field_on(gd.grid, p, region, (0, gd.h, 0, gd.w), limit)[0]
 
 
 def _check_point(gd: _GridData, xy: npt.ArrayLike, what: str) -> np.ndarray:

@@ -357,6 +357,61 @@ def test_distance_field_of_a_set_and_its_zeros():
         distance_field(g, np.zeros((3, 3), dtype=bool))
 
 
+def blocky_grid(rng, h=140, w=170):
+    """Random blocks and thin walls with gaps: passages, corners and cells cut off."""
+    free = room(h, w)
+    for _ in range(40):
+        i, j = rng.integers(1, h - 1), rng.integers(1, w - 1)
+        free[i : i + rng.integers(1, 12), j : j + rng.integers(1, 12)] = False
+    free[rng.integers(10, h - 10), 1 : w - 20] = False
+    free[1 : h - 15, rng.integers(10, w - 10)] = False
+    return make_grid(free)
+
+
+def test_a_limited_point_field_in_its_box_is_the_whole_march_bit_for_bit(monkeypatch):
+    """marching.point_field_in_box (the box around p, its own component) gives the field of
+    the march over the whole island, bit for bit, or None; distance_field falls back to the
+    whole march when it is None (a box too tight for the limit)."""
+    from sos_bench import geodesics as geo
+    from sos_bench import marching
+
+    rng = np.random.default_rng(5)
+    checked = 0
+    for trial in range(6):
+        g = blocky_grid(rng)
+        gd = geo._GridData(g)
+        rows, cols = np.nonzero(g.free)
+        for _ in range(25):
+            k = rng.integers(len(rows))
+            p = np.array([cols[k] + 0.5, rows[k] + 0.5])
+            if trial % 2:
+                p = p + rng.uniform(-0.45, 0.45, 2)
+            limit = float(rng.uniform(3.0, 90.0))
+            island = gd.labels == gd.labels[rows[k], cols[k]]
+            whole = marching.point_field_on(g, p, island, (0, gd.h, 0, gd.w), limit)[0]
+            boxed = marching.point_field_in_box(g, p, limit)
+            assert boxed is not None
+            assert np.array_equal(boxed, whole)
+            # every value the limited march gives is the unlimited march's (a cell below the
+            # limit can be left inf: the second-order march is not monotone at its end)
+            full = marching.point_field_on(g, p, island, (0, gd.h, 0, gd.w), np.inf)[0]
+            finite = np.isfinite(whole)
+            assert np.array_equal(whole[finite], full[finite])
+            assert (full[~finite] >= limit - 2.0).all()
+            checked += 1
+    assert checked == 150
+    # a box of no margin: the march reaches its border, the box is refused, the field is the same
+    monkeypatch.setattr(marching, "BOX_PAD", -6)
+    g = make_grid(room(120, 120))
+    gd = geo._GridData(g)
+    p = np.array([60.5, 60.5])
+    assert marching.point_field_in_box(g, p, 30.0) is None
+    island = gd.labels == gd.labels[60, 60]
+    whole = marching.point_field_on(g, p, island, (0, 120, 0, 120), 30.0)[0]
+    assert np.array_equal(geo._point_field_cells(gd, p, limit=30.0), whole)
+    assert np.isfinite(whole).sum() > 2000
+
+
 # ---------------------------------------------------------------------------------------------
 # Alg. 1 on random grids
 

@@ -56,6 +56,9 @@ from .schema import Episode
 REJECTION_RULES = ("distance", "ratio", "visible_at_start", "no_goal", "never_visible")
 SURFACE_REJECTION_RULES = ("target_height", "no_approach", *REJECTION_RULES)
 """The rules of surface-target sampling, in the order they are checked."""
+PRECHECK_FIRST = 1.15
+"""The ratio pre-check first marches this many times the straight distance (the ratio of about
+90 % of the pairs that reach it in sos-procedural-v2; speed only, never the result)."""
 
 
 @dataclass(frozen=True)
@@ -258,8 +261,7 @@ class EpisodeSampler:
         if not p.min_distance <= euclid <= p.max_distance:
             self._reject("distance")
             return None
-        window, (r0, c0) = window_around(grid, s_xy, p.max_distance * p.max_ratio + 0.5)
-        approx = self._precheck_distance(window, s_xy, euclid)[t_cell[0] - r0, t_cell[1] - c0]
+        approx = self._precheck_distance(s_xy, euclid, t_cell)
         # the FMM field is within ~0.5 % of the path length: a margin keeps borderline pairs
         if not p.min_ratio * 0.99 <= approx / euclid <= p.max_ratio * 1.01:
             self._reject("ratio")
@@ -270,13 +272,24 @@ class EpisodeSampler:
         gt = ground_truth(grid, self.caster, s_xy, target, self.spec, goal_set=goal_set)
         return self._accepted(gt, s_cell, euclid, yaw, target, None, episode_id, split, seed)
 
-    def _precheck_distance(self, window: Grid, s_xy: np.ndarray, euclid: float) -> np.ndarray:
-        """The ratio pre-check's FMM field from S in ``window`` (geodesics with ratio <=
-        max_ratio stay within euclid * max_ratio of S: a window suffices), marched only as far
-        as the check reads it (inf beyond: rejected either way; the values below are the full
-        field's bit for bit, so the same attempts pass)."""
-        limit = self.params.max_ratio * 1.01 * euclid + self.grid.resolution
-        return distance_field(window, s_xy, limit=limit)
+    def _precheck_distance(self, s_xy: np.ndarray, euclid: float, cell: tuple[int, int]) -> float:
+        """The ratio pre-check's FMM distance from S to ``cell`` (inf beyond the limit the check
+        reads). The field is that of the window around S (geodesics with ratio <= max_ratio stay
+        within euclid * max_ratio of S: a window suffices), marched only as far as the check
+        reads it: the values below are the full field's bit for bit, so the same attempts pass.
+        First marched to PRECHECK_FIRST x euclid (most pairs are nearer: a fraction of the
+        cost), then, when the cell is not reached, to the limit (the march to the first limit is
+        the start of the march to the second, so a value found by the first is the second's)."""
+        p, grid = self.params, self.grid
+        window, (r0, c0) = window_around(grid, s_xy, p.max_distance * p.max_ratio + 0.5)
+        at = (cell[0] - r0, cell[1] - c0)
+        limit = p.max_ratio * 1.01 * euclid + grid.resolution
+        first = PRECHECK_FIRST * euclid + grid.resolution
+        if first < limit:
+            value = float(distance_field(window, s_xy, limit=first)[at])
+            if np.isfinite(value):
+                return value
+        return float(distance_field(window, s_xy, limit=limit)[at])
 
     def _goal_set_unless_seen_at_start(
         self, target: np.ndarray, normal: np.ndarray | None, s_cell: tuple[int, int]
@@ -308,9 +321,8 @@ class EpisodeSampler:
         if not p.min_distance <= euclid <= p.max_distance:
             self._reject("distance")
             return None
-        window, (r0, c0) = window_around(grid, s_xy, p.max_distance * p.max_ratio + 0.5)
         (ar,), (ac,) = grid.world_to_cell(approach[None])
-        approx = self._precheck_distance(window, s_xy, euclid)[ar - r0, ac - c0]
+        approx = self._precheck_distance(s_xy, euclid, (ar, ac))
         if not p.min_ratio * 0.99 <= approx / euclid <= p.max_ratio * 1.01:
             self._reject("ratio")
             return None
