@@ -3,6 +3,7 @@ seed: bit for bit with the stock forward pass, within float rounding with the ch
 one; its checkpoints are PPO's."""
 
 import copy
+import dataclasses
 
 import gymnasium as gym
 import numpy as np
@@ -179,3 +180,21 @@ def test_the_update_threads_are_set_for_the_update_only_and_not_saved(
             loaded.policy.state_dict().values(), model.policy.state_dict().values(), strict=True
         )
     )
+
+
+def test_training_builds_a_fast_ppo_with_the_configs_update_threads(tmp_path):
+    from sos_bench.datasets import load_recipe
+    from sos_bench.learn.config import TrainConfig
+    from sos_bench.learn.train import ppo_model
+
+    split = load_recipe("sos-procedural-v1").split("test").committed_path
+    config = TrainConfig("inspection", 512, envs=2, episodes=split, update_threads=3)
+    venv = DummyVecEnv([lambda i=i: NoiseEnv(False, i) for i in range(2)])
+    model = ppo_model(config, venv, None)
+    assert isinstance(model, FastPPO) and model.update_threads == 3
+    model.save(tmp_path / "step.zip")
+    resumed = ppo_model(dataclasses.replace(config, update_threads=1), venv, tmp_path / "step.zip")
+    assert isinstance(resumed, FastPPO) and resumed.update_threads == 1
+    assert "update_threads" not in config.record()
+    with pytest.raises(ValueError, match="update_threads must be >= 1"):
+        dataclasses.replace(config, update_threads=0)

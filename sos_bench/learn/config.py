@@ -59,7 +59,10 @@ class TrainConfig:
     deterministic evaluation does (None: learned freely, as SB3 does). ``collision_penalty``:
     subtracted from the reward of every non-terminal step the simulator cut short
     (sos_bench.learn.rewards; 0: the paper's and habitat's rewards; a resumed run keeps its
-    config's)."""
+    config's). ``torch_threads``: torch threads while the envs are stepped (the network's forward
+    pass on a few observations); ``update_threads``: during the PPO update, while the envs
+    wait (sos_bench.learn.fast_ppo; the same update on any count, within float rounding; not
+    recorded in config.json, as the machine is not)."""
 
     task: str
     steps: int
@@ -76,6 +79,7 @@ class TrainConfig:
     n_epochs: int = 4
     learning_rate: float = DEFAULT_LEARNING_RATE
     torch_threads: int = 1
+    update_threads: int = 2
     vec_env: str = "batched"
     ceilings: CeilingRandomisation | None = None
     init: Path | None = None
@@ -97,6 +101,9 @@ class TrainConfig:
                 f"depth_resolution must be (height, width), got {self.depth_resolution!r}"
             )
         checked_collision_penalty(self.collision_penalty)
+        for name in ("torch_threads", "update_threads"):
+            if int(getattr(self, name)) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)!r}")
         if self.max_action_std is not None and not self.max_action_std > 0:
             raise ValueError(f"max_action_std must be > 0, got {self.max_action_std!r}")
 

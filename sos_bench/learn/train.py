@@ -2,6 +2,7 @@
 
 Network (paper Fig. 5, sos_bench.learn.network): SB3's MultiInputPolicy with the
 ObservationEncoder as features extractor and MLP heads for the policy and the value (64, 64).
+The update is sos_bench.learn.fast_ppo.FastPPO's (SB3's PPO update, cheaper on CPU).
 Checkpoints are SB3 zip files; the policy part is also exported as a PolicyNetwork file that
 `sos_bench/baselines/learned.py` loads with torch alone (no stable-baselines3 at evaluation time).
 """
@@ -413,17 +414,21 @@ def make_vec_env(config: TrainConfig) -> VecEnv:
 
 
 def ppo_model(config: TrainConfig, venv: VecEnv, checkpoint: Path | None) -> PPO:
-    """The model to train: the checkpoint's (at the learning rate given now, not the
-    checkpoint's: SB3 keeps it in two attributes), or a new one, warm-started from
-    ``config.init`` if given."""
-    from stable_baselines3 import PPO
+    """The model to train (a FastPPO: SB3's PPO with the cheaper, same update of
+    sos_bench.learn.fast_ppo, on ``config.update_threads`` threads): the checkpoint's (at the
+    learning rate given now, not the checkpoint's: SB3 keeps it in two attributes), or a new
+    one, warm-started from ``config.init`` if given."""
     from stable_baselines3.common.utils import ConstantSchedule
+
+    from .fast_ppo import FastPPO
 
     rate = config.learning_rate
     if checkpoint is not None:
         rates = {"learning_rate": rate, "lr_schedule": ConstantSchedule(rate)}
-        return PPO.load(checkpoint, env=venv, device="cpu", custom_objects=rates)
-    model = PPO(
+        loaded = FastPPO.load(checkpoint, env=venv, device="cpu", custom_objects=rates)
+        loaded.update_threads = config.update_threads
+        return loaded
+    model = FastPPO(
         "MultiInputPolicy",
         venv,
         n_steps=config.n_steps,
@@ -437,6 +442,7 @@ def ppo_model(config: TrainConfig, venv: VecEnv, checkpoint: Path | None) -> PPO
         seed=config.seed,
         device="cpu",
         policy_kwargs=ppo_policy_kwargs(),
+        update_threads=config.update_threads,
     )
     if config.init is not None:
         warm_start(model, Path(config.init))
