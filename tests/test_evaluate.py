@@ -82,11 +82,15 @@ def test_inspection_oracle_is_perfect_under_the_image_rules(episodes_file, tmp_p
 
 
 def test_default_conditions_leave_the_results_and_the_run_key_as_they_were(episodes_file, tmp_path):
-    plain = request(episodes_file, "random", modes=("cs",))
-    spelled = request(episodes_file, "random", modes=("cs",), conditions=Conditions())
+    plain = request(episodes_file, "random", modes=("cs",), **SHORT)
+    spelled = request(episodes_file, "random", modes=("cs",), conditions=Conditions(), **SHORT)
     assert plain.key("sha") == spelled.key("sha")
     assert request(
-        episodes_file, "random", modes=("cs",), conditions=Conditions(depth_noise="stereo")
+        episodes_file,
+        "random",
+        modes=("cs",),
+        conditions=Conditions(depth_noise="stereo"),
+        **SHORT,
     ).key("sha") != plain.key("sha")
     res = evaluate(spelled, tmp_path / "r.json", workers=1, progress=False)
     assert "conditions" not in res
@@ -139,6 +143,10 @@ def test_evaluate_cli_takes_the_conditions(episodes_file, tmp_path):
             "stereo",
             "--actuation-noise",
             "locobot",
+            "--max-steps",  # the conditions recorded are the property: SHORT's runs
+            str(SHORT["max_steps"]),
+            "--max-episodes-per-scene",
+            str(SHORT["max_episodes_per_scene"]),
         ],
     )
     assert result.exit_code == 0, result.output
