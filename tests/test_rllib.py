@@ -156,7 +156,8 @@ def killed_run(ray_runtime, tmp_path_factory, few_episodes):
 def test_a_dead_env_runner_stops_the_run_with_a_checkpoint(killed_run):
     out, died = killed_run
     assert str(died).startswith("an env runner failed (ActorDiedError: ")
-    assert died.path == out / "checkpoints" / "step_000000128.zip"  # 2 envs x 64 steps
+    # 2 runners of 1 env x 64 steps (exact: each runner's vector env holds 1 env)
+    assert died.path == out / "checkpoints" / "step_000000128.zip"
     assert "--resume" in str(died) and "\n" not in str(died)
     network = PolicyNetwork.load(out / "policy.pt")
     assert network.num_timesteps == 128 and network.depth_resolution == (36, 36)
@@ -180,11 +181,14 @@ def test_the_run_resumes_and_its_weights_evaluate_through_sos_policy(
     # resumed with the envs in this process (0 env runners: no process to start)
     policy = rllib_engine.train_rllib(tiny(few_episodes, 256), out, env_runners=0, resume=True)
     assert policy == out / "policy.pt"
-    assert PolicyNetwork.load(policy).num_timesteps == 256
+    # RLlib samples 128 steps or one more here: its reset of an env after an episode takes
+    # a step of the vector env of 2 without counting one
+    steps = PolicyNetwork.load(policy).num_timesteps
+    assert steps in (256, 257)
     names = sorted(p.name for p in (out / "checkpoints").iterdir())
-    assert names == ["step_000000128.zip", "step_000000256.zip"]
+    assert names == ["step_000000128.zip", f"step_{steps:09d}.zip"]
     rows = (out / "learning_curve.csv").read_text().splitlines()
-    assert rows[0].startswith("timesteps,episodes") and rows[-1].startswith("256,")
+    assert rows[0].startswith("timesteps,episodes") and rows[-1].startswith(f"{steps},")
     results = tmp_path / "results.json"
     r = CliRunner().invoke(
         main,

@@ -34,6 +34,7 @@ import math
 import os
 import tempfile
 import time
+import uuid
 import zipfile
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -92,9 +93,10 @@ class EnvRunnerDied(SosBenchError):
 _FINISHED: list[tuple[float, int, bool, bool]] = []
 """(return, length, success, collision) of the episodes this process's envs finished since the
 driver last took them (``take_finished``)."""
-_MADE: dict[int, int] = {}
-"""Envs made so far by this process for each env runner (its index -> count): the next env's
-index within its runner."""
+_MADE: dict[tuple[str, int], int] = {}
+"""Envs made so far by this process for each run and env runner ((run id, runner index) ->
+count): the next env's index within its runner (a process may hold the envs of several runs
+one after the other: those of --env-runners 0)."""
 
 
 def make_env(context: Any) -> gym.Env:
@@ -102,15 +104,17 @@ def make_env(context: Any) -> gym.Env:
     to reset first with the run's seed plus its index among all envs of the run (RLlib would
     seed env v of runner w with seed + w + v, the same seeds on several runners) and to report
     its finished episodes. ``context``: RLlib's EnvContext (worker_index: 0 for the local env
-    runner, 1.. for remote ones), holding {"train_config": TrainConfig, "per_runner": n}."""
+    runner, 1.. for remote ones), holding {"train_config": TrainConfig, "per_runner": n,
+    "run": the run's id}."""
     import gymnasium as gym
 
     from .envs import SosEnv
 
     config: TrainConfig = context["train_config"]
     runner = max(int(getattr(context, "worker_index", 0)), 1) - 1
-    index = _MADE.get(runner, 0)
-    _MADE[runner] = index + 1
+    key = (str(context.get("run", "")), runner)
+    index = _MADE.get(key, 0)
+    _MADE[key] = index + 1
     env = SosEnv(task=config.task, **config.env_options())
     seed = config.seed + runner * int(context["per_runner"]) + index
 
@@ -286,7 +290,7 @@ def ppo_config(config: TrainConfig, env_runners: int) -> Any:
         .framework("torch")
         .environment(
             env=ENV_NAME,
-            env_config={"train_config": config, "per_runner": per_runner},
+            env_config={"train_config": config, "per_runner": per_runner, "run": uuid.uuid4().hex},
             clip_actions=True,  # SB3 clips the sampled actions to the Box, and so does this
             normalize_actions=False,
             disable_env_checking=True,
@@ -381,13 +385,22 @@ def _stop(algorithm: Algorithm) -> None:
 
 
 def _log_result(path: Path, steps: int, result: dict) -> None:
-    """Append the learner's statistics of one iteration (losses, KL, entropy, ...) to
-    out/logs/learner.jsonl."""
+    """Append the learner's statistics of one iteration (losses, KL, entropy, ...) and its
+    seconds of sampling and of the update to out/logs/learner.jsonl."""
     from ray.rllib.core import DEFAULT_MODULE_ID
-    from ray.rllib.utils.metrics import LEARNER_RESULTS
+    from ray.rllib.utils.metrics import (
+        ENV_RUNNER_SAMPLING_TIMER,
+        LEARNER_RESULTS,
+        LEARNER_UPDATE_TIMER,
+        TIMERS,
+    )
 
     stats = result.get(LEARNER_RESULTS, {}).get(DEFAULT_MODULE_ID, {})
     row: dict[str, float] = {"timesteps": steps}
+    timers = result.get(TIMERS, {})
+    for name, key in (("sample_s", ENV_RUNNER_SAMPLING_TIMER), ("update_s", LEARNER_UPDATE_TIMER)):
+        if isinstance(timers.get(key), (int, float)):
+            row[name] = float(timers[key])
     row.update((k, float(v)) for k, v in stats.items() if isinstance(v, (int, float)))
     with open(path, "a") as f:
         f.write(json.dumps(row) + "\n")
