@@ -121,6 +121,8 @@ def test_train_warm_starts_from_a_policy_file_and_records_it(tmp_path):
     from sos_bench.learn.network import PolicyNetwork
 
     weights = WEIGHTS_DIR / "sos-v2.pt"  # a network without memory
+    # one env: a rollout (SB3's n_steps = 256) per run, the first checkpoint at 256 steps and
+    # the resumed run's at 512
     out = tmp_path / "run"
     r = CliRunner().invoke(
         main,
@@ -131,7 +133,7 @@ def test_train_warm_starts_from_a_policy_file_and_records_it(tmp_path):
             "--steps",
             "8",
             "--envs",
-            "2",
+            "1",
             "--out",
             str(out),
             "--episodes",
@@ -153,9 +155,9 @@ def test_train_warm_starts_from_a_policy_file_and_records_it(tmp_path):
             "--task",
             "inspection",
             "--steps",
-            "1024",
+            "512",
             "--envs",
-            "2",
+            "1",
             "--out",
             str(out),
             "--episodes",
@@ -208,7 +210,7 @@ def test_train_warm_starts_from_a_policy_file_and_records_it(tmp_path):
             "--steps",
             "8",
             "--envs",
-            "2",
+            "1",
             "--out",
             str(tmp_path / "bad"),
             "--episodes",
@@ -231,7 +233,7 @@ def test_train_takes_the_evaluation_conditions_and_records_them(tmp_path):
             "--steps",
             "8",
             "--envs",
-            "2",
+            "1",
             "--out",
             str(out),
             "--episodes",
