@@ -7,7 +7,7 @@ sos_bench.learn.network) inside an RLlib RLModule (new API stack, torch), with S
 branch beside it (an MLP of NET_ARCH on the same encoder's features, shared as SB3 shares its
 features extractor) and SB3's initialisation (orthogonal; gains sqrt 2, 0.01 for the action
 head, 1 for the value head), so that ``policy.pt`` is ``PolicyNetwork.save`` of the module's
-own policy part. The envs are SosEnv of the task's Gymnasium id with ``TrainConfig.env_options``
+own policy part. The envs are SosEnv of the run's task with ``TrainConfig.env_options``
 (reward, mode, ceilings, conditions, memory, collision penalty), env g of the run reset first
 with seed + g, as the SB3 path does. PPO's settings are SB3's (rollouts of n_steps per env,
 minibatches of batch_size, n_epochs, clip 0.2, no value clipping, value loss 0.5, no
@@ -21,7 +21,8 @@ so that ``train.latest_checkpoint`` and ``train.resumed_config`` serve both engi
 An env runner that dies stops the run with its error, after a checkpoint of the learner
 (``EnvRunnerDied``); RLlib restarts nothing and waits for nothing.
 
-Importing this module imports ray; ``require_rllib_extra`` says in one line what to install.
+Importing this module imports torch but not ray (what needs RLlib imports it when called);
+``require_rllib_extra`` says in one line what to install when RLlib is missing.
 """
 
 from __future__ import annotations
@@ -116,7 +117,7 @@ def make_env(context: Any) -> gym.Env:
     index = _MADE.get(key, 0)
     _MADE[key] = index + 1
     env = SosEnv(task=config.task, **config.env_options())
-    seed = config.seed + runner * int(context["per_runner"]) + index
+    own_seed = config.seed + runner * int(context["per_runner"]) + index
 
     class Seeded(gym.Wrapper):
         def __init__(self, inner: gym.Env) -> None:
@@ -145,7 +146,6 @@ def make_env(context: Any) -> gym.Env:
                 )
             return obs, reward, terminated, truncated, info
 
-    own_seed = seed
     return Seeded(env)
 
 
@@ -350,7 +350,9 @@ def start_ray(address: str | None, env_runners: int) -> bool:
         kwargs["num_cpus"] = max(os.cpu_count() or 1, env_runners)
     try:
         ray.init(**kwargs)
-    except (ConnectionError, ValueError, RuntimeError) as err:
+    # Ray raises a bare Exception for a local node that times out starting (an overloaded
+    # machine), ConnectionError, ValueError or RuntimeError for an address it cannot use
+    except Exception as err:
         where = address or "a local Ray runtime"
         first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
         raise SosBenchError(f"cannot start or connect to {where}: {first}") from None
@@ -385,8 +387,9 @@ def _stop(algorithm: Algorithm) -> None:
 
 
 def _log_result(path: Path, steps: int, result: dict) -> None:
-    """Append the learner's statistics of one iteration (losses, KL, entropy, ...) and its
-    seconds of sampling and of the update to out/logs/learner.jsonl."""
+    """Append the learner's statistics of one iteration (losses, KL, entropy, ...) and RLlib's
+    timers of sampling and of the update (sample_s, update_s: seconds, RLlib's EMA over the
+    iterations, coefficient 0.01) to out/logs/learner.jsonl."""
     from ray.rllib.core import DEFAULT_MODULE_ID
     from ray.rllib.utils.metrics import (
         ENV_RUNNER_SAMPLING_TIMER,
