@@ -11,8 +11,8 @@ own policy part. The envs are SosEnv of the run's task with ``TrainConfig.env_op
 (reward, mode, ceilings, conditions, memory, collision penalty), env g of the run reset first
 with seed + g, as the SB3 path does. PPO's settings are SB3's (rollouts of n_steps per env,
 minibatches of batch_size, n_epochs, clip 0.2, no value clipping, value loss 0.5, no
-entropy, gradient norm 0.5, GAE 0.95, gamma 0.99); RLlib standardises the advantages over
-the whole batch, SB3 per minibatch.
+entropy, gradient norm 0.5, GAE 0.95, gamma 0.99, Adam's eps 1e-5); RLlib standardises the
+advantages over the whole batch, SB3 per minibatch.
 
 The run folder is the SB3 path's (train.py): the same lock, config.json (plus
 ``"engine": "rllib"``), learning_curve.csv, policy.pt, and checkpoints/step_N.zip, here a zip
@@ -266,6 +266,30 @@ def module_class() -> type:
 
 
 # -- the algorithm -----------------------------------------------------------------------------
+ADAM_EPS = 1e-5
+"""Adam's epsilon: SB3's for PPO (ActorCriticPolicy's optimizer_kwargs; torch's default is 1e-8,
+RLlib's too)."""
+
+
+def learner_class() -> type:
+    """RLlib's PPO learner with SB3's Adam (eps ADAM_EPS); defined lazily, as module_class."""
+    from ray.rllib.algorithms.ppo.torch.ppo_torch_learner import PPOTorchLearner
+
+    class SosPPOLearner(PPOTorchLearner):
+        def configure_optimizers_for_module(self, module_id: str, config: Any = None) -> None:
+            if self._module is None:
+                raise RuntimeError("the learner has no module yet")
+            params = self.get_parameters(self._module[module_id])
+            self.register_optimizer(
+                module_id=module_id,
+                optimizer=torch.optim.Adam(params, eps=ADAM_EPS),
+                params=params,
+                lr_or_lr_schedule=config.lr,
+            )
+
+    return SosPPOLearner
+
+
 def envs_per_runner(config: TrainConfig, env_runners: int) -> int:
     """The envs each env runner steps (all of them with 0 runners: this process's); a
     SosBenchError when --envs is no multiple of --env-runners."""
@@ -317,6 +341,7 @@ def ppo_config(config: TrainConfig, env_runners: int) -> Any:
             kl_coeff=0.0,
             grad_clip=0.5,
             grad_clip_by="global_norm",
+            learner_class=learner_class(),
         )
         .rl_module(
             rl_module_spec=RLModuleSpec(
