@@ -278,6 +278,11 @@ def check_engine_options(algorithm: str, options: dict[str, Any]) -> None:
                 "--vec-env and --subprocess are for --engine sb3; RLlib's env runners step "
                 "the envs (--env-runners)"
             )
+        if options["init"] is not None and Path(options["init"]).suffix != ".pt":
+            raise click.UsageError(
+                "--engine rllib warm-starts from a policy file (--init NAME.pt), not from a "
+                "stable-baselines3 checkpoint"
+            )
     elif given & {"env_runners", "ray_address"}:
         raise click.UsageError("--env-runners and --ray-address need --engine rllib")
 
