@@ -32,6 +32,8 @@ from sos_bench.learn.config import TrainConfig
 from .common import print_table
 
 MILESTONES = 5
+EMA = 0.01
+"""The coefficient of RLlib's timers (MetricsLogger.log_time's default)."""
 
 
 def run(
@@ -69,12 +71,17 @@ def curve(folder: Path) -> list[dict[str, float]]:
 
 
 def sampling_rate(folder: Path) -> float:
-    """Env steps per second of RLlib's sampling (out/logs/learner.jsonl: the steps of each
-    iteration over its sampling timer), the first iteration left out (the envs start)."""
+    """Env steps per second of RLlib's sampling: each iteration's steps over its seconds of
+    sampling (out/logs/learner.jsonl holds RLlib's timer, an EMA of coefficient 0.01 started
+    at the first value, so x_t = (e_t - 0.99 e_(t-1)) / 0.01), the median over the
+    iterations after the first (the envs start)."""
     rows = [json.loads(line) for line in (folder / "logs" / "learner.jsonl").open()]
-    steps = np.diff([0] + [r["timesteps"] for r in rows])
-    rates = [n / r["sample_s"] for n, r in zip(steps, rows, strict=True) if r.get("sample_s")]
-    return float(np.median(rates[1:] or rates)) if rates else float("nan")
+    ema = [r.get("sample_s") for r in rows]
+    if len(rows) < 2 or None in ema:
+        return float("nan")
+    steps = np.diff([r["timesteps"] for r in rows])
+    seconds = [(ema[t] - (1 - EMA) * ema[t - 1]) / EMA for t in range(1, len(ema))]
+    return float(np.median([n / x for n, x in zip(steps, seconds, strict=True)]))
 
 
 def at(rows: list[dict[str, float]], step: float, key: str, slack: int) -> float:
