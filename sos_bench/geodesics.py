@@ -112,6 +112,18 @@ REFINE_MAX_WORK = 500_000
 so far (a deterministic bound of its cost, about 30 ms)."""
 WINDOW = 3
 """Half-width (cells) of the window over which D is evaluated at a corner vertex or a point."""
+REACH_FACTOR = 1.05
+REACH_PAD = 12.0
+"""A path search given a guess r of its length marches its field to REACH_FACTOR x r +
+REACH_PAD cells..."""
+REACH_SLACK = 4.0
+"""... and uses it when D at the start is at least this many cells below that limit (the
+second-order march is not monotone at its end: a cell a little below its limit can be left
+unreached; measured well under one cell), else marches the whole island."""
+
+
+def _limited_cells(gd: _GridData, reach: float) -> float:
+    return REACH_FACTOR * float(reach) / gd.res + REACH_PAD
 
 
 class GeodesicError(SosBenchError):
@@ -217,6 +229,17 @@ def _set_field_cells(
 ) -> np.ndarray:
     """FMM field (cell units) to the centres of the source cells (bool [H, W], free); with a
     finite ``limit`` (cell units) only up to it: inf beyond, the full field's values below."""
+    d = _set_field_window(gd, sources, region, limit, strict=False)
+    assert d is not None
+    return d
+
+
+def _set_field_window(
+    gd: _GridData, sources: np.ndarray, region: np.ndarray | None, limit: float, strict: bool
+) -> np.ndarray | None:
+    """``_set_field_cells``; strict: None when the march of a limit's window froze a cell of
+    its border (the window's field is then not shown to be the island's, as in
+    marching.point_field_in_box)."""
     from scipy import ndimage
 
     if region is None:
@@ -224,17 +247,27 @@ def _set_field_cells(
     sources = sources & region
     if not sources.any():
         return np.full(sources.shape, np.inf)
+    border = None
     if np.isfinite(limit):
         # no cell nearer than the limit lies farther than it from the sources in a straight line
         pad = int(np.ceil(limit)) + 2
         src_rows = np.flatnonzero(sources.any(axis=1))
         src_cols = np.flatnonzero(sources.any(axis=0))
+        w0, w1 = max(src_rows[0] - pad, 0), min(src_rows[-1] + 1 + pad, gd.h)
+        v0, v1 = max(src_cols[0] - pad, 0), min(src_cols[-1] + 1 + pad, gd.w)
         window = np.zeros_like(region)
-        window[
-            max(src_rows[0] - pad, 0) : src_rows[-1] + 1 + pad,
-            max(src_cols[0] - pad, 0) : src_cols[-1] + 1 + pad,
-        ] = True
+        window[w0:w1, v0:v1] = True
         region = region & window
+        if strict:  # the window's sides inside the grid
+            border = np.zeros_like(region)
+            if w0 > 0:
+                border[w0, v0:v1] = True
+            if w1 < gd.h:
+                border[w1 - 1, v0:v1] = True
+            if v0 > 0:
+                border[w0:w1, v0] = True
+            if v1 < gd.w:
+                border[w0:w1, v1 - 1] = True
     rows = np.flatnonzero(region.any(axis=1))
     cols = np.flatnonzero(region.any(axis=0))
     r0, r1, c0, c1 = rows[0], rows[-1] + 1, cols[0], cols[-1] + 1
@@ -243,6 +276,8 @@ def _set_field_cells(
     phi -= SET_SOURCE_RADIUS
     narrow = max(float(limit) - SET_SOURCE_RADIUS, 1e-9) if np.isfinite(limit) else 0.0
     d = fmm(phi, region, narrow) + SET_SOURCE_RADIUS
+    if border is not None and np.isfinite(d[border]).any():
+        return None
     if np.isfinite(limit):
         d[d >= limit] = np.inf
     d[sources] = 0.0
@@ -387,9 +422,16 @@ def _descend(
     goals: np.ndarray,
     island: int,
     cost: np.ndarray | None = None,
-) -> tuple[list[np.ndarray], int]:
+    limit: float = np.inf,
+) -> tuple[list[np.ndarray], int] | None:
     """Greedy exact-heuristic descent (module docstring, step 2); a goal's key is its distance
-    plus its cost. Returns (vertices in cell units, index of the goal reached)."""
+    plus its cost. Returns (vertices in cell units, index of the goal reached).
+
+    limit (cells): dflat is a field marched only so far (inf beyond, its finite values the
+    whole field's) with every cell below ``limit`` reached; None when D at the start is not
+    below it, or the descent would need the fallback. The descent reads D only through
+    minima of |p - x| + D(x) and keeps only values below D at the start, so below the limit
+    it makes the whole field's choices and returns the same path."""
     pts_all, vcell, _ = gd.corners
     keep = gd.labels.ravel()[vcell] == island
     vpts = pts_all[keep]
@@ -397,6 +439,9 @@ def _descend(
     vval = np.full(len(vpts), np.nan)
     cur = start
     cur_val = float(_local_values(gd, dflat, start[None])[0])
+    limited = bool(np.isfinite(limit))
+    if limited and not cur_val < limit:
+        return None
     path = [start]
     for _ in range(len(vpts) + 2):
         dv = np.hypot(vpts[:, 0] - cur[0], vpts[:, 1] - cur[1])
@@ -429,7 +474,7 @@ def _descend(
             if k >= 0:
                 break
         else:
-            return _cell_descent(gd, dflat, cur, goals, path, cost)
+            return None if limited else _cell_descent(gd, dflat, cur, goals, path, cost)
         o = order[k]
         if kind[o] == 0:
             path.append(goals[ids[o]])
@@ -437,7 +482,7 @@ def _descend(
         cur = vpts[ids[o]]
         cur_val = float(best_v[ids[o]])
         path.append(cur)
-    return _cell_descent(gd, dflat, cur, goals, path, cost)
+    return None if limited else _cell_descent(gd, dflat, cur, goals, path, cost)
 
 
 def _cheap_values(gd: _GridData, dflat: np.ndarray, keep: np.ndarray) -> np.ndarray:
@@ -627,6 +672,7 @@ def shortest_path_to_set(
     *,
     field: npt.ArrayLike | None = None,
     goal_values: npt.ArrayLike | None = None,
+    reach: float | None = None,
 ) -> PathResult | None:
     """Alg. 1: the shortest path from start_xy to the nearest centre of a cell of ``goal_mask``
     (bool [H, W]; cells that are not free are ignored). None when no goal cell is reachable.
@@ -635,6 +681,8 @@ def shortest_path_to_set(
     goal_values: float [H, W] (m), a cost added at each goal cell (inf: not a goal); the goal is
     then the centre of least length + cost, field ``seeded_distance_field(grid, goal_mask,
     goal_values)`` (by default computed here).
+    reach (m): a guess of the path's length (speed only, never the result): the field is
+    marched only a little beyond it when that gives the same path (``_limited_cells``).
     Raises PointNotFreeError when the start is not inside the navigable grid.
     """
     gd = _GridData(grid)
@@ -650,16 +698,25 @@ def shortest_path_to_set(
         goals_m &= np.isfinite(values)
     if not goals_m.any():
         return None
-    if field is not None:
-        d = np.where(region, np.asarray(field, dtype=np.float64) / gd.res, np.inf)
-    elif values is None:
-        d = _set_field_cells(gd, goals_m, region)
-    else:
-        d = seeded_distance_field(grid, goals_m, np.asarray(goal_values)) / gd.res
     gi, gj = np.nonzero(goals_m)  # row-major order: the tie rule
     goals = np.column_stack([gj + 0.5, gi + 0.5])
     cost = None if values is None else values[gi, gj]
-    vertices, k = _descend(gd, d.ravel(), s, goals, island, cost)
+    found = None
+    if field is None and values is None and reach is not None:
+        limit = _limited_cells(gd, reach)
+        near = _set_field_window(gd, goals_m, region, limit, strict=True)
+        if near is not None:
+            found = _descend(gd, near.ravel(), s, goals, island, limit=limit - REACH_SLACK)
+    if found is None:
+        if field is not None:
+            d = np.where(region, np.asarray(field, dtype=np.float64) / gd.res, np.inf)
+        elif values is None:
+            d = _set_field_cells(gd, goals_m, region)
+        else:
+            d = seeded_distance_field(grid, goals_m, np.asarray(goal_values)) / gd.res
+        found = _descend(gd, d.ravel(), s, goals, island, cost)
+    assert found is not None
+    vertices, k = found
     path = _pull(gd, vertices)
     upper = polyline_length(path) + (0.0 if cost is None else cost[k])
     better = _refine(gd, s, goals, island, upper, goals_m, cost)
@@ -672,9 +729,12 @@ def shortest_path_to_set(
     )
 
 
-def shortest_path(grid: Grid, start_xy: npt.ArrayLike, goal_xy: npt.ArrayLike) -> PathResult | None:
+def shortest_path(
+    grid: Grid, start_xy: npt.ArrayLike, goal_xy: npt.ArrayLike, *, reach: float | None = None
+) -> PathResult | None:
     """The shortest path from start_xy to the point goal_xy (both world xy strictly inside free
-    cells). None when the goal is in another connected region. Raises PointNotFreeError."""
+    cells). None when the goal is in another connected region. Raises PointNotFreeError.
+    reach (m): as in ``shortest_path_to_set`` (speed only, never the result)."""
     gd = _GridData(grid)
     s = _check_point(gd, start_xy, "start")
     g = _check_point(gd, goal_xy, "goal")
@@ -687,8 +747,18 @@ def shortest_path(grid: Grid, start_xy: npt.ArrayLike, goal_xy: npt.ArrayLike) -
     goal = np.asarray(goal_xy, dtype=np.float64).reshape(2)
     if segments_are_free_cells(gd.grid, s[None], g[None])[0]:
         return _result(gd, np.array([s, g]), start, goal, gcell)
-    d = _point_field_cells(gd, g, lab == island)
-    vertices, _ = _descend(gd, d.ravel(), s, g[None], island)
+    region = lab == island
+    found = None
+    if reach is not None:
+        limit = _limited_cells(gd, reach)
+        near = point_field_in_box(grid, g, limit, region)
+        if near is not None:
+            found = _descend(gd, near.ravel(), s, g[None], island, limit=limit - REACH_SLACK)
+    if found is None:
+        d = _point_field_cells(gd, g, region)
+        found = _descend(gd, d.ravel(), s, g[None], island)
+    assert found is not None
+    vertices, _ = found
     path = _pull(gd, vertices)
     better = _refine(gd, s, g[None], island, polyline_length(path))
     if better is not None:

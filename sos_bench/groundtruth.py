@@ -94,21 +94,24 @@ def ground_truth(
     rule: VisibilityRule | str | None = None,
     normal: npt.ArrayLike | None = None,
     navigation_goal_xy: npt.ArrayLike | None = None,
+    reach: float | None = None,
 ) -> GroundTruth:
     """The inspection and navigation ground truth of one start/target pair, by the visibility
     ``rule`` (default geometric, the rule of episode files). A surface target gives its
     ``normal`` n_T and its approach point as ``navigation_goal_xy`` (surface.approach_point:
-    the navigation path's end instead of T's floor position; docs/spec.md section 16)."""
+    the navigation path's end instead of T's floor position; docs/spec.md section 16).
+    reach (m): a guess of the geodesic distance from S to the navigation goal (episode
+    sampling's pre-check gives one): speed only, the same paths (geodesics.shortest_path)."""
     target = np.asarray(target, dtype=np.float64).reshape(3)
     start_xy = np.asarray(start_xy, dtype=np.float64).reshape(2)
     G = candidate_set(grid, caster, target, spec, rule, normal) if goal_set is None else goal_set
-    inspection = shortest_path_to_set(grid, start_xy, G) if G.any() else None
+    inspection = shortest_path_to_set(grid, start_xy, G, reach=reach) if G.any() else None
     goal = (
         navigation_goal(grid, target[:2])
         if navigation_goal_xy is None
         else np.asarray(navigation_goal_xy, dtype=np.float64).reshape(2)
     )
-    navigation = shortest_path(grid, start_xy, goal)
+    navigation = shortest_path(grid, start_xy, goal, reach=reach)
     visible = (
         visible_length_along(caster, navigation, target, grid.floor_height, spec, rule, normal)
         if navigation is not None

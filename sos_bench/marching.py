@@ -47,11 +47,14 @@ BOX_PAD = 3
 """Cells: margin of the box of ``point_field_in_box`` beyond the limit."""
 
 
-def point_field_in_box(grid: Grid, p: np.ndarray, limit: float) -> np.ndarray | None:
+def point_field_in_box(
+    grid: Grid, p: np.ndarray, limit: float, region: np.ndarray | None = None
+) -> np.ndarray | None:
     """The limited point field of ``geodesics.distance_field`` (cell units) marched only in
     the box of the cells within ceil(limit) + BOX_PAD cells (Chebyshev) of p's cell, over the
     4-connected component of p's cell within the box: the field of the march over p's whole
-    island bit for bit, or None when that cannot be shown.
+    island bit for bit, or None when that cannot be shown. region (bool [H, W]): p's island
+    when it is known (its cells in the box are marched, unlabelled: the same argument).
 
     Why the values are the same: scikit-fmm freezes one cell at a time (the least of a binary
     heap) and a cell's value is computed from frozen 4-neighbours only (two cells away for the
@@ -70,8 +73,11 @@ def point_field_in_box(grid: Grid, p: np.ndarray, limit: float) -> np.ndarray | 
     k = int(np.ceil(limit)) + BOX_PAD
     r0, r1 = max(0, i - k), min(h, i + k + 1)
     c0, c1 = max(0, j - k), min(w, j + k + 1)
-    labels, _ = ndimage.label(grid.free[r0:r1, c0:c1])
-    box_region = labels == labels[i - r0, j - c0]
+    if region is None:
+        labels, _ = ndimage.label(grid.free[r0:r1, c0:c1])
+        box_region = labels == labels[i - r0, j - c0]
+    else:
+        box_region = region[r0:r1, c0:c1]
     region = np.zeros((h, w), dtype=bool)
     region[r0:r1, c0:c1] = box_region
     d, frozen = point_field_on(grid, p, region, (r0, r1, c0, c1), limit)

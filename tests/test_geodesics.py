@@ -412,6 +412,49 @@ def test_a_limited_point_field_in_its_box_is_the_whole_march_bit_for_bit(monkeyp
     assert np.isfinite(whole).sum() > 2000
 
 
+def test_a_path_search_given_its_length_s_guess_returns_the_same_path():
+    """shortest_path and shortest_path_to_set with ``reach`` (a guess of the length: right,
+    too short, too long) march a limited field and return the path of the whole field, bit
+    for bit; a guess far too short falls back to the whole island."""
+    from sos_bench import geodesics as geo
+
+    rng = np.random.default_rng(11)
+    limited = [0, 0]
+    real = geo._descend
+
+    def counting(*args, **kwargs):
+        out = real(*args, **kwargs)
+        if np.isfinite(kwargs.get("limit", np.inf)):
+            limited[out is None] += 1
+        return out
+
+    geo._descend = counting
+    try:
+        for _ in range(3):
+            g = blocky_grid(rng)
+            rows, cols = np.nonzero(g.free)
+            for _ in range(12):
+                a, b = rng.integers(len(rows), size=2)
+                s = g.cell_centers(rows[a], cols[a]) + rng.uniform(-0.02, 0.02, 2)
+                t = g.cell_centers(rows[b], cols[b])
+                whole = shortest_path(g, s, t)
+                goals = np.zeros_like(g.free)
+                goals[max(rows[b] - 8, 0) : rows[b] + 8, max(cols[b] - 5, 0) : cols[b] + 9] = True
+                whole_set = shortest_path_to_set(g, s, goals)
+                for factor in (1.0, 0.97, 1.3, 0.3):
+                    guess = None if whole is None else whole.length * factor
+                    got = shortest_path(g, s, t, reach=guess)
+                    got_set = shortest_path_to_set(g, s, goals, reach=guess)
+                    for x, y in ((whole, got), (whole_set, got_set)):
+                        assert (x is None) == (y is None)
+                        if x is not None:
+                            assert np.array_equal(x.points, y.points)
+                            assert x.length == y.length and x.goal_cell == y.goal_cell
+    finally:
+        geo._descend = real
+    assert limited[0] > 50 and limited[1] > 10  # both ways taken
+
+
 # ---------------------------------------------------------------------------------------------
 # Alg. 1 on random grids
 

@@ -269,7 +269,9 @@ class EpisodeSampler:
         goal_set = self._goal_set_unless_seen_at_start(target, None, s_cell)
         if goal_set is None:
             return None
-        gt = ground_truth(grid, self.caster, s_xy, target, self.spec, goal_set=goal_set)
+        gt = ground_truth(
+            grid, self.caster, s_xy, target, self.spec, goal_set=goal_set, reach=approx
+        )
         return self._accepted(gt, s_cell, euclid, yaw, target, None, episode_id, split, seed)
 
     def _precheck_distance(self, s_xy: np.ndarray, euclid: float, cell: tuple[int, int]) -> float:
@@ -338,6 +340,7 @@ class EpisodeSampler:
             goal_set=goal_set,
             normal=normal,
             navigation_goal_xy=approach,
+            reach=approx,
         )
         return self._accepted(gt, s_cell, euclid, yaw, target, normal, episode_id, split, seed)
 
