@@ -61,7 +61,7 @@ def train_features(encoder: ObservationEncoder, obs: dict[str, torch.Tensor]) ->
             weight = layer.weight.to(memory_format=CHANNELS_LAST)
             x = F.conv2d(x, weight, layer.bias, layer.stride, layer.padding)
         elif isinstance(layer, nn.ReLU):
-            x = torch.relu(x)
+            x = torch.relu_(x)  # in place: the convolution keeps its input, not its output
         elif isinstance(layer, nn.Flatten):
             x = x.flatten(1)  # (channel, row, column) order, as the stock layout gives
         else:
