@@ -1,12 +1,17 @@
-"""Training throughput: environment steps/s of PPO on these cores, where the time goes
-(rendering, the reward, the rest of the env step, the network during collection, the PPO update),
-and how the settings that use the second core change it.
+"""Training throughput: environment steps/s of PPO on these cores against the same envs alone
+(random actions), for the paper's network and the memory network, with SB3's stock update and
+with FastPPO's (sos_bench.learn.fast_ppo); and where the stock run's time goes (rendering, the
+reward, the rest of the env step, the network during collection, the PPO update).
+
+Every measurement is repeated REPEATS times, interleaved (env alone, stock, fast, env alone, ...),
+and the median taken, so that the ratios hold on a shared machine. About 3 min on 2 idle cores.
 
 Run: `make bench` or `.venv/bin/python -m benchmarks.bench_train`.
 """
 
 from __future__ import annotations
 
+import sys
 import time
 from typing import TYPE_CHECKING, Any, cast
 
@@ -22,16 +27,18 @@ if TYPE_CHECKING:  # gymnasium is optional (the learn extra): imported where it 
 
     from sos_bench.learn.envs import SosEnv
 
-STEPS = 8192
+STEPS = 4096
 ENVS = 8
 N_STEPS = 256
-CONFIGS = [  # (vector env, torch threads, PPO epochs); the first is the shipped runs' setting
-    ("DummyVecEnv", 1, 4),
-    ("SosVecEnv", 1, 4),
-    ("DummyVecEnv", 2, 4),
-    ("SosVecEnv", 2, 4),
-    ("SubprocVecEnv", 2, 4),
-    ("SubprocVecEnv", 2, 2),
+REPEATS = 2
+NETWORKS = [  # (name, memory cells, memory channels): the paper's and the shipped sos's
+    ("paper (no memory)", 0, 0),
+    ("memory [3, 24, 24]", 24, 3),
+]
+LEARNERS = [  # (name, PPO class, torch threads of the update); the first is SB3's stock update
+    ("SB3 PPO, 1 thread", "stock", 1),
+    ("FastPPO, 1 thread", "fast", 1),
+    ("FastPPO, update on 2 threads", "fast", 2),
 ]
 
 
@@ -96,31 +103,69 @@ def env_breakdown() -> dict:
     return {"step": total / n, "render": render_s, "reward": spent["reward"] / n}
 
 
-def ppo_rate(vec_env: str, threads: int, epochs: int) -> dict:
-    """PPO env steps/s (collection + updates) and the collection share, after a warm-up."""
+def _make_vec_env(memory_cells: int, memory_channels: int) -> Any:
+    """SosVecEnv over ENVS SosEnv of the committed test split, every scene built."""
+    from sos_bench.learn.envs import SosEnv
+    from sos_bench.learn.vecenv import SosVecEnv
+
+    options: dict[str, Any] = {"episodes": _episodes(), "depth_resolution": (64, 64)}
+    if memory_cells:
+        options.update(memory_cells=memory_cells, memory_channels=memory_channels)
+
+    def make(i: int) -> Any:
+        def thunk() -> SosEnv:
+            env = SosEnv(**options)
+            env.reset(seed=i)
+            return env
+
+        return thunk
+
+    venv = SosVecEnv([make(i) for i in range(ENVS)])
+    venv.seed(0)
+    venv.env_method("preload_scenes")
+    return venv
+
+
+def env_rate(venv: Any) -> float:
+    """The vector env's steps/s with random actions (seeded), after a rollout's warm-up."""
+    rng = np.random.default_rng(0)
+    low, high = venv.action_space.low, venv.action_space.high
+    venv.reset()
+    for _ in range(N_STEPS // 4):
+        venv.step(rng.uniform(low, high, (ENVS, len(low))).astype(np.float32))
+    t0, c0 = time.perf_counter(), time.process_time()
+    for _ in range(STEPS // ENVS):
+        venv.step(rng.uniform(low, high, (ENVS, len(low))).astype(np.float32))
+    return {
+        "rate": STEPS / (time.perf_counter() - t0),
+        "cpu": (time.process_time() - c0) / STEPS,
+    }
+
+
+def ppo_rate(venv: Any, learner: str, update_threads: int) -> dict:
+    """PPO env steps/s (collection + updates) and the collection's seconds, after a warm-up
+    (the first rollout and update); collection on one torch thread."""
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback
-    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
+    from sos_bench.learn.fast_ppo import FastPPO
     from sos_bench.learn.train import ppo_policy_kwargs
-    from sos_bench.learn.vecenv import SosVecEnv
 
-    torch.set_num_threads(threads)
-
-    cls = {"DummyVecEnv": DummyVecEnv, "SubprocVecEnv": SubprocVecEnv, "SosVecEnv": SosVecEnv}
-    make = (lambda: _make_env().unwrapped) if vec_env == "SosVecEnv" else _make_env
-    venv = cls[vec_env]([make for _ in range(ENVS)])
-    model = PPO(
-        "MultiInputPolicy",
-        venv,
-        n_steps=N_STEPS,
-        batch_size=256,
-        n_epochs=epochs,
-        seed=0,
-        device="cpu",
-        policy_kwargs=ppo_policy_kwargs(),
-    )
+    torch.set_num_threads(1)
+    settings: dict[str, Any] = {
+        "n_steps": N_STEPS,
+        "batch_size": 256,
+        "n_epochs": 4,
+        "seed": 0,
+        "device": "cpu",
+        "policy_kwargs": ppo_policy_kwargs(),
+    }
+    if learner == "fast":
+        model: PPO = FastPPO("MultiInputPolicy", venv, update_threads=update_threads, **settings)
+    else:
+        torch.set_num_threads(update_threads)
+        model = PPO("MultiInputPolicy", venv, **settings)
     times = {"collect": 0.0}
 
     class Timer(BaseCallback):
@@ -134,32 +179,54 @@ def ppo_rate(vec_env: str, threads: int, epochs: int) -> dict:
             return True
 
     try:
-        venv.env_method("preload_scenes")  # every scene built in every env's process
         model.learn(ENVS * N_STEPS, callback=Timer())  # warm-up: the first update
         times["collect"] = 0.0
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         model.learn(STEPS, callback=Timer(), reset_num_timesteps=False)
-        total = time.perf_counter() - t0
+        total, cpu = time.perf_counter() - t0, time.process_time() - c0
     finally:
-        venv.close()
-    return {"rate": STEPS / total, "total": total, "collect": times["collect"]}
+        torch.set_num_threads(1)
+    return {"rate": STEPS / total, "total": total, "collect": times["collect"], "cpu": cpu / STEPS}
+
+
+def measure() -> dict[tuple[str, str], list[dict]]:
+    """(network, "env" or a learner) -> the REPEATS measurements, interleaved."""
+    runs: dict[tuple[str, str], list[dict]] = {}
+    for name, cells, channels in NETWORKS:
+        venv = _make_vec_env(cells, channels)
+        try:
+            for _ in range(REPEATS):
+                runs.setdefault((name, "env"), []).append(env_rate(venv))
+                for learner, kind, threads in LEARNERS:
+                    runs.setdefault((name, learner), []).append(ppo_rate(venv, kind, threads))
+                    print(f"measured {name}, {learner}", file=sys.stderr, flush=True)
+        finally:
+            venv.close()
+    return runs
+
+
+def _median(runs: list[dict], key: str = "rate") -> float:
+    return float(np.median([r[key] for r in runs]))
 
 
 def main() -> None:
     env = env_breakdown()
-    runs = [(cfg, ppo_rate(*cfg)) for cfg in CONFIGS]
-    base = runs[0][1]
-    env_total = STEPS * env["step"]
+    runs = measure()
+    paper = NETWORKS[0][0]
+    stock = runs[(paper, LEARNERS[0][0])]
+    base = {k: _median(stock, k) for k in ("rate", "total", "collect")}
+    steps = STEPS
+    env_total = steps * env["step"]
     share = lambda s: f"{100 * s / base['total']:.0f} %"  # noqa: E731
     rows: list[list] = [
         ["PPO env steps/s (collection + updates)", f"{base['rate']:,.0f}"],
-        ["env steps/s alone (random actions)", f"{1 / env['step']:,.0f}"],
+        ["env steps/s alone (one env, random actions)", f"{1 / env['step']:,.0f}"],
         ["share of wall time: collection", share(base["collect"])],
-        ["  of which rendering (64x64)", share(STEPS * env["render"])],
-        ["  of which the reward", share(STEPS * env["reward"])],
+        ["  of which rendering (64x64)", share(steps * env["render"])],
+        ["  of which the reward", share(steps * env["reward"])],
         [
             "  of which the rest of the env step (motion, collision, visibility)",
-            share(env_total - STEPS * (env["render"] + env["reward"])),
+            share(env_total - steps * (env["render"] + env["reward"])),
         ],
         [
             "  of which the network forward pass and buffers",
@@ -171,25 +238,53 @@ def main() -> None:
         ],
     ]
     print_table(
-        f"PPO training throughput, where the time goes ({ENVS} envs, DummyVecEnv, "
-        f"1 torch thread, 64x64 depth, {STEPS} steps)",
+        f"SB3's PPO, where the time goes ({ENVS} envs, SosVecEnv, 1 torch thread, 64x64 depth, "
+        f"the paper's network, {STEPS} steps, median of {REPEATS})",
         ["quantity", "value"],
         rows,
     )
-    rows = [
-        [
-            vec,
-            threads,
-            epochs,
-            f"{r['rate']:,.0f}",
-            f"{r['rate'] / base['rate']:.2f}",
-            f"{100 * r['collect'] / r['total']:.0f} %",
-        ]
-        for (vec, threads, epochs), r in runs
-    ]
+    rows = []
+    for name, _, _ in NETWORKS:
+        alone, alone_cpu = _median(runs[(name, "env")]), _median(runs[(name, "env")], "cpu")
+        rows.append(
+            [
+                name,
+                "the envs alone (random actions)",
+                f"{alone:,.0f}",
+                "1.00",
+                "",
+                f"{1e3 * alone_cpu:.2f}",
+                "1.00",
+            ]
+        )
+        for learner, _, _ in LEARNERS:
+            r = runs[(name, learner)]
+            rate, cpu = _median(r), _median(r, "cpu")
+            update = 1 - _median(r, "collect") / _median(r, "total")
+            rows.append(
+                [
+                    name,
+                    learner,
+                    f"{rate:,.0f}",
+                    f"{rate / alone:.2f}",
+                    f"{100 * update:.0f} %",
+                    f"{1e3 * cpu:.2f}",
+                    f"{alone_cpu / cpu:.2f}",
+                ]
+            )
     print_table(
-        f"PPO env steps/s by setting (same run, {ENVS} envs, 64x64, {STEPS} steps each)",
-        ["vector env", "torch threads", "epochs", "steps/s", "vs first row", "collection share"],
+        f"PPO env steps/s against the envs alone (same run, {ENVS} envs in SosVecEnv, 64x64, "
+        f"{STEPS} steps each after a warm-up, median of {REPEATS} interleaved; goal: PPO/env "
+        ">= 0.7)",
+        [
+            "network",
+            "what steps",
+            "steps/s",
+            "PPO / env alone",
+            "update share",
+            "CPU ms per step (all threads)",
+            "env CPU / PPO CPU",
+        ],
         rows,
     )
 
