@@ -4,6 +4,7 @@ one; its checkpoints are PPO's."""
 
 import copy
 import dataclasses
+import os
 
 import gymnasium as gym
 import numpy as np
@@ -198,3 +199,7 @@ def test_training_builds_a_fast_ppo_with_the_configs_update_threads(tmp_path):
     assert "update_threads" not in config.record()
     with pytest.raises(ValueError, match="update_threads must be >= 1"):
         dataclasses.replace(config, update_threads=0)
+    # by default: two threads on two cores, never fewer than collection's
+    default = dataclasses.replace(config, update_threads=None)
+    assert default.learner_threads == min(2, os.cpu_count() or 1)
+    assert dataclasses.replace(default, torch_threads=4).learner_threads == 4

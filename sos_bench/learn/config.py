@@ -9,6 +9,7 @@ extra; the training itself is ``sos_bench.learn.train.train_ppo`` and
 from __future__ import annotations
 
 import dataclasses
+import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -62,7 +63,7 @@ class TrainConfig:
     config's). ``torch_threads``: torch threads while the envs are stepped (the network's forward
     pass on a few observations); ``update_threads``: during the PPO update, while the envs
     wait (sos_bench.learn.fast_ppo; the same update on any count, within float rounding; not
-    recorded in config.json, as the machine is not)."""
+    recorded in config.json, as the machine is not); None: ``learner_threads``'s default."""
 
     task: str
     steps: int
@@ -79,7 +80,7 @@ class TrainConfig:
     n_epochs: int = 4
     learning_rate: float = DEFAULT_LEARNING_RATE
     torch_threads: int = 1
-    update_threads: int = 2
+    update_threads: int | None = None
     vec_env: str = "batched"
     ceilings: CeilingRandomisation | None = None
     init: Path | None = None
@@ -102,10 +103,20 @@ class TrainConfig:
             )
         checked_collision_penalty(self.collision_penalty)
         for name in ("torch_threads", "update_threads"):
-            if int(getattr(self, name)) < 1:
-                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)!r}")
+            value = getattr(self, name)
+            if value is not None and int(value) < 1:
+                raise ValueError(f"{name} must be >= 1, got {value!r}")
         if self.max_action_std is not None and not self.max_action_std > 0:
             raise ValueError(f"max_action_std must be > 0, got {self.max_action_std!r}")
+
+    @property
+    def learner_threads(self) -> int:
+        """Torch threads of the PPO update: ``update_threads``, or by default two where the
+        machine has two cores (the envs wait during the update), never fewer than
+        ``torch_threads``."""
+        if self.update_threads is not None:
+            return int(self.update_threads)
+        return max(int(self.torch_threads), min(2, os.cpu_count() or 1))
 
     @property
     def source(self) -> dict[str, Any]:

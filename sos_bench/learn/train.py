@@ -415,7 +415,7 @@ def make_vec_env(config: TrainConfig) -> VecEnv:
 
 def ppo_model(config: TrainConfig, venv: VecEnv, checkpoint: Path | None) -> PPO:
     """The model to train (a FastPPO: SB3's PPO with the cheaper, same update of
-    sos_bench.learn.fast_ppo, on ``config.update_threads`` threads): the checkpoint's (at the
+    sos_bench.learn.fast_ppo, on ``config.learner_threads`` threads): the checkpoint's (at the
     learning rate given now, not the checkpoint's: SB3 keeps it in two attributes), or a new
     one, warm-started from ``config.init`` if given."""
     from stable_baselines3.common.utils import ConstantSchedule
@@ -426,7 +426,7 @@ def ppo_model(config: TrainConfig, venv: VecEnv, checkpoint: Path | None) -> PPO
     if checkpoint is not None:
         rates = {"learning_rate": rate, "lr_schedule": ConstantSchedule(rate)}
         loaded = FastPPO.load(checkpoint, env=venv, device="cpu", custom_objects=rates)
-        loaded.update_threads = config.update_threads
+        loaded.update_threads = config.learner_threads
         return loaded
     model = FastPPO(
         "MultiInputPolicy",
@@ -442,7 +442,7 @@ def ppo_model(config: TrainConfig, venv: VecEnv, checkpoint: Path | None) -> PPO
         seed=config.seed,
         device="cpu",
         policy_kwargs=ppo_policy_kwargs(),
-        update_threads=config.update_threads,
+        update_threads=config.learner_threads,
     )
     if config.init is not None:
         warm_start(model, Path(config.init))
