@@ -58,7 +58,11 @@ SURFACE_REJECTION_RULES = ("target_height", "no_approach", *REJECTION_RULES)
 """The rules of surface-target sampling, in the order they are checked."""
 PRECHECK_FIRST = 1.15
 """The ratio pre-check first marches this many times the straight distance (the ratio of about
-90 % of the pairs that reach it in sos-procedural-v2; speed only, never the result)."""
+90 % of the pairs that reach it in sos-procedural-v2, 45 % in sos-procedural-v1's walled
+rooms; speed only, never the result)..."""
+PRECHECK_FIRST_SHARE = 0.7
+"""... when at least this share of the scene's pairs were nearer (the first march costs about
+0.6-0.7 of the second)."""
 
 
 @dataclass(frozen=True)
@@ -176,6 +180,8 @@ class EpisodeSampler:
         self.rejections: Counter = Counter({rule: 0 for rule in params.rejection_rules})
         self._faces = surface_faces(scene, spec) if params.target_kind == SURFACE else None
         self._island_masks: dict[int, np.ndarray] = {}
+        self._first_hits = (0, 0)
+        """Pre-checks whose distance was below the first march's limit, and pre-checks."""
 
     def sample(self, episode_id: str, split: str, seed: int) -> Episode:
         """One episode drawn from default_rng(seed); raises NoEpisodeError after max_attempts."""
@@ -281,17 +287,23 @@ class EpisodeSampler:
         reads it: the values below are the full field's bit for bit, so the same attempts pass.
         First marched to PRECHECK_FIRST x euclid (most pairs are nearer: a fraction of the
         cost), then, when the cell is not reached, to the limit (the march to the first limit is
-        the start of the march to the second, so a value found by the first is the second's)."""
+        the start of the march to the second, so a value found by the first is the second's);
+        the first march is skipped while fewer than PRECHECK_FIRST_SHARE of the scene's pairs so
+        far were that near (speed only: the value is the same either way)."""
         p, grid = self.params, self.grid
         window, (r0, c0) = window_around(grid, s_xy, p.max_distance * p.max_ratio + 0.5)
         at = (cell[0] - r0, cell[1] - c0)
         limit = p.max_ratio * 1.01 * euclid + grid.resolution
         first = PRECHECK_FIRST * euclid + grid.resolution
-        if first < limit:
+        hits, tries = self._first_hits
+        if first < limit and (hits + 1) / (tries + 2) >= PRECHECK_FIRST_SHARE:
             value = float(distance_field(window, s_xy, limit=first)[at])
-            if np.isfinite(value):
-                return value
-        return float(distance_field(window, s_xy, limit=limit)[at])
+            if not np.isfinite(value):
+                value = float(distance_field(window, s_xy, limit=limit)[at])
+        else:
+            value = float(distance_field(window, s_xy, limit=limit)[at])
+        self._first_hits = (hits + int(value < first), tries + 1)
+        return value
 
     def _goal_set_unless_seen_at_start(
         self, target: np.ndarray, normal: np.ndarray | None, s_cell: tuple[int, int]
