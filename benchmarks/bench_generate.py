@@ -79,6 +79,7 @@ def main() -> None:
         f"\nOverall, grid included: {total_eps / total_s:.2f} episodes/s per core "
         f"({total_eps} episodes in {total_s:.1f} s)"
     )
+    limited_marches()
 
 
 def whole_window_precheck(sampler: EpisodeSampler, s_xy, euclid: float, cell) -> float:
@@ -171,4 +172,3 @@ def compute_grid_quiet(scene):
 
 if __name__ == "__main__":
     main()
-    limited_marches()
