@@ -11,6 +11,11 @@ from pathlib import Path
 
 import pytest
 
+# `make test` runs 2 processes on 2 cores: one thread each (torch's convention, which the
+# training's update follows too: TrainConfig.learner_threads), inherited by the commands the
+# tests start, instead of 2 x 2 threads that wait for each other's core.
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
 DOCS = Path(__file__).resolve().parents[1] / "docs"
 
 SLOW_FIRST = {

@@ -183,7 +183,7 @@ def test_the_update_threads_are_set_for_the_update_only_and_not_saved(
     )
 
 
-def test_training_builds_a_fast_ppo_with_the_configs_update_threads(tmp_path):
+def test_training_builds_a_fast_ppo_with_the_configs_update_threads(tmp_path, monkeypatch):
     from sos_bench.datasets import load_recipe
     from sos_bench.learn.config import TrainConfig
     from sos_bench.learn.train import ppo_model
@@ -199,7 +199,13 @@ def test_training_builds_a_fast_ppo_with_the_configs_update_threads(tmp_path):
     assert "update_threads" not in config.record()
     with pytest.raises(ValueError, match="update_threads must be >= 1"):
         dataclasses.replace(config, update_threads=0)
-    # by default: two threads on two cores, never fewer than collection's
+    # by default: two threads on two cores (OMP_NUM_THREADS's count where set: the suite sets
+    # 1, tests/conftest.py), never fewer than collection's
     default = dataclasses.replace(config, update_threads=None)
+    monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
     assert default.learner_threads == min(2, os.cpu_count() or 1)
     assert dataclasses.replace(default, torch_threads=4).learner_threads == 4
+    monkeypatch.setenv("OMP_NUM_THREADS", "3")
+    assert default.learner_threads == 3
+    monkeypatch.setenv("OMP_NUM_THREADS", "1")
+    assert default.learner_threads == 1

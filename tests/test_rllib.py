@@ -102,7 +102,10 @@ def test_options_of_the_other_engine_are_refused(tmp_path, few_episodes):
     r = cli(*train_args(few_episodes, out), "--env-runners", "1")
     assert r.exit_code == 2 and "need --engine rllib" in r.output
     r = cli(*train_args(few_episodes, out), "--engine", "rllib", "--vec-env", "dummy")
-    assert r.exit_code == 2 and "--vec-env and --subprocess are for --engine sb3" in r.output
+    assert (
+        r.exit_code == 2
+        and "--vec-env, --workers and --subprocess are for --engine sb3" in r.output
+    )
     checkpoint = tmp_path / "step_000000064.zip"
     checkpoint.write_bytes(b"PK")
     r = cli(*train_args(few_episodes, out), "--engine", "rllib", "--init", str(checkpoint))

@@ -93,11 +93,31 @@ ENGINES = ("sb3", "rllib")
     default=TrainConfig.vec_env,
     show_default=True,
     help="batched: every env stepped in one batched simulator call (one render per "
-    "scene); dummy: one env after another; subprocess: SubprocVecEnv.",
+    "scene); processes: --workers processes, each stepping its share of the envs in one "
+    "batched call, buffers in shared memory; dummy: one env after another; subprocess: "
+    "SubprocVecEnv.",
 )
 @click.option("--subprocess", is_flag=True, help="Same as --vec-env subprocess.")
 @click.option(
-    "--torch-threads", type=click.IntRange(1), default=TrainConfig.torch_threads, show_default=True
+    "--workers",
+    type=click.IntRange(1),
+    default=TrainConfig.workers,
+    show_default=True,
+    help="Worker processes of --vec-env processes (at most --envs).",
+)
+@click.option(
+    "--torch-threads",
+    type=click.IntRange(1),
+    default=TrainConfig.torch_threads,
+    show_default=True,
+    help="Torch threads while the envs are stepped.",
+)
+@click.option(
+    "--update-threads",
+    type=click.IntRange(1),
+    default=None,
+    help="Torch threads of the PPO update, while the envs wait [default: 2 on a machine of "
+    "2 or more cores, or OMP_NUM_THREADS where set; never fewer than --torch-threads].",
 )
 @click.option(
     "--algorithm",
@@ -267,16 +287,16 @@ def check_engine_options(algorithm: str, options: dict[str, Any]) -> None:
     source = click.get_current_context().get_parameter_source
     given = {
         name
-        for name in ("env_runners", "ray_address", "vec_env", "subprocess")
+        for name in ("env_runners", "ray_address", "vec_env", "subprocess", "workers")
         if source(name) not in (None, ParameterSource.DEFAULT)
     }
     if options["engine"] == "rllib":
         if algorithm != "ppo":
             raise click.UsageError("--engine rllib trains PPO (not --algorithm dagger)")
-        if given & {"vec_env", "subprocess"}:
+        if given & {"vec_env", "subprocess", "workers"}:
             raise click.UsageError(
-                "--vec-env and --subprocess are for --engine sb3; RLlib's env runners step "
-                "the envs (--env-runners)"
+                "--vec-env, --workers and --subprocess are for --engine sb3; RLlib's env "
+                "runners step the envs (--env-runners)"
             )
         if options["init"] is not None and Path(options["init"]).suffix != ".pt":
             raise click.UsageError(
@@ -285,6 +305,12 @@ def check_engine_options(algorithm: str, options: dict[str, Any]) -> None:
             )
     elif given & {"env_runners", "ray_address"}:
         raise click.UsageError("--env-runners and --ray-address need --engine rllib")
+    elif "workers" in given and options["vec_env"] != "processes":
+        raise click.UsageError("--workers is for --vec-env processes")
+    elif options["vec_env"] == "processes" and options["workers"] > options["envs"]:
+        raise click.UsageError(
+            f"--workers {options['workers']} is more than --envs {options['envs']}"
+        )
 
 
 def run_rllib(out: Path, resume: bool, options: dict[str, Any]) -> Path:
@@ -326,7 +352,9 @@ def ppo_config(options: dict[str, Any]) -> TrainConfig:
         mode=options["mode"],
         checkpoint_every=options["checkpoint_every"],
         vec_env="subprocess" if options["subprocess"] else options["vec_env"],
+        workers=options["workers"],
         torch_threads=options["torch_threads"],
+        update_threads=options["update_threads"],
         ceilings=_ceilings(options["ceilings"]),
         init=options["init"],
         conditions=_conditions(options),

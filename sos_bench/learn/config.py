@@ -63,7 +63,9 @@ class TrainConfig:
     config's). ``torch_threads``: torch threads while the envs are stepped (the network's forward
     pass on a few observations); ``update_threads``: during the PPO update, while the envs
     wait (sos_bench.learn.fast_ppo; the same update on any count, within float rounding; not
-    recorded in config.json, as the machine is not); None: ``learner_threads``'s default."""
+    recorded in config.json, as the machine is not); None: ``learner_threads``'s default.
+    ``workers``: the worker processes of ``vec_env="processes"`` (at most ``envs``; not
+    recorded, as the machine is not)."""
 
     task: str
     steps: int
@@ -82,6 +84,7 @@ class TrainConfig:
     torch_threads: int = 1
     update_threads: int | None = None
     vec_env: str = "batched"
+    workers: int = 2
     ceilings: CeilingRandomisation | None = None
     init: Path | None = None
     conditions: Conditions = DEFAULT_CONDITIONS
@@ -95,6 +98,8 @@ class TrainConfig:
             raise ValueError(f"task must be one of {', '.join(TASKS)}")
         if self.vec_env not in VEC_ENVS:
             raise ValueError(f"vec_env must be one of {', '.join(VEC_ENVS)}, got {self.vec_env!r}")
+        if not 1 <= int(self.workers) <= int(self.envs):
+            raise ValueError(f"workers must be from 1 to envs ({self.envs}), got {self.workers!r}")
         if (self.episodes is None) == (self.dataset is None):
             raise ValueError("give episodes (an episode file) or dataset (on-the-fly sampling)")
         if len(self.depth_resolution) != 2:
@@ -113,10 +118,13 @@ class TrainConfig:
     def learner_threads(self) -> int:
         """Torch threads of the PPO update: ``update_threads``, or by default two where the
         machine has two cores (the envs wait during the update), never fewer than
-        ``torch_threads``."""
+        ``torch_threads``; where OMP_NUM_THREADS is set (torch's own convention: e.g. one
+        per process when several trainings or test processes share the cores), that count."""
         if self.update_threads is not None:
             return int(self.update_threads)
-        return max(int(self.torch_threads), min(2, os.cpu_count() or 1))
+        omp = os.environ.get("OMP_NUM_THREADS", "")
+        cores = int(omp) if omp.isdigit() and int(omp) >= 1 else min(2, os.cpu_count() or 1)
+        return max(int(self.torch_threads), cores)
 
     @property
     def source(self) -> dict[str, Any]:

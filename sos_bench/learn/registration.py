@@ -18,10 +18,11 @@ over the unseen targets of a tour episode (docs/spec.md section 14); each -> its
 TASKS = tuple(TASK_ENV_IDS)
 ENV_TASKS = {env_id: task for task, env_id in TASK_ENV_IDS.items()}
 """Gymnasium id -> the environment's task."""
-VEC_ENVS = ("batched", "dummy", "subprocess")
+VEC_ENVS = ("batched", "processes", "dummy", "subprocess")
 """How training steps its envs (``TrainConfig.vec_env``, ``sos-bench train --vec-env``):
-batched (SosVecEnv, one batched simulator call), dummy (DummyVecEnv), subprocess
-(SubprocVecEnv)."""
+batched (SosVecEnv, one batched simulator call), processes (SosProcessVecEnv: ``workers``
+processes, each stepping its share in one batched call, buffers in shared memory), dummy
+(DummyVecEnv), subprocess (SubprocVecEnv)."""
 
 
 def register_envs() -> None:

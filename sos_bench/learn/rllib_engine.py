@@ -616,9 +616,7 @@ def _train_locked(
     torch.set_num_threads(int(config.torch_threads))
     earlier = None
     if resume:
-        config, earlier = resumed_config(config, out)
-        if earlier is not None and latest_checkpoint(out) and earlier.get("engine") != "rllib":
-            raise SosBenchError(f"{out}: trained by stable-baselines3; resume it with --engine sb3")
+        config, earlier = resumed_config(config, out, engine="rllib")
     started = start_ray(address, env_runners)  # an address that does not answer: now
     algorithm = None
     curve = None

@@ -21,7 +21,7 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from types import FrameType
-from typing import TYPE_CHECKING, Any, NoReturn
+from typing import TYPE_CHECKING, Any, NoReturn, cast
 
 import numpy as np
 
@@ -356,16 +356,27 @@ def latest_checkpoint(out: Path) -> Path | None:
     return ckpts[-1] if ckpts else None
 
 
-def resumed_config(config: TrainConfig, out: Path) -> tuple[TrainConfig, dict | None]:
+def resumed_config(
+    config: TrainConfig, out: Path, engine: str = "sb3"
+) -> tuple[TrainConfig, dict | None]:
     """(``config`` with what a resumed run keeps of its folder's first part, that part's
-    config.json or None). With a checkpoint to resume, the network's memory must be the same
-    (SosBenchError otherwise); its memory channels and collision penalty are the config's."""
+    config.json or None). With a checkpoint to resume, the engine (``sos-bench train
+    --engine``; config.json's ``engine``, sb3 where absent) and the network's memory must be
+    the same (SosBenchError otherwise); its memory channels and collision penalty are the
+    config's."""
     path = out / "config.json"
     if not path.is_file():
         return config, None
     earlier = json.loads(path.read_text())
     if latest_checkpoint(out) is None:
         return config, earlier
+    if earlier.get("engine", "sb3") != engine:
+        from ..errors import SosBenchError
+
+        trained = earlier.get("engine", "sb3")
+        raise SosBenchError(
+            f"{out}: trained by --engine {trained}; resume it with --engine {trained}"
+        )
     before = int(earlier.get("memory_cells", 0))
     if before != config.memory_cells:
         from ..errors import SosBenchError
@@ -387,14 +398,14 @@ def make_vec_env(config: TrainConfig) -> VecEnv:
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
     from .envs import SosEnv  # (registers the ids)
-    from .vecenv import SosVecEnv
+    from .vecenv import SosProcessVecEnv, SosVecEnv
 
     options = config.env_options()
 
     def make(i: int) -> Callable[[], gym.Env]:
         def thunk() -> gym.Env:
             env: gym.Env
-            if config.vec_env == "batched":
+            if config.vec_env in ("batched", "processes"):
                 env = SosEnv(task=config.task, **options)
             else:
                 env = gym.make(TASK_ENV[config.task], **options)
@@ -403,6 +414,11 @@ def make_vec_env(config: TrainConfig) -> VecEnv:
 
         return thunk
 
+    if config.vec_env == "processes":
+        sos_fns = cast("list[Callable[[], SosEnv]]", [make(i) for i in range(config.envs)])
+        venv: VecEnv = SosProcessVecEnv(sos_fns, config.workers)
+        venv.seed(config.seed)
+        return venv
     vec_cls = {
         "batched": SosVecEnv,
         "dummy": DummyVecEnv,
@@ -465,6 +481,9 @@ def _train_locked(config: TrainConfig, out: Path, resume: bool) -> Path:
     import torch
     from stable_baselines3.common.logger import configure
 
+    from ..errors import SosBenchError
+    from .vecenv import VecEnvWorkerError
+
     torch.set_num_threads(int(config.torch_threads))
     earlier = None
     if resume:
@@ -488,6 +507,10 @@ def _train_locked(config: TrainConfig, out: Path, resume: bool) -> Path:
             )
     except KeyboardInterrupt:
         raise TrainingStopped(save_checkpoint(model, out)) from None
+    except VecEnvWorkerError as error:
+        # the weights of the last update; the partial rollout is lost
+        path = save_checkpoint(model, out)
+        raise SosBenchError(f"{error}; checkpoint {path}: resume the run with --resume") from None
     else:
         save_checkpoint(model, out)
     finally:
