@@ -14,6 +14,7 @@ BENCHMARKS = [
     "benchmarks.bench_harness",
     "benchmarks.bench_batch",
     "benchmarks.bench_train",
+    "benchmarks.bench_vecenv",
     "benchmarks.bench_scale",
     "benchmarks.bench_report",
     "benchmarks.bench_rosmaps",
