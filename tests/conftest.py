@@ -153,3 +153,17 @@ def no_work(monkeypatch):
 
     monkeypatch.setattr(evaluation, "evaluate_scene", forbidden)
     monkeypatch.setattr(generation, "scene_part_bytes", forbidden)
+
+
+@pytest.fixture(scope="module")
+def ray_runtime():
+    """A local Ray runtime of 2 CPUs for the module (tests/test_executors.py, test_rllib.py),
+    or the one already running."""
+    import ray  # the test extra has it: without Ray these tests fail, never skip
+
+    started = not ray.is_initialized()
+    if started:
+        ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    yield ray
+    if started:
+        ray.shutdown()

@@ -98,18 +98,6 @@ def test_missing_ray_is_a_clear_error(monkeypatch, tmp_path):
 
 
 @pytest.fixture(scope="module")
-def ray_runtime():
-    import ray  # the test extra has it: without Ray these tests fail, never skip
-
-    started = not ray.is_initialized()
-    if started:
-        ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
-    yield ray
-    if started:
-        ray.shutdown()
-
-
-@pytest.fixture(scope="module")
 def local_outputs(tmp_path_factory):
     root = tmp_path_factory.mktemp("local")
     generate_episode_set(

@@ -124,18 +124,6 @@ def test_an_address_nobody_answers_is_one_line(monkeypatch, tmp_path, few_episod
 
 
 @pytest.fixture(scope="module")
-def ray_runtime():
-    import ray  # the test extra has it
-
-    started = not ray.is_initialized()
-    if started:
-        ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
-    yield ray
-    if started:
-        ray.shutdown()
-
-
-@pytest.fixture(scope="module")
 def killed_run(ray_runtime, tmp_path_factory, few_episodes):
     """A run of 2 env runners, one of them killed after the first iteration: (its folder,
     the EnvRunnerDied it raised)."""

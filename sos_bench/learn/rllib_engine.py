@@ -547,19 +547,7 @@ def _record_curve(curve: _Curve, episodes: list, steps: int, rate: float) -> Non
     curve.bar.update(max(0, min(steps, int(curve.bar.total or steps)) - int(curve.bar.n)))
     if not curve.rewards:
         return
-    curve.writer.writerow(
-        [
-            steps,
-            curve.episodes,
-            f"{np.mean(curve.rewards):.4f}",
-            f"{np.mean(curve.success):.4f}",
-            f"{np.mean(curve.collision):.4f}",
-            f"{np.mean(curve.lengths):.2f}",
-            f"{rate:.1f}",
-            f"{time.time() - curve.t0:.1f}",
-        ]
-    )
-    curve.file.flush()
+    curve.write_row(steps, rate, time.time())
     curve.bar.set_postfix(sr=f"{np.mean(curve.success):.2f}", rew=f"{np.mean(curve.rewards):.1f}")
 
 

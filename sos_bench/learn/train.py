@@ -117,6 +117,22 @@ class _Curve:
         self.t0 = time.time()
         self.bar = tqdm(total=total, initial=start, unit="step", desc="training", smoothing=0.05)
 
+    def write_row(self, steps: int, rate: float, now: float) -> None:
+        """One row: the statistics of the last 200 episodes at ``steps`` env steps."""
+        self.writer.writerow(
+            [
+                steps,
+                self.episodes,
+                f"{np.mean(self.rewards):.4f}",
+                f"{np.mean(self.success):.4f}",
+                f"{np.mean(self.collision):.4f}",
+                f"{np.mean(self.lengths):.2f}",
+                f"{rate:.1f}",
+                f"{now - self.t0:.1f}",
+            ]
+        )
+        self.file.flush()
+
     def close(self) -> None:
         self.bar.close()
         self.file.close()
@@ -179,19 +195,7 @@ def make_callback(
                 now = time.time()
                 rate = (n - self.n_last) / max(now - self.t_last, 1e-9)
                 self.t_last, self.n_last = now, n
-                curve.writer.writerow(
-                    [
-                        n,
-                        curve.episodes,
-                        f"{np.mean(curve.rewards):.4f}",
-                        f"{np.mean(curve.success):.4f}",
-                        f"{np.mean(curve.collision):.4f}",
-                        f"{np.mean(curve.lengths):.2f}",
-                        f"{rate:.1f}",
-                        f"{now - curve.t0:.1f}",
-                    ]
-                )
-                curve.file.flush()
+                curve.write_row(n, rate, now)
                 curve.bar.set_postfix(
                     sr=f"{np.mean(curve.success):.2f}", rew=f"{np.mean(curve.rewards):.1f}"
                 )
