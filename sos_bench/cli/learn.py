@@ -307,7 +307,7 @@ def check_engine_options(algorithm: str, options: dict[str, Any]) -> None:
         raise click.UsageError("--env-runners and --ray-address need --engine rllib")
     elif "workers" in given and options["vec_env"] != "processes":
         raise click.UsageError("--workers is for --vec-env processes")
-    elif options["vec_env"] == "processes" and options["workers"] > options["envs"]:
+    elif "workers" in given and options["workers"] > options["envs"]:
         raise click.UsageError(
             f"--workers {options['workers']} is more than --envs {options['envs']}"
         )

@@ -64,8 +64,8 @@ class TrainConfig:
     pass on a few observations); ``update_threads``: during the PPO update, while the envs
     wait (sos_bench.learn.fast_ppo; the same update on any count, within float rounding; not
     recorded in config.json, as the machine is not); None: ``learner_threads``'s default.
-    ``workers``: the worker processes of ``vec_env="processes"`` (at most ``envs``; not
-    recorded, as the machine is not)."""
+    ``workers``: the worker processes of ``vec_env="processes"`` (``vec_workers``: no more
+    than ``envs``; not recorded, as the machine is not)."""
 
     task: str
     steps: int
@@ -98,8 +98,8 @@ class TrainConfig:
             raise ValueError(f"task must be one of {', '.join(TASKS)}")
         if self.vec_env not in VEC_ENVS:
             raise ValueError(f"vec_env must be one of {', '.join(VEC_ENVS)}, got {self.vec_env!r}")
-        if not 1 <= int(self.workers) <= int(self.envs):
-            raise ValueError(f"workers must be from 1 to envs ({self.envs}), got {self.workers!r}")
+        if int(self.workers) < 1:
+            raise ValueError(f"workers must be >= 1, got {self.workers!r}")
         if (self.episodes is None) == (self.dataset is None):
             raise ValueError("give episodes (an episode file) or dataset (on-the-fly sampling)")
         if len(self.depth_resolution) != 2:
@@ -113,6 +113,11 @@ class TrainConfig:
                 raise ValueError(f"{name} must be >= 1, got {value!r}")
         if self.max_action_std is not None and not self.max_action_std > 0:
             raise ValueError(f"max_action_std must be > 0, got {self.max_action_std!r}")
+
+    @property
+    def vec_workers(self) -> int:
+        """The worker processes ``vec_env="processes"`` starts: ``workers``, at most ``envs``."""
+        return min(int(self.workers), int(self.envs))
 
     @property
     def learner_threads(self) -> int:

@@ -420,7 +420,7 @@ def make_vec_env(config: TrainConfig) -> VecEnv:
 
     if config.vec_env == "processes":
         sos_fns = cast("list[Callable[[], SosEnv]]", [make(i) for i in range(config.envs)])
-        venv: VecEnv = SosProcessVecEnv(sos_fns, config.workers)
+        venv: VecEnv = SosProcessVecEnv(sos_fns, config.vec_workers)
         venv.seed(config.seed)
         return venv
     vec_cls = {
