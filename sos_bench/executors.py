@@ -210,7 +210,7 @@ class RayExecutor(Executor):
         if not ray.is_initialized():
             kwargs: dict = {"include_dashboard": False, "log_to_driver": self.log_to_driver}
             if self.address:
-                _check_reachable(self.address)
+                check_reachable(self.address)
                 kwargs["address"] = self.address
             elif self.num_cpus is not None:
                 kwargs["num_cpus"] = self.num_cpus
@@ -267,7 +267,7 @@ def _call(fn: Callable[..., T], *args: Any) -> T:
     return fn(*args)
 
 
-def _check_reachable(address: str, timeout: float = 5.0) -> None:
+def check_reachable(address: str, timeout: float = 5.0) -> None:
     """Fail fast on a HOST:PORT (or ray://HOST:PORT) nobody answers on: Ray itself retries for
     minutes. "auto" and other forms are left to Ray."""
     import re

@@ -459,10 +459,10 @@ def test_the_training_bar_stops_at_its_total_when_the_last_rollout_runs_past_it(
     to 104 or beyond; the bar counted every env step and ran past its total."""
     from types import SimpleNamespace
 
-    from sos_bench.learn.train import _Curve, make_callback
+    from sos_bench.learn.train import LearningCurve, make_callback
 
     envs = 8
-    curve = _Curve(tmp_path / "learning_curve.csv", total=100, start=16)
+    curve = LearningCurve(tmp_path / "learning_curve.csv", total=100, start=16)
     callback = make_callback(curve, tmp_path, every=10**9, envs=envs)
     model = SimpleNamespace(num_timesteps=16)
     callback.init_callback(model)

@@ -45,16 +45,17 @@ import torch
 from torch import nn
 
 from ..errors import SosBenchError
-from ..executors import RunLock, _check_reachable
+from ..executors import RunLock, check_reachable
 from ..memory import MEMORY_KEY
 from ..modes import Outcome
 from .config import TrainConfig
 from .network import NET_ARCH, PolicyNetwork, build_without_rng
 from .train import (
+    LearningCurve,
     TrainingStopped,
-    _Curve,
     latest_checkpoint,
     load_grown,
+    network_arguments,
     resumed_config,
     sigterm_stops_training,
 )
@@ -157,22 +158,6 @@ def take_finished(runner: Any = None) -> list[tuple[float, int, bool, bool]]:
 
 
 # -- the network -------------------------------------------------------------------------------
-def _network_arguments(observation_space: Any) -> dict[str, Any]:
-    """PolicyNetwork's arguments for SosEnv's observation space (those train.policy_network
-    gives an SB3 model's)."""
-    depth = observation_space["depth"]
-    arguments: dict[str, Any] = {
-        "depth_resolution": list(depth.shape),
-        "max_depth": float(depth.high.max()),
-        "net_arch": list(NET_ARCH),
-    }
-    memory = observation_space.spaces.get(MEMORY_KEY)
-    if memory is not None:
-        arguments["memory_channels"] = int(memory.shape[0])
-        arguments["memory_cells"] = int(memory.shape[-1])
-    return arguments
-
-
 def sb3_initialise(network: PolicyNetwork, value: nn.Module, head: nn.Linear, seed: int) -> None:
     """SB3's ActorCriticPolicy initialisation (ortho_init): every linear and convolution layer
     orthogonal with bias 0, gain sqrt(2) but 0.01 for the action head and 1 for the value
@@ -215,7 +200,7 @@ def module_class() -> type:
 
         def setup(self) -> None:
             self.policy = build_without_rng(
-                PolicyNetwork, _network_arguments(self.observation_space)
+                PolicyNetwork, network_arguments(self.observation_space)
             )
             layers: list[nn.Module] = []
             size = self.policy.encoder.out_dim
@@ -361,7 +346,7 @@ def start_ray(address: str | None, env_runners: int) -> bool:
 
     address = address or os.environ.get("RAY_ADDRESS") or None
     if address:
-        _check_reachable(address)
+        check_reachable(address)
     if ray.is_initialized():
         return False
     kwargs: dict[str, Any] = {
@@ -536,7 +521,7 @@ def cap_action_std(algorithm: Algorithm, max_std: float) -> None:
     _sync_weights(algorithm)
 
 
-def _record_curve(curve: _Curve, episodes: list, steps: int, rate: float) -> None:
+def _record_curve(curve: LearningCurve, episodes: list, steps: int, rate: float) -> None:
     """Add the finished episodes to the curve's windows and write its row at ``steps``."""
     for ret, length, success, collision in episodes:
         curve.rewards.append(ret)
@@ -622,7 +607,7 @@ def _train_locked(
         steps = 0 if ckpt is None else restore_checkpoint(algorithm, ckpt, config.learning_rate)
         if ckpt is None and config.init is not None:
             warm_start(algorithm, Path(config.init))
-        curve = _Curve(out / "learning_curve.csv", config.steps, steps)
+        curve = LearningCurve(out / "learning_curve.csv", config.steps, steps)
         last_ckpt = steps - steps % config.checkpoint_every
         try:
             with sigterm_stops_training():

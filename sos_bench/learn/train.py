@@ -85,7 +85,7 @@ def ppo_policy_kwargs() -> dict:
     }
 
 
-class _Curve:
+class LearningCurve:
     """Episode statistics from the vector env's infos -> a CSV learning curve and progress bar."""
 
     def __init__(self, path: Path, total: int, start: int) -> None:
@@ -147,7 +147,7 @@ def cap_action_std(model: PPO, max_std: float) -> None:
 
 
 def make_callback(
-    curve: _Curve, out: Path, every: int, envs: int, max_action_std: float | None = None
+    curve: LearningCurve, out: Path, every: int, envs: int, max_action_std: float | None = None
 ) -> BaseCallback:
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback
@@ -224,6 +224,22 @@ def save_checkpoint(model: PPO, out: Path) -> Path:
     return path
 
 
+def network_arguments(observation_space: Any) -> dict[str, Any]:
+    """PolicyNetwork's arguments for a SosEnv observation space (the depth image's size and
+    range; the memory's cells and channels where it has one), as either engine trains it."""
+    depth = observation_space["depth"]
+    arguments: dict[str, Any] = {
+        "depth_resolution": list(depth.shape),
+        "max_depth": float(depth.high.max()),
+        "net_arch": list(NET_ARCH),
+    }
+    memory = observation_space.spaces.get(MEMORY_KEY)
+    if memory is not None:
+        arguments["memory_channels"] = int(memory.shape[0])
+        arguments["memory_cells"] = int(memory.shape[-1])
+    return arguments
+
+
 def policy_network(model: PPO) -> PolicyNetwork:
     """The policy part of a PPO model (features, policy MLP, action head, log_std) as a
     PolicyNetwork, which acts with torch alone."""
@@ -238,15 +254,7 @@ def policy_network(model: PPO) -> PolicyNetwork:
     features = policy.features_extractor.features
     if not isinstance(features, ObservationEncoder):
         raise TypeError("the model's features extractor is not the paper's ObservationEncoder")
-    arguments: dict[str, Any] = {
-        "depth_resolution": list(depth.shape),
-        "max_depth": float(depth.high.max()),
-        "net_arch": list(NET_ARCH),
-    }
-    if features.memory_cells:
-        arguments["memory_cells"] = features.memory_cells
-        arguments["memory_channels"] = features.memory_channels
-    network = build_without_rng(PolicyNetwork, arguments)
+    network = build_without_rng(PolicyNetwork, network_arguments(obs_space))
     network.encoder.load_state_dict(features.state_dict())
     network.policy_mlp.load_state_dict(policy.mlp_extractor.policy_net.state_dict())
     network.action_mean.load_state_dict(policy.action_net.state_dict())
@@ -500,7 +508,7 @@ def _train_locked(config: TrainConfig, out: Path, resume: bool) -> Path:
     model.set_logger(configure(str(out / "logs"), ["csv", "tensorboard"]))
     start = int(model.num_timesteps)
     remaining = max(0, config.steps - start)
-    curve = _Curve(out / "learning_curve.csv", config.steps, start)
+    curve = LearningCurve(out / "learning_curve.csv", config.steps, start)
     callback = make_callback(
         curve, out, config.checkpoint_every, config.envs, config.max_action_std
     )
