@@ -150,6 +150,11 @@ def test_generate_stats_show(tmp_path):
     assert r.exit_code == 0 and (tmp_path / "ep.png").exists()
     r = CliRunner().invoke(main, ["show", str(out), "--episode", "nope", "--out", "x.png"])
     assert r.exit_code == 2 and "nope" in r.output
+    r = CliRunner().invoke(main, ["show", str(out), "--episode", "0", "--out", "x.png"])
+    assert (
+        r.exit_code == 2
+        and f"Its ids look like {read_episodes(out)[0][0].episode_id!r}" in r.output
+    )
     r = CliRunner().invoke(main, ["generate", "--out", str(tmp_path / "x.parquet")])
     assert r.exit_code == 2 and "either --scene" in r.output
     r = CliRunner().invoke(

@@ -106,7 +106,11 @@ def load_episode_view(
     by_id = {e.episode_id: e for e in episodes}
     if episode_id not in by_id:
         raise SosBenchError(
-            f"{episodes_file}: no episode {episode_id!r}." + did_you_mean(episode_id, by_id)
+            f"{episodes_file}: no episode {episode_id!r}."
+            + (
+                did_you_mean(episode_id, by_id)
+                or (f" Its ids look like {next(iter(by_id))!r}." if by_id else "")
+            )
         )
     episode = by_id[episode_id]
     context = load_scene_context(
