@@ -18,25 +18,51 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"
 
-SLOW_FIRST = {
+SLOWEST_MODULES = (
+    "test_procedural_v2.py",
+    "test_generate.py",
+    "test_verify.py",
+    "test_tour_episodes.py",
+    "test_wheel.py",
+    "test_evaluate.py",
+    "test_envs.py",
+    "test_report.py",
+    "test_rllib.py",
+    "test_geodesics.py",
+    "test_tour_baselines.py",
+    "test_reliability.py",
+    "test_executors.py",
+    "test_vecenv.py",
+    "test_tours.py",
+    "test_tours_ortools.py",
+    "test_batchsim.py",
+    "test_memory.py",
+    "test_vecenv_workers.py",
+    "test_leaderboard.py",
+)
+"""The modules of 10 s or more, slowest first (``--durations=0`` on the idle machine, session
+15: 100 s down to 10 s; the other modules take 0-9 s). They are collected first, in this order,
+and the rest after them in their order: pytest-xdist (``make test``: -n 2 --dist loadfile
+--no-loadscope-reorder) hands each worker the next module when it is nearly done, so the run ends
+on short modules and neither worker idles while the other finishes a long one (with only the
+three slowest first, a 44 s module collected late left one core idle for up to half a minute).
+An order only: a module missing here still runs, after these."""
+
+SLOWEST_TEST_FIRST = {
     "test_procedural_v2.py": "test_the_committed_v2_test_split_is_reproduced_byte_for_byte",
-    "test_wheel.py": None,  # its first test builds and installs the wheel (the module fixture)
     "test_generate.py": "test_the_committed_test_split_is_reproduced_byte_for_byte",
 }
-"""Modules of a minute or more (a whole committed split regenerated; the wheel built and
-installed), collected first, and the slowest test of each first in its module: under
-pytest-xdist (``make test``: -n 2 --dist loadfile --no-loadscope-reorder) they start at once,
-instead of ending the run on one worker, and no other module waits queued behind them."""
+"""Within its module, the test that regenerates a whole committed split starts first."""
 
 
 def pytest_collection_modifyitems(session, config, items):
-    """The SLOW_FIRST modules first, each one's slowest test first; each module's tests stay
-    together, and the other tests in their order."""
-    rank = {name: k for k, name in enumerate(SLOW_FIRST)}
+    """The SLOWEST_MODULES first, in their order, with SLOWEST_TEST_FIRST first in its module;
+    each module's tests stay together, and the other tests in their order."""
+    rank = {name: k for k, name in enumerate(SLOWEST_MODULES)}
 
     def key(item):
         module = item.path.name
-        return rank.get(module, len(rank)), item.name != SLOW_FIRST.get(module)
+        return rank.get(module, len(rank)), item.name != SLOWEST_TEST_FIRST.get(module)
 
     items.sort(key=key)
 
