@@ -8,12 +8,17 @@ the last 200 episodes) as the mean over the seeds and their range [min, max], an
 per second of training; the last line says whether the two engines end alike: their ranges
 over the seeds overlap, or their means differ by no more than the wider range.
 
-    nice -n 10 python -m benchmarks.bench_rllib --steps 100000 --seeds 0 1 --out runs/engines
+    nice -n 5 python -m benchmarks.bench_rllib --steps 100000 --seeds 0 1 2 --depth-size 36 \
+        --out runs/engines
     python -m benchmarks.bench_rllib --steps 8192 --seeds 0 --env-runners 1 2 --out /tmp/t
 
-Needs the rllib extra (pip install -e ".[rllib]"). The episodes: the committed test split of
-sos-procedural-v1 (a benchmark of the engines, not a policy to ship). Runs already in --out
-(a policy.pt in their folder) are read, not trained again.
+Needs the rllib extra (pip install -e ".[rllib]"). The episodes: a slice of sos-procedural-v1's
+train split (a test split is never trained on), the first --scenes of its scenes at
+--episodes-per-scene each with the split's seed derivation (scene i's episodes from child i of
+the split's seed, as the whole split's), generated once into --out/train-slice-SxE.parquet
+(S scenes, E episodes each) and reused when there; the same file for both engines and every
+seed. Runs already in --out (a
+policy.pt in their folder) are read, not trained again.
 """
 
 from __future__ import annotations
@@ -27,6 +32,8 @@ from pathlib import Path
 import numpy as np
 
 from sos_bench.datasets import load_recipe
+from sos_bench.episodes.generate import generate_episode_set, scene_jobs
+from sos_bench.episodes.sampling import SamplingParameters
 from sos_bench.learn.config import TrainConfig
 
 from .common import print_table
@@ -36,8 +43,47 @@ EMA = 0.01
 """The coefficient of RLlib's timers (MetricsLogger.log_time's default)."""
 
 
+DATASET = "sos-procedural-v1"
+
+
+def train_slice(out: Path, scenes: int, per_scene: int) -> Path:
+    """The episodes both engines train on: the first ``scenes`` scenes of the dataset's train
+    split, ``per_scene`` episodes each, seeded as the split seeds them (scene_jobs spawns child
+    i of the split's seed for scene i, whatever the number of scenes); generated once."""
+    path = out / f"train-slice-{scenes}x{per_scene}.parquet"
+    if path.is_file():
+        return path
+    split = load_recipe(DATASET).split("train")
+    if not 1 <= scenes <= len(split.scenes):
+        raise SystemExit(f"--scenes must be 1..{len(split.scenes)}, got {scenes}")
+    jobs = scene_jobs(
+        list(split.scenes[:scenes]),
+        per_scene,
+        split.seed,
+        "train",
+        SamplingParameters(),
+        sources=list(split.sources[:scenes]) if split.sources else None,
+    )
+    out.mkdir(parents=True, exist_ok=True)
+    generate_episode_set(
+        jobs,
+        path,
+        workers=1,
+        progress=False,
+        generator_info={"dataset": DATASET, "split": "train", "seed": split.seed},
+    )
+    return path
+
+
 def run(
-    out: Path, engine: str, seed: int, steps: int, env_runners: int, envs: int, depth: int
+    out: Path,
+    engine: str,
+    seed: int,
+    steps: int,
+    env_runners: int,
+    envs: int,
+    depth: int,
+    episodes: Path,
 ) -> Path:
     """Train one run (unless its folder already holds a policy.pt); returns its folder."""
     folder = out / (f"sb3-seed{seed}" if engine == "sb3" else f"rllib-x{env_runners}-seed{seed}")
@@ -49,7 +95,7 @@ def run(
         envs=envs,
         seed=seed,
         depth_resolution=(depth, depth),
-        episodes=str(load_recipe("sos-procedural-v1").split("test").committed_path),
+        episodes=str(episodes),
         checkpoint_every=10**9,
     )
     t0 = time.time()
@@ -115,8 +161,11 @@ def main() -> None:
     parser.add_argument("--depth-size", type=int, default=64)
     parser.add_argument("--env-runners", type=int, nargs="+", default=[2])
     parser.add_argument("--engines", nargs="+", default=["sb3", "rllib"])
+    parser.add_argument("--scenes", type=int, default=14)
+    parser.add_argument("--episodes-per-scene", type=int, default=30)
     parser.add_argument("--out", type=Path, required=True)
     args = parser.parse_args()
+    episodes = train_slice(args.out, args.scenes, args.episodes_per_scene)
     kinds = [("sb3", 0)] if "sb3" in args.engines else []
     if "rllib" in args.engines:
         kinds += [("rllib", n) for n in args.env_runners]
@@ -124,7 +173,16 @@ def main() -> None:
     for seed in args.seeds:
         for engine, runners in kinds:
             folders[(engine, runners)].append(
-                run(args.out, engine, seed, args.steps, runners, args.envs, args.depth_size)
+                run(
+                    args.out,
+                    engine,
+                    seed,
+                    args.steps,
+                    runners,
+                    args.envs,
+                    args.depth_size,
+                    episodes,
+                )
             )
     name = {kind: kind[0] if kind[0] == "sb3" else f"rllib x{kind[1]}" for kind in kinds}
     curves = {kind: [curve(f) for f in fs] for kind, fs in folders.items()}
