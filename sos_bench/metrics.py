@@ -495,22 +495,66 @@ def bootstrap_ci(
         groups = {0: list(range(n))}
     members = [np.asarray(ix, dtype=np.intp) for ix in groups.values()]
 
-    rng = np.random.default_rng(seed)
-    chunk = max(1, min(int(n_resamples), _MAX_CHUNK_ELEMENTS // n))
     stats = np.empty(int(n_resamples), dtype=np.float64)
-    for start in range(0, int(n_resamples), chunk):
-        r = min(chunk, int(n_resamples) - start)
-        # [r, N] indices into v: for each stratum, r x n_s draws among its own members
-        idx = np.concatenate(
-            [m[rng.integers(0, m.size, size=(r, m.size))] for m in members], axis=1
-        )
-        stats[start : start + r] = _apply_statistic(statistic, v[idx])
+    start = 0
+    for idx in _resample_indices(members, n, seed, int(n_resamples)):
+        stats[start : start + idx.shape[0]] = _apply_statistic(statistic, v[idx])
+        start += idx.shape[0]
     if not np.isfinite(stats).all():
         raise ValueError("statistic: returned a non-finite value on a resample")
     alpha = (1.0 - float(confidence)) / 2.0
     low, high = np.percentile(stats, [100.0 * alpha, 100.0 * (1.0 - alpha)])
     low, high = float(low), float(high)
     return (estimate, min(low, estimate), max(high, estimate))
+
+
+def _draw_indices(members: list[np.ndarray], n: int, seed: int, n_resamples: int) -> list:
+    """The resamples' [r, N] index chunks into the values: for each stratum (``members``, in
+    order), r x n_s draws among its own members, from ``default_rng(seed)``."""
+    rng = np.random.default_rng(seed)
+    chunk = max(1, min(n_resamples, _MAX_CHUNK_ELEMENTS // n))
+    chunks = []
+    for start in range(0, n_resamples, chunk):
+        r = min(chunk, n_resamples - start)
+        idx = np.concatenate(
+            [m[rng.integers(0, m.size, size=(r, m.size))] for m in members], axis=1
+        )
+        idx.setflags(write=False)
+        chunks.append(idx)
+    return chunks
+
+
+class _IndexCache:
+    """The resample indices of the latest (seed, strata, R), up to ``budget`` bytes: a function
+    of its key alone, so a cached draw is the draw. ``aggregate`` bootstraps every metric of
+    every mode of a results file with the same seed over the same episodes (and ``per_scene``
+    each scene's likewise): one draw serves them all (``recomputed_results`` of the committed
+    leaderboards: 12 bootstraps per draw)."""
+
+    def __init__(self, budget: int) -> None:
+        self.budget = budget
+        self._entries: dict[tuple, list[np.ndarray]] = {}  # oldest first
+
+    def get(self, members: list[np.ndarray], n: int, seed: int, n_resamples: int) -> list:
+        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
+            return _draw_indices(members, n, seed, n_resamples)  # e.g. a SeedSequence
+        key = (int(seed), n_resamples, tuple(m.tobytes() for m in members))
+        chunks = self._entries.pop(key, None)
+        if chunks is None:
+            chunks = _draw_indices(members, n, seed, n_resamples)
+        self._entries[key] = chunks
+        size = sum(c.nbytes for chunk in self._entries.values() for c in chunk)
+        while size > self.budget and len(self._entries) > 1:
+            oldest = next(iter(self._entries))
+            size -= sum(c.nbytes for c in self._entries.pop(oldest))
+        return chunks
+
+
+_INDICES = _IndexCache(budget=64 * 2**20)
+
+
+def _resample_indices(members: list[np.ndarray], n: int, seed: int, n_resamples: int) -> list:
+    return _INDICES.get(members, n, seed, n_resamples)
 
 
 # --------------------------------------------------------------------------------------------

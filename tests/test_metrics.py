@@ -98,6 +98,34 @@ def test_bootstrap_deterministic_and_seed_dependent():
     assert all(isinstance(x, float) for x in a)
 
 
+def _reference_ci(v: np.ndarray, strata: list, seed: int) -> tuple[float, float, float]:
+    """The documented bootstrap of the mean, drawn afresh (one chunk: 2,000 x N < 4M)."""
+    groups: dict = {}
+    for i, key in enumerate(strata):
+        groups.setdefault(key, []).append(i)
+    rng = np.random.default_rng(seed)
+    idx = np.concatenate(
+        [np.array(m)[rng.integers(0, len(m), size=(2000, len(m)))] for m in groups.values()],
+        axis=1,
+    )
+    alpha = (1 - 0.95) / 2  # as bootstrap_ci computes it: 2.5000000000000022 %
+    low, high = np.percentile(v[idx].mean(axis=1), [100 * alpha, 100 * (1 - alpha)])
+    mean = float(v.mean())
+    return (mean, min(float(low), mean), max(float(high), mean))
+
+
+def test_bootstrap_draws_shared_between_metrics_are_each_calls_own_draw():
+    """The resample indices are drawn once per (seed, strata, R) and reused (every metric and
+    mode of a results file): each interval is still the one its own draw gives, for other
+    values on the same strata, other strata of the same sizes and another seed."""
+    rng = np.random.default_rng(5)
+    strata = [f"scene{i % 4}" for i in range(60)]
+    moved = [strata[i] for i in rng.permutation(60)]  # the same stratum sizes, other members
+    for values in (rng.random(60), rng.random(60), rng.exponential(size=60)):
+        for labels, seed in ((strata, 3), (moved, 3), (strata, 4), (strata, 3)):
+            assert bootstrap_ci(values, labels, seed=seed) == _reference_ci(values, labels, seed)
+
+
 def test_bootstrap_brackets_the_mean():
     rng = np.random.default_rng(0)
     for trial in range(20):
