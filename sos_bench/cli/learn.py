@@ -13,7 +13,7 @@ from click.core import ParameterSource
 from ..conditions import Conditions
 from ..datasets import load_recipe
 from ..learn import require_learn_extra
-from ..learn.config import DaggerConfig, TrainConfig
+from ..learn.config import ALGORITHMS, DaggerConfig, TrainConfig
 from ..learn.registration import TASKS, VEC_ENVS
 from ..memory import MEMORY_CELLS
 from ..modes import Mode
@@ -121,10 +121,13 @@ ENGINES = ("sb3", "rllib")
 )
 @click.option(
     "--algorithm",
-    type=click.Choice(["ppo", "dagger"]),
+    type=click.Choice([*ALGORITHMS, "dagger"]),
     default="ppo",
     show_default=True,
-    help="dagger (with --task pointnav, --episodes): imitation of the navigation oracle "
+    help="appo: PPO with the learner one rollout behind, updating on rollout k (on the "
+    "other core) while rollout k+1 is collected with the parameters from before that update "
+    "(sos_bench/learn/appo.py; --engine sb3; best with --vec-env processes --workers 1); "
+    "dagger (with --task pointnav, --episodes): imitation of the navigation oracle "
     "(sos_bench/learn/dagger.py); --steps is then the number of labelled states in all.",
 )
 @click.option(
@@ -268,7 +271,7 @@ def train_command(algorithm: str, out: Path, resume: bool, **options: Any) -> No
         if options["engine"] == "rllib":
             policy = run_rllib(out, resume, options)
         else:
-            policy = train_ppo(ppo_config(options), out, resume=resume)
+            policy = train_ppo(ppo_config(options, algorithm), out, resume=resume)
     except TrainingStopped as stop:
         click.echo(
             f"\nstopped; saved {stop.path} and {Path(out) / 'policy.pt'}. Continue with "
@@ -287,12 +290,19 @@ def check_engine_options(algorithm: str, options: dict[str, Any]) -> None:
     source = click.get_current_context().get_parameter_source
     given = {
         name
-        for name in ("env_runners", "ray_address", "vec_env", "subprocess", "workers")
+        for name in (
+            "env_runners",
+            "ray_address",
+            "vec_env",
+            "subprocess",
+            "workers",
+            "update_threads",
+        )
         if source(name) not in (None, ParameterSource.DEFAULT)
     }
     if options["engine"] == "rllib":
         if algorithm != "ppo":
-            raise click.UsageError("--engine rllib trains PPO (not --algorithm dagger)")
+            raise click.UsageError(f"--engine rllib trains PPO (not --algorithm {algorithm})")
         if given & {"vec_env", "subprocess", "workers"}:
             raise click.UsageError(
                 "--vec-env, --workers and --subprocess are for --engine sb3; RLlib's env "
@@ -305,6 +315,11 @@ def check_engine_options(algorithm: str, options: dict[str, Any]) -> None:
             )
     elif given & {"env_runners", "ray_address"}:
         raise click.UsageError("--env-runners and --ray-address need --engine rllib")
+    elif algorithm == "appo" and "update_threads" in given:
+        raise click.UsageError(
+            "--update-threads is for --algorithm ppo: appo's learner runs beside collection, "
+            "on --torch-threads"
+        )
     elif "workers" in given and options["vec_env"] != "processes":
         raise click.UsageError("--workers is for --vec-env processes")
     elif "workers" in given and options["workers"] > options["envs"]:
@@ -337,8 +352,9 @@ def _ceilings(option: str) -> CeilingRandomisation | None:
     return CEILING_RANDOMISATION if option == "random" else None
 
 
-def ppo_config(options: dict[str, Any]) -> TrainConfig:
-    """The TrainConfig of `sos-bench train`'s options (those of DAgger alone are ignored)."""
+def ppo_config(options: dict[str, Any], algorithm: str = "ppo") -> TrainConfig:
+    """The TrainConfig of `sos-bench train`'s options (those of DAgger alone are ignored) for
+    ``algorithm`` (ppo or appo)."""
     size = options["depth_size"]
     return TrainConfig(
         task=options["task"],
@@ -362,6 +378,7 @@ def ppo_config(options: dict[str, Any]) -> TrainConfig:
         memory_cells=options["memory_cells"],
         max_action_std=options["max_action_std"],
         collision_penalty=options["collision_penalty"],
+        algorithm=algorithm,
     )
 
 

@@ -21,6 +21,10 @@ from .registration import TASKS, VEC_ENVS
 from .rewards import checked_collision_penalty
 from .runs import DEFAULT_LEARNING_RATE
 
+ALGORITHMS = ("ppo", "appo")
+"""TrainConfig.algorithm: PPO (sos_bench.learn.fast_ppo.FastPPO) or PPO with the learner one
+rollout behind collection (sos_bench.learn.appo.APPO)."""
+
 if TYPE_CHECKING:
     from .ceilings import CeilingRandomisation
 
@@ -65,7 +69,10 @@ class TrainConfig:
     wait (sos_bench.learn.fast_ppo; the same update on any count, within float rounding; not
     recorded in config.json, as the machine is not); None: ``learner_threads``'s default.
     ``workers``: the worker processes of ``vec_env="processes"`` (``vec_workers``: no more
-    than ``envs``; not recorded, as the machine is not)."""
+    than ``envs``; not recorded, as the machine is not). ``algorithm``: one of ALGORITHMS,
+    ``ppo`` or ``appo`` (sos_bench.learn.appo: the update of rollout k beside the collection
+    of rollout k+1, one update stale; its learner runs on ``torch_threads``, so
+    ``update_threads`` is refused; recorded in config.json where not ppo)."""
 
     task: str
     steps: int
@@ -92,10 +99,20 @@ class TrainConfig:
     memory_channels: int = MEMORY_CHANNELS
     max_action_std: float | None = None
     collision_penalty: float = 0.0
+    algorithm: str = "ppo"
 
     def __post_init__(self) -> None:
         if self.task not in TASKS:
             raise ValueError(f"task must be one of {', '.join(TASKS)}")
+        if self.algorithm not in ALGORITHMS:
+            raise ValueError(
+                f"algorithm must be one of {', '.join(ALGORITHMS)}, got {self.algorithm!r}"
+            )
+        if self.algorithm == "appo" and self.update_threads is not None:
+            raise ValueError(
+                "update_threads is for algorithm ppo: appo's learner runs beside collection, "
+                "on torch_threads"
+            )
         if self.vec_env not in VEC_ENVS:
             raise ValueError(f"vec_env must be one of {', '.join(VEC_ENVS)}, got {self.vec_env!r}")
         if int(self.workers) < 1:
@@ -164,6 +181,8 @@ class TrainConfig:
             config["collision_penalty"] = float(self.collision_penalty)
         if self.max_action_std is not None:
             config["max_action_std"] = float(self.max_action_std)
+        if self.algorithm != "ppo":
+            config["algorithm"] = self.algorithm
         if self.init is not None:
             config["init"] = {"file": Path(self.init).name, "sha256": file_sha256(Path(self.init))}
         elif earlier_init is not None:

@@ -91,21 +91,19 @@ class FastPPO(PPO):
         # a setting of this process, not of the model: checkpoints stay PPO's
         return [*super()._excluded_save_params(), "update_threads"]
 
-    def _encoder(self) -> ObservationEncoder | None:
-        """The paper's encoder when the policy shares it between actor and critic (the
+    def _encoder(self, policy: Any) -> ObservationEncoder | None:
+        """The paper's encoder when ``policy`` shares it between actor and critic (the
         layout train_features knows), else None (the stock forward pass is used)."""
-        policy = self.policy
         if not isinstance(policy, ActorCriticPolicy) or not policy.share_features_extractor:
             return None
         features = getattr(policy.features_extractor, "features", None)
         return features if isinstance(features, ObservationEncoder) else None
 
     def _evaluate_actions(
-        self, obs: dict[str, torch.Tensor], actions: torch.Tensor
+        self, policy: ActorCriticPolicy, obs: dict[str, torch.Tensor], actions: torch.Tensor
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
         """``policy.evaluate_actions`` with the encoder's channels-last forward pass."""
-        encoder = self._encoder()
-        policy = self.policy
+        encoder = self._encoder(policy)
         if encoder is None:
             return policy.evaluate_actions(obs, actions)
         features = train_features(encoder, obs)
@@ -115,11 +113,11 @@ class FastPPO(PPO):
         values = policy.value_net(latent_vf)
         return values, log_prob, distribution.entropy()
 
-    def _minibatches(self) -> Iterator[Minibatch]:
-        """One epoch's minibatches of the rollout buffer: (observations, actions, old values,
-        old log-probabilities, advantages, returns), in the order ``RolloutBuffer.get`` gives
-        (the same ``np.random.permutation`` draw, the same in-place flattening)."""
-        buffer = self.rollout_buffer
+    def _minibatches(self, buffer: Any) -> Iterator[Minibatch]:
+        """One epoch's minibatches of the rollout buffer ``buffer``: (observations, actions,
+        old values, old log-probabilities, advantages, returns), in the order
+        ``RolloutBuffer.get`` gives (the same ``np.random.permutation`` draw, the same in-place
+        flattening)."""
         if not isinstance(buffer, DictRolloutBuffer):
             raise TypeError("FastPPO trains on Dict observations (the MultiInputPolicy)")
         if not buffer.full:
@@ -161,12 +159,20 @@ class FastPPO(PPO):
             torch.set_num_threads(threads)
 
     def _train(self) -> None:
-        self.policy.set_training_mode(True)
         self._update_learning_rate(self.policy.optimizer)
-        clip_range = self.clip_range(self._current_progress_remaining)  # type: ignore[operator]
+        stats = self._update(self.policy, self.rollout_buffer, self._current_progress_remaining)
+        self._record(stats)
+
+    def _update(self, policy: Any, buffer: Any, progress: float) -> dict[str, Any]:
+        """PPO's update of ``policy`` (its optimizer's learning rate already set) on the full
+        rollout buffer ``buffer`` at the training progress ``progress`` (SB3's
+        ``_current_progress_remaining``); returns what ``_record`` logs. Touches no other
+        state of the model than ``_n_updates`` (sos_bench.learn.appo runs it in a thread)."""
+        policy.set_training_mode(True)
+        clip_range = self.clip_range(progress)  # type: ignore[operator]
         clip_range_vf = None
         if self.clip_range_vf is not None:
-            clip_range_vf = self.clip_range_vf(self._current_progress_remaining)  # type: ignore[operator]
+            clip_range_vf = self.clip_range_vf(progress)  # type: ignore[operator]
 
         entropy_losses: list[float] = []
         pg_losses: list[float] = []
@@ -177,10 +183,12 @@ class FastPPO(PPO):
         loss = torch.zeros(())
         for epoch in range(self.n_epochs):
             approx_kl_divs = []
-            for obs, actions, old_values, old_log_prob, advantages, returns in self._minibatches():
+            for obs, actions, old_values, old_log_prob, advantages, returns in self._minibatches(
+                buffer
+            ):
                 if isinstance(self.action_space, spaces.Discrete):
                     actions = actions.long().flatten()
-                values, log_prob, entropy = self._evaluate_actions(obs, actions)
+                values, log_prob, entropy = self._evaluate_actions(policy, obs, actions)
                 values = values.flatten()
                 if self.normalize_advantage and len(advantages) > 1:
                     advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
@@ -215,27 +223,36 @@ class FastPPO(PPO):
                             f"{approx_kl_div:.2f}"
                         )
                     break
-                self.policy.optimizer.zero_grad()
+                policy.optimizer.zero_grad()
                 loss.backward()
-                torch.nn.utils.clip_grad_norm_(self.policy.parameters(), self.max_grad_norm)
-                self.policy.optimizer.step()
+                torch.nn.utils.clip_grad_norm_(policy.parameters(), self.max_grad_norm)
+                policy.optimizer.step()
             self._n_updates += 1
             if not continue_training:
                 break
 
-        buffer = self.rollout_buffer
-        explained_var = explained_variance(buffer.values.flatten(), buffer.returns.flatten())
-        record = self.logger.record
-        record("train/entropy_loss", np.mean(entropy_losses))
-        record("train/policy_gradient_loss", np.mean(pg_losses))
-        record("train/value_loss", np.mean(value_losses))
-        record("train/approx_kl", np.mean(approx_kl_divs))
-        record("train/clip_fraction", np.mean(clip_fractions))
-        record("train/loss", loss.item())
-        record("train/explained_variance", explained_var)
-        if hasattr(self.policy, "log_std"):
-            record("train/std", torch.exp(self.policy.log_std).mean().item())
-        record("train/n_updates", self._n_updates, exclude="tensorboard")
-        record("train/clip_range", clip_range)
+        stats: dict[str, Any] = {
+            "train/entropy_loss": np.mean(entropy_losses),
+            "train/policy_gradient_loss": np.mean(pg_losses),
+            "train/value_loss": np.mean(value_losses),
+            "train/approx_kl": np.mean(approx_kl_divs),
+            "train/clip_fraction": np.mean(clip_fractions),
+            "train/loss": loss.item(),
+            "train/explained_variance": explained_variance(
+                buffer.values.flatten(), buffer.returns.flatten()
+            ),
+        }
+        if hasattr(policy, "log_std"):
+            stats["train/std"] = torch.exp(policy.log_std).mean().item()
+        stats["train/clip_range"] = clip_range
         if clip_range_vf is not None:
-            record("train/clip_range_vf", clip_range_vf)
+            stats["train/clip_range_vf"] = clip_range_vf
+        return stats
+
+    def _record(self, stats: dict[str, Any]) -> None:
+        """Log an update's ``stats`` as SB3's ``PPO.train`` does (the same keys and order)."""
+        record = self.logger.record
+        for key, value in stats.items():
+            if key == "train/clip_range":
+                record("train/n_updates", self._n_updates, exclude="tensorboard")
+            record(key, value)

@@ -2,7 +2,9 @@
 
 Network (paper Fig. 5, sos_bench.learn.network): SB3's MultiInputPolicy with the
 ObservationEncoder as features extractor and MLP heads for the policy and the value (64, 64).
-The update is sos_bench.learn.fast_ppo.FastPPO's (SB3's PPO update, cheaper on CPU).
+The update is sos_bench.learn.fast_ppo.FastPPO's (SB3's PPO update, cheaper on CPU); with
+``algorithm="appo"``, sos_bench.learn.appo.APPO's (the same update, one rollout behind
+collection, beside it).
 Checkpoints are SB3 zip files; the policy part is also exported as a PolicyNetwork file that
 `sos_bench/baselines/learned.py` loads with torch alone (no stable-baselines3 at evaluation time).
 """
@@ -374,7 +376,8 @@ def resumed_config(
     """(``config`` with what a resumed run keeps of its folder's first part, that part's
     config.json or None). With a checkpoint to resume, the engine (``sos-bench train
     --engine``; config.json's ``engine``, sb3 where absent) and the network's memory must be
-    the same (SosBenchError otherwise); its memory channels and collision penalty are the
+    the same (SosBenchError otherwise), and so must the algorithm (config.json's
+    ``algorithm``, ppo where absent); its memory channels and collision penalty are the
     config's."""
     path = out / "config.json"
     if not path.is_file():
@@ -388,6 +391,13 @@ def resumed_config(
         trained = earlier.get("engine", "sb3")
         raise SosBenchError(
             f"{out}: trained by --engine {trained}; resume it with --engine {trained}"
+        )
+    algorithm = earlier.get("algorithm", "ppo")
+    if algorithm != config.algorithm:
+        from ..errors import SosBenchError
+
+        raise SosBenchError(
+            f"{out}: trained by --algorithm {algorithm}; resume it with --algorithm {algorithm}"
         )
     before = int(earlier.get("memory_cells", 0))
     if before != config.memory_cells:
@@ -443,20 +453,28 @@ def make_vec_env(config: TrainConfig) -> VecEnv:
 
 def ppo_model(config: TrainConfig, venv: VecEnv, checkpoint: Path | None) -> PPO:
     """The model to train (a FastPPO: SB3's PPO with the cheaper, same update of
-    sos_bench.learn.fast_ppo, on ``config.learner_threads`` threads): the checkpoint's (at the
+    sos_bench.learn.fast_ppo, on ``config.learner_threads`` threads; for ``algorithm="appo"``
+    an APPO, sos_bench.learn.appo, which caps the action std itself): the checkpoint's (at the
     learning rate given now, not the checkpoint's: SB3 keeps it in two attributes), or a new
     one, warm-started from ``config.init`` if given."""
     from stable_baselines3.common.utils import ConstantSchedule
 
+    from .appo import APPO
     from .fast_ppo import FastPPO
 
+    appo = config.algorithm == "appo"
+    cls = APPO if appo else FastPPO
+    threads = None if appo else config.learner_threads
     rate = config.learning_rate
     if checkpoint is not None:
         rates = {"learning_rate": rate, "lr_schedule": ConstantSchedule(rate)}
-        loaded = FastPPO.load(checkpoint, env=venv, device="cpu", custom_objects=rates)
-        loaded.update_threads = config.learner_threads
+        loaded = cls.load(checkpoint, env=venv, device="cpu", custom_objects=rates)
+        loaded.update_threads = threads
+        if isinstance(loaded, APPO):
+            loaded.max_action_std = config.max_action_std
         return loaded
-    model = FastPPO(
+    extra: dict[str, Any] = {"max_action_std": config.max_action_std} if appo else {}
+    model = cls(
         "MultiInputPolicy",
         venv,
         n_steps=config.n_steps,
@@ -470,7 +488,8 @@ def ppo_model(config: TrainConfig, venv: VecEnv, checkpoint: Path | None) -> PPO
         seed=config.seed,
         device="cpu",
         policy_kwargs=ppo_policy_kwargs(),
-        update_threads=config.learner_threads,
+        update_threads=threads,
+        **extra,
     )
     if config.init is not None:
         warm_start(model, Path(config.init))
@@ -509,9 +528,9 @@ def _train_locked(config: TrainConfig, out: Path, resume: bool) -> Path:
     start = int(model.num_timesteps)
     remaining = max(0, config.steps - start)
     curve = LearningCurve(out / "learning_curve.csv", config.steps, start)
-    callback = make_callback(
-        curve, out, config.checkpoint_every, config.envs, config.max_action_std
-    )
+    # APPO caps the std between its updates (the callback's cap would meet a running one)
+    cap = None if config.algorithm == "appo" else config.max_action_std
+    callback = make_callback(curve, out, config.checkpoint_every, config.envs, cap)
     try:
         with sigterm_stops_training():
             model.learn(
