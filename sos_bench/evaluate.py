@@ -511,23 +511,35 @@ SceneItem = tuple[int, dict, int, tuple[str, ...]]
 """(file index, episode row, policy seed, modes) of an episode with rows to compute."""
 
 
+def scene_context(
+    request: EvaluationRequest, meta: EpisodeSetMetadata, scene_id: str
+) -> SceneContext:
+    """The context a request's episodes of ``scene_id`` run in: the scene as the episode set
+    names it (``request.scenes_dir``), its grid through the request's cache."""
+    scene = load_episode_scene(
+        meta, scene_id, scenes_dir=request.scenes_dir, episodes_path=request.episodes
+    )
+    cache = request.cache if request.cache is not None else CacheSettings.from_env()
+    return SceneContext.from_scene(scene, meta.spec, cache=cache)
+
+
 def evaluate_scene(
     request: EvaluationRequest,
     meta: EpisodeSetMetadata,
     scene_id: str,
     items: Sequence[SceneItem],
     on_row: RowCallback | None = None,
+    context: SceneContext | None = None,
 ) -> list[tuple[int, str, dict]]:
     """Evaluate one scene's episodes. items: ``(file index, episode row, policy seed, modes)``
     for every episode with rows to compute (episode rows as ``Episode.to_row`` / the table give
-    them). Returns ``(index, mode, results row)`` for each; ``on_row`` gets each as it is done."""
+    them). Returns ``(index, mode, results row)`` for each; ``on_row`` gets each as it is done.
+    context: the scene's ``scene_context`` where the caller has it (``verify`` shares one
+    between the results files of a table); None: built here."""
     if not items:
         return []
-    scene = load_episode_scene(
-        meta, scene_id, scenes_dir=request.scenes_dir, episodes_path=request.episodes
-    )
-    cache = request.cache if request.cache is not None else CacheSettings.from_env()
-    context = SceneContext.from_scene(scene, meta.spec, cache=cache)
+    if context is None:
+        context = scene_context(request, meta, scene_id)
     loaded = load_policy(request.policy, request.policy_args)
     records = episodes_from_rows([row for _i, row, _seed, _modes in items], request.episodes)
     episodes = {item[0]: record for item, record in zip(items, records, strict=True)}

@@ -181,20 +181,24 @@ def verify_results_file(
     sample_seed: int = 0,
     scenes_dir: str | None = None,
     progress: bool = False,
+    contexts: dict[tuple[str, str, str | None], Any] | None = None,
 ) -> Verification:
     """Re-run the recorded policy on the recorded episodes (all, or a seeded sample of
     ``sample``, the same episodes in every mode) and compare the rows exactly.
 
     The file is first read as ``leaderboard`` reads it (aggregates recomputed from the rows, a
     built-in policy's identity checked). Raises VerifyError (or ResultsError, SchemaError) when
-    the run cannot be reproduced here at all."""
+    the run cannot be reproduced here at all. contexts: scene contexts (``SceneContext``) by
+    (episode set sha256, scene id, scenes_dir), read and filled, so that the results files of
+    one table, evaluated on one episode set, load each scene once (a context never changes a
+    row: the scene, its grid and caster as ``evaluate`` builds them)."""
     from tqdm import tqdm
 
     from .cache import CacheSettings
     from .conditions import Conditions
     from .episodes import read_episodes_table
     from .episodes.io import episodes_from_rows
-    from .evaluate import EvaluationRequest, evaluate_scene
+    from .evaluate import EvaluationRequest, evaluate_scene, scene_context
     from .policies import load_policy
     from .results import Results, row_keys, verify_results
     from .seeds import spawn_seeds
@@ -258,7 +262,13 @@ def verify_results_file(
         disable=not progress,
     )
     for scene_id, items in by_scene.items():
-        for _i, mode, row in evaluate_scene(request, meta, scene_id, items):
+        key = (str(results.get("episodes_sha256")), scene_id, scenes_dir)
+        context = None if contexts is None else contexts.get(key)
+        if context is None:
+            context = scene_context(request, meta, scene_id)
+            if contexts is not None:
+                contexts[key] = context
+        for _i, mode, row in evaluate_scene(request, meta, scene_id, items, context=context):
             recomputed[(str(row["episode_id"]), mode)] = dict(row)
             bar.update(1)
     bar.close()

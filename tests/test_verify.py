@@ -52,16 +52,17 @@ def test_every_committed_results_file_reproduces_a_sample_of_its_rows(dataset):
     files = sorted((ROOT / "leaderboards" / f"{dataset}-test").glob("*.json"))
     assert len(files) == 6
     outcomes = set()
+    contexts: dict = {}  # the same seeded episode in each file of a table: its scene loaded once
     for path in files:
-        # the same seeded episode in each file of a table: one scene to load for all six
         seed = RESULTS_SAMPLE_SEED[dataset]
-        outcome = verify_results_file(path, sample=ONE_EPISODE, sample_seed=seed)
+        outcome = verify_results_file(path, sample=ONE_EPISODE, sample_seed=seed, contexts=contexts)
         assert outcome.mismatch is None, outcome.summary()
         assert outcome.checked == len(json.loads(path.read_text())["modes"])  # 1 episode x modes
         rows = json.loads(path.read_text())["episodes"]
         ids = list(dict.fromkeys(r["episode_id"] for r in rows))
         (k,) = sample_indices(len(ids), ONE_EPISODE, seed)
         outcomes.update(r["outcome"] for r in rows if r["episode_id"] == ids[k])
+    assert len(contexts) == 1  # one scene, loaded for the first file, shared by the others
     if dataset != "sos-tour-v1":  # the rows re-run end in every outcome
         assert outcomes == {"success", "collision", "timeout"}, outcomes
 
