@@ -110,11 +110,13 @@ def _settle(sims: Sequence[EpisodeSim]) -> list[dict]:
 
 
 def _observe(sims: Sequence[EpisodeSim]) -> list[dict]:
-    """The observation of every episode, with one render call per camera (scene, resolution)."""
+    """The observation of every episode, with one render call per camera (scene, resolution);
+    none for a simulator without one (``render_depth=False``: no ``depth`` in its observation)."""
     depths: list = [None] * len(sims)
     by_camera: dict[int, list[int]] = {}
     for k, sim in enumerate(sims):
-        by_camera.setdefault(id(sim.camera), []).append(k)
+        if sim.camera is not None:
+            by_camera.setdefault(id(sim.camera), []).append(k)
     for members in by_camera.values():
         # a pose several episodes share (the modes of one episode follow the same path until
         # the first contact) is rendered once; each episode gets its own copy of the image
@@ -123,7 +125,9 @@ def _observe(sims: Sequence[EpisodeSim]) -> list[dict]:
         for k in members:
             first.setdefault(keys[k], k)
         distinct = list(first.values())
-        images = sims[distinct[0]].camera.render(np.stack([sims[k].pose for k in distinct]))
+        camera = sims[distinct[0]].camera
+        assert camera is not None  # only simulators with a camera are grouped
+        images = camera.render(np.stack([sims[k].pose for k in distinct]))
         rendered = dict(zip(distinct, images, strict=True))
         for k in members:
             source = first[keys[k]]

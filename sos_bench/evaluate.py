@@ -305,6 +305,7 @@ def run_episodes(
                 policy_name=loaded.id,
                 conditions=conditions,
                 noise_seed=noise_seed(job.seed),
+                render_depth=loaded.reads_depth,
             )
             where = f"policy {loaded.id!r}, episode {job.episode.episode_id!r}"
             slot_argument = {"slot": slot} if batched else {}

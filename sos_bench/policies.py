@@ -15,6 +15,10 @@ and, optionally,
     batch_size = 32                        # with act_batch: the most episodes per call
     training = "PPO, 2M steps, ..."        # one line: how it was trained (results and
                                            # leaderboards carry it)
+    reads_depth = False                    # class attribute: it never reads obs["depth"]; the
+                                           # harness then renders nothing and its observations
+                                           # have no "depth" key (the rows are the same: a
+                                           # render draws no noise any other part reads)
 
 and, for a policy that acts for many episodes in one call (a network: one forward pass),
 
@@ -29,6 +33,10 @@ slot, and make each row's action independent of the other rows (so results do no
 what else is in the batch). Every call runs under the harness's guard
 (``sos_bench.policy_sandbox``: a time limit, one-line errors, private copies for a privileged
 policy).
+
+The built-in policies that read only ``obs["privileged"]`` and their own state (the oracles,
+``random``: ``DEPTHLESS_BUILTINS``) run without depth images too; their classes do not say
+so themselves, since a built-in's source file is part of its results files' ``sha256``.
 
 `--policy` takes `module.path:ClassName`, `path/to/file.py:ClassName`, or a built-in alias
 (`random`, `obstacle-avoider`, `oracle-inspection`, `oracle-navigation`, the tour oracles
@@ -83,6 +91,19 @@ LEARNED_ALIASES = tuple(
 
 DEFAULT_DEPTH_RESOLUTION = (128, 128)
 
+DEPTHLESS_BUILTINS = frozenset(
+    ALIASES[alias]
+    for alias in (
+        "random",
+        "oracle-navigation",
+        "oracle-inspection",
+        "oracle-tour",
+        "oracle-greedy",
+    )
+)
+"""The built-in classes (``module:Class``, as ``ALIASES`` names them) that never read
+``obs["depth"]``: ``reads_depth`` False unless the instance says otherwise."""
+
 
 @runtime_checkable
 class Policy(Protocol):
@@ -116,6 +137,9 @@ class LoadedPolicy:
     training: str | None = None
     """How the policy was trained (its optional ``training`` attribute: one line, e.g. a learned
     policy's steps and recipe); results files and leaderboards carry it."""
+    reads_depth: bool = True
+    """Whether its observations hold ``depth`` (its ``reads_depth`` attribute; False for
+    ``DEPTHLESS_BUILTINS``): without, the harness renders nothing."""
 
     @functools.cached_property
     def sha256(self) -> str | None:
@@ -248,7 +272,16 @@ def load_policy(spec: str, args: dict | None = None) -> LoadedPolicy:
         depth_resolution=(h, w),
         batch_size=_batch_size(spec, policy),
         training=_training(spec, policy),
+        reads_depth=_reads_depth(spec, policy),
     )
+
+
+def _reads_depth(spec: str, policy: object) -> bool:
+    default = f"{type(policy).__module__}:{type(policy).__qualname__}" not in DEPTHLESS_BUILTINS
+    reads = getattr(policy, "reads_depth", default)
+    if not isinstance(reads, (bool, np.bool_)):
+        raise PolicyError(f"--policy {spec!r}: reads_depth must be True or False, got {reads!r}")
+    return bool(reads)
 
 
 def _training(spec: str, policy: object) -> str | None:

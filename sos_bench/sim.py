@@ -59,6 +59,10 @@ Observation (``make_observation``, the same dict for the harness and the Gymnasi
     ``target_normal`` float64 [3] (``EpisodeSim.observation`` only, not ``make_observation``):
                       n_T of a surface target in the body frame (x forward, y left, z up), zero
                       for a point target (docs/spec.md section 16).
+    An ``EpisodeSim`` built with ``render_depth=False`` (the harness, for a policy that never
+    reads the depth image: ``LoadedPolicy.reads_depth``) renders nothing and its observations
+    have no ``depth``; everything else, the depth noise's own stream aside (unused), is the
+    same, as is every step's outcome.
 
 Tours (several targets, ``TourEpisode``; docs/spec.md section 11)
     The simulator holds a target set (positions [K, 3], normals [K, 3], surface flags [K]) and a
@@ -289,21 +293,24 @@ def make_observation(
 
 
 def observation_from_depth(
-    depth: np.ndarray,
+    depth: np.ndarray | None,
     pose: npt.ArrayLike,
     target_xy: npt.ArrayLike,
     prev_actions: npt.ArrayLike,
     step: int,
 ) -> dict:
     """``make_observation`` with the depth image [H, W] already rendered from ``pose`` (batched
-    stepping renders many poses in one call)."""
+    stepping renders many poses in one call); None: an observation without ``depth``."""
     xyyaw = np.asarray(pose, dtype=np.float64).reshape(3)
     target = np.asarray(target_xy, dtype=np.float64).reshape(-1)
     vec = body_frame_vector(target, xyyaw)
     angle = body_frame_angle(vec)
     prev = np.array(prev_actions, dtype=np.float64).reshape(3, 3)
     values = (depth, vec, float(angle), prev, int(step))
-    return dict(zip(OBSERVATION_KEYS, values, strict=True))  # the contract's keys, in order
+    obs = dict(zip(OBSERVATION_KEYS, values, strict=True))  # the contract's keys, in order
+    if depth is None:
+        del obs["depth"]
+    return obs
 
 
 # --------------------------------------------------------------------------------------------
@@ -376,13 +383,16 @@ class EpisodeSim:
         success_test: Callable[[np.ndarray], bool] | None = None,
         conditions: Conditions = DEFAULT_CONDITIONS,
         noise_seed: int = 0,
+        render_depth: bool = True,
     ) -> None:
         """success_test: an optional callable pose [3] -> bool replacing the visibility rule
         (training a point-goal navigation policy ends episodes near T instead); the benchmark
         itself never sets it; for a tour its verdict applies to every unseen target.
         conditions: the visibility rule and noise (module docstring); noise_seed: the seed of
         the episode's noise generators (read only with noise). max_steps: the step budget of
-        a single-target episode; a tour's is its own ``max_steps``."""
+        a single-target episode; a tour's is its own ``max_steps``. render_depth: False for a
+        policy that never reads the depth image (observations without ``depth``; ``camera``
+        None: nothing is rendered)."""
         self.context = context
         self.conditions = conditions
         self.visibility = conditions.rule
@@ -393,7 +403,7 @@ class EpisodeSim:
         self.episode = episode
         self.mode = Mode.parse(mode)
         height, width = (int(v) for v in depth_resolution)
-        self.camera = context.camera(height, width)
+        self.camera: DepthCamera | None = context.camera(height, width) if render_depth else None
         if int(max_steps) < 1:
             raise ValueError(f"max_steps must be >= 1, got {max_steps!r}")
         self.targets = TargetSet.of(episode)
@@ -559,14 +569,14 @@ class EpisodeSim:
             pose = self._pose
             target = nearest_unseen(pose[:2], targets.positions, self._seen)
             xyz = targets.positions[target]
-            if depth is None:
+            if depth is None and self.camera is not None:
                 obs = make_observation(self.camera, pose, xyz, self._prev, self._steps)
             else:
                 obs = observation_from_depth(depth, pose, xyz, self._prev, self._steps)
         else:
-            if depth is None:
+            if depth is None and self.camera is not None:
                 depth = self.camera.render(self._pose[None])[0]
-            if self._depth_noise is not None:
+            if self._depth_noise is not None and depth is not None:
                 depth = self._depth_noise.apply(depth, self._depth_rng, self.context.spec.max_depth)
             pose = self.estimated_pose
             target = nearest_unseen(pose[:2], targets.positions, self._seen)

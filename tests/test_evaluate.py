@@ -491,3 +491,66 @@ def test_obstacle_avoider_moves_and_turns(episodes_file, tmp_path):
         progress=False,
     )
     assert sum(r["path_length"] for r in res["episodes"]) > 0
+
+
+class _RandomWithDepth:
+    """``random``'s actions (its own class, read through its public API) from a policy that
+    says it reads the depth image: each observation must hold one."""
+
+    def __init__(self) -> None:
+        from sos_bench.baselines.random_policy import RandomPolicy
+
+        self._random = RandomPolicy()
+
+    def reset(self, *, seed: int) -> None:
+        self._random.reset(seed=seed)
+
+    def act(self, obs):
+        assert obs["depth"].shape == (128, 128)
+        return self._random.act({k: v for k, v in obs.items() if k != "depth"})
+
+
+def test_policies_that_read_no_depth_get_no_image_and_the_same_rows(
+    episodes_file, tmp_path, monkeypatch
+):
+    """The oracles and random run without rendering (``reads_depth`` False: no depth in their
+    observations) and their rows are those of a run that renders every frame, under depth and
+    actuation noise too (a render draws only the depth noise's own stream)."""
+    from sos_bench.baselines import random_policy
+
+    assert [load_policy(p).reads_depth for p in ("random", "oracle-navigation")] == [False] * 2
+    assert load_policy("oracle-tour").reads_depth is False
+    assert load_policy("obstacle-avoider").reads_depth is True
+    keys = set()
+    act = random_policy.RandomPolicy.act
+
+    def recording(self, obs):
+        keys.update(obs)
+        return act(self, obs)
+
+    monkeypatch.setattr(random_policy.RandomPolicy, "act", recording)
+    monkeypatch.setattr(evaluate_mod, "_RandomWithDepth", _RandomWithDepth, raising=False)
+    noisy = Conditions(depth_noise="kinect", actuation_noise="locobot")
+    for conditions in (Conditions(), noisy):
+        rows = [
+            evaluate(
+                request(
+                    episodes_file, policy, modes=("cs", "ncns"), conditions=conditions, **SHORT
+                ),
+                tmp_path / f"{policy.replace(':', '_')}-{conditions.is_default}.json",
+                workers=1,
+                progress=False,
+            )["episodes"]
+            for policy in ("random", "sos_bench.evaluate:_RandomWithDepth")
+        ]
+        assert len(rows[0]) == 8 and rows[0] == rows[1]
+    assert "depth" not in keys and "target_vector" in keys
+
+
+def test_reads_depth_must_be_a_bool(plugin_file, monkeypatch):
+    monkeypatch.syspath_prepend(str(plugin_file.parent))
+    loaded = load_policy("my_policies:Configurable")
+    assert loaded.reads_depth is True  # the default: a plugin's observations hold depth
+    monkeypatch.setattr(type(loaded.policy), "reads_depth", "no", raising=False)
+    with pytest.raises(PolicyError, match="reads_depth must be True or False, got 'no'"):
+        load_policy("my_policies:Configurable")
