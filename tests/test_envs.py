@@ -246,16 +246,16 @@ def test_tiny_training_run_writes_a_checkpoint_that_loads_with_torch_alone(tmp_p
     out = tmp_path / "run"
     policy_path = train(
         "inspection",
-        512,
+        256,
         2,
         0,
         out,
         episodes=str(TEST_SPLIT),
-        depth_resolution=(48, 48),
-        n_steps=128,
+        depth_resolution=(36, 36),
+        n_steps=64,
         batch_size=64,
         n_epochs=1,
-        checkpoint_every=256,
+        checkpoint_every=128,
     )
     assert policy_path.exists() and (out / "learning_curve.csv").exists()
     import json
@@ -267,13 +267,13 @@ def test_tiny_training_run_writes_a_checkpoint_that_loads_with_torch_alone(tmp_p
     assert config["episodes_sha256"] == file_sha256(TEST_SPLIT)
     assert any((out / "logs").glob("events.out.tfevents*"))
     ckpt = latest_checkpoint(out)
-    assert ckpt is not None and ckpt.name == "step_000000512.zip"
+    assert ckpt is not None and ckpt.name == "step_000000256.zip"
     sys.path.insert(0, str(REPO))
     from sos_bench.baselines.learned import LearnedPolicy
 
     policy = LearnedPolicy(str(policy_path))
     env = gym.make(
-        "sos/Inspection-v1", episodes=str(TEST_SPLIT), depth_resolution=(48, 48)
+        "sos/Inspection-v1", episodes=str(TEST_SPLIT), depth_resolution=(36, 36)
     ).unwrapped
     obs, _ = env.reset(seed=5)
     model = PPO.load(ckpt, device="cpu")
@@ -297,34 +297,34 @@ def test_tiny_training_run_writes_a_checkpoint_that_loads_with_torch_alone(tmp_p
     assert np.all(np.abs(ours.mean(axis=0) - theirs.mean(axis=0)) < tolerance)
     # the export is a network file: its own names, arguments and versions, no SB3 names
     payload = torch.load(policy_path, weights_only=True)
-    assert payload["format_version"] == 1 and payload["num_timesteps"] == 512
-    assert payload["arguments"]["depth_resolution"] == [48, 48]
+    assert payload["format_version"] == 1 and payload["num_timesteps"] == 256
+    assert payload["arguments"]["depth_resolution"] == [36, 36]
     assert not any(
         k.startswith(("features_extractor", "mlp_extractor", "action_net"))
         for k in payload["state_dict"]
     )
     # --resume continues from the checkpoint, and saves where a run never stopped would have
-    # (every 384 steps: 768, then the end), not on its first step (256, 512: the first part)
+    # (every 192 steps: 384, then the end), not on its first step (128, 256: the first part)
     train(
         "inspection",
-        1024,
+        512,
         2,
         0,
         out,
         episodes=str(TEST_SPLIT),
-        depth_resolution=(48, 48),
-        n_steps=128,
+        depth_resolution=(36, 36),
+        n_steps=64,
         batch_size=64,
         n_epochs=1,
-        checkpoint_every=384,
+        checkpoint_every=192,
         resume=True,
     )
-    assert latest_checkpoint(out).name == "step_000001024.zip"
+    assert latest_checkpoint(out).name == "step_000000512.zip"
     assert sorted(p.name for p in (out / "checkpoints").glob("step_*.zip")) == [
+        "step_000000128.zip",
         "step_000000256.zip",
+        "step_000000384.zip",
         "step_000000512.zip",
-        "step_000000768.zip",
-        "step_000001024.zip",
     ]
 
 
@@ -360,9 +360,9 @@ def test_sigterm_stops_training_with_a_checkpoint_to_resume_from(tmp_path):
         "--steps",
         "1000000",
         "--envs",
-        "2",
+        "1",
         "--depth-size",
-        "48",
+        "36",
         "--out",
         str(out),
         "--episodes",
@@ -373,8 +373,8 @@ def test_sigterm_stops_training_with_a_checkpoint_to_resume_from(tmp_path):
     from sos_bench.learn.config import TrainConfig
 
     # SB3 writes a row of logs/progress.csv after each rollout (before its update): one row is
-    # one whole rollout of n_steps per env, so the signal comes mid-training
-    rollout = TrainConfig(task="inspection", steps=1, episodes=TEST_SPLIT).n_steps * 2
+    # one whole rollout of n_steps of the one env, so the signal comes mid-training
+    rollout = TrainConfig(task="inspection", steps=1, episodes=TEST_SPLIT).n_steps
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         deadline = time.time() + 300
@@ -458,7 +458,7 @@ def test_train_command_draws_episodes_on_the_fly(tmp_path):
             "--envs",
             "1",
             "--depth-size",
-            "48",
+            "36",
             "--out",
             str(out),
             "--dataset",
@@ -565,13 +565,13 @@ def test_a_capped_action_std_holds_in_the_rollouts_and_the_exported_policy(tmp_p
     cap = 0.2
     train(
         "inspection",
-        512,
+        256,
         2,
         0,
         out,
         episodes=str(TEST_SPLIT),
         depth_resolution=(36, 36),
-        n_steps=128,
+        n_steps=64,
         batch_size=64,
         n_epochs=1,
         checkpoint_every=10**9,
@@ -587,13 +587,13 @@ def test_a_capped_action_std_holds_in_the_rollouts_and_the_exported_policy(tmp_p
     penalised = tmp_path / "penalised"
     train(
         "pointnav",
-        256,
+        128,
         2,
         0,
         penalised,
         episodes=str(TEST_SPLIT),
         depth_resolution=(36, 36),
-        n_steps=128,
+        n_steps=64,
         batch_size=64,
         n_epochs=1,
         checkpoint_every=10**9,
@@ -603,13 +603,13 @@ def test_a_capped_action_std_holds_in_the_rollouts_and_the_exported_policy(tmp_p
     # resumed without naming it, the run keeps its own reward
     train(
         "pointnav",
-        512,
+        256,
         2,
         0,
         penalised,
         episodes=str(TEST_SPLIT),
         depth_resolution=(36, 36),
-        n_steps=128,
+        n_steps=64,
         batch_size=64,
         n_epochs=1,
         checkpoint_every=10**9,
