@@ -17,8 +17,10 @@ train split (a test split is never trained on), the first --scenes of its scenes
 --episodes-per-scene each with the split's seed derivation (scene i's episodes from child i of
 the split's seed, as the whole split's), generated once into --out/train-slice-SxE.parquet
 (S scenes, E episodes each) and reused when there; the same file for both engines and every
-seed. Runs already in --out (a
-policy.pt in their folder) are read, not trained again.
+seed. Runs already in --out are read, not trained again, when their learning curve reaches
+--steps: a longer run is read at --steps (its first --steps steps are those of a run of
+--steps: the learning rate and clip range are constant), and so is a run stopped (SIGTERM: a
+policy.pt at its last step) past --steps; a folder that falls short is refused in one line.
 """
 
 from __future__ import annotations
@@ -85,10 +87,17 @@ def run(
     depth: int,
     episodes: Path,
 ) -> Path:
-    """Train one run (unless its folder already holds a policy.pt); returns its folder."""
+    """Train one run (unless its folder holds one that reached ``steps``); returns its folder."""
     folder = out / (f"sb3-seed{seed}" if engine == "sb3" else f"rllib-x{env_runners}-seed{seed}")
-    if (folder / "policy.pt").is_file():
-        return folder
+    if folder.is_dir() and any(folder.iterdir()):
+        n = reached(folder)
+        if (folder / "policy.pt").is_file() and n >= steps:
+            return folder
+        # training again would append to its learning curve
+        raise SystemExit(
+            f"{folder}: a run that reached {n:,} steps, fewer than --steps {steps:,} (stopped, "
+            f"or still training): give --steps {n:,} or fewer, or remove the folder"
+        )
     config = TrainConfig(
         "inspection",
         steps,
@@ -112,8 +121,26 @@ def run(
 
 
 def curve(folder: Path) -> list[dict[str, float]]:
-    with open(folder / "learning_curve.csv", newline="") as f:
+    path = folder / "learning_curve.csv"
+    if not path.is_file():
+        return []
+    with open(path, newline="") as f:
         return [{k: float(v) for k, v in row.items()} for row in csv.DictReader(f)]
+
+
+def reached(folder: Path) -> int:
+    """The steps of the learning curve's last row (0: none)."""
+    rows = curve(folder)
+    return int(rows[-1]["timesteps"]) if rows else 0
+
+
+def wall(folder: Path) -> str:
+    """The run's wall seconds and its steps (of a run that finished; else "stopped")."""
+    path = folder / "wall_s.txt"
+    if not path.is_file():
+        return "stopped"
+    steps = json.loads((folder / "config.json").read_text())["steps"]
+    return f"{float(path.read_text()):.0f} s/{steps:,}"
 
 
 def sampling_rate(folder: Path) -> float:
@@ -212,11 +239,14 @@ def main() -> None:
                 f"({np.mean(sampling) / max(kind[1], 1):.0f} per env runner; RLlib's sampling "
                 "timer, the update excluded)"
             )
-        rates = [np.median([r["steps_per_s"] for r in c[1:] or c]) for c in curves[kind]]
-        walls = [float((f / "wall_s.txt").read_text()) for f in folders[kind]]
+        rates = []
+        for c in curves[kind]:
+            rows = [r for r in c if r["timesteps"] <= args.steps + args.envs]
+            rates.append(np.median([r["steps_per_s"] for r in rows[1:] or rows]))
         print(
             f"{name[kind]}: {np.mean(rates):.0f} env steps/s while training (median of the "
-            f"curve's rows), {np.mean(walls):.0f} s wall per run of {args.steps:,} steps"
+            f"curve's rows up to {args.steps:,}); wall per run (s/steps): "
+            + ", ".join(wall(f) for f in folders[kind])
         )
     if ("sb3", 0) in curves:
         for kind in kinds[1:]:
