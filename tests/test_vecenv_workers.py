@@ -108,6 +108,16 @@ def test_the_vec_env_api_reaches_each_env_in_its_worker():
         venv.step_async(_actions(n))
         venv.reset()  # the pending step's replies are read first, not taken for the reset's
         assert len(venv.step(_actions(n))[3]) == n
+        # the step's timings, one clock across the processes: sent, each share, all received
+        times = venv.last_step_times
+        assert times is not None and len(times.workers) == 2
+        for began, ended, cpu in times.workers:
+            assert times.sent <= began <= ended <= times.received and cpu >= 0
+        # a reply nobody asked for (calls and replies out of step): one line, not a spin
+        venv._send(1, ("get_attr", "max_steps", [0]), "a stray call")
+        assert venv._conns[1].poll(30)
+        with pytest.raises(VecEnvWorkerError, match=r"worker 1 of 2 .* answered out of turn"):
+            venv.get_attr("max_steps", indices=[0])
         segment = _segment(venv)
         assert segment.exists()
     finally:

@@ -9,8 +9,10 @@ in one call per scene (sos_bench.batchsim) instead of one per env.
 each worker owns a contiguous share of the envs and steps it in one batched simulator call
 (envbatch.SosEnvBatch, the code SosVecEnv steps with); observations, actions, rewards and
 dones lie in shared memory, and the pipe to each worker carries a command one way and the
-share's infos the other. A worker that fails or dies makes the call raise VecEnvWorkerError
-naming it, never hang. tests/test_vecenv.py checks both against DummyVecEnv, bit for bit.
+share's infos the other (the step command pickled once; the main process waits on one
+selector of every pipe and worker sentinel, registered once, and takes each share's rows and
+infos as its reply comes, while the slower shares still step). A worker that fails or dies
+makes the call raise VecEnvWorkerError naming it, never hang. tests/test_vecenv.py checks both against DummyVecEnv, bit for bit.
 """
 
 from __future__ import annotations
@@ -18,12 +20,15 @@ from __future__ import annotations
 import contextlib
 import itertools
 import multiprocessing as mp
+import pickle
+import selectors
 import signal
 import time
 import weakref
 from collections import OrderedDict
 from collections.abc import Callable, Iterable, Sequence
 from copy import deepcopy
+from dataclasses import dataclass
 from multiprocessing import shared_memory
 from multiprocessing.connection import Connection, wait
 from typing import Any, cast
@@ -42,7 +47,7 @@ from .envbatch import SosEnvBatch
 from .envs import SosEnv
 from .workers import BufferLayout, TerminalInShm, worker_main
 
-__all__ = ["SosProcessVecEnv", "SosVecEnv", "VecEnvWorkerError"]
+__all__ = ["SosProcessVecEnv", "SosVecEnv", "StepTimes", "VecEnvWorkerError"]
 
 
 class SosVecEnv(DummyVecEnv):
@@ -86,9 +91,27 @@ class SosVecEnv(DummyVecEnv):
             self._save_obs(k, obs)
 
 
+@dataclass(frozen=True)
+class StepTimes:
+    """When the last vector step's parts happened (``time.perf_counter()``, one clock for
+    every process on Linux): the main process sent the step (``sent``), each worker began and
+    ended its share (``workers``: (began, ended, CPU seconds between) per worker, from its
+    command's arrival to its reply's pickling), the main process had every reply
+    (``received``). benchmarks/bench_vecenv reads them: the workers' waits for the slowest
+    share, the round trip's cost beyond it."""
+
+    sent: float
+    workers: tuple[tuple[float, float, float], ...]
+    received: float
+
+
 class VecEnvWorkerError(SosBenchError):
     """A worker process of a SosProcessVecEnv failed (its env raised) or died; names the
     worker, its envs and the error. The vector env is unusable afterwards (close() it)."""
+
+
+_STEP = pickle.dumps(("step",), protocol=pickle.HIGHEST_PROTOCOL)
+"""The step command, pickled once (what ``Connection.send(("step",))`` writes)."""
 
 
 def default_start_method() -> str:
@@ -101,6 +124,20 @@ def _shares(num_envs: int, workers: int) -> list[tuple[int, int]]:
     """Contiguous (lo, hi) shares of the envs, sizes differing by one at most."""
     bounds = [num_envs * w // workers for w in range(workers + 1)]
     return list(itertools.pairwise(bounds))
+
+
+def _watch(conns: list[Connection], processes: list) -> selectors.BaseSelector | None:
+    """One selector over every worker's pipe (data: (worker, True)) and process sentinel
+    ((worker, False)); None where a pipe cannot be selected (Windows' pipes)."""
+    selector = selectors.DefaultSelector()
+    try:
+        for w, (conn, process) in enumerate(zip(conns, processes, strict=True)):
+            selector.register(conn, selectors.EVENT_READ, (w, True))
+            selector.register(process.sentinel, selectors.EVENT_READ, (w, False))
+    except (OSError, ValueError):
+        selector.close()
+        return None
+    return selector
 
 
 def _release(shm: shared_memory.SharedMemory | None, processes: list) -> None:
@@ -154,6 +191,10 @@ class SosProcessVecEnv(VecEnv):
         self._broken: str | None = None
         self._closed = False
         self._waiting = False
+        self._selector: selectors.BaseSelector | None = None
+        self._sent_at = 0.0
+        self.last_step_times: StepTimes | None = None
+        """The last step's timings (the benchmark's: the workers' busy time and waits)."""
         self._finalizer = weakref.finalize(self, _release, None, self.processes)
         t0 = time.perf_counter()
         try:
@@ -170,6 +211,7 @@ class SosProcessVecEnv(VecEnv):
                 child.close()
                 self._conns.append(parent)
                 self.processes.append(process)
+            self._selector = _watch(self._conns, self.processes)
             spaces_by_worker = self._collect("start-up", range(workers))
             observation_space, action_space = spaces_by_worker[0]
             if not isinstance(observation_space, spaces.Dict):
@@ -224,29 +266,36 @@ class SosProcessVecEnv(VecEnv):
                 return f"died (signal {-code})"
         return f"died (exit status {code})"
 
-    def _send(self, w: int, message: tuple, what: str) -> None:
+    def _send(self, w: int, message: tuple | bytes, what: str) -> None:
+        """``message`` to worker w: a tuple, pickled; bytes, already pickled (the step's)."""
         try:
-            self._conns[w].send(message)
+            if isinstance(message, bytes):
+                self._conns[w].send_bytes(message)
+            else:
+                self._conns[w].send(message)
         except (BrokenPipeError, ConnectionResetError, EOFError):
             raise self._fail(w, what, self._died(w)) from None
 
-    def _collect(self, what: str, workers: Iterable[int]) -> dict[int, Any]:
+    def _collect(
+        self, what: str, workers: Iterable[int], take: Callable[[int, Any], None] | None = None
+    ) -> dict[int, Any]:
         """Each worker's reply (its values after "ok"), waiting on its pipe and on its process
-        at once: a dead worker or one past the timeout raises VecEnvWorkerError."""
+        at once: a dead worker or one past the timeout raises VecEnvWorkerError. ``take(w,
+        values)``: called with each "ok" reply as it comes."""
         waiting = list(workers)
         replies: dict[int, Any] = {}
         raised: BaseException | None = None
         deadline = None if self.timeout is None else time.monotonic() + self.timeout
         while waiting:
             left = None if deadline is None else max(0.0, deadline - time.monotonic())
-            handles: list[Any] = [self._conns[w] for w in waiting]
-            handles += [self.processes[w].sentinel for w in waiting]
-            ready = wait(handles, left)
-            if not ready:
+            answered, gone = self._ready(waiting, left)
+            if not answered and not gone:
                 raise self._fail(waiting[0], what, f"did not answer within {self.timeout:g} s")
+            for w in gone - set(waiting):  # answered, then died: its sentinel would not wait
+                raise self._fail(w, what, self._died(w))
             for w in list(waiting):
                 conn = self._conns[w]
-                if conn in ready or conn.poll():
+                if w in answered or (w in gone and conn.poll()):
                     try:
                         reply = conn.recv()
                     except (EOFError, ConnectionResetError):
@@ -256,12 +305,39 @@ class SosProcessVecEnv(VecEnv):
                         raise self._fail(w, what, f"failed: {reply[1]}")
                     if reply[0] == "raise":
                         raised = raised or reply[1]
+                    elif take is not None:
+                        take(w, reply[1])
                     replies[w] = reply[1]
-                elif self.processes[w].sentinel in ready:
+                elif w in gone:
                     raise self._fail(w, what, self._died(w))
         if raised is not None:
             raise raised
         return replies
+
+    def _ready(self, waiting: list[int], timeout: float | None) -> tuple[set[int], set[int]]:
+        """(workers of ``waiting`` whose pipe has a reply, workers whose process ended) once
+        there is either, or two empty sets after ``timeout`` seconds. One poll over the
+        selector of every pipe and sentinel, registered once (multiprocessing's ``wait``
+        builds a new selector of the 2N handles per call); ``wait`` where there is none."""
+        if self._selector is None:
+            handles: list[Any] = [self._conns[w] for w in waiting]
+            handles += [self.processes[w].sentinel for w in waiting]
+            ready = wait(handles, timeout)
+            return (
+                {w for w in waiting if self._conns[w] in ready},
+                {w for w in waiting if self.processes[w].sentinel in ready},
+            )
+        answered, gone = set(), set()
+        for key, _ in self._selector.select(timeout):
+            w, is_pipe = key.data
+            if not is_pipe:
+                gone.add(w)
+            elif w in waiting:
+                answered.add(w)
+            else:  # a reply nobody asked for: the calls and replies are out of step
+                self._broken = f"SosProcessVecEnv {self._where(w)} answered out of turn"
+                raise VecEnvWorkerError(self._broken)
+        return answered, gone
 
     def _call(self, what: str, messages: dict[int, tuple]) -> dict[int, Any]:
         self._usable()
@@ -331,8 +407,9 @@ class SosProcessVecEnv(VecEnv):
             bad = sorted({int(i) for i in np.argwhere(~np.isfinite(values))[:, 0]})
             raise ValueError(f"actions of envs {bad} hold a non-finite value")
         np.copyto(self._views["actions"], values)
+        self._sent_at = time.perf_counter()
         for w in range(len(self.shares)):
-            self._send(w, ("step",), "step")
+            self._send(w, _STEP, "step")
         self._waiting = True
 
     def step_wait(self) -> VecEnvStepReturn:
@@ -340,23 +417,33 @@ class SosProcessVecEnv(VecEnv):
             raise RuntimeError("step_wait() without step_async()")
         self._waiting = False
         self._usable()
-        replies = self._collect("step", range(len(self.shares)))
-        infos: list[dict] = []
-        for w, (lo, _) in enumerate(self.shares):
-            share_infos, reset_infos = replies[w]
+        views, shares = self._views, self.shares
+        observations = OrderedDict((key, np.empty_like(views[f"obs/{key}"])) for key in self._keys)
+        rewards, dones = np.empty_like(views["rewards"]), np.empty_like(views["dones"])
+        infos: list[list[dict]] = [[] for _ in shares]
+        times: list[Any] = [None] * len(shares)
+        received = 0.0
+
+        def take(w: int, value: tuple) -> None:
+            # each share as its reply comes, while the slower shares are still stepping
+            nonlocal received
+            received = time.perf_counter()
+            share_infos, reset_infos, times[w] = value
+            lo, hi = shares[w]
+            for key, out in observations.items():
+                out[lo:hi] = views[f"obs/{key}"][lo:hi]
+            rewards[lo:hi], dones[lo:hi] = views["rewards"][lo:hi], views["dones"][lo:hi]
             for k, info in enumerate(share_infos):
                 terminal = info.get("terminal_observation")
                 if isinstance(terminal, TerminalInShm):
-                    info["terminal_observation"] = terminal.restore(self._views, lo + k)
-                infos.append(info)
+                    info["terminal_observation"] = terminal.restore(views, lo + k)
             for k, info in reset_infos.items():
                 self.reset_infos[lo + k] = info
-        return (
-            self._observations(),
-            self._views["rewards"].copy(),
-            self._views["dones"].copy(),
-            infos,
-        )
+            infos[w] = share_infos
+
+        self._collect("step", range(len(shares)), take)
+        self.last_step_times = StepTimes(self._sent_at, tuple(times), received)
+        return observations, rewards, dones, [info for share in infos for info in share]
 
     def _observations(self) -> VecEnvObs:
         return OrderedDict((key, self._views[f"obs/{key}"].copy()) for key in self._keys)
@@ -401,6 +488,8 @@ class SosProcessVecEnv(VecEnv):
             if process.is_alive():
                 process.kill()
                 process.join(5)
+        if self._selector is not None:
+            self._selector.close()
         for conn in self._conns:
             conn.close()
         self._views = {}

@@ -10,9 +10,9 @@ sides map the same layout as numpy arrays.
 A worker owns a contiguous share of the envs (``lo``..) and steps them together in one
 simulator call (``envbatch.SosEnvBatch``). Per step the pipe carries a one-word command one way
 and the share's infos (small dicts: the terminal observation stays in shared memory, the info
-names its keys) the other way; no observation array is pickled. Every reply is
-``("ok", value)``, ``("error", one line)`` (step, reset: fatal) or ``("raise", exception)``
-(an attribute or method call that raised).
+names its keys) and its timings (``vecenv.StepTimes``) the other way; no observation array is
+pickled. Every reply is ``("ok", value)``, ``("error", one line)`` (step, reset: fatal) or
+``("raise", exception)`` (an attribute or method call that raised).
 
 This module imports neither stable-baselines3 nor torch: a worker starts without them.
 """
@@ -23,6 +23,7 @@ import contextlib
 import pickle
 import signal
 import threading
+import time
 import traceback
 from collections import OrderedDict
 from collections.abc import Sequence
@@ -176,6 +177,7 @@ def _loop(
             return
         try:
             if command == "step":
+                began, cpu = time.perf_counter(), time.thread_time()
                 step = batch.step(actions[lo : lo + n].copy())
                 for k, info in enumerate(step.infos):
                     store(k, step.observations[k])
@@ -185,7 +187,8 @@ def _loop(
                         info["terminal_observation"] = _to_shm(
                             info["terminal_observation"], views, lo + k
                         )
-                reply: tuple = ("ok", (step.infos, step.reset_infos))
+                times = (began, time.perf_counter(), time.thread_time() - cpu)
+                reply: tuple = ("ok", (step.infos, step.reset_infos, times))
             elif command == "reset":
                 _, seeds, options = message
                 resets = batch.reset(range(n), seeds, options)
@@ -196,8 +199,11 @@ def _loop(
                 reply = ("ok", _env_call(batch.envs, message))
         except Exception as error:
             reply = _failure(command, error)
-        try:
-            conn.send(reply)  # pickled whole before a byte is written
+        try:  # pickled whole before a byte is written
+            if command == "step" and reply[0] == "ok":  # plain data: no ForkingPickler
+                conn.send_bytes(pickle.dumps(reply, protocol=pickle.HIGHEST_PROTOCOL))
+            else:
+                conn.send(reply)
         except (EOFError, BrokenPipeError):
             raise
         except Exception as error:  # a value that does not pickle (an attribute's)
