@@ -12,7 +12,8 @@ dones lie in shared memory, and the pipe to each worker carries a command one wa
 share's infos the other (the step command pickled once; the main process waits on one
 selector of every pipe and worker sentinel, registered once, and takes each share's rows and
 infos as its reply comes, while the slower shares still step). A worker that fails or dies
-makes the call raise VecEnvWorkerError naming it, never hang. tests/test_vecenv.py checks both against DummyVecEnv, bit for bit.
+makes the call raise VecEnvWorkerError naming it, never hang. tests/test_vecenv.py checks
+both against DummyVecEnv, bit for bit.
 """
 
 from __future__ import annotations
