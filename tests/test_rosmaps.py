@@ -19,6 +19,7 @@ from sos_bench.scenes.rosmaps import (
     UNKNOWN,
     load_ros_map,
     map_mesh,
+    plain_pgm_pixels,
     read_ros_map,
 )
 from sos_bench.scenes.scene import files_digest
@@ -415,6 +416,55 @@ def test_shared_map_loads(rel):
     np.testing.assert_allclose(hi[:2], corners.max(axis=0), atol=1e-9)
     assert lo[2] == 0.0 and hi[2] == pytest.approx(2.5)
     assert 10.0 < max(hi[:2] - lo[:2]) < 100.0
+
+
+@pytest.mark.parametrize("rel", SHARED_MAPS)
+def test_plain_pgm_pixels_are_pillows(rel):
+    """The numpy reader of plain (P2) PGM gives Pillow's array for every shared map it takes
+    (levinelobby.pgm is plain), and declines every other image."""
+    image = read_ros_map(scenes_dir() / rel).image
+    data = image.read_bytes()
+    pixels = plain_pgm_pixels(data)
+    if not data.startswith(b"P2"):
+        assert pixels is None
+        return
+    assert pixels is not None
+    with Image.open(image) as opened:
+        np.testing.assert_array_equal(pixels, np.asarray(opened))
+    assert pixels.dtype == np.uint8
+
+
+@pytest.mark.parametrize(
+    "text, taken",
+    [
+        (b"P2\n# made by hand\n3 2\n# max\n255\n0 12 255\n254 100 7\n", True),
+        (b"P2 3 2 255 0 12 255 254 100 7", True),
+        (b"P2\n3 2\n255\n0 12 255\n# a comment among the pixels\n254 100 7\n", False),
+        (b"P2\n3 2\n15\n0 12 15\n14 10 7\n", False),  # Pillow scales maxval 15 to 255
+        (b"P2\n3 2\n255\n0 12 255\n254 100 7 9\n", False),  # a pixel too many
+    ],
+)
+def test_plain_pgm_pixels_on_hand_made_files(tmp_path, text, taken):
+    """What the numpy reader takes it reads as Pillow does; what it declines Pillow reads."""
+    path = tmp_path / "m.pgm"
+    path.write_bytes(text)
+    pixels = plain_pgm_pixels(text)
+    with Image.open(path) as opened:
+        pillow = np.asarray(opened)
+    assert (pixels is not None) == taken
+    if taken:
+        np.testing.assert_array_equal(pixels, pillow)
+
+
+def test_a_plain_pgm_map_reads_the_same_as_through_pillow(tmp_path, monkeypatch):
+    """read_ros_map's states of a plain PGM map are those of the Pillow path."""
+    import sos_bench.scenes.rosmaps as rosmaps
+
+    path = scenes_dir() / "upenn_levine_lobby/levinelobby.yaml"
+    fast = read_ros_map(path)
+    monkeypatch.setattr(rosmaps, "plain_pgm_pixels", lambda data: None)
+    slow = read_ros_map(path)
+    np.testing.assert_array_equal(fast.state, slow.state)
 
 
 def test_stata_basement_yaw():

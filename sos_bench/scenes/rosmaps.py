@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -172,10 +173,45 @@ def _parse_yaml(path: Path, source: str) -> dict:
     return data
 
 
+_PLAIN_PGM_HEADER = re.compile(
+    rb"P2(?:\s|#[^\n]*\n)+(\d+)(?:\s|#[^\n]*\n)+(\d+)(?:\s|#[^\n]*\n)+(\d+)\s"
+)
+
+
+def plain_pgm_pixels(data: bytes) -> np.ndarray | None:
+    """The uint8 [H, W] pixels of a plain (ASCII, ``P2``) PGM of maxval 255 without comments
+    among its pixels, as Pillow decodes it; None for any other file (Pillow reads those). Pillow
+    parses plain PGM token by token in Python (0.75 s for levinelobby.pgm's 578,512 pixels, at
+    every load of that building), numpy in a fraction of it."""
+    header = _PLAIN_PGM_HEADER.match(data)
+    if header is None or b"#" in data[header.end() :]:
+        return None
+    width, height, maxval = (int(g) for g in header.groups())
+    tokens = data[header.end() :].split()
+    if maxval != 255 or width * height == 0 or len(tokens) != width * height:
+        return None
+    try:
+        values = np.array(tokens).astype(np.int64)
+    except ValueError:
+        return None
+    if values.min() < 0 or values.max() > 255:
+        return None
+    return values.astype(np.uint8).reshape(height, width)
+
+
 def _read_pixels(image: Path, source: str, yaml_name: str) -> tuple[np.ndarray, np.ndarray]:
     """(value float64 [H, W] in 0..255, opaque bool [H, W])."""
     from PIL import Image, UnidentifiedImageError
 
+    if image.suffix.lower() == ".pgm":
+        try:
+            plain = plain_pgm_pixels(image.read_bytes())
+        except OSError as exc:
+            raise SceneError(
+                source, f"cannot read the map image {image.name!r} named in {yaml_name!r}: {exc}"
+            ) from None
+        if plain is not None:
+            return plain.astype(np.float64), np.ones(plain.shape, dtype=bool)
     try:
         with Image.open(image) as opened:
             opened.load()
