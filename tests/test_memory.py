@@ -282,7 +282,7 @@ def test_a_warm_start_into_a_memory_network_acts_as_its_source(tmp_path):
     torch.testing.assert_close(value, expected, rtol=0, atol=1e-6)
 
 
-def test_a_learned_policy_with_memory_evaluates_batched_as_per_episode(tmp_path):
+def test_a_learned_policy_with_memory_evaluates_batched_as_per_episode(tmp_path, committed_slice):
     from sos_bench.evaluate import EvaluationRequest, evaluate
     from sos_bench.learn.network import PolicyNetwork
 
@@ -290,18 +290,19 @@ def test_a_learned_policy_with_memory_evaluates_batched_as_per_episode(tmp_path)
     PolicyNetwork((64, 64), 10.0, memory_cells=24).save(tmp_path / "m.pt")
     rows = {}
     for size in (5, 1):
+        # 2 episodes of each of 3 scenes: a batch holds a scene's two runs at once, each with
+        # its own memory (the whole split's first episodes, 1 per scene, made batches of one)
         request = EvaluationRequest(
             policy="sos_bench.baselines.learned:LearnedPolicy",
             policy_args={"weights": str(tmp_path / "m.pt"), "batch_size": size},
-            episodes=TEST_SPLIT,
+            episodes=committed_slice("sos-procedural-v1", scenes=3, per_scene=2),
             modes=("cs",),
-            max_episodes_per_scene=1,
             max_steps=30,
         )
         rows[size] = evaluate(request, tmp_path / f"{size}.json", workers=1, progress=False)[
             "episodes"
         ]
-    assert rows[5] == rows[1] and len(rows[1]) == 14
+    assert rows[5] == rows[1] and len(rows[1]) == 6
 
 
 def test_train_with_memory_records_it_and_exports_a_memory_network(tmp_path):
