@@ -26,7 +26,10 @@ from sos_bench.report import build_report
 from sos_bench.report.model import group_results, select_episodes, worst_rows
 
 MODES = ("cs", "cns", "ncns")
-POLICIES = ("oracle-inspection", "random", "obstacle-avoider")
+POLICIES = ("oracle-inspection", "random", "sos")
+"""A privileged baseline and two plain ones, one failing and one succeeding in every run here
+(the sorting test needs different values); sos rather than obstacle-avoider, whose distance
+field per step made its runs five times as costly (7.8 against 1.5 s of CPU)."""
 CHROMIUM_FLAGS = (
     "--headless=new",
     "--no-sandbox",
@@ -488,7 +491,7 @@ def test_show_video_gif(evaluated, tmp_path):
 def test_show_video_mp4(evaluated, tmp_path):
     episodes, paths = evaluated
     assert shutil.which("ffmpeg"), ".ci/run installs ffmpeg (apt-get install ffmpeg)"
-    # the oracle's run: its short episode is a short video (random's runs all 100 steps)
+    # the oracle's run: its short episode is a short video (random's run to the 50-step limit)
     r = _show(episodes, paths[:1], "--video", tmp_path / "run.mp4", "--mode", "cs")
     assert r.exit_code == 0, r.output
     data = (tmp_path / "run.mp4").read_bytes()
