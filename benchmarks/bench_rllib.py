@@ -28,6 +28,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import os
 import time
 from pathlib import Path
 
@@ -157,6 +158,17 @@ def sampling_rate(folder: Path) -> float:
     return float(np.median([n / x for n, x in zip(steps, seconds, strict=True)]))
 
 
+def short_iterations(folder: Path, steps: int) -> tuple[int, int]:
+    """(iterations that sampled fewer than envs x n_steps env steps, iterations) up to
+    ``steps``, from out/logs/learner.jsonl: an env runner that does not answer within RLlib's
+    sample_timeout_s leaves its share out of the iteration's batch."""
+    config = json.loads((folder / "config.json").read_text())
+    full = int(config["envs"]) * int(config["n_steps"])
+    rows = [json.loads(line) for line in (folder / "logs" / "learner.jsonl").open()]
+    counts = np.diff([0] + [r["timesteps"] for r in rows if r["timesteps"] <= steps + full])
+    return int((counts < full).sum()), len(counts)
+
+
 def at(rows: list[dict[str, float]], step: float, key: str, slack: int) -> float:
     """The curve's value at the last row at or before ``step`` + ``slack`` (nan before the
     first row); slack: --envs, as RLlib's rollout of n_steps per env counts up to envs - 1
@@ -192,6 +204,10 @@ def main() -> None:
     parser.add_argument("--episodes-per-scene", type=int, default=30)
     parser.add_argument("--out", type=Path, required=True)
     args = parser.parse_args()
+    # Ray starts its workers (the env runners) 15 steps nicer than the raylet (its
+    # worker_niceness): under `nice -n 5` on a loaded machine they ran at 19 and sampled at a
+    # few env steps/s while SB3's envs, in the benchmark's own process, ran at 5
+    os.environ.setdefault("RAY_worker_niceness", "0")
     episodes = train_slice(args.out, args.scenes, args.episodes_per_scene)
     kinds = [("sb3", 0)] if "sb3" in args.engines else []
     if "rllib" in args.engines:
@@ -238,6 +254,11 @@ def main() -> None:
                 f"{name[kind]}: {np.mean(sampling):.0f} env steps/s while sampling "
                 f"({np.mean(sampling) / max(kind[1], 1):.0f} per env runner; RLlib's sampling "
                 "timer, the update excluded)"
+            )
+            short = [short_iterations(f, args.steps) for f in folders[kind]]
+            print(
+                f"{name[kind]}: iterations on a short batch (an env runner past RLlib's "
+                "sample_timeout_s), per seed: " + ", ".join(f"{a} of {b}" for a, b in short)
             )
         rates = []
         for c in curves[kind]:
