@@ -55,16 +55,44 @@ SLOWEST_TEST_FIRST = {
 """Within its module, the test that regenerates a whole committed split starts first."""
 
 
+RAY_MODULES = ("test_executors.py", "test_rllib.py")
+"""The modules that use the ``ray_runtime`` fixture: one work unit of pytest-xdist (the
+scheduler below), collected together where the first of them is, their tests without Ray first,
+then the ones with it, so that one Ray runtime serves them all (its start and stop: about 5 s of
+CPU, and under load far more wall time)."""
+
+
 def pytest_collection_modifyitems(session, config, items):
     """The SLOWEST_MODULES first, in their order, with SLOWEST_TEST_FIRST first in its module;
-    each module's tests stay together, and the other tests in their order."""
+    each module's tests stay together (the RAY_MODULES' together, see there), and the other
+    tests in their order."""
     rank = {name: k for k, name in enumerate(SLOWEST_MODULES)}
+    ray_rank = min(rank.get(m, len(rank)) for m in RAY_MODULES)
 
     def key(item):
         module = item.path.name
-        return rank.get(module, len(rank)), item.name != SLOWEST_TEST_FIRST.get(module)
+        if module in RAY_MODULES:
+            return ray_rank, True, "ray_runtime" in item.fixturenames, RAY_MODULES.index(module)
+        slowest = item.name == SLOWEST_TEST_FIRST.get(module)
+        return rank.get(module, len(rank)), False, False, not slowest
 
     items.sort(key=key)
+
+
+@pytest.hookimpl(optionalhook=True)
+def pytest_xdist_make_scheduler(config, log):
+    """Under ``--dist loadfile`` (``make test``) the RAY_MODULES are one work unit: one worker
+    runs them, one after the other, on one Ray runtime."""
+    if config.getvalue("dist") != "loadfile":
+        return None
+    from xdist.scheduler import LoadFileScheduling
+
+    class RayModulesTogether(LoadFileScheduling):
+        def _split_scope(self, nodeid: str) -> str:
+            scope = super()._split_scope(nodeid)
+            return "ray-modules" if scope.rsplit("/", 1)[-1] in RAY_MODULES else scope
+
+    return RayModulesTogether(config, log)
 
 
 def shared_root(tmp_path_factory) -> Path:
@@ -181,15 +209,32 @@ def no_work(monkeypatch):
     monkeypatch.setattr(generation, "scene_part_bytes", forbidden)
 
 
+_RAY_STARTED = []
+"""Not empty while a runtime that ``ray_runtime`` started runs in this process."""
+
+
 @pytest.fixture(scope="module")
 def ray_runtime():
-    """A local Ray runtime of 2 CPUs for the module (tests/test_executors.py, test_rllib.py),
-    or the one already running."""
+    """A local Ray runtime of 2 CPUs for the RAY_MODULES, or the one already running. The one it
+    started stops after a module's last test when the next test does not use it
+    (pytest_runtest_teardown), so the RAY_MODULES' Ray tests, run one after the other, share it."""
     import ray  # the test extra has it: without Ray these tests fail, never skip
 
-    started = not ray.is_initialized()
-    if started:
+    if not ray.is_initialized():
         ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
-    yield ray
-    if started:
+        _RAY_STARTED.append(True)
+    return ray
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_teardown(item, nextitem):
+    """After a module's last test (never within a module, whose fixture holds the runtime), stop
+    the runtime ``ray_runtime`` started unless the next test uses it."""
+    yield
+    if not _RAY_STARTED or (nextitem is not None and nextitem.path == item.path):
+        return
+    if nextitem is None or "ray_runtime" not in nextitem.fixturenames:
+        import ray
+
         ray.shutdown()
+        _RAY_STARTED.clear()
