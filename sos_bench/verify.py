@@ -197,7 +197,6 @@ def verify_results_file(
     from .cache import CacheSettings
     from .conditions import Conditions
     from .episodes import read_episodes_table
-    from .episodes.io import episodes_from_rows
     from .evaluate import EvaluationRequest, evaluate_scene, scene_context
     from .policies import load_policy
     from .results import Results, row_keys, verify_results
@@ -235,10 +234,10 @@ def verify_results_file(
         conditions=Conditions.from_record(results.get("conditions")),
     )
     table, meta = read_episodes_table(episodes_path)
-    table_rows = table.to_pylist()
-    all_episodes = episodes_from_rows(table_rows, episodes_path)
-    index_of = {e.episode_id: i for i, e in enumerate(all_episodes)}
-    seeds = spawn_seeds(request.seed, len(all_episodes))
+    # only the sampled episodes become records (evaluate_scene reads and checks them); of the
+    # others only the ids are read, which give each episode its file index and policy seed
+    index_of = {str(e): i for i, e in enumerate(table.column("episode_id").to_pylist())}
+    seeds = spawn_seeds(request.seed, table.num_rows)
     rows = list(results["episodes"])
     recorded_ids = list(dict.fromkeys(str(r["episode_id"]) for r in rows))
     unknown = [e for e in recorded_ids if e not in index_of]
@@ -246,12 +245,14 @@ def verify_results_file(
         raise VerifyError(f"{path}: episode {unknown[0]!r} is not in {episodes_path}")
     chosen = {recorded_ids[i] for i in sample_indices(len(recorded_ids), sample, sample_seed)}
     recorded = {(str(r["episode_id"]), str(r["mode"])) for r in rows}
+    picked = [index_of[e] for e in recorded_ids if e in chosen]
+    table_rows = dict(zip(picked, table.take(picked).to_pylist(), strict=True))
     by_scene: dict[str, list] = {}
     for episode_id in recorded_ids:
         if episode_id in chosen:
             i = index_of[episode_id]
             episode_modes = tuple(m for m in modes if (episode_id, m) in recorded)
-            by_scene.setdefault(all_episodes[i].scene_id, []).append(
+            by_scene.setdefault(str(table_rows[i]["scene_id"]), []).append(
                 (i, table_rows[i], seeds[i], episode_modes)
             )
     recomputed: dict[tuple[str, str | None], dict] = {}
