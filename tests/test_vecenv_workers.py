@@ -113,6 +113,13 @@ def test_the_vec_env_api_reaches_each_env_in_its_worker():
         assert times is not None and len(times.workers) == 2
         for began, ended, cpu in times.workers:
             assert times.sent <= began <= ended <= times.received and cpu >= 0
+        # without the selector (Windows' pipes): multiprocessing's wait, the same replies
+        selector, venv._selector = venv._selector, None
+        try:
+            assert venv.get_attr("max_steps") == [12, 7, 12, 7, 12]
+            assert len(venv.step(_actions(n))[3]) == n
+        finally:
+            venv._selector = selector
         # a reply nobody asked for (calls and replies out of step): one line, not a spin
         venv._send(1, ("get_attr", "max_steps", [0]), "a stray call")
         assert venv._conns[1].poll(30)

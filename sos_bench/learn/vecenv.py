@@ -24,6 +24,7 @@ import multiprocessing as mp
 import pickle
 import selectors
 import signal
+import sys
 import time
 import weakref
 from collections import OrderedDict
@@ -130,6 +131,8 @@ def _shares(num_envs: int, workers: int) -> list[tuple[int, int]]:
 def _watch(conns: list[Connection], processes: list) -> selectors.BaseSelector | None:
     """One selector over every worker's pipe (data: (worker, True)) and process sentinel
     ((worker, False)); None where a pipe cannot be selected (Windows' pipes)."""
+    if sys.platform == "win32":
+        return None
     selector = selectors.DefaultSelector()
     try:
         for w, (conn, process) in enumerate(zip(conns, processes, strict=True)):
