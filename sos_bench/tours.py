@@ -67,6 +67,7 @@ __all__ = [
     "nearest_first_tour",
     "ordered_tour",
     "shortest_tour",
+    "shortest_tour_parts",
     "shortest_tour_with_subsets",
 ]
 
@@ -144,28 +145,49 @@ def shortest_tour_with_subsets(
     the targets of M, traced like the tour from the same fields R_M (2^K - 1 fields in all, as
     ``shortest_tour``; each subset costs its legs' path extraction only). The last entry is the
     tour's length. None when a set has no free cell in the start's connected region."""
+    found = shortest_tour_parts(grid, start_xy, goal_sets, graph=graph)
+    return None if found is None else found[:2]
+
+
+def shortest_tour_parts(
+    grid: Grid,
+    start_xy: npt.ArrayLike,
+    goal_sets: Sequence[npt.ArrayLike],
+    *,
+    graph: CentreGraph | None = None,
+) -> tuple[Tour, tuple[float, ...], dict[int, np.ndarray]] | None:
+    """``shortest_tour_with_subsets`` and the fields it computed (m, by state M: R_M of the
+    module docstring; none when K = 1), for the other tours of the same start and sets
+    (``ordered_tour``'s ``fields``, ``greedy_tour``'s ``reach_fields``: the same tours, sooner)."""
     sets = _check_sets(grid, goal_sets)
     start, region, goals = _start_and_goals(grid, start_xy, sets)
     if not all(g.any() for g in goals):
         return None
     if len(goals) == 1:
         tour = _tour(grid, start, sets, None, graph)
-        return None if tour is None else (tour, (tour.length,))
+        return None if tour is None else (tour, (tour.length,), {})
     programme = _Programme(grid, start, region, goals, None, graph)
     full = (1 << len(goals)) - 1
     lengths = [programme.trace(m).length for m in range(1, full)]
     tour = programme.trace(full)
-    return tour, (*lengths, tour.length)
+    return tour, (*lengths, tour.length), programme.fields
 
 
 def greedy_tour(
-    grid: Grid, start_xy: npt.ArrayLike, goal_sets: Sequence[npt.ArrayLike]
+    grid: Grid,
+    start_xy: npt.ArrayLike,
+    goal_sets: Sequence[npt.ArrayLike],
+    *,
+    reach_fields: dict[int, np.ndarray] | None = None,
 ) -> Tour | None:
     """The greedy tour (what ``oracle-greedy`` follows): from the start, repeatedly the
     shortest path (``geodesics.shortest_path_to_set``, one distance field per leg) to the
     nearest goal centre of the union of the sets not yet served; the goal serves every unserved
     target whose set holds it. None when a set has no free cell in the start's connected
-    region. With K = 1 it is ``shortest_tour``."""
+    region. With K = 1 it is ``shortest_tour``. reach_fields: optionally fields (m) holding,
+    at state 1 << k, a distance from every cell to set k (``shortest_tour_parts``' R_M): each
+    leg's guess of its length (``shortest_path_to_set``'s ``reach``: speed only, the same
+    tour)."""
     sets = _check_sets(grid, goal_sets)
     start, _, goals = _start_and_goals(grid, start_xy, sets)
     if not all(g.any() for g in goals):
@@ -175,7 +197,12 @@ def greedy_tour(
     p, m = start, (1 << len(goals)) - 1
     while m:
         left = _next_targets(m, None)
-        leg = shortest_path_to_set(grid, p, np.logical_or.reduce([goals[k] for k in left]))
+        leg = shortest_path_to_set(
+            grid,
+            p,
+            np.logical_or.reduce([goals[k] for k in left]),
+            reach=_leg_guess(grid, p, left, reach_fields),
+        )
         if leg is None:  # every set is in the region: unreachable only by an internal error
             raise GeodesicError("internal error: a greedy leg found no goal")
         i, j = leg.goal_cell
@@ -194,14 +221,17 @@ def ordered_tour(
     order: Sequence[int],
     *,
     graph: CentreGraph | None = None,
+    fields: dict[int, np.ndarray] | None = None,
 ) -> Tour | None:
     """The shortest tour serving the sets in ``order`` (a permutation of 0..K-1). None when a
-    set has no free cell in the start's connected region. graph: as in ``shortest_tour``."""
+    set has no free cell in the start's connected region. graph: as in ``shortest_tour``.
+    fields: optionally ``shortest_tour_parts``' fields for the same start, sets and graph: the
+    field of each one-target state is taken from them (the same field: speed only)."""
     sets = _check_sets(grid, goal_sets)
     perm = tuple(int(k) for k in order)
     if sorted(perm) != list(range(len(sets))):
         raise TourError(f"order must be a permutation of 0..{len(sets) - 1}, got {perm}")
-    return _tour(grid, start_xy, sets, perm, graph)
+    return _tour(grid, start_xy, sets, perm, graph, fields)
 
 
 def nearest_first_tour(
@@ -211,15 +241,28 @@ def nearest_first_tour(
     targets_xy: npt.ArrayLike,
     *,
     graph: CentreGraph | None = None,
+    fields: dict[int, np.ndarray] | None = None,
 ) -> Tour | None:
     """``ordered_tour`` in ``nearest_first_order(start_xy, targets_xy)``."""
     order = nearest_first_order(start_xy, targets_xy)
     if len(order) != len(goal_sets):
         raise TourError(f"{len(order)} targets for {len(goal_sets)} goal sets")
-    return ordered_tour(grid, start_xy, goal_sets, order, graph=graph)
+    return ordered_tour(grid, start_xy, goal_sets, order, graph=graph, fields=fields)
 
 
 # --------------------------------------------------------------------------------------------
+
+
+def _leg_guess(
+    grid: Grid, p: np.ndarray, left: list[int], fields: dict[int, np.ndarray] | None
+) -> float | None:
+    """The least of the fields of states 1 << k, k in ``left``, at p's cell (None without
+    fields or where none is finite)."""
+    if fields is None or any(1 << k not in fields for k in left):
+        return None
+    (r,), (c,) = grid.world_to_cell(np.asarray(p, dtype=np.float64).reshape(1, 2))
+    guess = min(float(fields[1 << k][r, c]) for k in left)
+    return guess if np.isfinite(guess) else None
 
 
 def _check_sets(grid: Grid, goal_sets: Sequence[npt.ArrayLike]) -> list[np.ndarray]:
@@ -275,6 +318,7 @@ class _Programme:
         goals: list[np.ndarray],
         order: tuple[int, ...] | None,
         graph: CentreGraph | None,
+        known: dict[int, np.ndarray] | None = None,
     ) -> None:
         if graph is None:
             graph = centre_graph(grid, region)
@@ -283,6 +327,10 @@ class _Programme:
         self.grid, self.start, self.goals, self.order = grid, start, goals, order
         self.fields: dict[int, np.ndarray] = {}  # R_M in metres (kept whole: the legs' heuristic)
         for m in _states(len(goals), order):
+            if known is not None and m.bit_count() == 1 and m in known:
+                # v of a one-target state is 0 on its set in any programme: the same field
+                self.fields[m] = known[m]
+                continue
             v = self.values(m)
             self.fields[m] = seeded_distance_field(grid, np.isfinite(v), v, graph=graph)
 
@@ -327,6 +375,7 @@ def _tour(
     sets: list[np.ndarray],
     order: tuple[int, ...] | None,
     graph: CentreGraph | None,
+    known: dict[int, np.ndarray] | None = None,
 ) -> Tour | None:
     start, region, goals = _start_and_goals(grid, start_xy, sets)
     if not all(g.any() for g in goals):
@@ -334,7 +383,8 @@ def _tour(
     if len(goals) == 1:  # the single-target ground truth, by the same call
         leg = shortest_path_to_set(grid, start, sets[0])
         return None if leg is None else _join([leg], [(0,)], 1)
-    return _Programme(grid, start, region, goals, order, graph).trace((1 << len(goals)) - 1)
+    programme = _Programme(grid, start, region, goals, order, graph, known)
+    return programme.trace((1 << len(goals)) - 1)
 
 
 def _join(legs: list[PathResult], served: list[tuple[int, ...]], k: int) -> Tour:

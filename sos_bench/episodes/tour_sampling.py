@@ -46,7 +46,7 @@ from ..seeds import spawn_seeds
 from ..sim import S_MAX
 from ..spec import DEFAULT_SPEC, Spec
 from ..surface import DEFAULT_SURFACE, POINT, SURFACE, TARGET_KINDS
-from ..tours import greedy_tour, nearest_first_tour, shortest_tour_with_subsets
+from ..tours import greedy_tour, nearest_first_tour, shortest_tour_parts
 from ..visibility import GEOMETRIC, candidate_set
 from .sampling import EpisodeSampler, NoEpisodeError, SamplingParameters
 from .tour_schema import MAX_TOUR_TARGETS, TourEpisode
@@ -83,12 +83,14 @@ def tour_ground_truth(
     ``euclidean_distances`` to ``max_steps`` by name (module docstring, step 3, and the budget).
     ``graph`` is the centre graph of S's island (``centre_graph``) the sampler passes. None when
     a G_k has no free cell in S's island. The sampler and ``sos-bench verify`` both call this."""
-    result = shortest_tour_with_subsets(grid, start_xy, goal_sets, graph=graph)
+    result = shortest_tour_parts(grid, start_xy, goal_sets, graph=graph)
     if result is None:
         return None
-    programme, subsets = result
-    naive = nearest_first_tour(grid, start_xy, goal_sets, positions, graph=graph)
-    greedy = greedy_tour(grid, start_xy, goal_sets)
+    programme, subsets, fields = result
+    # the programme's fields: the nearest-first tour's one-target fields, the greedy legs'
+    # guesses of their lengths (speed only: the same tours)
+    naive = nearest_first_tour(grid, start_xy, goal_sets, positions, graph=graph, fields=fields)
+    greedy = greedy_tour(grid, start_xy, goal_sets, reach_fields=fields)
     assert naive is not None and greedy is not None
     # the programme's tour unless another is shorter (its legs' goals are chosen on the
     # seeded fields: a tour of the same order can be shorter by millimetres)
