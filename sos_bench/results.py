@@ -314,6 +314,10 @@ def validate_results(result: Any, where: str) -> None:
 # verification: every number a reader prints comes from the per-episode rows
 
 
+_OUTCOMES = tuple(o.value for o in Outcome)
+_SUCCESS = Outcome.SUCCESS.value
+
+
 def _row_problem(row: Mapping[str, Any], max_steps: Any) -> str | None:
     """What is inconsistent inside one results row (field and value), or None."""
 
@@ -330,10 +334,9 @@ def _row_problem(row: Mapping[str, Any], max_steps: Any) -> str | None:
 
     if not isinstance(row["success"], bool):
         return f"success is {row['success']!r}, expected true or false"
-    outcomes = tuple(o.value for o in Outcome)
-    if row["outcome"] not in outcomes:
-        return f"outcome is {row['outcome']!r}, expected one of {', '.join(outcomes)}"
-    if row["success"] != (row["outcome"] == Outcome.SUCCESS.value):
+    if row["outcome"] not in _OUTCOMES:
+        return f"outcome is {row['outcome']!r}, expected one of {', '.join(_OUTCOMES)}"
+    if row["success"] != (row["outcome"] == _SUCCESS):
         return f"success is {row['success']!r} but outcome is {row['outcome']!r}"
     tour = is_tour_row(row)
     for field, hi in (("spl", 1.0), ("soft_spl", 1.0), ("path_length", math.inf)):
