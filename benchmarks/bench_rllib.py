@@ -171,8 +171,9 @@ def short_iterations(folder: Path, steps: int) -> tuple[int, int]:
 
 def at(rows: list[dict[str, float]], step: float, key: str, slack: int) -> float:
     """The curve's value at the last row at or before ``step`` + ``slack`` (nan before the
-    first row); slack: --envs, as RLlib's rollout of n_steps per env counts up to envs - 1
-    steps more (a reset after an episode takes a step of the vector env, uncounted)."""
+    first row); slack: half an iteration (envs x n_steps / 2), as each RLlib iteration counts
+    up to envs - 1 steps more than envs x n_steps (a reset after an episode takes a step of
+    the vector env, uncounted), which add up over the iterations (8,201 after 4 of 2,048)."""
     before = [r[key] for r in rows if r["timesteps"] <= step + slack]
     return before[-1] if before else float("nan")
 
@@ -229,15 +230,14 @@ def main() -> None:
             )
     name = {kind: kind[0] if kind[0] == "sb3" else f"rllib x{kind[1]}" for kind in kinds}
     curves = {kind: [curve(f) for f in fs] for kind, fs in folders.items()}
+    slack = args.envs * TrainConfig.__dataclass_fields__["n_steps"].default // 2
     table = []
     for i in range(1, MILESTONES + 1):
         step = args.steps * i / MILESTONES
         row = [f"{step:,.0f}"]
         for kind in kinds:
-            row.append(spread([at(c, step, "success_rate", args.envs) for c in curves[kind]]))
-            row.append(
-                spread([at(c, step, "episode_reward_mean", args.envs) for c in curves[kind]])
-            )
+            row.append(spread([at(c, step, "success_rate", slack) for c in curves[kind]]))
+            row.append(spread([at(c, step, "episode_reward_mean", slack) for c in curves[kind]]))
         table.append(row)
     header = ["steps"]
     for kind in kinds:
@@ -272,8 +272,8 @@ def main() -> None:
     if ("sb3", 0) in curves:
         for kind in kinds[1:]:
             for key in ("success_rate", "episode_reward_mean"):
-                a = [at(c, args.steps, key, args.envs) for c in curves[("sb3", 0)]]
-                b = [at(c, args.steps, key, args.envs) for c in curves[kind]]
+                a = [at(c, args.steps, key, slack) for c in curves[("sb3", 0)]]
+                b = [at(c, args.steps, key, slack) for c in curves[kind]]
                 verdict = "alike" if alike(a, b) else "NOT alike"
                 print(f"{key} at {args.steps:,} steps, sb3 vs {name[kind]}: {verdict}")
 
