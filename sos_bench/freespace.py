@@ -67,9 +67,9 @@ def segments_are_free_cells(grid: Grid, a: npt.ArrayLike, b: npt.ArrayLike) -> n
     (0, 0) is the outer corner of cell [0, 0], x along columns) touch only free cells."""
     a0 = np.asarray(a, dtype=np.float64)
     b0 = np.asarray(b, dtype=np.float64)
-    a, b = np.broadcast_arrays(
-        a0.reshape(-1, 2) if a0.ndim == 1 else a0, b0.reshape(-1, 2) if b0.ndim == 1 else b0
-    )
+    a0 = a0.reshape(-1, 2) if a0.ndim == 1 else a0
+    b0 = b0.reshape(-1, 2) if b0.ndim == 1 else b0
+    a, b = (a0, b0) if a0.shape == b0.shape else np.broadcast_arrays(a0, b0)
     n = len(a)
     out = np.zeros(n, dtype=bool)
     if n == 0:
@@ -108,16 +108,20 @@ def segments_are_free_cells(grid: Grid, a: npt.ArrayLike, b: npt.ArrayLike) -> n
     ends = np.cumsum(ncol)
     s = 0
     while s < len(idx):
-        e = int(np.searchsorted(ends, (ends[s - 1] if s else 0) + _CHUNK, side="right"))
-        e = max(e, s + 1)
+        if int(ends[-1]) - (int(ends[s - 1]) if s else 0) <= _CHUNK:
+            e = len(idx)  # the rest in one block
+        else:
+            e = int(np.searchsorted(ends, (ends[s - 1] if s else 0) + _CHUNK, side="right"))
+            e = max(e, s + 1)
         counts = ncol[s:e]
-        tot = int(counts.sum())
+        tot = int(ends[e - 1]) - (int(ends[s - 1]) if s else 0)
         seg = np.repeat(np.arange(s, e), counts)
-        starts = np.cumsum(counts) - counts
+        starts = ends[s:e] - counts - (ends[s - 1] if s else 0)
         col = c_lo[seg] + (np.arange(tot) - np.repeat(starts, counts))
         mm0, mm1, sl, nn0 = m0[seg], m1[seg], slope[seg], n0[seg]
-        xl = np.clip(col, mm0, mm1)
-        xr = np.clip(col + 1, mm0, mm1)
+        # np.clip(col, mm0, mm1) (mm0 <= mm1), without its wrapper
+        xl = np.minimum(np.maximum(col, mm0), mm1)
+        xr = np.minimum(np.maximum(col + 1, mm0), mm1)
         yl = nn0 + (xl - mm0) * sl
         yr = nn0 + (xr - mm0) * sl
         r_lo = np.ceil(np.minimum(yl, yr) - eps).astype(np.int64) - 1

@@ -177,6 +177,8 @@ class EpisodeSampler:
         self._island_cells = {
             int(k): np.flatnonzero(grid.islands[self._rows, self._cols] == k) for k in big
         }
+        self._centres = grid.cell_centers(self._rows, self._cols)
+        """World xy of the sampled cells' centres (grid.cell_centers of each, computed once)."""
         self.rejections: Counter = Counter({rule: 0 for rule in params.rejection_rules})
         self._faces = surface_faces(scene, spec) if params.target_kind == SURFACE else None
         self._island_masks: dict[int, np.ndarray] = {}
@@ -216,8 +218,12 @@ class EpisodeSampler:
 
     def draw_start(self, rng: np.random.Generator) -> tuple[int, int]:
         """S's cell: uniform over the free cells of the islands sampled (one draw)."""
-        k = int(rng.integers(len(self._rows)))
+        k = self._draw_start_index(rng)
         return (self._rows[k], self._cols[k])
+
+    def _draw_start_index(self, rng: np.random.Generator) -> int:
+        """``draw_start``'s draw: the index of S's cell in the sampled cells."""
+        return int(rng.integers(len(self._rows)))
 
     def draw_point_target(
         self, rng: np.random.Generator, s_cell: tuple[int, int]
@@ -225,13 +231,19 @@ class EpisodeSampler:
         """A point target: world x, y, z of a cell centre uniform over S's island, its height
         uniform in the spec's band above the floor (two draws: the cell, the height); and the
         cell."""
+        target, m = self._draw_point_target_index(rng, s_cell)
+        return target, (self._rows[m], self._cols[m])
+
+    def _draw_point_target_index(
+        self, rng: np.random.Generator, s_cell: tuple[int, int]
+    ) -> tuple[np.ndarray, int]:
+        """``draw_point_target``'s draws: the target and the index of its cell."""
         grid, spec = self.grid, self.spec
         same = self._island_cells[int(grid.islands[s_cell])]
-        m = same[int(rng.integers(len(same)))]
-        t_cell = (self._rows[m], self._cols[m])
-        t_xy = grid.cell_centers(*t_cell)
+        m = int(same[int(rng.integers(len(same)))])
+        t_xy = self._centres[m]
         height = float(rng.uniform(spec.target_height_min, spec.target_height_max))
-        return np.array([t_xy[0], t_xy[1], grid.floor_height + height]), t_cell
+        return np.array([t_xy[0], t_xy[1], grid.floor_height + height]), m
 
     def draw_surface_target(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
         """A surface target: a point and its face's unit normal, uniform by area over the
@@ -258,16 +270,17 @@ class EpisodeSampler:
         self, rng: np.random.Generator, episode_id: str, split: str, seed: int
     ) -> Episode | None:
         p, grid = self.params, self.grid
-        s_cell = self.draw_start(rng)
-        target, t_cell = self.draw_point_target(rng, s_cell)
+        k = self._draw_start_index(rng)
+        s_cell = (self._rows[k], self._cols[k])
+        target, m = self._draw_point_target_index(rng, s_cell)
         yaw = float(rng.uniform(0.0, 2.0 * np.pi))
-        s_xy = grid.cell_centers(*s_cell)
-        t_xy = grid.cell_centers(*t_cell)
+        s_xy = self._centres[k].copy()
+        t_xy = self._centres[m]
         euclid = float(np.hypot(*(t_xy - s_xy)))
         if not p.min_distance <= euclid <= p.max_distance:
             self._reject("distance")
             return None
-        approx = self._precheck_distance(s_xy, euclid, t_cell)
+        approx = self._precheck_distance(s_xy, euclid, (self._rows[m], self._cols[m]))
         # the FMM field is within ~0.5 % of the path length: a margin keeps borderline pairs
         if not p.min_ratio * 0.99 <= approx / euclid <= p.max_ratio * 1.01:
             self._reject("ratio")
@@ -323,14 +336,15 @@ class EpisodeSampler:
         """One attempt of surface-target sampling (module docstring; draws: S cell, the face,
         two barycentric numbers, yaw)."""
         p, grid, spec = self.params, self.grid, self.spec
-        s_cell = self.draw_start(rng)
+        k = self._draw_start_index(rng)
+        s_cell = (self._rows[k], self._cols[k])
         target, normal = self.draw_surface_target(rng)
         yaw = float(rng.uniform(0.0, 2.0 * np.pi))
         approach = self.surface_approach(target, normal, s_cell)
         if isinstance(approach, str):
             self._reject(approach)
             return None
-        s_xy = grid.cell_centers(*s_cell)
+        s_xy = self._centres[k].copy()
         euclid = float(np.hypot(*(approach - s_xy)))
         if not p.min_distance <= euclid <= p.max_distance:
             self._reject("distance")
