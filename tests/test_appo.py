@@ -147,6 +147,35 @@ def test_save_waits_for_the_running_update_and_skips_the_behaviour(tmp_path, mon
     assert isinstance(resumed, APPO) and _equal(_state(resumed.policy), after)
 
 
+def test_a_wait_cut_short_leaves_the_update_to_the_checkpoints_wait(tmp_path, monkeypatch):
+    # SIGTERM or Ctrl-C while the main thread waits for the learner: the checkpoint written
+    # next must still wait for the update, not save parameters mid-update
+    model = _model(APPO)
+    model.learn(ROLLOUT)
+    original = APPO._update
+
+    def slow(self, *args):
+        time.sleep(0.3)
+        return original(self, *args)
+
+    monkeypatch.setattr(APPO, "_update", slow)
+    model._start_update(model.rollout_buffer)
+    thread = model._running.thread
+
+    def interrupted_join(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(thread, "join", interrupted_join)
+    with pytest.raises(KeyboardInterrupt):
+        model.wait_for_update()
+    assert model._running is not None and thread.is_alive()
+    monkeypatch.undo()
+    model.save(tmp_path / "step.zip")
+    assert not thread.is_alive() and model._running is None
+    loaded = PPO.load(tmp_path / "step.zip", device="cpu")
+    assert _equal(_state(loaded.policy), _state(model.policy))
+
+
 def test_an_update_that_fails_raises_its_error_in_learn(monkeypatch):
     def fail(self, *args):
         raise RuntimeError("the learner failed")

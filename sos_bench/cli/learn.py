@@ -126,7 +126,8 @@ ENGINES = ("sb3", "rllib")
     show_default=True,
     help="appo: PPO with the learner one rollout behind, updating on rollout k (on the "
     "other core) while rollout k+1 is collected with the parameters from before that update "
-    "(sos_bench/learn/appo.py; --engine sb3; best with --vec-env processes --workers 1); "
+    "(sos_bench/learn/appo.py; --engine sb3; --vec-env processes --workers 1 keeps the "
+    "envs' Python off the learner's GIL); "
     "dagger (with --task pointnav, --episodes): imitation of the navigation oracle "
     "(sos_bench/learn/dagger.py); --steps is then the number of labelled states in all.",
 )

@@ -127,10 +127,15 @@ class APPO(FastPPO):
 
     # -- the learner ----------------------------------------------------------------------
     def wait_for_update(self) -> None:
-        """Wait for the running update, if any, and record its logs."""
-        running, self._running = self._running, None
-        if running is not None:
-            self._record(running.wait())
+        """Wait for the running update, if any, and record its logs (or raise its error). A
+        wait cut short (SIGTERM, Ctrl-C) leaves the update to be waited for by the next."""
+        running = self._running
+        if running is None:
+            return
+        if running.thread is not None:
+            running.thread.join()
+        self._running = None
+        self._record(running.wait())
 
     def _start_update(self, buffer: Any) -> None:
         """Cap the learner's std, give the behaviour policy the learner's parameters, start
