@@ -43,6 +43,7 @@ from sos_bench.tours import (
     nearest_first_tour,
     ordered_tour,
     shortest_tour,
+    shortest_tour_parts,
     shortest_tour_with_subsets,
 )
 
@@ -363,6 +364,32 @@ def test_the_same_input_gives_the_same_bytes():
     assert again.points.tobytes() == a.points.tobytes() and again.order == a.order
     with pytest.raises(TourError, match="not the centre graph of the start's island"):
         shortest_tour(grid, start, sets, graph=centre_graph(grid, island & (grid.islands < 0)))
+
+
+@pytest.mark.parametrize("case", range(len(CASES)))
+def test_the_programme_s_fields_give_the_same_nearest_first_and_greedy_tours(case):
+    """tour_ground_truth passes shortest_tour_parts' fields to the nearest-first tour (its
+    one-target fields) and to the greedy tour (each leg's reach): the same tours bit for bit."""
+    name, start, blobs = CASES[case]
+    grid = GRIDS[name]()
+    start = centre(grid, start)
+    sets = [blob(grid, xy, r) for xy, r in blobs]
+    targets = np.array([xy for xy, _ in blobs])
+    tour, lengths, fields = shortest_tour_parts(grid, start, sets)
+    plain = shortest_tour_with_subsets(grid, start, sets)
+    assert tour.points.tobytes() == plain[0].points.tobytes() and lengths == plain[1]
+    assert len(fields) == 2 ** len(sets) - 1
+    for k in range(len(sets)):  # a one-target field: the distance to its set, 0 on it
+        assert (fields[1 << k][sets[k] & grid.free] == 0.0).all()
+    pairs = [
+        (nearest_first_tour(grid, start, sets, targets),
+         nearest_first_tour(grid, start, sets, targets, fields=fields)),
+        (greedy_tour(grid, start, sets), greedy_tour(grid, start, sets, reach_fields=fields)),
+    ]  # fmt: skip
+    for a, b in pairs:
+        assert a.points.tobytes() == b.points.tobytes()
+        assert (a.length, a.order, a.served, a.first_seen) == (b.length, b.order, b.served,
+                                                                b.first_seen)  # fmt: skip
 
 
 def test_seeded_field_in_an_open_room():
