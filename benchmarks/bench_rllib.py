@@ -117,7 +117,7 @@ def run(
         from sos_bench.learn.rllib_engine import train_rllib
 
         train_rllib(config, folder, env_runners=env_runners)
-    (folder / "wall_s.txt").write_text(f"{time.time() - t0:.1f}\n")
+    (folder / "wall_s.txt").write_text(f"{time.time() - t0:.1f} {steps}\n")
     return folder
 
 
@@ -136,12 +136,17 @@ def reached(folder: Path) -> int:
 
 
 def wall(folder: Path) -> str:
-    """The run's wall seconds and its steps (of a run that finished; else "stopped")."""
+    """The run's wall seconds and the steps it trained in them (of a run that finished; else
+    "stopped"); wall_s.txt: "SECONDS STEPS" (files of one number: config.json's steps)."""
     path = folder / "wall_s.txt"
     if not path.is_file():
         return "stopped"
-    steps = json.loads((folder / "config.json").read_text())["steps"]
-    return f"{float(path.read_text()):.0f} s/{steps:,}"
+    parts = path.read_text().split()
+    if len(parts) > 1:
+        steps = int(parts[1])
+    else:
+        steps = int(json.loads((folder / "config.json").read_text())["steps"])
+    return f"{float(parts[0]):.0f} s/{steps:,}"
 
 
 def sampling_rate(folder: Path) -> float:
