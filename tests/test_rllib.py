@@ -123,6 +123,29 @@ def test_an_address_nobody_answers_is_one_line(monkeypatch, tmp_path, few_episod
     assert "Traceback" not in r.output and len(r.output.strip().splitlines()) == 1
 
 
+def test_every_runners_samples_are_waited_for_and_none_is_no_step():
+    """RLlib's default drops the samples of a runner slower than 60 s (a short batch, seen on
+    a loaded machine): the engine waits for all; an iteration that reports none (NaN) is 0."""
+    from ray.rllib.utils.metrics import ENV_RUNNER_RESULTS, NUM_ENV_STEPS_SAMPLED
+
+    assert rllib_engine.ppo_config(tiny(TEST_SPLIT, 64), 2).sample_timeout_s is None
+    nan = {ENV_RUNNER_RESULTS: {NUM_ENV_STEPS_SAMPLED: float("nan")}}
+    assert rllib_engine._sampled_steps(nan) == 0
+    assert rllib_engine._sampled_steps({ENV_RUNNER_RESULTS: {NUM_ENV_STEPS_SAMPLED: 128}}) == 128
+
+
+def test_an_iteration_without_samples_stops_the_run_with_a_checkpoint(
+    ray_runtime, tmp_path, few_episodes, monkeypatch
+):
+    monkeypatch.setattr(rllib_engine, "_sampled_steps", lambda result: 0)
+    out = tmp_path / "run"
+    with pytest.raises(rllib_engine.EnvRunnerDied) as died:
+        rllib_engine.train_rllib(tiny(few_episodes, 128), out, env_runners=0)
+    assert str(died.value).startswith("an RLlib iteration sampled no env steps; saved ")
+    assert died.value.path == out / "checkpoints" / "step_000000000.zip"
+    assert died.value.path.is_file() and "--resume" in str(died.value)
+
+
 @pytest.fixture(scope="module")
 def killed_run(ray_runtime, tmp_path_factory, few_episodes):
     """A run of 2 env runners, one of them killed after the first iteration: (its folder,

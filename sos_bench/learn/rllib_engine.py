@@ -309,6 +309,9 @@ def ppo_config(config: TrainConfig, env_runners: int) -> Any:
             num_envs_per_env_runner=per_runner,
             rollout_fragment_length=config.n_steps,
             num_cpus_per_env_runner=1,
+            # RLlib's default (60 s) drops the samples of a runner slower than that, and the
+            # iteration trains on a short batch (seen on a loaded machine): wait for them all
+            sample_timeout_s=None,
         )
         .learners(num_learners=0)
         .training(
@@ -358,6 +361,9 @@ def start_ray(address: str | None, env_runners: int) -> bool:
         kwargs["address"] = address
     else:
         kwargs["num_cpus"] = max(os.cpu_count() or 1, env_runners)
+        # Ray starts its workers 15 nicer than the raylet: the env runners would yield to
+        # every other process, the learner in this one included (SB3's envs are not niced)
+        os.environ.setdefault("RAY_worker_niceness", "0")
     try:
         ray.init(**kwargs)
     # Ray raises a bare Exception for a local node that times out starting (an overloaded
@@ -537,9 +543,12 @@ def _record_curve(curve: LearningCurve, episodes: list, steps: int, rate: float)
 
 
 def _sampled_steps(result: dict) -> int:
+    """The env steps an iteration sampled; 0 where RLlib reports none (NaN: no runner
+    returned samples)."""
     from ray.rllib.utils.metrics import ENV_RUNNER_RESULTS, NUM_ENV_STEPS_SAMPLED
 
-    return int(result.get(ENV_RUNNER_RESULTS, {}).get(NUM_ENV_STEPS_SAMPLED, 0))
+    value = float(result.get(ENV_RUNNER_RESULTS, {}).get(NUM_ENV_STEPS_SAMPLED, 0))
+    return int(value) if math.isfinite(value) else 0
 
 
 def _runner_error(err: BaseException) -> str:
@@ -554,11 +563,14 @@ def _runner_error(err: BaseException) -> str:
 
 def _died(err: BaseException, algorithm: Algorithm, out: Path, steps: int) -> EnvRunnerDied:
     """The error of a run whose env runner failed, after a checkpoint at ``steps``."""
+    return _stopped(f"an env runner failed ({_runner_error(err)})", algorithm, out, steps)
+
+
+def _stopped(reason: str, algorithm: Algorithm, out: Path, steps: int) -> EnvRunnerDied:
+    """The error of a run that cannot go on for ``reason``, after a checkpoint at ``steps``."""
     path = save_checkpoint(algorithm, out, steps)
     return EnvRunnerDied(
-        f"an env runner failed ({_runner_error(err)}); saved {path}: continue with the same "
-        "command and --resume",
-        path,
+        f"{reason}; saved {path}: continue with the same command and --resume", path
     )
 
 
@@ -620,6 +632,9 @@ def _train_locked(
                     except RayError as err:
                         raise _died(err, algorithm, out, steps) from None
                     sampled = _sampled_steps(result)
+                    if sampled == 0:
+                        reason = "an RLlib iteration sampled no env steps"
+                        raise _stopped(reason, algorithm, out, steps) from None
                     steps += sampled
                     _log_result(out / "logs" / "learner.jsonl", steps, result)
                     try:
